@@ -1,0 +1,328 @@
+"""The NeuroVLA spinal SNN in torch (float reference, trainable).
+
+Topology and semantics follow the public NeuroVLA code (REFERENCE section 2); parameter
+names follow its state_dict so that upstream checkpoints load strictly::
+
+    x[B, T, d_in] --layer_norm1--fc1--> lif_in                 (spikes s0, per-neuron beta/thr)
+                  --mlp_resnet_blocks.k.ffn = LN, Linear, Leaky  (spikes s_k; optional residual)
+                  --layer_norm2--fc2--> li_out                  (leaky integrator, no reset)
+                  --fc3(li_out.mem)--> actions[B, T, d_out]
+
+The T tokens are T time steps of one inference. LIF semantics equal snnTorch ``Leaky`` with
+``reset_delay=True``: ``reset = H(mem[t-1] - thr)``, ``mem = clamp(beta, 0, 1) * mem + cur -
+reset * thr``, ``spk = H(mem - thr)`` with ``H(x) = x > 0`` and a fast-sigmoid surrogate
+gradient of slope 25.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import torch
+from torch import Tensor, nn
+
+from spinal_hw.config import NetworkConfig
+from spinal_hw.errors import CheckpointError
+
+__all__ = ["Leaky", "SpinalSNN", "SpinalTrace", "load_state_dict_file", "UPSTREAM_PREFIX"]
+
+UPSTREAM_PREFIX = "action_model.model."
+RESET_SUBTRACT = 0
+RESET_NONE = 2
+SURROGATE_SLOPE = 25.0
+
+
+class _FastSigmoidSpike(torch.autograd.Function):
+    """Heaviside forward, ``1 / (slope |x| + 1)^2`` backward (snnTorch ``fast_sigmoid``)."""
+
+    @staticmethod
+    def forward(ctx, x: Tensor) -> Tensor:
+        ctx.save_for_backward(x)
+        return (x > 0).to(x.dtype)
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> Tensor:
+        (x,) = ctx.saved_tensors
+        return grad / (SURROGATE_SLOPE * x.abs() + 1.0) ** 2
+
+
+spike_fn = _FastSigmoidSpike.apply
+
+
+class Leaky(nn.Module):
+    """Leaky integrate-and-fire neuron with snnTorch ``Leaky``'s state_dict layout.
+
+    Parameters
+    ----------
+    beta : Tensor
+        Decay, scalar or per neuron; clamped to [0, 1] when used.
+    threshold : Tensor
+        Firing threshold, scalar or per neuron (a buffer, as upstream).
+    learn_beta : bool
+        Register ``beta`` as a parameter (``lif_in``, ``li_out``) or a buffer (blocks).
+    reset : {"subtract", "none"}
+        Subtractive reset by the previous step's spike, or a pure leaky integrator.
+    """
+
+    def __init__(self, beta: Tensor, threshold: Tensor, learn_beta: bool, reset: str):
+        super().__init__()
+        beta = torch.as_tensor(beta, dtype=torch.float32)
+        if learn_beta:
+            self.beta = nn.Parameter(beta)
+        else:
+            self.register_buffer("beta", beta)
+        self.register_buffer("threshold", torch.as_tensor(threshold, dtype=torch.float32))
+        self.register_buffer("graded_spikes_factor", torch.tensor(1.0))
+        mechanism = {"subtract": RESET_SUBTRACT, "none": RESET_NONE}[reset]
+        self.register_buffer("reset_mechanism_val", torch.tensor(mechanism, dtype=torch.int64))
+
+    @property
+    def resets(self) -> bool:
+        return int(self.reset_mechanism_val) == RESET_SUBTRACT
+
+    def forward(self, cur: Tensor, mem: Tensor) -> tuple[Tensor, Tensor]:
+        """One time step: returns ``(spk, mem)``."""
+        thr = self.threshold
+        mem_new = self.beta.clamp(0, 1) * mem + cur
+        if self.resets:
+            reset = (mem - thr > 0).to(mem.dtype).detach()
+            mem_new = mem_new - reset * thr
+        return spike_fn(mem_new - thr), mem_new
+
+
+@dataclass
+class SpinalTrace:
+    """Everything one forward pass computed, layer by layer, with snnTorch's names.
+
+    ``spk[l]`` and ``mem[l]`` are ``[B, T, width]`` for the spiking layers in network order
+    (``lif_in``, then each block); ``mem_out`` is the integrator membrane ``[B, T, integrator]``
+    and ``actions`` is ``[B, T, d_out]``.
+    """
+
+    spk: list[Tensor]
+    mem: list[Tensor]
+    mem_out: Tensor
+    actions: Tensor
+
+
+def _ln(width: int, enabled: bool, eps: float) -> nn.Module:
+    return nn.LayerNorm(width, eps=eps) if enabled else nn.Identity()
+
+
+class SpinalSNN(nn.Module):
+    """The spinal network; see the module docstring.
+
+    Parameters
+    ----------
+    net : NetworkConfig
+        A complete network description (every dimension known).
+    per_neuron_block_threshold : bool
+        Per-neuron threshold buffers in the blocks and ``li_out`` (upstream: scalar 1.0).
+    """
+
+    def __init__(self, net: NetworkConfig, *, per_neuron_block_threshold: bool = False,
+                 scalar_lif_in: bool = False):
+        super().__init__()
+        if not net.complete:
+            raise CheckpointError("network dimensions are unknown: give a checkpoint or a "
+                                  "config with d_in, hidden, blocks, integrator and d_out")
+        ln = net.layer_norm is not False
+        self.net = net = replace(net, layer_norm=ln)
+        h = net.hidden
+        self.layer_norm1 = _ln(net.d_in, ln, net.ln_eps)
+        self.fc1 = nn.Linear(net.d_in, h)
+        in_shape = () if scalar_lif_in else (h,)
+        self.lif_in = Leaky(torch.rand(in_shape), torch.rand(in_shape), True, "subtract")
+        blk_thr = torch.ones(h) if per_neuron_block_threshold else torch.tensor(1.0)
+        self.mlp_resnet_blocks = nn.ModuleList()
+        for _ in range(net.blocks):
+            block = nn.Module()
+            block.ffn = nn.Sequential(
+                _ln(h, ln, net.ln_eps), nn.Linear(h, h),
+                Leaky(torch.rand(h), blk_thr.clone(), False, "subtract"),
+            )
+            self.mlp_resnet_blocks.append(block)
+        self.layer_norm2 = _ln(h, ln, net.ln_eps)
+        self.fc2 = nn.Linear(h, net.integrator)
+        self.li_out = Leaky(torch.rand(()), torch.tensor(1.0), True, "none")
+        self.fc3 = nn.Linear(net.integrator, net.d_out)
+        self._state: list[Tensor] | None = None
+
+    # -- state ----------------------------------------------------------------------------
+    def reset_state(self) -> None:
+        """Forget the membranes kept by ``persistent_state``."""
+        self._state = None
+
+    def _initial_state(self, batch: int, ref: Tensor) -> list[Tensor]:
+        widths = [self.net.hidden] * (1 + self.net.blocks) + [self.net.integrator]
+        zeros = [ref.new_zeros(batch, w) for w in widths]
+        if not self.net.persistent_state or self._state is None:
+            return zeros
+        if self._state[0].shape[0] != batch:
+            raise ValueError(f"persistent state holds batch {self._state[0].shape[0]}, "
+                             f"not {batch}; call reset_state() first")
+        return self._state
+
+    # -- forward --------------------------------------------------------------------------
+    @property
+    def spiking_layers(self) -> list[Leaky]:
+        return [self.lif_in] + [b.ffn[2] for b in self.mlp_resnet_blocks]
+
+    def _run_lif(self, lif: Leaky, cur: Tensor, mem: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        spk_t, mem_t = [], []
+        for t in range(cur.shape[1]):
+            spk, mem = lif(cur[:, t], mem)
+            spk_t.append(spk)
+            mem_t.append(mem)
+        return torch.stack(spk_t, 1), torch.stack(mem_t, 1), mem
+
+    def trace(self, x: Tensor) -> SpinalTrace:
+        """Run ``x[B, T, d_in]`` layer by layer (layer-major, as the hardware does)."""
+        if x.dim() != 3 or x.shape[-1] != self.net.d_in:
+            raise ValueError(f"latents must be [B, T, {self.net.d_in}], not {list(x.shape)}")
+        state = self._initial_state(x.shape[0], x)
+        new_state = []
+        spks, mems = [], []
+        spk, mem, last = self._run_lif(self.lif_in, self.fc1(self.layer_norm1(x)), state[0])
+        spks.append(spk)
+        mems.append(mem)
+        new_state.append(last)
+        y = spk
+        for k, block in enumerate(self.mlp_resnet_blocks):
+            ln, lin, lif = block.ffn
+            spk, mem, last = self._run_lif(lif, lin(ln(y)), state[1 + k])
+            spks.append(spk)
+            mems.append(mem)
+            new_state.append(last)
+            y = y + spk if self.net.residual else spk
+        _, mem_out, last = self._run_lif(self.li_out, self.fc2(self.layer_norm2(y)), state[-1])
+        new_state.append(last)
+        if self.net.persistent_state:
+            self._state = [s.detach() for s in new_state]
+        return SpinalTrace(spks, mems, mem_out, self.fc3(mem_out))
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.trace(x).actions
+
+    # -- checkpoints ----------------------------------------------------------------------
+    @classmethod
+    def from_state_dict(cls, state: dict[str, Tensor], net: NetworkConfig,
+                        source: str = "state_dict") -> SpinalSNN:
+        """Build a model whose shapes match ``state`` and load it strictly.
+
+        Keys may carry the upstream ``action_model.model.`` prefix (a whole-policy
+        checkpoint: other tiers' keys are ignored) or none. Dimensions are inferred from the
+        tensors and reconciled with ``net`` (a contradiction is an error).
+        """
+        state = select_spinal_keys(state, source)
+        net = net.reconcile(infer_dims(state, source), source)
+        model = cls(
+            net,
+            per_neuron_block_threshold=_shape_of(state, "mlp_resnet_blocks.0.ffn.2.threshold")
+            not in (None, ()),
+            scalar_lif_in=_shape_of(state, "lif_in.beta") == (),
+        )
+        load_strict(model, state, source)
+        return model
+
+
+def _shape_of(state: dict[str, Tensor], key: str) -> tuple[int, ...] | None:
+    return tuple(state[key].shape) if key in state else None
+
+
+def select_spinal_keys(state: dict[str, Tensor], source: str) -> dict[str, Tensor]:
+    """The spinal module's tensors, without the upstream prefix."""
+    if not isinstance(state, dict) or not state:
+        raise CheckpointError(f"{source}: expected a non-empty state_dict (a dict of tensors)")
+    prefixed = {k[len(UPSTREAM_PREFIX):]: v for k, v in state.items()
+                if k.startswith(UPSTREAM_PREFIX)}
+    selected = prefixed or dict(state)
+    for key, value in selected.items():
+        if not isinstance(value, Tensor):
+            raise CheckpointError(f"{source}: key '{key}' is not a tensor")
+    return selected
+
+
+def infer_dims(state: dict[str, Tensor], source: str) -> dict[str, object]:
+    """Network dimensions and the LayerNorm flag read off the tensors."""
+    for key in ("fc1.weight", "fc2.weight", "fc3.weight"):
+        if key not in state:
+            raise CheckpointError(f"{source}: missing key '{key}'")
+        if state[key].dim() != 2:
+            raise CheckpointError(f"{source}: key '{key}' must be 2-d, not "
+                                  f"{list(state[key].shape)}")
+    blocks = set()
+    for key in state:
+        if key.startswith("mlp_resnet_blocks."):
+            index = key.split(".")[1]
+            if not index.isdigit():
+                raise CheckpointError(f"{source}: unexpected key '{key}'")
+            blocks.add(int(index))
+    if blocks and blocks != set(range(len(blocks))):
+        raise CheckpointError(f"{source}: mlp_resnet_blocks indices {sorted(blocks)} are not "
+                              f"0..{len(blocks) - 1}")
+    return {
+        "d_in": int(state["fc1.weight"].shape[1]),
+        "hidden": int(state["fc1.weight"].shape[0]),
+        "blocks": len(blocks),
+        "integrator": int(state["fc2.weight"].shape[0]),
+        "d_out": int(state["fc3.weight"].shape[0]),
+        "layer_norm": "layer_norm1.weight" in state,
+    }
+
+
+def load_strict(model: nn.Module, state: dict[str, Tensor], source: str) -> None:
+    """``load_state_dict(strict=True)`` with one-line errors naming the key."""
+    expected = model.state_dict()
+    missing = sorted(set(expected) - set(state))
+    if missing:
+        raise CheckpointError(f"{source}: missing key '{missing[0]}'")
+    unexpected = sorted(set(state) - set(expected))
+    if unexpected:
+        raise CheckpointError(f"{source}: unexpected key '{unexpected[0]}'")
+    for key, ref in expected.items():
+        got = state[key]
+        if tuple(got.shape) != tuple(ref.shape):
+            raise CheckpointError(f"{source}: key '{key}' has shape {list(got.shape)}, "
+                                  f"expected {list(ref.shape)}")
+        if got.is_floating_point() and not torch.isfinite(got).all():
+            raise CheckpointError(f"{source}: key '{key}' holds NaN or Inf values")
+    for lif, mechanism, name in _lif_names(model):
+        got = int(state[f"{name}.reset_mechanism_val"])
+        if got != mechanism:
+            raise CheckpointError(f"{source}: key '{name}.reset_mechanism_val' is {got}, "
+                                  f"expected {mechanism}")
+        if float(state[f"{name}.graded_spikes_factor"]) != 1.0:
+            raise CheckpointError(f"{source}: key '{name}.graded_spikes_factor' must be 1.0 "
+                                  f"(graded spikes are not supported)")
+    model.load_state_dict(state, strict=True)
+
+
+def _lif_names(model: SpinalSNN):
+    yield model.lif_in, RESET_SUBTRACT, "lif_in"
+    for k, block in enumerate(model.mlp_resnet_blocks):
+        yield block.ffn[2], RESET_SUBTRACT, f"mlp_resnet_blocks.{k}.ffn.2"
+    yield model.li_out, RESET_NONE, "li_out"
+
+
+def load_state_dict_file(path: str | Path) -> dict[str, Tensor]:
+    """Read a ``torch.save(state_dict)`` file (tensors only, never pickled code)."""
+    path = Path(path)
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise CheckpointError(f"{path}: no such checkpoint file") from None
+    except Exception as err:  # torch raises many types for a corrupt file
+        raise CheckpointError(f"{path}: not a readable torch state_dict "
+                              f"({type(err).__name__})") from None
+    if isinstance(state, dict) and "state_dict" in state and isinstance(state["state_dict"],
+                                                                      dict):
+        state = state["state_dict"]
+    return state
+
+
+def build_model(net: NetworkConfig, seed: int) -> SpinalSNN:
+    """A freshly initialised model (upstream initialisation) for a complete ``net``."""
+    torch.manual_seed(seed)
+    return SpinalSNN(net)

@@ -1,0 +1,226 @@
+"""Integer golden model: ``docs/numerics.md`` made executable (numpy, integer arithmetic only).
+
+It mirrors the RTL stage by stage (accumulate ``A``, LayerNorm numerator ``D``, gain ``G``,
+product shift, bias, leak, reset, saturate, fire) and uses snnTorch's names (``mem``,
+``spk``, ``beta``, ``threshold``, ``reset_mechanism``), so its per-layer outputs compare
+one to one with the torch model, the emulation and the RTL. It is vectorised over the batch
+and the neurons; only the time steps of one layer run in a Python loop, because step ``t``
+needs step ``t - 1``'s membrane.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from spinal_hw.errors import InputError
+
+from .artifact import Artifact, LayerQ
+from .fixed import gain, rshift_round, round_half_up, saturate, signed_range
+
+__all__ = ["GoldenModel", "GoldenResult", "LayerResult", "normalise_latents"]
+
+
+@dataclass
+class LayerResult:
+    """One layer's integer trace for a batch ``[B, T, n_out]``.
+
+    ``spike_counts[b, t]`` counts spikes, ``nonzero_inputs[b, t]`` the non-zero inputs the
+    array accumulated at step ``t``, ``active_inputs[b]`` the inputs non-zero anywhere in
+    the window (what the spike-detection unit lets through). ``sat_z`` and ``sat_mem``
+    count saturations of the synaptic current and of the membrane.
+    """
+
+    name: str
+    mem: np.ndarray
+    spk: np.ndarray | None
+    spike_counts: np.ndarray | None
+    nonzero_inputs: np.ndarray
+    active_inputs: np.ndarray
+    sat_z: int
+    sat_mem: int
+
+
+@dataclass
+class GoldenResult:
+    """Outputs of :meth:`GoldenModel.__call__`.
+
+    ``actions_int`` is ``[B, T, d_out]`` in each action's integrator format; ``state`` is
+    the last membrane of every layer (for ``persistent_state``).
+    """
+
+    actions_int: np.ndarray
+    layers: list[LayerResult]
+    sat_out: int
+    state: list[np.ndarray]
+
+    @property
+    def spike_counts(self) -> np.ndarray:
+        """``[B, spiking layers, T]``, spiking layers in network order."""
+        return np.stack([r.spike_counts for r in self.layers if r.spk is not None], axis=1)
+
+
+def normalise_latents(x: np.ndarray, layer_norm: bool, eps: float) -> np.ndarray:
+    """The host-side half of the input LayerNorm: ``(x - mean) / sqrt(var + eps)``.
+
+    Its affine part (gamma, beta) is folded into ``fc1`` by the quantiser.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if not layer_norm:
+        return x
+    mean = x.mean(axis=-1, keepdims=True)
+    var = x.var(axis=-1, keepdims=True)
+    return (x - mean) / np.sqrt(var + eps)
+
+
+class GoldenModel:
+    """The bit-exact reference of the accelerator for one :class:`Artifact`.
+
+    Parameters
+    ----------
+    artifact : Artifact
+        Integer parameters and the config they were quantised with.
+
+    Examples
+    --------
+    >>> golden = GoldenModel(artifact)               # doctest: +SKIP
+    >>> xq, clipped = golden.quantize_input(latents)  # doctest: +SKIP
+    >>> result = golden(xq)                           # doctest: +SKIP
+    """
+
+    def __init__(self, artifact: Artifact):
+        self.artifact = artifact
+        self.num = artifact.config.numerics
+        self.net = artifact.config.network
+
+    # -- host side ------------------------------------------------------------------------
+    def quantize_input(self, latents: np.ndarray) -> tuple[np.ndarray, int]:
+        """Float latents ``[B, T, d_in]`` to input words; returns ``(xq, clipped count)``."""
+        d_in = self.artifact.layers[0].n_in
+        x = np.asarray(latents)
+        if x.ndim != 3 or x.shape[-1] != d_in:
+            raise InputError(f"latents must be [N, T, {d_in}], not {list(x.shape)}")
+        if not np.isfinite(x).all():
+            raise InputError("latents hold NaN or Inf values")
+        x_hat = normalise_latents(x, bool(self.net.layer_norm), self.net.ln_eps)
+        xq = round_half_up(x_hat / self.artifact.input_scale)
+        return saturate(xq, self.num.input_bits)
+
+    def dequantize_actions(self, actions_int: np.ndarray) -> np.ndarray:
+        return actions_int.astype(np.float64) * self.artifact.integrator.scale
+
+    # -- datapath -------------------------------------------------------------------------
+    def initial_state(self, batch: int) -> list[np.ndarray]:
+        return [np.zeros((batch, layer.n_out), dtype=np.int64) for layer in self.artifact.layers]
+
+    def check_input(self, xq: np.ndarray) -> np.ndarray:
+        d_in = self.artifact.layers[0].n_in
+        xq = np.asarray(xq)
+        if xq.ndim != 3 or xq.shape[-1] != d_in or not np.issubdtype(xq.dtype, np.integer):
+            raise InputError(f"input words must be integer [N, T, {d_in}], not "
+                             f"{xq.dtype} {list(xq.shape)}")
+        lo, hi = signed_range(self.num.input_bits)
+        if xq.size and (xq.min() < lo or xq.max() > hi):
+            raise InputError(f"input words must lie in [{lo}, {hi}] "
+                             f"(numerics.input_bits = {self.num.input_bits})")
+        return xq.astype(np.int64)
+
+    def synaptic_current(self, layer: LayerQ, y: np.ndarray) -> tuple[np.ndarray, int]:
+        """Stages 1-4 of a layer for all steps at once: ``z[B, T, n_out]`` and saturations."""
+        acc = y @ layer.weight.T
+        if layer.norm:
+            n = np.int64(layer.n_in)
+            s1 = y.sum(axis=-1)
+            if layer.source == "counts":
+                v = n * (y * y).sum(axis=-1) - s1 * s1
+                g = gain(v, shift=layer.gain_shift, frac_bits=self.num.rsqrt_frac_bits,
+                         eps_int=layer.eps_int, bits=self.num.gain_bits)
+            else:
+                g = layer.gain_table[s1]
+            d = n * acc - s1[..., None] * layer.rowsum
+            p = d * g[..., None]
+        else:
+            p = acc
+        return saturate(rshift_round(p, layer.prod_shift) + layer.bias, self.num.membrane_bits)
+
+    def run_layer(self, layer: LayerQ, y: np.ndarray, mem: np.ndarray
+                  ) -> tuple[LayerResult, np.ndarray]:
+        """One layer over the window: returns its trace and its output to the next layer."""
+        z, sat_z = self.synaptic_current(layer, y)
+        lif = layer.kind == "lif"
+        steps = y.shape[1]
+        mems = np.empty(z.shape, dtype=np.int64)
+        sat_mem = 0
+        for t in range(steps):
+            leak = rshift_round(layer.beta * mem, self.num.beta_frac_bits)
+            # Subtractive reset by the previous step's spike: snnTorch's H(mem[t-1] - thr).
+            reset = np.where(mem > layer.threshold, layer.threshold, 0) if lif else 0
+            mem, clamped = saturate(leak + z[:, t] - reset, self.num.membrane_bits)
+            sat_mem += clamped
+            mems[:, t] = mem
+        nonzero = y != 0
+        spk = (mems > layer.threshold).astype(np.int64) if lif else None
+        result = LayerResult(
+            name=layer.name, mem=mems, spk=spk,
+            spike_counts=spk.sum(axis=-1) if lif else None,
+            nonzero_inputs=nonzero.sum(axis=-1),
+            active_inputs=nonzero.any(axis=1).sum(axis=-1),
+            sat_z=sat_z, sat_mem=sat_mem,
+        )
+        return result, mem
+
+    def __call__(self, xq: np.ndarray, state: list[np.ndarray] | None = None) -> GoldenResult:
+        """Run input words ``xq[B, T, d_in]`` through the network.
+
+        ``state`` (the membranes of a previous call) is used when given; otherwise every
+        membrane starts at zero, as in the upstream code.
+        """
+        xq = self.check_input(xq)
+        state = self.initial_state(xq.shape[0]) if state is None else state
+        residual = self.net.residual
+        results, new_state = [], []
+        y = xq
+        stream = None
+        for k, layer in enumerate(self.artifact.layers):
+            result, last = self.run_layer(layer, y, state[k])
+            results.append(result)
+            new_state.append(last)
+            if result.spk is not None:
+                # The residual stream sums the spike planes of the input layer and every block.
+                stream = result.spk if (stream is None or not residual) else stream + result.spk
+                y = stream
+        out = self.artifact.integrator
+        actions, sat_out = saturate(results[-1].mem + out.out_bias, self.num.membrane_bits)
+        return GoldenResult(actions_int=actions, layers=results, sat_out=sat_out,
+                            state=new_state)
+
+    def run_sequences(self, xq: np.ndarray) -> GoldenResult:
+        """Run ``N`` inferences; with ``persistent_state`` they are consecutive calls."""
+        if not self.net.persistent_state:
+            return self(xq)
+        parts, state = [], None
+        for n in range(xq.shape[0]):
+            part = self(xq[n:n + 1], state)
+            state = part.state
+            parts.append(part)
+        return concat_results(parts)
+
+
+def concat_results(parts: list[GoldenResult]) -> GoldenResult:
+    """Join per-call results along the batch axis (state: the last call's)."""
+    layers = []
+    for i, first in enumerate(parts[0].layers):
+        rows = [p.layers[i] for p in parts]
+
+        def cat(attr, rows=rows):
+            values = [getattr(r, attr) for r in rows]
+            return None if values[0] is None else np.concatenate(values)
+
+        layers.append(LayerResult(
+            name=first.name, mem=cat("mem"), spk=cat("spk"), spike_counts=cat("spike_counts"),
+            nonzero_inputs=cat("nonzero_inputs"), active_inputs=cat("active_inputs"),
+            sat_z=sum(r.sat_z for r in rows), sat_mem=sum(r.sat_mem for r in rows)))
+    return GoldenResult(actions_int=np.concatenate([p.actions_int for p in parts]),
+                        layers=layers, sat_out=sum(p.sat_out for p in parts),
+                        state=parts[-1].state)

@@ -1,0 +1,243 @@
+"""Trained float spinal weights -> integer :class:`~quantize.artifact.Artifact`.
+
+What is folded, and why it is exact (``docs/numerics.md`` section 2):
+
+* The input LayerNorm's normalisation runs on the host in float (its output is what gets
+  quantised to ``input_bits``); its affine ``gamma``/``beta`` fold into ``fc1``.
+* A LayerNorm on spikes folds into ``D = N A - S1 R`` (exact integers) times a gain
+  ``G ~= 1 / sqrt(N^2 var + eps N^2)`` indexed by the spike count; ``gamma`` folds into the
+  weights and ``beta`` into the bias.
+* Per-row weight scales fold into each neuron's membrane scale: thresholds, biases and
+  membranes of neuron ``i`` are all in units of ``scale[i]``, which leaves every spike
+  unchanged because the LIF update is homogeneous in ``(mem, cur, threshold)``.
+* The tail ``LN -> fc2 -> li_out -> fc3`` is linear with a scalar decay, so it folds into one
+  ``d_out x integrator`` matrix ``fc3.W fc2.W diag(gamma2)`` feeding a leaky integrator per
+  action; ``fc3.b`` is added at the output.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from neurovla_host.spinal import SpinalSNN
+from spinal_hw.config import Config
+from spinal_hw.errors import InputError, QuantizationError
+
+from .artifact import Artifact, LayerQ
+from .fixed import gain, gain_shift_for, round_half_up, rsqrt_eps, signed_range
+from .golden import normalise_latents
+
+__all__ = ["quantize_model", "FloatLayer", "float_layers", "synthetic_latents",
+           "load_latents", "float_trace"]
+
+
+@dataclass
+class FloatLayer:
+    """One layer of the float network in folded form: ``cur = W' ln_hat(y) + C``."""
+
+    name: str
+    kind: str
+    source: str
+    norm: bool
+    weight: np.ndarray
+    bias: np.ndarray
+    beta: np.ndarray
+    threshold: np.ndarray
+    out_bias: np.ndarray
+
+
+def _np(t: torch.Tensor) -> np.ndarray:
+    return t.detach().to(torch.float64).cpu().numpy()
+
+
+def _affine(ln: torch.nn.Module, lin: torch.nn.Linear) -> tuple[np.ndarray, np.ndarray]:
+    w, b = _np(lin.weight), _np(lin.bias)
+    if isinstance(ln, torch.nn.LayerNorm):
+        return w * _np(ln.weight)[None, :], w @ _np(ln.bias) + b
+    return w, b
+
+
+def float_layers(model: SpinalSNN) -> list[FloatLayer]:
+    """The float network in the folded form the integer datapath implements."""
+    net = model.net
+    layers = []
+    w, c = _affine(model.layer_norm1, model.fc1)
+    h = net.hidden
+
+    def per_neuron(t: torch.Tensor, n: int) -> np.ndarray:
+        return np.broadcast_to(_np(t), (n,)).copy()
+
+    layers.append(FloatLayer("lif_in", "lif", "input", False, w, c,
+                             per_neuron(model.lif_in.beta.clamp(0, 1), h),
+                             per_neuron(model.lif_in.threshold, h), np.zeros(0)))
+    for k, block in enumerate(model.mlp_resnet_blocks):
+        ln, lin, lif = block.ffn
+        w, c = _affine(ln, lin)
+        source = "counts" if net.residual and k > 0 else "spikes"
+        layers.append(FloatLayer(f"mlp_resnet_blocks.{k}.ffn.2", "lif", source,
+                                 bool(net.layer_norm), w, c, per_neuron(lif.beta.clamp(0, 1), h),
+                                 per_neuron(lif.threshold, h), np.zeros(0)))
+    if model.li_out.beta.dim() != 0:
+        raise QuantizationError("li_out.beta must be a scalar: the folded integrator shares "
+                                "one decay across actions")
+    w2, c2 = _affine(model.layer_norm2, model.fc2)
+    w3, b3 = _np(model.fc3.weight), _np(model.fc3.bias)
+    d_out = net.d_out
+    source = "counts" if net.residual and net.blocks > 0 else "spikes"
+    layers.append(FloatLayer("li_out", "integrator", source, bool(net.layer_norm), w3 @ w2,
+                             w3 @ c2, per_neuron(model.li_out.beta.clamp(0, 1), d_out),
+                             np.zeros(d_out), b3))
+    return layers
+
+
+@torch.no_grad()
+def float_trace(model: SpinalSNN, latents: np.ndarray):
+    """Float64 trace of ``model`` on ``latents`` (the model itself is left untouched)."""
+    import copy
+
+    m = copy.deepcopy(model).double()
+    m.reset_state()
+    return m.trace(torch.from_numpy(np.asarray(latents, dtype=np.float64)))
+
+
+def synthetic_latents(n: int, steps: int, d_in: int, seed: int) -> np.ndarray:
+    """Calibration latents when none are given.
+
+    The input LayerNorm makes the datapath blind to each token's mean and scale, so tokens
+    are drawn with unit-variance features that share a per-sequence component (tokens of
+    one window are correlated, as Q-Former tokens of one frame are).
+    """
+    rng = np.random.default_rng(seed)
+    shared = rng.standard_normal((n, 1, d_in))
+    own = rng.standard_normal((n, steps, d_in))
+    return (0.6 * shared + 0.8 * own).astype(np.float32)
+
+
+def load_latents(path: str | Path, d_in: int) -> np.ndarray:
+    """Read float latents ``[N, T, d_in]`` from a ``.npy`` file."""
+    path = Path(path)
+    try:
+        x = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such latents file") from None
+    except (OSError, ValueError) as err:
+        raise InputError(f"{path}: not a readable .npy array ({err})") from None
+    if x.ndim != 3 or x.shape[-1] != d_in or x.shape[0] == 0 or x.shape[1] == 0:
+        raise InputError(f"{path}: latents must be [N, T, {d_in}], not {list(x.shape)}")
+    if not np.issubdtype(x.dtype, np.floating):
+        raise InputError(f"{path}: latents must be floating point, not {x.dtype}")
+    if not np.isfinite(x).all():
+        raise InputError(f"{path}: latents hold NaN or Inf values")
+    return x
+
+
+def _bits_signed(magnitude: int) -> int:
+    """Signed width that holds every integer in ``[-magnitude, magnitude]``."""
+    return max(int(magnitude).bit_length(), 1) + 1
+
+
+def quantize_model(model: SpinalSNN, config: Config, calib: np.ndarray,
+                   provenance: dict | None = None) -> Artifact:
+    """Quantise ``model`` with the formats of ``config``, calibrated on ``calib`` latents."""
+    num = config.numerics
+    net = model.net
+    config = config.with_network(net)
+    trace = float_trace(model, calib)
+    flayers = float_layers(model)
+
+    x_hat = normalise_latents(calib, bool(net.layer_norm), net.ln_eps)
+    in_max = (1 << (num.input_bits - 1)) - 1
+    clip = float(np.percentile(np.abs(x_hat), num.input_clip_percentile))
+    if not clip > 0:
+        raise QuantizationError("calibration latents are all zero after normalisation: "
+                                "cannot set the input scale")
+    input_scale = clip / in_max
+
+    # Calibrated membrane magnitudes, per neuron, in float units.
+    mem_max = [np.abs(_np(m)).max(axis=(0, 1)) for m in trace.mem]
+    w3 = _np(model.fc3.weight)
+    v = _np(trace.mem_out) @ w3.T
+    mem_max.append(np.maximum(np.abs(v).max(axis=(0, 1)),
+                              np.abs(v + _np(model.fc3.bias)).max(axis=(0, 1))))
+
+    w_max = (1 << (num.weight_bits - 1)) - 1
+    limit = float(1 << (num.membrane_bits - 1 - num.membrane_headroom_bits))
+    y_max = {"input": in_max + 1, "spikes": 1, "counts": net.blocks + 1}
+    layers = []
+    for fl, m_abs in zip(flayers, mem_max, strict=True):
+        row_max = np.abs(fl.weight).max(axis=1)
+        w_scale = np.where(row_max > 0, row_max / w_max, 1.0)
+        wq = round_half_up(fl.weight / w_scale[:, None])
+        n_in = fl.weight.shape[1]
+        in_scale = input_scale if fl.source == "input" else 1.0
+        if fl.norm:
+            eps_int = rsqrt_eps(n_in, net.ln_eps, num.rsqrt_frac_bits)
+            gs = gain_shift_for(n_in, frac_bits=num.rsqrt_frac_bits, eps_int=eps_int,
+                                bits=num.gain_bits)
+        else:
+            eps_int, gs = 0, 0
+        need = np.maximum.reduce([m_abs, np.abs(fl.threshold), np.abs(fl.bias),
+                                  np.abs(fl.out_bias) if fl.out_bias.size else 0 * m_abs])
+        ratio = float(np.max(need / (w_scale * in_scale * 2.0 ** -gs))) / limit
+        ps = max(0, math.ceil(math.log2(ratio))) if ratio > 0 else 0
+        scale = w_scale * in_scale * 2.0 ** (ps - gs)
+
+        amax = n_in * (1 << (num.weight_bits - 1)) * y_max[fl.source]
+        acc_bits = _bits_signed(amax)
+        d_bits = _bits_signed(2 * n_in * amax) if fl.norm else acc_bits
+        p_bits = d_bits + num.gain_bits if fl.norm else acc_bits
+        if p_bits > 53:
+            raise QuantizationError(
+                f"layer {fl.name}: the product D*G needs {p_bits} bits, more than the 53 the "
+                f"contract allows; lower numerics.weight_bits or numerics.gain_bits")
+        if fl.norm and fl.source == "spikes":
+            c = np.arange(n_in + 1, dtype=np.int64)
+            table = gain(c * (n_in - c), shift=gs, frac_bits=num.rsqrt_frac_bits,
+                         eps_int=eps_int, bits=num.gain_bits)
+        else:
+            table = np.zeros(0, dtype=np.int64)
+        layer = LayerQ(
+            name=fl.name, kind=fl.kind, source=fl.source, norm=fl.norm,
+            weight=wq,
+            rowsum=wq.sum(axis=1) if fl.norm else np.zeros(wq.shape[0], dtype=np.int64),
+            bias=_to_membrane(fl.bias / scale, num.membrane_bits, fl.name, "bias"),
+            beta=round_half_up(fl.beta * (1 << num.beta_frac_bits)),
+            threshold=_to_membrane(fl.threshold / scale, num.membrane_bits, fl.name,
+                                   "threshold"),
+            gain_table=table,
+            out_bias=(_to_membrane(fl.out_bias / scale, num.membrane_bits, fl.name, "out_bias")
+                      if fl.out_bias.size else np.zeros(0, dtype=np.int64)),
+            scale=scale, gain_shift=gs, prod_shift=ps, eps_int=eps_int,
+            acc_bits=acc_bits, d_bits=d_bits, p_bits=p_bits,
+        )
+        layers.append(layer)
+    prov = {"calibration_sequences": int(calib.shape[0]), "calibration_steps": int(calib.shape[1]),
+            "calibration_sha256": hashlib.sha256(np.ascontiguousarray(calib).tobytes()).hexdigest(),
+            "input_clip_value": clip}
+    prov.update(provenance or {})
+    return Artifact(config=config, input_scale=input_scale, layers=tuple(layers),
+                    provenance=prov)
+
+
+def _to_membrane(values: np.ndarray, bits: int, layer: str, name: str) -> np.ndarray:
+    q = round_half_up(values)
+    lo, hi = signed_range(bits)
+    bad = (q < lo) | (q > hi)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise QuantizationError(
+            f"layer {layer}: {name}[{i}] needs {int(q[i])} membrane LSBs, outside the "
+            f"{bits}-bit range; raise numerics.membrane_bits")
+    lost = (q == 0) & (values != 0) if name == "threshold" else np.zeros(q.shape, bool)
+    if lost.any():
+        i = int(np.argmax(lost))
+        raise QuantizationError(
+            f"layer {layer}: threshold[{i}] rounds to 0 LSBs at numerics.membrane_bits = "
+            f"{bits}; raise numerics.membrane_bits or lower numerics.membrane_headroom_bits")
+    return q

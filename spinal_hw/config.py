@@ -1,0 +1,243 @@
+"""The one parameter object.
+
+A :class:`Config` is loaded from YAML, validated on construction and frozen. The torch model,
+the quantiser, the golden model and (later) the generator, cycle model and reports all read
+this object; no parameter is written twice anywhere in the project.
+
+Network dimensions normally come from a checkpoint. A config may state them; a checkpoint
+that contradicts a stated dimension is an error (see :meth:`NetworkConfig.reconcile`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import ConfigError
+
+__all__ = ["Config", "NetworkConfig", "NumericsConfig", "load_config"]
+
+
+def _check_int(where: str, value: Any, lo: int, hi: int | None = None) -> None:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"{where} must be an integer, not {value!r}")
+    if value < lo or (hi is not None and value > hi):
+        span = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+        raise ConfigError(f"{where} must be {span}, not {value}")
+
+
+def _check_bool(where: str, value: Any) -> None:
+    if not isinstance(value, bool):
+        raise ConfigError(f"{where} must be true or false, not {value!r}")
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Topology of the spinal SNN (REFERENCE section 2).
+
+    ``None`` dimensions are taken from the checkpoint. The flags cannot be read from a
+    state_dict (they have no tensors), so they always come from here.
+
+    Attributes
+    ----------
+    d_in : int or None
+        Latent width (768 upstream).
+    hidden : int or None
+        Width of the input LIF layer and of every hidden block (1536 upstream).
+    blocks : int or None
+        Number of hidden LIF blocks (2 upstream).
+    integrator : int or None
+        Width of the leaky-integrator layer ``li_out`` (1536 upstream).
+    d_out : int or None
+        Action dimension (7 upstream).
+    timesteps : int
+        Tokens per inference, used as time steps (4 on LIBERO).
+    residual : bool
+        Spiking-ResNet form ``x + LIF(Linear(LN(x)))`` for the hidden blocks (paper text);
+        upstream code has no residual add.
+    layer_norm : bool or None
+        LayerNorm before every Linear (upstream). Off: plain Linear layers. ``None``: read
+        from the checkpoint (on when building a fresh model).
+    persistent_state : bool
+        Keep membranes across calls (paper text) instead of zeroing them per inference
+        (upstream code).
+    ln_eps : float
+        LayerNorm epsilon.
+    """
+
+    d_in: int | None = None
+    hidden: int | None = None
+    blocks: int | None = None
+    integrator: int | None = None
+    d_out: int | None = None
+    timesteps: int = 4
+    residual: bool = False
+    layer_norm: bool | None = None
+    persistent_state: bool = False
+    ln_eps: float = 1e-5
+
+    def __post_init__(self) -> None:
+        for name in ("d_in", "hidden", "integrator", "d_out"):
+            value = getattr(self, name)
+            if value is not None:
+                _check_int(f"network.{name}", value, 1)
+        if self.blocks is not None:
+            _check_int("network.blocks", self.blocks, 0)
+        _check_int("network.timesteps", self.timesteps, 1, 64)
+        for name in ("residual", "persistent_state"):
+            _check_bool(f"network.{name}", getattr(self, name))
+        if self.layer_norm is not None:
+            _check_bool("network.layer_norm", self.layer_norm)
+        if not isinstance(self.ln_eps, (int, float)) or not (0 < self.ln_eps < 1):
+            raise ConfigError(f"network.ln_eps must be a number in (0, 1), not {self.ln_eps!r}")
+
+    @property
+    def complete(self) -> bool:
+        """True when every dimension is known (no checkpoint needed to build a model)."""
+        return None not in (self.d_in, self.hidden, self.blocks, self.integrator, self.d_out)
+
+    def reconcile(self, dims: dict[str, int], source: str) -> NetworkConfig:
+        """Fill unknown dimensions from ``dims`` (read from ``source``); reject contradictions."""
+        for name, value in dims.items():
+            stated = getattr(self, name)
+            if stated is not None and stated != value:
+                raise ConfigError(
+                    f"network.{name} is {stated} in the config but {value} in {source}"
+                )
+        return dataclasses.replace(self, **dims)
+
+
+@dataclass(frozen=True)
+class NumericsConfig:
+    """Fixed-point formats of the integer datapath (``docs/numerics.md``).
+
+    Attributes
+    ----------
+    input_bits : int
+        Signed width of a quantised (normalised) latent element.
+    weight_bits : int
+        Signed width of every synaptic weight (per-row symmetric scale).
+    membrane_bits : int
+        Signed width of every membrane, threshold, bias and integrator register.
+    beta_frac_bits : int
+        Fractional bits of the unsigned decay factor; ``beta = 1.0`` is representable.
+    gain_bits : int
+        Unsigned width of the LayerNorm gain ``G`` (1 / (N sigma)) table entries.
+    rsqrt_frac_bits : int
+        Fractional bits of the integer square root inside the gain function.
+    input_clip_percentile : float
+        Calibration percentile of ``|x_hat|`` that maps to full scale of the input format.
+    membrane_headroom_bits : int
+        Bits kept free above the largest calibrated membrane, threshold or bias magnitude.
+    calib_sequences : int
+        Synthetic calibration sequences drawn when no ``--calib`` latents are given.
+    calib_seed : int
+        Seed of those synthetic sequences.
+    """
+
+    input_bits: int = 8
+    weight_bits: int = 8
+    membrane_bits: int = 24
+    beta_frac_bits: int = 12
+    gain_bits: int = 16
+    rsqrt_frac_bits: int = 8
+    input_clip_percentile: float = 99.99
+    membrane_headroom_bits: int = 2
+    calib_sequences: int = 256
+    calib_seed: int = 0
+
+    def __post_init__(self) -> None:
+        _check_int("numerics.input_bits", self.input_bits, 2, 16)
+        _check_int("numerics.weight_bits", self.weight_bits, 2, 16)
+        _check_int("numerics.membrane_bits", self.membrane_bits, 8, 40)
+        _check_int("numerics.beta_frac_bits", self.beta_frac_bits, 1, 24)
+        _check_int("numerics.gain_bits", self.gain_bits, 4, 24)
+        _check_int("numerics.rsqrt_frac_bits", self.rsqrt_frac_bits, 0, 16)
+        _check_int("numerics.membrane_headroom_bits", self.membrane_headroom_bits, 0, 8)
+        _check_int("numerics.calib_sequences", self.calib_sequences, 1)
+        _check_int("numerics.calib_seed", self.calib_seed, 0)
+        p = self.input_clip_percentile
+        if isinstance(p, bool) or not isinstance(p, (int, float)) or not (50 <= p <= 100):
+            raise ConfigError(
+                f"numerics.input_clip_percentile must be a number in [50, 100], not {p!r}"
+            )
+        if self.membrane_headroom_bits >= self.membrane_bits - 4:
+            raise ConfigError(
+                f"numerics.membrane_headroom_bits must be below membrane_bits - 4 "
+                f"({self.membrane_bits - 4}), not {self.membrane_headroom_bits}"
+            )
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything one design point is made of; see the module docstring."""
+
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    numerics: NumericsConfig = field(default_factory=NumericsConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form, the inverse of :func:`config_from_dict`."""
+        return dataclasses.asdict(self)
+
+    def with_network(self, network: NetworkConfig) -> Config:
+        return dataclasses.replace(self, network=network)
+
+
+_SECTIONS = {"network": NetworkConfig, "numerics": NumericsConfig}
+
+
+def config_from_dict(data: Any, source: str) -> Config:
+    """Build a :class:`Config` from parsed YAML, naming ``source`` in every error."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: top level must be a mapping of sections, not {data!r}")
+    unknown = sorted(set(data) - set(_SECTIONS))
+    if unknown:
+        raise ConfigError(
+            f"{source}: unknown section {unknown[0]!r} (expected one of {sorted(_SECTIONS)})"
+        )
+    parts = {}
+    for name, cls in _SECTIONS.items():
+        section = data.get(name) or {}
+        if not isinstance(section, dict):
+            raise ConfigError(f"{source}: section {name!r} must be a mapping, not {section!r}")
+        allowed = {f.name for f in fields(cls)}
+        extra = sorted(set(section) - allowed)
+        if extra:
+            raise ConfigError(
+                f"{source}: unknown field '{name}.{extra[0]}' (expected one of {sorted(allowed)})"
+            )
+        try:
+            parts[name] = cls(**section)
+        except ConfigError as err:
+            raise ConfigError(f"{source}: {err}") from None
+    return Config(**parts)
+
+
+def load_config(path: str | Path | None) -> Config:
+    """Load and validate a YAML config; ``None`` gives the defaults."""
+    if path is None:
+        return Config()
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read config ({err.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"{path}: not valid YAML{where}") from None
+    return config_from_dict(data, str(path))
+
+
+def ceil_log2(n: int) -> int:
+    """Bits needed to count ``0 .. n - 1`` (0 for ``n <= 1``)."""
+    return 0 if n <= 1 else math.ceil(math.log2(n))

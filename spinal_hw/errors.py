@@ -1,0 +1,33 @@
+"""User-facing errors.
+
+Every error a user can cause (a bad file, key, field or shape) is raised as a
+:class:`SpinalError` whose message is one line naming the file, key or field and what was
+expected. The CLI prints it and exits with status 2; nothing else is caught there, so a
+traceback always means a bug in the tool, never in the input.
+"""
+
+from __future__ import annotations
+
+
+class SpinalError(Exception):
+    """A problem with the user's input, reported as one line and exit status 2."""
+
+
+class ConfigError(SpinalError):
+    """A YAML configuration that is malformed or inconsistent."""
+
+
+class CheckpointError(SpinalError):
+    """A state_dict with missing, unexpected, mis-shaped or non-finite tensors."""
+
+
+class ArtifactError(SpinalError):
+    """A quantised artifact that is missing, corrupt or inconsistent with its manifest."""
+
+
+class QuantizationError(SpinalError):
+    """Trained values that the configured fixed-point formats cannot hold."""
+
+
+class InputError(SpinalError):
+    """Latents, vectors or result files of the wrong shape or type."""
