@@ -34,6 +34,9 @@ __all__ = ["Artifact", "LayerQ", "FORMAT", "FORMAT_VERSION", "load_artifact", "s
 FORMAT = "spinal-hw-artifact"
 FORMAT_VERSION = 1
 
+#: The float spinal state_dict the artifact was quantised from (for the float backend).
+FLOAT_MODEL = "float/spinal.pt"
+
 #: Per-layer integer arrays and the register width each is stored in (``None``: membrane).
 ARRAY_FIELDS = ("weight", "rowsum", "bias", "beta", "threshold", "gain_table", "out_bias")
 
@@ -56,9 +59,9 @@ class LayerQ:
     weight : ndarray
         ``[n_out, n_in]`` signed ``weight_bits`` words.
     rowsum : ndarray
-        ``R_i = sum_j weight[i, j]`` (zeros when ``norm`` is off).
+        ``R_i = sum_j weight[i, j]`` (empty when ``norm`` is off).
     bias, threshold : ndarray
-        ``[n_out]`` membrane-format words (threshold zero for the integrator).
+        ``[n_out]`` membrane-format words (threshold empty for the integrator).
     beta : ndarray
         ``[n_out]`` unsigned decays with ``beta_frac_bits`` fractional bits.
     gain_table : ndarray
@@ -134,6 +137,16 @@ class Artifact:
     @property
     def integrator(self) -> LayerQ:
         return self.layers[-1]
+
+    def load_float_model(self):
+        """The float :class:`~neurovla_host.spinal.SpinalSNN` this artifact came from."""
+        from neurovla_host.spinal import SpinalSNN, load_state_dict_file
+
+        if self.path is None:
+            raise ArtifactError("this artifact was not loaded from disk: no float model")
+        path = self.path / FLOAT_MODEL
+        return SpinalSNN.from_state_dict(load_state_dict_file(path), self.config.network,
+                                         source=str(path))
 
 
 def _sha256(path: Path) -> str:

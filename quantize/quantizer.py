@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from neurovla_host.latents import synthetic_latents
 from neurovla_host.spinal import SpinalSNN
 from spinal_hw.config import Config
 from spinal_hw.errors import InputError, QuantizationError
@@ -33,7 +34,7 @@ from .artifact import Artifact, LayerQ
 from .fixed import gain, gain_shift_for, round_half_up, rsqrt_eps, signed_range
 from .golden import normalise_latents
 
-__all__ = ["quantize_model", "FloatLayer", "float_layers", "synthetic_latents",
+__all__ = ["quantize_model", "FloatLayer", "float_layers",
            "load_latents", "float_trace"]
 
 
@@ -104,19 +105,6 @@ def float_trace(model: SpinalSNN, latents: np.ndarray):
     m = copy.deepcopy(model).double()
     m.reset_state()
     return m.trace(torch.from_numpy(np.asarray(latents, dtype=np.float64)))
-
-
-def synthetic_latents(n: int, steps: int, d_in: int, seed: int) -> np.ndarray:
-    """Calibration latents when none are given.
-
-    The input LayerNorm makes the datapath blind to each token's mean and scale, so tokens
-    are drawn with unit-variance features that share a per-sequence component (tokens of
-    one window are correlated, as Q-Former tokens of one frame are).
-    """
-    rng = np.random.default_rng(seed)
-    shared = rng.standard_normal((n, 1, d_in))
-    own = rng.standard_normal((n, steps, d_in))
-    return (0.6 * shared + 0.8 * own).astype(np.float32)
 
 
 def load_latents(path: str | Path, d_in: int) -> np.ndarray:
@@ -205,11 +193,12 @@ def quantize_model(model: SpinalSNN, config: Config, calib: np.ndarray,
         layer = LayerQ(
             name=fl.name, kind=fl.kind, source=fl.source, norm=fl.norm,
             weight=wq,
-            rowsum=wq.sum(axis=1) if fl.norm else np.zeros(wq.shape[0], dtype=np.int64),
+            rowsum=wq.sum(axis=1) if fl.norm else np.zeros(0, dtype=np.int64),
             bias=_to_membrane(fl.bias / scale, num.membrane_bits, fl.name, "bias"),
             beta=round_half_up(fl.beta * (1 << num.beta_frac_bits)),
-            threshold=_to_membrane(fl.threshold / scale, num.membrane_bits, fl.name,
-                                   "threshold"),
+            threshold=(_to_membrane(fl.threshold / scale, num.membrane_bits, fl.name,
+                                    "threshold") if fl.kind == "lif"
+                       else np.zeros(0, dtype=np.int64)),
             gain_table=table,
             out_bias=(_to_membrane(fl.out_bias / scale, num.membrane_bits, fl.name, "out_bias")
                       if fl.out_bias.size else np.zeros(0, dtype=np.int64)),

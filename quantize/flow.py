@@ -1,0 +1,61 @@
+"""The quantise flow: checkpoint + config + calibration latents -> artifact directory."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from neurovla_host.spinal import SpinalSNN, load_state_dict_file
+from spinal_hw.config import Config
+
+from .artifact import FLOAT_MODEL, Artifact, load_artifact, save_artifact
+from neurovla_host.latents import synthetic_latents
+
+from .quantizer import load_latents, quantize_model
+from .report import plot_report, quantization_report
+
+__all__ = ["quantize_checkpoint", "calibration_latents"]
+
+
+def calibration_latents(config: Config, d_in: int, calib: str | Path | None
+                        ) -> tuple[np.ndarray, np.ndarray, str]:
+    """``(calibration set, evaluation set, description)`` for the quantiser and report.
+
+    Without a file, both are synthetic (:func:`synthetic_latents`) with different seeds, so
+    the report is measured on held-out latents. A file serves as both.
+    """
+    if calib is not None:
+        x = load_latents(calib, d_in)
+        return x, x, f"calibration latents {Path(calib).name}"
+    num, net = config.numerics, config.network
+    cal = synthetic_latents(num.calib_sequences, net.timesteps, d_in, num.calib_seed)
+    ev = synthetic_latents(num.calib_sequences, net.timesteps, d_in, num.calib_seed + 1)
+    return cal, ev, f"held-out synthetic latents (seed {num.calib_seed + 1})"
+
+
+def quantize_checkpoint(checkpoint: str | Path, config: Config, out: str | Path,
+                        calib: str | Path | None = None) -> tuple[Artifact, dict[str, Any]]:
+    """Quantise ``checkpoint`` into the artifact directory ``out``; returns it and its report."""
+    checkpoint = Path(checkpoint)
+    state = load_state_dict_file(checkpoint)
+    model = SpinalSNN.from_state_dict(state, config.network, source=str(checkpoint))
+    cal, ev, described = calibration_latents(config, model.net.d_in, calib)
+    digest = hashlib.sha256(checkpoint.read_bytes()).hexdigest()
+    artifact = quantize_model(model, config, cal, provenance={
+        "checkpoint": str(checkpoint), "checkpoint_sha256": digest,
+        "calibration": described if calib is not None else "synthetic (numerics.calib_seed)"})
+    report, plot = quantization_report(model, artifact, ev, described)
+
+    def extra(root: Path) -> None:
+        (root / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+        plot_report(report, plot, root / "report.png")
+        (root / FLOAT_MODEL).parent.mkdir(parents=True, exist_ok=True)
+        torch.save(model.state_dict(), root / FLOAT_MODEL)
+
+    save_artifact(artifact, Path(out), extra_files=extra)
+    return load_artifact(out), report

@@ -1,0 +1,238 @@
+"""The ``spinal-hw`` command line.
+
+Every sub-command reads the same :class:`~spinal_hw.config.Config`; user errors are one line
+on stderr and exit status 2 (see :mod:`spinal_hw.errors`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .config import load_config
+from .errors import InputError, SpinalError
+
+__all__ = ["main"]
+
+
+def _save_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """``np.savez`` through a temporary file, so a failure leaves nothing half-written."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _cmd_init(args: argparse.Namespace) -> int:
+    import torch
+
+    from neurovla_host.spinal import build_model
+    from neurovla_host.teacher import fit_teacher
+
+    config = load_config(args.config)
+    if not config.network.complete:
+        raise SpinalError(f"{args.config}: section 'network' must give d_in, hidden, blocks, "
+                          "integrator and d_out to build a model")
+    model = build_model(config.network, args.seed)
+    losses = fit_teacher(model, args.teacher_steps, args.seed) if args.teacher_steps else []
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    state = {f"action_model.model.{k}": v for k, v in model.state_dict().items()}
+    torch.save(state, tmp)
+    tmp.replace(out)
+    summary = {"checkpoint": str(out), "seed": args.seed, "teacher_steps": args.teacher_steps,
+               "loss_first": losses[0] if losses else None,
+               "loss_last": losses[-1] if losses else None}
+    print(json.dumps(summary))
+    return 0
+
+
+def _cmd_latents(args: argparse.Namespace) -> int:
+    from neurovla_host.latents import synthetic_latents
+
+    config = load_config(args.config)
+    if config.network.d_in is None:
+        raise SpinalError(f"{args.config}: field 'network.d_in' is needed to draw latents")
+    steps = args.steps or config.network.timesteps
+    x = synthetic_latents(args.n, steps, config.network.d_in, args.seed)
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp.npy")
+    np.save(tmp, x)
+    tmp.replace(out)
+    print(json.dumps({"latents": str(out), "shape": list(x.shape)}))
+    return 0
+
+
+def _cmd_quantize(args: argparse.Namespace) -> int:
+    from quantize.flow import quantize_checkpoint
+    from quantize.report import format_report
+
+    config = load_config(args.config)
+    artifact, report = quantize_checkpoint(args.checkpoint, config, args.output, args.calib)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(format_report(report))
+        print(f"artifact written to {artifact.path} (report.json, report.png)")
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from quantize.artifact import load_artifact
+    from quantize.backends import run_backend
+    from quantize.quantizer import load_latents
+
+    artifact = load_artifact(args.artifact)
+    latents = load_latents(args.latents, artifact.layers[0].n_in)
+    result = run_backend(args.backend, artifact, latents)
+    result["backend"] = np.array(args.backend)
+    _save_npz_atomic(Path(args.output), result)
+    summary = {"backend": args.backend, "output": args.output,
+               "sequences": int(latents.shape[0]), "timesteps": int(latents.shape[1]),
+               "spike_rate_per_layer": (result["spike_counts"].mean(axis=(0, 2))
+                                        / np.array([layer.n_out
+                                                    for layer in artifact.spiking_layers])
+                                        ).round(4).tolist(),
+               "saturations": int(result["sat_current"].sum() + result["sat_membrane"].sum()
+                                  + result["sat_output"]),
+               "input_clipped": int(result["input_clipped"])}
+    print(json.dumps(summary))
+    return 0
+
+
+#: Arrays ``compare`` checks for equality, in order.
+COMPARED = ("actions_int", "spike_counts")
+
+
+def _load_result(path: str) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such result file") from None
+    except (OSError, ValueError) as err:
+        raise InputError(f"{path}: not a readable .npz result ({err})") from None
+    for key in COMPARED + ("actions",):
+        if key not in arrays:
+            raise InputError(f"{path}: missing array '{key}' (not a spinal-hw run result)")
+    return arrays
+
+
+def compare_results(a: dict[str, np.ndarray], b: dict[str, np.ndarray], name_a: str,
+                    name_b: str) -> dict:
+    """Element-wise comparison of two run results (``actions_int`` and ``spike_counts``)."""
+    out: dict = {"a": name_a, "b": name_b}
+    mismatches = 0
+    for key in COMPARED:
+        if a[key].shape != b[key].shape:
+            raise InputError(f"{name_b}: array '{key}' has shape {list(b[key].shape)}, but "
+                             f"{name_a} has {list(a[key].shape)}")
+        diff = int(np.count_nonzero(a[key] != b[key]))
+        out[f"{key}_mismatches"] = diff
+        mismatches += diff
+    first = np.argwhere(a["actions_int"] != b["actions_int"])
+    err = a["actions"].astype(np.float64) - b["actions"].astype(np.float64)
+    out.update({
+        "bit_exact": mismatches == 0,
+        "mismatches": mismatches,
+        "elements": int(sum(a[k].size for k in COMPARED)),
+        "first_mismatch": first[0].tolist() if len(first) else None,
+        "actions_rmse": float(np.sqrt(np.mean(err ** 2))),
+        "actions_max_abs": float(np.abs(err).max()) if err.size else 0.0,
+    })
+    return out
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    result = compare_results(_load_result(args.a), _load_result(args.b), args.a, args.b)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        verdict = "bit-exact" if result["bit_exact"] else f"{result['mismatches']} mismatches"
+        print(f"{args.a} vs {args.b}: {verdict} over {result['elements']} elements; "
+              f"action rmse {result['actions_rmse']:.6g}, max abs "
+              f"{result['actions_max_abs']:.6g}")
+    return 0 if result["bit_exact"] else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="spinal-hw",
+        description="Co-design toolkit for the NeuroVLA spinal SNN processor: quantise, "
+                    "run the golden model, compare.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("init", help="write a freshly initialised spinal checkpoint",
+                       description="Build a spinal SNN of the config's topology with the "
+                                   "upstream initialisation and save its state_dict (upstream "
+                                   "key layout). --teacher-steps fits it to the synthetic "
+                                   "teacher task first (trained-like weights).")
+    p.add_argument("--config", required=True, help="YAML config with a complete network")
+    p.add_argument("-o", "--output", required=True, help="checkpoint file to write (.pt)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--teacher-steps", type=int, default=0,
+                   help="Adam steps on the synthetic teacher task (default 0: untrained)")
+    p.set_defaults(func=_cmd_init)
+
+    p = sub.add_parser("latents", help="write synthetic latent sequences [N, T, d_in]",
+                       description="Draw N synthetic latent token sequences (float32 .npy).")
+    p.add_argument("--config", required=True)
+    p.add_argument("-n", type=int, default=64, help="number of sequences")
+    p.add_argument("--steps", type=int, default=None, help="T (default network.timesteps)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-o", "--output", required=True)
+    p.set_defaults(func=_cmd_latents)
+
+    p = sub.add_parser("quantize", help="quantise a checkpoint into an artifact directory",
+                       description="Quantise a spinal state_dict with the config's fixed-point "
+                                   "formats and write a versioned artifact (manifest, integer "
+                                   "arrays, $readmemh files, report).")
+    p.add_argument("checkpoint", help="torch state_dict file (upstream layout, prefix optional)")
+    p.add_argument("--config", default=None, help="YAML config (default: built-in formats)")
+    p.add_argument("-o", "--output", required=True, help="artifact directory to write")
+    p.add_argument("--calib", default=None, help="calibration latents .npy [N, T, d_in]")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=_cmd_quantize)
+
+    p = sub.add_parser("run", help="run latents through a backend",
+                       description="Run float latents [N, T, d_in] through one backend and "
+                                   "write actions, actions_int, spike_counts and event "
+                                   "counters to an .npz.")
+    p.add_argument("--artifact", required=True)
+    p.add_argument("--backend", required=True, choices=["float", "emulation", "golden"])
+    p.add_argument("--latents", required=True, help="float latents .npy [N, T, d_in]")
+    p.add_argument("-o", "--output", required=True, help="result .npz to write")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("compare", help="compare two run results",
+                       description="Compare actions_int and spike_counts of two run results "
+                                   "element by element. Exit status 0 when bit-exact, 1 when "
+                                   "not, 2 on bad input.")
+    p.add_argument("a")
+    p.add_argument("b")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_compare)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except SpinalError as err:
+        print(f"spinal-hw {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
