@@ -1,0 +1,55 @@
+# spinal-hw: the two commands of the README (`make demo`, `make test`) and their setup.
+# `make setup` is idempotent: it installs what is missing (Debian packages, .venv, pinned
+# requirements) and re-runs only when requirements.txt or pyproject.toml change.
+
+SHELL := /bin/bash
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.setup-stamp
+APT_PACKAGES := iverilog
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+DEMO := out/demo
+CONFIG := configs/compact.yaml
+
+.PHONY: setup test lint demo bench clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt pyproject.toml
+	@missing=""; for p in $(APT_PACKAGES); do \
+	  dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  $(SUDO) apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $$missing; \
+	fi
+	test -x $(BIN)/python || python3 -m venv $(VENV)
+	$(BIN)/python -m pip install -q --disable-pip-version-check -r requirements.txt
+	$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps -e .
+	touch $(STAMP)
+
+lint: setup
+	$(BIN)/ruff check .
+
+test: setup lint
+	$(BIN)/pytest -n 2 -q
+
+# The main job. Until the co-simulation lands it runs the quantise-and-compare flow:
+# a trained-like checkpoint -> artifact + report -> float / emulation / golden -> compare.
+demo: setup
+	@mkdir -p $(DEMO)
+	$(BIN)/spinal-hw init --config $(CONFIG) --seed 0 --teacher-steps 600 -o $(DEMO)/spinal.pt
+	$(BIN)/spinal-hw quantize $(DEMO)/spinal.pt --config $(CONFIG) -o $(DEMO)/artifact
+	$(BIN)/spinal-hw latents --config $(CONFIG) -n 256 --seed 7 -o $(DEMO)/latents.npy
+	@for b in float emulation golden; do \
+	  $(BIN)/spinal-hw run --artifact $(DEMO)/artifact --backend $$b \
+	    --latents $(DEMO)/latents.npy -o $(DEMO)/$$b.npz || exit 2; done
+	$(BIN)/spinal-hw compare $(DEMO)/golden.npz $(DEMO)/emulation.npz
+	-$(BIN)/spinal-hw compare $(DEMO)/golden.npz $(DEMO)/float.npz
+	@echo "demo outputs in $(DEMO)/ (report figure: $(DEMO)/artifact/report.png)"
+
+bench: setup
+	$(BIN)/python bench/golden_throughput.py
+
+clean:
+	rm -rf out build .pytest_cache

@@ -1,0 +1,66 @@
+"""Shared fixtures: small networks of the upstream topology, quantised on the fly."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from neurovla_host.latents import synthetic_latents
+from neurovla_host.spinal import SpinalSNN, build_model
+from quantize.quantizer import quantize_model
+from spinal_hw.config import Config, NetworkConfig, load_config
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "configs"
+
+
+def random_network(rng: np.random.Generator, **overrides) -> NetworkConfig:
+    """A reduced-width network of the upstream topology with random options."""
+    fields = dict(
+        d_in=int(rng.integers(3, 40)), hidden=int(rng.integers(2, 48)),
+        blocks=int(rng.integers(0, 4)), integrator=int(rng.integers(2, 40)),
+        d_out=int(rng.integers(1, 8)), timesteps=int(rng.choice([1, 2, 4, 8])),
+        residual=bool(rng.integers(0, 2)), layer_norm=bool(rng.integers(0, 2)),
+    )
+    fields.update(overrides)
+    return NetworkConfig(**fields)
+
+
+def energise(model: SpinalSNN, gain: float) -> SpinalSNN:
+    """Scale the Linear weights so that reduced-width random networks actually spike."""
+    with torch.no_grad():
+        for module in model.modules():
+            if isinstance(module, torch.nn.Linear):
+                module.weight.mul_(gain)
+    return model
+
+
+def quantised(net: NetworkConfig, seed: int, numerics=None, gain: float = 3.0,
+              calib: int = 64):
+    """``(model, artifact)`` for ``net``: random weights, synthetic calibration latents."""
+    model = energise(build_model(net, seed), gain)
+    config = Config(network=net)
+    if numerics:
+        config = dataclasses.replace(config, numerics=dataclasses.replace(config.numerics,
+                                                                          **numerics))
+    x = synthetic_latents(calib, net.timesteps, net.d_in, seed)
+    return model, quantize_model(model, config, x)
+
+
+@pytest.fixture(scope="session")
+def compact_config() -> Config:
+    return load_config(CONFIGS / "compact.yaml")
+
+
+@pytest.fixture(scope="session")
+def trained_compact(compact_config):
+    """The compact network fitted to the teacher task (trained-like statistics)."""
+    from neurovla_host.teacher import fit_teacher
+
+    model = build_model(compact_config.network, 0)
+    fit_teacher(model, 300, seed=0)
+    return model

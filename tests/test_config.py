@@ -1,0 +1,81 @@
+"""The parameter object: YAML loading and validation with one-line messages."""
+
+from __future__ import annotations
+
+import pytest
+
+from spinal_hw.config import Config, NetworkConfig, NumericsConfig, load_config
+from spinal_hw.errors import ConfigError
+
+from .conftest import CONFIGS
+
+
+def write(tmp_path, text):
+    path = tmp_path / "cfg.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_committed_configs_load_and_are_complete():
+    compact = load_config(CONFIGS / "compact.yaml")
+    libero = load_config(CONFIGS / "neurovla_libero.yaml")
+    assert compact.network.complete and libero.network.complete
+    up = libero.network
+    assert (up.d_in, up.hidden, up.blocks, up.integrator, up.d_out, up.timesteps) == (
+        768, 1536, 2, 1536, 7, 4)
+
+
+def test_defaults_without_a_file():
+    assert load_config(None) == Config()
+
+
+def test_unknown_field_is_named_with_its_file(tmp_path):
+    path = write(tmp_path, "numerics:\n  weigth_bits: 8\n")
+    with pytest.raises(ConfigError, match=r"cfg\.yaml: unknown field 'numerics\.weigth_bits'"):
+        load_config(path)
+
+
+def test_unknown_section_is_named(tmp_path):
+    with pytest.raises(ConfigError, match="unknown section 'numeric'"):
+        load_config(write(tmp_path, "numeric: {}\n"))
+
+
+@pytest.mark.parametrize("text, message", [
+    ("numerics:\n  weight_bits: 1\n", r"numerics\.weight_bits must be in \[2, 16\], not 1"),
+    ("numerics:\n  weight_bits: eight\n", r"numerics\.weight_bits must be an integer"),
+    ("network:\n  timesteps: 0\n", r"network\.timesteps must be in \[1, 64\], not 0"),
+    ("network:\n  residual: 3\n", r"network\.residual must be true or false"),
+    ("network:\n  hidden: -4\n", r"network\.hidden must be >= 1, not -4"),
+    ("numerics:\n  input_clip_percentile: 20\n", r"input_clip_percentile must be a number"),
+])
+def test_invalid_values_give_one_line_messages(tmp_path, text, message):
+    with pytest.raises(ConfigError, match=message) as info:
+        load_config(write(tmp_path, text))
+    assert "\n" not in str(info.value)
+
+
+def test_bad_yaml_and_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="not valid YAML at line"):
+        load_config(write(tmp_path, "network: [\n"))
+    with pytest.raises(ConfigError, match="cannot read config"):
+        load_config(tmp_path / "absent.yaml")
+
+
+def test_config_is_frozen():
+    with pytest.raises(AttributeError):
+        NumericsConfig().weight_bits = 4
+
+
+def test_reconcile_fills_unknown_and_rejects_contradictions():
+    net = NetworkConfig(hidden=16)
+    filled = net.reconcile({"d_in": 8, "hidden": 16}, "ckpt.pt")
+    assert filled.d_in == 8
+    with pytest.raises(ConfigError, match="network.hidden is 16 in the config but 32 in ckpt.pt"):
+        net.reconcile({"hidden": 32}, "ckpt.pt")
+
+
+def test_round_trip_through_dict():
+    from spinal_hw.config import config_from_dict
+
+    cfg = load_config(CONFIGS / "compact.yaml")
+    assert config_from_dict(cfg.to_dict(), "dict") == cfg
