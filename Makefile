@@ -45,7 +45,8 @@ demo: setup
 	  $(BIN)/spinal-hw run --artifact $(DEMO)/artifact --backend $$b \
 	    --latents $(DEMO)/latents.npy -o $(DEMO)/$$b.npz || exit 2; done
 	$(BIN)/spinal-hw compare $(DEMO)/golden.npz $(DEMO)/emulation.npz
-	-$(BIN)/spinal-hw compare $(DEMO)/golden.npz $(DEMO)/float.npz
+	@$(BIN)/spinal-hw compare $(DEMO)/golden.npz $(DEMO)/float.npz || \
+	  echo "  (float vs integer is not bit-exact by design: its bound is the report above)"
 	@echo "demo outputs in $(DEMO)/ (report figure: $(DEMO)/artifact/report.png)"
 
 bench: setup

@@ -25,7 +25,7 @@ from torch import Tensor, nn
 from spinal_hw.config import NetworkConfig
 from spinal_hw.errors import CheckpointError
 
-__all__ = ["Leaky", "SpinalSNN", "SpinalTrace", "load_state_dict_file", "UPSTREAM_PREFIX"]
+__all__ = ["UPSTREAM_PREFIX", "Leaky", "SpinalSNN", "SpinalTrace", "load_state_dict_file"]
 
 UPSTREAM_PREFIX = "action_model.model."
 RESET_SUBTRACT = 0
@@ -288,7 +288,7 @@ def load_strict(model: nn.Module, state: dict[str, Tensor], source: str) -> None
                                   f"expected {list(ref.shape)}")
         if got.is_floating_point() and not torch.isfinite(got).all():
             raise CheckpointError(f"{source}: key '{key}' holds NaN or Inf values")
-    for lif, mechanism, name in _lif_names(model):
+    for _, mechanism, name in _lif_names(model):
         got = int(state[f"{name}.reset_mechanism_val"])
         if got != mechanism:
             raise CheckpointError(f"{source}: key '{name}.reset_mechanism_val' is {got}, "

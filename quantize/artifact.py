@@ -28,8 +28,15 @@ from spinal_hw import __version__
 from spinal_hw.config import Config, config_from_dict
 from spinal_hw.errors import ArtifactError, ConfigError
 
-__all__ = ["Artifact", "LayerQ", "FORMAT", "FORMAT_VERSION", "load_artifact", "save_artifact",
-           "atomic_directory"]
+__all__ = [
+    "FORMAT",
+    "FORMAT_VERSION",
+    "Artifact",
+    "LayerQ",
+    "atomic_directory",
+    "load_artifact",
+    "save_artifact",
+]
 
 FORMAT = "spinal-hw-artifact"
 FORMAT_VERSION = 1
@@ -208,7 +215,7 @@ def save_artifact(artifact: Artifact, out: Path,
             entry = layer.scalars()
             entry["arrays"] = {}
             entry["mem"] = {}
-            for name in ARRAY_FIELDS + ("scale",):
+            for name in (*ARRAY_FIELDS, "scale"):
                 values = getattr(layer, name)
                 if values.size == 0:
                     continue
@@ -279,7 +286,7 @@ def load_artifact(path: str | Path) -> Artifact:
     layers = []
     for entry in manifest["layers"]:
         arrays = {}
-        for name in ARRAY_FIELDS + ("scale",):
+        for name in (*ARRAY_FIELDS, "scale"):
             rel = entry["arrays"].get(name)
             dtype = np.float64 if name == "scale" else np.int64
             arrays[name] = (np.load(root / rel, allow_pickle=False) if rel

@@ -30,7 +30,7 @@ from .emulate import EmulatedSpinalSNN
 from .fixed import round_half_up, saturate
 from .golden import GoldenModel, GoldenResult
 
-__all__ = ["BACKENDS", "run_backend", "golden_to_result"]
+__all__ = ["BACKENDS", "golden_to_result", "run_backend"]
 
 Result = dict[str, np.ndarray]
 

@@ -1,8 +1,9 @@
 """Fixed-point primitives of the numerics contract (``docs/numerics.md``), in numpy int64.
 
 Each function here is one rule of the contract; the golden model is built only from them,
-and the RTL implements the same rules. All values are ``np.int64``; callers guarantee (and
-the quantiser checks) that no intermediate exceeds 62 bits.
+and the RTL implements the same rules. All values are ``np.int64``. No intermediate exceeds
+53 bits (so that the float64 emulation is exact too): the config bounds the leak product
+``beta * mem`` and the quantiser checks ``D * G`` and the gain's square-root argument.
 """
 
 from __future__ import annotations
@@ -12,8 +13,13 @@ import math
 import numpy as np
 
 __all__ = [
-    "gain", "gain_shift_for", "rshift_round", "saturate", "signed_range", "rsqrt_eps",
+    "gain",
+    "gain_shift_for",
     "round_half_up",
+    "rshift_round",
+    "rsqrt_eps",
+    "saturate",
+    "signed_range",
 ]
 
 
@@ -48,7 +54,7 @@ def round_half_up(x: np.ndarray) -> np.ndarray:
 
 def rsqrt_eps(n: int, eps: float, frac_bits: int) -> int:
     """The integer ``E = round(eps * N^2 * 4^F)`` added under the square root."""
-    return int(round(eps * n * n * 4.0 ** frac_bits))
+    return int(round_half_up(eps * n * n * 4.0 ** frac_bits))
 
 
 def gain(v: np.ndarray, *, shift: int, frac_bits: int, eps_int: int, bits: int) -> np.ndarray:

@@ -10,16 +10,15 @@ from typing import Any
 import numpy as np
 import torch
 
+from neurovla_host.latents import synthetic_latents
 from neurovla_host.spinal import SpinalSNN, load_state_dict_file
 from spinal_hw.config import Config
 
 from .artifact import FLOAT_MODEL, Artifact, load_artifact, save_artifact
-from neurovla_host.latents import synthetic_latents
-
 from .quantizer import load_latents, quantize_model
 from .report import plot_report, quantization_report
 
-__all__ = ["quantize_checkpoint", "calibration_latents"]
+__all__ = ["calibration_latents", "quantize_checkpoint"]
 
 
 def calibration_latents(config: Config, d_in: int, calib: str | Path | None

@@ -17,7 +17,7 @@ import numpy as np
 from spinal_hw.errors import InputError
 
 from .artifact import Artifact, LayerQ
-from .fixed import gain, rshift_round, round_half_up, saturate, signed_range
+from .fixed import gain, round_half_up, rshift_round, saturate, signed_range
 
 __all__ = ["GoldenModel", "GoldenResult", "LayerResult", "normalise_latents"]
 

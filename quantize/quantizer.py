@@ -11,7 +11,7 @@ What is folded, and why it is exact (``docs/numerics.md`` section 2):
   membranes of neuron ``i`` are all in units of ``scale[i]``, which leaves every spike
   unchanged because the LIF update is homogeneous in ``(mem, cur, threshold)``.
 * The tail ``LN -> fc2 -> li_out -> fc3`` is linear with a scalar decay, so it folds into one
-  ``d_out x integrator`` matrix ``fc3.W fc2.W diag(gamma2)`` feeding a leaky integrator per
+  ``d_out x hidden`` matrix ``fc3.W fc2.W diag(gamma2)`` feeding a leaky integrator per
   action; ``fc3.b`` is added at the output.
 """
 
@@ -25,7 +25,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from neurovla_host.latents import synthetic_latents
 from neurovla_host.spinal import SpinalSNN
 from spinal_hw.config import Config
 from spinal_hw.errors import InputError, QuantizationError
@@ -34,8 +33,13 @@ from .artifact import Artifact, LayerQ
 from .fixed import gain, gain_shift_for, round_half_up, rsqrt_eps, signed_range
 from .golden import normalise_latents
 
-__all__ = ["quantize_model", "FloatLayer", "float_layers",
-           "load_latents", "float_trace"]
+__all__ = [
+    "FloatLayer",
+    "float_layers",
+    "float_trace",
+    "load_latents",
+    "quantize_model",
+]
 
 
 @dataclass
@@ -184,6 +188,11 @@ def quantize_model(model: SpinalSNN, config: Config, calib: np.ndarray,
             raise QuantizationError(
                 f"layer {fl.name}: the product D*G needs {p_bits} bits, more than the 53 the "
                 f"contract allows; lower numerics.weight_bits or numerics.gain_bits")
+        root_bits = (n_in * n_in * y_max[fl.source] ** 2 << 2 * num.rsqrt_frac_bits).bit_length()
+        if fl.norm and fl.source == "counts" and root_bits > 52:
+            raise QuantizationError(
+                f"layer {fl.name}: the gain's square-root argument needs {root_bits} bits, "
+                f"more than the 52 the contract allows; lower numerics.rsqrt_frac_bits")
         if fl.norm and fl.source == "spikes":
             c = np.arange(n_in + 1, dtype=np.int64)
             table = gain(c * (n_in - c), shift=gs, frac_bits=num.rsqrt_frac_bits,

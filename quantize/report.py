@@ -26,7 +26,7 @@ from .artifact import Artifact
 from .golden import GoldenModel
 from .quantizer import float_trace
 
-__all__ = ["quantization_report", "plot_report", "format_report"]
+__all__ = ["format_report", "plot_report", "quantization_report"]
 
 
 def _rate(x: np.ndarray) -> float:
@@ -76,7 +76,11 @@ def quantization_report(model: SpinalSNN, artifact: Artifact, latents: np.ndarra
     integ = result.layers[-1]
     err = act_q - act_f
     span = act_f.max(axis=(0, 1)) - act_f.min(axis=(0, 1))
+    span = np.where(span > 0, span, 1.0)
     rmse = np.sqrt(np.mean(err ** 2, axis=(0, 1)))
+    # Layer-isolated integrator: the folded tail on the float network's own spikes.
+    forced_out, _ = golden.run_layer(out, forced_in, golden.initial_state(len(xq))[-1])
+    tail_err = golden.dequantize_actions(forced_out.mem + out.out_bias) - act_f
     report = {
         "evaluated_on": evaluated_on,
         "sequences": int(latents.shape[0]),
@@ -88,6 +92,8 @@ def quantization_report(model: SpinalSNN, artifact: Artifact, latents: np.ndarra
         "integrator": {
             "name": out.name, "folded": True,
             "membrane_rmse": float(np.sqrt(np.mean((integ.mem * out.scale - v_f) ** 2))),
+            "actions_rmse_pct_of_range_isolated": float(
+                100 * np.max(np.sqrt(np.mean(tail_err ** 2, axis=(0, 1))) / span)),
             "saturation_current": integ.sat_z,
             "saturation_membrane": integ.sat_mem,
             "saturation_output": result.sat_out,
@@ -95,10 +101,22 @@ def quantization_report(model: SpinalSNN, artifact: Artifact, latents: np.ndarra
         "actions": {
             "rmse": float(np.sqrt(np.mean(err ** 2))),
             "max_abs": float(np.abs(err).max()),
-            "range": span.tolist(),
+            "range": (act_f.max(axis=(0, 1)) - act_f.min(axis=(0, 1))).tolist(),
             "rmse_per_dim": rmse.tolist(),
-            "rmse_pct_of_range": float(100 * np.max(rmse / np.where(span > 0, span, 1))),
+            "rmse_pct_of_range": float(100 * np.max(rmse / span)),
         },
+    }
+    # The float network's own sensitivity: the same float model fed the dequantised input
+    # words (its input LayerNorm re-normalises them, which moves them by far less than an
+    # LSB). The integer datapath cannot be expected to beat this floor.
+    sens = float_trace(model, xq * artifact.input_scale)
+    sens_err = sens.actions.numpy() - act_f
+    report["float_input_sensitivity"] = {
+        "spike_agreement": [float(np.mean(s.numpy() == f)) for s, f in zip(sens.spk, f_spk,
+                                                                             strict=True)],
+        "actions_rmse": float(np.sqrt(np.mean(sens_err ** 2))),
+        "rmse_pct_of_range": float(100 * np.max(np.sqrt(np.mean(sens_err ** 2, axis=(0, 1)))
+                                                / span)),
     }
     plot = {"act_f": act_f, "act_q": act_q}
     return report, plot
@@ -121,10 +139,17 @@ def format_report(report: dict[str, Any]) -> str:
             f"{r['membrane_rmse_isolated']:>10.4f}"
             f"{r['saturation_current']:>5}/{r['saturation_membrane']}")
     a, i = report["actions"], report["integrator"]
-    lines.append(f"actions: rmse {a['rmse']:.4f} ({a['rmse_pct_of_range']:.2f} % of range, worst "
-                 f"dim), max abs {a['max_abs']:.4f}; integrator saturations "
+    sens = report["float_input_sensitivity"]
+    lines.append(f"float model on the quantised inputs alone: action rmse "
+                 f"{sens['actions_rmse']:.4f} ({sens['rmse_pct_of_range']:.2f} % of range), "
+                 f"spike agreement " + ", ".join(f"{100 * a:.2f}%" for a in
+                                                 sens["spike_agreement"]))
+    lines.append(f"integrator (folded tail) on the float spikes: action rmse "
+                 f"{i['actions_rmse_pct_of_range_isolated']:.2f} % of range; saturations "
                  f"{i['saturation_current']}/{i['saturation_membrane']}/"
                  f"{i['saturation_output']}")
+    lines.append(f"actions end to end: rmse {a['rmse']:.4f} ({a['rmse_pct_of_range']:.2f} % of "
+                 f"range, worst dim), max abs {a['max_abs']:.4f}")
     return "\n".join(lines)
 
 

@@ -122,7 +122,7 @@ def _load_result(path: str) -> dict[str, np.ndarray]:
         raise InputError(f"{path}: no such result file") from None
     except (OSError, ValueError) as err:
         raise InputError(f"{path}: not a readable .npz result ({err})") from None
-    for key in COMPARED + ("actions",):
+    for key in (*COMPARED, "actions"):
         if key not in arrays:
             raise InputError(f"{path}: missing array '{key}' (not a spinal-hw run result)")
     return arrays

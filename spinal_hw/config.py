@@ -166,6 +166,11 @@ class NumericsConfig:
             raise ConfigError(
                 f"numerics.input_clip_percentile must be a number in [50, 100], not {p!r}"
             )
+        if self.membrane_bits + self.beta_frac_bits + 1 > 53:
+            raise ConfigError(
+                f"numerics.membrane_bits + numerics.beta_frac_bits must be at most 52 (the "
+                f"leak product beta * mem stays exact), not "
+                f"{self.membrane_bits + self.beta_frac_bits}")
         if self.membrane_headroom_bits >= self.membrane_bits - 4:
             raise ConfigError(
                 f"numerics.membrane_headroom_bits must be below membrane_bits - 4 "

@@ -70,7 +70,8 @@ def test_reconcile_fills_unknown_and_rejects_contradictions():
     net = NetworkConfig(hidden=16)
     filled = net.reconcile({"d_in": 8, "hidden": 16}, "ckpt.pt")
     assert filled.d_in == 8
-    with pytest.raises(ConfigError, match="network.hidden is 16 in the config but 32 in ckpt.pt"):
+    message = r"network\.hidden is 16 in the config but 32 in ckpt\.pt"
+    with pytest.raises(ConfigError, match=message):
         net.reconcile({"hidden": 32}, "ckpt.pt")
 
 

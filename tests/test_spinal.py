@@ -173,14 +173,14 @@ def test_bad_checkpoints_name_the_key(mutate, message):
 def test_checkpoint_contradicting_config_is_an_error():
     from spinal_hw.errors import ConfigError
 
-    with pytest.raises(ConfigError, match="network.hidden is 8 in the config but 6 in bad.pt"):
+    with pytest.raises(ConfigError, match=r"network\.hidden is 8 in the config but 6 in bad\.pt"):
         SpinalSNN.from_state_dict(_state(), NetworkConfig(hidden=8), source="bad.pt")
 
 
 def test_unreadable_checkpoint_file(tmp_path):
     path = tmp_path / "junk.pt"
     path.write_bytes(b"not a zip")
-    with pytest.raises(CheckpointError, match="junk.pt: not a readable torch state_dict"):
+    with pytest.raises(CheckpointError, match=r"junk\.pt: not a readable torch state_dict"):
         load_state_dict_file(path)
     with pytest.raises(CheckpointError, match="no such checkpoint file"):
         load_state_dict_file(tmp_path / "absent.pt")

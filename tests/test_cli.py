@@ -1,0 +1,141 @@
+"""The ``spinal-hw`` command line: the flow end to end, and bad input -> exit 2, no output."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from spinal_hw.cli import main
+
+from .conftest import CONFIGS, ROOT
+
+COMMANDS = ["init", "latents", "quantize", "run", "compare"]
+
+
+def cli(*args) -> int:
+    return main([str(a) for a in args])
+
+
+@pytest.fixture(scope="module")
+def flow(tmp_path_factory):
+    """A small checkpoint, its artifact and latents, made through the CLI."""
+    d = tmp_path_factory.mktemp("flow")
+    cfg = d / "small.yaml"
+    cfg.write_text((CONFIGS / "compact.yaml").read_text().replace("hidden: 128", "hidden: 32")
+                   .replace("integrator: 128", "integrator: 16"))
+    assert cli("init", "--config", cfg, "-o", d / "ckpt.pt", "--teacher-steps", "20") == 0
+    assert cli("quantize", d / "ckpt.pt", "--config", cfg, "-o", d / "art") == 0
+    assert cli("latents", "--config", cfg, "-n", 40, "--seed", 3, "-o", d / "x.npy") == 0
+    return d
+
+
+def test_console_script_help_for_every_command():
+    exe = Path(sys.executable).with_name("spinal-hw")
+    assert exe.exists(), "make setup installs the console script into .venv/bin"
+    for command in COMMANDS:
+        out = subprocess.run([exe, command, "--help"], capture_output=True, text=True,
+                             check=True)
+        assert "usage: spinal-hw " + command in out.stdout
+
+
+def test_quantize_writes_a_complete_artifact(flow):
+    art = flow / "art"
+    for name in ("manifest.json", "report.json", "report.png", "float/spinal.pt"):
+        assert (art / name).is_file(), name
+    report = json.loads((art / "report.json").read_text())
+    assert {"layers", "actions", "integrator", "input"} <= set(report)
+    assert [layer["name"] for layer in report["layers"]] == [
+        "lif_in", "mlp_resnet_blocks.0.ffn.2", "mlp_resnet_blocks.1.ffn.2"]
+
+
+def test_run_and_compare_across_backends(flow, capsys):
+    for backend in ("float", "emulation", "golden"):
+        assert cli("run", "--artifact", flow / "art", "--backend", backend, "--latents",
+                   flow / "x.npy", "-o", flow / f"{backend}.npz") == 0
+    with np.load(flow / "golden.npz") as out:
+        assert out["actions"].shape == (40, 4, 7) and out["actions"].dtype == np.float64
+        assert out["actions_int"].dtype == np.int64
+        assert out["spike_counts"].shape == (40, 3, 4)
+    capsys.readouterr()
+    assert cli("compare", flow / "golden.npz", flow / "emulation.npz", "--json") == 0
+    same = json.loads(capsys.readouterr().out)
+    assert same["bit_exact"] is True and same["mismatches"] == 0
+    assert cli("compare", flow / "golden.npz", flow / "float.npz", "--json") == 1
+    differ = json.loads(capsys.readouterr().out)
+    assert differ["bit_exact"] is False and differ["mismatches"] > 0
+    assert differ["actions_rmse"] > 0
+
+
+def _expect_error(capsys, args, message, produced):
+    code = cli(*args)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert message in err, err
+    assert err.count("\n") == 1, "one line"
+    assert not Path(produced).exists(), "nothing half-written"
+
+
+def test_latents_of_the_wrong_shape(flow, capsys):
+    bad = flow / "bad.npy"
+    np.save(bad, np.zeros((3, 4, 5), dtype=np.float32))
+    _expect_error(capsys, ["run", "--artifact", flow / "art", "--backend", "golden",
+                           "--latents", bad, "-o", flow / "never.npz"],
+                  "bad.npy: latents must be [N, T, 64], not [3, 4, 5]", flow / "never.npz")
+
+
+def test_nan_weights_and_missing_keys(flow, capsys):
+    state = torch.load(flow / "ckpt.pt")
+    state["action_model.model.fc2.weight"][0, 0] = float("nan")
+    torch.save(state, flow / "nan.pt")
+    _expect_error(capsys, ["quantize", flow / "nan.pt", "-o", flow / "nan_art"],
+                  "key 'fc2.weight' holds NaN or Inf values", flow / "nan_art")
+    del state["action_model.model.fc2.weight"]
+    torch.save(state, flow / "missing.pt")
+    _expect_error(capsys, ["quantize", flow / "missing.pt", "-o", flow / "missing_art"],
+                  "missing key 'fc2.weight'", flow / "missing_art")
+    assert not list(flow.glob(".*tmp*")), "no temporary directory left behind"
+
+
+def test_unknown_yaml_field_and_contradicting_dims(flow, capsys, tmp_path):
+    cfg = tmp_path / "typo.yaml"
+    cfg.write_text("numerics:\n  membrane_bitz: 20\n")
+    _expect_error(capsys, ["quantize", flow / "ckpt.pt", "--config", cfg, "-o",
+                           tmp_path / "a"], "unknown field 'numerics.membrane_bitz'",
+                  tmp_path / "a")
+    cfg.write_text("network:\n  hidden: 99\n")
+    _expect_error(capsys, ["quantize", flow / "ckpt.pt", "--config", cfg, "-o",
+                           tmp_path / "b"], "network.hidden is 99 in the config but 32",
+                  tmp_path / "b")
+
+
+def test_bit_width_that_cannot_hold_the_data(flow, capsys, tmp_path):
+    cfg = tmp_path / "wide.yaml"
+    cfg.write_text("numerics:\n  membrane_bits: 8\n  membrane_headroom_bits: 3\n")
+    _expect_error(capsys, ["quantize", flow / "ckpt.pt", "--config", cfg, "-o",
+                           tmp_path / "c"], "rounds to 0 LSBs at numerics.membrane_bits = 8",
+                  tmp_path / "c")
+
+
+def test_compare_refuses_results_of_different_shapes(flow, capsys):
+    np.savez(flow / "short.npz", actions=np.zeros((1, 4, 7)),
+             actions_int=np.zeros((1, 4, 7), dtype=np.int64),
+             spike_counts=np.zeros((1, 3, 4), dtype=np.int64))
+    assert cli("run", "--artifact", flow / "art", "--backend", "golden", "--latents",
+               flow / "x.npy", "-o", flow / "full.npz") == 0
+    code = cli("compare", flow / "full.npz", flow / "short.npz")
+    assert code == 2
+    assert "array 'actions_int' has shape [1, 4, 7]" in capsys.readouterr().err
+
+
+def test_make_demo_commands_are_the_readme_commands():
+    readme = (ROOT / "README.md").read_text()
+    assert "make demo" in readme and "make test" in readme
+    assert "make test" in (ROOT / ".ci" / "run").read_text()
+    assert os.access(ROOT / ".ci" / "run", os.X_OK)

@@ -1,0 +1,151 @@
+"""The quantiser: exact folds, calibrated formats, accuracy, and its refusals."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from neurovla_host.latents import synthetic_latents
+from neurovla_host.spinal import build_model
+from quantize.golden import GoldenModel, normalise_latents
+from quantize.quantizer import float_layers, float_trace, quantize_model
+from quantize.report import quantization_report
+from spinal_hw.config import Config, NetworkConfig
+from spinal_hw.errors import QuantizationError
+
+from .conftest import energise, quantised
+
+
+def ln_hat(y, eps):
+    return (y - y.mean(-1, keepdims=True)) / np.sqrt(y.var(-1, keepdims=True) + eps)
+
+
+@pytest.mark.parametrize("residual", [False, True])
+def test_folded_float_network_reproduces_the_model(residual):
+    """The algebra of every fold, in float64: spike-count LayerNorm form and the tail."""
+    net = NetworkConfig(d_in=9, hidden=14, blocks=2, integrator=11, d_out=4, timesteps=5,
+                        residual=residual)
+    model = energise(build_model(net, 4), 3.0)
+    x = synthetic_latents(8, 5, 9, 0).astype(np.float64)
+    trace = float_trace(model, x)
+    layers = float_layers(model)
+    eps = net.ln_eps
+    y = normalise_latents(x, True, eps)
+    stream = None
+    for k, fl in enumerate(layers):
+        if fl.norm:
+            n = y.shape[-1]
+            a = y @ fl.weight.T
+            s1, s2 = y.sum(-1), (y * y).sum(-1)
+            v = n * s2 - s1 * s1
+            cur = (n * a - s1[..., None] * fl.weight.sum(1)) / np.sqrt(v + eps * n * n)[
+                ..., None] + fl.bias
+            assert np.allclose(cur, ln_hat(y, eps) @ fl.weight.T + fl.bias, atol=1e-9)
+        else:
+            cur = y @ fl.weight.T + fl.bias
+        mem = np.zeros(cur.shape[-1])
+        mems = []
+        for t in range(cur.shape[1]):
+            reset = (mem > fl.threshold) * fl.threshold if fl.kind == "lif" else 0
+            mem = fl.beta * mem + cur[:, t] - reset
+            mems.append(mem)
+        mems = np.stack(mems, 1)
+        if fl.kind == "lif":
+            assert np.allclose(mems, trace.mem[k].numpy(), atol=1e-9)
+            spk = (mems > fl.threshold).astype(np.float64)
+            stream = spk if stream is None or not residual else stream + spk
+            y = stream
+    assert np.allclose(mems + layers[-1].out_bias, trace.actions.numpy(), atol=1e-9)
+
+
+def test_membrane_scales_make_every_layer_track_the_float_model(trained_compact,
+                                                               compact_config):
+    x = synthetic_latents(128, 4, 64, 3)
+    artifact = quantize_model(trained_compact, compact_config, x)
+    report, _ = quantization_report(trained_compact, artifact, synthetic_latents(
+        256, 4, 64, 4), "held-out")
+    for layer in report["layers"]:
+        # Stated bound of the float -> integer link (layer-isolated, default formats).
+        assert layer["spike_agreement"] >= 0.99, layer
+        assert layer["membrane_rmse_isolated"] <= 0.1 * layer["mean_abs_threshold"], layer
+        assert layer["saturation_current"] == layer["saturation_membrane"] == 0
+    # The folded tail adds almost nothing; the end-to-end error is bounded loosely because
+    # it is dominated by the float network's own sensitivity, which the report measures.
+    assert report["integrator"]["actions_rmse_pct_of_range_isolated"] <= 1.0
+    assert report["actions"]["rmse_pct_of_range"] <= 10.0
+    floor = report["float_input_sensitivity"]["rmse_pct_of_range"]
+    assert 0 < floor <= report["actions"]["rmse_pct_of_range"] * 1.5
+
+
+def test_error_shrinks_with_wider_formats(trained_compact, compact_config):
+    x = synthetic_latents(128, 4, 64, 3)
+    ev = synthetic_latents(256, 4, 64, 4)
+    errors = []
+    for bits in (6, 8, 12):
+        num = dataclasses.replace(compact_config.numerics, weight_bits=bits, input_bits=bits)
+        artifact = quantize_model(trained_compact, dataclasses.replace(
+            compact_config, numerics=num), x)
+        report, _ = quantization_report(trained_compact, artifact, ev, "held-out")
+        errors.append(report["actions"]["rmse"])
+    assert errors[0] > errors[1] > errors[2]
+
+
+def test_thresholds_biases_and_scales_are_consistent():
+    net = NetworkConfig(d_in=8, hidden=16, blocks=1, integrator=10, d_out=3)
+    model, artifact = quantised(net, 1)
+    layers = float_layers(model)
+    num = artifact.config.numerics
+    for fl, q in zip(layers, artifact.layers, strict=True):
+        assert np.abs(q.weight).max() == (1 << (num.weight_bits - 1)) - 1
+        assert np.allclose(q.bias * q.scale, fl.bias, atol=q.scale.max())
+        if q.kind == "lif":
+            assert np.allclose(q.threshold * q.scale, fl.threshold, atol=q.scale.max())
+        limit = 1 << (num.membrane_bits - 1 - num.membrane_headroom_bits)
+        assert np.abs(q.bias).max() <= limit
+    assert artifact.layers[0].source == "input" and not artifact.layers[0].norm
+    assert artifact.integrator.kind == "integrator" and artifact.integrator.n_out == 3
+
+
+def test_residual_blocks_read_spike_counts():
+    net = NetworkConfig(d_in=5, hidden=8, blocks=3, integrator=6, d_out=2, residual=True)
+    _, artifact = quantised(net, 0)
+    assert [q.source for q in artifact.layers] == ["input", "spikes", "counts", "counts",
+                                                   "counts"]
+    assert artifact.layers[2].gain_table.size == 0
+
+
+def test_product_wider_than_the_contract_is_refused():
+    net = NetworkConfig(d_in=4, hidden=1024, blocks=1, integrator=4, d_out=1)
+    with pytest.raises(QuantizationError, match=r"the product D\*G needs .* bits"):
+        quantised(net, 0, {"weight_bits": 16, "gain_bits": 24}, calib=4)
+
+
+def test_threshold_that_rounds_to_zero_is_refused():
+    net = NetworkConfig(d_in=4, hidden=6, blocks=0, integrator=3, d_out=1)
+    model = build_model(net, 0)
+    with torch.no_grad():
+        model.lif_in.threshold[2] = 1e-9
+    config = Config(network=net)
+    with pytest.raises(QuantizationError, match=r"lif_in: threshold\[2\] rounds to 0 LSBs"):
+        quantize_model(model, config, synthetic_latents(8, 4, 4, 0))
+
+
+def test_per_neuron_integrator_decay_cannot_fold():
+    net = NetworkConfig(d_in=4, hidden=6, blocks=0, integrator=3, d_out=1)
+    model = build_model(net, 0)
+    model.li_out.beta = torch.nn.Parameter(torch.rand(3))
+    with pytest.raises(QuantizationError, match=r"li_out\.beta must be a scalar"):
+        quantize_model(model, Config(network=net), synthetic_latents(8, 4, 4, 0))
+
+
+def test_input_clipping_is_counted():
+    net = NetworkConfig(d_in=16, hidden=6, blocks=0, integrator=3, d_out=1)
+    _, artifact = quantised(net, 0, {"input_clip_percentile": 90.0})
+    x = synthetic_latents(10, 4, 16, 1)
+    xq, clipped = GoldenModel(artifact).quantize_input(x)
+    raw = np.floor(normalise_latents(x, True, 1e-5) / artifact.input_scale + 0.5)
+    assert clipped == int(np.count_nonzero((raw > 127) | (raw < -128))) > 0
+    assert xq.min() == -128 and xq.max() == 127
