@@ -19,3 +19,6 @@ numerics:
   rsqrt_frac_bits: 8
   input_clip_percentile: 99.99
   membrane_headroom_bits: 2
+array:
+  columns: 64
+  clock_mhz: 20.0

@@ -20,7 +20,7 @@ import yaml
 
 from .errors import ConfigError
 
-__all__ = ["Config", "NetworkConfig", "NumericsConfig", "load_config"]
+__all__ = ["ArrayConfig", "Config", "NetworkConfig", "NumericsConfig", "load_config"]
 
 
 def _check_int(where: str, value: Any, lo: int, hi: int | None = None) -> None:
@@ -179,11 +179,38 @@ class NumericsConfig:
 
 
 @dataclass(frozen=True)
+class ArrayConfig:
+    """Shape and clock of the accelerator (``docs/architecture.md``).
+
+    The array has ``network.timesteps`` rows (one per time step of the window: one weight
+    read serves every row) and ``columns`` columns (one neuron each: one input spike serves
+    every column). Layers wider than ``columns`` are tiled over the columns.
+
+    Attributes
+    ----------
+    columns : int
+        Neuron columns of the PE array.
+    clock_mhz : float
+        Clock the latency figures are quoted at (the paper's processor runs at 20 MHz).
+    """
+
+    columns: int = 16
+    clock_mhz: float = 20.0
+
+    def __post_init__(self) -> None:
+        _check_int("array.columns", self.columns, 1, 4096)
+        c = self.clock_mhz
+        if isinstance(c, bool) or not isinstance(c, (int, float)) or not (0 < c <= 1000):
+            raise ConfigError(f"array.clock_mhz must be a number in (0, 1000], not {c!r}")
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything one design point is made of; see the module docstring."""
 
     network: NetworkConfig = field(default_factory=NetworkConfig)
     numerics: NumericsConfig = field(default_factory=NumericsConfig)
+    array: ArrayConfig = field(default_factory=ArrayConfig)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form, the inverse of :func:`config_from_dict`."""
@@ -193,7 +220,7 @@ class Config:
         return dataclasses.replace(self, network=network)
 
 
-_SECTIONS = {"network": NetworkConfig, "numerics": NumericsConfig}
+_SECTIONS = {"network": NetworkConfig, "numerics": NumericsConfig, "array": ArrayConfig}
 
 
 def config_from_dict(data: Any, source: str) -> Config:

@@ -31,3 +31,11 @@ class QuantizationError(SpinalError):
 
 class InputError(SpinalError):
     """Latents, vectors or result files of the wrong shape or type."""
+
+
+class DatasetError(SpinalError):
+    """A recorded dataset (LeRobot layout) with a missing file, column, statistic or video."""
+
+
+class SimulatorError(SpinalError):
+    """A simulator that is missing, broken, failed to build a design or ran past its timeout."""

@@ -1,0 +1,478 @@
+"""The spinal accelerator: PE array, neuron units, spike detection and the layer sequencer.
+
+Schedule of one inference (``docs/architecture.md``; :mod:`spinal_hw.cycle_model` counts it):
+
+``LOAD``     the host streams ``T x d_in`` input words, token-major (not counted in ``cycles``)
+per layer:
+``LAYER``    1 cycle: select the layer, take the spike detector's list and sums, clear it
+``GAIN``     LayerNorm layers: ``G[t]`` from the table (``T + 1`` cycles) or, for residual
+             counts, from the gain unit (``T x (GainUnit.cycles + 1)`` cycles)
+per tile of ``columns`` neurons:
+``TILE``     1 cycle: clear the accumulators, address the tile's constants
+``ACC``      ``n_active + ACC_DRAIN`` cycles: one active input per cycle, its ``columns``
+             weights from one memory row reused by all ``T`` rows
+``NEU``      ``T + NeuronUnit.LATENCY`` cycles: the neuron units walk the time steps
+``WB``       ``cols + 1`` cycles: write each neuron's spike train (or action) back, one per
+             cycle, through the spike detector
+``OUTPUT``   the host takes ``T x d_out`` action words (not counted)
+"""
+
+from __future__ import annotations
+
+from amaranth import Array, Cat, Module, Mux, Signal, signed, unsigned
+from amaranth.lib import data, stream, wiring
+from amaranth.lib.memory import Memory
+from amaranth.lib.wiring import In, Out
+
+from .gain import GainUnit
+from .neuron import NeuronUnit, saturate
+from .params import HardwareParams
+from .pe_array import PEArray
+from .spike_detect import SpikeDetector
+
+__all__ = ["SpinalAccelerator", "pack"]
+
+
+def pack(values, bits: int) -> int:
+    """Little-endian concatenation of two's-complement ``bits``-wide words."""
+    mask = (1 << bits) - 1
+    word = 0
+    for k, v in enumerate(values):
+        word |= (int(v) & mask) << (k * bits)
+    return word
+
+
+class SpinalAccelerator(wiring.Component):
+    """The whole spinal network of one artifact in hardware.
+
+    Ports
+    -----
+    tokens : In(stream.Signature(signed(input_bits)))
+        Input words, ``T`` tokens of ``d_in`` words each, token-major.
+    actions : Out(stream.Signature(signed(membrane_bits)))
+        ``actions_int``, ``T`` steps of ``d_out`` words each, step-major.
+    busy, done : Out(1)
+        ``busy`` from the first input word to the last action word; ``done`` pulses once
+        after the last action word.
+    cycles : Out(32)
+        Compute cycles of the last inference (``LOAD`` and ``OUTPUT`` excluded).
+    weight_reads, accumulates, skipped_inputs : Out(32)
+        Weight-memory rows read, useful accumulates (non-zero operand x column), and input
+        rows the spike detector kept out of the array, over the last inference.
+    spikes, sat_current, sat_membrane : Out(ArrayLayout(unsigned(32), ...))
+        Per spiking layer spike count; per layer saturation counts.
+    sat_output : Out(32)
+
+    Throughput: one inference at a time; latency is ``cycles`` plus the I/O words.
+    """
+
+    ACC_DRAIN = 2
+
+    def __init__(self, hw: HardwareParams):
+        self.hw = hw
+        num = hw.num
+        n_layers = len(hw.layers)
+        super().__init__({
+            "tokens": In(stream.Signature(signed(num.input_bits))),
+            "actions": Out(stream.Signature(signed(num.membrane_bits))),
+            "busy": Out(1), "done": Out(1),
+            "cycles": Out(32), "weight_reads": Out(32), "accumulates": Out(32),
+            "skipped_inputs": Out(32),
+            "spikes": Out(data.ArrayLayout(unsigned(32), len(hw.spike_layers))),
+            "sat_current": Out(data.ArrayLayout(unsigned(32), n_layers)),
+            "sat_membrane": Out(data.ArrayLayout(unsigned(32), n_layers)),
+            "sat_output": Out(32),
+        })
+
+    # -- memory images --------------------------------------------------------------------
+    def weight_rows(self) -> list[int]:
+        hw, c_n, wb = self.hw, self.hw.array.columns, self.hw.num.weight_bits
+        rows = []
+        for layer in hw.layers:
+            w = layer.q.weight
+            for tile in range(layer.tiles):
+                lo = tile * c_n
+                block = w[lo:lo + c_n]
+                for j in range(layer.n_in):
+                    rows.append(pack(list(block[:, j]) + [0] * (c_n - len(block)), wb))
+        return rows
+
+    def const_rows(self, field: str, bits: int) -> list[int]:
+        hw, c_n = self.hw, self.hw.array.columns
+        rows = []
+        for layer in hw.layers:
+            values = getattr(layer.q, field)
+            if values.size == 0:
+                values = [0] * layer.n_out
+            for tile in range(layer.tiles):
+                chunk = list(values[tile * c_n:(tile + 1) * c_n])
+                rows.append(pack(chunk + [0] * (c_n - len(chunk)), bits))
+        return rows
+
+    def gain_rows(self) -> list[int]:
+        rows = [int(g) for layer in self.hw.layers for g in layer.q.gain_table]
+        return rows or [0]
+
+    # -- hardware -------------------------------------------------------------------------
+    def elaborate(self, platform):  # noqa: C901 - one sequencer, read top to bottom
+        m = Module()
+        hw, num = self.hw, self.hw.num
+        T, C = hw.rows, hw.array.columns
+        ib, wb, mb, bf, gb = (num.input_bits, num.weight_bits, num.membrane_bits,
+                              num.beta_frac_bits, num.gain_bits)
+        yb = hw.count_bits
+        layers = hw.layers
+        n_layers = len(layers)
+        d_in = layers[0].n_in
+        d_out = layers[-1].n_out
+        out_slots = layers[-1].tiles * C
+        y_depth = max(layer.n_out for layer in hw.spike_layers)
+        idx_bits = hw.index_bits
+        s1_max = hw.max_width * (2 ** yb - 1)
+        s1_bits = max(1, s1_max.bit_length())
+        s2_bits = max(1, (hw.max_width * (2 ** yb - 1) ** 2).bit_length())
+        max_shift = max(layer.q.prod_shift for layer in layers)
+        counts_layers = [layer for layer in layers if layer.q.norm and layer.q.source == "counts"]
+
+        # ---- per-layer constants, selected by the layer register -------------------------
+        layer = Signal(range(n_layers))
+        k_n_in = Signal(range(hw.max_width + 1))
+        k_tiles = Signal(range(max(lay.tiles for lay in layers) + 1))
+        k_wbase = Signal(range(hw.weight_rows + 1))
+        k_cbase = Signal(range(hw.const_rows + 1))
+        k_gbase = Signal(range(max(1, len(self.gain_rows())) + 1))
+        k_last_cols = Signal(range(C + 1))
+        k_norm, k_lif, k_counts, k_res_add, k_first = (Signal(name=n) for n in (
+            "k_norm", "k_lif", "k_counts", "k_res_add", "k_first"))
+        k_shift = Signal(range(max_shift + 1))
+        k_gshift = Signal(range(max(lay.q.gain_shift for lay in layers) + 1))
+        k_eps = Signal(range(max(lay.q.eps_int for lay in layers) + 1))
+        with m.Switch(layer):
+            for lay in layers:
+                q = lay.q
+                with m.Case(lay.index):
+                    m.d.comb += [
+                        k_n_in.eq(q.n_in), k_tiles.eq(lay.tiles), k_wbase.eq(lay.weight_base),
+                        k_cbase.eq(lay.const_base), k_gbase.eq(lay.gain_base),
+                        k_last_cols.eq(lay.columns_in_tile(lay.tiles - 1, C)),
+                        k_norm.eq(q.norm), k_lif.eq(q.kind == "lif"),
+                        k_counts.eq(q.source == "counts"),
+                        k_res_add.eq(hw.net.residual and q.kind == "lif" and lay.index > 0),
+                        k_first.eq(lay.index == 0),
+                        k_shift.eq(q.prod_shift), k_gshift.eq(q.gain_shift),
+                        k_eps.eq(q.eps_int),
+                    ]
+
+        # ---- memories ---------------------------------------------------------------------
+        m.submodules.in_buf = in_buf = Memory(shape=unsigned(T * ib), depth=d_in, init=[])
+        in_w = in_buf.write_port(granularity=ib)
+        in_r = in_buf.read_port()
+        ybuf_w, ybuf_r, ybuf_old, list_w, list_r = [], [], [], [], []
+        for b in range(2):
+            mem = Memory(shape=unsigned(T * yb), depth=y_depth, init=[])
+            m.submodules[f"ybuf{b}"] = mem
+            ybuf_w.append(mem.write_port())
+            ybuf_r.append(mem.read_port())
+            ybuf_old.append(mem.read_port())
+            lst = Memory(shape=unsigned(idx_bits), depth=y_depth, init=[])
+            m.submodules[f"list{b}"] = lst
+            list_w.append(lst.write_port())
+            list_r.append(lst.read_port())
+        m.submodules.weights = wmem = Memory(shape=unsigned(C * wb), depth=hw.weight_rows,
+                                             init=self.weight_rows())
+        w_r = wmem.read_port()
+        const_fields = {"bias": mb, "beta": bf + 1, "threshold": mb, "rowsum": hw.acc_bits,
+                        "out_bias": mb}
+        const_r = {}
+        for name, bits in const_fields.items():
+            mem = Memory(shape=unsigned(C * bits), depth=hw.const_rows,
+                         init=self.const_rows(name, bits))
+            m.submodules[f"c_{name}"] = mem
+            const_r[name] = mem.read_port()
+        gain_rows = self.gain_rows()
+        m.submodules.gains = gmem = Memory(shape=unsigned(gb), depth=len(gain_rows),
+                                           init=gain_rows)
+        g_r = gmem.read_port()
+
+        def lanes(value, shape, count):
+            return data.View(data.ArrayLayout(shape, count), value)
+
+        # ---- datapath blocks --------------------------------------------------------------
+        m.submodules.pe = pe = PEArray(T, C, wb, ib, hw.acc_bits)
+        units = []
+        for c in range(C):
+            unit = NeuronUnit(acc_bits=hw.acc_bits, d_bits=hw.d_bits, p_bits=hw.p_bits,
+                              s1_bits=s1_bits, n_bits=k_n_in.shape().width, gain_bits=gb,
+                              membrane_bits=mb, beta_frac_bits=bf, max_shift=max_shift)
+            m.submodules[f"neuron{c}"] = unit
+            units.append(unit)
+        m.submodules.detector = det = SpikeDetector(
+            rows=T, lane_bits=yb, index_bits=idx_bits, s1_bits=s1_bits, s2_bits=s2_bits,
+            spike_bits=max(1, (T * 1).bit_length()))
+        if counts_layers:
+            nb = max(q.q.gain_shift for q in counts_layers) + num.rsqrt_frac_bits + 2
+            root = max(q.q.n_in for q in counts_layers) ** 2 * (2 ** yb - 1) ** 2
+            root_bits = (root << 2 * num.rsqrt_frac_bits).bit_length() + 1
+            m.submodules.gain_unit = gunit = GainUnit(
+                root_bits=root_bits, num_bits=nb, n_bits=k_n_in.shape().width,
+                s1_bits=s1_bits, s2_bits=s2_bits, eps_bits=k_eps.shape().width,
+                shift_bits=k_gshift.shape().width, frac_bits=num.rsqrt_frac_bits,
+                gain_bits=gb)
+            self.gain_cycles = GainUnit.cycles(root_bits, nb)
+        else:
+            gunit = None
+            self.gain_cycles = 0
+
+        # ---- state ------------------------------------------------------------------------
+        par = layer[0]  # layer k writes buffer k % 2 and reads buffer (k - 1) % 2
+        tile = Signal.like(k_tiles)
+        tile_wrow = Signal.like(k_wbase)  # weight row of input 0 of this tile
+        tile_base = Signal(range(max(lay.tiles for lay in layers) * C + 1))
+        cols = Signal(range(C + 1))
+        cur_len = Signal(unsigned(idx_bits))
+        cur_s1 = Array(Signal(unsigned(s1_bits), name=f"cur_s1_{t}") for t in range(T))
+        cur_s2 = Array(Signal(unsigned(s2_bits), name=f"cur_s2_{t}") for t in range(T))
+        g_cur = Array(Signal(unsigned(gb), name=f"g_{t}") for t in range(T))
+        count = Signal(range(max(hw.max_width, T + NeuronUnit.LATENCY, C) + 4))
+        n_act = Signal(range(hw.max_width + 1))
+        spk_reg = [Signal(T, name=f"spk_{c}") for c in range(C)]
+        mem_reg = [[Signal(signed(mb), name=f"memout_{c}_{t}") for t in range(T)]
+                   for c in range(C)]
+        out_reg = Array(Array(Signal(signed(mb), name=f"out_{t}_{k}") for k in range(out_slots))
+                        for t in range(T))
+        out_t = Signal(range(T + 1))
+        load_j = Signal(range(d_in + 1))
+        load_t = Signal(range(T + 1))
+        o_t = Signal(range(T + 1))
+        o_k = Signal(range(d_out + 1))
+        gain_started = Signal()
+
+        m.d.comb += [
+            cols.eq(Mux(tile == k_tiles - 1, k_last_cols, C)),
+            n_act.eq(Mux(k_first, k_n_in, cur_len)),
+        ]
+        for port in const_r.values():
+            m.d.comb += port.addr.eq(k_cbase + tile)
+        cvals = {name: lanes(port.data, signed(bits) if name not in ("beta",) else
+                             unsigned(bits), C)
+                 for (name, bits), port in zip(const_fields.items(), const_r.values(),
+                                               strict=True)}
+
+        counting = Signal()
+        m.d.comb += self.busy.eq(0)
+        m.d.sync += self.done.eq(0)
+        with m.If(counting):
+            m.d.sync += self.cycles.eq(self.cycles + 1)
+
+        # ---- ACC pipeline -----------------------------------------------------------------
+        issue = Signal()
+        v1, v2 = Signal(), Signal()
+        j_direct = Signal.like(n_act)
+        j1 = Signal(unsigned(idx_bits))
+        m.d.sync += [v1.eq(issue), v2.eq(v1), j_direct.eq(count)]
+        for b in range(2):
+            m.d.comb += list_r[b].addr.eq(count)
+        m.d.comb += j1.eq(Mux(k_first, j_direct, Mux(par, list_r[0].data, list_r[1].data)))
+        m.d.comb += [in_r.addr.eq(j1), w_r.addr.eq(tile_wrow + j1)]
+        for b in range(2):
+            m.d.comb += ybuf_r[b].addr.eq(j1)
+        in_lanes = lanes(in_r.data, signed(ib), T)
+        y_data = Mux(par, ybuf_r[0].data, ybuf_r[1].data)
+        y_lanes = lanes(y_data, unsigned(yb), T)
+        m.d.comb += pe.weight.as_value().eq(w_r.data)
+        nonzero = []
+        for t in range(T):
+            operand = Mux(k_first, in_lanes[t], y_lanes[t])
+            m.d.comb += pe.operand[t].eq(operand)
+            nonzero.append(operand != 0)
+        m.d.comb += pe.en.eq(v2)
+        with m.If(v2):
+            m.d.sync += [
+                self.weight_reads.eq(self.weight_reads + 1),
+                self.accumulates.eq(self.accumulates + sum(nonzero) * cols),
+            ]
+
+        # ---- neuron units -----------------------------------------------------------------
+        nu_issue = Signal()
+        t_issue = Signal(range(T))
+        acc_rows = [Array(pe.acc[t * C + c] for t in range(T)) for c in range(C)]
+        for c, unit in enumerate(units):
+            m.d.comb += [
+                unit.valid.eq(nu_issue), unit.first.eq(t_issue == 0),
+                unit.a.eq(acc_rows[c][t_issue]), unit.s1.eq(cur_s1[t_issue]),
+                unit.g.eq(g_cur[t_issue]), unit.n.eq(k_n_in),
+                unit.rowsum.eq(cvals["rowsum"][c]), unit.bias.eq(cvals["bias"][c]),
+                unit.beta.eq(cvals["beta"][c]), unit.threshold.eq(cvals["threshold"][c]),
+                unit.norm.eq(k_norm), unit.lif.eq(k_lif), unit.prod_shift.eq(k_shift),
+            ]
+        col_ok = [Signal(name=f"col_ok_{c}") for c in range(C)]
+        for c in range(C):
+            m.d.comb += col_ok[c].eq(c < cols)
+        with m.If(units[0].out_valid):
+            m.d.sync += out_t.eq(out_t + 1)
+            for c, unit in enumerate(units):
+                m.d.sync += spk_reg[c].bit_select(out_t, 1).eq(unit.spk)
+                for t in range(T):
+                    with m.If(out_t == t):
+                        m.d.sync += mem_reg[c][t].eq(unit.mem)
+            sz = sum(unit.sat_z & col_ok[c] for c, unit in enumerate(units))
+            sm = sum(unit.sat_mem & col_ok[c] for c, unit in enumerate(units))
+            m.d.sync += [
+                self.sat_current[layer].eq(self.sat_current[layer] + sz),
+                self.sat_membrane[layer].eq(self.sat_membrane[layer] + sm),
+            ]
+
+        # ---- write-back through the spike detector ----------------------------------------
+        wb_issue = Signal()
+        wb_v = Signal()
+        wb_c = Signal(range(C + 1))
+        m.d.sync += [wb_v.eq(wb_issue), wb_c.eq(count)]
+        for b in range(2):
+            m.d.comb += ybuf_old[b].addr.eq(tile_base + count)
+        old = lanes(Mux(par, ybuf_old[0].data, ybuf_old[1].data), unsigned(yb), T)
+        spk_sel = Signal(T)
+        m.d.comb += spk_sel.eq(Array(spk_reg)[wb_c])
+        new_word = Signal(data.ArrayLayout(unsigned(yb), T))
+        for t in range(T):
+            m.d.comb += new_word[t].eq(Mux(k_res_add, old[t], 0) + spk_sel[t])
+        wb_index = Signal(unsigned(idx_bits))
+        m.d.comb += wb_index.eq(tile_base + wb_c)
+        det_valid = wb_v & k_lif
+        m.d.comb += [
+            det.valid.eq(det_valid), det.index.eq(wb_index), det.word.eq(new_word),
+            det.spikes.eq(sum(spk_sel[t] for t in range(T))),
+        ]
+        for b in range(2):
+            m.d.comb += [
+                ybuf_w[b].addr.eq(wb_index), ybuf_w[b].data.eq(new_word.as_value()),
+                ybuf_w[b].en.eq(det_valid & (par == b)),
+                list_w[b].addr.eq(det.list_addr), list_w[b].data.eq(det.list_data),
+                list_w[b].en.eq(det.list_en & (par == b)),
+            ]
+        mem_sel = [Signal(signed(mb), name=f"mem_sel_{t}") for t in range(T)]
+        obias = Signal(signed(mb))
+        for t in range(T):
+            m.d.comb += mem_sel[t].eq(Array(mem_reg[c][t] for c in range(C))[wb_c])
+        m.d.comb += obias.eq(Array(cvals["out_bias"][c] for c in range(C))[wb_c])
+        with m.If(wb_v & ~k_lif):
+            hits = []
+            for t in range(T):
+                val, hit = saturate(m, mem_sel[t] + obias, mb, f"act{t}")
+                m.d.sync += out_reg[t][wb_index].eq(val)
+                hits.append(hit)
+            m.d.sync += self.sat_output.eq(self.sat_output + sum(hits))
+
+        # ---- sequencer --------------------------------------------------------------------
+        m.d.comb += det.clear.eq(0)
+        if gunit is not None:
+            m.d.comb += [gunit.n.eq(k_n_in), gunit.s1.eq(cur_s1[count]),
+                         gunit.s2.eq(cur_s2[count]), gunit.eps_int.eq(k_eps),
+                         gunit.shift.eq(k_gshift), gunit.start.eq(0)]
+        m.d.comb += g_r.addr.eq(k_gbase + cur_s1[count])
+        with m.FSM():
+            with m.State("LOAD"):
+                m.d.comb += self.tokens.ready.eq(1)
+                with m.If(self.tokens.valid):
+                    m.d.comb += [
+                        in_w.addr.eq(load_j),
+                        in_w.data.eq(Cat(*([self.tokens.payload] * T))),
+                        in_w.en.eq(1 << load_t),
+                    ]
+                    last_j = load_j == d_in - 1
+                    m.d.sync += load_j.eq(Mux(last_j, 0, load_j + 1))
+                    with m.If(last_j):
+                        m.d.sync += load_t.eq(load_t + 1)
+                        with m.If(load_t == T - 1):
+                            m.d.sync += [
+                                load_t.eq(0), layer.eq(0), self.cycles.eq(0),
+                                self.weight_reads.eq(0), self.accumulates.eq(0),
+                                self.skipped_inputs.eq(0), self.sat_output.eq(0),
+                            ]
+                            for k in range(n_layers):
+                                m.d.sync += [self.sat_current[k].eq(0),
+                                             self.sat_membrane[k].eq(0)]
+                            for k in range(len(hw.spike_layers)):
+                                m.d.sync += self.spikes[k].eq(0)
+                            m.next = "LAYER"
+                with m.If(self.tokens.valid | (load_j != 0) | (load_t != 0)):
+                    m.d.comb += self.busy.eq(1)
+            with m.State("LAYER"):
+                m.d.comb += [counting.eq(1), self.busy.eq(1), det.clear.eq(1)]
+                m.d.sync += [cur_len.eq(det.length), tile.eq(0), tile_wrow.eq(k_wbase),
+                             tile_base.eq(0), count.eq(0), gain_started.eq(0)]
+                for t in range(T):
+                    m.d.sync += [cur_s1[t].eq(det.s1[t]), cur_s2[t].eq(det.s2[t])]
+                with m.Switch(layer):
+                    # Entering layer k, the detector holds the spikes of layer k - 1.
+                    for k in range(1, len(hw.spike_layers) + 1):
+                        with m.Case(k):
+                            m.d.sync += self.spikes[k - 1].eq(det.spike_count)
+                with m.If(k_norm):
+                    m.next = "GAIN"
+                with m.Else():
+                    m.next = "TILE"
+            with m.State("GAIN"):
+                m.d.comb += [counting.eq(1), self.busy.eq(1)]
+                with m.If(k_counts):
+                    if gunit is not None:
+                        with m.If(~gain_started):
+                            m.d.comb += gunit.start.eq(1)
+                            m.d.sync += gain_started.eq(1)
+                        with m.If(gunit.done):
+                            m.d.sync += [g_cur[count].eq(gunit.g), gain_started.eq(0),
+                                         count.eq(count + 1)]
+                            with m.If(count == T - 1):
+                                m.d.sync += count.eq(0)
+                                m.next = "TILE"
+                with m.Else():
+                    with m.If(count != 0):
+                        m.d.sync += g_cur[count - 1].eq(g_r.data)
+                    m.d.sync += count.eq(count + 1)
+                    with m.If(count == T):
+                        m.d.sync += count.eq(0)
+                        m.next = "TILE"
+            with m.State("TILE"):
+                m.d.comb += [counting.eq(1), self.busy.eq(1), pe.clear.eq(1)]
+                m.d.sync += [count.eq(0),
+                             self.skipped_inputs.eq(self.skipped_inputs + k_n_in - n_act)]
+                m.next = "ACC"
+            with m.State("ACC"):
+                m.d.comb += [counting.eq(1), self.busy.eq(1), issue.eq(count < n_act)]
+                m.d.sync += count.eq(count + 1)
+                with m.If(count == n_act + self.ACC_DRAIN - 1):
+                    m.d.sync += [count.eq(0), out_t.eq(0)]
+                    m.next = "NEU"
+            with m.State("NEU"):
+                m.d.comb += [counting.eq(1), self.busy.eq(1), nu_issue.eq(count < T),
+                             t_issue.eq(count)]
+                m.d.sync += count.eq(count + 1)
+                with m.If(count == T + NeuronUnit.LATENCY - 1):
+                    m.d.sync += count.eq(0)
+                    m.next = "WB"
+            with m.State("WB"):
+                m.d.comb += [counting.eq(1), self.busy.eq(1), wb_issue.eq(count < cols)]
+                m.d.sync += count.eq(count + 1)
+                with m.If(count == cols):
+                    m.d.sync += [count.eq(0), tile.eq(tile + 1), tile_wrow.eq(tile_wrow + k_n_in),
+                                 tile_base.eq(tile_base + C)]
+                    with m.If(tile == k_tiles - 1):
+                        with m.If(layer == n_layers - 1):
+                            m.d.sync += [o_t.eq(0), o_k.eq(0)]
+                            m.next = "OUTPUT"
+                        with m.Else():
+                            m.d.sync += layer.eq(layer + 1)
+                            m.next = "LAYER"
+                    with m.Else():
+                        m.next = "TILE"
+            with m.State("OUTPUT"):
+                m.d.comb += [self.busy.eq(1), self.actions.valid.eq(1),
+                             self.actions.payload.eq(out_reg[o_t][o_k])]
+                with m.If(self.actions.ready):
+                    last_k = o_k == d_out - 1
+                    m.d.sync += o_k.eq(Mux(last_k, 0, o_k + 1))
+                    with m.If(last_k):
+                        m.d.sync += o_t.eq(o_t + 1)
+                        with m.If(o_t == T - 1):
+                            m.d.sync += self.done.eq(1)
+                            m.next = "LOAD"
+        return m

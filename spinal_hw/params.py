@@ -1,0 +1,145 @@
+"""Hardware parameters derived from one artifact and its config (no parameter is restated).
+
+:class:`HardwareParams` is what the generator elaborates and what the cycle model and the
+reports read: widths are the maxima over layers of the artifact's lossless widths, memory
+layouts follow from the array shape, and every check that can refuse a design runs here,
+before any Verilog is written.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from quantize.artifact import Artifact, LayerQ
+from spinal_hw.config import ArrayConfig, ceil_log2
+from spinal_hw.errors import ConfigError
+
+__all__ = ["HardwareParams", "LayerHW"]
+
+
+@dataclass(frozen=True)
+class LayerHW:
+    """One layer as the sequencer runs it.
+
+    ``weight_base`` is the first row of the layer in the weight memory (one row holds the
+    ``columns`` weights of one tile for one input: row ``weight_base + tile * n_in + j``);
+    ``const_base`` the first row of its per-neuron constants (one row per tile).
+    """
+
+    index: int
+    q: LayerQ
+    tiles: int
+    weight_base: int
+    const_base: int
+    gain_base: int
+
+    @property
+    def n_in(self) -> int:
+        return self.q.n_in
+
+    @property
+    def n_out(self) -> int:
+        return self.q.n_out
+
+    def columns_in_tile(self, tile: int, columns: int) -> int:
+        return min(columns, self.n_out - tile * columns)
+
+
+@dataclass(frozen=True)
+class HardwareParams:
+    """Everything the generator needs, derived from an :class:`Artifact`.
+
+    Attributes
+    ----------
+    rows : int
+        Time steps of the window (``network.timesteps``): one PE row each.
+    columns : int
+        Neuron columns (``array.columns``).
+    layers : tuple of LayerHW
+        The layers in network order.
+    """
+
+    artifact: Artifact
+    array: ArrayConfig
+    rows: int
+    layers: tuple[LayerHW, ...]
+
+    @classmethod
+    def from_artifact(cls, artifact: Artifact, array: ArrayConfig | None = None
+                      ) -> HardwareParams:
+        array = array or artifact.config.array
+        rows = artifact.config.network.timesteps
+        layers = []
+        wbase = cbase = gbase = 0
+        for k, q in enumerate(artifact.layers):
+            tiles = -(-q.n_out // array.columns)
+            layers.append(LayerHW(k, q, tiles, wbase, cbase, gbase))
+            wbase += tiles * q.n_in
+            cbase += tiles
+            gbase += q.gain_table.size
+        hw = cls(artifact=artifact, array=array, rows=rows, layers=tuple(layers))
+        hw._check()
+        return hw
+
+    def _check(self) -> None:
+        widths = {layer.q.source for layer in self.layers}
+        if "counts" in widths and self.count_bits > self.num.input_bits:
+            raise ConfigError(
+                f"numerics.input_bits ({self.num.input_bits}) must hold a residual spike count "
+                f"of {self.count_bits} bits: the PE operand is shared")
+
+    # -- formats --------------------------------------------------------------------------
+    @property
+    def num(self):
+        return self.artifact.config.numerics
+
+    @property
+    def net(self):
+        return self.artifact.config.network
+
+    @property
+    def count_bits(self) -> int:
+        """Unsigned width of a residual spike count (``blocks + 1`` at most)."""
+        return max(1, (self.net.blocks + 1).bit_length())
+
+    @property
+    def operand_bits(self) -> int:
+        """Signed width of a PE's input operand (an input word, a spike, a count)."""
+        return self.num.input_bits
+
+    @property
+    def acc_bits(self) -> int:
+        return max(layer.q.acc_bits for layer in self.layers)
+
+    @property
+    def d_bits(self) -> int:
+        return max(layer.q.d_bits for layer in self.layers)
+
+    @property
+    def p_bits(self) -> int:
+        return max(layer.q.p_bits for layer in self.layers)
+
+    @property
+    def max_width(self) -> int:
+        return max(max(layer.n_in, layer.n_out) for layer in self.layers)
+
+    @property
+    def index_bits(self) -> int:
+        return max(1, ceil_log2(self.max_width + 1))
+
+    @property
+    def spike_layers(self) -> tuple[LayerHW, ...]:
+        return tuple(layer for layer in self.layers if layer.q.kind == "lif")
+
+    @property
+    def weight_rows(self) -> int:
+        return sum(layer.tiles * layer.n_in for layer in self.layers)
+
+    @property
+    def const_rows(self) -> int:
+        return sum(layer.tiles for layer in self.layers)
+
+    @property
+    def weight_bits_total(self) -> int:
+        """Bits of weight memory, padding of the last tile included."""
+        return self.weight_rows * self.array.columns * self.num.weight_bits

@@ -1,0 +1,65 @@
+"""The PE array: ``rows`` time steps x ``columns`` neurons of accumulate PEs."""
+
+from __future__ import annotations
+
+from amaranth import Module, signed
+from amaranth.lib import data, wiring
+from amaranth.lib.wiring import In, Out
+
+__all__ = ["PEArray"]
+
+
+class PEArray(wiring.Component):
+    """Broadcast array: one weight per column serves every row, one operand per row serves
+    every column (``docs/architecture.md``).
+
+    PE ``(t, c)`` computes ``acc[t][c] += weight[c] * operand[t]``: the operand is an input
+    word (input layer), a spike (0/1) or a residual spike count, so one signed multiplier per
+    PE covers every layer kind; for spikes it degenerates to an enable.
+
+    Parameters
+    ----------
+    rows, columns : int
+        Array shape.
+    weight_bits, operand_bits, acc_bits : int
+        Signed widths; ``acc_bits`` is lossless for the artifact (the quantiser's bound).
+
+    Ports
+    -----
+    weight : In(ArrayLayout(signed(weight_bits), columns))
+    operand : In(ArrayLayout(signed(operand_bits), rows))
+    en : In(1)
+        Accumulate this cycle's ``weight`` x ``operand``.
+    clear : In(1)
+        Zero every accumulator (takes precedence over ``en``).
+    acc : Out(ArrayLayout(signed(acc_bits), rows * columns))
+        Accumulator of row ``t``, column ``c`` at index ``t * columns + c``.
+
+    Latency 1 cycle (``acc`` shows an ``en`` cycle's product on the next cycle); throughput
+    one input per cycle.
+    """
+
+    LATENCY = 1
+
+    def __init__(self, rows: int, columns: int, weight_bits: int, operand_bits: int,
+                 acc_bits: int):
+        self.rows, self.columns = rows, columns
+        super().__init__({
+            "weight": In(data.ArrayLayout(signed(weight_bits), columns)),
+            "operand": In(data.ArrayLayout(signed(operand_bits), rows)),
+            "en": In(1),
+            "clear": In(1),
+            "acc": Out(data.ArrayLayout(signed(acc_bits), rows * columns)),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        for t in range(self.rows):
+            for c in range(self.columns):
+                acc = self.acc[t * self.columns + c]
+                with m.If(self.clear):
+                    m.d.sync += acc.eq(0)
+                with m.Elif(self.en):
+                    m.d.sync += acc.eq(acc + self.weight[c] * self.operand[t])
+        return m
+
