@@ -132,7 +132,6 @@ class SpinalAccelerator(wiring.Component):
         s1_bits = max(1, s1_max.bit_length())
         s2_bits = max(1, (hw.max_width * (2 ** yb - 1) ** 2).bit_length())
         max_shift = max(layer.q.prod_shift for layer in layers)
-        counts_layers = [layer for layer in layers if layer.q.norm and layer.q.source == "counts"]
 
         # ---- per-layer constants, selected by the layer register -------------------------
         layer = Signal(range(n_layers))
@@ -209,19 +208,15 @@ class SpinalAccelerator(wiring.Component):
         m.submodules.detector = det = SpikeDetector(
             rows=T, lane_bits=yb, index_bits=idx_bits, s1_bits=s1_bits, s2_bits=s2_bits,
             spike_bits=max(1, (T * 1).bit_length()))
-        if counts_layers:
-            nb = max(q.q.gain_shift for q in counts_layers) + num.rsqrt_frac_bits + 2
-            root = max(q.q.n_in for q in counts_layers) ** 2 * (2 ** yb - 1) ** 2
-            root_bits = (root << 2 * num.rsqrt_frac_bits).bit_length() + 1
+        if hw.counts_norm_layers:
             m.submodules.gain_unit = gunit = GainUnit(
-                root_bits=root_bits, num_bits=nb, n_bits=k_n_in.shape().width,
+                root_bits=hw.gain_root_bits, num_bits=hw.gain_num_bits,
+                n_bits=k_n_in.shape().width,
                 s1_bits=s1_bits, s2_bits=s2_bits, eps_bits=k_eps.shape().width,
                 shift_bits=k_gshift.shape().width, frac_bits=num.rsqrt_frac_bits,
                 gain_bits=gb)
-            self.gain_cycles = GainUnit.cycles(root_bits, nb)
         else:
             gunit = None
-            self.gain_cycles = 0
 
         # ---- state ------------------------------------------------------------------------
         par = layer[0]  # layer k writes buffer k % 2 and reads buffer (k - 1) % 2

@@ -82,11 +82,14 @@ class HardwareParams:
         return hw
 
     def _check(self) -> None:
-        widths = {layer.q.source for layer in self.layers}
-        if "counts" in widths and self.count_bits > self.num.input_bits:
+        if self.net.persistent_state:
+            raise ConfigError("network.persistent_state: the generator keeps no membrane "
+                              "memory between inferences yet; set it to false")
+        sources = {layer.q.source for layer in self.layers}
+        if "counts" in sources and self.count_bits > self.num.input_bits - 1:
             raise ConfigError(
                 f"numerics.input_bits ({self.num.input_bits}) must hold a residual spike count "
-                f"of {self.count_bits} bits: the PE operand is shared")
+                f"of {self.count_bits} bits as a signed PE operand")
 
     # -- formats --------------------------------------------------------------------------
     @property
@@ -130,6 +133,28 @@ class HardwareParams:
     @property
     def spike_layers(self) -> tuple[LayerHW, ...]:
         return tuple(layer for layer in self.layers if layer.q.kind == "lif")
+
+    @property
+    def counts_norm_layers(self) -> tuple[LayerHW, ...]:
+        return tuple(layer for layer in self.layers
+                     if layer.q.norm and layer.q.source == "counts")
+
+    @property
+    def gain_root_bits(self) -> int:
+        """Width of the gain unit's square-root argument (residual LayerNorm layers)."""
+        layers = self.counts_norm_layers
+        if not layers:
+            return 0
+        root = max(layer.n_in for layer in layers) ** 2 * (2 ** self.count_bits - 1) ** 2
+        return (root << 2 * self.num.rsqrt_frac_bits).bit_length() + 1
+
+    @property
+    def gain_num_bits(self) -> int:
+        """Width of the gain unit's dividend ``2^(shift + F) + q // 2``."""
+        layers = self.counts_norm_layers
+        if not layers:
+            return 0
+        return max(layer.q.gain_shift for layer in layers) + self.num.rsqrt_frac_bits + 2
 
     @property
     def weight_rows(self) -> int:

@@ -1,0 +1,108 @@
+"""Cycle model: the accelerator's compute cycles for one inference, from its activity.
+
+It counts the sequencer's schedule (:mod:`spinal_hw.core`) state by state, so it must equal
+the RTL's ``cycles`` counter exactly; the tests assert that on every vector. The activity
+(how many inputs of each layer are active somewhere in the window) comes from the golden
+model (``LayerResult.active_inputs``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .core import SpinalAccelerator
+from .gain import GainUnit
+from .neuron import NeuronUnit
+from .params import HardwareParams, LayerHW
+
+__all__ = ["layer_cycles", "predict_cycles", "performance"]
+
+
+def _gain_cycles(hw: HardwareParams, layer: LayerHW) -> int:
+    if not layer.q.norm:
+        return 0
+    if layer.q.source == "counts":
+        return hw.rows * (GainUnit.cycles(hw.gain_root_bits, hw.gain_num_bits) + 1)
+    return hw.rows + 1
+
+
+def active_rows(layer: LayerHW, active_inputs: int) -> int:
+    """Input rows the array processes: the input layer is dense, spiking layers gated."""
+    return layer.n_in if layer.index == 0 else int(active_inputs)
+
+
+def layer_cycles(hw: HardwareParams, layer: LayerHW, active_inputs: int) -> int:
+    """Compute cycles of one layer with ``active_inputs`` inputs active in the window."""
+    n = active_rows(layer, active_inputs)
+    c = hw.array.columns
+    tiles = sum(1 + n + SpinalAccelerator.ACC_DRAIN + hw.rows + NeuronUnit.LATENCY
+                + layer.columns_in_tile(k, c) + 1 for k in range(layer.tiles))
+    return 1 + _gain_cycles(hw, layer) + tiles
+
+
+def predict_cycles(hw: HardwareParams, active_inputs: np.ndarray) -> np.ndarray:
+    """``cycles[N]`` for ``active_inputs[N, layers]`` (the golden model's activity)."""
+    active_inputs = np.atleast_2d(active_inputs)
+    return np.array([sum(layer_cycles(hw, layer, row[layer.index]) for layer in hw.layers)
+                     for row in active_inputs], dtype=np.int64)
+
+
+def performance(hw: HardwareParams, active_inputs: np.ndarray,
+                nonzero_inputs: np.ndarray) -> dict[str, Any]:
+    """Cycles, roofline bound and utilisation per inference (means over the batch).
+
+    Useful accumulates are non-zero operands x output neurons; the compute bound divides
+    them by the PEs, the memory bound is the weight rows read (one per active input per
+    tile, one row per cycle). Utilisation is useful accumulates / (PEs x cycles).
+    """
+    cycles = predict_cycles(hw, active_inputs).astype(np.float64)
+    pes = hw.rows * hw.array.columns
+    useful = np.zeros(len(cycles))
+    rows = np.zeros(len(cycles))
+    spiking_cycles = np.zeros(len(cycles))
+    spiking_useful = np.zeros(len(cycles))
+    for layer in hw.layers:
+        acts = np.array([active_rows(layer, a) for a in active_inputs[:, layer.index]])
+        u = nonzero_inputs[:, layer.index].sum(axis=-1) * layer.n_out
+        useful += u
+        rows += acts * layer.tiles
+        if layer.index > 0:
+            spiking_useful += u
+            spiking_cycles += [layer_cycles(hw, layer, a) for a in active_inputs[:,
+                                                                                layer.index]]
+    bound = np.maximum(useful / pes, rows)
+    return {
+        "pes": pes,
+        "cycles_mean": float(cycles.mean()), "cycles_max": int(cycles.max()),
+        "roofline_cycles_mean": float(bound.mean()),
+        "cycles_over_roofline": float((cycles / bound).mean()),
+        "utilisation": float((useful / (pes * cycles)).mean()),
+        "utilisation_spiking_layers": float((spiking_useful / (pes * spiking_cycles)).mean()),
+        "latency_ms_at_clock": float(cycles.mean() / (hw.array.clock_mhz * 1e3)),
+        "clock_mhz": hw.array.clock_mhz,
+    }
+
+
+def expected_counters(hw: HardwareParams, result) -> dict[str, np.ndarray]:
+    """The RTL's event counters predicted from a golden-model result (``GoldenResult``).
+
+    One weight row is read per processed input row and tile; useful accumulates are
+    non-zero operands x the layer's neurons; skipped inputs are the rows the spike detector
+    kept out, per tile.
+    """
+    active = np.stack([r.active_inputs for r in result.layers], axis=1)
+    out: dict[str, np.ndarray] = {
+        "cycles": predict_cycles(hw, active),
+        "weight_reads": np.zeros(len(active), dtype=np.int64),
+        "accumulates": np.zeros(len(active), dtype=np.int64),
+        "skipped_inputs": np.zeros(len(active), dtype=np.int64),
+    }
+    for layer, r in zip(hw.layers, result.layers, strict=True):
+        rows = np.array([active_rows(layer, a) for a in r.active_inputs])
+        out["weight_reads"] += rows * layer.tiles
+        out["accumulates"] += r.nonzero_inputs.sum(axis=-1) * layer.n_out
+        out["skipped_inputs"] += (layer.n_in - rows) * layer.tiles
+    out["spikes"] = result.spike_counts.sum(axis=-1)
+    return out

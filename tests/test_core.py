@@ -1,0 +1,123 @@
+"""The accelerator in Amaranth's simulator: bit-exact with the golden model, cycle model
+exact, event counters equal, idle and back-pressure on both streams, reset mid-inference."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from amaranth import Module, ResetInserter, Signal
+from amaranth.sim import Simulator
+
+from neurovla_host.latents import synthetic_latents
+from quantize.golden import GoldenModel
+from sim.amaranth_backend import run_amaranth
+from spinal_hw.config import ArrayConfig, NetworkConfig
+from spinal_hw.core import SpinalAccelerator
+from spinal_hw.cycle_model import expected_counters
+from spinal_hw.params import HardwareParams
+
+from .conftest import quantised, random_network
+
+
+def rtl_equals_golden(artifact, columns, latents, **knobs):
+    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=columns))
+    golden = GoldenModel(artifact)
+    xq, _ = golden.quantize_input(latents)
+    ref = golden(xq)
+    run = run_amaranth(hw, xq, **knobs)
+    assert np.array_equal(run.actions_int, ref.actions_int)
+    expected = expected_counters(hw, ref)
+    for name, values in expected.items():
+        assert np.array_equal(run.counters[name], values), name
+    assert np.array_equal(run.counters["sat_current"].sum(0),
+                          [r.sat_z for r in ref.layers])
+    assert np.array_equal(run.counters["sat_membrane"].sum(0),
+                          [r.sat_mem for r in ref.layers])
+    assert int(run.counters["sat_output"].sum()) == ref.sat_out
+    return run, ref
+
+
+CASES = [
+    # (timesteps, residual, layer_norm, columns)
+    (1, False, True, 3), (2, True, True, 4), (4, False, False, 5), (8, True, False, 2),
+    (3, True, True, 8), (4, False, True, 1),
+]
+
+
+@pytest.mark.parametrize("case", range(len(CASES)))
+def test_rtl_equals_golden_on_random_configs(case):
+    steps, residual, layer_norm, columns = CASES[case]
+    rng = np.random.default_rng(200 + case)
+    net = random_network(rng, timesteps=steps, residual=residual, layer_norm=layer_norm,
+                         d_in=int(rng.integers(3, 9)), hidden=int(rng.integers(3, 12)),
+                         integrator=int(rng.integers(2, 8)), d_out=int(rng.integers(1, 4)),
+                         blocks=int(rng.integers(1, 3)))
+    _, artifact = quantised(net, 300 + case)
+    run, ref = rtl_equals_golden(artifact, columns, synthetic_latents(6, steps, net.d_in, case))
+    assert ref.spike_counts.sum() > 0
+
+
+def test_idle_cycles_and_back_pressure_change_nothing():
+    net = NetworkConfig(d_in=5, hidden=7, blocks=1, integrator=6, d_out=3, timesteps=3)
+    _, artifact = quantised(net, 8)
+    x = synthetic_latents(4, 3, 5, 1)
+    calm, _ = rtl_equals_golden(artifact, 4, x)
+    busy, _ = rtl_equals_golden(artifact, 4, x, idle=0.5, backpressure=0.6, seed=3)
+    assert np.array_equal(calm.counters["cycles"], busy.counters["cycles"])
+
+
+def test_saturation_counters_match_the_golden_model():
+    import dataclasses
+
+    net = NetworkConfig(d_in=4, hidden=6, blocks=1, integrator=5, d_out=2, timesteps=3)
+    _, artifact = quantised(net, 2)
+    top = 1 << (artifact.config.numerics.membrane_bits - 1)
+    first = artifact.layers[0]
+    hot = dataclasses.replace(first, bias=np.full_like(first.bias, top - 3),
+                              beta=np.full_like(first.beta, 1 << 12),
+                              threshold=np.full_like(first.threshold, top - 1))
+    artifact = dataclasses.replace(artifact, layers=(hot, *artifact.layers[1:]))
+    run, ref = rtl_equals_golden(artifact, 3, synthetic_latents(3, 3, 4, 0))
+    assert run.counters["sat_membrane"].sum() > 0
+
+
+def test_reset_mid_inference_recovers():
+    net = NetworkConfig(d_in=4, hidden=6, blocks=1, integrator=5, d_out=2, timesteps=2)
+    _, artifact = quantised(net, 4)
+    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=2))
+    golden = GoldenModel(artifact)
+    xq, _ = golden.quantize_input(synthetic_latents(2, 2, 4, 5))
+    want = golden(xq).actions_int
+    dut = SpinalAccelerator(hw)
+    rst = Signal()
+    top = Module()
+    top.submodules.dut = ResetInserter(rst)(dut)
+    got = []
+
+    async def bench(ctx):
+        async def send(words):
+            for word in words:
+                ctx.set(dut.tokens.valid, 1)
+                ctx.set(dut.tokens.payload, int(word))
+                await ctx.tick().until(dut.tokens.ready)
+            ctx.set(dut.tokens.valid, 0)
+
+        await send(xq[0].reshape(-1))
+        for _ in range(15):  # somewhere inside the first layer's tiles
+            await ctx.tick()
+        assert ctx.get(dut.busy)
+        ctx.set(rst, 1)
+        await ctx.tick()
+        ctx.set(rst, 0)
+        assert not ctx.get(dut.busy)
+        await send(xq[1].reshape(-1))
+        ctx.set(dut.actions.ready, 1)
+        for _ in range(2 * 2):
+            payload, = await ctx.tick().sample(dut.actions.payload).until(dut.actions.valid)
+            got.append(payload)
+
+    sim = Simulator(top)
+    sim.add_clock(1e-6)
+    sim.add_testbench(bench)
+    sim.run()
+    assert np.array_equal(np.array(got).reshape(2, 2), want[1])
