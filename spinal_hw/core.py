@@ -109,12 +109,19 @@ class SpinalAccelerator(wiring.Component):
                 rows.append(pack(chunk + [0] * (c_n - len(chunk)), bits))
         return rows
 
+    def const_fields(self) -> dict[str, int]:
+        """Per-neuron constant memories and the width of one lane of each."""
+        num = self.hw.num
+        return {"bias": num.membrane_bits, "beta": num.beta_frac_bits + 1,
+                "threshold": num.membrane_bits, "rowsum": self.hw.acc_bits,
+                "out_bias": num.membrane_bits}
+
     def gain_rows(self) -> list[int]:
         rows = [int(g) for layer in self.hw.layers for g in layer.q.gain_table]
         return rows or [0]
 
     # -- hardware -------------------------------------------------------------------------
-    def elaborate(self, platform):  # noqa: C901 - one sequencer, read top to bottom
+    def elaborate(self, platform):
         m = Module()
         hw, num = self.hw, self.hw.num
         T, C = hw.rows, hw.array.columns
@@ -180,8 +187,7 @@ class SpinalAccelerator(wiring.Component):
         m.submodules.weights = wmem = Memory(shape=unsigned(C * wb), depth=hw.weight_rows,
                                              init=self.weight_rows())
         w_r = wmem.read_port()
-        const_fields = {"bias": mb, "beta": bf + 1, "threshold": mb, "rowsum": hw.acc_bits,
-                        "out_bias": mb}
+        const_fields = self.const_fields()
         const_r = {}
         for name, bits in const_fields.items():
             mem = Memory(shape=unsigned(C * bits), depth=hw.const_rows,

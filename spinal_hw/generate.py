@@ -1,0 +1,107 @@
+"""Verilog out: the accelerator of one artifact, its memory images and a JSON description."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from amaranth import Shape
+from amaranth.back import verilog
+from amaranth.lib import wiring
+
+from quantize.artifact import Artifact, atomic_directory
+
+from .config import ArrayConfig
+from .core import SpinalAccelerator
+from .params import HardwareParams
+
+__all__ = ["TOP", "generate", "describe"]
+
+TOP = "spinal_accel"
+
+
+def _ports(top: SpinalAccelerator) -> list[dict[str, Any]]:
+    """Verilog ports in declaration order (Amaranth joins interface paths with ``__``)."""
+    ports = [{"name": "clk", "direction": "in", "width": 1},
+             {"name": "rst", "direction": "in", "width": 1}]
+    for path, member in top.signature.members.flatten():
+        if not member.is_port:
+            continue
+        ports.append({
+            "name": "__".join(str(p) for p in path),
+            "direction": "in" if member.flow == wiring.In else "out",
+            "width": Shape.cast(member.shape).width,
+        })
+    return ports
+
+
+def describe(hw: HardwareParams, top: SpinalAccelerator) -> dict[str, Any]:
+    """Ports, parameters and memory map of the generated design (plain data)."""
+    c = hw.array.columns
+    num = hw.num
+    return {
+        "top": TOP,
+        "ports": _ports(top),
+        "parameters": {
+            "rows": hw.rows, "columns": c, "clock_mhz": hw.array.clock_mhz,
+            "input_bits": num.input_bits, "weight_bits": num.weight_bits,
+            "membrane_bits": num.membrane_bits, "beta_frac_bits": num.beta_frac_bits,
+            "gain_bits": num.gain_bits, "acc_bits": hw.acc_bits, "d_bits": hw.d_bits,
+            "p_bits": hw.p_bits, "count_bits": hw.count_bits,
+            "token_words": hw.rows * hw.layers[0].n_in,
+            "action_words": hw.rows * hw.layers[-1].n_out,
+        },
+        "layers": [{
+            "name": layer.q.name, "kind": layer.q.kind, "source": layer.q.source,
+            "norm": layer.q.norm, "n_in": layer.n_in, "n_out": layer.n_out,
+            "tiles": layer.tiles, "weight_base": layer.weight_base,
+            "const_base": layer.const_base, "gain_base": layer.gain_base,
+            "prod_shift": layer.q.prod_shift, "gain_shift": layer.q.gain_shift,
+        } for layer in hw.layers],
+        "memories": {
+            "weights": {"depth": hw.weight_rows, "width": c * num.weight_bits,
+                        "file": "mem/weights.hex",
+                        "layout": "row = weight_base + tile * n_in + j; lane c = neuron "
+                                  "tile * columns + c"},
+            **{f"c_{name}": {"depth": hw.const_rows, "width": c * bits,
+                             "file": f"mem/c_{name}.hex",
+                             "layout": "row = const_base + tile; lane c = neuron"}
+               for name, bits in top.const_fields().items()},
+            "gains": {"depth": len(top.gain_rows()), "width": num.gain_bits,
+                      "file": "mem/gains.hex", "layout": "gain_base + spike count"},
+        },
+        "weight_bits_total": hw.weight_bits_total,
+    }
+
+
+def _hex(rows: list[int], width: int) -> str:
+    digits = (width + 3) // 4
+    return "".join(f"{r:0{digits}x}\n" for r in rows)
+
+
+def generate(artifact: Artifact, out: str | Path, array: ArrayConfig | None = None
+             ) -> dict[str, Any]:
+    """Write ``spinal_accel.v``, ``spinal_accel.json`` and ``mem/*.hex`` to ``out``.
+
+    Every check runs (in :class:`HardwareParams`) before anything is written, and the
+    directory appears atomically.
+    """
+    hw = HardwareParams.from_artifact(artifact, array)
+    top = SpinalAccelerator(hw)
+    text = verilog.convert(top, name=TOP, emit_src=False)
+    info = describe(hw, top)
+
+    def fill(root: Path) -> None:
+        (root / f"{TOP}.v").write_text(text)
+        (root / "mem").mkdir()
+        (root / "mem" / "weights.hex").write_text(
+            _hex(top.weight_rows(), hw.array.columns * hw.num.weight_bits))
+        for name, bits in top.const_fields().items():
+            (root / "mem" / f"c_{name}.hex").write_text(
+                _hex(top.const_rows(name, bits), hw.array.columns * bits))
+        (root / "mem" / "gains.hex").write_text(_hex(top.gain_rows(), hw.num.gain_bits))
+        (root / f"{TOP}.json").write_text(json.dumps(info, indent=2) + "\n")
+
+    atomic_directory(Path(out), fill)
+    return info
