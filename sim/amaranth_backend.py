@@ -7,8 +7,6 @@ vectors preloaded into the simulation.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 from amaranth.sim import Simulator
 
@@ -16,23 +14,14 @@ from spinal_hw.core import SpinalAccelerator
 from spinal_hw.errors import SimulatorError
 from spinal_hw.params import HardwareParams
 
-__all__ = ["AmaranthRun", "run_amaranth", "COUNTERS"]
+from .results import COUNTERS, RTLRun
 
-#: Scalar event counters of the accelerator, read after each inference.
-COUNTERS = ("cycles", "weight_reads", "accumulates", "skipped_inputs", "sat_output")
-
-
-@dataclass
-class AmaranthRun:
-    """Per-inference outputs of the RTL: ``actions_int [N, T, d_out]`` and counters."""
-
-    actions_int: np.ndarray
-    counters: dict[str, np.ndarray] = field(default_factory=dict)
+__all__ = ["run_amaranth"]
 
 
 def run_amaranth(hw: HardwareParams, xq: np.ndarray, *, idle: float = 0.0,
                  backpressure: float = 0.0, seed: int = 0,
-                 max_cycles: int | None = None) -> AmaranthRun:
+                 max_cycles: int | None = None) -> RTLRun:
     """Stream ``xq [N, T, d_in]`` through the accelerator, one inference after another.
 
     ``idle`` and ``backpressure`` are the probabilities that the host holds ``valid`` low on
@@ -91,4 +80,4 @@ def run_amaranth(hw: HardwareParams, xq: np.ndarray, *, idle: float = 0.0,
     sim.add_clock(1e-6)
     sim.add_testbench(bench)
     sim.run()
-    return AmaranthRun(actions, counters)
+    return RTLRun(actions, counters)

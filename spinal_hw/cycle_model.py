@@ -17,7 +17,7 @@ from .gain import GainUnit
 from .neuron import NeuronUnit
 from .params import HardwareParams, LayerHW
 
-__all__ = ["layer_cycles", "predict_cycles", "performance"]
+__all__ = ["layer_cycles", "performance", "predict_cycles"]
 
 
 def _gain_cycles(hw: HardwareParams, layer: LayerHW) -> int:

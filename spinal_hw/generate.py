@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +17,7 @@ from .config import ArrayConfig
 from .core import SpinalAccelerator
 from .params import HardwareParams
 
-__all__ = ["TOP", "generate", "describe"]
+__all__ = ["TOP", "describe", "generate"]
 
 TOP = "spinal_accel"
 
@@ -80,6 +81,26 @@ def _hex(rows: list[int], width: int) -> str:
     return "".join(f"{r:0{digits}x}\n" for r in rows)
 
 
+_TIME0_TRIGGER = re.compile(r"^(\s*)reg (\\\$auto\$verilog_backend\S*) += 0;$", re.M)
+
+
+def to_verilog(top: SpinalAccelerator) -> str:
+    """Verilog text of ``top``, safe to simulate from time 0.
+
+    Yosys makes every ``always @*`` sensitive to a dummy register (one per module) initialised to 0 so that
+    the processes run once at time 0; in Icarus that initialisation can happen before the
+    processes wait on it (a time-0 race, amaranth-lang/amaranth#594), which leaves outputs
+    whose inputs never change at X. The register is set by an ``initial #1`` instead, which
+    every simulator orders after the processes start; synthesis ignores both.
+    """
+    text = verilog.convert(top, name=TOP, emit_src=False)
+    text, count = _TIME0_TRIGGER.subn(r"\1reg \2 ;\n\1initial #1 \2 = 1'h0;", text)
+    if count == 0:
+        raise RuntimeError("no time-0 trigger register in Yosys' output: the Verilog writer "
+                           "changed; review spinal_hw/generate.py")
+    return text
+
+
 def generate(artifact: Artifact, out: str | Path, array: ArrayConfig | None = None
              ) -> dict[str, Any]:
     """Write ``spinal_accel.v``, ``spinal_accel.json`` and ``mem/*.hex`` to ``out``.
@@ -89,7 +110,7 @@ def generate(artifact: Artifact, out: str | Path, array: ArrayConfig | None = No
     """
     hw = HardwareParams.from_artifact(artifact, array)
     top = SpinalAccelerator(hw)
-    text = verilog.convert(top, name=TOP, emit_src=False)
+    text = to_verilog(top)
     info = describe(hw, top)
 
     def fill(root: Path) -> None:
