@@ -162,8 +162,11 @@ def verilator_env(base: Mapping[str, str] | None = None) -> dict[str, str]:
     env = dict(os.environ if base is None else base)
     env.pop("VERILATOR_ROOT", None)
     env["PATH"] = os.pathsep.join(p for p in (str(verilator_bin_dir()), env.get("PATH", "")) if p)
-    env["MAKEFLAGS"] = " ".join(f for f in (env.get("MAKEFLAGS", ""),
-                                             "CFG_CXXFLAGS_PCH_I=-include") if f)
+    flags = [env.get("MAKEFLAGS", ""), "CFG_CXXFLAGS_PCH_I=-include"]
+    if shutil.which("ccache", path=env.get("PATH")):
+        # Every build recompiles Verilator's and cocotb's runtime: ccache makes that free.
+        flags.append("OBJCACHE=ccache")
+    env["MAKEFLAGS"] = " ".join(f for f in flags if f)
     return env
 
 

@@ -45,8 +45,12 @@ def run_verilog(artifact: Artifact, xq: np.ndarray, simulator: str, *,
                 array: ArrayConfig | None = None, idle: float = 0.0,
                 backpressure: float = 0.0, seed: int = 1, reset_at: int | None = None,
                 waves: str | Path | None = None, timeout_s: float = 600.0,
-                work_dir: str | Path | None = None) -> RTLRun:
-    """Run ``xq [N, T, d_in]`` through the Verilog of ``artifact`` on ``simulator``."""
+                work_dir: str | Path | None = None, optimize: bool = True) -> RTLRun:
+    """Run ``xq [N, T, d_in]`` through the Verilog of ``artifact`` on ``simulator``.
+
+    ``optimize=False`` compiles Verilator's C++ at ``-O0``: quicker to build, slower to run,
+    the right trade for many small test designs.
+    """
     if simulator not in SIMULATORS:
         raise SimulatorError(f"unknown simulator {simulator!r} (expected one of {SIMULATORS})")
     n, steps, _ = xq.shape
@@ -58,6 +62,8 @@ def run_verilog(artifact: Artifact, xq: np.ndarray, simulator: str, *,
     (gen / "spinal_tb.v").write_text(render_harness(info, capacity))
     # Verilator ignores the generator's one "initial #1" (it orders time 0 itself).
     extra = ("--no-timing",) if simulator == "verilator" else ()
+    if simulator == "verilator" and not optimize:
+        extra += ("-CFLAGS", "-O0")
     built = runner.build([gen / f"{TOP}.v", gen / "spinal_tb.v"], "spinal_tb",
                          simulator=simulator, timeout_s=timeout_s, build_args=extra,
                          waves=Path(waves).suffix.lstrip(".").lower() if waves else None)

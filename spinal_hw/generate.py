@@ -87,9 +87,9 @@ _TIME0_TRIGGER = re.compile(r"^(\s*)reg (\\\$auto\$verilog_backend\S*) += 0;$", 
 def to_verilog(top: SpinalAccelerator) -> str:
     """Verilog text of ``top``, safe to simulate from time 0.
 
-    Yosys makes every ``always @*`` sensitive to a dummy register (one per module) initialised to 0 so that
-    the processes run once at time 0; in Icarus that initialisation can happen before the
-    processes wait on it (a time-0 race, amaranth-lang/amaranth#594), which leaves outputs
+    Yosys makes every ``always @*`` sensitive to a dummy register (one per module)
+    initialised to 0 so that the processes run once at time 0; in Icarus that initialisation
+    can happen before the processes wait on it (a time-0 race, amaranth-lang/amaranth#594), which leaves outputs
     whose inputs never change at X. The register is set by an ``initial #1`` instead, which
     every simulator orders after the processes start; synthesis ignores both.
     """

@@ -53,7 +53,7 @@ def test_rtl_equals_golden_on_random_configs(case):
                          integrator=int(rng.integers(2, 8)), d_out=int(rng.integers(1, 4)),
                          blocks=int(rng.integers(1, 3)))
     _, artifact = quantised(net, 300 + case)
-    run, ref = rtl_equals_golden(artifact, columns, synthetic_latents(6, steps, net.d_in, case))
+    _, ref = rtl_equals_golden(artifact, columns, synthetic_latents(6, steps, net.d_in, case))
     assert ref.spike_counts.sum() > 0
 
 
@@ -77,7 +77,7 @@ def test_saturation_counters_match_the_golden_model():
                               beta=np.full_like(first.beta, 1 << 12),
                               threshold=np.full_like(first.threshold, top - 1))
     artifact = dataclasses.replace(artifact, layers=(hot, *artifact.layers[1:]))
-    run, ref = rtl_equals_golden(artifact, 3, synthetic_latents(3, 3, 4, 0))
+    run, _ = rtl_equals_golden(artifact, 3, synthetic_latents(3, 3, 4, 0))
     assert run.counters["sat_membrane"].sum() > 0
 
 

@@ -1,0 +1,89 @@
+"""The generated Verilog on Icarus and Verilator (cocotb harness): bit-exact with the golden
+model on random configs, cycle model and event counters exact, idle cycles and
+back-pressure, a reset in the middle of an inference, waveforms on request."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from neurovla_host.latents import synthetic_latents
+from quantize.golden import GoldenModel
+from sim.verilog_backend import run_verilog
+from spinal_hw.config import ArrayConfig, NetworkConfig
+from spinal_hw.cycle_model import expected_counters
+from spinal_hw.params import HardwareParams
+
+from .conftest import quantised, random_network
+
+SIMULATORS = ["icarus", "verilator"]
+
+# (timesteps, residual, layer_norm, columns): T varied, residual and LayerNorm on and off.
+CONFIGS = [(1, False, True, 4), (2, True, True, 3), (4, False, False, 8), (8, True, False, 2),
+           (3, True, True, 5)]
+
+
+def random_artifact(case: int):
+    steps, residual, layer_norm, columns = CONFIGS[case]
+    rng = np.random.default_rng(500 + case)
+    net = random_network(rng, timesteps=steps, residual=residual, layer_norm=layer_norm,
+                         d_in=int(rng.integers(3, 10)), hidden=int(rng.integers(4, 16)),
+                         integrator=int(rng.integers(2, 10)), d_out=int(rng.integers(1, 5)),
+                         blocks=int(rng.integers(1, 3)))
+    _, artifact = quantised(net, 600 + case)
+    return artifact, ArrayConfig(columns=columns)
+
+
+def check(artifact, array, latents, simulator, tmp_path, **knobs):
+    golden = GoldenModel(artifact)
+    xq, _ = golden.quantize_input(latents)
+    ref = golden(xq)
+    run = run_verilog(artifact, xq, simulator, array=array, work_dir=tmp_path, optimize=False,
+                      **knobs)
+    assert np.array_equal(run.actions_int, ref.actions_int)
+    hw = HardwareParams.from_artifact(artifact, array)
+    for name, values in expected_counters(hw, ref).items():
+        assert np.array_equal(run.counters[name], values), name
+    assert np.array_equal(run.counters["sat_current"].sum(0), [r.sat_z for r in ref.layers])
+    assert np.array_equal(run.counters["sat_membrane"].sum(0),
+                          [r.sat_mem for r in ref.layers])
+    return run, ref
+
+
+@pytest.mark.parametrize("simulator", SIMULATORS)
+@pytest.mark.parametrize("case", range(len(CONFIGS)))
+def test_rtl_equals_golden_on_200_random_vectors(simulator, case, tmp_path):
+    artifact, array = random_artifact(case)
+    steps = artifact.config.network.timesteps
+    latents = synthetic_latents(200, steps, artifact.layers[0].n_in, 700 + case)
+    _, ref = check(artifact, array, latents, simulator, tmp_path, idle=0.2, backpressure=0.2,
+                   seed=case + 1)
+    assert ref.spike_counts.sum() > 0
+
+
+@pytest.mark.parametrize("simulator", SIMULATORS)
+def test_heavy_idle_and_back_pressure(simulator, tmp_path):
+    artifact, array = random_artifact(1)
+    latents = synthetic_latents(20, 2, artifact.layers[0].n_in, 1)
+    calm, _ = check(artifact, array, latents, simulator, tmp_path / "calm")
+    busy, _ = check(artifact, array, latents, simulator, tmp_path / "busy", idle=0.7,
+                    backpressure=0.8, seed=9)
+    assert np.array_equal(calm.counters["cycles"], busy.counters["cycles"])
+
+
+@pytest.mark.parametrize("simulator", SIMULATORS)
+def test_reset_in_the_middle_of_an_inference(simulator, tmp_path):
+    artifact, array = random_artifact(0)
+    latents = synthetic_latents(10, 1, artifact.layers[0].n_in, 2)
+    # Cycle 60 lies inside the first inference (its token load alone takes d_in cycles).
+    check(artifact, array, latents, simulator, tmp_path, reset_at=60)
+
+
+def test_waveforms_on_request(tmp_path):
+    net = NetworkConfig(d_in=3, hidden=4, blocks=1, integrator=3, d_out=2, timesteps=2)
+    _, artifact = quantised(net, 0)
+    waves = tmp_path / "one.vcd"
+    check(artifact, ArrayConfig(columns=2), synthetic_latents(1, 2, 3, 0), "icarus",
+          tmp_path, waves=waves)
+    assert waves.stat().st_size > 1000
+    assert "tokens__valid" in waves.read_text(errors="replace")
