@@ -11,7 +11,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 DEMO := out/demo
 CONFIG := configs/compact.yaml
 
-.PHONY: setup test lint demo bench clean
+.PHONY: setup test lint demo bench rtl clean
 
 setup: $(STAMP)
 
@@ -48,6 +48,16 @@ demo: setup
 	@$(BIN)/spinal-hw compare $(DEMO)/golden.npz $(DEMO)/float.npz || \
 	  echo "  (float vs integer is not bit-exact by design: its bound is the report above)"
 	@echo "demo outputs in $(DEMO)/ (report figure: $(DEMO)/artifact/report.png)"
+
+# The committed RTL of configs/compact.yaml: an untrained (upstream-initialised, seed 0)
+# network, so that regeneration is exact on any machine. tests/test_generate.py checks it.
+RTL_WORK := build/rtl
+rtl: setup
+	@mkdir -p $(RTL_WORK)
+	$(BIN)/spinal-hw init --config configs/compact.yaml --seed 0 -o $(RTL_WORK)/compact.pt
+	$(BIN)/spinal-hw quantize $(RTL_WORK)/compact.pt --config configs/compact.yaml \
+	  -o $(RTL_WORK)/artifact > /dev/null
+	$(BIN)/spinal-hw generate --artifact $(RTL_WORK)/artifact -o rtl/compact
 
 bench: setup
 	$(BIN)/python bench/golden_throughput.py

@@ -33,7 +33,7 @@ def run_amaranth(hw: HardwareParams, xq: np.ndarray, *, idle: float = 0.0,
     rng = np.random.default_rng(seed)
     actions = np.zeros((n, steps, d_out), dtype=np.int64)
     counters = {name: np.zeros(n, dtype=np.int64) for name in COUNTERS}
-    counters["spikes"] = np.zeros((n, len(hw.spike_layers)), dtype=np.int64)
+    counters["spike_counts"] = np.zeros((n, len(hw.spike_layers), steps), dtype=np.int64)
     counters["sat_current"] = np.zeros((n, len(hw.layers)), dtype=np.int64)
     counters["sat_membrane"] = np.zeros((n, len(hw.layers)), dtype=np.int64)
     limit = max_cycles or 10 * (n + 1) * (steps * (d_in + d_out) + 200 * hw.weight_rows + 1000)
@@ -71,7 +71,8 @@ def run_amaranth(hw: HardwareParams, xq: np.ndarray, *, idle: float = 0.0,
             for name in COUNTERS:
                 counters[name][k] = ctx.get(getattr(dut, name))
             for i in range(len(hw.spike_layers)):
-                counters["spikes"][k, i] = ctx.get(dut.spikes[i])
+                for t in range(steps):
+                    counters["spike_counts"][k, i, t] = ctx.get(dut.spike_counts[i * steps + t])
             for i in range(len(hw.layers)):
                 counters["sat_current"][k, i] = ctx.get(dut.sat_current[i])
                 counters["sat_membrane"][k, i] = ctx.get(dut.sat_membrane[i])

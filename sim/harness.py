@@ -18,7 +18,7 @@ from typing import Any
 __all__ = ["COUNTER_PORTS", "KNOBS", "counter_layout", "render_harness"]
 
 #: Counter ports of ``spinal_accel`` recorded per inference, in bundle order (LSB first).
-COUNTER_PORTS = ("cycles", "weight_reads", "accumulates", "skipped_inputs", "spikes",
+COUNTER_PORTS = ("cycles", "weight_reads", "accumulates", "skipped_inputs", "spike_counts",
                  "sat_current", "sat_membrane", "sat_output")
 
 #: ``knobs.hex`` words: vector count, idle and back-pressure thresholds (of 256), LFSR seed.

@@ -17,7 +17,8 @@ class RTLRun:
     """Per-inference outputs of the RTL.
 
     ``actions_int`` is ``[N, T, d_out]``; ``counters`` maps each name of :data:`COUNTERS` to
-    ``[N]`` and ``spikes``, ``sat_current``, ``sat_membrane`` to ``[N, layers]``.
+    ``[N]``, ``spike_counts`` to ``[N, spiking layers, T]`` and ``sat_current``,
+    ``sat_membrane`` to ``[N, layers]``.
     """
 
     actions_int: np.ndarray

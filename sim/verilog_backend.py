@@ -103,4 +103,5 @@ def run_verilog(artifact: Artifact, xq: np.ndarray, simulator: str, *,
             lanes = width // 32
             counters[name] = np.array([[(f >> (32 * k)) & 0xFFFFFFFF for k in range(lanes)]
                                        for f in fields], dtype=np.int64)
+    counters["spike_counts"] = counters["spike_counts"].reshape(n, -1, steps)
     return RTLRun(actions.reshape(n, steps, d_out), counters)

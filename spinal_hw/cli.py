@@ -18,6 +18,9 @@ from .errors import InputError, SpinalError
 
 __all__ = ["main"]
 
+#: The RTL backends (simulators) ``run`` and ``verify`` accept; see :mod:`sim.backends`.
+RTL_BACKEND_NAMES = ("amaranth", "icarus", "verilator")
+
 
 def _save_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """``np.savez`` through a temporary file, so a failure leaves nothing half-written."""
@@ -87,6 +90,11 @@ def _cmd_quantize(args: argparse.Namespace) -> int:
     return 0
 
 
+def _array_override(args: argparse.Namespace, artifact):
+    """The artifact's array parameters, or those of ``--config`` when given."""
+    return load_config(args.config).array if args.config else artifact.config.array
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from quantize.artifact import load_artifact
     from quantize.backends import run_backend
@@ -94,7 +102,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     artifact = load_artifact(args.artifact)
     latents = load_latents(args.latents, artifact.layers[0].n_in)
-    result = run_backend(args.backend, artifact, latents)
+    if args.backend in RTL_BACKEND_NAMES:
+        from sim.backends import rtl_result
+
+        result = rtl_result(args.backend, artifact, latents, _array_override(args, artifact))
+    else:
+        result = run_backend(args.backend, artifact, latents)
     result["backend"] = np.array(args.backend)
     _save_npz_atomic(Path(args.output), result)
     summary = {"backend": args.backend, "output": args.output,
@@ -108,6 +121,68 @@ def _cmd_run(args: argparse.Namespace) -> int:
                "input_clipped": int(result["input_clipped"])}
     print(json.dumps(summary))
     return 0
+
+
+def _cmd_generate(args: argparse.Namespace) -> int:
+    from quantize.artifact import load_artifact
+    from spinal_hw.generate import generate
+
+    artifact = load_artifact(args.artifact)
+    info = generate(artifact, Path(args.output), _array_override(args, artifact))
+    print(json.dumps({"output": args.output, "top": info["top"],
+                      "weight_bits_total": info["weight_bits_total"],
+                      "parameters": info["parameters"]}))
+    return 0
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from neurovla_host.latents import synthetic_latents
+    from quantize.artifact import load_artifact
+    from quantize.golden import GoldenModel
+    from sim.backends import run_rtl
+    from spinal_hw.cycle_model import expected_counters, performance
+    from spinal_hw.params import HardwareParams
+
+    artifact = load_artifact(args.artifact)
+    array = _array_override(args, artifact)
+    hw = HardwareParams.from_artifact(artifact, array)
+    golden = GoldenModel(artifact)
+    net = artifact.config.network
+    xq, _ = golden.quantize_input(synthetic_latents(args.vectors, net.timesteps,
+                                                    artifact.layers[0].n_in, args.seed))
+    ref = golden(xq)
+    run = run_rtl(args.sim, artifact, xq, array)
+    expect = expected_counters(hw, ref)
+    action_mismatch = int(np.count_nonzero(run.actions_int != ref.actions_int))
+    spike_mismatch = int(np.count_nonzero(run.counters["spike_counts"] != ref.spike_counts))
+    cycles = run.counters["cycles"]
+    perf = performance(hw, expect_active(ref), np.stack([r.nonzero_inputs for r in ref.layers],
+                                                        axis=1))
+    out = {
+        "sim": args.sim, "vectors": args.vectors,
+        "bit_exact": action_mismatch == 0 and spike_mismatch == 0,
+        "mismatches": action_mismatch + spike_mismatch,
+        "action_mismatches": action_mismatch, "spike_count_mismatches": spike_mismatch,
+        "counters_exact": all(np.array_equal(run.counters[k], v) for k, v in expect.items()),
+        "cycle_model_exact": bool(np.array_equal(cycles, expect["cycles"])),
+        "cycles_min": int(cycles.min()), "cycles_mean": float(cycles.mean()),
+        "cycles_max": int(cycles.max()),
+        "latency_ms_at_clock": float(cycles.mean() / (array.clock_mhz * 1e3)),
+        "clock_mhz": array.clock_mhz,
+        "pes": perf["pes"], "utilisation": perf["utilisation"],
+        "utilisation_spiking_layers": perf["utilisation_spiking_layers"],
+        "cycles_over_roofline": perf["cycles_over_roofline"],
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for key, value in out.items():
+            print(f"{key:>28}: {value}")
+    return 0 if out["bit_exact"] and out["cycle_model_exact"] else 1
+
+
+def expect_active(ref) -> np.ndarray:
+    return np.stack([r.active_inputs for r in ref.layers], axis=1)
 
 
 #: Arrays ``compare`` checks for equality, in order.
@@ -209,10 +284,36 @@ def build_parser() -> argparse.ArgumentParser:
                                    "write actions, actions_int, spike_counts and event "
                                    "counters to an .npz.")
     p.add_argument("--artifact", required=True)
-    p.add_argument("--backend", required=True, choices=["float", "emulation", "golden"])
+    p.add_argument("--backend", required=True,
+                   choices=["float", "emulation", "golden", *RTL_BACKEND_NAMES])
     p.add_argument("--latents", required=True, help="float latents .npy [N, T, d_in]")
     p.add_argument("-o", "--output", required=True, help="result .npz to write")
+    p.add_argument("--config", default=None,
+                   help="YAML whose 'array' section overrides the artifact's (RTL backends)")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("generate", help="write the accelerator's Verilog for an artifact",
+                       description="Generate spinal_accel.v, its memory images (mem/*.hex) and "
+                                   "spinal_accel.json (ports, parameters, memory map).")
+    p.add_argument("--artifact", required=True)
+    p.add_argument("--config", default=None,
+                   help="YAML whose 'array' section overrides the artifact's")
+    p.add_argument("-o", "--output", required=True, help="output directory")
+    p.set_defaults(func=_cmd_generate)
+
+    p = sub.add_parser("verify", help="RTL vs golden model on random vectors",
+                       description="Simulate the artifact's RTL on random latent vectors and "
+                                   "compare every action, every per-layer spike count and the "
+                                   "cycle count with the golden model and the cycle model. "
+                                   "Exit status 0 when all agree, 1 when not, 2 on bad input.")
+    p.add_argument("--artifact", required=True)
+    p.add_argument("--sim", required=True, choices=list(RTL_BACKEND_NAMES))
+    p.add_argument("--vectors", type=int, default=100)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--config", default=None,
+                   help="YAML whose 'array' section overrides the artifact's")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_verify)
 
     p = sub.add_parser("compare", help="compare two run results",
                        description="Compare actions_int and spike_counts of two run results "

@@ -59,8 +59,10 @@ class SpinalAccelerator(wiring.Component):
     weight_reads, accumulates, skipped_inputs : Out(32)
         Weight-memory rows read, useful accumulates (non-zero operand x column), and input
         rows the spike detector kept out of the array, over the last inference.
-    spikes, sat_current, sat_membrane : Out(ArrayLayout(unsigned(32), ...))
-        Per spiking layer spike count; per layer saturation counts.
+    spike_counts : Out(ArrayLayout(unsigned(32), spiking layers * T))
+        Spikes of spiking layer ``l`` at step ``t`` at index ``l * T + t``.
+    sat_current, sat_membrane : Out(ArrayLayout(unsigned(32), layers))
+        Saturation counts per layer.
     sat_output : Out(32)
 
     Throughput: one inference at a time; latency is ``cycles`` plus the I/O words.
@@ -78,7 +80,7 @@ class SpinalAccelerator(wiring.Component):
             "busy": Out(1), "done": Out(1),
             "cycles": Out(32), "weight_reads": Out(32), "accumulates": Out(32),
             "skipped_inputs": Out(32),
-            "spikes": Out(data.ArrayLayout(unsigned(32), len(hw.spike_layers))),
+            "spike_counts": Out(data.ArrayLayout(unsigned(32), len(hw.spike_layers) * hw.rows)),
             "sat_current": Out(data.ArrayLayout(unsigned(32), n_layers)),
             "sat_membrane": Out(data.ArrayLayout(unsigned(32), n_layers)),
             "sat_output": Out(32),
@@ -212,8 +214,7 @@ class SpinalAccelerator(wiring.Component):
             m.submodules[f"neuron{c}"] = unit
             units.append(unit)
         m.submodules.detector = det = SpikeDetector(
-            rows=T, lane_bits=yb, index_bits=idx_bits, s1_bits=s1_bits, s2_bits=s2_bits,
-            spike_bits=max(1, (T * 1).bit_length()))
+            rows=T, lane_bits=yb, index_bits=idx_bits, s1_bits=s1_bits, s2_bits=s2_bits)
         if hw.counts_norm_layers:
             m.submodules.gain_unit = gunit = GainUnit(
                 root_bits=hw.gain_root_bits, num_bits=hw.gain_num_bits,
@@ -341,7 +342,7 @@ class SpinalAccelerator(wiring.Component):
         det_valid = wb_v & k_lif
         m.d.comb += [
             det.valid.eq(det_valid), det.index.eq(wb_index), det.word.eq(new_word),
-            det.spikes.eq(sum(spk_sel[t] for t in range(T))),
+            det.spikes.eq(spk_sel),
         ]
         for b in range(2):
             m.d.comb += [
@@ -392,8 +393,8 @@ class SpinalAccelerator(wiring.Component):
                             for k in range(n_layers):
                                 m.d.sync += [self.sat_current[k].eq(0),
                                              self.sat_membrane[k].eq(0)]
-                            for k in range(len(hw.spike_layers)):
-                                m.d.sync += self.spikes[k].eq(0)
+                            for k in range(len(hw.spike_layers) * T):
+                                m.d.sync += self.spike_counts[k].eq(0)
                             m.next = "LAYER"
                 with m.If(self.tokens.valid | (load_j != 0) | (load_t != 0)):
                     m.d.comb += self.busy.eq(1)
@@ -407,7 +408,9 @@ class SpinalAccelerator(wiring.Component):
                     # Entering layer k, the detector holds the spikes of layer k - 1.
                     for k in range(1, len(hw.spike_layers) + 1):
                         with m.Case(k):
-                            m.d.sync += self.spikes[k - 1].eq(det.spike_count)
+                            for t in range(T):
+                                m.d.sync += self.spike_counts[(k - 1) * T + t].eq(
+                                    det.spike_count[t])
                 with m.If(k_norm):
                     m.next = "GAIN"
                 with m.Else():

@@ -104,5 +104,5 @@ def expected_counters(hw: HardwareParams, result) -> dict[str, np.ndarray]:
         out["weight_reads"] += rows * layer.tiles
         out["accumulates"] += r.nonzero_inputs.sum(axis=-1) * layer.n_out
         out["skipped_inputs"] += (layer.n_in - rows) * layer.tiles
-    out["spikes"] = result.spike_counts.sum(axis=-1)
+    out["spike_counts"] = result.spike_counts
     return out

@@ -23,33 +23,33 @@ class SpikeDetector(wiring.Component):
         Start a new layer: empty the list and zero the sums.
     valid : In(1), index : In(unsigned), word : In(ArrayLayout(unsigned(lane_bits), rows))
         One output word of neuron ``index``.
-    spikes : In(unsigned)
-        Number of new spikes in this word (for the event counter).
+    spikes : In(unsigned(rows))
+        The neuron's new spikes, one bit per time step (for the event counters).
     list_addr, list_data, list_en : Out
         Write port drive of the list memory.
     length : Out(unsigned)
         Entries in the list so far.
     s1, s2 : Out(ArrayLayout(unsigned, rows))
         Per-step sums of the lanes and of their squares.
-    spike_count : Out(unsigned(32))
-        Spikes seen since ``clear``.
+    spike_count : Out(ArrayLayout(unsigned(32), rows))
+        Spikes per time step seen since ``clear``.
 
     Latency: ``list_en`` is combinational from ``valid``; the sums and ``length`` update on
     the next cycle. Throughput one word per cycle.
     """
 
     def __init__(self, *, rows: int, lane_bits: int, index_bits: int, s1_bits: int,
-                 s2_bits: int, spike_bits: int):
+                 s2_bits: int):
         self.rows = rows
         super().__init__({
             "clear": In(1), "valid": In(1), "index": In(unsigned(index_bits)),
             "word": In(data.ArrayLayout(unsigned(lane_bits), rows)),
-            "spikes": In(unsigned(spike_bits)),
+            "spikes": In(unsigned(rows)),
             "list_addr": Out(unsigned(index_bits)), "list_data": Out(unsigned(index_bits)),
             "list_en": Out(1), "length": Out(unsigned(index_bits)),
             "s1": Out(data.ArrayLayout(unsigned(s1_bits), rows)),
             "s2": Out(data.ArrayLayout(unsigned(s2_bits), rows)),
-            "spike_count": Out(unsigned(32)),
+            "spike_count": Out(data.ArrayLayout(unsigned(32), rows)),
         })
 
     def elaborate(self, platform):
@@ -62,15 +62,15 @@ class SpikeDetector(wiring.Component):
             self.list_en.eq(self.valid & active),
         ]
         with m.If(self.clear):
-            m.d.sync += [self.length.eq(0), self.spike_count.eq(0)]
+            m.d.sync += self.length.eq(0)
             for t in range(self.rows):
-                m.d.sync += [self.s1[t].eq(0), self.s2[t].eq(0)]
+                m.d.sync += [self.s1[t].eq(0), self.s2[t].eq(0), self.spike_count[t].eq(0)]
         with m.Elif(self.valid):
             with m.If(active):
                 m.d.sync += self.length.eq(self.length + 1)
-            m.d.sync += self.spike_count.eq(self.spike_count + self.spikes)
             for t in range(self.rows):
                 lane = self.word[t]
                 m.d.sync += [self.s1[t].eq(self.s1[t] + lane),
-                             self.s2[t].eq(self.s2[t] + lane * lane)]
+                             self.s2[t].eq(self.s2[t] + lane * lane),
+                             self.spike_count[t].eq(self.spike_count[t] + self.spikes[t])]
         return m

@@ -1,0 +1,52 @@
+"""RTL backends of ``spinal-hw run``: ``amaranth``, ``icarus``, ``verilator``.
+
+They return the result dictionary of :mod:`quantize.backends` (``actions``, ``actions_int``,
+``spike_counts``, saturation counters) plus the accelerator's own counters per inference:
+``cycles``, ``weight_reads``, ``accumulates``, ``skipped_inputs``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from quantize.artifact import Artifact
+from quantize.backends import Result
+from quantize.golden import GoldenModel
+from spinal_hw.config import ArrayConfig
+from spinal_hw.params import HardwareParams
+
+from .amaranth_backend import run_amaranth
+from .results import RTLRun
+from .verilog_backend import run_verilog
+
+__all__ = ["RTL_BACKENDS", "rtl_result", "run_rtl"]
+
+RTL_BACKENDS = ("amaranth", "icarus", "verilator")
+
+
+def run_rtl(name: str, artifact: Artifact, xq: np.ndarray, array: ArrayConfig | None = None,
+            **knobs) -> RTLRun:
+    """Run input words ``xq`` on RTL backend ``name``."""
+    if name == "amaranth":
+        return run_amaranth(HardwareParams.from_artifact(artifact, array), xq, **knobs)
+    return run_verilog(artifact, xq, name, array=array, **knobs)
+
+
+def rtl_result(name: str, artifact: Artifact, latents: np.ndarray,
+               array: ArrayConfig | None = None) -> Result:
+    """Float latents in, the common result dictionary out (see the module docstring)."""
+    golden = GoldenModel(artifact)
+    xq, clipped = golden.quantize_input(latents)
+    run = run_rtl(name, artifact, xq, array)
+    c = run.counters
+    return {
+        "actions": golden.dequantize_actions(run.actions_int),
+        "actions_int": run.actions_int,
+        "spike_counts": c["spike_counts"],
+        "cycles": c["cycles"], "weight_reads": c["weight_reads"],
+        "accumulates": c["accumulates"], "skipped_inputs": c["skipped_inputs"],
+        "sat_current": c["sat_current"].sum(axis=0),
+        "sat_membrane": c["sat_membrane"].sum(axis=0),
+        "sat_output": np.array(int(c["sat_output"].sum())),
+        "input_clipped": np.array(clipped),
+    }

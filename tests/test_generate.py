@@ -1,0 +1,75 @@
+"""Verilog generation: the committed RTL regenerates byte for byte, lints clean on
+Verilator, and refuses designs it cannot build before writing anything."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import pytest
+
+from sim import tools
+from spinal_hw.cli import main
+from spinal_hw.config import ArrayConfig, NetworkConfig
+from spinal_hw.errors import ConfigError
+from spinal_hw.generate import TOP, generate
+
+from .conftest import CONFIGS, ROOT, quantised
+
+COMMITTED = ROOT / "rtl" / "compact"
+
+# Amaranth's Verilog widens operands implicitly (WIDTH), puts each process's defaults before
+# an incomplete casez (CASEINCOMPLETE), and the generator adds one "initial #1" time-0
+# trigger per module (STMTDLY); every other Verilator warning is an error.
+LINT_WAIVERS = ("-Wno-WIDTH", "-Wno-CASEINCOMPLETE", "-Wno-STMTDLY")
+
+
+@pytest.fixture(scope="module")
+def regenerated(tmp_path_factory):
+    """The `make rtl` recipe, run in a temporary directory."""
+    d = tmp_path_factory.mktemp("rtl")
+    cfg = CONFIGS / "compact.yaml"
+    assert main(["init", "--config", str(cfg), "--seed", "0", "-o", str(d / "c.pt")]) == 0
+    assert main(["quantize", str(d / "c.pt"), "--config", str(cfg), "-o", str(d / "a")]) == 0
+    assert main(["generate", "--artifact", str(d / "a"), "-o", str(d / "rtl")]) == 0
+    return d / "rtl"
+
+
+def test_committed_rtl_regenerates_byte_for_byte(regenerated):
+    committed = sorted(p.relative_to(COMMITTED) for p in COMMITTED.rglob("*") if p.is_file())
+    fresh = sorted(p.relative_to(regenerated) for p in regenerated.rglob("*") if p.is_file())
+    assert committed == fresh
+    for rel in committed:
+        assert (COMMITTED / rel).read_bytes() == (regenerated / rel).read_bytes(), rel
+
+
+def test_committed_rtl_passes_verilator_lint():
+    out = subprocess.run(["verilator", "--lint-only", "--no-timing", *LINT_WAIVERS,
+                          str(COMMITTED / f"{TOP}.v")], capture_output=True, text=True,
+                         env=tools.verilator_env())
+    assert out.returncode == 0, out.stderr[-2000:]
+
+
+def test_json_describes_ports_and_memories():
+    info = json.loads((COMMITTED / f"{TOP}.json").read_text())
+    names = [p["name"] for p in info["ports"]]
+    assert names[:2] == ["clk", "rst"]
+    assert {"tokens__payload", "actions__payload", "cycles", "spike_counts"} <= set(names)
+    weights = info["memories"]["weights"]
+    lines = (COMMITTED / weights["file"]).read_text().split()
+    assert len(lines) == weights["depth"]
+    assert all(len(line) == (weights["width"] + 3) // 4 for line in lines)
+
+
+def test_unbuildable_designs_fail_before_writing(tmp_path):
+    net = NetworkConfig(d_in=3, hidden=4, blocks=1, integrator=3, d_out=2, residual=True,
+                        persistent_state=True)
+    _, artifact = quantised(net, 0)
+    with pytest.raises(ConfigError, match="network.persistent_state"):
+        generate(artifact, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+    _, artifact = quantised(NetworkConfig(d_in=3, hidden=4, blocks=3, integrator=3, d_out=2,
+                                          residual=True), 0, {"input_bits": 2})
+    with pytest.raises(ConfigError, match=r"numerics.input_bits \(2\) must hold a residual"):
+        generate(artifact, tmp_path / "out", ArrayConfig(columns=2))
+    assert not (tmp_path / "out").exists()
