@@ -89,9 +89,10 @@ def to_verilog(top: SpinalAccelerator) -> str:
 
     Yosys makes every ``always @*`` sensitive to a dummy register (one per module)
     initialised to 0 so that the processes run once at time 0; in Icarus that initialisation
-    can happen before the processes wait on it (a time-0 race, amaranth-lang/amaranth#594), which leaves outputs
-    whose inputs never change at X. The register is set by an ``initial #1`` instead, which
-    every simulator orders after the processes start; synthesis ignores both.
+    can happen before the processes wait on it (a time-0 race, amaranth-lang/amaranth#594),
+    which leaves outputs whose inputs never change at X. The register is set by an
+    ``initial #1`` instead, which every simulator orders after the processes start;
+    synthesis ignores both.
     """
     text = verilog.convert(top, name=TOP, emit_src=False)
     text, count = _TIME0_TRIGGER.subn(r"\1reg \2 ;\n\1initial #1 \2 = 1'h0;", text)

@@ -65,7 +65,7 @@ def test_unbuildable_designs_fail_before_writing(tmp_path):
     net = NetworkConfig(d_in=3, hidden=4, blocks=1, integrator=3, d_out=2, residual=True,
                         persistent_state=True)
     _, artifact = quantised(net, 0)
-    with pytest.raises(ConfigError, match="network.persistent_state"):
+    with pytest.raises(ConfigError, match=r"network\.persistent_state"):
         generate(artifact, tmp_path / "out")
     assert not (tmp_path / "out").exists()
     _, artifact = quantised(NetworkConfig(d_in=3, hidden=4, blocks=3, integrator=3, d_out=2,

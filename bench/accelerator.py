@@ -1,0 +1,96 @@
+"""Accelerator benchmark: cycles, latency, utilisation and roofline per config, plus the
+co-simulation speed of the Verilator backend.
+
+Usage: ``.venv/bin/python bench/accelerator.py [--vectors 64] [--json OUT]``.
+
+Cycles come from the cycle model on the golden model's activity (the tests hold the cycle
+model equal to the RTL's counter on every vector); the compact config is also run on
+Verilator, which confirms its cycles and measures inferences per second. Networks are the
+upstream initialisation (seed 0) fed synthetic latents (seed 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import re
+import time
+from pathlib import Path
+
+import numpy as np
+
+from neurovla_host.latents import synthetic_latents
+from neurovla_host.spinal import build_model
+from quantize.golden import GoldenModel
+from quantize.quantizer import quantize_model
+from sim.verilog_backend import run_verilog
+from spinal_hw.config import load_config
+from spinal_hw.cycle_model import expected_counters, performance
+from spinal_hw.params import HardwareParams
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_MS = 2.19
+
+
+def design_point(config_path: Path, columns: list[int], vectors: int) -> list[dict]:
+    config = load_config(config_path)
+    net = config.network
+    model = build_model(net, 0)
+    artifact = quantize_model(model, config, synthetic_latents(64, net.timesteps, net.d_in, 0))
+    golden = GoldenModel(artifact)
+    xq, _ = golden.quantize_input(synthetic_latents(vectors, net.timesteps, net.d_in, 1))
+    ref = golden(xq)
+    active = np.stack([r.active_inputs for r in ref.layers], axis=1)
+    nonzero = np.stack([r.nonzero_inputs for r in ref.layers], axis=1)
+    rows = []
+    for c in columns:
+        hw = HardwareParams.from_artifact(artifact, dataclasses.replace(config.array, columns=c))
+        perf = performance(hw, active, nonzero)
+        rows.append({"config": config_path.name, "columns": c, "rows": hw.rows,
+                     **perf, "below_paper_2_19_ms": perf["latency_ms_at_clock"] < PAPER_MS,
+                     "spike_rate": [float(r.spk.mean()) for r in ref.layers if r.spk is not None]})
+    return rows, artifact, xq, ref
+
+
+def cosim_speed(artifact, xq, ref) -> dict:
+    hw = HardwareParams.from_artifact(artifact)
+    work = ROOT / "build" / "bench" / "cosim"
+    # Build once, off the clock (the same vector count gives the same harness).
+    run_verilog(artifact, xq, "verilator", work_dir=work)
+    t0 = time.perf_counter()
+    run = run_verilog(artifact, xq, "verilator", work_dir=work)
+    wall = time.perf_counter() - t0
+    log = (work / "run-verilator" / "sim.log").read_text(errors="replace")
+    # cocotb's summary line: test name, PASS, sim time (ns), real time (s), ratio.
+    match = re.search(r"run_vectors\s+PASS\s+([\d.]+)\s+([\d.]+)", log)
+    sim_real = float(match.group(2)) if match else float("nan")
+    exact = bool(np.array_equal(run.actions_int, ref.actions_int))
+    cycles_ok = bool(np.array_equal(run.counters["cycles"], expected_counters(hw, ref)["cycles"]))
+    return {"vectors": len(xq), "bit_exact": exact, "cycle_model_exact": cycles_ok,
+            "wall_s": wall, "inferences_per_s": len(xq) / wall,
+            "simulator_real_s": sim_real,
+            "share_outside_simulator": (wall - sim_real) / wall}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--vectors", type=int, default=64)
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args()
+    compact, artifact, xq, ref = design_point(CONFIG := ROOT / "configs" / "compact.yaml",
+                                              [8, 16, 32], args.vectors)
+    libero, *_ = design_point(ROOT / "configs" / "neurovla_libero.yaml",
+                              [64, 128, 256, 512], min(args.vectors, 32))
+    record = {"benchmark": "accelerator", "compact": compact, "neurovla_libero": libero,
+              "cosim_verilator_compact": cosim_speed(artifact, xq, ref),
+              "config": str(CONFIG.relative_to(ROOT))}
+    text = json.dumps(record, indent=2)
+    print(text)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
