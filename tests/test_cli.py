@@ -16,7 +16,7 @@ from spinal_hw.cli import main
 
 from .conftest import CONFIGS, ROOT
 
-COMMANDS = ["init", "latents", "quantize", "run", "compare"]
+COMMANDS = ["init", "latents", "quantize", "run", "compare", "generate", "verify"]
 
 
 def cli(*args) -> int:
@@ -139,3 +139,34 @@ def test_make_demo_commands_are_the_readme_commands():
     assert "make demo" in readme and "make test" in readme
     assert "make test" in (ROOT / ".ci" / "run").read_text()
     assert os.access(ROOT / ".ci" / "run", os.X_OK)
+
+
+def test_rtl_backends_verify_and_generate(flow, capsys, tmp_path):
+    few = tmp_path / "few.npy"
+    np.save(few, np.load(flow / "x.npy")[:5])
+    assert cli("run", "--artifact", flow / "art", "--backend", "amaranth", "--latents", few,
+               "-o", tmp_path / "rtl.npz") == 0
+    assert cli("run", "--artifact", flow / "art", "--backend", "golden", "--latents", few,
+               "-o", tmp_path / "golden.npz") == 0
+    with np.load(tmp_path / "rtl.npz") as out:
+        assert out["cycles"].shape == (5,) and out["cycles"].min() > 0
+    capsys.readouterr()
+    assert cli("compare", tmp_path / "golden.npz", tmp_path / "rtl.npz", "--json") == 0
+    assert json.loads(capsys.readouterr().out)["bit_exact"] is True
+    assert cli("verify", "--artifact", flow / "art", "--sim", "amaranth", "--vectors", 3,
+               "--json") == 0
+    report = json.loads(capsys.readouterr().out)
+    for key in ("bit_exact", "vectors", "mismatches", "cycles_min", "cycles_mean",
+                "cycles_max", "cycle_model_exact", "latency_ms_at_clock", "clock_mhz"):
+        assert key in report, key
+    assert report["bit_exact"] and report["cycle_model_exact"] and report["vectors"] == 3
+    assert cli("generate", "--artifact", flow / "art", "-o", tmp_path / "v") == 0
+    assert (tmp_path / "v" / "spinal_accel.v").is_file()
+
+
+def test_generate_refuses_an_unbuildable_array_before_writing(flow, capsys, tmp_path):
+    cfg = tmp_path / "cols.yaml"
+    cfg.write_text("array:\n  columns: 0\n")
+    _expect_error(capsys, ["generate", "--artifact", flow / "art", "--config", cfg, "-o",
+                           tmp_path / "v"], "array.columns must be in [1, 4096], not 0",
+                  tmp_path / "v")

@@ -87,3 +87,21 @@ def test_waveforms_on_request(tmp_path):
           tmp_path, waves=waves)
     assert waves.stat().st_size > 1000
     assert "tokens__valid" in waves.read_text(errors="replace")
+
+
+def test_compact_config_1000_vectors_on_verilator(tmp_path):
+    """The committed design point (`make rtl`'s network) on 1000 random vectors."""
+    from neurovla_host.spinal import build_model
+    from quantize.quantizer import quantize_model
+    from spinal_hw.config import load_config
+
+    from .conftest import CONFIGS
+
+    config = load_config(CONFIGS / "compact.yaml")
+    net = config.network
+    model = build_model(net, 0)
+    artifact = quantize_model(model, config, synthetic_latents(256, net.timesteps, net.d_in, 0))
+    latents = synthetic_latents(1000, net.timesteps, net.d_in, 42)
+    run, ref = check(artifact, config.array, latents, "verilator", tmp_path, idle=0.1,
+                     backpressure=0.1, seed=5)
+    assert ref.spike_counts.sum() > 0 and run.counters["cycles"].min() > 0
