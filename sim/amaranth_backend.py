@@ -20,8 +20,8 @@ __all__ = ["run_amaranth"]
 
 
 def run_amaranth(hw: HardwareParams, xq: np.ndarray, *, idle: float = 0.0,
-                 backpressure: float = 0.0, seed: int = 0,
-                 max_cycles: int | None = None) -> RTLRun:
+                 backpressure: float = 0.0, seed: int = 0, max_cycles: int | None = None,
+                 waves: str | None = None) -> RTLRun:
     """Stream ``xq [N, T, d_in]`` through the accelerator, one inference after another.
 
     ``idle`` and ``backpressure`` are the probabilities that the host holds ``valid`` low on
@@ -80,5 +80,9 @@ def run_amaranth(hw: HardwareParams, xq: np.ndarray, *, idle: float = 0.0,
     sim = Simulator(dut)
     sim.add_clock(1e-6)
     sim.add_testbench(bench)
-    sim.run()
+    if waves:
+        with sim.write_vcd(str(waves)):
+            sim.run()
+    else:
+        sim.run()
     return RTLRun(actions, counters)

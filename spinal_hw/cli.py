@@ -150,8 +150,13 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     net = artifact.config.network
     xq, _ = golden.quantize_input(synthetic_latents(args.vectors, net.timesteps,
                                                     artifact.layers[0].n_in, args.seed))
+    if args.waves:
+        if not 0 <= args.vector < args.vectors:
+            raise SpinalError(f"--vector must be in [0, {args.vectors - 1}], not {args.vector}")
+        # One chosen vector, with a waveform: the view a designer opens in GTKWave or Surfer.
+        xq = xq[args.vector:args.vector + 1]
     ref = golden(xq)
-    run = run_rtl(args.sim, artifact, xq, array)
+    run = run_rtl(args.sim, artifact, xq, array, waves=args.waves)
     expect = expected_counters(hw, ref)
     action_mismatch = int(np.count_nonzero(run.actions_int != ref.actions_int))
     spike_mismatch = int(np.count_nonzero(run.counters["spike_counts"] != ref.spike_counts))
@@ -159,7 +164,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     perf = performance(hw, expect_active(ref), np.stack([r.nonzero_inputs for r in ref.layers],
                                                         axis=1))
     out = {
-        "sim": args.sim, "vectors": args.vectors,
+        "sim": args.sim, "vectors": len(xq),
         "bit_exact": action_mismatch == 0 and spike_mismatch == 0,
         "mismatches": action_mismatch + spike_mismatch,
         "action_mismatches": action_mismatch, "spike_count_mismatches": spike_mismatch,
@@ -172,6 +177,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         "pes": perf["pes"], "utilisation": perf["utilisation"],
         "utilisation_spiking_layers": perf["utilisation_spiking_layers"],
         "cycles_over_roofline": perf["cycles_over_roofline"],
+        "waves": args.waves,
     }
     if args.json:
         print(json.dumps(out))
@@ -312,6 +318,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--config", default=None,
                    help="YAML whose 'array' section overrides the artifact's")
+    p.add_argument("--waves", default=None,
+                   help="dump a waveform (.vcd; .fst on icarus) of vector --vector only")
+    p.add_argument("--vector", type=int, default=0, help="the vector --waves records")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_verify)
 

@@ -160,6 +160,10 @@ def test_rtl_backends_verify_and_generate(flow, capsys, tmp_path):
                 "cycles_max", "cycle_model_exact", "latency_ms_at_clock", "clock_mhz"):
         assert key in report, key
     assert report["bit_exact"] and report["cycle_model_exact"] and report["vectors"] == 3
+    assert cli("verify", "--artifact", flow / "art", "--sim", "amaranth", "--vectors", 5,
+               "--vector", 3, "--waves", tmp_path / "v3.vcd", "--json") == 0
+    assert json.loads(capsys.readouterr().out)["vectors"] == 1
+    assert "tokens__valid" in (tmp_path / "v3.vcd").read_text()
     assert cli("generate", "--artifact", flow / "art", "-o", tmp_path / "v") == 0
     assert (tmp_path / "v" / "spinal_accel.v").is_file()
 
