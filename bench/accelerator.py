@@ -1,7 +1,8 @@
 """Accelerator benchmark: cycles, latency, utilisation and roofline per config, plus the
 co-simulation speed of the Verilator backend.
 
-Usage: ``.venv/bin/python bench/accelerator.py [--vectors 64] [--json OUT]``.
+Usage: ``.venv/bin/python bench/accelerator.py [--vectors 64] [--cosim-vectors 1000]
+[--json OUT]``.
 
 Cycles come from the cycle model on the golden model's activity (the tests hold the cycle
 model equal to the RTL's counter on every vector); the compact config is also run on
@@ -75,15 +76,22 @@ def cosim_speed(artifact, xq, ref) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--vectors", type=int, default=64)
+    parser.add_argument("--vectors", type=int, default=64,
+                        help="vectors for the activity of each design point")
+    parser.add_argument("--cosim-vectors", type=int, default=1000,
+                        help="vectors of the timed Verilator co-simulation")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
-    compact, artifact, xq, ref = design_point(CONFIG := ROOT / "configs" / "compact.yaml",
+    compact, artifact, _, _ = design_point(CONFIG := ROOT / "configs" / "compact.yaml",
                                               [8, 16, 32], args.vectors)
     libero, *_ = design_point(ROOT / "configs" / "neurovla_libero.yaml",
                               [64, 128, 256, 512], min(args.vectors, 32))
+    golden = GoldenModel(artifact)
+    net = artifact.config.network
+    xq_c, _ = golden.quantize_input(synthetic_latents(args.cosim_vectors, net.timesteps,
+                                                      net.d_in, 2))
     record = {"benchmark": "accelerator", "compact": compact, "neurovla_libero": libero,
-              "cosim_verilator_compact": cosim_speed(artifact, xq, ref),
+              "cosim_verilator_compact": cosim_speed(artifact, xq_c, golden(xq_c)),
               "config": str(CONFIG.relative_to(ROOT))}
     text = json.dumps(record, indent=2)
     print(text)

@@ -1,25 +1,23 @@
-"""cocotb test module for ``spinal_tb`` (sim/harness.py): clock, reset, wait for ``finished``.
+"""cocotb test module for ``spinal_tb`` (sim/harness.py): reset, then wait for ``finished``.
 
-Everything per cycle happens in the simulator; Python only starts the clock, applies the
+Everything per cycle happens in the simulator, the clock included; Python only applies the
 resets the parameters ask for and waits for the harness to finish.
 """
 
 from __future__ import annotations
 
 import cocotb
-from cocotb.clock import Clock
 from cocotb.triggers import ClockCycles, RisingEdge, with_timeout
 
 from sim.runner import load_params
 
-PERIOD_NS = 50  # 20 MHz; only the cycle count matters to the bench
+PERIOD_NS = 50  # the harness's own clock (sim/harness.py); only cycle counts matter
 
 
 @cocotb.test()
 async def run_vectors(dut):
     """Run every vector of ``vectors.hex``; optionally reset once in the middle."""
     params = load_params()
-    Clock(dut.clk, PERIOD_NS, unit="ns").start()
     dut.rst.value = 1
     await ClockCycles(dut.clk, 2)
     dut.rst.value = 0

@@ -162,7 +162,9 @@ def verilator_env(base: Mapping[str, str] | None = None) -> dict[str, str]:
     env = dict(os.environ if base is None else base)
     env.pop("VERILATOR_ROOT", None)
     env["PATH"] = os.pathsep.join(p for p in (str(verilator_bin_dir()), env.get("PATH", "")) if p)
-    flags = [env.get("MAKEFLAGS", ""), "CFG_CXXFLAGS_PCH_I=-include"]
+    # The same build also leaves the coroutine flag empty, which --timing designs need.
+    flags = [env.get("MAKEFLAGS", ""), "CFG_CXXFLAGS_PCH_I=-include",
+             "CFG_CXXFLAGS_COROUTINES=-fcoroutines"]
     if shutil.which("ccache", path=env.get("PATH")):
         # Every build recompiles Verilator's and cocotb's runtime: ccache makes that free.
         flags.append("OBJCACHE=ccache")

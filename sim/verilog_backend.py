@@ -60,8 +60,8 @@ def run_verilog(artifact: Artifact, xq: np.ndarray, simulator: str, *,
     par = info["parameters"]
     capacity = max(16, 1 << (n - 1).bit_length())
     (gen / "spinal_tb.v").write_text(render_harness(info, capacity))
-    # Verilator ignores the generator's one "initial #1" (it orders time 0 itself).
-    extra = ("--no-timing",) if simulator == "verilator" else ()
+    # The harness clocks itself with a delay loop, which Verilator runs in --timing mode.
+    extra = ("--timing",) if simulator == "verilator" else ()
     if simulator == "verilator" and not optimize:
         extra += ("-CFLAGS", "-O0")
     built = runner.build([gen / f"{TOP}.v", gen / "spinal_tb.v"], "spinal_tb",
