@@ -34,8 +34,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
+from spinal_hw.config import read_yaml
 from spinal_hw.errors import ConfigError, DatasetError
 
 __all__ = [
@@ -470,18 +470,7 @@ def mapping_from_dict(data: Any, source: str) -> DatasetMapping:
 
 def load_mapping(path: str | Path) -> DatasetMapping:
     """Load and validate a mapping YAML file."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read mapping ({err.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"{path}: not valid YAML{where}") from None
-    return mapping_from_dict(data, str(path))
+    return mapping_from_dict(read_yaml(path, "mapping"), str(path))
 
 
 def match_mapping(dataset: LeRobotDataset, directory: str | Path | None = None

@@ -252,22 +252,27 @@ def config_from_dict(data: Any, source: str) -> Config:
     return Config(**parts)
 
 
-def load_config(path: str | Path | None) -> Config:
-    """Load and validate a YAML config; ``None`` gives the defaults."""
-    if path is None:
-        return Config()
+def read_yaml(path: str | Path, what: str) -> Any:
+    """Parse a YAML file; an unreadable file or bad YAML is a one-line :class:`ConfigError`
+    naming the file (and the line) and ``what`` it should have been."""
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as err:
-        raise ConfigError(f"{path}: cannot read config ({err.strerror})") from None
+        raise ConfigError(f"{path}: cannot read {what} ({err.strerror})") from None
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
         raise ConfigError(f"{path}: not valid YAML{where}") from None
-    return config_from_dict(data, str(path))
+
+
+def load_config(path: str | Path | None) -> Config:
+    """Load and validate a YAML config; ``None`` gives the defaults."""
+    if path is None:
+        return Config()
+    return config_from_dict(read_yaml(path, "config"), str(path))
 
 
 def ceil_log2(n: int) -> int:

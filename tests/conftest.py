@@ -51,6 +51,18 @@ def quantised(net: NetworkConfig, seed: int, numerics=None, gain: float = 3.0,
     return model, quantize_model(model, config, x)
 
 
+def saturating(artifact):
+    """``artifact`` with its input layer pushed against the membrane rails: biases near the
+    top, no leak, thresholds at the top, so that saturation counters must count."""
+    top = 1 << (artifact.config.numerics.membrane_bits - 1)
+    first = artifact.layers[0]
+    hot = dataclasses.replace(
+        first, bias=np.full_like(first.bias, top - 3),
+        beta=np.full_like(first.beta, 1 << artifact.config.numerics.beta_frac_bits),
+        threshold=np.full_like(first.threshold, top - 1))
+    return dataclasses.replace(artifact, layers=(hot, *artifact.layers[1:]))
+
+
 @pytest.fixture(scope="session")
 def compact_config() -> Config:
     return load_config(CONFIGS / "compact.yaml")

@@ -16,7 +16,7 @@ from spinal_hw.core import SpinalAccelerator
 from spinal_hw.cycle_model import expected_counters
 from spinal_hw.params import HardwareParams
 
-from .conftest import quantised, random_network
+from .conftest import quantised, random_network, saturating
 
 
 def rtl_equals_golden(artifact, columns, latents, **knobs):
@@ -67,16 +67,9 @@ def test_idle_cycles_and_back_pressure_change_nothing():
 
 
 def test_saturation_counters_match_the_golden_model():
-    import dataclasses
-
     net = NetworkConfig(d_in=4, hidden=6, blocks=1, integrator=5, d_out=2, timesteps=3)
     _, artifact = quantised(net, 2)
-    top = 1 << (artifact.config.numerics.membrane_bits - 1)
-    first = artifact.layers[0]
-    hot = dataclasses.replace(first, bias=np.full_like(first.bias, top - 3),
-                              beta=np.full_like(first.beta, 1 << 12),
-                              threshold=np.full_like(first.threshold, top - 1))
-    artifact = dataclasses.replace(artifact, layers=(hot, *artifact.layers[1:]))
+    artifact = saturating(artifact)
     run, _ = rtl_equals_golden(artifact, 3, synthetic_latents(3, 3, 4, 0))
     assert run.counters["sat_membrane"].sum() > 0
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 import torch
@@ -15,7 +13,7 @@ from quantize.golden import GoldenModel
 from spinal_hw.config import NetworkConfig, load_config
 from spinal_hw.errors import InputError
 
-from .conftest import CONFIGS, quantised, random_network
+from .conftest import CONFIGS, quantised, random_network, saturating
 
 
 def assert_bit_exact(artifact: Artifact, latents: np.ndarray) -> dict:
@@ -78,12 +76,7 @@ def test_golden_equals_emulation_on_the_full_upstream_topology():
 def test_saturation_is_counted_identically():
     net = NetworkConfig(d_in=6, hidden=10, blocks=1, integrator=8, d_out=3, timesteps=4)
     _, artifact = quantised(net, 5)
-    lo_hi = 1 << (artifact.config.numerics.membrane_bits - 1)
-    first = artifact.layers[0]
-    hot = dataclasses.replace(first, bias=np.full_like(first.bias, lo_hi - 3),
-                              beta=np.full_like(first.beta, 1 << 12),
-                              threshold=np.full_like(first.threshold, lo_hi - 1))
-    artifact = dataclasses.replace(artifact, layers=(hot, *artifact.layers[1:]))
+    artifact = saturating(artifact)
     stats = assert_bit_exact(artifact, synthetic_latents(50, 4, 6, 0))
     assert stats["sat"] > 0
 
