@@ -35,7 +35,8 @@ test: setup lint
 	$(BIN)/pytest -n 2 -q
 
 # The main job. Until the co-simulation lands it runs the quantise-and-compare flow:
-# a trained-like checkpoint -> artifact + report -> float / emulation / golden -> compare.
+# a trained-like checkpoint -> artifact + report -> float / emulation / golden -> compare,
+# then the artifact's Verilog, verified bit for bit against the golden model on Verilator.
 demo: setup
 	@mkdir -p $(DEMO)
 	$(BIN)/spinal-hw init --config $(CONFIG) --seed 0 --teacher-steps 600 -o $(DEMO)/spinal.pt
@@ -47,7 +48,9 @@ demo: setup
 	$(BIN)/spinal-hw compare $(DEMO)/golden.npz $(DEMO)/emulation.npz
 	@$(BIN)/spinal-hw compare $(DEMO)/golden.npz $(DEMO)/float.npz || \
 	  echo "  (float vs integer is not bit-exact by design: its bound is the report above)"
-	@echo "demo outputs in $(DEMO)/ (report figure: $(DEMO)/artifact/report.png)"
+	$(BIN)/spinal-hw generate --artifact $(DEMO)/artifact -o $(DEMO)/rtl
+	$(BIN)/spinal-hw verify --artifact $(DEMO)/artifact --sim verilator --vectors 100
+	@echo "demo outputs in $(DEMO)/ (report figure: $(DEMO)/artifact/report.png, Verilog: $(DEMO)/rtl)"
 
 # The committed RTL of configs/compact.yaml: an untrained (upstream-initialised, seed 0)
 # network, so that regeneration is exact on any machine. tests/test_generate.py checks it.
