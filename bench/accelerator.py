@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import re
 import time
 from pathlib import Path
 
 import numpy as np
+from _record import emit
 
 from neurovla_host.latents import synthetic_latents
 from neurovla_host.spinal import build_model
@@ -93,11 +93,7 @@ def main() -> None:
     record = {"benchmark": "accelerator", "compact": compact, "neurovla_libero": libero,
               "cosim_verilator_compact": cosim_speed(artifact, xq_c, golden(xq_c)),
               "config": str(CONFIG.relative_to(ROOT))}
-    text = json.dumps(record, indent=2)
-    print(text)
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(text + "\n")
+    emit(record, args.json)
 
 
 if __name__ == "__main__":

@@ -14,13 +14,13 @@ for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[var] = "1"
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import platform  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
+from _record import emit  # noqa: E402
 
 from neurovla_host.latents import synthetic_latents  # noqa: E402
 from neurovla_host.spinal import build_model  # noqa: E402
@@ -72,11 +72,7 @@ def main() -> None:
         "machine": platform.processor() or platform.machine(),
         "numpy": np.__version__, "torch": torch.__version__,
     }
-    text = json.dumps(record, indent=2)
-    print(text)
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(text + "\n")
+    emit(record, args.json)
 
 
 if __name__ == "__main__":

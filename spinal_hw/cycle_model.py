@@ -17,7 +17,8 @@ from .gain import GainUnit
 from .neuron import NeuronUnit
 from .params import HardwareParams, LayerHW
 
-__all__ = ["layer_cycles", "performance", "predict_cycles"]
+__all__ = ["expected_counters", "layer_cycle_table", "layer_cycles", "performance",
+           "predict_cycles"]
 
 
 def _gain_cycles(hw: HardwareParams, layer: LayerHW) -> int:
@@ -42,11 +43,16 @@ def layer_cycles(hw: HardwareParams, layer: LayerHW, active_inputs: int) -> int:
     return 1 + _gain_cycles(hw, layer) + tiles
 
 
+def layer_cycle_table(hw: HardwareParams, active_inputs: np.ndarray) -> np.ndarray:
+    """``cycles[N, layers]`` of each layer for ``active_inputs[N, layers]``."""
+    active_inputs = np.atleast_2d(active_inputs)
+    return np.array([[layer_cycles(hw, layer, row[layer.index]) for layer in hw.layers]
+                     for row in active_inputs], dtype=np.int64)
+
+
 def predict_cycles(hw: HardwareParams, active_inputs: np.ndarray) -> np.ndarray:
     """``cycles[N]`` for ``active_inputs[N, layers]`` (the golden model's activity)."""
-    active_inputs = np.atleast_2d(active_inputs)
-    return np.array([sum(layer_cycles(hw, layer, row[layer.index]) for layer in hw.layers)
-                     for row in active_inputs], dtype=np.int64)
+    return layer_cycle_table(hw, active_inputs).sum(axis=1)
 
 
 def performance(hw: HardwareParams, active_inputs: np.ndarray,
@@ -57,11 +63,12 @@ def performance(hw: HardwareParams, active_inputs: np.ndarray,
     them by the PEs, the memory bound is the weight rows read (one per active input per
     tile, one row per cycle). Utilisation is useful accumulates / (PEs x cycles).
     """
-    cycles = predict_cycles(hw, active_inputs).astype(np.float64)
+    per_layer = layer_cycle_table(hw, active_inputs).astype(np.float64)
+    cycles = per_layer.sum(axis=1)
+    spiking_cycles = per_layer[:, 1:].sum(axis=1)
     pes = hw.rows * hw.array.columns
     useful = np.zeros(len(cycles))
     rows = np.zeros(len(cycles))
-    spiking_cycles = np.zeros(len(cycles))
     spiking_useful = np.zeros(len(cycles))
     for layer in hw.layers:
         acts = np.array([active_rows(layer, a) for a in active_inputs[:, layer.index]])
@@ -70,8 +77,6 @@ def performance(hw: HardwareParams, active_inputs: np.ndarray,
         rows += acts * layer.tiles
         if layer.index > 0:
             spiking_useful += u
-            spiking_cycles += [layer_cycles(hw, layer, a) for a in active_inputs[:,
-                                                                                layer.index]]
     bound = np.maximum(useful / pes, rows)
     return {
         "pes": pes,
