@@ -18,6 +18,7 @@ PERIOD_NS = 50  # the harness's own clock (sim/harness.py); only cycle counts ma
 async def run_vectors(dut):
     """Run every vector of ``vectors.hex``; optionally reset once in the middle."""
     params = load_params()
+    dut.reload.value = 0
     dut.rst.value = 1
     await ClockCycles(dut.clk, 2)
     dut.rst.value = 0

@@ -1,7 +1,8 @@
 """The Verilog test harness around ``spinal_accel``: vectors in, results out, no Python per cycle.
 
 ``spinal_tb`` reads every input vector from ``vectors.hex`` and its knobs from
-``knobs.hex`` (both in the simulator's working directory) at time 0, streams the vectors
+``knobs.hex`` (both in the simulator's working directory) at time 0 and again on each
+rising edge of ``reload`` (a persistent session loads the next batch so), streams the vectors
 into the accelerator with pseudo-random idle cycles, takes the actions with pseudo-random
 back-pressure, records the event counters after each inference, and when the last
 inference is done writes ``results.hex`` and ``counters.hex`` and raises ``finished``. A
@@ -48,6 +49,7 @@ def render_harness(info: dict[str, Any], capacity: int) -> str:
 `timescale 1ns/1ps
 module spinal_tb (
   input rst,
+  input reload,
   output reg finished
 );
   // The harness clocks itself, so no Python runs per cycle (20 MHz: 50 ns period).
@@ -61,6 +63,11 @@ module spinal_tb (
   reg [{cw - 1}:0] cnt [0:CAP-1];
   reg [31:0] knobs [0:{len(KNOBS) - 1}];
   initial begin
+    $readmemh("knobs.hex", knobs);
+    $readmemh("vectors.hex", vec);
+  end
+  // A session (sim/session.py) writes the next batch's files and pulses reload under reset.
+  always @(posedge reload) begin
     $readmemh("knobs.hex", knobs);
     $readmemh("vectors.hex", vec);
   end

@@ -71,8 +71,8 @@ from xml.etree import ElementTree
 from sim import tools
 from spinal_hw.errors import SimulatorError
 
-__all__ = ["Build", "SimResult", "TestResult", "build", "default_cache_dir", "load_params",
-           "parse_results", "run", "simulate"]
+__all__ = ["Build", "Running", "SimResult", "TestResult", "build", "default_cache_dir", "launch",
+           "load_params", "parse_results", "run", "simulate"]
 
 PathLike = str | os.PathLike[str]
 WaveFormat = Literal["vcd", "fst"]
@@ -344,29 +344,35 @@ def _child_env(simulator: str, python_path: Sequence[PathLike]) -> dict[str, str
     return env
 
 
+def _start_child(phase: str, spec: dict, spec_path: Path, log_path: Path,
+                 env: dict[str, str]) -> subprocess.Popen:
+    """Start this module's ``_child_main`` on ``spec`` in its own process group."""
+    spec_path.write_text(json.dumps(spec, indent=1))
+    with open(log_path, "w") as log:
+        return subprocess.Popen([sys.executable, "-m", "sim.runner", phase, str(spec_path)],
+                                stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                env=env, cwd=spec_path.parent, start_new_session=True)
+
+
 def _run_child(phase: str, spec: dict, spec_path: Path, log_path: Path, env: dict[str, str],
                deadline: _Deadline, what: str) -> int:
     """Run this module's ``_child_main`` on ``spec``; kill its process group past the deadline."""
-    spec_path.write_text(json.dumps(spec, indent=1))
     left = deadline.left()
     if left <= 0:
         raise SimulatorError(f"{what}: no time left of the {deadline.timeout_s:g} s wall-clock "
                              f"timeout before the {phase} started")
-    with open(log_path, "w") as log:
-        proc = subprocess.Popen([sys.executable, "-m", "sim.runner", phase, str(spec_path)],
-                                stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                env=env, cwd=spec_path.parent, start_new_session=True)
-        try:
-            return proc.wait(timeout=left)
-        except subprocess.TimeoutExpired:
-            _kill_group(proc)
-            raise SimulatorError(
-                f"{what}: {phase} ran past the {deadline.timeout_s:g} s wall-clock timeout "
-                f"and was killed (log: {log_path})") from None
-        except BaseException:
-            # Ctrl-C or a pytest timeout in the parent must not leave a simulator running.
-            _kill_group(proc)
-            raise
+    proc = _start_child(phase, spec, spec_path, log_path, env)
+    try:
+        return proc.wait(timeout=left)
+    except subprocess.TimeoutExpired:
+        _kill_group(proc)
+        raise SimulatorError(
+            f"{what}: {phase} ran past the {deadline.timeout_s:g} s wall-clock timeout "
+            f"and was killed (log: {log_path})") from None
+    except BaseException:
+        # Ctrl-C or a pytest timeout in the parent must not leave a simulator running.
+        _kill_group(proc)
+        raise
 
 
 def _group_alive(pgid: int) -> bool:
@@ -578,48 +584,133 @@ def simulate(built: Build, test_module: str, *, test_params: Mapping[str, Any] |
         For a waveform path of another format, or one the build cannot write.
     """
     deadline = _RUN_DEADLINE.get() or _Deadline(timeout_s)
-    wave_path = Path(waves).resolve() if waves is not None else None
-    if wave_path is not None:
-        fmt = _wave_format(wave_path)
-        if built.waves is None or (built.simulator == "verilator" and built.waves != fmt):
-            raise ValueError(f"build {built.build_dir.name} cannot write {fmt} waveforms: "
-                             f"build it with waves={fmt!r}")
-        wave_path.parent.mkdir(parents=True, exist_ok=True)
+    job = _SimJob.create(built, test_module, test_params, testcase, waves, test_dir,
+                         extra_env, seed)
+    rc = _run_child("simulation", job.spec, job.run_dir / "test_spec.json", job.log,
+                    _child_env(built.simulator, python_path), deadline, job.what)
+    return job.result(rc)
+
+
+@dataclass(frozen=True)
+class _SimJob:
+    """One simulation's files and child spec, shared by :func:`simulate` and :func:`launch`."""
+
+    built: Build
+    test_module: str
+    spec: dict
+    run_dir: Path
+    results_xml: Path
+    log: Path
+    wave_path: Path | None
+    what: str
+
+    @classmethod
+    def create(cls, built: Build, test_module: str, test_params: Mapping[str, Any] | None,
+               testcase: str | Sequence[str] | None, waves: PathLike | None,
+               test_dir: PathLike | None, extra_env: Mapping[str, str] | None,
+               seed: int | None) -> _SimJob:
+        wave_path = Path(waves).resolve() if waves is not None else None
+        if wave_path is not None:
+            fmt = _wave_format(wave_path)
+            if built.waves is None or (built.simulator == "verilator" and built.waves != fmt):
+                raise ValueError(f"build {built.build_dir.name} cannot write {fmt} waveforms: "
+                                 f"build it with waves={fmt!r}")
+            wave_path.parent.mkdir(parents=True, exist_ok=True)
+            with contextlib.suppress(FileNotFoundError):
+                wave_path.unlink()
+        if test_dir is None:
+            runs = built.build_dir.parent / "runs"
+            runs.mkdir(parents=True, exist_ok=True)
+            run_dir = Path(tempfile.mkdtemp(prefix=f"{built.toplevel}-", dir=runs))
+        else:
+            run_dir = Path(test_dir).resolve()
+            run_dir.mkdir(parents=True, exist_ok=True)
+        params_path = run_dir / "params.json"
+        params_path.write_text(json.dumps(dict(test_params or {})))
+        results_xml = run_dir / "results.xml"
         with contextlib.suppress(FileNotFoundError):
-            wave_path.unlink()
-    if test_dir is None:
-        runs = built.build_dir.parent / "runs"
-        runs.mkdir(parents=True, exist_ok=True)
-        run_dir = Path(tempfile.mkdtemp(prefix=f"{built.toplevel}-", dir=runs))
-    else:
-        run_dir = Path(test_dir).resolve()
-        run_dir.mkdir(parents=True, exist_ok=True)
-    params_path = run_dir / "params.json"
-    params_path.write_text(json.dumps(dict(test_params or {})))
-    results_xml = run_dir / "results.xml"
-    with contextlib.suppress(FileNotFoundError):
-        results_xml.unlink()
-    env_extra = dict(extra_env or {})
-    env_extra[PARAMS_ENV] = str(params_path)
-    spec = {"simulator": built.simulator, "toplevel": built.toplevel,
-            "build_dir": str(built.build_dir), "test_dir": str(run_dir),
-            "test_module": test_module, "results_xml": str(results_xml),
-            "testcase": [testcase] if isinstance(testcase, str) else
-            (list(testcase) if testcase is not None else None),
-            "extra_env": env_extra, "seed": seed, "timescale": list(built.timescale),
-            "waves": str(wave_path) if wave_path else None,
-            "wave_format": _wave_format(wave_path) if wave_path else None}
-    what = f"{built.simulator} simulation of {test_module} on {built.toplevel}"
-    log = run_dir / "sim.log"
-    rc = _run_child("simulation", spec, run_dir / "test_spec.json", log,
-                    _child_env(built.simulator, python_path), deadline, what)
-    if not results_xml.is_file():
-        detail = _last_error_line(log)
-        raise SimulatorError(f"{what} ended without results (exit {rc}): "
-                             f"{detail or 'no output'} (log: {log})")
-    tests = parse_results(results_xml)
-    return SimResult(built, test_module, tests, results_xml, log, run_dir,
-                     wave_path if wave_path and wave_path.is_file() else None, rc)
+            results_xml.unlink()
+        env_extra = dict(extra_env or {})
+        env_extra[PARAMS_ENV] = str(params_path)
+        spec = {"simulator": built.simulator, "toplevel": built.toplevel,
+                "build_dir": str(built.build_dir), "test_dir": str(run_dir),
+                "test_module": test_module, "results_xml": str(results_xml),
+                "testcase": [testcase] if isinstance(testcase, str) else
+                (list(testcase) if testcase is not None else None),
+                "extra_env": env_extra, "seed": seed, "timescale": list(built.timescale),
+                "waves": str(wave_path) if wave_path else None,
+                "wave_format": _wave_format(wave_path) if wave_path else None}
+        what = f"{built.simulator} simulation of {test_module} on {built.toplevel}"
+        return cls(built, test_module, spec, run_dir, results_xml, run_dir / "sim.log",
+                   wave_path, what)
+
+    def result(self, rc: int) -> SimResult:
+        if not self.results_xml.is_file():
+            detail = _last_error_line(self.log)
+            raise SimulatorError(f"{self.what} ended without results (exit {rc}): "
+                                 f"{detail or 'no output'} (log: {self.log})")
+        tests = parse_results(self.results_xml)
+        wave = self.wave_path if self.wave_path and self.wave_path.is_file() else None
+        return SimResult(self.built, self.test_module, tests, self.results_xml, self.log,
+                         self.run_dir, wave, rc)
+
+
+class Running:
+    """A simulation started by :func:`launch` that runs until its cocotb test returns.
+
+    The caller talks to the test (a socket, files in ``run_dir``) while it runs, then calls
+    :meth:`wait`; :meth:`kill` ends the whole process group (simulator included).
+    """
+
+    def __init__(self, job: _SimJob, proc: subprocess.Popen):
+        self._job, self._proc = job, proc
+
+    @property
+    def run_dir(self) -> Path:
+        """Where the simulation runs."""
+        return self._job.run_dir
+
+    @property
+    def log(self) -> Path:
+        """Everything the simulator and cocotb printed so far."""
+        return self._job.log
+
+    def alive(self) -> bool:
+        """Whether the child (and with it the simulator) still runs."""
+        return self._proc.poll() is None
+
+    def last_error(self) -> str:
+        """The first error line of the log, or its last line."""
+        return _last_error_line(self._job.log)
+
+    def wait(self, timeout_s: float) -> SimResult:
+        """Wait for the simulation to end (killing it past ``timeout_s``) and parse results."""
+        try:
+            rc = self._proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.kill()
+            raise SimulatorError(f"{self._job.what} did not end within {timeout_s:g} s and "
+                                 f"was killed (log: {self._job.log})") from None
+        return self._job.result(rc)
+
+    def kill(self) -> None:
+        """End the simulation's process group now."""
+        _kill_group(self._proc)
+
+
+def launch(built: Build, test_module: str, *, test_params: Mapping[str, Any] | None = None,
+           test_dir: PathLike | None = None, extra_env: Mapping[str, str] | None = None,
+           python_path: Sequence[PathLike] = (), seed: int | None = None) -> Running:
+    """Start the cocotb ``test_module`` on a build without waiting for it.
+
+    For long-lived benches that serve requests (:class:`sim.session.RTLSession`); the
+    parameters are those of :func:`simulate`.
+    """
+    job = _SimJob.create(built, test_module, test_params, None, None, test_dir, extra_env,
+                         seed)
+    proc = _start_child("simulation", job.spec, job.run_dir / "test_spec.json", job.log,
+                        _child_env(built.simulator, python_path))
+    return Running(job, proc)
 
 
 def run(sources: Sequence[PathLike], toplevel: str, test_module: str, *,

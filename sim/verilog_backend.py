@@ -1,7 +1,7 @@
 """Run the generated Verilog on Icarus or Verilator through the cocotb harness.
 
-The design and the harness are regenerated from the artifact on every call (cheap); the
-runner caches the simulator build by content, so a second call with the same design only
+The design and the harness are regenerated from the artifact on every call; the runner
+caches the simulator build by content, so a second call with the same design only
 simulates. Inputs go in as ``vectors.hex``, results come back as ``results.hex`` and
 ``counters.hex``: nothing crosses the Python boundary per cycle.
 """
@@ -9,7 +9,9 @@ simulates. Inputs go in as ``vectors.hex``, results come back as ``results.hex``
 from __future__ import annotations
 
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -22,7 +24,8 @@ from . import runner
 from .harness import KNOBS, counter_layout, render_harness
 from .results import RTLRun
 
-__all__ = ["SIMULATORS", "run_verilog"]
+__all__ = ["SIMULATORS", "Prepared", "capacity_for", "prepare", "read_outputs", "run_verilog",
+           "timeout_cycles", "write_inputs"]
 
 SIMULATORS = ("icarus", "verilator")
 
@@ -41,24 +44,35 @@ def _read_hex(path: Path) -> list[int]:
             if line and not line.startswith("//")]
 
 
-def run_verilog(artifact: Artifact, xq: np.ndarray, simulator: str, *,
-                array: ArrayConfig | None = None, idle: float = 0.0,
-                backpressure: float = 0.0, seed: int = 1, reset_at: int | None = None,
-                waves: str | Path | None = None, timeout_s: float = 600.0,
-                work_dir: str | Path | None = None, optimize: bool = True) -> RTLRun:
-    """Run ``xq [N, T, d_in]`` through the Verilog of ``artifact`` on ``simulator``.
+def timeout_cycles(info: dict[str, Any], steps: int, n: int, slack: float = 0.0) -> float:
+    """A generous bound on the harness's cycles for ``n`` vectors (done never rising is a bug)."""
+    par = info["parameters"]
+    per_vector = 10 * (steps * (par["token_words"] + par["action_words"]) + 4 * sum(
+        layer["tiles"] * (layer["n_in"] + par["rows"] + par["columns"] + 1200)
+        for layer in info["layers"]))
+    return per_vector * (n + 1) / max(1e-3, 1 - slack)
 
-    ``optimize=False`` compiles Verilator's C++ at ``-O0``: quicker to build, slower to run,
-    the right trade for many small test designs.
-    """
+
+@dataclass(frozen=True)
+class Prepared:
+    """The generated design, its harness and the simulator build for one artifact."""
+
+    info: dict[str, Any]
+    built: runner.Build
+    work: Path
+    capacity: int
+
+
+def prepare(artifact: Artifact, simulator: str, capacity: int, *,
+            array: ArrayConfig | None = None, waves: str | None = None,
+            timeout_s: float = 600.0, work_dir: str | Path | None = None,
+            optimize: bool = True) -> Prepared:
+    """Generate the Verilog and a harness for ``capacity`` vectors, and build (or reuse) it."""
     if simulator not in SIMULATORS:
         raise SimulatorError(f"unknown simulator {simulator!r} (expected one of {SIMULATORS})")
-    n, steps, _ = xq.shape
     work = Path(work_dir) if work_dir else Path(tempfile.mkdtemp(prefix="spinal-rtl-"))
     gen = work / "rtl"
     info = generate(artifact, gen, array)
-    par = info["parameters"]
-    capacity = max(16, 1 << (n - 1).bit_length())
     (gen / "spinal_tb.v").write_text(render_harness(info, capacity))
     # The harness clocks itself with a delay loop, which Verilator runs in --timing mode.
     extra = ("--timing",) if simulator == "verilator" else ()
@@ -66,27 +80,32 @@ def run_verilog(artifact: Artifact, xq: np.ndarray, simulator: str, *,
         extra += ("-CFLAGS", "-O0")
     built = runner.build([gen / f"{TOP}.v", gen / "spinal_tb.v"], "spinal_tb",
                          simulator=simulator, timeout_s=timeout_s, build_args=extra,
-                         waves=Path(waves).suffix.lstrip(".").lower() if waves else None)
-    run_dir = work / f"run-{simulator}"
+                         waves=waves)
+    return Prepared(info, built, work, capacity)
+
+
+def capacity_for(n: int) -> int:
+    """Harness capacity for ``n`` vectors: a power of two, so that nearby sizes share a build."""
+    return max(16, 1 << (max(n, 1) - 1).bit_length())
+
+
+def write_inputs(run_dir: Path, info: dict[str, Any], xq: np.ndarray, *, idle: float = 0.0,
+                 backpressure: float = 0.0, seed: int = 1) -> None:
+    """``vectors.hex`` and ``knobs.hex`` for the harness, in its working directory."""
     run_dir.mkdir(parents=True, exist_ok=True)
-    ib, mb = par["input_bits"], par["membrane_bits"]
-    mask = (1 << ib) - 1
-    (run_dir / "vectors.hex").write_text(
-        "".join(f"{int(w) & mask:x}\n" for w in xq.reshape(-1)))
-    knobs = {"vectors": n, "idle": round(256 * idle), "backpressure": round(256 * backpressure),
-             "seed": seed}
+    mask = (1 << info["parameters"]["input_bits"]) - 1
+    words = xq.reshape(-1) if xq.size else np.zeros(1, dtype=np.int64)
+    (run_dir / "vectors.hex").write_text("".join(f"{int(w) & mask:x}\n" for w in words))
+    knobs = {"vectors": xq.shape[0], "idle": round(256 * idle),
+             "backpressure": round(256 * backpressure), "seed": seed}
     (run_dir / "knobs.hex").write_text("".join(f"{knobs[k]:x}\n" for k in KNOBS))
-    # Generous: the harness's own cycle count is bounded by the work per vector.
-    per_vector = 10 * (steps * (par["token_words"] + par["action_words"]) + 4 * sum(
-        layer["tiles"] * (layer["n_in"] + par["rows"] + par["columns"] + 1200)
-        for layer in info["layers"]))
-    result = runner.simulate(
-        built, "sim.cocotb_bench", test_dir=run_dir, waves=waves, timeout_s=timeout_s,
-        test_params={"vectors": n, "reset_at": reset_at,
-                     "timeout_cycles": per_vector * (n + 1) / max(1e-3, 1 - max(idle,
-                                                                             backpressure))})
-    result.check()
-    actions = _signed(np.array(_read_hex(run_dir / "results.hex"), dtype=np.int64), mb)
+
+
+def read_outputs(run_dir: Path, info: dict[str, Any], n: int, steps: int) -> RTLRun:
+    """The actions and counters the harness wrote for ``n`` vectors of ``steps`` steps."""
+    par = info["parameters"]
+    actions = _signed(np.array(_read_hex(run_dir / "results.hex"), dtype=np.int64),
+                      par["membrane_bits"])
     d_out = par["action_words"] // steps
     counters: dict[str, np.ndarray] = {}
     bundle = _read_hex(run_dir / "counters.hex")
@@ -105,3 +124,29 @@ def run_verilog(artifact: Artifact, xq: np.ndarray, simulator: str, *,
                                        for f in fields], dtype=np.int64)
     counters["spike_counts"] = counters["spike_counts"].reshape(n, -1, steps)
     return RTLRun(actions.reshape(n, steps, d_out), counters)
+
+
+def run_verilog(artifact: Artifact, xq: np.ndarray, simulator: str, *,
+                array: ArrayConfig | None = None, idle: float = 0.0,
+                backpressure: float = 0.0, seed: int = 1, reset_at: int | None = None,
+                waves: str | Path | None = None, timeout_s: float = 600.0,
+                work_dir: str | Path | None = None, optimize: bool = True) -> RTLRun:
+    """Run ``xq [N, T, d_in]`` through the Verilog of ``artifact`` on ``simulator``.
+
+    One simulator run for the whole batch; :class:`sim.session.RTLSession` keeps one
+    running across batches instead. ``optimize=False`` compiles Verilator's C++ at ``-O0``:
+    quicker to build, slower to run, the right trade for many small test designs.
+    """
+    n, steps, _ = xq.shape
+    prep = prepare(artifact, simulator, capacity_for(n), array=array,
+                   waves=Path(waves).suffix.lstrip(".").lower() if waves else None,
+                   timeout_s=timeout_s, work_dir=work_dir, optimize=optimize)
+    run_dir = prep.work / f"run-{simulator}"
+    write_inputs(run_dir, prep.info, xq, idle=idle, backpressure=backpressure, seed=seed)
+    result = runner.simulate(
+        prep.built, "sim.cocotb_bench", test_dir=run_dir, waves=waves, timeout_s=timeout_s,
+        test_params={"vectors": n, "reset_at": reset_at,
+                     "timeout_cycles": timeout_cycles(prep.info, steps, n,
+                                                       max(idle, backpressure))})
+    result.check()
+    return read_outputs(run_dir, prep.info, n, steps)

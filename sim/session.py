@@ -1,0 +1,185 @@
+"""One RTL simulator process kept alive across many inference requests.
+
+The co-simulation streams one control step after another to the accelerator; building or
+even restarting the simulator per step would cost seconds each. :class:`RTLSession`
+generates and builds the design once (cached by content, :mod:`sim.runner`), starts the
+simulator with :mod:`sim.cocotb_session` and then, per :meth:`RTLSession.run`, writes the
+batch's input files, sends one request line over a Unix socket and reads the harness's
+result files back. The simulated design is reset between batches (the accelerator keeps no
+state across inferences, :class:`~spinal_hw.params.HardwareParams` refuses
+``persistent_state``), so a batch's results do not depend on the batches before it.
+
+::
+
+    with RTLSession(artifact, "verilator") as rtl:
+        for xq in batches:               # [n <= capacity, T, d_in] input words
+            run = rtl.run(xq)            # RTLRun: actions_int, counters (cycles, ...)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import shutil
+import socket
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from quantize.artifact import Artifact
+from spinal_hw.config import ArrayConfig
+from spinal_hw.errors import SimulatorError
+
+from . import runner
+from .results import RTLRun
+from .verilog_backend import SIMULATORS, prepare, read_outputs, timeout_cycles, write_inputs
+
+__all__ = ["RTLSession"]
+
+_POLL_S = 0.2
+
+
+class RTLSession:
+    """A running simulator serving batches of input words; see the module docstring.
+
+    Parameters
+    ----------
+    artifact : Artifact
+    simulator : {"icarus", "verilator"}
+    capacity : int
+        Most vectors per :meth:`run` (the harness's memory depth).
+    array : ArrayConfig, optional
+        Overrides the artifact's array parameters.
+    timeout_s : float
+        Wall-clock limit for the build and start, and for each request.
+    work_dir : path, optional
+        Where the generated design and the run files go (default: a temporary directory).
+    optimize : bool
+        Verilator only: ``False`` compiles the model's C++ at ``-O0``.
+
+    Raises
+    ------
+    SimulatorError
+        When the build fails, the simulator does not connect within ``timeout_s``, or it
+        dies or stops answering during a request (the message names the request).
+    """
+
+    def __init__(self, artifact: Artifact, simulator: str, *, capacity: int = 16,
+                 array: ArrayConfig | None = None, timeout_s: float = 600.0,
+                 work_dir: str | Path | None = None, optimize: bool = True):
+        if simulator not in SIMULATORS:
+            raise SimulatorError(f"unknown simulator {simulator!r} (expected one of "
+                                 f"{SIMULATORS})")
+        self.simulator, self.timeout_s = simulator, float(timeout_s)
+        self.requests = 0
+        self._prep = prepare(artifact, simulator, capacity, array=array, timeout_s=timeout_s,
+                             work_dir=work_dir, optimize=optimize)
+        self.info = self._prep.info
+        self.run_dir = self._prep.work / f"session-{simulator}"
+        # Placeholder inputs so that the harness's time-0 $readmemh finds its files.
+        write_inputs(self.run_dir, self.info, np.zeros((0, 1, 1), dtype=np.int64))
+        # A Unix socket path must stay short (108 bytes): it lives in its own /tmp folder.
+        self._sock_dir = Path(tempfile.mkdtemp(prefix="spinal-sock-", dir="/tmp"))
+        path = self._sock_dir / "s"
+        self._server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        self._server.bind(str(path))
+        self._server.listen(1)
+        self._server.settimeout(_POLL_S)
+        self._conn: socket.socket | None = None
+        self._buffer = b""
+        self._sim = runner.launch(self._prep.built, "sim.cocotb_session",
+                                  test_dir=self.run_dir, test_params={"socket": str(path)})
+        try:
+            self._accept()
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def capacity(self) -> int:
+        """Most vectors one :meth:`run` takes."""
+        return self._prep.capacity
+
+    def _died(self, what: str) -> SimulatorError:
+        detail = self._sim.last_error()
+        return SimulatorError(f"{self.simulator} session: the simulator {what} "
+                              f"({detail or 'no output'}; log: {self._sim.log})")
+
+    def _accept(self) -> None:
+        end = time.monotonic() + self.timeout_s
+        while True:
+            try:
+                self._conn, _ = self._server.accept()
+                self._conn.settimeout(_POLL_S)
+                return
+            except TimeoutError:
+                pass
+            if not self._sim.alive():
+                raise self._died("exited before it connected")
+            if time.monotonic() > end:
+                raise SimulatorError(f"{self.simulator} session: the simulator did not connect "
+                                     f"within {self.timeout_s:g} s (log: {self._sim.log})")
+
+    def _readline(self, request: int) -> str:
+        end = time.monotonic() + self.timeout_s
+        while b"\n" not in self._buffer:
+            try:
+                chunk = self._conn.recv(4096)
+            except TimeoutError:
+                if not self._sim.alive():
+                    raise self._died(f"died during request {request}") from None
+                if time.monotonic() > end:
+                    raise SimulatorError(
+                        f"{self.simulator} session: request {request} got no answer within "
+                        f"{self.timeout_s:g} s (log: {self._sim.log})") from None
+                continue
+            if not chunk:
+                raise self._died(f"closed the connection during request {request}")
+            self._buffer += chunk
+        line, self._buffer = self._buffer.split(b"\n", 1)
+        return line.decode()
+
+    def run(self, xq: np.ndarray) -> RTLRun:
+        """Run input words ``xq [n, T, d_in]`` (``n <= capacity``); one request."""
+        if self._conn is None:
+            raise SimulatorError(f"{self.simulator} session is closed")
+        n, steps, _ = xq.shape
+        if not 1 <= n <= self.capacity:
+            raise SimulatorError(f"a session request takes 1 to {self.capacity} vectors, "
+                                 f"not {n}")
+        self.requests += 1
+        for name in ("results.hex", "counters.hex"):
+            (self.run_dir / name).unlink(missing_ok=True)
+        write_inputs(self.run_dir, self.info, xq)
+        timeout = int(timeout_cycles(self.info, steps, n))
+        try:
+            self._conn.sendall(f"run {n} {timeout}\n".encode())
+        except OSError:
+            raise self._died(f"was gone at request {self.requests}") from None
+        answer = self._readline(self.requests)
+        if answer != "done":
+            raise SimulatorError(f"{self.simulator} session, request {self.requests}: "
+                                 f"{answer.removeprefix('error ')}")
+        return read_outputs(self.run_dir, self.info, n, steps)
+
+    def close(self) -> None:
+        """Ask the simulator to finish, wait briefly, and kill it if it does not."""
+        if self._conn is not None:
+            with contextlib.suppress(OSError):
+                self._conn.sendall(b"quit\n")
+            self._conn.close()
+            self._conn = None
+        if getattr(self, "_sim", None) is not None:
+            with contextlib.suppress(SimulatorError):
+                self._sim.wait(timeout_s=10.0)
+            if self._sim.alive():
+                self._sim.kill()
+        self._server.close()
+        shutil.rmtree(self._sock_dir, ignore_errors=True)
+
+    def __enter__(self) -> RTLSession:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,64 @@
+"""A persistent RTL session: one simulator process serves many batches, each bit-exact with
+the golden model; a simulator that dies or a bad request is reported, never a hang."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from neurovla_host.latents import synthetic_latents
+from quantize.golden import GoldenModel
+from sim.session import RTLSession
+from spinal_hw.config import ArrayConfig
+from spinal_hw.cycle_model import expected_counters
+from spinal_hw.errors import SimulatorError
+from spinal_hw.params import HardwareParams
+
+from .test_verilog_backend import random_artifact
+
+
+@pytest.mark.parametrize("simulator", ["icarus", "verilator"])
+def test_one_process_serves_batches_bit_exact(simulator, tmp_path):
+    artifact, array = random_artifact(1)
+    golden = GoldenModel(artifact)
+    hw = HardwareParams.from_artifact(artifact, array)
+    steps, d_in = artifact.config.network.timesteps, artifact.layers[0].n_in
+    with RTLSession(artifact, simulator, capacity=8, array=array, work_dir=tmp_path,
+                    optimize=False) as rtl:
+        pids = set()
+        # Batch sizes vary, so a batch that leaves stale vectors would show.
+        for k, n in enumerate([8, 1, 3, 8, 2, 5]):
+            xq, _ = golden.quantize_input(synthetic_latents(n, steps, d_in, 900 + k))
+            run, ref = rtl.run(xq), golden(xq)
+            assert np.array_equal(run.actions_int, ref.actions_int), k
+            for name, values in expected_counters(hw, ref).items():
+                assert np.array_equal(run.counters[name], values), (k, name)
+            pids.add(rtl._sim._proc.pid)
+            assert rtl._sim.alive()
+        assert rtl.requests == 6 and len(pids) == 1
+
+
+def test_a_dead_simulator_names_the_request(tmp_path):
+    artifact, array = random_artifact(0)
+    golden = GoldenModel(artifact)
+    steps, d_in = artifact.config.network.timesteps, artifact.layers[0].n_in
+    xq, _ = golden.quantize_input(synthetic_latents(2, steps, d_in, 3))
+    rtl = RTLSession(artifact, "icarus", capacity=4, array=array, work_dir=tmp_path)
+    try:
+        rtl.run(xq)
+        rtl._sim.kill()
+        with pytest.raises(SimulatorError, match="request 2"):
+            rtl.run(xq)
+    finally:
+        rtl.close()
+    with pytest.raises(SimulatorError, match="closed"):
+        rtl.run(xq)
+
+
+def test_a_batch_over_capacity_is_refused(tmp_path):
+    artifact, _ = random_artifact(0)
+    steps, d_in = artifact.config.network.timesteps, artifact.layers[0].n_in
+    with RTLSession(artifact, "icarus", capacity=2, array=ArrayConfig(columns=4),
+                    work_dir=tmp_path) as rtl:
+        with pytest.raises(SimulatorError, match="1 to 2 vectors, not 3"):
+            rtl.run(np.zeros((3, steps, d_in), dtype=np.int64))
