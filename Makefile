@@ -11,7 +11,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 DEMO := out/demo
 CONFIG := configs/compact.yaml
 
-.PHONY: setup test lint demo bench rtl clean
+.PHONY: setup test lint demo bench rtl policy clean
 
 setup: $(STAMP)
 
@@ -61,6 +61,13 @@ rtl: setup
 	$(BIN)/spinal-hw quantize $(RTL_WORK)/compact.pt --config configs/compact.yaml \
 	  -o $(RTL_WORK)/artifact > /dev/null
 	$(BIN)/spinal-hw generate --artifact $(RTL_WORK)/artifact -o rtl/compact
+
+# The default policy of `spinal-hw cosim`: cortex, Q-Former and cerebellum initialised from
+# policy.seed, the spinal SNN fitted to the synthetic teacher task (trained-like firing
+# rates). Replaced by a behaviour-cloned checkpoint once `spinal-hw train` lands.
+policy: setup
+	$(BIN)/spinal-hw init --config $(CONFIG) --policy --seed 0 --teacher-steps 600 \
+	  -o policies/compact.pt
 
 bench: setup
 	$(BIN)/python bench/golden_throughput.py

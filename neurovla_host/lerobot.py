@@ -129,7 +129,11 @@ class LeRobotDataset:
             if key not in self.info:
                 raise DatasetError(f"{self.info_path}: missing field '{key}'")
         self.features: dict[str, dict[str, Any]] = self.info["features"]
-        self.fps = float(self.info["fps"])
+        fps = self.info["fps"]
+        if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not fps > 0:
+            raise DatasetError(f"{self.info_path}: field 'fps' must be a positive number, "
+                               f"not {fps!r}")
+        self.fps = float(fps)
         self.robot_type = self.info.get("robot_type")
         self.chunks_size = int(self.info.get("chunks_size", 1000))
         self.camera_keys = [k for k, v in self.features.items() if v.get("dtype") == "video"]

@@ -18,7 +18,7 @@ from .artifact import FLOAT_MODEL, Artifact, load_artifact, save_artifact
 from .quantizer import load_latents, quantize_model
 from .report import plot_report, quantization_report
 
-__all__ = ["calibration_latents", "quantize_checkpoint"]
+__all__ = ["calibration_latents", "quantize_checkpoint", "quantize_to_directory"]
 
 
 def calibration_latents(config: Config, d_in: int, calib: str | Path | None
@@ -45,9 +45,17 @@ def quantize_checkpoint(checkpoint: str | Path, config: Config, out: str | Path,
     model = SpinalSNN.from_state_dict(state, config.network, source=str(checkpoint))
     cal, ev, described = calibration_latents(config, model.net.d_in, calib)
     digest = hashlib.sha256(checkpoint.read_bytes()).hexdigest()
-    artifact = quantize_model(model, config, cal, provenance={
+    return quantize_to_directory(model, config, cal, ev, described, out, provenance={
         "checkpoint": str(checkpoint), "checkpoint_sha256": digest,
         "calibration": described if calib is not None else "synthetic (numerics.calib_seed)"})
+
+
+def quantize_to_directory(model: SpinalSNN, config: Config, cal: np.ndarray, ev: np.ndarray,
+                          described: str, out: str | Path, provenance: dict[str, Any]
+                          ) -> tuple[Artifact, dict[str, Any]]:
+    """Quantise ``model`` on calibration latents ``cal``, report on ``ev`` (described as
+    ``described``) and write the artifact with its report to ``out`` atomically."""
+    artifact = quantize_model(model, config, cal, provenance=provenance)
     report, plot = quantization_report(model, artifact, ev, described)
 
     def extra(root: Path) -> None:

@@ -35,8 +35,11 @@ def _save_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
 
 def _cmd_init(args: argparse.Namespace) -> int:
+    import dataclasses
+
     import torch
 
+    from neurovla_host.policy import build_policy, save_policy
     from neurovla_host.spinal import build_model
     from neurovla_host.teacher import fit_teacher
 
@@ -44,15 +47,25 @@ def _cmd_init(args: argparse.Namespace) -> int:
     if not config.network.complete:
         raise SpinalError(f"{args.config}: section 'network' must give d_in, hidden, blocks, "
                           "integrator and d_out to build a model")
-    model = build_model(config.network, args.seed)
-    losses = fit_teacher(model, args.teacher_steps, args.seed) if args.teacher_steps else []
     out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    state = {f"action_model.model.{k}": v for k, v in model.state_dict().items()}
-    torch.save(state, tmp)
-    tmp.replace(out)
-    summary = {"checkpoint": str(out), "seed": args.seed, "teacher_steps": args.teacher_steps,
+    if args.policy:
+        config = dataclasses.replace(
+            config, policy=dataclasses.replace(config.policy, seed=args.seed))
+        policy = build_policy(config)
+        model = policy.spinal
+    else:
+        model = build_model(config.network, args.seed)
+    losses = fit_teacher(model, args.teacher_steps, args.seed) if args.teacher_steps else []
+    if args.policy:
+        save_policy(policy, out)
+    else:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(f".{out.name}.tmp")
+        state = {f"action_model.model.{k}": v for k, v in model.state_dict().items()}
+        torch.save(state, tmp)
+        tmp.replace(out)
+    summary = {"checkpoint": str(out), "policy": args.policy, "seed": args.seed,
+               "teacher_steps": args.teacher_steps,
                "loss_first": losses[0] if losses else None,
                "loss_last": losses[-1] if losses else None}
     print(json.dumps(summary))
@@ -191,6 +204,80 @@ def expect_active(ref) -> np.ndarray:
     return np.stack([r.active_inputs for r in ref.layers], axis=1)
 
 
+ROOT = Path(__file__).resolve().parents[1]
+#: The trajectories ``cosim`` reads without ``--dataset``.
+DEFAULT_DATASET = ROOT.parent / "shared" / "data" / "neurovla_sim_pick_place"
+#: The policy ``cosim`` runs without ``--policy`` (``make policy`` writes it).
+DEFAULT_POLICY = ROOT / "policies" / "compact.pt"
+DEFAULT_CONFIG = ROOT / "configs" / "compact.yaml"
+
+
+def _episode_list(text: str | None, available: list[int], source: str) -> list[int]:
+    if text is None:
+        return list(available)
+    try:
+        episodes = [int(e) for e in text.split(",") if e.strip()]
+    except ValueError:
+        raise InputError(f"--episodes must be comma-separated integers, not {text!r}") from None
+    bad = [e for e in episodes if e not in available]
+    if not episodes or bad:
+        raise InputError(f"--episodes: episode {bad[0] if bad else text!r} is not in "
+                         f"{source} (it has episodes {available})")
+    return episodes
+
+
+def _cmd_cosim(args: argparse.Namespace) -> int:
+    from neurovla_host.cosim import cosimulate, plot_cosim, write_outputs
+    from neurovla_host.lerobot import PolicyDataset
+    from neurovla_host.policy import load_policy
+    from quantize.artifact import load_artifact
+    from quantize.golden import GoldenModel
+
+    config = load_config(args.config)
+    dataset = PolicyDataset(args.dataset, args.mapping)
+    source = dataset.mapping.source
+    if dataset.state_dim != config.policy.state_dim:
+        raise InputError(f"{source}: the mapping gives a {dataset.state_dim}-element state, "
+                         f"but {args.config} field 'policy.state_dim' is "
+                         f"{config.policy.state_dim}")
+    if dataset.action_dim != config.network.d_out:
+        raise InputError(f"{source}: the mapping gives a {dataset.action_dim}-element action, "
+                         f"but {args.config} field 'network.d_out' is {config.network.d_out}")
+    episodes = _episode_list(args.episodes, [e.index for e in dataset.dataset.episodes],
+                             str(dataset.dataset.root))
+    policy = load_policy(args.policy, config)
+    artifact = load_artifact(args.artifact) if args.artifact else None
+    out = Path(args.out)
+    summary, rows, traces = cosimulate(
+        policy, config, dataset, episodes, args.backend, out, artifact=artifact,
+        max_steps=args.max_steps, progress=not args.json, policy_source=str(args.policy))
+    write_outputs(out, summary, rows)
+    golden = GoldenModel(artifact or load_artifact(out / "artifact"))
+    raster = None
+    if rows:
+        k = min(max(args.raster_step, 0), len(rows) - 1)
+        raster = (traces["latents"][k], k)
+    figures = plot_cosim(out, rows, traces, dataset.action_names, golden, raster)
+    summary["figures"] = [str(f) for f in figures]
+    write_outputs(out, summary, rows)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        keys = ("backend", "episodes", "steps", "bit_exact_steps",
+                "action_rmse_quant_vs_float", "action_max_abs_quant_vs_float", "cycles_mean",
+                "cycles_max", "latency_ms_at_clock", "clock_mhz", "control_period_ms",
+                "fits_control_period", "missing_channels")
+        for key in keys:
+            if key in summary:
+                print(f"{key:>30}: {summary[key]}")
+        print(f"{'outputs':>30}: {out}/steps.csv, summary.json, "
+              f"{', '.join(f.name for f in figures)}")
+    if "error" in summary:
+        raise SpinalError(f"{summary['error']} (at control step {summary['died_at_step']}; "
+                          f"the {len(rows)} steps done are in {out}/steps.csv)")
+    return 0 if summary["bit_exact_steps"] == summary["steps"] else 1
+
+
 #: Arrays ``compare`` checks for equality, in order.
 COMPARED = ("actions_int", "spike_counts")
 
@@ -263,6 +350,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--teacher-steps", type=int, default=0,
                    help="Adam steps on the synthetic teacher task (default 0: untrained)")
+    p.add_argument("--policy", action="store_true",
+                   help="write a whole policy (cortex, Q-Former, cerebellum, spinal SNN; "
+                        "sizes from the config's 'policy' section), not the spinal SNN alone")
     p.set_defaults(func=_cmd_init)
 
     p = sub.add_parser("latents", help="write synthetic latent sequences [N, T, d_in]",
@@ -323,6 +413,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vector", type=int, default=0, help="the vector --waves records")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_verify)
+
+    p = sub.add_parser("cosim", help="co-simulate the whole policy on recorded trajectories",
+                       description="Run the policy (cortex and cerebellum in torch) on recorded "
+                                   "episodes, streaming each step's latents to the simulated "
+                                   "accelerator; check every inference against the golden "
+                                   "model, compare actions with the float policy, and write "
+                                   "steps.csv, summary.json and figures to --out. Exit status "
+                                   "0 when every step is bit-exact, 1 when not, 2 on bad "
+                                   "input or a simulator that died (the steps done are kept).")
+    p.add_argument("--dataset", default=str(DEFAULT_DATASET),
+                   help="LeRobot v2.1 dataset (default: the sample recording)")
+    p.add_argument("--episodes", default=None, help="comma-separated episodes (default: all)")
+    p.add_argument("--policy", default=str(DEFAULT_POLICY),
+                   help="policy checkpoint (default: policies/compact.pt)")
+    p.add_argument("--config", default=str(DEFAULT_CONFIG),
+                   help="YAML config (default: configs/compact.yaml)")
+    p.add_argument("--artifact", default=None,
+                   help="quantised artifact to use (default: quantise the policy's spinal SNN, "
+                        "calibrated on its own latents on these episodes)")
+    p.add_argument("--mapping", default=None,
+                   help="dataset mapping YAML (default: picked from meta/info.json)")
+    p.add_argument("--backend", default="verilator",
+                   choices=["float", "emulation", "golden", *RTL_BACKEND_NAMES])
+    p.add_argument("--max-steps", type=int, default=None, help="steps per episode at most")
+    p.add_argument("--raster-step", type=int, default=0,
+                   help="the step (row of steps.csv) whose spike raster is drawn")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=_cmd_cosim)
 
     p = sub.add_parser("compare", help="compare two run results",
                        description="Compare actions_int and spike_counts of two run results "

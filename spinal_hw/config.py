@@ -20,7 +20,8 @@ import yaml
 
 from .errors import ConfigError
 
-__all__ = ["ArrayConfig", "Config", "NetworkConfig", "NumericsConfig", "load_config"]
+__all__ = ["ArrayConfig", "Config", "NetworkConfig", "NumericsConfig", "PolicyConfig",
+           "RuntimeConfig", "load_config"]
 
 
 def _check_int(where: str, value: Any, lo: int, hi: int | None = None) -> None:
@@ -205,12 +206,110 @@ class ArrayConfig:
 
 
 @dataclass(frozen=True)
+class PolicyConfig:
+    """The host tiers around the spinal network: cortex, Q-Former, cerebellum.
+
+    The spinal network's own sizes (``network``) fix the Q-Former's output: ``timesteps``
+    queries of width ``d_in``. Upstream sizes (REFERENCE section 2) in brackets.
+
+    Attributes
+    ----------
+    cortex_hidden, cortex_layers, cortex_heads : int
+        Built-in vision-language encoder (:class:`~neurovla_host.cortex.TinyVLEncoder`):
+        token width, transformer layers, attention heads [Qwen2.5-VL-3B: 2048, 36, 16].
+    image_size, patch_size : int
+        Images are resized to ``image_size`` squared and cut into ``patch_size`` patches
+        [224, 14].
+    max_text_tokens : int
+        Instruction bytes kept.
+    qformer_layers : str
+        Hidden states the Q-Former reads, python-slice style ["36:37"].
+    qformer_heads : int
+        Attention heads of each cross-attention block [8].
+    state_dim : int
+        Robot-state width the cerebellum reads [8]; the dataset mapping must give as many.
+    history : int
+        State-history length [16].
+    gru_hidden, gru_layers, fuse, head : int
+        Cerebellum widths [64, 2, 256, 256].
+    passes : int
+        Refinement passes per control step [2].
+    seed : int
+        Initialisation seed of the host tiers.
+    """
+
+    cortex_hidden: int = 64
+    cortex_layers: int = 2
+    cortex_heads: int = 4
+    image_size: int = 64
+    patch_size: int = 16
+    max_text_tokens: int = 64
+    qformer_layers: str = "-1:"
+    qformer_heads: int = 4
+    state_dim: int = 14
+    history: int = 16
+    gru_hidden: int = 64
+    gru_layers: int = 2
+    fuse: int = 64
+    head: int = 64
+    passes: int = 2
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("cortex_hidden", "cortex_layers", "cortex_heads", "image_size",
+                     "patch_size", "max_text_tokens", "qformer_heads", "state_dim", "history",
+                     "gru_hidden", "gru_layers", "fuse", "head", "passes"):
+            _check_int(f"policy.{name}", getattr(self, name), 1)
+        _check_int("policy.seed", self.seed, 0)
+        if self.cortex_hidden % self.cortex_heads:
+            raise ConfigError(f"policy.cortex_hidden must be a multiple of policy.cortex_heads "
+                              f"({self.cortex_heads}), not {self.cortex_hidden}")
+        if self.image_size % self.patch_size:
+            raise ConfigError(f"policy.image_size must be a multiple of policy.patch_size "
+                              f"({self.patch_size}), not {self.image_size}")
+        if not isinstance(self.qformer_layers, str):
+            raise ConfigError(f"policy.qformer_layers must be a slice string such as '-1:', "
+                              f"not {self.qformer_layers!r}")
+
+
+@dataclass(frozen=True)
+class RuntimeConfig:
+    """The multi-rate control loop (:mod:`neurovla_host.runtime`).
+
+    Attributes
+    ----------
+    cortex_every : int
+        Control steps per cortex call; the cerebellum and the spinal network run every step.
+    queue_depth : int
+        Latent requests the accelerator queue holds before the host blocks.
+    control_hz : float or None
+        Control rate; ``None`` takes the dataset's fps. Its period is the budget the
+        accelerator's latency is checked against.
+    """
+
+    cortex_every: int = 10
+    queue_depth: int = 4
+    control_hz: float | None = None
+
+    def __post_init__(self) -> None:
+        _check_int("runtime.cortex_every", self.cortex_every, 1)
+        _check_int("runtime.queue_depth", self.queue_depth, 1, 1024)
+        c = self.control_hz
+        if c is not None and (isinstance(c, bool) or not isinstance(c, (int, float))
+                              or not 0 < c <= 100_000):
+            raise ConfigError(f"runtime.control_hz must be a number in (0, 100000] or null, "
+                              f"not {c!r}")
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything one design point is made of; see the module docstring."""
 
     network: NetworkConfig = field(default_factory=NetworkConfig)
     numerics: NumericsConfig = field(default_factory=NumericsConfig)
     array: ArrayConfig = field(default_factory=ArrayConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form, the inverse of :func:`config_from_dict`."""
@@ -220,7 +319,8 @@ class Config:
         return dataclasses.replace(self, network=network)
 
 
-_SECTIONS = {"network": NetworkConfig, "numerics": NumericsConfig, "array": ArrayConfig}
+_SECTIONS = {"network": NetworkConfig, "numerics": NumericsConfig, "array": ArrayConfig,
+             "policy": PolicyConfig, "runtime": RuntimeConfig}
 
 
 def config_from_dict(data: Any, source: str) -> Config:

@@ -1,0 +1,333 @@
+"""Co-simulation of the whole policy on recorded trajectories (``spinal-hw cosim``).
+
+For each recorded control step the runtime (:mod:`neurovla_host.runtime`) runs the cortex
+on the camera frame every ``runtime.cortex_every`` steps, the cerebellum on the recorded
+state history every step, and sends each refinement pass's latents to the accelerator
+under test (the generated Verilog on Verilator by default). Beside it, on the same latents,
+the golden model checks every pass bit for bit, and the float policy gives the actions the
+quantised hardware is measured against.
+
+Without ``artifact`` the policy's spinal SNN is quantised first, calibrated on the float
+policy's own latents on these episodes (``numerics.calib_sequences`` steps spread over
+them), and the artifact is written to ``OUT/artifact``.
+
+The data (:func:`cosimulate` returns the summary and the per-step rows) is kept apart from
+its rendering (:func:`write_outputs`, :func:`plot_cosim`).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from quantize.artifact import Artifact
+from quantize.golden import GoldenModel
+from spinal_hw.config import Config
+from spinal_hw.errors import SimulatorError
+
+from .accelerators import make_accelerator
+from .cerebellum import StateWriteBack
+from .lerobot import PolicyDataset, PolicyEpisode
+from .policy import NeuroVLAPolicy
+from .runtime import PolicyRuntime, StepRecord
+
+__all__ = ["DatasetWriteBack", "calibrate", "cosimulate", "plot_cosim", "write_outputs"]
+
+
+class DatasetWriteBack:
+    """Write-back between refinement passes in the dataset's units: the normalised actions
+    are un-normalised (``meta/stats.json``) before they are integrated into the state."""
+
+    def __init__(self, dataset: PolicyDataset):
+        self.dataset = dataset
+        self.inner = StateWriteBack()
+
+    def __call__(self, history: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        raw = self.dataset.unnormalize_actions(actions.detach().numpy())
+        return self.inner(history, torch.from_numpy(raw).to(history.dtype))
+
+
+class _Episode:
+    """One recorded episode cut to ``max_steps``, with the frames the cortex will read."""
+
+    def __init__(self, dataset: PolicyDataset, index: int, policy: NeuroVLAPolicy,
+                 cortex_every: int, max_steps: int | None):
+        self.data: PolicyEpisode = dataset.episode(index)
+        n = len(self.data.states) if max_steps is None else min(max_steps,
+                                                                len(self.data.states))
+        self.steps = n
+        self.cortex_steps = list(range(0, n, cortex_every))
+        camera = dataset.mapping.camera
+        frames = dataset.dataset.frames(index, camera,
+                                        [int(self.data.frame_index[s]) for s in self.cortex_steps])
+        size = policy.config.policy.image_size
+        # Resized once here exactly as the encoder would, so each frame is decoded only once.
+        x = torch.from_numpy(frames).permute(0, 3, 1, 2).to(torch.float32) / 255.0
+        x = F.interpolate(x, size=(size, size), mode="bilinear", align_corners=False)
+        self.images = dict(zip(self.cortex_steps, x.numpy(), strict=True))
+
+
+def _episodes(dataset: PolicyDataset, episodes: Sequence[int], policy: NeuroVLAPolicy,
+              config: Config, max_steps: int | None) -> list[_Episode]:
+    return [_Episode(dataset, e, policy, config.runtime.cortex_every, max_steps)
+            for e in episodes]
+
+
+@torch.no_grad()
+def calibrate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
+              episodes: list[_Episode]) -> np.ndarray:
+    """Latents ``[n, T, d_in]`` of the float policy (every pass) on evenly spread steps."""
+    total = sum(e.steps for e in episodes)
+    want = max(1, config.numerics.calib_sequences // config.policy.passes)
+    stride = max(1, total // want)
+    write_back = DatasetWriteBack(dataset)
+    latents = []
+    for ep in episodes:
+        history_len = config.policy.history
+        tokens = None
+        for s in range(ep.steps):
+            if s in ep.images:
+                tokens = policy.cortex(torch.from_numpy(ep.images[s])[None], [ep.data.task])
+            if s % stride:
+                continue
+            lo = max(0, s - history_len + 1)
+            hist = ep.data.states[lo:s + 1]
+            hist = np.concatenate([np.repeat(hist[:1], history_len - len(hist), 0), hist])
+            refined = policy.act(tokens, torch.from_numpy(hist)[None], None, write_back)
+            latents += [t.numpy() for t in refined.tokens]
+    return np.concatenate(latents).astype(np.float32)
+
+
+def _row(ep: _Episode, s: int, rec: StepRecord, clock_mhz: float,
+         names: list[str]) -> dict[str, Any]:
+    row: dict[str, Any] = {"episode": ep.data.index, "step": s,
+                           "frame_index": int(ep.data.frame_index[s]),
+                           "cortex_ran": int(rec.cortex_ran),
+                           "bit_exact": int(bool(rec.bit_exact)), "cycles": rec.cycles,
+                           "latency_ms": (rec.cycles / (clock_mhz * 1e3)
+                                          if rec.cycles is not None else None)}
+    for p, inf in enumerate(rec.passes):
+        row[f"cycles_pass{p}"] = (int(inf.counters["cycles"].sum())
+                                  if "cycles" in inf.counters else None)
+    last = rec.passes[-1]
+    for i, count in enumerate(last.spike_counts[0].sum(axis=-1)):
+        row[f"spikes_layer{i}"] = int(count)
+    row["input_clipped"] = sum(inf.input_clipped for inf in rec.passes)
+    err = np.abs(rec.actions - rec.float_actions)
+    row["max_abs_vs_float"] = float(err.max())
+    for k, name in enumerate(names):
+        row[f"rtl.{name}"] = float(rec.actions[0, k])
+        row[f"float.{name}"] = float(rec.float_actions[0, k])
+        row[f"recorded.{name}"] = float(ep.data.actions[s, k])
+    for key, value in rec.timing.items():
+        row[f"time_{key}_s"] = value
+    return row
+
+
+def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
+               episodes: Sequence[int], backend: str, out: Path, *,
+               artifact: Artifact | None = None, max_steps: int | None = None,
+               progress: bool = True, sim_timeout_s: float = 600.0,
+               policy_source: str = "") -> tuple[dict[str, Any], list[dict[str, Any]],
+                                                 dict[str, Any]]:
+    """Co-simulate ``episodes`` of ``dataset``; returns ``(summary, rows, traces)``.
+
+    ``traces`` holds what the figures need (per-step action chunks, the latents of each
+    step's last pass). A simulator that dies ends the run early: the summary then has
+    ``error`` and ``died_at_step`` and the rows hold the steps already done.
+    """
+    from quantize.flow import quantize_to_directory
+
+    eps = _episodes(dataset, episodes, policy, config, max_steps)
+    if artifact is None:
+        cal = calibrate(policy, config, dataset, eps)
+        artifact, _ = quantize_to_directory(
+            policy.spinal, config, cal, cal,
+            f"float-policy latents on episodes {list(episodes)}", out / "artifact",
+            provenance={"policy": policy_source,
+                        "calibration": f"float-policy latents, episodes {list(episodes)}"})
+    golden = make_accelerator("golden", artifact)
+    accel = make_accelerator(backend, artifact, capacity=1, timeout_s=sim_timeout_s,
+                             work_dir=out / "sim")
+    clock = artifact.config.array.clock_mhz
+    control_hz = config.runtime.control_hz or dataset.dataset.fps
+    rows: list[dict[str, Any]] = []
+    traces: dict[str, Any] = {"actions": [], "float_actions": [], "latents": []}
+    error = None
+    runtime = PolicyRuntime(policy, accel, config.runtime, reference=golden,
+                            float_reference=True, write_back=DatasetWriteBack(dataset))
+    total = sum(e.steps for e in eps)
+    bar = _progress(total, progress, f"cosim {backend}")
+    try:
+        for ep in eps:
+            runtime.reset(ep.data.task)
+            for s in range(ep.steps):
+                try:
+                    rec = runtime.step(ep.data.states[s], ep.images.get(s))
+                except SimulatorError as err:
+                    error = {"error": str(err), "died_at_step": len(rows),
+                             "died_at": {"episode": ep.data.index, "step": s}}
+                    break
+                rows.append(_row(ep, s, rec, clock, dataset.action_names))
+                traces["actions"].append(rec.actions)
+                traces["float_actions"].append(rec.float_actions)
+                traces["latents"].append(rec.latents[-1])
+                bar.update(1)
+            if error:
+                break
+    finally:
+        bar.close()
+        runtime.close()
+        accel.close()
+    summary = _summary(rows, traces, artifact, backend, clock, control_hz, dataset,
+                       list(episodes), policy_source)
+    if error:
+        summary.update(error)
+    return summary, rows, traces
+
+
+def _summary(rows, traces, artifact: Artifact, backend: str, clock: float, control_hz: float,
+             dataset: PolicyDataset, episodes: list[int], policy_source: str) -> dict[str, Any]:
+    steps = len(rows)
+    period = 1e3 / control_hz
+    summary: dict[str, Any] = {
+        "backend": backend, "dataset": str(dataset.dataset.root), "episodes": episodes,
+        "policy": policy_source, "steps": steps,
+        "bit_exact_steps": int(sum(r["bit_exact"] for r in rows)),
+        "clock_mhz": clock, "control_hz": control_hz, "control_period_ms": period,
+        "missing_channels": list(dataset.missing_channels),
+    }
+    if steps:
+        act = np.stack(traces["actions"])
+        ref = np.stack(traces["float_actions"])
+        rec = np.array([[r[f"recorded.{n}"] for n in dataset.action_names] for r in rows])
+        summary["action_rmse_quant_vs_float"] = float(np.sqrt(np.mean((act - ref) ** 2)))
+        summary["action_max_abs_quant_vs_float"] = float(np.abs(act - ref).max())
+        summary["action_rmse_float_vs_recorded"] = float(np.sqrt(np.mean(
+            (ref[:, 0] - rec) ** 2)))
+        cycles = [r["cycles"] for r in rows if r["cycles"] is not None]
+        if cycles:
+            summary.update({
+                "cycles_mean": float(np.mean(cycles)), "cycles_max": int(np.max(cycles)),
+                "latency_ms_at_clock": float(np.max(cycles) / (clock * 1e3)),
+                "latency_ms_mean": float(np.mean(cycles) / (clock * 1e3)),
+                "fits_control_period": bool(np.max(cycles) / (clock * 1e3) <= period),
+            })
+        summary["input_clipped"] = int(sum(r["input_clipped"] for r in rows))
+        summary["time_split_s"] = {key: float(sum(r[f"time_{key}_s"] for r in rows))
+                                   for key in ("cortex", "cerebellum", "accelerator",
+                                               "reference", "float_policy", "total")}
+        summary["cortex_calls"] = int(sum(r["cortex_ran"] for r in rows))
+    return summary
+
+
+class _NoBar:
+    def update(self, n: int) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _progress(total: int, enabled: bool, what: str):
+    if not enabled:
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=what, unit="step", file=sys.stderr,
+                disable=not sys.stderr.isatty() and total < 200, mininterval=1.0)
+
+
+def write_outputs(out: Path, summary: dict[str, Any], rows: list[dict[str, Any]]) -> None:
+    """``steps.csv`` (one row per control step) and ``summary.json``, each atomically."""
+    out.mkdir(parents=True, exist_ok=True)
+    fields = list(dict.fromkeys(k for r in rows for k in r)) if rows else ["episode", "step"]
+    tmp = out / ".steps.csv.tmp"
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        for r in rows:
+            writer.writerow({k: ("" if v is None else v) for k, v in r.items()})
+    tmp.replace(out / "steps.csv")
+    tmp = out / ".summary.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=2) + "\n")
+    tmp.replace(out / "summary.json")
+
+
+def plot_cosim(out: Path, rows: list[dict[str, Any]], traces: dict[str, Any],
+               action_names: list[str], golden: GoldenModel | None = None,
+               raster: tuple[np.ndarray, int] | None = None) -> list[Path]:
+    """Figures: actions float vs RTL over time, cycles per step, and (given the golden model
+    and one step's latents) the spike raster of that step. Returns the files written."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    if not rows:
+        return written
+    episodes = sorted({r["episode"] for r in rows})
+    first = [i for i, r in enumerate(rows) if r["episode"] == episodes[0]]
+    cols = 2
+    nrows = math.ceil(len(action_names) / cols)
+    fig, axes = plt.subplots(nrows, cols, figsize=(10, 2.0 * nrows), sharex=True,
+                             squeeze=False)
+    for k, name in enumerate(action_names):
+        ax = axes[k // cols][k % cols]
+        ax.plot([rows[i]["step"] for i in first], [rows[i][f"float.{name}"] for i in first],
+                label="float policy", lw=1.2)
+        ax.plot([rows[i]["step"] for i in first], [rows[i][f"rtl.{name}"] for i in first],
+                label="RTL", lw=0.8, ls="--")
+        ax.set_title(name, fontsize=8)
+    for k in range(len(action_names), nrows * cols):
+        axes[k // cols][k % cols].axis("off")
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle(f"episode {episodes[0]}: first action of each chunk, float vs RTL")
+    fig.tight_layout()
+    written.append(out / "actions.png")
+    fig.savefig(written[-1], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 3))
+    for e in episodes:
+        idx = [i for i, r in enumerate(rows) if r["episode"] == e and r["cycles"] is not None]
+        ax.plot([rows[i]["step"] for i in idx], [rows[i]["cycles"] for i in idx],
+                label=f"episode {e}", lw=0.8)
+    ax.set_xlabel("control step")
+    ax.set_ylabel("accelerator cycles per step")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    written.append(out / "cycles.png")
+    fig.savefig(written[-1], dpi=110)
+    plt.close(fig)
+
+    if golden is not None and raster is not None:
+        latents, step = raster
+        xq, _ = golden.quantize_input(latents)
+        res = golden(xq)
+        spiking = [r for r in res.layers if r.spk is not None]
+        fig, axes = plt.subplots(1, len(spiking), figsize=(3.2 * len(spiking), 3.2),
+                                 squeeze=False)
+        for ax, layer in zip(axes[0], spiking, strict=True):
+            t, n = np.nonzero(layer.spk[0])
+            ax.scatter(n, t, s=4, marker="|")
+            ax.set_title(f"{layer.name}: {int(layer.spk[0].sum())} spikes", fontsize=8)
+            ax.set_xlabel("neuron")
+            ax.set_ylabel("time step")
+            ax.set_ylim(-0.5, layer.spk.shape[1] - 0.5)
+        fig.suptitle(f"spike raster, control step {step} (last refinement pass)")
+        fig.tight_layout()
+        written.append(out / "raster.png")
+        fig.savefig(written[-1], dpi=110)
+        plt.close(fig)
+    return written
