@@ -1,0 +1,122 @@
+"""``spinal-hw cosim``: the whole policy on the recorded episodes with the Verilog on
+Verilator, bit-exact at every step; a simulator that dies keeps the steps done; bad input is
+one line, exit 2, nothing written."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from neurovla_host import cosim
+from neurovla_host.accelerators import make_accelerator
+from spinal_hw.errors import SimulatorError
+
+from .conftest import CONFIGS
+from .test_cli import _expect_error, cli
+from .test_lerobot import DATA, copy_dataset
+
+
+def _rows(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def test_all_four_episodes_are_bit_exact_on_verilator(tmp_path, capsys):
+    out = tmp_path / "cosim"
+    assert cli("cosim", "--max-steps", 5, "--out", out, "--json") == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["episodes"] == [0, 1, 2, 3]
+    assert summary["steps"] == 20 and summary["bit_exact_steps"] == 20
+    assert summary["backend"] == "verilator" and summary["clock_mhz"] == 20.0
+    assert summary["latency_ms_at_clock"] == summary["cycles_max"] / 20e3
+    assert summary["control_period_ms"] == pytest.approx(1000 / 30)
+    assert summary["fits_control_period"] is True
+    assert summary["missing_channels"] == ["state.wrench"]
+    assert summary["cortex_calls"] == 4  # step 0 of each episode (runtime.cortex_every 10)
+    for key in ("action_rmse_quant_vs_float", "action_max_abs_quant_vs_float",
+                "cycles_mean"):
+        assert key in summary
+    rows = _rows(out / "steps.csv")
+    assert len(rows) == 20 and all(r["bit_exact"] == "1" for r in rows)
+    assert {int(r["cycles"]) for r in rows} <= set(range(1, summary["cycles_max"] + 1))
+    for name in ("actions.png", "cycles.png", "raster.png", "summary.json"):
+        assert (out / name).stat().st_size > 0
+    assert (out / "artifact" / "manifest.json").is_file()
+
+
+class _DiesAt:
+    """The golden backend, except that inference ``n`` raises like a dead simulator."""
+
+    def __init__(self, inner, n):
+        self.inner, self.n, self.calls = inner, n, 0
+
+    def infer(self, latents):
+        self.calls += 1
+        if self.calls == self.n:
+            raise SimulatorError("verilator session: the simulator died during request 5")
+        return self.inner.infer(latents)
+
+    def close(self):
+        self.inner.close()
+
+
+def test_a_simulator_that_dies_keeps_the_steps_done(tmp_path, capsys, monkeypatch):
+    def dying(name, artifact, **kw):
+        accel = make_accelerator("golden", artifact)
+        return _DiesAt(accel, 5) if name == "icarus" else accel
+
+    monkeypatch.setattr(cosim, "make_accelerator", dying)
+    out = tmp_path / "c"
+    code = cli("cosim", "--backend", "icarus", "--episodes", "1", "--max-steps", 4,
+               "--out", out)
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert "died during request 5 (at control step 2; the 2 steps done are in" in err
+    # Two refinement passes per step: inference 5 is step 2's first pass.
+    assert [r["step"] for r in _rows(out / "steps.csv")] == ["0", "1"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["died_at_step"] == 2 and summary["steps"] == 2
+
+
+def test_an_episode_the_dataset_lacks(tmp_path, capsys):
+    _expect_error(capsys, ["cosim", "--episodes", "0,7", "--out", tmp_path / "o"],
+                  "--episodes: episode 7 is not in", tmp_path / "o")
+
+
+def test_a_config_whose_state_does_not_match_the_mapping(tmp_path, capsys):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text((CONFIGS / "compact.yaml").read_text() + "policy:\n  state_dim: 8\n")
+    _expect_error(capsys, ["cosim", "--config", cfg, "--out", tmp_path / "o"],
+                  "neurovla_sim_pick_place.yaml: the mapping gives a 14-element state, but "
+                  f"{cfg} field 'policy.state_dim' is 8", tmp_path / "o")
+
+
+def test_a_policy_of_another_size_names_the_key(tmp_path, capsys):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text((CONFIGS / "compact.yaml").read_text() + "policy:\n  fuse: 32\n")
+    _expect_error(capsys, ["cosim", "--config", cfg, "--out", tmp_path / "o"],
+                  "compact.pt: key 'cerebellum.action_proj.1.weight' has shape [64, 64], "
+                  "the config needs [32, 64]", tmp_path / "o")
+
+
+def test_a_wrong_fps(tmp_path, capsys):
+    root = copy_dataset(tmp_path, info={"fps": "thirty"})
+    _expect_error(capsys, ["cosim", "--dataset", root, "--out", tmp_path / "o"],
+                  "info.json: field 'fps' must be a positive number, not 'thirty'",
+                  tmp_path / "o")
+
+
+def test_a_corrupt_parquet(tmp_path, capsys):
+    root = copy_dataset(tmp_path)
+    (root / "data/chunk-000/episode_000000.parquet").write_bytes(b"PAR1 not really")
+    _expect_error(capsys, ["cosim", "--dataset", root, "--backend", "golden",
+                           "--out", tmp_path / "o"],
+                  "episode_000000.parquet: cannot read parquet", tmp_path / "o")
+
+
+def test_the_default_dataset_is_the_sample_recording():
+    from spinal_hw.cli import DEFAULT_DATASET
+
+    assert DEFAULT_DATASET.resolve() == DATA.resolve()

@@ -1,0 +1,66 @@
+"""The whole policy: one config sizes all four tiers, its checkpoint keeps upstream's spinal
+prefix (so it quantises as is), and a checkpoint that does not fit the config is named."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+
+from neurovla_host.policy import build_policy, load_policy, save_policy
+from neurovla_host.spinal import SpinalSNN, load_state_dict_file
+from spinal_hw.config import load_config
+from spinal_hw.errors import CheckpointError
+
+from .conftest import CONFIGS
+
+
+@pytest.fixture(scope="module")
+def config():
+    return load_config(CONFIGS / "compact.yaml")
+
+
+def test_tiers_are_sized_by_the_config(config):
+    policy = build_policy(config)
+    tokens = policy.cortex(torch.rand(2, 3, 48, 80), ["pick", "place the cup"])
+    net = config.network
+    assert tokens.shape == (2, net.timesteps, net.d_in)
+    refined = policy.act(tokens, torch.zeros(2, config.policy.history, config.policy.state_dim))
+    assert len(refined.actions) == config.policy.passes
+    assert refined.actions[-1].shape == (2, net.timesteps, net.d_out)
+    prefixes = {k.split(".")[0] for k in policy.state_dict()}
+    assert prefixes == {"backbone", "qformer", "cerebellum", "action_model"}
+
+
+def test_checkpoint_round_trip_and_the_spinal_part_loads_alone(config, tmp_path):
+    policy = build_policy(config)
+    save_policy(policy, tmp_path / "p.pt")
+    again = load_policy(tmp_path / "p.pt", config)
+    x = torch.randn(3, config.network.timesteps, config.network.d_in)
+    assert torch.equal(policy.spinal(x), again.spinal(x))
+    # The quantiser's loader takes the spinal SNN out of a whole-policy checkpoint.
+    spinal = SpinalSNN.from_state_dict(load_state_dict_file(tmp_path / "p.pt"), config.network)
+    assert torch.equal(spinal(x), policy.spinal(x))
+
+
+def test_seed_changes_every_tier(config):
+    a = build_policy(config).state_dict()
+    other = dataclasses.replace(config, policy=dataclasses.replace(config.policy, seed=5))
+    b = build_policy(other).state_dict()
+    for prefix in ("backbone.patch_embed.weight", "qformer.query_tokens", "cerebellum.gate.weight",
+                   "action_model.model.fc1.weight"):
+        assert not torch.equal(a[prefix], b[prefix]), prefix
+
+
+def test_a_checkpoint_of_another_size_names_the_key(config, tmp_path):
+    save_policy(build_policy(config), tmp_path / "p.pt")
+    wider = dataclasses.replace(config, policy=dataclasses.replace(config.policy, gru_hidden=32))
+    with pytest.raises(CheckpointError, match=r"p\.pt: key 'cerebellum\.gru\.weight_ih_l0' has "
+                                              r"shape \[192, 14\], the config needs \[96, 14\]"):
+        load_policy(tmp_path / "p.pt", wider)
+    state = torch.load(tmp_path / "p.pt")
+    del state["qformer.query_tokens"]
+    torch.save(state, tmp_path / "q.pt")
+    with pytest.raises(CheckpointError, match=r"q\.pt: missing key 'qformer\.query_tokens'"):
+        load_policy(tmp_path / "q.pt", config)

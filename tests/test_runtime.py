@@ -1,0 +1,159 @@
+"""The multi-rate runtime: the cortex runs every N steps, every refinement pass goes through
+the bounded accelerator queue, the golden reference catches a backend that is not
+bit-exact, and the step API works without any recording."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from neurovla_host.accelerators import Accelerator, Inference, make_accelerator
+from neurovla_host.latents import synthetic_latents
+from neurovla_host.policy import build_policy
+from neurovla_host.runtime import AcceleratorQueue, PolicyRuntime
+from quantize.flow import quantize_to_directory
+from spinal_hw.config import RuntimeConfig, load_config
+from spinal_hw.errors import InputError, SimulatorError
+
+from .conftest import CONFIGS
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    config = load_config(CONFIGS / "compact.yaml")
+    policy = build_policy(config)
+    net = config.network
+    x = synthetic_latents(64, net.timesteps, net.d_in, 1)
+    # Saved, so that the float backend finds the float model beside the integer arrays.
+    artifact, _ = quantize_to_directory(policy.spinal, config, x, x, "synthetic",
+                                        tmp_path_factory.mktemp("rt") / "art", {})
+    return config, policy, artifact
+
+
+def _image(seed):
+    return np.random.default_rng(seed).integers(0, 256, (48, 64, 3), dtype=np.uint8)
+
+
+def test_cortex_runs_every_n_steps_and_tokens_are_held(setup):
+    config, policy, artifact = setup
+    calls = []
+    cortex = policy.cortex
+
+    def counted(images, instructions):
+        calls.append(images.shape)
+        return cortex(images, instructions)
+
+    policy.cortex = counted
+    try:
+        with make_accelerator("golden", artifact) as accel:
+            rt = PolicyRuntime(policy, accel, RuntimeConfig(cortex_every=3, queue_depth=2))
+            rt.reset("pick up the cup")
+            state = np.zeros(config.policy.state_dim, dtype=np.float32)
+            records = [rt.step(state, _image(s) if s % 3 == 0 else None) for s in range(7)]
+            rt.close()
+    finally:
+        del policy.cortex
+    assert [r.cortex_ran for r in records] == [s % 3 == 0 for s in range(7)]
+    assert len(calls) == 3
+    # One inference per refinement pass, each with the accelerator's cycle count.
+    assert all(len(r.passes) == config.policy.passes for r in records)
+    assert all(r.cycles == sum(int(p.counters["cycles"][0]) for p in r.passes) for r in records)
+
+
+def test_golden_reference_passes_golden_and_catches_float(setup):
+    config, policy, artifact = setup
+    state = np.linspace(-1, 1, config.policy.state_dim)
+    results = {}
+    for name in ("golden", "float"):
+        with make_accelerator(name, artifact) as accel, \
+                make_accelerator("golden", artifact) as ref:
+            rt = PolicyRuntime(policy, accel, RuntimeConfig(cortex_every=2), reference=ref,
+                               float_reference=True)
+            rt.reset("place")
+            results[name] = [rt.step(state + 0.1 * s, _image(s)) for s in range(3)]
+            rt.close()
+    assert all(r.bit_exact for r in results["golden"])
+    assert not any(r.bit_exact for r in results["float"])
+    # The float accelerator is the float policy: its actions equal the float reference's.
+    for r in results["float"]:
+        np.testing.assert_allclose(r.actions, r.float_actions, atol=1e-5)
+
+
+def test_state_history_starts_from_the_first_state_repeated(setup):
+    config, policy, artifact = setup
+    seen = []
+    act = policy.act
+
+    def spy(tokens, history, *args):
+        seen.append(history.clone())
+        return act(tokens, history, *args)
+
+    policy.act = spy
+    try:
+        with make_accelerator("golden", artifact) as accel:
+            rt = PolicyRuntime(policy, accel, RuntimeConfig())
+            rt.reset("x")
+            first = np.full(config.policy.state_dim, 2.0)
+            rt.step(first, _image(0))
+            rt.step(first + 1, None)
+            rt.close()
+    finally:
+        del policy.act
+    h = config.policy.history
+    assert torch.equal(seen[0], torch.full((1, h, config.policy.state_dim), 2.0))
+    assert torch.equal(seen[1][0, -1], torch.full((config.policy.state_dim,), 3.0))
+    assert torch.equal(seen[1][0, :-1], seen[0][0, 1:])
+
+
+def test_bad_steps_are_named(setup):
+    config, policy, artifact = setup
+    with make_accelerator("golden", artifact) as accel:
+        rt = PolicyRuntime(policy, accel, RuntimeConfig())
+        rt.reset("x")
+        with pytest.raises(InputError, match="state must have 14 elements"):
+            rt.step(np.zeros(3), _image(0))
+        with pytest.raises(InputError, match="control step 0 runs the cortex and needs an "
+                                             "image"):
+            rt.step(np.zeros(config.policy.state_dim), None)
+        rt.close()
+
+
+class _Slow(Accelerator):
+    """Records the order it serves requests in; fails on request ``fail_at``."""
+
+    name = "slow"
+
+    def __init__(self, fail_at=None):
+        self.order, self.fail_at, self.gate = [], fail_at, threading.Event()
+
+    def infer(self, latents):
+        self.gate.wait(5)
+        self.order.append(float(latents[0, 0, 0]))
+        if len(self.order) == self.fail_at:
+            raise SimulatorError("the simulator died")
+        return Inference(latents, latents.astype(np.int64), np.zeros((1, 1, 1)))
+
+
+def test_queue_is_bounded_in_order_and_passes_errors_on():
+    accel = _Slow(fail_at=3)
+    q = AcceleratorQueue(accel, depth=2)
+    futures = [q.submit(np.full((1, 1, 1), k)) for k in range(2)]
+    # The worker holds request 0; 1 and 2 fill the queue; a fourth submit must block.
+    futures.append(q.submit(np.full((1, 1, 1), 2)))
+    blocked = threading.Thread(target=lambda: futures.append(q.submit(np.full((1, 1, 1), 3))))
+    blocked.start()
+    time.sleep(0.3)
+    assert blocked.is_alive()
+    accel.gate.set()
+    blocked.join(5)
+    assert float(futures[0].result().actions[0, 0, 0]) == 0
+    assert float(futures[1].result().actions[0, 0, 0]) == 1
+    with pytest.raises(SimulatorError, match="died"):
+        futures[2].result()
+    assert float(futures[3].result().actions[0, 0, 0]) == 3
+    q.close()
+    assert accel.order == [0, 1, 2, 3]
