@@ -192,12 +192,34 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         "cycles_over_roofline": perf["cycles_over_roofline"],
         "waves": args.waves,
     }
+    from spinal_hw.energy import energy_per_inference
+
+    # Energy of the RTL's own event counters (equal to the golden model's, checked above).
+    out["energy"] = energy_per_inference(hw, run.counters, args.family)
+    out["energy_uj"] = out["energy"]["energy_uj"]
     if args.json:
         print(json.dumps(out))
     else:
         for key, value in out.items():
             print(f"{key:>28}: {value}")
     return 0 if out["bit_exact"] and out["cycle_model_exact"] else 1
+
+
+def _cmd_estimate(args: argparse.Namespace) -> int:
+    from quantize.artifact import load_artifact
+    from spinal_hw.estimate import estimate, format_estimate, untrained_artifact
+    from spinal_hw.params import HardwareParams
+
+    config = load_config(args.config)
+    artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
+    hw = HardwareParams.from_artifact(artifact, config.array)
+    families = tuple(f.strip() for f in args.families.split(",") if f.strip())
+    result = estimate(hw, families, None if args.no_fmax else args.device, args.cache,
+                      args.vectors)
+    result["design"]["config"] = args.config
+    result["design"]["artifact"] = args.artifact or "untrained network (seed 0) of --config"
+    print(json.dumps(result) if args.json else format_estimate(result))
+    return 0
 
 
 def expect_active(ref) -> np.ndarray:
@@ -411,8 +433,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--waves", default=None,
                    help="dump a waveform (.vcd; .fst on icarus) of vector --vector only")
     p.add_argument("--vector", type=int, default=0, help="the vector --waves records")
+    p.add_argument("--family", default="xilinx7",
+                   help="device family of the energy figures (configs/energy/<family>.yaml)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_verify)
+
+    p = sub.add_parser("estimate", help="LUT/FF/BRAM/DSP by synthesis, Fmax, energy",
+                       description="Synthesise the design's Verilog with the pinned Yosys for "
+                                   "each family (per block and in total), place and route it "
+                                   "on an ECP5 device with nextpnr for an Fmax, and give the "
+                                   "analytic model's figures and the energy per inference of "
+                                   "the golden-model activity. Results are cached by content "
+                                   "hash under --cache.")
+    p.add_argument("--config", required=True,
+                   help="YAML config: the network (without --artifact) and the array")
+    p.add_argument("--artifact", default=None,
+                   help="quantised artifact (default: an untrained seed-0 network of the "
+                        "config, as `make rtl` builds)")
+    p.add_argument("--families", default="xilinx7,ecp5,ice40",
+                   help="comma-separated families (xilinx7, ecp5, ice40)")
+    p.add_argument("--device", default="LFE5U-85F",
+                   help="ECP5 device for nextpnr's Fmax (configs/devices.yaml)")
+    p.add_argument("--no-fmax", action="store_true", help="skip place and route")
+    p.add_argument("--cache", default=str(ROOT / "build" / "estimate"),
+                   help="cache directory (default build/estimate)")
+    p.add_argument("--vectors", type=int, default=64,
+                   help="synthetic latent sequences for the energy figures")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_estimate)
 
     p = sub.add_parser("cosim", help="co-simulate the whole policy on recorded trajectories",
                        description="Run the policy (cortex and cerebellum in torch) on recorded "

@@ -1,0 +1,116 @@
+"""Estimate benchmark and resource-model calibration.
+
+Usage::
+
+    .venv/bin/python bench/estimate.py [--json OUT]     # time one `estimate`, cold and cached
+    .venv/bin/python bench/estimate.py --calibrate      # refit configs/resources/calibration.json
+
+The timing run estimates ``configs/compact.yaml`` (all three families, Fmax on LFE5U-85F)
+twice with an empty cache directory: the first run is cold (every synthesis runs), the
+second is served from the cache. ``--calibrate`` synthesises :data:`CALIBRATION_POINTS` for
+every family and fits :mod:`spinal_hw.resources` on them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from _record import emit
+
+from spinal_hw import resources
+from spinal_hw.config import ArrayConfig, Config, NetworkConfig
+from spinal_hw.estimate import FAMILIES, synthesise_design, tool_versions, untrained_artifact
+from spinal_hw.params import HardwareParams
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: (d_in, hidden, blocks, integrator, d_out, timesteps, residual, columns): a spread of
+#: small designs. tests/test_resources.py checks the fit on other points.
+CALIBRATION_POINTS = [
+    (16, 32, 1, 16, 4, 4, False, 2),
+    (16, 32, 1, 16, 4, 4, False, 6),
+    (32, 64, 2, 32, 7, 4, False, 8),
+    (24, 48, 1, 24, 7, 2, False, 4),
+    (32, 64, 1, 64, 7, 8, False, 4),
+    (24, 48, 2, 48, 7, 4, True, 4),
+    (48, 96, 2, 96, 7, 4, True, 8),
+    (64, 128, 2, 128, 7, 4, False, 12),
+]
+
+
+def point_hw(point) -> HardwareParams:
+    d_in, hidden, blocks, integrator, d_out, steps, residual, columns = point
+    net = NetworkConfig(d_in=d_in, hidden=hidden, blocks=blocks, integrator=integrator,
+                        d_out=d_out, timesteps=steps, residual=residual, layer_norm=True)
+    config = Config(network=net, array=ArrayConfig(columns=columns))
+    return HardwareParams.from_artifact(untrained_artifact(config), config.array)
+
+
+def calibrate(cache: Path) -> dict:
+    points = []
+    for point in CALIBRATION_POINTS:
+        hw = point_hw(point)
+        start = time.perf_counter()
+        synth = synthesise_design(hw, tuple(FAMILIES), cache)
+        print(f"{point}: {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
+        points.append({"point": list(point), "features": resources.features(hw),
+                       "synthesis": {f: {"blocks": s["blocks"], "total": s["total"]}
+                                     for f, s in synth.items()}})
+    data = {"tool": tool_versions()["yosys"],
+            "note": "written by bench/estimate.py --calibrate; point = (d_in, hidden, "
+                    "blocks, integrator, d_out, timesteps, residual, columns), untrained "
+                    "network (seed 0), default numerics",
+            "coefficients": resources.fit(points), "points": points}
+    out = resources.CALIBRATION_FILE
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    tmp.replace(out)
+    return data
+
+
+def time_estimate(cache: Path) -> dict:
+    shutil.rmtree(cache, ignore_errors=True)
+    argv = [str(ROOT / ".venv" / "bin" / "spinal-hw"), "estimate", "--config",
+            str(ROOT / "configs" / "compact.yaml"), "--cache", str(cache), "--json"]
+    runs = []
+    for _ in range(2):
+        start = time.perf_counter()
+        proc = subprocess.run(argv, capture_output=True, text=True, check=True)
+        runs.append((time.perf_counter() - start, json.loads(proc.stdout)))
+    (cold, first), (warm, second) = runs
+    fam = first["families"]
+    return {"config": "configs/compact.yaml",
+            "estimate_cold_s": round(cold, 1), "estimate_cached_s": round(warm, 1),
+            "synthesis_s": {k: v["seconds"] for k, v in fam.items()},
+            "fmax": first.get("fmax"),
+            "lut_ff": {k: [v["total"]["lut"], v["total"]["ff"]] for k, v in fam.items()},
+            "cached_second_run": all(v["cached"] for v in second["families"].values()),
+            "tools": first["tools"]}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--calibrate", action="store_true")
+    parser.add_argument("--cache", default=str(ROOT / "build" / "estimate"))
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args()
+    if args.calibrate:
+        data = calibrate(Path(args.cache))
+        emit({"calibration": str(resources.CALIBRATION_FILE), "tool": data["tool"],
+              "points": len(data["points"])}, args.json)
+        return
+    record = time_estimate(Path(args.cache) / "bench")
+    emit(dataclasses.asdict(record) if dataclasses.is_dataclass(record) else record,
+         args.json)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,140 @@
+"""Analytic resource model: LUT, FF, carry, BRAM, DSP per block, without synthesis.
+
+Each block's resources are a linear function of a few structural quantities of the design
+(:func:`features`): per PE and per accumulator bit for the PE array, per neuron unit and
+per accumulator bit for the neuron units, a fixed part and one per row for the spike
+detector, per gain-unit bit, and for the control block a fixed part, one per PE position
+(the membrane and spike registers), one per register bit and one per bit of the constant
+ROMs Yosys maps to logic; memories per weight bit and per buffer bit. The coefficients are
+fitted per family and block (least squares, non-negative) on full Yosys syntheses of a
+spread of small designs (``bench/estimate.py --calibrate`` writes
+``configs/resources/calibration.json``, with the points, the measured counts and the tool
+version). ``tests/test_resources.py`` holds the model within +-10 % of synthesis on designs
+that were not in the calibration set.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import SpinalError
+from .params import HardwareParams
+
+__all__ = ["CALIBRATION_FILE", "FITTED", "features", "fit", "load_calibration", "predict"]
+
+ROOT = Path(__file__).resolve().parents[1]
+CALIBRATION_FILE = ROOT / "configs" / "resources" / "calibration.json"
+
+#: Resources the model predicts (``mux`` and ``lutram`` are reported by synthesis only).
+FITTED = ("lut", "ff", "carry", "dsp", "bram")
+
+
+class CalibrationError(SpinalError):
+    """A missing or malformed resource-model calibration file."""
+
+
+def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
+    """Structural quantities of ``hw`` that each block's resources scale with."""
+    T, C = hw.rows, hw.array.columns
+    num = hw.num
+    pes = T * C
+    out_slots = hw.layers[-1].tiles * C
+    const_lane_bits = (2 * num.membrane_bits + num.beta_frac_bits + 1 + hw.acc_bits
+                       + num.membrane_bits)
+    rom_bits = hw.const_rows * C * const_lane_bits
+    gain_rows = sum(layer.q.gain_table.size for layer in hw.layers)
+    y_depth = max(layer.n_out for layer in hw.spike_layers)
+    buffer_bits = (hw.layers[0].n_in * T * num.input_bits
+                   + 2 * y_depth * (T * hw.count_bits + hw.index_bits))
+    has_gain = 1.0 if hw.counts_norm_layers else 0.0
+    return {
+        "pe_array": {"pe": pes, "pe_acc_bit": pes * hw.acc_bits},
+        "neuron_units": {"unit": C, "unit_acc_bit": C * hw.acc_bits},
+        "spike_detector": {"base": 1.0, "row": T},
+        "gain_unit": {"base": has_gain,
+                      "bit": has_gain * (hw.gain_root_bits + hw.gain_num_bits)},
+        "control": {"base": 1.0, "pe": pes,
+                    "register_bit": (pes + T * out_slots) * num.membrane_bits,
+                    "rom_bit": rom_bits + gain_rows * num.gain_bits},
+        "memories": {"weight_bit": hw.weight_bits_total, "buffer_bit": buffer_bits},
+    }
+
+
+def _nnls(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Least squares with non-negative coefficients (drop negative ones and refit)."""
+    keep = list(range(a.shape[1]))
+    x = np.zeros(a.shape[1])
+    while keep:
+        sol, *_ = np.linalg.lstsq(a[:, keep], b, rcond=None)
+        if (sol >= 0).all():
+            x[keep] = sol
+            return x
+        keep.pop(int(np.argmin(sol)))
+    return x
+
+
+def fit(points: list[dict[str, Any]]) -> dict[str, Any]:
+    """Coefficients per family, block and resource from calibration ``points``.
+
+    Each point is ``{"features": features(hw), "synthesis": {family: tally}}`` where a
+    tally is :func:`spinal_hw.estimate.synthesise`'s ``blocks`` mapping.
+    """
+    families = sorted({f for p in points for f in p["synthesis"]})
+    out: dict[str, Any] = {}
+    for fam in families:
+        rows = [p for p in points if fam in p["synthesis"]]
+        blocks: dict[str, Any] = {}
+        for block, feats in rows[0]["features"].items():
+            names = list(feats)
+            a = np.array([[p["features"][block][n] for n in names] for p in rows], float)
+            coefs = {}
+            for resource in FITTED:
+                b = np.array([p["synthesis"][fam]["blocks"][block][resource] for p in rows],
+                             float)
+                x = _nnls(a, b) if b.any() else np.zeros(len(names))
+                coefs[resource] = {n: float(v) for n, v in zip(names, x, strict=True)}
+            blocks[block] = coefs
+        out[fam] = blocks
+    return out
+
+
+def load_calibration(path: str | Path = CALIBRATION_FILE) -> dict[str, Any]:
+    """The calibration file: ``tool``, ``points`` and ``coefficients``."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except OSError as err:
+        raise CalibrationError(f"{path}: cannot read the resource calibration "
+                               f"({err.strerror}); run `bench/estimate.py --calibrate`") from None
+    except ValueError:
+        raise CalibrationError(f"{path}: not valid JSON") from None
+    for key in ("tool", "coefficients", "points"):
+        if key not in data:
+            raise CalibrationError(f"{path}: missing key {key!r}")
+    return data
+
+
+def predict(hw: HardwareParams, family: str, calibration: dict[str, Any] | None = None
+            ) -> dict[str, Any]:
+    """Predicted ``total`` and ``blocks`` (LUT, FF, carry, DSP, BRAM) of ``hw`` on ``family``.
+
+    Returns a dict shaped like the synthesis tally, plus ``model`` (the calibration's tool
+    and point count) so that a report can say where the numbers come from.
+    """
+    cal = calibration or load_calibration()
+    coefs = cal["coefficients"].get(family)
+    if coefs is None:
+        raise CalibrationError(f"{CALIBRATION_FILE.name}: no coefficients for family "
+                               f"{family!r} (calibrated: {', '.join(cal['coefficients'])})")
+    feats = features(hw)
+    blocks = {}
+    for block, per_resource in coefs.items():
+        blocks[block] = {r: round(sum(c * feats[block][n] for n, c in per_resource[r].items()),
+                                  1) for r in FITTED}
+    total = {r: round(sum(b[r] for b in blocks.values()), 1) for r in FITTED}
+    return {"total": total, "blocks": blocks,
+            "model": {"tool": cal["tool"], "points": len(cal["points"])}}

@@ -1,0 +1,144 @@
+"""Energy model: RTL counters equal the golden model's, so do the energies; each term is its
+count x its coefficient; bad coefficient files and counters are one-line errors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from neurovla_host.latents import synthetic_latents
+from quantize.artifact import save_artifact
+from quantize.golden import GoldenModel
+from sim.amaranth_backend import run_amaranth
+from spinal_hw.cli import main
+from spinal_hw.config import ArrayConfig, NetworkConfig
+from spinal_hw.cycle_model import expected_counters
+from spinal_hw.energy import COEFFICIENT_DIR, EVENTS, energy_per_inference, load_coefficients
+from spinal_hw.errors import ConfigError, InputError
+from spinal_hw.params import HardwareParams
+
+from .conftest import quantised
+
+FAMILIES = ("xilinx7", "ecp5", "ice40")
+
+
+@pytest.fixture(scope="module")
+def design():
+    net = NetworkConfig(d_in=6, hidden=9, blocks=1, integrator=5, d_out=3, timesteps=3)
+    _, artifact = quantised(net, 11)
+    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=4))
+    golden = GoldenModel(artifact)
+    xq, _ = golden.quantize_input(synthetic_latents(5, 3, 6, 2))
+    ref = golden(xq)
+    return artifact, hw, xq, ref
+
+
+def test_rtl_counters_equal_golden_and_give_the_same_energy(design):
+    _, hw, xq, ref = design
+    run = run_amaranth(hw, xq)
+    expected = expected_counters(hw, ref)
+    for key in ("cycles", "weight_reads", "accumulates", "spike_counts"):
+        assert np.array_equal(run.counters[key], expected[key]), key
+    assert ref.spike_counts.sum() > 0
+    for family in FAMILIES:
+        assert energy_per_inference(hw, run.counters, family) == \
+            energy_per_inference(hw, expected, family)
+
+
+def test_every_term_is_count_times_coefficient(design):
+    _, hw, _, ref = design
+    counters = expected_counters(hw, ref)
+    for family in FAMILIES:
+        raw = yaml.safe_load((COEFFICIENT_DIR / f"{family}.yaml").read_text())
+        ev = {k: v["value"] for k, v in raw["events"].items()}
+        e = energy_per_inference(hw, counters, family)
+        b = e["breakdown_uj"]
+        assert sum(b.values()) == pytest.approx(e["energy_uj"])
+        cycles = counters["cycles"].mean()
+        latency_s = cycles / (hw.array.clock_mhz * 1e6)
+        assert e["latency_us"] == pytest.approx(latency_s * 1e6)
+        assert b["static"] == pytest.approx(raw["static_mw"]["value"] * 1e-3 * latency_s * 1e6)
+        assert b["accumulate"] == pytest.approx(counters["accumulates"].mean()
+                                                * ev["accumulate_pj"] * 1e-6)
+        assert b["weight_read"] == pytest.approx(
+            counters["weight_reads"].mean() * hw.array.columns * hw.num.weight_bits
+            * ev["weight_read_pj_per_bit"] * 1e-6)
+        assert b["spike"] == pytest.approx(ref.spike_counts.sum(axis=(1, 2)).mean()
+                                           * ev["spike_pj"] * 1e-6)
+        pes = hw.rows * hw.array.columns
+        assert b["clock"] == pytest.approx(cycles * (pes * ev["clock_pj_per_pe_cycle"]
+                                                     + ev["control_pj_per_cycle"]) * 1e-6)
+        assert e["power_mw"] == pytest.approx(e["energy_uj"] / e["latency_us"] * 1e3)
+        json.dumps(e)
+
+
+def test_more_activity_costs_more_energy(design):
+    _, hw, _, ref = design
+    counters = expected_counters(hw, ref)
+    busier = {k: v * 2 for k, v in counters.items()}
+    low, high = (energy_per_inference(hw, c) for c in (counters, busier))
+    for term in ("static", "clock", "accumulate", "weight_read", "spike"):
+        assert high["breakdown_uj"][term] == pytest.approx(2 * low["breakdown_uj"][term])
+    for term in ("neuron_update", "writeback", "io"):
+        assert high["breakdown_uj"][term] == pytest.approx(low["breakdown_uj"][term])
+
+
+def test_every_family_file_names_a_source_for_every_coefficient():
+    for family in FAMILIES:
+        coef = load_coefficients(family)
+        assert set(coef["events"]) == set(EVENTS)
+        raw = yaml.safe_load((COEFFICIENT_DIR / f"{family}.yaml").read_text())
+        assert all(raw["events"][e]["source"].strip() for e in EVENTS)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d["events"]["spike_pj"].pop("source"), "'events.spike_pj' must be a mapping"),
+    (lambda d: d["events"].pop("accumulate_pj"), "missing event 'events.accumulate_pj'"),
+    (lambda d: d["events"].update(bogus_pj={"value": 1, "source": "x"}),
+     "unknown event 'events.bogus_pj'"),
+    (lambda d: d["static_mw"].update(value=-1), "'static_mw.value' must be a number >= 0"),
+    (lambda d: d.update(family="ecp5"), "'family' is 'ecp5'"),
+])
+def test_bad_coefficient_files_are_one_line_errors(tmp_path, edit, message):
+    data = yaml.safe_load((COEFFICIENT_DIR / "xilinx7.yaml").read_text())
+    edit(data)
+    path = tmp_path / "xilinx7.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=message) as err:
+        load_coefficients("xilinx7", path)
+    assert str(path) in str(err.value) and "\n" not in str(err.value)
+
+
+def test_unknown_family_and_bad_counters(design):
+    _, hw, _, ref = design
+    counters = expected_counters(hw, ref)
+    with pytest.raises(ConfigError, match="no energy coefficients for family 'stratix'"):
+        energy_per_inference(hw, counters, "stratix")
+    with pytest.raises(InputError, match="missing counter 'accumulates'"):
+        energy_per_inference(hw, {k: v for k, v in counters.items() if k != "accumulates"})
+    with pytest.raises(InputError, match="'weight_reads' has 2 inferences"):
+        energy_per_inference(hw, {**counters, "weight_reads": counters["weight_reads"][:2]})
+
+
+def test_verify_reports_the_energy_of_the_rtl_counters(design, tmp_path, capsys):
+    artifact, hw, _, _ = design
+    save_artifact(artifact, tmp_path / "art")
+    capsys.readouterr()
+    assert main(["verify", "--artifact", str(tmp_path / "art"), "--sim", "amaranth",
+                 "--vectors", "3", "--seed", "4", "--json",
+                 "--config", str(_array_yaml(tmp_path, 4))]) == 0
+    out = json.loads(capsys.readouterr().out)
+    golden = GoldenModel(artifact)
+    xq, _ = golden.quantize_input(synthetic_latents(3, 3, 6, 4))
+    expect = energy_per_inference(hw, expected_counters(hw, golden(xq)))
+    assert out["energy"] == expect
+    assert out["energy_uj"] == expect["energy_uj"] > 0
+
+
+def _array_yaml(tmp_path, columns):
+    path = tmp_path / "array.yaml"
+    path.write_text(f"array:\n  columns: {columns}\n")
+    return path
