@@ -34,23 +34,16 @@ lint: setup
 test: setup lint
 	$(BIN)/pytest -n 2 -q
 
-# The main job. Until the co-simulation lands it runs the quantise-and-compare flow:
-# a trained-like checkpoint -> artifact + report -> float / emulation / golden -> compare,
-# then the artifact's Verilog, verified bit for bit against the golden model on Verilator.
+# The main job: the default policy (policies/compact.pt) on the sample recording's episode 0.
+# cosim quantises its spinal SNN (calibrated on the policy's own latents), generates the
+# Verilog, co-simulates every control step on Verilator against the golden model and the
+# float policy, and prints the summary; the figures and steps.csv land in $(DEMO).
 demo: setup
 	@mkdir -p $(DEMO)
-	$(BIN)/spinal-hw init --config $(CONFIG) --seed 0 --teacher-steps 600 -o $(DEMO)/spinal.pt
-	$(BIN)/spinal-hw quantize $(DEMO)/spinal.pt --config $(CONFIG) -o $(DEMO)/artifact
-	$(BIN)/spinal-hw latents --config $(CONFIG) -n 256 --seed 7 -o $(DEMO)/latents.npy
-	@for b in float emulation golden; do \
-	  $(BIN)/spinal-hw run --artifact $(DEMO)/artifact --backend $$b \
-	    --latents $(DEMO)/latents.npy -o $(DEMO)/$$b.npz || exit 2; done
-	$(BIN)/spinal-hw compare $(DEMO)/golden.npz $(DEMO)/emulation.npz
-	@$(BIN)/spinal-hw compare $(DEMO)/golden.npz $(DEMO)/float.npz || \
-	  echo "  (float vs integer is not bit-exact by design: its bound is the report above)"
+	$(BIN)/spinal-hw cosim --episodes 0 --out $(DEMO)
 	$(BIN)/spinal-hw generate --artifact $(DEMO)/artifact -o $(DEMO)/rtl
-	$(BIN)/spinal-hw verify --artifact $(DEMO)/artifact --sim verilator --vectors 100
-	@echo "demo outputs in $(DEMO)/ (report figure: $(DEMO)/artifact/report.png, Verilog: $(DEMO)/rtl)"
+	@echo "demo outputs in $(DEMO)/: summary.json, steps.csv, actions.png, cycles.png, \
+	raster.png, artifact/ (quantisation report.png), rtl/ (Verilog for the FPGA flow)"
 
 # The committed RTL of configs/compact.yaml: an untrained (upstream-initialised, seed 0)
 # network, so that regeneration is exact on any machine. tests/test_generate.py checks it.

@@ -40,7 +40,8 @@ from .lerobot import PolicyDataset, PolicyEpisode
 from .policy import NeuroVLAPolicy
 from .runtime import PolicyRuntime, StepRecord
 
-__all__ = ["DatasetWriteBack", "calibrate", "cosimulate", "plot_cosim", "write_outputs"]
+__all__ = ["DatasetWriteBack", "RecordedEpisode", "calibrate", "cosimulate", "load_episodes",
+           "plot_cosim", "write_outputs"]
 
 
 class DatasetWriteBack:
@@ -56,7 +57,7 @@ class DatasetWriteBack:
         return self.inner(history, torch.from_numpy(raw).to(history.dtype))
 
 
-class _Episode:
+class RecordedEpisode:
     """One recorded episode cut to ``max_steps``, with the frames the cortex will read."""
 
     def __init__(self, dataset: PolicyDataset, index: int, policy: NeuroVLAPolicy,
@@ -76,15 +77,15 @@ class _Episode:
         self.images = dict(zip(self.cortex_steps, x.numpy(), strict=True))
 
 
-def _episodes(dataset: PolicyDataset, episodes: Sequence[int], policy: NeuroVLAPolicy,
-              config: Config, max_steps: int | None) -> list[_Episode]:
-    return [_Episode(dataset, e, policy, config.runtime.cortex_every, max_steps)
+def load_episodes(dataset: PolicyDataset, episodes: Sequence[int], policy: NeuroVLAPolicy,
+              config: Config, max_steps: int | None) -> list[RecordedEpisode]:
+    return [RecordedEpisode(dataset, e, policy, config.runtime.cortex_every, max_steps)
             for e in episodes]
 
 
 @torch.no_grad()
 def calibrate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
-              episodes: list[_Episode]) -> np.ndarray:
+              episodes: list[RecordedEpisode]) -> np.ndarray:
     """Latents ``[n, T, d_in]`` of the float policy (every pass) on evenly spread steps."""
     total = sum(e.steps for e in episodes)
     want = max(1, config.numerics.calib_sequences // config.policy.passes)
@@ -107,7 +108,7 @@ def calibrate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     return np.concatenate(latents).astype(np.float32)
 
 
-def _row(ep: _Episode, s: int, rec: StepRecord, clock_mhz: float,
+def _row(ep: RecordedEpisode, s: int, rec: StepRecord, clock_mhz: float,
          names: list[str]) -> dict[str, Any]:
     row: dict[str, Any] = {"episode": ep.data.index, "step": s,
                            "frame_index": int(ep.data.frame_index[s]),
@@ -147,7 +148,8 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     """
     from quantize.flow import quantize_to_directory
 
-    eps = _episodes(dataset, episodes, policy, config, max_steps)
+    torch.set_num_threads(config.runtime.torch_threads)
+    eps = load_episodes(dataset, episodes, policy, config, max_steps)
     if artifact is None:
         cal = calibrate(policy, config, dataset, eps)
         artifact, _ = quantize_to_directory(

@@ -147,6 +147,7 @@ class PolicyRuntime:
                  float_reference: bool = False,
                  write_back: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None):
         self.policy, self.config = policy, config
+        torch.set_num_threads(config.torch_threads)
         self.queue = AcceleratorQueue(accelerator, config.queue_depth)
         self.reference, self.float_reference = reference, float_reference
         self.write_back = write_back

@@ -285,15 +285,22 @@ class RuntimeConfig:
     control_hz : float or None
         Control rate; ``None`` takes the dataset's fps. Its period is the budget the
         accelerator's latency is checked against.
+    torch_threads : int
+        Intra-op threads torch may use in the loop. One by default: the host tiers run
+        batch-1 steps of small layers, where a second thread only adds synchronisation
+        (measured here: 5.4 ms per refinement on one thread, 0.5 s on two when the other
+        core is busy with the simulator).
     """
 
     cortex_every: int = 10
     queue_depth: int = 4
     control_hz: float | None = None
+    torch_threads: int = 1
 
     def __post_init__(self) -> None:
         _check_int("runtime.cortex_every", self.cortex_every, 1)
         _check_int("runtime.queue_depth", self.queue_depth, 1, 1024)
+        _check_int("runtime.torch_threads", self.torch_threads, 1, 256)
         c = self.control_hz
         if c is not None and (isinstance(c, bool) or not isinstance(c, (int, float))
                               or not 0 < c <= 100_000):
