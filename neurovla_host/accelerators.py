@@ -94,6 +94,31 @@ class _Numerical(Accelerator):
                          input_clipped=int(r["input_clipped"]))
 
 
+class _Float(Accelerator):
+    """The artifact's float model, loaded once (the numerical backend reloads it per call)."""
+
+    name = "float"
+
+    def __init__(self, artifact: Artifact):
+        super().__init__(artifact)
+        import torch
+
+        self._torch = torch
+        self.model = artifact.load_float_model().double().eval()
+        self.scale = artifact.integrator.scale
+        self.bits = artifact.config.numerics.membrane_bits
+
+    def infer(self, latents: np.ndarray) -> Inference:
+        from quantize.fixed import round_half_up, saturate
+
+        with self._torch.no_grad():
+            trace = self.model.trace(self._torch.from_numpy(np.asarray(latents, np.float64)))
+        actions = trace.actions.numpy()
+        actions_int, _ = saturate(round_half_up(actions / self.scale), self.bits)
+        spikes = np.stack([s.numpy().sum(-1) for s in trace.spk], axis=1).astype(np.int64)
+        return Inference(actions, actions_int, spikes)
+
+
 class _Golden(Accelerator):
     name = "golden"
 
@@ -155,7 +180,11 @@ def make_accelerator(name: str, artifact: Artifact, *, array: ArrayConfig | None
     ``capacity``, ``timeout_s``, ``work_dir`` and ``optimize`` are those of
     :class:`sim.session.RTLSession` (icarus and verilator only).
     """
-    if name in ("float", "emulation"):
+    if name == "float":
+        if artifact.config.network.persistent_state:
+            return _Numerical(artifact, name)
+        return _Float(artifact)
+    if name == "emulation":
         return _Numerical(artifact, name)
     if name == "golden":
         return _Golden(artifact, array)

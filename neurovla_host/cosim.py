@@ -163,7 +163,8 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     clock = artifact.config.array.clock_mhz
     control_hz = config.runtime.control_hz or dataset.dataset.fps
     rows: list[dict[str, Any]] = []
-    traces: dict[str, Any] = {"actions": [], "float_actions": [], "latents": []}
+    traces: dict[str, Any] = {"actions": [], "float_actions": [], "latents": [],
+                              "passes": []}
     error = None
     runtime = PolicyRuntime(policy, accel, config.runtime, reference=golden,
                             float_reference=True, write_back=DatasetWriteBack(dataset))
@@ -183,6 +184,7 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
                 traces["actions"].append(rec.actions)
                 traces["float_actions"].append(rec.float_actions)
                 traces["latents"].append(rec.latents[-1])
+                traces["passes"] += rec.passes
                 bar.update(1)
             if error:
                 break
@@ -192,9 +194,24 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
         accel.close()
     summary = _summary(rows, traces, artifact, backend, clock, control_hz, dataset,
                        list(episodes), policy_source)
+    if traces["passes"] and all("cycles" in p.counters for p in traces["passes"]):
+        summary["energy"] = _energy(artifact, traces["passes"], config.policy.passes)
     if error:
         summary.update(error)
     return summary, rows, traces
+
+
+def _energy(artifact: Artifact, passes: list, per_step: int) -> dict[str, Any]:
+    """Energy per inference (Xilinx 7-series coefficients) from the accelerator's counters."""
+    from spinal_hw.energy import energy_per_inference
+    from spinal_hw.params import HardwareParams
+
+    counters = {k: np.concatenate([p.counters[k] for p in passes])
+                for k in ("cycles", "weight_reads", "accumulates")}
+    counters["spike_counts"] = np.concatenate([p.spike_counts for p in passes])
+    energy = energy_per_inference(HardwareParams.from_artifact(artifact), counters)
+    energy["energy_uj_per_control_step"] = energy["energy_uj"] * per_step
+    return energy
 
 
 def _summary(rows, traces, artifact: Artifact, backend: str, clock: float, control_hz: float,

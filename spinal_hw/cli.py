@@ -222,6 +222,74 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_size(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from neurovla_host.latents import synthetic_latents
+    from quantize.artifact import atomic_directory, load_artifact
+    from quantize.golden import GoldenModel
+    from quantize.quantizer import load_latents
+    from spinal_hw.cycle_model import expected_counters
+    from spinal_hw.estimate import device, untrained_artifact
+    from spinal_hw.params import HardwareParams
+    from spinal_hw.size import activity, plot_pareto, search
+
+    config = load_config(args.config)
+    if args.clock_mhz is not None:
+        config = dataclasses.replace(config, array=dataclasses.replace(
+            config.array, clock_mhz=args.clock_mhz))
+    dev = device(args.device) if args.device else None
+    family = dev["family"] if dev else args.family
+    artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
+    if args.activity:
+        act = activity(artifact, "golden",
+                       latents=load_latents(args.activity, artifact.layers[0].n_in))
+        described = f"golden model on {args.activity} (slowest vector)"
+    elif args.spike_rate is not None:
+        act = activity(artifact, "rate", spike_rate=args.spike_rate)
+        described = f"spike rate {args.spike_rate:g} per neuron and step"
+    else:
+        act = activity(artifact, "worst")
+        described = "worst case (every input active, every neuron spiking)"
+    result = search(artifact, config, args.latency_budget_ms, family, dev, act,
+                    args.max_columns)
+    chosen = result["chosen"]
+    result.update({"budget_ms": args.latency_budget_ms, "clock_mhz": config.array.clock_mhz,
+                   "family": family, "device": dev, "activity": described})
+    if args.sim != "none":
+        from sim.backends import run_rtl
+
+        array = dataclasses.replace(config.array, columns=chosen["columns"])
+        hw = HardwareParams.from_artifact(artifact, array)
+        golden = GoldenModel(artifact)
+        xq, _ = golden.quantize_input(synthetic_latents(
+            args.confirm_vectors, artifact.config.network.timesteps, artifact.layers[0].n_in,
+            args.seed))
+        rtl = run_rtl(args.sim, artifact, xq, array).counters["cycles"]
+        model = expected_counters(hw, golden(xq))["cycles"]
+        result["rtl_check"] = {"sim": args.sim, "vectors": len(xq),
+                               "rtl_cycles": rtl.tolist(), "model_cycles": model.tolist(),
+                               "cycles_equal": bool(np.array_equal(rtl, model))}
+    out = Path(args.out)
+
+    def fill(root: Path) -> None:
+        (root / "size.json").write_text(json.dumps(result, indent=2) + "\n")
+        plot_pareto(result["points"], chosen, root / "pareto.png",
+                    f"{args.config}: budget {args.latency_budget_ms:g} ms at "
+                    f"{config.array.clock_mhz:g} MHz, {described}")
+
+    atomic_directory(out, fill)
+    if args.json:
+        print(json.dumps({k: v for k, v in result.items() if k != "points"}))
+    else:
+        print(f"chosen: {chosen['columns']} columns ({chosen['pes']} PEs), "
+              f"{chosen['latency_ms']:.4g} ms <= {args.latency_budget_ms:g} ms, "
+              f"{chosen['lut']:.0f} LUTs, {chosen['energy_uj']:.4g} uJ ({family}); "
+              f"sweep and figure in {out}")
+    check = result.get("rtl_check")
+    return 0 if check is None or check["cycles_equal"] else 1
+
+
 def expect_active(ref) -> np.ndarray:
     return np.stack([r.active_inputs for r in ref.layers], axis=1)
 
@@ -292,6 +360,10 @@ def _cmd_cosim(args: argparse.Namespace) -> int:
         for key in keys:
             if key in summary:
                 print(f"{key:>30}: {summary[key]}")
+        if "energy" in summary:
+            e = summary["energy"]
+            print(f"{'energy_uj_per_inference':>30}: {e['energy_uj']:.4g} ({e['family']}, "
+                  f"{e['power_mw']:.0f} mW; coefficients {Path(e['coefficients']).name})")
         print(f"{'outputs':>30}: {out}/steps.csv, summary.json, "
               f"{', '.join(f.name for f in figures)}")
     if "error" in summary:
@@ -461,6 +533,37 @@ def build_parser() -> argparse.ArgumentParser:
                    help="synthetic latent sequences for the energy figures")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_estimate)
+
+    p = sub.add_parser("size", help="the smallest array that meets a latency budget",
+                       description="Search the array shapes for the one with the fewest "
+                                   "estimated LUTs (analytic model) that meets the latency "
+                                   "budget at the given activity (worst case by default) and "
+                                   "fits the device; write size.json and pareto.png (latency "
+                                   "vs LUTs, colour = energy) to --out and confirm the chosen "
+                                   "point's cycles in an RTL simulation. Exit status 2 naming "
+                                   "the binding constraint when nothing meets the budget.")
+    p.add_argument("--config", required=True)
+    p.add_argument("--artifact", default=None,
+                   help="quantised artifact (default: an untrained seed-0 network of --config)")
+    p.add_argument("--latency-budget-ms", type=float, required=True)
+    p.add_argument("--clock-mhz", type=float, default=None,
+                   help="clock (default: the config's array.clock_mhz)")
+    p.add_argument("--device", default=None, help="device of configs/devices.yaml")
+    p.add_argument("--family", default="xilinx7",
+                   help="family of the resource and energy models without --device")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--activity", default=None,
+                       help="latents .npy [N, T, d_in]: size for the golden model's activity")
+    group.add_argument("--spike-rate", type=float, default=None,
+                       help="independent spike probability per neuron and step")
+    p.add_argument("--max-columns", type=int, default=None)
+    p.add_argument("--sim", default="verilator", choices=[*RTL_BACKEND_NAMES, "none"],
+                   help="simulator that confirms the chosen point's cycles")
+    p.add_argument("--confirm-vectors", type=int, default=4)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_size)
 
     p = sub.add_parser("cosim", help="co-simulate the whole policy on recorded trajectories",
                        description="Run the policy (cortex and cerebellum in torch) on recorded "

@@ -38,6 +38,11 @@ def test_all_four_episodes_are_bit_exact_on_verilator(tmp_path, capsys):
     for key in ("action_rmse_quant_vs_float", "action_max_abs_quant_vs_float",
                 "cycles_mean"):
         assert key in summary
+    # Energy from the RTL's own counters: two refinement passes per control step.
+    energy = summary["energy"]
+    assert energy["inferences"] == 40
+    assert energy["events"]["cycles"] * 2 == pytest.approx(summary["cycles_mean"])
+    assert energy["energy_uj_per_control_step"] == pytest.approx(2 * energy["energy_uj"])
     rows = _rows(out / "steps.csv")
     assert len(rows) == 20 and all(r["bit_exact"] == "1" for r in rows)
     assert {int(r["cycles"]) for r in rows} <= set(range(1, summary["cycles_max"] + 1))
