@@ -11,7 +11,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 DEMO := out/demo
 CONFIG := configs/compact.yaml
 
-.PHONY: setup test lint demo bench rtl policy clean
+.PHONY: setup test lint demo bench bench-estimate rtl policy clean
 
 setup: $(STAMP)
 
@@ -64,6 +64,11 @@ policy: setup
 
 bench: setup
 	$(BIN)/python bench/golden_throughput.py
+
+# Synthesis estimates: one `spinal-hw estimate` of the compact config cold and cached, and one
+# `spinal-hw size` sweep of the upstream network (docs/estimates.md).
+bench-estimate: setup
+	$(BIN)/python bench/estimate.py --json out/bench/estimate.json
 
 clean:
 	rm -rf out build .pytest_cache

@@ -41,7 +41,6 @@ CALIBRATION_POINTS = [
     (32, 64, 1, 64, 7, 8, False, 4),
     (24, 48, 2, 48, 7, 4, True, 4),
     (48, 96, 2, 96, 7, 4, True, 8),
-    (64, 128, 2, 128, 7, 4, False, 12),
 ]
 
 
@@ -96,9 +95,85 @@ def time_estimate(cache: Path) -> dict:
             "tools": first["tools"]}
 
 
+PAPER = {"latency_ms": 2.19, "lut": 51953, "ff": 27880, "bram": 169, "energy_uj": 870.0}
+
+
+def paper_comparison(vectors: int) -> dict:
+    """The upstream network at 20 MHz against the paper's figures (REFERENCE section 1).
+
+    Two designs of the sweep: the smallest (fewest modelled LUTs) below the paper's 2.19 ms
+    and the fastest within its 51,953 LUTs, at the golden model's activity on synthetic
+    latents (slowest vector). Resources are the analytic model's (xilinx7; synthesising
+    the full design is out of reach of a benchmark run), energies the xilinx7 defaults.
+    """
+    from neurovla_host.latents import synthetic_latents
+    from spinal_hw.config import load_config
+    from spinal_hw.estimate import device
+    from spinal_hw.size import BRAM_BITS, activity, candidate_columns, evaluate
+
+    config = load_config(ROOT / "configs" / "neurovla_libero.yaml")
+    artifact = untrained_artifact(config)
+    net = config.network
+    act = activity(artifact, "golden",
+                   latents=synthetic_latents(vectors, net.timesteps, net.d_in, 1))
+    cal = resources.load_calibration()
+    points = []
+    for c in candidate_columns(artifact):
+        hw = HardwareParams.from_artifact(artifact, dataclasses.replace(config.array,
+                                                                        columns=c))
+        points.append(evaluate(hw, act, "xilinx7", cal))
+    fast = [p for p in points if p["latency_ms"] < PAPER["latency_ms"]]
+    small = [p for p in points if p["lut"] <= PAPER["lut"]]
+    rows = {}
+    if fast:
+        rows["smallest below 2.19 ms"] = min(fast, key=lambda p: p["lut"])
+    if small:
+        rows["fastest within 51,953 LUTs"] = min(small, key=lambda p: p["latency_ms"])
+    dev = device("xc7k325t")
+    return {"paper": PAPER, "rows": rows, "tool": cal["tool"],
+            "activity": f"golden model, {vectors} synthetic latent sequences (seed 1), "
+                        "slowest vector",
+            "weight_bits": points[0]["weight_bits"],
+            "largest_7series_bram_bits": {"device": "xc7k325t",
+                                          "bits": dev["bram"] * BRAM_BITS["xilinx7"]}}
+
+
+def paper_table(data: dict) -> str:
+    """Markdown table of :func:`paper_comparison` (rendering only)."""
+    p = data["paper"]
+    lines = ["| design | columns | latency | LUT | FF | BRAM (36 Kb) | DSP | energy |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |",
+             f"| paper (FPGA, 20 MHz) | ? | {p['latency_ms']} ms | {p['lut']:,} | "
+             f"{p['ff']:,} | {p['bram']} | ? | {p['energy_uj'] / 1000:.2f} mJ |"]
+    for name, r in data["rows"].items():
+        lines.append(f"| ours: {name} | {r['columns']} | {r['latency_ms']:.3f} ms | "
+                     f"{r['lut']:,.0f} | {r['ff']:,.0f} | {r['bram']:,.0f} | {r['dsp']:,.0f} | "
+                     f"{r['energy_uj'] / 1000:.3f} mJ |")
+    return "\n".join(lines)
+
+
+def time_size() -> dict:
+    """One `size` sweep of the upstream network (2.19 ms budget, worst case, no RTL run)."""
+    out = ROOT / "build" / "bench" / "size"
+    argv = [str(ROOT / ".venv" / "bin" / "spinal-hw"), "size", "--config",
+            str(ROOT / "configs" / "neurovla_libero.yaml"), "--latency-budget-ms", "2.19",
+            "--sim", "none", "--out", str(out), "--json"]
+    start = time.perf_counter()
+    proc = subprocess.run(argv, capture_output=True, text=True)
+    seconds = time.perf_counter() - start
+    swept = json.loads((out / "size.json").read_text())["points"] if proc.returncode == 0 else []
+    return {"size_sweep_s": round(seconds, 1), "size_exit_status": proc.returncode,
+            "size_points": len(swept),
+            "size_result": json.loads(proc.stdout)["chosen"] if proc.returncode == 0
+            else proc.stderr.strip()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calibrate", action="store_true")
+    parser.add_argument("--paper", action="store_true",
+                        help="the README's paper comparison (markdown table and JSON)")
+    parser.add_argument("--vectors", type=int, default=64)
     parser.add_argument("--cache", default=str(ROOT / "build" / "estimate"))
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
@@ -107,9 +182,13 @@ def main() -> None:
         emit({"calibration": str(resources.CALIBRATION_FILE), "tool": data["tool"],
               "points": len(data["points"])}, args.json)
         return
-    record = time_estimate(Path(args.cache) / "bench")
-    emit(dataclasses.asdict(record) if dataclasses.is_dataclass(record) else record,
-         args.json)
+    if args.paper:
+        data = paper_comparison(args.vectors)
+        print(paper_table(data), file=sys.stderr)
+        emit(data, args.json)
+        return
+    record = {**time_estimate(Path(args.cache) / "bench"), **time_size()}
+    emit(record, args.json)
 
 
 if __name__ == "__main__":

@@ -6,9 +6,9 @@
 # Sources: Xilinx DS180 "7 Series FPGAs Data Sheet: Overview" (table 2, Artix-7; table 4,
 # Kintex-7) and DS190 "Zynq-7000 SoC Data Sheet: Overview" (BRAM in 36 Kb blocks; DSP48E1
 # slices); Lattice FPGA-DS-02012 "ECP5 and ECP5-5G Family Data Sheet" (table 1.1: LUTs, EBR
-# sysMEM blocks of 18 Kb, 18x18 multipliers); Lattice "iCE40 LP/HX Family Data Sheet"
-# (FPGA-DS-02029, table 1.1) and "iCE40 UltraPlus Family Data Sheet" (FPGA-DS-02008:
-# 4 Kb EBR, SB_MAC16 DSPs).
+# sysMEM blocks of 18 Kb, 18x18 multipliers); Lattice "iCE40 UltraPlus Family Data Sheet"
+# (FPGA-DS-02008: 4 Kb EBR, SB_MAC16 DSPs). The ice40 family is synthesised for the
+# UltraPlus (synth_ice40 -dsp).
 xc7a35t:    {family: xilinx7, lut: 20800, ff: 41600, bram: 50, dsp: 90}
 xc7a100t:   {family: xilinx7, lut: 63400, ff: 126800, bram: 135, dsp: 240}
 xc7a200t:   {family: xilinx7, lut: 133800, ff: 267600, bram: 365, dsp: 740}
@@ -20,5 +20,4 @@ LFE5U-45F:  {family: ecp5, lut: 43848, ff: 43848, bram: 108, dsp: 72,
              nextpnr: {flag: --45k, package: CABGA381, speed: 6}}
 LFE5U-85F:  {family: ecp5, lut: 83640, ff: 83640, bram: 208, dsp: 156,
              nextpnr: {flag: --85k, package: CABGA381, speed: 6}}
-iCE40HX8K:  {family: ice40, lut: 7680, ff: 7680, bram: 32, dsp: 0}
 iCE40UP5K:  {family: ice40, lut: 5280, ff: 5280, bram: 30, dsp: 8}

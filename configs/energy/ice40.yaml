@@ -1,4 +1,4 @@
-# Energy coefficients of the spinal accelerator on a Lattice iCE40 FPGA (40 nm LP, 1.2 V).
+# Energy coefficients of the spinal accelerator on a Lattice iCE40 UltraPlus (40 nm, 1.2 V).
 # Read by spinal_hw/energy.py; docs/estimates.md explains the model. Derived from
 # xilinx7.yaml by the C V^2 process factor, except the static power.
 #
@@ -17,8 +17,9 @@
 family: ice40
 process: 40 nm low power, VCC 1.2 V
 static_mw:
-  value: 1.4
-  source: "iCE40 LP/HX Family Data Sheet (FPGA-DS-02029): typical core standby current of the HX8K, about 1.1 mA at 1.2 V"
+  value: 0.12
+  source: "iCE40 UltraPlus Family Data Sheet (FPGA-DS-02008): typical core standby current
+    of the UP5K, about 100 uA at 1.2 V"
 events:
   accumulate_pj:
     value: 4.73

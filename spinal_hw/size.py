@@ -1,0 +1,220 @@
+"""Array sizing for a latency budget: the design with the fewest estimated LUTs that meets it.
+
+The search walks the array shapes the generator builds (``columns``; the rows are the time
+steps of the window, ``docs/architecture.md``), and for each computes
+
+- the cycles of one inference by the cycle model (:mod:`spinal_hw.cycle_model`, which the
+  tests hold equal to the RTL) at the given activity: worst case (every input active and
+  non-zero at every step, every neuron spiking) by default, an independent per-step spike
+  rate, or the golden model's activity on a latents file (its slowest vector);
+- LUT, FF, BRAM and DSP by the analytic model (:mod:`spinal_hw.resources`) of the device's
+  family;
+- the energy per inference (:mod:`spinal_hw.energy`) at that activity.
+
+Among the shapes that meet the budget and fit the device it returns the one with the fewest
+LUTs. When none does it names the binding constraint and by how much: *memory bandwidth*
+(one weight row per cycle: the weight rows alone exceed the budget), *compute* (the neuron
+and write-back pipeline of one tile per layer already exceeds it) or *device capacity* (the
+designs fast enough do not fit; the resource and the overshoot of the smallest of them).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from .config import ArrayConfig, Config
+from .cycle_model import active_rows, expected_counters, layer_cycles
+from .energy import energy_per_inference
+from .errors import InputError, SpinalError
+from .params import HardwareParams
+
+__all__ = ["BRAM_BITS", "SizingError", "activity", "candidate_columns", "evaluate", "search"]
+
+#: Bits of one block RAM of each family's ``bram`` unit (configs/devices.yaml).
+BRAM_BITS = {"xilinx7": 36 * 1024, "ecp5": 18 * 1024, "ice40": 4 * 1024}
+
+
+class SizingError(SpinalError):
+    """No array shape meets the budget on the device; names the binding constraint."""
+
+
+def activity(artifact, mode: str, spike_rate: float | None = None,
+             latents: np.ndarray | None = None) -> SimpleNamespace:
+    """Per-layer activity the counters are computed from (a golden-result look-alike).
+
+    ``mode`` is ``"worst"``, ``"rate"`` (``spike_rate`` per neuron and step, independent) or
+    ``"golden"`` (the golden model on ``latents``). The result has ``layers`` (each with
+    ``active_inputs [N]`` and ``nonzero_inputs [N, T]``) and ``spike_counts [N, S, T]``,
+    what :func:`spinal_hw.cycle_model.expected_counters` reads.
+    """
+    T = artifact.config.network.timesteps
+    layers = artifact.layers
+    spiking = [q for q in layers if q.kind == "lif"]
+    if mode == "golden":
+        from quantize.golden import GoldenModel
+
+        golden = GoldenModel(artifact)
+        xq, _ = golden.quantize_input(latents)
+        ref = golden(xq)
+        return SimpleNamespace(layers=ref.layers, spike_counts=ref.spike_counts)
+    if mode == "worst":
+        p = 1.0
+    elif mode == "rate":
+        if spike_rate is None or not 0 < spike_rate <= 1:
+            raise InputError(f"--spike-rate must be in (0, 1], not {spike_rate!r}")
+        p = float(spike_rate)
+    else:
+        raise InputError(f"unknown activity mode {mode!r}")
+    out_layers = []
+    for k, q in enumerate(layers):
+        if k == 0:
+            active, nonzero = q.n_in, q.n_in
+        else:
+            active = math.ceil(q.n_in * (1 - (1 - p) ** T))
+            nonzero = math.ceil(q.n_in * p)
+        out_layers.append(SimpleNamespace(active_inputs=np.array([active]),
+                                          nonzero_inputs=np.full((1, T), nonzero)))
+    counts = np.array([[[math.ceil(q.n_out * p)] * T for q in spiking]])
+    return SimpleNamespace(layers=out_layers, spike_counts=counts.reshape(1, len(spiking), T))
+
+
+def candidate_columns(artifact, limit: int | None = None) -> list[int]:
+    """Column counts worth trying: every count that changes some layer's tiling.
+
+    Beyond the widest layer more columns only add PEs; between two counts with the same
+    tiles per layer the smaller has fewer LUTs and no more cycles, so only the smallest
+    count of each tiling is kept.
+    """
+    widest = max(q.n_out for q in artifact.layers)
+    top = min(widest, limit or widest)
+    seen, out = set(), []
+    for c in range(1, top + 1):
+        tiling = tuple(-(-q.n_out // c) for q in artifact.layers)
+        if tiling not in seen:
+            seen.add(tiling)
+            out.append(c)
+    return out
+
+
+def evaluate(hw: HardwareParams, act: SimpleNamespace, family: str,
+             calibration: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Cycles (slowest vector), latency, resources and energy of one design point."""
+    from . import resources
+
+    counters = expected_counters(hw, act)
+    cycles = int(np.max(counters["cycles"]))
+    res = resources.predict(hw, family, calibration)["total"]
+    e = energy_per_inference(hw, counters, family)
+    return {"columns": hw.array.columns, "rows": hw.rows, "pes": hw.rows * hw.array.columns,
+            "cycles": cycles, "latency_ms": cycles / (hw.array.clock_mhz * 1e3),
+            **{k: res[k] for k in ("lut", "ff", "bram", "dsp")},
+            "energy_uj": e["energy_uj"], "weight_bits": hw.weight_bits_total}
+
+
+def _fits(point: dict[str, Any], dev: dict[str, Any] | None, family: str
+          ) -> dict[str, dict[str, float]]:
+    """Resources of ``point`` over the device's capacity (empty when it fits)."""
+    if dev is None:
+        return {}
+    over = {k: {"needed": point[k], "available": dev[k]}
+            for k in ("lut", "ff", "bram", "dsp") if point[k] > dev[k]}
+    bits = dev["bram"] * BRAM_BITS[family]
+    if point["weight_bits"] > bits:
+        over["weight_memory_bits"] = {"needed": point["weight_bits"], "available": bits}
+    return over
+
+
+def _lower_bound(artifact, array: ArrayConfig, act) -> dict[str, int]:
+    """Cycles with one tile per layer (columns = the widest layer), split into the weight
+    rows streamed (memory bandwidth) and everything else (compute pipeline)."""
+    widest = max(q.n_out for q in artifact.layers)
+    hw = HardwareParams.from_artifact(artifact, dataclasses.replace(array, columns=widest))
+    rows = total = 0
+    for layer in hw.layers:
+        active = int(np.max(act.layers[layer.index].active_inputs))
+        rows += active_rows(layer, active) * layer.tiles
+        total += layer_cycles(hw, layer, active)
+    return {"cycles": total, "weight_rows": rows, "pipeline": total - rows, "columns": widest}
+
+
+def search(artifact, config: Config, budget_ms: float, family: str,
+           dev: dict[str, Any] | None, act: SimpleNamespace,
+           max_columns: int | None = None) -> dict[str, Any]:
+    """Sweep :func:`candidate_columns`; the passing design with the fewest LUTs.
+
+    Returns ``{"chosen", "points", "bound"}`` (plain data); raises :class:`SizingError`
+    naming the binding constraint when nothing passes.
+    """
+    from . import resources
+
+    if not budget_ms > 0:
+        raise InputError(f"--latency-budget-ms must be > 0, not {budget_ms!r}")
+    calibration = resources.load_calibration()
+    points = []
+    for c in candidate_columns(artifact, max_columns):
+        hw = HardwareParams.from_artifact(artifact, dataclasses.replace(config.array,
+                                                                        columns=c))
+        p = evaluate(hw, act, family, calibration)
+        p["meets_budget"] = p["latency_ms"] <= budget_ms
+        p["over_device"] = _fits(p, dev, family)
+        p["passes"] = p["meets_budget"] and not p["over_device"]
+        points.append(p)
+    bound = _lower_bound(artifact, config.array, act)
+    clock_khz = config.array.clock_mhz * 1e3
+    bound["latency_ms"] = bound["cycles"] / clock_khz
+    passing = [p for p in points if p["passes"]]
+    if passing:
+        chosen = min(passing, key=lambda p: (p["lut"], p["latency_ms"]))
+        return {"chosen": chosen, "points": points, "bound": bound}
+    fast = [p for p in points if p["meets_budget"]]
+    if not fast:
+        budget_cycles = budget_ms * clock_khz
+        if bound["weight_rows"] > budget_cycles:
+            what = (f"memory bandwidth: the {bound['weight_rows']} weight rows (one per cycle) "
+                    f"alone take {bound['weight_rows'] / clock_khz:.4g} ms")
+        else:
+            what = (f"compute: even one tile per layer ({bound['columns']} columns) takes "
+                    f"{bound['cycles']} cycles, {bound['weight_rows']} of them weight rows")
+        raise SizingError(f"no array meets {budget_ms:g} ms at {config.array.clock_mhz:g} MHz; "
+                          f"{what}; the fastest design needs {bound['latency_ms']:.4g} ms, "
+                          f"{bound['latency_ms'] / budget_ms - 1:.1%} over the budget")
+    smallest = min(fast, key=lambda p: p["lut"])
+    over = ", ".join(f"{k} {v['needed']:g} > {v['available']:g} "
+                     f"({v['needed'] / v['available'] - 1:+.0%})"
+                     for k, v in smallest["over_device"].items())
+    raise SizingError(f"device capacity: the smallest design meeting {budget_ms:g} ms "
+                      f"({smallest['columns']} columns) does not fit {dev['name']}: {over}")
+
+
+def plot_pareto(points: list[dict[str, Any]], chosen: dict[str, Any] | None, path: Path,
+                title: str) -> None:
+    """Latency vs LUTs, colour = energy per inference (rendering only)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    sc = ax.scatter([p["lut"] for p in points], [p["latency_ms"] for p in points],
+                    c=[p["energy_uj"] for p in points], cmap="viridis", s=28)
+    if chosen is not None:
+        ax.scatter([chosen["lut"]], [chosen["latency_ms"]], s=140, facecolors="none",
+                   edgecolors="red", label=f"chosen: {chosen['columns']} columns")
+        ax.legend()
+    fig.colorbar(sc, ax=ax, label="energy per inference (uJ)")
+    ax.set_xlabel("LUTs (analytic model)")
+    ax.set_ylabel("latency (ms)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=120)
+    plt.close(fig)
+    tmp.replace(path)
