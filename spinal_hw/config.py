@@ -179,6 +179,10 @@ class NumericsConfig:
             )
 
 
+#: Values of ``array.dataflow``.
+DATAFLOWS = ("broadcast", "row_parallel")
+
+
 @dataclass(frozen=True)
 class ArrayConfig:
     """Shape and clock of the accelerator (``docs/architecture.md``).
@@ -193,13 +197,24 @@ class ArrayConfig:
         Neuron columns of the PE array.
     clock_mhz : float
         Clock the latency figures are quoted at (the paper's processor runs at 20 MHz).
+    dataflow : {"broadcast", "row_parallel"}
+        How the rows of a spiking layer get their inputs. ``broadcast`` (the paper's):
+        one list of inputs active anywhere in the window, one weight row read per input
+        serving every row; a row idles where its input did not spike. ``row_parallel``:
+        each row walks its own list of the inputs that spiked at its time step and reads
+        its own weight row (one weight-memory read port per row), so every issued
+        accumulate is useful. The input layer (dense words) is broadcast in both.
     """
 
     columns: int = 16
     clock_mhz: float = 20.0
+    dataflow: str = "broadcast"
 
     def __post_init__(self) -> None:
         _check_int("array.columns", self.columns, 1, 4096)
+        if self.dataflow not in DATAFLOWS:
+            raise ConfigError(f"array.dataflow must be one of {', '.join(DATAFLOWS)}, not "
+                              f"{self.dataflow!r}")
         c = self.clock_mhz
         if isinstance(c, bool) or not isinstance(c, (int, float)) or not (0 < c <= 1000):
             raise ConfigError(f"array.clock_mhz must be a number in (0, 1000], not {c!r}")

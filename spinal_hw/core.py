@@ -175,20 +175,27 @@ class SpinalAccelerator(wiring.Component):
         m.submodules.in_buf = in_buf = Memory(shape=unsigned(T * ib), depth=d_in, init=[])
         in_w = in_buf.write_port(granularity=ib)
         in_r = in_buf.read_port()
+        # Broadcast: one list of inputs active in the window, one weight read port. Row
+        # parallel: one list per time step and one weight (and buffer) read port per row.
+        row_par = hw.array.dataflow == "row_parallel"
+        lanes_n = T if row_par else 1
         ybuf_w, ybuf_r, ybuf_old, list_w, list_r = [], [], [], [], []
         for b in range(2):
             mem = Memory(shape=unsigned(T * yb), depth=y_depth, init=[])
             m.submodules[f"ybuf{b}"] = mem
             ybuf_w.append(mem.write_port())
-            ybuf_r.append(mem.read_port())
+            ybuf_r.append([mem.read_port() for _ in range(lanes_n)])
             ybuf_old.append(mem.read_port())
-            lst = Memory(shape=unsigned(idx_bits), depth=y_depth, init=[])
-            m.submodules[f"list{b}"] = lst
-            list_w.append(lst.write_port())
-            list_r.append(lst.read_port())
+            list_w.append([])
+            list_r.append([])
+            for r in range(lanes_n):
+                lst = Memory(shape=unsigned(idx_bits), depth=y_depth, init=[])
+                m.submodules[f"list{b}_{r}" if row_par else f"list{b}"] = lst
+                list_w[b].append(lst.write_port())
+                list_r[b].append(lst.read_port())
         m.submodules.weights = wmem = Memory(shape=unsigned(C * wb), depth=hw.weight_rows,
                                              init=self.weight_rows())
-        w_r = wmem.read_port()
+        w_r = [wmem.read_port() for _ in range(lanes_n)]
         const_fields = self.const_fields()
         const_r = {}
         for name, bits in const_fields.items():
@@ -214,7 +221,8 @@ class SpinalAccelerator(wiring.Component):
             m.submodules[f"neuron{c}"] = unit
             units.append(unit)
         m.submodules.detector = det = SpikeDetector(
-            rows=T, lane_bits=yb, index_bits=idx_bits, s1_bits=s1_bits, s2_bits=s2_bits)
+            rows=T, lane_bits=yb, index_bits=idx_bits, s1_bits=s1_bits, s2_bits=s2_bits,
+            per_row=row_par)
         if hw.counts_norm_layers:
             m.submodules.gain_unit = gunit = GainUnit(
                 root_bits=hw.gain_root_bits, num_bits=hw.gain_num_bits,
@@ -232,6 +240,7 @@ class SpinalAccelerator(wiring.Component):
         tile_base = Signal(range(max(lay.tiles for lay in layers) * C + 1))
         cols = Signal(range(C + 1))
         cur_len = Signal(unsigned(idx_bits))
+        row_len = [Signal(unsigned(idx_bits), name=f"row_len_{t}") for t in range(lanes_n)]
         cur_s1 = Array(Signal(unsigned(s1_bits), name=f"cur_s1_{t}") for t in range(T))
         cur_s2 = Array(Signal(unsigned(s2_bits), name=f"cur_s2_{t}") for t in range(T))
         g_cur = Array(Signal(unsigned(gb), name=f"g_{t}") for t in range(T))
@@ -249,10 +258,15 @@ class SpinalAccelerator(wiring.Component):
         o_k = Signal(range(d_out + 1))
         gain_started = Signal()
 
-        m.d.comb += [
-            cols.eq(Mux(tile == k_tiles - 1, k_last_cols, C)),
-            n_act.eq(Mux(k_first, k_n_in, cur_len)),
-        ]
+        m.d.comb += cols.eq(Mux(tile == k_tiles - 1, k_last_cols, C))
+        if row_par:
+            # The tile's issue phase lasts as long as the longest row list.
+            longest = row_len[0]
+            for t in range(1, T):
+                longest = Mux(row_len[t] > longest, row_len[t], longest)
+            m.d.comb += n_act.eq(Mux(k_first, k_n_in, longest))
+        else:
+            m.d.comb += n_act.eq(Mux(k_first, k_n_in, cur_len))
         for port in const_r.values():
             m.d.comb += port.addr.eq(k_cbase + tile)
         cvals = {name: lanes(port.data, signed(bits) if name not in ("beta",) else
@@ -267,32 +281,57 @@ class SpinalAccelerator(wiring.Component):
             m.d.sync += self.cycles.eq(self.cycles + 1)
 
         # ---- ACC pipeline -----------------------------------------------------------------
+        # Stage 0 addresses the lists with ``count``; stage 1 has the input index and
+        # addresses the weights and operands; stage 2 feeds the array.
         issue = Signal()
         v1, v2 = Signal(), Signal()
         j_direct = Signal.like(n_act)
-        j1 = Signal(unsigned(idx_bits))
         m.d.sync += [v1.eq(issue), v2.eq(v1), j_direct.eq(count)]
-        for b in range(2):
-            m.d.comb += list_r[b].addr.eq(count)
-        m.d.comb += j1.eq(Mux(k_first, j_direct, Mux(par, list_r[0].data, list_r[1].data)))
-        m.d.comb += [in_r.addr.eq(j1), w_r.addr.eq(tile_wrow + j1)]
-        for b in range(2):
-            m.d.comb += ybuf_r[b].addr.eq(j1)
         in_lanes = lanes(in_r.data, signed(ib), T)
-        y_data = Mux(par, ybuf_r[0].data, ybuf_r[1].data)
-        y_lanes = lanes(y_data, unsigned(yb), T)
-        m.d.comb += pe.weight.as_value().eq(w_r.data)
         nonzero = []
-        for t in range(T):
-            operand = Mux(k_first, in_lanes[t], y_lanes[t])
-            m.d.comb += pe.operand[t].eq(operand)
-            nonzero.append(operand != 0)
-        m.d.comb += pe.en.eq(v2)
-        with m.If(v2):
-            m.d.sync += [
-                self.weight_reads.eq(self.weight_reads + 1),
-                self.accumulates.eq(self.accumulates + sum(nonzero) * cols),
-            ]
+        if row_par:
+            # Row t issues while its own list has entries; the input layer issues every row.
+            r_issue = Signal(T)
+            r1, r2 = Signal(T), Signal(T)
+            for t in range(T):
+                m.d.comb += r_issue[t].eq(issue & (k_first | (count < row_len[t])))
+            m.d.sync += [r1.eq(r_issue), r2.eq(r1)]
+            m.d.comb += in_r.addr.eq(j_direct)
+            for t in range(T):
+                j1 = Signal(unsigned(idx_bits), name=f"j1_{t}")
+                for b in range(2):
+                    m.d.comb += [list_r[b][t].addr.eq(count), ybuf_r[b][t].addr.eq(j1)]
+                m.d.comb += j1.eq(Mux(par, list_r[0][t].data, list_r[1][t].data))
+                # The input layer reads one weight row for all rows, on port 0.
+                m.d.comb += w_r[t].addr.eq(tile_wrow + Mux(k_first, j_direct, j1))
+                y_lanes = lanes(Mux(par, ybuf_r[0][t].data, ybuf_r[1][t].data), unsigned(yb), T)
+                operand = Mux(k_first, in_lanes[t], y_lanes[t])
+                m.d.comb += [pe.operand[t].eq(operand),
+                             pe.weight[t].as_value().eq(Mux(k_first, w_r[0].data,
+                                                            w_r[t].data)),
+                             pe.en[t].eq(r2[t])]
+                nonzero.append(r2[t] & (operand != 0))
+            reads = Mux(k_first, v2, sum(r2[t] for t in range(T)))
+        else:
+            j1 = Signal(unsigned(idx_bits))
+            for b in range(2):
+                m.d.comb += list_r[b][0].addr.eq(count)
+            m.d.comb += j1.eq(Mux(k_first, j_direct, Mux(par, list_r[0][0].data,
+                                                         list_r[1][0].data)))
+            m.d.comb += [in_r.addr.eq(j1), w_r[0].addr.eq(tile_wrow + j1)]
+            for b in range(2):
+                m.d.comb += ybuf_r[b][0].addr.eq(j1)
+            y_lanes = lanes(Mux(par, ybuf_r[0][0].data, ybuf_r[1][0].data), unsigned(yb), T)
+            for t in range(T):
+                operand = Mux(k_first, in_lanes[t], y_lanes[t])
+                m.d.comb += [pe.operand[t].eq(operand), pe.weight[t].as_value().eq(w_r[0].data),
+                             pe.en[t].eq(v2)]
+                nonzero.append(v2 & (operand != 0))
+            reads = v2
+        m.d.sync += [
+            self.weight_reads.eq(self.weight_reads + reads),
+            self.accumulates.eq(self.accumulates + sum(nonzero) * cols),
+        ]
 
         # ---- neuron units -----------------------------------------------------------------
         nu_issue = Signal()
@@ -348,9 +387,12 @@ class SpinalAccelerator(wiring.Component):
             m.d.comb += [
                 ybuf_w[b].addr.eq(wb_index), ybuf_w[b].data.eq(new_word.as_value()),
                 ybuf_w[b].en.eq(det_valid & (par == b)),
-                list_w[b].addr.eq(det.list_addr), list_w[b].data.eq(det.list_data),
-                list_w[b].en.eq(det.list_en & (par == b)),
             ]
+            for r in range(lanes_n):
+                addr, en = ((det.row_addr[r], det.row_en[r]) if row_par else
+                            (det.list_addr, det.list_en))
+                m.d.comb += [list_w[b][r].addr.eq(addr), list_w[b][r].data.eq(det.list_data),
+                             list_w[b][r].en.eq(en & (par == b))]
         mem_sel = [Signal(signed(mb), name=f"mem_sel_{t}") for t in range(T)]
         obias = Signal(signed(mb))
         for t in range(T):
@@ -402,6 +444,8 @@ class SpinalAccelerator(wiring.Component):
                 m.d.comb += [counting.eq(1), self.busy.eq(1), det.clear.eq(1)]
                 m.d.sync += [cur_len.eq(det.length), tile.eq(0), tile_wrow.eq(k_wbase),
                              tile_base.eq(0), count.eq(0), gain_started.eq(0)]
+                if row_par:
+                    m.d.sync += [row_len[t].eq(det.row_length[t]) for t in range(T)]
                 for t in range(T):
                     m.d.sync += [cur_s1[t].eq(det.s1[t]), cur_s2[t].eq(det.s2[t])]
                 with m.Switch(layer):
@@ -437,8 +481,13 @@ class SpinalAccelerator(wiring.Component):
                         m.next = "TILE"
             with m.State("TILE"):
                 m.d.comb += [counting.eq(1), self.busy.eq(1), pe.clear.eq(1)]
+                if row_par:
+                    # Skipped input slots: one per row and input that row did not list.
+                    skipped = Mux(k_first, 0, T * k_n_in - sum(row_len))
+                else:
+                    skipped = k_n_in - n_act
                 m.d.sync += [count.eq(0),
-                             self.skipped_inputs.eq(self.skipped_inputs + k_n_in - n_act)]
+                             self.skipped_inputs.eq(self.skipped_inputs + skipped)]
                 m.next = "ACC"
             with m.State("ACC"):
                 m.d.comb += [counting.eq(1), self.busy.eq(1), issue.eq(count < n_act)]

@@ -17,8 +17,8 @@ from .gain import GainUnit
 from .neuron import NeuronUnit
 from .params import HardwareParams, LayerHW
 
-__all__ = ["expected_counters", "layer_cycle_table", "layer_cycles", "performance",
-           "predict_cycles"]
+__all__ = ["active_rows", "expected_counters", "issue_cycles", "layer_cycle_table",
+           "layer_cycles", "performance", "predict_cycles", "read_ports", "weight_row_reads"]
 
 
 def _gain_cycles(hw: HardwareParams, layer: LayerHW) -> int:
@@ -30,29 +30,72 @@ def _gain_cycles(hw: HardwareParams, layer: LayerHW) -> int:
 
 
 def active_rows(layer: LayerHW, active_inputs: int) -> int:
-    """Input rows the array processes: the input layer is dense, spiking layers gated."""
+    """Input rows the broadcast array processes: the input layer is dense, spiking layers
+    gated."""
     return layer.n_in if layer.index == 0 else int(active_inputs)
 
 
-def layer_cycles(hw: HardwareParams, layer: LayerHW, active_inputs: int) -> int:
-    """Compute cycles of one layer with ``active_inputs`` inputs active in the window."""
-    n = active_rows(layer, active_inputs)
+def _row_parallel(hw: HardwareParams, layer: LayerHW) -> bool:
+    return hw.array.dataflow == "row_parallel" and layer.index > 0
+
+
+def _row_counts(hw: HardwareParams, active_inputs: int, nonzero) -> np.ndarray:
+    # Without per-step counts, every row is taken to list all active inputs (worst case).
+    if nonzero is None:
+        return np.full(hw.rows, int(active_inputs))
+    return np.asarray(nonzero, dtype=np.int64).reshape(hw.rows)
+
+
+def issue_cycles(hw: HardwareParams, layer: LayerHW, active_inputs: int,
+                 nonzero=None) -> int:
+    """Cycles one tile of ``layer`` issues inputs: the input layer's ``n_in``; a spiking
+    layer's active inputs (broadcast) or its longest per-step list (row parallel, from the
+    per-step non-zero counts ``nonzero[T]``)."""
+    if _row_parallel(hw, layer):
+        return int(_row_counts(hw, active_inputs, nonzero).max())
+    return active_rows(layer, active_inputs)
+
+
+def weight_row_reads(hw: HardwareParams, layer: LayerHW, active_inputs: int,
+                     nonzero=None) -> int:
+    """Weight-memory rows one tile of ``layer`` reads (over all read ports)."""
+    if _row_parallel(hw, layer):
+        return int(_row_counts(hw, active_inputs, nonzero).sum())
+    return active_rows(layer, active_inputs)
+
+
+def read_ports(hw: HardwareParams) -> int:
+    """Weight-memory read ports: one, or one per row in the row-parallel dataflow."""
+    return hw.rows if hw.array.dataflow == "row_parallel" else 1
+
+
+def layer_cycles(hw: HardwareParams, layer: LayerHW, active_inputs: int,
+                 nonzero=None) -> int:
+    """Compute cycles of one layer with ``active_inputs`` inputs active in the window (and,
+    for the row-parallel dataflow, ``nonzero[t]`` inputs non-zero at step ``t``)."""
+    n = issue_cycles(hw, layer, active_inputs, nonzero)
     c = hw.array.columns
     tiles = sum(1 + n + SpinalAccelerator.ACC_DRAIN + hw.rows + NeuronUnit.LATENCY
                 + layer.columns_in_tile(k, c) + 1 for k in range(layer.tiles))
     return 1 + _gain_cycles(hw, layer) + tiles
 
 
-def layer_cycle_table(hw: HardwareParams, active_inputs: np.ndarray) -> np.ndarray:
-    """``cycles[N, layers]`` of each layer for ``active_inputs[N, layers]``."""
+def layer_cycle_table(hw: HardwareParams, active_inputs: np.ndarray,
+                      nonzero_inputs: np.ndarray | None = None) -> np.ndarray:
+    """``cycles[N, layers]`` for ``active_inputs[N, layers]`` (and ``nonzero_inputs[N,
+    layers, T]``, needed by the row-parallel dataflow)."""
     active_inputs = np.atleast_2d(active_inputs)
-    return np.array([[layer_cycles(hw, layer, row[layer.index]) for layer in hw.layers]
-                     for row in active_inputs], dtype=np.int64)
+    return np.array([[layer_cycles(hw, layer, row[layer.index],
+                                   None if nonzero_inputs is None
+                                   else nonzero_inputs[n, layer.index])
+                      for layer in hw.layers]
+                     for n, row in enumerate(active_inputs)], dtype=np.int64)
 
 
-def predict_cycles(hw: HardwareParams, active_inputs: np.ndarray) -> np.ndarray:
-    """``cycles[N]`` for ``active_inputs[N, layers]`` (the golden model's activity)."""
-    return layer_cycle_table(hw, active_inputs).sum(axis=1)
+def predict_cycles(hw: HardwareParams, active_inputs: np.ndarray,
+                   nonzero_inputs: np.ndarray | None = None) -> np.ndarray:
+    """``cycles[N]`` for the golden model's activity (see :func:`layer_cycle_table`)."""
+    return layer_cycle_table(hw, active_inputs, nonzero_inputs).sum(axis=1)
 
 
 def performance(hw: HardwareParams, active_inputs: np.ndarray,
@@ -60,10 +103,10 @@ def performance(hw: HardwareParams, active_inputs: np.ndarray,
     """Cycles, roofline bound and utilisation per inference (means over the batch).
 
     Useful accumulates are non-zero operands x output neurons; the compute bound divides
-    them by the PEs, the memory bound is the weight rows read (one per active input per
-    tile, one row per cycle). Utilisation is useful accumulates / (PEs x cycles).
+    them by the PEs, the memory bound is the weight rows read over the read ports (one row
+    per port and cycle; :func:`read_ports`). Utilisation is useful accumulates / (PEs x cycles).
     """
-    per_layer = layer_cycle_table(hw, active_inputs).astype(np.float64)
+    per_layer = layer_cycle_table(hw, active_inputs, nonzero_inputs).astype(np.float64)
     cycles = per_layer.sum(axis=1)
     spiking_cycles = per_layer[:, 1:].sum(axis=1)
     pes = hw.rows * hw.array.columns
@@ -71,13 +114,15 @@ def performance(hw: HardwareParams, active_inputs: np.ndarray,
     rows = np.zeros(len(cycles))
     spiking_useful = np.zeros(len(cycles))
     for layer in hw.layers:
-        acts = np.array([active_rows(layer, a) for a in active_inputs[:, layer.index]])
+        reads = np.array([weight_row_reads(hw, layer, a, nz) for a, nz in
+                          zip(active_inputs[:, layer.index], nonzero_inputs[:, layer.index],
+                              strict=True)])
         u = nonzero_inputs[:, layer.index].sum(axis=-1) * layer.n_out
         useful += u
-        rows += acts * layer.tiles
+        rows += reads * layer.tiles
         if layer.index > 0:
             spiking_useful += u
-    bound = np.maximum(useful / pes, rows)
+    bound = np.maximum(useful / pes, rows / read_ports(hw))
     return {
         "pes": pes,
         "cycles_mean": float(cycles.mean()), "cycles_max": int(cycles.max()),
@@ -98,16 +143,19 @@ def expected_counters(hw: HardwareParams, result) -> dict[str, np.ndarray]:
     kept out, per tile.
     """
     active = np.stack([r.active_inputs for r in result.layers], axis=1)
+    nonzero = np.stack([r.nonzero_inputs for r in result.layers], axis=1)
     out: dict[str, np.ndarray] = {
-        "cycles": predict_cycles(hw, active),
+        "cycles": predict_cycles(hw, active, nonzero),
         "weight_reads": np.zeros(len(active), dtype=np.int64),
         "accumulates": np.zeros(len(active), dtype=np.int64),
         "skipped_inputs": np.zeros(len(active), dtype=np.int64),
     }
     for layer, r in zip(hw.layers, result.layers, strict=True):
-        rows = np.array([active_rows(layer, a) for a in r.active_inputs])
-        out["weight_reads"] += rows * layer.tiles
+        reads = np.array([weight_row_reads(hw, layer, a, nz)
+                          for a, nz in zip(r.active_inputs, r.nonzero_inputs, strict=True)])
+        out["weight_reads"] += reads * layer.tiles
         out["accumulates"] += r.nonzero_inputs.sum(axis=-1) * layer.n_out
-        out["skipped_inputs"] += (layer.n_in - rows) * layer.tiles
+        slots = layer.n_in * (hw.rows if _row_parallel(hw, layer) else 1)
+        out["skipped_inputs"] += (slots - reads) * layer.tiles
     out["spike_counts"] = result.spike_counts
     return out

@@ -10,12 +10,14 @@ __all__ = ["PEArray"]
 
 
 class PEArray(wiring.Component):
-    """Broadcast array: one weight per column serves every row, one operand per row serves
-    every column (``docs/architecture.md``).
+    """Rows of accumulate PEs: one operand per row serves every column of the row
+    (``docs/architecture.md``).
 
-    PE ``(t, c)`` computes ``acc[t][c] += weight[c] * operand[t]``: the operand is an input
-    word (input layer), a spike (0/1) or a residual spike count, so one signed multiplier per
-    PE covers every layer kind; for spikes it degenerates to an enable.
+    PE ``(t, c)`` computes ``acc[t][c] += weight[t][c] * operand[t]`` when ``en[t]``: the
+    operand is an input word (input layer), a spike (0/1) or a residual spike count, so one
+    signed multiplier per PE covers every layer kind; for spikes it degenerates to an
+    enable. In the broadcast dataflow every row gets the same weight row (one read serves
+    all time steps); in the row-parallel one each row gets its own.
 
     Parameters
     ----------
@@ -26,10 +28,10 @@ class PEArray(wiring.Component):
 
     Ports
     -----
-    weight : In(ArrayLayout(signed(weight_bits), columns))
+    weight : In(ArrayLayout(ArrayLayout(signed(weight_bits), columns), rows))
     operand : In(ArrayLayout(signed(operand_bits), rows))
-    en : In(1)
-        Accumulate this cycle's ``weight`` x ``operand``.
+    en : In(rows)
+        Row ``t`` accumulates this cycle's ``weight[t]`` x ``operand[t]``.
     clear : In(1)
         Zero every accumulator (takes precedence over ``en``).
     acc : Out(ArrayLayout(signed(acc_bits), rows * columns))
@@ -45,9 +47,10 @@ class PEArray(wiring.Component):
                  acc_bits: int):
         self.rows, self.columns = rows, columns
         super().__init__({
-            "weight": In(data.ArrayLayout(signed(weight_bits), columns)),
+            "weight": In(data.ArrayLayout(data.ArrayLayout(signed(weight_bits), columns),
+                                          rows)),
             "operand": In(data.ArrayLayout(signed(operand_bits), rows)),
-            "en": In(1),
+            "en": In(rows),
             "clear": In(1),
             "acc": Out(data.ArrayLayout(signed(acc_bits), rows * columns)),
         })
@@ -59,7 +62,7 @@ class PEArray(wiring.Component):
                 acc = self.acc[t * self.columns + c]
                 with m.If(self.clear):
                     m.d.sync += acc.eq(0)
-                with m.Elif(self.en):
-                    m.d.sync += acc.eq(acc + self.weight[c] * self.operand[t])
+                with m.Elif(self.en[t]):
+                    m.d.sync += acc.eq(acc + self.weight[t][c] * self.operand[t])
         return m
 

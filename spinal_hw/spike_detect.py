@@ -33,15 +33,25 @@ class SpikeDetector(wiring.Component):
         Per-step sums of the lanes and of their squares.
     spike_count : Out(ArrayLayout(unsigned(32), rows))
         Spikes per time step seen since ``clear``.
+    row_en, row_addr, row_length : Out, only with ``per_row``
+        One list per time step for the row-parallel dataflow: row ``t`` lists the neurons
+        whose lane ``t`` is non-zero. ``row_en[t]`` writes ``list_data`` (the index) at
+        ``row_addr[t]`` of list ``t``; ``row_length[t]`` counts its entries.
 
     Latency: ``list_en`` is combinational from ``valid``; the sums and ``length`` update on
     the next cycle. Throughput one word per cycle.
     """
 
     def __init__(self, *, rows: int, lane_bits: int, index_bits: int, s1_bits: int,
-                 s2_bits: int):
-        self.rows = rows
+                 s2_bits: int, per_row: bool = False):
+        self.rows, self.per_row = rows, per_row
+        extra = {}
+        if per_row:
+            extra = {"row_en": Out(rows),
+                     "row_addr": Out(data.ArrayLayout(unsigned(index_bits), rows)),
+                     "row_length": Out(data.ArrayLayout(unsigned(index_bits), rows))}
         super().__init__({
+            **extra,
             "clear": In(1), "valid": In(1), "index": In(unsigned(index_bits)),
             "word": In(data.ArrayLayout(unsigned(lane_bits), rows)),
             "spikes": In(unsigned(rows)),
@@ -61,6 +71,15 @@ class SpikeDetector(wiring.Component):
             self.list_data.eq(self.index),
             self.list_en.eq(self.valid & active),
         ]
+        if self.per_row:
+            for t in range(self.rows):
+                lane_on = self.word[t] != 0
+                m.d.comb += [self.row_addr[t].eq(self.row_length[t]),
+                             self.row_en[t].eq(self.valid & lane_on)]
+                with m.If(self.clear):
+                    m.d.sync += self.row_length[t].eq(0)
+                with m.Elif(self.valid & lane_on):
+                    m.d.sync += self.row_length[t].eq(self.row_length[t] + 1)
         with m.If(self.clear):
             m.d.sync += self.length.eq(0)
             for t in range(self.rows):

@@ -4,6 +4,7 @@ numerics contract's own functions (``quantize/fixed.py``)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from amaranth.sim import Simulator
 
 from quantize.fixed import gain, rshift_round, saturate
@@ -102,12 +103,13 @@ def test_neuron_unit_follows_the_contract_step_by_step():
     assert any(s for _, s, _, _ in got), "the case must spike to test the reset"
 
 
-def test_pe_array_accumulates_weight_times_operand():
+def test_pe_array_accumulates_each_rows_weight_times_operand_when_enabled():
     rows, cols = 3, 4
     dut = PEArray(rows, cols, weight_bits=6, operand_bits=5, acc_bits=16)
     rng = np.random.default_rng(2)
-    w = rng.integers(-32, 32, (7, cols))
+    w = rng.integers(-32, 32, (7, rows, cols))
     x = rng.integers(-16, 16, (7, rows))
+    en = rng.random((7, rows)) < 0.7
     out = []
 
     async def bench(ctx):
@@ -115,10 +117,10 @@ def test_pe_array_accumulates_weight_times_operand():
         await ctx.tick()
         ctx.set(dut.clear, 0)
         for k in range(7):
-            ctx.set(dut.en, 1)
-            for c in range(cols):
-                ctx.set(dut.weight[c], int(w[k, c]))
+            ctx.set(dut.en, int(sum(int(e) << t for t, e in enumerate(en[k]))))
             for t in range(rows):
+                for c in range(cols):
+                    ctx.set(dut.weight[t][c], int(w[k, t, c]))
                 ctx.set(dut.operand[t], int(x[k, t]))
             await ctx.tick()
         ctx.set(dut.en, 0)
@@ -126,15 +128,19 @@ def test_pe_array_accumulates_weight_times_operand():
         out.extend(ctx.get(dut.acc[i]) for i in range(rows * cols))
 
     simulate(dut, bench)
-    assert np.array_equal(np.array(out).reshape(rows, cols), x.T @ w)
+    expect = np.einsum("kt,ktc->tc", x * en, w)
+    assert np.array_equal(np.array(out).reshape(rows, cols), expect)
 
 
-def test_spike_detector_lists_active_words_and_sums_their_lanes():
+@pytest.mark.parametrize("per_row", [False, True])
+def test_spike_detector_lists_active_words_and_sums_their_lanes(per_row):
     rows = 3
-    dut = SpikeDetector(rows=rows, lane_bits=2, index_bits=5, s1_bits=8, s2_bits=10)
+    dut = SpikeDetector(rows=rows, lane_bits=2, index_bits=5, s1_bits=8, s2_bits=10,
+                        per_row=per_row)
     rng = np.random.default_rng(3)
     words = rng.integers(0, 4, (12, rows)) * (rng.random((12, 1)) < 0.6)
     listed = []
+    per_row_lists = [[] for _ in range(rows)]
 
     async def bench(ctx):
         ctx.set(dut.clear, 1)
@@ -148,6 +154,11 @@ def test_spike_detector_lists_active_words_and_sums_their_lanes():
             ctx.set(dut.spikes, sum(int(word[t] & 1) << t for t in range(rows)))
             if ctx.get(dut.list_en):
                 listed.append((ctx.get(dut.list_addr), ctx.get(dut.list_data)))
+            if per_row:
+                for t in range(rows):
+                    if ctx.get(dut.row_en) >> t & 1:
+                        per_row_lists[t].append((ctx.get(dut.row_addr[t]),
+                                                 ctx.get(dut.list_data)))
             await ctx.tick()
         ctx.set(dut.valid, 0)
         await ctx.tick()
@@ -162,3 +173,7 @@ def test_spike_detector_lists_active_words_and_sums_their_lanes():
     _, s1, s2, spikes, length = listed[-1]
     assert s1 == words.sum(0).tolist() and s2 == (words ** 2).sum(0).tolist()
     assert spikes == (words & 1).sum(0).tolist() and length == len(active)
+    if per_row:
+        for t in range(rows):
+            on = [i + 3 for i, word in enumerate(words) if word[t]]
+            assert per_row_lists[t] == list(enumerate(on)), t

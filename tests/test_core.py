@@ -11,7 +11,7 @@ from amaranth.sim import Simulator
 from neurovla_host.latents import synthetic_latents
 from quantize.golden import GoldenModel
 from sim.amaranth_backend import run_amaranth
-from spinal_hw.config import ArrayConfig, NetworkConfig
+from spinal_hw.config import DATAFLOWS, ArrayConfig, NetworkConfig
 from spinal_hw.core import SpinalAccelerator
 from spinal_hw.cycle_model import expected_counters
 from spinal_hw.params import HardwareParams
@@ -19,8 +19,8 @@ from spinal_hw.params import HardwareParams
 from .conftest import quantised, random_network, saturating
 
 
-def rtl_equals_golden(artifact, columns, latents, **knobs):
-    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=columns))
+def rtl_equals_golden(artifact, columns, latents, dataflow="broadcast", **knobs):
+    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=columns, dataflow=dataflow))
     golden = GoldenModel(artifact)
     xq, _ = golden.quantize_input(latents)
     ref = golden(xq)
@@ -44,8 +44,9 @@ CASES = [
 ]
 
 
+@pytest.mark.parametrize("dataflow", DATAFLOWS)
 @pytest.mark.parametrize("case", range(len(CASES)))
-def test_rtl_equals_golden_on_random_configs(case):
+def test_rtl_equals_golden_on_random_configs(case, dataflow):
     steps, residual, layer_norm, columns = CASES[case]
     rng = np.random.default_rng(200 + case)
     net = random_network(rng, timesteps=steps, residual=residual, layer_norm=layer_norm,
@@ -53,16 +54,18 @@ def test_rtl_equals_golden_on_random_configs(case):
                          integrator=int(rng.integers(2, 8)), d_out=int(rng.integers(1, 4)),
                          blocks=int(rng.integers(1, 3)))
     _, artifact = quantised(net, 300 + case)
-    _, ref = rtl_equals_golden(artifact, columns, synthetic_latents(6, steps, net.d_in, case))
+    _, ref = rtl_equals_golden(artifact, columns, synthetic_latents(6, steps, net.d_in, case),
+                               dataflow)
     assert ref.spike_counts.sum() > 0
 
 
-def test_idle_cycles_and_back_pressure_change_nothing():
+@pytest.mark.parametrize("dataflow", DATAFLOWS)
+def test_idle_cycles_and_back_pressure_change_nothing(dataflow):
     net = NetworkConfig(d_in=5, hidden=7, blocks=1, integrator=6, d_out=3, timesteps=3)
     _, artifact = quantised(net, 8)
     x = synthetic_latents(4, 3, 5, 1)
-    calm, _ = rtl_equals_golden(artifact, 4, x)
-    busy, _ = rtl_equals_golden(artifact, 4, x, idle=0.5, backpressure=0.6, seed=3)
+    calm, _ = rtl_equals_golden(artifact, 4, x, dataflow)
+    busy, _ = rtl_equals_golden(artifact, 4, x, dataflow, idle=0.5, backpressure=0.6, seed=3)
     assert np.array_equal(calm.counters["cycles"], busy.counters["cycles"])
 
 

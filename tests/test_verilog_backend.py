@@ -18,20 +18,22 @@ from .conftest import quantised, random_network
 
 SIMULATORS = ["icarus", "verilator"]
 
-# (timesteps, residual, layer_norm, columns): T varied, residual and LayerNorm on and off.
-CONFIGS = [(1, False, True, 4), (2, True, True, 3), (4, False, False, 8), (8, True, False, 2),
-           (3, True, True, 5)]
+# (timesteps, residual, layer_norm, columns, dataflow): T varied, residual and LayerNorm on
+# and off, both dataflows.
+CONFIGS = [(1, False, True, 4, "broadcast"), (2, True, True, 3, "row_parallel"),
+           (4, False, False, 8, "broadcast"), (8, True, False, 2, "row_parallel"),
+           (3, True, True, 5, "row_parallel")]
 
 
 def random_artifact(case: int):
-    steps, residual, layer_norm, columns = CONFIGS[case]
+    steps, residual, layer_norm, columns, dataflow = CONFIGS[case]
     rng = np.random.default_rng(500 + case)
     net = random_network(rng, timesteps=steps, residual=residual, layer_norm=layer_norm,
                          d_in=int(rng.integers(3, 10)), hidden=int(rng.integers(4, 16)),
                          integrator=int(rng.integers(2, 10)), d_out=int(rng.integers(1, 5)),
                          blocks=int(rng.integers(1, 3)))
     _, artifact = quantised(net, 600 + case)
-    return artifact, ArrayConfig(columns=columns)
+    return artifact, ArrayConfig(columns=columns, dataflow=dataflow)
 
 
 def check(artifact, array, latents, simulator, tmp_path, **knobs):

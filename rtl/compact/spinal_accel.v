@@ -61,28 +61,28 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [7:0] \$114 ;
   wire [7:0] \$115 ;
   wire \$116 ;
-  wire [1:0] \$117 ;
-  wire [7:0] \$118 ;
+  wire \$117 ;
+  wire [1:0] \$118 ;
   wire [7:0] \$119 ;
   wire [7:0] \$12 ;
-  wire \$120 ;
-  wire [2:0] \$121 ;
-  wire [7:0] \$122 ;
-  wire [7:0] \$123 ;
-  wire \$124 ;
-  wire [3:0] \$125 ;
-  wire [7:0] \$126 ;
-  wire [7:0] \$127 ;
-  wire \$128 ;
-  wire [4:0] \$129 ;
+  wire [7:0] \$120 ;
+  wire \$121 ;
+  wire \$122 ;
+  wire [2:0] \$123 ;
+  wire [7:0] \$124 ;
+  wire [7:0] \$125 ;
+  wire \$126 ;
+  wire \$127 ;
+  wire [3:0] \$128 ;
+  wire [7:0] \$129 ;
   wire [7:0] \$13 ;
-  wire [9:0] \$130 ;
-  wire [32:0] \$131 ;
-  wire [3:0] \$132 ;
-  wire \$133 ;
-  wire \$134 ;
-  wire \$135 ;
-  wire \$136 ;
+  wire [7:0] \$130 ;
+  wire \$131 ;
+  wire \$132 ;
+  wire [4:0] \$133 ;
+  wire [9:0] \$134 ;
+  wire [32:0] \$135 ;
+  wire [3:0] \$136 ;
   wire \$137 ;
   wire \$138 ;
   wire \$139 ;
@@ -149,234 +149,234 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \$194 ;
   wire \$195 ;
   wire \$196 ;
-  wire [31:0] \$197 ;
+  wire \$197 ;
   wire \$198 ;
-  wire [1:0] \$199 ;
+  wire \$199 ;
   wire \$2 ;
   wire [7:0] \$20 ;
   wire \$200 ;
-  wire [2:0] \$201 ;
+  wire [31:0] \$201 ;
   wire \$202 ;
-  wire [3:0] \$203 ;
+  wire [1:0] \$203 ;
   wire \$204 ;
-  wire [4:0] \$205 ;
+  wire [2:0] \$205 ;
   wire \$206 ;
-  wire [5:0] \$207 ;
+  wire [3:0] \$207 ;
   wire \$208 ;
-  wire [6:0] \$209 ;
+  wire [4:0] \$209 ;
   wire [1:0] \$21 ;
   wire \$210 ;
-  wire [7:0] \$211 ;
+  wire [5:0] \$211 ;
   wire \$212 ;
-  wire [8:0] \$213 ;
+  wire [6:0] \$213 ;
   wire \$214 ;
-  wire [9:0] \$215 ;
+  wire [7:0] \$215 ;
   wire \$216 ;
-  wire [10:0] \$217 ;
+  wire [8:0] \$217 ;
   wire \$218 ;
-  wire [11:0] \$219 ;
+  wire [9:0] \$219 ;
   wire [2:0] \$22 ;
   wire \$220 ;
-  wire [12:0] \$221 ;
+  wire [10:0] \$221 ;
   wire \$222 ;
-  wire [13:0] \$223 ;
+  wire [11:0] \$223 ;
   wire \$224 ;
-  wire [14:0] \$225 ;
+  wire [12:0] \$225 ;
   wire \$226 ;
-  wire [15:0] \$227 ;
+  wire [13:0] \$227 ;
   wire \$228 ;
-  wire [16:0] \$229 ;
+  wire [14:0] \$229 ;
   wire [7:0] \$23 ;
-  wire [32:0] \$230 ;
-  wire [31:0] \$231 ;
+  wire \$230 ;
+  wire [15:0] \$231 ;
   wire \$232 ;
-  wire [1:0] \$233 ;
-  wire \$234 ;
-  wire [2:0] \$235 ;
+  wire [16:0] \$233 ;
+  wire [32:0] \$234 ;
+  wire [31:0] \$235 ;
   wire \$236 ;
-  wire [3:0] \$237 ;
+  wire [1:0] \$237 ;
   wire \$238 ;
-  wire [4:0] \$239 ;
+  wire [2:0] \$239 ;
   wire [1:0] \$24 ;
   wire \$240 ;
-  wire [5:0] \$241 ;
+  wire [3:0] \$241 ;
   wire \$242 ;
-  wire [6:0] \$243 ;
+  wire [4:0] \$243 ;
   wire \$244 ;
-  wire [7:0] \$245 ;
+  wire [5:0] \$245 ;
   wire \$246 ;
-  wire [8:0] \$247 ;
+  wire [6:0] \$247 ;
   wire \$248 ;
-  wire [9:0] \$249 ;
+  wire [7:0] \$249 ;
   wire [2:0] \$25 ;
   wire \$250 ;
-  wire [10:0] \$251 ;
+  wire [8:0] \$251 ;
   wire \$252 ;
-  wire [11:0] \$253 ;
+  wire [9:0] \$253 ;
   wire \$254 ;
-  wire [12:0] \$255 ;
+  wire [10:0] \$255 ;
   wire \$256 ;
-  wire [13:0] \$257 ;
+  wire [11:0] \$257 ;
   wire \$258 ;
-  wire [14:0] \$259 ;
+  wire [12:0] \$259 ;
   wire [7:0] \$26 ;
   wire \$260 ;
-  wire [15:0] \$261 ;
+  wire [13:0] \$261 ;
   wire \$262 ;
-  wire [16:0] \$263 ;
-  wire [32:0] \$264 ;
-  wire \$265 ;
+  wire [14:0] \$263 ;
+  wire \$264 ;
+  wire [15:0] \$265 ;
   wire \$266 ;
-  wire [1:0] \$267 ;
-  wire [2:0] \$268 ;
-  wire [3:0] \$269 ;
+  wire [16:0] \$267 ;
+  wire [32:0] \$268 ;
+  wire \$269 ;
   wire [1:0] \$27 ;
-  wire [4:0] \$270 ;
-  wire [32:0] \$271 ;
-  wire \$272 ;
-  wire [7:0] \$273 ;
-  wire [7:0] \$274 ;
-  wire \$275 ;
-  wire [3:0] \$276 ;
-  wire \$277 ;
-  wire \$278 ;
-  wire [8:0] \$279 ;
+  wire \$270 ;
+  wire [1:0] \$271 ;
+  wire [2:0] \$272 ;
+  wire [3:0] \$273 ;
+  wire [4:0] \$274 ;
+  wire [32:0] \$275 ;
+  wire \$276 ;
+  wire [7:0] \$277 ;
+  wire [7:0] \$278 ;
+  wire \$279 ;
   wire [2:0] \$28 ;
-  wire [8:0] \$280 ;
+  wire [3:0] \$280 ;
   wire \$281 ;
-  wire [32:0] \$282 ;
-  wire [33:0] \$283 ;
+  wire \$282 ;
+  wire [8:0] \$283 ;
   wire [8:0] \$284 ;
-  wire [8:0] \$285 ;
-  wire [9:0] \$286 ;
-  wire \$287 ;
+  wire \$285 ;
+  wire [8:0] \$286 ;
+  wire [33:0] \$287 ;
   wire [8:0] \$288 ;
-  wire \$289 ;
+  wire [8:0] \$289 ;
   wire [7:0] \$29 ;
-  wire [8:0] \$290 ;
+  wire [9:0] \$290 ;
   wire \$291 ;
-  wire [4:0] \$292 ;
-  wire [12:0] \$293 ;
+  wire [8:0] \$292 ;
+  wire \$293 ;
   wire [8:0] \$294 ;
-  wire [4:0] \$295 ;
-  wire \$296 ;
-  wire \$297 ;
-  wire [2:0] \$298 ;
-  wire \$299 ;
+  wire \$295 ;
+  wire [4:0] \$296 ;
+  wire [12:0] \$297 ;
+  wire [8:0] \$298 ;
+  wire [4:0] \$299 ;
   wire [5:0] \$3 ;
   wire [1:0] \$30 ;
-  wire [3:0] \$300 ;
-  wire [3:0] \$301 ;
-  wire \$302 ;
-  wire [3:0] \$303 ;
-  wire \$304 ;
-  reg \$305 ;
-  reg [31:0] \$306 ;
-  reg \$307 ;
-  reg \$308 ;
-  reg [7:0] \$309 ;
+  wire \$300 ;
+  wire \$301 ;
+  wire [2:0] \$302 ;
+  wire \$303 ;
+  wire [3:0] \$304 ;
+  wire [3:0] \$305 ;
+  wire \$306 ;
+  wire [3:0] \$307 ;
+  wire \$308 ;
+  reg \$309 ;
   wire [2:0] \$31 ;
   reg [31:0] \$310 ;
-  reg [31:0] \$311 ;
-  reg [2:0] \$312 ;
-  reg [3:0] \$313 ;
-  reg [23:0] \$314 ;
-  reg [23:0] \$315 ;
-  reg [23:0] \$316 ;
-  reg [23:0] \$317 ;
-  reg [3:0] \$318 ;
+  reg \$311 ;
+  reg \$312 ;
+  reg [7:0] \$313 ;
+  reg [31:0] \$314 ;
+  reg [31:0] \$315 ;
+  reg [2:0] \$316 ;
+  reg [3:0] \$317 ;
+  reg [23:0] \$318 ;
   reg [23:0] \$319 ;
   wire [8:0] \$32 ;
   reg [23:0] \$320 ;
   reg [23:0] \$321 ;
-  reg [23:0] \$322 ;
-  reg [3:0] \$323 ;
+  reg [3:0] \$322 ;
+  reg [23:0] \$323 ;
   reg [23:0] \$324 ;
   reg [23:0] \$325 ;
   reg [23:0] \$326 ;
-  reg [23:0] \$327 ;
-  reg [3:0] \$328 ;
+  reg [3:0] \$327 ;
+  reg [23:0] \$328 ;
   reg [23:0] \$329 ;
   wire \$33 ;
   reg [23:0] \$330 ;
   reg [23:0] \$331 ;
-  reg [23:0] \$332 ;
-  reg [3:0] \$333 ;
+  reg [3:0] \$332 ;
+  reg [23:0] \$333 ;
   reg [23:0] \$334 ;
   reg [23:0] \$335 ;
   reg [23:0] \$336 ;
-  reg [23:0] \$337 ;
-  reg [3:0] \$338 ;
+  reg [3:0] \$337 ;
+  reg [23:0] \$338 ;
   reg [23:0] \$339 ;
   wire \$34 ;
   reg [23:0] \$340 ;
   reg [23:0] \$341 ;
-  reg [23:0] \$342 ;
-  reg [3:0] \$343 ;
+  reg [3:0] \$342 ;
+  reg [23:0] \$343 ;
   reg [23:0] \$344 ;
   reg [23:0] \$345 ;
   reg [23:0] \$346 ;
-  reg [23:0] \$347 ;
-  reg [3:0] \$348 ;
+  reg [3:0] \$347 ;
+  reg [23:0] \$348 ;
   reg [23:0] \$349 ;
   wire \$35 ;
   reg [23:0] \$350 ;
   reg [23:0] \$351 ;
-  reg [23:0] \$352 ;
-  reg [3:0] \$353 ;
+  reg [3:0] \$352 ;
+  reg [23:0] \$353 ;
   reg [23:0] \$354 ;
   reg [23:0] \$355 ;
   reg [23:0] \$356 ;
-  reg [23:0] \$357 ;
-  reg [3:0] \$358 ;
+  reg [3:0] \$357 ;
+  reg [23:0] \$358 ;
   reg [23:0] \$359 ;
   wire \$36 ;
   reg [23:0] \$360 ;
   reg [23:0] \$361 ;
-  reg [23:0] \$362 ;
-  reg [3:0] \$363 ;
+  reg [3:0] \$362 ;
+  reg [23:0] \$363 ;
   reg [23:0] \$364 ;
   reg [23:0] \$365 ;
   reg [23:0] \$366 ;
-  reg [23:0] \$367 ;
-  reg [3:0] \$368 ;
+  reg [3:0] \$367 ;
+  reg [23:0] \$368 ;
   reg [23:0] \$369 ;
   wire \$37 ;
   reg [23:0] \$370 ;
   reg [23:0] \$371 ;
-  reg [23:0] \$372 ;
-  reg [3:0] \$373 ;
+  reg [3:0] \$372 ;
+  reg [23:0] \$373 ;
   reg [23:0] \$374 ;
   reg [23:0] \$375 ;
   reg [23:0] \$376 ;
-  reg [23:0] \$377 ;
-  reg [3:0] \$378 ;
+  reg [3:0] \$377 ;
+  reg [23:0] \$378 ;
   reg [23:0] \$379 ;
   wire \$38 ;
   reg [23:0] \$380 ;
   reg [23:0] \$381 ;
-  reg [23:0] \$382 ;
-  reg [3:0] \$383 ;
+  reg [3:0] \$382 ;
+  reg [23:0] \$383 ;
   reg [23:0] \$384 ;
   reg [23:0] \$385 ;
   reg [23:0] \$386 ;
-  reg [23:0] \$387 ;
-  reg [3:0] \$388 ;
+  reg [3:0] \$387 ;
+  reg [23:0] \$388 ;
   reg [23:0] \$389 ;
   wire \$39 ;
   reg [23:0] \$390 ;
   reg [23:0] \$391 ;
-  reg [23:0] \$392 ;
-  reg [127:0] \$393 ;
-  reg [127:0] \$394 ;
-  reg \$395 ;
-  reg [4:0] \$396 ;
-  reg [23:0] \$397 ;
-  reg [23:0] \$398 ;
-  reg [23:0] \$399 ;
+  reg [3:0] \$392 ;
+  reg [23:0] \$393 ;
+  reg [23:0] \$394 ;
+  reg [23:0] \$395 ;
+  reg [23:0] \$396 ;
+  reg [127:0] \$397 ;
+  reg [127:0] \$398 ;
+  reg \$399 ;
   wire [5:0] \$4 ;
   wire \$40 ;
-  reg [23:0] \$400 ;
+  reg [4:0] \$400 ;
   reg [23:0] \$401 ;
   reg [23:0] \$402 ;
   reg [23:0] \$403 ;
@@ -443,36 +443,40 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   reg [23:0] \$459 ;
   wire [24:0] \$46 ;
   reg [23:0] \$460 ;
-  reg [31:0] \$461 ;
-  reg [6:0] \$462 ;
-  reg [2:0] \$463 ;
-  reg [1:0] \$464 ;
+  reg [23:0] \$461 ;
+  reg [23:0] \$462 ;
+  reg [23:0] \$463 ;
+  reg [23:0] \$464 ;
   reg [31:0] \$465 ;
-  reg [383:0] \$466 ;
+  reg [6:0] \$466 ;
   reg [2:0] \$467 ;
-  reg [7:0] \$468 ;
-  reg [3:0] \$469 ;
+  reg [1:0] \$468 ;
+  reg [31:0] \$469 ;
   wire \$47 ;
-  reg [11:0] \$470 ;
-  reg [7:0] \$471 ;
+  reg [383:0] \$470 ;
+  reg [2:0] \$471 ;
   reg [7:0] \$472 ;
-  reg \$473 ;
-  reg [8:0] \$474 ;
-  reg [10:0] \$475 ;
-  reg [8:0] \$476 ;
-  reg [10:0] \$477 ;
+  reg [3:0] \$473 ;
+  reg [11:0] \$474 ;
+  reg [7:0] \$475 ;
+  reg [7:0] \$476 ;
+  reg \$477 ;
   reg [8:0] \$478 ;
   reg [10:0] \$479 ;
   wire [24:0] \$48 ;
   reg [8:0] \$480 ;
   reg [10:0] \$481 ;
-  reg [15:0] \$482 ;
-  reg [15:0] \$483 ;
-  reg [15:0] \$484 ;
-  reg [15:0] \$485 ;
-  reg [2:0] \$486 ;
-  reg [2:0] \$487 ;
+  reg [8:0] \$482 ;
+  reg [10:0] \$483 ;
+  reg [8:0] \$484 ;
+  reg [10:0] \$485 ;
+  reg [15:0] \$486 ;
+  reg [15:0] \$487 ;
+  reg [15:0] \$488 ;
+  reg [15:0] \$489 ;
   wire \$49 ;
+  reg [2:0] \$490 ;
+  reg [2:0] \$491 ;
   wire [5:0] \$5 ;
   wire [24:0] \$50 ;
   wire [24:0] \$51 ;
@@ -504,14 +508,14 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [24:0] \$75 ;
   wire [24:0] \$76 ;
   wire [24:0] \$77 ;
-  wire [7:0] \$778 ;
   wire \$78 ;
+  wire [7:0] \$786 ;
   wire [24:0] \$79 ;
   wire [7:0] \$8 ;
   wire \$80 ;
   wire \$81 ;
-  wire [7:0] \$814 ;
   wire [24:0] \$82 ;
+  wire [7:0] \$822 ;
   wire \$83 ;
   wire [24:0] \$84 ;
   wire \$85 ;
@@ -544,6 +548,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [4:0] \$signature__addr$41 ;
   wire [6:0] \$signature__addr$42 ;
   wire [6:0] \$signature__addr$44 ;
+  wire [11:0] \$signature__addr$50 ;
   wire [6:0] \$signature__addr$52 ;
   wire [6:0] \$signature__addr$53 ;
   wire [7:0] \$signature__data ;
@@ -555,8 +560,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [7:0] \$signature__data$344 ;
   wire [383:0] \$signature__data$415 ;
   wire [7:0] \$signature__data$47 ;
-  wire [7:0] \$signature__data$57 ;
-  wire [7:0] \$signature__data$58 ;
+  wire [7:0] \$signature__data$55 ;
+  wire [7:0] \$signature__data$56 ;
+  wire [127:0] \$signature__data$59 ;
   wire [351:0] \$signature__data$80 ;
   wire [383:0] \$signature__data$82 ;
   wire [207:0] \$signature__data$84 ;
@@ -716,7 +722,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   reg [10:0] cur_s2_1 = 11'h000;
   reg [10:0] cur_s2_2 = 11'h000;
   reg [10:0] cur_s2_3 = 11'h000;
-  reg en = 1'h0;
+  wire [3:0] en;
   wire first;
   wire \first$104 ;
   wire \first$117 ;
@@ -1169,8 +1175,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   reg [3:0] tile = 4'h0;
   reg [7:0] tile_base = 8'h00;
   reg [11:0] tile_wrow = 12'h000;
-  (* init = 1'h0 *)
-  wire v2;
+  reg v2 = 1'h0;
   reg valid;
   wire \valid$103 ;
   wire \valid$116 ;
@@ -1188,29 +1193,79 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \valid$272 ;
   wire \valid$326 ;
   wire \valid$90 ;
-  wire [11:0] w_r__addr;
-  wire [127:0] w_r__data;
   reg [4:0] wb_c = 5'h00;
   wire [7:0] wb_index;
   reg wb_issue;
   reg wb_v = 1'h0;
-  wire [127:0] weight;
-  wire signed [7:0] \weight[0] ;
-  wire signed [7:0] \weight[10] ;
-  wire signed [7:0] \weight[11] ;
-  wire signed [7:0] \weight[12] ;
-  wire signed [7:0] \weight[13] ;
-  wire signed [7:0] \weight[14] ;
-  wire signed [7:0] \weight[15] ;
-  wire signed [7:0] \weight[1] ;
-  wire signed [7:0] \weight[2] ;
-  wire signed [7:0] \weight[3] ;
-  wire signed [7:0] \weight[4] ;
-  wire signed [7:0] \weight[5] ;
-  wire signed [7:0] \weight[6] ;
-  wire signed [7:0] \weight[7] ;
-  wire signed [7:0] \weight[8] ;
-  wire signed [7:0] \weight[9] ;
+  wire [511:0] weight;
+  wire [127:0] \weight[0] ;
+  wire signed [7:0] \weight[0][0] ;
+  wire signed [7:0] \weight[0][10] ;
+  wire signed [7:0] \weight[0][11] ;
+  wire signed [7:0] \weight[0][12] ;
+  wire signed [7:0] \weight[0][13] ;
+  wire signed [7:0] \weight[0][14] ;
+  wire signed [7:0] \weight[0][15] ;
+  wire signed [7:0] \weight[0][1] ;
+  wire signed [7:0] \weight[0][2] ;
+  wire signed [7:0] \weight[0][3] ;
+  wire signed [7:0] \weight[0][4] ;
+  wire signed [7:0] \weight[0][5] ;
+  wire signed [7:0] \weight[0][6] ;
+  wire signed [7:0] \weight[0][7] ;
+  wire signed [7:0] \weight[0][8] ;
+  wire signed [7:0] \weight[0][9] ;
+  wire [127:0] \weight[1] ;
+  wire signed [7:0] \weight[1][0] ;
+  wire signed [7:0] \weight[1][10] ;
+  wire signed [7:0] \weight[1][11] ;
+  wire signed [7:0] \weight[1][12] ;
+  wire signed [7:0] \weight[1][13] ;
+  wire signed [7:0] \weight[1][14] ;
+  wire signed [7:0] \weight[1][15] ;
+  wire signed [7:0] \weight[1][1] ;
+  wire signed [7:0] \weight[1][2] ;
+  wire signed [7:0] \weight[1][3] ;
+  wire signed [7:0] \weight[1][4] ;
+  wire signed [7:0] \weight[1][5] ;
+  wire signed [7:0] \weight[1][6] ;
+  wire signed [7:0] \weight[1][7] ;
+  wire signed [7:0] \weight[1][8] ;
+  wire signed [7:0] \weight[1][9] ;
+  wire [127:0] \weight[2] ;
+  wire signed [7:0] \weight[2][0] ;
+  wire signed [7:0] \weight[2][10] ;
+  wire signed [7:0] \weight[2][11] ;
+  wire signed [7:0] \weight[2][12] ;
+  wire signed [7:0] \weight[2][13] ;
+  wire signed [7:0] \weight[2][14] ;
+  wire signed [7:0] \weight[2][15] ;
+  wire signed [7:0] \weight[2][1] ;
+  wire signed [7:0] \weight[2][2] ;
+  wire signed [7:0] \weight[2][3] ;
+  wire signed [7:0] \weight[2][4] ;
+  wire signed [7:0] \weight[2][5] ;
+  wire signed [7:0] \weight[2][6] ;
+  wire signed [7:0] \weight[2][7] ;
+  wire signed [7:0] \weight[2][8] ;
+  wire signed [7:0] \weight[2][9] ;
+  wire [127:0] \weight[3] ;
+  wire signed [7:0] \weight[3][0] ;
+  wire signed [7:0] \weight[3][10] ;
+  wire signed [7:0] \weight[3][11] ;
+  wire signed [7:0] \weight[3][12] ;
+  wire signed [7:0] \weight[3][13] ;
+  wire signed [7:0] \weight[3][14] ;
+  wire signed [7:0] \weight[3][15] ;
+  wire signed [7:0] \weight[3][1] ;
+  wire signed [7:0] \weight[3][2] ;
+  wire signed [7:0] \weight[3][3] ;
+  wire signed [7:0] \weight[3][4] ;
+  wire signed [7:0] \weight[3][5] ;
+  wire signed [7:0] \weight[3][6] ;
+  wire signed [7:0] \weight[3][7] ;
+  wire signed [7:0] \weight[3][8] ;
+  wire signed [7:0] \weight[3][9] ;
   wire [7:0] word;
   wire [1:0] \word[0] ;
   wire [1:0] \word[1] ;
@@ -4833,7 +4888,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   always @(posedge clk) begin
     _9_ <= weights[\$9 [11:0]];
   end
-  assign weight = _9_;
+  assign \$signature__data$59  = _9_;
   reg [7:0] ybuf0 [127:0];
   initial begin
     ybuf0[0] = 8'h00;
@@ -4976,7 +5031,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     _11_ <= ybuf0[j1[6:0]];
   end
   assign \$signature__data$324  = _10_;
-  assign \$signature__data$58  = _11_;
+  assign \$signature__data$56  = _11_;
   reg [7:0] ybuf1 [127:0];
   initial begin
     ybuf1[0] = 8'h00;
@@ -5119,333 +5174,343 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     _13_ <= ybuf1[j1[6:0]];
   end
   assign \$signature__data$323  = _12_;
-  assign \$signature__data$57  = _13_;
+  assign \$signature__data$55  = _13_;
   always @(posedge clk)
-    memout_2_1 <= \$325 ;
+    memout_1_1 <= \$324 ;
   always @(posedge clk)
-    memout_2_2 <= \$326 ;
+    memout_1_2 <= \$325 ;
   always @(posedge clk)
-    memout_2_3 <= \$327 ;
+    memout_1_3 <= \$326 ;
   always @(posedge clk)
-    spk_3 <= \$328 ;
+    spk_2 <= \$327 ;
   always @(posedge clk)
-    memout_3_0 <= \$329 ;
+    memout_2_0 <= \$328 ;
   always @(posedge clk)
-    memout_3_1 <= \$330 ;
+    memout_2_1 <= \$329 ;
   always @(posedge clk)
-    memout_3_2 <= \$331 ;
+    memout_2_2 <= \$330 ;
   always @(posedge clk)
-    memout_3_3 <= \$332 ;
+    memout_2_3 <= \$331 ;
   always @(posedge clk)
-    spk_4 <= \$333 ;
+    spk_3 <= \$332 ;
   always @(posedge clk)
-    memout_4_0 <= \$334 ;
+    memout_3_0 <= \$333 ;
   always @(posedge clk)
-    memout_4_1 <= \$335 ;
+    memout_3_1 <= \$334 ;
   always @(posedge clk)
-    memout_4_2 <= \$336 ;
+    memout_3_2 <= \$335 ;
   always @(posedge clk)
-    memout_4_3 <= \$337 ;
+    memout_3_3 <= \$336 ;
   always @(posedge clk)
-    spk_5 <= \$338 ;
+    spk_4 <= \$337 ;
   always @(posedge clk)
-    memout_5_0 <= \$339 ;
+    memout_4_0 <= \$338 ;
   always @(posedge clk)
-    memout_5_1 <= \$340 ;
+    memout_4_1 <= \$339 ;
   always @(posedge clk)
-    memout_5_2 <= \$341 ;
+    memout_4_2 <= \$340 ;
   always @(posedge clk)
-    memout_5_3 <= \$342 ;
+    memout_4_3 <= \$341 ;
   always @(posedge clk)
-    spk_6 <= \$343 ;
+    spk_5 <= \$342 ;
   always @(posedge clk)
-    memout_6_0 <= \$344 ;
+    memout_5_0 <= \$343 ;
   always @(posedge clk)
-    memout_6_1 <= \$345 ;
+    memout_5_1 <= \$344 ;
   always @(posedge clk)
-    memout_6_2 <= \$346 ;
+    memout_5_2 <= \$345 ;
   always @(posedge clk)
-    memout_6_3 <= \$347 ;
+    memout_5_3 <= \$346 ;
   always @(posedge clk)
-    spk_7 <= \$348 ;
+    spk_6 <= \$347 ;
   always @(posedge clk)
-    memout_7_0 <= \$349 ;
+    memout_6_0 <= \$348 ;
   always @(posedge clk)
-    memout_7_1 <= \$350 ;
+    memout_6_1 <= \$349 ;
   always @(posedge clk)
-    memout_7_2 <= \$351 ;
+    memout_6_2 <= \$350 ;
   always @(posedge clk)
-    memout_7_3 <= \$352 ;
+    memout_6_3 <= \$351 ;
   always @(posedge clk)
-    spk_8 <= \$353 ;
+    spk_7 <= \$352 ;
   always @(posedge clk)
-    memout_8_0 <= \$354 ;
+    memout_7_0 <= \$353 ;
   always @(posedge clk)
-    memout_8_1 <= \$355 ;
+    memout_7_1 <= \$354 ;
   always @(posedge clk)
-    memout_8_2 <= \$356 ;
+    memout_7_2 <= \$355 ;
   always @(posedge clk)
-    memout_8_3 <= \$357 ;
+    memout_7_3 <= \$356 ;
   always @(posedge clk)
-    spk_9 <= \$358 ;
+    spk_8 <= \$357 ;
   always @(posedge clk)
-    memout_9_0 <= \$359 ;
+    memout_8_0 <= \$358 ;
   always @(posedge clk)
-    memout_9_1 <= \$360 ;
+    memout_8_1 <= \$359 ;
   always @(posedge clk)
-    memout_9_2 <= \$361 ;
+    memout_8_2 <= \$360 ;
   always @(posedge clk)
-    memout_9_3 <= \$362 ;
+    memout_8_3 <= \$361 ;
   always @(posedge clk)
-    spk_10 <= \$363 ;
+    spk_9 <= \$362 ;
   always @(posedge clk)
-    memout_10_0 <= \$364 ;
+    memout_9_0 <= \$363 ;
   always @(posedge clk)
-    memout_10_1 <= \$365 ;
+    memout_9_1 <= \$364 ;
   always @(posedge clk)
-    memout_10_2 <= \$366 ;
+    memout_9_2 <= \$365 ;
   always @(posedge clk)
-    memout_10_3 <= \$367 ;
+    memout_9_3 <= \$366 ;
   always @(posedge clk)
-    spk_11 <= \$368 ;
+    spk_10 <= \$367 ;
   always @(posedge clk)
-    memout_11_0 <= \$369 ;
+    memout_10_0 <= \$368 ;
   always @(posedge clk)
-    memout_11_1 <= \$370 ;
+    memout_10_1 <= \$369 ;
   always @(posedge clk)
-    memout_11_2 <= \$371 ;
+    memout_10_2 <= \$370 ;
   always @(posedge clk)
-    memout_11_3 <= \$372 ;
+    memout_10_3 <= \$371 ;
   always @(posedge clk)
-    spk_12 <= \$373 ;
+    spk_11 <= \$372 ;
   always @(posedge clk)
-    memout_12_0 <= \$374 ;
+    memout_11_0 <= \$373 ;
   always @(posedge clk)
-    memout_12_1 <= \$375 ;
+    memout_11_1 <= \$374 ;
   always @(posedge clk)
-    memout_12_2 <= \$376 ;
+    memout_11_2 <= \$375 ;
   always @(posedge clk)
-    memout_12_3 <= \$377 ;
+    memout_11_3 <= \$376 ;
   always @(posedge clk)
-    spk_13 <= \$378 ;
+    spk_12 <= \$377 ;
   always @(posedge clk)
-    memout_13_0 <= \$379 ;
+    memout_12_0 <= \$378 ;
   always @(posedge clk)
-    memout_13_1 <= \$380 ;
+    memout_12_1 <= \$379 ;
   always @(posedge clk)
-    memout_13_2 <= \$381 ;
+    memout_12_2 <= \$380 ;
   always @(posedge clk)
-    memout_13_3 <= \$382 ;
+    memout_12_3 <= \$381 ;
   always @(posedge clk)
-    spk_14 <= \$383 ;
+    spk_13 <= \$382 ;
   always @(posedge clk)
-    memout_14_0 <= \$384 ;
+    memout_13_0 <= \$383 ;
   always @(posedge clk)
-    memout_14_1 <= \$385 ;
+    memout_13_1 <= \$384 ;
   always @(posedge clk)
-    memout_14_2 <= \$386 ;
+    memout_13_2 <= \$385 ;
   always @(posedge clk)
-    memout_14_3 <= \$387 ;
+    memout_13_3 <= \$386 ;
   always @(posedge clk)
-    spk_15 <= \$388 ;
+    spk_14 <= \$387 ;
   always @(posedge clk)
-    memout_15_0 <= \$389 ;
+    memout_14_0 <= \$388 ;
   always @(posedge clk)
-    memout_15_1 <= \$390 ;
+    memout_14_1 <= \$389 ;
   always @(posedge clk)
-    memout_15_2 <= \$391 ;
+    memout_14_2 <= \$390 ;
   always @(posedge clk)
-    memout_15_3 <= \$392 ;
+    memout_14_3 <= \$391 ;
   always @(posedge clk)
-    sat_current <= \$393 ;
+    spk_15 <= \$392 ;
   always @(posedge clk)
-    sat_membrane <= \$394 ;
+    memout_15_0 <= \$393 ;
   always @(posedge clk)
-    wb_v <= \$395 ;
+    memout_15_1 <= \$394 ;
   always @(posedge clk)
-    wb_c <= \$396 ;
+    memout_15_2 <= \$395 ;
   always @(posedge clk)
-    out_0_0 <= \$397 ;
+    memout_15_3 <= \$396 ;
   always @(posedge clk)
-    out_0_1 <= \$398 ;
+    sat_current <= \$397 ;
   always @(posedge clk)
-    out_0_2 <= \$399 ;
+    sat_membrane <= \$398 ;
   always @(posedge clk)
-    out_0_3 <= \$400 ;
+    wb_v <= \$399 ;
   always @(posedge clk)
-    out_0_4 <= \$401 ;
+    wb_c <= \$400 ;
   always @(posedge clk)
-    out_0_5 <= \$402 ;
+    out_0_0 <= \$401 ;
   always @(posedge clk)
-    out_0_6 <= \$403 ;
+    out_0_1 <= \$402 ;
   always @(posedge clk)
-    out_0_7 <= \$404 ;
+    out_0_2 <= \$403 ;
   always @(posedge clk)
-    out_0_8 <= \$405 ;
+    out_0_3 <= \$404 ;
   always @(posedge clk)
-    out_0_9 <= \$406 ;
+    out_0_4 <= \$405 ;
   always @(posedge clk)
-    out_0_10 <= \$407 ;
+    out_0_5 <= \$406 ;
   always @(posedge clk)
-    out_0_11 <= \$408 ;
+    out_0_6 <= \$407 ;
   always @(posedge clk)
-    out_0_12 <= \$409 ;
+    out_0_7 <= \$408 ;
   always @(posedge clk)
-    out_0_13 <= \$410 ;
+    out_0_8 <= \$409 ;
   always @(posedge clk)
-    out_0_14 <= \$411 ;
+    out_0_9 <= \$410 ;
   always @(posedge clk)
-    out_0_15 <= \$412 ;
+    out_0_10 <= \$411 ;
   always @(posedge clk)
-    out_1_0 <= \$413 ;
+    out_0_11 <= \$412 ;
   always @(posedge clk)
-    out_1_1 <= \$414 ;
+    out_0_12 <= \$413 ;
   always @(posedge clk)
-    out_1_2 <= \$415 ;
+    out_0_13 <= \$414 ;
   always @(posedge clk)
-    out_1_3 <= \$416 ;
+    out_0_14 <= \$415 ;
   always @(posedge clk)
-    out_1_4 <= \$417 ;
+    out_0_15 <= \$416 ;
   always @(posedge clk)
-    out_1_5 <= \$418 ;
+    out_1_0 <= \$417 ;
   always @(posedge clk)
-    out_1_6 <= \$419 ;
+    out_1_1 <= \$418 ;
   always @(posedge clk)
-    out_1_7 <= \$420 ;
+    out_1_2 <= \$419 ;
   always @(posedge clk)
-    out_1_8 <= \$421 ;
+    out_1_3 <= \$420 ;
   always @(posedge clk)
-    out_1_9 <= \$422 ;
+    out_1_4 <= \$421 ;
   always @(posedge clk)
-    out_1_10 <= \$423 ;
+    out_1_5 <= \$422 ;
   always @(posedge clk)
-    out_1_11 <= \$424 ;
+    out_1_6 <= \$423 ;
   always @(posedge clk)
-    out_1_12 <= \$425 ;
+    out_1_7 <= \$424 ;
   always @(posedge clk)
-    out_1_13 <= \$426 ;
+    out_1_8 <= \$425 ;
   always @(posedge clk)
-    out_1_14 <= \$427 ;
+    out_1_9 <= \$426 ;
   always @(posedge clk)
-    out_1_15 <= \$428 ;
+    out_1_10 <= \$427 ;
   always @(posedge clk)
-    out_2_0 <= \$429 ;
+    out_1_11 <= \$428 ;
   always @(posedge clk)
-    out_2_1 <= \$430 ;
+    out_1_12 <= \$429 ;
   always @(posedge clk)
-    out_2_2 <= \$431 ;
+    out_1_13 <= \$430 ;
   always @(posedge clk)
-    out_2_3 <= \$432 ;
+    out_1_14 <= \$431 ;
   always @(posedge clk)
-    out_2_4 <= \$433 ;
+    out_1_15 <= \$432 ;
   always @(posedge clk)
-    out_2_5 <= \$434 ;
+    out_2_0 <= \$433 ;
   always @(posedge clk)
-    out_2_6 <= \$435 ;
+    out_2_1 <= \$434 ;
   always @(posedge clk)
-    out_2_7 <= \$436 ;
+    out_2_2 <= \$435 ;
   always @(posedge clk)
-    out_2_8 <= \$437 ;
+    out_2_3 <= \$436 ;
   always @(posedge clk)
-    out_2_9 <= \$438 ;
+    out_2_4 <= \$437 ;
   always @(posedge clk)
-    out_2_10 <= \$439 ;
+    out_2_5 <= \$438 ;
   always @(posedge clk)
-    out_2_11 <= \$440 ;
+    out_2_6 <= \$439 ;
   always @(posedge clk)
-    out_2_12 <= \$441 ;
+    out_2_7 <= \$440 ;
   always @(posedge clk)
-    out_2_13 <= \$442 ;
+    out_2_8 <= \$441 ;
   always @(posedge clk)
-    out_2_14 <= \$443 ;
+    out_2_9 <= \$442 ;
   always @(posedge clk)
-    out_2_15 <= \$444 ;
+    out_2_10 <= \$443 ;
   always @(posedge clk)
-    out_3_0 <= \$445 ;
+    out_2_11 <= \$444 ;
   always @(posedge clk)
-    out_3_1 <= \$446 ;
+    out_2_12 <= \$445 ;
   always @(posedge clk)
-    out_3_2 <= \$447 ;
+    out_2_13 <= \$446 ;
   always @(posedge clk)
-    out_3_3 <= \$448 ;
+    out_2_14 <= \$447 ;
   always @(posedge clk)
-    out_3_4 <= \$449 ;
+    out_2_15 <= \$448 ;
   always @(posedge clk)
-    out_3_5 <= \$450 ;
+    out_3_0 <= \$449 ;
   always @(posedge clk)
-    out_3_6 <= \$451 ;
+    out_3_1 <= \$450 ;
   always @(posedge clk)
-    out_3_7 <= \$452 ;
+    out_3_2 <= \$451 ;
   always @(posedge clk)
-    out_3_8 <= \$453 ;
+    out_3_3 <= \$452 ;
   always @(posedge clk)
-    out_3_9 <= \$454 ;
+    out_3_4 <= \$453 ;
   always @(posedge clk)
-    out_3_10 <= \$455 ;
+    out_3_5 <= \$454 ;
   always @(posedge clk)
-    out_3_11 <= \$456 ;
+    out_3_6 <= \$455 ;
   always @(posedge clk)
-    out_3_12 <= \$457 ;
+    out_3_7 <= \$456 ;
   always @(posedge clk)
-    out_3_13 <= \$458 ;
+    out_3_8 <= \$457 ;
   always @(posedge clk)
-    out_3_14 <= \$459 ;
+    out_3_9 <= \$458 ;
   always @(posedge clk)
-    out_3_15 <= \$460 ;
+    out_3_10 <= \$459 ;
   always @(posedge clk)
-    sat_output <= \$461 ;
+    out_3_11 <= \$460 ;
   always @(posedge clk)
-    load_j <= \$462 ;
+    out_3_12 <= \$461 ;
   always @(posedge clk)
-    load_t <= \$463 ;
+    out_3_13 <= \$462 ;
   always @(posedge clk)
-    layer <= \$464 ;
+    out_3_14 <= \$463 ;
   always @(posedge clk)
-    skipped_inputs <= \$465 ;
+    out_3_15 <= \$464 ;
   always @(posedge clk)
-    spike_counts <= \$466 ;
+    sat_output <= \$465 ;
   always @(posedge clk)
-    fsm_state <= \$467 ;
+    load_j <= \$466 ;
   always @(posedge clk)
-    cur_len <= \$468 ;
+    load_t <= \$467 ;
   always @(posedge clk)
-    tile <= \$469 ;
+    layer <= \$468 ;
   always @(posedge clk)
-    tile_wrow <= \$470 ;
+    skipped_inputs <= \$469 ;
   always @(posedge clk)
-    tile_base <= \$471 ;
+    spike_counts <= \$470 ;
   always @(posedge clk)
-    count <= \$472 ;
+    fsm_state <= \$471 ;
   always @(posedge clk)
-    gain_started <= \$473 ;
+    cur_len <= \$472 ;
   always @(posedge clk)
-    cur_s1_0 <= \$474 ;
+    tile <= \$473 ;
   always @(posedge clk)
-    cur_s2_0 <= \$475 ;
+    tile_wrow <= \$474 ;
   always @(posedge clk)
-    cur_s1_1 <= \$476 ;
+    tile_base <= \$475 ;
   always @(posedge clk)
-    cur_s2_1 <= \$477 ;
+    count <= \$476 ;
   always @(posedge clk)
-    cur_s1_2 <= \$478 ;
+    gain_started <= \$477 ;
   always @(posedge clk)
-    cur_s2_2 <= \$479 ;
+    cur_s1_0 <= \$478 ;
   always @(posedge clk)
-    cur_s1_3 <= \$480 ;
+    cur_s2_0 <= \$479 ;
   always @(posedge clk)
-    cur_s2_3 <= \$481 ;
+    cur_s1_1 <= \$480 ;
   always @(posedge clk)
-    g_0 <= \$482 ;
+    cur_s2_1 <= \$481 ;
   always @(posedge clk)
-    g_1 <= \$483 ;
+    cur_s1_2 <= \$482 ;
   always @(posedge clk)
-    g_2 <= \$484 ;
+    cur_s2_2 <= \$483 ;
   always @(posedge clk)
-    g_3 <= \$485 ;
+    cur_s1_3 <= \$484 ;
   always @(posedge clk)
-    o_t <= \$486 ;
+    cur_s2_3 <= \$485 ;
   always @(posedge clk)
-    o_k <= \$487 ;
+    g_0 <= \$486 ;
+  always @(posedge clk)
+    g_1 <= \$487 ;
+  always @(posedge clk)
+    g_2 <= \$488 ;
+  always @(posedge clk)
+    g_3 <= \$489 ;
+  always @(posedge clk)
+    o_t <= \$490 ;
+  always @(posedge clk)
+    o_k <= \$491 ;
   assign \$1  = k_tiles - 1'h1;
   assign \$2  = tile == \$1 ;
   assign cols = \$2  ? k_last_cols : 5'h10;
@@ -5458,13 +5523,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \$8  = layer[0] ? \$signature__data$47  : \$signature__data ;
   assign j1 = k_first ? j_direct : \$8 ;
   assign \$9  = tile_wrow + j1;
-  assign \$10  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
+  assign \$10  = layer[0] ? \$signature__data$56  : \$signature__data$55 ;
   assign \$11  = k_first ? in_r__data[7:0] : { 6'h00, \$10 [1:0] };
-  assign \$12  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
+  assign \$12  = layer[0] ? \$signature__data$56  : \$signature__data$55 ;
   assign \$13  = k_first ? in_r__data[15:8] : { 6'h00, \$12 [3:2] };
-  assign \$14  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
+  assign \$14  = layer[0] ? \$signature__data$56  : \$signature__data$55 ;
   assign \$15  = k_first ? in_r__data[23:16] : { 6'h00, \$14 [5:4] };
-  assign \$16  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
+  assign \$16  = layer[0] ? \$signature__data$56  : \$signature__data$55 ;
   assign \$17  = k_first ? in_r__data[31:24] : { 6'h00, \$16 [7:6] };
   assign first = ! t_issue;
   assign \first$91  = ! t_issue;
@@ -5590,30 +5655,30 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \$110  = fsm_state == 3'h6;
   assign \$111  = fsm_state == 3'h7;
   assign \$112  = cycles + 1'h1;
-  assign \$113  = weight_reads + 1'h1;
-  assign \$114  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
+  assign \$113  = weight_reads + v2;
+  assign \$114  = layer[0] ? \$signature__data$56  : \$signature__data$55 ;
   assign \$115  = k_first ? in_r__data[7:0] : { 6'h00, \$114 [1:0] };
   assign \$116  = | \$115 ;
-  assign \$117  = 1'h0 + \$116 ;
-  assign \$118  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
-  assign \$119  = k_first ? in_r__data[15:8] : { 6'h00, \$118 [3:2] };
-  assign \$120  = | \$119 ;
-  assign \$121  = \$117  + \$120 ;
-  assign \$122  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
-  assign \$123  = k_first ? in_r__data[23:16] : { 6'h00, \$122 [5:4] };
-  assign \$124  = | \$123 ;
-  assign \$125  = \$121  + \$124 ;
-  assign \$126  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
-  assign \$127  = k_first ? in_r__data[31:24] : { 6'h00, \$126 [7:6] };
-  assign \$128  = | \$127 ;
-  assign \$129  = \$125  + \$128 ;
-  assign \$130  = \$129  * cols;
-  assign \$131  = accumulates + \$130 ;
-  assign \$132  = out_t + 1'h1;
-  assign \$133  = ! out_t;
-  assign \$134  = out_t == 1'h1;
-  assign \$135  = out_t == 2'h2;
-  assign \$136  = out_t == 2'h3;
+  assign \$117  = v2 & \$116 ;
+  assign \$118  = 1'h0 + \$117 ;
+  assign \$119  = layer[0] ? \$signature__data$56  : \$signature__data$55 ;
+  assign \$120  = k_first ? in_r__data[15:8] : { 6'h00, \$119 [3:2] };
+  assign \$121  = | \$120 ;
+  assign \$122  = v2 & \$121 ;
+  assign \$123  = \$118  + \$122 ;
+  assign \$124  = layer[0] ? \$signature__data$56  : \$signature__data$55 ;
+  assign \$125  = k_first ? in_r__data[23:16] : { 6'h00, \$124 [5:4] };
+  assign \$126  = | \$125 ;
+  assign \$127  = v2 & \$126 ;
+  assign \$128  = \$123  + \$127 ;
+  assign \$129  = layer[0] ? \$signature__data$56  : \$signature__data$55 ;
+  assign \$130  = k_first ? in_r__data[31:24] : { 6'h00, \$129 [7:6] };
+  assign \$131  = | \$130 ;
+  assign \$132  = v2 & \$131 ;
+  assign \$133  = \$128  + \$132 ;
+  assign \$134  = \$133  * cols;
+  assign \$135  = accumulates + \$134 ;
+  assign \$136  = out_t + 1'h1;
   assign \$137  = ! out_t;
   assign \$138  = out_t == 1'h1;
   assign \$139  = out_t == 2'h2;
@@ -5674,156 +5739,150 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \$194  = out_t == 1'h1;
   assign \$195  = out_t == 2'h2;
   assign \$196  = out_t == 2'h3;
-  assign \$778  = layer * 6'h20;
-  assign \$197  = sat_current >> \$778 ;
-  assign \$198  = sat_z & col_ok_0;
-  assign \$199  = 1'h0 + \$198 ;
-  assign \$200  = \sat_z$506  & col_ok_1;
-  assign \$201  = \$199  + \$200 ;
-  assign \$202  = \sat_z$507  & col_ok_2;
-  assign \$203  = \$201  + \$202 ;
-  assign \$204  = \sat_z$508  & col_ok_3;
+  assign \$197  = ! out_t;
+  assign \$198  = out_t == 1'h1;
+  assign \$199  = out_t == 2'h2;
+  assign \$200  = out_t == 2'h3;
+  assign \$786  = layer * 6'h20;
+  assign \$201  = sat_current >> \$786 ;
+  assign \$202  = sat_z & col_ok_0;
+  assign \$203  = 1'h0 + \$202 ;
+  assign \$204  = \sat_z$506  & col_ok_1;
   assign \$205  = \$203  + \$204 ;
-  assign \$206  = \sat_z$509  & col_ok_4;
+  assign \$206  = \sat_z$507  & col_ok_2;
   assign \$207  = \$205  + \$206 ;
-  assign \$208  = \sat_z$510  & col_ok_5;
+  assign \$208  = \sat_z$508  & col_ok_3;
   assign \$209  = \$207  + \$208 ;
-  assign \$210  = \sat_z$511  & col_ok_6;
+  assign \$210  = \sat_z$509  & col_ok_4;
   assign \$211  = \$209  + \$210 ;
-  assign \$212  = \sat_z$512  & col_ok_7;
+  assign \$212  = \sat_z$510  & col_ok_5;
   assign \$213  = \$211  + \$212 ;
-  assign \$214  = \sat_z$513  & col_ok_8;
+  assign \$214  = \sat_z$511  & col_ok_6;
   assign \$215  = \$213  + \$214 ;
-  assign \$216  = \sat_z$514  & col_ok_9;
+  assign \$216  = \sat_z$512  & col_ok_7;
   assign \$217  = \$215  + \$216 ;
-  assign \$218  = \sat_z$515  & col_ok_10;
+  assign \$218  = \sat_z$513  & col_ok_8;
   assign \$219  = \$217  + \$218 ;
-  assign \$220  = \sat_z$516  & col_ok_11;
+  assign \$220  = \sat_z$514  & col_ok_9;
   assign \$221  = \$219  + \$220 ;
-  assign \$222  = \sat_z$517  & col_ok_12;
+  assign \$222  = \sat_z$515  & col_ok_10;
   assign \$223  = \$221  + \$222 ;
-  assign \$224  = \sat_z$518  & col_ok_13;
+  assign \$224  = \sat_z$516  & col_ok_11;
   assign \$225  = \$223  + \$224 ;
-  assign \$226  = \sat_z$519  & col_ok_14;
+  assign \$226  = \sat_z$517  & col_ok_12;
   assign \$227  = \$225  + \$226 ;
-  assign \$228  = \sat_z$520  & col_ok_15;
+  assign \$228  = \sat_z$518  & col_ok_13;
   assign \$229  = \$227  + \$228 ;
-  assign \$230  = \$197  + \$229 ;
-  assign \$814  = layer * 6'h20;
-  assign \$231  = sat_membrane >> \$814 ;
-  assign \$232  = sat_mem & col_ok_0;
-  assign \$233  = 1'h0 + \$232 ;
-  assign \$234  = \sat_mem$522  & col_ok_1;
-  assign \$235  = \$233  + \$234 ;
-  assign \$236  = \sat_mem$523  & col_ok_2;
-  assign \$237  = \$235  + \$236 ;
-  assign \$238  = \sat_mem$524  & col_ok_3;
+  assign \$230  = \sat_z$519  & col_ok_14;
+  assign \$231  = \$229  + \$230 ;
+  assign \$232  = \sat_z$520  & col_ok_15;
+  assign \$233  = \$231  + \$232 ;
+  assign \$234  = \$201  + \$233 ;
+  assign \$822  = layer * 6'h20;
+  assign \$235  = sat_membrane >> \$822 ;
+  assign \$236  = sat_mem & col_ok_0;
+  assign \$237  = 1'h0 + \$236 ;
+  assign \$238  = \sat_mem$522  & col_ok_1;
   assign \$239  = \$237  + \$238 ;
-  assign \$240  = \sat_mem$525  & col_ok_4;
+  assign \$240  = \sat_mem$523  & col_ok_2;
   assign \$241  = \$239  + \$240 ;
-  assign \$242  = \sat_mem$526  & col_ok_5;
+  assign \$242  = \sat_mem$524  & col_ok_3;
   assign \$243  = \$241  + \$242 ;
-  assign \$244  = \sat_mem$527  & col_ok_6;
+  assign \$244  = \sat_mem$525  & col_ok_4;
   assign \$245  = \$243  + \$244 ;
-  assign \$246  = \sat_mem$528  & col_ok_7;
+  assign \$246  = \sat_mem$526  & col_ok_5;
   assign \$247  = \$245  + \$246 ;
-  assign \$248  = \sat_mem$529  & col_ok_8;
+  assign \$248  = \sat_mem$527  & col_ok_6;
   assign \$249  = \$247  + \$248 ;
-  assign \$250  = \sat_mem$530  & col_ok_9;
+  assign \$250  = \sat_mem$528  & col_ok_7;
   assign \$251  = \$249  + \$250 ;
-  assign \$252  = \sat_mem$531  & col_ok_10;
+  assign \$252  = \sat_mem$529  & col_ok_8;
   assign \$253  = \$251  + \$252 ;
-  assign \$254  = \sat_mem$532  & col_ok_11;
+  assign \$254  = \sat_mem$530  & col_ok_9;
   assign \$255  = \$253  + \$254 ;
-  assign \$256  = \sat_mem$533  & col_ok_12;
+  assign \$256  = \sat_mem$531  & col_ok_10;
   assign \$257  = \$255  + \$256 ;
-  assign \$258  = \sat_mem$534  & col_ok_13;
+  assign \$258  = \sat_mem$532  & col_ok_11;
   assign \$259  = \$257  + \$258 ;
-  assign \$260  = \sat_mem$535  & col_ok_14;
+  assign \$260  = \sat_mem$533  & col_ok_12;
   assign \$261  = \$259  + \$260 ;
-  assign \$262  = \sat_mem$536  & col_ok_15;
+  assign \$262  = \sat_mem$534  & col_ok_13;
   assign \$263  = \$261  + \$262 ;
-  assign \$264  = \$231  + \$263 ;
-  assign \$265  = ~ k_lif;
-  assign \$266  = wb_v & \$265 ;
-  assign \$267  = 1'h0 + act0_hit;
-  assign \$268  = \$267  + act1_hit;
-  assign \$269  = \$268  + act2_hit;
-  assign \$270  = \$269  + act3_hit;
-  assign \$271  = sat_output + \$270 ;
-  assign \$272  = load_j == 6'h3f;
-  assign \$273  = load_j + 1'h1;
-  assign \$274  = \$272  ? 8'h00 : \$273 ;
-  assign \$275  = load_j == 6'h3f;
-  assign \$276  = load_t + 1'h1;
-  assign \$277  = load_t == 2'h3;
-  assign \$278  = | count;
-  assign \$279  = count - 1'h1;
-  assign \$280  = count + 1'h1;
-  assign \$281  = count == 3'h4;
-  assign \$282  = skipped_inputs + k_n_in;
-  assign \$283  = \$282  - n_act;
+  assign \$264  = \sat_mem$535  & col_ok_14;
+  assign \$265  = \$263  + \$264 ;
+  assign \$266  = \sat_mem$536  & col_ok_15;
+  assign \$267  = \$265  + \$266 ;
+  assign \$268  = \$235  + \$267 ;
+  assign \$269  = ~ k_lif;
+  assign \$270  = wb_v & \$269 ;
+  assign \$271  = 1'h0 + act0_hit;
+  assign \$272  = \$271  + act1_hit;
+  assign \$273  = \$272  + act2_hit;
+  assign \$274  = \$273  + act3_hit;
+  assign \$275  = sat_output + \$274 ;
+  assign \$276  = load_j == 6'h3f;
+  assign \$277  = load_j + 1'h1;
+  assign \$278  = \$276  ? 8'h00 : \$277 ;
+  assign \$279  = load_j == 6'h3f;
+  assign \$280  = load_t + 1'h1;
+  assign \$281  = load_t == 2'h3;
+  assign \$282  = | count;
+  assign \$283  = count - 1'h1;
   assign \$284  = count + 1'h1;
-  assign \$285  = n_act + 2'h2;
-  assign \$286  = \$285  - 1'h1;
-  assign \$287  = count == \$286 ;
+  assign \$285  = count == 3'h4;
+  assign \$286  = k_n_in - n_act;
+  assign \$287  = $signed({ 1'h0, skipped_inputs }) + $signed(\$286 );
   assign \$288  = count + 1'h1;
-  assign \$289  = count == 3'h7;
-  assign \$290  = count + 1'h1;
-  assign \$291  = count == cols;
-  assign \$292  = tile + 1'h1;
-  assign \$293  = tile_wrow + k_n_in;
-  assign \$294  = tile_base + 5'h10;
-  assign \$295  = k_tiles - 1'h1;
-  assign \$296  = tile == \$295 ;
-  assign \$297  = layer == 2'h3;
-  assign \$298  = layer + 1'h1;
-  assign \$299  = o_k == 3'h6;
-  assign \$300  = o_k + 1'h1;
-  assign \$301  = \$299  ? 4'h0 : \$300 ;
-  assign \$302  = o_k == 3'h6;
-  assign \$303  = o_t + 1'h1;
-  assign \$304  = o_t == 2'h3;
+  assign \$289  = n_act + 2'h2;
+  assign \$290  = \$289  - 1'h1;
+  assign \$291  = count == \$290 ;
+  assign \$292  = count + 1'h1;
+  assign \$293  = count == 3'h7;
+  assign \$294  = count + 1'h1;
+  assign \$295  = count == cols;
+  assign \$296  = tile + 1'h1;
+  assign \$297  = tile_wrow + k_n_in;
+  assign \$298  = tile_base + 5'h10;
+  assign \$299  = k_tiles - 1'h1;
+  assign \$300  = tile == \$299 ;
+  assign \$301  = layer == 2'h3;
+  assign \$302  = layer + 1'h1;
+  assign \$303  = o_k == 3'h6;
+  assign \$304  = o_k + 1'h1;
+  assign \$305  = \$303  ? 4'h0 : \$304 ;
+  assign \$306  = o_k == 3'h6;
+  assign \$307  = o_t + 1'h1;
+  assign \$308  = o_t == 2'h3;
   always @(posedge clk)
-    done <= \$305 ;
+    done <= \$309 ;
   always @(posedge clk)
-    cycles <= \$306 ;
+    cycles <= \$310 ;
   always @(posedge clk)
-    \$signal  <= \$307 ;
+    \$signal  <= \$311 ;
   always @(posedge clk)
-    en <= \$308 ;
+    v2 <= \$312 ;
   always @(posedge clk)
-    j_direct <= \$309 ;
+    j_direct <= \$313 ;
   always @(posedge clk)
-    weight_reads <= \$310 ;
+    weight_reads <= \$314 ;
   always @(posedge clk)
-    accumulates <= \$311 ;
+    accumulates <= \$315 ;
   always @(posedge clk)
-    out_t <= \$312 ;
+    out_t <= \$316 ;
   always @(posedge clk)
-    spk_0 <= \$313 ;
+    spk_0 <= \$317 ;
   always @(posedge clk)
-    memout_0_0 <= \$314 ;
+    memout_0_0 <= \$318 ;
   always @(posedge clk)
-    memout_0_1 <= \$315 ;
+    memout_0_1 <= \$319 ;
   always @(posedge clk)
-    memout_0_2 <= \$316 ;
+    memout_0_2 <= \$320 ;
   always @(posedge clk)
-    memout_0_3 <= \$317 ;
+    memout_0_3 <= \$321 ;
   always @(posedge clk)
-    spk_1 <= \$318 ;
+    spk_1 <= \$322 ;
   always @(posedge clk)
-    memout_1_0 <= \$319 ;
-  always @(posedge clk)
-    memout_1_1 <= \$320 ;
-  always @(posedge clk)
-    memout_1_2 <= \$321 ;
-  always @(posedge clk)
-    memout_1_3 <= \$322 ;
-  always @(posedge clk)
-    spk_2 <= \$323 ;
-  always @(posedge clk)
-    memout_2_0 <= \$324 ;
+    memout_1_0 <= \$323 ;
   \spinal_accel.detector  detector (
     .clear(clear),
     .clk(clk),
@@ -6186,10 +6245,22 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   );
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$326  = memout_2_2;
+    \$325  = memout_1_2;
     if (out_valid) begin
       if (\$143 ) begin
-        \$326  = \mem$478 ;
+        \$325  = \mem$476 ;
+      end
+    end
+    if (rst) begin
+      \$325  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$326  = memout_1_3;
+    if (out_valid) begin
+      if (\$144 ) begin
+        \$326  = \mem$476 ;
       end
     end
     if (rst) begin
@@ -6198,41 +6269,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$327  = memout_2_3;
-    if (out_valid) begin
-      if (\$144 ) begin
-        \$327  = \mem$478 ;
-      end
-    end
-    if (rst) begin
-      \$327  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$328  = spk_3;
+    \$327  = spk_2;
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$328 [0] = \spk$479 ;
+            \$327 [0] = \spk$477 ;
         3'h1:
-            \$328 [1] = \spk$479 ;
+            \$327 [1] = \spk$477 ;
         3'h2:
-            \$328 [2] = \spk$479 ;
+            \$327 [2] = \spk$477 ;
         3'h3:
-            \$328 [3] = \spk$479 ;
+            \$327 [3] = \spk$477 ;
       endcase
     end
     if (rst) begin
-      \$328  = 4'h0;
+      \$327  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$329  = memout_3_0;
+    \$328  = memout_2_0;
     if (out_valid) begin
       if (\$145 ) begin
-        \$329  = \mem$480 ;
+        \$328  = \mem$478 ;
+      end
+    end
+    if (rst) begin
+      \$328  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$329  = memout_2_1;
+    if (out_valid) begin
+      if (\$146 ) begin
+        \$329  = \mem$478 ;
       end
     end
     if (rst) begin
@@ -6241,10 +6312,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$330  = memout_3_1;
+    \$330  = memout_2_2;
     if (out_valid) begin
-      if (\$146 ) begin
-        \$330  = \mem$480 ;
+      if (\$147 ) begin
+        \$330  = \mem$478 ;
       end
     end
     if (rst) begin
@@ -6253,10 +6324,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$331  = memout_3_2;
+    \$331  = memout_2_3;
     if (out_valid) begin
-      if (\$147 ) begin
-        \$331  = \mem$480 ;
+      if (\$148 ) begin
+        \$331  = \mem$478 ;
       end
     end
     if (rst) begin
@@ -6265,41 +6336,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$332  = memout_3_3;
-    if (out_valid) begin
-      if (\$148 ) begin
-        \$332  = \mem$480 ;
-      end
-    end
-    if (rst) begin
-      \$332  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$333  = spk_4;
+    \$332  = spk_3;
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$333 [0] = \spk$481 ;
+            \$332 [0] = \spk$479 ;
         3'h1:
-            \$333 [1] = \spk$481 ;
+            \$332 [1] = \spk$479 ;
         3'h2:
-            \$333 [2] = \spk$481 ;
+            \$332 [2] = \spk$479 ;
         3'h3:
-            \$333 [3] = \spk$481 ;
+            \$332 [3] = \spk$479 ;
       endcase
     end
     if (rst) begin
-      \$333  = 4'h0;
+      \$332  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$334  = memout_4_0;
+    \$333  = memout_3_0;
     if (out_valid) begin
       if (\$149 ) begin
-        \$334  = \mem$482 ;
+        \$333  = \mem$480 ;
+      end
+    end
+    if (rst) begin
+      \$333  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$334  = memout_3_1;
+    if (out_valid) begin
+      if (\$150 ) begin
+        \$334  = \mem$480 ;
       end
     end
     if (rst) begin
@@ -6308,10 +6379,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$335  = memout_4_1;
+    \$335  = memout_3_2;
     if (out_valid) begin
-      if (\$150 ) begin
-        \$335  = \mem$482 ;
+      if (\$151 ) begin
+        \$335  = \mem$480 ;
       end
     end
     if (rst) begin
@@ -6320,10 +6391,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$336  = memout_4_2;
+    \$336  = memout_3_3;
     if (out_valid) begin
-      if (\$151 ) begin
-        \$336  = \mem$482 ;
+      if (\$152 ) begin
+        \$336  = \mem$480 ;
       end
     end
     if (rst) begin
@@ -6332,41 +6403,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$337  = memout_4_3;
-    if (out_valid) begin
-      if (\$152 ) begin
-        \$337  = \mem$482 ;
-      end
-    end
-    if (rst) begin
-      \$337  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$338  = spk_5;
+    \$337  = spk_4;
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$338 [0] = \spk$483 ;
+            \$337 [0] = \spk$481 ;
         3'h1:
-            \$338 [1] = \spk$483 ;
+            \$337 [1] = \spk$481 ;
         3'h2:
-            \$338 [2] = \spk$483 ;
+            \$337 [2] = \spk$481 ;
         3'h3:
-            \$338 [3] = \spk$483 ;
+            \$337 [3] = \spk$481 ;
       endcase
     end
     if (rst) begin
-      \$338  = 4'h0;
+      \$337  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$339  = memout_5_0;
+    \$338  = memout_4_0;
     if (out_valid) begin
       if (\$153 ) begin
-        \$339  = \mem$484 ;
+        \$338  = \mem$482 ;
+      end
+    end
+    if (rst) begin
+      \$338  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$339  = memout_4_1;
+    if (out_valid) begin
+      if (\$154 ) begin
+        \$339  = \mem$482 ;
       end
     end
     if (rst) begin
@@ -6375,10 +6446,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$340  = memout_5_1;
+    \$340  = memout_4_2;
     if (out_valid) begin
-      if (\$154 ) begin
-        \$340  = \mem$484 ;
+      if (\$155 ) begin
+        \$340  = \mem$482 ;
       end
     end
     if (rst) begin
@@ -6387,10 +6458,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$341  = memout_5_2;
+    \$341  = memout_4_3;
     if (out_valid) begin
-      if (\$155 ) begin
-        \$341  = \mem$484 ;
+      if (\$156 ) begin
+        \$341  = \mem$482 ;
       end
     end
     if (rst) begin
@@ -6399,41 +6470,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$342  = memout_5_3;
-    if (out_valid) begin
-      if (\$156 ) begin
-        \$342  = \mem$484 ;
-      end
-    end
-    if (rst) begin
-      \$342  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$343  = spk_6;
+    \$342  = spk_5;
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$343 [0] = \spk$485 ;
+            \$342 [0] = \spk$483 ;
         3'h1:
-            \$343 [1] = \spk$485 ;
+            \$342 [1] = \spk$483 ;
         3'h2:
-            \$343 [2] = \spk$485 ;
+            \$342 [2] = \spk$483 ;
         3'h3:
-            \$343 [3] = \spk$485 ;
+            \$342 [3] = \spk$483 ;
       endcase
     end
     if (rst) begin
-      \$343  = 4'h0;
+      \$342  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$344  = memout_6_0;
+    \$343  = memout_5_0;
     if (out_valid) begin
       if (\$157 ) begin
-        \$344  = \mem$486 ;
+        \$343  = \mem$484 ;
+      end
+    end
+    if (rst) begin
+      \$343  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$344  = memout_5_1;
+    if (out_valid) begin
+      if (\$158 ) begin
+        \$344  = \mem$484 ;
       end
     end
     if (rst) begin
@@ -6442,10 +6513,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$345  = memout_6_1;
+    \$345  = memout_5_2;
     if (out_valid) begin
-      if (\$158 ) begin
-        \$345  = \mem$486 ;
+      if (\$159 ) begin
+        \$345  = \mem$484 ;
       end
     end
     if (rst) begin
@@ -6454,10 +6525,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$346  = memout_6_2;
+    \$346  = memout_5_3;
     if (out_valid) begin
-      if (\$159 ) begin
-        \$346  = \mem$486 ;
+      if (\$160 ) begin
+        \$346  = \mem$484 ;
       end
     end
     if (rst) begin
@@ -6466,41 +6537,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$347  = memout_6_3;
-    if (out_valid) begin
-      if (\$160 ) begin
-        \$347  = \mem$486 ;
-      end
-    end
-    if (rst) begin
-      \$347  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$348  = spk_7;
+    \$347  = spk_6;
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$348 [0] = \spk$487 ;
+            \$347 [0] = \spk$485 ;
         3'h1:
-            \$348 [1] = \spk$487 ;
+            \$347 [1] = \spk$485 ;
         3'h2:
-            \$348 [2] = \spk$487 ;
+            \$347 [2] = \spk$485 ;
         3'h3:
-            \$348 [3] = \spk$487 ;
+            \$347 [3] = \spk$485 ;
       endcase
     end
     if (rst) begin
-      \$348  = 4'h0;
+      \$347  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$349  = memout_7_0;
+    \$348  = memout_6_0;
     if (out_valid) begin
       if (\$161 ) begin
-        \$349  = \mem$488 ;
+        \$348  = \mem$486 ;
+      end
+    end
+    if (rst) begin
+      \$348  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$349  = memout_6_1;
+    if (out_valid) begin
+      if (\$162 ) begin
+        \$349  = \mem$486 ;
       end
     end
     if (rst) begin
@@ -6509,10 +6580,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$350  = memout_7_1;
+    \$350  = memout_6_2;
     if (out_valid) begin
-      if (\$162 ) begin
-        \$350  = \mem$488 ;
+      if (\$163 ) begin
+        \$350  = \mem$486 ;
       end
     end
     if (rst) begin
@@ -6521,10 +6592,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$351  = memout_7_2;
+    \$351  = memout_6_3;
     if (out_valid) begin
-      if (\$163 ) begin
-        \$351  = \mem$488 ;
+      if (\$164 ) begin
+        \$351  = \mem$486 ;
       end
     end
     if (rst) begin
@@ -6533,41 +6604,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$352  = memout_7_3;
-    if (out_valid) begin
-      if (\$164 ) begin
-        \$352  = \mem$488 ;
-      end
-    end
-    if (rst) begin
-      \$352  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$353  = spk_8;
+    \$352  = spk_7;
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$353 [0] = \spk$489 ;
+            \$352 [0] = \spk$487 ;
         3'h1:
-            \$353 [1] = \spk$489 ;
+            \$352 [1] = \spk$487 ;
         3'h2:
-            \$353 [2] = \spk$489 ;
+            \$352 [2] = \spk$487 ;
         3'h3:
-            \$353 [3] = \spk$489 ;
+            \$352 [3] = \spk$487 ;
       endcase
     end
     if (rst) begin
-      \$353  = 4'h0;
+      \$352  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$354  = memout_8_0;
+    \$353  = memout_7_0;
     if (out_valid) begin
       if (\$165 ) begin
-        \$354  = \mem$490 ;
+        \$353  = \mem$488 ;
+      end
+    end
+    if (rst) begin
+      \$353  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$354  = memout_7_1;
+    if (out_valid) begin
+      if (\$166 ) begin
+        \$354  = \mem$488 ;
       end
     end
     if (rst) begin
@@ -6576,10 +6647,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$355  = memout_8_1;
+    \$355  = memout_7_2;
     if (out_valid) begin
-      if (\$166 ) begin
-        \$355  = \mem$490 ;
+      if (\$167 ) begin
+        \$355  = \mem$488 ;
       end
     end
     if (rst) begin
@@ -6588,10 +6659,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$356  = memout_8_2;
+    \$356  = memout_7_3;
     if (out_valid) begin
-      if (\$167 ) begin
-        \$356  = \mem$490 ;
+      if (\$168 ) begin
+        \$356  = \mem$488 ;
       end
     end
     if (rst) begin
@@ -6600,41 +6671,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$357  = memout_8_3;
-    if (out_valid) begin
-      if (\$168 ) begin
-        \$357  = \mem$490 ;
-      end
-    end
-    if (rst) begin
-      \$357  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$358  = spk_9;
+    \$357  = spk_8;
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$358 [0] = \spk$491 ;
+            \$357 [0] = \spk$489 ;
         3'h1:
-            \$358 [1] = \spk$491 ;
+            \$357 [1] = \spk$489 ;
         3'h2:
-            \$358 [2] = \spk$491 ;
+            \$357 [2] = \spk$489 ;
         3'h3:
-            \$358 [3] = \spk$491 ;
+            \$357 [3] = \spk$489 ;
       endcase
     end
     if (rst) begin
-      \$358  = 4'h0;
+      \$357  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$359  = memout_9_0;
+    \$358  = memout_8_0;
     if (out_valid) begin
       if (\$169 ) begin
-        \$359  = \mem$492 ;
+        \$358  = \mem$490 ;
+      end
+    end
+    if (rst) begin
+      \$358  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$359  = memout_8_1;
+    if (out_valid) begin
+      if (\$170 ) begin
+        \$359  = \mem$490 ;
       end
     end
     if (rst) begin
@@ -6643,10 +6714,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$360  = memout_9_1;
+    \$360  = memout_8_2;
     if (out_valid) begin
-      if (\$170 ) begin
-        \$360  = \mem$492 ;
+      if (\$171 ) begin
+        \$360  = \mem$490 ;
       end
     end
     if (rst) begin
@@ -6655,10 +6726,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$361  = memout_9_2;
+    \$361  = memout_8_3;
     if (out_valid) begin
-      if (\$171 ) begin
-        \$361  = \mem$492 ;
+      if (\$172 ) begin
+        \$361  = \mem$490 ;
       end
     end
     if (rst) begin
@@ -6667,41 +6738,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$362  = memout_9_3;
-    if (out_valid) begin
-      if (\$172 ) begin
-        \$362  = \mem$492 ;
-      end
-    end
-    if (rst) begin
-      \$362  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$363  = spk_10;
+    \$362  = spk_9;
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$363 [0] = \spk$493 ;
+            \$362 [0] = \spk$491 ;
         3'h1:
-            \$363 [1] = \spk$493 ;
+            \$362 [1] = \spk$491 ;
         3'h2:
-            \$363 [2] = \spk$493 ;
+            \$362 [2] = \spk$491 ;
         3'h3:
-            \$363 [3] = \spk$493 ;
+            \$362 [3] = \spk$491 ;
       endcase
     end
     if (rst) begin
-      \$363  = 4'h0;
+      \$362  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$364  = memout_10_0;
+    \$363  = memout_9_0;
     if (out_valid) begin
       if (\$173 ) begin
-        \$364  = \mem$494 ;
+        \$363  = \mem$492 ;
+      end
+    end
+    if (rst) begin
+      \$363  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$364  = memout_9_1;
+    if (out_valid) begin
+      if (\$174 ) begin
+        \$364  = \mem$492 ;
       end
     end
     if (rst) begin
@@ -6710,10 +6781,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$365  = memout_10_1;
+    \$365  = memout_9_2;
     if (out_valid) begin
-      if (\$174 ) begin
-        \$365  = \mem$494 ;
+      if (\$175 ) begin
+        \$365  = \mem$492 ;
       end
     end
     if (rst) begin
@@ -6722,10 +6793,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$366  = memout_10_2;
+    \$366  = memout_9_3;
     if (out_valid) begin
-      if (\$175 ) begin
-        \$366  = \mem$494 ;
+      if (\$176 ) begin
+        \$366  = \mem$492 ;
       end
     end
     if (rst) begin
@@ -6734,41 +6805,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$367  = memout_10_3;
-    if (out_valid) begin
-      if (\$176 ) begin
-        \$367  = \mem$494 ;
-      end
-    end
-    if (rst) begin
-      \$367  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$368  = spk_11;
+    \$367  = spk_10;
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$368 [0] = \spk$495 ;
+            \$367 [0] = \spk$493 ;
         3'h1:
-            \$368 [1] = \spk$495 ;
+            \$367 [1] = \spk$493 ;
         3'h2:
-            \$368 [2] = \spk$495 ;
+            \$367 [2] = \spk$493 ;
         3'h3:
-            \$368 [3] = \spk$495 ;
+            \$367 [3] = \spk$493 ;
       endcase
     end
     if (rst) begin
-      \$368  = 4'h0;
+      \$367  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$369  = memout_11_0;
+    \$368  = memout_10_0;
     if (out_valid) begin
       if (\$177 ) begin
-        \$369  = \mem$496 ;
+        \$368  = \mem$494 ;
+      end
+    end
+    if (rst) begin
+      \$368  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$369  = memout_10_1;
+    if (out_valid) begin
+      if (\$178 ) begin
+        \$369  = \mem$494 ;
       end
     end
     if (rst) begin
@@ -6777,10 +6848,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$370  = memout_11_1;
+    \$370  = memout_10_2;
     if (out_valid) begin
-      if (\$178 ) begin
-        \$370  = \mem$496 ;
+      if (\$179 ) begin
+        \$370  = \mem$494 ;
       end
     end
     if (rst) begin
@@ -6789,10 +6860,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$371  = memout_11_2;
+    \$371  = memout_10_3;
     if (out_valid) begin
-      if (\$179 ) begin
-        \$371  = \mem$496 ;
+      if (\$180 ) begin
+        \$371  = \mem$494 ;
       end
     end
     if (rst) begin
@@ -6801,41 +6872,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$372  = memout_11_3;
-    if (out_valid) begin
-      if (\$180 ) begin
-        \$372  = \mem$496 ;
-      end
-    end
-    if (rst) begin
-      \$372  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$373  = spk_12;
+    \$372  = spk_11;
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$373 [0] = \spk$497 ;
+            \$372 [0] = \spk$495 ;
         3'h1:
-            \$373 [1] = \spk$497 ;
+            \$372 [1] = \spk$495 ;
         3'h2:
-            \$373 [2] = \spk$497 ;
+            \$372 [2] = \spk$495 ;
         3'h3:
-            \$373 [3] = \spk$497 ;
+            \$372 [3] = \spk$495 ;
       endcase
     end
     if (rst) begin
-      \$373  = 4'h0;
+      \$372  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$374  = memout_12_0;
+    \$373  = memout_11_0;
     if (out_valid) begin
       if (\$181 ) begin
-        \$374  = \mem$498 ;
+        \$373  = \mem$496 ;
+      end
+    end
+    if (rst) begin
+      \$373  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$374  = memout_11_1;
+    if (out_valid) begin
+      if (\$182 ) begin
+        \$374  = \mem$496 ;
       end
     end
     if (rst) begin
@@ -6844,10 +6915,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$375  = memout_12_1;
+    \$375  = memout_11_2;
     if (out_valid) begin
-      if (\$182 ) begin
-        \$375  = \mem$498 ;
+      if (\$183 ) begin
+        \$375  = \mem$496 ;
       end
     end
     if (rst) begin
@@ -6856,10 +6927,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$376  = memout_12_2;
+    \$376  = memout_11_3;
     if (out_valid) begin
-      if (\$183 ) begin
-        \$376  = \mem$498 ;
+      if (\$184 ) begin
+        \$376  = \mem$496 ;
       end
     end
     if (rst) begin
@@ -6868,41 +6939,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$377  = memout_12_3;
-    if (out_valid) begin
-      if (\$184 ) begin
-        \$377  = \mem$498 ;
-      end
-    end
-    if (rst) begin
-      \$377  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$378  = spk_13;
+    \$377  = spk_12;
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$378 [0] = \spk$499 ;
+            \$377 [0] = \spk$497 ;
         3'h1:
-            \$378 [1] = \spk$499 ;
+            \$377 [1] = \spk$497 ;
         3'h2:
-            \$378 [2] = \spk$499 ;
+            \$377 [2] = \spk$497 ;
         3'h3:
-            \$378 [3] = \spk$499 ;
+            \$377 [3] = \spk$497 ;
       endcase
     end
     if (rst) begin
-      \$378  = 4'h0;
+      \$377  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$379  = memout_13_0;
+    \$378  = memout_12_0;
     if (out_valid) begin
       if (\$185 ) begin
-        \$379  = \mem$500 ;
+        \$378  = \mem$498 ;
+      end
+    end
+    if (rst) begin
+      \$378  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$379  = memout_12_1;
+    if (out_valid) begin
+      if (\$186 ) begin
+        \$379  = \mem$498 ;
       end
     end
     if (rst) begin
@@ -6911,10 +6982,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$380  = memout_13_1;
+    \$380  = memout_12_2;
     if (out_valid) begin
-      if (\$186 ) begin
-        \$380  = \mem$500 ;
+      if (\$187 ) begin
+        \$380  = \mem$498 ;
       end
     end
     if (rst) begin
@@ -6923,10 +6994,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$381  = memout_13_2;
+    \$381  = memout_12_3;
     if (out_valid) begin
-      if (\$187 ) begin
-        \$381  = \mem$500 ;
+      if (\$188 ) begin
+        \$381  = \mem$498 ;
       end
     end
     if (rst) begin
@@ -6935,41 +7006,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$382  = memout_13_3;
-    if (out_valid) begin
-      if (\$188 ) begin
-        \$382  = \mem$500 ;
-      end
-    end
-    if (rst) begin
-      \$382  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$383  = spk_14;
+    \$382  = spk_13;
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$383 [0] = \spk$501 ;
+            \$382 [0] = \spk$499 ;
         3'h1:
-            \$383 [1] = \spk$501 ;
+            \$382 [1] = \spk$499 ;
         3'h2:
-            \$383 [2] = \spk$501 ;
+            \$382 [2] = \spk$499 ;
         3'h3:
-            \$383 [3] = \spk$501 ;
+            \$382 [3] = \spk$499 ;
       endcase
     end
     if (rst) begin
-      \$383  = 4'h0;
+      \$382  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$384  = memout_14_0;
+    \$383  = memout_13_0;
     if (out_valid) begin
       if (\$189 ) begin
-        \$384  = \mem$502 ;
+        \$383  = \mem$500 ;
+      end
+    end
+    if (rst) begin
+      \$383  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$384  = memout_13_1;
+    if (out_valid) begin
+      if (\$190 ) begin
+        \$384  = \mem$500 ;
       end
     end
     if (rst) begin
@@ -6978,10 +7049,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$385  = memout_14_1;
+    \$385  = memout_13_2;
     if (out_valid) begin
-      if (\$190 ) begin
-        \$385  = \mem$502 ;
+      if (\$191 ) begin
+        \$385  = \mem$500 ;
       end
     end
     if (rst) begin
@@ -6990,10 +7061,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$386  = memout_14_2;
+    \$386  = memout_13_3;
     if (out_valid) begin
-      if (\$191 ) begin
-        \$386  = \mem$502 ;
+      if (\$192 ) begin
+        \$386  = \mem$500 ;
       end
     end
     if (rst) begin
@@ -7002,41 +7073,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$387  = memout_14_3;
-    if (out_valid) begin
-      if (\$192 ) begin
-        \$387  = \mem$502 ;
-      end
-    end
-    if (rst) begin
-      \$387  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$388  = spk_15;
+    \$387  = spk_14;
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$388 [0] = \spk$503 ;
+            \$387 [0] = \spk$501 ;
         3'h1:
-            \$388 [1] = \spk$503 ;
+            \$387 [1] = \spk$501 ;
         3'h2:
-            \$388 [2] = \spk$503 ;
+            \$387 [2] = \spk$501 ;
         3'h3:
-            \$388 [3] = \spk$503 ;
+            \$387 [3] = \spk$501 ;
       endcase
     end
     if (rst) begin
-      \$388  = 4'h0;
+      \$387  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$389  = memout_15_0;
+    \$388  = memout_14_0;
     if (out_valid) begin
       if (\$193 ) begin
-        \$389  = \mem$504 ;
+        \$388  = \mem$502 ;
+      end
+    end
+    if (rst) begin
+      \$388  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$389  = memout_14_1;
+    if (out_valid) begin
+      if (\$194 ) begin
+        \$389  = \mem$502 ;
       end
     end
     if (rst) begin
@@ -7045,10 +7116,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$390  = memout_15_1;
+    \$390  = memout_14_2;
     if (out_valid) begin
-      if (\$194 ) begin
-        \$390  = \mem$504 ;
+      if (\$195 ) begin
+        \$390  = \mem$502 ;
       end
     end
     if (rst) begin
@@ -7057,10 +7128,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$391  = memout_15_2;
+    \$391  = memout_14_3;
     if (out_valid) begin
-      if (\$195 ) begin
-        \$391  = \mem$504 ;
+      if (\$196 ) begin
+        \$391  = \mem$502 ;
       end
     end
     if (rst) begin
@@ -7069,174 +7140,157 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$392  = memout_15_3;
+    \$392  = spk_15;
     if (out_valid) begin
-      if (\$196 ) begin
-        \$392  = \mem$504 ;
+      casez (out_t)
+        3'h0:
+            \$392 [0] = \spk$503 ;
+        3'h1:
+            \$392 [1] = \spk$503 ;
+        3'h2:
+            \$392 [2] = \spk$503 ;
+        3'h3:
+            \$392 [3] = \spk$503 ;
+      endcase
+    end
+    if (rst) begin
+      \$392  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$393  = memout_15_0;
+    if (out_valid) begin
+      if (\$197 ) begin
+        \$393  = \mem$504 ;
       end
     end
     if (rst) begin
-      \$392  = 24'h000000;
+      \$393  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$393  = sat_current;
+    \$394  = memout_15_1;
+    if (out_valid) begin
+      if (\$198 ) begin
+        \$394  = \mem$504 ;
+      end
+    end
+    if (rst) begin
+      \$394  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$395  = memout_15_2;
+    if (out_valid) begin
+      if (\$199 ) begin
+        \$395  = \mem$504 ;
+      end
+    end
+    if (rst) begin
+      \$395  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$396  = memout_15_3;
+    if (out_valid) begin
+      if (\$200 ) begin
+        \$396  = \mem$504 ;
+      end
+    end
+    if (rst) begin
+      \$396  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$397  = sat_current;
     if (out_valid) begin
       (* full_case = 1 *)
       casez (layer)
         2'h0:
-            \$393 [31:0] = \$230 [31:0];
+            \$397 [31:0] = \$234 [31:0];
         2'h1:
-            \$393 [63:32] = \$230 [31:0];
+            \$397 [63:32] = \$234 [31:0];
         2'h2:
-            \$393 [95:64] = \$230 [31:0];
+            \$397 [95:64] = \$234 [31:0];
         2'h3:
-            \$393 [127:96] = \$230 [31:0];
+            \$397 [127:96] = \$234 [31:0];
       endcase
     end
     casez (fsm_state)
       3'h0:
           if (tokens__valid) begin
-            if (\$275 ) begin
-              if (\$277 ) begin
-                \$393 [31:0] = 32'd0;
-                \$393 [63:32] = 32'd0;
-                \$393 [95:64] = 32'd0;
-                \$393 [127:96] = 32'd0;
+            if (\$279 ) begin
+              if (\$281 ) begin
+                \$397 [31:0] = 32'd0;
+                \$397 [63:32] = 32'd0;
+                \$397 [95:64] = 32'd0;
+                \$397 [127:96] = 32'd0;
               end
             end
           end
     endcase
     if (rst) begin
-      \$393  = 128'h00000000000000000000000000000000;
+      \$397  = 128'h00000000000000000000000000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$394  = sat_membrane;
+    \$398  = sat_membrane;
     if (out_valid) begin
       (* full_case = 1 *)
       casez (layer)
         2'h0:
-            \$394 [31:0] = \$264 [31:0];
+            \$398 [31:0] = \$268 [31:0];
         2'h1:
-            \$394 [63:32] = \$264 [31:0];
+            \$398 [63:32] = \$268 [31:0];
         2'h2:
-            \$394 [95:64] = \$264 [31:0];
+            \$398 [95:64] = \$268 [31:0];
         2'h3:
-            \$394 [127:96] = \$264 [31:0];
+            \$398 [127:96] = \$268 [31:0];
       endcase
     end
     casez (fsm_state)
       3'h0:
           if (tokens__valid) begin
-            if (\$275 ) begin
-              if (\$277 ) begin
-                \$394 [31:0] = 32'd0;
-                \$394 [63:32] = 32'd0;
-                \$394 [95:64] = 32'd0;
-                \$394 [127:96] = 32'd0;
+            if (\$279 ) begin
+              if (\$281 ) begin
+                \$398 [31:0] = 32'd0;
+                \$398 [63:32] = 32'd0;
+                \$398 [95:64] = 32'd0;
+                \$398 [127:96] = 32'd0;
               end
             end
           end
     endcase
     if (rst) begin
-      \$394  = 128'h00000000000000000000000000000000;
+      \$398  = 128'h00000000000000000000000000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$395  = wb_issue;
+    \$399  = wb_issue;
     if (rst) begin
-      \$395  = 1'h0;
+      \$399  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$396  = count[4:0];
+    \$400  = count[4:0];
     if (rst) begin
-      \$396  = 5'h00;
+      \$400  = 5'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$397  = out_0_0;
-    if (\$266 ) begin
+    \$401  = out_0_0;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
-            \$397  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$397  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$398  = out_0_1;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$398  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$398  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$399  = out_0_2;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$399  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$399  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$400  = out_0_3;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$400  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$400  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$401  = out_0_4;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
             \$401  = act0_sat;
       endcase
     end
@@ -7246,20 +7300,12 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$402  = out_0_5;
-    if (\$266 ) begin
+    \$402  = out_0_1;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
         8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
             \$402  = act0_sat;
       endcase
     end
@@ -7269,22 +7315,14 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$403  = out_0_6;
-    if (\$266 ) begin
+    \$403  = out_0_2;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
         8'h01:
             /* empty */;
         8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
             \$403  = act0_sat;
       endcase
     end
@@ -7294,8 +7332,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$404  = out_0_7;
-    if (\$266 ) begin
+    \$404  = out_0_3;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7304,14 +7342,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h02:
             /* empty */;
         8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
             \$404  = act0_sat;
       endcase
     end
@@ -7321,8 +7351,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$405  = out_0_8;
-    if (\$266 ) begin
+    \$405  = out_0_4;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7333,14 +7363,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h03:
             /* empty */;
         8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
             \$405  = act0_sat;
       endcase
     end
@@ -7350,8 +7372,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$406  = out_0_9;
-    if (\$266 ) begin
+    \$406  = out_0_5;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7364,14 +7386,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h04:
             /* empty */;
         8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
             \$406  = act0_sat;
       endcase
     end
@@ -7381,8 +7395,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$407  = out_0_10;
-    if (\$266 ) begin
+    \$407  = out_0_6;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7397,14 +7411,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h05:
             /* empty */;
         8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
             \$407  = act0_sat;
       endcase
     end
@@ -7414,8 +7420,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$408  = out_0_11;
-    if (\$266 ) begin
+    \$408  = out_0_7;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7432,14 +7438,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h06:
             /* empty */;
         8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
             \$408  = act0_sat;
       endcase
     end
@@ -7449,8 +7447,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$409  = out_0_12;
-    if (\$266 ) begin
+    \$409  = out_0_8;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7469,14 +7467,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h07:
             /* empty */;
         8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
             \$409  = act0_sat;
       endcase
     end
@@ -7486,8 +7476,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$410  = out_0_13;
-    if (\$266 ) begin
+    \$410  = out_0_9;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7508,14 +7498,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h08:
             /* empty */;
         8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
             \$410  = act0_sat;
       endcase
     end
@@ -7525,8 +7507,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$411  = out_0_14;
-    if (\$266 ) begin
+    \$411  = out_0_10;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7549,14 +7531,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h09:
             /* empty */;
         8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
             \$411  = act0_sat;
       endcase
     end
@@ -7566,8 +7540,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$412  = out_0_15;
-    if (\$266 ) begin
+    \$412  = out_0_11;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7592,14 +7566,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h0a:
             /* empty */;
         8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
             \$412  = act0_sat;
       endcase
     end
@@ -7609,72 +7575,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$413  = out_1_0;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            \$413  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$413  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$414  = out_1_1;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$414  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$414  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$415  = out_1_2;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$415  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$415  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$416  = out_1_3;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$416  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$416  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$417  = out_1_4;
-    if (\$266 ) begin
+    \$413  = out_0_12;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7685,6 +7587,158 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h03:
             /* empty */;
         8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$413  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$413  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$414  = out_0_13;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            \$414  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$414  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$415  = out_0_14;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            \$415  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$415  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$416  = out_0_15;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
+            \$416  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$416  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$417  = out_1_0;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
             \$417  = act1_sat;
       endcase
     end
@@ -7694,20 +7748,12 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$418  = out_1_5;
-    if (\$266 ) begin
+    \$418  = out_1_1;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
         8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
             \$418  = act1_sat;
       endcase
     end
@@ -7717,22 +7763,14 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$419  = out_1_6;
-    if (\$266 ) begin
+    \$419  = out_1_2;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
         8'h01:
             /* empty */;
         8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
             \$419  = act1_sat;
       endcase
     end
@@ -7742,8 +7780,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$420  = out_1_7;
-    if (\$266 ) begin
+    \$420  = out_1_3;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7752,14 +7790,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h02:
             /* empty */;
         8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
             \$420  = act1_sat;
       endcase
     end
@@ -7769,8 +7799,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$421  = out_1_8;
-    if (\$266 ) begin
+    \$421  = out_1_4;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7781,14 +7811,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h03:
             /* empty */;
         8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
             \$421  = act1_sat;
       endcase
     end
@@ -7798,8 +7820,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$422  = out_1_9;
-    if (\$266 ) begin
+    \$422  = out_1_5;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7812,14 +7834,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h04:
             /* empty */;
         8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
             \$422  = act1_sat;
       endcase
     end
@@ -7829,8 +7843,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$423  = out_1_10;
-    if (\$266 ) begin
+    \$423  = out_1_6;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7845,14 +7859,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h05:
             /* empty */;
         8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
             \$423  = act1_sat;
       endcase
     end
@@ -7862,8 +7868,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$424  = out_1_11;
-    if (\$266 ) begin
+    \$424  = out_1_7;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7880,14 +7886,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h06:
             /* empty */;
         8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
             \$424  = act1_sat;
       endcase
     end
@@ -7897,8 +7895,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$425  = out_1_12;
-    if (\$266 ) begin
+    \$425  = out_1_8;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7917,14 +7915,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h07:
             /* empty */;
         8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
             \$425  = act1_sat;
       endcase
     end
@@ -7934,8 +7924,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$426  = out_1_13;
-    if (\$266 ) begin
+    \$426  = out_1_9;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7956,14 +7946,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h08:
             /* empty */;
         8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
             \$426  = act1_sat;
       endcase
     end
@@ -7973,8 +7955,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$427  = out_1_14;
-    if (\$266 ) begin
+    \$427  = out_1_10;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -7997,14 +7979,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h09:
             /* empty */;
         8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
             \$427  = act1_sat;
       endcase
     end
@@ -8014,8 +7988,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$428  = out_1_15;
-    if (\$266 ) begin
+    \$428  = out_1_11;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -8040,14 +8014,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h0a:
             /* empty */;
         8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
             \$428  = act1_sat;
       endcase
     end
@@ -8057,72 +8023,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$429  = out_2_0;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            \$429  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$429  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$430  = out_2_1;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$430  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$430  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$431  = out_2_2;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$431  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$431  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$432  = out_2_3;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$432  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$432  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$433  = out_2_4;
-    if (\$266 ) begin
+    \$429  = out_1_12;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -8133,6 +8035,158 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h03:
             /* empty */;
         8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$429  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$429  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$430  = out_1_13;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            \$430  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$430  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$431  = out_1_14;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            \$431  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$431  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$432  = out_1_15;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
+            \$432  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$432  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$433  = out_2_0;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
             \$433  = act2_sat;
       endcase
     end
@@ -8142,20 +8196,12 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$434  = out_2_5;
-    if (\$266 ) begin
+    \$434  = out_2_1;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
         8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
             \$434  = act2_sat;
       endcase
     end
@@ -8165,22 +8211,14 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$435  = out_2_6;
-    if (\$266 ) begin
+    \$435  = out_2_2;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
         8'h01:
             /* empty */;
         8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
             \$435  = act2_sat;
       endcase
     end
@@ -8190,8 +8228,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$436  = out_2_7;
-    if (\$266 ) begin
+    \$436  = out_2_3;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -8200,14 +8238,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h02:
             /* empty */;
         8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
             \$436  = act2_sat;
       endcase
     end
@@ -8217,8 +8247,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$437  = out_2_8;
-    if (\$266 ) begin
+    \$437  = out_2_4;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -8229,14 +8259,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h03:
             /* empty */;
         8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
             \$437  = act2_sat;
       endcase
     end
@@ -8246,8 +8268,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$438  = out_2_9;
-    if (\$266 ) begin
+    \$438  = out_2_5;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -8260,14 +8282,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h04:
             /* empty */;
         8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
             \$438  = act2_sat;
       endcase
     end
@@ -8277,8 +8291,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$439  = out_2_10;
-    if (\$266 ) begin
+    \$439  = out_2_6;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -8293,14 +8307,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h05:
             /* empty */;
         8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
             \$439  = act2_sat;
       endcase
     end
@@ -8310,8 +8316,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$440  = out_2_11;
-    if (\$266 ) begin
+    \$440  = out_2_7;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -8328,14 +8334,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h06:
             /* empty */;
         8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
             \$440  = act2_sat;
       endcase
     end
@@ -8345,8 +8343,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$441  = out_2_12;
-    if (\$266 ) begin
+    \$441  = out_2_8;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -8365,14 +8363,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h07:
             /* empty */;
         8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
             \$441  = act2_sat;
       endcase
     end
@@ -8382,8 +8372,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$442  = out_2_13;
-    if (\$266 ) begin
+    \$442  = out_2_9;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -8404,14 +8394,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h08:
             /* empty */;
         8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
             \$442  = act2_sat;
       endcase
     end
@@ -8421,8 +8403,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$443  = out_2_14;
-    if (\$266 ) begin
+    \$443  = out_2_10;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -8445,14 +8427,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h09:
             /* empty */;
         8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
             \$443  = act2_sat;
       endcase
     end
@@ -8462,8 +8436,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$444  = out_2_15;
-    if (\$266 ) begin
+    \$444  = out_2_11;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -8488,14 +8462,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h0a:
             /* empty */;
         8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
             \$444  = act2_sat;
       endcase
     end
@@ -8505,296 +8471,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$445  = out_3_0;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            \$445  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$445  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$446  = out_3_1;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$446  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$446  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$447  = out_3_2;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$447  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$447  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$448  = out_3_3;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$448  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$448  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$449  = out_3_4;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$449  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$449  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$450  = out_3_5;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            \$450  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$450  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$451  = out_3_6;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            \$451  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$451  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$452  = out_3_7;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            \$452  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$452  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$453  = out_3_8;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            \$453  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$453  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$454  = out_3_9;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            \$454  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$454  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$455  = out_3_10;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            \$455  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$455  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$456  = out_3_11;
-    if (\$266 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            \$456  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$456  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$457  = out_3_12;
-    if (\$266 ) begin
+    \$445  = out_2_12;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -8821,17 +8499,17 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h0b:
             /* empty */;
         8'h0c:
-            \$457  = act3_sat;
+            \$445  = act2_sat;
       endcase
     end
     if (rst) begin
-      \$457  = 24'h000000;
+      \$445  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$458  = out_3_13;
-    if (\$266 ) begin
+    \$446  = out_2_13;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -8860,17 +8538,17 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h0c:
             /* empty */;
         8'h0d:
-            \$458  = act3_sat;
+            \$446  = act2_sat;
       endcase
     end
     if (rst) begin
-      \$458  = 24'h000000;
+      \$446  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$459  = out_3_14;
-    if (\$266 ) begin
+    \$447  = out_2_14;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -8901,17 +8579,17 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h0d:
             /* empty */;
         8'h0e:
-            \$459  = act3_sat;
+            \$447  = act2_sat;
       endcase
     end
     if (rst) begin
-      \$459  = 24'h000000;
+      \$447  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$460  = out_3_15;
-    if (\$266 ) begin
+    \$448  = out_2_15;
+    if (\$270 ) begin
       casez (\$32 [7:0])
         8'h00:
             /* empty */;
@@ -8944,6 +8622,294 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h0e:
             /* empty */;
         8'h0f:
+            \$448  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$448  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$449  = out_3_0;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            \$449  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$449  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$450  = out_3_1;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            \$450  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$450  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$451  = out_3_2;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            \$451  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$451  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$452  = out_3_3;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            \$452  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$452  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$453  = out_3_4;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            \$453  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$453  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$454  = out_3_5;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            \$454  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$454  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$455  = out_3_6;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            \$455  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$455  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$456  = out_3_7;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            \$456  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$456  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$457  = out_3_8;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            \$457  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$457  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$458  = out_3_9;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            \$458  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$458  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$459  = out_3_10;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            \$459  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$459  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$460  = out_3_11;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
             \$460  = act3_sat;
       endcase
     end
@@ -8953,110 +8919,179 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$461  = sat_output;
-    if (\$266 ) begin
-      \$461  = \$271 [31:0];
+    \$461  = out_3_12;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$461  = act3_sat;
+      endcase
     end
-    casez (fsm_state)
-      3'h0:
-          if (tokens__valid) begin
-            if (\$275 ) begin
-              if (\$277 ) begin
-                \$461  = 32'd0;
-              end
-            end
-          end
-    endcase
     if (rst) begin
-      \$461  = 32'd0;
+      \$461  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$462  = load_j;
-    casez (fsm_state)
-      3'h0:
-          if (tokens__valid) begin
-            \$462  = \$274 [6:0];
-          end
-    endcase
+    \$462  = out_3_13;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            \$462  = act3_sat;
+      endcase
+    end
     if (rst) begin
-      \$462  = 7'h00;
+      \$462  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$463  = load_t;
-    casez (fsm_state)
-      3'h0:
-          if (tokens__valid) begin
-            if (\$275 ) begin
-              \$463  = \$276 [2:0];
-              if (\$277 ) begin
-                \$463  = 3'h0;
-              end
-            end
-          end
-    endcase
+    \$463  = out_3_14;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            \$463  = act3_sat;
+      endcase
+    end
     if (rst) begin
-      \$463  = 3'h0;
+      \$463  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$464  = layer;
-    casez (fsm_state)
-      3'h0:
-          if (tokens__valid) begin
-            if (\$275 ) begin
-              if (\$277 ) begin
-                \$464  = 2'h0;
-              end
-            end
-          end
-      3'h1:
-          /* empty */;
-      3'h2:
-          /* empty */;
-      3'h3:
-          /* empty */;
-      3'h4:
-          /* empty */;
-      3'h5:
-          /* empty */;
-      3'h6:
-          if (\$291 ) begin
-            if (\$296 ) begin
-              (* full_case = 1 *)
-              if (\$297 ) begin
-              end else begin
-                \$464  = \$298 [1:0];
-              end
-            end
-          end
-    endcase
+    \$464  = out_3_15;
+    if (\$270 ) begin
+      casez (\$32 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
+            \$464  = act3_sat;
+      endcase
+    end
     if (rst) begin
-      \$464  = 2'h0;
+      \$464  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$465  = skipped_inputs;
+    \$465  = sat_output;
+    if (\$270 ) begin
+      \$465  = \$275 [31:0];
+    end
     casez (fsm_state)
       3'h0:
           if (tokens__valid) begin
-            if (\$275 ) begin
-              if (\$277 ) begin
+            if (\$279 ) begin
+              if (\$281 ) begin
                 \$465  = 32'd0;
               end
             end
           end
-      3'h1:
-          /* empty */;
-      3'h2:
-          /* empty */;
-      3'h3:
-          \$465  = \$283 [31:0];
     endcase
     if (rst) begin
       \$465  = 32'd0;
@@ -9064,112 +9099,26 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$466  = spike_counts;
+    \$466  = load_j;
     casez (fsm_state)
       3'h0:
           if (tokens__valid) begin
-            if (\$275 ) begin
-              if (\$277 ) begin
-                \$466 [31:0] = 32'd0;
-                \$466 [63:32] = 32'd0;
-                \$466 [95:64] = 32'd0;
-                \$466 [127:96] = 32'd0;
-                \$466 [159:128] = 32'd0;
-                \$466 [191:160] = 32'd0;
-                \$466 [223:192] = 32'd0;
-                \$466 [255:224] = 32'd0;
-                \$466 [287:256] = 32'd0;
-                \$466 [319:288] = 32'd0;
-                \$466 [351:320] = 32'd0;
-                \$466 [383:352] = 32'd0;
-              end
-            end
+            \$466  = \$278 [6:0];
           end
-      3'h1:
-          casez (layer)
-            2'h1:
-              begin
-                \$466 [31:0] = spike_count[31:0];
-                \$466 [63:32] = spike_count[63:32];
-                \$466 [95:64] = spike_count[95:64];
-                \$466 [127:96] = spike_count[127:96];
-              end
-            2'h2:
-              begin
-                \$466 [159:128] = spike_count[31:0];
-                \$466 [191:160] = spike_count[63:32];
-                \$466 [223:192] = spike_count[95:64];
-                \$466 [255:224] = spike_count[127:96];
-              end
-            2'h3:
-              begin
-                \$466 [287:256] = spike_count[31:0];
-                \$466 [319:288] = spike_count[63:32];
-                \$466 [351:320] = spike_count[95:64];
-                \$466 [383:352] = spike_count[127:96];
-              end
-          endcase
     endcase
     if (rst) begin
-      \$466  = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
+      \$466  = 7'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$467  = fsm_state;
-    (* full_case = 1 *)
+    \$467  = load_t;
     casez (fsm_state)
       3'h0:
           if (tokens__valid) begin
-            if (\$275 ) begin
-              if (\$277 ) begin
-                \$467  = 3'h1;
-              end
-            end
-          end
-      3'h1:
-          (* full_case = 1 *)
-          if (k_norm) begin
-            \$467  = 3'h2;
-          end else begin
-            \$467  = 3'h3;
-          end
-      3'h2:
-          (* full_case = 1 *)
-          if (k_counts) begin
-          end else begin
-            if (\$281 ) begin
-              \$467  = 3'h3;
-            end
-          end
-      3'h3:
-          \$467  = 3'h4;
-      3'h4:
-          if (\$287 ) begin
-            \$467  = 3'h5;
-          end
-      3'h5:
-          if (\$289 ) begin
-            \$467  = 3'h6;
-          end
-      3'h6:
-          if (\$291 ) begin
-            (* full_case = 1 *)
-            if (\$296 ) begin
-              (* full_case = 1 *)
-              if (\$297 ) begin
-                \$467  = 3'h7;
-              end else begin
-                \$467  = 3'h1;
-              end
-            end else begin
-              \$467  = 3'h3;
-            end
-          end
-      3'h7:
-          if (actions__ready) begin
-            if (\$302 ) begin
-              if (\$304 ) begin
+            if (\$279 ) begin
+              \$467  = \$280 [2:0];
+              if (\$281 ) begin
                 \$467  = 3'h0;
               end
             end
@@ -9181,25 +9130,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$468  = cur_len;
+    \$468  = layer;
     casez (fsm_state)
       3'h0:
-          /* empty */;
+          if (tokens__valid) begin
+            if (\$279 ) begin
+              if (\$281 ) begin
+                \$468  = 2'h0;
+              end
+            end
+          end
       3'h1:
-          \$468  = list_addr;
-    endcase
-    if (rst) begin
-      \$468  = 8'h00;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$469  = tile;
-    casez (fsm_state)
-      3'h0:
           /* empty */;
-      3'h1:
-          \$469  = 4'h0;
       3'h2:
           /* empty */;
       3'h3:
@@ -9209,104 +9151,168 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
       3'h5:
           /* empty */;
       3'h6:
-          if (\$291 ) begin
-            \$469  = \$292 [3:0];
+          if (\$295 ) begin
+            if (\$300 ) begin
+              (* full_case = 1 *)
+              if (\$301 ) begin
+              end else begin
+                \$468  = \$302 [1:0];
+              end
+            end
           end
     endcase
     if (rst) begin
-      \$469  = 4'h0;
+      \$468  = 2'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$470  = tile_wrow;
+    \$469  = skipped_inputs;
     casez (fsm_state)
       3'h0:
-          /* empty */;
+          if (tokens__valid) begin
+            if (\$279 ) begin
+              if (\$281 ) begin
+                \$469  = 32'd0;
+              end
+            end
+          end
       3'h1:
-          \$470  = k_wbase;
+          /* empty */;
       3'h2:
           /* empty */;
       3'h3:
-          /* empty */;
-      3'h4:
-          /* empty */;
-      3'h5:
-          /* empty */;
-      3'h6:
-          if (\$291 ) begin
-            \$470  = \$293 [11:0];
-          end
+          \$469  = \$287 [31:0];
     endcase
     if (rst) begin
-      \$470  = 12'h000;
+      \$469  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$471  = tile_base;
+    \$470  = spike_counts;
     casez (fsm_state)
       3'h0:
-          /* empty */;
-      3'h1:
-          \$471  = 8'h00;
-      3'h2:
-          /* empty */;
-      3'h3:
-          /* empty */;
-      3'h4:
-          /* empty */;
-      3'h5:
-          /* empty */;
-      3'h6:
-          if (\$291 ) begin
-            \$471  = \$294 [7:0];
+          if (tokens__valid) begin
+            if (\$279 ) begin
+              if (\$281 ) begin
+                \$470 [31:0] = 32'd0;
+                \$470 [63:32] = 32'd0;
+                \$470 [95:64] = 32'd0;
+                \$470 [127:96] = 32'd0;
+                \$470 [159:128] = 32'd0;
+                \$470 [191:160] = 32'd0;
+                \$470 [223:192] = 32'd0;
+                \$470 [255:224] = 32'd0;
+                \$470 [287:256] = 32'd0;
+                \$470 [319:288] = 32'd0;
+                \$470 [351:320] = 32'd0;
+                \$470 [383:352] = 32'd0;
+              end
+            end
           end
+      3'h1:
+          casez (layer)
+            2'h1:
+              begin
+                \$470 [31:0] = spike_count[31:0];
+                \$470 [63:32] = spike_count[63:32];
+                \$470 [95:64] = spike_count[95:64];
+                \$470 [127:96] = spike_count[127:96];
+              end
+            2'h2:
+              begin
+                \$470 [159:128] = spike_count[31:0];
+                \$470 [191:160] = spike_count[63:32];
+                \$470 [223:192] = spike_count[95:64];
+                \$470 [255:224] = spike_count[127:96];
+              end
+            2'h3:
+              begin
+                \$470 [287:256] = spike_count[31:0];
+                \$470 [319:288] = spike_count[63:32];
+                \$470 [351:320] = spike_count[95:64];
+                \$470 [383:352] = spike_count[127:96];
+              end
+          endcase
     endcase
     if (rst) begin
-      \$471  = 8'h00;
+      \$470  = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$472  = count;
+    \$471  = fsm_state;
+    (* full_case = 1 *)
     casez (fsm_state)
       3'h0:
-          /* empty */;
+          if (tokens__valid) begin
+            if (\$279 ) begin
+              if (\$281 ) begin
+                \$471  = 3'h1;
+              end
+            end
+          end
       3'h1:
-          \$472  = 8'h00;
+          (* full_case = 1 *)
+          if (k_norm) begin
+            \$471  = 3'h2;
+          end else begin
+            \$471  = 3'h3;
+          end
       3'h2:
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            \$472  = \$280 [7:0];
-            if (\$281 ) begin
-              \$472  = 8'h00;
+            if (\$285 ) begin
+              \$471  = 3'h3;
             end
           end
       3'h3:
-          \$472  = 8'h00;
+          \$471  = 3'h4;
       3'h4:
-        begin
-          \$472  = \$284 [7:0];
-          if (\$287 ) begin
-            \$472  = 8'h00;
-          end
-        end
-      3'h5:
-        begin
-          \$472  = \$288 [7:0];
-          if (\$289 ) begin
-            \$472  = 8'h00;
-          end
-        end
-      3'h6:
-        begin
-          \$472  = \$290 [7:0];
           if (\$291 ) begin
-            \$472  = 8'h00;
+            \$471  = 3'h5;
           end
-        end
+      3'h5:
+          if (\$293 ) begin
+            \$471  = 3'h6;
+          end
+      3'h6:
+          if (\$295 ) begin
+            (* full_case = 1 *)
+            if (\$300 ) begin
+              (* full_case = 1 *)
+              if (\$301 ) begin
+                \$471  = 3'h7;
+              end else begin
+                \$471  = 3'h1;
+              end
+            end else begin
+              \$471  = 3'h3;
+            end
+          end
+      3'h7:
+          if (actions__ready) begin
+            if (\$306 ) begin
+              if (\$308 ) begin
+                \$471  = 3'h0;
+              end
+            end
+          end
+    endcase
+    if (rst) begin
+      \$471  = 3'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$472  = cur_len;
+    casez (fsm_state)
+      3'h0:
+          /* empty */;
+      3'h1:
+          \$472  = list_addr;
     endcase
     if (rst) begin
       \$472  = 8'h00;
@@ -9314,77 +9320,145 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$473  = gain_started;
+    \$473  = tile;
     casez (fsm_state)
       3'h0:
           /* empty */;
       3'h1:
-          \$473  = 1'h0;
+          \$473  = 4'h0;
+      3'h2:
+          /* empty */;
+      3'h3:
+          /* empty */;
+      3'h4:
+          /* empty */;
+      3'h5:
+          /* empty */;
+      3'h6:
+          if (\$295 ) begin
+            \$473  = \$296 [3:0];
+          end
     endcase
     if (rst) begin
-      \$473  = 1'h0;
+      \$473  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$474  = cur_s1_0;
+    \$474  = tile_wrow;
     casez (fsm_state)
       3'h0:
           /* empty */;
       3'h1:
-          \$474  = \s1$571 [8:0];
+          \$474  = k_wbase;
+      3'h2:
+          /* empty */;
+      3'h3:
+          /* empty */;
+      3'h4:
+          /* empty */;
+      3'h5:
+          /* empty */;
+      3'h6:
+          if (\$295 ) begin
+            \$474  = \$297 [11:0];
+          end
     endcase
     if (rst) begin
-      \$474  = 9'h000;
+      \$474  = 12'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$475  = cur_s2_0;
+    \$475  = tile_base;
     casez (fsm_state)
       3'h0:
           /* empty */;
       3'h1:
-          \$475  = s2[10:0];
+          \$475  = 8'h00;
+      3'h2:
+          /* empty */;
+      3'h3:
+          /* empty */;
+      3'h4:
+          /* empty */;
+      3'h5:
+          /* empty */;
+      3'h6:
+          if (\$295 ) begin
+            \$475  = \$298 [7:0];
+          end
     endcase
     if (rst) begin
-      \$475  = 11'h000;
+      \$475  = 8'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$476  = cur_s1_1;
+    \$476  = count;
     casez (fsm_state)
       3'h0:
           /* empty */;
       3'h1:
-          \$476  = \s1$571 [17:9];
+          \$476  = 8'h00;
+      3'h2:
+          (* full_case = 1 *)
+          if (k_counts) begin
+          end else begin
+            \$476  = \$284 [7:0];
+            if (\$285 ) begin
+              \$476  = 8'h00;
+            end
+          end
+      3'h3:
+          \$476  = 8'h00;
+      3'h4:
+        begin
+          \$476  = \$288 [7:0];
+          if (\$291 ) begin
+            \$476  = 8'h00;
+          end
+        end
+      3'h5:
+        begin
+          \$476  = \$292 [7:0];
+          if (\$293 ) begin
+            \$476  = 8'h00;
+          end
+        end
+      3'h6:
+        begin
+          \$476  = \$294 [7:0];
+          if (\$295 ) begin
+            \$476  = 8'h00;
+          end
+        end
     endcase
     if (rst) begin
-      \$476  = 9'h000;
+      \$476  = 8'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$477  = cur_s2_1;
+    \$477  = gain_started;
     casez (fsm_state)
       3'h0:
           /* empty */;
       3'h1:
-          \$477  = s2[21:11];
+          \$477  = 1'h0;
     endcase
     if (rst) begin
-      \$477  = 11'h000;
+      \$477  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$478  = cur_s1_2;
+    \$478  = cur_s1_0;
     casez (fsm_state)
       3'h0:
           /* empty */;
       3'h1:
-          \$478  = \s1$571 [26:18];
+          \$478  = \s1$571 [8:0];
     endcase
     if (rst) begin
       \$478  = 9'h000;
@@ -9392,12 +9466,12 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$479  = cur_s2_2;
+    \$479  = cur_s2_0;
     casez (fsm_state)
       3'h0:
           /* empty */;
       3'h1:
-          \$479  = s2[32:22];
+          \$479  = s2[10:0];
     endcase
     if (rst) begin
       \$479  = 11'h000;
@@ -9405,12 +9479,12 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$480  = cur_s1_3;
+    \$480  = cur_s1_1;
     casez (fsm_state)
       3'h0:
           /* empty */;
       3'h1:
-          \$480  = \s1$571 [35:27];
+          \$480  = \s1$571 [17:9];
     endcase
     if (rst) begin
       \$480  = 9'h000;
@@ -9418,12 +9492,12 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$481  = cur_s2_3;
+    \$481  = cur_s2_1;
     casez (fsm_state)
       3'h0:
           /* empty */;
       3'h1:
-          \$481  = s2[43:33];
+          \$481  = s2[21:11];
     endcase
     if (rst) begin
       \$481  = 11'h000;
@@ -9431,7 +9505,59 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$482  = g_0;
+    \$482  = cur_s1_2;
+    casez (fsm_state)
+      3'h0:
+          /* empty */;
+      3'h1:
+          \$482  = \s1$571 [26:18];
+    endcase
+    if (rst) begin
+      \$482  = 9'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$483  = cur_s2_2;
+    casez (fsm_state)
+      3'h0:
+          /* empty */;
+      3'h1:
+          \$483  = s2[32:22];
+    endcase
+    if (rst) begin
+      \$483  = 11'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$484  = cur_s1_3;
+    casez (fsm_state)
+      3'h0:
+          /* empty */;
+      3'h1:
+          \$484  = \s1$571 [35:27];
+    endcase
+    if (rst) begin
+      \$484  = 9'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$485  = cur_s2_3;
+    casez (fsm_state)
+      3'h0:
+          /* empty */;
+      3'h1:
+          \$485  = s2[43:33];
+    endcase
+    if (rst) begin
+      \$485  = 11'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$486  = g_0;
     casez (fsm_state)
       3'h0:
           /* empty */;
@@ -9441,21 +9567,21 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$278 ) begin
-              casez (\$279 )
+            if (\$282 ) begin
+              casez (\$283 )
                 9'h000:
-                    \$482  = g_r__data;
+                    \$486  = g_r__data;
               endcase
             end
           end
     endcase
     if (rst) begin
-      \$482  = 16'h0000;
+      \$486  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$483  = g_1;
+    \$487  = g_1;
     casez (fsm_state)
       3'h0:
           /* empty */;
@@ -9465,23 +9591,23 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$278 ) begin
-              casez (\$279 )
+            if (\$282 ) begin
+              casez (\$283 )
                 9'h000:
                     /* empty */;
                 9'h001:
-                    \$483  = g_r__data;
+                    \$487  = g_r__data;
               endcase
             end
           end
     endcase
     if (rst) begin
-      \$483  = 16'h0000;
+      \$487  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$484  = g_2;
+    \$488  = g_2;
     casez (fsm_state)
       3'h0:
           /* empty */;
@@ -9491,25 +9617,25 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$278 ) begin
-              casez (\$279 )
+            if (\$282 ) begin
+              casez (\$283 )
                 9'h000:
                     /* empty */;
                 9'h001:
                     /* empty */;
                 9'h002:
-                    \$484  = g_r__data;
+                    \$488  = g_r__data;
               endcase
             end
           end
     endcase
     if (rst) begin
-      \$484  = 16'h0000;
+      \$488  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$485  = g_3;
+    \$489  = g_3;
     casez (fsm_state)
       3'h0:
           /* empty */;
@@ -9519,8 +9645,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$278 ) begin
-              casez (\$279 )
+            if (\$282 ) begin
+              casez (\$283 )
                 9'h000:
                     /* empty */;
                 9'h001:
@@ -9528,18 +9654,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
                 9'h002:
                     /* empty */;
                 9'h003:
-                    \$485  = g_r__data;
+                    \$489  = g_r__data;
               endcase
             end
           end
     endcase
     if (rst) begin
-      \$485  = 16'h0000;
+      \$489  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$486  = o_t;
+    \$490  = o_t;
     (* full_case = 1 *)
     casez (fsm_state)
       3'h0:
@@ -9555,27 +9681,27 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
       3'h5:
           /* empty */;
       3'h6:
-          if (\$291 ) begin
-            if (\$296 ) begin
-              if (\$297 ) begin
-                \$486  = 3'h0;
+          if (\$295 ) begin
+            if (\$300 ) begin
+              if (\$301 ) begin
+                \$490  = 3'h0;
               end
             end
           end
       3'h7:
           if (actions__ready) begin
-            if (\$302 ) begin
-              \$486  = \$303 [2:0];
+            if (\$306 ) begin
+              \$490  = \$307 [2:0];
             end
           end
     endcase
     if (rst) begin
-      \$486  = 3'h0;
+      \$490  = 3'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$487  = o_k;
+    \$491  = o_k;
     (* full_case = 1 *)
     casez (fsm_state)
       3'h0:
@@ -9591,20 +9717,20 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
       3'h5:
           /* empty */;
       3'h6:
-          if (\$291 ) begin
-            if (\$296 ) begin
-              if (\$297 ) begin
-                \$487  = 3'h0;
+          if (\$295 ) begin
+            if (\$300 ) begin
+              if (\$301 ) begin
+                \$491  = 3'h0;
               end
             end
           end
       3'h7:
           if (actions__ready) begin
-            \$487  = \$301 [2:0];
+            \$491  = \$305 [2:0];
           end
     endcase
     if (rst) begin
-      \$487  = 3'h0;
+      \$491  = 3'h0;
     end
   end
   always @* begin
@@ -11102,7 +11228,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$305  = 1'h0;
+    \$309  = 1'h0;
     (* full_case = 1 *)
     casez (fsm_state)
       3'h0:
@@ -11121,69 +11247,28 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
           /* empty */;
       3'h7:
           if (actions__ready) begin
-            if (\$302 ) begin
-              if (\$304 ) begin
-                \$305  = 1'h1;
+            if (\$306 ) begin
+              if (\$308 ) begin
+                \$309  = 1'h1;
               end
             end
           end
     endcase
     if (rst) begin
-      \$305  = 1'h0;
+      \$309  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$306  = cycles;
+    \$310  = cycles;
     if (counting) begin
-      \$306  = \$112 [31:0];
+      \$310  = \$112 [31:0];
     end
     casez (fsm_state)
       3'h0:
           if (tokens__valid) begin
-            if (\$275 ) begin
-              if (\$277 ) begin
-                \$306  = 32'd0;
-              end
-            end
-          end
-    endcase
-    if (rst) begin
-      \$306  = 32'd0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$307  = issue;
-    if (rst) begin
-      \$307  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$308  = \$signal ;
-    if (rst) begin
-      \$308  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$309  = count;
-    if (rst) begin
-      \$309  = 8'h00;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$310  = weight_reads;
-    if (en) begin
-      \$310  = \$113 [31:0];
-    end
-    casez (fsm_state)
-      3'h0:
-          if (tokens__valid) begin
-            if (\$275 ) begin
-              if (\$277 ) begin
+            if (\$279 ) begin
+              if (\$281 ) begin
                 \$310  = 32'd0;
               end
             end
@@ -11195,29 +11280,64 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$311  = accumulates;
-    if (en) begin
-      \$311  = \$131 [31:0];
+    \$311  = issue;
+    if (rst) begin
+      \$311  = 1'h0;
     end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$312  = \$signal ;
+    if (rst) begin
+      \$312  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$313  = count;
+    if (rst) begin
+      \$313  = 8'h00;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$314  = \$113 [31:0];
     casez (fsm_state)
       3'h0:
           if (tokens__valid) begin
-            if (\$275 ) begin
-              if (\$277 ) begin
-                \$311  = 32'd0;
+            if (\$279 ) begin
+              if (\$281 ) begin
+                \$314  = 32'd0;
               end
             end
           end
     endcase
     if (rst) begin
-      \$311  = 32'd0;
+      \$314  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$312  = out_t;
+    \$315  = \$135 [31:0];
+    casez (fsm_state)
+      3'h0:
+          if (tokens__valid) begin
+            if (\$279 ) begin
+              if (\$281 ) begin
+                \$315  = 32'd0;
+              end
+            end
+          end
+    endcase
+    if (rst) begin
+      \$315  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$316  = out_t;
     if (out_valid) begin
-      \$312  = \$132 [2:0];
+      \$316  = \$136 [2:0];
     end
     casez (fsm_state)
       3'h0:
@@ -11229,106 +11349,51 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
       3'h3:
           /* empty */;
       3'h4:
-          if (\$287 ) begin
-            \$312  = 3'h0;
+          if (\$291 ) begin
+            \$316  = 3'h0;
           end
     endcase
     if (rst) begin
-      \$312  = 3'h0;
+      \$316  = 3'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$313  = spk_0;
+    \$317  = spk_0;
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$313 [0] = spk;
+            \$317 [0] = spk;
         3'h1:
-            \$313 [1] = spk;
+            \$317 [1] = spk;
         3'h2:
-            \$313 [2] = spk;
+            \$317 [2] = spk;
         3'h3:
-            \$313 [3] = spk;
+            \$317 [3] = spk;
       endcase
     end
     if (rst) begin
-      \$313  = 4'h0;
+      \$317  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$314  = memout_0_0;
-    if (out_valid) begin
-      if (\$133 ) begin
-        \$314  = mem;
-      end
-    end
-    if (rst) begin
-      \$314  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$315  = memout_0_1;
-    if (out_valid) begin
-      if (\$134 ) begin
-        \$315  = mem;
-      end
-    end
-    if (rst) begin
-      \$315  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$316  = memout_0_2;
-    if (out_valid) begin
-      if (\$135 ) begin
-        \$316  = mem;
-      end
-    end
-    if (rst) begin
-      \$316  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$317  = memout_0_3;
-    if (out_valid) begin
-      if (\$136 ) begin
-        \$317  = mem;
-      end
-    end
-    if (rst) begin
-      \$317  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$318  = spk_1;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$318 [0] = \spk$475 ;
-        3'h1:
-            \$318 [1] = \spk$475 ;
-        3'h2:
-            \$318 [2] = \spk$475 ;
-        3'h3:
-            \$318 [3] = \spk$475 ;
-      endcase
-    end
-    if (rst) begin
-      \$318  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$319  = memout_1_0;
+    \$318  = memout_0_0;
     if (out_valid) begin
       if (\$137 ) begin
-        \$319  = \mem$476 ;
+        \$318  = mem;
+      end
+    end
+    if (rst) begin
+      \$318  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$319  = memout_0_1;
+    if (out_valid) begin
+      if (\$138 ) begin
+        \$319  = mem;
       end
     end
     if (rst) begin
@@ -11337,10 +11402,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$320  = memout_1_1;
+    \$320  = memout_0_2;
     if (out_valid) begin
-      if (\$138 ) begin
-        \$320  = \mem$476 ;
+      if (\$139 ) begin
+        \$320  = mem;
       end
     end
     if (rst) begin
@@ -11349,10 +11414,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$321  = memout_1_2;
+    \$321  = memout_0_3;
     if (out_valid) begin
-      if (\$139 ) begin
-        \$321  = \mem$476 ;
+      if (\$140 ) begin
+        \$321  = mem;
       end
     end
     if (rst) begin
@@ -11361,57 +11426,45 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$322  = memout_1_3;
-    if (out_valid) begin
-      if (\$140 ) begin
-        \$322  = \mem$476 ;
-      end
-    end
-    if (rst) begin
-      \$322  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$323  = spk_2;
+    \$322  = spk_1;
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$323 [0] = \spk$477 ;
+            \$322 [0] = \spk$475 ;
         3'h1:
-            \$323 [1] = \spk$477 ;
+            \$322 [1] = \spk$475 ;
         3'h2:
-            \$323 [2] = \spk$477 ;
+            \$322 [2] = \spk$475 ;
         3'h3:
-            \$323 [3] = \spk$477 ;
+            \$322 [3] = \spk$475 ;
       endcase
     end
     if (rst) begin
-      \$323  = 4'h0;
+      \$322  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$324  = memout_2_0;
+    \$323  = memout_1_0;
     if (out_valid) begin
       if (\$141 ) begin
-        \$324  = \mem$478 ;
+        \$323  = \mem$476 ;
+      end
+    end
+    if (rst) begin
+      \$323  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$324  = memout_1_1;
+    if (out_valid) begin
+      if (\$142 ) begin
+        \$324  = \mem$476 ;
       end
     end
     if (rst) begin
       \$324  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$325  = memout_2_1;
-    if (out_valid) begin
-      if (\$142 ) begin
-        \$325  = \mem$478 ;
-      end
-    end
-    if (rst) begin
-      \$325  = 24'h000000;
     end
   end
   assign \$signature__addr  = \$3 [4:0];
@@ -11422,11 +11475,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \$signature__addr$42  = count[6:0];
   assign \$signature__addr$44  = count[6:0];
   assign in_r__addr = j1[5:0];
-  assign w_r__addr = \$9 [11:0];
+  assign \$signature__addr$50  = \$9 [11:0];
   assign \$signature__addr$52  = j1[6:0];
   assign \$signature__addr$53  = j1[6:0];
-  assign w_r__data = weight;
-  assign v2 = en;
   assign nu_issue = valid;
   assign n = k_n_in;
   assign rowsum = \$signature__data$80 [21:0];
@@ -11608,26 +11659,78 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \sat_membrane[1]  = sat_membrane[63:32];
   assign \sat_membrane[2]  = sat_membrane[95:64];
   assign \sat_membrane[3]  = sat_membrane[127:96];
-  assign \weight[0]  = weight[7:0];
-  assign \weight[1]  = weight[15:8];
-  assign \weight[2]  = weight[23:16];
-  assign \weight[3]  = weight[31:24];
-  assign \weight[4]  = weight[39:32];
-  assign \weight[5]  = weight[47:40];
-  assign \weight[6]  = weight[55:48];
-  assign \weight[7]  = weight[63:56];
-  assign \weight[8]  = weight[71:64];
-  assign \weight[9]  = weight[79:72];
-  assign \weight[10]  = weight[87:80];
-  assign \weight[11]  = weight[95:88];
-  assign \weight[12]  = weight[103:96];
-  assign \weight[13]  = weight[111:104];
-  assign \weight[14]  = weight[119:112];
-  assign \weight[15]  = weight[127:120];
   assign \operand[0]  = operand[7:0];
   assign \operand[1]  = operand[15:8];
   assign \operand[2]  = operand[23:16];
   assign \operand[3]  = operand[31:24];
+  assign \weight[0]  = weight[127:0];
+  assign \weight[0][0]  = weight[7:0];
+  assign \weight[0][1]  = weight[15:8];
+  assign \weight[0][2]  = weight[23:16];
+  assign \weight[0][3]  = weight[31:24];
+  assign \weight[0][4]  = weight[39:32];
+  assign \weight[0][5]  = weight[47:40];
+  assign \weight[0][6]  = weight[55:48];
+  assign \weight[0][7]  = weight[63:56];
+  assign \weight[0][8]  = weight[71:64];
+  assign \weight[0][9]  = weight[79:72];
+  assign \weight[0][10]  = weight[87:80];
+  assign \weight[0][11]  = weight[95:88];
+  assign \weight[0][12]  = weight[103:96];
+  assign \weight[0][13]  = weight[111:104];
+  assign \weight[0][14]  = weight[119:112];
+  assign \weight[0][15]  = weight[127:120];
+  assign \weight[1]  = weight[255:128];
+  assign \weight[1][0]  = weight[135:128];
+  assign \weight[1][1]  = weight[143:136];
+  assign \weight[1][2]  = weight[151:144];
+  assign \weight[1][3]  = weight[159:152];
+  assign \weight[1][4]  = weight[167:160];
+  assign \weight[1][5]  = weight[175:168];
+  assign \weight[1][6]  = weight[183:176];
+  assign \weight[1][7]  = weight[191:184];
+  assign \weight[1][8]  = weight[199:192];
+  assign \weight[1][9]  = weight[207:200];
+  assign \weight[1][10]  = weight[215:208];
+  assign \weight[1][11]  = weight[223:216];
+  assign \weight[1][12]  = weight[231:224];
+  assign \weight[1][13]  = weight[239:232];
+  assign \weight[1][14]  = weight[247:240];
+  assign \weight[1][15]  = weight[255:248];
+  assign \weight[2]  = weight[383:256];
+  assign \weight[2][0]  = weight[263:256];
+  assign \weight[2][1]  = weight[271:264];
+  assign \weight[2][2]  = weight[279:272];
+  assign \weight[2][3]  = weight[287:280];
+  assign \weight[2][4]  = weight[295:288];
+  assign \weight[2][5]  = weight[303:296];
+  assign \weight[2][6]  = weight[311:304];
+  assign \weight[2][7]  = weight[319:312];
+  assign \weight[2][8]  = weight[327:320];
+  assign \weight[2][9]  = weight[335:328];
+  assign \weight[2][10]  = weight[343:336];
+  assign \weight[2][11]  = weight[351:344];
+  assign \weight[2][12]  = weight[359:352];
+  assign \weight[2][13]  = weight[367:360];
+  assign \weight[2][14]  = weight[375:368];
+  assign \weight[2][15]  = weight[383:376];
+  assign \weight[3]  = weight[511:384];
+  assign \weight[3][0]  = weight[391:384];
+  assign \weight[3][1]  = weight[399:392];
+  assign \weight[3][2]  = weight[407:400];
+  assign \weight[3][3]  = weight[415:408];
+  assign \weight[3][4]  = weight[423:416];
+  assign \weight[3][5]  = weight[431:424];
+  assign \weight[3][6]  = weight[439:432];
+  assign \weight[3][7]  = weight[447:440];
+  assign \weight[3][8]  = weight[455:448];
+  assign \weight[3][9]  = weight[463:456];
+  assign \weight[3][10]  = weight[471:464];
+  assign \weight[3][11]  = weight[479:472];
+  assign \weight[3][12]  = weight[487:480];
+  assign \weight[3][13]  = weight[495:488];
+  assign \weight[3][14]  = weight[503:496];
+  assign \weight[3][15]  = weight[511:504];
   assign \acc[0]  = acc[21:0];
   assign \acc[1]  = acc[43:22];
   assign \acc[2]  = acc[65:44];
@@ -11716,6 +11819,14 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign new_word[5:4] = \$28 [1:0];
   assign new_word[3:2] = \$25 [1:0];
   assign new_word[1:0] = \$22 [1:0];
+  assign en[3] = v2;
+  assign en[2] = v2;
+  assign en[1] = v2;
+  assign en[0] = v2;
+  assign weight[511:384] = \$signature__data$59 ;
+  assign weight[383:256] = \$signature__data$59 ;
+  assign weight[255:128] = \$signature__data$59 ;
+  assign weight[127:0] = \$signature__data$59 ;
   assign operand[31:24] = \$17 ;
   assign operand[23:16] = \$15 ;
   assign operand[15:8] = \$13 ;
@@ -18694,19 +18805,19 @@ module \spinal_accel.neuron9 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.pe (rst, weight, operand, clear, en, acc, clk);
+module \spinal_accel.pe (rst, operand, weight, en, clear, acc, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$19 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$19 = 1'h0;
   input rst;
   wire rst;
-  input [127:0] weight;
-  wire [127:0] weight;
   input [31:0] operand;
   wire [31:0] operand;
+  input [511:0] weight;
+  wire [511:0] weight;
+  input [3:0] en;
+  wire [3:0] en;
   input clear;
   wire clear;
-  input en;
-  wire en;
   output [1407:0] acc;
   reg [1407:0] acc = 1408'h0000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
   input clk;
@@ -18908,22 +19019,74 @@ module \spinal_accel.pe (rst, weight, operand, clear, en, acc, clk);
   wire signed [7:0] \operand[1] ;
   wire signed [7:0] \operand[2] ;
   wire signed [7:0] \operand[3] ;
-  wire signed [7:0] \weight[0] ;
-  wire signed [7:0] \weight[10] ;
-  wire signed [7:0] \weight[11] ;
-  wire signed [7:0] \weight[12] ;
-  wire signed [7:0] \weight[13] ;
-  wire signed [7:0] \weight[14] ;
-  wire signed [7:0] \weight[15] ;
-  wire signed [7:0] \weight[1] ;
-  wire signed [7:0] \weight[2] ;
-  wire signed [7:0] \weight[3] ;
-  wire signed [7:0] \weight[4] ;
-  wire signed [7:0] \weight[5] ;
-  wire signed [7:0] \weight[6] ;
-  wire signed [7:0] \weight[7] ;
-  wire signed [7:0] \weight[8] ;
-  wire signed [7:0] \weight[9] ;
+  wire [127:0] \weight[0] ;
+  wire signed [7:0] \weight[0][0] ;
+  wire signed [7:0] \weight[0][10] ;
+  wire signed [7:0] \weight[0][11] ;
+  wire signed [7:0] \weight[0][12] ;
+  wire signed [7:0] \weight[0][13] ;
+  wire signed [7:0] \weight[0][14] ;
+  wire signed [7:0] \weight[0][15] ;
+  wire signed [7:0] \weight[0][1] ;
+  wire signed [7:0] \weight[0][2] ;
+  wire signed [7:0] \weight[0][3] ;
+  wire signed [7:0] \weight[0][4] ;
+  wire signed [7:0] \weight[0][5] ;
+  wire signed [7:0] \weight[0][6] ;
+  wire signed [7:0] \weight[0][7] ;
+  wire signed [7:0] \weight[0][8] ;
+  wire signed [7:0] \weight[0][9] ;
+  wire [127:0] \weight[1] ;
+  wire signed [7:0] \weight[1][0] ;
+  wire signed [7:0] \weight[1][10] ;
+  wire signed [7:0] \weight[1][11] ;
+  wire signed [7:0] \weight[1][12] ;
+  wire signed [7:0] \weight[1][13] ;
+  wire signed [7:0] \weight[1][14] ;
+  wire signed [7:0] \weight[1][15] ;
+  wire signed [7:0] \weight[1][1] ;
+  wire signed [7:0] \weight[1][2] ;
+  wire signed [7:0] \weight[1][3] ;
+  wire signed [7:0] \weight[1][4] ;
+  wire signed [7:0] \weight[1][5] ;
+  wire signed [7:0] \weight[1][6] ;
+  wire signed [7:0] \weight[1][7] ;
+  wire signed [7:0] \weight[1][8] ;
+  wire signed [7:0] \weight[1][9] ;
+  wire [127:0] \weight[2] ;
+  wire signed [7:0] \weight[2][0] ;
+  wire signed [7:0] \weight[2][10] ;
+  wire signed [7:0] \weight[2][11] ;
+  wire signed [7:0] \weight[2][12] ;
+  wire signed [7:0] \weight[2][13] ;
+  wire signed [7:0] \weight[2][14] ;
+  wire signed [7:0] \weight[2][15] ;
+  wire signed [7:0] \weight[2][1] ;
+  wire signed [7:0] \weight[2][2] ;
+  wire signed [7:0] \weight[2][3] ;
+  wire signed [7:0] \weight[2][4] ;
+  wire signed [7:0] \weight[2][5] ;
+  wire signed [7:0] \weight[2][6] ;
+  wire signed [7:0] \weight[2][7] ;
+  wire signed [7:0] \weight[2][8] ;
+  wire signed [7:0] \weight[2][9] ;
+  wire [127:0] \weight[3] ;
+  wire signed [7:0] \weight[3][0] ;
+  wire signed [7:0] \weight[3][10] ;
+  wire signed [7:0] \weight[3][11] ;
+  wire signed [7:0] \weight[3][12] ;
+  wire signed [7:0] \weight[3][13] ;
+  wire signed [7:0] \weight[3][14] ;
+  wire signed [7:0] \weight[3][15] ;
+  wire signed [7:0] \weight[3][1] ;
+  wire signed [7:0] \weight[3][2] ;
+  wire signed [7:0] \weight[3][3] ;
+  wire signed [7:0] \weight[3][4] ;
+  wire signed [7:0] \weight[3][5] ;
+  wire signed [7:0] \weight[3][6] ;
+  wire signed [7:0] \weight[3][7] ;
+  wire signed [7:0] \weight[3][8] ;
+  wire signed [7:0] \weight[3][9] ;
   assign \$1  = $signed(weight[7:0]) * $signed(operand[7:0]);
   assign \$2  = $signed(acc[21:0]) + $signed(\$1 );
   assign \$3  = $signed(weight[15:8]) * $signed(operand[7:0]);
@@ -18956,101 +19119,101 @@ module \spinal_accel.pe (rst, weight, operand, clear, en, acc, clk);
   assign \$30  = $signed(acc[329:308]) + $signed(\$29 );
   assign \$31  = $signed(weight[127:120]) * $signed(operand[7:0]);
   assign \$32  = $signed(acc[351:330]) + $signed(\$31 );
-  assign \$33  = $signed(weight[7:0]) * $signed(operand[15:8]);
+  assign \$33  = $signed(weight[135:128]) * $signed(operand[15:8]);
   assign \$34  = $signed(acc[373:352]) + $signed(\$33 );
-  assign \$35  = $signed(weight[15:8]) * $signed(operand[15:8]);
+  assign \$35  = $signed(weight[143:136]) * $signed(operand[15:8]);
   assign \$36  = $signed(acc[395:374]) + $signed(\$35 );
-  assign \$37  = $signed(weight[23:16]) * $signed(operand[15:8]);
+  assign \$37  = $signed(weight[151:144]) * $signed(operand[15:8]);
   assign \$38  = $signed(acc[417:396]) + $signed(\$37 );
-  assign \$39  = $signed(weight[31:24]) * $signed(operand[15:8]);
+  assign \$39  = $signed(weight[159:152]) * $signed(operand[15:8]);
   assign \$40  = $signed(acc[439:418]) + $signed(\$39 );
-  assign \$41  = $signed(weight[39:32]) * $signed(operand[15:8]);
+  assign \$41  = $signed(weight[167:160]) * $signed(operand[15:8]);
   assign \$42  = $signed(acc[461:440]) + $signed(\$41 );
-  assign \$43  = $signed(weight[47:40]) * $signed(operand[15:8]);
+  assign \$43  = $signed(weight[175:168]) * $signed(operand[15:8]);
   assign \$44  = $signed(acc[483:462]) + $signed(\$43 );
-  assign \$45  = $signed(weight[55:48]) * $signed(operand[15:8]);
+  assign \$45  = $signed(weight[183:176]) * $signed(operand[15:8]);
   assign \$46  = $signed(acc[505:484]) + $signed(\$45 );
-  assign \$47  = $signed(weight[63:56]) * $signed(operand[15:8]);
+  assign \$47  = $signed(weight[191:184]) * $signed(operand[15:8]);
   assign \$48  = $signed(acc[527:506]) + $signed(\$47 );
-  assign \$49  = $signed(weight[71:64]) * $signed(operand[15:8]);
+  assign \$49  = $signed(weight[199:192]) * $signed(operand[15:8]);
   assign \$50  = $signed(acc[549:528]) + $signed(\$49 );
-  assign \$51  = $signed(weight[79:72]) * $signed(operand[15:8]);
+  assign \$51  = $signed(weight[207:200]) * $signed(operand[15:8]);
   assign \$52  = $signed(acc[571:550]) + $signed(\$51 );
-  assign \$53  = $signed(weight[87:80]) * $signed(operand[15:8]);
+  assign \$53  = $signed(weight[215:208]) * $signed(operand[15:8]);
   assign \$54  = $signed(acc[593:572]) + $signed(\$53 );
-  assign \$55  = $signed(weight[95:88]) * $signed(operand[15:8]);
+  assign \$55  = $signed(weight[223:216]) * $signed(operand[15:8]);
   assign \$56  = $signed(acc[615:594]) + $signed(\$55 );
-  assign \$57  = $signed(weight[103:96]) * $signed(operand[15:8]);
+  assign \$57  = $signed(weight[231:224]) * $signed(operand[15:8]);
   assign \$58  = $signed(acc[637:616]) + $signed(\$57 );
-  assign \$59  = $signed(weight[111:104]) * $signed(operand[15:8]);
+  assign \$59  = $signed(weight[239:232]) * $signed(operand[15:8]);
   assign \$60  = $signed(acc[659:638]) + $signed(\$59 );
-  assign \$61  = $signed(weight[119:112]) * $signed(operand[15:8]);
+  assign \$61  = $signed(weight[247:240]) * $signed(operand[15:8]);
   assign \$62  = $signed(acc[681:660]) + $signed(\$61 );
-  assign \$63  = $signed(weight[127:120]) * $signed(operand[15:8]);
+  assign \$63  = $signed(weight[255:248]) * $signed(operand[15:8]);
   assign \$64  = $signed(acc[703:682]) + $signed(\$63 );
-  assign \$65  = $signed(weight[7:0]) * $signed(operand[23:16]);
+  assign \$65  = $signed(weight[263:256]) * $signed(operand[23:16]);
   assign \$66  = $signed(acc[725:704]) + $signed(\$65 );
-  assign \$67  = $signed(weight[15:8]) * $signed(operand[23:16]);
+  assign \$67  = $signed(weight[271:264]) * $signed(operand[23:16]);
   assign \$68  = $signed(acc[747:726]) + $signed(\$67 );
-  assign \$69  = $signed(weight[23:16]) * $signed(operand[23:16]);
+  assign \$69  = $signed(weight[279:272]) * $signed(operand[23:16]);
   assign \$70  = $signed(acc[769:748]) + $signed(\$69 );
-  assign \$71  = $signed(weight[31:24]) * $signed(operand[23:16]);
+  assign \$71  = $signed(weight[287:280]) * $signed(operand[23:16]);
   assign \$72  = $signed(acc[791:770]) + $signed(\$71 );
-  assign \$73  = $signed(weight[39:32]) * $signed(operand[23:16]);
+  assign \$73  = $signed(weight[295:288]) * $signed(operand[23:16]);
   assign \$74  = $signed(acc[813:792]) + $signed(\$73 );
-  assign \$75  = $signed(weight[47:40]) * $signed(operand[23:16]);
+  assign \$75  = $signed(weight[303:296]) * $signed(operand[23:16]);
   assign \$76  = $signed(acc[835:814]) + $signed(\$75 );
-  assign \$77  = $signed(weight[55:48]) * $signed(operand[23:16]);
+  assign \$77  = $signed(weight[311:304]) * $signed(operand[23:16]);
   assign \$78  = $signed(acc[857:836]) + $signed(\$77 );
-  assign \$79  = $signed(weight[63:56]) * $signed(operand[23:16]);
+  assign \$79  = $signed(weight[319:312]) * $signed(operand[23:16]);
   assign \$80  = $signed(acc[879:858]) + $signed(\$79 );
-  assign \$81  = $signed(weight[71:64]) * $signed(operand[23:16]);
+  assign \$81  = $signed(weight[327:320]) * $signed(operand[23:16]);
   assign \$82  = $signed(acc[901:880]) + $signed(\$81 );
-  assign \$83  = $signed(weight[79:72]) * $signed(operand[23:16]);
+  assign \$83  = $signed(weight[335:328]) * $signed(operand[23:16]);
   assign \$84  = $signed(acc[923:902]) + $signed(\$83 );
-  assign \$85  = $signed(weight[87:80]) * $signed(operand[23:16]);
+  assign \$85  = $signed(weight[343:336]) * $signed(operand[23:16]);
   assign \$86  = $signed(acc[945:924]) + $signed(\$85 );
-  assign \$87  = $signed(weight[95:88]) * $signed(operand[23:16]);
+  assign \$87  = $signed(weight[351:344]) * $signed(operand[23:16]);
   assign \$88  = $signed(acc[967:946]) + $signed(\$87 );
-  assign \$89  = $signed(weight[103:96]) * $signed(operand[23:16]);
+  assign \$89  = $signed(weight[359:352]) * $signed(operand[23:16]);
   assign \$90  = $signed(acc[989:968]) + $signed(\$89 );
-  assign \$91  = $signed(weight[111:104]) * $signed(operand[23:16]);
+  assign \$91  = $signed(weight[367:360]) * $signed(operand[23:16]);
   assign \$92  = $signed(acc[1011:990]) + $signed(\$91 );
-  assign \$93  = $signed(weight[119:112]) * $signed(operand[23:16]);
+  assign \$93  = $signed(weight[375:368]) * $signed(operand[23:16]);
   assign \$94  = $signed(acc[1033:1012]) + $signed(\$93 );
-  assign \$95  = $signed(weight[127:120]) * $signed(operand[23:16]);
+  assign \$95  = $signed(weight[383:376]) * $signed(operand[23:16]);
   assign \$96  = $signed(acc[1055:1034]) + $signed(\$95 );
-  assign \$97  = $signed(weight[7:0]) * $signed(operand[31:24]);
+  assign \$97  = $signed(weight[391:384]) * $signed(operand[31:24]);
   assign \$98  = $signed(acc[1077:1056]) + $signed(\$97 );
-  assign \$99  = $signed(weight[15:8]) * $signed(operand[31:24]);
+  assign \$99  = $signed(weight[399:392]) * $signed(operand[31:24]);
   assign \$100  = $signed(acc[1099:1078]) + $signed(\$99 );
-  assign \$101  = $signed(weight[23:16]) * $signed(operand[31:24]);
+  assign \$101  = $signed(weight[407:400]) * $signed(operand[31:24]);
   assign \$102  = $signed(acc[1121:1100]) + $signed(\$101 );
-  assign \$103  = $signed(weight[31:24]) * $signed(operand[31:24]);
+  assign \$103  = $signed(weight[415:408]) * $signed(operand[31:24]);
   assign \$104  = $signed(acc[1143:1122]) + $signed(\$103 );
-  assign \$105  = $signed(weight[39:32]) * $signed(operand[31:24]);
+  assign \$105  = $signed(weight[423:416]) * $signed(operand[31:24]);
   assign \$106  = $signed(acc[1165:1144]) + $signed(\$105 );
-  assign \$107  = $signed(weight[47:40]) * $signed(operand[31:24]);
+  assign \$107  = $signed(weight[431:424]) * $signed(operand[31:24]);
   assign \$108  = $signed(acc[1187:1166]) + $signed(\$107 );
-  assign \$109  = $signed(weight[55:48]) * $signed(operand[31:24]);
+  assign \$109  = $signed(weight[439:432]) * $signed(operand[31:24]);
   assign \$110  = $signed(acc[1209:1188]) + $signed(\$109 );
-  assign \$111  = $signed(weight[63:56]) * $signed(operand[31:24]);
+  assign \$111  = $signed(weight[447:440]) * $signed(operand[31:24]);
   assign \$112  = $signed(acc[1231:1210]) + $signed(\$111 );
-  assign \$113  = $signed(weight[71:64]) * $signed(operand[31:24]);
+  assign \$113  = $signed(weight[455:448]) * $signed(operand[31:24]);
   assign \$114  = $signed(acc[1253:1232]) + $signed(\$113 );
-  assign \$115  = $signed(weight[79:72]) * $signed(operand[31:24]);
+  assign \$115  = $signed(weight[463:456]) * $signed(operand[31:24]);
   assign \$116  = $signed(acc[1275:1254]) + $signed(\$115 );
-  assign \$117  = $signed(weight[87:80]) * $signed(operand[31:24]);
+  assign \$117  = $signed(weight[471:464]) * $signed(operand[31:24]);
   assign \$118  = $signed(acc[1297:1276]) + $signed(\$117 );
-  assign \$119  = $signed(weight[95:88]) * $signed(operand[31:24]);
+  assign \$119  = $signed(weight[479:472]) * $signed(operand[31:24]);
   assign \$120  = $signed(acc[1319:1298]) + $signed(\$119 );
-  assign \$121  = $signed(weight[103:96]) * $signed(operand[31:24]);
+  assign \$121  = $signed(weight[487:480]) * $signed(operand[31:24]);
   assign \$122  = $signed(acc[1341:1320]) + $signed(\$121 );
-  assign \$123  = $signed(weight[111:104]) * $signed(operand[31:24]);
+  assign \$123  = $signed(weight[495:488]) * $signed(operand[31:24]);
   assign \$124  = $signed(acc[1363:1342]) + $signed(\$123 );
-  assign \$125  = $signed(weight[119:112]) * $signed(operand[31:24]);
+  assign \$125  = $signed(weight[503:496]) * $signed(operand[31:24]);
   assign \$126  = $signed(acc[1385:1364]) + $signed(\$125 );
-  assign \$127  = $signed(weight[127:120]) * $signed(operand[31:24]);
+  assign \$127  = $signed(weight[511:504]) * $signed(operand[31:24]);
   assign \$128  = $signed(acc[1407:1386]) + $signed(\$127 );
   always @(posedge clk)
     acc <= \$129 ;
@@ -19059,322 +19222,322 @@ module \spinal_accel.pe (rst, weight, operand, clear, en, acc, clk);
     \$129  = acc;
     if (clear) begin
       \$129 [21:0] = 22'h000000;
-    end else if (en) begin
+    end else if (en[0]) begin
       \$129 [21:0] = \$2 [21:0];
     end
     if (clear) begin
       \$129 [43:22] = 22'h000000;
-    end else if (en) begin
+    end else if (en[0]) begin
       \$129 [43:22] = \$4 [21:0];
     end
     if (clear) begin
       \$129 [65:44] = 22'h000000;
-    end else if (en) begin
+    end else if (en[0]) begin
       \$129 [65:44] = \$6 [21:0];
     end
     if (clear) begin
       \$129 [87:66] = 22'h000000;
-    end else if (en) begin
+    end else if (en[0]) begin
       \$129 [87:66] = \$8 [21:0];
     end
     if (clear) begin
       \$129 [109:88] = 22'h000000;
-    end else if (en) begin
+    end else if (en[0]) begin
       \$129 [109:88] = \$10 [21:0];
     end
     if (clear) begin
       \$129 [131:110] = 22'h000000;
-    end else if (en) begin
+    end else if (en[0]) begin
       \$129 [131:110] = \$12 [21:0];
     end
     if (clear) begin
       \$129 [153:132] = 22'h000000;
-    end else if (en) begin
+    end else if (en[0]) begin
       \$129 [153:132] = \$14 [21:0];
     end
     if (clear) begin
       \$129 [175:154] = 22'h000000;
-    end else if (en) begin
+    end else if (en[0]) begin
       \$129 [175:154] = \$16 [21:0];
     end
     if (clear) begin
       \$129 [197:176] = 22'h000000;
-    end else if (en) begin
+    end else if (en[0]) begin
       \$129 [197:176] = \$18 [21:0];
     end
     if (clear) begin
       \$129 [219:198] = 22'h000000;
-    end else if (en) begin
+    end else if (en[0]) begin
       \$129 [219:198] = \$20 [21:0];
     end
     if (clear) begin
       \$129 [241:220] = 22'h000000;
-    end else if (en) begin
+    end else if (en[0]) begin
       \$129 [241:220] = \$22 [21:0];
     end
     if (clear) begin
       \$129 [263:242] = 22'h000000;
-    end else if (en) begin
+    end else if (en[0]) begin
       \$129 [263:242] = \$24 [21:0];
     end
     if (clear) begin
       \$129 [285:264] = 22'h000000;
-    end else if (en) begin
+    end else if (en[0]) begin
       \$129 [285:264] = \$26 [21:0];
     end
     if (clear) begin
       \$129 [307:286] = 22'h000000;
-    end else if (en) begin
+    end else if (en[0]) begin
       \$129 [307:286] = \$28 [21:0];
     end
     if (clear) begin
       \$129 [329:308] = 22'h000000;
-    end else if (en) begin
+    end else if (en[0]) begin
       \$129 [329:308] = \$30 [21:0];
     end
     if (clear) begin
       \$129 [351:330] = 22'h000000;
-    end else if (en) begin
+    end else if (en[0]) begin
       \$129 [351:330] = \$32 [21:0];
     end
     if (clear) begin
       \$129 [373:352] = 22'h000000;
-    end else if (en) begin
+    end else if (en[1]) begin
       \$129 [373:352] = \$34 [21:0];
     end
     if (clear) begin
       \$129 [395:374] = 22'h000000;
-    end else if (en) begin
+    end else if (en[1]) begin
       \$129 [395:374] = \$36 [21:0];
     end
     if (clear) begin
       \$129 [417:396] = 22'h000000;
-    end else if (en) begin
+    end else if (en[1]) begin
       \$129 [417:396] = \$38 [21:0];
     end
     if (clear) begin
       \$129 [439:418] = 22'h000000;
-    end else if (en) begin
+    end else if (en[1]) begin
       \$129 [439:418] = \$40 [21:0];
     end
     if (clear) begin
       \$129 [461:440] = 22'h000000;
-    end else if (en) begin
+    end else if (en[1]) begin
       \$129 [461:440] = \$42 [21:0];
     end
     if (clear) begin
       \$129 [483:462] = 22'h000000;
-    end else if (en) begin
+    end else if (en[1]) begin
       \$129 [483:462] = \$44 [21:0];
     end
     if (clear) begin
       \$129 [505:484] = 22'h000000;
-    end else if (en) begin
+    end else if (en[1]) begin
       \$129 [505:484] = \$46 [21:0];
     end
     if (clear) begin
       \$129 [527:506] = 22'h000000;
-    end else if (en) begin
+    end else if (en[1]) begin
       \$129 [527:506] = \$48 [21:0];
     end
     if (clear) begin
       \$129 [549:528] = 22'h000000;
-    end else if (en) begin
+    end else if (en[1]) begin
       \$129 [549:528] = \$50 [21:0];
     end
     if (clear) begin
       \$129 [571:550] = 22'h000000;
-    end else if (en) begin
+    end else if (en[1]) begin
       \$129 [571:550] = \$52 [21:0];
     end
     if (clear) begin
       \$129 [593:572] = 22'h000000;
-    end else if (en) begin
+    end else if (en[1]) begin
       \$129 [593:572] = \$54 [21:0];
     end
     if (clear) begin
       \$129 [615:594] = 22'h000000;
-    end else if (en) begin
+    end else if (en[1]) begin
       \$129 [615:594] = \$56 [21:0];
     end
     if (clear) begin
       \$129 [637:616] = 22'h000000;
-    end else if (en) begin
+    end else if (en[1]) begin
       \$129 [637:616] = \$58 [21:0];
     end
     if (clear) begin
       \$129 [659:638] = 22'h000000;
-    end else if (en) begin
+    end else if (en[1]) begin
       \$129 [659:638] = \$60 [21:0];
     end
     if (clear) begin
       \$129 [681:660] = 22'h000000;
-    end else if (en) begin
+    end else if (en[1]) begin
       \$129 [681:660] = \$62 [21:0];
     end
     if (clear) begin
       \$129 [703:682] = 22'h000000;
-    end else if (en) begin
+    end else if (en[1]) begin
       \$129 [703:682] = \$64 [21:0];
     end
     if (clear) begin
       \$129 [725:704] = 22'h000000;
-    end else if (en) begin
+    end else if (en[2]) begin
       \$129 [725:704] = \$66 [21:0];
     end
     if (clear) begin
       \$129 [747:726] = 22'h000000;
-    end else if (en) begin
+    end else if (en[2]) begin
       \$129 [747:726] = \$68 [21:0];
     end
     if (clear) begin
       \$129 [769:748] = 22'h000000;
-    end else if (en) begin
+    end else if (en[2]) begin
       \$129 [769:748] = \$70 [21:0];
     end
     if (clear) begin
       \$129 [791:770] = 22'h000000;
-    end else if (en) begin
+    end else if (en[2]) begin
       \$129 [791:770] = \$72 [21:0];
     end
     if (clear) begin
       \$129 [813:792] = 22'h000000;
-    end else if (en) begin
+    end else if (en[2]) begin
       \$129 [813:792] = \$74 [21:0];
     end
     if (clear) begin
       \$129 [835:814] = 22'h000000;
-    end else if (en) begin
+    end else if (en[2]) begin
       \$129 [835:814] = \$76 [21:0];
     end
     if (clear) begin
       \$129 [857:836] = 22'h000000;
-    end else if (en) begin
+    end else if (en[2]) begin
       \$129 [857:836] = \$78 [21:0];
     end
     if (clear) begin
       \$129 [879:858] = 22'h000000;
-    end else if (en) begin
+    end else if (en[2]) begin
       \$129 [879:858] = \$80 [21:0];
     end
     if (clear) begin
       \$129 [901:880] = 22'h000000;
-    end else if (en) begin
+    end else if (en[2]) begin
       \$129 [901:880] = \$82 [21:0];
     end
     if (clear) begin
       \$129 [923:902] = 22'h000000;
-    end else if (en) begin
+    end else if (en[2]) begin
       \$129 [923:902] = \$84 [21:0];
     end
     if (clear) begin
       \$129 [945:924] = 22'h000000;
-    end else if (en) begin
+    end else if (en[2]) begin
       \$129 [945:924] = \$86 [21:0];
     end
     if (clear) begin
       \$129 [967:946] = 22'h000000;
-    end else if (en) begin
+    end else if (en[2]) begin
       \$129 [967:946] = \$88 [21:0];
     end
     if (clear) begin
       \$129 [989:968] = 22'h000000;
-    end else if (en) begin
+    end else if (en[2]) begin
       \$129 [989:968] = \$90 [21:0];
     end
     if (clear) begin
       \$129 [1011:990] = 22'h000000;
-    end else if (en) begin
+    end else if (en[2]) begin
       \$129 [1011:990] = \$92 [21:0];
     end
     if (clear) begin
       \$129 [1033:1012] = 22'h000000;
-    end else if (en) begin
+    end else if (en[2]) begin
       \$129 [1033:1012] = \$94 [21:0];
     end
     if (clear) begin
       \$129 [1055:1034] = 22'h000000;
-    end else if (en) begin
+    end else if (en[2]) begin
       \$129 [1055:1034] = \$96 [21:0];
     end
     if (clear) begin
       \$129 [1077:1056] = 22'h000000;
-    end else if (en) begin
+    end else if (en[3]) begin
       \$129 [1077:1056] = \$98 [21:0];
     end
     if (clear) begin
       \$129 [1099:1078] = 22'h000000;
-    end else if (en) begin
+    end else if (en[3]) begin
       \$129 [1099:1078] = \$100 [21:0];
     end
     if (clear) begin
       \$129 [1121:1100] = 22'h000000;
-    end else if (en) begin
+    end else if (en[3]) begin
       \$129 [1121:1100] = \$102 [21:0];
     end
     if (clear) begin
       \$129 [1143:1122] = 22'h000000;
-    end else if (en) begin
+    end else if (en[3]) begin
       \$129 [1143:1122] = \$104 [21:0];
     end
     if (clear) begin
       \$129 [1165:1144] = 22'h000000;
-    end else if (en) begin
+    end else if (en[3]) begin
       \$129 [1165:1144] = \$106 [21:0];
     end
     if (clear) begin
       \$129 [1187:1166] = 22'h000000;
-    end else if (en) begin
+    end else if (en[3]) begin
       \$129 [1187:1166] = \$108 [21:0];
     end
     if (clear) begin
       \$129 [1209:1188] = 22'h000000;
-    end else if (en) begin
+    end else if (en[3]) begin
       \$129 [1209:1188] = \$110 [21:0];
     end
     if (clear) begin
       \$129 [1231:1210] = 22'h000000;
-    end else if (en) begin
+    end else if (en[3]) begin
       \$129 [1231:1210] = \$112 [21:0];
     end
     if (clear) begin
       \$129 [1253:1232] = 22'h000000;
-    end else if (en) begin
+    end else if (en[3]) begin
       \$129 [1253:1232] = \$114 [21:0];
     end
     if (clear) begin
       \$129 [1275:1254] = 22'h000000;
-    end else if (en) begin
+    end else if (en[3]) begin
       \$129 [1275:1254] = \$116 [21:0];
     end
     if (clear) begin
       \$129 [1297:1276] = 22'h000000;
-    end else if (en) begin
+    end else if (en[3]) begin
       \$129 [1297:1276] = \$118 [21:0];
     end
     if (clear) begin
       \$129 [1319:1298] = 22'h000000;
-    end else if (en) begin
+    end else if (en[3]) begin
       \$129 [1319:1298] = \$120 [21:0];
     end
     if (clear) begin
       \$129 [1341:1320] = 22'h000000;
-    end else if (en) begin
+    end else if (en[3]) begin
       \$129 [1341:1320] = \$122 [21:0];
     end
     if (clear) begin
       \$129 [1363:1342] = 22'h000000;
-    end else if (en) begin
+    end else if (en[3]) begin
       \$129 [1363:1342] = \$124 [21:0];
     end
     if (clear) begin
       \$129 [1385:1364] = 22'h000000;
-    end else if (en) begin
+    end else if (en[3]) begin
       \$129 [1385:1364] = \$126 [21:0];
     end
     if (clear) begin
       \$129 [1407:1386] = 22'h000000;
-    end else if (en) begin
+    end else if (en[3]) begin
       \$129 [1407:1386] = \$128 [21:0];
     end
     if (rst) begin
@@ -19445,22 +19608,74 @@ module \spinal_accel.pe (rst, weight, operand, clear, en, acc, clk);
   assign \acc[61]  = acc[1363:1342];
   assign \acc[62]  = acc[1385:1364];
   assign \acc[63]  = acc[1407:1386];
-  assign \weight[0]  = weight[7:0];
-  assign \weight[1]  = weight[15:8];
-  assign \weight[2]  = weight[23:16];
-  assign \weight[3]  = weight[31:24];
-  assign \weight[4]  = weight[39:32];
-  assign \weight[5]  = weight[47:40];
-  assign \weight[6]  = weight[55:48];
-  assign \weight[7]  = weight[63:56];
-  assign \weight[8]  = weight[71:64];
-  assign \weight[9]  = weight[79:72];
-  assign \weight[10]  = weight[87:80];
-  assign \weight[11]  = weight[95:88];
-  assign \weight[12]  = weight[103:96];
-  assign \weight[13]  = weight[111:104];
-  assign \weight[14]  = weight[119:112];
-  assign \weight[15]  = weight[127:120];
+  assign \weight[0]  = weight[127:0];
+  assign \weight[0][0]  = weight[7:0];
+  assign \weight[0][1]  = weight[15:8];
+  assign \weight[0][2]  = weight[23:16];
+  assign \weight[0][3]  = weight[31:24];
+  assign \weight[0][4]  = weight[39:32];
+  assign \weight[0][5]  = weight[47:40];
+  assign \weight[0][6]  = weight[55:48];
+  assign \weight[0][7]  = weight[63:56];
+  assign \weight[0][8]  = weight[71:64];
+  assign \weight[0][9]  = weight[79:72];
+  assign \weight[0][10]  = weight[87:80];
+  assign \weight[0][11]  = weight[95:88];
+  assign \weight[0][12]  = weight[103:96];
+  assign \weight[0][13]  = weight[111:104];
+  assign \weight[0][14]  = weight[119:112];
+  assign \weight[0][15]  = weight[127:120];
+  assign \weight[1]  = weight[255:128];
+  assign \weight[1][0]  = weight[135:128];
+  assign \weight[1][1]  = weight[143:136];
+  assign \weight[1][2]  = weight[151:144];
+  assign \weight[1][3]  = weight[159:152];
+  assign \weight[1][4]  = weight[167:160];
+  assign \weight[1][5]  = weight[175:168];
+  assign \weight[1][6]  = weight[183:176];
+  assign \weight[1][7]  = weight[191:184];
+  assign \weight[1][8]  = weight[199:192];
+  assign \weight[1][9]  = weight[207:200];
+  assign \weight[1][10]  = weight[215:208];
+  assign \weight[1][11]  = weight[223:216];
+  assign \weight[1][12]  = weight[231:224];
+  assign \weight[1][13]  = weight[239:232];
+  assign \weight[1][14]  = weight[247:240];
+  assign \weight[1][15]  = weight[255:248];
+  assign \weight[2]  = weight[383:256];
+  assign \weight[2][0]  = weight[263:256];
+  assign \weight[2][1]  = weight[271:264];
+  assign \weight[2][2]  = weight[279:272];
+  assign \weight[2][3]  = weight[287:280];
+  assign \weight[2][4]  = weight[295:288];
+  assign \weight[2][5]  = weight[303:296];
+  assign \weight[2][6]  = weight[311:304];
+  assign \weight[2][7]  = weight[319:312];
+  assign \weight[2][8]  = weight[327:320];
+  assign \weight[2][9]  = weight[335:328];
+  assign \weight[2][10]  = weight[343:336];
+  assign \weight[2][11]  = weight[351:344];
+  assign \weight[2][12]  = weight[359:352];
+  assign \weight[2][13]  = weight[367:360];
+  assign \weight[2][14]  = weight[375:368];
+  assign \weight[2][15]  = weight[383:376];
+  assign \weight[3]  = weight[511:384];
+  assign \weight[3][0]  = weight[391:384];
+  assign \weight[3][1]  = weight[399:392];
+  assign \weight[3][2]  = weight[407:400];
+  assign \weight[3][3]  = weight[415:408];
+  assign \weight[3][4]  = weight[423:416];
+  assign \weight[3][5]  = weight[431:424];
+  assign \weight[3][6]  = weight[439:432];
+  assign \weight[3][7]  = weight[447:440];
+  assign \weight[3][8]  = weight[455:448];
+  assign \weight[3][9]  = weight[463:456];
+  assign \weight[3][10]  = weight[471:464];
+  assign \weight[3][11]  = weight[479:472];
+  assign \weight[3][12]  = weight[487:480];
+  assign \weight[3][13]  = weight[495:488];
+  assign \weight[3][14]  = weight[503:496];
+  assign \weight[3][15]  = weight[511:504];
   assign \operand[0]  = operand[7:0];
   assign \operand[1]  = operand[15:8];
   assign \operand[2]  = operand[23:16];
