@@ -6,12 +6,12 @@ SHELL := /bin/bash
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.setup-stamp
-APT_PACKAGES := iverilog ccache
+APT_PACKAGES := iverilog ccache libosmesa6
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 DEMO := out/demo
 CONFIG := configs/compact.yaml
 
-.PHONY: setup test lint demo bench bench-estimate rtl policy clean
+.PHONY: setup test lint demo bench bench-estimate rtl policy sample clean
 
 setup: $(STAMP)
 
@@ -61,6 +61,11 @@ rtl: setup
 policy: setup
 	$(BIN)/spinal-hw init --config $(CONFIG) --policy --seed 0 --teacher-steps 600 \
 	  -o policies/compact.pt
+
+# The committed sample recording (data/sample): MuJoCo, offscreen rendering on the CPU
+# (osmesa), 8 episodes of seed 0, about 20 s. tests/test_recorder.py holds it to the recorder.
+sample: setup
+	MUJOCO_GL=osmesa $(BIN)/spinal-hw record --out data/sample --episodes 8 --seed 0
 
 bench: setup
 	$(BIN)/python bench/golden_throughput.py

@@ -377,6 +377,18 @@ def _cmd_cosim(args: argparse.Namespace) -> int:
     return 0 if summary["bit_exact_steps"] == summary["steps"] else 1
 
 
+def _cmd_record(args: argparse.Namespace) -> int:
+    from neurovla_host.recorder import print_progress, record_dataset
+
+    info = record_dataset(args.out, episodes=args.episodes, seed=args.seed,
+                          max_steps=args.max_steps, image_size=args.image_size,
+                          progress=print_progress)
+    print(f"{args.out}: {info['total_episodes']} episodes, {info['total_frames']} rows at "
+          f"{info['fps']} Hz, {sum(e['obstacle'] for e in info['episodes_meta'])} with the "
+          f"obstacle, {sum(e['success'] for e in info['episodes_meta'])} placed")
+    return 0
+
+
 #: Arrays ``compare`` checks for equality, in order.
 COMPARED = ("actions_int", "spike_counts")
 
@@ -600,6 +612,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=_cmd_cosim)
+
+    p = sub.add_parser("record", help="record simulated pick-and-place episodes (LeRobot v2.1)",
+                       description="Simulate the 7-DoF arm (MuJoCo) with its scripted expert and "
+                                   "write a LeRobot v2.1 dataset: 200 Hz rows with joints, "
+                                   "end-effector pose, gripper, wrist wrench and the 7-d delta "
+                                   "action; a 20 Hz camera held between renders; odd episodes "
+                                   "meet an obstacle. The same seed gives the same values.")
+    p.add_argument("--out", required=True, help="dataset directory (replaced atomically)")
+    p.add_argument("--episodes", type=int, default=8, help="episode count (default 8)")
+    p.add_argument("--seed", type=int, default=0, help="layout seed (default 0)")
+    p.add_argument("--max-steps", type=int, default=None,
+                   help="rows per episode at most (default: until the expert is done)")
+    p.add_argument("--image-size", type=int, default=96, help="camera image side, pixels")
+    p.set_defaults(func=_cmd_record)
 
     p = sub.add_parser("compare", help="compare two run results",
                        description="Compare actions_int and spike_counts of two run results "

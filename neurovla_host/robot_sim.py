@@ -1,0 +1,698 @@
+"""A 7-DoF arm in MuJoCo with a wrist force/torque sensor, and its scripted pick-and-place expert.
+
+The model (:data:`MJCF`) is the project's own: a table, a 7-joint arm of alternating yaw and
+pitch joints (shoulder at 0.3 m, 0.35 m upper arm and forearm) whose bodies carry gravity
+compensation, joint position servos, a parallel two-finger gripper behind a 6-axis
+force/torque sensor, a 4 cm cube, a target pad, an optional obstacle and a fixed camera.
+
+Control runs in three layers, as on a real cell:
+
+* the **expert** (:class:`ScriptedExpert`) commands the tool centre point (TCP) pose: each
+  control step it moves the commanded pose by a bounded increment (that increment is the
+  recorded 7-d delta end-effector action) and sets the gripper command;
+* the **inverse kinematics** (:meth:`ArmSim.solve_ik`) turns the commanded pose into joint
+  targets by damped least squares, with a null-space pull towards the home posture;
+* the joint **servos** track those targets in the physics at 1 kHz.
+
+The expert withdraws on contact it did not plan for: when the wrist wrench departs from its
+recent baseline by more than :attr:`ExpertParams.contact_force` newtons, it pulls the
+commanded pose back to the measured one and retreats along the measured force (the contact
+normal: the force the obstacle exerts on the hand points away from it), then climbs and
+carries on above the obstacle. It reacts on the step after the one whose wrench crossed
+the threshold, as a controller reading a sensor would.
+
+Frames. Positions are in the base (world) frame, metres. The TCP frame has its x axis along
+the approach direction (pointing down at home), so the home orientation is a 90 degree
+rotation and the axis-angle state stays far from its wrap at pi. The wrench is the
+external wrench on the hand (what the environment and a held object apply to it), in the
+base frame, torque about the sensor point: the sensor's reading minus the static weight of
+the hand below it, as a force/torque driver's tool compensation does.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from spinal_hw.errors import SimulatorError
+
+__all__ = [
+    "CONTROL_HZ",
+    "MJCF",
+    "PHYSICS_HZ",
+    "ArmSim",
+    "ExpertParams",
+    "Observation",
+    "Scene",
+    "ScriptedExpert",
+    "axis_angle_to_matrix",
+    "matrix_to_axis_angle",
+    "matrix_to_quat_wxyz",
+    "sample_scene",
+]
+
+PHYSICS_HZ = 1000
+CONTROL_HZ = 200
+SUBSTEPS = PHYSICS_HZ // CONTROL_HZ
+ARM_JOINTS = tuple(f"j{i}" for i in range(1, 8))
+FINGER_JOINTS = ("finger_l", "finger_r")
+FINGER_OPEN = 0.04
+CUBE_HALF = 0.02
+TABLE_Z = 0.0
+
+#: Named colours for the cube and the pad (the instruction names them).
+COLOURS = {
+    "red": (0.85, 0.15, 0.12, 1.0),
+    "green": (0.15, 0.7, 0.2, 1.0),
+    "blue": (0.15, 0.3, 0.85, 1.0),
+    "yellow": (0.9, 0.8, 0.1, 1.0),
+    "purple": (0.55, 0.2, 0.7, 1.0),
+}
+
+MJCF = """
+<mujoco model="spinal_arm7">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="0.001" integrator="implicitfast" cone="elliptic" impratio="10"/>
+  <visual>
+    <global offwidth="256" offheight="256"/>
+    <quality shadowsize="0"/>
+    <headlight ambient="0.45 0.45 0.45" diffuse="0.5 0.5 0.5"/>
+  </visual>
+  <default>
+    <joint damping="3" armature="0.1"/>
+    <position kp="900" kv="45"/>
+    <default class="link">
+      <geom type="capsule" size="0.04" rgba="0.82 0.82 0.86 1" contype="1" conaffinity="0"/>
+    </default>
+    <default class="finger">
+      <geom type="box" size="0.012 0.006 0.035" friction="1.5 0.02 0.002" condim="4"
+            rgba="0.2 0.2 0.22 1" contype="1" conaffinity="0" mass="0.03"/>
+    </default>
+  </default>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.58 0.52 0.45"
+             rgb2="0.5 0.45 0.4" width="64" height="64"/>
+    <material name="table" texture="grid" texrepeat="6 6"/>
+  </asset>
+  <worldbody>
+    <light pos="0.4 -0.4 1.6" dir="-0.1 0.3 -1" diffuse="0.6 0.6 0.6"/>
+    <geom name="table" type="plane" size="1.2 1.2 0.05" material="table"/>
+    <camera name="front" pos="1.15 0 1.05" xyaxes="0 1 0 -0.745 0 0.667" fovy="55"/>
+    <body name="base">
+      <geom type="cylinder" size="0.07 0.05" pos="0 0 0.05" rgba="0.3 0.3 0.35 1"
+            contype="0" conaffinity="0"/>
+      <body name="link1" pos="0 0 0.1" gravcomp="1">
+        <joint name="j1" axis="0 0 1" range="-2.9 2.9"/>
+        <geom class="link" fromto="0 0 0 0 0 0.2" contype="0"/>
+        <body name="link2" pos="0 0 0.2" gravcomp="1">
+          <joint name="j2" axis="0 1 0" range="-1.8 1.8"/>
+          <geom class="link" fromto="0 0 0 0 0 0.175" size="0.038"/>
+          <body name="link3" pos="0 0 0.175" gravcomp="1">
+            <joint name="j3" axis="0 0 1" range="-2.9 2.9"/>
+            <geom class="link" fromto="0 0 0 0 0 0.175" size="0.036"/>
+            <body name="link4" pos="0 0 0.175" gravcomp="1">
+              <joint name="j4" axis="0 1 0" range="-2.9 2.9"/>
+              <geom class="link" fromto="0 0 0 0 0 0.175" size="0.034"/>
+              <body name="link5" pos="0 0 0.175" gravcomp="1">
+                <joint name="j5" axis="0 0 1" range="-2.9 2.9"/>
+                <geom class="link" fromto="0 0 0 0 0 0.175" size="0.032"/>
+                <body name="link6" pos="0 0 0.175" gravcomp="1">
+                  <joint name="j6" axis="0 1 0" range="-2.9 2.9"/>
+                  <geom class="link" fromto="0 0 0 0 0 0.07" size="0.03"/>
+                  <body name="link7" pos="0 0 0.07" gravcomp="1">
+                    <joint name="j7" axis="0 0 1" range="-2.9 2.9"/>
+                    <geom class="link" type="cylinder" size="0.032 0.015" pos="0 0 0.015"
+                          rgba="0.35 0.35 0.4 1"/>
+                    <body name="hand" pos="0 0 0.03">
+                      <site name="ft" size="0.008" rgba="1 0.5 0 1"/>
+                      <geom name="palm" type="box" size="0.025 0.055 0.015" pos="0 0 0.015"
+                            rgba="0.25 0.25 0.3 1" contype="1" conaffinity="0" mass="0.25"/>
+                      <site name="tcp" pos="0 0 0.085" xyaxes="0 0 1 0 1 0" size="0.004"
+                            rgba="0 1 0 0"/>
+                      <body name="finger_l" pos="0 0 0.03">
+                        <joint name="finger_l" type="slide" axis="0 1 0" range="0 0.04"
+                               damping="8" armature="0.01"/>
+                        <geom name="finger_l" class="finger" pos="0 0.006 0.035"/>
+                      </body>
+                      <body name="finger_r" pos="0 0 0.03">
+                        <joint name="finger_r" type="slide" axis="0 -1 0" range="0 0.04"
+                               damping="8" armature="0.01"/>
+                        <geom name="finger_r" class="finger" pos="0 -0.006 0.035"/>
+                      </body>
+                    </body>
+                  </body>
+                </body>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+    <body name="cube" pos="0.45 -0.18 0.02">
+      <freejoint name="cube"/>
+      <geom name="cube" type="box" size="0.02 0.02 0.02" mass="0.05" condim="4"
+            friction="1.5 0.02 0.002" rgba="0.85 0.15 0.12 1"/>
+    </body>
+    <body name="pad" pos="0.45 0.18 0.0005">
+      <geom name="pad" type="box" size="0.045 0.045 0.0005" contype="0" conaffinity="0"
+            rgba="0.15 0.7 0.2 1"/>
+    </body>
+    <body name="obstacle" pos="3 3 0.1">
+      <geom name="obstacle" type="box" size="0.025 0.09 0.1" rgba="0.45 0.3 0.2 1"/>
+    </body>
+  </worldbody>
+  <actuator>
+    <position name="j1" joint="j1"/>
+    <position name="j2" joint="j2"/>
+    <position name="j3" joint="j3"/>
+    <position name="j4" joint="j4"/>
+    <position name="j5" joint="j5" kp="500" kv="25"/>
+    <position name="j6" joint="j6" kp="500" kv="25"/>
+    <position name="j7" joint="j7" kp="300" kv="15"/>
+    <position name="finger_l" joint="finger_l" kp="300" kv="10" ctrlrange="0 0.04"
+              forcerange="-12 12"/>
+    <position name="finger_r" joint="finger_r" kp="300" kv="10" ctrlrange="0 0.04"
+              forcerange="-12 12"/>
+  </actuator>
+  <sensor>
+    <force name="ft_force" site="ft"/>
+    <torque name="ft_torque" site="ft"/>
+  </sensor>
+</mujoco>
+"""
+
+
+# ----------------------------------------------------------------------------------------
+# rotations (numpy, so that the recorder's numbers do not depend on MuJoCo's helpers)
+
+
+def matrix_to_quat_wxyz(r: np.ndarray) -> np.ndarray:
+    """A rotation matrix ``[3, 3]`` -> unit quaternion (w, x, y, z) with ``w >= 0``."""
+    r = np.asarray(r, dtype=np.float64)
+    t = np.trace(r)
+    if t > 0.0:
+        s = 2.0 * math.sqrt(t + 1.0)
+        q = np.array([0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s,
+                      (r[1, 0] - r[0, 1]) / s])
+    else:
+        i = int(np.argmax(np.diag(r)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(max(1.0 + r[i, i] - r[j, j] - r[k, k], 1e-300))
+        q = np.empty(4)
+        q[0] = (r[k, j] - r[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (r[j, i] + r[i, j]) / s
+        q[1 + k] = (r[k, i] + r[i, k]) / s
+    q /= np.linalg.norm(q)
+    return -q if q[0] < 0 else q
+
+
+def matrix_to_axis_angle(r: np.ndarray) -> np.ndarray:
+    """A rotation matrix -> axis * angle ``[3]``, angle in [0, pi]."""
+    q = matrix_to_quat_wxyz(r)
+    s = float(np.linalg.norm(q[1:]))
+    if s < 1e-12:
+        return np.zeros(3)
+    return q[1:] / s * (2.0 * math.atan2(s, q[0]))
+
+
+def axis_angle_to_matrix(v: np.ndarray) -> np.ndarray:
+    """Axis * angle ``[3]`` -> rotation matrix (Rodrigues)."""
+    v = np.asarray(v, dtype=np.float64)
+    angle = float(np.linalg.norm(v))
+    if angle < 1e-12:
+        return np.eye(3)
+    k = v / angle
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
+
+
+def _rot_z(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+#: TCP orientation at home: approach axis (TCP x) down, fingers closing along world x, so
+#: that a carry along y meets an obstacle across the fingers' slide axes (a stiff path to
+#: the wrist sensor) rather than along them.
+HOME_TCP_ROTATION = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]])
+HOME_TCP_POSITION = np.array([0.32, 0.0, 0.36])
+
+
+# ----------------------------------------------------------------------------------------
+# scene
+
+
+@dataclass(frozen=True)
+class Scene:
+    """The randomised layout of one episode.
+
+    Attributes
+    ----------
+    cube_xy : tuple of float
+        Cube centre on the table, metres.
+    cube_yaw : float
+        Cube rotation about the vertical, radians (the expert aligns the gripper to it).
+    pad_xy : tuple of float
+        Target pad centre.
+    cube_colour, pad_colour : str
+        Keys of :data:`COLOURS`; the instruction names them.
+    obstacle : bool
+        Whether a block stands in the carrying path (the expert does not know of it).
+    obstacle_xy : tuple of float
+        Its centre (ignored without ``obstacle``).
+    obstacle_height : float
+        Its height, metres: above the carrying height, below the climb height.
+    """
+
+    cube_xy: tuple[float, float]
+    cube_yaw: float
+    pad_xy: tuple[float, float]
+    cube_colour: str
+    pad_colour: str
+    obstacle: bool
+    obstacle_xy: tuple[float, float] = (3.0, 3.0)
+    obstacle_height: float = 0.2
+
+    @property
+    def instruction(self) -> str:
+        return f"Put the {self.cube_colour} cube on the {self.pad_colour} pad."
+
+
+def sample_scene(rng: np.random.Generator, obstacle: bool) -> Scene:
+    """Draw a :class:`Scene` from ``rng`` (the same draws whether or not ``obstacle``)."""
+    cube_xy = (float(rng.uniform(0.38, 0.52)), float(rng.uniform(-0.24, -0.12)))
+    cube_yaw = float(rng.uniform(-0.5, 0.5))
+    pad_xy = (float(rng.uniform(0.38, 0.52)), float(rng.uniform(0.12, 0.24)))
+    names = sorted(COLOURS)
+    i, j = rng.choice(len(names), size=2, replace=False)
+    along = float(rng.uniform(0.4, 0.6))
+    height = float(rng.uniform(0.19, 0.23))
+    ox = cube_xy[0] + along * (pad_xy[0] - cube_xy[0])
+    oy = cube_xy[1] + along * (pad_xy[1] - cube_xy[1])
+    return Scene(cube_xy, cube_yaw, pad_xy, names[int(i)], names[int(j)], obstacle,
+                 (ox, oy) if obstacle else (3.0, 3.0), height)
+
+
+# ----------------------------------------------------------------------------------------
+# simulation
+
+
+@dataclass
+class Observation:
+    """What the robot measures at one control step (all float64 arrays)."""
+
+    joints: np.ndarray
+    joints_velocity: np.ndarray
+    eef_position: np.ndarray
+    eef_rotation: np.ndarray
+    gripper: np.ndarray
+    gripper_velocity: np.ndarray
+    wrench: np.ndarray
+    obstacle_contact: bool
+
+    @property
+    def eef_quaternion(self) -> np.ndarray:
+        return matrix_to_quat_wxyz(self.eef_rotation)
+
+
+def _import_mujoco():
+    # The recorder renders offscreen on the CPU; an explicit MUJOCO_GL (egl, glfw) wins.
+    os.environ.setdefault("MUJOCO_GL", "osmesa")
+    try:
+        import mujoco
+    except ImportError as err:
+        raise SimulatorError(f"the recorder needs the 'mujoco' package ({err}); run make "
+                             f"setup") from None
+    except RuntimeError as err:
+        # mujoco picks its GL backend at import and refuses an unknown MUJOCO_GL there
+        raise SimulatorError(f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: "
+                             f"{' '.join(str(err).split())}") from None
+    return mujoco
+
+
+class ArmSim:
+    """The MuJoCo model of :data:`MJCF` with its servos, IK and camera.
+
+    Parameters
+    ----------
+    image_size : int
+        Side of the square camera image, pixels (0: no renderer).
+    """
+
+    def __init__(self, image_size: int = 96):
+        mj = self._mj = _import_mujoco()
+        self.model = mj.MjModel.from_xml_string(MJCF)
+        self.data = mj.MjData(self.model)
+        self._kin = mj.MjData(self.model)
+        m = self.model
+        self._arm_q = np.array([m.jnt_qposadr[m.joint(n).id] for n in ARM_JOINTS])
+        self._arm_v = np.array([m.jnt_dofadr[m.joint(n).id] for n in ARM_JOINTS])
+        self._fing_q = np.array([m.jnt_qposadr[m.joint(n).id] for n in FINGER_JOINTS])
+        self._fing_v = np.array([m.jnt_dofadr[m.joint(n).id] for n in FINGER_JOINTS])
+        self._range = m.jnt_range[[m.joint(n).id for n in ARM_JOINTS]].copy()
+        self._tcp = m.site("tcp").id
+        self._ft = m.site("ft").id
+        self._hand = m.body("hand").id
+        self._cube_q = m.jnt_qposadr[m.joint("cube").id]
+        self._obstacle_geom = m.geom("obstacle").id
+        self._obstacle_body = m.body("obstacle").id
+        self._robot_geoms = np.array([g for g in range(m.ngeom)
+                                      if m.geom_bodyid[g] not in (0, m.body("cube").id,
+                                                                  self._obstacle_body)])
+        self._cube_geom = m.geom("cube").id
+        adr = m.sensor_adr
+        self._force_adr = int(adr[m.sensor("ft_force").id])
+        self._torque_adr = int(adr[m.sensor("ft_torque").id])
+        self._hand_mass = float(m.body_subtreemass[self._hand])
+        self._jac_p = np.zeros((3, m.nv))
+        self._jac_r = np.zeros((3, m.nv))
+        self.home_q = np.array([0.0, 0.45, 0.0, 1.75, 0.0, 0.94, 0.0])
+        self.image_size = int(image_size)
+        self._renderer = None
+        if self.image_size:
+            try:
+                self._renderer = mj.Renderer(m, self.image_size, self.image_size)
+            except Exception as err:  # any GL failure means one thing to the user
+                raise SimulatorError(
+                    f"offscreen rendering failed with MUJOCO_GL={os.environ.get('MUJOCO_GL')}"
+                    f" ({' '.join(str(err).split())[:120]}); osmesa needs Debian's "
+                    f"libosmesa6 (make setup installs it)") from None
+        # no null-space pull here: it would bias the home pose towards the initial guess
+        self.home_q = self.solve_ik(self.home_q, HOME_TCP_POSITION, HOME_TCP_ROTATION,
+                                    iterations=200, null_gain=0.0)
+        self.q_cmd = self.home_q.copy()
+
+    def close(self) -> None:
+        """Free the renderer's GL context (deterministically, not at interpreter exit)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # -- kinematics ---------------------------------------------------------------------
+
+    def tcp_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """TCP position and rotation matrix at arm joint angles ``q`` (forward kinematics)."""
+        kin = self._kin
+        kin.qpos[self._arm_q] = q
+        self._mj.mj_kinematics(self.model, kin)
+        return kin.site_xpos[self._tcp].copy(), kin.site_xmat[self._tcp].reshape(3, 3).copy()
+
+    def solve_ik(self, q: np.ndarray, position: np.ndarray, rotation: np.ndarray,
+                 iterations: int = 3, damping: float = 0.03, null_gain: float = 0.05
+                 ) -> np.ndarray:
+        """Joint angles near ``q`` that put the TCP at ``position``/``rotation``.
+
+        Damped least squares on the 6 x 7 site Jacobian; the redundant degree of freedom
+        is pulled towards the home posture in the Jacobian's null space, so the elbow does
+        not drift over an episode.
+        """
+        mj, kin = self._mj, self._kin
+        q = np.array(q, dtype=np.float64)
+        for _ in range(iterations):
+            p, r = self.tcp_pose(q)
+            mj.mj_comPos(self.model, kin)
+            mj.mj_jacSite(self.model, kin, self._jac_p, self._jac_r, self._tcp)
+            jac = np.vstack([self._jac_p[:, self._arm_v], self._jac_r[:, self._arm_v]])
+            err = np.concatenate([position - p, matrix_to_axis_angle(rotation @ r.T)])
+            jjt = jac @ jac.T + damping ** 2 * np.eye(6)
+            dq = jac.T @ np.linalg.solve(jjt, err)
+            pinv = jac.T @ np.linalg.solve(jjt, np.eye(6))
+            dq += (np.eye(7) - pinv @ jac) @ (null_gain * (self.home_q - q))
+            q = np.clip(q + dq, self._range[:, 0], self._range[:, 1])
+        return q
+
+    # -- episode ------------------------------------------------------------------------
+
+    def reset(self, scene: Scene) -> None:
+        """Put the arm at home, open the gripper and lay out ``scene``."""
+        mj, m, d = self._mj, self.model, self.data
+        mj.mj_resetData(m, d)
+        d.qpos[self._arm_q] = self.home_q
+        d.qpos[self._fing_q] = FINGER_OPEN
+        c = self._cube_q
+        d.qpos[c:c + 3] = (scene.cube_xy[0], scene.cube_xy[1], TABLE_Z + CUBE_HALF)
+        half = 0.5 * scene.cube_yaw
+        d.qpos[c + 3:c + 7] = (math.cos(half), 0.0, 0.0, math.sin(half))
+        m.body_pos[m.body("pad").id][:2] = scene.pad_xy
+        m.geom_rgba[self._cube_geom] = COLOURS[scene.cube_colour]
+        m.geom_rgba[m.geom("pad").id] = COLOURS[scene.pad_colour]
+        h = scene.obstacle_height
+        m.body_pos[self._obstacle_body] = (scene.obstacle_xy[0], scene.obstacle_xy[1],
+                                           TABLE_Z + 0.5 * h)
+        m.geom_size[self._obstacle_geom][2] = 0.5 * h
+        # the wall stands across the carrying path, so the arm meets it face on
+        dx = scene.pad_xy[0] - scene.cube_xy[0]
+        dy = scene.pad_xy[1] - scene.cube_xy[1]
+        yaw = math.atan2(dy, dx)
+        m.body_quat[self._obstacle_body] = (math.cos(0.5 * yaw), 0.0, 0.0,
+                                            math.sin(0.5 * yaw))
+        self.q_cmd = self.home_q.copy()
+        d.ctrl[:7] = self.q_cmd
+        d.ctrl[7:9] = FINGER_OPEN
+        mj.mj_forward(m, d)
+
+    def step(self, position: np.ndarray, rotation: np.ndarray, gripper_close: float) -> None:
+        """Apply one control step: IK to the commanded pose, then the physics substeps."""
+        self.q_cmd = self.solve_ik(self.q_cmd, position, rotation)
+        self.data.ctrl[:7] = self.q_cmd
+        self.data.ctrl[7:9] = 0.0 if gripper_close > 0 else FINGER_OPEN
+        for _ in range(SUBSTEPS):
+            self._mj.mj_step(self.model, self.data)
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def cube_position(self) -> np.ndarray:
+        return self.data.qpos[self._cube_q:self._cube_q + 3].copy()
+
+    def external_wrench(self) -> np.ndarray:
+        """The external wrench on the hand in the base frame (module docstring), ``[6]``."""
+        d = self.data
+        rot = d.site_xmat[self._ft].reshape(3, 3)
+        # MuJoCo's force/torque sensors give the wrench the wrist exerts on the hand (at
+        # rest: its weight, upwards). The hand's balance, accelerations neglected as a
+        # tool compensation does: wrist + weight + external = 0.
+        f_wrist = rot @ d.sensordata[self._force_adr:self._force_adr + 3]
+        t_wrist = rot @ d.sensordata[self._torque_adr:self._torque_adr + 3]
+        weight = self._hand_mass * self.model.opt.gravity
+        arm = d.subtree_com[self._hand] - d.site_xpos[self._ft]
+        return np.concatenate([-f_wrist - weight, -t_wrist - np.cross(arm, weight)])
+
+    def obstacle_contact(self) -> bool:
+        """Whether the obstacle touches the robot or the cube now (ground truth)."""
+        d = self.data
+        for i in range(d.ncon):
+            g1, g2 = int(d.contact[i].geom1), int(d.contact[i].geom2)
+            if self._obstacle_geom in (g1, g2):
+                return True
+        return False
+
+    def observe(self) -> Observation:
+        d = self.data
+        return Observation(
+            joints=d.qpos[self._arm_q].copy(), joints_velocity=d.qvel[self._arm_v].copy(),
+            eef_position=d.site_xpos[self._tcp].copy(),
+            eef_rotation=d.site_xmat[self._tcp].reshape(3, 3).copy(),
+            gripper=d.qpos[self._fing_q].copy(), gripper_velocity=d.qvel[self._fing_v].copy(),
+            wrench=self.external_wrench(), obstacle_contact=self.obstacle_contact())
+
+    def render(self) -> np.ndarray:
+        """The front camera's image ``[H, W, 3]`` uint8 RGB."""
+        if self._renderer is None:
+            raise SimulatorError("ArmSim was built with image_size 0: no renderer")
+        self._renderer.update_scene(self.data, "front")
+        return self._renderer.render().copy()
+
+
+# ----------------------------------------------------------------------------------------
+# expert
+
+
+@dataclass(frozen=True)
+class ExpertParams:
+    """Limits and thresholds of :class:`ScriptedExpert` (SI units, per second)."""
+
+    speed: float = 0.25
+    accel: float = 1.0
+    angular_speed: float = 1.0
+    hover: float = 0.10
+    carry_height: float = 0.15
+    climb: float = 0.16
+    contact_force: float = 4.0
+    baseline_tau: float = 0.05
+    withdraw_speed: float = 0.15
+    withdraw_time: float = 0.2
+    grasp_time: float = 0.35
+    release_time: float = 0.25
+    settle_tol: float = 0.006
+
+
+@dataclass
+class _Phase:
+    name: str
+    target: np.ndarray | None = None
+    yaw: float | None = None
+    grip: float = -1.0
+    wait: float = 0.0
+    armed: bool = True
+
+
+@dataclass
+class ScriptedExpert:
+    """Pick-and-place by waypoints, with a withdrawal reflex on unplanned contact.
+
+    Call :meth:`act` once per control step with the current observation; it returns the
+    next commanded TCP pose and gripper command. :attr:`events` logs the reflexes
+    (time of detection, contact normal).
+    """
+
+    scene: Scene
+    start_position: np.ndarray
+    start_rotation: np.ndarray
+    params: ExpertParams = field(default_factory=ExpertParams)
+    dt: float = 1.0 / CONTROL_HZ
+
+    def __post_init__(self):
+        p = self.params
+        s = self.scene
+        cz = TABLE_Z + CUBE_HALF
+        cube = np.array([s.cube_xy[0], s.cube_xy[1], cz])
+        pad = np.array([s.pad_xy[0], s.pad_xy[1], cz + 0.004])
+        # a square cube grasps the same at yaw + k pi/2: take the smallest turn
+        yaw = (s.cube_yaw + math.pi / 4) % (math.pi / 2) - math.pi / 4
+        up = np.array([0.0, 0.0, 1.0])
+        self._plan = [
+            _Phase("approach", cube + up * p.hover, yaw),
+            _Phase("descend", cube.copy(), yaw, armed=False),
+            _Phase("grasp", None, yaw, grip=1.0, wait=p.grasp_time, armed=False),
+            _Phase("lift", np.array([cube[0], cube[1], p.carry_height]), yaw, grip=1.0,
+                   armed=False),
+            _Phase("transport", np.array([pad[0], pad[1], p.carry_height]), 0.0, grip=1.0),
+            _Phase("lower", pad.copy(), 0.0, grip=1.0, armed=False),
+            _Phase("release", None, 0.0, grip=-1.0, wait=p.release_time, armed=False),
+            _Phase("retreat", pad + up * p.hover, 0.0, grip=-1.0, armed=False),
+        ]
+        self._k = 0
+        self._clock = 0.0
+        self.position = np.array(self.start_position, dtype=np.float64)
+        self.rotation = np.array(self.start_rotation, dtype=np.float64)
+        self._base_rotation = self.rotation.copy()
+        self._velocity = np.zeros(3)
+        self._baseline: np.ndarray | None = None
+        self._withdraw_left = 0.0
+        self._rearm_at = 0.0
+        self._normal = np.zeros(3)
+        self._raised = False
+        self._time = 0.0
+        self.grip = -1.0
+        self.events: list[dict] = []
+        self.done = False
+
+    @property
+    def phase(self) -> str:
+        if self._withdraw_left > 0:
+            return "withdraw"
+        return self._plan[self._k].name if self._k < len(self._plan) else "done"
+
+    def _contact(self, obs: Observation, armed: bool) -> np.ndarray | None:
+        f = obs.wrench[:3]
+        if self._baseline is None:
+            self._baseline = f.copy()
+        dev = f - self._baseline
+        alpha = self.dt / self.params.baseline_tau
+        if armed and self._time >= self._rearm_at and \
+                float(np.linalg.norm(dev)) > self.params.contact_force:
+            return dev / np.linalg.norm(dev)
+        self._baseline = self._baseline + alpha * dev
+        return None
+
+    def _move(self, target: np.ndarray, speed: float) -> float:
+        """Advance the commanded position towards ``target``; returns the distance left."""
+        p = self.params
+        delta = target - self.position
+        dist = float(np.linalg.norm(delta))
+        # speed profile: accelerate at most p.accel, and brake to arrive at rest
+        v_now = float(np.linalg.norm(self._velocity))
+        v = min(speed, v_now + p.accel * self.dt, math.sqrt(2.0 * p.accel * dist))
+        step = min(v * self.dt, dist)
+        if dist > 0:
+            self.position = self.position + delta / dist * step
+            self._velocity = delta / dist * (step / self.dt)
+        else:
+            self._velocity = np.zeros(3)
+        return dist - step
+
+    def _turn(self, yaw: float) -> float:
+        target = _rot_z(yaw) @ self._base_rotation
+        err = matrix_to_axis_angle(target @ self.rotation.T)
+        angle = float(np.linalg.norm(err))
+        step = min(angle, self.params.angular_speed * self.dt)
+        if angle > 0:
+            self.rotation = axis_angle_to_matrix(err / angle * step) @ self.rotation
+        return angle - step
+
+    def act(self, obs: Observation) -> tuple[np.ndarray, np.ndarray, float]:
+        """Next commanded TCP position, rotation and gripper command (+1 close, -1 open)."""
+        p = self.params
+        self._time += self.dt
+        phase = self._plan[self._k] if self._k < len(self._plan) else None
+        armed = phase is not None and phase.armed and self._withdraw_left <= 0
+        normal = self._contact(obs, armed)
+        if normal is not None:
+            self.events.append({"time": obs_time(self._time - self.dt),
+                                "phase": phase.name, "normal": normal.tolist()})
+            self._normal = normal
+            self._withdraw_left = p.withdraw_time
+            # stop pushing at once: the commanded pose jumps back to the measured one
+            self.position = obs.eef_position + normal * 0.001
+            self._velocity = normal * p.withdraw_speed
+            # after the retreat, carry on higher: climb above the obstacle first (once; a
+            # second touch while climbing only restarts the climb from where it withdrew)
+            if not self._raised:
+                self._raised = True
+                for later in self._plan[self._k:]:
+                    if later.name in ("approach", "transport"):
+                        later.target = later.target + np.array([0.0, 0.0, p.climb])
+            if phase.name == "climb":
+                self._plan.pop(self._k)
+            self._plan.insert(self._k, _Phase(
+                "climb", self.position + np.array([0.0, 0.0, p.climb]) +
+                normal * p.withdraw_speed * p.withdraw_time, phase.yaw, grip=phase.grip))
+            self._rearm_at = self._time + p.withdraw_time + 0.15
+            self._baseline = None
+            return self.position.copy(), self.rotation.copy(), self.grip
+        if self._withdraw_left > 0:
+            self._withdraw_left -= self.dt
+            self.position = self.position + self._normal * p.withdraw_speed * self.dt
+            if self._withdraw_left <= 0:
+                self._velocity = np.zeros(3)
+            return self.position.copy(), self.rotation.copy(), self.grip
+        if phase is None:
+            self.done = True
+            self._velocity = np.zeros(3)
+            return self.position.copy(), self.rotation.copy(), self.grip
+        self.grip = phase.grip
+        left = 0.0
+        if phase.target is not None:
+            left = self._move(phase.target, p.speed)
+        turn = self._turn(phase.yaw) if phase.yaw is not None else 0.0
+        if phase.wait > 0:
+            self._clock += self.dt
+            finished = self._clock >= phase.wait
+        else:
+            err = float(np.linalg.norm(obs.eef_position - self.position))
+            finished = left <= 1e-9 and turn <= 1e-9 and err < p.settle_tol
+        if finished:
+            self._k += 1
+            self._clock = 0.0
+        return self.position.copy(), self.rotation.copy(), self.grip
+
+
+def obs_time(t: float) -> float:
+    """Round a control-step time to the microsecond (it is a multiple of the period)."""
+    return round(t, 6)

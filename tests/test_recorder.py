@@ -1,0 +1,213 @@
+"""The recorder: determinism, the LeRobot v2.1 layout, the committed sample and its mapping."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from neurovla_host.lerobot import LeRobotDataset, PolicyDataset, match_mapping
+from neurovla_host.recorder import (
+    CAMERA,
+    DEFAULT_SAMPLE,
+    FLOAT_FEATURES,
+    RENDER_EVERY,
+    SAMPLE_SEED,
+    feature_stats,
+    record_dataset,
+    record_episode,
+)
+from neurovla_host.robot_sim import ArmSim
+from spinal_hw.cli import main
+from spinal_hw.config import load_config
+
+from .conftest import CONFIGS
+
+STATS = ("mean", "std", "min", "max", "q01", "q99")
+
+
+def _parquet(root: Path, episode: int) -> dict[str, np.ndarray]:
+    table = pq.read_table(root / f"data/chunk-000/episode_{episode:06d}.parquet")
+    return {name: np.asarray(table.column(name).to_pylist()) for name in table.column_names}
+
+
+@pytest.fixture(scope="module")
+def sample() -> LeRobotDataset:
+    return LeRobotDataset(DEFAULT_SAMPLE)
+
+
+@pytest.fixture(scope="module")
+def short(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("rec") / "short"
+    record_dataset(out, episodes=2, seed=3, max_steps=40)
+    return out
+
+
+def test_same_seed_gives_the_same_values_and_bytes(short, tmp_path):
+    again = tmp_path / "again"
+    record_dataset(again, episodes=2, seed=3, max_steps=40)
+    for e in (0, 1):
+        a, b = _parquet(short, e), _parquet(again, e)
+        assert a.keys() == b.keys()
+        for name in a:
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    files = sorted(p.relative_to(short) for p in short.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(again) for p in again.rglob("*") if p.is_file())
+    for f in files:
+        assert (short / f).read_bytes() == (again / f).read_bytes(), f
+
+
+def test_another_seed_gives_another_layout(short, tmp_path):
+    other = tmp_path / "other"
+    record_dataset(other, episodes=1, seed=4, max_steps=40)
+    a, b = _parquet(short, 0), _parquet(other, 0)
+    assert not np.array_equal(a["state.eef_position"], b["state.eef_position"])
+
+
+def test_short_recording_has_the_v21_layout(short):
+    info = json.loads((short / "meta/info.json").read_text())
+    assert info["codebase_version"] == "v2.1"
+    assert info["fps"] == 200 and info["total_frames"] == 80 and info["total_episodes"] == 2
+    ds = LeRobotDataset(short)
+    assert ds.camera_keys == [CAMERA]
+    for e in (0, 1):
+        assert ds.data_path(e).exists() and ds.video_path(e, CAMERA).exists()
+    stats = json.loads((short / "meta/stats.json").read_text())
+    for name, feat in info["features"].items():
+        assert set(STATS) <= set(stats[name]), name
+        if feat["dtype"] != "video":
+            assert len(stats[name]["q99"]) == feat["shape"][0], name
+    per_episode = [json.loads(line) for line in
+                   (short / "meta/episodes_stats.jsonl").read_text().splitlines()]
+    assert [p["stats"]["timestamp"]["count"] for p in per_episode] == [[40], [40]]
+
+
+def test_stats_are_per_element():
+    x = np.stack([np.arange(101.0), -np.arange(101.0)], axis=1)
+    s = feature_stats(x)
+    assert s["mean"] == [50.0, -50.0] and s["min"] == [0.0, -100.0]
+    assert s["q01"] == [1.0, -99.0] and s["q99"] == [99.0, -1.0]
+
+
+def test_sample_is_regenerated_value_for_value(sample):
+    # episode 1 meets the obstacle at 0.9 s: 220 rows cover the first contact and reflex
+    sim = ArmSim(image_size=0)
+    rec = record_episode(sim, SAMPLE_SEED, 1, max_steps=220)
+    committed = _parquet(DEFAULT_SAMPLE, 1)
+    assert rec.length == 220
+    for name in FLOAT_FEATURES:
+        np.testing.assert_array_equal(rec.columns[name], committed[name][:220], err_msg=name)
+    np.testing.assert_array_equal(rec.columns["annotation.obstacle_contact"],
+                                  committed["annotation.obstacle_contact"][:220])
+    assert rec.reflex_events[0] == json.loads(
+        (DEFAULT_SAMPLE / "meta/episodes.jsonl").read_text().splitlines()[1]
+    )["reflex_events"][0]
+
+
+def test_sample_fits_the_repository_and_the_policy_config(sample):
+    size = sum(p.stat().st_size for p in DEFAULT_SAMPLE.rglob("*") if p.is_file())
+    assert size <= 20 * 2 ** 20
+    assert sample.fps == 200 and sample.robot_type == "spinal_arm7"
+    mapping = match_mapping(sample)
+    assert Path(mapping.source).name == "spinal_arm7_pick_place.yaml"
+    policy = PolicyDataset(sample)
+    config = load_config(CONFIGS / "compact.yaml")
+    assert policy.state_dim == config.policy.state_dim == 14
+    assert policy.action_dim == config.network.d_out == 7
+    assert policy.missing_channels == ()
+    assert policy.state_names[-6:] == [f"wrench[{i}]" for i in range(6)]
+
+
+def test_sample_reads_through_the_policy_dataset(sample):
+    policy = PolicyDataset(sample)
+    columns = _parquet(DEFAULT_SAMPLE, 3)
+    ep = policy.episode(3)
+    rows = sample.episode_info(3).length
+    assert ep.states.shape == (rows, 14) and ep.actions.shape == (rows, 7)
+    np.testing.assert_allclose(ep.states[:, 8:], columns["state.wrench"], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(ep.states[:, :3], columns["state.eef_position"], atol=1e-6)
+    assert set(np.unique(ep.actions[:, 6])) == {-1.0, 1.0}
+    assert np.abs(ep.actions[:, :6]).max() <= 1.0
+    assert ep.task == sample.task(3) and "cube" in ep.task
+
+
+def test_video_has_one_frame_per_row_held_between_renders(sample):
+    rows = sample.episode_info(0).length
+    frames = sample.frames(0, CAMERA, [0, 1, RENDER_EVERY - 1, RENDER_EVERY, 600, rows - 1])
+    assert frames.shape == (6, 96, 96, 3)
+    held = np.abs(frames[0].astype(int) - frames[2].astype(int)).mean()
+    moved = np.abs(frames[0].astype(int) - frames[4].astype(int)).mean()
+    assert held < 1.0 < moved
+
+
+def test_obstacle_episodes_spike_and_the_expert_withdraws(sample):
+    episodes = [json.loads(line) for line in
+                (DEFAULT_SAMPLE / "meta/episodes.jsonl").read_text().splitlines()]
+    assert sum(e["obstacle"] for e in episodes) >= 2
+    assert all(e["success"] for e in episodes)
+    for e in episodes:
+        cols = sample.read_columns(e["episode_index"], ["state.wrench", "action.delta_eef_position",
+                                                       "annotation.obstacle_contact"])
+        contact = cols["annotation.obstacle_contact"].astype(bool)
+        force = np.linalg.norm(cols["state.wrench"][:, :3], axis=1)
+        if not e["obstacle"]:
+            assert not contact.any() and not e["reflex_events"]
+            assert force.max() < 3.0
+            continue
+        onset = int(np.flatnonzero(contact)[0])
+        assert force[onset:onset + 4].max() > 4.0
+        event = e["reflex_events"][0]
+        row = round(event["time"] * 200)
+        assert onset <= row <= onset + 4
+        # the step after detection moves the command back along the contact normal
+        away = cols["action.delta_eef_position"][row] @ np.asarray(event["normal"])
+        assert away > 0.0005
+
+
+def _expect_error(capsys, args, message):
+    code = main([str(a) for a in args])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert message in err, err
+    assert err.count("\n") == 1, "one line"
+
+
+def test_bad_arguments_are_one_line_exit_2(tmp_path, capsys):
+    _expect_error(capsys, ["record", "--out", tmp_path / "a", "--episodes", "0"],
+                  "--episodes must be an integer in [1, 1000], not 0")
+    _expect_error(capsys, ["record", "--out", tmp_path / "a", "--max-steps", "0"],
+                  "--max-steps must be a positive integer")
+    _expect_error(capsys, ["record", "--out", tmp_path / "a", "--image-size", "33"],
+                  "--image-size must be an even integer")
+    assert not (tmp_path / "a").exists()
+    precious = tmp_path / "precious"
+    precious.mkdir()
+    (precious / "notes.txt").write_text("keep me")
+    _expect_error(capsys, ["record", "--out", precious, "--episodes", "1"],
+                  "precious: exists and is not a dataset")
+    assert (precious / "notes.txt").read_text() == "keep me"
+
+
+def test_a_failed_recording_leaves_the_previous_dataset(short, tmp_path):
+    out = tmp_path / "ds"
+    record_dataset(out, episodes=1, seed=3, max_steps=10)
+    before = (out / "meta/info.json").read_bytes()
+
+    def boom(rec):
+        raise RuntimeError("interrupted")
+
+    with pytest.raises(RuntimeError):
+        record_dataset(out, episodes=1, seed=5, max_steps=10, progress=boom)
+    assert (out / "meta/info.json").read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
+
+
+def test_record_command_writes_a_readable_dataset(tmp_path, capsys):
+    out = tmp_path / "cli"
+    assert main(["record", "--out", str(out), "--episodes", "1", "--max-steps", "12"]) == 0
+    assert "1 episodes, 12 rows at 200 Hz" in capsys.readouterr().out
+    ep = PolicyDataset(out).episode(0)
+    assert ep.states.shape == (12, 14)

@@ -1,0 +1,77 @@
+"""The simulated arm: rotation helpers, the wrist wrench's frame and sign, IK, the expert."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from neurovla_host.lerobot import quat_wxyz_to_axis_angle
+from neurovla_host.robot_sim import (
+    HOME_TCP_POSITION,
+    HOME_TCP_ROTATION,
+    ArmSim,
+    Scene,
+    ScriptedExpert,
+    axis_angle_to_matrix,
+    matrix_to_axis_angle,
+    matrix_to_quat_wxyz,
+)
+
+
+def test_rotation_helpers_round_trip():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        v = rng.normal(size=3)
+        v *= rng.uniform(0.0, np.pi - 1e-3) / np.linalg.norm(v)
+        r = axis_angle_to_matrix(v)
+        np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
+        np.testing.assert_allclose(matrix_to_axis_angle(r), v, atol=1e-9)
+        q = matrix_to_quat_wxyz(r)
+        assert q[0] >= 0
+        np.testing.assert_allclose(quat_wxyz_to_axis_angle(q), v, atol=1e-9)
+
+
+def test_home_pose_is_reached_and_far_from_the_axis_angle_wrap():
+    sim = ArmSim(image_size=0)
+    p, r = sim.tcp_pose(sim.home_q)
+    np.testing.assert_allclose(p, HOME_TCP_POSITION, atol=1e-5)
+    np.testing.assert_allclose(r, HOME_TCP_ROTATION, atol=1e-5)
+    assert np.linalg.norm(matrix_to_axis_angle(r)) < 0.75 * np.pi
+
+
+def _scene() -> Scene:
+    return Scene((0.45, -0.18), 0.2, (0.45, 0.18), "red", "green", obstacle=False)
+
+
+def test_wrench_is_zero_at_rest_and_equals_a_push_on_the_hand():
+    sim = ArmSim(image_size=0)
+    sim.reset(_scene())
+    for _ in range(100):
+        sim.step(HOME_TCP_POSITION, HOME_TCP_ROTATION, -1.0)
+    np.testing.assert_allclose(sim.external_wrench(), 0.0, atol=0.05)
+    push = np.array([2.0, -3.0, 4.0])
+    hand = sim.model.body("hand").id
+    sim.data.xfrc_applied[hand, :3] = push
+    for _ in range(200):
+        sim.step(HOME_TCP_POSITION, HOME_TCP_ROTATION, -1.0)
+    wrench = sim.external_wrench()
+    np.testing.assert_allclose(wrench[:3], push, atol=0.1)
+    # applied at the hand's centre of mass: the torque about the sensor is arm x force
+    arm = sim.data.xipos[hand] - sim.data.site_xpos[sim.model.site("ft").id]
+    np.testing.assert_allclose(wrench[3:], np.cross(arm, push), atol=0.01)
+
+
+def test_expert_places_the_cube_without_an_obstacle():
+    sim = ArmSim(image_size=0)
+    scene = _scene()
+    sim.reset(scene)
+    obs = sim.observe()
+    expert = ScriptedExpert(scene, obs.eef_position, obs.eef_rotation)
+    for _ in range(3000):
+        obs = sim.observe()
+        position, rotation, grip = expert.act(obs)
+        if expert.done:
+            break
+        sim.step(position, rotation, grip)
+    assert expert.done and not expert.events
+    cube = sim.cube_position()
+    assert np.hypot(*(cube[:2] - scene.pad_xy)) < 0.02 and cube[2] < 0.025
