@@ -1,0 +1,127 @@
+"""Reflex latency on synthetic trajectories with known answers, and on the recorded sample."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from neurovla_host.lerobot import LeRobotDataset
+from neurovla_host.recorder import DEFAULT_SAMPLE
+from neurovla_host.reflex import dataset_reflexes, reflex_latencies, spike_onsets
+from spinal_hw.errors import DatasetError, InputError
+
+HZ = 200
+
+
+def _trajectory(spike_row=80, response_row=83, normal=(0.0, 1.0, 0.0), peak=10.0):
+    """1 s at 200 Hz: a held payload, one spike along ``normal``, approach then withdrawal."""
+    t = np.arange(HZ) / HZ
+    n = np.asarray(normal) / np.linalg.norm(normal)
+    wrench = np.zeros((HZ, 6))
+    wrench[:, 2] = -0.5
+    wrench[spike_row:spike_row + 6, :3] += np.outer([0.6, 1.0, 1.0, 0.8, 0.5, 0.2], n) * peak
+    delta = np.tile(-n * 1e-3, (HZ, 1))
+    delta[response_row:] = n * 1e-3
+    return t, wrench, delta
+
+
+def test_latency_is_spike_onset_to_first_move_away():
+    t, wrench, delta = _trajectory()
+    (r,) = reflex_latencies(t, wrench, delta)
+    assert r.onset_index == 80 and r.response_index == 83
+    assert r.latency_ms == pytest.approx(15.0)
+    np.testing.assert_allclose(r.normal, [0.0, 1.0, 0.0], atol=1e-12)
+    assert 9.0 < r.peak_force <= 10.0
+
+
+def test_onset_is_the_threshold_crossing_of_the_departure_from_baseline():
+    t, wrench, delta = _trajectory(peak=5.0)
+    # 0.6 * 5 = 3 N on the first row stays below a 4 N threshold: onset one row later
+    (r,) = reflex_latencies(t, wrench, delta, threshold=4.0)
+    assert r.onset_index == 81 and r.latency_ms == pytest.approx(10.0)
+    assert reflex_latencies(t, wrench, delta, threshold=6.0) == []
+
+
+def test_an_oblique_normal_is_measured_and_the_response_needs_its_component():
+    normal = np.array([0.6, -0.8, 0.0])
+    t, wrench, delta = _trajectory(normal=normal)
+    sideways = np.array([0.8, 0.6, 0.0]) * 1e-3  # perpendicular to the normal
+    delta[83:90] = sideways
+    (r,) = reflex_latencies(t, wrench, delta, min_away=1e-4)
+    np.testing.assert_allclose(r.normal, normal, atol=1e-12)
+    assert r.response_index == 90 and r.latency_ms == pytest.approx(50.0)
+
+
+def test_no_withdrawal_has_no_latency():
+    t, wrench, delta = _trajectory()
+    (r,) = reflex_latencies(t, wrench, -np.abs(delta) * [0, 1, 0])
+    assert r.response_index is None and r.latency_s is None and r.latency_ms is None
+
+
+def test_actions_before_the_onset_do_not_count():
+    t, wrench, delta = _trajectory()
+    delta[40:50] = [0.0, 1e-3, 0.0]  # an earlier move along +y, before any contact
+    (r,) = reflex_latencies(t, wrench, delta)
+    assert r.response_index == 83
+
+
+def test_actions_at_their_own_rate():
+    t, wrench, _ = _trajectory()
+    a_t = np.arange(0.0, 1.0, 0.02)  # 50 Hz commands
+    delta = np.tile([0.0, -1e-3, 0.0], (len(a_t), 1))
+    delta[a_t >= 0.43] = [0.0, 1e-3, 0.0]
+    (r,) = reflex_latencies(t, wrench, delta, action_times=a_t)
+    assert r.response_time == pytest.approx(0.44) and r.latency_ms == pytest.approx(40.0)
+
+
+def test_a_given_normal_overrides_the_measured_one():
+    t, wrench, delta = _trajectory()
+    (r,) = reflex_latencies(t, wrench, delta, normal=[0.0, -2.0, 0.0])
+    np.testing.assert_allclose(r.normal, [0.0, -1.0, 0.0])
+    assert r.response_index == 80  # moving -y is "away" from that normal at once
+
+
+def test_two_contacts_give_two_results():
+    t, wrench, delta = _trajectory()
+    _, second, _ = _trajectory(spike_row=150)
+    wrench[150:156] = second[150:156]
+    delta[150:152] = [0.0, -1e-3, 0.0]
+    onsets = spike_onsets(t, wrench)
+    assert [o[0] for o in onsets] == [80, 150]
+    results = reflex_latencies(t, wrench, delta)
+    assert [r.response_index for r in results] == [83, 152]
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda t, w, d: (t[::-1], w, d), "times must be strictly increasing"),
+    (lambda t, w, d: (t, w[:10], d), "wrench must be [200, >= 3]"),
+    (lambda t, w, d: (t, w, d[:, :2]), "action_delta must be [200, >= 3]"),
+    (lambda t, w, d: (t, np.where(w == 0, np.nan, w), d), "wrench has non-finite values"),
+])
+def test_bad_input_names_the_argument(change, message):
+    args = change(*_trajectory())
+    with pytest.raises(InputError, match=message.replace("[", r"\[")):
+        reflex_latencies(*args)
+    with pytest.raises(InputError, match="threshold"):
+        reflex_latencies(*_trajectory(), threshold=0.0)
+
+
+def test_sample_reflexes_match_the_experts_withdrawals():
+    ds = LeRobotDataset(DEFAULT_SAMPLE)
+    for line in (DEFAULT_SAMPLE / "meta/episodes.jsonl").read_text().splitlines():
+        e = json.loads(line)
+        results = dataset_reflexes(ds, e["episode_index"])
+        if not e["obstacle"]:
+            assert results == []
+            continue
+        first = results[0]
+        assert first.onset_time == pytest.approx(e["reflex_events"][0]["time"])
+        assert first.latency_ms is not None and first.latency_ms < 20.0
+
+
+def test_dataset_without_a_wrench_column_is_refused(tmp_path):
+    shared = DEFAULT_SAMPLE.parents[2] / "shared" / "data" / "neurovla_sim_pick_place"
+    with pytest.raises(DatasetError, match=r"missing column 'state\.wrench'"):
+        dataset_reflexes(LeRobotDataset(shared), 0)
