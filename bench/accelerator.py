@@ -26,8 +26,8 @@ from neurovla_host.spinal import build_model
 from quantize.golden import GoldenModel
 from quantize.quantizer import quantize_model
 from sim.verilog_backend import run_verilog
-from spinal_hw.config import load_config
-from spinal_hw.cycle_model import expected_counters, performance
+from spinal_hw.config import DATAFLOWS, load_config
+from spinal_hw.cycle_model import expected_counters, performance, read_ports
 from spinal_hw.params import HardwareParams
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,12 +45,16 @@ def design_point(config_path: Path, columns: list[int], vectors: int) -> list[di
     active = np.stack([r.active_inputs for r in ref.layers], axis=1)
     nonzero = np.stack([r.nonzero_inputs for r in ref.layers], axis=1)
     rows = []
-    for c in columns:
-        hw = HardwareParams.from_artifact(artifact, dataclasses.replace(config.array, columns=c))
-        perf = performance(hw, active, nonzero)
-        rows.append({"config": config_path.name, "columns": c, "rows": hw.rows,
-                     **perf, "below_paper_2_19_ms": perf["latency_ms_at_clock"] < PAPER_MS,
-                     "spike_rate": [float(r.spk.mean()) for r in ref.layers if r.spk is not None]})
+    for dataflow in DATAFLOWS:
+        for c in columns:
+            hw = HardwareParams.from_artifact(artifact, dataclasses.replace(
+                config.array, columns=c, dataflow=dataflow))
+            perf = performance(hw, active, nonzero)
+            rows.append({"config": config_path.name, "dataflow": dataflow, "columns": c,
+                         "rows": hw.rows, "weight_read_ports": read_ports(hw), **perf,
+                         "below_paper_2_19_ms": perf["latency_ms_at_clock"] < PAPER_MS,
+                         "spike_rate": [float(r.spk.mean()) for r in ref.layers
+                                        if r.spk is not None]})
     return rows, artifact, xq, ref
 
 

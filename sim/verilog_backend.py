@@ -1,9 +1,10 @@
 """Run the generated Verilog on Icarus or Verilator through the cocotb harness.
 
-The design and the harness are regenerated from the artifact on every call; the runner
-caches the simulator build by content, so a second call with the same design only
-simulates. Inputs go in as ``vectors.hex``, results come back as ``results.hex`` and
-``counters.hex``: nothing crosses the Python boundary per cycle.
+The design comes from the generator's content-keyed cache
+(:func:`spinal_hw.generate.generated`) and the runner caches the simulator build by
+content, so a second call with the same design only simulates. Inputs go in as
+``vectors.hex``, results come back as ``results.hex`` and ``counters.hex``: nothing
+crosses the Python boundary per cycle.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 from quantize.artifact import Artifact
 from spinal_hw.config import ArrayConfig
 from spinal_hw.errors import SimulatorError
-from spinal_hw.generate import TOP, generate
+from spinal_hw.generate import TOP, generated
 
 from . import runner
 from .harness import KNOBS, counter_layout, render_harness
@@ -71,14 +72,15 @@ def prepare(artifact: Artifact, simulator: str, capacity: int, *,
     if simulator not in SIMULATORS:
         raise SimulatorError(f"unknown simulator {simulator!r} (expected one of {SIMULATORS})")
     work = Path(work_dir) if work_dir else Path(tempfile.mkdtemp(prefix="spinal-rtl-"))
+    design, info = generated(artifact, array)
     gen = work / "rtl"
-    info = generate(artifact, gen, array)
+    gen.mkdir(parents=True, exist_ok=True)
     (gen / "spinal_tb.v").write_text(render_harness(info, capacity))
     # The harness clocks itself with a delay loop, which Verilator runs in --timing mode.
     extra = ("--timing",) if simulator == "verilator" else ()
     if simulator == "verilator" and not optimize:
         extra += ("-CFLAGS", "-O0")
-    built = runner.build([gen / f"{TOP}.v", gen / "spinal_tb.v"], "spinal_tb",
+    built = runner.build([design / f"{TOP}.v", gen / "spinal_tb.v"], "spinal_tb",
                          simulator=simulator, timeout_s=timeout_s, build_args=extra,
                          waves=waves)
     return Prepared(info, built, work, capacity)

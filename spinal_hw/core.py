@@ -1,19 +1,28 @@
 """The spinal accelerator: PE array, neuron units, spike detection and the layer sequencer.
 
-Schedule of one inference (``docs/architecture.md``; :mod:`spinal_hw.cycle_model` counts it):
+Schedule of one inference (``docs/architecture.md``; :mod:`spinal_hw.cycle_model` counts it).
+Two engines run concurrently: the front (the main FSM) accumulates a tile and feeds the
+neuron units; the back engine drains the units and writes the tile back while the front
+accumulates the next tile.
 
 ``LOAD``     the host streams ``T x d_in`` input words, token-major (not counted in ``cycles``)
 per layer:
-``LAYER``    1 cycle: select the layer, take the spike detector's list and sums, clear it
+``LAYER``    1 cycle: select the layer, take the spike detector's lists and sums, clear it
 ``GAIN``     LayerNorm layers: ``G[t]`` from the table (``T + 1`` cycles) or, for residual
              counts, from the gain unit (``T x (GainUnit.cycles + 1)`` cycles)
 per tile of ``columns`` neurons:
-``TILE``     1 cycle: clear the accumulators, address the tile's constants
-``ACC``      ``n_active + ACC_DRAIN`` cycles: one active input per cycle, its ``columns``
-             weights from one memory row reused by all ``T`` rows
-``NEU``      ``T + NeuronUnit.LATENCY`` cycles: the neuron units walk the time steps
-``WB``       ``cols + 1`` cycles: write each neuron's spike train (or action) back, one per
-             cycle, through the spike detector
+``TILE``     1 cycle: clear the accumulators
+``ACC``      ``n + ACC_DRAIN`` cycles, one input per cycle and row: ``n`` is ``d_in`` (input
+             layer), the inputs active in the window (broadcast: one weight row serves all
+             ``T`` rows) or the longest per-step list (row parallel: each row reads its own)
+``NEU_WAIT`` until the back engine is idle, then 1 cycle: take the tile's constants
+``NEU``      ``T`` cycles: one time step per cycle into the neuron units
+back engine, per tile:
+``DRAIN``    ``NeuronUnit.LATENCY`` cycles: the units' last results land
+``WB``       ``cols + 1`` cycles: each neuron's spike train (or action) written back, one
+             per cycle, through the spike detector
+per layer again:
+``FLUSH``    until the back engine is idle, then 1 cycle
 ``OUTPUT``   the host takes ``T x d_out`` action words (not counted)
 """
 
@@ -65,7 +74,8 @@ class SpinalAccelerator(wiring.Component):
         Saturation counts per layer.
     sat_output : Out(32)
 
-    Throughput: one inference at a time; latency is ``cycles`` plus the I/O words.
+    Throughput: one inference at a time; latency is ``cycles`` plus the I/O words. The
+    ``array.dataflow`` of the config picks the broadcast or row-parallel array feed.
     """
 
     ACC_DRAIN = 2
@@ -238,7 +248,14 @@ class SpinalAccelerator(wiring.Component):
         tile = Signal.like(k_tiles)
         tile_wrow = Signal.like(k_wbase)  # weight row of input 0 of this tile
         tile_base = Signal(range(max(lay.tiles for lay in layers) * C + 1))
+        ntile_base = Signal.like(tile_base)
+        ncols = Signal(range(C + 1))
+        bcount = Signal(range(max(C, NeuronUnit.LATENCY) + 2))
+        back_idle, back_start, neu_load = Signal(), Signal(), Signal()
         cols = Signal(range(C + 1))
+        # The tile in the neuron units and write-back (the back engine) while the front
+        # accumulates the next one.
+        ntile = Signal.like(k_tiles)
         cur_len = Signal(unsigned(idx_bits))
         row_len = [Signal(unsigned(idx_bits), name=f"row_len_{t}") for t in range(lanes_n)]
         cur_s1 = Array(Signal(unsigned(s1_bits), name=f"cur_s1_{t}") for t in range(T))
@@ -267,8 +284,10 @@ class SpinalAccelerator(wiring.Component):
             m.d.comb += n_act.eq(Mux(k_first, k_n_in, longest))
         else:
             m.d.comb += n_act.eq(Mux(k_first, k_n_in, cur_len))
+        # The constants follow the back engine's tile; the cycle it takes a new tile (the
+        # engine idle) they switch a cycle early, so that its first step sees them.
         for port in const_r.values():
-            m.d.comb += port.addr.eq(k_cbase + tile)
+            m.d.comb += port.addr.eq(k_cbase + Mux(neu_load, tile, ntile))
         cvals = {name: lanes(port.data, signed(bits) if name not in ("beta",) else
                              unsigned(bits), C)
                  for (name, bits), port in zip(const_fields.items(), const_r.values(),
@@ -348,7 +367,7 @@ class SpinalAccelerator(wiring.Component):
             ]
         col_ok = [Signal(name=f"col_ok_{c}") for c in range(C)]
         for c in range(C):
-            m.d.comb += col_ok[c].eq(c < cols)
+            m.d.comb += col_ok[c].eq(c < ncols)
         with m.If(units[0].out_valid):
             m.d.sync += out_t.eq(out_t + 1)
             for c, unit in enumerate(units):
@@ -367,9 +386,9 @@ class SpinalAccelerator(wiring.Component):
         wb_issue = Signal()
         wb_v = Signal()
         wb_c = Signal(range(C + 1))
-        m.d.sync += [wb_v.eq(wb_issue), wb_c.eq(count)]
+        m.d.sync += [wb_v.eq(wb_issue), wb_c.eq(bcount)]
         for b in range(2):
-            m.d.comb += ybuf_old[b].addr.eq(tile_base + count)
+            m.d.comb += ybuf_old[b].addr.eq(ntile_base + bcount)
         old = lanes(Mux(par, ybuf_old[0].data, ybuf_old[1].data), unsigned(yb), T)
         spk_sel = Signal(T)
         m.d.comb += spk_sel.eq(Array(spk_reg)[wb_c])
@@ -377,7 +396,7 @@ class SpinalAccelerator(wiring.Component):
         for t in range(T):
             m.d.comb += new_word[t].eq(Mux(k_res_add, old[t], 0) + spk_sel[t])
         wb_index = Signal(unsigned(idx_bits))
-        m.d.comb += wb_index.eq(tile_base + wb_c)
+        m.d.comb += wb_index.eq(ntile_base + wb_c)
         det_valid = wb_v & k_lif
         m.d.comb += [
             det.valid.eq(det_valid), det.index.eq(wb_index), det.word.eq(new_word),
@@ -493,30 +512,40 @@ class SpinalAccelerator(wiring.Component):
                 m.d.comb += [counting.eq(1), self.busy.eq(1), issue.eq(count < n_act)]
                 m.d.sync += count.eq(count + 1)
                 with m.If(count == n_act + self.ACC_DRAIN - 1):
-                    m.d.sync += [count.eq(0), out_t.eq(0)]
+                    m.d.sync += count.eq(0)
+                    m.next = "NEU_WAIT"
+            with m.State("NEU_WAIT"):
+                # The units and the write-back registers still serve the previous tile.
+                m.d.comb += [counting.eq(1), self.busy.eq(1)]
+                with m.If(back_idle):
+                    m.d.comb += neu_load.eq(1)
+                    m.d.sync += [ntile.eq(tile), ntile_base.eq(tile_base), ncols.eq(cols),
+                                 count.eq(0), out_t.eq(0)]
                     m.next = "NEU"
             with m.State("NEU"):
-                m.d.comb += [counting.eq(1), self.busy.eq(1), nu_issue.eq(count < T),
+                m.d.comb += [counting.eq(1), self.busy.eq(1), nu_issue.eq(1),
                              t_issue.eq(count)]
                 m.d.sync += count.eq(count + 1)
-                with m.If(count == T + NeuronUnit.LATENCY - 1):
+                with m.If(count == T - 1):
+                    # The accumulators are read: the next tile may clear and refill them
+                    # while the back engine drains the units and writes this tile back.
+                    m.d.comb += back_start.eq(1)
                     m.d.sync += count.eq(0)
-                    m.next = "WB"
-            with m.State("WB"):
-                m.d.comb += [counting.eq(1), self.busy.eq(1), wb_issue.eq(count < cols)]
-                m.d.sync += count.eq(count + 1)
-                with m.If(count == cols):
-                    m.d.sync += [count.eq(0), tile.eq(tile + 1), tile_wrow.eq(tile_wrow + k_n_in),
-                                 tile_base.eq(tile_base + C)]
                     with m.If(tile == k_tiles - 1):
-                        with m.If(layer == n_layers - 1):
-                            m.d.sync += [o_t.eq(0), o_k.eq(0)]
-                            m.next = "OUTPUT"
-                        with m.Else():
-                            m.d.sync += layer.eq(layer + 1)
-                            m.next = "LAYER"
+                        m.next = "FLUSH"
                     with m.Else():
+                        m.d.sync += [tile.eq(tile + 1), tile_wrow.eq(tile_wrow + k_n_in),
+                                     tile_base.eq(tile_base + C)]
                         m.next = "TILE"
+            with m.State("FLUSH"):
+                m.d.comb += [counting.eq(1), self.busy.eq(1)]
+                with m.If(back_idle):
+                    with m.If(layer == n_layers - 1):
+                        m.d.sync += [o_t.eq(0), o_k.eq(0)]
+                        m.next = "OUTPUT"
+                    with m.Else():
+                        m.d.sync += layer.eq(layer + 1)
+                        m.next = "LAYER"
             with m.State("OUTPUT"):
                 m.d.comb += [self.busy.eq(1), self.actions.valid.eq(1),
                              self.actions.payload.eq(out_reg[o_t][o_k])]
@@ -528,4 +557,22 @@ class SpinalAccelerator(wiring.Component):
                         with m.If(o_t == T - 1):
                             m.d.sync += self.done.eq(1)
                             m.next = "LOAD"
+
+        # ---- back engine: drain the neuron units, then write the tile back ----------------
+        with m.FSM(name="back"):
+            with m.State("IDLE"):
+                m.d.comb += back_idle.eq(1)
+                with m.If(back_start):
+                    m.d.sync += bcount.eq(0)
+                    m.next = "DRAIN"
+            with m.State("DRAIN"):
+                m.d.sync += bcount.eq(bcount + 1)
+                with m.If(bcount == NeuronUnit.LATENCY - 1):
+                    m.d.sync += bcount.eq(0)
+                    m.next = "WB"
+            with m.State("WB"):
+                m.d.comb += wb_issue.eq(bcount < ncols)
+                m.d.sync += bcount.eq(bcount + 1)
+                with m.If(bcount == ncols):
+                    m.next = "IDLE"
         return m

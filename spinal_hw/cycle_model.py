@@ -73,11 +73,22 @@ def layer_cycles(hw: HardwareParams, layer: LayerHW, active_inputs: int,
                  nonzero=None) -> int:
     """Compute cycles of one layer with ``active_inputs`` inputs active in the window (and,
     for the row-parallel dataflow, ``nonzero[t]`` inputs non-zero at step ``t``)."""
-    n = issue_cycles(hw, layer, active_inputs, nonzero)
-    c = hw.array.columns
-    tiles = sum(1 + n + SpinalAccelerator.ACC_DRAIN + hw.rows + NeuronUnit.LATENCY
-                + layer.columns_in_tile(k, c) + 1 for k in range(layer.tiles))
-    return 1 + _gain_cycles(hw, layer) + tiles
+    acc = issue_cycles(hw, layer, active_inputs, nonzero) + SpinalAccelerator.ACC_DRAIN
+    c, T = hw.array.columns, hw.rows
+    # Two engines: the front clears, accumulates, waits for the back engine, then feeds
+    # the neuron units T steps; the back engine drains the units and writes the tile back
+    # while the front accumulates the next tile. ``end`` is the cycle after a tile's last
+    # step enters the units; the back engine is busy [end, end + back).
+    start = 1 + _gain_cycles(hw, layer)          # LAYER and GAIN
+    end = back = None
+    for k in range(layer.tiles):
+        acc_done = start + 1 + acc                 # TILE, ACC
+        # NEU_WAIT takes one cycle once the back engine is idle, then T steps.
+        take = acc_done if end is None else max(acc_done, end + back)
+        end = take + 1 + T
+        back = NeuronUnit.LATENCY + layer.columns_in_tile(k, c) + 1
+        start = end                                # the next TILE
+    return end + back + 1                          # FLUSH ends once the back engine is idle
 
 
 def layer_cycle_table(hw: HardwareParams, active_inputs: np.ndarray,

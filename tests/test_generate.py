@@ -73,3 +73,24 @@ def test_unbuildable_designs_fail_before_writing(tmp_path):
     with pytest.raises(ConfigError, match=r"numerics.input_bits \(2\) must hold a residual"):
         generate(artifact, tmp_path / "out", ArrayConfig(columns=2))
     assert not (tmp_path / "out").exists()
+
+
+def test_generation_cache_is_keyed_by_the_design(tmp_path, monkeypatch):
+    from spinal_hw.generate import design_key, generated
+
+    monkeypatch.setenv("SPINAL_GEN_CACHE", str(tmp_path / "cache"))
+    net = NetworkConfig(d_in=4, hidden=5, blocks=1, integrator=4, d_out=2, timesteps=2)
+    _, artifact = quantised(net, 1)
+    _, other = quantised(net, 2)
+    wide = ArrayConfig(columns=4)
+    first, info = generated(artifact)
+    again, _ = generated(artifact)
+    assert first == again and info["parameters"]["columns"] == artifact.config.array.columns
+    # The cached design is what generate() writes.
+    generate(artifact, tmp_path / "direct")
+    assert (first / f"{TOP}.v").read_bytes() == (tmp_path / "direct" / f"{TOP}.v").read_bytes()
+    keys = {design_key(artifact), design_key(other), design_key(artifact, wide),
+            design_key(artifact, ArrayConfig(columns=4, dataflow="row_parallel"))}
+    assert len(keys) == 4
+    assert generated(artifact, wide)[0] != first
+    assert len(list((tmp_path / "cache").iterdir())) == 2

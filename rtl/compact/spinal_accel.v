@@ -42,57 +42,57 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   input signed [7:0] tokens__payload;
   wire signed [7:0] tokens__payload;
   wire [4:0] \$1 ;
-  wire [7:0] \$10 ;
-  reg [23:0] \$100 ;
-  reg [23:0] \$101 ;
-  reg [23:0] \$102 ;
+  wire [5:0] \$10 ;
+  wire \$100 ;
+  wire \$101 ;
+  wire \$102 ;
   reg [23:0] \$103 ;
-  wire \$104 ;
-  wire \$105 ;
-  wire \$106 ;
-  wire \$107 ;
+  reg [23:0] \$104 ;
+  reg [23:0] \$105 ;
+  reg [23:0] \$106 ;
+  reg [23:0] \$107 ;
   wire \$108 ;
   wire \$109 ;
-  wire [7:0] \$11 ;
+  wire [3:0] \$11 ;
   wire \$110 ;
   wire \$111 ;
-  wire [32:0] \$112 ;
-  wire [32:0] \$113 ;
-  wire [7:0] \$114 ;
-  wire [7:0] \$115 ;
+  wire \$112 ;
+  wire \$113 ;
+  wire \$114 ;
+  wire \$115 ;
   wire \$116 ;
   wire \$117 ;
-  wire [1:0] \$118 ;
-  wire [7:0] \$119 ;
-  wire [7:0] \$12 ;
-  wire [7:0] \$120 ;
-  wire \$121 ;
-  wire \$122 ;
-  wire [2:0] \$123 ;
+  wire \$118 ;
+  wire \$119 ;
+  wire [5:0] \$12 ;
+  wire \$120 ;
+  wire [32:0] \$121 ;
+  wire [32:0] \$122 ;
+  wire [7:0] \$123 ;
   wire [7:0] \$124 ;
-  wire [7:0] \$125 ;
+  wire \$125 ;
   wire \$126 ;
-  wire \$127 ;
-  wire [3:0] \$128 ;
+  wire [1:0] \$127 ;
+  wire [7:0] \$128 ;
   wire [7:0] \$129 ;
   wire [7:0] \$13 ;
-  wire [7:0] \$130 ;
+  wire \$130 ;
   wire \$131 ;
-  wire \$132 ;
-  wire [4:0] \$133 ;
-  wire [9:0] \$134 ;
-  wire [32:0] \$135 ;
-  wire [3:0] \$136 ;
-  wire \$137 ;
-  wire \$138 ;
-  wire \$139 ;
-  wire [7:0] \$14 ;
+  wire [2:0] \$132 ;
+  wire [7:0] \$133 ;
+  wire [7:0] \$134 ;
+  wire \$135 ;
+  wire \$136 ;
+  wire [3:0] \$137 ;
+  wire [7:0] \$138 ;
+  wire [7:0] \$139 ;
+  wire [12:0] \$14 ;
   wire \$140 ;
   wire \$141 ;
-  wire \$142 ;
-  wire \$143 ;
-  wire \$144 ;
-  wire \$145 ;
+  wire [4:0] \$142 ;
+  wire [9:0] \$143 ;
+  wire [32:0] \$144 ;
+  wire [3:0] \$145 ;
   wire \$146 ;
   wire \$147 ;
   wire \$148 ;
@@ -130,7 +130,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \$177 ;
   wire \$178 ;
   wire \$179 ;
-  wire [8:0] \$18 ;
+  wire [7:0] \$18 ;
   wire \$180 ;
   wire \$181 ;
   wire \$182 ;
@@ -141,7 +141,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \$187 ;
   wire \$188 ;
   wire \$189 ;
-  wire [8:0] \$19 ;
+  wire [7:0] \$19 ;
   wire \$190 ;
   wire \$191 ;
   wire \$192 ;
@@ -155,240 +155,240 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \$2 ;
   wire [7:0] \$20 ;
   wire \$200 ;
-  wire [31:0] \$201 ;
+  wire \$201 ;
   wire \$202 ;
-  wire [1:0] \$203 ;
+  wire \$203 ;
   wire \$204 ;
-  wire [2:0] \$205 ;
+  wire \$205 ;
   wire \$206 ;
-  wire [3:0] \$207 ;
+  wire \$207 ;
   wire \$208 ;
-  wire [4:0] \$209 ;
-  wire [1:0] \$21 ;
-  wire \$210 ;
-  wire [5:0] \$211 ;
-  wire \$212 ;
-  wire [6:0] \$213 ;
-  wire \$214 ;
-  wire [7:0] \$215 ;
-  wire \$216 ;
-  wire [8:0] \$217 ;
-  wire \$218 ;
-  wire [9:0] \$219 ;
-  wire [2:0] \$22 ;
-  wire \$220 ;
-  wire [10:0] \$221 ;
-  wire \$222 ;
-  wire [11:0] \$223 ;
-  wire \$224 ;
-  wire [12:0] \$225 ;
-  wire \$226 ;
-  wire [13:0] \$227 ;
-  wire \$228 ;
-  wire [14:0] \$229 ;
-  wire [7:0] \$23 ;
-  wire \$230 ;
-  wire [15:0] \$231 ;
-  wire \$232 ;
-  wire [16:0] \$233 ;
-  wire [32:0] \$234 ;
-  wire [31:0] \$235 ;
-  wire \$236 ;
-  wire [1:0] \$237 ;
-  wire \$238 ;
-  wire [2:0] \$239 ;
-  wire [1:0] \$24 ;
-  wire \$240 ;
-  wire [3:0] \$241 ;
-  wire \$242 ;
-  wire [4:0] \$243 ;
-  wire \$244 ;
-  wire [5:0] \$245 ;
-  wire \$246 ;
-  wire [6:0] \$247 ;
-  wire \$248 ;
-  wire [7:0] \$249 ;
-  wire [2:0] \$25 ;
-  wire \$250 ;
-  wire [8:0] \$251 ;
-  wire \$252 ;
-  wire [9:0] \$253 ;
-  wire \$254 ;
-  wire [10:0] \$255 ;
-  wire \$256 ;
-  wire [11:0] \$257 ;
-  wire \$258 ;
-  wire [12:0] \$259 ;
-  wire [7:0] \$26 ;
-  wire \$260 ;
-  wire [13:0] \$261 ;
-  wire \$262 ;
-  wire [14:0] \$263 ;
-  wire \$264 ;
-  wire [15:0] \$265 ;
-  wire \$266 ;
-  wire [16:0] \$267 ;
-  wire [32:0] \$268 ;
+  wire \$209 ;
+  wire [7:0] \$21 ;
+  wire [31:0] \$210 ;
+  wire \$211 ;
+  wire [1:0] \$212 ;
+  wire \$213 ;
+  wire [2:0] \$214 ;
+  wire \$215 ;
+  wire [3:0] \$216 ;
+  wire \$217 ;
+  wire [4:0] \$218 ;
+  wire \$219 ;
+  wire [7:0] \$22 ;
+  wire [5:0] \$220 ;
+  wire \$221 ;
+  wire [6:0] \$222 ;
+  wire \$223 ;
+  wire [7:0] \$224 ;
+  wire \$225 ;
+  wire [8:0] \$226 ;
+  wire \$227 ;
+  wire [9:0] \$228 ;
+  wire \$229 ;
+  wire [8:0] \$23 ;
+  wire [10:0] \$230 ;
+  wire \$231 ;
+  wire [11:0] \$232 ;
+  wire \$233 ;
+  wire [12:0] \$234 ;
+  wire \$235 ;
+  wire [13:0] \$236 ;
+  wire \$237 ;
+  wire [14:0] \$238 ;
+  wire \$239 ;
+  wire [8:0] \$24 ;
+  wire [15:0] \$240 ;
+  wire \$241 ;
+  wire [16:0] \$242 ;
+  wire [32:0] \$243 ;
+  wire [31:0] \$244 ;
+  wire \$245 ;
+  wire [1:0] \$246 ;
+  wire \$247 ;
+  wire [2:0] \$248 ;
+  wire \$249 ;
+  wire [7:0] \$25 ;
+  wire [3:0] \$250 ;
+  wire \$251 ;
+  wire [4:0] \$252 ;
+  wire \$253 ;
+  wire [5:0] \$254 ;
+  wire \$255 ;
+  wire [6:0] \$256 ;
+  wire \$257 ;
+  wire [7:0] \$258 ;
+  wire \$259 ;
+  wire [1:0] \$26 ;
+  wire [8:0] \$260 ;
+  wire \$261 ;
+  wire [9:0] \$262 ;
+  wire \$263 ;
+  wire [10:0] \$264 ;
+  wire \$265 ;
+  wire [11:0] \$266 ;
+  wire \$267 ;
+  wire [12:0] \$268 ;
   wire \$269 ;
-  wire [1:0] \$27 ;
-  wire \$270 ;
-  wire [1:0] \$271 ;
-  wire [2:0] \$272 ;
-  wire [3:0] \$273 ;
-  wire [4:0] \$274 ;
-  wire [32:0] \$275 ;
-  wire \$276 ;
-  wire [7:0] \$277 ;
-  wire [7:0] \$278 ;
+  wire [2:0] \$27 ;
+  wire [13:0] \$270 ;
+  wire \$271 ;
+  wire [14:0] \$272 ;
+  wire \$273 ;
+  wire [15:0] \$274 ;
+  wire \$275 ;
+  wire [16:0] \$276 ;
+  wire [32:0] \$277 ;
+  wire \$278 ;
   wire \$279 ;
-  wire [2:0] \$28 ;
-  wire [3:0] \$280 ;
-  wire \$281 ;
-  wire \$282 ;
-  wire [8:0] \$283 ;
-  wire [8:0] \$284 ;
+  wire [7:0] \$28 ;
+  wire [1:0] \$280 ;
+  wire [2:0] \$281 ;
+  wire [3:0] \$282 ;
+  wire [4:0] \$283 ;
+  wire [32:0] \$284 ;
   wire \$285 ;
-  wire [8:0] \$286 ;
-  wire [33:0] \$287 ;
-  wire [8:0] \$288 ;
-  wire [8:0] \$289 ;
-  wire [7:0] \$29 ;
-  wire [9:0] \$290 ;
+  wire [7:0] \$286 ;
+  wire [7:0] \$287 ;
+  wire \$288 ;
+  wire [3:0] \$289 ;
+  wire [1:0] \$29 ;
+  wire \$290 ;
   wire \$291 ;
   wire [8:0] \$292 ;
-  wire \$293 ;
-  wire [8:0] \$294 ;
-  wire \$295 ;
-  wire [4:0] \$296 ;
-  wire [12:0] \$297 ;
+  wire [8:0] \$293 ;
+  wire \$294 ;
+  wire [8:0] \$295 ;
+  wire [33:0] \$296 ;
+  wire [8:0] \$297 ;
   wire [8:0] \$298 ;
-  wire [4:0] \$299 ;
-  wire [5:0] \$3 ;
-  wire [1:0] \$30 ;
+  wire [9:0] \$299 ;
+  wire [3:0] \$3 ;
+  wire [2:0] \$30 ;
   wire \$300 ;
-  wire \$301 ;
-  wire [2:0] \$302 ;
-  wire \$303 ;
-  wire [3:0] \$304 ;
-  wire [3:0] \$305 ;
-  wire \$306 ;
-  wire [3:0] \$307 ;
+  wire [8:0] \$301 ;
+  wire \$302 ;
+  wire [4:0] \$303 ;
+  wire \$304 ;
+  wire [4:0] \$305 ;
+  wire [12:0] \$306 ;
+  wire [8:0] \$307 ;
   wire \$308 ;
-  reg \$309 ;
-  wire [2:0] \$31 ;
-  reg [31:0] \$310 ;
-  reg \$311 ;
-  reg \$312 ;
-  reg [7:0] \$313 ;
-  reg [31:0] \$314 ;
-  reg [31:0] \$315 ;
-  reg [2:0] \$316 ;
-  reg [3:0] \$317 ;
-  reg [23:0] \$318 ;
-  reg [23:0] \$319 ;
-  wire [8:0] \$32 ;
-  reg [23:0] \$320 ;
-  reg [23:0] \$321 ;
-  reg [3:0] \$322 ;
-  reg [23:0] \$323 ;
-  reg [23:0] \$324 ;
-  reg [23:0] \$325 ;
-  reg [23:0] \$326 ;
-  reg [3:0] \$327 ;
-  reg [23:0] \$328 ;
+  wire [2:0] \$309 ;
+  wire [7:0] \$31 ;
+  wire \$310 ;
+  wire [3:0] \$311 ;
+  wire [3:0] \$312 ;
+  wire \$313 ;
+  wire [3:0] \$314 ;
+  wire \$315 ;
+  wire [5:0] \$316 ;
+  wire \$317 ;
+  wire [5:0] \$318 ;
+  wire \$319 ;
+  wire [1:0] \$32 ;
+  reg \$320 ;
+  reg [31:0] \$321 ;
+  reg \$322 ;
+  reg \$323 ;
+  reg [7:0] \$324 ;
+  reg [31:0] \$325 ;
+  reg [31:0] \$326 ;
+  reg [2:0] \$327 ;
+  reg [3:0] \$328 ;
   reg [23:0] \$329 ;
-  wire \$33 ;
+  wire [2:0] \$33 ;
   reg [23:0] \$330 ;
   reg [23:0] \$331 ;
-  reg [3:0] \$332 ;
-  reg [23:0] \$333 ;
+  reg [23:0] \$332 ;
+  reg [3:0] \$333 ;
   reg [23:0] \$334 ;
   reg [23:0] \$335 ;
   reg [23:0] \$336 ;
-  reg [3:0] \$337 ;
-  reg [23:0] \$338 ;
+  reg [23:0] \$337 ;
+  reg [3:0] \$338 ;
   reg [23:0] \$339 ;
-  wire \$34 ;
+  wire [7:0] \$34 ;
   reg [23:0] \$340 ;
   reg [23:0] \$341 ;
-  reg [3:0] \$342 ;
-  reg [23:0] \$343 ;
+  reg [23:0] \$342 ;
+  reg [3:0] \$343 ;
   reg [23:0] \$344 ;
   reg [23:0] \$345 ;
   reg [23:0] \$346 ;
-  reg [3:0] \$347 ;
-  reg [23:0] \$348 ;
+  reg [23:0] \$347 ;
+  reg [3:0] \$348 ;
   reg [23:0] \$349 ;
-  wire \$35 ;
+  wire [1:0] \$35 ;
   reg [23:0] \$350 ;
   reg [23:0] \$351 ;
-  reg [3:0] \$352 ;
-  reg [23:0] \$353 ;
+  reg [23:0] \$352 ;
+  reg [3:0] \$353 ;
   reg [23:0] \$354 ;
   reg [23:0] \$355 ;
   reg [23:0] \$356 ;
-  reg [3:0] \$357 ;
-  reg [23:0] \$358 ;
+  reg [23:0] \$357 ;
+  reg [3:0] \$358 ;
   reg [23:0] \$359 ;
-  wire \$36 ;
+  wire [2:0] \$36 ;
   reg [23:0] \$360 ;
   reg [23:0] \$361 ;
-  reg [3:0] \$362 ;
-  reg [23:0] \$363 ;
+  reg [23:0] \$362 ;
+  reg [3:0] \$363 ;
   reg [23:0] \$364 ;
   reg [23:0] \$365 ;
   reg [23:0] \$366 ;
-  reg [3:0] \$367 ;
-  reg [23:0] \$368 ;
+  reg [23:0] \$367 ;
+  reg [3:0] \$368 ;
   reg [23:0] \$369 ;
-  wire \$37 ;
+  wire [8:0] \$37 ;
   reg [23:0] \$370 ;
   reg [23:0] \$371 ;
-  reg [3:0] \$372 ;
-  reg [23:0] \$373 ;
+  reg [23:0] \$372 ;
+  reg [3:0] \$373 ;
   reg [23:0] \$374 ;
   reg [23:0] \$375 ;
   reg [23:0] \$376 ;
-  reg [3:0] \$377 ;
-  reg [23:0] \$378 ;
+  reg [23:0] \$377 ;
+  reg [3:0] \$378 ;
   reg [23:0] \$379 ;
   wire \$38 ;
   reg [23:0] \$380 ;
   reg [23:0] \$381 ;
-  reg [3:0] \$382 ;
-  reg [23:0] \$383 ;
+  reg [23:0] \$382 ;
+  reg [3:0] \$383 ;
   reg [23:0] \$384 ;
   reg [23:0] \$385 ;
   reg [23:0] \$386 ;
-  reg [3:0] \$387 ;
-  reg [23:0] \$388 ;
+  reg [23:0] \$387 ;
+  reg [3:0] \$388 ;
   reg [23:0] \$389 ;
   wire \$39 ;
   reg [23:0] \$390 ;
   reg [23:0] \$391 ;
-  reg [3:0] \$392 ;
-  reg [23:0] \$393 ;
+  reg [23:0] \$392 ;
+  reg [3:0] \$393 ;
   reg [23:0] \$394 ;
   reg [23:0] \$395 ;
   reg [23:0] \$396 ;
-  reg [127:0] \$397 ;
-  reg [127:0] \$398 ;
-  reg \$399 ;
+  reg [23:0] \$397 ;
+  reg [3:0] \$398 ;
+  reg [23:0] \$399 ;
   wire [5:0] \$4 ;
   wire \$40 ;
-  reg [4:0] \$400 ;
+  reg [23:0] \$400 ;
   reg [23:0] \$401 ;
   reg [23:0] \$402 ;
-  reg [23:0] \$403 ;
+  reg [3:0] \$403 ;
   reg [23:0] \$404 ;
   reg [23:0] \$405 ;
   reg [23:0] \$406 ;
   reg [23:0] \$407 ;
-  reg [23:0] \$408 ;
-  reg [23:0] \$409 ;
-  wire [24:0] \$41 ;
-  reg [23:0] \$410 ;
-  reg [23:0] \$411 ;
+  reg [127:0] \$408 ;
+  reg [127:0] \$409 ;
+  wire \$41 ;
+  reg \$410 ;
+  reg [4:0] \$411 ;
   reg [23:0] \$412 ;
   reg [23:0] \$413 ;
   reg [23:0] \$414 ;
@@ -408,7 +408,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   reg [23:0] \$427 ;
   reg [23:0] \$428 ;
   reg [23:0] \$429 ;
-  wire [24:0] \$43 ;
+  wire \$43 ;
   reg [23:0] \$430 ;
   reg [23:0] \$431 ;
   reg [23:0] \$432 ;
@@ -447,146 +447,164 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   reg [23:0] \$462 ;
   reg [23:0] \$463 ;
   reg [23:0] \$464 ;
-  reg [31:0] \$465 ;
-  reg [6:0] \$466 ;
-  reg [2:0] \$467 ;
-  reg [1:0] \$468 ;
-  reg [31:0] \$469 ;
+  reg [23:0] \$465 ;
+  reg [23:0] \$466 ;
+  reg [23:0] \$467 ;
+  reg [23:0] \$468 ;
+  reg [23:0] \$469 ;
   wire \$47 ;
-  reg [383:0] \$470 ;
-  reg [2:0] \$471 ;
-  reg [7:0] \$472 ;
-  reg [3:0] \$473 ;
-  reg [11:0] \$474 ;
-  reg [7:0] \$475 ;
-  reg [7:0] \$476 ;
-  reg \$477 ;
-  reg [8:0] \$478 ;
-  reg [10:0] \$479 ;
+  reg [23:0] \$470 ;
+  reg [23:0] \$471 ;
+  reg [23:0] \$472 ;
+  reg [23:0] \$473 ;
+  reg [23:0] \$474 ;
+  reg [23:0] \$475 ;
+  reg [31:0] \$476 ;
+  reg [6:0] \$477 ;
+  reg [2:0] \$478 ;
+  reg [1:0] \$479 ;
   wire [24:0] \$48 ;
-  reg [8:0] \$480 ;
-  reg [10:0] \$481 ;
-  reg [8:0] \$482 ;
-  reg [10:0] \$483 ;
-  reg [8:0] \$484 ;
-  reg [10:0] \$485 ;
-  reg [15:0] \$486 ;
-  reg [15:0] \$487 ;
-  reg [15:0] \$488 ;
-  reg [15:0] \$489 ;
+  reg [31:0] \$480 ;
+  reg [383:0] \$481 ;
+  reg [3:0] \$482 ;
+  reg [7:0] \$483 ;
+  reg [3:0] \$484 ;
+  reg [11:0] \$485 ;
+  reg [7:0] \$486 ;
+  reg [7:0] \$487 ;
+  reg \$488 ;
+  reg [8:0] \$489 ;
   wire \$49 ;
-  reg [2:0] \$490 ;
-  reg [2:0] \$491 ;
-  wire [5:0] \$5 ;
-  wire [24:0] \$50 ;
+  reg [10:0] \$490 ;
+  reg [8:0] \$491 ;
+  reg [10:0] \$492 ;
+  reg [8:0] \$493 ;
+  reg [10:0] \$494 ;
+  reg [8:0] \$495 ;
+  reg [10:0] \$496 ;
+  reg [15:0] \$497 ;
+  reg [15:0] \$498 ;
+  reg [15:0] \$499 ;
+  wire [3:0] \$5 ;
+  wire \$50 ;
+  reg [15:0] \$500 ;
+  reg [3:0] \$501 ;
+  reg [7:0] \$502 ;
+  reg [4:0] \$503 ;
+  reg [2:0] \$504 ;
+  reg [2:0] \$505 ;
+  reg [4:0] \$506 ;
+  reg [1:0] \$507 ;
   wire [24:0] \$51 ;
-  wire [24:0] \$52 ;
+  wire \$52 ;
   wire [24:0] \$53 ;
   wire \$54 ;
   wire [24:0] \$55 ;
-  wire \$56 ;
-  wire \$57 ;
+  wire [24:0] \$56 ;
+  wire [24:0] \$57 ;
   wire [24:0] \$58 ;
   wire \$59 ;
   wire [5:0] \$6 ;
   wire [24:0] \$60 ;
   wire \$61 ;
-  wire [24:0] \$62 ;
+  wire \$62 ;
   wire [24:0] \$63 ;
-  wire [24:0] \$64 ;
+  wire \$64 ;
   wire [24:0] \$65 ;
   wire \$66 ;
   wire [24:0] \$67 ;
-  wire \$68 ;
-  wire \$69 ;
-  wire [5:0] \$7 ;
+  wire [24:0] \$68 ;
+  wire [24:0] \$69 ;
+  wire [3:0] \$7 ;
   wire [24:0] \$70 ;
   wire \$71 ;
   wire [24:0] \$72 ;
   wire \$73 ;
-  wire [24:0] \$74 ;
+  wire \$74 ;
   wire [24:0] \$75 ;
-  wire [24:0] \$76 ;
+  wire \$76 ;
   wire [24:0] \$77 ;
   wire \$78 ;
-  wire [7:0] \$786 ;
   wire [24:0] \$79 ;
-  wire [7:0] \$8 ;
-  wire \$80 ;
-  wire \$81 ;
+  wire [5:0] \$8 ;
+  wire [24:0] \$80 ;
+  wire [24:0] \$81 ;
+  wire [7:0] \$811 ;
   wire [24:0] \$82 ;
-  wire [7:0] \$822 ;
   wire \$83 ;
   wire [24:0] \$84 ;
+  wire [7:0] \$847 ;
   wire \$85 ;
-  wire [24:0] \$86 ;
+  wire \$86 ;
   wire [24:0] \$87 ;
-  wire [24:0] \$88 ;
-  reg [8:0] \$89 ;
-  wire [12:0] \$9 ;
-  wire [9:0] \$90 ;
-  wire [7:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire \$94 ;
-  wire \$95 ;
-  wire \$96 ;
+  wire \$88 ;
+  wire [24:0] \$89 ;
+  wire [3:0] \$9 ;
+  wire \$90 ;
+  wire [24:0] \$91 ;
+  wire [24:0] \$92 ;
+  wire [24:0] \$93 ;
+  reg [8:0] \$94 ;
+  wire [9:0] \$95 ;
+  wire [7:0] \$96 ;
   wire \$97 ;
   wire \$98 ;
-  reg [23:0] \$99 ;
-  reg \$signal  = 1'h0;
+  wire \$99 ;
+  reg \$signal ;
+  reg \$signal$440 ;
+  reg \$signal$477  = 1'h0;
   wire [4:0] \$signature__addr ;
-  wire [6:0] \$signature__addr$301 ;
-  wire [6:0] \$signature__addr$303 ;
-  wire [6:0] \$signature__addr$331 ;
-  wire [6:0] \$signature__addr$334 ;
-  wire [6:0] \$signature__addr$340 ;
-  wire [6:0] \$signature__addr$343 ;
-  wire [4:0] \$signature__addr$38 ;
-  wire [4:0] \$signature__addr$39 ;
+  wire [6:0] \$signature__addr$304 ;
+  wire [6:0] \$signature__addr$307 ;
+  wire [6:0] \$signature__addr$335 ;
+  wire [6:0] \$signature__addr$338 ;
+  wire [6:0] \$signature__addr$344 ;
+  wire [6:0] \$signature__addr$347 ;
   wire [4:0] \$signature__addr$40 ;
   wire [4:0] \$signature__addr$41 ;
-  wire [6:0] \$signature__addr$42 ;
+  wire [4:0] \$signature__addr$42 ;
+  wire [4:0] \$signature__addr$43 ;
   wire [6:0] \$signature__addr$44 ;
-  wire [11:0] \$signature__addr$50 ;
-  wire [6:0] \$signature__addr$52 ;
-  wire [6:0] \$signature__addr$53 ;
+  wire [6:0] \$signature__addr$46 ;
+  wire [11:0] \$signature__addr$52 ;
+  wire [6:0] \$signature__addr$54 ;
+  wire [6:0] \$signature__addr$55 ;
   wire [7:0] \$signature__data ;
-  wire [7:0] \$signature__data$323 ;
-  wire [7:0] \$signature__data$324 ;
-  wire [7:0] \$signature__data$332 ;
+  wire [7:0] \$signature__data$327 ;
+  wire [7:0] \$signature__data$328 ;
   wire [7:0] \$signature__data$336 ;
-  wire [7:0] \$signature__data$341 ;
-  wire [7:0] \$signature__data$344 ;
-  wire [383:0] \$signature__data$415 ;
-  wire [7:0] \$signature__data$47 ;
-  wire [7:0] \$signature__data$55 ;
-  wire [7:0] \$signature__data$56 ;
-  wire [127:0] \$signature__data$59 ;
-  wire [351:0] \$signature__data$80 ;
-  wire [383:0] \$signature__data$82 ;
-  wire [207:0] \$signature__data$84 ;
-  wire [383:0] \$signature__data$86 ;
+  wire [7:0] \$signature__data$340 ;
+  wire [7:0] \$signature__data$345 ;
+  wire [7:0] \$signature__data$348 ;
+  wire [383:0] \$signature__data$419 ;
+  wire [7:0] \$signature__data$49 ;
+  wire [7:0] \$signature__data$57 ;
+  wire [7:0] \$signature__data$58 ;
+  wire [127:0] \$signature__data$61 ;
+  wire [351:0] \$signature__data$82 ;
+  wire [383:0] \$signature__data$84 ;
+  wire [207:0] \$signature__data$86 ;
+  wire [383:0] \$signature__data$88 ;
   wire \$signature__en ;
-  wire \$signature__en$338 ;
   wire \$signature__en$342 ;
-  wire \$signature__en$345 ;
+  wire \$signature__en$346 ;
+  wire \$signature__en$349 ;
   reg signed [21:0] a;
-  reg signed [21:0] \a$105 ;
-  reg signed [21:0] \a$118 ;
-  reg signed [21:0] \a$131 ;
-  reg signed [21:0] \a$144 ;
-  reg signed [21:0] \a$157 ;
-  reg signed [21:0] \a$170 ;
-  reg signed [21:0] \a$183 ;
-  reg signed [21:0] \a$196 ;
-  reg signed [21:0] \a$209 ;
-  reg signed [21:0] \a$222 ;
-  reg signed [21:0] \a$235 ;
-  reg signed [21:0] \a$248 ;
-  reg signed [21:0] \a$261 ;
-  reg signed [21:0] \a$274 ;
-  reg signed [21:0] \a$92 ;
+  reg signed [21:0] \a$107 ;
+  reg signed [21:0] \a$120 ;
+  reg signed [21:0] \a$133 ;
+  reg signed [21:0] \a$146 ;
+  reg signed [21:0] \a$159 ;
+  reg signed [21:0] \a$172 ;
+  reg signed [21:0] \a$185 ;
+  reg signed [21:0] \a$198 ;
+  reg signed [21:0] \a$211 ;
+  reg signed [21:0] \a$224 ;
+  reg signed [21:0] \a$237 ;
+  reg signed [21:0] \a$250 ;
+  reg signed [21:0] \a$263 ;
+  reg signed [21:0] \a$276 ;
+  reg signed [21:0] \a$94 ;
   wire [1407:0] acc;
   wire signed [21:0] \acc[0] ;
   wire signed [21:0] \acc[10] ;
@@ -660,40 +678,42 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   reg signed [23:0] act2_sat;
   reg act3_hit;
   reg signed [23:0] act3_sat;
+  reg [1:0] back_state = 2'h0;
+  reg [4:0] bcount = 5'h00;
   wire [12:0] beta;
-  wire [12:0] \beta$111 ;
-  wire [12:0] \beta$124 ;
-  wire [12:0] \beta$137 ;
-  wire [12:0] \beta$150 ;
-  wire [12:0] \beta$163 ;
-  wire [12:0] \beta$176 ;
-  wire [12:0] \beta$189 ;
-  wire [12:0] \beta$202 ;
-  wire [12:0] \beta$215 ;
-  wire [12:0] \beta$228 ;
-  wire [12:0] \beta$241 ;
-  wire [12:0] \beta$254 ;
-  wire [12:0] \beta$267 ;
-  wire [12:0] \beta$280 ;
-  wire [12:0] \beta$98 ;
+  wire [12:0] \beta$100 ;
+  wire [12:0] \beta$113 ;
+  wire [12:0] \beta$126 ;
+  wire [12:0] \beta$139 ;
+  wire [12:0] \beta$152 ;
+  wire [12:0] \beta$165 ;
+  wire [12:0] \beta$178 ;
+  wire [12:0] \beta$191 ;
+  wire [12:0] \beta$204 ;
+  wire [12:0] \beta$217 ;
+  wire [12:0] \beta$230 ;
+  wire [12:0] \beta$243 ;
+  wire [12:0] \beta$256 ;
+  wire [12:0] \beta$269 ;
+  wire [12:0] \beta$282 ;
   wire signed [23:0] bias;
-  wire signed [23:0] \bias$110 ;
-  wire signed [23:0] \bias$123 ;
-  wire signed [23:0] \bias$136 ;
-  wire signed [23:0] \bias$149 ;
-  wire signed [23:0] \bias$162 ;
-  wire signed [23:0] \bias$175 ;
-  wire signed [23:0] \bias$188 ;
-  wire signed [23:0] \bias$201 ;
-  wire signed [23:0] \bias$214 ;
-  wire signed [23:0] \bias$227 ;
-  wire signed [23:0] \bias$240 ;
-  wire signed [23:0] \bias$253 ;
-  wire signed [23:0] \bias$266 ;
-  wire signed [23:0] \bias$279 ;
-  wire signed [23:0] \bias$97 ;
+  wire signed [23:0] \bias$112 ;
+  wire signed [23:0] \bias$125 ;
+  wire signed [23:0] \bias$138 ;
+  wire signed [23:0] \bias$151 ;
+  wire signed [23:0] \bias$164 ;
+  wire signed [23:0] \bias$177 ;
+  wire signed [23:0] \bias$190 ;
+  wire signed [23:0] \bias$203 ;
+  wire signed [23:0] \bias$216 ;
+  wire signed [23:0] \bias$229 ;
+  wire signed [23:0] \bias$242 ;
+  wire signed [23:0] \bias$255 ;
+  wire signed [23:0] \bias$268 ;
+  wire signed [23:0] \bias$281 ;
+  wire signed [23:0] \bias$99 ;
   reg clear;
-  reg \clear$433 ;
+  reg \clear$437 ;
   wire col_ok_0;
   wire col_ok_1;
   wire col_ok_10;
@@ -724,38 +744,38 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   reg [10:0] cur_s2_3 = 11'h000;
   wire [3:0] en;
   wire first;
-  wire \first$104 ;
-  wire \first$117 ;
-  wire \first$130 ;
-  wire \first$143 ;
-  wire \first$156 ;
-  wire \first$169 ;
-  wire \first$182 ;
-  wire \first$195 ;
-  wire \first$208 ;
-  wire \first$221 ;
-  wire \first$234 ;
-  wire \first$247 ;
-  wire \first$260 ;
-  wire \first$273 ;
-  wire \first$91 ;
-  reg [2:0] fsm_state = 3'h0;
+  wire \first$106 ;
+  wire \first$119 ;
+  wire \first$132 ;
+  wire \first$145 ;
+  wire \first$158 ;
+  wire \first$171 ;
+  wire \first$184 ;
+  wire \first$197 ;
+  wire \first$210 ;
+  wire \first$223 ;
+  wire \first$236 ;
+  wire \first$249 ;
+  wire \first$262 ;
+  wire \first$275 ;
+  wire \first$93 ;
+  reg [3:0] fsm_state = 4'h0;
   reg [15:0] g;
-  reg [15:0] \g$107 ;
-  reg [15:0] \g$120 ;
-  reg [15:0] \g$133 ;
-  reg [15:0] \g$146 ;
-  reg [15:0] \g$159 ;
-  reg [15:0] \g$172 ;
-  reg [15:0] \g$185 ;
-  reg [15:0] \g$198 ;
-  reg [15:0] \g$211 ;
-  reg [15:0] \g$224 ;
-  reg [15:0] \g$237 ;
-  reg [15:0] \g$250 ;
-  reg [15:0] \g$263 ;
-  reg [15:0] \g$276 ;
-  reg [15:0] \g$94 ;
+  reg [15:0] \g$109 ;
+  reg [15:0] \g$122 ;
+  reg [15:0] \g$135 ;
+  reg [15:0] \g$148 ;
+  reg [15:0] \g$161 ;
+  reg [15:0] \g$174 ;
+  reg [15:0] \g$187 ;
+  reg [15:0] \g$200 ;
+  reg [15:0] \g$213 ;
+  reg [15:0] \g$226 ;
+  reg [15:0] \g$239 ;
+  reg [15:0] \g$252 ;
+  reg [15:0] \g$265 ;
+  reg [15:0] \g$278 ;
+  reg [15:0] \g$96 ;
   reg [15:0] g_0 = 16'h0000;
   reg [15:0] g_1 = 16'h0000;
   reg [15:0] g_2 = 16'h0000;
@@ -789,42 +809,42 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   reg [1:0] layer = 2'h0;
   wire [7:0] length;
   wire lif;
-  wire \lif$101 ;
-  wire \lif$114 ;
-  wire \lif$127 ;
-  wire \lif$140 ;
-  wire \lif$153 ;
-  wire \lif$166 ;
-  wire \lif$179 ;
-  wire \lif$192 ;
-  wire \lif$205 ;
-  wire \lif$218 ;
-  wire \lif$231 ;
-  wire \lif$244 ;
-  wire \lif$257 ;
-  wire \lif$270 ;
-  wire \lif$283 ;
+  wire \lif$103 ;
+  wire \lif$116 ;
+  wire \lif$129 ;
+  wire \lif$142 ;
+  wire \lif$155 ;
+  wire \lif$168 ;
+  wire \lif$181 ;
+  wire \lif$194 ;
+  wire \lif$207 ;
+  wire \lif$220 ;
+  wire \lif$233 ;
+  wire \lif$246 ;
+  wire \lif$259 ;
+  wire \lif$272 ;
+  wire \lif$285 ;
   wire [7:0] list_addr;
   wire [7:0] list_data;
   wire list_en;
   reg [6:0] load_j = 7'h00;
   reg [2:0] load_t = 3'h0;
   wire signed [23:0] mem;
-  wire signed [23:0] \mem$476 ;
-  wire signed [23:0] \mem$478 ;
-  wire signed [23:0] \mem$480 ;
-  wire signed [23:0] \mem$482 ;
-  wire signed [23:0] \mem$484 ;
-  wire signed [23:0] \mem$486 ;
-  wire signed [23:0] \mem$488 ;
-  wire signed [23:0] \mem$490 ;
-  wire signed [23:0] \mem$492 ;
-  wire signed [23:0] \mem$494 ;
-  wire signed [23:0] \mem$496 ;
-  wire signed [23:0] \mem$498 ;
-  wire signed [23:0] \mem$500 ;
-  wire signed [23:0] \mem$502 ;
-  wire signed [23:0] \mem$504 ;
+  wire signed [23:0] \mem$483 ;
+  wire signed [23:0] \mem$485 ;
+  wire signed [23:0] \mem$487 ;
+  wire signed [23:0] \mem$489 ;
+  wire signed [23:0] \mem$491 ;
+  wire signed [23:0] \mem$493 ;
+  wire signed [23:0] \mem$495 ;
+  wire signed [23:0] \mem$497 ;
+  wire signed [23:0] \mem$499 ;
+  wire signed [23:0] \mem$501 ;
+  wire signed [23:0] \mem$503 ;
+  wire signed [23:0] \mem$505 ;
+  wire signed [23:0] \mem$507 ;
+  wire signed [23:0] \mem$509 ;
+  wire signed [23:0] \mem$511 ;
   reg signed [23:0] mem_sel_0;
   reg signed [23:0] mem_sel_1;
   reg signed [23:0] mem_sel_2;
@@ -894,43 +914,47 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   reg signed [23:0] memout_9_2 = 24'h000000;
   reg signed [23:0] memout_9_3 = 24'h000000;
   wire [7:0] n;
-  wire [7:0] \n$108 ;
-  wire [7:0] \n$121 ;
-  wire [7:0] \n$134 ;
-  wire [7:0] \n$147 ;
-  wire [7:0] \n$160 ;
-  wire [7:0] \n$173 ;
-  wire [7:0] \n$186 ;
-  wire [7:0] \n$199 ;
-  wire [7:0] \n$212 ;
-  wire [7:0] \n$225 ;
-  wire [7:0] \n$238 ;
-  wire [7:0] \n$251 ;
-  wire [7:0] \n$264 ;
-  wire [7:0] \n$277 ;
-  wire [7:0] \n$95 ;
+  wire [7:0] \n$110 ;
+  wire [7:0] \n$123 ;
+  wire [7:0] \n$136 ;
+  wire [7:0] \n$149 ;
+  wire [7:0] \n$162 ;
+  wire [7:0] \n$175 ;
+  wire [7:0] \n$188 ;
+  wire [7:0] \n$201 ;
+  wire [7:0] \n$214 ;
+  wire [7:0] \n$227 ;
+  wire [7:0] \n$240 ;
+  wire [7:0] \n$253 ;
+  wire [7:0] \n$266 ;
+  wire [7:0] \n$279 ;
+  wire [7:0] \n$97 ;
   wire [7:0] n_act;
+  reg [4:0] ncols = 5'h00;
+  reg neu_load;
   wire [7:0] new_word;
   wire [1:0] \new_word[0] ;
   wire [1:0] \new_word[1] ;
   wire [1:0] \new_word[2] ;
   wire [1:0] \new_word[3] ;
   wire norm;
-  wire \norm$100 ;
-  wire \norm$113 ;
-  wire \norm$126 ;
-  wire \norm$139 ;
-  wire \norm$152 ;
-  wire \norm$165 ;
-  wire \norm$178 ;
-  wire \norm$191 ;
-  wire \norm$204 ;
-  wire \norm$217 ;
-  wire \norm$230 ;
-  wire \norm$243 ;
-  wire \norm$256 ;
-  wire \norm$269 ;
-  wire \norm$282 ;
+  wire \norm$102 ;
+  wire \norm$115 ;
+  wire \norm$128 ;
+  wire \norm$141 ;
+  wire \norm$154 ;
+  wire \norm$167 ;
+  wire \norm$180 ;
+  wire \norm$193 ;
+  wire \norm$206 ;
+  wire \norm$219 ;
+  wire \norm$232 ;
+  wire \norm$245 ;
+  wire \norm$258 ;
+  wire \norm$271 ;
+  wire \norm$284 ;
+  reg [3:0] ntile = 4'h0;
+  reg [7:0] ntile_base = 8'h00;
   wire nu_issue;
   reg [2:0] o_k = 3'h0;
   reg [2:0] o_t = 3'h0;
@@ -1007,58 +1031,58 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   reg [2:0] out_t = 3'h0;
   wire out_valid;
   wire [3:0] prod_shift;
-  wire [3:0] \prod_shift$102 ;
-  wire [3:0] \prod_shift$115 ;
-  wire [3:0] \prod_shift$128 ;
-  wire [3:0] \prod_shift$141 ;
-  wire [3:0] \prod_shift$154 ;
-  wire [3:0] \prod_shift$167 ;
-  wire [3:0] \prod_shift$180 ;
-  wire [3:0] \prod_shift$193 ;
-  wire [3:0] \prod_shift$206 ;
-  wire [3:0] \prod_shift$219 ;
-  wire [3:0] \prod_shift$232 ;
-  wire [3:0] \prod_shift$245 ;
-  wire [3:0] \prod_shift$258 ;
-  wire [3:0] \prod_shift$271 ;
-  wire [3:0] \prod_shift$284 ;
+  wire [3:0] \prod_shift$104 ;
+  wire [3:0] \prod_shift$117 ;
+  wire [3:0] \prod_shift$130 ;
+  wire [3:0] \prod_shift$143 ;
+  wire [3:0] \prod_shift$156 ;
+  wire [3:0] \prod_shift$169 ;
+  wire [3:0] \prod_shift$182 ;
+  wire [3:0] \prod_shift$195 ;
+  wire [3:0] \prod_shift$208 ;
+  wire [3:0] \prod_shift$221 ;
+  wire [3:0] \prod_shift$234 ;
+  wire [3:0] \prod_shift$247 ;
+  wire [3:0] \prod_shift$260 ;
+  wire [3:0] \prod_shift$273 ;
+  wire [3:0] \prod_shift$286 ;
   wire signed [21:0] rowsum;
-  wire signed [21:0] \rowsum$109 ;
-  wire signed [21:0] \rowsum$122 ;
-  wire signed [21:0] \rowsum$135 ;
-  wire signed [21:0] \rowsum$148 ;
-  wire signed [21:0] \rowsum$161 ;
-  wire signed [21:0] \rowsum$174 ;
-  wire signed [21:0] \rowsum$187 ;
-  wire signed [21:0] \rowsum$200 ;
-  wire signed [21:0] \rowsum$213 ;
-  wire signed [21:0] \rowsum$226 ;
-  wire signed [21:0] \rowsum$239 ;
-  wire signed [21:0] \rowsum$252 ;
-  wire signed [21:0] \rowsum$265 ;
-  wire signed [21:0] \rowsum$278 ;
-  wire signed [21:0] \rowsum$96 ;
+  wire signed [21:0] \rowsum$111 ;
+  wire signed [21:0] \rowsum$124 ;
+  wire signed [21:0] \rowsum$137 ;
+  wire signed [21:0] \rowsum$150 ;
+  wire signed [21:0] \rowsum$163 ;
+  wire signed [21:0] \rowsum$176 ;
+  wire signed [21:0] \rowsum$189 ;
+  wire signed [21:0] \rowsum$202 ;
+  wire signed [21:0] \rowsum$215 ;
+  wire signed [21:0] \rowsum$228 ;
+  wire signed [21:0] \rowsum$241 ;
+  wire signed [21:0] \rowsum$254 ;
+  wire signed [21:0] \rowsum$267 ;
+  wire signed [21:0] \rowsum$280 ;
+  wire signed [21:0] \rowsum$98 ;
   reg [8:0] s1;
-  reg [8:0] \s1$106 ;
-  reg [8:0] \s1$119 ;
-  reg [8:0] \s1$132 ;
-  reg [8:0] \s1$145 ;
-  reg [8:0] \s1$158 ;
-  reg [8:0] \s1$171 ;
-  reg [8:0] \s1$184 ;
-  reg [8:0] \s1$197 ;
-  reg [8:0] \s1$210 ;
-  reg [8:0] \s1$223 ;
-  reg [8:0] \s1$236 ;
-  reg [8:0] \s1$249 ;
-  reg [8:0] \s1$262 ;
-  reg [8:0] \s1$275 ;
-  wire [35:0] \s1$571 ;
-  wire [8:0] \s1$571[0] ;
-  wire [8:0] \s1$571[1] ;
-  wire [8:0] \s1$571[2] ;
-  wire [8:0] \s1$571[3] ;
-  reg [8:0] \s1$93 ;
+  reg [8:0] \s1$108 ;
+  reg [8:0] \s1$121 ;
+  reg [8:0] \s1$134 ;
+  reg [8:0] \s1$147 ;
+  reg [8:0] \s1$160 ;
+  reg [8:0] \s1$173 ;
+  reg [8:0] \s1$186 ;
+  reg [8:0] \s1$199 ;
+  reg [8:0] \s1$212 ;
+  reg [8:0] \s1$225 ;
+  reg [8:0] \s1$238 ;
+  reg [8:0] \s1$251 ;
+  reg [8:0] \s1$264 ;
+  reg [8:0] \s1$277 ;
+  wire [35:0] \s1$579 ;
+  wire [8:0] \s1$579[0] ;
+  wire [8:0] \s1$579[1] ;
+  wire [8:0] \s1$579[2] ;
+  wire [8:0] \s1$579[3] ;
+  reg [8:0] \s1$95 ;
   wire [43:0] s2;
   wire [10:0] \s2[0] ;
   wire [10:0] \s2[1] ;
@@ -1069,13 +1093,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [31:0] \sat_current[2] ;
   wire [31:0] \sat_current[3] ;
   wire sat_mem;
-  wire \sat_mem$522 ;
-  wire \sat_mem$523 ;
-  wire \sat_mem$524 ;
-  wire \sat_mem$525 ;
-  wire \sat_mem$526 ;
-  wire \sat_mem$527 ;
-  wire \sat_mem$528 ;
   wire \sat_mem$529 ;
   wire \sat_mem$530 ;
   wire \sat_mem$531 ;
@@ -1084,18 +1101,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \sat_mem$534 ;
   wire \sat_mem$535 ;
   wire \sat_mem$536 ;
+  wire \sat_mem$537 ;
+  wire \sat_mem$538 ;
+  wire \sat_mem$539 ;
+  wire \sat_mem$540 ;
+  wire \sat_mem$541 ;
+  wire \sat_mem$542 ;
+  wire \sat_mem$543 ;
   wire [31:0] \sat_membrane[0] ;
   wire [31:0] \sat_membrane[1] ;
   wire [31:0] \sat_membrane[2] ;
   wire [31:0] \sat_membrane[3] ;
   wire sat_z;
-  wire \sat_z$506 ;
-  wire \sat_z$507 ;
-  wire \sat_z$508 ;
-  wire \sat_z$509 ;
-  wire \sat_z$510 ;
-  wire \sat_z$511 ;
-  wire \sat_z$512 ;
   wire \sat_z$513 ;
   wire \sat_z$514 ;
   wire \sat_z$515 ;
@@ -1104,6 +1121,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \sat_z$518 ;
   wire \sat_z$519 ;
   wire \sat_z$520 ;
+  wire \sat_z$521 ;
+  wire \sat_z$522 ;
+  wire \sat_z$523 ;
+  wire \sat_z$524 ;
+  wire \sat_z$525 ;
+  wire \sat_z$526 ;
+  wire \sat_z$527 ;
   wire [127:0] spike_count;
   wire [31:0] \spike_count[0] ;
   wire [31:0] \spike_count[1] ;
@@ -1123,21 +1147,21 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [31:0] \spike_counts[9] ;
   wire [3:0] spikes;
   wire spk;
-  wire \spk$475 ;
-  wire \spk$477 ;
-  wire \spk$479 ;
-  wire \spk$481 ;
-  wire \spk$483 ;
-  wire \spk$485 ;
-  wire \spk$487 ;
-  wire \spk$489 ;
-  wire \spk$491 ;
-  wire \spk$493 ;
-  wire \spk$495 ;
-  wire \spk$497 ;
-  wire \spk$499 ;
-  wire \spk$501 ;
-  wire \spk$503 ;
+  wire \spk$482 ;
+  wire \spk$484 ;
+  wire \spk$486 ;
+  wire \spk$488 ;
+  wire \spk$490 ;
+  wire \spk$492 ;
+  wire \spk$494 ;
+  wire \spk$496 ;
+  wire \spk$498 ;
+  wire \spk$500 ;
+  wire \spk$502 ;
+  wire \spk$504 ;
+  wire \spk$506 ;
+  wire \spk$508 ;
+  wire \spk$510 ;
   reg [3:0] spk_0 = 4'h0;
   reg [3:0] spk_1 = 4'h0;
   reg [3:0] spk_10 = 4'h0;
@@ -1157,42 +1181,42 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   reg [3:0] spk_sel;
   reg [1:0] t_issue;
   wire signed [23:0] threshold;
-  wire signed [23:0] \threshold$112 ;
-  wire signed [23:0] \threshold$125 ;
-  wire signed [23:0] \threshold$138 ;
-  wire signed [23:0] \threshold$151 ;
-  wire signed [23:0] \threshold$164 ;
-  wire signed [23:0] \threshold$177 ;
-  wire signed [23:0] \threshold$190 ;
-  wire signed [23:0] \threshold$203 ;
-  wire signed [23:0] \threshold$216 ;
-  wire signed [23:0] \threshold$229 ;
-  wire signed [23:0] \threshold$242 ;
-  wire signed [23:0] \threshold$255 ;
-  wire signed [23:0] \threshold$268 ;
-  wire signed [23:0] \threshold$281 ;
-  wire signed [23:0] \threshold$99 ;
+  wire signed [23:0] \threshold$101 ;
+  wire signed [23:0] \threshold$114 ;
+  wire signed [23:0] \threshold$127 ;
+  wire signed [23:0] \threshold$140 ;
+  wire signed [23:0] \threshold$153 ;
+  wire signed [23:0] \threshold$166 ;
+  wire signed [23:0] \threshold$179 ;
+  wire signed [23:0] \threshold$192 ;
+  wire signed [23:0] \threshold$205 ;
+  wire signed [23:0] \threshold$218 ;
+  wire signed [23:0] \threshold$231 ;
+  wire signed [23:0] \threshold$244 ;
+  wire signed [23:0] \threshold$257 ;
+  wire signed [23:0] \threshold$270 ;
+  wire signed [23:0] \threshold$283 ;
   reg [3:0] tile = 4'h0;
   reg [7:0] tile_base = 8'h00;
   reg [11:0] tile_wrow = 12'h000;
   reg v2 = 1'h0;
   reg valid;
-  wire \valid$103 ;
-  wire \valid$116 ;
-  wire \valid$129 ;
-  wire \valid$142 ;
-  wire \valid$155 ;
-  wire \valid$168 ;
-  wire \valid$181 ;
-  wire \valid$194 ;
-  wire \valid$207 ;
-  wire \valid$220 ;
-  wire \valid$233 ;
-  wire \valid$246 ;
-  wire \valid$259 ;
-  wire \valid$272 ;
-  wire \valid$326 ;
-  wire \valid$90 ;
+  wire \valid$105 ;
+  wire \valid$118 ;
+  wire \valid$131 ;
+  wire \valid$144 ;
+  wire \valid$157 ;
+  wire \valid$170 ;
+  wire \valid$183 ;
+  wire \valid$196 ;
+  wire \valid$209 ;
+  wire \valid$222 ;
+  wire \valid$235 ;
+  wire \valid$248 ;
+  wire \valid$261 ;
+  wire \valid$274 ;
+  wire \valid$330 ;
+  wire \valid$92 ;
   reg [4:0] wb_c = 5'h00;
   wire [7:0] wb_index;
   reg wb_issue;
@@ -1301,9 +1325,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   reg [207:0] _0_;
   always @(posedge clk) begin
-    _0_ <= c_beta[\$4 [4:0]];
+    _0_ <= c_beta[\$6 [4:0]];
   end
-  assign \$signature__data$84  = _0_;
+  assign \$signature__data$86  = _0_;
   reg [383:0] c_bias [24:0];
   initial begin
     c_bias[0] = 384'hfffd10ffffcdfff937ffefc600074afff2360005f0fff610000d0a000421fff4aafffa98fff4fd0002880007acffff6c;
@@ -1334,9 +1358,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   reg [383:0] _1_;
   always @(posedge clk) begin
-    _1_ <= c_bias[\$3 [4:0]];
+    _1_ <= c_bias[\$4 [4:0]];
   end
-  assign \$signature__data$82  = _1_;
+  assign \$signature__data$84  = _1_;
   reg [383:0] c_out_bias [24:0];
   initial begin
     c_out_bias[0] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
@@ -1367,9 +1391,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   reg [383:0] _2_;
   always @(posedge clk) begin
-    _2_ <= c_out_bias[\$7 [4:0]];
+    _2_ <= c_out_bias[\$12 [4:0]];
   end
-  assign \$signature__data$415  = _2_;
+  assign \$signature__data$419  = _2_;
   reg [351:0] c_rowsum [24:0];
   initial begin
     c_rowsum[0] = 352'h0000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
@@ -1400,9 +1424,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   reg [351:0] _3_;
   always @(posedge clk) begin
-    _3_ <= c_rowsum[\$6 [4:0]];
+    _3_ <= c_rowsum[\$10 [4:0]];
   end
-  assign \$signature__data$80  = _3_;
+  assign \$signature__data$82  = _3_;
   reg [383:0] c_threshold [24:0];
   initial begin
     c_threshold[0] = 384'h003f6400632c00341400748b003bcb0028ed0080460044cd0025380004b100053e00444d007fb90034bb0083f90068ce;
@@ -1433,9 +1457,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   reg [383:0] _4_;
   always @(posedge clk) begin
-    _4_ <= c_threshold[\$5 [4:0]];
+    _4_ <= c_threshold[\$8 [4:0]];
   end
-  assign \$signature__data$86  = _4_;
+  assign \$signature__data$88  = _4_;
   reg [15:0] gains [386:0];
   initial begin
     gains[0] = 16'hffff;
@@ -1828,7 +1852,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   reg [15:0] _5_;
   always @(posedge clk) begin
-    _5_ <= gains[\$90 [8:0]];
+    _5_ <= gains[\$95 [8:0]];
   end
   assign g_r__data = _5_;
   reg [31:0] in_buf [63:0];
@@ -2045,14 +2069,14 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     list0[127] = 8'h00;
   end
   always @(posedge clk) begin
-    if (\$signature__en$338 )
-      list0[list_addr[6:0]] <= \$32 [7:0];
+    if (\$signature__en$342 )
+      list0[list_addr[6:0]] <= \$37 [7:0];
   end
   reg [7:0] _7_;
   always @(posedge clk) begin
     _7_ <= list0[count[6:0]];
   end
-  assign \$signature__data$47  = _7_;
+  assign \$signature__data$49  = _7_;
   reg [7:0] list1 [127:0];
   initial begin
     list1[0] = 8'h00;
@@ -2185,8 +2209,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     list1[127] = 8'h00;
   end
   always @(posedge clk) begin
-    if (\$signature__en$345 )
-      list1[list_addr[6:0]] <= \$32 [7:0];
+    if (\$signature__en$349 )
+      list1[list_addr[6:0]] <= \$37 [7:0];
   end
   reg [7:0] _8_;
   always @(posedge clk) begin
@@ -4886,9 +4910,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   reg [127:0] _9_;
   always @(posedge clk) begin
-    _9_ <= weights[\$9 [11:0]];
+    _9_ <= weights[\$14 [11:0]];
   end
-  assign \$signature__data$59  = _9_;
+  assign \$signature__data$61  = _9_;
   reg [7:0] ybuf0 [127:0];
   initial begin
     ybuf0[0] = 8'h00;
@@ -5022,16 +5046,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @(posedge clk) begin
     if (\$signature__en )
-      ybuf0[\$32 [6:0]] <= new_word;
+      ybuf0[\$37 [6:0]] <= new_word;
   end
   reg [7:0] _10_;
   reg [7:0] _11_;
   always @(posedge clk) begin
-    _10_ <= ybuf0[\$18 [6:0]];
+    _10_ <= ybuf0[\$23 [6:0]];
     _11_ <= ybuf0[j1[6:0]];
   end
-  assign \$signature__data$324  = _10_;
-  assign \$signature__data$56  = _11_;
+  assign \$signature__data$328  = _10_;
+  assign \$signature__data$58  = _11_;
   reg [7:0] ybuf1 [127:0];
   initial begin
     ybuf1[0] = 8'h00;
@@ -5164,743 +5188,764 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     ybuf1[127] = 8'h00;
   end
   always @(posedge clk) begin
-    if (\$signature__en$342 )
-      ybuf1[\$32 [6:0]] <= new_word;
+    if (\$signature__en$346 )
+      ybuf1[\$37 [6:0]] <= new_word;
   end
   reg [7:0] _12_;
   reg [7:0] _13_;
   always @(posedge clk) begin
-    _12_ <= ybuf1[\$19 [6:0]];
+    _12_ <= ybuf1[\$24 [6:0]];
     _13_ <= ybuf1[j1[6:0]];
   end
-  assign \$signature__data$323  = _12_;
-  assign \$signature__data$55  = _13_;
+  assign \$signature__data$327  = _12_;
+  assign \$signature__data$57  = _13_;
   always @(posedge clk)
-    memout_1_1 <= \$324 ;
+    done <= \$320 ;
   always @(posedge clk)
-    memout_1_2 <= \$325 ;
+    cycles <= \$321 ;
   always @(posedge clk)
-    memout_1_3 <= \$326 ;
+    \$signal$477  <= \$322 ;
   always @(posedge clk)
-    spk_2 <= \$327 ;
+    v2 <= \$323 ;
   always @(posedge clk)
-    memout_2_0 <= \$328 ;
+    j_direct <= \$324 ;
   always @(posedge clk)
-    memout_2_1 <= \$329 ;
+    weight_reads <= \$325 ;
   always @(posedge clk)
-    memout_2_2 <= \$330 ;
+    accumulates <= \$326 ;
   always @(posedge clk)
-    memout_2_3 <= \$331 ;
+    out_t <= \$327 ;
   always @(posedge clk)
-    spk_3 <= \$332 ;
+    spk_0 <= \$328 ;
   always @(posedge clk)
-    memout_3_0 <= \$333 ;
+    memout_0_0 <= \$329 ;
   always @(posedge clk)
-    memout_3_1 <= \$334 ;
+    memout_0_1 <= \$330 ;
   always @(posedge clk)
-    memout_3_2 <= \$335 ;
+    memout_0_2 <= \$331 ;
   always @(posedge clk)
-    memout_3_3 <= \$336 ;
+    memout_0_3 <= \$332 ;
   always @(posedge clk)
-    spk_4 <= \$337 ;
+    spk_1 <= \$333 ;
   always @(posedge clk)
-    memout_4_0 <= \$338 ;
+    memout_1_0 <= \$334 ;
   always @(posedge clk)
-    memout_4_1 <= \$339 ;
+    memout_1_1 <= \$335 ;
   always @(posedge clk)
-    memout_4_2 <= \$340 ;
+    memout_1_2 <= \$336 ;
   always @(posedge clk)
-    memout_4_3 <= \$341 ;
+    memout_1_3 <= \$337 ;
   always @(posedge clk)
-    spk_5 <= \$342 ;
+    spk_2 <= \$338 ;
   always @(posedge clk)
-    memout_5_0 <= \$343 ;
+    memout_2_0 <= \$339 ;
   always @(posedge clk)
-    memout_5_1 <= \$344 ;
+    memout_2_1 <= \$340 ;
   always @(posedge clk)
-    memout_5_2 <= \$345 ;
+    memout_2_2 <= \$341 ;
   always @(posedge clk)
-    memout_5_3 <= \$346 ;
+    memout_2_3 <= \$342 ;
   always @(posedge clk)
-    spk_6 <= \$347 ;
+    spk_3 <= \$343 ;
   always @(posedge clk)
-    memout_6_0 <= \$348 ;
+    memout_3_0 <= \$344 ;
   always @(posedge clk)
-    memout_6_1 <= \$349 ;
+    memout_3_1 <= \$345 ;
   always @(posedge clk)
-    memout_6_2 <= \$350 ;
+    memout_3_2 <= \$346 ;
   always @(posedge clk)
-    memout_6_3 <= \$351 ;
+    memout_3_3 <= \$347 ;
   always @(posedge clk)
-    spk_7 <= \$352 ;
+    spk_4 <= \$348 ;
   always @(posedge clk)
-    memout_7_0 <= \$353 ;
+    memout_4_0 <= \$349 ;
   always @(posedge clk)
-    memout_7_1 <= \$354 ;
+    memout_4_1 <= \$350 ;
   always @(posedge clk)
-    memout_7_2 <= \$355 ;
+    memout_4_2 <= \$351 ;
   always @(posedge clk)
-    memout_7_3 <= \$356 ;
+    memout_4_3 <= \$352 ;
   always @(posedge clk)
-    spk_8 <= \$357 ;
+    spk_5 <= \$353 ;
   always @(posedge clk)
-    memout_8_0 <= \$358 ;
+    memout_5_0 <= \$354 ;
   always @(posedge clk)
-    memout_8_1 <= \$359 ;
+    memout_5_1 <= \$355 ;
   always @(posedge clk)
-    memout_8_2 <= \$360 ;
+    memout_5_2 <= \$356 ;
   always @(posedge clk)
-    memout_8_3 <= \$361 ;
+    memout_5_3 <= \$357 ;
   always @(posedge clk)
-    spk_9 <= \$362 ;
+    spk_6 <= \$358 ;
   always @(posedge clk)
-    memout_9_0 <= \$363 ;
+    memout_6_0 <= \$359 ;
   always @(posedge clk)
-    memout_9_1 <= \$364 ;
+    memout_6_1 <= \$360 ;
   always @(posedge clk)
-    memout_9_2 <= \$365 ;
+    memout_6_2 <= \$361 ;
   always @(posedge clk)
-    memout_9_3 <= \$366 ;
+    memout_6_3 <= \$362 ;
   always @(posedge clk)
-    spk_10 <= \$367 ;
+    spk_7 <= \$363 ;
   always @(posedge clk)
-    memout_10_0 <= \$368 ;
+    memout_7_0 <= \$364 ;
   always @(posedge clk)
-    memout_10_1 <= \$369 ;
+    memout_7_1 <= \$365 ;
   always @(posedge clk)
-    memout_10_2 <= \$370 ;
+    memout_7_2 <= \$366 ;
   always @(posedge clk)
-    memout_10_3 <= \$371 ;
+    memout_7_3 <= \$367 ;
   always @(posedge clk)
-    spk_11 <= \$372 ;
+    spk_8 <= \$368 ;
   always @(posedge clk)
-    memout_11_0 <= \$373 ;
+    memout_8_0 <= \$369 ;
   always @(posedge clk)
-    memout_11_1 <= \$374 ;
+    memout_8_1 <= \$370 ;
   always @(posedge clk)
-    memout_11_2 <= \$375 ;
+    memout_8_2 <= \$371 ;
   always @(posedge clk)
-    memout_11_3 <= \$376 ;
+    memout_8_3 <= \$372 ;
   always @(posedge clk)
-    spk_12 <= \$377 ;
+    spk_9 <= \$373 ;
   always @(posedge clk)
-    memout_12_0 <= \$378 ;
+    memout_9_0 <= \$374 ;
   always @(posedge clk)
-    memout_12_1 <= \$379 ;
+    memout_9_1 <= \$375 ;
   always @(posedge clk)
-    memout_12_2 <= \$380 ;
+    memout_9_2 <= \$376 ;
   always @(posedge clk)
-    memout_12_3 <= \$381 ;
+    memout_9_3 <= \$377 ;
   always @(posedge clk)
-    spk_13 <= \$382 ;
+    spk_10 <= \$378 ;
   always @(posedge clk)
-    memout_13_0 <= \$383 ;
+    memout_10_0 <= \$379 ;
   always @(posedge clk)
-    memout_13_1 <= \$384 ;
+    memout_10_1 <= \$380 ;
   always @(posedge clk)
-    memout_13_2 <= \$385 ;
+    memout_10_2 <= \$381 ;
   always @(posedge clk)
-    memout_13_3 <= \$386 ;
+    memout_10_3 <= \$382 ;
   always @(posedge clk)
-    spk_14 <= \$387 ;
+    spk_11 <= \$383 ;
   always @(posedge clk)
-    memout_14_0 <= \$388 ;
+    memout_11_0 <= \$384 ;
   always @(posedge clk)
-    memout_14_1 <= \$389 ;
+    memout_11_1 <= \$385 ;
   always @(posedge clk)
-    memout_14_2 <= \$390 ;
+    memout_11_2 <= \$386 ;
   always @(posedge clk)
-    memout_14_3 <= \$391 ;
+    memout_11_3 <= \$387 ;
   always @(posedge clk)
-    spk_15 <= \$392 ;
+    spk_12 <= \$388 ;
   always @(posedge clk)
-    memout_15_0 <= \$393 ;
+    memout_12_0 <= \$389 ;
   always @(posedge clk)
-    memout_15_1 <= \$394 ;
+    memout_12_1 <= \$390 ;
   always @(posedge clk)
-    memout_15_2 <= \$395 ;
+    memout_12_2 <= \$391 ;
   always @(posedge clk)
-    memout_15_3 <= \$396 ;
+    memout_12_3 <= \$392 ;
   always @(posedge clk)
-    sat_current <= \$397 ;
+    spk_13 <= \$393 ;
   always @(posedge clk)
-    sat_membrane <= \$398 ;
+    memout_13_0 <= \$394 ;
   always @(posedge clk)
-    wb_v <= \$399 ;
+    memout_13_1 <= \$395 ;
   always @(posedge clk)
-    wb_c <= \$400 ;
+    memout_13_2 <= \$396 ;
   always @(posedge clk)
-    out_0_0 <= \$401 ;
+    memout_13_3 <= \$397 ;
   always @(posedge clk)
-    out_0_1 <= \$402 ;
+    spk_14 <= \$398 ;
   always @(posedge clk)
-    out_0_2 <= \$403 ;
+    memout_14_0 <= \$399 ;
   always @(posedge clk)
-    out_0_3 <= \$404 ;
+    memout_14_1 <= \$400 ;
   always @(posedge clk)
-    out_0_4 <= \$405 ;
+    memout_14_2 <= \$401 ;
   always @(posedge clk)
-    out_0_5 <= \$406 ;
+    memout_14_3 <= \$402 ;
   always @(posedge clk)
-    out_0_6 <= \$407 ;
+    spk_15 <= \$403 ;
   always @(posedge clk)
-    out_0_7 <= \$408 ;
+    memout_15_0 <= \$404 ;
   always @(posedge clk)
-    out_0_8 <= \$409 ;
+    memout_15_1 <= \$405 ;
   always @(posedge clk)
-    out_0_9 <= \$410 ;
+    memout_15_2 <= \$406 ;
   always @(posedge clk)
-    out_0_10 <= \$411 ;
+    memout_15_3 <= \$407 ;
   always @(posedge clk)
-    out_0_11 <= \$412 ;
+    sat_current <= \$408 ;
   always @(posedge clk)
-    out_0_12 <= \$413 ;
+    sat_membrane <= \$409 ;
   always @(posedge clk)
-    out_0_13 <= \$414 ;
+    wb_v <= \$410 ;
   always @(posedge clk)
-    out_0_14 <= \$415 ;
+    wb_c <= \$411 ;
   always @(posedge clk)
-    out_0_15 <= \$416 ;
+    out_0_0 <= \$412 ;
   always @(posedge clk)
-    out_1_0 <= \$417 ;
+    out_0_1 <= \$413 ;
   always @(posedge clk)
-    out_1_1 <= \$418 ;
+    out_0_2 <= \$414 ;
   always @(posedge clk)
-    out_1_2 <= \$419 ;
+    out_0_3 <= \$415 ;
   always @(posedge clk)
-    out_1_3 <= \$420 ;
+    out_0_4 <= \$416 ;
   always @(posedge clk)
-    out_1_4 <= \$421 ;
+    out_0_5 <= \$417 ;
   always @(posedge clk)
-    out_1_5 <= \$422 ;
+    out_0_6 <= \$418 ;
   always @(posedge clk)
-    out_1_6 <= \$423 ;
+    out_0_7 <= \$419 ;
   always @(posedge clk)
-    out_1_7 <= \$424 ;
+    out_0_8 <= \$420 ;
   always @(posedge clk)
-    out_1_8 <= \$425 ;
+    out_0_9 <= \$421 ;
   always @(posedge clk)
-    out_1_9 <= \$426 ;
+    out_0_10 <= \$422 ;
   always @(posedge clk)
-    out_1_10 <= \$427 ;
+    out_0_11 <= \$423 ;
   always @(posedge clk)
-    out_1_11 <= \$428 ;
+    out_0_12 <= \$424 ;
   always @(posedge clk)
-    out_1_12 <= \$429 ;
+    out_0_13 <= \$425 ;
   always @(posedge clk)
-    out_1_13 <= \$430 ;
+    out_0_14 <= \$426 ;
   always @(posedge clk)
-    out_1_14 <= \$431 ;
+    out_0_15 <= \$427 ;
   always @(posedge clk)
-    out_1_15 <= \$432 ;
+    out_1_0 <= \$428 ;
   always @(posedge clk)
-    out_2_0 <= \$433 ;
+    out_1_1 <= \$429 ;
   always @(posedge clk)
-    out_2_1 <= \$434 ;
+    out_1_2 <= \$430 ;
   always @(posedge clk)
-    out_2_2 <= \$435 ;
+    out_1_3 <= \$431 ;
   always @(posedge clk)
-    out_2_3 <= \$436 ;
+    out_1_4 <= \$432 ;
   always @(posedge clk)
-    out_2_4 <= \$437 ;
+    out_1_5 <= \$433 ;
   always @(posedge clk)
-    out_2_5 <= \$438 ;
+    out_1_6 <= \$434 ;
   always @(posedge clk)
-    out_2_6 <= \$439 ;
+    out_1_7 <= \$435 ;
   always @(posedge clk)
-    out_2_7 <= \$440 ;
+    out_1_8 <= \$436 ;
   always @(posedge clk)
-    out_2_8 <= \$441 ;
+    out_1_9 <= \$437 ;
   always @(posedge clk)
-    out_2_9 <= \$442 ;
+    out_1_10 <= \$438 ;
   always @(posedge clk)
-    out_2_10 <= \$443 ;
+    out_1_11 <= \$439 ;
   always @(posedge clk)
-    out_2_11 <= \$444 ;
+    out_1_12 <= \$440 ;
   always @(posedge clk)
-    out_2_12 <= \$445 ;
+    out_1_13 <= \$441 ;
   always @(posedge clk)
-    out_2_13 <= \$446 ;
+    out_1_14 <= \$442 ;
   always @(posedge clk)
-    out_2_14 <= \$447 ;
+    out_1_15 <= \$443 ;
   always @(posedge clk)
-    out_2_15 <= \$448 ;
+    out_2_0 <= \$444 ;
   always @(posedge clk)
-    out_3_0 <= \$449 ;
+    out_2_1 <= \$445 ;
   always @(posedge clk)
-    out_3_1 <= \$450 ;
+    out_2_2 <= \$446 ;
   always @(posedge clk)
-    out_3_2 <= \$451 ;
+    out_2_3 <= \$447 ;
   always @(posedge clk)
-    out_3_3 <= \$452 ;
+    out_2_4 <= \$448 ;
   always @(posedge clk)
-    out_3_4 <= \$453 ;
+    out_2_5 <= \$449 ;
   always @(posedge clk)
-    out_3_5 <= \$454 ;
+    out_2_6 <= \$450 ;
   always @(posedge clk)
-    out_3_6 <= \$455 ;
+    out_2_7 <= \$451 ;
   always @(posedge clk)
-    out_3_7 <= \$456 ;
+    out_2_8 <= \$452 ;
   always @(posedge clk)
-    out_3_8 <= \$457 ;
+    out_2_9 <= \$453 ;
   always @(posedge clk)
-    out_3_9 <= \$458 ;
+    out_2_10 <= \$454 ;
   always @(posedge clk)
-    out_3_10 <= \$459 ;
+    out_2_11 <= \$455 ;
   always @(posedge clk)
-    out_3_11 <= \$460 ;
+    out_2_12 <= \$456 ;
   always @(posedge clk)
-    out_3_12 <= \$461 ;
+    out_2_13 <= \$457 ;
   always @(posedge clk)
-    out_3_13 <= \$462 ;
+    out_2_14 <= \$458 ;
   always @(posedge clk)
-    out_3_14 <= \$463 ;
+    out_2_15 <= \$459 ;
   always @(posedge clk)
-    out_3_15 <= \$464 ;
+    out_3_0 <= \$460 ;
   always @(posedge clk)
-    sat_output <= \$465 ;
+    out_3_1 <= \$461 ;
   always @(posedge clk)
-    load_j <= \$466 ;
+    out_3_2 <= \$462 ;
   always @(posedge clk)
-    load_t <= \$467 ;
+    out_3_3 <= \$463 ;
   always @(posedge clk)
-    layer <= \$468 ;
+    out_3_4 <= \$464 ;
   always @(posedge clk)
-    skipped_inputs <= \$469 ;
+    out_3_5 <= \$465 ;
   always @(posedge clk)
-    spike_counts <= \$470 ;
+    out_3_6 <= \$466 ;
   always @(posedge clk)
-    fsm_state <= \$471 ;
+    out_3_7 <= \$467 ;
   always @(posedge clk)
-    cur_len <= \$472 ;
+    out_3_8 <= \$468 ;
   always @(posedge clk)
-    tile <= \$473 ;
+    out_3_9 <= \$469 ;
   always @(posedge clk)
-    tile_wrow <= \$474 ;
+    out_3_10 <= \$470 ;
   always @(posedge clk)
-    tile_base <= \$475 ;
+    out_3_11 <= \$471 ;
   always @(posedge clk)
-    count <= \$476 ;
+    out_3_12 <= \$472 ;
   always @(posedge clk)
-    gain_started <= \$477 ;
+    out_3_13 <= \$473 ;
   always @(posedge clk)
-    cur_s1_0 <= \$478 ;
+    out_3_14 <= \$474 ;
   always @(posedge clk)
-    cur_s2_0 <= \$479 ;
+    out_3_15 <= \$475 ;
   always @(posedge clk)
-    cur_s1_1 <= \$480 ;
+    sat_output <= \$476 ;
   always @(posedge clk)
-    cur_s2_1 <= \$481 ;
+    load_j <= \$477 ;
   always @(posedge clk)
-    cur_s1_2 <= \$482 ;
+    load_t <= \$478 ;
   always @(posedge clk)
-    cur_s2_2 <= \$483 ;
+    layer <= \$479 ;
   always @(posedge clk)
-    cur_s1_3 <= \$484 ;
+    skipped_inputs <= \$480 ;
   always @(posedge clk)
-    cur_s2_3 <= \$485 ;
+    spike_counts <= \$481 ;
   always @(posedge clk)
-    g_0 <= \$486 ;
+    fsm_state <= \$482 ;
   always @(posedge clk)
-    g_1 <= \$487 ;
+    cur_len <= \$483 ;
   always @(posedge clk)
-    g_2 <= \$488 ;
+    tile <= \$484 ;
   always @(posedge clk)
-    g_3 <= \$489 ;
+    tile_wrow <= \$485 ;
   always @(posedge clk)
-    o_t <= \$490 ;
+    tile_base <= \$486 ;
   always @(posedge clk)
-    o_k <= \$491 ;
+    count <= \$487 ;
+  always @(posedge clk)
+    gain_started <= \$488 ;
+  always @(posedge clk)
+    cur_s1_0 <= \$489 ;
+  always @(posedge clk)
+    cur_s2_0 <= \$490 ;
+  always @(posedge clk)
+    cur_s1_1 <= \$491 ;
+  always @(posedge clk)
+    cur_s2_1 <= \$492 ;
+  always @(posedge clk)
+    cur_s1_2 <= \$493 ;
+  always @(posedge clk)
+    cur_s2_2 <= \$494 ;
+  always @(posedge clk)
+    cur_s1_3 <= \$495 ;
+  always @(posedge clk)
+    cur_s2_3 <= \$496 ;
+  always @(posedge clk)
+    g_0 <= \$497 ;
+  always @(posedge clk)
+    g_1 <= \$498 ;
+  always @(posedge clk)
+    g_2 <= \$499 ;
+  always @(posedge clk)
+    g_3 <= \$500 ;
+  always @(posedge clk)
+    ntile <= \$501 ;
+  always @(posedge clk)
+    ntile_base <= \$502 ;
+  always @(posedge clk)
+    ncols <= \$503 ;
+  always @(posedge clk)
+    o_t <= \$504 ;
+  always @(posedge clk)
+    o_k <= \$505 ;
+  always @(posedge clk)
+    bcount <= \$506 ;
+  always @(posedge clk)
+    back_state <= \$507 ;
   assign \$1  = k_tiles - 1'h1;
   assign \$2  = tile == \$1 ;
   assign cols = \$2  ? k_last_cols : 5'h10;
   assign n_act = k_first ? k_n_in : cur_len;
-  assign \$3  = k_cbase + tile;
-  assign \$4  = k_cbase + tile;
-  assign \$5  = k_cbase + tile;
-  assign \$6  = k_cbase + tile;
-  assign \$7  = k_cbase + tile;
-  assign \$8  = layer[0] ? \$signature__data$47  : \$signature__data ;
-  assign j1 = k_first ? j_direct : \$8 ;
-  assign \$9  = tile_wrow + j1;
-  assign \$10  = layer[0] ? \$signature__data$56  : \$signature__data$55 ;
-  assign \$11  = k_first ? in_r__data[7:0] : { 6'h00, \$10 [1:0] };
-  assign \$12  = layer[0] ? \$signature__data$56  : \$signature__data$55 ;
-  assign \$13  = k_first ? in_r__data[15:8] : { 6'h00, \$12 [3:2] };
-  assign \$14  = layer[0] ? \$signature__data$56  : \$signature__data$55 ;
-  assign \$15  = k_first ? in_r__data[23:16] : { 6'h00, \$14 [5:4] };
-  assign \$16  = layer[0] ? \$signature__data$56  : \$signature__data$55 ;
-  assign \$17  = k_first ? in_r__data[31:24] : { 6'h00, \$16 [7:6] };
+  assign \$3  = neu_load ? tile : ntile;
+  assign \$4  = k_cbase + \$3 ;
+  assign \$5  = neu_load ? tile : ntile;
+  assign \$6  = k_cbase + \$5 ;
+  assign \$7  = neu_load ? tile : ntile;
+  assign \$8  = k_cbase + \$7 ;
+  assign \$9  = neu_load ? tile : ntile;
+  assign \$10  = k_cbase + \$9 ;
+  assign \$11  = neu_load ? tile : ntile;
+  assign \$12  = k_cbase + \$11 ;
+  assign \$13  = layer[0] ? \$signature__data$49  : \$signature__data ;
+  assign j1 = k_first ? j_direct : \$13 ;
+  assign \$14  = tile_wrow + j1;
+  assign \$15  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
+  assign \$16  = k_first ? in_r__data[7:0] : { 6'h00, \$15 [1:0] };
+  assign \$17  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
+  assign \$18  = k_first ? in_r__data[15:8] : { 6'h00, \$17 [3:2] };
+  assign \$19  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
+  assign \$20  = k_first ? in_r__data[23:16] : { 6'h00, \$19 [5:4] };
+  assign \$21  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
+  assign \$22  = k_first ? in_r__data[31:24] : { 6'h00, \$21 [7:6] };
   assign first = ! t_issue;
-  assign \first$91  = ! t_issue;
-  assign \first$104  = ! t_issue;
-  assign \first$117  = ! t_issue;
-  assign \first$130  = ! t_issue;
-  assign \first$143  = ! t_issue;
-  assign \first$156  = ! t_issue;
-  assign \first$169  = ! t_issue;
-  assign \first$182  = ! t_issue;
-  assign \first$195  = ! t_issue;
-  assign \first$208  = ! t_issue;
-  assign \first$221  = ! t_issue;
-  assign \first$234  = ! t_issue;
-  assign \first$247  = ! t_issue;
-  assign \first$260  = ! t_issue;
-  assign \first$273  = ! t_issue;
-  assign col_ok_0 = cols > 1'h0;
-  assign col_ok_1 = cols > 1'h1;
-  assign col_ok_2 = cols > 2'h2;
-  assign col_ok_3 = cols > 2'h3;
-  assign col_ok_4 = cols > 3'h4;
-  assign col_ok_5 = cols > 3'h5;
-  assign col_ok_6 = cols > 3'h6;
-  assign col_ok_7 = cols > 3'h7;
-  assign col_ok_8 = cols > 4'h8;
-  assign col_ok_9 = cols > 4'h9;
-  assign col_ok_10 = cols > 4'ha;
-  assign col_ok_11 = cols > 4'hb;
-  assign col_ok_12 = cols > 4'hc;
-  assign col_ok_13 = cols > 4'hd;
-  assign col_ok_14 = cols > 4'he;
-  assign col_ok_15 = cols > 4'hf;
-  assign \$18  = tile_base + count;
-  assign \$19  = tile_base + count;
-  assign \$20  = layer[0] ? \$signature__data$324  : \$signature__data$323 ;
-  assign \$21  = k_res_add ? \$20 [1:0] : 2'h0;
-  assign \$22  = \$21  + spk_sel[0];
-  assign \$23  = layer[0] ? \$signature__data$324  : \$signature__data$323 ;
-  assign \$24  = k_res_add ? \$23 [3:2] : 2'h0;
-  assign \$25  = \$24  + spk_sel[1];
-  assign \$26  = layer[0] ? \$signature__data$324  : \$signature__data$323 ;
-  assign \$27  = k_res_add ? \$26 [5:4] : 2'h0;
-  assign \$28  = \$27  + spk_sel[2];
-  assign \$29  = layer[0] ? \$signature__data$324  : \$signature__data$323 ;
-  assign \$30  = k_res_add ? \$29 [7:6] : 2'h0;
-  assign \$31  = \$30  + spk_sel[3];
-  assign \$32  = tile_base + wb_c;
-  assign \valid$326  = wb_v & k_lif;
-  assign \$33  = wb_v & k_lif;
-  assign \$34  = ! layer[0];
-  assign \$signature__en  = \$33  & \$34 ;
-  assign \$35  = ! layer[0];
-  assign \$signature__en$338  = list_en & \$35 ;
-  assign \$36  = wb_v & k_lif;
-  assign \$signature__en$342  = \$36  & \$37 ;
-  assign \$signature__en$345  = list_en & \$38 ;
-  assign \$39  = ~ k_lif;
-  assign \$40  = wb_v & \$39 ;
-  assign \$41  = $signed(mem_sel_0) + $signed(obias);
-  assign \$42  = $signed(\$41 ) > $signed(24'h7fffff);
-  assign \$43  = $signed(mem_sel_0) + $signed(obias);
-  assign \$44  = $signed(\$43 ) < $signed(24'h800000);
-  assign \$45  = \$42  | \$44 ;
+  assign \first$93  = ! t_issue;
+  assign \first$106  = ! t_issue;
+  assign \first$119  = ! t_issue;
+  assign \first$132  = ! t_issue;
+  assign \first$145  = ! t_issue;
+  assign \first$158  = ! t_issue;
+  assign \first$171  = ! t_issue;
+  assign \first$184  = ! t_issue;
+  assign \first$197  = ! t_issue;
+  assign \first$210  = ! t_issue;
+  assign \first$223  = ! t_issue;
+  assign \first$236  = ! t_issue;
+  assign \first$249  = ! t_issue;
+  assign \first$262  = ! t_issue;
+  assign \first$275  = ! t_issue;
+  assign col_ok_0 = ncols > 1'h0;
+  assign col_ok_1 = ncols > 1'h1;
+  assign col_ok_2 = ncols > 2'h2;
+  assign col_ok_3 = ncols > 2'h3;
+  assign col_ok_4 = ncols > 3'h4;
+  assign col_ok_5 = ncols > 3'h5;
+  assign col_ok_6 = ncols > 3'h6;
+  assign col_ok_7 = ncols > 3'h7;
+  assign col_ok_8 = ncols > 4'h8;
+  assign col_ok_9 = ncols > 4'h9;
+  assign col_ok_10 = ncols > 4'ha;
+  assign col_ok_11 = ncols > 4'hb;
+  assign col_ok_12 = ncols > 4'hc;
+  assign col_ok_13 = ncols > 4'hd;
+  assign col_ok_14 = ncols > 4'he;
+  assign col_ok_15 = ncols > 4'hf;
+  assign \$23  = ntile_base + bcount;
+  assign \$24  = ntile_base + bcount;
+  assign \$25  = layer[0] ? \$signature__data$328  : \$signature__data$327 ;
+  assign \$26  = k_res_add ? \$25 [1:0] : 2'h0;
+  assign \$27  = \$26  + spk_sel[0];
+  assign \$28  = layer[0] ? \$signature__data$328  : \$signature__data$327 ;
+  assign \$29  = k_res_add ? \$28 [3:2] : 2'h0;
+  assign \$30  = \$29  + spk_sel[1];
+  assign \$31  = layer[0] ? \$signature__data$328  : \$signature__data$327 ;
+  assign \$32  = k_res_add ? \$31 [5:4] : 2'h0;
+  assign \$33  = \$32  + spk_sel[2];
+  assign \$34  = layer[0] ? \$signature__data$328  : \$signature__data$327 ;
+  assign \$35  = k_res_add ? \$34 [7:6] : 2'h0;
+  assign \$36  = \$35  + spk_sel[3];
+  assign \$37  = ntile_base + wb_c;
+  assign \valid$330  = wb_v & k_lif;
+  assign \$38  = wb_v & k_lif;
+  assign \$39  = ! layer[0];
+  assign \$signature__en  = \$38  & \$39 ;
+  assign \$40  = ! layer[0];
+  assign \$signature__en$342  = list_en & \$40 ;
+  assign \$41  = wb_v & k_lif;
+  assign \$signature__en$346  = \$41  & \$42 ;
+  assign \$signature__en$349  = list_en & \$43 ;
+  assign \$44  = ~ k_lif;
+  assign \$45  = wb_v & \$44 ;
   assign \$46  = $signed(mem_sel_0) + $signed(obias);
   assign \$47  = $signed(\$46 ) > $signed(24'h7fffff);
   assign \$48  = $signed(mem_sel_0) + $signed(obias);
   assign \$49  = $signed(\$48 ) < $signed(24'h800000);
-  assign \$50  = $signed(mem_sel_0) + $signed(obias);
-  assign \$51  = \$49  ? 25'h1800000 : \$50 ;
-  assign \$52  = \$47  ? 25'h07fffff : \$51 ;
-  assign \$53  = $signed(mem_sel_1) + $signed(obias);
-  assign \$54  = $signed(\$53 ) > $signed(24'h7fffff);
-  assign \$55  = $signed(mem_sel_1) + $signed(obias);
-  assign \$56  = $signed(\$55 ) < $signed(24'h800000);
-  assign \$57  = \$54  | \$56 ;
+  assign \$50  = \$47  | \$49 ;
+  assign \$51  = $signed(mem_sel_0) + $signed(obias);
+  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$53  = $signed(mem_sel_0) + $signed(obias);
+  assign \$54  = $signed(\$53 ) < $signed(24'h800000);
+  assign \$55  = $signed(mem_sel_0) + $signed(obias);
+  assign \$56  = \$54  ? 25'h1800000 : \$55 ;
+  assign \$57  = \$52  ? 25'h07fffff : \$56 ;
   assign \$58  = $signed(mem_sel_1) + $signed(obias);
   assign \$59  = $signed(\$58 ) > $signed(24'h7fffff);
   assign \$60  = $signed(mem_sel_1) + $signed(obias);
   assign \$61  = $signed(\$60 ) < $signed(24'h800000);
-  assign \$62  = $signed(mem_sel_1) + $signed(obias);
-  assign \$63  = \$61  ? 25'h1800000 : \$62 ;
-  assign \$64  = \$59  ? 25'h07fffff : \$63 ;
-  assign \$65  = $signed(mem_sel_2) + $signed(obias);
-  assign \$66  = $signed(\$65 ) > $signed(24'h7fffff);
-  assign \$67  = $signed(mem_sel_2) + $signed(obias);
-  assign \$68  = $signed(\$67 ) < $signed(24'h800000);
-  assign \$69  = \$66  | \$68 ;
+  assign \$62  = \$59  | \$61 ;
+  assign \$63  = $signed(mem_sel_1) + $signed(obias);
+  assign \$64  = $signed(\$63 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(mem_sel_1) + $signed(obias);
+  assign \$66  = $signed(\$65 ) < $signed(24'h800000);
+  assign \$67  = $signed(mem_sel_1) + $signed(obias);
+  assign \$68  = \$66  ? 25'h1800000 : \$67 ;
+  assign \$69  = \$64  ? 25'h07fffff : \$68 ;
   assign \$70  = $signed(mem_sel_2) + $signed(obias);
   assign \$71  = $signed(\$70 ) > $signed(24'h7fffff);
   assign \$72  = $signed(mem_sel_2) + $signed(obias);
   assign \$73  = $signed(\$72 ) < $signed(24'h800000);
-  assign \$74  = $signed(mem_sel_2) + $signed(obias);
-  assign \$75  = \$73  ? 25'h1800000 : \$74 ;
-  assign \$76  = \$71  ? 25'h07fffff : \$75 ;
-  assign \$77  = $signed(mem_sel_3) + $signed(obias);
-  assign \$78  = $signed(\$77 ) > $signed(24'h7fffff);
-  assign \$79  = $signed(mem_sel_3) + $signed(obias);
-  assign \$80  = $signed(\$79 ) < $signed(24'h800000);
-  assign \$81  = \$78  | \$80 ;
+  assign \$74  = \$71  | \$73 ;
+  assign \$75  = $signed(mem_sel_2) + $signed(obias);
+  assign \$76  = $signed(\$75 ) > $signed(24'h7fffff);
+  assign \$77  = $signed(mem_sel_2) + $signed(obias);
+  assign \$78  = $signed(\$77 ) < $signed(24'h800000);
+  assign \$79  = $signed(mem_sel_2) + $signed(obias);
+  assign \$80  = \$78  ? 25'h1800000 : \$79 ;
+  assign \$81  = \$76  ? 25'h07fffff : \$80 ;
   assign \$82  = $signed(mem_sel_3) + $signed(obias);
   assign \$83  = $signed(\$82 ) > $signed(24'h7fffff);
   assign \$84  = $signed(mem_sel_3) + $signed(obias);
   assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = $signed(mem_sel_3) + $signed(obias);
-  assign \$87  = \$85  ? 25'h1800000 : \$86 ;
-  assign \$88  = \$83  ? 25'h07fffff : \$87 ;
-  assign \$90  = k_gbase + \$89 ;
-  assign \$91  = 1'h1 << load_t;
-  assign \$92  = | load_j;
-  assign \$93  = tokens__valid | \$92 ;
-  assign \$94  = | load_t;
-  assign \$95  = \$93  | \$94 ;
-  assign \$96  = count < n_act;
-  assign \$97  = count < 3'h4;
-  assign \$98  = count < cols;
-  assign \$104  = ! fsm_state;
-  assign \$105  = fsm_state == 1'h1;
-  assign \$106  = fsm_state == 2'h2;
-  assign \$107  = fsm_state == 2'h3;
-  assign \$108  = fsm_state == 3'h4;
-  assign \$109  = fsm_state == 3'h5;
-  assign \$110  = fsm_state == 3'h6;
-  assign \$111  = fsm_state == 3'h7;
-  assign \$112  = cycles + 1'h1;
-  assign \$113  = weight_reads + v2;
-  assign \$114  = layer[0] ? \$signature__data$56  : \$signature__data$55 ;
-  assign \$115  = k_first ? in_r__data[7:0] : { 6'h00, \$114 [1:0] };
-  assign \$116  = | \$115 ;
-  assign \$117  = v2 & \$116 ;
-  assign \$118  = 1'h0 + \$117 ;
-  assign \$119  = layer[0] ? \$signature__data$56  : \$signature__data$55 ;
-  assign \$120  = k_first ? in_r__data[15:8] : { 6'h00, \$119 [3:2] };
-  assign \$121  = | \$120 ;
-  assign \$122  = v2 & \$121 ;
-  assign \$123  = \$118  + \$122 ;
-  assign \$124  = layer[0] ? \$signature__data$56  : \$signature__data$55 ;
-  assign \$125  = k_first ? in_r__data[23:16] : { 6'h00, \$124 [5:4] };
-  assign \$126  = | \$125 ;
-  assign \$127  = v2 & \$126 ;
-  assign \$128  = \$123  + \$127 ;
-  assign \$129  = layer[0] ? \$signature__data$56  : \$signature__data$55 ;
-  assign \$130  = k_first ? in_r__data[31:24] : { 6'h00, \$129 [7:6] };
-  assign \$131  = | \$130 ;
-  assign \$132  = v2 & \$131 ;
-  assign \$133  = \$128  + \$132 ;
-  assign \$134  = \$133  * cols;
-  assign \$135  = accumulates + \$134 ;
-  assign \$136  = out_t + 1'h1;
-  assign \$137  = ! out_t;
-  assign \$138  = out_t == 1'h1;
-  assign \$139  = out_t == 2'h2;
-  assign \$140  = out_t == 2'h3;
-  assign \$141  = ! out_t;
-  assign \$142  = out_t == 1'h1;
-  assign \$143  = out_t == 2'h2;
-  assign \$144  = out_t == 2'h3;
-  assign \$145  = ! out_t;
-  assign \$146  = out_t == 1'h1;
-  assign \$147  = out_t == 2'h2;
-  assign \$148  = out_t == 2'h3;
-  assign \$149  = ! out_t;
-  assign \$150  = out_t == 1'h1;
-  assign \$151  = out_t == 2'h2;
-  assign \$152  = out_t == 2'h3;
-  assign \$153  = ! out_t;
-  assign \$154  = out_t == 1'h1;
-  assign \$155  = out_t == 2'h2;
-  assign \$156  = out_t == 2'h3;
-  assign \$157  = ! out_t;
-  assign \$158  = out_t == 1'h1;
-  assign \$159  = out_t == 2'h2;
-  assign \$160  = out_t == 2'h3;
-  assign \$161  = ! out_t;
-  assign \$162  = out_t == 1'h1;
-  assign \$163  = out_t == 2'h2;
-  assign \$164  = out_t == 2'h3;
-  assign \$165  = ! out_t;
-  assign \$166  = out_t == 1'h1;
-  assign \$167  = out_t == 2'h2;
-  assign \$168  = out_t == 2'h3;
-  assign \$169  = ! out_t;
-  assign \$170  = out_t == 1'h1;
-  assign \$171  = out_t == 2'h2;
-  assign \$172  = out_t == 2'h3;
-  assign \$173  = ! out_t;
-  assign \$174  = out_t == 1'h1;
-  assign \$175  = out_t == 2'h2;
-  assign \$176  = out_t == 2'h3;
-  assign \$177  = ! out_t;
-  assign \$178  = out_t == 1'h1;
-  assign \$179  = out_t == 2'h2;
-  assign \$180  = out_t == 2'h3;
-  assign \$181  = ! out_t;
-  assign \$182  = out_t == 1'h1;
-  assign \$183  = out_t == 2'h2;
-  assign \$184  = out_t == 2'h3;
-  assign \$185  = ! out_t;
-  assign \$186  = out_t == 1'h1;
-  assign \$187  = out_t == 2'h2;
-  assign \$188  = out_t == 2'h3;
-  assign \$189  = ! out_t;
-  assign \$190  = out_t == 1'h1;
-  assign \$191  = out_t == 2'h2;
-  assign \$192  = out_t == 2'h3;
-  assign \$193  = ! out_t;
-  assign \$194  = out_t == 1'h1;
-  assign \$195  = out_t == 2'h2;
-  assign \$196  = out_t == 2'h3;
-  assign \$197  = ! out_t;
-  assign \$198  = out_t == 1'h1;
-  assign \$199  = out_t == 2'h2;
-  assign \$200  = out_t == 2'h3;
-  assign \$786  = layer * 6'h20;
-  assign \$201  = sat_current >> \$786 ;
-  assign \$202  = sat_z & col_ok_0;
-  assign \$203  = 1'h0 + \$202 ;
-  assign \$204  = \sat_z$506  & col_ok_1;
-  assign \$205  = \$203  + \$204 ;
-  assign \$206  = \sat_z$507  & col_ok_2;
-  assign \$207  = \$205  + \$206 ;
-  assign \$208  = \sat_z$508  & col_ok_3;
-  assign \$209  = \$207  + \$208 ;
-  assign \$210  = \sat_z$509  & col_ok_4;
-  assign \$211  = \$209  + \$210 ;
-  assign \$212  = \sat_z$510  & col_ok_5;
-  assign \$213  = \$211  + \$212 ;
-  assign \$214  = \sat_z$511  & col_ok_6;
-  assign \$215  = \$213  + \$214 ;
-  assign \$216  = \sat_z$512  & col_ok_7;
-  assign \$217  = \$215  + \$216 ;
-  assign \$218  = \sat_z$513  & col_ok_8;
-  assign \$219  = \$217  + \$218 ;
-  assign \$220  = \sat_z$514  & col_ok_9;
-  assign \$221  = \$219  + \$220 ;
-  assign \$222  = \sat_z$515  & col_ok_10;
-  assign \$223  = \$221  + \$222 ;
-  assign \$224  = \sat_z$516  & col_ok_11;
-  assign \$225  = \$223  + \$224 ;
-  assign \$226  = \sat_z$517  & col_ok_12;
-  assign \$227  = \$225  + \$226 ;
-  assign \$228  = \sat_z$518  & col_ok_13;
-  assign \$229  = \$227  + \$228 ;
-  assign \$230  = \sat_z$519  & col_ok_14;
-  assign \$231  = \$229  + \$230 ;
-  assign \$232  = \sat_z$520  & col_ok_15;
-  assign \$233  = \$231  + \$232 ;
-  assign \$234  = \$201  + \$233 ;
-  assign \$822  = layer * 6'h20;
-  assign \$235  = sat_membrane >> \$822 ;
-  assign \$236  = sat_mem & col_ok_0;
-  assign \$237  = 1'h0 + \$236 ;
-  assign \$238  = \sat_mem$522  & col_ok_1;
-  assign \$239  = \$237  + \$238 ;
-  assign \$240  = \sat_mem$523  & col_ok_2;
-  assign \$241  = \$239  + \$240 ;
-  assign \$242  = \sat_mem$524  & col_ok_3;
-  assign \$243  = \$241  + \$242 ;
-  assign \$244  = \sat_mem$525  & col_ok_4;
-  assign \$245  = \$243  + \$244 ;
-  assign \$246  = \sat_mem$526  & col_ok_5;
-  assign \$247  = \$245  + \$246 ;
-  assign \$248  = \sat_mem$527  & col_ok_6;
-  assign \$249  = \$247  + \$248 ;
-  assign \$250  = \sat_mem$528  & col_ok_7;
-  assign \$251  = \$249  + \$250 ;
-  assign \$252  = \sat_mem$529  & col_ok_8;
-  assign \$253  = \$251  + \$252 ;
-  assign \$254  = \sat_mem$530  & col_ok_9;
-  assign \$255  = \$253  + \$254 ;
-  assign \$256  = \sat_mem$531  & col_ok_10;
-  assign \$257  = \$255  + \$256 ;
-  assign \$258  = \sat_mem$532  & col_ok_11;
-  assign \$259  = \$257  + \$258 ;
-  assign \$260  = \sat_mem$533  & col_ok_12;
-  assign \$261  = \$259  + \$260 ;
-  assign \$262  = \sat_mem$534  & col_ok_13;
-  assign \$263  = \$261  + \$262 ;
-  assign \$264  = \sat_mem$535  & col_ok_14;
-  assign \$265  = \$263  + \$264 ;
-  assign \$266  = \sat_mem$536  & col_ok_15;
-  assign \$267  = \$265  + \$266 ;
-  assign \$268  = \$235  + \$267 ;
-  assign \$269  = ~ k_lif;
-  assign \$270  = wb_v & \$269 ;
-  assign \$271  = 1'h0 + act0_hit;
-  assign \$272  = \$271  + act1_hit;
-  assign \$273  = \$272  + act2_hit;
-  assign \$274  = \$273  + act3_hit;
-  assign \$275  = sat_output + \$274 ;
-  assign \$276  = load_j == 6'h3f;
-  assign \$277  = load_j + 1'h1;
-  assign \$278  = \$276  ? 8'h00 : \$277 ;
-  assign \$279  = load_j == 6'h3f;
-  assign \$280  = load_t + 1'h1;
-  assign \$281  = load_t == 2'h3;
-  assign \$282  = | count;
-  assign \$283  = count - 1'h1;
-  assign \$284  = count + 1'h1;
-  assign \$285  = count == 3'h4;
-  assign \$286  = k_n_in - n_act;
-  assign \$287  = $signed({ 1'h0, skipped_inputs }) + $signed(\$286 );
-  assign \$288  = count + 1'h1;
-  assign \$289  = n_act + 2'h2;
-  assign \$290  = \$289  - 1'h1;
-  assign \$291  = count == \$290 ;
-  assign \$292  = count + 1'h1;
-  assign \$293  = count == 3'h7;
-  assign \$294  = count + 1'h1;
-  assign \$295  = count == cols;
-  assign \$296  = tile + 1'h1;
-  assign \$297  = tile_wrow + k_n_in;
-  assign \$298  = tile_base + 5'h10;
-  assign \$299  = k_tiles - 1'h1;
-  assign \$300  = tile == \$299 ;
-  assign \$301  = layer == 2'h3;
-  assign \$302  = layer + 1'h1;
-  assign \$303  = o_k == 3'h6;
-  assign \$304  = o_k + 1'h1;
-  assign \$305  = \$303  ? 4'h0 : \$304 ;
-  assign \$306  = o_k == 3'h6;
-  assign \$307  = o_t + 1'h1;
-  assign \$308  = o_t == 2'h3;
-  always @(posedge clk)
-    done <= \$309 ;
-  always @(posedge clk)
-    cycles <= \$310 ;
-  always @(posedge clk)
-    \$signal  <= \$311 ;
-  always @(posedge clk)
-    v2 <= \$312 ;
-  always @(posedge clk)
-    j_direct <= \$313 ;
-  always @(posedge clk)
-    weight_reads <= \$314 ;
-  always @(posedge clk)
-    accumulates <= \$315 ;
-  always @(posedge clk)
-    out_t <= \$316 ;
-  always @(posedge clk)
-    spk_0 <= \$317 ;
-  always @(posedge clk)
-    memout_0_0 <= \$318 ;
-  always @(posedge clk)
-    memout_0_1 <= \$319 ;
-  always @(posedge clk)
-    memout_0_2 <= \$320 ;
-  always @(posedge clk)
-    memout_0_3 <= \$321 ;
-  always @(posedge clk)
-    spk_1 <= \$322 ;
-  always @(posedge clk)
-    memout_1_0 <= \$323 ;
+  assign \$86  = \$83  | \$85 ;
+  assign \$87  = $signed(mem_sel_3) + $signed(obias);
+  assign \$88  = $signed(\$87 ) > $signed(24'h7fffff);
+  assign \$89  = $signed(mem_sel_3) + $signed(obias);
+  assign \$90  = $signed(\$89 ) < $signed(24'h800000);
+  assign \$91  = $signed(mem_sel_3) + $signed(obias);
+  assign \$92  = \$90  ? 25'h1800000 : \$91 ;
+  assign \$93  = \$88  ? 25'h07fffff : \$92 ;
+  assign \$95  = k_gbase + \$94 ;
+  assign \$96  = 1'h1 << load_t;
+  assign \$97  = | load_j;
+  assign \$98  = tokens__valid | \$97 ;
+  assign \$99  = | load_t;
+  assign \$100  = \$98  | \$99 ;
+  assign \$101  = count < n_act;
+  assign \$102  = count == 2'h3;
+  assign \$108  = bcount < ncols;
+  assign \$109  = ! fsm_state;
+  assign \$110  = fsm_state == 1'h1;
+  assign \$111  = fsm_state == 2'h2;
+  assign \$112  = fsm_state == 2'h3;
+  assign \$113  = fsm_state == 3'h4;
+  assign \$114  = fsm_state == 3'h5;
+  assign \$115  = fsm_state == 3'h6;
+  assign \$116  = fsm_state == 3'h7;
+  assign \$117  = fsm_state == 4'h8;
+  assign \$118  = ! back_state;
+  assign \$119  = back_state == 1'h1;
+  assign \$120  = back_state == 2'h2;
+  assign \$121  = cycles + 1'h1;
+  assign \$122  = weight_reads + v2;
+  assign \$123  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
+  assign \$124  = k_first ? in_r__data[7:0] : { 6'h00, \$123 [1:0] };
+  assign \$125  = | \$124 ;
+  assign \$126  = v2 & \$125 ;
+  assign \$127  = 1'h0 + \$126 ;
+  assign \$128  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
+  assign \$129  = k_first ? in_r__data[15:8] : { 6'h00, \$128 [3:2] };
+  assign \$130  = | \$129 ;
+  assign \$131  = v2 & \$130 ;
+  assign \$132  = \$127  + \$131 ;
+  assign \$133  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
+  assign \$134  = k_first ? in_r__data[23:16] : { 6'h00, \$133 [5:4] };
+  assign \$135  = | \$134 ;
+  assign \$136  = v2 & \$135 ;
+  assign \$137  = \$132  + \$136 ;
+  assign \$138  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
+  assign \$139  = k_first ? in_r__data[31:24] : { 6'h00, \$138 [7:6] };
+  assign \$140  = | \$139 ;
+  assign \$141  = v2 & \$140 ;
+  assign \$142  = \$137  + \$141 ;
+  assign \$143  = \$142  * cols;
+  assign \$144  = accumulates + \$143 ;
+  assign \$145  = out_t + 1'h1;
+  assign \$146  = ! out_t;
+  assign \$147  = out_t == 1'h1;
+  assign \$148  = out_t == 2'h2;
+  assign \$149  = out_t == 2'h3;
+  assign \$150  = ! out_t;
+  assign \$151  = out_t == 1'h1;
+  assign \$152  = out_t == 2'h2;
+  assign \$153  = out_t == 2'h3;
+  assign \$154  = ! out_t;
+  assign \$155  = out_t == 1'h1;
+  assign \$156  = out_t == 2'h2;
+  assign \$157  = out_t == 2'h3;
+  assign \$158  = ! out_t;
+  assign \$159  = out_t == 1'h1;
+  assign \$160  = out_t == 2'h2;
+  assign \$161  = out_t == 2'h3;
+  assign \$162  = ! out_t;
+  assign \$163  = out_t == 1'h1;
+  assign \$164  = out_t == 2'h2;
+  assign \$165  = out_t == 2'h3;
+  assign \$166  = ! out_t;
+  assign \$167  = out_t == 1'h1;
+  assign \$168  = out_t == 2'h2;
+  assign \$169  = out_t == 2'h3;
+  assign \$170  = ! out_t;
+  assign \$171  = out_t == 1'h1;
+  assign \$172  = out_t == 2'h2;
+  assign \$173  = out_t == 2'h3;
+  assign \$174  = ! out_t;
+  assign \$175  = out_t == 1'h1;
+  assign \$176  = out_t == 2'h2;
+  assign \$177  = out_t == 2'h3;
+  assign \$178  = ! out_t;
+  assign \$179  = out_t == 1'h1;
+  assign \$180  = out_t == 2'h2;
+  assign \$181  = out_t == 2'h3;
+  assign \$182  = ! out_t;
+  assign \$183  = out_t == 1'h1;
+  assign \$184  = out_t == 2'h2;
+  assign \$185  = out_t == 2'h3;
+  assign \$186  = ! out_t;
+  assign \$187  = out_t == 1'h1;
+  assign \$188  = out_t == 2'h2;
+  assign \$189  = out_t == 2'h3;
+  assign \$190  = ! out_t;
+  assign \$191  = out_t == 1'h1;
+  assign \$192  = out_t == 2'h2;
+  assign \$193  = out_t == 2'h3;
+  assign \$194  = ! out_t;
+  assign \$195  = out_t == 1'h1;
+  assign \$196  = out_t == 2'h2;
+  assign \$197  = out_t == 2'h3;
+  assign \$198  = ! out_t;
+  assign \$199  = out_t == 1'h1;
+  assign \$200  = out_t == 2'h2;
+  assign \$201  = out_t == 2'h3;
+  assign \$202  = ! out_t;
+  assign \$203  = out_t == 1'h1;
+  assign \$204  = out_t == 2'h2;
+  assign \$205  = out_t == 2'h3;
+  assign \$206  = ! out_t;
+  assign \$207  = out_t == 1'h1;
+  assign \$208  = out_t == 2'h2;
+  assign \$209  = out_t == 2'h3;
+  assign \$811  = layer * 6'h20;
+  assign \$210  = sat_current >> \$811 ;
+  assign \$211  = sat_z & col_ok_0;
+  assign \$212  = 1'h0 + \$211 ;
+  assign \$213  = \sat_z$513  & col_ok_1;
+  assign \$214  = \$212  + \$213 ;
+  assign \$215  = \sat_z$514  & col_ok_2;
+  assign \$216  = \$214  + \$215 ;
+  assign \$217  = \sat_z$515  & col_ok_3;
+  assign \$218  = \$216  + \$217 ;
+  assign \$219  = \sat_z$516  & col_ok_4;
+  assign \$220  = \$218  + \$219 ;
+  assign \$221  = \sat_z$517  & col_ok_5;
+  assign \$222  = \$220  + \$221 ;
+  assign \$223  = \sat_z$518  & col_ok_6;
+  assign \$224  = \$222  + \$223 ;
+  assign \$225  = \sat_z$519  & col_ok_7;
+  assign \$226  = \$224  + \$225 ;
+  assign \$227  = \sat_z$520  & col_ok_8;
+  assign \$228  = \$226  + \$227 ;
+  assign \$229  = \sat_z$521  & col_ok_9;
+  assign \$230  = \$228  + \$229 ;
+  assign \$231  = \sat_z$522  & col_ok_10;
+  assign \$232  = \$230  + \$231 ;
+  assign \$233  = \sat_z$523  & col_ok_11;
+  assign \$234  = \$232  + \$233 ;
+  assign \$235  = \sat_z$524  & col_ok_12;
+  assign \$236  = \$234  + \$235 ;
+  assign \$237  = \sat_z$525  & col_ok_13;
+  assign \$238  = \$236  + \$237 ;
+  assign \$239  = \sat_z$526  & col_ok_14;
+  assign \$240  = \$238  + \$239 ;
+  assign \$241  = \sat_z$527  & col_ok_15;
+  assign \$242  = \$240  + \$241 ;
+  assign \$243  = \$210  + \$242 ;
+  assign \$847  = layer * 6'h20;
+  assign \$244  = sat_membrane >> \$847 ;
+  assign \$245  = sat_mem & col_ok_0;
+  assign \$246  = 1'h0 + \$245 ;
+  assign \$247  = \sat_mem$529  & col_ok_1;
+  assign \$248  = \$246  + \$247 ;
+  assign \$249  = \sat_mem$530  & col_ok_2;
+  assign \$250  = \$248  + \$249 ;
+  assign \$251  = \sat_mem$531  & col_ok_3;
+  assign \$252  = \$250  + \$251 ;
+  assign \$253  = \sat_mem$532  & col_ok_4;
+  assign \$254  = \$252  + \$253 ;
+  assign \$255  = \sat_mem$533  & col_ok_5;
+  assign \$256  = \$254  + \$255 ;
+  assign \$257  = \sat_mem$534  & col_ok_6;
+  assign \$258  = \$256  + \$257 ;
+  assign \$259  = \sat_mem$535  & col_ok_7;
+  assign \$260  = \$258  + \$259 ;
+  assign \$261  = \sat_mem$536  & col_ok_8;
+  assign \$262  = \$260  + \$261 ;
+  assign \$263  = \sat_mem$537  & col_ok_9;
+  assign \$264  = \$262  + \$263 ;
+  assign \$265  = \sat_mem$538  & col_ok_10;
+  assign \$266  = \$264  + \$265 ;
+  assign \$267  = \sat_mem$539  & col_ok_11;
+  assign \$268  = \$266  + \$267 ;
+  assign \$269  = \sat_mem$540  & col_ok_12;
+  assign \$270  = \$268  + \$269 ;
+  assign \$271  = \sat_mem$541  & col_ok_13;
+  assign \$272  = \$270  + \$271 ;
+  assign \$273  = \sat_mem$542  & col_ok_14;
+  assign \$274  = \$272  + \$273 ;
+  assign \$275  = \sat_mem$543  & col_ok_15;
+  assign \$276  = \$274  + \$275 ;
+  assign \$277  = \$244  + \$276 ;
+  assign \$278  = ~ k_lif;
+  assign \$279  = wb_v & \$278 ;
+  assign \$280  = 1'h0 + act0_hit;
+  assign \$281  = \$280  + act1_hit;
+  assign \$282  = \$281  + act2_hit;
+  assign \$283  = \$282  + act3_hit;
+  assign \$284  = sat_output + \$283 ;
+  assign \$285  = load_j == 6'h3f;
+  assign \$286  = load_j + 1'h1;
+  assign \$287  = \$285  ? 8'h00 : \$286 ;
+  assign \$288  = load_j == 6'h3f;
+  assign \$289  = load_t + 1'h1;
+  assign \$290  = load_t == 2'h3;
+  assign \$291  = | count;
+  assign \$292  = count - 1'h1;
+  assign \$293  = count + 1'h1;
+  assign \$294  = count == 3'h4;
+  assign \$295  = k_n_in - n_act;
+  assign \$296  = $signed({ 1'h0, skipped_inputs }) + $signed(\$295 );
+  assign \$297  = count + 1'h1;
+  assign \$298  = n_act + 2'h2;
+  assign \$299  = \$298  - 1'h1;
+  assign \$300  = count == \$299 ;
+  assign \$301  = count + 1'h1;
+  assign \$302  = count == 2'h3;
+  assign \$303  = k_tiles - 1'h1;
+  assign \$304  = tile == \$303 ;
+  assign \$305  = tile + 1'h1;
+  assign \$306  = tile_wrow + k_n_in;
+  assign \$307  = tile_base + 5'h10;
+  assign \$308  = layer == 2'h3;
+  assign \$309  = layer + 1'h1;
+  assign \$310  = o_k == 3'h6;
+  assign \$311  = o_k + 1'h1;
+  assign \$312  = \$310  ? 4'h0 : \$311 ;
+  assign \$313  = o_k == 3'h6;
+  assign \$314  = o_t + 1'h1;
+  assign \$315  = o_t == 2'h3;
+  assign \$316  = bcount + 1'h1;
+  assign \$317  = bcount == 2'h3;
+  assign \$318  = bcount + 1'h1;
+  assign \$319  = bcount == ncols;
   \spinal_accel.detector  detector (
     .clear(clear),
     .clk(clk),
     .list_addr(list_addr),
-    .list_data(\$32 [7:0]),
+    .list_data(\$37 [7:0]),
     .list_en(list_en),
     .rst(rst),
-    .s1(\s1$571 ),
+    .s1(\s1$579 ),
     .s2(s2),
     .spike_count(spike_count),
     .spikes(spk_sel),
-    .valid(\valid$326 ),
+    .valid(\valid$330 ),
     .word(new_word)
   );
   \spinal_accel.neuron0  neuron0 (
     .a(a),
-    .beta(\$signature__data$84 [12:0]),
-    .bias(\$signature__data$82 [23:0]),
+    .beta(\$signature__data$86 [12:0]),
+    .bias(\$signature__data$84 [23:0]),
     .clk(clk),
     .first(first),
     .g(g),
@@ -5910,333 +5955,333 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .norm(k_norm),
     .out_valid(out_valid),
     .prod_shift(k_shift),
-    .rowsum(\$signature__data$80 [21:0]),
+    .rowsum(\$signature__data$82 [21:0]),
     .rst(rst),
     .s1(s1),
     .sat_mem(sat_mem),
     .sat_z(sat_z),
     .spk(spk),
-    .threshold(\$signature__data$86 [23:0]),
+    .threshold(\$signature__data$88 [23:0]),
     .valid(valid)
   );
   \spinal_accel.neuron1  neuron1 (
-    .a(\a$92 ),
-    .beta(\$signature__data$84 [25:13]),
-    .bias(\$signature__data$82 [47:24]),
+    .a(\a$94 ),
+    .beta(\$signature__data$86 [25:13]),
+    .bias(\$signature__data$84 [47:24]),
     .clk(clk),
-    .first(\first$91 ),
-    .g(\g$94 ),
+    .first(\first$93 ),
+    .g(\g$96 ),
     .lif(k_lif),
-    .mem(\mem$476 ),
+    .mem(\mem$483 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
-    .rowsum(\$signature__data$80 [43:22]),
+    .rowsum(\$signature__data$82 [43:22]),
     .rst(rst),
-    .s1(\s1$93 ),
-    .sat_mem(\sat_mem$522 ),
-    .sat_z(\sat_z$506 ),
-    .spk(\spk$475 ),
-    .threshold(\$signature__data$86 [47:24]),
+    .s1(\s1$95 ),
+    .sat_mem(\sat_mem$529 ),
+    .sat_z(\sat_z$513 ),
+    .spk(\spk$482 ),
+    .threshold(\$signature__data$88 [47:24]),
     .valid(valid)
   );
   \spinal_accel.neuron10  neuron10 (
-    .a(\a$209 ),
-    .beta(\$signature__data$84 [142:130]),
-    .bias(\$signature__data$82 [263:240]),
+    .a(\a$211 ),
+    .beta(\$signature__data$86 [142:130]),
+    .bias(\$signature__data$84 [263:240]),
     .clk(clk),
-    .first(\first$208 ),
-    .g(\g$211 ),
+    .first(\first$210 ),
+    .g(\g$213 ),
     .lif(k_lif),
-    .mem(\mem$494 ),
+    .mem(\mem$501 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
-    .rowsum(\$signature__data$80 [241:220]),
+    .rowsum(\$signature__data$82 [241:220]),
     .rst(rst),
-    .s1(\s1$210 ),
-    .sat_mem(\sat_mem$531 ),
-    .sat_z(\sat_z$515 ),
-    .spk(\spk$493 ),
-    .threshold(\$signature__data$86 [263:240]),
+    .s1(\s1$212 ),
+    .sat_mem(\sat_mem$538 ),
+    .sat_z(\sat_z$522 ),
+    .spk(\spk$500 ),
+    .threshold(\$signature__data$88 [263:240]),
     .valid(valid)
   );
   \spinal_accel.neuron11  neuron11 (
-    .a(\a$222 ),
-    .beta(\$signature__data$84 [155:143]),
-    .bias(\$signature__data$82 [287:264]),
+    .a(\a$224 ),
+    .beta(\$signature__data$86 [155:143]),
+    .bias(\$signature__data$84 [287:264]),
     .clk(clk),
-    .first(\first$221 ),
-    .g(\g$224 ),
+    .first(\first$223 ),
+    .g(\g$226 ),
     .lif(k_lif),
-    .mem(\mem$496 ),
+    .mem(\mem$503 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
-    .rowsum(\$signature__data$80 [263:242]),
+    .rowsum(\$signature__data$82 [263:242]),
     .rst(rst),
-    .s1(\s1$223 ),
-    .sat_mem(\sat_mem$532 ),
-    .sat_z(\sat_z$516 ),
-    .spk(\spk$495 ),
-    .threshold(\$signature__data$86 [287:264]),
+    .s1(\s1$225 ),
+    .sat_mem(\sat_mem$539 ),
+    .sat_z(\sat_z$523 ),
+    .spk(\spk$502 ),
+    .threshold(\$signature__data$88 [287:264]),
     .valid(valid)
   );
   \spinal_accel.neuron12  neuron12 (
-    .a(\a$235 ),
-    .beta(\$signature__data$84 [168:156]),
-    .bias(\$signature__data$82 [311:288]),
+    .a(\a$237 ),
+    .beta(\$signature__data$86 [168:156]),
+    .bias(\$signature__data$84 [311:288]),
     .clk(clk),
-    .first(\first$234 ),
-    .g(\g$237 ),
+    .first(\first$236 ),
+    .g(\g$239 ),
     .lif(k_lif),
-    .mem(\mem$498 ),
+    .mem(\mem$505 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
-    .rowsum(\$signature__data$80 [285:264]),
+    .rowsum(\$signature__data$82 [285:264]),
     .rst(rst),
-    .s1(\s1$236 ),
-    .sat_mem(\sat_mem$533 ),
-    .sat_z(\sat_z$517 ),
-    .spk(\spk$497 ),
-    .threshold(\$signature__data$86 [311:288]),
+    .s1(\s1$238 ),
+    .sat_mem(\sat_mem$540 ),
+    .sat_z(\sat_z$524 ),
+    .spk(\spk$504 ),
+    .threshold(\$signature__data$88 [311:288]),
     .valid(valid)
   );
   \spinal_accel.neuron13  neuron13 (
-    .a(\a$248 ),
-    .beta(\$signature__data$84 [181:169]),
-    .bias(\$signature__data$82 [335:312]),
+    .a(\a$250 ),
+    .beta(\$signature__data$86 [181:169]),
+    .bias(\$signature__data$84 [335:312]),
     .clk(clk),
-    .first(\first$247 ),
-    .g(\g$250 ),
+    .first(\first$249 ),
+    .g(\g$252 ),
     .lif(k_lif),
-    .mem(\mem$500 ),
+    .mem(\mem$507 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
-    .rowsum(\$signature__data$80 [307:286]),
+    .rowsum(\$signature__data$82 [307:286]),
     .rst(rst),
-    .s1(\s1$249 ),
-    .sat_mem(\sat_mem$534 ),
-    .sat_z(\sat_z$518 ),
-    .spk(\spk$499 ),
-    .threshold(\$signature__data$86 [335:312]),
+    .s1(\s1$251 ),
+    .sat_mem(\sat_mem$541 ),
+    .sat_z(\sat_z$525 ),
+    .spk(\spk$506 ),
+    .threshold(\$signature__data$88 [335:312]),
     .valid(valid)
   );
   \spinal_accel.neuron14  neuron14 (
-    .a(\a$261 ),
-    .beta(\$signature__data$84 [194:182]),
-    .bias(\$signature__data$82 [359:336]),
+    .a(\a$263 ),
+    .beta(\$signature__data$86 [194:182]),
+    .bias(\$signature__data$84 [359:336]),
     .clk(clk),
-    .first(\first$260 ),
-    .g(\g$263 ),
+    .first(\first$262 ),
+    .g(\g$265 ),
     .lif(k_lif),
-    .mem(\mem$502 ),
+    .mem(\mem$509 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
-    .rowsum(\$signature__data$80 [329:308]),
+    .rowsum(\$signature__data$82 [329:308]),
     .rst(rst),
-    .s1(\s1$262 ),
-    .sat_mem(\sat_mem$535 ),
-    .sat_z(\sat_z$519 ),
-    .spk(\spk$501 ),
-    .threshold(\$signature__data$86 [359:336]),
+    .s1(\s1$264 ),
+    .sat_mem(\sat_mem$542 ),
+    .sat_z(\sat_z$526 ),
+    .spk(\spk$508 ),
+    .threshold(\$signature__data$88 [359:336]),
     .valid(valid)
   );
   \spinal_accel.neuron15  neuron15 (
-    .a(\a$274 ),
-    .beta(\$signature__data$84 [207:195]),
-    .bias(\$signature__data$82 [383:360]),
+    .a(\a$276 ),
+    .beta(\$signature__data$86 [207:195]),
+    .bias(\$signature__data$84 [383:360]),
     .clk(clk),
-    .first(\first$273 ),
-    .g(\g$276 ),
+    .first(\first$275 ),
+    .g(\g$278 ),
     .lif(k_lif),
-    .mem(\mem$504 ),
+    .mem(\mem$511 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
-    .rowsum(\$signature__data$80 [351:330]),
+    .rowsum(\$signature__data$82 [351:330]),
     .rst(rst),
-    .s1(\s1$275 ),
-    .sat_mem(\sat_mem$536 ),
-    .sat_z(\sat_z$520 ),
-    .spk(\spk$503 ),
-    .threshold(\$signature__data$86 [383:360]),
+    .s1(\s1$277 ),
+    .sat_mem(\sat_mem$543 ),
+    .sat_z(\sat_z$527 ),
+    .spk(\spk$510 ),
+    .threshold(\$signature__data$88 [383:360]),
     .valid(valid)
   );
   \spinal_accel.neuron2  neuron2 (
-    .a(\a$105 ),
-    .beta(\$signature__data$84 [38:26]),
-    .bias(\$signature__data$82 [71:48]),
+    .a(\a$107 ),
+    .beta(\$signature__data$86 [38:26]),
+    .bias(\$signature__data$84 [71:48]),
     .clk(clk),
-    .first(\first$104 ),
-    .g(\g$107 ),
+    .first(\first$106 ),
+    .g(\g$109 ),
     .lif(k_lif),
-    .mem(\mem$478 ),
+    .mem(\mem$485 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
-    .rowsum(\$signature__data$80 [65:44]),
+    .rowsum(\$signature__data$82 [65:44]),
     .rst(rst),
-    .s1(\s1$106 ),
-    .sat_mem(\sat_mem$523 ),
-    .sat_z(\sat_z$507 ),
-    .spk(\spk$477 ),
-    .threshold(\$signature__data$86 [71:48]),
+    .s1(\s1$108 ),
+    .sat_mem(\sat_mem$530 ),
+    .sat_z(\sat_z$514 ),
+    .spk(\spk$484 ),
+    .threshold(\$signature__data$88 [71:48]),
     .valid(valid)
   );
   \spinal_accel.neuron3  neuron3 (
-    .a(\a$118 ),
-    .beta(\$signature__data$84 [51:39]),
-    .bias(\$signature__data$82 [95:72]),
+    .a(\a$120 ),
+    .beta(\$signature__data$86 [51:39]),
+    .bias(\$signature__data$84 [95:72]),
     .clk(clk),
-    .first(\first$117 ),
-    .g(\g$120 ),
+    .first(\first$119 ),
+    .g(\g$122 ),
     .lif(k_lif),
-    .mem(\mem$480 ),
+    .mem(\mem$487 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
-    .rowsum(\$signature__data$80 [87:66]),
+    .rowsum(\$signature__data$82 [87:66]),
     .rst(rst),
-    .s1(\s1$119 ),
-    .sat_mem(\sat_mem$524 ),
-    .sat_z(\sat_z$508 ),
-    .spk(\spk$479 ),
-    .threshold(\$signature__data$86 [95:72]),
+    .s1(\s1$121 ),
+    .sat_mem(\sat_mem$531 ),
+    .sat_z(\sat_z$515 ),
+    .spk(\spk$486 ),
+    .threshold(\$signature__data$88 [95:72]),
     .valid(valid)
   );
   \spinal_accel.neuron4  neuron4 (
-    .a(\a$131 ),
-    .beta(\$signature__data$84 [64:52]),
-    .bias(\$signature__data$82 [119:96]),
+    .a(\a$133 ),
+    .beta(\$signature__data$86 [64:52]),
+    .bias(\$signature__data$84 [119:96]),
     .clk(clk),
-    .first(\first$130 ),
-    .g(\g$133 ),
+    .first(\first$132 ),
+    .g(\g$135 ),
     .lif(k_lif),
-    .mem(\mem$482 ),
+    .mem(\mem$489 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
-    .rowsum(\$signature__data$80 [109:88]),
+    .rowsum(\$signature__data$82 [109:88]),
     .rst(rst),
-    .s1(\s1$132 ),
-    .sat_mem(\sat_mem$525 ),
-    .sat_z(\sat_z$509 ),
-    .spk(\spk$481 ),
-    .threshold(\$signature__data$86 [119:96]),
+    .s1(\s1$134 ),
+    .sat_mem(\sat_mem$532 ),
+    .sat_z(\sat_z$516 ),
+    .spk(\spk$488 ),
+    .threshold(\$signature__data$88 [119:96]),
     .valid(valid)
   );
   \spinal_accel.neuron5  neuron5 (
-    .a(\a$144 ),
-    .beta(\$signature__data$84 [77:65]),
-    .bias(\$signature__data$82 [143:120]),
+    .a(\a$146 ),
+    .beta(\$signature__data$86 [77:65]),
+    .bias(\$signature__data$84 [143:120]),
     .clk(clk),
-    .first(\first$143 ),
-    .g(\g$146 ),
+    .first(\first$145 ),
+    .g(\g$148 ),
     .lif(k_lif),
-    .mem(\mem$484 ),
+    .mem(\mem$491 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
-    .rowsum(\$signature__data$80 [131:110]),
+    .rowsum(\$signature__data$82 [131:110]),
     .rst(rst),
-    .s1(\s1$145 ),
-    .sat_mem(\sat_mem$526 ),
-    .sat_z(\sat_z$510 ),
-    .spk(\spk$483 ),
-    .threshold(\$signature__data$86 [143:120]),
+    .s1(\s1$147 ),
+    .sat_mem(\sat_mem$533 ),
+    .sat_z(\sat_z$517 ),
+    .spk(\spk$490 ),
+    .threshold(\$signature__data$88 [143:120]),
     .valid(valid)
   );
   \spinal_accel.neuron6  neuron6 (
-    .a(\a$157 ),
-    .beta(\$signature__data$84 [90:78]),
-    .bias(\$signature__data$82 [167:144]),
+    .a(\a$159 ),
+    .beta(\$signature__data$86 [90:78]),
+    .bias(\$signature__data$84 [167:144]),
     .clk(clk),
-    .first(\first$156 ),
-    .g(\g$159 ),
+    .first(\first$158 ),
+    .g(\g$161 ),
     .lif(k_lif),
-    .mem(\mem$486 ),
+    .mem(\mem$493 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
-    .rowsum(\$signature__data$80 [153:132]),
+    .rowsum(\$signature__data$82 [153:132]),
     .rst(rst),
-    .s1(\s1$158 ),
-    .sat_mem(\sat_mem$527 ),
-    .sat_z(\sat_z$511 ),
-    .spk(\spk$485 ),
-    .threshold(\$signature__data$86 [167:144]),
+    .s1(\s1$160 ),
+    .sat_mem(\sat_mem$534 ),
+    .sat_z(\sat_z$518 ),
+    .spk(\spk$492 ),
+    .threshold(\$signature__data$88 [167:144]),
     .valid(valid)
   );
   \spinal_accel.neuron7  neuron7 (
-    .a(\a$170 ),
-    .beta(\$signature__data$84 [103:91]),
-    .bias(\$signature__data$82 [191:168]),
+    .a(\a$172 ),
+    .beta(\$signature__data$86 [103:91]),
+    .bias(\$signature__data$84 [191:168]),
     .clk(clk),
-    .first(\first$169 ),
-    .g(\g$172 ),
+    .first(\first$171 ),
+    .g(\g$174 ),
     .lif(k_lif),
-    .mem(\mem$488 ),
+    .mem(\mem$495 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
-    .rowsum(\$signature__data$80 [175:154]),
+    .rowsum(\$signature__data$82 [175:154]),
     .rst(rst),
-    .s1(\s1$171 ),
-    .sat_mem(\sat_mem$528 ),
-    .sat_z(\sat_z$512 ),
-    .spk(\spk$487 ),
-    .threshold(\$signature__data$86 [191:168]),
+    .s1(\s1$173 ),
+    .sat_mem(\sat_mem$535 ),
+    .sat_z(\sat_z$519 ),
+    .spk(\spk$494 ),
+    .threshold(\$signature__data$88 [191:168]),
     .valid(valid)
   );
   \spinal_accel.neuron8  neuron8 (
-    .a(\a$183 ),
-    .beta(\$signature__data$84 [116:104]),
-    .bias(\$signature__data$82 [215:192]),
+    .a(\a$185 ),
+    .beta(\$signature__data$86 [116:104]),
+    .bias(\$signature__data$84 [215:192]),
     .clk(clk),
-    .first(\first$182 ),
-    .g(\g$185 ),
+    .first(\first$184 ),
+    .g(\g$187 ),
     .lif(k_lif),
-    .mem(\mem$490 ),
+    .mem(\mem$497 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
-    .rowsum(\$signature__data$80 [197:176]),
+    .rowsum(\$signature__data$82 [197:176]),
     .rst(rst),
-    .s1(\s1$184 ),
-    .sat_mem(\sat_mem$529 ),
-    .sat_z(\sat_z$513 ),
-    .spk(\spk$489 ),
-    .threshold(\$signature__data$86 [215:192]),
+    .s1(\s1$186 ),
+    .sat_mem(\sat_mem$536 ),
+    .sat_z(\sat_z$520 ),
+    .spk(\spk$496 ),
+    .threshold(\$signature__data$88 [215:192]),
     .valid(valid)
   );
   \spinal_accel.neuron9  neuron9 (
-    .a(\a$196 ),
-    .beta(\$signature__data$84 [129:117]),
-    .bias(\$signature__data$82 [239:216]),
+    .a(\a$198 ),
+    .beta(\$signature__data$86 [129:117]),
+    .bias(\$signature__data$84 [239:216]),
     .clk(clk),
-    .first(\first$195 ),
-    .g(\g$198 ),
+    .first(\first$197 ),
+    .g(\g$200 ),
     .lif(k_lif),
-    .mem(\mem$492 ),
+    .mem(\mem$499 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
-    .rowsum(\$signature__data$80 [219:198]),
+    .rowsum(\$signature__data$82 [219:198]),
     .rst(rst),
-    .s1(\s1$197 ),
-    .sat_mem(\sat_mem$530 ),
-    .sat_z(\sat_z$514 ),
-    .spk(\spk$491 ),
-    .threshold(\$signature__data$86 [239:216]),
+    .s1(\s1$199 ),
+    .sat_mem(\sat_mem$537 ),
+    .sat_z(\sat_z$521 ),
+    .spk(\spk$498 ),
+    .threshold(\$signature__data$88 [239:216]),
     .valid(valid)
   );
   \spinal_accel.pe  pe (
     .acc(acc),
-    .clear(\clear$433 ),
+    .clear(\clear$437 ),
     .clk(clk),
     .en(en),
     .operand(operand),
@@ -6245,65 +6290,130 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   );
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$325  = memout_1_2;
-    if (out_valid) begin
-      if (\$143 ) begin
-        \$325  = \mem$476 ;
-      end
+    \$321  = cycles;
+    if (counting) begin
+      \$321  = \$121 [31:0];
     end
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            if (\$288 ) begin
+              if (\$290 ) begin
+                \$321  = 32'd0;
+              end
+            end
+          end
+    endcase
     if (rst) begin
-      \$325  = 24'h000000;
+      \$321  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$326  = memout_1_3;
-    if (out_valid) begin
-      if (\$144 ) begin
-        \$326  = \mem$476 ;
-      end
-    end
+    \$322  = issue;
     if (rst) begin
-      \$326  = 24'h000000;
+      \$322  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$327  = spk_2;
+    \$323  = \$signal$477 ;
+    if (rst) begin
+      \$323  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$324  = count;
+    if (rst) begin
+      \$324  = 8'h00;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$325  = \$122 [31:0];
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            if (\$288 ) begin
+              if (\$290 ) begin
+                \$325  = 32'd0;
+              end
+            end
+          end
+    endcase
+    if (rst) begin
+      \$325  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$326  = \$144 [31:0];
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            if (\$288 ) begin
+              if (\$290 ) begin
+                \$326  = 32'd0;
+              end
+            end
+          end
+    endcase
+    if (rst) begin
+      \$326  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$327  = out_t;
+    if (out_valid) begin
+      \$327  = \$145 [2:0];
+    end
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          if (\$signal ) begin
+            \$327  = 3'h0;
+          end
+    endcase
+    if (rst) begin
+      \$327  = 3'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$328  = spk_0;
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$327 [0] = \spk$477 ;
+            \$328 [0] = spk;
         3'h1:
-            \$327 [1] = \spk$477 ;
+            \$328 [1] = spk;
         3'h2:
-            \$327 [2] = \spk$477 ;
+            \$328 [2] = spk;
         3'h3:
-            \$327 [3] = \spk$477 ;
+            \$328 [3] = spk;
       endcase
     end
     if (rst) begin
-      \$327  = 4'h0;
+      \$328  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$328  = memout_2_0;
-    if (out_valid) begin
-      if (\$145 ) begin
-        \$328  = \mem$478 ;
-      end
-    end
-    if (rst) begin
-      \$328  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$329  = memout_2_1;
+    \$329  = memout_0_0;
     if (out_valid) begin
       if (\$146 ) begin
-        \$329  = \mem$478 ;
+        \$329  = mem;
       end
     end
     if (rst) begin
@@ -6312,10 +6422,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$330  = memout_2_2;
+    \$330  = memout_0_1;
     if (out_valid) begin
       if (\$147 ) begin
-        \$330  = \mem$478 ;
+        \$330  = mem;
       end
     end
     if (rst) begin
@@ -6324,10 +6434,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$331  = memout_2_3;
+    \$331  = memout_0_2;
     if (out_valid) begin
       if (\$148 ) begin
-        \$331  = \mem$478 ;
+        \$331  = mem;
       end
     end
     if (rst) begin
@@ -6336,41 +6446,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$332  = spk_3;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$332 [0] = \spk$479 ;
-        3'h1:
-            \$332 [1] = \spk$479 ;
-        3'h2:
-            \$332 [2] = \spk$479 ;
-        3'h3:
-            \$332 [3] = \spk$479 ;
-      endcase
-    end
-    if (rst) begin
-      \$332  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$333  = memout_3_0;
+    \$332  = memout_0_3;
     if (out_valid) begin
       if (\$149 ) begin
-        \$333  = \mem$480 ;
+        \$332  = mem;
       end
     end
     if (rst) begin
-      \$333  = 24'h000000;
+      \$332  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$334  = memout_3_1;
+    \$333  = spk_1;
+    if (out_valid) begin
+      casez (out_t)
+        3'h0:
+            \$333 [0] = \spk$482 ;
+        3'h1:
+            \$333 [1] = \spk$482 ;
+        3'h2:
+            \$333 [2] = \spk$482 ;
+        3'h3:
+            \$333 [3] = \spk$482 ;
+      endcase
+    end
+    if (rst) begin
+      \$333  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$334  = memout_1_0;
     if (out_valid) begin
       if (\$150 ) begin
-        \$334  = \mem$480 ;
+        \$334  = \mem$483 ;
       end
     end
     if (rst) begin
@@ -6379,10 +6489,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$335  = memout_3_2;
+    \$335  = memout_1_1;
     if (out_valid) begin
       if (\$151 ) begin
-        \$335  = \mem$480 ;
+        \$335  = \mem$483 ;
       end
     end
     if (rst) begin
@@ -6391,10 +6501,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$336  = memout_3_3;
+    \$336  = memout_1_2;
     if (out_valid) begin
       if (\$152 ) begin
-        \$336  = \mem$480 ;
+        \$336  = \mem$483 ;
       end
     end
     if (rst) begin
@@ -6403,41 +6513,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$337  = spk_4;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$337 [0] = \spk$481 ;
-        3'h1:
-            \$337 [1] = \spk$481 ;
-        3'h2:
-            \$337 [2] = \spk$481 ;
-        3'h3:
-            \$337 [3] = \spk$481 ;
-      endcase
-    end
-    if (rst) begin
-      \$337  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$338  = memout_4_0;
+    \$337  = memout_1_3;
     if (out_valid) begin
       if (\$153 ) begin
-        \$338  = \mem$482 ;
+        \$337  = \mem$483 ;
       end
     end
     if (rst) begin
-      \$338  = 24'h000000;
+      \$337  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$339  = memout_4_1;
+    \$338  = spk_2;
+    if (out_valid) begin
+      casez (out_t)
+        3'h0:
+            \$338 [0] = \spk$484 ;
+        3'h1:
+            \$338 [1] = \spk$484 ;
+        3'h2:
+            \$338 [2] = \spk$484 ;
+        3'h3:
+            \$338 [3] = \spk$484 ;
+      endcase
+    end
+    if (rst) begin
+      \$338  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$339  = memout_2_0;
     if (out_valid) begin
       if (\$154 ) begin
-        \$339  = \mem$482 ;
+        \$339  = \mem$485 ;
       end
     end
     if (rst) begin
@@ -6446,10 +6556,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$340  = memout_4_2;
+    \$340  = memout_2_1;
     if (out_valid) begin
       if (\$155 ) begin
-        \$340  = \mem$482 ;
+        \$340  = \mem$485 ;
       end
     end
     if (rst) begin
@@ -6458,10 +6568,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$341  = memout_4_3;
+    \$341  = memout_2_2;
     if (out_valid) begin
       if (\$156 ) begin
-        \$341  = \mem$482 ;
+        \$341  = \mem$485 ;
       end
     end
     if (rst) begin
@@ -6470,41 +6580,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$342  = spk_5;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$342 [0] = \spk$483 ;
-        3'h1:
-            \$342 [1] = \spk$483 ;
-        3'h2:
-            \$342 [2] = \spk$483 ;
-        3'h3:
-            \$342 [3] = \spk$483 ;
-      endcase
-    end
-    if (rst) begin
-      \$342  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$343  = memout_5_0;
+    \$342  = memout_2_3;
     if (out_valid) begin
       if (\$157 ) begin
-        \$343  = \mem$484 ;
+        \$342  = \mem$485 ;
       end
     end
     if (rst) begin
-      \$343  = 24'h000000;
+      \$342  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$344  = memout_5_1;
+    \$343  = spk_3;
+    if (out_valid) begin
+      casez (out_t)
+        3'h0:
+            \$343 [0] = \spk$486 ;
+        3'h1:
+            \$343 [1] = \spk$486 ;
+        3'h2:
+            \$343 [2] = \spk$486 ;
+        3'h3:
+            \$343 [3] = \spk$486 ;
+      endcase
+    end
+    if (rst) begin
+      \$343  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$344  = memout_3_0;
     if (out_valid) begin
       if (\$158 ) begin
-        \$344  = \mem$484 ;
+        \$344  = \mem$487 ;
       end
     end
     if (rst) begin
@@ -6513,10 +6623,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$345  = memout_5_2;
+    \$345  = memout_3_1;
     if (out_valid) begin
       if (\$159 ) begin
-        \$345  = \mem$484 ;
+        \$345  = \mem$487 ;
       end
     end
     if (rst) begin
@@ -6525,10 +6635,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$346  = memout_5_3;
+    \$346  = memout_3_2;
     if (out_valid) begin
       if (\$160 ) begin
-        \$346  = \mem$484 ;
+        \$346  = \mem$487 ;
       end
     end
     if (rst) begin
@@ -6537,41 +6647,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$347  = spk_6;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$347 [0] = \spk$485 ;
-        3'h1:
-            \$347 [1] = \spk$485 ;
-        3'h2:
-            \$347 [2] = \spk$485 ;
-        3'h3:
-            \$347 [3] = \spk$485 ;
-      endcase
-    end
-    if (rst) begin
-      \$347  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$348  = memout_6_0;
+    \$347  = memout_3_3;
     if (out_valid) begin
       if (\$161 ) begin
-        \$348  = \mem$486 ;
+        \$347  = \mem$487 ;
       end
     end
     if (rst) begin
-      \$348  = 24'h000000;
+      \$347  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$349  = memout_6_1;
+    \$348  = spk_4;
+    if (out_valid) begin
+      casez (out_t)
+        3'h0:
+            \$348 [0] = \spk$488 ;
+        3'h1:
+            \$348 [1] = \spk$488 ;
+        3'h2:
+            \$348 [2] = \spk$488 ;
+        3'h3:
+            \$348 [3] = \spk$488 ;
+      endcase
+    end
+    if (rst) begin
+      \$348  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$349  = memout_4_0;
     if (out_valid) begin
       if (\$162 ) begin
-        \$349  = \mem$486 ;
+        \$349  = \mem$489 ;
       end
     end
     if (rst) begin
@@ -6580,10 +6690,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$350  = memout_6_2;
+    \$350  = memout_4_1;
     if (out_valid) begin
       if (\$163 ) begin
-        \$350  = \mem$486 ;
+        \$350  = \mem$489 ;
       end
     end
     if (rst) begin
@@ -6592,10 +6702,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$351  = memout_6_3;
+    \$351  = memout_4_2;
     if (out_valid) begin
       if (\$164 ) begin
-        \$351  = \mem$486 ;
+        \$351  = \mem$489 ;
       end
     end
     if (rst) begin
@@ -6604,41 +6714,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$352  = spk_7;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$352 [0] = \spk$487 ;
-        3'h1:
-            \$352 [1] = \spk$487 ;
-        3'h2:
-            \$352 [2] = \spk$487 ;
-        3'h3:
-            \$352 [3] = \spk$487 ;
-      endcase
-    end
-    if (rst) begin
-      \$352  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$353  = memout_7_0;
+    \$352  = memout_4_3;
     if (out_valid) begin
       if (\$165 ) begin
-        \$353  = \mem$488 ;
+        \$352  = \mem$489 ;
       end
     end
     if (rst) begin
-      \$353  = 24'h000000;
+      \$352  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$354  = memout_7_1;
+    \$353  = spk_5;
+    if (out_valid) begin
+      casez (out_t)
+        3'h0:
+            \$353 [0] = \spk$490 ;
+        3'h1:
+            \$353 [1] = \spk$490 ;
+        3'h2:
+            \$353 [2] = \spk$490 ;
+        3'h3:
+            \$353 [3] = \spk$490 ;
+      endcase
+    end
+    if (rst) begin
+      \$353  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$354  = memout_5_0;
     if (out_valid) begin
       if (\$166 ) begin
-        \$354  = \mem$488 ;
+        \$354  = \mem$491 ;
       end
     end
     if (rst) begin
@@ -6647,10 +6757,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$355  = memout_7_2;
+    \$355  = memout_5_1;
     if (out_valid) begin
       if (\$167 ) begin
-        \$355  = \mem$488 ;
+        \$355  = \mem$491 ;
       end
     end
     if (rst) begin
@@ -6659,10 +6769,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$356  = memout_7_3;
+    \$356  = memout_5_2;
     if (out_valid) begin
       if (\$168 ) begin
-        \$356  = \mem$488 ;
+        \$356  = \mem$491 ;
       end
     end
     if (rst) begin
@@ -6671,41 +6781,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$357  = spk_8;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$357 [0] = \spk$489 ;
-        3'h1:
-            \$357 [1] = \spk$489 ;
-        3'h2:
-            \$357 [2] = \spk$489 ;
-        3'h3:
-            \$357 [3] = \spk$489 ;
-      endcase
-    end
-    if (rst) begin
-      \$357  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$358  = memout_8_0;
+    \$357  = memout_5_3;
     if (out_valid) begin
       if (\$169 ) begin
-        \$358  = \mem$490 ;
+        \$357  = \mem$491 ;
       end
     end
     if (rst) begin
-      \$358  = 24'h000000;
+      \$357  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$359  = memout_8_1;
+    \$358  = spk_6;
+    if (out_valid) begin
+      casez (out_t)
+        3'h0:
+            \$358 [0] = \spk$492 ;
+        3'h1:
+            \$358 [1] = \spk$492 ;
+        3'h2:
+            \$358 [2] = \spk$492 ;
+        3'h3:
+            \$358 [3] = \spk$492 ;
+      endcase
+    end
+    if (rst) begin
+      \$358  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$359  = memout_6_0;
     if (out_valid) begin
       if (\$170 ) begin
-        \$359  = \mem$490 ;
+        \$359  = \mem$493 ;
       end
     end
     if (rst) begin
@@ -6714,10 +6824,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$360  = memout_8_2;
+    \$360  = memout_6_1;
     if (out_valid) begin
       if (\$171 ) begin
-        \$360  = \mem$490 ;
+        \$360  = \mem$493 ;
       end
     end
     if (rst) begin
@@ -6726,10 +6836,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$361  = memout_8_3;
+    \$361  = memout_6_2;
     if (out_valid) begin
       if (\$172 ) begin
-        \$361  = \mem$490 ;
+        \$361  = \mem$493 ;
       end
     end
     if (rst) begin
@@ -6738,41 +6848,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$362  = spk_9;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$362 [0] = \spk$491 ;
-        3'h1:
-            \$362 [1] = \spk$491 ;
-        3'h2:
-            \$362 [2] = \spk$491 ;
-        3'h3:
-            \$362 [3] = \spk$491 ;
-      endcase
-    end
-    if (rst) begin
-      \$362  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$363  = memout_9_0;
+    \$362  = memout_6_3;
     if (out_valid) begin
       if (\$173 ) begin
-        \$363  = \mem$492 ;
+        \$362  = \mem$493 ;
       end
     end
     if (rst) begin
-      \$363  = 24'h000000;
+      \$362  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$364  = memout_9_1;
+    \$363  = spk_7;
+    if (out_valid) begin
+      casez (out_t)
+        3'h0:
+            \$363 [0] = \spk$494 ;
+        3'h1:
+            \$363 [1] = \spk$494 ;
+        3'h2:
+            \$363 [2] = \spk$494 ;
+        3'h3:
+            \$363 [3] = \spk$494 ;
+      endcase
+    end
+    if (rst) begin
+      \$363  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$364  = memout_7_0;
     if (out_valid) begin
       if (\$174 ) begin
-        \$364  = \mem$492 ;
+        \$364  = \mem$495 ;
       end
     end
     if (rst) begin
@@ -6781,10 +6891,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$365  = memout_9_2;
+    \$365  = memout_7_1;
     if (out_valid) begin
       if (\$175 ) begin
-        \$365  = \mem$492 ;
+        \$365  = \mem$495 ;
       end
     end
     if (rst) begin
@@ -6793,10 +6903,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$366  = memout_9_3;
+    \$366  = memout_7_2;
     if (out_valid) begin
       if (\$176 ) begin
-        \$366  = \mem$492 ;
+        \$366  = \mem$495 ;
       end
     end
     if (rst) begin
@@ -6805,41 +6915,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$367  = spk_10;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$367 [0] = \spk$493 ;
-        3'h1:
-            \$367 [1] = \spk$493 ;
-        3'h2:
-            \$367 [2] = \spk$493 ;
-        3'h3:
-            \$367 [3] = \spk$493 ;
-      endcase
-    end
-    if (rst) begin
-      \$367  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$368  = memout_10_0;
+    \$367  = memout_7_3;
     if (out_valid) begin
       if (\$177 ) begin
-        \$368  = \mem$494 ;
+        \$367  = \mem$495 ;
       end
     end
     if (rst) begin
-      \$368  = 24'h000000;
+      \$367  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$369  = memout_10_1;
+    \$368  = spk_8;
+    if (out_valid) begin
+      casez (out_t)
+        3'h0:
+            \$368 [0] = \spk$496 ;
+        3'h1:
+            \$368 [1] = \spk$496 ;
+        3'h2:
+            \$368 [2] = \spk$496 ;
+        3'h3:
+            \$368 [3] = \spk$496 ;
+      endcase
+    end
+    if (rst) begin
+      \$368  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$369  = memout_8_0;
     if (out_valid) begin
       if (\$178 ) begin
-        \$369  = \mem$494 ;
+        \$369  = \mem$497 ;
       end
     end
     if (rst) begin
@@ -6848,10 +6958,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$370  = memout_10_2;
+    \$370  = memout_8_1;
     if (out_valid) begin
       if (\$179 ) begin
-        \$370  = \mem$494 ;
+        \$370  = \mem$497 ;
       end
     end
     if (rst) begin
@@ -6860,10 +6970,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$371  = memout_10_3;
+    \$371  = memout_8_2;
     if (out_valid) begin
       if (\$180 ) begin
-        \$371  = \mem$494 ;
+        \$371  = \mem$497 ;
       end
     end
     if (rst) begin
@@ -6872,41 +6982,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$372  = spk_11;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$372 [0] = \spk$495 ;
-        3'h1:
-            \$372 [1] = \spk$495 ;
-        3'h2:
-            \$372 [2] = \spk$495 ;
-        3'h3:
-            \$372 [3] = \spk$495 ;
-      endcase
-    end
-    if (rst) begin
-      \$372  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$373  = memout_11_0;
+    \$372  = memout_8_3;
     if (out_valid) begin
       if (\$181 ) begin
-        \$373  = \mem$496 ;
+        \$372  = \mem$497 ;
       end
     end
     if (rst) begin
-      \$373  = 24'h000000;
+      \$372  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$374  = memout_11_1;
+    \$373  = spk_9;
+    if (out_valid) begin
+      casez (out_t)
+        3'h0:
+            \$373 [0] = \spk$498 ;
+        3'h1:
+            \$373 [1] = \spk$498 ;
+        3'h2:
+            \$373 [2] = \spk$498 ;
+        3'h3:
+            \$373 [3] = \spk$498 ;
+      endcase
+    end
+    if (rst) begin
+      \$373  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$374  = memout_9_0;
     if (out_valid) begin
       if (\$182 ) begin
-        \$374  = \mem$496 ;
+        \$374  = \mem$499 ;
       end
     end
     if (rst) begin
@@ -6915,10 +7025,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$375  = memout_11_2;
+    \$375  = memout_9_1;
     if (out_valid) begin
       if (\$183 ) begin
-        \$375  = \mem$496 ;
+        \$375  = \mem$499 ;
       end
     end
     if (rst) begin
@@ -6927,10 +7037,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$376  = memout_11_3;
+    \$376  = memout_9_2;
     if (out_valid) begin
       if (\$184 ) begin
-        \$376  = \mem$496 ;
+        \$376  = \mem$499 ;
       end
     end
     if (rst) begin
@@ -6939,41 +7049,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$377  = spk_12;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$377 [0] = \spk$497 ;
-        3'h1:
-            \$377 [1] = \spk$497 ;
-        3'h2:
-            \$377 [2] = \spk$497 ;
-        3'h3:
-            \$377 [3] = \spk$497 ;
-      endcase
-    end
-    if (rst) begin
-      \$377  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$378  = memout_12_0;
+    \$377  = memout_9_3;
     if (out_valid) begin
       if (\$185 ) begin
-        \$378  = \mem$498 ;
+        \$377  = \mem$499 ;
       end
     end
     if (rst) begin
-      \$378  = 24'h000000;
+      \$377  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$379  = memout_12_1;
+    \$378  = spk_10;
+    if (out_valid) begin
+      casez (out_t)
+        3'h0:
+            \$378 [0] = \spk$500 ;
+        3'h1:
+            \$378 [1] = \spk$500 ;
+        3'h2:
+            \$378 [2] = \spk$500 ;
+        3'h3:
+            \$378 [3] = \spk$500 ;
+      endcase
+    end
+    if (rst) begin
+      \$378  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$379  = memout_10_0;
     if (out_valid) begin
       if (\$186 ) begin
-        \$379  = \mem$498 ;
+        \$379  = \mem$501 ;
       end
     end
     if (rst) begin
@@ -6982,10 +7092,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$380  = memout_12_2;
+    \$380  = memout_10_1;
     if (out_valid) begin
       if (\$187 ) begin
-        \$380  = \mem$498 ;
+        \$380  = \mem$501 ;
       end
     end
     if (rst) begin
@@ -6994,10 +7104,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$381  = memout_12_3;
+    \$381  = memout_10_2;
     if (out_valid) begin
       if (\$188 ) begin
-        \$381  = \mem$498 ;
+        \$381  = \mem$501 ;
       end
     end
     if (rst) begin
@@ -7006,41 +7116,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$382  = spk_13;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$382 [0] = \spk$499 ;
-        3'h1:
-            \$382 [1] = \spk$499 ;
-        3'h2:
-            \$382 [2] = \spk$499 ;
-        3'h3:
-            \$382 [3] = \spk$499 ;
-      endcase
-    end
-    if (rst) begin
-      \$382  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$383  = memout_13_0;
+    \$382  = memout_10_3;
     if (out_valid) begin
       if (\$189 ) begin
-        \$383  = \mem$500 ;
+        \$382  = \mem$501 ;
       end
     end
     if (rst) begin
-      \$383  = 24'h000000;
+      \$382  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$384  = memout_13_1;
+    \$383  = spk_11;
+    if (out_valid) begin
+      casez (out_t)
+        3'h0:
+            \$383 [0] = \spk$502 ;
+        3'h1:
+            \$383 [1] = \spk$502 ;
+        3'h2:
+            \$383 [2] = \spk$502 ;
+        3'h3:
+            \$383 [3] = \spk$502 ;
+      endcase
+    end
+    if (rst) begin
+      \$383  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$384  = memout_11_0;
     if (out_valid) begin
       if (\$190 ) begin
-        \$384  = \mem$500 ;
+        \$384  = \mem$503 ;
       end
     end
     if (rst) begin
@@ -7049,10 +7159,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$385  = memout_13_2;
+    \$385  = memout_11_1;
     if (out_valid) begin
       if (\$191 ) begin
-        \$385  = \mem$500 ;
+        \$385  = \mem$503 ;
       end
     end
     if (rst) begin
@@ -7061,10 +7171,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$386  = memout_13_3;
+    \$386  = memout_11_2;
     if (out_valid) begin
       if (\$192 ) begin
-        \$386  = \mem$500 ;
+        \$386  = \mem$503 ;
       end
     end
     if (rst) begin
@@ -7073,41 +7183,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$387  = spk_14;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$387 [0] = \spk$501 ;
-        3'h1:
-            \$387 [1] = \spk$501 ;
-        3'h2:
-            \$387 [2] = \spk$501 ;
-        3'h3:
-            \$387 [3] = \spk$501 ;
-      endcase
-    end
-    if (rst) begin
-      \$387  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$388  = memout_14_0;
+    \$387  = memout_11_3;
     if (out_valid) begin
       if (\$193 ) begin
-        \$388  = \mem$502 ;
+        \$387  = \mem$503 ;
       end
     end
     if (rst) begin
-      \$388  = 24'h000000;
+      \$387  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$389  = memout_14_1;
+    \$388  = spk_12;
+    if (out_valid) begin
+      casez (out_t)
+        3'h0:
+            \$388 [0] = \spk$504 ;
+        3'h1:
+            \$388 [1] = \spk$504 ;
+        3'h2:
+            \$388 [2] = \spk$504 ;
+        3'h3:
+            \$388 [3] = \spk$504 ;
+      endcase
+    end
+    if (rst) begin
+      \$388  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$389  = memout_12_0;
     if (out_valid) begin
       if (\$194 ) begin
-        \$389  = \mem$502 ;
+        \$389  = \mem$505 ;
       end
     end
     if (rst) begin
@@ -7116,10 +7226,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$390  = memout_14_2;
+    \$390  = memout_12_1;
     if (out_valid) begin
       if (\$195 ) begin
-        \$390  = \mem$502 ;
+        \$390  = \mem$505 ;
       end
     end
     if (rst) begin
@@ -7128,10 +7238,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$391  = memout_14_3;
+    \$391  = memout_12_2;
     if (out_valid) begin
       if (\$196 ) begin
-        \$391  = \mem$502 ;
+        \$391  = \mem$505 ;
       end
     end
     if (rst) begin
@@ -7140,41 +7250,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$392  = spk_15;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$392 [0] = \spk$503 ;
-        3'h1:
-            \$392 [1] = \spk$503 ;
-        3'h2:
-            \$392 [2] = \spk$503 ;
-        3'h3:
-            \$392 [3] = \spk$503 ;
-      endcase
-    end
-    if (rst) begin
-      \$392  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$393  = memout_15_0;
+    \$392  = memout_12_3;
     if (out_valid) begin
       if (\$197 ) begin
-        \$393  = \mem$504 ;
+        \$392  = \mem$505 ;
       end
     end
     if (rst) begin
-      \$393  = 24'h000000;
+      \$392  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$394  = memout_15_1;
+    \$393  = spk_13;
+    if (out_valid) begin
+      casez (out_t)
+        3'h0:
+            \$393 [0] = \spk$506 ;
+        3'h1:
+            \$393 [1] = \spk$506 ;
+        3'h2:
+            \$393 [2] = \spk$506 ;
+        3'h3:
+            \$393 [3] = \spk$506 ;
+      endcase
+    end
+    if (rst) begin
+      \$393  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$394  = memout_13_0;
     if (out_valid) begin
       if (\$198 ) begin
-        \$394  = \mem$504 ;
+        \$394  = \mem$507 ;
       end
     end
     if (rst) begin
@@ -7183,10 +7293,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$395  = memout_15_2;
+    \$395  = memout_13_1;
     if (out_valid) begin
       if (\$199 ) begin
-        \$395  = \mem$504 ;
+        \$395  = \mem$507 ;
       end
     end
     if (rst) begin
@@ -7195,10 +7305,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$396  = memout_15_3;
+    \$396  = memout_13_2;
     if (out_valid) begin
       if (\$200 ) begin
-        \$396  = \mem$504 ;
+        \$396  = \mem$507 ;
       end
     end
     if (rst) begin
@@ -7207,92 +7317,66 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$397  = sat_current;
+    \$397  = memout_13_3;
     if (out_valid) begin
-      (* full_case = 1 *)
-      casez (layer)
-        2'h0:
-            \$397 [31:0] = \$234 [31:0];
-        2'h1:
-            \$397 [63:32] = \$234 [31:0];
-        2'h2:
-            \$397 [95:64] = \$234 [31:0];
-        2'h3:
-            \$397 [127:96] = \$234 [31:0];
-      endcase
+      if (\$201 ) begin
+        \$397  = \mem$507 ;
+      end
     end
-    casez (fsm_state)
-      3'h0:
-          if (tokens__valid) begin
-            if (\$279 ) begin
-              if (\$281 ) begin
-                \$397 [31:0] = 32'd0;
-                \$397 [63:32] = 32'd0;
-                \$397 [95:64] = 32'd0;
-                \$397 [127:96] = 32'd0;
-              end
-            end
-          end
-    endcase
     if (rst) begin
-      \$397  = 128'h00000000000000000000000000000000;
+      \$397  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$398  = sat_membrane;
+    \$398  = spk_14;
     if (out_valid) begin
-      (* full_case = 1 *)
-      casez (layer)
-        2'h0:
-            \$398 [31:0] = \$268 [31:0];
-        2'h1:
-            \$398 [63:32] = \$268 [31:0];
-        2'h2:
-            \$398 [95:64] = \$268 [31:0];
-        2'h3:
-            \$398 [127:96] = \$268 [31:0];
+      casez (out_t)
+        3'h0:
+            \$398 [0] = \spk$508 ;
+        3'h1:
+            \$398 [1] = \spk$508 ;
+        3'h2:
+            \$398 [2] = \spk$508 ;
+        3'h3:
+            \$398 [3] = \spk$508 ;
       endcase
     end
-    casez (fsm_state)
-      3'h0:
-          if (tokens__valid) begin
-            if (\$279 ) begin
-              if (\$281 ) begin
-                \$398 [31:0] = 32'd0;
-                \$398 [63:32] = 32'd0;
-                \$398 [95:64] = 32'd0;
-                \$398 [127:96] = 32'd0;
-              end
-            end
-          end
-    endcase
     if (rst) begin
-      \$398  = 128'h00000000000000000000000000000000;
+      \$398  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$399  = wb_issue;
+    \$399  = memout_14_0;
+    if (out_valid) begin
+      if (\$202 ) begin
+        \$399  = \mem$509 ;
+      end
+    end
     if (rst) begin
-      \$399  = 1'h0;
+      \$399  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$400  = count[4:0];
+    \$400  = memout_14_1;
+    if (out_valid) begin
+      if (\$203 ) begin
+        \$400  = \mem$509 ;
+      end
+    end
     if (rst) begin
-      \$400  = 5'h00;
+      \$400  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$401  = out_0_0;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            \$401  = act0_sat;
-      endcase
+    \$401  = memout_14_2;
+    if (out_valid) begin
+      if (\$204 ) begin
+        \$401  = \mem$509 ;
+      end
     end
     if (rst) begin
       \$401  = 24'h000000;
@@ -7300,14 +7384,11 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$402  = out_0_1;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$402  = act0_sat;
-      endcase
+    \$402  = memout_14_3;
+    if (out_valid) begin
+      if (\$205 ) begin
+        \$402  = \mem$509 ;
+      end
     end
     if (rst) begin
       \$402  = 24'h000000;
@@ -7315,35 +7396,30 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$403  = out_0_2;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$403  = act0_sat;
+    \$403  = spk_15;
+    if (out_valid) begin
+      casez (out_t)
+        3'h0:
+            \$403 [0] = \spk$510 ;
+        3'h1:
+            \$403 [1] = \spk$510 ;
+        3'h2:
+            \$403 [2] = \spk$510 ;
+        3'h3:
+            \$403 [3] = \spk$510 ;
       endcase
     end
     if (rst) begin
-      \$403  = 24'h000000;
+      \$403  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$404  = out_0_3;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$404  = act0_sat;
-      endcase
+    \$404  = memout_15_0;
+    if (out_valid) begin
+      if (\$206 ) begin
+        \$404  = \mem$511 ;
+      end
     end
     if (rst) begin
       \$404  = 24'h000000;
@@ -7351,20 +7427,11 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$405  = out_0_4;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$405  = act0_sat;
-      endcase
+    \$405  = memout_15_1;
+    if (out_valid) begin
+      if (\$207 ) begin
+        \$405  = \mem$511 ;
+      end
     end
     if (rst) begin
       \$405  = 24'h000000;
@@ -7372,22 +7439,11 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$406  = out_0_5;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            \$406  = act0_sat;
-      endcase
+    \$406  = memout_15_2;
+    if (out_valid) begin
+      if (\$208 ) begin
+        \$406  = \mem$511 ;
+      end
     end
     if (rst) begin
       \$406  = 24'h000000;
@@ -7395,24 +7451,11 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$407  = out_0_6;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            \$407  = act0_sat;
-      endcase
+    \$407  = memout_15_3;
+    if (out_valid) begin
+      if (\$209 ) begin
+        \$407  = \mem$511 ;
+      end
     end
     if (rst) begin
       \$407  = 24'h000000;
@@ -7420,152 +7463,90 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$408  = out_0_7;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            \$408  = act0_sat;
+    \$408  = sat_current;
+    if (out_valid) begin
+      (* full_case = 1 *)
+      casez (layer)
+        2'h0:
+            \$408 [31:0] = \$243 [31:0];
+        2'h1:
+            \$408 [63:32] = \$243 [31:0];
+        2'h2:
+            \$408 [95:64] = \$243 [31:0];
+        2'h3:
+            \$408 [127:96] = \$243 [31:0];
       endcase
     end
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            if (\$288 ) begin
+              if (\$290 ) begin
+                \$408 [31:0] = 32'd0;
+                \$408 [63:32] = 32'd0;
+                \$408 [95:64] = 32'd0;
+                \$408 [127:96] = 32'd0;
+              end
+            end
+          end
+    endcase
     if (rst) begin
-      \$408  = 24'h000000;
+      \$408  = 128'h00000000000000000000000000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$409  = out_0_8;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            \$409  = act0_sat;
+    \$409  = sat_membrane;
+    if (out_valid) begin
+      (* full_case = 1 *)
+      casez (layer)
+        2'h0:
+            \$409 [31:0] = \$277 [31:0];
+        2'h1:
+            \$409 [63:32] = \$277 [31:0];
+        2'h2:
+            \$409 [95:64] = \$277 [31:0];
+        2'h3:
+            \$409 [127:96] = \$277 [31:0];
       endcase
     end
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            if (\$288 ) begin
+              if (\$290 ) begin
+                \$409 [31:0] = 32'd0;
+                \$409 [63:32] = 32'd0;
+                \$409 [95:64] = 32'd0;
+                \$409 [127:96] = 32'd0;
+              end
+            end
+          end
+    endcase
     if (rst) begin
-      \$409  = 24'h000000;
+      \$409  = 128'h00000000000000000000000000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$410  = out_0_9;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            \$410  = act0_sat;
-      endcase
-    end
+    \$410  = wb_issue;
     if (rst) begin
-      \$410  = 24'h000000;
+      \$410  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$411  = out_0_10;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            \$411  = act0_sat;
-      endcase
-    end
+    \$411  = bcount;
     if (rst) begin
-      \$411  = 24'h000000;
+      \$411  = 5'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$412  = out_0_11;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$412  = out_0_0;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
             \$412  = act0_sat;
       endcase
     end
@@ -7575,34 +7556,12 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$413  = out_0_12;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$413  = out_0_1;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
             \$413  = act0_sat;
       endcase
     end
@@ -7612,36 +7571,14 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$414  = out_0_13;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$414  = out_0_2;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
             /* empty */;
         8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
             \$414  = act0_sat;
       endcase
     end
@@ -7651,9 +7588,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$415  = out_0_14;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$415  = out_0_3;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -7661,28 +7598,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h02:
             /* empty */;
         8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
             \$415  = act0_sat;
       endcase
     end
@@ -7692,9 +7607,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$416  = out_0_15;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$416  = out_0_4;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -7704,28 +7619,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h03:
             /* empty */;
         8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
             \$416  = act0_sat;
       endcase
     end
@@ -7735,94 +7628,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$417  = out_1_0;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            \$417  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$417  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$418  = out_1_1;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$418  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$418  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$419  = out_1_2;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$419  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$419  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$420  = out_1_3;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$420  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$420  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$421  = out_1_4;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$421  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$421  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$422  = out_1_5;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$417  = out_0_5;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -7834,18 +7642,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h04:
             /* empty */;
         8'h05:
-            \$422  = act1_sat;
+            \$417  = act0_sat;
       endcase
     end
     if (rst) begin
-      \$422  = 24'h000000;
+      \$417  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$423  = out_1_6;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$418  = out_0_6;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -7859,18 +7667,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h05:
             /* empty */;
         8'h06:
-            \$423  = act1_sat;
+            \$418  = act0_sat;
       endcase
     end
     if (rst) begin
-      \$423  = 24'h000000;
+      \$418  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$424  = out_1_7;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$419  = out_0_7;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -7886,18 +7694,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h06:
             /* empty */;
         8'h07:
-            \$424  = act1_sat;
+            \$419  = act0_sat;
       endcase
     end
     if (rst) begin
-      \$424  = 24'h000000;
+      \$419  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$425  = out_1_8;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$420  = out_0_8;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -7915,18 +7723,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h07:
             /* empty */;
         8'h08:
-            \$425  = act1_sat;
+            \$420  = act0_sat;
       endcase
     end
     if (rst) begin
-      \$425  = 24'h000000;
+      \$420  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$426  = out_1_9;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$421  = out_0_9;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -7946,18 +7754,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h08:
             /* empty */;
         8'h09:
-            \$426  = act1_sat;
+            \$421  = act0_sat;
       endcase
     end
     if (rst) begin
-      \$426  = 24'h000000;
+      \$421  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$427  = out_1_10;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$422  = out_0_10;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -7979,18 +7787,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h09:
             /* empty */;
         8'h0a:
-            \$427  = act1_sat;
+            \$422  = act0_sat;
       endcase
     end
     if (rst) begin
-      \$427  = 24'h000000;
+      \$422  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$428  = out_1_11;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$423  = out_0_11;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8014,6 +7822,179 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h0a:
             /* empty */;
         8'h0b:
+            \$423  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$423  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$424  = out_0_12;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$424  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$424  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$425  = out_0_13;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            \$425  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$425  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$426  = out_0_14;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            \$426  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$426  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$427  = out_0_15;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
+            \$427  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$427  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$428  = out_1_0;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
             \$428  = act1_sat;
       endcase
     end
@@ -8023,34 +8004,12 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$429  = out_1_12;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$429  = out_1_1;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
             \$429  = act1_sat;
       endcase
     end
@@ -8060,36 +8019,14 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$430  = out_1_13;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$430  = out_1_2;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
             /* empty */;
         8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
             \$430  = act1_sat;
       endcase
     end
@@ -8099,9 +8036,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$431  = out_1_14;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$431  = out_1_3;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8109,28 +8046,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h02:
             /* empty */;
         8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
             \$431  = act1_sat;
       endcase
     end
@@ -8140,9 +8055,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$432  = out_1_15;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$432  = out_1_4;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8152,28 +8067,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h03:
             /* empty */;
         8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
             \$432  = act1_sat;
       endcase
     end
@@ -8183,94 +8076,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$433  = out_2_0;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            \$433  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$433  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$434  = out_2_1;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$434  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$434  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$435  = out_2_2;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$435  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$435  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$436  = out_2_3;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$436  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$436  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$437  = out_2_4;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$437  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$437  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$438  = out_2_5;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$433  = out_1_5;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8282,18 +8090,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h04:
             /* empty */;
         8'h05:
-            \$438  = act2_sat;
+            \$433  = act1_sat;
       endcase
     end
     if (rst) begin
-      \$438  = 24'h000000;
+      \$433  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$439  = out_2_6;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$434  = out_1_6;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8307,18 +8115,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h05:
             /* empty */;
         8'h06:
-            \$439  = act2_sat;
+            \$434  = act1_sat;
       endcase
     end
     if (rst) begin
-      \$439  = 24'h000000;
+      \$434  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$440  = out_2_7;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$435  = out_1_7;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8334,18 +8142,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h06:
             /* empty */;
         8'h07:
-            \$440  = act2_sat;
+            \$435  = act1_sat;
       endcase
     end
     if (rst) begin
-      \$440  = 24'h000000;
+      \$435  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$441  = out_2_8;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$436  = out_1_8;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8363,18 +8171,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h07:
             /* empty */;
         8'h08:
-            \$441  = act2_sat;
+            \$436  = act1_sat;
       endcase
     end
     if (rst) begin
-      \$441  = 24'h000000;
+      \$436  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$442  = out_2_9;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$437  = out_1_9;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8394,18 +8202,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h08:
             /* empty */;
         8'h09:
-            \$442  = act2_sat;
+            \$437  = act1_sat;
       endcase
     end
     if (rst) begin
-      \$442  = 24'h000000;
+      \$437  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$443  = out_2_10;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$438  = out_1_10;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8427,18 +8235,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h09:
             /* empty */;
         8'h0a:
-            \$443  = act2_sat;
+            \$438  = act1_sat;
       endcase
     end
     if (rst) begin
-      \$443  = 24'h000000;
+      \$438  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$444  = out_2_11;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$439  = out_1_11;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8462,6 +8270,179 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h0a:
             /* empty */;
         8'h0b:
+            \$439  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$439  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$440  = out_1_12;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$440  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$440  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$441  = out_1_13;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            \$441  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$441  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$442  = out_1_14;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            \$442  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$442  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$443  = out_1_15;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
+            \$443  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$443  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$444  = out_2_0;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
             \$444  = act2_sat;
       endcase
     end
@@ -8471,34 +8452,12 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$445  = out_2_12;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$445  = out_2_1;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
             \$445  = act2_sat;
       endcase
     end
@@ -8508,36 +8467,14 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$446  = out_2_13;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$446  = out_2_2;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
             /* empty */;
         8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
             \$446  = act2_sat;
       endcase
     end
@@ -8547,9 +8484,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$447  = out_2_14;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$447  = out_2_3;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8557,28 +8494,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h02:
             /* empty */;
         8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
             \$447  = act2_sat;
       endcase
     end
@@ -8588,9 +8503,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$448  = out_2_15;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$448  = out_2_4;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8600,28 +8515,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h03:
             /* empty */;
         8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
             \$448  = act2_sat;
       endcase
     end
@@ -8631,94 +8524,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$449  = out_3_0;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            \$449  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$449  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$450  = out_3_1;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$450  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$450  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$451  = out_3_2;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$451  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$451  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$452  = out_3_3;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$452  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$452  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$453  = out_3_4;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$453  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$453  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$454  = out_3_5;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$449  = out_2_5;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8730,18 +8538,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h04:
             /* empty */;
         8'h05:
-            \$454  = act3_sat;
+            \$449  = act2_sat;
       endcase
     end
     if (rst) begin
-      \$454  = 24'h000000;
+      \$449  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$455  = out_3_6;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$450  = out_2_6;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8755,18 +8563,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h05:
             /* empty */;
         8'h06:
-            \$455  = act3_sat;
+            \$450  = act2_sat;
       endcase
     end
     if (rst) begin
-      \$455  = 24'h000000;
+      \$450  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$456  = out_3_7;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$451  = out_2_7;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8782,18 +8590,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h06:
             /* empty */;
         8'h07:
-            \$456  = act3_sat;
+            \$451  = act2_sat;
       endcase
     end
     if (rst) begin
-      \$456  = 24'h000000;
+      \$451  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$457  = out_3_8;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$452  = out_2_8;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8811,18 +8619,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h07:
             /* empty */;
         8'h08:
-            \$457  = act3_sat;
+            \$452  = act2_sat;
       endcase
     end
     if (rst) begin
-      \$457  = 24'h000000;
+      \$452  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$458  = out_3_9;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$453  = out_2_9;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8842,18 +8650,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h08:
             /* empty */;
         8'h09:
-            \$458  = act3_sat;
+            \$453  = act2_sat;
       endcase
     end
     if (rst) begin
-      \$458  = 24'h000000;
+      \$453  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$459  = out_3_10;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$454  = out_2_10;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8875,18 +8683,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h09:
             /* empty */;
         8'h0a:
-            \$459  = act3_sat;
+            \$454  = act2_sat;
       endcase
     end
     if (rst) begin
-      \$459  = 24'h000000;
+      \$454  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$460  = out_3_11;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$455  = out_2_11;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8910,18 +8718,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h0a:
             /* empty */;
         8'h0b:
-            \$460  = act3_sat;
+            \$455  = act2_sat;
       endcase
     end
     if (rst) begin
-      \$460  = 24'h000000;
+      \$455  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$461  = out_3_12;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$456  = out_2_12;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8947,18 +8755,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h0b:
             /* empty */;
         8'h0c:
-            \$461  = act3_sat;
+            \$456  = act2_sat;
       endcase
     end
     if (rst) begin
-      \$461  = 24'h000000;
+      \$456  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$462  = out_3_13;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$457  = out_2_13;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -8986,18 +8794,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h0c:
             /* empty */;
         8'h0d:
-            \$462  = act3_sat;
+            \$457  = act2_sat;
       endcase
     end
     if (rst) begin
-      \$462  = 24'h000000;
+      \$457  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$463  = out_3_14;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$458  = out_2_14;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -9027,18 +8835,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h0d:
             /* empty */;
         8'h0e:
-            \$463  = act3_sat;
+            \$458  = act2_sat;
       endcase
     end
     if (rst) begin
-      \$463  = 24'h000000;
+      \$458  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$464  = out_3_15;
-    if (\$270 ) begin
-      casez (\$32 [7:0])
+    \$459  = out_2_15;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -9070,6 +8878,91 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
         8'h0e:
             /* empty */;
         8'h0f:
+            \$459  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$459  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$460  = out_3_0;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            \$460  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$460  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$461  = out_3_1;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            \$461  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$461  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$462  = out_3_2;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            \$462  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$462  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$463  = out_3_3;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            \$463  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$463  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$464  = out_3_4;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
             \$464  = act3_sat;
       endcase
     end
@@ -9079,574 +8972,949 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$465  = sat_output;
-    if (\$270 ) begin
-      \$465  = \$275 [31:0];
+    \$465  = out_3_5;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            \$465  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$465  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$466  = out_3_6;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            \$466  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$466  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$467  = out_3_7;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            \$467  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$467  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$468  = out_3_8;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            \$468  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$468  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$469  = out_3_9;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            \$469  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$469  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$470  = out_3_10;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            \$470  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$470  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$471  = out_3_11;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            \$471  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$471  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$472  = out_3_12;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$472  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$472  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$473  = out_3_13;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            \$473  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$473  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$474  = out_3_14;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            \$474  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$474  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$475  = out_3_15;
+    if (\$279 ) begin
+      casez (\$37 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
+            \$475  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$475  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$476  = sat_output;
+    if (\$279 ) begin
+      \$476  = \$284 [31:0];
     end
     casez (fsm_state)
-      3'h0:
+      4'h0:
           if (tokens__valid) begin
-            if (\$279 ) begin
-              if (\$281 ) begin
-                \$465  = 32'd0;
+            if (\$288 ) begin
+              if (\$290 ) begin
+                \$476  = 32'd0;
               end
             end
           end
     endcase
     if (rst) begin
-      \$465  = 32'd0;
+      \$476  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$466  = load_j;
+    \$477  = load_j;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           if (tokens__valid) begin
-            \$466  = \$278 [6:0];
+            \$477  = \$287 [6:0];
           end
     endcase
     if (rst) begin
-      \$466  = 7'h00;
+      \$477  = 7'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$467  = load_t;
+    \$478  = load_t;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           if (tokens__valid) begin
-            if (\$279 ) begin
-              \$467  = \$280 [2:0];
-              if (\$281 ) begin
-                \$467  = 3'h0;
-              end
-            end
-          end
-    endcase
-    if (rst) begin
-      \$467  = 3'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$468  = layer;
-    casez (fsm_state)
-      3'h0:
-          if (tokens__valid) begin
-            if (\$279 ) begin
-              if (\$281 ) begin
-                \$468  = 2'h0;
-              end
-            end
-          end
-      3'h1:
-          /* empty */;
-      3'h2:
-          /* empty */;
-      3'h3:
-          /* empty */;
-      3'h4:
-          /* empty */;
-      3'h5:
-          /* empty */;
-      3'h6:
-          if (\$295 ) begin
-            if (\$300 ) begin
-              (* full_case = 1 *)
-              if (\$301 ) begin
-              end else begin
-                \$468  = \$302 [1:0];
+            if (\$288 ) begin
+              \$478  = \$289 [2:0];
+              if (\$290 ) begin
+                \$478  = 3'h0;
               end
             end
           end
     endcase
     if (rst) begin
-      \$468  = 2'h0;
+      \$478  = 3'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$469  = skipped_inputs;
+    \$479  = layer;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           if (tokens__valid) begin
-            if (\$279 ) begin
-              if (\$281 ) begin
-                \$469  = 32'd0;
+            if (\$288 ) begin
+              if (\$290 ) begin
+                \$479  = 2'h0;
               end
             end
           end
-      3'h1:
+      4'h1:
           /* empty */;
-      3'h2:
+      4'h2:
           /* empty */;
-      3'h3:
-          \$469  = \$287 [31:0];
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          /* empty */;
+      4'h7:
+          if (\$signal ) begin
+            (* full_case = 1 *)
+            if (\$308 ) begin
+            end else begin
+              \$479  = \$309 [1:0];
+            end
+          end
     endcase
     if (rst) begin
-      \$469  = 32'd0;
+      \$479  = 2'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$470  = spike_counts;
+    \$480  = skipped_inputs;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           if (tokens__valid) begin
-            if (\$279 ) begin
-              if (\$281 ) begin
-                \$470 [31:0] = 32'd0;
-                \$470 [63:32] = 32'd0;
-                \$470 [95:64] = 32'd0;
-                \$470 [127:96] = 32'd0;
-                \$470 [159:128] = 32'd0;
-                \$470 [191:160] = 32'd0;
-                \$470 [223:192] = 32'd0;
-                \$470 [255:224] = 32'd0;
-                \$470 [287:256] = 32'd0;
-                \$470 [319:288] = 32'd0;
-                \$470 [351:320] = 32'd0;
-                \$470 [383:352] = 32'd0;
+            if (\$288 ) begin
+              if (\$290 ) begin
+                \$480  = 32'd0;
               end
             end
           end
-      3'h1:
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          \$480  = \$296 [31:0];
+    endcase
+    if (rst) begin
+      \$480  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$481  = spike_counts;
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            if (\$288 ) begin
+              if (\$290 ) begin
+                \$481 [31:0] = 32'd0;
+                \$481 [63:32] = 32'd0;
+                \$481 [95:64] = 32'd0;
+                \$481 [127:96] = 32'd0;
+                \$481 [159:128] = 32'd0;
+                \$481 [191:160] = 32'd0;
+                \$481 [223:192] = 32'd0;
+                \$481 [255:224] = 32'd0;
+                \$481 [287:256] = 32'd0;
+                \$481 [319:288] = 32'd0;
+                \$481 [351:320] = 32'd0;
+                \$481 [383:352] = 32'd0;
+              end
+            end
+          end
+      4'h1:
           casez (layer)
             2'h1:
               begin
-                \$470 [31:0] = spike_count[31:0];
-                \$470 [63:32] = spike_count[63:32];
-                \$470 [95:64] = spike_count[95:64];
-                \$470 [127:96] = spike_count[127:96];
+                \$481 [31:0] = spike_count[31:0];
+                \$481 [63:32] = spike_count[63:32];
+                \$481 [95:64] = spike_count[95:64];
+                \$481 [127:96] = spike_count[127:96];
               end
             2'h2:
               begin
-                \$470 [159:128] = spike_count[31:0];
-                \$470 [191:160] = spike_count[63:32];
-                \$470 [223:192] = spike_count[95:64];
-                \$470 [255:224] = spike_count[127:96];
+                \$481 [159:128] = spike_count[31:0];
+                \$481 [191:160] = spike_count[63:32];
+                \$481 [223:192] = spike_count[95:64];
+                \$481 [255:224] = spike_count[127:96];
               end
             2'h3:
               begin
-                \$470 [287:256] = spike_count[31:0];
-                \$470 [319:288] = spike_count[63:32];
-                \$470 [351:320] = spike_count[95:64];
-                \$470 [383:352] = spike_count[127:96];
+                \$481 [287:256] = spike_count[31:0];
+                \$481 [319:288] = spike_count[63:32];
+                \$481 [351:320] = spike_count[95:64];
+                \$481 [383:352] = spike_count[127:96];
               end
           endcase
     endcase
     if (rst) begin
-      \$470  = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
+      \$481  = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$471  = fsm_state;
-    (* full_case = 1 *)
+    \$482  = fsm_state;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           if (tokens__valid) begin
-            if (\$279 ) begin
-              if (\$281 ) begin
-                \$471  = 3'h1;
+            if (\$288 ) begin
+              if (\$290 ) begin
+                \$482  = 4'h1;
               end
             end
           end
-      3'h1:
+      4'h1:
           (* full_case = 1 *)
           if (k_norm) begin
-            \$471  = 3'h2;
+            \$482  = 4'h2;
           end else begin
-            \$471  = 3'h3;
+            \$482  = 4'h3;
           end
-      3'h2:
+      4'h2:
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$285 ) begin
-              \$471  = 3'h3;
+            if (\$294 ) begin
+              \$482  = 4'h3;
             end
           end
-      3'h3:
-          \$471  = 3'h4;
-      3'h4:
-          if (\$291 ) begin
-            \$471  = 3'h5;
+      4'h3:
+          \$482  = 4'h4;
+      4'h4:
+          if (\$300 ) begin
+            \$482  = 4'h5;
           end
-      3'h5:
-          if (\$293 ) begin
-            \$471  = 3'h6;
+      4'h5:
+          if (\$signal ) begin
+            \$482  = 4'h6;
           end
-      3'h6:
-          if (\$295 ) begin
+      4'h6:
+          if (\$302 ) begin
             (* full_case = 1 *)
-            if (\$300 ) begin
-              (* full_case = 1 *)
-              if (\$301 ) begin
-                \$471  = 3'h7;
-              end else begin
-                \$471  = 3'h1;
-              end
+            if (\$304 ) begin
+              \$482  = 4'h7;
             end else begin
-              \$471  = 3'h3;
+              \$482  = 4'h3;
             end
           end
-      3'h7:
+      4'h7:
+          if (\$signal ) begin
+            (* full_case = 1 *)
+            if (\$308 ) begin
+              \$482  = 4'h8;
+            end else begin
+              \$482  = 4'h1;
+            end
+          end
+      4'h8:
           if (actions__ready) begin
-            if (\$306 ) begin
-              if (\$308 ) begin
-                \$471  = 3'h0;
+            if (\$313 ) begin
+              if (\$315 ) begin
+                \$482  = 4'h0;
               end
             end
           end
     endcase
     if (rst) begin
-      \$471  = 3'h0;
+      \$482  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$472  = cur_len;
+    \$483  = cur_len;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
-          \$472  = list_addr;
+      4'h1:
+          \$483  = list_addr;
     endcase
     if (rst) begin
-      \$472  = 8'h00;
+      \$483  = 8'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$473  = tile;
+    \$484  = tile;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
-          \$473  = 4'h0;
-      3'h2:
+      4'h1:
+          \$484  = 4'h0;
+      4'h2:
           /* empty */;
-      3'h3:
+      4'h3:
           /* empty */;
-      3'h4:
+      4'h4:
           /* empty */;
-      3'h5:
+      4'h5:
           /* empty */;
-      3'h6:
-          if (\$295 ) begin
-            \$473  = \$296 [3:0];
-          end
-    endcase
-    if (rst) begin
-      \$473  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$474  = tile_wrow;
-    casez (fsm_state)
-      3'h0:
-          /* empty */;
-      3'h1:
-          \$474  = k_wbase;
-      3'h2:
-          /* empty */;
-      3'h3:
-          /* empty */;
-      3'h4:
-          /* empty */;
-      3'h5:
-          /* empty */;
-      3'h6:
-          if (\$295 ) begin
-            \$474  = \$297 [11:0];
-          end
-    endcase
-    if (rst) begin
-      \$474  = 12'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$475  = tile_base;
-    casez (fsm_state)
-      3'h0:
-          /* empty */;
-      3'h1:
-          \$475  = 8'h00;
-      3'h2:
-          /* empty */;
-      3'h3:
-          /* empty */;
-      3'h4:
-          /* empty */;
-      3'h5:
-          /* empty */;
-      3'h6:
-          if (\$295 ) begin
-            \$475  = \$298 [7:0];
-          end
-    endcase
-    if (rst) begin
-      \$475  = 8'h00;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$476  = count;
-    casez (fsm_state)
-      3'h0:
-          /* empty */;
-      3'h1:
-          \$476  = 8'h00;
-      3'h2:
-          (* full_case = 1 *)
-          if (k_counts) begin
-          end else begin
-            \$476  = \$284 [7:0];
-            if (\$285 ) begin
-              \$476  = 8'h00;
+      4'h6:
+          if (\$302 ) begin
+            (* full_case = 1 *)
+            if (\$304 ) begin
+            end else begin
+              \$484  = \$305 [3:0];
             end
           end
-      3'h3:
-          \$476  = 8'h00;
-      3'h4:
-        begin
-          \$476  = \$288 [7:0];
-          if (\$291 ) begin
-            \$476  = 8'h00;
+    endcase
+    if (rst) begin
+      \$484  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$485  = tile_wrow;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$485  = k_wbase;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          if (\$302 ) begin
+            (* full_case = 1 *)
+            if (\$304 ) begin
+            end else begin
+              \$485  = \$306 [11:0];
+            end
           end
-        end
-      3'h5:
-        begin
-          \$476  = \$292 [7:0];
-          if (\$293 ) begin
-            \$476  = 8'h00;
+    endcase
+    if (rst) begin
+      \$485  = 12'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$486  = tile_base;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$486  = 8'h00;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          if (\$302 ) begin
+            (* full_case = 1 *)
+            if (\$304 ) begin
+            end else begin
+              \$486  = \$307 [7:0];
+            end
           end
-        end
-      3'h6:
-        begin
-          \$476  = \$294 [7:0];
-          if (\$295 ) begin
-            \$476  = 8'h00;
-          end
-        end
     endcase
     if (rst) begin
-      \$476  = 8'h00;
+      \$486  = 8'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$477  = gain_started;
+    \$487  = count;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
-          \$477  = 1'h0;
-    endcase
-    if (rst) begin
-      \$477  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$478  = cur_s1_0;
-    casez (fsm_state)
-      3'h0:
-          /* empty */;
-      3'h1:
-          \$478  = \s1$571 [8:0];
-    endcase
-    if (rst) begin
-      \$478  = 9'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$479  = cur_s2_0;
-    casez (fsm_state)
-      3'h0:
-          /* empty */;
-      3'h1:
-          \$479  = s2[10:0];
-    endcase
-    if (rst) begin
-      \$479  = 11'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$480  = cur_s1_1;
-    casez (fsm_state)
-      3'h0:
-          /* empty */;
-      3'h1:
-          \$480  = \s1$571 [17:9];
-    endcase
-    if (rst) begin
-      \$480  = 9'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$481  = cur_s2_1;
-    casez (fsm_state)
-      3'h0:
-          /* empty */;
-      3'h1:
-          \$481  = s2[21:11];
-    endcase
-    if (rst) begin
-      \$481  = 11'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$482  = cur_s1_2;
-    casez (fsm_state)
-      3'h0:
-          /* empty */;
-      3'h1:
-          \$482  = \s1$571 [26:18];
-    endcase
-    if (rst) begin
-      \$482  = 9'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$483  = cur_s2_2;
-    casez (fsm_state)
-      3'h0:
-          /* empty */;
-      3'h1:
-          \$483  = s2[32:22];
-    endcase
-    if (rst) begin
-      \$483  = 11'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$484  = cur_s1_3;
-    casez (fsm_state)
-      3'h0:
-          /* empty */;
-      3'h1:
-          \$484  = \s1$571 [35:27];
-    endcase
-    if (rst) begin
-      \$484  = 9'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$485  = cur_s2_3;
-    casez (fsm_state)
-      3'h0:
-          /* empty */;
-      3'h1:
-          \$485  = s2[43:33];
-    endcase
-    if (rst) begin
-      \$485  = 11'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$486  = g_0;
-    casez (fsm_state)
-      3'h0:
-          /* empty */;
-      3'h1:
-          /* empty */;
-      3'h2:
+      4'h1:
+          \$487  = 8'h00;
+      4'h2:
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$282 ) begin
-              casez (\$283 )
+            \$487  = \$293 [7:0];
+            if (\$294 ) begin
+              \$487  = 8'h00;
+            end
+          end
+      4'h3:
+          \$487  = 8'h00;
+      4'h4:
+        begin
+          \$487  = \$297 [7:0];
+          if (\$300 ) begin
+            \$487  = 8'h00;
+          end
+        end
+      4'h5:
+          if (\$signal ) begin
+            \$487  = 8'h00;
+          end
+      4'h6:
+        begin
+          \$487  = \$301 [7:0];
+          if (\$302 ) begin
+            \$487  = 8'h00;
+          end
+        end
+    endcase
+    if (rst) begin
+      \$487  = 8'h00;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$488  = gain_started;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$488  = 1'h0;
+    endcase
+    if (rst) begin
+      \$488  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$489  = cur_s1_0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$489  = \s1$579 [8:0];
+    endcase
+    if (rst) begin
+      \$489  = 9'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$490  = cur_s2_0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$490  = s2[10:0];
+    endcase
+    if (rst) begin
+      \$490  = 11'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$491  = cur_s1_1;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$491  = \s1$579 [17:9];
+    endcase
+    if (rst) begin
+      \$491  = 9'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$492  = cur_s2_1;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$492  = s2[21:11];
+    endcase
+    if (rst) begin
+      \$492  = 11'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$493  = cur_s1_2;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$493  = \s1$579 [26:18];
+    endcase
+    if (rst) begin
+      \$493  = 9'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$494  = cur_s2_2;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$494  = s2[32:22];
+    endcase
+    if (rst) begin
+      \$494  = 11'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$495  = cur_s1_3;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$495  = \s1$579 [35:27];
+    endcase
+    if (rst) begin
+      \$495  = 9'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$496  = cur_s2_3;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$496  = s2[43:33];
+    endcase
+    if (rst) begin
+      \$496  = 11'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$497  = g_0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          (* full_case = 1 *)
+          if (k_counts) begin
+          end else begin
+            if (\$291 ) begin
+              casez (\$292 )
                 9'h000:
-                    \$486  = g_r__data;
+                    \$497  = g_r__data;
               endcase
             end
           end
     endcase
     if (rst) begin
-      \$486  = 16'h0000;
+      \$497  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$487  = g_1;
+    \$498  = g_1;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
+      4'h1:
           /* empty */;
-      3'h2:
+      4'h2:
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$282 ) begin
-              casez (\$283 )
+            if (\$291 ) begin
+              casez (\$292 )
                 9'h000:
                     /* empty */;
                 9'h001:
-                    \$487  = g_r__data;
+                    \$498  = g_r__data;
               endcase
             end
           end
     endcase
     if (rst) begin
-      \$487  = 16'h0000;
+      \$498  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$488  = g_2;
+    \$499  = g_2;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
+      4'h1:
           /* empty */;
-      3'h2:
+      4'h2:
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$282 ) begin
-              casez (\$283 )
+            if (\$291 ) begin
+              casez (\$292 )
                 9'h000:
                     /* empty */;
                 9'h001:
                     /* empty */;
                 9'h002:
-                    \$488  = g_r__data;
+                    \$499  = g_r__data;
               endcase
             end
           end
     endcase
     if (rst) begin
-      \$488  = 16'h0000;
+      \$499  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$489  = g_3;
+    \$500  = g_3;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
+      4'h1:
           /* empty */;
-      3'h2:
+      4'h2:
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$282 ) begin
-              casez (\$283 )
+            if (\$291 ) begin
+              casez (\$292 )
                 9'h000:
                     /* empty */;
                 9'h001:
@@ -9654,83 +9922,193 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
                 9'h002:
                     /* empty */;
                 9'h003:
-                    \$489  = g_r__data;
+                    \$500  = g_r__data;
               endcase
             end
           end
     endcase
     if (rst) begin
-      \$489  = 16'h0000;
+      \$500  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$490  = o_t;
-    (* full_case = 1 *)
+    \$501  = ntile;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
+      4'h1:
           /* empty */;
-      3'h2:
+      4'h2:
           /* empty */;
-      3'h3:
+      4'h3:
           /* empty */;
-      3'h4:
+      4'h4:
           /* empty */;
-      3'h5:
-          /* empty */;
-      3'h6:
-          if (\$295 ) begin
-            if (\$300 ) begin
-              if (\$301 ) begin
-                \$490  = 3'h0;
-              end
-            end
-          end
-      3'h7:
-          if (actions__ready) begin
-            if (\$306 ) begin
-              \$490  = \$307 [2:0];
-            end
+      4'h5:
+          if (\$signal ) begin
+            \$501  = tile;
           end
     endcase
     if (rst) begin
-      \$490  = 3'h0;
+      \$501  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$491  = o_k;
-    (* full_case = 1 *)
+    \$502  = ntile_base;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
+      4'h1:
           /* empty */;
-      3'h2:
+      4'h2:
           /* empty */;
-      3'h3:
+      4'h3:
           /* empty */;
-      3'h4:
+      4'h4:
           /* empty */;
-      3'h5:
-          /* empty */;
-      3'h6:
-          if (\$295 ) begin
-            if (\$300 ) begin
-              if (\$301 ) begin
-                \$491  = 3'h0;
-              end
-            end
-          end
-      3'h7:
-          if (actions__ready) begin
-            \$491  = \$305 [2:0];
+      4'h5:
+          if (\$signal ) begin
+            \$502  = tile_base;
           end
     endcase
     if (rst) begin
-      \$491  = 3'h0;
+      \$502  = 8'h00;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$503  = ncols;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          if (\$signal ) begin
+            \$503  = cols;
+          end
+    endcase
+    if (rst) begin
+      \$503  = 5'h00;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$504  = o_t;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          /* empty */;
+      4'h7:
+          if (\$signal ) begin
+            if (\$308 ) begin
+              \$504  = 3'h0;
+            end
+          end
+      4'h8:
+          if (actions__ready) begin
+            if (\$313 ) begin
+              \$504  = \$314 [2:0];
+            end
+          end
+    endcase
+    if (rst) begin
+      \$504  = 3'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$505  = o_k;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          /* empty */;
+      4'h7:
+          if (\$signal ) begin
+            if (\$308 ) begin
+              \$505  = 3'h0;
+            end
+          end
+      4'h8:
+          if (actions__ready) begin
+            \$505  = \$312 [2:0];
+          end
+    endcase
+    if (rst) begin
+      \$505  = 3'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$506  = bcount;
+    casez (back_state)
+      2'h0:
+          if (\$signal$440 ) begin
+            \$506  = 5'h00;
+          end
+      2'h1:
+        begin
+          \$506  = \$316 [4:0];
+          if (\$317 ) begin
+            \$506  = 5'h00;
+          end
+        end
+      2'h2:
+          \$506  = \$318 [4:0];
+    endcase
+    if (rst) begin
+      \$506  = 5'h00;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$507  = back_state;
+    casez (back_state)
+      2'h0:
+          if (\$signal$440 ) begin
+            \$507  = 2'h1;
+          end
+      2'h1:
+          if (\$317 ) begin
+            \$507  = 2'h2;
+          end
+      2'h2:
+          if (\$319 ) begin
+            \$507  = 2'h0;
+          end
+    endcase
+    if (rst) begin
+      \$507  = 2'h0;
     end
   end
   always @* begin
@@ -9780,13 +10158,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \a$92  = acc[43:22];
+          \a$94  = acc[43:22];
       2'h1:
-          \a$92  = acc[395:374];
+          \a$94  = acc[395:374];
       2'h2:
-          \a$92  = acc[747:726];
+          \a$94  = acc[747:726];
       2'h3:
-          \a$92  = acc[1099:1078];
+          \a$94  = acc[1099:1078];
     endcase
   end
   always @* begin
@@ -9794,13 +10172,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \s1$93  = cur_s1_0;
+          \s1$95  = cur_s1_0;
       2'h1:
-          \s1$93  = cur_s1_1;
+          \s1$95  = cur_s1_1;
       2'h2:
-          \s1$93  = cur_s1_2;
+          \s1$95  = cur_s1_2;
       2'h3:
-          \s1$93  = cur_s1_3;
+          \s1$95  = cur_s1_3;
     endcase
   end
   always @* begin
@@ -9808,13 +10186,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \g$94  = g_0;
+          \g$96  = g_0;
       2'h1:
-          \g$94  = g_1;
+          \g$96  = g_1;
       2'h2:
-          \g$94  = g_2;
+          \g$96  = g_2;
       2'h3:
-          \g$94  = g_3;
+          \g$96  = g_3;
     endcase
   end
   always @* begin
@@ -9822,13 +10200,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \a$105  = acc[65:44];
+          \a$107  = acc[65:44];
       2'h1:
-          \a$105  = acc[417:396];
+          \a$107  = acc[417:396];
       2'h2:
-          \a$105  = acc[769:748];
+          \a$107  = acc[769:748];
       2'h3:
-          \a$105  = acc[1121:1100];
+          \a$107  = acc[1121:1100];
     endcase
   end
   always @* begin
@@ -9836,13 +10214,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \s1$106  = cur_s1_0;
+          \s1$108  = cur_s1_0;
       2'h1:
-          \s1$106  = cur_s1_1;
+          \s1$108  = cur_s1_1;
       2'h2:
-          \s1$106  = cur_s1_2;
+          \s1$108  = cur_s1_2;
       2'h3:
-          \s1$106  = cur_s1_3;
+          \s1$108  = cur_s1_3;
     endcase
   end
   always @* begin
@@ -9850,13 +10228,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \g$107  = g_0;
+          \g$109  = g_0;
       2'h1:
-          \g$107  = g_1;
+          \g$109  = g_1;
       2'h2:
-          \g$107  = g_2;
+          \g$109  = g_2;
       2'h3:
-          \g$107  = g_3;
+          \g$109  = g_3;
     endcase
   end
   always @* begin
@@ -9864,13 +10242,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \a$118  = acc[87:66];
+          \a$120  = acc[87:66];
       2'h1:
-          \a$118  = acc[439:418];
+          \a$120  = acc[439:418];
       2'h2:
-          \a$118  = acc[791:770];
+          \a$120  = acc[791:770];
       2'h3:
-          \a$118  = acc[1143:1122];
+          \a$120  = acc[1143:1122];
     endcase
   end
   always @* begin
@@ -9878,13 +10256,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \s1$119  = cur_s1_0;
+          \s1$121  = cur_s1_0;
       2'h1:
-          \s1$119  = cur_s1_1;
+          \s1$121  = cur_s1_1;
       2'h2:
-          \s1$119  = cur_s1_2;
+          \s1$121  = cur_s1_2;
       2'h3:
-          \s1$119  = cur_s1_3;
+          \s1$121  = cur_s1_3;
     endcase
   end
   always @* begin
@@ -9892,13 +10270,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \g$120  = g_0;
+          \g$122  = g_0;
       2'h1:
-          \g$120  = g_1;
+          \g$122  = g_1;
       2'h2:
-          \g$120  = g_2;
+          \g$122  = g_2;
       2'h3:
-          \g$120  = g_3;
+          \g$122  = g_3;
     endcase
   end
   always @* begin
@@ -9906,13 +10284,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \a$131  = acc[109:88];
+          \a$133  = acc[109:88];
       2'h1:
-          \a$131  = acc[461:440];
+          \a$133  = acc[461:440];
       2'h2:
-          \a$131  = acc[813:792];
+          \a$133  = acc[813:792];
       2'h3:
-          \a$131  = acc[1165:1144];
+          \a$133  = acc[1165:1144];
     endcase
   end
   always @* begin
@@ -9920,13 +10298,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \s1$132  = cur_s1_0;
+          \s1$134  = cur_s1_0;
       2'h1:
-          \s1$132  = cur_s1_1;
+          \s1$134  = cur_s1_1;
       2'h2:
-          \s1$132  = cur_s1_2;
+          \s1$134  = cur_s1_2;
       2'h3:
-          \s1$132  = cur_s1_3;
+          \s1$134  = cur_s1_3;
     endcase
   end
   always @* begin
@@ -9934,13 +10312,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \g$133  = g_0;
+          \g$135  = g_0;
       2'h1:
-          \g$133  = g_1;
+          \g$135  = g_1;
       2'h2:
-          \g$133  = g_2;
+          \g$135  = g_2;
       2'h3:
-          \g$133  = g_3;
+          \g$135  = g_3;
     endcase
   end
   always @* begin
@@ -9948,13 +10326,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \a$144  = acc[131:110];
+          \a$146  = acc[131:110];
       2'h1:
-          \a$144  = acc[483:462];
+          \a$146  = acc[483:462];
       2'h2:
-          \a$144  = acc[835:814];
+          \a$146  = acc[835:814];
       2'h3:
-          \a$144  = acc[1187:1166];
+          \a$146  = acc[1187:1166];
     endcase
   end
   always @* begin
@@ -9962,13 +10340,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \s1$145  = cur_s1_0;
+          \s1$147  = cur_s1_0;
       2'h1:
-          \s1$145  = cur_s1_1;
+          \s1$147  = cur_s1_1;
       2'h2:
-          \s1$145  = cur_s1_2;
+          \s1$147  = cur_s1_2;
       2'h3:
-          \s1$145  = cur_s1_3;
+          \s1$147  = cur_s1_3;
     endcase
   end
   always @* begin
@@ -9976,13 +10354,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \g$146  = g_0;
+          \g$148  = g_0;
       2'h1:
-          \g$146  = g_1;
+          \g$148  = g_1;
       2'h2:
-          \g$146  = g_2;
+          \g$148  = g_2;
       2'h3:
-          \g$146  = g_3;
+          \g$148  = g_3;
     endcase
   end
   always @* begin
@@ -9990,13 +10368,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \a$157  = acc[153:132];
+          \a$159  = acc[153:132];
       2'h1:
-          \a$157  = acc[505:484];
+          \a$159  = acc[505:484];
       2'h2:
-          \a$157  = acc[857:836];
+          \a$159  = acc[857:836];
       2'h3:
-          \a$157  = acc[1209:1188];
+          \a$159  = acc[1209:1188];
     endcase
   end
   always @* begin
@@ -10004,13 +10382,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \s1$158  = cur_s1_0;
+          \s1$160  = cur_s1_0;
       2'h1:
-          \s1$158  = cur_s1_1;
+          \s1$160  = cur_s1_1;
       2'h2:
-          \s1$158  = cur_s1_2;
+          \s1$160  = cur_s1_2;
       2'h3:
-          \s1$158  = cur_s1_3;
+          \s1$160  = cur_s1_3;
     endcase
   end
   always @* begin
@@ -10018,13 +10396,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \g$159  = g_0;
+          \g$161  = g_0;
       2'h1:
-          \g$159  = g_1;
+          \g$161  = g_1;
       2'h2:
-          \g$159  = g_2;
+          \g$161  = g_2;
       2'h3:
-          \g$159  = g_3;
+          \g$161  = g_3;
     endcase
   end
   always @* begin
@@ -10032,13 +10410,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \a$170  = acc[175:154];
+          \a$172  = acc[175:154];
       2'h1:
-          \a$170  = acc[527:506];
+          \a$172  = acc[527:506];
       2'h2:
-          \a$170  = acc[879:858];
+          \a$172  = acc[879:858];
       2'h3:
-          \a$170  = acc[1231:1210];
+          \a$172  = acc[1231:1210];
     endcase
   end
   always @* begin
@@ -10046,13 +10424,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \s1$171  = cur_s1_0;
+          \s1$173  = cur_s1_0;
       2'h1:
-          \s1$171  = cur_s1_1;
+          \s1$173  = cur_s1_1;
       2'h2:
-          \s1$171  = cur_s1_2;
+          \s1$173  = cur_s1_2;
       2'h3:
-          \s1$171  = cur_s1_3;
+          \s1$173  = cur_s1_3;
     endcase
   end
   always @* begin
@@ -10060,13 +10438,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \g$172  = g_0;
+          \g$174  = g_0;
       2'h1:
-          \g$172  = g_1;
+          \g$174  = g_1;
       2'h2:
-          \g$172  = g_2;
+          \g$174  = g_2;
       2'h3:
-          \g$172  = g_3;
+          \g$174  = g_3;
     endcase
   end
   always @* begin
@@ -10074,13 +10452,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \a$183  = acc[197:176];
+          \a$185  = acc[197:176];
       2'h1:
-          \a$183  = acc[549:528];
+          \a$185  = acc[549:528];
       2'h2:
-          \a$183  = acc[901:880];
+          \a$185  = acc[901:880];
       2'h3:
-          \a$183  = acc[1253:1232];
+          \a$185  = acc[1253:1232];
     endcase
   end
   always @* begin
@@ -10088,13 +10466,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \s1$184  = cur_s1_0;
+          \s1$186  = cur_s1_0;
       2'h1:
-          \s1$184  = cur_s1_1;
+          \s1$186  = cur_s1_1;
       2'h2:
-          \s1$184  = cur_s1_2;
+          \s1$186  = cur_s1_2;
       2'h3:
-          \s1$184  = cur_s1_3;
+          \s1$186  = cur_s1_3;
     endcase
   end
   always @* begin
@@ -10102,13 +10480,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \g$185  = g_0;
+          \g$187  = g_0;
       2'h1:
-          \g$185  = g_1;
+          \g$187  = g_1;
       2'h2:
-          \g$185  = g_2;
+          \g$187  = g_2;
       2'h3:
-          \g$185  = g_3;
+          \g$187  = g_3;
     endcase
   end
   always @* begin
@@ -10116,13 +10494,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \a$196  = acc[219:198];
+          \a$198  = acc[219:198];
       2'h1:
-          \a$196  = acc[571:550];
+          \a$198  = acc[571:550];
       2'h2:
-          \a$196  = acc[923:902];
+          \a$198  = acc[923:902];
       2'h3:
-          \a$196  = acc[1275:1254];
+          \a$198  = acc[1275:1254];
     endcase
   end
   always @* begin
@@ -10130,13 +10508,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \s1$197  = cur_s1_0;
+          \s1$199  = cur_s1_0;
       2'h1:
-          \s1$197  = cur_s1_1;
+          \s1$199  = cur_s1_1;
       2'h2:
-          \s1$197  = cur_s1_2;
+          \s1$199  = cur_s1_2;
       2'h3:
-          \s1$197  = cur_s1_3;
+          \s1$199  = cur_s1_3;
     endcase
   end
   always @* begin
@@ -10144,13 +10522,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \g$198  = g_0;
+          \g$200  = g_0;
       2'h1:
-          \g$198  = g_1;
+          \g$200  = g_1;
       2'h2:
-          \g$198  = g_2;
+          \g$200  = g_2;
       2'h3:
-          \g$198  = g_3;
+          \g$200  = g_3;
     endcase
   end
   always @* begin
@@ -10158,13 +10536,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \a$209  = acc[241:220];
+          \a$211  = acc[241:220];
       2'h1:
-          \a$209  = acc[593:572];
+          \a$211  = acc[593:572];
       2'h2:
-          \a$209  = acc[945:924];
+          \a$211  = acc[945:924];
       2'h3:
-          \a$209  = acc[1297:1276];
+          \a$211  = acc[1297:1276];
     endcase
   end
   always @* begin
@@ -10172,13 +10550,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \s1$210  = cur_s1_0;
+          \s1$212  = cur_s1_0;
       2'h1:
-          \s1$210  = cur_s1_1;
+          \s1$212  = cur_s1_1;
       2'h2:
-          \s1$210  = cur_s1_2;
+          \s1$212  = cur_s1_2;
       2'h3:
-          \s1$210  = cur_s1_3;
+          \s1$212  = cur_s1_3;
     endcase
   end
   always @* begin
@@ -10186,13 +10564,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \g$211  = g_0;
+          \g$213  = g_0;
       2'h1:
-          \g$211  = g_1;
+          \g$213  = g_1;
       2'h2:
-          \g$211  = g_2;
+          \g$213  = g_2;
       2'h3:
-          \g$211  = g_3;
+          \g$213  = g_3;
     endcase
   end
   always @* begin
@@ -10200,13 +10578,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \a$222  = acc[263:242];
+          \a$224  = acc[263:242];
       2'h1:
-          \a$222  = acc[615:594];
+          \a$224  = acc[615:594];
       2'h2:
-          \a$222  = acc[967:946];
+          \a$224  = acc[967:946];
       2'h3:
-          \a$222  = acc[1319:1298];
+          \a$224  = acc[1319:1298];
     endcase
   end
   always @* begin
@@ -10214,13 +10592,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \s1$223  = cur_s1_0;
+          \s1$225  = cur_s1_0;
       2'h1:
-          \s1$223  = cur_s1_1;
+          \s1$225  = cur_s1_1;
       2'h2:
-          \s1$223  = cur_s1_2;
+          \s1$225  = cur_s1_2;
       2'h3:
-          \s1$223  = cur_s1_3;
+          \s1$225  = cur_s1_3;
     endcase
   end
   always @* begin
@@ -10228,13 +10606,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \g$224  = g_0;
+          \g$226  = g_0;
       2'h1:
-          \g$224  = g_1;
+          \g$226  = g_1;
       2'h2:
-          \g$224  = g_2;
+          \g$226  = g_2;
       2'h3:
-          \g$224  = g_3;
+          \g$226  = g_3;
     endcase
   end
   always @* begin
@@ -10242,13 +10620,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \a$235  = acc[285:264];
+          \a$237  = acc[285:264];
       2'h1:
-          \a$235  = acc[637:616];
+          \a$237  = acc[637:616];
       2'h2:
-          \a$235  = acc[989:968];
+          \a$237  = acc[989:968];
       2'h3:
-          \a$235  = acc[1341:1320];
+          \a$237  = acc[1341:1320];
     endcase
   end
   always @* begin
@@ -10256,13 +10634,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \s1$236  = cur_s1_0;
+          \s1$238  = cur_s1_0;
       2'h1:
-          \s1$236  = cur_s1_1;
+          \s1$238  = cur_s1_1;
       2'h2:
-          \s1$236  = cur_s1_2;
+          \s1$238  = cur_s1_2;
       2'h3:
-          \s1$236  = cur_s1_3;
+          \s1$238  = cur_s1_3;
     endcase
   end
   always @* begin
@@ -10270,13 +10648,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \g$237  = g_0;
+          \g$239  = g_0;
       2'h1:
-          \g$237  = g_1;
+          \g$239  = g_1;
       2'h2:
-          \g$237  = g_2;
+          \g$239  = g_2;
       2'h3:
-          \g$237  = g_3;
+          \g$239  = g_3;
     endcase
   end
   always @* begin
@@ -10284,13 +10662,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \a$248  = acc[307:286];
+          \a$250  = acc[307:286];
       2'h1:
-          \a$248  = acc[659:638];
+          \a$250  = acc[659:638];
       2'h2:
-          \a$248  = acc[1011:990];
+          \a$250  = acc[1011:990];
       2'h3:
-          \a$248  = acc[1363:1342];
+          \a$250  = acc[1363:1342];
     endcase
   end
   always @* begin
@@ -10298,13 +10676,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \s1$249  = cur_s1_0;
+          \s1$251  = cur_s1_0;
       2'h1:
-          \s1$249  = cur_s1_1;
+          \s1$251  = cur_s1_1;
       2'h2:
-          \s1$249  = cur_s1_2;
+          \s1$251  = cur_s1_2;
       2'h3:
-          \s1$249  = cur_s1_3;
+          \s1$251  = cur_s1_3;
     endcase
   end
   always @* begin
@@ -10312,13 +10690,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \g$250  = g_0;
+          \g$252  = g_0;
       2'h1:
-          \g$250  = g_1;
+          \g$252  = g_1;
       2'h2:
-          \g$250  = g_2;
+          \g$252  = g_2;
       2'h3:
-          \g$250  = g_3;
+          \g$252  = g_3;
     endcase
   end
   always @* begin
@@ -10326,13 +10704,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \a$261  = acc[329:308];
+          \a$263  = acc[329:308];
       2'h1:
-          \a$261  = acc[681:660];
+          \a$263  = acc[681:660];
       2'h2:
-          \a$261  = acc[1033:1012];
+          \a$263  = acc[1033:1012];
       2'h3:
-          \a$261  = acc[1385:1364];
+          \a$263  = acc[1385:1364];
     endcase
   end
   always @* begin
@@ -10340,13 +10718,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \s1$262  = cur_s1_0;
+          \s1$264  = cur_s1_0;
       2'h1:
-          \s1$262  = cur_s1_1;
+          \s1$264  = cur_s1_1;
       2'h2:
-          \s1$262  = cur_s1_2;
+          \s1$264  = cur_s1_2;
       2'h3:
-          \s1$262  = cur_s1_3;
+          \s1$264  = cur_s1_3;
     endcase
   end
   always @* begin
@@ -10354,13 +10732,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \g$263  = g_0;
+          \g$265  = g_0;
       2'h1:
-          \g$263  = g_1;
+          \g$265  = g_1;
       2'h2:
-          \g$263  = g_2;
+          \g$265  = g_2;
       2'h3:
-          \g$263  = g_3;
+          \g$265  = g_3;
     endcase
   end
   always @* begin
@@ -10368,13 +10746,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \a$274  = acc[351:330];
+          \a$276  = acc[351:330];
       2'h1:
-          \a$274  = acc[703:682];
+          \a$276  = acc[703:682];
       2'h2:
-          \a$274  = acc[1055:1034];
+          \a$276  = acc[1055:1034];
       2'h3:
-          \a$274  = acc[1407:1386];
+          \a$276  = acc[1407:1386];
     endcase
   end
   always @* begin
@@ -10382,13 +10760,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \s1$275  = cur_s1_0;
+          \s1$277  = cur_s1_0;
       2'h1:
-          \s1$275  = cur_s1_1;
+          \s1$277  = cur_s1_1;
       2'h2:
-          \s1$275  = cur_s1_2;
+          \s1$277  = cur_s1_2;
       2'h3:
-          \s1$275  = cur_s1_3;
+          \s1$277  = cur_s1_3;
     endcase
   end
   always @* begin
@@ -10396,13 +10774,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (t_issue)
       2'h0:
-          \g$276  = g_0;
+          \g$278  = g_0;
       2'h1:
-          \g$276  = g_1;
+          \g$278  = g_1;
       2'h2:
-          \g$276  = g_2;
+          \g$278  = g_2;
       2'h3:
-          \g$276  = g_3;
+          \g$278  = g_3;
     endcase
   end
   always @* begin
@@ -10600,51 +10978,51 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     obias = 24'h000000;
     casez (wb_c)
       5'h00:
-          obias = \$signature__data$415 [23:0];
+          obias = \$signature__data$419 [23:0];
       5'h01:
-          obias = \$signature__data$415 [47:24];
+          obias = \$signature__data$419 [47:24];
       5'h02:
-          obias = \$signature__data$415 [71:48];
+          obias = \$signature__data$419 [71:48];
       5'h03:
-          obias = \$signature__data$415 [95:72];
+          obias = \$signature__data$419 [95:72];
       5'h04:
-          obias = \$signature__data$415 [119:96];
+          obias = \$signature__data$419 [119:96];
       5'h05:
-          obias = \$signature__data$415 [143:120];
+          obias = \$signature__data$419 [143:120];
       5'h06:
-          obias = \$signature__data$415 [167:144];
+          obias = \$signature__data$419 [167:144];
       5'h07:
-          obias = \$signature__data$415 [191:168];
+          obias = \$signature__data$419 [191:168];
       5'h08:
-          obias = \$signature__data$415 [215:192];
+          obias = \$signature__data$419 [215:192];
       5'h09:
-          obias = \$signature__data$415 [239:216];
+          obias = \$signature__data$419 [239:216];
       5'h0a:
-          obias = \$signature__data$415 [263:240];
+          obias = \$signature__data$419 [263:240];
       5'h0b:
-          obias = \$signature__data$415 [287:264];
+          obias = \$signature__data$419 [287:264];
       5'h0c:
-          obias = \$signature__data$415 [311:288];
+          obias = \$signature__data$419 [311:288];
       5'h0d:
-          obias = \$signature__data$415 [335:312];
+          obias = \$signature__data$419 [335:312];
       5'h0e:
-          obias = \$signature__data$415 [359:336];
+          obias = \$signature__data$419 [359:336];
       5'h0f:
-          obias = \$signature__data$415 [383:360];
+          obias = \$signature__data$419 [383:360];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$89  = 9'h000;
+    \$94  = 9'h000;
     casez (count)
       8'h00:
-          \$89  = cur_s1_0;
+          \$94  = cur_s1_0;
       8'h01:
-          \$89  = cur_s1_1;
+          \$94  = cur_s1_1;
       8'h02:
-          \$89  = cur_s1_2;
+          \$94  = cur_s1_2;
       8'h03:
-          \$89  = cur_s1_3;
+          \$94  = cur_s1_3;
     endcase
   end
   always @* begin
@@ -10652,21 +11030,21 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (o_k)
       3'h0:
-          \$99  = out_0_0;
+          \$103  = out_0_0;
       3'h1:
-          \$99  = out_0_1;
+          \$103  = out_0_1;
       3'h2:
-          \$99  = out_0_2;
+          \$103  = out_0_2;
       3'h3:
-          \$99  = out_0_3;
+          \$103  = out_0_3;
       3'h4:
-          \$99  = out_0_4;
+          \$103  = out_0_4;
       3'h5:
-          \$99  = out_0_5;
+          \$103  = out_0_5;
       3'h6:
-          \$99  = out_0_6;
+          \$103  = out_0_6;
       3'h7:
-          \$99  = out_0_7;
+          \$103  = out_0_7;
     endcase
   end
   always @* begin
@@ -10674,21 +11052,21 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (o_k)
       3'h0:
-          \$100  = out_1_0;
+          \$104  = out_1_0;
       3'h1:
-          \$100  = out_1_1;
+          \$104  = out_1_1;
       3'h2:
-          \$100  = out_1_2;
+          \$104  = out_1_2;
       3'h3:
-          \$100  = out_1_3;
+          \$104  = out_1_3;
       3'h4:
-          \$100  = out_1_4;
+          \$104  = out_1_4;
       3'h5:
-          \$100  = out_1_5;
+          \$104  = out_1_5;
       3'h6:
-          \$100  = out_1_6;
+          \$104  = out_1_6;
       3'h7:
-          \$100  = out_1_7;
+          \$104  = out_1_7;
     endcase
   end
   always @* begin
@@ -10696,21 +11074,21 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (o_k)
       3'h0:
-          \$101  = out_2_0;
+          \$105  = out_2_0;
       3'h1:
-          \$101  = out_2_1;
+          \$105  = out_2_1;
       3'h2:
-          \$101  = out_2_2;
+          \$105  = out_2_2;
       3'h3:
-          \$101  = out_2_3;
+          \$105  = out_2_3;
       3'h4:
-          \$101  = out_2_4;
+          \$105  = out_2_4;
       3'h5:
-          \$101  = out_2_5;
+          \$105  = out_2_5;
       3'h6:
-          \$101  = out_2_6;
+          \$105  = out_2_6;
       3'h7:
-          \$101  = out_2_7;
+          \$105  = out_2_7;
     endcase
   end
   always @* begin
@@ -10718,35 +11096,35 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     (* full_case = 1 *)
     casez (o_k)
       3'h0:
-          \$102  = out_3_0;
+          \$106  = out_3_0;
       3'h1:
-          \$102  = out_3_1;
+          \$106  = out_3_1;
       3'h2:
-          \$102  = out_3_2;
+          \$106  = out_3_2;
       3'h3:
-          \$102  = out_3_3;
+          \$106  = out_3_3;
       3'h4:
-          \$102  = out_3_4;
+          \$106  = out_3_4;
       3'h5:
-          \$102  = out_3_5;
+          \$106  = out_3_5;
       3'h6:
-          \$102  = out_3_6;
+          \$106  = out_3_6;
       3'h7:
-          \$102  = out_3_7;
+          \$106  = out_3_7;
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$103  = 24'h000000;
+    \$107  = 24'h000000;
     casez (o_t)
       3'h0:
-          \$103  = \$99 ;
+          \$107  = \$103 ;
       3'h1:
-          \$103  = \$100 ;
+          \$107  = \$104 ;
       3'h2:
-          \$103  = \$101 ;
+          \$107  = \$105 ;
       3'h3:
-          \$103  = \$102 ;
+          \$107  = \$106 ;
     endcase
   end
   always @* begin
@@ -10948,91 +11326,92 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     busy = 1'h0;
-    (* full_case = 1 *)
     casez (fsm_state)
-      3'h0:
-          if (\$95 ) begin
+      4'h0:
+          if (\$100 ) begin
             busy = 1'h1;
           end
-      3'h1:
+      4'h1:
           busy = 1'h1;
-      3'h2:
+      4'h2:
           busy = 1'h1;
-      3'h3:
+      4'h3:
           busy = 1'h1;
-      3'h4:
+      4'h4:
           busy = 1'h1;
-      3'h5:
+      4'h5:
           busy = 1'h1;
-      3'h6:
+      4'h6:
           busy = 1'h1;
-      3'h7:
+      4'h7:
+          busy = 1'h1;
+      4'h8:
           busy = 1'h1;
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     act0_hit = 1'h0;
-    if (\$40 ) begin
-      act0_hit = \$45 ;
+    if (\$45 ) begin
+      act0_hit = \$50 ;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     act0_sat = 24'h000000;
-    if (\$40 ) begin
-      act0_sat = \$52 [23:0];
+    if (\$45 ) begin
+      act0_sat = \$57 [23:0];
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     act1_hit = 1'h0;
-    if (\$40 ) begin
-      act1_hit = \$57 ;
+    if (\$45 ) begin
+      act1_hit = \$62 ;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     act1_sat = 24'h000000;
-    if (\$40 ) begin
-      act1_sat = \$64 [23:0];
+    if (\$45 ) begin
+      act1_sat = \$69 [23:0];
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     act2_hit = 1'h0;
-    if (\$40 ) begin
-      act2_hit = \$69 ;
+    if (\$45 ) begin
+      act2_hit = \$74 ;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     act2_sat = 24'h000000;
-    if (\$40 ) begin
-      act2_sat = \$76 [23:0];
+    if (\$45 ) begin
+      act2_sat = \$81 [23:0];
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     act3_hit = 1'h0;
-    if (\$40 ) begin
-      act3_hit = \$81 ;
+    if (\$45 ) begin
+      act3_hit = \$86 ;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     act3_sat = 24'h000000;
-    if (\$40 ) begin
-      act3_sat = \$88 [23:0];
+    if (\$45 ) begin
+      act3_sat = \$93 [23:0];
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     clear = 1'h0;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
+      4'h1:
           clear = 1'h1;
     endcase
   end
@@ -11040,7 +11419,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     tokens__ready = 1'h0;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           tokens__ready = 1'h1;
     endcase
   end
@@ -11048,7 +11427,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     in_w__addr = 6'h00;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           if (tokens__valid) begin
             in_w__addr = load_j[5:0];
           end
@@ -11058,7 +11437,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     in_w__data = 32'd0;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           if (tokens__valid) begin
             in_w__data = { tokens__payload, tokens__payload, tokens__payload, tokens__payload };
           end
@@ -11068,9 +11447,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     in_w__en = 4'h0;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           if (tokens__valid) begin
-            in_w__en = \$91 [3:0];
+            in_w__en = \$96 [3:0];
           end
     endcase
   end
@@ -11078,566 +11457,408 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     counting = 1'h0;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
+      4'h1:
           counting = 1'h1;
-      3'h2:
+      4'h2:
           counting = 1'h1;
-      3'h3:
+      4'h3:
           counting = 1'h1;
-      3'h4:
+      4'h4:
           counting = 1'h1;
-      3'h5:
+      4'h5:
           counting = 1'h1;
-      3'h6:
+      4'h6:
+          counting = 1'h1;
+      4'h7:
           counting = 1'h1;
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \clear$433  = 1'h0;
+    \clear$437  = 1'h0;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
+      4'h1:
           /* empty */;
-      3'h2:
+      4'h2:
           /* empty */;
-      3'h3:
-          \clear$433  = 1'h1;
+      4'h3:
+          \clear$437  = 1'h1;
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     issue = 1'h0;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
+      4'h1:
           /* empty */;
-      3'h2:
+      4'h2:
           /* empty */;
-      3'h3:
+      4'h3:
           /* empty */;
-      3'h4:
-          issue = \$96 ;
+      4'h4:
+          issue = \$101 ;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    neu_load = 1'h0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          if (\$signal ) begin
+            neu_load = 1'h1;
+          end
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     valid = 1'h0;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
+      4'h1:
           /* empty */;
-      3'h2:
+      4'h2:
           /* empty */;
-      3'h3:
+      4'h3:
           /* empty */;
-      3'h4:
+      4'h4:
           /* empty */;
-      3'h5:
-          valid = \$97 ;
+      4'h5:
+          /* empty */;
+      4'h6:
+          valid = 1'h1;
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     t_issue = 2'h0;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
+      4'h1:
           /* empty */;
-      3'h2:
+      4'h2:
           /* empty */;
-      3'h3:
+      4'h3:
           /* empty */;
-      3'h4:
+      4'h4:
           /* empty */;
-      3'h5:
+      4'h5:
+          /* empty */;
+      4'h6:
           t_issue = count[1:0];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    wb_issue = 1'h0;
+    \$signal$440  = 1'h0;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
+      4'h1:
           /* empty */;
-      3'h2:
+      4'h2:
           /* empty */;
-      3'h3:
+      4'h3:
           /* empty */;
-      3'h4:
+      4'h4:
           /* empty */;
-      3'h5:
+      4'h5:
           /* empty */;
-      3'h6:
-          wb_issue = \$98 ;
+      4'h6:
+          if (\$102 ) begin
+            \$signal$440  = 1'h1;
+          end
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     actions__valid = 1'h0;
-    (* full_case = 1 *)
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
+      4'h1:
           /* empty */;
-      3'h2:
+      4'h2:
           /* empty */;
-      3'h3:
+      4'h3:
           /* empty */;
-      3'h4:
+      4'h4:
           /* empty */;
-      3'h5:
+      4'h5:
           /* empty */;
-      3'h6:
+      4'h6:
           /* empty */;
-      3'h7:
+      4'h7:
+          /* empty */;
+      4'h8:
           actions__valid = 1'h1;
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     actions__payload = 24'h000000;
-    (* full_case = 1 *)
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
+      4'h1:
           /* empty */;
-      3'h2:
+      4'h2:
           /* empty */;
-      3'h3:
+      4'h3:
           /* empty */;
-      3'h4:
+      4'h4:
           /* empty */;
-      3'h5:
+      4'h5:
           /* empty */;
-      3'h6:
+      4'h6:
           /* empty */;
-      3'h7:
-          actions__payload = \$103 ;
+      4'h7:
+          /* empty */;
+      4'h8:
+          actions__payload = \$107 ;
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$309  = 1'h0;
-    (* full_case = 1 *)
+    \$signal  = 1'h0;
+    casez (back_state)
+      2'h0:
+          \$signal  = 1'h1;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    wb_issue = 1'h0;
+    casez (back_state)
+      2'h0:
+          /* empty */;
+      2'h1:
+          /* empty */;
+      2'h2:
+          wb_issue = \$108 ;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$320  = 1'h0;
     casez (fsm_state)
-      3'h0:
+      4'h0:
           /* empty */;
-      3'h1:
+      4'h1:
           /* empty */;
-      3'h2:
+      4'h2:
           /* empty */;
-      3'h3:
+      4'h3:
           /* empty */;
-      3'h4:
+      4'h4:
           /* empty */;
-      3'h5:
+      4'h5:
           /* empty */;
-      3'h6:
+      4'h6:
           /* empty */;
-      3'h7:
+      4'h7:
+          /* empty */;
+      4'h8:
           if (actions__ready) begin
-            if (\$306 ) begin
-              if (\$308 ) begin
-                \$309  = 1'h1;
+            if (\$313 ) begin
+              if (\$315 ) begin
+                \$320  = 1'h1;
               end
             end
           end
     endcase
     if (rst) begin
-      \$309  = 1'h0;
+      \$320  = 1'h0;
     end
   end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$310  = cycles;
-    if (counting) begin
-      \$310  = \$112 [31:0];
-    end
-    casez (fsm_state)
-      3'h0:
-          if (tokens__valid) begin
-            if (\$279 ) begin
-              if (\$281 ) begin
-                \$310  = 32'd0;
-              end
-            end
-          end
-    endcase
-    if (rst) begin
-      \$310  = 32'd0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$311  = issue;
-    if (rst) begin
-      \$311  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$312  = \$signal ;
-    if (rst) begin
-      \$312  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$313  = count;
-    if (rst) begin
-      \$313  = 8'h00;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$314  = \$113 [31:0];
-    casez (fsm_state)
-      3'h0:
-          if (tokens__valid) begin
-            if (\$279 ) begin
-              if (\$281 ) begin
-                \$314  = 32'd0;
-              end
-            end
-          end
-    endcase
-    if (rst) begin
-      \$314  = 32'd0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$315  = \$135 [31:0];
-    casez (fsm_state)
-      3'h0:
-          if (tokens__valid) begin
-            if (\$279 ) begin
-              if (\$281 ) begin
-                \$315  = 32'd0;
-              end
-            end
-          end
-    endcase
-    if (rst) begin
-      \$315  = 32'd0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$316  = out_t;
-    if (out_valid) begin
-      \$316  = \$136 [2:0];
-    end
-    casez (fsm_state)
-      3'h0:
-          /* empty */;
-      3'h1:
-          /* empty */;
-      3'h2:
-          /* empty */;
-      3'h3:
-          /* empty */;
-      3'h4:
-          if (\$291 ) begin
-            \$316  = 3'h0;
-          end
-    endcase
-    if (rst) begin
-      \$316  = 3'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$317  = spk_0;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$317 [0] = spk;
-        3'h1:
-            \$317 [1] = spk;
-        3'h2:
-            \$317 [2] = spk;
-        3'h3:
-            \$317 [3] = spk;
-      endcase
-    end
-    if (rst) begin
-      \$317  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$318  = memout_0_0;
-    if (out_valid) begin
-      if (\$137 ) begin
-        \$318  = mem;
-      end
-    end
-    if (rst) begin
-      \$318  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$319  = memout_0_1;
-    if (out_valid) begin
-      if (\$138 ) begin
-        \$319  = mem;
-      end
-    end
-    if (rst) begin
-      \$319  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$320  = memout_0_2;
-    if (out_valid) begin
-      if (\$139 ) begin
-        \$320  = mem;
-      end
-    end
-    if (rst) begin
-      \$320  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$321  = memout_0_3;
-    if (out_valid) begin
-      if (\$140 ) begin
-        \$321  = mem;
-      end
-    end
-    if (rst) begin
-      \$321  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$322  = spk_1;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$322 [0] = \spk$475 ;
-        3'h1:
-            \$322 [1] = \spk$475 ;
-        3'h2:
-            \$322 [2] = \spk$475 ;
-        3'h3:
-            \$322 [3] = \spk$475 ;
-      endcase
-    end
-    if (rst) begin
-      \$322  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$323  = memout_1_0;
-    if (out_valid) begin
-      if (\$141 ) begin
-        \$323  = \mem$476 ;
-      end
-    end
-    if (rst) begin
-      \$323  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$324  = memout_1_1;
-    if (out_valid) begin
-      if (\$142 ) begin
-        \$324  = \mem$476 ;
-      end
-    end
-    if (rst) begin
-      \$324  = 24'h000000;
-    end
-  end
-  assign \$signature__addr  = \$3 [4:0];
-  assign \$signature__addr$38  = \$4 [4:0];
-  assign \$signature__addr$39  = \$5 [4:0];
+  assign \$signature__addr  = \$4 [4:0];
   assign \$signature__addr$40  = \$6 [4:0];
-  assign \$signature__addr$41  = \$7 [4:0];
-  assign \$signature__addr$42  = count[6:0];
+  assign \$signature__addr$41  = \$8 [4:0];
+  assign \$signature__addr$42  = \$10 [4:0];
+  assign \$signature__addr$43  = \$12 [4:0];
   assign \$signature__addr$44  = count[6:0];
+  assign \$signature__addr$46  = count[6:0];
   assign in_r__addr = j1[5:0];
-  assign \$signature__addr$50  = \$9 [11:0];
-  assign \$signature__addr$52  = j1[6:0];
-  assign \$signature__addr$53  = j1[6:0];
+  assign \$signature__addr$52  = \$14 [11:0];
+  assign \$signature__addr$54  = j1[6:0];
+  assign \$signature__addr$55  = j1[6:0];
   assign nu_issue = valid;
   assign n = k_n_in;
-  assign rowsum = \$signature__data$80 [21:0];
-  assign bias = \$signature__data$82 [23:0];
-  assign beta = \$signature__data$84 [12:0];
-  assign threshold = \$signature__data$86 [23:0];
+  assign rowsum = \$signature__data$82 [21:0];
+  assign bias = \$signature__data$84 [23:0];
+  assign beta = \$signature__data$86 [12:0];
+  assign threshold = \$signature__data$88 [23:0];
   assign norm = k_norm;
   assign lif = k_lif;
   assign prod_shift = k_shift;
-  assign \valid$90  = valid;
-  assign \n$95  = k_n_in;
-  assign \rowsum$96  = \$signature__data$80 [43:22];
-  assign \bias$97  = \$signature__data$82 [47:24];
-  assign \beta$98  = \$signature__data$84 [25:13];
-  assign \threshold$99  = \$signature__data$86 [47:24];
-  assign \norm$100  = k_norm;
-  assign \lif$101  = k_lif;
-  assign \prod_shift$102  = k_shift;
-  assign \valid$103  = valid;
-  assign \n$108  = k_n_in;
-  assign \rowsum$109  = \$signature__data$80 [65:44];
-  assign \bias$110  = \$signature__data$82 [71:48];
-  assign \beta$111  = \$signature__data$84 [38:26];
-  assign \threshold$112  = \$signature__data$86 [71:48];
-  assign \norm$113  = k_norm;
-  assign \lif$114  = k_lif;
-  assign \prod_shift$115  = k_shift;
-  assign \valid$116  = valid;
-  assign \n$121  = k_n_in;
-  assign \rowsum$122  = \$signature__data$80 [87:66];
-  assign \bias$123  = \$signature__data$82 [95:72];
-  assign \beta$124  = \$signature__data$84 [51:39];
-  assign \threshold$125  = \$signature__data$86 [95:72];
-  assign \norm$126  = k_norm;
-  assign \lif$127  = k_lif;
-  assign \prod_shift$128  = k_shift;
-  assign \valid$129  = valid;
-  assign \n$134  = k_n_in;
-  assign \rowsum$135  = \$signature__data$80 [109:88];
-  assign \bias$136  = \$signature__data$82 [119:96];
-  assign \beta$137  = \$signature__data$84 [64:52];
-  assign \threshold$138  = \$signature__data$86 [119:96];
-  assign \norm$139  = k_norm;
-  assign \lif$140  = k_lif;
-  assign \prod_shift$141  = k_shift;
-  assign \valid$142  = valid;
-  assign \n$147  = k_n_in;
-  assign \rowsum$148  = \$signature__data$80 [131:110];
-  assign \bias$149  = \$signature__data$82 [143:120];
-  assign \beta$150  = \$signature__data$84 [77:65];
-  assign \threshold$151  = \$signature__data$86 [143:120];
-  assign \norm$152  = k_norm;
-  assign \lif$153  = k_lif;
-  assign \prod_shift$154  = k_shift;
-  assign \valid$155  = valid;
-  assign \n$160  = k_n_in;
-  assign \rowsum$161  = \$signature__data$80 [153:132];
-  assign \bias$162  = \$signature__data$82 [167:144];
-  assign \beta$163  = \$signature__data$84 [90:78];
-  assign \threshold$164  = \$signature__data$86 [167:144];
-  assign \norm$165  = k_norm;
-  assign \lif$166  = k_lif;
-  assign \prod_shift$167  = k_shift;
-  assign \valid$168  = valid;
-  assign \n$173  = k_n_in;
-  assign \rowsum$174  = \$signature__data$80 [175:154];
-  assign \bias$175  = \$signature__data$82 [191:168];
-  assign \beta$176  = \$signature__data$84 [103:91];
-  assign \threshold$177  = \$signature__data$86 [191:168];
-  assign \norm$178  = k_norm;
-  assign \lif$179  = k_lif;
-  assign \prod_shift$180  = k_shift;
-  assign \valid$181  = valid;
-  assign \n$186  = k_n_in;
-  assign \rowsum$187  = \$signature__data$80 [197:176];
-  assign \bias$188  = \$signature__data$82 [215:192];
-  assign \beta$189  = \$signature__data$84 [116:104];
-  assign \threshold$190  = \$signature__data$86 [215:192];
-  assign \norm$191  = k_norm;
-  assign \lif$192  = k_lif;
-  assign \prod_shift$193  = k_shift;
-  assign \valid$194  = valid;
-  assign \n$199  = k_n_in;
-  assign \rowsum$200  = \$signature__data$80 [219:198];
-  assign \bias$201  = \$signature__data$82 [239:216];
-  assign \beta$202  = \$signature__data$84 [129:117];
-  assign \threshold$203  = \$signature__data$86 [239:216];
-  assign \norm$204  = k_norm;
-  assign \lif$205  = k_lif;
-  assign \prod_shift$206  = k_shift;
-  assign \valid$207  = valid;
-  assign \n$212  = k_n_in;
-  assign \rowsum$213  = \$signature__data$80 [241:220];
-  assign \bias$214  = \$signature__data$82 [263:240];
-  assign \beta$215  = \$signature__data$84 [142:130];
-  assign \threshold$216  = \$signature__data$86 [263:240];
-  assign \norm$217  = k_norm;
-  assign \lif$218  = k_lif;
-  assign \prod_shift$219  = k_shift;
-  assign \valid$220  = valid;
-  assign \n$225  = k_n_in;
-  assign \rowsum$226  = \$signature__data$80 [263:242];
-  assign \bias$227  = \$signature__data$82 [287:264];
-  assign \beta$228  = \$signature__data$84 [155:143];
-  assign \threshold$229  = \$signature__data$86 [287:264];
-  assign \norm$230  = k_norm;
-  assign \lif$231  = k_lif;
-  assign \prod_shift$232  = k_shift;
-  assign \valid$233  = valid;
-  assign \n$238  = k_n_in;
-  assign \rowsum$239  = \$signature__data$80 [285:264];
-  assign \bias$240  = \$signature__data$82 [311:288];
-  assign \beta$241  = \$signature__data$84 [168:156];
-  assign \threshold$242  = \$signature__data$86 [311:288];
-  assign \norm$243  = k_norm;
-  assign \lif$244  = k_lif;
-  assign \prod_shift$245  = k_shift;
-  assign \valid$246  = valid;
-  assign \n$251  = k_n_in;
-  assign \rowsum$252  = \$signature__data$80 [307:286];
-  assign \bias$253  = \$signature__data$82 [335:312];
-  assign \beta$254  = \$signature__data$84 [181:169];
-  assign \threshold$255  = \$signature__data$86 [335:312];
-  assign \norm$256  = k_norm;
-  assign \lif$257  = k_lif;
-  assign \prod_shift$258  = k_shift;
-  assign \valid$259  = valid;
-  assign \n$264  = k_n_in;
-  assign \rowsum$265  = \$signature__data$80 [329:308];
-  assign \bias$266  = \$signature__data$82 [359:336];
-  assign \beta$267  = \$signature__data$84 [194:182];
-  assign \threshold$268  = \$signature__data$86 [359:336];
-  assign \norm$269  = k_norm;
-  assign \lif$270  = k_lif;
-  assign \prod_shift$271  = k_shift;
-  assign \valid$272  = valid;
-  assign \n$277  = k_n_in;
-  assign \rowsum$278  = \$signature__data$80 [351:330];
-  assign \bias$279  = \$signature__data$82 [383:360];
-  assign \beta$280  = \$signature__data$84 [207:195];
-  assign \threshold$281  = \$signature__data$86 [383:360];
-  assign \norm$282  = k_norm;
-  assign \lif$283  = k_lif;
-  assign \prod_shift$284  = k_shift;
-  assign \$signature__addr$301  = \$18 [6:0];
-  assign \$signature__addr$303  = \$19 [6:0];
-  assign wb_index = \$32 [7:0];
-  assign index = \$32 [7:0];
+  assign \valid$92  = valid;
+  assign \n$97  = k_n_in;
+  assign \rowsum$98  = \$signature__data$82 [43:22];
+  assign \bias$99  = \$signature__data$84 [47:24];
+  assign \beta$100  = \$signature__data$86 [25:13];
+  assign \threshold$101  = \$signature__data$88 [47:24];
+  assign \norm$102  = k_norm;
+  assign \lif$103  = k_lif;
+  assign \prod_shift$104  = k_shift;
+  assign \valid$105  = valid;
+  assign \n$110  = k_n_in;
+  assign \rowsum$111  = \$signature__data$82 [65:44];
+  assign \bias$112  = \$signature__data$84 [71:48];
+  assign \beta$113  = \$signature__data$86 [38:26];
+  assign \threshold$114  = \$signature__data$88 [71:48];
+  assign \norm$115  = k_norm;
+  assign \lif$116  = k_lif;
+  assign \prod_shift$117  = k_shift;
+  assign \valid$118  = valid;
+  assign \n$123  = k_n_in;
+  assign \rowsum$124  = \$signature__data$82 [87:66];
+  assign \bias$125  = \$signature__data$84 [95:72];
+  assign \beta$126  = \$signature__data$86 [51:39];
+  assign \threshold$127  = \$signature__data$88 [95:72];
+  assign \norm$128  = k_norm;
+  assign \lif$129  = k_lif;
+  assign \prod_shift$130  = k_shift;
+  assign \valid$131  = valid;
+  assign \n$136  = k_n_in;
+  assign \rowsum$137  = \$signature__data$82 [109:88];
+  assign \bias$138  = \$signature__data$84 [119:96];
+  assign \beta$139  = \$signature__data$86 [64:52];
+  assign \threshold$140  = \$signature__data$88 [119:96];
+  assign \norm$141  = k_norm;
+  assign \lif$142  = k_lif;
+  assign \prod_shift$143  = k_shift;
+  assign \valid$144  = valid;
+  assign \n$149  = k_n_in;
+  assign \rowsum$150  = \$signature__data$82 [131:110];
+  assign \bias$151  = \$signature__data$84 [143:120];
+  assign \beta$152  = \$signature__data$86 [77:65];
+  assign \threshold$153  = \$signature__data$88 [143:120];
+  assign \norm$154  = k_norm;
+  assign \lif$155  = k_lif;
+  assign \prod_shift$156  = k_shift;
+  assign \valid$157  = valid;
+  assign \n$162  = k_n_in;
+  assign \rowsum$163  = \$signature__data$82 [153:132];
+  assign \bias$164  = \$signature__data$84 [167:144];
+  assign \beta$165  = \$signature__data$86 [90:78];
+  assign \threshold$166  = \$signature__data$88 [167:144];
+  assign \norm$167  = k_norm;
+  assign \lif$168  = k_lif;
+  assign \prod_shift$169  = k_shift;
+  assign \valid$170  = valid;
+  assign \n$175  = k_n_in;
+  assign \rowsum$176  = \$signature__data$82 [175:154];
+  assign \bias$177  = \$signature__data$84 [191:168];
+  assign \beta$178  = \$signature__data$86 [103:91];
+  assign \threshold$179  = \$signature__data$88 [191:168];
+  assign \norm$180  = k_norm;
+  assign \lif$181  = k_lif;
+  assign \prod_shift$182  = k_shift;
+  assign \valid$183  = valid;
+  assign \n$188  = k_n_in;
+  assign \rowsum$189  = \$signature__data$82 [197:176];
+  assign \bias$190  = \$signature__data$84 [215:192];
+  assign \beta$191  = \$signature__data$86 [116:104];
+  assign \threshold$192  = \$signature__data$88 [215:192];
+  assign \norm$193  = k_norm;
+  assign \lif$194  = k_lif;
+  assign \prod_shift$195  = k_shift;
+  assign \valid$196  = valid;
+  assign \n$201  = k_n_in;
+  assign \rowsum$202  = \$signature__data$82 [219:198];
+  assign \bias$203  = \$signature__data$84 [239:216];
+  assign \beta$204  = \$signature__data$86 [129:117];
+  assign \threshold$205  = \$signature__data$88 [239:216];
+  assign \norm$206  = k_norm;
+  assign \lif$207  = k_lif;
+  assign \prod_shift$208  = k_shift;
+  assign \valid$209  = valid;
+  assign \n$214  = k_n_in;
+  assign \rowsum$215  = \$signature__data$82 [241:220];
+  assign \bias$216  = \$signature__data$84 [263:240];
+  assign \beta$217  = \$signature__data$86 [142:130];
+  assign \threshold$218  = \$signature__data$88 [263:240];
+  assign \norm$219  = k_norm;
+  assign \lif$220  = k_lif;
+  assign \prod_shift$221  = k_shift;
+  assign \valid$222  = valid;
+  assign \n$227  = k_n_in;
+  assign \rowsum$228  = \$signature__data$82 [263:242];
+  assign \bias$229  = \$signature__data$84 [287:264];
+  assign \beta$230  = \$signature__data$86 [155:143];
+  assign \threshold$231  = \$signature__data$88 [287:264];
+  assign \norm$232  = k_norm;
+  assign \lif$233  = k_lif;
+  assign \prod_shift$234  = k_shift;
+  assign \valid$235  = valid;
+  assign \n$240  = k_n_in;
+  assign \rowsum$241  = \$signature__data$82 [285:264];
+  assign \bias$242  = \$signature__data$84 [311:288];
+  assign \beta$243  = \$signature__data$86 [168:156];
+  assign \threshold$244  = \$signature__data$88 [311:288];
+  assign \norm$245  = k_norm;
+  assign \lif$246  = k_lif;
+  assign \prod_shift$247  = k_shift;
+  assign \valid$248  = valid;
+  assign \n$253  = k_n_in;
+  assign \rowsum$254  = \$signature__data$82 [307:286];
+  assign \bias$255  = \$signature__data$84 [335:312];
+  assign \beta$256  = \$signature__data$86 [181:169];
+  assign \threshold$257  = \$signature__data$88 [335:312];
+  assign \norm$258  = k_norm;
+  assign \lif$259  = k_lif;
+  assign \prod_shift$260  = k_shift;
+  assign \valid$261  = valid;
+  assign \n$266  = k_n_in;
+  assign \rowsum$267  = \$signature__data$82 [329:308];
+  assign \bias$268  = \$signature__data$84 [359:336];
+  assign \beta$269  = \$signature__data$86 [194:182];
+  assign \threshold$270  = \$signature__data$88 [359:336];
+  assign \norm$271  = k_norm;
+  assign \lif$272  = k_lif;
+  assign \prod_shift$273  = k_shift;
+  assign \valid$274  = valid;
+  assign \n$279  = k_n_in;
+  assign \rowsum$280  = \$signature__data$82 [351:330];
+  assign \bias$281  = \$signature__data$84 [383:360];
+  assign \beta$282  = \$signature__data$86 [207:195];
+  assign \threshold$283  = \$signature__data$88 [383:360];
+  assign \norm$284  = k_norm;
+  assign \lif$285  = k_lif;
+  assign \prod_shift$286  = k_shift;
+  assign \$signature__addr$304  = \$23 [6:0];
+  assign \$signature__addr$307  = \$24 [6:0];
+  assign wb_index = \$37 [7:0];
+  assign index = \$37 [7:0];
   assign word = new_word;
   assign spikes = spk_sel;
-  assign \$signature__addr$331  = \$32 [6:0];
-  assign \$signature__data$332  = new_word;
-  assign \$signature__addr$334  = list_addr[6:0];
-  assign \$signature__data$336  = \$32 [7:0];
-  assign list_data = \$32 [7:0];
-  assign \$signature__addr$340  = \$32 [6:0];
-  assign \$signature__data$341  = new_word;
-  assign \$signature__addr$343  = list_addr[6:0];
-  assign \$signature__data$344  = \$32 [7:0];
-  assign g_r__addr = \$90 [8:0];
+  assign \$signature__addr$335  = \$37 [6:0];
+  assign \$signature__data$336  = new_word;
+  assign \$signature__addr$338  = list_addr[6:0];
+  assign \$signature__data$340  = \$37 [7:0];
+  assign list_data = \$37 [7:0];
+  assign \$signature__addr$344  = \$37 [6:0];
+  assign \$signature__data$345  = new_word;
+  assign \$signature__addr$347  = list_addr[6:0];
+  assign \$signature__data$348  = \$37 [7:0];
+  assign g_r__addr = \$95 [8:0];
   assign length = list_addr;
   assign \spike_counts[0]  = spike_counts[31:0];
   assign \spike_counts[1]  = spike_counts[63:32];
@@ -11803,10 +12024,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \word[1]  = new_word[3:2];
   assign \word[2]  = new_word[5:4];
   assign \word[3]  = new_word[7:6];
-  assign \s1$571[0]  = \s1$571 [8:0];
-  assign \s1$571[1]  = \s1$571 [17:9];
-  assign \s1$571[2]  = \s1$571 [26:18];
-  assign \s1$571[3]  = \s1$571 [35:27];
+  assign \s1$579[0]  = \s1$579 [8:0];
+  assign \s1$579[1]  = \s1$579 [17:9];
+  assign \s1$579[2]  = \s1$579 [26:18];
+  assign \s1$579[3]  = \s1$579 [35:27];
   assign \s2[0]  = s2[10:0];
   assign \s2[1]  = s2[21:11];
   assign \s2[2]  = s2[32:22];
@@ -11815,24 +12036,24 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \spike_count[1]  = spike_count[63:32];
   assign \spike_count[2]  = spike_count[95:64];
   assign \spike_count[3]  = spike_count[127:96];
-  assign new_word[7:6] = \$31 [1:0];
-  assign new_word[5:4] = \$28 [1:0];
-  assign new_word[3:2] = \$25 [1:0];
-  assign new_word[1:0] = \$22 [1:0];
+  assign new_word[7:6] = \$36 [1:0];
+  assign new_word[5:4] = \$33 [1:0];
+  assign new_word[3:2] = \$30 [1:0];
+  assign new_word[1:0] = \$27 [1:0];
   assign en[3] = v2;
   assign en[2] = v2;
   assign en[1] = v2;
   assign en[0] = v2;
-  assign weight[511:384] = \$signature__data$59 ;
-  assign weight[383:256] = \$signature__data$59 ;
-  assign weight[255:128] = \$signature__data$59 ;
-  assign weight[127:0] = \$signature__data$59 ;
-  assign operand[31:24] = \$17 ;
-  assign operand[23:16] = \$15 ;
-  assign operand[15:8] = \$13 ;
-  assign operand[7:0] = \$11 ;
-  assign \$37  = layer[0];
-  assign \$38  = layer[0];
+  assign weight[511:384] = \$signature__data$61 ;
+  assign weight[383:256] = \$signature__data$61 ;
+  assign weight[255:128] = \$signature__data$61 ;
+  assign weight[127:0] = \$signature__data$61 ;
+  assign operand[31:24] = \$22 ;
+  assign operand[23:16] = \$20 ;
+  assign operand[15:8] = \$18 ;
+  assign operand[7:0] = \$16 ;
+  assign \$42  = layer[0];
+  assign \$43  = layer[0];
 endmodule
 
 (* generator = "Amaranth" *)
