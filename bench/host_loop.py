@@ -3,7 +3,8 @@ backend on the compact config, and where the time goes.
 
 Usage: ``.venv/bin/python bench/host_loop.py [--steps 200] [--json OUT]``.
 
-The default policy (``policies/compact.pt``) runs on episode 0 of the sample recording,
+The default policy (``policies/compact.pt``) runs on episode 0 of ``--dataset`` (default:
+the shipped sample),
 quantised on its own latents (off the clock). Each backend is started off the clock (the
 Verilator and Icarus builds, the simulator process), then the runtime runs its steps: the
 cortex every ``runtime.cortex_every`` steps, the cerebellum and two refinement passes on the
@@ -38,11 +39,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--backends", default=",".join(ACCELERATORS))
+    ap.add_argument("--dataset", default=str(DEFAULT_DATASET))
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     config = load_config(DEFAULT_CONFIG)
     policy = load_policy(DEFAULT_POLICY, config)
-    dataset = PolicyDataset(DEFAULT_DATASET)
+    dataset = PolicyDataset(args.dataset)
     work = Path(tempfile.mkdtemp(prefix="bench-host-"))
     (episode,) = load_episodes(dataset, [0], policy, config, args.steps)
     cal = calibrate(policy, config, dataset, [episode])
@@ -71,7 +73,7 @@ def main() -> None:
                      "steps_per_s": steps / wall, "startup_s": startup,
                      "share": {k: v / wall for k, v in split.items()},
                      "seconds": split})
-    emit({"benchmark": "host_loop", "config": DEFAULT_CONFIG.name,
+    emit({"benchmark": "host_loop", "config": DEFAULT_CONFIG.name, "dataset": args.dataset,
           "policy": DEFAULT_POLICY.name, "episode": 0,
           "cortex_every": config.runtime.cortex_every, "passes": config.policy.passes,
           "backends": rows}, args.json)

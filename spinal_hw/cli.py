@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from neurovla_host.recorder import DEFAULT_SAMPLE
+
 from .config import load_config
 from .errors import InputError, SpinalError
 
@@ -300,8 +302,8 @@ def expect_active(ref) -> np.ndarray:
 
 
 ROOT = Path(__file__).resolve().parents[1]
-#: The trajectories ``cosim`` reads without ``--dataset``.
-DEFAULT_DATASET = ROOT.parent / "shared" / "data" / "neurovla_sim_pick_place"
+#: The trajectories ``cosim`` reads without ``--dataset``: the project's own recorded sample.
+DEFAULT_DATASET = DEFAULT_SAMPLE
 #: The policy ``cosim`` runs without ``--policy`` (``make policy`` writes it).
 DEFAULT_POLICY = ROOT / "policies" / "compact.pt"
 DEFAULT_CONFIG = ROOT / "configs" / "compact.yaml"
@@ -593,7 +595,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "0 when every step is bit-exact, 1 when not, 2 on bad "
                                    "input or a simulator that died (the steps done are kept).")
     p.add_argument("--dataset", default=str(DEFAULT_DATASET),
-                   help="LeRobot v2.1 dataset (default: the sample recording)")
+                   help="LeRobot v2.1 dataset (default: the shipped sample, data/sample)")
     p.add_argument("--episodes", default=None, help="comma-separated episodes (default: all)")
     p.add_argument("--policy", default=str(DEFAULT_POLICY),
                    help="policy checkpoint (default: policies/compact.pt)")

@@ -25,7 +25,7 @@ def _rows(path):
 
 def test_all_four_episodes_are_bit_exact_on_verilator(tmp_path, capsys):
     out = tmp_path / "cosim"
-    assert cli("cosim", "--max-steps", 5, "--out", out, "--json") == 0
+    assert cli("cosim", "--dataset", DATA, "--max-steps", 5, "--out", out, "--json") == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["episodes"] == [0, 1, 2, 3]
     assert summary["steps"] == 20 and summary["bit_exact_steps"] == 20
@@ -74,8 +74,8 @@ def test_a_simulator_that_dies_keeps_the_steps_done(tmp_path, capsys, monkeypatc
 
     monkeypatch.setattr(cosim, "make_accelerator", dying)
     out = tmp_path / "c"
-    code = cli("cosim", "--backend", "icarus", "--episodes", "1", "--max-steps", 4,
-               "--out", out)
+    code = cli("cosim", "--dataset", DATA, "--backend", "icarus", "--episodes", "1",
+               "--max-steps", 4, "--out", out)
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1
     assert "died during request 5 (at control step 2; the 2 steps done are in" in err
@@ -86,14 +86,15 @@ def test_a_simulator_that_dies_keeps_the_steps_done(tmp_path, capsys, monkeypatc
 
 
 def test_an_episode_the_dataset_lacks(tmp_path, capsys):
-    _expect_error(capsys, ["cosim", "--episodes", "0,7", "--out", tmp_path / "o"],
-                  "--episodes: episode 7 is not in", tmp_path / "o")
+    _expect_error(capsys, ["cosim", "--episodes", "0,9", "--out", tmp_path / "o"],
+                  "--episodes: episode 9 is not in", tmp_path / "o")
 
 
 def test_a_config_whose_state_does_not_match_the_mapping(tmp_path, capsys):
     cfg = tmp_path / "c.yaml"
     cfg.write_text((CONFIGS / "compact.yaml").read_text() + "policy:\n  state_dim: 8\n")
-    _expect_error(capsys, ["cosim", "--config", cfg, "--out", tmp_path / "o"],
+    _expect_error(capsys, ["cosim", "--dataset", DATA, "--config", cfg, "--out",
+                           tmp_path / "o"],
                   "neurovla_sim_pick_place.yaml: the mapping gives a 14-element state, but "
                   f"{cfg} field 'policy.state_dim' is 8", tmp_path / "o")
 
@@ -121,7 +122,13 @@ def test_a_corrupt_parquet(tmp_path, capsys):
                   "episode_000000.parquet: cannot read parquet", tmp_path / "o")
 
 
-def test_the_default_dataset_is_the_sample_recording():
-    from spinal_hw.cli import DEFAULT_DATASET
+def test_the_default_is_the_shipped_sample_with_its_wrench(tmp_path, capsys):
+    from neurovla_host.recorder import DEFAULT_SAMPLE
 
-    assert DEFAULT_DATASET.resolve() == DATA.resolve()
+    out = tmp_path / "s"
+    assert cli("cosim", "--backend", "golden", "--episodes", "1", "--max-steps", 30,
+               "--out", out, "--json") == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["dataset"] == str(DEFAULT_SAMPLE)
+    assert summary["missing_channels"] == [] and summary["control_hz"] == 200
+    assert summary["steps"] == summary["bit_exact_steps"] == 30
