@@ -196,9 +196,46 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
                        list(episodes), policy_source)
     if traces["passes"] and all("cycles" in p.counters for p in traces["passes"]):
         summary["energy"] = _energy(artifact, traces["passes"], config.policy.passes)
+    if rows and "state.wrench" in dataset.dataset.features:
+        summary.update(_reflex(dataset, eps, rows, clock))
     if error:
         summary.update(error)
     return summary, rows, traces
+
+
+def _reflex(dataset: PolicyDataset, eps: list[RecordedEpisode], rows: list[dict[str, Any]],
+            clock: float) -> dict[str, Any]:
+    """Withdrawal reflexes of the co-simulated policy (:mod:`neurovla_host.reflex`): from each
+    recorded wrench spike to the first RTL action moving away along the contact normal,
+    plus the accelerator's own latency at that step."""
+    from .reflex import reflex_latencies
+
+    names = dataset.action_names
+    pos = [names.index(f"delta_eef_position[{k}]") for k in range(3)]
+    contacts = []
+    for ep in eps:
+        mine = [r for r in rows if r["episode"] == ep.data.index]
+        if not mine:
+            continue
+        n = len(mine)
+        wrench = dataset.dataset.read_columns(ep.data.index, ["state.wrench"])["state.wrench"]
+        norm = np.array([[r[f"rtl.{a}"] for a in names] for r in mine])
+        delta = dataset.unnormalize_actions(norm)[:, pos]
+        times = np.arange(n, dtype=np.float64) / dataset.dataset.fps
+        for hit in reflex_latencies(times, wrench[:n], delta):
+            entry = {"episode": ep.data.index, "onset_step": hit.onset_index,
+                     "peak_force_n": hit.peak_force, "latency_ms": None}
+            if hit.response_index is not None:
+                step = mine[hit.response_index]
+                accel_ms = step["cycles"] / (clock * 1e3) if step["cycles"] is not None else 0.0
+                entry["latency_ms"] = (hit.response_time - hit.onset_time) * 1e3 + accel_ms
+            contacts.append(entry)
+    answered = [c["latency_ms"] for c in contacts if c["latency_ms"] is not None]
+    return {"reflex_contacts": contacts,
+            # The worst contact; a contact the policy never withdrew from has no latency.
+            "reflex_latency_ms": (max(answered) if contacts and len(answered) == len(contacts)
+                                  else None),
+            "reflex_missed": len(contacts) - len(answered)}
 
 
 def _energy(artifact: Artifact, passes: list, per_step: int) -> dict[str, Any]:

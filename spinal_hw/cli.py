@@ -363,7 +363,8 @@ def _cmd_cosim(args: argparse.Namespace) -> int:
         keys = ("backend", "episodes", "steps", "bit_exact_steps",
                 "action_rmse_quant_vs_float", "action_max_abs_quant_vs_float", "cycles_mean",
                 "cycles_max", "latency_ms_at_clock", "clock_mhz", "control_period_ms",
-                "fits_control_period", "missing_channels")
+                "fits_control_period", "missing_channels", "reflex_latency_ms",
+                "reflex_missed")
         for key in keys:
             if key in summary:
                 print(f"{key:>30}: {summary[key]}")

@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 
+import numpy as np
 import pytest
 
 from neurovla_host import cosim
@@ -132,3 +133,28 @@ def test_the_default_is_the_shipped_sample_with_its_wrench(tmp_path, capsys):
     assert summary["dataset"] == str(DEFAULT_SAMPLE)
     assert summary["missing_channels"] == [] and summary["control_hz"] == 200
     assert summary["steps"] == summary["bit_exact_steps"] == 30
+
+
+def test_reflex_latency_is_the_recorded_response_plus_the_accelerator():
+    from neurovla_host.cosim import RecordedEpisode, _reflex
+    from neurovla_host.lerobot import PolicyDataset
+    from neurovla_host.recorder import DEFAULT_SAMPLE
+
+    dataset = PolicyDataset(DEFAULT_SAMPLE)
+    ep = RecordedEpisode.__new__(RecordedEpisode)  # the recording alone, no frames
+    ep.data = dataset.episode(1)
+    names = dataset.action_names
+    # Rows whose "RTL" actions are the expert's own: it withdraws on the onset row.
+    rows = [{"episode": 1, "cycles": 1000 + s,
+             **{f"rtl.{n}": float(ep.data.actions[s, k]) for k, n in enumerate(names)}}
+            for s in range(400)]
+    out = _reflex(dataset, [ep], rows, clock=20.0)
+    (contact,) = out["reflex_contacts"]
+    assert contact["onset_step"] == 181  # the recorder's contact at 0.905 s, 200 Hz
+    assert contact["latency_ms"] == pytest.approx((1000 + 181) / 20e3)
+    assert out["reflex_latency_ms"] == contact["latency_ms"] and out["reflex_missed"] == 0
+    # A policy that never moves does not withdraw: no latency, one missed contact.
+    zero = dataset.normalize_actions(np.zeros(len(names)))
+    still = [{**r, **{f"rtl.{n}": float(zero[k]) for k, n in enumerate(names)}} for r in rows]
+    out = _reflex(dataset, [ep], still, clock=20.0)
+    assert out["reflex_latency_ms"] is None and out["reflex_missed"] == 1
