@@ -20,12 +20,20 @@ __all__ = [
     "rsqrt_eps",
     "saturate",
     "signed_range",
+    "symmetric_scale",
 ]
 
 
 def signed_range(bits: int) -> tuple[int, int]:
     """Two's-complement range of a ``bits``-wide register."""
     return -(1 << (bits - 1)), (1 << (bits - 1)) - 1
+
+
+def symmetric_scale(max_abs: np.ndarray | float, bits: int) -> np.ndarray:
+    """Scale of a symmetric signed ``bits``-wide format: ``max_abs`` maps to the largest
+    word ``2^(bits-1) - 1`` (docs/numerics.md section 7); 1.0 where ``max_abs`` is 0."""
+    m = np.asarray(max_abs, dtype=np.float64)
+    return np.where(m > 0, m / signed_range(bits)[1], 1.0)
 
 
 def rshift_round(x: np.ndarray, k: int) -> np.ndarray:

@@ -30,7 +30,7 @@ from spinal_hw.config import Config
 from spinal_hw.errors import InputError, QuantizationError
 
 from .artifact import Artifact, LayerQ
-from .fixed import gain, gain_shift_for, round_half_up, rsqrt_eps, signed_range
+from .fixed import gain, gain_shift_for, round_half_up, rsqrt_eps, signed_range, symmetric_scale
 from .golden import normalise_latents
 
 __all__ = [
@@ -149,7 +149,7 @@ def quantize_model(model: SpinalSNN, config: Config, calib: np.ndarray,
     if not clip > 0:
         raise QuantizationError("calibration latents are all zero after normalisation: "
                                 "cannot set the input scale")
-    input_scale = clip / in_max
+    input_scale = float(symmetric_scale(clip, num.input_bits))
 
     # Calibrated membrane magnitudes, per neuron, in float units.
     mem_max = [np.abs(_np(m)).max(axis=(0, 1)) for m in trace.mem]
@@ -158,13 +158,12 @@ def quantize_model(model: SpinalSNN, config: Config, calib: np.ndarray,
     mem_max.append(np.maximum(np.abs(v).max(axis=(0, 1)),
                               np.abs(v + _np(model.fc3.bias)).max(axis=(0, 1))))
 
-    w_max = (1 << (num.weight_bits - 1)) - 1
     limit = float(1 << (num.membrane_bits - 1 - num.membrane_headroom_bits))
     y_max = {"input": in_max + 1, "spikes": 1, "counts": net.blocks + 1}
     layers = []
     for fl, m_abs in zip(flayers, mem_max, strict=True):
         row_max = np.abs(fl.weight).max(axis=1)
-        w_scale = np.where(row_max > 0, row_max / w_max, 1.0)
+        w_scale = symmetric_scale(row_max, num.weight_bits)
         wq = round_half_up(fl.weight / w_scale[:, None])
         n_in = fl.weight.shape[1]
         in_scale = input_scale if fl.source == "input" else 1.0

@@ -392,6 +392,73 @@ def _cmd_record(args: argparse.Namespace) -> int:
     return 0
 
 
+def _policy_dataset(args: argparse.Namespace, config):
+    """The dataset of ``--dataset``/``--mapping``, its widths checked against ``config``."""
+    from neurovla_host.lerobot import PolicyDataset
+    from neurovla_host.train import check_dataset_dims
+
+    dataset = PolicyDataset(args.dataset, args.mapping)
+    check_dataset_dims(dataset, config, str(args.config))
+    return dataset
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from neurovla_host.train import train, with_overrides
+
+    config = with_overrides(load_config(args.config), args.steps, args.seed, args.qat)
+    dataset = _policy_dataset(args, config)
+    summary = train(config, dataset, args.out, resume=args.resume,
+                    config_source=str(args.config), progress=not args.json)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        held = summary["held_out"]
+        print(f"{args.out}: step {summary['step']}, loss {summary['loss_first_50_mean']:.4f} "
+              f"(first 50 steps) -> {summary['loss_last_50_mean']:.4f} (last 50)"
+              + (f"; held-out episodes {held['episodes']}: chunk L1 {held['l1']:.4f}, "
+                 f"first action {held['l1_first_action']:.4f} (mean-action predictor "
+                 f"{held['l1_mean_action']:.4f})" if held else ""))
+        print(f"policy: {Path(args.out) / 'policy.pt'} (resume from last.pt, curve in "
+              f"metrics.json)")
+    return 0
+
+
+def _cmd_smoothness(args: argparse.Namespace) -> int:
+    from neurovla_host.policy import load_policy
+    from neurovla_host.smoothness import format_report, measure
+
+    config = load_config(args.config)
+    dataset = _policy_dataset(args, config)
+    episodes = _episode_list(args.episodes, [e.index for e in dataset.dataset.episodes],
+                             str(dataset.dataset.root))
+    channels = [c.strip() for c in args.channels.split(",")] if args.channels else None
+    policy = load_policy(args.policy, config)
+    report = measure(policy, dataset, episodes, config, channels)
+    report.update({"policy": str(args.policy), "dataset": str(args.dataset)})
+    print(json.dumps(report) if args.json else format_report(report))
+    return 0
+
+
+def _cmd_policy_latents(args: argparse.Namespace) -> int:
+    from neurovla_host.cosim import calibrate, load_episodes
+    from neurovla_host.policy import load_policy
+
+    config = load_config(args.config)
+    dataset = _policy_dataset(args, config)
+    episodes = _episode_list(args.episodes, [e.index for e in dataset.dataset.episodes],
+                             str(dataset.dataset.root))
+    policy = load_policy(args.policy, config)
+    x = calibrate(policy, config, dataset, load_episodes(dataset, episodes, policy, config,
+                                                         None))
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp.npy")
+    np.save(tmp, x)
+    tmp.replace(out)
+    print(json.dumps({"latents": str(out), "shape": list(x.shape), "episodes": episodes}))
+    return 0
+
+
 #: Arrays ``compare`` checks for equality, in order.
 COMPARED = ("actions_int", "spike_counts")
 
@@ -629,6 +696,70 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rows per episode at most (default: until the expert is done)")
     p.add_argument("--image-size", type=int, default=96, help="camera image side, pixels")
     p.set_defaults(func=_cmd_record)
+
+    p = sub.add_parser("train", help="behaviour-clone the policy on recorded episodes",
+                       description="Train the Q-Former, cerebellum and spinal SNN end to end "
+                                   "(surrogate gradients, L1 on both refinement passes' action "
+                                   "chunks) on a LeRobot v2.1 dataset, the cortex backbone "
+                                   "frozen; the config's 'train' section holds the "
+                                   "hyper-parameters. Writes OUT/last.pt (resumable), "
+                                   "OUT/policy.pt and OUT/metrics.json atomically at every "
+                                   "checkpoint; the last train.holdout_episodes episodes are "
+                                   "held out for the offline action error.")
+    p.add_argument("--dataset", required=True, help="LeRobot v2.1 dataset directory")
+    p.add_argument("--config", required=True, help="YAML config (network, policy, train)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--steps", type=int, default=None, help="optimiser steps (train.steps)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seed of the batch order and the initialisation (train.seed and "
+                        "policy.seed)")
+    p.add_argument("--qat", action="store_true",
+                   help="quantisation-aware training of the spinal SNN (fake-quantised "
+                        "inputs and weights, numerics section)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue OUT/last.pt: optimiser state, step, loss curve")
+    p.add_argument("--mapping", default=None,
+                   help="dataset mapping YAML (default: picked from meta/info.json)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON, no bar")
+    p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("smoothness", help="commanded jerk with and without the cerebellum",
+                       description="Replay recorded episodes open loop through the policy and "
+                                   "report the mean absolute commanded acceleration and jerk "
+                                   "of its continuous action channels with the cerebellum and "
+                                   "without it (tokens straight to the spinal SNN, one pass), "
+                                   "beside the recorded expert's.")
+    p.add_argument("--policy", default=str(DEFAULT_POLICY),
+                   help="policy checkpoint (default: policies/compact.pt)")
+    p.add_argument("--dataset", default=str(DEFAULT_DATASET),
+                   help="LeRobot v2.1 dataset (default: the shipped sample, data/sample)")
+    p.add_argument("--config", default=str(DEFAULT_CONFIG),
+                   help="YAML config (default: configs/compact.yaml)")
+    p.add_argument("--episodes", default=None, help="comma-separated episodes (default: all)")
+    p.add_argument("--channels", default=None,
+                   help="comma-separated action channels (default: the q99-normalised ones)")
+    p.add_argument("--mapping", default=None,
+                   help="dataset mapping YAML (default: picked from meta/info.json)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_smoothness)
+
+    p = sub.add_parser("policy-latents", help="a policy's own latents on recorded episodes",
+                       description="Run the float policy on recorded episodes and write the "
+                                   "spinal SNN's input latents [N, T, d_in] of both refinement "
+                                   "passes on evenly spread steps (numerics.calib_sequences in "
+                                   "all), the calibration `spinal-hw cosim` uses; for "
+                                   "`spinal-hw quantize --calib`.")
+    p.add_argument("--policy", default=str(DEFAULT_POLICY),
+                   help="policy checkpoint (default: policies/compact.pt)")
+    p.add_argument("--dataset", default=str(DEFAULT_DATASET),
+                   help="LeRobot v2.1 dataset (default: the shipped sample, data/sample)")
+    p.add_argument("--config", default=str(DEFAULT_CONFIG),
+                   help="YAML config (default: configs/compact.yaml)")
+    p.add_argument("--episodes", default=None, help="comma-separated episodes (default: all)")
+    p.add_argument("--mapping", default=None,
+                   help="dataset mapping YAML (default: picked from meta/info.json)")
+    p.add_argument("-o", "--output", required=True, help="latents .npy to write")
+    p.set_defaults(func=_cmd_policy_latents)
 
     p = sub.add_parser("compare", help="compare two run results",
                        description="Compare actions_int and spike_counts of two run results "

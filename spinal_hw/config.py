@@ -21,7 +21,7 @@ import yaml
 from .errors import ConfigError
 
 __all__ = ["ArrayConfig", "Config", "NetworkConfig", "NumericsConfig", "PolicyConfig",
-           "RuntimeConfig", "load_config"]
+           "RuntimeConfig", "TrainConfig", "load_config"]
 
 
 def _check_int(where: str, value: Any, lo: int, hi: int | None = None) -> None:
@@ -324,6 +324,69 @@ class RuntimeConfig:
 
 
 @dataclass(frozen=True)
+class TrainConfig:
+    """Behaviour cloning of the policy (``spinal-hw train``, :mod:`neurovla_host.train`).
+
+    Attributes
+    ----------
+    steps : int
+        Optimiser steps (``--steps`` overrides).
+    batch_size : int
+        Recorded chunks per step.
+    lr : float
+        AdamW learning rate, constant after the warm-up (so that a run resumed with more
+        steps follows the same schedule as one started with them).
+    warmup_steps : int
+        Linear warm-up of the learning rate from ``lr / warmup_steps``.
+    weight_decay : float
+        AdamW decoupled weight decay.
+    grad_clip : float
+        Largest global gradient norm; 0 disables clipping.
+    holdout_episodes : int
+        The dataset's last episodes kept out of training for the offline action error.
+    checkpoint_every : int
+        Steps between checkpoints (one is always written at the end).
+    threads : int
+        Intra-op threads torch may use. One by default: the layers are small, and on this
+        2-core machine a second thread made a step 6x slower whenever the other core was
+        busy (measured). A result is reproduced bit for bit only with the same count.
+    qat : bool
+        Quantisation-aware training of the spinal SNN (``--qat``; :mod:`quantize.fakequant`).
+    seed : int
+        Seed of the batch order (``--seed`` overrides it and ``policy.seed``).
+    """
+
+    steps: int = 2000
+    batch_size: int = 64
+    lr: float = 1e-3
+    warmup_steps: int = 50
+    weight_decay: float = 0.0
+    grad_clip: float = 1.0
+    holdout_episodes: int = 2
+    checkpoint_every: int = 250
+    threads: int = 1
+    qat: bool = False
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        _check_int("train.steps", self.steps, 1)
+        _check_int("train.batch_size", self.batch_size, 1, 65536)
+        _check_int("train.warmup_steps", self.warmup_steps, 0)
+        _check_int("train.holdout_episodes", self.holdout_episodes, 0)
+        _check_int("train.checkpoint_every", self.checkpoint_every, 1)
+        _check_int("train.threads", self.threads, 1, 256)
+        _check_int("train.seed", self.seed, 0)
+        _check_bool("train.qat", self.qat)
+        for name, lo, hi in (("lr", 0.0, 1.0), ("weight_decay", 0.0, 1.0),
+                             ("grad_clip", 0.0, 1e6)):
+            v = getattr(self, name)
+            if (isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi
+                    or (name == "lr" and v == 0)):
+                span = "(0, 1]" if name == "lr" else f"[{lo:g}, {hi:g}]"
+                raise ConfigError(f"train.{name} must be a number in {span}, not {v!r}")
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything one design point is made of; see the module docstring."""
 
@@ -332,6 +395,7 @@ class Config:
     array: ArrayConfig = field(default_factory=ArrayConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form, the inverse of :func:`config_from_dict`."""
@@ -342,7 +406,7 @@ class Config:
 
 
 _SECTIONS = {"network": NetworkConfig, "numerics": NumericsConfig, "array": ArrayConfig,
-             "policy": PolicyConfig, "runtime": RuntimeConfig}
+             "policy": PolicyConfig, "runtime": RuntimeConfig, "train": TrainConfig}
 
 
 def config_from_dict(data: Any, source: str) -> Config:

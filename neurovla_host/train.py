@@ -1,0 +1,503 @@
+"""Behaviour cloning of the whole policy on recorded episodes (``spinal-hw train``).
+
+The Q-Former, the cerebellum and the spinal SNN are trained end to end with the spinal
+SNN's fast-sigmoid surrogate gradient, on upstream's loss: L1 between the action chunks of
+every refinement pass (:attr:`~neurovla_host.cerebellum.Refinement.all_actions`) and the
+recorded chunk, the next ``K = network.timesteps`` recorded actions (normalised,
+:meth:`~neurovla_host.lerobot.PolicyDataset.episode`) repeated once per pass.
+
+Each sample is one control step ``s`` of an episode, seen exactly as the runtime
+(:mod:`neurovla_host.runtime`) sees it: the cortex's tokens of the camera frame of step
+``cortex_every * floor(s / cortex_every)``, the state history of the last ``policy.history``
+recorded states (the first state repeated before the episode starts), and between the
+passes the write-back of :class:`~neurovla_host.cosim.DatasetWriteBack` (un-normalised
+actions integrated into the state; it works on detached values, so the loss of the second
+pass reaches the first pass's actions only through the shared weights). Only steps whose
+chunk lies inside the episode are samples.
+
+The cortex backbone (:class:`~neurovla_host.cortex.TinyVLEncoder`, random weights standing
+in for a VLM) is frozen: its hidden states are computed once per cortex frame and cached,
+which makes a step about as cheap as the three trained tiers, and eight recorded episodes
+are far too few to train a vision transformer from scratch. Upstream fine-tunes its VLM; a
+pretrained backbone behind the same interface would be frozen here too.
+
+Everything is seeded: the initialisation by ``policy.seed``, the batch of step ``n`` by
+``(train.seed, n)`` alone, so a resumed run draws exactly the batches the uninterrupted run
+draws. ``OUT/last.pt`` holds the policy (under ``state_dict``, so
+:func:`~neurovla_host.policy.load_policy` reads it), the optimiser state, the step and the
+loss curve; ``OUT/policy.pt`` is the bare policy state_dict (with ``--qat``, its spinal SNN
+carries the fake-quantised weights, :func:`quantize.fakequant.export_quantized`);
+``OUT/metrics.json`` the loss curve and the offline action error on the held-out episodes.
+All three are written atomically at every checkpoint.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from spinal_hw.config import Config, config_from_dict
+from spinal_hw.errors import CheckpointError, ConfigError, DatasetError, InputError
+
+from .cosim import DatasetWriteBack, load_episodes
+from .lerobot import PolicyDataset
+from .policy import NeuroVLAPolicy, build_policy
+
+__all__ = ["EpisodeData", "PolicyData", "check_dataset_dims", "offline_error", "predict",
+           "prepare_data", "train"]
+
+CHECKPOINT_FORMAT = "spinal-hw-train"
+CHECKPOINT_VERSION = 1
+#: Rows the frozen cortex and the evaluation run at once (bounded memory, same results).
+CHUNK = 256
+
+
+def check_dataset_dims(dataset: PolicyDataset, config: Config, config_source: str) -> None:
+    """Raise :class:`InputError` naming the dataset's columns and the config field when the
+    mapping's state or action width differs from the config's."""
+    mapping = dataset.mapping
+    for what, channels, width, field in (
+            ("state", mapping.state, config.policy.state_dim, "policy.state_dim"),
+            ("action", mapping.action, config.network.d_out, "network.d_out")):
+        have = sum(c.size for c in channels)
+        if have != width:
+            columns = ", ".join(c.column for c in channels)
+            raise InputError(f"{dataset.dataset.info_path}: the {what} columns {columns} "
+                             f"give {have} elements (mapping {Path(mapping.source).name}), "
+                             f"but {config_source} field '{field}' is {width}")
+
+
+@dataclass
+class EpisodeData:
+    """One recorded episode prepared for the policy.
+
+    Attributes
+    ----------
+    index : int
+        Episode index.
+    states : Tensor
+        ``[T, d_state]`` raw recorded states.
+    actions : Tensor
+        ``[T, d_out]`` normalised recorded actions.
+    raw_actions : ndarray
+        ``[T, d_out]`` before normalisation.
+    frame : ndarray
+        ``[T]`` int64: row of :attr:`PolicyData.memory` holding the cortex frame of each step.
+    """
+
+    index: int
+    states: Tensor
+    actions: Tensor
+    raw_actions: np.ndarray
+    frame: np.ndarray
+
+    @property
+    def steps(self) -> int:
+        return len(self.states)
+
+
+class PolicyData:
+    """Recorded episodes with the frozen cortex's hidden states cached per cortex frame.
+
+    Attributes
+    ----------
+    dataset : PolicyDataset
+    episodes : list of EpisodeData
+    memory : list of Tensor
+        The Q-Former's inputs, one ``[F, L, cortex_hidden]`` tensor per layer it reads, one
+        row per cortex frame of all episodes (padded to the longest instruction).
+    mask : Tensor
+        ``[F, L]`` bool, false on padding.
+    history, timesteps : int
+        State-history length and chunk length ``K``.
+    """
+
+    def __init__(self, dataset: PolicyDataset, episodes: list[EpisodeData],
+                 memory: list[Tensor], mask: Tensor, history: int, timesteps: int):
+        self.dataset, self.episodes = dataset, episodes
+        self.memory, self.mask = memory, mask
+        self.history, self.timesteps = history, timesteps
+        self.samples = np.array([(e, s) for e, ep in enumerate(episodes)
+                                 for s in range(ep.steps - timesteps + 1)], dtype=np.int64)
+
+    def histories(self, episode: EpisodeData, steps: np.ndarray) -> Tensor:
+        """``[n, H, d_state]`` state histories at ``steps`` (oldest first, as the runtime)."""
+        offsets = np.arange(-self.history + 1, 1)
+        return episode.states[np.clip(steps[:, None] + offsets, 0, None)]
+
+    def chunks(self, episode: EpisodeData, steps: np.ndarray) -> Tensor:
+        """``[n, K, d_out]`` recorded action chunks starting at ``steps``."""
+        return episode.actions[steps[:, None] + np.arange(self.timesteps)]
+
+    def observations(self, episode: EpisodeData, steps: np.ndarray
+                     ) -> tuple[list[Tensor], Tensor, Tensor]:
+        """``(Q-Former inputs, mask, state histories)`` of ``steps`` of one episode."""
+        frames = episode.frame[steps]
+        return [m[frames] for m in self.memory], self.mask[frames], \
+            self.histories(episode, steps)
+
+    def batch(self, rows: np.ndarray) -> tuple[list[Tensor], Tensor, Tensor, Tensor]:
+        """Samples ``rows`` of :attr:`samples`: ``(Q-Former inputs, mask, histories, chunks)``."""
+        memory, masks, hists, chunks = [], [], [], []
+        for e in np.unique(self.samples[rows, 0]):
+            steps = self.samples[rows[self.samples[rows, 0] == e], 1]
+            ep = self.episodes[e]
+            mem, mask, hist = self.observations(ep, steps)
+            memory.append(mem)
+            masks.append(mask)
+            hists.append(hist)
+            chunks.append(self.chunks(ep, steps))
+        return ([torch.cat(layer) for layer in zip(*memory, strict=True)], torch.cat(masks),
+                torch.cat(hists), torch.cat(chunks))
+
+
+@torch.no_grad()
+def prepare_data(policy: NeuroVLAPolicy, dataset: PolicyDataset, episodes: Sequence[int],
+                 config: Config) -> PolicyData:
+    """Decode the cortex frames of ``episodes`` and run the frozen backbone on them once."""
+    recorded = load_episodes(dataset, episodes, policy, config, None)
+    layers = policy.qformer.layer_indices
+    memory: list[list[Tensor]] = [[] for _ in layers]
+    masks: list[Tensor] = []
+    prepared = []
+    every = config.runtime.cortex_every
+    offset = 0
+    for rec in recorded:
+        steps = rec.cortex_steps
+        images = torch.from_numpy(np.stack([rec.images[s] for s in steps]))
+        for lo in range(0, len(steps), CHUNK):
+            part = images[lo:lo + CHUNK]
+            out = policy.backbone(part, [rec.data.task] * len(part))
+            for store, i in zip(memory, layers, strict=True):
+                store.append(out.hidden_states[i])
+            masks.append(out.mask)
+        frame = offset + np.arange(rec.steps) // every
+        offset += len(steps)
+        prepared.append(EpisodeData(rec.data.index, torch.from_numpy(rec.data.states),
+                                    torch.from_numpy(rec.data.actions), rec.data.raw_actions,
+                                    frame))
+    width = max(m.shape[1] for m in masks)
+
+    def pad(x: Tensor) -> Tensor:
+        return torch.nn.functional.pad(x, (0, 0, 0, width - x.shape[1])) if x.ndim == 3 else \
+            torch.nn.functional.pad(x, (0, width - x.shape[1]), value=False)
+
+    return PolicyData(dataset, prepared, [torch.cat([pad(x) for x in store]) for store in memory],
+                      torch.cat([pad(m) for m in masks]), config.policy.history,
+                      config.network.timesteps)
+
+
+def predict(policy: NeuroVLAPolicy, data: PolicyData, episode: EpisodeData,
+            steps: np.ndarray, *, cerebellum: bool = True,
+            spinal: Callable[[Tensor], Tensor] | None = None) -> list[Tensor]:
+    """Action chunks ``[n, K, d_out]`` of every pass at ``steps`` (open loop on the recording).
+
+    ``cerebellum=False`` sends the Q-Former's tokens straight to the spinal SNN: no FiLM,
+    one pass.
+    """
+    out: list[list[Tensor]] = []
+    write_back = DatasetWriteBack(data.dataset)
+    with torch.no_grad():
+        for lo in range(0, len(steps), CHUNK):
+            mem, mask, hist = data.observations(episode, steps[lo:lo + CHUNK])
+            tokens = policy.qformer(mem, mask)
+            if cerebellum:
+                passes = policy.act(tokens, hist, spinal, write_back).actions
+            else:
+                passes = [(spinal or policy.spinal)(tokens)]
+            out.append(passes)
+    return [torch.cat(p) for p in zip(*out, strict=True)]
+
+
+def offline_error(policy: NeuroVLAPolicy, data: PolicyData,
+                  spinal: Callable[[Tensor], Tensor] | None = None) -> dict[str, Any]:
+    """Open-loop action error on every complete chunk of ``data``'s episodes.
+
+    ``l1`` is the mean absolute error of the final pass's chunk against the recorded chunk
+    (normalised units, as the loss), ``l1_first_action`` that of the action the runtime
+    executes, ``l1_per_dim`` per action element; ``l1_mean_action`` is the error of always
+    predicting the episodes' mean action (a floor any useful policy must beat).
+    """
+    errors, firsts, targets = [], [], []
+    for ep in data.episodes:
+        steps = np.arange(ep.steps - data.timesteps + 1)
+        chunk = data.chunks(ep, steps)
+        final = predict(policy, data, ep, steps, spinal=spinal)[-1]
+        errors.append((final - chunk).abs().reshape(-1, chunk.shape[-1]))
+        firsts.append((final[:, 0] - chunk[:, 0]).abs())
+        targets.append(chunk.reshape(-1, chunk.shape[-1]))
+    err, target = torch.cat(errors), torch.cat(targets)
+    return {"episodes": [ep.index for ep in data.episodes],
+            "chunks": int(sum(len(f) for f in firsts)),
+            "l1": float(err.mean()), "l1_first_action": float(torch.cat(firsts).mean()),
+            "l1_per_dim": err.mean(0).tolist(),
+            "l1_mean_action": float((target - target.mean(0)).abs().mean())}
+
+
+# ----------------------------------------------------------------------------------------
+# checkpoints
+
+
+def _atomic_save(obj: Any, path: Path) -> None:
+    """``torch.save`` to a sibling temporary file, flushed to disk, then renamed over
+    ``path``: an interrupted write leaves the previous file intact."""
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with open(tmp, "wb") as f:
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _atomic_json(obj: Any, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        tmp.write_text(json.dumps(obj, indent=2) + "\n")
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _load_checkpoint(path: Path) -> dict[str, Any]:
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise CheckpointError(f"{path}: no checkpoint to resume from (train without "
+                              f"--resume first)") from None
+    except Exception as err:  # torch raises many types for a corrupt file
+        raise CheckpointError(f"{path}: not a readable checkpoint ({type(err).__name__})"
+                              ) from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{path}: not a spinal-hw train checkpoint (no 'format' "
+                              f"{CHECKPOINT_FORMAT!r})")
+    for key in ("state_dict", "optimizer", "step", "losses", "config", "dataset"):
+        if key not in ckpt:
+            raise CheckpointError(f"{path}: missing key '{key}'")
+    return ckpt
+
+
+def _first_difference(a: Any, b: Any, where: str) -> str | None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in sorted(set(a) | set(b)):
+            found = _first_difference(a.get(key), b.get(key), f"{where}.{key}" if where
+                                      else key)
+            if found:
+                return found
+        return None
+    return None if a == b else f"{where} = {a!r}, not {b!r}"
+
+
+def _resume_config(saved: dict[str, Any], config: Config, path: Path) -> None:
+    """Refuse to resume under a config other than the checkpoint's (``train.steps`` may
+    grow: a resumed run can be given more steps)."""
+    ours = config.to_dict()
+    saved = copy.deepcopy(saved)
+    saved.setdefault("train", {})["steps"] = ours["train"]["steps"]
+    try:
+        config_from_dict(saved, str(path))
+    except ConfigError:
+        raise CheckpointError(f"{path}: key 'config' is not a valid config") from None
+    diff = _first_difference(saved, ours, "")
+    if diff:
+        raise ConfigError(f"{path} was trained with {diff}: resume under the same config")
+
+
+# ----------------------------------------------------------------------------------------
+# training
+
+
+def _export(policy: NeuroVLAPolicy, config: Config) -> dict[str, Tensor]:
+    """The policy state_dict to ship: with QAT, the spinal SNN's weights on the grid."""
+    if not config.train.qat:
+        return policy.state_dict()
+    from quantize.fakequant import export_quantized
+
+    exported = copy.deepcopy(policy)
+    exported.action_model.model = export_quantized(policy.spinal, config.numerics)
+    return exported.state_dict()
+
+
+def _split(dataset: PolicyDataset, config: Config) -> tuple[list[int], list[int]]:
+    episodes = [e.index for e in dataset.dataset.episodes]
+    n = config.train.holdout_episodes
+    if len(episodes) <= n:
+        raise DatasetError(f"{dataset.dataset.root / 'meta' / 'episodes.jsonl'}: "
+                           f"{len(episodes)} episodes leave none to train on with "
+                           f"train.holdout_episodes = {n}")
+    return (episodes[:len(episodes) - n], episodes[len(episodes) - n:])
+
+
+def train(config: Config, dataset: PolicyDataset, out: str | Path, *, resume: bool = False,
+          config_source: str = "config", progress: bool = True,
+          data: tuple[PolicyData, PolicyData | None] | None = None,
+          on_step: Callable[[int, float], None] | None = None) -> dict[str, Any]:
+    """Behaviour-clone a policy of ``config`` on ``dataset``; see the module docstring.
+
+    Parameters
+    ----------
+    config : Config
+        ``train`` gives the hyper-parameters, ``policy.seed`` the initialisation.
+    dataset : PolicyDataset
+    out : path
+        Output directory (``last.pt``, ``policy.pt``, ``metrics.json``).
+    resume : bool
+        Continue from ``out/last.pt`` (optimiser state and step); without it an existing
+        ``out/last.pt`` is an error rather than overwritten.
+    config_source : str
+        How the config is named in messages.
+    progress : bool
+        Show a tqdm progress bar on stderr.
+    data : (PolicyData, PolicyData or None), optional
+        Training and held-out data already prepared for this policy (tests share it).
+    on_step : callable, optional
+        Called with ``(step, loss)`` after every optimiser step (a raise here interrupts
+        training as a signal would: the last checkpoint stays).
+
+    Returns
+    -------
+    dict
+        The summary also written to ``out/metrics.json``.
+    """
+    from tqdm import tqdm
+
+    check_dataset_dims(dataset, config, config_source)
+    tc = config.train
+    out = Path(out)
+    last = out / "last.pt"
+    ckpt = None
+    if resume:
+        ckpt = _load_checkpoint(last)
+        _resume_config(ckpt["config"], config, last)
+        if ckpt["dataset"] != str(Path(dataset.dataset.root).resolve()):
+            raise ConfigError(f"{last} was trained on {ckpt['dataset']}, not "
+                              f"{Path(dataset.dataset.root).resolve()}")
+    elif last.exists():
+        raise ConfigError(f"{last} exists: pass --resume to continue it, or choose another "
+                          f"--out")
+    torch.set_num_threads(tc.threads)
+    policy = build_policy(config)
+    if ckpt is not None:
+        try:
+            policy.load_state_dict(ckpt["state_dict"], strict=True)
+        except RuntimeError:
+            raise CheckpointError(f"{last}: key 'state_dict' does not fit a policy of "
+                                  f"{config_source}") from None
+    train_eps, held_eps = _split(dataset, config)
+    if data is None:
+        data = (prepare_data(policy, dataset, train_eps, config),
+                prepare_data(policy, dataset, held_eps, config) if held_eps else None)
+    train_data, held = data
+    train_eps = [e.index for e in train_data.episodes]
+    held_eps = [e.index for e in held.episodes] if held is not None else []
+    for p in policy.backbone.parameters():
+        p.requires_grad_(False)
+    params = [p for p in policy.parameters() if p.requires_grad]
+    opt = torch.optim.AdamW(params, lr=tc.lr, weight_decay=tc.weight_decay)
+    start, losses = 0, []
+    if ckpt is not None:
+        opt.load_state_dict(ckpt["optimizer"])
+        start, losses = int(ckpt["step"]), list(ckpt["losses"])
+        if start > tc.steps:
+            raise ConfigError(f"{last} is at step {start}, beyond train.steps = {tc.steps}")
+    spinal = None
+    if tc.qat:
+        from quantize.fakequant import FakeQuantSpinal
+
+        spinal = FakeQuantSpinal(policy.spinal, config.numerics)
+    write_back = DatasetWriteBack(dataset)
+    out.mkdir(parents=True, exist_ok=True)
+    held_before = (ckpt or {}).get("held_out_before")
+    if held_before is None and held is not None:
+        held_before = offline_error(policy, held, spinal)
+    policy.train()
+    elapsed = float((ckpt or {}).get("train_seconds", 0.0))
+
+    def checkpoint(step: int) -> dict[str, Any]:
+        summary = {
+            "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "step": step,
+            "steps": tc.steps, "seed": tc.seed, "policy_seed": config.policy.seed,
+            "qat": tc.qat, "dataset": str(Path(dataset.dataset.root).resolve()),
+            "train_episodes": train_eps, "held_out_episodes": held_eps,
+            "samples": len(train_data.samples), "batch_size": tc.batch_size,
+            "train_seconds": elapsed, "steps_per_s": (step - start) / max(run_s, 1e-9),
+            "loss_first": losses[0] if losses else None,
+            "loss_last": losses[-1] if losses else None,
+            "loss_first_50_mean": float(np.mean(losses[:50])) if losses else None,
+            "loss_last_50_mean": float(np.mean(losses[-50:])) if losses else None,
+            "held_out_before": held_before, "held_out": None,
+        }
+        if held is not None:
+            policy.eval()
+            summary["held_out"] = offline_error(policy, held, spinal)
+            policy.train()
+        _atomic_save({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
+                      "state_dict": policy.state_dict(), "optimizer": opt.state_dict(),
+                      "step": step, "losses": losses, "config": config.to_dict(),
+                      "dataset": summary["dataset"], "held_out_before": held_before,
+                      "train_seconds": elapsed}, last)
+        _atomic_save(_export(policy, config), out / "policy.pt")
+        _atomic_json({**summary, "losses": losses}, out / "metrics.json")
+        return summary
+
+    bar = tqdm(total=tc.steps, initial=start, disable=not progress, desc="train",
+               unit="step", dynamic_ncols=True)
+    t0 = time.perf_counter()
+    run_s = 0.0
+    summary = None
+    try:
+        for step in range(start, tc.steps):
+            rows = np.random.default_rng([tc.seed, step]).integers(
+                0, len(train_data.samples), tc.batch_size)
+            memory, mask, hist, chunk = train_data.batch(rows)
+            for group in opt.param_groups:
+                group["lr"] = tc.lr * min(1.0, (step + 1) / max(tc.warmup_steps, 1))
+            tokens = policy.qformer(memory, mask)
+            refined = policy.act(tokens, hist, spinal, write_back)
+            target = chunk.repeat(1, len(refined.actions), 1)
+            loss = (refined.all_actions - target).abs().mean()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            if tc.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(params, tc.grad_clip)
+            opt.step()
+            losses.append(float(loss.detach()))
+            bar.update(1)
+            bar.set_postfix(loss=f"{losses[-1]:.4f}")
+            now = time.perf_counter()
+            run_s, elapsed = now - t0, elapsed + (now - t0 - run_s)
+            if on_step is not None:
+                on_step(step + 1, losses[-1])
+            if (step + 1) % tc.checkpoint_every == 0 or step + 1 == tc.steps:
+                summary = checkpoint(step + 1)
+    finally:
+        bar.close()
+    if summary is None:  # resumed at the last step: nothing left to run
+        summary = checkpoint(tc.steps)
+    policy.eval()
+    return summary
+
+
+def with_overrides(config: Config, steps: int | None, seed: int | None, qat: bool) -> Config:
+    """``config`` with the command line's ``--steps``, ``--seed`` (the batch order and the
+    initialisation, ``policy.seed``) and ``--qat``."""
+    t, p = config.train, config.policy
+    if steps is not None:
+        t = replace(t, steps=steps)
+    if seed is not None:
+        t, p = replace(t, seed=seed), replace(p, seed=seed)
+    if qat:
+        t = replace(t, qat=True)
+    return replace(config, train=t, policy=p)
