@@ -34,6 +34,37 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER_MS = 2.19
 
 
+#: External-weight points of the upstream topology: the on-chip budget of an Artix-7 100T's
+#: block RAM (135 x 36 kbit), latency 8 cycles, port widths from one DDR3 x16 beat up.
+EXTERNAL = {"weight_budget_kbit": 4860, "external_latency": 8, "buses": [64, 256, 1024],
+            "columns": [64, 128]}
+
+
+def external_points(config_path: Path, vectors: int) -> list[dict]:
+    config = load_config(config_path)
+    net = config.network
+    artifact = quantize_model(build_model(net, 0), config,
+                              synthetic_latents(64, net.timesteps, net.d_in, 0))
+    golden = GoldenModel(artifact)
+    xq, _ = golden.quantize_input(synthetic_latents(vectors, net.timesteps, net.d_in, 1))
+    ref = golden(xq)
+    active = np.stack([r.active_inputs for r in ref.layers], axis=1)
+    nonzero = np.stack([r.nonzero_inputs for r in ref.layers], axis=1)
+    rows = []
+    for c in EXTERNAL["columns"]:
+        for bus in EXTERNAL["buses"]:
+            hw = HardwareParams.from_artifact(artifact, dataclasses.replace(
+                config.array, columns=c, weight_budget_kbit=EXTERNAL["weight_budget_kbit"],
+                external_bus_bits=bus, external_latency=EXTERNAL["external_latency"]))
+            perf = performance(hw, active, nonzero)
+            rows.append({"config": config_path.name, "columns": c, "external_bus_bits": bus,
+                         "external_weights": hw.external_weights,
+                         "weight_bits_total": hw.weight_bits_total,
+                         "beats_per_row": hw.beats_per_row, **perf,
+                         "below_paper_2_19_ms": perf["latency_ms_at_clock"] < PAPER_MS})
+    return rows
+
+
 def design_point(config_path: Path, columns: list[int], vectors: int) -> list[dict]:
     config = load_config(config_path)
     net = config.network
@@ -94,7 +125,10 @@ def main() -> None:
     net = artifact.config.network
     xq_c, _ = golden.quantize_input(synthetic_latents(args.cosim_vectors, net.timesteps,
                                                       net.d_in, 2))
+    external = external_points(ROOT / "configs" / "neurovla_libero.yaml", min(args.vectors, 32))
     record = {"benchmark": "accelerator", "compact": compact, "neurovla_libero": libero,
+              "neurovla_libero_external_weights": external,
+              "external_assumptions": EXTERNAL,
               "cosim_verilator_compact": cosim_speed(artifact, xq_c, golden(xq_c)),
               "config": str(CONFIG.relative_to(ROOT))}
     emit(record, args.json)

@@ -7,6 +7,8 @@ vectors preloaded into the simulation.
 
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 from amaranth.sim import Simulator
 
@@ -16,7 +18,40 @@ from spinal_hw.params import HardwareParams
 
 from .results import COUNTERS, RTLRun
 
-__all__ = ["run_amaranth"]
+__all__ = ["external_memory", "run_amaranth"]
+
+
+def external_memory(dut: SpinalAccelerator):
+    """A testbench serving ``dut``'s external weight port like the Verilog harness's model
+    (``sim/harness.py``): every request accepted, its first beat ``external_latency``
+    cycles later, ``beats_per_row`` beats back to back, requests served in order."""
+    hw = dut.hw
+    beats = dut.weight_beats()
+    B, L = hw.beats_per_row, hw.array.external_latency
+
+    async def serve(ctx):
+        ctx.set(dut.wreq.ready, 1)
+        queue: deque[tuple[int, int]] = deque()
+        cyc, base, k, active = 0, 0, 0, False
+        # Each tick samples the cycle that ended and sets the outputs of the next one.
+        async for _, _, valid, addr in ctx.tick().sample(dut.wreq.valid, dut.wreq.payload):
+            if valid:
+                queue.append((addr, cyc + L))
+            if active:
+                ctx.set(dut.wrsp.valid, 1)
+                ctx.set(dut.wrsp.payload, beats[base + k])
+                active, k = (False, k) if k == B - 1 else (True, k + 1)
+            elif queue and queue[0][1] <= cyc + 1:
+                addr0, _ = queue.popleft()
+                base = addr0 * B
+                ctx.set(dut.wrsp.valid, 1)
+                ctx.set(dut.wrsp.payload, beats[base])
+                active, k = B > 1, 1
+            else:
+                ctx.set(dut.wrsp.valid, 0)
+            cyc += 1
+
+    return serve
 
 
 def run_amaranth(hw: HardwareParams, xq: np.ndarray, *, idle: float = 0.0,
@@ -80,6 +115,8 @@ def run_amaranth(hw: HardwareParams, xq: np.ndarray, *, idle: float = 0.0,
     sim = Simulator(dut)
     sim.add_clock(1e-6)
     sim.add_testbench(bench)
+    if hw.external_weights:
+        sim.add_testbench(external_memory(dut), background=True)
     if waves:
         with sim.write_vcd(str(waves)):
             sim.run()

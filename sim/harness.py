@@ -33,10 +33,78 @@ def counter_layout(info: dict[str, Any]) -> list[tuple[str, int]]:
     return [(name, widths[name]) for name in COUNTER_PORTS]
 
 
-def render_harness(info: dict[str, Any], capacity: int) -> str:
+def _external_memory(par: dict[str, Any], image: str) -> tuple[str, str]:
+    """The external weight memory model (declarations, ports of the DUT): every request
+    accepted, its first beat ``external_latency`` cycles later, ``beats_per_row`` beats
+    back to back, in request order (as ``sim.amaranth_backend.external_memory``)."""
+    bus, beats, lat = par["external_bus_bits"], par["beats_per_row"], par["external_latency"]
+    rows = par["weight_rows"]
+    aw = max(1, (rows - 1).bit_length())
+    qd = 1 << max(1, (lat // beats + 4).bit_length())
+    qb = qd.bit_length() - 1
+    body = f"""\
+  // External weight memory: {rows} rows of {beats} beat(s) of {bus} bits, latency {lat}.
+  reg [{bus - 1}:0] wext [0:{rows * beats - 1}];
+  initial $readmemh("{image}", wext);
+  reg [31:0] cyc;
+  reg [{aw - 1}:0] q_addr [0:{qd - 1}];
+  reg [31:0] q_due [0:{qd - 1}];
+  reg [{qb}:0] q_wp, q_rp;
+  reg s_active;
+  reg [31:0] s_base, s_k;
+  reg wrsp_valid;
+  reg [{bus - 1}:0] wrsp_payload;
+  wire wreq_valid, wrsp_ready;
+  wire [{aw - 1}:0] wreq_payload;
+  always @(posedge clk) begin
+    if (rst) begin
+      cyc <= 0; q_wp <= 0; q_rp <= 0; s_active <= 0; wrsp_valid <= 0;
+    end else begin
+      cyc <= cyc + 1;
+      if (wreq_valid) begin
+        q_addr[q_wp[{qb - 1}:0]] <= wreq_payload;
+        q_due[q_wp[{qb - 1}:0]] <= cyc + {lat};
+        q_wp <= q_wp + 1;
+      end
+      if (s_active) begin
+        wrsp_valid <= 1;
+        wrsp_payload <= wext[s_base + s_k];
+        if (s_k == {beats - 1}) s_active <= 0;
+        s_k <= s_k + 1;
+      end else if (q_rp != q_wp && q_due[q_rp[{qb - 1}:0]] <= cyc + 1) begin
+        wrsp_valid <= 1;
+        wrsp_payload <= wext[q_addr[q_rp[{qb - 1}:0]] * {beats}];
+        s_base <= q_addr[q_rp[{qb - 1}:0]] * {beats};
+        s_k <= 1;
+        s_active <= {int(beats > 1)};
+        q_rp <= q_rp + 1;
+      end else begin
+        wrsp_valid <= 0;
+      end
+    end
+  end
+"""
+    ports = """,
+    .wreq__valid(wreq_valid),
+    .wreq__payload(wreq_payload),
+    .wreq__ready(1'b1),
+    .wrsp__valid(wrsp_valid),
+    .wrsp__payload(wrsp_payload),
+    .wrsp__ready(wrsp_ready)"""
+    return body, ports
+
+
+def render_harness(info: dict[str, Any], capacity: int, external_image: str | None = None
+                   ) -> str:
     """Verilog text of ``spinal_tb`` for a design described by ``info``, holding up to
-    ``capacity`` vectors."""
+    ``capacity`` vectors; ``external_image`` is the absolute path of ``weights_ext.hex`` for
+    a design that reads its weights through the external port."""
     par = info["parameters"]
+    ext_body, ext_ports = ("", "")
+    if par.get("external_weights"):
+        if external_image is None:
+            raise ValueError("a design with external weights needs its weights_ext.hex")
+        ext_body, ext_ports = _external_memory(par, external_image)
     ib, mb = par["input_bits"], par["membrane_bits"]
     tok, act = par["token_words"], par["action_words"]
     layout = counter_layout(info)
@@ -79,7 +147,7 @@ module spinal_tb (
   wire tokens_ready, actions_valid, busy, done;
   wire [{mb - 1}:0] actions_payload;
 {wires}
-  wire hold_src = lfsr[7:0] < idle[7:0];
+{ext_body}  wire hold_src = lfsr[7:0] < idle[7:0];
   wire hold_snk = lfsr[15:8] < bp[7:0];
   wire tokens_valid = ~rst & ~finished & (vi < nvec * TOK) & ~hold_src;
   wire actions_ready = ~rst & ~hold_snk;
@@ -94,7 +162,7 @@ module spinal_tb (
     .actions__ready(actions_ready),
     .busy(busy),
     .done(done),
-{conns}
+{conns}{ext_ports}
   );
   always @(posedge clk) begin
     if (rst) begin

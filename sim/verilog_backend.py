@@ -75,7 +75,8 @@ def prepare(artifact: Artifact, simulator: str, capacity: int, *,
     design, info = generated(artifact, array)
     gen = work / "rtl"
     gen.mkdir(parents=True, exist_ok=True)
-    (gen / "spinal_tb.v").write_text(render_harness(info, capacity))
+    image = design / "mem" / "weights_ext.hex"
+    (gen / "spinal_tb.v").write_text(render_harness(info, capacity, str(image.resolve())))
     # The harness clocks itself with a delay loop, which Verilator runs in --timing mode.
     extra = ("--timing",) if simulator == "verilator" else ()
     if simulator == "verilator" and not optimize:

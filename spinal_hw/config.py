@@ -204,17 +204,35 @@ class ArrayConfig:
         each row walks its own list of the inputs that spiked at its time step and reads
         its own weight row (one weight-memory read port per row), so every issued
         accumulate is useful. The input layer (dense words) is broadcast in both.
+    weight_budget_kbit : float or None
+        On-chip weight memory available (1 kbit = 1024 bits); ``None``: unlimited. Weights
+        beyond it are read through the external-memory port instead (broadcast only).
+    external_bus_bits : int
+        Width of the external weight port's data beats: a weight row of ``columns x
+        weight_bits`` bits takes ``ceil(row / bus)`` beats, one per cycle.
+    external_latency : int
+        Cycles from a row request to its first beat (the memory system's latency).
     """
 
     columns: int = 16
     clock_mhz: float = 20.0
     dataflow: str = "broadcast"
+    weight_budget_kbit: float | None = None
+    external_bus_bits: int = 64
+    external_latency: int = 8
 
     def __post_init__(self) -> None:
         _check_int("array.columns", self.columns, 1, 4096)
         if self.dataflow not in DATAFLOWS:
             raise ConfigError(f"array.dataflow must be one of {', '.join(DATAFLOWS)}, not "
                               f"{self.dataflow!r}")
+        b = self.weight_budget_kbit
+        if b is not None and (isinstance(b, bool) or not isinstance(b, (int, float))
+                              or not b >= 0):
+            raise ConfigError(f"array.weight_budget_kbit must be a number >= 0 or null, "
+                              f"not {b!r}")
+        _check_int("array.external_bus_bits", self.external_bus_bits, 1, 4096)
+        _check_int("array.external_latency", self.external_latency, 2, 1024)
         c = self.clock_mhz
         if isinstance(c, bool) or not isinstance(c, (int, float)) or not (0 < c <= 1000):
             raise ConfigError(f"array.clock_mhz must be a number in (0, 1000], not {c!r}")

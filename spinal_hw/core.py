@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from amaranth import Array, Cat, Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, stream, wiring
+from amaranth.lib.fifo import SyncFIFO
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
@@ -94,9 +95,20 @@ class SpinalAccelerator(wiring.Component):
             "sat_current": Out(data.ArrayLayout(unsigned(32), n_layers)),
             "sat_membrane": Out(data.ArrayLayout(unsigned(32), n_layers)),
             "sat_output": Out(32),
+            **({"wreq": Out(stream.Signature(unsigned(hw.weight_addr_bits))),
+                "wrsp": In(stream.Signature(unsigned(hw.array.external_bus_bits)))}
+               if hw.external_weights else {}),
         })
 
     # -- memory images --------------------------------------------------------------------
+    def weight_beats(self) -> list[int]:
+        """The external memory image: each weight row as ``beats_per_row`` bus words, low
+        bits first (row ``r`` beat ``k`` at ``r * beats_per_row + k``)."""
+        hw = self.hw
+        bus, mask = hw.array.external_bus_bits, (1 << hw.array.external_bus_bits) - 1
+        return [(row >> (k * bus)) & mask for row in self.weight_rows()
+                for k in range(hw.beats_per_row)]
+
     def weight_rows(self) -> list[int]:
         hw, c_n, wb = self.hw, self.hw.array.columns, self.hw.num.weight_bits
         rows = []
@@ -133,6 +145,83 @@ class SpinalAccelerator(wiring.Component):
         return rows or [0]
 
     # -- hardware -------------------------------------------------------------------------
+    def _external_feed(self, m, count, n_act, acc_active, k_first, par, tile_wrow, list_r, in_r,
+                       ybuf_r, in_lanes, cols, nonzero, ext_state):
+        """The ACC feed from the external weight port: requests one row every
+        ``beats_per_row`` cycles, assembles each row from its beats, then fetches the
+        operand of its input and feeds the array. Returns the weight-read pulse.
+
+        Timing with a memory that accepts every request and returns its first beat
+        ``external_latency`` cycles later: ``n`` rows take ``n * beats + latency + 3``
+        cycles (:func:`spinal_hw.cycle_model.issue_cycles`)."""
+        hw = self.hw
+        T, B = hw.rows, hw.beats_per_row
+        bus, yb, idx_bits = hw.array.external_bus_bits, hw.count_bits, hw.index_bits
+        pe = m.submodules.pe
+        # Stage 0 reads the list at ``count``; stage 1 holds the input index and requests.
+        gap = Signal(range(B + 1))
+        s1_valid = Signal()
+        j_direct = Signal(unsigned(idx_bits))
+        depth = hw.array.external_latency // B + 3
+        m.submodules.tags = tags = SyncFIFO(width=idx_bits, depth=depth)
+        s1_fire = Signal()
+        s0_fire = Signal()
+        m.d.comb += [
+            s1_fire.eq(s1_valid & self.wreq.ready & tags.w_rdy),
+            s0_fire.eq(acc_active & (count < n_act) & (gap == 0) & (~s1_valid | s1_fire)),
+        ]
+        for b in range(2):
+            m.d.comb += [list_r[b][0].addr.eq(count), list_r[b][0].en.eq(s0_fire)]
+        j1 = Signal(unsigned(idx_bits))
+        m.d.comb += j1.eq(Mux(k_first, j_direct, Mux(par, list_r[0][0].data,
+                                                     list_r[1][0].data)))
+        m.d.comb += [self.wreq.valid.eq(s1_valid), self.wreq.payload.eq(tile_wrow + j1),
+                     tags.w_en.eq(s1_fire), tags.w_data.eq(j1)]
+        with m.If(s0_fire):
+            m.d.sync += [count.eq(count + 1), s1_valid.eq(1), j_direct.eq(count),
+                         gap.eq(B - 1)]
+        with m.Else():
+            with m.If(s1_fire):
+                m.d.sync += s1_valid.eq(0)
+            with m.If(gap != 0):
+                m.d.sync += gap.eq(gap - 1)
+        # Receive: beats low first; the last one completes the row and pops its input.
+        beat = Signal(range(B))
+        partial = Signal(max(1, bus * (B - 1)))
+        row = Signal(hw.row_bits)
+        row_v = Signal()
+        rows_done = Signal(range(hw.max_width + 1))
+        m.d.comb += self.wrsp.ready.eq(1)
+        last = self.wrsp.valid & (beat == B - 1)
+        m.d.sync += row_v.eq(last)
+        with m.If(self.wrsp.valid):
+            m.d.sync += beat.eq(Mux(beat == B - 1, 0, beat + 1))
+            if B > 1:
+                for k in range(B - 1):
+                    with m.If(beat == k):
+                        m.d.sync += partial.word_select(k, bus).eq(self.wrsp.payload)
+        full = Cat(partial[:bus * (B - 1)], self.wrsp.payload) if B > 1 else self.wrsp.payload
+        with m.If(last):
+            m.d.sync += row.eq(full[:hw.row_bits])
+        m.d.comb += tags.r_en.eq(last)
+        m.d.comb += in_r.addr.eq(tags.r_data)
+        for b in range(2):
+            m.d.comb += ybuf_r[b][0].addr.eq(tags.r_data)
+        y_lanes = data.View(data.ArrayLayout(unsigned(yb), T),
+                            Mux(par, ybuf_r[0][0].data, ybuf_r[1][0].data))
+        for t in range(T):
+            operand = Mux(k_first, in_lanes[t], y_lanes[t])
+            m.d.comb += [pe.operand[t].eq(operand), pe.weight[t].as_value().eq(row),
+                         pe.en[t].eq(row_v)]
+            nonzero.append(row_v & (operand != 0))
+        with m.If(row_v):
+            m.d.sync += rows_done.eq(rows_done + 1)
+        with m.If(ext_state["clear"]):
+            m.d.sync += [rows_done.eq(0), gap.eq(0), s1_valid.eq(0), beat.eq(0)]
+        m.d.comb += ext_state["done"].eq((count == n_act) & ~s1_valid & (rows_done == n_act)
+                                         & ~row_v)
+        return row_v
+
     def elaborate(self, platform):
         m = Module()
         hw, num = self.hw, self.hw.num
@@ -203,9 +292,13 @@ class SpinalAccelerator(wiring.Component):
                 m.submodules[f"list{b}_{r}" if row_par else f"list{b}"] = lst
                 list_w[b].append(lst.write_port())
                 list_r[b].append(lst.read_port())
-        m.submodules.weights = wmem = Memory(shape=unsigned(C * wb), depth=hw.weight_rows,
-                                             init=self.weight_rows())
-        w_r = [wmem.read_port() for _ in range(lanes_n)]
+        ext = hw.external_weights
+        if ext:
+            w_r = []
+        else:
+            m.submodules.weights = wmem = Memory(shape=unsigned(C * wb), depth=hw.weight_rows,
+                                                 init=self.weight_rows())
+            w_r = [wmem.read_port() for _ in range(lanes_n)]
         const_fields = self.const_fields()
         const_r = {}
         for name, bits in const_fields.items():
@@ -299,6 +392,9 @@ class SpinalAccelerator(wiring.Component):
         with m.If(counting):
             m.d.sync += self.cycles.eq(self.cycles + 1)
 
+        acc_active = Signal()  # the front is in ACC
+        ext_state = {"done": Signal(name="ext_done"), "clear": Signal(name="ext_clear")}
+
         # ---- ACC pipeline -----------------------------------------------------------------
         # Stage 0 addresses the lists with ``count``; stage 1 has the input index and
         # addresses the weights and operands; stage 2 feeds the array.
@@ -331,6 +427,9 @@ class SpinalAccelerator(wiring.Component):
                              pe.en[t].eq(r2[t])]
                 nonzero.append(r2[t] & (operand != 0))
             reads = Mux(k_first, v2, sum(r2[t] for t in range(T)))
+        elif ext:
+            reads = self._external_feed(m, count, n_act, acc_active, k_first, par, tile_wrow,
+                                        list_r, in_r, ybuf_r, in_lanes, cols, nonzero, ext_state)
         else:
             j1 = Signal(unsigned(idx_bits))
             for b in range(2):
@@ -499,7 +598,8 @@ class SpinalAccelerator(wiring.Component):
                         m.d.sync += count.eq(0)
                         m.next = "TILE"
             with m.State("TILE"):
-                m.d.comb += [counting.eq(1), self.busy.eq(1), pe.clear.eq(1)]
+                m.d.comb += [counting.eq(1), self.busy.eq(1), pe.clear.eq(1),
+                             ext_state["clear"].eq(1)]
                 if row_par:
                     # Skipped input slots: one per row and input that row did not list.
                     skipped = Mux(k_first, 0, T * k_n_in - sum(row_len))
@@ -509,11 +609,17 @@ class SpinalAccelerator(wiring.Component):
                              self.skipped_inputs.eq(self.skipped_inputs + skipped)]
                 m.next = "ACC"
             with m.State("ACC"):
-                m.d.comb += [counting.eq(1), self.busy.eq(1), issue.eq(count < n_act)]
-                m.d.sync += count.eq(count + 1)
-                with m.If(count == n_act + self.ACC_DRAIN - 1):
-                    m.d.sync += count.eq(0)
-                    m.next = "NEU_WAIT"
+                m.d.comb += [counting.eq(1), self.busy.eq(1), acc_active.eq(1)]
+                if ext:
+                    with m.If(ext_state["done"]):
+                        m.d.sync += count.eq(0)
+                        m.next = "NEU_WAIT"
+                else:
+                    m.d.comb += issue.eq(count < n_act)
+                    m.d.sync += count.eq(count + 1)
+                    with m.If(count == n_act + self.ACC_DRAIN - 1):
+                        m.d.sync += count.eq(0)
+                        m.next = "NEU_WAIT"
             with m.State("NEU_WAIT"):
                 # The units and the write-back registers still serve the previous tile.
                 m.d.comb += [counting.eq(1), self.busy.eq(1)]

@@ -64,8 +64,11 @@ def weight_row_reads(hw: HardwareParams, layer: LayerHW, active_inputs: int,
     return active_rows(layer, active_inputs)
 
 
-def read_ports(hw: HardwareParams) -> int:
-    """Weight-memory read ports: one, or one per row in the row-parallel dataflow."""
+def read_ports(hw: HardwareParams) -> float:
+    """Weight rows the memory delivers per cycle: one, one per row (row parallel), or
+    ``1 / beats_per_row`` through the external port."""
+    if hw.external_weights:
+        return 1 / hw.beats_per_row
     return hw.rows if hw.array.dataflow == "row_parallel" else 1
 
 
@@ -73,7 +76,13 @@ def layer_cycles(hw: HardwareParams, layer: LayerHW, active_inputs: int,
                  nonzero=None) -> int:
     """Compute cycles of one layer with ``active_inputs`` inputs active in the window (and,
     for the row-parallel dataflow, ``nonzero[t]`` inputs non-zero at step ``t``)."""
-    acc = issue_cycles(hw, layer, active_inputs, nonzero) + SpinalAccelerator.ACC_DRAIN
+    n = issue_cycles(hw, layer, active_inputs, nonzero)
+    if hw.external_weights:
+        # One row request every beats_per_row cycles, the memory's latency, the operand fetch
+        # and the array (SpinalAccelerator._external_feed); nothing to fetch: one cycle.
+        acc = n * hw.beats_per_row + hw.array.external_latency + 3 if n else 1
+    else:
+        acc = n + SpinalAccelerator.ACC_DRAIN
     c, T = hw.array.columns, hw.rows
     # Two engines: the front clears, accumulates, waits for the back engine, then feeds
     # the neuron units T steps; the back engine drains the units and writes the tile back

@@ -57,6 +57,10 @@ def describe(hw: HardwareParams, top: SpinalAccelerator) -> dict[str, Any]:
             "p_bits": hw.p_bits, "count_bits": hw.count_bits,
             "token_words": hw.rows * hw.layers[0].n_in,
             "action_words": hw.rows * hw.layers[-1].n_out,
+            "dataflow": hw.array.dataflow, "external_weights": hw.external_weights,
+            "weight_rows": hw.weight_rows, "beats_per_row": hw.beats_per_row,
+            "external_bus_bits": hw.array.external_bus_bits,
+            "external_latency": hw.array.external_latency,
         },
         "layers": [{
             "name": layer.q.name, "kind": layer.q.kind, "source": layer.q.source,
@@ -66,10 +70,17 @@ def describe(hw: HardwareParams, top: SpinalAccelerator) -> dict[str, Any]:
             "prod_shift": layer.q.prod_shift, "gain_shift": layer.q.gain_shift,
         } for layer in hw.layers],
         "memories": {
-            "weights": {"depth": hw.weight_rows, "width": c * num.weight_bits,
-                        "file": "mem/weights.hex",
-                        "layout": "row = weight_base + tile * n_in + j; lane c = neuron "
-                                  "tile * columns + c"},
+            "weights": ({"depth": hw.weight_rows * hw.beats_per_row,
+                         "width": hw.array.external_bus_bits, "file": "mem/weights_ext.hex",
+                         "external": True,
+                         "layout": "beat = row * beats_per_row + k (low bits first); row = "
+                                   "weight_base + tile * n_in + j; lane c = neuron "
+                                   "tile * columns + c"}
+                        if hw.external_weights else
+                        {"depth": hw.weight_rows, "width": c * num.weight_bits,
+                         "file": "mem/weights.hex", "external": False,
+                         "layout": "row = weight_base + tile * n_in + j; lane c = neuron "
+                                   "tile * columns + c"}),
             **{f"c_{name}": {"depth": hw.const_rows, "width": c * bits,
                              "file": f"mem/c_{name}.hex",
                              "layout": "row = const_base + tile; lane c = neuron"}
@@ -122,8 +133,12 @@ def generate(artifact: Artifact, out: str | Path, array: ArrayConfig | None = No
     def fill(root: Path) -> None:
         (root / f"{TOP}.v").write_text(text)
         (root / "mem").mkdir()
-        (root / "mem" / "weights.hex").write_text(
-            _hex(top.weight_rows(), hw.array.columns * hw.num.weight_bits))
+        if hw.external_weights:
+            (root / "mem" / "weights_ext.hex").write_text(
+                _hex(top.weight_beats(), hw.array.external_bus_bits))
+        else:
+            (root / "mem" / "weights.hex").write_text(
+                _hex(top.weight_rows(), hw.array.columns * hw.num.weight_bits))
         for name, bits in top.const_fields().items():
             (root / "mem" / f"c_{name}.hex").write_text(
                 _hex(top.const_rows(name, bits), hw.array.columns * bits))

@@ -85,6 +85,11 @@ class HardwareParams:
         if self.net.persistent_state:
             raise ConfigError("network.persistent_state: the generator keeps no membrane "
                               "memory between inferences yet; set it to false")
+        if self.external_weights and self.array.dataflow == "row_parallel":
+            raise ConfigError(
+                f"array.weight_budget_kbit: the weights ({self.weight_bits_total} bits) exceed "
+                f"the on-chip budget, and array.dataflow row_parallel needs them on chip "
+                f"(one read port per row); raise the budget or use the broadcast dataflow")
         sources = {layer.q.source for layer in self.layers}
         if "counts" in sources and self.count_bits > self.num.input_bits - 1:
             raise ConfigError(
@@ -168,3 +173,24 @@ class HardwareParams:
     def weight_bits_total(self) -> int:
         """Bits of weight memory, padding of the last tile included."""
         return self.weight_rows * self.array.columns * self.num.weight_bits
+
+    @property
+    def external_weights(self) -> bool:
+        """Whether the weights exceed ``array.weight_budget_kbit`` and are read through the
+        external-memory port."""
+        budget = self.array.weight_budget_kbit
+        return budget is not None and self.weight_bits_total > budget * 1024
+
+    @property
+    def row_bits(self) -> int:
+        """Bits of one weight row (``columns`` weights)."""
+        return self.array.columns * self.num.weight_bits
+
+    @property
+    def beats_per_row(self) -> int:
+        """External-port beats per weight row."""
+        return -(-self.row_bits // self.array.external_bus_bits)
+
+    @property
+    def weight_addr_bits(self) -> int:
+        return max(1, ceil_log2(self.weight_rows))

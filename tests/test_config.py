@@ -47,6 +47,14 @@ def test_unknown_section_is_named(tmp_path):
     ("network:\n  residual: 3\n", r"network\.residual must be true or false"),
     ("network:\n  hidden: -4\n", r"network\.hidden must be >= 1, not -4"),
     ("numerics:\n  input_clip_percentile: 20\n", r"input_clip_percentile must be a number"),
+    ("array:\n  dataflow: systolic\n", r"array\.dataflow must be one of broadcast, "
+                                       r"row_parallel, not 'systolic'"),
+    ("array:\n  weight_budget_kbit: -1\n", r"array\.weight_budget_kbit must be a number "
+                                          r">= 0 or null, not -1"),
+    ("array:\n  external_latency: 1\n", r"array\.external_latency must be in \[2, 1024\]"),
+    ("runtime:\n  cortex_every: 0\n", r"runtime\.cortex_every must be >= 1, not 0"),
+    ("policy:\n  cortex_hidden: 30\n", r"policy\.cortex_hidden must be a multiple of "
+                                       r"policy\.cortex_heads \(4\), not 30"),
 ])
 def test_invalid_values_give_one_line_messages(tmp_path, text, message):
     with pytest.raises(ConfigError, match=message) as info:

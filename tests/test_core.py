@@ -14,6 +14,7 @@ from sim.amaranth_backend import run_amaranth
 from spinal_hw.config import DATAFLOWS, ArrayConfig, NetworkConfig
 from spinal_hw.core import SpinalAccelerator
 from spinal_hw.cycle_model import expected_counters
+from spinal_hw.errors import ConfigError
 from spinal_hw.params import HardwareParams
 
 from .conftest import quantised, random_network, saturating
@@ -117,3 +118,38 @@ def test_reset_mid_inference_recovers():
     sim.add_testbench(bench)
     sim.run()
     assert np.array_equal(np.array(got).reshape(2, 2), want[1])
+
+
+@pytest.mark.parametrize(("bus", "latency"), [(16, 2), (8, 5), (64, 3), (3, 9)])
+def test_external_weight_port_is_bit_exact_and_cycle_exact(bus, latency):
+    rng = np.random.default_rng(40 + latency)
+    net = random_network(rng, timesteps=3, residual=bus == 8, layer_norm=True, d_in=6,
+                         hidden=9, integrator=5, d_out=2, blocks=2)
+    _, artifact = quantised(net, 41)
+    array = ArrayConfig(columns=4, weight_budget_kbit=0, external_bus_bits=bus,
+                        external_latency=latency)
+    hw = HardwareParams.from_artifact(artifact, array)
+    assert hw.external_weights and hw.beats_per_row == -(-4 * 8 // bus)
+    golden = GoldenModel(artifact)
+    xq, _ = golden.quantize_input(synthetic_latents(4, 3, 6, latency))
+    ref = golden(xq)
+    run = run_amaranth(hw, xq, idle=0.3, backpressure=0.3, seed=2)
+    assert np.array_equal(run.actions_int, ref.actions_int)
+    for name, values in expected_counters(hw, ref).items():
+        assert np.array_equal(run.counters[name], values), name
+
+
+def test_weights_go_external_only_beyond_the_budget():
+    net = NetworkConfig(d_in=4, hidden=6, blocks=1, integrator=5, d_out=2, timesteps=2)
+    _, artifact = quantised(net, 3)
+    bits = HardwareParams.from_artifact(artifact, ArrayConfig(columns=4)).weight_bits_total
+    fits = HardwareParams.from_artifact(artifact, ArrayConfig(columns=4,
+                                                              weight_budget_kbit=bits / 1024))
+    over = HardwareParams.from_artifact(artifact, ArrayConfig(
+        columns=4, weight_budget_kbit=(bits - 1) / 1024))
+    assert not fits.external_weights and over.external_weights
+    assert "wreq" in SpinalAccelerator(over).signature.members
+    assert "wreq" not in SpinalAccelerator(fits).signature.members
+    with pytest.raises(ConfigError, match="row_parallel needs them on chip"):
+        HardwareParams.from_artifact(artifact, ArrayConfig(columns=4, weight_budget_kbit=0,
+                                                           dataflow="row_parallel"))

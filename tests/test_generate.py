@@ -94,3 +94,16 @@ def test_generation_cache_is_keyed_by_the_design(tmp_path, monkeypatch):
     assert len(keys) == 4
     assert generated(artifact, wide)[0] != first
     assert len(list((tmp_path / "cache").iterdir())) == 2
+
+
+def test_external_weights_leave_the_chip_as_a_beat_image(tmp_path):
+    net = NetworkConfig(d_in=4, hidden=5, blocks=1, integrator=4, d_out=2, timesteps=2)
+    _, artifact = quantised(net, 1)
+    array = ArrayConfig(columns=4, weight_budget_kbit=0, external_bus_bits=12)
+    info = generate(artifact, tmp_path / "g", array)
+    weights = info["memories"]["weights"]
+    assert weights["external"] and weights["width"] == 12
+    beats = (tmp_path / "g" / weights["file"]).read_text().split()
+    assert len(beats) == weights["depth"] == info["parameters"]["weight_rows"] * 3
+    assert not (tmp_path / "g" / "mem" / "weights.hex").exists()
+    assert "wreq__payload" in (tmp_path / "g" / f"{TOP}.v").read_text()

@@ -64,6 +64,21 @@ def test_rtl_equals_golden_on_200_random_vectors(simulator, case, tmp_path):
 
 
 @pytest.mark.parametrize("simulator", SIMULATORS)
+def test_external_weight_port_on_200_vectors(simulator, tmp_path):
+    artifact, _ = random_artifact(2)
+    array = ArrayConfig(columns=5, weight_budget_kbit=0, external_bus_bits=16,
+                        external_latency=6)
+    steps = artifact.config.network.timesteps
+    latents = synthetic_latents(200, steps, artifact.layers[0].n_in, 77)
+    run, _ = check(artifact, array, latents, simulator, tmp_path, idle=0.2, backpressure=0.2,
+                   seed=4)
+    # Each weight row costs its beats on the port: far more cycles than on chip.
+    on_chip, _ = check(artifact, ArrayConfig(columns=5), latents[:20], simulator,
+                       tmp_path / "onchip")
+    assert (run.counters["cycles"][:20] > on_chip.counters["cycles"]).all()
+
+
+@pytest.mark.parametrize("simulator", SIMULATORS)
 def test_heavy_idle_and_back_pressure(simulator, tmp_path):
     artifact, array = random_artifact(1)
     latents = synthetic_latents(20, 2, artifact.layers[0].n_in, 1)

@@ -551,8 +551,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \$98 ;
   wire \$99 ;
   reg \$signal ;
-  reg \$signal$440 ;
-  reg \$signal$477  = 1'h0;
+  reg \$signal$442 ;
+  reg \$signal$479  = 1'h0;
   wire [4:0] \$signature__addr ;
   wire [6:0] \$signature__addr$304 ;
   wire [6:0] \$signature__addr$307 ;
@@ -670,6 +670,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire signed [21:0] \acc[7] ;
   wire signed [21:0] \acc[8] ;
   wire signed [21:0] \acc[9] ;
+  reg acc_active;
   reg act0_hit;
   reg signed [23:0] act0_sat;
   reg act1_hit;
@@ -743,6 +744,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   reg [10:0] cur_s2_2 = 11'h000;
   reg [10:0] cur_s2_3 = 11'h000;
   wire [3:0] en;
+  reg ext_clear;
   wire first;
   wire \first$106 ;
   wire \first$119 ;
@@ -830,7 +832,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   reg [6:0] load_j = 7'h00;
   reg [2:0] load_t = 3'h0;
   wire signed [23:0] mem;
-  wire signed [23:0] \mem$483 ;
   wire signed [23:0] \mem$485 ;
   wire signed [23:0] \mem$487 ;
   wire signed [23:0] \mem$489 ;
@@ -845,6 +846,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire signed [23:0] \mem$507 ;
   wire signed [23:0] \mem$509 ;
   wire signed [23:0] \mem$511 ;
+  wire signed [23:0] \mem$513 ;
   reg signed [23:0] mem_sel_0;
   reg signed [23:0] mem_sel_1;
   reg signed [23:0] mem_sel_2;
@@ -1077,11 +1079,11 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   reg [8:0] \s1$251 ;
   reg [8:0] \s1$264 ;
   reg [8:0] \s1$277 ;
-  wire [35:0] \s1$579 ;
-  wire [8:0] \s1$579[0] ;
-  wire [8:0] \s1$579[1] ;
-  wire [8:0] \s1$579[2] ;
-  wire [8:0] \s1$579[3] ;
+  wire [35:0] \s1$581 ;
+  wire [8:0] \s1$581[0] ;
+  wire [8:0] \s1$581[1] ;
+  wire [8:0] \s1$581[2] ;
+  wire [8:0] \s1$581[3] ;
   reg [8:0] \s1$95 ;
   wire [43:0] s2;
   wire [10:0] \s2[0] ;
@@ -1093,8 +1095,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [31:0] \sat_current[2] ;
   wire [31:0] \sat_current[3] ;
   wire sat_mem;
-  wire \sat_mem$529 ;
-  wire \sat_mem$530 ;
   wire \sat_mem$531 ;
   wire \sat_mem$532 ;
   wire \sat_mem$533 ;
@@ -1108,13 +1108,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \sat_mem$541 ;
   wire \sat_mem$542 ;
   wire \sat_mem$543 ;
+  wire \sat_mem$544 ;
+  wire \sat_mem$545 ;
   wire [31:0] \sat_membrane[0] ;
   wire [31:0] \sat_membrane[1] ;
   wire [31:0] \sat_membrane[2] ;
   wire [31:0] \sat_membrane[3] ;
   wire sat_z;
-  wire \sat_z$513 ;
-  wire \sat_z$514 ;
   wire \sat_z$515 ;
   wire \sat_z$516 ;
   wire \sat_z$517 ;
@@ -1128,6 +1128,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \sat_z$525 ;
   wire \sat_z$526 ;
   wire \sat_z$527 ;
+  wire \sat_z$528 ;
+  wire \sat_z$529 ;
   wire [127:0] spike_count;
   wire [31:0] \spike_count[0] ;
   wire [31:0] \spike_count[1] ;
@@ -1147,7 +1149,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [31:0] \spike_counts[9] ;
   wire [3:0] spikes;
   wire spk;
-  wire \spk$482 ;
   wire \spk$484 ;
   wire \spk$486 ;
   wire \spk$488 ;
@@ -1162,6 +1163,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \spk$506 ;
   wire \spk$508 ;
   wire \spk$510 ;
+  wire \spk$512 ;
   reg [3:0] spk_0 = 4'h0;
   reg [3:0] spk_1 = 4'h0;
   reg [3:0] spk_10 = 4'h0;
@@ -5204,7 +5206,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   always @(posedge clk)
     cycles <= \$321 ;
   always @(posedge clk)
-    \$signal$477  <= \$322 ;
+    \$signal$479  <= \$322 ;
   always @(posedge clk)
     v2 <= \$323 ;
   always @(posedge clk)
@@ -5820,70 +5822,70 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \$210  = sat_current >> \$811 ;
   assign \$211  = sat_z & col_ok_0;
   assign \$212  = 1'h0 + \$211 ;
-  assign \$213  = \sat_z$513  & col_ok_1;
+  assign \$213  = \sat_z$515  & col_ok_1;
   assign \$214  = \$212  + \$213 ;
-  assign \$215  = \sat_z$514  & col_ok_2;
+  assign \$215  = \sat_z$516  & col_ok_2;
   assign \$216  = \$214  + \$215 ;
-  assign \$217  = \sat_z$515  & col_ok_3;
+  assign \$217  = \sat_z$517  & col_ok_3;
   assign \$218  = \$216  + \$217 ;
-  assign \$219  = \sat_z$516  & col_ok_4;
+  assign \$219  = \sat_z$518  & col_ok_4;
   assign \$220  = \$218  + \$219 ;
-  assign \$221  = \sat_z$517  & col_ok_5;
+  assign \$221  = \sat_z$519  & col_ok_5;
   assign \$222  = \$220  + \$221 ;
-  assign \$223  = \sat_z$518  & col_ok_6;
+  assign \$223  = \sat_z$520  & col_ok_6;
   assign \$224  = \$222  + \$223 ;
-  assign \$225  = \sat_z$519  & col_ok_7;
+  assign \$225  = \sat_z$521  & col_ok_7;
   assign \$226  = \$224  + \$225 ;
-  assign \$227  = \sat_z$520  & col_ok_8;
+  assign \$227  = \sat_z$522  & col_ok_8;
   assign \$228  = \$226  + \$227 ;
-  assign \$229  = \sat_z$521  & col_ok_9;
+  assign \$229  = \sat_z$523  & col_ok_9;
   assign \$230  = \$228  + \$229 ;
-  assign \$231  = \sat_z$522  & col_ok_10;
+  assign \$231  = \sat_z$524  & col_ok_10;
   assign \$232  = \$230  + \$231 ;
-  assign \$233  = \sat_z$523  & col_ok_11;
+  assign \$233  = \sat_z$525  & col_ok_11;
   assign \$234  = \$232  + \$233 ;
-  assign \$235  = \sat_z$524  & col_ok_12;
+  assign \$235  = \sat_z$526  & col_ok_12;
   assign \$236  = \$234  + \$235 ;
-  assign \$237  = \sat_z$525  & col_ok_13;
+  assign \$237  = \sat_z$527  & col_ok_13;
   assign \$238  = \$236  + \$237 ;
-  assign \$239  = \sat_z$526  & col_ok_14;
+  assign \$239  = \sat_z$528  & col_ok_14;
   assign \$240  = \$238  + \$239 ;
-  assign \$241  = \sat_z$527  & col_ok_15;
+  assign \$241  = \sat_z$529  & col_ok_15;
   assign \$242  = \$240  + \$241 ;
   assign \$243  = \$210  + \$242 ;
   assign \$847  = layer * 6'h20;
   assign \$244  = sat_membrane >> \$847 ;
   assign \$245  = sat_mem & col_ok_0;
   assign \$246  = 1'h0 + \$245 ;
-  assign \$247  = \sat_mem$529  & col_ok_1;
+  assign \$247  = \sat_mem$531  & col_ok_1;
   assign \$248  = \$246  + \$247 ;
-  assign \$249  = \sat_mem$530  & col_ok_2;
+  assign \$249  = \sat_mem$532  & col_ok_2;
   assign \$250  = \$248  + \$249 ;
-  assign \$251  = \sat_mem$531  & col_ok_3;
+  assign \$251  = \sat_mem$533  & col_ok_3;
   assign \$252  = \$250  + \$251 ;
-  assign \$253  = \sat_mem$532  & col_ok_4;
+  assign \$253  = \sat_mem$534  & col_ok_4;
   assign \$254  = \$252  + \$253 ;
-  assign \$255  = \sat_mem$533  & col_ok_5;
+  assign \$255  = \sat_mem$535  & col_ok_5;
   assign \$256  = \$254  + \$255 ;
-  assign \$257  = \sat_mem$534  & col_ok_6;
+  assign \$257  = \sat_mem$536  & col_ok_6;
   assign \$258  = \$256  + \$257 ;
-  assign \$259  = \sat_mem$535  & col_ok_7;
+  assign \$259  = \sat_mem$537  & col_ok_7;
   assign \$260  = \$258  + \$259 ;
-  assign \$261  = \sat_mem$536  & col_ok_8;
+  assign \$261  = \sat_mem$538  & col_ok_8;
   assign \$262  = \$260  + \$261 ;
-  assign \$263  = \sat_mem$537  & col_ok_9;
+  assign \$263  = \sat_mem$539  & col_ok_9;
   assign \$264  = \$262  + \$263 ;
-  assign \$265  = \sat_mem$538  & col_ok_10;
+  assign \$265  = \sat_mem$540  & col_ok_10;
   assign \$266  = \$264  + \$265 ;
-  assign \$267  = \sat_mem$539  & col_ok_11;
+  assign \$267  = \sat_mem$541  & col_ok_11;
   assign \$268  = \$266  + \$267 ;
-  assign \$269  = \sat_mem$540  & col_ok_12;
+  assign \$269  = \sat_mem$542  & col_ok_12;
   assign \$270  = \$268  + \$269 ;
-  assign \$271  = \sat_mem$541  & col_ok_13;
+  assign \$271  = \sat_mem$543  & col_ok_13;
   assign \$272  = \$270  + \$271 ;
-  assign \$273  = \sat_mem$542  & col_ok_14;
+  assign \$273  = \sat_mem$544  & col_ok_14;
   assign \$274  = \$272  + \$273 ;
-  assign \$275  = \sat_mem$543  & col_ok_15;
+  assign \$275  = \sat_mem$545  & col_ok_15;
   assign \$276  = \$274  + \$275 ;
   assign \$277  = \$244  + \$276 ;
   assign \$278  = ~ k_lif;
@@ -5935,7 +5937,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .list_data(\$37 [7:0]),
     .list_en(list_en),
     .rst(rst),
-    .s1(\s1$579 ),
+    .s1(\s1$581 ),
     .s2(s2),
     .spike_count(spike_count),
     .spikes(spk_sel),
@@ -5972,16 +5974,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$93 ),
     .g(\g$96 ),
     .lif(k_lif),
-    .mem(\mem$483 ),
+    .mem(\mem$485 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
     .rowsum(\$signature__data$82 [43:22]),
     .rst(rst),
     .s1(\s1$95 ),
-    .sat_mem(\sat_mem$529 ),
-    .sat_z(\sat_z$513 ),
-    .spk(\spk$482 ),
+    .sat_mem(\sat_mem$531 ),
+    .sat_z(\sat_z$515 ),
+    .spk(\spk$484 ),
     .threshold(\$signature__data$88 [47:24]),
     .valid(valid)
   );
@@ -5993,16 +5995,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$210 ),
     .g(\g$213 ),
     .lif(k_lif),
-    .mem(\mem$501 ),
+    .mem(\mem$503 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
     .rowsum(\$signature__data$82 [241:220]),
     .rst(rst),
     .s1(\s1$212 ),
-    .sat_mem(\sat_mem$538 ),
-    .sat_z(\sat_z$522 ),
-    .spk(\spk$500 ),
+    .sat_mem(\sat_mem$540 ),
+    .sat_z(\sat_z$524 ),
+    .spk(\spk$502 ),
     .threshold(\$signature__data$88 [263:240]),
     .valid(valid)
   );
@@ -6014,16 +6016,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$223 ),
     .g(\g$226 ),
     .lif(k_lif),
-    .mem(\mem$503 ),
+    .mem(\mem$505 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
     .rowsum(\$signature__data$82 [263:242]),
     .rst(rst),
     .s1(\s1$225 ),
-    .sat_mem(\sat_mem$539 ),
-    .sat_z(\sat_z$523 ),
-    .spk(\spk$502 ),
+    .sat_mem(\sat_mem$541 ),
+    .sat_z(\sat_z$525 ),
+    .spk(\spk$504 ),
     .threshold(\$signature__data$88 [287:264]),
     .valid(valid)
   );
@@ -6035,16 +6037,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$236 ),
     .g(\g$239 ),
     .lif(k_lif),
-    .mem(\mem$505 ),
+    .mem(\mem$507 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
     .rowsum(\$signature__data$82 [285:264]),
     .rst(rst),
     .s1(\s1$238 ),
-    .sat_mem(\sat_mem$540 ),
-    .sat_z(\sat_z$524 ),
-    .spk(\spk$504 ),
+    .sat_mem(\sat_mem$542 ),
+    .sat_z(\sat_z$526 ),
+    .spk(\spk$506 ),
     .threshold(\$signature__data$88 [311:288]),
     .valid(valid)
   );
@@ -6056,16 +6058,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$249 ),
     .g(\g$252 ),
     .lif(k_lif),
-    .mem(\mem$507 ),
+    .mem(\mem$509 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
     .rowsum(\$signature__data$82 [307:286]),
     .rst(rst),
     .s1(\s1$251 ),
-    .sat_mem(\sat_mem$541 ),
-    .sat_z(\sat_z$525 ),
-    .spk(\spk$506 ),
+    .sat_mem(\sat_mem$543 ),
+    .sat_z(\sat_z$527 ),
+    .spk(\spk$508 ),
     .threshold(\$signature__data$88 [335:312]),
     .valid(valid)
   );
@@ -6077,16 +6079,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$262 ),
     .g(\g$265 ),
     .lif(k_lif),
-    .mem(\mem$509 ),
+    .mem(\mem$511 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
     .rowsum(\$signature__data$82 [329:308]),
     .rst(rst),
     .s1(\s1$264 ),
-    .sat_mem(\sat_mem$542 ),
-    .sat_z(\sat_z$526 ),
-    .spk(\spk$508 ),
+    .sat_mem(\sat_mem$544 ),
+    .sat_z(\sat_z$528 ),
+    .spk(\spk$510 ),
     .threshold(\$signature__data$88 [359:336]),
     .valid(valid)
   );
@@ -6098,16 +6100,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$275 ),
     .g(\g$278 ),
     .lif(k_lif),
-    .mem(\mem$511 ),
+    .mem(\mem$513 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
     .rowsum(\$signature__data$82 [351:330]),
     .rst(rst),
     .s1(\s1$277 ),
-    .sat_mem(\sat_mem$543 ),
-    .sat_z(\sat_z$527 ),
-    .spk(\spk$510 ),
+    .sat_mem(\sat_mem$545 ),
+    .sat_z(\sat_z$529 ),
+    .spk(\spk$512 ),
     .threshold(\$signature__data$88 [383:360]),
     .valid(valid)
   );
@@ -6119,16 +6121,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$106 ),
     .g(\g$109 ),
     .lif(k_lif),
-    .mem(\mem$485 ),
+    .mem(\mem$487 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
     .rowsum(\$signature__data$82 [65:44]),
     .rst(rst),
     .s1(\s1$108 ),
-    .sat_mem(\sat_mem$530 ),
-    .sat_z(\sat_z$514 ),
-    .spk(\spk$484 ),
+    .sat_mem(\sat_mem$532 ),
+    .sat_z(\sat_z$516 ),
+    .spk(\spk$486 ),
     .threshold(\$signature__data$88 [71:48]),
     .valid(valid)
   );
@@ -6140,16 +6142,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$119 ),
     .g(\g$122 ),
     .lif(k_lif),
-    .mem(\mem$487 ),
+    .mem(\mem$489 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
     .rowsum(\$signature__data$82 [87:66]),
     .rst(rst),
     .s1(\s1$121 ),
-    .sat_mem(\sat_mem$531 ),
-    .sat_z(\sat_z$515 ),
-    .spk(\spk$486 ),
+    .sat_mem(\sat_mem$533 ),
+    .sat_z(\sat_z$517 ),
+    .spk(\spk$488 ),
     .threshold(\$signature__data$88 [95:72]),
     .valid(valid)
   );
@@ -6161,16 +6163,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$132 ),
     .g(\g$135 ),
     .lif(k_lif),
-    .mem(\mem$489 ),
+    .mem(\mem$491 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
     .rowsum(\$signature__data$82 [109:88]),
     .rst(rst),
     .s1(\s1$134 ),
-    .sat_mem(\sat_mem$532 ),
-    .sat_z(\sat_z$516 ),
-    .spk(\spk$488 ),
+    .sat_mem(\sat_mem$534 ),
+    .sat_z(\sat_z$518 ),
+    .spk(\spk$490 ),
     .threshold(\$signature__data$88 [119:96]),
     .valid(valid)
   );
@@ -6182,16 +6184,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$145 ),
     .g(\g$148 ),
     .lif(k_lif),
-    .mem(\mem$491 ),
+    .mem(\mem$493 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
     .rowsum(\$signature__data$82 [131:110]),
     .rst(rst),
     .s1(\s1$147 ),
-    .sat_mem(\sat_mem$533 ),
-    .sat_z(\sat_z$517 ),
-    .spk(\spk$490 ),
+    .sat_mem(\sat_mem$535 ),
+    .sat_z(\sat_z$519 ),
+    .spk(\spk$492 ),
     .threshold(\$signature__data$88 [143:120]),
     .valid(valid)
   );
@@ -6203,16 +6205,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$158 ),
     .g(\g$161 ),
     .lif(k_lif),
-    .mem(\mem$493 ),
+    .mem(\mem$495 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
     .rowsum(\$signature__data$82 [153:132]),
     .rst(rst),
     .s1(\s1$160 ),
-    .sat_mem(\sat_mem$534 ),
-    .sat_z(\sat_z$518 ),
-    .spk(\spk$492 ),
+    .sat_mem(\sat_mem$536 ),
+    .sat_z(\sat_z$520 ),
+    .spk(\spk$494 ),
     .threshold(\$signature__data$88 [167:144]),
     .valid(valid)
   );
@@ -6224,16 +6226,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$171 ),
     .g(\g$174 ),
     .lif(k_lif),
-    .mem(\mem$495 ),
+    .mem(\mem$497 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
     .rowsum(\$signature__data$82 [175:154]),
     .rst(rst),
     .s1(\s1$173 ),
-    .sat_mem(\sat_mem$535 ),
-    .sat_z(\sat_z$519 ),
-    .spk(\spk$494 ),
+    .sat_mem(\sat_mem$537 ),
+    .sat_z(\sat_z$521 ),
+    .spk(\spk$496 ),
     .threshold(\$signature__data$88 [191:168]),
     .valid(valid)
   );
@@ -6245,16 +6247,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$184 ),
     .g(\g$187 ),
     .lif(k_lif),
-    .mem(\mem$497 ),
+    .mem(\mem$499 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
     .rowsum(\$signature__data$82 [197:176]),
     .rst(rst),
     .s1(\s1$186 ),
-    .sat_mem(\sat_mem$536 ),
-    .sat_z(\sat_z$520 ),
-    .spk(\spk$496 ),
+    .sat_mem(\sat_mem$538 ),
+    .sat_z(\sat_z$522 ),
+    .spk(\spk$498 ),
     .threshold(\$signature__data$88 [215:192]),
     .valid(valid)
   );
@@ -6266,16 +6268,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$197 ),
     .g(\g$200 ),
     .lif(k_lif),
-    .mem(\mem$499 ),
+    .mem(\mem$501 ),
     .n(k_n_in),
     .norm(k_norm),
     .prod_shift(k_shift),
     .rowsum(\$signature__data$82 [219:198]),
     .rst(rst),
     .s1(\s1$199 ),
-    .sat_mem(\sat_mem$537 ),
-    .sat_z(\sat_z$521 ),
-    .spk(\spk$498 ),
+    .sat_mem(\sat_mem$539 ),
+    .sat_z(\sat_z$523 ),
+    .spk(\spk$500 ),
     .threshold(\$signature__data$88 [239:216]),
     .valid(valid)
   );
@@ -6288,6 +6290,51 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .rst(rst),
     .weight(weight)
   );
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    wb_issue = 1'h0;
+    casez (back_state)
+      2'h0:
+          /* empty */;
+      2'h1:
+          /* empty */;
+      2'h2:
+          wb_issue = \$108 ;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$320  = 1'h0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          /* empty */;
+      4'h7:
+          /* empty */;
+      4'h8:
+          if (actions__ready) begin
+            if (\$313 ) begin
+              if (\$315 ) begin
+                \$320  = 1'h1;
+              end
+            end
+          end
+    endcase
+    if (rst) begin
+      \$320  = 1'h0;
+    end
+  end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     \$321  = cycles;
@@ -6317,7 +6364,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$323  = \$signal$477 ;
+    \$323  = \$signal$479 ;
     if (rst) begin
       \$323  = 1'h0;
     end
@@ -6462,13 +6509,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$333 [0] = \spk$482 ;
+            \$333 [0] = \spk$484 ;
         3'h1:
-            \$333 [1] = \spk$482 ;
+            \$333 [1] = \spk$484 ;
         3'h2:
-            \$333 [2] = \spk$482 ;
+            \$333 [2] = \spk$484 ;
         3'h3:
-            \$333 [3] = \spk$482 ;
+            \$333 [3] = \spk$484 ;
       endcase
     end
     if (rst) begin
@@ -6480,7 +6527,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$334  = memout_1_0;
     if (out_valid) begin
       if (\$150 ) begin
-        \$334  = \mem$483 ;
+        \$334  = \mem$485 ;
       end
     end
     if (rst) begin
@@ -6492,7 +6539,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$335  = memout_1_1;
     if (out_valid) begin
       if (\$151 ) begin
-        \$335  = \mem$483 ;
+        \$335  = \mem$485 ;
       end
     end
     if (rst) begin
@@ -6504,7 +6551,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$336  = memout_1_2;
     if (out_valid) begin
       if (\$152 ) begin
-        \$336  = \mem$483 ;
+        \$336  = \mem$485 ;
       end
     end
     if (rst) begin
@@ -6516,7 +6563,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$337  = memout_1_3;
     if (out_valid) begin
       if (\$153 ) begin
-        \$337  = \mem$483 ;
+        \$337  = \mem$485 ;
       end
     end
     if (rst) begin
@@ -6529,13 +6576,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$338 [0] = \spk$484 ;
+            \$338 [0] = \spk$486 ;
         3'h1:
-            \$338 [1] = \spk$484 ;
+            \$338 [1] = \spk$486 ;
         3'h2:
-            \$338 [2] = \spk$484 ;
+            \$338 [2] = \spk$486 ;
         3'h3:
-            \$338 [3] = \spk$484 ;
+            \$338 [3] = \spk$486 ;
       endcase
     end
     if (rst) begin
@@ -6547,7 +6594,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$339  = memout_2_0;
     if (out_valid) begin
       if (\$154 ) begin
-        \$339  = \mem$485 ;
+        \$339  = \mem$487 ;
       end
     end
     if (rst) begin
@@ -6559,7 +6606,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$340  = memout_2_1;
     if (out_valid) begin
       if (\$155 ) begin
-        \$340  = \mem$485 ;
+        \$340  = \mem$487 ;
       end
     end
     if (rst) begin
@@ -6571,7 +6618,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$341  = memout_2_2;
     if (out_valid) begin
       if (\$156 ) begin
-        \$341  = \mem$485 ;
+        \$341  = \mem$487 ;
       end
     end
     if (rst) begin
@@ -6583,7 +6630,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$342  = memout_2_3;
     if (out_valid) begin
       if (\$157 ) begin
-        \$342  = \mem$485 ;
+        \$342  = \mem$487 ;
       end
     end
     if (rst) begin
@@ -6596,13 +6643,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$343 [0] = \spk$486 ;
+            \$343 [0] = \spk$488 ;
         3'h1:
-            \$343 [1] = \spk$486 ;
+            \$343 [1] = \spk$488 ;
         3'h2:
-            \$343 [2] = \spk$486 ;
+            \$343 [2] = \spk$488 ;
         3'h3:
-            \$343 [3] = \spk$486 ;
+            \$343 [3] = \spk$488 ;
       endcase
     end
     if (rst) begin
@@ -6614,7 +6661,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$344  = memout_3_0;
     if (out_valid) begin
       if (\$158 ) begin
-        \$344  = \mem$487 ;
+        \$344  = \mem$489 ;
       end
     end
     if (rst) begin
@@ -6626,7 +6673,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$345  = memout_3_1;
     if (out_valid) begin
       if (\$159 ) begin
-        \$345  = \mem$487 ;
+        \$345  = \mem$489 ;
       end
     end
     if (rst) begin
@@ -6638,7 +6685,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$346  = memout_3_2;
     if (out_valid) begin
       if (\$160 ) begin
-        \$346  = \mem$487 ;
+        \$346  = \mem$489 ;
       end
     end
     if (rst) begin
@@ -6650,7 +6697,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$347  = memout_3_3;
     if (out_valid) begin
       if (\$161 ) begin
-        \$347  = \mem$487 ;
+        \$347  = \mem$489 ;
       end
     end
     if (rst) begin
@@ -6663,13 +6710,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$348 [0] = \spk$488 ;
+            \$348 [0] = \spk$490 ;
         3'h1:
-            \$348 [1] = \spk$488 ;
+            \$348 [1] = \spk$490 ;
         3'h2:
-            \$348 [2] = \spk$488 ;
+            \$348 [2] = \spk$490 ;
         3'h3:
-            \$348 [3] = \spk$488 ;
+            \$348 [3] = \spk$490 ;
       endcase
     end
     if (rst) begin
@@ -6681,7 +6728,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$349  = memout_4_0;
     if (out_valid) begin
       if (\$162 ) begin
-        \$349  = \mem$489 ;
+        \$349  = \mem$491 ;
       end
     end
     if (rst) begin
@@ -6693,7 +6740,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$350  = memout_4_1;
     if (out_valid) begin
       if (\$163 ) begin
-        \$350  = \mem$489 ;
+        \$350  = \mem$491 ;
       end
     end
     if (rst) begin
@@ -6705,7 +6752,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$351  = memout_4_2;
     if (out_valid) begin
       if (\$164 ) begin
-        \$351  = \mem$489 ;
+        \$351  = \mem$491 ;
       end
     end
     if (rst) begin
@@ -6717,7 +6764,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$352  = memout_4_3;
     if (out_valid) begin
       if (\$165 ) begin
-        \$352  = \mem$489 ;
+        \$352  = \mem$491 ;
       end
     end
     if (rst) begin
@@ -6730,13 +6777,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$353 [0] = \spk$490 ;
+            \$353 [0] = \spk$492 ;
         3'h1:
-            \$353 [1] = \spk$490 ;
+            \$353 [1] = \spk$492 ;
         3'h2:
-            \$353 [2] = \spk$490 ;
+            \$353 [2] = \spk$492 ;
         3'h3:
-            \$353 [3] = \spk$490 ;
+            \$353 [3] = \spk$492 ;
       endcase
     end
     if (rst) begin
@@ -6748,7 +6795,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$354  = memout_5_0;
     if (out_valid) begin
       if (\$166 ) begin
-        \$354  = \mem$491 ;
+        \$354  = \mem$493 ;
       end
     end
     if (rst) begin
@@ -6760,7 +6807,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$355  = memout_5_1;
     if (out_valid) begin
       if (\$167 ) begin
-        \$355  = \mem$491 ;
+        \$355  = \mem$493 ;
       end
     end
     if (rst) begin
@@ -6772,7 +6819,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$356  = memout_5_2;
     if (out_valid) begin
       if (\$168 ) begin
-        \$356  = \mem$491 ;
+        \$356  = \mem$493 ;
       end
     end
     if (rst) begin
@@ -6784,7 +6831,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$357  = memout_5_3;
     if (out_valid) begin
       if (\$169 ) begin
-        \$357  = \mem$491 ;
+        \$357  = \mem$493 ;
       end
     end
     if (rst) begin
@@ -6797,13 +6844,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$358 [0] = \spk$492 ;
+            \$358 [0] = \spk$494 ;
         3'h1:
-            \$358 [1] = \spk$492 ;
+            \$358 [1] = \spk$494 ;
         3'h2:
-            \$358 [2] = \spk$492 ;
+            \$358 [2] = \spk$494 ;
         3'h3:
-            \$358 [3] = \spk$492 ;
+            \$358 [3] = \spk$494 ;
       endcase
     end
     if (rst) begin
@@ -6815,7 +6862,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$359  = memout_6_0;
     if (out_valid) begin
       if (\$170 ) begin
-        \$359  = \mem$493 ;
+        \$359  = \mem$495 ;
       end
     end
     if (rst) begin
@@ -6827,7 +6874,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$360  = memout_6_1;
     if (out_valid) begin
       if (\$171 ) begin
-        \$360  = \mem$493 ;
+        \$360  = \mem$495 ;
       end
     end
     if (rst) begin
@@ -6839,7 +6886,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$361  = memout_6_2;
     if (out_valid) begin
       if (\$172 ) begin
-        \$361  = \mem$493 ;
+        \$361  = \mem$495 ;
       end
     end
     if (rst) begin
@@ -6851,7 +6898,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$362  = memout_6_3;
     if (out_valid) begin
       if (\$173 ) begin
-        \$362  = \mem$493 ;
+        \$362  = \mem$495 ;
       end
     end
     if (rst) begin
@@ -6864,13 +6911,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$363 [0] = \spk$494 ;
+            \$363 [0] = \spk$496 ;
         3'h1:
-            \$363 [1] = \spk$494 ;
+            \$363 [1] = \spk$496 ;
         3'h2:
-            \$363 [2] = \spk$494 ;
+            \$363 [2] = \spk$496 ;
         3'h3:
-            \$363 [3] = \spk$494 ;
+            \$363 [3] = \spk$496 ;
       endcase
     end
     if (rst) begin
@@ -6882,7 +6929,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$364  = memout_7_0;
     if (out_valid) begin
       if (\$174 ) begin
-        \$364  = \mem$495 ;
+        \$364  = \mem$497 ;
       end
     end
     if (rst) begin
@@ -6894,7 +6941,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$365  = memout_7_1;
     if (out_valid) begin
       if (\$175 ) begin
-        \$365  = \mem$495 ;
+        \$365  = \mem$497 ;
       end
     end
     if (rst) begin
@@ -6906,7 +6953,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$366  = memout_7_2;
     if (out_valid) begin
       if (\$176 ) begin
-        \$366  = \mem$495 ;
+        \$366  = \mem$497 ;
       end
     end
     if (rst) begin
@@ -6918,7 +6965,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$367  = memout_7_3;
     if (out_valid) begin
       if (\$177 ) begin
-        \$367  = \mem$495 ;
+        \$367  = \mem$497 ;
       end
     end
     if (rst) begin
@@ -6931,13 +6978,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$368 [0] = \spk$496 ;
+            \$368 [0] = \spk$498 ;
         3'h1:
-            \$368 [1] = \spk$496 ;
+            \$368 [1] = \spk$498 ;
         3'h2:
-            \$368 [2] = \spk$496 ;
+            \$368 [2] = \spk$498 ;
         3'h3:
-            \$368 [3] = \spk$496 ;
+            \$368 [3] = \spk$498 ;
       endcase
     end
     if (rst) begin
@@ -6949,7 +6996,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$369  = memout_8_0;
     if (out_valid) begin
       if (\$178 ) begin
-        \$369  = \mem$497 ;
+        \$369  = \mem$499 ;
       end
     end
     if (rst) begin
@@ -6961,7 +7008,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$370  = memout_8_1;
     if (out_valid) begin
       if (\$179 ) begin
-        \$370  = \mem$497 ;
+        \$370  = \mem$499 ;
       end
     end
     if (rst) begin
@@ -6973,7 +7020,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$371  = memout_8_2;
     if (out_valid) begin
       if (\$180 ) begin
-        \$371  = \mem$497 ;
+        \$371  = \mem$499 ;
       end
     end
     if (rst) begin
@@ -6985,7 +7032,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$372  = memout_8_3;
     if (out_valid) begin
       if (\$181 ) begin
-        \$372  = \mem$497 ;
+        \$372  = \mem$499 ;
       end
     end
     if (rst) begin
@@ -6998,13 +7045,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$373 [0] = \spk$498 ;
+            \$373 [0] = \spk$500 ;
         3'h1:
-            \$373 [1] = \spk$498 ;
+            \$373 [1] = \spk$500 ;
         3'h2:
-            \$373 [2] = \spk$498 ;
+            \$373 [2] = \spk$500 ;
         3'h3:
-            \$373 [3] = \spk$498 ;
+            \$373 [3] = \spk$500 ;
       endcase
     end
     if (rst) begin
@@ -7016,7 +7063,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$374  = memout_9_0;
     if (out_valid) begin
       if (\$182 ) begin
-        \$374  = \mem$499 ;
+        \$374  = \mem$501 ;
       end
     end
     if (rst) begin
@@ -7028,7 +7075,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$375  = memout_9_1;
     if (out_valid) begin
       if (\$183 ) begin
-        \$375  = \mem$499 ;
+        \$375  = \mem$501 ;
       end
     end
     if (rst) begin
@@ -7040,7 +7087,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$376  = memout_9_2;
     if (out_valid) begin
       if (\$184 ) begin
-        \$376  = \mem$499 ;
+        \$376  = \mem$501 ;
       end
     end
     if (rst) begin
@@ -7052,7 +7099,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$377  = memout_9_3;
     if (out_valid) begin
       if (\$185 ) begin
-        \$377  = \mem$499 ;
+        \$377  = \mem$501 ;
       end
     end
     if (rst) begin
@@ -7065,13 +7112,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$378 [0] = \spk$500 ;
+            \$378 [0] = \spk$502 ;
         3'h1:
-            \$378 [1] = \spk$500 ;
+            \$378 [1] = \spk$502 ;
         3'h2:
-            \$378 [2] = \spk$500 ;
+            \$378 [2] = \spk$502 ;
         3'h3:
-            \$378 [3] = \spk$500 ;
+            \$378 [3] = \spk$502 ;
       endcase
     end
     if (rst) begin
@@ -7083,7 +7130,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$379  = memout_10_0;
     if (out_valid) begin
       if (\$186 ) begin
-        \$379  = \mem$501 ;
+        \$379  = \mem$503 ;
       end
     end
     if (rst) begin
@@ -7095,7 +7142,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$380  = memout_10_1;
     if (out_valid) begin
       if (\$187 ) begin
-        \$380  = \mem$501 ;
+        \$380  = \mem$503 ;
       end
     end
     if (rst) begin
@@ -7107,7 +7154,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$381  = memout_10_2;
     if (out_valid) begin
       if (\$188 ) begin
-        \$381  = \mem$501 ;
+        \$381  = \mem$503 ;
       end
     end
     if (rst) begin
@@ -7119,7 +7166,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$382  = memout_10_3;
     if (out_valid) begin
       if (\$189 ) begin
-        \$382  = \mem$501 ;
+        \$382  = \mem$503 ;
       end
     end
     if (rst) begin
@@ -7132,13 +7179,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$383 [0] = \spk$502 ;
+            \$383 [0] = \spk$504 ;
         3'h1:
-            \$383 [1] = \spk$502 ;
+            \$383 [1] = \spk$504 ;
         3'h2:
-            \$383 [2] = \spk$502 ;
+            \$383 [2] = \spk$504 ;
         3'h3:
-            \$383 [3] = \spk$502 ;
+            \$383 [3] = \spk$504 ;
       endcase
     end
     if (rst) begin
@@ -7150,7 +7197,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$384  = memout_11_0;
     if (out_valid) begin
       if (\$190 ) begin
-        \$384  = \mem$503 ;
+        \$384  = \mem$505 ;
       end
     end
     if (rst) begin
@@ -7162,7 +7209,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$385  = memout_11_1;
     if (out_valid) begin
       if (\$191 ) begin
-        \$385  = \mem$503 ;
+        \$385  = \mem$505 ;
       end
     end
     if (rst) begin
@@ -7174,7 +7221,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$386  = memout_11_2;
     if (out_valid) begin
       if (\$192 ) begin
-        \$386  = \mem$503 ;
+        \$386  = \mem$505 ;
       end
     end
     if (rst) begin
@@ -7186,7 +7233,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$387  = memout_11_3;
     if (out_valid) begin
       if (\$193 ) begin
-        \$387  = \mem$503 ;
+        \$387  = \mem$505 ;
       end
     end
     if (rst) begin
@@ -7199,13 +7246,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$388 [0] = \spk$504 ;
+            \$388 [0] = \spk$506 ;
         3'h1:
-            \$388 [1] = \spk$504 ;
+            \$388 [1] = \spk$506 ;
         3'h2:
-            \$388 [2] = \spk$504 ;
+            \$388 [2] = \spk$506 ;
         3'h3:
-            \$388 [3] = \spk$504 ;
+            \$388 [3] = \spk$506 ;
       endcase
     end
     if (rst) begin
@@ -7217,7 +7264,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$389  = memout_12_0;
     if (out_valid) begin
       if (\$194 ) begin
-        \$389  = \mem$505 ;
+        \$389  = \mem$507 ;
       end
     end
     if (rst) begin
@@ -7229,7 +7276,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$390  = memout_12_1;
     if (out_valid) begin
       if (\$195 ) begin
-        \$390  = \mem$505 ;
+        \$390  = \mem$507 ;
       end
     end
     if (rst) begin
@@ -7241,7 +7288,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$391  = memout_12_2;
     if (out_valid) begin
       if (\$196 ) begin
-        \$391  = \mem$505 ;
+        \$391  = \mem$507 ;
       end
     end
     if (rst) begin
@@ -7253,7 +7300,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$392  = memout_12_3;
     if (out_valid) begin
       if (\$197 ) begin
-        \$392  = \mem$505 ;
+        \$392  = \mem$507 ;
       end
     end
     if (rst) begin
@@ -7266,13 +7313,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$393 [0] = \spk$506 ;
+            \$393 [0] = \spk$508 ;
         3'h1:
-            \$393 [1] = \spk$506 ;
+            \$393 [1] = \spk$508 ;
         3'h2:
-            \$393 [2] = \spk$506 ;
+            \$393 [2] = \spk$508 ;
         3'h3:
-            \$393 [3] = \spk$506 ;
+            \$393 [3] = \spk$508 ;
       endcase
     end
     if (rst) begin
@@ -7284,7 +7331,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$394  = memout_13_0;
     if (out_valid) begin
       if (\$198 ) begin
-        \$394  = \mem$507 ;
+        \$394  = \mem$509 ;
       end
     end
     if (rst) begin
@@ -7296,7 +7343,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$395  = memout_13_1;
     if (out_valid) begin
       if (\$199 ) begin
-        \$395  = \mem$507 ;
+        \$395  = \mem$509 ;
       end
     end
     if (rst) begin
@@ -7308,7 +7355,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$396  = memout_13_2;
     if (out_valid) begin
       if (\$200 ) begin
-        \$396  = \mem$507 ;
+        \$396  = \mem$509 ;
       end
     end
     if (rst) begin
@@ -7320,7 +7367,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$397  = memout_13_3;
     if (out_valid) begin
       if (\$201 ) begin
-        \$397  = \mem$507 ;
+        \$397  = \mem$509 ;
       end
     end
     if (rst) begin
@@ -7333,13 +7380,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$398 [0] = \spk$508 ;
+            \$398 [0] = \spk$510 ;
         3'h1:
-            \$398 [1] = \spk$508 ;
+            \$398 [1] = \spk$510 ;
         3'h2:
-            \$398 [2] = \spk$508 ;
+            \$398 [2] = \spk$510 ;
         3'h3:
-            \$398 [3] = \spk$508 ;
+            \$398 [3] = \spk$510 ;
       endcase
     end
     if (rst) begin
@@ -7351,7 +7398,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$399  = memout_14_0;
     if (out_valid) begin
       if (\$202 ) begin
-        \$399  = \mem$509 ;
+        \$399  = \mem$511 ;
       end
     end
     if (rst) begin
@@ -7363,7 +7410,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$400  = memout_14_1;
     if (out_valid) begin
       if (\$203 ) begin
-        \$400  = \mem$509 ;
+        \$400  = \mem$511 ;
       end
     end
     if (rst) begin
@@ -7375,7 +7422,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$401  = memout_14_2;
     if (out_valid) begin
       if (\$204 ) begin
-        \$401  = \mem$509 ;
+        \$401  = \mem$511 ;
       end
     end
     if (rst) begin
@@ -7387,7 +7434,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$402  = memout_14_3;
     if (out_valid) begin
       if (\$205 ) begin
-        \$402  = \mem$509 ;
+        \$402  = \mem$511 ;
       end
     end
     if (rst) begin
@@ -7400,13 +7447,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     if (out_valid) begin
       casez (out_t)
         3'h0:
-            \$403 [0] = \spk$510 ;
+            \$403 [0] = \spk$512 ;
         3'h1:
-            \$403 [1] = \spk$510 ;
+            \$403 [1] = \spk$512 ;
         3'h2:
-            \$403 [2] = \spk$510 ;
+            \$403 [2] = \spk$512 ;
         3'h3:
-            \$403 [3] = \spk$510 ;
+            \$403 [3] = \spk$512 ;
       endcase
     end
     if (rst) begin
@@ -7418,7 +7465,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$404  = memout_15_0;
     if (out_valid) begin
       if (\$206 ) begin
-        \$404  = \mem$511 ;
+        \$404  = \mem$513 ;
       end
     end
     if (rst) begin
@@ -7430,7 +7477,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$405  = memout_15_1;
     if (out_valid) begin
       if (\$207 ) begin
-        \$405  = \mem$511 ;
+        \$405  = \mem$513 ;
       end
     end
     if (rst) begin
@@ -7442,7 +7489,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$406  = memout_15_2;
     if (out_valid) begin
       if (\$208 ) begin
-        \$406  = \mem$511 ;
+        \$406  = \mem$513 ;
       end
     end
     if (rst) begin
@@ -7454,7 +7501,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$407  = memout_15_3;
     if (out_valid) begin
       if (\$209 ) begin
-        \$407  = \mem$511 ;
+        \$407  = \mem$513 ;
       end
     end
     if (rst) begin
@@ -9726,7 +9773,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
       4'h0:
           /* empty */;
       4'h1:
-          \$489  = \s1$579 [8:0];
+          \$489  = \s1$581 [8:0];
     endcase
     if (rst) begin
       \$489  = 9'h000;
@@ -9752,7 +9799,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
       4'h0:
           /* empty */;
       4'h1:
-          \$491  = \s1$579 [17:9];
+          \$491  = \s1$581 [17:9];
     endcase
     if (rst) begin
       \$491  = 9'h000;
@@ -9778,7 +9825,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
       4'h0:
           /* empty */;
       4'h1:
-          \$493  = \s1$579 [26:18];
+          \$493  = \s1$581 [26:18];
     endcase
     if (rst) begin
       \$493  = 9'h000;
@@ -9804,7 +9851,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
       4'h0:
           /* empty */;
       4'h1:
-          \$495  = \s1$579 [35:27];
+          \$495  = \s1$581 [35:27];
     endcase
     if (rst) begin
       \$495  = 9'h000;
@@ -10073,7 +10120,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$506  = bcount;
     casez (back_state)
       2'h0:
-          if (\$signal$440 ) begin
+          if (\$signal$442 ) begin
             \$506  = 5'h00;
           end
       2'h1:
@@ -10095,7 +10142,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     \$507  = back_state;
     casez (back_state)
       2'h0:
-          if (\$signal$440 ) begin
+          if (\$signal$442 ) begin
             \$507  = 2'h1;
           end
       2'h1:
@@ -11491,6 +11538,36 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    ext_clear = 1'h0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          ext_clear = 1'h1;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    acc_active = 1'h0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          acc_active = 1'h1;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     issue = 1'h0;
     casez (fsm_state)
       4'h0:
@@ -11567,7 +11644,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$signal$440  = 1'h0;
+    \$signal$442  = 1'h0;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -11583,7 +11660,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
           /* empty */;
       4'h6:
           if (\$102 ) begin
-            \$signal$440  = 1'h1;
+            \$signal$442  = 1'h1;
           end
     endcase
   end
@@ -11642,51 +11719,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
       2'h0:
           \$signal  = 1'h1;
     endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    wb_issue = 1'h0;
-    casez (back_state)
-      2'h0:
-          /* empty */;
-      2'h1:
-          /* empty */;
-      2'h2:
-          wb_issue = \$108 ;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$320  = 1'h0;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          /* empty */;
-      4'h6:
-          /* empty */;
-      4'h7:
-          /* empty */;
-      4'h8:
-          if (actions__ready) begin
-            if (\$313 ) begin
-              if (\$315 ) begin
-                \$320  = 1'h1;
-              end
-            end
-          end
-    endcase
-    if (rst) begin
-      \$320  = 1'h0;
-    end
   end
   assign \$signature__addr  = \$4 [4:0];
   assign \$signature__addr$40  = \$6 [4:0];
@@ -12024,10 +12056,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \word[1]  = new_word[3:2];
   assign \word[2]  = new_word[5:4];
   assign \word[3]  = new_word[7:6];
-  assign \s1$579[0]  = \s1$579 [8:0];
-  assign \s1$579[1]  = \s1$579 [17:9];
-  assign \s1$579[2]  = \s1$579 [26:18];
-  assign \s1$579[3]  = \s1$579 [35:27];
+  assign \s1$581[0]  = \s1$581 [8:0];
+  assign \s1$581[1]  = \s1$581 [17:9];
+  assign \s1$581[2]  = \s1$581 [26:18];
+  assign \s1$581[3]  = \s1$581 [35:27];
   assign \s2[0]  = s2[10:0];
   assign \s2[1]  = s2[21:11];
   assign \s2[2]  = s2[32:22];
