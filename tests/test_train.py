@@ -1,0 +1,141 @@
+"""``spinal-hw train``: the loss decreases, an interrupted run resumes to exactly the result of
+an uninterrupted one, checkpoints load as policies, bad input is one line and exit 2."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from neurovla_host.lerobot import PolicyDataset
+from neurovla_host.policy import build_policy, load_policy
+from neurovla_host.train import offline_error, prepare_data, train
+from spinal_hw.config import config_from_dict
+from spinal_hw.errors import ConfigError
+
+from .conftest import CONFIGS, ROOT
+from .test_cli import _expect_error, cli
+
+SAMPLE = ROOT / "data" / "sample"
+
+
+def tiny_config(steps=30, **train):
+    """The compact config shrunk everywhere, so that a step takes milliseconds."""
+    data = yaml.safe_load((CONFIGS / "compact.yaml").read_text())
+    data["network"].update(d_in=16, hidden=32, integrator=16)
+    data["policy"] = dict(cortex_hidden=32, cortex_layers=1, cortex_heads=2, image_size=32,
+                          patch_size=16, qformer_heads=2, history=8, gru_hidden=16, fuse=16,
+                          head=16)
+    data["train"] = {**dict(steps=steps, batch_size=16, lr=3e-3, warmup_steps=2,
+                            holdout_episodes=1, checkpoint_every=1000), **train}
+    return config_from_dict(data, "tiny")
+
+
+@pytest.fixture(scope="module")
+def sample_data():
+    """Episodes 0 and 6 of the sample, prepared for the tiny policy (shared by the tests)."""
+    config = tiny_config()
+    dataset = PolicyDataset(SAMPLE)
+    policy = build_policy(config)
+    return dataset, (prepare_data(policy, dataset, [0], config),
+                     prepare_data(policy, dataset, [6], config))
+
+
+def test_a_short_run_decreases_the_loss_and_the_held_out_error(tmp_path, sample_data):
+    dataset, data = sample_data
+    summary = train(tiny_config(steps=40), dataset, tmp_path, progress=False, data=data)
+    losses = json.loads((tmp_path / "metrics.json").read_text())["losses"]
+    assert len(losses) == 40
+    assert np.mean(losses[-5:]) < 0.8 * np.mean(losses[:5]), losses
+    assert summary["held_out"]["l1"] < summary["held_out_before"]["l1"]
+    assert summary["held_out_episodes"] == [6] and summary["train_episodes"] == [0]
+
+
+def _state(path):
+    return torch.load(path, weights_only=True)
+
+
+def test_an_interrupted_run_resumes_exactly(tmp_path, sample_data):
+    dataset, data = sample_data
+    config = tiny_config(steps=8, checkpoint_every=3)
+    train(config, dataset, tmp_path / "whole", progress=False, data=data)
+
+    def interrupt(step, loss):
+        if step == 5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(config, dataset, tmp_path / "cut", progress=False, data=data, on_step=interrupt)
+    cut = _state(tmp_path / "cut" / "last.pt")
+    assert cut["step"] == 3 and len(cut["losses"]) == 3  # the last checkpoint, intact
+    load_policy(tmp_path / "cut" / "last.pt", config)
+    assert not list((tmp_path / "cut").glob(".*tmp*"))
+    with pytest.raises(ConfigError, match=r"last\.pt exists: pass --resume"):
+        train(config, dataset, tmp_path / "cut", progress=False, data=data)
+    train(config, dataset, tmp_path / "cut", resume=True, progress=False, data=data)
+    whole, resumed = _state(tmp_path / "whole" / "last.pt"), _state(tmp_path / "cut" / "last.pt")
+    assert resumed["step"] == whole["step"] == 8
+    assert resumed["losses"] == whole["losses"]
+    for key, value in whole["state_dict"].items():
+        assert torch.equal(value, resumed["state_dict"][key]), key
+    a, b = _state(tmp_path / "whole" / "policy.pt"), _state(tmp_path / "cut" / "policy.pt")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_resuming_under_another_config_is_refused(tmp_path, sample_data):
+    dataset, data = sample_data
+    train(tiny_config(steps=2), dataset, tmp_path, progress=False, data=data)
+    with pytest.raises(ConfigError, match=r"was trained with train\.lr = 0\.003, not 0\.01"):
+        train(tiny_config(steps=4, lr=0.01), dataset, tmp_path, resume=True,
+              progress=False, data=data)
+
+
+def test_the_command_line_writes_loadable_checkpoints(tmp_path, capsys):
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(yaml.safe_dump(tiny_config().to_dict()))
+    out = tmp_path / "run"
+    assert cli("train", "--dataset", SAMPLE, "--config", cfg, "--out", out, "--steps", 3,
+               "--seed", 1, "--json") == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["step"] == 3 and summary["seed"] == 1 and summary["policy_seed"] == 1
+    assert summary["held_out_episodes"] == [7] and summary["train_episodes"] == list(range(7))
+    config = tiny_config()
+    import dataclasses
+
+    config = dataclasses.replace(config, policy=dataclasses.replace(config.policy, seed=1))
+    policy = load_policy(out / "policy.pt", config)
+    # The held-out error in the summary is the saved policy's own.
+    dataset = PolicyDataset(SAMPLE)
+    held = offline_error(policy, prepare_data(policy, dataset, [7], config))
+    assert held["l1"] == pytest.approx(summary["held_out"]["l1"], rel=1e-6)
+    assert cli("train", "--dataset", SAMPLE, "--config", cfg, "--out", out, "--steps", 3,
+               "--seed", 1, "--resume", "--json") == 0  # nothing left to run: same result
+    assert json.loads(capsys.readouterr().out)["step"] == 3
+
+
+def test_a_dataset_whose_dims_do_not_match_the_config(tmp_path, capsys):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text((CONFIGS / "compact.yaml").read_text() + "policy:\n  state_dim: 8\n")
+    _expect_error(capsys, ["train", "--dataset", SAMPLE, "--config", cfg, "--out",
+                           tmp_path / "o"],
+                  "sample/meta/info.json: the state columns state.eef_position, "
+                  "state.eef_quaternion, state.gripper_width, state.wrench give 14 elements "
+                  f"(mapping spinal_arm7_pick_place.yaml), but {cfg} field 'policy.state_dim' "
+                  "is 8", tmp_path / "o")
+    cfg.write_text((CONFIGS / "compact.yaml").read_text().replace("d_out: 7", "d_out: 6"))
+    _expect_error(capsys, ["train", "--dataset", SAMPLE, "--config", cfg, "--out",
+                           tmp_path / "o"],
+                  "the action columns action.delta_eef_position, action.delta_eef_rotation, "
+                  f"action.gripper_close give 7 elements (mapping spinal_arm7_pick_place.yaml), "
+                  f"but {cfg} field 'network.d_out' is 6", tmp_path / "o")
+
+
+def test_a_bad_train_field_names_it(tmp_path, capsys):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text((CONFIGS / "compact.yaml").read_text() + "train:\n  batch_size: 0\n")
+    _expect_error(capsys, ["train", "--dataset", SAMPLE, "--config", cfg, "--out",
+                           tmp_path / "o"],
+                  f"{cfg}: train.batch_size must be in [1, 65536], not 0", tmp_path / "o")
