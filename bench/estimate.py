@@ -41,6 +41,8 @@ CALIBRATION_POINTS = [
     (32, 64, 1, 64, 7, 8, False, 4),
     (24, 48, 2, 48, 7, 4, True, 4),
     (48, 96, 2, 96, 7, 4, True, 8),
+    (20, 40, 1, 40, 5, 2, True, 6),
+    (16, 32, 2, 32, 4, 8, False, 3),
 ]
 
 
@@ -53,6 +55,7 @@ def point_hw(point) -> HardwareParams:
 
 
 def calibrate(cache: Path) -> dict:
+    digest = resources.generator_digest()
     points = []
     for point in CALIBRATION_POINTS:
         hw = point_hw(point)
@@ -62,11 +65,13 @@ def calibrate(cache: Path) -> dict:
         points.append({"point": list(point), "features": resources.features(hw),
                        "synthesis": {f: {"blocks": s["blocks"], "total": s["total"]}
                                      for f, s in synth.items()}})
-    data = {"tool": tool_versions()["yosys"],
+    data = {"tool": tool_versions()["yosys"], "generator_sha256": digest,
             "note": "written by bench/estimate.py --calibrate; point = (d_in, hidden, "
                     "blocks, integrator, d_out, timesteps, residual, columns), untrained "
                     "network (seed 0), default numerics",
             "coefficients": resources.fit(points), "points": points}
+    if resources.generator_digest() != digest:
+        raise SystemExit("the generator's sources changed during the calibration; run it again")
     out = resources.CALIBRATION_FILE
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.tmp")

@@ -9,12 +9,15 @@ ROMs Yosys maps to logic; memories per weight bit and per buffer bit. The coeffi
 fitted per family and block (least squares, non-negative) on full Yosys syntheses of a
 spread of small designs (``bench/estimate.py --calibrate`` writes
 ``configs/resources/calibration.json``, with the points, the measured counts and the tool
-version). ``tests/test_resources.py`` holds the model within +-10 % of synthesis on designs
-that were not in the calibration set.
+version, and the digest of the generator's sources it was fitted on: ``predict`` says
+whether the generator changed since). ``tests/test_resources.py`` holds the model within
++-10 % of synthesis on designs left out of the fit, ``tests/test_estimate.py`` on a live
+synthesis of a design that is not a calibration point.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -24,7 +27,8 @@ import numpy as np
 from .errors import SpinalError
 from .params import HardwareParams
 
-__all__ = ["CALIBRATION_FILE", "FITTED", "features", "fit", "load_calibration", "predict"]
+__all__ = ["CALIBRATION_FILE", "FITTED", "features", "fit", "generator_digest",
+           "load_calibration", "predict"]
 
 ROOT = Path(__file__).resolve().parents[1]
 CALIBRATION_FILE = ROOT / "configs" / "resources" / "calibration.json"
@@ -62,6 +66,19 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
                     "rom_bit": rom_bits + gain_rows * num.gain_bits},
         "memories": {"weight_bit": hw.weight_bits_total, "buffer_bit": buffer_bits},
     }
+
+
+#: The generator's sources: a calibration is current while their digest is unchanged.
+GENERATOR_SOURCES = ("core.py", "pe_array.py", "neuron.py", "spike_detect.py", "gain.py",
+                     "params.py", "generate.py")
+
+
+def generator_digest() -> str:
+    """sha256 of :data:`GENERATOR_SOURCES` (recorded in the calibration file)."""
+    h = hashlib.sha256()
+    for name in GENERATOR_SOURCES:
+        h.update(name.encode() + b"\0" + (Path(__file__).parent / name).read_bytes())
+    return h.hexdigest()
 
 
 def _nnls(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -102,9 +119,10 @@ def fit(points: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def load_calibration(path: str | Path = CALIBRATION_FILE) -> dict[str, Any]:
-    """The calibration file: ``tool``, ``points`` and ``coefficients``."""
-    path = Path(path)
+def load_calibration(path: str | Path | None = None) -> dict[str, Any]:
+    """The calibration file (default :data:`CALIBRATION_FILE`): ``tool``, ``points`` and
+    ``coefficients``."""
+    path = Path(path) if path is not None else CALIBRATION_FILE
     try:
         data = json.loads(path.read_text())
     except OSError as err:
@@ -125,6 +143,11 @@ def predict(hw: HardwareParams, family: str, calibration: dict[str, Any] | None 
     Returns a dict shaped like the synthesis tally, plus ``model`` (the calibration's tool
     and point count) so that a report can say where the numbers come from.
     """
+    dataflow = getattr(hw.array, "dataflow", "broadcast")
+    if dataflow != "broadcast":
+        raise CalibrationError(f"array.dataflow {dataflow!r}: the resource model is "
+                               "calibrated on the broadcast dataflow only (synthesise it with "
+                               "`spinal-hw estimate`)")
     cal = calibration or load_calibration()
     coefs = cal["coefficients"].get(family)
     if coefs is None:
@@ -137,4 +160,6 @@ def predict(hw: HardwareParams, family: str, calibration: dict[str, Any] | None 
                                   1) for r in FITTED}
     total = {r: round(sum(b[r] for b in blocks.values()), 1) for r in FITTED}
     return {"total": total, "blocks": blocks,
-            "model": {"tool": cal["tool"], "points": len(cal["points"])}}
+            "model": {"tool": cal["tool"], "points": len(cal["points"]),
+                      "calibrated_on_this_generator":
+                          cal.get("generator_sha256") == generator_digest()}}

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from .config import ArrayConfig, Config
-from .cycle_model import active_rows, expected_counters, layer_cycles
+from .cycle_model import expected_counters, issue_cycles, layer_cycles
 from .energy import energy_per_inference
 from .errors import InputError, SpinalError
 from .params import HardwareParams
@@ -131,15 +131,18 @@ def _fits(point: dict[str, Any], dev: dict[str, Any] | None, family: str
 
 
 def _lower_bound(artifact, array: ArrayConfig, act) -> dict[str, int]:
-    """Cycles with one tile per layer (columns = the widest layer), split into the weight
-    rows streamed (memory bandwidth) and everything else (compute pipeline)."""
+    """Cycles with one tile per layer (columns = the widest layer) for the busiest vector,
+    split into the cycles that issue weight rows (memory bandwidth: one row per read port
+    and cycle) and everything else (compute pipeline)."""
     widest = max(q.n_out for q in artifact.layers)
     hw = HardwareParams.from_artifact(artifact, dataclasses.replace(array, columns=widest))
     rows = total = 0
     for layer in hw.layers:
-        active = int(np.max(act.layers[layer.index].active_inputs))
-        rows += active_rows(layer, active) * layer.tiles
-        total += layer_cycles(hw, layer, active)
+        lay = act.layers[layer.index]
+        k = int(np.argmax(lay.active_inputs))
+        active, nonzero = int(lay.active_inputs[k]), lay.nonzero_inputs[k]
+        rows += issue_cycles(hw, layer, active, nonzero) * layer.tiles
+        total += layer_cycles(hw, layer, active, nonzero)
     return {"cycles": total, "weight_rows": rows, "pipeline": total - rows, "columns": widest}
 
 
