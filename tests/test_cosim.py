@@ -158,3 +158,11 @@ def test_reflex_latency_is_the_recorded_response_plus_the_accelerator():
     still = [{**r, **{f"rtl.{n}": float(zero[k]) for k, n in enumerate(names)}} for r in rows]
     out = _reflex(dataset, [ep], still, clock=20.0)
     assert out["reflex_latency_ms"] is None and out["reflex_missed"] == 1
+
+
+def test_a_missing_video(tmp_path, capsys):
+    root = copy_dataset(tmp_path)  # meta and parquet only: the episode's mp4 is absent
+    _expect_error(capsys, ["cosim", "--dataset", root, "--backend", "golden",
+                           "--out", tmp_path / "o"],
+                  "episode_000000.mp4: cannot decode video for camera 'video.ego_view'",
+                  tmp_path / "o")
