@@ -55,12 +55,17 @@ rtl: setup
 	  -o $(RTL_WORK)/artifact > /dev/null
 	$(BIN)/spinal-hw generate --artifact $(RTL_WORK)/artifact -o rtl/compact
 
-# The default policy of `spinal-hw cosim`: cortex, Q-Former and cerebellum initialised from
-# policy.seed, the spinal SNN fitted to the synthetic teacher task (trained-like firing
-# rates). Replaced by a behaviour-cloned checkpoint once `spinal-hw train` lands.
+# The default policy of `spinal-hw cosim`: behaviour-cloned on the shipped sample (Q-Former,
+# cerebellum and spinal SNN end to end, cortex backbone frozen), quantisation-aware, seed 0;
+# episodes 6 and 7 held out. About 8 minutes on 2 cores. $(TRAIN_OUT) keeps last.pt (resume
+# with --resume) and metrics.json; the policy is copied into place only once complete.
+TRAIN_OUT := build/train/default
 policy: setup
-	$(BIN)/spinal-hw init --config $(CONFIG) --policy --seed 0 --teacher-steps 600 \
-	  -o policies/compact.pt
+	rm -rf $(TRAIN_OUT)
+	$(BIN)/spinal-hw train --dataset data/sample --config $(CONFIG) --out $(TRAIN_OUT) \
+	  --steps 3000 --seed 0 --qat
+	cp $(TRAIN_OUT)/policy.pt policies/.compact.pt.tmp
+	mv policies/.compact.pt.tmp policies/compact.pt
 
 # The committed sample recording (data/sample): MuJoCo, offscreen rendering on the CPU
 # (osmesa), 8 episodes of seed 0, about 20 s. tests/test_recorder.py holds it to the recorder.
