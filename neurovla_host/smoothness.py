@@ -122,12 +122,12 @@ def format_report(report: dict[str, Any]) -> str:
     lines = [f"episodes {report['episodes']}, {report['steps']} control steps at "
              f"{report['control_hz']:g} Hz; mean absolute commanded acceleration (per s^2) and "
              f"jerk (per s^3)",
-             f"{'channel':<22}{'':<12}{'with':>12}{'without':>12}{'change':>9}{'recorded':>12}"]
+             f"{'channel':<22}{'':<12}{'with':>12}{'without':>12}{'change':>11}{'recorded':>12}"]
     for name in report["channels"]:
         for key, unit in (("acceleration", "accel"), ("jerk", "jerk")):
             change = report[f"{key}_change_pct"][name]
             lines.append(f"{name:<22}{unit:<12}{report['with_cerebellum'][name][key]:>12.4g}"
                          f"{report['without_cerebellum'][name][key]:>12.4g}"
-                         f"{'n/a' if change is None else f'{change:+.1f} %':>9}"
+                         f"{'n/a' if change is None else f'{change:+.1f} %':>11}"
                          f"{report['recorded'][name][key]:>12.4g}")
     return "\n".join(lines)
