@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from spinal_hw.config import read_yaml
-from spinal_hw.errors import ConfigError, DatasetError
+from spinal_hw.errors import ConfigError, DatasetError, InputError
 
 __all__ = [
     "MAPPINGS_DIR",
@@ -46,6 +46,7 @@ __all__ = [
     "LeRobotDataset",
     "PolicyDataset",
     "PolicyEpisode",
+    "check_dataset_dims",
     "load_mapping",
     "match_mapping",
     "quat_wxyz_to_axis_angle",
@@ -689,3 +690,18 @@ class PolicyDataset:
 
 def _element_names(channels: Sequence[ChannelSpec]) -> list[str]:
     return [f"{c.name}[{i}]" if c.size > 1 else c.name for c in channels for i in range(c.size)]
+
+
+def check_dataset_dims(dataset: PolicyDataset, config, config_source: str) -> None:
+    """Raise :class:`InputError` naming the dataset's columns and the config field when the
+    mapping's state or action width differs from the config's."""
+    mapping = dataset.mapping
+    for what, channels, width, key in (
+            ("state", mapping.state, config.policy.state_dim, "policy.state_dim"),
+            ("action", mapping.action, config.network.d_out, "network.d_out")):
+        have = sum(c.size for c in channels)
+        if have != width:
+            columns = ", ".join(c.column for c in channels)
+            raise InputError(f"{dataset.dataset.info_path}: the {what} columns {columns} "
+                             f"give {have} elements (mapping {Path(mapping.source).name}), "
+                             f"but {config_source} field '{key}' is {width}")

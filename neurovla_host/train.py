@@ -47,34 +47,19 @@ import torch
 from torch import Tensor
 
 from spinal_hw.config import Config, config_from_dict
-from spinal_hw.errors import CheckpointError, ConfigError, DatasetError, InputError
+from spinal_hw.errors import CheckpointError, ConfigError, DatasetError
 
 from .cosim import DatasetWriteBack, load_episodes
-from .lerobot import PolicyDataset
+from .lerobot import PolicyDataset, check_dataset_dims
 from .policy import NeuroVLAPolicy, build_policy
 
-__all__ = ["EpisodeData", "PolicyData", "check_dataset_dims", "offline_error", "predict",
+__all__ = ["EpisodeData", "PolicyData", "offline_error", "predict",
            "prepare_data", "train"]
 
 CHECKPOINT_FORMAT = "spinal-hw-train"
 CHECKPOINT_VERSION = 1
 #: Rows the frozen cortex and the evaluation run at once (bounded memory, same results).
 CHUNK = 256
-
-
-def check_dataset_dims(dataset: PolicyDataset, config: Config, config_source: str) -> None:
-    """Raise :class:`InputError` naming the dataset's columns and the config field when the
-    mapping's state or action width differs from the config's."""
-    mapping = dataset.mapping
-    for what, channels, width, field in (
-            ("state", mapping.state, config.policy.state_dim, "policy.state_dim"),
-            ("action", mapping.action, config.network.d_out, "network.d_out")):
-        have = sum(c.size for c in channels)
-        if have != width:
-            columns = ", ".join(c.column for c in channels)
-            raise InputError(f"{dataset.dataset.info_path}: the {what} columns {columns} "
-                             f"give {have} elements (mapping {Path(mapping.source).name}), "
-                             f"but {config_source} field '{field}' is {width}")
 
 
 @dataclass

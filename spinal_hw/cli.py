@@ -325,21 +325,14 @@ def _episode_list(text: str | None, available: list[int], source: str) -> list[i
 
 def _cmd_cosim(args: argparse.Namespace) -> int:
     from neurovla_host.cosim import cosimulate, plot_cosim, write_outputs
-    from neurovla_host.lerobot import PolicyDataset
+    from neurovla_host.lerobot import PolicyDataset, check_dataset_dims
     from neurovla_host.policy import load_policy
     from quantize.artifact import load_artifact
     from quantize.golden import GoldenModel
 
     config = load_config(args.config)
     dataset = PolicyDataset(args.dataset, args.mapping)
-    source = dataset.mapping.source
-    if dataset.state_dim != config.policy.state_dim:
-        raise InputError(f"{source}: the mapping gives a {dataset.state_dim}-element state, "
-                         f"but {args.config} field 'policy.state_dim' is "
-                         f"{config.policy.state_dim}")
-    if dataset.action_dim != config.network.d_out:
-        raise InputError(f"{source}: the mapping gives a {dataset.action_dim}-element action, "
-                         f"but {args.config} field 'network.d_out' is {config.network.d_out}")
+    check_dataset_dims(dataset, config, str(args.config))
     episodes = _episode_list(args.episodes, [e.index for e in dataset.dataset.episodes],
                              str(dataset.dataset.root))
     policy = load_policy(args.policy, config)
@@ -394,8 +387,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
 
 def _policy_dataset(args: argparse.Namespace, config):
     """The dataset of ``--dataset``/``--mapping``, its widths checked against ``config``."""
-    from neurovla_host.lerobot import PolicyDataset
-    from neurovla_host.train import check_dataset_dims
+    from neurovla_host.lerobot import PolicyDataset, check_dataset_dims
 
     dataset = PolicyDataset(args.dataset, args.mapping)
     check_dataset_dims(dataset, config, str(args.config))

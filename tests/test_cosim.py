@@ -96,8 +96,10 @@ def test_a_config_whose_state_does_not_match_the_mapping(tmp_path, capsys):
     cfg.write_text((CONFIGS / "compact.yaml").read_text() + "policy:\n  state_dim: 8\n")
     _expect_error(capsys, ["cosim", "--dataset", DATA, "--config", cfg, "--out",
                            tmp_path / "o"],
-                  "neurovla_sim_pick_place.yaml: the mapping gives a 14-element state, but "
-                  f"{cfg} field 'policy.state_dim' is 8", tmp_path / "o")
+                  "neurovla_sim_pick_place/meta/info.json: the state columns state.eef_position, "
+                  "state.eef_quaternion, state.gripper_width, state.wrench give 14 elements "
+                  f"(mapping neurovla_sim_pick_place.yaml), but {cfg} field 'policy.state_dim' "
+                  "is 8", tmp_path / "o")
 
 
 def test_a_policy_of_another_size_names_the_key(tmp_path, capsys):
