@@ -112,7 +112,10 @@ def fit(points: list[dict[str, Any]]) -> dict[str, Any]:
             for resource in FITTED:
                 b = np.array([p["synthesis"][fam]["blocks"][block][resource] for p in rows],
                              float)
-                x = _nnls(a, b) if b.any() else np.zeros(len(names))
+                # Relative errors count: each design's rows are weighted by 1 / its total.
+                w = 1.0 / np.array([max(p["synthesis"][fam]["total"][resource], 1)
+                                    for p in rows], float)
+                x = (_nnls(a * w[:, None], b * w) if b.any() else np.zeros(len(names)))
                 coefs[resource] = {n: float(v) for n, v in zip(names, x, strict=True)}
             blocks[block] = coefs
         out[fam] = blocks
@@ -148,6 +151,9 @@ def predict(hw: HardwareParams, family: str, calibration: dict[str, Any] | None 
         raise CalibrationError(f"array.dataflow {dataflow!r}: the resource model is "
                                "calibrated on the broadcast dataflow only (synthesise it with "
                                "`spinal-hw estimate`)")
+    if getattr(hw, "external_weights", False):
+        raise CalibrationError("array.weight_budget_kbit: the resource model is calibrated on "
+                               "on-chip weights only (synthesise it with `spinal-hw estimate`)")
     cal = calibration or load_calibration()
     coefs = cal["coefficients"].get(family)
     if coefs is None:
