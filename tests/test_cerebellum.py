@@ -149,3 +149,12 @@ def test_write_back_pairs_scale_and_short_history():
     with pytest.raises(InputError, match="at least one pass"):
         refine(GRU_GatedFiLModulator(**SMALL), lambda x: x, torch.zeros(1, 2, 12),
                torch.zeros(1, 3, 5), passes=0)
+
+
+def test_an_upstream_shaped_state_dict_loads_strictly():
+    saved = GRU_GatedFiLModulator(seed=1).state_dict()
+    fresh = GRU_GatedFiLModulator(seed=2)
+    fresh.load_state_dict(saved, strict=True)
+    tokens, history = torch.randn(2, 4, 768), torch.randn(2, 16, 8)
+    torch.testing.assert_close(fresh(tokens, history),
+                               GRU_GatedFiLModulator(seed=1)(tokens, history))
