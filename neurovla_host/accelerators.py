@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quantize.artifact import Artifact
-from quantize.backends import run_backend
+from quantize.backends import run_backend, run_float_model
 from quantize.golden import GoldenModel
 from spinal_hw.config import ArrayConfig
 from spinal_hw.errors import InputError
@@ -101,22 +101,12 @@ class _Float(Accelerator):
 
     def __init__(self, artifact: Artifact):
         super().__init__(artifact)
-        import torch
-
-        self._torch = torch
         self.model = artifact.load_float_model().double().eval()
-        self.scale = artifact.integrator.scale
-        self.bits = artifact.config.numerics.membrane_bits
 
     def infer(self, latents: np.ndarray) -> Inference:
-        from quantize.fixed import round_half_up, saturate
-
-        with self._torch.no_grad():
-            trace = self.model.trace(self._torch.from_numpy(np.asarray(latents, np.float64)))
-        actions = trace.actions.numpy()
-        actions_int, _ = saturate(round_half_up(actions / self.scale), self.bits)
-        spikes = np.stack([s.numpy().sum(-1) for s in trace.spk], axis=1).astype(np.int64)
-        return Inference(actions, actions_int, spikes)
+        r = run_float_model(self.model, self.artifact, latents)
+        return Inference(r["actions"], r["actions_int"], r["spike_counts"],
+                         input_clipped=int(r["input_clipped"]))
 
 
 class _Golden(Accelerator):
@@ -181,8 +171,6 @@ def make_accelerator(name: str, artifact: Artifact, *, array: ArrayConfig | None
     :class:`sim.session.RTLSession` (icarus and verilator only).
     """
     if name == "float":
-        if artifact.config.network.persistent_state:
-            return _Numerical(artifact, name)
         return _Float(artifact)
     if name == "emulation":
         return _Numerical(artifact, name)

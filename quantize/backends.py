@@ -30,7 +30,7 @@ from .emulate import EmulatedSpinalSNN
 from .fixed import round_half_up, saturate
 from .golden import GoldenModel, GoldenResult
 
-__all__ = ["BACKENDS", "golden_to_result", "run_backend"]
+__all__ = ["BACKENDS", "golden_to_result", "run_backend", "run_float_model"]
 
 Result = dict[str, np.ndarray]
 
@@ -101,9 +101,14 @@ def _emulation(artifact: Artifact, latents: np.ndarray) -> Result:
     }
 
 
-@torch.no_grad()
 def _float(artifact: Artifact, latents: np.ndarray) -> Result:
-    model = artifact.load_float_model().double()
+    return run_float_model(artifact.load_float_model().double(), artifact, latents)
+
+
+@torch.no_grad()
+def run_float_model(model, artifact: Artifact, latents: np.ndarray) -> Result:
+    """The ``float`` backend's result for an already loaded float64 ``model`` of
+    ``artifact`` (a caller running many batches loads it once)."""
     x = torch.from_numpy(np.asarray(latents, dtype=np.float64))
     if artifact.config.network.persistent_state:
         traces = [model.trace(x[n:n + 1]) for n in range(len(x))]
