@@ -31,6 +31,8 @@ from spinal_hw.cycle_model import expected_counters, performance, read_ports
 from spinal_hw.params import HardwareParams
 
 ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "configs" / "compact.yaml"
+LIBERO = ROOT / "configs" / "neurovla_libero.yaml"
 PAPER_MS = 2.19
 
 
@@ -40,7 +42,9 @@ EXTERNAL = {"weight_budget_kbit": 4860, "external_latency": 8, "buses": [64, 256
             "columns": [64, 128]}
 
 
-def external_points(config_path: Path, vectors: int) -> list[dict]:
+def activity(config_path: Path, vectors: int):
+    """``(config, artifact, xq, ref, active, nonzero)``: the upstream-initialised network of
+    a config quantised, and the golden model's activity on synthetic vectors."""
     config = load_config(config_path)
     net = config.network
     artifact = quantize_model(build_model(net, 0), config,
@@ -50,6 +54,11 @@ def external_points(config_path: Path, vectors: int) -> list[dict]:
     ref = golden(xq)
     active = np.stack([r.active_inputs for r in ref.layers], axis=1)
     nonzero = np.stack([r.nonzero_inputs for r in ref.layers], axis=1)
+    return config, artifact, xq, ref, active, nonzero
+
+
+def external_points(config_path: Path, act) -> list[dict]:
+    config, artifact, _, _, active, nonzero = act
     rows = []
     for c in EXTERNAL["columns"]:
         for bus in EXTERNAL["buses"]:
@@ -65,16 +74,8 @@ def external_points(config_path: Path, vectors: int) -> list[dict]:
     return rows
 
 
-def design_point(config_path: Path, columns: list[int], vectors: int) -> list[dict]:
-    config = load_config(config_path)
-    net = config.network
-    model = build_model(net, 0)
-    artifact = quantize_model(model, config, synthetic_latents(64, net.timesteps, net.d_in, 0))
-    golden = GoldenModel(artifact)
-    xq, _ = golden.quantize_input(synthetic_latents(vectors, net.timesteps, net.d_in, 1))
-    ref = golden(xq)
-    active = np.stack([r.active_inputs for r in ref.layers], axis=1)
-    nonzero = np.stack([r.nonzero_inputs for r in ref.layers], axis=1)
+def design_point(config_path: Path, columns: list[int], act) -> list[dict]:
+    config, artifact, _, ref, active, nonzero = act
     rows = []
     for dataflow in DATAFLOWS:
         for c in columns:
@@ -86,7 +87,7 @@ def design_point(config_path: Path, columns: list[int], vectors: int) -> list[di
                          "below_paper_2_19_ms": perf["latency_ms_at_clock"] < PAPER_MS,
                          "spike_rate": [float(r.spk.mean()) for r in ref.layers
                                         if r.spk is not None]})
-    return rows, artifact, xq, ref
+    return rows
 
 
 def cosim_speed(artifact, xq, ref) -> dict:
@@ -117,15 +118,16 @@ def main() -> None:
                         help="vectors of the timed Verilator co-simulation")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
-    compact, artifact, _, _ = design_point(CONFIG := ROOT / "configs" / "compact.yaml",
-                                              [8, 16, 32], args.vectors)
-    libero, *_ = design_point(ROOT / "configs" / "neurovla_libero.yaml",
-                              [64, 128, 256, 512], min(args.vectors, 32))
+    compact_act = activity(CONFIG, args.vectors)
+    libero_act = activity(LIBERO, min(args.vectors, 32))
+    compact = design_point(CONFIG, [8, 16, 32], compact_act)
+    libero = design_point(LIBERO, [64, 128, 256, 512], libero_act)
+    artifact = compact_act[1]
     golden = GoldenModel(artifact)
     net = artifact.config.network
     xq_c, _ = golden.quantize_input(synthetic_latents(args.cosim_vectors, net.timesteps,
                                                       net.d_in, 2))
-    external = external_points(ROOT / "configs" / "neurovla_libero.yaml", min(args.vectors, 32))
+    external = external_points(LIBERO, libero_act)
     record = {"benchmark": "accelerator", "compact": compact, "neurovla_libero": libero,
               "neurovla_libero_external_weights": external,
               "external_assumptions": EXTERNAL,
