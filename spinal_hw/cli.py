@@ -506,6 +506,19 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0 if result["bit_exact"] else 1
 
 
+def _policy_replay_args(p: argparse.ArgumentParser) -> None:
+    """The options of every command that replays recorded episodes through a policy."""
+    p.add_argument("--policy", default=str(DEFAULT_POLICY),
+                   help="policy checkpoint (default: policies/compact.pt)")
+    p.add_argument("--dataset", default=str(DEFAULT_DATASET),
+                   help="LeRobot v2.1 dataset (default: the shipped sample, data/sample)")
+    p.add_argument("--config", default=str(DEFAULT_CONFIG),
+                   help="YAML config (default: configs/compact.yaml)")
+    p.add_argument("--episodes", default=None, help="comma-separated episodes (default: all)")
+    p.add_argument("--mapping", default=None,
+                   help="dataset mapping YAML (default: picked from meta/info.json)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="spinal-hw",
@@ -654,18 +667,10 @@ def build_parser() -> argparse.ArgumentParser:
                                    "steps.csv, summary.json and figures to --out. Exit status "
                                    "0 when every step is bit-exact, 1 when not, 2 on bad "
                                    "input or a simulator that died (the steps done are kept).")
-    p.add_argument("--dataset", default=str(DEFAULT_DATASET),
-                   help="LeRobot v2.1 dataset (default: the shipped sample, data/sample)")
-    p.add_argument("--episodes", default=None, help="comma-separated episodes (default: all)")
-    p.add_argument("--policy", default=str(DEFAULT_POLICY),
-                   help="policy checkpoint (default: policies/compact.pt)")
-    p.add_argument("--config", default=str(DEFAULT_CONFIG),
-                   help="YAML config (default: configs/compact.yaml)")
+    _policy_replay_args(p)
     p.add_argument("--artifact", default=None,
                    help="quantised artifact to use (default: quantise the policy's spinal SNN, "
                         "calibrated on its own latents on these episodes)")
-    p.add_argument("--mapping", default=None,
-                   help="dataset mapping YAML (default: picked from meta/info.json)")
     p.add_argument("--backend", default="verilator",
                    choices=["float", "emulation", "golden", *RTL_BACKEND_NAMES])
     p.add_argument("--max-steps", type=int, default=None, help="steps per episode at most")
@@ -721,17 +726,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "of its continuous action channels with the cerebellum and "
                                    "without it (tokens straight to the spinal SNN, one pass), "
                                    "beside the recorded expert's.")
-    p.add_argument("--policy", default=str(DEFAULT_POLICY),
-                   help="policy checkpoint (default: policies/compact.pt)")
-    p.add_argument("--dataset", default=str(DEFAULT_DATASET),
-                   help="LeRobot v2.1 dataset (default: the shipped sample, data/sample)")
-    p.add_argument("--config", default=str(DEFAULT_CONFIG),
-                   help="YAML config (default: configs/compact.yaml)")
-    p.add_argument("--episodes", default=None, help="comma-separated episodes (default: all)")
+    _policy_replay_args(p)
     p.add_argument("--channels", default=None,
                    help="comma-separated action channels (default: the q99-normalised ones)")
-    p.add_argument("--mapping", default=None,
-                   help="dataset mapping YAML (default: picked from meta/info.json)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_smoothness)
 
@@ -741,15 +738,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "passes on evenly spread steps (numerics.calib_sequences in "
                                    "all), the calibration `spinal-hw cosim` uses; for "
                                    "`spinal-hw quantize --calib`.")
-    p.add_argument("--policy", default=str(DEFAULT_POLICY),
-                   help="policy checkpoint (default: policies/compact.pt)")
-    p.add_argument("--dataset", default=str(DEFAULT_DATASET),
-                   help="LeRobot v2.1 dataset (default: the shipped sample, data/sample)")
-    p.add_argument("--config", default=str(DEFAULT_CONFIG),
-                   help="YAML config (default: configs/compact.yaml)")
-    p.add_argument("--episodes", default=None, help="comma-separated episodes (default: all)")
-    p.add_argument("--mapping", default=None,
-                   help="dataset mapping YAML (default: picked from meta/info.json)")
+    _policy_replay_args(p)
     p.add_argument("-o", "--output", required=True, help="latents .npy to write")
     p.set_defaults(func=_cmd_policy_latents)
 
