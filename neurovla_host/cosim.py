@@ -41,7 +41,7 @@ from .policy import NeuroVLAPolicy
 from .runtime import PolicyRuntime, StepRecord
 
 __all__ = ["DatasetWriteBack", "RecordedEpisode", "calibrate", "cosimulate", "load_episodes",
-           "plot_cosim", "write_outputs"]
+           "plot_cosim", "recorded_histories", "write_outputs"]
 
 
 class DatasetWriteBack:
@@ -83,6 +83,12 @@ def load_episodes(dataset: PolicyDataset, episodes: Sequence[int], policy: Neuro
             for e in episodes]
 
 
+def recorded_histories(states, steps: np.ndarray, length: int):
+    """``[n, length, d_state]`` histories of recorded ``states`` ending at ``steps``, oldest
+    first, the first state repeated before the episode starts (the runtime's rule)."""
+    return states[np.clip(steps[:, None] + np.arange(-length + 1, 1), 0, None)]
+
+
 @torch.no_grad()
 def calibrate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
               episodes: list[RecordedEpisode]) -> np.ndarray:
@@ -93,17 +99,14 @@ def calibrate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     write_back = DatasetWriteBack(dataset)
     latents = []
     for ep in episodes:
-        history_len = config.policy.history
         tokens = None
         for s in range(ep.steps):
             if s in ep.images:
                 tokens = policy.cortex(torch.from_numpy(ep.images[s])[None], [ep.data.task])
             if s % stride:
                 continue
-            lo = max(0, s - history_len + 1)
-            hist = ep.data.states[lo:s + 1]
-            hist = np.concatenate([np.repeat(hist[:1], history_len - len(hist), 0), hist])
-            refined = policy.act(tokens, torch.from_numpy(hist)[None], None, write_back)
+            hist = recorded_histories(ep.data.states, np.array([s]), config.policy.history)
+            refined = policy.act(tokens, torch.from_numpy(hist), None, write_back)
             latents += [t.numpy() for t in refined.tokens]
     return np.concatenate(latents).astype(np.float32)
 

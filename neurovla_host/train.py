@@ -49,7 +49,7 @@ from torch import Tensor
 from spinal_hw.config import Config, config_from_dict
 from spinal_hw.errors import CheckpointError, ConfigError, DatasetError
 
-from .cosim import DatasetWriteBack, load_episodes
+from .cosim import DatasetWriteBack, load_episodes, recorded_histories
 from .lerobot import PolicyDataset, check_dataset_dims
 from .policy import NeuroVLAPolicy, build_policy
 
@@ -117,8 +117,7 @@ class PolicyData:
 
     def histories(self, episode: EpisodeData, steps: np.ndarray) -> Tensor:
         """``[n, H, d_state]`` state histories at ``steps`` (oldest first, as the runtime)."""
-        offsets = np.arange(-self.history + 1, 1)
-        return episode.states[np.clip(steps[:, None] + offsets, 0, None)]
+        return recorded_histories(episode.states, steps, self.history)
 
     def chunks(self, episode: EpisodeData, steps: np.ndarray) -> Tensor:
         """``[n, K, d_out]`` recorded action chunks starting at ``steps``."""
