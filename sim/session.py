@@ -134,6 +134,9 @@ class RTLSession:
                         f"{self.simulator} session: request {request} got no answer within "
                         f"{self.timeout_s:g} s (log: {self._sim.log})") from None
                 continue
+            except OSError:
+                # A simulator killed mid-request may reset the socket instead of closing it.
+                raise self._died(f"died during request {request}") from None
             if not chunk:
                 raise self._died(f"closed the connection during request {request}")
             self._buffer += chunk
