@@ -31,27 +31,44 @@ from spinal_hw.params import HardwareParams
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: (d_in, hidden, blocks, integrator, d_out, timesteps, residual, columns): a spread of
-#: small designs. tests/test_resources.py checks the fit on other points.
+#: (d_in, hidden, blocks, integrator, d_out, timesteps, residual, columns, array): a spread
+#: of small designs; ``array`` overrides the array section (the row-parallel dataflow, the
+#: external weight port). tests/test_estimate.py checks the fit on a design outside it.
+RP = {"dataflow": "row_parallel"}
+
+
+def _ext(bus: int, latency: int) -> dict:
+    return {"weight_budget_kbit": 0, "external_bus_bits": bus, "external_latency": latency}
+
+
 CALIBRATION_POINTS = [
-    (16, 32, 1, 16, 4, 4, False, 2),
-    (16, 32, 1, 16, 4, 4, False, 6),
-    (32, 64, 2, 32, 7, 4, False, 8),
-    (24, 48, 1, 24, 7, 2, False, 4),
-    (32, 64, 1, 64, 7, 8, False, 4),
-    (24, 48, 2, 48, 7, 4, True, 4),
-    (48, 96, 2, 96, 7, 4, True, 8),
-    (20, 40, 1, 40, 5, 2, True, 6),
-    (16, 32, 2, 32, 4, 8, False, 3),
-    (64, 128, 2, 128, 7, 4, False, 2),
+    (16, 32, 1, 16, 4, 4, False, 2, {}),
+    (16, 32, 1, 16, 4, 4, False, 6, {}),
+    (32, 64, 2, 32, 7, 4, False, 8, {}),
+    (24, 48, 1, 24, 7, 2, False, 4, {}),
+    (32, 64, 1, 64, 7, 8, False, 4, {}),
+    (24, 48, 2, 48, 7, 4, True, 4, {}),
+    (48, 96, 2, 96, 7, 4, True, 8, {}),
+    (20, 40, 1, 40, 5, 2, True, 6, {}),
+    (16, 32, 2, 32, 4, 8, False, 3, {}),
+    (64, 128, 2, 128, 7, 4, False, 2, {}),
+    (16, 32, 1, 16, 4, 4, False, 4, RP),
+    (24, 48, 2, 48, 7, 4, True, 4, RP),
+    (32, 64, 1, 64, 7, 8, False, 2, RP),
+    (20, 40, 1, 40, 5, 2, True, 6, RP),
+    (32, 64, 2, 32, 7, 4, False, 8, RP),
+    (16, 32, 1, 16, 4, 4, False, 4, _ext(16, 4)),
+    (24, 48, 1, 24, 7, 2, False, 8, _ext(32, 8)),
+    (32, 64, 1, 64, 7, 8, False, 4, _ext(8, 2)),
+    (24, 48, 2, 48, 7, 4, True, 6, _ext(64, 16)),
 ]
 
 
 def point_hw(point) -> HardwareParams:
-    d_in, hidden, blocks, integrator, d_out, steps, residual, columns = point
+    d_in, hidden, blocks, integrator, d_out, steps, residual, columns, array = point
     net = NetworkConfig(d_in=d_in, hidden=hidden, blocks=blocks, integrator=integrator,
                         d_out=d_out, timesteps=steps, residual=residual, layer_norm=True)
-    config = Config(network=net, array=ArrayConfig(columns=columns))
+    config = Config(network=net, array=ArrayConfig(columns=columns, **array))
     return HardwareParams.from_artifact(untrained_artifact(config), config.array)
 
 
@@ -68,8 +85,8 @@ def calibrate(cache: Path) -> dict:
                                      for f, s in synth.items()}})
     data = {"tool": tool_versions()["yosys"], "generator_sha256": digest,
             "note": "written by bench/estimate.py --calibrate; point = (d_in, hidden, "
-                    "blocks, integrator, d_out, timesteps, residual, columns), untrained "
-                    "network (seed 0), default numerics",
+                    "blocks, integrator, d_out, timesteps, residual, columns, array "
+                    "overrides), untrained network (seed 0), default numerics",
             "coefficients": resources.fit(points), "points": points}
     if resources.generator_digest() != digest:
         raise SystemExit("the generator's sources changed during the calibration; run it again")
@@ -104,18 +121,27 @@ def time_estimate(cache: Path) -> dict:
 PAPER = {"latency_ms": 2.19, "lut": 51953, "ff": 27880, "bram": 169, "energy_uj": 870.0}
 
 
+#: The device of the paper-table row that streams the weights (the largest 7-series part in
+#: configs/devices.yaml) and the external port it is given: a full 128 x 8-bit row per beat.
+STREAM_DEVICE, STREAM_BUS_BITS = "xc7k325t", 1024
+
+
 def paper_comparison(vectors: int) -> dict:
     """The upstream network at 20 MHz against the paper's figures (REFERENCE section 1).
 
-    Two designs of the sweep: the smallest (fewest modelled LUTs) below the paper's 2.19 ms
-    and the fastest within its 51,953 LUTs, at the golden model's activity on synthetic
-    latents (slowest vector). Resources are the analytic model's (xilinx7; synthesising
-    the full design is out of reach of a benchmark run), energies the xilinx7 defaults.
+    Designs of the sweep over columns and both dataflows (:func:`spinal_hw.size.
+    candidate_arrays`), at the golden model's activity on synthetic latents (slowest
+    vector): the smallest (fewest modelled LUTs) below the paper's 2.19 ms and the fastest
+    within its 51,953 LUTs, both with the weights on chip (more than any 7-series part
+    holds), and the smallest below 2.19 ms that fits :data:`STREAM_DEVICE` with its weights
+    streamed through the external port. Resources are the analytic model's (xilinx7;
+    synthesising the full design is out of reach of a benchmark run), energies the xilinx7
+    defaults.
     """
     from neurovla_host.latents import synthetic_latents
-    from spinal_hw.config import load_config
+    from spinal_hw.config import DATAFLOWS, load_config
     from spinal_hw.estimate import device
-    from spinal_hw.size import BRAM_BITS, activity, candidate_columns, evaluate
+    from spinal_hw.size import BRAM_BITS, activity, candidate_arrays, evaluate
 
     config = load_config(ROOT / "configs" / "neurovla_libero.yaml")
     artifact = untrained_artifact(config)
@@ -123,11 +149,14 @@ def paper_comparison(vectors: int) -> dict:
     act = activity(artifact, "golden",
                    latents=synthetic_latents(vectors, net.timesteps, net.d_in, 1))
     cal = resources.load_calibration()
-    points = []
-    for c in candidate_columns(artifact):
-        hw = HardwareParams.from_artifact(artifact, dataclasses.replace(config.array,
-                                                                        columns=c))
-        points.append(evaluate(hw, act, "xilinx7", cal))
+    dev = device(STREAM_DEVICE)
+
+    def sweep(array, weights, dev=None):
+        return [evaluate(HardwareParams.from_artifact(artifact, a), act, "xilinx7", cal)
+                for a in candidate_arrays(artifact, array, DATAFLOWS, weights, dev,
+                                          "xilinx7")]
+
+    points = sweep(config.array, "on-chip")
     fast = [p for p in points if p["latency_ms"] < PAPER["latency_ms"]]
     small = [p for p in points if p["lut"] <= PAPER["lut"]]
     rows = {}
@@ -135,26 +164,35 @@ def paper_comparison(vectors: int) -> dict:
         rows["smallest below 2.19 ms"] = min(fast, key=lambda p: p["lut"])
     if small:
         rows["fastest within 51,953 LUTs"] = min(small, key=lambda p: p["latency_ms"])
-    dev = device("xc7k325t")
+    streamed = sweep(dataclasses.replace(config.array, external_bus_bits=STREAM_BUS_BITS),
+                     "external", dev)
+    fits = [p for p in streamed if p["latency_ms"] < PAPER["latency_ms"]
+            and all(p[k] <= dev[k] for k in ("lut", "ff", "bram", "dsp"))]
+    if fits:
+        rows[f"smallest below 2.19 ms on {STREAM_DEVICE.upper()}, weights streamed"] = \
+            min(fits, key=lambda p: p["lut"])
     return {"paper": PAPER, "rows": rows, "tool": cal["tool"],
             "activity": f"golden model, {vectors} synthetic latent sequences (seed 1), "
                         "slowest vector",
             "weight_bits": points[0]["weight_bits"],
-            "largest_7series_bram_bits": {"device": "xc7k325t",
+            "stream": {"device": STREAM_DEVICE, "external_bus_bits": STREAM_BUS_BITS,
+                       "external_latency": config.array.external_latency},
+            "largest_7series_bram_bits": {"device": STREAM_DEVICE,
                                           "bits": dev["bram"] * BRAM_BITS["xilinx7"]}}
 
 
 def paper_table(data: dict) -> str:
     """Markdown table of :func:`paper_comparison` (rendering only)."""
     p = data["paper"]
-    lines = ["| design | columns | latency | LUT | FF | BRAM (36 Kb) | DSP | energy |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- |",
-             f"| paper (FPGA, 20 MHz) | ? | {p['latency_ms']} ms | {p['lut']:,} | "
+    lines = ["| design | columns | dataflow | weights | latency | LUT | FF | BRAM (36 Kb) | "
+             "DSP | energy |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+             f"| paper (FPGA, 20 MHz) | ? | ? | ? | {p['latency_ms']} ms | {p['lut']:,} | "
              f"{p['ff']:,} | {p['bram']} | ? | {p['energy_uj'] / 1000:.2f} mJ |"]
     for name, r in data["rows"].items():
-        lines.append(f"| ours: {name} | {r['columns']} | {r['latency_ms']:.3f} ms | "
-                     f"{r['lut']:,.0f} | {r['ff']:,.0f} | {r['bram']:,.0f} | {r['dsp']:,.0f} | "
-                     f"{r['energy_uj'] / 1000:.3f} mJ |")
+        lines.append(f"| ours: {name} | {r['columns']} | {r['dataflow']} | {r['weights']} | "
+                     f"{r['latency_ms']:.3f} ms | {r['lut']:,.0f} | {r['ff']:,.0f} | "
+                     f"{r['bram']:,.0f} | {r['dsp']:,.0f} | {r['energy_uj'] / 1000:.3f} mJ |")
     return "\n".join(lines)
 
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from neurovla_host.recorder import DEFAULT_SAMPLE
 
-from .config import load_config
+from .config import DATAFLOWS, WEIGHT_PLACEMENTS, load_config
 from .errors import InputError, SpinalError
 
 __all__ = ["main"]
@@ -236,6 +236,7 @@ def _cmd_size(args: argparse.Namespace) -> int:
     from quantize.artifact import atomic_directory, load_artifact
     from quantize.golden import GoldenModel
     from quantize.quantizer import load_latents
+    from spinal_hw.config import ArrayConfig
     from spinal_hw.cycle_model import expected_counters
     from spinal_hw.estimate import device, untrained_artifact
     from spinal_hw.params import HardwareParams
@@ -258,15 +259,16 @@ def _cmd_size(args: argparse.Namespace) -> int:
     else:
         act = activity(artifact, "worst")
         described = "worst case (every input active, every neuron spiking)"
+    dataflows = tuple(d.strip() for d in args.dataflow.split(",") if d.strip())
     result = search(artifact, config, args.latency_budget_ms, family, dev, act,
-                    args.max_columns)
+                    args.max_columns, dataflows, args.weights)
     chosen = result["chosen"]
     result.update({"budget_ms": args.latency_budget_ms, "clock_mhz": config.array.clock_mhz,
                    "family": family, "device": dev, "activity": described})
     if args.sim != "none":
         from sim.backends import run_rtl
 
-        array = dataclasses.replace(config.array, columns=chosen["columns"])
+        array = ArrayConfig(**chosen["array"])
         hw = HardwareParams.from_artifact(artifact, array)
         golden = GoldenModel(artifact)
         xq, _ = golden.quantize_input(synthetic_latents(
@@ -289,7 +291,8 @@ def _cmd_size(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({k: v for k, v in result.items() if k != "points"}))
     else:
-        print(f"chosen: {chosen['columns']} columns ({chosen['pes']} PEs), "
+        print(f"chosen: {chosen['columns']} columns ({chosen['pes']} PEs, "
+              f"{chosen['dataflow']}, weights {chosen['weights']}), "
               f"{chosen['latency_ms']:.4g} ms <= {args.latency_budget_ms:g} ms, "
               f"{chosen['lut']:.0f} LUTs, {chosen['energy_uj']:.4g} uJ ({family}); "
               f"sweep and figure in {out}")
@@ -651,6 +654,11 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--spike-rate", type=float, default=None,
                        help="independent spike probability per neuron and step")
     p.add_argument("--max-columns", type=int, default=None)
+    p.add_argument("--dataflow", default=",".join(DATAFLOWS),
+                   help="dataflows to search, comma-separated (default: all)")
+    p.add_argument("--weights", default="auto", choices=WEIGHT_PLACEMENTS,
+                   help="weights on chip, through the external port, or on chip unless "
+                        "they exceed the device's block RAM (auto)")
     p.add_argument("--sim", default="verilator", choices=[*RTL_BACKEND_NAMES, "none"],
                    help="simulator that confirms the chosen point's cycles")
     p.add_argument("--confirm-vectors", type=int, default=4)

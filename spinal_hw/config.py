@@ -181,6 +181,9 @@ class NumericsConfig:
 
 #: Values of ``array.dataflow``.
 DATAFLOWS = ("broadcast", "row_parallel")
+#: Where ``spinal-hw size`` may put the weights: on chip, through the external port, or on
+#: chip unless they exceed the device's block RAM.
+WEIGHT_PLACEMENTS = ("auto", "on-chip", "external")
 
 
 @dataclass(frozen=True)

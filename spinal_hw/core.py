@@ -146,7 +146,7 @@ class SpinalAccelerator(wiring.Component):
 
     # -- hardware -------------------------------------------------------------------------
     def _external_feed(self, m, count, n_act, acc_active, k_first, par, tile_wrow, list_r, in_r,
-                       ybuf_r, in_lanes, cols, nonzero, ext_state):
+                       ybuf_r, in_lanes, nonzero, ext_state):
         """The ACC feed from the external weight port: requests one row every
         ``beats_per_row`` cycles, assembles each row from its beats, then fetches the
         operand of its input and feeds the array. Returns the weight-read pulse.
@@ -399,9 +399,11 @@ class SpinalAccelerator(wiring.Component):
         # Stage 0 addresses the lists with ``count``; stage 1 has the input index and
         # addresses the weights and operands; stage 2 feeds the array.
         issue = Signal()
-        v1, v2 = Signal(), Signal()
-        j_direct = Signal.like(n_act)
-        m.d.sync += [v1.eq(issue), v2.eq(v1), j_direct.eq(count)]
+        if not ext:
+            # The external feed (below) has its own request/response pipeline.
+            v1, v2 = Signal(), Signal()
+            j_direct = Signal.like(n_act)
+            m.d.sync += [v1.eq(issue), v2.eq(v1), j_direct.eq(count)]
         in_lanes = lanes(in_r.data, signed(ib), T)
         nonzero = []
         if row_par:
@@ -429,7 +431,7 @@ class SpinalAccelerator(wiring.Component):
             reads = Mux(k_first, v2, sum(r2[t] for t in range(T)))
         elif ext:
             reads = self._external_feed(m, count, n_act, acc_active, k_first, par, tile_wrow,
-                                        list_r, in_r, ybuf_r, in_lanes, cols, nonzero, ext_state)
+                                        list_r, in_r, ybuf_r, in_lanes, nonzero, ext_state)
         else:
             j1 = Signal(unsigned(idx_bits))
             for b in range(2):

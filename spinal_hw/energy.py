@@ -11,7 +11,8 @@ event              count per inference                                         s
 ``clock``          ``cycles`` x (PEs x ``clock_pj_per_pe_cycle``               counter
                    + ``control_pj_per_cycle``)
 ``accumulate``     ``accumulates`` (non-zero operand x neuron)                 counter
-``weight_read``    ``weight_reads`` x columns x weight bits                    counter
+``weight_read``    ``weight_reads`` x columns x weight bits (at                counter
+                   ``external_read_pj_per_bit`` through the external port)
 ``neuron_update``  tiles x columns x T per layer (every unit steps every row)  structure
 ``writeback``      neurons per layer (one buffer word or action each)          structure
 ``spike``          ``spike_counts`` summed over layers and steps               counter
@@ -40,8 +41,9 @@ ROOT = Path(__file__).resolve().parents[1]
 COEFFICIENT_DIR = ROOT / "configs" / "energy"
 
 #: Event coefficients every family file must give (pJ per event or per bit / cycle).
-EVENTS = ("accumulate_pj", "weight_read_pj_per_bit", "neuron_update_pj", "writeback_pj",
-          "spike_pj", "io_word_pj", "clock_pj_per_pe_cycle", "control_pj_per_cycle")
+EVENTS = ("accumulate_pj", "weight_read_pj_per_bit", "external_read_pj_per_bit",
+          "neuron_update_pj", "writeback_pj", "spike_pj", "io_word_pj",
+          "clock_pj_per_pe_cycle", "control_pj_per_cycle")
 
 #: Counters :func:`energy_per_inference` reads.
 COUNTERS = ("cycles", "weight_reads", "accumulates", "spike_counts")
@@ -159,7 +161,7 @@ def energy_per_inference(hw: HardwareParams, counters: dict[str, np.ndarray],
                                 + ev["control_pj_per_cycle"]),
         "accumulate": c["accumulates"] * ev["accumulate_pj"],
         "weight_read": c["weight_reads"] * C * hw.num.weight_bits
-        * ev["weight_read_pj_per_bit"],
+        * ev["external_read_pj_per_bit" if hw.external_weights else "weight_read_pj_per_bit"],
         "neuron_update": np.full_like(c["cycles"], neuron_updates * ev["neuron_update_pj"]),
         "writeback": np.full_like(c["cycles"], writebacks * ev["writeback_pj"]),
         "spike": c["spikes"] * ev["spike_pj"],
@@ -171,6 +173,7 @@ def energy_per_inference(hw: HardwareParams, counters: dict[str, np.ndarray],
     return {
         "family": family, "coefficients": coef["file"], "clock_mhz": hw.array.clock_mhz,
         "inferences": int(c["cycles"].size),
+        "weights": "external" if hw.external_weights else "on-chip",
         "latency_us": mean_latency * 1e6,
         "energy_uj": mean_uj,
         "energy_uj_min": float(total.min()) * 1e-6, "energy_uj_max": float(total.max()) * 1e-6,

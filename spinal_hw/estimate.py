@@ -311,6 +311,9 @@ def block_of(module: str) -> str:
         return "spike_detector"
     if sub == "gain_unit":
         return "gain_unit"
+    if sub == "tags":
+        # The external weight port's tag FIFO, part of the sequencer's request pipeline.
+        return "control"
     raise EstimateError(f"synthesised design has an unknown submodule {module!r}: "
                         "spinal_hw/estimate.py must assign it to a block")
 

@@ -149,9 +149,10 @@ def generate(artifact: Artifact, out: str | Path, array: ArrayConfig | None = No
     return info
 
 
-#: The generator modules whose code shapes the Verilog (part of :func:`design_key`).
-_GENERATOR_SOURCES = ("core.py", "neuron.py", "gain.py", "pe_array.py", "spike_detect.py",
-                      "params.py", "generate.py")
+#: The generator modules whose code shapes the Verilog: their digest is part of
+#: :func:`design_key`, and the resource calibration records it.
+GENERATOR_SOURCES = ("core.py", "neuron.py", "gain.py", "pe_array.py", "spike_detect.py",
+                     "params.py", "generate.py")
 CACHE_ENV = "SPINAL_GEN_CACHE"
 
 
@@ -172,9 +173,16 @@ def design_key(artifact: Artifact, array: ArrayConfig | None = None) -> str:
             a = getattr(layer, name)
             h.update(f"{name}:{a.dtype}:{a.shape}".encode())
             h.update(a.tobytes())
+    h.update(generator_digest().encode())
+    return h.hexdigest()
+
+
+def generator_digest() -> str:
+    """SHA-256 of the :data:`GENERATOR_SOURCES`, names and contents."""
+    h = hashlib.sha256()
     here = Path(__file__).resolve().parent
-    for name in _GENERATOR_SOURCES:
-        h.update((here / name).read_bytes())
+    for name in GENERATOR_SOURCES:
+        h.update(name.encode() + b"\0" + (here / name).read_bytes())
     return h.hexdigest()
 
 

@@ -17,7 +17,6 @@ synthesis of a design that is not a calibration point.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -25,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from .errors import SpinalError
+from .generate import generator_digest
 from .params import HardwareParams
 
 __all__ = ["CALIBRATION_FILE", "FITTED", "features", "fit", "generator_digest",
@@ -42,7 +42,15 @@ class CalibrationError(SpinalError):
 
 
 def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
-    """Structural quantities of ``hw`` that each block's resources scale with."""
+    """Structural quantities of ``hw`` that each block's resources scale with.
+
+    The row-parallel dataflow and the external weight port add quantities that are zero in
+    the broadcast, on-chip design: per-row lists and their length registers, the per-row
+    weight-lane selection, and one more read port of the weight ROM and of the spike
+    buffers per row (a read port beyond a block RAM's two is a copy of the memory); the
+    external port replaces the weight ROM by a row register, its beat assembly and the
+    tag FIFO.
+    """
     T, C = hw.rows, hw.array.columns
     num = hw.num
     pes = T * C
@@ -52,33 +60,38 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     rom_bits = hw.const_rows * C * const_lane_bits
     gain_rows = sum(layer.q.gain_table.size for layer in hw.layers)
     y_depth = max(layer.n_out for layer in hw.spike_layers)
-    buffer_bits = (hw.layers[0].n_in * T * num.input_bits
-                   + 2 * y_depth * (T * hw.count_bits + hw.index_bits))
+    row_par = 1.0 if hw.array.dataflow == "row_parallel" else 0.0
+    ext = 1.0 if hw.external_weights else 0.0
+    lists = T if row_par else 1
+    ybuf_bits = 2 * y_depth * T * hw.count_bits
+    buffer_bits = (hw.layers[0].n_in * T * num.input_bits + ybuf_bits
+                   + 2 * lists * y_depth * hw.index_bits)
+    weight_bits = 0.0 if ext else hw.weight_bits_total
     has_gain = 1.0 if hw.counts_norm_layers else 0.0
+    # The tag FIFO of the external port holds one input index per request in flight.
+    tag_depth = hw.array.external_latency // hw.beats_per_row + 3
     return {
         "pe_array": {"pe": pes, "pe_acc_bit": pes * hw.acc_bits},
         "neuron_units": {"unit": C, "unit_acc_bit": C * hw.acc_bits},
-        "spike_detector": {"base": 1.0, "row": T},
+        "spike_detector": {"base": 1.0, "row": T, "row_list_bit": row_par * T * hw.index_bits},
         "gain_unit": {"base": has_gain,
                       "bit": has_gain * (hw.gain_root_bits + hw.gain_num_bits)},
         "control": {"base": 1.0, "pe": pes,
                     "register_bit": (pes + T * out_slots) * num.membrane_bits,
-                    "rom_bit": rom_bits + gain_rows * num.gain_bits},
-        "memories": {"weight_bit": hw.weight_bits_total, "buffer_bit": buffer_bits},
+                    "rom_bit": rom_bits + gain_rows * num.gain_bits,
+                    "row_list_bit": row_par * T * hw.index_bits,
+                    "row_weight_bit": row_par * (T - 1) * hw.row_bits,
+                    # A ROM with more read ports than a block RAM has may be built of logic.
+                    "row_rom_bit": row_par * T * weight_bits,
+                    "external_base": ext,
+                    "external_row_bit": ext * (hw.row_bits + hw.array.external_bus_bits
+                                               * (hw.beats_per_row - 1)),
+                    "external_tag_bit": ext * tag_depth * hw.index_bits},
+        "memories": {"weight_bit": weight_bits,
+                     "weight_port_bit": weight_bits * (lists - 1),
+                     "buffer_bit": buffer_bits,
+                     "buffer_port_bit": ybuf_bits * (lists - 1)},
     }
-
-
-#: The generator's sources: a calibration is current while their digest is unchanged.
-GENERATOR_SOURCES = ("core.py", "pe_array.py", "neuron.py", "spike_detect.py", "gain.py",
-                     "params.py", "generate.py")
-
-
-def generator_digest() -> str:
-    """sha256 of :data:`GENERATOR_SOURCES` (recorded in the calibration file)."""
-    h = hashlib.sha256()
-    for name in GENERATOR_SOURCES:
-        h.update(name.encode() + b"\0" + (Path(__file__).parent / name).read_bytes())
-    return h.hexdigest()
 
 
 def _nnls(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -146,20 +159,18 @@ def predict(hw: HardwareParams, family: str, calibration: dict[str, Any] | None 
     Returns a dict shaped like the synthesis tally, plus ``model`` (the calibration's tool
     and point count) so that a report can say where the numbers come from.
     """
-    dataflow = getattr(hw.array, "dataflow", "broadcast")
-    if dataflow != "broadcast":
-        raise CalibrationError(f"array.dataflow {dataflow!r}: the resource model is "
-                               "calibrated on the broadcast dataflow only (synthesise it with "
-                               "`spinal-hw estimate`)")
-    if getattr(hw, "external_weights", False):
-        raise CalibrationError("array.weight_budget_kbit: the resource model is calibrated on "
-                               "on-chip weights only (synthesise it with `spinal-hw estimate`)")
     cal = calibration or load_calibration()
     coefs = cal["coefficients"].get(family)
     if coefs is None:
         raise CalibrationError(f"{CALIBRATION_FILE.name}: no coefficients for family "
                                f"{family!r} (calibrated: {', '.join(cal['coefficients'])})")
     feats = features(hw)
+    for block, per_resource in coefs.items():
+        if set(per_resource["lut"]) != set(feats.get(block, ())):
+            raise CalibrationError(f"{CALIBRATION_FILE.name}: block {block!r} is fitted on "
+                                   f"{sorted(per_resource['lut'])}, not on the model's "
+                                   f"{sorted(feats.get(block, ()))}; run "
+                                   "`bench/estimate.py --calibrate`")
     blocks = {}
     for block, per_resource in coefs.items():
         blocks[block] = {r: round(sum(c * feats[block][n] for n, c in per_resource[r].items()),

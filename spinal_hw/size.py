@@ -1,7 +1,10 @@
 """Array sizing for a latency budget: the design with the fewest estimated LUTs that meets it.
 
-The search walks the array shapes the generator builds (``columns``; the rows are the time
-steps of the window, ``docs/architecture.md``), and for each computes
+The search walks the array shapes the generator builds (:func:`candidate_arrays`): the
+column counts, the dataflow (``broadcast``: one weight-memory read port; ``row_parallel``:
+the weight memory banked into one read port per row, the rows being the time steps of the
+window, ``docs/architecture.md``) and where the weights live (on chip, or streamed through
+the external weight port when they exceed the device's block RAM). For each it computes
 
 - the cycles of one inference by the cycle model (:mod:`spinal_hw.cycle_model`, which the
   tests hold equal to the RTL) at the given activity: worst case (every input active and
@@ -13,9 +16,9 @@ steps of the window, ``docs/architecture.md``), and for each computes
 
 Among the shapes that meet the budget and fit the device it returns the one with the fewest
 LUTs. When none does it names the binding constraint and by how much: *memory bandwidth*
-(one weight row per cycle: the weight rows alone exceed the budget), *compute* (the neuron
-and write-back pipeline of one tile per layer already exceeds it) or *device capacity* (the
-designs fast enough do not fit; the resource and the overshoot of the smallest of them).
+(issuing the weight rows alone exceeds the budget), *compute* (the neuron and write-back
+pipeline of one tile per layer already exceeds it) or *device capacity* (the designs fast
+enough do not fit; the resource and the overshoot of the smallest of them).
 """
 
 from __future__ import annotations
@@ -28,13 +31,14 @@ from typing import Any
 
 import numpy as np
 
-from .config import ArrayConfig, Config
+from .config import DATAFLOWS, WEIGHT_PLACEMENTS, ArrayConfig, Config
 from .cycle_model import expected_counters, issue_cycles, layer_cycles
 from .energy import energy_per_inference
 from .errors import InputError, SpinalError
 from .params import HardwareParams
 
-__all__ = ["BRAM_BITS", "SizingError", "activity", "candidate_columns", "evaluate", "search"]
+__all__ = ["BRAM_BITS", "WEIGHT_PLACEMENTS", "SizingError", "activity", "candidate_arrays",
+           "candidate_columns", "evaluate", "search"]
 
 #: Bits of one block RAM of each family's ``bram`` unit (configs/devices.yaml).
 BRAM_BITS = {"xilinx7": 36 * 1024, "ecp5": 18 * 1024, "ice40": 4 * 1024}
@@ -112,9 +116,16 @@ def evaluate(hw: HardwareParams, act: SimpleNamespace, family: str,
     res = resources.predict(hw, family, calibration)["total"]
     e = energy_per_inference(hw, counters, family)
     return {"columns": hw.array.columns, "rows": hw.rows, "pes": hw.rows * hw.array.columns,
+            "dataflow": hw.array.dataflow,
+            "weights": "external" if hw.external_weights else "on-chip",
             "cycles": cycles, "latency_ms": cycles / (hw.array.clock_mhz * 1e3),
             **{k: res[k] for k in ("lut", "ff", "bram", "dsp")},
-            "energy_uj": e["energy_uj"], "weight_bits": hw.weight_bits_total}
+            "energy_uj": e["energy_uj"], "weight_bits": hw.weight_bits_total,
+            "array": dataclasses.asdict(hw.array)}
+
+
+def _weight_capacity_bits(dev: dict[str, Any], family: str) -> int:
+    return dev["bram"] * BRAM_BITS[family]
 
 
 def _fits(point: dict[str, Any], dev: dict[str, Any] | None, family: str
@@ -124,32 +135,85 @@ def _fits(point: dict[str, Any], dev: dict[str, Any] | None, family: str
         return {}
     over = {k: {"needed": point[k], "available": dev[k]}
             for k in ("lut", "ff", "bram", "dsp") if point[k] > dev[k]}
-    bits = dev["bram"] * BRAM_BITS[family]
-    if point["weight_bits"] > bits:
+    bits = _weight_capacity_bits(dev, family)
+    if point["weights"] == "on-chip" and point["weight_bits"] > bits:
         over["weight_memory_bits"] = {"needed": point["weight_bits"], "available": bits}
     return over
 
 
-def _lower_bound(artifact, array: ArrayConfig, act) -> dict[str, int]:
+def candidate_arrays(artifact, array: ArrayConfig, dataflows: tuple[str, ...],
+                     weights: str, dev: dict[str, Any] | None, family: str,
+                     max_columns: int | None = None) -> list[ArrayConfig]:
+    """The array shapes of the search: every :func:`candidate_columns` count for each of
+    ``dataflows``, with the weights on chip, through the external port, or (``"auto"``)
+    on chip unless they exceed the device's block RAM.
+
+    The external port keeps ``array``'s bus width and latency; it serves the broadcast
+    dataflow only (the row-parallel one would need one port per row), so row-parallel
+    shapes keep their weights on chip.
+    """
+    if weights not in WEIGHT_PLACEMENTS:
+        raise InputError(f"--weights must be one of {', '.join(WEIGHT_PLACEMENTS)}, "
+                         f"not {weights!r}")
+    bad = [d for d in dataflows if d not in DATAFLOWS]
+    if bad or not dataflows:
+        raise InputError(f"--dataflow must list some of {', '.join(DATAFLOWS)}, not "
+                         f"{','.join(dataflows)!r}")
+    if weights == "external" and "broadcast" not in dataflows:
+        raise InputError("--weights external needs the broadcast dataflow (the external port "
+                         "serves one weight row at a time)")
+    if weights == "auto" and dev is not None:
+        # All weights go external once they exceed the device's block RAM.
+        budget = _weight_capacity_bits(dev, family) / 1024
+    else:
+        budget = {"on-chip": None, "auto": None, "external": 0}[weights]
+    out = []
+    for dataflow in dataflows:
+        for c in candidate_columns(artifact, max_columns):
+            arr = dataclasses.replace(array, columns=c, dataflow=dataflow,
+                                      weight_budget_kbit=budget)
+            if dataflow == "row_parallel" and budget is not None:
+                if weights == "external":
+                    continue
+                arr = dataclasses.replace(arr, weight_budget_kbit=None)
+            out.append(arr)
+    return out
+
+
+def _lower_bound(artifact, arrays: list[ArrayConfig], act) -> dict[str, Any]:
     """Cycles with one tile per layer (columns = the widest layer) for the busiest vector,
-    split into the cycles that issue weight rows (memory bandwidth: one row per read port
-    and cycle) and everything else (compute pipeline)."""
+    for the fastest of the searched dataflows and weight placements, split into the cycles
+    that issue weight rows (memory bandwidth: one row per read port and cycle, or a row
+    every ``beats_per_row`` cycles through the external port) and everything else (the
+    compute pipeline)."""
     widest = max(q.n_out for q in artifact.layers)
-    hw = HardwareParams.from_artifact(artifact, dataclasses.replace(array, columns=widest))
-    rows = total = 0
-    for layer in hw.layers:
-        lay = act.layers[layer.index]
-        k = int(np.argmax(lay.active_inputs))
-        active, nonzero = int(lay.active_inputs[k]), lay.nonzero_inputs[k]
-        rows += issue_cycles(hw, layer, active, nonzero) * layer.tiles
-        total += layer_cycles(hw, layer, active, nonzero)
-    return {"cycles": total, "weight_rows": rows, "pipeline": total - rows, "columns": widest}
+    kinds = {(a.dataflow, a.weight_budget_kbit): a for a in arrays}
+    best = None
+    for arr in kinds.values():
+        hw = HardwareParams.from_artifact(artifact, dataclasses.replace(arr, columns=widest))
+        rows = total = 0
+        for layer in hw.layers:
+            lay = act.layers[layer.index]
+            k = int(np.argmax(lay.active_inputs))
+            active, nonzero = int(lay.active_inputs[k]), lay.nonzero_inputs[k]
+            issue = issue_cycles(hw, layer, active, nonzero)
+            if hw.external_weights:
+                issue *= hw.beats_per_row
+            rows += issue * layer.tiles
+            total += layer_cycles(hw, layer, active, nonzero)
+        bound = {"cycles": total, "weight_rows": rows, "pipeline": total - rows,
+                 "columns": widest, "dataflow": hw.array.dataflow,
+                 "weights": "external" if hw.external_weights else "on-chip"}
+        if best is None or total < best["cycles"]:
+            best = bound
+    return best
 
 
 def search(artifact, config: Config, budget_ms: float, family: str,
            dev: dict[str, Any] | None, act: SimpleNamespace,
-           max_columns: int | None = None) -> dict[str, Any]:
-    """Sweep :func:`candidate_columns`; the passing design with the fewest LUTs.
+           max_columns: int | None = None, dataflows: tuple[str, ...] = DATAFLOWS,
+           weights: str = "auto") -> dict[str, Any]:
+    """Sweep :func:`candidate_arrays`; the passing design with the fewest LUTs.
 
     Returns ``{"chosen", "points", "bound"}`` (plain data); raises :class:`SizingError`
     naming the binding constraint when nothing passes.
@@ -159,16 +223,17 @@ def search(artifact, config: Config, budget_ms: float, family: str,
     if not budget_ms > 0:
         raise InputError(f"--latency-budget-ms must be > 0, not {budget_ms!r}")
     calibration = resources.load_calibration()
+    arrays = candidate_arrays(artifact, config.array, tuple(dataflows), weights, dev, family,
+                              max_columns)
     points = []
-    for c in candidate_columns(artifact, max_columns):
-        hw = HardwareParams.from_artifact(artifact, dataclasses.replace(config.array,
-                                                                        columns=c))
+    for arr in arrays:
+        hw = HardwareParams.from_artifact(artifact, arr)
         p = evaluate(hw, act, family, calibration)
         p["meets_budget"] = p["latency_ms"] <= budget_ms
         p["over_device"] = _fits(p, dev, family)
         p["passes"] = p["meets_budget"] and not p["over_device"]
         points.append(p)
-    bound = _lower_bound(artifact, config.array, act)
+    bound = _lower_bound(artifact, arrays, act)
     clock_khz = config.array.clock_mhz * 1e3
     bound["latency_ms"] = bound["cycles"] / clock_khz
     passing = [p for p in points if p["passes"]]
@@ -178,12 +243,14 @@ def search(artifact, config: Config, budget_ms: float, family: str,
     fast = [p for p in points if p["meets_budget"]]
     if not fast:
         budget_cycles = budget_ms * clock_khz
+        how = (f"{bound['dataflow']}, weights {bound['weights']}")
         if bound["weight_rows"] > budget_cycles:
-            what = (f"memory bandwidth: the {bound['weight_rows']} weight rows (one per cycle) "
-                    f"alone take {bound['weight_rows'] / clock_khz:.4g} ms")
+            what = (f"memory bandwidth: issuing the weight rows alone ({how}) takes "
+                    f"{bound['weight_rows']} cycles, {bound['weight_rows'] / clock_khz:.4g} ms")
         else:
-            what = (f"compute: even one tile per layer ({bound['columns']} columns) takes "
-                    f"{bound['cycles']} cycles, {bound['weight_rows']} of them weight rows")
+            what = (f"compute: even one tile per layer ({bound['columns']} columns, {how}) "
+                    f"takes {bound['cycles']} cycles, {bound['weight_rows']} of them issuing "
+                    "weight rows")
         raise SizingError(f"no array meets {budget_ms:g} ms at {config.array.clock_mhz:g} MHz; "
                           f"{what}; the fastest design needs {bound['latency_ms']:.4g} ms, "
                           f"{bound['latency_ms'] / budget_ms - 1:.1%} over the budget")
@@ -192,7 +259,8 @@ def search(artifact, config: Config, budget_ms: float, family: str,
                      f"({v['needed'] / v['available'] - 1:+.0%})"
                      for k, v in smallest["over_device"].items())
     raise SizingError(f"device capacity: the smallest design meeting {budget_ms:g} ms "
-                      f"({smallest['columns']} columns) does not fit {dev['name']}: {over}")
+                      f"({smallest['columns']} columns, {smallest['dataflow']}, weights "
+                      f"{smallest['weights']}) does not fit {dev['name']}: {over}")
 
 
 def plot_pareto(points: list[dict[str, Any]], chosen: dict[str, Any] | None, path: Path,
@@ -204,12 +272,21 @@ def plot_pareto(points: list[dict[str, Any]], chosen: dict[str, Any] | None, pat
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    sc = ax.scatter([p["lut"] for p in points], [p["latency_ms"] for p in points],
-                    c=[p["energy_uj"] for p in points], cmap="viridis", s=28)
+    energies = [p["energy_uj"] for p in points]
+    norm = matplotlib.colors.Normalize(min(energies), max(energies))
+    markers = {("broadcast", "on-chip"): "o", ("row_parallel", "on-chip"): "s",
+               ("broadcast", "external"): "^"}
+    sc = None
+    for (dataflow, weights), marker in markers.items():
+        group = [p for p in points if (p["dataflow"], p["weights"]) == (dataflow, weights)]
+        if group:
+            sc = ax.scatter([p["lut"] for p in group], [p["latency_ms"] for p in group],
+                            c=[p["energy_uj"] for p in group], cmap="viridis", norm=norm,
+                            s=28, marker=marker, label=f"{dataflow}, weights {weights}")
     if chosen is not None:
         ax.scatter([chosen["lut"]], [chosen["latency_ms"]], s=140, facecolors="none",
                    edgecolors="red", label=f"chosen: {chosen['columns']} columns")
-        ax.legend()
+    ax.legend(fontsize=8)
     fig.colorbar(sc, ax=ax, label="energy per inference (uJ)")
     ax.set_xlabel("LUTs (analytic model)")
     ax.set_ylabel("latency (ms)")

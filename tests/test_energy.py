@@ -75,6 +75,27 @@ def test_every_term_is_count_times_coefficient(design):
         json.dumps(e)
 
 
+def test_weights_read_through_the_external_port_cost_dram_energy(design):
+    """An external-weight design (its RTL counters equal the golden model's) reads its
+    weight bits at ``external_read_pj_per_bit``; the on-chip design at the block-RAM rate."""
+    artifact, hw, xq, ref = design
+    ext = HardwareParams.from_artifact(artifact, ArrayConfig(
+        columns=4, weight_budget_kbit=0, external_bus_bits=16, external_latency=4))
+    assert ext.external_weights
+    run = run_amaranth(ext, xq)
+    expected = expected_counters(ext, ref)
+    assert np.array_equal(run.counters["weight_reads"], expected["weight_reads"])
+    assert np.array_equal(run.counters["cycles"], expected["cycles"])
+    ev = load_coefficients("xilinx7")["events"]
+    e = energy_per_inference(ext, run.counters)
+    assert e["weights"] == "external" and energy_per_inference(hw, expected)["weights"] == \
+        "on-chip"
+    bits = run.counters["weight_reads"].mean() * ext.array.columns * ext.num.weight_bits
+    assert e["breakdown_uj"]["weight_read"] == pytest.approx(
+        bits * ev["external_read_pj_per_bit"] * 1e-6)
+    assert ev["external_read_pj_per_bit"] > ev["weight_read_pj_per_bit"]
+
+
 def test_more_activity_costs_more_energy(design):
     _, hw, _, ref = design
     counters = expected_counters(hw, ref)

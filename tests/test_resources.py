@@ -1,9 +1,11 @@
 """Analytic resource model: the fit recovers known coefficients, and the calibrated model
 stays within +-10 % of full Yosys synthesis over the spread of calibration designs (their
-stored syntheses) and on a live synthesis of a design outside the calibration set
-(tests/test_estimate.py: the compact network on 4 columns)."""
+stored syntheses: both dataflows, on-chip and external weights) and on a live synthesis of
+a design outside the calibration set (tests/test_estimate.py: the compact network)."""
 
 from __future__ import annotations
+
+import json
 
 import pytest
 
@@ -26,6 +28,9 @@ def test_model_within_ten_percent_of_synthesis_over_the_calibration_spread():
     cal = resources.load_calibration()
     sizes = {(p["point"][5], p["point"][7]) for p in cal["points"]}
     assert len(sizes) >= 6
+    arrays = [p["point"][8] for p in cal["points"]]
+    assert sum(a.get("dataflow") == "row_parallel" for a in arrays) >= 4
+    assert sum(a.get("weight_budget_kbit") == 0 for a in arrays) >= 4
     for p in cal["points"]:
         for family, synth in p["synthesis"].items():
             for r in CHECKED:
@@ -62,3 +67,44 @@ def test_calibration_names_its_tool_and_every_family():
 def test_missing_calibration_is_a_one_line_error(tmp_path):
     with pytest.raises(resources.CalibrationError, match="cannot read the resource calibration"):
         resources.load_calibration(tmp_path / "none.json")
+
+
+def _hw(**array):
+    from spinal_hw.config import ArrayConfig, Config, NetworkConfig
+    from spinal_hw.estimate import untrained_artifact
+    from spinal_hw.params import HardwareParams
+
+    net = NetworkConfig(d_in=8, hidden=16, blocks=1, integrator=8, d_out=3, timesteps=3)
+    arr = ArrayConfig(columns=4, **array)
+    return HardwareParams.from_artifact(untrained_artifact(Config(network=net, array=arr)),
+                                        arr)
+
+
+def test_dataflow_and_weight_port_quantities():
+    """The row-parallel banks and the external port enter only their own quantities."""
+    base, rp = resources.features(_hw()), resources.features(_hw(dataflow="row_parallel"))
+    ext_hw = _hw(weight_budget_kbit=0, external_bus_bits=8, external_latency=6)
+    ext = resources.features(ext_hw)
+    extra = ("row_list_bit", "row_weight_bit", "row_rom_bit", "external_base",
+             "external_row_bit", "external_tag_bit")
+    assert all(base["control"][k] == 0 for k in extra)
+    assert base["memories"]["weight_port_bit"] == base["memories"]["buffer_port_bit"] == 0
+    assert rp["memories"]["weight_port_bit"] == 2 * base["memories"]["weight_bit"]
+    assert rp["control"]["row_list_bit"] > 0 and rp["control"]["external_base"] == 0
+    assert ext["memories"]["weight_bit"] == 0 and ext["control"]["external_base"] == 1
+    # A 32-bit row on an 8-bit bus: 4 beats, the row register and 3 beats of assembly.
+    assert ext["control"]["external_row_bit"] == 32 + 3 * 8
+    assert ext["control"]["external_tag_bit"] == (6 // 4 + 3) * ext_hw.index_bits
+    for name in ("pe_array", "neuron_units", "gain_unit"):
+        assert base[name] == rp[name] == ext[name]
+
+
+def test_a_calibration_of_other_quantities_is_refused():
+    cal = resources.load_calibration()
+    stale = json.loads(json.dumps(cal))
+    for per_resource in stale["coefficients"]["xilinx7"]["memories"].values():
+        per_resource.pop("weight_port_bit")
+    resources.predict(_hw(), "xilinx7", cal)
+    with pytest.raises(resources.CalibrationError,
+                       match=r"block 'memories' is fitted on .* run `bench/estimate.py"):
+        resources.predict(_hw(), "xilinx7", stale)

@@ -33,16 +33,29 @@ def small(tmp_path_factory):
     return d, cfg, artifact
 
 
-def brute_force(artifact, family="xilinx7"):
-    """Worst-case latency and modelled LUTs of every column count, computed directly."""
+def brute_force(artifact, family="xilinx7", active=None, nonzero=None):
+    """Latency and modelled LUTs of every column count and dataflow, computed directly
+    (worst case unless the activity ``active[N, layers]``, ``nonzero[N, layers, T]``)."""
     out = {}
-    worst = np.array([[layer.n_in for layer in artifact.layers]])
-    for c in range(1, max(q.n_out for q in artifact.layers) + 4):
-        hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=c,
-                                                                clock_mhz=CLOCK_MHZ))
-        cycles = int(predict_cycles(hw, worst)[0])
-        out[c] = (cycles / (CLOCK_MHZ * 1e3), resources.predict(hw, family)["total"]["lut"])
+    if active is None:
+        active = np.array([[layer.n_in for layer in artifact.layers]])
+        T = artifact.config.network.timesteps
+        nonzero = np.repeat(active[:, :, None], T, axis=2)
+    for dataflow in ("broadcast", "row_parallel"):
+        for c in range(1, max(q.n_out for q in artifact.layers) + 4):
+            hw = HardwareParams.from_artifact(artifact, ArrayConfig(
+                columns=c, clock_mhz=CLOCK_MHZ, dataflow=dataflow))
+            cycles = int(predict_cycles(hw, active, nonzero).max())
+            out[dataflow, c] = (cycles / (CLOCK_MHZ * 1e3),
+                                resources.predict(hw, family)["total"]["lut"])
     return out
+
+
+def smallest_passing(table, budget):
+    passing = {k: lut for k, (lat, lut) in table.items() if lat <= budget}
+    best = min(passing.values())
+    return min((k for k, lut in passing.items() if lut == best),
+               key=lambda k: table[k][0]), passing
 
 
 def size(capsys, d, cfg, *args):
@@ -57,21 +70,19 @@ def test_size_picks_the_smallest_passing_design(small, capsys):
     table = brute_force(artifact)
     latencies = sorted({lat for lat, _ in table.values()})
     budget = latencies[len(latencies) // 2]
-    passing = {c: lut for c, (lat, lut) in table.items() if lat <= budget}
-    best = min(passing.values())
-    expected = min(c for c, lut in passing.items() if lut == best)
+    (dataflow, columns), passing = smallest_passing(table, budget)
     assert 1 < len(passing) < len(table)
     code, out, _ = size(capsys, d, cfg, "--latency-budget-ms", budget, "--sim", "amaranth",
                         "--out", d / "run", "--json")
     assert code == 0
     result = json.loads(out)
-    assert result["chosen"]["columns"] == expected
+    assert (result["chosen"]["dataflow"], result["chosen"]["columns"]) == (dataflow, columns)
     assert result["chosen"]["latency_ms"] <= budget
-    assert result["chosen"]["lut"] == pytest.approx(best)
+    assert result["chosen"]["lut"] == pytest.approx(table[dataflow, columns][1])
     assert result["rtl_check"]["cycles_equal"] and result["rtl_check"]["sim"] == "amaranth"
     saved = json.loads((d / "run" / "size.json").read_text())
     assert saved["chosen"] == result["chosen"]
-    assert {p["columns"] for p in saved["points"]} <= set(table)
+    assert {(p["dataflow"], p["columns"]) for p in saved["points"]} <= set(table)
     assert (d / "run" / "pareto.png").stat().st_size > 0
 
 
@@ -87,7 +98,8 @@ def test_a_spike_rate_needs_no_larger_array_than_the_worst_case(small, capsys):
         picks.append(json.loads((d / f"rate{len(extra)}" / "size.json").read_text()))
     worst, rate = picks
     assert rate["chosen"]["lut"] <= worst["chosen"]["lut"]
-    same = {p["columns"]: p for p in rate["points"]}[worst["chosen"]["columns"]]
+    same = {(p["dataflow"], p["columns"]): p for p in rate["points"]}[
+        worst["chosen"]["dataflow"], worst["chosen"]["columns"]]
     assert same["cycles"] < worst["chosen"]["cycles"]
     assert "spike rate 0.1" in rate["activity"] and "worst case" in worst["activity"]
 
@@ -133,3 +145,73 @@ def test_candidates_cover_every_tiling():
     tilings = {tuple(-(-q.n_out // c) for q in artifact.layers) for c in range(1, 40)}
     assert len(cands) == len(tilings) and cands[0] == 1 and max(cands) == 12
     assert dataclasses.is_dataclass(artifact)
+
+
+def test_at_golden_activity_the_search_weighs_the_row_parallel_banks(small, capsys):
+    """On sparse activity the row-parallel dataflow issues fewer rows; the search compares
+    both dataflows and picks what brute force over both picks."""
+    from neurovla_host.latents import synthetic_latents
+    from quantize.golden import GoldenModel
+
+    d, cfg, artifact = small
+    latents = synthetic_latents(8, artifact.config.network.timesteps,
+                                artifact.layers[0].n_in, 3)
+    np.save(d / "latents.npy", latents)
+    golden = GoldenModel(artifact)
+    ref = golden(golden.quantize_input(latents)[0])
+    active = np.stack([r.active_inputs for r in ref.layers], axis=1)
+    nonzero = np.stack([r.nonzero_inputs for r in ref.layers], axis=1)
+    table = brute_force(artifact, active=active, nonzero=nonzero)
+    faster = [c for (f, c) in table if f == "row_parallel"
+              and table["row_parallel", c][0] < table["broadcast", c][0]]
+    assert faster, "the row-parallel banks must save cycles at this activity"
+    budget = sorted({lat for lat, _ in table.values()})[2]
+    expected, _ = smallest_passing(table, budget)
+    code, out, _ = size(capsys, d, cfg, "--latency-budget-ms", budget, "--sim", "none",
+                        "--activity", d / "latents.npy", "--out", d / "golden", "--json")
+    assert code == 0
+    chosen = json.loads(out)["chosen"]
+    assert (chosen["dataflow"], chosen["columns"]) == expected
+    code, out, _ = size(capsys, d, cfg, "--latency-budget-ms", 100, "--sim", "none",
+                        "--dataflow", "row_parallel", "--out", d / "rp", "--json")
+    assert code == 0 and json.loads(out)["chosen"]["dataflow"] == "row_parallel"
+
+
+def test_weights_beyond_the_device_block_ram_stream_through_the_external_port(small,
+                                                                              capsys):
+    """``--weights auto`` on a device whose block RAM is smaller than the weights builds
+    external-port designs, and the chosen one's cycles are confirmed in RTL."""
+    from spinal_hw import size as sizing
+
+    d, cfg, artifact = small
+    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=4))
+    dev = {"name": "tiny", "family": "xilinx7", "lut": 10**6, "ff": 10**6, "bram": 0,
+           "dsp": 10**4}
+    arrays = sizing.candidate_arrays(artifact, hw.array, ("broadcast", "row_parallel"),
+                                     "auto", dev, "xilinx7")
+    placed = {(a.dataflow, HardwareParams.from_artifact(artifact, a).external_weights)
+              for a in arrays}
+    assert placed == {("broadcast", True), ("row_parallel", False)}
+    code, out, _ = size(capsys, d, cfg, "--latency-budget-ms", 100, "--weights", "external",
+                        "--sim", "amaranth", "--out", d / "ext", "--json")
+    assert code == 0
+    result = json.loads(out)
+    assert result["chosen"]["weights"] == "external"
+    assert result["chosen"]["dataflow"] == "broadcast"
+    assert result["rtl_check"]["cycles_equal"]
+    table = brute_force(artifact)
+    for p in json.loads((d / "ext" / "size.json").read_text())["points"]:
+        assert p["weights"] == "external" and p["dataflow"] == "broadcast"
+        # The same array with on-chip weights: no request latency, no beats.
+        assert p["latency_ms"] > table["broadcast", p["columns"]][0]
+
+
+def test_bad_dataflow_and_weights(small, capsys):
+    d, cfg, _ = small
+    code, _, err = size(capsys, d, cfg, "--latency-budget-ms", 1, "--dataflow", "systolic",
+                        "--out", d / "y")
+    assert code == 2 and "--dataflow must list some of broadcast, row_parallel" in err
+    code, _, err = size(capsys, d, cfg, "--latency-budget-ms", 1, "--dataflow",
+                        "row_parallel", "--weights", "external", "--out", d / "y")
+    assert code == 2 and "--weights external needs the broadcast dataflow" in err
+    assert not (d / "y").exists()

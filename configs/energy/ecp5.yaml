@@ -27,6 +27,11 @@ events:
     value: 0.415
     source: "x1.73 from xilinx7.yaml (C V^2: 40 nm, VCC 1.1 V vs 28 nm / 1.0 V) of: [H14] 10 pJ / 64 bits = 0.156 pJ/bit, x2 for block-RAM routing (assumed),
       x0.77 process"
+  external_read_pj_per_bit:
+    value: 20
+    source: "weight bits read through the external port (array.weight_budget_kbit) from
+      DRAM: [H14] 1.3-2.6 nJ per 64-bit DRAM access = 20-40 pJ/bit; the lower end, the
+      DRAM alone (the FPGA's memory controller and PHY are not counted)"
   neuron_update_pj:
     value: 171
     source: "x1.73 from xilinx7.yaml (C V^2: 40 nm, VCC 1.1 V vs 28 nm / 1.0 V) of: one neuron-unit step: 4 multiplies of <= 32 bits (N*A, S1*R, D*G, beta*mem)
