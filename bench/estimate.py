@@ -4,6 +4,8 @@ Usage::
 
     .venv/bin/python bench/estimate.py [--json OUT]     # time one `estimate`, cold and cached
     .venv/bin/python bench/estimate.py --calibrate      # refit configs/resources/calibration.json
+    .venv/bin/python bench/estimate.py --holdout        # leave-one-out errors of that fit
+    .venv/bin/python bench/estimate.py --paper          # the README's paper comparison
 
 The timing run estimates ``configs/compact.yaml`` (all three families, Fmax on LFE5U-85F)
 twice with an empty cache directory: the first run is cold (every synthesis runs), the
@@ -52,6 +54,7 @@ CALIBRATION_POINTS = [
     (20, 40, 1, 40, 5, 2, True, 6, {}),
     (16, 32, 2, 32, 4, 8, False, 3, {}),
     (64, 128, 2, 128, 7, 4, False, 2, {}),
+    (32, 64, 1, 32, 7, 2, False, 16, {}),
     (16, 32, 1, 16, 4, 4, False, 4, RP),
     (24, 48, 2, 48, 7, 4, True, 4, RP),
     (32, 64, 1, 64, 7, 8, False, 2, RP),
@@ -116,6 +119,24 @@ def time_estimate(cache: Path) -> dict:
             "lut_ff": {k: [v["total"]["lut"], v["total"]["ff"]] for k, v in fam.items()},
             "cached_second_run": all(v["cached"] for v in second["families"].values()),
             "tools": first["tools"]}
+
+
+def holdout(calibration: dict) -> dict:
+    """Leave-one-out errors of the resource model: each calibration design predicted by a fit
+    on the others (how well the model interpolates between the designs it was fitted on)."""
+    points = calibration["points"]
+    rows = []
+    for k, held in enumerate(points):
+        coefs = resources.fit(points[:k] + points[k + 1:])
+        for family, synth in held["synthesis"].items():
+            blocks = resources.evaluate(coefs[family], held["features"])
+            errors = {}
+            for r in ("lut", "ff", "dsp"):
+                model = sum(b[r] for b in blocks.values())
+                errors[r] = round((model - synth["total"][r]) / max(synth["total"][r], 1), 4)
+            rows.append({"point": held["point"], "family": family, "relative_error": errors})
+    worst = {r: max(abs(row["relative_error"][r]) for row in rows) for r in ("lut", "ff", "dsp")}
+    return {"designs": len(points), "worst_abs_relative_error": worst, "rows": rows}
 
 
 PAPER = {"latency_ms": 2.19, "lut": 51953, "ff": 27880, "bram": 169, "energy_uj": 870.0}
@@ -217,6 +238,8 @@ def main() -> None:
     parser.add_argument("--calibrate", action="store_true")
     parser.add_argument("--paper", action="store_true",
                         help="the README's paper comparison (markdown table and JSON)")
+    parser.add_argument("--holdout", action="store_true",
+                        help="leave-one-out errors of the resource model on its calibration")
     parser.add_argument("--vectors", type=int, default=64)
     parser.add_argument("--cache", default=str(ROOT / "build" / "estimate"))
     parser.add_argument("--json", default=None)
@@ -225,6 +248,9 @@ def main() -> None:
         data = calibrate(Path(args.cache))
         emit({"calibration": str(resources.CALIBRATION_FILE), "tool": data["tool"],
               "points": len(data["points"])}, args.json)
+        return
+    if args.holdout:
+        emit(holdout(resources.load_calibration()), args.json)
         return
     if args.paper:
         data = paper_comparison(args.vectors)

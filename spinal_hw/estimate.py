@@ -607,6 +607,7 @@ def format_estimate(result: dict[str, Any]) -> str:
         model = fam["model"]["total"]
         lines.append(f"{name:8} {'analytic model':15} "
                      + " ".join(f"{model.get(r, float('nan')):>7g}" for r in RESOURCES))
+        lines += [f"model caveat: {c}" for c in fam["model"]["model"].get("caveats", ())]
         e = fam["energy"]
         parts = ", ".join(f"{k} {v:.3g}" for k, v in e["breakdown_uj"].items())
         lines.append(f"energy per inference {e['energy_uj']:.4g} uJ ({parts} uJ)")

@@ -5,14 +5,17 @@ Each block's resources are a linear function of a few structural quantities of t
 per accumulator bit for the neuron units, a fixed part and one per row for the spike
 detector, per gain-unit bit, and for the control block a fixed part, one per PE position
 (the membrane and spike registers), one per register bit and one per bit of the constant
-ROMs Yosys maps to logic; memories per weight bit and per buffer bit. The coefficients are
-fitted per family and block (least squares, non-negative) on full Yosys syntheses of a
-spread of small designs (``bench/estimate.py --calibrate`` writes
+ROMs Yosys maps to logic; memories per weight bit and per buffer bit. The row-parallel
+dataflow (per-row lists, weight lanes and weight-ROM read ports) and the external weight
+port (row register, beat assembly, tag FIFO) add quantities of their own, zero elsewhere.
+The coefficients are fitted per family and block (least squares, non-negative) on full
+Yosys syntheses of a spread of small designs (``bench/estimate.py --calibrate`` writes
 ``configs/resources/calibration.json``, with the points, the measured counts and the tool
 version, and the digest of the generator's sources it was fitted on: ``predict`` says
-whether the generator changed since). ``tests/test_resources.py`` holds the model within
-+-10 % of synthesis on designs left out of the fit, ``tests/test_estimate.py`` on a live
-synthesis of a design that is not a calibration point.
+whether the generator changed since, and refuses a calibration of other quantities).
+``tests/test_resources.py`` holds the model within +-10 % of synthesis on every
+calibration design, ``tests/test_estimate.py`` on a live synthesis of a design that is not
+one (the compact config); ``bench/estimate.py --holdout`` measures how it interpolates.
 """
 
 from __future__ import annotations
@@ -27,8 +30,8 @@ from .errors import SpinalError
 from .generate import generator_digest
 from .params import HardwareParams
 
-__all__ = ["CALIBRATION_FILE", "FITTED", "features", "fit", "generator_digest",
-           "load_calibration", "predict"]
+__all__ = ["CALIBRATION_FILE", "FITTED", "caveats", "evaluate", "features", "fit",
+           "generator_digest", "load_calibration", "predict"]
 
 ROOT = Path(__file__).resolve().parents[1]
 CALIBRATION_FILE = ROOT / "configs" / "resources" / "calibration.json"
@@ -54,7 +57,10 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     T, C = hw.rows, hw.array.columns
     num = hw.num
     pes = T * C
-    out_slots = hw.layers[-1].tiles * C
+    # Output slots the action stream's index can address (the others are never read, and
+    # synthesis removes them): the tiles' slots up to the index's power of two.
+    d_out = hw.layers[-1].n_out
+    out_slots = min(hw.layers[-1].tiles * C, 1 << d_out.bit_length())
     const_lane_bits = (2 * num.membrane_bits + num.beta_frac_bits + 1 + hw.acc_bits
                        + num.membrane_bits)
     rom_bits = hw.const_rows * C * const_lane_bits
@@ -81,8 +87,13 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
                     "rom_bit": rom_bits + gain_rows * num.gain_bits,
                     "row_list_bit": row_par * T * hw.index_bits,
                     "row_weight_bit": row_par * (T - 1) * hw.row_bits,
-                    # A ROM with more read ports than a block RAM has may be built of logic.
+                    # A ROM with several read ports may be built of logic, one copy per
+                    # port: on some families at any port count, on others (iCE40) beyond
+                    # the two ports of a block RAM.
                     "row_rom_bit": row_par * T * weight_bits,
+                    "row_rom_wide_bit": row_par * (T > 2) * T * weight_bits,
+                    # Residual counts: the write-back adds the old word, lane by lane.
+                    "residual_add_bit": (T * hw.count_bits) if hw.net.residual else 0.0,
                     "external_base": ext,
                     "external_row_bit": ext * (hw.row_bits + hw.array.external_bus_bits
                                                * (hw.beats_per_row - 1)),
@@ -135,6 +146,15 @@ def fit(points: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def evaluate(coefficients: dict[str, Any], feats: dict[str, dict[str, float]]
+             ) -> dict[str, dict[str, float]]:
+    """Resources per block of a family's ``coefficients`` (one family of :func:`fit`) at the
+    quantities ``feats`` (:func:`features`), unrounded."""
+    return {block: {r: sum(c * feats[block][n] for n, c in per_resource[r].items())
+                    for r in FITTED}
+            for block, per_resource in coefficients.items()}
+
+
 def load_calibration(path: str | Path | None = None) -> dict[str, Any]:
     """The calibration file (default :data:`CALIBRATION_FILE`): ``tool``, ``points`` and
     ``coefficients``."""
@@ -171,12 +191,22 @@ def predict(hw: HardwareParams, family: str, calibration: dict[str, Any] | None 
                                    f"{sorted(per_resource['lut'])}, not on the model's "
                                    f"{sorted(feats.get(block, ()))}; run "
                                    "`bench/estimate.py --calibrate`")
-    blocks = {}
-    for block, per_resource in coefs.items():
-        blocks[block] = {r: round(sum(c * feats[block][n] for n, c in per_resource[r].items()),
-                                  1) for r in FITTED}
+    blocks = evaluate(coefs, feats)
     total = {r: round(sum(b[r] for b in blocks.values()), 1) for r in FITTED}
+    blocks = {k: {r: round(v, 1) for r, v in b.items()} for k, b in blocks.items()}
     return {"total": total, "blocks": blocks,
             "model": {"tool": cal["tool"], "points": len(cal["points"]),
                       "calibrated_on_this_generator":
-                          cal.get("generator_sha256") == generator_digest()}}
+                          cal.get("generator_sha256") == generator_digest(),
+                      "caveats": caveats(hw)}}
+
+
+def caveats(hw: HardwareParams) -> list[str]:
+    """Where the model is known to miss: designs whose structure it cannot tell apart."""
+    out = []
+    if hw.array.dataflow == "row_parallel" and hw.rows == 2:
+        # Measured (docs/estimates.md): Yosys builds a two-port weight ROM of block RAM or
+        # of logic depending on its width and depth, which no quantity here separates.
+        out.append("a two-row row-parallel weight ROM may be block RAM or logic: LUTs "
+                   "within about +-55 % (synthesise it with `spinal-hw estimate`)")
+    return out

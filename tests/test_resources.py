@@ -18,8 +18,7 @@ TOLERANCE = 0.10
 
 
 def model_total(coefs, features, family, resource):
-    return sum(sum(c * features[block][n] for n, c in coefs[family][block][resource].items())
-               for block in coefs[family])
+    return sum(b[resource] for b in resources.evaluate(coefs[family], features).values())
 
 
 def test_model_within_ten_percent_of_synthesis_over_the_calibration_spread():
@@ -69,12 +68,13 @@ def test_missing_calibration_is_a_one_line_error(tmp_path):
         resources.load_calibration(tmp_path / "none.json")
 
 
-def _hw(**array):
+def _hw(timesteps=3, **array):
     from spinal_hw.config import ArrayConfig, Config, NetworkConfig
     from spinal_hw.estimate import untrained_artifact
     from spinal_hw.params import HardwareParams
 
-    net = NetworkConfig(d_in=8, hidden=16, blocks=1, integrator=8, d_out=3, timesteps=3)
+    net = NetworkConfig(d_in=8, hidden=16, blocks=1, integrator=8, d_out=3,
+                        timesteps=timesteps)
     arr = ArrayConfig(columns=4, **array)
     return HardwareParams.from_artifact(untrained_artifact(Config(network=net, array=arr)),
                                         arr)
@@ -85,11 +85,13 @@ def test_dataflow_and_weight_port_quantities():
     base, rp = resources.features(_hw()), resources.features(_hw(dataflow="row_parallel"))
     ext_hw = _hw(weight_budget_kbit=0, external_bus_bits=8, external_latency=6)
     ext = resources.features(ext_hw)
-    extra = ("row_list_bit", "row_weight_bit", "row_rom_bit", "external_base",
-             "external_row_bit", "external_tag_bit")
+    extra = ("row_list_bit", "row_weight_bit", "row_rom_bit", "row_rom_wide_bit",
+             "external_base", "external_row_bit", "external_tag_bit")
     assert all(base["control"][k] == 0 for k in extra)
     assert base["memories"]["weight_port_bit"] == base["memories"]["buffer_port_bit"] == 0
     assert rp["memories"]["weight_port_bit"] == 2 * base["memories"]["weight_bit"]
+    assert rp["control"]["row_rom_bit"] == rp["control"]["row_rom_wide_bit"] == \
+        3 * base["memories"]["weight_bit"]
     assert rp["control"]["row_list_bit"] > 0 and rp["control"]["external_base"] == 0
     assert ext["memories"]["weight_bit"] == 0 and ext["control"]["external_base"] == 1
     # A 32-bit row on an 8-bit bus: 4 beats, the row register and 3 beats of assembly.
@@ -108,3 +110,11 @@ def test_a_calibration_of_other_quantities_is_refused():
     with pytest.raises(resources.CalibrationError,
                        match=r"block 'memories' is fitted on .* run `bench/estimate.py"):
         resources.predict(_hw(), "xilinx7", stale)
+
+
+def test_two_row_row_parallel_designs_carry_a_caveat():
+    """Their weight ROM's mapping is a width-dependent choice of Yosys the model cannot see."""
+    assert resources.predict(_hw(), "xilinx7")["model"]["caveats"] == []
+    assert resources.caveats(_hw(dataflow="row_parallel")) == []
+    two = resources.predict(_hw(timesteps=2, dataflow="row_parallel"), "xilinx7")
+    assert "two-row row-parallel weight ROM" in two["model"]["caveats"][0]
