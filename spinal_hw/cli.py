@@ -296,6 +296,8 @@ def _cmd_size(args: argparse.Namespace) -> int:
               f"{chosen['latency_ms']:.4g} ms <= {args.latency_budget_ms:g} ms, "
               f"{chosen['lut']:.0f} LUTs, {chosen['energy_uj']:.4g} uJ ({family}); "
               f"sweep and figure in {out}")
+        for caveat in chosen["model_caveats"]:
+            print(f"resource model caveat: {caveat}")
     check = result.get("rtl_check")
     return 0 if check is None or check["cycles_equal"] else 1
 

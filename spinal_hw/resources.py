@@ -198,12 +198,30 @@ def predict(hw: HardwareParams, family: str, calibration: dict[str, Any] | None 
             "model": {"tool": cal["tool"], "points": len(cal["points"]),
                       "calibrated_on_this_generator":
                           cal.get("generator_sha256") == generator_digest(),
-                      "caveats": caveats(hw)}}
+                      "caveats": caveats(hw, cal)}}
 
 
-def caveats(hw: HardwareParams) -> list[str]:
-    """Where the model is known to miss: designs whose structure it cannot tell apart."""
+#: A quantity beyond this multiple of its largest calibrated value is flagged.
+EXTRAPOLATION = 1.5
+
+
+def caveats(hw: HardwareParams, calibration: dict[str, Any] | None = None) -> list[str]:
+    """Where the model is known to miss: quantities far beyond the calibration designs'
+    (extrapolation), and designs whose structure it cannot tell apart."""
+    cal = calibration or load_calibration()
+    feats = features(hw)
+    beyond = []
+    for block, quantities in feats.items():
+        for name, value in quantities.items():
+            top = max((p["features"].get(block, {}).get(name, 0.0) for p in cal["points"]),
+                      default=0.0)
+            if top > 0 and value > EXTRAPOLATION * top:
+                beyond.append((value / top, f"{block}.{name}"))
     out = []
+    if beyond:
+        worst = ", ".join(f"{name} {ratio:.3g}x" for ratio, name in sorted(beyond)[::-1][:3])
+        out.append(f"extrapolated: {len(beyond)} quantities beyond {EXTRAPOLATION:g}x the "
+                   f"largest calibration design's ({worst})")
     if hw.array.dataflow == "row_parallel" and hw.rows == 2:
         # Measured (docs/estimates.md): Yosys builds a two-port weight ROM of block RAM or
         # of logic depending on its width and depth, which no quantity here separates.

@@ -113,7 +113,8 @@ def evaluate(hw: HardwareParams, act: SimpleNamespace, family: str,
 
     counters = expected_counters(hw, act)
     cycles = int(np.max(counters["cycles"]))
-    res = resources.predict(hw, family, calibration)["total"]
+    model = resources.predict(hw, family, calibration)
+    res = model["total"]
     e = energy_per_inference(hw, counters, family)
     return {"columns": hw.array.columns, "rows": hw.rows, "pes": hw.rows * hw.array.columns,
             "dataflow": hw.array.dataflow,
@@ -121,7 +122,7 @@ def evaluate(hw: HardwareParams, act: SimpleNamespace, family: str,
             "cycles": cycles, "latency_ms": cycles / (hw.array.clock_mhz * 1e3),
             **{k: res[k] for k in ("lut", "ff", "bram", "dsp")},
             "energy_uj": e["energy_uj"], "weight_bits": hw.weight_bits_total,
-            "array": dataclasses.asdict(hw.array)}
+            "array": dataclasses.asdict(hw.array), "model_caveats": model["model"]["caveats"]}
 
 
 def _weight_capacity_bits(dev: dict[str, Any], family: str) -> int:

@@ -67,7 +67,7 @@ def test_estimate_compact_on_three_families_then_from_the_cache(compact, capsys)
         assert fam["blocks"]["neuron_units"]["lut"] > 0
         assert fam["blocks"]["control"]["ff"] > 0
         assert set(fam["model"]["total"]) >= {"lut", "ff", "dsp"}
-        assert fam["model"]["calibrated_on_this_generator"]
+        assert fam["model"]["model"]["calibrated_on_this_generator"]
         assert fam["energy"]["energy_uj"] > 0 and fam["energy"]["family"] == name
         # The analytic model (calibrated on other, smaller designs) within +-10 %.
         for r in ("lut", "ff", "dsp"):

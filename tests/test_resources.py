@@ -118,3 +118,16 @@ def test_two_row_row_parallel_designs_carry_a_caveat():
     assert resources.caveats(_hw(dataflow="row_parallel")) == []
     two = resources.predict(_hw(timesteps=2, dataflow="row_parallel"), "xilinx7")
     assert "two-row row-parallel weight ROM" in two["model"]["caveats"][0]
+
+
+def test_a_design_far_beyond_the_calibration_is_flagged_as_extrapolated():
+    from spinal_hw.config import load_config
+    from spinal_hw.estimate import untrained_artifact
+    from spinal_hw.params import HardwareParams
+
+    from .conftest import CONFIGS
+
+    config = load_config(CONFIGS / "neurovla_libero.yaml")
+    hw = HardwareParams.from_artifact(untrained_artifact(config), config.array)
+    (caveat,) = resources.predict(hw, "xilinx7")["model"]["caveats"]
+    assert caveat.startswith("extrapolated: ") and "memories.weight_bit" in caveat
