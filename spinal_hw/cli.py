@@ -214,11 +214,13 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
 
     config = load_config(args.config)
     artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
+    import dataclasses
+
     array = config.array
     if args.columns is not None:
-        import dataclasses
-
         array = dataclasses.replace(array, columns=args.columns)
+    if args.dataflow is not None:
+        array = dataclasses.replace(array, dataflow=args.dataflow)
     hw = HardwareParams.from_artifact(artifact, array)
     families = tuple(f.strip() for f in args.families.split(",") if f.strip())
     result = estimate(hw, families, None if args.no_fmax else args.device, args.cache,
@@ -626,6 +628,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-fmax", action="store_true", help="skip place and route")
     p.add_argument("--columns", type=int, default=None,
                    help="array columns (default: the config's array.columns)")
+    p.add_argument("--dataflow", default=None, choices=DATAFLOWS,
+                   help="array dataflow (default: the config's array.dataflow)")
     p.add_argument("--cache", default=str(ROOT / "build" / "estimate"),
                    help="cache directory (default build/estimate)")
     p.add_argument("--vectors", type=int, default=64,
