@@ -271,23 +271,32 @@ def plot_pareto(points: list[dict[str, Any]], chosen: dict[str, Any] | None, pat
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     energies = [p["energy_uj"] for p in points]
     norm = matplotlib.colors.Normalize(min(energies), max(energies))
     markers = {("broadcast", "on-chip"): "o", ("row_parallel", "on-chip"): "s",
                ("broadcast", "external"): "^"}
+    # Legend entries are grey proxies: the markers' own colours are energies.
+    handles = []
     sc = None
     for (dataflow, weights), marker in markers.items():
         group = [p for p in points if (p["dataflow"], p["weights"]) == (dataflow, weights)]
         if group:
             sc = ax.scatter([p["lut"] for p in group], [p["latency_ms"] for p in group],
                             c=[p["energy_uj"] for p in group], cmap="viridis", norm=norm,
-                            s=28, marker=marker, label=f"{dataflow}, weights {weights}")
+                            s=28, marker=marker)
+            handles.append(Line2D([], [], color="grey", marker=marker, linestyle="",
+                                  label=f"{dataflow}, weights {weights}"))
     if chosen is not None:
         ax.scatter([chosen["lut"]], [chosen["latency_ms"]], s=140, facecolors="none",
-                   edgecolors="red", label=f"chosen: {chosen['columns']} columns")
-    ax.legend(fontsize=8)
+                   edgecolors="red")
+        handles.append(Line2D([], [], marker="o", markersize=11, markerfacecolor="none",
+                              markeredgecolor="red", linestyle="",
+                              label=f"chosen: {chosen['columns']} columns, "
+                                    f"{chosen['dataflow']}"))
+    ax.legend(handles=handles, fontsize=8)
     fig.colorbar(sc, ax=ax, label="energy per inference (uJ)")
     ax.set_xlabel("LUTs (analytic model)")
     ax.set_ylabel("latency (ms)")
