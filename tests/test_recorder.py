@@ -57,7 +57,21 @@ def test_same_seed_gives_the_same_values_and_bytes(short, tmp_path):
     files = sorted(p.relative_to(short) for p in short.rglob("*") if p.is_file())
     assert files == sorted(p.relative_to(again) for p in again.rglob("*") if p.is_file())
     for f in files:
-        assert (short / f).read_bytes() == (again / f).read_bytes(), f
+        assert (short / f).read_bytes() == (again / f).read_bytes(), _byte_difference(
+            short / f, again / f)
+
+
+def _byte_difference(a: Path, b: Path) -> str:
+    """Which stage differs, for a video: the rendered frames or only the encoding."""
+    if a.suffix != ".mp4":
+        return str(a)
+    import av
+
+    frames = [[f.to_ndarray(format="rgb24").astype(int) for f in av.open(str(p)).decode(video=0)]
+              for p in (a, b)]
+    worst = max((int(abs(x - y).max()) for x, y in zip(*frames, strict=False)), default=-1)
+    return (f"{a.name}: {len(frames[0])} vs {len(frames[1])} frames, decoded pixels differ by "
+            f"up to {worst} levels (0: the encoder's bytes differ, not the rendering)")
 
 
 def test_another_seed_gives_another_layout(short, tmp_path):
