@@ -322,6 +322,10 @@ class Observation:
 def _import_mujoco():
     # The recorder renders offscreen on the CPU; an explicit MUJOCO_GL (egl, glfw) wins.
     os.environ.setdefault("MUJOCO_GL", "osmesa")
+    # Mesa's llvmpipe rasterises on one thread per core by default; the same seed gave
+    # different pixels in long test runs, so the renderer runs on the calling thread (the
+    # camera images are 96 x 96: nothing to gain from threads). An explicit setting wins.
+    os.environ.setdefault("LP_NUM_THREADS", "0")
     try:
         import mujoco
     except ImportError as err:
