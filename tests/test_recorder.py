@@ -62,7 +62,7 @@ def test_same_seed_gives_the_same_values_and_bytes(short, tmp_path):
 
 
 def _byte_difference(a: Path, b: Path) -> str:
-    """Which stage differs, for a video: the rendered frames or only the encoding."""
+    """How much a video differs once decoded (0 levels: only the container's bytes)."""
     if a.suffix != ".mp4":
         return str(a)
     import av
@@ -71,7 +71,22 @@ def _byte_difference(a: Path, b: Path) -> str:
               for p in (a, b)]
     worst = max((int(abs(x - y).max()) for x, y in zip(*frames, strict=False)), default=-1)
     return (f"{a.name}: {len(frames[0])} vs {len(frames[1])} frames, decoded pixels differ by "
-            f"up to {worst} levels (0: the encoder's bytes differ, not the rendering)")
+            f"up to {worst} levels")
+
+
+def test_same_seed_renders_the_same_frames():
+    """The camera images before encoding: a video mismatch above with equal frames here is
+    the encoder's, not the renderer's."""
+    runs = []
+    for _ in range(2):
+        sim = ArmSim(image_size=48)
+        try:
+            runs.append(record_episode(sim, 3, 1, max_steps=30).frames)
+        finally:
+            sim.close()
+    assert len(runs[0]) == len(runs[1]) > 1
+    for a, b in zip(*runs, strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_another_seed_gives_another_layout(short, tmp_path):
