@@ -30,7 +30,9 @@ touches the robot or the cube), for evaluating reflexes, not for a policy's inpu
 Episodes. Episode ``i`` of seed ``s`` draws its layout from
 ``numpy.random.default_rng([s, i])``, so it is the same whatever the episode count; odd
 episodes have the obstacle across the carrying path. Same seed, same numbers: the physics,
-IK and expert are deterministic, and the video is encoded single-threaded.
+IK and expert are deterministic, the camera renders on one thread (``LP_NUM_THREADS=0``
+for Mesa's llvmpipe, :mod:`neurovla_host.robot_sim`) and the video is encoded
+single-threaded.
 """
 
 from __future__ import annotations
