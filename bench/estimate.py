@@ -162,7 +162,7 @@ def paper_comparison(vectors: int) -> dict:
     from neurovla_host.latents import synthetic_latents
     from spinal_hw.config import DATAFLOWS, load_config
     from spinal_hw.estimate import device
-    from spinal_hw.size import BRAM_BITS, activity, candidate_arrays, evaluate
+    from spinal_hw.size import BRAM_BITS, activity, candidate_arrays, evaluate, over_device
 
     config = load_config(ROOT / "configs" / "neurovla_libero.yaml")
     artifact = untrained_artifact(config)
@@ -188,7 +188,7 @@ def paper_comparison(vectors: int) -> dict:
     streamed = sweep(dataclasses.replace(config.array, external_bus_bits=STREAM_BUS_BITS),
                      "external", dev)
     fits = [p for p in streamed if p["latency_ms"] < PAPER["latency_ms"]
-            and all(p[k] <= dev[k] for k in ("lut", "ff", "bram", "dsp"))]
+            and not over_device(p, dev, "xilinx7")]
     if fits:
         rows[f"smallest below 2.19 ms on {STREAM_DEVICE.upper()}, weights streamed"] = \
             min(fits, key=lambda p: p["lut"])

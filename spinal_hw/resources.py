@@ -198,7 +198,7 @@ def predict(hw: HardwareParams, family: str, calibration: dict[str, Any] | None 
             "model": {"tool": cal["tool"], "points": len(cal["points"]),
                       "calibrated_on_this_generator":
                           cal.get("generator_sha256") == generator_digest(),
-                      "caveats": caveats(hw, cal)}}
+                      "caveats": _caveats(hw, feats, cal)}}
 
 
 #: A quantity beyond this multiple of its largest calibrated value is flagged.
@@ -208,8 +208,11 @@ EXTRAPOLATION = 1.5
 def caveats(hw: HardwareParams, calibration: dict[str, Any] | None = None) -> list[str]:
     """Where the model is known to miss: quantities far beyond the calibration designs'
     (extrapolation), and designs whose structure it cannot tell apart."""
-    cal = calibration or load_calibration()
-    feats = features(hw)
+    return _caveats(hw, features(hw), calibration or load_calibration())
+
+
+def _caveats(hw: HardwareParams, feats: dict[str, dict[str, float]],
+             cal: dict[str, Any]) -> list[str]:
     beyond = []
     for block, quantities in feats.items():
         for name, value in quantities.items():

@@ -38,7 +38,7 @@ from .errors import InputError, SpinalError
 from .params import HardwareParams
 
 __all__ = ["BRAM_BITS", "WEIGHT_PLACEMENTS", "SizingError", "activity", "candidate_arrays",
-           "candidate_columns", "evaluate", "search"]
+           "candidate_columns", "evaluate", "over_device", "search"]
 
 #: Bits of one block RAM of each family's ``bram`` unit (configs/devices.yaml).
 BRAM_BITS = {"xilinx7": 36 * 1024, "ecp5": 18 * 1024, "ice40": 4 * 1024}
@@ -129,8 +129,8 @@ def _weight_capacity_bits(dev: dict[str, Any], family: str) -> int:
     return dev["bram"] * BRAM_BITS[family]
 
 
-def _fits(point: dict[str, Any], dev: dict[str, Any] | None, family: str
-          ) -> dict[str, dict[str, float]]:
+def over_device(point: dict[str, Any], dev: dict[str, Any] | None, family: str
+                ) -> dict[str, dict[str, float]]:
     """Resources of ``point`` over the device's capacity (empty when it fits)."""
     if dev is None:
         return {}
@@ -170,14 +170,12 @@ def candidate_arrays(artifact, array: ArrayConfig, dataflows: tuple[str, ...],
         budget = {"on-chip": None, "auto": None, "external": 0}[weights]
     out = []
     for dataflow in dataflows:
-        for c in candidate_columns(artifact, max_columns):
-            arr = dataclasses.replace(array, columns=c, dataflow=dataflow,
-                                      weight_budget_kbit=budget)
-            if dataflow == "row_parallel" and budget is not None:
-                if weights == "external":
-                    continue
-                arr = dataclasses.replace(arr, weight_budget_kbit=None)
-            out.append(arr)
+        if dataflow == "row_parallel" and weights == "external":
+            continue
+        dataflow_budget = None if dataflow == "row_parallel" else budget
+        out += [dataclasses.replace(array, columns=c, dataflow=dataflow,
+                                    weight_budget_kbit=dataflow_budget)
+                for c in candidate_columns(artifact, max_columns)]
     return out
 
 
@@ -231,7 +229,7 @@ def search(artifact, config: Config, budget_ms: float, family: str,
         hw = HardwareParams.from_artifact(artifact, arr)
         p = evaluate(hw, act, family, calibration)
         p["meets_budget"] = p["latency_ms"] <= budget_ms
-        p["over_device"] = _fits(p, dev, family)
+        p["over_device"] = over_device(p, dev, family)
         p["passes"] = p["meets_budget"] and not p["over_device"]
         points.append(p)
     bound = _lower_bound(artifact, arrays, act)

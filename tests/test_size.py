@@ -184,10 +184,10 @@ def test_weights_beyond_the_device_block_ram_stream_through_the_external_port(sm
     from spinal_hw import size as sizing
 
     d, cfg, artifact = small
-    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=4))
     dev = {"name": "tiny", "family": "xilinx7", "lut": 10**6, "ff": 10**6, "bram": 0,
            "dsp": 10**4}
-    arrays = sizing.candidate_arrays(artifact, hw.array, ("broadcast", "row_parallel"),
+    arrays = sizing.candidate_arrays(artifact, ArrayConfig(columns=4),
+                                     ("broadcast", "row_parallel"),
                                      "auto", dev, "xilinx7")
     placed = {(a.dataflow, HardwareParams.from_artifact(artifact, a).external_weights)
               for a in arrays}
