@@ -443,9 +443,14 @@ def config_from_dict(data: Any, source: str) -> Config:
         )
     parts = {}
     for name, cls in _SECTIONS.items():
-        section = data.get(name) or {}
+        # Only an absent or empty (null) section means "defaults": ``network: 0`` or
+        # ``network: []`` is a mistake, not a request for the defaults.
+        section = data.get(name)
+        if section is None:
+            section = {}
         if not isinstance(section, dict):
-            raise ConfigError(f"{source}: section {name!r} must be a mapping, not {section!r}")
+            raise ConfigError(f"{source}: section {name!r} must be a mapping of fields, not "
+                              f"{section!r}")
         allowed = {f.name for f in fields(cls)}
         extra = sorted(set(section) - allowed)
         if extra:
@@ -459,16 +464,51 @@ def config_from_dict(data: Any, source: str) -> Config:
     return Config(**parts)
 
 
+class _DuplicateKey(yaml.YAMLError):
+    """A mapping that gives one key twice (PyYAML would silently keep the last value)."""
+
+    def __init__(self, key: Any, line: int, first: int):
+        super().__init__(f"duplicate key {key!r} at line {line} (first given at line {first})")
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key given twice in one mapping."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        seen: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue  # "<<" merges may be overridden by explicit keys; that is by design
+            key = self.construct_object(key_node, deep=True)
+            try:
+                first = seen.get(key)
+            except TypeError:
+                continue  # unhashable key: the base class reports it
+            line = key_node.start_mark.line + 1
+            if first is not None:
+                raise _DuplicateKey(key, line, first)
+            seen[key] = line
+        return super().construct_mapping(node, deep)
+
+
 def read_yaml(path: str | Path, what: str) -> Any:
-    """Parse a YAML file; an unreadable file or bad YAML is a one-line :class:`ConfigError`
-    naming the file (and the line) and ``what`` it should have been."""
+    """Parse a YAML file; an unreadable file, a file that is not UTF-8 text, bad YAML or a key
+    given twice in one mapping is a one-line :class:`ConfigError` naming the file (and the
+    line) and ``what`` it should have been."""
     path = Path(path)
     try:
-        text = path.read_text()
+        raw = path.read_bytes()
     except OSError as err:
         raise ConfigError(f"{path}: cannot read {what} ({err.strerror})") from None
     try:
-        return yaml.safe_load(text)
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: {what} is not UTF-8 text (byte 0x{raw[err.start]:02x} at "
+                          f"offset {err.start})") from None
+    try:
+        return yaml.load(text, Loader=_StrictLoader)
+    except _DuplicateKey as err:
+        raise ConfigError(f"{path}: {what} has a {err}") from None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""

@@ -88,3 +88,44 @@ def test_round_trip_through_dict():
 
     cfg = load_config(CONFIGS / "compact.yaml")
     assert config_from_dict(cfg.to_dict(), "dict") == cfg
+
+
+@pytest.mark.parametrize("text, message", [
+    ("network: 0\n", r"cfg\.yaml: section 'network' must be a mapping of fields, not 0"),
+    ("network: []\n", r"cfg\.yaml: section 'network' must be a mapping of fields, not \[\]"),
+    ("train: ''\n", r"cfg\.yaml: section 'train' must be a mapping of fields, not ''"),
+    ("network:\n  hidden: 0\n", r"cfg\.yaml: network\.hidden must be >= 1, not 0"),
+    ("network:\n  d_out: 2.5\n", r"cfg\.yaml: network\.d_out must be an integer, not 2\.5"),
+    ("network:\n  blocks: -1\n", r"cfg\.yaml: network\.blocks must be >= 0, not -1"),
+])
+def test_a_section_or_field_of_the_wrong_kind_is_named(tmp_path, text, message):
+    with pytest.raises(ConfigError, match=message) as info:
+        load_config(write(tmp_path, text))
+    assert "\n" not in str(info.value)
+
+
+def test_empty_sections_mean_the_defaults(tmp_path):
+    assert load_config(write(tmp_path, "network:\ntrain: null\n")) == Config()
+
+
+def test_a_key_given_twice_is_refused_naming_key_and_lines(tmp_path):
+    text = "network:\n  hidden: 16\n  d_in: 8\n  hidden: 32\n"
+    with pytest.raises(ConfigError, match=r"cfg\.yaml: config has a duplicate key 'hidden' at "
+                                          r"line 4 \(first given at line 2\)"):
+        load_config(write(tmp_path, text))
+    with pytest.raises(ConfigError, match=r"duplicate key 'network' at line 3"):
+        load_config(write(tmp_path, "network: {}\nnumerics: {}\nnetwork: {}\n"))
+    # the same key in two different mappings is not a duplicate; a "<<" merge may be overridden
+    from spinal_hw.config import read_yaml
+
+    merged = "a: &n {hidden: 16, d_in: 8}\nb: {<<: *n, hidden: 32}\nc: {hidden: 16}\n"
+    assert read_yaml(write(tmp_path, merged), "config")["b"] == {"hidden": 32, "d_in": 8}
+
+
+def test_a_config_that_is_not_utf8_is_named(tmp_path):
+    path = tmp_path / "cfg.yaml"
+    path.write_bytes(b"network:\n  hidden: 16 # \xe9t\xe9\n")
+    with pytest.raises(ConfigError, match=r"cfg\.yaml: config is not UTF-8 text \(byte 0xe9 at "
+                                          r"offset 24\)") as info:
+        load_config(path)
+    assert "\n" not in str(info.value)
