@@ -54,6 +54,11 @@ __all__ = [
 
 MAPPINGS_DIR = Path(__file__).resolve().parents[1] / "configs" / "mappings"
 Q99_EPS = 1e-8
+#: Largest relative disagreement between ``info.json``'s ``fps`` and the rate of the recorded
+#: ``timestamp`` column (``1 / median step``). Anything within it is accepted silently:
+#: float32 timestamps never give the nominal rate exactly (the sample's 200 Hz read as
+#: 199.995 Hz), and a rate 1 % off moves a latency or reflex figure by at most 1 %.
+FPS_TOLERANCE = 0.01
 
 
 def _one_line(err: BaseException) -> str:
@@ -61,20 +66,29 @@ def _one_line(err: BaseException) -> str:
     return " ".join(text.split())
 
 
-def _read_json(path: Path) -> Any:
+def _read_text(path: Path) -> str:
+    """The UTF-8 text of ``path`` (JSON and JSON Lines are UTF-8 by definition)."""
     try:
-        return json.loads(path.read_text())
+        raw = path.read_bytes()
     except OSError as err:
         raise DatasetError(f"{path}: cannot read ({err.strerror})") from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise DatasetError(f"{path}: not UTF-8 text (byte 0x{raw[err.start]:02x} at offset "
+                           f"{err.start})") from None
+
+
+def _read_json(path: Path) -> Any:
+    text = _read_text(path)
+    try:
+        return json.loads(text)
     except json.JSONDecodeError as err:
         raise DatasetError(f"{path}: not valid JSON at line {err.lineno}") from None
 
 
 def _read_jsonl(path: Path) -> list[dict[str, Any]]:
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as err:
-        raise DatasetError(f"{path}: cannot read ({err.strerror})") from None
+    lines = _read_text(path).splitlines()
     rows = []
     for n, line in enumerate(lines, 1):
         if line.strip():
@@ -109,7 +123,8 @@ class LeRobotDataset:
     features : dict
         ``info["features"]``: column name -> ``{"dtype", "shape", ...}``.
     fps : float
-        Frames per second of the recording.
+        Frames per second of the recording; each episode's ``timestamp`` column is checked
+        against it when read (:meth:`check_timebase`).
     camera_keys : list of str
         Features of dtype ``video`` (e.g. ``video.ego_view``).
     episodes : list of EpisodeInfo
@@ -148,6 +163,7 @@ class LeRobotDataset:
                 raise DatasetError(f"{path}: episode row without episode_index and length: "
                                    f"{str(row)[:80]}") from None
         self._by_index = {e.index: e for e in self.episodes}
+        self._timebase_checked: set[int] = set()
 
     @cached_property
     def stats(self) -> dict[str, dict[str, list]]:
@@ -231,7 +247,40 @@ class LeRobotDataset:
             table = pq.read_table(path, columns=columns)
         except (OSError, pa.ArrowException) as err:
             raise DatasetError(f"{path}: cannot read parquet ({_one_line(err)})") from None
-        return {name: _column_array(table.column(name), path, name) for name in columns}
+        arrays = {name: _column_array(table.column(name), path, name) for name in columns}
+        if "timestamp" in arrays:
+            self.check_timebase(episode, arrays["timestamp"])
+        return arrays
+
+    def check_timebase(self, episode: int, timestamps: np.ndarray) -> None:
+        """Refuse an ``fps`` the episode's recorded ``timestamps`` contradict.
+
+        The recorded rate is ``1 / median(diff(timestamps))`` (the median ignores the odd
+        dropped or repeated frame). It must lie within :data:`FPS_TOLERANCE` of ``fps``:
+        ``fps`` is the time base of the control period, the reflex latencies and the video
+        frame lookup, so a wrong one would silently rescale all of them.
+
+        Raises
+        ------
+        DatasetError
+            The timestamps do not increase, or give a rate more than 1 % from ``fps``.
+        """
+        if episode in self._timebase_checked:
+            return
+        t = np.asarray(timestamps, dtype=np.float64).reshape(-1)
+        if len(t) >= 2:
+            path = self.data_path(episode)
+            step = float(np.median(np.diff(t)))
+            if not step > 0 or not np.isfinite(step):
+                raise DatasetError(f"{path}: column 'timestamp' does not increase (median "
+                                   f"step {step:g} s)")
+            rate = 1.0 / step
+            if abs(rate - self.fps) > FPS_TOLERANCE * self.fps:
+                raise DatasetError(
+                    f"{self.info_path}: field 'fps' is {self.fps:g} Hz but the timestamps of "
+                    f"{path.name} advance at {rate:.4g} Hz (median step {step * 1e3:.4g} ms), "
+                    f"more than {FPS_TOLERANCE:.0%} apart")
+        self._timebase_checked.add(episode)
 
     def frames(self, episode: int, camera: str, indices: Sequence[int]) -> np.ndarray:
         """Decode video frames ``[N, H, W, 3]`` uint8 RGB, frame indices as in the parquet.
@@ -677,8 +726,11 @@ class PolicyDataset:
     def episode(self, index: int) -> PolicyEpisode:
         """Episode ``index`` as state and action vectors (see :class:`PolicyEpisode`)."""
         ds = self.dataset
+        # The timestamps are read only to check the dataset's fps against them
+        # (LeRobotDataset.check_timebase): every later time figure is computed from fps.
+        timing = {"timestamp"} if "timestamp" in ds.features else set()
         columns = sorted({c.column for c in (*self.mapping.state, *self.mapping.action)
-                          if c.column in ds.features} | {"frame_index"})
+                          if c.column in ds.features} | {"frame_index"} | timing)
         arrays = ds.read_columns(index, columns)
         rows = len(arrays["frame_index"])
         states = self._vector(self.mapping.state, arrays, rows)

@@ -7,6 +7,7 @@ import shutil
 
 import av
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
@@ -237,3 +238,61 @@ def test_missing_statistics_name_stats_json_and_column(tmp_path):
     with pytest.raises(DatasetError, match=r"stats\.json: no q01/q99 statistics for column "
                                            r"'action\.delta_eef_rotation'"):
         PolicyDataset(root)
+
+
+@pytest.mark.parametrize("fps", [60, 29.6, 30.4])
+def test_an_fps_the_timestamps_contradict_is_named_with_both_rates(tmp_path, fps):
+    root = copy_dataset(tmp_path, info={"fps": fps})
+    policy = PolicyDataset(root)
+    with pytest.raises(DatasetError, match=rf"info\.json: field 'fps' is {fps:g} Hz but the "
+                                           rf"timestamps of episode_000000\.parquet advance "
+                                           rf"at 30 Hz \(median step 33\.33 ms\), more than "
+                                           rf"1% apart") as info:
+        policy.episode(0)
+    assert "\n" not in str(info.value)
+    with pytest.raises(DatasetError, match="field 'fps'"):
+        LeRobotDataset(root).read_columns(0, ["timestamp"])
+
+
+@pytest.mark.parametrize("fps", [30, 30.2, 29.8])
+def test_an_fps_within_one_percent_of_the_timestamps_is_accepted(tmp_path, fps):
+    root = copy_dataset(tmp_path, info={"fps": fps})
+    assert len(PolicyDataset(root).episode(0).states) == 412
+
+
+def test_timestamps_that_do_not_increase_are_named(tmp_path):
+    root = copy_dataset(tmp_path)
+    path = root / "data/chunk-000/episode_000000.parquet"
+    table = pq.read_table(path)
+    i = table.schema.get_field_index("timestamp")
+    stuck = pa.array(np.zeros(table.num_rows, dtype=np.float32))
+    pq.write_table(table.set_column(i, "timestamp", stuck), path)
+    with pytest.raises(DatasetError, match=r"episode_000000\.parquet: column 'timestamp' does "
+                                           r"not increase"):
+        PolicyDataset(root).episode(0)
+
+
+def test_meta_files_that_are_not_utf8_are_named(tmp_path):
+    root = copy_dataset(tmp_path)
+    info = root / "meta" / "info.json"
+    text = info.read_bytes()
+    info.write_bytes(text.replace(b'"codebase_version"', b'"codebase_\xffversion"', 1))
+    with pytest.raises(DatasetError, match=r"info\.json: not UTF-8 text \(byte 0xff at "
+                                           r"offset \d+\)") as err:
+        LeRobotDataset(root)
+    assert "\n" not in str(err.value)
+    info.write_bytes(text)
+    episodes = root / "meta" / "episodes.jsonl"
+    episodes.write_bytes(episodes.read_bytes().replace(b"{", b"\x80{", 1))
+    with pytest.raises(DatasetError, match=r"episodes\.jsonl: not UTF-8 text \(byte 0x80"):
+        LeRobotDataset(root)
+
+
+def test_a_mapping_that_is_not_utf8_or_repeats_a_key_is_named(tmp_path):
+    path = tmp_path / "m.yaml"
+    path.write_bytes(MAPPING.read_bytes() + b"# caf\xe9\n")
+    with pytest.raises(ConfigError, match=r"m\.yaml: mapping is not UTF-8 text \(byte 0xe9"):
+        load_mapping(path)
+    path.write_bytes(MAPPING.read_bytes() + b"camera: video.ego_view\ncamera: video.base\n")
+    with pytest.raises(ConfigError, match=r"m\.yaml: mapping has a duplicate key 'camera'"):
+        load_mapping(path)
