@@ -11,7 +11,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 DEMO := out/demo
 CONFIG := configs/compact.yaml
 
-.PHONY: setup test lint demo bench bench-estimate rtl policy sample clean
+.PHONY: setup test lint fuzz demo bench bench-estimate rtl policy sample clean
 
 setup: $(STAMP)
 
@@ -33,6 +33,11 @@ lint: setup
 
 test: setup lint
 	$(BIN)/pytest -n 2 -q
+
+# The bad-input property tests with the nightly profile: ten times the examples of
+# `make test`, new ones each run (tests/conftest.py). About 10 minutes on 2 cores.
+fuzz: setup
+	SPINAL_HW_HYPOTHESIS_PROFILE=nightly $(BIN)/pytest -n 2 -q tests/test_bad_input.py
 
 # The main job: the default policy (policies/compact.pt) on the sample recording's episode 0.
 # cosim quantises its spinal SNN (calibrated on the policy's own latents), generates the

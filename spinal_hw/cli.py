@@ -463,16 +463,36 @@ COMPARED = ("actions_int", "spike_counts")
 
 
 def _load_result(path: str) -> dict[str, np.ndarray]:
+    """A run result (``spinal-hw run -o X.npz``), its arrays' types and shapes checked."""
+    import zipfile
+
     try:
-        with np.load(path, allow_pickle=False) as data:
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise InputError(f"{path}: a plain array, not an .npz run result of "
+                             "`spinal-hw run`")
+        with data:
             arrays = {k: data[k] for k in data.files}
     except FileNotFoundError:
         raise InputError(f"{path}: no such result file") from None
-    except (OSError, ValueError) as err:
-        raise InputError(f"{path}: not a readable .npz result ({err})") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: a directory, not an .npz result file") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise InputError(f"{path}: not a readable .npz result ({_one_line(err)})") from None
     for key in (*COMPARED, "actions"):
         if key not in arrays:
             raise InputError(f"{path}: missing array '{key}' (not a spinal-hw run result)")
+    for key in COMPARED:
+        if not np.issubdtype(arrays[key].dtype, np.integer):
+            raise InputError(f"{path}: array '{key}' must hold integers, not "
+                             f"{arrays[key].dtype}")
+    if not np.issubdtype(arrays["actions"].dtype, np.floating):
+        raise InputError(f"{path}: array 'actions' must be floating point, not "
+                         f"{arrays['actions'].dtype}")
+    if arrays["actions_int"].size == 0:
+        raise InputError(f"{path}: array 'actions_int' is empty (no inference to compare)")
+    if not np.isfinite(arrays["actions"]).all():
+        raise InputError(f"{path}: array 'actions' holds NaN or Inf values")
     return arrays
 
 
@@ -481,10 +501,11 @@ def compare_results(a: dict[str, np.ndarray], b: dict[str, np.ndarray], name_a: 
     """Element-wise comparison of two run results (``actions_int`` and ``spike_counts``)."""
     out: dict = {"a": name_a, "b": name_b}
     mismatches = 0
-    for key in COMPARED:
+    for key in (*COMPARED, "actions"):
         if a[key].shape != b[key].shape:
             raise InputError(f"{name_b}: array '{key}' has shape {list(b[key].shape)}, but "
                              f"{name_a} has {list(a[key].shape)}")
+    for key in COMPARED:
         diff = int(np.count_nonzero(a[key] != b[key]))
         out[f"{key}_mismatches"] = diff
         mismatches += diff
@@ -496,7 +517,7 @@ def compare_results(a: dict[str, np.ndarray], b: dict[str, np.ndarray], name_a: 
         "elements": int(sum(a[k].size for k in COMPARED)),
         "first_mismatch": first[0].tolist() if len(first) else None,
         "actions_rmse": float(np.sqrt(np.mean(err ** 2))),
-        "actions_max_abs": float(np.abs(err).max()) if err.size else 0.0,
+        "actions_max_abs": float(np.abs(err).max()),
     })
     return out
 
@@ -526,11 +547,55 @@ def _policy_replay_args(p: argparse.ArgumentParser) -> None:
                    help="dataset mapping YAML (default: picked from meta/info.json)")
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (argparse prints the usage first)."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {_one_line(message)} "
+                                  f"(see {self.prog} --help)\n")
+
+
+def _number(kind: type, low: float, high: float | None = None, what: str = ""):
+    """An argparse ``type`` that accepts ``kind`` values in ``[low, high]``."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what or kind.__name__}, "
+                                             f"not {text!r}") from None
+        if value != value or value < low or (high is not None and value > high):
+            show = (lambda v: f"{v:g}") if kind is float else str
+            bound = f"in [{show(low)}, {show(high)}]" if high is not None else f">= {show(low)}"
+            raise argparse.ArgumentTypeError(f"must be {bound}, not {text}")
+        return value
+
+    parse.__name__ = kind.__name__
+    return parse
+
+
+#: Option types: counts of at least one, counts from zero, seeds, positive reals.
+COUNT = _number(int, 1, what="a whole number")
+INDEX = _number(int, 0, what="a whole number")
+SEED = _number(int, 0, 2 ** 32 - 1, what="a whole number")
+POSITIVE = _number(float, 1e-12, what="a number")
+PROBABILITY = _number(float, 0.0, 1.0, what="a number")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    from . import __version__
+
+    parser = _Parser(
         prog="spinal-hw",
-        description="Co-design toolkit for the NeuroVLA spinal SNN processor: quantise, "
-                    "run the golden model, compare.")
+        description="Co-design toolkit for the NeuroVLA spinal SNN processor: quantise a "
+                    "trained spinal network to fixed point, generate its accelerator's "
+                    "Verilog, verify float, golden model and RTL against each other, estimate "
+                    "resources and energy, size the array, and co-simulate the whole policy "
+                    "on recorded episodes. Exit status: 0 agreed, 1 not bit-exact, 2 bad "
+                    "input, 3 an internal error.")
+    parser.add_argument("--version", action="version", version=f"spinal-hw {__version__}")
+    parser.add_argument("--debug", action="store_true",
+                        help=f"show the traceback of an internal error (or set {DEBUG_ENV}=1)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("init", help="write a freshly initialised spinal checkpoint",
@@ -540,8 +605,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "teacher task first (trained-like weights).")
     p.add_argument("--config", required=True, help="YAML config with a complete network")
     p.add_argument("-o", "--output", required=True, help="checkpoint file to write (.pt)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--teacher-steps", type=int, default=0,
+    p.add_argument("--seed", type=SEED, default=0)
+    p.add_argument("--teacher-steps", type=INDEX, default=0,
                    help="Adam steps on the synthetic teacher task (default 0: untrained)")
     p.add_argument("--policy", action="store_true",
                    help="write a whole policy (cortex, Q-Former, cerebellum, spinal SNN; "
@@ -551,9 +616,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("latents", help="write synthetic latent sequences [N, T, d_in]",
                        description="Draw N synthetic latent token sequences (float32 .npy).")
     p.add_argument("--config", required=True)
-    p.add_argument("-n", type=int, default=64, help="number of sequences")
-    p.add_argument("--steps", type=int, default=None, help="T (default network.timesteps)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-n", type=COUNT, default=64, help="number of sequences")
+    p.add_argument("--steps", type=COUNT, default=None, help="T (default network.timesteps)")
+    p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("-o", "--output", required=True)
     p.set_defaults(func=_cmd_latents)
 
@@ -597,13 +662,13 @@ def build_parser() -> argparse.ArgumentParser:
                                    "Exit status 0 when all agree, 1 when not, 2 on bad input.")
     p.add_argument("--artifact", required=True)
     p.add_argument("--sim", required=True, choices=list(RTL_BACKEND_NAMES))
-    p.add_argument("--vectors", type=int, default=100)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--vectors", type=COUNT, default=100)
+    p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--config", default=None,
                    help="YAML whose 'array' section overrides the artifact's")
     p.add_argument("--waves", default=None,
                    help="dump a waveform (.vcd; .fst on icarus) of vector --vector only")
-    p.add_argument("--vector", type=int, default=0, help="the vector --waves records")
+    p.add_argument("--vector", type=INDEX, default=0, help="the vector --waves records")
     p.add_argument("--family", default="xilinx7",
                    help="device family of the energy figures (configs/energy/<family>.yaml)")
     p.add_argument("--json", action="store_true")
@@ -626,13 +691,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="LFE5U-85F",
                    help="ECP5 device for nextpnr's Fmax (configs/devices.yaml)")
     p.add_argument("--no-fmax", action="store_true", help="skip place and route")
-    p.add_argument("--columns", type=int, default=None,
+    p.add_argument("--columns", type=COUNT, default=None,
                    help="array columns (default: the config's array.columns)")
     p.add_argument("--dataflow", default=None, choices=DATAFLOWS,
                    help="array dataflow (default: the config's array.dataflow)")
     p.add_argument("--cache", default=str(ROOT / "build" / "estimate"),
                    help="cache directory (default build/estimate)")
-    p.add_argument("--vectors", type=int, default=64,
+    p.add_argument("--vectors", type=COUNT, default=64,
                    help="synthetic latent sequences for the energy figures")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_estimate)
@@ -648,8 +713,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", required=True)
     p.add_argument("--artifact", default=None,
                    help="quantised artifact (default: an untrained seed-0 network of --config)")
-    p.add_argument("--latency-budget-ms", type=float, required=True)
-    p.add_argument("--clock-mhz", type=float, default=None,
+    p.add_argument("--latency-budget-ms", type=POSITIVE, required=True)
+    p.add_argument("--clock-mhz", type=POSITIVE, default=None,
                    help="clock (default: the config's array.clock_mhz)")
     p.add_argument("--device", default=None, help="device of configs/devices.yaml")
     p.add_argument("--family", default="xilinx7",
@@ -657,9 +722,9 @@ def build_parser() -> argparse.ArgumentParser:
     group = p.add_mutually_exclusive_group()
     group.add_argument("--activity", default=None,
                        help="latents .npy [N, T, d_in]: size for the golden model's activity")
-    group.add_argument("--spike-rate", type=float, default=None,
+    group.add_argument("--spike-rate", type=PROBABILITY, default=None,
                        help="independent spike probability per neuron and step")
-    p.add_argument("--max-columns", type=int, default=None)
+    p.add_argument("--max-columns", type=COUNT, default=None)
     p.add_argument("--dataflow", default=",".join(DATAFLOWS),
                    help="dataflows to search, comma-separated (default: all)")
     p.add_argument("--weights", default="auto", choices=WEIGHT_PLACEMENTS,
@@ -667,8 +732,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "they exceed the device's block RAM (auto)")
     p.add_argument("--sim", default="verilator", choices=[*RTL_BACKEND_NAMES, "none"],
                    help="simulator that confirms the chosen point's cycles")
-    p.add_argument("--confirm-vectors", type=int, default=4)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--confirm-vectors", type=COUNT, default=4)
+    p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_size)
@@ -687,8 +752,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "calibrated on its own latents on these episodes)")
     p.add_argument("--backend", default="verilator",
                    choices=["float", "emulation", "golden", *RTL_BACKEND_NAMES])
-    p.add_argument("--max-steps", type=int, default=None, help="steps per episode at most")
-    p.add_argument("--raster-step", type=int, default=0,
+    p.add_argument("--max-steps", type=COUNT, default=None, help="steps per episode at most")
+    p.add_argument("--raster-step", type=INDEX, default=0,
                    help="the step (row of steps.csv) whose spike raster is drawn")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -701,11 +766,12 @@ def build_parser() -> argparse.ArgumentParser:
                                    "action; a 20 Hz camera held between renders; odd episodes "
                                    "meet an obstacle. The same seed gives the same values.")
     p.add_argument("--out", required=True, help="dataset directory (replaced atomically)")
-    p.add_argument("--episodes", type=int, default=8, help="episode count (default 8)")
-    p.add_argument("--seed", type=int, default=0, help="layout seed (default 0)")
-    p.add_argument("--max-steps", type=int, default=None,
+    p.add_argument("--episodes", type=COUNT, default=8, help="episode count (default 8)")
+    p.add_argument("--seed", type=SEED, default=0, help="layout seed (default 0)")
+    p.add_argument("--max-steps", type=COUNT, default=None,
                    help="rows per episode at most (default: until the expert is done)")
-    p.add_argument("--image-size", type=int, default=96, help="camera image side, pixels")
+    p.add_argument("--image-size", type=INDEX, default=96,
+                   help="camera image side, pixels (even, 16 to 256)")
     p.set_defaults(func=_cmd_record)
 
     p = sub.add_parser("train", help="behaviour-clone the policy on recorded episodes",
@@ -720,8 +786,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dataset", required=True, help="LeRobot v2.1 dataset directory")
     p.add_argument("--config", required=True, help="YAML config (network, policy, train)")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--steps", type=int, default=None, help="optimiser steps (train.steps)")
-    p.add_argument("--seed", type=int, default=None,
+    p.add_argument("--steps", type=COUNT, default=None, help="optimiser steps (train.steps)")
+    p.add_argument("--seed", type=SEED, default=None,
                    help="seed of the batch order and the initialisation (train.seed and "
                         "policy.seed)")
     p.add_argument("--qat", action="store_true",
@@ -767,13 +833,65 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Exit statuses: 0 agreed, 1 ran but disagreed (not bit-exact), 2 bad input, 3 a bug.
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 3
+#: Set to any non-empty value for the traceback of an internal error (as ``--debug``).
+DEBUG_ENV = "SPINAL_HW_DEBUG"
+
+
+def _one_line(text: object) -> str:
+    return " ".join(str(text).split())
+
+
+def _os_error_line(err: OSError) -> str:
+    """``PATH: reason`` for an operating-system error (unwritable path, full disk, ...)."""
+    reason = err.strerror or type(err).__name__
+    names = [n for n in (err.filename, err.filename2) if n is not None]
+    return f"{': '.join(str(n) for n in names)}: {reason}" if names else _one_line(err)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    # Python's default format takes two lines (the location, then the source line); a
+    # warning a user is meant to read is one line naming the command.
+    print(f"spinal-hw: warning: {_one_line(message)}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; see the module docstring for the exit statuses."""
+    import os
+    import warnings
+
     args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except SpinalError as err:
-        print(f"spinal-hw {args.command}: error: {err}", file=sys.stderr)
-        return 2
+    debug = args.debug or bool(os.environ.get(DEBUG_ENV))
+    prefix = f"spinal-hw {args.command}"
+    with warnings.catch_warnings():
+        if not debug:
+            warnings.showwarning = _show_warning
+        try:
+            return args.func(args)
+        except SpinalError as err:
+            print(f"{prefix}: error: {_one_line(err)}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except OSError as err:
+            # An output the operating system refuses (read-only file system, /proc, a full
+            # disk) or an input it cannot read: the user's path, not a bug of the tool.
+            print(f"{prefix}: error: {_os_error_line(err)}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except UnicodeDecodeError as err:
+            print(f"{prefix}: error: an input file is not UTF-8 text ({_one_line(err)})",
+                  file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            print(f"{prefix}: interrupted", file=sys.stderr)
+            return 130
+        except Exception as err:
+            if debug:
+                raise
+            print(f"{prefix}: internal error: {type(err).__name__}: {_one_line(err)} "
+                  f"(a bug in spinal-hw; --debug or {DEBUG_ENV}=1 shows the traceback)",
+                  file=sys.stderr)
+            return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from hypothesis import HealthCheck, settings
 
 from neurovla_host.latents import synthetic_latents
 from neurovla_host.spinal import SpinalSNN, build_model
@@ -16,6 +18,16 @@ from spinal_hw.config import Config, NetworkConfig, load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
+
+# Property tests (tests/test_bad_input.py): `ci` is what `make test` runs, the same examples
+# on every machine; `nightly` (`make fuzz`) draws ten times as many, new ones each run.
+_SLOW_EXAMPLES = [HealthCheck.too_slow, HealthCheck.data_too_large,
+                  HealthCheck.function_scoped_fixture]
+settings.register_profile("ci", max_examples=24, derandomize=True, database=None,
+                          deadline=None, suppress_health_check=_SLOW_EXAMPLES)
+settings.register_profile("nightly", max_examples=240, deadline=None,
+                          suppress_health_check=_SLOW_EXAMPLES)
+settings.load_profile(os.environ.get("SPINAL_HW_HYPOTHESIS_PROFILE", "ci"))
 
 
 def random_network(rng: np.random.Generator, **overrides) -> NetworkConfig:

@@ -174,3 +174,103 @@ def test_generate_refuses_an_unbuildable_array_before_writing(flow, capsys, tmp_
     _expect_error(capsys, ["generate", "--artifact", flow / "art", "--config", cfg, "-o",
                            tmp_path / "v"], "array.columns must be in [1, 4096], not 0",
                   tmp_path / "v")
+
+
+def _one_line_exit(capsys, args, code, message):
+    assert cli(*args) == code
+    err = capsys.readouterr().err
+    assert message in err, err
+    assert err.count("\n") == 1, f"one line: {err!r}"
+
+
+def test_an_internal_error_is_exit_3_in_one_line_and_debug_shows_the_traceback(
+        monkeypatch, capsys):
+    import spinal_hw.cli as cli_module
+
+    def broken(args):
+        raise RuntimeError("an invariant broke\nacross two lines")
+
+    monkeypatch.setattr(cli_module, "_cmd_latents", broken)
+    args = ["latents", "--config", CONFIGS / "compact.yaml", "-o", "never.npy"]
+    _one_line_exit(capsys, args, 3, "internal error: RuntimeError: an invariant broke across")
+    with pytest.raises(RuntimeError, match="invariant"):
+        cli("--debug", *args)
+    monkeypatch.setenv("SPINAL_HW_DEBUG", "1")
+    with pytest.raises(RuntimeError):
+        cli(*args)
+
+
+def test_version_and_one_line_usage_errors(capsys):
+    from spinal_hw import __version__
+
+    with pytest.raises(SystemExit) as done:
+        cli("--version")
+    assert done.value.code == 0 and capsys.readouterr().out.strip().endswith(__version__)
+    with pytest.raises(SystemExit) as done:
+        cli("verify", "--vectors", "many")
+    err = capsys.readouterr().err
+    assert done.value.code == 2 and err.count("\n") == 1, err
+    assert "argument --vectors: expected a whole number, not 'many'" in err
+
+
+@pytest.mark.parametrize("args, message", [
+    (["verify", "--artifact", "a", "--sim", "verilator", "--vectors", "0"],
+     "argument --vectors: must be >= 1, not 0"),
+    (["verify", "--artifact", "a", "--sim", "verilator", "--vectors", "-1"],
+     "argument --vectors: must be >= 1, not -1"),
+    (["verify", "--artifact", "a", "--sim", "icarus", "--vector", "-2"],
+     "argument --vector: must be >= 0, not -2"),
+    (["latents", "--config", "c.yaml", "-n", "-3", "-o", "x.npy"],
+     "argument -n: must be >= 1, not -3"),
+    (["latents", "--config", "c.yaml", "-n", "0", "-o", "x.npy"],
+     "argument -n: must be >= 1, not 0"),
+    (["cosim", "--max-steps", "0", "--out", "o"], "argument --max-steps: must be >= 1, not 0"),
+    (["size", "--config", "c.yaml", "--latency-budget-ms", "-1", "--out", "o"],
+     "argument --latency-budget-ms: must be >= 1e-12, not -1"),
+    (["size", "--config", "c.yaml", "--latency-budget-ms", "nan", "--out", "o"],
+     "argument --latency-budget-ms: must be >= 1e-12, not nan"),
+    (["size", "--config", "c.yaml", "--latency-budget-ms", "1", "--spike-rate", "1.5",
+      "--out", "o"], "argument --spike-rate: must be in [0, 1], not 1.5"),
+    (["record", "--out", "o", "--episodes", "0"], "argument --episodes: must be >= 1, not 0"),
+    (["train", "--dataset", "d", "--config", "c", "--out", "o", "--seed", "-1"],
+     "argument --seed: must be in [0, 4294967295], not -1"),
+])
+def test_numeric_options_out_of_range_are_one_line_exit_2(tmp_path, monkeypatch, capsys,
+                                                           args, message):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as done:
+        cli(*args)
+    err = capsys.readouterr().err
+    assert done.value.code == 2 and err.count("\n") == 1, err
+    assert message in err, err
+    assert not list(tmp_path.iterdir()), "nothing written"
+
+
+def test_compare_refuses_what_is_not_a_run_result(flow, capsys, tmp_path):
+    good = tmp_path / "good.npz"
+    assert cli("run", "--artifact", flow / "art", "--backend", "golden", "--latents",
+               flow / "x.npy", "-o", good) == 0
+    capsys.readouterr()
+    (tmp_path / "empty.npz").write_bytes(b"")
+    np.save(tmp_path / "plain.npy", np.zeros(3))
+    with np.load(good) as g:
+        arrays = {k: g[k] for k in g.files}
+    np.savez(tmp_path / "float_int.npz", **{**arrays, "actions_int":
+                                            arrays["actions_int"].astype(np.float64)})
+    np.savez(tmp_path / "nan.npz", **{**arrays, "actions": np.full_like(arrays["actions"],
+                                                                        np.nan)})
+    np.savez(tmp_path / "none.npz", **{k: v[:0] for k, v in arrays.items() if v.ndim})
+    np.savez(tmp_path / "wide.npz", **{**arrays, "actions": arrays["actions"][..., :1]})
+    cases = {
+        "empty.npz": "empty.npz: not a readable .npz result",
+        "plain.npy": "plain.npy: a plain array, not an .npz run result",
+        "float_int.npz": "array 'actions_int' must hold integers, not float64",
+        "nan.npz": "nan.npz: array 'actions' holds NaN or Inf values",
+        "none.npz": "none.npz: array 'actions_int' is empty",
+    }
+    for name, message in cases.items():
+        _one_line_exit(capsys, ["compare", good, tmp_path / name], 2, message)
+        _one_line_exit(capsys, ["compare", tmp_path / name, tmp_path / name], 2, message)
+    _one_line_exit(capsys, ["compare", good, tmp_path / "wide.npz"], 2,
+                   "array 'actions' has shape [40, 4, 1], but")
+    assert cli("compare", good, good) == 0
