@@ -39,3 +39,8 @@ class DatasetError(SpinalError):
 
 class SimulatorError(SpinalError):
     """A simulator that is missing, broken, failed to build a design or ran past its timeout."""
+
+
+class OutputError(SpinalError):
+    """An output path that would replace something the command did not write (a foreign
+    directory, a regular file where a directory goes, the working directory)."""

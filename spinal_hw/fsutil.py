@@ -1,0 +1,340 @@
+"""Atomic writes of the project's outputs: nothing a user types loses data.
+
+Every command that writes a directory (``quantize``, ``generate``, ``record``, ``size``, the
+synthesis cache) or a single file goes through :func:`atomic_directory` or
+:func:`atomic_file`:
+
+* The output is written to a hidden sibling ``.NAME.tmp-PID`` and renamed into place only
+  once complete, so a failed or interrupted run leaves the previous output as it was.
+* An existing output is replaced only when it is empty or is what the command writes (the
+  caller's ``owned`` predicate); anything else is refused with one line unless the caller
+  passes ``force``. A regular file is never replaced by a directory, nor a directory by a
+  file, and neither is anything that is not a regular file (``-o /dev/null``), force or not;
+  the working directory and the directories above it are never replaced.
+* The hidden siblings a killed run (SIGKILL, power loss) left behind are removed by the next
+  write to the same path, once no process of their PID runs (:func:`remove_stale`); a run
+  killed between moving the previous output aside and renaming the new one in gets its
+  previous output back.
+
+Paths are resolved first (``-o .``, ``-o ..``, symbolic links): a link to an output is
+followed, and the output it points to is replaced, so the link stays valid.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+
+from spinal_hw.errors import OutputError
+
+__all__ = ["atomic_directory", "atomic_file", "check_output_dir", "check_output_file",
+           "remove_stale"]
+
+#: What a refusal calls the expected content when the caller does not say.
+DEFAULT_WHAT = "an output of this command"
+
+
+def _sibling(out: Path, kind: str, suffix: str = "") -> Path:
+    return out.with_name(f".{out.name}.{kind}-{os.getpid()}{suffix}")
+
+
+def _may_run(pid: int) -> bool:
+    """Whether a process ``pid`` may exist (unsure counts as yes: its files are kept)."""
+    if pid <= 0:
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        # PermissionError: it runs under another user. OverflowError: no PID of ours.
+        return True
+    return True
+
+
+def _remove(path: Path) -> bool:
+    try:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+    except OSError:
+        return False
+    return True
+
+
+def _fsync_dir(path: Path) -> None:
+    # The rename is durable only once its directory is flushed; best effort (some file
+    # systems refuse to open a directory for fsync).
+    with contextlib.suppress(OSError):
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def remove_stale(out: str | Path) -> list[Path]:
+    """Remove the ``.NAME.tmp-PID`` and ``.NAME.old-PID`` siblings of ``out`` that runs no
+    longer running left behind.
+
+    A sibling whose PID may still run (this process included) is kept: it may be another
+    run's output in the making. When ``out`` is missing and a stale ``.NAME.old-PID`` exists,
+    a run was killed between moving its previous output aside and renaming the new one in:
+    the newest such copy is renamed back to ``out`` instead of being removed.
+
+    Parameters
+    ----------
+    out : str or Path
+        The output path (file or directory) whose siblings to clean; not resolved here.
+
+    Returns
+    -------
+    list of Path
+        The siblings removed (not the one restored).
+    """
+    out = Path(out)
+    pattern = re.compile(rf"\.{re.escape(out.name)}\.(tmp|old)-(\d+)(?:{re.escape(out.suffix)})?")
+    try:
+        entries = list(out.parent.iterdir())
+    except OSError:
+        return []
+    stale: dict[str, list[Path]] = {"tmp": [], "old": []}
+    for entry in entries:
+        match = pattern.fullmatch(entry.name)
+        if match and not _may_run(int(match[2])):
+            stale[match[1]].append(entry)
+    if stale["old"] and not out.exists() and not out.is_symlink():
+        newest = max(stale["old"], key=lambda p: p.lstat().st_mtime)
+        # Never removed, even when the rename fails: it may be the only copy.
+        stale["old"].remove(newest)
+        with contextlib.suppress(OSError):
+            newest.rename(out)
+    return [p for p in stale["tmp"] + stale["old"] if _remove(p)]
+
+
+def _resolved(out: str | Path) -> tuple[Path, str]:
+    """The absolute, link-free path of ``out`` and the name errors give it."""
+    path = Path(out).resolve()
+    # The resolved path only where the name alone does not say it (".", "..", a link).
+    name = str(out) if Path(os.path.abspath(out)) == path else f"{out} ({path})"
+    return path, name
+
+
+def _owns(owned: Callable[[Path], bool], path: Path) -> bool:
+    try:
+        return bool(owned(path))
+    except OSError:
+        return False
+
+
+def _check_dir(path: Path, name: str, owned: Callable[[Path], bool], force: bool,
+               what: str) -> None:
+    with contextlib.suppress(OSError):
+        cwd = Path.cwd().resolve()
+        if path == cwd or path in cwd.parents:
+            raise OutputError(f"{name}: is the working directory or contains it; refusing to "
+                              "replace it (give another output directory)")
+    if not path.exists():
+        return
+    if not path.is_dir():
+        raise OutputError(f"{name}: exists and is not a directory; a file is never replaced "
+                          "by a directory (remove it or give another path)")
+    try:
+        empty = not any(path.iterdir())
+    except OSError as err:
+        raise OutputError(f"{name}: cannot list it ({err.strerror}); refusing to replace "
+                          "it") from None
+    if empty or force or _owns(owned, path):
+        return
+    raise OutputError(f"{name}: exists and is not {what}; refusing to replace it (pass "
+                      "--force to replace it)")
+
+
+def _check_file(path: Path, name: str, owned: Callable[[Path], bool] | None, force: bool,
+                what: str) -> None:
+    if path.is_dir():
+        raise OutputError(f"{name}: is a directory; a directory is never replaced by a file "
+                          "(give a file path)")
+    if not path.exists():
+        return
+    if not path.is_file():
+        raise OutputError(f"{name}: exists and is not a regular file; refusing to replace it "
+                          "(give a file path)")
+    if owned is not None and not force and not _owns(owned, path):
+        raise OutputError(f"{name}: exists and is not {what}; refusing to replace it (pass "
+                          "--force to replace it)")
+
+
+def check_output_dir(out: str | Path, *, owned: Callable[[Path], bool], force: bool = False,
+                     what: str = DEFAULT_WHAT) -> Path:
+    """Refuse now what :func:`atomic_directory` would refuse, before any expensive work.
+
+    Parameters
+    ----------
+    out, owned, force, what
+        As for :func:`atomic_directory`.
+
+    Returns
+    -------
+    Path
+        ``out`` resolved.
+
+    Raises
+    ------
+    OutputError
+        See :func:`atomic_directory`.
+    """
+    path, name = _resolved(out)
+    _check_dir(path, name, owned, force, what)
+    return path
+
+
+def check_output_file(out: str | Path, *, owned: Callable[[Path], bool] | None = None,
+                      force: bool = False, what: str = DEFAULT_WHAT) -> Path:
+    """Refuse now what :func:`atomic_file` would refuse, before any expensive work.
+
+    Parameters
+    ----------
+    out, owned, force, what
+        As for :func:`atomic_file`.
+
+    Returns
+    -------
+    Path
+        ``out`` resolved.
+
+    Raises
+    ------
+    OutputError
+        See :func:`atomic_file`.
+    """
+    path, name = _resolved(out)
+    _check_file(path, name, owned, force, what)
+    return path
+
+
+def atomic_directory(out: str | Path, fill: Callable[[Path], None], *,
+                     owned: Callable[[Path], bool], force: bool = False,
+                     what: str = DEFAULT_WHAT) -> Path:
+    """Create directory ``out`` by letting ``fill`` populate a hidden sibling, then renaming
+    it into place.
+
+    Parameters
+    ----------
+    out : str or Path
+        The directory to write. Missing parents are created.
+    fill : callable
+        ``fill(tmp)`` writes the content into the empty directory ``tmp``.
+    owned : callable
+        ``owned(path)`` says whether an existing directory is what this command writes (an
+        artifact's ``manifest.json``, a dataset's ``meta/info.json``); such a directory, or
+        an empty one, is replaced.
+    force : bool
+        Replace an existing directory even when it is not ``owned``. A file, the working
+        directory and its parents are refused all the same.
+    what : str
+        What ``owned`` recognises, for the refusal (``"an artifact directory"``).
+
+    Returns
+    -------
+    Path
+        ``out`` resolved.
+
+    Raises
+    ------
+    OutputError
+        Before ``fill`` runs, and again before the rename (something may have appeared
+        meanwhile): ``out`` is a file or anything but a directory, the working directory or
+        one above it, or a non-empty directory that is not ``owned`` (without ``force``).
+        Whatever ``fill`` raises propagates; on any error the hidden sibling is removed and
+        ``out`` is left as it was.
+    """
+    path, name = _resolved(out)
+    remove_stale(path)
+    _check_dir(path, name, owned, force, what)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp, old = _sibling(path, "tmp"), _sibling(path, "old")
+    # Ours from an earlier call of this process that died half-way (remove_stale keeps it).
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    try:
+        fill(tmp)
+        _check_dir(path, name, owned, force, what)
+        if path.exists():
+            path.rename(old)
+        tmp.rename(path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old.exists() and not path.exists():
+            old.rename(path)
+        raise
+    _fsync_dir(path.parent)
+    shutil.rmtree(old, ignore_errors=True)
+    return path
+
+
+def atomic_file(out: str | Path, write: Callable[[Path], None], *,
+                owned: Callable[[Path], bool] | None = None, force: bool = False,
+                what: str = DEFAULT_WHAT) -> Path:
+    """Create file ``out`` by letting ``write`` write a hidden sibling, then renaming it.
+
+    The sibling is ``.NAME.tmp-PID`` followed by ``out``'s suffix (``.x.npy.tmp-7.npy``), so
+    writers that append their suffix to a name without it (``np.save``, ``np.savez``) write
+    the file they are given. It is flushed to disk before the rename.
+
+    Parameters
+    ----------
+    out : str or Path
+        The file to write. Missing parents are created.
+    write : callable
+        ``write(tmp)`` writes the whole content to the path ``tmp``.
+    owned : callable, optional
+        ``owned(path)`` says whether an existing file is what this command writes; without
+        it any existing regular file is replaced.
+    force : bool
+        Replace an existing file even when it is not ``owned``. A directory or anything but
+        a regular file is refused all the same.
+    what : str
+        What ``owned`` recognises, for the refusal.
+
+    Returns
+    -------
+    Path
+        ``out`` resolved.
+
+    Raises
+    ------
+    OutputError
+        ``out`` is a directory or not a regular file, or exists and is not ``owned``
+        (without ``force``); checked before ``write`` runs and again before the rename.
+    RuntimeError
+        ``write`` returned without writing ``tmp`` (a bug of the caller).
+    """
+    path, name = _resolved(out)
+    remove_stale(path)
+    _check_file(path, name, owned, force, what)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _sibling(path, "tmp", path.suffix)
+    try:
+        write(tmp)
+        if not tmp.is_file():
+            raise RuntimeError(f"the writer of {path} did not write {tmp}")
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        _check_file(path, name, owned, force, what)
+        os.replace(tmp, path)
+    finally:
+        if tmp.is_dir() and not tmp.is_symlink():
+            shutil.rmtree(tmp, ignore_errors=True)
+        else:
+            tmp.unlink(missing_ok=True)
+    _fsync_dir(path.parent)
+    return path

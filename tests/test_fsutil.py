@@ -1,0 +1,228 @@
+"""Atomic writes (spinal_hw.fsutil): what may be replaced, what never is, and what a killed
+run leaves behind."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from spinal_hw.errors import OutputError, SpinalError
+from spinal_hw.fsutil import (
+    atomic_directory,
+    atomic_file,
+    check_output_dir,
+    remove_stale,
+)
+
+
+def _owned(path):
+    return (path / "made.txt").is_file()
+
+
+def _fill(root):
+    (root / "made.txt").write_text("new")
+
+
+def _write(out, force=False):
+    return atomic_directory(out, _fill, owned=_owned, force=force, what="a test output")
+
+
+def _names(directory):
+    return sorted(p.name for p in directory.iterdir())
+
+
+@pytest.fixture()
+def dead_pid():
+    """The PID of a process that has exited (and been reaped)."""
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+@pytest.fixture()
+def live_pid():
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    yield proc.pid
+    proc.kill()
+    proc.wait()
+
+
+def test_a_foreign_directory_is_refused_untouched(tmp_path):
+    out = tmp_path / "d"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    called = []
+    with pytest.raises(OutputError, match=r"d: exists and is not a test output; refusing to "
+                                          r"replace it \(pass --force"):
+        atomic_directory(out, called.append, owned=_owned, what="a test output")
+    assert not called, "refused before fill ran"
+    assert (out / "notes.txt").read_text() == "keep me"
+    assert _names(tmp_path) == ["d"]
+    with pytest.raises(OutputError):
+        check_output_dir(out, owned=_owned)
+    assert issubclass(OutputError, SpinalError)
+
+
+def test_force_replaces_a_foreign_directory(tmp_path):
+    out = tmp_path / "d"
+    out.mkdir()
+    (out / "notes.txt").write_text("old")
+    assert _write(out, force=True) == out
+    assert _names(out) == ["made.txt"]
+    assert _names(tmp_path) == ["d"], "no .d.old-PID left"
+
+
+def test_an_owned_or_empty_directory_is_replaced(tmp_path):
+    out = tmp_path / "d"
+    out.mkdir()
+    _write(out)
+    (out / "made.txt").write_text("previous run")
+    (out / "extra.txt").write_text("previous run")
+    _write(out)
+    assert _names(out) == ["made.txt"] and (out / "made.txt").read_text() == "new"
+    assert _names(tmp_path) == ["d"]
+
+
+def test_a_regular_file_is_never_replaced_by_a_directory(tmp_path):
+    out = tmp_path / "f"
+    out.write_text("precious")
+    for force in (False, True):
+        with pytest.raises(OutputError, match="f: exists and is not a directory; a file is "
+                                              "never replaced by a directory"):
+            _write(out, force=force)
+    assert out.read_text() == "precious"
+    assert _names(tmp_path) == ["f"]
+
+
+def test_the_working_directory_and_its_parents_are_never_replaced(tmp_path, monkeypatch):
+    here = tmp_path / "a" / "b"
+    here.mkdir(parents=True)
+    _fill(here)
+    monkeypatch.chdir(here)
+    for out in (".", "..", str(tmp_path)):
+        with pytest.raises(OutputError, match="is the working directory or contains it"):
+            _write(out, force=True)
+    assert _names(here) == ["made.txt"] and _names(tmp_path) == ["a"]
+
+
+def test_a_link_is_followed_and_stays_valid(tmp_path):
+    real = tmp_path / "real"
+    real.mkdir()
+    (real / "notes.txt").write_text("keep")
+    link = tmp_path / "link"
+    link.symlink_to(real)
+    with pytest.raises(OutputError, match=r"link \(.*real\): exists and is not"):
+        _write(link)
+    _fill(real)
+    assert _write(link) == real
+    assert link.is_symlink() and _names(link) == ["made.txt"]
+
+
+def test_a_failed_fill_leaves_the_previous_directory(tmp_path):
+    out = tmp_path / "d"
+    out.mkdir()
+    (out / "made.txt").write_text("previous")
+
+    def fill(root):
+        (root / "half.txt").write_text("partial")
+        raise RuntimeError("disk full")
+
+    with pytest.raises(RuntimeError, match="disk full"):
+        atomic_directory(out, fill, owned=_owned)
+    assert _names(tmp_path) == ["d"]
+    assert (out / "made.txt").read_text() == "previous" and _names(out) == ["made.txt"]
+
+
+def test_something_that_appears_during_fill_is_not_replaced(tmp_path):
+    out = tmp_path / "d"
+
+    def fill(root):
+        out.mkdir()
+        (out / "notes.txt").write_text("someone else's")
+        _fill(root)
+
+    with pytest.raises(OutputError, match="exists and is not"):
+        atomic_directory(out, fill, owned=_owned)
+    assert _names(out) == ["notes.txt"] and _names(tmp_path) == ["d"]
+
+
+def test_stale_siblings_of_dead_pids_go_and_live_ones_stay(tmp_path, dead_pid, live_pid):
+    out = tmp_path / "d"
+    out.mkdir()
+    for name in (f".d.tmp-{dead_pid}", f".d.old-{dead_pid}", f".d.tmp-{live_pid}",
+                 f".other.tmp-{dead_pid}"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "x").write_text("x")
+    _write(out)
+    assert _names(tmp_path) == sorted([f".d.tmp-{live_pid}", f".other.tmp-{dead_pid}", "d"])
+
+
+def test_a_swap_killed_half_way_gets_the_previous_output_back(tmp_path, dead_pid):
+    out = tmp_path / "d"
+    old, tmp = tmp_path / f".d.old-{dead_pid}", tmp_path / f".d.tmp-{dead_pid}"
+    old.mkdir()
+    (old / "made.txt").write_text("previous")
+    tmp.mkdir()
+    assert remove_stale(out) == [tmp]
+    assert _names(tmp_path) == ["d"] and (out / "made.txt").read_text() == "previous"
+
+
+def test_atomic_file_keeps_the_suffix_and_leaves_no_sibling(tmp_path, dead_pid):
+    out = tmp_path / "x.npy"
+    (tmp_path / f".x.npy.tmp-{dead_pid}.npy").write_bytes(b"half")
+    seen = []
+
+    def write(tmp):
+        seen.append(tmp.name)
+        np.save(tmp, np.arange(3))
+
+    assert atomic_file(out, write) == out
+    assert seen == [f".x.npy.tmp-{os.getpid()}.npy"]
+    assert np.array_equal(np.load(out), np.arange(3))
+    assert _names(tmp_path) == ["x.npy"]
+
+
+def test_atomic_file_refuses_directories_special_and_foreign_files(tmp_path):
+    (tmp_path / "dir").mkdir()
+    for force in (False, True):
+        with pytest.raises(OutputError, match="dir: is a directory; a directory is never "
+                                              "replaced by a file"):
+            atomic_file(tmp_path / "dir", lambda t: t.write_text("x"), force=force)
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    with pytest.raises(OutputError, match="fifo: exists and is not a regular file"):
+        atomic_file(fifo, lambda t: t.write_text("x"), force=True)
+    mine = tmp_path / "r.txt"
+    mine.write_text("not ours")
+
+    def ours(path):
+        return path.read_text().startswith("ours")
+
+    with pytest.raises(OutputError, match=r"r\.txt: exists and is not a result; refusing.*"
+                                          r"--force"):
+        atomic_file(mine, lambda t: t.write_text("ours"), owned=ours, what="a result")
+    assert mine.read_text() == "not ours"
+    atomic_file(mine, lambda t: t.write_text("ours"), owned=ours, force=True)
+    atomic_file(mine, lambda t: t.write_text("ours again"), owned=ours)
+    assert mine.read_text() == "ours again"
+    assert _names(tmp_path) == ["dir", "fifo", "r.txt"]
+
+
+def test_a_failed_file_write_leaves_the_previous_file(tmp_path):
+    out = tmp_path / "r.npz"
+    out.write_bytes(b"previous")
+
+    def write(tmp):
+        tmp.write_bytes(b"half")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        atomic_file(out, write)
+    assert out.read_bytes() == b"previous" and _names(tmp_path) == ["r.npz"]
+    with pytest.raises(RuntimeError, match="did not write"):
+        atomic_file(out, lambda tmp: None)
+    assert out.read_bytes() == b"previous"
