@@ -29,6 +29,7 @@ from .artifact import Artifact
 from .emulate import EmulatedSpinalSNN
 from .fixed import round_half_up, saturate
 from .golden import GoldenModel, GoldenResult
+from .quantizer import check_latents
 
 __all__ = ["BACKENDS", "golden_to_result", "run_backend", "run_float_model"]
 
@@ -138,12 +139,17 @@ BACKENDS: dict[str, Callable[[Artifact, np.ndarray], Result]] = {
 
 
 def run_backend(name: str, artifact: Artifact, latents: np.ndarray) -> Result:
-    """Run ``latents`` on backend ``name``."""
+    """Run ``latents`` on backend ``name``.
+
+    Raises
+    ------
+    InputError
+        An unknown backend, or ``latents`` that are not ``[N, network.timesteps, d_in]``
+        of the artifact: another ``T`` would run and return results of the wrong shape.
+    """
     try:
         backend = BACKENDS[name]
     except KeyError:
         raise InputError(f"unknown backend {name!r} (expected one of {sorted(BACKENDS)})") from None
-    d_in = artifact.layers[0].n_in
-    if latents.ndim != 3 or latents.shape[-1] != d_in:
-        raise InputError(f"latents must be [N, T, {d_in}], not {list(latents.shape)}")
+    check_latents(latents, artifact.layers[0].n_in, artifact.config.network.timesteps)
     return backend(artifact, latents)

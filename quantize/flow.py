@@ -11,7 +11,7 @@ import numpy as np
 import torch
 
 from neurovla_host.latents import synthetic_latents
-from neurovla_host.spinal import SpinalSNN, load_state_dict_file
+from neurovla_host.spinal import UPSTREAM_PREFIX, SpinalSNN, load_state_dict_file
 from spinal_hw.config import Config
 
 from .artifact import FLOAT_MODEL, Artifact, load_artifact, save_artifact
@@ -26,36 +26,68 @@ def calibration_latents(config: Config, d_in: int, calib: str | Path | None
     """``(calibration set, evaluation set, description)`` for the quantiser and report.
 
     Without a file, both are synthetic (:func:`synthetic_latents`) with different seeds, so
-    the report is measured on held-out latents. A file serves as both.
+    the report is measured on held-out latents. A file serves as both; its ``T`` must be
+    the network's ``network.timesteps`` (a calibration on other windows would set the
+    membrane formats for a network that never runs).
     """
+    net = config.network
     if calib is not None:
-        x = load_latents(calib, d_in)
+        x = load_latents(calib, d_in, net.timesteps)
         return x, x, f"calibration latents {Path(calib).name}"
-    num, net = config.numerics, config.network
+    num = config.numerics
     cal = synthetic_latents(num.calib_sequences, net.timesteps, d_in, num.calib_seed)
     ev = synthetic_latents(num.calib_sequences, net.timesteps, d_in, num.calib_seed + 1)
     return cal, ev, f"held-out synthetic latents (seed {num.calib_seed + 1})"
 
 
 def quantize_checkpoint(checkpoint: str | Path, config: Config, out: str | Path,
-                        calib: str | Path | None = None) -> tuple[Artifact, dict[str, Any]]:
-    """Quantise ``checkpoint`` into the artifact directory ``out``; returns it and its report."""
+                        calib: str | Path | None = None
+                        ) -> tuple[Artifact, dict[str, Any]]:
+    """Quantise ``checkpoint`` into the artifact directory ``out``; returns it and its report.
+
+    Parameters
+    ----------
+    checkpoint : str or Path
+        A spinal state_dict, or a whole policy's (the ``action_model.model.`` keys).
+    config : Config
+    out : str or Path
+        The artifact directory, written atomically.
+    calib : str or Path, optional
+        ``.npy`` latents ``[N, network.timesteps, d_in]``; default synthetic ones.
+
+    Raises
+    ------
+    InputError
+        Calibration latents of another shape than ``[N, network.timesteps, d_in]``.
+    QuantizationError
+        A trained value the formats cannot hold, naming ``checkpoint`` and its key.
+    """
     checkpoint = Path(checkpoint)
     state = load_state_dict_file(checkpoint)
     model = SpinalSNN.from_state_dict(state, config.network, source=str(checkpoint))
+    config = config.with_network(model.net)
     cal, ev, described = calibration_latents(config, model.net.d_in, calib)
     digest = hashlib.sha256(checkpoint.read_bytes()).hexdigest()
+    prefix = UPSTREAM_PREFIX if isinstance(state, dict) and any(
+        str(k).startswith(UPSTREAM_PREFIX) for k in state) else ""
     return quantize_to_directory(model, config, cal, ev, described, out, provenance={
         "checkpoint": str(checkpoint), "checkpoint_sha256": digest,
-        "calibration": described if calib is not None else "synthetic (numerics.calib_seed)"})
+        "calibration": described if calib is not None else "synthetic (numerics.calib_seed)"},
+        source=str(checkpoint), key_prefix=prefix)
 
 
 def quantize_to_directory(model: SpinalSNN, config: Config, cal: np.ndarray, ev: np.ndarray,
-                          described: str, out: str | Path, provenance: dict[str, Any]
+                          described: str, out: str | Path, provenance: dict[str, Any], *,
+                          source: str | None = None, key_prefix: str = ""
                           ) -> tuple[Artifact, dict[str, Any]]:
     """Quantise ``model`` on calibration latents ``cal``, report on ``ev`` (described as
-    ``described``) and write the artifact with its report to ``out`` atomically."""
-    artifact = quantize_model(model, config, cal, provenance=provenance)
+    ``described``) and write the artifact with its report to ``out`` atomically.
+
+    ``source`` and ``key_prefix`` name the checkpoint file and its key prefix in a
+    :class:`~spinal_hw.errors.QuantizationError`.
+    """
+    artifact = quantize_model(model, config, cal, provenance=provenance, source=source,
+                              key_prefix=key_prefix)
     report, plot = quantization_report(model, artifact, ev, described)
 
     def extra(root: Path) -> None:

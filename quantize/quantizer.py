@@ -35,6 +35,7 @@ from .golden import normalise_latents
 
 __all__ = [
     "FloatLayer",
+    "check_latents",
     "float_layers",
     "float_trace",
     "load_latents",
@@ -68,8 +69,9 @@ def _affine(ln: torch.nn.Module, lin: torch.nn.Linear) -> tuple[np.ndarray, np.n
     return w, b
 
 
-def float_layers(model: SpinalSNN) -> list[FloatLayer]:
-    """The float network in the folded form the integer datapath implements."""
+def float_layers(model: SpinalSNN, where: str = "", key_prefix: str = "") -> list[FloatLayer]:
+    """The float network in the folded form the integer datapath implements (``where`` and
+    ``key_prefix`` name the checkpoint file and its key prefix in errors)."""
     net = model.net
     layers = []
     w, c = _affine(model.layer_norm1, model.fc1)
@@ -89,8 +91,8 @@ def float_layers(model: SpinalSNN) -> list[FloatLayer]:
                                  bool(net.layer_norm), w, c, per_neuron(lif.beta.clamp(0, 1), h),
                                  per_neuron(lif.threshold, h), np.zeros(0)))
     if model.li_out.beta.dim() != 0:
-        raise QuantizationError("li_out.beta must be a scalar: the folded integrator shares "
-                                "one decay across actions")
+        raise QuantizationError(f"{where}key '{key_prefix}li_out.beta' must be a scalar: the "
+                                "folded integrator shares one decay across actions")
     w2, c2 = _affine(model.layer_norm2, model.fc2)
     w3, b3 = _np(model.fc3.weight), _np(model.fc3.bias)
     d_out = net.d_out
@@ -111,22 +113,82 @@ def float_trace(model: SpinalSNN, latents: np.ndarray):
     return m.trace(torch.from_numpy(np.asarray(latents, dtype=np.float64)))
 
 
-def load_latents(path: str | Path, d_in: int) -> np.ndarray:
-    """Read float latents ``[N, T, d_in]`` from a ``.npy`` file."""
+def load_latents(path: str | Path, d_in: int, timesteps: int | None = None) -> np.ndarray:
+    """Read float latents ``[N, T, d_in]`` from a ``.npy`` file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.npy`` file (``np.save``), never pickled.
+    d_in : int
+        Latent width the network reads.
+    timesteps : int, optional
+        The network's ``T`` (``network.timesteps``): every sequence is one inference of
+        that many steps, so any other ``T`` is refused. ``None`` accepts any ``T``.
+
+    Raises
+    ------
+    InputError
+        A missing, empty or unreadable file, an ``.npz`` archive, or an array of another
+        shape, a non-float dtype or non-finite values; one line naming the file.
+    """
     path = Path(path)
+    want = f"[N, {timesteps if timesteps is not None else 'T'}, {d_in}]"
     try:
-        x = np.load(path, allow_pickle=False)
+        with open(path, "rb") as f:
+            magic = f.read(6)
     except FileNotFoundError:
         raise InputError(f"{path}: no such latents file") from None
-    except (OSError, ValueError) as err:
-        raise InputError(f"{path}: not a readable .npy array ({err})") from None
-    if x.ndim != 3 or x.shape[-1] != d_in or x.shape[0] == 0 or x.shape[1] == 0:
-        raise InputError(f"{path}: latents must be [N, T, {d_in}], not {list(x.shape)}")
+    except OSError as err:
+        raise InputError(f"{path}: cannot read latents ({err.strerror})") from None
+    # np.load raises EOFError on an empty file and returns a lazy NpzFile for a zip
+    # archive whatever the file is called: both are named here instead.
+    if not magic:
+        raise InputError(f"{path}: empty file, expected a .npy array of latents {want}")
+    if magic.startswith(b"PK"):
+        raise InputError(f"{path}: an .npz archive, expected a .npy array of latents {want}")
+    try:
+        x = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as err:
+        raise InputError(f"{path}: not a readable .npy array ({_one_line(err)})") from None
+    if not isinstance(x, np.ndarray):
+        raise InputError(f"{path}: not a .npy array, expected latents {want}")
+    if (x.ndim != 3 or x.shape[-1] != d_in or x.shape[0] == 0 or x.shape[1] == 0
+            or (timesteps is not None and x.shape[1] != timesteps)):
+        raise InputError(f"{path}: latents must be {want}"
+                         f"{_timesteps_note(timesteps)}, not {list(x.shape)}")
     if not np.issubdtype(x.dtype, np.floating):
         raise InputError(f"{path}: latents must be floating point, not {x.dtype}")
     if not np.isfinite(x).all():
         raise InputError(f"{path}: latents hold NaN or Inf values")
     return x
+
+
+def _timesteps_note(timesteps: int | None) -> str:
+    return "" if timesteps is None else f" (T = network.timesteps = {timesteps})"
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join((str(err) or type(err).__name__).split())
+
+
+def check_latents(latents: np.ndarray, d_in: int, timesteps: int, what: str = "latents"
+                  ) -> None:
+    """Refuse an in-memory latent array that is not ``[N, timesteps, d_in]``.
+
+    The library-level twin of :func:`load_latents`' shape check, for callers that pass
+    arrays (``run_backend``, ``rtl_result``): a wrong ``T`` would otherwise run, giving
+    wrong-shaped results or misaligned input words on the RTL.
+
+    Raises
+    ------
+    InputError
+        Naming ``what`` and the expected shape.
+    """
+    shape = list(np.shape(latents))
+    if (len(shape) != 3 or shape[0] == 0 or shape[1] != timesteps or shape[2] != d_in):
+        raise InputError(f"{what} must be [N, {timesteps}, {d_in}]"
+                         f"{_timesteps_note(timesteps)}, not {shape}")
 
 
 def _bits_signed(magnitude: int) -> int:
@@ -135,20 +197,46 @@ def _bits_signed(magnitude: int) -> int:
 
 
 def quantize_model(model: SpinalSNN, config: Config, calib: np.ndarray,
-                   provenance: dict | None = None) -> Artifact:
-    """Quantise ``model`` with the formats of ``config``, calibrated on ``calib`` latents."""
+                   provenance: dict | None = None, *, source: str | None = None,
+                   key_prefix: str = "") -> Artifact:
+    """Quantise ``model`` with the formats of ``config``, calibrated on ``calib`` latents.
+
+    Parameters
+    ----------
+    model : SpinalSNN
+    config : Config
+    calib : ndarray
+        ``[N, network.timesteps, d_in]`` float calibration latents.
+    provenance : dict, optional
+        Merged into the artifact's provenance.
+    source : str, optional
+        The checkpoint file ``model`` was read from, named in every error.
+    key_prefix : str
+        Prefix of the spinal keys in that file (``action_model.model.`` for a whole
+        policy), so an error names the key exactly as the file holds it.
+
+    Raises
+    ------
+    InputError
+        ``calib`` is not ``[N, network.timesteps, d_in]``.
+    QuantizationError
+        A trained value the configured formats cannot hold, naming ``source`` and the
+        state_dict key it comes from.
+    """
     num = config.numerics
     net = model.net
     config = config.with_network(net)
+    check_latents(calib, net.d_in, net.timesteps, "calibration latents")
+    where = f"{source}: " if source else ""
     trace = float_trace(model, calib)
-    flayers = float_layers(model)
+    flayers = float_layers(model, where, key_prefix)
 
     x_hat = normalise_latents(calib, bool(net.layer_norm), net.ln_eps)
     in_max = (1 << (num.input_bits - 1)) - 1
     clip = float(np.percentile(np.abs(x_hat), num.input_clip_percentile))
     if not clip > 0:
-        raise QuantizationError("calibration latents are all zero after normalisation: "
-                                "cannot set the input scale")
+        raise QuantizationError(f"{where}calibration latents are all zero after "
+                                "normalisation: cannot set the input scale")
     input_scale = float(symmetric_scale(clip, num.input_bits))
 
     # Calibrated membrane magnitudes, per neuron, in float units.
@@ -185,12 +273,12 @@ def quantize_model(model: SpinalSNN, config: Config, calib: np.ndarray,
         p_bits = d_bits + num.gain_bits if fl.norm else acc_bits
         if p_bits > 53:
             raise QuantizationError(
-                f"layer {fl.name}: the product D*G needs {p_bits} bits, more than the 53 the "
-                f"contract allows; lower numerics.weight_bits or numerics.gain_bits")
+                f"{where}layer {fl.name}: the product D*G needs {p_bits} bits, more than the "
+                f"53 the contract allows; lower numerics.weight_bits or numerics.gain_bits")
         root_bits = (n_in * n_in * y_max[fl.source] ** 2 << 2 * num.rsqrt_frac_bits).bit_length()
         if fl.norm and fl.source == "counts" and root_bits > 52:
             raise QuantizationError(
-                f"layer {fl.name}: the gain's square-root argument needs {root_bits} bits, "
+                f"{where}layer {fl.name}: the gain's square-root argument needs {root_bits} bits, "
                 f"more than the 52 the contract allows; lower numerics.rsqrt_frac_bits")
         if fl.norm and fl.source == "spikes":
             c = np.arange(n_in + 1, dtype=np.int64)
@@ -202,13 +290,15 @@ def quantize_model(model: SpinalSNN, config: Config, calib: np.ndarray,
             name=fl.name, kind=fl.kind, source=fl.source, norm=fl.norm,
             weight=wq,
             rowsum=wq.sum(axis=1) if fl.norm else np.zeros(0, dtype=np.int64),
-            bias=_to_membrane(fl.bias / scale, num.membrane_bits, fl.name, "bias"),
+            bias=_to_membrane(fl.bias / scale, num.membrane_bits, fl.name, "bias",
+                              where, key_prefix),
             beta=round_half_up(fl.beta * (1 << num.beta_frac_bits)),
             threshold=(_to_membrane(fl.threshold / scale, num.membrane_bits, fl.name,
-                                    "threshold") if fl.kind == "lif"
+                                    "threshold", where, key_prefix) if fl.kind == "lif"
                        else np.zeros(0, dtype=np.int64)),
             gain_table=table,
-            out_bias=(_to_membrane(fl.out_bias / scale, num.membrane_bits, fl.name, "out_bias")
+            out_bias=(_to_membrane(fl.out_bias / scale, num.membrane_bits, fl.name, "out_bias",
+                                   where, key_prefix)
                       if fl.out_bias.size else np.zeros(0, dtype=np.int64)),
             scale=scale, gain_shift=gs, prod_shift=ps, eps_int=eps_int,
             acc_bits=acc_bits, d_bits=d_bits, p_bits=p_bits,
@@ -222,19 +312,39 @@ def quantize_model(model: SpinalSNN, config: Config, calib: np.ndarray,
                     provenance=prov)
 
 
-def _to_membrane(values: np.ndarray, bits: int, layer: str, name: str) -> np.ndarray:
+def state_dict_key(layer: str, name: str) -> str:
+    """The float state_dict key a folded membrane-format array of ``layer`` comes from.
+
+    Biases fold the preceding LayerNorm's ``bias`` in (and the integrator's bias passes
+    through ``fc3``), but the Linear's own bias is the tensor a user can inspect or
+    retrain, so that is the key named.
+    """
+    if name == "out_bias":
+        return "fc3.bias"
+    if layer == "lif_in":
+        return "fc1.bias" if name == "bias" else "lif_in.threshold"
+    if layer == "li_out":
+        return "fc2.bias"
+    block = layer.rsplit(".", 1)[0]  # mlp_resnet_blocks.k.ffn
+    return f"{block}.1.bias" if name == "bias" else f"{layer}.threshold"
+
+
+def _to_membrane(values: np.ndarray, bits: int, layer: str, name: str, where: str = "",
+                 key_prefix: str = "") -> np.ndarray:
     q = round_half_up(values)
     lo, hi = signed_range(bits)
     bad = (q < lo) | (q > hi)
+    key = f"{key_prefix}{state_dict_key(layer, name)}"
     if bad.any():
         i = int(np.argmax(bad))
         raise QuantizationError(
-            f"layer {layer}: {name}[{i}] needs {int(q[i])} membrane LSBs, outside the "
-            f"{bits}-bit range; raise numerics.membrane_bits")
+            f"{where}key '{key}' (layer {layer} {name}, neuron {i}) needs {int(q[i])} "
+            f"membrane LSBs, outside the {bits}-bit range; raise numerics.membrane_bits")
     lost = (q == 0) & (values != 0) if name == "threshold" else np.zeros(q.shape, bool)
     if lost.any():
         i = int(np.argmax(lost))
         raise QuantizationError(
-            f"layer {layer}: threshold[{i}] rounds to 0 LSBs at numerics.membrane_bits = "
-            f"{bits}; raise numerics.membrane_bits or lower numerics.membrane_headroom_bits")
+            f"{where}key '{key}' (layer {layer} threshold, neuron {i}) rounds to 0 LSBs at "
+            f"numerics.membrane_bits = {bits}; raise numerics.membrane_bits or lower "
+            f"numerics.membrane_headroom_bits")
     return q

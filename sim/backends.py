@@ -12,6 +12,7 @@ import numpy as np
 from quantize.artifact import Artifact
 from quantize.backends import Result
 from quantize.golden import GoldenModel
+from quantize.quantizer import check_latents
 from spinal_hw.config import ArrayConfig
 from spinal_hw.params import HardwareParams
 
@@ -26,7 +27,14 @@ RTL_BACKENDS = ("amaranth", "icarus", "verilator")
 
 def run_rtl(name: str, artifact: Artifact, xq: np.ndarray, array: ArrayConfig | None = None,
             **knobs) -> RTLRun:
-    """Run input words ``xq`` on RTL backend ``name``."""
+    """Run input words ``xq`` on RTL backend ``name``.
+
+    ``xq`` must be ``[N, network.timesteps, d_in]`` of the artifact (an ``InputError``
+    otherwise): the RTL reads exactly ``T`` words per input, so another ``T`` would
+    simulate misaligned words.
+    """
+    check_latents(xq, artifact.layers[0].n_in, artifact.config.network.timesteps,
+                  "input words")
     if name == "amaranth":
         return run_amaranth(HardwareParams.from_artifact(artifact, array), xq, **knobs)
     return run_verilog(artifact, xq, name, array=array, **knobs)
@@ -35,6 +43,7 @@ def run_rtl(name: str, artifact: Artifact, xq: np.ndarray, array: ArrayConfig | 
 def rtl_result(name: str, artifact: Artifact, latents: np.ndarray,
                array: ArrayConfig | None = None) -> Result:
     """Float latents in, the common result dictionary out (see the module docstring)."""
+    check_latents(latents, artifact.layers[0].n_in, artifact.config.network.timesteps)
     golden = GoldenModel(artifact)
     xq, clipped = golden.quantize_input(latents)
     run = run_rtl(name, artifact, xq, array)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -11,10 +12,10 @@ import torch
 from neurovla_host.latents import synthetic_latents
 from neurovla_host.spinal import build_model
 from quantize.golden import GoldenModel, normalise_latents
-from quantize.quantizer import float_layers, float_trace, quantize_model
+from quantize.quantizer import float_layers, float_trace, load_latents, quantize_model
 from quantize.report import quantization_report
 from spinal_hw.config import Config, NetworkConfig
-from spinal_hw.errors import QuantizationError
+from spinal_hw.errors import InputError, QuantizationError
 
 from .conftest import energise, quantised
 
@@ -129,7 +130,8 @@ def test_threshold_that_rounds_to_zero_is_refused():
     with torch.no_grad():
         model.lif_in.threshold[2] = 1e-9
     config = Config(network=net)
-    with pytest.raises(QuantizationError, match=r"lif_in: threshold\[2\] rounds to 0 LSBs"):
+    with pytest.raises(QuantizationError, match=r"key 'lif_in\.threshold' \(layer lif_in "
+                                                r"threshold, neuron 2\) rounds to 0 LSBs"):
         quantize_model(model, config, synthetic_latents(8, 4, 4, 0))
 
 
@@ -137,7 +139,7 @@ def test_per_neuron_integrator_decay_cannot_fold():
     net = NetworkConfig(d_in=4, hidden=6, blocks=0, integrator=3, d_out=1)
     model = build_model(net, 0)
     model.li_out.beta = torch.nn.Parameter(torch.rand(3))
-    with pytest.raises(QuantizationError, match=r"li_out\.beta must be a scalar"):
+    with pytest.raises(QuantizationError, match=r"key 'li_out\.beta' must be a scalar"):
         quantize_model(model, Config(network=net), synthetic_latents(8, 4, 4, 0))
 
 
@@ -149,3 +151,116 @@ def test_input_clipping_is_counted():
     raw = np.floor(normalise_latents(x, True, 1e-5) / artifact.input_scale + 0.5)
     assert clipped == int(np.count_nonzero((raw > 127) | (raw < -128))) > 0
     assert xq.min() == -128 and xq.max() == 127
+
+
+# ----------------------------------------------------------------------------------------
+# latents of the wrong T, unreadable latent files, errors naming the checkpoint and key
+
+SMALL = NetworkConfig(d_in=5, hidden=6, blocks=1, integrator=3, d_out=2, timesteps=4)
+
+
+@pytest.fixture(scope="module")
+def small_artifact():
+    return quantised(SMALL, 0)[1]
+
+
+def test_load_latents_refuses_another_T_naming_the_file_and_the_shape(tmp_path):
+    path = tmp_path / "x.npy"
+    np.save(path, synthetic_latents(3, 2, 5, 0))
+    with pytest.raises(InputError, match=r"x\.npy: latents must be \[N, 4, 5\] \(T = "
+                                         r"network\.timesteps = 4\), not \[3, 2, 5\]") as info:
+        load_latents(path, 5, 4)
+    assert "\n" not in str(info.value)
+    assert load_latents(path, 5).shape == (3, 2, 5)  # no T given: any T
+    assert load_latents(path, 5, 2).shape == (3, 2, 5)
+
+
+def test_an_empty_file_or_an_npz_named_npy_is_one_line(tmp_path):
+    empty = tmp_path / "empty.npy"
+    empty.write_bytes(b"")
+    with pytest.raises(InputError, match=r"empty\.npy: empty file, expected a \.npy array of "
+                                         r"latents \[N, 4, 5\]"):
+        load_latents(empty, 5, 4)
+    archive = tmp_path / "z.npy"
+    with open(archive, "wb") as f:
+        np.savez(f, x=synthetic_latents(3, 4, 5, 0))
+    with pytest.raises(InputError, match=r"z\.npy: an \.npz archive, expected a \.npy array"):
+        load_latents(archive, 5, 4)
+    cut = tmp_path / "cut.npy"
+    np.save(cut, synthetic_latents(3, 4, 5, 0))
+    cut.write_bytes(cut.read_bytes()[:40])
+    with pytest.raises(InputError, match=r"cut\.npy: not a readable \.npy array") as info:
+        load_latents(cut, 5, 4)
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("backend", ["float", "emulation", "golden"])
+def test_numerical_backends_refuse_another_T(small_artifact, backend):
+    from quantize.backends import run_backend
+
+    with pytest.raises(InputError, match=r"latents must be \[N, 4, 5\] \(T = network\."
+                                         r"timesteps = 4\), not \[2, 2, 5\]"):
+        run_backend(backend, small_artifact, synthetic_latents(2, 2, 5, 0))
+    with pytest.raises(InputError, match=r"not \[2, 4\]"):
+        run_backend(backend, small_artifact, np.zeros((2, 4)))
+
+
+@pytest.mark.parametrize("backend", ["amaranth", "verilator"])
+def test_rtl_backends_refuse_another_T_before_simulating(small_artifact, backend):
+    from sim.backends import rtl_result, run_rtl
+
+    with pytest.raises(InputError, match=r"latents must be \[N, 4, 5\].*not \[2, 2, 5\]"):
+        rtl_result(backend, small_artifact, synthetic_latents(2, 2, 5, 0))
+    with pytest.raises(InputError, match=r"input words must be \[N, 4, 5\].*not \[1, 8, 5\]"):
+        run_rtl(backend, small_artifact, np.zeros((1, 8, 5), dtype=np.int64))
+
+
+def test_calibration_latents_of_another_T_are_refused(tmp_path):
+    from quantize.flow import calibration_latents
+
+    model = build_model(SMALL, 0)
+    with pytest.raises(InputError, match=r"calibration latents must be \[N, 4, 5\] \(T = "
+                                         r"network\.timesteps = 4\), not \[8, 3, 5\]"):
+        quantize_model(model, Config(network=SMALL), synthetic_latents(8, 3, 5, 0))
+    path = tmp_path / "cal.npy"
+    np.save(path, synthetic_latents(8, 3, 5, 0))
+    with pytest.raises(InputError, match=r"cal\.npy: latents must be \[N, 4, 5\]"):
+        calibration_latents(Config(network=SMALL), 5, path)
+
+
+def test_a_value_the_formats_cannot_hold_names_the_checkpoint_and_key(tmp_path):
+    from neurovla_host.spinal import UPSTREAM_PREFIX
+    from quantize.flow import quantize_checkpoint
+
+    model = build_model(SMALL, 0)
+    with torch.no_grad():
+        model.mlp_resnet_blocks[0].ffn[2].threshold.fill_(1e-12)
+    for prefix in ("", UPSTREAM_PREFIX):
+        path = tmp_path / f"ckpt{len(prefix)}.pt"
+        torch.save({prefix + k: v for k, v in model.state_dict().items()}, path)
+        key = re.escape(f"{prefix}mlp_resnet_blocks.0.ffn.2.threshold")
+        with pytest.raises(QuantizationError, match=rf"^{re.escape(str(path))}: key '{key}' "
+                                                    rf"\(layer mlp_resnet_blocks\.0\.ffn\.2 "
+                                                    rf"threshold, neuron 0\) rounds to 0 LSBs"):
+            quantize_checkpoint(path, Config(network=SMALL), tmp_path / "art")
+    assert not (tmp_path / "art").exists()
+
+
+def test_out_of_range_biases_name_the_state_dict_key_they_come_from():
+    from quantize.quantizer import _to_membrane, state_dict_key
+
+    with pytest.raises(QuantizationError, match=r"^ck\.pt: key 'action_model\.model\.fc1\.bias' "
+                                                r"\(layer lif_in bias, neuron 1\) needs 300 "
+                                                r"membrane LSBs, outside the 8-bit range"):
+        _to_membrane(np.array([3.0, 300.0]), 8, "lif_in", "bias", "ck.pt: ",
+                     "action_model.model.")
+    # every key named exists in the float state_dict
+    net = dataclasses.replace(SMALL, blocks=2, residual=True)
+    keys = set(build_model(net, 0).state_dict())
+    artifact = quantised(net, 0)[1]
+    named = {state_dict_key(q.name, f) for q in artifact.layers
+             for f in ("bias", "threshold", "out_bias") if getattr(q, f).size}
+    assert named <= keys
+    assert named == {"fc1.bias", "lif_in.threshold", "fc2.bias", "fc3.bias",
+                     "mlp_resnet_blocks.0.ffn.1.bias", "mlp_resnet_blocks.1.ffn.1.bias",
+                     "mlp_resnet_blocks.0.ffn.2.threshold", "mlp_resnet_blocks.1.ffn.2.threshold"}
