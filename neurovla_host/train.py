@@ -27,13 +27,21 @@ draws. ``OUT/last.pt`` holds the policy (under ``state_dict``, so
 :func:`~neurovla_host.policy.load_policy` reads it), the optimiser state, the step and the
 loss curve; ``OUT/policy.pt`` is the bare policy state_dict (with ``--qat``, its spinal SNN
 carries the fake-quantised weights, :func:`quantize.fakequant.export_quantized`);
-``OUT/metrics.json`` the loss curve and the offline action error on the held-out episodes.
-All three are written atomically at every checkpoint.
+``OUT/metrics.json`` the loss curve and the offline action error on the held-out episodes;
+``OUT/checkpoint.json`` the step and the sha256 of the other three.
+
+A checkpoint is one atomic step: all four files are written into a hidden sibling directory
+that replaces ``OUT`` as a whole (:func:`spinal_hw.fsutil.atomic_directory`), so a run killed
+at any point leaves ``OUT`` entirely at the previous checkpoint or entirely at the new one,
+never ``last.pt`` of one step beside ``policy.pt`` of another. ``--resume`` verifies the
+files against ``checkpoint.json`` and refuses a directory whose files disagree (one put
+together by hand, or written before checkpoints were atomic).
 """
 
 from __future__ import annotations
 
 import copy
+import hashlib
 import json
 import os
 import time
@@ -47,17 +55,20 @@ import torch
 from torch import Tensor
 
 from spinal_hw.config import Config, config_from_dict
-from spinal_hw.errors import CheckpointError, ConfigError, DatasetError
+from spinal_hw.errors import CheckpointError, ConfigError, DatasetError, OutputError
+from spinal_hw.fsutil import atomic_directory, check_output_dir, remove_stale
 
 from .cosim import DatasetWriteBack, load_episodes, recorded_histories
 from .lerobot import PolicyDataset, check_dataset_dims
 from .policy import NeuroVLAPolicy, build_policy
 
-__all__ = ["EpisodeData", "PolicyData", "offline_error", "predict",
-           "prepare_data", "train"]
+__all__ = ["EpisodeData", "PolicyData", "is_train_output", "load_checkpoint",
+           "offline_error", "predict", "prepare_data", "train"]
 
 CHECKPOINT_FORMAT = "spinal-hw-train"
 CHECKPOINT_VERSION = 1
+#: The files of one checkpoint; :data:`MANIFEST` lists the others with their sha256.
+LAST, POLICY, METRICS, MANIFEST = "last.pt", "policy.pt", "metrics.json", "checkpoint.json"
 #: Rows the frozen cortex and the evaluation run at once (bounded memory, same results).
 CHUNK = 256
 
@@ -232,44 +243,107 @@ def offline_error(policy: NeuroVLAPolicy, data: PolicyData,
 # checkpoints
 
 
-def _atomic_save(obj: Any, path: Path) -> None:
-    """``torch.save`` to a sibling temporary file, flushed to disk, then renamed over
-    ``path``: an interrupted write leaves the previous file intact."""
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def _save_torch(obj: Any, path: Path) -> None:
+    """``torch.save`` flushed to disk (the directory rename is durable only over flushed
+    files)."""
+    with open(path, "wb") as f:
+        torch.save(obj, f)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def _save_json(obj: Any, path: Path) -> None:
+    with open(path, "w") as f:
+        f.write(json.dumps(obj, indent=2) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def is_train_output(path: Path) -> bool:
+    """Whether the existing directory ``path`` is a ``train`` output (a checkpoint, or the
+    files of one from a version before checkpoints were atomic)."""
+    return any((path / name).is_file() for name in (MANIFEST, LAST, METRICS))
+
+
+def _write_checkpoint(out: Path, files: dict[str, tuple[Callable[[Any, Path], None], Any]],
+                      step: int, force: bool) -> None:
+    """Write ``files`` (name -> (writer, object)) and the manifest as one atomic step."""
+
+    def fill(tmp: Path) -> None:
+        digests = {}
+        for name, (write, obj) in files.items():
+            write(obj, tmp / name)
+            digests[name] = _sha256(tmp / name)
+        # Written last: a directory without it never reached the rename.
+        _save_json({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "step": step,
+                    "files": digests}, tmp / MANIFEST)
+
+    atomic_directory(out, fill, owned=is_train_output, force=force,
+                     what="a training output directory")
+
+
+def load_checkpoint(out: str | Path) -> dict[str, Any]:
+    """The resumable state in ``out/last.pt``, once every file of the checkpoint has been
+    verified against ``out/checkpoint.json`` (same step, same sha256).
+
+    Raises
+    ------
+    CheckpointError
+        No checkpoint, an unreadable one, or a torn one (files of different steps or runs);
+        one line naming the file.
+    """
+    out = Path(out)
+    last, manifest_path = out / LAST, out / MANIFEST
+    if not manifest_path.is_file():
+        if not last.exists():
+            raise CheckpointError(f"{last}: no checkpoint to resume from (train without "
+                                  f"--resume first)")
+        raise CheckpointError(f"{manifest_path}: missing, so {out} is not one complete "
+                              f"checkpoint (torn, or written before checkpoints were atomic); "
+                              f"train afresh with --force")
     try:
-        with open(tmp, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _atomic_json(obj: Any, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+        manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        raise CheckpointError(f"{manifest_path}: not a readable checkpoint manifest") from None
+    files = manifest.get("files") if isinstance(manifest, dict) else None
+    if manifest.get("format") != CHECKPOINT_FORMAT or not isinstance(files, dict) \
+            or set(files) != {LAST, POLICY, METRICS} \
+            or not isinstance(manifest.get("step"), int):
+        raise CheckpointError(f"{manifest_path}: not a spinal-hw train checkpoint manifest "
+                              f"(expected 'format' {CHECKPOINT_FORMAT!r}, 'step' and the "
+                              f"sha256 of {LAST}, {POLICY} and {METRICS})")
+    step = manifest["step"]
+    for name, digest in sorted(files.items()):
+        path = out / name
+        if not path.is_file():
+            raise CheckpointError(f"{path}: missing from the checkpoint of step {step} "
+                                  f"({manifest_path}); train afresh with --force")
+        if _sha256(path) != digest:
+            raise CheckpointError(f"{path}: differs from the checkpoint of step {step} "
+                                  f"({manifest_path}: a torn checkpoint, its files are from "
+                                  f"different steps or runs); train afresh with --force")
     try:
-        tmp.write_text(json.dumps(obj, indent=2) + "\n")
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _load_checkpoint(path: Path) -> dict[str, Any]:
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise CheckpointError(f"{path}: no checkpoint to resume from (train without "
-                              f"--resume first)") from None
+        ckpt = torch.load(last, map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises many types for a corrupt file
-        raise CheckpointError(f"{path}: not a readable checkpoint ({type(err).__name__})"
+        raise CheckpointError(f"{last}: not a readable checkpoint ({type(err).__name__})"
                               ) from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
-        raise CheckpointError(f"{path}: not a spinal-hw train checkpoint (no 'format' "
+        raise CheckpointError(f"{last}: not a spinal-hw train checkpoint (no 'format' "
                               f"{CHECKPOINT_FORMAT!r})")
     for key in ("state_dict", "optimizer", "step", "losses", "config", "dataset"):
         if key not in ckpt:
-            raise CheckpointError(f"{path}: missing key '{key}'")
+            raise CheckpointError(f"{last}: missing key '{key}'")
+    if ckpt["step"] != step:
+        raise CheckpointError(f"{last}: key 'step' is {ckpt['step']}, but {manifest_path} "
+                              f"says {step} (a torn checkpoint); train afresh with --force")
     return ckpt
 
 
@@ -327,19 +401,23 @@ def _split(dataset: PolicyDataset, config: Config) -> tuple[list[int], list[int]
 def train(config: Config, dataset: PolicyDataset, out: str | Path, *, resume: bool = False,
           config_source: str = "config", progress: bool = True,
           data: tuple[PolicyData, PolicyData | None] | None = None,
-          on_step: Callable[[int, float], None] | None = None) -> dict[str, Any]:
+          on_step: Callable[[int, float], None] | None = None,
+          force: bool = False) -> dict[str, Any]:
     """Behaviour-clone a policy of ``config`` on ``dataset``; see the module docstring.
 
     Parameters
     ----------
     config : Config
-        ``train`` gives the hyper-parameters, ``policy.seed`` the initialisation.
+        ``train`` gives the hyper-parameters (validated by
+        :class:`~spinal_hw.config.TrainConfig`), ``policy.seed`` the initialisation.
     dataset : PolicyDataset
     out : path
-        Output directory (``last.pt``, ``policy.pt``, ``metrics.json``).
+        Output directory (``last.pt``, ``policy.pt``, ``metrics.json``,
+        ``checkpoint.json``), replaced as a whole at every checkpoint.
     resume : bool
-        Continue from ``out/last.pt`` (optimiser state and step); without it an existing
-        ``out/last.pt`` is an error rather than overwritten.
+        Continue from the checkpoint in ``out`` (optimiser state and step), verified first
+        (:func:`load_checkpoint`); without it an existing checkpoint is refused rather than
+        overwritten (unless ``force``).
     config_source : str
         How the config is named in messages.
     progress : bool
@@ -349,28 +427,46 @@ def train(config: Config, dataset: PolicyDataset, out: str | Path, *, resume: bo
     on_step : callable, optional
         Called with ``(step, loss)`` after every optimiser step (a raise here interrupts
         training as a signal would: the last checkpoint stays).
+    force : bool
+        Without ``resume``: start afresh in an ``out`` that holds a checkpoint or anything
+        else (replaced at the first checkpoint).
 
     Returns
     -------
     dict
         The summary also written to ``out/metrics.json``.
+
+    Raises
+    ------
+    CheckpointError
+        ``resume`` without a complete checkpoint in ``out`` (missing, unreadable, torn).
+    OutputError
+        Without ``resume`` or ``force``: ``out`` holds a checkpoint, or is a non-empty
+        directory that is not a training output, or is not a directory.
     """
     from tqdm import tqdm
 
     check_dataset_dims(dataset, config, config_source)
     tc = config.train
     out = Path(out)
-    last = out / "last.pt"
+    last = out / LAST
+    # A run killed between moving the previous checkpoint aside and renaming the new one in
+    # left it as a hidden sibling: put it back before looking for it.
+    remove_stale(out)
     ckpt = None
     if resume:
-        ckpt = _load_checkpoint(last)
+        ckpt = load_checkpoint(out)
         _resume_config(ckpt["config"], config, last)
         if ckpt["dataset"] != str(Path(dataset.dataset.root).resolve()):
             raise ConfigError(f"{last} was trained on {ckpt['dataset']}, not "
                               f"{Path(dataset.dataset.root).resolve()}")
-    elif last.exists():
-        raise ConfigError(f"{last} exists: pass --resume to continue it, or choose another "
-                          f"--out")
+    else:
+        if out.is_dir() and is_train_output(out) and not force:
+            raise OutputError(f"{out}: holds a training checkpoint ({LAST} exists): pass "
+                              f"--resume to continue it, --force to start afresh, or choose "
+                              f"another --out")
+        check_output_dir(out, owned=is_train_output, force=force,
+                         what="a training output directory")
     torch.set_num_threads(tc.threads)
     policy = build_policy(config)
     if ckpt is not None:
@@ -427,13 +523,15 @@ def train(config: Config, dataset: PolicyDataset, out: str | Path, *, resume: bo
             policy.eval()
             summary["held_out"] = offline_error(policy, held, spinal)
             policy.train()
-        _atomic_save({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
-                      "state_dict": policy.state_dict(), "optimizer": opt.state_dict(),
-                      "step": step, "losses": losses, "config": config.to_dict(),
-                      "dataset": summary["dataset"], "held_out_before": held_before,
-                      "train_seconds": elapsed}, last)
-        _atomic_save(_export(policy, config), out / "policy.pt")
-        _atomic_json({**summary, "losses": losses}, out / "metrics.json")
+        state = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
+                 "state_dict": policy.state_dict(), "optimizer": opt.state_dict(),
+                 "step": step, "losses": losses, "config": config.to_dict(),
+                 "dataset": summary["dataset"], "held_out_before": held_before,
+                 "train_seconds": elapsed}
+        _write_checkpoint(out, {LAST: (_save_torch, state),
+                                POLICY: (_save_torch, _export(policy, config)),
+                                METRICS: (_save_json, {**summary, "losses": losses})},
+                          step, force)
         return summary
 
     bar = tqdm(total=tc.steps, initial=start, disable=not progress, desc="train",

@@ -14,7 +14,7 @@ from neurovla_host.lerobot import PolicyDataset
 from neurovla_host.policy import build_policy, load_policy
 from neurovla_host.train import offline_error, prepare_data, train
 from spinal_hw.config import config_from_dict
-from spinal_hw.errors import ConfigError
+from spinal_hw.errors import CheckpointError, ConfigError, OutputError
 
 from .conftest import CONFIGS, ROOT
 from .test_cli import _expect_error, cli
@@ -73,7 +73,9 @@ def test_an_interrupted_run_resumes_exactly(tmp_path, sample_data):
     assert cut["step"] == 3 and len(cut["losses"]) == 3  # the last checkpoint, intact
     load_policy(tmp_path / "cut" / "last.pt", config)
     assert not list((tmp_path / "cut").glob(".*tmp*"))
-    with pytest.raises(ConfigError, match=r"last\.pt exists: pass --resume"):
+    with pytest.raises(OutputError, match=r"cut: holds a training checkpoint \(last\.pt exists\): "
+                                          r"pass --resume to continue it, --force to start "
+                                          r"afresh"):
         train(config, dataset, tmp_path / "cut", progress=False, data=data)
     train(config, dataset, tmp_path / "cut", resume=True, progress=False, data=data)
     whole, resumed = _state(tmp_path / "whole" / "last.pt"), _state(tmp_path / "cut" / "last.pt")
@@ -139,3 +141,108 @@ def test_a_bad_train_field_names_it(tmp_path, capsys):
     _expect_error(capsys, ["train", "--dataset", SAMPLE, "--config", cfg, "--out",
                            tmp_path / "o"],
                   f"{cfg}: train.batch_size must be in [1, 65536], not 0", tmp_path / "o")
+
+
+# ----------------------------------------------------------------------------------------
+# atomic checkpoints, torn checkpoints, foreign output directories
+
+
+def _steps(out):
+    """The step each file of the checkpoint in ``out`` is at (policy.pt: by its sha256)."""
+    import hashlib
+
+    manifest = json.loads((out / "checkpoint.json").read_text())
+    policy_ok = (hashlib.sha256((out / "policy.pt").read_bytes()).hexdigest()
+                 == manifest["files"]["policy.pt"])
+    return {"last.pt": _state(out / "last.pt")["step"],
+            "metrics.json": json.loads((out / "metrics.json").read_text())["step"],
+            "checkpoint.json": manifest["step"], "policy.pt matches": policy_ok}
+
+
+def test_a_kill_between_the_files_of_a_checkpoint_leaves_the_previous_one_whole(
+        tmp_path, sample_data, monkeypatch):
+    from neurovla_host import train as train_mod
+
+    dataset, data = sample_data
+    config = tiny_config(steps=6, checkpoint_every=3)
+    save = train_mod._save_torch
+    calls = []
+
+    def dies_on_the_second_policy(obj, path):
+        calls.append(path.name)
+        if calls.count("policy.pt") == 2:
+            raise KeyboardInterrupt  # as if killed after last.pt of step 6 was written
+        save(obj, path)
+
+    monkeypatch.setattr(train_mod, "_save_torch", dies_on_the_second_policy)
+    out = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        train(config, dataset, out, progress=False, data=data)
+    assert calls == ["last.pt", "policy.pt", "last.pt", "policy.pt"]
+    assert _steps(out) == {"last.pt": 3, "metrics.json": 3, "checkpoint.json": 3,
+                           "policy.pt matches": True}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no half-written sibling
+    monkeypatch.setattr(train_mod, "_save_torch", save)
+    summary = train(config, dataset, out, resume=True, progress=False, data=data)
+    assert summary["step"] == 6
+    assert _steps(out) == {"last.pt": 6, "metrics.json": 6, "checkpoint.json": 6,
+                           "policy.pt matches": True}
+
+
+def test_a_kill_between_the_two_renames_resumes_from_the_previous_checkpoint(
+        tmp_path, sample_data):
+    import subprocess
+    import sys
+
+    dataset, data = sample_data
+    config = tiny_config(steps=2, checkpoint_every=1)
+    out = tmp_path / "run"
+    train(config, dataset, out, progress=False, data=data)
+    # What a SIGKILL between "OUT -> .OUT.old-PID" and ".OUT.tmp-PID -> OUT" leaves behind.
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    out.rename(tmp_path / f".run.old-{dead}")
+    config = tiny_config(steps=3, checkpoint_every=1)
+    assert train(config, dataset, out, resume=True, progress=False, data=data)["step"] == 3
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_resume_refuses_a_torn_checkpoint(tmp_path, sample_data):
+    dataset, data = sample_data
+    a, b = tmp_path / "a", tmp_path / "b"
+    train(tiny_config(steps=2), dataset, a, progress=False, data=data)
+    train(tiny_config(steps=3), dataset, b, progress=False, data=data)
+    config = tiny_config(steps=4)
+    (a / "policy.pt").write_bytes((b / "policy.pt").read_bytes())
+    with pytest.raises(CheckpointError, match=r"a/policy\.pt: differs from the checkpoint of "
+                                              r"step 2 \(.*checkpoint\.json: a torn "
+                                              r"checkpoint") as info:
+        train(config, dataset, a, resume=True, progress=False, data=data)
+    assert "\n" not in str(info.value)
+    (a / "checkpoint.json").unlink()
+    with pytest.raises(CheckpointError, match=r"checkpoint\.json: missing, so .*a is not one "
+                                              r"complete checkpoint"):
+        train(config, dataset, a, resume=True, progress=False, data=data)
+    (a / "last.pt").unlink()
+    with pytest.raises(CheckpointError, match=r"last\.pt: no checkpoint to resume from"):
+        train(config, dataset, a, resume=True, progress=False, data=data)
+    (b / "checkpoint.json").write_text("{}")
+    with pytest.raises(CheckpointError, match=r"not a spinal-hw train checkpoint manifest"):
+        train(config, dataset, b, resume=True, progress=False, data=data)
+
+
+def test_a_foreign_out_directory_is_refused_unless_forced(tmp_path, sample_data):
+    dataset, data = sample_data
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    with pytest.raises(OutputError, match=r"mine: exists and is not a training output "
+                                          r"directory; refusing to replace it"):
+        train(tiny_config(steps=2), dataset, out, progress=False, data=data)
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    train(tiny_config(steps=2), dataset, out, progress=False, data=data, force=True)
+    assert sorted(p.name for p in out.iterdir()) == ["checkpoint.json", "last.pt",
+                                                     "metrics.json", "policy.pt"]
+    # force also starts afresh over a previous run
+    summary = train(tiny_config(steps=1), dataset, out, progress=False, data=data, force=True)
+    assert summary["step"] == 1 and _steps(out)["last.pt"] == 1
