@@ -48,8 +48,8 @@ from typing import Any
 
 import numpy as np
 
-from quantize.artifact import atomic_directory
 from spinal_hw.errors import InputError
+from spinal_hw.fsutil import atomic_directory, check_output_dir
 
 from .robot_sim import (
     CONTROL_HZ,
@@ -331,8 +331,7 @@ def _jsonl(path: Path, rows: list[dict]) -> None:
     path.write_text("".join(json.dumps(r) + "\n" for r in rows))
 
 
-def _check_args(out: Path, episodes: int, seed: int, max_steps: int | None,
-                image_size: int) -> None:
+def _check_args(episodes: int, seed: int, max_steps: int | None, image_size: int) -> None:
     if isinstance(episodes, bool) or not isinstance(episodes, int) or \
             not 1 <= episodes <= CHUNKS_SIZE:
         raise InputError(f"--episodes must be an integer in [1, {CHUNKS_SIZE}], not "
@@ -346,22 +345,24 @@ def _check_args(out: Path, episodes: int, seed: int, max_steps: int | None,
             image_size < 16 or image_size > 256 or image_size % 2:
         raise InputError(f"--image-size must be an even integer in [16, 256], not "
                          f"{image_size!r}")
-    if out.exists() and (not out.is_dir() or
-                         (any(out.iterdir()) and not (out / "meta" / "info.json").exists())):
-        raise InputError(f"{out}: exists and is not a dataset; refusing to replace it")
+
+
+def _is_dataset(path: Path) -> bool:
+    return (path / "meta" / "info.json").is_file()
 
 
 def record_dataset(out: str | Path, episodes: int = SAMPLE_EPISODES, seed: int = SAMPLE_SEED,
                    max_steps: int | None = None, image_size: int = 96,
-                   progress: Callable[[EpisodeRecording], None] | None = None
-                   ) -> dict[str, Any]:
+                   progress: Callable[[EpisodeRecording], None] | None = None, *,
+                   force: bool = False) -> dict[str, Any]:
     """Record ``episodes`` episodes and write them to ``out`` as a LeRobot v2.1 dataset.
 
     Parameters
     ----------
     out : str or Path
         Dataset folder. Written atomically: a previous dataset there is replaced only
-        once the new one is complete; any other existing content is refused.
+        once the new one is complete; any other existing content is refused before the
+        recording starts (see ``force``).
     episodes : int
         Episode count (odd indices have the obstacle).
     seed : int
@@ -373,6 +374,8 @@ def record_dataset(out: str | Path, episodes: int = SAMPLE_EPISODES, seed: int =
         Side of the square camera image, pixels.
     progress : callable, optional
         Called with each :class:`EpisodeRecording` once it is recorded.
+    force : bool
+        Replace an existing directory that is not a dataset (never a file).
 
     Returns
     -------
@@ -382,7 +385,9 @@ def record_dataset(out: str | Path, episodes: int = SAMPLE_EPISODES, seed: int =
     import pyarrow.parquet as pq
 
     out = Path(out)
-    _check_args(out, episodes, seed, max_steps, image_size)
+    _check_args(episodes, seed, max_steps, image_size)
+    # Refused now rather than after minutes of recording; atomic_directory checks again.
+    check_output_dir(out, owned=_is_dataset, force=force, what="a dataset")
     result: dict[str, Any] = {}
 
     def fill(tmp: Path) -> None:
@@ -445,7 +450,7 @@ def record_dataset(out: str | Path, episodes: int = SAMPLE_EPISODES, seed: int =
         (meta / "modality.json").write_text(json.dumps(_modality(), indent=4) + "\n")
         result.update(info, episodes_meta=ep_rows)
 
-    atomic_directory(out, fill)
+    atomic_directory(out, fill, owned=_is_dataset, force=force, what="a dataset")
     return result
 
 

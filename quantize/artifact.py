@@ -1,22 +1,23 @@
 """The quantised artifact: integer parameters of every layer, on disk and in memory.
 
-Layout of an artifact directory (format version 1)::
+Layout of an artifact directory (format version 2)::
 
-    manifest.json        format, config, input format, per-layer scalars, sha256 of every file
+    manifest.json        format, config, input format, per-layer scalars, sha256 of every
+                         file, and digests of its own content
     arrays/<layer>.<field>.npy    integer arrays (int64), the golden model's inputs
     mem/<layer>.<field>.hex       the same words for ``$readmemh`` (two's complement hex)
     report.json, report.png       the quantisation report
 
-Directories are written atomically: everything goes to a hidden sibling directory that is
-renamed into place only when complete, so a failed run leaves nothing behind.
+Directories are written atomically (:func:`spinal_hw.fsutil.atomic_directory`): everything
+goes to a hidden sibling directory that is renamed into place only when complete, so a failed
+run leaves nothing behind; an existing directory that is not an artifact is refused.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
-import shutil
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,19 +28,34 @@ import numpy as np
 from spinal_hw import __version__
 from spinal_hw.config import Config, config_from_dict
 from spinal_hw.errors import ArtifactError, ConfigError
+from spinal_hw.fsutil import atomic_directory
 
 __all__ = [
     "FORMAT",
     "FORMAT_VERSION",
     "Artifact",
     "LayerQ",
-    "atomic_directory",
+    "is_artifact_dir",
     "load_artifact",
     "save_artifact",
 ]
 
 FORMAT = "spinal-hw-artifact"
-FORMAT_VERSION = 1
+#: Version 2 added the manifest's own digests; version 1 artifacts are refused.
+FORMAT_VERSION = 2
+
+#: SHA-256 of the canonical JSON (sorted keys, no spaces) of every other manifest field.
+DIGEST_FIELD = "manifest_sha256"
+#: SHA-256 of each top-level field and each layer, so that a refusal names what was edited.
+SECTIONS_FIELD = "section_sha256"
+_SECTIONS = ("format", "format_version", "tool_version", "config", "input", "layers",
+             "provenance", "files")
+_TOP_FIELDS = {"format": "str", "format_version": "int", "tool_version": "str",
+               "config": "dict", "input": "dict", "layers": "list", "provenance": "dict",
+               "files": "dict", SECTIONS_FIELD: "dict", DIGEST_FIELD: "str"}
+_LAYER_FIELDS = {"name": "str", "kind": "str", "source": "str", "norm": "bool", "n_in": "int",
+                 "n_out": "int", "gain_shift": "int", "prod_shift": "int", "eps_int": "int",
+                 "acc_bits": "int", "d_bits": "int", "p_bits": "int"}
 
 #: The float spinal state_dict the artifact was quantised from (for the float backend).
 FLOAT_MODEL = "float/spinal.pt"
@@ -178,34 +194,56 @@ def _hex_lines(values: np.ndarray, bits: int) -> str:
     return "".join(f"{int(v) & mask:0{digits}x}\n" for v in values.reshape(-1))
 
 
-def atomic_directory(out: Path, fill: Callable[[Path], None]) -> None:
-    """Create ``out`` by letting ``fill`` populate a hidden sibling, then renaming it.
-
-    A previous ``out`` is replaced only after ``fill`` succeeded; on any error the partial
-    directory is removed and ``out`` is untouched.
-    """
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
-    old = out.parent / f".{out.name}.old-{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
+def is_artifact_dir(path: Path) -> bool:
+    """Whether ``path`` holds a ``manifest.json`` of this format (any version): what
+    :func:`save_artifact` may replace without ``force``."""
     try:
-        fill(tmp)
-        if out.exists():
-            out.rename(old)
-        tmp.rename(out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if old.exists() and not out.exists():
-            old.rename(out)
-        raise
-    shutil.rmtree(old, ignore_errors=True)
+        manifest = json.loads((Path(path) / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(manifest, dict) and manifest.get("format") == FORMAT
+
+
+def _canonical(value: Any) -> bytes:
+    return json.dumps(value, sort_keys=True, separators=(",", ":")).encode()
+
+
+def _digest(value: Any) -> str:
+    return hashlib.sha256(_canonical(value)).hexdigest()
+
+
+def _section_digests(body: dict[str, Any]) -> dict[str, str]:
+    """SHA-256 of each top-level field and of each layer, to name what was edited."""
+    out = {key: _digest(body[key]) for key in _SECTIONS if key != "layers" and key in body}
+    layers = body.get("layers")
+    out.update({f"layers[{i}]": _digest(entry) for i, entry in enumerate(layers)}
+               if isinstance(layers, list) else {})
+    return out
 
 
 def save_artifact(artifact: Artifact, out: Path,
-                  extra_files: Callable[[Path], None] | None = None) -> None:
-    """Write ``artifact`` to ``out`` atomically; ``extra_files`` adds files (the report)."""
+                  extra_files: Callable[[Path], None] | None = None, *,
+                  force: bool = False) -> None:
+    """Write ``artifact`` to ``out`` atomically.
+
+    Parameters
+    ----------
+    artifact : Artifact
+    out : Path
+        The artifact directory. A previous artifact or an empty directory there is replaced
+        once the new one is complete; anything else is refused (see ``force``).
+    extra_files : callable, optional
+        ``extra_files(root)`` adds files (the report, the float model) before the manifest
+        lists and hashes every file.
+    force : bool
+        Replace an existing directory that is not an artifact (never a file).
+
+    Raises
+    ------
+    OutputError
+        ``out`` is a file, the working directory, or a directory that is not an artifact
+        (without ``force``); nothing is written.
+    """
 
     def fill(root: Path) -> None:
         (root / "arrays").mkdir()
@@ -235,10 +273,10 @@ def save_artifact(artifact: Artifact, out: Path,
         if extra_files is not None:
             extra_files(root)
         files = {
-            str(p.relative_to(root)): _sha256(p)
+            p.relative_to(root).as_posix(): _sha256(p)
             for p in sorted(root.rglob("*")) if p.is_file()
         }
-        manifest = {
+        body = {
             "format": FORMAT,
             "format_version": FORMAT_VERSION,
             "tool_version": __version__,
@@ -251,52 +289,210 @@ def save_artifact(artifact: Artifact, out: Path,
             "provenance": artifact.provenance,
             "files": files,
         }
-        (root / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=False)
-                                            + "\n")
+        # Digests of what load_artifact will read back (tuples as lists, keys as strings).
+        body = json.loads(json.dumps(body))
+        body[SECTIONS_FIELD] = _section_digests(body)
+        body[DIGEST_FIELD] = _digest(body)
+        (root / "manifest.json").write_text(json.dumps(body, indent=2) + "\n")
 
-    atomic_directory(Path(out), fill)
+    atomic_directory(Path(out), fill, owned=is_artifact_dir, force=force,
+                     what="a spinal-hw artifact directory")
+
+
+_KINDS: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "int": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
+    "number": (lambda v: isinstance(v, int | float) and not isinstance(v, bool)
+               and math.isfinite(v), "a finite number"),
+    "bool": (lambda v: isinstance(v, bool), "true or false"),
+    "str": (lambda v: isinstance(v, str), "a string"),
+    "dict": (lambda v: isinstance(v, dict), "an object"),
+    "list": (lambda v: isinstance(v, list), "a list"),
+}
+
+
+class _Manifest:
+    """Typed access to the fields of one manifest; every error names the file and field."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def error(self, where: str, what: str) -> ArtifactError:
+        return ArtifactError(f"{self.path}: field '{where}' {what}")
+
+    def get(self, obj: dict[str, Any], key: str, kind: str, where: str = "") -> Any:
+        name = f"{where}.{key}" if where else key
+        if key not in obj:
+            raise self.error(name, "is missing")
+        check, expected = _KINDS[kind]
+        value = obj[key]
+        if not check(value):
+            shown = repr(value)
+            shown = shown if len(shown) <= 40 else shown[:37] + "..."
+            raise self.error(name, f"is {shown}, expected {expected}")
+        return value
+
+    def choice(self, obj: dict[str, Any], key: str, allowed: tuple[str, ...],
+               where: str) -> str:
+        value = self.get(obj, key, "str", where)
+        if value not in allowed:
+            raise self.error(f"{where}.{key}", f"is {value!r}, expected one of "
+                                               f"{', '.join(allowed)}")
+        return value
+
+
+def _check_version(man: _Manifest, manifest: dict[str, Any]) -> None:
+    if manifest.get("format") != FORMAT:
+        raise man.error("format", f"is {manifest.get('format')!r}, expected {FORMAT!r}")
+    version = manifest.get("format_version")
+    if isinstance(version, bool):
+        raise man.error("format_version", f"is {version!r}, expected {FORMAT_VERSION}")
+    if version == 1:
+        raise man.error("format_version", f"is 1, expected {FORMAT_VERSION} (version 1 has "
+                                          "no manifest digest): re-run spinal-hw quantize")
+    if version != FORMAT_VERSION:
+        raise man.error("format_version", f"is {version!r}, expected {FORMAT_VERSION}")
+
+
+def _check_digests(man: _Manifest, manifest: dict[str, Any]) -> None:
+    """Refuse a manifest edited after it was written, naming the edited fields."""
+    body = {k: v for k, v in manifest.items() if k != DIGEST_FIELD}
+    if _digest(body) == manifest[DIGEST_FIELD]:
+        return
+    stored = manifest[SECTIONS_FIELD]
+    fresh = _section_digests(manifest)
+    changed = sorted(k for k in stored.keys() | fresh.keys() if stored.get(k) != fresh.get(k))
+    if changed:
+        raise man.error(", ".join(changed), f"changed after the artifact was written (sha256 "
+                                            f"differs from '{SECTIONS_FIELD}'); re-run "
+                                            "spinal-hw quantize")
+    raise man.error(DIGEST_FIELD, "differs from the manifest's content (the manifest was "
+                                  "edited); re-run spinal-hw quantize")
+
+
+def _check_files(man: _Manifest, root: Path, files: dict[str, Any]) -> None:
+    """Every file in the directory listed, every listed file present and unchanged."""
+    on_disk = {p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file()}
+    on_disk.discard("manifest.json")
+    for rel in sorted(files.keys() - on_disk):
+        raise ArtifactError(f"{root / rel}: listed in the manifest but missing")
+    for rel in sorted(on_disk - files.keys()):
+        raise ArtifactError(f"{root / rel}: not listed in the manifest's 'files' (a file added "
+                            "to or renamed in the artifact; remove it or re-run spinal-hw "
+                            "quantize)")
+    for rel in sorted(files):
+        digest = man.get(files, rel, "str", "files")
+        if _sha256(root / rel) != digest:
+            raise ArtifactError(f"{root / rel}: sha256 differs from the manifest (file changed)")
+
+
+def _array_fields(layer: dict[str, Any]) -> tuple[set[str], set[str]]:
+    """The array fields a layer must have and those it may have (as the quantiser writes)."""
+    must = {"weight", "bias", "beta", "scale"}
+    if layer["kind"] == "lif":
+        must.add("threshold")
+    if layer["norm"]:
+        must.add("rowsum")
+        if layer["source"] == "spikes":
+            must.add("gain_table")
+    may = must | ({"out_bias"} if layer["kind"] == "integrator" else set())
+    return must, may
+
+
+def _load_layer(man: _Manifest, root: Path, files: dict[str, Any], entry: Any,
+                where: str) -> LayerQ:
+    if not isinstance(entry, dict):
+        raise man.error(where, f"is {type(entry).__name__}, expected an object")
+    scalars = {key: man.get(entry, key, kind, where) for key, kind in _LAYER_FIELDS.items()}
+    man.choice(entry, "kind", ("lif", "integrator"), where)
+    man.choice(entry, "source", ("input", "spikes", "counts"), where)
+    for key in ("n_in", "n_out"):
+        if scalars[key] < 1:
+            raise man.error(f"{where}.{key}", f"is {scalars[key]}, expected at least 1")
+    refs = man.get(entry, "arrays", "dict", where)
+    must, may = _array_fields(entry)
+    for name in sorted(must - refs.keys()):
+        raise man.error(f"{where}.arrays.{name}", f"is missing (a {entry['kind']} layer with "
+                                                  f"norm {entry['norm']} has one)")
+    for name in sorted(refs.keys() - may):
+        raise man.error(f"{where}.arrays.{name}", f"is unexpected (a {entry['kind']} layer "
+                                                  f"with norm {entry['norm']} has none)")
+    mems = man.get(entry, "mem", "dict", where)
+    for name in mems:
+        mem = man.get(mems, name, "dict", f"{where}.mem")
+        for key in ("width", "depth"):
+            man.get(mem, key, "int", f"{where}.mem.{name}")
+        rel = man.get(mem, "file", "str", f"{where}.mem.{name}")
+        if rel not in files:
+            raise man.error(f"{where}.mem.{name}.file", f"is {rel!r}, which is not listed in "
+                                                        "'files'")
+    n_in, n_out = scalars["n_in"], scalars["n_out"]
+    arrays = {}
+    for name in (*ARRAY_FIELDS, "scale"):
+        dtype = np.dtype(np.float64 if name == "scale" else np.int64)
+        if name not in refs:
+            arrays[name] = np.zeros(0, dtype=dtype)
+            continue
+        rel = man.get(refs, name, "str", f"{where}.arrays")
+        if rel not in files:
+            raise man.error(f"{where}.arrays.{name}", f"is {rel!r}, which is not listed in "
+                                                      "'files'")
+        try:
+            values = np.load(root / rel, allow_pickle=False)
+        except (OSError, ValueError) as err:
+            raise ArtifactError(f"{root / rel}: not a readable .npy array ({err})") from None
+        shape = {"weight": (n_out, n_in), "gain_table": (n_in + 1,)}.get(name, (n_out,))
+        if values.dtype != dtype or values.shape != shape:
+            raise ArtifactError(f"{root / rel}: {values.dtype} {list(values.shape)} contradicts "
+                                f"the manifest ({where}: {dtype} {list(shape)})")
+        arrays[name] = values
+    return LayerQ(**{k: v for k, v in scalars.items() if k not in ("n_in", "n_out")}, **arrays)
 
 
 def load_artifact(path: str | Path) -> Artifact:
-    """Read and verify an artifact directory (format, sha256 of every file, shapes)."""
+    """Read and verify an artifact directory.
+
+    Checked, each failure one :class:`ArtifactError` line naming the file or field: the
+    format and version; the type of every manifest field; the manifest's own digest (an edit
+    names the edited field or layer); that the directory holds exactly the listed files, each
+    with its sha256; the config; each array's dtype and shape against ``n_in``, ``n_out``.
+    The digests detect accidental and manual edits; they do not authenticate the writer.
+    """
     root = Path(path)
     mpath = root / "manifest.json"
     try:
         manifest = json.loads(mpath.read_text())
     except FileNotFoundError:
         raise ArtifactError(f"{mpath}: no manifest (not a spinal-hw artifact directory)") from None
-    except (OSError, json.JSONDecodeError) as err:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
         raise ArtifactError(f"{mpath}: unreadable manifest ({err})") from None
-    if manifest.get("format") != FORMAT:
-        raise ArtifactError(f"{mpath}: field 'format' is {manifest.get('format')!r}, "
-                            f"expected {FORMAT!r}")
-    if manifest.get("format_version") != FORMAT_VERSION:
-        raise ArtifactError(f"{mpath}: field 'format_version' is "
-                            f"{manifest.get('format_version')!r}, expected {FORMAT_VERSION}")
-    for rel, digest in manifest["files"].items():
-        fpath = root / rel
-        if not fpath.is_file():
-            raise ArtifactError(f"{fpath}: listed in the manifest but missing")
-        if _sha256(fpath) != digest:
-            raise ArtifactError(f"{fpath}: sha256 differs from the manifest (file changed)")
+    if not isinstance(manifest, dict):
+        raise ArtifactError(f"{mpath}: is {type(manifest).__name__}, expected a JSON object")
+    man = _Manifest(mpath)
+    _check_version(man, manifest)
+    for key in sorted(manifest.keys() - _TOP_FIELDS.keys()):
+        raise man.error(key, "is unexpected")
+    for key, kind in _TOP_FIELDS.items():
+        man.get(manifest, key, kind)
+    if not manifest["layers"]:
+        raise man.error("layers", "is empty, expected one entry per layer")
+    _check_digests(man, manifest)
+    files = manifest["files"]
+    _check_files(man, root, files)
     try:
         config = config_from_dict(manifest["config"], f"{mpath} field 'config'")
     except ConfigError as err:
         raise ArtifactError(str(err)) from None
-    layers = []
-    for entry in manifest["layers"]:
-        arrays = {}
-        for name in (*ARRAY_FIELDS, "scale"):
-            rel = entry["arrays"].get(name)
-            dtype = np.float64 if name == "scale" else np.int64
-            arrays[name] = (np.load(root / rel, allow_pickle=False) if rel
-                            else np.zeros(0, dtype=dtype))
-        layer = LayerQ(**{k: entry[k] for k in ("name", "kind", "source", "norm", "gain_shift",
-                                                 "prod_shift", "eps_int", "acc_bits", "d_bits",
-                                                 "p_bits")}, **arrays)
-        if (layer.n_in, layer.n_out) != (entry["n_in"], entry["n_out"]):
-            raise ArtifactError(f"{root / entry['arrays']['weight']}: shape "
-                                f"{list(layer.weight.shape)} contradicts the manifest")
-        layers.append(layer)
-    return Artifact(config=config, input_scale=float(manifest["input"]["scale"]),
-                    layers=tuple(layers), provenance=manifest.get("provenance", {}), path=root)
+    inp = manifest["input"]
+    scale = man.get(inp, "scale", "number", "input")
+    if not scale > 0:
+        raise man.error("input.scale", f"is {scale!r}, expected a positive number")
+    bits = man.get(inp, "bits", "int", "input")
+    if bits != config.numerics.input_bits:
+        raise man.error("input.bits", f"is {bits}, but config numerics.input_bits is "
+                                      f"{config.numerics.input_bits}")
+    man.get(inp, "layer_norm", "bool", "input")
+    man.get(inp, "ln_eps", "number", "input")
+    layers = tuple(_load_layer(man, root, files, entry, f"layers[{i}]")
+                   for i, entry in enumerate(manifest["layers"]))
+    return Artifact(config=config, input_scale=float(scale), layers=layers,
+                    provenance=manifest["provenance"], path=root)

@@ -235,12 +235,13 @@ def _cmd_size(args: argparse.Namespace) -> int:
     import dataclasses
 
     from neurovla_host.latents import synthetic_latents
-    from quantize.artifact import atomic_directory, load_artifact
+    from quantize.artifact import load_artifact
     from quantize.golden import GoldenModel
     from quantize.quantizer import load_latents
     from spinal_hw.config import ArrayConfig
     from spinal_hw.cycle_model import expected_counters
     from spinal_hw.estimate import device, untrained_artifact
+    from spinal_hw.fsutil import atomic_directory
     from spinal_hw.params import HardwareParams
     from spinal_hw.size import activity, plot_pareto, search
 

@@ -42,10 +42,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from quantize.artifact import atomic_directory
-
 from .config import read_yaml
 from .errors import SpinalError
+from .fsutil import atomic_directory
 from .generate import TOP
 
 __all__ = ["BLOCKS", "DEVICES_FILE", "FAMILIES", "RESOURCES", "EstimateError", "Family",
@@ -430,7 +429,8 @@ def synthesise(rtl_dir: str | Path, family_name: str, cache_dir: str | Path,
                 shutil.copyfile(work / "netlist.json", root / "netlist.json")
             (root / "result.json").write_text(json.dumps(result, indent=2) + "\n")
 
-        atomic_directory(entry, fill)
+        # An entry without result.json is one of ours that a killed run left half-written.
+        atomic_directory(entry, fill, owned=lambda _: True)
     return {**result, "cached": False, "entry": str(entry)}
 
 

@@ -16,13 +16,14 @@ from amaranth import Shape
 from amaranth.back import verilog
 from amaranth.lib import wiring
 
-from quantize.artifact import Artifact, atomic_directory
+from quantize.artifact import Artifact
 
 from .config import ArrayConfig
 from .core import SpinalAccelerator
+from .fsutil import atomic_directory
 from .params import HardwareParams
 
-__all__ = ["TOP", "describe", "design_key", "generate", "generated"]
+__all__ = ["TOP", "describe", "design_key", "generate", "generated", "is_rtl_dir"]
 
 TOP = "spinal_accel"
 
@@ -118,12 +119,24 @@ def to_verilog(top: SpinalAccelerator) -> str:
     return text
 
 
-def generate(artifact: Artifact, out: str | Path, array: ArrayConfig | None = None
-             ) -> dict[str, Any]:
+def is_rtl_dir(path: Path) -> bool:
+    """Whether ``path`` holds a design :func:`generate` wrote (its ``spinal_accel.json``):
+    what ``generate`` may replace without ``force``."""
+    try:
+        info = json.loads((Path(path) / f"{TOP}.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(info, dict) and info.get("top") == TOP
+
+
+def generate(artifact: Artifact, out: str | Path, array: ArrayConfig | None = None, *,
+             force: bool = False) -> dict[str, Any]:
     """Write ``spinal_accel.v``, ``spinal_accel.json`` and ``mem/*.hex`` to ``out``.
 
     Every check runs (in :class:`HardwareParams`) before anything is written, and the
-    directory appears atomically.
+    directory appears atomically (:func:`spinal_hw.fsutil.atomic_directory`): a previous
+    design or an empty directory there is replaced, anything else is refused with an
+    :class:`~spinal_hw.errors.OutputError` unless ``force`` (a file never is).
     """
     hw = HardwareParams.from_artifact(artifact, array)
     top = SpinalAccelerator(hw)
@@ -145,7 +158,8 @@ def generate(artifact: Artifact, out: str | Path, array: ArrayConfig | None = No
         (root / "mem" / "gains.hex").write_text(_hex(top.gain_rows(), hw.num.gain_bits))
         (root / f"{TOP}.json").write_text(json.dumps(info, indent=2) + "\n")
 
-    atomic_directory(Path(out), fill)
+    atomic_directory(Path(out), fill, owned=is_rtl_dir, force=force,
+                     what="a directory spinal-hw generate wrote")
     return info
 
 

@@ -11,7 +11,7 @@ import pytest
 from sim import tools
 from spinal_hw.cli import main
 from spinal_hw.config import ArrayConfig, NetworkConfig
-from spinal_hw.errors import ConfigError
+from spinal_hw.errors import ConfigError, OutputError
 from spinal_hw.generate import TOP, generate
 
 from .conftest import CONFIGS, ROOT, quantised
@@ -107,3 +107,26 @@ def test_external_weights_leave_the_chip_as_a_beat_image(tmp_path):
     assert len(beats) == weights["depth"] == info["parameters"]["weight_rows"] * 3
     assert not (tmp_path / "g" / "mem" / "weights.hex").exists()
     assert "wreq__payload" in (tmp_path / "g" / f"{TOP}.v").read_text()
+
+
+def test_generate_replaces_only_a_design_unless_forced(tmp_path):
+    _, artifact = quantised(NetworkConfig(d_in=3, hidden=4, blocks=1, integrator=3, d_out=2,
+                                          timesteps=2), 0)
+    out = tmp_path / "notes"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    with pytest.raises(OutputError, match=r"notes: exists and is not a directory spinal-hw "
+                                          r"generate wrote; refusing to replace it \(pass "
+                                          r"--force"):
+        generate(artifact, out)
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    generate(artifact, out, force=True)
+    assert (out / f"{TOP}.v").is_file() and not (out / "notes.txt").exists()
+    (out / "extra.txt").write_text("a previous design's stray file")
+    generate(artifact, out)
+    assert not (out / "extra.txt").exists()
+    (tmp_path / "file.v").write_text("module m; endmodule\n")
+    with pytest.raises(OutputError, match=r"file\.v: exists and is not a directory"):
+        generate(artifact, tmp_path / "file.v", force=True)
+    assert (tmp_path / "file.v").read_text() == "module m; endmodule\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file.v", "notes"]
