@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,10 +30,11 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from quantize.artifact import Artifact
+from quantize.artifact import FLOAT_MODEL, Artifact
 from quantize.golden import GoldenModel
 from spinal_hw.config import Config
-from spinal_hw.errors import SimulatorError
+from spinal_hw.errors import ArtifactError, InputError, SimulatorError
+from spinal_hw.fsutil import atomic_file, check_output_dir
 
 from .accelerators import make_accelerator
 from .cerebellum import StateWriteBack
@@ -40,8 +42,18 @@ from .lerobot import PolicyDataset, PolicyEpisode
 from .policy import NeuroVLAPolicy
 from .runtime import PolicyRuntime, StepRecord
 
-__all__ = ["DatasetWriteBack", "RecordedEpisode", "calibrate", "cosimulate", "load_episodes",
-           "plot_cosim", "recorded_histories", "write_outputs"]
+__all__ = ["COSIM_OUTPUTS", "DatasetWriteBack", "RecordedEpisode", "calibrate",
+           "check_artifact", "cosimulate", "is_cosim_output", "load_episodes", "plot_cosim",
+           "recorded_histories", "write_outputs"]
+
+#: What ``cosim`` writes into its ``--out`` directory (figures by :func:`plot_cosim`).
+COSIM_OUTPUTS = frozenset({"artifact", "sim", "steps.csv", "summary.json", "actions.png",
+                           "cycles.png", "raster.png"})
+#: The hidden siblings of :mod:`spinal_hw.fsutil`'s atomic writes (``.NAME.tmp-PID...``).
+_SIBLING = re.compile(r"\.(.+?)\.(?:tmp|old)-\d+.*")
+#: The network fields an artifact must share with the policy it accelerates.
+NETWORK_FIELDS = ("d_in", "hidden", "blocks", "integrator", "d_out", "timesteps", "residual",
+                  "layer_norm", "persistent_state", "ln_eps")
 
 
 class DatasetWriteBack:
@@ -62,6 +74,7 @@ class RecordedEpisode:
 
     def __init__(self, dataset: PolicyDataset, index: int, policy: NeuroVLAPolicy,
                  cortex_every: int, max_steps: int | None):
+        _check_max_steps(max_steps)
         self.data: PolicyEpisode = dataset.episode(index)
         n = len(self.data.states) if max_steps is None else min(max_steps,
                                                                 len(self.data.states))
@@ -111,6 +124,86 @@ def calibrate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     return np.concatenate(latents).astype(np.float32)
 
 
+def is_cosim_output(path: Path) -> bool:
+    """Whether the existing directory ``path`` is a previous ``cosim`` output, which a new
+    run may replace: it has a ``summary.json``, or holds only what cosim writes (a run that
+    died before its summary) and the hidden siblings of atomic writes."""
+    if (path / "summary.json").is_file():
+        return True
+    for entry in path.iterdir():
+        sibling = _SIBLING.fullmatch(entry.name)
+        if entry.name not in COSIM_OUTPUTS and not (sibling and sibling[1] in COSIM_OUTPUTS):
+            return False
+    return True
+
+
+def check_artifact(artifact: Artifact, policy: NeuroVLAPolicy, policy_source: str = "") -> None:
+    """Refuse an artifact that was not quantised from ``policy``'s spinal SNN.
+
+    A foreign artifact would run without error: the golden model checks the accelerator
+    against the same artifact, so every step would be "bit-exact" while the actions are
+    another network's. Two checks, both cheap and exact:
+
+    * the network fields (:data:`NETWORK_FIELDS`: dimensions, ``timesteps``, the flags) of
+      the artifact's config equal the policy's;
+    * the artifact's float model (``float/spinal.pt``, the state_dict it was quantised
+      from, whose sha256 :func:`~quantize.artifact.load_artifact` verified) equals the
+      policy's spinal state_dict tensor for tensor. Re-quantising would also work but
+      costs a calibration run and depends on the calibration latents; equal float weights
+      with the artifact's own formats are what "quantised from this policy" means.
+
+    Raises
+    ------
+    ArtifactError
+        One line naming the artifact, the first differing field or key, and the policy.
+    """
+    where = artifact.path if artifact.path is not None else "the artifact"
+    mine = policy.spinal.net
+    theirs = artifact.config.network
+    named = f" ({policy_source})" if policy_source else ""
+    for name in NETWORK_FIELDS:
+        a, b = getattr(theirs, name), getattr(mine, name)
+        if a != b:
+            raise ArtifactError(f"{where}: network.{name} is {a}, but the policy's spinal SNN"
+                                f"{named} has {b}; quantise this policy or give its artifact")
+    if artifact.path is None or not (artifact.path / FLOAT_MODEL).is_file():
+        raise ArtifactError(f"{where}: no {FLOAT_MODEL} to check against the policy's spinal "
+                            f"weights{named}; quantise this policy again")
+    ref = artifact.load_float_model().state_dict()
+    ours = policy.spinal.state_dict()
+    for key in sorted(set(ref) | set(ours)):
+        if key not in ref or key not in ours or ref[key].shape != ours[key].shape \
+                or not torch.equal(ref[key], ours[key]):
+            raise ArtifactError(f"{where}: was quantised from other spinal weights than the "
+                                f"policy{named} (key '{key}' differs); quantise this policy "
+                                f"or give its artifact")
+
+
+def _check_max_steps(max_steps: int | None) -> None:
+    if isinstance(max_steps, bool) or (max_steps is not None and (
+            not isinstance(max_steps, (int, np.integer)) or max_steps < 1)):
+        raise InputError(f"max_steps (--max-steps) must be an integer >= 1, or None for "
+                         f"whole episodes, not {max_steps!r}")
+
+
+def _check_options(episodes: Sequence[int], max_steps: int | None, sim_timeout_s: float
+                   ) -> None:
+    """The numeric options of :func:`cosimulate`, checked before anything runs."""
+    _check_max_steps(max_steps)
+    t = sim_timeout_s
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 < t < math.inf:
+        raise InputError(f"sim_timeout_s must be a positive number of seconds, not {t!r}")
+    episodes = list(episodes)
+    if not episodes:
+        raise InputError("episodes (--episodes) must name at least one episode")
+    for e in episodes:
+        if isinstance(e, bool) or not isinstance(e, (int, np.integer)):
+            raise InputError(f"episodes (--episodes) must be episode indices, not {e!r}")
+    twice = sorted({e for e in episodes if episodes.count(e) > 1})
+    if twice:
+        raise InputError(f"episodes (--episodes): episode {twice[0]} is given twice")
+
+
 def _row(ep: RecordedEpisode, s: int, rec: StepRecord, clock_mhz: float,
          names: list[str]) -> dict[str, Any]:
     row: dict[str, Any] = {"episode": ep.data.index, "step": s,
@@ -141,16 +234,53 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
                episodes: Sequence[int], backend: str, out: Path, *,
                artifact: Artifact | None = None, max_steps: int | None = None,
                progress: bool = True, sim_timeout_s: float = 600.0,
-               policy_source: str = "") -> tuple[dict[str, Any], list[dict[str, Any]],
-                                                 dict[str, Any]]:
+               policy_source: str = "", force: bool = False
+               ) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any]]:
     """Co-simulate ``episodes`` of ``dataset``; returns ``(summary, rows, traces)``.
 
     ``traces`` holds what the figures need (per-step action chunks, the latents of each
     step's last pass). A simulator that dies ends the run early: the summary then has
     ``error`` and ``died_at_step`` and the rows hold the steps already done.
+
+    Parameters
+    ----------
+    policy, config, dataset
+        The float policy, its config and the recording.
+    episodes : sequence of int
+        At least one episode index, none twice.
+    backend : str
+        The accelerator under test (:func:`~neurovla_host.accelerators.make_accelerator`).
+    out : Path
+        Output directory (``artifact/``, ``sim/``; :func:`write_outputs` adds the rest). An
+        existing directory that is not a cosim output (:func:`is_cosim_output`) is refused
+        unless ``force``.
+    artifact : Artifact, optional
+        Quantised from this policy's spinal SNN (checked, :func:`check_artifact`);
+        default: quantise it now into ``out/artifact``.
+    max_steps : int, optional
+        At least 1: control steps per episode at most; ``None`` runs whole episodes.
+    sim_timeout_s : float
+        Positive: the simulator's timeout per request.
+    force : bool
+        Replace an ``out`` that is not a cosim output.
+
+    Raises
+    ------
+    InputError
+        An option out of range (checked before anything runs).
+    ArtifactError
+        ``artifact`` is not this policy's.
+    OutputError
+        ``out`` exists and is not a cosim output (without ``force``).
     """
     from quantize.flow import quantize_to_directory
 
+    from .spinal import UPSTREAM_PREFIX
+
+    _check_options(episodes, max_steps, sim_timeout_s)
+    if artifact is not None:
+        check_artifact(artifact, policy, policy_source)
+    check_output_dir(out, owned=is_cosim_output, force=force, what="a cosim output directory")
     torch.set_num_threads(config.runtime.torch_threads)
     eps = load_episodes(dataset, episodes, policy, config, max_steps)
     if artifact is None:
@@ -159,7 +289,8 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
             policy.spinal, config, cal, cal,
             f"float-policy latents on episodes {list(episodes)}", out / "artifact",
             provenance={"policy": policy_source,
-                        "calibration": f"float-policy latents, episodes {list(episodes)}"})
+                        "calibration": f"float-policy latents, episodes {list(episodes)}"},
+            source=policy_source or None, key_prefix=UPSTREAM_PREFIX, force=force)
     golden = make_accelerator("golden", artifact)
     accel = make_accelerator(backend, artifact, capacity=1, timeout_s=sim_timeout_s,
                              work_dir=out / "sim")
@@ -306,20 +437,29 @@ def _progress(total: int, enabled: bool, what: str):
                 disable=not sys.stderr.isatty() and total < 200, mininterval=1.0)
 
 
-def write_outputs(out: Path, summary: dict[str, Any], rows: list[dict[str, Any]]) -> None:
-    """``steps.csv`` (one row per control step) and ``summary.json``, each atomically."""
+def write_outputs(out: Path, summary: dict[str, Any], rows: list[dict[str, Any]], *,
+                  force: bool = False) -> None:
+    """``steps.csv`` (one row per control step) and ``summary.json``, each atomically.
+
+    An existing ``out`` that is not a cosim output (:func:`is_cosim_output`) is refused
+    with an :class:`~spinal_hw.errors.OutputError` unless ``force``.
+    """
+    out = check_output_dir(out, owned=is_cosim_output, force=force,
+                           what="a cosim output directory")
     out.mkdir(parents=True, exist_ok=True)
     fields = list(dict.fromkeys(k for r in rows for k in r)) if rows else ["episode", "step"]
-    tmp = out / ".steps.csv.tmp"
-    with open(tmp, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields)
-        writer.writeheader()
-        for r in rows:
-            writer.writerow({k: ("" if v is None else v) for k, v in r.items()})
-    tmp.replace(out / "steps.csv")
-    tmp = out / ".summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2) + "\n")
-    tmp.replace(out / "summary.json")
+
+    def write_csv(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=fields)
+            writer.writeheader()
+            for r in rows:
+                writer.writerow({k: ("" if v is None else v) for k, v in r.items()})
+
+    atomic_file(out / "steps.csv", write_csv)
+    # summary.json last: its presence marks the directory as a (complete) cosim output.
+    atomic_file(out / "summary.json",
+                lambda tmp: tmp.write_text(json.dumps(summary, indent=2) + "\n"))
 
 
 def plot_cosim(out: Path, rows: list[dict[str, Any]], traces: dict[str, Any],

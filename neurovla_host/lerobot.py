@@ -18,8 +18,13 @@ rotation; the gripper stays raw)::
 
 States are not normalised (upstream feeds the cerebellum raw state).
 
+``info.json``'s ``fps`` is the time base of every later figure (control period, reflex
+latencies, video frame lookup), so each episode's ``timestamp`` column is checked against it
+when read (:meth:`LeRobotDataset.check_timebase`, :data:`FPS_TOLERANCE`).
+
 Every problem with the input (a missing file or column, a statistic absent from
-``stats.json``, an unreadable video, a mapping naming an unknown column) raises
+``stats.json``, an unreadable video, a mapping naming an unknown column, an ``fps`` the
+timestamps contradict, a meta file that is not UTF-8) raises
 :class:`~spinal_hw.errors.DatasetError` with a one-line message naming the file and column;
 a malformed mapping file raises :class:`~spinal_hw.errors.ConfigError`, as any config does.
 """

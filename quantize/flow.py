@@ -41,7 +41,7 @@ def calibration_latents(config: Config, d_in: int, calib: str | Path | None
 
 
 def quantize_checkpoint(checkpoint: str | Path, config: Config, out: str | Path,
-                        calib: str | Path | None = None
+                        calib: str | Path | None = None, *, force: bool = False
                         ) -> tuple[Artifact, dict[str, Any]]:
     """Quantise ``checkpoint`` into the artifact directory ``out``; returns it and its report.
 
@@ -54,6 +54,9 @@ def quantize_checkpoint(checkpoint: str | Path, config: Config, out: str | Path,
         The artifact directory, written atomically.
     calib : str or Path, optional
         ``.npy`` latents ``[N, network.timesteps, d_in]``; default synthetic ones.
+    force : bool
+        Replace an existing ``out`` that is not an artifact (passed to
+        :func:`~quantize.artifact.save_artifact`).
 
     Raises
     ------
@@ -73,18 +76,19 @@ def quantize_checkpoint(checkpoint: str | Path, config: Config, out: str | Path,
     return quantize_to_directory(model, config, cal, ev, described, out, provenance={
         "checkpoint": str(checkpoint), "checkpoint_sha256": digest,
         "calibration": described if calib is not None else "synthetic (numerics.calib_seed)"},
-        source=str(checkpoint), key_prefix=prefix)
+        source=str(checkpoint), key_prefix=prefix, force=force)
 
 
 def quantize_to_directory(model: SpinalSNN, config: Config, cal: np.ndarray, ev: np.ndarray,
                           described: str, out: str | Path, provenance: dict[str, Any], *,
-                          source: str | None = None, key_prefix: str = ""
-                          ) -> tuple[Artifact, dict[str, Any]]:
+                          source: str | None = None, key_prefix: str = "",
+                          force: bool = False) -> tuple[Artifact, dict[str, Any]]:
     """Quantise ``model`` on calibration latents ``cal``, report on ``ev`` (described as
     ``described``) and write the artifact with its report to ``out`` atomically.
 
     ``source`` and ``key_prefix`` name the checkpoint file and its key prefix in a
-    :class:`~spinal_hw.errors.QuantizationError`.
+    :class:`~spinal_hw.errors.QuantizationError`; ``force`` replaces an ``out`` that is
+    not an artifact.
     """
     artifact = quantize_model(model, config, cal, provenance=provenance, source=source,
                               key_prefix=key_prefix)
@@ -96,5 +100,5 @@ def quantize_to_directory(model: SpinalSNN, config: Config, cal: np.ndarray, ev:
         (root / FLOAT_MODEL).parent.mkdir(parents=True, exist_ok=True)
         torch.save(model.state_dict(), root / FLOAT_MODEL)
 
-    save_artifact(artifact, Path(out), extra_files=extra)
+    save_artifact(artifact, Path(out), extra_files=extra, force=force)
     return load_artifact(out), report

@@ -168,3 +168,143 @@ def test_a_missing_video(tmp_path, capsys):
                            "--out", tmp_path / "o"],
                   "episode_000000.mp4: cannot decode video for camera 'video.ego_view'",
                   tmp_path / "o")
+
+
+# ----------------------------------------------------------------------------------------
+# the library boundary: foreign artifacts, option ranges, foreign output directories
+
+
+@pytest.fixture(scope="module")
+def compact():
+    from neurovla_host.lerobot import PolicyDataset
+    from neurovla_host.policy import load_policy
+    from spinal_hw.config import load_config
+
+    from .conftest import ROOT
+
+    config = load_config(CONFIGS / "compact.yaml")
+    return config, load_policy(ROOT / "policies" / "compact.pt", config), PolicyDataset(DATA)
+
+
+def _artifact(spinal, config, out):
+    from neurovla_host.latents import synthetic_latents
+    from quantize.flow import quantize_to_directory
+
+    net = spinal.net
+    cal = synthetic_latents(32, net.timesteps, net.d_in, 0)
+    return quantize_to_directory(spinal, config, cal, cal, "synthetic", out, provenance={})[0]
+
+
+def test_an_artifact_of_another_policy_is_refused(compact, tmp_path):
+    import dataclasses
+
+    from neurovla_host.policy import build_policy
+    from spinal_hw.errors import ArtifactError
+
+    config, policy, dataset = compact
+    other = build_policy(dataclasses.replace(
+        config, policy=dataclasses.replace(config.policy, seed=7)))
+    foreign = _artifact(other.spinal, config, tmp_path / "foreign")
+    with pytest.raises(ArtifactError, match=r"foreign: was quantised from other spinal weights "
+                                            r"than the policy \(compact\.pt\) \(key '.*' "
+                                            r"differs\)") as info:
+        cosim.cosimulate(policy, config, dataset, [0], "golden", tmp_path / "o",
+                         artifact=foreign, max_steps=1, progress=False,
+                         policy_source="compact.pt")
+    assert "\n" not in str(info.value) and not (tmp_path / "o").exists()
+    # one weight changed by one ulp is another network too
+    import torch
+
+    same = _artifact(policy.spinal, config, tmp_path / "same")
+    cosim.check_artifact(same, policy)
+    nudged = type(policy.spinal).from_state_dict(policy.spinal.state_dict(), policy.spinal.net)
+    with torch.no_grad():
+        nudged.fc3.bias[0] = torch.nextafter(nudged.fc3.bias[0], torch.tensor(9.0))
+    with pytest.raises(ArtifactError, match=r"key 'fc3\.bias' differs"):
+        cosim.check_artifact(_artifact(nudged, config, tmp_path / "nudged"), policy)
+
+
+def test_an_artifact_of_another_shape_or_window_is_refused(compact, tmp_path):
+    import dataclasses
+
+    from neurovla_host.spinal import build_model
+    from spinal_hw.errors import ArtifactError
+
+    config, policy, _ = compact
+    net = policy.spinal.net
+    wide = _artifact(build_model(dataclasses.replace(net, hidden=net.hidden + 8), 0), config,
+                     tmp_path / "wide")
+    with pytest.raises(ArtifactError, match=rf"wide: network\.hidden is {net.hidden + 8}, but "
+                                            rf"the policy's spinal SNN has {net.hidden}"):
+        cosim.check_artifact(wide, policy)
+    t = net.timesteps + 1
+    longer = _artifact(build_model(dataclasses.replace(net, timesteps=t), 0),
+                       config.with_network(dataclasses.replace(net, timesteps=t)),
+                       tmp_path / "longer")
+    with pytest.raises(ArtifactError, match=rf"network\.timesteps is {t}, but"):
+        cosim.check_artifact(longer, policy)
+
+
+def test_this_policys_artifact_runs(compact, tmp_path):
+    config, policy, dataset = compact
+    own = _artifact(policy.spinal, config, tmp_path / "own")
+    summary, rows, _ = cosim.cosimulate(policy, config, dataset, [1], "golden", tmp_path / "o",
+                                        artifact=own, max_steps=2, progress=False)
+    assert summary["steps"] == summary["bit_exact_steps"] == len(rows) == 2
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"max_steps": 0}, r"max_steps \(--max-steps\) must be an integer >= 1, or None for "
+                       r"whole episodes, not 0"),
+    ({"max_steps": -3}, r"max_steps .* not -3"),
+    ({"max_steps": 2.5}, r"max_steps .* not 2\.5"),
+    ({"max_steps": True}, r"max_steps .* not True"),
+    ({"sim_timeout_s": 0}, r"sim_timeout_s must be a positive number of seconds, not 0"),
+    ({"sim_timeout_s": float("nan")}, r"sim_timeout_s .* not nan"),
+    ({"episodes": []}, r"episodes \(--episodes\) must name at least one episode"),
+    ({"episodes": [1, 0, 1]}, r"episode 1 is given twice"),
+])
+def test_out_of_range_options_are_refused_before_anything_runs(compact, tmp_path, options,
+                                                                 message):
+    from spinal_hw.errors import InputError
+
+    config, policy, dataset = compact
+    kwargs = {"episodes": [0], **options}
+    episodes = kwargs.pop("episodes")
+    with pytest.raises(InputError, match=message) as info:
+        cosim.cosimulate(policy, config, dataset, episodes, "golden", tmp_path / "o",
+                         progress=False, **kwargs)
+    assert "\n" not in str(info.value) and not (tmp_path / "o").exists()
+
+
+def test_a_foreign_out_directory_is_refused_unless_forced(compact, tmp_path):
+    from spinal_hw.errors import OutputError
+
+    config, policy, dataset = compact
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    with pytest.raises(OutputError, match=r"mine: exists and is not a cosim output directory"):
+        cosim.cosimulate(policy, config, dataset, [1], "golden", out, max_steps=1,
+                         progress=False)
+    with pytest.raises(OutputError, match=r"mine: exists and is not a cosim output directory"):
+        cosim.write_outputs(out, {"steps": 0}, [])
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    summary, rows, _ = cosim.cosimulate(policy, config, dataset, [1], "golden", out,
+                                        max_steps=1, progress=False, force=True)
+    cosim.write_outputs(out, summary, rows, force=True)
+    # a previous cosim output (even one that died before its summary) is replaced
+    assert cosim.is_cosim_output(out)
+    (out / "summary.json").unlink()
+    (out / "notes.txt").unlink()
+    assert cosim.is_cosim_output(out)
+    cosim.write_outputs(out, summary, rows)
+    assert json.loads((out / "summary.json").read_text())["steps"] == 1
+
+
+def test_loading_episodes_refuses_a_step_limit_below_one(compact):
+    from spinal_hw.errors import InputError
+
+    config, policy, dataset = compact
+    with pytest.raises(InputError, match=r"max_steps \(--max-steps\) must be an integer >= 1"):
+        cosim.load_episodes(dataset, [0], policy, config, 0)

@@ -264,3 +264,24 @@ def test_out_of_range_biases_name_the_state_dict_key_they_come_from():
     assert named == {"fc1.bias", "lif_in.threshold", "fc2.bias", "fc3.bias",
                      "mlp_resnet_blocks.0.ffn.1.bias", "mlp_resnet_blocks.1.ffn.1.bias",
                      "mlp_resnet_blocks.0.ffn.2.threshold", "mlp_resnet_blocks.1.ffn.2.threshold"}
+
+
+def test_quantize_checkpoint_replaces_a_foreign_directory_only_when_forced(tmp_path):
+    from quantize.artifact import load_artifact
+    from quantize.flow import quantize_checkpoint
+    from spinal_hw.errors import OutputError
+
+    path = tmp_path / "ckpt.pt"
+    torch.save(energise(build_model(SMALL, 0), 3.0).state_dict(), path)
+    out = tmp_path / "art"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    config = dataclasses.replace(Config(network=SMALL), numerics=dataclasses.replace(
+        Config().numerics, calib_sequences=16))
+    with pytest.raises(OutputError, match=r"art: exists and is not"):
+        quantize_checkpoint(path, config, out)
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    artifact, _ = quantize_checkpoint(path, config, out, force=True)
+    assert artifact.path is not None
+    assert not (out / "notes.txt").exists() and load_artifact(out).layers[0].n_in == 5
+    quantize_checkpoint(path, config, out)  # an artifact is replaced without force
