@@ -24,16 +24,36 @@ __all__ = ["main"]
 RTL_BACKEND_NAMES = ("amaranth", "icarus", "verilator")
 
 
-def _save_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """``np.savez`` through a temporary file, so a failure leaves nothing half-written."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            np.savez(f, **arrays)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
+def _is_npy(path: Path) -> bool:
+    """An ``.npy`` array file (by its magic), what ``latents`` and ``policy-latents`` write."""
+    with open(path, "rb") as f:
+        return f.read(6) == b"\x93NUMPY"
+
+
+def _zip_names(path: Path) -> list[str]:
+    import zipfile
+
+    if not zipfile.is_zipfile(path):
+        return []
+    with zipfile.ZipFile(path) as z:
+        return z.namelist()
+
+
+def _is_run_result(path: Path) -> bool:
+    """An ``.npz`` run result, what ``run`` writes."""
+    return "actions_int.npy" in _zip_names(path)
+
+
+def _is_torch_checkpoint(path: Path) -> bool:
+    """A ``torch.save`` file (a zip archive holding ``data.pkl``), what ``init`` writes."""
+    return any(name.endswith("/data.pkl") for name in _zip_names(path))
+
+
+def _save_npy(out: str, array: np.ndarray, force: bool) -> None:
+    from .fsutil import atomic_file
+
+    atomic_file(out, lambda tmp: np.save(tmp, array), owned=_is_npy, force=force,
+                what="an .npy array")
 
 
 def _cmd_init(args: argparse.Namespace) -> int:
@@ -41,15 +61,18 @@ def _cmd_init(args: argparse.Namespace) -> int:
 
     import torch
 
-    from neurovla_host.policy import build_policy, save_policy
+    from neurovla_host.policy import build_policy
     from neurovla_host.spinal import build_model
     from neurovla_host.teacher import fit_teacher
+
+    from .fsutil import atomic_file, check_output_file
 
     config = load_config(args.config)
     if not config.network.complete:
         raise SpinalError(f"{args.config}: section 'network' must give d_in, hidden, blocks, "
                           "integrator and d_out to build a model")
-    out = Path(args.output)
+    out = check_output_file(args.output, owned=_is_torch_checkpoint, force=args.force,
+                            what="a torch checkpoint")
     if args.policy:
         config = dataclasses.replace(
             config, policy=dataclasses.replace(config.policy, seed=args.seed))
@@ -59,14 +82,12 @@ def _cmd_init(args: argparse.Namespace) -> int:
         model = build_model(config.network, args.seed)
     losses = fit_teacher(model, args.teacher_steps, args.seed) if args.teacher_steps else []
     if args.policy:
-        save_policy(policy, out)
+        state = policy.state_dict()
     else:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(f".{out.name}.tmp")
         state = {f"action_model.model.{k}": v for k, v in model.state_dict().items()}
-        torch.save(state, tmp)
-        tmp.replace(out)
-    summary = {"checkpoint": str(out), "policy": args.policy, "seed": args.seed,
+    atomic_file(out, lambda tmp: torch.save(state, tmp), owned=_is_torch_checkpoint,
+                force=args.force, what="a torch checkpoint")
+    summary = {"checkpoint": args.output, "policy": args.policy, "seed": args.seed,
                "teacher_steps": args.teacher_steps,
                "loss_first": losses[0] if losses else None,
                "loss_last": losses[-1] if losses else None}
@@ -82,12 +103,8 @@ def _cmd_latents(args: argparse.Namespace) -> int:
         raise SpinalError(f"{args.config}: field 'network.d_in' is needed to draw latents")
     steps = args.steps or config.network.timesteps
     x = synthetic_latents(args.n, steps, config.network.d_in, args.seed)
-    out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp.npy")
-    np.save(tmp, x)
-    tmp.replace(out)
-    print(json.dumps({"latents": str(out), "shape": list(x.shape)}))
+    _save_npy(args.output, x, args.force)
+    print(json.dumps({"latents": args.output, "shape": list(x.shape)}))
     return 0
 
 
@@ -96,7 +113,8 @@ def _cmd_quantize(args: argparse.Namespace) -> int:
     from quantize.report import format_report
 
     config = load_config(args.config)
-    artifact, report = quantize_checkpoint(args.checkpoint, config, args.output, args.calib)
+    artifact, report = quantize_checkpoint(args.checkpoint, config, args.output, args.calib,
+                                           force=args.force)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -115,16 +133,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from quantize.backends import run_backend
     from quantize.quantizer import load_latents
 
+    from .fsutil import atomic_file, check_output_file
+
     artifact = load_artifact(args.artifact)
-    latents = load_latents(args.latents, artifact.layers[0].n_in)
+    check_output_file(args.output, owned=_is_run_result, force=args.force,
+                      what="a run result (.npz)")
+    latents = load_latents(args.latents, artifact.layers[0].n_in,
+                           artifact.config.network.timesteps)
     if args.backend in RTL_BACKEND_NAMES:
         from sim.backends import rtl_result
 
-        result = rtl_result(args.backend, artifact, latents, _array_override(args, artifact))
+        result = rtl_result(args.backend, artifact, latents, _array_override(args, artifact),
+                            keep_build=args.keep_build)
     else:
         result = run_backend(args.backend, artifact, latents)
     result["backend"] = np.array(args.backend)
-    _save_npz_atomic(Path(args.output), result)
+    atomic_file(args.output, lambda tmp: np.savez(tmp, **result), owned=_is_run_result,
+                force=args.force, what="a run result (.npz)")
     summary = {"backend": args.backend, "output": args.output,
                "sequences": int(latents.shape[0]), "timesteps": int(latents.shape[1]),
                "spike_rate_per_layer": (result["spike_counts"].mean(axis=(0, 2))
@@ -143,7 +168,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     from spinal_hw.generate import generate
 
     artifact = load_artifact(args.artifact)
-    info = generate(artifact, Path(args.output), _array_override(args, artifact))
+    info = generate(artifact, Path(args.output), _array_override(args, artifact),
+                    force=args.force)
     print(json.dumps({"output": args.output, "top": info["top"],
                       "weight_bits_total": info["weight_bits_total"],
                       "parameters": info["parameters"]}))
@@ -171,7 +197,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         # One chosen vector, with a waveform: the view a designer opens in GTKWave or Surfer.
         xq = xq[args.vector:args.vector + 1]
     ref = golden(xq)
-    run = run_rtl(args.sim, artifact, xq, array, waves=args.waves)
+    run = run_rtl(args.sim, artifact, xq, array, waves=args.waves, keep_build=args.keep_build)
     expect = expected_counters(hw, ref)
     action_mismatch = int(np.count_nonzero(run.actions_int != ref.actions_int))
     spike_mismatch = int(np.count_nonzero(run.counters["spike_counts"] != ref.spike_counts))
@@ -241,11 +267,13 @@ def _cmd_size(args: argparse.Namespace) -> int:
     from spinal_hw.config import ArrayConfig
     from spinal_hw.cycle_model import expected_counters
     from spinal_hw.estimate import device, untrained_artifact
-    from spinal_hw.fsutil import atomic_directory
+    from spinal_hw.fsutil import atomic_directory, check_output_dir
     from spinal_hw.params import HardwareParams
     from spinal_hw.size import activity, plot_pareto, search
 
     config = load_config(args.config)
+    out = check_output_dir(args.out, owned=_is_size_output, force=args.force,
+                           what="a size sweep (size.json)")
     if args.clock_mhz is not None:
         config = dataclasses.replace(config, array=dataclasses.replace(
             config.array, clock_mhz=args.clock_mhz))
@@ -254,7 +282,8 @@ def _cmd_size(args: argparse.Namespace) -> int:
     artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
     if args.activity:
         act = activity(artifact, "golden",
-                       latents=load_latents(args.activity, artifact.layers[0].n_in))
+                       latents=load_latents(args.activity, artifact.layers[0].n_in,
+                                            artifact.config.network.timesteps))
         described = f"golden model on {args.activity} (slowest vector)"
     elif args.spike_rate is not None:
         act = activity(artifact, "rate", spike_rate=args.spike_rate)
@@ -277,20 +306,20 @@ def _cmd_size(args: argparse.Namespace) -> int:
         xq, _ = golden.quantize_input(synthetic_latents(
             args.confirm_vectors, artifact.config.network.timesteps, artifact.layers[0].n_in,
             args.seed))
-        rtl = run_rtl(args.sim, artifact, xq, array).counters["cycles"]
+        rtl = run_rtl(args.sim, artifact, xq, array,
+                      keep_build=args.keep_build).counters["cycles"]
         model = expected_counters(hw, golden(xq))["cycles"]
         result["rtl_check"] = {"sim": args.sim, "vectors": len(xq),
                                "rtl_cycles": rtl.tolist(), "model_cycles": model.tolist(),
                                "cycles_equal": bool(np.array_equal(rtl, model))}
-    out = Path(args.out)
-
     def fill(root: Path) -> None:
         (root / "size.json").write_text(json.dumps(result, indent=2) + "\n")
         plot_pareto(result["points"], chosen, root / "pareto.png",
                     f"{args.config}: budget {args.latency_budget_ms:g} ms at "
                     f"{config.array.clock_mhz:g} MHz, {described}")
 
-    atomic_directory(out, fill)
+    atomic_directory(out, fill, owned=_is_size_output, force=args.force,
+                     what="a size sweep (size.json)")
     if args.json:
         print(json.dumps({k: v for k, v in result.items() if k != "points"}))
     else:
@@ -303,6 +332,10 @@ def _cmd_size(args: argparse.Namespace) -> int:
             print(f"resource model caveat: {caveat}")
     check = result.get("rtl_check")
     return 0 if check is None or check["cycles_equal"] else 1
+
+
+def _is_size_output(path: Path) -> bool:
+    return (path / "size.json").is_file()
 
 
 def expect_active(ref) -> np.ndarray:
@@ -348,8 +381,9 @@ def _cmd_cosim(args: argparse.Namespace) -> int:
     out = Path(args.out)
     summary, rows, traces = cosimulate(
         policy, config, dataset, episodes, args.backend, out, artifact=artifact,
-        max_steps=args.max_steps, progress=not args.json, policy_source=str(args.policy))
-    write_outputs(out, summary, rows)
+        max_steps=args.max_steps, progress=not args.json, policy_source=str(args.policy),
+        force=args.force)
+    write_outputs(out, summary, rows, force=True)
     golden = GoldenModel(artifact or load_artifact(out / "artifact"))
     raster = None
     if rows:
@@ -357,7 +391,7 @@ def _cmd_cosim(args: argparse.Namespace) -> int:
         raster = (traces["latents"][k], k)
     figures = plot_cosim(out, rows, traces, dataset.action_names, golden, raster)
     summary["figures"] = [str(f) for f in figures]
-    write_outputs(out, summary, rows)
+    write_outputs(out, summary, rows, force=True)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -386,7 +420,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
 
     info = record_dataset(args.out, episodes=args.episodes, seed=args.seed,
                           max_steps=args.max_steps, image_size=args.image_size,
-                          progress=print_progress)
+                          progress=print_progress, force=args.force)
     print(f"{args.out}: {info['total_episodes']} episodes, {info['total_frames']} rows at "
           f"{info['fps']} Hz, {sum(e['obstacle'] for e in info['episodes_meta'])} with the "
           f"obstacle, {sum(e['success'] for e in info['episodes_meta'])} placed")
@@ -408,7 +442,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     config = with_overrides(load_config(args.config), args.steps, args.seed, args.qat)
     dataset = _policy_dataset(args, config)
     summary = train(config, dataset, args.out, resume=args.resume,
-                    config_source=str(args.config), progress=not args.json)
+                    config_source=str(args.config), progress=not args.json,
+                    force=args.force)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -450,12 +485,8 @@ def _cmd_policy_latents(args: argparse.Namespace) -> int:
     policy = load_policy(args.policy, config)
     x = calibrate(policy, config, dataset, load_episodes(dataset, episodes, policy, config,
                                                          None))
-    out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp.npy")
-    np.save(tmp, x)
-    tmp.replace(out)
-    print(json.dumps({"latents": str(out), "shape": list(x.shape), "episodes": episodes}))
+    _save_npy(args.output, x, args.force)
+    print(json.dumps({"latents": args.output, "shape": list(x.shape), "episodes": episodes}))
     return 0
 
 
@@ -583,6 +614,18 @@ POSITIVE = _number(float, 1e-12, what="a number")
 PROBABILITY = _number(float, 0.0, 1.0, what="a number")
 
 
+def _force_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing output that this command did not write (a file "
+                        "is never replaced by a directory, nor a directory by a file)")
+
+
+def _keep_build_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--keep-build", action="store_true",
+                   help="keep the simulator's scratch directory (kept anyway, and named, "
+                        "when the simulation fails)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -612,6 +655,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", action="store_true",
                    help="write a whole policy (cortex, Q-Former, cerebellum, spinal SNN; "
                         "sizes from the config's 'policy' section), not the spinal SNN alone")
+    _force_arg(p)
     p.set_defaults(func=_cmd_init)
 
     p = sub.add_parser("latents", help="write synthetic latent sequences [N, T, d_in]",
@@ -621,6 +665,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=COUNT, default=None, help="T (default network.timesteps)")
     p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("-o", "--output", required=True)
+    _force_arg(p)
     p.set_defaults(func=_cmd_latents)
 
     p = sub.add_parser("quantize", help="quantise a checkpoint into an artifact directory",
@@ -632,6 +677,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, help="artifact directory to write")
     p.add_argument("--calib", default=None, help="calibration latents .npy [N, T, d_in]")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    _force_arg(p)
     p.set_defaults(func=_cmd_quantize)
 
     p = sub.add_parser("run", help="run latents through a backend",
@@ -645,6 +691,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, help="result .npz to write")
     p.add_argument("--config", default=None,
                    help="YAML whose 'array' section overrides the artifact's (RTL backends)")
+    _force_arg(p)
+    _keep_build_arg(p)
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("generate", help="write the accelerator's Verilog for an artifact",
@@ -654,6 +702,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=None,
                    help="YAML whose 'array' section overrides the artifact's")
     p.add_argument("-o", "--output", required=True, help="output directory")
+    _force_arg(p)
     p.set_defaults(func=_cmd_generate)
 
     p = sub.add_parser("verify", help="RTL vs golden model on random vectors",
@@ -673,6 +722,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--family", default="xilinx7",
                    help="device family of the energy figures (configs/energy/<family>.yaml)")
     p.add_argument("--json", action="store_true")
+    _keep_build_arg(p)
     p.set_defaults(func=_cmd_verify)
 
     p = sub.add_parser("estimate", help="LUT/FF/BRAM/DSP by synthesis, Fmax, energy",
@@ -737,6 +787,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--json", action="store_true")
+    _force_arg(p)
+    _keep_build_arg(p)
     p.set_defaults(func=_cmd_size)
 
     p = sub.add_parser("cosim", help="co-simulate the whole policy on recorded trajectories",
@@ -758,6 +810,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the step (row of steps.csv) whose spike raster is drawn")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    _force_arg(p)
     p.set_defaults(func=_cmd_cosim)
 
     p = sub.add_parser("record", help="record simulated pick-and-place episodes (LeRobot v2.1)",
@@ -773,6 +826,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rows per episode at most (default: until the expert is done)")
     p.add_argument("--image-size", type=INDEX, default=96,
                    help="camera image side, pixels (even, 16 to 256)")
+    _force_arg(p)
     p.set_defaults(func=_cmd_record)
 
     p = sub.add_parser("train", help="behaviour-clone the policy on recorded episodes",
@@ -799,6 +853,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mapping", default=None,
                    help="dataset mapping YAML (default: picked from meta/info.json)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON, no bar")
+    _force_arg(p)
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("smoothness", help="commanded jerk with and without the cerebellum",
@@ -821,6 +876,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "`spinal-hw quantize --calib`.")
     _policy_replay_args(p)
     p.add_argument("-o", "--output", required=True, help="latents .npy to write")
+    _force_arg(p)
     p.set_defaults(func=_cmd_policy_latents)
 
     p = sub.add_parser("compare", help="compare two run results",
