@@ -3,20 +3,24 @@
 ``GRU_GatedFiLModulator`` (REFERENCE section 2, about 0.98 M parameters at the upstream
 widths)::
 
-    state_history [B, H, d_state] --gru (2 layers)--> last output g [B, gru_hidden]
+    state_history [B, H, d_state] --robot_state_encoder (GRU, 2 layers)--> last output g
     tokens x [B, K, width]
-    a = relu(action_proj(mean_K(x)))              LN(width) -> Linear(width, fuse)
-    s = relu(state_proj(g))                       LN(gru_hidden) -> Linear(gru_hidden, fuse)
-    gate = sigmoid(gate(s))                       Linear(fuse, fuse)
+    a = action_pre_projector(mean_K(x))           LN(width) -> Linear(width, fuse) -> ReLU
+    s = robot_state_pre_projector(g)              LN(gru_hidden) -> Linear(gru_hidden, fuse)
+                                                  -> ReLU
+    gate = gate_projector(s)                      Linear(fuse, fuse) -> Sigmoid
     fused = concat(a * gate, s)                   [B, 2 fuse]
-    gamma = gamma_head(fused), beta = beta_head(fused)
+    gamma = gamma_projector(fused), beta = beta_projector(fused)
                                                   LN(2 fuse) -> Linear(2 fuse, head) -> ReLU
                                                   -> Linear(head, width)
     out = x * (1 + gamma[:, None]) + beta[:, None]          [B, K, width]
 
-Attribute names (upstream's are not recorded in REFERENCE; these are descriptive):
-``gru``, ``action_proj.{0: LN, 1: Linear}``, ``state_proj.{0: LN, 1: Linear}``, ``gate``,
-``gamma_head.{0: LN, 1: Linear, 3: Linear}``, ``beta_head`` (same layout).
+Submodule names and ``nn.Sequential`` indices are upstream's, so its state_dict (under
+``edit_model.`` in a whole-policy checkpoint) loads strictly: ``robot_state_encoder.
+{weight,bias}_{ih,hh}_l{0,1}``, ``action_pre_projector.{0: LN, 1: Linear}``,
+``robot_state_pre_projector.{0: LN, 1: Linear}``, ``gate_projector.0`` (Linear),
+``gamma_projector.{0: LN, 1: Linear, 3: Linear}``, ``beta_projector`` (same layout).
+The project's older names are mapped in :data:`neurovla_host.policy.LEGACY_KEYS`.
 
 :func:`refine` runs the iterative refinement: the tokens are modulated and sent through
 the spinal module, the predicted actions are written back into the state history by a
@@ -37,9 +41,13 @@ from spinal_hw.errors import InputError
 __all__ = ["GRU_GatedFiLModulator", "Refinement", "StateWriteBack", "refine"]
 
 
-def _film_head(fused: int, head: int, width: int) -> nn.Sequential:
+def _film_projector(fused: int, head: int, width: int) -> nn.Sequential:
     return nn.Sequential(nn.LayerNorm(fused), nn.Linear(fused, head), nn.ReLU(),
                          nn.Linear(head, width))
+
+
+def _pre_projector(width: int, fuse: int) -> nn.Sequential:
+    return nn.Sequential(nn.LayerNorm(width), nn.Linear(width, fuse), nn.ReLU())
 
 
 class GRU_GatedFiLModulator(nn.Module):  # upstream class name, kept for checkpoints
@@ -74,13 +82,14 @@ class GRU_GatedFiLModulator(nn.Module):  # upstream class name, kept for checkpo
         with torch.random.fork_rng(enabled=seed is not None):
             if seed is not None:
                 torch.manual_seed(seed)
-            self.gru = nn.GRU(d_state, gru_hidden, num_layers=gru_layers, batch_first=True)
-            self.action_proj = nn.Sequential(nn.LayerNorm(width), nn.Linear(width, fuse))
-            self.state_proj = nn.Sequential(nn.LayerNorm(gru_hidden),
-                                            nn.Linear(gru_hidden, fuse))
-            self.gate = nn.Linear(fuse, fuse)
-            self.gamma_head = _film_head(2 * fuse, head, width)
-            self.beta_head = _film_head(2 * fuse, head, width)
+            # creation order as before the renaming, so that a seed gives the same weights
+            self.robot_state_encoder = nn.GRU(d_state, gru_hidden, num_layers=gru_layers,
+                                              batch_first=True)
+            self.action_pre_projector = _pre_projector(width, fuse)
+            self.robot_state_pre_projector = _pre_projector(gru_hidden, fuse)
+            self.gate_projector = nn.Sequential(nn.Linear(fuse, fuse), nn.Sigmoid())
+            self.gamma_projector = _film_projector(2 * fuse, head, width)
+            self.beta_projector = _film_projector(2 * fuse, head, width)
 
     def film(self, tokens: Tensor, state_history: Tensor) -> tuple[Tensor, Tensor]:
         """``(gamma, beta)``, each ``[B, width]``, for one batch."""
@@ -90,11 +99,11 @@ class GRU_GatedFiLModulator(nn.Module):  # upstream class name, kept for checkpo
                 or state_history.shape[0] != tokens.shape[0]):
             raise InputError(f"state history must be [{tokens.shape[0]}, H, {self.d_state}], "
                              f"not {tuple(state_history.shape)}")
-        out, _ = self.gru(state_history.to(tokens.dtype))
-        s = torch.relu(self.state_proj(out[:, -1]))
-        a = torch.relu(self.action_proj(tokens.mean(dim=1)))
-        fused = torch.cat([a * torch.sigmoid(self.gate(s)), s], dim=-1)
-        return self.gamma_head(fused), self.beta_head(fused)
+        out, _ = self.robot_state_encoder(state_history.to(tokens.dtype))
+        s = self.robot_state_pre_projector(out[:, -1])
+        a = self.action_pre_projector(tokens.mean(dim=1))
+        fused = torch.cat([a * self.gate_projector(s), s], dim=-1)
+        return self.gamma_projector(fused), self.beta_projector(fused)
 
     def forward(self, tokens: Tensor, state_history: Tensor) -> Tensor:
         gamma, beta = self.film(tokens, state_history)

@@ -12,10 +12,26 @@ The T tokens are T time steps of one inference. LIF semantics equal snnTorch ``L
 ``reset_delay=True``: ``reset = H(mem[t-1] - thr)``, ``mem = clamp(beta, 0, 1) * mem + cur -
 reset * thr``, ``spk = H(mem - thr)`` with ``H(x) = x > 0`` and a fast-sigmoid surrogate
 gradient of slope 25.
+
+Upstream's own ``MLPResNet.forward`` applies each ``Leaky`` once to the whole ``[B, K, H]``
+current, so on a fresh module every token is a one-step inference of its own (this model on
+``x.reshape(B * K, 1, d_in)``); stepping its layers token by token is what equals this model
+on ``[B, K, d_in]``. Under snnTorch 1.0.0 its per-call "reset" only detaches the membranes
+(``Leaky`` has no ``reset_state``), so ``lif_in`` and the blocks carry them into the next
+call of the same shape; ``li_out`` is zeroed every call.
+
+Tensor shapes are upstream's (REFERENCE section 2): ``lif_in.{beta,threshold}`` ``[H]``, block
+``ffn.2.beta`` ``[H]`` and ``ffn.2.threshold`` ``[]``, ``li_out.beta`` ``[1]`` and
+``li_out.threshold`` ``[]``. A checkpoint may hold any shape snnTorch accepts for a decay or a
+threshold, one value for the layer (``[]`` or ``[1]``) or one per neuron (``[n]``): the model
+takes the checkpoint's choice, and writes a one-value tensor in upstream's shape where upstream
+has one value (the project's older checkpoints hold ``li_out.beta`` as ``[]``).
 """
 
 from __future__ import annotations
 
+import re
+import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -25,7 +41,8 @@ from torch import Tensor, nn
 from spinal_hw.config import NetworkConfig
 from spinal_hw.errors import CheckpointError
 
-__all__ = ["UPSTREAM_PREFIX", "Leaky", "SpinalSNN", "SpinalTrace", "load_state_dict_file"]
+__all__ = ["UPSTREAM_PREFIX", "Leaky", "SpinalSNN", "SpinalTrace", "conform_lif_shapes",
+           "load_state_dict_file"]
 
 UPSTREAM_PREFIX = "action_model.model."
 RESET_SUBTRACT = 0
@@ -77,6 +94,16 @@ class Leaky(nn.Module):
         mechanism = {"subtract": RESET_SUBTRACT, "none": RESET_NONE}[reset]
         self.register_buffer("reset_mechanism_val", torch.tensor(mechanism, dtype=torch.int64))
 
+    def reshape_(self, name: str, shape: tuple[int, ...]) -> None:
+        """Give ``beta`` or ``threshold`` another shape (values to be loaded), keeping it a
+        parameter or a buffer as it was."""
+        old = getattr(self, name)
+        new = old.detach().new_zeros(shape)
+        if isinstance(old, nn.Parameter):
+            setattr(self, name, nn.Parameter(new, requires_grad=old.requires_grad))
+        else:
+            setattr(self, name, new)
+
     @property
     def resets(self) -> bool:
         return int(self.reset_mechanism_val) == RESET_SUBTRACT
@@ -117,12 +144,13 @@ class SpinalSNN(nn.Module):
     ----------
     net : NetworkConfig
         A complete network description (every dimension known).
-    per_neuron_block_threshold : bool
-        Per-neuron threshold buffers in the blocks and ``li_out`` (upstream: scalar 1.0).
+
+    A new model has upstream's tensor shapes and initialisation (``rand`` decays, ``rand``
+    thresholds for ``lif_in``, threshold 1.0 elsewhere); :meth:`from_state_dict` adopts a
+    checkpoint's shapes.
     """
 
-    def __init__(self, net: NetworkConfig, *, per_neuron_block_threshold: bool = False,
-                 scalar_lif_in: bool = False):
+    def __init__(self, net: NetworkConfig):
         super().__init__()
         if not net.complete:
             raise CheckpointError("network dimensions are unknown: give a checkpoint or a "
@@ -132,20 +160,18 @@ class SpinalSNN(nn.Module):
         h = net.hidden
         self.layer_norm1 = _ln(net.d_in, ln, net.ln_eps)
         self.fc1 = nn.Linear(net.d_in, h)
-        in_shape = () if scalar_lif_in else (h,)
-        self.lif_in = Leaky(torch.rand(in_shape), torch.rand(in_shape), True, "subtract")
-        blk_thr = torch.ones(h) if per_neuron_block_threshold else torch.tensor(1.0)
+        self.lif_in = Leaky(torch.rand(h), torch.rand(h), True, "subtract")
         self.mlp_resnet_blocks = nn.ModuleList()
         for _ in range(net.blocks):
             block = nn.Module()
             block.ffn = nn.Sequential(
                 _ln(h, ln, net.ln_eps), nn.Linear(h, h),
-                Leaky(torch.rand(h), blk_thr.clone(), False, "subtract"),
+                Leaky(torch.rand(h), torch.tensor(1.0), False, "subtract"),
             )
             self.mlp_resnet_blocks.append(block)
         self.layer_norm2 = _ln(h, ln, net.ln_eps)
         self.fc2 = nn.Linear(h, net.integrator)
-        self.li_out = Leaky(torch.rand(()), torch.tensor(1.0), True, "none")
+        self.li_out = Leaky(torch.rand(1), torch.tensor(1.0), True, "none")
         self.fc3 = nn.Linear(net.integrator, net.d_out)
         self._state: list[Tensor] | None = None
 
@@ -213,22 +239,43 @@ class SpinalSNN(nn.Module):
 
         Keys may carry the upstream ``action_model.model.`` prefix (a whole-policy
         checkpoint: other tiers' keys are ignored) or none. Dimensions are inferred from the
-        tensors and reconciled with ``net`` (a contradiction is an error).
+        tensors and reconciled with ``net`` (a contradiction is an error); decay and threshold
+        shapes follow :func:`conform_lif_shapes`.
         """
         state = select_spinal_keys(state, source)
         net = net.reconcile(infer_dims(state, source), source)
-        model = cls(
-            net,
-            per_neuron_block_threshold=_shape_of(state, "mlp_resnet_blocks.0.ffn.2.threshold")
-            not in (None, ()),
-            scalar_lif_in=_shape_of(state, "lif_in.beta") == (),
-        )
-        load_strict(model, state, source)
+        model = cls(net)
+        load_strict(model, conform_lif_shapes(model, state, source), source)
         return model
 
 
-def _shape_of(state: dict[str, Tensor], key: str) -> tuple[int, ...] | None:
-    return tuple(state[key].shape) if key in state else None
+def conform_lif_shapes(model: SpinalSNN, state: dict[str, Tensor], source: str,
+                       key_prefix: str = "") -> dict[str, Tensor]:
+    """Fit ``model``'s decays and thresholds to those of ``state`` (unprefixed keys).
+
+    Each ``beta`` and ``threshold`` of ``state`` may be ``[]``, ``[1]`` (one value for the
+    layer) or ``[n]`` (one per neuron). A one-value tensor where the model holds one value is
+    reshaped to the model's (upstream's) shape in the returned copy; any other shape is
+    adopted by the model. Another shape is a :class:`CheckpointError` naming the key (after
+    ``key_prefix``, the prefix the file's keys carry).
+    """
+    out = dict(state)
+    for lif, _, name in _lif_names(model):
+        width = model.net.integrator if lif is model.li_out else model.net.hidden
+        for attr in ("beta", "threshold"):
+            key = f"{name}.{attr}"
+            got, ref = state.get(key), getattr(lif, attr)
+            if not isinstance(got, Tensor):
+                continue  # load_strict names a missing key or a non-tensor
+            shape = tuple(got.shape)
+            if shape not in ((), (1,), (width,)):
+                raise CheckpointError(f"{source}: key '{key_prefix}{key}' has shape "
+                                      f"{list(shape)}, expected [], [1] or [{width}]")
+            if got.numel() == 1 and ref.numel() == 1:
+                out[key] = got.reshape(ref.shape)
+            elif shape != tuple(ref.shape):
+                lif.reshape_(attr, shape)
+    return out
 
 
 def select_spinal_keys(state: dict[str, Tensor], source: str) -> dict[str, Tensor]:
@@ -307,15 +354,29 @@ def _lif_names(model: SpinalSNN):
 
 
 def load_state_dict_file(path: str | Path) -> dict[str, Tensor]:
-    """Read a ``torch.save(state_dict)`` file (tensors only, never pickled code)."""
+    """Read a ``torch.save(state_dict)`` file (tensors only, never pickled code).
+
+    torch's own warnings while loading (e.g. "Detected pickle protocol 3") are not shown:
+    a readable file needs none, and an unreadable one is one :class:`CheckpointError` line,
+    which names the pickle protocol when torch's weights-only reader cannot take it (4 and
+    5: ``torch.save(..., pickle_protocol=4)``).
+    """
     path = Path(path)
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise CheckpointError(f"{path}: no such checkpoint file") from None
-    except Exception as err:  # torch raises many types for a corrupt file
-        raise CheckpointError(f"{path}: not a readable torch state_dict "
-                              f"({type(err).__name__})") from None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            state = torch.load(path, map_location="cpu", weights_only=True)
+        except FileNotFoundError:
+            raise CheckpointError(f"{path}: no such checkpoint file") from None
+        except Exception as err:  # torch raises many types for a corrupt file
+            # torch's warning is the one place that names the protocol it could not read
+            protocol = next((m.group(1) for w in caught
+                             if (m := re.search(r"pickle protocol (\d+)", str(w.message)))
+                             and int(m.group(1)) >= 4), None)
+            why = (f"; pickle protocol {protocol}, which torch's weights-only loader does not "
+                   f"read: save it with torch.save's default protocol" if protocol else "")
+            raise CheckpointError(f"{path}: not a readable torch state_dict "
+                                  f"({type(err).__name__}{why})") from None
     if isinstance(state, dict) and "state_dict" in state and isinstance(state["state_dict"],
                                                                       dict):
         state = state["state_dict"]

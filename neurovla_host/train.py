@@ -161,7 +161,7 @@ def prepare_data(policy: NeuroVLAPolicy, dataset: PolicyDataset, episodes: Seque
                  config: Config) -> PolicyData:
     """Decode the cortex frames of ``episodes`` and run the frozen backbone on them once."""
     recorded = load_episodes(dataset, episodes, policy, config, None)
-    layers = policy.qformer.layer_indices
+    layers = policy.layer_qformer.layer_indices
     memory: list[list[Tensor]] = [[] for _ in layers]
     masks: list[Tensor] = []
     prepared = []
@@ -172,7 +172,7 @@ def prepare_data(policy: NeuroVLAPolicy, dataset: PolicyDataset, episodes: Seque
         images = torch.from_numpy(np.stack([rec.images[s] for s in steps]))
         for lo in range(0, len(steps), CHUNK):
             part = images[lo:lo + CHUNK]
-            out = policy.backbone(part, [rec.data.task] * len(part))
+            out = policy.vlm(part, [rec.data.task] * len(part))
             for store, i in zip(memory, layers, strict=True):
                 store.append(out.hidden_states[i])
             masks.append(out.mask)
@@ -205,7 +205,7 @@ def predict(policy: NeuroVLAPolicy, data: PolicyData, episode: EpisodeData,
     with torch.no_grad():
         for lo in range(0, len(steps), CHUNK):
             mem, mask, hist = data.observations(episode, steps[lo:lo + CHUNK])
-            tokens = policy.qformer(mem, mask)
+            tokens = policy.layer_qformer(mem, mask)
             if cerebellum:
                 passes = policy.act(tokens, hist, spinal, write_back).actions
             else:
@@ -482,7 +482,7 @@ def train(config: Config, dataset: PolicyDataset, out: str | Path, *, resume: bo
     train_data, held = data
     train_eps = [e.index for e in train_data.episodes]
     held_eps = [e.index for e in held.episodes] if held is not None else []
-    for p in policy.backbone.parameters():
+    for p in policy.vlm.parameters():
         p.requires_grad_(False)
     params = [p for p in policy.parameters() if p.requires_grad]
     opt = torch.optim.AdamW(params, lr=tc.lr, weight_decay=tc.weight_decay)
@@ -546,7 +546,7 @@ def train(config: Config, dataset: PolicyDataset, out: str | Path, *, resume: bo
             memory, mask, hist, chunk = train_data.batch(rows)
             for group in opt.param_groups:
                 group["lr"] = tc.lr * min(1.0, (step + 1) / max(tc.warmup_steps, 1))
-            tokens = policy.qformer(memory, mask)
+            tokens = policy.layer_qformer(memory, mask)
             refined = policy.act(tokens, hist, spinal, write_back)
             target = chunk.repeat(1, len(refined.actions), 1)
             loss = (refined.all_actions - target).abs().mean()

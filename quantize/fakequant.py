@@ -106,7 +106,7 @@ class FakeQuantSpinal(nn.Module):
         if model.net.persistent_state:
             raise ConfigError("network.persistent_state must be false for quantisation-aware "
                               "training (each batch starts from zero membranes)")
-        if model.li_out.beta.dim() != 0:
+        if model.li_out.beta.numel() != 1:
             raise ConfigError("li_out.beta must be a scalar to fold the integrator tail")
         self.model = model
         self.numerics = numerics

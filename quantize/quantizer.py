@@ -90,7 +90,7 @@ def float_layers(model: SpinalSNN, where: str = "", key_prefix: str = "") -> lis
         layers.append(FloatLayer(f"mlp_resnet_blocks.{k}.ffn.2", "lif", source,
                                  bool(net.layer_norm), w, c, per_neuron(lif.beta.clamp(0, 1), h),
                                  per_neuron(lif.threshold, h), np.zeros(0)))
-    if model.li_out.beta.dim() != 0:
+    if model.li_out.beta.numel() != 1:  # upstream's [1], or [] of older checkpoints
         raise QuantizationError(f"{where}key '{key_prefix}li_out.beta' must be a scalar: the "
                                 "folded integrator shares one decay across actions")
     w2, c2 = _affine(model.layer_norm2, model.fc2)

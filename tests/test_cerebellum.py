@@ -53,11 +53,12 @@ def test_upstream_widths_give_the_upstream_parameter_count():
     m = GRU_GatedFiLModulator()
     assert sum(p.numel() for p in m.parameters()) == 979_584  # "about 0.98 M"
     shapes = {k: tuple(v.shape) for k, v in m.state_dict().items()}
-    assert shapes["gru.weight_ih_l0"] == (192, 8) and shapes["gru.weight_hh_l1"] == (192, 64)
-    assert shapes["action_proj.1.weight"] == (256, 768)
-    assert shapes["state_proj.1.weight"] == (256, 64)
-    assert shapes["gate.weight"] == (256, 256)
-    for head in ("gamma_head", "beta_head"):
+    assert shapes["robot_state_encoder.weight_ih_l0"] == (192, 8)
+    assert shapes["robot_state_encoder.weight_hh_l1"] == (192, 64)
+    assert shapes["action_pre_projector.1.weight"] == (256, 768)
+    assert shapes["robot_state_pre_projector.1.weight"] == (256, 64)
+    assert shapes["gate_projector.0.weight"] == (256, 256)
+    for head in ("gamma_projector", "beta_projector"):
         assert shapes[f"{head}.0.weight"] == (512,)
         assert shapes[f"{head}.1.weight"] == (256, 512)
         assert shapes[f"{head}.3.weight"] == (768, 256)
@@ -66,16 +67,18 @@ def test_upstream_widths_give_the_upstream_parameter_count():
 def test_gated_film_equals_a_hand_computation():
     m = perturbed(GRU_GatedFiLModulator(**SMALL, seed=0))
     tokens, hist = torch.randn(3, 4, 12), torch.randn(3, 16, 5)
-    g = hand_gru(m.gru, hist)
-    s = torch.relu(lin(ln(g, m.state_proj[0]), m.state_proj[1]))
-    a = torch.relu(lin(ln(tokens.mean(1), m.action_proj[0]), m.action_proj[1]))
-    gate = torch.sigmoid(lin(s, m.gate))
+    g = hand_gru(m.robot_state_encoder, hist)
+    state = m.robot_state_pre_projector
+    s = torch.relu(lin(ln(g, state[0]), state[1]))
+    action = m.action_pre_projector
+    a = torch.relu(lin(ln(tokens.mean(1), action[0]), action[1]))
+    gate = torch.sigmoid(lin(s, m.gate_projector[0]))
     fused = torch.cat([a * gate, s], dim=-1)
 
     def head(h):
         return lin(torch.relu(lin(ln(fused, h[0]), h[1])), h[3])
 
-    gamma, beta = head(m.gamma_head), head(m.beta_head)
+    gamma, beta = head(m.gamma_projector), head(m.beta_projector)
     expected = tokens * (1 + gamma[:, None]) + beta[:, None]
     torch.testing.assert_close(m(tokens, hist), expected, atol=1e-5, rtol=1e-5)
 
@@ -84,14 +87,15 @@ def test_closed_gate_blocks_the_action_path_and_zero_heads_are_identity():
     m = perturbed(GRU_GatedFiLModulator(**SMALL, seed=1))
     tokens, hist = torch.randn(2, 4, 12), torch.randn(2, 16, 5)
     with torch.no_grad():
-        m.gate.weight.zero_()
-        m.gate.bias.fill_(-1e4)  # sigmoid -> 0: the tokens no longer steer gamma and beta
+        # sigmoid -> 0: the tokens no longer steer gamma and beta
+        m.gate_projector[0].weight.zero_()
+        m.gate_projector[0].bias.fill_(-1e4)
     g1, b1 = m.film(tokens, hist)
     g2, b2 = m.film(tokens + torch.randn(2, 1, 12), hist)
     torch.testing.assert_close(g1, g2)
     torch.testing.assert_close(b1, b2)
     with torch.no_grad():
-        for h in (m.gamma_head, m.beta_head):
+        for h in (m.gamma_projector, m.beta_projector):
             h[3].weight.zero_()
             h[3].bias.zero_()
     torch.testing.assert_close(m(tokens, hist), tokens)

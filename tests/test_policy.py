@@ -30,7 +30,7 @@ def test_tiers_are_sized_by_the_config(config):
     assert len(refined.actions) == config.policy.passes
     assert refined.actions[-1].shape == (2, net.timesteps, net.d_out)
     prefixes = {k.split(".")[0] for k in policy.state_dict()}
-    assert prefixes == {"backbone", "qformer", "cerebellum", "action_model"}
+    assert prefixes == {"backbone", "layer_qformer", "edit_model", "action_model"}
 
 
 def test_checkpoint_round_trip_and_the_spinal_part_loads_alone(config, tmp_path):
@@ -48,19 +48,20 @@ def test_seed_changes_every_tier(config):
     a = build_policy(config).state_dict()
     other = dataclasses.replace(config, policy=dataclasses.replace(config.policy, seed=5))
     b = build_policy(other).state_dict()
-    for prefix in ("backbone.patch_embed.weight", "qformer.query_tokens", "cerebellum.gate.weight",
-                   "action_model.model.fc1.weight"):
+    for prefix in ("backbone.patch_embed.weight", "layer_qformer.query_tokens",
+                   "edit_model.gate_projector.0.weight", "action_model.model.fc1.weight"):
         assert not torch.equal(a[prefix], b[prefix]), prefix
 
 
 def test_a_checkpoint_of_another_size_names_the_key(config, tmp_path):
     save_policy(build_policy(config), tmp_path / "p.pt")
     wider = dataclasses.replace(config, policy=dataclasses.replace(config.policy, gru_hidden=32))
-    with pytest.raises(CheckpointError, match=r"p\.pt: key 'cerebellum\.gru\.weight_ih_l0' has "
-                                              r"shape \[192, 14\], the config needs \[96, 14\]"):
+    with pytest.raises(CheckpointError, match=r"p\.pt: key 'edit_model\.robot_state_encoder\."
+                                              r"weight_ih_l0' has shape \[192, 14\], the "
+                                              r"config needs \[96, 14\]"):
         load_policy(tmp_path / "p.pt", wider)
     state = torch.load(tmp_path / "p.pt")
-    del state["qformer.query_tokens"]
+    del state["layer_qformer.query_tokens"]
     torch.save(state, tmp_path / "q.pt")
-    with pytest.raises(CheckpointError, match=r"q\.pt: missing key 'qformer\.query_tokens'"):
+    with pytest.raises(CheckpointError, match=r"q\.pt: missing key 'layer_qformer\.query_tokens'"):
         load_policy(tmp_path / "q.pt", config)

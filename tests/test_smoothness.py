@@ -72,7 +72,7 @@ def test_the_policy_with_and_without_the_cerebellum(tiny_policy):
     ep = data.episodes[0]
     memory, mask, history = data.observations(ep, np.arange(ep.steps))
     with torch.no_grad():
-        tokens = policy.qformer(memory, mask)
+        tokens = policy.layer_qformer(memory, mask)
         with_ = policy.act(tokens, history, None, DatasetWriteBack(dataset)).actions[-1]
         without = policy.spinal(tokens)
     for key, actions in (("with_cerebellum", with_), ("without_cerebellum", without)):

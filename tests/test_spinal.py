@@ -133,7 +133,7 @@ def test_upstream_prefix_is_optional_and_other_tiers_are_ignored(tmp_path):
     model = build_model(net, 0)
     plain = model.state_dict()
     whole = {UPSTREAM_PREFIX + k: v for k, v in plain.items()}
-    whole["cerebellum.gru.weight_ih_l0"] = torch.zeros(3)
+    whole["edit_model.robot_state_encoder.weight_ih_l0"] = torch.zeros(3)
     path = tmp_path / "steps_10_pytorch_model.pt"
     torch.save(whole, path)
     for state in (plain, load_state_dict_file(path)):
