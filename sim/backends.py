@@ -26,27 +26,29 @@ RTL_BACKENDS = ("amaranth", "icarus", "verilator")
 
 
 def run_rtl(name: str, artifact: Artifact, xq: np.ndarray, array: ArrayConfig | None = None,
-            **knobs) -> RTLRun:
+            *, keep_build: bool = False, **knobs) -> RTLRun:
     """Run input words ``xq`` on RTL backend ``name``.
 
     ``xq`` must be ``[N, network.timesteps, d_in]`` of the artifact (an ``InputError``
     otherwise): the RTL reads exactly ``T`` words per input, so another ``T`` would
-    simulate misaligned words.
+    simulate misaligned words. ``keep_build`` keeps Icarus' and Verilator's scratch
+    directory (:func:`sim.verilog_backend.run_verilog`); Amaranth simulates in memory.
     """
     check_latents(xq, artifact.layers[0].n_in, artifact.config.network.timesteps,
                   "input words")
     if name == "amaranth":
         return run_amaranth(HardwareParams.from_artifact(artifact, array), xq, **knobs)
-    return run_verilog(artifact, xq, name, array=array, **knobs)
+    return run_verilog(artifact, xq, name, array=array, keep_build=keep_build, **knobs)
 
 
 def rtl_result(name: str, artifact: Artifact, latents: np.ndarray,
-               array: ArrayConfig | None = None) -> Result:
-    """Float latents in, the common result dictionary out (see the module docstring)."""
+               array: ArrayConfig | None = None, *, keep_build: bool = False) -> Result:
+    """Float latents in, the common result dictionary out (see the module docstring);
+    ``keep_build`` as for :func:`run_rtl`."""
     check_latents(latents, artifact.layers[0].n_in, artifact.config.network.timesteps)
     golden = GoldenModel(artifact)
     xq, clipped = golden.quantize_input(latents)
-    run = run_rtl(name, artifact, xq, array)
+    run = run_rtl(name, artifact, xq, array, keep_build=keep_build)
     c = run.counters
     return {
         "actions": golden.dequantize_actions(run.actions_int),

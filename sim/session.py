@@ -33,7 +33,15 @@ from spinal_hw.errors import SimulatorError
 
 from . import runner
 from .results import RTLRun
-from .verilog_backend import SIMULATORS, prepare, read_outputs, timeout_cycles, write_inputs
+from .verilog_backend import (
+    SIMULATORS,
+    keep_note,
+    prepare,
+    read_outputs,
+    release,
+    timeout_cycles,
+    write_inputs,
+)
 
 __all__ = ["RTLSession"]
 
@@ -54,9 +62,13 @@ class RTLSession:
     timeout_s : float
         Wall-clock limit for the build and start, and for each request.
     work_dir : path, optional
-        Where the generated design and the run files go (default: a temporary directory).
+        Where the harness and the run files go (default: a scratch directory, removed by
+        :meth:`close`).
     optimize : bool
         Verilator only: ``False`` compiles the model's C++ at ``-O0``.
+    keep_build : bool
+        Keep the scratch directory after :meth:`close`. It is kept anyway once the start or
+        a request failed, and that error names it.
 
     Raises
     ------
@@ -67,34 +79,47 @@ class RTLSession:
 
     def __init__(self, artifact: Artifact, simulator: str, *, capacity: int = 16,
                  array: ArrayConfig | None = None, timeout_s: float = 600.0,
-                 work_dir: str | Path | None = None, optimize: bool = True):
+                 work_dir: str | Path | None = None, optimize: bool = True,
+                 keep_build: bool = False):
         if simulator not in SIMULATORS:
             raise SimulatorError(f"unknown simulator {simulator!r} (expected one of "
                                  f"{SIMULATORS})")
         self.simulator, self.timeout_s = simulator, float(timeout_s)
         self.requests = 0
+        self._conn: socket.socket | None = None
+        self._server: socket.socket | None = None
+        self._sim: runner.Running | None = None
+        self._sock_dir: Path | None = None
+        self._buffer = b""
+        self._keep_build, self._failed = keep_build, False
         self._prep = prepare(artifact, simulator, capacity, array=array, timeout_s=timeout_s,
                              work_dir=work_dir, optimize=optimize)
         self.info = self._prep.info
         self.run_dir = self._prep.work / f"session-{simulator}"
-        # Placeholder inputs so that the harness's time-0 $readmemh finds its files.
-        write_inputs(self.run_dir, self.info, np.zeros((0, 1, 1), dtype=np.int64))
-        # A Unix socket path must stay short (108 bytes): it lives in its own /tmp folder.
-        self._sock_dir = Path(tempfile.mkdtemp(prefix="spinal-sock-", dir="/tmp"))
-        path = self._sock_dir / "s"
-        self._server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        self._server.bind(str(path))
-        self._server.listen(1)
-        self._server.settimeout(_POLL_S)
-        self._conn: socket.socket | None = None
-        self._buffer = b""
-        self._sim = runner.launch(self._prep.built, "sim.cocotb_session",
-                                  test_dir=self.run_dir, test_params={"socket": str(path)})
         try:
+            # Placeholder inputs so that the harness's time-0 $readmemh finds its files.
+            write_inputs(self.run_dir, self.info, np.zeros((0, 1, 1), dtype=np.int64))
+            # A Unix socket path must stay short (108 bytes): it lives in its own /tmp folder.
+            self._sock_dir = Path(tempfile.mkdtemp(prefix="spinal-sock-", dir="/tmp"))
+            path = self._sock_dir / "s"
+            self._server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            self._server.bind(str(path))
+            self._server.listen(1)
+            self._server.settimeout(_POLL_S)
+            self._sim = runner.launch(self._prep.built, "sim.cocotb_session",
+                                      test_dir=self.run_dir, test_params={"socket": str(path)})
             self._accept()
-        except BaseException:
+        except BaseException as err:
+            self._failure(err)
             self.close()
             raise
+
+    def _failure(self, err: BaseException) -> None:
+        """Keep the scratch directory for a failure (not an interrupt) and name it."""
+        if isinstance(err, Exception):
+            self._failed = True
+            if self._prep.scratch:
+                keep_note(err, self._prep.work)
 
     @property
     def capacity(self) -> int:
@@ -152,6 +177,13 @@ class RTLSession:
             raise SimulatorError(f"a session request takes 1 to {self.capacity} vectors, "
                                  f"not {n}")
         self.requests += 1
+        try:
+            return self._request(xq, n, steps)
+        except BaseException as err:
+            self._failure(err)
+            raise
+
+    def _request(self, xq: np.ndarray, n: int, steps: int) -> RTLRun:
         for name in ("results.hex", "counters.hex"):
             (self.run_dir / name).unlink(missing_ok=True)
         write_inputs(self.run_dir, self.info, xq)
@@ -167,19 +199,24 @@ class RTLSession:
         return read_outputs(self.run_dir, self.info, n, steps)
 
     def close(self) -> None:
-        """Ask the simulator to finish, wait briefly, and kill it if it does not."""
+        """Ask the simulator to finish, wait briefly, and kill it if it does not; remove the
+        socket and, unless kept (see the class), the scratch directory."""
         if self._conn is not None:
             with contextlib.suppress(OSError):
                 self._conn.sendall(b"quit\n")
             self._conn.close()
             self._conn = None
-        if getattr(self, "_sim", None) is not None:
+        if self._sim is not None:
             with contextlib.suppress(SimulatorError):
                 self._sim.wait(timeout_s=10.0)
             if self._sim.alive():
                 self._sim.kill()
-        self._server.close()
-        shutil.rmtree(self._sock_dir, ignore_errors=True)
+        if self._server is not None:
+            self._server.close()
+        if self._sock_dir is not None:
+            shutil.rmtree(self._sock_dir, ignore_errors=True)
+        if not self._failed:
+            release(self._prep, self._keep_build)
 
     def __enter__(self) -> RTLSession:
         return self

@@ -5,10 +5,16 @@ The design comes from the generator's content-keyed cache
 content, so a second call with the same design only simulates. Inputs go in as
 ``vectors.hex``, results come back as ``results.hex`` and ``counters.hex``: nothing
 crosses the Python boundary per cycle.
+
+Those files, the harness and the simulator's log go to a scratch directory
+(``$TMPDIR/spinal-rtl-*``) unless the caller gives ``work_dir``; it is removed once the run
+succeeded, and kept (and named in the error) when it failed or with ``keep_build=True``.
+The content-keyed caches (generated design, simulator build) are not scratch and stay.
 """
 
 from __future__ import annotations
 
+import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,8 +31,10 @@ from . import runner
 from .harness import KNOBS, counter_layout, render_harness
 from .results import RTLRun
 
-__all__ = ["SIMULATORS", "Prepared", "capacity_for", "prepare", "read_outputs", "run_verilog",
-           "timeout_cycles", "write_inputs"]
+__all__ = ["SCRATCH_PREFIX", "SIMULATORS", "Prepared", "capacity_for", "keep_note", "prepare",
+           "read_outputs", "release", "run_verilog", "timeout_cycles", "write_inputs"]
+
+SCRATCH_PREFIX = "spinal-rtl-"
 
 SIMULATORS = ("icarus", "verilator")
 
@@ -56,35 +64,69 @@ def timeout_cycles(info: dict[str, Any], steps: int, n: int, slack: float = 0.0)
 
 @dataclass(frozen=True)
 class Prepared:
-    """The generated design, its harness and the simulator build for one artifact."""
+    """The generated design, its harness and the simulator build for one artifact.
+
+    ``scratch`` says that ``work`` is a temporary directory :func:`prepare` made (no
+    ``work_dir``), which the caller removes with :func:`release` when done.
+    """
 
     info: dict[str, Any]
     built: runner.Build
     work: Path
     capacity: int
+    scratch: bool = False
+
+
+def keep_note(err: BaseException, work: Path) -> None:
+    """Name the scratch directory kept for ``err`` at the end of its message."""
+    if err.args and isinstance(err.args[0], str):
+        err.args = (f"{err.args[0]} (scratch directory kept: {work})", *err.args[1:])
+
+
+def release(prep: Prepared, keep_build: bool) -> None:
+    """Remove ``prep``'s scratch directory unless ``keep_build`` (a caller's ``work_dir``
+    is never removed)."""
+    if prep.scratch and not keep_build:
+        shutil.rmtree(prep.work, ignore_errors=True)
 
 
 def prepare(artifact: Artifact, simulator: str, capacity: int, *,
             array: ArrayConfig | None = None, waves: str | None = None,
             timeout_s: float = 600.0, work_dir: str | Path | None = None,
             optimize: bool = True) -> Prepared:
-    """Generate the Verilog and a harness for ``capacity`` vectors, and build (or reuse) it."""
+    """Generate the Verilog and a harness for ``capacity`` vectors, and build (or reuse) it.
+
+    Without ``work_dir`` the harness goes to a new scratch directory (``scratch=True``);
+    when the build fails it is kept and the error names it.
+    """
     if simulator not in SIMULATORS:
         raise SimulatorError(f"unknown simulator {simulator!r} (expected one of {SIMULATORS})")
-    work = Path(work_dir) if work_dir else Path(tempfile.mkdtemp(prefix="spinal-rtl-"))
+    # Generation first: a design that cannot be built leaves no scratch directory behind.
     design, info = generated(artifact, array)
-    gen = work / "rtl"
-    gen.mkdir(parents=True, exist_ok=True)
-    image = design / "mem" / "weights_ext.hex"
-    (gen / "spinal_tb.v").write_text(render_harness(info, capacity, str(image.resolve())))
-    # The harness clocks itself with a delay loop, which Verilator runs in --timing mode.
-    extra = ("--timing",) if simulator == "verilator" else ()
-    if simulator == "verilator" and not optimize:
-        extra += ("-CFLAGS", "-O0")
-    built = runner.build([design / f"{TOP}.v", gen / "spinal_tb.v"], "spinal_tb",
-                         simulator=simulator, timeout_s=timeout_s, build_args=extra,
-                         waves=waves)
-    return Prepared(info, built, work, capacity)
+    scratch = not work_dir
+    work = Path(tempfile.mkdtemp(prefix=SCRATCH_PREFIX)) if scratch else Path(work_dir)
+    try:
+        gen = work / "rtl"
+        gen.mkdir(parents=True, exist_ok=True)
+        image = design / "mem" / "weights_ext.hex"
+        (gen / "spinal_tb.v").write_text(render_harness(info, capacity, str(image.resolve())))
+        # The harness clocks itself with a delay loop, which Verilator runs in --timing mode.
+        extra = ("--timing",) if simulator == "verilator" else ()
+        if simulator == "verilator" and not optimize:
+            extra += ("-CFLAGS", "-O0")
+        built = runner.build([design / f"{TOP}.v", gen / "spinal_tb.v"], "spinal_tb",
+                             simulator=simulator, timeout_s=timeout_s, build_args=extra,
+                             waves=waves)
+    except Exception as err:
+        if scratch:
+            keep_note(err, work)
+        raise
+    except BaseException:
+        # Interrupted (Ctrl-C): nothing to diagnose, and no message to name the directory in.
+        if scratch:
+            shutil.rmtree(work, ignore_errors=True)
+        raise
+    return Prepared(info, built, work, capacity, scratch)
 
 
 def capacity_for(n: int) -> int:
@@ -133,23 +175,39 @@ def run_verilog(artifact: Artifact, xq: np.ndarray, simulator: str, *,
                 array: ArrayConfig | None = None, idle: float = 0.0,
                 backpressure: float = 0.0, seed: int = 1, reset_at: int | None = None,
                 waves: str | Path | None = None, timeout_s: float = 600.0,
-                work_dir: str | Path | None = None, optimize: bool = True) -> RTLRun:
+                work_dir: str | Path | None = None, optimize: bool = True,
+                keep_build: bool = False) -> RTLRun:
     """Run ``xq [N, T, d_in]`` through the Verilog of ``artifact`` on ``simulator``.
 
     One simulator run for the whole batch; :class:`sim.session.RTLSession` keeps one
     running across batches instead. ``optimize=False`` compiles Verilator's C++ at ``-O0``:
     quicker to build, slower to run, the right trade for many small test designs.
+
+    Without ``work_dir`` the harness, inputs, results and log go to a scratch directory
+    that is removed when the run succeeded; ``keep_build=True`` keeps it, and a failed run
+    keeps it and names it at the end of the error message.
     """
     n, steps, _ = xq.shape
     prep = prepare(artifact, simulator, capacity_for(n), array=array,
                    waves=Path(waves).suffix.lstrip(".").lower() if waves else None,
                    timeout_s=timeout_s, work_dir=work_dir, optimize=optimize)
     run_dir = prep.work / f"run-{simulator}"
-    write_inputs(run_dir, prep.info, xq, idle=idle, backpressure=backpressure, seed=seed)
-    result = runner.simulate(
-        prep.built, "sim.cocotb_bench", test_dir=run_dir, waves=waves, timeout_s=timeout_s,
-        test_params={"vectors": n, "reset_at": reset_at,
-                     "timeout_cycles": timeout_cycles(prep.info, steps, n,
-                                                       max(idle, backpressure))})
-    result.check()
-    return read_outputs(run_dir, prep.info, n, steps)
+    try:
+        write_inputs(run_dir, prep.info, xq, idle=idle, backpressure=backpressure, seed=seed)
+        result = runner.simulate(
+            prep.built, "sim.cocotb_bench", test_dir=run_dir, waves=waves,
+            timeout_s=timeout_s,
+            test_params={"vectors": n, "reset_at": reset_at,
+                         "timeout_cycles": timeout_cycles(prep.info, steps, n,
+                                                           max(idle, backpressure))})
+        result.check()
+        out = read_outputs(run_dir, prep.info, n, steps)
+    except Exception as err:
+        if prep.scratch:
+            keep_note(err, prep.work)
+        raise
+    except BaseException:
+        release(prep, keep_build)
+        raise
+    release(prep, keep_build)
+    return out
