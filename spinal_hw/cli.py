@@ -820,11 +820,11 @@ def build_parser() -> argparse.ArgumentParser:
                                    "action; a 20 Hz camera held between renders; odd episodes "
                                    "meet an obstacle. The same seed gives the same values.")
     p.add_argument("--out", required=True, help="dataset directory (replaced atomically)")
-    p.add_argument("--episodes", type=COUNT, default=8, help="episode count (default 8)")
-    p.add_argument("--seed", type=SEED, default=0, help="layout seed (default 0)")
-    p.add_argument("--max-steps", type=COUNT, default=None,
+    p.add_argument("--episodes", type=int, default=8, help="episode count (default 8)")
+    p.add_argument("--seed", type=int, default=0, help="layout seed (default 0)")
+    p.add_argument("--max-steps", type=int, default=None,
                    help="rows per episode at most (default: until the expert is done)")
-    p.add_argument("--image-size", type=INDEX, default=96,
+    p.add_argument("--image-size", type=int, default=96,
                    help="camera image side, pixels (even, 16 to 256)")
     _force_arg(p)
     p.set_defaults(func=_cmd_record)

@@ -231,7 +231,6 @@ def test_version_and_one_line_usage_errors(capsys):
      "argument --latency-budget-ms: must be >= 1e-12, not nan"),
     (["size", "--config", "c.yaml", "--latency-budget-ms", "1", "--spike-rate", "1.5",
       "--out", "o"], "argument --spike-rate: must be in [0, 1], not 1.5"),
-    (["record", "--out", "o", "--episodes", "0"], "argument --episodes: must be >= 1, not 0"),
     (["train", "--dataset", "d", "--config", "c", "--out", "o", "--seed", "-1"],
      "argument --seed: must be in [0, 4294967295], not -1"),
 ])

@@ -1,0 +1,511 @@
+"""Bad input never ends in a traceback, loses data or leaves anything half-written.
+
+Property-based (Hypothesis): malformed checkpoints, configs, latents, manifests and datasets,
+generated from valid ones by random damage, go through every command that reads them. For
+each run the contract of ``spinal_hw.cli`` holds:
+
+- the exit status is 0, 1 or 2 (3 is a bug in the tool, and so is a traceback);
+- standard error holds at most one line;
+- a run that fails leaves no output and no hidden temporary file behind;
+- no file that existed before the run changed, except the output it was asked to write.
+
+The ``ci`` profile (``make test``) is derandomised with a bounded example count; the
+``nightly`` profile (``make fuzz``) draws many more, at random (``tests/conftest.py``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import shutil
+from contextlib import redirect_stderr, redirect_stdout
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from spinal_hw.cli import main
+
+from .conftest import ROOT
+
+NET = {"d_in": 8, "hidden": 8, "blocks": 1, "integrator": 8, "d_out": 3, "timesteps": 2}
+SAMPLE = ROOT / "data" / "sample"
+
+
+@dataclass
+class Outcome:
+    code: int
+    out: str
+    err: str
+
+
+def invoke(*args) -> Outcome:
+    """``spinal-hw ARGS`` in this process, its output captured."""
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        try:
+            code = main([str(a) for a in args])
+        except SystemExit as exit_:  # argparse's own exits (bad options)
+            code = exit_.code
+    return Outcome(int(code), out.getvalue(), err.getvalue())
+
+
+def snapshot(root: Path) -> dict[str, str]:
+    """sha256 of every file below ``root``, by relative path."""
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def check_contract(result: Outcome, before: dict[str, str], root: Path, output: Path) -> None:
+    """The four promises of the module docstring, for one run in ``root``."""
+    assert result.code in (0, 1, 2), f"exit {result.code}: {result.err}"
+    assert len(result.err.splitlines()) <= 1, result.err
+    after = snapshot(root)
+    produced = str(output.relative_to(root))
+    for name, digest in before.items():
+        if name == produced or name.startswith(produced + "/"):
+            continue
+        assert after.get(name) == digest, f"{name} changed or vanished ({result.err})"
+    leftovers = [p.name for p in root.rglob(".*") if "tmp" in p.name or ".old-" in p.name]
+    assert not leftovers, leftovers
+    if result.code == 2 and produced not in before:
+        assert not output.exists(), f"{output} written by a failed run ({result.err})"
+
+
+# -- fixtures: one valid instance of each input, made once -------------------------------
+@pytest.fixture(scope="module")
+def valid(tmp_path_factory):
+    """A config, checkpoint, artifact and latents of a tiny network, made by the CLI."""
+    d = tmp_path_factory.mktemp("valid")
+    (d / "net.yaml").write_text("network:\n" + "".join(f"  {k}: {v}\n" for k, v in NET.items()))
+    assert invoke("init", "--config", d / "net.yaml", "-o", d / "ckpt.pt").code == 0
+    assert invoke("quantize", d / "ckpt.pt", "--config", d / "net.yaml", "-o",
+                  d / "art").code == 0
+    assert invoke("latents", "--config", d / "net.yaml", "-n", 3, "-o", d / "x.npy").code == 0
+    return d
+
+
+def _fresh(tmp_path_factory, valid: Path, name: str) -> Path:
+    """A new directory holding copies of the valid inputs (one per example)."""
+    d = tmp_path_factory.mktemp(name)
+    for item in ("net.yaml", "ckpt.pt", "x.npy"):
+        shutil.copy(valid / item, d / item)
+    shutil.copytree(valid / "art", d / "art")
+    return d
+
+
+JSON_SCALARS = st.one_of(st.none(), st.booleans(), st.integers(-2 ** 40, 2 ** 40),
+                         st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8))
+JSON_VALUES = st.recursive(JSON_SCALARS, lambda inner: st.one_of(
+    st.lists(inner, max_size=3), st.dictionaries(st.text(max_size=6), inner, max_size=3)),
+    max_leaves=6)
+
+
+# -- checkpoints -> quantize --------------------------------------------------------------
+@st.composite
+def damaged_checkpoints(draw, state: dict[str, torch.Tensor]):
+    """A checkpoint file's bytes: ``state`` with one random kind of damage."""
+    keys = sorted(state)
+    kind = draw(st.sampled_from(["drop", "extra", "reshape", "nonfinite", "dtype", "value",
+                                 "container", "truncate", "bytes"]))
+    state = dict(state)
+    key = draw(st.sampled_from(keys))
+    if kind == "drop":
+        del state[key]
+    elif kind == "extra":
+        state[draw(st.sampled_from(keys)) + draw(st.sampled_from(["_x", ".extra"]))] = \
+            torch.zeros(1)
+    elif kind == "reshape":
+        shape = draw(st.lists(st.integers(0, 9), max_size=3))
+        state[key] = torch.zeros(shape)
+    elif kind == "nonfinite":
+        t = state[key].clone().float()
+        if t.numel():
+            t.view(-1)[0] = draw(st.sampled_from([float("nan"), float("inf")]))
+        state[key] = t
+    elif kind == "dtype":
+        state[key] = state[key].to(draw(st.sampled_from([torch.int64, torch.bool,
+                                                         torch.float16, torch.complex64])))
+    elif kind == "value":
+        state[key] = draw(st.one_of(st.integers(), st.text(max_size=4), st.none()))
+    buf = io.BytesIO()
+    if kind == "container":
+        torch.save(draw(st.sampled_from([[1, 2], torch.zeros(3), 7, {}, {"state_dict": 3}])),
+                   buf)
+    else:
+        torch.save(state, buf)
+    data = buf.getvalue()
+    if kind == "truncate":
+        data = data[:draw(st.integers(0, len(data) - 1))]
+    elif kind == "bytes":
+        data = draw(st.binary(max_size=64))
+    return data
+
+
+def test_damaged_checkpoints_are_refused_in_one_line(valid, tmp_path_factory):
+    state = torch.load(valid / "ckpt.pt", weights_only=True)
+
+    @given(data=damaged_checkpoints(state))
+    def run(data):
+        d = _fresh(tmp_path_factory, valid, "ckpt")
+        (d / "bad.pt").write_bytes(data)
+        before = snapshot(d)
+        result = invoke("quantize", d / "bad.pt", "--config", d / "net.yaml", "-o", d / "out")
+        check_contract(result, before, d, d / "out")
+
+    run()
+
+
+# -- configs -> latents, quantize ---------------------------------------------------------
+SECTIONS = {
+    "network": [*NET, "residual", "layer_norm", "persistent_state", "ln_eps"],
+    "numerics": ["input_bits", "weight_bits", "membrane_bits", "beta_frac_bits", "gain_bits",
+                 "rsqrt_frac_bits", "input_clip_percentile", "membrane_headroom_bits"],
+    "array": ["columns", "clock_mhz", "dataflow"],
+}
+FIELD_VALUES = st.one_of(st.integers(-3, 70), st.sampled_from([0, 1, 2, 4096, 10 ** 9]),
+                         st.floats(-1e3, 1e3), st.booleans(), st.none(), st.text(max_size=5),
+                         st.lists(st.integers(0, 3), max_size=2))
+
+
+@st.composite
+def damaged_configs(draw):
+    """The bytes of a YAML config: valid text with random fields, or broken text."""
+    kind = draw(st.sampled_from(["fields", "fields", "not-utf8", "duplicate", "shape",
+                                 "syntax"]))
+    if kind == "not-utf8":
+        return b"network:\n  d_in: 8\n  # \xff\xfe caf\xe9\n"
+    if kind == "duplicate":
+        return b"network:\n  d_in: 8\n  hidden: 8\n  d_in: 9\n"
+    if kind == "syntax":
+        return draw(st.sampled_from([b"network: [1, 2\n", b"\t- x: : :\n", b"network:\n d\n"]))
+    if kind == "shape":
+        doc = draw(st.one_of(JSON_SCALARS, st.lists(JSON_SCALARS, max_size=3),
+                             st.dictionaries(st.sampled_from(sorted(SECTIONS)), JSON_SCALARS,
+                                             max_size=2)))
+        return json.dumps(doc).encode()
+    doc: dict = {"network": dict(NET)}
+    for _ in range(draw(st.integers(1, 4))):
+        section = draw(st.sampled_from(sorted(SECTIONS)))
+        doc.setdefault(section, {})[draw(st.sampled_from(SECTIONS[section]))] = \
+            draw(FIELD_VALUES)
+    return json.dumps(doc).encode()  # JSON is YAML
+
+
+def test_damaged_configs_are_refused_in_one_line(valid, tmp_path_factory):
+    @given(data=damaged_configs(), command=st.sampled_from(["latents", "quantize"]))
+    def run(data, command):
+        d = _fresh(tmp_path_factory, valid, "cfg")
+        (d / "bad.yaml").write_bytes(data)
+        before = snapshot(d)
+        if command == "latents":
+            out = d / "x2.npy"
+            result = invoke("latents", "--config", d / "bad.yaml", "-n", 2, "-o", out)
+        else:
+            out = d / "out"
+            result = invoke("quantize", d / "ckpt.pt", "--config", d / "bad.yaml", "-o", out)
+        check_contract(result, before, d, out)
+
+    run()
+
+
+# -- latents -> run, quantize --calib -----------------------------------------------------
+@st.composite
+def damaged_latents(draw):
+    """The bytes of a latents file: an array of any shape and type, or not an array."""
+    kind = draw(st.sampled_from(["array", "array", "array", "npz", "empty", "bytes",
+                                 "object"]))
+    if kind == "empty":
+        return b""
+    if kind == "bytes":
+        return draw(st.binary(max_size=64))
+    buf = io.BytesIO()
+    if kind == "object":
+        np.save(buf, np.array([{"a": 1}], dtype=object), allow_pickle=True)
+        return buf.getvalue()
+    dims = st.sampled_from([0, 1, 2, 3, NET["timesteps"], NET["d_in"]])
+    shape = draw(st.one_of(st.lists(dims, max_size=4).map(tuple),
+                           st.tuples(st.integers(0, 3), dims, dims)))
+    dtype = draw(st.sampled_from([np.float32, np.float64, np.int32, np.bool_, np.complex64,
+                                  np.float16]))
+    array = draw(hnp.arrays(dtype, shape, elements=None if dtype is np.bool_ else
+                            hnp.from_dtype(np.dtype(dtype), allow_nan=True,
+                                           allow_infinity=True)))
+    if kind == "npz":
+        np.savez(buf, x=array)
+    else:
+        np.save(buf, array)
+    return buf.getvalue()
+
+
+def test_damaged_latents_are_refused_in_one_line(valid, tmp_path_factory):
+    @given(data=damaged_latents(),
+           command=st.sampled_from(["golden", "float", "emulation", "calib"]))
+    def run(data, command):
+        d = _fresh(tmp_path_factory, valid, "lat")
+        (d / "bad.npy").write_bytes(data)
+        before = snapshot(d)
+        if command == "calib":
+            out = d / "out"
+            result = invoke("quantize", d / "ckpt.pt", "--config", d / "net.yaml", "--calib",
+                            d / "bad.npy", "-o", out)
+        else:
+            out = d / "r.npz"
+            result = invoke("run", "--artifact", d / "art", "--backend", command, "--latents",
+                            d / "bad.npy", "-o", out)
+        check_contract(result, before, d, out)
+
+    run()
+
+
+# -- artifacts -> run, generate -----------------------------------------------------------
+def _paths(node, prefix=()):
+    """Every path into a JSON document (keys and list indices)."""
+    yield prefix
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from _paths(v, (*prefix, k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from _paths(v, (*prefix, i))
+
+
+@st.composite
+def artifact_damage(draw, manifest: dict, files: list[str]):
+    """One random change to an artifact directory: ``(kind, argument)``."""
+    kind = draw(st.sampled_from(["field", "field", "delete-field", "drop-file",
+                                 "extra-file", "flip-byte", "manifest-bytes"]))
+    if kind in ("field", "delete-field"):
+        path = draw(st.sampled_from([p for p in _paths(manifest) if p]))
+        return kind, (path, draw(JSON_VALUES))
+    if kind == "extra-file":
+        return kind, draw(st.sampled_from(["arrays/extra.npy", "notes.txt", "mem/x.hex"]))
+    if kind == "manifest-bytes":
+        return kind, draw(st.binary(max_size=32))
+    return kind, (draw(st.sampled_from(files)), draw(st.integers(0, 10 ** 6)))
+
+
+def _apply(root: Path, kind: str, arg) -> None:
+    mpath = root / "manifest.json"
+    if kind in ("field", "delete-field"):
+        (path, value) = arg
+        manifest = json.loads(mpath.read_text())
+        node = manifest
+        for step in path[:-1]:
+            node = node[step]
+        if kind == "field":
+            node[path[-1]] = value
+        else:
+            del node[path[-1]]
+        mpath.write_text(json.dumps(manifest))
+    elif kind == "extra-file":
+        (root / arg).parent.mkdir(parents=True, exist_ok=True)
+        (root / arg).write_bytes(b"\x93NUMPY extra")
+    elif kind == "manifest-bytes":
+        mpath.write_bytes(arg)
+    elif kind == "drop-file":
+        (root / arg[0]).unlink()
+    else:
+        path, offset = root / arg[0], arg[1]
+        data = bytearray(path.read_bytes())
+        data[offset % len(data)] ^= 0x01
+        path.write_bytes(bytes(data))
+
+
+def test_damaged_artifacts_are_refused_in_one_line(valid, tmp_path_factory):
+    manifest = json.loads((valid / "art" / "manifest.json").read_text())
+    files = sorted(str(p.relative_to(valid / "art")) for p in (valid / "art").rglob("*")
+                   if p.is_file())
+
+    @given(damage=artifact_damage(manifest, files),
+           command=st.sampled_from(["run", "run", "generate", "verify"]))
+    def run(damage, command):
+        d = _fresh(tmp_path_factory, valid, "art")
+        _apply(d / "art", *damage)
+        before = snapshot(d)
+        if command == "run":
+            out = d / "r.npz"
+            result = invoke("run", "--artifact", d / "art", "--backend", "golden",
+                            "--latents", d / "x.npy", "-o", out)
+        elif command == "generate":
+            out = d / "rtl"
+            result = invoke("generate", "--artifact", d / "art", "-o", out)
+        else:
+            out = d / "never"
+            result = invoke("verify", "--artifact", d / "art", "--sim", "amaranth",
+                            "--vectors", 1, "--json")
+        check_contract(result, before, d, out)
+        # Integrity: a changed artifact is never used as if it were the one quantised.
+        assert result.code == 2, f"a damaged artifact ran ({damage[0]})"
+
+    run()
+
+
+# -- datasets -> cosim --------------------------------------------------------------------
+def _sample_episode(root: Path) -> Path:
+    """Episode 0 of the shipped sample recording, alone, under ``root``."""
+    ds = root / "ds"
+    shutil.copytree(SAMPLE / "meta", ds / "meta")
+    info = json.loads((ds / "meta" / "info.json").read_text())
+    frames = None
+    for name in ("episodes.jsonl", "episodes_stats.jsonl"):
+        lines = (ds / "meta" / name).read_text().splitlines()[:1]
+        (ds / "meta" / name).write_text(lines[0] + "\n")
+        if name == "episodes.jsonl":
+            frames = json.loads(lines[0])["length"]
+    info.update(total_episodes=1, total_frames=frames, total_videos=1, splits={"train": "0:1"})
+    (ds / "meta" / "info.json").write_text(json.dumps(info))
+    for sub in ("data", "videos"):
+        for f in (SAMPLE / sub).rglob("*episode_000000*"):
+            dest = ds / f.relative_to(SAMPLE)
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(f, dest)
+    return ds
+
+
+@pytest.fixture(scope="module")
+def episode(tmp_path_factory):
+    """One recorded episode and the default policy's artifact quantised on it."""
+    d = tmp_path_factory.mktemp("episode")
+    ds = _sample_episode(d)
+    result = invoke("cosim", "--dataset", ds, "--backend", "golden", "--max-steps", 2,
+                    "--out", d / "first")
+    assert result.code == 0, result.err
+    return ds, d / "first" / "artifact"
+
+
+@st.composite
+def dataset_damage(draw, info: dict):
+    """One random change to a dataset: ``(kind, argument)``."""
+    kind = draw(st.sampled_from(["info-field", "info-field", "fps", "info-bytes",
+                                 "drop-file", "truncate-file", "episodes-line"]))
+    if kind == "info-field":
+        path = draw(st.sampled_from([p for p in _paths(info) if p]))
+        return kind, (path, draw(JSON_VALUES))
+    if kind == "fps":
+        return kind, draw(st.sampled_from([info["fps"] * 2, info["fps"] / 3, 0, -5]))
+    if kind == "info-bytes":
+        return kind, draw(st.sampled_from([b"\xff\xfe{}", b"", b"{\"fps\": ", b"[]"]))
+    if kind == "episodes-line":
+        return kind, draw(JSON_VALUES)
+    return kind, draw(st.sampled_from(["data", "videos", "meta/stats.json",
+                                       "meta/tasks.jsonl"]))
+
+
+def _damage_dataset(ds: Path, kind: str, arg) -> None:
+    ipath = ds / "meta" / "info.json"
+    if kind == "info-field":
+        path, value = arg
+        info = json.loads(ipath.read_text())
+        node = info
+        for step in path[:-1]:
+            node = node[step]
+        node[path[-1]] = value
+        ipath.write_text(json.dumps(info))
+    elif kind == "fps":
+        info = json.loads(ipath.read_text())
+        info["fps"] = arg
+        ipath.write_text(json.dumps(info))
+    elif kind == "info-bytes":
+        ipath.write_bytes(arg)
+    elif kind == "episodes-line":
+        (ds / "meta" / "episodes.jsonl").write_text(json.dumps(arg) + "\n")
+    else:
+        target = ds / arg
+        files = [target] if target.is_file() else [f for f in target.rglob("*") if f.is_file()]
+        for f in files:
+            if kind == "drop-file":
+                f.unlink()
+            else:
+                f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
+
+
+def test_damaged_datasets_are_refused_in_one_line(episode, tmp_path_factory):
+    ds, artifact = episode
+    info = json.loads((ds / "meta" / "info.json").read_text())
+
+    # A cosim run takes seconds, not milliseconds: a quarter of the profile's examples.
+    @settings(max_examples=max(4, settings.default.max_examples // 4))
+    @given(damage=dataset_damage(info))
+    def run(damage):
+        d = tmp_path_factory.mktemp("ds")
+        shutil.copytree(ds, d / "ds")
+        _damage_dataset(d / "ds", *damage)
+        before = snapshot(d)
+        out = d / "co"
+        result = invoke("cosim", "--dataset", d / "ds", "--backend", "golden", "--artifact",
+                        artifact, "--max-steps", 2, "--out", out)
+        check_contract(result, before, d, out)
+        if damage[0] == "fps" or (damage[0] == "info-bytes"):
+            assert result.code == 2, f"{damage}: accepted ({result.err})"
+
+    run()
+
+
+# -- run results -> compare ---------------------------------------------------------------
+@st.composite
+def damaged_results(draw, good: dict[str, np.ndarray]):
+    """The bytes of a run result: ``good`` with one array replaced, dropped or re-typed."""
+    kind = draw(st.sampled_from(["array", "array", "drop", "bytes", "plain"]))
+    arrays = dict(good)
+    key = draw(st.sampled_from(sorted(arrays)))
+    if kind == "drop":
+        del arrays[key]
+    elif kind == "array":
+        shape = draw(st.sampled_from([arrays[key].shape, (0, *arrays[key].shape[1:]), (2,),
+                                      ()]))
+        dtype = draw(st.sampled_from([np.int64, np.float64, np.bool_, np.int8]))
+        arrays[key] = draw(hnp.arrays(dtype, shape))
+    elif kind == "bytes":
+        return draw(st.binary(max_size=48))
+    buf = io.BytesIO()
+    if kind == "plain":
+        np.save(buf, arrays[key])
+    else:
+        np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def test_damaged_results_are_refused_in_one_line(valid, tmp_path_factory):
+    d = tmp_path_factory.mktemp("results")
+    assert invoke("run", "--artifact", valid / "art", "--backend", "golden", "--latents",
+                  valid / "x.npy", "-o", d / "good.npz").code == 0
+    with np.load(d / "good.npz") as data:
+        good = {k: data[k] for k in data.files}
+
+    @given(data=damaged_results(good), first=st.booleans())
+    def run(data, first):
+        (d / "bad.npz").write_bytes(data)
+        before = snapshot(d)
+        pair = (d / "bad.npz", d / "good.npz") if first else (d / "good.npz", d / "bad.npz")
+        result = invoke("compare", *pair, "--json")
+        check_contract(result, before, d, d / "never")
+        if result.code in (0, 1):
+            assert json.loads(result.out)["elements"] > 0
+
+    run()
+
+
+# -- policy checkpoints -> cosim ----------------------------------------------------------
+def test_damaged_policies_are_refused_in_one_line(episode, tmp_path_factory):
+    ds, artifact = episode
+    state = torch.load(ROOT / "policies" / "compact.pt", weights_only=True)
+
+    @settings(max_examples=max(4, settings.default.max_examples // 4))
+    @given(data=damaged_checkpoints(state))
+    def run(data):
+        d = tmp_path_factory.mktemp("policy")
+        (d / "bad.pt").write_bytes(data)
+        before = snapshot(d)
+        out = d / "co"
+        result = invoke("cosim", "--dataset", ds, "--policy", d / "bad.pt", "--backend",
+                        "golden", "--artifact", artifact, "--max-steps", 1, "--out", out)
+        check_contract(result, before, d, out)
+
+    run()
