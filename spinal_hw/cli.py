@@ -52,8 +52,15 @@ def _is_torch_checkpoint(path: Path) -> bool:
 def _save_npy(out: str, array: np.ndarray, force: bool) -> None:
     from .fsutil import atomic_file
 
-    atomic_file(out, lambda tmp: np.save(tmp, array), owned=_is_npy, force=force,
-                what="an .npy array")
+    atomic_file(out, lambda tmp: _write_with(tmp, lambda f: np.save(f, array)), owned=_is_npy,
+                force=force, what="an .npy array")
+
+
+def _write_with(path: Path, save) -> None:
+    # Through a file object: given a name, np.save and np.savez append their suffix to an
+    # output named without it (`-o latents`) and write another file than the one asked for.
+    with open(path, "wb") as f:
+        save(f)
 
 
 def _cmd_init(args: argparse.Namespace) -> int:
@@ -85,7 +92,9 @@ def _cmd_init(args: argparse.Namespace) -> int:
         state = policy.state_dict()
     else:
         state = {f"action_model.model.{k}": v for k, v in model.state_dict().items()}
-    atomic_file(out, lambda tmp: torch.save(state, tmp), owned=_is_torch_checkpoint,
+    # Through a Python file object: torch.save reports an unwritable path as a RuntimeError.
+    atomic_file(out, lambda tmp: _write_with(tmp, lambda f: torch.save(state, f)),
+                owned=_is_torch_checkpoint,
                 force=args.force, what="a torch checkpoint")
     summary = {"checkpoint": args.output, "policy": args.policy, "seed": args.seed,
                "teacher_steps": args.teacher_steps,
@@ -148,7 +157,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     else:
         result = run_backend(args.backend, artifact, latents)
     result["backend"] = np.array(args.backend)
-    atomic_file(args.output, lambda tmp: np.savez(tmp, **result), owned=_is_run_result,
+    atomic_file(args.output, lambda tmp: _write_with(tmp, lambda f: np.savez(f, **result)),
+                owned=_is_run_result,
                 force=args.force, what="a run result (.npz)")
     summary = {"backend": args.backend, "output": args.output,
                "sequences": int(latents.shape[0]), "timesteps": int(latents.shape[1]),
@@ -606,11 +616,11 @@ def _number(kind: type, low: float, high: float | None = None, what: str = ""):
     return parse
 
 
-#: Option types: counts of at least one, counts from zero, seeds, positive reals.
+#: Option types: counts of at least one, counts from zero, seeds, probabilities. Options
+#: whose library function checks them itself (a latency budget, a clock) are left to it.
 COUNT = _number(int, 1, what="a whole number")
 INDEX = _number(int, 0, what="a whole number")
 SEED = _number(int, 0, 2 ** 32 - 1, what="a whole number")
-POSITIVE = _number(float, 1e-12, what="a number")
 PROBABILITY = _number(float, 0.0, 1.0, what="a number")
 
 
@@ -764,8 +774,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", required=True)
     p.add_argument("--artifact", default=None,
                    help="quantised artifact (default: an untrained seed-0 network of --config)")
-    p.add_argument("--latency-budget-ms", type=POSITIVE, required=True)
-    p.add_argument("--clock-mhz", type=POSITIVE, default=None,
+    p.add_argument("--latency-budget-ms", type=float, required=True)
+    p.add_argument("--clock-mhz", type=float, default=None,
                    help="clock (default: the config's array.clock_mhz)")
     p.add_argument("--device", default=None, help="device of configs/devices.yaml")
     p.add_argument("--family", default="xilinx7",

@@ -170,6 +170,24 @@ def _check_file(path: Path, name: str, owned: Callable[[Path], bool] | None, for
                           "--force to replace it)")
 
 
+@contextlib.contextmanager
+def _writing(path: Path, *own: Path):
+    """Report an operating-system error on ``path``, its hidden siblings ``own`` or the
+    folders above it as one error naming ``path``: the user typed that path, not the
+    sibling's name. Errors on other files (an input ``fill`` reads) pass unchanged."""
+    try:
+        yield
+    except OSError as err:
+        where = Path(err.filename) if isinstance(err.filename, str) else None
+        ours = where is not None and (
+            where == path or where in path.parents
+            or (where.parent == path.parent and where.name.startswith(f".{path.name}."))
+            or any(where == o or o in where.parents for o in own))
+        if not ours:
+            raise
+        raise OutputError(f"{path}: cannot write here ({err.strerror or err})") from None
+
+
 def check_output_dir(out: str | Path, *, owned: Callable[[Path], bool], force: bool = False,
                      what: str = DEFAULT_WHAT) -> Path:
     """Refuse now what :func:`atomic_directory` would refuse, before any expensive work.
@@ -250,24 +268,28 @@ def atomic_directory(out: str | Path, fill: Callable[[Path], None], *,
     OutputError
         Before ``fill`` runs, and again before the rename (something may have appeared
         meanwhile): ``out`` is a file or anything but a directory, the working directory or
-        one above it, or a non-empty directory that is not ``owned`` (without ``force``).
+        one above it, or a non-empty directory that is not ``owned`` (without ``force``);
+        or the operating system refuses to write there (named as ``out``).
         Whatever ``fill`` raises propagates; on any error the hidden sibling is removed and
         ``out`` is left as it was.
     """
     path, name = _resolved(out)
     remove_stale(path)
     _check_dir(path, name, owned, force, what)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp, old = _sibling(path, "tmp"), _sibling(path, "old")
-    # Ours from an earlier call of this process that died half-way (remove_stale keeps it).
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
+    with _writing(path, tmp, old):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # Ours from an earlier call of this process that died half-way (remove_stale keeps
+        # it).
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
     try:
-        fill(tmp)
-        _check_dir(path, name, owned, force, what)
-        if path.exists():
-            path.rename(old)
-        tmp.rename(path)
+        with _writing(path, tmp, old):
+            fill(tmp)
+            _check_dir(path, name, owned, force, what)
+            if path.exists():
+                path.rename(old)
+            tmp.rename(path)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         if old.exists() and not path.exists():
@@ -276,6 +298,17 @@ def atomic_directory(out: str | Path, fill: Callable[[Path], None], *,
     _fsync_dir(path.parent)
     shutil.rmtree(old, ignore_errors=True)
     return path
+
+
+def _write_synced(tmp: Path, write: Callable[[Path], None], path: Path) -> None:
+    write(tmp)
+    if not tmp.is_file():
+        raise RuntimeError(f"the writer of {path} did not write {tmp}")
+    fd = os.open(tmp, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def atomic_file(out: str | Path, write: Callable[[Path], None], *,
@@ -312,25 +345,22 @@ def atomic_file(out: str | Path, write: Callable[[Path], None], *,
     OutputError
         ``out`` is a directory or not a regular file, or exists and is not ``owned``
         (without ``force``); checked before ``write`` runs and again before the rename.
+        Also when the operating system refuses to write ``out``, its sibling or a folder
+        above it (a read-only file system, ``/proc``), naming ``out``.
     RuntimeError
         ``write`` returned without writing ``tmp`` (a bug of the caller).
     """
     path, name = _resolved(out)
     remove_stale(path)
     _check_file(path, name, owned, force, what)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = _sibling(path, "tmp", path.suffix)
+    with _writing(path, tmp):
+        path.parent.mkdir(parents=True, exist_ok=True)
     try:
-        write(tmp)
-        if not tmp.is_file():
-            raise RuntimeError(f"the writer of {path} did not write {tmp}")
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        _check_file(path, name, owned, force, what)
-        os.replace(tmp, path)
+        with _writing(path, tmp):
+            _write_synced(tmp, write, path)
+            _check_file(path, name, owned, force, what)
+            os.replace(tmp, path)
     finally:
         if tmp.is_dir() and not tmp.is_symlink():
             shutil.rmtree(tmp, ignore_errors=True)

@@ -87,7 +87,7 @@ def test_latents_of_the_wrong_shape(flow, capsys):
     np.save(bad, np.zeros((3, 4, 5), dtype=np.float32))
     _expect_error(capsys, ["run", "--artifact", flow / "art", "--backend", "golden",
                            "--latents", bad, "-o", flow / "never.npz"],
-                  "bad.npy: latents must be [N, T, 64], not [3, 4, 5]", flow / "never.npz")
+                  "bad.npy: latents must be [N, 4, 64] (T = network.timesteps = 4), not [3, 4, 5]", flow / "never.npz")
 
 
 def test_nan_weights_and_missing_keys(flow, capsys):
@@ -225,10 +225,6 @@ def test_version_and_one_line_usage_errors(capsys):
     (["latents", "--config", "c.yaml", "-n", "0", "-o", "x.npy"],
      "argument -n: must be >= 1, not 0"),
     (["cosim", "--max-steps", "0", "--out", "o"], "argument --max-steps: must be >= 1, not 0"),
-    (["size", "--config", "c.yaml", "--latency-budget-ms", "-1", "--out", "o"],
-     "argument --latency-budget-ms: must be >= 1e-12, not -1"),
-    (["size", "--config", "c.yaml", "--latency-budget-ms", "nan", "--out", "o"],
-     "argument --latency-budget-ms: must be >= 1e-12, not nan"),
     (["size", "--config", "c.yaml", "--latency-budget-ms", "1", "--spike-rate", "1.5",
       "--out", "o"], "argument --spike-rate: must be in [0, 1], not 1.5"),
     (["train", "--dataset", "d", "--config", "c", "--out", "o", "--seed", "-1"],
@@ -273,3 +269,70 @@ def test_compare_refuses_what_is_not_a_run_result(flow, capsys, tmp_path):
     _one_line_exit(capsys, ["compare", good, tmp_path / "wide.npz"], 2,
                    "array 'actions' has shape [40, 4, 1], but")
     assert cli("compare", good, good) == 0
+
+
+def _writing_commands(flow: Path, out: str) -> dict[str, list]:
+    """Each command that writes, with valid inputs and ``out`` as its output."""
+    cfg, sample = flow / "small.yaml", ROOT / "data" / "sample"
+    return {
+        "init": ["init", "--config", cfg, "-o", out],
+        "latents": ["latents", "--config", cfg, "-n", 2, "-o", out],
+        "quantize": ["quantize", flow / "ckpt.pt", "--config", cfg, "-o", out],
+        "run": ["run", "--artifact", flow / "art", "--backend", "golden", "--latents",
+                flow / "x.npy", "-o", out],
+        "generate": ["generate", "--artifact", flow / "art", "-o", out],
+        "cosim": ["cosim", "--dataset", sample, "--backend", "golden", "--episodes", 0,
+                  "--max-steps", 1, "--out", out],
+        "train": ["train", "--dataset", sample, "--config", CONFIGS / "compact.yaml",
+                  "--steps", 1, "--out", out, "--json"],
+        "record": ["record", "--out", out, "--episodes", 1, "--max-steps", 5],
+    }
+
+
+@pytest.mark.parametrize("command", ["init", "latents", "quantize", "run", "generate",
+                                     "cosim", "train", "record"])
+def test_an_unwritable_output_is_one_line_exit_2(flow, tmp_path, monkeypatch, capsys,
+                                                 command):
+    for out in ("/proc/spinal-hw-test", "/proc/1/nowhere/x"):
+        # The path named is the output, or the folder above it that cannot be made.
+        _one_line_exit(capsys, _writing_commands(flow, out)[command], 2, out.rsplit("/", 1)[0])
+    # An output named without its suffix is written under that very name.
+    if command in ("latents", "run", "init"):
+        assert cli(*_writing_commands(flow, str(tmp_path / "nosuffix"))[command]) == 0
+        assert [p.name for p in tmp_path.iterdir()] == ["nosuffix"]
+        (tmp_path / "nosuffix").unlink()
+    # The working directory is never replaced, by a directory or by a file.
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "keep.txt").write_text("x")
+    _one_line_exit(capsys, _writing_commands(flow, ".")[command], 2, ".")
+    assert (tmp_path / "keep.txt").read_text() == "x"
+    assert [p.name for p in tmp_path.iterdir()] == ["keep.txt"]
+
+
+def test_a_read_only_file_system_is_one_line_exit_2_for_every_writing_command(flow, tmp_path):
+    # A private mount namespace: the read-only tmpfs exists for this process tree only.
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    driver = tmp_path / "driver.py"
+    commands = {name: [str(a) for a in args]
+                for name, args in _writing_commands(flow, str(ro / "out")).items()}
+    driver.write_text(
+        "import contextlib, io, json, sys\n"
+        "from spinal_hw.cli import main\n"
+        f"commands = {commands!r}\n"
+        "results = {}\n"
+        "for name, args in commands.items():\n"
+        "    err = io.StringIO()\n"
+        "    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):\n"
+        "        code = main(args)\n"
+        "    results[name] = [code, err.getvalue()]\n"
+        "print(json.dumps(results))\n")
+    script = f"mount -t tmpfs -o ro,size=1m tmpfs {ro} && exec {sys.executable} {driver}"
+    done = subprocess.run(["unshare", "--map-root-user", "--mount", "sh", "-c", script],
+                          capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert done.returncode == 0, done.stderr
+    results = json.loads(done.stdout.splitlines()[-1])
+    assert set(results) == set(commands)
+    for name, (code, err) in results.items():
+        assert code == 2, (name, err)
+        assert err.count("\n") == 1 and "Read-only file system" in err, (name, err)
