@@ -87,7 +87,8 @@ def test_latents_of_the_wrong_shape(flow, capsys):
     np.save(bad, np.zeros((3, 4, 5), dtype=np.float32))
     _expect_error(capsys, ["run", "--artifact", flow / "art", "--backend", "golden",
                            "--latents", bad, "-o", flow / "never.npz"],
-                  "bad.npy: latents must be [N, 4, 64] (T = network.timesteps = 4), not [3, 4, 5]", flow / "never.npz")
+                  "bad.npy: latents must be [N, 4, 64] (T = network.timesteps = 4), not "
+                  "[3, 4, 5]", flow / "never.npz")
 
 
 def test_nan_weights_and_missing_keys(flow, capsys):
