@@ -56,6 +56,7 @@ import hashlib
 import importlib.metadata
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -416,16 +417,26 @@ def _kill_group(proc: subprocess.Popen) -> None:
     proc.wait()
 
 
+#: What marks an error in a simulator or cocotb log: Verilator's ``%Error``, a compiler's
+#: ``error:``, cocotb's ``ERROR`` level, a Python exception's last line.
+_ERROR_LINE = re.compile(r"%Error|\berror:|\bERROR\b|^\w*(Error|Exception): ", re.IGNORECASE)
+
+
 def _last_error_line(log_path: Path) -> str:
+    """The first line of ``log_path`` that reports an error, or ``""``.
+
+    Never a warning, an info line or the last line whatever it holds: a simulator that was
+    killed leaves cocotb's banner or a test's docstring last, which explains nothing.
+    """
     try:
         lines = log_path.read_text(errors="replace").splitlines()
     except OSError:
         return ""
-    for marker in ("%Error", "error:", "Error", "ERROR"):
-        hits = [ln.strip() for ln in lines if marker in ln]
-        if hits:
-            return hits[0][:200]
-    return lines[-1].strip()[:200] if lines else ""
+    for line in lines:
+        text = line.strip()
+        if _ERROR_LINE.search(text) and not re.search(r"\b(WARNING|INFO)\b", text):
+            return " ".join(text.split())[:200]
+    return ""
 
 
 def build(sources: Sequence[PathLike], toplevel: str, *, simulator: tools.Simulator = "icarus",
@@ -655,6 +666,13 @@ class _SimJob:
                          self.run_dir, wave, rc)
 
 
+def _signal_name(number: int) -> str:
+    try:
+        return signal.Signals(number).name
+    except ValueError:
+        return f"signal {number}"
+
+
 class Running:
     """A simulation started by :func:`launch` that runs until its cocotb test returns.
 
@@ -680,8 +698,17 @@ class Running:
         return self._proc.poll() is None
 
     def last_error(self) -> str:
-        """The first error line of the log, or its last line."""
-        return _last_error_line(self._job.log)
+        """How the simulation ended, so far as known: its exit status or the signal that
+        killed it, and the first error line of its log (``""`` while it runs and logs no
+        error)."""
+        parts = []
+        rc = self._proc.poll()
+        if rc is not None:
+            parts.append(f"killed by {_signal_name(-rc)}" if rc < 0 else f"exit {rc}")
+        detail = _last_error_line(self._job.log)
+        if detail:
+            parts.append(detail)
+        return ": ".join(parts)
 
     def wait(self, timeout_s: float) -> SimResult:
         """Wait for the simulation to end (killing it past ``timeout_s``) and parse results."""

@@ -47,8 +47,10 @@ def test_a_dead_simulator_names_the_request(tmp_path):
     try:
         rtl.run(xq)
         rtl._sim.kill()
-        with pytest.raises(SimulatorError, match="request 2"):
+        with pytest.raises(SimulatorError, match=r"request 2 \(killed by SIG[A-Z]+; log: ") as err:
             rtl.run(xq)
+        # How it ended, not a warning or the docstring cocotb printed last.
+        assert "WARNING" not in str(err.value) and "readmemh" not in str(err.value)
     finally:
         rtl.close()
     with pytest.raises(SimulatorError, match="closed"):
