@@ -1,6 +1,13 @@
-"""Golden model == torch emulation, bit for bit, in spikes, membranes and outputs."""
+"""Golden model == torch emulation, bit for bit, in spikes, membranes and outputs; golden
+model == the naive reference of ``tests/naive_reference.py`` (``docs/numerics.md`` by hand)
+on random small networks, saturating ones included; the gain table from its definition in
+exact rationals."""
 
 from __future__ import annotations
+
+import dataclasses
+import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -14,6 +21,7 @@ from spinal_hw.config import NetworkConfig, load_config
 from spinal_hw.errors import InputError
 
 from .conftest import CONFIGS, quantised, random_network, saturating
+from .naive_reference import naive_gain, naive_run, rshift_round, sat
 
 
 def assert_bit_exact(artifact: Artifact, latents: np.ndarray) -> dict:
@@ -110,14 +118,152 @@ def test_input_words_are_checked():
         golden.quantize_input(np.full((1, 2, 4), np.nan))
 
 
-def test_gain_table_is_the_gain_function_at_binary_variances():
-    from quantize.fixed import gain
+def _gain_by_definition(v: int, shift: int, frac: int, e: int, bits: int) -> int:
+    """docs/numerics.md section 4.3 in exact rationals: ``q = isqrt(V 4^F + E)`` and ``G``
+    the quotient ``2^(shift + F) / q`` rounded half up, clamped to ``2^bits - 1``."""
+    q = math.isqrt(v * 4 ** frac + e)
+    if q == 0:
+        return 2 ** bits - 1
+    return min(2 ** bits - 1, math.floor(Fraction(2 ** (shift + frac), q) + Fraction(1, 2)))
 
+
+def _gain_shift_by_definition(n: int, frac: int, e: int, bits: int) -> int:
+    """The largest shift whose ``G(N - 1)``, unclamped, fits ``bits`` (0 for ``N == 1``)."""
+    if n == 1:
+        return 0
+    q = math.isqrt((n - 1) * 4 ** frac + e)
+    shift = 0
+    while math.floor(Fraction(2 ** (shift + 1 + frac), q) + Fraction(1, 2)) <= 2 ** bits - 1:
+        shift += 1
+    return shift
+
+
+@pytest.mark.parametrize("numerics", [{}, {"rsqrt_frac_bits": 3, "gain_bits": 11},
+                                      {"rsqrt_frac_bits": 0, "gain_bits": 9}])
+def test_gain_table_is_the_contracts_gain_at_binary_variances(numerics):
     net = NetworkConfig(d_in=6, hidden=20, blocks=1, integrator=8, d_out=2)
-    _, artifact = quantised(net, 2)
+    _, artifact = quantised(net, 2, numerics)
     num = artifact.config.numerics
+    frac, bits = num.rsqrt_frac_bits, num.gain_bits
     for layer in artifact.layers[1:]:
-        c = np.arange(layer.n_in + 1)
-        assert np.array_equal(layer.gain_table, gain(
-            c * (layer.n_in - c), shift=layer.gain_shift, frac_bits=num.rsqrt_frac_bits,
-            eps_int=layer.eps_int, bits=num.gain_bits))
+        n = layer.n_in
+        # E = round_half_up(eps N^2 4^F), exactly, from the float eps of the config.
+        eps = Fraction(artifact.config.network.ln_eps)
+        assert layer.eps_int == math.floor(eps * n * n * 4 ** frac + Fraction(1, 2))
+        assert layer.gain_shift == _gain_shift_by_definition(n, frac, layer.eps_int, bits)
+        expected = [_gain_by_definition(c * (n - c), layer.gain_shift, frac, layer.eps_int, bits)
+                    for c in range(n + 1)]
+        assert layer.gain_table.tolist() == expected, layer.name
+
+
+def test_gain_by_definition_gives_the_contracts_worked_numbers():
+    # docs/numerics.md section 4.3 (defaults) and section 9 (N = 4).
+    assert _gain_shift_by_definition(128, 8, 10737, 16) == 19
+    assert _gain_by_definition(127, 19, 8, 10737, 16) == 46506
+    assert _gain_shift_by_definition(1536, 8, 1546188, 16) == 21
+    assert _gain_by_definition(1535, 21, 8, 1546188, 16) == 53124
+    assert _gain_by_definition(768 * 768, 21, 8, 1546188, 16) == 2731
+    assert _gain_shift_by_definition(4, 8, 10, 16) == 16
+    assert [_gain_by_definition(c * (4 - c), 16, 8, 10, 16) for c in range(5)] == \
+        [65535, 37872, 32768, 37872, 65535]
+
+
+# -- the golden model against a second, naive reference written from docs/numerics.md ----------
+
+NAIVE_CASES = [(residual, layer_norm, hot) for residual in (False, True)
+               for layer_norm in (False, True) for hot in (False, True)]
+
+
+def assert_golden_equals_naive(artifact, xq) -> dict:
+    """Per-layer membranes, spikes and saturation counts, and the actions, element for
+    element against :func:`tests.naive_reference.naive_run`."""
+    res = GoldenModel(artifact).run_sequences(xq)
+    ref = naive_run(artifact, xq)
+    assert res.actions_int.tolist() == ref.actions_int
+    for ours, theirs in zip(res.layers, ref.layers, strict=True):
+        assert ours.mem.tolist() == theirs.mem, ours.name
+        if theirs.spk is None:
+            assert ours.spk is None, ours.name
+        else:
+            assert ours.spk.tolist() == theirs.spk, ours.name
+        assert (ours.sat_z, ours.sat_mem) == (theirs.sat_z, theirs.sat_mem), ours.name
+    assert res.sat_out == ref.sat_out
+    return {"sat": sum(r.sat_z + r.sat_mem for r in ref.layers) + ref.sat_out,
+            "spikes": sum(int(r.spk.sum()) for r in res.layers if r.spk is not None),
+            "counts": any(q.source == "counts" and q.norm for q in artifact.layers)}
+
+
+def half_saturating(artifact):
+    """``saturating(artifact)`` on the even neurons of the input layer only, with their
+    threshold at a quarter of the range so that they fire: the membranes pin against the
+    top rail while the odd neurons keep their calibrated words and spike as before."""
+    hot = saturating(artifact).layers[0]
+    first = artifact.layers[0]
+    even = np.arange(first.n_out) % 2 == 0
+    quarter = 1 << (artifact.config.numerics.membrane_bits - 3)
+    mixed = dataclasses.replace(
+        first, bias=np.where(even, hot.bias, first.bias),
+        beta=np.where(even, hot.beta, first.beta),
+        threshold=np.where(even, quarter, first.threshold))
+    return dataclasses.replace(artifact, layers=(mixed, *artifact.layers[1:]))
+
+
+def small_network(rng, **overrides):
+    sizes = dict(d_in=int(rng.integers(3, 12)), hidden=int(rng.integers(2, 16)),
+                 integrator=int(rng.integers(2, 8)), d_out=int(rng.integers(1, 4)))
+    return random_network(rng, **{**sizes, **overrides})
+
+
+@pytest.mark.parametrize("residual, layer_norm, hot", NAIVE_CASES)
+def test_golden_equals_the_naive_reference_on_random_small_networks(residual, layer_norm, hot):
+    seed = 4000 + NAIVE_CASES.index((residual, layer_norm, hot))
+    rng = np.random.default_rng(seed)
+    net = small_network(rng, residual=residual, layer_norm=layer_norm,
+                        blocks=int(rng.integers(2, 4)), timesteps=int(rng.choice([2, 4, 8])))
+    _, artifact = quantised(net, seed)
+    if hot:
+        artifact = half_saturating(artifact)
+    latents = synthetic_latents(24, net.timesteps, net.d_in, seed + 1)
+    xq, _ = GoldenModel(artifact).quantize_input(latents)
+    stats = assert_golden_equals_naive(artifact, xq)
+    # The same random cases, saturating ones included, golden against the emulation too.
+    assert assert_bit_exact(artifact, latents)["sat"] == stats["sat"]
+    assert stats["spikes"] > 0, "the network must spike for the comparison to mean much"
+    if hot:
+        assert stats["sat"] > 0, "a saturating case must saturate"
+    if residual and layer_norm:
+        assert stats["counts"], "residual LayerNorm networks have counts layers"
+
+
+def test_golden_equals_the_naive_reference_on_random_numerics_and_persistent_state():
+    rng = np.random.default_rng(77)
+    saturated = 0
+    for case in range(8):
+        numerics = dict(input_bits=int(rng.integers(3, 12)), weight_bits=int(rng.integers(2, 10)),
+                        membrane_bits=int(rng.integers(16, 33)),
+                        beta_frac_bits=int(rng.integers(4, 16)),
+                        gain_bits=int(rng.integers(8, 18)),
+                        rsqrt_frac_bits=int(rng.integers(0, 10)))
+        net = small_network(rng, blocks=int(rng.integers(0, 4)),
+                            persistent_state=bool(case % 2))
+        _, artifact = quantised(net, 600 + case, numerics)
+        if case % 4 == 3:
+            artifact = half_saturating(artifact)
+        xq, _ = GoldenModel(artifact).quantize_input(
+            synthetic_latents(8, net.timesteps, net.d_in, case))
+        saturated += assert_golden_equals_naive(artifact, xq)["sat"] > 0
+    assert saturated >= 2
+
+
+def test_the_naive_reference_rounds_and_saturates_as_the_contract_says():
+    # docs/numerics.md section 4.1's examples, and section 5's clamp.
+    assert [rshift_round(x, k) for x, k in [(5, 1), (-5, 1), (-6, 2), (-7, 1), (9, 0)]] == \
+        [3, -2, -1, -3, 9]
+    assert [sat(x, 8) for x in (-129, -128, 127, 128)] == \
+        [(-128, True), (-128, False), (127, False), (127, True)]
+    # section 4.3's defaults: N = 128 gives G(127) = 46506, N = 1536 gives G(1535) = 53124
+    # and G(768 * 768) = 2731.
+    assert naive_gain(127, gain_shift=19, frac_bits=8, eps_int=10737, gain_bits=16) == 46506
+    assert naive_gain(1535, gain_shift=21, frac_bits=8, eps_int=1546188, gain_bits=16) == 53124
+    assert naive_gain(768 * 768, gain_shift=21, frac_bits=8, eps_int=1546188,
+                      gain_bits=16) == 2731

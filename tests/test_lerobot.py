@@ -296,3 +296,32 @@ def test_a_mapping_that_is_not_utf8_or_repeats_a_key_is_named(tmp_path):
     path.write_bytes(MAPPING.read_bytes() + b"camera: video.ego_view\ncamera: video.base\n")
     with pytest.raises(ConfigError, match=r"m\.yaml: mapping has a duplicate key 'camera'"):
         load_mapping(path)
+
+
+def _decode_directly(path, indices):
+    """Frames ``indices`` of an mp4 by PyAV alone: decode from the start, count frames."""
+    wanted, found = set(indices), {}
+    with av.open(str(path)) as container:
+        for i, frame in enumerate(container.decode(video=0)):
+            if i in wanted:
+                found[i] = frame.to_ndarray(format="rgb24")
+            if i >= max(wanted):
+                break
+    return found
+
+
+@pytest.mark.parametrize("episode", [0, 2])
+def test_frame_index_is_the_parquet_column_and_selects_that_decoded_frame(ds, policy, episode):
+    ep = policy.episode(episode)
+    column = parquet(episode, "frame_index")["frame_index"]
+    np.testing.assert_array_equal(ep.frame_index, column)
+    assert ep.frame_index.dtype == np.int64
+    # The frame each row sees, from the reader, is PyAV's frame number frame_index[row].
+    rows = [0, 1, 37]
+    direct = _decode_directly(ds.video_path(episode, policy.mapping.camera),
+                              [int(column[r]) for r in rows])
+    got = ds.frames(episode, policy.mapping.camera, [int(ep.frame_index[r]) for r in rows])
+    for k, row in enumerate(rows):
+        np.testing.assert_array_equal(got[k], direct[int(column[row])])
+    # Neighbouring frames differ, so an index one off could not pass unseen.
+    assert not np.array_equal(direct[int(column[0])], direct[int(column[1])])

@@ -125,3 +125,68 @@ def test_dataset_without_a_wrench_column_is_refused(tmp_path):
     shared = DEFAULT_SAMPLE.parents[2] / "shared" / "data" / "neurovla_sim_pick_place"
     with pytest.raises(DatasetError, match=r"missing column 'state\.wrench'"):
         dataset_reflexes(LeRobotDataset(shared), 0)
+
+
+# Known answers at the detector's edges, with the default 4 N threshold of both entry points.
+# The departure at row t is force[t] minus the mean force of the rows in [t - baseline_s, t).
+
+def _onsets(entry, t, wrench):
+    """``(row, normal, peak)`` per onset, through ``spike_onsets`` or ``reflex_latencies``
+    (whose own default threshold must be the same)."""
+    if entry == "spike_onsets":
+        return spike_onsets(t, wrench)
+    still = np.zeros((len(t), 3))
+    return [(r.onset_index, r.normal, r.peak_force) for r in reflex_latencies(t, wrench, still)]
+
+
+ENTRIES = ["spike_onsets", "reflex_latencies"]
+
+
+@pytest.mark.parametrize("entry", ENTRIES)
+def test_a_ramp_of_one_newton_per_row_has_its_onset_at_row_8(entry):
+    # 200 Hz, baseline 0.05 s = the 10 rows before; below row 10 every earlier row counts.
+    # With force[t] = t the departure is t - mean(0..t-1) = (t + 1) / 2: 0, 1, 1.5, ..., so
+    # row 7 departs by exactly 4.0 N (not above the threshold) and row 8 by 4.5 N.
+    t = np.arange(40) / HZ
+    wrench = np.zeros((40, 3))
+    wrench[:, 0] = np.arange(40)
+    ((row, normal, peak),) = _onsets(entry, t, wrench)
+    assert row == 8
+    np.testing.assert_array_equal(normal, [1.0, 0.0, 0.0])
+    assert peak == 5.5  # the departure levels off at (10 + 1) / 2 from row 10 on
+
+
+def _one_row_spike(size):
+    t = np.arange(HZ) / HZ
+    wrench = np.zeros((HZ, 3))
+    wrench[100, 1] = size  # baseline all zeros: the departure at row 100 is `size` exactly
+    return t, wrench
+
+
+@pytest.mark.parametrize("entry", ENTRIES)
+def test_a_spike_of_exactly_the_threshold_does_not_fire(entry):
+    assert _onsets(entry, *_one_row_spike(4.0)) == []
+
+
+@pytest.mark.parametrize("entry", ENTRIES)
+def test_a_spike_one_ulp_above_the_threshold_fires(entry):
+    assert [o[0] for o in _onsets(entry, *_one_row_spike(np.nextafter(4.0, 5.0)))] == [100]
+
+
+def _step_departures(after_spike):
+    """Force along x on a 256 Hz grid with a one-row baseline (exact binary times), so that
+    each row's departure is ``force[t] - force[t - 1]``: 0, 0, 10, ``after_spike``, 10."""
+    t = np.arange(5) / 256
+    x = np.cumsum([0.0, 0.0, 10.0, after_spike, 10.0])
+    wrench = np.zeros((5, 3))
+    wrench[:, 0] = x
+    return spike_onsets(t, wrench, baseline_s=1 / 256, refractory_s=0.0)
+
+
+def test_a_dip_to_exactly_half_the_threshold_does_not_rearm():
+    # The detector re-arms only once the departure falls *below* 0.5 * 4 N = 2 N.
+    assert [o[0] for o in _step_departures(2.0)] == [2]
+
+
+def test_a_dip_just_below_half_the_threshold_rearms():
+    assert [o[0] for o in _step_departures(2.0 - 2.0 ** -10)] == [2, 4]

@@ -12,6 +12,7 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -132,17 +133,42 @@ def _processes_in(directory: Path) -> list[int]:
     return pids
 
 
-def test_hung_bench_raises_simulator_error_at_the_timeout(icarus_build, tmp_path):
+def test_hung_bench_raises_simulator_error_at_the_timeout(icarus_build, tmp_path, monkeypatch):
+    # Events, not a wall-clock window: the kill of the process group must come once the
+    # timeout has run out (never before), while the hung simulation is still running (so the
+    # timeout, not the bench, ended it), and the call must then return with the error. The
+    # generous wait below only turns a hang into a failure; it measures nothing.
+    killed = []
+    kill_group = runner._kill_group
+
+    def recording_kill(proc):
+        killed.append({"after_s": time.monotonic() - start, "running": proc.poll() is None})
+        kill_group(proc)
+
+    monkeypatch.setattr(runner, "_kill_group", recording_kill)
+    returned = threading.Event()
+    outcome = {}
+
+    def call():
+        try:
+            runner.simulate(icarus_build, HANG, test_dir=tmp_path, timeout_s=3)
+        except BaseException as err:  # handed to the test thread below
+            outcome["error"] = err
+        finally:
+            returned.set()
+
     start = time.monotonic()
-    with pytest.raises(SimulatorError) as info:
-        runner.simulate(icarus_build, HANG, test_dir=tmp_path, timeout_s=3)
-    elapsed = time.monotonic() - start
-    message = str(info.value)
+    threading.Thread(target=call, name="hung-bench", daemon=True).start()
+    assert returned.wait(300), "the hung bench was never killed"
+    assert killed == [{"after_s": killed[0]["after_s"], "running": True}]
+    assert killed[0]["after_s"] >= 3
+    error = outcome.get("error")
+    assert isinstance(error, SimulatorError), error
+    message = str(error)
     assert "\n" not in message
     assert message.startswith(f"icarus simulation of {HANG} on {TOPLEVEL}: simulation ran "
                               "past the 3 s wall-clock timeout and was killed")
     assert str(tmp_path / "sim.log") in message
-    assert 3 <= elapsed < 9
     assert _processes_in(tmp_path.resolve()) == []
 
 

@@ -4,6 +4,7 @@ bit-exact, and the step API works without any recording."""
 
 from __future__ import annotations
 
+import copy
 import threading
 import time
 
@@ -20,6 +21,7 @@ from spinal_hw.config import RuntimeConfig, load_config
 from spinal_hw.errors import InputError, SimulatorError
 
 from .conftest import CONFIGS
+from .naive_reference import naive_infer
 
 
 @pytest.fixture(scope="module")
@@ -38,6 +40,25 @@ def _image(seed):
     return np.random.default_rng(seed).integers(0, 256, (48, 64, 3), dtype=np.uint8)
 
 
+class _RecordedCycles(Accelerator):
+    """The golden backend, except that call ``k`` (from 0) reports ``1000 + k`` cycles: the
+    runtime's per-step total can then be checked against numbers known beforehand."""
+
+    name = "recorded"
+
+    def __init__(self, artifact):
+        self.inner, self.calls = make_accelerator("golden", artifact), 0
+
+    def infer(self, latents):
+        out = self.inner.infer(latents)
+        out.counters["cycles"] = np.array([1000 + self.calls])
+        self.calls += 1
+        return out
+
+    def close(self):
+        self.inner.close()
+
+
 def test_cortex_runs_every_n_steps_and_tokens_are_held(setup):
     config, policy, artifact = setup
     calls = []
@@ -49,7 +70,7 @@ def test_cortex_runs_every_n_steps_and_tokens_are_held(setup):
 
     policy.cortex = counted
     try:
-        with make_accelerator("golden", artifact) as accel:
+        with _RecordedCycles(artifact) as accel:
             rt = PolicyRuntime(policy, accel, RuntimeConfig(cortex_every=3, queue_depth=2))
             rt.reset("pick up the cup")
             state = np.zeros(config.policy.state_dim, dtype=np.float32)
@@ -59,9 +80,11 @@ def test_cortex_runs_every_n_steps_and_tokens_are_held(setup):
         del policy.cortex
     assert [r.cortex_ran for r in records] == [s % 3 == 0 for s in range(7)]
     assert len(calls) == 3
-    # One inference per refinement pass, each with the accelerator's cycle count.
-    assert all(len(r.passes) == config.policy.passes for r in records)
-    assert all(r.cycles == sum(int(p.counters["cycles"][0]) for p in r.passes) for r in records)
+    # One inference per refinement pass; a step's cycles are its passes' run one after the
+    # other: step s of two passes gets calls 2s and 2s + 1, (1000 + 2s) + (1001 + 2s).
+    assert config.policy.passes == 2
+    assert all(len(r.passes) == 2 for r in records)
+    assert [r.cycles for r in records] == [2001, 2005, 2009, 2013, 2017, 2021, 2025]
 
 
 def test_golden_reference_passes_golden_and_catches_float(setup):
@@ -78,9 +101,29 @@ def test_golden_reference_passes_golden_and_catches_float(setup):
             rt.close()
     assert all(r.bit_exact for r in results["golden"])
     assert not any(r.bit_exact for r in results["float"])
-    # The float accelerator is the float policy: its actions equal the float reference's.
-    for r in results["float"]:
-        np.testing.assert_allclose(r.actions, r.float_actions, atol=1e-5)
+    # Each step's actions are the last pass's, from the backend on the latents it was sent:
+    # the naive reference of docs/numerics.md (golden), the in-memory float model (float).
+    model = copy.deepcopy(policy.spinal).double().eval()
+    for golden_step, float_step in zip(results["golden"], results["float"], strict=True):
+        actions_int, _ = naive_infer(artifact, golden_step.latents[-1])
+        np.testing.assert_array_equal(golden_step.actions, (
+            actions_int * artifact.integrator.scale).astype(np.float32)[0])
+        with torch.no_grad():
+            direct = model(torch.from_numpy(float_step.latents[-1].astype(np.float64)))
+        np.testing.assert_allclose(float_step.actions, direct[0].numpy(), rtol=0, atol=1e-6)
+    # The float reference is the float policy called directly on the same observation: the
+    # cortex on the step's image (held at step 1), the history with the first state repeated.
+    h = config.policy.history
+    for s in range(3):
+        image = torch.from_numpy(_image(s - s % 2).transpose(2, 0, 1).astype(np.float32) / 255)
+        with torch.no_grad():
+            tokens = policy.cortex(image[None], ["place"])
+            states = [state + 0.1 * k for k in [0] * (h - s - 1) + list(range(s + 1))]
+            history = torch.from_numpy(np.stack(states).astype(np.float32))[None]
+            expected = policy.act(tokens, history).actions[-1][0].numpy()
+        for name in ("golden", "float"):
+            np.testing.assert_allclose(results[name][s].float_actions, expected, rtol=0,
+                                       atol=1e-6)
 
 
 def test_state_history_starts_from_the_first_state_repeated(setup):
