@@ -61,7 +61,7 @@ def round_half_up(x: np.ndarray) -> np.ndarray:
 
 
 def rsqrt_eps(n: int, eps: float, frac_bits: int) -> int:
-    """The integer ``E = round(eps * N^2 * 4^F)`` added under the square root."""
+    """The integer ``E = round_half_up(eps * N^2 * 4^F)`` added under the square root."""
     return int(round_half_up(eps * n * n * 4.0 ** frac_bits))
 
 
