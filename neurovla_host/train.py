@@ -41,7 +41,6 @@ together by hand, or written before checkpoints were atomic).
 from __future__ import annotations
 
 import copy
-import hashlib
 import json
 import os
 import time
@@ -56,7 +55,7 @@ from torch import Tensor
 
 from spinal_hw.config import Config, config_from_dict
 from spinal_hw.errors import CheckpointError, ConfigError, DatasetError, OutputError
-from spinal_hw.fsutil import atomic_directory, check_output_dir, remove_stale
+from spinal_hw.fsutil import atomic_directory, check_output_dir, remove_stale, sha256_file
 
 from .cosim import DatasetWriteBack, load_episodes, recorded_histories
 from .lerobot import PolicyDataset, check_dataset_dims
@@ -243,14 +242,6 @@ def offline_error(policy: NeuroVLAPolicy, data: PolicyData,
 # checkpoints
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
 def _save_torch(obj: Any, path: Path) -> None:
     """``torch.save`` flushed to disk (the directory rename is durable only over flushed
     files)."""
@@ -281,7 +272,7 @@ def _write_checkpoint(out: Path, files: dict[str, tuple[Callable[[Any, Path], No
         digests = {}
         for name, (write, obj) in files.items():
             write(obj, tmp / name)
-            digests[name] = _sha256(tmp / name)
+            digests[name] = sha256_file(tmp / name)
         # Written last: a directory without it never reached the rename.
         _save_json({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "step": step,
                     "files": digests}, tmp / MANIFEST)
@@ -326,7 +317,7 @@ def load_checkpoint(out: str | Path) -> dict[str, Any]:
         if not path.is_file():
             raise CheckpointError(f"{path}: missing from the checkpoint of step {step} "
                                   f"({manifest_path}); train afresh with --force")
-        if _sha256(path) != digest:
+        if sha256_file(path) != digest:
             raise CheckpointError(f"{path}: differs from the checkpoint of step {step} "
                                   f"({manifest_path}: a torn checkpoint, its files are from "
                                   f"different steps or runs); train afresh with --force")

@@ -28,7 +28,7 @@ import numpy as np
 from spinal_hw import __version__
 from spinal_hw.config import Config, config_from_dict
 from spinal_hw.errors import ArtifactError, ConfigError
-from spinal_hw.fsutil import atomic_directory
+from spinal_hw.fsutil import atomic_directory, sha256_file
 
 __all__ = [
     "FORMAT",
@@ -172,14 +172,6 @@ class Artifact:
                                          source=str(path))
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
 def _word_bits(artifact: Artifact, fieldname: str, layer: LayerQ) -> int:
     num = artifact.config.numerics
     return {
@@ -273,7 +265,7 @@ def save_artifact(artifact: Artifact, out: Path,
         if extra_files is not None:
             extra_files(root)
         files = {
-            p.relative_to(root).as_posix(): _sha256(p)
+            p.relative_to(root).as_posix(): sha256_file(p)
             for p in sorted(root.rglob("*")) if p.is_file()
         }
         body = {
@@ -381,7 +373,7 @@ def _check_files(man: _Manifest, root: Path, files: dict[str, Any]) -> None:
                             "quantize)")
     for rel in sorted(files):
         digest = man.get(files, rel, "str", "files")
-        if _sha256(root / rel) != digest:
+        if sha256_file(root / rel) != digest:
             raise ArtifactError(f"{root / rel}: sha256 differs from the manifest (file changed)")
 
 

@@ -23,6 +23,7 @@ followed, and the output it points to is replaced, so the link stays valid.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import re
 import shutil
@@ -32,7 +33,7 @@ from pathlib import Path
 from spinal_hw.errors import OutputError
 
 __all__ = ["atomic_directory", "atomic_file", "check_output_dir", "check_output_file",
-           "remove_stale"]
+           "remove_stale", "sha256_file"]
 
 #: What a refusal calls the expected content when the caller does not say.
 DEFAULT_WHAT = "an output of this command"
@@ -186,6 +187,15 @@ def _writing(path: Path, *own: Path):
         if not ours:
             raise
         raise OutputError(f"{path}: cannot write here ({err.strerror or err})") from None
+
+
+def sha256_file(path: str | Path) -> str:
+    """The SHA-256 of a file's bytes (hex), read in 1 MiB chunks: what manifests record."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
 
 
 def check_output_dir(out: str | Path, *, owned: Callable[[Path], bool], force: bool = False,

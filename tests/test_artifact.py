@@ -12,6 +12,7 @@ from quantize.artifact import load_artifact, save_artifact
 from spinal_hw.cli import main
 from spinal_hw.config import NetworkConfig
 from spinal_hw.errors import ArtifactError, OutputError
+from spinal_hw.fsutil import sha256_file
 
 from .conftest import quantised
 
@@ -170,7 +171,7 @@ def _mis_shape(path):
     def mutate(m):
         rel = _weight_file(m)
         np.save(path / rel, np.zeros((2, 2), dtype=np.int64))
-        m["files"][rel] = artifact_module._sha256(path / rel)
+        m["files"][rel] = sha256_file(path / rel)
     return mutate
 
 
