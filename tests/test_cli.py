@@ -337,3 +337,44 @@ def test_a_read_only_file_system_is_one_line_exit_2_for_every_writing_command(fl
     for name, (code, err) in results.items():
         assert code == 2, (name, err)
         assert err.count("\n") == 1 and "Read-only file system" in err, (name, err)
+
+
+def test_quantize_and_generate_keep_a_directory_and_a_file_they_did_not_write(flow, capsys,
+                                                                              tmp_path):
+    """The data-loss probe: `-o d` over someone's notes, `-o notes.txt` over a file."""
+    notes = tmp_path / "d" / "notes.txt"
+    notes.parent.mkdir()
+    notes.write_text("x")
+    plain = tmp_path / "plain.txt"
+    plain.write_text("y")
+    for command in (["quantize", flow / "ckpt.pt", "--config", flow / "small.yaml"],
+                    ["generate", "--artifact", flow / "art"]):
+        _one_line_exit(capsys, [*command, "-o", notes.parent], 2, "pass --force")
+        _one_line_exit(capsys, [*command, "-o", plain], 2, "a file is never replaced")
+        _one_line_exit(capsys, [*command, "-o", plain, "--force"], 2,
+                       "a file is never replaced")
+        assert notes.read_text() == "x" and plain.read_text() == "y"
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["d", "plain.txt"]
+    # With --force the directory is the command's to replace.
+    assert cli("quantize", flow / "ckpt.pt", "--config", flow / "small.yaml", "-o",
+               notes.parent, "--force") == 0
+    assert not notes.exists() and (notes.parent / "manifest.json").is_file()
+
+
+def _dead_pid() -> int:
+    child = subprocess.Popen(["true"])
+    child.wait()
+    return child.pid
+
+
+@pytest.mark.parametrize("command", ["quantize", "record", "train"])
+def test_the_litter_of_a_killed_run_is_removed_by_the_next(flow, tmp_path, capsys, command):
+    out = tmp_path / "out"
+    pid = _dead_pid()
+    litter = tmp_path / f".out.tmp-{pid}"
+    litter.mkdir()
+    (litter / "half.npy").write_bytes(b"\x93NUMPY" + b"\0" * 1000)
+    assert cli(*_writing_commands(flow, str(out))[command]) == 0
+    capsys.readouterr()
+    assert not litter.exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
