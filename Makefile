@@ -6,7 +6,7 @@ SHELL := /bin/bash
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.setup-stamp
-APT_PACKAGES := iverilog ccache libosmesa6
+APT_PACKAGES := iverilog ccache libosmesa6 chromium
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 DEMO := out/demo
 CONFIG := configs/compact.yaml
@@ -42,13 +42,15 @@ fuzz: setup
 # The main job: the default policy (policies/compact.pt) on the sample recording's episode 0.
 # cosim quantises its spinal SNN (calibrated on the policy's own latents), generates the
 # Verilog, co-simulates every control step on Verilator against the golden model and the
-# float policy, and prints the summary; the figures and steps.csv land in $(DEMO).
+# float policy, and prints the summary (cycles, latency, LUT/FF/BRAM/DSP and energy per
+# family); the figures, steps.csv and the report (report.html, report.md) land in $(DEMO).
 demo: setup
 	@mkdir -p $(DEMO)
 	$(BIN)/spinal-hw cosim --episodes 0 --out $(DEMO)
 	$(BIN)/spinal-hw generate --artifact $(DEMO)/artifact -o $(DEMO)/rtl
 	@echo "demo outputs in $(DEMO)/: summary.json, steps.csv, actions.png, cycles.png, \
-	raster.png, artifact/ (quantisation report.png), rtl/ (Verilog for the FPGA flow)"
+	raster.png, report.md, artifact/ (quantisation report.png), rtl/ (Verilog for the FPGA flow)"
+	@echo "report: $(abspath $(DEMO))/report.html"
 
 # The committed RTL of configs/compact.yaml: an untrained (upstream-initialised, seed 0)
 # network, so that regeneration is exact on any machine. tests/test_generate.py checks it.

@@ -11,8 +11,12 @@ Without ``artifact`` the policy's spinal SNN is quantised first, calibrated on t
 policy's own latents on these episodes (``numerics.calib_sequences`` steps spread over
 them), and the artifact is written to ``OUT/artifact``.
 
+The summary also carries the co-simulated design (:func:`design_of`), its LUT, FF, BRAM and
+DSP per family (the analytic model of :mod:`spinal_hw.resources`, or with ``synthesize``
+Yosys through ``spinal-hw estimate``'s cache) and its energy per inference per family.
+
 The data (:func:`cosimulate` returns the summary and the per-step rows) is kept apart from
-its rendering (:func:`write_outputs`, :func:`plot_cosim`).
+its rendering (:func:`write_outputs`, :func:`plot_cosim`, :mod:`neurovla_host.report`).
 """
 
 from __future__ import annotations
@@ -43,12 +47,13 @@ from .policy import NeuroVLAPolicy
 from .runtime import PolicyRuntime, StepRecord
 
 __all__ = ["COSIM_OUTPUTS", "DatasetWriteBack", "RecordedEpisode", "calibrate",
-           "check_artifact", "cosimulate", "is_cosim_output", "load_episodes", "plot_cosim",
-           "recorded_histories", "write_outputs"]
+           "check_artifact", "cosimulate", "design_of", "is_cosim_output", "load_episodes",
+           "plot_cosim", "recorded_histories", "write_outputs"]
 
-#: What ``cosim`` writes into its ``--out`` directory (figures by :func:`plot_cosim`).
+#: What ``cosim`` writes into its ``--out`` directory (figures by :func:`plot_cosim`, the
+#: report by :func:`neurovla_host.report.write_report`).
 COSIM_OUTPUTS = frozenset({"artifact", "sim", "steps.csv", "summary.json", "actions.png",
-                           "cycles.png", "raster.png"})
+                           "cycles.png", "raster.png", "report.html", "report.md"})
 #: The hidden siblings of :mod:`spinal_hw.fsutil`'s atomic writes (``.NAME.tmp-PID...``).
 _SIBLING = re.compile(r"\.(.+?)\.(?:tmp|old)-\d+.*")
 #: The network fields an artifact must share with the policy it accelerates.
@@ -234,7 +239,8 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
                episodes: Sequence[int], backend: str, out: Path, *,
                artifact: Artifact | None = None, max_steps: int | None = None,
                progress: bool = True, sim_timeout_s: float = 600.0,
-               policy_source: str = "", force: bool = False
+               policy_source: str = "", force: bool = False, synthesize: bool = False,
+               cache_dir: Path | None = None
                ) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any]]:
     """Co-simulate ``episodes`` of ``dataset``; returns ``(summary, rows, traces)``.
 
@@ -263,6 +269,10 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
         Positive: the simulator's timeout per request.
     force : bool
         Replace an ``out`` that is not a cosim output.
+    synthesize : bool
+        The design's resources from Yosys (:func:`spinal_hw.resources.design_resources`,
+        cached under ``cache_dir``, default ``spinal-hw estimate``'s ``build/estimate``),
+        before the run, instead of the analytic model.
 
     Raises
     ------
@@ -272,6 +282,8 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
         ``artifact`` is not this policy's.
     OutputError
         ``out`` exists and is not a cosim output (without ``force``).
+    EstimateError
+        With ``synthesize``: Yosys is missing or fails.
     """
     from quantize.flow import quantize_to_directory
 
@@ -291,6 +303,12 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
             provenance={"policy": policy_source,
                         "calibration": f"float-policy latents, episodes {list(episodes)}"},
             source=policy_source or None, key_prefix=UPSTREAM_PREFIX, force=force)
+    from spinal_hw.params import HardwareParams
+    from spinal_hw.resources import design_resources
+
+    hw = HardwareParams.from_artifact(artifact)
+    # Before the run: a synthesis that fails costs no co-simulation.
+    resources = design_resources(hw, synthesize=synthesize, cache_dir=cache_dir)
     golden = make_accelerator("golden", artifact)
     accel = make_accelerator(backend, artifact, capacity=1, timeout_s=sim_timeout_s,
                              work_dir=out / "sim")
@@ -328,8 +346,12 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
         accel.close()
     summary = _summary(rows, traces, artifact, backend, clock, control_hz, dataset,
                        list(episodes), policy_source)
+    summary["design"] = design_of(hw)
+    summary.update(resources)
     if traces["passes"] and all("cycles" in p.counters for p in traces["passes"]):
-        summary["energy"] = _energy(artifact, traces["passes"], config.policy.passes)
+        summary["energy_per_family"] = _energy(hw, traces["passes"], config.policy.passes)
+        # The Xilinx 7-series figures, as before the other families were added.
+        summary["energy"] = summary["energy_per_family"]["xilinx7"]
     if rows and "state.wrench" in dataset.dataset.features:
         summary.update(_reflex(dataset, eps, rows, clock))
     if error:
@@ -372,27 +394,54 @@ def _reflex(dataset: PolicyDataset, eps: list[RecordedEpisode], rows: list[dict[
             "reflex_missed": len(contacts) - len(answered)}
 
 
-def _energy(artifact: Artifact, passes: list, per_step: int) -> dict[str, Any]:
-    """Energy per inference (Xilinx 7-series coefficients) from the accelerator's counters."""
-    from spinal_hw.energy import energy_per_inference
-    from spinal_hw.params import HardwareParams
+def _energy(hw, passes: list, per_step: int) -> dict[str, dict[str, Any]]:
+    """Energy per inference per family (:data:`spinal_hw.resources.SUMMARY_FAMILIES`) from the
+    accelerator's counters, and per control step (``per_step`` inferences)."""
+    from spinal_hw.energy import energy_per_family
+    from spinal_hw.resources import SUMMARY_FAMILIES
 
     counters = {k: np.concatenate([p.counters[k] for p in passes])
                 for k in ("cycles", "weight_reads", "accumulates")}
     counters["spike_counts"] = np.concatenate([p.spike_counts for p in passes])
-    energy = energy_per_inference(HardwareParams.from_artifact(artifact), counters)
-    energy["energy_uj_per_control_step"] = energy["energy_uj"] * per_step
-    return energy
+    out = energy_per_family(hw, counters, SUMMARY_FAMILIES)
+    for energy in out.values():
+        energy["energy_uj_per_control_step"] = energy["energy_uj"] * per_step
+    return out
+
+
+def design_of(hw) -> dict[str, Any]:
+    """The co-simulated design as plain data: the network, the array, the dataflow and where
+    the weights live (on chip, or read through the external-memory port)."""
+    net, array = hw.net, hw.array
+    design: dict[str, Any] = {
+        "network": {k: getattr(net, k) for k in ("d_in", "hidden", "blocks", "integrator",
+                                                 "d_out", "timesteps", "residual",
+                                                 "layer_norm")},
+        "layers": [[layer.n_in, layer.n_out] for layer in hw.layers],
+        "rows": hw.rows, "columns": array.columns, "pes": hw.rows * array.columns,
+        "dataflow": array.dataflow, "clock_mhz": array.clock_mhz,
+        "weight_bits_total": hw.weight_bits_total,
+        "weight_budget_kbit": array.weight_budget_kbit,
+        "weights": "external" if hw.external_weights else "on-chip",
+    }
+    if hw.external_weights:
+        design.update({"external_bus_bits": array.external_bus_bits,
+                       "external_latency": array.external_latency,
+                       "beats_per_row": hw.beats_per_row})
+    if hw.artifact.path is not None:
+        design["artifact"] = str(hw.artifact.path)
+    return design
 
 
 def _summary(rows, traces, artifact: Artifact, backend: str, clock: float, control_hz: float,
              dataset: PolicyDataset, episodes: list[int], policy_source: str) -> dict[str, Any]:
     steps = len(rows)
     period = 1e3 / control_hz
+    exact = int(sum(r["bit_exact"] for r in rows))
     summary: dict[str, Any] = {
         "backend": backend, "dataset": str(dataset.dataset.root), "episodes": episodes,
-        "policy": policy_source, "steps": steps,
-        "bit_exact_steps": int(sum(r["bit_exact"] for r in rows)),
+        "policy": policy_source, "steps": steps, "bit_exact_steps": exact,
+        "bit_exact": bool(steps) and exact == steps,
         "clock_mhz": clock, "control_hz": control_hz, "control_period_ms": period,
         "missing_channels": list(dataset.missing_channels),
     }
@@ -411,6 +460,7 @@ def _summary(rows, traces, artifact: Artifact, backend: str, clock: float, contr
                 "latency_ms_at_clock": float(np.max(cycles) / (clock * 1e3)),
                 "latency_ms_mean": float(np.mean(cycles) / (clock * 1e3)),
                 "fits_control_period": bool(np.max(cycles) / (clock * 1e3) <= period),
+                "latency_share_of_period": float(np.max(cycles) / (clock * 1e3) / period),
             })
         summary["input_clipped"] = int(sum(r["input_clipped"] for r in rows))
         summary["time_split_s"] = {key: float(sum(r[f"time_{key}_s"] for r in rows))
@@ -465,8 +515,9 @@ def write_outputs(out: Path, summary: dict[str, Any], rows: list[dict[str, Any]]
 def plot_cosim(out: Path, rows: list[dict[str, Any]], traces: dict[str, Any],
                action_names: list[str], golden: GoldenModel | None = None,
                raster: tuple[np.ndarray, int] | None = None) -> list[Path]:
-    """Figures: actions float vs RTL over time, cycles per step, and (given the golden model
-    and one step's latents) the spike raster of that step. Returns the files written."""
+    """Figures: actions over time (float policy, RTL and the recorded action the policy
+    imitates), cycles per step, and (given the golden model and one step's latents) the spike
+    raster of that step. Returns the files written."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -487,11 +538,16 @@ def plot_cosim(out: Path, rows: list[dict[str, Any]], traces: dict[str, Any],
                 label="float policy", lw=1.2)
         ax.plot([rows[i]["step"] for i in first], [rows[i][f"rtl.{name}"] for i in first],
                 label="RTL", lw=0.8, ls="--")
+        if f"recorded.{name}" in rows[first[0]]:
+            ax.plot([rows[i]["step"] for i in first],
+                    [rows[i][f"recorded.{name}"] for i in first],
+                    label="recorded (imitated)", lw=0.8, color="0.45", alpha=0.8, zorder=1)
         ax.set_title(name, fontsize=8)
     for k in range(len(action_names), nrows * cols):
         axes[k // cols][k % cols].axis("off")
     axes[0][0].legend(fontsize=7)
-    fig.suptitle(f"episode {episodes[0]}: first action of each chunk, float vs RTL")
+    fig.suptitle(f"episode {episodes[0]}: first action of each chunk, float policy vs RTL, "
+                 "and the recorded action")
     fig.tight_layout()
     written.append(out / "actions.png")
     fig.savefig(written[-1], dpi=110)

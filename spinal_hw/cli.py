@@ -230,16 +230,24 @@ def _cmd_verify(args: argparse.Namespace) -> int:
         "cycles_over_roofline": perf["cycles_over_roofline"],
         "waves": args.waves,
     }
-    from spinal_hw.energy import energy_per_inference
+    from neurovla_host.report import resource_lines
+    from spinal_hw.energy import energy_per_family, energy_per_inference
+    from spinal_hw.resources import SUMMARY_FAMILIES, design_resources
 
     # Energy of the RTL's own event counters (equal to the golden model's, checked above).
     out["energy"] = energy_per_inference(hw, run.counters, args.family)
     out["energy_uj"] = out["energy"]["energy_uj"]
+    out["energy_per_family"] = energy_per_family(hw, run.counters, SUMMARY_FAMILIES)
+    # LUT, FF, BRAM, DSP of the verified design: the analytic model, or Yosys (cached).
+    out.update(design_resources(hw, synthesize=args.synthesize))
     if args.json:
         print(json.dumps(out))
     else:
         for key, value in out.items():
-            print(f"{key:>28}: {value}")
+            if key not in ("resources", "energy_per_family"):
+                print(f"{key:>28}: {value}")
+        for label, text in resource_lines(out):
+            print(f"{label:>28}: {text}")
     return 0 if out["bit_exact"] and out["cycle_model_exact"] else 1
 
 
@@ -374,10 +382,50 @@ def _episode_list(text: str | None, available: list[int], source: str) -> list[i
     return episodes
 
 
+def _shown(path) -> str:
+    """``path`` relative to the working directory where under it (defaults are absolute)."""
+    p = Path(path)
+    try:
+        return str(p.relative_to(Path.cwd())) if p.is_absolute() else str(p)
+    except ValueError:
+        return str(p)
+
+
+def _cosim_commands(args: argparse.Namespace, episodes: list[int], artifact_dir: str,
+                    backend: str) -> dict[str, str]:
+    """The command lines that reproduce a cosim run's figures: the run itself with every
+    default spelled out, ``estimate`` for its resources by synthesis and ``verify`` of its
+    artifact."""
+    import shlex
+
+    shown = _shown
+    run = ["spinal-hw", "cosim", "--dataset", shown(args.dataset), "--episodes",
+           ",".join(str(e) for e in episodes), "--policy", shown(args.policy), "--config",
+           shown(args.config), "--backend", backend]
+    if args.mapping:
+        run += ["--mapping", shown(args.mapping)]
+    if args.artifact:
+        run += ["--artifact", shown(args.artifact)]
+    if args.max_steps is not None:
+        run += ["--max-steps", str(args.max_steps)]
+    if args.raster_step:
+        run += ["--raster-step", str(args.raster_step)]
+    if args.synthesize:
+        run.append("--synthesize")
+    run += ["--out", shown(args.out)]
+    sim = backend if backend in RTL_BACKEND_NAMES else "verilator"
+    return {"cosim": shlex.join(run),
+            "estimate": shlex.join(["spinal-hw", "estimate", "--config", shown(args.config),
+                                    "--artifact", shown(artifact_dir), "--no-fmax"]),
+            "verify": shlex.join(["spinal-hw", "verify", "--artifact", shown(artifact_dir),
+                                  "--sim", sim, "--vectors", "100"])}
+
+
 def _cmd_cosim(args: argparse.Namespace) -> int:
     from neurovla_host.cosim import cosimulate, plot_cosim, write_outputs
     from neurovla_host.lerobot import PolicyDataset, check_dataset_dims
     from neurovla_host.policy import load_policy
+    from neurovla_host.report import resource_lines, write_report
     from quantize.artifact import load_artifact
     from quantize.golden import GoldenModel
 
@@ -392,7 +440,13 @@ def _cmd_cosim(args: argparse.Namespace) -> int:
     summary, rows, traces = cosimulate(
         policy, config, dataset, episodes, args.backend, out, artifact=artifact,
         max_steps=args.max_steps, progress=not args.json, policy_source=str(args.policy),
-        force=args.force)
+        force=args.force, synthesize=args.synthesize)
+    summary["design"]["config"] = _shown(args.config)
+    artifact_dir = str(args.artifact) if args.artifact else str(out / "artifact")
+    summary["commands"] = _cosim_commands(args, episodes, artifact_dir, args.backend)
+    if artifact is not None and artifact.config.array != config.array:
+        summary["commands_note"] = (f"the artifact's array section differs from "
+                                    f"{args.config}'s: `estimate` synthesises the config's")
     write_outputs(out, summary, rows, force=True)
     golden = GoldenModel(artifact or load_artifact(out / "artifact"))
     raster = None
@@ -401,7 +455,9 @@ def _cmd_cosim(args: argparse.Namespace) -> int:
         raster = (traces["latents"][k], k)
     figures = plot_cosim(out, rows, traces, dataset.action_names, golden, raster)
     summary["figures"] = [str(f) for f in figures]
+    summary["report"] = [str(out / "report.html"), str(out / "report.md")]
     write_outputs(out, summary, rows, force=True)
+    write_report(out, summary)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -409,7 +465,7 @@ def _cmd_cosim(args: argparse.Namespace) -> int:
                 "action_rmse_quant_vs_float", "action_max_abs_quant_vs_float", "cycles_mean",
                 "cycles_max", "latency_ms_at_clock", "clock_mhz", "control_period_ms",
                 "fits_control_period", "missing_channels", "reflex_latency_ms",
-                "reflex_missed")
+                "reflex_missed", "resources_source")
         for key in keys:
             if key in summary:
                 print(f"{key:>30}: {summary[key]}")
@@ -417,8 +473,11 @@ def _cmd_cosim(args: argparse.Namespace) -> int:
             e = summary["energy"]
             print(f"{'energy_uj_per_inference':>30}: {e['energy_uj']:.4g} ({e['family']}, "
                   f"{e['power_mw']:.0f} mW; coefficients {Path(e['coefficients']).name})")
+        for label, text in resource_lines(summary):
+            print(f"{label:>30}: {text}")
         print(f"{'outputs':>30}: {out}/steps.csv, summary.json, "
-              f"{', '.join(f.name for f in figures)}")
+              f"{', '.join(f.name for f in figures)}, report.md")
+        print(f"{'report':>30}: {out}/report.html")
     if "error" in summary:
         raise SpinalError(f"{summary['error']} (at control step {summary['died_at_step']}; "
                           f"the {len(rows)} steps done are in {out}/steps.csv)")
@@ -630,6 +689,13 @@ def _force_arg(p: argparse.ArgumentParser) -> None:
                         "is never replaced by a directory, nor a directory by a file)")
 
 
+def _synthesize_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--synthesize", action="store_true",
+                   help="the design's LUT/FF/BRAM/DSP per family from Yosys, as `spinal-hw "
+                        "estimate` synthesises them (cached in build/estimate; minutes when "
+                        "cold), instead of the analytic model")
+
+
 def _keep_build_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--keep-build", action="store_true",
                    help="keep the simulator's scratch directory (kept anyway, and named, "
@@ -731,6 +797,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vector", type=INDEX, default=0, help="the vector --waves records")
     p.add_argument("--family", default="xilinx7",
                    help="device family of the energy figures (configs/energy/<family>.yaml)")
+    _synthesize_arg(p)
     p.add_argument("--json", action="store_true")
     _keep_build_arg(p)
     p.set_defaults(func=_cmd_verify)
@@ -806,7 +873,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "episodes, streaming each step's latents to the simulated "
                                    "accelerator; check every inference against the golden "
                                    "model, compare actions with the float policy, and write "
-                                   "steps.csv, summary.json and figures to --out. Exit status "
+                                   "steps.csv, summary.json (cycles, latency, resources and "
+                                   "energy per family), figures and report.html / report.md "
+                                   "to --out. Exit status "
                                    "0 when every step is bit-exact, 1 when not, 2 on bad "
                                    "input or a simulator that died (the steps done are kept).")
     _policy_replay_args(p)
@@ -819,6 +888,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--raster-step", type=INDEX, default=0,
                    help="the step (row of steps.csv) whose spike raster is drawn")
     p.add_argument("--out", required=True, help="output directory")
+    _synthesize_arg(p)
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     _force_arg(p)
     p.set_defaults(func=_cmd_cosim)

@@ -35,7 +35,8 @@ from .config import read_yaml
 from .errors import ConfigError, InputError
 from .params import HardwareParams
 
-__all__ = ["COEFFICIENT_DIR", "EVENTS", "energy_per_inference", "load_coefficients"]
+__all__ = ["COEFFICIENT_DIR", "EVENTS", "energy_per_family", "energy_per_inference",
+           "load_coefficients"]
 
 ROOT = Path(__file__).resolve().parents[1]
 COEFFICIENT_DIR = ROOT / "configs" / "energy"
@@ -186,3 +187,9 @@ def energy_per_inference(hw: HardwareParams, counters: dict[str, np.ndarray],
                    "neuron_updates": neuron_updates, "writebacks": writebacks,
                    "spikes": float(c["spikes"].mean()), "io_words": io_words},
     }
+
+
+def energy_per_family(hw: HardwareParams, counters: dict[str, np.ndarray],
+                      families=("xilinx7", "ecp5", "ice40")) -> dict[str, dict[str, Any]]:
+    """:func:`energy_per_inference` of the same counters for each of ``families``."""
+    return {name: energy_per_inference(hw, counters, name) for name in families}

@@ -30,8 +30,8 @@ from .errors import SpinalError
 from .generate import generator_digest
 from .params import HardwareParams
 
-__all__ = ["CALIBRATION_FILE", "FITTED", "caveats", "evaluate", "features", "fit",
-           "generator_digest", "load_calibration", "predict"]
+__all__ = ["CALIBRATION_FILE", "FITTED", "REPORTED", "caveats", "design_resources",
+           "evaluate", "features", "fit", "generator_digest", "load_calibration", "predict"]
 
 ROOT = Path(__file__).resolve().parents[1]
 CALIBRATION_FILE = ROOT / "configs" / "resources" / "calibration.json"
@@ -231,3 +231,52 @@ def _caveats(hw: HardwareParams, feats: dict[str, dict[str, float]],
         out.append("a two-row row-parallel weight ROM may be block RAM or logic: LUTs "
                    "within about +-55 % (synthesise it with `spinal-hw estimate`)")
     return out
+
+
+#: The resources a co-simulation or ``verify`` summary carries per family.
+REPORTED = ("lut", "ff", "bram", "dsp")
+#: The families a summary covers (those of :data:`spinal_hw.estimate.FAMILIES`).
+SUMMARY_FAMILIES = ("xilinx7", "ecp5", "ice40")
+
+
+def design_resources(hw: HardwareParams, families=SUMMARY_FAMILIES, synthesize: bool = False,
+                     cache_dir: str | Path | None = None,
+                     calibration: dict[str, Any] | None = None) -> dict[str, Any]:
+    """LUT, FF, BRAM and DSP of ``hw`` per family, for a run's summary (plain data).
+
+    From the analytic model (:func:`predict`) by default; with ``synthesize`` from Yosys
+    (:func:`spinal_hw.estimate.synthesise_design`, cached under ``cache_dir``, the cache of
+    ``spinal-hw estimate``), the model's figures kept beside them.
+
+    Returns
+    -------
+    dict
+        ``resources_source`` (``"model"`` or ``"synthesis"``) and ``resources``: per family
+        ``lut``, ``ff``, ``bram``, ``dsp``, ``carry``, ``bram_unit``, ``source`` and
+        ``model`` (its totals, ``tool``, ``points``, ``calibrated_on_this_generator``,
+        ``caveats``); with synthesis also ``synthesis`` (``tool``, ``cached``, ``seconds``,
+        ``key``, ``lutram``).
+    """
+    from .estimate import FAMILIES, synthesise_design
+
+    cal = calibration or load_calibration()
+    synth = {}
+    if synthesize:
+        cache = Path(cache_dir) if cache_dir is not None else ROOT / "build" / "estimate"
+        synth = synthesise_design(hw, tuple(families), cache)
+    out: dict[str, Any] = {}
+    for name in families:
+        model = predict(hw, name, cal)
+        totals = synth[name]["total"] if synthesize else model["total"]
+        entry: dict[str, Any] = {r: totals[r] for r in (*REPORTED, "carry")}
+        entry.update({"bram_unit": FAMILIES[name].bram_unit,
+                      "source": "synthesis" if synthesize else "model",
+                      "model": {**{r: model["total"][r] for r in (*REPORTED, "carry")},
+                                **model["model"]}})
+        if synthesize:
+            res = synth[name]
+            entry["synthesis"] = {"tool": res["tool"], "cached": bool(res.get("cached")),
+                                  "seconds": res.get("seconds"), "key": res.get("key"),
+                                  "lutram": res["total"].get("lutram", 0)}
+        out[name] = entry
+    return {"resources_source": "synthesis" if synthesize else "model", "resources": out}

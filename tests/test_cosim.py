@@ -46,10 +46,17 @@ def test_all_four_episodes_are_bit_exact_on_verilator(tmp_path, capsys):
     assert energy["inferences"] == 40
     assert energy["events"]["cycles"] * 2 == pytest.approx(summary["cycles_mean"])
     assert energy["energy_uj_per_control_step"] == pytest.approx(2 * energy["energy_uj"])
+    # Beside them, the design's resources (analytic model) and energy on every family.
+    assert summary["resources_source"] == "model"
+    for family in ("xilinx7", "ecp5", "ice40"):
+        assert all(summary["resources"][family][r] > 0 for r in ("lut", "ff", "bram", "dsp"))
+        assert summary["energy_per_family"][family]["inferences"] == 40
+    assert summary["energy_per_family"]["xilinx7"] == energy
     rows = _rows(out / "steps.csv")
     assert len(rows) == 20 and all(r["bit_exact"] == "1" for r in rows)
     assert {int(r["cycles"]) for r in rows} <= set(range(1, summary["cycles_max"] + 1))
-    for name in ("actions.png", "cycles.png", "raster.png", "summary.json"):
+    for name in ("actions.png", "cycles.png", "raster.png", "summary.json", "report.html",
+                 "report.md"):
         assert (out / name).stat().st_size > 0
     assert (out / "artifact" / "manifest.json").is_file()
 
