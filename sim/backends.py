@@ -7,20 +7,34 @@ They return the result dictionary of :mod:`quantize.backends` (``actions``, ``ac
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from quantize.artifact import Artifact
-from quantize.backends import Result
 from quantize.golden import GoldenModel
-from quantize.quantizer import check_latents
 from spinal_hw.config import ArrayConfig
-from spinal_hw.params import HardwareParams
 
-from .amaranth_backend import run_amaranth
 from .results import RTLRun
 from .verilog_backend import run_verilog
 
+if TYPE_CHECKING:
+    # quantize.backends imports torch (4-5 s): a type is no reason for `verify` to pay it.
+    from quantize.backends import Result
+
 __all__ = ["RTL_BACKENDS", "rtl_result", "run_rtl"]
+
+
+def check_latents(latents: np.ndarray, d_in: int, timesteps: int, what: str = "latents"
+                  ) -> None:
+    """:func:`quantize.quantizer.check_latents`, imported only for an array it refuses:
+    that module imports torch (4-5 s), which `verify` on a well-formed batch never needs."""
+    shape = np.shape(latents)
+    if len(shape) == 3 and shape[0] > 0 and shape[1:] == (timesteps, d_in):
+        return
+    from quantize.quantizer import check_latents as check
+
+    check(latents, d_in, timesteps, what)
 
 RTL_BACKENDS = ("amaranth", "icarus", "verilator")
 
@@ -37,6 +51,11 @@ def run_rtl(name: str, artifact: Artifact, xq: np.ndarray, array: ArrayConfig | 
     check_latents(xq, artifact.layers[0].n_in, artifact.config.network.timesteps,
                   "input words")
     if name == "amaranth":
+        # Imported here: Amaranth costs `verify --sim verilator` half a second for nothing.
+        from spinal_hw.params import HardwareParams
+
+        from .amaranth_backend import run_amaranth
+
         return run_amaranth(HardwareParams.from_artifact(artifact, array), xq, **knobs)
     return run_verilog(artifact, xq, name, array=array, keep_build=keep_build, **knobs)
 

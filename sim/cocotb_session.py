@@ -1,11 +1,13 @@
 """cocotb test module of a persistent session (:mod:`sim.session`): serve batches until told.
 
 The host listens on a Unix socket named in the parameters; this test connects and answers
-one line per request. ``run <vectors> <timeout_cycles>``: the host has written the batch's
-``vectors.hex`` and ``knobs.hex``; hold reset, pulse ``reload`` so that the harness reads
-them, release reset, wait for ``finished`` (the harness has then written ``results.hex``
-and ``counters.hex``) and answer ``done``. ``quit`` ends the test. Everything per cycle
-stays in the simulator, as in :mod:`sim.cocotb_bench`.
+one line per request. ``run <vectors> <timeout_cycles> [<reset_at>]``: the host has written
+the batch's ``vectors.hex`` and ``knobs.hex``; hold reset, pulse ``reload`` so that the
+harness reads them, release reset (and with ``reset_at``, reset again for two cycles that
+many cycles later), wait for ``finished`` (the harness has then written ``results.hex`` and
+``counters.hex``) and answer ``done``. ``quit`` ends the test. Everything per cycle stays in
+the simulator, as in :mod:`sim.cocotb_bench`. The compiled Verilator harness
+(:file:`sim/verilator_main.cpp`) answers the same lines.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ async def serve(dut):
             line = stream.readline().decode().split()
             if not line or line[0] == "quit":
                 return
-            if line[0] != "run" or len(line) != 3:
+            if line[0] != "run" or len(line) not in (3, 4):
                 stream.write(f"error unknown request {' '.join(line)!r}\n".encode())
                 continue
             timeout = int(line[2])
@@ -45,6 +47,12 @@ async def serve(dut):
             await ClockCycles(dut.clk, 2)
             dut.reload.value = 0
             dut.rst.value = 0
+            if len(line) == 4 and int(line[3]):
+                # A reset in the middle of an inference: the harness restarts every vector.
+                await ClockCycles(dut.clk, int(line[3]))
+                dut.rst.value = 1
+                await ClockCycles(dut.clk, 2)
+                dut.rst.value = 0
             try:
                 await with_timeout(RisingEdge(dut.finished), timeout * PERIOD_NS, "ns")
             except cocotb.triggers.SimTimeoutError:

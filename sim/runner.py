@@ -727,13 +727,14 @@ class Running:
 
 def launch(built: Build, test_module: str, *, test_params: Mapping[str, Any] | None = None,
            test_dir: PathLike | None = None, extra_env: Mapping[str, str] | None = None,
-           python_path: Sequence[PathLike] = (), seed: int | None = None) -> Running:
+           python_path: Sequence[PathLike] = (), seed: int | None = None,
+           waves: PathLike | None = None) -> Running:
     """Start the cocotb ``test_module`` on a build without waiting for it.
 
     For long-lived benches that serve requests (:class:`sim.session.RTLSession`); the
     parameters are those of :func:`simulate`.
     """
-    job = _SimJob.create(built, test_module, test_params, None, None, test_dir, extra_env,
+    job = _SimJob.create(built, test_module, test_params, None, waves, test_dir, extra_env,
                          seed)
     proc = _start_child("simulation", job.spec, job.run_dir / "test_spec.json", job.log,
                         _child_env(built.simulator, python_path))

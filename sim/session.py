@@ -5,7 +5,10 @@ even restarting the simulator per step would cost seconds each. :class:`RTLSessi
 generates and builds the design once (cached by content, :mod:`sim.runner`), starts the
 simulator with :mod:`sim.cocotb_session` and then, per :meth:`RTLSession.run`, writes the
 batch's input files, sends one request line over a Unix socket and reads the harness's
-result files back. The simulated design is reset between batches (the accelerator keeps no
+result files back. On Verilator the simulator is the compiled harness
+(:mod:`sim.compiled`, a C++ main, no cocotb), on Icarus the cocotb module; both answer the
+same request lines, so this class is the one host side of the protocol. The simulated design is
+reset between batches (the accelerator keeps no
 state across inferences, :class:`~spinal_hw.params.HardwareParams` refuses
 ``persistent_state``), so a batch's results do not depend on the batches before it.
 
@@ -31,7 +34,7 @@ from quantize.artifact import Artifact
 from spinal_hw.config import ArrayConfig
 from spinal_hw.errors import SimulatorError
 
-from . import runner
+from . import compiled, runner
 from .results import RTLRun
 from .verilog_backend import (
     SIMULATORS,
@@ -69,6 +72,8 @@ class RTLSession:
     keep_build : bool
         Keep the scratch directory after :meth:`close`. It is kept anyway once the start or
         a request failed, and that error names it.
+    waves : path, optional
+        Write a waveform of the whole session here (``.vcd`` or ``.fst``; a build of its own).
 
     Raises
     ------
@@ -80,20 +85,24 @@ class RTLSession:
     def __init__(self, artifact: Artifact, simulator: str, *, capacity: int = 16,
                  array: ArrayConfig | None = None, timeout_s: float = 600.0,
                  work_dir: str | Path | None = None, optimize: bool = True,
-                 keep_build: bool = False):
+                 keep_build: bool = False, waves: str | Path | None = None):
         if simulator not in SIMULATORS:
             raise SimulatorError(f"unknown simulator {simulator!r} (expected one of "
                                  f"{SIMULATORS})")
         self.simulator, self.timeout_s = simulator, float(timeout_s)
         self.requests = 0
+        #: Clock cycles simulated and the simulator's wall-clock seconds for them, summed over
+        #: requests (the compiled Verilator harness reports them; they stay 0 on Icarus).
+        self.sim_cycles, self.sim_seconds = 0, 0.0
         self._conn: socket.socket | None = None
         self._server: socket.socket | None = None
         self._sim: runner.Running | None = None
         self._sock_dir: Path | None = None
         self._buffer = b""
         self._keep_build, self._failed = keep_build, False
+        fmt = Path(waves).suffix.lstrip(".").lower() if waves else None
         self._prep = prepare(artifact, simulator, capacity, array=array, timeout_s=timeout_s,
-                             work_dir=work_dir, optimize=optimize)
+                             work_dir=work_dir, optimize=optimize, waves=fmt)
         self.info = self._prep.info
         self.run_dir = self._prep.work / f"session-{simulator}"
         try:
@@ -106,8 +115,12 @@ class RTLSession:
             self._server.bind(str(path))
             self._server.listen(1)
             self._server.settimeout(_POLL_S)
-            self._sim = runner.launch(self._prep.built, "sim.cocotb_session",
-                                      test_dir=self.run_dir, test_params={"socket": str(path)})
+            if simulator == "verilator":
+                self._sim = compiled.launch(self._prep.built, self.run_dir, str(path), waves)
+            else:
+                self._sim = runner.launch(self._prep.built, "sim.cocotb_session",
+                                          test_dir=self.run_dir, waves=waves,
+                                          test_params={"socket": str(path)})
             self._accept()
         except BaseException as err:
             self._failure(err)
@@ -168,8 +181,14 @@ class RTLSession:
         line, self._buffer = self._buffer.split(b"\n", 1)
         return line.decode()
 
-    def run(self, xq: np.ndarray) -> RTLRun:
-        """Run input words ``xq [n, T, d_in]`` (``n <= capacity``); one request."""
+    def run(self, xq: np.ndarray, *, idle: float = 0.0, backpressure: float = 0.0,
+            seed: int = 1, reset_at: int | None = None) -> RTLRun:
+        """Run input words ``xq [n, T, d_in]`` (``n <= capacity``); one request.
+
+        ``idle`` and ``backpressure`` are the harness's stall probabilities (LFSR ``seed``);
+        ``reset_at`` resets the design again that many cycles into the batch (the harness
+        restarts every vector), to prove a reset in the middle of an inference.
+        """
         if self._conn is None:
             raise SimulatorError(f"{self.simulator} session is closed")
         n, steps, _ = xq.shape
@@ -178,22 +197,30 @@ class RTLSession:
                                  f"not {n}")
         self.requests += 1
         try:
-            return self._request(xq, n, steps)
+            return self._request(xq, n, steps, idle, backpressure, seed, reset_at)
         except BaseException as err:
             self._failure(err)
             raise
 
-    def _request(self, xq: np.ndarray, n: int, steps: int) -> RTLRun:
+    def _request(self, xq: np.ndarray, n: int, steps: int, idle: float, backpressure: float,
+                 seed: int, reset_at: int | None) -> RTLRun:
         for name in ("results.hex", "counters.hex"):
             (self.run_dir / name).unlink(missing_ok=True)
-        write_inputs(self.run_dir, self.info, xq)
-        timeout = int(timeout_cycles(self.info, steps, n))
+        write_inputs(self.run_dir, self.info, xq, idle=idle, backpressure=backpressure,
+                     seed=seed)
+        timeout = int(timeout_cycles(self.info, steps, n, max(idle, backpressure)))
+        request = f"run {n} {timeout}" + (f" {int(reset_at)}" if reset_at else "")
         try:
-            self._conn.sendall(f"run {n} {timeout}\n".encode())
+            self._conn.sendall(f"{request}\n".encode())
         except OSError:
             raise self._died(f"was gone at request {self.requests}") from None
         answer = self._readline(self.requests)
-        if answer != "done":
+        words = answer.split()
+        if words[:1] == ["done"] and len(words) == 3:
+            # The compiled harness says what it simulated and how long that took.
+            self.sim_cycles += int(words[1])
+            self.sim_seconds += float(words[2])
+        elif answer != "done":
             raise SimulatorError(f"{self.simulator} session, request {self.requests}: "
                                  f"{answer.removeprefix('error ')}")
         return read_outputs(self.run_dir, self.info, n, steps)

@@ -1,10 +1,13 @@
-"""Run the generated Verilog on Icarus or Verilator through the cocotb harness.
+"""Run the generated Verilog on Icarus (cocotb harness) or Verilator (compiled harness).
 
 The design comes from the generator's content-keyed cache
 (:func:`spinal_hw.generate.generated`) and the runner caches the simulator build by
 content, so a second call with the same design only simulates. Inputs go in as
 ``vectors.hex``, results come back as ``results.hex`` and ``counters.hex``: nothing
-crosses the Python boundary per cycle.
+crosses the Python boundary per cycle. Verilator runs the harness under a C++ main
+(:mod:`sim.compiled`: no cocotb, no VPI, no ``--timing``, ``-O3 --x-assign fast --x-initial
+fast``) through :class:`sim.session.RTLSession`, one request for the batch; Icarus runs it
+under cocotb (:mod:`sim.cocotb_bench`), the second opinion.
 
 Those files, the harness and the simulator's log go to a scratch directory
 (``$TMPDIR/spinal-rtl-*``) unless the caller gives ``work_dir``; it is removed once the run
@@ -27,7 +30,7 @@ from spinal_hw.config import ArrayConfig
 from spinal_hw.errors import SimulatorError
 from spinal_hw.generate import TOP, generated
 
-from . import runner
+from . import compiled, runner
 from .harness import KNOBS, counter_layout, render_harness
 from .results import RTLRun
 
@@ -109,14 +112,18 @@ def prepare(artifact: Artifact, simulator: str, capacity: int, *,
         gen = work / "rtl"
         gen.mkdir(parents=True, exist_ok=True)
         image = design / "mem" / "weights_ext.hex"
-        (gen / "spinal_tb.v").write_text(render_harness(info, capacity, str(image.resolve())))
-        # The harness clocks itself with a delay loop, which Verilator runs in --timing mode.
-        extra = ("--timing",) if simulator == "verilator" else ()
-        if simulator == "verilator" and not optimize:
-            extra += ("-CFLAGS", "-O0")
-        built = runner.build([design / f"{TOP}.v", gen / "spinal_tb.v"], "spinal_tb",
-                             simulator=simulator, timeout_s=timeout_s, build_args=extra,
-                             waves=waves)
+        # Icarus clocks the harness itself (a delay loop); the compiled Verilator harness
+        # drives clk from C++, which needs no --timing.
+        exe = simulator == "verilator"
+        (gen / "spinal_tb.v").write_text(render_harness(info, capacity, str(image.resolve()),
+                                                        self_clocked=not exe))
+        sources = [design / f"{TOP}.v", gen / "spinal_tb.v"]
+        if exe:
+            built = compiled.build(sources, "spinal_tb", waves=waves, optimize=optimize,
+                                   timeout_s=timeout_s)
+        else:
+            built = runner.build(sources, "spinal_tb", simulator=simulator,
+                                 timeout_s=timeout_s, waves=waves)
     except Exception as err:
         if scratch:
             keep_note(err, work)
@@ -179,15 +186,24 @@ def run_verilog(artifact: Artifact, xq: np.ndarray, simulator: str, *,
                 keep_build: bool = False) -> RTLRun:
     """Run ``xq [N, T, d_in]`` through the Verilog of ``artifact`` on ``simulator``.
 
-    One simulator run for the whole batch; :class:`sim.session.RTLSession` keeps one
-    running across batches instead. ``optimize=False`` compiles Verilator's C++ at ``-O0``:
-    quicker to build, slower to run, the right trade for many small test designs.
+    One simulator run for the whole batch (on Verilator a one-request
+    :class:`sim.session.RTLSession`, which also keeps one running across batches).
+    ``optimize=False`` compiles Verilator's C++ at ``-O0``: quicker to build, slower to run,
+    the right trade for many small test designs.
 
     Without ``work_dir`` the harness, inputs, results and log go to a scratch directory
     that is removed when the run succeeded; ``keep_build=True`` keeps it, and a failed run
     keeps it and names it at the end of the error message.
     """
     n, steps, _ = xq.shape
+    if simulator == "verilator":
+        from .session import RTLSession
+
+        with RTLSession(artifact, simulator, capacity=capacity_for(n), array=array,
+                        timeout_s=timeout_s, work_dir=work_dir, optimize=optimize,
+                        keep_build=keep_build, waves=waves) as rtl:
+            return rtl.run(xq, idle=idle, backpressure=backpressure, seed=seed,
+                           reset_at=reset_at)
     prep = prepare(artifact, simulator, capacity_for(n), array=array,
                    waves=Path(waves).suffix.lstrip(".").lower() if waves else None,
                    timeout_s=timeout_s, work_dir=work_dir, optimize=optimize)

@@ -3,6 +3,8 @@ the golden model; a simulator that dies or a bad request is reported, never a ha
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -36,6 +38,13 @@ def test_one_process_serves_batches_bit_exact(simulator, tmp_path):
             pids.add(rtl._sim._proc.pid)
             assert rtl._sim.alive()
         assert rtl.requests == 6 and len(pids) == 1
+        if simulator == "verilator":
+            # The compiled harness: no VPI, nothing public, no --timing, the optimiser free.
+            stamp = json.loads((rtl._prep.built.build_dir / "spinal_build.json").read_text())
+            args = stamp["spec"]["build_args"]
+            assert "--x-initial" in args and "-O3" in args and "--vpi" not in args
+            assert "--public-flat-rw" not in args and "--timing" not in args
+            assert rtl.sim_cycles > 0 and rtl.sim_seconds > 0
 
 
 def test_a_dead_simulator_names_the_request(tmp_path):

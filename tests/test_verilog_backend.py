@@ -1,6 +1,6 @@
-"""The generated Verilog on Icarus and Verilator (cocotb harness): bit-exact with the golden
-model on random configs, cycle model and event counters exact, idle cycles and
-back-pressure, a reset in the middle of an inference, waveforms on request."""
+"""The generated Verilog on Icarus (cocotb harness) and Verilator (compiled harness):
+bit-exact with the golden model on random configs, cycle model and event counters exact, idle
+cycles and back-pressure, a reset in the middle of an inference, waveforms on request."""
 
 from __future__ import annotations
 
@@ -96,11 +96,13 @@ def test_reset_in_the_middle_of_an_inference(simulator, tmp_path):
     check(artifact, array, latents, simulator, tmp_path, reset_at=60)
 
 
-def test_waveforms_on_request(tmp_path):
+@pytest.mark.parametrize("simulator", SIMULATORS)
+def test_waveforms_on_request(simulator, tmp_path):
+    # On Verilator a waveform run is a build of its own, with tracing compiled in.
     net = NetworkConfig(d_in=3, hidden=4, blocks=1, integrator=3, d_out=2, timesteps=2)
     _, artifact = quantised(net, 0)
     waves = tmp_path / "one.vcd"
-    check(artifact, ArrayConfig(columns=2), synthetic_latents(1, 2, 3, 0), "icarus",
+    check(artifact, ArrayConfig(columns=2), synthetic_latents(1, 2, 3, 0), simulator,
           tmp_path, waves=waves)
     assert waves.stat().st_size > 1000
     assert "tokens__valid" in waves.read_text(errors="replace")

@@ -1,0 +1,181 @@
+// The compiled Verilator harness of spinal_tb (sim/harness.py, clocked from its `clk` port):
+// a small C++ main that drives the clock, reset and reload and answers the request protocol of
+// sim/session.py over a Unix socket, so that no Python and no VPI run while the design does.
+//
+//   spinal_tb_exe SOCKET [TRACE]
+//
+// It connects to SOCKET and answers one line per request, the same protocol the cocotb
+// module sim/cocotb_session.py serves on Icarus:
+//   run N TIMEOUT [RESET_AT]  the host has written vectors.hex and knobs.hex in the working
+//                             directory: hold reset and pulse reload for two cycles (the
+//                             harness reads the files), release reset, optionally reset again
+//                             for two cycles RESET_AT cycles later, run until `finished`
+//                             (the harness has then written results.hex and counters.hex):
+//                             answers "done CYCLES SECONDS" (the clock cycles it simulated
+//                             and the wall-clock time that took, for bench/), or
+//                             "error ..." past TIMEOUT cycles.
+//   quit                      ends the process.
+// TRACE, in a build made with --trace or --trace-fst, is the waveform file to write.
+
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <memory>
+#include <string>
+
+#include "Vspinal_tb.h"
+#include "verilated.h"
+#if VM_TRACE_FST
+#include "verilated_fst_c.h"
+using Trace = VerilatedFstC;
+#elif VM_TRACE
+#include "verilated_vcd_c.h"
+using Trace = VerilatedVcdC;
+#endif
+
+namespace {
+
+// Half a period of the harness's 20 MHz clock, in the 1 ps time precision of the build.
+constexpr uint64_t kHalfPeriod = 25000;
+
+struct Bench {
+    VerilatedContext ctx;
+    std::unique_ptr<Vspinal_tb> top;
+#if VM_TRACE
+    std::unique_ptr<Trace> trace;
+#endif
+
+    void dump() {
+#if VM_TRACE
+        if (trace) trace->dump(ctx.time());
+#endif
+    }
+
+    // Settle the inputs just set (a rising `reload` reads the files here), then one cycle.
+    void settle() {
+        top->eval();
+    }
+
+    uint64_t ticks = 0;
+
+    void tick() {
+        ++ticks;
+        top->clk = 1;
+        top->eval();
+        dump();
+        ctx.timeInc(kHalfPeriod);
+        top->clk = 0;
+        top->eval();
+        dump();
+        ctx.timeInc(kHalfPeriod);
+    }
+
+    void cycles(uint64_t n) {
+        for (uint64_t k = 0; k < n; ++k) tick();
+    }
+
+    // Hold reset (and reload) for two cycles, as sim/cocotb_session.py does.
+    void reset(bool reload) {
+        top->rst = 1;
+        top->reload = reload;
+        settle();
+        cycles(2);
+        top->reload = 0;
+        top->rst = 0;
+        settle();
+    }
+
+    // Run until the harness raises `finished`; false past `timeout` cycles.
+    bool until_finished(uint64_t timeout) {
+        for (uint64_t k = 0; k < timeout; ++k) {
+            tick();
+            if (top->finished) return true;
+        }
+        return false;
+    }
+};
+
+int connect_to(const char* path) {
+    int fd = socket(AF_UNIX, SOCK_STREAM, 0);
+    if (fd < 0) return -1;
+    sockaddr_un addr{};
+    addr.sun_family = AF_UNIX;
+    std::strncpy(addr.sun_path, path, sizeof(addr.sun_path) - 1);
+    if (connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
+        close(fd);
+        return -1;
+    }
+    return fd;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    if (argc < 2) {
+        std::fprintf(stderr, "error: usage: %s SOCKET [TRACE]\n", argv[0]);
+        return 2;
+    }
+    Bench bench;
+    bench.top = std::make_unique<Vspinal_tb>(&bench.ctx);
+#if VM_TRACE
+    if (argc > 2) {
+        bench.ctx.traceEverOn(true);
+        bench.trace = std::make_unique<Trace>();
+        bench.top->trace(bench.trace.get(), 99);
+        bench.trace->open(argv[2]);
+    }
+#endif
+    int fd = connect_to(argv[1]);
+    if (fd < 0) {
+        std::fprintf(stderr, "error: cannot connect to %s: %s\n", argv[1], std::strerror(errno));
+        return 1;
+    }
+    FILE* in = fdopen(fd, "r");
+    FILE* out = fdopen(dup(fd), "w");
+    // Time 0: the harness's initial blocks read the placeholder inputs; then idle in reset.
+    bench.top->clk = 0;
+    bench.reset(false);
+    char line[256];
+    while (std::fgets(line, sizeof(line), in)) {
+        char verb[16] = {0};
+        unsigned long long n = 0, timeout = 0, reset_at = 0;
+        int got = std::sscanf(line, "%15s %llu %llu %llu", verb, &n, &timeout, &reset_at);
+        if (got >= 1 && std::strcmp(verb, "quit") == 0) break;
+        if (got < 3 || std::strcmp(verb, "run") != 0) {
+            line[std::strcspn(line, "\n")] = 0;
+            std::fprintf(out, "error unknown request '%s'\n", line);
+            std::fflush(out);
+            continue;
+        }
+        const auto start = std::chrono::steady_clock::now();
+        bench.ticks = 0;
+        bench.reset(true);
+        if (got == 4 && reset_at) {
+            // A reset in the middle of an inference: the harness restarts every vector.
+            bench.cycles(reset_at);
+            bench.reset(false);
+        }
+        if (bench.until_finished(timeout)) {
+            const std::chrono::duration<double> took = std::chrono::steady_clock::now() - start;
+            std::fprintf(out, "done %llu %.6f\n", static_cast<unsigned long long>(bench.ticks),
+                         took.count());
+        } else {
+            std::fprintf(out, "error the accelerator did not finish %llu inferences within %llu "
+                         "cycles (done never rose)\n", n, timeout);
+        }
+        std::fflush(out);
+    }
+#if VM_TRACE
+    if (bench.trace) bench.trace->close();
+#endif
+    bench.top->final();
+    std::fclose(in);
+    std::fclose(out);
+    return 0;
+}
