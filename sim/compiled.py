@@ -36,8 +36,9 @@ __all__ = ["EXE", "MAIN", "OPT_ARGS", "Process", "build", "launch"]
 MAIN = Path(__file__).with_name("verilator_main.cpp")
 #: The executable's name in the build directory.
 EXE = "spinal_tb_exe"
-#: Verilator optimisation flags of every build (the plain C++ limit of bench/ uses the same).
-OPT_ARGS = ("-O3", "--x-assign", "fast", "--x-initial", "fast")
+#: Optimisation flags of every build (the plain C++ limit of bench/ uses the same): Verilator's
+#: own, and the C++ at -O2 rather than verilated.mk's -Os (about 1.3x faster here).
+OPT_ARGS = ("-O3", "--x-assign", "fast", "--x-initial", "fast", "-CFLAGS", "-O2")
 _TIMESCALE = ("1ns", "1ps")
 
 
@@ -91,7 +92,8 @@ def build(sources: Sequence[runner.PathLike], toplevel: str = "spinal_tb", *,
     srcs = [Path(s).resolve(strict=True) for s in sources]
     args = ["-Wno-fatal", *OPT_ARGS]
     if not optimize:
-        # OPT_FAST (-Os) comes before CFLAGS on the compile line, so this -O0 wins.
+        # CFLAGS come after OPT_FAST (-Os) on the compile line and this -O0 after OPT_ARGS'
+        # -O2: the last -O wins.
         args += ["-CFLAGS", "-O0"]
     if waves:
         args.append("--trace-fst" if waves == "fst" else "--trace")

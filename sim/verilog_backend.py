@@ -147,7 +147,10 @@ def write_inputs(run_dir: Path, info: dict[str, Any], xq: np.ndarray, *, idle: f
     run_dir.mkdir(parents=True, exist_ok=True)
     mask = (1 << info["parameters"]["input_bits"]) - 1
     words = xq.reshape(-1) if xq.size else np.zeros(1, dtype=np.int64)
-    (run_dir / "vectors.hex").write_text("".join(f"{int(w) & mask:x}\n" for w in words))
+    # Masked in numpy and formatted from Python ints: a quarter million words per 1000
+    # compact vectors, where a numpy scalar per word cost verify 0.2 s.
+    masked = (words.astype(np.int64) & mask).tolist()
+    (run_dir / "vectors.hex").write_text("\n".join(map("{:x}".format, masked)) + "\n")
     knobs = {"vectors": xq.shape[0], "idle": round(256 * idle),
              "backpressure": round(256 * backpressure), "seed": seed}
     (run_dir / "knobs.hex").write_text("".join(f"{knobs[k]:x}\n" for k in KNOBS))
