@@ -11,7 +11,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 DEMO := out/demo
 CONFIG := configs/compact.yaml
 
-.PHONY: setup test lint fuzz demo bench bench-estimate rtl policy sample clean
+.PHONY: setup test lint fuzz mutation mutation-clean demo bench bench-estimate rtl policy sample clean
 
 setup: $(STAMP)
 
@@ -38,6 +38,24 @@ test: setup lint
 # `make test`, new ones each run (tests/conftest.py). About 10 minutes on 2 cores.
 fuzz: setup
 	SPINAL_HW_HYPOTHESIS_PROFILE=nightly $(BIN)/pytest -n 2 -q tests/test_bad_input.py
+
+# Mutation testing (not part of `make test`): mutmut mutates quantize/, the cycle model, the
+# hardware parameters and the host runtime ([tool.mutmut] in pyproject.toml), runs the tests
+# that reach each mutant and bench/mutation.py writes docs/mutation.md (+ docs/mutation.json)
+# with the score and every survivor, its disposition from docs/mutation_notes.yaml. Results
+# are kept in mutants/ and only mutants without one are run again: `make mutation-clean`
+# first for a fresh run (mutmut itself re-tests the functions edited since). MUTANTS picks
+# mutants to (re)run, e.g. MUTANTS='neurovla_host.reflex.*'; the tests read the shared
+# recordings from SPINAL_HW_SHARED (default: ../shared, as the tests do from the checkout).
+# A full run (6439 mutants) takes about 5 hours on 2 cores at the rate measured (705
+# mutants in 31 minutes, cores shared), at most the worst case of docs/mutation.md.
+MUTANTS :=
+mutation: setup
+	SPINAL_HW_SHARED=$${SPINAL_HW_SHARED:-$(abspath ..)/shared} $(BIN)/mutmut run $(MUTANTS)
+	$(BIN)/python bench/mutation.py
+
+mutation-clean:
+	rm -rf mutants
 
 # The main job: the default policy (policies/compact.pt) on the sample recording's episode 0.
 # cosim quantises its spinal SNN (calibrated on the policy's own latents), generates the

@@ -18,6 +18,10 @@ from spinal_hw.config import Config, NetworkConfig, load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
+# The shared recordings (LeRobot datasets) beside the checkout. SPINAL_HW_SHARED names another
+# place: `make mutation` runs the tests from a copy of the project in mutants/, whose parent
+# holds no shared/.
+SHARED = Path(os.environ.get("SPINAL_HW_SHARED", ROOT.parent / "shared"))
 
 # Property tests (tests/test_bad_input.py): `ci` is what `make test` runs, the same examples
 # on every machine; `nightly` (`make fuzz`) draws ten times as many, new ones each run.

@@ -20,9 +20,9 @@ from neurovla_host.lerobot import (
 )
 from spinal_hw.errors import ConfigError, DatasetError
 
-from .conftest import ROOT
+from .conftest import ROOT, SHARED
 
-DATA = ROOT.parent / "shared" / "data" / "neurovla_sim_pick_place"
+DATA = SHARED / "data" / "neurovla_sim_pick_place"
 MAPPING = ROOT / "configs" / "mappings" / "neurovla_sim_pick_place.yaml"
 
 

@@ -12,6 +12,8 @@ from neurovla_host.recorder import DEFAULT_SAMPLE
 from neurovla_host.reflex import dataset_reflexes, reflex_latencies, spike_onsets
 from spinal_hw.errors import DatasetError, InputError
 
+from .conftest import SHARED
+
 HZ = 200
 
 
@@ -122,7 +124,7 @@ def test_sample_reflexes_match_the_experts_withdrawals():
 
 
 def test_dataset_without_a_wrench_column_is_refused(tmp_path):
-    shared = DEFAULT_SAMPLE.parents[2] / "shared" / "data" / "neurovla_sim_pick_place"
+    shared = SHARED / "data" / "neurovla_sim_pick_place"
     with pytest.raises(DatasetError, match=r"missing column 'state\.wrench'"):
         dataset_reflexes(LeRobotDataset(shared), 0)
 
@@ -190,3 +192,93 @@ def test_a_dip_to_exactly_half_the_threshold_does_not_rearm():
 
 def test_a_dip_just_below_half_the_threshold_rearms():
     assert [o[0] for o in _step_departures(2.0 - 2.0 ** -10)] == [2, 4]
+
+
+# Survivors of `make mutation` (docs/mutation.md), each killed by a known answer.
+
+@pytest.mark.parametrize("entry", ENTRIES)
+def test_a_force_held_from_the_first_row_is_no_spike(entry):
+    # Row 0 has no earlier rows: its baseline is its own force, so a contact already
+    # present when the recording starts departs by 0 N there and everywhere after.
+    t = np.arange(40) / HZ
+    wrench = np.tile([0.0, 0.0, 10.0], (40, 1))
+    assert _onsets(entry, t, wrench) == []
+
+
+def test_dataset_reflexes_passes_its_options_on():
+    ds = LeRobotDataset(DEFAULT_SAMPLE)
+    episode = next(e["episode_index"] for e in map(
+        json.loads, (DEFAULT_SAMPLE / "meta/episodes.jsonl").read_text().splitlines())
+        if e["obstacle"])
+    assert dataset_reflexes(ds, episode) != []
+    assert dataset_reflexes(ds, episode, threshold=1e6) == []
+
+
+def test_bad_action_times_are_named():
+    t, wrench, delta = _trajectory()
+    with pytest.raises(InputError, match=r"^action_times must be strictly increasing"):
+        reflex_latencies(t, wrench, delta, action_times=t[::-1])
+
+
+@pytest.mark.parametrize("normal", [[0.0, 0.0, 0.0], [0.0, np.nan, 1.0], [1.0, 0.0],
+                                    [0.0, 1.0, 0.0, 0.0]])
+def test_a_given_normal_must_be_a_finite_non_zero_3_vector(normal):
+    with pytest.raises(InputError, match=r"^normal must be a finite non-zero 3-vector"):
+        reflex_latencies(*_trajectory(), normal=normal)
+
+
+def test_a_given_normal_of_any_length_and_shape_is_its_direction():
+    t, wrench, delta = _trajectory()
+    (r,) = reflex_latencies(t, wrench, delta, normal=[[0.0], [0.5], [0.0]])
+    np.testing.assert_allclose(r.normal, [0.0, 1.0, 0.0])
+    assert r.response_index == 83
+
+
+def test_reflex_latencies_passes_the_refractory_time_on():
+    # the two contacts of test_two_contacts_give_two_results are 0.35 s apart
+    t, wrench, delta = _trajectory()
+    _, second, _ = _trajectory(spike_row=150)
+    wrench[150:156] = second[150:156]
+    assert len(reflex_latencies(t, wrench, delta)) == 2
+    assert len(reflex_latencies(t, wrench, delta, refractory_s=0.5)) == 1
+
+
+@pytest.mark.parametrize("times, message", [
+    (np.zeros((4, 1)), "times must be a non-empty 1-d array, not shape [4, 1]"),
+    (np.zeros(0), "times must be a non-empty 1-d array, not shape [0]"),
+    (np.array([0.0, 0.1, np.inf, 0.3]), "times has non-finite values"),
+    (np.array([0.0, 0.1, 0.1, 0.3, 0.2]), "times must be strictly increasing (row 2 is not)"),
+    (np.array([0.0, 0.1, 0.1]), "times must be strictly increasing (row 2 is not)"),
+    (np.array([0.0, 0.1, 0.2, 0.3, 0.2]), "times must be strictly increasing (row 4 is not)"),
+])
+def test_bad_times_are_named_with_the_first_bad_row(times, message):
+    wrench = np.zeros((len(times), 3))
+    with pytest.raises(InputError) as info:
+        spike_onsets(times, wrench)
+    assert str(info.value) == message
+
+
+@pytest.mark.parametrize("options, refused", [
+    (dict(threshold=0.0), True), (dict(baseline_s=0.0), True),
+    (dict(baseline_s=0.0, refractory_s=1.0), True), (dict(refractory_s=-1e-9), True),
+    (dict(threshold=0.5), False), (dict(refractory_s=0.0), False),
+])
+def test_detector_options_are_checked(options, refused):
+    t, wrench = _one_row_spike(10.0)
+    if refused:
+        with pytest.raises(InputError, match=r"^threshold and baseline_s must be positive"):
+            spike_onsets(t, wrench, **options)
+    else:
+        assert [o[0] for o in spike_onsets(t, wrench, **options)] == [100]
+
+
+def test_the_peak_is_taken_over_the_refractory_window_and_a_spike_at_its_end_is_new():
+    # 256 Hz (exact binary times), refractory 0.25 s = 64 rows: one-row spikes at rows 10
+    # (6 N) and 74 (20 N), exactly one refractory time apart, quiet in between. Both are
+    # onsets (>= refractory_s), and the first one's peak is its own 6 N: row 74 lies just
+    # outside [t, t + refractory_s).
+    t = np.arange(200) / 256
+    wrench = np.zeros((200, 3))
+    wrench[10, 0], wrench[74, 0] = 6.0, 20.0
+    onsets = spike_onsets(t, wrench, refractory_s=0.25)
+    assert [(row, peak) for row, _, peak in onsets] == [(10, 6.0), (74, 20.0)]

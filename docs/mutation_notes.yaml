@@ -1,0 +1,715 @@
+# Dispositions of the mutants `make mutation` found alive (docs/mutation.md), merged in by
+# bench/mutation.py. One entry per mutant, matched by module, function and the changed line
+# (`minus`: the original line, `plus`: the mutant's, both stripped, as in the report);
+# `disposition` is "killed by <test>" for a survivor a new test now kills, otherwise why
+# the mutant cannot or need not be killed (equivalent, unreachable, cosmetic).
+
+# -- neurovla_host/reflex.py -------------------------------------------------------------
+- module: neurovla_host/reflex.py
+  function: _departure
+  minus: 'start = np.searchsorted(times, times - baseline_s, side="left")'
+  plus: 'start = np.searchsorted(times, times - baseline_s, )'
+  disposition: equivalent (side="left" is searchsorted's default)
+- module: neurovla_host/reflex.py
+  function: _departure
+  minus: 'mean = np.where(count > 0, (csum[end] - csum[start]) / np.maximum(count, 1), force)'
+  plus: 'mean = np.where(count >= 0, (csum[end] - csum[start]) / np.maximum(count, 1), force)'
+  disposition: killed by tests/test_reflex.py::test_a_force_held_from_the_first_row_is_no_spike
+- module: neurovla_host/reflex.py
+  function: dataset_reflexes
+  minus: 'times = np.arange(len(cols["timestamp"]), dtype=np.float64) / dataset.fps'
+  plus: 'times = np.arange(len(cols["timestamp"]), dtype=None) / dataset.fps'
+  disposition: equivalent (an integer arange divided by the float fps is float64 all the same)
+- module: neurovla_host/reflex.py
+  function: dataset_reflexes
+  minus: 'times = np.arange(len(cols["timestamp"]), dtype=np.float64) / dataset.fps'
+  plus: 'times = np.arange(len(cols["timestamp"]), ) / dataset.fps'
+  disposition: equivalent (an integer arange divided by the float fps is float64 all the same)
+- module: neurovla_host/reflex.py
+  function: dataset_reflexes
+  minus: '**options)'
+  plus: ')'
+  disposition: killed by tests/test_reflex.py::test_dataset_reflexes_passes_its_options_on
+- module: neurovla_host/reflex.py
+  function: reflex_latencies
+  minus: 'a_times = times if action_times is None else _times("action_times", action_times)'
+  plus: 'a_times = times if action_times is None else _times(None, action_times)'
+  disposition: killed by tests/test_reflex.py::test_bad_action_times_are_named
+- module: neurovla_host/reflex.py
+  function: reflex_latencies
+  minus: 'a_times = times if action_times is None else _times("action_times", action_times)'
+  plus: 'a_times = times if action_times is None else _times("XXaction_timesXX", action_times)'
+  disposition: killed by tests/test_reflex.py::test_bad_action_times_are_named
+- module: neurovla_host/reflex.py
+  function: reflex_latencies
+  minus: 'a_times = times if action_times is None else _times("action_times", action_times)'
+  plus: 'a_times = times if action_times is None else _times("ACTION_TIMES", action_times)'
+  disposition: killed by tests/test_reflex.py::test_bad_action_times_are_named
+- module: neurovla_host/reflex.py
+  function: reflex_latencies
+  minus: 'given = np.asarray(normal, dtype=np.float64).reshape(-1)'
+  plus: 'given = np.asarray(normal, dtype=np.float64).reshape(None)'
+  disposition: killed by tests/test_reflex.py::test_a_given_normal_of_any_length_and_shape_is_its_direction
+- module: neurovla_host/reflex.py
+  function: reflex_latencies
+  minus: 'given = np.asarray(normal, dtype=np.float64).reshape(-1)'
+  plus: 'given = np.asarray(normal, dtype=None).reshape(-1)'
+  disposition: equivalent for numbers (an integer normal becomes float64 at the division by its norm)
+- module: neurovla_host/reflex.py
+  function: reflex_latencies
+  minus: 'given = np.asarray(normal, dtype=np.float64).reshape(-1)'
+  plus: 'given = np.asarray(normal, ).reshape(-1)'
+  disposition: equivalent for numbers (an integer normal becomes float64 at the division by its norm)
+- module: neurovla_host/reflex.py
+  function: reflex_latencies
+  minus: 'given = np.asarray(normal, dtype=np.float64).reshape(-1)'
+  plus: 'given = np.asarray(normal, dtype=np.float64).reshape(-2)'
+  disposition: equivalent (numpy takes any negative size as "the rest", like -1)
+- module: neurovla_host/reflex.py
+  function: reflex_latencies
+  minus: 'if given.shape != (3,) or not np.isfinite(given).all() or \'
+  plus: 'if given.shape != (3,) or not np.isfinite(given).all() and not np.linalg.norm(given) > 0:'
+  disposition: killed by tests/test_reflex.py::test_a_given_normal_must_be_a_finite_non_zero_3_vector
+- module: neurovla_host/reflex.py
+  function: reflex_latencies
+  minus: 'if given.shape != (3,) or not np.isfinite(given).all() or \'
+  plus: 'if given.shape != (3,) and not np.isfinite(given).all() or \'
+  disposition: killed by tests/test_reflex.py::test_a_given_normal_must_be_a_finite_non_zero_3_vector
+- module: neurovla_host/reflex.py
+  function: reflex_latencies
+  minus: 'not np.linalg.norm(given) > 0:'
+  plus: 'not np.linalg.norm(given) >= 0:'
+  disposition: killed by tests/test_reflex.py::test_a_given_normal_must_be_a_finite_non_zero_3_vector
+- module: neurovla_host/reflex.py
+  function: reflex_latencies
+  minus: 'not np.linalg.norm(given) > 0:'
+  plus: 'not np.linalg.norm(given) > 1:'
+  disposition: killed by tests/test_reflex.py::test_a_given_normal_of_any_length_and_shape_is_its_direction
+- module: neurovla_host/reflex.py
+  function: reflex_latencies
+  minus: 'raise InputError(f"normal must be a finite non-zero 3-vector, not {normal!r}")'
+  plus: 'raise InputError(None)'
+  disposition: killed by tests/test_reflex.py::test_a_given_normal_must_be_a_finite_non_zero_3_vector
+- module: neurovla_host/reflex.py
+  function: reflex_latencies
+  minus: 'for row, measured, peak in spike_onsets(times, wrench, threshold, baseline_s, refractory_s):'
+  plus: 'for row, measured, peak in spike_onsets(times, wrench, threshold, baseline_s, ):'
+  disposition: killed by tests/test_reflex.py::test_reflex_latencies_passes_the_refractory_time_on
+
+# -- spinal_hw/cycle_model.py ------------------------------------------------------------
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'per_layer = layer_cycle_table(hw, active_inputs, nonzero_inputs).astype(np.float64)'
+  plus: 'per_layer = layer_cycle_table(hw, active_inputs, nonzero_inputs).astype(None)'
+  disposition: equivalent (astype(None) is float64, numpy's default dtype)
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'strict=True)])'
+  plus: 'strict=None)])'
+  disposition: equivalent (both columns come from arrays of the same batch, so strict only guards a mismatch no caller can make)
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'strict=True)])'
+  plus: ')])'
+  disposition: equivalent (both columns come from arrays of the same batch, so strict only guards a mismatch no caller can make)
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'strict=True)])'
+  plus: 'strict=False)])'
+  disposition: equivalent (both columns come from arrays of the same batch, so strict only guards a mismatch no caller can make)
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'u = nonzero_inputs[:, layer.index].sum(axis=-1) * layer.n_out'
+  plus: 'u = nonzero_inputs[:, layer.index].sum(axis=+1) * layer.n_out'
+  disposition: equivalent (the operand is [N, T], so axis 1 is axis -1)
+
+# -- later survivors (reflex input checks, cycle model) ----------------------------------
+- module: neurovla_host/reflex.py
+  function: _rows
+  minus: x = np.asarray(x, dtype=np.float64)
+  plus: x = np.asarray(x, dtype=None)
+  disposition: equivalent for numbers (the arithmetic after it is float64 all the same)
+- module: neurovla_host/reflex.py
+  function: _rows
+  minus: x = np.asarray(x, dtype=np.float64)
+  plus: x = np.asarray(x, )
+  disposition: equivalent for numbers (the arithmetic after it is float64 all the same)
+- module: neurovla_host/reflex.py
+  function: _times
+  minus: t = np.asarray(t, dtype=np.float64)
+  plus: t = np.asarray(t, dtype=None)
+  disposition: equivalent for numbers (the arithmetic after it is float64 all the same)
+- module: neurovla_host/reflex.py
+  function: _times
+  minus: t = np.asarray(t, dtype=np.float64)
+  plus: t = np.asarray(t, )
+  disposition: equivalent for numbers (the arithmetic after it is float64 all the same)
+- module: neurovla_host/reflex.py
+  function: _times
+  minus: 'if t.ndim != 1 or not len(t):'
+  plus: 'if t.ndim != 1 and not len(t):'
+  disposition: killed by tests/test_reflex.py::test_bad_times_are_named_with_the_first_bad_row
+- module: neurovla_host/reflex.py
+  function: _times
+  minus: raise InputError(f"{name} must be a non-empty 1-d array, not shape {list(t.shape)}")
+  plus: raise InputError(None)
+  disposition: killed by tests/test_reflex.py::test_bad_times_are_named_with_the_first_bad_row
+- module: neurovla_host/reflex.py
+  function: _times
+  minus: raise InputError(f"{name} must be a non-empty 1-d array, not shape {list(t.shape)}")
+  plus: raise InputError(f"{name} must be a non-empty 1-d array, not shape {list(None)}")
+  disposition: killed by tests/test_reflex.py::test_bad_times_are_named_with_the_first_bad_row
+- module: neurovla_host/reflex.py
+  function: _times
+  minus: raise InputError(f"{name} has non-finite values")
+  plus: raise InputError(None)
+  disposition: killed by tests/test_reflex.py::test_bad_times_are_named_with_the_first_bad_row
+- module: neurovla_host/reflex.py
+  function: _times
+  minus: 'if (np.diff(t) <= 0).any():'
+  plus: 'if (np.diff(t) < 0).any():'
+  disposition: killed by tests/test_reflex.py::test_bad_times_are_named_with_the_first_bad_row
+- module: neurovla_host/reflex.py
+  function: _times
+  minus: f"{int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1} is not)")
+  plus: f"{int(np.flatnonzero(np.diff(t) <= 0)[0]) - 1} is not)")
+  disposition: killed by tests/test_reflex.py::test_bad_times_are_named_with_the_first_bad_row
+- module: neurovla_host/reflex.py
+  function: _times
+  minus: f"{int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1} is not)")
+  plus: f"{int(np.flatnonzero(np.diff(t) < 0)[0]) + 1} is not)")
+  disposition: killed by tests/test_reflex.py::test_bad_times_are_named_with_the_first_bad_row
+- module: neurovla_host/reflex.py
+  function: _times
+  minus: f"{int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1} is not)")
+  plus: f"{int(np.flatnonzero(np.diff(t) <= 1)[0]) + 1} is not)")
+  disposition: killed by tests/test_reflex.py::test_bad_times_are_named_with_the_first_bad_row
+- module: neurovla_host/reflex.py
+  function: _times
+  minus: f"{int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1} is not)")
+  plus: f"{int(np.flatnonzero(np.diff(t) <= 0)[1]) + 1} is not)")
+  disposition: killed by tests/test_reflex.py::test_bad_times_are_named_with_the_first_bad_row
+- module: neurovla_host/reflex.py
+  function: _times
+  minus: f"{int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1} is not)")
+  plus: f"{int(np.flatnonzero(np.diff(t) <= 0)[0]) + 2} is not)")
+  disposition: killed by tests/test_reflex.py::test_bad_times_are_named_with_the_first_bad_row
+- module: neurovla_host/reflex.py
+  function: spike_onsets
+  minus: times = _times("times", times)
+  plus: times = _times(None, times)
+  disposition: killed by tests/test_reflex.py::test_bad_times_are_named_with_the_first_bad_row
+- module: neurovla_host/reflex.py
+  function: spike_onsets
+  minus: times = _times("times", times)
+  plus: times = _times("XXtimesXX", times)
+  disposition: killed by tests/test_reflex.py::test_bad_times_are_named_with_the_first_bad_row
+- module: neurovla_host/reflex.py
+  function: spike_onsets
+  minus: times = _times("times", times)
+  plus: times = _times("TIMES", times)
+  disposition: killed by tests/test_reflex.py::test_bad_times_are_named_with_the_first_bad_row
+- module: neurovla_host/reflex.py
+  function: spike_onsets
+  minus: 'if not threshold > 0 or not baseline_s > 0 or refractory_s < 0:'
+  plus: 'if not threshold > 0 or not baseline_s > 0 and refractory_s < 0:'
+  disposition: killed by tests/test_reflex.py::test_detector_options_are_checked
+- module: neurovla_host/reflex.py
+  function: spike_onsets
+  minus: 'if not threshold > 0 or not baseline_s > 0 or refractory_s < 0:'
+  plus: 'if not threshold > 1 or not baseline_s > 0 or refractory_s < 0:'
+  disposition: killed by tests/test_reflex.py::test_detector_options_are_checked
+- module: neurovla_host/reflex.py
+  function: spike_onsets
+  minus: 'if not threshold > 0 or not baseline_s > 0 or refractory_s < 0:'
+  plus: 'if not threshold > 0 or not baseline_s >= 0 or refractory_s < 0:'
+  disposition: killed by tests/test_reflex.py::test_detector_options_are_checked
+- module: neurovla_host/reflex.py
+  function: spike_onsets
+  minus: quiet_since_last = True
+  plus: quiet_since_last = None
+  disposition: 'equivalent (row 0 has no earlier rows, so its departure is 0 N, below half any positive threshold: the detector is armed at row 0 whatever the initial value)'
+- module: neurovla_host/reflex.py
+  function: spike_onsets
+  minus: quiet_since_last = True
+  plus: quiet_since_last = False
+  disposition: 'equivalent (row 0 has no earlier rows, so its departure is 0 N, below half any positive threshold: the detector is armed at row 0 whatever the initial value)'
+- module: neurovla_host/reflex.py
+  function: spike_onsets
+  minus: quiet_since_last = False
+  plus: quiet_since_last = None
+  disposition: equivalent (None and False are both false to the `and` that reads it)
+- module: neurovla_host/reflex.py
+  function: spike_onsets
+  minus: 'if size[t] > threshold and quiet_since_last and times[t] - last >= refractory_s:'
+  plus: 'if size[t] > threshold and quiet_since_last and times[t] - last > refractory_s:'
+  disposition: killed by tests/test_reflex.py::test_the_peak_is_taken_over_the_refractory_window_and_a_spike_at_its_end_is_new
+- module: neurovla_host/reflex.py
+  function: spike_onsets
+  minus: window = (times >= times[t]) & (times < times[t] + max(refractory_s, 1e-12))
+  plus: window = None
+  disposition: killed by tests/test_reflex.py::test_the_peak_is_taken_over_the_refractory_window_and_a_spike_at_its_end_is_new
+- module: neurovla_host/reflex.py
+  function: spike_onsets
+  minus: window = (times >= times[t]) & (times < times[t] + max(refractory_s, 1e-12))
+  plus: window = (times >= times[t]) | (times < times[t] + max(refractory_s, 1e-12))
+  disposition: killed by tests/test_reflex.py::test_the_peak_is_taken_over_the_refractory_window_and_a_spike_at_its_end_is_new
+- module: neurovla_host/reflex.py
+  function: spike_onsets
+  minus: window = (times >= times[t]) & (times < times[t] + max(refractory_s, 1e-12))
+  plus: window = (times >= times[t]) & (times <= times[t] + max(refractory_s, 1e-12))
+  disposition: killed by tests/test_reflex.py::test_the_peak_is_taken_over_the_refractory_window_and_a_spike_at_its_end_is_new
+- module: neurovla_host/reflex.py
+  function: spike_onsets
+  minus: window = (times >= times[t]) & (times < times[t] + max(refractory_s, 1e-12))
+  plus: window = (times >= times[t]) & (times < times[t] + max(refractory_s, 1.000000000001))
+  disposition: killed by tests/test_reflex.py::test_the_peak_is_taken_over_the_refractory_window_and_a_spike_at_its_end_is_new
+- module: spinal_hw/cycle_model.py
+  function: _row_counts
+  minus: return np.full(hw.rows, int(active_inputs))
+  plus: return np.full(None, int(active_inputs))
+  disposition: killed by tests/test_cycle_model.py::test_row_parallel_without_per_step_counts_takes_every_row_to_list_every_input
+- module: spinal_hw/cycle_model.py
+  function: _row_counts
+  minus: return np.full(hw.rows, int(active_inputs))
+  plus: return np.full(hw.rows, None)
+  disposition: killed by tests/test_cycle_model.py::test_row_parallel_without_per_step_counts_takes_every_row_to_list_every_input
+- module: spinal_hw/cycle_model.py
+  function: _row_counts
+  minus: return np.full(hw.rows, int(active_inputs))
+  plus: return np.full(int(active_inputs))
+  disposition: killed by tests/test_cycle_model.py::test_row_parallel_without_per_step_counts_takes_every_row_to_list_every_input
+- module: spinal_hw/cycle_model.py
+  function: _row_counts
+  minus: return np.full(hw.rows, int(active_inputs))
+  plus: return np.full(hw.rows, )
+  disposition: killed by tests/test_cycle_model.py::test_row_parallel_without_per_step_counts_takes_every_row_to_list_every_input
+- module: spinal_hw/cycle_model.py
+  function: _row_counts
+  minus: return np.full(hw.rows, int(active_inputs))
+  plus: return np.full(hw.rows, int(None))
+  disposition: killed by tests/test_cycle_model.py::test_row_parallel_without_per_step_counts_takes_every_row_to_list_every_input
+- module: spinal_hw/cycle_model.py
+  function: _row_counts
+  minus: return np.asarray(nonzero, dtype=np.int64).reshape(hw.rows)
+  plus: return np.asarray(nonzero, dtype=np.int64).reshape(None)
+  disposition: equivalent (every caller passes the per-step counts of one layer, already of shape [T])
+- module: spinal_hw/cycle_model.py
+  function: _row_counts
+  minus: return np.asarray(nonzero, dtype=np.int64).reshape(hw.rows)
+  plus: return np.asarray(nonzero, dtype=None).reshape(hw.rows)
+  disposition: equivalent (the counts are the golden model's int64 arrays; their max and sum are the same)
+- module: spinal_hw/cycle_model.py
+  function: _row_counts
+  minus: return np.asarray(nonzero, dtype=np.int64).reshape(hw.rows)
+  plus: return np.asarray(nonzero, ).reshape(hw.rows)
+  disposition: equivalent (the counts are the golden model's int64 arrays; their max and sum are the same)
+- module: spinal_hw/cycle_model.py
+  function: expected_counters
+  minus: '"weight_reads": np.zeros(len(active), dtype=np.int64),'
+  plus: '"weight_reads": np.zeros(len(active), dtype=None),'
+  disposition: killed by tests/test_cycle_model.py::test_expected_counters_are_integer_counts
+- module: spinal_hw/cycle_model.py
+  function: expected_counters
+  minus: '"weight_reads": np.zeros(len(active), dtype=np.int64),'
+  plus: '"weight_reads": np.zeros(len(active), ),'
+  disposition: killed by tests/test_cycle_model.py::test_expected_counters_are_integer_counts
+- module: spinal_hw/cycle_model.py
+  function: expected_counters
+  minus: '"accumulates": np.zeros(len(active), dtype=np.int64),'
+  plus: '"accumulates": np.zeros(len(active), dtype=None),'
+  disposition: killed by tests/test_cycle_model.py::test_expected_counters_are_integer_counts
+- module: spinal_hw/cycle_model.py
+  function: expected_counters
+  minus: '"accumulates": np.zeros(len(active), dtype=np.int64),'
+  plus: '"accumulates": np.zeros(len(active), ),'
+  disposition: killed by tests/test_cycle_model.py::test_expected_counters_are_integer_counts
+- module: spinal_hw/cycle_model.py
+  function: expected_counters
+  minus: '"skipped_inputs": np.zeros(len(active), dtype=np.int64),'
+  plus: '"skipped_inputs": np.zeros(len(active), dtype=None),'
+  disposition: killed by tests/test_cycle_model.py::test_expected_counters_are_integer_counts
+- module: spinal_hw/cycle_model.py
+  function: expected_counters
+  minus: '"skipped_inputs": np.zeros(len(active), dtype=np.int64),'
+  plus: '"skipped_inputs": np.zeros(len(active), ),'
+  disposition: killed by tests/test_cycle_model.py::test_expected_counters_are_integer_counts
+
+# -- survivors of the first run (performance, read_ports), killed by tests/test_cycle_model.py
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'per_layer = layer_cycle_table(hw, active_inputs, nonzero_inputs).astype(np.float64)'
+  plus: 'per_layer = layer_cycle_table(hw, active_inputs, None).astype(np.float64)'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'per_layer = layer_cycle_table(hw, active_inputs, nonzero_inputs).astype(np.float64)'
+  plus: 'per_layer = layer_cycle_table(hw, active_inputs, ).astype(np.float64)'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'spiking_cycles = per_layer[:, 1:].sum(axis=1)'
+  plus: 'spiking_cycles = per_layer[:, 1:].sum(axis=None)'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'spiking_cycles = per_layer[:, 1:].sum(axis=1)'
+  plus: 'spiking_cycles = per_layer[:, 2:].sum(axis=1)'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'pes = hw.rows * hw.array.columns'
+  plus: 'pes = hw.rows / hw.array.columns'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'reads = np.array([weight_row_reads(hw, layer, a, nz) for a, nz in'
+  plus: 'reads = np.array([weight_row_reads(hw, layer, a, None) for a, nz in'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'reads = np.array([weight_row_reads(hw, layer, a, nz) for a, nz in'
+  plus: 'reads = np.array([weight_row_reads(hw, layer, a, ) for a, nz in'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'u = nonzero_inputs[:, layer.index].sum(axis=-1) * layer.n_out'
+  plus: 'u = nonzero_inputs[:, layer.index].sum(axis=-1) / layer.n_out'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'u = nonzero_inputs[:, layer.index].sum(axis=-1) * layer.n_out'
+  plus: 'u = nonzero_inputs[:, layer.index].sum(axis=None) * layer.n_out'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'u = nonzero_inputs[:, layer.index].sum(axis=-1) * layer.n_out'
+  plus: 'u = nonzero_inputs[:, layer.index].sum(axis=-2) * layer.n_out'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'useful += u'
+  plus: 'useful = u'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'useful += u'
+  plus: 'useful -= u'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'rows += reads * layer.tiles'
+  plus: 'rows = reads * layer.tiles'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'rows += reads * layer.tiles'
+  plus: 'rows -= reads * layer.tiles'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'rows += reads * layer.tiles'
+  plus: 'rows += reads / layer.tiles'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'if layer.index > 0:'
+  plus: 'if layer.index >= 0:'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'if layer.index > 0:'
+  plus: 'if layer.index > 1:'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'spiking_useful += u'
+  plus: 'spiking_useful = u'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'spiking_useful += u'
+  plus: 'spiking_useful -= u'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'bound = np.maximum(useful / pes, rows / read_ports(hw))'
+  plus: 'bound = np.maximum(useful * pes, rows / read_ports(hw))'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: 'bound = np.maximum(useful / pes, rows / read_ports(hw))'
+  plus: 'bound = np.maximum(useful / pes, rows * read_ports(hw))'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"cycles_mean": float(cycles.mean()), "cycles_max": int(cycles.max()),'
+  plus: '"XXcycles_meanXX": float(cycles.mean()), "cycles_max": int(cycles.max()),'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"cycles_mean": float(cycles.mean()), "cycles_max": int(cycles.max()),'
+  plus: '"CYCLES_MEAN": float(cycles.mean()), "cycles_max": int(cycles.max()),'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"cycles_mean": float(cycles.mean()), "cycles_max": int(cycles.max()),'
+  plus: '"cycles_mean": float(cycles.mean()), "XXcycles_maxXX": int(cycles.max()),'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"cycles_mean": float(cycles.mean()), "cycles_max": int(cycles.max()),'
+  plus: '"cycles_mean": float(cycles.mean()), "CYCLES_MAX": int(cycles.max()),'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"roofline_cycles_mean": float(bound.mean()),'
+  plus: '"XXroofline_cycles_meanXX": float(bound.mean()),'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"roofline_cycles_mean": float(bound.mean()),'
+  plus: '"ROOFLINE_CYCLES_MEAN": float(bound.mean()),'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"cycles_over_roofline": float((cycles / bound).mean()),'
+  plus: '"cycles_over_roofline": float((cycles * bound).mean()),'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"utilisation": float((useful / (pes * cycles)).mean()),'
+  plus: '"utilisation": float((useful * (pes * cycles)).mean()),'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"utilisation": float((useful / (pes * cycles)).mean()),'
+  plus: '"utilisation": float((useful / (pes / cycles)).mean()),'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"utilisation_spiking_layers": float((spiking_useful / (pes * spiking_cycles)).mean()),'
+  plus: '"utilisation_spiking_layers": float((spiking_useful * (pes * spiking_cycles)).mean()),'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"utilisation_spiking_layers": float((spiking_useful / (pes * spiking_cycles)).mean()),'
+  plus: '"utilisation_spiking_layers": float((spiking_useful / (pes / spiking_cycles)).mean()),'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"latency_ms_at_clock": float(cycles.mean() / (hw.array.clock_mhz * 1e3)),'
+  plus: '"XXlatency_ms_at_clockXX": float(cycles.mean() / (hw.array.clock_mhz * 1e3)),'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"latency_ms_at_clock": float(cycles.mean() / (hw.array.clock_mhz * 1e3)),'
+  plus: '"LATENCY_MS_AT_CLOCK": float(cycles.mean() / (hw.array.clock_mhz * 1e3)),'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"latency_ms_at_clock": float(cycles.mean() / (hw.array.clock_mhz * 1e3)),'
+  plus: '"latency_ms_at_clock": float(cycles.mean() * (hw.array.clock_mhz * 1e3)),'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"latency_ms_at_clock": float(cycles.mean() / (hw.array.clock_mhz * 1e3)),'
+  plus: '"latency_ms_at_clock": float(cycles.mean() / (hw.array.clock_mhz / 1e3)),'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"latency_ms_at_clock": float(cycles.mean() / (hw.array.clock_mhz * 1e3)),'
+  plus: '"latency_ms_at_clock": float(cycles.mean() / (hw.array.clock_mhz * 1001.0)),'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"clock_mhz": hw.array.clock_mhz,'
+  plus: '"XXclock_mhzXX": hw.array.clock_mhz,'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: performance
+  minus: '"clock_mhz": hw.array.clock_mhz,'
+  plus: '"CLOCK_MHZ": hw.array.clock_mhz,'
+  disposition: killed by tests/test_cycle_model.py::test_performance_is_the_roofline_of_its_definition
+- module: spinal_hw/cycle_model.py
+  function: read_ports
+  minus: 'return 1 / hw.beats_per_row'
+  plus: 'return 1 * hw.beats_per_row'
+  disposition: killed by tests/test_cycle_model.py::test_read_ports_are_one_one_per_row_or_a_fraction_through_the_external_port
+- module: spinal_hw/cycle_model.py
+  function: read_ports
+  minus: 'return 1 / hw.beats_per_row'
+  plus: 'return 2 / hw.beats_per_row'
+  disposition: killed by tests/test_cycle_model.py::test_read_ports_are_one_one_per_row_or_a_fraction_through_the_external_port
+- module: spinal_hw/cycle_model.py
+  function: read_ports
+  minus: 'return hw.rows if hw.array.dataflow == "row_parallel" else 1'
+  plus: 'return hw.rows if (hw.array.dataflow == "row_parallel") and False else 1'
+  disposition: killed by tests/test_cycle_model.py::test_read_ports_are_one_one_per_row_or_a_fraction_through_the_external_port
+- module: spinal_hw/cycle_model.py
+  function: read_ports
+  minus: 'return hw.rows if hw.array.dataflow == "row_parallel" else 1'
+  plus: 'return hw.rows if (hw.array.dataflow == "row_parallel") or True else 1'
+  disposition: killed by tests/test_cycle_model.py::test_read_ports_are_one_one_per_row_or_a_fraction_through_the_external_port
+- module: spinal_hw/cycle_model.py
+  function: read_ports
+  minus: 'return hw.rows if hw.array.dataflow == "row_parallel" else 1'
+  plus: 'return hw.rows if hw.array.dataflow != "row_parallel" else 1'
+  disposition: killed by tests/test_cycle_model.py::test_read_ports_are_one_one_per_row_or_a_fraction_through_the_external_port
+- module: spinal_hw/cycle_model.py
+  function: read_ports
+  minus: 'return hw.rows if hw.array.dataflow == "row_parallel" else 1'
+  plus: 'return hw.rows if hw.array.dataflow == "XXrow_parallelXX" else 1'
+  disposition: killed by tests/test_cycle_model.py::test_read_ports_are_one_one_per_row_or_a_fraction_through_the_external_port
+- module: spinal_hw/cycle_model.py
+  function: read_ports
+  minus: 'return hw.rows if hw.array.dataflow == "row_parallel" else 1'
+  plus: 'return hw.rows if hw.array.dataflow == "ROW_PARALLEL" else 1'
+  disposition: killed by tests/test_cycle_model.py::test_read_ports_are_one_one_per_row_or_a_fraction_through_the_external_port
+- module: spinal_hw/cycle_model.py
+  function: read_ports
+  minus: 'return hw.rows if hw.array.dataflow == "row_parallel" else 1'
+  plus: 'return hw.rows if hw.array.dataflow == "row_parallel" else 2'
+  disposition: killed by tests/test_cycle_model.py::test_read_ports_are_one_one_per_row_or_a_fraction_through_the_external_port
+
+# -- cycle model (the rest) and hardware parameters ---------------------------------------
+- module: spinal_hw/cycle_model.py
+  function: active_rows
+  minus: return layer.n_in if layer.index == 0 else int(active_inputs)
+  plus: return layer.n_in if (layer.index == 0) and False else int(active_inputs)
+  disposition: killed by tests/test_cycle_model.py::test_the_input_layer_is_dense_and_the_counts_default_to_the_worst_case
+- module: spinal_hw/cycle_model.py
+  function: expected_counters
+  minus: 'for layer, r in zip(hw.layers, result.layers, strict=True):'
+  plus: 'for layer, r in zip(hw.layers, result.layers, strict=None):'
+  disposition: equivalent (the golden result has one entry per layer and per inference, so strict only guards a mismatch no caller can make)
+- module: spinal_hw/cycle_model.py
+  function: expected_counters
+  minus: 'for layer, r in zip(hw.layers, result.layers, strict=True):'
+  plus: 'for layer, r in zip(hw.layers, result.layers, ):'
+  disposition: equivalent (the golden result has one entry per layer and per inference, so strict only guards a mismatch no caller can make)
+- module: spinal_hw/cycle_model.py
+  function: expected_counters
+  minus: 'for layer, r in zip(hw.layers, result.layers, strict=True):'
+  plus: 'for layer, r in zip(hw.layers, result.layers, strict=False):'
+  disposition: equivalent (the golden result has one entry per layer and per inference, so strict only guards a mismatch no caller can make)
+- module: spinal_hw/cycle_model.py
+  function: expected_counters
+  minus: for a, nz in zip(r.active_inputs, r.nonzero_inputs, strict=True)])
+  plus: for a, nz in zip(r.active_inputs, r.nonzero_inputs, strict=None)])
+  disposition: equivalent (the golden result has one entry per layer and per inference, so strict only guards a mismatch no caller can make)
+- module: spinal_hw/cycle_model.py
+  function: expected_counters
+  minus: for a, nz in zip(r.active_inputs, r.nonzero_inputs, strict=True)])
+  plus: for a, nz in zip(r.active_inputs, r.nonzero_inputs, )])
+  disposition: equivalent (the golden result has one entry per layer and per inference, so strict only guards a mismatch no caller can make)
+- module: spinal_hw/cycle_model.py
+  function: expected_counters
+  minus: for a, nz in zip(r.active_inputs, r.nonzero_inputs, strict=True)])
+  plus: for a, nz in zip(r.active_inputs, r.nonzero_inputs, strict=False)])
+  disposition: equivalent (the golden result has one entry per layer and per inference, so strict only guards a mismatch no caller can make)
+- module: spinal_hw/cycle_model.py
+  function: expected_counters
+  minus: out["accumulates"] += r.nonzero_inputs.sum(axis=-1) * layer.n_out
+  plus: out["accumulates"] += r.nonzero_inputs.sum(axis=+1) * layer.n_out
+  disposition: equivalent (the operand is [N, T], so axis 1 is axis -1)
+- module: spinal_hw/cycle_model.py
+  function: issue_cycles
+  minus: return int(_row_counts(hw, active_inputs, nonzero).max())
+  plus: return int(_row_counts(hw, None, nonzero).max())
+  disposition: killed by tests/test_cycle_model.py::test_row_parallel_without_per_step_counts_takes_every_row_to_list_every_input
+- module: spinal_hw/cycle_model.py
+  function: layer_cycle_table
+  minus: for n, row in enumerate(active_inputs)], dtype=np.int64)
+  plus: for n, row in enumerate(active_inputs)], dtype=None)
+  disposition: 'equivalent (the entries are Python ints: numpy''s default dtype for them is int64)'
+- module: spinal_hw/cycle_model.py
+  function: layer_cycle_table
+  minus: for n, row in enumerate(active_inputs)], dtype=np.int64)
+  plus: for n, row in enumerate(active_inputs)], )
+  disposition: 'equivalent (the entries are Python ints: numpy''s default dtype for them is int64)'
+- module: spinal_hw/cycle_model.py
+  function: layer_cycle_table
+  minus: None if nonzero_inputs is None
+  plus: None if (nonzero_inputs is None) and False
+  disposition: killed by tests/test_cycle_model.py::test_the_input_layer_is_dense_and_the_counts_default_to_the_worst_case
+- module: spinal_hw/cycle_model.py
+  function: layer_cycles
+  minus: acc = n * hw.beats_per_row + hw.array.external_latency + 3 if n else 1
+  plus: acc = n * hw.beats_per_row + hw.array.external_latency + 3 if (n) or True else 1
+  disposition: killed by tests/test_cycle_model.py::test_an_external_layer_with_nothing_to_fetch_takes_the_rtl_cycles
+- module: spinal_hw/cycle_model.py
+  function: layer_cycles
+  minus: acc = n * hw.beats_per_row + hw.array.external_latency + 3 if n else 1
+  plus: acc = n * hw.beats_per_row + hw.array.external_latency + 3 if n else 2
+  disposition: killed by tests/test_cycle_model.py::test_an_external_layer_with_nothing_to_fetch_takes_the_rtl_cycles
+- module: spinal_hw/cycle_model.py
+  function: weight_row_reads
+  minus: return int(_row_counts(hw, active_inputs, nonzero).sum())
+  plus: return int(_row_counts(hw, None, nonzero).sum())
+  disposition: killed by tests/test_cycle_model.py::test_row_parallel_without_per_step_counts_takes_every_row_to_list_every_input
+- module: spinal_hw/params.py
+  function: HardwareParams._check
+  minus: 'raise ConfigError("network.persistent_state: the generator keeps no membrane "'
+  plus: raise ConfigError(None)
+  disposition: killed by tests/test_params.py::test_persistent_state_is_refused_with_its_remedy
+- module: spinal_hw/params.py
+  function: HardwareParams._check
+  minus: 'raise ConfigError("network.persistent_state: the generator keeps no membrane "'
+  plus: 'raise ConfigError("XXnetwork.persistent_state: the generator keeps no membrane XX"'
+  disposition: killed by tests/test_params.py::test_persistent_state_is_refused_with_its_remedy
+- module: spinal_hw/params.py
+  function: HardwareParams._check
+  minus: 'raise ConfigError("network.persistent_state: the generator keeps no membrane "'
+  plus: 'raise ConfigError("NETWORK.PERSISTENT_STATE: THE GENERATOR KEEPS NO MEMBRANE "'
+  disposition: killed by tests/test_params.py::test_persistent_state_is_refused_with_its_remedy
+- module: spinal_hw/params.py
+  function: HardwareParams._check
+  minus: '"memory between inferences yet; set it to false")'
+  plus: '"XXmemory between inferences yet; set it to falseXX")'
+  disposition: killed by tests/test_params.py::test_persistent_state_is_refused_with_its_remedy
+- module: spinal_hw/params.py
+  function: HardwareParams._check
+  minus: '"memory between inferences yet; set it to false")'
+  plus: '"MEMORY BETWEEN INFERENCES YET; SET IT TO FALSE")'
+  disposition: killed by tests/test_params.py::test_persistent_state_is_refused_with_its_remedy
+- module: spinal_hw/params.py
+  function: HardwareParams._check
+  minus: 'if "counts" in sources and self.count_bits > self.num.input_bits - 1:'
+  plus: 'if "XXcountsXX" in sources and self.count_bits > self.num.input_bits - 1:'
+  disposition: killed by tests/test_params.py::test_a_count_fits_an_operand_one_bit_wider_and_not_an_operand_as_wide
+- module: spinal_hw/params.py
+  function: HardwareParams._check
+  minus: 'if "counts" in sources and self.count_bits > self.num.input_bits - 1:'
+  plus: 'if "COUNTS" in sources and self.count_bits > self.num.input_bits - 1:'
+  disposition: killed by tests/test_params.py::test_a_count_fits_an_operand_one_bit_wider_and_not_an_operand_as_wide
+- module: spinal_hw/params.py
+  function: HardwareParams._check
+  minus: 'if "counts" in sources and self.count_bits > self.num.input_bits - 1:'
+  plus: 'if "counts" not in sources and self.count_bits > self.num.input_bits - 1:'
+  disposition: killed by tests/test_params.py::test_without_counts_layers_the_operand_width_is_not_limited_by_counts
+- module: spinal_hw/params.py
+  function: HardwareParams._check
+  minus: 'if "counts" in sources and self.count_bits > self.num.input_bits - 1:'
+  plus: 'if "counts" in sources and self.count_bits >= self.num.input_bits - 1:'
+  disposition: killed by tests/test_params.py::test_a_count_fits_an_operand_one_bit_wider_and_not_an_operand_as_wide
+- module: spinal_hw/params.py
+  function: HardwareParams._check
+  minus: 'if "counts" in sources and self.count_bits > self.num.input_bits - 1:'
+  plus: 'if "counts" in sources and self.count_bits > self.num.input_bits + 1:'
+  disposition: killed by tests/test_params.py::test_a_count_fits_an_operand_one_bit_wider_and_not_an_operand_as_wide
+- module: spinal_hw/params.py
+  function: HardwareParams._check
+  minus: 'if "counts" in sources and self.count_bits > self.num.input_bits - 1:'
+  plus: 'if "counts" in sources and self.count_bits > self.num.input_bits - 2:'
+  disposition: killed by tests/test_params.py::test_a_count_fits_an_operand_one_bit_wider_and_not_an_operand_as_wide
+- module: spinal_hw/params.py
+  function: HardwareParams._check
+  minus: f"numerics.input_bits ({self.num.input_bits}) must hold a residual spike count "
+  plus: None)
+  disposition: killed by tests/test_params.py::test_a_count_fits_an_operand_one_bit_wider_and_not_an_operand_as_wide
+- module: spinal_hw/params.py
+  function: HardwareParams.from_artifact
+  minus: gbase += q.gain_table.size
+  plus: gbase = q.gain_table.size
+  disposition: killed by tests/test_params.py::test_each_layers_memories_start_after_the_previous_layers

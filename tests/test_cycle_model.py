@@ -1,0 +1,186 @@
+"""The cycle model's roofline figures (``performance``, ``read_ports``) by definition.
+
+The cycles themselves are held to the RTL counters elsewhere (tests/test_accelerators.py,
+tests/test_core.py); here the bound and utilisation built on them are recomputed by hand
+from the docstrings: useful accumulates are non-zero operands x output neurons, the memory
+bound is the weight rows read over the read ports, utilisation is useful / (PEs x cycles).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from neurovla_host.latents import synthetic_latents
+from quantize.golden import GoldenModel
+from sim.amaranth_backend import run_amaranth
+from spinal_hw.config import ArrayConfig, NetworkConfig
+from spinal_hw.cycle_model import (
+    expected_counters,
+    layer_cycles,
+    performance,
+    predict_cycles,
+    read_ports,
+    weight_row_reads,
+)
+from spinal_hw.params import HardwareParams
+
+from .conftest import quantised
+
+# Four inferences (not three: the window has three steps, so a sum over the wrong axis
+# cannot broadcast back by accident), each with its own activity.
+N = 4
+
+
+@pytest.fixture(scope="module")
+def artifact():
+    net = NetworkConfig(d_in=6, hidden=9, blocks=1, integrator=5, d_out=3, timesteps=3)
+    return quantised(net, 11)[1]
+
+
+def designs(artifact):
+    """Broadcast, row parallel and external-weight designs of one artifact."""
+    return {
+        "broadcast": HardwareParams.from_artifact(artifact, ArrayConfig(columns=4)),
+        "row_parallel": HardwareParams.from_artifact(
+            artifact, ArrayConfig(columns=4, dataflow="row_parallel", clock_mhz=50.0)),
+        "external": HardwareParams.from_artifact(artifact, ArrayConfig(
+            columns=4, weight_budget_kbit=0, external_bus_bits=16, external_latency=4)),
+    }
+
+
+def activity(hw, seed=3):
+    """``active[N, layers]`` and ``nonzero[N, layers, T]`` as the golden model reports them:
+    the input layer dense, a spiking layer's per-step counts at most its active
+    inputs."""
+    rng = np.random.default_rng(seed)
+    layers, T = len(hw.layers), hw.rows
+    active = np.zeros((N, layers), dtype=np.int64)
+    nonzero = np.zeros((N, layers, T), dtype=np.int64)
+    for layer in hw.layers:
+        k = layer.index
+        if k == 0:
+            active[:, 0] = layer.n_in
+            nonzero[:, 0] = rng.integers(layer.n_in // 2, layer.n_in + 1, (N, T))
+            continue
+        active[:, k] = rng.integers(1, layer.n_in + 1, N)
+        # inputs that spike at different steps: the longest per-step list can be shorter
+        # than the window's active list
+        nonzero[:, k] = rng.integers(0, active[:, k, None] + 1, (N, T))
+    return active, nonzero
+
+
+def test_read_ports_are_one_one_per_row_or_a_fraction_through_the_external_port(artifact):
+    d = designs(artifact)
+    assert d["broadcast"].rows == 3
+    assert read_ports(d["broadcast"]) == 1
+    assert read_ports(d["row_parallel"]) == 3
+    ext = d["external"]
+    # 4 columns x the weight bits over a 16-bit bus
+    beats = -(-4 * ext.num.weight_bits // 16)
+    assert ext.beats_per_row == beats > 1
+    assert read_ports(ext) == pytest.approx(1 / beats)
+
+
+@pytest.mark.parametrize("name", ["broadcast", "row_parallel", "external"])
+def test_performance_is_the_roofline_of_its_definition(artifact, name):
+    hw = designs(artifact)[name]
+    active, nonzero = activity(hw)
+    T, pes = hw.rows, hw.rows * hw.array.columns
+    row_parallel = hw.array.dataflow == "row_parallel"
+    cycles = np.zeros(N)
+    spiking_cycles = np.zeros(N)
+    useful = np.zeros(N)
+    spiking_useful = np.zeros(N)
+    rows = np.zeros(N)
+    for n in range(N):
+        for layer in hw.layers:
+            k = layer.index
+            c = layer_cycles(hw, layer, int(active[n, k]), nonzero[n, k])
+            u = int(nonzero[n, k].sum()) * layer.n_out
+            if k == 0:
+                reads = layer.n_in
+            else:
+                reads = int(nonzero[n, k].sum()) if row_parallel else int(active[n, k])
+                spiking_cycles[n] += c
+                spiking_useful[n] += u
+            cycles[n] += c
+            useful[n] += u
+            rows[n] += reads * layer.tiles
+    ports = {"broadcast": 1, "row_parallel": T, "external": 1 / hw.beats_per_row}[name]
+    bound = np.maximum(useful / pes, rows / ports)
+    expected = {
+        "pes": pes,
+        "cycles_mean": cycles.mean(),
+        "cycles_max": int(cycles.max()),
+        "roofline_cycles_mean": bound.mean(),
+        "cycles_over_roofline": (cycles / bound).mean(),
+        "utilisation": (useful / (pes * cycles)).mean(),
+        "utilisation_spiking_layers": (spiking_useful / (pes * spiking_cycles)).mean(),
+        "latency_ms_at_clock": cycles.mean() / (hw.array.clock_mhz * 1000),
+        "clock_mhz": hw.array.clock_mhz,
+    }
+    got = performance(hw, active, nonzero)
+    assert set(got) == set(expected)
+    for key, value in expected.items():
+        assert got[key] == pytest.approx(value, rel=1e-12), key
+    # the figures differ from inference to inference: a mean is not a max or a sum
+    assert cycles.min() < cycles.max() and 0 < got["utilisation"] < 1
+    if row_parallel:
+        # the per-step counts matter: the worst case (every row lists every active input)
+        # reads more rows and takes more cycles
+        worst = performance(hw, active, np.repeat(active[:, :, None], T, axis=2))
+        assert worst["cycles_mean"] > got["cycles_mean"]
+        assert worst["roofline_cycles_mean"] >= got["roofline_cycles_mean"]
+
+
+def test_row_parallel_without_per_step_counts_takes_every_row_to_list_every_input(artifact):
+    # The worst case of layer_cycles' docstring: nonzero=None reads as [active] * T.
+    hw = designs(artifact)["row_parallel"]
+    for layer in hw.layers[1:]:
+        for active in (1, layer.n_in):
+            worst = np.full(hw.rows, active)
+            assert layer_cycles(hw, layer, active) == layer_cycles(hw, layer, active, worst)
+            assert weight_row_reads(hw, layer, active) == hw.rows * active
+
+
+def test_expected_counters_are_integer_counts(artifact):
+    # Event counters, as the RTL reports them: integers, not floats that happen to be whole.
+    hw = designs(artifact)["broadcast"]
+    golden = GoldenModel(artifact)
+    xq, _ = golden.quantize_input(synthetic_latents(5, 3, 6, 2))
+    counters = expected_counters(hw, golden(xq))
+    for name in ("cycles", "weight_reads", "accumulates", "skipped_inputs"):
+        assert counters[name].dtype == np.int64, name
+        assert counters[name].shape == (5,) and (counters[name] > 0).all(), name
+
+
+def test_the_input_layer_is_dense_and_the_counts_default_to_the_worst_case(artifact):
+    # The input layer issues all n_in words whatever the activity says (active_rows); the
+    # table without per-step counts is the table of the worst case (every step lists every
+    # active input), for both dataflows.
+    for name in ("broadcast", "row_parallel"):
+        hw = designs(artifact)[name]
+        first = hw.layers[0]
+        assert layer_cycles(hw, first, 1) == layer_cycles(hw, first, first.n_in)
+        active, _ = activity(hw)
+        worst = np.repeat(active[:, :, None], hw.rows, axis=2)
+        np.testing.assert_array_equal(predict_cycles(hw, active),
+                                      predict_cycles(hw, active, worst))
+
+
+def test_an_external_layer_with_nothing_to_fetch_takes_the_rtl_cycles(artifact):
+    # An input under which a spiking layer sees no spike at all, so the external port
+    # fetches nothing there (one cycle, layer_cycles); the RTL's counters are the oracle.
+    hw = designs(artifact)["external"]
+    golden = GoldenModel(artifact)
+    rng = np.random.default_rng(0)
+    for _ in range(400):
+        xq = rng.integers(-128, 128, (1, hw.rows, hw.layers[0].n_in))
+        ref = golden(xq)
+        if any((r.active_inputs == 0).all() for r in ref.layers[1:]):
+            break
+    else:
+        pytest.fail("no input silences a spiking layer")
+    run = run_amaranth(hw, xq)
+    np.testing.assert_array_equal(run.counters["cycles"], expected_counters(hw, ref)["cycles"])
