@@ -22,9 +22,9 @@ its rendering (:func:`write_outputs`, :func:`plot_cosim`, :mod:`neurovla_host.re
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
-import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -36,9 +36,9 @@ import torch.nn.functional as F
 
 from quantize.artifact import FLOAT_MODEL, Artifact
 from quantize.golden import GoldenModel
-from spinal_hw.config import Config
+from spinal_hw.config import Config, NetworkConfig
 from spinal_hw.errors import ArtifactError, InputError, SimulatorError
-from spinal_hw.fsutil import atomic_file, check_output_dir
+from spinal_hw.fsutil import atomic_file, check_output_dir, sibling_target
 
 from .accelerators import make_accelerator
 from .cerebellum import StateWriteBack
@@ -54,11 +54,8 @@ __all__ = ["COSIM_OUTPUTS", "DatasetWriteBack", "RecordedEpisode", "calibrate",
 #: report by :func:`neurovla_host.report.write_report`).
 COSIM_OUTPUTS = frozenset({"artifact", "sim", "steps.csv", "summary.json", "actions.png",
                            "cycles.png", "raster.png", "report.html", "report.md"})
-#: The hidden siblings of :mod:`spinal_hw.fsutil`'s atomic writes (``.NAME.tmp-PID...``).
-_SIBLING = re.compile(r"\.(.+?)\.(?:tmp|old)-\d+.*")
-#: The network fields an artifact must share with the policy it accelerates.
-NETWORK_FIELDS = ("d_in", "hidden", "blocks", "integrator", "d_out", "timesteps", "residual",
-                  "layer_norm", "persistent_state", "ln_eps")
+#: The network fields an artifact must share with the policy it accelerates: all of them.
+NETWORK_FIELDS = tuple(f.name for f in dataclasses.fields(NetworkConfig))
 
 
 class DatasetWriteBack:
@@ -136,8 +133,7 @@ def is_cosim_output(path: Path) -> bool:
     if (path / "summary.json").is_file():
         return True
     for entry in path.iterdir():
-        sibling = _SIBLING.fullmatch(entry.name)
-        if entry.name not in COSIM_OUTPUTS and not (sibling and sibling[1] in COSIM_OUTPUTS):
+        if entry.name not in COSIM_OUTPUTS and sibling_target(entry.name) not in COSIM_OUTPUTS:
             return False
     return True
 
@@ -455,12 +451,13 @@ def _summary(rows, traces, artifact: Artifact, backend: str, clock: float, contr
             (ref[:, 0] - rec) ** 2)))
         cycles = [r["cycles"] for r in rows if r["cycles"] is not None]
         if cycles:
+            latency = float(np.max(cycles) / (clock * 1e3))
             summary.update({
                 "cycles_mean": float(np.mean(cycles)), "cycles_max": int(np.max(cycles)),
-                "latency_ms_at_clock": float(np.max(cycles) / (clock * 1e3)),
+                "latency_ms_at_clock": latency,
                 "latency_ms_mean": float(np.mean(cycles) / (clock * 1e3)),
-                "fits_control_period": bool(np.max(cycles) / (clock * 1e3) <= period),
-                "latency_share_of_period": float(np.max(cycles) / (clock * 1e3) / period),
+                "fits_control_period": bool(latency <= period),
+                "latency_share_of_period": latency / period,
             })
         summary["input_clipped"] = int(sum(r["input_clipped"] for r in rows))
         summary["time_split_s"] = {key: float(sum(r[f"time_{key}_s"] for r in rows))

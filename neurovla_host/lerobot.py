@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from spinal_hw.config import read_yaml
-from spinal_hw.errors import ConfigError, DatasetError, InputError
+from spinal_hw.errors import ConfigError, DatasetError, InputError, one_line
 
 __all__ = [
     "MAPPINGS_DIR",
@@ -64,11 +64,6 @@ Q99_EPS = 1e-8
 #: float32 timestamps never give the nominal rate exactly (the sample's 200 Hz read as
 #: 199.995 Hz), and a rate 1 % off moves a latency or reflex figure by at most 1 %.
 FPS_TOLERANCE = 0.01
-
-
-def _one_line(err: BaseException) -> str:
-    text = str(err) or type(err).__name__
-    return " ".join(text.split())
 
 
 def _read_text(path: Path) -> str:
@@ -244,14 +239,14 @@ class LeRobotDataset:
         try:
             schema = pq.read_schema(path)
         except (OSError, pa.ArrowException) as err:
-            raise DatasetError(f"{path}: cannot read parquet ({_one_line(err)})") from None
+            raise DatasetError(f"{path}: cannot read parquet ({one_line(err)})") from None
         for name in columns:
             if name not in schema.names:
                 raise DatasetError(f"{path}: missing column '{name}'")
         try:
             table = pq.read_table(path, columns=columns)
         except (OSError, pa.ArrowException) as err:
-            raise DatasetError(f"{path}: cannot read parquet ({_one_line(err)})") from None
+            raise DatasetError(f"{path}: cannot read parquet ({one_line(err)})") from None
         arrays = {name: _column_array(table.column(name), path, name) for name in columns}
         if "timestamp" in arrays:
             self.check_timebase(episode, arrays["timestamp"])
@@ -329,7 +324,7 @@ class LeRobotDataset:
             raise
         except (OSError, av.FFmpegError) as err:
             raise DatasetError(f"{path}: cannot decode video for camera '{camera}' "
-                               f"({_one_line(err)})") from None
+                               f"({one_line(err)})") from None
         missing = [i for i in wanted if i not in found]
         if missing:
             raise DatasetError(f"{path}: no frame {missing[0]} in the video of camera "

@@ -29,7 +29,7 @@ from torch import Tensor, nn
 
 from spinal_hw.config import Config
 from spinal_hw.errors import CheckpointError, ConfigError
-from spinal_hw.fsutil import atomic_file
+from spinal_hw.fsutil import atomic_save
 
 from .cerebellum import GRU_GatedFiLModulator, Refinement, StateWriteBack, refine
 from .cortex import Backbone, QwenVLBackbone, TinyVLConfig, TinyVLEncoder
@@ -151,15 +151,9 @@ def build_policy(config: Config, backbone: Backbone | None = None) -> NeuroVLAPo
 
 def save_policy(policy: NeuroVLAPolicy, path: str | Path) -> None:
     """``torch.save`` of the state_dict (upstream's names), atomically
-    (:func:`spinal_hw.fsutil.atomic_file`)."""
+    (:func:`spinal_hw.fsutil.atomic_save`)."""
     state = policy.state_dict()
-
-    def write(tmp: Path) -> None:
-        # A Python file object: torch.save reports an unwritable path as a RuntimeError.
-        with open(tmp, "wb") as f:
-            torch.save(state, f)
-
-    atomic_file(path, write)
+    atomic_save(path, lambda f: torch.save(state, f))
 
 
 def load_policy(path: str | Path, config: Config,

@@ -48,11 +48,11 @@ FORMAT_VERSION = 2
 DIGEST_FIELD = "manifest_sha256"
 #: SHA-256 of each top-level field and each layer, so that a refusal names what was edited.
 SECTIONS_FIELD = "section_sha256"
-_SECTIONS = ("format", "format_version", "tool_version", "config", "input", "layers",
-             "provenance", "files")
 _TOP_FIELDS = {"format": "str", "format_version": "int", "tool_version": "str",
                "config": "dict", "input": "dict", "layers": "list", "provenance": "dict",
                "files": "dict", SECTIONS_FIELD: "dict", DIGEST_FIELD: "str"}
+#: The fields the section digests cover: every top-level field but the digests themselves.
+_SECTIONS = tuple(k for k in _TOP_FIELDS if k not in (SECTIONS_FIELD, DIGEST_FIELD))
 _LAYER_FIELDS = {"name": "str", "kind": "str", "source": "str", "norm": "bool", "n_in": "int",
                  "n_out": "int", "gain_shift": "int", "prod_shift": "int", "eps_int": "int",
                  "acc_bits": "int", "d_bits": "int", "p_bits": "int"}

@@ -27,7 +27,7 @@ import torch
 
 from neurovla_host.spinal import SpinalSNN
 from spinal_hw.config import Config
-from spinal_hw.errors import InputError, QuantizationError
+from spinal_hw.errors import InputError, QuantizationError, one_line
 
 from .artifact import Artifact, LayerQ
 from .fixed import gain, gain_shift_for, round_half_up, rsqrt_eps, signed_range, symmetric_scale
@@ -150,13 +150,10 @@ def load_latents(path: str | Path, d_in: int, timesteps: int | None = None) -> n
     try:
         x = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError) as err:
-        raise InputError(f"{path}: not a readable .npy array ({_one_line(err)})") from None
+        raise InputError(f"{path}: not a readable .npy array ({one_line(err)})") from None
     if not isinstance(x, np.ndarray):
         raise InputError(f"{path}: not a .npy array, expected latents {want}")
-    if (x.ndim != 3 or x.shape[-1] != d_in or x.shape[0] == 0 or x.shape[1] == 0
-            or (timesteps is not None and x.shape[1] != timesteps)):
-        raise InputError(f"{path}: latents must be {want}"
-                         f"{_timesteps_note(timesteps)}, not {list(x.shape)}")
+    check_latents(x, d_in, timesteps, f"{path}: latents")
     if not np.issubdtype(x.dtype, np.floating):
         raise InputError(f"{path}: latents must be floating point, not {x.dtype}")
     if not np.isfinite(x).all():
@@ -168,17 +165,14 @@ def _timesteps_note(timesteps: int | None) -> str:
     return "" if timesteps is None else f" (T = network.timesteps = {timesteps})"
 
 
-def _one_line(err: BaseException) -> str:
-    return " ".join((str(err) or type(err).__name__).split())
+def check_latents(latents: np.ndarray, d_in: int, timesteps: int | None,
+                  what: str = "latents") -> None:
+    """Refuse a latent array that is not ``[N, timesteps, d_in]`` (``N``, ``T`` >= 1).
 
-
-def check_latents(latents: np.ndarray, d_in: int, timesteps: int, what: str = "latents"
-                  ) -> None:
-    """Refuse an in-memory latent array that is not ``[N, timesteps, d_in]``.
-
-    The library-level twin of :func:`load_latents`' shape check, for callers that pass
-    arrays (``run_backend``, ``rtl_result``): a wrong ``T`` would otherwise run, giving
-    wrong-shaped results or misaligned input words on the RTL.
+    The one shape check of latents: :func:`load_latents` applies it to a file's array, and
+    callers that pass arrays (``run_backend``, ``rtl_result``) to theirs, since a wrong
+    ``T`` would otherwise run, giving wrong-shaped results or misaligned input words on the
+    RTL. ``timesteps=None`` accepts any ``T``.
 
     Raises
     ------
@@ -186,9 +180,10 @@ def check_latents(latents: np.ndarray, d_in: int, timesteps: int, what: str = "l
         Naming ``what`` and the expected shape.
     """
     shape = list(np.shape(latents))
-    if (len(shape) != 3 or shape[0] == 0 or shape[1] != timesteps or shape[2] != d_in):
-        raise InputError(f"{what} must be [N, {timesteps}, {d_in}]"
-                         f"{_timesteps_note(timesteps)}, not {shape}")
+    if (len(shape) != 3 or shape[0] == 0 or shape[1] == 0 or shape[2] != d_in
+            or (timesteps is not None and shape[1] != timesteps)):
+        want = f"[N, {timesteps if timesteps is not None else 'T'}, {d_in}]"
+        raise InputError(f"{what} must be {want}{_timesteps_note(timesteps)}, not {shape}")
 
 
 def _bits_signed(magnitude: int) -> int:

@@ -16,7 +16,7 @@ import numpy as np
 from neurovla_host.recorder import DEFAULT_SAMPLE
 
 from .config import DATAFLOWS, WEIGHT_PLACEMENTS, load_config
-from .errors import InputError, SpinalError
+from .errors import InputError, SpinalError, one_line
 
 __all__ = ["main"]
 
@@ -50,17 +50,10 @@ def _is_torch_checkpoint(path: Path) -> bool:
 
 
 def _save_npy(out: str, array: np.ndarray, force: bool) -> None:
-    from .fsutil import atomic_file
+    from .fsutil import atomic_save
 
-    atomic_file(out, lambda tmp: _write_with(tmp, lambda f: np.save(f, array)), owned=_is_npy,
-                force=force, what="an .npy array")
-
-
-def _write_with(path: Path, save) -> None:
-    # Through a file object: given a name, np.save and np.savez append their suffix to an
-    # output named without it (`-o latents`) and write another file than the one asked for.
-    with open(path, "wb") as f:
-        save(f)
+    atomic_save(out, lambda f: np.save(f, array), owned=_is_npy, force=force,
+                what="an .npy array")
 
 
 def _cmd_init(args: argparse.Namespace) -> int:
@@ -72,7 +65,7 @@ def _cmd_init(args: argparse.Namespace) -> int:
     from neurovla_host.spinal import build_model
     from neurovla_host.teacher import fit_teacher
 
-    from .fsutil import atomic_file, check_output_file
+    from .fsutil import atomic_save, check_output_file
 
     config = load_config(args.config)
     if not config.network.complete:
@@ -92,9 +85,7 @@ def _cmd_init(args: argparse.Namespace) -> int:
         state = policy.state_dict()
     else:
         state = {f"action_model.model.{k}": v for k, v in model.state_dict().items()}
-    # Through a Python file object: torch.save reports an unwritable path as a RuntimeError.
-    atomic_file(out, lambda tmp: _write_with(tmp, lambda f: torch.save(state, f)),
-                owned=_is_torch_checkpoint,
+    atomic_save(out, lambda f: torch.save(state, f), owned=_is_torch_checkpoint,
                 force=args.force, what="a torch checkpoint")
     summary = {"checkpoint": args.output, "policy": args.policy, "seed": args.seed,
                "teacher_steps": args.teacher_steps,
@@ -142,7 +133,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from quantize.backends import run_backend
     from quantize.quantizer import load_latents
 
-    from .fsutil import atomic_file, check_output_file
+    from .fsutil import atomic_save, check_output_file
 
     artifact = load_artifact(args.artifact)
     check_output_file(args.output, owned=_is_run_result, force=args.force,
@@ -157,8 +148,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     else:
         result = run_backend(args.backend, artifact, latents)
     result["backend"] = np.array(args.backend)
-    atomic_file(args.output, lambda tmp: _write_with(tmp, lambda f: np.savez(f, **result)),
-                owned=_is_run_result,
+    atomic_save(args.output, lambda f: np.savez(f, **result), owned=_is_run_result,
                 force=args.force, what="a run result (.npz)")
     summary = {"backend": args.backend, "output": args.output,
                "sequences": int(latents.shape[0]), "timesteps": int(latents.shape[1]),
@@ -398,26 +388,25 @@ def _cosim_commands(args: argparse.Namespace, episodes: list[int], artifact_dir:
     artifact."""
     import shlex
 
-    shown = _shown
-    run = ["spinal-hw", "cosim", "--dataset", shown(args.dataset), "--episodes",
-           ",".join(str(e) for e in episodes), "--policy", shown(args.policy), "--config",
-           shown(args.config), "--backend", backend]
+    run = ["spinal-hw", "cosim", "--dataset", _shown(args.dataset), "--episodes",
+           ",".join(str(e) for e in episodes), "--policy", _shown(args.policy), "--config",
+           _shown(args.config), "--backend", backend]
     if args.mapping:
-        run += ["--mapping", shown(args.mapping)]
+        run += ["--mapping", _shown(args.mapping)]
     if args.artifact:
-        run += ["--artifact", shown(args.artifact)]
+        run += ["--artifact", _shown(args.artifact)]
     if args.max_steps is not None:
         run += ["--max-steps", str(args.max_steps)]
     if args.raster_step:
         run += ["--raster-step", str(args.raster_step)]
     if args.synthesize:
         run.append("--synthesize")
-    run += ["--out", shown(args.out)]
+    run += ["--out", _shown(args.out)]
     sim = backend if backend in RTL_BACKEND_NAMES else "verilator"
     return {"cosim": shlex.join(run),
-            "estimate": shlex.join(["spinal-hw", "estimate", "--config", shown(args.config),
-                                    "--artifact", shown(artifact_dir), "--no-fmax"]),
-            "verify": shlex.join(["spinal-hw", "verify", "--artifact", shown(artifact_dir),
+            "estimate": shlex.join(["spinal-hw", "estimate", "--config", _shown(args.config),
+                                    "--artifact", _shown(artifact_dir), "--no-fmax"]),
+            "verify": shlex.join(["spinal-hw", "verify", "--artifact", _shown(artifact_dir),
                                   "--sim", sim, "--vectors", "100"])}
 
 
@@ -579,7 +568,7 @@ def _load_result(path: str) -> dict[str, np.ndarray]:
     except IsADirectoryError:
         raise InputError(f"{path}: a directory, not an .npz result file") from None
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-        raise InputError(f"{path}: not a readable .npz result ({_one_line(err)})") from None
+        raise InputError(f"{path}: not a readable .npz result ({one_line(err)})") from None
     for key in (*COMPARED, "actions"):
         if key not in arrays:
             raise InputError(f"{path}: missing array '{key}' (not a spinal-hw run result)")
@@ -652,7 +641,7 @@ class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line (argparse prints the usage first)."""
 
     def error(self, message: str):
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {_one_line(message)} "
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {one_line(message)} "
                                   f"(see {self.prog} --help)\n")
 
 
@@ -977,21 +966,17 @@ EXIT_INTERNAL = 3
 DEBUG_ENV = "SPINAL_HW_DEBUG"
 
 
-def _one_line(text: object) -> str:
-    return " ".join(str(text).split())
-
-
 def _os_error_line(err: OSError) -> str:
     """``PATH: reason`` for an operating-system error (unwritable path, full disk, ...)."""
     reason = err.strerror or type(err).__name__
     names = [n for n in (err.filename, err.filename2) if n is not None]
-    return f"{': '.join(str(n) for n in names)}: {reason}" if names else _one_line(err)
+    return f"{': '.join(str(n) for n in names)}: {reason}" if names else one_line(err)
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
     # Python's default format takes two lines (the location, then the source line); a
     # warning a user is meant to read is one line naming the command.
-    print(f"spinal-hw: warning: {_one_line(message)}", file=sys.stderr)
+    print(f"spinal-hw: warning: {one_line(message)}", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -1008,7 +993,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             return args.func(args)
         except SpinalError as err:
-            print(f"{prefix}: error: {_one_line(err)}", file=sys.stderr)
+            print(f"{prefix}: error: {one_line(err)}", file=sys.stderr)
             return EXIT_BAD_INPUT
         except OSError as err:
             # An output the operating system refuses (read-only file system, /proc, a full
@@ -1016,7 +1001,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{prefix}: error: {_os_error_line(err)}", file=sys.stderr)
             return EXIT_BAD_INPUT
         except UnicodeDecodeError as err:
-            print(f"{prefix}: error: an input file is not UTF-8 text ({_one_line(err)})",
+            print(f"{prefix}: error: an input file is not UTF-8 text ({one_line(err)})",
                   file=sys.stderr)
             return EXIT_BAD_INPUT
         except KeyboardInterrupt:
@@ -1025,7 +1010,7 @@ def main(argv: list[str] | None = None) -> int:
         except Exception as err:
             if debug:
                 raise
-            print(f"{prefix}: internal error: {type(err).__name__}: {_one_line(err)} "
+            print(f"{prefix}: internal error: {type(err).__name__}: {one_line(str(err))} "
                   f"(a bug in spinal-hw; --debug or {DEBUG_ENV}=1 shows the traceback)",
                   file=sys.stderr)
             return EXIT_INTERNAL

@@ -44,3 +44,12 @@ class SimulatorError(SpinalError):
 class OutputError(SpinalError):
     """An output path that would replace something the command did not write (a foreign
     directory, a regular file where a directory goes, the working directory)."""
+
+
+def one_line(what: object) -> str:
+    """``what`` (a message or an exception) as one line: whitespace folded, and an exception
+    without a message named by its type."""
+    text = str(what)
+    if not text and isinstance(what, BaseException):
+        text = type(what).__name__
+    return " ".join(text.split())

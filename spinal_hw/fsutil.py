@@ -29,11 +29,12 @@ import re
 import shutil
 from collections.abc import Callable
 from pathlib import Path
+from typing import BinaryIO
 
 from spinal_hw.errors import OutputError
 
-__all__ = ["atomic_directory", "atomic_file", "check_output_dir", "check_output_file",
-           "remove_stale", "sha256_file"]
+__all__ = ["atomic_directory", "atomic_file", "atomic_save", "check_output_dir",
+           "check_output_file", "remove_stale", "sha256_file", "sibling_target"]
 
 #: What a refusal calls the expected content when the caller does not say.
 DEFAULT_WHAT = "an output of this command"
@@ -41,6 +42,17 @@ DEFAULT_WHAT = "an output of this command"
 
 def _sibling(out: Path, kind: str, suffix: str = "") -> Path:
     return out.with_name(f".{out.name}.{kind}-{os.getpid()}{suffix}")
+
+
+#: A hidden sibling's name: ``.NAME.tmp-PID`` or ``.NAME.old-PID``, then ``NAME``'s suffix.
+_SIBLING_NAME = re.compile(r"\.(.+?)\.(?:tmp|old)-\d+.*")
+
+
+def sibling_target(name: str) -> str | None:
+    """The output name whose hidden sibling (:func:`atomic_directory`, :func:`atomic_file`)
+    ``name`` is, or ``None`` for any other name."""
+    match = _SIBLING_NAME.fullmatch(name)
+    return match[1] if match else None
 
 
 def _may_run(pid: int) -> bool:
@@ -308,6 +320,26 @@ def atomic_directory(out: str | Path, fill: Callable[[Path], None], *,
     _fsync_dir(path.parent)
     shutil.rmtree(old, ignore_errors=True)
     return path
+
+
+def atomic_save(out: str | Path, save: Callable[[BinaryIO], None], *,
+                owned: Callable[[Path], bool] | None = None, force: bool = False,
+                what: str = DEFAULT_WHAT) -> Path:
+    """:func:`atomic_file` for writers of an open binary file (``np.save``, ``np.savez``,
+    ``torch.save``): ``save(f)`` writes the whole content to ``f``.
+
+    Given a name instead, ``np.save`` and ``np.savez`` append their suffix to an output
+    named without it and write another file, and ``torch.save`` reports an unwritable path
+    as a ``RuntimeError``; through a file object the sibling is the file written and an
+    unwritable path is the ``OSError`` :func:`atomic_file` names. The parameters and errors
+    are :func:`atomic_file`'s.
+    """
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            save(f)
+
+    return atomic_file(out, write, owned=owned, force=force, what=what)
 
 
 def _write_synced(tmp: Path, write: Callable[[Path], None], path: Path) -> None:
