@@ -28,7 +28,13 @@ from _record import emit
 
 from spinal_hw import resources
 from spinal_hw.config import ArrayConfig, Config, NetworkConfig
-from spinal_hw.estimate import FAMILIES, synthesise_design, tool_versions, untrained_artifact
+from spinal_hw.estimate import (
+    DEFAULT_CACHE,
+    FAMILIES,
+    synthesise_design,
+    tool_versions,
+    untrained_artifact,
+)
 from spinal_hw.params import HardwareParams
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -241,7 +247,7 @@ def main() -> None:
     parser.add_argument("--holdout", action="store_true",
                         help="leave-one-out errors of the resource model on its calibration")
     parser.add_argument("--vectors", type=int, default=64)
-    parser.add_argument("--cache", default=str(ROOT / "build" / "estimate"))
+    parser.add_argument("--cache", default=str(DEFAULT_CACHE))
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     if args.calibrate:

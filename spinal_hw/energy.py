@@ -190,6 +190,6 @@ def energy_per_inference(hw: HardwareParams, counters: dict[str, np.ndarray],
 
 
 def energy_per_family(hw: HardwareParams, counters: dict[str, np.ndarray],
-                      families=("xilinx7", "ecp5", "ice40")) -> dict[str, dict[str, Any]]:
+                      families: tuple[str, ...]) -> dict[str, dict[str, Any]]:
     """:func:`energy_per_inference` of the same counters for each of ``families``."""
     return {name: energy_per_inference(hw, counters, name) for name in families}

@@ -47,11 +47,14 @@ from .errors import SpinalError
 from .fsutil import atomic_directory
 from .generate import TOP
 
-__all__ = ["BLOCKS", "DEVICES_FILE", "FAMILIES", "RESOURCES", "EstimateError", "Family",
+__all__ = ["BLOCKS", "DEFAULT_CACHE", "DEVICES_FILE", "FAMILIES", "RESOURCES", "EstimateError",
+           "Family",
            "device", "fmax_ecp5", "synthesis_key", "synthesise", "tool_versions"]
 
 ROOT = Path(__file__).resolve().parents[1]
 DEVICES_FILE = ROOT / "configs" / "devices.yaml"
+#: The synthesis cache of ``spinal-hw estimate``, ``size`` and ``cosim --synthesize``.
+DEFAULT_CACHE = ROOT / "build" / "estimate"
 
 #: Bumped when the meaning of a cached entry changes.
 CACHE_SCHEMA = 2
@@ -534,7 +537,7 @@ def synthesise_design(hw, families, cache_dir: str | Path, jobs: int = os.cpu_co
 
 
 def estimate(hw, families=tuple(FAMILIES), device_name: str | None = "LFE5U-85F",
-             cache_dir: str | Path = ROOT / "build" / "estimate", vectors: int = 64,
+             cache_dir: str | Path = DEFAULT_CACHE, vectors: int = 64,
              seed: int = 1) -> dict[str, Any]:
     """Synthesis, analytic model, Fmax and energy of one design point (plain data).
 

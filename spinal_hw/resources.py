@@ -257,12 +257,12 @@ def design_resources(hw: HardwareParams, families=SUMMARY_FAMILIES, synthesize: 
         ``caveats``); with synthesis also ``synthesis`` (``tool``, ``cached``, ``seconds``,
         ``key``, ``lutram``).
     """
-    from .estimate import FAMILIES, synthesise_design
+    from .estimate import DEFAULT_CACHE, FAMILIES, synthesise_design
 
     cal = calibration or load_calibration()
     synth = {}
     if synthesize:
-        cache = Path(cache_dir) if cache_dir is not None else ROOT / "build" / "estimate"
+        cache = Path(cache_dir) if cache_dir is not None else DEFAULT_CACHE
         synth = synthesise_design(hw, tuple(families), cache)
     out: dict[str, Any] = {}
     for name in families:
