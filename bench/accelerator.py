@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 from _record import emit
 
-from neurovla_host.latents import synthetic_latents
-from neurovla_host.spinal import build_model
 from quantize.golden import GoldenModel
+from quantize.latents import synthetic_latents
 from quantize.quantizer import quantize_model
+from quantize.spinal import build_model
 from sim.verilog_backend import run_verilog
 from spinal_hw.config import DATAFLOWS, load_config
 from spinal_hw.cycle_model import expected_counters, performance, read_ports

@@ -165,7 +165,7 @@ def paper_comparison(vectors: int) -> dict:
     synthesising the full design is out of reach of a benchmark run), energies the xilinx7
     defaults.
     """
-    from neurovla_host.latents import synthetic_latents
+    from quantize.latents import synthetic_latents
     from spinal_hw.config import DATAFLOWS, load_config
     from spinal_hw.estimate import device
     from spinal_hw.size import BRAM_BITS, activity, candidate_arrays, evaluate, over_device

@@ -22,11 +22,11 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from _record import emit  # noqa: E402
 
-from neurovla_host.latents import synthetic_latents  # noqa: E402
-from neurovla_host.spinal import build_model  # noqa: E402
 from quantize.emulate import EmulatedSpinalSNN  # noqa: E402
 from quantize.golden import GoldenModel  # noqa: E402
+from quantize.latents import synthetic_latents  # noqa: E402
 from quantize.quantizer import quantize_model  # noqa: E402
+from quantize.spinal import build_model  # noqa: E402
 from spinal_hw.config import load_config  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

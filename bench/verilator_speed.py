@@ -38,9 +38,9 @@ from pathlib import Path
 import numpy as np
 from _record import emit
 
-from neurovla_host.latents import synthetic_latents
 from quantize.artifact import load_artifact
 from quantize.golden import GoldenModel
+from quantize.latents import synthetic_latents
 from sim import compiled, tools
 from sim.session import RTLSession
 from sim.verilog_backend import capacity_for

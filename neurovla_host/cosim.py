@@ -282,8 +282,7 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
         With ``synthesize``: Yosys is missing or fails.
     """
     from quantize.flow import quantize_to_directory
-
-    from .spinal import UPSTREAM_PREFIX
+    from quantize.spinal import UPSTREAM_PREFIX
 
     _check_options(episodes, max_steps, sim_timeout_s)
     if artifact is not None:

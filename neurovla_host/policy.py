@@ -4,7 +4,7 @@
 ``NeuroVLA`` framework module), so its state_dict keys are upstream's: ``layer_qformer.*``
 (:class:`~neurovla_host.qformer.LayerwiseQFormer`), ``edit_model.*``
 (:class:`~neurovla_host.cerebellum.GRU_GatedFiLModulator`) and ``action_model.model.*`` (the
-spinal :class:`~neurovla_host.spinal.SpinalSNN`), so the spinal part of a policy checkpoint
+spinal :class:`~quantize.spinal.SpinalSNN`), so the spinal part of a policy checkpoint
 quantises as it is (``spinal-hw quantize POLICY.pt``). The cortex is ``qwen_vl_interface.*``
 when it is the Qwen2.5-VL adapter (:class:`~neurovla_host.cortex.QwenVLBackbone`, whose
 ``model`` gives upstream's ``qwen_vl_interface.model.*``) and ``backbone.*`` for the built-in
@@ -27,6 +27,7 @@ from pathlib import Path
 import torch
 from torch import Tensor, nn
 
+from quantize.spinal import UPSTREAM_PREFIX, SpinalSNN, conform_lif_shapes, load_state_dict_file
 from spinal_hw.config import Config
 from spinal_hw.errors import CheckpointError, ConfigError
 from spinal_hw.fsutil import atomic_save
@@ -34,7 +35,6 @@ from spinal_hw.fsutil import atomic_save
 from .cerebellum import GRU_GatedFiLModulator, Refinement, StateWriteBack, refine
 from .cortex import Backbone, QwenVLBackbone, TinyVLConfig, TinyVLEncoder
 from .qformer import LayerwiseQFormer
-from .spinal import UPSTREAM_PREFIX, SpinalSNN, conform_lif_shapes, load_state_dict_file
 
 __all__ = ["LEGACY_KEYS", "QWEN_PREFIX", "NeuroVLAPolicy", "build_policy", "load_policy",
            "save_policy", "upstream_key"]
@@ -163,7 +163,7 @@ def load_policy(path: str | Path, config: Config,
     Keys are upstream's (``layer_qformer.*``, ``edit_model.*``, ``action_model.model.*``,
     ``qwen_vl_interface.*``) or the project's older names (:data:`LEGACY_KEYS`); the spinal
     SNN's decays and thresholds may take any shape
-    :func:`~neurovla_host.spinal.conform_lif_shapes` accepts. ``qwen_vl_interface.*`` tensors
+    :func:`~quantize.spinal.conform_lif_shapes` accepts. ``qwen_vl_interface.*`` tensors
     load into a :class:`~neurovla_host.cortex.QwenVLBackbone`; with another cortex they are
     skipped, with one warning, and a cortex whose own keys the file lacks keeps its seeded
     weights. A missing, unexpected or misshapen key is a one-line :class:`CheckpointError`

@@ -162,8 +162,8 @@ class Artifact:
         return self.layers[-1]
 
     def load_float_model(self):
-        """The float :class:`~neurovla_host.spinal.SpinalSNN` this artifact came from."""
-        from neurovla_host.spinal import SpinalSNN, load_state_dict_file
+        """The float :class:`~quantize.spinal.SpinalSNN` this artifact came from."""
+        from quantize.spinal import SpinalSNN, load_state_dict_file
 
         if self.path is None:
             raise ArtifactError("this artifact was not loaded from disk: no float model")

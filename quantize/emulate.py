@@ -1,6 +1,6 @@
 """Emulation mode of the torch model: the integer datapath as torch modules.
 
-:class:`EmulatedSpinalSNN` walks the network like :class:`neurovla_host.spinal.SpinalSNN`
+:class:`EmulatedSpinalSNN` walks the network like :class:`quantize.spinal.SpinalSNN`
 (layer-major, snnTorch names) but computes with the artifact's integer words. It is an
 independent implementation of ``docs/numerics.md``: integers are held exactly in float64
 tensors (every intermediate stays below 2^53, which the quantiser checks), shifts are

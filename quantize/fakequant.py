@@ -1,6 +1,6 @@
 """Fake quantisation of the spinal SNN for quantisation-aware training (``--qat``).
 
-:class:`FakeQuantSpinal` runs a :class:`~neurovla_host.spinal.SpinalSNN` in the folded form
+:class:`FakeQuantSpinal` runs a :class:`~quantize.spinal.SpinalSNN` in the folded form
 the integer datapath implements (``docs/numerics.md`` sections 2 and 7,
 :func:`quantize.quantizer.float_layers`) with its parameters, in float and differentiable:
 
@@ -34,7 +34,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from neurovla_host.spinal import SpinalSNN
+from quantize.spinal import SpinalSNN
 from spinal_hw.config import NumericsConfig
 from spinal_hw.errors import ConfigError
 

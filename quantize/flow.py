@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from neurovla_host.latents import synthetic_latents
-from neurovla_host.spinal import UPSTREAM_PREFIX, SpinalSNN, load_state_dict_file
+from quantize.latents import synthetic_latents
+from quantize.spinal import UPSTREAM_PREFIX, SpinalSNN, load_state_dict_file
 from spinal_hw.config import Config
 
 from .artifact import FLOAT_MODEL, Artifact, load_artifact, save_artifact

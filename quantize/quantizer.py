@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from neurovla_host.spinal import SpinalSNN
+from quantize.spinal import SpinalSNN
 from spinal_hw.config import Config
 from spinal_hw.errors import InputError, QuantizationError, one_line
 

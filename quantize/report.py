@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from neurovla_host.spinal import SpinalSNN
+from quantize.spinal import SpinalSNN
 
 from .artifact import Artifact
 from .golden import GoldenModel

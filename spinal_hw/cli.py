@@ -62,8 +62,8 @@ def _cmd_init(args: argparse.Namespace) -> int:
     import torch
 
     from neurovla_host.policy import build_policy
-    from neurovla_host.spinal import build_model
-    from neurovla_host.teacher import fit_teacher
+    from quantize.spinal import build_model
+    from quantize.teacher import fit_teacher
 
     from .fsutil import atomic_save, check_output_file
 
@@ -96,7 +96,7 @@ def _cmd_init(args: argparse.Namespace) -> int:
 
 
 def _cmd_latents(args: argparse.Namespace) -> int:
-    from neurovla_host.latents import synthetic_latents
+    from quantize.latents import synthetic_latents
 
     config = load_config(args.config)
     if config.network.d_in is None:
@@ -177,9 +177,9 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
-    from neurovla_host.latents import synthetic_latents
     from quantize.artifact import load_artifact
     from quantize.golden import GoldenModel
+    from quantize.latents import synthetic_latents
     from sim.backends import run_rtl
     from spinal_hw.cycle_model import expected_counters, performance
     from spinal_hw.params import HardwareParams
@@ -268,9 +268,9 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
 def _cmd_size(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from neurovla_host.latents import synthetic_latents
     from quantize.artifact import load_artifact
     from quantize.golden import GoldenModel
+    from quantize.latents import synthetic_latents
     from quantize.quantizer import load_latents
     from spinal_hw.config import ArrayConfig
     from spinal_hw.cycle_model import expected_counters

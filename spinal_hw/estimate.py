@@ -507,9 +507,9 @@ def fmax_ecp5(ecp5: dict[str, Any], device_name: str, clock_mhz: float,
 def untrained_artifact(config, seed: int = 0):
     """The artifact ``make rtl`` builds: an upstream-initialised network of ``config``'s
     topology (``seed``), quantised on the config's synthetic calibration latents."""
-    from neurovla_host.spinal import build_model
     from quantize.flow import calibration_latents
     from quantize.quantizer import quantize_model
+    from quantize.spinal import build_model
 
     if not config.network.complete:
         raise EstimateError("section 'network' must give d_in, hidden, blocks, integrator "
@@ -552,11 +552,11 @@ def estimate(hw, families=tuple(FAMILIES), device_name: str | None = "LFE5U-85F"
     cache_dir : path
         Synthesis cache root.
     vectors, seed : int
-        Synthetic latent sequences (``neurovla_host.latents.synthetic_latents``) whose
+        Synthetic latent sequences (``quantize.latents.synthetic_latents``) whose
         golden-model activity the energy figures use.
     """
-    from neurovla_host.latents import synthetic_latents
     from quantize.golden import GoldenModel
+    from quantize.latents import synthetic_latents
 
     from . import energy, resources
     from .cycle_model import expected_counters

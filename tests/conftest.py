@@ -11,9 +11,9 @@ import pytest
 import torch
 from hypothesis import HealthCheck, settings
 
-from neurovla_host.latents import synthetic_latents
-from neurovla_host.spinal import SpinalSNN, build_model
+from quantize.latents import synthetic_latents
 from quantize.quantizer import quantize_model
+from quantize.spinal import SpinalSNN, build_model
 from spinal_hw.config import Config, NetworkConfig, load_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -87,7 +87,7 @@ def compact_config() -> Config:
 @pytest.fixture(scope="session")
 def trained_compact(compact_config):
     """The compact network fitted to the teacher task (trained-like statistics)."""
-    from neurovla_host.teacher import fit_teacher
+    from quantize.teacher import fit_teacher
 
     model = build_model(compact_config.network, 0)
     fit_teacher(model, 300, seed=0)

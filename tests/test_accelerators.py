@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from neurovla_host.accelerators import make_accelerator
-from neurovla_host.latents import synthetic_latents
+from quantize.latents import synthetic_latents
 from spinal_hw.config import ArrayConfig, NetworkConfig
 from spinal_hw.errors import InputError
 

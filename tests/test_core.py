@@ -8,8 +8,8 @@ import pytest
 from amaranth import Module, ResetInserter, Signal
 from amaranth.sim import Simulator
 
-from neurovla_host.latents import synthetic_latents
 from quantize.golden import GoldenModel
+from quantize.latents import synthetic_latents
 from sim.amaranth_backend import run_amaranth
 from spinal_hw.config import DATAFLOWS, ArrayConfig, NetworkConfig
 from spinal_hw.core import SpinalAccelerator

@@ -196,8 +196,8 @@ def compact():
 
 
 def _artifact(spinal, config, out):
-    from neurovla_host.latents import synthetic_latents
     from quantize.flow import quantize_to_directory
+    from quantize.latents import synthetic_latents
 
     net = spinal.net
     cal = synthetic_latents(32, net.timesteps, net.d_in, 0)
@@ -236,7 +236,7 @@ def test_an_artifact_of_another_policy_is_refused(compact, tmp_path):
 def test_an_artifact_of_another_shape_or_window_is_refused(compact, tmp_path):
     import dataclasses
 
-    from neurovla_host.spinal import build_model
+    from quantize.spinal import build_model
     from spinal_hw.errors import ArtifactError
 
     config, policy, _ = compact

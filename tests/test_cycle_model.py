@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from neurovla_host.latents import synthetic_latents
 from quantize.golden import GoldenModel
+from quantize.latents import synthetic_latents
 from sim.amaranth_backend import run_amaranth
 from spinal_hw.config import ArrayConfig, NetworkConfig
 from spinal_hw.cycle_model import (

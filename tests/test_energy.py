@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import yaml
 
-from neurovla_host.latents import synthetic_latents
 from quantize.artifact import save_artifact
 from quantize.golden import GoldenModel
+from quantize.latents import synthetic_latents
 from sim.amaranth_backend import run_amaranth
 from spinal_hw.cli import main
 from spinal_hw.config import ArrayConfig, NetworkConfig

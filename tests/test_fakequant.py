@@ -11,10 +11,8 @@ import pytest
 import torch
 
 from neurovla_host.cosim import calibrate, load_episodes
-from neurovla_host.latents import synthetic_latents
 from neurovla_host.lerobot import PolicyDataset
 from neurovla_host.policy import build_policy, load_policy
-from neurovla_host.spinal import build_model
 from neurovla_host.train import prepare_data, train
 from quantize.fakequant import (
     FakeQuantSpinal,
@@ -24,8 +22,10 @@ from quantize.fakequant import (
     folded_affine,
 )
 from quantize.golden import GoldenModel
+from quantize.latents import synthetic_latents
 from quantize.quantizer import float_layers, quantize_model
 from quantize.report import quantization_report
+from quantize.spinal import build_model
 from spinal_hw.config import NetworkConfig, load_config
 from spinal_hw.errors import ConfigError
 

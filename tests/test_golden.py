@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 import torch
 
-from neurovla_host.latents import synthetic_latents
 from quantize.artifact import Artifact
 from quantize.emulate import EmulatedSpinalSNN
 from quantize.golden import GoldenModel
+from quantize.latents import synthetic_latents
 from spinal_hw.config import NetworkConfig, load_config
 from spinal_hw.errors import InputError
 

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from neurovla_host.policy import build_policy, load_policy, save_policy
-from neurovla_host.spinal import SpinalSNN, load_state_dict_file
+from quantize.spinal import SpinalSNN, load_state_dict_file
 from spinal_hw.config import load_config
 from spinal_hw.errors import CheckpointError
 

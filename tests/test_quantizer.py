@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 import torch
 
-from neurovla_host.latents import synthetic_latents
-from neurovla_host.spinal import build_model
 from quantize.golden import GoldenModel, normalise_latents
+from quantize.latents import synthetic_latents
 from quantize.quantizer import float_layers, float_trace, load_latents, quantize_model
 from quantize.report import quantization_report
+from quantize.spinal import build_model
 from spinal_hw.config import Config, NetworkConfig
 from spinal_hw.errors import InputError, QuantizationError
 
@@ -229,8 +229,8 @@ def test_calibration_latents_of_another_T_are_refused(tmp_path):
 
 
 def test_a_value_the_formats_cannot_hold_names_the_checkpoint_and_key(tmp_path):
-    from neurovla_host.spinal import UPSTREAM_PREFIX
     from quantize.flow import quantize_checkpoint
+    from quantize.spinal import UPSTREAM_PREFIX
 
     model = build_model(SMALL, 0)
     with torch.no_grad():

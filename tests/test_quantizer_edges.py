@@ -15,10 +15,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from neurovla_host.latents import synthetic_latents
-from neurovla_host.spinal import build_model
 from quantize.golden import GoldenModel
+from quantize.latents import synthetic_latents
 from quantize.quantizer import _to_membrane, quantize_model
+from quantize.spinal import build_model
 from spinal_hw.config import Config, NetworkConfig
 from spinal_hw.errors import QuantizationError
 

@@ -13,7 +13,7 @@ import shutil
 import pytest
 
 import sim.verilog_backend as verilog_backend
-from neurovla_host.latents import synthetic_latents
+from quantize.latents import synthetic_latents
 from sim import compiled
 from spinal_hw.generate import TOP
 

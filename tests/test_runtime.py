@@ -13,10 +13,10 @@ import pytest
 import torch
 
 from neurovla_host.accelerators import Accelerator, Inference, make_accelerator
-from neurovla_host.latents import synthetic_latents
 from neurovla_host.policy import build_policy
 from neurovla_host.runtime import AcceleratorQueue, PolicyRuntime
 from quantize.flow import quantize_to_directory
+from quantize.latents import synthetic_latents
 from spinal_hw.config import RuntimeConfig, load_config
 from spinal_hw.errors import InputError, SimulatorError
 

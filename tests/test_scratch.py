@@ -8,9 +8,9 @@ import tempfile
 import numpy as np
 import pytest
 
-from neurovla_host.latents import synthetic_latents
 from quantize.artifact import save_artifact
 from quantize.golden import GoldenModel
+from quantize.latents import synthetic_latents
 from sim import runner
 from sim.backends import rtl_result
 from sim.session import RTLSession

@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from neurovla_host.latents import synthetic_latents
 from quantize.golden import GoldenModel
+from quantize.latents import synthetic_latents
 from sim.session import RTLSession
 from spinal_hw.config import ArrayConfig
 from spinal_hw.cycle_model import expected_counters

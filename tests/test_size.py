@@ -150,8 +150,8 @@ def test_candidates_cover_every_tiling():
 def test_at_golden_activity_the_search_weighs_the_row_parallel_banks(small, capsys):
     """On sparse activity the row-parallel dataflow issues fewer rows; the search compares
     both dataflows and picks what brute force over both picks."""
-    from neurovla_host.latents import synthetic_latents
     from quantize.golden import GoldenModel
+    from quantize.latents import synthetic_latents
 
     d, cfg, artifact = small
     latents = synthetic_latents(8, artifact.config.network.timesteps,

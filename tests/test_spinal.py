@@ -9,7 +9,7 @@ import torch
 from snntorch import surrogate
 from torch import nn
 
-from neurovla_host.spinal import UPSTREAM_PREFIX, SpinalSNN, build_model, load_state_dict_file
+from quantize.spinal import UPSTREAM_PREFIX, SpinalSNN, build_model, load_state_dict_file
 from spinal_hw.config import NetworkConfig
 from spinal_hw.errors import CheckpointError
 
@@ -90,7 +90,7 @@ def test_float_model_equals_snntorch_reference(seed):
 
 def test_surrogate_gradient_equals_snntorch_fast_sigmoid():
     x = torch.linspace(-1, 1, 41, requires_grad=True)
-    from neurovla_host.spinal import spike_fn
+    from quantize.spinal import spike_fn
 
     spike_fn(x).sum().backward()
     ours = x.grad.clone()

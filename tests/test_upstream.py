@@ -6,7 +6,7 @@ modules for the cerebellum and the Q-Former), written independently of the proje
 modules, at reduced widths so that the tests are fast. The spinal network's forward passes
 are snnTorch's: once as upstream's ``MLPResNet.forward`` applies it (every ``Leaky`` once
 to the whole ``[B, K, H]`` current), once stepped token by token (the K tokens as K time
-steps, the semantics of :class:`~neurovla_host.spinal.SpinalSNN`).
+steps, the semantics of :class:`~quantize.spinal.SpinalSNN`).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from neurovla_host.policy import (
     upstream_key,
 )
 from neurovla_host.qformer import LayerwiseQFormer
-from neurovla_host.spinal import SpinalSNN, load_state_dict_file
+from quantize.spinal import SpinalSNN, load_state_dict_file
 from spinal_hw.cli import main
 from spinal_hw.config import NetworkConfig, load_config
 from spinal_hw.errors import CheckpointError

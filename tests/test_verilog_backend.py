@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from neurovla_host.latents import synthetic_latents
 from quantize.golden import GoldenModel
+from quantize.latents import synthetic_latents
 from sim.verilog_backend import run_verilog
 from spinal_hw.config import ArrayConfig, NetworkConfig
 from spinal_hw.cycle_model import expected_counters
@@ -110,8 +110,8 @@ def test_waveforms_on_request(simulator, tmp_path):
 
 def test_compact_config_1000_vectors_on_verilator(tmp_path):
     """The committed design point (`make rtl`'s network) on 1000 random vectors."""
-    from neurovla_host.spinal import build_model
     from quantize.quantizer import quantize_model
+    from quantize.spinal import build_model
     from spinal_hw.config import load_config
 
     from .conftest import CONFIGS
