@@ -236,7 +236,8 @@ def _image_tensor(image: np.ndarray) -> torch.Tensor:
     x = np.asarray(image)
     if x.ndim == 3 and x.shape[-1] == 3 and x.dtype == np.uint8:
         x = x.transpose(2, 0, 1).astype(np.float32) / 255.0
-    if x.ndim != 3 or x.shape[0] != 3:
+    # A uint8 image left channels-first would reach the cortex as 0..255, not 0..1.
+    if x.ndim != 3 or x.shape[0] != 3 or x.dtype == np.uint8:
         raise InputError(f"image must be [3, H, W] float or [H, W, 3] uint8, not "
                          f"{list(x.shape)} {x.dtype}")
     return torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))[None]

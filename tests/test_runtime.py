@@ -5,8 +5,11 @@ bit-exact, and the step API works without any recording."""
 from __future__ import annotations
 
 import copy
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -200,3 +203,109 @@ def test_queue_is_bounded_in_order_and_passes_errors_on():
     assert float(futures[3].result().actions[0, 0, 0]) == 3
     q.close()
     assert accel.order == [0, 1, 2, 3]
+
+
+def _one_step(policy, artifact, state, image, *, reset="x", write_back=None):
+    with make_accelerator("golden", artifact) as accel:
+        rt = PolicyRuntime(policy, accel, RuntimeConfig(), write_back=write_back)
+        if reset is not None:
+            rt.reset(reset)
+        try:
+            return rt.step(state, image)
+        finally:
+            rt.close()
+
+
+@pytest.mark.parametrize(("image", "shown"), [
+    (np.zeros((48, 64), np.uint8), "[48, 64] uint8"),
+    (np.zeros((3, 48), np.float32), "[3, 48] float32"),
+    (np.zeros((1, 3, 48, 64), np.float32), "[1, 3, 48, 64] float32"),
+    (np.zeros((3, 48, 64), np.uint8), "[3, 48, 64] uint8"),
+    (np.zeros((48, 64, 4), np.uint8), "[48, 64, 4] uint8"),
+])
+def test_images_other_than_chw_float_or_hwc_uint8_are_refused_by_shape(setup, image, shown):
+    config, policy, artifact = setup
+    with pytest.raises(InputError) as err:
+        _one_step(policy, artifact, np.zeros(config.policy.state_dim), image)
+    assert str(err.value) == f"image must be [3, H, W] float or [H, W, 3] uint8, not {shown}"
+
+
+def test_uint8_and_float64_images_give_the_float32_image_actions(setup):
+    config, policy, artifact = setup
+    state = np.linspace(-1, 1, config.policy.state_dim).astype(np.float32)
+    hwc = _image(5)
+    chw = hwc.transpose(2, 0, 1).astype(np.float32) / np.float32(255)
+    expected = _one_step(policy, artifact, state, chw).actions
+    for image in (hwc, chw.astype(np.float64)):
+        np.testing.assert_array_equal(_one_step(policy, artifact, state, image).actions,
+                                      expected)
+
+
+def test_float64_list_and_row_states_give_the_flat_float32_state_actions(setup):
+    config, policy, artifact = setup
+    state = np.linspace(-1, 1, config.policy.state_dim).astype(np.float32)
+    expected = _one_step(policy, artifact, state, _image(1)).actions
+    for given in (state.astype(np.float64), state.tolist(), state[None, :]):
+        np.testing.assert_array_equal(_one_step(policy, artifact, given, _image(1)).actions,
+                                      expected)
+
+
+def test_the_given_write_back_runs_between_the_refinement_passes(setup):
+    config, policy, artifact = setup
+    calls = []
+
+    def frozen(history, actions):
+        calls.append(actions.shape)
+        return history
+
+    state = np.linspace(-1, 1, config.policy.state_dim).astype(np.float32)
+    step = _one_step(policy, artifact, state, _image(2), write_back=frozen)
+    assert len(calls) == config.policy.passes - 1
+    # A write-back that keeps the history makes every pass see the same input as the first.
+    np.testing.assert_array_equal(step.latents[0], step.latents[-1])
+
+
+def test_a_runtime_never_reset_runs_with_the_empty_instruction(setup):
+    config, policy, artifact = setup
+    state = np.zeros(config.policy.state_dim, np.float32)
+    fresh = _one_step(policy, artifact, state, _image(3), reset=None)
+    np.testing.assert_array_equal(
+        fresh.actions, _one_step(policy, artifact, state, _image(3), reset="").actions)
+    assert not np.array_equal(
+        fresh.actions, _one_step(policy, artifact, state, _image(3), reset="XXXX").actions)
+
+
+class _Sleepy(Accelerator):
+    """Serves every request after 20 ms, with no artifact behind it."""
+
+    name = "sleepy"
+
+    def __init__(self):
+        pass
+
+    def infer(self, latents):
+        time.sleep(0.02)
+        return Inference(latents, latents.astype(np.int64), np.zeros((1, 1, 1)))
+
+
+def test_queue_busy_time_is_the_accelerators_serving_time_only():
+    q = AcceleratorQueue(_Sleepy(), depth=2)
+    assert q.busy_s == 0.0
+    start = time.perf_counter()
+    for k in range(3):
+        q.submit(np.full((1, 1, 1), k)).result()
+    elapsed = time.perf_counter() - start
+    q.close()
+    assert 3 * 0.02 <= q.busy_s <= elapsed
+
+
+def test_an_unclosed_queue_does_not_keep_the_interpreter_alive():
+    # The worker blocks on an empty queue for ever: only a daemon thread lets Python exit.
+    code = ("import numpy as np\n"
+            "from tests.test_runtime import _Sleepy\n"
+            "from neurovla_host.runtime import AcceleratorQueue\n"
+            "q = AcceleratorQueue(_Sleepy(), depth=1)\n"
+            "q.submit(np.zeros((1, 1, 1))).result()\n")
+    done = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).parents[1],
+                          timeout=120, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
