@@ -43,6 +43,8 @@ import numpy as np
 from spinal_hw.config import read_yaml
 from spinal_hw.errors import ConfigError, DatasetError, InputError, one_line
 
+from .rotations import quat_wxyz_to_axis_angle
+
 __all__ = [
     "MAPPINGS_DIR",
     "ChannelSpec",
@@ -54,7 +56,6 @@ __all__ = [
     "check_dataset_dims",
     "load_mapping",
     "match_mapping",
-    "quat_wxyz_to_axis_angle",
 ]
 
 MAPPINGS_DIR = Path(__file__).resolve().parents[1] / "configs" / "mappings"
@@ -546,23 +547,6 @@ def match_mapping(dataset: LeRobotDataset, directory: str | Path | None = None
                            f"{', '.join(Path(m.source).name for m in fits)}); give one "
                            f"explicitly")
     return fits[0]
-
-
-def quat_wxyz_to_axis_angle(q: np.ndarray) -> np.ndarray:
-    """``[..., 4]`` (w, x, y, z) quaternions -> ``[..., 3]`` axis * angle, angle in [0, pi].
-
-    The sign is fixed to ``w >= 0`` so that ``q`` and ``-q`` give the same vector; near an
-    angle of pi the axis can still flip between frames (inherent to axis-angle).
-    """
-    q = np.asarray(q, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    q = np.where(q[..., :1] < 0, -q, q)
-    w, xyz = np.clip(q[..., 0], -1.0, 1.0), q[..., 1:]
-    s = np.sqrt(np.maximum(1.0 - w * w, 0.0))
-    angle = 2.0 * np.arccos(w)
-    # small angles: angle / sin(angle / 2) -> 2 (avoids 0 / 0 at the identity)
-    factor = np.where(s > 1e-8, angle / np.maximum(s, 1e-12), 2.0)
-    return xyz * factor[..., None]
 
 
 @dataclass

@@ -51,14 +51,8 @@ import numpy as np
 from spinal_hw.errors import InputError
 from spinal_hw.fsutil import atomic_directory, check_output_dir
 
-from .robot_sim import (
-    CONTROL_HZ,
-    ArmSim,
-    ScriptedExpert,
-    matrix_to_axis_angle,
-    matrix_to_quat_wxyz,
-    sample_scene,
-)
+from .robot_sim import CONTROL_HZ, ArmSim, ScriptedExpert, sample_scene
+from .rotations import matrix_to_axis_angle, matrix_to_quat_wxyz
 
 __all__ = [
     "CAMERA",

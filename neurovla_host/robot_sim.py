@@ -39,6 +39,14 @@ import numpy as np
 
 from spinal_hw.errors import SimulatorError
 
+from .rotations import (
+    axis_angle_to_matrix,
+    matrix_to_axis_angle,
+    matrix_to_quat_wxyz,
+    quat_wxyz_about_z,
+    rot_z,
+)
+
 __all__ = [
     "CONTROL_HZ",
     "MJCF",
@@ -48,9 +56,6 @@ __all__ = [
     "Observation",
     "Scene",
     "ScriptedExpert",
-    "axis_angle_to_matrix",
-    "matrix_to_axis_angle",
-    "matrix_to_quat_wxyz",
     "sample_scene",
 ]
 
@@ -183,56 +188,6 @@ MJCF = """
   </sensor>
 </mujoco>
 """
-
-
-# ----------------------------------------------------------------------------------------
-# rotations (numpy, so that the recorder's numbers do not depend on MuJoCo's helpers)
-
-
-def matrix_to_quat_wxyz(r: np.ndarray) -> np.ndarray:
-    """A rotation matrix ``[3, 3]`` -> unit quaternion (w, x, y, z) with ``w >= 0``."""
-    r = np.asarray(r, dtype=np.float64)
-    t = np.trace(r)
-    if t > 0.0:
-        s = 2.0 * math.sqrt(t + 1.0)
-        q = np.array([0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s,
-                      (r[1, 0] - r[0, 1]) / s])
-    else:
-        i = int(np.argmax(np.diag(r)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(max(1.0 + r[i, i] - r[j, j] - r[k, k], 1e-300))
-        q = np.empty(4)
-        q[0] = (r[k, j] - r[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (r[j, i] + r[i, j]) / s
-        q[1 + k] = (r[k, i] + r[i, k]) / s
-    q /= np.linalg.norm(q)
-    return -q if q[0] < 0 else q
-
-
-def matrix_to_axis_angle(r: np.ndarray) -> np.ndarray:
-    """A rotation matrix -> axis * angle ``[3]``, angle in [0, pi]."""
-    q = matrix_to_quat_wxyz(r)
-    s = float(np.linalg.norm(q[1:]))
-    if s < 1e-12:
-        return np.zeros(3)
-    return q[1:] / s * (2.0 * math.atan2(s, q[0]))
-
-
-def axis_angle_to_matrix(v: np.ndarray) -> np.ndarray:
-    """Axis * angle ``[3]`` -> rotation matrix (Rodrigues)."""
-    v = np.asarray(v, dtype=np.float64)
-    angle = float(np.linalg.norm(v))
-    if angle < 1e-12:
-        return np.eye(3)
-    k = v / angle
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
-
-
-def _rot_z(angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 #: TCP orientation at home: approach axis (TCP x) down, fingers closing along world x, so
@@ -439,8 +394,7 @@ class ArmSim:
         d.qpos[self._fing_q] = FINGER_OPEN
         c = self._cube_q
         d.qpos[c:c + 3] = (scene.cube_xy[0], scene.cube_xy[1], TABLE_Z + CUBE_HALF)
-        half = 0.5 * scene.cube_yaw
-        d.qpos[c + 3:c + 7] = (math.cos(half), 0.0, 0.0, math.sin(half))
+        d.qpos[c + 3:c + 7] = quat_wxyz_about_z(scene.cube_yaw)
         m.body_pos[m.body("pad").id][:2] = scene.pad_xy
         m.geom_rgba[self._cube_geom] = COLOURS[scene.cube_colour]
         m.geom_rgba[m.geom("pad").id] = COLOURS[scene.pad_colour]
@@ -452,8 +406,7 @@ class ArmSim:
         dx = scene.pad_xy[0] - scene.cube_xy[0]
         dy = scene.pad_xy[1] - scene.cube_xy[1]
         yaw = math.atan2(dy, dx)
-        m.body_quat[self._obstacle_body] = (math.cos(0.5 * yaw), 0.0, 0.0,
-                                            math.sin(0.5 * yaw))
+        m.body_quat[self._obstacle_body] = quat_wxyz_about_z(yaw)
         self.q_cmd = self.home_q.copy()
         d.ctrl[:7] = self.q_cmd
         d.ctrl[7:9] = FINGER_OPEN
@@ -632,7 +585,7 @@ class ScriptedExpert:
         return dist - step
 
     def _turn(self, yaw: float) -> float:
-        target = _rot_z(yaw) @ self._base_rotation
+        target = rot_z(yaw) @ self._base_rotation
         err = matrix_to_axis_angle(target @ self.rotation.T)
         angle = float(np.linalg.norm(err))
         step = min(angle, self.params.angular_speed * self.dt)

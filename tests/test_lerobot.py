@@ -16,7 +16,6 @@ from neurovla_host.lerobot import (
     PolicyDataset,
     load_mapping,
     match_mapping,
-    quat_wxyz_to_axis_angle,
 )
 from spinal_hw.errors import ConfigError, DatasetError
 
@@ -160,13 +159,6 @@ def test_state_vector_holds_the_named_columns(policy):
         k = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]]) / angle
         rodrigues = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
         np.testing.assert_allclose(rodrigues, from_q, atol=1e-5)
-
-
-def test_quaternion_to_axis_angle_on_known_rotations():
-    half = np.sqrt(0.5)
-    q = np.array([[1, 0, 0, 0], [half, 0, 0, half], [-half, 0, 0, -half], [0, 1, 0, 0]])
-    expected = [[0, 0, 0], [0, 0, np.pi / 2], [0, 0, np.pi / 2], [np.pi, 0, 0]]
-    np.testing.assert_allclose(quat_wxyz_to_axis_angle(q), expected, atol=1e-7)
 
 
 def test_actions_are_q99_normalised_from_stats_with_the_gripper_raw(policy):

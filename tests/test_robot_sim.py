@@ -1,33 +1,17 @@
-"""The simulated arm: rotation helpers, the wrist wrench's frame and sign, IK, the expert."""
+"""The simulated arm: the wrist wrench's frame and sign, IK, the expert."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from neurovla_host.lerobot import quat_wxyz_to_axis_angle
 from neurovla_host.robot_sim import (
     HOME_TCP_POSITION,
     HOME_TCP_ROTATION,
     ArmSim,
     Scene,
     ScriptedExpert,
-    axis_angle_to_matrix,
-    matrix_to_axis_angle,
-    matrix_to_quat_wxyz,
 )
-
-
-def test_rotation_helpers_round_trip():
-    rng = np.random.default_rng(0)
-    for _ in range(50):
-        v = rng.normal(size=3)
-        v *= rng.uniform(0.0, np.pi - 1e-3) / np.linalg.norm(v)
-        r = axis_angle_to_matrix(v)
-        np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
-        np.testing.assert_allclose(matrix_to_axis_angle(r), v, atol=1e-9)
-        q = matrix_to_quat_wxyz(r)
-        assert q[0] >= 0
-        np.testing.assert_allclose(quat_wxyz_to_axis_angle(q), v, atol=1e-9)
+from neurovla_host.rotations import matrix_to_axis_angle
 
 
 def test_home_pose_is_reached_and_far_from_the_axis_angle_wrap():
