@@ -12,6 +12,7 @@ from collections import deque
 import numpy as np
 from amaranth.sim import Simulator
 
+from spinal_hw import memimage
 from spinal_hw.core import SpinalAccelerator
 from spinal_hw.errors import SimulatorError
 from spinal_hw.params import HardwareParams
@@ -26,7 +27,7 @@ def external_memory(dut: SpinalAccelerator):
     (``sim/harness.py``): every request accepted, its first beat ``external_latency``
     cycles later, ``beats_per_row`` beats back to back, requests served in order."""
     hw = dut.hw
-    beats = dut.weight_beats()
+    beats = memimage.weight_beats(hw)
     B, L = hw.beats_per_row, hw.array.external_latency
 
     async def serve(ctx):

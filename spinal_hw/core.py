@@ -34,22 +34,14 @@ from amaranth.lib.fifo import SyncFIFO
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
+from . import memimage
 from .gain import GainUnit
 from .neuron import NeuronUnit, saturate
 from .params import HardwareParams
 from .pe_array import PEArray
 from .spike_detect import SpikeDetector
 
-__all__ = ["SpinalAccelerator", "pack"]
-
-
-def pack(values, bits: int) -> int:
-    """Little-endian concatenation of two's-complement ``bits``-wide words."""
-    mask = (1 << bits) - 1
-    word = 0
-    for k, v in enumerate(values):
-        word |= (int(v) & mask) << (k * bits)
-    return word
+__all__ = ["SpinalAccelerator"]
 
 
 class SpinalAccelerator(wiring.Component):
@@ -99,50 +91,6 @@ class SpinalAccelerator(wiring.Component):
                 "wrsp": In(stream.Signature(unsigned(hw.array.external_bus_bits)))}
                if hw.external_weights else {}),
         })
-
-    # -- memory images --------------------------------------------------------------------
-    def weight_beats(self) -> list[int]:
-        """The external memory image: each weight row as ``beats_per_row`` bus words, low
-        bits first (row ``r`` beat ``k`` at ``r * beats_per_row + k``)."""
-        hw = self.hw
-        bus, mask = hw.array.external_bus_bits, (1 << hw.array.external_bus_bits) - 1
-        return [(row >> (k * bus)) & mask for row in self.weight_rows()
-                for k in range(hw.beats_per_row)]
-
-    def weight_rows(self) -> list[int]:
-        hw, c_n, wb = self.hw, self.hw.array.columns, self.hw.num.weight_bits
-        rows = []
-        for layer in hw.layers:
-            w = layer.q.weight
-            for tile in range(layer.tiles):
-                lo = tile * c_n
-                block = w[lo:lo + c_n]
-                for j in range(layer.n_in):
-                    rows.append(pack(list(block[:, j]) + [0] * (c_n - len(block)), wb))
-        return rows
-
-    def const_rows(self, field: str, bits: int) -> list[int]:
-        hw, c_n = self.hw, self.hw.array.columns
-        rows = []
-        for layer in hw.layers:
-            values = getattr(layer.q, field)
-            if values.size == 0:
-                values = [0] * layer.n_out
-            for tile in range(layer.tiles):
-                chunk = list(values[tile * c_n:(tile + 1) * c_n])
-                rows.append(pack(chunk + [0] * (c_n - len(chunk)), bits))
-        return rows
-
-    def const_fields(self) -> dict[str, int]:
-        """Per-neuron constant memories and the width of one lane of each."""
-        num = self.hw.num
-        return {"bias": num.membrane_bits, "beta": num.beta_frac_bits + 1,
-                "threshold": num.membrane_bits, "rowsum": self.hw.acc_bits,
-                "out_bias": num.membrane_bits}
-
-    def gain_rows(self) -> list[int]:
-        rows = [int(g) for layer in self.hw.layers for g in layer.q.gain_table]
-        return rows or [0]
 
     # -- hardware -------------------------------------------------------------------------
     def _external_feed(self, m, count, n_act, acc_active, k_first, par, tile_wrow, list_r, in_r,
@@ -247,7 +195,7 @@ class SpinalAccelerator(wiring.Component):
         k_tiles = Signal(range(max(lay.tiles for lay in layers) + 1))
         k_wbase = Signal(range(hw.weight_rows + 1))
         k_cbase = Signal(range(hw.const_rows + 1))
-        k_gbase = Signal(range(max(1, len(self.gain_rows())) + 1))
+        k_gbase = Signal(range(max(1, len(memimage.gain_rows(hw))) + 1))
         k_last_cols = Signal(range(C + 1))
         k_norm, k_lif, k_counts, k_res_add, k_first = (Signal(name=n) for n in (
             "k_norm", "k_lif", "k_counts", "k_res_add", "k_first"))
@@ -297,16 +245,16 @@ class SpinalAccelerator(wiring.Component):
             w_r = []
         else:
             m.submodules.weights = wmem = Memory(shape=unsigned(C * wb), depth=hw.weight_rows,
-                                                 init=self.weight_rows())
+                                                 init=memimage.weight_rows(hw))
             w_r = [wmem.read_port() for _ in range(lanes_n)]
-        const_fields = self.const_fields()
+        const_fields = memimage.const_fields(hw)
         const_r = {}
         for name, bits in const_fields.items():
             mem = Memory(shape=unsigned(C * bits), depth=hw.const_rows,
-                         init=self.const_rows(name, bits))
+                         init=memimage.const_rows(hw, name, bits))
             m.submodules[f"c_{name}"] = mem
             const_r[name] = mem.read_port()
-        gain_rows = self.gain_rows()
+        gain_rows = memimage.gain_rows(hw)
         m.submodules.gains = gmem = Memory(shape=unsigned(gb), depth=len(gain_rows),
                                            init=gain_rows)
         g_r = gmem.read_port()

@@ -18,6 +18,7 @@ from amaranth.lib import wiring
 
 from quantize.artifact import Artifact
 
+from . import memimage
 from .config import ArrayConfig
 from .core import SpinalAccelerator
 from .fsutil import atomic_directory
@@ -85,8 +86,8 @@ def describe(hw: HardwareParams, top: SpinalAccelerator) -> dict[str, Any]:
             **{f"c_{name}": {"depth": hw.const_rows, "width": c * bits,
                              "file": f"mem/c_{name}.hex",
                              "layout": "row = const_base + tile; lane c = neuron"}
-               for name, bits in top.const_fields().items()},
-            "gains": {"depth": len(top.gain_rows()), "width": num.gain_bits,
+               for name, bits in memimage.const_fields(hw).items()},
+            "gains": {"depth": len(memimage.gain_rows(hw)), "width": num.gain_bits,
                       "file": "mem/gains.hex", "layout": "gain_base + spike count"},
         },
         "weight_bits_total": hw.weight_bits_total,
@@ -148,14 +149,14 @@ def generate(artifact: Artifact, out: str | Path, array: ArrayConfig | None = No
         (root / "mem").mkdir()
         if hw.external_weights:
             (root / "mem" / "weights_ext.hex").write_text(
-                _hex(top.weight_beats(), hw.array.external_bus_bits))
+                _hex(memimage.weight_beats(hw), hw.array.external_bus_bits))
         else:
             (root / "mem" / "weights.hex").write_text(
-                _hex(top.weight_rows(), hw.array.columns * hw.num.weight_bits))
-        for name, bits in top.const_fields().items():
+                _hex(memimage.weight_rows(hw), hw.array.columns * hw.num.weight_bits))
+        for name, bits in memimage.const_fields(hw).items():
             (root / "mem" / f"c_{name}.hex").write_text(
-                _hex(top.const_rows(name, bits), hw.array.columns * bits))
-        (root / "mem" / "gains.hex").write_text(_hex(top.gain_rows(), hw.num.gain_bits))
+                _hex(memimage.const_rows(hw, name, bits), hw.array.columns * bits))
+        (root / "mem" / "gains.hex").write_text(_hex(memimage.gain_rows(hw), hw.num.gain_bits))
         (root / f"{TOP}.json").write_text(json.dumps(info, indent=2) + "\n")
 
     atomic_directory(Path(out), fill, owned=is_rtl_dir, force=force,

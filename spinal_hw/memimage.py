@@ -1,0 +1,94 @@
+"""Memory images of one design: the artifact's weights, per-neuron constants and gain tables
+packed into the rows (and external-port beats) the accelerator reads.
+
+Pure Python (no Amaranth): the top (:mod:`spinal_hw.core`) initialises its memories from
+these, the generator writes them as ``mem/*.hex``, and the simulator harnesses serve the
+external weight port from :func:`weight_beats`. The layout is the memory map of
+``spinal_accel.json`` (:func:`spinal_hw.generate.describe`):
+
+- weights: row ``weight_base + tile * n_in + j`` holds, in lane ``c``, the weight from input
+  ``j`` to neuron ``tile * columns + c`` (lanes past the layer's last neuron are zero);
+- constants: row ``const_base + tile`` holds, in lane ``c``, neuron ``tile * columns + c``'s
+  value of one field (:func:`const_fields`);
+- gains: ``gain_base + spike count`` of each LayerNorm layer on binary spikes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+from .params import HardwareParams
+
+__all__ = ["const_fields", "const_rows", "gain_rows", "pack", "unpack", "weight_beats",
+           "weight_rows"]
+
+
+def pack(values: Iterable[int], bits: int) -> int:
+    """Little-endian concatenation of two's-complement ``bits``-wide words (lane 0 in the
+    low bits)."""
+    mask = (1 << bits) - 1
+    word = 0
+    for k, v in enumerate(values):
+        word |= (int(v) & mask) << (k * bits)
+    return word
+
+
+def unpack(word: int, bits: int, count: int, *, signed: bool = True) -> list[int]:
+    """The ``count`` lanes of ``word`` (the inverse of :func:`pack`), as signed
+    two's-complement values unless ``signed`` is false."""
+    mask, top = (1 << bits) - 1, 1 << (bits - 1)
+    lanes = [(word >> (k * bits)) & mask for k in range(count)]
+    return [v - (1 << bits) if signed and v & top else v for v in lanes]
+
+
+def weight_rows(hw: HardwareParams) -> list[int]:
+    """The on-chip weight memory: one row of ``columns`` weights per layer, tile and input."""
+    c_n, wb = hw.array.columns, hw.num.weight_bits
+    rows = []
+    for layer in hw.layers:
+        w = layer.q.weight
+        for tile in range(layer.tiles):
+            lo = tile * c_n
+            block = w[lo:lo + c_n]
+            for j in range(layer.n_in):
+                rows.append(pack(list(block[:, j]) + [0] * (c_n - len(block)), wb))
+    return rows
+
+
+def weight_beats(hw: HardwareParams) -> list[int]:
+    """The external memory image: each weight row as ``beats_per_row`` bus words, low bits
+    first (row ``r`` beat ``k`` at ``r * beats_per_row + k``)."""
+    bus = hw.array.external_bus_bits
+    mask = (1 << bus) - 1
+    return [(row >> (k * bus)) & mask for row in weight_rows(hw)
+            for k in range(hw.beats_per_row)]
+
+
+def const_fields(hw: HardwareParams) -> dict[str, int]:
+    """Per-neuron constant memories and the width of one lane of each."""
+    num = hw.num
+    return {"bias": num.membrane_bits, "beta": num.beta_frac_bits + 1,
+            "threshold": num.membrane_bits, "rowsum": hw.acc_bits,
+            "out_bias": num.membrane_bits}
+
+
+def const_rows(hw: HardwareParams, field: str, bits: int) -> list[int]:
+    """The constant memory of ``field`` (a key of :func:`const_fields`, ``bits`` its lane
+    width): one row per layer and tile; a layer without the field holds zeros."""
+    c_n = hw.array.columns
+    rows = []
+    for layer in hw.layers:
+        values = getattr(layer.q, field)
+        if values.size == 0:
+            values = [0] * layer.n_out
+        for tile in range(layer.tiles):
+            chunk = list(values[tile * c_n:(tile + 1) * c_n])
+            rows.append(pack(chunk + [0] * (c_n - len(chunk)), bits))
+    return rows
+
+
+def gain_rows(hw: HardwareParams) -> list[int]:
+    """The gain table memory: every layer's table, in layer order; one zero row when no
+    layer has one (a memory needs a row)."""
+    rows = [int(g) for layer in hw.layers for g in layer.q.gain_table]
+    return rows or [0]

@@ -1,0 +1,96 @@
+"""Memory images: packing round trips against the artifact's own arrays, the external
+port's beats against the rows they split, and no Amaranth below the images."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from spinal_hw import memimage
+from spinal_hw.config import ArrayConfig, NetworkConfig
+from spinal_hw.params import HardwareParams
+
+from .conftest import quantised
+
+
+@pytest.fixture(scope="module")
+def hw():
+    # Residual LayerNorm layers on counts and on spikes: gain tables and rowsums both used;
+    # 7 neurons over 3 columns leave a partial last tile.
+    net = NetworkConfig(d_in=5, hidden=7, blocks=1, integrator=4, d_out=2, timesteps=2,
+                        residual=True, layer_norm=True)
+    _, artifact = quantised(net, 11)
+    return HardwareParams.from_artifact(artifact, ArrayConfig(columns=3, external_bus_bits=5))
+
+
+@pytest.mark.parametrize("bits", [1, 3, 8, 24])
+def test_pack_and_unpack_are_inverse(bits):
+    rng = np.random.default_rng(bits)
+    lo, hi = -(1 << (bits - 1)), 1 << (bits - 1)
+    values = [int(v) for v in rng.integers(lo, hi, 9)]
+    word = memimage.pack(values, bits)
+    assert 0 <= word < 1 << (9 * bits)
+    assert memimage.unpack(word, bits, 9) == values
+    assert memimage.unpack(memimage.pack([hi - 1, 0], bits), bits, 2, signed=False) == [hi - 1, 0]
+    assert memimage.pack([-1], bits) == (1 << bits) - 1
+
+
+def test_weight_rows_hold_every_weight_at_its_mapped_row_and_lane(hw):
+    rows = memimage.weight_rows(hw)
+    c, wb = hw.array.columns, hw.num.weight_bits
+    assert len(rows) == hw.weight_rows
+    for layer in hw.layers:
+        w = layer.q.weight
+        for tile in range(layer.tiles):
+            for j in range(layer.n_in):
+                lanes = memimage.unpack(rows[layer.weight_base + tile * layer.n_in + j], wb, c)
+                neurons = range(tile * c, min((tile + 1) * c, layer.n_out))
+                assert lanes[:len(neurons)] == [int(w[n, j]) for n in neurons]
+                assert not any(lanes[len(neurons):])
+
+
+def test_weight_beats_reassemble_the_rows_low_bits_first(hw):
+    beats = memimage.weight_beats(hw)
+    B, bus = hw.beats_per_row, hw.array.external_bus_bits
+    assert B > 1 and len(beats) == hw.weight_rows * B
+    assert all(0 <= b < 1 << bus for b in beats)
+    rows = [sum(beats[r * B + k] << (k * bus) for k in range(B)) for r in range(hw.weight_rows)]
+    assert rows == memimage.weight_rows(hw)
+
+
+def test_const_rows_hold_each_field_per_tile(hw):
+    fields = memimage.const_fields(hw)
+    assert fields["rowsum"] == hw.acc_bits and fields["beta"] == hw.num.beta_frac_bits + 1
+    c = hw.array.columns
+    for name, bits in fields.items():
+        rows = memimage.const_rows(hw, name, bits)
+        assert len(rows) == hw.const_rows
+        for layer in hw.layers:
+            values = getattr(layer.q, name)
+            values = values if values.size else np.zeros(layer.n_out, dtype=np.int64)
+            got = [v for tile in range(layer.tiles)
+                   for v in memimage.unpack(rows[layer.const_base + tile], bits, c,
+                                            signed=name != "beta")]
+            assert got[:layer.n_out] == [int(v) for v in values], (name, layer.index)
+            assert not any(got[layer.n_out:])
+
+
+def test_gain_rows_follow_the_layers_gain_bases(hw):
+    rows = memimage.gain_rows(hw)
+    tabled = [layer for layer in hw.layers if layer.q.gain_table.size]
+    assert tabled
+    for layer in tabled:
+        table = layer.q.gain_table
+        assert rows[layer.gain_base:layer.gain_base + table.size] == [int(g) for g in table]
+    assert len(rows) == sum(layer.q.gain_table.size for layer in hw.layers)
+
+
+def test_images_import_no_amaranth():
+    code = ("import sys, spinal_hw.memimage; "
+            "print(any(m.startswith('amaranth') for m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "False"
