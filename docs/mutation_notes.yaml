@@ -713,3 +713,135 @@
   minus: gbase += q.gain_table.size
   plus: gbase = q.gain_table.size
   disposition: killed by tests/test_params.py::test_each_layers_memories_start_after_the_previous_layers
+
+# -- neurovla_host/runtime.py ------------------------------------------------------------
+- module: neurovla_host/runtime.py
+  function: _image_tensor
+  minus: 'if x.ndim == 3 and x.shape[-1] == 3 and x.dtype == np.uint8:'
+  plus: 'if x.ndim == 3 and x.shape[-1] == 3 or x.dtype == np.uint8:'
+  disposition: 'killed by tests/test_runtime.py::test_images_other_than_chw_float_or_hwc_uint8_are_refused_by_shape'
+- module: neurovla_host/runtime.py
+  function: _image_tensor
+  minus: 'x = x.transpose(2, 0, 1).astype(np.float32) / 255.0'
+  plus: 'x = x.transpose(2, 0, 1).astype(None) / 255.0'
+  disposition: 'equivalent (uint8 / 255 in float64 rounds to the same float32 as in float32: a quotient by 255 has a period-8 binary expansion, never a float32 rounding tie, and the return casts to float32)'
+- module: neurovla_host/runtime.py
+  function: _image_tensor
+  minus: 'if x.ndim != 3 or x.shape[0] != 3:'
+  plus: 'if x.ndim != 3 and x.shape[0] != 3:'
+  disposition: 'killed by tests/test_runtime.py::test_images_other_than_chw_float_or_hwc_uint8_are_refused_by_shape'
+- module: neurovla_host/runtime.py
+  function: _image_tensor
+  minus: 'raise InputError(f"image must be [3, H, W] float or [H, W, 3] uint8, not "'
+  plus: 'raise InputError(None)'
+  disposition: 'killed by tests/test_runtime.py::test_images_other_than_chw_float_or_hwc_uint8_are_refused_by_shape'
+- module: neurovla_host/runtime.py
+  function: _image_tensor
+  minus: 'f"{list(x.shape)} {x.dtype}")'
+  plus: 'f"{list(None)} {x.dtype}")'
+  disposition: 'killed by tests/test_runtime.py::test_images_other_than_chw_float_or_hwc_uint8_are_refused_by_shape'
+- module: neurovla_host/runtime.py
+  function: _image_tensor
+  minus: 'return torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))[None]'
+  plus: 'return torch.from_numpy(np.ascontiguousarray(x, dtype=None))[None]'
+  disposition: 'equivalent (both cortex backbones cast images to float32 first; tests/test_runtime.py::test_uint8_and_float64_images_give_the_float32_image_actions pins the result)'
+- module: neurovla_host/runtime.py
+  function: _image_tensor
+  minus: 'return torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))[None]'
+  plus: 'return torch.from_numpy(np.ascontiguousarray(x, ))[None]'
+  disposition: 'equivalent (both cortex backbones cast images to float32 first; tests/test_runtime.py::test_uint8_and_float64_images_give_the_float32_image_actions pins the result)'
+- module: neurovla_host/runtime.py
+  function: AcceleratorQueue.__init__
+  minus: 'self.busy_s = 0.0'
+  plus: 'self.busy_s = 1.0'
+  disposition: 'killed by tests/test_runtime.py::test_queue_busy_time_is_the_accelerators_serving_time_only'
+- module: neurovla_host/runtime.py
+  function: AcceleratorQueue.__init__
+  minus: 'self._thread = threading.Thread(target=self._serve, name="accelerator", daemon=True)'
+  plus: 'self._thread = threading.Thread(target=self._serve, name=None, daemon=True)'
+  disposition: 'cosmetic (the worker thread''s name shows only in debuggers and thread dumps)'
+- module: neurovla_host/runtime.py
+  function: AcceleratorQueue.__init__
+  minus: 'self._thread = threading.Thread(target=self._serve, name="accelerator", daemon=True)'
+  plus: 'self._thread = threading.Thread(target=self._serve, name="accelerator", daemon=None)'
+  disposition: 'killed by tests/test_runtime.py::test_an_unclosed_queue_does_not_keep_the_interpreter_alive'
+- module: neurovla_host/runtime.py
+  function: AcceleratorQueue.__init__
+  minus: 'self._thread = threading.Thread(target=self._serve, name="accelerator", daemon=True)'
+  plus: 'self._thread = threading.Thread(target=self._serve, daemon=True)'
+  disposition: 'cosmetic (the worker thread''s name shows only in debuggers and thread dumps)'
+- module: neurovla_host/runtime.py
+  function: AcceleratorQueue.__init__
+  minus: 'self._thread = threading.Thread(target=self._serve, name="accelerator", daemon=True)'
+  plus: 'self._thread = threading.Thread(target=self._serve, name="accelerator", )'
+  disposition: 'killed by tests/test_runtime.py::test_an_unclosed_queue_does_not_keep_the_interpreter_alive'
+- module: neurovla_host/runtime.py
+  function: AcceleratorQueue.__init__
+  minus: 'self._thread = threading.Thread(target=self._serve, name="accelerator", daemon=True)'
+  plus: 'self._thread = threading.Thread(target=self._serve, name="XXacceleratorXX", daemon=True)'
+  disposition: 'cosmetic (the worker thread''s name shows only in debuggers and thread dumps)'
+- module: neurovla_host/runtime.py
+  function: AcceleratorQueue.__init__
+  minus: 'self._thread = threading.Thread(target=self._serve, name="accelerator", daemon=True)'
+  plus: 'self._thread = threading.Thread(target=self._serve, name="ACCELERATOR", daemon=True)'
+  disposition: 'cosmetic (the worker thread''s name shows only in debuggers and thread dumps)'
+- module: neurovla_host/runtime.py
+  function: AcceleratorQueue.__init__
+  minus: 'self._thread = threading.Thread(target=self._serve, name="accelerator", daemon=True)'
+  plus: 'self._thread = threading.Thread(target=self._serve, name="accelerator", daemon=False)'
+  disposition: 'killed by tests/test_runtime.py::test_an_unclosed_queue_does_not_keep_the_interpreter_alive'
+- module: neurovla_host/runtime.py
+  function: AcceleratorQueue.submit
+  minus: 'self._queue.put((np.ascontiguousarray(latents, dtype=np.float32), future))'
+  plus: 'self._queue.put((np.ascontiguousarray(latents, dtype=None), future))'
+  disposition: 'killed by tests/test_runtime.py::test_the_queue_serves_float32_contiguous_latents_whatever_it_is_given'
+- module: neurovla_host/runtime.py
+  function: AcceleratorQueue.submit
+  minus: 'self._queue.put((np.ascontiguousarray(latents, dtype=np.float32), future))'
+  plus: 'self._queue.put((np.ascontiguousarray(latents, ), future))'
+  disposition: 'killed by tests/test_runtime.py::test_the_queue_serves_float32_contiguous_latents_whatever_it_is_given'
+- module: neurovla_host/runtime.py
+  function: PolicyRuntime.__init__
+  minus: 'self.write_back = write_back'
+  plus: 'self.write_back = None'
+  disposition: 'killed by tests/test_runtime.py::test_the_given_write_back_runs_between_the_refinement_passes'
+- module: neurovla_host/runtime.py
+  function: PolicyRuntime.__init__
+  minus: 'self.reset("")'
+  plus: 'self.reset(None)'
+  disposition: 'killed by tests/test_runtime.py::test_a_runtime_never_reset_runs_with_the_empty_instruction'
+- module: neurovla_host/runtime.py
+  function: PolicyRuntime.__init__
+  minus: 'self.reset("")'
+  plus: 'self.reset("XXXX")'
+  disposition: 'killed by tests/test_runtime.py::test_a_runtime_never_reset_runs_with_the_empty_instruction'
+- module: neurovla_host/runtime.py
+  function: PolicyRuntime._push_state
+  minus: 'state = np.asarray(state, dtype=np.float32).reshape(-1)'
+  plus: 'state = np.asarray(state, dtype=np.float32).reshape(None)'
+  disposition: 'killed by tests/test_runtime.py::test_float64_list_and_row_states_give_the_flat_float32_state_actions'
+- module: neurovla_host/runtime.py
+  function: PolicyRuntime._push_state
+  minus: 'state = np.asarray(state, dtype=np.float32).reshape(-1)'
+  plus: 'state = np.asarray(state, dtype=None).reshape(-1)'
+  disposition: 'equivalent (the cerebellum casts the state history to the tokens'' float32; tests/test_runtime.py::test_float64_list_and_row_states_give_the_flat_float32_state_actions pins the result)'
+- module: neurovla_host/runtime.py
+  function: PolicyRuntime._push_state
+  minus: 'state = np.asarray(state, dtype=np.float32).reshape(-1)'
+  plus: 'state = np.asarray(state, ).reshape(-1)'
+  disposition: 'equivalent (the cerebellum casts the state history to the tokens'' float32; tests/test_runtime.py::test_float64_list_and_row_states_give_the_flat_float32_state_actions pins the result)'
+- module: neurovla_host/runtime.py
+  function: PolicyRuntime._push_state
+  minus: 'state = np.asarray(state, dtype=np.float32).reshape(-1)'
+  plus: 'state = np.asarray(state, dtype=np.float32).reshape(-2)'
+  disposition: 'equivalent (numpy takes any negative size as "the rest", like -1)'
+- module: neurovla_host/runtime.py
+  function: PolicyRuntime.reset
+  minus: 'self._tokens: torch.Tensor | None = None'
+  plus: 'self._tokens: torch.Tensor | None = ""'
+  disposition: 'equivalent (reset also zeroes the step, so the cortex runs at the next step whatever the tokens are; the `_tokens is None` test never decides)'
+- module: neurovla_host/runtime.py
+  function: PolicyRuntime.reset
+  minus: 'self._history: list[np.ndarray] = []'
+  plus: 'self._history: list[np.ndarray] = None'
+  disposition: 'equivalent (`not self._history` is true for None as for an empty list, and the first push replaces it)'
