@@ -1,7 +1,7 @@
 """Record scripted pick-and-place episodes of the simulated arm as a LeRobot v2.1 dataset.
 
 :func:`record_dataset` runs :class:`~neurovla_host.robot_sim.ArmSim` with its
-:class:`~neurovla_host.robot_sim.ScriptedExpert` and writes the v2.1 layout that
+:class:`~neurovla_host.expert.ScriptedExpert` and writes the v2.1 layout that
 :class:`~neurovla_host.lerobot.LeRobotDataset` (and LeRobot's own tools) read:
 
 * ``meta/info.json`` (features with dtype, shape and names; ``fps``; ``data_path`` and
@@ -51,7 +51,8 @@ import numpy as np
 from spinal_hw.errors import InputError
 from spinal_hw.fsutil import atomic_directory, check_output_dir
 
-from .robot_sim import CONTROL_HZ, ArmSim, ScriptedExpert, sample_scene
+from .expert import ScriptedExpert
+from .robot_sim import CONTROL_HZ, ArmSim, sample_scene
 from .rotations import matrix_to_axis_angle, matrix_to_quat_wxyz
 
 __all__ = [

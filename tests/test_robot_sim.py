@@ -1,4 +1,4 @@
-"""The simulated arm: the wrist wrench's frame and sign, IK, the expert."""
+"""The simulated arm: the wrist wrench's frame and sign, IK and the home pose."""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ from neurovla_host.robot_sim import (
     HOME_TCP_ROTATION,
     ArmSim,
     Scene,
-    ScriptedExpert,
 )
 from neurovla_host.rotations import matrix_to_axis_angle
 
@@ -42,20 +41,3 @@ def test_wrench_is_zero_at_rest_and_equals_a_push_on_the_hand():
     # applied at the hand's centre of mass: the torque about the sensor is arm x force
     arm = sim.data.xipos[hand] - sim.data.site_xpos[sim.model.site("ft").id]
     np.testing.assert_allclose(wrench[3:], np.cross(arm, push), atol=0.01)
-
-
-def test_expert_places_the_cube_without_an_obstacle():
-    sim = ArmSim(image_size=0)
-    scene = _scene()
-    sim.reset(scene)
-    obs = sim.observe()
-    expert = ScriptedExpert(scene, obs.eef_position, obs.eef_rotation)
-    for _ in range(3000):
-        obs = sim.observe()
-        position, rotation, grip = expert.act(obs)
-        if expert.done:
-            break
-        sim.step(position, rotation, grip)
-    assert expert.done and not expert.events
-    cube = sim.cube_position()
-    assert np.hypot(*(cube[:2] - scene.pad_xy)) < 0.02 and cube[2] < 0.025
