@@ -24,7 +24,7 @@ from _record import emit
 
 from neurovla_host.accelerators import ACCELERATORS, make_accelerator
 from neurovla_host.cosim import DatasetWriteBack, calibrate, load_episodes
-from neurovla_host.lerobot import PolicyDataset
+from neurovla_host.mapping import PolicyDataset
 from neurovla_host.policy import load_policy
 from neurovla_host.runtime import PolicyRuntime
 from quantize.flow import quantize_to_directory

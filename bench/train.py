@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 from _record import emit
 
-from neurovla_host.lerobot import PolicyDataset
+from neurovla_host.mapping import PolicyDataset
 from neurovla_host.policy import build_policy
 from neurovla_host.train import prepare_data, train
 from spinal_hw.config import load_config

@@ -42,7 +42,7 @@ from spinal_hw.fsutil import atomic_file, check_output_dir, sibling_target
 
 from .accelerators import make_accelerator
 from .cerebellum import StateWriteBack
-from .lerobot import PolicyDataset, PolicyEpisode
+from .mapping import PolicyDataset, PolicyEpisode
 from .policy import NeuroVLAPolicy
 from .runtime import PolicyRuntime, StepRecord
 

@@ -29,7 +29,7 @@ import numpy as np
 from spinal_hw.config import Config
 from spinal_hw.errors import InputError
 
-from .lerobot import PolicyDataset
+from .mapping import PolicyDataset
 from .policy import NeuroVLAPolicy
 from .train import PolicyData, predict, prepare_data
 

@@ -4,7 +4,7 @@ The Q-Former, the cerebellum and the spinal SNN are trained end to end with the 
 SNN's fast-sigmoid surrogate gradient, on upstream's loss: L1 between the action chunks of
 every refinement pass (:attr:`~neurovla_host.cerebellum.Refinement.all_actions`) and the
 recorded chunk, the next ``K = network.timesteps`` recorded actions (normalised,
-:meth:`~neurovla_host.lerobot.PolicyDataset.episode`) repeated once per pass.
+:meth:`~neurovla_host.mapping.PolicyDataset.episode`) repeated once per pass.
 
 Each sample is one control step ``s`` of an episode, seen exactly as the runtime
 (:mod:`neurovla_host.runtime`) sees it: the cortex's tokens of the camera frame of step
@@ -58,7 +58,7 @@ from spinal_hw.errors import CheckpointError, ConfigError, DatasetError, OutputE
 from spinal_hw.fsutil import atomic_directory, check_output_dir, remove_stale, sha256_file
 
 from .cosim import DatasetWriteBack, load_episodes, recorded_histories
-from .lerobot import PolicyDataset, check_dataset_dims
+from .mapping import PolicyDataset, check_dataset_dims
 from .policy import NeuroVLAPolicy, build_policy
 
 __all__ = ["EpisodeData", "PolicyData", "is_train_output", "load_checkpoint",

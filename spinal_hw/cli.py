@@ -412,7 +412,7 @@ def _cosim_commands(args: argparse.Namespace, episodes: list[int], artifact_dir:
 
 def _cmd_cosim(args: argparse.Namespace) -> int:
     from neurovla_host.cosim import cosimulate, plot_cosim, write_outputs
-    from neurovla_host.lerobot import PolicyDataset, check_dataset_dims
+    from neurovla_host.mapping import PolicyDataset, check_dataset_dims
     from neurovla_host.policy import load_policy
     from neurovla_host.report import resource_lines, write_report
     from quantize.artifact import load_artifact
@@ -487,7 +487,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
 
 def _policy_dataset(args: argparse.Namespace, config):
     """The dataset of ``--dataset``/``--mapping``, its widths checked against ``config``."""
-    from neurovla_host.lerobot import PolicyDataset, check_dataset_dims
+    from neurovla_host.mapping import PolicyDataset, check_dataset_dims
 
     dataset = PolicyDataset(args.dataset, args.mapping)
     check_dataset_dims(dataset, config, str(args.config))

@@ -148,7 +148,7 @@ def test_the_default_is_the_shipped_sample_with_its_wrench(tmp_path, capsys):
 
 def test_reflex_latency_is_the_recorded_response_plus_the_accelerator():
     from neurovla_host.cosim import RecordedEpisode, _reflex
-    from neurovla_host.lerobot import PolicyDataset
+    from neurovla_host.mapping import PolicyDataset
     from neurovla_host.recorder import DEFAULT_SAMPLE
 
     dataset = PolicyDataset(DEFAULT_SAMPLE)
@@ -185,7 +185,7 @@ def test_a_missing_video(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def compact():
-    from neurovla_host.lerobot import PolicyDataset
+    from neurovla_host.mapping import PolicyDataset
     from neurovla_host.policy import load_policy
     from spinal_hw.config import load_config
 
@@ -346,7 +346,7 @@ class _Recorder:
 
 
 def test_the_training_history_is_the_runtimes_history_at_every_recorded_step():
-    from neurovla_host.lerobot import PolicyDataset
+    from neurovla_host.mapping import PolicyDataset
     from neurovla_host.recorder import DEFAULT_SAMPLE
     from neurovla_host.runtime import PolicyRuntime
     from spinal_hw.config import load_config
@@ -378,7 +378,7 @@ def test_the_cortex_frames_are_the_decoded_frames_at_the_recorded_frame_index():
     import pyarrow.parquet as pq
     import torch.nn.functional as F
 
-    from neurovla_host.lerobot import PolicyDataset
+    from neurovla_host.mapping import PolicyDataset
 
     dataset = PolicyDataset(DATA)
     size = 32

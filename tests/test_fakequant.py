@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from neurovla_host.cosim import calibrate, load_episodes
-from neurovla_host.lerobot import PolicyDataset
+from neurovla_host.mapping import PolicyDataset
 from neurovla_host.policy import build_policy, load_policy
 from neurovla_host.train import prepare_data, train
 from quantize.fakequant import (

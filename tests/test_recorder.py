@@ -9,7 +9,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from neurovla_host.lerobot import LeRobotDataset, PolicyDataset, match_mapping
+from neurovla_host.lerobot import LeRobotDataset
+from neurovla_host.mapping import PolicyDataset, match_mapping
 from neurovla_host.recorder import (
     CAMERA,
     DEFAULT_SAMPLE,

@@ -11,7 +11,7 @@ import torch
 import yaml
 
 from neurovla_host.cosim import DatasetWriteBack
-from neurovla_host.lerobot import PolicyDataset
+from neurovla_host.mapping import PolicyDataset
 from neurovla_host.policy import build_policy, save_policy
 from neurovla_host.smoothness import channel_groups, derivatives, measure, smoothness
 from neurovla_host.train import prepare_data

@@ -10,7 +10,7 @@ import pytest
 import torch
 import yaml
 
-from neurovla_host.lerobot import PolicyDataset
+from neurovla_host.mapping import PolicyDataset
 from neurovla_host.policy import build_policy, load_policy
 from neurovla_host.train import offline_error, prepare_data, train
 from spinal_hw.config import config_from_dict
