@@ -12,8 +12,9 @@ The cortex (:meth:`NeuroVLAPolicy.cortex`) runs on control steps ``0, N, 2N, ...
 runtime.cortex_every``) and its tokens are held in between; the state history (the last
 ``policy.history`` states, the first one repeated at the start) feeds the cerebellum every
 step. Every refinement pass sends its latents through a bounded queue
-(:class:`AcceleratorQueue`, ``runtime.queue_depth``) to one :class:`Accelerator`; a worker
-thread owns the accelerator, so an RTL simulator process serves the whole run.
+(:class:`AcceleratorQueue`, ``runtime.queue_depth``) to one accelerator (a
+:class:`~quantize.backends.Backend`); a worker thread owns it, so an RTL simulator process
+serves the whole run.
 
 A reference accelerator (the golden model, normally) and the float spinal SNN can run beside
 the device under test on the same latents: each step then records whether the accelerator
@@ -32,10 +33,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from quantize.backends import Backend, Result
 from spinal_hw.config import RuntimeConfig
 from spinal_hw.errors import InputError
 
-from .accelerators import Accelerator, Inference
 from .policy import NeuroVLAPolicy
 
 __all__ = ["AcceleratorQueue", "PolicyRuntime", "StepRecord"]
@@ -47,11 +48,12 @@ class AcceleratorQueue:
     """A worker thread that owns one accelerator and serves latent requests in order.
 
     :meth:`submit` blocks while ``depth`` requests wait (back-pressure on the host) and
-    returns a :class:`~concurrent.futures.Future` of the :class:`Inference`; an exception
-    of the accelerator (a simulator that died) is raised by the future's ``result()``.
+    returns a :class:`~concurrent.futures.Future` of the :class:`~quantize.backends.Result`;
+    an exception of the accelerator (a simulator that died) is raised by the future's
+    ``result()``.
     """
 
-    def __init__(self, accelerator: Accelerator, depth: int):
+    def __init__(self, accelerator: Backend, depth: int):
         self.accelerator = accelerator
         self._queue: queue.Queue = queue.Queue(maxsize=depth)
         self.busy_s = 0.0
@@ -75,7 +77,8 @@ class AcceleratorQueue:
                 self.busy_s += time.perf_counter() - start
 
     def submit(self, latents: np.ndarray) -> Future:
-        """Queue ``latents [n, T, d_in]``; the future resolves to an :class:`Inference`."""
+        """Queue ``latents [n, T, d_in]``; the future resolves to a
+        :class:`~quantize.backends.Result`."""
         future: Future = Future()
         self._queue.put((np.ascontiguousarray(latents, dtype=np.float32), future))
         return future
@@ -98,7 +101,7 @@ class StepRecord:
         Whether the cortex ran at this step.
     actions : ndarray
         ``[T, d_out]``: the last refinement pass's action chunk from the accelerator.
-    passes : list of Inference
+    passes : list of Result
         The accelerator's result of each refinement pass.
     float_actions : ndarray or None
         The float policy's chunk on the same observation (when asked for).
@@ -116,7 +119,7 @@ class StepRecord:
     step: int
     cortex_ran: bool
     actions: np.ndarray
-    passes: list[Inference]
+    passes: list[Result]
     float_actions: np.ndarray | None = None
     bit_exact: bool | None = None
     cycles: int | None = None
@@ -130,10 +133,10 @@ class PolicyRuntime:
     Parameters
     ----------
     policy : NeuroVLAPolicy
-    accelerator : Accelerator
+    accelerator : Backend
         The device under test; served through an :class:`AcceleratorQueue`.
     config : RuntimeConfig
-    reference : Accelerator, optional
+    reference : Backend, optional
         Run on the same latents every pass, for ``StepRecord.bit_exact``.
     float_reference : bool
         Also run the float policy (float spinal SNN, its own refinement) every step.
@@ -142,8 +145,8 @@ class PolicyRuntime:
         cerebellum's :class:`~neurovla_host.cerebellum.StateWriteBack`).
     """
 
-    def __init__(self, policy: NeuroVLAPolicy, accelerator: Accelerator,
-                 config: RuntimeConfig, *, reference: Accelerator | None = None,
+    def __init__(self, policy: NeuroVLAPolicy, accelerator: Backend,
+                 config: RuntimeConfig, *, reference: Backend | None = None,
                  float_reference: bool = False,
                  write_back: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None):
         self.policy, self.config = policy, config
@@ -188,7 +191,7 @@ class PolicyRuntime:
             start = time.perf_counter()
             self._tokens = self.policy.cortex(_image_tensor(image), [self.instruction])
             timing["cortex"] = time.perf_counter() - start
-        passes: list[Inference] = []
+        passes: list[Result] = []
         sent: list[np.ndarray] = []
         exact = [True]
 

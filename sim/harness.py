@@ -19,11 +19,13 @@ from __future__ import annotations
 
 from typing import Any
 
+from quantize.backends import COUNTERS
+
 __all__ = ["COUNTER_PORTS", "KNOBS", "counter_layout", "render_harness"]
 
-#: Counter ports of ``spinal_accel`` recorded per inference, in bundle order (LSB first).
-COUNTER_PORTS = ("cycles", "weight_reads", "accumulates", "skipped_inputs", "spike_counts",
-                 "sat_current", "sat_membrane", "sat_output")
+#: Counter ports of ``spinal_accel`` recorded per inference, in bundle order (LSB first):
+#: the one counter table's order, which is the core's signature's.
+COUNTER_PORTS = COUNTERS
 
 #: ``knobs.hex`` words: vector count, idle and back-pressure thresholds (of 256), LFSR seed.
 KNOBS = ("vectors", "idle", "backpressure", "seed")

@@ -1,4 +1,9 @@
-"""What every RTL backend returns: the actions and event counters of each inference."""
+"""What a simulator reads back from the RTL: the output words and counters of each inference.
+
+This is the simulators' raw readout (input words in, output words out), below the common
+:class:`quantize.backends.Result` that :mod:`sim.backends` makes of it (dequantised
+actions, saturations summed over the batch, the input quantiser's clip count).
+"""
 
 from __future__ import annotations
 
@@ -6,10 +11,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from quantize.backends import SCALAR_COUNTERS
+
 __all__ = ["COUNTERS", "RTLRun"]
 
-#: Scalar event counters of the accelerator, read after each inference.
-COUNTERS = ("cycles", "weight_reads", "accumulates", "skipped_inputs", "sat_output")
+#: The one-word counters of the accelerator, read after each inference (from the one
+#: counter table, :data:`quantize.backends.COUNTER_TABLE`).
+COUNTERS = SCALAR_COUNTERS
 
 
 @dataclass

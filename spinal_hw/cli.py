@@ -13,15 +13,19 @@ from pathlib import Path
 
 import numpy as np
 
+import sim.backends  # noqa: F401  (registers the RTL backends)
 from neurovla_host.recorder import DEFAULT_SAMPLE
+from quantize.backends import backend_names
 
 from .config import DATAFLOWS, WEIGHT_PLACEMENTS, load_config
 from .errors import InputError, SpinalError, one_line
 
 __all__ = ["main"]
 
-#: The RTL backends (simulators) ``run`` and ``verify`` accept; see :mod:`sim.backends`.
-RTL_BACKEND_NAMES = ("amaranth", "icarus", "verilator")
+#: The backends ``run`` and ``cosim`` accept and the RTL ones (simulators) ``verify`` and
+#: ``size`` accept: the one registry's (importing sim.backends registers the RTL ones).
+BACKEND_NAMES = backend_names()
+RTL_BACKEND_NAMES = backend_names(rtl=True)
 
 
 def _is_npy(path: Path) -> bool:
@@ -140,14 +144,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
                       what="a run result (.npz)")
     latents = load_latents(args.latents, artifact.layers[0].n_in,
                            artifact.config.network.timesteps)
-    if args.backend in RTL_BACKEND_NAMES:
-        from sim.backends import rtl_result
-
-        result = rtl_result(args.backend, artifact, latents, _array_override(args, artifact),
-                            keep_build=args.keep_build)
-    else:
-        result = run_backend(args.backend, artifact, latents)
-    result["backend"] = np.array(args.backend)
+    run = run_backend(args.backend, artifact, latents, array=_array_override(args, artifact),
+                      keep_build=args.keep_build)
+    result = {**run.arrays(), "backend": np.array(args.backend)}
     atomic_save(args.output, lambda f: np.savez(f, **result), owned=_is_run_result,
                 force=args.force, what="a run result (.npz)")
     summary = {"backend": args.backend, "output": args.output,
@@ -751,7 +750,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "counters to an .npz.")
     p.add_argument("--artifact", required=True)
     p.add_argument("--backend", required=True,
-                   choices=["float", "emulation", "golden", *RTL_BACKEND_NAMES])
+                   choices=list(BACKEND_NAMES))
     p.add_argument("--latents", required=True, help="float latents .npy [N, T, d_in]")
     p.add_argument("-o", "--output", required=True, help="result .npz to write")
     p.add_argument("--config", default=None,
@@ -872,7 +871,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="quantised artifact to use (default: quantise the policy's spinal SNN, "
                         "calibrated on its own latents on these episodes)")
     p.add_argument("--backend", default="verilator",
-                   choices=["float", "emulation", "golden", *RTL_BACKEND_NAMES])
+                   choices=list(BACKEND_NAMES))
     p.add_argument("--max-steps", type=COUNT, default=None, help="steps per episode at most")
     p.add_argument("--raster-step", type=INDEX, default=0,
                    help="the step (row of steps.csv) whose spike raster is drawn")

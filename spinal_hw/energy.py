@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from quantize.backends import ENERGY_COUNTERS
+
 from .config import read_yaml
 from .errors import ConfigError, InputError
 from .params import HardwareParams
@@ -46,8 +48,8 @@ EVENTS = ("accumulate_pj", "weight_read_pj_per_bit", "external_read_pj_per_bit",
           "neuron_update_pj", "writeback_pj", "spike_pj", "io_word_pj",
           "clock_pj_per_pe_cycle", "control_pj_per_cycle")
 
-#: Counters :func:`energy_per_inference` reads.
-COUNTERS = ("cycles", "weight_reads", "accumulates", "spike_counts")
+#: Counters :func:`energy_per_inference` reads (marked so in the one counter table).
+COUNTERS = ENERGY_COUNTERS
 
 
 def _value(path: Path, where: str, entry: Any) -> float:

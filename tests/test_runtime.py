@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 import torch
 
-from neurovla_host.accelerators import Accelerator, Inference, make_accelerator
+from neurovla_host.accelerators import make_accelerator
 from neurovla_host.policy import build_policy
 from neurovla_host.runtime import AcceleratorQueue, PolicyRuntime
+from quantize.backends import Backend, Result
 from quantize.flow import quantize_to_directory
 from quantize.latents import synthetic_latents
 from spinal_hw.config import RuntimeConfig, load_config
@@ -43,7 +44,7 @@ def _image(seed):
     return np.random.default_rng(seed).integers(0, 256, (48, 64, 3), dtype=np.uint8)
 
 
-class _RecordedCycles(Accelerator):
+class _RecordedCycles(Backend):
     """The golden backend, except that call ``k`` (from 0) reports ``1000 + k`` cycles: the
     runtime's per-step total can then be checked against numbers known beforehand."""
 
@@ -168,7 +169,7 @@ def test_bad_steps_are_named(setup):
         rt.close()
 
 
-class _Slow(Accelerator):
+class _Slow(Backend):
     """Records the order it serves requests in; fails on request ``fail_at``."""
 
     name = "slow"
@@ -181,7 +182,7 @@ class _Slow(Accelerator):
         self.order.append(float(latents[0, 0, 0]))
         if len(self.order) == self.fail_at:
             raise SimulatorError("the simulator died")
-        return Inference(latents, latents.astype(np.int64), np.zeros((1, 1, 1)))
+        return Result(latents, latents.astype(np.int64), np.zeros((1, 1, 1)))
 
 
 def test_queue_is_bounded_in_order_and_passes_errors_on():
@@ -275,7 +276,7 @@ def test_a_runtime_never_reset_runs_with_the_empty_instruction(setup):
         fresh.actions, _one_step(policy, artifact, state, _image(3), reset="XXXX").actions)
 
 
-class _Sleepy(Accelerator):
+class _Sleepy(Backend):
     """Serves every request after 20 ms, with no artifact behind it."""
 
     name = "sleepy"
@@ -285,7 +286,7 @@ class _Sleepy(Accelerator):
 
     def infer(self, latents):
         time.sleep(0.02)
-        return Inference(latents, latents.astype(np.int64), np.zeros((1, 1, 1)))
+        return Result(latents, latents.astype(np.int64), np.zeros((1, 1, 1)))
 
 
 def test_queue_busy_time_is_the_accelerators_serving_time_only():
@@ -309,3 +310,22 @@ def test_an_unclosed_queue_does_not_keep_the_interpreter_alive():
     done = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).parents[1],
                           timeout=120, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
+
+
+class _Dtypes(_Sleepy):
+    """Records the dtype and layout of the latents it is served."""
+
+    def __init__(self):
+        self.seen = []
+
+    def infer(self, latents):
+        self.seen.append((latents.dtype, latents.flags.c_contiguous))
+        return super().infer(latents)
+
+
+def test_the_queue_serves_float32_contiguous_latents_whatever_it_is_given():
+    accel = _Dtypes()
+    q = AcceleratorQueue(accel, depth=1)
+    q.submit(np.zeros((1, 4, 6), np.float64)[:, ::2]).result()
+    q.close()
+    assert accel.seen == [(np.float32, True)]
