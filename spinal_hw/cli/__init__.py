@@ -17,8 +17,8 @@ import sim.backends  # noqa: F401  (registers the RTL backends)
 from neurovla_host.recorder import DEFAULT_SAMPLE
 from quantize.backends import backend_names
 
-from .config import DATAFLOWS, WEIGHT_PLACEMENTS, load_config
-from .errors import InputError, SpinalError, one_line
+from ..config import DATAFLOWS, WEIGHT_PLACEMENTS, load_config
+from ..errors import InputError, SpinalError, one_line
 
 __all__ = ["main"]
 
@@ -54,7 +54,7 @@ def _is_torch_checkpoint(path: Path) -> bool:
 
 
 def _save_npy(out: str, array: np.ndarray, force: bool) -> None:
-    from .fsutil import atomic_save
+    from ..fsutil import atomic_save
 
     atomic_save(out, lambda f: np.save(f, array), owned=_is_npy, force=force,
                 what="an .npy array")
@@ -69,7 +69,7 @@ def _cmd_init(args: argparse.Namespace) -> int:
     from quantize.spinal import build_model
     from quantize.teacher import fit_teacher
 
-    from .fsutil import atomic_save, check_output_file
+    from ..fsutil import atomic_save, check_output_file
 
     config = load_config(args.config)
     if not config.network.complete:
@@ -137,7 +137,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from quantize.backends import run_backend
     from quantize.quantizer import load_latents
 
-    from .fsutil import atomic_save, check_output_file
+    from ..fsutil import atomic_save, check_output_file
 
     artifact = load_artifact(args.artifact)
     check_output_file(args.output, owned=_is_run_result, force=args.force,
@@ -349,7 +349,7 @@ def expect_active(ref) -> np.ndarray:
     return np.stack([r.active_inputs for r in ref.layers], axis=1)
 
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 #: The trajectories ``cosim`` reads without ``--dataset``: the project's own recorded sample.
 DEFAULT_DATASET = DEFAULT_SAMPLE
 #: The policy ``cosim`` runs without ``--policy`` (``make policy`` writes it).
@@ -691,7 +691,7 @@ def _keep_build_arg(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from .. import __version__
 
     parser = _Parser(
         prog="spinal-hw",
