@@ -26,15 +26,10 @@ from pathlib import Path
 
 from _record import emit
 
+from quantize.flow import untrained_artifact
 from spinal_hw import resources
 from spinal_hw.config import ArrayConfig, Config, NetworkConfig
-from spinal_hw.estimate import (
-    DEFAULT_CACHE,
-    FAMILIES,
-    synthesise_design,
-    tool_versions,
-    untrained_artifact,
-)
+from spinal_hw.estimate import DEFAULT_CACHE, FAMILIES, synthesise_design, tool_versions
 from spinal_hw.params import HardwareParams
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -11,14 +11,16 @@ import numpy as np
 import torch
 
 from quantize.latents import synthetic_latents
-from quantize.spinal import UPSTREAM_PREFIX, SpinalSNN, load_state_dict_file
+from quantize.spinal import UPSTREAM_PREFIX, SpinalSNN, build_model, load_state_dict_file
 from spinal_hw.config import Config
+from spinal_hw.errors import ConfigError
 
 from .artifact import FLOAT_MODEL, Artifact, load_artifact, save_artifact
 from .quantizer import load_latents, quantize_model
 from .report import plot_report, quantization_report
 
-__all__ = ["calibration_latents", "quantize_checkpoint", "quantize_to_directory"]
+__all__ = ["calibration_latents", "quantize_checkpoint", "quantize_to_directory",
+           "untrained_artifact"]
 
 
 def calibration_latents(config: Config, d_in: int, calib: str | Path | None
@@ -102,3 +104,22 @@ def quantize_to_directory(model: SpinalSNN, config: Config, cal: np.ndarray, ev:
 
     save_artifact(artifact, Path(out), extra_files=extra, force=force)
     return load_artifact(out), report
+
+
+def untrained_artifact(config: Config, seed: int = 0) -> Artifact:
+    """The artifact ``make rtl`` builds: an upstream-initialised network of ``config``'s
+    topology (``seed``), quantised on the config's synthetic calibration latents.
+
+    ``spinal-hw estimate`` and ``size`` measure this design when given no ``--artifact``.
+
+    Raises
+    ------
+    ConfigError
+        A ``network`` section that leaves a width to the checkpoint (there is none here).
+    """
+    if not config.network.complete:
+        raise ConfigError("section 'network' must give d_in, hidden, blocks, integrator "
+                          "and d_out to estimate without --artifact")
+    model = build_model(config.network, seed)
+    cal, _, _ = calibration_latents(config, config.network.d_in, None)
+    return quantize_model(model, config, cal)

@@ -46,6 +46,18 @@ class OutputError(SpinalError):
     directory, a regular file where a directory goes, the working directory)."""
 
 
+class EstimateError(SpinalError):
+    """A missing or failing synthesis / place-and-route tool, or an unknown family/device."""
+
+
+class CalibrationError(SpinalError):
+    """A missing or malformed resource-model calibration file."""
+
+
+class SizingError(SpinalError):
+    """No array shape meets the budget on the device; names the binding constraint."""
+
+
 def one_line(what: object) -> str:
     """``what`` (a message or an exception) as one line: whitespace folded, and an exception
     without a message named by its type."""

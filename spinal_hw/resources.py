@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import SpinalError
+from .errors import CalibrationError
 from .generate import generator_digest
 from .params import HardwareParams
 
@@ -38,10 +38,6 @@ CALIBRATION_FILE = ROOT / "configs" / "resources" / "calibration.json"
 
 #: Resources the model predicts (``mux`` and ``lutram`` are reported by synthesis only).
 FITTED = ("lut", "ff", "carry", "dsp", "bram")
-
-
-class CalibrationError(SpinalError):
-    """A missing or malformed resource-model calibration file."""
 
 
 def features(hw: HardwareParams) -> dict[str, dict[str, float]]:

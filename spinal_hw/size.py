@@ -34,7 +34,7 @@ import numpy as np
 from .config import DATAFLOWS, WEIGHT_PLACEMENTS, ArrayConfig, Config
 from .cycle_model import expected_counters, issue_cycles, layer_cycles
 from .energy import energy_per_inference
-from .errors import InputError, SpinalError
+from .errors import InputError, SizingError
 from .params import HardwareParams
 
 __all__ = ["BRAM_BITS", "WEIGHT_PLACEMENTS", "SizingError", "activity", "candidate_arrays",
@@ -42,10 +42,6 @@ __all__ = ["BRAM_BITS", "WEIGHT_PLACEMENTS", "SizingError", "activity", "candida
 
 #: Bits of one block RAM of each family's ``bram`` unit (configs/devices.yaml).
 BRAM_BITS = {"xilinx7": 36 * 1024, "ecp5": 18 * 1024, "ice40": 4 * 1024}
-
-
-class SizingError(SpinalError):
-    """No array shape meets the budget on the device; names the binding constraint."""
 
 
 def activity(artifact, mode: str, spike_rate: float | None = None,

@@ -69,8 +69,8 @@ def test_missing_calibration_is_a_one_line_error(tmp_path):
 
 
 def _hw(timesteps=3, **array):
+    from quantize.flow import untrained_artifact
     from spinal_hw.config import ArrayConfig, Config, NetworkConfig
-    from spinal_hw.estimate import untrained_artifact
     from spinal_hw.params import HardwareParams
 
     net = NetworkConfig(d_in=8, hidden=16, blocks=1, integrator=8, d_out=3,
@@ -121,8 +121,8 @@ def test_two_row_row_parallel_designs_carry_a_caveat():
 
 
 def test_a_design_far_beyond_the_calibration_is_flagged_as_extrapolated():
+    from quantize.flow import untrained_artifact
     from spinal_hw.config import load_config
-    from spinal_hw.estimate import untrained_artifact
     from spinal_hw.params import HardwareParams
 
     from .conftest import CONFIGS
