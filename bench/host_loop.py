@@ -23,9 +23,10 @@ from pathlib import Path
 from _record import emit
 
 from neurovla_host.accelerators import ACCELERATORS, make_accelerator
-from neurovla_host.cosim import DatasetWriteBack, calibrate, load_episodes
+from neurovla_host.cosim import calibrate
 from neurovla_host.mapping import PolicyDataset
 from neurovla_host.policy import load_policy
+from neurovla_host.replay import DatasetWriteBack, load_episodes
 from neurovla_host.runtime import PolicyRuntime
 from quantize.flow import quantize_to_directory
 from spinal_hw.cli import DEFAULT_CONFIG, DEFAULT_DATASET, DEFAULT_POLICY

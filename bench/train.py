@@ -21,7 +21,8 @@ from _record import emit
 
 from neurovla_host.mapping import PolicyDataset
 from neurovla_host.policy import build_policy
-from neurovla_host.train import prepare_data, train
+from neurovla_host.replay import prepare_data
+from neurovla_host.train import train
 from spinal_hw.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]

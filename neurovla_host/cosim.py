@@ -32,7 +32,6 @@ from typing import Any
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from quantize.artifact import FLOAT_MODEL, Artifact
 from quantize.golden import GoldenModel
@@ -41,14 +40,19 @@ from spinal_hw.errors import ArtifactError, InputError, SimulatorError
 from spinal_hw.fsutil import atomic_file, check_output_dir, sibling_target
 
 from .accelerators import make_accelerator
-from .cerebellum import StateWriteBack
-from .mapping import PolicyDataset, PolicyEpisode
+from .mapping import PolicyDataset
 from .policy import NeuroVLAPolicy
+from .replay import (
+    DatasetWriteBack,
+    RecordedEpisode,
+    check_max_steps,
+    load_episodes,
+    recorded_histories,
+)
 from .runtime import PolicyRuntime, StepRecord
 
-__all__ = ["COSIM_OUTPUTS", "DatasetWriteBack", "RecordedEpisode", "calibrate",
-           "check_artifact", "cosimulate", "design_of", "is_cosim_output", "load_episodes",
-           "plot_cosim", "recorded_histories", "write_outputs"]
+__all__ = ["COSIM_OUTPUTS", "calibrate", "check_artifact", "cosimulate", "design_of",
+           "is_cosim_output", "plot_cosim", "write_outputs"]
 
 #: What ``cosim`` writes into its ``--out`` directory (figures by :func:`plot_cosim`, the
 #: report by :func:`neurovla_host.report.write_report`).
@@ -56,52 +60,6 @@ COSIM_OUTPUTS = frozenset({"artifact", "sim", "steps.csv", "summary.json", "acti
                            "cycles.png", "raster.png", "report.html", "report.md"})
 #: The network fields an artifact must share with the policy it accelerates: all of them.
 NETWORK_FIELDS = tuple(f.name for f in dataclasses.fields(NetworkConfig))
-
-
-class DatasetWriteBack:
-    """Write-back between refinement passes in the dataset's units: the normalised actions
-    are un-normalised (``meta/stats.json``) before they are integrated into the state."""
-
-    def __init__(self, dataset: PolicyDataset):
-        self.dataset = dataset
-        self.inner = StateWriteBack()
-
-    def __call__(self, history: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        raw = self.dataset.unnormalize_actions(actions.detach().numpy())
-        return self.inner(history, torch.from_numpy(raw).to(history.dtype))
-
-
-class RecordedEpisode:
-    """One recorded episode cut to ``max_steps``, with the frames the cortex will read."""
-
-    def __init__(self, dataset: PolicyDataset, index: int, policy: NeuroVLAPolicy,
-                 cortex_every: int, max_steps: int | None):
-        _check_max_steps(max_steps)
-        self.data: PolicyEpisode = dataset.episode(index)
-        n = len(self.data.states) if max_steps is None else min(max_steps,
-                                                                len(self.data.states))
-        self.steps = n
-        self.cortex_steps = list(range(0, n, cortex_every))
-        camera = dataset.mapping.camera
-        frames = dataset.dataset.frames(index, camera,
-                                        [int(self.data.frame_index[s]) for s in self.cortex_steps])
-        size = policy.config.policy.image_size
-        # Resized once here exactly as the encoder would, so each frame is decoded only once.
-        x = torch.from_numpy(frames).permute(0, 3, 1, 2).to(torch.float32) / 255.0
-        x = F.interpolate(x, size=(size, size), mode="bilinear", align_corners=False)
-        self.images = dict(zip(self.cortex_steps, x.numpy(), strict=True))
-
-
-def load_episodes(dataset: PolicyDataset, episodes: Sequence[int], policy: NeuroVLAPolicy,
-              config: Config, max_steps: int | None) -> list[RecordedEpisode]:
-    return [RecordedEpisode(dataset, e, policy, config.runtime.cortex_every, max_steps)
-            for e in episodes]
-
-
-def recorded_histories(states, steps: np.ndarray, length: int):
-    """``[n, length, d_state]`` histories of recorded ``states`` ending at ``steps``, oldest
-    first, the first state repeated before the episode starts (the runtime's rule)."""
-    return states[np.clip(steps[:, None] + np.arange(-length + 1, 1), 0, None)]
 
 
 @torch.no_grad()
@@ -115,9 +73,9 @@ def calibrate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     latents = []
     for ep in episodes:
         tokens = None
-        for s in range(ep.steps):
-            if s in ep.images:
-                tokens = policy.cortex(torch.from_numpy(ep.images[s])[None], [ep.data.task])
+        for s, _, image in ep.observations():
+            if image is not None:
+                tokens = policy.cortex(torch.from_numpy(image)[None], [ep.data.task])
             if s % stride:
                 continue
             hist = recorded_histories(ep.data.states, np.array([s]), config.policy.history)
@@ -180,17 +138,10 @@ def check_artifact(artifact: Artifact, policy: NeuroVLAPolicy, policy_source: st
                                 f"or give its artifact")
 
 
-def _check_max_steps(max_steps: int | None) -> None:
-    if isinstance(max_steps, bool) or (max_steps is not None and (
-            not isinstance(max_steps, (int, np.integer)) or max_steps < 1)):
-        raise InputError(f"max_steps (--max-steps) must be an integer >= 1, or None for "
-                         f"whole episodes, not {max_steps!r}")
-
-
 def _check_options(episodes: Sequence[int], max_steps: int | None, sim_timeout_s: float
                    ) -> None:
     """The numeric options of :func:`cosimulate`, checked before anything runs."""
-    _check_max_steps(max_steps)
+    check_max_steps(max_steps)
     t = sim_timeout_s
     if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 < t < math.inf:
         raise InputError(f"sim_timeout_s must be a positive number of seconds, not {t!r}")
@@ -320,9 +271,9 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     try:
         for ep in eps:
             runtime.reset(ep.data.task)
-            for s in range(ep.steps):
+            for s, state, image in ep.observations():
                 try:
-                    rec = runtime.step(ep.data.states[s], ep.images.get(s))
+                    rec = runtime.step(state, image)
                 except SimulatorError as err:
                     error = {"error": str(err), "died_at_step": len(rows),
                              "died_at": {"episode": ep.data.index, "step": s}}

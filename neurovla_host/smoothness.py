@@ -1,13 +1,14 @@
 """Smoothness of the commanded actions, with and without the cerebellum
 (``spinal-hw smoothness``).
 
-The policy is replayed open loop on recorded episodes: at every control step it sees the
-recorded camera frame (the cortex every ``runtime.cortex_every`` steps, tokens held between)
-and the recorded state history, as in :mod:`neurovla_host.runtime`, and commands the first
-action of its chunk. Each continuous action element is a displacement per control step (the
-delta end-effector position and rotation of the mapping, un-normalised); with ``dt`` the
-control period, the commanded velocity is ``a_t / dt``, the acceleration its first
-difference over ``dt`` and the jerk its second::
+The policy is replayed open loop on recorded episodes (:mod:`neurovla_host.replay`): at
+every control step it sees the recorded camera frame (the cortex every
+``runtime.cortex_every`` steps, tokens held between) and the recorded state history, as in
+:mod:`neurovla_host.runtime`, and commands the first action of its chunk. Each continuous
+action element is a displacement per control step (the delta end-effector position and
+rotation of the mapping, un-normalised); with ``dt`` the control period, the commanded
+velocity is ``a_t / dt``, the acceleration its first difference over ``dt`` and the jerk
+its second::
 
     acc_t  = (a_{t+1} - a_t) / dt^2
     jerk_t = (a_{t+2} - 2 a_{t+1} + a_t) / dt^3
@@ -31,7 +32,7 @@ from spinal_hw.errors import InputError
 
 from .mapping import PolicyDataset
 from .policy import NeuroVLAPolicy
-from .train import PolicyData, predict, prepare_data
+from .replay import PolicyData, predict, prepare_data
 
 __all__ = ["channel_groups", "derivatives", "format_report", "measure", "smoothness"]
 

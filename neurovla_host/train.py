@@ -7,10 +7,11 @@ recorded chunk, the next ``K = network.timesteps`` recorded actions (normalised,
 :meth:`~neurovla_host.mapping.PolicyDataset.episode`) repeated once per pass.
 
 Each sample is one control step ``s`` of an episode, seen exactly as the runtime
-(:mod:`neurovla_host.runtime`) sees it: the cortex's tokens of the camera frame of step
+(:mod:`neurovla_host.runtime`) sees it (the replay of :mod:`neurovla_host.replay`,
+:func:`~neurovla_host.replay.prepare_data`): the cortex's tokens of the camera frame of step
 ``cortex_every * floor(s / cortex_every)``, the state history of the last ``policy.history``
 recorded states (the first state repeated before the episode starts), and between the
-passes the write-back of :class:`~neurovla_host.cosim.DatasetWriteBack` (un-normalised
+passes the write-back of :class:`~neurovla_host.replay.DatasetWriteBack` (un-normalised
 actions integrated into the state; it works on detached values, so the loss of the second
 pass reaches the first pass's actions only through the shared weights). Only steps whose
 chunk lies inside the episode are samples.
@@ -44,8 +45,8 @@ import copy
 import json
 import os
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -57,160 +58,16 @@ from spinal_hw.config import Config, config_from_dict
 from spinal_hw.errors import CheckpointError, ConfigError, DatasetError, OutputError
 from spinal_hw.fsutil import atomic_directory, check_output_dir, remove_stale, sha256_file
 
-from .cosim import DatasetWriteBack, load_episodes, recorded_histories
 from .mapping import PolicyDataset, check_dataset_dims
 from .policy import NeuroVLAPolicy, build_policy
+from .replay import DatasetWriteBack, PolicyData, predict, prepare_data
 
-__all__ = ["EpisodeData", "PolicyData", "is_train_output", "load_checkpoint",
-           "offline_error", "predict", "prepare_data", "train"]
+__all__ = ["is_train_output", "load_checkpoint", "offline_error", "train", "with_overrides"]
 
 CHECKPOINT_FORMAT = "spinal-hw-train"
 CHECKPOINT_VERSION = 1
 #: The files of one checkpoint; :data:`MANIFEST` lists the others with their sha256.
 LAST, POLICY, METRICS, MANIFEST = "last.pt", "policy.pt", "metrics.json", "checkpoint.json"
-#: Rows the frozen cortex and the evaluation run at once (bounded memory, same results).
-CHUNK = 256
-
-
-@dataclass
-class EpisodeData:
-    """One recorded episode prepared for the policy.
-
-    Attributes
-    ----------
-    index : int
-        Episode index.
-    states : Tensor
-        ``[T, d_state]`` raw recorded states.
-    actions : Tensor
-        ``[T, d_out]`` normalised recorded actions.
-    raw_actions : ndarray
-        ``[T, d_out]`` before normalisation.
-    frame : ndarray
-        ``[T]`` int64: row of :attr:`PolicyData.memory` holding the cortex frame of each step.
-    """
-
-    index: int
-    states: Tensor
-    actions: Tensor
-    raw_actions: np.ndarray
-    frame: np.ndarray
-
-    @property
-    def steps(self) -> int:
-        return len(self.states)
-
-
-class PolicyData:
-    """Recorded episodes with the frozen cortex's hidden states cached per cortex frame.
-
-    Attributes
-    ----------
-    dataset : PolicyDataset
-    episodes : list of EpisodeData
-    memory : list of Tensor
-        The Q-Former's inputs, one ``[F, L, cortex_hidden]`` tensor per layer it reads, one
-        row per cortex frame of all episodes (padded to the longest instruction).
-    mask : Tensor
-        ``[F, L]`` bool, false on padding.
-    history, timesteps : int
-        State-history length and chunk length ``K``.
-    """
-
-    def __init__(self, dataset: PolicyDataset, episodes: list[EpisodeData],
-                 memory: list[Tensor], mask: Tensor, history: int, timesteps: int):
-        self.dataset, self.episodes = dataset, episodes
-        self.memory, self.mask = memory, mask
-        self.history, self.timesteps = history, timesteps
-        self.samples = np.array([(e, s) for e, ep in enumerate(episodes)
-                                 for s in range(ep.steps - timesteps + 1)], dtype=np.int64)
-
-    def histories(self, episode: EpisodeData, steps: np.ndarray) -> Tensor:
-        """``[n, H, d_state]`` state histories at ``steps`` (oldest first, as the runtime)."""
-        return recorded_histories(episode.states, steps, self.history)
-
-    def chunks(self, episode: EpisodeData, steps: np.ndarray) -> Tensor:
-        """``[n, K, d_out]`` recorded action chunks starting at ``steps``."""
-        return episode.actions[steps[:, None] + np.arange(self.timesteps)]
-
-    def observations(self, episode: EpisodeData, steps: np.ndarray
-                     ) -> tuple[list[Tensor], Tensor, Tensor]:
-        """``(Q-Former inputs, mask, state histories)`` of ``steps`` of one episode."""
-        frames = episode.frame[steps]
-        return [m[frames] for m in self.memory], self.mask[frames], \
-            self.histories(episode, steps)
-
-    def batch(self, rows: np.ndarray) -> tuple[list[Tensor], Tensor, Tensor, Tensor]:
-        """Samples ``rows`` of :attr:`samples`: ``(Q-Former inputs, mask, histories, chunks)``."""
-        memory, masks, hists, chunks = [], [], [], []
-        for e in np.unique(self.samples[rows, 0]):
-            steps = self.samples[rows[self.samples[rows, 0] == e], 1]
-            ep = self.episodes[e]
-            mem, mask, hist = self.observations(ep, steps)
-            memory.append(mem)
-            masks.append(mask)
-            hists.append(hist)
-            chunks.append(self.chunks(ep, steps))
-        return ([torch.cat(layer) for layer in zip(*memory, strict=True)], torch.cat(masks),
-                torch.cat(hists), torch.cat(chunks))
-
-
-@torch.no_grad()
-def prepare_data(policy: NeuroVLAPolicy, dataset: PolicyDataset, episodes: Sequence[int],
-                 config: Config) -> PolicyData:
-    """Decode the cortex frames of ``episodes`` and run the frozen backbone on them once."""
-    recorded = load_episodes(dataset, episodes, policy, config, None)
-    layers = policy.layer_qformer.layer_indices
-    memory: list[list[Tensor]] = [[] for _ in layers]
-    masks: list[Tensor] = []
-    prepared = []
-    every = config.runtime.cortex_every
-    offset = 0
-    for rec in recorded:
-        steps = rec.cortex_steps
-        images = torch.from_numpy(np.stack([rec.images[s] for s in steps]))
-        for lo in range(0, len(steps), CHUNK):
-            part = images[lo:lo + CHUNK]
-            out = policy.vlm(part, [rec.data.task] * len(part))
-            for store, i in zip(memory, layers, strict=True):
-                store.append(out.hidden_states[i])
-            masks.append(out.mask)
-        frame = offset + np.arange(rec.steps) // every
-        offset += len(steps)
-        prepared.append(EpisodeData(rec.data.index, torch.from_numpy(rec.data.states),
-                                    torch.from_numpy(rec.data.actions), rec.data.raw_actions,
-                                    frame))
-    width = max(m.shape[1] for m in masks)
-
-    def pad(x: Tensor) -> Tensor:
-        return torch.nn.functional.pad(x, (0, 0, 0, width - x.shape[1])) if x.ndim == 3 else \
-            torch.nn.functional.pad(x, (0, width - x.shape[1]), value=False)
-
-    return PolicyData(dataset, prepared, [torch.cat([pad(x) for x in store]) for store in memory],
-                      torch.cat([pad(m) for m in masks]), config.policy.history,
-                      config.network.timesteps)
-
-
-def predict(policy: NeuroVLAPolicy, data: PolicyData, episode: EpisodeData,
-            steps: np.ndarray, *, cerebellum: bool = True,
-            spinal: Callable[[Tensor], Tensor] | None = None) -> list[Tensor]:
-    """Action chunks ``[n, K, d_out]`` of every pass at ``steps`` (open loop on the recording).
-
-    ``cerebellum=False`` sends the Q-Former's tokens straight to the spinal SNN: no FiLM,
-    one pass.
-    """
-    out: list[list[Tensor]] = []
-    write_back = DatasetWriteBack(data.dataset)
-    with torch.no_grad():
-        for lo in range(0, len(steps), CHUNK):
-            mem, mask, hist = data.observations(episode, steps[lo:lo + CHUNK])
-            tokens = policy.layer_qformer(mem, mask)
-            if cerebellum:
-                passes = policy.act(tokens, hist, spinal, write_back).actions
-            else:
-                passes = [(spinal or policy.spinal)(tokens)]
-            out.append(passes)
-    return [torch.cat(p) for p in zip(*out, strict=True)]
 
 
 def offline_error(policy: NeuroVLAPolicy, data: PolicyData,

@@ -6,14 +6,12 @@ from __future__ import annotations
 
 import csv
 import json
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
-import torch
 
 from neurovla_host import cosim
-from neurovla_host.accelerators import Accelerator, make_accelerator
+from neurovla_host.accelerators import make_accelerator
 from spinal_hw.errors import SimulatorError
 
 from .conftest import CONFIGS
@@ -147,9 +145,10 @@ def test_the_default_is_the_shipped_sample_with_its_wrench(tmp_path, capsys):
 
 
 def test_reflex_latency_is_the_recorded_response_plus_the_accelerator():
-    from neurovla_host.cosim import RecordedEpisode, _reflex
+    from neurovla_host.cosim import _reflex
     from neurovla_host.mapping import PolicyDataset
     from neurovla_host.recorder import DEFAULT_SAMPLE
+    from neurovla_host.replay import RecordedEpisode
 
     dataset = PolicyDataset(DEFAULT_SAMPLE)
     ep = RecordedEpisode.__new__(RecordedEpisode)  # the recording alone, no frames
@@ -309,93 +308,3 @@ def test_a_foreign_out_directory_is_refused_unless_forced(compact, tmp_path):
     assert cosim.is_cosim_output(out)
     cosim.write_outputs(out, summary, rows)
     assert json.loads((out / "summary.json").read_text())["steps"] == 1
-
-
-def test_loading_episodes_refuses_a_step_limit_below_one(compact):
-    from spinal_hw.errors import InputError
-
-    config, policy, dataset = compact
-    with pytest.raises(InputError, match=r"max_steps \(--max-steps\) must be an integer >= 1"):
-        cosim.load_episodes(dataset, [0], policy, config, 0)
-
-
-class _NoDevice(Accelerator):
-    """An accelerator that is never asked for anything (the stand-in policy acts alone)."""
-
-    name = "none"
-
-    def __init__(self):
-        pass
-
-
-class _Recorder:
-    """A stand-in policy for :class:`PolicyRuntime` that records the state history each
-    step hands to the cerebellum (and acts with zeros); nothing runs on the accelerator."""
-
-    def __init__(self, config):
-        self.config = config
-        self.histories = []
-
-    def cortex(self, images, instructions):
-        return torch.zeros(1, self.config.network.timesteps, self.config.network.d_in)
-
-    def act(self, tokens, history, spinal, write_back):
-        self.histories.append(history.clone())
-        zeros = torch.zeros(1, self.config.network.timesteps, self.config.network.d_out)
-        return SimpleNamespace(actions=[zeros], tokens=[])
-
-
-def test_the_training_history_is_the_runtimes_history_at_every_recorded_step():
-    from neurovla_host.mapping import PolicyDataset
-    from neurovla_host.recorder import DEFAULT_SAMPLE
-    from neurovla_host.runtime import PolicyRuntime
-    from spinal_hw.config import load_config
-
-    config = load_config(CONFIGS / "compact.yaml")
-    h = config.policy.history
-    states = PolicyDataset(DEFAULT_SAMPLE).episode(1).states
-    steps = np.arange(h + 8)  # before, at and past a full history
-    policy = _Recorder(config)
-    runtime = PolicyRuntime(policy, _NoDevice(), config.runtime)
-    runtime.reset("pick")
-    try:
-        for s in steps:
-            runtime.step(states[s], np.zeros((8, 8, 3), dtype=np.uint8))
-    finally:
-        runtime.close()
-    training = cosim.recorded_histories(states, steps, h)
-    assert training.shape == (len(steps), h, states.shape[1])
-    for s in steps:
-        np.testing.assert_array_equal(policy.histories[s][0].numpy(), training[s], err_msg=s)
-    # Known answers: the newest state is the step's own, the first state fills the start.
-    np.testing.assert_array_equal(training[:, -1], states[steps])
-    np.testing.assert_array_equal(training[3], states[[0] * (h - 3) + [1, 2, 3]])
-    np.testing.assert_array_equal(training[h + 7], states[8:h + 8])
-
-
-def test_the_cortex_frames_are_the_decoded_frames_at_the_recorded_frame_index():
-    import av
-    import pyarrow.parquet as pq
-    import torch.nn.functional as F
-
-    from neurovla_host.mapping import PolicyDataset
-
-    dataset = PolicyDataset(DATA)
-    size = 32
-    stand_in = SimpleNamespace(config=SimpleNamespace(policy=SimpleNamespace(image_size=size)))
-    ep = cosim.RecordedEpisode(dataset, 2, stand_in, cortex_every=7, max_steps=22)
-    assert ep.cortex_steps == [0, 7, 14, 21]
-    column = pq.read_table(DATA / "data/chunk-000/episode_000002.parquet",
-                           columns=["frame_index"]).column("frame_index").to_pylist()
-    wanted = {int(column[s]) for s in ep.cortex_steps}
-    decoded = {}
-    with av.open(str(DATA / "videos/chunk-000/video.ego_view/episode_000002.mp4")) as video:
-        for i, frame in enumerate(video.decode(video=0)):
-            if i in wanted:
-                decoded[i] = frame.to_ndarray(format="rgb24")
-            if i >= max(wanted):
-                break
-    for s in ep.cortex_steps:
-        x = torch.from_numpy(decoded[int(column[s])]).permute(2, 0, 1)[None].float() / 255.0
-        expected = F.interpolate(x, size=(size, size), mode="bilinear", align_corners=False)
-        np.testing.assert_array_equal(ep.images[s], expected[0].numpy(), err_msg=s)

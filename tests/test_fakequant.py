@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 import torch
 
-from neurovla_host.cosim import calibrate, load_episodes
+from neurovla_host.cosim import calibrate
 from neurovla_host.mapping import PolicyDataset
 from neurovla_host.policy import build_policy, load_policy
-from neurovla_host.train import prepare_data, train
+from neurovla_host.replay import load_episodes, prepare_data
+from neurovla_host.train import train
 from quantize.fakequant import (
     FakeQuantSpinal,
     export_quantized,

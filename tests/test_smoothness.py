@@ -10,11 +10,10 @@ import pytest
 import torch
 import yaml
 
-from neurovla_host.cosim import DatasetWriteBack
 from neurovla_host.mapping import PolicyDataset
 from neurovla_host.policy import build_policy, save_policy
+from neurovla_host.replay import DatasetWriteBack, prepare_data
 from neurovla_host.smoothness import channel_groups, derivatives, measure, smoothness
-from neurovla_host.train import prepare_data
 from spinal_hw.errors import InputError
 
 from .test_cli import _expect_error, cli

@@ -12,7 +12,8 @@ import yaml
 
 from neurovla_host.mapping import PolicyDataset
 from neurovla_host.policy import build_policy, load_policy
-from neurovla_host.train import offline_error, prepare_data, train
+from neurovla_host.replay import prepare_data
+from neurovla_host.train import offline_error, train
 from spinal_hw.config import config_from_dict
 from spinal_hw.errors import CheckpointError, ConfigError, OutputError
 

@@ -532,8 +532,9 @@ def _cmd_smoothness(args: argparse.Namespace) -> int:
 
 
 def _cmd_policy_latents(args: argparse.Namespace) -> int:
-    from neurovla_host.cosim import calibrate, load_episodes
+    from neurovla_host.cosim import calibrate
     from neurovla_host.policy import load_policy
+    from neurovla_host.replay import load_episodes
 
     config = load_config(args.config)
     dataset = _policy_dataset(args, config)
