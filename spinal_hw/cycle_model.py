@@ -1,6 +1,8 @@
 """Cycle model: the accelerator's compute cycles for one inference, from its activity.
 
-It counts the sequencer's schedule (:mod:`spinal_hw.core`) state by state, so it must equal
+It counts the sequencer's schedule (:mod:`spinal_hw.core`) state by state, each phase's
+cycles taken from the component that runs it (:class:`~spinal_hw.sequencer.Sequencer`, the
+feeds of :mod:`spinal_hw.feed`, :class:`~spinal_hw.writeback.WriteBack`), so it must equal
 the RTL's ``cycles`` counter exactly; the tests assert that on every vector. The activity
 (how many inputs of each layer are active somewhere in the window) comes from the golden
 model (``LayerResult.active_inputs``).
@@ -12,21 +14,13 @@ from typing import Any
 
 import numpy as np
 
-from .core import SpinalAccelerator
-from .gain import GainUnit
-from .neuron import NeuronUnit
+from .feed import ExternalFeed, feed_class
 from .params import HardwareParams, LayerHW
+from .sequencer import Sequencer
+from .writeback import WriteBack
 
 __all__ = ["active_rows", "expected_counters", "issue_cycles", "layer_cycle_table",
            "layer_cycles", "performance", "predict_cycles", "read_ports", "weight_row_reads"]
-
-
-def _gain_cycles(hw: HardwareParams, layer: LayerHW) -> int:
-    if not layer.q.norm:
-        return 0
-    if layer.q.source == "counts":
-        return hw.rows * (GainUnit.cycles(hw.gain_root_bits, hw.gain_num_bits) + 1)
-    return hw.rows + 1
 
 
 def active_rows(layer: LayerHW, active_inputs: int) -> int:
@@ -79,25 +73,26 @@ def layer_cycles(hw: HardwareParams, layer: LayerHW, active_inputs: int,
     n = issue_cycles(hw, layer, active_inputs, nonzero)
     if hw.external_weights:
         # One row request every beats_per_row cycles, the memory's latency, the operand fetch
-        # and the array (SpinalAccelerator._external_feed); nothing to fetch: one cycle.
-        acc = n * hw.beats_per_row + hw.array.external_latency + 3 if n else 1
+        # and the array; nothing to fetch: one cycle.
+        acc = ExternalFeed.cycles(n, hw.beats_per_row, hw.array.external_latency)
     else:
-        acc = n + SpinalAccelerator.ACC_DRAIN
+        acc = n + feed_class(hw).LATENCY
     c, T = hw.array.columns, hw.rows
+    S = Sequencer
     # Two engines: the front clears, accumulates, waits for the back engine, then feeds
     # the neuron units T steps; the back engine drains the units and writes the tile back
     # while the front accumulates the next tile. ``end`` is the cycle after a tile's last
     # step enters the units; the back engine is busy [end, end + back).
-    start = 1 + _gain_cycles(hw, layer)          # LAYER and GAIN
+    start = S.LAYER_CYCLES + S.gain_cycles(hw, layer)   # LAYER and GAIN
     end = back = None
     for k in range(layer.tiles):
-        acc_done = start + 1 + acc                 # TILE, ACC
-        # NEU_WAIT takes one cycle once the back engine is idle, then T steps.
+        acc_done = start + S.TILE_CYCLES + acc            # TILE, ACC
+        # NEU_WAIT hands the tile over once the back engine is idle, then T steps.
         take = acc_done if end is None else max(acc_done, end + back)
-        end = take + 1 + T
-        back = NeuronUnit.LATENCY + layer.columns_in_tile(k, c) + 1
-        start = end                                # the next TILE
-    return end + back + 1                          # FLUSH ends once the back engine is idle
+        end = take + S.LOAD_CYCLES + T
+        back = WriteBack.cycles(layer.columns_in_tile(k, c))
+        start = end                                       # the next TILE
+    return end + back + S.FLUSH_CYCLES                    # FLUSH, once the back engine is idle
 
 
 def layer_cycle_table(hw: HardwareParams, active_inputs: np.ndarray,

@@ -14,25 +14,25 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   input rst;
   wire rst;
   output tokens__ready;
-  reg tokens__ready;
+  wire tokens__ready;
   output signed [23:0] actions__payload;
-  reg signed [23:0] actions__payload;
+  wire signed [23:0] actions__payload;
   output actions__valid;
-  reg actions__valid;
+  wire actions__valid;
   output busy;
-  reg busy;
+  wire busy;
   output done;
-  reg done = 1'h0;
+  wire done;
   output [31:0] cycles;
-  reg [31:0] cycles = 32'd0;
+  wire [31:0] cycles;
   output [31:0] weight_reads;
   reg [31:0] weight_reads = 32'd0;
   output [31:0] accumulates;
   reg [31:0] accumulates = 32'd0;
   output [31:0] skipped_inputs;
-  reg [31:0] skipped_inputs = 32'd0;
+  wire [31:0] skipped_inputs;
   output [383:0] spike_counts;
-  reg [383:0] spike_counts = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
+  wire [383:0] spike_counts;
   output [127:0] sat_current;
   reg [127:0] sat_current = 128'h00000000000000000000000000000000;
   output [127:0] sat_membrane;
@@ -41,570 +41,129 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   reg [31:0] sat_output = 32'd0;
   input signed [7:0] tokens__payload;
   wire signed [7:0] tokens__payload;
-  wire [4:0] \$1 ;
-  wire [5:0] \$10 ;
-  wire \$100 ;
-  wire \$101 ;
-  wire \$102 ;
-  reg [23:0] \$103 ;
-  reg [23:0] \$104 ;
-  reg [23:0] \$105 ;
-  reg [23:0] \$106 ;
-  reg [23:0] \$107 ;
-  wire \$108 ;
-  wire \$109 ;
-  wire [3:0] \$11 ;
-  wire \$110 ;
-  wire \$111 ;
-  wire \$112 ;
-  wire \$113 ;
-  wire \$114 ;
-  wire \$115 ;
-  wire \$116 ;
-  wire \$117 ;
-  wire \$118 ;
-  wire \$119 ;
-  wire [5:0] \$12 ;
-  wire \$120 ;
-  wire [32:0] \$121 ;
-  wire [32:0] \$122 ;
-  wire [7:0] \$123 ;
-  wire [7:0] \$124 ;
-  wire \$125 ;
-  wire \$126 ;
-  wire [1:0] \$127 ;
-  wire [7:0] \$128 ;
-  wire [7:0] \$129 ;
-  wire [7:0] \$13 ;
-  wire \$130 ;
-  wire \$131 ;
-  wire [2:0] \$132 ;
-  wire [7:0] \$133 ;
-  wire [7:0] \$134 ;
-  wire \$135 ;
-  wire \$136 ;
-  wire [3:0] \$137 ;
-  wire [7:0] \$138 ;
-  wire [7:0] \$139 ;
-  wire [12:0] \$14 ;
-  wire \$140 ;
-  wire \$141 ;
-  wire [4:0] \$142 ;
-  wire [9:0] \$143 ;
-  wire [32:0] \$144 ;
-  wire [3:0] \$145 ;
-  wire \$146 ;
-  wire \$147 ;
-  wire \$148 ;
-  wire \$149 ;
-  wire [7:0] \$15 ;
-  wire \$150 ;
-  wire \$151 ;
-  wire \$152 ;
-  wire \$153 ;
-  wire \$154 ;
-  wire \$155 ;
-  wire \$156 ;
-  wire \$157 ;
-  wire \$158 ;
-  wire \$159 ;
-  wire [7:0] \$16 ;
-  wire \$160 ;
-  wire \$161 ;
-  wire \$162 ;
-  wire \$163 ;
-  wire \$164 ;
-  wire \$165 ;
-  wire \$166 ;
-  wire \$167 ;
-  wire \$168 ;
-  wire \$169 ;
-  wire [7:0] \$17 ;
-  wire \$170 ;
-  wire \$171 ;
-  wire \$172 ;
-  wire \$173 ;
-  wire \$174 ;
-  wire \$175 ;
-  wire \$176 ;
-  wire \$177 ;
-  wire \$178 ;
-  wire \$179 ;
-  wire [7:0] \$18 ;
-  wire \$180 ;
-  wire \$181 ;
-  wire \$182 ;
-  wire \$183 ;
-  wire \$184 ;
-  wire \$185 ;
-  wire \$186 ;
-  wire \$187 ;
-  wire \$188 ;
-  wire \$189 ;
-  wire [7:0] \$19 ;
-  wire \$190 ;
-  wire \$191 ;
-  wire \$192 ;
-  wire \$193 ;
-  wire \$194 ;
-  wire \$195 ;
-  wire \$196 ;
-  wire \$197 ;
-  wire \$198 ;
-  wire \$199 ;
+  wire \$1 ;
+  wire [2:0] \$10 ;
+  wire \$11 ;
+  wire [3:0] \$12 ;
+  wire \$13 ;
+  wire [7:0] \$135 ;
+  wire [4:0] \$14 ;
+  wire \$15 ;
+  wire [5:0] \$16 ;
+  wire \$17 ;
+  wire [7:0] \$171 ;
+  wire [6:0] \$18 ;
+  wire \$19 ;
   wire \$2 ;
   wire [7:0] \$20 ;
-  wire \$200 ;
-  wire \$201 ;
-  wire \$202 ;
-  wire \$203 ;
-  wire \$204 ;
-  wire \$205 ;
-  wire \$206 ;
-  wire \$207 ;
-  wire \$208 ;
-  wire \$209 ;
-  wire [7:0] \$21 ;
-  wire [31:0] \$210 ;
-  wire \$211 ;
-  wire [1:0] \$212 ;
-  wire \$213 ;
-  wire [2:0] \$214 ;
-  wire \$215 ;
-  wire [3:0] \$216 ;
-  wire \$217 ;
-  wire [4:0] \$218 ;
-  wire \$219 ;
-  wire [7:0] \$22 ;
-  wire [5:0] \$220 ;
-  wire \$221 ;
-  wire [6:0] \$222 ;
-  wire \$223 ;
-  wire [7:0] \$224 ;
-  wire \$225 ;
-  wire [8:0] \$226 ;
-  wire \$227 ;
-  wire [9:0] \$228 ;
-  wire \$229 ;
-  wire [8:0] \$23 ;
-  wire [10:0] \$230 ;
-  wire \$231 ;
-  wire [11:0] \$232 ;
-  wire \$233 ;
-  wire [12:0] \$234 ;
-  wire \$235 ;
-  wire [13:0] \$236 ;
-  wire \$237 ;
-  wire [14:0] \$238 ;
-  wire \$239 ;
-  wire [8:0] \$24 ;
-  wire [15:0] \$240 ;
-  wire \$241 ;
-  wire [16:0] \$242 ;
-  wire [32:0] \$243 ;
-  wire [31:0] \$244 ;
-  wire \$245 ;
-  wire [1:0] \$246 ;
-  wire \$247 ;
-  wire [2:0] \$248 ;
-  wire \$249 ;
-  wire [7:0] \$25 ;
-  wire [3:0] \$250 ;
-  wire \$251 ;
-  wire [4:0] \$252 ;
-  wire \$253 ;
-  wire [5:0] \$254 ;
-  wire \$255 ;
-  wire [6:0] \$256 ;
-  wire \$257 ;
-  wire [7:0] \$258 ;
-  wire \$259 ;
-  wire [1:0] \$26 ;
-  wire [8:0] \$260 ;
-  wire \$261 ;
-  wire [9:0] \$262 ;
-  wire \$263 ;
-  wire [10:0] \$264 ;
-  wire \$265 ;
-  wire [11:0] \$266 ;
-  wire \$267 ;
-  wire [12:0] \$268 ;
-  wire \$269 ;
-  wire [2:0] \$27 ;
-  wire [13:0] \$270 ;
-  wire \$271 ;
-  wire [14:0] \$272 ;
-  wire \$273 ;
-  wire [15:0] \$274 ;
-  wire \$275 ;
-  wire [16:0] \$276 ;
-  wire [32:0] \$277 ;
-  wire \$278 ;
-  wire \$279 ;
-  wire [7:0] \$28 ;
-  wire [1:0] \$280 ;
-  wire [2:0] \$281 ;
-  wire [3:0] \$282 ;
-  wire [4:0] \$283 ;
-  wire [32:0] \$284 ;
-  wire \$285 ;
-  wire [7:0] \$286 ;
-  wire [7:0] \$287 ;
-  wire \$288 ;
-  wire [3:0] \$289 ;
-  wire [1:0] \$29 ;
-  wire \$290 ;
-  wire \$291 ;
-  wire [8:0] \$292 ;
-  wire [8:0] \$293 ;
-  wire \$294 ;
-  wire [8:0] \$295 ;
-  wire [33:0] \$296 ;
-  wire [8:0] \$297 ;
-  wire [8:0] \$298 ;
-  wire [9:0] \$299 ;
-  wire [3:0] \$3 ;
-  wire [2:0] \$30 ;
-  wire \$300 ;
-  wire [8:0] \$301 ;
-  wire \$302 ;
-  wire [4:0] \$303 ;
-  wire \$304 ;
-  wire [4:0] \$305 ;
-  wire [12:0] \$306 ;
-  wire [8:0] \$307 ;
-  wire \$308 ;
-  wire [2:0] \$309 ;
-  wire [7:0] \$31 ;
-  wire \$310 ;
-  wire [3:0] \$311 ;
-  wire [3:0] \$312 ;
-  wire \$313 ;
-  wire [3:0] \$314 ;
-  wire \$315 ;
-  wire [5:0] \$316 ;
-  wire \$317 ;
-  wire [5:0] \$318 ;
-  wire \$319 ;
-  wire [1:0] \$32 ;
-  reg \$320 ;
-  reg [31:0] \$321 ;
-  reg \$322 ;
-  reg \$323 ;
-  reg [7:0] \$324 ;
-  reg [31:0] \$325 ;
-  reg [31:0] \$326 ;
-  reg [2:0] \$327 ;
-  reg [3:0] \$328 ;
-  reg [23:0] \$329 ;
-  wire [2:0] \$33 ;
-  reg [23:0] \$330 ;
-  reg [23:0] \$331 ;
-  reg [23:0] \$332 ;
-  reg [3:0] \$333 ;
-  reg [23:0] \$334 ;
-  reg [23:0] \$335 ;
-  reg [23:0] \$336 ;
-  reg [23:0] \$337 ;
-  reg [3:0] \$338 ;
-  reg [23:0] \$339 ;
-  wire [7:0] \$34 ;
-  reg [23:0] \$340 ;
-  reg [23:0] \$341 ;
-  reg [23:0] \$342 ;
-  reg [3:0] \$343 ;
-  reg [23:0] \$344 ;
-  reg [23:0] \$345 ;
-  reg [23:0] \$346 ;
-  reg [23:0] \$347 ;
-  reg [3:0] \$348 ;
-  reg [23:0] \$349 ;
-  wire [1:0] \$35 ;
-  reg [23:0] \$350 ;
-  reg [23:0] \$351 ;
-  reg [23:0] \$352 ;
-  reg [3:0] \$353 ;
-  reg [23:0] \$354 ;
-  reg [23:0] \$355 ;
-  reg [23:0] \$356 ;
-  reg [23:0] \$357 ;
-  reg [3:0] \$358 ;
-  reg [23:0] \$359 ;
-  wire [2:0] \$36 ;
-  reg [23:0] \$360 ;
-  reg [23:0] \$361 ;
-  reg [23:0] \$362 ;
-  reg [3:0] \$363 ;
-  reg [23:0] \$364 ;
-  reg [23:0] \$365 ;
-  reg [23:0] \$366 ;
-  reg [23:0] \$367 ;
-  reg [3:0] \$368 ;
-  reg [23:0] \$369 ;
-  wire [8:0] \$37 ;
-  reg [23:0] \$370 ;
-  reg [23:0] \$371 ;
-  reg [23:0] \$372 ;
-  reg [3:0] \$373 ;
-  reg [23:0] \$374 ;
-  reg [23:0] \$375 ;
-  reg [23:0] \$376 ;
-  reg [23:0] \$377 ;
-  reg [3:0] \$378 ;
-  reg [23:0] \$379 ;
-  wire \$38 ;
-  reg [23:0] \$380 ;
-  reg [23:0] \$381 ;
-  reg [23:0] \$382 ;
-  reg [3:0] \$383 ;
-  reg [23:0] \$384 ;
-  reg [23:0] \$385 ;
-  reg [23:0] \$386 ;
-  reg [23:0] \$387 ;
-  reg [3:0] \$388 ;
-  reg [23:0] \$389 ;
-  wire \$39 ;
-  reg [23:0] \$390 ;
-  reg [23:0] \$391 ;
-  reg [23:0] \$392 ;
-  reg [3:0] \$393 ;
-  reg [23:0] \$394 ;
-  reg [23:0] \$395 ;
-  reg [23:0] \$396 ;
-  reg [23:0] \$397 ;
-  reg [3:0] \$398 ;
-  reg [23:0] \$399 ;
-  wire [5:0] \$4 ;
-  wire \$40 ;
-  reg [23:0] \$400 ;
-  reg [23:0] \$401 ;
-  reg [23:0] \$402 ;
-  reg [3:0] \$403 ;
-  reg [23:0] \$404 ;
-  reg [23:0] \$405 ;
-  reg [23:0] \$406 ;
-  reg [23:0] \$407 ;
-  reg [127:0] \$408 ;
-  reg [127:0] \$409 ;
+  wire \$21 ;
+  wire [8:0] \$22 ;
+  wire \$23 ;
+  wire [9:0] \$24 ;
+  wire \$25 ;
+  wire [10:0] \$26 ;
+  wire \$27 ;
+  wire [11:0] \$28 ;
+  wire \$29 ;
+  wire [32:0] \$3 ;
+  wire [12:0] \$30 ;
+  wire \$31 ;
+  wire [13:0] \$32 ;
+  wire \$33 ;
+  wire [14:0] \$34 ;
+  wire \$35 ;
+  wire [15:0] \$36 ;
+  wire \$37 ;
+  wire [16:0] \$38 ;
+  wire [32:0] \$39 ;
+  wire [9:0] \$4 ;
+  wire [31:0] \$40 ;
   wire \$41 ;
-  reg \$410 ;
-  reg [4:0] \$411 ;
-  reg [23:0] \$412 ;
-  reg [23:0] \$413 ;
-  reg [23:0] \$414 ;
-  reg [23:0] \$415 ;
-  reg [23:0] \$416 ;
-  reg [23:0] \$417 ;
-  reg [23:0] \$418 ;
-  reg [23:0] \$419 ;
-  wire \$42 ;
-  reg [23:0] \$420 ;
-  reg [23:0] \$421 ;
-  reg [23:0] \$422 ;
-  reg [23:0] \$423 ;
-  reg [23:0] \$424 ;
-  reg [23:0] \$425 ;
-  reg [23:0] \$426 ;
-  reg [23:0] \$427 ;
-  reg [23:0] \$428 ;
-  reg [23:0] \$429 ;
+  wire [1:0] \$42 ;
   wire \$43 ;
-  reg [23:0] \$430 ;
-  reg [23:0] \$431 ;
-  reg [23:0] \$432 ;
-  reg [23:0] \$433 ;
-  reg [23:0] \$434 ;
-  reg [23:0] \$435 ;
-  reg [23:0] \$436 ;
-  reg [23:0] \$437 ;
-  reg [23:0] \$438 ;
-  reg [23:0] \$439 ;
-  wire \$44 ;
-  reg [23:0] \$440 ;
-  reg [23:0] \$441 ;
-  reg [23:0] \$442 ;
-  reg [23:0] \$443 ;
-  reg [23:0] \$444 ;
-  reg [23:0] \$445 ;
-  reg [23:0] \$446 ;
-  reg [23:0] \$447 ;
-  reg [23:0] \$448 ;
-  reg [23:0] \$449 ;
+  wire [2:0] \$44 ;
   wire \$45 ;
-  reg [23:0] \$450 ;
-  reg [23:0] \$451 ;
-  reg [23:0] \$452 ;
-  reg [23:0] \$453 ;
-  reg [23:0] \$454 ;
-  reg [23:0] \$455 ;
-  reg [23:0] \$456 ;
-  reg [23:0] \$457 ;
-  reg [23:0] \$458 ;
-  reg [23:0] \$459 ;
-  wire [24:0] \$46 ;
-  reg [23:0] \$460 ;
-  reg [23:0] \$461 ;
-  reg [23:0] \$462 ;
-  reg [23:0] \$463 ;
-  reg [23:0] \$464 ;
-  reg [23:0] \$465 ;
-  reg [23:0] \$466 ;
-  reg [23:0] \$467 ;
-  reg [23:0] \$468 ;
-  reg [23:0] \$469 ;
+  wire [3:0] \$46 ;
   wire \$47 ;
-  reg [23:0] \$470 ;
-  reg [23:0] \$471 ;
-  reg [23:0] \$472 ;
-  reg [23:0] \$473 ;
-  reg [23:0] \$474 ;
-  reg [23:0] \$475 ;
-  reg [31:0] \$476 ;
-  reg [6:0] \$477 ;
-  reg [2:0] \$478 ;
-  reg [1:0] \$479 ;
-  wire [24:0] \$48 ;
-  reg [31:0] \$480 ;
-  reg [383:0] \$481 ;
-  reg [3:0] \$482 ;
-  reg [7:0] \$483 ;
-  reg [3:0] \$484 ;
-  reg [11:0] \$485 ;
-  reg [7:0] \$486 ;
-  reg [7:0] \$487 ;
-  reg \$488 ;
-  reg [8:0] \$489 ;
+  wire [4:0] \$48 ;
   wire \$49 ;
-  reg [10:0] \$490 ;
-  reg [8:0] \$491 ;
-  reg [10:0] \$492 ;
-  reg [8:0] \$493 ;
-  reg [10:0] \$494 ;
-  reg [8:0] \$495 ;
-  reg [10:0] \$496 ;
-  reg [15:0] \$497 ;
-  reg [15:0] \$498 ;
-  reg [15:0] \$499 ;
-  wire [3:0] \$5 ;
-  wire \$50 ;
-  reg [15:0] \$500 ;
-  reg [3:0] \$501 ;
-  reg [7:0] \$502 ;
-  reg [4:0] \$503 ;
-  reg [2:0] \$504 ;
-  reg [2:0] \$505 ;
-  reg [4:0] \$506 ;
-  reg [1:0] \$507 ;
-  wire [24:0] \$51 ;
-  wire \$52 ;
-  wire [24:0] \$53 ;
-  wire \$54 ;
-  wire [24:0] \$55 ;
-  wire [24:0] \$56 ;
-  wire [24:0] \$57 ;
-  wire [24:0] \$58 ;
+  wire [32:0] \$5 ;
+  wire [5:0] \$50 ;
+  wire \$51 ;
+  wire [6:0] \$52 ;
+  wire \$53 ;
+  wire [7:0] \$54 ;
+  wire \$55 ;
+  wire [8:0] \$56 ;
+  wire \$57 ;
+  wire [9:0] \$58 ;
   wire \$59 ;
-  wire [5:0] \$6 ;
-  wire [24:0] \$60 ;
+  wire [31:0] \$6 ;
+  wire [10:0] \$60 ;
   wire \$61 ;
-  wire \$62 ;
-  wire [24:0] \$63 ;
-  wire \$64 ;
-  wire [24:0] \$65 ;
-  wire \$66 ;
-  wire [24:0] \$67 ;
-  wire [24:0] \$68 ;
-  wire [24:0] \$69 ;
-  wire [3:0] \$7 ;
-  wire [24:0] \$70 ;
+  wire [11:0] \$62 ;
+  wire \$63 ;
+  wire [12:0] \$64 ;
+  wire \$65 ;
+  wire [13:0] \$66 ;
+  wire \$67 ;
+  wire [14:0] \$68 ;
+  wire \$69 ;
+  wire \$7 ;
+  wire [15:0] \$70 ;
   wire \$71 ;
-  wire [24:0] \$72 ;
-  wire \$73 ;
-  wire \$74 ;
-  wire [24:0] \$75 ;
-  wire \$76 ;
-  wire [24:0] \$77 ;
-  wire \$78 ;
-  wire [24:0] \$79 ;
-  wire [5:0] \$8 ;
-  wire [24:0] \$80 ;
-  wire [24:0] \$81 ;
-  wire [7:0] \$811 ;
-  wire [24:0] \$82 ;
-  wire \$83 ;
-  wire [24:0] \$84 ;
-  wire [7:0] \$847 ;
-  wire \$85 ;
-  wire \$86 ;
-  wire [24:0] \$87 ;
-  wire \$88 ;
-  wire [24:0] \$89 ;
-  wire [3:0] \$9 ;
-  wire \$90 ;
-  wire [24:0] \$91 ;
-  wire [24:0] \$92 ;
-  wire [24:0] \$93 ;
-  reg [8:0] \$94 ;
-  wire [9:0] \$95 ;
-  wire [7:0] \$96 ;
-  wire \$97 ;
-  wire \$98 ;
-  wire \$99 ;
-  reg \$signal ;
-  reg \$signal$442 ;
-  reg \$signal$479  = 1'h0;
-  wire [4:0] \$signature__addr ;
-  wire [6:0] \$signature__addr$304 ;
-  wire [6:0] \$signature__addr$307 ;
-  wire [6:0] \$signature__addr$335 ;
-  wire [6:0] \$signature__addr$338 ;
-  wire [6:0] \$signature__addr$344 ;
-  wire [6:0] \$signature__addr$347 ;
-  wire [4:0] \$signature__addr$40 ;
-  wire [4:0] \$signature__addr$41 ;
-  wire [4:0] \$signature__addr$42 ;
-  wire [4:0] \$signature__addr$43 ;
-  wire [6:0] \$signature__addr$44 ;
-  wire [6:0] \$signature__addr$46 ;
-  wire [11:0] \$signature__addr$52 ;
-  wire [6:0] \$signature__addr$54 ;
-  wire [6:0] \$signature__addr$55 ;
+  wire [16:0] \$72 ;
+  wire [32:0] \$73 ;
+  wire [32:0] \$74 ;
+  reg [31:0] \$75 ;
+  reg [31:0] \$76 ;
+  reg [127:0] \$77 ;
+  reg [127:0] \$78 ;
+  reg [31:0] \$79 ;
+  wire [1:0] \$8 ;
+  wire \$9 ;
+  wire [6:0] \$signature__addr ;
+  wire [6:0] \$signature__addr$396 ;
+  wire [6:0] \$signature__addr$400 ;
+  wire [6:0] \$signature__addr$406 ;
+  wire [6:0] \$signature__addr$412 ;
+  wire [6:0] \$signature__addr$414 ;
+  wire [6:0] \$signature__addr$417 ;
+  wire [6:0] \$signature__addr$79 ;
+  wire [6:0] \$signature__addr$83 ;
+  wire [6:0] \$signature__addr$85 ;
+  wire [11:0] \$signature__addr$89 ;
   wire [7:0] \$signature__data ;
-  wire [7:0] \$signature__data$327 ;
-  wire [7:0] \$signature__data$328 ;
-  wire [7:0] \$signature__data$336 ;
-  wire [7:0] \$signature__data$340 ;
-  wire [7:0] \$signature__data$345 ;
-  wire [7:0] \$signature__data$348 ;
-  wire [383:0] \$signature__data$419 ;
-  wire [7:0] \$signature__data$49 ;
-  wire [7:0] \$signature__data$57 ;
-  wire [7:0] \$signature__data$58 ;
-  wire [127:0] \$signature__data$61 ;
-  wire [351:0] \$signature__data$82 ;
-  wire [383:0] \$signature__data$84 ;
-  wire [207:0] \$signature__data$86 ;
-  wire [383:0] \$signature__data$88 ;
+  wire [7:0] \$signature__data$399 ;
+  wire [7:0] \$signature__data$402 ;
+  wire [7:0] \$signature__data$408 ;
+  wire [7:0] \$signature__data$413 ;
+  wire [7:0] \$signature__data$415 ;
+  wire [7:0] \$signature__data$418 ;
+  wire [7:0] \$signature__data$82 ;
+  wire [7:0] \$signature__data$84 ;
+  wire [7:0] \$signature__data$86 ;
+  wire [127:0] \$signature__data$92 ;
   wire \$signature__en ;
-  wire \$signature__en$342 ;
-  wire \$signature__en$346 ;
-  wire \$signature__en$349 ;
+  wire \$signature__en$410 ;
+  wire \$signature__en$416 ;
+  wire \$signature__en$419 ;
   reg signed [21:0] a;
-  reg signed [21:0] \a$107 ;
-  reg signed [21:0] \a$120 ;
-  reg signed [21:0] \a$133 ;
-  reg signed [21:0] \a$146 ;
-  reg signed [21:0] \a$159 ;
-  reg signed [21:0] \a$172 ;
-  reg signed [21:0] \a$185 ;
-  reg signed [21:0] \a$198 ;
-  reg signed [21:0] \a$211 ;
-  reg signed [21:0] \a$224 ;
-  reg signed [21:0] \a$237 ;
-  reg signed [21:0] \a$250 ;
-  reg signed [21:0] \a$263 ;
-  reg signed [21:0] \a$276 ;
-  reg signed [21:0] \a$94 ;
+  reg signed [21:0] \a$121 ;
+  reg signed [21:0] \a$134 ;
+  reg signed [21:0] \a$147 ;
+  reg signed [21:0] \a$160 ;
+  reg signed [21:0] \a$173 ;
+  reg signed [21:0] \a$186 ;
+  reg signed [21:0] \a$199 ;
+  reg signed [21:0] \a$212 ;
+  reg signed [21:0] \a$225 ;
+  reg signed [21:0] \a$238 ;
+  reg signed [21:0] \a$251 ;
+  reg signed [21:0] \a$264 ;
+  reg signed [21:0] \a$277 ;
+  reg signed [21:0] \a$290 ;
+  reg signed [21:0] \a$303 ;
   wire [1407:0] acc;
   wire signed [21:0] \acc[0] ;
   wire signed [21:0] \acc[10] ;
@@ -670,51 +229,54 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire signed [21:0] \acc[7] ;
   wire signed [21:0] \acc[8] ;
   wire signed [21:0] \acc[9] ;
-  reg acc_active;
-  reg act0_hit;
-  reg signed [23:0] act0_sat;
-  reg act1_hit;
-  reg signed [23:0] act1_sat;
-  reg act2_hit;
-  reg signed [23:0] act2_sat;
-  reg act3_hit;
-  reg signed [23:0] act3_sat;
-  reg [1:0] back_state = 2'h0;
-  reg [4:0] bcount = 5'h00;
+  wire [2:0] act_k;
+  wire [2:0] \act_k$376 ;
+  wire [2:0] act_t;
+  wire [2:0] \act_t$374 ;
+  wire act_valid;
+  wire signed [23:0] action;
+  wire signed [23:0] \action$378 ;
+  wire signed [23:0] \actions__payload$21 ;
+  wire \actions__ready$22 ;
+  wire \actions__valid$23 ;
+  wire back_idle;
+  wire back_start;
+  wire [7:0] base;
   wire [12:0] beta;
-  wire [12:0] \beta$100 ;
-  wire [12:0] \beta$113 ;
-  wire [12:0] \beta$126 ;
-  wire [12:0] \beta$139 ;
-  wire [12:0] \beta$152 ;
-  wire [12:0] \beta$165 ;
-  wire [12:0] \beta$178 ;
-  wire [12:0] \beta$191 ;
-  wire [12:0] \beta$204 ;
-  wire [12:0] \beta$217 ;
-  wire [12:0] \beta$230 ;
-  wire [12:0] \beta$243 ;
-  wire [12:0] \beta$256 ;
-  wire [12:0] \beta$269 ;
-  wire [12:0] \beta$282 ;
+  wire [12:0] \beta$127 ;
+  wire [12:0] \beta$140 ;
+  wire [12:0] \beta$153 ;
+  wire [12:0] \beta$166 ;
+  wire [12:0] \beta$179 ;
+  wire [12:0] \beta$192 ;
+  wire [12:0] \beta$205 ;
+  wire [12:0] \beta$218 ;
+  wire [12:0] \beta$231 ;
+  wire [12:0] \beta$244 ;
+  wire [12:0] \beta$257 ;
+  wire [12:0] \beta$270 ;
+  wire [12:0] \beta$283 ;
+  wire [12:0] \beta$296 ;
+  wire [12:0] \beta$309 ;
   wire signed [23:0] bias;
-  wire signed [23:0] \bias$112 ;
-  wire signed [23:0] \bias$125 ;
-  wire signed [23:0] \bias$138 ;
-  wire signed [23:0] \bias$151 ;
-  wire signed [23:0] \bias$164 ;
-  wire signed [23:0] \bias$177 ;
-  wire signed [23:0] \bias$190 ;
-  wire signed [23:0] \bias$203 ;
-  wire signed [23:0] \bias$216 ;
-  wire signed [23:0] \bias$229 ;
-  wire signed [23:0] \bias$242 ;
-  wire signed [23:0] \bias$255 ;
-  wire signed [23:0] \bias$268 ;
-  wire signed [23:0] \bias$281 ;
-  wire signed [23:0] \bias$99 ;
-  reg clear;
-  reg \clear$437 ;
+  wire signed [23:0] \bias$126 ;
+  wire signed [23:0] \bias$139 ;
+  wire signed [23:0] \bias$152 ;
+  wire signed [23:0] \bias$165 ;
+  wire signed [23:0] \bias$178 ;
+  wire signed [23:0] \bias$191 ;
+  wire signed [23:0] \bias$204 ;
+  wire signed [23:0] \bias$217 ;
+  wire signed [23:0] \bias$230 ;
+  wire signed [23:0] \bias$243 ;
+  wire signed [23:0] \bias$256 ;
+  wire signed [23:0] \bias$269 ;
+  wire signed [23:0] \bias$282 ;
+  wire signed [23:0] \bias$295 ;
+  wire signed [23:0] \bias$308 ;
+  wire \busy$24 ;
+  wire clear;
+  wire \clear$47 ;
   wire col_ok_0;
   wire col_ok_1;
   wire col_ok_10;
@@ -732,359 +294,277 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire col_ok_8;
   wire col_ok_9;
   wire [4:0] cols;
-  reg [7:0] count = 8'h00;
-  reg counting;
-  reg [7:0] cur_len = 8'h00;
-  reg [8:0] cur_s1_0 = 9'h000;
-  reg [8:0] cur_s1_1 = 9'h000;
-  reg [8:0] cur_s1_2 = 9'h000;
-  reg [8:0] cur_s1_3 = 9'h000;
-  reg [10:0] cur_s2_0 = 11'h000;
-  reg [10:0] cur_s2_1 = 11'h000;
-  reg [10:0] cur_s2_2 = 11'h000;
-  reg [10:0] cur_s2_3 = 11'h000;
+  wire [4:0] \cols$422 ;
+  wire [5:0] const_addr;
+  wire [31:0] \cycles$26 ;
+  wire det_clear;
+  wire [7:0] det_index;
+  wire [7:0] det_length;
+  wire [35:0] det_s1;
+  wire [8:0] \det_s1[0] ;
+  wire [8:0] \det_s1[1] ;
+  wire [8:0] \det_s1[2] ;
+  wire [8:0] \det_s1[3] ;
+  wire [43:0] det_s2;
+  wire [10:0] \det_s2[0] ;
+  wire [10:0] \det_s2[1] ;
+  wire [10:0] \det_s2[2] ;
+  wire [10:0] \det_s2[3] ;
+  wire [127:0] det_spike_count;
+  wire [31:0] \det_spike_count[0] ;
+  wire [31:0] \det_spike_count[1] ;
+  wire [31:0] \det_spike_count[2] ;
+  wire [31:0] \det_spike_count[3] ;
+  wire [3:0] det_spikes;
+  wire det_valid;
+  wire [7:0] det_word;
+  wire [1:0] \det_word[0] ;
+  wire [1:0] \det_word[1] ;
+  wire [1:0] \det_word[2] ;
+  wire [1:0] \det_word[3] ;
+  wire \done$25 ;
   wire [3:0] en;
-  reg ext_clear;
+  wire [3:0] \en$74 ;
   wire first;
-  wire \first$106 ;
-  wire \first$119 ;
-  wire \first$132 ;
-  wire \first$145 ;
-  wire \first$158 ;
-  wire \first$171 ;
-  wire \first$184 ;
-  wire \first$197 ;
-  wire \first$210 ;
-  wire \first$223 ;
-  wire \first$236 ;
-  wire \first$249 ;
-  wire \first$262 ;
-  wire \first$275 ;
-  wire \first$93 ;
-  reg [3:0] fsm_state = 4'h0;
-  reg [15:0] g;
-  reg [15:0] \g$109 ;
-  reg [15:0] \g$122 ;
-  reg [15:0] \g$135 ;
-  reg [15:0] \g$148 ;
-  reg [15:0] \g$161 ;
-  reg [15:0] \g$174 ;
-  reg [15:0] \g$187 ;
-  reg [15:0] \g$200 ;
-  reg [15:0] \g$213 ;
-  reg [15:0] \g$226 ;
-  reg [15:0] \g$239 ;
-  reg [15:0] \g$252 ;
-  reg [15:0] \g$265 ;
-  reg [15:0] \g$278 ;
-  reg [15:0] \g$96 ;
-  reg [15:0] g_0 = 16'h0000;
-  reg [15:0] g_1 = 16'h0000;
-  reg [15:0] g_2 = 16'h0000;
-  reg [15:0] g_3 = 16'h0000;
+  wire \first$120 ;
+  wire \first$133 ;
+  wire \first$146 ;
+  wire \first$159 ;
+  wire \first$172 ;
+  wire \first$185 ;
+  wire \first$198 ;
+  wire \first$211 ;
+  wire \first$224 ;
+  wire \first$237 ;
+  wire \first$250 ;
+  wire \first$263 ;
+  wire \first$276 ;
+  wire \first$289 ;
+  wire \first$302 ;
+  wire \first$60 ;
+  wire \first$95 ;
+  wire [15:0] g;
+  wire [15:0] \g$123 ;
+  wire [15:0] \g$136 ;
+  wire [15:0] \g$149 ;
+  wire [15:0] \g$162 ;
+  wire [15:0] \g$175 ;
+  wire [15:0] \g$188 ;
+  wire [15:0] \g$201 ;
+  wire [15:0] \g$214 ;
+  wire [15:0] \g$227 ;
+  wire [15:0] \g$240 ;
+  wire [15:0] \g$253 ;
+  wire [15:0] \g$266 ;
+  wire [15:0] \g$279 ;
+  wire [15:0] \g$292 ;
+  wire [15:0] \g$305 ;
   wire [8:0] g_r__addr;
   wire [15:0] g_r__data;
-  reg gain_started = 1'h0;
+  wire [9:0] gain_addr;
+  wire [15:0] gain_data;
+  wire idle;
+  wire [7:0] in_addr;
+  wire [31:0] in_data;
   wire [5:0] in_r__addr;
   wire [31:0] in_r__data;
-  reg [5:0] in_w__addr;
-  reg [31:0] in_w__data;
-  reg [3:0] in_w__en;
+  wire [5:0] in_w__addr;
+  wire [31:0] in_w__data;
+  wire [3:0] in_w__en;
   wire [7:0] index;
-  reg issue;
-  wire [7:0] j1;
-  reg [7:0] j_direct = 8'h00;
-  reg [4:0] k_cbase;
-  reg k_counts;
-  reg [13:0] k_eps;
-  reg k_first;
-  reg [8:0] k_gbase;
-  reg [4:0] k_gshift;
-  reg [4:0] k_last_cols;
-  reg k_lif;
-  reg [7:0] k_n_in;
-  reg k_norm;
-  reg k_res_add;
-  reg [3:0] k_shift;
-  reg [3:0] k_tiles;
-  reg [11:0] k_wbase;
-  reg [1:0] layer = 2'h0;
+  wire [7:0] \index$367 ;
+  wire [7:0] \index$58 ;
+  wire issue;
+  wire \issue$88 ;
+  wire [1:0] layer;
   wire [7:0] length;
   wire lif;
-  wire \lif$103 ;
   wire \lif$116 ;
-  wire \lif$129 ;
-  wire \lif$142 ;
-  wire \lif$155 ;
-  wire \lif$168 ;
-  wire \lif$181 ;
-  wire \lif$194 ;
-  wire \lif$207 ;
-  wire \lif$220 ;
-  wire \lif$233 ;
-  wire \lif$246 ;
-  wire \lif$259 ;
-  wire \lif$272 ;
-  wire \lif$285 ;
+  wire \lif$130 ;
+  wire \lif$143 ;
+  wire \lif$156 ;
+  wire \lif$169 ;
+  wire \lif$182 ;
+  wire \lif$195 ;
+  wire \lif$208 ;
+  wire \lif$221 ;
+  wire \lif$234 ;
+  wire \lif$247 ;
+  wire \lif$260 ;
+  wire \lif$273 ;
+  wire \lif$286 ;
+  wire \lif$299 ;
+  wire \lif$312 ;
+  wire \lif$341 ;
   wire [7:0] list_addr;
-  wire [7:0] list_data;
+  wire [7:0] \list_addr$407 ;
+  wire [15:0] list_data;
+  wire [7:0] \list_data$409 ;
+  wire [7:0] \list_data[0] ;
+  wire [7:0] \list_data[0][0] ;
+  wire [7:0] \list_data[1] ;
+  wire [7:0] \list_data[1][0] ;
   wire list_en;
-  reg [6:0] load_j = 7'h00;
-  reg [2:0] load_t = 3'h0;
+  wire load;
+  wire [6:0] load_addr;
+  wire [31:0] load_data;
+  wire [3:0] load_en;
   wire signed [23:0] mem;
-  wire signed [23:0] \mem$485 ;
-  wire signed [23:0] \mem$487 ;
-  wire signed [23:0] \mem$489 ;
-  wire signed [23:0] \mem$491 ;
-  wire signed [23:0] \mem$493 ;
-  wire signed [23:0] \mem$495 ;
-  wire signed [23:0] \mem$497 ;
-  wire signed [23:0] \mem$499 ;
-  wire signed [23:0] \mem$501 ;
-  wire signed [23:0] \mem$503 ;
-  wire signed [23:0] \mem$505 ;
-  wire signed [23:0] \mem$507 ;
-  wire signed [23:0] \mem$509 ;
-  wire signed [23:0] \mem$511 ;
-  wire signed [23:0] \mem$513 ;
-  reg signed [23:0] mem_sel_0;
-  reg signed [23:0] mem_sel_1;
-  reg signed [23:0] mem_sel_2;
-  reg signed [23:0] mem_sel_3;
-  reg signed [23:0] memout_0_0 = 24'h000000;
-  reg signed [23:0] memout_0_1 = 24'h000000;
-  reg signed [23:0] memout_0_2 = 24'h000000;
-  reg signed [23:0] memout_0_3 = 24'h000000;
-  reg signed [23:0] memout_10_0 = 24'h000000;
-  reg signed [23:0] memout_10_1 = 24'h000000;
-  reg signed [23:0] memout_10_2 = 24'h000000;
-  reg signed [23:0] memout_10_3 = 24'h000000;
-  reg signed [23:0] memout_11_0 = 24'h000000;
-  reg signed [23:0] memout_11_1 = 24'h000000;
-  reg signed [23:0] memout_11_2 = 24'h000000;
-  reg signed [23:0] memout_11_3 = 24'h000000;
-  reg signed [23:0] memout_12_0 = 24'h000000;
-  reg signed [23:0] memout_12_1 = 24'h000000;
-  reg signed [23:0] memout_12_2 = 24'h000000;
-  reg signed [23:0] memout_12_3 = 24'h000000;
-  reg signed [23:0] memout_13_0 = 24'h000000;
-  reg signed [23:0] memout_13_1 = 24'h000000;
-  reg signed [23:0] memout_13_2 = 24'h000000;
-  reg signed [23:0] memout_13_3 = 24'h000000;
-  reg signed [23:0] memout_14_0 = 24'h000000;
-  reg signed [23:0] memout_14_1 = 24'h000000;
-  reg signed [23:0] memout_14_2 = 24'h000000;
-  reg signed [23:0] memout_14_3 = 24'h000000;
-  reg signed [23:0] memout_15_0 = 24'h000000;
-  reg signed [23:0] memout_15_1 = 24'h000000;
-  reg signed [23:0] memout_15_2 = 24'h000000;
-  reg signed [23:0] memout_15_3 = 24'h000000;
-  reg signed [23:0] memout_1_0 = 24'h000000;
-  reg signed [23:0] memout_1_1 = 24'h000000;
-  reg signed [23:0] memout_1_2 = 24'h000000;
-  reg signed [23:0] memout_1_3 = 24'h000000;
-  reg signed [23:0] memout_2_0 = 24'h000000;
-  reg signed [23:0] memout_2_1 = 24'h000000;
-  reg signed [23:0] memout_2_2 = 24'h000000;
-  reg signed [23:0] memout_2_3 = 24'h000000;
-  reg signed [23:0] memout_3_0 = 24'h000000;
-  reg signed [23:0] memout_3_1 = 24'h000000;
-  reg signed [23:0] memout_3_2 = 24'h000000;
-  reg signed [23:0] memout_3_3 = 24'h000000;
-  reg signed [23:0] memout_4_0 = 24'h000000;
-  reg signed [23:0] memout_4_1 = 24'h000000;
-  reg signed [23:0] memout_4_2 = 24'h000000;
-  reg signed [23:0] memout_4_3 = 24'h000000;
-  reg signed [23:0] memout_5_0 = 24'h000000;
-  reg signed [23:0] memout_5_1 = 24'h000000;
-  reg signed [23:0] memout_5_2 = 24'h000000;
-  reg signed [23:0] memout_5_3 = 24'h000000;
-  reg signed [23:0] memout_6_0 = 24'h000000;
-  reg signed [23:0] memout_6_1 = 24'h000000;
-  reg signed [23:0] memout_6_2 = 24'h000000;
-  reg signed [23:0] memout_6_3 = 24'h000000;
-  reg signed [23:0] memout_7_0 = 24'h000000;
-  reg signed [23:0] memout_7_1 = 24'h000000;
-  reg signed [23:0] memout_7_2 = 24'h000000;
-  reg signed [23:0] memout_7_3 = 24'h000000;
-  reg signed [23:0] memout_8_0 = 24'h000000;
-  reg signed [23:0] memout_8_1 = 24'h000000;
-  reg signed [23:0] memout_8_2 = 24'h000000;
-  reg signed [23:0] memout_8_3 = 24'h000000;
-  reg signed [23:0] memout_9_0 = 24'h000000;
-  reg signed [23:0] memout_9_1 = 24'h000000;
-  reg signed [23:0] memout_9_2 = 24'h000000;
-  reg signed [23:0] memout_9_3 = 24'h000000;
+  wire signed [23:0] \mem$381 ;
+  wire signed [23:0] \mem$382 ;
+  wire signed [23:0] \mem$383 ;
+  wire signed [23:0] \mem$384 ;
+  wire signed [23:0] \mem$385 ;
+  wire signed [23:0] \mem$386 ;
+  wire signed [23:0] \mem$387 ;
+  wire signed [23:0] \mem$388 ;
+  wire signed [23:0] \mem$389 ;
+  wire signed [23:0] \mem$390 ;
+  wire signed [23:0] \mem$391 ;
+  wire signed [23:0] \mem$392 ;
+  wire signed [23:0] \mem$393 ;
+  wire signed [23:0] \mem$394 ;
+  wire signed [23:0] \mem$395 ;
   wire [7:0] n;
-  wire [7:0] \n$110 ;
-  wire [7:0] \n$123 ;
-  wire [7:0] \n$136 ;
-  wire [7:0] \n$149 ;
-  wire [7:0] \n$162 ;
-  wire [7:0] \n$175 ;
-  wire [7:0] \n$188 ;
-  wire [7:0] \n$201 ;
-  wire [7:0] \n$214 ;
-  wire [7:0] \n$227 ;
-  wire [7:0] \n$240 ;
-  wire [7:0] \n$253 ;
-  wire [7:0] \n$266 ;
-  wire [7:0] \n$279 ;
-  wire [7:0] \n$97 ;
-  wire [7:0] n_act;
-  reg [4:0] ncols = 5'h00;
-  reg neu_load;
-  wire [7:0] new_word;
-  wire [1:0] \new_word[0] ;
-  wire [1:0] \new_word[1] ;
-  wire [1:0] \new_word[2] ;
-  wire [1:0] \new_word[3] ;
+  wire [7:0] \n$124 ;
+  wire [7:0] \n$137 ;
+  wire [7:0] \n$150 ;
+  wire [7:0] \n$163 ;
+  wire [7:0] \n$176 ;
+  wire [7:0] \n$189 ;
+  wire [7:0] \n$202 ;
+  wire [7:0] \n$215 ;
+  wire [7:0] \n$228 ;
+  wire [7:0] \n$241 ;
+  wire [7:0] \n$254 ;
+  wire [7:0] \n$267 ;
+  wire [7:0] \n$280 ;
+  wire [7:0] \n$293 ;
+  wire [7:0] \n$306 ;
+  wire [7:0] n_in;
+  wire [7:0] nbase;
+  wire [4:0] ncols;
+  wire neu_load;
   wire norm;
-  wire \norm$102 ;
-  wire \norm$115 ;
-  wire \norm$128 ;
-  wire \norm$141 ;
-  wire \norm$154 ;
-  wire \norm$167 ;
-  wire \norm$180 ;
-  wire \norm$193 ;
-  wire \norm$206 ;
-  wire \norm$219 ;
-  wire \norm$232 ;
-  wire \norm$245 ;
-  wire \norm$258 ;
-  wire \norm$271 ;
-  wire \norm$284 ;
-  reg [3:0] ntile = 4'h0;
-  reg [7:0] ntile_base = 8'h00;
-  wire nu_issue;
-  reg [2:0] o_k = 3'h0;
-  reg [2:0] o_t = 3'h0;
-  reg signed [23:0] obias;
+  wire \norm$114 ;
+  wire \norm$129 ;
+  wire \norm$142 ;
+  wire \norm$155 ;
+  wire \norm$168 ;
+  wire \norm$181 ;
+  wire \norm$194 ;
+  wire \norm$207 ;
+  wire \norm$220 ;
+  wire \norm$233 ;
+  wire \norm$246 ;
+  wire \norm$259 ;
+  wire \norm$272 ;
+  wire \norm$285 ;
+  wire \norm$298 ;
+  wire \norm$311 ;
+  wire [7:0] old_addr;
+  wire [15:0] old_data;
+  wire [7:0] \old_data[0] ;
+  wire [7:0] \old_data[1] ;
   wire [31:0] operand;
+  wire [31:0] \operand$70 ;
+  wire signed [7:0] \operand$70[0] ;
+  wire signed [7:0] \operand$70[1] ;
+  wire signed [7:0] \operand$70[2] ;
+  wire signed [7:0] \operand$70[3] ;
   wire signed [7:0] \operand[0] ;
   wire signed [7:0] \operand[1] ;
   wire signed [7:0] \operand[2] ;
   wire signed [7:0] \operand[3] ;
-  reg signed [23:0] out_0_0 = 24'h000000;
-  reg signed [23:0] out_0_1 = 24'h000000;
-  reg signed [23:0] out_0_10 = 24'h000000;
-  reg signed [23:0] out_0_11 = 24'h000000;
-  reg signed [23:0] out_0_12 = 24'h000000;
-  reg signed [23:0] out_0_13 = 24'h000000;
-  reg signed [23:0] out_0_14 = 24'h000000;
-  reg signed [23:0] out_0_15 = 24'h000000;
-  reg signed [23:0] out_0_2 = 24'h000000;
-  reg signed [23:0] out_0_3 = 24'h000000;
-  reg signed [23:0] out_0_4 = 24'h000000;
-  reg signed [23:0] out_0_5 = 24'h000000;
-  reg signed [23:0] out_0_6 = 24'h000000;
-  reg signed [23:0] out_0_7 = 24'h000000;
-  reg signed [23:0] out_0_8 = 24'h000000;
-  reg signed [23:0] out_0_9 = 24'h000000;
-  reg signed [23:0] out_1_0 = 24'h000000;
-  reg signed [23:0] out_1_1 = 24'h000000;
-  reg signed [23:0] out_1_10 = 24'h000000;
-  reg signed [23:0] out_1_11 = 24'h000000;
-  reg signed [23:0] out_1_12 = 24'h000000;
-  reg signed [23:0] out_1_13 = 24'h000000;
-  reg signed [23:0] out_1_14 = 24'h000000;
-  reg signed [23:0] out_1_15 = 24'h000000;
-  reg signed [23:0] out_1_2 = 24'h000000;
-  reg signed [23:0] out_1_3 = 24'h000000;
-  reg signed [23:0] out_1_4 = 24'h000000;
-  reg signed [23:0] out_1_5 = 24'h000000;
-  reg signed [23:0] out_1_6 = 24'h000000;
-  reg signed [23:0] out_1_7 = 24'h000000;
-  reg signed [23:0] out_1_8 = 24'h000000;
-  reg signed [23:0] out_1_9 = 24'h000000;
-  reg signed [23:0] out_2_0 = 24'h000000;
-  reg signed [23:0] out_2_1 = 24'h000000;
-  reg signed [23:0] out_2_10 = 24'h000000;
-  reg signed [23:0] out_2_11 = 24'h000000;
-  reg signed [23:0] out_2_12 = 24'h000000;
-  reg signed [23:0] out_2_13 = 24'h000000;
-  reg signed [23:0] out_2_14 = 24'h000000;
-  reg signed [23:0] out_2_15 = 24'h000000;
-  reg signed [23:0] out_2_2 = 24'h000000;
-  reg signed [23:0] out_2_3 = 24'h000000;
-  reg signed [23:0] out_2_4 = 24'h000000;
-  reg signed [23:0] out_2_5 = 24'h000000;
-  reg signed [23:0] out_2_6 = 24'h000000;
-  reg signed [23:0] out_2_7 = 24'h000000;
-  reg signed [23:0] out_2_8 = 24'h000000;
-  reg signed [23:0] out_2_9 = 24'h000000;
-  reg signed [23:0] out_3_0 = 24'h000000;
-  reg signed [23:0] out_3_1 = 24'h000000;
-  reg signed [23:0] out_3_10 = 24'h000000;
-  reg signed [23:0] out_3_11 = 24'h000000;
-  reg signed [23:0] out_3_12 = 24'h000000;
-  reg signed [23:0] out_3_13 = 24'h000000;
-  reg signed [23:0] out_3_14 = 24'h000000;
-  reg signed [23:0] out_3_15 = 24'h000000;
-  reg signed [23:0] out_3_2 = 24'h000000;
-  reg signed [23:0] out_3_3 = 24'h000000;
-  reg signed [23:0] out_3_4 = 24'h000000;
-  reg signed [23:0] out_3_5 = 24'h000000;
-  reg signed [23:0] out_3_6 = 24'h000000;
-  reg signed [23:0] out_3_7 = 24'h000000;
-  reg signed [23:0] out_3_8 = 24'h000000;
-  reg signed [23:0] out_3_9 = 24'h000000;
-  reg [2:0] out_t = 3'h0;
+  wire [383:0] out_bias;
+  wire signed [23:0] \out_bias[0] ;
+  wire signed [23:0] \out_bias[10] ;
+  wire signed [23:0] \out_bias[11] ;
+  wire signed [23:0] \out_bias[12] ;
+  wire signed [23:0] \out_bias[13] ;
+  wire signed [23:0] \out_bias[14] ;
+  wire signed [23:0] \out_bias[15] ;
+  wire signed [23:0] \out_bias[1] ;
+  wire signed [23:0] \out_bias[2] ;
+  wire signed [23:0] \out_bias[3] ;
+  wire signed [23:0] \out_bias[4] ;
+  wire signed [23:0] \out_bias[5] ;
+  wire signed [23:0] \out_bias[6] ;
+  wire signed [23:0] \out_bias[7] ;
+  wire signed [23:0] \out_bias[8] ;
+  wire signed [23:0] \out_bias[9] ;
   wire out_valid;
+  wire par;
+  wire \par$340 ;
+  wire \par$62 ;
+  wire pe_clear;
+  wire [4:0] port__addr;
+  wire [4:0] \port__addr$37 ;
+  wire [4:0] \port__addr$38 ;
+  wire [4:0] \port__addr$39 ;
+  wire [4:0] \port__addr$40 ;
+  wire [351:0] port__data;
+  wire [383:0] \port__data$108 ;
+  wire [207:0] \port__data$110 ;
+  wire [383:0] \port__data$112 ;
+  wire [383:0] \port__data$364 ;
   wire [3:0] prod_shift;
-  wire [3:0] \prod_shift$104 ;
-  wire [3:0] \prod_shift$117 ;
-  wire [3:0] \prod_shift$130 ;
-  wire [3:0] \prod_shift$143 ;
-  wire [3:0] \prod_shift$156 ;
-  wire [3:0] \prod_shift$169 ;
-  wire [3:0] \prod_shift$182 ;
-  wire [3:0] \prod_shift$195 ;
-  wire [3:0] \prod_shift$208 ;
-  wire [3:0] \prod_shift$221 ;
-  wire [3:0] \prod_shift$234 ;
-  wire [3:0] \prod_shift$247 ;
-  wire [3:0] \prod_shift$260 ;
-  wire [3:0] \prod_shift$273 ;
-  wire [3:0] \prod_shift$286 ;
+  wire [3:0] \prod_shift$118 ;
+  wire [3:0] \prod_shift$131 ;
+  wire [3:0] \prod_shift$144 ;
+  wire [3:0] \prod_shift$157 ;
+  wire [3:0] \prod_shift$170 ;
+  wire [3:0] \prod_shift$183 ;
+  wire [3:0] \prod_shift$196 ;
+  wire [3:0] \prod_shift$209 ;
+  wire [3:0] \prod_shift$222 ;
+  wire [3:0] \prod_shift$235 ;
+  wire [3:0] \prod_shift$248 ;
+  wire [3:0] \prod_shift$261 ;
+  wire [3:0] \prod_shift$274 ;
+  wire [3:0] \prod_shift$287 ;
+  wire [3:0] \prod_shift$300 ;
+  wire [3:0] \prod_shift$313 ;
+  wire reads;
+  wire res_add;
+  wire \res_add$343 ;
   wire signed [21:0] rowsum;
-  wire signed [21:0] \rowsum$111 ;
-  wire signed [21:0] \rowsum$124 ;
-  wire signed [21:0] \rowsum$137 ;
-  wire signed [21:0] \rowsum$150 ;
-  wire signed [21:0] \rowsum$163 ;
-  wire signed [21:0] \rowsum$176 ;
-  wire signed [21:0] \rowsum$189 ;
-  wire signed [21:0] \rowsum$202 ;
-  wire signed [21:0] \rowsum$215 ;
-  wire signed [21:0] \rowsum$228 ;
-  wire signed [21:0] \rowsum$241 ;
-  wire signed [21:0] \rowsum$254 ;
-  wire signed [21:0] \rowsum$267 ;
-  wire signed [21:0] \rowsum$280 ;
-  wire signed [21:0] \rowsum$98 ;
-  reg [8:0] s1;
-  reg [8:0] \s1$108 ;
-  reg [8:0] \s1$121 ;
-  reg [8:0] \s1$134 ;
-  reg [8:0] \s1$147 ;
-  reg [8:0] \s1$160 ;
-  reg [8:0] \s1$173 ;
-  reg [8:0] \s1$186 ;
-  reg [8:0] \s1$199 ;
-  reg [8:0] \s1$212 ;
-  reg [8:0] \s1$225 ;
-  reg [8:0] \s1$238 ;
-  reg [8:0] \s1$251 ;
-  reg [8:0] \s1$264 ;
-  reg [8:0] \s1$277 ;
-  wire [35:0] \s1$581 ;
-  wire [8:0] \s1$581[0] ;
-  wire [8:0] \s1$581[1] ;
-  wire [8:0] \s1$581[2] ;
-  wire [8:0] \s1$581[3] ;
-  reg [8:0] \s1$95 ;
+  wire signed [21:0] \rowsum$125 ;
+  wire signed [21:0] \rowsum$138 ;
+  wire signed [21:0] \rowsum$151 ;
+  wire signed [21:0] \rowsum$164 ;
+  wire signed [21:0] \rowsum$177 ;
+  wire signed [21:0] \rowsum$190 ;
+  wire signed [21:0] \rowsum$203 ;
+  wire signed [21:0] \rowsum$216 ;
+  wire signed [21:0] \rowsum$229 ;
+  wire signed [21:0] \rowsum$242 ;
+  wire signed [21:0] \rowsum$255 ;
+  wire signed [21:0] \rowsum$268 ;
+  wire signed [21:0] \rowsum$281 ;
+  wire signed [21:0] \rowsum$294 ;
+  wire signed [21:0] \rowsum$307 ;
+  wire [35:0] s1;
+  wire [8:0] \s1$122 ;
+  wire [8:0] \s1$135 ;
+  wire [8:0] \s1$148 ;
+  wire [8:0] \s1$161 ;
+  wire [8:0] \s1$174 ;
+  wire [8:0] \s1$187 ;
+  wire [8:0] \s1$200 ;
+  wire [8:0] \s1$213 ;
+  wire [8:0] \s1$226 ;
+  wire [8:0] \s1$239 ;
+  wire [8:0] \s1$252 ;
+  wire [8:0] \s1$265 ;
+  wire [8:0] \s1$278 ;
+  wire [8:0] \s1$291 ;
+  wire [8:0] \s1$304 ;
+  wire [8:0] \s1$99 ;
+  wire [8:0] \s1[0] ;
+  wire [8:0] \s1[1] ;
+  wire [8:0] \s1[2] ;
+  wire [8:0] \s1[3] ;
   wire [43:0] s2;
   wire [10:0] \s2[0] ;
   wire [10:0] \s2[1] ;
@@ -1094,47 +574,62 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [31:0] \sat_current[1] ;
   wire [31:0] \sat_current[2] ;
   wire [31:0] \sat_current[3] ;
+  wire [4:0] sat_hits;
   wire sat_mem;
-  wire \sat_mem$531 ;
-  wire \sat_mem$532 ;
-  wire \sat_mem$533 ;
-  wire \sat_mem$534 ;
-  wire \sat_mem$535 ;
-  wire \sat_mem$536 ;
-  wire \sat_mem$537 ;
-  wire \sat_mem$538 ;
-  wire \sat_mem$539 ;
-  wire \sat_mem$540 ;
-  wire \sat_mem$541 ;
-  wire \sat_mem$542 ;
-  wire \sat_mem$543 ;
-  wire \sat_mem$544 ;
-  wire \sat_mem$545 ;
+  wire \sat_mem$441 ;
+  wire \sat_mem$442 ;
+  wire \sat_mem$443 ;
+  wire \sat_mem$444 ;
+  wire \sat_mem$445 ;
+  wire \sat_mem$446 ;
+  wire \sat_mem$447 ;
+  wire \sat_mem$448 ;
+  wire \sat_mem$449 ;
+  wire \sat_mem$450 ;
+  wire \sat_mem$451 ;
+  wire \sat_mem$452 ;
+  wire \sat_mem$453 ;
+  wire \sat_mem$454 ;
+  wire \sat_mem$455 ;
   wire [31:0] \sat_membrane[0] ;
   wire [31:0] \sat_membrane[1] ;
   wire [31:0] \sat_membrane[2] ;
   wire [31:0] \sat_membrane[3] ;
   wire sat_z;
-  wire \sat_z$515 ;
-  wire \sat_z$516 ;
-  wire \sat_z$517 ;
-  wire \sat_z$518 ;
-  wire \sat_z$519 ;
-  wire \sat_z$520 ;
-  wire \sat_z$521 ;
-  wire \sat_z$522 ;
-  wire \sat_z$523 ;
-  wire \sat_z$524 ;
-  wire \sat_z$525 ;
-  wire \sat_z$526 ;
-  wire \sat_z$527 ;
-  wire \sat_z$528 ;
-  wire \sat_z$529 ;
+  wire \sat_z$425 ;
+  wire \sat_z$426 ;
+  wire \sat_z$427 ;
+  wire \sat_z$428 ;
+  wire \sat_z$429 ;
+  wire \sat_z$430 ;
+  wire \sat_z$431 ;
+  wire \sat_z$432 ;
+  wire \sat_z$433 ;
+  wire \sat_z$434 ;
+  wire \sat_z$435 ;
+  wire \sat_z$436 ;
+  wire \sat_z$437 ;
+  wire \sat_z$438 ;
+  wire \sat_z$439 ;
+  wire [31:0] \skipped_inputs$27 ;
   wire [127:0] spike_count;
   wire [31:0] \spike_count[0] ;
   wire [31:0] \spike_count[1] ;
   wire [31:0] \spike_count[2] ;
   wire [31:0] \spike_count[3] ;
+  wire [383:0] \spike_counts$28 ;
+  wire [31:0] \spike_counts$28[0] ;
+  wire [31:0] \spike_counts$28[10] ;
+  wire [31:0] \spike_counts$28[11] ;
+  wire [31:0] \spike_counts$28[1] ;
+  wire [31:0] \spike_counts$28[2] ;
+  wire [31:0] \spike_counts$28[3] ;
+  wire [31:0] \spike_counts$28[4] ;
+  wire [31:0] \spike_counts$28[5] ;
+  wire [31:0] \spike_counts$28[6] ;
+  wire [31:0] \spike_counts$28[7] ;
+  wire [31:0] \spike_counts$28[8] ;
+  wire [31:0] \spike_counts$28[9] ;
   wire [31:0] \spike_counts[0] ;
   wire [31:0] \spike_counts[10] ;
   wire [31:0] \spike_counts[11] ;
@@ -1149,81 +644,157 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [31:0] \spike_counts[9] ;
   wire [3:0] spikes;
   wire spk;
-  wire \spk$484 ;
-  wire \spk$486 ;
-  wire \spk$488 ;
-  wire \spk$490 ;
-  wire \spk$492 ;
-  wire \spk$494 ;
-  wire \spk$496 ;
-  wire \spk$498 ;
-  wire \spk$500 ;
-  wire \spk$502 ;
-  wire \spk$504 ;
-  wire \spk$506 ;
-  wire \spk$508 ;
-  wire \spk$510 ;
-  wire \spk$512 ;
-  reg [3:0] spk_0 = 4'h0;
-  reg [3:0] spk_1 = 4'h0;
-  reg [3:0] spk_10 = 4'h0;
-  reg [3:0] spk_11 = 4'h0;
-  reg [3:0] spk_12 = 4'h0;
-  reg [3:0] spk_13 = 4'h0;
-  reg [3:0] spk_14 = 4'h0;
-  reg [3:0] spk_15 = 4'h0;
-  reg [3:0] spk_2 = 4'h0;
-  reg [3:0] spk_3 = 4'h0;
-  reg [3:0] spk_4 = 4'h0;
-  reg [3:0] spk_5 = 4'h0;
-  reg [3:0] spk_6 = 4'h0;
-  reg [3:0] spk_7 = 4'h0;
-  reg [3:0] spk_8 = 4'h0;
-  reg [3:0] spk_9 = 4'h0;
-  reg [3:0] spk_sel;
-  reg [1:0] t_issue;
+  wire \spk$348 ;
+  wire \spk$349 ;
+  wire \spk$350 ;
+  wire \spk$351 ;
+  wire \spk$352 ;
+  wire \spk$353 ;
+  wire \spk$354 ;
+  wire \spk$355 ;
+  wire \spk$356 ;
+  wire \spk$357 ;
+  wire \spk$358 ;
+  wire \spk$359 ;
+  wire \spk$360 ;
+  wire \spk$361 ;
+  wire \spk$362 ;
+  wire start;
+  wire \start$458 ;
+  wire [1:0] step;
+  wire [15:0] step_g;
+  wire [8:0] step_s1;
+  wire step_valid;
   wire signed [23:0] threshold;
-  wire signed [23:0] \threshold$101 ;
-  wire signed [23:0] \threshold$114 ;
-  wire signed [23:0] \threshold$127 ;
-  wire signed [23:0] \threshold$140 ;
-  wire signed [23:0] \threshold$153 ;
-  wire signed [23:0] \threshold$166 ;
-  wire signed [23:0] \threshold$179 ;
-  wire signed [23:0] \threshold$192 ;
-  wire signed [23:0] \threshold$205 ;
-  wire signed [23:0] \threshold$218 ;
-  wire signed [23:0] \threshold$231 ;
-  wire signed [23:0] \threshold$244 ;
-  wire signed [23:0] \threshold$257 ;
-  wire signed [23:0] \threshold$270 ;
-  wire signed [23:0] \threshold$283 ;
-  reg [3:0] tile = 4'h0;
-  reg [7:0] tile_base = 8'h00;
-  reg [11:0] tile_wrow = 12'h000;
-  reg v2 = 1'h0;
-  reg valid;
-  wire \valid$105 ;
-  wire \valid$118 ;
-  wire \valid$131 ;
-  wire \valid$144 ;
-  wire \valid$157 ;
-  wire \valid$170 ;
-  wire \valid$183 ;
-  wire \valid$196 ;
-  wire \valid$209 ;
-  wire \valid$222 ;
-  wire \valid$235 ;
-  wire \valid$248 ;
-  wire \valid$261 ;
-  wire \valid$274 ;
-  wire \valid$330 ;
-  wire \valid$92 ;
-  reg [4:0] wb_c = 5'h00;
-  wire [7:0] wb_index;
-  reg wb_issue;
-  reg wb_v = 1'h0;
+  wire signed [23:0] \threshold$128 ;
+  wire signed [23:0] \threshold$141 ;
+  wire signed [23:0] \threshold$154 ;
+  wire signed [23:0] \threshold$167 ;
+  wire signed [23:0] \threshold$180 ;
+  wire signed [23:0] \threshold$193 ;
+  wire signed [23:0] \threshold$206 ;
+  wire signed [23:0] \threshold$219 ;
+  wire signed [23:0] \threshold$232 ;
+  wire signed [23:0] \threshold$245 ;
+  wire signed [23:0] \threshold$258 ;
+  wire signed [23:0] \threshold$271 ;
+  wire signed [23:0] \threshold$284 ;
+  wire signed [23:0] \threshold$297 ;
+  wire signed [23:0] \threshold$310 ;
+  wire signed [7:0] \tokens__payload$18 ;
+  wire \tokens__ready$19 ;
+  wire \tokens__valid$20 ;
+  wire [383:0] unit_mem;
+  wire signed [23:0] \unit_mem[0] ;
+  wire signed [23:0] \unit_mem[10] ;
+  wire signed [23:0] \unit_mem[11] ;
+  wire signed [23:0] \unit_mem[12] ;
+  wire signed [23:0] \unit_mem[13] ;
+  wire signed [23:0] \unit_mem[14] ;
+  wire signed [23:0] \unit_mem[15] ;
+  wire signed [23:0] \unit_mem[1] ;
+  wire signed [23:0] \unit_mem[2] ;
+  wire signed [23:0] \unit_mem[3] ;
+  wire signed [23:0] \unit_mem[4] ;
+  wire signed [23:0] \unit_mem[5] ;
+  wire signed [23:0] \unit_mem[6] ;
+  wire signed [23:0] \unit_mem[7] ;
+  wire signed [23:0] \unit_mem[8] ;
+  wire signed [23:0] \unit_mem[9] ;
+  wire [15:0] unit_spk;
+  wire unit_valid;
+  wire [4:0] useful;
+  wire valid;
+  wire \valid$119 ;
+  wire \valid$132 ;
+  wire \valid$145 ;
+  wire \valid$158 ;
+  wire \valid$171 ;
+  wire \valid$184 ;
+  wire \valid$197 ;
+  wire \valid$210 ;
+  wire \valid$223 ;
+  wire \valid$236 ;
+  wire \valid$249 ;
+  wire \valid$262 ;
+  wire \valid$275 ;
+  wire \valid$288 ;
+  wire \valid$301 ;
+  wire \valid$365 ;
+  wire [12:0] w_addr;
+  wire [12:0] \w_addr[0] ;
+  wire [127:0] w_data;
+  wire [127:0] \w_data[0] ;
   wire [511:0] weight;
+  wire [511:0] \weight$72 ;
+  wire [127:0] \weight$72[0] ;
+  wire signed [7:0] \weight$72[0][0] ;
+  wire signed [7:0] \weight$72[0][10] ;
+  wire signed [7:0] \weight$72[0][11] ;
+  wire signed [7:0] \weight$72[0][12] ;
+  wire signed [7:0] \weight$72[0][13] ;
+  wire signed [7:0] \weight$72[0][14] ;
+  wire signed [7:0] \weight$72[0][15] ;
+  wire signed [7:0] \weight$72[0][1] ;
+  wire signed [7:0] \weight$72[0][2] ;
+  wire signed [7:0] \weight$72[0][3] ;
+  wire signed [7:0] \weight$72[0][4] ;
+  wire signed [7:0] \weight$72[0][5] ;
+  wire signed [7:0] \weight$72[0][6] ;
+  wire signed [7:0] \weight$72[0][7] ;
+  wire signed [7:0] \weight$72[0][8] ;
+  wire signed [7:0] \weight$72[0][9] ;
+  wire [127:0] \weight$72[1] ;
+  wire signed [7:0] \weight$72[1][0] ;
+  wire signed [7:0] \weight$72[1][10] ;
+  wire signed [7:0] \weight$72[1][11] ;
+  wire signed [7:0] \weight$72[1][12] ;
+  wire signed [7:0] \weight$72[1][13] ;
+  wire signed [7:0] \weight$72[1][14] ;
+  wire signed [7:0] \weight$72[1][15] ;
+  wire signed [7:0] \weight$72[1][1] ;
+  wire signed [7:0] \weight$72[1][2] ;
+  wire signed [7:0] \weight$72[1][3] ;
+  wire signed [7:0] \weight$72[1][4] ;
+  wire signed [7:0] \weight$72[1][5] ;
+  wire signed [7:0] \weight$72[1][6] ;
+  wire signed [7:0] \weight$72[1][7] ;
+  wire signed [7:0] \weight$72[1][8] ;
+  wire signed [7:0] \weight$72[1][9] ;
+  wire [127:0] \weight$72[2] ;
+  wire signed [7:0] \weight$72[2][0] ;
+  wire signed [7:0] \weight$72[2][10] ;
+  wire signed [7:0] \weight$72[2][11] ;
+  wire signed [7:0] \weight$72[2][12] ;
+  wire signed [7:0] \weight$72[2][13] ;
+  wire signed [7:0] \weight$72[2][14] ;
+  wire signed [7:0] \weight$72[2][15] ;
+  wire signed [7:0] \weight$72[2][1] ;
+  wire signed [7:0] \weight$72[2][2] ;
+  wire signed [7:0] \weight$72[2][3] ;
+  wire signed [7:0] \weight$72[2][4] ;
+  wire signed [7:0] \weight$72[2][5] ;
+  wire signed [7:0] \weight$72[2][6] ;
+  wire signed [7:0] \weight$72[2][7] ;
+  wire signed [7:0] \weight$72[2][8] ;
+  wire signed [7:0] \weight$72[2][9] ;
+  wire [127:0] \weight$72[3] ;
+  wire signed [7:0] \weight$72[3][0] ;
+  wire signed [7:0] \weight$72[3][10] ;
+  wire signed [7:0] \weight$72[3][11] ;
+  wire signed [7:0] \weight$72[3][12] ;
+  wire signed [7:0] \weight$72[3][13] ;
+  wire signed [7:0] \weight$72[3][14] ;
+  wire signed [7:0] \weight$72[3][15] ;
+  wire signed [7:0] \weight$72[3][1] ;
+  wire signed [7:0] \weight$72[3][2] ;
+  wire signed [7:0] \weight$72[3][3] ;
+  wire signed [7:0] \weight$72[3][4] ;
+  wire signed [7:0] \weight$72[3][5] ;
+  wire signed [7:0] \weight$72[3][6] ;
+  wire signed [7:0] \weight$72[3][7] ;
+  wire signed [7:0] \weight$72[3][8] ;
+  wire signed [7:0] \weight$72[3][9] ;
   wire [127:0] \weight[0] ;
   wire signed [7:0] \weight[0][0] ;
   wire signed [7:0] \weight[0][10] ;
@@ -1297,6 +868,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [1:0] \word[1] ;
   wire [1:0] \word[2] ;
   wire [1:0] \word[3] ;
+  wire [11:0] wrow;
+  wire [11:0] \wrow$64 ;
+  wire [7:0] y_addr;
+  wire [7:0] \y_addr$401 ;
+  wire [7:0] \y_addr[0] ;
+  wire [15:0] y_data;
+  wire [7:0] \y_data$403 ;
+  wire [7:0] \y_data[0] ;
+  wire [7:0] \y_data[0][0] ;
+  wire [7:0] \y_data[1] ;
+  wire [7:0] \y_data[1][0] ;
+  wire [1:0] y_en;
   reg [207:0] c_beta [24:0];
   initial begin
     c_beta[0] = 208'h04b2fc5092e757a22d04c94b79034ab0584202d19839cce20e0a;
@@ -1327,9 +910,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   reg [207:0] _0_;
   always @(posedge clk) begin
-    _0_ <= c_beta[\$6 [4:0]];
+    _0_ <= c_beta[const_addr[4:0]];
   end
-  assign \$signature__data$86  = _0_;
+  assign \port__data$110  = _0_;
   reg [383:0] c_bias [24:0];
   initial begin
     c_bias[0] = 384'hfffd10ffffcdfff937ffefc600074afff2360005f0fff610000d0a000421fff4aafffa98fff4fd0002880007acffff6c;
@@ -1360,9 +943,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   reg [383:0] _1_;
   always @(posedge clk) begin
-    _1_ <= c_bias[\$4 [4:0]];
+    _1_ <= c_bias[const_addr[4:0]];
   end
-  assign \$signature__data$84  = _1_;
+  assign \port__data$108  = _1_;
   reg [383:0] c_out_bias [24:0];
   initial begin
     c_out_bias[0] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
@@ -1393,9 +976,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   reg [383:0] _2_;
   always @(posedge clk) begin
-    _2_ <= c_out_bias[\$12 [4:0]];
+    _2_ <= c_out_bias[const_addr[4:0]];
   end
-  assign \$signature__data$419  = _2_;
+  assign out_bias = _2_;
   reg [351:0] c_rowsum [24:0];
   initial begin
     c_rowsum[0] = 352'h0000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
@@ -1426,9 +1009,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   reg [351:0] _3_;
   always @(posedge clk) begin
-    _3_ <= c_rowsum[\$10 [4:0]];
+    _3_ <= c_rowsum[const_addr[4:0]];
   end
-  assign \$signature__data$82  = _3_;
+  assign port__data = _3_;
   reg [383:0] c_threshold [24:0];
   initial begin
     c_threshold[0] = 384'h003f6400632c00341400748b003bcb0028ed0080460044cd0025380004b100053e00444d007fb90034bb0083f90068ce;
@@ -1459,9 +1042,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   reg [383:0] _4_;
   always @(posedge clk) begin
-    _4_ <= c_threshold[\$8 [4:0]];
+    _4_ <= c_threshold[const_addr[4:0]];
   end
-  assign \$signature__data$88  = _4_;
+  assign \port__data$112  = _4_;
   reg [15:0] gains [386:0];
   initial begin
     gains[0] = 16'hffff;
@@ -1854,9 +1437,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   reg [15:0] _5_;
   always @(posedge clk) begin
-    _5_ <= gains[\$95 [8:0]];
+    _5_ <= gains[gain_addr[8:0]];
   end
-  assign g_r__data = _5_;
+  assign gain_data = _5_;
   reg [31:0] in_buf [63:0];
   initial begin
     in_buf[0] = 32'd0;
@@ -1926,19 +1509,19 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @(posedge clk) begin
     if (in_w__en[0])
-      in_buf[in_w__addr][7:0] <= in_w__data[7:0];
+      in_buf[load_addr[5:0]][7:0] <= in_w__data[7:0];
     if (in_w__en[1])
-      in_buf[in_w__addr][15:8] <= in_w__data[15:8];
+      in_buf[load_addr[5:0]][15:8] <= in_w__data[15:8];
     if (in_w__en[2])
-      in_buf[in_w__addr][23:16] <= in_w__data[23:16];
+      in_buf[load_addr[5:0]][23:16] <= in_w__data[23:16];
     if (in_w__en[3])
-      in_buf[in_w__addr][31:24] <= in_w__data[31:24];
+      in_buf[load_addr[5:0]][31:24] <= in_w__data[31:24];
   end
   reg [31:0] _6_;
   always @(posedge clk) begin
-    _6_ <= in_buf[j1[5:0]];
+    _6_ <= in_buf[in_addr[5:0]];
   end
-  assign in_r__data = _6_;
+  assign in_data = _6_;
   reg [7:0] list0 [127:0];
   initial begin
     list0[0] = 8'h00;
@@ -2071,14 +1654,14 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     list0[127] = 8'h00;
   end
   always @(posedge clk) begin
-    if (\$signature__en$342 )
-      list0[list_addr[6:0]] <= \$37 [7:0];
+    if (\$signature__en$410 )
+      list0[det_length[6:0]] <= \index$367 ;
   end
   reg [7:0] _7_;
   always @(posedge clk) begin
-    _7_ <= list0[count[6:0]];
+    _7_ <= list0[index[6:0]];
   end
-  assign \$signature__data$49  = _7_;
+  assign \$signature__data  = _7_;
   reg [7:0] list1 [127:0];
   initial begin
     list1[0] = 8'h00;
@@ -2211,14 +1794,14 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     list1[127] = 8'h00;
   end
   always @(posedge clk) begin
-    if (\$signature__en$349 )
-      list1[list_addr[6:0]] <= \$37 [7:0];
+    if (\$signature__en$419 )
+      list1[det_length[6:0]] <= \index$367 ;
   end
   reg [7:0] _8_;
   always @(posedge clk) begin
-    _8_ <= list1[count[6:0]];
+    _8_ <= list1[index[6:0]];
   end
-  assign \$signature__data  = _8_;
+  assign \$signature__data$84  = _8_;
   reg [127:0] weights [2687:0];
   initial begin
     weights[0] = 128'ha58f0d9eaeb2d4dd062a0b81a5d246ff;
@@ -4912,9 +4495,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   reg [127:0] _9_;
   always @(posedge clk) begin
-    _9_ <= weights[\$14 [11:0]];
+    _9_ <= weights[w_addr[11:0]];
   end
-  assign \$signature__data$61  = _9_;
+  assign w_data = _9_;
   reg [7:0] ybuf0 [127:0];
   initial begin
     ybuf0[0] = 8'h00;
@@ -5047,17 +4630,17 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     ybuf0[127] = 8'h00;
   end
   always @(posedge clk) begin
-    if (\$signature__en )
-      ybuf0[\$37 [6:0]] <= new_word;
+    if (y_en[0])
+      ybuf0[\index$367 [6:0]] <= word;
   end
   reg [7:0] _10_;
   reg [7:0] _11_;
   always @(posedge clk) begin
-    _10_ <= ybuf0[\$23 [6:0]];
-    _11_ <= ybuf0[j1[6:0]];
+    _10_ <= ybuf0[old_addr[6:0]];
+    _11_ <= ybuf0[in_addr[6:0]];
   end
-  assign \$signature__data$328  = _10_;
-  assign \$signature__data$58  = _11_;
+  assign \$signature__data$399  = _10_;
+  assign \$signature__data$82  = _11_;
   reg [7:0] ybuf1 [127:0];
   initial begin
     ybuf1[0] = 8'h00;
@@ -5190,434 +4773,23 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     ybuf1[127] = 8'h00;
   end
   always @(posedge clk) begin
-    if (\$signature__en$346 )
-      ybuf1[\$37 [6:0]] <= new_word;
+    if (y_en[1])
+      ybuf1[\index$367 [6:0]] <= word;
   end
   reg [7:0] _12_;
   reg [7:0] _13_;
   always @(posedge clk) begin
-    _12_ <= ybuf1[\$24 [6:0]];
-    _13_ <= ybuf1[j1[6:0]];
+    _12_ <= ybuf1[old_addr[6:0]];
+    _13_ <= ybuf1[in_addr[6:0]];
   end
-  assign \$signature__data$327  = _12_;
-  assign \$signature__data$57  = _13_;
-  always @(posedge clk)
-    done <= \$320 ;
-  always @(posedge clk)
-    cycles <= \$321 ;
-  always @(posedge clk)
-    \$signal$479  <= \$322 ;
-  always @(posedge clk)
-    v2 <= \$323 ;
-  always @(posedge clk)
-    j_direct <= \$324 ;
-  always @(posedge clk)
-    weight_reads <= \$325 ;
-  always @(posedge clk)
-    accumulates <= \$326 ;
-  always @(posedge clk)
-    out_t <= \$327 ;
-  always @(posedge clk)
-    spk_0 <= \$328 ;
-  always @(posedge clk)
-    memout_0_0 <= \$329 ;
-  always @(posedge clk)
-    memout_0_1 <= \$330 ;
-  always @(posedge clk)
-    memout_0_2 <= \$331 ;
-  always @(posedge clk)
-    memout_0_3 <= \$332 ;
-  always @(posedge clk)
-    spk_1 <= \$333 ;
-  always @(posedge clk)
-    memout_1_0 <= \$334 ;
-  always @(posedge clk)
-    memout_1_1 <= \$335 ;
-  always @(posedge clk)
-    memout_1_2 <= \$336 ;
-  always @(posedge clk)
-    memout_1_3 <= \$337 ;
-  always @(posedge clk)
-    spk_2 <= \$338 ;
-  always @(posedge clk)
-    memout_2_0 <= \$339 ;
-  always @(posedge clk)
-    memout_2_1 <= \$340 ;
-  always @(posedge clk)
-    memout_2_2 <= \$341 ;
-  always @(posedge clk)
-    memout_2_3 <= \$342 ;
-  always @(posedge clk)
-    spk_3 <= \$343 ;
-  always @(posedge clk)
-    memout_3_0 <= \$344 ;
-  always @(posedge clk)
-    memout_3_1 <= \$345 ;
-  always @(posedge clk)
-    memout_3_2 <= \$346 ;
-  always @(posedge clk)
-    memout_3_3 <= \$347 ;
-  always @(posedge clk)
-    spk_4 <= \$348 ;
-  always @(posedge clk)
-    memout_4_0 <= \$349 ;
-  always @(posedge clk)
-    memout_4_1 <= \$350 ;
-  always @(posedge clk)
-    memout_4_2 <= \$351 ;
-  always @(posedge clk)
-    memout_4_3 <= \$352 ;
-  always @(posedge clk)
-    spk_5 <= \$353 ;
-  always @(posedge clk)
-    memout_5_0 <= \$354 ;
-  always @(posedge clk)
-    memout_5_1 <= \$355 ;
-  always @(posedge clk)
-    memout_5_2 <= \$356 ;
-  always @(posedge clk)
-    memout_5_3 <= \$357 ;
-  always @(posedge clk)
-    spk_6 <= \$358 ;
-  always @(posedge clk)
-    memout_6_0 <= \$359 ;
-  always @(posedge clk)
-    memout_6_1 <= \$360 ;
-  always @(posedge clk)
-    memout_6_2 <= \$361 ;
-  always @(posedge clk)
-    memout_6_3 <= \$362 ;
-  always @(posedge clk)
-    spk_7 <= \$363 ;
-  always @(posedge clk)
-    memout_7_0 <= \$364 ;
-  always @(posedge clk)
-    memout_7_1 <= \$365 ;
-  always @(posedge clk)
-    memout_7_2 <= \$366 ;
-  always @(posedge clk)
-    memout_7_3 <= \$367 ;
-  always @(posedge clk)
-    spk_8 <= \$368 ;
-  always @(posedge clk)
-    memout_8_0 <= \$369 ;
-  always @(posedge clk)
-    memout_8_1 <= \$370 ;
-  always @(posedge clk)
-    memout_8_2 <= \$371 ;
-  always @(posedge clk)
-    memout_8_3 <= \$372 ;
-  always @(posedge clk)
-    spk_9 <= \$373 ;
-  always @(posedge clk)
-    memout_9_0 <= \$374 ;
-  always @(posedge clk)
-    memout_9_1 <= \$375 ;
-  always @(posedge clk)
-    memout_9_2 <= \$376 ;
-  always @(posedge clk)
-    memout_9_3 <= \$377 ;
-  always @(posedge clk)
-    spk_10 <= \$378 ;
-  always @(posedge clk)
-    memout_10_0 <= \$379 ;
-  always @(posedge clk)
-    memout_10_1 <= \$380 ;
-  always @(posedge clk)
-    memout_10_2 <= \$381 ;
-  always @(posedge clk)
-    memout_10_3 <= \$382 ;
-  always @(posedge clk)
-    spk_11 <= \$383 ;
-  always @(posedge clk)
-    memout_11_0 <= \$384 ;
-  always @(posedge clk)
-    memout_11_1 <= \$385 ;
-  always @(posedge clk)
-    memout_11_2 <= \$386 ;
-  always @(posedge clk)
-    memout_11_3 <= \$387 ;
-  always @(posedge clk)
-    spk_12 <= \$388 ;
-  always @(posedge clk)
-    memout_12_0 <= \$389 ;
-  always @(posedge clk)
-    memout_12_1 <= \$390 ;
-  always @(posedge clk)
-    memout_12_2 <= \$391 ;
-  always @(posedge clk)
-    memout_12_3 <= \$392 ;
-  always @(posedge clk)
-    spk_13 <= \$393 ;
-  always @(posedge clk)
-    memout_13_0 <= \$394 ;
-  always @(posedge clk)
-    memout_13_1 <= \$395 ;
-  always @(posedge clk)
-    memout_13_2 <= \$396 ;
-  always @(posedge clk)
-    memout_13_3 <= \$397 ;
-  always @(posedge clk)
-    spk_14 <= \$398 ;
-  always @(posedge clk)
-    memout_14_0 <= \$399 ;
-  always @(posedge clk)
-    memout_14_1 <= \$400 ;
-  always @(posedge clk)
-    memout_14_2 <= \$401 ;
-  always @(posedge clk)
-    memout_14_3 <= \$402 ;
-  always @(posedge clk)
-    spk_15 <= \$403 ;
-  always @(posedge clk)
-    memout_15_0 <= \$404 ;
-  always @(posedge clk)
-    memout_15_1 <= \$405 ;
-  always @(posedge clk)
-    memout_15_2 <= \$406 ;
-  always @(posedge clk)
-    memout_15_3 <= \$407 ;
-  always @(posedge clk)
-    sat_current <= \$408 ;
-  always @(posedge clk)
-    sat_membrane <= \$409 ;
-  always @(posedge clk)
-    wb_v <= \$410 ;
-  always @(posedge clk)
-    wb_c <= \$411 ;
-  always @(posedge clk)
-    out_0_0 <= \$412 ;
-  always @(posedge clk)
-    out_0_1 <= \$413 ;
-  always @(posedge clk)
-    out_0_2 <= \$414 ;
-  always @(posedge clk)
-    out_0_3 <= \$415 ;
-  always @(posedge clk)
-    out_0_4 <= \$416 ;
-  always @(posedge clk)
-    out_0_5 <= \$417 ;
-  always @(posedge clk)
-    out_0_6 <= \$418 ;
-  always @(posedge clk)
-    out_0_7 <= \$419 ;
-  always @(posedge clk)
-    out_0_8 <= \$420 ;
-  always @(posedge clk)
-    out_0_9 <= \$421 ;
-  always @(posedge clk)
-    out_0_10 <= \$422 ;
-  always @(posedge clk)
-    out_0_11 <= \$423 ;
-  always @(posedge clk)
-    out_0_12 <= \$424 ;
-  always @(posedge clk)
-    out_0_13 <= \$425 ;
-  always @(posedge clk)
-    out_0_14 <= \$426 ;
-  always @(posedge clk)
-    out_0_15 <= \$427 ;
-  always @(posedge clk)
-    out_1_0 <= \$428 ;
-  always @(posedge clk)
-    out_1_1 <= \$429 ;
-  always @(posedge clk)
-    out_1_2 <= \$430 ;
-  always @(posedge clk)
-    out_1_3 <= \$431 ;
-  always @(posedge clk)
-    out_1_4 <= \$432 ;
-  always @(posedge clk)
-    out_1_5 <= \$433 ;
-  always @(posedge clk)
-    out_1_6 <= \$434 ;
-  always @(posedge clk)
-    out_1_7 <= \$435 ;
-  always @(posedge clk)
-    out_1_8 <= \$436 ;
-  always @(posedge clk)
-    out_1_9 <= \$437 ;
-  always @(posedge clk)
-    out_1_10 <= \$438 ;
-  always @(posedge clk)
-    out_1_11 <= \$439 ;
-  always @(posedge clk)
-    out_1_12 <= \$440 ;
-  always @(posedge clk)
-    out_1_13 <= \$441 ;
-  always @(posedge clk)
-    out_1_14 <= \$442 ;
-  always @(posedge clk)
-    out_1_15 <= \$443 ;
-  always @(posedge clk)
-    out_2_0 <= \$444 ;
-  always @(posedge clk)
-    out_2_1 <= \$445 ;
-  always @(posedge clk)
-    out_2_2 <= \$446 ;
-  always @(posedge clk)
-    out_2_3 <= \$447 ;
-  always @(posedge clk)
-    out_2_4 <= \$448 ;
-  always @(posedge clk)
-    out_2_5 <= \$449 ;
-  always @(posedge clk)
-    out_2_6 <= \$450 ;
-  always @(posedge clk)
-    out_2_7 <= \$451 ;
-  always @(posedge clk)
-    out_2_8 <= \$452 ;
-  always @(posedge clk)
-    out_2_9 <= \$453 ;
-  always @(posedge clk)
-    out_2_10 <= \$454 ;
-  always @(posedge clk)
-    out_2_11 <= \$455 ;
-  always @(posedge clk)
-    out_2_12 <= \$456 ;
-  always @(posedge clk)
-    out_2_13 <= \$457 ;
-  always @(posedge clk)
-    out_2_14 <= \$458 ;
-  always @(posedge clk)
-    out_2_15 <= \$459 ;
-  always @(posedge clk)
-    out_3_0 <= \$460 ;
-  always @(posedge clk)
-    out_3_1 <= \$461 ;
-  always @(posedge clk)
-    out_3_2 <= \$462 ;
-  always @(posedge clk)
-    out_3_3 <= \$463 ;
-  always @(posedge clk)
-    out_3_4 <= \$464 ;
-  always @(posedge clk)
-    out_3_5 <= \$465 ;
-  always @(posedge clk)
-    out_3_6 <= \$466 ;
-  always @(posedge clk)
-    out_3_7 <= \$467 ;
-  always @(posedge clk)
-    out_3_8 <= \$468 ;
-  always @(posedge clk)
-    out_3_9 <= \$469 ;
-  always @(posedge clk)
-    out_3_10 <= \$470 ;
-  always @(posedge clk)
-    out_3_11 <= \$471 ;
-  always @(posedge clk)
-    out_3_12 <= \$472 ;
-  always @(posedge clk)
-    out_3_13 <= \$473 ;
-  always @(posedge clk)
-    out_3_14 <= \$474 ;
-  always @(posedge clk)
-    out_3_15 <= \$475 ;
-  always @(posedge clk)
-    sat_output <= \$476 ;
-  always @(posedge clk)
-    load_j <= \$477 ;
-  always @(posedge clk)
-    load_t <= \$478 ;
-  always @(posedge clk)
-    layer <= \$479 ;
-  always @(posedge clk)
-    skipped_inputs <= \$480 ;
-  always @(posedge clk)
-    spike_counts <= \$481 ;
-  always @(posedge clk)
-    fsm_state <= \$482 ;
-  always @(posedge clk)
-    cur_len <= \$483 ;
-  always @(posedge clk)
-    tile <= \$484 ;
-  always @(posedge clk)
-    tile_wrow <= \$485 ;
-  always @(posedge clk)
-    tile_base <= \$486 ;
-  always @(posedge clk)
-    count <= \$487 ;
-  always @(posedge clk)
-    gain_started <= \$488 ;
-  always @(posedge clk)
-    cur_s1_0 <= \$489 ;
-  always @(posedge clk)
-    cur_s2_0 <= \$490 ;
-  always @(posedge clk)
-    cur_s1_1 <= \$491 ;
-  always @(posedge clk)
-    cur_s2_1 <= \$492 ;
-  always @(posedge clk)
-    cur_s1_2 <= \$493 ;
-  always @(posedge clk)
-    cur_s2_2 <= \$494 ;
-  always @(posedge clk)
-    cur_s1_3 <= \$495 ;
-  always @(posedge clk)
-    cur_s2_3 <= \$496 ;
-  always @(posedge clk)
-    g_0 <= \$497 ;
-  always @(posedge clk)
-    g_1 <= \$498 ;
-  always @(posedge clk)
-    g_2 <= \$499 ;
-  always @(posedge clk)
-    g_3 <= \$500 ;
-  always @(posedge clk)
-    ntile <= \$501 ;
-  always @(posedge clk)
-    ntile_base <= \$502 ;
-  always @(posedge clk)
-    ncols <= \$503 ;
-  always @(posedge clk)
-    o_t <= \$504 ;
-  always @(posedge clk)
-    o_k <= \$505 ;
-  always @(posedge clk)
-    bcount <= \$506 ;
-  always @(posedge clk)
-    back_state <= \$507 ;
-  assign \$1  = k_tiles - 1'h1;
-  assign \$2  = tile == \$1 ;
-  assign cols = \$2  ? k_last_cols : 5'h10;
-  assign n_act = k_first ? k_n_in : cur_len;
-  assign \$3  = neu_load ? tile : ntile;
-  assign \$4  = k_cbase + \$3 ;
-  assign \$5  = neu_load ? tile : ntile;
-  assign \$6  = k_cbase + \$5 ;
-  assign \$7  = neu_load ? tile : ntile;
-  assign \$8  = k_cbase + \$7 ;
-  assign \$9  = neu_load ? tile : ntile;
-  assign \$10  = k_cbase + \$9 ;
-  assign \$11  = neu_load ? tile : ntile;
-  assign \$12  = k_cbase + \$11 ;
-  assign \$13  = layer[0] ? \$signature__data$49  : \$signature__data ;
-  assign j1 = k_first ? j_direct : \$13 ;
-  assign \$14  = tile_wrow + j1;
-  assign \$15  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
-  assign \$16  = k_first ? in_r__data[7:0] : { 6'h00, \$15 [1:0] };
-  assign \$17  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
-  assign \$18  = k_first ? in_r__data[15:8] : { 6'h00, \$17 [3:2] };
-  assign \$19  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
-  assign \$20  = k_first ? in_r__data[23:16] : { 6'h00, \$19 [5:4] };
-  assign \$21  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
-  assign \$22  = k_first ? in_r__data[31:24] : { 6'h00, \$21 [7:6] };
-  assign first = ! t_issue;
-  assign \first$93  = ! t_issue;
-  assign \first$106  = ! t_issue;
-  assign \first$119  = ! t_issue;
-  assign \first$132  = ! t_issue;
-  assign \first$145  = ! t_issue;
-  assign \first$158  = ! t_issue;
-  assign \first$171  = ! t_issue;
-  assign \first$184  = ! t_issue;
-  assign \first$197  = ! t_issue;
-  assign \first$210  = ! t_issue;
-  assign \first$223  = ! t_issue;
-  assign \first$236  = ! t_issue;
-  assign \first$249  = ! t_issue;
-  assign \first$262  = ! t_issue;
-  assign \first$275  = ! t_issue;
+  assign \$signature__data$413  = _12_;
+  assign \$signature__data$86  = _13_;
+  assign \first$237  = ! step;
+  assign \first$250  = ! step;
+  assign \first$263  = ! step;
+  assign \first$276  = ! step;
+  assign \first$289  = ! step;
+  assign \first$302  = ! step;
   assign col_ok_0 = ncols > 1'h0;
   assign col_ok_1 = ncols > 1'h1;
   assign col_ok_2 = ncols > 2'h2;
@@ -5634,4534 +4806,750 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign col_ok_13 = ncols > 4'hd;
   assign col_ok_14 = ncols > 4'he;
   assign col_ok_15 = ncols > 4'hf;
-  assign \$23  = ntile_base + bcount;
-  assign \$24  = ntile_base + bcount;
-  assign \$25  = layer[0] ? \$signature__data$328  : \$signature__data$327 ;
-  assign \$26  = k_res_add ? \$25 [1:0] : 2'h0;
-  assign \$27  = \$26  + spk_sel[0];
-  assign \$28  = layer[0] ? \$signature__data$328  : \$signature__data$327 ;
-  assign \$29  = k_res_add ? \$28 [3:2] : 2'h0;
-  assign \$30  = \$29  + spk_sel[1];
-  assign \$31  = layer[0] ? \$signature__data$328  : \$signature__data$327 ;
-  assign \$32  = k_res_add ? \$31 [5:4] : 2'h0;
-  assign \$33  = \$32  + spk_sel[2];
-  assign \$34  = layer[0] ? \$signature__data$328  : \$signature__data$327 ;
-  assign \$35  = k_res_add ? \$34 [7:6] : 2'h0;
-  assign \$36  = \$35  + spk_sel[3];
-  assign \$37  = ntile_base + wb_c;
-  assign \valid$330  = wb_v & k_lif;
-  assign \$38  = wb_v & k_lif;
-  assign \$39  = ! layer[0];
-  assign \$signature__en  = \$38  & \$39 ;
-  assign \$40  = ! layer[0];
-  assign \$signature__en$342  = list_en & \$40 ;
-  assign \$41  = wb_v & k_lif;
-  assign \$signature__en$346  = \$41  & \$42 ;
-  assign \$signature__en$349  = list_en & \$43 ;
-  assign \$44  = ~ k_lif;
-  assign \$45  = wb_v & \$44 ;
-  assign \$46  = $signed(mem_sel_0) + $signed(obias);
-  assign \$47  = $signed(\$46 ) > $signed(24'h7fffff);
-  assign \$48  = $signed(mem_sel_0) + $signed(obias);
-  assign \$49  = $signed(\$48 ) < $signed(24'h800000);
-  assign \$50  = \$47  | \$49 ;
-  assign \$51  = $signed(mem_sel_0) + $signed(obias);
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
-  assign \$53  = $signed(mem_sel_0) + $signed(obias);
-  assign \$54  = $signed(\$53 ) < $signed(24'h800000);
-  assign \$55  = $signed(mem_sel_0) + $signed(obias);
-  assign \$56  = \$54  ? 25'h1800000 : \$55 ;
-  assign \$57  = \$52  ? 25'h07fffff : \$56 ;
-  assign \$58  = $signed(mem_sel_1) + $signed(obias);
-  assign \$59  = $signed(\$58 ) > $signed(24'h7fffff);
-  assign \$60  = $signed(mem_sel_1) + $signed(obias);
-  assign \$61  = $signed(\$60 ) < $signed(24'h800000);
-  assign \$62  = \$59  | \$61 ;
-  assign \$63  = $signed(mem_sel_1) + $signed(obias);
-  assign \$64  = $signed(\$63 ) > $signed(24'h7fffff);
-  assign \$65  = $signed(mem_sel_1) + $signed(obias);
-  assign \$66  = $signed(\$65 ) < $signed(24'h800000);
-  assign \$67  = $signed(mem_sel_1) + $signed(obias);
-  assign \$68  = \$66  ? 25'h1800000 : \$67 ;
-  assign \$69  = \$64  ? 25'h07fffff : \$68 ;
-  assign \$70  = $signed(mem_sel_2) + $signed(obias);
-  assign \$71  = $signed(\$70 ) > $signed(24'h7fffff);
-  assign \$72  = $signed(mem_sel_2) + $signed(obias);
-  assign \$73  = $signed(\$72 ) < $signed(24'h800000);
-  assign \$74  = \$71  | \$73 ;
-  assign \$75  = $signed(mem_sel_2) + $signed(obias);
-  assign \$76  = $signed(\$75 ) > $signed(24'h7fffff);
-  assign \$77  = $signed(mem_sel_2) + $signed(obias);
-  assign \$78  = $signed(\$77 ) < $signed(24'h800000);
-  assign \$79  = $signed(mem_sel_2) + $signed(obias);
-  assign \$80  = \$78  ? 25'h1800000 : \$79 ;
-  assign \$81  = \$76  ? 25'h07fffff : \$80 ;
-  assign \$82  = $signed(mem_sel_3) + $signed(obias);
-  assign \$83  = $signed(\$82 ) > $signed(24'h7fffff);
-  assign \$84  = $signed(mem_sel_3) + $signed(obias);
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = \$83  | \$85 ;
-  assign \$87  = $signed(mem_sel_3) + $signed(obias);
-  assign \$88  = $signed(\$87 ) > $signed(24'h7fffff);
-  assign \$89  = $signed(mem_sel_3) + $signed(obias);
-  assign \$90  = $signed(\$89 ) < $signed(24'h800000);
-  assign \$91  = $signed(mem_sel_3) + $signed(obias);
-  assign \$92  = \$90  ? 25'h1800000 : \$91 ;
-  assign \$93  = \$88  ? 25'h07fffff : \$92 ;
-  assign \$95  = k_gbase + \$94 ;
-  assign \$96  = 1'h1 << load_t;
-  assign \$97  = | load_j;
-  assign \$98  = tokens__valid | \$97 ;
-  assign \$99  = | load_t;
-  assign \$100  = \$98  | \$99 ;
-  assign \$101  = count < n_act;
-  assign \$102  = count == 2'h3;
-  assign \$108  = bcount < ncols;
-  assign \$109  = ! fsm_state;
-  assign \$110  = fsm_state == 1'h1;
-  assign \$111  = fsm_state == 2'h2;
-  assign \$112  = fsm_state == 2'h3;
-  assign \$113  = fsm_state == 3'h4;
-  assign \$114  = fsm_state == 3'h5;
-  assign \$115  = fsm_state == 3'h6;
-  assign \$116  = fsm_state == 3'h7;
-  assign \$117  = fsm_state == 4'h8;
-  assign \$118  = ! back_state;
-  assign \$119  = back_state == 1'h1;
-  assign \$120  = back_state == 2'h2;
-  assign \$121  = cycles + 1'h1;
-  assign \$122  = weight_reads + v2;
-  assign \$123  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
-  assign \$124  = k_first ? in_r__data[7:0] : { 6'h00, \$123 [1:0] };
-  assign \$125  = | \$124 ;
-  assign \$126  = v2 & \$125 ;
-  assign \$127  = 1'h0 + \$126 ;
-  assign \$128  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
-  assign \$129  = k_first ? in_r__data[15:8] : { 6'h00, \$128 [3:2] };
-  assign \$130  = | \$129 ;
-  assign \$131  = v2 & \$130 ;
-  assign \$132  = \$127  + \$131 ;
-  assign \$133  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
-  assign \$134  = k_first ? in_r__data[23:16] : { 6'h00, \$133 [5:4] };
-  assign \$135  = | \$134 ;
-  assign \$136  = v2 & \$135 ;
-  assign \$137  = \$132  + \$136 ;
-  assign \$138  = layer[0] ? \$signature__data$58  : \$signature__data$57 ;
-  assign \$139  = k_first ? in_r__data[31:24] : { 6'h00, \$138 [7:6] };
-  assign \$140  = | \$139 ;
-  assign \$141  = v2 & \$140 ;
-  assign \$142  = \$137  + \$141 ;
-  assign \$143  = \$142  * cols;
-  assign \$144  = accumulates + \$143 ;
-  assign \$145  = out_t + 1'h1;
-  assign \$146  = ! out_t;
-  assign \$147  = out_t == 1'h1;
-  assign \$148  = out_t == 2'h2;
-  assign \$149  = out_t == 2'h3;
-  assign \$150  = ! out_t;
-  assign \$151  = out_t == 1'h1;
-  assign \$152  = out_t == 2'h2;
-  assign \$153  = out_t == 2'h3;
-  assign \$154  = ! out_t;
-  assign \$155  = out_t == 1'h1;
-  assign \$156  = out_t == 2'h2;
-  assign \$157  = out_t == 2'h3;
-  assign \$158  = ! out_t;
-  assign \$159  = out_t == 1'h1;
-  assign \$160  = out_t == 2'h2;
-  assign \$161  = out_t == 2'h3;
-  assign \$162  = ! out_t;
-  assign \$163  = out_t == 1'h1;
-  assign \$164  = out_t == 2'h2;
-  assign \$165  = out_t == 2'h3;
-  assign \$166  = ! out_t;
-  assign \$167  = out_t == 1'h1;
-  assign \$168  = out_t == 2'h2;
-  assign \$169  = out_t == 2'h3;
-  assign \$170  = ! out_t;
-  assign \$171  = out_t == 1'h1;
-  assign \$172  = out_t == 2'h2;
-  assign \$173  = out_t == 2'h3;
-  assign \$174  = ! out_t;
-  assign \$175  = out_t == 1'h1;
-  assign \$176  = out_t == 2'h2;
-  assign \$177  = out_t == 2'h3;
-  assign \$178  = ! out_t;
-  assign \$179  = out_t == 1'h1;
-  assign \$180  = out_t == 2'h2;
-  assign \$181  = out_t == 2'h3;
-  assign \$182  = ! out_t;
-  assign \$183  = out_t == 1'h1;
-  assign \$184  = out_t == 2'h2;
-  assign \$185  = out_t == 2'h3;
-  assign \$186  = ! out_t;
-  assign \$187  = out_t == 1'h1;
-  assign \$188  = out_t == 2'h2;
-  assign \$189  = out_t == 2'h3;
-  assign \$190  = ! out_t;
-  assign \$191  = out_t == 1'h1;
-  assign \$192  = out_t == 2'h2;
-  assign \$193  = out_t == 2'h3;
-  assign \$194  = ! out_t;
-  assign \$195  = out_t == 1'h1;
-  assign \$196  = out_t == 2'h2;
-  assign \$197  = out_t == 2'h3;
-  assign \$198  = ! out_t;
-  assign \$199  = out_t == 1'h1;
-  assign \$200  = out_t == 2'h2;
-  assign \$201  = out_t == 2'h3;
-  assign \$202  = ! out_t;
-  assign \$203  = out_t == 1'h1;
-  assign \$204  = out_t == 2'h2;
-  assign \$205  = out_t == 2'h3;
-  assign \$206  = ! out_t;
-  assign \$207  = out_t == 1'h1;
-  assign \$208  = out_t == 2'h2;
-  assign \$209  = out_t == 2'h3;
-  assign \$811  = layer * 6'h20;
-  assign \$210  = sat_current >> \$811 ;
-  assign \$211  = sat_z & col_ok_0;
-  assign \$212  = 1'h0 + \$211 ;
-  assign \$213  = \sat_z$515  & col_ok_1;
-  assign \$214  = \$212  + \$213 ;
-  assign \$215  = \sat_z$516  & col_ok_2;
-  assign \$216  = \$214  + \$215 ;
-  assign \$217  = \sat_z$517  & col_ok_3;
-  assign \$218  = \$216  + \$217 ;
-  assign \$219  = \sat_z$518  & col_ok_4;
-  assign \$220  = \$218  + \$219 ;
-  assign \$221  = \sat_z$519  & col_ok_5;
-  assign \$222  = \$220  + \$221 ;
-  assign \$223  = \sat_z$520  & col_ok_6;
-  assign \$224  = \$222  + \$223 ;
-  assign \$225  = \sat_z$521  & col_ok_7;
-  assign \$226  = \$224  + \$225 ;
-  assign \$227  = \sat_z$522  & col_ok_8;
-  assign \$228  = \$226  + \$227 ;
-  assign \$229  = \sat_z$523  & col_ok_9;
-  assign \$230  = \$228  + \$229 ;
-  assign \$231  = \sat_z$524  & col_ok_10;
-  assign \$232  = \$230  + \$231 ;
-  assign \$233  = \sat_z$525  & col_ok_11;
-  assign \$234  = \$232  + \$233 ;
-  assign \$235  = \sat_z$526  & col_ok_12;
-  assign \$236  = \$234  + \$235 ;
-  assign \$237  = \sat_z$527  & col_ok_13;
-  assign \$238  = \$236  + \$237 ;
-  assign \$239  = \sat_z$528  & col_ok_14;
-  assign \$240  = \$238  + \$239 ;
-  assign \$241  = \sat_z$529  & col_ok_15;
-  assign \$242  = \$240  + \$241 ;
-  assign \$243  = \$210  + \$242 ;
-  assign \$847  = layer * 6'h20;
-  assign \$244  = sat_membrane >> \$847 ;
-  assign \$245  = sat_mem & col_ok_0;
-  assign \$246  = 1'h0 + \$245 ;
-  assign \$247  = \sat_mem$531  & col_ok_1;
-  assign \$248  = \$246  + \$247 ;
-  assign \$249  = \sat_mem$532  & col_ok_2;
-  assign \$250  = \$248  + \$249 ;
-  assign \$251  = \sat_mem$533  & col_ok_3;
-  assign \$252  = \$250  + \$251 ;
-  assign \$253  = \sat_mem$534  & col_ok_4;
-  assign \$254  = \$252  + \$253 ;
-  assign \$255  = \sat_mem$535  & col_ok_5;
-  assign \$256  = \$254  + \$255 ;
-  assign \$257  = \sat_mem$536  & col_ok_6;
-  assign \$258  = \$256  + \$257 ;
-  assign \$259  = \sat_mem$537  & col_ok_7;
-  assign \$260  = \$258  + \$259 ;
-  assign \$261  = \sat_mem$538  & col_ok_8;
-  assign \$262  = \$260  + \$261 ;
-  assign \$263  = \sat_mem$539  & col_ok_9;
-  assign \$264  = \$262  + \$263 ;
-  assign \$265  = \sat_mem$540  & col_ok_10;
-  assign \$266  = \$264  + \$265 ;
-  assign \$267  = \sat_mem$541  & col_ok_11;
-  assign \$268  = \$266  + \$267 ;
-  assign \$269  = \sat_mem$542  & col_ok_12;
-  assign \$270  = \$268  + \$269 ;
-  assign \$271  = \sat_mem$543  & col_ok_13;
-  assign \$272  = \$270  + \$271 ;
-  assign \$273  = \sat_mem$544  & col_ok_14;
-  assign \$274  = \$272  + \$273 ;
-  assign \$275  = \sat_mem$545  & col_ok_15;
-  assign \$276  = \$274  + \$275 ;
-  assign \$277  = \$244  + \$276 ;
-  assign \$278  = ~ k_lif;
-  assign \$279  = wb_v & \$278 ;
-  assign \$280  = 1'h0 + act0_hit;
-  assign \$281  = \$280  + act1_hit;
-  assign \$282  = \$281  + act2_hit;
-  assign \$283  = \$282  + act3_hit;
-  assign \$284  = sat_output + \$283 ;
-  assign \$285  = load_j == 6'h3f;
-  assign \$286  = load_j + 1'h1;
-  assign \$287  = \$285  ? 8'h00 : \$286 ;
-  assign \$288  = load_j == 6'h3f;
-  assign \$289  = load_t + 1'h1;
-  assign \$290  = load_t == 2'h3;
-  assign \$291  = | count;
-  assign \$292  = count - 1'h1;
-  assign \$293  = count + 1'h1;
-  assign \$294  = count == 3'h4;
-  assign \$295  = k_n_in - n_act;
-  assign \$296  = $signed({ 1'h0, skipped_inputs }) + $signed(\$295 );
-  assign \$297  = count + 1'h1;
-  assign \$298  = n_act + 2'h2;
-  assign \$299  = \$298  - 1'h1;
-  assign \$300  = count == \$299 ;
-  assign \$301  = count + 1'h1;
-  assign \$302  = count == 2'h3;
-  assign \$303  = k_tiles - 1'h1;
-  assign \$304  = tile == \$303 ;
-  assign \$305  = tile + 1'h1;
-  assign \$306  = tile_wrow + k_n_in;
-  assign \$307  = tile_base + 5'h10;
-  assign \$308  = layer == 2'h3;
-  assign \$309  = layer + 1'h1;
-  assign \$310  = o_k == 3'h6;
-  assign \$311  = o_k + 1'h1;
-  assign \$312  = \$310  ? 4'h0 : \$311 ;
-  assign \$313  = o_k == 3'h6;
-  assign \$314  = o_t + 1'h1;
-  assign \$315  = o_t == 2'h3;
-  assign \$316  = bcount + 1'h1;
-  assign \$317  = bcount == 2'h3;
-  assign \$318  = bcount + 1'h1;
-  assign \$319  = bcount == ncols;
+  assign \$1  = ! layer[0];
+  assign \$signature__en$410  = list_en & \$1 ;
+  assign \$signature__en$419  = list_en & \$2 ;
+  assign \$3  = weight_reads + reads;
+  assign \$4  = useful * \cols$422 ;
+  assign \$5  = accumulates + \$4 ;
+  assign \$135  = layer * 6'h20;
+  assign \$6  = sat_current >> \$135 ;
+  assign \$7  = sat_z & col_ok_0;
+  assign \$8  = 1'h0 + \$7 ;
+  assign \$9  = \sat_z$425  & col_ok_1;
+  assign \$10  = \$8  + \$9 ;
+  assign \$11  = \sat_z$426  & col_ok_2;
+  assign \$12  = \$10  + \$11 ;
+  assign \$13  = \sat_z$427  & col_ok_3;
+  assign \$14  = \$12  + \$13 ;
+  assign \$15  = \sat_z$428  & col_ok_4;
+  assign \$16  = \$14  + \$15 ;
+  assign \$17  = \sat_z$429  & col_ok_5;
+  assign \$18  = \$16  + \$17 ;
+  assign \$19  = \sat_z$430  & col_ok_6;
+  assign \$20  = \$18  + \$19 ;
+  assign \$21  = \sat_z$431  & col_ok_7;
+  assign \$22  = \$20  + \$21 ;
+  assign \$23  = \sat_z$432  & col_ok_8;
+  assign \$24  = \$22  + \$23 ;
+  assign \$25  = \sat_z$433  & col_ok_9;
+  assign \$26  = \$24  + \$25 ;
+  assign \$27  = \sat_z$434  & col_ok_10;
+  assign \$28  = \$26  + \$27 ;
+  assign \$29  = \sat_z$435  & col_ok_11;
+  assign \$30  = \$28  + \$29 ;
+  assign \$31  = \sat_z$436  & col_ok_12;
+  assign \$32  = \$30  + \$31 ;
+  assign \$33  = \sat_z$437  & col_ok_13;
+  assign \$34  = \$32  + \$33 ;
+  assign \$35  = \sat_z$438  & col_ok_14;
+  assign \$36  = \$34  + \$35 ;
+  assign \$37  = \sat_z$439  & col_ok_15;
+  assign \$38  = \$36  + \$37 ;
+  assign \$39  = \$6  + \$38 ;
+  assign \$171  = layer * 6'h20;
+  assign \$40  = sat_membrane >> \$171 ;
+  assign \$41  = sat_mem & col_ok_0;
+  assign \$42  = 1'h0 + \$41 ;
+  assign \$43  = \sat_mem$441  & col_ok_1;
+  assign \$44  = \$42  + \$43 ;
+  assign \$45  = \sat_mem$442  & col_ok_2;
+  assign \$46  = \$44  + \$45 ;
+  assign \$47  = \sat_mem$443  & col_ok_3;
+  assign \$48  = \$46  + \$47 ;
+  assign \$49  = \sat_mem$444  & col_ok_4;
+  assign \$50  = \$48  + \$49 ;
+  assign \$51  = \sat_mem$445  & col_ok_5;
+  assign \$52  = \$50  + \$51 ;
+  assign \$53  = \sat_mem$446  & col_ok_6;
+  assign \$54  = \$52  + \$53 ;
+  assign \$55  = \sat_mem$447  & col_ok_7;
+  assign \$56  = \$54  + \$55 ;
+  assign \$57  = \sat_mem$448  & col_ok_8;
+  assign \$58  = \$56  + \$57 ;
+  assign \$59  = \sat_mem$449  & col_ok_9;
+  assign \$60  = \$58  + \$59 ;
+  assign \$61  = \sat_mem$450  & col_ok_10;
+  assign \$62  = \$60  + \$61 ;
+  assign \$63  = \sat_mem$451  & col_ok_11;
+  assign \$64  = \$62  + \$63 ;
+  assign \$65  = \sat_mem$452  & col_ok_12;
+  assign \$66  = \$64  + \$65 ;
+  assign \$67  = \sat_mem$453  & col_ok_13;
+  assign \$68  = \$66  + \$67 ;
+  assign \$69  = \sat_mem$454  & col_ok_14;
+  assign \$70  = \$68  + \$69 ;
+  assign \$71  = \sat_mem$455  & col_ok_15;
+  assign \$72  = \$70  + \$71 ;
+  assign \$73  = \$40  + \$72 ;
+  assign \$74  = sat_output + sat_hits;
+  always @(posedge clk)
+    weight_reads <= \$75 ;
+  always @(posedge clk)
+    accumulates <= \$76 ;
+  always @(posedge clk)
+    sat_current <= \$77 ;
+  always @(posedge clk)
+    sat_membrane <= \$78 ;
+  always @(posedge clk)
+    sat_output <= \$79 ;
+  assign \first$95  = ! step;
+  assign \first$120  = ! step;
+  assign \first$133  = ! step;
+  assign \first$146  = ! step;
+  assign \first$159  = ! step;
+  assign \first$172  = ! step;
+  assign \first$185  = ! step;
+  assign \first$198  = ! step;
+  assign \first$211  = ! step;
+  assign \first$224  = ! step;
   \spinal_accel.detector  detector (
-    .clear(clear),
+    .clear(\clear$47 ),
     .clk(clk),
-    .list_addr(list_addr),
-    .list_data(\$37 [7:0]),
+    .list_addr(det_length),
+    .list_data(\index$367 ),
     .list_en(list_en),
     .rst(rst),
-    .s1(\s1$581 ),
-    .s2(s2),
-    .spike_count(spike_count),
-    .spikes(spk_sel),
-    .valid(\valid$330 ),
-    .word(new_word)
+    .s1(det_s1),
+    .s2(det_s2),
+    .spike_count(det_spike_count),
+    .spikes(spikes),
+    .valid(\valid$365 ),
+    .word(word)
+  );
+  \spinal_accel.feed  feed (
+    .clk(clk),
+    .en(en),
+    .first(first),
+    .in_data(in_data),
+    .index(index),
+    .issue(issue),
+    .j1(in_addr),
+    .list_data(list_data),
+    .operand(operand),
+    .par(layer[0]),
+    .rst(rst),
+    .useful(useful),
+    .v2(reads),
+    .w_addr(w_addr),
+    .w_data(w_data),
+    .weight(weight),
+    .wrow(wrow),
+    .y_data(y_data)
   );
   \spinal_accel.neuron0  neuron0 (
     .a(a),
-    .beta(\$signature__data$86 [12:0]),
-    .bias(\$signature__data$84 [23:0]),
+    .beta(\port__data$110 [12:0]),
+    .bias(\port__data$108 [23:0]),
     .clk(clk),
-    .first(first),
+    .first(\first$95 ),
     .g(g),
-    .lif(k_lif),
+    .lif(lif),
     .mem(mem),
-    .n(k_n_in),
-    .norm(k_norm),
-    .out_valid(out_valid),
-    .prod_shift(k_shift),
-    .rowsum(\$signature__data$82 [21:0]),
+    .n(n),
+    .norm(norm),
+    .out_valid(unit_valid),
+    .prod_shift(prod_shift),
+    .rowsum(port__data[21:0]),
     .rst(rst),
-    .s1(s1),
+    .s1(\s1$99 ),
     .sat_mem(sat_mem),
     .sat_z(sat_z),
     .spk(spk),
-    .threshold(\$signature__data$88 [23:0]),
+    .threshold(\port__data$112 [23:0]),
     .valid(valid)
   );
   \spinal_accel.neuron1  neuron1 (
-    .a(\a$94 ),
-    .beta(\$signature__data$86 [25:13]),
-    .bias(\$signature__data$84 [47:24]),
+    .a(\a$121 ),
+    .beta(\port__data$110 [25:13]),
+    .bias(\port__data$108 [47:24]),
     .clk(clk),
-    .first(\first$93 ),
-    .g(\g$96 ),
-    .lif(k_lif),
-    .mem(\mem$485 ),
-    .n(k_n_in),
-    .norm(k_norm),
-    .prod_shift(k_shift),
-    .rowsum(\$signature__data$82 [43:22]),
+    .first(\first$120 ),
+    .g(g),
+    .lif(lif),
+    .mem(\mem$381 ),
+    .n(n),
+    .norm(norm),
+    .prod_shift(prod_shift),
+    .rowsum(port__data[43:22]),
     .rst(rst),
-    .s1(\s1$95 ),
-    .sat_mem(\sat_mem$531 ),
-    .sat_z(\sat_z$515 ),
-    .spk(\spk$484 ),
-    .threshold(\$signature__data$88 [47:24]),
+    .s1(\s1$99 ),
+    .sat_mem(\sat_mem$441 ),
+    .sat_z(\sat_z$425 ),
+    .spk(\spk$348 ),
+    .threshold(\port__data$112 [47:24]),
     .valid(valid)
   );
   \spinal_accel.neuron10  neuron10 (
-    .a(\a$211 ),
-    .beta(\$signature__data$86 [142:130]),
-    .bias(\$signature__data$84 [263:240]),
+    .a(\a$238 ),
+    .beta(\port__data$110 [142:130]),
+    .bias(\port__data$108 [263:240]),
     .clk(clk),
-    .first(\first$210 ),
-    .g(\g$213 ),
-    .lif(k_lif),
-    .mem(\mem$503 ),
-    .n(k_n_in),
-    .norm(k_norm),
-    .prod_shift(k_shift),
-    .rowsum(\$signature__data$82 [241:220]),
+    .first(\first$237 ),
+    .g(g),
+    .lif(lif),
+    .mem(\mem$390 ),
+    .n(n),
+    .norm(norm),
+    .prod_shift(prod_shift),
+    .rowsum(port__data[241:220]),
     .rst(rst),
-    .s1(\s1$212 ),
-    .sat_mem(\sat_mem$540 ),
-    .sat_z(\sat_z$524 ),
-    .spk(\spk$502 ),
-    .threshold(\$signature__data$88 [263:240]),
+    .s1(\s1$99 ),
+    .sat_mem(\sat_mem$450 ),
+    .sat_z(\sat_z$434 ),
+    .spk(\spk$357 ),
+    .threshold(\port__data$112 [263:240]),
     .valid(valid)
   );
   \spinal_accel.neuron11  neuron11 (
-    .a(\a$224 ),
-    .beta(\$signature__data$86 [155:143]),
-    .bias(\$signature__data$84 [287:264]),
+    .a(\a$251 ),
+    .beta(\port__data$110 [155:143]),
+    .bias(\port__data$108 [287:264]),
     .clk(clk),
-    .first(\first$223 ),
-    .g(\g$226 ),
-    .lif(k_lif),
-    .mem(\mem$505 ),
-    .n(k_n_in),
-    .norm(k_norm),
-    .prod_shift(k_shift),
-    .rowsum(\$signature__data$82 [263:242]),
+    .first(\first$250 ),
+    .g(g),
+    .lif(lif),
+    .mem(\mem$391 ),
+    .n(n),
+    .norm(norm),
+    .prod_shift(prod_shift),
+    .rowsum(port__data[263:242]),
     .rst(rst),
-    .s1(\s1$225 ),
-    .sat_mem(\sat_mem$541 ),
-    .sat_z(\sat_z$525 ),
-    .spk(\spk$504 ),
-    .threshold(\$signature__data$88 [287:264]),
+    .s1(\s1$99 ),
+    .sat_mem(\sat_mem$451 ),
+    .sat_z(\sat_z$435 ),
+    .spk(\spk$358 ),
+    .threshold(\port__data$112 [287:264]),
     .valid(valid)
   );
   \spinal_accel.neuron12  neuron12 (
-    .a(\a$237 ),
-    .beta(\$signature__data$86 [168:156]),
-    .bias(\$signature__data$84 [311:288]),
+    .a(\a$264 ),
+    .beta(\port__data$110 [168:156]),
+    .bias(\port__data$108 [311:288]),
     .clk(clk),
-    .first(\first$236 ),
-    .g(\g$239 ),
-    .lif(k_lif),
-    .mem(\mem$507 ),
-    .n(k_n_in),
-    .norm(k_norm),
-    .prod_shift(k_shift),
-    .rowsum(\$signature__data$82 [285:264]),
+    .first(\first$263 ),
+    .g(g),
+    .lif(lif),
+    .mem(\mem$392 ),
+    .n(n),
+    .norm(norm),
+    .prod_shift(prod_shift),
+    .rowsum(port__data[285:264]),
     .rst(rst),
-    .s1(\s1$238 ),
-    .sat_mem(\sat_mem$542 ),
-    .sat_z(\sat_z$526 ),
-    .spk(\spk$506 ),
-    .threshold(\$signature__data$88 [311:288]),
+    .s1(\s1$99 ),
+    .sat_mem(\sat_mem$452 ),
+    .sat_z(\sat_z$436 ),
+    .spk(\spk$359 ),
+    .threshold(\port__data$112 [311:288]),
     .valid(valid)
   );
   \spinal_accel.neuron13  neuron13 (
-    .a(\a$250 ),
-    .beta(\$signature__data$86 [181:169]),
-    .bias(\$signature__data$84 [335:312]),
+    .a(\a$277 ),
+    .beta(\port__data$110 [181:169]),
+    .bias(\port__data$108 [335:312]),
     .clk(clk),
-    .first(\first$249 ),
-    .g(\g$252 ),
-    .lif(k_lif),
-    .mem(\mem$509 ),
-    .n(k_n_in),
-    .norm(k_norm),
-    .prod_shift(k_shift),
-    .rowsum(\$signature__data$82 [307:286]),
+    .first(\first$276 ),
+    .g(g),
+    .lif(lif),
+    .mem(\mem$393 ),
+    .n(n),
+    .norm(norm),
+    .prod_shift(prod_shift),
+    .rowsum(port__data[307:286]),
     .rst(rst),
-    .s1(\s1$251 ),
-    .sat_mem(\sat_mem$543 ),
-    .sat_z(\sat_z$527 ),
-    .spk(\spk$508 ),
-    .threshold(\$signature__data$88 [335:312]),
+    .s1(\s1$99 ),
+    .sat_mem(\sat_mem$453 ),
+    .sat_z(\sat_z$437 ),
+    .spk(\spk$360 ),
+    .threshold(\port__data$112 [335:312]),
     .valid(valid)
   );
   \spinal_accel.neuron14  neuron14 (
-    .a(\a$263 ),
-    .beta(\$signature__data$86 [194:182]),
-    .bias(\$signature__data$84 [359:336]),
+    .a(\a$290 ),
+    .beta(\port__data$110 [194:182]),
+    .bias(\port__data$108 [359:336]),
     .clk(clk),
-    .first(\first$262 ),
-    .g(\g$265 ),
-    .lif(k_lif),
-    .mem(\mem$511 ),
-    .n(k_n_in),
-    .norm(k_norm),
-    .prod_shift(k_shift),
-    .rowsum(\$signature__data$82 [329:308]),
+    .first(\first$289 ),
+    .g(g),
+    .lif(lif),
+    .mem(\mem$394 ),
+    .n(n),
+    .norm(norm),
+    .prod_shift(prod_shift),
+    .rowsum(port__data[329:308]),
     .rst(rst),
-    .s1(\s1$264 ),
-    .sat_mem(\sat_mem$544 ),
-    .sat_z(\sat_z$528 ),
-    .spk(\spk$510 ),
-    .threshold(\$signature__data$88 [359:336]),
+    .s1(\s1$99 ),
+    .sat_mem(\sat_mem$454 ),
+    .sat_z(\sat_z$438 ),
+    .spk(\spk$361 ),
+    .threshold(\port__data$112 [359:336]),
     .valid(valid)
   );
   \spinal_accel.neuron15  neuron15 (
-    .a(\a$276 ),
-    .beta(\$signature__data$86 [207:195]),
-    .bias(\$signature__data$84 [383:360]),
+    .a(\a$303 ),
+    .beta(\port__data$110 [207:195]),
+    .bias(\port__data$108 [383:360]),
     .clk(clk),
-    .first(\first$275 ),
-    .g(\g$278 ),
-    .lif(k_lif),
-    .mem(\mem$513 ),
-    .n(k_n_in),
-    .norm(k_norm),
-    .prod_shift(k_shift),
-    .rowsum(\$signature__data$82 [351:330]),
+    .first(\first$302 ),
+    .g(g),
+    .lif(lif),
+    .mem(\mem$395 ),
+    .n(n),
+    .norm(norm),
+    .prod_shift(prod_shift),
+    .rowsum(port__data[351:330]),
     .rst(rst),
-    .s1(\s1$277 ),
-    .sat_mem(\sat_mem$545 ),
-    .sat_z(\sat_z$529 ),
-    .spk(\spk$512 ),
-    .threshold(\$signature__data$88 [383:360]),
+    .s1(\s1$99 ),
+    .sat_mem(\sat_mem$455 ),
+    .sat_z(\sat_z$439 ),
+    .spk(\spk$362 ),
+    .threshold(\port__data$112 [383:360]),
     .valid(valid)
   );
   \spinal_accel.neuron2  neuron2 (
-    .a(\a$107 ),
-    .beta(\$signature__data$86 [38:26]),
-    .bias(\$signature__data$84 [71:48]),
+    .a(\a$134 ),
+    .beta(\port__data$110 [38:26]),
+    .bias(\port__data$108 [71:48]),
     .clk(clk),
-    .first(\first$106 ),
-    .g(\g$109 ),
-    .lif(k_lif),
-    .mem(\mem$487 ),
-    .n(k_n_in),
-    .norm(k_norm),
-    .prod_shift(k_shift),
-    .rowsum(\$signature__data$82 [65:44]),
+    .first(\first$133 ),
+    .g(g),
+    .lif(lif),
+    .mem(\mem$382 ),
+    .n(n),
+    .norm(norm),
+    .prod_shift(prod_shift),
+    .rowsum(port__data[65:44]),
     .rst(rst),
-    .s1(\s1$108 ),
-    .sat_mem(\sat_mem$532 ),
-    .sat_z(\sat_z$516 ),
-    .spk(\spk$486 ),
-    .threshold(\$signature__data$88 [71:48]),
+    .s1(\s1$99 ),
+    .sat_mem(\sat_mem$442 ),
+    .sat_z(\sat_z$426 ),
+    .spk(\spk$349 ),
+    .threshold(\port__data$112 [71:48]),
     .valid(valid)
   );
   \spinal_accel.neuron3  neuron3 (
-    .a(\a$120 ),
-    .beta(\$signature__data$86 [51:39]),
-    .bias(\$signature__data$84 [95:72]),
+    .a(\a$147 ),
+    .beta(\port__data$110 [51:39]),
+    .bias(\port__data$108 [95:72]),
     .clk(clk),
-    .first(\first$119 ),
-    .g(\g$122 ),
-    .lif(k_lif),
-    .mem(\mem$489 ),
-    .n(k_n_in),
-    .norm(k_norm),
-    .prod_shift(k_shift),
-    .rowsum(\$signature__data$82 [87:66]),
+    .first(\first$146 ),
+    .g(g),
+    .lif(lif),
+    .mem(\mem$383 ),
+    .n(n),
+    .norm(norm),
+    .prod_shift(prod_shift),
+    .rowsum(port__data[87:66]),
     .rst(rst),
-    .s1(\s1$121 ),
-    .sat_mem(\sat_mem$533 ),
-    .sat_z(\sat_z$517 ),
-    .spk(\spk$488 ),
-    .threshold(\$signature__data$88 [95:72]),
+    .s1(\s1$99 ),
+    .sat_mem(\sat_mem$443 ),
+    .sat_z(\sat_z$427 ),
+    .spk(\spk$350 ),
+    .threshold(\port__data$112 [95:72]),
     .valid(valid)
   );
   \spinal_accel.neuron4  neuron4 (
-    .a(\a$133 ),
-    .beta(\$signature__data$86 [64:52]),
-    .bias(\$signature__data$84 [119:96]),
+    .a(\a$160 ),
+    .beta(\port__data$110 [64:52]),
+    .bias(\port__data$108 [119:96]),
     .clk(clk),
-    .first(\first$132 ),
-    .g(\g$135 ),
-    .lif(k_lif),
-    .mem(\mem$491 ),
-    .n(k_n_in),
-    .norm(k_norm),
-    .prod_shift(k_shift),
-    .rowsum(\$signature__data$82 [109:88]),
+    .first(\first$159 ),
+    .g(g),
+    .lif(lif),
+    .mem(\mem$384 ),
+    .n(n),
+    .norm(norm),
+    .prod_shift(prod_shift),
+    .rowsum(port__data[109:88]),
     .rst(rst),
-    .s1(\s1$134 ),
-    .sat_mem(\sat_mem$534 ),
-    .sat_z(\sat_z$518 ),
-    .spk(\spk$490 ),
-    .threshold(\$signature__data$88 [119:96]),
+    .s1(\s1$99 ),
+    .sat_mem(\sat_mem$444 ),
+    .sat_z(\sat_z$428 ),
+    .spk(\spk$351 ),
+    .threshold(\port__data$112 [119:96]),
     .valid(valid)
   );
   \spinal_accel.neuron5  neuron5 (
-    .a(\a$146 ),
-    .beta(\$signature__data$86 [77:65]),
-    .bias(\$signature__data$84 [143:120]),
+    .a(\a$173 ),
+    .beta(\port__data$110 [77:65]),
+    .bias(\port__data$108 [143:120]),
     .clk(clk),
-    .first(\first$145 ),
-    .g(\g$148 ),
-    .lif(k_lif),
-    .mem(\mem$493 ),
-    .n(k_n_in),
-    .norm(k_norm),
-    .prod_shift(k_shift),
-    .rowsum(\$signature__data$82 [131:110]),
+    .first(\first$172 ),
+    .g(g),
+    .lif(lif),
+    .mem(\mem$385 ),
+    .n(n),
+    .norm(norm),
+    .prod_shift(prod_shift),
+    .rowsum(port__data[131:110]),
     .rst(rst),
-    .s1(\s1$147 ),
-    .sat_mem(\sat_mem$535 ),
-    .sat_z(\sat_z$519 ),
-    .spk(\spk$492 ),
-    .threshold(\$signature__data$88 [143:120]),
+    .s1(\s1$99 ),
+    .sat_mem(\sat_mem$445 ),
+    .sat_z(\sat_z$429 ),
+    .spk(\spk$352 ),
+    .threshold(\port__data$112 [143:120]),
     .valid(valid)
   );
   \spinal_accel.neuron6  neuron6 (
-    .a(\a$159 ),
-    .beta(\$signature__data$86 [90:78]),
-    .bias(\$signature__data$84 [167:144]),
+    .a(\a$186 ),
+    .beta(\port__data$110 [90:78]),
+    .bias(\port__data$108 [167:144]),
     .clk(clk),
-    .first(\first$158 ),
-    .g(\g$161 ),
-    .lif(k_lif),
-    .mem(\mem$495 ),
-    .n(k_n_in),
-    .norm(k_norm),
-    .prod_shift(k_shift),
-    .rowsum(\$signature__data$82 [153:132]),
+    .first(\first$185 ),
+    .g(g),
+    .lif(lif),
+    .mem(\mem$386 ),
+    .n(n),
+    .norm(norm),
+    .prod_shift(prod_shift),
+    .rowsum(port__data[153:132]),
     .rst(rst),
-    .s1(\s1$160 ),
-    .sat_mem(\sat_mem$536 ),
-    .sat_z(\sat_z$520 ),
-    .spk(\spk$494 ),
-    .threshold(\$signature__data$88 [167:144]),
+    .s1(\s1$99 ),
+    .sat_mem(\sat_mem$446 ),
+    .sat_z(\sat_z$430 ),
+    .spk(\spk$353 ),
+    .threshold(\port__data$112 [167:144]),
     .valid(valid)
   );
   \spinal_accel.neuron7  neuron7 (
-    .a(\a$172 ),
-    .beta(\$signature__data$86 [103:91]),
-    .bias(\$signature__data$84 [191:168]),
+    .a(\a$199 ),
+    .beta(\port__data$110 [103:91]),
+    .bias(\port__data$108 [191:168]),
     .clk(clk),
-    .first(\first$171 ),
-    .g(\g$174 ),
-    .lif(k_lif),
-    .mem(\mem$497 ),
-    .n(k_n_in),
-    .norm(k_norm),
-    .prod_shift(k_shift),
-    .rowsum(\$signature__data$82 [175:154]),
+    .first(\first$198 ),
+    .g(g),
+    .lif(lif),
+    .mem(\mem$387 ),
+    .n(n),
+    .norm(norm),
+    .prod_shift(prod_shift),
+    .rowsum(port__data[175:154]),
     .rst(rst),
-    .s1(\s1$173 ),
-    .sat_mem(\sat_mem$537 ),
-    .sat_z(\sat_z$521 ),
-    .spk(\spk$496 ),
-    .threshold(\$signature__data$88 [191:168]),
+    .s1(\s1$99 ),
+    .sat_mem(\sat_mem$447 ),
+    .sat_z(\sat_z$431 ),
+    .spk(\spk$354 ),
+    .threshold(\port__data$112 [191:168]),
     .valid(valid)
   );
   \spinal_accel.neuron8  neuron8 (
-    .a(\a$185 ),
-    .beta(\$signature__data$86 [116:104]),
-    .bias(\$signature__data$84 [215:192]),
+    .a(\a$212 ),
+    .beta(\port__data$110 [116:104]),
+    .bias(\port__data$108 [215:192]),
     .clk(clk),
-    .first(\first$184 ),
-    .g(\g$187 ),
-    .lif(k_lif),
-    .mem(\mem$499 ),
-    .n(k_n_in),
-    .norm(k_norm),
-    .prod_shift(k_shift),
-    .rowsum(\$signature__data$82 [197:176]),
+    .first(\first$211 ),
+    .g(g),
+    .lif(lif),
+    .mem(\mem$388 ),
+    .n(n),
+    .norm(norm),
+    .prod_shift(prod_shift),
+    .rowsum(port__data[197:176]),
     .rst(rst),
-    .s1(\s1$186 ),
-    .sat_mem(\sat_mem$538 ),
-    .sat_z(\sat_z$522 ),
-    .spk(\spk$498 ),
-    .threshold(\$signature__data$88 [215:192]),
+    .s1(\s1$99 ),
+    .sat_mem(\sat_mem$448 ),
+    .sat_z(\sat_z$432 ),
+    .spk(\spk$355 ),
+    .threshold(\port__data$112 [215:192]),
     .valid(valid)
   );
   \spinal_accel.neuron9  neuron9 (
-    .a(\a$198 ),
-    .beta(\$signature__data$86 [129:117]),
-    .bias(\$signature__data$84 [239:216]),
+    .a(\a$225 ),
+    .beta(\port__data$110 [129:117]),
+    .bias(\port__data$108 [239:216]),
     .clk(clk),
-    .first(\first$197 ),
-    .g(\g$200 ),
-    .lif(k_lif),
-    .mem(\mem$501 ),
-    .n(k_n_in),
-    .norm(k_norm),
-    .prod_shift(k_shift),
-    .rowsum(\$signature__data$82 [219:198]),
+    .first(\first$224 ),
+    .g(g),
+    .lif(lif),
+    .mem(\mem$389 ),
+    .n(n),
+    .norm(norm),
+    .prod_shift(prod_shift),
+    .rowsum(port__data[219:198]),
     .rst(rst),
-    .s1(\s1$199 ),
-    .sat_mem(\sat_mem$539 ),
-    .sat_z(\sat_z$523 ),
-    .spk(\spk$500 ),
-    .threshold(\$signature__data$88 [239:216]),
+    .s1(\s1$99 ),
+    .sat_mem(\sat_mem$449 ),
+    .sat_z(\sat_z$433 ),
+    .spk(\spk$356 ),
+    .threshold(\port__data$112 [239:216]),
     .valid(valid)
   );
   \spinal_accel.pe  pe (
     .acc(acc),
-    .clear(\clear$437 ),
+    .clear(clear),
     .clk(clk),
     .en(en),
     .operand(operand),
     .rst(rst),
     .weight(weight)
   );
+  \spinal_accel.sequencer  sequencer (
+    .act_k(act_k),
+    .act_t(act_t),
+    .action(action),
+    .actions__payload(actions__payload),
+    .actions__ready(actions__ready),
+    .actions__valid(actions__valid),
+    .back_idle(back_idle),
+    .back_start(start),
+    .busy(busy),
+    .clk(clk),
+    .cols(\cols$422 ),
+    .const_addr(const_addr),
+    .cycles(cycles),
+    .det_clear(\clear$47 ),
+    .det_length(det_length),
+    .det_s1(det_s1),
+    .det_s2(det_s2),
+    .det_spike_count(det_spike_count),
+    .done(done),
+    .gain_addr(gain_addr),
+    .gain_data(gain_data),
+    .index(index),
+    .issue(issue),
+    .k_first(first),
+    .k_lif(lif),
+    .k_n_in(n),
+    .k_norm(norm),
+    .k_res_add(res_add),
+    .k_shift(prod_shift),
+    .layer(layer),
+    .load_addr(load_addr),
+    .load_data(in_w__data),
+    .load_en(in_w__en),
+    .nbase(base),
+    .ncols(ncols),
+    .neu_load(load),
+    .pe_clear(clear),
+    .rst(rst),
+    .skipped_inputs(skipped_inputs),
+    .spike_counts(spike_counts),
+    .start(\start$458 ),
+    .step(step),
+    .step_g(g),
+    .step_s1(\s1$99 ),
+    .step_valid(valid),
+    .tokens__payload(tokens__payload),
+    .tokens__ready(tokens__ready),
+    .tokens__valid(tokens__valid),
+    .wrow(wrow)
+  );
+  \spinal_accel.writeback  writeback (
+    .act_k(act_k),
+    .act_t(act_t),
+    .act_valid(act_valid),
+    .action(action),
+    .base(base),
+    .clk(clk),
+    .cols(ncols),
+    .det_valid(\valid$365 ),
+    .idle(back_idle),
+    .lif(lif),
+    .load(load),
+    .new_word(word),
+    .old_addr(old_addr),
+    .old_data(old_data),
+    .out_bias(out_bias),
+    .par(layer[0]),
+    .\port$2662$0 (spk),
+    .\port$2696$0 (\spk$348 ),
+    .\port$2730$0 (\spk$349 ),
+    .\port$2764$0 (\spk$350 ),
+    .\port$2798$0 (\spk$351 ),
+    .\port$2832$0 (\spk$352 ),
+    .\port$2866$0 (\spk$353 ),
+    .\port$2900$0 (\spk$354 ),
+    .\port$2934$0 (\spk$355 ),
+    .\port$2968$0 (\spk$356 ),
+    .\port$3002$0 (\spk$357 ),
+    .\port$3036$0 (\spk$358 ),
+    .\port$3070$0 (\spk$359 ),
+    .\port$3104$0 (\spk$360 ),
+    .\port$3138$0 (\spk$361 ),
+    .\port$3172$0 (\spk$362 ),
+    .res_add(res_add),
+    .rst(rst),
+    .sat_hits(sat_hits),
+    .spk_sel(spikes),
+    .start(start),
+    .unit_mem(unit_mem),
+    .unit_valid(unit_valid),
+    .wb_index(\index$367 ),
+    .y_en(y_en)
+  );
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    wb_issue = 1'h0;
-    casez (back_state)
+    (* full_case = 1 *)
+    casez (step)
       2'h0:
-          /* empty */;
+          \a$238  = acc[241:220];
       2'h1:
-          /* empty */;
+          \a$238  = acc[593:572];
       2'h2:
-          wb_issue = \$108 ;
+          \a$238  = acc[945:924];
+      2'h3:
+          \a$238  = acc[1297:1276];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$320  = 1'h0;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          /* empty */;
-      4'h6:
-          /* empty */;
-      4'h7:
-          /* empty */;
-      4'h8:
-          if (actions__ready) begin
-            if (\$313 ) begin
-              if (\$315 ) begin
-                \$320  = 1'h1;
-              end
-            end
-          end
+    (* full_case = 1 *)
+    casez (step)
+      2'h0:
+          \a$251  = acc[263:242];
+      2'h1:
+          \a$251  = acc[615:594];
+      2'h2:
+          \a$251  = acc[967:946];
+      2'h3:
+          \a$251  = acc[1319:1298];
     endcase
-    if (rst) begin
-      \$320  = 1'h0;
-    end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$321  = cycles;
-    if (counting) begin
-      \$321  = \$121 [31:0];
-    end
-    casez (fsm_state)
-      4'h0:
-          if (tokens__valid) begin
-            if (\$288 ) begin
-              if (\$290 ) begin
-                \$321  = 32'd0;
-              end
-            end
-          end
+    (* full_case = 1 *)
+    casez (step)
+      2'h0:
+          \a$264  = acc[285:264];
+      2'h1:
+          \a$264  = acc[637:616];
+      2'h2:
+          \a$264  = acc[989:968];
+      2'h3:
+          \a$264  = acc[1341:1320];
     endcase
-    if (rst) begin
-      \$321  = 32'd0;
-    end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$322  = issue;
-    if (rst) begin
-      \$322  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$323  = \$signal$479 ;
-    if (rst) begin
-      \$323  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$324  = count;
-    if (rst) begin
-      \$324  = 8'h00;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$325  = \$122 [31:0];
-    casez (fsm_state)
-      4'h0:
-          if (tokens__valid) begin
-            if (\$288 ) begin
-              if (\$290 ) begin
-                \$325  = 32'd0;
-              end
-            end
-          end
+    (* full_case = 1 *)
+    casez (step)
+      2'h0:
+          \a$277  = acc[307:286];
+      2'h1:
+          \a$277  = acc[659:638];
+      2'h2:
+          \a$277  = acc[1011:990];
+      2'h3:
+          \a$277  = acc[1363:1342];
     endcase
-    if (rst) begin
-      \$325  = 32'd0;
-    end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$326  = \$144 [31:0];
-    casez (fsm_state)
-      4'h0:
-          if (tokens__valid) begin
-            if (\$288 ) begin
-              if (\$290 ) begin
-                \$326  = 32'd0;
-              end
-            end
-          end
+    (* full_case = 1 *)
+    casez (step)
+      2'h0:
+          \a$290  = acc[329:308];
+      2'h1:
+          \a$290  = acc[681:660];
+      2'h2:
+          \a$290  = acc[1033:1012];
+      2'h3:
+          \a$290  = acc[1385:1364];
     endcase
-    if (rst) begin
-      \$326  = 32'd0;
-    end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$327  = out_t;
-    if (out_valid) begin
-      \$327  = \$145 [2:0];
-    end
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          if (\$signal ) begin
-            \$327  = 3'h0;
-          end
+    (* full_case = 1 *)
+    casez (step)
+      2'h0:
+          \a$303  = acc[351:330];
+      2'h1:
+          \a$303  = acc[703:682];
+      2'h2:
+          \a$303  = acc[1055:1034];
+      2'h3:
+          \a$303  = acc[1407:1386];
     endcase
-    if (rst) begin
-      \$327  = 3'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$328  = spk_0;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$328 [0] = spk;
-        3'h1:
-            \$328 [1] = spk;
-        3'h2:
-            \$328 [2] = spk;
-        3'h3:
-            \$328 [3] = spk;
-      endcase
-    end
-    if (rst) begin
-      \$328  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$329  = memout_0_0;
-    if (out_valid) begin
-      if (\$146 ) begin
-        \$329  = mem;
-      end
-    end
-    if (rst) begin
-      \$329  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$330  = memout_0_1;
-    if (out_valid) begin
-      if (\$147 ) begin
-        \$330  = mem;
-      end
-    end
-    if (rst) begin
-      \$330  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$331  = memout_0_2;
-    if (out_valid) begin
-      if (\$148 ) begin
-        \$331  = mem;
-      end
-    end
-    if (rst) begin
-      \$331  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$332  = memout_0_3;
-    if (out_valid) begin
-      if (\$149 ) begin
-        \$332  = mem;
-      end
-    end
-    if (rst) begin
-      \$332  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$333  = spk_1;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$333 [0] = \spk$484 ;
-        3'h1:
-            \$333 [1] = \spk$484 ;
-        3'h2:
-            \$333 [2] = \spk$484 ;
-        3'h3:
-            \$333 [3] = \spk$484 ;
-      endcase
-    end
-    if (rst) begin
-      \$333  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$334  = memout_1_0;
-    if (out_valid) begin
-      if (\$150 ) begin
-        \$334  = \mem$485 ;
-      end
-    end
-    if (rst) begin
-      \$334  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$335  = memout_1_1;
-    if (out_valid) begin
-      if (\$151 ) begin
-        \$335  = \mem$485 ;
-      end
-    end
-    if (rst) begin
-      \$335  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$336  = memout_1_2;
-    if (out_valid) begin
-      if (\$152 ) begin
-        \$336  = \mem$485 ;
-      end
-    end
-    if (rst) begin
-      \$336  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$337  = memout_1_3;
-    if (out_valid) begin
-      if (\$153 ) begin
-        \$337  = \mem$485 ;
-      end
-    end
-    if (rst) begin
-      \$337  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$338  = spk_2;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$338 [0] = \spk$486 ;
-        3'h1:
-            \$338 [1] = \spk$486 ;
-        3'h2:
-            \$338 [2] = \spk$486 ;
-        3'h3:
-            \$338 [3] = \spk$486 ;
-      endcase
-    end
-    if (rst) begin
-      \$338  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$339  = memout_2_0;
-    if (out_valid) begin
-      if (\$154 ) begin
-        \$339  = \mem$487 ;
-      end
-    end
-    if (rst) begin
-      \$339  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$340  = memout_2_1;
-    if (out_valid) begin
-      if (\$155 ) begin
-        \$340  = \mem$487 ;
-      end
-    end
-    if (rst) begin
-      \$340  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$341  = memout_2_2;
-    if (out_valid) begin
-      if (\$156 ) begin
-        \$341  = \mem$487 ;
-      end
-    end
-    if (rst) begin
-      \$341  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$342  = memout_2_3;
-    if (out_valid) begin
-      if (\$157 ) begin
-        \$342  = \mem$487 ;
-      end
-    end
-    if (rst) begin
-      \$342  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$343  = spk_3;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$343 [0] = \spk$488 ;
-        3'h1:
-            \$343 [1] = \spk$488 ;
-        3'h2:
-            \$343 [2] = \spk$488 ;
-        3'h3:
-            \$343 [3] = \spk$488 ;
-      endcase
-    end
-    if (rst) begin
-      \$343  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$344  = memout_3_0;
-    if (out_valid) begin
-      if (\$158 ) begin
-        \$344  = \mem$489 ;
-      end
-    end
-    if (rst) begin
-      \$344  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$345  = memout_3_1;
-    if (out_valid) begin
-      if (\$159 ) begin
-        \$345  = \mem$489 ;
-      end
-    end
-    if (rst) begin
-      \$345  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$346  = memout_3_2;
-    if (out_valid) begin
-      if (\$160 ) begin
-        \$346  = \mem$489 ;
-      end
-    end
-    if (rst) begin
-      \$346  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$347  = memout_3_3;
-    if (out_valid) begin
-      if (\$161 ) begin
-        \$347  = \mem$489 ;
-      end
-    end
-    if (rst) begin
-      \$347  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$348  = spk_4;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$348 [0] = \spk$490 ;
-        3'h1:
-            \$348 [1] = \spk$490 ;
-        3'h2:
-            \$348 [2] = \spk$490 ;
-        3'h3:
-            \$348 [3] = \spk$490 ;
-      endcase
-    end
-    if (rst) begin
-      \$348  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$349  = memout_4_0;
-    if (out_valid) begin
-      if (\$162 ) begin
-        \$349  = \mem$491 ;
-      end
-    end
-    if (rst) begin
-      \$349  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$350  = memout_4_1;
-    if (out_valid) begin
-      if (\$163 ) begin
-        \$350  = \mem$491 ;
-      end
-    end
-    if (rst) begin
-      \$350  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$351  = memout_4_2;
-    if (out_valid) begin
-      if (\$164 ) begin
-        \$351  = \mem$491 ;
-      end
-    end
-    if (rst) begin
-      \$351  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$352  = memout_4_3;
-    if (out_valid) begin
-      if (\$165 ) begin
-        \$352  = \mem$491 ;
-      end
-    end
-    if (rst) begin
-      \$352  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$353  = spk_5;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$353 [0] = \spk$492 ;
-        3'h1:
-            \$353 [1] = \spk$492 ;
-        3'h2:
-            \$353 [2] = \spk$492 ;
-        3'h3:
-            \$353 [3] = \spk$492 ;
-      endcase
-    end
-    if (rst) begin
-      \$353  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$354  = memout_5_0;
-    if (out_valid) begin
-      if (\$166 ) begin
-        \$354  = \mem$493 ;
-      end
-    end
-    if (rst) begin
-      \$354  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$355  = memout_5_1;
-    if (out_valid) begin
-      if (\$167 ) begin
-        \$355  = \mem$493 ;
-      end
-    end
-    if (rst) begin
-      \$355  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$356  = memout_5_2;
-    if (out_valid) begin
-      if (\$168 ) begin
-        \$356  = \mem$493 ;
-      end
-    end
-    if (rst) begin
-      \$356  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$357  = memout_5_3;
-    if (out_valid) begin
-      if (\$169 ) begin
-        \$357  = \mem$493 ;
-      end
-    end
-    if (rst) begin
-      \$357  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$358  = spk_6;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$358 [0] = \spk$494 ;
-        3'h1:
-            \$358 [1] = \spk$494 ;
-        3'h2:
-            \$358 [2] = \spk$494 ;
-        3'h3:
-            \$358 [3] = \spk$494 ;
-      endcase
-    end
-    if (rst) begin
-      \$358  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$359  = memout_6_0;
-    if (out_valid) begin
-      if (\$170 ) begin
-        \$359  = \mem$495 ;
-      end
-    end
-    if (rst) begin
-      \$359  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$360  = memout_6_1;
-    if (out_valid) begin
-      if (\$171 ) begin
-        \$360  = \mem$495 ;
-      end
-    end
-    if (rst) begin
-      \$360  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$361  = memout_6_2;
-    if (out_valid) begin
-      if (\$172 ) begin
-        \$361  = \mem$495 ;
-      end
-    end
-    if (rst) begin
-      \$361  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$362  = memout_6_3;
-    if (out_valid) begin
-      if (\$173 ) begin
-        \$362  = \mem$495 ;
-      end
-    end
-    if (rst) begin
-      \$362  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$363  = spk_7;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$363 [0] = \spk$496 ;
-        3'h1:
-            \$363 [1] = \spk$496 ;
-        3'h2:
-            \$363 [2] = \spk$496 ;
-        3'h3:
-            \$363 [3] = \spk$496 ;
-      endcase
-    end
-    if (rst) begin
-      \$363  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$364  = memout_7_0;
-    if (out_valid) begin
-      if (\$174 ) begin
-        \$364  = \mem$497 ;
-      end
-    end
-    if (rst) begin
-      \$364  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$365  = memout_7_1;
-    if (out_valid) begin
-      if (\$175 ) begin
-        \$365  = \mem$497 ;
-      end
-    end
-    if (rst) begin
-      \$365  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$366  = memout_7_2;
-    if (out_valid) begin
-      if (\$176 ) begin
-        \$366  = \mem$497 ;
-      end
-    end
-    if (rst) begin
-      \$366  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$367  = memout_7_3;
-    if (out_valid) begin
-      if (\$177 ) begin
-        \$367  = \mem$497 ;
-      end
-    end
-    if (rst) begin
-      \$367  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$368  = spk_8;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$368 [0] = \spk$498 ;
-        3'h1:
-            \$368 [1] = \spk$498 ;
-        3'h2:
-            \$368 [2] = \spk$498 ;
-        3'h3:
-            \$368 [3] = \spk$498 ;
-      endcase
-    end
-    if (rst) begin
-      \$368  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$369  = memout_8_0;
-    if (out_valid) begin
-      if (\$178 ) begin
-        \$369  = \mem$499 ;
-      end
-    end
-    if (rst) begin
-      \$369  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$370  = memout_8_1;
-    if (out_valid) begin
-      if (\$179 ) begin
-        \$370  = \mem$499 ;
-      end
-    end
-    if (rst) begin
-      \$370  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$371  = memout_8_2;
-    if (out_valid) begin
-      if (\$180 ) begin
-        \$371  = \mem$499 ;
-      end
-    end
-    if (rst) begin
-      \$371  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$372  = memout_8_3;
-    if (out_valid) begin
-      if (\$181 ) begin
-        \$372  = \mem$499 ;
-      end
-    end
-    if (rst) begin
-      \$372  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$373  = spk_9;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$373 [0] = \spk$500 ;
-        3'h1:
-            \$373 [1] = \spk$500 ;
-        3'h2:
-            \$373 [2] = \spk$500 ;
-        3'h3:
-            \$373 [3] = \spk$500 ;
-      endcase
-    end
-    if (rst) begin
-      \$373  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$374  = memout_9_0;
-    if (out_valid) begin
-      if (\$182 ) begin
-        \$374  = \mem$501 ;
-      end
-    end
-    if (rst) begin
-      \$374  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$375  = memout_9_1;
-    if (out_valid) begin
-      if (\$183 ) begin
-        \$375  = \mem$501 ;
-      end
-    end
-    if (rst) begin
-      \$375  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$376  = memout_9_2;
-    if (out_valid) begin
-      if (\$184 ) begin
-        \$376  = \mem$501 ;
-      end
-    end
-    if (rst) begin
-      \$376  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$377  = memout_9_3;
-    if (out_valid) begin
-      if (\$185 ) begin
-        \$377  = \mem$501 ;
-      end
-    end
-    if (rst) begin
-      \$377  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$378  = spk_10;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$378 [0] = \spk$502 ;
-        3'h1:
-            \$378 [1] = \spk$502 ;
-        3'h2:
-            \$378 [2] = \spk$502 ;
-        3'h3:
-            \$378 [3] = \spk$502 ;
-      endcase
-    end
-    if (rst) begin
-      \$378  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$379  = memout_10_0;
-    if (out_valid) begin
-      if (\$186 ) begin
-        \$379  = \mem$503 ;
-      end
-    end
-    if (rst) begin
-      \$379  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$380  = memout_10_1;
-    if (out_valid) begin
-      if (\$187 ) begin
-        \$380  = \mem$503 ;
-      end
-    end
-    if (rst) begin
-      \$380  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$381  = memout_10_2;
-    if (out_valid) begin
-      if (\$188 ) begin
-        \$381  = \mem$503 ;
-      end
-    end
-    if (rst) begin
-      \$381  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$382  = memout_10_3;
-    if (out_valid) begin
-      if (\$189 ) begin
-        \$382  = \mem$503 ;
-      end
-    end
-    if (rst) begin
-      \$382  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$383  = spk_11;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$383 [0] = \spk$504 ;
-        3'h1:
-            \$383 [1] = \spk$504 ;
-        3'h2:
-            \$383 [2] = \spk$504 ;
-        3'h3:
-            \$383 [3] = \spk$504 ;
-      endcase
-    end
-    if (rst) begin
-      \$383  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$384  = memout_11_0;
-    if (out_valid) begin
-      if (\$190 ) begin
-        \$384  = \mem$505 ;
-      end
-    end
-    if (rst) begin
-      \$384  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$385  = memout_11_1;
-    if (out_valid) begin
-      if (\$191 ) begin
-        \$385  = \mem$505 ;
-      end
-    end
-    if (rst) begin
-      \$385  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$386  = memout_11_2;
-    if (out_valid) begin
-      if (\$192 ) begin
-        \$386  = \mem$505 ;
-      end
-    end
-    if (rst) begin
-      \$386  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$387  = memout_11_3;
-    if (out_valid) begin
-      if (\$193 ) begin
-        \$387  = \mem$505 ;
-      end
-    end
-    if (rst) begin
-      \$387  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$388  = spk_12;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$388 [0] = \spk$506 ;
-        3'h1:
-            \$388 [1] = \spk$506 ;
-        3'h2:
-            \$388 [2] = \spk$506 ;
-        3'h3:
-            \$388 [3] = \spk$506 ;
-      endcase
-    end
-    if (rst) begin
-      \$388  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$389  = memout_12_0;
-    if (out_valid) begin
-      if (\$194 ) begin
-        \$389  = \mem$507 ;
-      end
-    end
-    if (rst) begin
-      \$389  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$390  = memout_12_1;
-    if (out_valid) begin
-      if (\$195 ) begin
-        \$390  = \mem$507 ;
-      end
-    end
-    if (rst) begin
-      \$390  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$391  = memout_12_2;
-    if (out_valid) begin
-      if (\$196 ) begin
-        \$391  = \mem$507 ;
-      end
-    end
-    if (rst) begin
-      \$391  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$392  = memout_12_3;
-    if (out_valid) begin
-      if (\$197 ) begin
-        \$392  = \mem$507 ;
-      end
-    end
-    if (rst) begin
-      \$392  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$393  = spk_13;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$393 [0] = \spk$508 ;
-        3'h1:
-            \$393 [1] = \spk$508 ;
-        3'h2:
-            \$393 [2] = \spk$508 ;
-        3'h3:
-            \$393 [3] = \spk$508 ;
-      endcase
-    end
-    if (rst) begin
-      \$393  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$394  = memout_13_0;
-    if (out_valid) begin
-      if (\$198 ) begin
-        \$394  = \mem$509 ;
-      end
-    end
-    if (rst) begin
-      \$394  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$395  = memout_13_1;
-    if (out_valid) begin
-      if (\$199 ) begin
-        \$395  = \mem$509 ;
-      end
-    end
-    if (rst) begin
-      \$395  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$396  = memout_13_2;
-    if (out_valid) begin
-      if (\$200 ) begin
-        \$396  = \mem$509 ;
-      end
-    end
-    if (rst) begin
-      \$396  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$397  = memout_13_3;
-    if (out_valid) begin
-      if (\$201 ) begin
-        \$397  = \mem$509 ;
-      end
-    end
-    if (rst) begin
-      \$397  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$398  = spk_14;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$398 [0] = \spk$510 ;
-        3'h1:
-            \$398 [1] = \spk$510 ;
-        3'h2:
-            \$398 [2] = \spk$510 ;
-        3'h3:
-            \$398 [3] = \spk$510 ;
-      endcase
-    end
-    if (rst) begin
-      \$398  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$399  = memout_14_0;
-    if (out_valid) begin
-      if (\$202 ) begin
-        \$399  = \mem$511 ;
-      end
-    end
-    if (rst) begin
-      \$399  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$400  = memout_14_1;
-    if (out_valid) begin
-      if (\$203 ) begin
-        \$400  = \mem$511 ;
-      end
-    end
-    if (rst) begin
-      \$400  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$401  = memout_14_2;
-    if (out_valid) begin
-      if (\$204 ) begin
-        \$401  = \mem$511 ;
-      end
-    end
-    if (rst) begin
-      \$401  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$402  = memout_14_3;
-    if (out_valid) begin
-      if (\$205 ) begin
-        \$402  = \mem$511 ;
-      end
-    end
-    if (rst) begin
-      \$402  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$403  = spk_15;
-    if (out_valid) begin
-      casez (out_t)
-        3'h0:
-            \$403 [0] = \spk$512 ;
-        3'h1:
-            \$403 [1] = \spk$512 ;
-        3'h2:
-            \$403 [2] = \spk$512 ;
-        3'h3:
-            \$403 [3] = \spk$512 ;
-      endcase
-    end
-    if (rst) begin
-      \$403  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$404  = memout_15_0;
-    if (out_valid) begin
-      if (\$206 ) begin
-        \$404  = \mem$513 ;
-      end
-    end
-    if (rst) begin
-      \$404  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$405  = memout_15_1;
-    if (out_valid) begin
-      if (\$207 ) begin
-        \$405  = \mem$513 ;
-      end
-    end
-    if (rst) begin
-      \$405  = 24'h000000;
-    end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$406  = memout_15_2;
-    if (out_valid) begin
-      if (\$208 ) begin
-        \$406  = \mem$513 ;
-      end
+    \$75  = \$3 [31:0];
+    if (\start$458 ) begin
+      \$75  = 32'd0;
     end
     if (rst) begin
-      \$406  = 24'h000000;
+      \$75  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$407  = memout_15_3;
-    if (out_valid) begin
-      if (\$209 ) begin
-        \$407  = \mem$513 ;
-      end
+    \$76  = \$5 [31:0];
+    if (\start$458 ) begin
+      \$76  = 32'd0;
     end
     if (rst) begin
-      \$407  = 24'h000000;
+      \$76  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$408  = sat_current;
-    if (out_valid) begin
+    \$77  = sat_current;
+    if (unit_valid) begin
       (* full_case = 1 *)
       casez (layer)
         2'h0:
-            \$408 [31:0] = \$243 [31:0];
+            \$77 [31:0] = \$39 [31:0];
         2'h1:
-            \$408 [63:32] = \$243 [31:0];
+            \$77 [63:32] = \$39 [31:0];
         2'h2:
-            \$408 [95:64] = \$243 [31:0];
+            \$77 [95:64] = \$39 [31:0];
         2'h3:
-            \$408 [127:96] = \$243 [31:0];
+            \$77 [127:96] = \$39 [31:0];
       endcase
     end
-    casez (fsm_state)
-      4'h0:
-          if (tokens__valid) begin
-            if (\$288 ) begin
-              if (\$290 ) begin
-                \$408 [31:0] = 32'd0;
-                \$408 [63:32] = 32'd0;
-                \$408 [95:64] = 32'd0;
-                \$408 [127:96] = 32'd0;
-              end
-            end
-          end
-    endcase
+    if (\start$458 ) begin
+      \$77 [31:0] = 32'd0;
+      \$77 [63:32] = 32'd0;
+      \$77 [95:64] = 32'd0;
+      \$77 [127:96] = 32'd0;
+    end
     if (rst) begin
-      \$408  = 128'h00000000000000000000000000000000;
+      \$77  = 128'h00000000000000000000000000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$409  = sat_membrane;
-    if (out_valid) begin
+    \$78  = sat_membrane;
+    if (unit_valid) begin
       (* full_case = 1 *)
       casez (layer)
         2'h0:
-            \$409 [31:0] = \$277 [31:0];
+            \$78 [31:0] = \$73 [31:0];
         2'h1:
-            \$409 [63:32] = \$277 [31:0];
+            \$78 [63:32] = \$73 [31:0];
         2'h2:
-            \$409 [95:64] = \$277 [31:0];
+            \$78 [95:64] = \$73 [31:0];
         2'h3:
-            \$409 [127:96] = \$277 [31:0];
+            \$78 [127:96] = \$73 [31:0];
       endcase
     end
-    casez (fsm_state)
-      4'h0:
-          if (tokens__valid) begin
-            if (\$288 ) begin
-              if (\$290 ) begin
-                \$409 [31:0] = 32'd0;
-                \$409 [63:32] = 32'd0;
-                \$409 [95:64] = 32'd0;
-                \$409 [127:96] = 32'd0;
-              end
-            end
-          end
-    endcase
-    if (rst) begin
-      \$409  = 128'h00000000000000000000000000000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$410  = wb_issue;
-    if (rst) begin
-      \$410  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$411  = bcount;
-    if (rst) begin
-      \$411  = 5'h00;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$412  = out_0_0;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            \$412  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$412  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$413  = out_0_1;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$413  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$413  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$414  = out_0_2;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$414  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$414  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$415  = out_0_3;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$415  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$415  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$416  = out_0_4;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$416  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$416  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$417  = out_0_5;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            \$417  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$417  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$418  = out_0_6;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            \$418  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$418  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$419  = out_0_7;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            \$419  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$419  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$420  = out_0_8;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            \$420  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$420  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$421  = out_0_9;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            \$421  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$421  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$422  = out_0_10;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            \$422  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$422  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$423  = out_0_11;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            \$423  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$423  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$424  = out_0_12;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            \$424  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$424  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$425  = out_0_13;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            \$425  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$425  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$426  = out_0_14;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            \$426  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$426  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$427  = out_0_15;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
-            \$427  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$427  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$428  = out_1_0;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            \$428  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$428  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$429  = out_1_1;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$429  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$429  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$430  = out_1_2;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$430  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$430  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$431  = out_1_3;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$431  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$431  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$432  = out_1_4;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$432  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$432  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$433  = out_1_5;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            \$433  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$433  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$434  = out_1_6;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            \$434  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$434  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$435  = out_1_7;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            \$435  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$435  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$436  = out_1_8;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            \$436  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$436  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$437  = out_1_9;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            \$437  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$437  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$438  = out_1_10;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            \$438  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$438  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$439  = out_1_11;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            \$439  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$439  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$440  = out_1_12;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            \$440  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$440  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$441  = out_1_13;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            \$441  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$441  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$442  = out_1_14;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            \$442  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$442  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$443  = out_1_15;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
-            \$443  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$443  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$444  = out_2_0;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            \$444  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$444  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$445  = out_2_1;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$445  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$445  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$446  = out_2_2;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$446  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$446  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$447  = out_2_3;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$447  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$447  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$448  = out_2_4;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$448  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$448  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$449  = out_2_5;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            \$449  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$449  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$450  = out_2_6;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            \$450  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$450  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$451  = out_2_7;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            \$451  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$451  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$452  = out_2_8;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            \$452  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$452  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$453  = out_2_9;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            \$453  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$453  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$454  = out_2_10;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            \$454  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$454  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$455  = out_2_11;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            \$455  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$455  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$456  = out_2_12;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            \$456  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$456  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$457  = out_2_13;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            \$457  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$457  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$458  = out_2_14;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            \$458  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$458  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$459  = out_2_15;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
-            \$459  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$459  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$460  = out_3_0;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            \$460  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$460  = 24'h000000;
+    if (\start$458 ) begin
+      \$78 [31:0] = 32'd0;
+      \$78 [63:32] = 32'd0;
+      \$78 [95:64] = 32'd0;
+      \$78 [127:96] = 32'd0;
     end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$461  = out_3_1;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$461  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$461  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$462  = out_3_2;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$462  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$462  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$463  = out_3_3;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$463  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$463  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$464  = out_3_4;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$464  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$464  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$465  = out_3_5;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            \$465  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$465  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$466  = out_3_6;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            \$466  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$466  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$467  = out_3_7;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            \$467  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$467  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$468  = out_3_8;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            \$468  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$468  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$469  = out_3_9;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            \$469  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$469  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$470  = out_3_10;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            \$470  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$470  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$471  = out_3_11;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            \$471  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$471  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$472  = out_3_12;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            \$472  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$472  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$473  = out_3_13;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            \$473  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$473  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$474  = out_3_14;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            \$474  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$474  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$475  = out_3_15;
-    if (\$279 ) begin
-      casez (\$37 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
-            \$475  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$475  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$476  = sat_output;
-    if (\$279 ) begin
-      \$476  = \$284 [31:0];
-    end
-    casez (fsm_state)
-      4'h0:
-          if (tokens__valid) begin
-            if (\$288 ) begin
-              if (\$290 ) begin
-                \$476  = 32'd0;
-              end
-            end
-          end
-    endcase
-    if (rst) begin
-      \$476  = 32'd0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$477  = load_j;
-    casez (fsm_state)
-      4'h0:
-          if (tokens__valid) begin
-            \$477  = \$287 [6:0];
-          end
-    endcase
-    if (rst) begin
-      \$477  = 7'h00;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$478  = load_t;
-    casez (fsm_state)
-      4'h0:
-          if (tokens__valid) begin
-            if (\$288 ) begin
-              \$478  = \$289 [2:0];
-              if (\$290 ) begin
-                \$478  = 3'h0;
-              end
-            end
-          end
-    endcase
-    if (rst) begin
-      \$478  = 3'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$479  = layer;
-    casez (fsm_state)
-      4'h0:
-          if (tokens__valid) begin
-            if (\$288 ) begin
-              if (\$290 ) begin
-                \$479  = 2'h0;
-              end
-            end
-          end
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          /* empty */;
-      4'h6:
-          /* empty */;
-      4'h7:
-          if (\$signal ) begin
-            (* full_case = 1 *)
-            if (\$308 ) begin
-            end else begin
-              \$479  = \$309 [1:0];
-            end
-          end
-    endcase
-    if (rst) begin
-      \$479  = 2'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$480  = skipped_inputs;
-    casez (fsm_state)
-      4'h0:
-          if (tokens__valid) begin
-            if (\$288 ) begin
-              if (\$290 ) begin
-                \$480  = 32'd0;
-              end
-            end
-          end
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          \$480  = \$296 [31:0];
-    endcase
-    if (rst) begin
-      \$480  = 32'd0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$481  = spike_counts;
-    casez (fsm_state)
-      4'h0:
-          if (tokens__valid) begin
-            if (\$288 ) begin
-              if (\$290 ) begin
-                \$481 [31:0] = 32'd0;
-                \$481 [63:32] = 32'd0;
-                \$481 [95:64] = 32'd0;
-                \$481 [127:96] = 32'd0;
-                \$481 [159:128] = 32'd0;
-                \$481 [191:160] = 32'd0;
-                \$481 [223:192] = 32'd0;
-                \$481 [255:224] = 32'd0;
-                \$481 [287:256] = 32'd0;
-                \$481 [319:288] = 32'd0;
-                \$481 [351:320] = 32'd0;
-                \$481 [383:352] = 32'd0;
-              end
-            end
-          end
-      4'h1:
-          casez (layer)
-            2'h1:
-              begin
-                \$481 [31:0] = spike_count[31:0];
-                \$481 [63:32] = spike_count[63:32];
-                \$481 [95:64] = spike_count[95:64];
-                \$481 [127:96] = spike_count[127:96];
-              end
-            2'h2:
-              begin
-                \$481 [159:128] = spike_count[31:0];
-                \$481 [191:160] = spike_count[63:32];
-                \$481 [223:192] = spike_count[95:64];
-                \$481 [255:224] = spike_count[127:96];
-              end
-            2'h3:
-              begin
-                \$481 [287:256] = spike_count[31:0];
-                \$481 [319:288] = spike_count[63:32];
-                \$481 [351:320] = spike_count[95:64];
-                \$481 [383:352] = spike_count[127:96];
-              end
-          endcase
-    endcase
-    if (rst) begin
-      \$481  = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$482  = fsm_state;
-    casez (fsm_state)
-      4'h0:
-          if (tokens__valid) begin
-            if (\$288 ) begin
-              if (\$290 ) begin
-                \$482  = 4'h1;
-              end
-            end
-          end
-      4'h1:
-          (* full_case = 1 *)
-          if (k_norm) begin
-            \$482  = 4'h2;
-          end else begin
-            \$482  = 4'h3;
-          end
-      4'h2:
-          (* full_case = 1 *)
-          if (k_counts) begin
-          end else begin
-            if (\$294 ) begin
-              \$482  = 4'h3;
-            end
-          end
-      4'h3:
-          \$482  = 4'h4;
-      4'h4:
-          if (\$300 ) begin
-            \$482  = 4'h5;
-          end
-      4'h5:
-          if (\$signal ) begin
-            \$482  = 4'h6;
-          end
-      4'h6:
-          if (\$302 ) begin
-            (* full_case = 1 *)
-            if (\$304 ) begin
-              \$482  = 4'h7;
-            end else begin
-              \$482  = 4'h3;
-            end
-          end
-      4'h7:
-          if (\$signal ) begin
-            (* full_case = 1 *)
-            if (\$308 ) begin
-              \$482  = 4'h8;
-            end else begin
-              \$482  = 4'h1;
-            end
-          end
-      4'h8:
-          if (actions__ready) begin
-            if (\$313 ) begin
-              if (\$315 ) begin
-                \$482  = 4'h0;
-              end
-            end
-          end
-    endcase
-    if (rst) begin
-      \$482  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$483  = cur_len;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          \$483  = list_addr;
-    endcase
-    if (rst) begin
-      \$483  = 8'h00;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$484  = tile;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          \$484  = 4'h0;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          /* empty */;
-      4'h6:
-          if (\$302 ) begin
-            (* full_case = 1 *)
-            if (\$304 ) begin
-            end else begin
-              \$484  = \$305 [3:0];
-            end
-          end
-    endcase
-    if (rst) begin
-      \$484  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$485  = tile_wrow;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          \$485  = k_wbase;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          /* empty */;
-      4'h6:
-          if (\$302 ) begin
-            (* full_case = 1 *)
-            if (\$304 ) begin
-            end else begin
-              \$485  = \$306 [11:0];
-            end
-          end
-    endcase
-    if (rst) begin
-      \$485  = 12'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$486  = tile_base;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          \$486  = 8'h00;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          /* empty */;
-      4'h6:
-          if (\$302 ) begin
-            (* full_case = 1 *)
-            if (\$304 ) begin
-            end else begin
-              \$486  = \$307 [7:0];
-            end
-          end
-    endcase
-    if (rst) begin
-      \$486  = 8'h00;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$487  = count;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          \$487  = 8'h00;
-      4'h2:
-          (* full_case = 1 *)
-          if (k_counts) begin
-          end else begin
-            \$487  = \$293 [7:0];
-            if (\$294 ) begin
-              \$487  = 8'h00;
-            end
-          end
-      4'h3:
-          \$487  = 8'h00;
-      4'h4:
-        begin
-          \$487  = \$297 [7:0];
-          if (\$300 ) begin
-            \$487  = 8'h00;
-          end
-        end
-      4'h5:
-          if (\$signal ) begin
-            \$487  = 8'h00;
-          end
-      4'h6:
-        begin
-          \$487  = \$301 [7:0];
-          if (\$302 ) begin
-            \$487  = 8'h00;
-          end
-        end
-    endcase
-    if (rst) begin
-      \$487  = 8'h00;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$488  = gain_started;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          \$488  = 1'h0;
-    endcase
-    if (rst) begin
-      \$488  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$489  = cur_s1_0;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          \$489  = \s1$581 [8:0];
-    endcase
-    if (rst) begin
-      \$489  = 9'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$490  = cur_s2_0;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          \$490  = s2[10:0];
-    endcase
-    if (rst) begin
-      \$490  = 11'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$491  = cur_s1_1;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          \$491  = \s1$581 [17:9];
-    endcase
-    if (rst) begin
-      \$491  = 9'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$492  = cur_s2_1;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          \$492  = s2[21:11];
-    endcase
-    if (rst) begin
-      \$492  = 11'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$493  = cur_s1_2;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          \$493  = \s1$581 [26:18];
-    endcase
-    if (rst) begin
-      \$493  = 9'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$494  = cur_s2_2;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          \$494  = s2[32:22];
-    endcase
-    if (rst) begin
-      \$494  = 11'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$495  = cur_s1_3;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          \$495  = \s1$581 [35:27];
-    endcase
-    if (rst) begin
-      \$495  = 9'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$496  = cur_s2_3;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          \$496  = s2[43:33];
-    endcase
-    if (rst) begin
-      \$496  = 11'h000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$497  = g_0;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          (* full_case = 1 *)
-          if (k_counts) begin
-          end else begin
-            if (\$291 ) begin
-              casez (\$292 )
-                9'h000:
-                    \$497  = g_r__data;
-              endcase
-            end
-          end
-    endcase
-    if (rst) begin
-      \$497  = 16'h0000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$498  = g_1;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          (* full_case = 1 *)
-          if (k_counts) begin
-          end else begin
-            if (\$291 ) begin
-              casez (\$292 )
-                9'h000:
-                    /* empty */;
-                9'h001:
-                    \$498  = g_r__data;
-              endcase
-            end
-          end
-    endcase
-    if (rst) begin
-      \$498  = 16'h0000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$499  = g_2;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          (* full_case = 1 *)
-          if (k_counts) begin
-          end else begin
-            if (\$291 ) begin
-              casez (\$292 )
-                9'h000:
-                    /* empty */;
-                9'h001:
-                    /* empty */;
-                9'h002:
-                    \$499  = g_r__data;
-              endcase
-            end
-          end
-    endcase
     if (rst) begin
-      \$499  = 16'h0000;
+      \$78  = 128'h00000000000000000000000000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$500  = g_3;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          (* full_case = 1 *)
-          if (k_counts) begin
-          end else begin
-            if (\$291 ) begin
-              casez (\$292 )
-                9'h000:
-                    /* empty */;
-                9'h001:
-                    /* empty */;
-                9'h002:
-                    /* empty */;
-                9'h003:
-                    \$500  = g_r__data;
-              endcase
-            end
-          end
-    endcase
-    if (rst) begin
-      \$500  = 16'h0000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$501  = ntile;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          if (\$signal ) begin
-            \$501  = tile;
-          end
-    endcase
-    if (rst) begin
-      \$501  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$502  = ntile_base;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          if (\$signal ) begin
-            \$502  = tile_base;
-          end
-    endcase
-    if (rst) begin
-      \$502  = 8'h00;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$503  = ncols;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          if (\$signal ) begin
-            \$503  = cols;
-          end
-    endcase
-    if (rst) begin
-      \$503  = 5'h00;
+    \$79  = sat_output;
+    if (act_valid) begin
+      \$79  = \$74 [31:0];
     end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$504  = o_t;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          /* empty */;
-      4'h6:
-          /* empty */;
-      4'h7:
-          if (\$signal ) begin
-            if (\$308 ) begin
-              \$504  = 3'h0;
-            end
-          end
-      4'h8:
-          if (actions__ready) begin
-            if (\$313 ) begin
-              \$504  = \$314 [2:0];
-            end
-          end
-    endcase
-    if (rst) begin
-      \$504  = 3'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$505  = o_k;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          /* empty */;
-      4'h6:
-          /* empty */;
-      4'h7:
-          if (\$signal ) begin
-            if (\$308 ) begin
-              \$505  = 3'h0;
-            end
-          end
-      4'h8:
-          if (actions__ready) begin
-            \$505  = \$312 [2:0];
-          end
-    endcase
-    if (rst) begin
-      \$505  = 3'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$506  = bcount;
-    casez (back_state)
-      2'h0:
-          if (\$signal$442 ) begin
-            \$506  = 5'h00;
-          end
-      2'h1:
-        begin
-          \$506  = \$316 [4:0];
-          if (\$317 ) begin
-            \$506  = 5'h00;
-          end
-        end
-      2'h2:
-          \$506  = \$318 [4:0];
-    endcase
-    if (rst) begin
-      \$506  = 5'h00;
+    if (\start$458 ) begin
+      \$79  = 32'd0;
     end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$507  = back_state;
-    casez (back_state)
-      2'h0:
-          if (\$signal$442 ) begin
-            \$507  = 2'h1;
-          end
-      2'h1:
-          if (\$317 ) begin
-            \$507  = 2'h2;
-          end
-      2'h2:
-          if (\$319 ) begin
-            \$507  = 2'h0;
-          end
-    endcase
     if (rst) begin
-      \$507  = 2'h0;
+      \$79  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (t_issue)
+    casez (step)
       2'h0:
           a = acc[21:0];
       2'h1:
@@ -10175,1723 +5563,385 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (t_issue)
+    casez (step)
       2'h0:
-          s1 = cur_s1_0;
+          \a$121  = acc[43:22];
       2'h1:
-          s1 = cur_s1_1;
+          \a$121  = acc[395:374];
       2'h2:
-          s1 = cur_s1_2;
+          \a$121  = acc[747:726];
       2'h3:
-          s1 = cur_s1_3;
+          \a$121  = acc[1099:1078];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (t_issue)
+    casez (step)
       2'h0:
-          g = g_0;
+          \a$134  = acc[65:44];
       2'h1:
-          g = g_1;
+          \a$134  = acc[417:396];
       2'h2:
-          g = g_2;
+          \a$134  = acc[769:748];
       2'h3:
-          g = g_3;
+          \a$134  = acc[1121:1100];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (t_issue)
+    casez (step)
       2'h0:
-          \a$94  = acc[43:22];
+          \a$147  = acc[87:66];
       2'h1:
-          \a$94  = acc[395:374];
+          \a$147  = acc[439:418];
       2'h2:
-          \a$94  = acc[747:726];
+          \a$147  = acc[791:770];
       2'h3:
-          \a$94  = acc[1099:1078];
+          \a$147  = acc[1143:1122];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (t_issue)
+    casez (step)
       2'h0:
-          \s1$95  = cur_s1_0;
+          \a$160  = acc[109:88];
       2'h1:
-          \s1$95  = cur_s1_1;
+          \a$160  = acc[461:440];
       2'h2:
-          \s1$95  = cur_s1_2;
+          \a$160  = acc[813:792];
       2'h3:
-          \s1$95  = cur_s1_3;
+          \a$160  = acc[1165:1144];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (t_issue)
+    casez (step)
       2'h0:
-          \g$96  = g_0;
+          \a$173  = acc[131:110];
       2'h1:
-          \g$96  = g_1;
+          \a$173  = acc[483:462];
       2'h2:
-          \g$96  = g_2;
+          \a$173  = acc[835:814];
       2'h3:
-          \g$96  = g_3;
+          \a$173  = acc[1187:1166];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (t_issue)
+    casez (step)
       2'h0:
-          \a$107  = acc[65:44];
+          \a$186  = acc[153:132];
       2'h1:
-          \a$107  = acc[417:396];
+          \a$186  = acc[505:484];
       2'h2:
-          \a$107  = acc[769:748];
+          \a$186  = acc[857:836];
       2'h3:
-          \a$107  = acc[1121:1100];
+          \a$186  = acc[1209:1188];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (t_issue)
+    casez (step)
       2'h0:
-          \s1$108  = cur_s1_0;
+          \a$199  = acc[175:154];
       2'h1:
-          \s1$108  = cur_s1_1;
+          \a$199  = acc[527:506];
       2'h2:
-          \s1$108  = cur_s1_2;
+          \a$199  = acc[879:858];
       2'h3:
-          \s1$108  = cur_s1_3;
+          \a$199  = acc[1231:1210];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (t_issue)
+    casez (step)
       2'h0:
-          \g$109  = g_0;
+          \a$212  = acc[197:176];
       2'h1:
-          \g$109  = g_1;
+          \a$212  = acc[549:528];
       2'h2:
-          \g$109  = g_2;
+          \a$212  = acc[901:880];
       2'h3:
-          \g$109  = g_3;
+          \a$212  = acc[1253:1232];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (t_issue)
+    casez (step)
       2'h0:
-          \a$120  = acc[87:66];
+          \a$225  = acc[219:198];
       2'h1:
-          \a$120  = acc[439:418];
+          \a$225  = acc[571:550];
       2'h2:
-          \a$120  = acc[791:770];
+          \a$225  = acc[923:902];
       2'h3:
-          \a$120  = acc[1143:1122];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \s1$121  = cur_s1_0;
-      2'h1:
-          \s1$121  = cur_s1_1;
-      2'h2:
-          \s1$121  = cur_s1_2;
-      2'h3:
-          \s1$121  = cur_s1_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \g$122  = g_0;
-      2'h1:
-          \g$122  = g_1;
-      2'h2:
-          \g$122  = g_2;
-      2'h3:
-          \g$122  = g_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \a$133  = acc[109:88];
-      2'h1:
-          \a$133  = acc[461:440];
-      2'h2:
-          \a$133  = acc[813:792];
-      2'h3:
-          \a$133  = acc[1165:1144];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \s1$134  = cur_s1_0;
-      2'h1:
-          \s1$134  = cur_s1_1;
-      2'h2:
-          \s1$134  = cur_s1_2;
-      2'h3:
-          \s1$134  = cur_s1_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \g$135  = g_0;
-      2'h1:
-          \g$135  = g_1;
-      2'h2:
-          \g$135  = g_2;
-      2'h3:
-          \g$135  = g_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \a$146  = acc[131:110];
-      2'h1:
-          \a$146  = acc[483:462];
-      2'h2:
-          \a$146  = acc[835:814];
-      2'h3:
-          \a$146  = acc[1187:1166];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \s1$147  = cur_s1_0;
-      2'h1:
-          \s1$147  = cur_s1_1;
-      2'h2:
-          \s1$147  = cur_s1_2;
-      2'h3:
-          \s1$147  = cur_s1_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \g$148  = g_0;
-      2'h1:
-          \g$148  = g_1;
-      2'h2:
-          \g$148  = g_2;
-      2'h3:
-          \g$148  = g_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \a$159  = acc[153:132];
-      2'h1:
-          \a$159  = acc[505:484];
-      2'h2:
-          \a$159  = acc[857:836];
-      2'h3:
-          \a$159  = acc[1209:1188];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \s1$160  = cur_s1_0;
-      2'h1:
-          \s1$160  = cur_s1_1;
-      2'h2:
-          \s1$160  = cur_s1_2;
-      2'h3:
-          \s1$160  = cur_s1_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \g$161  = g_0;
-      2'h1:
-          \g$161  = g_1;
-      2'h2:
-          \g$161  = g_2;
-      2'h3:
-          \g$161  = g_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \a$172  = acc[175:154];
-      2'h1:
-          \a$172  = acc[527:506];
-      2'h2:
-          \a$172  = acc[879:858];
-      2'h3:
-          \a$172  = acc[1231:1210];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \s1$173  = cur_s1_0;
-      2'h1:
-          \s1$173  = cur_s1_1;
-      2'h2:
-          \s1$173  = cur_s1_2;
-      2'h3:
-          \s1$173  = cur_s1_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \g$174  = g_0;
-      2'h1:
-          \g$174  = g_1;
-      2'h2:
-          \g$174  = g_2;
-      2'h3:
-          \g$174  = g_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \a$185  = acc[197:176];
-      2'h1:
-          \a$185  = acc[549:528];
-      2'h2:
-          \a$185  = acc[901:880];
-      2'h3:
-          \a$185  = acc[1253:1232];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \s1$186  = cur_s1_0;
-      2'h1:
-          \s1$186  = cur_s1_1;
-      2'h2:
-          \s1$186  = cur_s1_2;
-      2'h3:
-          \s1$186  = cur_s1_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \g$187  = g_0;
-      2'h1:
-          \g$187  = g_1;
-      2'h2:
-          \g$187  = g_2;
-      2'h3:
-          \g$187  = g_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \a$198  = acc[219:198];
-      2'h1:
-          \a$198  = acc[571:550];
-      2'h2:
-          \a$198  = acc[923:902];
-      2'h3:
-          \a$198  = acc[1275:1254];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \s1$199  = cur_s1_0;
-      2'h1:
-          \s1$199  = cur_s1_1;
-      2'h2:
-          \s1$199  = cur_s1_2;
-      2'h3:
-          \s1$199  = cur_s1_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \g$200  = g_0;
-      2'h1:
-          \g$200  = g_1;
-      2'h2:
-          \g$200  = g_2;
-      2'h3:
-          \g$200  = g_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \a$211  = acc[241:220];
-      2'h1:
-          \a$211  = acc[593:572];
-      2'h2:
-          \a$211  = acc[945:924];
-      2'h3:
-          \a$211  = acc[1297:1276];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \s1$212  = cur_s1_0;
-      2'h1:
-          \s1$212  = cur_s1_1;
-      2'h2:
-          \s1$212  = cur_s1_2;
-      2'h3:
-          \s1$212  = cur_s1_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \g$213  = g_0;
-      2'h1:
-          \g$213  = g_1;
-      2'h2:
-          \g$213  = g_2;
-      2'h3:
-          \g$213  = g_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \a$224  = acc[263:242];
-      2'h1:
-          \a$224  = acc[615:594];
-      2'h2:
-          \a$224  = acc[967:946];
-      2'h3:
-          \a$224  = acc[1319:1298];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \s1$225  = cur_s1_0;
-      2'h1:
-          \s1$225  = cur_s1_1;
-      2'h2:
-          \s1$225  = cur_s1_2;
-      2'h3:
-          \s1$225  = cur_s1_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \g$226  = g_0;
-      2'h1:
-          \g$226  = g_1;
-      2'h2:
-          \g$226  = g_2;
-      2'h3:
-          \g$226  = g_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \a$237  = acc[285:264];
-      2'h1:
-          \a$237  = acc[637:616];
-      2'h2:
-          \a$237  = acc[989:968];
-      2'h3:
-          \a$237  = acc[1341:1320];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \s1$238  = cur_s1_0;
-      2'h1:
-          \s1$238  = cur_s1_1;
-      2'h2:
-          \s1$238  = cur_s1_2;
-      2'h3:
-          \s1$238  = cur_s1_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \g$239  = g_0;
-      2'h1:
-          \g$239  = g_1;
-      2'h2:
-          \g$239  = g_2;
-      2'h3:
-          \g$239  = g_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \a$250  = acc[307:286];
-      2'h1:
-          \a$250  = acc[659:638];
-      2'h2:
-          \a$250  = acc[1011:990];
-      2'h3:
-          \a$250  = acc[1363:1342];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \s1$251  = cur_s1_0;
-      2'h1:
-          \s1$251  = cur_s1_1;
-      2'h2:
-          \s1$251  = cur_s1_2;
-      2'h3:
-          \s1$251  = cur_s1_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \g$252  = g_0;
-      2'h1:
-          \g$252  = g_1;
-      2'h2:
-          \g$252  = g_2;
-      2'h3:
-          \g$252  = g_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \a$263  = acc[329:308];
-      2'h1:
-          \a$263  = acc[681:660];
-      2'h2:
-          \a$263  = acc[1033:1012];
-      2'h3:
-          \a$263  = acc[1385:1364];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \s1$264  = cur_s1_0;
-      2'h1:
-          \s1$264  = cur_s1_1;
-      2'h2:
-          \s1$264  = cur_s1_2;
-      2'h3:
-          \s1$264  = cur_s1_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \g$265  = g_0;
-      2'h1:
-          \g$265  = g_1;
-      2'h2:
-          \g$265  = g_2;
-      2'h3:
-          \g$265  = g_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \a$276  = acc[351:330];
-      2'h1:
-          \a$276  = acc[703:682];
-      2'h2:
-          \a$276  = acc[1055:1034];
-      2'h3:
-          \a$276  = acc[1407:1386];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \s1$277  = cur_s1_0;
-      2'h1:
-          \s1$277  = cur_s1_1;
-      2'h2:
-          \s1$277  = cur_s1_2;
-      2'h3:
-          \s1$277  = cur_s1_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (t_issue)
-      2'h0:
-          \g$278  = g_0;
-      2'h1:
-          \g$278  = g_1;
-      2'h2:
-          \g$278  = g_2;
-      2'h3:
-          \g$278  = g_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    spk_sel = 4'h0;
-    casez (wb_c)
-      5'h00:
-          spk_sel = spk_0;
-      5'h01:
-          spk_sel = spk_1;
-      5'h02:
-          spk_sel = spk_2;
-      5'h03:
-          spk_sel = spk_3;
-      5'h04:
-          spk_sel = spk_4;
-      5'h05:
-          spk_sel = spk_5;
-      5'h06:
-          spk_sel = spk_6;
-      5'h07:
-          spk_sel = spk_7;
-      5'h08:
-          spk_sel = spk_8;
-      5'h09:
-          spk_sel = spk_9;
-      5'h0a:
-          spk_sel = spk_10;
-      5'h0b:
-          spk_sel = spk_11;
-      5'h0c:
-          spk_sel = spk_12;
-      5'h0d:
-          spk_sel = spk_13;
-      5'h0e:
-          spk_sel = spk_14;
-      5'h0f:
-          spk_sel = spk_15;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    mem_sel_0 = 24'h000000;
-    casez (wb_c)
-      5'h00:
-          mem_sel_0 = memout_0_0;
-      5'h01:
-          mem_sel_0 = memout_1_0;
-      5'h02:
-          mem_sel_0 = memout_2_0;
-      5'h03:
-          mem_sel_0 = memout_3_0;
-      5'h04:
-          mem_sel_0 = memout_4_0;
-      5'h05:
-          mem_sel_0 = memout_5_0;
-      5'h06:
-          mem_sel_0 = memout_6_0;
-      5'h07:
-          mem_sel_0 = memout_7_0;
-      5'h08:
-          mem_sel_0 = memout_8_0;
-      5'h09:
-          mem_sel_0 = memout_9_0;
-      5'h0a:
-          mem_sel_0 = memout_10_0;
-      5'h0b:
-          mem_sel_0 = memout_11_0;
-      5'h0c:
-          mem_sel_0 = memout_12_0;
-      5'h0d:
-          mem_sel_0 = memout_13_0;
-      5'h0e:
-          mem_sel_0 = memout_14_0;
-      5'h0f:
-          mem_sel_0 = memout_15_0;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    mem_sel_1 = 24'h000000;
-    casez (wb_c)
-      5'h00:
-          mem_sel_1 = memout_0_1;
-      5'h01:
-          mem_sel_1 = memout_1_1;
-      5'h02:
-          mem_sel_1 = memout_2_1;
-      5'h03:
-          mem_sel_1 = memout_3_1;
-      5'h04:
-          mem_sel_1 = memout_4_1;
-      5'h05:
-          mem_sel_1 = memout_5_1;
-      5'h06:
-          mem_sel_1 = memout_6_1;
-      5'h07:
-          mem_sel_1 = memout_7_1;
-      5'h08:
-          mem_sel_1 = memout_8_1;
-      5'h09:
-          mem_sel_1 = memout_9_1;
-      5'h0a:
-          mem_sel_1 = memout_10_1;
-      5'h0b:
-          mem_sel_1 = memout_11_1;
-      5'h0c:
-          mem_sel_1 = memout_12_1;
-      5'h0d:
-          mem_sel_1 = memout_13_1;
-      5'h0e:
-          mem_sel_1 = memout_14_1;
-      5'h0f:
-          mem_sel_1 = memout_15_1;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    mem_sel_2 = 24'h000000;
-    casez (wb_c)
-      5'h00:
-          mem_sel_2 = memout_0_2;
-      5'h01:
-          mem_sel_2 = memout_1_2;
-      5'h02:
-          mem_sel_2 = memout_2_2;
-      5'h03:
-          mem_sel_2 = memout_3_2;
-      5'h04:
-          mem_sel_2 = memout_4_2;
-      5'h05:
-          mem_sel_2 = memout_5_2;
-      5'h06:
-          mem_sel_2 = memout_6_2;
-      5'h07:
-          mem_sel_2 = memout_7_2;
-      5'h08:
-          mem_sel_2 = memout_8_2;
-      5'h09:
-          mem_sel_2 = memout_9_2;
-      5'h0a:
-          mem_sel_2 = memout_10_2;
-      5'h0b:
-          mem_sel_2 = memout_11_2;
-      5'h0c:
-          mem_sel_2 = memout_12_2;
-      5'h0d:
-          mem_sel_2 = memout_13_2;
-      5'h0e:
-          mem_sel_2 = memout_14_2;
-      5'h0f:
-          mem_sel_2 = memout_15_2;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    mem_sel_3 = 24'h000000;
-    casez (wb_c)
-      5'h00:
-          mem_sel_3 = memout_0_3;
-      5'h01:
-          mem_sel_3 = memout_1_3;
-      5'h02:
-          mem_sel_3 = memout_2_3;
-      5'h03:
-          mem_sel_3 = memout_3_3;
-      5'h04:
-          mem_sel_3 = memout_4_3;
-      5'h05:
-          mem_sel_3 = memout_5_3;
-      5'h06:
-          mem_sel_3 = memout_6_3;
-      5'h07:
-          mem_sel_3 = memout_7_3;
-      5'h08:
-          mem_sel_3 = memout_8_3;
-      5'h09:
-          mem_sel_3 = memout_9_3;
-      5'h0a:
-          mem_sel_3 = memout_10_3;
-      5'h0b:
-          mem_sel_3 = memout_11_3;
-      5'h0c:
-          mem_sel_3 = memout_12_3;
-      5'h0d:
-          mem_sel_3 = memout_13_3;
-      5'h0e:
-          mem_sel_3 = memout_14_3;
-      5'h0f:
-          mem_sel_3 = memout_15_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    obias = 24'h000000;
-    casez (wb_c)
-      5'h00:
-          obias = \$signature__data$419 [23:0];
-      5'h01:
-          obias = \$signature__data$419 [47:24];
-      5'h02:
-          obias = \$signature__data$419 [71:48];
-      5'h03:
-          obias = \$signature__data$419 [95:72];
-      5'h04:
-          obias = \$signature__data$419 [119:96];
-      5'h05:
-          obias = \$signature__data$419 [143:120];
-      5'h06:
-          obias = \$signature__data$419 [167:144];
-      5'h07:
-          obias = \$signature__data$419 [191:168];
-      5'h08:
-          obias = \$signature__data$419 [215:192];
-      5'h09:
-          obias = \$signature__data$419 [239:216];
-      5'h0a:
-          obias = \$signature__data$419 [263:240];
-      5'h0b:
-          obias = \$signature__data$419 [287:264];
-      5'h0c:
-          obias = \$signature__data$419 [311:288];
-      5'h0d:
-          obias = \$signature__data$419 [335:312];
-      5'h0e:
-          obias = \$signature__data$419 [359:336];
-      5'h0f:
-          obias = \$signature__data$419 [383:360];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$94  = 9'h000;
-    casez (count)
-      8'h00:
-          \$94  = cur_s1_0;
-      8'h01:
-          \$94  = cur_s1_1;
-      8'h02:
-          \$94  = cur_s1_2;
-      8'h03:
-          \$94  = cur_s1_3;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (o_k)
-      3'h0:
-          \$103  = out_0_0;
-      3'h1:
-          \$103  = out_0_1;
-      3'h2:
-          \$103  = out_0_2;
-      3'h3:
-          \$103  = out_0_3;
-      3'h4:
-          \$103  = out_0_4;
-      3'h5:
-          \$103  = out_0_5;
-      3'h6:
-          \$103  = out_0_6;
-      3'h7:
-          \$103  = out_0_7;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (o_k)
-      3'h0:
-          \$104  = out_1_0;
-      3'h1:
-          \$104  = out_1_1;
-      3'h2:
-          \$104  = out_1_2;
-      3'h3:
-          \$104  = out_1_3;
-      3'h4:
-          \$104  = out_1_4;
-      3'h5:
-          \$104  = out_1_5;
-      3'h6:
-          \$104  = out_1_6;
-      3'h7:
-          \$104  = out_1_7;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (o_k)
-      3'h0:
-          \$105  = out_2_0;
-      3'h1:
-          \$105  = out_2_1;
-      3'h2:
-          \$105  = out_2_2;
-      3'h3:
-          \$105  = out_2_3;
-      3'h4:
-          \$105  = out_2_4;
-      3'h5:
-          \$105  = out_2_5;
-      3'h6:
-          \$105  = out_2_6;
-      3'h7:
-          \$105  = out_2_7;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (o_k)
-      3'h0:
-          \$106  = out_3_0;
-      3'h1:
-          \$106  = out_3_1;
-      3'h2:
-          \$106  = out_3_2;
-      3'h3:
-          \$106  = out_3_3;
-      3'h4:
-          \$106  = out_3_4;
-      3'h5:
-          \$106  = out_3_5;
-      3'h6:
-          \$106  = out_3_6;
-      3'h7:
-          \$106  = out_3_7;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$107  = 24'h000000;
-    casez (o_t)
-      3'h0:
-          \$107  = \$103 ;
-      3'h1:
-          \$107  = \$104 ;
-      3'h2:
-          \$107  = \$105 ;
-      3'h3:
-          \$107  = \$106 ;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (layer)
-      2'h0:
-          k_n_in = 8'h40;
-      2'h1:
-          k_n_in = 8'h80;
-      2'h2:
-          k_n_in = 8'h80;
-      2'h3:
-          k_n_in = 8'h80;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (layer)
-      2'h0:
-          k_tiles = 4'h8;
-      2'h1:
-          k_tiles = 4'h8;
-      2'h2:
-          k_tiles = 4'h8;
-      2'h3:
-          k_tiles = 4'h1;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (layer)
-      2'h0:
-          k_wbase = 12'h000;
-      2'h1:
-          k_wbase = 12'h200;
-      2'h2:
-          k_wbase = 12'h600;
-      2'h3:
-          k_wbase = 12'ha00;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (layer)
-      2'h0:
-          k_cbase = 5'h00;
-      2'h1:
-          k_cbase = 5'h08;
-      2'h2:
-          k_cbase = 5'h10;
-      2'h3:
-          k_cbase = 5'h18;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (layer)
-      2'h0:
-          k_gbase = 9'h000;
-      2'h1:
-          k_gbase = 9'h000;
-      2'h2:
-          k_gbase = 9'h081;
-      2'h3:
-          k_gbase = 9'h102;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (layer)
-      2'h0:
-          k_last_cols = 5'h10;
-      2'h1:
-          k_last_cols = 5'h10;
-      2'h2:
-          k_last_cols = 5'h10;
-      2'h3:
-          k_last_cols = 5'h07;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (layer)
-      2'h0:
-          k_norm = 1'h0;
-      2'h1:
-          k_norm = 1'h1;
-      2'h2:
-          k_norm = 1'h1;
-      2'h3:
-          k_norm = 1'h1;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (layer)
-      2'h0:
-          k_lif = 1'h1;
-      2'h1:
-          k_lif = 1'h1;
-      2'h2:
-          k_lif = 1'h1;
-      2'h3:
-          k_lif = 1'h0;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (layer)
-      2'h0:
-          k_counts = 1'h0;
-      2'h1:
-          k_counts = 1'h0;
-      2'h2:
-          k_counts = 1'h0;
-      2'h3:
-          k_counts = 1'h0;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (layer)
-      2'h0:
-          k_res_add = 1'h0;
-      2'h1:
-          k_res_add = 1'h0;
-      2'h2:
-          k_res_add = 1'h0;
-      2'h3:
-          k_res_add = 1'h0;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (layer)
-      2'h0:
-          k_first = 1'h1;
-      2'h1:
-          k_first = 1'h0;
-      2'h2:
-          k_first = 1'h0;
-      2'h3:
-          k_first = 1'h0;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (layer)
-      2'h0:
-          k_shift = 4'h0;
-      2'h1:
-          k_shift = 4'hc;
-      2'h2:
-          k_shift = 4'hb;
-      2'h3:
-          k_shift = 4'ha;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (layer)
-      2'h0:
-          k_gshift = 5'h00;
-      2'h1:
-          k_gshift = 5'h13;
-      2'h2:
-          k_gshift = 5'h13;
-      2'h3:
-          k_gshift = 5'h13;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (layer)
-      2'h0:
-          k_eps = 14'h0000;
-      2'h1:
-          k_eps = 14'h29f1;
-      2'h2:
-          k_eps = 14'h29f1;
-      2'h3:
-          k_eps = 14'h29f1;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    busy = 1'h0;
-    casez (fsm_state)
-      4'h0:
-          if (\$100 ) begin
-            busy = 1'h1;
-          end
-      4'h1:
-          busy = 1'h1;
-      4'h2:
-          busy = 1'h1;
-      4'h3:
-          busy = 1'h1;
-      4'h4:
-          busy = 1'h1;
-      4'h5:
-          busy = 1'h1;
-      4'h6:
-          busy = 1'h1;
-      4'h7:
-          busy = 1'h1;
-      4'h8:
-          busy = 1'h1;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    act0_hit = 1'h0;
-    if (\$45 ) begin
-      act0_hit = \$50 ;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    act0_sat = 24'h000000;
-    if (\$45 ) begin
-      act0_sat = \$57 [23:0];
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    act1_hit = 1'h0;
-    if (\$45 ) begin
-      act1_hit = \$62 ;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    act1_sat = 24'h000000;
-    if (\$45 ) begin
-      act1_sat = \$69 [23:0];
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    act2_hit = 1'h0;
-    if (\$45 ) begin
-      act2_hit = \$74 ;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    act2_sat = 24'h000000;
-    if (\$45 ) begin
-      act2_sat = \$81 [23:0];
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    act3_hit = 1'h0;
-    if (\$45 ) begin
-      act3_hit = \$86 ;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    act3_sat = 24'h000000;
-    if (\$45 ) begin
-      act3_sat = \$93 [23:0];
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    clear = 1'h0;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          clear = 1'h1;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    tokens__ready = 1'h0;
-    casez (fsm_state)
-      4'h0:
-          tokens__ready = 1'h1;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    in_w__addr = 6'h00;
-    casez (fsm_state)
-      4'h0:
-          if (tokens__valid) begin
-            in_w__addr = load_j[5:0];
-          end
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    in_w__data = 32'd0;
-    casez (fsm_state)
-      4'h0:
-          if (tokens__valid) begin
-            in_w__data = { tokens__payload, tokens__payload, tokens__payload, tokens__payload };
-          end
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    in_w__en = 4'h0;
-    casez (fsm_state)
-      4'h0:
-          if (tokens__valid) begin
-            in_w__en = \$96 [3:0];
-          end
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    counting = 1'h0;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          counting = 1'h1;
-      4'h2:
-          counting = 1'h1;
-      4'h3:
-          counting = 1'h1;
-      4'h4:
-          counting = 1'h1;
-      4'h5:
-          counting = 1'h1;
-      4'h6:
-          counting = 1'h1;
-      4'h7:
-          counting = 1'h1;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \clear$437  = 1'h0;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          \clear$437  = 1'h1;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    ext_clear = 1'h0;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          ext_clear = 1'h1;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    acc_active = 1'h0;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          acc_active = 1'h1;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    issue = 1'h0;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          issue = \$101 ;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    neu_load = 1'h0;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          if (\$signal ) begin
-            neu_load = 1'h1;
-          end
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    valid = 1'h0;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          /* empty */;
-      4'h6:
-          valid = 1'h1;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    t_issue = 2'h0;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          /* empty */;
-      4'h6:
-          t_issue = count[1:0];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$signal$442  = 1'h0;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          /* empty */;
-      4'h6:
-          if (\$102 ) begin
-            \$signal$442  = 1'h1;
-          end
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    actions__valid = 1'h0;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          /* empty */;
-      4'h6:
-          /* empty */;
-      4'h7:
-          /* empty */;
-      4'h8:
-          actions__valid = 1'h1;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    actions__payload = 24'h000000;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          /* empty */;
-      4'h6:
-          /* empty */;
-      4'h7:
-          /* empty */;
-      4'h8:
-          actions__payload = \$107 ;
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$signal  = 1'h0;
-    casez (back_state)
-      2'h0:
-          \$signal  = 1'h1;
-    endcase
-  end
-  assign \$signature__addr  = \$4 [4:0];
-  assign \$signature__addr$40  = \$6 [4:0];
-  assign \$signature__addr$41  = \$8 [4:0];
-  assign \$signature__addr$42  = \$10 [4:0];
-  assign \$signature__addr$43  = \$12 [4:0];
-  assign \$signature__addr$44  = count[6:0];
-  assign \$signature__addr$46  = count[6:0];
-  assign in_r__addr = j1[5:0];
-  assign \$signature__addr$52  = \$14 [11:0];
-  assign \$signature__addr$54  = j1[6:0];
-  assign \$signature__addr$55  = j1[6:0];
-  assign nu_issue = valid;
-  assign n = k_n_in;
-  assign rowsum = \$signature__data$82 [21:0];
-  assign bias = \$signature__data$84 [23:0];
-  assign beta = \$signature__data$86 [12:0];
-  assign threshold = \$signature__data$88 [23:0];
-  assign norm = k_norm;
-  assign lif = k_lif;
-  assign prod_shift = k_shift;
-  assign \valid$92  = valid;
-  assign \n$97  = k_n_in;
-  assign \rowsum$98  = \$signature__data$82 [43:22];
-  assign \bias$99  = \$signature__data$84 [47:24];
-  assign \beta$100  = \$signature__data$86 [25:13];
-  assign \threshold$101  = \$signature__data$88 [47:24];
-  assign \norm$102  = k_norm;
-  assign \lif$103  = k_lif;
-  assign \prod_shift$104  = k_shift;
-  assign \valid$105  = valid;
-  assign \n$110  = k_n_in;
-  assign \rowsum$111  = \$signature__data$82 [65:44];
-  assign \bias$112  = \$signature__data$84 [71:48];
-  assign \beta$113  = \$signature__data$86 [38:26];
-  assign \threshold$114  = \$signature__data$88 [71:48];
-  assign \norm$115  = k_norm;
-  assign \lif$116  = k_lif;
-  assign \prod_shift$117  = k_shift;
-  assign \valid$118  = valid;
-  assign \n$123  = k_n_in;
-  assign \rowsum$124  = \$signature__data$82 [87:66];
-  assign \bias$125  = \$signature__data$84 [95:72];
-  assign \beta$126  = \$signature__data$86 [51:39];
-  assign \threshold$127  = \$signature__data$88 [95:72];
-  assign \norm$128  = k_norm;
-  assign \lif$129  = k_lif;
-  assign \prod_shift$130  = k_shift;
-  assign \valid$131  = valid;
-  assign \n$136  = k_n_in;
-  assign \rowsum$137  = \$signature__data$82 [109:88];
-  assign \bias$138  = \$signature__data$84 [119:96];
-  assign \beta$139  = \$signature__data$86 [64:52];
-  assign \threshold$140  = \$signature__data$88 [119:96];
-  assign \norm$141  = k_norm;
-  assign \lif$142  = k_lif;
-  assign \prod_shift$143  = k_shift;
-  assign \valid$144  = valid;
-  assign \n$149  = k_n_in;
-  assign \rowsum$150  = \$signature__data$82 [131:110];
-  assign \bias$151  = \$signature__data$84 [143:120];
-  assign \beta$152  = \$signature__data$86 [77:65];
-  assign \threshold$153  = \$signature__data$88 [143:120];
-  assign \norm$154  = k_norm;
-  assign \lif$155  = k_lif;
-  assign \prod_shift$156  = k_shift;
-  assign \valid$157  = valid;
-  assign \n$162  = k_n_in;
-  assign \rowsum$163  = \$signature__data$82 [153:132];
-  assign \bias$164  = \$signature__data$84 [167:144];
-  assign \beta$165  = \$signature__data$86 [90:78];
-  assign \threshold$166  = \$signature__data$88 [167:144];
-  assign \norm$167  = k_norm;
-  assign \lif$168  = k_lif;
-  assign \prod_shift$169  = k_shift;
-  assign \valid$170  = valid;
-  assign \n$175  = k_n_in;
-  assign \rowsum$176  = \$signature__data$82 [175:154];
-  assign \bias$177  = \$signature__data$84 [191:168];
-  assign \beta$178  = \$signature__data$86 [103:91];
-  assign \threshold$179  = \$signature__data$88 [191:168];
-  assign \norm$180  = k_norm;
-  assign \lif$181  = k_lif;
-  assign \prod_shift$182  = k_shift;
-  assign \valid$183  = valid;
-  assign \n$188  = k_n_in;
-  assign \rowsum$189  = \$signature__data$82 [197:176];
-  assign \bias$190  = \$signature__data$84 [215:192];
-  assign \beta$191  = \$signature__data$86 [116:104];
-  assign \threshold$192  = \$signature__data$88 [215:192];
-  assign \norm$193  = k_norm;
-  assign \lif$194  = k_lif;
-  assign \prod_shift$195  = k_shift;
-  assign \valid$196  = valid;
-  assign \n$201  = k_n_in;
-  assign \rowsum$202  = \$signature__data$82 [219:198];
-  assign \bias$203  = \$signature__data$84 [239:216];
-  assign \beta$204  = \$signature__data$86 [129:117];
-  assign \threshold$205  = \$signature__data$88 [239:216];
-  assign \norm$206  = k_norm;
-  assign \lif$207  = k_lif;
-  assign \prod_shift$208  = k_shift;
-  assign \valid$209  = valid;
-  assign \n$214  = k_n_in;
-  assign \rowsum$215  = \$signature__data$82 [241:220];
-  assign \bias$216  = \$signature__data$84 [263:240];
-  assign \beta$217  = \$signature__data$86 [142:130];
-  assign \threshold$218  = \$signature__data$88 [263:240];
-  assign \norm$219  = k_norm;
-  assign \lif$220  = k_lif;
-  assign \prod_shift$221  = k_shift;
-  assign \valid$222  = valid;
-  assign \n$227  = k_n_in;
-  assign \rowsum$228  = \$signature__data$82 [263:242];
-  assign \bias$229  = \$signature__data$84 [287:264];
-  assign \beta$230  = \$signature__data$86 [155:143];
-  assign \threshold$231  = \$signature__data$88 [287:264];
-  assign \norm$232  = k_norm;
-  assign \lif$233  = k_lif;
-  assign \prod_shift$234  = k_shift;
-  assign \valid$235  = valid;
-  assign \n$240  = k_n_in;
-  assign \rowsum$241  = \$signature__data$82 [285:264];
-  assign \bias$242  = \$signature__data$84 [311:288];
-  assign \beta$243  = \$signature__data$86 [168:156];
-  assign \threshold$244  = \$signature__data$88 [311:288];
-  assign \norm$245  = k_norm;
-  assign \lif$246  = k_lif;
-  assign \prod_shift$247  = k_shift;
-  assign \valid$248  = valid;
-  assign \n$253  = k_n_in;
-  assign \rowsum$254  = \$signature__data$82 [307:286];
-  assign \bias$255  = \$signature__data$84 [335:312];
-  assign \beta$256  = \$signature__data$86 [181:169];
-  assign \threshold$257  = \$signature__data$88 [335:312];
-  assign \norm$258  = k_norm;
-  assign \lif$259  = k_lif;
-  assign \prod_shift$260  = k_shift;
-  assign \valid$261  = valid;
-  assign \n$266  = k_n_in;
-  assign \rowsum$267  = \$signature__data$82 [329:308];
-  assign \bias$268  = \$signature__data$84 [359:336];
-  assign \beta$269  = \$signature__data$86 [194:182];
-  assign \threshold$270  = \$signature__data$88 [359:336];
-  assign \norm$271  = k_norm;
-  assign \lif$272  = k_lif;
-  assign \prod_shift$273  = k_shift;
-  assign \valid$274  = valid;
-  assign \n$279  = k_n_in;
-  assign \rowsum$280  = \$signature__data$82 [351:330];
-  assign \bias$281  = \$signature__data$84 [383:360];
-  assign \beta$282  = \$signature__data$86 [207:195];
-  assign \threshold$283  = \$signature__data$88 [383:360];
-  assign \norm$284  = k_norm;
-  assign \lif$285  = k_lif;
-  assign \prod_shift$286  = k_shift;
-  assign \$signature__addr$304  = \$23 [6:0];
-  assign \$signature__addr$307  = \$24 [6:0];
-  assign wb_index = \$37 [7:0];
-  assign index = \$37 [7:0];
-  assign word = new_word;
-  assign spikes = spk_sel;
-  assign \$signature__addr$335  = \$37 [6:0];
-  assign \$signature__data$336  = new_word;
-  assign \$signature__addr$338  = list_addr[6:0];
-  assign \$signature__data$340  = \$37 [7:0];
-  assign list_data = \$37 [7:0];
-  assign \$signature__addr$344  = \$37 [6:0];
-  assign \$signature__data$345  = new_word;
-  assign \$signature__addr$347  = list_addr[6:0];
-  assign \$signature__data$348  = \$37 [7:0];
-  assign g_r__addr = \$95 [8:0];
-  assign length = list_addr;
+          \a$225  = acc[1275:1254];
+    endcase
+  end
+  assign \tokens__payload$18  = tokens__payload;
+  assign \tokens__ready$19  = tokens__ready;
+  assign \tokens__valid$20  = tokens__valid;
+  assign \actions__payload$21  = actions__payload;
+  assign \actions__ready$22  = actions__ready;
+  assign \actions__valid$23  = actions__valid;
+  assign \busy$24  = busy;
+  assign \done$25  = done;
+  assign \cycles$26  = cycles;
+  assign \skipped_inputs$27  = skipped_inputs;
+  assign \spike_counts$28  = spike_counts;
+  assign in_w__addr = load_addr[5:0];
+  assign load_data = in_w__data;
+  assign load_en = in_w__en;
+  assign port__addr = const_addr[4:0];
+  assign \port__addr$37  = const_addr[4:0];
+  assign \port__addr$38  = const_addr[4:0];
+  assign \port__addr$39  = const_addr[4:0];
+  assign \port__addr$40  = const_addr[4:0];
+  assign g_r__addr = gain_addr[8:0];
+  assign g_r__data = gain_data;
+  assign pe_clear = clear;
+  assign det_clear = \clear$47 ;
+  assign length = det_length;
+  assign s1 = det_s1;
+  assign s2 = det_s2;
+  assign spike_count = det_spike_count;
+  assign \index$58  = index;
+  assign \first$60  = first;
+  assign par = layer[0];
+  assign \par$62  = layer[0];
+  assign \wrow$64  = wrow;
+  assign in_r__addr = in_addr[5:0];
+  assign in_r__data = in_data;
+  assign \operand$70  = operand;
+  assign \weight$72  = weight;
+  assign \en$74  = en;
+  assign \$signature__addr  = index[6:0];
+  assign list_addr = index;
+  assign \$signature__addr$79  = in_addr[6:0];
+  assign y_addr = in_addr;
+  assign \$signature__addr$83  = index[6:0];
+  assign \$signature__addr$85  = in_addr[6:0];
+  assign \issue$88  = issue;
+  assign \$signature__addr$89  = w_addr[11:0];
+  assign \$signature__data$92  = w_data;
+  assign step_valid = valid;
+  assign step_s1 = \s1$99 ;
+  assign step_g = g;
+  assign n_in = n;
+  assign rowsum = port__data[21:0];
+  assign bias = \port__data$108 [23:0];
+  assign beta = \port__data$110 [12:0];
+  assign threshold = \port__data$112 [23:0];
+  assign \norm$114  = norm;
+  assign \lif$116  = lif;
+  assign \prod_shift$118  = prod_shift;
+  assign \valid$119  = valid;
+  assign \s1$122  = \s1$99 ;
+  assign \g$123  = g;
+  assign \n$124  = n;
+  assign \rowsum$125  = port__data[43:22];
+  assign \bias$126  = \port__data$108 [47:24];
+  assign \beta$127  = \port__data$110 [25:13];
+  assign \threshold$128  = \port__data$112 [47:24];
+  assign \norm$129  = norm;
+  assign \lif$130  = lif;
+  assign \prod_shift$131  = prod_shift;
+  assign \valid$132  = valid;
+  assign \s1$135  = \s1$99 ;
+  assign \g$136  = g;
+  assign \n$137  = n;
+  assign \rowsum$138  = port__data[65:44];
+  assign \bias$139  = \port__data$108 [71:48];
+  assign \beta$140  = \port__data$110 [38:26];
+  assign \threshold$141  = \port__data$112 [71:48];
+  assign \norm$142  = norm;
+  assign \lif$143  = lif;
+  assign \prod_shift$144  = prod_shift;
+  assign \valid$145  = valid;
+  assign \s1$148  = \s1$99 ;
+  assign \g$149  = g;
+  assign \n$150  = n;
+  assign \rowsum$151  = port__data[87:66];
+  assign \bias$152  = \port__data$108 [95:72];
+  assign \beta$153  = \port__data$110 [51:39];
+  assign \threshold$154  = \port__data$112 [95:72];
+  assign \norm$155  = norm;
+  assign \lif$156  = lif;
+  assign \prod_shift$157  = prod_shift;
+  assign \valid$158  = valid;
+  assign \s1$161  = \s1$99 ;
+  assign \g$162  = g;
+  assign \n$163  = n;
+  assign \rowsum$164  = port__data[109:88];
+  assign \bias$165  = \port__data$108 [119:96];
+  assign \beta$166  = \port__data$110 [64:52];
+  assign \threshold$167  = \port__data$112 [119:96];
+  assign \norm$168  = norm;
+  assign \lif$169  = lif;
+  assign \prod_shift$170  = prod_shift;
+  assign \valid$171  = valid;
+  assign \s1$174  = \s1$99 ;
+  assign \g$175  = g;
+  assign \n$176  = n;
+  assign \rowsum$177  = port__data[131:110];
+  assign \bias$178  = \port__data$108 [143:120];
+  assign \beta$179  = \port__data$110 [77:65];
+  assign \threshold$180  = \port__data$112 [143:120];
+  assign \norm$181  = norm;
+  assign \lif$182  = lif;
+  assign \prod_shift$183  = prod_shift;
+  assign \valid$184  = valid;
+  assign \s1$187  = \s1$99 ;
+  assign \g$188  = g;
+  assign \n$189  = n;
+  assign \rowsum$190  = port__data[153:132];
+  assign \bias$191  = \port__data$108 [167:144];
+  assign \beta$192  = \port__data$110 [90:78];
+  assign \threshold$193  = \port__data$112 [167:144];
+  assign \norm$194  = norm;
+  assign \lif$195  = lif;
+  assign \prod_shift$196  = prod_shift;
+  assign \valid$197  = valid;
+  assign \s1$200  = \s1$99 ;
+  assign \g$201  = g;
+  assign \n$202  = n;
+  assign \rowsum$203  = port__data[175:154];
+  assign \bias$204  = \port__data$108 [191:168];
+  assign \beta$205  = \port__data$110 [103:91];
+  assign \threshold$206  = \port__data$112 [191:168];
+  assign \norm$207  = norm;
+  assign \lif$208  = lif;
+  assign \prod_shift$209  = prod_shift;
+  assign \valid$210  = valid;
+  assign \s1$213  = \s1$99 ;
+  assign \g$214  = g;
+  assign \n$215  = n;
+  assign \rowsum$216  = port__data[197:176];
+  assign \bias$217  = \port__data$108 [215:192];
+  assign \beta$218  = \port__data$110 [116:104];
+  assign \threshold$219  = \port__data$112 [215:192];
+  assign \norm$220  = norm;
+  assign \lif$221  = lif;
+  assign \prod_shift$222  = prod_shift;
+  assign \valid$223  = valid;
+  assign \s1$226  = \s1$99 ;
+  assign \g$227  = g;
+  assign \n$228  = n;
+  assign \rowsum$229  = port__data[219:198];
+  assign \bias$230  = \port__data$108 [239:216];
+  assign \beta$231  = \port__data$110 [129:117];
+  assign \threshold$232  = \port__data$112 [239:216];
+  assign \norm$233  = norm;
+  assign \lif$234  = lif;
+  assign \prod_shift$235  = prod_shift;
+  assign \valid$236  = valid;
+  assign \s1$239  = \s1$99 ;
+  assign \g$240  = g;
+  assign \n$241  = n;
+  assign \rowsum$242  = port__data[241:220];
+  assign \bias$243  = \port__data$108 [263:240];
+  assign \beta$244  = \port__data$110 [142:130];
+  assign \threshold$245  = \port__data$112 [263:240];
+  assign \norm$246  = norm;
+  assign \lif$247  = lif;
+  assign \prod_shift$248  = prod_shift;
+  assign \valid$249  = valid;
+  assign \s1$252  = \s1$99 ;
+  assign \g$253  = g;
+  assign \n$254  = n;
+  assign \rowsum$255  = port__data[263:242];
+  assign \bias$256  = \port__data$108 [287:264];
+  assign \beta$257  = \port__data$110 [155:143];
+  assign \threshold$258  = \port__data$112 [287:264];
+  assign \norm$259  = norm;
+  assign \lif$260  = lif;
+  assign \prod_shift$261  = prod_shift;
+  assign \valid$262  = valid;
+  assign \s1$265  = \s1$99 ;
+  assign \g$266  = g;
+  assign \n$267  = n;
+  assign \rowsum$268  = port__data[285:264];
+  assign \bias$269  = \port__data$108 [311:288];
+  assign \beta$270  = \port__data$110 [168:156];
+  assign \threshold$271  = \port__data$112 [311:288];
+  assign \norm$272  = norm;
+  assign \lif$273  = lif;
+  assign \prod_shift$274  = prod_shift;
+  assign \valid$275  = valid;
+  assign \s1$278  = \s1$99 ;
+  assign \g$279  = g;
+  assign \n$280  = n;
+  assign \rowsum$281  = port__data[307:286];
+  assign \bias$282  = \port__data$108 [335:312];
+  assign \beta$283  = \port__data$110 [181:169];
+  assign \threshold$284  = \port__data$112 [335:312];
+  assign \norm$285  = norm;
+  assign \lif$286  = lif;
+  assign \prod_shift$287  = prod_shift;
+  assign \valid$288  = valid;
+  assign \s1$291  = \s1$99 ;
+  assign \g$292  = g;
+  assign \n$293  = n;
+  assign \rowsum$294  = port__data[329:308];
+  assign \bias$295  = \port__data$108 [359:336];
+  assign \beta$296  = \port__data$110 [194:182];
+  assign \threshold$297  = \port__data$112 [359:336];
+  assign \norm$298  = norm;
+  assign \lif$299  = lif;
+  assign \prod_shift$300  = prod_shift;
+  assign \valid$301  = valid;
+  assign \s1$304  = \s1$99 ;
+  assign \g$305  = g;
+  assign \n$306  = n;
+  assign \rowsum$307  = port__data[351:330];
+  assign \bias$308  = \port__data$108 [383:360];
+  assign \beta$309  = \port__data$110 [207:195];
+  assign \threshold$310  = \port__data$112 [383:360];
+  assign \norm$311  = norm;
+  assign \lif$312  = lif;
+  assign \prod_shift$313  = prod_shift;
+  assign back_start = start;
+  assign idle = back_idle;
+  assign neu_load = load;
+  assign cols = ncols;
+  assign nbase = base;
+  assign \par$340  = layer[0];
+  assign \lif$341  = lif;
+  assign \res_add$343  = res_add;
+  assign out_valid = unit_valid;
+  assign unit_spk = { \spk$362 , \spk$361 , \spk$360 , \spk$359 , \spk$358 , \spk$357 , \spk$356 , \spk$355 , \spk$354 , \spk$353 , \spk$352 , \spk$351 , \spk$350 , \spk$349 , \spk$348 , spk };
+  assign \port__data$364  = out_bias;
+  assign det_valid = \valid$365 ;
+  assign det_index = \index$367 ;
+  assign det_word = word;
+  assign det_spikes = spikes;
+  assign \act_t$374  = act_t;
+  assign \act_k$376  = act_k;
+  assign \action$378  = action;
+  assign \$signature__addr$396  = old_addr[6:0];
+  assign \$signature__addr$400  = \index$367 [6:0];
+  assign \y_addr$401  = \index$367 ;
+  assign \$signature__data$402  = word;
+  assign \y_data$403  = word;
+  assign \$signature__en  = y_en[0];
+  assign \$signature__addr$406  = det_length[6:0];
+  assign \list_addr$407  = det_length;
+  assign \$signature__data$408  = \index$367 ;
+  assign \list_data$409  = \index$367 ;
+  assign \$signature__addr$412  = old_addr[6:0];
+  assign \$signature__addr$414  = \index$367 [6:0];
+  assign \$signature__data$415  = word;
+  assign \$signature__en$416  = y_en[1];
+  assign \$signature__addr$417  = det_length[6:0];
+  assign \$signature__data$418  = \index$367 ;
   assign \spike_counts[0]  = spike_counts[31:0];
   assign \spike_counts[1]  = spike_counts[63:32];
   assign \spike_counts[2]  = spike_counts[95:64];
@@ -11912,10 +5962,50 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \sat_membrane[1]  = sat_membrane[63:32];
   assign \sat_membrane[2]  = sat_membrane[95:64];
   assign \sat_membrane[3]  = sat_membrane[127:96];
+  assign \spike_counts$28[0]  = spike_counts[31:0];
+  assign \spike_counts$28[1]  = spike_counts[63:32];
+  assign \spike_counts$28[2]  = spike_counts[95:64];
+  assign \spike_counts$28[3]  = spike_counts[127:96];
+  assign \spike_counts$28[4]  = spike_counts[159:128];
+  assign \spike_counts$28[5]  = spike_counts[191:160];
+  assign \spike_counts$28[6]  = spike_counts[223:192];
+  assign \spike_counts$28[7]  = spike_counts[255:224];
+  assign \spike_counts$28[8]  = spike_counts[287:256];
+  assign \spike_counts$28[9]  = spike_counts[319:288];
+  assign \spike_counts$28[10]  = spike_counts[351:320];
+  assign \spike_counts$28[11]  = spike_counts[383:352];
+  assign \det_s1[0]  = det_s1[8:0];
+  assign \det_s1[1]  = det_s1[17:9];
+  assign \det_s1[2]  = det_s1[26:18];
+  assign \det_s1[3]  = det_s1[35:27];
+  assign \s1[0]  = det_s1[8:0];
+  assign \s1[1]  = det_s1[17:9];
+  assign \s1[2]  = det_s1[26:18];
+  assign \s1[3]  = det_s1[35:27];
+  assign \det_s2[0]  = det_s2[10:0];
+  assign \det_s2[1]  = det_s2[21:11];
+  assign \det_s2[2]  = det_s2[32:22];
+  assign \det_s2[3]  = det_s2[43:33];
+  assign \s2[0]  = det_s2[10:0];
+  assign \s2[1]  = det_s2[21:11];
+  assign \s2[2]  = det_s2[32:22];
+  assign \s2[3]  = det_s2[43:33];
+  assign \det_spike_count[0]  = det_spike_count[31:0];
+  assign \det_spike_count[1]  = det_spike_count[63:32];
+  assign \det_spike_count[2]  = det_spike_count[95:64];
+  assign \det_spike_count[3]  = det_spike_count[127:96];
+  assign \spike_count[0]  = det_spike_count[31:0];
+  assign \spike_count[1]  = det_spike_count[63:32];
+  assign \spike_count[2]  = det_spike_count[95:64];
+  assign \spike_count[3]  = det_spike_count[127:96];
   assign \operand[0]  = operand[7:0];
   assign \operand[1]  = operand[15:8];
   assign \operand[2]  = operand[23:16];
   assign \operand[3]  = operand[31:24];
+  assign \operand$70[0]  = operand[7:0];
+  assign \operand$70[1]  = operand[15:8];
+  assign \operand$70[2]  = operand[23:16];
+  assign \operand$70[3]  = operand[31:24];
   assign \weight[0]  = weight[127:0];
   assign \weight[0][0]  = weight[7:0];
   assign \weight[0][1]  = weight[15:8];
@@ -11984,6 +6074,85 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \weight[3][13]  = weight[495:488];
   assign \weight[3][14]  = weight[503:496];
   assign \weight[3][15]  = weight[511:504];
+  assign \weight$72[0]  = weight[127:0];
+  assign \weight$72[0][0]  = weight[7:0];
+  assign \weight$72[0][1]  = weight[15:8];
+  assign \weight$72[0][2]  = weight[23:16];
+  assign \weight$72[0][3]  = weight[31:24];
+  assign \weight$72[0][4]  = weight[39:32];
+  assign \weight$72[0][5]  = weight[47:40];
+  assign \weight$72[0][6]  = weight[55:48];
+  assign \weight$72[0][7]  = weight[63:56];
+  assign \weight$72[0][8]  = weight[71:64];
+  assign \weight$72[0][9]  = weight[79:72];
+  assign \weight$72[0][10]  = weight[87:80];
+  assign \weight$72[0][11]  = weight[95:88];
+  assign \weight$72[0][12]  = weight[103:96];
+  assign \weight$72[0][13]  = weight[111:104];
+  assign \weight$72[0][14]  = weight[119:112];
+  assign \weight$72[0][15]  = weight[127:120];
+  assign \weight$72[1]  = weight[255:128];
+  assign \weight$72[1][0]  = weight[135:128];
+  assign \weight$72[1][1]  = weight[143:136];
+  assign \weight$72[1][2]  = weight[151:144];
+  assign \weight$72[1][3]  = weight[159:152];
+  assign \weight$72[1][4]  = weight[167:160];
+  assign \weight$72[1][5]  = weight[175:168];
+  assign \weight$72[1][6]  = weight[183:176];
+  assign \weight$72[1][7]  = weight[191:184];
+  assign \weight$72[1][8]  = weight[199:192];
+  assign \weight$72[1][9]  = weight[207:200];
+  assign \weight$72[1][10]  = weight[215:208];
+  assign \weight$72[1][11]  = weight[223:216];
+  assign \weight$72[1][12]  = weight[231:224];
+  assign \weight$72[1][13]  = weight[239:232];
+  assign \weight$72[1][14]  = weight[247:240];
+  assign \weight$72[1][15]  = weight[255:248];
+  assign \weight$72[2]  = weight[383:256];
+  assign \weight$72[2][0]  = weight[263:256];
+  assign \weight$72[2][1]  = weight[271:264];
+  assign \weight$72[2][2]  = weight[279:272];
+  assign \weight$72[2][3]  = weight[287:280];
+  assign \weight$72[2][4]  = weight[295:288];
+  assign \weight$72[2][5]  = weight[303:296];
+  assign \weight$72[2][6]  = weight[311:304];
+  assign \weight$72[2][7]  = weight[319:312];
+  assign \weight$72[2][8]  = weight[327:320];
+  assign \weight$72[2][9]  = weight[335:328];
+  assign \weight$72[2][10]  = weight[343:336];
+  assign \weight$72[2][11]  = weight[351:344];
+  assign \weight$72[2][12]  = weight[359:352];
+  assign \weight$72[2][13]  = weight[367:360];
+  assign \weight$72[2][14]  = weight[375:368];
+  assign \weight$72[2][15]  = weight[383:376];
+  assign \weight$72[3]  = weight[511:384];
+  assign \weight$72[3][0]  = weight[391:384];
+  assign \weight$72[3][1]  = weight[399:392];
+  assign \weight$72[3][2]  = weight[407:400];
+  assign \weight$72[3][3]  = weight[415:408];
+  assign \weight$72[3][4]  = weight[423:416];
+  assign \weight$72[3][5]  = weight[431:424];
+  assign \weight$72[3][6]  = weight[439:432];
+  assign \weight$72[3][7]  = weight[447:440];
+  assign \weight$72[3][8]  = weight[455:448];
+  assign \weight$72[3][9]  = weight[463:456];
+  assign \weight$72[3][10]  = weight[471:464];
+  assign \weight$72[3][11]  = weight[479:472];
+  assign \weight$72[3][12]  = weight[487:480];
+  assign \weight$72[3][13]  = weight[495:488];
+  assign \weight$72[3][14]  = weight[503:496];
+  assign \weight$72[3][15]  = weight[511:504];
+  assign \list_data[0]  = list_data[7:0];
+  assign \list_data[0][0]  = list_data[7:0];
+  assign \list_data[1]  = list_data[15:8];
+  assign \list_data[1][0]  = list_data[15:8];
+  assign \y_addr[0]  = in_addr;
+  assign \y_data[0]  = y_data[7:0];
+  assign \y_data[0][0]  = y_data[7:0];
+  assign \y_data[1]  = y_data[15:8];
+  assign \y_data[1][0]  = y_data[15:8];
+  assign \w_addr[0]  = w_addr;
+  assign \w_data[0]  = w_data;
   assign \acc[0]  = acc[21:0];
   assign \acc[1]  = acc[43:22];
   assign \acc[2]  = acc[65:44];
@@ -12048,62 +6217,87 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \acc[61]  = acc[1363:1342];
   assign \acc[62]  = acc[1385:1364];
   assign \acc[63]  = acc[1407:1386];
-  assign \new_word[0]  = new_word[1:0];
-  assign \new_word[1]  = new_word[3:2];
-  assign \new_word[2]  = new_word[5:4];
-  assign \new_word[3]  = new_word[7:6];
-  assign \word[0]  = new_word[1:0];
-  assign \word[1]  = new_word[3:2];
-  assign \word[2]  = new_word[5:4];
-  assign \word[3]  = new_word[7:6];
-  assign \s1$581[0]  = \s1$581 [8:0];
-  assign \s1$581[1]  = \s1$581 [17:9];
-  assign \s1$581[2]  = \s1$581 [26:18];
-  assign \s1$581[3]  = \s1$581 [35:27];
-  assign \s2[0]  = s2[10:0];
-  assign \s2[1]  = s2[21:11];
-  assign \s2[2]  = s2[32:22];
-  assign \s2[3]  = s2[43:33];
-  assign \spike_count[0]  = spike_count[31:0];
-  assign \spike_count[1]  = spike_count[63:32];
-  assign \spike_count[2]  = spike_count[95:64];
-  assign \spike_count[3]  = spike_count[127:96];
-  assign new_word[7:6] = \$36 [1:0];
-  assign new_word[5:4] = \$33 [1:0];
-  assign new_word[3:2] = \$30 [1:0];
-  assign new_word[1:0] = \$27 [1:0];
-  assign en[3] = v2;
-  assign en[2] = v2;
-  assign en[1] = v2;
-  assign en[0] = v2;
-  assign weight[511:384] = \$signature__data$61 ;
-  assign weight[383:256] = \$signature__data$61 ;
-  assign weight[255:128] = \$signature__data$61 ;
-  assign weight[127:0] = \$signature__data$61 ;
-  assign operand[31:24] = \$22 ;
-  assign operand[23:16] = \$20 ;
-  assign operand[15:8] = \$18 ;
-  assign operand[7:0] = \$16 ;
-  assign \$42  = layer[0];
-  assign \$43  = layer[0];
+  assign \out_bias[0]  = out_bias[23:0];
+  assign \out_bias[1]  = out_bias[47:24];
+  assign \out_bias[2]  = out_bias[71:48];
+  assign \out_bias[3]  = out_bias[95:72];
+  assign \out_bias[4]  = out_bias[119:96];
+  assign \out_bias[5]  = out_bias[143:120];
+  assign \out_bias[6]  = out_bias[167:144];
+  assign \out_bias[7]  = out_bias[191:168];
+  assign \out_bias[8]  = out_bias[215:192];
+  assign \out_bias[9]  = out_bias[239:216];
+  assign \out_bias[10]  = out_bias[263:240];
+  assign \out_bias[11]  = out_bias[287:264];
+  assign \out_bias[12]  = out_bias[311:288];
+  assign \out_bias[13]  = out_bias[335:312];
+  assign \out_bias[14]  = out_bias[359:336];
+  assign \out_bias[15]  = out_bias[383:360];
+  assign \word[0]  = word[1:0];
+  assign \word[1]  = word[3:2];
+  assign \word[2]  = word[5:4];
+  assign \word[3]  = word[7:6];
+  assign \det_word[0]  = word[1:0];
+  assign \det_word[1]  = word[3:2];
+  assign \det_word[2]  = word[5:4];
+  assign \det_word[3]  = word[7:6];
+  assign \unit_mem[0]  = unit_mem[23:0];
+  assign \unit_mem[1]  = unit_mem[47:24];
+  assign \unit_mem[2]  = unit_mem[71:48];
+  assign \unit_mem[3]  = unit_mem[95:72];
+  assign \unit_mem[4]  = unit_mem[119:96];
+  assign \unit_mem[5]  = unit_mem[143:120];
+  assign \unit_mem[6]  = unit_mem[167:144];
+  assign \unit_mem[7]  = unit_mem[191:168];
+  assign \unit_mem[8]  = unit_mem[215:192];
+  assign \unit_mem[9]  = unit_mem[239:216];
+  assign \unit_mem[10]  = unit_mem[263:240];
+  assign \unit_mem[11]  = unit_mem[287:264];
+  assign \unit_mem[12]  = unit_mem[311:288];
+  assign \unit_mem[13]  = unit_mem[335:312];
+  assign \unit_mem[14]  = unit_mem[359:336];
+  assign \unit_mem[15]  = unit_mem[383:360];
+  assign \old_data[0]  = old_data[7:0];
+  assign \old_data[1]  = old_data[15:8];
+  assign old_data[15:8] = \$signature__data$413 ;
+  assign old_data[7:0] = \$signature__data$399 ;
+  assign unit_mem[383:360] = \mem$395 ;
+  assign unit_mem[359:336] = \mem$394 ;
+  assign unit_mem[335:312] = \mem$393 ;
+  assign unit_mem[311:288] = \mem$392 ;
+  assign unit_mem[287:264] = \mem$391 ;
+  assign unit_mem[263:240] = \mem$390 ;
+  assign unit_mem[239:216] = \mem$389 ;
+  assign unit_mem[215:192] = \mem$388 ;
+  assign unit_mem[191:168] = \mem$387 ;
+  assign unit_mem[167:144] = \mem$386 ;
+  assign unit_mem[143:120] = \mem$385 ;
+  assign unit_mem[119:96] = \mem$384 ;
+  assign unit_mem[95:72] = \mem$383 ;
+  assign unit_mem[71:48] = \mem$382 ;
+  assign unit_mem[47:24] = \mem$381 ;
+  assign unit_mem[23:0] = mem;
+  assign y_data[15:8] = \$signature__data$86 ;
+  assign y_data[7:0] = \$signature__data$82 ;
+  assign list_data[15:8] = \$signature__data$84 ;
+  assign list_data[7:0] = \$signature__data ;
+  assign \$2  = layer[0];
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.detector (rst, spikes, list_data, valid, list_en, word, clear, list_addr, s1, s2, spike_count, clk);
+module \spinal_accel.detector (rst, list_en, spikes, list_data, valid, clear, list_addr, s1, s2, spike_count, word, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$2 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$2 = 1'h0;
   input rst;
   wire rst;
+  output list_en;
+  wire list_en;
   input [3:0] spikes;
   wire [3:0] spikes;
   input [7:0] list_data;
   wire [7:0] list_data;
   input valid;
   wire valid;
-  output list_en;
-  wire list_en;
-  input [7:0] word;
-  wire [7:0] word;
   input clear;
   wire clear;
   output [7:0] list_addr;
@@ -12114,6 +6308,8 @@ module \spinal_accel.detector (rst, spikes, list_data, valid, list_en, word, cle
   reg [43:0] s2 = 44'h00000000000;
   output [127:0] spike_count;
   reg [127:0] spike_count = 128'h00000000000000000000000000000000;
+  input [7:0] word;
+  wire [7:0] word;
   input clk;
   wire clk;
   wire [8:0] \$1 ;
@@ -12273,9 +6469,329 @@ module \spinal_accel.detector (rst, spikes, list_data, valid, list_en, word, cle
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron0 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, out_valid, sat_z, sat_mem, spk, clk);
+module \spinal_accel.feed (rst, in_data, w_data, j1, w_addr, useful, list_data, y_data, first, issue, par, wrow, index, v2, operand, weight, en, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$3 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$3 = 1'h0;
+  input rst;
+  wire rst;
+  input [31:0] in_data;
+  wire [31:0] in_data;
+  input [127:0] w_data;
+  wire [127:0] w_data;
+  output [7:0] j1;
+  wire [7:0] j1;
+  output [12:0] w_addr;
+  wire [12:0] w_addr;
+  output [4:0] useful;
+  wire [4:0] useful;
+  input [15:0] list_data;
+  wire [15:0] list_data;
+  input [15:0] y_data;
+  wire [15:0] y_data;
+  input first;
+  wire first;
+  input issue;
+  wire issue;
+  input par;
+  wire par;
+  input [11:0] wrow;
+  wire [11:0] wrow;
+  input [7:0] index;
+  wire [7:0] index;
+  output v2;
+  reg v2 = 1'h0;
+  output [31:0] operand;
+  wire [31:0] operand;
+  output [511:0] weight;
+  wire [511:0] weight;
+  output [3:0] en;
+  wire [3:0] en;
+  input clk;
+  wire clk;
+  wire [7:0] \$1 ;
+  wire [7:0] \$10 ;
+  wire [7:0] \$11 ;
+  wire \$12 ;
+  wire \$13 ;
+  wire [1:0] \$14 ;
+  wire [7:0] \$15 ;
+  wire [7:0] \$16 ;
+  wire \$17 ;
+  wire \$18 ;
+  wire [2:0] \$19 ;
+  wire [7:0] \$2 ;
+  wire [7:0] \$20 ;
+  wire [7:0] \$21 ;
+  wire \$22 ;
+  wire \$23 ;
+  wire [3:0] \$24 ;
+  wire [7:0] \$25 ;
+  wire [7:0] \$26 ;
+  wire \$27 ;
+  wire \$28 ;
+  reg \$29 ;
+  wire [7:0] \$3 ;
+  reg \$30 ;
+  reg [7:0] \$31 ;
+  wire [7:0] \$4 ;
+  wire [7:0] \$5 ;
+  wire [7:0] \$6 ;
+  wire [7:0] \$7 ;
+  wire [7:0] \$8 ;
+  wire [7:0] \$9 ;
+  reg \$signal  = 1'h0;
+  wire [7:0] in_addr;
+  reg [7:0] j_direct = 8'h00;
+  wire [7:0] list_addr;
+  wire [7:0] \list_data[0] ;
+  wire [7:0] \list_data[0][0] ;
+  wire [7:0] \list_data[1] ;
+  wire [7:0] \list_data[1][0] ;
+  wire signed [7:0] \operand[0] ;
+  wire signed [7:0] \operand[1] ;
+  wire signed [7:0] \operand[2] ;
+  wire signed [7:0] \operand[3] ;
+  (* init = 1'h0 *)
+  wire reads;
+  wire [12:0] \w_addr[0] ;
+  wire [127:0] \w_data[0] ;
+  wire [127:0] \weight[0] ;
+  wire signed [7:0] \weight[0][0] ;
+  wire signed [7:0] \weight[0][10] ;
+  wire signed [7:0] \weight[0][11] ;
+  wire signed [7:0] \weight[0][12] ;
+  wire signed [7:0] \weight[0][13] ;
+  wire signed [7:0] \weight[0][14] ;
+  wire signed [7:0] \weight[0][15] ;
+  wire signed [7:0] \weight[0][1] ;
+  wire signed [7:0] \weight[0][2] ;
+  wire signed [7:0] \weight[0][3] ;
+  wire signed [7:0] \weight[0][4] ;
+  wire signed [7:0] \weight[0][5] ;
+  wire signed [7:0] \weight[0][6] ;
+  wire signed [7:0] \weight[0][7] ;
+  wire signed [7:0] \weight[0][8] ;
+  wire signed [7:0] \weight[0][9] ;
+  wire [127:0] \weight[1] ;
+  wire signed [7:0] \weight[1][0] ;
+  wire signed [7:0] \weight[1][10] ;
+  wire signed [7:0] \weight[1][11] ;
+  wire signed [7:0] \weight[1][12] ;
+  wire signed [7:0] \weight[1][13] ;
+  wire signed [7:0] \weight[1][14] ;
+  wire signed [7:0] \weight[1][15] ;
+  wire signed [7:0] \weight[1][1] ;
+  wire signed [7:0] \weight[1][2] ;
+  wire signed [7:0] \weight[1][3] ;
+  wire signed [7:0] \weight[1][4] ;
+  wire signed [7:0] \weight[1][5] ;
+  wire signed [7:0] \weight[1][6] ;
+  wire signed [7:0] \weight[1][7] ;
+  wire signed [7:0] \weight[1][8] ;
+  wire signed [7:0] \weight[1][9] ;
+  wire [127:0] \weight[2] ;
+  wire signed [7:0] \weight[2][0] ;
+  wire signed [7:0] \weight[2][10] ;
+  wire signed [7:0] \weight[2][11] ;
+  wire signed [7:0] \weight[2][12] ;
+  wire signed [7:0] \weight[2][13] ;
+  wire signed [7:0] \weight[2][14] ;
+  wire signed [7:0] \weight[2][15] ;
+  wire signed [7:0] \weight[2][1] ;
+  wire signed [7:0] \weight[2][2] ;
+  wire signed [7:0] \weight[2][3] ;
+  wire signed [7:0] \weight[2][4] ;
+  wire signed [7:0] \weight[2][5] ;
+  wire signed [7:0] \weight[2][6] ;
+  wire signed [7:0] \weight[2][7] ;
+  wire signed [7:0] \weight[2][8] ;
+  wire signed [7:0] \weight[2][9] ;
+  wire [127:0] \weight[3] ;
+  wire signed [7:0] \weight[3][0] ;
+  wire signed [7:0] \weight[3][10] ;
+  wire signed [7:0] \weight[3][11] ;
+  wire signed [7:0] \weight[3][12] ;
+  wire signed [7:0] \weight[3][13] ;
+  wire signed [7:0] \weight[3][14] ;
+  wire signed [7:0] \weight[3][15] ;
+  wire signed [7:0] \weight[3][1] ;
+  wire signed [7:0] \weight[3][2] ;
+  wire signed [7:0] \weight[3][3] ;
+  wire signed [7:0] \weight[3][4] ;
+  wire signed [7:0] \weight[3][5] ;
+  wire signed [7:0] \weight[3][6] ;
+  wire signed [7:0] \weight[3][7] ;
+  wire signed [7:0] \weight[3][8] ;
+  wire signed [7:0] \weight[3][9] ;
+  wire [7:0] y_addr;
+  wire [7:0] \y_addr[0] ;
+  wire [7:0] \y_data[0] ;
+  wire [7:0] \y_data[0][0] ;
+  wire [7:0] \y_data[1] ;
+  wire [7:0] \y_data[1][0] ;
+  assign \$1  = par ? list_data[7:0] : list_data[15:8];
+  assign j1 = first ? j_direct : \$1 ;
+  assign w_addr = wrow + j1;
+  assign \$2  = par ? y_data[7:0] : y_data[15:8];
+  assign \$3  = first ? in_data[7:0] : { 6'h00, \$2 [1:0] };
+  assign \$4  = par ? y_data[7:0] : y_data[15:8];
+  assign \$5  = first ? in_data[15:8] : { 6'h00, \$4 [3:2] };
+  assign \$6  = par ? y_data[7:0] : y_data[15:8];
+  assign \$7  = first ? in_data[23:16] : { 6'h00, \$6 [5:4] };
+  assign \$8  = par ? y_data[7:0] : y_data[15:8];
+  assign \$9  = first ? in_data[31:24] : { 6'h00, \$8 [7:6] };
+  assign \$10  = par ? y_data[7:0] : y_data[15:8];
+  assign \$11  = first ? in_data[7:0] : { 6'h00, \$10 [1:0] };
+  assign \$12  = | \$11 ;
+  assign \$13  = v2 & \$12 ;
+  assign \$14  = 1'h0 + \$13 ;
+  assign \$15  = par ? y_data[7:0] : y_data[15:8];
+  assign \$16  = first ? in_data[15:8] : { 6'h00, \$15 [3:2] };
+  assign \$17  = | \$16 ;
+  assign \$18  = v2 & \$17 ;
+  assign \$19  = \$14  + \$18 ;
+  assign \$20  = par ? y_data[7:0] : y_data[15:8];
+  assign \$21  = first ? in_data[23:16] : { 6'h00, \$20 [5:4] };
+  assign \$22  = | \$21 ;
+  assign \$23  = v2 & \$22 ;
+  assign \$24  = \$19  + \$23 ;
+  assign \$25  = par ? y_data[7:0] : y_data[15:8];
+  assign \$26  = first ? in_data[31:24] : { 6'h00, \$25 [7:6] };
+  assign \$27  = | \$26 ;
+  assign \$28  = v2 & \$27 ;
+  assign useful = \$24  + \$28 ;
+  always @(posedge clk)
+    \$signal  <= \$29 ;
+  always @(posedge clk)
+    v2 <= \$30 ;
+  always @(posedge clk)
+    j_direct <= \$31 ;
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    \$29  = issue;
+    if (rst) begin
+      \$29  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    \$30  = \$signal ;
+    if (rst) begin
+      \$30  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    \$31  = index;
+    if (rst) begin
+      \$31  = 8'h00;
+    end
+  end
+  assign list_addr = index;
+  assign in_addr = j1;
+  assign y_addr = j1;
+  assign reads = v2;
+  assign \list_data[0]  = list_data[7:0];
+  assign \list_data[0][0]  = list_data[7:0];
+  assign \list_data[1]  = list_data[15:8];
+  assign \list_data[1][0]  = list_data[15:8];
+  assign \w_addr[0]  = w_addr;
+  assign \y_addr[0]  = j1;
+  assign \operand[0]  = operand[7:0];
+  assign \operand[1]  = operand[15:8];
+  assign \operand[2]  = operand[23:16];
+  assign \operand[3]  = operand[31:24];
+  assign \y_data[0]  = y_data[7:0];
+  assign \y_data[0][0]  = y_data[7:0];
+  assign \y_data[1]  = y_data[15:8];
+  assign \y_data[1][0]  = y_data[15:8];
+  assign \weight[0]  = weight[127:0];
+  assign \weight[0][0]  = weight[7:0];
+  assign \weight[0][1]  = weight[15:8];
+  assign \weight[0][2]  = weight[23:16];
+  assign \weight[0][3]  = weight[31:24];
+  assign \weight[0][4]  = weight[39:32];
+  assign \weight[0][5]  = weight[47:40];
+  assign \weight[0][6]  = weight[55:48];
+  assign \weight[0][7]  = weight[63:56];
+  assign \weight[0][8]  = weight[71:64];
+  assign \weight[0][9]  = weight[79:72];
+  assign \weight[0][10]  = weight[87:80];
+  assign \weight[0][11]  = weight[95:88];
+  assign \weight[0][12]  = weight[103:96];
+  assign \weight[0][13]  = weight[111:104];
+  assign \weight[0][14]  = weight[119:112];
+  assign \weight[0][15]  = weight[127:120];
+  assign \weight[1]  = weight[255:128];
+  assign \weight[1][0]  = weight[135:128];
+  assign \weight[1][1]  = weight[143:136];
+  assign \weight[1][2]  = weight[151:144];
+  assign \weight[1][3]  = weight[159:152];
+  assign \weight[1][4]  = weight[167:160];
+  assign \weight[1][5]  = weight[175:168];
+  assign \weight[1][6]  = weight[183:176];
+  assign \weight[1][7]  = weight[191:184];
+  assign \weight[1][8]  = weight[199:192];
+  assign \weight[1][9]  = weight[207:200];
+  assign \weight[1][10]  = weight[215:208];
+  assign \weight[1][11]  = weight[223:216];
+  assign \weight[1][12]  = weight[231:224];
+  assign \weight[1][13]  = weight[239:232];
+  assign \weight[1][14]  = weight[247:240];
+  assign \weight[1][15]  = weight[255:248];
+  assign \weight[2]  = weight[383:256];
+  assign \weight[2][0]  = weight[263:256];
+  assign \weight[2][1]  = weight[271:264];
+  assign \weight[2][2]  = weight[279:272];
+  assign \weight[2][3]  = weight[287:280];
+  assign \weight[2][4]  = weight[295:288];
+  assign \weight[2][5]  = weight[303:296];
+  assign \weight[2][6]  = weight[311:304];
+  assign \weight[2][7]  = weight[319:312];
+  assign \weight[2][8]  = weight[327:320];
+  assign \weight[2][9]  = weight[335:328];
+  assign \weight[2][10]  = weight[343:336];
+  assign \weight[2][11]  = weight[351:344];
+  assign \weight[2][12]  = weight[359:352];
+  assign \weight[2][13]  = weight[367:360];
+  assign \weight[2][14]  = weight[375:368];
+  assign \weight[2][15]  = weight[383:376];
+  assign \weight[3]  = weight[511:384];
+  assign \weight[3][0]  = weight[391:384];
+  assign \weight[3][1]  = weight[399:392];
+  assign \weight[3][2]  = weight[407:400];
+  assign \weight[3][3]  = weight[415:408];
+  assign \weight[3][4]  = weight[423:416];
+  assign \weight[3][5]  = weight[431:424];
+  assign \weight[3][6]  = weight[439:432];
+  assign \weight[3][7]  = weight[447:440];
+  assign \weight[3][8]  = weight[455:448];
+  assign \weight[3][9]  = weight[463:456];
+  assign \weight[3][10]  = weight[471:464];
+  assign \weight[3][11]  = weight[479:472];
+  assign \weight[3][12]  = weight[487:480];
+  assign \weight[3][13]  = weight[495:488];
+  assign \weight[3][14]  = weight[503:496];
+  assign \weight[3][15]  = weight[511:504];
+  assign \w_data[0]  = w_data;
+  assign en[3] = v2;
+  assign en[2] = v2;
+  assign en[1] = v2;
+  assign en[0] = v2;
+  assign weight[511:384] = w_data;
+  assign weight[383:256] = w_data;
+  assign weight[255:128] = w_data;
+  assign weight[127:0] = w_data;
+  assign operand[31:24] = \$9 ;
+  assign operand[23:16] = \$7 ;
+  assign operand[15:8] = \$5 ;
+  assign operand[7:0] = \$3 ;
+endmodule
+
+(* generator = "Amaranth" *)
+module \spinal_accel.neuron0 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, out_valid, sat_z, sat_mem, spk, clk);
+  reg \$auto$verilog_backend.cc:2542:dump_module$4 ;
+  initial #1 \$auto$verilog_backend.cc:2542:dump_module$4 = 1'h0;
   input rst;
   wire rst;
   input first;
@@ -12568,84 +7084,84 @@ module \spinal_accel.neuron0 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   always @(posedge clk)
     spk <= \$113 ;
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
     \$98  = valid;
     if (rst) begin
       \$98  = 1'h0;
     end
   end
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
     \$99  = first;
     if (rst) begin
       \$99  = 1'h0;
     end
   end
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
     \$100  = \$4 [23:0];
     if (rst) begin
       \$100  = 24'h000000;
     end
   end
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
     \$101  = \$5 ;
     if (rst) begin
       \$101  = 16'h0000;
     end
   end
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
     \$102  = \$signal ;
     if (rst) begin
       \$102  = 1'h0;
     end
   end
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
     \$103  = f1;
     if (rst) begin
       \$103  = 1'h0;
     end
   end
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
     \$104  = \$6 ;
     if (rst) begin
       \$104  = 40'h0000000000;
     end
   end
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
     \$105  = \$signal$14 ;
     if (rst) begin
       \$105  = 1'h0;
     end
   end
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
     \$106  = f2;
     if (rst) begin
       \$106  = 1'h0;
     end
   end
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
     \$107  = \$41 [23:0];
     if (rst) begin
       \$107  = 24'h000000;
     end
   end
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
     \$108  = \$7 ;
     if (rst) begin
       \$108  = 1'h0;
     end
   end
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
     \$109  = mem;
     if (\$signal$17 ) begin
       \$109  = \$97 [23:0];
@@ -12655,28 +7171,28 @@ module \spinal_accel.neuron0 (rst, first, a, s1, g, bias, beta, threshold, rowsu
     end
   end
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
     \$110  = \$signal$17 ;
     if (rst) begin
       \$110  = 1'h0;
     end
   end
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
     \$111  = sat_z3;
     if (rst) begin
       \$111  = 1'h0;
     end
   end
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
     \$112  = \$8 ;
     if (rst) begin
       \$112  = 1'h0;
     end
   end
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$3 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
     \$113  = \$10 ;
     if (rst) begin
       \$113  = 1'h0;
@@ -12699,430 +7215,6 @@ endmodule
 
 (* generator = "Amaranth" *)
 module \spinal_accel.neuron1 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
-  reg \$auto$verilog_backend.cc:2542:dump_module$4 ;
-  initial #1 \$auto$verilog_backend.cc:2542:dump_module$4 = 1'h0;
-  input rst;
-  wire rst;
-  input first;
-  wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
-  input [15:0] g;
-  wire [15:0] g;
-  input signed [23:0] bias;
-  wire signed [23:0] bias;
-  input [12:0] beta;
-  wire [12:0] beta;
-  input signed [23:0] threshold;
-  wire signed [23:0] threshold;
-  input signed [21:0] rowsum;
-  wire signed [21:0] rowsum;
-  input [7:0] n;
-  wire [7:0] n;
-  input norm;
-  wire norm;
-  input lif;
-  wire lif;
-  input [3:0] prod_shift;
-  wire [3:0] prod_shift;
-  input valid;
-  wire valid;
-  output signed [23:0] mem;
-  reg signed [23:0] mem = 24'h000000;
-  output sat_z;
-  reg sat_z = 1'h0;
-  output sat_mem;
-  reg sat_mem = 1'h0;
-  output spk;
-  reg spk = 1'h0;
-  input clk;
-  wire clk;
-  wire [29:0] \$1 ;
-  wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
-  wire [40:0] \$13 ;
-  wire [40:0] \$14 ;
-  wire [41:0] \$15 ;
-  wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
-  wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
-  wire [41:0] \$21 ;
-  wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
-  wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
-  wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
-  wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
-  wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
-  wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
-  wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
-  wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
-  wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
-  wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
-  wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
-  wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
-  reg \$signal  = 1'h0;
-  reg \$signal$14  = 1'h0;
-  reg \$signal$17  = 1'h0;
-  reg signed [23:0] d = 24'h000000;
-  reg f1 = 1'h0;
-  reg f2 = 1'h0;
-  reg f3 = 1'h0;
-  reg [15:0] g1 = 16'h0000;
-  (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
-  wire mem_hit;
-  wire signed [23:0] mem_sat;
-  reg out_valid = 1'h0;
-  reg signed [39:0] p = 40'h0000000000;
-  reg sat_z3 = 1'h0;
-  reg signed [23:0] z = 24'h000000;
-  wire z_hit;
-  wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
-  assign \$3  = $signed(\$1 ) - $signed(\$2 );
-  assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
-  assign \$5  = norm ? g : 16'h0001;
-  assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
-  assign \$7  = z_hit & \$signal$14 ;
-  assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
-  assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
-  assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
-  assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
-  assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
-  assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
-  assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
-  assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
-  always @(posedge clk)
-    \$signal  <= \$98 ;
-  always @(posedge clk)
-    f1 <= \$99 ;
-  always @(posedge clk)
-    d <= \$100 ;
-  always @(posedge clk)
-    g1 <= \$101 ;
-  always @(posedge clk)
-    \$signal$14  <= \$102 ;
-  always @(posedge clk)
-    f2 <= \$103 ;
-  always @(posedge clk)
-    p <= \$104 ;
-  always @(posedge clk)
-    \$signal$17  <= \$105 ;
-  always @(posedge clk)
-    f3 <= \$106 ;
-  always @(posedge clk)
-    z <= \$107 ;
-  always @(posedge clk)
-    sat_z3 <= \$108 ;
-  always @(posedge clk)
-    mem <= \$109 ;
-  always @(posedge clk)
-    out_valid <= \$110 ;
-  always @(posedge clk)
-    sat_z <= \$111 ;
-  always @(posedge clk)
-    sat_mem <= \$112 ;
-  always @(posedge clk)
-    spk <= \$113 ;
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$98  = valid;
-    if (rst) begin
-      \$98  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$99  = first;
-    if (rst) begin
-      \$99  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$100  = \$4 [23:0];
-    if (rst) begin
-      \$100  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$101  = \$5 ;
-    if (rst) begin
-      \$101  = 16'h0000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$102  = \$signal ;
-    if (rst) begin
-      \$102  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$103  = f1;
-    if (rst) begin
-      \$103  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$104  = \$6 ;
-    if (rst) begin
-      \$104  = 40'h0000000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$105  = \$signal$14 ;
-    if (rst) begin
-      \$105  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$106  = f2;
-    if (rst) begin
-      \$106  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$107  = \$41 [23:0];
-    if (rst) begin
-      \$107  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$108  = \$7 ;
-    if (rst) begin
-      \$108  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$109  = mem;
-    if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
-    end
-    if (rst) begin
-      \$109  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$110  = \$signal$17 ;
-    if (rst) begin
-      \$110  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$111  = sat_z3;
-    if (rst) begin
-      \$111  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$112  = \$8 ;
-    if (rst) begin
-      \$112  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$113  = \$10 ;
-    if (rst) begin
-      \$113  = 1'h0;
-    end
-  end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
-endmodule
-
-(* generator = "Amaranth" *)
-module \spinal_accel.neuron10 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$5 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$5 = 1'h0;
   input rst;
@@ -13546,7 +7638,7 @@ module \spinal_accel.neuron10 (rst, first, a, s1, g, bias, beta, threshold, rows
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron11 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron10 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$6 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$6 = 1'h0;
   input rst;
@@ -13970,7 +8062,7 @@ module \spinal_accel.neuron11 (rst, first, a, s1, g, bias, beta, threshold, rows
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron12 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron11 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$7 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$7 = 1'h0;
   input rst;
@@ -14394,7 +8486,7 @@ module \spinal_accel.neuron12 (rst, first, a, s1, g, bias, beta, threshold, rows
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron13 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron12 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$8 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$8 = 1'h0;
   input rst;
@@ -14818,7 +8910,7 @@ module \spinal_accel.neuron13 (rst, first, a, s1, g, bias, beta, threshold, rows
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron14 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron13 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$9 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$9 = 1'h0;
   input rst;
@@ -15242,7 +9334,7 @@ module \spinal_accel.neuron14 (rst, first, a, s1, g, bias, beta, threshold, rows
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron15 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron14 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$10 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$10 = 1'h0;
   input rst;
@@ -15666,7 +9758,7 @@ module \spinal_accel.neuron15 (rst, first, a, s1, g, bias, beta, threshold, rows
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron2 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron15 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$11 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$11 = 1'h0;
   input rst;
@@ -16090,7 +10182,7 @@ module \spinal_accel.neuron2 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron3 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron2 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$12 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$12 = 1'h0;
   input rst;
@@ -16514,7 +10606,7 @@ module \spinal_accel.neuron3 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron4 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron3 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$13 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$13 = 1'h0;
   input rst;
@@ -16938,7 +11030,7 @@ module \spinal_accel.neuron4 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron5 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron4 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$14 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$14 = 1'h0;
   input rst;
@@ -17362,7 +11454,7 @@ module \spinal_accel.neuron5 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron6 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron5 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$15 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$15 = 1'h0;
   input rst;
@@ -17786,7 +11878,7 @@ module \spinal_accel.neuron6 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron7 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron6 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$16 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$16 = 1'h0;
   input rst;
@@ -18210,7 +12302,7 @@ module \spinal_accel.neuron7 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron8 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron7 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$17 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$17 = 1'h0;
   input rst;
@@ -18634,7 +12726,7 @@ module \spinal_accel.neuron8 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron9 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron8 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$18 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$18 = 1'h0;
   input rst;
@@ -19058,21 +13150,445 @@ module \spinal_accel.neuron9 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.pe (rst, operand, weight, en, clear, acc, clk);
+module \spinal_accel.neuron9 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$19 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$19 = 1'h0;
   input rst;
   wire rst;
+  input first;
+  wire first;
+  input signed [21:0] a;
+  wire signed [21:0] a;
+  input [8:0] s1;
+  wire [8:0] s1;
+  input [15:0] g;
+  wire [15:0] g;
+  input signed [23:0] bias;
+  wire signed [23:0] bias;
+  input [12:0] beta;
+  wire [12:0] beta;
+  input signed [23:0] threshold;
+  wire signed [23:0] threshold;
+  input signed [21:0] rowsum;
+  wire signed [21:0] rowsum;
+  input [7:0] n;
+  wire [7:0] n;
+  input norm;
+  wire norm;
+  input lif;
+  wire lif;
+  input [3:0] prod_shift;
+  wire [3:0] prod_shift;
+  input valid;
+  wire valid;
+  output signed [23:0] mem;
+  reg signed [23:0] mem = 24'h000000;
+  output sat_z;
+  reg sat_z = 1'h0;
+  output sat_mem;
+  reg sat_mem = 1'h0;
+  output spk;
+  reg spk = 1'h0;
+  input clk;
+  wire clk;
+  wire [29:0] \$1 ;
+  wire \$10 ;
+  reg [23:0] \$100 ;
+  reg [15:0] \$101 ;
+  reg \$102 ;
+  reg \$103 ;
+  reg [39:0] \$104 ;
+  reg \$105 ;
+  reg \$106 ;
+  reg [23:0] \$107 ;
+  reg \$108 ;
+  reg [23:0] \$109 ;
+  wire [27:0] \$11 ;
+  reg \$110 ;
+  reg \$111 ;
+  reg \$112 ;
+  reg \$113 ;
+  wire [27:0] \$12 ;
+  wire [40:0] \$13 ;
+  wire [40:0] \$14 ;
+  wire [41:0] \$15 ;
+  wire \$16 ;
+  wire [27:0] \$17 ;
+  wire [27:0] \$18 ;
+  wire [40:0] \$19 ;
+  wire [30:0] \$2 ;
+  wire [40:0] \$20 ;
+  wire [41:0] \$21 ;
+  wire \$22 ;
+  wire [27:0] \$23 ;
+  wire [27:0] \$24 ;
+  wire [40:0] \$25 ;
+  wire [40:0] \$26 ;
+  wire [41:0] \$27 ;
+  wire \$28 ;
+  wire [27:0] \$29 ;
+  wire [31:0] \$3 ;
+  wire [27:0] \$30 ;
+  wire [40:0] \$31 ;
+  wire [40:0] \$32 ;
+  wire [41:0] \$33 ;
+  wire \$34 ;
+  wire [27:0] \$35 ;
+  wire [27:0] \$36 ;
+  wire [40:0] \$37 ;
+  wire [40:0] \$38 ;
+  wire [41:0] \$39 ;
+  wire [31:0] \$4 ;
+  wire [41:0] \$40 ;
+  wire [41:0] \$41 ;
+  wire [23:0] \$42 ;
+  wire [36:0] \$43 ;
+  wire [37:0] \$44 ;
+  wire [37:0] \$45 ;
+  wire [38:0] \$46 ;
+  wire [23:0] \$47 ;
+  wire \$48 ;
+  wire \$49 ;
+  wire [15:0] \$5 ;
+  wire [23:0] \$50 ;
+  wire [39:0] \$51 ;
+  wire \$52 ;
+  wire [23:0] \$53 ;
+  wire [36:0] \$54 ;
+  wire [37:0] \$55 ;
+  wire [37:0] \$56 ;
+  wire [38:0] \$57 ;
+  wire [23:0] \$58 ;
+  wire \$59 ;
+  wire [39:0] \$6 ;
+  wire \$60 ;
+  wire [23:0] \$61 ;
+  wire [39:0] \$62 ;
+  wire \$63 ;
+  wire [23:0] \$64 ;
+  wire [36:0] \$65 ;
+  wire [37:0] \$66 ;
+  wire [37:0] \$67 ;
+  wire [38:0] \$68 ;
+  wire [23:0] \$69 ;
+  wire \$7 ;
+  wire \$70 ;
+  wire \$71 ;
+  wire [23:0] \$72 ;
+  wire [39:0] \$73 ;
+  wire \$74 ;
+  wire [23:0] \$75 ;
+  wire [36:0] \$76 ;
+  wire [37:0] \$77 ;
+  wire [37:0] \$78 ;
+  wire [38:0] \$79 ;
+  wire \$8 ;
+  wire [23:0] \$80 ;
+  wire \$81 ;
+  wire \$82 ;
+  wire [23:0] \$83 ;
+  wire [39:0] \$84 ;
+  wire \$85 ;
+  wire [23:0] \$86 ;
+  wire [36:0] \$87 ;
+  wire [37:0] \$88 ;
+  wire [37:0] \$89 ;
+  wire \$9 ;
+  wire [38:0] \$90 ;
+  wire [23:0] \$91 ;
+  wire \$92 ;
+  wire \$93 ;
+  wire [23:0] \$94 ;
+  wire [39:0] \$95 ;
+  wire [39:0] \$96 ;
+  wire [39:0] \$97 ;
+  reg \$98 ;
+  reg \$99 ;
+  reg \$signal  = 1'h0;
+  reg \$signal$14  = 1'h0;
+  reg \$signal$17  = 1'h0;
+  reg signed [23:0] d = 24'h000000;
+  reg f1 = 1'h0;
+  reg f2 = 1'h0;
+  reg f3 = 1'h0;
+  reg [15:0] g1 = 16'h0000;
+  (* init = 24'h000000 *)
+  wire signed [23:0] \mem$35 ;
+  wire mem_hit;
+  wire signed [23:0] mem_sat;
+  reg out_valid = 1'h0;
+  reg signed [39:0] p = 40'h0000000000;
+  reg sat_z3 = 1'h0;
+  reg signed [23:0] z = 24'h000000;
+  wire z_hit;
+  wire signed [23:0] z_sat;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
+  assign \$3  = $signed(\$1 ) - $signed(\$2 );
+  assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
+  assign \$5  = norm ? g : 16'h0001;
+  assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
+  assign \$7  = z_hit & \$signal$14 ;
+  assign \$8  = mem_hit & \$signal$17 ;
+  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$10  = lif & \$9 ;
+  assign \$11  = 1'h1 << prod_shift;
+  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
+  assign \$14  = $signed(\$13 ) >>> prod_shift;
+  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
+  assign \$17  = 1'h1 << prod_shift;
+  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
+  assign \$20  = $signed(\$19 ) >>> prod_shift;
+  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$22  = $signed(\$21 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$22 ;
+  assign \$23  = 1'h1 << prod_shift;
+  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
+  assign \$26  = $signed(\$25 ) >>> prod_shift;
+  assign \$27  = $signed(\$26 ) + $signed(bias);
+  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
+  assign \$29  = 1'h1 << prod_shift;
+  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
+  assign \$32  = $signed(\$31 ) >>> prod_shift;
+  assign \$33  = $signed(\$32 ) + $signed(bias);
+  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
+  assign \$35  = 1'h1 << prod_shift;
+  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
+  assign \$38  = $signed(\$37 ) >>> prod_shift;
+  assign \$39  = $signed(\$38 ) + $signed(bias);
+  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
+  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$42  = f3 ? 24'h000000 : mem;
+  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
+  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
+  assign \$46  = $signed(\$45 ) + $signed(z);
+  assign \$47  = f3 ? 24'h000000 : mem;
+  assign \$48  = $signed(\$47 ) > $signed(threshold);
+  assign \$49  = lif & \$48 ;
+  assign \$50  = \$49  ? threshold : 24'h000000;
+  assign \$51  = $signed(\$46 ) - $signed(\$50 );
+  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$53  = f3 ? 24'h000000 : mem;
+  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
+  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
+  assign \$57  = $signed(\$56 ) + $signed(z);
+  assign \$58  = f3 ? 24'h000000 : mem;
+  assign \$59  = $signed(\$58 ) > $signed(threshold);
+  assign \$60  = lif & \$59 ;
+  assign \$61  = \$60  ? threshold : 24'h000000;
+  assign \$62  = $signed(\$57 ) - $signed(\$61 );
+  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
+  assign mem_hit = \$52  | \$63 ;
+  assign \$64  = f3 ? 24'h000000 : mem;
+  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
+  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
+  assign \$68  = $signed(\$67 ) + $signed(z);
+  assign \$69  = f3 ? 24'h000000 : mem;
+  assign \$70  = $signed(\$69 ) > $signed(threshold);
+  assign \$71  = lif & \$70 ;
+  assign \$72  = \$71  ? threshold : 24'h000000;
+  assign \$73  = $signed(\$68 ) - $signed(\$72 );
+  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$75  = f3 ? 24'h000000 : mem;
+  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
+  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
+  assign \$79  = $signed(\$78 ) + $signed(z);
+  assign \$80  = f3 ? 24'h000000 : mem;
+  assign \$81  = $signed(\$80 ) > $signed(threshold);
+  assign \$82  = lif & \$81 ;
+  assign \$83  = \$82  ? threshold : 24'h000000;
+  assign \$84  = $signed(\$79 ) - $signed(\$83 );
+  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
+  assign \$86  = f3 ? 24'h000000 : mem;
+  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
+  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
+  assign \$90  = $signed(\$89 ) + $signed(z);
+  assign \$91  = f3 ? 24'h000000 : mem;
+  assign \$92  = $signed(\$91 ) > $signed(threshold);
+  assign \$93  = lif & \$92 ;
+  assign \$94  = \$93  ? threshold : 24'h000000;
+  assign \$95  = $signed(\$90 ) - $signed(\$94 );
+  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
+  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  always @(posedge clk)
+    \$signal  <= \$98 ;
+  always @(posedge clk)
+    f1 <= \$99 ;
+  always @(posedge clk)
+    d <= \$100 ;
+  always @(posedge clk)
+    g1 <= \$101 ;
+  always @(posedge clk)
+    \$signal$14  <= \$102 ;
+  always @(posedge clk)
+    f2 <= \$103 ;
+  always @(posedge clk)
+    p <= \$104 ;
+  always @(posedge clk)
+    \$signal$17  <= \$105 ;
+  always @(posedge clk)
+    f3 <= \$106 ;
+  always @(posedge clk)
+    z <= \$107 ;
+  always @(posedge clk)
+    sat_z3 <= \$108 ;
+  always @(posedge clk)
+    mem <= \$109 ;
+  always @(posedge clk)
+    out_valid <= \$110 ;
+  always @(posedge clk)
+    sat_z <= \$111 ;
+  always @(posedge clk)
+    sat_mem <= \$112 ;
+  always @(posedge clk)
+    spk <= \$113 ;
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    \$98  = valid;
+    if (rst) begin
+      \$98  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    \$99  = first;
+    if (rst) begin
+      \$99  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    \$100  = \$4 [23:0];
+    if (rst) begin
+      \$100  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    \$101  = \$5 ;
+    if (rst) begin
+      \$101  = 16'h0000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    \$102  = \$signal ;
+    if (rst) begin
+      \$102  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    \$103  = f1;
+    if (rst) begin
+      \$103  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    \$104  = \$6 ;
+    if (rst) begin
+      \$104  = 40'h0000000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    \$105  = \$signal$14 ;
+    if (rst) begin
+      \$105  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    \$106  = f2;
+    if (rst) begin
+      \$106  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    \$107  = \$41 [23:0];
+    if (rst) begin
+      \$107  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    \$108  = \$7 ;
+    if (rst) begin
+      \$108  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    \$109  = mem;
+    if (\$signal$17 ) begin
+      \$109  = \$97 [23:0];
+    end
+    if (rst) begin
+      \$109  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    \$110  = \$signal$17 ;
+    if (rst) begin
+      \$110  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    \$111  = sat_z3;
+    if (rst) begin
+      \$111  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    \$112  = \$8 ;
+    if (rst) begin
+      \$112  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    \$113  = \$10 ;
+    if (rst) begin
+      \$113  = 1'h0;
+    end
+  end
+  assign z_sat = \$41 [23:0];
+  assign mem_sat = \$97 [23:0];
+  assign \mem$35  = mem;
+  assign \$12  = { 1'h0, \$11 [27:1] };
+  assign \$18  = { 1'h0, \$17 [27:1] };
+  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
+  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
+  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
+  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
+  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
+  assign \$24  = { 1'h0, \$23 [27:1] };
+  assign \$30  = { 1'h0, \$29 [27:1] };
+  assign \$36  = { 1'h0, \$35 [27:1] };
+endmodule
+
+(* generator = "Amaranth" *)
+module \spinal_accel.pe (rst, clear, acc, operand, weight, en, clk);
+  reg \$auto$verilog_backend.cc:2542:dump_module$20 ;
+  initial #1 \$auto$verilog_backend.cc:2542:dump_module$20 = 1'h0;
+  input rst;
+  wire rst;
+  input clear;
+  wire clear;
+  output [1407:0] acc;
+  reg [1407:0] acc = 1408'h0000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
   input [31:0] operand;
   wire [31:0] operand;
   input [511:0] weight;
   wire [511:0] weight;
   input [3:0] en;
   wire [3:0] en;
-  input clear;
-  wire clear;
-  output [1407:0] acc;
-  reg [1407:0] acc = 1408'h0000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
   input clk;
   wire clk;
   wire [15:0] \$1 ;
@@ -19471,7 +13987,7 @@ module \spinal_accel.pe (rst, operand, weight, en, clear, acc, clk);
   always @(posedge clk)
     acc <= \$129 ;
   always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
     \$129  = acc;
     if (clear) begin
       \$129 [21:0] = 22'h000000;
@@ -19933,4 +14449,6155 @@ module \spinal_accel.pe (rst, operand, weight, en, clear, acc, clk);
   assign \operand[1]  = operand[15:8];
   assign \operand[2]  = operand[23:16];
   assign \operand[3]  = operand[31:24];
+endmodule
+
+(* generator = "Amaranth" *)
+module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, const_addr, step_s1, step_g, gain_addr, gain_data, action, k_n_in, k_norm, k_lif, k_res_add, k_first, k_shift, busy, det_clear, tokens__ready, load_addr
+, load_data, load_en, start, pe_clear, issue, neu_load, step_valid, step, back_start, actions__valid, actions__payload, done, cycles, layer, skipped_inputs, spike_counts, wrow, index, nbase, ncols, act_t
+, act_k, det_length, det_s1, det_s2, det_spike_count, back_idle, tokens__payload);
+  reg \$auto$verilog_backend.cc:2542:dump_module$21 ;
+  initial #1 \$auto$verilog_backend.cc:2542:dump_module$21 = 1'h0;
+  input tokens__valid;
+  wire tokens__valid;
+  input actions__ready;
+  wire actions__ready;
+  input clk;
+  wire clk;
+  input rst;
+  wire rst;
+  output [4:0] cols;
+  wire [4:0] cols;
+  output [5:0] const_addr;
+  wire [5:0] const_addr;
+  output [8:0] step_s1;
+  reg [8:0] step_s1;
+  output [15:0] step_g;
+  reg [15:0] step_g;
+  output [9:0] gain_addr;
+  wire [9:0] gain_addr;
+  input [15:0] gain_data;
+  wire [15:0] gain_data;
+  input signed [23:0] action;
+  wire signed [23:0] action;
+  output [7:0] k_n_in;
+  reg [7:0] k_n_in;
+  output k_norm;
+  reg k_norm;
+  output k_lif;
+  reg k_lif;
+  output k_res_add;
+  reg k_res_add;
+  output k_first;
+  reg k_first;
+  output [3:0] k_shift;
+  reg [3:0] k_shift;
+  output busy;
+  reg busy;
+  output det_clear;
+  reg det_clear;
+  output tokens__ready;
+  reg tokens__ready;
+  output [6:0] load_addr;
+  reg [6:0] load_addr;
+  output [31:0] load_data;
+  reg [31:0] load_data;
+  output [3:0] load_en;
+  reg [3:0] load_en;
+  output start;
+  reg start;
+  output pe_clear;
+  reg pe_clear;
+  output issue;
+  reg issue;
+  output neu_load;
+  reg neu_load;
+  output step_valid;
+  reg step_valid;
+  output [1:0] step;
+  reg [1:0] step;
+  output back_start;
+  reg back_start;
+  output actions__valid;
+  reg actions__valid;
+  output signed [23:0] actions__payload;
+  reg signed [23:0] actions__payload;
+  output done;
+  reg done = 1'h0;
+  output [31:0] cycles;
+  reg [31:0] cycles = 32'd0;
+  output [1:0] layer;
+  reg [1:0] layer = 2'h0;
+  output [31:0] skipped_inputs;
+  reg [31:0] skipped_inputs = 32'd0;
+  output [383:0] spike_counts;
+  reg [383:0] spike_counts = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
+  output [11:0] wrow;
+  reg [11:0] wrow = 12'h000;
+  output [7:0] index;
+  reg [7:0] index = 8'h00;
+  output [7:0] nbase;
+  reg [7:0] nbase = 8'h00;
+  output [4:0] ncols;
+  reg [4:0] ncols = 5'h00;
+  output [2:0] act_t;
+  reg [2:0] act_t = 3'h0;
+  output [2:0] act_k;
+  reg [2:0] act_k = 3'h0;
+  input [7:0] det_length;
+  wire [7:0] det_length;
+  input [35:0] det_s1;
+  wire [35:0] det_s1;
+  input [43:0] det_s2;
+  wire [43:0] det_s2;
+  input [127:0] det_spike_count;
+  wire [127:0] det_spike_count;
+  input back_idle;
+  wire back_idle;
+  input signed [7:0] tokens__payload;
+  wire signed [7:0] tokens__payload;
+  wire [4:0] \$1 ;
+  wire \$10 ;
+  wire \$11 ;
+  wire \$12 ;
+  wire \$13 ;
+  wire \$14 ;
+  wire \$15 ;
+  wire \$16 ;
+  wire \$17 ;
+  wire \$18 ;
+  wire \$19 ;
+  wire \$2 ;
+  wire \$20 ;
+  wire \$21 ;
+  wire \$22 ;
+  wire [32:0] \$23 ;
+  wire \$24 ;
+  wire [7:0] \$25 ;
+  wire [7:0] \$26 ;
+  wire \$27 ;
+  wire [3:0] \$28 ;
+  wire \$29 ;
+  wire [3:0] \$3 ;
+  wire \$30 ;
+  wire [8:0] \$31 ;
+  wire [8:0] \$32 ;
+  wire \$33 ;
+  wire [8:0] \$34 ;
+  wire [33:0] \$35 ;
+  wire [8:0] \$36 ;
+  wire [8:0] \$37 ;
+  wire [9:0] \$38 ;
+  wire \$39 ;
+  reg [8:0] \$4 ;
+  wire [8:0] \$40 ;
+  wire \$41 ;
+  wire [4:0] \$42 ;
+  wire \$43 ;
+  wire [4:0] \$44 ;
+  wire [12:0] \$45 ;
+  wire [8:0] \$46 ;
+  wire \$47 ;
+  wire [2:0] \$48 ;
+  wire \$49 ;
+  wire [7:0] \$5 ;
+  wire [3:0] \$50 ;
+  wire [3:0] \$51 ;
+  wire \$52 ;
+  wire [3:0] \$53 ;
+  wire \$54 ;
+  reg \$55 ;
+  reg [31:0] \$56 ;
+  reg [6:0] \$57 ;
+  reg [2:0] \$58 ;
+  reg [1:0] \$59 ;
+  wire \$6 ;
+  reg [31:0] \$60 ;
+  reg [383:0] \$61 ;
+  reg [3:0] \$62 ;
+  reg [7:0] \$63 ;
+  reg [3:0] \$64 ;
+  reg [11:0] \$65 ;
+  reg [7:0] \$66 ;
+  reg [7:0] \$67 ;
+  reg \$68 ;
+  reg [8:0] \$69 ;
+  wire \$7 ;
+  reg [10:0] \$70 ;
+  reg [8:0] \$71 ;
+  reg [10:0] \$72 ;
+  reg [8:0] \$73 ;
+  reg [10:0] \$74 ;
+  reg [8:0] \$75 ;
+  reg [10:0] \$76 ;
+  reg [15:0] \$77 ;
+  reg [15:0] \$78 ;
+  reg [15:0] \$79 ;
+  wire \$8 ;
+  reg [15:0] \$80 ;
+  reg [3:0] \$81 ;
+  reg [7:0] \$82 ;
+  reg [4:0] \$83 ;
+  reg [2:0] \$84 ;
+  reg [2:0] \$85 ;
+  wire \$9 ;
+  wire [4:0] \cols$31 ;
+  (* init = 8'h00 *)
+  wire [7:0] count;
+  reg counting;
+  reg [7:0] cur_len = 8'h00;
+  reg [8:0] cur_s1_0 = 9'h000;
+  reg [8:0] cur_s1_1 = 9'h000;
+  reg [8:0] cur_s1_2 = 9'h000;
+  reg [8:0] cur_s1_3 = 9'h000;
+  reg [10:0] cur_s2_0 = 11'h000;
+  reg [10:0] cur_s2_1 = 11'h000;
+  reg [10:0] cur_s2_2 = 11'h000;
+  reg [10:0] cur_s2_3 = 11'h000;
+  wire [8:0] \det_s1[0] ;
+  wire [8:0] \det_s1[1] ;
+  wire [8:0] \det_s1[2] ;
+  wire [8:0] \det_s1[3] ;
+  wire [10:0] \det_s2[0] ;
+  wire [10:0] \det_s2[1] ;
+  wire [10:0] \det_s2[2] ;
+  wire [10:0] \det_s2[3] ;
+  wire [31:0] \det_spike_count[0] ;
+  wire [31:0] \det_spike_count[1] ;
+  wire [31:0] \det_spike_count[2] ;
+  wire [31:0] \det_spike_count[3] ;
+  wire first;
+  reg [3:0] fsm_state = 4'h0;
+  reg [15:0] g_0 = 16'h0000;
+  reg [15:0] g_1 = 16'h0000;
+  reg [15:0] g_2 = 16'h0000;
+  reg [15:0] g_3 = 16'h0000;
+  reg gain_started = 1'h0;
+  reg [4:0] k_cbase;
+  reg k_counts;
+  reg [13:0] k_eps;
+  reg [8:0] k_gbase;
+  reg [4:0] k_gshift;
+  reg [4:0] k_last_cols;
+  reg [3:0] k_tiles;
+  reg [11:0] k_wbase;
+  (* init = 2'h0 *)
+  wire [1:0] \layer$19 ;
+  wire lif;
+  reg [6:0] load_j = 7'h00;
+  reg [2:0] load_t = 3'h0;
+  wire [7:0] n_act;
+  wire [7:0] n_in;
+  (* init = 5'h00 *)
+  wire [4:0] \ncols$33 ;
+  wire \neu_load$37 ;
+  wire norm;
+  reg [3:0] ntile = 4'h0;
+  (* init = 8'h00 *)
+  wire [7:0] ntile_base;
+  (* init = 3'h0 *)
+  wire [2:0] o_k;
+  (* init = 3'h0 *)
+  wire [2:0] o_t;
+  wire par;
+  wire [3:0] prod_shift;
+  wire res_add;
+  wire [31:0] \spike_counts[0] ;
+  wire [31:0] \spike_counts[10] ;
+  wire [31:0] \spike_counts[11] ;
+  wire [31:0] \spike_counts[1] ;
+  wire [31:0] \spike_counts[2] ;
+  wire [31:0] \spike_counts[3] ;
+  wire [31:0] \spike_counts[4] ;
+  wire [31:0] \spike_counts[5] ;
+  wire [31:0] \spike_counts[6] ;
+  wire [31:0] \spike_counts[7] ;
+  wire [31:0] \spike_counts[8] ;
+  wire [31:0] \spike_counts[9] ;
+  reg [3:0] tile = 4'h0;
+  reg [7:0] tile_base = 8'h00;
+  (* init = 12'h000 *)
+  wire [11:0] tile_wrow;
+  assign \$9  = tokens__valid | \$8 ;
+  assign \$10  = | load_t;
+  assign \$11  = \$9  | \$10 ;
+  assign \$12  = index < n_act;
+  assign \$13  = index == 2'h3;
+  assign \$14  = ! fsm_state;
+  assign \$15  = fsm_state == 1'h1;
+  assign \$16  = fsm_state == 2'h2;
+  assign \$17  = fsm_state == 2'h3;
+  assign \$18  = fsm_state == 3'h4;
+  assign \$19  = fsm_state == 3'h5;
+  assign \$20  = fsm_state == 3'h6;
+  assign \$21  = fsm_state == 3'h7;
+  assign \$22  = fsm_state == 4'h8;
+  assign \$23  = cycles + 1'h1;
+  assign \$24  = load_j == 6'h3f;
+  assign \$25  = load_j + 1'h1;
+  assign \$26  = \$24  ? 8'h00 : \$25 ;
+  assign \$27  = load_j == 6'h3f;
+  assign \$28  = load_t + 1'h1;
+  assign \$29  = load_t == 2'h3;
+  assign \$30  = | index;
+  assign \$31  = index - 1'h1;
+  assign \$32  = index + 1'h1;
+  assign \$33  = index == 3'h4;
+  assign \$34  = k_n_in - n_act;
+  assign \$35  = $signed({ 1'h0, skipped_inputs }) + $signed(\$34 );
+  assign \$36  = index + 1'h1;
+  assign \$37  = n_act + 2'h2;
+  assign \$38  = \$37  - 1'h1;
+  assign \$39  = index == \$38 ;
+  assign \$40  = index + 1'h1;
+  assign \$41  = index == 2'h3;
+  assign \$42  = k_tiles - 1'h1;
+  assign \$43  = tile == \$42 ;
+  assign \$44  = tile + 1'h1;
+  assign \$45  = wrow + k_n_in;
+  assign \$46  = tile_base + 5'h10;
+  assign \$47  = layer == 2'h3;
+  assign \$48  = layer + 1'h1;
+  assign \$49  = act_k == 3'h6;
+  assign \$50  = act_k + 1'h1;
+  assign \$51  = \$49  ? 4'h0 : \$50 ;
+  assign \$52  = act_k == 3'h6;
+  assign \$53  = act_t + 1'h1;
+  assign \$54  = act_t == 2'h3;
+  always @(posedge clk)
+    done <= \$55 ;
+  always @(posedge clk)
+    cycles <= \$56 ;
+  always @(posedge clk)
+    load_j <= \$57 ;
+  always @(posedge clk)
+    load_t <= \$58 ;
+  always @(posedge clk)
+    layer <= \$59 ;
+  always @(posedge clk)
+    skipped_inputs <= \$60 ;
+  always @(posedge clk)
+    spike_counts <= \$61 ;
+  always @(posedge clk)
+    fsm_state <= \$62 ;
+  always @(posedge clk)
+    cur_len <= \$63 ;
+  always @(posedge clk)
+    tile <= \$64 ;
+  always @(posedge clk)
+    wrow <= \$65 ;
+  always @(posedge clk)
+    tile_base <= \$66 ;
+  always @(posedge clk)
+    index <= \$67 ;
+  always @(posedge clk)
+    gain_started <= \$68 ;
+  always @(posedge clk)
+    cur_s1_0 <= \$69 ;
+  always @(posedge clk)
+    cur_s2_0 <= \$70 ;
+  always @(posedge clk)
+    cur_s1_1 <= \$71 ;
+  always @(posedge clk)
+    cur_s2_1 <= \$72 ;
+  always @(posedge clk)
+    cur_s1_2 <= \$73 ;
+  always @(posedge clk)
+    cur_s2_2 <= \$74 ;
+  always @(posedge clk)
+    cur_s1_3 <= \$75 ;
+  always @(posedge clk)
+    cur_s2_3 <= \$76 ;
+  always @(posedge clk)
+    g_0 <= \$77 ;
+  always @(posedge clk)
+    g_1 <= \$78 ;
+  always @(posedge clk)
+    g_2 <= \$79 ;
+  always @(posedge clk)
+    g_3 <= \$80 ;
+  always @(posedge clk)
+    ntile <= \$81 ;
+  always @(posedge clk)
+    nbase <= \$82 ;
+  always @(posedge clk)
+    ncols <= \$83 ;
+  always @(posedge clk)
+    act_t <= \$84 ;
+  always @(posedge clk)
+    act_k <= \$85 ;
+  assign \$1  = k_tiles - 1'h1;
+  assign \$2  = tile == \$1 ;
+  assign cols = \$2  ? k_last_cols : 5'h10;
+  assign n_act = k_first ? k_n_in : cur_len;
+  assign \$3  = neu_load ? tile : ntile;
+  assign const_addr = k_cbase + \$3 ;
+  assign gain_addr = k_gbase + \$4 ;
+  assign \$5  = 1'h1 << load_t;
+  assign \$6  = load_j == 6'h3f;
+  assign \$7  = load_t == 2'h3;
+  assign \$8  = | load_j;
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (layer)
+      2'h0:
+          k_n_in = 8'h40;
+      2'h1:
+          k_n_in = 8'h80;
+      2'h2:
+          k_n_in = 8'h80;
+      2'h3:
+          k_n_in = 8'h80;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (layer)
+      2'h0:
+          k_tiles = 4'h8;
+      2'h1:
+          k_tiles = 4'h8;
+      2'h2:
+          k_tiles = 4'h8;
+      2'h3:
+          k_tiles = 4'h1;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (layer)
+      2'h0:
+          k_wbase = 12'h000;
+      2'h1:
+          k_wbase = 12'h200;
+      2'h2:
+          k_wbase = 12'h600;
+      2'h3:
+          k_wbase = 12'ha00;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (layer)
+      2'h0:
+          k_cbase = 5'h00;
+      2'h1:
+          k_cbase = 5'h08;
+      2'h2:
+          k_cbase = 5'h10;
+      2'h3:
+          k_cbase = 5'h18;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (layer)
+      2'h0:
+          k_gbase = 9'h000;
+      2'h1:
+          k_gbase = 9'h000;
+      2'h2:
+          k_gbase = 9'h081;
+      2'h3:
+          k_gbase = 9'h102;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (layer)
+      2'h0:
+          k_last_cols = 5'h10;
+      2'h1:
+          k_last_cols = 5'h10;
+      2'h2:
+          k_last_cols = 5'h10;
+      2'h3:
+          k_last_cols = 5'h07;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (layer)
+      2'h0:
+          k_norm = 1'h0;
+      2'h1:
+          k_norm = 1'h1;
+      2'h2:
+          k_norm = 1'h1;
+      2'h3:
+          k_norm = 1'h1;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (layer)
+      2'h0:
+          k_lif = 1'h1;
+      2'h1:
+          k_lif = 1'h1;
+      2'h2:
+          k_lif = 1'h1;
+      2'h3:
+          k_lif = 1'h0;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (layer)
+      2'h0:
+          k_counts = 1'h0;
+      2'h1:
+          k_counts = 1'h0;
+      2'h2:
+          k_counts = 1'h0;
+      2'h3:
+          k_counts = 1'h0;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (layer)
+      2'h0:
+          k_res_add = 1'h0;
+      2'h1:
+          k_res_add = 1'h0;
+      2'h2:
+          k_res_add = 1'h0;
+      2'h3:
+          k_res_add = 1'h0;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (layer)
+      2'h0:
+          k_first = 1'h1;
+      2'h1:
+          k_first = 1'h0;
+      2'h2:
+          k_first = 1'h0;
+      2'h3:
+          k_first = 1'h0;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (layer)
+      2'h0:
+          k_shift = 4'h0;
+      2'h1:
+          k_shift = 4'hc;
+      2'h2:
+          k_shift = 4'hb;
+      2'h3:
+          k_shift = 4'ha;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (layer)
+      2'h0:
+          k_gshift = 5'h00;
+      2'h1:
+          k_gshift = 5'h13;
+      2'h2:
+          k_gshift = 5'h13;
+      2'h3:
+          k_gshift = 5'h13;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (layer)
+      2'h0:
+          k_eps = 14'h0000;
+      2'h1:
+          k_eps = 14'h29f1;
+      2'h2:
+          k_eps = 14'h29f1;
+      2'h3:
+          k_eps = 14'h29f1;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    busy = 1'h0;
+    casez (fsm_state)
+      4'h0:
+          if (\$11 ) begin
+            busy = 1'h1;
+          end
+      4'h1:
+          busy = 1'h1;
+      4'h2:
+          busy = 1'h1;
+      4'h3:
+          busy = 1'h1;
+      4'h4:
+          busy = 1'h1;
+      4'h5:
+          busy = 1'h1;
+      4'h6:
+          busy = 1'h1;
+      4'h7:
+          busy = 1'h1;
+      4'h8:
+          busy = 1'h1;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    det_clear = 1'h0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          det_clear = 1'h1;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    tokens__ready = 1'h0;
+    casez (fsm_state)
+      4'h0:
+          tokens__ready = 1'h1;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    load_addr = 7'h00;
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            load_addr = load_j;
+          end
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    load_data = 32'd0;
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            load_data = { tokens__payload, tokens__payload, tokens__payload, tokens__payload };
+          end
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    load_en = 4'h0;
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            load_en = \$5 [3:0];
+          end
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    start = 1'h0;
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            if (\$6 ) begin
+              if (\$7 ) begin
+                start = 1'h1;
+              end
+            end
+          end
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    counting = 1'h0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          counting = 1'h1;
+      4'h2:
+          counting = 1'h1;
+      4'h3:
+          counting = 1'h1;
+      4'h4:
+          counting = 1'h1;
+      4'h5:
+          counting = 1'h1;
+      4'h6:
+          counting = 1'h1;
+      4'h7:
+          counting = 1'h1;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    pe_clear = 1'h0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          pe_clear = 1'h1;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    issue = 1'h0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          issue = \$12 ;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    neu_load = 1'h0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          if (back_idle) begin
+            neu_load = 1'h1;
+          end
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    step_valid = 1'h0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          step_valid = 1'h1;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    step = 2'h0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          step = index[1:0];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    back_start = 1'h0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          if (\$13 ) begin
+            back_start = 1'h1;
+          end
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    actions__valid = 1'h0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          /* empty */;
+      4'h7:
+          /* empty */;
+      4'h8:
+          actions__valid = 1'h1;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    actions__payload = 24'h000000;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          /* empty */;
+      4'h7:
+          /* empty */;
+      4'h8:
+          actions__payload = action;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$55  = 1'h0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          /* empty */;
+      4'h7:
+          /* empty */;
+      4'h8:
+          if (actions__ready) begin
+            if (\$52 ) begin
+              if (\$54 ) begin
+                \$55  = 1'h1;
+              end
+            end
+          end
+    endcase
+    if (rst) begin
+      \$55  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$56  = cycles;
+    if (counting) begin
+      \$56  = \$23 [31:0];
+    end
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            if (\$27 ) begin
+              if (\$29 ) begin
+                \$56  = 32'd0;
+              end
+            end
+          end
+    endcase
+    if (rst) begin
+      \$56  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$57  = load_j;
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            \$57  = \$26 [6:0];
+          end
+    endcase
+    if (rst) begin
+      \$57  = 7'h00;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$58  = load_t;
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            if (\$27 ) begin
+              \$58  = \$28 [2:0];
+              if (\$29 ) begin
+                \$58  = 3'h0;
+              end
+            end
+          end
+    endcase
+    if (rst) begin
+      \$58  = 3'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$59  = layer;
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            if (\$27 ) begin
+              if (\$29 ) begin
+                \$59  = 2'h0;
+              end
+            end
+          end
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          /* empty */;
+      4'h7:
+          if (back_idle) begin
+            (* full_case = 1 *)
+            if (\$47 ) begin
+            end else begin
+              \$59  = \$48 [1:0];
+            end
+          end
+    endcase
+    if (rst) begin
+      \$59  = 2'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$60  = skipped_inputs;
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            if (\$27 ) begin
+              if (\$29 ) begin
+                \$60  = 32'd0;
+              end
+            end
+          end
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          \$60  = \$35 [31:0];
+    endcase
+    if (rst) begin
+      \$60  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$61  = spike_counts;
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            if (\$27 ) begin
+              if (\$29 ) begin
+                \$61 [31:0] = 32'd0;
+                \$61 [63:32] = 32'd0;
+                \$61 [95:64] = 32'd0;
+                \$61 [127:96] = 32'd0;
+                \$61 [159:128] = 32'd0;
+                \$61 [191:160] = 32'd0;
+                \$61 [223:192] = 32'd0;
+                \$61 [255:224] = 32'd0;
+                \$61 [287:256] = 32'd0;
+                \$61 [319:288] = 32'd0;
+                \$61 [351:320] = 32'd0;
+                \$61 [383:352] = 32'd0;
+              end
+            end
+          end
+      4'h1:
+          casez (layer)
+            2'h1:
+              begin
+                \$61 [31:0] = det_spike_count[31:0];
+                \$61 [63:32] = det_spike_count[63:32];
+                \$61 [95:64] = det_spike_count[95:64];
+                \$61 [127:96] = det_spike_count[127:96];
+              end
+            2'h2:
+              begin
+                \$61 [159:128] = det_spike_count[31:0];
+                \$61 [191:160] = det_spike_count[63:32];
+                \$61 [223:192] = det_spike_count[95:64];
+                \$61 [255:224] = det_spike_count[127:96];
+              end
+            2'h3:
+              begin
+                \$61 [287:256] = det_spike_count[31:0];
+                \$61 [319:288] = det_spike_count[63:32];
+                \$61 [351:320] = det_spike_count[95:64];
+                \$61 [383:352] = det_spike_count[127:96];
+              end
+          endcase
+    endcase
+    if (rst) begin
+      \$61  = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$62  = fsm_state;
+    casez (fsm_state)
+      4'h0:
+          if (tokens__valid) begin
+            if (\$27 ) begin
+              if (\$29 ) begin
+                \$62  = 4'h1;
+              end
+            end
+          end
+      4'h1:
+          (* full_case = 1 *)
+          if (k_norm) begin
+            \$62  = 4'h2;
+          end else begin
+            \$62  = 4'h3;
+          end
+      4'h2:
+          (* full_case = 1 *)
+          if (k_counts) begin
+          end else begin
+            if (\$33 ) begin
+              \$62  = 4'h3;
+            end
+          end
+      4'h3:
+          \$62  = 4'h4;
+      4'h4:
+          if (\$39 ) begin
+            \$62  = 4'h5;
+          end
+      4'h5:
+          if (back_idle) begin
+            \$62  = 4'h6;
+          end
+      4'h6:
+          if (\$41 ) begin
+            (* full_case = 1 *)
+            if (\$43 ) begin
+              \$62  = 4'h7;
+            end else begin
+              \$62  = 4'h3;
+            end
+          end
+      4'h7:
+          if (back_idle) begin
+            (* full_case = 1 *)
+            if (\$47 ) begin
+              \$62  = 4'h8;
+            end else begin
+              \$62  = 4'h1;
+            end
+          end
+      4'h8:
+          if (actions__ready) begin
+            if (\$52 ) begin
+              if (\$54 ) begin
+                \$62  = 4'h0;
+              end
+            end
+          end
+    endcase
+    if (rst) begin
+      \$62  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$63  = cur_len;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$63  = det_length;
+    endcase
+    if (rst) begin
+      \$63  = 8'h00;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$64  = tile;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$64  = 4'h0;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          if (\$41 ) begin
+            (* full_case = 1 *)
+            if (\$43 ) begin
+            end else begin
+              \$64  = \$44 [3:0];
+            end
+          end
+    endcase
+    if (rst) begin
+      \$64  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$65  = wrow;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$65  = k_wbase;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          if (\$41 ) begin
+            (* full_case = 1 *)
+            if (\$43 ) begin
+            end else begin
+              \$65  = \$45 [11:0];
+            end
+          end
+    endcase
+    if (rst) begin
+      \$65  = 12'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$66  = tile_base;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$66  = 8'h00;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          if (\$41 ) begin
+            (* full_case = 1 *)
+            if (\$43 ) begin
+            end else begin
+              \$66  = \$46 [7:0];
+            end
+          end
+    endcase
+    if (rst) begin
+      \$66  = 8'h00;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$67  = index;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$67  = 8'h00;
+      4'h2:
+          (* full_case = 1 *)
+          if (k_counts) begin
+          end else begin
+            \$67  = \$32 [7:0];
+            if (\$33 ) begin
+              \$67  = 8'h00;
+            end
+          end
+      4'h3:
+          \$67  = 8'h00;
+      4'h4:
+        begin
+          \$67  = \$36 [7:0];
+          if (\$39 ) begin
+            \$67  = 8'h00;
+          end
+        end
+      4'h5:
+          if (back_idle) begin
+            \$67  = 8'h00;
+          end
+      4'h6:
+        begin
+          \$67  = \$40 [7:0];
+          if (\$41 ) begin
+            \$67  = 8'h00;
+          end
+        end
+    endcase
+    if (rst) begin
+      \$67  = 8'h00;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$68  = gain_started;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$68  = 1'h0;
+    endcase
+    if (rst) begin
+      \$68  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$69  = cur_s1_0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$69  = det_s1[8:0];
+    endcase
+    if (rst) begin
+      \$69  = 9'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$70  = cur_s2_0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$70  = det_s2[10:0];
+    endcase
+    if (rst) begin
+      \$70  = 11'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$71  = cur_s1_1;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$71  = det_s1[17:9];
+    endcase
+    if (rst) begin
+      \$71  = 9'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$72  = cur_s2_1;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$72  = det_s2[21:11];
+    endcase
+    if (rst) begin
+      \$72  = 11'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$73  = cur_s1_2;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$73  = det_s1[26:18];
+    endcase
+    if (rst) begin
+      \$73  = 9'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$74  = cur_s2_2;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$74  = det_s2[32:22];
+    endcase
+    if (rst) begin
+      \$74  = 11'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$75  = cur_s1_3;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$75  = det_s1[35:27];
+    endcase
+    if (rst) begin
+      \$75  = 9'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$76  = cur_s2_3;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          \$76  = det_s2[43:33];
+    endcase
+    if (rst) begin
+      \$76  = 11'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$77  = g_0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          (* full_case = 1 *)
+          if (k_counts) begin
+          end else begin
+            if (\$30 ) begin
+              casez (\$31 )
+                9'h000:
+                    \$77  = gain_data;
+              endcase
+            end
+          end
+    endcase
+    if (rst) begin
+      \$77  = 16'h0000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$78  = g_1;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          (* full_case = 1 *)
+          if (k_counts) begin
+          end else begin
+            if (\$30 ) begin
+              casez (\$31 )
+                9'h000:
+                    /* empty */;
+                9'h001:
+                    \$78  = gain_data;
+              endcase
+            end
+          end
+    endcase
+    if (rst) begin
+      \$78  = 16'h0000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$79  = g_2;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          (* full_case = 1 *)
+          if (k_counts) begin
+          end else begin
+            if (\$30 ) begin
+              casez (\$31 )
+                9'h000:
+                    /* empty */;
+                9'h001:
+                    /* empty */;
+                9'h002:
+                    \$79  = gain_data;
+              endcase
+            end
+          end
+    endcase
+    if (rst) begin
+      \$79  = 16'h0000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$80  = g_3;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          (* full_case = 1 *)
+          if (k_counts) begin
+          end else begin
+            if (\$30 ) begin
+              casez (\$31 )
+                9'h000:
+                    /* empty */;
+                9'h001:
+                    /* empty */;
+                9'h002:
+                    /* empty */;
+                9'h003:
+                    \$80  = gain_data;
+              endcase
+            end
+          end
+    endcase
+    if (rst) begin
+      \$80  = 16'h0000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$81  = ntile;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          if (back_idle) begin
+            \$81  = tile;
+          end
+    endcase
+    if (rst) begin
+      \$81  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$82  = nbase;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          if (back_idle) begin
+            \$82  = tile_base;
+          end
+    endcase
+    if (rst) begin
+      \$82  = 8'h00;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$83  = ncols;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          if (back_idle) begin
+            \$83  = cols;
+          end
+    endcase
+    if (rst) begin
+      \$83  = 5'h00;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$84  = act_t;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          /* empty */;
+      4'h7:
+          if (back_idle) begin
+            if (\$47 ) begin
+              \$84  = 3'h0;
+            end
+          end
+      4'h8:
+          if (actions__ready) begin
+            if (\$52 ) begin
+              \$84  = \$53 [2:0];
+            end
+          end
+    endcase
+    if (rst) begin
+      \$84  = 3'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$85  = act_k;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          /* empty */;
+      4'h7:
+          if (back_idle) begin
+            if (\$47 ) begin
+              \$85  = 3'h0;
+            end
+          end
+      4'h8:
+          if (actions__ready) begin
+            \$85  = \$51 [2:0];
+          end
+    endcase
+    if (rst) begin
+      \$85  = 3'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (step)
+      2'h0:
+          step_s1 = cur_s1_0;
+      2'h1:
+          step_s1 = cur_s1_1;
+      2'h2:
+          step_s1 = cur_s1_2;
+      2'h3:
+          step_s1 = cur_s1_3;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (step)
+      2'h0:
+          step_g = g_0;
+      2'h1:
+          step_g = g_1;
+      2'h2:
+          step_g = g_2;
+      2'h3:
+          step_g = g_3;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$4  = 9'h000;
+    casez (index)
+      8'h00:
+          \$4  = cur_s1_0;
+      8'h01:
+          \$4  = cur_s1_1;
+      8'h02:
+          \$4  = cur_s1_2;
+      8'h03:
+          \$4  = cur_s1_3;
+    endcase
+  end
+  assign \layer$19  = layer;
+  assign par = layer[0];
+  assign n_in = k_n_in;
+  assign first = k_first;
+  assign lif = k_lif;
+  assign norm = k_norm;
+  assign res_add = k_res_add;
+  assign prod_shift = k_shift;
+  assign count = index;
+  assign tile_wrow = wrow;
+  assign \cols$31  = cols;
+  assign \ncols$33  = ncols;
+  assign ntile_base = nbase;
+  assign \neu_load$37  = neu_load;
+  assign o_t = act_t;
+  assign o_k = act_k;
+  assign \spike_counts[0]  = spike_counts[31:0];
+  assign \spike_counts[1]  = spike_counts[63:32];
+  assign \spike_counts[2]  = spike_counts[95:64];
+  assign \spike_counts[3]  = spike_counts[127:96];
+  assign \spike_counts[4]  = spike_counts[159:128];
+  assign \spike_counts[5]  = spike_counts[191:160];
+  assign \spike_counts[6]  = spike_counts[223:192];
+  assign \spike_counts[7]  = spike_counts[255:224];
+  assign \spike_counts[8]  = spike_counts[287:256];
+  assign \spike_counts[9]  = spike_counts[319:288];
+  assign \spike_counts[10]  = spike_counts[351:320];
+  assign \spike_counts[11]  = spike_counts[383:352];
+  assign \det_s1[0]  = det_s1[8:0];
+  assign \det_s1[1]  = det_s1[17:9];
+  assign \det_s1[2]  = det_s1[26:18];
+  assign \det_s1[3]  = det_s1[35:27];
+  assign \det_s2[0]  = det_s2[10:0];
+  assign \det_s2[1]  = det_s2[21:11];
+  assign \det_s2[2]  = det_s2[32:22];
+  assign \det_s2[3]  = det_s2[43:33];
+  assign \det_spike_count[0]  = det_spike_count[31:0];
+  assign \det_spike_count[1]  = det_spike_count[63:32];
+  assign \det_spike_count[2]  = det_spike_count[95:64];
+  assign \det_spike_count[3]  = det_spike_count[127:96];
+endmodule
+
+(* generator = "Amaranth" *)
+module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, unit_mem, old_data, lif, res_add, load, start, par, base, cols, act_t, act_k, unit_valid
+, \port$2662$0 , \port$2696$0 , \port$2730$0 , \port$2764$0 , \port$2798$0 , \port$2832$0 , \port$2866$0 , \port$2900$0 , \port$2934$0 , \port$2968$0 , \port$3002$0 , \port$3036$0 , \port$3070$0 , \port$3104$0 , \port$3138$0 , \port$3172$0 , new_word, y_en, idle, clk);
+  reg \$auto$verilog_backend.cc:2542:dump_module$22 ;
+  initial #1 \$auto$verilog_backend.cc:2542:dump_module$22 = 1'h0;
+  input rst;
+  wire rst;
+  input [383:0] out_bias;
+  wire [383:0] out_bias;
+  output [7:0] old_addr;
+  wire [7:0] old_addr;
+  output [3:0] spk_sel;
+  reg [3:0] spk_sel;
+  output [7:0] wb_index;
+  wire [7:0] wb_index;
+  output det_valid;
+  wire det_valid;
+  output act_valid;
+  wire act_valid;
+  output [4:0] sat_hits;
+  wire [4:0] sat_hits;
+  output signed [23:0] action;
+  reg signed [23:0] action;
+  input [383:0] unit_mem;
+  wire [383:0] unit_mem;
+  input [15:0] old_data;
+  wire [15:0] old_data;
+  input lif;
+  wire lif;
+  input res_add;
+  wire res_add;
+  input load;
+  wire load;
+  input start;
+  wire start;
+  input par;
+  wire par;
+  input [7:0] base;
+  wire [7:0] base;
+  input [4:0] cols;
+  wire [4:0] cols;
+  input [2:0] act_t;
+  wire [2:0] act_t;
+  input [2:0] act_k;
+  wire [2:0] act_k;
+  input unit_valid;
+  wire unit_valid;
+  input \port$2662$0 ;
+  wire \port$2662$0 ;
+  input \port$2696$0 ;
+  wire \port$2696$0 ;
+  input \port$2730$0 ;
+  wire \port$2730$0 ;
+  input \port$2764$0 ;
+  wire \port$2764$0 ;
+  input \port$2798$0 ;
+  wire \port$2798$0 ;
+  input \port$2832$0 ;
+  wire \port$2832$0 ;
+  input \port$2866$0 ;
+  wire \port$2866$0 ;
+  input \port$2900$0 ;
+  wire \port$2900$0 ;
+  input \port$2934$0 ;
+  wire \port$2934$0 ;
+  input \port$2968$0 ;
+  wire \port$2968$0 ;
+  input \port$3002$0 ;
+  wire \port$3002$0 ;
+  input \port$3036$0 ;
+  wire \port$3036$0 ;
+  input \port$3070$0 ;
+  wire \port$3070$0 ;
+  input \port$3104$0 ;
+  wire \port$3104$0 ;
+  input \port$3138$0 ;
+  wire \port$3138$0 ;
+  input \port$3172$0 ;
+  wire \port$3172$0 ;
+  output [7:0] new_word;
+  wire [7:0] new_word;
+  output [1:0] y_en;
+  wire [1:0] y_en;
+  output idle;
+  reg idle;
+  input clk;
+  wire clk;
+  wire [3:0] \$1 ;
+  wire \$10 ;
+  wire \$100 ;
+  wire [24:0] \$101 ;
+  wire \$102 ;
+  wire [24:0] \$103 ;
+  wire [24:0] \$104 ;
+  wire [24:0] \$105 ;
+  wire [24:0] \$106 ;
+  wire \$107 ;
+  wire [24:0] \$108 ;
+  wire \$109 ;
+  wire \$11 ;
+  wire \$110 ;
+  wire [24:0] \$111 ;
+  wire \$112 ;
+  wire [24:0] \$113 ;
+  wire \$114 ;
+  wire [24:0] \$115 ;
+  wire [24:0] \$116 ;
+  wire [24:0] \$117 ;
+  wire [24:0] \$118 ;
+  wire \$119 ;
+  wire \$12 ;
+  wire [24:0] \$120 ;
+  wire \$121 ;
+  wire \$122 ;
+  wire [24:0] \$123 ;
+  wire \$124 ;
+  wire [24:0] \$125 ;
+  wire \$126 ;
+  wire [24:0] \$127 ;
+  wire [24:0] \$128 ;
+  wire [24:0] \$129 ;
+  wire \$13 ;
+  wire [24:0] \$130 ;
+  wire \$131 ;
+  wire [24:0] \$132 ;
+  wire \$133 ;
+  wire \$134 ;
+  wire [24:0] \$135 ;
+  wire \$136 ;
+  wire [24:0] \$137 ;
+  wire \$138 ;
+  wire [24:0] \$139 ;
+  wire \$14 ;
+  wire [24:0] \$140 ;
+  wire [24:0] \$141 ;
+  wire \$142 ;
+  wire [1:0] \$143 ;
+  wire [2:0] \$144 ;
+  wire [3:0] \$145 ;
+  reg [23:0] \$146 ;
+  reg [23:0] \$147 ;
+  reg [23:0] \$148 ;
+  reg [23:0] \$149 ;
+  wire \$15 ;
+  wire \$150 ;
+  wire \$151 ;
+  wire \$152 ;
+  wire \$153 ;
+  reg [2:0] \$154 ;
+  reg [3:0] \$155 ;
+  reg [23:0] \$156 ;
+  reg [23:0] \$157 ;
+  reg [23:0] \$158 ;
+  reg [23:0] \$159 ;
+  wire \$16 ;
+  reg [3:0] \$160 ;
+  reg [23:0] \$161 ;
+  reg [23:0] \$162 ;
+  reg [23:0] \$163 ;
+  reg [23:0] \$164 ;
+  reg [3:0] \$165 ;
+  reg [23:0] \$166 ;
+  reg [23:0] \$167 ;
+  reg [23:0] \$168 ;
+  reg [23:0] \$169 ;
+  wire \$17 ;
+  reg [3:0] \$170 ;
+  reg [23:0] \$171 ;
+  reg [23:0] \$172 ;
+  reg [23:0] \$173 ;
+  reg [23:0] \$174 ;
+  reg [3:0] \$175 ;
+  reg [23:0] \$176 ;
+  reg [23:0] \$177 ;
+  reg [23:0] \$178 ;
+  reg [23:0] \$179 ;
+  wire \$18 ;
+  reg [3:0] \$180 ;
+  reg [23:0] \$181 ;
+  reg [23:0] \$182 ;
+  reg [23:0] \$183 ;
+  reg [23:0] \$184 ;
+  reg [3:0] \$185 ;
+  reg [23:0] \$186 ;
+  reg [23:0] \$187 ;
+  reg [23:0] \$188 ;
+  reg [23:0] \$189 ;
+  wire \$19 ;
+  reg [3:0] \$190 ;
+  reg [23:0] \$191 ;
+  reg [23:0] \$192 ;
+  reg [23:0] \$193 ;
+  reg [23:0] \$194 ;
+  reg [3:0] \$195 ;
+  reg [23:0] \$196 ;
+  reg [23:0] \$197 ;
+  reg [23:0] \$198 ;
+  reg [23:0] \$199 ;
+  wire \$2 ;
+  wire \$20 ;
+  reg [3:0] \$200 ;
+  reg [23:0] \$201 ;
+  reg [23:0] \$202 ;
+  reg [23:0] \$203 ;
+  reg [23:0] \$204 ;
+  reg [3:0] \$205 ;
+  reg [23:0] \$206 ;
+  reg [23:0] \$207 ;
+  reg [23:0] \$208 ;
+  reg [23:0] \$209 ;
+  wire \$21 ;
+  reg [3:0] \$210 ;
+  reg [23:0] \$211 ;
+  reg [23:0] \$212 ;
+  reg [23:0] \$213 ;
+  reg [23:0] \$214 ;
+  reg [3:0] \$215 ;
+  reg [23:0] \$216 ;
+  reg [23:0] \$217 ;
+  reg [23:0] \$218 ;
+  reg [23:0] \$219 ;
+  wire \$22 ;
+  reg [3:0] \$220 ;
+  reg [23:0] \$221 ;
+  reg [23:0] \$222 ;
+  reg [23:0] \$223 ;
+  reg [23:0] \$224 ;
+  reg [3:0] \$225 ;
+  reg [23:0] \$226 ;
+  reg [23:0] \$227 ;
+  reg [23:0] \$228 ;
+  reg [23:0] \$229 ;
+  wire \$23 ;
+  reg [3:0] \$230 ;
+  reg [23:0] \$231 ;
+  reg [23:0] \$232 ;
+  reg [23:0] \$233 ;
+  reg [23:0] \$234 ;
+  reg \$235 ;
+  reg [4:0] \$236 ;
+  reg [23:0] \$237 ;
+  reg [23:0] \$238 ;
+  reg [23:0] \$239 ;
+  wire \$24 ;
+  reg [23:0] \$240 ;
+  reg [23:0] \$241 ;
+  reg [23:0] \$242 ;
+  reg [23:0] \$243 ;
+  reg [23:0] \$244 ;
+  reg [23:0] \$245 ;
+  reg [23:0] \$246 ;
+  reg [23:0] \$247 ;
+  reg [23:0] \$248 ;
+  reg [23:0] \$249 ;
+  wire \$25 ;
+  reg [23:0] \$250 ;
+  reg [23:0] \$251 ;
+  reg [23:0] \$252 ;
+  reg [23:0] \$253 ;
+  reg [23:0] \$254 ;
+  reg [23:0] \$255 ;
+  reg [23:0] \$256 ;
+  reg [23:0] \$257 ;
+  reg [23:0] \$258 ;
+  reg [23:0] \$259 ;
+  wire \$26 ;
+  reg [23:0] \$260 ;
+  reg [23:0] \$261 ;
+  reg [23:0] \$262 ;
+  reg [23:0] \$263 ;
+  reg [23:0] \$264 ;
+  reg [23:0] \$265 ;
+  reg [23:0] \$266 ;
+  reg [23:0] \$267 ;
+  reg [23:0] \$268 ;
+  reg [23:0] \$269 ;
+  wire \$27 ;
+  reg [23:0] \$270 ;
+  reg [23:0] \$271 ;
+  reg [23:0] \$272 ;
+  reg [23:0] \$273 ;
+  reg [23:0] \$274 ;
+  reg [23:0] \$275 ;
+  reg [23:0] \$276 ;
+  reg [23:0] \$277 ;
+  reg [23:0] \$278 ;
+  reg [23:0] \$279 ;
+  wire \$28 ;
+  reg [23:0] \$280 ;
+  reg [23:0] \$281 ;
+  reg [23:0] \$282 ;
+  reg [23:0] \$283 ;
+  reg [23:0] \$284 ;
+  reg [23:0] \$285 ;
+  reg [23:0] \$286 ;
+  reg [23:0] \$287 ;
+  reg [23:0] \$288 ;
+  reg [23:0] \$289 ;
+  wire \$29 ;
+  reg [23:0] \$290 ;
+  reg [23:0] \$291 ;
+  reg [23:0] \$292 ;
+  reg [23:0] \$293 ;
+  reg [23:0] \$294 ;
+  reg [23:0] \$295 ;
+  reg [23:0] \$296 ;
+  reg [23:0] \$297 ;
+  reg [23:0] \$298 ;
+  reg [23:0] \$299 ;
+  wire \$3 ;
+  wire \$30 ;
+  reg [23:0] \$300 ;
+  reg [4:0] \$301 ;
+  reg [1:0] \$302 ;
+  wire \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire \$34 ;
+  wire \$35 ;
+  wire \$36 ;
+  wire \$37 ;
+  wire \$38 ;
+  wire \$39 ;
+  wire \$4 ;
+  wire \$40 ;
+  wire \$41 ;
+  wire \$42 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire \$45 ;
+  wire \$46 ;
+  wire \$47 ;
+  wire \$48 ;
+  wire \$49 ;
+  wire \$5 ;
+  wire \$50 ;
+  wire \$51 ;
+  wire \$52 ;
+  wire \$53 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire \$56 ;
+  wire \$57 ;
+  wire \$58 ;
+  wire \$59 ;
+  wire \$6 ;
+  wire \$60 ;
+  wire \$61 ;
+  wire \$62 ;
+  wire \$63 ;
+  wire \$64 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire \$67 ;
+  wire [5:0] \$68 ;
+  wire \$69 ;
+  wire \$7 ;
+  wire [5:0] \$70 ;
+  wire \$71 ;
+  wire [8:0] \$72 ;
+  wire [7:0] \$73 ;
+  wire [1:0] \$74 ;
+  wire [2:0] \$75 ;
+  wire [7:0] \$76 ;
+  wire [1:0] \$77 ;
+  wire [2:0] \$78 ;
+  wire [7:0] \$79 ;
+  wire \$8 ;
+  wire [1:0] \$80 ;
+  wire [2:0] \$81 ;
+  wire [7:0] \$82 ;
+  wire [1:0] \$83 ;
+  wire [2:0] \$84 ;
+  wire [8:0] \$85 ;
+  wire \$86 ;
+  wire \$87 ;
+  wire \$88 ;
+  wire \$89 ;
+  wire \$9 ;
+  wire \$90 ;
+  wire \$91 ;
+  wire \$92 ;
+  wire \$93 ;
+  wire [24:0] \$94 ;
+  wire \$95 ;
+  wire [24:0] \$96 ;
+  wire \$97 ;
+  wire \$98 ;
+  wire [24:0] \$99 ;
+  reg act0_hit;
+  reg signed [23:0] act0_sat;
+  reg act1_hit;
+  reg signed [23:0] act1_sat;
+  reg act2_hit;
+  reg signed [23:0] act2_sat;
+  reg act3_hit;
+  reg signed [23:0] act3_sat;
+  reg [1:0] back_state = 2'h0;
+  reg [4:0] bcount = 5'h00;
+  wire [7:0] det_index;
+  wire [3:0] det_spikes;
+  wire [7:0] det_word;
+  wire [1:0] \det_word[0] ;
+  wire [1:0] \det_word[1] ;
+  wire [1:0] \det_word[2] ;
+  wire [1:0] \det_word[3] ;
+  reg signed [23:0] mem_sel_0;
+  reg signed [23:0] mem_sel_1;
+  reg signed [23:0] mem_sel_2;
+  reg signed [23:0] mem_sel_3;
+  reg signed [23:0] memout_0_0 = 24'h000000;
+  reg signed [23:0] memout_0_1 = 24'h000000;
+  reg signed [23:0] memout_0_2 = 24'h000000;
+  reg signed [23:0] memout_0_3 = 24'h000000;
+  reg signed [23:0] memout_10_0 = 24'h000000;
+  reg signed [23:0] memout_10_1 = 24'h000000;
+  reg signed [23:0] memout_10_2 = 24'h000000;
+  reg signed [23:0] memout_10_3 = 24'h000000;
+  reg signed [23:0] memout_11_0 = 24'h000000;
+  reg signed [23:0] memout_11_1 = 24'h000000;
+  reg signed [23:0] memout_11_2 = 24'h000000;
+  reg signed [23:0] memout_11_3 = 24'h000000;
+  reg signed [23:0] memout_12_0 = 24'h000000;
+  reg signed [23:0] memout_12_1 = 24'h000000;
+  reg signed [23:0] memout_12_2 = 24'h000000;
+  reg signed [23:0] memout_12_3 = 24'h000000;
+  reg signed [23:0] memout_13_0 = 24'h000000;
+  reg signed [23:0] memout_13_1 = 24'h000000;
+  reg signed [23:0] memout_13_2 = 24'h000000;
+  reg signed [23:0] memout_13_3 = 24'h000000;
+  reg signed [23:0] memout_14_0 = 24'h000000;
+  reg signed [23:0] memout_14_1 = 24'h000000;
+  reg signed [23:0] memout_14_2 = 24'h000000;
+  reg signed [23:0] memout_14_3 = 24'h000000;
+  reg signed [23:0] memout_15_0 = 24'h000000;
+  reg signed [23:0] memout_15_1 = 24'h000000;
+  reg signed [23:0] memout_15_2 = 24'h000000;
+  reg signed [23:0] memout_15_3 = 24'h000000;
+  reg signed [23:0] memout_1_0 = 24'h000000;
+  reg signed [23:0] memout_1_1 = 24'h000000;
+  reg signed [23:0] memout_1_2 = 24'h000000;
+  reg signed [23:0] memout_1_3 = 24'h000000;
+  reg signed [23:0] memout_2_0 = 24'h000000;
+  reg signed [23:0] memout_2_1 = 24'h000000;
+  reg signed [23:0] memout_2_2 = 24'h000000;
+  reg signed [23:0] memout_2_3 = 24'h000000;
+  reg signed [23:0] memout_3_0 = 24'h000000;
+  reg signed [23:0] memout_3_1 = 24'h000000;
+  reg signed [23:0] memout_3_2 = 24'h000000;
+  reg signed [23:0] memout_3_3 = 24'h000000;
+  reg signed [23:0] memout_4_0 = 24'h000000;
+  reg signed [23:0] memout_4_1 = 24'h000000;
+  reg signed [23:0] memout_4_2 = 24'h000000;
+  reg signed [23:0] memout_4_3 = 24'h000000;
+  reg signed [23:0] memout_5_0 = 24'h000000;
+  reg signed [23:0] memout_5_1 = 24'h000000;
+  reg signed [23:0] memout_5_2 = 24'h000000;
+  reg signed [23:0] memout_5_3 = 24'h000000;
+  reg signed [23:0] memout_6_0 = 24'h000000;
+  reg signed [23:0] memout_6_1 = 24'h000000;
+  reg signed [23:0] memout_6_2 = 24'h000000;
+  reg signed [23:0] memout_6_3 = 24'h000000;
+  reg signed [23:0] memout_7_0 = 24'h000000;
+  reg signed [23:0] memout_7_1 = 24'h000000;
+  reg signed [23:0] memout_7_2 = 24'h000000;
+  reg signed [23:0] memout_7_3 = 24'h000000;
+  reg signed [23:0] memout_8_0 = 24'h000000;
+  reg signed [23:0] memout_8_1 = 24'h000000;
+  reg signed [23:0] memout_8_2 = 24'h000000;
+  reg signed [23:0] memout_8_3 = 24'h000000;
+  reg signed [23:0] memout_9_0 = 24'h000000;
+  reg signed [23:0] memout_9_1 = 24'h000000;
+  reg signed [23:0] memout_9_2 = 24'h000000;
+  reg signed [23:0] memout_9_3 = 24'h000000;
+  wire [1:0] \new_word[0] ;
+  wire [1:0] \new_word[1] ;
+  wire [1:0] \new_word[2] ;
+  wire [1:0] \new_word[3] ;
+  reg signed [23:0] obias;
+  wire [7:0] \old_data[0] ;
+  wire [7:0] \old_data[1] ;
+  reg signed [23:0] out_0_0 = 24'h000000;
+  reg signed [23:0] out_0_1 = 24'h000000;
+  reg signed [23:0] out_0_10 = 24'h000000;
+  reg signed [23:0] out_0_11 = 24'h000000;
+  reg signed [23:0] out_0_12 = 24'h000000;
+  reg signed [23:0] out_0_13 = 24'h000000;
+  reg signed [23:0] out_0_14 = 24'h000000;
+  reg signed [23:0] out_0_15 = 24'h000000;
+  reg signed [23:0] out_0_2 = 24'h000000;
+  reg signed [23:0] out_0_3 = 24'h000000;
+  reg signed [23:0] out_0_4 = 24'h000000;
+  reg signed [23:0] out_0_5 = 24'h000000;
+  reg signed [23:0] out_0_6 = 24'h000000;
+  reg signed [23:0] out_0_7 = 24'h000000;
+  reg signed [23:0] out_0_8 = 24'h000000;
+  reg signed [23:0] out_0_9 = 24'h000000;
+  reg signed [23:0] out_1_0 = 24'h000000;
+  reg signed [23:0] out_1_1 = 24'h000000;
+  reg signed [23:0] out_1_10 = 24'h000000;
+  reg signed [23:0] out_1_11 = 24'h000000;
+  reg signed [23:0] out_1_12 = 24'h000000;
+  reg signed [23:0] out_1_13 = 24'h000000;
+  reg signed [23:0] out_1_14 = 24'h000000;
+  reg signed [23:0] out_1_15 = 24'h000000;
+  reg signed [23:0] out_1_2 = 24'h000000;
+  reg signed [23:0] out_1_3 = 24'h000000;
+  reg signed [23:0] out_1_4 = 24'h000000;
+  reg signed [23:0] out_1_5 = 24'h000000;
+  reg signed [23:0] out_1_6 = 24'h000000;
+  reg signed [23:0] out_1_7 = 24'h000000;
+  reg signed [23:0] out_1_8 = 24'h000000;
+  reg signed [23:0] out_1_9 = 24'h000000;
+  reg signed [23:0] out_2_0 = 24'h000000;
+  reg signed [23:0] out_2_1 = 24'h000000;
+  reg signed [23:0] out_2_10 = 24'h000000;
+  reg signed [23:0] out_2_11 = 24'h000000;
+  reg signed [23:0] out_2_12 = 24'h000000;
+  reg signed [23:0] out_2_13 = 24'h000000;
+  reg signed [23:0] out_2_14 = 24'h000000;
+  reg signed [23:0] out_2_15 = 24'h000000;
+  reg signed [23:0] out_2_2 = 24'h000000;
+  reg signed [23:0] out_2_3 = 24'h000000;
+  reg signed [23:0] out_2_4 = 24'h000000;
+  reg signed [23:0] out_2_5 = 24'h000000;
+  reg signed [23:0] out_2_6 = 24'h000000;
+  reg signed [23:0] out_2_7 = 24'h000000;
+  reg signed [23:0] out_2_8 = 24'h000000;
+  reg signed [23:0] out_2_9 = 24'h000000;
+  reg signed [23:0] out_3_0 = 24'h000000;
+  reg signed [23:0] out_3_1 = 24'h000000;
+  reg signed [23:0] out_3_10 = 24'h000000;
+  reg signed [23:0] out_3_11 = 24'h000000;
+  reg signed [23:0] out_3_12 = 24'h000000;
+  reg signed [23:0] out_3_13 = 24'h000000;
+  reg signed [23:0] out_3_14 = 24'h000000;
+  reg signed [23:0] out_3_15 = 24'h000000;
+  reg signed [23:0] out_3_2 = 24'h000000;
+  reg signed [23:0] out_3_3 = 24'h000000;
+  reg signed [23:0] out_3_4 = 24'h000000;
+  reg signed [23:0] out_3_5 = 24'h000000;
+  reg signed [23:0] out_3_6 = 24'h000000;
+  reg signed [23:0] out_3_7 = 24'h000000;
+  reg signed [23:0] out_3_8 = 24'h000000;
+  reg signed [23:0] out_3_9 = 24'h000000;
+  wire signed [23:0] \out_bias[0] ;
+  wire signed [23:0] \out_bias[10] ;
+  wire signed [23:0] \out_bias[11] ;
+  wire signed [23:0] \out_bias[12] ;
+  wire signed [23:0] \out_bias[13] ;
+  wire signed [23:0] \out_bias[14] ;
+  wire signed [23:0] \out_bias[15] ;
+  wire signed [23:0] \out_bias[1] ;
+  wire signed [23:0] \out_bias[2] ;
+  wire signed [23:0] \out_bias[3] ;
+  wire signed [23:0] \out_bias[4] ;
+  wire signed [23:0] \out_bias[5] ;
+  wire signed [23:0] \out_bias[6] ;
+  wire signed [23:0] \out_bias[7] ;
+  wire signed [23:0] \out_bias[8] ;
+  wire signed [23:0] \out_bias[9] ;
+  reg [2:0] out_t = 3'h0;
+  reg [3:0] spk_0 = 4'h0;
+  reg [3:0] spk_1 = 4'h0;
+  reg [3:0] spk_10 = 4'h0;
+  reg [3:0] spk_11 = 4'h0;
+  reg [3:0] spk_12 = 4'h0;
+  reg [3:0] spk_13 = 4'h0;
+  reg [3:0] spk_14 = 4'h0;
+  reg [3:0] spk_15 = 4'h0;
+  reg [3:0] spk_2 = 4'h0;
+  reg [3:0] spk_3 = 4'h0;
+  reg [3:0] spk_4 = 4'h0;
+  reg [3:0] spk_5 = 4'h0;
+  reg [3:0] spk_6 = 4'h0;
+  reg [3:0] spk_7 = 4'h0;
+  reg [3:0] spk_8 = 4'h0;
+  reg [3:0] spk_9 = 4'h0;
+  wire signed [23:0] \unit_mem[0] ;
+  wire signed [23:0] \unit_mem[10] ;
+  wire signed [23:0] \unit_mem[11] ;
+  wire signed [23:0] \unit_mem[12] ;
+  wire signed [23:0] \unit_mem[13] ;
+  wire signed [23:0] \unit_mem[14] ;
+  wire signed [23:0] \unit_mem[15] ;
+  wire signed [23:0] \unit_mem[1] ;
+  wire signed [23:0] \unit_mem[2] ;
+  wire signed [23:0] \unit_mem[3] ;
+  wire signed [23:0] \unit_mem[4] ;
+  wire signed [23:0] \unit_mem[5] ;
+  wire signed [23:0] \unit_mem[6] ;
+  wire signed [23:0] \unit_mem[7] ;
+  wire signed [23:0] \unit_mem[8] ;
+  wire signed [23:0] \unit_mem[9] ;
+  wire [15:0] unit_spk;
+  reg [4:0] wb_c = 5'h00;
+  reg wb_issue;
+  reg wb_v = 1'h0;
+  wire [7:0] y_addr;
+  wire [7:0] y_data;
+  assign \$1  = out_t + 1'h1;
+  assign \$2  = ! out_t;
+  assign \$3  = out_t == 1'h1;
+  assign \$4  = out_t == 2'h2;
+  assign \$5  = out_t == 2'h3;
+  assign \$6  = ! out_t;
+  assign \$7  = out_t == 1'h1;
+  assign \$8  = out_t == 2'h2;
+  assign \$9  = out_t == 2'h3;
+  assign \$10  = ! out_t;
+  assign \$11  = out_t == 1'h1;
+  assign \$12  = out_t == 2'h2;
+  assign \$13  = out_t == 2'h3;
+  assign \$14  = ! out_t;
+  assign \$15  = out_t == 1'h1;
+  assign \$16  = out_t == 2'h2;
+  assign \$17  = out_t == 2'h3;
+  assign \$18  = ! out_t;
+  assign \$19  = out_t == 1'h1;
+  assign \$20  = out_t == 2'h2;
+  assign \$21  = out_t == 2'h3;
+  assign \$22  = ! out_t;
+  assign \$23  = out_t == 1'h1;
+  assign \$24  = out_t == 2'h2;
+  assign \$25  = out_t == 2'h3;
+  assign \$26  = ! out_t;
+  assign \$27  = out_t == 1'h1;
+  assign \$28  = out_t == 2'h2;
+  assign \$29  = out_t == 2'h3;
+  assign \$30  = ! out_t;
+  assign \$31  = out_t == 1'h1;
+  assign \$32  = out_t == 2'h2;
+  assign \$33  = out_t == 2'h3;
+  assign \$34  = ! out_t;
+  assign \$35  = out_t == 1'h1;
+  assign \$36  = out_t == 2'h2;
+  assign \$37  = out_t == 2'h3;
+  assign \$38  = ! out_t;
+  assign \$39  = out_t == 1'h1;
+  assign \$40  = out_t == 2'h2;
+  assign \$41  = out_t == 2'h3;
+  assign \$42  = ! out_t;
+  assign \$43  = out_t == 1'h1;
+  assign \$44  = out_t == 2'h2;
+  assign \$45  = out_t == 2'h3;
+  assign \$46  = ! out_t;
+  assign \$47  = out_t == 1'h1;
+  assign \$48  = out_t == 2'h2;
+  assign \$49  = out_t == 2'h3;
+  assign \$50  = ! out_t;
+  assign \$51  = out_t == 1'h1;
+  assign \$52  = out_t == 2'h2;
+  assign \$53  = out_t == 2'h3;
+  assign \$54  = ! out_t;
+  assign \$55  = out_t == 1'h1;
+  assign \$56  = out_t == 2'h2;
+  assign \$57  = out_t == 2'h3;
+  assign \$58  = ! out_t;
+  assign \$59  = out_t == 1'h1;
+  assign \$60  = out_t == 2'h2;
+  assign \$61  = out_t == 2'h3;
+  assign \$62  = ! out_t;
+  assign \$63  = out_t == 1'h1;
+  assign \$64  = out_t == 2'h2;
+  assign \$65  = out_t == 2'h3;
+  assign \$66  = ~ lif;
+  assign \$67  = wb_v & \$66 ;
+  assign \$68  = bcount + 1'h1;
+  assign \$69  = bcount == 2'h3;
+  assign \$70  = bcount + 1'h1;
+  assign \$71  = bcount == cols;
+  assign \$72  = base + bcount;
+  assign \$73  = par ? old_data[7:0] : old_data[15:8];
+  assign \$74  = res_add ? \$73 [1:0] : 2'h0;
+  assign \$75  = \$74  + spk_sel[0];
+  assign \$76  = par ? old_data[7:0] : old_data[15:8];
+  assign \$77  = res_add ? \$76 [3:2] : 2'h0;
+  assign \$78  = \$77  + spk_sel[1];
+  assign \$79  = par ? old_data[7:0] : old_data[15:8];
+  assign \$80  = res_add ? \$79 [5:4] : 2'h0;
+  assign \$81  = \$80  + spk_sel[2];
+  assign \$82  = par ? old_data[7:0] : old_data[15:8];
+  assign \$83  = res_add ? \$82 [7:6] : 2'h0;
+  assign \$84  = \$83  + spk_sel[3];
+  assign \$85  = base + wb_c;
+  assign det_valid = wb_v & lif;
+  assign \$86  = wb_v & lif;
+  assign \$87  = ! par;
+  assign \$88  = \$86  & \$87 ;
+  assign \$89  = wb_v & lif;
+  assign \$91  = \$89  & \$90 ;
+  assign \$92  = ~ lif;
+  assign \$93  = wb_v & \$92 ;
+  assign \$94  = $signed(mem_sel_0) + $signed(obias);
+  assign \$95  = $signed(\$94 ) > $signed(24'h7fffff);
+  assign \$96  = $signed(mem_sel_0) + $signed(obias);
+  assign \$97  = $signed(\$96 ) < $signed(24'h800000);
+  assign \$98  = \$95  | \$97 ;
+  assign \$99  = $signed(mem_sel_0) + $signed(obias);
+  assign \$100  = $signed(\$99 ) > $signed(24'h7fffff);
+  assign \$101  = $signed(mem_sel_0) + $signed(obias);
+  assign \$102  = $signed(\$101 ) < $signed(24'h800000);
+  assign \$103  = $signed(mem_sel_0) + $signed(obias);
+  assign \$104  = \$102  ? 25'h1800000 : \$103 ;
+  assign \$105  = \$100  ? 25'h07fffff : \$104 ;
+  assign \$106  = $signed(mem_sel_1) + $signed(obias);
+  assign \$107  = $signed(\$106 ) > $signed(24'h7fffff);
+  assign \$108  = $signed(mem_sel_1) + $signed(obias);
+  assign \$109  = $signed(\$108 ) < $signed(24'h800000);
+  assign \$110  = \$107  | \$109 ;
+  assign \$111  = $signed(mem_sel_1) + $signed(obias);
+  assign \$112  = $signed(\$111 ) > $signed(24'h7fffff);
+  assign \$113  = $signed(mem_sel_1) + $signed(obias);
+  assign \$114  = $signed(\$113 ) < $signed(24'h800000);
+  assign \$115  = $signed(mem_sel_1) + $signed(obias);
+  assign \$116  = \$114  ? 25'h1800000 : \$115 ;
+  assign \$117  = \$112  ? 25'h07fffff : \$116 ;
+  assign \$118  = $signed(mem_sel_2) + $signed(obias);
+  assign \$119  = $signed(\$118 ) > $signed(24'h7fffff);
+  assign \$120  = $signed(mem_sel_2) + $signed(obias);
+  assign \$121  = $signed(\$120 ) < $signed(24'h800000);
+  assign \$122  = \$119  | \$121 ;
+  assign \$123  = $signed(mem_sel_2) + $signed(obias);
+  assign \$124  = $signed(\$123 ) > $signed(24'h7fffff);
+  assign \$125  = $signed(mem_sel_2) + $signed(obias);
+  assign \$126  = $signed(\$125 ) < $signed(24'h800000);
+  assign \$127  = $signed(mem_sel_2) + $signed(obias);
+  assign \$128  = \$126  ? 25'h1800000 : \$127 ;
+  assign \$129  = \$124  ? 25'h07fffff : \$128 ;
+  assign \$130  = $signed(mem_sel_3) + $signed(obias);
+  assign \$131  = $signed(\$130 ) > $signed(24'h7fffff);
+  assign \$132  = $signed(mem_sel_3) + $signed(obias);
+  assign \$133  = $signed(\$132 ) < $signed(24'h800000);
+  assign \$134  = \$131  | \$133 ;
+  assign \$135  = $signed(mem_sel_3) + $signed(obias);
+  assign \$136  = $signed(\$135 ) > $signed(24'h7fffff);
+  assign \$137  = $signed(mem_sel_3) + $signed(obias);
+  assign \$138  = $signed(\$137 ) < $signed(24'h800000);
+  assign \$139  = $signed(mem_sel_3) + $signed(obias);
+  assign \$140  = \$138  ? 25'h1800000 : \$139 ;
+  assign \$141  = \$136  ? 25'h07fffff : \$140 ;
+  assign \$142  = ~ lif;
+  assign act_valid = wb_v & \$142 ;
+  assign \$143  = 1'h0 + act0_hit;
+  assign \$144  = \$143  + act1_hit;
+  assign \$145  = \$144  + act2_hit;
+  assign sat_hits = \$145  + act3_hit;
+  assign \$150  = bcount < cols;
+  assign \$151  = ! back_state;
+  assign \$152  = back_state == 1'h1;
+  assign \$153  = back_state == 2'h2;
+  always @(posedge clk)
+    out_t <= \$154 ;
+  always @(posedge clk)
+    spk_0 <= \$155 ;
+  always @(posedge clk)
+    memout_0_0 <= \$156 ;
+  always @(posedge clk)
+    memout_0_1 <= \$157 ;
+  always @(posedge clk)
+    memout_0_2 <= \$158 ;
+  always @(posedge clk)
+    memout_0_3 <= \$159 ;
+  always @(posedge clk)
+    spk_1 <= \$160 ;
+  always @(posedge clk)
+    memout_1_0 <= \$161 ;
+  always @(posedge clk)
+    memout_1_1 <= \$162 ;
+  always @(posedge clk)
+    memout_1_2 <= \$163 ;
+  always @(posedge clk)
+    memout_1_3 <= \$164 ;
+  always @(posedge clk)
+    spk_2 <= \$165 ;
+  always @(posedge clk)
+    memout_2_0 <= \$166 ;
+  always @(posedge clk)
+    memout_2_1 <= \$167 ;
+  always @(posedge clk)
+    memout_2_2 <= \$168 ;
+  always @(posedge clk)
+    memout_2_3 <= \$169 ;
+  always @(posedge clk)
+    spk_3 <= \$170 ;
+  always @(posedge clk)
+    memout_3_0 <= \$171 ;
+  always @(posedge clk)
+    memout_3_1 <= \$172 ;
+  always @(posedge clk)
+    memout_3_2 <= \$173 ;
+  always @(posedge clk)
+    memout_3_3 <= \$174 ;
+  always @(posedge clk)
+    spk_4 <= \$175 ;
+  always @(posedge clk)
+    memout_4_0 <= \$176 ;
+  always @(posedge clk)
+    memout_4_1 <= \$177 ;
+  always @(posedge clk)
+    memout_4_2 <= \$178 ;
+  always @(posedge clk)
+    memout_4_3 <= \$179 ;
+  always @(posedge clk)
+    spk_5 <= \$180 ;
+  always @(posedge clk)
+    memout_5_0 <= \$181 ;
+  always @(posedge clk)
+    memout_5_1 <= \$182 ;
+  always @(posedge clk)
+    memout_5_2 <= \$183 ;
+  always @(posedge clk)
+    memout_5_3 <= \$184 ;
+  always @(posedge clk)
+    spk_6 <= \$185 ;
+  always @(posedge clk)
+    memout_6_0 <= \$186 ;
+  always @(posedge clk)
+    memout_6_1 <= \$187 ;
+  always @(posedge clk)
+    memout_6_2 <= \$188 ;
+  always @(posedge clk)
+    memout_6_3 <= \$189 ;
+  always @(posedge clk)
+    spk_7 <= \$190 ;
+  always @(posedge clk)
+    memout_7_0 <= \$191 ;
+  always @(posedge clk)
+    memout_7_1 <= \$192 ;
+  always @(posedge clk)
+    memout_7_2 <= \$193 ;
+  always @(posedge clk)
+    memout_7_3 <= \$194 ;
+  always @(posedge clk)
+    spk_8 <= \$195 ;
+  always @(posedge clk)
+    memout_8_0 <= \$196 ;
+  always @(posedge clk)
+    memout_8_1 <= \$197 ;
+  always @(posedge clk)
+    memout_8_2 <= \$198 ;
+  always @(posedge clk)
+    memout_8_3 <= \$199 ;
+  always @(posedge clk)
+    spk_9 <= \$200 ;
+  always @(posedge clk)
+    memout_9_0 <= \$201 ;
+  always @(posedge clk)
+    memout_9_1 <= \$202 ;
+  always @(posedge clk)
+    memout_9_2 <= \$203 ;
+  always @(posedge clk)
+    memout_9_3 <= \$204 ;
+  always @(posedge clk)
+    spk_10 <= \$205 ;
+  always @(posedge clk)
+    memout_10_0 <= \$206 ;
+  always @(posedge clk)
+    memout_10_1 <= \$207 ;
+  always @(posedge clk)
+    memout_10_2 <= \$208 ;
+  always @(posedge clk)
+    memout_10_3 <= \$209 ;
+  always @(posedge clk)
+    spk_11 <= \$210 ;
+  always @(posedge clk)
+    memout_11_0 <= \$211 ;
+  always @(posedge clk)
+    memout_11_1 <= \$212 ;
+  always @(posedge clk)
+    memout_11_2 <= \$213 ;
+  always @(posedge clk)
+    memout_11_3 <= \$214 ;
+  always @(posedge clk)
+    spk_12 <= \$215 ;
+  always @(posedge clk)
+    memout_12_0 <= \$216 ;
+  always @(posedge clk)
+    memout_12_1 <= \$217 ;
+  always @(posedge clk)
+    memout_12_2 <= \$218 ;
+  always @(posedge clk)
+    memout_12_3 <= \$219 ;
+  always @(posedge clk)
+    spk_13 <= \$220 ;
+  always @(posedge clk)
+    memout_13_0 <= \$221 ;
+  always @(posedge clk)
+    memout_13_1 <= \$222 ;
+  always @(posedge clk)
+    memout_13_2 <= \$223 ;
+  always @(posedge clk)
+    memout_13_3 <= \$224 ;
+  always @(posedge clk)
+    spk_14 <= \$225 ;
+  always @(posedge clk)
+    memout_14_0 <= \$226 ;
+  always @(posedge clk)
+    memout_14_1 <= \$227 ;
+  always @(posedge clk)
+    memout_14_2 <= \$228 ;
+  always @(posedge clk)
+    memout_14_3 <= \$229 ;
+  always @(posedge clk)
+    spk_15 <= \$230 ;
+  always @(posedge clk)
+    memout_15_0 <= \$231 ;
+  always @(posedge clk)
+    memout_15_1 <= \$232 ;
+  always @(posedge clk)
+    memout_15_2 <= \$233 ;
+  always @(posedge clk)
+    memout_15_3 <= \$234 ;
+  always @(posedge clk)
+    wb_v <= \$235 ;
+  always @(posedge clk)
+    wb_c <= \$236 ;
+  always @(posedge clk)
+    out_0_0 <= \$237 ;
+  always @(posedge clk)
+    out_0_1 <= \$238 ;
+  always @(posedge clk)
+    out_0_2 <= \$239 ;
+  always @(posedge clk)
+    out_0_3 <= \$240 ;
+  always @(posedge clk)
+    out_0_4 <= \$241 ;
+  always @(posedge clk)
+    out_0_5 <= \$242 ;
+  always @(posedge clk)
+    out_0_6 <= \$243 ;
+  always @(posedge clk)
+    out_0_7 <= \$244 ;
+  always @(posedge clk)
+    out_0_8 <= \$245 ;
+  always @(posedge clk)
+    out_0_9 <= \$246 ;
+  always @(posedge clk)
+    out_0_10 <= \$247 ;
+  always @(posedge clk)
+    out_0_11 <= \$248 ;
+  always @(posedge clk)
+    out_0_12 <= \$249 ;
+  always @(posedge clk)
+    out_0_13 <= \$250 ;
+  always @(posedge clk)
+    out_0_14 <= \$251 ;
+  always @(posedge clk)
+    out_0_15 <= \$252 ;
+  always @(posedge clk)
+    out_1_0 <= \$253 ;
+  always @(posedge clk)
+    out_1_1 <= \$254 ;
+  always @(posedge clk)
+    out_1_2 <= \$255 ;
+  always @(posedge clk)
+    out_1_3 <= \$256 ;
+  always @(posedge clk)
+    out_1_4 <= \$257 ;
+  always @(posedge clk)
+    out_1_5 <= \$258 ;
+  always @(posedge clk)
+    out_1_6 <= \$259 ;
+  always @(posedge clk)
+    out_1_7 <= \$260 ;
+  always @(posedge clk)
+    out_1_8 <= \$261 ;
+  always @(posedge clk)
+    out_1_9 <= \$262 ;
+  always @(posedge clk)
+    out_1_10 <= \$263 ;
+  always @(posedge clk)
+    out_1_11 <= \$264 ;
+  always @(posedge clk)
+    out_1_12 <= \$265 ;
+  always @(posedge clk)
+    out_1_13 <= \$266 ;
+  always @(posedge clk)
+    out_1_14 <= \$267 ;
+  always @(posedge clk)
+    out_1_15 <= \$268 ;
+  always @(posedge clk)
+    out_2_0 <= \$269 ;
+  always @(posedge clk)
+    out_2_1 <= \$270 ;
+  always @(posedge clk)
+    out_2_2 <= \$271 ;
+  always @(posedge clk)
+    out_2_3 <= \$272 ;
+  always @(posedge clk)
+    out_2_4 <= \$273 ;
+  always @(posedge clk)
+    out_2_5 <= \$274 ;
+  always @(posedge clk)
+    out_2_6 <= \$275 ;
+  always @(posedge clk)
+    out_2_7 <= \$276 ;
+  always @(posedge clk)
+    out_2_8 <= \$277 ;
+  always @(posedge clk)
+    out_2_9 <= \$278 ;
+  always @(posedge clk)
+    out_2_10 <= \$279 ;
+  always @(posedge clk)
+    out_2_11 <= \$280 ;
+  always @(posedge clk)
+    out_2_12 <= \$281 ;
+  always @(posedge clk)
+    out_2_13 <= \$282 ;
+  always @(posedge clk)
+    out_2_14 <= \$283 ;
+  always @(posedge clk)
+    out_2_15 <= \$284 ;
+  always @(posedge clk)
+    out_3_0 <= \$285 ;
+  always @(posedge clk)
+    out_3_1 <= \$286 ;
+  always @(posedge clk)
+    out_3_2 <= \$287 ;
+  always @(posedge clk)
+    out_3_3 <= \$288 ;
+  always @(posedge clk)
+    out_3_4 <= \$289 ;
+  always @(posedge clk)
+    out_3_5 <= \$290 ;
+  always @(posedge clk)
+    out_3_6 <= \$291 ;
+  always @(posedge clk)
+    out_3_7 <= \$292 ;
+  always @(posedge clk)
+    out_3_8 <= \$293 ;
+  always @(posedge clk)
+    out_3_9 <= \$294 ;
+  always @(posedge clk)
+    out_3_10 <= \$295 ;
+  always @(posedge clk)
+    out_3_11 <= \$296 ;
+  always @(posedge clk)
+    out_3_12 <= \$297 ;
+  always @(posedge clk)
+    out_3_13 <= \$298 ;
+  always @(posedge clk)
+    out_3_14 <= \$299 ;
+  always @(posedge clk)
+    out_3_15 <= \$300 ;
+  always @(posedge clk)
+    bcount <= \$301 ;
+  always @(posedge clk)
+    back_state <= \$302 ;
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    spk_sel = 4'h0;
+    casez (wb_c)
+      5'h00:
+          spk_sel = spk_0;
+      5'h01:
+          spk_sel = spk_1;
+      5'h02:
+          spk_sel = spk_2;
+      5'h03:
+          spk_sel = spk_3;
+      5'h04:
+          spk_sel = spk_4;
+      5'h05:
+          spk_sel = spk_5;
+      5'h06:
+          spk_sel = spk_6;
+      5'h07:
+          spk_sel = spk_7;
+      5'h08:
+          spk_sel = spk_8;
+      5'h09:
+          spk_sel = spk_9;
+      5'h0a:
+          spk_sel = spk_10;
+      5'h0b:
+          spk_sel = spk_11;
+      5'h0c:
+          spk_sel = spk_12;
+      5'h0d:
+          spk_sel = spk_13;
+      5'h0e:
+          spk_sel = spk_14;
+      5'h0f:
+          spk_sel = spk_15;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    mem_sel_0 = 24'h000000;
+    casez (wb_c)
+      5'h00:
+          mem_sel_0 = memout_0_0;
+      5'h01:
+          mem_sel_0 = memout_1_0;
+      5'h02:
+          mem_sel_0 = memout_2_0;
+      5'h03:
+          mem_sel_0 = memout_3_0;
+      5'h04:
+          mem_sel_0 = memout_4_0;
+      5'h05:
+          mem_sel_0 = memout_5_0;
+      5'h06:
+          mem_sel_0 = memout_6_0;
+      5'h07:
+          mem_sel_0 = memout_7_0;
+      5'h08:
+          mem_sel_0 = memout_8_0;
+      5'h09:
+          mem_sel_0 = memout_9_0;
+      5'h0a:
+          mem_sel_0 = memout_10_0;
+      5'h0b:
+          mem_sel_0 = memout_11_0;
+      5'h0c:
+          mem_sel_0 = memout_12_0;
+      5'h0d:
+          mem_sel_0 = memout_13_0;
+      5'h0e:
+          mem_sel_0 = memout_14_0;
+      5'h0f:
+          mem_sel_0 = memout_15_0;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    mem_sel_1 = 24'h000000;
+    casez (wb_c)
+      5'h00:
+          mem_sel_1 = memout_0_1;
+      5'h01:
+          mem_sel_1 = memout_1_1;
+      5'h02:
+          mem_sel_1 = memout_2_1;
+      5'h03:
+          mem_sel_1 = memout_3_1;
+      5'h04:
+          mem_sel_1 = memout_4_1;
+      5'h05:
+          mem_sel_1 = memout_5_1;
+      5'h06:
+          mem_sel_1 = memout_6_1;
+      5'h07:
+          mem_sel_1 = memout_7_1;
+      5'h08:
+          mem_sel_1 = memout_8_1;
+      5'h09:
+          mem_sel_1 = memout_9_1;
+      5'h0a:
+          mem_sel_1 = memout_10_1;
+      5'h0b:
+          mem_sel_1 = memout_11_1;
+      5'h0c:
+          mem_sel_1 = memout_12_1;
+      5'h0d:
+          mem_sel_1 = memout_13_1;
+      5'h0e:
+          mem_sel_1 = memout_14_1;
+      5'h0f:
+          mem_sel_1 = memout_15_1;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    mem_sel_2 = 24'h000000;
+    casez (wb_c)
+      5'h00:
+          mem_sel_2 = memout_0_2;
+      5'h01:
+          mem_sel_2 = memout_1_2;
+      5'h02:
+          mem_sel_2 = memout_2_2;
+      5'h03:
+          mem_sel_2 = memout_3_2;
+      5'h04:
+          mem_sel_2 = memout_4_2;
+      5'h05:
+          mem_sel_2 = memout_5_2;
+      5'h06:
+          mem_sel_2 = memout_6_2;
+      5'h07:
+          mem_sel_2 = memout_7_2;
+      5'h08:
+          mem_sel_2 = memout_8_2;
+      5'h09:
+          mem_sel_2 = memout_9_2;
+      5'h0a:
+          mem_sel_2 = memout_10_2;
+      5'h0b:
+          mem_sel_2 = memout_11_2;
+      5'h0c:
+          mem_sel_2 = memout_12_2;
+      5'h0d:
+          mem_sel_2 = memout_13_2;
+      5'h0e:
+          mem_sel_2 = memout_14_2;
+      5'h0f:
+          mem_sel_2 = memout_15_2;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    mem_sel_3 = 24'h000000;
+    casez (wb_c)
+      5'h00:
+          mem_sel_3 = memout_0_3;
+      5'h01:
+          mem_sel_3 = memout_1_3;
+      5'h02:
+          mem_sel_3 = memout_2_3;
+      5'h03:
+          mem_sel_3 = memout_3_3;
+      5'h04:
+          mem_sel_3 = memout_4_3;
+      5'h05:
+          mem_sel_3 = memout_5_3;
+      5'h06:
+          mem_sel_3 = memout_6_3;
+      5'h07:
+          mem_sel_3 = memout_7_3;
+      5'h08:
+          mem_sel_3 = memout_8_3;
+      5'h09:
+          mem_sel_3 = memout_9_3;
+      5'h0a:
+          mem_sel_3 = memout_10_3;
+      5'h0b:
+          mem_sel_3 = memout_11_3;
+      5'h0c:
+          mem_sel_3 = memout_12_3;
+      5'h0d:
+          mem_sel_3 = memout_13_3;
+      5'h0e:
+          mem_sel_3 = memout_14_3;
+      5'h0f:
+          mem_sel_3 = memout_15_3;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    obias = 24'h000000;
+    casez (wb_c)
+      5'h00:
+          obias = out_bias[23:0];
+      5'h01:
+          obias = out_bias[47:24];
+      5'h02:
+          obias = out_bias[71:48];
+      5'h03:
+          obias = out_bias[95:72];
+      5'h04:
+          obias = out_bias[119:96];
+      5'h05:
+          obias = out_bias[143:120];
+      5'h06:
+          obias = out_bias[167:144];
+      5'h07:
+          obias = out_bias[191:168];
+      5'h08:
+          obias = out_bias[215:192];
+      5'h09:
+          obias = out_bias[239:216];
+      5'h0a:
+          obias = out_bias[263:240];
+      5'h0b:
+          obias = out_bias[287:264];
+      5'h0c:
+          obias = out_bias[311:288];
+      5'h0d:
+          obias = out_bias[335:312];
+      5'h0e:
+          obias = out_bias[359:336];
+      5'h0f:
+          obias = out_bias[383:360];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    (* full_case = 1 *)
+    casez (act_k)
+      3'h0:
+          \$146  = out_0_0;
+      3'h1:
+          \$146  = out_0_1;
+      3'h2:
+          \$146  = out_0_2;
+      3'h3:
+          \$146  = out_0_3;
+      3'h4:
+          \$146  = out_0_4;
+      3'h5:
+          \$146  = out_0_5;
+      3'h6:
+          \$146  = out_0_6;
+      3'h7:
+          \$146  = out_0_7;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    (* full_case = 1 *)
+    casez (act_k)
+      3'h0:
+          \$147  = out_1_0;
+      3'h1:
+          \$147  = out_1_1;
+      3'h2:
+          \$147  = out_1_2;
+      3'h3:
+          \$147  = out_1_3;
+      3'h4:
+          \$147  = out_1_4;
+      3'h5:
+          \$147  = out_1_5;
+      3'h6:
+          \$147  = out_1_6;
+      3'h7:
+          \$147  = out_1_7;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    (* full_case = 1 *)
+    casez (act_k)
+      3'h0:
+          \$148  = out_2_0;
+      3'h1:
+          \$148  = out_2_1;
+      3'h2:
+          \$148  = out_2_2;
+      3'h3:
+          \$148  = out_2_3;
+      3'h4:
+          \$148  = out_2_4;
+      3'h5:
+          \$148  = out_2_5;
+      3'h6:
+          \$148  = out_2_6;
+      3'h7:
+          \$148  = out_2_7;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    (* full_case = 1 *)
+    casez (act_k)
+      3'h0:
+          \$149  = out_3_0;
+      3'h1:
+          \$149  = out_3_1;
+      3'h2:
+          \$149  = out_3_2;
+      3'h3:
+          \$149  = out_3_3;
+      3'h4:
+          \$149  = out_3_4;
+      3'h5:
+          \$149  = out_3_5;
+      3'h6:
+          \$149  = out_3_6;
+      3'h7:
+          \$149  = out_3_7;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    action = 24'h000000;
+    casez (act_t)
+      3'h0:
+          action = \$146 ;
+      3'h1:
+          action = \$147 ;
+      3'h2:
+          action = \$148 ;
+      3'h3:
+          action = \$149 ;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$154  = out_t;
+    if (unit_valid) begin
+      \$154  = \$1 [2:0];
+    end
+    if (load) begin
+      \$154  = 3'h0;
+    end
+    if (rst) begin
+      \$154  = 3'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$155  = spk_0;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$155 [0] = \port$2662$0 ;
+        3'h1:
+            \$155 [1] = \port$2662$0 ;
+        3'h2:
+            \$155 [2] = \port$2662$0 ;
+        3'h3:
+            \$155 [3] = \port$2662$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$155  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$156  = memout_0_0;
+    if (unit_valid) begin
+      if (\$2 ) begin
+        \$156  = unit_mem[23:0];
+      end
+    end
+    if (rst) begin
+      \$156  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$157  = memout_0_1;
+    if (unit_valid) begin
+      if (\$3 ) begin
+        \$157  = unit_mem[23:0];
+      end
+    end
+    if (rst) begin
+      \$157  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$158  = memout_0_2;
+    if (unit_valid) begin
+      if (\$4 ) begin
+        \$158  = unit_mem[23:0];
+      end
+    end
+    if (rst) begin
+      \$158  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$159  = memout_0_3;
+    if (unit_valid) begin
+      if (\$5 ) begin
+        \$159  = unit_mem[23:0];
+      end
+    end
+    if (rst) begin
+      \$159  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$160  = spk_1;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$160 [0] = \port$2696$0 ;
+        3'h1:
+            \$160 [1] = \port$2696$0 ;
+        3'h2:
+            \$160 [2] = \port$2696$0 ;
+        3'h3:
+            \$160 [3] = \port$2696$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$160  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$161  = memout_1_0;
+    if (unit_valid) begin
+      if (\$6 ) begin
+        \$161  = unit_mem[47:24];
+      end
+    end
+    if (rst) begin
+      \$161  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$162  = memout_1_1;
+    if (unit_valid) begin
+      if (\$7 ) begin
+        \$162  = unit_mem[47:24];
+      end
+    end
+    if (rst) begin
+      \$162  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$163  = memout_1_2;
+    if (unit_valid) begin
+      if (\$8 ) begin
+        \$163  = unit_mem[47:24];
+      end
+    end
+    if (rst) begin
+      \$163  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$164  = memout_1_3;
+    if (unit_valid) begin
+      if (\$9 ) begin
+        \$164  = unit_mem[47:24];
+      end
+    end
+    if (rst) begin
+      \$164  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$165  = spk_2;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$165 [0] = \port$2730$0 ;
+        3'h1:
+            \$165 [1] = \port$2730$0 ;
+        3'h2:
+            \$165 [2] = \port$2730$0 ;
+        3'h3:
+            \$165 [3] = \port$2730$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$165  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$166  = memout_2_0;
+    if (unit_valid) begin
+      if (\$10 ) begin
+        \$166  = unit_mem[71:48];
+      end
+    end
+    if (rst) begin
+      \$166  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$167  = memout_2_1;
+    if (unit_valid) begin
+      if (\$11 ) begin
+        \$167  = unit_mem[71:48];
+      end
+    end
+    if (rst) begin
+      \$167  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$168  = memout_2_2;
+    if (unit_valid) begin
+      if (\$12 ) begin
+        \$168  = unit_mem[71:48];
+      end
+    end
+    if (rst) begin
+      \$168  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$169  = memout_2_3;
+    if (unit_valid) begin
+      if (\$13 ) begin
+        \$169  = unit_mem[71:48];
+      end
+    end
+    if (rst) begin
+      \$169  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$170  = spk_3;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$170 [0] = \port$2764$0 ;
+        3'h1:
+            \$170 [1] = \port$2764$0 ;
+        3'h2:
+            \$170 [2] = \port$2764$0 ;
+        3'h3:
+            \$170 [3] = \port$2764$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$170  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$171  = memout_3_0;
+    if (unit_valid) begin
+      if (\$14 ) begin
+        \$171  = unit_mem[95:72];
+      end
+    end
+    if (rst) begin
+      \$171  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$172  = memout_3_1;
+    if (unit_valid) begin
+      if (\$15 ) begin
+        \$172  = unit_mem[95:72];
+      end
+    end
+    if (rst) begin
+      \$172  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$173  = memout_3_2;
+    if (unit_valid) begin
+      if (\$16 ) begin
+        \$173  = unit_mem[95:72];
+      end
+    end
+    if (rst) begin
+      \$173  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$174  = memout_3_3;
+    if (unit_valid) begin
+      if (\$17 ) begin
+        \$174  = unit_mem[95:72];
+      end
+    end
+    if (rst) begin
+      \$174  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$175  = spk_4;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$175 [0] = \port$2798$0 ;
+        3'h1:
+            \$175 [1] = \port$2798$0 ;
+        3'h2:
+            \$175 [2] = \port$2798$0 ;
+        3'h3:
+            \$175 [3] = \port$2798$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$175  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$176  = memout_4_0;
+    if (unit_valid) begin
+      if (\$18 ) begin
+        \$176  = unit_mem[119:96];
+      end
+    end
+    if (rst) begin
+      \$176  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$177  = memout_4_1;
+    if (unit_valid) begin
+      if (\$19 ) begin
+        \$177  = unit_mem[119:96];
+      end
+    end
+    if (rst) begin
+      \$177  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$178  = memout_4_2;
+    if (unit_valid) begin
+      if (\$20 ) begin
+        \$178  = unit_mem[119:96];
+      end
+    end
+    if (rst) begin
+      \$178  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$179  = memout_4_3;
+    if (unit_valid) begin
+      if (\$21 ) begin
+        \$179  = unit_mem[119:96];
+      end
+    end
+    if (rst) begin
+      \$179  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$180  = spk_5;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$180 [0] = \port$2832$0 ;
+        3'h1:
+            \$180 [1] = \port$2832$0 ;
+        3'h2:
+            \$180 [2] = \port$2832$0 ;
+        3'h3:
+            \$180 [3] = \port$2832$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$180  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$181  = memout_5_0;
+    if (unit_valid) begin
+      if (\$22 ) begin
+        \$181  = unit_mem[143:120];
+      end
+    end
+    if (rst) begin
+      \$181  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$182  = memout_5_1;
+    if (unit_valid) begin
+      if (\$23 ) begin
+        \$182  = unit_mem[143:120];
+      end
+    end
+    if (rst) begin
+      \$182  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$183  = memout_5_2;
+    if (unit_valid) begin
+      if (\$24 ) begin
+        \$183  = unit_mem[143:120];
+      end
+    end
+    if (rst) begin
+      \$183  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$184  = memout_5_3;
+    if (unit_valid) begin
+      if (\$25 ) begin
+        \$184  = unit_mem[143:120];
+      end
+    end
+    if (rst) begin
+      \$184  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$185  = spk_6;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$185 [0] = \port$2866$0 ;
+        3'h1:
+            \$185 [1] = \port$2866$0 ;
+        3'h2:
+            \$185 [2] = \port$2866$0 ;
+        3'h3:
+            \$185 [3] = \port$2866$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$185  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$186  = memout_6_0;
+    if (unit_valid) begin
+      if (\$26 ) begin
+        \$186  = unit_mem[167:144];
+      end
+    end
+    if (rst) begin
+      \$186  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$187  = memout_6_1;
+    if (unit_valid) begin
+      if (\$27 ) begin
+        \$187  = unit_mem[167:144];
+      end
+    end
+    if (rst) begin
+      \$187  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$188  = memout_6_2;
+    if (unit_valid) begin
+      if (\$28 ) begin
+        \$188  = unit_mem[167:144];
+      end
+    end
+    if (rst) begin
+      \$188  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$189  = memout_6_3;
+    if (unit_valid) begin
+      if (\$29 ) begin
+        \$189  = unit_mem[167:144];
+      end
+    end
+    if (rst) begin
+      \$189  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$190  = spk_7;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$190 [0] = \port$2900$0 ;
+        3'h1:
+            \$190 [1] = \port$2900$0 ;
+        3'h2:
+            \$190 [2] = \port$2900$0 ;
+        3'h3:
+            \$190 [3] = \port$2900$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$190  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$191  = memout_7_0;
+    if (unit_valid) begin
+      if (\$30 ) begin
+        \$191  = unit_mem[191:168];
+      end
+    end
+    if (rst) begin
+      \$191  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$192  = memout_7_1;
+    if (unit_valid) begin
+      if (\$31 ) begin
+        \$192  = unit_mem[191:168];
+      end
+    end
+    if (rst) begin
+      \$192  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$193  = memout_7_2;
+    if (unit_valid) begin
+      if (\$32 ) begin
+        \$193  = unit_mem[191:168];
+      end
+    end
+    if (rst) begin
+      \$193  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$194  = memout_7_3;
+    if (unit_valid) begin
+      if (\$33 ) begin
+        \$194  = unit_mem[191:168];
+      end
+    end
+    if (rst) begin
+      \$194  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$195  = spk_8;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$195 [0] = \port$2934$0 ;
+        3'h1:
+            \$195 [1] = \port$2934$0 ;
+        3'h2:
+            \$195 [2] = \port$2934$0 ;
+        3'h3:
+            \$195 [3] = \port$2934$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$195  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$196  = memout_8_0;
+    if (unit_valid) begin
+      if (\$34 ) begin
+        \$196  = unit_mem[215:192];
+      end
+    end
+    if (rst) begin
+      \$196  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$197  = memout_8_1;
+    if (unit_valid) begin
+      if (\$35 ) begin
+        \$197  = unit_mem[215:192];
+      end
+    end
+    if (rst) begin
+      \$197  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$198  = memout_8_2;
+    if (unit_valid) begin
+      if (\$36 ) begin
+        \$198  = unit_mem[215:192];
+      end
+    end
+    if (rst) begin
+      \$198  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$199  = memout_8_3;
+    if (unit_valid) begin
+      if (\$37 ) begin
+        \$199  = unit_mem[215:192];
+      end
+    end
+    if (rst) begin
+      \$199  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$200  = spk_9;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$200 [0] = \port$2968$0 ;
+        3'h1:
+            \$200 [1] = \port$2968$0 ;
+        3'h2:
+            \$200 [2] = \port$2968$0 ;
+        3'h3:
+            \$200 [3] = \port$2968$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$200  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$201  = memout_9_0;
+    if (unit_valid) begin
+      if (\$38 ) begin
+        \$201  = unit_mem[239:216];
+      end
+    end
+    if (rst) begin
+      \$201  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$202  = memout_9_1;
+    if (unit_valid) begin
+      if (\$39 ) begin
+        \$202  = unit_mem[239:216];
+      end
+    end
+    if (rst) begin
+      \$202  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$203  = memout_9_2;
+    if (unit_valid) begin
+      if (\$40 ) begin
+        \$203  = unit_mem[239:216];
+      end
+    end
+    if (rst) begin
+      \$203  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$204  = memout_9_3;
+    if (unit_valid) begin
+      if (\$41 ) begin
+        \$204  = unit_mem[239:216];
+      end
+    end
+    if (rst) begin
+      \$204  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$205  = spk_10;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$205 [0] = \port$3002$0 ;
+        3'h1:
+            \$205 [1] = \port$3002$0 ;
+        3'h2:
+            \$205 [2] = \port$3002$0 ;
+        3'h3:
+            \$205 [3] = \port$3002$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$205  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$206  = memout_10_0;
+    if (unit_valid) begin
+      if (\$42 ) begin
+        \$206  = unit_mem[263:240];
+      end
+    end
+    if (rst) begin
+      \$206  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$207  = memout_10_1;
+    if (unit_valid) begin
+      if (\$43 ) begin
+        \$207  = unit_mem[263:240];
+      end
+    end
+    if (rst) begin
+      \$207  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$208  = memout_10_2;
+    if (unit_valid) begin
+      if (\$44 ) begin
+        \$208  = unit_mem[263:240];
+      end
+    end
+    if (rst) begin
+      \$208  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$209  = memout_10_3;
+    if (unit_valid) begin
+      if (\$45 ) begin
+        \$209  = unit_mem[263:240];
+      end
+    end
+    if (rst) begin
+      \$209  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$210  = spk_11;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$210 [0] = \port$3036$0 ;
+        3'h1:
+            \$210 [1] = \port$3036$0 ;
+        3'h2:
+            \$210 [2] = \port$3036$0 ;
+        3'h3:
+            \$210 [3] = \port$3036$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$210  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$211  = memout_11_0;
+    if (unit_valid) begin
+      if (\$46 ) begin
+        \$211  = unit_mem[287:264];
+      end
+    end
+    if (rst) begin
+      \$211  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$212  = memout_11_1;
+    if (unit_valid) begin
+      if (\$47 ) begin
+        \$212  = unit_mem[287:264];
+      end
+    end
+    if (rst) begin
+      \$212  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$213  = memout_11_2;
+    if (unit_valid) begin
+      if (\$48 ) begin
+        \$213  = unit_mem[287:264];
+      end
+    end
+    if (rst) begin
+      \$213  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$214  = memout_11_3;
+    if (unit_valid) begin
+      if (\$49 ) begin
+        \$214  = unit_mem[287:264];
+      end
+    end
+    if (rst) begin
+      \$214  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$215  = spk_12;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$215 [0] = \port$3070$0 ;
+        3'h1:
+            \$215 [1] = \port$3070$0 ;
+        3'h2:
+            \$215 [2] = \port$3070$0 ;
+        3'h3:
+            \$215 [3] = \port$3070$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$215  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$216  = memout_12_0;
+    if (unit_valid) begin
+      if (\$50 ) begin
+        \$216  = unit_mem[311:288];
+      end
+    end
+    if (rst) begin
+      \$216  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$217  = memout_12_1;
+    if (unit_valid) begin
+      if (\$51 ) begin
+        \$217  = unit_mem[311:288];
+      end
+    end
+    if (rst) begin
+      \$217  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$218  = memout_12_2;
+    if (unit_valid) begin
+      if (\$52 ) begin
+        \$218  = unit_mem[311:288];
+      end
+    end
+    if (rst) begin
+      \$218  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$219  = memout_12_3;
+    if (unit_valid) begin
+      if (\$53 ) begin
+        \$219  = unit_mem[311:288];
+      end
+    end
+    if (rst) begin
+      \$219  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$220  = spk_13;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$220 [0] = \port$3104$0 ;
+        3'h1:
+            \$220 [1] = \port$3104$0 ;
+        3'h2:
+            \$220 [2] = \port$3104$0 ;
+        3'h3:
+            \$220 [3] = \port$3104$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$220  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$221  = memout_13_0;
+    if (unit_valid) begin
+      if (\$54 ) begin
+        \$221  = unit_mem[335:312];
+      end
+    end
+    if (rst) begin
+      \$221  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$222  = memout_13_1;
+    if (unit_valid) begin
+      if (\$55 ) begin
+        \$222  = unit_mem[335:312];
+      end
+    end
+    if (rst) begin
+      \$222  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$223  = memout_13_2;
+    if (unit_valid) begin
+      if (\$56 ) begin
+        \$223  = unit_mem[335:312];
+      end
+    end
+    if (rst) begin
+      \$223  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$224  = memout_13_3;
+    if (unit_valid) begin
+      if (\$57 ) begin
+        \$224  = unit_mem[335:312];
+      end
+    end
+    if (rst) begin
+      \$224  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$225  = spk_14;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$225 [0] = \port$3138$0 ;
+        3'h1:
+            \$225 [1] = \port$3138$0 ;
+        3'h2:
+            \$225 [2] = \port$3138$0 ;
+        3'h3:
+            \$225 [3] = \port$3138$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$225  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$226  = memout_14_0;
+    if (unit_valid) begin
+      if (\$58 ) begin
+        \$226  = unit_mem[359:336];
+      end
+    end
+    if (rst) begin
+      \$226  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$227  = memout_14_1;
+    if (unit_valid) begin
+      if (\$59 ) begin
+        \$227  = unit_mem[359:336];
+      end
+    end
+    if (rst) begin
+      \$227  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$228  = memout_14_2;
+    if (unit_valid) begin
+      if (\$60 ) begin
+        \$228  = unit_mem[359:336];
+      end
+    end
+    if (rst) begin
+      \$228  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$229  = memout_14_3;
+    if (unit_valid) begin
+      if (\$61 ) begin
+        \$229  = unit_mem[359:336];
+      end
+    end
+    if (rst) begin
+      \$229  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$230  = spk_15;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$230 [0] = \port$3172$0 ;
+        3'h1:
+            \$230 [1] = \port$3172$0 ;
+        3'h2:
+            \$230 [2] = \port$3172$0 ;
+        3'h3:
+            \$230 [3] = \port$3172$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$230  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$231  = memout_15_0;
+    if (unit_valid) begin
+      if (\$62 ) begin
+        \$231  = unit_mem[383:360];
+      end
+    end
+    if (rst) begin
+      \$231  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$232  = memout_15_1;
+    if (unit_valid) begin
+      if (\$63 ) begin
+        \$232  = unit_mem[383:360];
+      end
+    end
+    if (rst) begin
+      \$232  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$233  = memout_15_2;
+    if (unit_valid) begin
+      if (\$64 ) begin
+        \$233  = unit_mem[383:360];
+      end
+    end
+    if (rst) begin
+      \$233  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$234  = memout_15_3;
+    if (unit_valid) begin
+      if (\$65 ) begin
+        \$234  = unit_mem[383:360];
+      end
+    end
+    if (rst) begin
+      \$234  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$235  = wb_issue;
+    if (rst) begin
+      \$235  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$236  = bcount;
+    if (rst) begin
+      \$236  = 5'h00;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$237  = out_0_0;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            \$237  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$237  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$238  = out_0_1;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            \$238  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$238  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$239  = out_0_2;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            \$239  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$239  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$240  = out_0_3;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            \$240  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$240  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$241  = out_0_4;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            \$241  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$241  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$242  = out_0_5;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            \$242  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$242  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$243  = out_0_6;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            \$243  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$243  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$244  = out_0_7;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            \$244  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$244  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$245  = out_0_8;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            \$245  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$245  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$246  = out_0_9;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            \$246  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$246  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$247  = out_0_10;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            \$247  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$247  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$248  = out_0_11;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            \$248  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$248  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$249  = out_0_12;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$249  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$249  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$250  = out_0_13;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            \$250  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$250  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$251  = out_0_14;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            \$251  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$251  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$252  = out_0_15;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
+            \$252  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$252  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$253  = out_1_0;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            \$253  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$253  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$254  = out_1_1;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            \$254  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$254  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$255  = out_1_2;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            \$255  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$255  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$256  = out_1_3;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            \$256  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$256  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$257  = out_1_4;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            \$257  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$257  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$258  = out_1_5;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            \$258  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$258  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$259  = out_1_6;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            \$259  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$259  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$260  = out_1_7;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            \$260  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$260  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$261  = out_1_8;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            \$261  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$261  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$262  = out_1_9;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            \$262  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$262  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$263  = out_1_10;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            \$263  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$263  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$264  = out_1_11;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            \$264  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$264  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$265  = out_1_12;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$265  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$265  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$266  = out_1_13;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            \$266  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$266  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$267  = out_1_14;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            \$267  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$267  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$268  = out_1_15;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
+            \$268  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$268  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$269  = out_2_0;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            \$269  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$269  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$270  = out_2_1;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            \$270  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$270  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$271  = out_2_2;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            \$271  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$271  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$272  = out_2_3;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            \$272  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$272  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$273  = out_2_4;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            \$273  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$273  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$274  = out_2_5;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            \$274  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$274  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$275  = out_2_6;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            \$275  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$275  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$276  = out_2_7;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            \$276  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$276  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$277  = out_2_8;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            \$277  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$277  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$278  = out_2_9;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            \$278  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$278  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$279  = out_2_10;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            \$279  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$279  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$280  = out_2_11;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            \$280  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$280  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$281  = out_2_12;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$281  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$281  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$282  = out_2_13;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            \$282  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$282  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$283  = out_2_14;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            \$283  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$283  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$284  = out_2_15;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
+            \$284  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$284  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$285  = out_3_0;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            \$285  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$285  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$286  = out_3_1;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            \$286  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$286  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$287  = out_3_2;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            \$287  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$287  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$288  = out_3_3;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            \$288  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$288  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$289  = out_3_4;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            \$289  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$289  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$290  = out_3_5;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            \$290  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$290  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$291  = out_3_6;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            \$291  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$291  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$292  = out_3_7;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            \$292  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$292  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$293  = out_3_8;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            \$293  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$293  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$294  = out_3_9;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            \$294  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$294  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$295  = out_3_10;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            \$295  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$295  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$296  = out_3_11;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            \$296  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$296  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$297  = out_3_12;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$297  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$297  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$298  = out_3_13;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            \$298  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$298  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$299  = out_3_14;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            \$299  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$299  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$300  = out_3_15;
+    if (\$67 ) begin
+      casez (\$85 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
+            \$300  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$300  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$301  = bcount;
+    casez (back_state)
+      2'h0:
+          if (start) begin
+            \$301  = 5'h00;
+          end
+      2'h1:
+        begin
+          \$301  = \$68 [4:0];
+          if (\$69 ) begin
+            \$301  = 5'h00;
+          end
+        end
+      2'h2:
+          \$301  = \$70 [4:0];
+    endcase
+    if (rst) begin
+      \$301  = 5'h00;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$302  = back_state;
+    casez (back_state)
+      2'h0:
+          if (start) begin
+            \$302  = 2'h1;
+          end
+      2'h1:
+          if (\$69 ) begin
+            \$302  = 2'h2;
+          end
+      2'h2:
+          if (\$71 ) begin
+            \$302  = 2'h0;
+          end
+    endcase
+    if (rst) begin
+      \$302  = 2'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    act0_hit = 1'h0;
+    if (\$93 ) begin
+      act0_hit = \$98 ;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    act0_sat = 24'h000000;
+    if (\$93 ) begin
+      act0_sat = \$105 [23:0];
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    act1_hit = 1'h0;
+    if (\$93 ) begin
+      act1_hit = \$110 ;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    act1_sat = 24'h000000;
+    if (\$93 ) begin
+      act1_sat = \$117 [23:0];
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    act2_hit = 1'h0;
+    if (\$93 ) begin
+      act2_hit = \$122 ;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    act2_sat = 24'h000000;
+    if (\$93 ) begin
+      act2_sat = \$129 [23:0];
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    act3_hit = 1'h0;
+    if (\$93 ) begin
+      act3_hit = \$134 ;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    act3_sat = 24'h000000;
+    if (\$93 ) begin
+      act3_sat = \$141 [23:0];
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    idle = 1'h0;
+    casez (back_state)
+      2'h0:
+          idle = 1'h1;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    wb_issue = 1'h0;
+    casez (back_state)
+      2'h0:
+          /* empty */;
+      2'h1:
+          /* empty */;
+      2'h2:
+          wb_issue = \$150 ;
+    endcase
+  end
+  assign unit_spk = { \port$3172$0 , \port$3138$0 , \port$3104$0 , \port$3070$0 , \port$3036$0 , \port$3002$0 , \port$2968$0 , \port$2934$0 , \port$2900$0 , \port$2866$0 , \port$2832$0 , \port$2798$0 , \port$2764$0 , \port$2730$0 , \port$2696$0 , \port$2662$0  };
+  assign det_index = \$85 [7:0];
+  assign det_word = new_word;
+  assign det_spikes = spk_sel;
+  assign y_addr = \$85 [7:0];
+  assign y_data = new_word;
+  assign old_addr = \$72 [7:0];
+  assign wb_index = \$85 [7:0];
+  assign \unit_mem[0]  = unit_mem[23:0];
+  assign \unit_mem[1]  = unit_mem[47:24];
+  assign \unit_mem[2]  = unit_mem[71:48];
+  assign \unit_mem[3]  = unit_mem[95:72];
+  assign \unit_mem[4]  = unit_mem[119:96];
+  assign \unit_mem[5]  = unit_mem[143:120];
+  assign \unit_mem[6]  = unit_mem[167:144];
+  assign \unit_mem[7]  = unit_mem[191:168];
+  assign \unit_mem[8]  = unit_mem[215:192];
+  assign \unit_mem[9]  = unit_mem[239:216];
+  assign \unit_mem[10]  = unit_mem[263:240];
+  assign \unit_mem[11]  = unit_mem[287:264];
+  assign \unit_mem[12]  = unit_mem[311:288];
+  assign \unit_mem[13]  = unit_mem[335:312];
+  assign \unit_mem[14]  = unit_mem[359:336];
+  assign \unit_mem[15]  = unit_mem[383:360];
+  assign \new_word[0]  = new_word[1:0];
+  assign \new_word[1]  = new_word[3:2];
+  assign \new_word[2]  = new_word[5:4];
+  assign \new_word[3]  = new_word[7:6];
+  assign \old_data[0]  = old_data[7:0];
+  assign \old_data[1]  = old_data[15:8];
+  assign \det_word[0]  = new_word[1:0];
+  assign \det_word[1]  = new_word[3:2];
+  assign \det_word[2]  = new_word[5:4];
+  assign \det_word[3]  = new_word[7:6];
+  assign \out_bias[0]  = out_bias[23:0];
+  assign \out_bias[1]  = out_bias[47:24];
+  assign \out_bias[2]  = out_bias[71:48];
+  assign \out_bias[3]  = out_bias[95:72];
+  assign \out_bias[4]  = out_bias[119:96];
+  assign \out_bias[5]  = out_bias[143:120];
+  assign \out_bias[6]  = out_bias[167:144];
+  assign \out_bias[7]  = out_bias[191:168];
+  assign \out_bias[8]  = out_bias[215:192];
+  assign \out_bias[9]  = out_bias[239:216];
+  assign \out_bias[10]  = out_bias[263:240];
+  assign \out_bias[11]  = out_bias[287:264];
+  assign \out_bias[12]  = out_bias[311:288];
+  assign \out_bias[13]  = out_bias[335:312];
+  assign \out_bias[14]  = out_bias[359:336];
+  assign \out_bias[15]  = out_bias[383:360];
+  assign y_en[1] = \$91 ;
+  assign y_en[0] = \$88 ;
+  assign new_word[7:6] = \$84 [1:0];
+  assign new_word[5:4] = \$81 [1:0];
+  assign new_word[3:2] = \$78 [1:0];
+  assign new_word[1:0] = \$75 [1:0];
+  assign \$90  = par;
 endmodule

@@ -1,0 +1,166 @@
+"""The back engine: drains the neuron units of a tile and writes the tile back."""
+
+from __future__ import annotations
+
+from amaranth import Array, Module, Mux, Signal, Value, signed, unsigned
+from amaranth.lib import data, wiring
+from amaranth.lib.wiring import In, Out
+
+from .neuron import NeuronUnit, saturate
+from .params import HardwareParams
+
+__all__ = ["WriteBack"]
+
+
+class WriteBack(wiring.Component):
+    """The write-back of one tile, concurrent with the front's next tile.
+
+    While the front feeds a tile's ``T`` steps into the neuron units, the unit results
+    (``unit_valid``: one step of every column) land in the write-back registers, one spike
+    bit and one membrane per column and step. After ``start`` the engine waits ``DRAIN``
+    cycles for the last step, then writes one neuron per cycle, ``cols`` of them: a spiking
+    layer's word (its spike train, plus the old word of the buffer for a residual layer)
+    into the output buffer of parity ``par`` through the spike detector; the output layer's
+    membranes plus the output bias, saturated, into the action registers.
+
+    Ports
+    -----
+    start : In(1)
+        The front has fed the tile's last step: drain, then write back.
+    idle : Out(1)
+        No tile in the engine; the front may load the units' next tile.
+    load : In(1)
+        The front takes a new tile into the units (the results start at step 0).
+    cols, base : In
+        Neurons in the tile and the index of its first neuron.
+    par, lif, res_add : In(1)
+        The layer's buffer parity, whether it spikes (else it is the output layer) and
+        whether its spikes add to the buffer's old counts (residual).
+    unit_valid : In(1), unit_spk : In(columns), unit_mem : In(ArrayLayout(signed, columns))
+        The neuron units' outputs.
+    out_bias : In(ArrayLayout(signed(membrane_bits), columns))
+        The tile's output biases (the constant memory's row).
+    old_addr, old_data : Out, In
+        Read port of the two output buffers (the old word of a residual layer).
+    y_addr, y_data, y_en : Out
+        Write port of the two output buffers (``y_en[b]`` for buffer ``b``).
+    det_valid, det_index, det_word, det_spikes : Out
+        The spike detector's input (:class:`spinal_hw.spike_detect.SpikeDetector`).
+    act_valid, sat_hits : Out
+        An action word is written this cycle, and how many of its steps saturated.
+    act_t, act_k : In; action : Out(signed(membrane_bits))
+        Read port of the action registers: step ``act_t``, output ``act_k``.
+
+    Timing: busy from ``start`` for :meth:`cycles` cycles (``DRAIN`` = the units'
+    ``NeuronUnit.LATENCY``, then ``cols + 1``), one neuron written per cycle; one tile at a
+    time (``idle`` again on the cycle after).
+    """
+
+    DRAIN = NeuronUnit.LATENCY
+
+    def __init__(self, hw: HardwareParams):
+        self.hw = hw
+        T, C, mb, yb = hw.rows, hw.array.columns, hw.num.membrane_bits, hw.count_bits
+        idx = unsigned(hw.index_bits)
+        tiles = max(layer.tiles for layer in hw.layers)
+        super().__init__({
+            "start": In(1), "idle": Out(1), "load": In(1),
+            "cols": In(range(C + 1)), "base": In(range(tiles * C + 1)),
+            "par": In(1), "lif": In(1), "res_add": In(1),
+            "unit_valid": In(1), "unit_spk": In(C),
+            "unit_mem": In(data.ArrayLayout(signed(mb), C)),
+            "out_bias": In(data.ArrayLayout(signed(mb), C)),
+            "old_addr": Out(idx), "old_data": In(data.ArrayLayout(unsigned(T * yb), 2)),
+            "y_addr": Out(idx), "y_data": Out(unsigned(T * yb)), "y_en": Out(2),
+            "det_valid": Out(1), "det_index": Out(idx),
+            "det_word": Out(data.ArrayLayout(unsigned(yb), T)), "det_spikes": Out(T),
+            "act_valid": Out(1),
+            "sat_hits": Out(Value.cast(sum(Signal() for _ in range(T))).shape()),
+            "act_t": In(range(T + 1)), "act_k": In(range(hw.layers[-1].n_out + 1)),
+            "action": Out(signed(mb)),
+        })
+
+    @classmethod
+    def cycles(cls, cols: int) -> int:
+        """Cycles from ``start`` until the engine is idle again, for a tile of ``cols``."""
+        return cls.DRAIN + cols + 1
+
+    def elaborate(self, platform):
+        m = Module()
+        hw = self.hw
+        T, C, mb, yb = hw.rows, hw.array.columns, hw.num.membrane_bits, hw.count_bits
+        out_slots = hw.layers[-1].tiles * C
+        spk_reg = [Signal(T, name=f"spk_{c}") for c in range(C)]
+        mem_reg = [[Signal(signed(mb), name=f"memout_{c}_{t}") for t in range(T)]
+                   for c in range(C)]
+        out_reg = Array(Array(Signal(signed(mb), name=f"out_{t}_{k}") for k in range(out_slots))
+                        for t in range(T))
+        out_t = Signal(range(T + 1))
+        bcount = Signal(range(max(C, self.DRAIN) + 2))
+
+        # The units' results of the tile, one step per cycle.
+        with m.If(self.unit_valid):
+            m.d.sync += out_t.eq(out_t + 1)
+            for c in range(C):
+                m.d.sync += spk_reg[c].bit_select(out_t, 1).eq(self.unit_spk[c])
+                for t in range(T):
+                    with m.If(out_t == t):
+                        m.d.sync += mem_reg[c][t].eq(self.unit_mem[c])
+        with m.If(self.load):
+            m.d.sync += out_t.eq(0)
+
+        wb_issue = Signal()
+        wb_v = Signal()
+        wb_c = Signal(range(C + 1))
+        m.d.sync += [wb_v.eq(wb_issue), wb_c.eq(bcount)]
+        m.d.comb += self.old_addr.eq(self.base + bcount)
+        old = data.View(data.ArrayLayout(unsigned(yb), T),
+                        Mux(self.par, self.old_data[0], self.old_data[1]))
+        spk_sel = Signal(T)
+        m.d.comb += spk_sel.eq(Array(spk_reg)[wb_c])
+        new_word = Signal(data.ArrayLayout(unsigned(yb), T))
+        for t in range(T):
+            m.d.comb += new_word[t].eq(Mux(self.res_add, old[t], 0) + spk_sel[t])
+        wb_index = Signal(unsigned(hw.index_bits))
+        m.d.comb += wb_index.eq(self.base + wb_c)
+        det_valid = wb_v & self.lif
+        m.d.comb += [
+            self.det_valid.eq(det_valid), self.det_index.eq(wb_index),
+            self.det_word.eq(new_word), self.det_spikes.eq(spk_sel),
+            self.y_addr.eq(wb_index), self.y_data.eq(new_word.as_value()),
+        ]
+        for b in range(2):
+            m.d.comb += self.y_en[b].eq(det_valid & (self.par == b))
+        mem_sel = [Signal(signed(mb), name=f"mem_sel_{t}") for t in range(T)]
+        obias = Signal(signed(mb))
+        for t in range(T):
+            m.d.comb += mem_sel[t].eq(Array(mem_reg[c][t] for c in range(C))[wb_c])
+        m.d.comb += obias.eq(Array(self.out_bias[c] for c in range(C))[wb_c])
+        act_valid = wb_v & ~self.lif
+        hits = []
+        with m.If(act_valid):
+            for t in range(T):
+                val, hit = saturate(m, mem_sel[t] + obias, mb, f"act{t}")
+                m.d.sync += out_reg[t][wb_index].eq(val)
+                hits.append(hit)
+        m.d.comb += [self.act_valid.eq(act_valid), self.sat_hits.eq(sum(hits)),
+                     self.action.eq(out_reg[self.act_t][self.act_k])]
+
+        # Drain the units, then write the tile back.
+        with m.FSM(name="back"):
+            with m.State("IDLE"):
+                m.d.comb += self.idle.eq(1)
+                with m.If(self.start):
+                    m.d.sync += bcount.eq(0)
+                    m.next = "DRAIN"
+            with m.State("DRAIN"):
+                m.d.sync += bcount.eq(bcount + 1)
+                with m.If(bcount == self.DRAIN - 1):
+                    m.d.sync += bcount.eq(0)
+                    m.next = "WB"
+            with m.State("WB"):
+                m.d.comb += wb_issue.eq(bcount < self.cols)
+                m.d.sync += bcount.eq(bcount + 1)
+                with m.If(bcount == self.cols):
+                    m.next = "IDLE"
+        return m
