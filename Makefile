@@ -9,7 +9,11 @@ STAMP := $(VENV)/.setup-stamp
 APT_PACKAGES := iverilog ccache libosmesa6 chromium
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 DEMO := out/demo
-CONFIG := configs/compact.yaml
+CONFIG := compact
+# The tool's caches (synthesis, generated Verilog, Verilator builds) default to the platform
+# cache directory (spinal_hw/paths.py); every run of this Makefile keeps them in the
+# checkout's build/ instead, so that a CI run starts from nothing and leaves nothing behind.
+export SPINAL_HW_CACHE := $(CURDIR)/build
 
 .PHONY: setup test lint fuzz mutation mutation-clean demo bench bench-estimate rtl policy sample clean
 
@@ -70,13 +74,13 @@ demo: setup
 	raster.png, report.md, artifact/ (quantisation report.png), rtl/ (Verilog for the FPGA flow)"
 	@echo "report: $(abspath $(DEMO))/report.html"
 
-# The committed RTL of configs/compact.yaml: an untrained (upstream-initialised, seed 0)
+# The committed RTL of the compact config: an untrained (upstream-initialised, seed 0)
 # network, so that regeneration is exact on any machine. tests/test_generate.py checks it.
 RTL_WORK := build/rtl
 rtl: setup
 	@mkdir -p $(RTL_WORK)
-	$(BIN)/spinal-hw init --config configs/compact.yaml --seed 0 -o $(RTL_WORK)/compact.pt
-	$(BIN)/spinal-hw quantize $(RTL_WORK)/compact.pt --config configs/compact.yaml \
+	$(BIN)/spinal-hw init --config compact --seed 0 -o $(RTL_WORK)/compact.pt
+	$(BIN)/spinal-hw quantize $(RTL_WORK)/compact.pt --config compact \
 	  -o $(RTL_WORK)/artifact > /dev/null
 	$(BIN)/spinal-hw generate --artifact $(RTL_WORK)/artifact -o rtl/compact
 

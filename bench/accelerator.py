@@ -31,8 +31,8 @@ from spinal_hw.cycle_model import expected_counters, performance, read_ports
 from spinal_hw.params import HardwareParams
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIG = ROOT / "configs" / "compact.yaml"
-LIBERO = ROOT / "configs" / "neurovla_libero.yaml"
+CONFIG = ROOT / "spinal_hw" / "configs" / "compact.yaml"
+LIBERO = ROOT / "spinal_hw" / "configs" / "neurovla_libero.yaml"
 PAPER_MS = 2.19
 
 

@@ -3,14 +3,14 @@
 Usage::
 
     .venv/bin/python bench/estimate.py [--json OUT]     # time one `estimate`, cold and cached
-    .venv/bin/python bench/estimate.py --calibrate      # refit configs/resources/calibration.json
+    .venv/bin/python bench/estimate.py --calibrate      # refit the resource calibration
     .venv/bin/python bench/estimate.py --holdout        # leave-one-out errors of that fit
     .venv/bin/python bench/estimate.py --paper          # the README's paper comparison
 
-The timing run estimates ``configs/compact.yaml`` (all three families, Fmax on LFE5U-85F)
-twice with an empty cache directory: the first run is cold (every synthesis runs), the
-second is served from the cache. ``--calibrate`` synthesises :data:`CALIBRATION_POINTS` for
-every family and fits :mod:`spinal_hw.resources` on them.
+The timing run estimates the compact config (``spinal_hw/configs/compact.yaml``: all three
+families, Fmax on LFE5U-85F) twice with an empty cache directory: the first run is cold
+(every synthesis runs), the second is served from the cache. ``--calibrate`` synthesises
+:data:`CALIBRATION_POINTS` for every family and fits :mod:`spinal_hw.resources` on them.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from spinal_hw import resources
 from spinal_hw.config import ArrayConfig, Config, NetworkConfig
 from spinal_hw.estimate import DEFAULT_CACHE, FAMILIES, synthesise_design, tool_versions
 from spinal_hw.params import HardwareParams
+from spinal_hw.paths import CONFIGS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -105,7 +106,7 @@ def calibrate(cache: Path) -> dict:
 def time_estimate(cache: Path) -> dict:
     shutil.rmtree(cache, ignore_errors=True)
     argv = [str(ROOT / ".venv" / "bin" / "spinal-hw"), "estimate", "--config",
-            str(ROOT / "configs" / "compact.yaml"), "--cache", str(cache), "--json"]
+            str(CONFIGS / "compact.yaml"), "--cache", str(cache), "--json"]
     runs = []
     for _ in range(2):
         start = time.perf_counter()
@@ -113,7 +114,7 @@ def time_estimate(cache: Path) -> dict:
         runs.append((time.perf_counter() - start, json.loads(proc.stdout)))
     (cold, first), (warm, second) = runs
     fam = first["families"]
-    return {"config": "configs/compact.yaml",
+    return {"config": "spinal_hw/configs/compact.yaml",
             "estimate_cold_s": round(cold, 1), "estimate_cached_s": round(warm, 1),
             "synthesis_s": {k: v["seconds"] for k, v in fam.items()},
             "fmax": first.get("fmax"),
@@ -144,7 +145,8 @@ PAPER = {"latency_ms": 2.19, "lut": 51953, "ff": 27880, "bram": 169, "energy_uj"
 
 
 #: The device of the paper-table row that streams the weights (the largest 7-series part in
-#: configs/devices.yaml) and the external port it is given: a full 128 x 8-bit row per beat.
+#: spinal_hw/configs/devices.yaml) and the external port it is given: a full 128 x 8-bit row
+#: per beat.
 STREAM_DEVICE, STREAM_BUS_BITS = "xc7k325t", 1024
 
 
@@ -165,7 +167,7 @@ def paper_comparison(vectors: int) -> dict:
     from spinal_hw.estimate import device
     from spinal_hw.size import BRAM_BITS, activity, candidate_arrays, evaluate, over_device
 
-    config = load_config(ROOT / "configs" / "neurovla_libero.yaml")
+    config = load_config(CONFIGS / "neurovla_libero.yaml")
     artifact = untrained_artifact(config)
     net = config.network
     act = activity(artifact, "golden",
@@ -222,7 +224,7 @@ def time_size() -> dict:
     """One `size` sweep of the upstream network (2.19 ms budget, worst case, no RTL run)."""
     out = ROOT / "build" / "bench" / "size"
     argv = [str(ROOT / ".venv" / "bin" / "spinal-hw"), "size", "--config",
-            str(ROOT / "configs" / "neurovla_libero.yaml"), "--latency-budget-ms", "2.19",
+            str(CONFIGS / "neurovla_libero.yaml"), "--latency-budget-ms", "2.19",
             "--sim", "none", "--out", str(out), "--json"]
     start = time.perf_counter()
     proc = subprocess.run(argv, capture_output=True, text=True)

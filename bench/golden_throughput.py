@@ -46,7 +46,7 @@ def _timed(fn) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--config", default=str(ROOT / "configs" / "compact.yaml"))
+    parser.add_argument("--config", default=str(ROOT / "spinal_hw" / "configs" / "compact.yaml"))
     parser.add_argument("--batch", type=int, default=1000)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--json", default=None, help="also write the record here")

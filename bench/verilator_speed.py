@@ -48,7 +48,7 @@ from spinal_hw.generate import TOP, generated
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
-CONFIG = ROOT / "configs" / "compact.yaml"
+CONFIG = ROOT / "spinal_hw" / "configs" / "compact.yaml"
 
 #: The plain testbench: vectors.hex in, results.hex (one action word a line) and cycles.hex
 #: (the accelerator's `cycles` counter at each `done`) out, no stalls, cycles and seconds on
@@ -207,7 +207,7 @@ def main() -> None:
                               "--vectors", str(args.vectors), "--json")
         verify = json.loads(_checked("verify", proc).stdout)
         record = {
-            "bench": "verilator_speed", "design": "configs/compact.yaml (init --seed 0)",
+            "bench": "verilator_speed", "design": "spinal_hw/configs/compact.yaml (init --seed 0)",
             "vectors": args.vectors, "machine": {"cpus": os.cpu_count(),
                                                  "platform": platform.platform(),
                                                  "load_avg": os.getloadavg()},

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from spinal_hw import paths
 from spinal_hw.config import read_yaml
 from spinal_hw.errors import ConfigError, DatasetError, InputError
 
@@ -48,7 +49,7 @@ __all__ = [
     "match_mapping",
 ]
 
-MAPPINGS_DIR = Path(__file__).resolve().parents[1] / "configs" / "mappings"
+MAPPINGS_DIR = paths.MAPPINGS_DIR
 Q99_EPS = 1e-8
 _NORMALIZE = ("none", "q99")
 _TRANSFORMS = {"none": None, "quat_wxyz_to_axis_angle": 3}

@@ -71,6 +71,7 @@ from xml.etree import ElementTree
 
 from sim import tools
 from spinal_hw.errors import SimulatorError
+from spinal_hw.paths import cache_dir
 
 __all__ = ["Build", "Running", "SimResult", "TestResult", "build", "default_cache_dir", "launch",
            "load_params", "parse_results", "run", "simulate"]
@@ -243,11 +244,12 @@ def load_params() -> dict[str, Any]:
 
 
 def default_cache_dir() -> Path:
-    """``$SPINAL_SIM_CACHE``, else ``build/sim`` at the repository root (git-ignored)."""
+    """``$SPINAL_SIM_CACHE``, else ``sim`` in the tool's cache (:func:`spinal_hw.paths.cache_dir`:
+    ``$SPINAL_HW_CACHE``, ``build/`` under ``make test``)."""
     env = os.environ.get(CACHE_ENV)
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[1] / "build" / "sim"
+    return cache_dir("sim")
 
 
 def _sha256_file(path: Path) -> str:

@@ -19,6 +19,7 @@ from typing import Any
 import yaml
 
 from .errors import ConfigError
+from .paths import config_path
 
 __all__ = ["ArrayConfig", "Config", "NetworkConfig", "NumericsConfig", "PolicyConfig",
            "RuntimeConfig", "TrainConfig", "load_config"]
@@ -516,9 +517,14 @@ def read_yaml(path: str | Path, what: str) -> Any:
 
 
 def load_config(path: str | Path | None) -> Config:
-    """Load and validate a YAML config; ``None`` gives the defaults."""
+    """Load and validate a YAML config; ``None`` gives the defaults.
+
+    ``path`` is a file, or the name of a shipped config such as ``compact`` or
+    ``neurovla_libero`` (:func:`spinal_hw.paths.config_path`).
+    """
     if path is None:
         return Config()
+    path = config_path(path)
     return config_from_dict(read_yaml(path, "config"), str(path))
 
 

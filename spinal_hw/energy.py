@@ -36,12 +36,12 @@ from quantize.backends import ENERGY_COUNTERS
 from .config import read_yaml
 from .errors import ConfigError, InputError
 from .params import HardwareParams
+from .paths import ENERGY_DIR
 
 __all__ = ["COEFFICIENT_DIR", "EVENTS", "energy_per_family", "energy_per_inference",
            "load_coefficients"]
 
-ROOT = Path(__file__).resolve().parents[1]
-COEFFICIENT_DIR = ROOT / "configs" / "energy"
+COEFFICIENT_DIR = ENERGY_DIR
 
 #: Event coefficients every family file must give (pJ per event or per bit / cycle).
 EVENTS = ("accumulate_pj", "weight_read_pj_per_bit", "external_read_pj_per_bit",

@@ -23,6 +23,7 @@ from .config import ArrayConfig
 from .core import SpinalAccelerator
 from .fsutil import atomic_directory
 from .params import HardwareParams
+from .paths import cache_dir
 
 __all__ = ["TOP", "describe", "design_key", "generate", "generated", "is_rtl_dir"]
 
@@ -203,7 +204,7 @@ def generator_digest() -> str:
 
 def _cache_root() -> Path:
     env = os.environ.get(CACHE_ENV)
-    return Path(env) if env else Path(__file__).resolve().parents[1] / "build" / "gen"
+    return Path(env) if env else cache_dir("gen")
 
 
 def generated(artifact: Artifact, array: ArrayConfig | None = None

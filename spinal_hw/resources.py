@@ -10,7 +10,7 @@ dataflow (per-row lists, weight lanes and weight-ROM read ports) and the externa
 port (row register, beat assembly, tag FIFO) add quantities of their own, zero elsewhere.
 The coefficients are fitted per family and block (least squares, non-negative) on full
 Yosys syntheses of a spread of small designs (``bench/estimate.py --calibrate`` writes
-``configs/resources/calibration.json``, with the points, the measured counts and the tool
+``spinal_hw/configs/resources/calibration.json``, with the points, the measured counts and the tool
 version, and the digest of the generator's sources it was fitted on: ``predict`` says
 whether the generator changed since, and refuses a calibration of other quantities).
 ``tests/test_resources.py`` holds the model within +-10 % of synthesis on every
@@ -29,12 +29,11 @@ import numpy as np
 from .errors import CalibrationError
 from .generate import generator_digest
 from .params import HardwareParams
+from .paths import CALIBRATION_FILE
 
 __all__ = ["CALIBRATION_FILE", "FITTED", "REPORTED", "caveats", "design_resources",
            "evaluate", "features", "fit", "generator_digest", "load_calibration", "predict"]
 
-ROOT = Path(__file__).resolve().parents[1]
-CALIBRATION_FILE = ROOT / "configs" / "resources" / "calibration.json"
 
 #: Resources the model predicts (``mux`` and ``lutram`` are reported by synthesis only).
 FITTED = ("lut", "ff", "carry", "dsp", "bram")

@@ -17,7 +17,7 @@ from quantize.spinal import SpinalSNN, build_model
 from spinal_hw.config import Config, NetworkConfig, load_config
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIGS = ROOT / "configs"
+CONFIGS = ROOT / "spinal_hw" / "configs"
 # The shared recordings (LeRobot datasets) beside the checkout. SPINAL_HW_SHARED names another
 # place: `make mutation` runs the tests from a copy of the project in mutants/, whose parent
 # holds no shared/.

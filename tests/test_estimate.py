@@ -2,8 +2,8 @@
 the cache, and bad input (unknown family/device, a failing or missing tool) -> exit 2 with
 nothing cached.
 
-The synthesised design is the compact config as configured (``configs/compact.yaml``: 16
-columns, more multipliers than any ECP5 part of ``configs/devices.yaml`` has, which the
+The synthesised design is the compact config as configured (``spinal_hw/configs/compact.yaml``: 16
+columns, more multipliers than any ECP5 part of ``spinal_hw/configs/devices.yaml`` has, which the
 result must say instead of placing it); place and route runs on a small design that fits.
 """
 

@@ -19,7 +19,7 @@ from spinal_hw.errors import DatasetError
 from .conftest import ROOT, SHARED
 
 DATA = SHARED / "data" / "neurovla_sim_pick_place"
-MAPPING = ROOT / "configs" / "mappings" / "neurovla_sim_pick_place.yaml"
+MAPPING = ROOT / "spinal_hw" / "configs" / "mappings" / "neurovla_sim_pick_place.yaml"
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@
 #  Process scaling 45 nm/0.9 V -> 28 nm/1.0 V: C V^2 ~ (28/45) x (1.0/0.9)^2 = 0.77.
 #
 # Against the paper: at its 2.19 ms (20 MHz) the paper reports 0.87 mJ, 0.40 W average.
-# These defaults put the upstream network (configs/neurovla_libero.yaml) at about a third of
+# These defaults put the upstream network (spinal_hw/configs/neurovla_libero.yaml) at about a third of
 # that (docs/estimates.md, `spinal-hw estimate`): the paper's figure is a board-level
 # measurement that includes what this model leaves out (processor system, DDR, I/O, a
 # device of unstated size whose static power dominates at 20 MHz).

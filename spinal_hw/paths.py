@@ -1,0 +1,79 @@
+"""Where spinal-hw finds the data it ships and where it keeps its caches.
+
+Bundled data is package data of :mod:`spinal_hw` (``spinal_hw/configs/``), read through
+:mod:`importlib.resources`, so that a tool installed from the wheel finds it without a
+checkout:
+
+``configs/<name>.yaml``             the configs (``--config compact`` names one, see
+                                    :func:`config_path`)
+``configs/devices.yaml``            FPGA device capacities (estimate, size)
+``configs/resources/``              the resource-model calibration
+``configs/energy/<family>.yaml``    energy coefficients per device family
+``configs/mappings/*.yaml``         dataset mappings of the LeRobot reader
+
+Caches (synthesis results, generated Verilog, Verilator builds) live under
+``$SPINAL_HW_CACHE``, else the platform cache directory ``$XDG_CACHE_HOME/spinal-hw``, else
+``~/.cache/spinal-hw``; ``make test`` sets ``SPINAL_HW_CACHE`` to the checkout's ``build/``.
+They are content-keyed, so any of them may be removed at any time.
+
+This module is the foundation: it imports nothing of the project.
+"""
+
+from __future__ import annotations
+
+import os
+from importlib import resources
+from pathlib import Path
+
+__all__ = ["CACHE_ENV", "CALIBRATION_FILE", "CONFIGS", "DEVICES_FILE", "ENERGY_DIR",
+           "MAPPINGS_DIR", "bundled", "bundled_configs", "cache_dir", "config_path"]
+
+#: The environment variable that moves every cache of the tool.
+CACHE_ENV = "SPINAL_HW_CACHE"
+
+
+def bundled(*parts: str) -> Path:
+    """The file or directory ``parts`` shipped in the :mod:`spinal_hw` package.
+
+    pip installs a wheel unpacked, so package data is a plain file: the tools hand these
+    paths to YAML readers, Yosys and error messages as they are.
+    """
+    return Path(os.fspath(resources.files(__package__ or "spinal_hw").joinpath(*parts)))
+
+
+CONFIGS = bundled("configs")
+DEVICES_FILE = CONFIGS / "devices.yaml"
+CALIBRATION_FILE = CONFIGS / "resources" / "calibration.json"
+ENERGY_DIR = CONFIGS / "energy"
+MAPPINGS_DIR = CONFIGS / "mappings"
+
+
+def bundled_configs() -> list[str]:
+    """Names of the shipped configs (``compact``, ...), sorted."""
+    return sorted(p.stem for p in CONFIGS.glob("*.yaml") if p != DEVICES_FILE)
+
+
+def config_path(name: str | Path) -> Path:
+    """The config file ``name`` names: a path as given, or a shipped config by its name.
+
+    A name without a directory that is no existing file, such as ``compact`` or
+    ``compact.yaml``, is the shipped ``configs/compact.yaml`` when there is one; anything
+    else is returned unchanged, so that a missing file is reported under the name typed.
+    """
+    path = Path(name)
+    if path.exists() or path.parent != Path("."):
+        return path
+    stem = path.name.removesuffix(".yaml")
+    shipped = CONFIGS / f"{stem}.yaml"
+    return shipped if stem in bundled_configs() else path
+
+
+def cache_dir(*parts: str) -> Path:
+    """The cache directory ``parts`` (not created): under ``$SPINAL_HW_CACHE``, else
+    ``$XDG_CACHE_HOME/spinal-hw``, else ``~/.cache/spinal-hw``."""
+    root = os.environ.get(CACHE_ENV)
+    if not root:
+        # The XDG base directory spec ignores a relative $XDG_CACHE_HOME.
+        xdg = os.environ.get("XDG_CACHE_HOME", "")
+        root = Path(xdg if os.path.isabs(xdg) else Path.home() / ".cache") / "spinal-hw"
+    return Path(root).joinpath(*parts)
