@@ -48,7 +48,7 @@ from .gain import GainUnit
 from .neuron import NeuronUnit
 from .params import HardwareParams
 from .pe_array import PEArray
-from .sequencer import Sequencer
+from .sequencer import Sequencer, has_gain_tables, has_partial_tiles
 from .spike_detect import SpikeDetector
 from .writeback import WriteBack
 
@@ -173,7 +173,8 @@ class SpinalAccelerator(wiring.Component):
         m.submodules.gains = gmem = Memory(shape=unsigned(gb), depth=len(gain_rows),
                                            init=gain_rows)
         g_r = gmem.read_port()
-        m.d.comb += [g_r.addr.eq(seq.gain_addr), seq.gain_data.eq(g_r.data)]
+        if has_gain_tables(hw):
+            m.d.comb += [g_r.addr.eq(seq.gain_addr), seq.gain_data.eq(g_r.data)]
 
         # ---- datapath blocks --------------------------------------------------------------
         s1_bits, s2_bits = len(seq.det_s1[0]), len(seq.det_s2[0])
@@ -234,7 +235,8 @@ class SpinalAccelerator(wiring.Component):
                 m.d.comb += feed.row_len.eq(seq.row_len)
         m.d.sync += [
             self.weight_reads.eq(self.weight_reads + feed.reads),
-            self.accumulates.eq(self.accumulates + feed.useful * seq.cols),
+            self.accumulates.eq(self.accumulates
+                                + feed.useful * (seq.cols if has_partial_tiles(hw) else C)),
         ]
 
         # ---- neuron units -----------------------------------------------------------------
@@ -265,7 +267,7 @@ class SpinalAccelerator(wiring.Component):
         m.d.comb += [
             wb.start.eq(seq.back_start), seq.back_idle.eq(wb.idle), wb.load.eq(seq.neu_load),
             wb.cols.eq(seq.ncols), wb.base.eq(seq.nbase), wb.par.eq(par), wb.lif.eq(seq.lif),
-            wb.res_add.eq(seq.res_add), wb.unit_valid.eq(units[0].out_valid),
+            wb.unit_valid.eq(units[0].out_valid),
             wb.unit_spk.eq(Cat(unit.spk for unit in units)),
             wb.out_bias.eq(cvals["out_bias"]),
             det.valid.eq(wb.det_valid), det.index.eq(wb.det_index), det.word.eq(wb.det_word),
@@ -273,9 +275,13 @@ class SpinalAccelerator(wiring.Component):
             wb.act_t.eq(seq.act_t), wb.act_k.eq(seq.act_k), seq.action.eq(wb.action),
         ]
         m.d.comb += [wb.unit_mem[c].eq(unit.mem) for c, unit in enumerate(units)]
+        if wb.residual:
+            m.d.comb += wb.res_add.eq(seq.res_add)
         for b in range(2):
+            if wb.residual:
+                m.d.comb += [ybuf_old[b].addr.eq(wb.old_addr),
+                             wb.old_data[b].eq(ybuf_old[b].data)]
             m.d.comb += [
-                ybuf_old[b].addr.eq(wb.old_addr), wb.old_data[b].eq(ybuf_old[b].data),
                 ybuf_w[b].addr.eq(wb.y_addr), ybuf_w[b].data.eq(wb.y_data),
                 ybuf_w[b].en.eq(wb.y_en[b]),
             ]

@@ -12,8 +12,20 @@ from .feed import ExternalFeed, feed_class
 from .gain import GainUnit
 from .neuron import NeuronUnit
 from .params import HardwareParams
+from .writeback import adds_residual
 
-__all__ = ["Sequencer"]
+__all__ = ["Sequencer", "has_gain_tables", "has_partial_tiles"]
+
+
+def has_partial_tiles(hw: HardwareParams) -> bool:
+    """Whether some layer's last tile has fewer than ``columns`` neurons (else every tile
+    is full and its neuron count a design constant)."""
+    return any(layer.n_out % hw.array.columns for layer in hw.layers)
+
+
+def has_gain_tables(hw: HardwareParams) -> bool:
+    """Whether some LayerNorm layer reads its gains from the table memory."""
+    return any(layer.q.gain_table.size for layer in hw.layers)
 
 
 def _detector_sums(hw: HardwareParams) -> tuple[int, int]:
@@ -48,7 +60,8 @@ class Sequencer(wiring.Component):
     load_addr, load_data, load_en : Out
         Write port of the input-word memory (``load_en`` per time-step lane).
     layer, par, n_in, first, lif, norm, res_add, prod_shift : Out
-        The current layer, its buffer parity and constants.
+        The current layer, its buffer parity and constants (``res_add`` only where some
+        layer adds residual counts).
     index, wrow, issue, row_len : Out
         The feed's controls (:mod:`spinal_hw.feed`): the input counter, the tile's first
         weight row, issue (not with the external feed), the rows' list lengths (row
@@ -61,7 +74,7 @@ class Sequencer(wiring.Component):
     det_clear : Out(1); det_length, det_row_length, det_s1, det_s2, det_spike_count : In
         The spike detector.
     gain_addr : Out; gain_data : In
-        Read port of the gain tables.
+        Read port of the gain tables (only where a layer has one, :func:`has_gain_tables`).
     gu_start, gu_n, gu_s1, gu_s2, gu_eps, gu_shift : Out; gu_done, gu_g : In
         The gain unit, only for residual LayerNorm layers.
     const_addr : Out
@@ -71,8 +84,9 @@ class Sequencer(wiring.Component):
         A time step enters the neuron units, with its spike count and gain.
     neu_load, back_start, cols, ncols, nbase : Out; back_idle : In
         The back engine (:class:`spinal_hw.writeback.WriteBack`): the tile being loaded into
-        the units, the start of its drain; the front tile's and the units' tile's neurons,
-        and the units' tile's first neuron.
+        the units, the start of its drain; the front tile's neurons (``cols``, only where a
+        tile can be partial, :func:`has_partial_tiles`; else ``columns``) and the units'
+        tile's, and the units' tile's first neuron.
 
     Timing: the states' cycles are the class constants and :meth:`gain_cycles`;
     :func:`spinal_hw.cycle_model.layer_cycles` adds them up with the feed's and the back
@@ -111,7 +125,7 @@ class Sequencer(wiring.Component):
             "load_data": Out(unsigned(T * num.input_bits)), "load_en": Out(T),
             "layer": Out(range(len(layers))), "par": Out(1),
             "n_in": Out(range(hw.max_width + 1)),
-            "first": Out(1), "lif": Out(1), "norm": Out(1), "res_add": Out(1),
+            "first": Out(1), "lif": Out(1), "norm": Out(1),
             "prod_shift": Out(range(max(lay.q.prod_shift for lay in layers) + 1)),
             "index": Out(range(max(hw.max_width, T + NeuronUnit.LATENCY, C) + 4)),
             "wrow": Out(range(hw.weight_rows + 1)), "pe_clear": Out(1),
@@ -119,15 +133,22 @@ class Sequencer(wiring.Component):
             "det_s1": In(data.ArrayLayout(unsigned(s1_bits), T)),
             "det_s2": In(data.ArrayLayout(unsigned(s2_bits), T)),
             "det_spike_count": In(data.ArrayLayout(unsigned(32), T)),
-            "gain_addr": Out(max(len(Signal(gbase)), s1_bits) + 1),
-            "gain_data": In(unsigned(num.gain_bits)),
             "const_addr": Out(range(hw.const_rows + tiles + 1)),
             "step_valid": Out(1), "step": Out(range(T)),
             "step_s1": Out(unsigned(s1_bits)), "step_g": Out(unsigned(num.gain_bits)),
             "neu_load": Out(1), "back_start": Out(1), "back_idle": In(1),
-            "cols": Out(range(C + 1)), "ncols": Out(range(C + 1)),
+            "ncols": Out(range(C + 1)),
             "nbase": Out(range(tiles * C + 1)),
         }
+        # Design constants stay out of the ports, so that synthesis folds them where they
+        # are used as it did in one module.
+        if adds_residual(hw):
+            members["res_add"] = Out(1)
+        if has_partial_tiles(hw):
+            members["cols"] = Out(range(C + 1))
+        if has_gain_tables(hw):
+            members.update({"gain_addr": Out(max(len(Signal(gbase)), s1_bits) + 1),
+                            "gain_data": In(unsigned(num.gain_bits))})
         if self.row_par:
             members.update({"row_len": Out(data.ArrayLayout(idx, T)),
                             "det_row_length": In(data.ArrayLayout(idx, T))})
@@ -240,15 +261,18 @@ class Sequencer(wiring.Component):
         m.d.comb += [
             self.layer.eq(layer), self.par.eq(par), self.n_in.eq(k_n_in),
             self.first.eq(k_first), self.lif.eq(k_lif), self.norm.eq(k_norm),
-            self.res_add.eq(k_res_add), self.prod_shift.eq(k_shift),
-            self.index.eq(count), self.wrow.eq(tile_wrow),
-            self.cols.eq(cols), self.ncols.eq(ncols), self.nbase.eq(ntile_base),
+            self.prod_shift.eq(k_shift), self.index.eq(count), self.wrow.eq(tile_wrow),
+            self.ncols.eq(ncols), self.nbase.eq(ntile_base),
             self.neu_load.eq(neu_load), self.act_t.eq(o_t), self.act_k.eq(o_k),
             # The constants follow the back engine's tile; the cycle it takes a new tile
             # (the engine idle) they switch a cycle early, so that its first step sees them.
             self.const_addr.eq(k_cbase + Mux(neu_load, tile, ntile)),
             self.step_s1.eq(cur_s1[self.step]), self.step_g.eq(g_cur[self.step]),
         ]
+        if "res_add" in self.signature.members:
+            m.d.comb += self.res_add.eq(k_res_add)
+        if "cols" in self.signature.members:
+            m.d.comb += self.cols.eq(cols)
         if ext:
             m.d.comb += self.n.eq(n_act)
             with m.If(self.advance):
@@ -265,7 +289,10 @@ class Sequencer(wiring.Component):
             m.d.comb += [self.gu_n.eq(k_n_in), self.gu_s1.eq(cur_s1[count]),
                          self.gu_s2.eq(cur_s2[count]), self.gu_eps.eq(k_eps),
                          self.gu_shift.eq(k_gshift), self.gu_start.eq(0)]
-        m.d.comb += self.gain_addr.eq(k_gbase + cur_s1[count])
+        gain_data = 0
+        if "gain_addr" in self.signature.members:
+            m.d.comb += self.gain_addr.eq(k_gbase + cur_s1[count])
+            gain_data = self.gain_data
         with m.FSM():
             with m.State("LOAD"):
                 m.d.comb += self.tokens.ready.eq(1)
@@ -322,7 +349,7 @@ class Sequencer(wiring.Component):
                                 m.next = "TILE"
                 with m.Else():
                     with m.If(count != 0):
-                        m.d.sync += g_cur[count - 1].eq(self.gain_data)
+                        m.d.sync += g_cur[count - 1].eq(gain_data)
                     m.d.sync += count.eq(count + 1)
                     with m.If(count == T):
                         m.d.sync += count.eq(0)

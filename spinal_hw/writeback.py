@@ -9,7 +9,14 @@ from amaranth.lib.wiring import In, Out
 from .neuron import NeuronUnit, saturate
 from .params import HardwareParams
 
-__all__ = ["WriteBack"]
+__all__ = ["WriteBack", "adds_residual"]
+
+
+def adds_residual(hw: HardwareParams) -> bool:
+    """Whether some layer adds its spikes to the previous layer's counts (a residual
+    block): only then does the write-back read the buffer's old words."""
+    return any(hw.net.residual and layer.q.kind == "lif" and layer.index > 0
+               for layer in hw.layers)
 
 
 class WriteBack(wiring.Component):
@@ -35,13 +42,15 @@ class WriteBack(wiring.Component):
         Neurons in the tile and the index of its first neuron.
     par, lif, res_add : In(1)
         The layer's buffer parity, whether it spikes (else it is the output layer) and
-        whether its spikes add to the buffer's old counts (residual).
+        whether its spikes add to the buffer's old counts (``res_add`` only where some
+        layer does, :func:`adds_residual`).
     unit_valid : In(1), unit_spk : In(columns), unit_mem : In(ArrayLayout(signed, columns))
         The neuron units' outputs.
     out_bias : In(ArrayLayout(signed(membrane_bits), columns))
         The tile's output biases (the constant memory's row).
     old_addr, old_data : Out, In
-        Read port of the two output buffers (the old word of a residual layer).
+        Read port of the two output buffers (the old word of a residual layer; only with
+        ``res_add``).
     y_addr, y_data, y_en : Out
         Write port of the two output buffers (``y_en[b]`` for buffer ``b``).
     det_valid, det_index, det_word, det_spikes : Out
@@ -63,14 +72,19 @@ class WriteBack(wiring.Component):
         T, C, mb, yb = hw.rows, hw.array.columns, hw.num.membrane_bits, hw.count_bits
         idx = unsigned(hw.index_bits)
         tiles = max(layer.tiles for layer in hw.layers)
+        # Design constants stay out of the ports, so that synthesis folds them as it did
+        # in one module: without residual layers the old word is never read.
+        self.residual = adds_residual(hw)
+        residual = {"res_add": In(1), "old_addr": Out(idx),
+                    "old_data": In(data.ArrayLayout(unsigned(T * yb), 2))}
         super().__init__({
+            **(residual if self.residual else {}),
             "start": In(1), "idle": Out(1), "load": In(1),
             "cols": In(range(C + 1)), "base": In(range(tiles * C + 1)),
-            "par": In(1), "lif": In(1), "res_add": In(1),
+            "par": In(1), "lif": In(1),
             "unit_valid": In(1), "unit_spk": In(C),
             "unit_mem": In(data.ArrayLayout(signed(mb), C)),
             "out_bias": In(data.ArrayLayout(signed(mb), C)),
-            "old_addr": Out(idx), "old_data": In(data.ArrayLayout(unsigned(T * yb), 2)),
             "y_addr": Out(idx), "y_data": Out(unsigned(T * yb)), "y_en": Out(2),
             "det_valid": Out(1), "det_index": Out(idx),
             "det_word": Out(data.ArrayLayout(unsigned(yb), T)), "det_spikes": Out(T),
@@ -113,14 +127,18 @@ class WriteBack(wiring.Component):
         wb_v = Signal()
         wb_c = Signal(range(C + 1))
         m.d.sync += [wb_v.eq(wb_issue), wb_c.eq(bcount)]
-        m.d.comb += self.old_addr.eq(self.base + bcount)
-        old = data.View(data.ArrayLayout(unsigned(yb), T),
-                        Mux(self.par, self.old_data[0], self.old_data[1]))
         spk_sel = Signal(T)
         m.d.comb += spk_sel.eq(Array(spk_reg)[wb_c])
         new_word = Signal(data.ArrayLayout(unsigned(yb), T))
-        for t in range(T):
-            m.d.comb += new_word[t].eq(Mux(self.res_add, old[t], 0) + spk_sel[t])
+        if self.residual:
+            m.d.comb += self.old_addr.eq(self.base + bcount)
+            old = data.View(data.ArrayLayout(unsigned(yb), T),
+                            Mux(self.par, self.old_data[0], self.old_data[1]))
+            for t in range(T):
+                m.d.comb += new_word[t].eq(Mux(self.res_add, old[t], 0) + spk_sel[t])
+        else:
+            for t in range(T):
+                m.d.comb += new_word[t].eq(spk_sel[t])
         wb_index = Signal(unsigned(hw.index_bits))
         m.d.comb += wb_index.eq(self.base + wb_c)
         det_valid = wb_v & self.lif

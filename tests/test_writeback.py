@@ -130,3 +130,12 @@ def test_a_tile_is_written_back_in_the_stated_cycles(hw, case):
                 hits += sat != v
                 assert actions[t, base + c] == sat, (t, c)
         assert hits > 0 and actions["hits"] == hits
+
+
+def test_only_residual_designs_read_the_old_words(hw):
+    assert "res_add" in WriteBack(hw).signature.members
+    net = NetworkConfig(d_in=5, hidden=6, blocks=1, integrator=4, d_out=2, timesteps=3,
+                        residual=False)
+    plain = HardwareParams.from_artifact(quantised(net, 21)[1], ArrayConfig(columns=4))
+    members = WriteBack(plain).signature.members
+    assert not {"res_add", "old_addr", "old_data"} & set(members)

@@ -46,12 +46,12 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \$11 ;
   wire [3:0] \$12 ;
   wire \$13 ;
-  wire [7:0] \$135 ;
+  wire [7:0] \$137 ;
   wire [4:0] \$14 ;
   wire \$15 ;
   wire [5:0] \$16 ;
   wire \$17 ;
-  wire [7:0] \$171 ;
+  wire [7:0] \$173 ;
   wire [6:0] \$18 ;
   wire \$19 ;
   wire \$2 ;
@@ -115,39 +115,37 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [16:0] \$72 ;
   wire [32:0] \$73 ;
   wire [32:0] \$74 ;
-  reg [31:0] \$75 ;
-  reg [31:0] \$76 ;
-  reg [127:0] \$77 ;
-  reg [127:0] \$78 ;
-  reg [31:0] \$79 ;
+  wire [7:0] \$75 ;
+  wire [7:0] \$76 ;
+  reg [31:0] \$77 ;
+  reg [31:0] \$78 ;
+  reg [127:0] \$79 ;
   wire [1:0] \$8 ;
+  reg [127:0] \$80 ;
+  reg [31:0] \$81 ;
   wire \$9 ;
   wire [6:0] \$signature__addr ;
-  wire [6:0] \$signature__addr$396 ;
+  wire [6:0] \$signature__addr$394 ;
   wire [6:0] \$signature__addr$400 ;
   wire [6:0] \$signature__addr$406 ;
-  wire [6:0] \$signature__addr$412 ;
-  wire [6:0] \$signature__addr$414 ;
-  wire [6:0] \$signature__addr$417 ;
+  wire [6:0] \$signature__addr$409 ;
   wire [6:0] \$signature__addr$79 ;
   wire [6:0] \$signature__addr$83 ;
   wire [6:0] \$signature__addr$85 ;
   wire [11:0] \$signature__addr$89 ;
   wire [7:0] \$signature__data ;
-  wire [7:0] \$signature__data$399 ;
+  wire [7:0] \$signature__data$396 ;
   wire [7:0] \$signature__data$402 ;
-  wire [7:0] \$signature__data$408 ;
-  wire [7:0] \$signature__data$413 ;
-  wire [7:0] \$signature__data$415 ;
-  wire [7:0] \$signature__data$418 ;
+  wire [7:0] \$signature__data$407 ;
+  wire [7:0] \$signature__data$410 ;
   wire [7:0] \$signature__data$82 ;
   wire [7:0] \$signature__data$84 ;
   wire [7:0] \$signature__data$86 ;
   wire [127:0] \$signature__data$92 ;
   wire \$signature__en ;
-  wire \$signature__en$410 ;
-  wire \$signature__en$416 ;
-  wire \$signature__en$419 ;
+  wire \$signature__en$404 ;
+  wire \$signature__en$408 ;
+  wire \$signature__en$411 ;
   reg signed [21:0] a;
   reg signed [21:0] \a$121 ;
   reg signed [21:0] \a$134 ;
@@ -230,12 +228,12 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire signed [21:0] \acc[8] ;
   wire signed [21:0] \acc[9] ;
   wire [2:0] act_k;
-  wire [2:0] \act_k$376 ;
+  wire [2:0] \act_k$374 ;
   wire [2:0] act_t;
-  wire [2:0] \act_t$374 ;
+  wire [2:0] \act_t$372 ;
   wire act_valid;
   wire signed [23:0] action;
-  wire signed [23:0] \action$378 ;
+  wire signed [23:0] \action$376 ;
   wire signed [23:0] \actions__payload$21 ;
   wire \actions__ready$22 ;
   wire \actions__valid$23 ;
@@ -294,7 +292,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire col_ok_8;
   wire col_ok_9;
   wire [4:0] cols;
-  wire [4:0] \cols$422 ;
+  wire [4:0] \cols$414 ;
   wire [5:0] const_addr;
   wire [31:0] \cycles$26 ;
   wire det_clear;
@@ -372,7 +370,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [31:0] in_w__data;
   wire [3:0] in_w__en;
   wire [7:0] index;
-  wire [7:0] \index$367 ;
+  wire [7:0] \index$365 ;
   wire [7:0] \index$58 ;
   wire issue;
   wire \issue$88 ;
@@ -397,9 +395,9 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \lif$312 ;
   wire \lif$341 ;
   wire [7:0] list_addr;
-  wire [7:0] \list_addr$407 ;
+  wire [7:0] \list_addr$401 ;
   wire [15:0] list_data;
-  wire [7:0] \list_data$409 ;
+  wire [7:0] \list_data$403 ;
   wire [7:0] \list_data[0] ;
   wire [7:0] \list_data[0][0] ;
   wire [7:0] \list_data[1] ;
@@ -410,6 +408,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [31:0] load_data;
   wire [3:0] load_en;
   wire signed [23:0] mem;
+  wire signed [23:0] \mem$379 ;
+  wire signed [23:0] \mem$380 ;
   wire signed [23:0] \mem$381 ;
   wire signed [23:0] \mem$382 ;
   wire signed [23:0] \mem$383 ;
@@ -423,8 +423,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire signed [23:0] \mem$391 ;
   wire signed [23:0] \mem$392 ;
   wire signed [23:0] \mem$393 ;
-  wire signed [23:0] \mem$394 ;
-  wire signed [23:0] \mem$395 ;
   wire [7:0] n;
   wire [7:0] \n$124 ;
   wire [7:0] \n$137 ;
@@ -462,10 +460,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \norm$285 ;
   wire \norm$298 ;
   wire \norm$311 ;
-  wire [7:0] old_addr;
-  wire [15:0] old_data;
-  wire [7:0] \old_data[0] ;
-  wire [7:0] \old_data[1] ;
   wire [31:0] operand;
   wire [31:0] \operand$70 ;
   wire signed [7:0] \operand$70[0] ;
@@ -507,7 +501,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [383:0] \port__data$108 ;
   wire [207:0] \port__data$110 ;
   wire [383:0] \port__data$112 ;
-  wire [383:0] \port__data$364 ;
+  wire [383:0] \port__data$362 ;
   wire [3:0] prod_shift;
   wire [3:0] \prod_shift$118 ;
   wire [3:0] \prod_shift$131 ;
@@ -526,8 +520,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [3:0] \prod_shift$300 ;
   wire [3:0] \prod_shift$313 ;
   wire reads;
-  wire res_add;
-  wire \res_add$343 ;
   wire signed [21:0] rowsum;
   wire signed [21:0] \rowsum$125 ;
   wire signed [21:0] \rowsum$138 ;
@@ -576,6 +568,14 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [31:0] \sat_current[3] ;
   wire [4:0] sat_hits;
   wire sat_mem;
+  wire \sat_mem$433 ;
+  wire \sat_mem$434 ;
+  wire \sat_mem$435 ;
+  wire \sat_mem$436 ;
+  wire \sat_mem$437 ;
+  wire \sat_mem$438 ;
+  wire \sat_mem$439 ;
+  wire \sat_mem$440 ;
   wire \sat_mem$441 ;
   wire \sat_mem$442 ;
   wire \sat_mem$443 ;
@@ -583,19 +583,19 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \sat_mem$445 ;
   wire \sat_mem$446 ;
   wire \sat_mem$447 ;
-  wire \sat_mem$448 ;
-  wire \sat_mem$449 ;
-  wire \sat_mem$450 ;
-  wire \sat_mem$451 ;
-  wire \sat_mem$452 ;
-  wire \sat_mem$453 ;
-  wire \sat_mem$454 ;
-  wire \sat_mem$455 ;
   wire [31:0] \sat_membrane[0] ;
   wire [31:0] \sat_membrane[1] ;
   wire [31:0] \sat_membrane[2] ;
   wire [31:0] \sat_membrane[3] ;
   wire sat_z;
+  wire \sat_z$417 ;
+  wire \sat_z$418 ;
+  wire \sat_z$419 ;
+  wire \sat_z$420 ;
+  wire \sat_z$421 ;
+  wire \sat_z$422 ;
+  wire \sat_z$423 ;
+  wire \sat_z$424 ;
   wire \sat_z$425 ;
   wire \sat_z$426 ;
   wire \sat_z$427 ;
@@ -603,14 +603,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \sat_z$429 ;
   wire \sat_z$430 ;
   wire \sat_z$431 ;
-  wire \sat_z$432 ;
-  wire \sat_z$433 ;
-  wire \sat_z$434 ;
-  wire \sat_z$435 ;
-  wire \sat_z$436 ;
-  wire \sat_z$437 ;
-  wire \sat_z$438 ;
-  wire \sat_z$439 ;
   wire [31:0] \skipped_inputs$27 ;
   wire [127:0] spike_count;
   wire [31:0] \spike_count[0] ;
@@ -644,6 +636,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [31:0] \spike_counts[9] ;
   wire [3:0] spikes;
   wire spk;
+  wire \spk$346 ;
+  wire \spk$347 ;
   wire \spk$348 ;
   wire \spk$349 ;
   wire \spk$350 ;
@@ -657,10 +651,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \spk$358 ;
   wire \spk$359 ;
   wire \spk$360 ;
-  wire \spk$361 ;
-  wire \spk$362 ;
   wire start;
-  wire \start$458 ;
+  wire \start$450 ;
   wire [1:0] step;
   wire [15:0] step_g;
   wire [8:0] step_s1;
@@ -720,7 +712,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire \valid$275 ;
   wire \valid$288 ;
   wire \valid$301 ;
-  wire \valid$365 ;
+  wire \valid$363 ;
   wire [12:0] w_addr;
   wire [12:0] \w_addr[0] ;
   wire [127:0] w_data;
@@ -871,10 +863,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [11:0] wrow;
   wire [11:0] \wrow$64 ;
   wire [7:0] y_addr;
-  wire [7:0] \y_addr$401 ;
+  wire [7:0] \y_addr$395 ;
   wire [7:0] \y_addr[0] ;
   wire [15:0] y_data;
-  wire [7:0] \y_data$403 ;
+  wire [7:0] \y_data$397 ;
   wire [7:0] \y_data[0] ;
   wire [7:0] \y_data[0][0] ;
   wire [7:0] \y_data[1] ;
@@ -1654,8 +1646,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     list0[127] = 8'h00;
   end
   always @(posedge clk) begin
-    if (\$signature__en$410 )
-      list0[det_length[6:0]] <= \index$367 ;
+    if (\$signature__en$404 )
+      list0[det_length[6:0]] <= \index$365 ;
   end
   reg [7:0] _7_;
   always @(posedge clk) begin
@@ -1794,8 +1786,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     list1[127] = 8'h00;
   end
   always @(posedge clk) begin
-    if (\$signature__en$419 )
-      list1[det_length[6:0]] <= \index$367 ;
+    if (\$signature__en$411 )
+      list1[det_length[6:0]] <= \index$365 ;
   end
   reg [7:0] _8_;
   always @(posedge clk) begin
@@ -4631,15 +4623,15 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @(posedge clk) begin
     if (y_en[0])
-      ybuf0[\index$367 [6:0]] <= word;
+      ybuf0[\index$365 [6:0]] <= word;
   end
   reg [7:0] _10_;
   reg [7:0] _11_;
   always @(posedge clk) begin
-    _10_ <= ybuf0[old_addr[6:0]];
+    _10_ <= ybuf0[7'h00];
     _11_ <= ybuf0[in_addr[6:0]];
   end
-  assign \$signature__data$399  = _10_;
+  assign \$75  = _10_;
   assign \$signature__data$82  = _11_;
   reg [7:0] ybuf1 [127:0];
   initial begin
@@ -4774,16 +4766,17 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @(posedge clk) begin
     if (y_en[1])
-      ybuf1[\index$367 [6:0]] <= word;
+      ybuf1[\index$365 [6:0]] <= word;
   end
   reg [7:0] _12_;
   reg [7:0] _13_;
   always @(posedge clk) begin
-    _12_ <= ybuf1[old_addr[6:0]];
+    _12_ <= ybuf1[7'h00];
     _13_ <= ybuf1[in_addr[6:0]];
   end
-  assign \$signature__data$413  = _12_;
+  assign \$76  = _12_;
   assign \$signature__data$86  = _13_;
+  assign \first$224  = ! step;
   assign \first$237  = ! step;
   assign \first$250  = ! step;
   assign \first$263  = ! step;
@@ -4807,92 +4800,92 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign col_ok_14 = ncols > 4'he;
   assign col_ok_15 = ncols > 4'hf;
   assign \$1  = ! layer[0];
-  assign \$signature__en$410  = list_en & \$1 ;
-  assign \$signature__en$419  = list_en & \$2 ;
+  assign \$signature__en$404  = list_en & \$1 ;
+  assign \$signature__en$411  = list_en & \$2 ;
   assign \$3  = weight_reads + reads;
-  assign \$4  = useful * \cols$422 ;
+  assign \$4  = useful * \cols$414 ;
   assign \$5  = accumulates + \$4 ;
-  assign \$135  = layer * 6'h20;
-  assign \$6  = sat_current >> \$135 ;
+  assign \$137  = layer * 6'h20;
+  assign \$6  = sat_current >> \$137 ;
   assign \$7  = sat_z & col_ok_0;
   assign \$8  = 1'h0 + \$7 ;
-  assign \$9  = \sat_z$425  & col_ok_1;
+  assign \$9  = \sat_z$417  & col_ok_1;
   assign \$10  = \$8  + \$9 ;
-  assign \$11  = \sat_z$426  & col_ok_2;
+  assign \$11  = \sat_z$418  & col_ok_2;
   assign \$12  = \$10  + \$11 ;
-  assign \$13  = \sat_z$427  & col_ok_3;
+  assign \$13  = \sat_z$419  & col_ok_3;
   assign \$14  = \$12  + \$13 ;
-  assign \$15  = \sat_z$428  & col_ok_4;
+  assign \$15  = \sat_z$420  & col_ok_4;
   assign \$16  = \$14  + \$15 ;
-  assign \$17  = \sat_z$429  & col_ok_5;
+  assign \$17  = \sat_z$421  & col_ok_5;
   assign \$18  = \$16  + \$17 ;
-  assign \$19  = \sat_z$430  & col_ok_6;
+  assign \$19  = \sat_z$422  & col_ok_6;
   assign \$20  = \$18  + \$19 ;
-  assign \$21  = \sat_z$431  & col_ok_7;
+  assign \$21  = \sat_z$423  & col_ok_7;
   assign \$22  = \$20  + \$21 ;
-  assign \$23  = \sat_z$432  & col_ok_8;
+  assign \$23  = \sat_z$424  & col_ok_8;
   assign \$24  = \$22  + \$23 ;
-  assign \$25  = \sat_z$433  & col_ok_9;
+  assign \$25  = \sat_z$425  & col_ok_9;
   assign \$26  = \$24  + \$25 ;
-  assign \$27  = \sat_z$434  & col_ok_10;
+  assign \$27  = \sat_z$426  & col_ok_10;
   assign \$28  = \$26  + \$27 ;
-  assign \$29  = \sat_z$435  & col_ok_11;
+  assign \$29  = \sat_z$427  & col_ok_11;
   assign \$30  = \$28  + \$29 ;
-  assign \$31  = \sat_z$436  & col_ok_12;
+  assign \$31  = \sat_z$428  & col_ok_12;
   assign \$32  = \$30  + \$31 ;
-  assign \$33  = \sat_z$437  & col_ok_13;
+  assign \$33  = \sat_z$429  & col_ok_13;
   assign \$34  = \$32  + \$33 ;
-  assign \$35  = \sat_z$438  & col_ok_14;
+  assign \$35  = \sat_z$430  & col_ok_14;
   assign \$36  = \$34  + \$35 ;
-  assign \$37  = \sat_z$439  & col_ok_15;
+  assign \$37  = \sat_z$431  & col_ok_15;
   assign \$38  = \$36  + \$37 ;
   assign \$39  = \$6  + \$38 ;
-  assign \$171  = layer * 6'h20;
-  assign \$40  = sat_membrane >> \$171 ;
+  assign \$173  = layer * 6'h20;
+  assign \$40  = sat_membrane >> \$173 ;
   assign \$41  = sat_mem & col_ok_0;
   assign \$42  = 1'h0 + \$41 ;
-  assign \$43  = \sat_mem$441  & col_ok_1;
+  assign \$43  = \sat_mem$433  & col_ok_1;
   assign \$44  = \$42  + \$43 ;
-  assign \$45  = \sat_mem$442  & col_ok_2;
+  assign \$45  = \sat_mem$434  & col_ok_2;
   assign \$46  = \$44  + \$45 ;
-  assign \$47  = \sat_mem$443  & col_ok_3;
+  assign \$47  = \sat_mem$435  & col_ok_3;
   assign \$48  = \$46  + \$47 ;
-  assign \$49  = \sat_mem$444  & col_ok_4;
+  assign \$49  = \sat_mem$436  & col_ok_4;
   assign \$50  = \$48  + \$49 ;
-  assign \$51  = \sat_mem$445  & col_ok_5;
+  assign \$51  = \sat_mem$437  & col_ok_5;
   assign \$52  = \$50  + \$51 ;
-  assign \$53  = \sat_mem$446  & col_ok_6;
+  assign \$53  = \sat_mem$438  & col_ok_6;
   assign \$54  = \$52  + \$53 ;
-  assign \$55  = \sat_mem$447  & col_ok_7;
+  assign \$55  = \sat_mem$439  & col_ok_7;
   assign \$56  = \$54  + \$55 ;
-  assign \$57  = \sat_mem$448  & col_ok_8;
+  assign \$57  = \sat_mem$440  & col_ok_8;
   assign \$58  = \$56  + \$57 ;
-  assign \$59  = \sat_mem$449  & col_ok_9;
+  assign \$59  = \sat_mem$441  & col_ok_9;
   assign \$60  = \$58  + \$59 ;
-  assign \$61  = \sat_mem$450  & col_ok_10;
+  assign \$61  = \sat_mem$442  & col_ok_10;
   assign \$62  = \$60  + \$61 ;
-  assign \$63  = \sat_mem$451  & col_ok_11;
+  assign \$63  = \sat_mem$443  & col_ok_11;
   assign \$64  = \$62  + \$63 ;
-  assign \$65  = \sat_mem$452  & col_ok_12;
+  assign \$65  = \sat_mem$444  & col_ok_12;
   assign \$66  = \$64  + \$65 ;
-  assign \$67  = \sat_mem$453  & col_ok_13;
+  assign \$67  = \sat_mem$445  & col_ok_13;
   assign \$68  = \$66  + \$67 ;
-  assign \$69  = \sat_mem$454  & col_ok_14;
+  assign \$69  = \sat_mem$446  & col_ok_14;
   assign \$70  = \$68  + \$69 ;
-  assign \$71  = \sat_mem$455  & col_ok_15;
+  assign \$71  = \sat_mem$447  & col_ok_15;
   assign \$72  = \$70  + \$71 ;
   assign \$73  = \$40  + \$72 ;
   assign \$74  = sat_output + sat_hits;
   always @(posedge clk)
-    weight_reads <= \$75 ;
+    weight_reads <= \$77 ;
   always @(posedge clk)
-    accumulates <= \$76 ;
+    accumulates <= \$78 ;
   always @(posedge clk)
-    sat_current <= \$77 ;
+    sat_current <= \$79 ;
   always @(posedge clk)
-    sat_membrane <= \$78 ;
+    sat_membrane <= \$80 ;
   always @(posedge clk)
-    sat_output <= \$79 ;
+    sat_output <= \$81 ;
   assign \first$95  = ! step;
   assign \first$120  = ! step;
   assign \first$133  = ! step;
@@ -4902,19 +4895,18 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \first$185  = ! step;
   assign \first$198  = ! step;
   assign \first$211  = ! step;
-  assign \first$224  = ! step;
   \spinal_accel.detector  detector (
     .clear(\clear$47 ),
     .clk(clk),
     .list_addr(det_length),
-    .list_data(\index$367 ),
+    .list_data(\index$365 ),
     .list_en(list_en),
     .rst(rst),
     .s1(det_s1),
     .s2(det_s2),
     .spike_count(det_spike_count),
     .spikes(spikes),
-    .valid(\valid$365 ),
+    .valid(\valid$363 ),
     .word(word)
   );
   \spinal_accel.feed  feed (
@@ -4967,16 +4959,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$120 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$381 ),
+    .mem(\mem$379 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[43:22]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$441 ),
-    .sat_z(\sat_z$425 ),
-    .spk(\spk$348 ),
+    .sat_mem(\sat_mem$433 ),
+    .sat_z(\sat_z$417 ),
+    .spk(\spk$346 ),
     .threshold(\port__data$112 [47:24]),
     .valid(valid)
   );
@@ -4988,16 +4980,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$237 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$390 ),
+    .mem(\mem$388 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[241:220]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$450 ),
-    .sat_z(\sat_z$434 ),
-    .spk(\spk$357 ),
+    .sat_mem(\sat_mem$442 ),
+    .sat_z(\sat_z$426 ),
+    .spk(\spk$355 ),
     .threshold(\port__data$112 [263:240]),
     .valid(valid)
   );
@@ -5009,16 +5001,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$250 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$391 ),
+    .mem(\mem$389 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[263:242]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$451 ),
-    .sat_z(\sat_z$435 ),
-    .spk(\spk$358 ),
+    .sat_mem(\sat_mem$443 ),
+    .sat_z(\sat_z$427 ),
+    .spk(\spk$356 ),
     .threshold(\port__data$112 [287:264]),
     .valid(valid)
   );
@@ -5030,16 +5022,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$263 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$392 ),
+    .mem(\mem$390 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[285:264]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$452 ),
-    .sat_z(\sat_z$436 ),
-    .spk(\spk$359 ),
+    .sat_mem(\sat_mem$444 ),
+    .sat_z(\sat_z$428 ),
+    .spk(\spk$357 ),
     .threshold(\port__data$112 [311:288]),
     .valid(valid)
   );
@@ -5051,16 +5043,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$276 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$393 ),
+    .mem(\mem$391 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[307:286]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$453 ),
-    .sat_z(\sat_z$437 ),
-    .spk(\spk$360 ),
+    .sat_mem(\sat_mem$445 ),
+    .sat_z(\sat_z$429 ),
+    .spk(\spk$358 ),
     .threshold(\port__data$112 [335:312]),
     .valid(valid)
   );
@@ -5072,16 +5064,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$289 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$394 ),
+    .mem(\mem$392 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[329:308]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$454 ),
-    .sat_z(\sat_z$438 ),
-    .spk(\spk$361 ),
+    .sat_mem(\sat_mem$446 ),
+    .sat_z(\sat_z$430 ),
+    .spk(\spk$359 ),
     .threshold(\port__data$112 [359:336]),
     .valid(valid)
   );
@@ -5093,16 +5085,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$302 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$395 ),
+    .mem(\mem$393 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[351:330]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$455 ),
-    .sat_z(\sat_z$439 ),
-    .spk(\spk$362 ),
+    .sat_mem(\sat_mem$447 ),
+    .sat_z(\sat_z$431 ),
+    .spk(\spk$360 ),
     .threshold(\port__data$112 [383:360]),
     .valid(valid)
   );
@@ -5114,16 +5106,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$133 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$382 ),
+    .mem(\mem$380 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[65:44]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$442 ),
-    .sat_z(\sat_z$426 ),
-    .spk(\spk$349 ),
+    .sat_mem(\sat_mem$434 ),
+    .sat_z(\sat_z$418 ),
+    .spk(\spk$347 ),
     .threshold(\port__data$112 [71:48]),
     .valid(valid)
   );
@@ -5135,16 +5127,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$146 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$383 ),
+    .mem(\mem$381 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[87:66]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$443 ),
-    .sat_z(\sat_z$427 ),
-    .spk(\spk$350 ),
+    .sat_mem(\sat_mem$435 ),
+    .sat_z(\sat_z$419 ),
+    .spk(\spk$348 ),
     .threshold(\port__data$112 [95:72]),
     .valid(valid)
   );
@@ -5156,16 +5148,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$159 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$384 ),
+    .mem(\mem$382 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[109:88]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$444 ),
-    .sat_z(\sat_z$428 ),
-    .spk(\spk$351 ),
+    .sat_mem(\sat_mem$436 ),
+    .sat_z(\sat_z$420 ),
+    .spk(\spk$349 ),
     .threshold(\port__data$112 [119:96]),
     .valid(valid)
   );
@@ -5177,16 +5169,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$172 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$385 ),
+    .mem(\mem$383 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[131:110]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$445 ),
-    .sat_z(\sat_z$429 ),
-    .spk(\spk$352 ),
+    .sat_mem(\sat_mem$437 ),
+    .sat_z(\sat_z$421 ),
+    .spk(\spk$350 ),
     .threshold(\port__data$112 [143:120]),
     .valid(valid)
   );
@@ -5198,16 +5190,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$185 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$386 ),
+    .mem(\mem$384 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[153:132]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$446 ),
-    .sat_z(\sat_z$430 ),
-    .spk(\spk$353 ),
+    .sat_mem(\sat_mem$438 ),
+    .sat_z(\sat_z$422 ),
+    .spk(\spk$351 ),
     .threshold(\port__data$112 [167:144]),
     .valid(valid)
   );
@@ -5219,16 +5211,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$198 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$387 ),
+    .mem(\mem$385 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[175:154]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$447 ),
-    .sat_z(\sat_z$431 ),
-    .spk(\spk$354 ),
+    .sat_mem(\sat_mem$439 ),
+    .sat_z(\sat_z$423 ),
+    .spk(\spk$352 ),
     .threshold(\port__data$112 [191:168]),
     .valid(valid)
   );
@@ -5240,16 +5232,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$211 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$388 ),
+    .mem(\mem$386 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[197:176]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$448 ),
-    .sat_z(\sat_z$432 ),
-    .spk(\spk$355 ),
+    .sat_mem(\sat_mem$440 ),
+    .sat_z(\sat_z$424 ),
+    .spk(\spk$353 ),
     .threshold(\port__data$112 [215:192]),
     .valid(valid)
   );
@@ -5261,16 +5253,16 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$224 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$389 ),
+    .mem(\mem$387 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[219:198]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$449 ),
-    .sat_z(\sat_z$433 ),
-    .spk(\spk$356 ),
+    .sat_mem(\sat_mem$441 ),
+    .sat_z(\sat_z$425 ),
+    .spk(\spk$354 ),
     .threshold(\port__data$112 [239:216]),
     .valid(valid)
   );
@@ -5294,7 +5286,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .back_start(start),
     .busy(busy),
     .clk(clk),
-    .cols(\cols$422 ),
+    .cols(\cols$414 ),
     .const_addr(const_addr),
     .cycles(cycles),
     .det_clear(\clear$47 ),
@@ -5311,7 +5303,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .k_lif(lif),
     .k_n_in(n),
     .k_norm(norm),
-    .k_res_add(res_add),
     .k_shift(prod_shift),
     .layer(layer),
     .load_addr(load_addr),
@@ -5324,7 +5315,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .rst(rst),
     .skipped_inputs(skipped_inputs),
     .spike_counts(spike_counts),
-    .start(\start$458 ),
+    .start(\start$450 ),
     .step(step),
     .step_g(g),
     .step_s1(\s1$99 ),
@@ -5342,41 +5333,52 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .base(base),
     .clk(clk),
     .cols(ncols),
-    .det_valid(\valid$365 ),
+    .det_valid(\valid$363 ),
     .idle(back_idle),
     .lif(lif),
     .load(load),
     .new_word(word),
-    .old_addr(old_addr),
-    .old_data(old_data),
     .out_bias(out_bias),
     .par(layer[0]),
-    .\port$2662$0 (spk),
-    .\port$2696$0 (\spk$348 ),
-    .\port$2730$0 (\spk$349 ),
-    .\port$2764$0 (\spk$350 ),
-    .\port$2798$0 (\spk$351 ),
-    .\port$2832$0 (\spk$352 ),
-    .\port$2866$0 (\spk$353 ),
-    .\port$2900$0 (\spk$354 ),
-    .\port$2934$0 (\spk$355 ),
-    .\port$2968$0 (\spk$356 ),
-    .\port$3002$0 (\spk$357 ),
-    .\port$3036$0 (\spk$358 ),
-    .\port$3070$0 (\spk$359 ),
-    .\port$3104$0 (\spk$360 ),
-    .\port$3138$0 (\spk$361 ),
-    .\port$3172$0 (\spk$362 ),
-    .res_add(res_add),
+    .\port$2648$0 (spk),
+    .\port$2682$0 (\spk$346 ),
+    .\port$2716$0 (\spk$347 ),
+    .\port$2750$0 (\spk$348 ),
+    .\port$2784$0 (\spk$349 ),
+    .\port$2818$0 (\spk$350 ),
+    .\port$2852$0 (\spk$351 ),
+    .\port$2886$0 (\spk$352 ),
+    .\port$2920$0 (\spk$353 ),
+    .\port$2954$0 (\spk$354 ),
+    .\port$2988$0 (\spk$355 ),
+    .\port$3022$0 (\spk$356 ),
+    .\port$3056$0 (\spk$357 ),
+    .\port$3090$0 (\spk$358 ),
+    .\port$3124$0 (\spk$359 ),
+    .\port$3158$0 (\spk$360 ),
     .rst(rst),
     .sat_hits(sat_hits),
     .spk_sel(spikes),
     .start(start),
     .unit_mem(unit_mem),
     .unit_valid(unit_valid),
-    .wb_index(\index$367 ),
+    .wb_index(\index$365 ),
     .y_en(y_en)
   );
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    (* full_case = 1 *)
+    casez (step)
+      2'h0:
+          \a$225  = acc[219:198];
+      2'h1:
+          \a$225  = acc[571:550];
+      2'h2:
+          \a$225  = acc[923:902];
+      2'h3:
+          \a$225  = acc[1275:1254];
+    endcase
+  end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
@@ -5463,87 +5465,87 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$75  = \$3 [31:0];
-    if (\start$458 ) begin
-      \$75  = 32'd0;
+    \$77  = \$3 [31:0];
+    if (\start$450 ) begin
+      \$77  = 32'd0;
     end
     if (rst) begin
-      \$75  = 32'd0;
+      \$77  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$76  = \$5 [31:0];
-    if (\start$458 ) begin
-      \$76  = 32'd0;
+    \$78  = \$5 [31:0];
+    if (\start$450 ) begin
+      \$78  = 32'd0;
     end
     if (rst) begin
-      \$76  = 32'd0;
+      \$78  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$77  = sat_current;
+    \$79  = sat_current;
     if (unit_valid) begin
       (* full_case = 1 *)
       casez (layer)
         2'h0:
-            \$77 [31:0] = \$39 [31:0];
+            \$79 [31:0] = \$39 [31:0];
         2'h1:
-            \$77 [63:32] = \$39 [31:0];
+            \$79 [63:32] = \$39 [31:0];
         2'h2:
-            \$77 [95:64] = \$39 [31:0];
+            \$79 [95:64] = \$39 [31:0];
         2'h3:
-            \$77 [127:96] = \$39 [31:0];
+            \$79 [127:96] = \$39 [31:0];
       endcase
     end
-    if (\start$458 ) begin
-      \$77 [31:0] = 32'd0;
-      \$77 [63:32] = 32'd0;
-      \$77 [95:64] = 32'd0;
-      \$77 [127:96] = 32'd0;
+    if (\start$450 ) begin
+      \$79 [31:0] = 32'd0;
+      \$79 [63:32] = 32'd0;
+      \$79 [95:64] = 32'd0;
+      \$79 [127:96] = 32'd0;
     end
     if (rst) begin
-      \$77  = 128'h00000000000000000000000000000000;
+      \$79  = 128'h00000000000000000000000000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$78  = sat_membrane;
+    \$80  = sat_membrane;
     if (unit_valid) begin
       (* full_case = 1 *)
       casez (layer)
         2'h0:
-            \$78 [31:0] = \$73 [31:0];
+            \$80 [31:0] = \$73 [31:0];
         2'h1:
-            \$78 [63:32] = \$73 [31:0];
+            \$80 [63:32] = \$73 [31:0];
         2'h2:
-            \$78 [95:64] = \$73 [31:0];
+            \$80 [95:64] = \$73 [31:0];
         2'h3:
-            \$78 [127:96] = \$73 [31:0];
+            \$80 [127:96] = \$73 [31:0];
       endcase
     end
-    if (\start$458 ) begin
-      \$78 [31:0] = 32'd0;
-      \$78 [63:32] = 32'd0;
-      \$78 [95:64] = 32'd0;
-      \$78 [127:96] = 32'd0;
+    if (\start$450 ) begin
+      \$80 [31:0] = 32'd0;
+      \$80 [63:32] = 32'd0;
+      \$80 [95:64] = 32'd0;
+      \$80 [127:96] = 32'd0;
     end
     if (rst) begin
-      \$78  = 128'h00000000000000000000000000000000;
+      \$80  = 128'h00000000000000000000000000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$79  = sat_output;
+    \$81  = sat_output;
     if (act_valid) begin
-      \$79  = \$74 [31:0];
+      \$81  = \$74 [31:0];
     end
-    if (\start$458 ) begin
-      \$79  = 32'd0;
+    if (\start$450 ) begin
+      \$81  = 32'd0;
     end
     if (rst) begin
-      \$79  = 32'd0;
+      \$81  = 32'd0;
     end
   end
   always @* begin
@@ -5670,20 +5672,6 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
           \a$212  = acc[901:880];
       2'h3:
           \a$212  = acc[1253:1232];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          \a$225  = acc[219:198];
-      2'h1:
-          \a$225  = acc[571:550];
-      2'h2:
-          \a$225  = acc[923:902];
-      2'h3:
-          \a$225  = acc[1275:1254];
     endcase
   end
   assign \tokens__payload$18  = tokens__payload;
@@ -5915,33 +5903,30 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign nbase = base;
   assign \par$340  = layer[0];
   assign \lif$341  = lif;
-  assign \res_add$343  = res_add;
   assign out_valid = unit_valid;
-  assign unit_spk = { \spk$362 , \spk$361 , \spk$360 , \spk$359 , \spk$358 , \spk$357 , \spk$356 , \spk$355 , \spk$354 , \spk$353 , \spk$352 , \spk$351 , \spk$350 , \spk$349 , \spk$348 , spk };
-  assign \port__data$364  = out_bias;
-  assign det_valid = \valid$365 ;
-  assign det_index = \index$367 ;
+  assign unit_spk = { \spk$360 , \spk$359 , \spk$358 , \spk$357 , \spk$356 , \spk$355 , \spk$354 , \spk$353 , \spk$352 , \spk$351 , \spk$350 , \spk$349 , \spk$348 , \spk$347 , \spk$346 , spk };
+  assign \port__data$362  = out_bias;
+  assign det_valid = \valid$363 ;
+  assign det_index = \index$365 ;
   assign det_word = word;
   assign det_spikes = spikes;
-  assign \act_t$374  = act_t;
-  assign \act_k$376  = act_k;
-  assign \action$378  = action;
-  assign \$signature__addr$396  = old_addr[6:0];
-  assign \$signature__addr$400  = \index$367 [6:0];
-  assign \y_addr$401  = \index$367 ;
-  assign \$signature__data$402  = word;
-  assign \y_data$403  = word;
+  assign \act_t$372  = act_t;
+  assign \act_k$374  = act_k;
+  assign \action$376  = action;
+  assign \$signature__addr$394  = \index$365 [6:0];
+  assign \y_addr$395  = \index$365 ;
+  assign \$signature__data$396  = word;
+  assign \y_data$397  = word;
   assign \$signature__en  = y_en[0];
-  assign \$signature__addr$406  = det_length[6:0];
-  assign \list_addr$407  = det_length;
-  assign \$signature__data$408  = \index$367 ;
-  assign \list_data$409  = \index$367 ;
-  assign \$signature__addr$412  = old_addr[6:0];
-  assign \$signature__addr$414  = \index$367 [6:0];
-  assign \$signature__data$415  = word;
-  assign \$signature__en$416  = y_en[1];
-  assign \$signature__addr$417  = det_length[6:0];
-  assign \$signature__data$418  = \index$367 ;
+  assign \$signature__addr$400  = det_length[6:0];
+  assign \list_addr$401  = det_length;
+  assign \$signature__data$402  = \index$365 ;
+  assign \list_data$403  = \index$365 ;
+  assign \$signature__addr$406  = \index$365 [6:0];
+  assign \$signature__data$407  = word;
+  assign \$signature__en$408  = y_en[1];
+  assign \$signature__addr$409  = det_length[6:0];
+  assign \$signature__data$410  = \index$365 ;
   assign \spike_counts[0]  = spike_counts[31:0];
   assign \spike_counts[1]  = spike_counts[63:32];
   assign \spike_counts[2]  = spike_counts[95:64];
@@ -6257,25 +6242,21 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \unit_mem[13]  = unit_mem[335:312];
   assign \unit_mem[14]  = unit_mem[359:336];
   assign \unit_mem[15]  = unit_mem[383:360];
-  assign \old_data[0]  = old_data[7:0];
-  assign \old_data[1]  = old_data[15:8];
-  assign old_data[15:8] = \$signature__data$413 ;
-  assign old_data[7:0] = \$signature__data$399 ;
-  assign unit_mem[383:360] = \mem$395 ;
-  assign unit_mem[359:336] = \mem$394 ;
-  assign unit_mem[335:312] = \mem$393 ;
-  assign unit_mem[311:288] = \mem$392 ;
-  assign unit_mem[287:264] = \mem$391 ;
-  assign unit_mem[263:240] = \mem$390 ;
-  assign unit_mem[239:216] = \mem$389 ;
-  assign unit_mem[215:192] = \mem$388 ;
-  assign unit_mem[191:168] = \mem$387 ;
-  assign unit_mem[167:144] = \mem$386 ;
-  assign unit_mem[143:120] = \mem$385 ;
-  assign unit_mem[119:96] = \mem$384 ;
-  assign unit_mem[95:72] = \mem$383 ;
-  assign unit_mem[71:48] = \mem$382 ;
-  assign unit_mem[47:24] = \mem$381 ;
+  assign unit_mem[383:360] = \mem$393 ;
+  assign unit_mem[359:336] = \mem$392 ;
+  assign unit_mem[335:312] = \mem$391 ;
+  assign unit_mem[311:288] = \mem$390 ;
+  assign unit_mem[287:264] = \mem$389 ;
+  assign unit_mem[263:240] = \mem$388 ;
+  assign unit_mem[239:216] = \mem$387 ;
+  assign unit_mem[215:192] = \mem$386 ;
+  assign unit_mem[191:168] = \mem$385 ;
+  assign unit_mem[167:144] = \mem$384 ;
+  assign unit_mem[143:120] = \mem$383 ;
+  assign unit_mem[119:96] = \mem$382 ;
+  assign unit_mem[95:72] = \mem$381 ;
+  assign unit_mem[71:48] = \mem$380 ;
+  assign unit_mem[47:24] = \mem$379 ;
   assign unit_mem[23:0] = mem;
   assign y_data[15:8] = \$signature__data$86 ;
   assign y_data[7:0] = \$signature__data$82 ;
@@ -14452,9 +14433,9 @@ module \spinal_accel.pe (rst, clear, acc, operand, weight, en, clk);
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, const_addr, step_s1, step_g, gain_addr, gain_data, action, k_n_in, k_norm, k_lif, k_res_add, k_first, k_shift, busy, det_clear, tokens__ready, load_addr
-, load_data, load_en, start, pe_clear, issue, neu_load, step_valid, step, back_start, actions__valid, actions__payload, done, cycles, layer, skipped_inputs, spike_counts, wrow, index, nbase, ncols, act_t
-, act_k, det_length, det_s1, det_s2, det_spike_count, back_idle, tokens__payload);
+module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, const_addr, step_s1, step_g, gain_addr, gain_data, action, k_n_in, k_norm, k_lif, k_first, k_shift, busy, det_clear, tokens__ready, load_addr, load_data
+, load_en, start, pe_clear, issue, neu_load, step_valid, step, back_start, actions__valid, actions__payload, done, cycles, layer, skipped_inputs, spike_counts, wrow, index, nbase, ncols, act_t, act_k
+, det_length, det_s1, det_s2, det_spike_count, back_idle, tokens__payload);
   reg \$auto$verilog_backend.cc:2542:dump_module$21 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$21 = 1'h0;
   input tokens__valid;
@@ -14485,8 +14466,6 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   reg k_norm;
   output k_lif;
   reg k_lif;
-  output k_res_add;
-  reg k_res_add;
   output k_first;
   reg k_first;
   output [3:0] k_shift;
@@ -14640,7 +14619,7 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   reg [2:0] \$84 ;
   reg [2:0] \$85 ;
   wire \$9 ;
-  wire [4:0] \cols$31 ;
+  wire [4:0] \cols$53 ;
   (* init = 8'h00 *)
   wire [7:0] count;
   reg counting;
@@ -14678,6 +14657,7 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   reg [8:0] k_gbase;
   reg [4:0] k_gshift;
   reg [4:0] k_last_cols;
+  reg k_res_add;
   reg [3:0] k_tiles;
   reg [11:0] k_wbase;
   (* init = 2'h0 *)
@@ -14688,8 +14668,8 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   wire [7:0] n_act;
   wire [7:0] n_in;
   (* init = 5'h00 *)
-  wire [4:0] \ncols$33 ;
-  wire \neu_load$37 ;
+  wire [4:0] \ncols$31 ;
+  wire \neu_load$35 ;
   wire norm;
   reg [3:0] ntile = 4'h0;
   (* init = 8'h00 *)
@@ -14700,7 +14680,6 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   wire [2:0] o_t;
   wire par;
   wire [3:0] prod_shift;
-  wire res_add;
   wire [31:0] \spike_counts[0] ;
   wire [31:0] \spike_counts[10] ;
   wire [31:0] \spike_counts[11] ;
@@ -16118,16 +16097,15 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   assign first = k_first;
   assign lif = k_lif;
   assign norm = k_norm;
-  assign res_add = k_res_add;
   assign prod_shift = k_shift;
   assign count = index;
   assign tile_wrow = wrow;
-  assign \cols$31  = cols;
-  assign \ncols$33  = ncols;
+  assign \ncols$31  = ncols;
   assign ntile_base = nbase;
-  assign \neu_load$37  = neu_load;
+  assign \neu_load$35  = neu_load;
   assign o_t = act_t;
   assign o_k = act_k;
+  assign \cols$53  = cols;
   assign \spike_counts[0]  = spike_counts[31:0];
   assign \spike_counts[1]  = spike_counts[63:32];
   assign \spike_counts[2]  = spike_counts[95:64];
@@ -16155,16 +16133,14 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, unit_mem, old_data, lif, res_add, load, start, par, base, cols, act_t, act_k, unit_valid
-, \port$2662$0 , \port$2696$0 , \port$2730$0 , \port$2764$0 , \port$2798$0 , \port$2832$0 , \port$2866$0 , \port$2900$0 , \port$2934$0 , \port$2968$0 , \port$3002$0 , \port$3036$0 , \port$3070$0 , \port$3104$0 , \port$3138$0 , \port$3172$0 , new_word, y_en, idle, clk);
+module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, unit_mem, lif, load, start, par, base, cols, act_t, act_k, unit_valid, \port$2648$0 , \port$2682$0 , \port$2716$0 
+, \port$2750$0 , \port$2784$0 , \port$2818$0 , \port$2852$0 , \port$2886$0 , \port$2920$0 , \port$2954$0 , \port$2988$0 , \port$3022$0 , \port$3056$0 , \port$3090$0 , \port$3124$0 , \port$3158$0 , new_word, y_en, idle, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$22 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$22 = 1'h0;
   input rst;
   wire rst;
   input [383:0] out_bias;
   wire [383:0] out_bias;
-  output [7:0] old_addr;
-  wire [7:0] old_addr;
   output [3:0] spk_sel;
   reg [3:0] spk_sel;
   output [7:0] wb_index;
@@ -16179,12 +16155,8 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   reg signed [23:0] action;
   input [383:0] unit_mem;
   wire [383:0] unit_mem;
-  input [15:0] old_data;
-  wire [15:0] old_data;
   input lif;
   wire lif;
-  input res_add;
-  wire res_add;
   input load;
   wire load;
   input start;
@@ -16201,38 +16173,38 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   wire [2:0] act_k;
   input unit_valid;
   wire unit_valid;
-  input \port$2662$0 ;
-  wire \port$2662$0 ;
-  input \port$2696$0 ;
-  wire \port$2696$0 ;
-  input \port$2730$0 ;
-  wire \port$2730$0 ;
-  input \port$2764$0 ;
-  wire \port$2764$0 ;
-  input \port$2798$0 ;
-  wire \port$2798$0 ;
-  input \port$2832$0 ;
-  wire \port$2832$0 ;
-  input \port$2866$0 ;
-  wire \port$2866$0 ;
-  input \port$2900$0 ;
-  wire \port$2900$0 ;
-  input \port$2934$0 ;
-  wire \port$2934$0 ;
-  input \port$2968$0 ;
-  wire \port$2968$0 ;
-  input \port$3002$0 ;
-  wire \port$3002$0 ;
-  input \port$3036$0 ;
-  wire \port$3036$0 ;
-  input \port$3070$0 ;
-  wire \port$3070$0 ;
-  input \port$3104$0 ;
-  wire \port$3104$0 ;
-  input \port$3138$0 ;
-  wire \port$3138$0 ;
-  input \port$3172$0 ;
-  wire \port$3172$0 ;
+  input \port$2648$0 ;
+  wire \port$2648$0 ;
+  input \port$2682$0 ;
+  wire \port$2682$0 ;
+  input \port$2716$0 ;
+  wire \port$2716$0 ;
+  input \port$2750$0 ;
+  wire \port$2750$0 ;
+  input \port$2784$0 ;
+  wire \port$2784$0 ;
+  input \port$2818$0 ;
+  wire \port$2818$0 ;
+  input \port$2852$0 ;
+  wire \port$2852$0 ;
+  input \port$2886$0 ;
+  wire \port$2886$0 ;
+  input \port$2920$0 ;
+  wire \port$2920$0 ;
+  input \port$2954$0 ;
+  wire \port$2954$0 ;
+  input \port$2988$0 ;
+  wire \port$2988$0 ;
+  input \port$3022$0 ;
+  wire \port$3022$0 ;
+  input \port$3056$0 ;
+  wire \port$3056$0 ;
+  input \port$3090$0 ;
+  wire \port$3090$0 ;
+  input \port$3124$0 ;
+  wire \port$3124$0 ;
+  input \port$3158$0 ;
+  wire \port$3158$0 ;
   output [7:0] new_word;
   wire [7:0] new_word;
   output [1:0] y_en;
@@ -16243,157 +16215,157 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   wire clk;
   wire [3:0] \$1 ;
   wire \$10 ;
-  wire \$100 ;
-  wire [24:0] \$101 ;
-  wire \$102 ;
+  wire [24:0] \$100 ;
+  wire \$101 ;
+  wire [24:0] \$102 ;
   wire [24:0] \$103 ;
   wire [24:0] \$104 ;
   wire [24:0] \$105 ;
-  wire [24:0] \$106 ;
-  wire \$107 ;
-  wire [24:0] \$108 ;
+  wire \$106 ;
+  wire [24:0] \$107 ;
+  wire \$108 ;
   wire \$109 ;
   wire \$11 ;
-  wire \$110 ;
-  wire [24:0] \$111 ;
-  wire \$112 ;
-  wire [24:0] \$113 ;
-  wire \$114 ;
+  wire [24:0] \$110 ;
+  wire \$111 ;
+  wire [24:0] \$112 ;
+  wire \$113 ;
+  wire [24:0] \$114 ;
   wire [24:0] \$115 ;
   wire [24:0] \$116 ;
   wire [24:0] \$117 ;
-  wire [24:0] \$118 ;
-  wire \$119 ;
+  wire \$118 ;
+  wire [24:0] \$119 ;
   wire \$12 ;
-  wire [24:0] \$120 ;
+  wire \$120 ;
   wire \$121 ;
-  wire \$122 ;
-  wire [24:0] \$123 ;
-  wire \$124 ;
-  wire [24:0] \$125 ;
-  wire \$126 ;
+  wire [24:0] \$122 ;
+  wire \$123 ;
+  wire [24:0] \$124 ;
+  wire \$125 ;
+  wire [24:0] \$126 ;
   wire [24:0] \$127 ;
   wire [24:0] \$128 ;
-  wire [24:0] \$129 ;
+  wire \$129 ;
   wire \$13 ;
-  wire [24:0] \$130 ;
-  wire \$131 ;
-  wire [24:0] \$132 ;
-  wire \$133 ;
-  wire \$134 ;
-  wire [24:0] \$135 ;
-  wire \$136 ;
-  wire [24:0] \$137 ;
+  wire [1:0] \$130 ;
+  wire [2:0] \$131 ;
+  wire [3:0] \$132 ;
+  reg [23:0] \$133 ;
+  reg [23:0] \$134 ;
+  reg [23:0] \$135 ;
+  reg [23:0] \$136 ;
+  wire \$137 ;
   wire \$138 ;
-  wire [24:0] \$139 ;
+  wire \$139 ;
   wire \$14 ;
-  wire [24:0] \$140 ;
-  wire [24:0] \$141 ;
-  wire \$142 ;
-  wire [1:0] \$143 ;
-  wire [2:0] \$144 ;
-  wire [3:0] \$145 ;
+  wire \$140 ;
+  reg [2:0] \$141 ;
+  reg [3:0] \$142 ;
+  reg [23:0] \$143 ;
+  reg [23:0] \$144 ;
+  reg [23:0] \$145 ;
   reg [23:0] \$146 ;
-  reg [23:0] \$147 ;
+  reg [3:0] \$147 ;
   reg [23:0] \$148 ;
   reg [23:0] \$149 ;
   wire \$15 ;
-  wire \$150 ;
-  wire \$151 ;
-  wire \$152 ;
-  wire \$153 ;
-  reg [2:0] \$154 ;
-  reg [3:0] \$155 ;
+  reg [23:0] \$150 ;
+  reg [23:0] \$151 ;
+  reg [3:0] \$152 ;
+  reg [23:0] \$153 ;
+  reg [23:0] \$154 ;
+  reg [23:0] \$155 ;
   reg [23:0] \$156 ;
-  reg [23:0] \$157 ;
+  reg [3:0] \$157 ;
   reg [23:0] \$158 ;
   reg [23:0] \$159 ;
   wire \$16 ;
-  reg [3:0] \$160 ;
+  reg [23:0] \$160 ;
   reg [23:0] \$161 ;
-  reg [23:0] \$162 ;
+  reg [3:0] \$162 ;
   reg [23:0] \$163 ;
   reg [23:0] \$164 ;
-  reg [3:0] \$165 ;
+  reg [23:0] \$165 ;
   reg [23:0] \$166 ;
-  reg [23:0] \$167 ;
+  reg [3:0] \$167 ;
   reg [23:0] \$168 ;
   reg [23:0] \$169 ;
   wire \$17 ;
-  reg [3:0] \$170 ;
+  reg [23:0] \$170 ;
   reg [23:0] \$171 ;
-  reg [23:0] \$172 ;
+  reg [3:0] \$172 ;
   reg [23:0] \$173 ;
   reg [23:0] \$174 ;
-  reg [3:0] \$175 ;
+  reg [23:0] \$175 ;
   reg [23:0] \$176 ;
-  reg [23:0] \$177 ;
+  reg [3:0] \$177 ;
   reg [23:0] \$178 ;
   reg [23:0] \$179 ;
   wire \$18 ;
-  reg [3:0] \$180 ;
+  reg [23:0] \$180 ;
   reg [23:0] \$181 ;
-  reg [23:0] \$182 ;
+  reg [3:0] \$182 ;
   reg [23:0] \$183 ;
   reg [23:0] \$184 ;
-  reg [3:0] \$185 ;
+  reg [23:0] \$185 ;
   reg [23:0] \$186 ;
-  reg [23:0] \$187 ;
+  reg [3:0] \$187 ;
   reg [23:0] \$188 ;
   reg [23:0] \$189 ;
   wire \$19 ;
-  reg [3:0] \$190 ;
+  reg [23:0] \$190 ;
   reg [23:0] \$191 ;
-  reg [23:0] \$192 ;
+  reg [3:0] \$192 ;
   reg [23:0] \$193 ;
   reg [23:0] \$194 ;
-  reg [3:0] \$195 ;
+  reg [23:0] \$195 ;
   reg [23:0] \$196 ;
-  reg [23:0] \$197 ;
+  reg [3:0] \$197 ;
   reg [23:0] \$198 ;
   reg [23:0] \$199 ;
   wire \$2 ;
   wire \$20 ;
-  reg [3:0] \$200 ;
+  reg [23:0] \$200 ;
   reg [23:0] \$201 ;
-  reg [23:0] \$202 ;
+  reg [3:0] \$202 ;
   reg [23:0] \$203 ;
   reg [23:0] \$204 ;
-  reg [3:0] \$205 ;
+  reg [23:0] \$205 ;
   reg [23:0] \$206 ;
-  reg [23:0] \$207 ;
+  reg [3:0] \$207 ;
   reg [23:0] \$208 ;
   reg [23:0] \$209 ;
   wire \$21 ;
-  reg [3:0] \$210 ;
+  reg [23:0] \$210 ;
   reg [23:0] \$211 ;
-  reg [23:0] \$212 ;
+  reg [3:0] \$212 ;
   reg [23:0] \$213 ;
   reg [23:0] \$214 ;
-  reg [3:0] \$215 ;
+  reg [23:0] \$215 ;
   reg [23:0] \$216 ;
-  reg [23:0] \$217 ;
+  reg [3:0] \$217 ;
   reg [23:0] \$218 ;
   reg [23:0] \$219 ;
   wire \$22 ;
-  reg [3:0] \$220 ;
+  reg [23:0] \$220 ;
   reg [23:0] \$221 ;
-  reg [23:0] \$222 ;
-  reg [23:0] \$223 ;
+  reg \$222 ;
+  reg [4:0] \$223 ;
   reg [23:0] \$224 ;
-  reg [3:0] \$225 ;
+  reg [23:0] \$225 ;
   reg [23:0] \$226 ;
   reg [23:0] \$227 ;
   reg [23:0] \$228 ;
   reg [23:0] \$229 ;
   wire \$23 ;
-  reg [3:0] \$230 ;
+  reg [23:0] \$230 ;
   reg [23:0] \$231 ;
   reg [23:0] \$232 ;
   reg [23:0] \$233 ;
   reg [23:0] \$234 ;
-  reg \$235 ;
-  reg [4:0] \$236 ;
+  reg [23:0] \$235 ;
+  reg [23:0] \$236 ;
   reg [23:0] \$237 ;
   reg [23:0] \$238 ;
   reg [23:0] \$239 ;
@@ -16450,24 +16422,11 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   reg [23:0] \$285 ;
   reg [23:0] \$286 ;
   reg [23:0] \$287 ;
-  reg [23:0] \$288 ;
-  reg [23:0] \$289 ;
+  reg [4:0] \$288 ;
+  reg [1:0] \$289 ;
   wire \$29 ;
-  reg [23:0] \$290 ;
-  reg [23:0] \$291 ;
-  reg [23:0] \$292 ;
-  reg [23:0] \$293 ;
-  reg [23:0] \$294 ;
-  reg [23:0] \$295 ;
-  reg [23:0] \$296 ;
-  reg [23:0] \$297 ;
-  reg [23:0] \$298 ;
-  reg [23:0] \$299 ;
   wire \$3 ;
   wire \$30 ;
-  reg [23:0] \$300 ;
-  reg [4:0] \$301 ;
-  reg [1:0] \$302 ;
   wire \$31 ;
   wire \$32 ;
   wire \$33 ;
@@ -16514,35 +16473,35 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   wire [5:0] \$70 ;
   wire \$71 ;
   wire [8:0] \$72 ;
-  wire [7:0] \$73 ;
-  wire [1:0] \$74 ;
-  wire [2:0] \$75 ;
-  wire [7:0] \$76 ;
-  wire [1:0] \$77 ;
-  wire [2:0] \$78 ;
-  wire [7:0] \$79 ;
+  wire \$73 ;
+  wire \$74 ;
+  wire \$75 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire \$78 ;
+  wire \$79 ;
   wire \$8 ;
-  wire [1:0] \$80 ;
-  wire [2:0] \$81 ;
-  wire [7:0] \$82 ;
-  wire [1:0] \$83 ;
-  wire [2:0] \$84 ;
-  wire [8:0] \$85 ;
-  wire \$86 ;
+  wire \$80 ;
+  wire [24:0] \$81 ;
+  wire \$82 ;
+  wire [24:0] \$83 ;
+  wire \$84 ;
+  wire \$85 ;
+  wire [24:0] \$86 ;
   wire \$87 ;
-  wire \$88 ;
+  wire [24:0] \$88 ;
   wire \$89 ;
   wire \$9 ;
-  wire \$90 ;
-  wire \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [24:0] \$94 ;
-  wire \$95 ;
-  wire [24:0] \$96 ;
+  wire [24:0] \$90 ;
+  wire [24:0] \$91 ;
+  wire [24:0] \$92 ;
+  wire [24:0] \$93 ;
+  wire \$94 ;
+  wire [24:0] \$95 ;
+  wire \$96 ;
   wire \$97 ;
-  wire \$98 ;
-  wire [24:0] \$99 ;
+  wire [24:0] \$98 ;
+  wire \$99 ;
   reg act0_hit;
   reg signed [23:0] act0_sat;
   reg act1_hit;
@@ -16633,8 +16592,6 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   wire [1:0] \new_word[2] ;
   wire [1:0] \new_word[3] ;
   reg signed [23:0] obias;
-  wire [7:0] \old_data[0] ;
-  wire [7:0] \old_data[1] ;
   reg signed [23:0] out_0_0 = 24'h000000;
   reg signed [23:0] out_0_1 = 24'h000000;
   reg signed [23:0] out_0_10 = 24'h000000;
@@ -16825,384 +16782,371 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   assign \$69  = bcount == 2'h3;
   assign \$70  = bcount + 1'h1;
   assign \$71  = bcount == cols;
-  assign \$72  = base + bcount;
-  assign \$73  = par ? old_data[7:0] : old_data[15:8];
-  assign \$74  = res_add ? \$73 [1:0] : 2'h0;
-  assign \$75  = \$74  + spk_sel[0];
-  assign \$76  = par ? old_data[7:0] : old_data[15:8];
-  assign \$77  = res_add ? \$76 [3:2] : 2'h0;
-  assign \$78  = \$77  + spk_sel[1];
-  assign \$79  = par ? old_data[7:0] : old_data[15:8];
-  assign \$80  = res_add ? \$79 [5:4] : 2'h0;
-  assign \$81  = \$80  + spk_sel[2];
-  assign \$82  = par ? old_data[7:0] : old_data[15:8];
-  assign \$83  = res_add ? \$82 [7:6] : 2'h0;
-  assign \$84  = \$83  + spk_sel[3];
-  assign \$85  = base + wb_c;
+  assign \$72  = base + wb_c;
   assign det_valid = wb_v & lif;
-  assign \$86  = wb_v & lif;
-  assign \$87  = ! par;
-  assign \$88  = \$86  & \$87 ;
-  assign \$89  = wb_v & lif;
-  assign \$91  = \$89  & \$90 ;
-  assign \$92  = ~ lif;
-  assign \$93  = wb_v & \$92 ;
-  assign \$94  = $signed(mem_sel_0) + $signed(obias);
-  assign \$95  = $signed(\$94 ) > $signed(24'h7fffff);
-  assign \$96  = $signed(mem_sel_0) + $signed(obias);
-  assign \$97  = $signed(\$96 ) < $signed(24'h800000);
-  assign \$98  = \$95  | \$97 ;
-  assign \$99  = $signed(mem_sel_0) + $signed(obias);
-  assign \$100  = $signed(\$99 ) > $signed(24'h7fffff);
-  assign \$101  = $signed(mem_sel_0) + $signed(obias);
-  assign \$102  = $signed(\$101 ) < $signed(24'h800000);
-  assign \$103  = $signed(mem_sel_0) + $signed(obias);
-  assign \$104  = \$102  ? 25'h1800000 : \$103 ;
-  assign \$105  = \$100  ? 25'h07fffff : \$104 ;
-  assign \$106  = $signed(mem_sel_1) + $signed(obias);
-  assign \$107  = $signed(\$106 ) > $signed(24'h7fffff);
-  assign \$108  = $signed(mem_sel_1) + $signed(obias);
-  assign \$109  = $signed(\$108 ) < $signed(24'h800000);
-  assign \$110  = \$107  | \$109 ;
-  assign \$111  = $signed(mem_sel_1) + $signed(obias);
-  assign \$112  = $signed(\$111 ) > $signed(24'h7fffff);
-  assign \$113  = $signed(mem_sel_1) + $signed(obias);
-  assign \$114  = $signed(\$113 ) < $signed(24'h800000);
-  assign \$115  = $signed(mem_sel_1) + $signed(obias);
-  assign \$116  = \$114  ? 25'h1800000 : \$115 ;
-  assign \$117  = \$112  ? 25'h07fffff : \$116 ;
-  assign \$118  = $signed(mem_sel_2) + $signed(obias);
-  assign \$119  = $signed(\$118 ) > $signed(24'h7fffff);
-  assign \$120  = $signed(mem_sel_2) + $signed(obias);
-  assign \$121  = $signed(\$120 ) < $signed(24'h800000);
-  assign \$122  = \$119  | \$121 ;
-  assign \$123  = $signed(mem_sel_2) + $signed(obias);
-  assign \$124  = $signed(\$123 ) > $signed(24'h7fffff);
-  assign \$125  = $signed(mem_sel_2) + $signed(obias);
-  assign \$126  = $signed(\$125 ) < $signed(24'h800000);
-  assign \$127  = $signed(mem_sel_2) + $signed(obias);
-  assign \$128  = \$126  ? 25'h1800000 : \$127 ;
-  assign \$129  = \$124  ? 25'h07fffff : \$128 ;
-  assign \$130  = $signed(mem_sel_3) + $signed(obias);
-  assign \$131  = $signed(\$130 ) > $signed(24'h7fffff);
-  assign \$132  = $signed(mem_sel_3) + $signed(obias);
-  assign \$133  = $signed(\$132 ) < $signed(24'h800000);
-  assign \$134  = \$131  | \$133 ;
-  assign \$135  = $signed(mem_sel_3) + $signed(obias);
-  assign \$136  = $signed(\$135 ) > $signed(24'h7fffff);
-  assign \$137  = $signed(mem_sel_3) + $signed(obias);
-  assign \$138  = $signed(\$137 ) < $signed(24'h800000);
-  assign \$139  = $signed(mem_sel_3) + $signed(obias);
-  assign \$140  = \$138  ? 25'h1800000 : \$139 ;
-  assign \$141  = \$136  ? 25'h07fffff : \$140 ;
-  assign \$142  = ~ lif;
-  assign act_valid = wb_v & \$142 ;
-  assign \$143  = 1'h0 + act0_hit;
-  assign \$144  = \$143  + act1_hit;
-  assign \$145  = \$144  + act2_hit;
-  assign sat_hits = \$145  + act3_hit;
-  assign \$150  = bcount < cols;
-  assign \$151  = ! back_state;
-  assign \$152  = back_state == 1'h1;
-  assign \$153  = back_state == 2'h2;
+  assign \$73  = wb_v & lif;
+  assign \$74  = ! par;
+  assign \$75  = \$73  & \$74 ;
+  assign \$76  = wb_v & lif;
+  assign \$78  = \$76  & \$77 ;
+  assign \$79  = ~ lif;
+  assign \$80  = wb_v & \$79 ;
+  assign \$81  = $signed(mem_sel_0) + $signed(obias);
+  assign \$82  = $signed(\$81 ) > $signed(24'h7fffff);
+  assign \$83  = $signed(mem_sel_0) + $signed(obias);
+  assign \$84  = $signed(\$83 ) < $signed(24'h800000);
+  assign \$85  = \$82  | \$84 ;
+  assign \$86  = $signed(mem_sel_0) + $signed(obias);
+  assign \$87  = $signed(\$86 ) > $signed(24'h7fffff);
+  assign \$88  = $signed(mem_sel_0) + $signed(obias);
+  assign \$89  = $signed(\$88 ) < $signed(24'h800000);
+  assign \$90  = $signed(mem_sel_0) + $signed(obias);
+  assign \$91  = \$89  ? 25'h1800000 : \$90 ;
+  assign \$92  = \$87  ? 25'h07fffff : \$91 ;
+  assign \$93  = $signed(mem_sel_1) + $signed(obias);
+  assign \$94  = $signed(\$93 ) > $signed(24'h7fffff);
+  assign \$95  = $signed(mem_sel_1) + $signed(obias);
+  assign \$96  = $signed(\$95 ) < $signed(24'h800000);
+  assign \$97  = \$94  | \$96 ;
+  assign \$98  = $signed(mem_sel_1) + $signed(obias);
+  assign \$99  = $signed(\$98 ) > $signed(24'h7fffff);
+  assign \$100  = $signed(mem_sel_1) + $signed(obias);
+  assign \$101  = $signed(\$100 ) < $signed(24'h800000);
+  assign \$102  = $signed(mem_sel_1) + $signed(obias);
+  assign \$103  = \$101  ? 25'h1800000 : \$102 ;
+  assign \$104  = \$99  ? 25'h07fffff : \$103 ;
+  assign \$105  = $signed(mem_sel_2) + $signed(obias);
+  assign \$106  = $signed(\$105 ) > $signed(24'h7fffff);
+  assign \$107  = $signed(mem_sel_2) + $signed(obias);
+  assign \$108  = $signed(\$107 ) < $signed(24'h800000);
+  assign \$109  = \$106  | \$108 ;
+  assign \$110  = $signed(mem_sel_2) + $signed(obias);
+  assign \$111  = $signed(\$110 ) > $signed(24'h7fffff);
+  assign \$112  = $signed(mem_sel_2) + $signed(obias);
+  assign \$113  = $signed(\$112 ) < $signed(24'h800000);
+  assign \$114  = $signed(mem_sel_2) + $signed(obias);
+  assign \$115  = \$113  ? 25'h1800000 : \$114 ;
+  assign \$116  = \$111  ? 25'h07fffff : \$115 ;
+  assign \$117  = $signed(mem_sel_3) + $signed(obias);
+  assign \$118  = $signed(\$117 ) > $signed(24'h7fffff);
+  assign \$119  = $signed(mem_sel_3) + $signed(obias);
+  assign \$120  = $signed(\$119 ) < $signed(24'h800000);
+  assign \$121  = \$118  | \$120 ;
+  assign \$122  = $signed(mem_sel_3) + $signed(obias);
+  assign \$123  = $signed(\$122 ) > $signed(24'h7fffff);
+  assign \$124  = $signed(mem_sel_3) + $signed(obias);
+  assign \$125  = $signed(\$124 ) < $signed(24'h800000);
+  assign \$126  = $signed(mem_sel_3) + $signed(obias);
+  assign \$127  = \$125  ? 25'h1800000 : \$126 ;
+  assign \$128  = \$123  ? 25'h07fffff : \$127 ;
+  assign \$129  = ~ lif;
+  assign act_valid = wb_v & \$129 ;
+  assign \$130  = 1'h0 + act0_hit;
+  assign \$131  = \$130  + act1_hit;
+  assign \$132  = \$131  + act2_hit;
+  assign sat_hits = \$132  + act3_hit;
+  assign \$137  = bcount < cols;
+  assign \$138  = ! back_state;
+  assign \$139  = back_state == 1'h1;
+  assign \$140  = back_state == 2'h2;
   always @(posedge clk)
-    out_t <= \$154 ;
+    out_t <= \$141 ;
   always @(posedge clk)
-    spk_0 <= \$155 ;
+    spk_0 <= \$142 ;
   always @(posedge clk)
-    memout_0_0 <= \$156 ;
+    memout_0_0 <= \$143 ;
   always @(posedge clk)
-    memout_0_1 <= \$157 ;
+    memout_0_1 <= \$144 ;
   always @(posedge clk)
-    memout_0_2 <= \$158 ;
+    memout_0_2 <= \$145 ;
   always @(posedge clk)
-    memout_0_3 <= \$159 ;
+    memout_0_3 <= \$146 ;
   always @(posedge clk)
-    spk_1 <= \$160 ;
+    spk_1 <= \$147 ;
   always @(posedge clk)
-    memout_1_0 <= \$161 ;
+    memout_1_0 <= \$148 ;
   always @(posedge clk)
-    memout_1_1 <= \$162 ;
+    memout_1_1 <= \$149 ;
   always @(posedge clk)
-    memout_1_2 <= \$163 ;
+    memout_1_2 <= \$150 ;
   always @(posedge clk)
-    memout_1_3 <= \$164 ;
+    memout_1_3 <= \$151 ;
   always @(posedge clk)
-    spk_2 <= \$165 ;
+    spk_2 <= \$152 ;
   always @(posedge clk)
-    memout_2_0 <= \$166 ;
+    memout_2_0 <= \$153 ;
   always @(posedge clk)
-    memout_2_1 <= \$167 ;
+    memout_2_1 <= \$154 ;
   always @(posedge clk)
-    memout_2_2 <= \$168 ;
+    memout_2_2 <= \$155 ;
   always @(posedge clk)
-    memout_2_3 <= \$169 ;
+    memout_2_3 <= \$156 ;
   always @(posedge clk)
-    spk_3 <= \$170 ;
+    spk_3 <= \$157 ;
   always @(posedge clk)
-    memout_3_0 <= \$171 ;
+    memout_3_0 <= \$158 ;
   always @(posedge clk)
-    memout_3_1 <= \$172 ;
+    memout_3_1 <= \$159 ;
   always @(posedge clk)
-    memout_3_2 <= \$173 ;
+    memout_3_2 <= \$160 ;
   always @(posedge clk)
-    memout_3_3 <= \$174 ;
+    memout_3_3 <= \$161 ;
   always @(posedge clk)
-    spk_4 <= \$175 ;
+    spk_4 <= \$162 ;
   always @(posedge clk)
-    memout_4_0 <= \$176 ;
+    memout_4_0 <= \$163 ;
   always @(posedge clk)
-    memout_4_1 <= \$177 ;
+    memout_4_1 <= \$164 ;
   always @(posedge clk)
-    memout_4_2 <= \$178 ;
+    memout_4_2 <= \$165 ;
   always @(posedge clk)
-    memout_4_3 <= \$179 ;
+    memout_4_3 <= \$166 ;
   always @(posedge clk)
-    spk_5 <= \$180 ;
+    spk_5 <= \$167 ;
   always @(posedge clk)
-    memout_5_0 <= \$181 ;
+    memout_5_0 <= \$168 ;
   always @(posedge clk)
-    memout_5_1 <= \$182 ;
+    memout_5_1 <= \$169 ;
   always @(posedge clk)
-    memout_5_2 <= \$183 ;
+    memout_5_2 <= \$170 ;
   always @(posedge clk)
-    memout_5_3 <= \$184 ;
+    memout_5_3 <= \$171 ;
   always @(posedge clk)
-    spk_6 <= \$185 ;
+    spk_6 <= \$172 ;
   always @(posedge clk)
-    memout_6_0 <= \$186 ;
+    memout_6_0 <= \$173 ;
   always @(posedge clk)
-    memout_6_1 <= \$187 ;
+    memout_6_1 <= \$174 ;
   always @(posedge clk)
-    memout_6_2 <= \$188 ;
+    memout_6_2 <= \$175 ;
   always @(posedge clk)
-    memout_6_3 <= \$189 ;
+    memout_6_3 <= \$176 ;
   always @(posedge clk)
-    spk_7 <= \$190 ;
+    spk_7 <= \$177 ;
   always @(posedge clk)
-    memout_7_0 <= \$191 ;
+    memout_7_0 <= \$178 ;
   always @(posedge clk)
-    memout_7_1 <= \$192 ;
+    memout_7_1 <= \$179 ;
   always @(posedge clk)
-    memout_7_2 <= \$193 ;
+    memout_7_2 <= \$180 ;
   always @(posedge clk)
-    memout_7_3 <= \$194 ;
+    memout_7_3 <= \$181 ;
   always @(posedge clk)
-    spk_8 <= \$195 ;
+    spk_8 <= \$182 ;
   always @(posedge clk)
-    memout_8_0 <= \$196 ;
+    memout_8_0 <= \$183 ;
   always @(posedge clk)
-    memout_8_1 <= \$197 ;
+    memout_8_1 <= \$184 ;
   always @(posedge clk)
-    memout_8_2 <= \$198 ;
+    memout_8_2 <= \$185 ;
   always @(posedge clk)
-    memout_8_3 <= \$199 ;
+    memout_8_3 <= \$186 ;
   always @(posedge clk)
-    spk_9 <= \$200 ;
+    spk_9 <= \$187 ;
   always @(posedge clk)
-    memout_9_0 <= \$201 ;
+    memout_9_0 <= \$188 ;
   always @(posedge clk)
-    memout_9_1 <= \$202 ;
+    memout_9_1 <= \$189 ;
   always @(posedge clk)
-    memout_9_2 <= \$203 ;
+    memout_9_2 <= \$190 ;
   always @(posedge clk)
-    memout_9_3 <= \$204 ;
+    memout_9_3 <= \$191 ;
   always @(posedge clk)
-    spk_10 <= \$205 ;
+    spk_10 <= \$192 ;
   always @(posedge clk)
-    memout_10_0 <= \$206 ;
+    memout_10_0 <= \$193 ;
   always @(posedge clk)
-    memout_10_1 <= \$207 ;
+    memout_10_1 <= \$194 ;
   always @(posedge clk)
-    memout_10_2 <= \$208 ;
+    memout_10_2 <= \$195 ;
   always @(posedge clk)
-    memout_10_3 <= \$209 ;
+    memout_10_3 <= \$196 ;
   always @(posedge clk)
-    spk_11 <= \$210 ;
+    spk_11 <= \$197 ;
   always @(posedge clk)
-    memout_11_0 <= \$211 ;
+    memout_11_0 <= \$198 ;
   always @(posedge clk)
-    memout_11_1 <= \$212 ;
+    memout_11_1 <= \$199 ;
   always @(posedge clk)
-    memout_11_2 <= \$213 ;
+    memout_11_2 <= \$200 ;
   always @(posedge clk)
-    memout_11_3 <= \$214 ;
+    memout_11_3 <= \$201 ;
   always @(posedge clk)
-    spk_12 <= \$215 ;
+    spk_12 <= \$202 ;
   always @(posedge clk)
-    memout_12_0 <= \$216 ;
+    memout_12_0 <= \$203 ;
   always @(posedge clk)
-    memout_12_1 <= \$217 ;
+    memout_12_1 <= \$204 ;
   always @(posedge clk)
-    memout_12_2 <= \$218 ;
+    memout_12_2 <= \$205 ;
   always @(posedge clk)
-    memout_12_3 <= \$219 ;
+    memout_12_3 <= \$206 ;
   always @(posedge clk)
-    spk_13 <= \$220 ;
+    spk_13 <= \$207 ;
   always @(posedge clk)
-    memout_13_0 <= \$221 ;
+    memout_13_0 <= \$208 ;
   always @(posedge clk)
-    memout_13_1 <= \$222 ;
+    memout_13_1 <= \$209 ;
   always @(posedge clk)
-    memout_13_2 <= \$223 ;
+    memout_13_2 <= \$210 ;
   always @(posedge clk)
-    memout_13_3 <= \$224 ;
+    memout_13_3 <= \$211 ;
   always @(posedge clk)
-    spk_14 <= \$225 ;
+    spk_14 <= \$212 ;
   always @(posedge clk)
-    memout_14_0 <= \$226 ;
+    memout_14_0 <= \$213 ;
   always @(posedge clk)
-    memout_14_1 <= \$227 ;
+    memout_14_1 <= \$214 ;
   always @(posedge clk)
-    memout_14_2 <= \$228 ;
+    memout_14_2 <= \$215 ;
   always @(posedge clk)
-    memout_14_3 <= \$229 ;
+    memout_14_3 <= \$216 ;
   always @(posedge clk)
-    spk_15 <= \$230 ;
+    spk_15 <= \$217 ;
   always @(posedge clk)
-    memout_15_0 <= \$231 ;
+    memout_15_0 <= \$218 ;
   always @(posedge clk)
-    memout_15_1 <= \$232 ;
+    memout_15_1 <= \$219 ;
   always @(posedge clk)
-    memout_15_2 <= \$233 ;
+    memout_15_2 <= \$220 ;
   always @(posedge clk)
-    memout_15_3 <= \$234 ;
+    memout_15_3 <= \$221 ;
   always @(posedge clk)
-    wb_v <= \$235 ;
+    wb_v <= \$222 ;
   always @(posedge clk)
-    wb_c <= \$236 ;
+    wb_c <= \$223 ;
   always @(posedge clk)
-    out_0_0 <= \$237 ;
+    out_0_0 <= \$224 ;
   always @(posedge clk)
-    out_0_1 <= \$238 ;
+    out_0_1 <= \$225 ;
   always @(posedge clk)
-    out_0_2 <= \$239 ;
+    out_0_2 <= \$226 ;
   always @(posedge clk)
-    out_0_3 <= \$240 ;
+    out_0_3 <= \$227 ;
   always @(posedge clk)
-    out_0_4 <= \$241 ;
+    out_0_4 <= \$228 ;
   always @(posedge clk)
-    out_0_5 <= \$242 ;
+    out_0_5 <= \$229 ;
   always @(posedge clk)
-    out_0_6 <= \$243 ;
+    out_0_6 <= \$230 ;
   always @(posedge clk)
-    out_0_7 <= \$244 ;
+    out_0_7 <= \$231 ;
   always @(posedge clk)
-    out_0_8 <= \$245 ;
+    out_0_8 <= \$232 ;
   always @(posedge clk)
-    out_0_9 <= \$246 ;
+    out_0_9 <= \$233 ;
   always @(posedge clk)
-    out_0_10 <= \$247 ;
+    out_0_10 <= \$234 ;
   always @(posedge clk)
-    out_0_11 <= \$248 ;
+    out_0_11 <= \$235 ;
   always @(posedge clk)
-    out_0_12 <= \$249 ;
+    out_0_12 <= \$236 ;
   always @(posedge clk)
-    out_0_13 <= \$250 ;
+    out_0_13 <= \$237 ;
   always @(posedge clk)
-    out_0_14 <= \$251 ;
+    out_0_14 <= \$238 ;
   always @(posedge clk)
-    out_0_15 <= \$252 ;
+    out_0_15 <= \$239 ;
   always @(posedge clk)
-    out_1_0 <= \$253 ;
+    out_1_0 <= \$240 ;
   always @(posedge clk)
-    out_1_1 <= \$254 ;
+    out_1_1 <= \$241 ;
   always @(posedge clk)
-    out_1_2 <= \$255 ;
+    out_1_2 <= \$242 ;
   always @(posedge clk)
-    out_1_3 <= \$256 ;
+    out_1_3 <= \$243 ;
   always @(posedge clk)
-    out_1_4 <= \$257 ;
+    out_1_4 <= \$244 ;
   always @(posedge clk)
-    out_1_5 <= \$258 ;
+    out_1_5 <= \$245 ;
   always @(posedge clk)
-    out_1_6 <= \$259 ;
+    out_1_6 <= \$246 ;
   always @(posedge clk)
-    out_1_7 <= \$260 ;
+    out_1_7 <= \$247 ;
   always @(posedge clk)
-    out_1_8 <= \$261 ;
+    out_1_8 <= \$248 ;
   always @(posedge clk)
-    out_1_9 <= \$262 ;
+    out_1_9 <= \$249 ;
   always @(posedge clk)
-    out_1_10 <= \$263 ;
+    out_1_10 <= \$250 ;
   always @(posedge clk)
-    out_1_11 <= \$264 ;
+    out_1_11 <= \$251 ;
   always @(posedge clk)
-    out_1_12 <= \$265 ;
+    out_1_12 <= \$252 ;
   always @(posedge clk)
-    out_1_13 <= \$266 ;
+    out_1_13 <= \$253 ;
   always @(posedge clk)
-    out_1_14 <= \$267 ;
+    out_1_14 <= \$254 ;
   always @(posedge clk)
-    out_1_15 <= \$268 ;
+    out_1_15 <= \$255 ;
   always @(posedge clk)
-    out_2_0 <= \$269 ;
+    out_2_0 <= \$256 ;
   always @(posedge clk)
-    out_2_1 <= \$270 ;
+    out_2_1 <= \$257 ;
   always @(posedge clk)
-    out_2_2 <= \$271 ;
+    out_2_2 <= \$258 ;
   always @(posedge clk)
-    out_2_3 <= \$272 ;
+    out_2_3 <= \$259 ;
   always @(posedge clk)
-    out_2_4 <= \$273 ;
+    out_2_4 <= \$260 ;
   always @(posedge clk)
-    out_2_5 <= \$274 ;
+    out_2_5 <= \$261 ;
   always @(posedge clk)
-    out_2_6 <= \$275 ;
+    out_2_6 <= \$262 ;
   always @(posedge clk)
-    out_2_7 <= \$276 ;
+    out_2_7 <= \$263 ;
   always @(posedge clk)
-    out_2_8 <= \$277 ;
+    out_2_8 <= \$264 ;
   always @(posedge clk)
-    out_2_9 <= \$278 ;
+    out_2_9 <= \$265 ;
   always @(posedge clk)
-    out_2_10 <= \$279 ;
+    out_2_10 <= \$266 ;
   always @(posedge clk)
-    out_2_11 <= \$280 ;
+    out_2_11 <= \$267 ;
   always @(posedge clk)
-    out_2_12 <= \$281 ;
+    out_2_12 <= \$268 ;
   always @(posedge clk)
-    out_2_13 <= \$282 ;
+    out_2_13 <= \$269 ;
   always @(posedge clk)
-    out_2_14 <= \$283 ;
+    out_2_14 <= \$270 ;
   always @(posedge clk)
-    out_2_15 <= \$284 ;
+    out_2_15 <= \$271 ;
   always @(posedge clk)
-    out_3_0 <= \$285 ;
+    out_3_0 <= \$272 ;
   always @(posedge clk)
-    out_3_1 <= \$286 ;
+    out_3_1 <= \$273 ;
   always @(posedge clk)
-    out_3_2 <= \$287 ;
+    out_3_2 <= \$274 ;
   always @(posedge clk)
-    out_3_3 <= \$288 ;
+    out_3_3 <= \$275 ;
   always @(posedge clk)
-    out_3_4 <= \$289 ;
+    out_3_4 <= \$276 ;
   always @(posedge clk)
-    out_3_5 <= \$290 ;
+    out_3_5 <= \$277 ;
   always @(posedge clk)
-    out_3_6 <= \$291 ;
+    out_3_6 <= \$278 ;
   always @(posedge clk)
-    out_3_7 <= \$292 ;
+    out_3_7 <= \$279 ;
   always @(posedge clk)
-    out_3_8 <= \$293 ;
+    out_3_8 <= \$280 ;
   always @(posedge clk)
-    out_3_9 <= \$294 ;
+    out_3_9 <= \$281 ;
   always @(posedge clk)
-    out_3_10 <= \$295 ;
+    out_3_10 <= \$282 ;
   always @(posedge clk)
-    out_3_11 <= \$296 ;
+    out_3_11 <= \$283 ;
   always @(posedge clk)
-    out_3_12 <= \$297 ;
+    out_3_12 <= \$284 ;
   always @(posedge clk)
-    out_3_13 <= \$298 ;
+    out_3_13 <= \$285 ;
   always @(posedge clk)
-    out_3_14 <= \$299 ;
+    out_3_14 <= \$286 ;
   always @(posedge clk)
-    out_3_15 <= \$300 ;
+    out_3_15 <= \$287 ;
   always @(posedge clk)
-    bcount <= \$301 ;
+    bcount <= \$288 ;
   always @(posedge clk)
-    back_state <= \$302 ;
+    back_state <= \$289 ;
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
     spk_sel = 4'h0;
@@ -17436,21 +17380,21 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
     (* full_case = 1 *)
     casez (act_k)
       3'h0:
-          \$146  = out_0_0;
+          \$133  = out_0_0;
       3'h1:
-          \$146  = out_0_1;
+          \$133  = out_0_1;
       3'h2:
-          \$146  = out_0_2;
+          \$133  = out_0_2;
       3'h3:
-          \$146  = out_0_3;
+          \$133  = out_0_3;
       3'h4:
-          \$146  = out_0_4;
+          \$133  = out_0_4;
       3'h5:
-          \$146  = out_0_5;
+          \$133  = out_0_5;
       3'h6:
-          \$146  = out_0_6;
+          \$133  = out_0_6;
       3'h7:
-          \$146  = out_0_7;
+          \$133  = out_0_7;
     endcase
   end
   always @* begin
@@ -17458,21 +17402,21 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
     (* full_case = 1 *)
     casez (act_k)
       3'h0:
-          \$147  = out_1_0;
+          \$134  = out_1_0;
       3'h1:
-          \$147  = out_1_1;
+          \$134  = out_1_1;
       3'h2:
-          \$147  = out_1_2;
+          \$134  = out_1_2;
       3'h3:
-          \$147  = out_1_3;
+          \$134  = out_1_3;
       3'h4:
-          \$147  = out_1_4;
+          \$134  = out_1_4;
       3'h5:
-          \$147  = out_1_5;
+          \$134  = out_1_5;
       3'h6:
-          \$147  = out_1_6;
+          \$134  = out_1_6;
       3'h7:
-          \$147  = out_1_7;
+          \$134  = out_1_7;
     endcase
   end
   always @* begin
@@ -17480,21 +17424,21 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
     (* full_case = 1 *)
     casez (act_k)
       3'h0:
-          \$148  = out_2_0;
+          \$135  = out_2_0;
       3'h1:
-          \$148  = out_2_1;
+          \$135  = out_2_1;
       3'h2:
-          \$148  = out_2_2;
+          \$135  = out_2_2;
       3'h3:
-          \$148  = out_2_3;
+          \$135  = out_2_3;
       3'h4:
-          \$148  = out_2_4;
+          \$135  = out_2_4;
       3'h5:
-          \$148  = out_2_5;
+          \$135  = out_2_5;
       3'h6:
-          \$148  = out_2_6;
+          \$135  = out_2_6;
       3'h7:
-          \$148  = out_2_7;
+          \$135  = out_2_7;
     endcase
   end
   always @* begin
@@ -17502,21 +17446,21 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
     (* full_case = 1 *)
     casez (act_k)
       3'h0:
-          \$149  = out_3_0;
+          \$136  = out_3_0;
       3'h1:
-          \$149  = out_3_1;
+          \$136  = out_3_1;
       3'h2:
-          \$149  = out_3_2;
+          \$136  = out_3_2;
       3'h3:
-          \$149  = out_3_3;
+          \$136  = out_3_3;
       3'h4:
-          \$149  = out_3_4;
+          \$136  = out_3_4;
       3'h5:
-          \$149  = out_3_5;
+          \$136  = out_3_5;
       3'h6:
-          \$149  = out_3_6;
+          \$136  = out_3_6;
       3'h7:
-          \$149  = out_3_7;
+          \$136  = out_3_7;
     endcase
   end
   always @* begin
@@ -17524,53 +17468,223 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
     action = 24'h000000;
     casez (act_t)
       3'h0:
-          action = \$146 ;
+          action = \$133 ;
       3'h1:
-          action = \$147 ;
+          action = \$134 ;
       3'h2:
-          action = \$148 ;
+          action = \$135 ;
       3'h3:
-          action = \$149 ;
+          action = \$136 ;
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$154  = out_t;
+    \$141  = out_t;
     if (unit_valid) begin
-      \$154  = \$1 [2:0];
+      \$141  = \$1 [2:0];
     end
     if (load) begin
-      \$154  = 3'h0;
+      \$141  = 3'h0;
     end
     if (rst) begin
-      \$154  = 3'h0;
+      \$141  = 3'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$155  = spk_0;
+    \$142  = spk_0;
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$155 [0] = \port$2662$0 ;
+            \$142 [0] = \port$2648$0 ;
         3'h1:
-            \$155 [1] = \port$2662$0 ;
+            \$142 [1] = \port$2648$0 ;
         3'h2:
-            \$155 [2] = \port$2662$0 ;
+            \$142 [2] = \port$2648$0 ;
         3'h3:
-            \$155 [3] = \port$2662$0 ;
+            \$142 [3] = \port$2648$0 ;
       endcase
     end
     if (rst) begin
-      \$155  = 4'h0;
+      \$142  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$156  = memout_0_0;
+    \$143  = memout_0_0;
     if (unit_valid) begin
       if (\$2 ) begin
-        \$156  = unit_mem[23:0];
+        \$143  = unit_mem[23:0];
+      end
+    end
+    if (rst) begin
+      \$143  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$144  = memout_0_1;
+    if (unit_valid) begin
+      if (\$3 ) begin
+        \$144  = unit_mem[23:0];
+      end
+    end
+    if (rst) begin
+      \$144  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$145  = memout_0_2;
+    if (unit_valid) begin
+      if (\$4 ) begin
+        \$145  = unit_mem[23:0];
+      end
+    end
+    if (rst) begin
+      \$145  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$146  = memout_0_3;
+    if (unit_valid) begin
+      if (\$5 ) begin
+        \$146  = unit_mem[23:0];
+      end
+    end
+    if (rst) begin
+      \$146  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$147  = spk_1;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$147 [0] = \port$2682$0 ;
+        3'h1:
+            \$147 [1] = \port$2682$0 ;
+        3'h2:
+            \$147 [2] = \port$2682$0 ;
+        3'h3:
+            \$147 [3] = \port$2682$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$147  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$148  = memout_1_0;
+    if (unit_valid) begin
+      if (\$6 ) begin
+        \$148  = unit_mem[47:24];
+      end
+    end
+    if (rst) begin
+      \$148  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$149  = memout_1_1;
+    if (unit_valid) begin
+      if (\$7 ) begin
+        \$149  = unit_mem[47:24];
+      end
+    end
+    if (rst) begin
+      \$149  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$150  = memout_1_2;
+    if (unit_valid) begin
+      if (\$8 ) begin
+        \$150  = unit_mem[47:24];
+      end
+    end
+    if (rst) begin
+      \$150  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$151  = memout_1_3;
+    if (unit_valid) begin
+      if (\$9 ) begin
+        \$151  = unit_mem[47:24];
+      end
+    end
+    if (rst) begin
+      \$151  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$152  = spk_2;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$152 [0] = \port$2716$0 ;
+        3'h1:
+            \$152 [1] = \port$2716$0 ;
+        3'h2:
+            \$152 [2] = \port$2716$0 ;
+        3'h3:
+            \$152 [3] = \port$2716$0 ;
+      endcase
+    end
+    if (rst) begin
+      \$152  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$153  = memout_2_0;
+    if (unit_valid) begin
+      if (\$10 ) begin
+        \$153  = unit_mem[71:48];
+      end
+    end
+    if (rst) begin
+      \$153  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$154  = memout_2_1;
+    if (unit_valid) begin
+      if (\$11 ) begin
+        \$154  = unit_mem[71:48];
+      end
+    end
+    if (rst) begin
+      \$154  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$155  = memout_2_2;
+    if (unit_valid) begin
+      if (\$12 ) begin
+        \$155  = unit_mem[71:48];
+      end
+    end
+    if (rst) begin
+      \$155  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$156  = memout_2_3;
+    if (unit_valid) begin
+      if (\$13 ) begin
+        \$156  = unit_mem[71:48];
       end
     end
     if (rst) begin
@@ -17579,22 +17693,29 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$157  = memout_0_1;
+    \$157  = spk_3;
     if (unit_valid) begin
-      if (\$3 ) begin
-        \$157  = unit_mem[23:0];
-      end
+      casez (out_t)
+        3'h0:
+            \$157 [0] = \port$2750$0 ;
+        3'h1:
+            \$157 [1] = \port$2750$0 ;
+        3'h2:
+            \$157 [2] = \port$2750$0 ;
+        3'h3:
+            \$157 [3] = \port$2750$0 ;
+      endcase
     end
     if (rst) begin
-      \$157  = 24'h000000;
+      \$157  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$158  = memout_0_2;
+    \$158  = memout_3_0;
     if (unit_valid) begin
-      if (\$4 ) begin
-        \$158  = unit_mem[23:0];
+      if (\$14 ) begin
+        \$158  = unit_mem[95:72];
       end
     end
     if (rst) begin
@@ -17603,10 +17724,10 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$159  = memout_0_3;
+    \$159  = memout_3_1;
     if (unit_valid) begin
-      if (\$5 ) begin
-        \$159  = unit_mem[23:0];
+      if (\$15 ) begin
+        \$159  = unit_mem[95:72];
       end
     end
     if (rst) begin
@@ -17615,29 +17736,22 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$160  = spk_1;
+    \$160  = memout_3_2;
     if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$160 [0] = \port$2696$0 ;
-        3'h1:
-            \$160 [1] = \port$2696$0 ;
-        3'h2:
-            \$160 [2] = \port$2696$0 ;
-        3'h3:
-            \$160 [3] = \port$2696$0 ;
-      endcase
+      if (\$16 ) begin
+        \$160  = unit_mem[95:72];
+      end
     end
     if (rst) begin
-      \$160  = 4'h0;
+      \$160  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$161  = memout_1_0;
+    \$161  = memout_3_3;
     if (unit_valid) begin
-      if (\$6 ) begin
-        \$161  = unit_mem[47:24];
+      if (\$17 ) begin
+        \$161  = unit_mem[95:72];
       end
     end
     if (rst) begin
@@ -17646,22 +17760,29 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$162  = memout_1_1;
+    \$162  = spk_4;
     if (unit_valid) begin
-      if (\$7 ) begin
-        \$162  = unit_mem[47:24];
-      end
+      casez (out_t)
+        3'h0:
+            \$162 [0] = \port$2784$0 ;
+        3'h1:
+            \$162 [1] = \port$2784$0 ;
+        3'h2:
+            \$162 [2] = \port$2784$0 ;
+        3'h3:
+            \$162 [3] = \port$2784$0 ;
+      endcase
     end
     if (rst) begin
-      \$162  = 24'h000000;
+      \$162  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$163  = memout_1_2;
+    \$163  = memout_4_0;
     if (unit_valid) begin
-      if (\$8 ) begin
-        \$163  = unit_mem[47:24];
+      if (\$18 ) begin
+        \$163  = unit_mem[119:96];
       end
     end
     if (rst) begin
@@ -17670,10 +17791,10 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$164  = memout_1_3;
+    \$164  = memout_4_1;
     if (unit_valid) begin
-      if (\$9 ) begin
-        \$164  = unit_mem[47:24];
+      if (\$19 ) begin
+        \$164  = unit_mem[119:96];
       end
     end
     if (rst) begin
@@ -17682,29 +17803,22 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$165  = spk_2;
+    \$165  = memout_4_2;
     if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$165 [0] = \port$2730$0 ;
-        3'h1:
-            \$165 [1] = \port$2730$0 ;
-        3'h2:
-            \$165 [2] = \port$2730$0 ;
-        3'h3:
-            \$165 [3] = \port$2730$0 ;
-      endcase
+      if (\$20 ) begin
+        \$165  = unit_mem[119:96];
+      end
     end
     if (rst) begin
-      \$165  = 4'h0;
+      \$165  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$166  = memout_2_0;
+    \$166  = memout_4_3;
     if (unit_valid) begin
-      if (\$10 ) begin
-        \$166  = unit_mem[71:48];
+      if (\$21 ) begin
+        \$166  = unit_mem[119:96];
       end
     end
     if (rst) begin
@@ -17713,22 +17827,29 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$167  = memout_2_1;
+    \$167  = spk_5;
     if (unit_valid) begin
-      if (\$11 ) begin
-        \$167  = unit_mem[71:48];
-      end
+      casez (out_t)
+        3'h0:
+            \$167 [0] = \port$2818$0 ;
+        3'h1:
+            \$167 [1] = \port$2818$0 ;
+        3'h2:
+            \$167 [2] = \port$2818$0 ;
+        3'h3:
+            \$167 [3] = \port$2818$0 ;
+      endcase
     end
     if (rst) begin
-      \$167  = 24'h000000;
+      \$167  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$168  = memout_2_2;
+    \$168  = memout_5_0;
     if (unit_valid) begin
-      if (\$12 ) begin
-        \$168  = unit_mem[71:48];
+      if (\$22 ) begin
+        \$168  = unit_mem[143:120];
       end
     end
     if (rst) begin
@@ -17737,10 +17858,10 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$169  = memout_2_3;
+    \$169  = memout_5_1;
     if (unit_valid) begin
-      if (\$13 ) begin
-        \$169  = unit_mem[71:48];
+      if (\$23 ) begin
+        \$169  = unit_mem[143:120];
       end
     end
     if (rst) begin
@@ -17749,29 +17870,22 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$170  = spk_3;
+    \$170  = memout_5_2;
     if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$170 [0] = \port$2764$0 ;
-        3'h1:
-            \$170 [1] = \port$2764$0 ;
-        3'h2:
-            \$170 [2] = \port$2764$0 ;
-        3'h3:
-            \$170 [3] = \port$2764$0 ;
-      endcase
+      if (\$24 ) begin
+        \$170  = unit_mem[143:120];
+      end
     end
     if (rst) begin
-      \$170  = 4'h0;
+      \$170  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$171  = memout_3_0;
+    \$171  = memout_5_3;
     if (unit_valid) begin
-      if (\$14 ) begin
-        \$171  = unit_mem[95:72];
+      if (\$25 ) begin
+        \$171  = unit_mem[143:120];
       end
     end
     if (rst) begin
@@ -17780,22 +17894,29 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$172  = memout_3_1;
+    \$172  = spk_6;
     if (unit_valid) begin
-      if (\$15 ) begin
-        \$172  = unit_mem[95:72];
-      end
+      casez (out_t)
+        3'h0:
+            \$172 [0] = \port$2852$0 ;
+        3'h1:
+            \$172 [1] = \port$2852$0 ;
+        3'h2:
+            \$172 [2] = \port$2852$0 ;
+        3'h3:
+            \$172 [3] = \port$2852$0 ;
+      endcase
     end
     if (rst) begin
-      \$172  = 24'h000000;
+      \$172  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$173  = memout_3_2;
+    \$173  = memout_6_0;
     if (unit_valid) begin
-      if (\$16 ) begin
-        \$173  = unit_mem[95:72];
+      if (\$26 ) begin
+        \$173  = unit_mem[167:144];
       end
     end
     if (rst) begin
@@ -17804,10 +17925,10 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$174  = memout_3_3;
+    \$174  = memout_6_1;
     if (unit_valid) begin
-      if (\$17 ) begin
-        \$174  = unit_mem[95:72];
+      if (\$27 ) begin
+        \$174  = unit_mem[167:144];
       end
     end
     if (rst) begin
@@ -17816,29 +17937,22 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$175  = spk_4;
+    \$175  = memout_6_2;
     if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$175 [0] = \port$2798$0 ;
-        3'h1:
-            \$175 [1] = \port$2798$0 ;
-        3'h2:
-            \$175 [2] = \port$2798$0 ;
-        3'h3:
-            \$175 [3] = \port$2798$0 ;
-      endcase
+      if (\$28 ) begin
+        \$175  = unit_mem[167:144];
+      end
     end
     if (rst) begin
-      \$175  = 4'h0;
+      \$175  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$176  = memout_4_0;
+    \$176  = memout_6_3;
     if (unit_valid) begin
-      if (\$18 ) begin
-        \$176  = unit_mem[119:96];
+      if (\$29 ) begin
+        \$176  = unit_mem[167:144];
       end
     end
     if (rst) begin
@@ -17847,22 +17961,29 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$177  = memout_4_1;
+    \$177  = spk_7;
     if (unit_valid) begin
-      if (\$19 ) begin
-        \$177  = unit_mem[119:96];
-      end
+      casez (out_t)
+        3'h0:
+            \$177 [0] = \port$2886$0 ;
+        3'h1:
+            \$177 [1] = \port$2886$0 ;
+        3'h2:
+            \$177 [2] = \port$2886$0 ;
+        3'h3:
+            \$177 [3] = \port$2886$0 ;
+      endcase
     end
     if (rst) begin
-      \$177  = 24'h000000;
+      \$177  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$178  = memout_4_2;
+    \$178  = memout_7_0;
     if (unit_valid) begin
-      if (\$20 ) begin
-        \$178  = unit_mem[119:96];
+      if (\$30 ) begin
+        \$178  = unit_mem[191:168];
       end
     end
     if (rst) begin
@@ -17871,10 +17992,10 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$179  = memout_4_3;
+    \$179  = memout_7_1;
     if (unit_valid) begin
-      if (\$21 ) begin
-        \$179  = unit_mem[119:96];
+      if (\$31 ) begin
+        \$179  = unit_mem[191:168];
       end
     end
     if (rst) begin
@@ -17883,29 +18004,22 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$180  = spk_5;
+    \$180  = memout_7_2;
     if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$180 [0] = \port$2832$0 ;
-        3'h1:
-            \$180 [1] = \port$2832$0 ;
-        3'h2:
-            \$180 [2] = \port$2832$0 ;
-        3'h3:
-            \$180 [3] = \port$2832$0 ;
-      endcase
+      if (\$32 ) begin
+        \$180  = unit_mem[191:168];
+      end
     end
     if (rst) begin
-      \$180  = 4'h0;
+      \$180  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$181  = memout_5_0;
+    \$181  = memout_7_3;
     if (unit_valid) begin
-      if (\$22 ) begin
-        \$181  = unit_mem[143:120];
+      if (\$33 ) begin
+        \$181  = unit_mem[191:168];
       end
     end
     if (rst) begin
@@ -17914,22 +18028,29 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$182  = memout_5_1;
+    \$182  = spk_8;
     if (unit_valid) begin
-      if (\$23 ) begin
-        \$182  = unit_mem[143:120];
-      end
+      casez (out_t)
+        3'h0:
+            \$182 [0] = \port$2920$0 ;
+        3'h1:
+            \$182 [1] = \port$2920$0 ;
+        3'h2:
+            \$182 [2] = \port$2920$0 ;
+        3'h3:
+            \$182 [3] = \port$2920$0 ;
+      endcase
     end
     if (rst) begin
-      \$182  = 24'h000000;
+      \$182  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$183  = memout_5_2;
+    \$183  = memout_8_0;
     if (unit_valid) begin
-      if (\$24 ) begin
-        \$183  = unit_mem[143:120];
+      if (\$34 ) begin
+        \$183  = unit_mem[215:192];
       end
     end
     if (rst) begin
@@ -17938,10 +18059,10 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$184  = memout_5_3;
+    \$184  = memout_8_1;
     if (unit_valid) begin
-      if (\$25 ) begin
-        \$184  = unit_mem[143:120];
+      if (\$35 ) begin
+        \$184  = unit_mem[215:192];
       end
     end
     if (rst) begin
@@ -17950,29 +18071,22 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$185  = spk_6;
+    \$185  = memout_8_2;
     if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$185 [0] = \port$2866$0 ;
-        3'h1:
-            \$185 [1] = \port$2866$0 ;
-        3'h2:
-            \$185 [2] = \port$2866$0 ;
-        3'h3:
-            \$185 [3] = \port$2866$0 ;
-      endcase
+      if (\$36 ) begin
+        \$185  = unit_mem[215:192];
+      end
     end
     if (rst) begin
-      \$185  = 4'h0;
+      \$185  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$186  = memout_6_0;
+    \$186  = memout_8_3;
     if (unit_valid) begin
-      if (\$26 ) begin
-        \$186  = unit_mem[167:144];
+      if (\$37 ) begin
+        \$186  = unit_mem[215:192];
       end
     end
     if (rst) begin
@@ -17981,22 +18095,29 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$187  = memout_6_1;
+    \$187  = spk_9;
     if (unit_valid) begin
-      if (\$27 ) begin
-        \$187  = unit_mem[167:144];
-      end
+      casez (out_t)
+        3'h0:
+            \$187 [0] = \port$2954$0 ;
+        3'h1:
+            \$187 [1] = \port$2954$0 ;
+        3'h2:
+            \$187 [2] = \port$2954$0 ;
+        3'h3:
+            \$187 [3] = \port$2954$0 ;
+      endcase
     end
     if (rst) begin
-      \$187  = 24'h000000;
+      \$187  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$188  = memout_6_2;
+    \$188  = memout_9_0;
     if (unit_valid) begin
-      if (\$28 ) begin
-        \$188  = unit_mem[167:144];
+      if (\$38 ) begin
+        \$188  = unit_mem[239:216];
       end
     end
     if (rst) begin
@@ -18005,10 +18126,10 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$189  = memout_6_3;
+    \$189  = memout_9_1;
     if (unit_valid) begin
-      if (\$29 ) begin
-        \$189  = unit_mem[167:144];
+      if (\$39 ) begin
+        \$189  = unit_mem[239:216];
       end
     end
     if (rst) begin
@@ -18017,29 +18138,22 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$190  = spk_7;
+    \$190  = memout_9_2;
     if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$190 [0] = \port$2900$0 ;
-        3'h1:
-            \$190 [1] = \port$2900$0 ;
-        3'h2:
-            \$190 [2] = \port$2900$0 ;
-        3'h3:
-            \$190 [3] = \port$2900$0 ;
-      endcase
+      if (\$40 ) begin
+        \$190  = unit_mem[239:216];
+      end
     end
     if (rst) begin
-      \$190  = 4'h0;
+      \$190  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$191  = memout_7_0;
+    \$191  = memout_9_3;
     if (unit_valid) begin
-      if (\$30 ) begin
-        \$191  = unit_mem[191:168];
+      if (\$41 ) begin
+        \$191  = unit_mem[239:216];
       end
     end
     if (rst) begin
@@ -18048,22 +18162,29 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$192  = memout_7_1;
+    \$192  = spk_10;
     if (unit_valid) begin
-      if (\$31 ) begin
-        \$192  = unit_mem[191:168];
-      end
+      casez (out_t)
+        3'h0:
+            \$192 [0] = \port$2988$0 ;
+        3'h1:
+            \$192 [1] = \port$2988$0 ;
+        3'h2:
+            \$192 [2] = \port$2988$0 ;
+        3'h3:
+            \$192 [3] = \port$2988$0 ;
+      endcase
     end
     if (rst) begin
-      \$192  = 24'h000000;
+      \$192  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$193  = memout_7_2;
+    \$193  = memout_10_0;
     if (unit_valid) begin
-      if (\$32 ) begin
-        \$193  = unit_mem[191:168];
+      if (\$42 ) begin
+        \$193  = unit_mem[263:240];
       end
     end
     if (rst) begin
@@ -18072,10 +18193,10 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$194  = memout_7_3;
+    \$194  = memout_10_1;
     if (unit_valid) begin
-      if (\$33 ) begin
-        \$194  = unit_mem[191:168];
+      if (\$43 ) begin
+        \$194  = unit_mem[263:240];
       end
     end
     if (rst) begin
@@ -18084,29 +18205,22 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$195  = spk_8;
+    \$195  = memout_10_2;
     if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$195 [0] = \port$2934$0 ;
-        3'h1:
-            \$195 [1] = \port$2934$0 ;
-        3'h2:
-            \$195 [2] = \port$2934$0 ;
-        3'h3:
-            \$195 [3] = \port$2934$0 ;
-      endcase
+      if (\$44 ) begin
+        \$195  = unit_mem[263:240];
+      end
     end
     if (rst) begin
-      \$195  = 4'h0;
+      \$195  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$196  = memout_8_0;
+    \$196  = memout_10_3;
     if (unit_valid) begin
-      if (\$34 ) begin
-        \$196  = unit_mem[215:192];
+      if (\$45 ) begin
+        \$196  = unit_mem[263:240];
       end
     end
     if (rst) begin
@@ -18115,22 +18229,29 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$197  = memout_8_1;
+    \$197  = spk_11;
     if (unit_valid) begin
-      if (\$35 ) begin
-        \$197  = unit_mem[215:192];
-      end
+      casez (out_t)
+        3'h0:
+            \$197 [0] = \port$3022$0 ;
+        3'h1:
+            \$197 [1] = \port$3022$0 ;
+        3'h2:
+            \$197 [2] = \port$3022$0 ;
+        3'h3:
+            \$197 [3] = \port$3022$0 ;
+      endcase
     end
     if (rst) begin
-      \$197  = 24'h000000;
+      \$197  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$198  = memout_8_2;
+    \$198  = memout_11_0;
     if (unit_valid) begin
-      if (\$36 ) begin
-        \$198  = unit_mem[215:192];
+      if (\$46 ) begin
+        \$198  = unit_mem[287:264];
       end
     end
     if (rst) begin
@@ -18139,10 +18260,10 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$199  = memout_8_3;
+    \$199  = memout_11_1;
     if (unit_valid) begin
-      if (\$37 ) begin
-        \$199  = unit_mem[215:192];
+      if (\$47 ) begin
+        \$199  = unit_mem[287:264];
       end
     end
     if (rst) begin
@@ -18151,29 +18272,22 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$200  = spk_9;
+    \$200  = memout_11_2;
     if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$200 [0] = \port$2968$0 ;
-        3'h1:
-            \$200 [1] = \port$2968$0 ;
-        3'h2:
-            \$200 [2] = \port$2968$0 ;
-        3'h3:
-            \$200 [3] = \port$2968$0 ;
-      endcase
+      if (\$48 ) begin
+        \$200  = unit_mem[287:264];
+      end
     end
     if (rst) begin
-      \$200  = 4'h0;
+      \$200  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$201  = memout_9_0;
+    \$201  = memout_11_3;
     if (unit_valid) begin
-      if (\$38 ) begin
-        \$201  = unit_mem[239:216];
+      if (\$49 ) begin
+        \$201  = unit_mem[287:264];
       end
     end
     if (rst) begin
@@ -18182,22 +18296,29 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$202  = memout_9_1;
+    \$202  = spk_12;
     if (unit_valid) begin
-      if (\$39 ) begin
-        \$202  = unit_mem[239:216];
-      end
+      casez (out_t)
+        3'h0:
+            \$202 [0] = \port$3056$0 ;
+        3'h1:
+            \$202 [1] = \port$3056$0 ;
+        3'h2:
+            \$202 [2] = \port$3056$0 ;
+        3'h3:
+            \$202 [3] = \port$3056$0 ;
+      endcase
     end
     if (rst) begin
-      \$202  = 24'h000000;
+      \$202  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$203  = memout_9_2;
+    \$203  = memout_12_0;
     if (unit_valid) begin
-      if (\$40 ) begin
-        \$203  = unit_mem[239:216];
+      if (\$50 ) begin
+        \$203  = unit_mem[311:288];
       end
     end
     if (rst) begin
@@ -18206,10 +18327,10 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$204  = memout_9_3;
+    \$204  = memout_12_1;
     if (unit_valid) begin
-      if (\$41 ) begin
-        \$204  = unit_mem[239:216];
+      if (\$51 ) begin
+        \$204  = unit_mem[311:288];
       end
     end
     if (rst) begin
@@ -18218,29 +18339,22 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$205  = spk_10;
+    \$205  = memout_12_2;
     if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$205 [0] = \port$3002$0 ;
-        3'h1:
-            \$205 [1] = \port$3002$0 ;
-        3'h2:
-            \$205 [2] = \port$3002$0 ;
-        3'h3:
-            \$205 [3] = \port$3002$0 ;
-      endcase
+      if (\$52 ) begin
+        \$205  = unit_mem[311:288];
+      end
     end
     if (rst) begin
-      \$205  = 4'h0;
+      \$205  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$206  = memout_10_0;
+    \$206  = memout_12_3;
     if (unit_valid) begin
-      if (\$42 ) begin
-        \$206  = unit_mem[263:240];
+      if (\$53 ) begin
+        \$206  = unit_mem[311:288];
       end
     end
     if (rst) begin
@@ -18249,22 +18363,29 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$207  = memout_10_1;
+    \$207  = spk_13;
     if (unit_valid) begin
-      if (\$43 ) begin
-        \$207  = unit_mem[263:240];
-      end
+      casez (out_t)
+        3'h0:
+            \$207 [0] = \port$3090$0 ;
+        3'h1:
+            \$207 [1] = \port$3090$0 ;
+        3'h2:
+            \$207 [2] = \port$3090$0 ;
+        3'h3:
+            \$207 [3] = \port$3090$0 ;
+      endcase
     end
     if (rst) begin
-      \$207  = 24'h000000;
+      \$207  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$208  = memout_10_2;
+    \$208  = memout_13_0;
     if (unit_valid) begin
-      if (\$44 ) begin
-        \$208  = unit_mem[263:240];
+      if (\$54 ) begin
+        \$208  = unit_mem[335:312];
       end
     end
     if (rst) begin
@@ -18273,10 +18394,10 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$209  = memout_10_3;
+    \$209  = memout_13_1;
     if (unit_valid) begin
-      if (\$45 ) begin
-        \$209  = unit_mem[263:240];
+      if (\$55 ) begin
+        \$209  = unit_mem[335:312];
       end
     end
     if (rst) begin
@@ -18285,29 +18406,22 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$210  = spk_11;
+    \$210  = memout_13_2;
     if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$210 [0] = \port$3036$0 ;
-        3'h1:
-            \$210 [1] = \port$3036$0 ;
-        3'h2:
-            \$210 [2] = \port$3036$0 ;
-        3'h3:
-            \$210 [3] = \port$3036$0 ;
-      endcase
+      if (\$56 ) begin
+        \$210  = unit_mem[335:312];
+      end
     end
     if (rst) begin
-      \$210  = 4'h0;
+      \$210  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$211  = memout_11_0;
+    \$211  = memout_13_3;
     if (unit_valid) begin
-      if (\$46 ) begin
-        \$211  = unit_mem[287:264];
+      if (\$57 ) begin
+        \$211  = unit_mem[335:312];
       end
     end
     if (rst) begin
@@ -18316,22 +18430,29 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$212  = memout_11_1;
+    \$212  = spk_14;
     if (unit_valid) begin
-      if (\$47 ) begin
-        \$212  = unit_mem[287:264];
-      end
+      casez (out_t)
+        3'h0:
+            \$212 [0] = \port$3124$0 ;
+        3'h1:
+            \$212 [1] = \port$3124$0 ;
+        3'h2:
+            \$212 [2] = \port$3124$0 ;
+        3'h3:
+            \$212 [3] = \port$3124$0 ;
+      endcase
     end
     if (rst) begin
-      \$212  = 24'h000000;
+      \$212  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$213  = memout_11_2;
+    \$213  = memout_14_0;
     if (unit_valid) begin
-      if (\$48 ) begin
-        \$213  = unit_mem[287:264];
+      if (\$58 ) begin
+        \$213  = unit_mem[359:336];
       end
     end
     if (rst) begin
@@ -18340,10 +18461,10 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$214  = memout_11_3;
+    \$214  = memout_14_1;
     if (unit_valid) begin
-      if (\$49 ) begin
-        \$214  = unit_mem[287:264];
+      if (\$59 ) begin
+        \$214  = unit_mem[359:336];
       end
     end
     if (rst) begin
@@ -18352,29 +18473,22 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$215  = spk_12;
+    \$215  = memout_14_2;
     if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$215 [0] = \port$3070$0 ;
-        3'h1:
-            \$215 [1] = \port$3070$0 ;
-        3'h2:
-            \$215 [2] = \port$3070$0 ;
-        3'h3:
-            \$215 [3] = \port$3070$0 ;
-      endcase
+      if (\$60 ) begin
+        \$215  = unit_mem[359:336];
+      end
     end
     if (rst) begin
-      \$215  = 4'h0;
+      \$215  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$216  = memout_12_0;
+    \$216  = memout_14_3;
     if (unit_valid) begin
-      if (\$50 ) begin
-        \$216  = unit_mem[311:288];
+      if (\$61 ) begin
+        \$216  = unit_mem[359:336];
       end
     end
     if (rst) begin
@@ -18383,22 +18497,29 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$217  = memout_12_1;
+    \$217  = spk_15;
     if (unit_valid) begin
-      if (\$51 ) begin
-        \$217  = unit_mem[311:288];
-      end
+      casez (out_t)
+        3'h0:
+            \$217 [0] = \port$3158$0 ;
+        3'h1:
+            \$217 [1] = \port$3158$0 ;
+        3'h2:
+            \$217 [2] = \port$3158$0 ;
+        3'h3:
+            \$217 [3] = \port$3158$0 ;
+      endcase
     end
     if (rst) begin
-      \$217  = 24'h000000;
+      \$217  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$218  = memout_12_2;
+    \$218  = memout_15_0;
     if (unit_valid) begin
-      if (\$52 ) begin
-        \$218  = unit_mem[311:288];
+      if (\$62 ) begin
+        \$218  = unit_mem[383:360];
       end
     end
     if (rst) begin
@@ -18407,10 +18528,10 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$219  = memout_12_3;
+    \$219  = memout_15_1;
     if (unit_valid) begin
-      if (\$53 ) begin
-        \$219  = unit_mem[311:288];
+      if (\$63 ) begin
+        \$219  = unit_mem[383:360];
       end
     end
     if (rst) begin
@@ -18419,29 +18540,22 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$220  = spk_13;
+    \$220  = memout_15_2;
     if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$220 [0] = \port$3104$0 ;
-        3'h1:
-            \$220 [1] = \port$3104$0 ;
-        3'h2:
-            \$220 [2] = \port$3104$0 ;
-        3'h3:
-            \$220 [3] = \port$3104$0 ;
-      endcase
+      if (\$64 ) begin
+        \$220  = unit_mem[383:360];
+      end
     end
     if (rst) begin
-      \$220  = 4'h0;
+      \$220  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$221  = memout_13_0;
+    \$221  = memout_15_3;
     if (unit_valid) begin
-      if (\$54 ) begin
-        \$221  = unit_mem[335:312];
+      if (\$65 ) begin
+        \$221  = unit_mem[383:360];
       end
     end
     if (rst) begin
@@ -18450,35 +18564,26 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$222  = memout_13_1;
-    if (unit_valid) begin
-      if (\$55 ) begin
-        \$222  = unit_mem[335:312];
-      end
-    end
+    \$222  = wb_issue;
     if (rst) begin
-      \$222  = 24'h000000;
+      \$222  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$223  = memout_13_2;
-    if (unit_valid) begin
-      if (\$56 ) begin
-        \$223  = unit_mem[335:312];
-      end
-    end
+    \$223  = bcount;
     if (rst) begin
-      \$223  = 24'h000000;
+      \$223  = 5'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$224  = memout_13_3;
-    if (unit_valid) begin
-      if (\$57 ) begin
-        \$224  = unit_mem[335:312];
-      end
+    \$224  = out_0_0;
+    if (\$67 ) begin
+      casez (\$72 [7:0])
+        8'h00:
+            \$224  = act0_sat;
+      endcase
     end
     if (rst) begin
       \$224  = 24'h000000;
@@ -18486,30 +18591,31 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$225  = spk_14;
-    if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$225 [0] = \port$3138$0 ;
-        3'h1:
-            \$225 [1] = \port$3138$0 ;
-        3'h2:
-            \$225 [2] = \port$3138$0 ;
-        3'h3:
-            \$225 [3] = \port$3138$0 ;
+    \$225  = out_0_1;
+    if (\$67 ) begin
+      casez (\$72 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            \$225  = act0_sat;
       endcase
     end
     if (rst) begin
-      \$225  = 4'h0;
+      \$225  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$226  = memout_14_0;
-    if (unit_valid) begin
-      if (\$58 ) begin
-        \$226  = unit_mem[359:336];
-      end
+    \$226  = out_0_2;
+    if (\$67 ) begin
+      casez (\$72 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            \$226  = act0_sat;
+      endcase
     end
     if (rst) begin
       \$226  = 24'h000000;
@@ -18517,11 +18623,18 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$227  = memout_14_1;
-    if (unit_valid) begin
-      if (\$59 ) begin
-        \$227  = unit_mem[359:336];
-      end
+    \$227  = out_0_3;
+    if (\$67 ) begin
+      casez (\$72 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            \$227  = act0_sat;
+      endcase
     end
     if (rst) begin
       \$227  = 24'h000000;
@@ -18529,11 +18642,20 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$228  = memout_14_2;
-    if (unit_valid) begin
-      if (\$60 ) begin
-        \$228  = unit_mem[359:336];
-      end
+    \$228  = out_0_4;
+    if (\$67 ) begin
+      casez (\$72 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            \$228  = act0_sat;
+      endcase
     end
     if (rst) begin
       \$228  = 24'h000000;
@@ -18541,11 +18663,22 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$229  = memout_14_3;
-    if (unit_valid) begin
-      if (\$61 ) begin
-        \$229  = unit_mem[359:336];
-      end
+    \$229  = out_0_5;
+    if (\$67 ) begin
+      casez (\$72 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            \$229  = act0_sat;
+      endcase
     end
     if (rst) begin
       \$229  = 24'h000000;
@@ -18553,30 +18686,51 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$230  = spk_15;
-    if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$230 [0] = \port$3172$0 ;
-        3'h1:
-            \$230 [1] = \port$3172$0 ;
-        3'h2:
-            \$230 [2] = \port$3172$0 ;
-        3'h3:
-            \$230 [3] = \port$3172$0 ;
+    \$230  = out_0_6;
+    if (\$67 ) begin
+      casez (\$72 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            \$230  = act0_sat;
       endcase
     end
     if (rst) begin
-      \$230  = 4'h0;
+      \$230  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$231  = memout_15_0;
-    if (unit_valid) begin
-      if (\$62 ) begin
-        \$231  = unit_mem[383:360];
-      end
+    \$231  = out_0_7;
+    if (\$67 ) begin
+      casez (\$72 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            \$231  = act0_sat;
+      endcase
     end
     if (rst) begin
       \$231  = 24'h000000;
@@ -18584,11 +18738,28 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$232  = memout_15_1;
-    if (unit_valid) begin
-      if (\$63 ) begin
-        \$232  = unit_mem[383:360];
-      end
+    \$232  = out_0_8;
+    if (\$67 ) begin
+      casez (\$72 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            \$232  = act0_sat;
+      endcase
     end
     if (rst) begin
       \$232  = 24'h000000;
@@ -18596,11 +18767,30 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$233  = memout_15_2;
-    if (unit_valid) begin
-      if (\$64 ) begin
-        \$233  = unit_mem[383:360];
-      end
+    \$233  = out_0_9;
+    if (\$67 ) begin
+      casez (\$72 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            \$233  = act0_sat;
+      endcase
     end
     if (rst) begin
       \$233  = 24'h000000;
@@ -18608,11 +18798,32 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$234  = memout_15_3;
-    if (unit_valid) begin
-      if (\$65 ) begin
-        \$234  = unit_mem[383:360];
-      end
+    \$234  = out_0_10;
+    if (\$67 ) begin
+      casez (\$72 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            \$234  = act0_sat;
+      endcase
     end
     if (rst) begin
       \$234  = 24'h000000;
@@ -18620,24 +18831,108 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$235  = wb_issue;
-    if (rst) begin
-      \$235  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$236  = bcount;
-    if (rst) begin
-      \$236  = 5'h00;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$237  = out_0_0;
+    \$235  = out_0_11;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            \$235  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$235  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$236  = out_0_12;
+    if (\$67 ) begin
+      casez (\$72 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$236  = act0_sat;
+      endcase
+    end
+    if (rst) begin
+      \$236  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$237  = out_0_13;
+    if (\$67 ) begin
+      casez (\$72 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
             \$237  = act0_sat;
       endcase
     end
@@ -18647,12 +18942,38 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$238  = out_0_1;
+    \$238  = out_0_14;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
             \$238  = act0_sat;
       endcase
     end
@@ -18662,14 +18983,40 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$239  = out_0_2;
+    \$239  = out_0_15;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
             /* empty */;
         8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
             \$239  = act0_sat;
       endcase
     end
@@ -18679,17 +19026,11 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$240  = out_0_3;
+    \$240  = out_1_0;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$240  = act0_sat;
+            \$240  = act1_sat;
       endcase
     end
     if (rst) begin
@@ -18698,19 +19039,13 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$241  = out_0_4;
+    \$241  = out_1_1;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$241  = act0_sat;
+            \$241  = act1_sat;
       endcase
     end
     if (rst) begin
@@ -18719,21 +19054,15 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$242  = out_0_5;
+    \$242  = out_1_2;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
             /* empty */;
         8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            \$242  = act0_sat;
+            \$242  = act1_sat;
       endcase
     end
     if (rst) begin
@@ -18742,9 +19071,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$243  = out_0_6;
+    \$243  = out_1_3;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -18752,13 +19081,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h02:
             /* empty */;
         8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            \$243  = act0_sat;
+            \$243  = act1_sat;
       endcase
     end
     if (rst) begin
@@ -18767,9 +19090,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$244  = out_0_7;
+    \$244  = out_1_4;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -18779,13 +19102,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h03:
             /* empty */;
         8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            \$244  = act0_sat;
+            \$244  = act1_sat;
       endcase
     end
     if (rst) begin
@@ -18794,9 +19111,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$245  = out_0_8;
+    \$245  = out_1_5;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -18808,13 +19125,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h04:
             /* empty */;
         8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            \$245  = act0_sat;
+            \$245  = act1_sat;
       endcase
     end
     if (rst) begin
@@ -18823,9 +19134,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$246  = out_0_9;
+    \$246  = out_1_6;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -18839,13 +19150,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h05:
             /* empty */;
         8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            \$246  = act0_sat;
+            \$246  = act1_sat;
       endcase
     end
     if (rst) begin
@@ -18854,9 +19159,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$247  = out_0_10;
+    \$247  = out_1_7;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -18872,13 +19177,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h06:
             /* empty */;
         8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            \$247  = act0_sat;
+            \$247  = act1_sat;
       endcase
     end
     if (rst) begin
@@ -18887,9 +19186,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$248  = out_0_11;
+    \$248  = out_1_8;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -18907,13 +19206,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h07:
             /* empty */;
         8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            \$248  = act0_sat;
+            \$248  = act1_sat;
       endcase
     end
     if (rst) begin
@@ -18922,9 +19215,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$249  = out_0_12;
+    \$249  = out_1_9;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -18944,13 +19237,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h08:
             /* empty */;
         8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            \$249  = act0_sat;
+            \$249  = act1_sat;
       endcase
     end
     if (rst) begin
@@ -18959,9 +19246,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$250  = out_0_13;
+    \$250  = out_1_10;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -18983,13 +19270,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h09:
             /* empty */;
         8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            \$250  = act0_sat;
+            \$250  = act1_sat;
       endcase
     end
     if (rst) begin
@@ -18998,9 +19279,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$251  = out_0_14;
+    \$251  = out_1_11;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19024,13 +19305,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h0a:
             /* empty */;
         8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            \$251  = act0_sat;
+            \$251  = act1_sat;
       endcase
     end
     if (rst) begin
@@ -19039,9 +19314,46 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$252  = out_0_15;
+    \$252  = out_1_12;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$252  = act1_sat;
+      endcase
+    end
+    if (rst) begin
+      \$252  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$253  = out_1_13;
+    if (\$67 ) begin
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19069,23 +19381,6 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h0c:
             /* empty */;
         8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
-            \$252  = act0_sat;
-      endcase
-    end
-    if (rst) begin
-      \$252  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$253  = out_1_0;
-    if (\$67 ) begin
-      casez (\$85 [7:0])
-        8'h00:
             \$253  = act1_sat;
       endcase
     end
@@ -19095,12 +19390,38 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$254  = out_1_1;
+    \$254  = out_1_14;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
             \$254  = act1_sat;
       endcase
     end
@@ -19110,14 +19431,40 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$255  = out_1_2;
+    \$255  = out_1_15;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
             /* empty */;
         8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
             \$255  = act1_sat;
       endcase
     end
@@ -19127,17 +19474,11 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$256  = out_1_3;
+    \$256  = out_2_0;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$256  = act1_sat;
+            \$256  = act2_sat;
       endcase
     end
     if (rst) begin
@@ -19146,19 +19487,13 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$257  = out_1_4;
+    \$257  = out_2_1;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$257  = act1_sat;
+            \$257  = act2_sat;
       endcase
     end
     if (rst) begin
@@ -19167,21 +19502,15 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$258  = out_1_5;
+    \$258  = out_2_2;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
             /* empty */;
         8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            \$258  = act1_sat;
+            \$258  = act2_sat;
       endcase
     end
     if (rst) begin
@@ -19190,9 +19519,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$259  = out_1_6;
+    \$259  = out_2_3;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19200,13 +19529,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h02:
             /* empty */;
         8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            \$259  = act1_sat;
+            \$259  = act2_sat;
       endcase
     end
     if (rst) begin
@@ -19215,9 +19538,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$260  = out_1_7;
+    \$260  = out_2_4;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19227,13 +19550,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h03:
             /* empty */;
         8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            \$260  = act1_sat;
+            \$260  = act2_sat;
       endcase
     end
     if (rst) begin
@@ -19242,9 +19559,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$261  = out_1_8;
+    \$261  = out_2_5;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19256,13 +19573,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h04:
             /* empty */;
         8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            \$261  = act1_sat;
+            \$261  = act2_sat;
       endcase
     end
     if (rst) begin
@@ -19271,9 +19582,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$262  = out_1_9;
+    \$262  = out_2_6;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19287,13 +19598,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h05:
             /* empty */;
         8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            \$262  = act1_sat;
+            \$262  = act2_sat;
       endcase
     end
     if (rst) begin
@@ -19302,9 +19607,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$263  = out_1_10;
+    \$263  = out_2_7;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19320,13 +19625,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h06:
             /* empty */;
         8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            \$263  = act1_sat;
+            \$263  = act2_sat;
       endcase
     end
     if (rst) begin
@@ -19335,9 +19634,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$264  = out_1_11;
+    \$264  = out_2_8;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19355,13 +19654,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h07:
             /* empty */;
         8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            \$264  = act1_sat;
+            \$264  = act2_sat;
       endcase
     end
     if (rst) begin
@@ -19370,9 +19663,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$265  = out_1_12;
+    \$265  = out_2_9;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19392,13 +19685,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h08:
             /* empty */;
         8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            \$265  = act1_sat;
+            \$265  = act2_sat;
       endcase
     end
     if (rst) begin
@@ -19407,9 +19694,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$266  = out_1_13;
+    \$266  = out_2_10;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19431,13 +19718,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h09:
             /* empty */;
         8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            \$266  = act1_sat;
+            \$266  = act2_sat;
       endcase
     end
     if (rst) begin
@@ -19446,9 +19727,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$267  = out_1_14;
+    \$267  = out_2_11;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19472,13 +19753,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h0a:
             /* empty */;
         8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            \$267  = act1_sat;
+            \$267  = act2_sat;
       endcase
     end
     if (rst) begin
@@ -19487,9 +19762,46 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$268  = out_1_15;
+    \$268  = out_2_12;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$268  = act2_sat;
+      endcase
+    end
+    if (rst) begin
+      \$268  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$269  = out_2_13;
+    if (\$67 ) begin
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19517,23 +19829,6 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h0c:
             /* empty */;
         8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
-            \$268  = act1_sat;
-      endcase
-    end
-    if (rst) begin
-      \$268  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$269  = out_2_0;
-    if (\$67 ) begin
-      casez (\$85 [7:0])
-        8'h00:
             \$269  = act2_sat;
       endcase
     end
@@ -19543,12 +19838,38 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$270  = out_2_1;
+    \$270  = out_2_14;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
             \$270  = act2_sat;
       endcase
     end
@@ -19558,14 +19879,40 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$271  = out_2_2;
+    \$271  = out_2_15;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
             /* empty */;
         8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
             \$271  = act2_sat;
       endcase
     end
@@ -19575,17 +19922,11 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$272  = out_2_3;
+    \$272  = out_3_0;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$272  = act2_sat;
+            \$272  = act3_sat;
       endcase
     end
     if (rst) begin
@@ -19594,19 +19935,13 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$273  = out_2_4;
+    \$273  = out_3_1;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$273  = act2_sat;
+            \$273  = act3_sat;
       endcase
     end
     if (rst) begin
@@ -19615,21 +19950,15 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$274  = out_2_5;
+    \$274  = out_3_2;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
             /* empty */;
         8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            \$274  = act2_sat;
+            \$274  = act3_sat;
       endcase
     end
     if (rst) begin
@@ -19638,9 +19967,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$275  = out_2_6;
+    \$275  = out_3_3;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19648,13 +19977,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h02:
             /* empty */;
         8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            \$275  = act2_sat;
+            \$275  = act3_sat;
       endcase
     end
     if (rst) begin
@@ -19663,9 +19986,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$276  = out_2_7;
+    \$276  = out_3_4;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19675,13 +19998,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h03:
             /* empty */;
         8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            \$276  = act2_sat;
+            \$276  = act3_sat;
       endcase
     end
     if (rst) begin
@@ -19690,9 +20007,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$277  = out_2_8;
+    \$277  = out_3_5;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19704,13 +20021,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h04:
             /* empty */;
         8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            \$277  = act2_sat;
+            \$277  = act3_sat;
       endcase
     end
     if (rst) begin
@@ -19719,9 +20030,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$278  = out_2_9;
+    \$278  = out_3_6;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19735,13 +20046,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h05:
             /* empty */;
         8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            \$278  = act2_sat;
+            \$278  = act3_sat;
       endcase
     end
     if (rst) begin
@@ -19750,9 +20055,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$279  = out_2_10;
+    \$279  = out_3_7;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19768,13 +20073,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h06:
             /* empty */;
         8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            \$279  = act2_sat;
+            \$279  = act3_sat;
       endcase
     end
     if (rst) begin
@@ -19783,9 +20082,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$280  = out_2_11;
+    \$280  = out_3_8;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19803,13 +20102,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h07:
             /* empty */;
         8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            \$280  = act2_sat;
+            \$280  = act3_sat;
       endcase
     end
     if (rst) begin
@@ -19818,9 +20111,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$281  = out_2_12;
+    \$281  = out_3_9;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19840,13 +20133,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h08:
             /* empty */;
         8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            \$281  = act2_sat;
+            \$281  = act3_sat;
       endcase
     end
     if (rst) begin
@@ -19855,9 +20142,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$282  = out_2_13;
+    \$282  = out_3_10;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19879,13 +20166,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h09:
             /* empty */;
         8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            \$282  = act2_sat;
+            \$282  = act3_sat;
       endcase
     end
     if (rst) begin
@@ -19894,9 +20175,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$283  = out_2_14;
+    \$283  = out_3_11;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19920,13 +20201,7 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h0a:
             /* empty */;
         8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            \$283  = act2_sat;
+            \$283  = act3_sat;
       endcase
     end
     if (rst) begin
@@ -19935,9 +20210,46 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$284  = out_2_15;
+    \$284  = out_3_12;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$284  = act3_sat;
+      endcase
+    end
+    if (rst) begin
+      \$284  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$285  = out_3_13;
+    if (\$67 ) begin
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -19965,23 +20277,6 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h0c:
             /* empty */;
         8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
-            \$284  = act2_sat;
-      endcase
-    end
-    if (rst) begin
-      \$284  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$285  = out_3_0;
-    if (\$67 ) begin
-      casez (\$85 [7:0])
-        8'h00:
             \$285  = act3_sat;
       endcase
     end
@@ -19991,360 +20286,9 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$286  = out_3_1;
+    \$286  = out_3_14;
     if (\$67 ) begin
-      casez (\$85 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$286  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$286  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$287  = out_3_2;
-    if (\$67 ) begin
-      casez (\$85 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$287  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$287  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$288  = out_3_3;
-    if (\$67 ) begin
-      casez (\$85 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$288  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$288  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$289  = out_3_4;
-    if (\$67 ) begin
-      casez (\$85 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$289  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$289  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$290  = out_3_5;
-    if (\$67 ) begin
-      casez (\$85 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            \$290  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$290  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$291  = out_3_6;
-    if (\$67 ) begin
-      casez (\$85 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            \$291  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$291  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$292  = out_3_7;
-    if (\$67 ) begin
-      casez (\$85 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            \$292  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$292  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$293  = out_3_8;
-    if (\$67 ) begin
-      casez (\$85 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            \$293  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$293  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$294  = out_3_9;
-    if (\$67 ) begin
-      casez (\$85 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            \$294  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$294  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$295  = out_3_10;
-    if (\$67 ) begin
-      casez (\$85 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            \$295  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$295  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$296  = out_3_11;
-    if (\$67 ) begin
-      casez (\$85 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            \$296  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$296  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$297  = out_3_12;
-    if (\$67 ) begin
-      casez (\$85 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            \$297  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$297  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$298  = out_3_13;
-    if (\$67 ) begin
-      casez (\$85 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            \$298  = act3_sat;
-      endcase
-    end
-    if (rst) begin
-      \$298  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$299  = out_3_14;
-    if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -20374,18 +20318,18 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h0d:
             /* empty */;
         8'h0e:
-            \$299  = act3_sat;
+            \$286  = act3_sat;
       endcase
     end
     if (rst) begin
-      \$299  = 24'h000000;
+      \$286  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$300  = out_3_15;
+    \$287  = out_3_15;
     if (\$67 ) begin
-      casez (\$85 [7:0])
+      casez (\$72 [7:0])
         8'h00:
             /* empty */;
         8'h01:
@@ -20417,110 +20361,110 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
         8'h0e:
             /* empty */;
         8'h0f:
-            \$300  = act3_sat;
+            \$287  = act3_sat;
       endcase
     end
     if (rst) begin
-      \$300  = 24'h000000;
+      \$287  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$301  = bcount;
+    \$288  = bcount;
     casez (back_state)
       2'h0:
           if (start) begin
-            \$301  = 5'h00;
+            \$288  = 5'h00;
           end
       2'h1:
         begin
-          \$301  = \$68 [4:0];
+          \$288  = \$68 [4:0];
           if (\$69 ) begin
-            \$301  = 5'h00;
+            \$288  = 5'h00;
           end
         end
       2'h2:
-          \$301  = \$70 [4:0];
+          \$288  = \$70 [4:0];
     endcase
     if (rst) begin
-      \$301  = 5'h00;
+      \$288  = 5'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$302  = back_state;
+    \$289  = back_state;
     casez (back_state)
       2'h0:
           if (start) begin
-            \$302  = 2'h1;
+            \$289  = 2'h1;
           end
       2'h1:
           if (\$69 ) begin
-            \$302  = 2'h2;
+            \$289  = 2'h2;
           end
       2'h2:
           if (\$71 ) begin
-            \$302  = 2'h0;
+            \$289  = 2'h0;
           end
     endcase
     if (rst) begin
-      \$302  = 2'h0;
+      \$289  = 2'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
     act0_hit = 1'h0;
-    if (\$93 ) begin
-      act0_hit = \$98 ;
+    if (\$80 ) begin
+      act0_hit = \$85 ;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
     act0_sat = 24'h000000;
-    if (\$93 ) begin
-      act0_sat = \$105 [23:0];
+    if (\$80 ) begin
+      act0_sat = \$92 [23:0];
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
     act1_hit = 1'h0;
-    if (\$93 ) begin
-      act1_hit = \$110 ;
+    if (\$80 ) begin
+      act1_hit = \$97 ;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
     act1_sat = 24'h000000;
-    if (\$93 ) begin
-      act1_sat = \$117 [23:0];
+    if (\$80 ) begin
+      act1_sat = \$104 [23:0];
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
     act2_hit = 1'h0;
-    if (\$93 ) begin
-      act2_hit = \$122 ;
+    if (\$80 ) begin
+      act2_hit = \$109 ;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
     act2_sat = 24'h000000;
-    if (\$93 ) begin
-      act2_sat = \$129 [23:0];
+    if (\$80 ) begin
+      act2_sat = \$116 [23:0];
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
     act3_hit = 1'h0;
-    if (\$93 ) begin
-      act3_hit = \$134 ;
+    if (\$80 ) begin
+      act3_hit = \$121 ;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
     act3_sat = 24'h000000;
-    if (\$93 ) begin
-      act3_sat = \$141 [23:0];
+    if (\$80 ) begin
+      act3_sat = \$128 [23:0];
     end
   end
   always @* begin
@@ -20540,17 +20484,16 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
       2'h1:
           /* empty */;
       2'h2:
-          wb_issue = \$150 ;
+          wb_issue = \$137 ;
     endcase
   end
-  assign unit_spk = { \port$3172$0 , \port$3138$0 , \port$3104$0 , \port$3070$0 , \port$3036$0 , \port$3002$0 , \port$2968$0 , \port$2934$0 , \port$2900$0 , \port$2866$0 , \port$2832$0 , \port$2798$0 , \port$2764$0 , \port$2730$0 , \port$2696$0 , \port$2662$0  };
-  assign det_index = \$85 [7:0];
+  assign unit_spk = { \port$3158$0 , \port$3124$0 , \port$3090$0 , \port$3056$0 , \port$3022$0 , \port$2988$0 , \port$2954$0 , \port$2920$0 , \port$2886$0 , \port$2852$0 , \port$2818$0 , \port$2784$0 , \port$2750$0 , \port$2716$0 , \port$2682$0 , \port$2648$0  };
+  assign det_index = \$72 [7:0];
   assign det_word = new_word;
   assign det_spikes = spk_sel;
-  assign y_addr = \$85 [7:0];
+  assign y_addr = \$72 [7:0];
   assign y_data = new_word;
-  assign old_addr = \$72 [7:0];
-  assign wb_index = \$85 [7:0];
+  assign wb_index = \$72 [7:0];
   assign \unit_mem[0]  = unit_mem[23:0];
   assign \unit_mem[1]  = unit_mem[47:24];
   assign \unit_mem[2]  = unit_mem[71:48];
@@ -20571,8 +20514,6 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   assign \new_word[1]  = new_word[3:2];
   assign \new_word[2]  = new_word[5:4];
   assign \new_word[3]  = new_word[7:6];
-  assign \old_data[0]  = old_data[7:0];
-  assign \old_data[1]  = old_data[15:8];
   assign \det_word[0]  = new_word[1:0];
   assign \det_word[1]  = new_word[3:2];
   assign \det_word[2]  = new_word[5:4];
@@ -20593,11 +20534,11 @@ module \spinal_accel.writeback (rst, out_bias, old_addr, spk_sel, wb_index, det_
   assign \out_bias[13]  = out_bias[335:312];
   assign \out_bias[14]  = out_bias[359:336];
   assign \out_bias[15]  = out_bias[383:360];
-  assign y_en[1] = \$91 ;
-  assign y_en[0] = \$88 ;
-  assign new_word[7:6] = \$84 [1:0];
-  assign new_word[5:4] = \$81 [1:0];
-  assign new_word[3:2] = \$78 [1:0];
-  assign new_word[1:0] = \$75 [1:0];
-  assign \$90  = par;
+  assign y_en[1] = \$78 ;
+  assign y_en[0] = \$75 ;
+  assign new_word[7:6] = { 1'h0, spk_sel[3] };
+  assign new_word[5:4] = { 1'h0, spk_sel[2] };
+  assign new_word[3:2] = { 1'h0, spk_sel[1] };
+  assign new_word[1:0] = { 1'h0, spk_sel[0] };
+  assign \$77  = par;
 endmodule
