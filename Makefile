@@ -61,7 +61,7 @@ mutation: setup
 mutation-clean:
 	rm -rf mutants
 
-# The main job: the default policy (policies/compact.pt) on the sample recording's episode 0.
+# The main job: the default policy (spinal_hw/policies/compact.pt) on the sample's episode 0.
 # cosim quantises its spinal SNN (calibrated on the policy's own latents), generates the
 # Verilog, co-simulates every control step on Verilator against the golden model and the
 # float policy, and prints the summary (cycles, latency, LUT/FF/BRAM/DSP and energy per
@@ -91,15 +91,15 @@ rtl: setup
 TRAIN_OUT := build/train/default
 policy: setup
 	rm -rf $(TRAIN_OUT)
-	$(BIN)/spinal-hw train --dataset data/sample --config $(CONFIG) --out $(TRAIN_OUT) \
+	$(BIN)/spinal-hw train --dataset spinal_hw/data/sample --config $(CONFIG) --out $(TRAIN_OUT) \
 	  --steps 3000 --seed 0 --qat
-	cp $(TRAIN_OUT)/policy.pt policies/.compact.pt.tmp
-	mv policies/.compact.pt.tmp policies/compact.pt
+	cp $(TRAIN_OUT)/policy.pt spinal_hw/policies/.compact.pt.tmp
+	mv spinal_hw/policies/.compact.pt.tmp spinal_hw/policies/compact.pt
 
-# The committed sample recording (data/sample): MuJoCo, offscreen rendering on the CPU
+# The committed sample recording (spinal_hw/data/sample): MuJoCo, offscreen rendering on the CPU
 # (osmesa), 8 episodes of seed 0, about 20 s. tests/test_recorder.py holds it to the recorder.
 sample: setup
-	MUJOCO_GL=osmesa $(BIN)/spinal-hw record --out data/sample --episodes 8 --seed 0
+	MUJOCO_GL=osmesa $(BIN)/spinal-hw record --out spinal_hw/data/sample --episodes 8 --seed 0
 
 bench: setup
 	$(BIN)/python bench/golden_throughput.py

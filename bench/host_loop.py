@@ -3,7 +3,7 @@ backend on the compact config, and where the time goes.
 
 Usage: ``.venv/bin/python bench/host_loop.py [--steps 200] [--json OUT]``.
 
-The default policy (``policies/compact.pt``) runs on episode 0 of ``--dataset`` (default:
+The default policy (``spinal_hw/policies/compact.pt``) runs on episode 0 of ``--dataset`` (default:
 the shipped sample),
 quantised on its own latents (off the clock). Each backend is started off the clock (the
 Verilator and Icarus builds, the simulator process), then the runtime runs its steps: the

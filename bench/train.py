@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default=str(ROOT / "spinal_hw" / "configs" / "compact.yaml"))
-    parser.add_argument("--dataset", default=str(ROOT / "data" / "sample"))
+    parser.add_argument("--dataset", default=str(ROOT / "spinal_hw" / "data" / "sample"))
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--qat", action="store_true")
     parser.add_argument("--json", default=None, help="also write the record here")

@@ -42,7 +42,7 @@ __all__ = ["LEGACY_KEYS", "QWEN_PREFIX", "NeuroVLAPolicy", "build_policy", "load
 QWEN_PREFIX = "qwen_vl_interface."
 
 #: The one map from the key names of the project's older policy checkpoints (e.g. the
-#: committed ``policies/compact.pt``) to upstream's: old prefix -> upstream prefix. The
+#: committed ``spinal_hw/policies/compact.pt``) to upstream's: old prefix -> upstream prefix. The
 #: spinal SNN (``action_model.model.``) and the built-in cortex (``backbone.``) kept theirs.
 LEGACY_KEYS: dict[str, str] = {
     "qformer.": "layer_qformer.",

@@ -48,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from spinal_hw import paths
 from spinal_hw.errors import InputError
 from spinal_hw.fsutil import atomic_directory, check_output_dir
 
@@ -79,7 +80,7 @@ DATA_PATH = "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet"
 VIDEO_PATH = "videos/chunk-{episode_chunk:03d}/{video_key}/episode_{episode_index:06d}.mp4"
 VIDEO_CODEC = "libx264"
 #: The committed sample (``make sample`` regenerates it with the seed and count below).
-DEFAULT_SAMPLE = Path(__file__).resolve().parents[1] / "data" / "sample"
+DEFAULT_SAMPLE = paths.SAMPLE
 SAMPLE_EPISODES = 8
 SAMPLE_SEED = 0
 

@@ -10,6 +10,8 @@ checkout:
 ``configs/resources/``              the resource-model calibration
 ``configs/energy/<family>.yaml``    energy coefficients per device family
 ``configs/mappings/*.yaml``         dataset mappings of the LeRobot reader
+``policies/compact.pt``             the default policy of ``cosim`` (``make policy``)
+``data/sample/``                    the recorded sample, LeRobot v2.1 (``make sample``)
 
 Caches (synthesis results, generated Verilog, Verilator builds) live under
 ``$SPINAL_HW_CACHE``, else the platform cache directory ``$XDG_CACHE_HOME/spinal-hw``, else
@@ -26,7 +28,8 @@ from importlib import resources
 from pathlib import Path
 
 __all__ = ["CACHE_ENV", "CALIBRATION_FILE", "CONFIGS", "DEVICES_FILE", "ENERGY_DIR",
-           "MAPPINGS_DIR", "bundled", "bundled_configs", "cache_dir", "config_path"]
+           "MAPPINGS_DIR", "POLICY", "SAMPLE", "bundled", "bundled_configs", "cache_dir",
+           "config_path"]
 
 #: The environment variable that moves every cache of the tool.
 CACHE_ENV = "SPINAL_HW_CACHE"
@@ -46,6 +49,10 @@ DEVICES_FILE = CONFIGS / "devices.yaml"
 CALIBRATION_FILE = CONFIGS / "resources" / "calibration.json"
 ENERGY_DIR = CONFIGS / "energy"
 MAPPINGS_DIR = CONFIGS / "mappings"
+#: The policy ``cosim`` runs without ``--policy``.
+POLICY = bundled("policies", "compact.pt")
+#: The recording ``cosim`` and ``train`` read without ``--dataset``.
+SAMPLE = bundled("data", "sample")
 
 
 def bundled_configs() -> list[str]:

@@ -35,7 +35,7 @@ from spinal_hw.cli import main
 from .conftest import ROOT
 
 NET = {"d_in": 8, "hidden": 8, "blocks": 1, "integrator": 8, "d_out": 3, "timesteps": 2}
-SAMPLE = ROOT / "data" / "sample"
+SAMPLE = ROOT / "spinal_hw" / "data" / "sample"
 
 
 @dataclass
@@ -495,7 +495,7 @@ def test_damaged_results_are_refused_in_one_line(valid, tmp_path_factory):
 # -- policy checkpoints -> cosim ----------------------------------------------------------
 def test_damaged_policies_are_refused_in_one_line(episode, tmp_path_factory):
     ds, artifact = episode
-    state = torch.load(ROOT / "policies" / "compact.pt", weights_only=True)
+    state = torch.load(ROOT / "spinal_hw" / "policies" / "compact.pt", weights_only=True)
 
     @settings(max_examples=max(4, settings.default.max_examples // 4))
     @given(data=damaged_checkpoints(state))

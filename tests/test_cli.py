@@ -274,7 +274,7 @@ def test_compare_refuses_what_is_not_a_run_result(flow, capsys, tmp_path):
 
 def _writing_commands(flow: Path, out: str) -> dict[str, list]:
     """Each command that writes, with valid inputs and ``out`` as its output."""
-    cfg, sample = flow / "small.yaml", ROOT / "data" / "sample"
+    cfg, sample = flow / "small.yaml", ROOT / "spinal_hw" / "data" / "sample"
     return {
         "init": ["init", "--config", cfg, "-o", out],
         "latents": ["latents", "--config", cfg, "-n", 2, "-o", out],

@@ -191,7 +191,7 @@ def compact():
     from .conftest import ROOT
 
     config = load_config(CONFIGS / "compact.yaml")
-    return config, load_policy(ROOT / "policies" / "compact.pt", config), PolicyDataset(DATA)
+    return config, load_policy(ROOT / "spinal_hw/policies/compact.pt", config), PolicyDataset(DATA)
 
 
 def _artifact(spinal, config, out):

@@ -2,9 +2,10 @@
 
 The wheel is built from a copy of the packaged files alone (pyproject.toml, README.md and the
 four packages), installed without dependencies into a fresh virtual environment outside the
-repository, and ``spinal-hw quantize``, ``verify --sim verilator`` and ``cosim`` run from a
-working directory of their own: a config, calibration, energy table, mapping or C++ harness
-the wheel does not carry fails here, not in a user's environment.
+repository, and ``spinal-hw quantize``, ``verify --sim verilator`` and ``cosim`` (on the
+shipped policy and sample) run from a working directory of their own: a config,
+calibration, energy table, mapping, policy, recording or C++ harness the wheel does not
+carry fails here, not in a user's environment.
 
 The heavy dependencies (torch, Amaranth, Verilator, ...) are the project environment's,
 neither copied nor downloaded: a ``.pth`` line names its site-packages. A plain path line does
@@ -38,10 +39,12 @@ PACKAGE_DATA = (
     "spinal_hw/configs/energy/ice40.yaml",
     "spinal_hw/configs/mappings/neurovla_sim_pick_place.yaml",
     "spinal_hw/configs/mappings/spinal_arm7_pick_place.yaml",
+    "spinal_hw/policies/compact.pt", "spinal_hw/data/sample/meta/info.json",
+    "spinal_hw/data/sample/data/chunk-000/episode_000000.parquet",
     "sim/verilator_main.cpp", "sim/tests_cocotb/__init__.py", "spinal_hw/cli/__init__.py",
 )
-POLICY = ROOT / "policies" / "compact.pt"
-SAMPLE = ROOT / "data" / "sample"
+#: A checkpoint passed by path (the checkout's copy of the shipped policy).
+POLICY = ROOT / "spinal_hw" / "policies" / "compact.pt"
 
 
 def _run(argv, **kwargs) -> subprocess.CompletedProcess:
@@ -112,9 +115,11 @@ def test_the_installed_tool_quantizes_verifies_and_cosimulates(venv, tmp_path):
     assert verified["bit_exact"] and verified["cycle_model_exact"]
     assert verified["vectors"] == 5
 
-    summary = json.loads(_run([tool, "cosim", "--policy", POLICY, "--dataset", SAMPLE,
-                               "--episodes", 0, "--max-steps", 20, "--out", "cosim", "--json"],
-                              cwd=work, env=env).stdout)
+    # without --policy and --dataset: the shipped policy on the shipped sample
+    summary = json.loads(_run([tool, "cosim", "--episodes", 0, "--max-steps", 20,
+                               "--out", "cosim", "--json"], cwd=work, env=env).stdout)
+    for key in ("policy", "dataset"):
+        assert Path(summary[key]).resolve().is_relative_to(env_dir.resolve()), summary[key]
     assert summary["backend"] == "verilator"
     assert summary["steps"] == 20 and summary["bit_exact_steps"] == 20
     assert (work / "cosim" / "summary.json").is_file()

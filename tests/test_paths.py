@@ -18,7 +18,8 @@ def test_the_shipped_data_is_package_data_of_spinal_hw():
     for path in (paths.CONFIGS / "compact.yaml", paths.DEVICES_FILE, paths.CALIBRATION_FILE,
                  paths.ENERGY_DIR / "xilinx7.yaml", paths.ENERGY_DIR / "ecp5.yaml",
                  paths.ENERGY_DIR / "ice40.yaml",
-                 paths.MAPPINGS_DIR / "spinal_arm7_pick_place.yaml"):
+                 paths.MAPPINGS_DIR / "spinal_arm7_pick_place.yaml", paths.POLICY,
+                 paths.SAMPLE / "meta" / "info.json"):
         assert path.is_file(), path
     assert paths.bundled_configs() == ["compact", "neurovla_libero"]
 

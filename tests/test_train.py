@@ -20,7 +20,7 @@ from spinal_hw.errors import CheckpointError, ConfigError, OutputError
 from .conftest import CONFIGS, ROOT
 from .test_cli import _expect_error, cli
 
-SAMPLE = ROOT / "data" / "sample"
+SAMPLE = ROOT / "spinal_hw" / "data" / "sample"
 
 
 def tiny_config(steps=30, **train):

@@ -501,7 +501,7 @@ def test_whole_upstream_policy_loads_into_the_qwen_adapter(policy_config, tmp_pa
 
 
 # -- the project's older checkpoints ----------------------------------------------------------
-# policies/compact.pt's last-pass actions on the inputs below, computed by the code before
+# spinal_hw/policies/compact.pt's last-pass actions on the inputs below, computed by the code before
 # the tiers took upstream's names (the file holds the older names and li_out.beta as []).
 COMPACT_ACTIONS = [
     -0.405945, 0.384036, 0.003973, -0.980499, -0.970369, -0.003805, 0.941448,
@@ -521,7 +521,7 @@ def _compact_actions(policy, config):
 
 def test_the_committed_older_policy_loads_with_identical_outputs(tmp_path):
     config = load_config(CONFIGS / "compact.yaml")
-    path = ROOT / "policies" / "compact.pt"
+    path = ROOT / "spinal_hw" / "policies" / "compact.pt"
     old = torch.load(path, weights_only=True)
     assert any(k.startswith(tuple(LEGACY_KEYS)) for k in old), "no longer an old-layout file"
     assert old["action_model.model.li_out.beta"].shape == ()

@@ -1,4 +1,4 @@
-# The project's own recordings (`spinal-hw record`, data/sample/): the simulated 7-DoF arm
+# The project's own recordings (`spinal-hw record`, spinal_hw/data/sample/): the simulated 7-DoF arm
 # with a wrist force/torque sensor (neurovla_host/robot_sim.py) -> the policy's vectors.
 #
 # State (14): the upstream LIBERO layout (eef position 3, axis-angle 3, gripper 2), then the
