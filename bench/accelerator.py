@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import re
 import time
 from pathlib import Path
 
@@ -25,9 +24,11 @@ from quantize.golden import GoldenModel
 from quantize.latents import synthetic_latents
 from quantize.quantizer import quantize_model
 from quantize.spinal import build_model
-from sim.verilog_backend import run_verilog
+from sim.session import RTLSession
+from sim.verify import check_rtl, synthetic_words
+from sim.verilog_backend import capacity_for
 from spinal_hw.config import DATAFLOWS, load_config
-from spinal_hw.cycle_model import expected_counters, performance, read_ports
+from spinal_hw.cycle_model import performance, read_ports
 from spinal_hw.params import HardwareParams
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,9 +50,8 @@ def activity(config_path: Path, vectors: int):
     net = config.network
     artifact = quantize_model(build_model(net, 0), config,
                               synthetic_latents(64, net.timesteps, net.d_in, 0))
-    golden = GoldenModel(artifact)
-    xq, _ = golden.quantize_input(synthetic_latents(vectors, net.timesteps, net.d_in, 1))
-    ref = golden(xq)
+    xq = synthetic_words(artifact, vectors, 1)
+    ref = GoldenModel(artifact)(xq)
     active = np.stack([r.active_inputs for r in ref.layers], axis=1)
     nonzero = np.stack([r.nonzero_inputs for r in ref.layers], axis=1)
     return config, artifact, xq, ref, active, nonzero
@@ -90,21 +90,22 @@ def design_point(config_path: Path, columns: list[int], act) -> list[dict]:
     return rows
 
 
-def cosim_speed(artifact, xq, ref) -> dict:
-    hw = HardwareParams.from_artifact(artifact)
+def cosim_speed(artifact, xq) -> dict:
+    """Inferences per second of one Verilator session, as a co-simulation keeps it: a first
+    request builds and warms it off the clock, the second is timed; ``simulator_real_s`` is
+    the harness's own time (its C++ main's clock) of that request."""
     work = ROOT / "build" / "bench" / "cosim"
-    # Build once, off the clock (the same vector count gives the same harness).
-    run_verilog(artifact, xq, "verilator", work_dir=work)
-    t0 = time.perf_counter()
-    run = run_verilog(artifact, xq, "verilator", work_dir=work)
-    wall = time.perf_counter() - t0
-    log = (work / "run-verilator" / "sim.log").read_text(errors="replace")
-    # cocotb's summary line: test name, PASS, sim time (ns), real time (s), ratio.
-    match = re.search(r"run_vectors\s+PASS\s+([\d.]+)\s+([\d.]+)", log)
-    sim_real = float(match.group(2)) if match else float("nan")
-    exact = bool(np.array_equal(run.actions_int, ref.actions_int))
-    cycles_ok = bool(np.array_equal(run.counters["cycles"], expected_counters(hw, ref)["cycles"]))
-    return {"vectors": len(xq), "bit_exact": exact, "cycle_model_exact": cycles_ok,
+    with RTLSession(artifact, "verilator", capacity=capacity_for(len(xq)),
+                    work_dir=work) as rtl:
+        rtl.run(xq)
+        before = rtl.sim_seconds
+        t0 = time.perf_counter()
+        run = rtl.run(xq)
+        wall = time.perf_counter() - t0
+        sim_real = rtl.sim_seconds - before
+    agree = check_rtl(artifact, xq, run).agreement()
+    return {"vectors": len(xq), "bit_exact": agree["bit_exact"],
+            "cycle_model_exact": agree["cycle_model_exact"],
             "wall_s": wall, "inferences_per_s": len(xq) / wall,
             "simulator_real_s": sim_real,
             "share_outside_simulator": (wall - sim_real) / wall}
@@ -123,15 +124,12 @@ def main() -> None:
     compact = design_point(CONFIG, [8, 16, 32], compact_act)
     libero = design_point(LIBERO, [64, 128, 256, 512], libero_act)
     artifact = compact_act[1]
-    golden = GoldenModel(artifact)
-    net = artifact.config.network
-    xq_c, _ = golden.quantize_input(synthetic_latents(args.cosim_vectors, net.timesteps,
-                                                      net.d_in, 2))
+    xq_c = synthetic_words(artifact, args.cosim_vectors, 2)
     external = external_points(LIBERO, libero_act)
     record = {"benchmark": "accelerator", "compact": compact, "neurovla_libero": libero,
               "neurovla_libero_external_weights": external,
               "external_assumptions": EXTERNAL,
-              "cosim_verilator_compact": cosim_speed(artifact, xq_c, golden(xq_c)),
+              "cosim_verilator_compact": cosim_speed(artifact, xq_c),
               "config": str(CONFIG.relative_to(ROOT))}
     emit(record, args.json)
 

@@ -39,10 +39,9 @@ import numpy as np
 from _record import emit
 
 from quantize.artifact import load_artifact
-from quantize.golden import GoldenModel
-from quantize.latents import synthetic_latents
 from sim import compiled, tools
 from sim.session import RTLSession
+from sim.verify import synthetic_words
 from sim.verilog_backend import capacity_for
 from spinal_hw.generate import TOP, generated
 
@@ -188,11 +187,8 @@ def main() -> None:
     try:
         art_path = artifact_dir(work)
         artifact = load_artifact(art_path)
-        golden = GoldenModel(artifact)
-        net = artifact.config.network
         # The vectors `verify --vectors N` draws (its --seed defaults to 0).
-        xq, _ = golden.quantize_input(synthetic_latents(args.vectors, net.timesteps,
-                                                        artifact.layers[0].n_in, 0))
+        xq = synthetic_words(artifact, args.vectors, 0)
         limit = plain_limit(artifact, xq, work)
         print(f"limit: {limit['cycles_per_s']:.0f} cycles/s", file=sys.stderr)
         # Warm the build cache first (verify's own build), so that no timing includes it.

@@ -186,12 +186,12 @@ def _one_line_exit(capsys, args, code, message):
 
 def test_an_internal_error_is_exit_3_in_one_line_and_debug_shows_the_traceback(
         monkeypatch, capsys):
-    import spinal_hw.cli as cli_module
+    from spinal_hw.cli.numerics import Latents
 
     def broken(args):
         raise RuntimeError("an invariant broke\nacross two lines")
 
-    monkeypatch.setattr(cli_module, "_cmd_latents", broken)
+    monkeypatch.setattr(Latents, "run", staticmethod(broken))
     args = ["latents", "--config", CONFIGS / "compact.yaml", "-o", "never.npy"]
     _one_line_exit(capsys, args, 3, "internal error: RuntimeError: an invariant broke across")
     with pytest.raises(RuntimeError, match="invariant"):
@@ -274,7 +274,7 @@ def test_compare_refuses_what_is_not_a_run_result(flow, capsys, tmp_path):
 
 def _writing_commands(flow: Path, out: str) -> dict[str, list]:
     """Each command that writes, with valid inputs and ``out`` as its output."""
-    cfg, sample = flow / "small.yaml", ROOT / "spinal_hw" / "data" / "sample"
+    cfg, sample = flow / "small.yaml", ROOT / "data" / "sample"
     return {
         "init": ["init", "--config", cfg, "-o", out],
         "latents": ["latents", "--config", cfg, "-n", 2, "-o", out],

@@ -49,7 +49,7 @@ def test_a_run_removes_its_scratch_unless_kept(scratch_root, small):
     assert run.actions_int.shape[0] == 3
     assert list(scratch_root.iterdir()) == []
     result = rtl_result("icarus", artifact, latents, array, keep_build=True)
-    assert np.array_equal(result["actions_int"], run.actions_int)
+    assert np.array_equal(result.actions_int, run.actions_int)
     (kept,) = _scratch(scratch_root)
     assert (kept / "run-icarus" / "results.hex").is_file()
 

@@ -1,0 +1,280 @@
+"""Commands of the hardware: Verilog, its verification, resources and energy, array sizing.
+
+``generate``, ``verify`` (:func:`sim.verify.verify`), ``estimate`` and ``size``
+(:func:`spinal_hw.size.search`, its cycles confirmed by :func:`sim.verify.confirm_cycles`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ..config import DATAFLOWS, WEIGHT_PLACEMENTS, load_config
+from ..paths import cache_dir
+from .options import (
+    COUNT,
+    INDEX,
+    PROBABILITY,
+    RTL_BACKEND_NAMES,
+    SEED,
+    Command,
+    array_override,
+    force_arg,
+    is_size_output,
+    keep_build_arg,
+    synthesize_arg,
+)
+
+__all__ = ["COMMANDS", "Estimate", "Generate", "Size", "Verify"]
+
+
+class Generate(Command):
+    """``spinal-hw generate``: write the accelerator's Verilog for an artifact."""
+
+    name = "generate"
+    help = "write the accelerator's Verilog for an artifact"
+    description = ("Generate spinal_accel.v, its memory images (mem/*.hex) and spinal_accel.json "
+                   "(ports, parameters, memory map).")
+
+    @staticmethod
+    def add_arguments(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--artifact", required=True)
+        p.add_argument("--config", default=None,
+                       help="YAML whose 'array' section overrides the artifact's")
+        p.add_argument("-o", "--output", required=True, help="output directory")
+        force_arg(p)
+
+    @staticmethod
+    def run(args: argparse.Namespace) -> int:
+        from quantize.artifact import load_artifact
+        from spinal_hw.generate import generate
+
+        artifact = load_artifact(args.artifact)
+        info = generate(artifact, Path(args.output), array_override(args, artifact),
+                        force=args.force)
+        print(json.dumps({"output": args.output, "top": info["top"],
+                          "weight_bits_total": info["weight_bits_total"],
+                          "parameters": info["parameters"]}))
+        return 0
+
+
+class Verify(Command):
+    """``spinal-hw verify``: RTL vs golden model on random vectors."""
+
+    name = "verify"
+    help = "RTL vs golden model on random vectors"
+    description = ("Simulate the artifact's RTL on random latent vectors and compare every action, "
+                   "every per-layer spike count and the cycle count with the golden model and the "
+                   "cycle model. Exit status 0 when all agree, 1 when not, 2 on bad input.")
+
+    @staticmethod
+    def add_arguments(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--artifact", required=True)
+        p.add_argument("--sim", required=True, choices=list(RTL_BACKEND_NAMES))
+        p.add_argument("--vectors", type=COUNT, default=100)
+        p.add_argument("--seed", type=SEED, default=0)
+        p.add_argument("--config", default=None,
+                       help="YAML whose 'array' section overrides the artifact's")
+        p.add_argument("--waves", default=None,
+                       help="dump a waveform (.vcd; .fst on icarus) of vector --vector only")
+        p.add_argument("--vector", type=INDEX, default=0, help="the vector --waves records")
+        p.add_argument("--family", default="xilinx7",
+                       help="device family of the energy figures (configs/energy/<family>.yaml)")
+        synthesize_arg(p)
+        p.add_argument("--json", action="store_true")
+        keep_build_arg(p)
+
+    @staticmethod
+    def run(args: argparse.Namespace) -> int:
+        from neurovla_host.report import resource_lines
+        from quantize.artifact import load_artifact
+        from sim.verify import verify
+
+        artifact = load_artifact(args.artifact)
+        out = verify(artifact, args.sim, vectors=args.vectors, seed=args.seed,
+                     array=array_override(args, artifact), waves=args.waves,
+                     vector=args.vector, family=args.family, synthesize=args.synthesize,
+                     keep_build=args.keep_build)
+        if args.json:
+            print(json.dumps(out))
+        else:
+            for key, value in out.items():
+                if key not in ("resources", "energy_per_family"):
+                    print(f"{key:>28}: {value}")
+            for label, text in resource_lines(out):
+                print(f"{label:>28}: {text}")
+        return 0 if out["bit_exact"] and out["cycle_model_exact"] else 1
+
+
+class Estimate(Command):
+    """``spinal-hw estimate``: LUT/FF/BRAM/DSP by synthesis, Fmax, energy."""
+
+    name = "estimate"
+    help = "LUT/FF/BRAM/DSP by synthesis, Fmax, energy"
+    description = ("Synthesise the design's Verilog with the pinned Yosys for each family (per "
+                   "block and in total), place and route it on an ECP5 device with nextpnr for an "
+                   "Fmax, and give the analytic model's figures and the energy per inference of "
+                   "the golden-model activity. Results are cached by content hash under --cache.")
+
+    @staticmethod
+    def add_arguments(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--config", required=True,
+                       help="YAML config: the network (without --artifact) and the array")
+        p.add_argument("--artifact", default=None,
+                       help="quantised artifact (default: an untrained seed-0 network of the "
+                            "config, as `make rtl` builds)")
+        p.add_argument("--families", default="xilinx7,ecp5,ice40",
+                       help="comma-separated families (xilinx7, ecp5, ice40)")
+        p.add_argument("--device", default="LFE5U-85F",
+                       help="ECP5 device for nextpnr's Fmax (configs/devices.yaml)")
+        p.add_argument("--no-fmax", action="store_true", help="skip place and route")
+        p.add_argument("--columns", type=COUNT, default=None,
+                       help="array columns (default: the config's array.columns)")
+        p.add_argument("--dataflow", default=None, choices=DATAFLOWS,
+                       help="array dataflow (default: the config's array.dataflow)")
+        p.add_argument("--cache", default=str(cache_dir("estimate")),
+                       help="cache directory (default $SPINAL_HW_CACHE/estimate)")
+        p.add_argument("--vectors", type=COUNT, default=64,
+                       help="synthetic latent sequences for the energy figures")
+        p.add_argument("--json", action="store_true")
+
+    @staticmethod
+    def run(args: argparse.Namespace) -> int:
+        from quantize.artifact import load_artifact
+        from quantize.flow import untrained_artifact
+        from spinal_hw.estimate import estimate, format_estimate
+        from spinal_hw.params import HardwareParams
+
+        config = load_config(args.config)
+        artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
+        import dataclasses
+
+        array = config.array
+        if args.columns is not None:
+            array = dataclasses.replace(array, columns=args.columns)
+        if args.dataflow is not None:
+            array = dataclasses.replace(array, dataflow=args.dataflow)
+        hw = HardwareParams.from_artifact(artifact, array)
+        families = tuple(f.strip() for f in args.families.split(",") if f.strip())
+        result = estimate(hw, families, None if args.no_fmax else args.device, args.cache,
+                          args.vectors)
+        result["design"]["config"] = args.config
+        result["design"]["artifact"] = args.artifact or "untrained network (seed 0) of --config"
+        print(json.dumps(result) if args.json else format_estimate(result))
+        return 0
+
+
+class Size(Command):
+    """``spinal-hw size``: the smallest array that meets a latency budget."""
+
+    name = "size"
+    help = "the smallest array that meets a latency budget"
+    description = ("Search the array shapes for the one with the fewest estimated LUTs (analytic "
+                   "model) that meets the latency budget at the given activity (worst case by "
+                   "default) and fits the device; write size.json and pareto.png (latency vs LUTs, "
+                   "colour = energy) to --out and confirm the chosen point's cycles in an RTL "
+                   "simulation. Exit status 2 naming the binding constraint when nothing meets the "
+                   "budget.")
+
+    @staticmethod
+    def add_arguments(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--config", required=True)
+        p.add_argument("--artifact", default=None,
+                       help="quantised artifact (default: an untrained seed-0 network of --config)")
+        p.add_argument("--latency-budget-ms", type=float, required=True)
+        p.add_argument("--clock-mhz", type=float, default=None,
+                       help="clock (default: the config's array.clock_mhz)")
+        p.add_argument("--device", default=None, help="device of configs/devices.yaml")
+        p.add_argument("--family", default="xilinx7",
+                       help="family of the resource and energy models without --device")
+        group = p.add_mutually_exclusive_group()
+        group.add_argument("--activity", default=None,
+                           help="latents .npy [N, T, d_in]: size for the golden model's activity")
+        group.add_argument("--spike-rate", type=PROBABILITY, default=None,
+                           help="independent spike probability per neuron and step")
+        p.add_argument("--max-columns", type=COUNT, default=None)
+        p.add_argument("--dataflow", default=",".join(DATAFLOWS),
+                       help="dataflows to search, comma-separated (default: all)")
+        p.add_argument("--weights", default="auto", choices=WEIGHT_PLACEMENTS,
+                       help="weights on chip, through the external port, or on chip unless "
+                            "they exceed the device's block RAM (auto)")
+        p.add_argument("--sim", default="verilator", choices=[*RTL_BACKEND_NAMES, "none"],
+                       help="simulator that confirms the chosen point's cycles")
+        p.add_argument("--confirm-vectors", type=COUNT, default=4)
+        p.add_argument("--seed", type=SEED, default=0)
+        p.add_argument("--out", required=True, help="output directory")
+        p.add_argument("--json", action="store_true")
+        force_arg(p)
+        keep_build_arg(p)
+
+    @staticmethod
+    def run(args: argparse.Namespace) -> int:
+        import dataclasses
+
+        from quantize.artifact import load_artifact
+        from quantize.flow import untrained_artifact
+        from quantize.quantizer import load_latents
+        from spinal_hw.config import ArrayConfig
+        from spinal_hw.estimate import device
+        from spinal_hw.fsutil import atomic_directory, check_output_dir
+        from spinal_hw.size import activity, plot_pareto, search
+
+        config = load_config(args.config)
+        out = check_output_dir(args.out, owned=is_size_output, force=args.force,
+                               what="a size sweep (size.json)")
+        if args.clock_mhz is not None:
+            config = dataclasses.replace(config, array=dataclasses.replace(
+                config.array, clock_mhz=args.clock_mhz))
+        dev = device(args.device) if args.device else None
+        family = dev["family"] if dev else args.family
+        artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
+        if args.activity:
+            act = activity(artifact, "golden",
+                           latents=load_latents(args.activity, artifact.layers[0].n_in,
+                                                artifact.config.network.timesteps))
+            described = f"golden model on {args.activity} (slowest vector)"
+        elif args.spike_rate is not None:
+            act = activity(artifact, "rate", spike_rate=args.spike_rate)
+            described = f"spike rate {args.spike_rate:g} per neuron and step"
+        else:
+            act = activity(artifact, "worst")
+            described = "worst case (every input active, every neuron spiking)"
+        dataflows = tuple(d.strip() for d in args.dataflow.split(",") if d.strip())
+        result = search(artifact, config, args.latency_budget_ms, family, dev, act,
+                        args.max_columns, dataflows, args.weights)
+        chosen = result["chosen"]
+        result.update({"budget_ms": args.latency_budget_ms, "clock_mhz": config.array.clock_mhz,
+                       "family": family, "device": dev, "activity": described})
+        if args.sim != "none":
+            from sim.verify import confirm_cycles
+
+            result["rtl_check"] = confirm_cycles(artifact, args.sim,
+                                                 ArrayConfig(**chosen["array"]),
+                                                 args.confirm_vectors, args.seed,
+                                                 keep_build=args.keep_build)
+
+        def fill(root: Path) -> None:
+            (root / "size.json").write_text(json.dumps(result, indent=2) + "\n")
+            plot_pareto(result["points"], chosen, root / "pareto.png",
+                        f"{args.config}: budget {args.latency_budget_ms:g} ms at "
+                        f"{config.array.clock_mhz:g} MHz, {described}")
+
+        atomic_directory(out, fill, owned=is_size_output, force=args.force,
+                         what="a size sweep (size.json)")
+        if args.json:
+            print(json.dumps({k: v for k, v in result.items() if k != "points"}))
+        else:
+            print(f"chosen: {chosen['columns']} columns ({chosen['pes']} PEs, "
+                  f"{chosen['dataflow']}, weights {chosen['weights']}), "
+                  f"{chosen['latency_ms']:.4g} ms <= {args.latency_budget_ms:g} ms, "
+                  f"{chosen['lut']:.0f} LUTs, {chosen['energy_uj']:.4g} uJ ({family}); "
+                  f"sweep and figure in {out}")
+            for caveat in chosen["model_caveats"]:
+                print(f"resource model caveat: {caveat}")
+        check = result.get("rtl_check")
+        return 0 if check is None or check["cycles_equal"] else 1
+
+
+#: In the order of ``spinal-hw --help``.
+COMMANDS = (Generate, Verify, Estimate, Size)

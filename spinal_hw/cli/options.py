@@ -1,0 +1,202 @@
+"""What the commands share: the parser, option types and options, output probes, paths.
+
+A command (:class:`Command`, Glasgow's applets are the model) is a class with its name, its
+help texts, ``add_arguments(parser)`` and ``run(args) -> exit status``; its logic lives in
+the library, so ``run`` only reads options, calls it and prints.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+
+import sim.backends  # noqa: F401  (registers the RTL backends)
+from neurovla_host.recorder import DEFAULT_SAMPLE
+from quantize.backends import backend_names
+
+from ..config import load_config
+from ..errors import InputError, one_line
+from ..paths import CONFIGS
+
+__all__ = ["BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_DATASET", "DEFAULT_POLICY",
+           "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "PROBABILITY",
+           "RTL_BACKEND_NAMES", "SEED", "Command", "Parser", "array_override", "episode_list",
+           "force_arg", "is_npy", "is_run_result", "is_size_output", "is_torch_checkpoint",
+           "keep_build_arg", "number", "policy_dataset", "policy_replay_args", "save_npy",
+           "shown", "synthesize_arg"]
+
+#: The backends ``run`` and ``cosim`` accept and the RTL ones (simulators) ``verify`` and
+#: ``size`` accept: the one registry's (importing sim.backends registers the RTL ones).
+BACKEND_NAMES = backend_names()
+RTL_BACKEND_NAMES = backend_names(rtl=True)
+#: Exit statuses: 0 agreed, 1 ran but disagreed (not bit-exact), 2 bad input, 3 a bug.
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 3
+
+#: The trajectories ``cosim`` reads without ``--dataset``: the project's own recorded sample.
+DEFAULT_DATASET = DEFAULT_SAMPLE
+#: The policy ``cosim`` runs without ``--policy`` (``make policy`` writes it).
+DEFAULT_POLICY = Path(__file__).resolve().parents[2] / "policies" / "compact.pt"
+DEFAULT_CONFIG = CONFIGS / "compact.yaml"
+
+
+class Command:
+    """One sub-command: ``name``, ``help`` (one line in ``spinal-hw --help``),
+    ``description`` (its own ``--help``), :meth:`add_arguments` and :meth:`run`."""
+
+    name: ClassVar[str]
+    help: ClassVar[str]
+    description: ClassVar[str]
+
+    @staticmethod
+    def add_arguments(p: argparse.ArgumentParser) -> None:
+        """Add the command's options to its parser ``p``."""
+        raise NotImplementedError
+
+    @staticmethod
+    def run(args: argparse.Namespace) -> int:
+        """Run with the parsed ``args``; the exit status (0, or 1 for "ran, not bit-exact")."""
+        raise NotImplementedError
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (argparse prints the usage first)."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {one_line(message)} "
+                                  f"(see {self.prog} --help)\n")
+
+
+def number(kind: type, low: float, high: float | None = None, what: str = ""):
+    """An argparse ``type`` that accepts ``kind`` values in ``[low, high]``."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what or kind.__name__}, "
+                                             f"not {text!r}") from None
+        if value != value or value < low or (high is not None and value > high):
+            show = (lambda v: f"{v:g}") if kind is float else str
+            bound = f"in [{show(low)}, {show(high)}]" if high is not None else f">= {show(low)}"
+            raise argparse.ArgumentTypeError(f"must be {bound}, not {text}")
+        return value
+
+    parse.__name__ = kind.__name__
+    return parse
+
+
+#: Option types: counts of at least one, counts from zero, seeds, probabilities. Options
+#: whose library function checks them itself (a latency budget, a clock) are left to it.
+COUNT = number(int, 1, what="a whole number")
+INDEX = number(int, 0, what="a whole number")
+SEED = number(int, 0, 2 ** 32 - 1, what="a whole number")
+PROBABILITY = number(float, 0.0, 1.0, what="a number")
+
+
+def force_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing output that this command did not write (a file "
+                        "is never replaced by a directory, nor a directory by a file)")
+
+
+def synthesize_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--synthesize", action="store_true",
+                   help="the design's LUT/FF/BRAM/DSP per family from Yosys, as `spinal-hw "
+                        "estimate` synthesises them (cached in build/estimate; minutes when "
+                        "cold), instead of the analytic model")
+
+
+def keep_build_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--keep-build", action="store_true",
+                   help="keep the simulator's scratch directory (kept anyway, and named, "
+                        "when the simulation fails)")
+
+
+def policy_replay_args(p: argparse.ArgumentParser) -> None:
+    """The options of every command that replays recorded episodes through a policy."""
+    p.add_argument("--policy", default=str(DEFAULT_POLICY),
+                   help="policy checkpoint (default: the shipped policy, compact.pt)")
+    p.add_argument("--dataset", default=str(DEFAULT_DATASET),
+                   help="LeRobot v2.1 dataset (default: the shipped sample recording)")
+    p.add_argument("--config", default=str(DEFAULT_CONFIG),
+                   help="YAML config or a shipped config's name (default: compact)")
+    p.add_argument("--episodes", default=None, help="comma-separated episodes (default: all)")
+    p.add_argument("--mapping", default=None,
+                   help="dataset mapping YAML (default: picked from meta/info.json)")
+
+
+def is_npy(path: Path) -> bool:
+    """An ``.npy`` array file (by its magic), what ``latents`` and ``policy-latents`` write."""
+    with open(path, "rb") as f:
+        return f.read(6) == b"\x93NUMPY"
+
+
+def _zip_names(path: Path) -> list[str]:
+    import zipfile
+
+    if not zipfile.is_zipfile(path):
+        return []
+    with zipfile.ZipFile(path) as z:
+        return z.namelist()
+
+
+def is_run_result(path: Path) -> bool:
+    """An ``.npz`` run result, what ``run`` writes."""
+    return "actions_int.npy" in _zip_names(path)
+
+
+def is_torch_checkpoint(path: Path) -> bool:
+    """A ``torch.save`` file (a zip archive holding ``data.pkl``), what ``init`` writes."""
+    return any(name.endswith("/data.pkl") for name in _zip_names(path))
+
+
+def is_size_output(path: Path) -> bool:
+    return (path / "size.json").is_file()
+
+
+def save_npy(out: str, array: np.ndarray, force: bool) -> None:
+    from ..fsutil import atomic_save
+
+    atomic_save(out, lambda f: np.save(f, array), owned=is_npy, force=force,
+                what="an .npy array")
+
+
+def array_override(args: argparse.Namespace, artifact):
+    """The artifact's array parameters, or those of ``--config`` when given."""
+    return load_config(args.config).array if args.config else artifact.config.array
+
+
+def episode_list(text: str | None, available: list[int], source: str) -> list[int]:
+    if text is None:
+        return list(available)
+    try:
+        episodes = [int(e) for e in text.split(",") if e.strip()]
+    except ValueError:
+        raise InputError(f"--episodes must be comma-separated integers, not {text!r}") from None
+    bad = [e for e in episodes if e not in available]
+    if not episodes or bad:
+        raise InputError(f"--episodes: episode {bad[0] if bad else text!r} is not in "
+                         f"{source} (it has episodes {available})")
+    return episodes
+
+
+def shown(path) -> str:
+    """``path`` relative to the working directory where under it (defaults are absolute)."""
+    p = Path(path)
+    try:
+        return str(p.relative_to(Path.cwd())) if p.is_absolute() else str(p)
+    except ValueError:
+        return str(p)
+
+
+def policy_dataset(args: argparse.Namespace, config):
+    """The dataset of ``--dataset``/``--mapping``, its widths checked against ``config``."""
+    from neurovla_host.mapping import PolicyDataset, check_dataset_dims
+
+    dataset = PolicyDataset(args.dataset, args.mapping)
+    check_dataset_dims(dataset, config, str(args.config))
+    return dataset
