@@ -171,7 +171,7 @@ def test_synthesize_takes_the_resources_from_synthesis(tmp_path, capsys, monkeyp
     printed = capsys.readouterr().out
     summary = json.loads((out / "summary.json").read_text())
     assert summary["resources_source"] == "synthesis"
-    assert calls == [(SUMMARY_FAMILIES, spinal_hw.estimate.ROOT / "build" / "estimate")]
+    assert calls == [(SUMMARY_FAMILIES, spinal_hw.estimate.DEFAULT_CACHE)]
     for i, family in enumerate(SUMMARY_FAMILIES):
         entry = summary["resources"][family]
         assert (entry["lut"], entry["ff"], entry["bram"], entry["dsp"]) == (
