@@ -201,6 +201,44 @@ def test_an_internal_error_is_exit_3_in_one_line_and_debug_shows_the_traceback(
         cli(*args)
 
 
+def _options(command: str) -> dict[str, tuple[str, ...]]:
+    """``dest -> option strings`` of one command's parser."""
+    import argparse
+
+    from spinal_hw.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return {a.dest: tuple(a.option_strings) for a in sub.choices[command]._actions}
+
+
+#: The commands that write an output, and those that print a result.
+WRITERS = ("init", "latents", "quantize", "run", "generate", "size", "cosim", "record",
+           "train", "policy-latents")
+PRINTERS = (*WRITERS, "verify", "estimate", "smoothness", "compare")
+
+
+def test_one_output_spelling_and_json_on_every_command():
+    from spinal_hw.cli import COMMANDS as ALL
+
+    names = [c.name for c in ALL]
+    assert sorted(PRINTERS) == sorted(names)
+    for command in names:
+        options = _options(command)
+        if command in WRITERS:
+            assert options["output"] == ("-o", "--output", "--out"), command
+        else:
+            assert "output" not in options, command
+        assert options["json"] == ("--json",), command
+
+
+@pytest.mark.parametrize("spelling", ["-o", "--output", "--out"])
+def test_every_output_spelling_writes_the_same_file(spelling, tmp_path, capsys):
+    out = tmp_path / "x.npy"
+    assert cli("latents", "--config", CONFIGS / "compact.yaml", "-n", "2", spelling, out) == 0
+    assert json.loads(capsys.readouterr().out)["shape"][0] == 2
+    assert np.load(out).shape[0] == 2
+
+
 def test_version_and_one_line_usage_errors(capsys):
     from spinal_hw import __version__
 
@@ -274,7 +312,7 @@ def test_compare_refuses_what_is_not_a_run_result(flow, capsys, tmp_path):
 
 def _writing_commands(flow: Path, out: str) -> dict[str, list]:
     """Each command that writes, with valid inputs and ``out`` as its output."""
-    cfg, sample = flow / "small.yaml", ROOT / "data" / "sample"
+    cfg, sample = flow / "small.yaml", ROOT / "spinal_hw" / "data" / "sample"
     return {
         "init": ["init", "--config", cfg, "-o", out],
         "latents": ["latents", "--config", cfg, "-n", 2, "-o", out],

@@ -60,7 +60,7 @@ def test_the_summary_carries_resources_and_energy_of_every_family(run):
         summary["latency_ms_at_clock"] / summary["control_period_ms"])
     cmds = summary["commands"]
     assert cmds["cosim"].startswith("spinal-hw cosim ") and "--backend golden" in cmds["cosim"]
-    assert "--max-steps 6" in cmds["cosim"] and cmds["cosim"].endswith(f"--out {out}")
+    assert "--max-steps 6" in cmds["cosim"] and cmds["cosim"].endswith(f"--output {out}")
     assert cmds["estimate"].startswith("spinal-hw estimate --config ")
     assert f"--artifact {out}/artifact --no-fmax" in cmds["estimate"]
     assert cmds["verify"] == (f"spinal-hw verify --artifact {out}/artifact --sim verilator "

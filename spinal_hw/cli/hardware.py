@@ -13,6 +13,7 @@ from pathlib import Path
 from ..config import DATAFLOWS, WEIGHT_PLACEMENTS, load_config
 from ..paths import cache_dir
 from .options import (
+    ALWAYS_JSON,
     COUNT,
     INDEX,
     PROBABILITY,
@@ -22,7 +23,9 @@ from .options import (
     array_override,
     force_arg,
     is_size_output,
+    json_arg,
     keep_build_arg,
+    output_arg,
     synthesize_arg,
 )
 
@@ -42,7 +45,8 @@ class Generate(Command):
         p.add_argument("--artifact", required=True)
         p.add_argument("--config", default=None,
                        help="YAML whose 'array' section overrides the artifact's")
-        p.add_argument("-o", "--output", required=True, help="output directory")
+        output_arg(p, "output directory")
+        json_arg(p, ALWAYS_JSON)
         force_arg(p)
 
     @staticmethod
@@ -82,7 +86,7 @@ class Verify(Command):
         p.add_argument("--family", default="xilinx7",
                        help="device family of the energy figures (configs/energy/<family>.yaml)")
         synthesize_arg(p)
-        p.add_argument("--json", action="store_true")
+        json_arg(p)
         keep_build_arg(p)
 
     @staticmethod
@@ -137,7 +141,7 @@ class Estimate(Command):
                        help="cache directory (default $SPINAL_HW_CACHE/estimate)")
         p.add_argument("--vectors", type=COUNT, default=64,
                        help="synthetic latent sequences for the energy figures")
-        p.add_argument("--json", action="store_true")
+        json_arg(p)
 
     @staticmethod
     def run(args: argparse.Namespace) -> int:
@@ -173,7 +177,7 @@ class Size(Command):
     description = ("Search the array shapes for the one with the fewest estimated LUTs (analytic "
                    "model) that meets the latency budget at the given activity (worst case by "
                    "default) and fits the device; write size.json and pareto.png (latency vs LUTs, "
-                   "colour = energy) to --out and confirm the chosen point's cycles in an RTL "
+                   "colour = energy) to --output and confirm the chosen point's cycles in an RTL "
                    "simulation. Exit status 2 naming the binding constraint when nothing meets the "
                    "budget.")
 
@@ -203,8 +207,8 @@ class Size(Command):
                        help="simulator that confirms the chosen point's cycles")
         p.add_argument("--confirm-vectors", type=COUNT, default=4)
         p.add_argument("--seed", type=SEED, default=0)
-        p.add_argument("--out", required=True, help="output directory")
-        p.add_argument("--json", action="store_true")
+        output_arg(p, "output directory")
+        json_arg(p)
         force_arg(p)
         keep_build_arg(p)
 
@@ -221,7 +225,7 @@ class Size(Command):
         from spinal_hw.size import activity, plot_pareto, search
 
         config = load_config(args.config)
-        out = check_output_dir(args.out, owned=is_size_output, force=args.force,
+        out = check_output_dir(args.output, owned=is_size_output, force=args.force,
                                what="a size sweep (size.json)")
         if args.clock_mhz is not None:
             config = dataclasses.replace(config, array=dataclasses.replace(

@@ -14,6 +14,7 @@ import numpy as np
 from ..config import load_config
 from ..errors import SpinalError
 from .options import (
+    ALWAYS_JSON,
     BACKEND_NAMES,
     COUNT,
     INDEX,
@@ -23,7 +24,9 @@ from .options import (
     force_arg,
     is_run_result,
     is_torch_checkpoint,
+    json_arg,
     keep_build_arg,
+    output_arg,
     save_npy,
 )
 
@@ -42,7 +45,8 @@ class Init(Command):
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument("--config", required=True, help="YAML config with a complete network")
-        p.add_argument("-o", "--output", required=True, help="checkpoint file to write (.pt)")
+        output_arg(p, "checkpoint file to write (.pt)")
+        json_arg(p, ALWAYS_JSON)
         p.add_argument("--seed", type=SEED, default=0)
         p.add_argument("--teacher-steps", type=INDEX, default=0,
                        help="Adam steps on the synthetic teacher task (default 0: untrained)")
@@ -104,7 +108,8 @@ class Latents(Command):
         p.add_argument("-n", type=COUNT, default=64, help="number of sequences")
         p.add_argument("--steps", type=COUNT, default=None, help="T (default network.timesteps)")
         p.add_argument("--seed", type=SEED, default=0)
-        p.add_argument("-o", "--output", required=True)
+        output_arg(p, "latents .npy to write")
+        json_arg(p, ALWAYS_JSON)
         force_arg(p)
 
     @staticmethod
@@ -134,9 +139,9 @@ class Quantize(Command):
         p.add_argument("checkpoint",
                        help="torch state_dict file (upstream layout, prefix optional)")
         p.add_argument("--config", default=None, help="YAML config (default: built-in formats)")
-        p.add_argument("-o", "--output", required=True, help="artifact directory to write")
+        output_arg(p, "artifact directory to write")
         p.add_argument("--calib", default=None, help="calibration latents .npy [N, T, d_in]")
-        p.add_argument("--json", action="store_true", help="print the report as JSON")
+        json_arg(p, "print the report as JSON")
         force_arg(p)
 
     @staticmethod
@@ -168,7 +173,8 @@ class Run(Command):
         p.add_argument("--artifact", required=True)
         p.add_argument("--backend", required=True, choices=list(BACKEND_NAMES))
         p.add_argument("--latents", required=True, help="float latents .npy [N, T, d_in]")
-        p.add_argument("-o", "--output", required=True, help="result .npz to write")
+        output_arg(p, "result .npz to write")
+        json_arg(p, ALWAYS_JSON)
         p.add_argument("--config", default=None,
                        help="YAML whose 'array' section overrides the artifact's (RTL backends)")
         force_arg(p)
@@ -217,7 +223,7 @@ class Compare(Command):
     def add_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument("a")
         p.add_argument("b")
-        p.add_argument("--json", action="store_true")
+        json_arg(p)
 
     @staticmethod
     def run(args: argparse.Namespace) -> int:

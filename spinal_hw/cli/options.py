@@ -19,14 +19,14 @@ from quantize.backends import backend_names
 
 from ..config import load_config
 from ..errors import InputError, one_line
-from ..paths import CONFIGS
+from ..paths import CONFIGS, POLICY
 
-__all__ = ["BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_DATASET", "DEFAULT_POLICY",
-           "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "PROBABILITY",
+__all__ = ["ALWAYS_JSON", "BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_DATASET",
+           "DEFAULT_POLICY", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "PROBABILITY",
            "RTL_BACKEND_NAMES", "SEED", "Command", "Parser", "array_override", "episode_list",
            "force_arg", "is_npy", "is_run_result", "is_size_output", "is_torch_checkpoint",
-           "keep_build_arg", "number", "policy_dataset", "policy_replay_args", "save_npy",
-           "shown", "synthesize_arg"]
+           "json_arg", "keep_build_arg", "number", "output_arg", "policy_dataset",
+           "policy_replay_args", "save_npy", "shown", "synthesize_arg"]
 
 #: The backends ``run`` and ``cosim`` accept and the RTL ones (simulators) ``verify`` and
 #: ``size`` accept: the one registry's (importing sim.backends registers the RTL ones).
@@ -39,7 +39,7 @@ EXIT_INTERNAL = 3
 #: The trajectories ``cosim`` reads without ``--dataset``: the project's own recorded sample.
 DEFAULT_DATASET = DEFAULT_SAMPLE
 #: The policy ``cosim`` runs without ``--policy`` (``make policy`` writes it).
-DEFAULT_POLICY = Path(__file__).resolve().parents[2] / "policies" / "compact.pt"
+DEFAULT_POLICY = POLICY
 DEFAULT_CONFIG = CONFIGS / "compact.yaml"
 
 
@@ -95,6 +95,22 @@ COUNT = number(int, 1, what="a whole number")
 INDEX = number(int, 0, what="a whole number")
 SEED = number(int, 0, 2 ** 32 - 1, what="a whole number")
 PROBABILITY = number(float, 0.0, 1.0, what="a number")
+
+
+def output_arg(p: argparse.ArgumentParser, help: str) -> None:
+    """The output of a command that writes one: ``-o/--output`` on every command, ``--out``
+    its alias (the spelling of four commands before they were made one)."""
+    p.add_argument("-o", "--output", "--out", dest="output", required=True, metavar="OUTPUT",
+                   help=help)
+
+
+def json_arg(p: argparse.ArgumentParser, help: str = "print the result as JSON") -> None:
+    """``--json`` of a command that prints a result."""
+    p.add_argument("--json", action="store_true", help=help)
+
+
+#: The ``--json`` help of a command whose printed summary is JSON with or without it.
+ALWAYS_JSON = "the summary printed is JSON with or without it"
 
 
 def force_arg(p: argparse.ArgumentParser) -> None:

@@ -13,6 +13,7 @@ from pathlib import Path
 from ..config import load_config
 from ..errors import SpinalError
 from .options import (
+    ALWAYS_JSON,
     BACKEND_NAMES,
     COUNT,
     INDEX,
@@ -21,6 +22,8 @@ from .options import (
     Command,
     episode_list,
     force_arg,
+    json_arg,
+    output_arg,
     policy_dataset,
     policy_replay_args,
     save_npy,
@@ -51,7 +54,7 @@ def cosim_commands(args: argparse.Namespace, episodes: list[int], artifact_dir: 
         run += ["--raster-step", str(args.raster_step)]
     if args.synthesize:
         run.append("--synthesize")
-    run += ["--out", shown(args.out)]
+    run += ["--output", shown(args.output)]
     sim = backend if backend in RTL_BACKEND_NAMES else "verilator"
     return {"cosim": shlex.join(run),
             "estimate": shlex.join(["spinal-hw", "estimate", "--config", shown(args.config),
@@ -69,7 +72,7 @@ class Cosim(Command):
                    "streaming each step's latents to the simulated accelerator; check every "
                    "inference against the golden model, compare actions with the float policy, and "
                    "write steps.csv, summary.json (cycles, latency, resources and energy per "
-                   "family), figures and report.html / report.md to --out. Exit status 0 when "
+                   "family), figures and report.html / report.md to --output. Exit status 0 when "
                    "every step is bit-exact, 1 when not, 2 on bad input or a simulator that died "
                    "(the steps done are kept).")
 
@@ -84,9 +87,9 @@ class Cosim(Command):
         p.add_argument("--max-steps", type=COUNT, default=None, help="steps per episode at most")
         p.add_argument("--raster-step", type=INDEX, default=0,
                        help="the step (row of steps.csv) whose spike raster is drawn")
-        p.add_argument("--out", required=True, help="output directory")
+        output_arg(p, "output directory")
         synthesize_arg(p)
-        p.add_argument("--json", action="store_true", help="print the summary as JSON")
+        json_arg(p, "print the summary as JSON")
         force_arg(p)
 
     @staticmethod
@@ -105,7 +108,7 @@ class Cosim(Command):
                                  str(dataset.dataset.root))
         policy = load_policy(args.policy, config)
         artifact = load_artifact(args.artifact) if args.artifact else None
-        out = Path(args.out)
+        out = Path(args.output)
         summary, rows, traces = cosimulate(
             policy, config, dataset, episodes, args.backend, out, artifact=artifact,
             max_steps=args.max_steps, progress=not args.json, policy_source=str(args.policy),
@@ -165,7 +168,8 @@ class Record(Command):
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--out", required=True, help="dataset directory (replaced atomically)")
+        output_arg(p, "dataset directory (replaced atomically)")
+        json_arg(p, "print the summary as JSON")
         p.add_argument("--episodes", type=int, default=8, help="episode count (default 8)")
         p.add_argument("--seed", type=int, default=0, help="layout seed (default 0)")
         p.add_argument("--max-steps", type=int, default=None,
@@ -178,10 +182,16 @@ class Record(Command):
     def run(args: argparse.Namespace) -> int:
         from neurovla_host.recorder import print_progress, record_dataset
 
-        info = record_dataset(args.out, episodes=args.episodes, seed=args.seed,
+        info = record_dataset(args.output, episodes=args.episodes, seed=args.seed,
                               max_steps=args.max_steps, image_size=args.image_size,
                               progress=print_progress, force=args.force)
-        print(f"{args.out}: {info['total_episodes']} episodes, {info['total_frames']} rows at "
+        if args.json:
+            print(json.dumps({"output": args.output, "episodes": info["total_episodes"],
+                              "rows": info["total_frames"], "fps": info["fps"],
+                              "obstacle": sum(e["obstacle"] for e in info["episodes_meta"]),
+                              "placed": sum(e["success"] for e in info["episodes_meta"])}))
+            return 0
+        print(f"{args.output}: {info['total_episodes']} episodes, {info['total_frames']} rows at "
               f"{info['fps']} Hz, {sum(e['obstacle'] for e in info['episodes_meta'])} with the "
               f"obstacle, {sum(e['success'] for e in info['episodes_meta'])} placed")
         return 0
@@ -195,15 +205,15 @@ class Train(Command):
     description = ("Train the Q-Former, cerebellum and spinal SNN end to end (surrogate gradients, "
                    "L1 on both refinement passes' action chunks) on a LeRobot v2.1 dataset, the "
                    "cortex backbone frozen; the config's 'train' section holds the "
-                   "hyper-parameters. Writes OUT/last.pt (resumable), OUT/policy.pt and "
-                   "OUT/metrics.json atomically at every checkpoint; the last "
+                   "hyper-parameters. Writes OUTPUT/last.pt (resumable), OUTPUT/policy.pt and "
+                   "OUTPUT/metrics.json atomically at every checkpoint; the last "
                    "train.holdout_episodes episodes are held out for the offline action error.")
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument("--dataset", required=True, help="LeRobot v2.1 dataset directory")
         p.add_argument("--config", required=True, help="YAML config (network, policy, train)")
-        p.add_argument("--out", required=True, help="output directory")
+        output_arg(p, "output directory")
         p.add_argument("--steps", type=COUNT, default=None, help="optimiser steps (train.steps)")
         p.add_argument("--seed", type=SEED, default=None,
                        help="seed of the batch order and the initialisation (train.seed and "
@@ -212,10 +222,10 @@ class Train(Command):
                        help="quantisation-aware training of the spinal SNN (fake-quantised "
                             "inputs and weights, numerics section)")
         p.add_argument("--resume", action="store_true",
-                       help="continue OUT/last.pt: optimiser state, step, loss curve")
+                       help="continue OUTPUT/last.pt: optimiser state, step, loss curve")
         p.add_argument("--mapping", default=None,
                        help="dataset mapping YAML (default: picked from meta/info.json)")
-        p.add_argument("--json", action="store_true", help="print the summary as JSON, no bar")
+        json_arg(p, "print the summary as JSON, no bar")
         force_arg(p)
 
     @staticmethod
@@ -224,19 +234,20 @@ class Train(Command):
 
         config = with_overrides(load_config(args.config), args.steps, args.seed, args.qat)
         dataset = policy_dataset(args, config)
-        summary = train(config, dataset, args.out, resume=args.resume,
+        summary = train(config, dataset, args.output, resume=args.resume,
                         config_source=str(args.config), progress=not args.json,
                         force=args.force)
         if args.json:
             print(json.dumps(summary))
         else:
             held = summary["held_out"]
-            print(f"{args.out}: step {summary['step']}, loss {summary['loss_first_50_mean']:.4f} "
-                  f"(first 50 steps) -> {summary['loss_last_50_mean']:.4f} (last 50)"
+            print(f"{args.output}: step {summary['step']}, loss "
+                  f"{summary['loss_first_50_mean']:.4f} (first 50 steps) -> "
+                  f"{summary['loss_last_50_mean']:.4f} (last 50)"
                   + (f"; held-out episodes {held['episodes']}: chunk L1 {held['l1']:.4f}, "
                      f"first action {held['l1_first_action']:.4f} (mean-action predictor "
                      f"{held['l1_mean_action']:.4f})" if held else ""))
-            print(f"policy: {Path(args.out) / 'policy.pt'} (resume from last.pt, curve in "
+            print(f"policy: {Path(args.output) / 'policy.pt'} (resume from last.pt, curve in "
                   f"metrics.json)")
         return 0
 
@@ -256,7 +267,7 @@ class Smoothness(Command):
         policy_replay_args(p)
         p.add_argument("--channels", default=None,
                        help="comma-separated action channels (default: the q99-normalised ones)")
-        p.add_argument("--json", action="store_true")
+        json_arg(p)
 
     @staticmethod
     def run(args: argparse.Namespace) -> int:
@@ -288,7 +299,8 @@ class PolicyLatents(Command):
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
         policy_replay_args(p)
-        p.add_argument("-o", "--output", required=True, help="latents .npy to write")
+        output_arg(p, "latents .npy to write")
+        json_arg(p, ALWAYS_JSON)
         force_arg(p)
 
     @staticmethod
