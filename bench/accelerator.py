@@ -17,7 +17,6 @@ import dataclasses
 import time
 from pathlib import Path
 
-import numpy as np
 from _record import emit
 
 from quantize.golden import GoldenModel
@@ -52,9 +51,8 @@ def activity(config_path: Path, vectors: int):
                               synthetic_latents(64, net.timesteps, net.d_in, 0))
     xq = synthetic_words(artifact, vectors, 1)
     ref = GoldenModel(artifact)(xq)
-    active = np.stack([r.active_inputs for r in ref.layers], axis=1)
-    nonzero = np.stack([r.nonzero_inputs for r in ref.layers], axis=1)
-    return config, artifact, xq, ref, active, nonzero
+    act = ref.activity
+    return config, artifact, xq, ref, act.active_inputs, act.nonzero_inputs
 
 
 def external_points(config_path: Path, act) -> list[dict]:

@@ -48,7 +48,7 @@ def make_accelerator(name: str, artifact: Artifact, *, array: ArrayConfig | None
 
         hw = HardwareParams.from_artifact(artifact, array)
 
-        def counter_model(result):
-            return expected_counters(hw, result)
+        def counter_model(activity):
+            return expected_counters(hw, activity)
 
     return cls(artifact, array=array, counter_model=counter_model)

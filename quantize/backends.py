@@ -34,7 +34,7 @@ from spinal_hw.errors import InputError
 
 from .artifact import Artifact
 from .fixed import round_half_up, saturate
-from .golden import GoldenModel, GoldenResult
+from .golden import Activity, GoldenModel, GoldenResult
 
 if TYPE_CHECKING:
     from spinal_hw.config import ArrayConfig
@@ -166,8 +166,9 @@ class Backend:
         The array parameters of the RTL (default: the artifact's); the numerical backends
         ignore it.
     counter_model : callable, optional
-        ``GoldenResult -> {counter: [N]}``, the accelerator's counters predicted from the
-        golden model's activity; used by backends with :attr:`counted_by_model`.
+        ``Activity -> {counter: [N]}``, the accelerator's counters predicted from the
+        golden model's :class:`~quantize.golden.Activity`; used by backends with
+        :attr:`counted_by_model`.
     **options
         Backend-specific options (:class:`sim.backends.RTLBackend`'s session knobs); a
         backend without options refuses none, so one call can open any of them.
@@ -181,7 +182,7 @@ class Backend:
     counted_by_model: ClassVar[bool] = False
 
     def __init__(self, artifact: Artifact, *, array: ArrayConfig | None = None,
-                 counter_model: Callable[[GoldenResult], dict[str, np.ndarray]] | None = None,
+                 counter_model: Callable[[Activity], dict[str, np.ndarray]] | None = None,
                  **options):
         self.artifact = artifact
         self.array = array
@@ -266,17 +267,18 @@ def run_backend(name: str, artifact: Artifact, latents: np.ndarray, **options) -
 def golden_to_result(golden: GoldenModel, res: GoldenResult, clipped: int,
                      counters: dict[str, np.ndarray] | None = None) -> Result:
     """The :class:`Result` of a golden-model run ``res`` (``clipped`` input elements)."""
+    act = res.activity
     return Result(
         actions=golden.dequantize_actions(res.actions_int),
         actions_int=res.actions_int,
-        spike_counts=res.spike_counts,
+        spike_counts=act.spike_counts,
         counters=counters or {},
         input_clipped=int(clipped),
         sat_current=np.array([r.sat_z for r in res.layers]),
         sat_membrane=np.array([r.sat_mem for r in res.layers]),
         sat_output=int(res.sat_out),
-        nonzero_inputs=np.stack([r.nonzero_inputs for r in res.layers], axis=1),
-        active_inputs=np.stack([r.active_inputs for r in res.layers], axis=1),
+        nonzero_inputs=act.nonzero_inputs,
+        active_inputs=act.active_inputs,
     )
 
 
@@ -359,7 +361,7 @@ class GoldenBackend(Backend):
         res = self.golden.run_sequences(xq)
         counters = None
         if self.counter_model is not None:
-            predicted = self.counter_model(res)
+            predicted = self.counter_model(res.activity)
             counters = {k: predicted[k] for k in EVENT_COUNTERS}
         return golden_to_result(self.golden, res, clipped, counters)
 

@@ -10,6 +10,7 @@ needs step ``t - 1``'s membrane.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +20,7 @@ from spinal_hw.errors import InputError
 from .artifact import Artifact, LayerQ
 from .fixed import gain, round_half_up, rshift_round, saturate, signed_range
 
-__all__ = ["GoldenModel", "GoldenResult", "LayerResult", "normalise_latents"]
+__all__ = ["Activity", "GoldenModel", "GoldenResult", "LayerResult", "normalise_latents"]
 
 
 @dataclass
@@ -42,6 +43,76 @@ class LayerResult:
     sat_mem: int
 
 
+@dataclass(frozen=True)
+class Activity:
+    """How active the network is per inference: what the accelerator's cycles and event
+    counters follow (:func:`spinal_hw.cycle_model.expected_counters`), and through them its
+    energy (:mod:`spinal_hw.energy`) and the array sizing (:mod:`spinal_hw.size`).
+
+    From the golden model (:attr:`GoldenResult.activity`, :meth:`from_latents`), the worst
+    case (:meth:`worst`) or an independent spike rate (:meth:`at_rate`).
+
+    Attributes
+    ----------
+    active_inputs : ndarray
+        ``[N, layers]``: inputs non-zero somewhere in the window (what the spike-detection
+        unit lets through).
+    nonzero_inputs : ndarray
+        ``[N, layers, T]``: non-zero inputs the array accumulates at each step.
+    spike_counts : ndarray
+        ``[N, spiking layers, T]``: spikes per step.
+    """
+
+    active_inputs: np.ndarray
+    nonzero_inputs: np.ndarray
+    spike_counts: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.active_inputs)
+
+    @classmethod
+    def from_latents(cls, artifact: Artifact, latents: np.ndarray) -> Activity:
+        """The golden model's activity on float ``latents [N, T, d_in]``."""
+        golden = GoldenModel(artifact)
+        xq, _ = golden.quantize_input(latents)
+        return golden(xq).activity
+
+    @classmethod
+    def worst(cls, artifact: Artifact) -> Activity:
+        """Every input active and non-zero at every step, every neuron spiking (one
+        inference)."""
+        return cls.at_rate(artifact, 1.0)
+
+    @classmethod
+    def at_rate(cls, artifact: Artifact, spike_rate: float) -> Activity:
+        """One inference whose neurons spike independently with probability ``spike_rate``
+        per step: a layer fed by spikes has ``ceil(n_in x rate)`` non-zero inputs per step
+        and ``ceil(n_in x (1 - (1 - rate)^T))`` active in the window; the input layer is
+        dense.
+
+        Raises
+        ------
+        InputError
+            A rate outside ``(0, 1]``.
+        """
+        if spike_rate is None or not 0 < spike_rate <= 1:
+            raise InputError(f"--spike-rate must be in (0, 1], not {spike_rate!r}")
+        p = float(spike_rate)
+        T = artifact.config.network.timesteps
+        active, nonzero = [], []
+        for k, q in enumerate(artifact.layers):
+            if k == 0:
+                active.append(q.n_in)
+                nonzero.append(q.n_in)
+            else:
+                active.append(math.ceil(q.n_in * (1 - (1 - p) ** T)))
+                nonzero.append(math.ceil(q.n_in * p))
+        spikes = [[math.ceil(q.n_out * p)] * T for q in artifact.layers if q.kind == "lif"]
+        return cls(active_inputs=np.array([active]),
+                   nonzero_inputs=np.repeat(np.array(nonzero)[None, :, None], T, axis=2),
+                   spike_counts=np.array([spikes]).reshape(1, len(spikes), T))
+
+
 @dataclass
 class GoldenResult:
     """Outputs of :meth:`GoldenModel.__call__`.
@@ -59,6 +130,13 @@ class GoldenResult:
     def spike_counts(self) -> np.ndarray:
         """``[B, spiking layers, T]``, spiking layers in network order."""
         return np.stack([r.spike_counts for r in self.layers if r.spk is not None], axis=1)
+
+    @property
+    def activity(self) -> Activity:
+        """The :class:`Activity` of these inferences."""
+        return Activity(active_inputs=np.stack([r.active_inputs for r in self.layers], axis=1),
+                        nonzero_inputs=np.stack([r.nonzero_inputs for r in self.layers], axis=1),
+                        spike_counts=self.spike_counts)
 
 
 def normalise_latents(x: np.ndarray, layer_norm: bool, eps: float) -> np.ndarray:

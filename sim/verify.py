@@ -101,7 +101,7 @@ def check_rtl(artifact: Artifact, xq: np.ndarray, run: RTLRun,
 
     hw = HardwareParams.from_artifact(artifact, array)
     ref = GoldenModel(artifact)(xq)
-    return GoldenRTL(hw, ref, run, expected_counters(hw, ref), rtl_s)
+    return GoldenRTL(hw, ref, run, expected_counters(hw, ref.activity), rtl_s)
 
 
 def verify(artifact: Artifact, sim: str, *, vectors: int = 100, seed: int = 0,
@@ -135,8 +135,8 @@ def verify(artifact: Artifact, sim: str, *, vectors: int = 100, seed: int = 0,
     check = golden_vs_rtl(artifact, sim, xq, array, waves=waves, keep_build=keep_build)
     hw, ref, counters = check.hw, check.golden, check.rtl.counters
     cycles = counters["cycles"]
-    perf = performance(hw, np.stack([r.active_inputs for r in ref.layers], axis=1),
-                       np.stack([r.nonzero_inputs for r in ref.layers], axis=1))
+    act = ref.activity
+    perf = performance(hw, act.active_inputs, act.nonzero_inputs)
     agree = check.agreement()
     out: dict[str, Any] = {
         "sim": sim, "vectors": len(xq),

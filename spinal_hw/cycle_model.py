@@ -4,8 +4,8 @@ It counts the sequencer's schedule (:mod:`spinal_hw.core`) state by state, each 
 cycles taken from the component that runs it (:class:`~spinal_hw.sequencer.Sequencer`, the
 feeds of :mod:`spinal_hw.feed`, :class:`~spinal_hw.writeback.WriteBack`), so it must equal
 the RTL's ``cycles`` counter exactly; the tests assert that on every vector. The activity
-(how many inputs of each layer are active somewhere in the window) comes from the golden
-model (``LayerResult.active_inputs``).
+(how many inputs of each layer are active somewhere in the window) is an
+:class:`~quantize.golden.Activity`: the golden model's, the worst case or a spike rate.
 """
 
 from __future__ import annotations
@@ -13,6 +13,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
+from quantize.golden import Activity, GoldenResult
 
 from .feed import ExternalFeed, feed_class
 from .params import HardwareParams, LayerHW
@@ -150,27 +152,31 @@ def performance(hw: HardwareParams, active_inputs: np.ndarray,
     }
 
 
-def expected_counters(hw: HardwareParams, result) -> dict[str, np.ndarray]:
-    """The RTL's event counters predicted from a golden-model result (``GoldenResult``).
+def expected_counters(hw: HardwareParams, activity: Activity | GoldenResult
+                      ) -> dict[str, np.ndarray]:
+    """The RTL's event counters predicted from the network's activity (an
+    :class:`~quantize.golden.Activity`; a ``GoldenResult`` stands for its own).
 
     One weight row is read per processed input row and tile; useful accumulates are
     non-zero operands x the layer's neurons; skipped inputs are the rows the spike detector
     kept out, per tile.
     """
-    active = np.stack([r.active_inputs for r in result.layers], axis=1)
-    nonzero = np.stack([r.nonzero_inputs for r in result.layers], axis=1)
+    if isinstance(activity, GoldenResult):
+        activity = activity.activity
+    active, nonzero = activity.active_inputs, activity.nonzero_inputs
     out: dict[str, np.ndarray] = {
         "cycles": predict_cycles(hw, active, nonzero),
         "weight_reads": np.zeros(len(active), dtype=np.int64),
         "accumulates": np.zeros(len(active), dtype=np.int64),
         "skipped_inputs": np.zeros(len(active), dtype=np.int64),
     }
-    for layer, r in zip(hw.layers, result.layers, strict=True):
+    for layer in hw.layers:
+        k = layer.index
         reads = np.array([weight_row_reads(hw, layer, a, nz)
-                          for a, nz in zip(r.active_inputs, r.nonzero_inputs, strict=True)])
+                          for a, nz in zip(active[:, k], nonzero[:, k], strict=True)])
         out["weight_reads"] += reads * layer.tiles
-        out["accumulates"] += r.nonzero_inputs.sum(axis=-1) * layer.n_out
+        out["accumulates"] += nonzero[:, k].sum(axis=-1) * layer.n_out
         slots = layer.n_in * (hw.rows if _row_parallel(hw, layer) else 1)
         out["skipped_inputs"] += (slots - reads) * layer.tiles
-    out["spike_counts"] = result.spike_counts
+    out["spike_counts"] = activity.spike_counts
     return out

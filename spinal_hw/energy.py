@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from quantize.backends import ENERGY_COUNTERS
+from quantize.golden import Activity
 
 from .config import read_yaml
 from .errors import ConfigError, InputError
@@ -121,10 +122,11 @@ def _per_inference(counters: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return out
 
 
-def energy_per_inference(hw: HardwareParams, counters: dict[str, np.ndarray],
+def energy_per_inference(hw: HardwareParams, counters: dict[str, np.ndarray] | Activity,
                          family: str = "xilinx7", coefficients: str | Path | None = None
                          ) -> dict[str, Any]:
-    """Mean energy of one inference and its breakdown by event, from the event counters.
+    """Mean energy of one inference and its breakdown by event, from the event counters
+    (or an activity, whose counters the cycle model predicts).
 
     Parameters
     ----------
@@ -135,7 +137,9 @@ def energy_per_inference(hw: HardwareParams, counters: dict[str, np.ndarray],
         Per-inference counters as the RTL backends return them (``RTLRun.counters``) or
         :func:`spinal_hw.cycle_model.expected_counters` predicts them: ``cycles [N]``,
         ``weight_reads [N]``, ``accumulates [N]``, ``spike_counts [N, layers, T]``; other
-        keys are ignored.
+        keys are ignored. Or an :class:`~quantize.golden.Activity` (the golden model's, the
+        worst case, a spike rate): its counters by
+        :func:`~spinal_hw.cycle_model.expected_counters`.
     family : str
         ``xilinx7``, ``ecp5`` or ``ice40`` (a file in ``configs/energy/``).
     coefficients : path, optional
@@ -152,6 +156,12 @@ def energy_per_inference(hw: HardwareParams, counters: dict[str, np.ndarray],
     """
     coef = load_coefficients(family, coefficients)
     ev = coef["events"]
+    if isinstance(counters, Activity):
+        # Imported here: the cycle model imports the Amaranth components it times, which
+        # counters alone never need.
+        from .cycle_model import expected_counters
+
+        counters = expected_counters(hw, counters)
     c = _per_inference(counters)
     T, C = hw.rows, hw.array.columns
     latency_s = c["cycles"] / (hw.array.clock_mhz * 1e6)
@@ -191,7 +201,8 @@ def energy_per_inference(hw: HardwareParams, counters: dict[str, np.ndarray],
     }
 
 
-def energy_per_family(hw: HardwareParams, counters: dict[str, np.ndarray],
+def energy_per_family(hw: HardwareParams, counters: dict[str, np.ndarray] | Activity,
                       families: tuple[str, ...]) -> dict[str, dict[str, Any]]:
-    """:func:`energy_per_inference` of the same counters for each of ``families``."""
+    """:func:`energy_per_inference` of the same counters (or activity) for each of
+    ``families``."""
     return {name: energy_per_inference(hw, counters, name) for name in families}

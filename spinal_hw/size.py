@@ -24,12 +24,12 @@ enough do not fit; the resource and the overshoot of the smallest of them).
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
+
+from quantize.golden import Activity
 
 from .config import DATAFLOWS, WEIGHT_PLACEMENTS, ArrayConfig, Config
 from .cycle_model import expected_counters, issue_cycles, layer_cycles
@@ -45,43 +45,17 @@ BRAM_BITS = {"xilinx7": 36 * 1024, "ecp5": 18 * 1024, "ice40": 4 * 1024}
 
 
 def activity(artifact, mode: str, spike_rate: float | None = None,
-             latents: np.ndarray | None = None) -> SimpleNamespace:
-    """Per-layer activity the counters are computed from (a golden-result look-alike).
-
-    ``mode`` is ``"worst"``, ``"rate"`` (``spike_rate`` per neuron and step, independent) or
-    ``"golden"`` (the golden model on ``latents``). The result has ``layers`` (each with
-    ``active_inputs [N]`` and ``nonzero_inputs [N, T]``) and ``spike_counts [N, S, T]``,
-    what :func:`spinal_hw.cycle_model.expected_counters` reads.
-    """
-    T = artifact.config.network.timesteps
-    layers = artifact.layers
-    spiking = [q for q in layers if q.kind == "lif"]
+             latents: np.ndarray | None = None) -> Activity:
+    """The activity the counters are computed from: ``mode`` is ``"worst"``, ``"rate"``
+    (``spike_rate`` per neuron and step, independent) or ``"golden"`` (the golden model on
+    ``latents``); see :class:`~quantize.golden.Activity`."""
     if mode == "golden":
-        from quantize.golden import GoldenModel
-
-        golden = GoldenModel(artifact)
-        xq, _ = golden.quantize_input(latents)
-        ref = golden(xq)
-        return SimpleNamespace(layers=ref.layers, spike_counts=ref.spike_counts)
+        return Activity.from_latents(artifact, latents)
     if mode == "worst":
-        p = 1.0
-    elif mode == "rate":
-        if spike_rate is None or not 0 < spike_rate <= 1:
-            raise InputError(f"--spike-rate must be in (0, 1], not {spike_rate!r}")
-        p = float(spike_rate)
-    else:
-        raise InputError(f"unknown activity mode {mode!r}")
-    out_layers = []
-    for k, q in enumerate(layers):
-        if k == 0:
-            active, nonzero = q.n_in, q.n_in
-        else:
-            active = math.ceil(q.n_in * (1 - (1 - p) ** T))
-            nonzero = math.ceil(q.n_in * p)
-        out_layers.append(SimpleNamespace(active_inputs=np.array([active]),
-                                          nonzero_inputs=np.full((1, T), nonzero)))
-    counts = np.array([[[math.ceil(q.n_out * p)] * T for q in spiking]])
-    return SimpleNamespace(layers=out_layers, spike_counts=counts.reshape(1, len(spiking), T))
+        return Activity.worst(artifact)
+    if mode == "rate":
+        return Activity.at_rate(artifact, spike_rate)
+    raise InputError(f"unknown activity mode {mode!r}")
 
 
 def candidate_columns(artifact, limit: int | None = None) -> list[int]:
@@ -102,7 +76,7 @@ def candidate_columns(artifact, limit: int | None = None) -> list[int]:
     return out
 
 
-def evaluate(hw: HardwareParams, act: SimpleNamespace, family: str,
+def evaluate(hw: HardwareParams, act: Activity, family: str,
              calibration: dict[str, Any] | None = None) -> dict[str, Any]:
     """Cycles (slowest vector), latency, resources and energy of one design point."""
     from . import resources
@@ -188,9 +162,9 @@ def _lower_bound(artifact, arrays: list[ArrayConfig], act) -> dict[str, Any]:
         hw = HardwareParams.from_artifact(artifact, dataclasses.replace(arr, columns=widest))
         rows = total = 0
         for layer in hw.layers:
-            lay = act.layers[layer.index]
-            k = int(np.argmax(lay.active_inputs))
-            active, nonzero = int(lay.active_inputs[k]), lay.nonzero_inputs[k]
+            k = int(np.argmax(act.active_inputs[:, layer.index]))
+            active = int(act.active_inputs[k, layer.index])
+            nonzero = act.nonzero_inputs[k, layer.index]
             issue = issue_cycles(hw, layer, active, nonzero)
             if hw.external_weights:
                 issue *= hw.beats_per_row
@@ -205,7 +179,7 @@ def _lower_bound(artifact, arrays: list[ArrayConfig], act) -> dict[str, Any]:
 
 
 def search(artifact, config: Config, budget_ms: float, family: str,
-           dev: dict[str, Any] | None, act: SimpleNamespace,
+           dev: dict[str, Any] | None, act: Activity,
            max_columns: int | None = None, dataflows: tuple[str, ...] = DATAFLOWS,
            weights: str = "auto") -> dict[str, Any]:
     """Sweep :func:`candidate_arrays`; the passing design with the fewest LUTs.

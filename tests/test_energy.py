@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from quantize.artifact import save_artifact
-from quantize.golden import GoldenModel
+from quantize.golden import Activity, GoldenModel
 from quantize.latents import synthetic_latents
 from sim.amaranth_backend import run_amaranth
 from spinal_hw.cli import main
@@ -105,6 +105,19 @@ def test_more_activity_costs_more_energy(design):
         assert high["breakdown_uj"][term] == pytest.approx(2 * low["breakdown_uj"][term])
     for term in ("neuron_update", "writeback", "io"):
         assert high["breakdown_uj"][term] == pytest.approx(low["breakdown_uj"][term])
+
+
+def test_an_activity_costs_the_energy_of_its_predicted_counters(design):
+    artifact, hw, _, ref = design
+    golden = energy_per_inference(hw, ref.activity)
+    assert golden == energy_per_inference(hw, expected_counters(hw, ref))
+    worst = energy_per_inference(hw, Activity.worst(artifact))
+    sparse = energy_per_inference(hw, Activity.at_rate(artifact, 0.05))
+    # Every input active at every step and every neuron spiking is the most any vector
+    # can cost; a sparse rate costs less.
+    assert worst["energy_uj"] >= golden["energy_uj_max"] > 0
+    assert sparse["energy_uj"] < worst["energy_uj"]
+    assert worst["inferences"] == 1
 
 
 def test_every_family_file_names_a_source_for_every_coefficient():

@@ -11,10 +11,13 @@ import numpy as np
 import pytest
 
 from quantize.artifact import save_artifact
+from quantize.golden import Activity, GoldenModel
+from quantize.latents import synthetic_latents
 from spinal_hw import resources
 from spinal_hw.cli import main
 from spinal_hw.config import ArrayConfig, NetworkConfig
-from spinal_hw.cycle_model import predict_cycles
+from spinal_hw.cycle_model import expected_counters, predict_cycles
+from spinal_hw.errors import InputError
 from spinal_hw.params import HardwareParams
 
 from .conftest import quantised
@@ -215,3 +218,37 @@ def test_bad_dataflow_and_weights(small, capsys):
                         "row_parallel", "--weights", "external", "--out", d / "y")
     assert code == 2 and "--weights external needs the broadcast dataflow" in err
     assert not (d / "y").exists()
+
+
+def test_the_worst_case_and_a_spike_rate_are_activities_by_their_definition(small):
+    _, _, artifact = small
+    n_in = [q.n_in for q in artifact.layers]           # 6, 10, 10: fc1, block, integrator
+    worst = Activity.worst(artifact)
+    assert worst.active_inputs.tolist() == [n_in]
+    assert worst.nonzero_inputs.tolist() == [[[n] * 2 for n in n_in]]
+    spiking = [q.n_out for q in artifact.layers if q.kind == "lif"]
+    assert worst.spike_counts.tolist() == [[[n] * 2 for n in spiking]]
+    rate = Activity.at_rate(artifact, 0.25)
+    # ceil(n x 0.25) non-zero per step, ceil(n x (1 - 0.75^2)) = ceil(n x 0.4375) in the
+    # window; the input layer stays dense.
+    assert rate.nonzero_inputs[0, :, 0].tolist() == [6, *(-(-n // 4) for n in n_in[1:])]
+    assert rate.active_inputs[0].tolist() == [6, *(int(np.ceil(n * 0.4375)) for n in n_in[1:])]
+    assert rate.spike_counts[0, :, 1].tolist() == [-(-n // 4) for n in spiking]
+    with pytest.raises(InputError, match=r"--spike-rate must be in \(0, 1\], not 0"):
+        Activity.at_rate(artifact, 0)
+
+
+def test_the_golden_activity_is_the_golden_result_s(small):
+    _, _, artifact = small
+    x = synthetic_latents(3, 2, 6, 9)
+    act = Activity.from_latents(artifact, x)
+    golden = GoldenModel(artifact)
+    ref = golden(golden.quantize_input(x)[0])
+    assert len(act) == 3
+    for k, layer in enumerate(ref.layers):
+        assert np.array_equal(act.active_inputs[:, k], layer.active_inputs)
+        assert np.array_equal(act.nonzero_inputs[:, k], layer.nonzero_inputs)
+    assert np.array_equal(act.spike_counts, ref.spike_counts)
+    hw = HardwareParams.from_artifact(artifact)
+    for key, value in expected_counters(hw, ref).items():
+        assert np.array_equal(expected_counters(hw, act)[key], value), key
