@@ -35,6 +35,7 @@ from .config import DATAFLOWS, WEIGHT_PLACEMENTS, ArrayConfig, Config
 from .cycle_model import expected_counters, issue_cycles, layer_cycles
 from .energy import energy_per_inference
 from .errors import InputError, SizingError
+from .fsutil import atomic_file
 from .params import HardwareParams
 
 __all__ = ["BRAM_BITS", "WEIGHT_PLACEMENTS", "SizingError", "activity", "candidate_arrays",
@@ -272,7 +273,7 @@ def plot_pareto(points: list[dict[str, Any]], chosen: dict[str, Any] | None, pat
     ax.set_yscale("log")
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    tmp.replace(path)
+    try:
+        atomic_file(path, lambda tmp: fig.savefig(tmp, dpi=120))
+    finally:
+        plt.close(fig)
