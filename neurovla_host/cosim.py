@@ -368,7 +368,7 @@ def design_of(hw) -> dict[str, Any]:
         "dataflow": array.dataflow, "clock_mhz": array.clock_mhz,
         "weight_bits_total": hw.weight_bits_total,
         "weight_budget_kbit": array.weight_budget_kbit,
-        "weights": "external" if hw.external_weights else "on-chip",
+        "weights": hw.weight_store,
     }
     if hw.external_weights:
         design.update({"external_bus_bits": array.external_bus_bits,

@@ -186,7 +186,7 @@ def energy_per_inference(hw: HardwareParams, counters: dict[str, np.ndarray] | A
     return {
         "family": family, "coefficients": coef["file"], "clock_mhz": hw.array.clock_mhz,
         "inferences": int(c["cycles"].size),
-        "weights": "external" if hw.external_weights else "on-chip",
+        "weights": hw.weight_store,
         "latency_us": mean_latency * 1e6,
         "energy_uj": mean_uj,
         "energy_uj_min": float(total.min()) * 1e-6, "energy_uj_max": float(total.max()) * 1e-6,

@@ -166,9 +166,12 @@ def generate(artifact: Artifact, out: str | Path, array: ArrayConfig | None = No
 
 
 #: The generator modules whose code shapes the Verilog: their digest is part of
-#: :func:`design_key`, and the resource calibration records it.
-GENERATOR_SOURCES = ("core.py", "neuron.py", "gain.py", "pe_array.py", "spike_detect.py",
-                     "params.py", "generate.py")
+#: :func:`design_key` (a cached design is regenerated when one changes), and the resource
+#: calibration records it. Every module the core imports from this package, below the
+#: foundation, belongs here (``tests/test_generate.py`` holds the list to it).
+GENERATOR_SOURCES = ("core.py", "feed.py", "sequencer.py", "writeback.py", "memimage.py",
+                     "neuron.py", "gain.py", "pe_array.py", "spike_detect.py", "params.py",
+                     "generate.py")
 CACHE_ENV = "SPINAL_GEN_CACHE"
 
 

@@ -182,6 +182,11 @@ class HardwareParams:
         return budget is not None and self.weight_bits_total > budget * 1024
 
     @property
+    def weight_store(self) -> str:
+        """Where the weights live, as reports name it: ``"external"`` or ``"on-chip"``."""
+        return "external" if self.external_weights else "on-chip"
+
+    @property
     def row_bits(self) -> int:
         """Bits of one weight row (``columns`` weights)."""
         return self.array.columns * self.num.weight_bits

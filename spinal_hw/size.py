@@ -89,7 +89,7 @@ def evaluate(hw: HardwareParams, act: Activity, family: str,
     e = energy_per_inference(hw, counters, family)
     return {"columns": hw.array.columns, "rows": hw.rows, "pes": hw.rows * hw.array.columns,
             "dataflow": hw.array.dataflow,
-            "weights": "external" if hw.external_weights else "on-chip",
+            "weights": hw.weight_store,
             "cycles": cycles, "latency_ms": cycles / (hw.array.clock_mhz * 1e3),
             **{k: res[k] for k in ("lut", "ff", "bram", "dsp")},
             "energy_uj": e["energy_uj"], "weight_bits": hw.weight_bits_total,
@@ -173,7 +173,7 @@ def _lower_bound(artifact, arrays: list[ArrayConfig], act) -> dict[str, Any]:
             total += layer_cycles(hw, layer, active, nonzero)
         bound = {"cycles": total, "weight_rows": rows, "pipeline": total - rows,
                  "columns": widest, "dataflow": hw.array.dataflow,
-                 "weights": "external" if hw.external_weights else "on-chip"}
+                 "weights": hw.weight_store}
         if best is None or total < best["cycles"]:
             best = bound
     return best

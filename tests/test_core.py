@@ -148,6 +148,7 @@ def test_weights_go_external_only_beyond_the_budget():
     over = HardwareParams.from_artifact(artifact, ArrayConfig(
         columns=4, weight_budget_kbit=(bits - 1) / 1024))
     assert not fits.external_weights and over.external_weights
+    assert (fits.weight_store, over.weight_store) == ("on-chip", "external")
     assert "wreq" in SpinalAccelerator(over).signature.members
     assert "wreq" not in SpinalAccelerator(fits).signature.members
     with pytest.raises(ConfigError, match="row_parallel needs them on chip"):

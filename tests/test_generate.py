@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import subprocess
+import sys
 
 import pytest
 
@@ -12,7 +13,7 @@ from sim import tools
 from spinal_hw.cli import main
 from spinal_hw.config import ArrayConfig, NetworkConfig
 from spinal_hw.errors import ConfigError, OutputError
-from spinal_hw.generate import TOP, generate
+from spinal_hw.generate import GENERATOR_SOURCES, TOP, generate
 
 from .conftest import CONFIGS, ROOT, quantised
 
@@ -130,3 +131,18 @@ def test_generate_replaces_only_a_design_unless_forced(tmp_path):
         generate(artifact, tmp_path / "file.v", force=True)
     assert (tmp_path / "file.v").read_text() == "module m; endmodule\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file.v", "notes"]
+
+
+def test_generator_digest_covers_every_module_the_generator_imports():
+    # A module missing from the digest would let the design cache serve Verilog of older
+    # code: import the generator in a fresh interpreter and list what it pulled in.
+    code = ("import sys, spinal_hw.generate\n"
+            "print(' '.join(sorted(m for m in sys.modules if m.startswith('spinal_hw.'))))\n")
+    loaded = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                            text=True).stdout.split()
+    foundation = {"spinal_hw.config", "spinal_hw.errors", "spinal_hw.paths", "spinal_hw.fsutil"}
+    shaping = {m.split(".")[1] + ".py" for m in loaded if m not in foundation}
+    assert "core.py" in shaping and "feed.py" in shaping
+    assert shaping <= set(GENERATOR_SOURCES), sorted(shaping - set(GENERATOR_SOURCES))
+    here = ROOT / "spinal_hw"
+    assert all((here / name).is_file() for name in GENERATOR_SOURCES)
