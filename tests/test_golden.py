@@ -267,3 +267,87 @@ def test_the_naive_reference_rounds_and_saturates_as_the_contract_says():
     assert naive_gain(1535, gain_shift=21, frac_bits=8, eps_int=1546188, gain_bits=16) == 53124
     assert naive_gain(768 * 768, gain_shift=21, frac_bits=8, eps_int=1546188,
                       gain_bits=16) == 2731
+
+
+# -- the lower rail, small product shifts, joined persistent runs ----------------------------
+
+def cold(artifact):
+    """``artifact`` pushed against the bottom rail ``-2^(mb-1)``: every bias of the input
+    layer at the rail, no leak, and the even neurons with zero weights, so that their current
+    is exactly the rail (reached, not clamped) and their membrane is clamped from the second
+    step on; the action words are pushed down by an output bias at the rail as well."""
+    bottom = -(1 << (artifact.config.numerics.membrane_bits - 1))
+    first, out = artifact.layers[0], artifact.layers[-1]
+    weight = first.weight.copy()
+    weight[::2] = 0
+    frozen = dataclasses.replace(
+        first, weight=weight, bias=np.full_like(first.bias, bottom),
+        beta=np.full_like(first.beta, 1 << artifact.config.numerics.beta_frac_bits))
+    low_out = dataclasses.replace(out, out_bias=np.full_like(out.out_bias, bottom))
+    layers = (frozen, *artifact.layers[1:-1], low_out) if len(artifact.layers) > 1 else \
+        (dataclasses.replace(frozen, out_bias=low_out.out_bias),)
+    return dataclasses.replace(artifact, layers=layers)
+
+
+def test_the_bottom_rail_clamps_and_counts_as_the_contract_says():
+    net = NetworkConfig(d_in=6, hidden=8, blocks=1, integrator=5, d_out=3, timesteps=4)
+    _, artifact = quantised(net, 21)
+    artifact = cold(artifact)
+    bottom = -(1 << (artifact.config.numerics.membrane_bits - 1))
+    latents = synthetic_latents(12, 4, 6, 3)
+    xq, _ = GoldenModel(artifact).quantize_input(latents)
+    stats = assert_golden_equals_naive(artifact, xq)
+    assert assert_bit_exact(artifact, latents)["sat"] == stats["sat"]
+    res = GoldenModel(artifact)(xq)
+    first = res.layers[0]
+    # section 5: sat clamps to [-2^(mb-1), 2^(mb-1) - 1]; a value at the rail is no clamp
+    assert first.mem.min() == bottom
+    assert (first.mem[:, :, ::2] == bottom).all()
+    assert first.sat_mem >= 12 * 3 * len(range(0, first.mem.shape[-1], 2))  # t = 1, 2, 3
+    assert res.actions_int.min() == bottom and res.sat_out > 0
+
+
+@pytest.mark.parametrize("prod_shift", [0, 1, 2, 3])
+def test_small_product_shifts_round_half_up_in_every_model(prod_shift):
+    # section 4.1: rshift_round by 1 is (x + 1) >> 1, by 0 the identity; the quantiser picks
+    # larger shifts, so the small ones are set by hand on every layer
+    rng = np.random.default_rng(31)
+    net = small_network(rng, blocks=2, residual=True, layer_norm=True, timesteps=4)
+    _, artifact = quantised(net, 31)
+    artifact = dataclasses.replace(artifact, layers=tuple(
+        dataclasses.replace(q, prod_shift=prod_shift) for q in artifact.layers))
+    latents = synthetic_latents(10, 4, net.d_in, 5)
+    xq, _ = GoldenModel(artifact).quantize_input(latents)
+    stats = assert_golden_equals_naive(artifact, xq)
+    assert assert_bit_exact(artifact, latents)["sat"] == stats["sat"]
+
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_a_persistent_run_joins_every_field_of_its_consecutive_calls(n):
+    net = NetworkConfig(d_in=5, hidden=9, blocks=1, integrator=6, d_out=2, timesteps=2,
+                        persistent_state=True)
+    _, artifact = quantised(net, 12)
+    golden = GoldenModel(artifact)
+    xq, _ = golden.quantize_input(synthetic_latents(n, 2, 5, 4))
+    joined = golden.run_sequences(xq)
+    state, calls = None, []
+    for k in range(n):
+        calls.append(golden(xq[k:k + 1], state))
+        state = calls[-1].state
+    assert np.array_equal(joined.actions_int, np.concatenate([c.actions_int for c in calls]))
+    assert joined.sat_out == sum(c.sat_out for c in calls)
+    assert [s.tolist() for s in joined.state] == [s.tolist() for s in calls[-1].state]
+    assert [r.name for r in joined.layers] == [q.name for q in artifact.layers]
+    for i, layer in enumerate(joined.layers):
+        for field in ("mem", "spk", "spike_counts", "nonzero_inputs", "active_inputs"):
+            parts = [getattr(c.layers[i], field) for c in calls]
+            if parts[0] is None:
+                assert getattr(layer, field) is None, (layer.name, field)
+            else:
+                assert getattr(layer, field).tolist() == np.concatenate(parts).tolist(), \
+                    (layer.name, field)
+        assert layer.sat_z == sum(c.layers[i].sat_z for c in calls)
+        assert layer.sat_mem == sum(c.layers[i].sat_mem for c in calls)
+    # the per-step counts are what the accelerator's counters follow
+    assert joined.spike_counts.tolist() == np.stack(
+        [r.spk.sum(-1) for r in joined.layers if r.spk is not None], 1).tolist()
