@@ -26,7 +26,7 @@ from quantize.golden import GoldenModel
 from quantize.latents import synthetic_latents
 from quantize.quantizer import float_layers, quantize_model
 from quantize.report import quantization_report
-from quantize.spinal import build_model
+from quantize.spinal import SpinalSNN, build_model
 from spinal_hw.config import NetworkConfig, load_config
 from spinal_hw.errors import ConfigError
 
@@ -149,3 +149,64 @@ def test_qat_quantises_with_better_spike_agreement_than_float_training(tmp_path)
     assert mean(False, "spike_agreement") < 0.999, reports  # float training does flip spikes
     assert mean(True, "spike_agreement_end_to_end") > mean(False, "spike_agreement_end_to_end")
     assert reports[True]["actions"]["rmse"] < 0.5 * reports[False]["actions"]["rmse"]
+
+
+def _tracking_errors(model):
+    """Mean action error against the golden model of the fake-quantised forward and of the
+    float model, on the compact numerics."""
+    config = load_config(CONFIGS / "compact.yaml").with_network(model.net)
+    x = synthetic_latents(128, 4, model.net.d_in, 7)
+    golden = GoldenModel(quantize_model(model, config, x))
+    target = golden.dequantize_actions(golden(golden.quantize_input(x)[0]).actions_int)
+    with torch.no_grad():
+        fake = FakeQuantSpinal(model, config.numerics)(torch.from_numpy(x)).double().numpy()
+        flt = model(torch.from_numpy(x)).double().numpy()
+    return np.abs(fake - target).mean(), np.abs(flt - target).mean()
+
+
+@pytest.mark.parametrize("net", [dict(residual=True), dict(ln_eps=0.5),
+                                 dict(residual=True, ln_eps=0.5)])
+def test_the_forward_tracks_the_golden_model_on_residual_counts_and_a_large_eps(net):
+    # the residual stream sums the spike planes (counts), and every LayerNorm of the folded
+    # form normalises with the network's own eps, as the quantiser's E does
+    err_fake, err_float = _tracking_errors(_trained_like(seed=5, **net))
+    assert err_fake < 0.5 * err_float, (err_fake, err_float)
+
+
+def test_a_per_neuron_integrator_decay_is_refused_for_qat():
+    net = NetworkConfig(d_in=8, hidden=8, blocks=1, integrator=6, d_out=2)
+    state = build_model(net, 0).state_dict()
+    state["li_out.beta"] = torch.linspace(0.5, 0.9, 6)
+    model = SpinalSNN.from_state_dict(state, net)
+    with pytest.raises(ConfigError) as err:
+        FakeQuantSpinal(model, load_config(None).numerics)
+    assert str(err.value) == "li_out.beta must be a scalar to fold the integrator tail"
+
+
+def test_persistent_state_is_refused_in_one_sentence():
+    model = build_model(NetworkConfig(d_in=8, hidden=8, blocks=1, integrator=8, d_out=2,
+                                      persistent_state=True), 0)
+    with pytest.raises(ConfigError) as err:
+        FakeQuantSpinal(model, load_config(None).numerics)
+    assert str(err.value) == ("network.persistent_state must be false for quantisation-aware "
+                              "training (each batch starts from zero membranes)")
+
+
+def test_bfloat16_tensors_fake_quantise_onto_the_same_grid():
+    # numpy holds no bfloat16: the values go through float64 (exact) and come back once
+    # rounded to the tensor's own dtype
+    torch.manual_seed(4)
+    w = torch.randn(5, 7).to(torch.bfloat16)
+    w64 = w.double().numpy()
+    s = np.abs(w64).max(axis=1, keepdims=True) / 127
+    expected = torch.from_numpy(np.floor(w64 / s + 0.5) * s).to(torch.bfloat16)
+    got = fake_quant_rows(w, 8)
+    assert got.dtype == torch.bfloat16 and torch.equal(got, expected)
+    num = load_config(CONFIGS / "compact.yaml").numerics
+    x = torch.randn(3, 4, 6).to(torch.bfloat16)
+    x64 = x.double().numpy()
+    scale = np.percentile(np.abs(x64), num.input_clip_percentile) / 127
+    words = np.clip(np.floor(x64 / scale + 0.5), -128, 127)
+    got = fake_quant_input(x, num)
+    assert got.dtype == torch.bfloat16
+    assert torch.equal(got, torch.from_numpy(words * scale).to(torch.bfloat16))
