@@ -110,7 +110,7 @@ bench-estimate: setup
 	$(BIN)/python bench/estimate.py --json out/bench/estimate.json
 
 # Simulation speed on Verilator: a plain C++ testbench (the limit), the project's simulator
-# and `verify --vectors 1000`, and `cosim --episodes 0` (README "Simulation speed").
+# and `verify --vectors 1000`, and `cosim --episodes 0` (docs/results.md "Simulation speed").
 bench-sim: setup
 	$(BIN)/python bench/verilator_speed.py --json bench/results/verilator_speed.json
 

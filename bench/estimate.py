@@ -5,7 +5,7 @@ Usage::
     .venv/bin/python bench/estimate.py [--json OUT]     # time one `estimate`, cold and cached
     .venv/bin/python bench/estimate.py --calibrate      # refit the resource calibration
     .venv/bin/python bench/estimate.py --holdout        # leave-one-out errors of that fit
-    .venv/bin/python bench/estimate.py --paper          # the README's paper comparison
+    .venv/bin/python bench/estimate.py --paper          # the paper comparison of docs/results.md
 
 The timing run estimates the compact config (``spinal_hw/configs/compact.yaml``: all three
 families, Fmax on LFE5U-85F) twice with an empty cache directory: the first run is cold
@@ -240,7 +240,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calibrate", action="store_true")
     parser.add_argument("--paper", action="store_true",
-                        help="the README's paper comparison (markdown table and JSON)")
+                        help="the paper comparison of docs/results.md (markdown table and JSON)")
     parser.add_argument("--holdout", action="store_true",
                         help="leave-one-out errors of the resource model on its calibration")
     parser.add_argument("--vectors", type=int, default=64)

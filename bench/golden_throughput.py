@@ -1,7 +1,7 @@
 """Golden-model throughput: inferences per second on one core, vectorised over the batch.
 
 Usage: ``.venv/bin/python bench/golden_throughput.py [--config CFG] [--batch 1000]
-[--repeats 5] [--json OUT]``. Prints a JSON record; the README quotes it. Aim (numerical-core
+[--repeats 5] [--json OUT]``. Prints a JSON record; docs/results.md quotes it. Aim (numerical-core
 issue): >= 2000 inferences/s on the compact config.
 """
 

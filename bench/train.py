@@ -4,7 +4,7 @@ Usage: ``.venv/bin/python bench/train.py [--config CFG] [--dataset DIR] [--steps
 [--qat] [--json OUT]``. Runs :func:`neurovla_host.train.train` itself (float or QAT) on the
 shipped sample for ``--steps`` steps, with the data preparation (video decoding and the frozen
 cortex, reported apart) and the checkpoint at the end off the clock, and prints a JSON
-record; the README quotes it.
+record; docs/results.md quotes it.
 """
 
 from __future__ import annotations

@@ -84,7 +84,8 @@ class Verify(Command):
                        help="dump a waveform (.vcd; .fst on icarus) of vector --vector only")
         p.add_argument("--vector", type=INDEX, default=0, help="the vector --waves records")
         p.add_argument("--family", default="xilinx7",
-                       help="device family of the energy figures (configs/energy/<family>.yaml)")
+                       help="device family of the energy figures "
+                            "(spinal_hw/configs/energy/<family>.yaml)")
         synthesize_arg(p)
         json_arg(p)
         keep_build_arg(p)
@@ -131,7 +132,7 @@ class Estimate(Command):
         p.add_argument("--families", default="xilinx7,ecp5,ice40",
                        help="comma-separated families (xilinx7, ecp5, ice40)")
         p.add_argument("--device", default="LFE5U-85F",
-                       help="ECP5 device for nextpnr's Fmax (configs/devices.yaml)")
+                       help="ECP5 device for nextpnr's Fmax (spinal_hw/configs/devices.yaml)")
         p.add_argument("--no-fmax", action="store_true", help="skip place and route")
         p.add_argument("--columns", type=COUNT, default=None,
                        help="array columns (default: the config's array.columns)")
@@ -189,7 +190,7 @@ class Size(Command):
         p.add_argument("--latency-budget-ms", type=float, required=True)
         p.add_argument("--clock-mhz", type=float, default=None,
                        help="clock (default: the config's array.clock_mhz)")
-        p.add_argument("--device", default=None, help="device of configs/devices.yaml")
+        p.add_argument("--device", default=None, help="device of spinal_hw/configs/devices.yaml")
         p.add_argument("--family", default="xilinx7",
                        help="family of the resource and energy models without --device")
         group = p.add_mutually_exclusive_group()

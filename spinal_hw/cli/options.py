@@ -122,8 +122,8 @@ def force_arg(p: argparse.ArgumentParser) -> None:
 def synthesize_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--synthesize", action="store_true",
                    help="the design's LUT/FF/BRAM/DSP per family from Yosys, as `spinal-hw "
-                        "estimate` synthesises them (cached in build/estimate; minutes when "
-                        "cold), instead of the analytic model")
+                        "estimate` synthesises them (cached in $SPINAL_HW_CACHE/estimate; "
+                        "minutes when cold), instead of the analytic model")
 
 
 def keep_build_arg(p: argparse.ArgumentParser) -> None:
