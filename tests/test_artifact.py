@@ -6,12 +6,14 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from quantize import artifact as artifact_module
-from quantize.artifact import load_artifact, save_artifact
+from quantize.artifact import FLOAT_MODEL, load_artifact, save_artifact
+from quantize.spinal import build_model
 from spinal_hw.cli import main
 from spinal_hw.config import NetworkConfig
-from spinal_hw.errors import ArtifactError, OutputError
+from spinal_hw.errors import ArtifactError, CheckpointError, OutputError
 from spinal_hw.fsutil import sha256_file
 
 from .conftest import quantised
@@ -249,3 +251,40 @@ def test_save_refuses_a_foreign_directory_unless_forced(saved, tmp_path):
     (tmp_path / "file").write_text("x")
     with pytest.raises(OutputError, match="a file is never replaced by a directory"):
         save_artifact(artifact, tmp_path / "file", force=True)
+
+
+def test_the_float_model_comes_from_disk_and_a_broken_one_names_its_file(saved, tmp_path):
+    artifact, _ = saved
+    with pytest.raises(ArtifactError) as err:
+        artifact.load_float_model()
+    assert str(err.value) == "this artifact was not loaded from disk: no float model"
+    net = artifact.config.network
+    good = build_model(net, 0).state_dict()
+    broken = {k: v for k, v in good.items() if k != "fc2.weight"}
+
+    def with_float(state):
+        def extra(root):
+            (root / FLOAT_MODEL).parent.mkdir(parents=True)
+            torch.save(state, root / FLOAT_MODEL)
+        return extra
+
+    save_artifact(artifact, tmp_path / "good", with_float(good))
+    model = load_artifact(tmp_path / "good").load_float_model()
+    assert all(torch.equal(v, good[k]) for k, v in model.state_dict().items())
+    save_artifact(artifact, tmp_path / "broken", with_float(broken))
+    with pytest.raises(CheckpointError) as err:
+        load_artifact(tmp_path / "broken").load_float_model()
+    assert str(err.value) == f"{tmp_path / 'broken' / FLOAT_MODEL}: missing key 'fc2.weight'"
+
+
+@pytest.mark.parametrize("manifest", ['{"format": "another-tool", "format_version": 2}',
+                                      '["spinal-hw-artifact"]'])
+def test_save_refuses_a_directory_with_another_tools_manifest(saved, tmp_path, manifest):
+    # only a manifest of this format marks a directory as replaceable
+    artifact, _ = saved
+    out = tmp_path / "theirs"
+    out.mkdir()
+    (out / "manifest.json").write_text(manifest)
+    with pytest.raises(OutputError, match=r"theirs: exists and is not a spinal-hw artifact"):
+        save_artifact(artifact, out)
+    assert (out / "manifest.json").read_text() == manifest
