@@ -285,3 +285,40 @@ def test_quantize_checkpoint_replaces_a_foreign_directory_only_when_forced(tmp_p
     assert artifact.path is not None
     assert not (out / "notes.txt").exists() and load_artifact(out).layers[0].n_in == 5
     quantize_checkpoint(path, config, out)  # an artifact is replaced without force
+
+
+def _latents_error(path, d_in=5, timesteps=4) -> str:
+    with pytest.raises(InputError) as info:
+        load_latents(path, d_in, timesteps)
+    return str(info.value)
+
+
+def test_every_unusable_latents_file_is_named_with_its_reason(tmp_path):
+    missing = tmp_path / "missing.npy"
+    assert _latents_error(missing) == f"{missing}: no such latents file"
+    assert _latents_error(tmp_path) == f"{tmp_path}: cannot read latents (Is a directory)"
+    # never unpickled: an object array is refused with numpy's own reason
+    pickled = tmp_path / "obj.npy"
+    np.save(pickled, np.empty((3, 4, 5), dtype=object), allow_pickle=True)
+    assert _latents_error(pickled) == (f"{pickled}: not a readable .npy array (Object arrays "
+                                       f"cannot be loaded when allow_pickle=False)")
+    ints = tmp_path / "int.npy"
+    np.save(ints, np.zeros((3, 4, 5), dtype=np.int32))
+    assert _latents_error(ints) == f"{ints}: latents must be floating point, not int32"
+    inf = tmp_path / "inf.npy"
+    x = synthetic_latents(3, 4, 5, 0)
+    x[1, 2, 3] = np.inf
+    np.save(inf, x)
+    assert _latents_error(inf) == f"{inf}: latents hold NaN or Inf values"
+
+
+def test_latents_of_any_T_are_described_as_T(tmp_path):
+    # timesteps=None accepts any T, and the messages then say T rather than a number
+    narrow = tmp_path / "narrow.npy"
+    np.save(narrow, synthetic_latents(3, 2, 4, 0))
+    assert _latents_error(narrow, timesteps=None) == \
+        f"{narrow}: latents must be [N, T, 5], not [3, 2, 4]"
+    empty = tmp_path / "empty.npy"
+    empty.write_bytes(b"")
+    assert _latents_error(empty, timesteps=None) == \
+        f"{empty}: empty file, expected a .npy array of latents [N, T, 5]"
