@@ -322,3 +322,108 @@ def test_latents_of_any_T_are_described_as_T(tmp_path):
     empty.write_bytes(b"")
     assert _latents_error(empty, timesteps=None) == \
         f"{empty}: empty file, expected a .npy array of latents [N, T, 5]"
+
+
+def test_the_report_table_prints_every_figure_in_its_column():
+    from quantize.report import format_report
+
+    def layer(name, agree, e2e, rate_f, rate_q, rmse, sat_z, sat_m):
+        return {"name": name, "spike_agreement": agree, "spike_agreement_end_to_end": e2e,
+                "firing_rate_float": rate_f, "firing_rate_quant": rate_q,
+                "membrane_rmse_isolated": rmse, "membrane_rmse": 9.9,
+                "saturation_current": sat_z, "saturation_membrane": sat_m}
+
+    report = {
+        "evaluated_on": "held-out latents", "sequences": 12, "timesteps": 4,
+        "input": {"clipped": 3, "elements": 480, "scale": 0.01},
+        "layers": [layer("lif_in", 0.98761, 0.97532, 0.1234, 0.1256, 0.012345, 2, 5),
+                   layer("mlp_resnet_blocks.0.ffn.2", 1.0, 0.9, 0.05, 0.0631, 1.5, 0, 0)],
+        "float_input_sensitivity": {"actions_rmse": 0.04321, "rmse_pct_of_range": 1.234,
+                                    "spike_agreement": [0.99, 0.95]},
+        "integrator": {"actions_rmse_pct_of_range_isolated": 0.567, "saturation_current": 1,
+                       "saturation_membrane": 2, "saturation_output": 3},
+        "actions": {"rmse": 0.0789, "rmse_pct_of_range": 2.346, "max_abs": 0.4567},
+    }
+    # columns: name 28, agreement 9 and 11 (with %), rates 8 each, rmse 10, saturations 9
+    assert format_report(report).split("\n") == [
+        "evaluated on 12 x 4 latents (held-out latents); input clipped 3 of 480",
+        "layer" + " " * 23 + "    agree" + "  agree e2e" + "  rate f" + "  rate q"
+        + "  mem rmse" + "  sat z/m",
+        "lif_in" + " " * 22 + "   98.76%" + "     97.53%" + "   0.123" + "   0.126"
+        + "    0.0123" + "    2/5",
+        "mlp_resnet_blocks.0.ffn.2" + " " * 3 + "  100.00%" + "     90.00%" + "   0.050"
+        + "   0.063" + "    1.5000" + "    0/0",
+        "float model on the quantised inputs alone: action rmse 0.0432 (1.23 % of range), "
+        "spike agreement 99.00%, 95.00%",
+        "integrator (folded tail) on the float spikes: action rmse 0.57 % of range; "
+        "saturations 1/2/3",
+        "actions end to end: rmse 0.0789 (2.35 % of range, worst dim), max abs 0.4567",
+    ]
+
+
+def _plotted(report, monkeypatch, path):
+    """Write ``report``'s figure to ``path`` and return the figure it drew."""
+    from matplotlib.figure import Figure
+
+    from quantize.report import plot_report
+
+    drawn = []
+    save = Figure.savefig
+
+    def keep(fig, *args, **kwargs):
+        drawn.append(fig)
+        return save(fig, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
+    act_f = np.array([[[0.1, -0.2]], [[0.3, 0.5]]])
+    plot_report(report, {"act_f": act_f, "act_q": act_f + 0.01}, path)
+    (fig,) = drawn
+    return fig
+
+
+def _png_size(path) -> tuple[int, int]:
+    head = path.read_bytes()[:24]
+    assert head[:8] == b"\x89PNG\r\n\x1a\n"
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+
+
+def test_the_report_figure_shows_agreements_rates_and_actions(tmp_path, monkeypatch):
+    def layer(name, agree, e2e, rate_f, rate_q):
+        return {"name": name, "spike_agreement": agree, "spike_agreement_end_to_end": e2e,
+                "firing_rate_float": rate_f, "firing_rate_quant": rate_q}
+
+    report = {"layers": [layer("lif_in", 0.98761, 0.97532, 0.1234, 0.1256),
+                         layer("mlp_resnet_blocks.0.ffn.2", 1.0, 0.955, 0.05, 0.0631)],
+              "actions": {"rmse": 0.0789, "rmse_pct_of_range": 2.346}}
+    fig = _plotted(report, monkeypatch, tmp_path / "report.png")
+    # three panels side by side, 13 x 3.8 inches at 110 dpi
+    assert _png_size(tmp_path / "report.png") == (1430, 418)
+    agree, rates, actions = fig.axes
+    boxes = [ax.get_position() for ax in fig.axes]
+    assert boxes[0].x1 < boxes[1].x0 and boxes[1].x1 < boxes[2].x0
+    assert len({round(b.y0, 6) for b in boxes}) == 1
+    for ax, heights, labels, ylabel in [
+            (agree, [98.761, 100.0, 97.532, 95.5], ["layer-isolated", "end to end"],
+             "spike agreement (%)"),
+            (rates, [0.1234, 0.05, 0.1256, 0.0631], ["float", "integer"], "firing rate")]:
+        # each layer's two bars side by side around its tick, named by the layer's short name
+        assert [t.get_text() for t in ax.get_xticklabels()] == ["lif_in", "block 0"]
+        assert list(ax.get_xticks()) == [0, 1]
+        np.testing.assert_allclose([p.get_height() for p in ax.patches], heights)
+        np.testing.assert_allclose([(p.get_x(), p.get_width()) for p in ax.patches],
+                                   [(-0.4, 0.4), (0.6, 0.4), (0.0, 0.4), (1.0, 0.4)],
+                                   atol=1e-12)
+        assert [t.get_text() for t in ax.get_legend().get_texts()] == labels
+        assert ax.get_ylabel() == ylabel
+    # agreements: from a point below the lowest (but at most 89 %) to just above 100 %
+    assert agree.get_ylim() == (89.0, 100.5)
+    scatter, diagonal = actions.get_lines()
+    assert scatter.get_xdata().tolist() == [0.1, -0.2, 0.3, 0.5]
+    np.testing.assert_allclose(scatter.get_ydata(), [0.11, -0.19, 0.31, 0.51])
+    np.testing.assert_allclose(diagonal.get_xydata(), [[-0.2, -0.2], [0.51, 0.51]])
+    assert (actions.get_xlabel(), actions.get_ylabel()) == ("float action",
+                                                           "integer action (dequantised)")
+    assert actions.get_title() == "RMSE 0.0789 (2.35 % of range)"
+    report["layers"][1]["spike_agreement_end_to_end"] = 0.5
+    low = _plotted(report, monkeypatch, tmp_path / "low.png")
+    assert low.axes[0].get_ylim() == (49.0, 100.5)
