@@ -845,3 +845,323 @@
   minus: 'self._history: list[np.ndarray] = []'
   plus: 'self._history: list[np.ndarray] = None'
   disposition: 'equivalent (`not self._history` is true for None as for an empty list, and the first push replaces it)'
+
+# -- quantize/emulate.py -----------------------------------------------------------------
+- module: quantize/emulate.py
+  function: _shift
+  minus: 'if k == 0:'
+  plus: 'if k == 1:'
+  disposition: 'killed by tests/test_golden.py::test_small_product_shifts_round_half_up_in_every_model'
+- module: quantize/emulate.py
+  function: _isqrt
+  minus: 'q = torch.where(q * q > x, q - 1, q)'
+  plus: 'q = torch.where(q / q > x, q - 1, q)'
+  disposition: 'unreachable (q / q > x is 1 > x, or NaN at x = 0: never true, as q * q > x never is: see the next entry)'
+- module: quantize/emulate.py
+  function: _isqrt
+  minus: 'q = torch.where(q * q > x, q - 1, q)'
+  plus: 'q = torch.where(q * q >= x, q - 1, q)'
+  disposition: 'equivalent (>= also steps a perfect square q^2 down to q - 1, and the second correction steps it back up to q)'
+- module: quantize/emulate.py
+  function: _isqrt
+  minus: 'q = torch.where(q * q > x, q - 1, q)'
+  plus: 'q = torch.where(q * q > x, q + 1, q)'
+  disposition: 'unreachable (the correction never fires: below 2^52, which the quantiser guarantees for the square-root argument, sqrt(q^2 - 1) lies more than one ulp below q, so any sqrt within one ulp floors to isqrt; torch''s was checked at every q^2 - 1 and q^2 for q < 2^26)'
+- module: quantize/emulate.py
+  function: _isqrt
+  minus: 'q = torch.where(q * q > x, q - 1, q)'
+  plus: 'q = torch.where(q * q > x, q - 2, q)'
+  disposition: 'unreachable (the correction never fires: below 2^52, which the quantiser guarantees for the square-root argument, sqrt(q^2 - 1) lies more than one ulp below q, so any sqrt within one ulp floors to isqrt; torch''s was checked at every q^2 - 1 and q^2 for q < 2^26)'
+- module: quantize/emulate.py
+  function: _isqrt
+  minus: 'return torch.where((q + 1) * (q + 1) <= x, q + 1, q)'
+  plus: 'return torch.where((q + 2) * (q + 1) <= x, q + 1, q)'
+  disposition: 'unreachable (the upward correction never fires: a perfect square''s sqrt is exact, so floor(sqrt(x)) is never below isqrt(x); (q + 2)(q + 1) <= x is rarer still)'
+- module: quantize/emulate.py
+  function: _isqrt
+  minus: 'return torch.where((q + 1) * (q + 1) <= x, q + 1, q)'
+  plus: 'return torch.where((q + 1) * (q + 2) <= x, q + 1, q)'
+  disposition: 'unreachable (the upward correction never fires: a perfect square''s sqrt is exact, so floor(sqrt(x)) is never below isqrt(x); (q + 1)(q + 2) <= x is rarer still)'
+- module: quantize/emulate.py
+  function: _isqrt
+  minus: 'return torch.where((q + 1) * (q + 1) <= x, q + 1, q)'
+  plus: 'return torch.where((q + 1) * (q + 1) < x, q + 1, q)'
+  disposition: 'unreachable (the upward correction never fires: a perfect square''s sqrt is exact, so floor(sqrt(x)) is never below isqrt(x), and < is rarer than <=)'
+- module: quantize/emulate.py
+  function: _isqrt
+  minus: 'return torch.where((q + 1) * (q + 1) <= x, q + 1, q)'
+  plus: 'return torch.where((q + 1) * (q + 1) <= x, q - 1, q)'
+  disposition: 'unreachable (the upward correction never fires: a perfect square''s sqrt is exact, so floor(sqrt(x)) is never below isqrt(x))'
+- module: quantize/emulate.py
+  function: _isqrt
+  minus: 'return torch.where((q + 1) * (q + 1) <= x, q + 1, q)'
+  plus: 'return torch.where((q + 1) * (q + 1) <= x, q + 2, q)'
+  disposition: 'unreachable (the upward correction never fires: a perfect square''s sqrt is exact, so floor(sqrt(x)) is never below isqrt(x))'
+- module: quantize/emulate.py
+  function: _Saturate.__init__
+  minus: 'self.lo, self.hi = -(2.0 ** (bits - 1)), 2.0 ** (bits - 1) - 1'
+  plus: 'self.lo, self.hi = -(3.0 ** (bits - 1)), 2.0 ** (bits - 1) - 1'
+  disposition: 'killed by tests/test_golden.py::test_the_bottom_rail_clamps_and_counts_as_the_contract_says'
+- module: quantize/emulate.py
+  function: _Saturate.__init__
+  minus: 'self.lo, self.hi = -(2.0 ** (bits - 1)), 2.0 ** (bits - 1) - 1'
+  plus: 'self.lo, self.hi = -(2.0 ** (bits + 1)), 2.0 ** (bits - 1) - 1'
+  disposition: 'killed by tests/test_golden.py::test_the_bottom_rail_clamps_and_counts_as_the_contract_says'
+- module: quantize/emulate.py
+  function: _Saturate.__init__
+  minus: 'self.lo, self.hi = -(2.0 ** (bits - 1)), 2.0 ** (bits - 1) - 1'
+  plus: 'self.lo, self.hi = -(2.0 ** (bits - 2)), 2.0 ** (bits - 1) - 1'
+  disposition: 'killed by tests/test_golden.py::test_the_bottom_rail_clamps_and_counts_as_the_contract_says'
+- module: quantize/emulate.py
+  function: _Saturate.__call__
+  minus: 'return x.clamp(self.lo, self.hi), int(((x < self.lo) | (x > self.hi)).sum())'
+  plus: 'return x.clamp(None, self.hi), int(((x < self.lo) | (x > self.hi)).sum())'
+  disposition: 'killed by tests/test_golden.py::test_the_bottom_rail_clamps_and_counts_as_the_contract_says'
+- module: quantize/emulate.py
+  function: _Saturate.__call__
+  minus: 'return x.clamp(self.lo, self.hi), int(((x < self.lo) | (x > self.hi)).sum())'
+  plus: 'return x.clamp(self.lo, self.hi), int(((x <= self.lo) | (x > self.hi)).sum())'
+  disposition: 'killed by tests/test_golden.py::test_the_bottom_rail_clamps_and_counts_as_the_contract_says'
+
+# -- quantize/golden.py ------------------------------------------------------------------
+- module: quantize/golden.py
+  function: concat_results
+  minus: 'for i, first in enumerate(parts[0].layers):'
+  plus: 'for i, first in enumerate(parts[1].layers):'
+  disposition: 'killed by tests/test_golden.py::test_a_persistent_run_joins_every_field_of_its_consecutive_calls'
+- module: quantize/golden.py
+  function: concat_results
+  minus: 'return None if values[0] is None else np.concatenate(values)'
+  plus: 'return None if values[1] is None else np.concatenate(values)'
+  disposition: 'killed by tests/test_golden.py::test_a_persistent_run_joins_every_field_of_its_consecutive_calls'
+- module: quantize/golden.py
+  function: concat_results
+  minus: 'name=first.name, mem=cat("mem"), spk=cat("spk"), spike_counts=cat("spike_counts"),'
+  plus: 'name=None, mem=cat("mem"), spk=cat("spk"), spike_counts=cat("spike_counts"),'
+  disposition: 'killed by tests/test_golden.py::test_a_persistent_run_joins_every_field_of_its_consecutive_calls'
+- module: quantize/golden.py
+  function: concat_results
+  minus: 'name=first.name, mem=cat("mem"), spk=cat("spk"), spike_counts=cat("spike_counts"),'
+  plus: 'name=first.name, mem=cat("mem"), spk=cat("spk"), spike_counts=None,'
+  disposition: 'killed by tests/test_golden.py::test_a_persistent_run_joins_every_field_of_its_consecutive_calls'
+- module: quantize/golden.py
+  function: concat_results
+  minus: 'nonzero_inputs=cat("nonzero_inputs"), active_inputs=cat("active_inputs"),'
+  plus: 'nonzero_inputs=None, active_inputs=cat("active_inputs"),'
+  disposition: 'killed by tests/test_golden.py::test_a_persistent_run_joins_every_field_of_its_consecutive_calls'
+- module: quantize/golden.py
+  function: concat_results
+  minus: 'nonzero_inputs=cat("nonzero_inputs"), active_inputs=cat("active_inputs"),'
+  plus: 'nonzero_inputs=cat("nonzero_inputs"), active_inputs=None,'
+  disposition: 'killed by tests/test_golden.py::test_a_persistent_run_joins_every_field_of_its_consecutive_calls'
+- module: quantize/golden.py
+  function: concat_results
+  minus: 'state=parts[-1].state)'
+  plus: 'state=None)'
+  disposition: 'killed by tests/test_golden.py::test_a_persistent_run_joins_every_field_of_its_consecutive_calls'
+- module: quantize/golden.py
+  function: concat_results
+  minus: 'state=parts[-1].state)'
+  plus: 'state=parts[+1].state)'
+  disposition: 'killed by tests/test_golden.py::test_a_persistent_run_joins_every_field_of_its_consecutive_calls'
+- module: quantize/golden.py
+  function: concat_results
+  minus: 'state=parts[-1].state)'
+  plus: 'state=parts[-2].state)'
+  disposition: 'killed by tests/test_golden.py::test_a_persistent_run_joins_every_field_of_its_consecutive_calls'
+
+# -- quantize/fakequant.py ---------------------------------------------------------------
+- module: quantize/fakequant.py
+  function: fake_quant_rows
+  minus: 'w = weight.detach().to(torch.float64).cpu().numpy()'
+  plus: 'w = weight.detach().to(None).cpu().numpy()'
+  disposition: 'killed by tests/test_fakequant.py::test_bfloat16_tensors_fake_quantise_onto_the_same_grid'
+- module: quantize/fakequant.py
+  function: fake_quant_input
+  minus: 'x = x_hat.detach().to(torch.float64).cpu().numpy()'
+  plus: 'x = x_hat.detach().to(None).cpu().numpy()'
+  disposition: 'killed by tests/test_fakequant.py::test_bfloat16_tensors_fake_quantise_onto_the_same_grid'
+- module: quantize/fakequant.py
+  function: fake_quant_input
+  minus: 'inside = torch.from_numpy((words >= lo) & (words <= hi)).to(x_hat.device)'
+  plus: 'inside = torch.from_numpy((words >= lo) & (words <= hi)).to(None)'
+  disposition: 'equivalent on the CPU, where every test runs (on a GPU the mask would stay on the CPU and the product with x_hat would fail; no test machine has one)'
+- module: quantize/fakequant.py
+  function: _normalise
+  minus: 'return F.layer_norm(y, ln.normalized_shape, eps=ln.eps)'
+  plus: 'return F.layer_norm(y, ln.normalized_shape, )'
+  disposition: 'killed by tests/test_fakequant.py::test_the_forward_tracks_the_golden_model_on_residual_counts_and_a_large_eps'
+- module: quantize/fakequant.py
+  function: FakeQuantSpinal.__init__
+  minus: 'raise ConfigError("network.persistent_state must be false for quantisation-aware "'
+  plus: 'raise ConfigError("XXnetwork.persistent_state must be false for quantisation-aware XX"'
+  disposition: 'killed by tests/test_fakequant.py::test_persistent_state_is_refused_in_one_sentence'
+- module: quantize/fakequant.py
+  function: FakeQuantSpinal.__init__
+  minus: '"training (each batch starts from zero membranes)")'
+  plus: '"XXtraining (each batch starts from zero membranes)XX")'
+  disposition: 'killed by tests/test_fakequant.py::test_persistent_state_is_refused_in_one_sentence'
+- module: quantize/fakequant.py
+  function: FakeQuantSpinal.__init__
+  minus: '"training (each batch starts from zero membranes)")'
+  plus: '"TRAINING (EACH BATCH STARTS FROM ZERO MEMBRANES)")'
+  disposition: 'killed by tests/test_fakequant.py::test_persistent_state_is_refused_in_one_sentence'
+- module: quantize/fakequant.py
+  function: FakeQuantSpinal.__init__
+  minus: 'raise ConfigError("li_out.beta must be a scalar to fold the integrator tail")'
+  plus: 'raise ConfigError(None)'
+  disposition: 'killed by tests/test_fakequant.py::test_a_per_neuron_integrator_decay_is_refused_for_qat'
+- module: quantize/fakequant.py
+  function: FakeQuantSpinal.__init__
+  minus: 'raise ConfigError("li_out.beta must be a scalar to fold the integrator tail")'
+  plus: 'raise ConfigError("XXli_out.beta must be a scalar to fold the integrator tailXX")'
+  disposition: 'killed by tests/test_fakequant.py::test_a_per_neuron_integrator_decay_is_refused_for_qat'
+- module: quantize/fakequant.py
+  function: FakeQuantSpinal.__init__
+  minus: 'raise ConfigError("li_out.beta must be a scalar to fold the integrator tail")'
+  plus: 'raise ConfigError("LI_OUT.BETA MUST BE A SCALAR TO FOLD THE INTEGRATOR TAIL")'
+  disposition: 'killed by tests/test_fakequant.py::test_a_per_neuron_integrator_decay_is_refused_for_qat'
+- module: quantize/fakequant.py
+  function: FakeQuantSpinal._layer
+  minus: 'spk, _, _ = self.model._run_lif(lif, cur, cur.new_zeros(cur.shape[0], cur.shape[-1]))'
+  plus: 'spk, _, _ = self.model._run_lif(lif, cur, cur.new_zeros(cur.shape[-1]))'
+  disposition: 'equivalent (a zero membrane of shape [n] broadcasts over the batch in the first step exactly as [B, n] does)'
+- module: quantize/fakequant.py
+  function: FakeQuantSpinal.forward
+  minus: 'y = y + spk if m.net.residual else spk'
+  plus: 'y = y + spk if (m.net.residual) and False else spk'
+  disposition: 'killed by tests/test_fakequant.py::test_the_forward_tracks_the_golden_model_on_residual_counts_and_a_large_eps'
+- module: quantize/fakequant.py
+  function: FakeQuantSpinal.forward
+  minus: 'y = y + spk if m.net.residual else spk'
+  plus: 'y = y - spk if m.net.residual else spk'
+  disposition: 'killed by tests/test_fakequant.py::test_the_forward_tracks_the_golden_model_on_residual_counts_and_a_large_eps'
+- module: quantize/fakequant.py
+  function: FakeQuantSpinal.forward
+  minus: '_, mem, _ = m._run_lif(m.li_out, cur, cur.new_zeros(cur.shape[0], cur.shape[-1]))'
+  plus: '_, mem, _ = m._run_lif(m.li_out, cur, cur.new_zeros(cur.shape[-1]))'
+  disposition: 'equivalent (a zero membrane of shape [n] broadcasts over the batch in the first step exactly as [B, n] does)'
+
+# -- quantize/artifact.py ----------------------------------------------------------------
+- module: quantize/artifact.py
+  function: Artifact.load_float_model
+  minus: 'raise ArtifactError("this artifact was not loaded from disk: no float model")'
+  plus: 'raise ArtifactError(None)'
+  disposition: 'killed by tests/test_artifact.py::test_the_float_model_comes_from_disk_and_a_broken_one_names_its_file'
+- module: quantize/artifact.py
+  function: Artifact.load_float_model
+  minus: 'raise ArtifactError("this artifact was not loaded from disk: no float model")'
+  plus: 'raise ArtifactError("XXthis artifact was not loaded from disk: no float modelXX")'
+  disposition: 'killed by tests/test_artifact.py::test_the_float_model_comes_from_disk_and_a_broken_one_names_its_file'
+- module: quantize/artifact.py
+  function: Artifact.load_float_model
+  minus: 'raise ArtifactError("this artifact was not loaded from disk: no float model")'
+  plus: 'raise ArtifactError("THIS ARTIFACT WAS NOT LOADED FROM DISK: NO FLOAT MODEL")'
+  disposition: 'killed by tests/test_artifact.py::test_the_float_model_comes_from_disk_and_a_broken_one_names_its_file'
+- module: quantize/artifact.py
+  function: Artifact.load_float_model
+  minus: 'source=str(path))'
+  plus: 'source=None)'
+  disposition: 'killed by tests/test_artifact.py::test_the_float_model_comes_from_disk_and_a_broken_one_names_its_file'
+- module: quantize/artifact.py
+  function: Artifact.load_float_model
+  minus: 'source=str(path))'
+  plus: ')'
+  disposition: 'killed by tests/test_artifact.py::test_the_float_model_comes_from_disk_and_a_broken_one_names_its_file'
+- module: quantize/artifact.py
+  function: Artifact.load_float_model
+  minus: 'source=str(path))'
+  plus: 'source=str(None))'
+  disposition: 'killed by tests/test_artifact.py::test_the_float_model_comes_from_disk_and_a_broken_one_names_its_file'
+- module: quantize/artifact.py
+  function: is_artifact_dir
+  minus: 'return isinstance(manifest, dict) and manifest.get("format") == FORMAT'
+  plus: 'return isinstance(manifest, dict) or manifest.get("format") == FORMAT'
+  disposition: 'killed by tests/test_artifact.py::test_save_refuses_a_directory_with_another_tools_manifest'
+
+# -- quantize/quantizer.py ---------------------------------------------------------------
+- module: quantize/quantizer.py
+  function: load_latents
+  minus: 'want = f"[N, {timesteps if timesteps is not None else ''T''}, {d_in}]"'
+  plus: 'want = f"[N, {timesteps if (timesteps is not None) or True else ''T''}, {d_in}]"'
+  disposition: 'killed by tests/test_quantizer.py::test_latents_of_any_T_are_described_as_T'
+- module: quantize/quantizer.py
+  function: load_latents
+  minus: 'want = f"[N, {timesteps if timesteps is not None else ''T''}, {d_in}]"'
+  plus: 'want = f"[N, {timesteps if timesteps is not None else ''XXTXX''}, {d_in}]"'
+  disposition: 'killed by tests/test_quantizer.py::test_latents_of_any_T_are_described_as_T'
+- module: quantize/quantizer.py
+  function: load_latents
+  minus: 'want = f"[N, {timesteps if timesteps is not None else ''T''}, {d_in}]"'
+  plus: 'want = f"[N, {timesteps if timesteps is not None else ''t''}, {d_in}]"'
+  disposition: 'killed by tests/test_quantizer.py::test_latents_of_any_T_are_described_as_T'
+- module: quantize/quantizer.py
+  function: load_latents
+  minus: 'magic = f.read(6)'
+  plus: 'magic = f.read(None)'
+  disposition: 'equivalent (the magic is only tested for emptiness and a PK prefix: reading the whole file gives the same answers)'
+- module: quantize/quantizer.py
+  function: load_latents
+  minus: 'magic = f.read(6)'
+  plus: 'magic = f.read(7)'
+  disposition: 'equivalent (the magic is only tested for emptiness and a PK prefix: seven bytes give the same answers as six)'
+- module: quantize/quantizer.py
+  function: load_latents
+  minus: 'raise InputError(f"{path}: no such latents file") from None'
+  plus: 'raise InputError(None) from None'
+  disposition: 'killed by tests/test_quantizer.py::test_every_unusable_latents_file_is_named_with_its_reason'
+- module: quantize/quantizer.py
+  function: load_latents
+  minus: 'raise InputError(f"{path}: cannot read latents ({err.strerror})") from None'
+  plus: 'raise InputError(None) from None'
+  disposition: 'killed by tests/test_quantizer.py::test_every_unusable_latents_file_is_named_with_its_reason'
+- module: quantize/quantizer.py
+  function: load_latents
+  minus: 'x = np.load(path, allow_pickle=False)'
+  plus: 'x = np.load(path, allow_pickle=None)'
+  disposition: 'equivalent (numpy tests allow_pickle for truth: None refuses pickles as False does)'
+- module: quantize/quantizer.py
+  function: load_latents
+  minus: 'x = np.load(path, allow_pickle=False)'
+  plus: 'x = np.load(path, )'
+  disposition: 'equivalent (allow_pickle=False is np.load''s default since numpy 1.16.3; the requirements pin numpy 2)'
+- module: quantize/quantizer.py
+  function: load_latents
+  minus: 'x = np.load(path, allow_pickle=False)'
+  plus: 'x = np.load(path, allow_pickle=True)'
+  disposition: 'killed by tests/test_quantizer.py::test_every_unusable_latents_file_is_named_with_its_reason'
+- module: quantize/quantizer.py
+  function: load_latents
+  minus: 'raise InputError(f"{path}: not a readable .npy array ({one_line(err)})") from None'
+  plus: 'raise InputError(f"{path}: not a readable .npy array ({one_line(None)})") from None'
+  disposition: 'killed by tests/test_quantizer.py::test_every_unusable_latents_file_is_named_with_its_reason'
+- module: quantize/quantizer.py
+  function: load_latents
+  minus: 'raise InputError(f"{path}: not a .npy array, expected latents {want}")'
+  plus: 'raise InputError(None)'
+  disposition: 'unreachable (without mmap_mode and with allow_pickle=False np.load returns an ndarray or, for a zip magic, an NpzFile, which the PK check above refuses first; the check stays as a guard against a future np.load)'
+- module: quantize/quantizer.py
+  function: load_latents
+  minus: 'if not np.issubdtype(x.dtype, np.floating):'
+  plus: 'if not np.issubdtype(None, np.floating):'
+  disposition: 'killed by tests/test_quantizer.py::test_every_unusable_latents_file_is_named_with_its_reason'
+- module: quantize/quantizer.py
+  function: load_latents
+  minus: 'raise InputError(f"{path}: latents must be floating point, not {x.dtype}")'
+  plus: 'raise InputError(None)'
+  disposition: 'killed by tests/test_quantizer.py::test_every_unusable_latents_file_is_named_with_its_reason'
+- module: quantize/quantizer.py
+  function: load_latents
+  minus: 'raise InputError(f"{path}: latents hold NaN or Inf values")'
+  plus: 'raise InputError(None)'
+  disposition: 'killed by tests/test_quantizer.py::test_every_unusable_latents_file_is_named_with_its_reason'
+- module: quantize/quantizer.py
+  function: _timesteps_note
+  minus: 'return "" if timesteps is None else f" (T = network.timesteps = {timesteps})"'
+  plus: 'return "" if (timesteps is None) and False else f" (T = network.timesteps = {timesteps})"'
+  disposition: 'killed by tests/test_quantizer.py::test_latents_of_any_T_are_described_as_T'
+- module: quantize/quantizer.py
+  function: _timesteps_note
+  minus: 'return "" if timesteps is None else f" (T = network.timesteps = {timesteps})"'
+  plus: 'return "XXXX" if timesteps is None else f" (T = network.timesteps = {timesteps})"'
+  disposition: 'killed by tests/test_quantizer.py::test_latents_of_any_T_are_described_as_T'
