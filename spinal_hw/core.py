@@ -134,7 +134,7 @@ class SpinalAccelerator(wiring.Component):
         m.submodules.in_buf = in_buf = Memory(shape=unsigned(T * ib), depth=d_in, init=[])
         in_w = in_buf.write_port(granularity=ib)
         in_r = in_buf.read_port()
-        m.d.comb += [in_w.addr.eq(seq.load_addr), in_w.data.eq(seq.load_data),
+        m.d.comb += [in_w.addr.eq(seq.load_addr), in_w.data.eq(Cat(*([seq.load_data] * T))),
                      in_w.en.eq(seq.load_en)]
         # Broadcast: one list of inputs active in the window, one weight read port. Row
         # parallel: one list per time step and one weight (and buffer) read port per row.
@@ -277,10 +277,9 @@ class SpinalAccelerator(wiring.Component):
         m.d.comb += [wb.unit_mem[c].eq(unit.mem) for c, unit in enumerate(units)]
         if wb.residual:
             m.d.comb += wb.res_add.eq(seq.res_add)
+        for i, b in enumerate(wb.old_buffers):
+            m.d.comb += [ybuf_old[b].addr.eq(wb.old_addr), wb.old_data[i].eq(ybuf_old[b].data)]
         for b in range(2):
-            if wb.residual:
-                m.d.comb += [ybuf_old[b].addr.eq(wb.old_addr),
-                             wb.old_data[b].eq(ybuf_old[b].data)]
             m.d.comb += [
                 ybuf_w[b].addr.eq(wb.y_addr), ybuf_w[b].data.eq(wb.y_data),
                 ybuf_w[b].en.eq(wb.y_en[b]),

@@ -3,7 +3,7 @@ action words, and the per-layer constants it selects."""
 
 from __future__ import annotations
 
-from amaranth import Array, Cat, Module, Mux, Signal, signed, unsigned
+from amaranth import Array, Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -58,7 +58,8 @@ class Sequencer(wiring.Component):
     start : Out(1)
         The inference starts (its last input word is taken): clear the other counters.
     load_addr, load_data, load_en : Out
-        Write port of the input-word memory (``load_en`` per time-step lane).
+        Write port of the input-word memory: the word taken (the top writes it to every
+        lane, so that synthesis sees the lanes' copies), ``load_en`` per time-step lane.
     layer, par, n_in, first, lif, norm, res_add, prod_shift : Out
         The current layer, its buffer parity and constants (``res_add`` only where some
         layer adds residual counts).
@@ -122,7 +123,7 @@ class Sequencer(wiring.Component):
             "cycles": Out(32), "skipped_inputs": Out(32),
             "spike_counts": Out(data.ArrayLayout(unsigned(32), len(hw.spike_layers) * T)),
             "load_addr": Out(range(layers[0].n_in + 1)),
-            "load_data": Out(unsigned(T * num.input_bits)), "load_en": Out(T),
+            "load_data": Out(unsigned(num.input_bits)), "load_en": Out(T),
             "layer": Out(range(len(layers))), "par": Out(1),
             "n_in": Out(range(hw.max_width + 1)),
             "first": Out(1), "lif": Out(1), "norm": Out(1),
@@ -299,7 +300,7 @@ class Sequencer(wiring.Component):
                 with m.If(self.tokens.valid):
                     m.d.comb += [
                         self.load_addr.eq(load_j),
-                        self.load_data.eq(Cat(*([self.tokens.payload] * T))),
+                        self.load_data.eq(self.tokens.payload),
                         self.load_en.eq(1 << load_t),
                     ]
                     last_j = load_j == d_in - 1

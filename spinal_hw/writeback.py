@@ -9,14 +9,26 @@ from amaranth.lib.wiring import In, Out
 from .neuron import NeuronUnit, saturate
 from .params import HardwareParams
 
-__all__ = ["WriteBack", "adds_residual"]
+__all__ = ["WriteBack", "adds_residual", "old_buffers"]
+
+
+def old_buffers(hw: HardwareParams) -> tuple[int, ...]:
+    """The output buffers whose old words some layer adds its spikes to (a residual block):
+    layer ``k`` writes buffer ``k % 2`` and reads the old word from buffer ``1 - k % 2``.
+
+    Only these buffers get an old-word read port: a single residual block reads one buffer
+    only, and a port kept for the other (its data crosses into the write-back, where Yosys
+    cannot see that the layer's parity never selects it) costs its read register and
+    LUT RAM, which the one-module design folded away.
+    """
+    return tuple(sorted({1 - layer.index % 2 for layer in hw.layers
+                         if hw.net.residual and layer.q.kind == "lif" and layer.index > 0}))
 
 
 def adds_residual(hw: HardwareParams) -> bool:
     """Whether some layer adds its spikes to the previous layer's counts (a residual
     block): only then does the write-back read the buffer's old words."""
-    return any(hw.net.residual and layer.q.kind == "lif" and layer.index > 0
-               for layer in hw.layers)
+    return bool(old_buffers(hw))
 
 
 class WriteBack(wiring.Component):
@@ -49,8 +61,8 @@ class WriteBack(wiring.Component):
     out_bias : In(ArrayLayout(signed(membrane_bits), columns))
         The tile's output biases (the constant memory's row).
     old_addr, old_data : Out, In
-        Read port of the two output buffers (the old word of a residual layer; only with
-        ``res_add``).
+        Read port of the output buffers a residual layer reads the old word from, one word
+        per buffer of :attr:`old_buffers` (:func:`old_buffers`; only with ``res_add``).
     y_addr, y_data, y_en : Out
         Write port of the two output buffers (``y_en[b]`` for buffer ``b``).
     det_valid, det_index, det_word, det_spikes : Out
@@ -74,9 +86,11 @@ class WriteBack(wiring.Component):
         tiles = max(layer.tiles for layer in hw.layers)
         # Design constants stay out of the ports, so that synthesis folds them as it did
         # in one module: without residual layers the old word is never read.
-        self.residual = adds_residual(hw)
+        self.old_buffers = old_buffers(hw)
+        self.residual = bool(self.old_buffers)
         residual = {"res_add": In(1), "old_addr": Out(idx),
-                    "old_data": In(data.ArrayLayout(unsigned(T * yb), 2))}
+                    "old_data": In(data.ArrayLayout(unsigned(T * yb),
+                                                    len(self.old_buffers) or 1))}
         super().__init__({
             **(residual if self.residual else {}),
             "start": In(1), "idle": Out(1), "load": In(1),
@@ -132,8 +146,10 @@ class WriteBack(wiring.Component):
         new_word = Signal(data.ArrayLayout(unsigned(yb), T))
         if self.residual:
             m.d.comb += self.old_addr.eq(self.base + bcount)
-            old = data.View(data.ArrayLayout(unsigned(yb), T),
-                            Mux(self.par, self.old_data[0], self.old_data[1]))
+            # With one buffer read, the parity of every residual layer selects it.
+            word = (Mux(self.par, self.old_data[0], self.old_data[1])
+                    if len(self.old_buffers) == 2 else self.old_data[0])
+            old = data.View(data.ArrayLayout(unsigned(yb), T), word)
             for t in range(T):
                 m.d.comb += new_word[t].eq(Mux(self.res_add, old[t], 0) + spk_sel[t])
         else:

@@ -58,6 +58,8 @@ def test_one_inference_takes_the_stated_cycles(hw):
             # Token t of word j goes to lane t of input j.
             t, j = divmod(word, d_in)
             assert (ctx.get(seq.load_addr), ctx.get(seq.load_en)) == (j, 1 << t)
+            # One word out; the top writes it to every lane.
+            assert ctx.get(seq.load_data) == (word - 5) % (1 << hw.num.input_bits)
             await ctx.tick()
         ctx.set(seq.tokens.valid, 0)
         ctx.set(seq.actions.ready, 1)

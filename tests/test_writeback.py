@@ -22,7 +22,8 @@ from .conftest import quantised
 
 @pytest.fixture(scope="module")
 def hw():
-    net = NetworkConfig(d_in=5, hidden=6, blocks=1, integrator=4, d_out=2, timesteps=3,
+    # Two residual blocks: layers 1 and 2 read the old words of both buffers.
+    net = NetworkConfig(d_in=5, hidden=6, blocks=2, integrator=4, d_out=2, timesteps=3,
                         residual=True)
     _, artifact = quantised(net, 21)
     return HardwareParams.from_artifact(artifact, ArrayConfig(columns=4))
@@ -57,8 +58,8 @@ def test_a_tile_is_written_back_in_the_stated_cycles(hw, case):
         m.submodules[f"y{b}"] = buf
         bufs.append(buf)
         r, w = buf.read_port(), buf.write_port()
-        m.d.comb += [r.addr.eq(wb.old_addr), wb.old_data[b].eq(r.data), w.addr.eq(wb.y_addr),
-                     w.data.eq(wb.y_data), w.en.eq(wb.y_en[b])]
+        m.d.comb += [r.addr.eq(wb.old_addr), wb.old_data[wb.old_buffers.index(b)].eq(r.data),
+                     w.addr.eq(wb.y_addr), w.data.eq(wb.y_data), w.en.eq(wb.y_en[b])]
     written, busy, actions, contents = [], [], {}, {}
 
     async def bench(ctx):
@@ -139,3 +140,17 @@ def test_only_residual_designs_read_the_old_words(hw):
     plain = HardwareParams.from_artifact(quantised(net, 21)[1], ArrayConfig(columns=4))
     members = WriteBack(plain).signature.members
     assert not {"res_add", "old_addr", "old_data"} & set(members)
+
+
+def test_old_words_come_from_the_buffers_residual_layers_read(hw):
+    both = WriteBack(hw)
+    assert both.old_buffers == (0, 1)
+    assert both.signature.members["old_data"].shape.length == 2
+    # One residual block: only layer 1 adds, to the old words of buffer 0.
+    net = NetworkConfig(d_in=5, hidden=6, blocks=1, integrator=4, d_out=2, timesteps=3,
+                        residual=True)
+    one = HardwareParams.from_artifact(quantised(net, 21)[1], ArrayConfig(columns=4))
+    assert [layer.index for layer in one.spike_layers if layer.index > 0] == [1]
+    wb = WriteBack(one)
+    assert wb.old_buffers == (0,)
+    assert wb.signature.members["old_data"].shape.length == 1

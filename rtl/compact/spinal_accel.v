@@ -405,7 +405,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire list_en;
   wire load;
   wire [6:0] load_addr;
-  wire [31:0] load_data;
+  wire [7:0] load_data;
   wire [3:0] load_en;
   wire signed [23:0] mem;
   wire signed [23:0] \mem$379 ;
@@ -1501,13 +1501,13 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @(posedge clk) begin
     if (in_w__en[0])
-      in_buf[load_addr[5:0]][7:0] <= in_w__data[7:0];
+      in_buf[load_addr[5:0]][7:0] <= load_data;
     if (in_w__en[1])
-      in_buf[load_addr[5:0]][15:8] <= in_w__data[15:8];
+      in_buf[load_addr[5:0]][15:8] <= load_data;
     if (in_w__en[2])
-      in_buf[load_addr[5:0]][23:16] <= in_w__data[23:16];
+      in_buf[load_addr[5:0]][23:16] <= load_data;
     if (in_w__en[3])
-      in_buf[load_addr[5:0]][31:24] <= in_w__data[31:24];
+      in_buf[load_addr[5:0]][31:24] <= load_data;
   end
   reg [31:0] _6_;
   always @(posedge clk) begin
@@ -5306,7 +5306,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .k_shift(prod_shift),
     .layer(layer),
     .load_addr(load_addr),
-    .load_data(in_w__data),
+    .load_data(load_data),
     .load_en(in_w__en),
     .nbase(base),
     .ncols(ncols),
@@ -5686,7 +5686,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \skipped_inputs$27  = skipped_inputs;
   assign \spike_counts$28  = spike_counts;
   assign in_w__addr = load_addr[5:0];
-  assign load_data = in_w__data;
+  assign in_w__data = { load_data, load_data, load_data, load_data };
   assign load_en = in_w__en;
   assign port__addr = const_addr[4:0];
   assign \port__addr$37  = const_addr[4:0];
@@ -14478,8 +14478,8 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   reg tokens__ready;
   output [6:0] load_addr;
   reg [6:0] load_addr;
-  output [31:0] load_data;
-  reg [31:0] load_data;
+  output [7:0] load_data;
+  reg [7:0] load_data;
   output [3:0] load_en;
   reg [3:0] load_en;
   output start;
@@ -15067,11 +15067,11 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    load_data = 32'd0;
+    load_data = 8'h00;
     casez (fsm_state)
       4'h0:
           if (tokens__valid) begin
-            load_data = { tokens__payload, tokens__payload, tokens__payload, tokens__payload };
+            load_data = tokens__payload;
           end
     endcase
   end
