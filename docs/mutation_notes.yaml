@@ -1165,3 +1165,455 @@
   minus: 'return "" if timesteps is None else f" (T = network.timesteps = {timesteps})"'
   plus: 'return "XXXX" if timesteps is None else f" (T = network.timesteps = {timesteps})"'
   disposition: 'killed by tests/test_quantizer.py::test_latents_of_any_T_are_described_as_T'
+
+# -- quantize/report.py ------------------------------------------------------------------
+- module: quantize/report.py
+  function: format_report
+  minus: 'lines = ['
+  plus: 'lines = None'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"evaluated on {report[''sequences'']} x {report[''timesteps'']} latents "'
+  plus: 'f"evaluated on {report[''XXsequencesXX'']} x {report[''timesteps'']} latents "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"evaluated on {report[''sequences'']} x {report[''timesteps'']} latents "'
+  plus: 'f"evaluated on {report[''SEQUENCES'']} x {report[''timesteps'']} latents "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"evaluated on {report[''sequences'']} x {report[''timesteps'']} latents "'
+  plus: 'f"evaluated on {report[''sequences'']} x {report[''XXtimestepsXX'']} latents "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"evaluated on {report[''sequences'']} x {report[''timesteps'']} latents "'
+  plus: 'f"evaluated on {report[''sequences'']} x {report[''TIMESTEPS'']} latents "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"({report[''evaluated_on'']}); input clipped {report[''input''][''clipped'']} of "'
+  plus: 'f"({report[''XXevaluated_onXX'']}); input clipped {report[''input''][''clipped'']} of "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"({report[''evaluated_on'']}); input clipped {report[''input''][''clipped'']} of "'
+  plus: 'f"({report[''EVALUATED_ON'']}); input clipped {report[''input''][''clipped'']} of "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"({report[''evaluated_on'']}); input clipped {report[''input''][''clipped'']} of "'
+  plus: 'f"({report[''evaluated_on'']}); input clipped {report[''XXinputXX''][''clipped'']} of "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"({report[''evaluated_on'']}); input clipped {report[''input''][''clipped'']} of "'
+  plus: 'f"({report[''evaluated_on'']}); input clipped {report[''INPUT''][''clipped'']} of "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"({report[''evaluated_on'']}); input clipped {report[''input''][''clipped'']} of "'
+  plus: 'f"({report[''evaluated_on'']}); input clipped {report[''input''][''XXclippedXX'']} of "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"({report[''evaluated_on'']}); input clipped {report[''input''][''clipped'']} of "'
+  plus: 'f"({report[''evaluated_on'']}); input clipped {report[''input''][''CLIPPED'']} of "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{report[''input''][''elements'']}",'
+  plus: 'f"{report[''XXinputXX''][''elements'']}",'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{report[''input''][''elements'']}",'
+  plus: 'f"{report[''INPUT''][''elements'']}",'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{report[''input''][''elements'']}",'
+  plus: 'f"{report[''input''][''XXelementsXX'']}",'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{report[''input''][''elements'']}",'
+  plus: 'f"{report[''input''][''ELEMENTS'']}",'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{''layer'':<28}{''agree'':>9}{''agree e2e'':>11}{''rate f'':>8}{''rate q'':>8}"'
+  plus: 'f"{''XXlayerXX'':<28}{''agree'':>9}{''agree e2e'':>11}{''rate f'':>8}{''rate q'':>8}"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{''layer'':<28}{''agree'':>9}{''agree e2e'':>11}{''rate f'':>8}{''rate q'':>8}"'
+  plus: 'f"{''LAYER'':<28}{''agree'':>9}{''agree e2e'':>11}{''rate f'':>8}{''rate q'':>8}"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{''layer'':<28}{''agree'':>9}{''agree e2e'':>11}{''rate f'':>8}{''rate q'':>8}"'
+  plus: 'f"{''layer'':<28}{''XXagreeXX'':>9}{''agree e2e'':>11}{''rate f'':>8}{''rate q'':>8}"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{''layer'':<28}{''agree'':>9}{''agree e2e'':>11}{''rate f'':>8}{''rate q'':>8}"'
+  plus: 'f"{''layer'':<28}{''AGREE'':>9}{''agree e2e'':>11}{''rate f'':>8}{''rate q'':>8}"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{''layer'':<28}{''agree'':>9}{''agree e2e'':>11}{''rate f'':>8}{''rate q'':>8}"'
+  plus: 'f"{''layer'':<28}{''agree'':>9}{''XXagree e2eXX'':>11}{''rate f'':>8}{''rate q'':>8}"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{''layer'':<28}{''agree'':>9}{''agree e2e'':>11}{''rate f'':>8}{''rate q'':>8}"'
+  plus: 'f"{''layer'':<28}{''agree'':>9}{''AGREE E2E'':>11}{''rate f'':>8}{''rate q'':>8}"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{''layer'':<28}{''agree'':>9}{''agree e2e'':>11}{''rate f'':>8}{''rate q'':>8}"'
+  plus: 'f"{''layer'':<28}{''agree'':>9}{''agree e2e'':>11}{''XXrate fXX'':>8}{''rate q'':>8}"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{''layer'':<28}{''agree'':>9}{''agree e2e'':>11}{''rate f'':>8}{''rate q'':>8}"'
+  plus: 'f"{''layer'':<28}{''agree'':>9}{''agree e2e'':>11}{''RATE F'':>8}{''rate q'':>8}"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{''layer'':<28}{''agree'':>9}{''agree e2e'':>11}{''rate f'':>8}{''rate q'':>8}"'
+  plus: 'f"{''layer'':<28}{''agree'':>9}{''agree e2e'':>11}{''rate f'':>8}{''XXrate qXX'':>8}"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{''layer'':<28}{''agree'':>9}{''agree e2e'':>11}{''rate f'':>8}{''rate q'':>8}"'
+  plus: 'f"{''layer'':<28}{''agree'':>9}{''agree e2e'':>11}{''rate f'':>8}{''RATE Q'':>8}"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{''mem rmse'':>10}{''sat z/m'':>9}",'
+  plus: 'f"{''XXmem rmseXX'':>10}{''sat z/m'':>9}",'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{''mem rmse'':>10}{''sat z/m'':>9}",'
+  plus: 'f"{''MEM RMSE'':>10}{''sat z/m'':>9}",'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{''mem rmse'':>10}{''sat z/m'':>9}",'
+  plus: 'f"{''mem rmse'':>10}{''XXsat z/mXX'':>9}",'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{''mem rmse'':>10}{''sat z/m'':>9}",'
+  plus: 'f"{''mem rmse'':>10}{''SAT Z/M'':>9}",'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'for r in report["layers"]:'
+  plus: 'for r in report["XXlayersXX"]:'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'for r in report["layers"]:'
+  plus: 'for r in report["LAYERS"]:'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''name'']:<28}{100 * r[''spike_agreement'']:>8.2f}%"'
+  plus: 'None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''name'']:<28}{100 * r[''spike_agreement'']:>8.2f}%"'
+  plus: 'f"{r[''XXnameXX'']:<28}{100 * r[''spike_agreement'']:>8.2f}%"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''name'']:<28}{100 * r[''spike_agreement'']:>8.2f}%"'
+  plus: 'f"{r[''NAME'']:<28}{100 * r[''spike_agreement'']:>8.2f}%"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''name'']:<28}{100 * r[''spike_agreement'']:>8.2f}%"'
+  plus: 'f"{r[''name'']:<28}{100 / r[''spike_agreement'']:>8.2f}%"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''name'']:<28}{100 * r[''spike_agreement'']:>8.2f}%"'
+  plus: 'f"{r[''name'']:<28}{101 * r[''spike_agreement'']:>8.2f}%"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''name'']:<28}{100 * r[''spike_agreement'']:>8.2f}%"'
+  plus: 'f"{r[''name'']:<28}{100 * r[''XXspike_agreementXX'']:>8.2f}%"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''name'']:<28}{100 * r[''spike_agreement'']:>8.2f}%"'
+  plus: 'f"{r[''name'']:<28}{100 * r[''SPIKE_AGREEMENT'']:>8.2f}%"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{100 * r[''spike_agreement_end_to_end'']:>10.2f}%"'
+  plus: 'f"{100 / r[''spike_agreement_end_to_end'']:>10.2f}%"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{100 * r[''spike_agreement_end_to_end'']:>10.2f}%"'
+  plus: 'f"{101 * r[''spike_agreement_end_to_end'']:>10.2f}%"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{100 * r[''spike_agreement_end_to_end'']:>10.2f}%"'
+  plus: 'f"{100 * r[''XXspike_agreement_end_to_endXX'']:>10.2f}%"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{100 * r[''spike_agreement_end_to_end'']:>10.2f}%"'
+  plus: 'f"{100 * r[''SPIKE_AGREEMENT_END_TO_END'']:>10.2f}%"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''firing_rate_float'']:>8.3f}{r[''firing_rate_quant'']:>8.3f}"'
+  plus: 'f"{r[''XXfiring_rate_floatXX'']:>8.3f}{r[''firing_rate_quant'']:>8.3f}"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''firing_rate_float'']:>8.3f}{r[''firing_rate_quant'']:>8.3f}"'
+  plus: 'f"{r[''FIRING_RATE_FLOAT'']:>8.3f}{r[''firing_rate_quant'']:>8.3f}"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''firing_rate_float'']:>8.3f}{r[''firing_rate_quant'']:>8.3f}"'
+  plus: 'f"{r[''firing_rate_float'']:>8.3f}{r[''XXfiring_rate_quantXX'']:>8.3f}"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''firing_rate_float'']:>8.3f}{r[''firing_rate_quant'']:>8.3f}"'
+  plus: 'f"{r[''firing_rate_float'']:>8.3f}{r[''FIRING_RATE_QUANT'']:>8.3f}"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''membrane_rmse_isolated'']:>10.4f}"'
+  plus: 'f"{r[''XXmembrane_rmse_isolatedXX'']:>10.4f}"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''membrane_rmse_isolated'']:>10.4f}"'
+  plus: 'f"{r[''MEMBRANE_RMSE_ISOLATED'']:>10.4f}"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''saturation_current'']:>5}/{r[''saturation_membrane'']}")'
+  plus: 'f"{r[''XXsaturation_currentXX'']:>5}/{r[''saturation_membrane'']}")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''saturation_current'']:>5}/{r[''saturation_membrane'']}")'
+  plus: 'f"{r[''SATURATION_CURRENT'']:>5}/{r[''saturation_membrane'']}")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''saturation_current'']:>5}/{r[''saturation_membrane'']}")'
+  plus: 'f"{r[''saturation_current'']:>5}/{r[''XXsaturation_membraneXX'']}")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{r[''saturation_current'']:>5}/{r[''saturation_membrane'']}")'
+  plus: 'f"{r[''saturation_current'']:>5}/{r[''SATURATION_MEMBRANE'']}")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'a, i = report["actions"], report["integrator"]'
+  plus: 'a, i = None'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'a, i = report["actions"], report["integrator"]'
+  plus: 'a, i = report["XXactionsXX"], report["integrator"]'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'a, i = report["actions"], report["integrator"]'
+  plus: 'a, i = report["ACTIONS"], report["integrator"]'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'a, i = report["actions"], report["integrator"]'
+  plus: 'a, i = report["actions"], report["XXintegratorXX"]'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'a, i = report["actions"], report["integrator"]'
+  plus: 'a, i = report["actions"], report["INTEGRATOR"]'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'sens = report["float_input_sensitivity"]'
+  plus: 'sens = None'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'sens = report["float_input_sensitivity"]'
+  plus: 'sens = report["XXfloat_input_sensitivityXX"]'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'sens = report["float_input_sensitivity"]'
+  plus: 'sens = report["FLOAT_INPUT_SENSITIVITY"]'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'lines.append(f"float model on the quantised inputs alone: action rmse "'
+  plus: 'lines.append(None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"spike agreement " + ", ".join(f"{100 * a:.2f}%" for a in'
+  plus: 'f"spike agreement " - ", ".join(f"{100 * a:.2f}%" for a in'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{sens[''actions_rmse'']:.4f} ({sens[''rmse_pct_of_range'']:.2f} % of range), "'
+  plus: 'f"{sens[''XXactions_rmseXX'']:.4f} ({sens[''rmse_pct_of_range'']:.2f} % of range), "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{sens[''actions_rmse'']:.4f} ({sens[''rmse_pct_of_range'']:.2f} % of range), "'
+  plus: 'f"{sens[''ACTIONS_RMSE'']:.4f} ({sens[''rmse_pct_of_range'']:.2f} % of range), "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{sens[''actions_rmse'']:.4f} ({sens[''rmse_pct_of_range'']:.2f} % of range), "'
+  plus: 'f"{sens[''actions_rmse'']:.4f} ({sens[''XXrmse_pct_of_rangeXX'']:.2f} % of range), "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{sens[''actions_rmse'']:.4f} ({sens[''rmse_pct_of_range'']:.2f} % of range), "'
+  plus: 'f"{sens[''actions_rmse'']:.4f} ({sens[''RMSE_PCT_OF_RANGE'']:.2f} % of range), "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"spike agreement " + ", ".join(f"{100 * a:.2f}%" for a in'
+  plus: 'f"spike agreement " + ", ".join(None))'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"spike agreement " + ", ".join(f"{100 * a:.2f}%" for a in'
+  plus: 'f"spike agreement " + "XX, XX".join(f"{100 * a:.2f}%" for a in'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"spike agreement " + ", ".join(f"{100 * a:.2f}%" for a in'
+  plus: 'f"spike agreement " + ", ".join(f"{100 / a:.2f}%" for a in'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"spike agreement " + ", ".join(f"{100 * a:.2f}%" for a in'
+  plus: 'f"spike agreement " + ", ".join(f"{101 * a:.2f}%" for a in'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'sens["spike_agreement"]))'
+  plus: 'sens["XXspike_agreementXX"]))'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'sens["spike_agreement"]))'
+  plus: 'sens["SPIKE_AGREEMENT"]))'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'lines.append(f"integrator (folded tail) on the float spikes: action rmse "'
+  plus: 'lines.append(None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{i[''actions_rmse_pct_of_range_isolated'']:.2f} % of range; saturations "'
+  plus: 'f"{i[''XXactions_rmse_pct_of_range_isolatedXX'']:.2f} % of range; saturations "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{i[''actions_rmse_pct_of_range_isolated'']:.2f} % of range; saturations "'
+  plus: 'f"{i[''ACTIONS_RMSE_PCT_OF_RANGE_ISOLATED'']:.2f} % of range; saturations "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{i[''saturation_current'']}/{i[''saturation_membrane'']}/"'
+  plus: 'f"{i[''XXsaturation_currentXX'']}/{i[''saturation_membrane'']}/"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{i[''saturation_current'']}/{i[''saturation_membrane'']}/"'
+  plus: 'f"{i[''SATURATION_CURRENT'']}/{i[''saturation_membrane'']}/"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{i[''saturation_current'']}/{i[''saturation_membrane'']}/"'
+  plus: 'f"{i[''saturation_current'']}/{i[''XXsaturation_membraneXX'']}/"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{i[''saturation_current'']}/{i[''saturation_membrane'']}/"'
+  plus: 'f"{i[''saturation_current'']}/{i[''SATURATION_MEMBRANE'']}/"'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{i[''saturation_output'']}")'
+  plus: 'f"{i[''XXsaturation_outputXX'']}")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"{i[''saturation_output'']}")'
+  plus: 'f"{i[''SATURATION_OUTPUT'']}")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'lines.append(f"actions end to end: rmse {a[''rmse'']:.4f} ({a[''rmse_pct_of_range'']:.2f} % of "'
+  plus: 'lines.append(None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'lines.append(f"actions end to end: rmse {a[''rmse'']:.4f} ({a[''rmse_pct_of_range'']:.2f} % of "'
+  plus: 'lines.append(f"actions end to end: rmse {a[''XXrmseXX'']:.4f} ({a[''rmse_pct_of_range'']:.2f} % of "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'lines.append(f"actions end to end: rmse {a[''rmse'']:.4f} ({a[''rmse_pct_of_range'']:.2f} % of "'
+  plus: 'lines.append(f"actions end to end: rmse {a[''RMSE'']:.4f} ({a[''rmse_pct_of_range'']:.2f} % of "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'lines.append(f"actions end to end: rmse {a[''rmse'']:.4f} ({a[''rmse_pct_of_range'']:.2f} % of "'
+  plus: 'lines.append(f"actions end to end: rmse {a[''rmse'']:.4f} ({a[''XXrmse_pct_of_rangeXX'']:.2f} % of "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'lines.append(f"actions end to end: rmse {a[''rmse'']:.4f} ({a[''rmse_pct_of_range'']:.2f} % of "'
+  plus: 'lines.append(f"actions end to end: rmse {a[''rmse'']:.4f} ({a[''RMSE_PCT_OF_RANGE'']:.2f} % of "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"range, worst dim), max abs {a[''max_abs'']:.4f}")'
+  plus: 'f"range, worst dim), max abs {a[''XXmax_absXX'']:.4f}")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'f"range, worst dim), max abs {a[''max_abs'']:.4f}")'
+  plus: 'f"range, worst dim), max abs {a[''MAX_ABS'']:.4f}")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'return "\n".join(lines)'
+  plus: 'return "\n".join(None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: format_report
+  minus: 'return "\n".join(lines)'
+  plus: 'return "XX\nXX".join(lines)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
