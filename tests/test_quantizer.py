@@ -418,6 +418,9 @@ def test_the_report_figure_shows_agreements_rates_and_actions(tmp_path, monkeypa
     # agreements: from a point below the lowest (but at most 89 %) to just above 100 %
     assert agree.get_ylim() == (89.0, 100.5)
     scatter, diagonal = actions.get_lines()
+    # the actions as points against a dashed black identity line
+    assert (scatter.get_marker(), scatter.get_linestyle()) == (".", "None")
+    assert (diagonal.get_linestyle(), diagonal.get_color()) == ("--", "k")
     assert scatter.get_xdata().tolist() == [0.1, -0.2, 0.3, 0.5]
     np.testing.assert_allclose(scatter.get_ydata(), [0.11, -0.19, 0.31, 0.51])
     np.testing.assert_allclose(diagonal.get_xydata(), [[-0.2, -0.2], [0.51, 0.51]])
