@@ -27,7 +27,13 @@ from pathlib import Path
 import torch
 from torch import Tensor, nn
 
-from quantize.spinal import UPSTREAM_PREFIX, SpinalSNN, conform_lif_shapes, load_state_dict_file
+from quantize.spinal import (
+    UPSTREAM_PREFIX,
+    SpinalSNN,
+    check_tensors,
+    conform_lif_shapes,
+    load_state_dict_file,
+)
 from spinal_hw.config import Config
 from spinal_hw.errors import CheckpointError, ConfigError
 from spinal_hw.fsutil import atomic_save
@@ -204,18 +210,9 @@ def load_policy(path: str | Path, config: Config,
     expected = policy.state_dict()
     if skip_cortex:
         tensors.update({k: v for k, v in expected.items() if k.startswith("backbone.")})
-    for key in sorted(set(expected) - set(tensors)):
-        raise CheckpointError(f"{path}: missing key '{key}' (a policy checkpoint of "
-                              f"`spinal-hw init --policy`, `spinal-hw train` or upstream)")
-    for key in sorted(set(tensors) - set(expected)):
-        raise CheckpointError(f"{path}: unexpected key '{named[key]}'")
-    for key, ref in expected.items():
-        got = tensors[key]
-        if tuple(got.shape) != tuple(ref.shape):
-            raise CheckpointError(f"{path}: key '{named.get(key, key)}' has shape "
-                                  f"{list(got.shape)}, the config needs {list(ref.shape)}")
-        if got.is_floating_point() and not torch.isfinite(got).all():
-            raise CheckpointError(f"{path}: key '{named.get(key, key)}' holds NaN or Inf "
-                                  f"values")
+    check_tensors(str(path), tensors, expected, shown=lambda key: named.get(key, key),
+                  missing_note=" (a policy checkpoint of `spinal-hw init --policy`, "
+                               "`spinal-hw train` or upstream)",
+                  wanted="the config needs")
     policy.load_state_dict(tensors, strict=True)
     return policy.eval()

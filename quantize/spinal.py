@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import re
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -41,8 +42,8 @@ from torch import Tensor, nn
 from spinal_hw.config import NetworkConfig
 from spinal_hw.errors import CheckpointError
 
-__all__ = ["UPSTREAM_PREFIX", "Leaky", "SpinalSNN", "SpinalTrace", "conform_lif_shapes",
-           "load_state_dict_file"]
+__all__ = ["UPSTREAM_PREFIX", "Leaky", "SpinalSNN", "SpinalTrace", "check_tensors",
+           "conform_lif_shapes", "load_state_dict_file"]
 
 UPSTREAM_PREFIX = "action_model.model."
 RESET_SUBTRACT = 0
@@ -319,22 +320,41 @@ def infer_dims(state: dict[str, Tensor], source: str) -> dict[str, object]:
     }
 
 
-def load_strict(model: nn.Module, state: dict[str, Tensor], source: str) -> None:
-    """``load_state_dict(strict=True)`` with one-line errors naming the key."""
-    expected = model.state_dict()
-    missing = sorted(set(expected) - set(state))
-    if missing:
-        raise CheckpointError(f"{source}: missing key '{missing[0]}'")
-    unexpected = sorted(set(state) - set(expected))
-    if unexpected:
-        raise CheckpointError(f"{source}: unexpected key '{unexpected[0]}'")
+def check_tensors(source: str, state: dict[str, Tensor], expected: dict[str, Tensor], *,
+                  shown: Callable[[str], str] = str, missing_note: str = "",
+                  wanted: str = "expected") -> None:
+    """Refuse ``state`` unless it holds exactly ``expected``'s keys, in its shapes, finite.
+
+    Parameters
+    ----------
+    source : str
+        The file (or module) named first in every message.
+    shown : callable, optional
+        The name a message gives a key (e.g. the name the checkpoint used for it).
+    missing_note, wanted : str, optional
+        Appended to "missing key 'K'", and the word before the wanted shape.
+
+    Raises
+    ------
+    CheckpointError
+        One line naming the first missing or unexpected key, wrong shape or NaN/Inf tensor.
+    """
+    for key in sorted(set(expected) - set(state)):
+        raise CheckpointError(f"{source}: missing key '{key}'{missing_note}")
+    for key in sorted(set(state) - set(expected)):
+        raise CheckpointError(f"{source}: unexpected key '{shown(key)}'")
     for key, ref in expected.items():
         got = state[key]
         if tuple(got.shape) != tuple(ref.shape):
-            raise CheckpointError(f"{source}: key '{key}' has shape {list(got.shape)}, "
-                                  f"expected {list(ref.shape)}")
+            raise CheckpointError(f"{source}: key '{shown(key)}' has shape "
+                                  f"{list(got.shape)}, {wanted} {list(ref.shape)}")
         if got.is_floating_point() and not torch.isfinite(got).all():
-            raise CheckpointError(f"{source}: key '{key}' holds NaN or Inf values")
+            raise CheckpointError(f"{source}: key '{shown(key)}' holds NaN or Inf values")
+
+
+def load_strict(model: nn.Module, state: dict[str, Tensor], source: str) -> None:
+    """``load_state_dict(strict=True)`` with one-line errors naming the key."""
+    check_tensors(source, state, model.state_dict())
     for _, mechanism, name in _lif_names(model):
         got = int(state[f"{name}.reset_mechanism_val"])
         if got != mechanism:
