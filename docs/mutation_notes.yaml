@@ -1617,3 +1617,308 @@
   minus: 'return "\n".join(lines)'
   plus: 'return "XX\nXX".join(lines)'
   disposition: 'killed by tests/test_quantizer.py::test_the_report_table_prints_every_figure_in_its_column'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax = axes[1]'
+  plus: 'ax = axes[2]'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [r["firing_rate_float"] for r in layers], 0.4, label="float")'
+  plus: 'ax.bar(x - 0.2, [r["firing_rate_float"] for r in layers], 0.4, label=None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [r["firing_rate_float"] for r in layers], 0.4, label="float")'
+  plus: 'ax.bar([r["firing_rate_float"] for r in layers], 0.4, label="float")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [r["firing_rate_float"] for r in layers], 0.4, label="float")'
+  plus: 'ax.bar(x - 0.2, 0.4, label="float")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [r["firing_rate_float"] for r in layers], 0.4, label="float")'
+  plus: 'ax.bar(x - 0.2, [r["firing_rate_float"] for r in layers], label="float")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [r["firing_rate_float"] for r in layers], 0.4, label="float")'
+  plus: 'ax.bar(x - 0.2, [r["firing_rate_float"] for r in layers], 0.4, )'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [r["firing_rate_float"] for r in layers], 0.4, label="float")'
+  plus: 'ax.bar(x + 0.2, [r["firing_rate_float"] for r in layers], 0.4, label="float")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [r["firing_rate_float"] for r in layers], 0.4, label="float")'
+  plus: 'ax.bar(x - 1.2, [r["firing_rate_float"] for r in layers], 0.4, label="float")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [r["firing_rate_float"] for r in layers], 0.4, label="float")'
+  plus: 'ax.bar(x - 0.2, [r["firing_rate_float"] for r in layers], 1.4, label="float")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [r["firing_rate_float"] for r in layers], 0.4, label="float")'
+  plus: 'ax.bar(x - 0.2, [r["firing_rate_float"] for r in layers], 0.4, label="XXfloatXX")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [r["firing_rate_float"] for r in layers], 0.4, label="float")'
+  plus: 'ax.bar(x - 0.2, [r["firing_rate_float"] for r in layers], 0.4, label="FLOAT")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 0.4, label="integer")'
+  plus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 0.4, label=None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 0.4, label="integer")'
+  plus: 'ax.bar([r["firing_rate_quant"] for r in layers], 0.4, label="integer")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 0.4, label="integer")'
+  plus: 'ax.bar(x + 0.2, 0.4, label="integer")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 0.4, label="integer")'
+  plus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], label="integer")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 0.4, label="integer")'
+  plus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 0.4, )'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'names = [r["name"].replace("mlp_resnet_blocks.", "block ").replace(".ffn.2", "")'
+  plus: 'names = [r["name"].replace("XXmlp_resnet_blocks.XX", "block ").replace(".ffn.2", "")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'names = [r["name"].replace("mlp_resnet_blocks.", "block ").replace(".ffn.2", "")'
+  plus: 'names = [r["name"].replace("MLP_RESNET_BLOCKS.", "block ").replace(".ffn.2", "")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'names = [r["name"].replace("mlp_resnet_blocks.", "block ").replace(".ffn.2", "")'
+  plus: 'names = [r["name"].replace("mlp_resnet_blocks.", "XXblock XX").replace(".ffn.2", "")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'names = [r["name"].replace("mlp_resnet_blocks.", "block ").replace(".ffn.2", "")'
+  plus: 'names = [r["name"].replace("mlp_resnet_blocks.", "BLOCK ").replace(".ffn.2", "")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'names = [r["name"].replace("mlp_resnet_blocks.", "block ").replace(".ffn.2", "")'
+  plus: 'names = [r["name"].replace("mlp_resnet_blocks.", "block ").replace("XX.ffn.2XX", "")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'names = [r["name"].replace("mlp_resnet_blocks.", "block ").replace(".ffn.2", "")'
+  plus: 'names = [r["name"].replace("mlp_resnet_blocks.", "block ").replace(".FFN.2", "")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'names = [r["name"].replace("mlp_resnet_blocks.", "block ").replace(".ffn.2", "")'
+  plus: 'names = [r["name"].replace("mlp_resnet_blocks.", "block ").replace(".ffn.2", "XXXX")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'matplotlib.use("Agg")'
+  plus: 'matplotlib.use("agg")'
+  disposition: 'equivalent (matplotlib resolves backend names case-insensitively: agg is Agg, the PNG is the same)'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))'
+  plus: 'fig, axes = plt.subplots(1, 3, figsize=None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))'
+  plus: 'fig, axes = plt.subplots(3, figsize=(13, 3.8))'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))'
+  plus: 'fig, axes = plt.subplots(1, 3, )'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))'
+  plus: 'fig, axes = plt.subplots(1, 4, figsize=(13, 3.8))'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))'
+  plus: 'fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))'
+  plus: 'fig, axes = plt.subplots(1, 3, figsize=(13, 4.8))'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'matplotlib.use("Agg")'
+  plus: 'matplotlib.use("AGG")'
+  disposition: 'equivalent (matplotlib resolves backend names case-insensitively: AGG is Agg, the PNG is the same)'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax = axes[0]'
+  plus: 'ax = axes[1]'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  plus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, label=None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  plus: 'ax.bar([100 * r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  plus: 'ax.bar(x - 0.2, 0.4, label="layer-isolated")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  plus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], label="layer-isolated")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  plus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, )'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  plus: 'ax.bar(x + 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  plus: 'ax.bar(x - 1.2, [100 * r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  plus: 'ax.bar(x - 0.2, [100 / r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  plus: 'ax.bar(x - 0.2, [101 * r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  plus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 1.4, label="layer-isolated")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  plus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, label="XXlayer-isolatedXX")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, label="layer-isolated")'
+  plus: 'ax.bar(x - 0.2, [100 * r["spike_agreement"] for r in layers], 0.4, label="LAYER-ISOLATED")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'label="end to end")'
+  plus: 'label=None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x + 0.2, [100 * r["spike_agreement_end_to_end"] for r in layers], 0.4,'
+  plus: 'ax.bar([100 * r["spike_agreement_end_to_end"] for r in layers], 0.4,'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylim(min(90, *(100 * r["spike_agreement_end_to_end"] for r in layers)) - 1, 100.5)'
+  plus: 'ax.set_ylim(min(90, *(100 * r["spike_agreement_end_to_end"] for r in layers)) - 1, )'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylim(min(90, *(100 * r["spike_agreement_end_to_end"] for r in layers)) - 1, 100.5)'
+  plus: 'ax.set_ylim(min(90, *(100 * r["spike_agreement_end_to_end"] for r in layers)) + 1, 100.5)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'names = [r["name"].replace("mlp_resnet_blocks.", "block ").replace(".ffn.2", "")'
+  plus: 'names = None'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylim(min(90, *(100 * r["spike_agreement_end_to_end"] for r in layers)) - 1, 100.5)'
+  plus: 'ax.set_ylim(min(*(100 * r["spike_agreement_end_to_end"] for r in layers)) - 1, 100.5)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylim(min(90, *(100 * r["spike_agreement_end_to_end"] for r in layers)) - 1, 100.5)'
+  plus: 'ax.set_ylim(min(91, *(100 * r["spike_agreement_end_to_end"] for r in layers)) - 1, 100.5)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylim(min(90, *(100 * r["spike_agreement_end_to_end"] for r in layers)) - 1, 100.5)'
+  plus: 'ax.set_ylim(min(90, *(100 / r["spike_agreement_end_to_end"] for r in layers)) - 1, 100.5)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylim(min(90, *(100 * r["spike_agreement_end_to_end"] for r in layers)) - 1, 100.5)'
+  plus: 'ax.set_ylim(min(90, *(101 * r["spike_agreement_end_to_end"] for r in layers)) - 1, 100.5)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylim(min(90, *(100 * r["spike_agreement_end_to_end"] for r in layers)) - 1, 100.5)'
+  plus: 'ax.set_ylim(min(90, *(100 * r["spike_agreement_end_to_end"] for r in layers)) - 2, 100.5)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylim(min(90, *(100 * r["spike_agreement_end_to_end"] for r in layers)) - 1, 100.5)'
+  plus: 'ax.set_ylim(min(90, *(100 * r["spike_agreement_end_to_end"] for r in layers)) - 1, 101.5)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_xticks(x, names)'
+  plus: 'ax.set_xticks(x, None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_xticks(x, names)'
+  plus: 'ax.set_xticks(x, )'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylabel("spike agreement (%)")'
+  plus: 'ax.set_ylabel(None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylabel("spike agreement (%)")'
+  plus: 'ax.set_ylabel("XXspike agreement (%)XX")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylabel("spike agreement (%)")'
+  plus: 'ax.set_ylabel("SPIKE AGREEMENT (%)")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.legend(loc="lower left")'
+  plus: 'ax.legend(loc=None)'
+  disposition: 'cosmetic (the legend of the agreement panel moves to the corner matplotlib finds best)'
