@@ -1922,3 +1922,403 @@
   minus: 'ax.legend(loc="lower left")'
   plus: 'ax.legend(loc=None)'
   disposition: 'cosmetic (the legend of the agreement panel moves to the corner matplotlib finds best)'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 0.4, label="integer")'
+  plus: 'ax.bar(x - 0.2, [r["firing_rate_quant"] for r in layers], 0.4, label="integer")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 0.4, label="integer")'
+  plus: 'ax.bar(x + 1.2, [r["firing_rate_quant"] for r in layers], 0.4, label="integer")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 0.4, label="integer")'
+  plus: 'ax.bar(x + 0.2, [r["XXfiring_rate_quantXX"] for r in layers], 0.4, label="integer")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 0.4, label="integer")'
+  plus: 'ax.bar(x + 0.2, [r["FIRING_RATE_QUANT"] for r in layers], 0.4, label="integer")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 0.4, label="integer")'
+  plus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 1.4, label="integer")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 0.4, label="integer")'
+  plus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 0.4, label="XXintegerXX")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 0.4, label="integer")'
+  plus: 'ax.bar(x + 0.2, [r["firing_rate_quant"] for r in layers], 0.4, label="INTEGER")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_xticks(x, names)'
+  plus: 'ax.set_xticks(None, names)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_xticks(x, names)'
+  plus: 'ax.set_xticks(names)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylabel("firing rate")'
+  plus: 'ax.set_ylabel(None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylabel("firing rate")'
+  plus: 'ax.set_ylabel("XXfiring rateXX")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylabel("firing rate")'
+  plus: 'ax.set_ylabel("FIRING RATE")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax = axes[2]'
+  plus: 'ax = None'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax = axes[2]'
+  plus: 'ax = axes[3]'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'af, aq = plot["act_f"].reshape(-1), plot["act_q"].reshape(-1)'
+  plus: 'af, aq = None'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'af, aq = plot["act_f"].reshape(-1), plot["act_q"].reshape(-1)'
+  plus: 'af, aq = plot["act_f"].reshape(None), plot["act_q"].reshape(-1)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'af, aq = plot["act_f"].reshape(-1), plot["act_q"].reshape(-1)'
+  plus: 'af, aq = plot["XXact_fXX"].reshape(-1), plot["act_q"].reshape(-1)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'af, aq = plot["act_f"].reshape(-1), plot["act_q"].reshape(-1)'
+  plus: 'af, aq = plot["ACT_F"].reshape(-1), plot["act_q"].reshape(-1)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'af, aq = plot["act_f"].reshape(-1), plot["act_q"].reshape(-1)'
+  plus: 'af, aq = plot["act_f"].reshape(+1), plot["act_q"].reshape(-1)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'af, aq = plot["act_f"].reshape(-1), plot["act_q"].reshape(-1)'
+  plus: 'af, aq = plot["act_f"].reshape(-2), plot["act_q"].reshape(-1)'
+  disposition: 'equivalent (numpy reads any negative size as the rest of the array, like -1)'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'af, aq = plot["act_f"].reshape(-1), plot["act_q"].reshape(-1)'
+  plus: 'af, aq = plot["act_f"].reshape(-1), plot["act_q"].reshape(None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'af, aq = plot["act_f"].reshape(-1), plot["act_q"].reshape(-1)'
+  plus: 'af, aq = plot["act_f"].reshape(-1), plot["XXact_qXX"].reshape(-1)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'af, aq = plot["act_f"].reshape(-1), plot["act_q"].reshape(-1)'
+  plus: 'af, aq = plot["act_f"].reshape(-1), plot["ACT_Q"].reshape(-1)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'af, aq = plot["act_f"].reshape(-1), plot["act_q"].reshape(-1)'
+  plus: 'af, aq = plot["act_f"].reshape(-1), plot["act_q"].reshape(+1)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'af, aq = plot["act_f"].reshape(-1), plot["act_q"].reshape(-1)'
+  plus: 'af, aq = plot["act_f"].reshape(-1), plot["act_q"].reshape(-2)'
+  disposition: 'equivalent (numpy reads any negative size as the rest of the array, like -1)'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot(af, aq, ".", ms=2, alpha=0.5)'
+  plus: 'ax.plot(None, aq, ".", ms=2, alpha=0.5)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot(af, aq, ".", ms=2, alpha=0.5)'
+  plus: 'ax.plot(af, None, ".", ms=2, alpha=0.5)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot(af, aq, ".", ms=2, alpha=0.5)'
+  plus: 'ax.plot(af, aq, None, ms=2, alpha=0.5)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot(af, aq, ".", ms=2, alpha=0.5)'
+  plus: 'ax.plot(af, aq, ".", ms=None, alpha=0.5)'
+  disposition: 'cosmetic (the scatter''s points take matplotlib''s default marker size)'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot(af, aq, ".", ms=2, alpha=0.5)'
+  plus: 'ax.plot(af, aq, ".", ms=2, alpha=None)'
+  disposition: 'cosmetic (the scatter''s points are drawn opaque)'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot(af, aq, ".", ms=2, alpha=0.5)'
+  plus: 'ax.plot(aq, ".", ms=2, alpha=0.5)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot(af, aq, ".", ms=2, alpha=0.5)'
+  plus: 'ax.plot(af, ".", ms=2, alpha=0.5)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot(af, aq, ".", ms=2, alpha=0.5)'
+  plus: 'ax.plot(af, aq, ms=2, alpha=0.5)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot(af, aq, ".", ms=2, alpha=0.5)'
+  plus: 'ax.plot(af, aq, ".", alpha=0.5)'
+  disposition: 'cosmetic (the scatter''s points take matplotlib''s default marker size)'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot(af, aq, ".", ms=2, alpha=0.5)'
+  plus: 'ax.plot(af, aq, ".", ms=2, )'
+  disposition: 'cosmetic (the scatter''s points are drawn opaque)'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot(af, aq, ".", ms=2, alpha=0.5)'
+  plus: 'ax.plot(af, aq, "XX.XX", ms=2, alpha=0.5)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot(af, aq, ".", ms=2, alpha=0.5)'
+  plus: 'ax.plot(af, aq, ".", ms=3, alpha=0.5)'
+  disposition: 'cosmetic (the scatter''s points are drawn one size larger)'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot(af, aq, ".", ms=2, alpha=0.5)'
+  plus: 'ax.plot(af, aq, ".", ms=2, alpha=1.5)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'lo, hi = float(min(af.min(), aq.min())), float(max(af.max(), aq.max()))'
+  plus: 'lo, hi = None'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'lo, hi = float(min(af.min(), aq.min())), float(max(af.max(), aq.max()))'
+  plus: 'lo, hi = float(None), float(max(af.max(), aq.max()))'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'lo, hi = float(min(af.min(), aq.min())), float(max(af.max(), aq.max()))'
+  plus: 'lo, hi = float(min(None, aq.min())), float(max(af.max(), aq.max()))'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'lo, hi = float(min(af.min(), aq.min())), float(max(af.max(), aq.max()))'
+  plus: 'lo, hi = float(min(af.min(), None)), float(max(af.max(), aq.max()))'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'lo, hi = float(min(af.min(), aq.min())), float(max(af.max(), aq.max()))'
+  plus: 'lo, hi = float(min(aq.min())), float(max(af.max(), aq.max()))'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'lo, hi = float(min(af.min(), aq.min())), float(max(af.max(), aq.max()))'
+  plus: 'lo, hi = float(min(af.min(), )), float(max(af.max(), aq.max()))'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'lo, hi = float(min(af.min(), aq.min())), float(max(af.max(), aq.max()))'
+  plus: 'lo, hi = float(min(af.min(), aq.min())), float(None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'lo, hi = float(min(af.min(), aq.min())), float(max(af.max(), aq.max()))'
+  plus: 'lo, hi = float(min(af.min(), aq.min())), float(max(None, aq.max()))'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'lo, hi = float(min(af.min(), aq.min())), float(max(af.max(), aq.max()))'
+  plus: 'lo, hi = float(min(af.min(), aq.min())), float(max(af.max(), None))'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'lo, hi = float(min(af.min(), aq.min())), float(max(af.max(), aq.max()))'
+  plus: 'lo, hi = float(min(af.min(), aq.min())), float(max(aq.max()))'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'lo, hi = float(min(af.min(), aq.min())), float(max(af.max(), aq.max()))'
+  plus: 'lo, hi = float(min(af.min(), aq.min())), float(max(af.max(), ))'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)'
+  plus: 'ax.plot(None, [lo, hi], "k--", lw=0.8)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)'
+  plus: 'ax.plot([lo, hi], None, "k--", lw=0.8)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)'
+  plus: 'ax.plot([lo, hi], [lo, hi], None, lw=0.8)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)'
+  plus: 'ax.plot([lo, hi], [lo, hi], "k--", lw=None)'
+  disposition: 'cosmetic (the identity line takes matplotlib''s default width)'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)'
+  plus: 'ax.plot([lo, hi], "k--", lw=0.8)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)'
+  plus: 'ax.plot([lo, hi], [lo, hi], lw=0.8)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)'
+  plus: 'ax.plot([lo, hi], [lo, hi], "k--", )'
+  disposition: 'cosmetic (the identity line takes matplotlib''s default width)'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)'
+  plus: 'ax.plot([lo, hi], [lo, hi], "XXk--XX", lw=0.8)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)'
+  plus: 'ax.plot([lo, hi], [lo, hi], "K--", lw=0.8)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)'
+  plus: 'ax.plot([lo, hi], [lo, hi], "k--", lw=1.8)'
+  disposition: 'cosmetic (the identity line is drawn wider)'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_xlabel("float action")'
+  plus: 'ax.set_xlabel(None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_xlabel("float action")'
+  plus: 'ax.set_xlabel("XXfloat actionXX")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_xlabel("float action")'
+  plus: 'ax.set_xlabel("FLOAT ACTION")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylabel("integer action (dequantised)")'
+  plus: 'ax.set_ylabel(None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylabel("integer action (dequantised)")'
+  plus: 'ax.set_ylabel("XXinteger action (dequantised)XX")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_ylabel("integer action (dequantised)")'
+  plus: 'ax.set_ylabel("INTEGER ACTION (DEQUANTISED)")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_title(f"RMSE {report[''actions''][''rmse'']:.4f} "'
+  plus: 'ax.set_title(None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_title(f"RMSE {report[''actions''][''rmse'']:.4f} "'
+  plus: 'ax.set_title(f"RMSE {report[''XXactionsXX''][''rmse'']:.4f} "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_title(f"RMSE {report[''actions''][''rmse'']:.4f} "'
+  plus: 'ax.set_title(f"RMSE {report[''ACTIONS''][''rmse'']:.4f} "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_title(f"RMSE {report[''actions''][''rmse'']:.4f} "'
+  plus: 'ax.set_title(f"RMSE {report[''actions''][''XXrmseXX'']:.4f} "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'ax.set_title(f"RMSE {report[''actions''][''rmse'']:.4f} "'
+  plus: 'ax.set_title(f"RMSE {report[''actions''][''RMSE'']:.4f} "'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'f"({report[''actions''][''rmse_pct_of_range'']:.2f} % of range)")'
+  plus: 'f"({report[''XXactionsXX''][''rmse_pct_of_range'']:.2f} % of range)")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'f"({report[''actions''][''rmse_pct_of_range'']:.2f} % of range)")'
+  plus: 'f"({report[''ACTIONS''][''rmse_pct_of_range'']:.2f} % of range)")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'f"({report[''actions''][''rmse_pct_of_range'']:.2f} % of range)")'
+  plus: 'f"({report[''actions''][''XXrmse_pct_of_rangeXX'']:.2f} % of range)")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'f"({report[''actions''][''rmse_pct_of_range'']:.2f} % of range)")'
+  plus: 'f"({report[''actions''][''RMSE_PCT_OF_RANGE'']:.2f} % of range)")'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'fig.savefig(path, dpi=110)'
+  plus: 'fig.savefig(None, dpi=110)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'fig.savefig(path, dpi=110)'
+  plus: 'fig.savefig(path, dpi=None)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'fig.savefig(path, dpi=110)'
+  plus: 'fig.savefig(dpi=110)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'fig.savefig(path, dpi=110)'
+  plus: 'fig.savefig(path, )'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'fig.savefig(path, dpi=110)'
+  plus: 'fig.savefig(path, dpi=111)'
+  disposition: 'killed by tests/test_quantizer.py::test_the_report_figure_shows_agreements_rates_and_actions'
+- module: quantize/report.py
+  function: plot_report
+  minus: 'plt.close(fig)'
+  plus: 'plt.close(None)'
+  disposition: 'equivalent (plt.close(None) closes the current figure, which is this one)'
