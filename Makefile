@@ -51,7 +51,7 @@ fuzz: setup
 # first for a fresh run (mutmut itself re-tests the functions edited since). MUTANTS picks
 # mutants to (re)run, e.g. MUTANTS='neurovla_host.reflex.*'; the tests read the shared
 # recordings from SPINAL_HW_SHARED (default: ../shared, as the tests do from the checkout).
-# A full run (6439 mutants) takes about 5 hours on 2 cores at the rate measured (705
+# A full run (6999 mutants) takes about 5 to 6 hours on 2 cores at the rate measured (705
 # mutants in 31 minutes, cores shared), at most the worst case of docs/mutation.md.
 MUTANTS :=
 mutation: setup

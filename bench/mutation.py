@@ -35,7 +35,8 @@ from pathlib import Path
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-MUTANTS = ROOT / "mutants"
+#: Relative: read in the project copy :func:`main` changes into (``--project``).
+MUTANTS = Path("mutants")
 NOTES = ROOT / "docs" / "mutation_notes.yaml"
 
 # mutmut's exit status of a mutant's tests -> its verdict (mutmut.stats.status_by_exit_code)
@@ -210,6 +211,8 @@ def markdown(report: dict) -> str:
         f"{report['tool']}); edit `docs/mutation_notes.yaml` for the dispositions, never "
         "this file. Configuration: `[tool.mutmut]` in `pyproject.toml`.",
         "",
+        *([f"The results are those of a run on commit {report['commit']}.", ""]
+          if report.get("commit") else []),
         "Score = (killed + timeout) / checked; a mutant no selected test reaches counts "
         "against it. A mutant is *checked* once its tests have run; *not checked* ones were "
         "generated but not run (a partial run).",
@@ -304,14 +307,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--md", default=str(ROOT / "docs" / "mutation.md"))
     parser.add_argument("--json", default=str(ROOT / "docs" / "mutation.json"))
     parser.add_argument("--notes", default=str(NOTES))
+    parser.add_argument("--project", default=str(ROOT),
+                        help="the copy of the project mutmut ran in (its mutants/ and "
+                             "pyproject.toml; default: this checkout)")
+    parser.add_argument("--commit", default=None,
+                        help="the commit that copy was made from, stated in the report")
     args = parser.parse_args(argv)
-    if not MUTANTS.is_dir():
-        print("no mutants/ here: run `mutmut run` (or `make mutation`) first", file=sys.stderr)
+    project = Path(args.project).resolve()
+    if not (project / "mutants").is_dir():
+        print(f"no mutants/ in {project}: run `mutmut run` (or `make mutation`) first",
+              file=sys.stderr)
         return 1
-    os.chdir(ROOT)  # mutmut reads mutants/ from the working directory
-    report = build(configured_modules(ROOT / "pyproject.toml"), load_notes(Path(args.notes)))
-    Path(args.md).write_text(markdown(report))
-    Path(args.json).write_text(json.dumps(report, indent=2, ensure_ascii=False) + "\n")
+    notes = load_notes(Path(args.notes).resolve())
+    md, js = Path(args.md).resolve(), Path(args.json).resolve()
+    os.chdir(project)  # mutmut reads mutants/ from the working directory
+    report = build(configured_modules(project / "pyproject.toml"), notes)
+    report["commit"] = args.commit
+    md.write_text(markdown(report))
+    js.write_text(json.dumps(report, indent=2, ensure_ascii=False) + "\n")
     t = report["total"]
     print(f"mutation score {_pct(t['score'])}: {t['killed'] + t['timeout']} of {t['checked']} "
           f"checked mutants caught, {t['survived'] + t['no tests']} survived; {args.md}")
