@@ -271,19 +271,25 @@ class Smoothness(Command):
 
     @staticmethod
     def run(args: argparse.Namespace) -> int:
-        from neurovla_host.policy import load_policy
         from neurovla_host.smoothness import format_report, measure
 
-        config = load_config(args.config)
-        dataset = policy_dataset(args, config)
-        episodes = episode_list(args.episodes, [e.index for e in dataset.dataset.episodes],
-                                 str(dataset.dataset.root))
+        config, dataset, episodes, policy = _replayed_policy(args)
         channels = [c.strip() for c in args.channels.split(",")] if args.channels else None
-        policy = load_policy(args.policy, config)
         report = measure(policy, dataset, episodes, config, channels)
         report.update({"policy": str(args.policy), "dataset": str(args.dataset)})
         print(json.dumps(report) if args.json else format_report(report))
         return 0
+
+
+def _replayed_policy(args: argparse.Namespace):
+    """The config, dataset, episode list and policy of :func:`policy_replay_args`' options."""
+    from neurovla_host.policy import load_policy
+
+    config = load_config(args.config)
+    dataset = policy_dataset(args, config)
+    episodes = episode_list(args.episodes, [e.index for e in dataset.dataset.episodes],
+                            str(dataset.dataset.root))
+    return config, dataset, episodes, load_policy(args.policy, config)
 
 
 class PolicyLatents(Command):
@@ -306,14 +312,9 @@ class PolicyLatents(Command):
     @staticmethod
     def run(args: argparse.Namespace) -> int:
         from neurovla_host.cosim import calibrate
-        from neurovla_host.policy import load_policy
         from neurovla_host.replay import load_episodes
 
-        config = load_config(args.config)
-        dataset = policy_dataset(args, config)
-        episodes = episode_list(args.episodes, [e.index for e in dataset.dataset.episodes],
-                                 str(dataset.dataset.root))
-        policy = load_policy(args.policy, config)
+        config, dataset, episodes, policy = _replayed_policy(args)
         x = calibrate(policy, config, dataset, load_episodes(dataset, episodes, policy, config,
                                                              None))
         save_npy(args.output, x, args.force)
