@@ -21,19 +21,28 @@ from quantize.artifact import Artifact
 from . import memimage
 from .config import ArrayConfig
 from .core import SpinalAccelerator
+from .errors import InputError
 from .fsutil import atomic_directory
 from .params import HardwareParams
 from .paths import cache_dir
 
-__all__ = ["TOP", "describe", "design_key", "generate", "generated", "is_rtl_dir"]
+__all__ = ["DEFAULT_PREFIX", "SHELLS", "TOP", "check_prefix", "describe", "design_key",
+           "generate", "generated", "is_rtl_dir"]
 
 TOP = "spinal_accel"
+#: ``--name``'s default: the bare core's top is ``<prefix>_accel`` (:data:`TOP`), the AXI
+#: shell's ``<prefix>_axi``.
+DEFAULT_PREFIX = "spinal"
+#: ``--shell``: the bare core, or the AXI shell of :mod:`spinal_hw.shell`.
+SHELLS = ("none", "axi")
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
-def _ports(top: SpinalAccelerator) -> list[dict[str, Any]]:
-    """Verilog ports in declaration order (Amaranth joins interface paths with ``__``)."""
-    ports = [{"name": "clk", "direction": "in", "width": 1},
-             {"name": "rst", "direction": "in", "width": 1}]
+def _ports(top: wiring.Component, *, clock: bool = True) -> list[dict[str, Any]]:
+    """Verilog ports in declaration order (Amaranth joins interface paths with ``__``);
+    ``clk`` and ``rst`` first unless the top makes its own clock domain (``clock=False``)."""
+    ports = ([{"name": "clk", "direction": "in", "width": 1},
+              {"name": "rst", "direction": "in", "width": 1}] if clock else [])
     for path, member in top.signature.members.flatten():
         if not member.is_port:
             continue
@@ -103,7 +112,7 @@ def _hex(rows: list[int], width: int) -> str:
 _TIME0_TRIGGER = re.compile(r"^(\s*)reg (\\\$auto\$verilog_backend\S*) += 0;$", re.M)
 
 
-def to_verilog(top: SpinalAccelerator) -> str:
+def to_verilog(top: wiring.Component, name: str = TOP) -> str:
     """Verilog text of ``top``, safe to simulate from time 0.
 
     Yosys makes every ``always @*`` sensitive to a dummy register (one per module)
@@ -113,7 +122,7 @@ def to_verilog(top: SpinalAccelerator) -> str:
     ``initial #1`` instead, which every simulator orders after the processes start;
     synthesis ignores both.
     """
-    text = verilog.convert(top, name=TOP, emit_src=False)
+    text = verilog.convert(top, name=name, emit_src=False)
     text, count = _TIME0_TRIGGER.subn(r"\1reg \2 ;\n\1initial #1 \2 = 1'h0;", text)
     if count == 0:
         raise RuntimeError("no time-0 trigger register in Yosys' output: the Verilog writer "
@@ -122,43 +131,124 @@ def to_verilog(top: SpinalAccelerator) -> str:
 
 
 def is_rtl_dir(path: Path) -> bool:
-    """Whether ``path`` holds a design :func:`generate` wrote (its ``spinal_accel.json``):
-    what ``generate`` may replace without ``force``."""
+    """Whether ``path`` holds a design :func:`generate` wrote (its ``<top>.json``, say
+    ``spinal_accel.json``, naming that top): what ``generate`` may replace without
+    ``force``."""
     try:
-        info = json.loads((Path(path) / f"{TOP}.json").read_text())
-    except (OSError, ValueError):
+        candidates = sorted(Path(path).glob("*.json"))
+    except OSError:
         return False
-    return isinstance(info, dict) and info.get("top") == TOP
+    for candidate in candidates:
+        try:
+            info = json.loads(candidate.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(info, dict) and info.get("top") == candidate.stem:
+            return True
+    return False
+
+
+def check_prefix(name: str) -> str:
+    """``name`` if it can prefix every module of the design (a Verilog and C identifier of
+    ASCII letters, digits and ``_``, not starting with a digit), else an InputError."""
+    if not _IDENTIFIER.fullmatch(name) or len(name) > 64:
+        raise InputError(f"--name: {name!r} is not a Verilog identifier (letters, digits and _, "
+                         f"not starting with a digit, at most 64 characters)")
+    return name
+
+
+def _images(hw: HardwareParams) -> dict[str, str]:
+    """``mem/*.hex`` (relative path -> text), in the order they are written."""
+    images = {}
+    if hw.external_weights:
+        images["mem/weights_ext.hex"] = _hex(memimage.weight_beats(hw),
+                                             hw.array.external_bus_bits)
+    else:
+        images["mem/weights.hex"] = _hex(memimage.weight_rows(hw),
+                                         hw.array.columns * hw.num.weight_bits)
+    for name, bits in memimage.const_fields(hw).items():
+        images[f"mem/c_{name}.hex"] = _hex(memimage.const_rows(hw, name, bits),
+                                           hw.array.columns * bits)
+    images["mem/gains.hex"] = _hex(memimage.gain_rows(hw), hw.num.gain_bits)
+    return images
+
+
+def _shell_design(hw: HardwareParams, prefix: str, images: dict[str, str]
+                  ) -> tuple[str, str, dict[str, Any], dict[str, str]]:
+    """The AXI shell of ``hw``: ``(top, Verilog, JSON, other files)``."""
+    from . import __version__
+    from .shell.axi import AxiShell
+    from .shell.build import shell_files
+    from .shell.regmap import content_hash, register_map, stream_bytes
+
+    top_name = f"{prefix}_axi"
+    # The map holds the content hash, which the core's description gives: a first map
+    # without it lays the registers out (the hash changes no offset), the real one follows.
+    shell = AxiShell(hw, register_map(hw, "0" * 64, prefix, top_name))
+    core_info = describe(hw, shell.core)
+    digest = content_hash(core_info["parameters"], core_info["layers"], images)
+    regs = register_map(hw, digest, prefix, top_name)
+    shell.regs = regs
+    text = to_verilog(shell, top_name)
+    token_bytes, action_bytes = stream_bytes(hw)
+    files = shell_files(hw, regs, __version__)
+    info = {**core_info, "top": top_name, "ports": _ports(shell, clock=False),
+            "shell": {"kind": "axi", "prefix": prefix, "content_hash": digest,
+                      "token_bytes": token_bytes, "action_bytes": action_bytes,
+                      "addr_bits": regs.addr_bits, "regmap": f"{prefix}_regs.json",
+                      "files": sorted(files)}}
+    return top_name, text, info, files
 
 
 def generate(artifact: Artifact, out: str | Path, array: ArrayConfig | None = None, *,
-             force: bool = False) -> dict[str, Any]:
-    """Write ``spinal_accel.v``, ``spinal_accel.json`` and ``mem/*.hex`` to ``out``.
+             force: bool = False, shell: str = "none", name: str | None = None
+             ) -> dict[str, Any]:
+    """Write the design to ``out``: ``<top>.v``, ``<top>.json`` and ``mem/*.hex``.
+
+    ``shell="none"`` writes the bare core, top ``spinal_accel`` (``<name>_accel`` with a
+    ``name``); ``shell="axi"`` the AXI shell ``<name>_axi`` (:mod:`spinal_hw.shell`, name
+    ``spinal`` by default) with its register map (``<name>_regs.md/.h/.json``), constraints
+    (``.xdc``, ``.lpf``, ``.pcf``), FuseSoC core (``.core``) and bench (``tb/``). Every
+    module of the design carries the top's name.
 
     Every check runs (in :class:`HardwareParams`) before anything is written, and the
     directory appears atomically (:func:`spinal_hw.fsutil.atomic_directory`): a previous
     design or an empty directory there is replaced, anything else is refused with an
     :class:`~spinal_hw.errors.OutputError` unless ``force`` (a file never is).
+
+    Raises
+    ------
+    InputError
+        An unknown ``shell``, a ``name`` that is not a Verilog identifier, or the AXI shell
+        of a design with external weights (its AXI4 read master is not built yet).
     """
+    if shell not in SHELLS:
+        raise InputError(f"--shell: {shell!r} is not a shell; expected one of "
+                         f"{', '.join(SHELLS)}")
+    prefix = check_prefix(name) if name is not None else DEFAULT_PREFIX
     hw = HardwareParams.from_artifact(artifact, array)
-    top = SpinalAccelerator(hw)
-    text = to_verilog(top)
-    info = describe(hw, top)
+    images = _images(hw)
+    if shell == "axi":
+        if hw.external_weights:
+            raise InputError("--shell axi: this design reads its weights through the external "
+                             "port (array.weight_budget_kbit), and the shell's AXI4 read master "
+                             "is not built yet; raise the budget or use --shell none")
+        top_name, text, info, files = _shell_design(hw, prefix, images)
+    else:
+        top_name = TOP if name is None else f"{prefix}_accel"
+        top = SpinalAccelerator(hw)
+        text = to_verilog(top, top_name)
+        info = describe(hw, top)
+        info["top"] = top_name
+        files = {}
 
     def fill(root: Path) -> None:
-        (root / f"{TOP}.v").write_text(text)
+        (root / f"{top_name}.v").write_text(text)
         (root / "mem").mkdir()
-        if hw.external_weights:
-            (root / "mem" / "weights_ext.hex").write_text(
-                _hex(memimage.weight_beats(hw), hw.array.external_bus_bits))
-        else:
-            (root / "mem" / "weights.hex").write_text(
-                _hex(memimage.weight_rows(hw), hw.array.columns * hw.num.weight_bits))
-        for name, bits in memimage.const_fields(hw).items():
-            (root / "mem" / f"c_{name}.hex").write_text(
-                _hex(memimage.const_rows(hw, name, bits), hw.array.columns * bits))
-        (root / "mem" / "gains.hex").write_text(_hex(memimage.gain_rows(hw), hw.num.gain_bits))
-        (root / f"{TOP}.json").write_text(json.dumps(info, indent=2) + "\n")
+        for rel, body in {**images, **files}.items():
+            (root / rel).parent.mkdir(parents=True, exist_ok=True)
+            (root / rel).write_text(body)
+        (root / f"{top_name}.json").write_text(json.dumps(info, indent=2) + "\n")
 
     atomic_directory(Path(out), fill, owned=is_rtl_dir, force=force,
                      what="a directory spinal-hw generate wrote")

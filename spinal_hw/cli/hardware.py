@@ -38,13 +38,21 @@ class Generate(Command):
     name = "generate"
     help = "write the accelerator's Verilog for an artifact"
     description = ("Generate spinal_accel.v, its memory images (mem/*.hex) and spinal_accel.json "
-                   "(ports, parameters, memory map).")
+                   "(ports, parameters, memory map). With --shell axi: the AXI shell "
+                   "<name>_axi.v (AXI4-Stream tokens and actions, AXI4-Lite registers, irq) "
+                   "with its register map (<name>_regs.md, .h, .json), constraints (.xdc, "
+                   ".lpf, .pcf), FuseSoC core (.core) and self-checking bench (tb/).")
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument("--artifact", required=True)
         p.add_argument("--config", default=None,
                        help="YAML whose 'array' section overrides the artifact's")
+        p.add_argument("--shell", default="none",
+                       help="none: the bare core (default); axi: the AXI shell around it")
+        p.add_argument("--name", default=None,
+                       help="prefix of every module (a Verilog identifier; default spinal: "
+                            "spinal_accel, spinal_axi)")
         output_arg(p, "output directory")
         json_arg(p, ALWAYS_JSON)
         force_arg(p)
@@ -56,7 +64,7 @@ class Generate(Command):
 
         artifact = load_artifact(args.artifact)
         info = generate(artifact, Path(args.output), array_override(args, artifact),
-                        force=args.force)
+                        force=args.force, shell=args.shell, name=args.name)
         print(json.dumps({"output": args.output, "top": info["top"],
                           "weight_bits_total": info["weight_bits_total"],
                           "parameters": info["parameters"]}))
