@@ -103,6 +103,15 @@ class CocotbTransport(Transport):
     async def write32(self, offset: int, value: int) -> None:
         await self.tb.lite.write_dword(offset, value)
 
+    async def read_many(self, offsets: list[int]) -> list[int]:
+        # All reads queued at once: the master issues them back to back.
+        events = [self.tb.lite.init_read(o, 4) for o in offsets]
+        out = []
+        for event in events:
+            await event.wait()
+            out.append(int.from_bytes(event.data.data, "little"))
+        return out
+
     async def send(self, data: bytes) -> None:
         await self.tb.source.send(AxiStreamFrame(data))
 

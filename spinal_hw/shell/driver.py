@@ -53,6 +53,11 @@ class Transport(abc.ABC):
     async def write32(self, offset: int, value: int) -> None:
         """Write all four bytes of the register at ``offset``."""
 
+    async def read_many(self, offsets: list[int]) -> list[int]:
+        """The registers at ``offsets``, in order (a transport that can keep several reads
+        in flight overrides this)."""
+        return [await self.read32(o) for o in offsets]
+
     @abc.abstractmethod
     async def send(self, data: bytes) -> None:
         """Send ``data`` on the token stream as one packet (TLAST on its last beat)."""
@@ -230,10 +235,9 @@ class SpinalDriver:
         spike counts; ``[layers]`` saturations)."""
         out: dict[str, Any] = {}
         arrays: dict[str, dict[tuple[int, ...], int]] = {}
-        for reg in self.map.registers:
-            if reg.group != "counter":
-                continue
-            value = await self.transport.read32(reg.offset)
+        regs = [reg for reg in self.map.registers if reg.group == "counter"]
+        values = await self.transport.read_many([reg.offset for reg in regs])
+        for reg, value in zip(regs, values, strict=True):
             if reg.index:
                 arrays.setdefault(reg.counter, {})[reg.index] = value
             else:

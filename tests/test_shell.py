@@ -1,0 +1,227 @@
+"""The AXI shell (spinal_hw/shell/axi.py) on Verilator and Icarus through cocotbext-axi and
+the host driver: bit-exact against the golden model, every counter read over AXI4-Lite equal
+to the cycle model, random TVALID/TREADY pauses, aresetn and soft reset mid-inference,
+early/late TLAST; the generated files (register map, constraints, FuseSoC core and its
+bench), `--shell`/`--name` and their refusals."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quantize.flow import untrained_artifact
+from quantize.golden import GoldenModel
+from sim import tools
+from sim.runner import run
+from sim.verify import synthetic_words
+from spinal_hw.cli import main
+from spinal_hw.config import NetworkConfig, load_config
+from spinal_hw.cycle_model import expected_counters
+from spinal_hw.generate import generate
+from spinal_hw.params import HardwareParams
+from spinal_hw.shell.driver import directory_hash, load_regmap
+
+from .conftest import CONFIGS, ROOT, quantised
+from .test_generate import LINT_WAIVERS
+
+COMMITTED = ROOT / "rtl" / "compact_axi"
+# The compact design runs ~300 cycles/s on Icarus (under cocotb or not): the long runs are
+# Verilator's; Icarus gets a few compact vectors and the small design's 200.
+COMPACT_VECTORS = {"verilator": 200, "icarus": 2}
+SMALL_VECTORS = {"verilator": 200, "icarus": 100}
+
+
+@pytest.fixture(scope="module")
+def compact(tmp_path_factory):
+    artifact = untrained_artifact(load_config(CONFIGS / "compact.yaml"))
+    out = tmp_path_factory.mktemp("shell") / "p0"
+    generate(artifact, out, shell="axi", name="p0")
+    return artifact, out
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    """A small LayerNorm network, prefix s1: about 130 cycles an inference, which Icarus
+    runs 200 times in seconds (a residual one spends ~490 in the gain unit)."""
+    net = NetworkConfig(d_in=6, hidden=10, blocks=2, integrator=5, d_out=3, timesteps=4,
+                        residual=False, layer_norm=True)
+    _, artifact = quantised(net, 31)
+    out = tmp_path_factory.mktemp("shell") / "s1"
+    generate(artifact, out, shell="axi", name="s1")
+    return artifact, out
+
+
+def simulate(artifact, design: Path, simulator: str, vectors: int, tmp_path: Path,
+             tests=None, **knobs):
+    """Run the cocotb tests on ``vectors`` synthetic vectors; their readouts by test."""
+    xq = synthetic_words(artifact, vectors, 11)
+    np.save(tmp_path / "vectors.npy", xq)
+    info = json.loads((design / f"{design.name}_axi.json").read_text())
+    result = run([design / f"{info['top']}.v"], info["top"], "sim.tests_cocotb.axi_shell",
+                 simulator=simulator, testcase=tests,
+                 # The generator's time-0 "initial #1" is for Icarus; Verilator's clock
+                 # comes from cocotb.
+                 build_args=["--no-timing"] if simulator == "verilator" else [],
+                 test_params={"design": str(design), "vectors": str(tmp_path / "vectors.npy"),
+                              "out": str(tmp_path / "out"), **knobs},
+                 timeout_s=600)
+    result.check()
+    return xq, {p.stem: dict(np.load(p)) for p in (tmp_path / "out").glob("*.npz")}
+
+
+def assert_exact(artifact, xq: np.ndarray, got: dict) -> None:
+    """Actions against the golden model; every counter against the cycle model (and the
+    saturations against the golden model), per inference."""
+    hw = HardwareParams.from_artifact(artifact)
+    golden = GoldenModel(artifact)
+    ref = golden(xq)
+    assert np.array_equal(got["actions"], ref.actions_int)
+    for name, values in expected_counters(hw, ref).items():
+        assert np.array_equal(got[f"counter_{name}"], values), name
+    per = [golden(xq[i:i + 1]) for i in range(len(xq))]
+    assert np.array_equal(got["counter_sat_current"], [[r.sat_z for r in p.layers] for p in per])
+    assert np.array_equal(got["counter_sat_membrane"],
+                          [[r.sat_mem for r in p.layers] for p in per])
+    assert np.array_equal(got["counter_sat_output"], [p.sat_out for p in per])
+
+
+@pytest.mark.parametrize("simulator", ["verilator", "icarus"])
+def test_compact_shell_is_bit_exact_with_pauses_on_both_streams(compact, simulator, tmp_path):
+    artifact, design = compact
+    n = COMPACT_VECTORS[simulator]
+    xq, out = simulate(artifact, design, simulator, n, tmp_path,
+                       tests=None if simulator == "verilator" else "streams_vectors",
+                       idle=0.3, backpressure=0.3, seed=3)
+    assert_exact(artifact, xq, out["streams_vectors"])
+    assert out["streams_vectors"]["counter_spike_counts"].sum() > 0
+    if simulator == "verilator":
+        # After aresetn and a soft reset mid-inference, vectors 1 and 2; after malformed
+        # packets, vectors 0 and 1.
+        assert_exact(artifact, xq[1:3], out["resets_mid_inference"])
+        assert_exact(artifact, xq[:2], out["malformed_token_packets"])
+
+
+@pytest.mark.parametrize("simulator", ["verilator", "icarus"])
+def test_small_shell_on_many_vectors_resets_and_malformed_packets(small, simulator, tmp_path):
+    artifact, design = small
+    xq, out = simulate(artifact, design, simulator, SMALL_VECTORS[simulator], tmp_path, idle=0.5,
+                       backpressure=0.5, seed=7, reset_after=5)
+    assert_exact(artifact, xq, out["streams_vectors"])
+    assert_exact(artifact, xq[1:3], out["resets_mid_inference"])
+    assert_exact(artifact, xq[:2], out["malformed_token_packets"])
+
+
+def test_generate_writes_every_shell_file_with_the_prefix(compact):
+    _, design = compact
+    names = sorted(p.relative_to(design).as_posix() for p in design.rglob("*") if p.is_file())
+    for rel in ("p0_axi.v", "p0_axi.json", "p0_regs.md", "p0_regs.h", "p0_regs.json",
+                "p0_axi.xdc", "p0_axi.lpf", "p0_axi.pcf", "p0_axi.core", "tb/p0_axi_tb.v",
+                "mem/weights.hex"):
+        assert rel in names, rel
+    text = (design / "p0_axi.v").read_text()
+    modules = re.findall(r"^module\s+(\\?\S+?)\s*\(", text, re.M)
+    assert len(modules) > 10 and all(m.lstrip("\\").startswith("p0_axi") for m in modules)
+    xdc = (design / "p0_axi.xdc").read_text()
+    assert "create_clock -period 50.000 -name aclk [get_ports aclk]" in xdc    # 20 MHz
+    assert "set_false_path -from [get_ports aresetn]" in xdc
+    assert 'FREQUENCY PORT "aclk" 20 MHZ;' in (design / "p0_axi.lpf").read_text()
+    # The content hash in the registers is the one a driver recomputes from the files.
+    regmap = load_regmap(design)
+    assert regmap.content_hash == directory_hash(design)
+    assert regmap["HASH_0"].value == int(regmap.content_hash[:8], 16)
+
+
+def test_shell_verilog_passes_verilator_lint(compact):
+    _, design = compact
+    out = subprocess.run(["verilator", "--lint-only", "--no-timing", *LINT_WAIVERS,
+                          str(design / "p0_axi.v")], capture_output=True, text=True,
+                         env=tools.verilator_env())
+    assert out.returncode == 0, out.stderr[-2000:]
+
+
+def test_two_prefixed_designs_link_into_one_verilator_build(compact, small, tmp_path):
+    (_, a), (_, b) = compact, small
+    top = tmp_path / "both.v"
+    top.write_text("module both(input aclk);\nendmodule\n")
+    out = subprocess.run(["verilator", "--lint-only", "--no-timing", *LINT_WAIVERS,
+                          "-Wno-UNUSEDSIGNAL", "--top-module", "both", str(a / "p0_axi.v"),
+                          str(b / "s1_axi.v"), str(top)], capture_output=True, text=True,
+                         env=tools.verilator_env())
+    assert out.returncode == 0, out.stderr[-2000:]
+
+
+def test_fusesoc_runs_the_generated_bench_on_icarus(compact, tmp_path):
+    _, design = compact
+    fusesoc = Path(shutil.which("fusesoc") or ROOT / ".venv" / "bin" / "fusesoc")
+    out = subprocess.run([str(fusesoc), "--cores-root", str(design), "run", "--build-root",
+                          str(tmp_path / "build"), "--target", "sim",
+                          "spinal-hw:accel:p0_axi"], capture_output=True, text=True,
+                         cwd=tmp_path, timeout=300)
+    assert out.returncode == 0, (out.stdout + out.stderr)[-3000:]
+    assert "PASS: 56 action words exact" in out.stdout, out.stdout[-3000:]
+
+
+def test_fusesoc_sets_up_the_synthesis_targets(compact, tmp_path):
+    _, design = compact
+    fusesoc = Path(shutil.which("fusesoc") or ROOT / ".venv" / "bin" / "fusesoc")
+    for target in ("synth_xilinx7", "synth_ecp5", "synth_ice40"):
+        out = subprocess.run([str(fusesoc), "--cores-root", str(design), "run", "--setup",
+                              "--build-root", str(tmp_path / target), "--target", target,
+                              "spinal-hw:accel:p0_axi"], capture_output=True, text=True,
+                             cwd=tmp_path, timeout=120)
+        assert out.returncode == 0, (target, (out.stdout + out.stderr)[-2000:])
+
+
+def _cli(argv, capsys):
+    code = main(argv)
+    return code, capsys.readouterr().err
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--shell", "pcie"], "--shell: 'pcie' is not a shell; expected one of none, axi"),
+    (["--shell", "axi", "--name", "9lives"], "--name: '9lives' is not a Verilog identifier"),
+    (["--name", "a-b"], "--name: 'a-b' is not a Verilog identifier"),
+])
+def test_bad_shell_or_name_is_one_line_exit_2_nothing_written(compact, tmp_path, capsys,
+                                                             extra, message):
+    artifact, _ = compact
+    from quantize.artifact import save_artifact
+
+    save_artifact(artifact, tmp_path / "a")
+    code, err = _cli(["generate", "--artifact", str(tmp_path / "a"), *extra, "-o",
+                      str(tmp_path / "rtl")], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and message in err, err
+    assert not (tmp_path / "rtl").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a"]
+
+
+def test_name_prefixes_the_bare_core_and_shell_none_is_the_default(compact, tmp_path):
+    artifact, _ = compact
+    generate(artifact, tmp_path / "bare", shell="none", name="q7")
+    text = (tmp_path / "bare" / "q7_accel.v").read_text()
+    modules = re.findall(r"^module\s+(\\?\S+?)\s*\(", text, re.M)
+    assert modules and all(m.lstrip("\\").startswith("q7_accel") for m in modules)
+    assert json.loads((tmp_path / "bare" / "q7_accel.json").read_text())["top"] == "q7_accel"
+    # A directory generate wrote under another name is still its own to replace.
+    generate(artifact, tmp_path / "bare", shell="axi", name="q8")
+    assert (tmp_path / "bare" / "q8_axi.v").is_file()
+    assert not (tmp_path / "bare" / "q7_accel.v").exists()
+
+
+def test_committed_shell_regenerates_byte_for_byte(tmp_path):
+    """`make rtl` writes the compact config's shell (default prefix) to rtl/compact_axi."""
+    committed = sorted(p.relative_to(COMMITTED) for p in COMMITTED.rglob("*") if p.is_file())
+    assert committed, "rtl/compact_axi is missing: run make rtl"
+    artifact = untrained_artifact(load_config(CONFIGS / "compact.yaml"))
+    generate(artifact, tmp_path / "rtl", shell="axi")
+    fresh = sorted(p.relative_to(tmp_path / "rtl") for p in (tmp_path / "rtl").rglob("*")
+                   if p.is_file())
+    assert committed == fresh
+    for rel in committed:
+        assert (COMMITTED / rel).read_bytes() == (tmp_path / "rtl" / rel).read_bytes(), rel
