@@ -84,6 +84,7 @@ rtl: setup
 	  -o $(RTL_WORK)/artifact > /dev/null
 	$(BIN)/spinal-hw generate --artifact $(RTL_WORK)/artifact -o rtl/compact
 	$(BIN)/spinal-hw generate --artifact $(RTL_WORK)/artifact --shell axi -o rtl/compact_axi
+	cp rtl/compact_axi/spinal_regs.md docs/registers.md
 
 # The default policy of `spinal-hw cosim`: behaviour-cloned on the shipped sample (Q-Former,
 # cerebellum and spinal SNN end to end, cortex backbone frozen), quantisation-aware, seed 0;

@@ -1,0 +1,114 @@
+"""The register-map table (spinal_hw/shell/regmap.py) and its renderings: layout, every core
+counter mapped, the JSON round trip, the C header compiled and read back by a C program,
+the Markdown table and docs/registers.md, and the shell's decode refusing a register it does
+not implement."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import pytest
+from amaranth.hdl import Fragment
+
+from quantize.backends import COUNTER_TABLE
+from quantize.flow import untrained_artifact
+from spinal_hw.config import ArrayConfig, load_config
+from spinal_hw.params import HardwareParams
+from spinal_hw.shell.axi import AxiShell
+from spinal_hw.shell.regmap import MAGIC, Register, RegisterMap, register_map
+
+from .conftest import CONFIGS, ROOT
+
+DIGEST = "0123456789abcdef" * 4
+
+
+@pytest.fixture(scope="module")
+def hw():
+    return HardwareParams.from_artifact(untrained_artifact(load_config(CONFIGS / "compact.yaml")))
+
+
+def test_layout_is_word_aligned_unique_and_fits_the_window(hw):
+    regs = register_map(hw, DIGEST, "p0")
+    offsets = [r.offset for r in regs.registers]
+    assert offsets == sorted(offsets) and len(set(offsets)) == len(offsets)
+    assert all(o % 4 == 0 for o in offsets) and offsets[-1] + 4 <= 1 << regs.addr_bits
+    assert len({r.name for r in regs.registers}) == len(regs.registers)
+    assert regs["MAGIC"].offset == 0 and regs["MAGIC"].value == MAGIC
+    assert regs["VERSION"].offset == 4
+    assert "".join(f"{regs[f'HASH_{k}'].value:08x}" for k in range(4)) == DIGEST[:32]
+
+
+def test_every_core_counter_and_parameter_is_mapped(hw):
+    regs = register_map(hw, DIGEST)
+    arrays = regs.arrays()
+    T, layers, spiking = hw.rows, len(hw.layers), len(hw.spike_layers)
+    for c in COUNTER_TABLE:
+        if not c.shape:
+            assert regs[c.name.upper()].counter == c.name
+        else:
+            shape = [layers] if c.shape == "layers" else [spiking, T]
+            assert arrays[c.name.upper()]["shape"] == shape, c.name
+            assert arrays[c.name.upper()]["counter"] == c.name
+    assert regs["TOKEN_WORDS"].value == T * hw.layers[0].n_in
+    assert regs["ACTION_WORDS"].value == T * hw.layers[-1].n_out
+    assert [regs[f"LAYER_OUT_{k}"].value for k in range(layers)] == [la.n_out
+                                                                    for la in hw.layers]
+    assert regs["CLOCK_KHZ"].value == round(hw.array.clock_mhz * 1000)
+    assert "WEIGHT_BASE_LO" not in regs
+
+
+def test_external_weights_get_a_base_address_register(hw):
+    ext = HardwareParams.from_artifact(hw.artifact, ArrayConfig(columns=16,
+                                                                weight_budget_kbit=1))
+    regs = register_map(ext, DIGEST)
+    assert regs["WEIGHT_PLACEMENT"].value == 1
+    assert regs["WEIGHT_BASE_LO"].access == regs["WEIGHT_BASE_HI"].access == "rw"
+
+
+def test_json_round_trip_and_refusals(hw):
+    regs = register_map(hw, DIGEST, "p0")
+    data = json.loads(json.dumps(regs.to_json()))
+    assert RegisterMap.from_json(data) == regs
+    with pytest.raises(ValueError, match="not a spinal-hw register map"):
+        RegisterMap.from_json({"format": "other"})
+    with pytest.raises(ValueError, match="format version 99"):
+        RegisterMap.from_json({**data, "version": 99})
+
+
+def test_c_header_compiles_and_its_macros_are_the_table(hw, tmp_path):
+    regs = register_map(hw, DIGEST, "p0")
+    (tmp_path / "p0_regs.h").write_text(regs.c_header())
+    (tmp_path / "main.c").write_text(
+        '#include <stdio.h>\n#include "p0_regs.h"\nint main(void) {\n'
+        '  printf("%u %u %u %u %u %u %s\\n", P0_MAGIC, P0_REG_CYCLES, '
+        'P0_REG_SPIKE_COUNTS(1, 2), P0_REG_SAT_MEMBRANE(3), P0_STATUS_DONE, '
+        'P0_TOKEN_WORDS, P0_CONTENT_HASH);\n  return 0;\n}\n')
+    subprocess.run(["gcc", "-Wall", "-Werror", "-o", str(tmp_path / "m"),
+                    str(tmp_path / "main.c")], check=True, cwd=tmp_path)
+    out = subprocess.run([str(tmp_path / "m")], capture_output=True, text=True,
+                         check=True).stdout.split()
+    done = next(f for f in regs["STATUS"].fields if f.name == "DONE")
+    assert out == [str(MAGIC), str(regs["CYCLES"].offset), str(regs["SPIKE_COUNTS_1_2"].offset),
+                   str(regs["SAT_MEMBRANE_3"].offset), str(1 << done.lsb),
+                   str(regs["TOKEN_WORDS"].value), DIGEST]
+
+
+def test_markdown_lists_every_register_and_docs_registers_is_the_compact_map(hw):
+    regs = register_map(hw, DIGEST, "p0")
+    text = regs.markdown()
+    for r in regs.registers:
+        assert f"| `0x{r.offset:03x}` | `{r.name}` |" in text
+    # docs/registers.md is `make rtl`'s copy of the compact shell's map.
+    committed = (ROOT / "rtl" / "compact_axi" / "spinal_regs.md").read_text()
+    assert (ROOT / "docs" / "registers.md").read_text() == committed
+
+
+@pytest.mark.filterwarnings("ignore:.*created but never used")
+def test_the_shell_refuses_a_register_it_does_not_implement(hw):
+    regs = register_map(hw, DIGEST)
+    extra = Register("FAN_SPEED", regs.registers[-1].offset + 4, "ro", "control", "fan")
+    odd = RegisterMap(regs.prefix, regs.top, regs.content_hash, (*regs.registers, extra),
+                      regs.addr_bits)
+    with pytest.raises(ValueError, match="no register 'FAN_SPEED'"):
+        Fragment.get(AxiShell(hw, odd), None)
