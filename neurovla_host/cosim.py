@@ -21,6 +21,7 @@ its rendering (:func:`write_outputs`, :func:`plot_cosim`, :mod:`neurovla_host.re
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import json
@@ -187,7 +188,7 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
                artifact: Artifact | None = None, max_steps: int | None = None,
                progress: bool = True, sim_timeout_s: float = 600.0,
                policy_source: str = "", force: bool = False, synthesize: bool = False,
-               cache_dir: Path | None = None
+               cache_dir: Path | None = None, scheduler: Any = "local"
                ) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any]]:
     """Co-simulate ``episodes`` of ``dataset``; returns ``(summary, rows, traces)``.
 
@@ -220,6 +221,15 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
         The design's resources from Yosys (:func:`spinal_hw.resources.design_resources`,
         cached under ``cache_dir``, default ``spinal-hw estimate``'s ``build/estimate``),
         before the run, instead of the analytic model.
+    scheduler : str, None or spinal_hw.executor.Pool
+        Where the episodes run. ``"local"`` (the default), a single episode, or a machine
+        of one core: one after another in this process, on one simulator. Otherwise a
+        :class:`~spinal_hw.executor.Pool`, or a scheduler string
+        (:func:`spinal_hw.executor.resolve_scheduler`: ``dask-local``, ``tcp://HOST:PORT``;
+        ``None`` reads ``$SPINAL_HW_SCHEDULER``) whose pool is opened once the artifact is
+        ready: the episodes split into one group per worker, a task (and one simulator
+        process) each (:func:`cosim_episodes`), merged in order exactly as the serial run
+        produces them; only the timing columns (``time_*_s``) are each worker's own.
 
     Raises
     ------
@@ -231,16 +241,44 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
         ``out`` exists and is not a cosim output (without ``force``).
     EstimateError
         With ``synthesize``: Yosys is missing or fails.
+    ExecutorError
+        A bad, unreachable or workerless scheduler (before anything is written).
     """
-    from quantize.flow import quantize_to_directory
-    from quantize.spinal import UPSTREAM_PREFIX
+    from spinal_hw.executor import Pool, machine_workers, open_pool, resolve_scheduler
 
     _check_options(episodes, max_steps, sim_timeout_s)
     if artifact is not None:
         check_artifact(artifact, policy, policy_source)
     check_output_dir(out, owned=is_cosim_output, force=force, what="a cosim output directory")
+    if not isinstance(scheduler, Pool):
+        scheduler = resolve_scheduler(scheduler)
+        if scheduler == "dask-local" and machine_workers() < 2:
+            scheduler = "local"
+    parallel = scheduler != "local" and len(episodes) > 1
+    with contextlib.ExitStack() as stack:
+        if parallel and not isinstance(scheduler, Pool):
+            # Before the calibration: an unreachable scheduler costs nothing and writes
+            # nothing.
+            scheduler = stack.enter_context(
+                open_pool(scheduler, workers=min(len(episodes), machine_workers())))
+        return _cosimulate(policy, config, dataset, episodes, backend, out, artifact,
+                           max_steps, progress, sim_timeout_s, policy_source, force,
+                           synthesize, cache_dir, scheduler if parallel else None)
+
+
+def _cosimulate(policy, config, dataset, episodes, backend, out, artifact, max_steps, progress,
+                sim_timeout_s, policy_source, force, synthesize, cache_dir, pool):
+    """:func:`cosimulate` once its options are checked; ``pool`` is ``None`` for a serial
+    run."""
+    from quantize.flow import quantize_to_directory
+    from quantize.spinal import UPSTREAM_PREFIX
+
+    parallel = pool is not None
     torch.set_num_threads(config.runtime.torch_threads)
-    eps = load_episodes(dataset, episodes, policy, config, max_steps)
+    # The workers load their own episodes; here only what the calibration or a serial run
+    # reads.
+    eps = (load_episodes(dataset, episodes, policy, config, max_steps)
+           if artifact is None or not parallel else [])
     if artifact is None:
         cal = calibrate(policy, config, dataset, eps)
         artifact, _ = quantize_to_directory(
@@ -255,19 +293,50 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     hw = HardwareParams.from_artifact(artifact)
     # Before the run: a synthesis that fails costs no co-simulation.
     resources = design_resources(hw, synthesize=synthesize, cache_dir=cache_dir)
-    golden = make_accelerator("golden", artifact)
-    accel = make_accelerator(backend, artifact, capacity=1, timeout_s=sim_timeout_s,
-                             work_dir=out / "sim")
     clock = artifact.config.array.clock_mhz
     control_hz = config.runtime.control_hz or dataset.dataset.fps
+    if not parallel:
+        total = sum(e.steps for e in eps)
+        bar = _progress(total, progress, f"cosim {backend}")
+        try:
+            rows, traces, error = _run_episodes(policy, config, dataset, eps, backend, artifact,
+                                                out / "sim", sim_timeout_s, bar)
+        finally:
+            bar.close()
+    else:
+        rows, traces, error = _run_parallel(policy, config, dataset, list(episodes), backend,
+                                            artifact, max_steps, sim_timeout_s, pool, progress)
+    summary = _summary(rows, traces, artifact, backend, clock, control_hz, dataset,
+                       list(episodes), policy_source)
+    summary["design"] = design_of(hw)
+    summary.update(resources)
+    if traces["passes"] and all("cycles" in p.counters for p in traces["passes"]):
+        summary["energy_per_family"] = _energy(hw, traces["passes"], config.policy.passes)
+        # The Xilinx 7-series figures, as before the other families were added.
+        summary["energy"] = summary["energy_per_family"]["xilinx7"]
+    if rows and "state.wrench" in dataset.dataset.features:
+        summary.update(_reflex(dataset, list(episodes), rows, clock))
+    if error:
+        summary.update(error)
+    return summary, rows, traces
+
+
+def _run_episodes(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
+                  eps: list[RecordedEpisode], backend: str, artifact: Artifact, work_dir: Path,
+                  sim_timeout_s: float, bar) -> tuple[list, dict[str, Any], dict | None]:
+    """Co-simulate ``eps`` one after another on one accelerator (one simulator process);
+    ``(rows, traces, error)``, ``error`` set when the simulator died (the rows hold the
+    steps done before)."""
+    golden = make_accelerator("golden", artifact)
+    accel = make_accelerator(backend, artifact, capacity=1, timeout_s=sim_timeout_s,
+                             work_dir=work_dir)
+    clock = artifact.config.array.clock_mhz
     rows: list[dict[str, Any]] = []
     traces: dict[str, Any] = {"actions": [], "float_actions": [], "latents": [],
                               "passes": []}
     error = None
     runtime = PolicyRuntime(policy, accel, config.runtime, reference=golden,
                             float_reference=True, write_back=DatasetWriteBack(dataset))
-    total = sum(e.steps for e in eps)
-    bar = _progress(total, progress, f"cosim {backend}")
     try:
         for ep in eps:
             runtime.reset(ep.data.task)
@@ -287,25 +356,69 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
             if error:
                 break
     finally:
-        bar.close()
         runtime.close()
         accel.close()
-    summary = _summary(rows, traces, artifact, backend, clock, control_hz, dataset,
-                       list(episodes), policy_source)
-    summary["design"] = design_of(hw)
-    summary.update(resources)
-    if traces["passes"] and all("cycles" in p.counters for p in traces["passes"]):
-        summary["energy_per_family"] = _energy(hw, traces["passes"], config.policy.passes)
-        # The Xilinx 7-series figures, as before the other families were added.
-        summary["energy"] = summary["energy_per_family"]["xilinx7"]
-    if rows and "state.wrench" in dataset.dataset.features:
-        summary.update(_reflex(dataset, eps, rows, clock))
-    if error:
-        summary.update(error)
-    return summary, rows, traces
+    return rows, traces, error
 
 
-def _reflex(dataset: PolicyDataset, eps: list[RecordedEpisode], rows: list[dict[str, Any]],
+def cosim_episodes(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
+                   episodes: list[int], backend: str, artifact: Artifact,
+                   max_steps: int | None, sim_timeout_s: float
+                   ) -> tuple[list, dict[str, Any], dict | None]:
+    """Some episodes, one after another on one accelerator, where this runs (a worker of
+    :func:`cosimulate`'s pool): ``(rows, traces, error)`` of :func:`_run_episodes`.
+
+    The simulator works in a scratch directory of the worker, removed afterwards (its
+    Verilator build is cached by content, :mod:`sim.runner`); the dataset's files must be
+    readable there at the client's path.
+    """
+    import tempfile
+
+    torch.set_num_threads(config.runtime.torch_threads)
+    eps = load_episodes(dataset, episodes, policy, config, max_steps)
+    with tempfile.TemporaryDirectory(prefix="spinal-cosim-") as tmp:
+        return _run_episodes(policy, config, dataset, eps, backend, artifact, Path(tmp) / "sim",
+                             sim_timeout_s, _NoBar())
+
+
+def _run_parallel(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
+                  episodes: list[int], backend: str, artifact: Artifact,
+                  max_steps: int | None, sim_timeout_s: float, pool, progress: bool
+                  ) -> tuple[list, dict[str, Any], dict | None]:
+    """The episodes in ``pool.workers`` consecutive groups, a task (and one simulator
+    process) each (:func:`cosim_episodes`), merged in the order of ``episodes`` exactly as
+    the serial run produces them: that run stops at the first episode whose simulator died,
+    so the episodes after it are dropped."""
+    from spinal_hw.executor import run_tasks
+
+    # One group per worker: a simulator session costs a start (the design generated and
+    # its build looked up), so each worker starts one, not one per episode.
+    n = max(1, min(len(episodes), pool.workers))
+    size = -(-len(episodes) // n)
+    groups = [episodes[k:k + size] for k in range(0, len(episodes), size)]
+    tasks = [(f"episodes {','.join(map(str, g))}",
+              (cosim_episodes, policy, config, dataset, g, backend, artifact, max_steps,
+               sim_timeout_s)) for g in groups]
+    parts = run_tasks(pool, _call, tasks, what=f"cosim {backend}", progress=progress)
+    rows: list[dict[str, Any]] = []
+    traces: dict[str, Any] = {"actions": [], "float_actions": [], "latents": [],
+                              "passes": []}
+    for part_rows, part_traces, part_error in parts:
+        done = len(rows)
+        rows += part_rows
+        for key in traces:
+            traces[key] += part_traces[key]
+        if part_error:
+            return rows, traces, {**part_error, "died_at_step": done + part_error["died_at_step"]}
+    return rows, traces, None
+
+
+def _call(fn, *args):
+    """``fn(*args)``: the task of :func:`_run_parallel` (the function travels with it)."""
+    return fn(*args)
+
+
+def _reflex(dataset: PolicyDataset, episodes: list[int], rows: list[dict[str, Any]],
             clock: float) -> dict[str, Any]:
     """Withdrawal reflexes of the co-simulated policy (:mod:`neurovla_host.reflex`): from each
     recorded wrench spike to the first RTL action moving away along the contact normal,
@@ -315,17 +428,17 @@ def _reflex(dataset: PolicyDataset, eps: list[RecordedEpisode], rows: list[dict[
     names = dataset.action_names
     pos = [names.index(f"delta_eef_position[{k}]") for k in range(3)]
     contacts = []
-    for ep in eps:
-        mine = [r for r in rows if r["episode"] == ep.data.index]
+    for index in episodes:
+        mine = [r for r in rows if r["episode"] == index]
         if not mine:
             continue
         n = len(mine)
-        wrench = dataset.dataset.read_columns(ep.data.index, ["state.wrench"])["state.wrench"]
+        wrench = dataset.dataset.read_columns(index, ["state.wrench"])["state.wrench"]
         norm = np.array([[r[f"rtl.{a}"] for a in names] for r in mine])
         delta = dataset.unnormalize_actions(norm)[:, pos]
         times = np.arange(n, dtype=np.float64) / dataset.dataset.fps
         for hit in reflex_latencies(times, wrench[:n], delta):
-            entry = {"episode": ep.data.index, "onset_step": hit.onset_index,
+            entry = {"episode": index, "onset_step": hit.onset_index,
                      "peak_force_n": hit.peak_force, "latency_ms": None}
             if hit.response_index is not None:
                 step = mine[hit.response_index]

@@ -39,7 +39,8 @@ from .fsutil import atomic_file
 from .params import HardwareParams
 
 __all__ = ["BRAM_BITS", "WEIGHT_PLACEMENTS", "SizingError", "activity", "candidate_arrays",
-           "candidate_columns", "evaluate", "over_device", "search"]
+           "candidate_columns", "confirm_by_synthesis", "evaluate", "over_device",
+           "pareto_front", "search", "sizing_activity"]
 
 #: Bits of one block RAM of each family's ``bram`` unit (configs/devices.yaml).
 BRAM_BITS = {"xilinx7": 36 * 1024, "ecp5": 18 * 1024, "ice40": 4 * 1024}
@@ -57,6 +58,24 @@ def activity(artifact, mode: str, spike_rate: float | None = None,
     if mode == "rate":
         return Activity.at_rate(artifact, spike_rate)
     raise InputError(f"unknown activity mode {mode!r}")
+
+
+def sizing_activity(artifact, latents_file: str | None = None,
+                    spike_rate: float | None = None) -> tuple[Activity, str]:
+    """The activity of ``size`` and ``explore`` and its description: the golden model on the
+    latents of ``latents_file`` (its slowest vector), an independent ``spike_rate``, or the
+    worst case."""
+    if latents_file:
+        from quantize.quantizer import load_latents
+
+        latents = load_latents(latents_file, artifact.layers[0].n_in,
+                               artifact.config.network.timesteps)
+        return (activity(artifact, "golden", latents=latents),
+                f"golden model on {latents_file} (slowest vector)")
+    if spike_rate is not None:
+        return (activity(artifact, "rate", spike_rate=spike_rate),
+                f"spike rate {spike_rate:g} per neuron and step")
+    return activity(artifact, "worst"), "worst case (every input active, every neuron spiking)"
 
 
 def candidate_columns(artifact, limit: int | None = None) -> list[int]:
@@ -233,9 +252,67 @@ def search(artifact, config: Config, budget_ms: float, family: str,
                       f"{smallest['weights']}) does not fit {dev['name']}: {over}")
 
 
+def pareto_front(points: list[dict[str, Any]]) -> list[int]:
+    """Indices of the passing points (``passes``: within the budget and the device) that no
+    other passing point beats on both LUTs and latency, fewest LUTs first (the first is
+    :func:`search`'s choice)."""
+    passing = [i for i, p in enumerate(points) if p.get("passes")]
+    front = [i for i in passing
+             if not any((points[j]["lut"] <= points[i]["lut"]
+                         and points[j]["latency_ms"] <= points[i]["latency_ms"])
+                        and (points[j]["lut"], points[j]["latency_ms"])
+                        != (points[i]["lut"], points[i]["latency_ms"]) for j in passing)]
+    return sorted(front, key=lambda i: (points[i]["lut"], points[i]["latency_ms"]))
+
+
+#: The resources whose model error ``explore`` reports.
+COMPARED = ("lut", "ff", "bram", "dsp")
+
+
+def confirm_by_synthesis(artifact, points: list[dict[str, Any]], families, cache_dir,
+                         pool=None, progress: bool = False,
+                         calibration: dict[str, Any] | None = None) -> list[dict[str, Any]]:
+    """Synthesise the designs of ``points`` on each of ``families`` (on ``pool``,
+    :func:`spinal_hw.estimate.synthesise_designs`) and compare the analytic model.
+
+    Returns
+    -------
+    list of dict
+        Per point: ``columns``, ``dataflow``, ``weights``, ``array`` and ``families``:
+        family -> ``synthesis`` and ``model`` (``lut``, ``ff``, ``bram``, ``dsp``),
+        ``relative_error`` ((model - synthesis) / synthesis, the synthesis floored at 1),
+        ``tool``, ``seconds``, ``cached``.
+    """
+    from . import resources
+    from .estimate import synthesise_designs
+
+    calibration = calibration or resources.load_calibration()
+    hws = [HardwareParams.from_artifact(artifact, ArrayConfig(**p["array"])) for p in points]
+    names = [f"{p['columns']} columns {p['dataflow']} weights {p['weights']}" for p in points]
+    synth = synthesise_designs(hws, families, cache_dir, pool, names=names, progress=progress)
+    out = []
+    for p, hw, per_family in zip(points, hws, synth, strict=True):
+        entry = {k: p[k] for k in ("columns", "dataflow", "weights", "array")}
+        entry["families"] = {}
+        for fam, res in per_family.items():
+            model = resources.predict(hw, fam, calibration)["total"]
+            got = {r: res["total"][r] for r in COMPARED}
+            entry["families"][fam] = {
+                "synthesis": got, "model": {r: model[r] for r in COMPARED},
+                "relative_error": {r: round((model[r] - got[r]) / max(got[r], 1), 4)
+                                   for r in COMPARED},
+                "tool": res["tool"], "seconds": res["seconds"], "cached": res["cached"],
+                "entry": res["entry"]}
+        out.append(entry)
+    return out
+
+
 def plot_pareto(points: list[dict[str, Any]], chosen: dict[str, Any] | None, path: Path,
-                title: str) -> None:
-    """Latency vs LUTs, colour = energy per inference (rendering only)."""
+                title: str, synthesised: list[dict[str, Any]] | None = None,
+                family: str | None = None) -> None:
+    """Latency vs LUTs, colour = energy per inference (rendering only); with
+    ``synthesised`` (:func:`confirm_by_synthesis`), each synthesised point is ringed and its
+    synthesised LUTs on ``family`` drawn as a cross, labelled with the model's error."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -265,6 +342,23 @@ def plot_pareto(points: list[dict[str, Any]], chosen: dict[str, Any] | None, pat
                               markeredgecolor="red", linestyle="",
                               label=f"chosen: {chosen['columns']} columns, "
                                     f"{chosen['dataflow']}"))
+    for k, entry in enumerate(synthesised or ()):
+        point = next(p for p in points if p["array"] == entry["array"])
+        ax.scatter([point["lut"]], [point["latency_ms"]], s=80, facecolors="none",
+                   edgecolors="black", linewidths=0.8)
+        fam = entry["families"].get(family) if family else None
+        if fam is not None:
+            lut = fam["synthesis"]["lut"]
+            ax.scatter([lut], [point["latency_ms"]], marker="x", color="black", s=36)
+            ax.annotate(f"{fam['relative_error']['lut']:+.0%}", (lut, point["latency_ms"]),
+                        textcoords="offset points", xytext=(4, 4), fontsize=7)
+        if k == 0:
+            handles.append(Line2D([], [], marker="o", markersize=8, markerfacecolor="none",
+                                  markeredgecolor="black", linestyle="",
+                                  label="synthesised (model)"))
+            if fam is not None:
+                handles.append(Line2D([], [], marker="x", color="black", linestyle="",
+                                      label=f"synthesised LUTs ({family}), model error"))
     ax.legend(handles=handles, fontsize=8)
     fig.colorbar(sc, ax=ax, label="energy per inference (uJ)")
     ax.set_xlabel("LUTs (analytic model)")

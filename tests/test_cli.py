@@ -212,8 +212,8 @@ def _options(command: str) -> dict[str, tuple[str, ...]]:
 
 
 #: The commands that write an output, and those that print a result.
-WRITERS = ("init", "latents", "quantize", "run", "generate", "size", "cosim", "record",
-           "train", "policy-latents")
+WRITERS = ("init", "latents", "quantize", "run", "generate", "size", "explore", "cosim",
+           "record", "train", "policy-latents")
 PRINTERS = (*WRITERS, "verify", "estimate", "smoothness", "compare")
 
 

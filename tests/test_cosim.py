@@ -26,7 +26,9 @@ def _rows(path):
 
 def test_all_four_episodes_are_bit_exact_on_verilator(tmp_path, capsys):
     out = tmp_path / "cosim"
-    assert cli("cosim", "--dataset", DATA, "--max-steps", 5, "--out", out, "--json") == 0
+    # In this process (the episodes on a cluster: tests/test_executor.py).
+    assert cli("cosim", "--dataset", DATA, "--max-steps", 5, "--scheduler", "local", "--out",
+               out, "--json") == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["episodes"] == [0, 1, 2, 3]
     assert summary["steps"] == 20 and summary["bit_exact_steps"] == 20
@@ -148,17 +150,15 @@ def test_reflex_latency_is_the_recorded_response_plus_the_accelerator():
     from neurovla_host.cosim import _reflex
     from neurovla_host.mapping import PolicyDataset
     from neurovla_host.recorder import DEFAULT_SAMPLE
-    from neurovla_host.replay import RecordedEpisode
 
     dataset = PolicyDataset(DEFAULT_SAMPLE)
-    ep = RecordedEpisode.__new__(RecordedEpisode)  # the recording alone, no frames
-    ep.data = dataset.episode(1)
+    data = dataset.episode(1)  # the recording alone, no frames
     names = dataset.action_names
     # Rows whose "RTL" actions are the expert's own: it withdraws on the onset row.
     rows = [{"episode": 1, "cycles": 1000 + s,
-             **{f"rtl.{n}": float(ep.data.actions[s, k]) for k, n in enumerate(names)}}
+             **{f"rtl.{n}": float(data.actions[s, k]) for k, n in enumerate(names)}}
             for s in range(400)]
-    out = _reflex(dataset, [ep], rows, clock=20.0)
+    out = _reflex(dataset, [1], rows, clock=20.0)
     (contact,) = out["reflex_contacts"]
     assert contact["onset_step"] == 181  # the recorder's contact at 0.905 s, 200 Hz
     assert contact["latency_ms"] == pytest.approx((1000 + 181) / 20e3)
@@ -166,7 +166,7 @@ def test_reflex_latency_is_the_recorded_response_plus_the_accelerator():
     # A policy that never moves does not withdraw: no latency, one missed contact.
     zero = dataset.normalize_actions(np.zeros(len(names)))
     still = [{**r, **{f"rtl.{n}": float(zero[k]) for k, n in enumerate(names)}} for r in rows]
-    out = _reflex(dataset, [ep], still, clock=20.0)
+    out = _reflex(dataset, [1], still, clock=20.0)
     assert out["reflex_latency_ms"] is None and out["reflex_missed"] == 1
 
 

@@ -14,7 +14,7 @@ import argparse
 import sys
 
 from ..errors import SpinalError, one_line
-from . import hardware, numerics, policy
+from . import explore, hardware, numerics, policy
 from .options import (
     DEFAULT_CONFIG,
     DEFAULT_DATASET,
@@ -31,7 +31,7 @@ __all__ = ["COMMANDS", "DEBUG_ENV", "DEFAULT_CONFIG", "DEFAULT_DATASET", "DEFAUL
 DEBUG_ENV = "SPINAL_HW_DEBUG"
 
 #: Every command, in the order of ``spinal-hw --help``.
-COMMANDS = (*numerics.COMMANDS[:4], *hardware.COMMANDS, *policy.COMMANDS,
+COMMANDS = (*numerics.COMMANDS[:4], *hardware.COMMANDS, *explore.COMMANDS, *policy.COMMANDS,
             *numerics.COMMANDS[4:])
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from ..config import load_config
 from ..errors import SpinalError
+from .explore import scheduler_arg
 from .options import (
     ALWAYS_JSON,
     BACKEND_NAMES,
@@ -89,6 +90,7 @@ class Cosim(Command):
                        help="the step (row of steps.csv) whose spike raster is drawn")
         output_arg(p, "output directory")
         synthesize_arg(p)
+        scheduler_arg(p, "episodes")
         json_arg(p, "print the summary as JSON")
         force_arg(p)
 
@@ -112,7 +114,7 @@ class Cosim(Command):
         summary, rows, traces = cosimulate(
             policy, config, dataset, episodes, args.backend, out, artifact=artifact,
             max_steps=args.max_steps, progress=not args.json, policy_source=str(args.policy),
-            force=args.force, synthesize=args.synthesize)
+            force=args.force, synthesize=args.synthesize, scheduler=args.scheduler)
         summary["design"]["config"] = shown(args.config)
         artifact_dir = str(args.artifact) if args.artifact else str(out / "artifact")
         summary["commands"] = cosim_commands(args, episodes, artifact_dir, args.backend)
