@@ -103,7 +103,7 @@ def test_compact_shell_is_bit_exact_with_pauses_on_both_streams(compact, simulat
     if simulator == "verilator":
         # After aresetn and a soft reset mid-inference, vectors 1 and 2; after malformed
         # packets, vectors 0 and 1.
-        assert_exact(artifact, xq[1:3], out["resets_mid_inference"])
+        assert_exact(artifact, xq[[1, 2, 1]], out["resets_mid_inference"])
         assert_exact(artifact, xq[:2], out["malformed_token_packets"])
 
 
@@ -113,7 +113,7 @@ def test_small_shell_on_many_vectors_resets_and_malformed_packets(small, simulat
     xq, out = simulate(artifact, design, simulator, SMALL_VECTORS[simulator], tmp_path, idle=0.5,
                        backpressure=0.5, seed=7, reset_after=5)
     assert_exact(artifact, xq, out["streams_vectors"])
-    assert_exact(artifact, xq[1:3], out["resets_mid_inference"])
+    assert_exact(artifact, xq[[1, 2, 1]], out["resets_mid_inference"])
     assert_exact(artifact, xq[:2], out["malformed_token_packets"])
 
 
@@ -199,6 +199,19 @@ def test_bad_shell_or_name_is_one_line_exit_2_nothing_written(compact, tmp_path,
     assert code == 2 and len(err.strip().splitlines()) == 1 and message in err, err
     assert not (tmp_path / "rtl").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a"]
+
+
+def test_shell_axi_refuses_external_weights_in_one_line(compact, tmp_path, capsys):
+    artifact, _ = compact
+    from quantize.artifact import save_artifact
+
+    save_artifact(artifact, tmp_path / "a")
+    cfg = tmp_path / "ext.yaml"
+    cfg.write_text("array:\n  columns: 16\n  weight_budget_kbit: 1\n")
+    code, err = _cli(["generate", "--artifact", str(tmp_path / "a"), "--config", str(cfg),
+                      "--shell", "axi", "-o", str(tmp_path / "rtl")], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "AXI4 read master is not built yet" in err and not (tmp_path / "rtl").exists()
 
 
 def test_name_prefixes_the_bare_core_and_shell_none_is_the_default(compact, tmp_path):

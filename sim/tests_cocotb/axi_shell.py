@@ -14,6 +14,7 @@ from pathlib import Path
 
 import cocotb
 import numpy as np
+from cocotbext.axi import AxiStreamFrame
 
 from sim.axi_bench import open_driver
 from sim.runner import load_params
@@ -66,8 +67,9 @@ async def streams_vectors(dut):
 
 @cocotb.test()
 async def resets_mid_inference(dut):
-    """aresetn, then a soft reset, each in the middle of an inference: nothing of the
-    interrupted one comes out, and the next inference is exact."""
+    """aresetn, then a soft reset, in the middle of an inference, and a soft reset in the
+    middle of a token packet: nothing of the interrupted one comes out, and the next
+    inference is exact (vectors 1, 2, 1)."""
     params, regmap, vectors, out = _setup()
     tb, drv = await open_driver(dut, regmap)
     at = int(params.get("reset_after", 50))
@@ -85,8 +87,21 @@ async def resets_mid_inference(dut):
     assert tb.sink.empty(), "an action word came out after a soft reset"
     a2, c2 = await drv.run(vectors[2:3])
     assert await drv.read("INFERENCES") == 2
-    _save(out / "resets_mid_inference.npz", np.concatenate([a1, a2]),
-          {k: np.concatenate([c1[k], c2[k]]) for k in c1})
+    # A soft reset in the middle of a token packet: the rest of it is swallowed up to its
+    # TLAST (not taken for a new inference, not counted as an error).
+    await tb.source.send(AxiStreamFrame(drv.pack_tokens(vectors[0])))
+    await tb.cycles(drv.params["TOKEN_WORDS"] // 2)
+    tb.source.pause = True
+    await drv.soft_reset()
+    tb.source.pause = False
+    await tb.source.wait()
+    await tb.cycles(2 * at)
+    assert tb.sink.empty(), "the rest of a packet cut by a soft reset was computed"
+    assert (await drv.status())["BUSY"] == 0
+    assert await drv.errors() == {"early_tlast": 0, "late_tlast": 0}
+    a3, c3 = await drv.run(vectors[1:2])
+    _save(out / "resets_mid_inference.npz", np.concatenate([a1, a2, a3]),
+          {k: np.concatenate([c1[k], c2[k], c3[k]]) for k in c1})
 
 
 @cocotb.test()
