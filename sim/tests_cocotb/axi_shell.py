@@ -107,7 +107,8 @@ async def resets_mid_inference(dut):
 @cocotb.test()
 async def malformed_token_packets(dut):
     """Early and late TLAST: dropped, counted, flagged, never a hang; the next inference is
-    exact. Unmapped and read-only registers answer SLVERR."""
+    exact. irq only with IRQ_ENABLE; byte strobes; unmapped and read-only registers answer
+    SLVERR."""
     _, regmap, vectors, out = _setup()
     tb, drv = await open_driver(dut, regmap)
     packet = drv.pack_tokens(vectors[0])
@@ -130,6 +131,16 @@ async def malformed_token_packets(dut):
     await tb.send_raw(packet + packet[:n])
     actions, counters = await drv.run(vectors[:2])
     assert await drv.errors() == {"early_tlast": 1, "late_tlast": 2}
+    # DONE is set, but without IRQ_ENABLE the line stays low.
+    assert (await drv.status())["DONE"] == 1 and int(dut.irq.value) == 0
+    # Byte strobes: a write to byte lane 1 of CTRL leaves IRQ_ENABLE (bit 0) alone.
+    ctrl = regmap["CTRL"].offset
+    await tb.lite.write(ctrl, b"\x01")
+    assert await drv.read("CTRL") == 1 and int(dut.irq.value) == 1
+    await tb.lite.write(ctrl + 1, b"\x00")
+    assert await drv.read("CTRL") == 1
+    await drv.enable_irq(False)
+    assert int(dut.irq.value) == 0
     top = 1 << regmap.addr_bits
     resp = await tb.lite.read(top - 4, 4)
     assert resp.resp == SLVERR, f"unmapped read answered {resp.resp}"
