@@ -17,7 +17,7 @@
 #define SPINAL_REG_HASH_3 0x014u /* ro: content hash: hex digits 24..31 of the design's SHA-256 */
 #define SPINAL_REG_CTRL 0x020u /* rw: control */
 #define SPINAL_CTRL_IRQ_ENABLE 0x00000001u /* rw: drive irq while STATUS.DONE is set */
-#define SPINAL_CTRL_SOFT_RESET 0x00000002u /* w1p: reset the core and both streams' word counters (the inference in flight is dropped); the registers keep their values */
+#define SPINAL_CTRL_SOFT_RESET 0x00000002u /* w1p: reset the core and both streams' word counters: the inference in flight is dropped, the rest of a token packet cut by it is swallowed up to its TLAST, an action packet cut by it ends without TLAST (the host drops it); the registers keep their values */
 #define SPINAL_REG_STATUS 0x024u /* rw: status; write 1 to a sticky bit to clear it */
 #define SPINAL_STATUS_BUSY 0x00000001u /* ro: an inference is loading, computing or streaming its actions */
 #define SPINAL_STATUS_DONE 0x00000002u /* w1c: an inference completed (its last action word left); irq follows it when enabled */

@@ -55,7 +55,8 @@ class AxiShell(wiring.Component):
     m_axis_tdata : Out(8 * ACTION_BYTES); m_axis_tvalid, m_axis_tlast : Out(1);
     m_axis_tready : In(1)
         Action words, ``ACTION_WORDS`` per inference (T x d_out, step-major), sign-extended
-        to the bytes; TLAST on the last word of each inference.
+        to the bytes; TLAST on the last word of each inference. A reset (``aresetn`` or
+        ``CTRL.SOFT_RESET``) while they stream out ends their packet without TLAST.
     s_axil_* : AXI4-Lite slave, 32-bit data, ``addr_bits`` address
         The register map (:func:`spinal_hw.shell.regmap.register_map`); ``SLVERR`` for an
         unmapped address or a write to a read-only register.

@@ -328,8 +328,10 @@ def register_map(hw: HardwareParams, digest: str, prefix: str = "spinal",
     a.add("CTRL", "rw", "control", "control",
           fields=(Field("IRQ_ENABLE", 0, 1, "rw", "drive `irq` while `STATUS.DONE` is set"),
                   Field("SOFT_RESET", 1, 1, "w1p",
-                        "reset the core and both streams' word counters (the inference in "
-                        "flight is dropped); the registers keep their values"),))
+                        "reset the core and both streams' word counters: the inference in "
+                        "flight is dropped, the rest of a token packet cut by it is swallowed "
+                        "up to its TLAST, an action packet cut by it ends without TLAST (the "
+                        "host drops it); the registers keep their values"),))
     a.add("STATUS", "rw", "control", "status; write 1 to a sticky bit to clear it",
           fields=(Field("BUSY", 0, 1, "ro", "an inference is loading, computing or "
                         "streaming its actions"),
