@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +35,8 @@ COMMITTED = ROOT / "rtl" / "compact_axi"
 # Verilator's; Icarus gets a few compact vectors and the small design's 200.
 COMPACT_VECTORS = {"verilator": 200, "icarus": 2}
 SMALL_VECTORS = {"verilator": 200, "icarus": 100}
+# FuseSoC is installed beside this interpreter (requirements.txt).
+FUSESOC = Path(sys.executable).parent / "fusesoc"
 
 
 @pytest.fixture(scope="module")
@@ -158,8 +160,7 @@ def test_two_prefixed_designs_link_into_one_verilator_build(compact, small, tmp_
 
 def test_fusesoc_runs_the_generated_bench_on_icarus(compact, tmp_path):
     _, design = compact
-    fusesoc = Path(shutil.which("fusesoc") or ROOT / ".venv" / "bin" / "fusesoc")
-    out = subprocess.run([str(fusesoc), "--cores-root", str(design), "run", "--build-root",
+    out = subprocess.run([str(FUSESOC), "--cores-root", str(design), "run", "--build-root",
                           str(tmp_path / "build"), "--target", "sim",
                           "spinal-hw:accel:p0_axi"], capture_output=True, text=True,
                          cwd=tmp_path, timeout=300)
@@ -169,9 +170,8 @@ def test_fusesoc_runs_the_generated_bench_on_icarus(compact, tmp_path):
 
 def test_fusesoc_sets_up_the_synthesis_targets(compact, tmp_path):
     _, design = compact
-    fusesoc = Path(shutil.which("fusesoc") or ROOT / ".venv" / "bin" / "fusesoc")
     for target in ("synth_xilinx7", "synth_ecp5", "synth_ice40"):
-        out = subprocess.run([str(fusesoc), "--cores-root", str(design), "run", "--setup",
+        out = subprocess.run([str(FUSESOC), "--cores-root", str(design), "run", "--setup",
                               "--build-root", str(tmp_path / target), "--target", target,
                               "spinal-hw:accel:p0_axi"], capture_output=True, text=True,
                              cwd=tmp_path, timeout=120)
@@ -225,6 +225,21 @@ def test_name_prefixes_the_bare_core_and_shell_none_is_the_default(compact, tmp_
     generate(artifact, tmp_path / "bare", shell="axi", name="q8")
     assert (tmp_path / "bare" / "q8_axi.v").is_file()
     assert not (tmp_path / "bare" / "q7_accel.v").exists()
+
+
+def test_shell_none_is_the_bare_core_byte_for_byte(compact, tmp_path, capsys):
+    artifact, _ = compact
+    from quantize.artifact import save_artifact
+
+    save_artifact(artifact, tmp_path / "a")
+    assert _cli(["generate", "--artifact", str(tmp_path / "a"), "--shell", "none", "-o",
+                 str(tmp_path / "rtl")], capsys)[0] == 0
+    bare = ROOT / "rtl" / "compact"
+    files = sorted(p.relative_to(bare) for p in bare.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(tmp_path / "rtl")
+                           for p in (tmp_path / "rtl").rglob("*") if p.is_file())
+    for rel in files:
+        assert (bare / rel).read_bytes() == (tmp_path / "rtl" / rel).read_bytes(), rel
 
 
 def test_committed_shell_regenerates_byte_for_byte(tmp_path):
