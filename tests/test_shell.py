@@ -6,6 +6,7 @@ bench), `--shell`/`--name` and their refusals."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import subprocess
@@ -21,7 +22,7 @@ from sim import tools
 from sim.runner import run
 from sim.verify import synthetic_words
 from spinal_hw.cli import main
-from spinal_hw.config import NetworkConfig, load_config
+from spinal_hw.config import ArrayConfig, NetworkConfig, load_config
 from spinal_hw.cycle_model import expected_counters
 from spinal_hw.generate import generate
 from spinal_hw.params import HardwareParams
@@ -32,9 +33,10 @@ from .test_generate import LINT_WAIVERS
 
 COMMITTED = ROOT / "rtl" / "compact_axi"
 # The compact design runs ~300 cycles/s on Icarus (under cocotb or not): the long runs are
-# Verilator's; Icarus gets a few compact vectors and the small design's 200.
+# Verilator's; Icarus gets a few compact vectors and more of two small designs'.
 COMPACT_VECTORS = {"verilator": 200, "icarus": 2}
-SMALL_VECTORS = {"verilator": 200, "icarus": 100}
+OTHER_VECTORS = {"small": {"verilator": 200, "icarus": 60},
+                 "residual_row_parallel": {"verilator": 200, "icarus": 120}}
 # FuseSoC is installed beside this interpreter (requirements.txt).
 FUSESOC = Path(sys.executable).parent / "fusesoc"
 
@@ -59,12 +61,27 @@ def small(tmp_path_factory):
     return artifact, out
 
 
+@pytest.fixture(scope="module")
+def residual_row_parallel(tmp_path_factory):
+    """Another shape of core behind the same shell, prefix r2: residual LayerNorm (the gain
+    unit), the row-parallel dataflow, T = 2, 3 columns."""
+    net = NetworkConfig(d_in=7, hidden=9, blocks=1, integrator=6, d_out=2, timesteps=2,
+                        residual=True, layer_norm=True)
+    _, artifact = quantised(net, 5)
+    artifact = dataclasses.replace(artifact, config=dataclasses.replace(
+        artifact.config, array=ArrayConfig(columns=3, dataflow="row_parallel")))
+    out = tmp_path_factory.mktemp("shell") / "r2"
+    generate(artifact, out, shell="axi", name="r2")
+    return artifact, out
+
+
 def simulate(artifact, design: Path, simulator: str, vectors: int, tmp_path: Path,
              tests=None, **knobs):
     """Run the cocotb tests on ``vectors`` synthetic vectors; their readouts by test."""
     xq = synthetic_words(artifact, vectors, 11)
     np.save(tmp_path / "vectors.npy", xq)
     info = json.loads((design / f"{design.name}_axi.json").read_text())
+    assert info["parameters"]["dataflow"] == artifact.config.array.dataflow
     result = run([design / f"{info['top']}.v"], info["top"], "sim.tests_cocotb.axi_shell",
                  simulator=simulator, testcase=tests,
                  # The generator's time-0 "initial #1" is for Icarus; Verilator's clock
@@ -110,13 +127,16 @@ def test_compact_shell_is_bit_exact_with_pauses_on_both_streams(compact, simulat
 
 
 @pytest.mark.parametrize("simulator", ["verilator", "icarus"])
-def test_small_shell_on_many_vectors_resets_and_malformed_packets(small, simulator, tmp_path):
-    artifact, design = small
-    xq, out = simulate(artifact, design, simulator, SMALL_VECTORS[simulator], tmp_path, idle=0.5,
-                       backpressure=0.5, seed=7, reset_after=5)
+@pytest.mark.parametrize("design", ["small", "residual_row_parallel"])
+def test_other_cores_on_many_vectors_resets_and_malformed_packets(design, simulator, tmp_path,
+                                                                  request):
+    artifact, path = request.getfixturevalue(design)
+    xq, out = simulate(artifact, path, simulator, OTHER_VECTORS[design][simulator], tmp_path,
+                       idle=0.5, backpressure=0.5, seed=7, reset_after=5)
     assert_exact(artifact, xq, out["streams_vectors"])
     assert_exact(artifact, xq[[1, 2, 1]], out["resets_mid_inference"])
     assert_exact(artifact, xq[:2], out["malformed_token_packets"])
+    assert out["streams_vectors"]["counter_spike_counts"].sum() > 0
 
 
 def test_generate_writes_every_shell_file_with_the_prefix(compact):
