@@ -5,6 +5,7 @@ Usage::
     .venv/bin/python bench/estimate.py [--json OUT]     # time one `estimate`, cold and cached
     .venv/bin/python bench/estimate.py --calibrate      # refit the resource calibration
     .venv/bin/python bench/estimate.py --holdout        # leave-one-out errors of that fit
+    .venv/bin/python bench/estimate.py --calibrate --scheduler tcp://HOST:8786  # on a cluster
     .venv/bin/python bench/estimate.py --paper          # the paper comparison of docs/results.md
 
 The timing run estimates the compact config (``spinal_hw/configs/compact.yaml``: all three
@@ -29,7 +30,8 @@ from _record import emit
 from quantize.flow import untrained_artifact
 from spinal_hw import resources
 from spinal_hw.config import ArrayConfig, Config, NetworkConfig
-from spinal_hw.estimate import DEFAULT_CACHE, FAMILIES, synthesise_design, tool_versions
+from spinal_hw.estimate import DEFAULT_CACHE, FAMILIES, TOOLS, synthesise_designs, tool_versions
+from spinal_hw.executor import open_pool, run_tasks
 from spinal_hw.params import HardwareParams
 from spinal_hw.paths import CONFIGS
 
@@ -77,17 +79,27 @@ def point_hw(point) -> HardwareParams:
     return HardwareParams.from_artifact(untrained_artifact(config), config.array)
 
 
-def calibrate(cache: Path) -> dict:
+def calibration_sweep(cache: Path, pool, points, families=tuple(FAMILIES),
+                      progress: bool = True) -> list[dict]:
+    """The designs of ``points`` synthesised on ``families``, the Yosys runs spread over
+    ``pool`` (:mod:`spinal_hw.executor`; the cached ones are not sent); one calibration
+    record per point."""
+    hws = [point_hw(point) for point in points]
+    synth = synthesise_designs(hws, families, cache, pool, names=[str(p) for p in points],
+                               progress=progress)
+    return [{"point": list(point), "features": resources.features(hw),
+             "synthesis": {f: {"blocks": s["blocks"], "total": s["total"]}
+                           for f, s in design.items()}}
+            for point, hw, design in zip(points, hws, synth, strict=True)]
+
+
+def calibrate(cache: Path, scheduler: str | None = None) -> dict:
     digest = resources.generator_digest()
-    points = []
-    for point in CALIBRATION_POINTS:
-        hw = point_hw(point)
-        start = time.perf_counter()
-        synth = synthesise_design(hw, tuple(FAMILIES), cache)
-        print(f"{point}: {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
-        points.append({"point": list(point), "features": resources.features(hw),
-                       "synthesis": {f: {"blocks": s["blocks"], "total": s["total"]}
-                                     for f, s in synth.items()}})
+    start = time.perf_counter()
+    with open_pool(scheduler, needs=(TOOLS["yosys"],)) as pool:
+        print(f"calibration on {pool.describe()}", file=sys.stderr, flush=True)
+        points = calibration_sweep(cache, pool, CALIBRATION_POINTS)
+    print(f"calibration: {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
     data = {"tool": tool_versions()["yosys"], "generator_sha256": digest,
             "note": "written by bench/estimate.py --calibrate; point = (d_in, hidden, "
                     "blocks, integrator, d_out, timesteps, residual, columns, array "
@@ -123,13 +135,18 @@ def time_estimate(cache: Path) -> dict:
             "tools": first["tools"]}
 
 
-def holdout(calibration: dict) -> dict:
+def holdout(calibration: dict, scheduler: str | None = None) -> dict:
     """Leave-one-out errors of the resource model: each calibration design predicted by a fit
-    on the others (how well the model interpolates between the designs it was fitted on)."""
+    on the others (how well the model interpolates between the designs it was fitted on);
+    the fits, a task each, spread over the executor of ``scheduler``
+    (:mod:`spinal_hw.executor`)."""
     points = calibration["points"]
     rows = []
-    for k, held in enumerate(points):
-        coefs = resources.fit(points[:k] + points[k + 1:])
+    folds = [(f"without {held['point']}", (points[:k] + points[k + 1:],))
+             for k, held in enumerate(points)]
+    with open_pool(scheduler) as pool:
+        fits = run_tasks(pool, resources.fit, folds, what="hold-out fits")
+    for held, coefs in zip(points, fits, strict=True):
         for family, synth in held["synthesis"].items():
             blocks = resources.evaluate(coefs[family], held["features"])
             errors = {}
@@ -246,14 +263,18 @@ def main() -> None:
     parser.add_argument("--vectors", type=int, default=64)
     parser.add_argument("--cache", default=str(DEFAULT_CACHE))
     parser.add_argument("--json", default=None)
+    parser.add_argument("--scheduler", default=None,
+                        help="where --calibrate's syntheses and --holdout's fits run: "
+                             "dask-local (default), local or tcp://HOST:PORT "
+                             "(spinal_hw/executor.py)")
     args = parser.parse_args()
     if args.calibrate:
-        data = calibrate(Path(args.cache))
+        data = calibrate(Path(args.cache), args.scheduler)
         emit({"calibration": str(resources.CALIBRATION_FILE), "tool": data["tool"],
               "points": len(data["points"])}, args.json)
         return
     if args.holdout:
-        emit(holdout(resources.load_calibration()), args.json)
+        emit(holdout(resources.load_calibration(), args.scheduler), args.json)
         return
     if args.paper:
         data = paper_comparison(args.vectors)

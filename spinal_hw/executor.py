@@ -158,7 +158,11 @@ class Pool:
         if self.client is None:
             return min(pending, self.workers)
         try:
-            busy = sum(len(v) for v in self.client.processing().values())
+            # A worker may hold more tasks than it has threads (queued there): at most one
+            # per thread runs.
+            threads = self.client.nthreads()
+            busy = sum(min(len(keys), threads.get(worker, 1))
+                       for worker, keys in self.client.processing().items())
         except Exception:  # the scheduler went away; the next wait reports it
             busy = 0
         return min(pending, busy)
@@ -167,7 +171,7 @@ class Pool:
         """``local pool of N threads``, ``local Dask cluster of N workers``, ``ADDR (N
         worker threads)``."""
         if self.scheduler == "local":
-            return f"local pool of {self.workers} threads"
+            return f"local pool of {self.workers} thread{'s' if self.workers != 1 else ''}"
         if self.scheduler == "dask-local":
             return f"local Dask cluster of {self.workers} worker processes"
         return f"Dask scheduler {self.scheduler} ({self.workers} worker threads)"
