@@ -11,7 +11,9 @@ Usage::
 The timing run estimates the compact config (``spinal_hw/configs/compact.yaml``: all three
 families, Fmax on LFE5U-85F) twice with an empty cache directory: the first run is cold
 (every synthesis runs), the second is served from the cache. ``--calibrate`` synthesises
-:data:`CALIBRATION_POINTS` for every family and fits :mod:`spinal_hw.resources` on them.
+:data:`CALIBRATION_POINTS` for every family and the upstream-scale designs of
+``bench/upstream.py`` for :data:`SCALE_FAMILIES` (run that bench first: each takes 15 to 30
+minutes of Yosys, then lands in the cache) and fits :mod:`spinal_hw.resources` on them.
 """
 
 from __future__ import annotations
@@ -68,6 +70,11 @@ CALIBRATION_POINTS = [
     (24, 48, 1, 24, 7, 2, False, 8, _ext(32, 8)),
     (32, 64, 1, 64, 7, 8, False, 4, _ext(8, 2)),
     (24, 48, 2, 48, 7, 4, True, 6, _ext(64, 16)),
+    # Neuron units shared by several columns (array.neuron_share).
+    (32, 64, 1, 64, 7, 8, False, 8, {"neuron_share": 4}),
+    (24, 48, 2, 48, 7, 4, True, 8, {"neuron_share": 2}),
+    (16, 32, 1, 16, 4, 4, False, 8, {**RP, "neuron_share": 8}),
+    (24, 48, 1, 24, 7, 2, False, 8, {**_ext(32, 8), "neuron_share": 4}),
 ]
 
 
@@ -77,6 +84,10 @@ def point_hw(point) -> HardwareParams:
                         d_out=d_out, timesteps=steps, residual=residual, layer_norm=True)
     config = Config(network=net, array=ArrayConfig(columns=columns, **array))
     return HardwareParams.from_artifact(untrained_artifact(config), config.array)
+
+
+#: Families the upstream-scale points (bench/upstream.py) are synthesised for.
+SCALE_FAMILIES = ("xilinx7",)
 
 
 def calibration_sweep(cache: Path, pool, points, families=tuple(FAMILIES),
@@ -94,11 +105,16 @@ def calibration_sweep(cache: Path, pool, points, families=tuple(FAMILIES),
 
 
 def calibrate(cache: Path, scheduler: str | None = None) -> dict:
+    from upstream import scale_points
+
     digest = resources.generator_digest()
     start = time.perf_counter()
+    # The small designs on every family, then the upstream-scale ones (bench/upstream.py
+    # synthesises them first; here they come from the cache) where the model is quoted.
     with open_pool(scheduler, needs=(TOOLS["yosys"],)) as pool:
         print(f"calibration on {pool.describe()}", file=sys.stderr, flush=True)
-        points = calibration_sweep(cache, pool, CALIBRATION_POINTS)
+        points = (calibration_sweep(cache, pool, CALIBRATION_POINTS)
+                  + calibration_sweep(cache, pool, scale_points(), SCALE_FAMILIES))
     print(f"calibration: {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
     data = {"tool": tool_versions()["yosys"], "generator_sha256": digest,
             "note": "written by bench/estimate.py --calibrate; point = (d_in, hidden, "
@@ -180,7 +196,7 @@ def paper_comparison(vectors: int) -> dict:
     defaults.
     """
     from quantize.latents import synthetic_latents
-    from spinal_hw.config import DATAFLOWS, load_config
+    from spinal_hw.config import DATAFLOWS, NEURON_SHARES, load_config
     from spinal_hw.estimate import device
     from spinal_hw.size import BRAM_BITS, activity, candidate_arrays, evaluate, over_device
 
@@ -195,7 +211,7 @@ def paper_comparison(vectors: int) -> dict:
     def sweep(array, weights, dev=None):
         return [evaluate(HardwareParams.from_artifact(artifact, a), act, "xilinx7", cal)
                 for a in candidate_arrays(artifact, array, DATAFLOWS, weights, dev,
-                                          "xilinx7")]
+                                          "xilinx7", None, NEURON_SHARES)]
 
     points = sweep(config.array, "on-chip")
     fast = [p for p in points if p["latency_ms"] < PAPER["latency_ms"]]

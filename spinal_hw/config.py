@@ -185,6 +185,8 @@ DATAFLOWS = ("broadcast", "row_parallel")
 #: Where ``spinal-hw size`` may put the weights: on chip, through the external port, or on
 #: chip unless they exceed the device's block RAM.
 WEIGHT_PLACEMENTS = ("auto", "on-chip", "external")
+#: Columns per neuron unit (``array.neuron_share``) ``spinal-hw size`` tries by default.
+NEURON_SHARES = (1, 2, 4, 8)
 
 
 @dataclass(frozen=True)
@@ -216,6 +218,11 @@ class ArrayConfig:
         weight_bits`` bits takes ``ceil(row / bus)`` beats, one per cycle.
     external_latency : int
         Cycles from a row request to its first beat (the memory system's latency).
+    neuron_share : int
+        Columns that share one neuron unit (it must divide ``columns``). A unit updates
+        its columns one after the other, ``T`` steps each, so a tile's ``NEU`` phase takes
+        ``neuron_share x T`` cycles instead of ``T``, for ``1 / neuron_share`` of the
+        units' logic: the units idle during every ``ACC`` phase otherwise.
     """
 
     columns: int = 16
@@ -224,6 +231,7 @@ class ArrayConfig:
     weight_budget_kbit: float | None = None
     external_bus_bits: int = 64
     external_latency: int = 8
+    neuron_share: int = 1
 
     def __post_init__(self) -> None:
         _check_int("array.columns", self.columns, 1, 4096)
@@ -237,6 +245,10 @@ class ArrayConfig:
                               f"not {b!r}")
         _check_int("array.external_bus_bits", self.external_bus_bits, 1, 4096)
         _check_int("array.external_latency", self.external_latency, 2, 1024)
+        _check_int("array.neuron_share", self.neuron_share, 1, 4096)
+        if self.columns % self.neuron_share:
+            raise ConfigError(f"array.neuron_share must divide array.columns "
+                              f"({self.columns}), not {self.neuron_share}")
         c = self.clock_mhz
         if isinstance(c, bool) or not isinstance(c, (int, float)) or not (0 < c <= 1000):
             raise ConfigError(f"array.clock_mhz must be a number in (0, 1000], not {c!r}")

@@ -2,10 +2,10 @@
 
 Components: :class:`~spinal_hw.sequencer.Sequencer` (the front engine's states below), the
 ``ACC`` feed of :mod:`spinal_hw.feed`, :class:`~spinal_hw.pe_array.PEArray`, one
-:class:`~spinal_hw.neuron.NeuronUnit` per column, :class:`~spinal_hw.writeback.WriteBack`
-(the back engine), :class:`~spinal_hw.spike_detect.SpikeDetector` and, for residual
-LayerNorm layers, :class:`~spinal_hw.gain.GainUnit`; the memory images come from
-:mod:`spinal_hw.memimage`.
+:class:`~spinal_hw.neuron.NeuronUnit` per ``array.neuron_share`` columns,
+:class:`~spinal_hw.writeback.WriteBack` (the back engine),
+:class:`~spinal_hw.spike_detect.SpikeDetector` and, for residual LayerNorm layers,
+:class:`~spinal_hw.gain.GainUnit`; the memory images come from :mod:`spinal_hw.memimage`.
 
 Schedule of one inference (``docs/architecture.md``; :mod:`spinal_hw.cycle_model` counts it).
 Two engines run concurrently: the front (the main FSM) accumulates a tile and feeds the
@@ -25,7 +25,8 @@ per tile of ``columns`` neurons:
              (row parallel: each row reads its own); ``ExternalFeed.cycles`` through the
              external weight port
 ``NEU_WAIT`` until the back engine is idle, then 1 cycle: take the tile's constants
-``NEU``      ``T`` cycles: one time step per cycle into the neuron units
+``NEU``      ``neuron_share x T`` cycles: one time step per cycle into the neuron units, a
+             shared unit's columns one after the other
 back engine, per tile:
 ``DRAIN``    ``NeuronUnit.LATENCY`` cycles: the units' last results land
 ``WB``       ``cols + 1`` cycles: each neuron's spike train (or action) written back, one
@@ -181,7 +182,8 @@ class SpinalAccelerator(wiring.Component):
         m.submodules.pe = pe = PEArray(T, C, wb, ib, hw.acc_bits)
         m.d.comb += pe.clear.eq(seq.pe_clear)
         units = []
-        for c in range(C):
+        share, U = hw.array.neuron_share, hw.neuron_units
+        for c in range(U):
             unit = NeuronUnit(acc_bits=hw.acc_bits, d_bits=hw.d_bits, p_bits=hw.p_bits,
                               s1_bits=s1_bits, n_bits=len(seq.n_in), gain_bits=gb,
                               membrane_bits=mb, beta_frac_bits=bf,
@@ -242,18 +244,42 @@ class SpinalAccelerator(wiring.Component):
         # ---- neuron units -----------------------------------------------------------------
         step = seq.step
         acc_rows = [Array(pe.acc[t * C + c] for t in range(T)) for c in range(C)]
-        for c, unit in enumerate(units):
+
+        if share > 1:
+            # The unit's stages read their constants one cycle after another (rowsum in
+            # the first, bias in the third, beta and threshold in the fourth): each stage
+            # selects the column of the step it holds.
+            col_at = [seq.step_col]
+            for i in range(NeuronUnit.LATENCY - 1):
+                col_at.append(Signal(range(share), name=f"step_col_{i + 1}"))
+                m.d.sync += col_at[-1].eq(col_at[-2])
+
+        def of_unit(u, column, stage=0):
+            """What unit ``u`` takes of the column whose step is in its ``stage`` (0: the
+            step entering): ``column(c)`` for a column."""
+            if share == 1:
+                return column(u)
+            return Array(column(u * share + k) for k in range(share))[col_at[stage]]
+
+        for u, unit in enumerate(units):
             m.d.comb += [
                 unit.valid.eq(seq.step_valid), unit.first.eq(step == 0),
-                unit.a.eq(acc_rows[c][step]), unit.s1.eq(seq.step_s1),
+                unit.a.eq(of_unit(u, lambda c: acc_rows[c][step])), unit.s1.eq(seq.step_s1),
                 unit.g.eq(seq.step_g), unit.n.eq(seq.n_in),
-                unit.rowsum.eq(cvals["rowsum"][c]), unit.bias.eq(cvals["bias"][c]),
-                unit.beta.eq(cvals["beta"][c]), unit.threshold.eq(cvals["threshold"][c]),
+                unit.rowsum.eq(of_unit(u, lambda c: cvals["rowsum"][c])),
+                unit.bias.eq(of_unit(u, lambda c: cvals["bias"][c], NeuronUnit.BIAS_STAGE)),
+                unit.beta.eq(of_unit(u, lambda c: cvals["beta"][c], NeuronUnit.LEAK_STAGE)),
+                unit.threshold.eq(of_unit(u, lambda c: cvals["threshold"][c],
+                                          NeuronUnit.LEAK_STAGE)),
                 unit.norm.eq(seq.norm), unit.lif.eq(seq.lif), unit.prod_shift.eq(seq.prod_shift),
             ]
-        col_ok = [Signal(name=f"col_ok_{c}") for c in range(C)]
-        for c in range(C):
-            m.d.comb += col_ok[c].eq(c < seq.ncols)
+        if share > 1:
+            wb_col = Signal(range(share))
+        col_ok = [Signal(name=f"col_ok_{c}") for c in range(U)]
+        for u in range(U):
+            # The column of unit u's result now leaving it (the write-back counts them).
+            col = u if share == 1 else u * share + wb_col
+            m.d.comb += col_ok[u].eq(col < seq.ncols)
         with m.If(units[0].out_valid):
             sz = sum(unit.sat_z & col_ok[c] for c, unit in enumerate(units))
             sm = sum(unit.sat_mem & col_ok[c] for c, unit in enumerate(units))
@@ -264,6 +290,8 @@ class SpinalAccelerator(wiring.Component):
 
         # ---- back engine (spinal_hw/writeback.py): results, spike detector, buffers -------
         m.submodules.writeback = wb = WriteBack(hw)
+        if share > 1:
+            m.d.comb += wb_col.eq(wb.unit_col)
         m.d.comb += [
             wb.start.eq(seq.back_start), seq.back_idle.eq(wb.idle), wb.load.eq(seq.neu_load),
             wb.cols.eq(seq.ncols), wb.base.eq(seq.nbase), wb.par.eq(par), wb.lif.eq(seq.lif),

@@ -79,7 +79,7 @@ def layer_cycles(hw: HardwareParams, layer: LayerHW, active_inputs: int,
         acc = ExternalFeed.cycles(n, hw.beats_per_row, hw.array.external_latency)
     else:
         acc = n + feed_class(hw).LATENCY
-    c, T = hw.array.columns, hw.rows
+    c = hw.array.columns
     S = Sequencer
     # Two engines: the front clears, accumulates, waits for the back engine, then feeds
     # the neuron units T steps; the back engine drains the units and writes the tile back
@@ -89,9 +89,10 @@ def layer_cycles(hw: HardwareParams, layer: LayerHW, active_inputs: int,
     end = back = None
     for k in range(layer.tiles):
         acc_done = start + S.TILE_CYCLES + acc            # TILE, ACC
-        # NEU_WAIT hands the tile over once the back engine is idle, then T steps.
+        # NEU_WAIT hands the tile over once the back engine is idle, then T steps per
+        # column of a unit.
         take = acc_done if end is None else max(acc_done, end + back)
-        end = take + S.LOAD_CYCLES + T
+        end = take + S.LOAD_CYCLES + S.neu_cycles(hw)
         back = WriteBack.cycles(layer.columns_in_tile(k, c))
         start = end                                       # the next TILE
     return end + back + S.FLUSH_CYCLES                    # FLUSH, once the back engine is idle

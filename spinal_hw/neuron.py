@@ -49,10 +49,17 @@ class NeuronUnit(wiring.Component):
     out_valid, mem, spk, sat_z, sat_mem : Out
         The updated membrane of the step that entered ``LATENCY`` cycles earlier.
 
-    Latency ``LATENCY`` = 4 cycles; throughput one time step per cycle.
+    Latency ``LATENCY`` = 4 cycles; throughput one time step per cycle. ``rowsum`` and
+    ``n`` are read in the cycle a step enters, ``bias`` :data:`BIAS_STAGE` cycles later,
+    ``beta`` and ``threshold`` :data:`LEAK_STAGE` cycles later (what a unit shared by
+    several columns must follow when its column changes).
     """
 
     LATENCY = 4
+    #: Cycles after its entry that a step's stage 3 reads ``bias``.
+    BIAS_STAGE = 2
+    #: Cycles after its entry that a step's stage 4 reads ``beta`` and ``threshold``.
+    LEAK_STAGE = 3
 
     def __init__(self, *, acc_bits: int, d_bits: int, p_bits: int, s1_bits: int,
                  n_bits: int, gain_bits: int, membrane_bits: int, beta_frac_bits: int,

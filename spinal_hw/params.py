@@ -116,6 +116,11 @@ class HardwareParams:
         return self.num.input_bits
 
     @property
+    def neuron_units(self) -> int:
+        """Neuron units: one per ``array.neuron_share`` columns."""
+        return self.array.columns // self.array.neuron_share
+
+    @property
     def acc_bits(self) -> int:
         return max(layer.q.acc_bits for layer in self.layers)
 

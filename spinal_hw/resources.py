@@ -47,11 +47,14 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     weight-lane selection, and one more read port of the weight ROM and of the spike
     buffers per row (a read port beyond a block RAM's two is a copy of the memory); the
     external port replaces the weight ROM by a row register, its beat assembly and the
-    tag FIFO.
+    tag FIFO. Neuron units shared by ``array.neuron_share`` columns count once per unit;
+    the top selects each unit's column (its accumulator and constants) and steers the
+    results back, per shared column and bit.
     """
     T, C = hw.rows, hw.array.columns
     num = hw.num
     pes = T * C
+    units = hw.neuron_units
     # Output slots the action stream's index can address (the others are never read, and
     # synthesis removes them): the tiles' slots up to the index's power of two.
     d_out = hw.layers[-1].n_out
@@ -73,7 +76,7 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     tag_depth = hw.array.external_latency // hw.beats_per_row + 3
     return {
         "pe_array": {"pe": pes, "pe_acc_bit": pes * hw.acc_bits},
-        "neuron_units": {"unit": C, "unit_acc_bit": C * hw.acc_bits},
+        "neuron_units": {"unit": units, "unit_acc_bit": units * hw.acc_bits},
         "spike_detector": {"base": 1.0, "row": T, "row_list_bit": row_par * T * hw.index_bits},
         "gain_unit": {"base": has_gain,
                       "bit": has_gain * (hw.gain_root_bits + hw.gain_num_bits)},
@@ -89,6 +92,10 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
                     "row_rom_wide_bit": row_par * (T > 2) * T * weight_bits,
                     # Residual counts: the write-back adds the old word, lane by lane.
                     "residual_add_bit": (T * hw.count_bits) if hw.net.residual else 0.0,
+                    # Shared units: a (share:1) select of accumulator, rowsum, bias, beta and
+                    # threshold per unit, and the results' demultiplexing per column.
+                    "share_mux_bit": (C - units) * (2 * hw.acc_bits + 3 * num.membrane_bits
+                                                    + num.beta_frac_bits + 1),
                     "external_base": ext,
                     "external_row_bit": ext * (hw.row_bits + hw.array.external_bus_bits
                                                * (hw.beats_per_row - 1)),
@@ -193,25 +200,30 @@ def predict(hw: HardwareParams, family: str, calibration: dict[str, Any] | None 
             "model": {"tool": cal["tool"], "points": len(cal["points"]),
                       "calibrated_on_this_generator":
                           cal.get("generator_sha256") == generator_digest(),
-                      "caveats": _caveats(hw, feats, cal)}}
+                      "caveats": _caveats(hw, feats, cal, family)}}
 
 
 #: A quantity beyond this multiple of its largest calibrated value is flagged.
 EXTRAPOLATION = 1.5
 
 
-def caveats(hw: HardwareParams, calibration: dict[str, Any] | None = None) -> list[str]:
+def caveats(hw: HardwareParams, calibration: dict[str, Any] | None = None,
+            family: str | None = None) -> list[str]:
     """Where the model is known to miss: quantities far beyond the calibration designs'
-    (extrapolation), and designs whose structure it cannot tell apart."""
-    return _caveats(hw, features(hw), calibration or load_calibration())
+    (extrapolation; those synthesised for ``family``, or for any family), and designs whose
+    structure it cannot tell apart."""
+    return _caveats(hw, features(hw), calibration or load_calibration(), family)
 
 
 def _caveats(hw: HardwareParams, feats: dict[str, dict[str, float]],
-             cal: dict[str, Any]) -> list[str]:
+             cal: dict[str, Any], family: str | None = None) -> list[str]:
+    # The upstream-scale points are synthesised for some families only: the others'
+    # coefficients were fitted on the small designs alone.
+    points = [p for p in cal["points"] if family is None or family in p["synthesis"]]
     beyond = []
     for block, quantities in feats.items():
         for name, value in quantities.items():
-            top = max((p["features"].get(block, {}).get(name, 0.0) for p in cal["points"]),
+            top = max((p["features"].get(block, {}).get(name, 0.0) for p in points),
                       default=0.0)
             if top > 0 and value > EXTRAPOLATION * top:
                 beyond.append((value / top, f"{block}.{name}"))
@@ -220,6 +232,10 @@ def _caveats(hw: HardwareParams, feats: dict[str, dict[str, float]],
         worst = ", ".join(f"{name} {ratio:.3g}x" for ratio, name in sorted(beyond)[::-1][:3])
         out.append(f"extrapolated: {len(beyond)} quantities beyond {EXTRAPOLATION:g}x the "
                    f"largest calibration design's ({worst})")
+    if hw.array.dataflow == "row_parallel":
+        # tests/test_resources.py: ROW_PARALLEL_TOLERANCE, measured on the calibration.
+        out.append("row-parallel: how Yosys builds the weight ROM's read ports is not "
+                   "modelled; LUTs within about +-20 % on the calibration designs")
     if hw.array.dataflow == "row_parallel" and hw.rows == 2:
         # Measured (docs/estimates.md): Yosys builds a two-port weight ROM of block RAM or
         # of logic depending on its width and depth, which no quantity here separates.

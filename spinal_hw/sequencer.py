@@ -45,8 +45,9 @@ class Sequencer(wiring.Component):
     per-step gains from the gain table or the gain unit; per tile ``TILE``
     (:data:`TILE_CYCLES`) clears the accumulators, ``ACC`` runs the feed, ``NEU_WAIT`` waits
     for the back engine then (:data:`LOAD_CYCLES`) hands the tile over and ``NEU`` feeds the
-    ``T`` steps into the neuron units; ``FLUSH`` waits for the back engine, then
-    (:data:`FLUSH_CYCLES`) moves to the next layer or to ``OUTPUT``.
+    ``T`` steps of each of a unit's columns into the neuron units (:meth:`neu_cycles`);
+    ``FLUSH`` waits for the back engine, then (:data:`FLUSH_CYCLES`) moves to the next layer
+    or to ``OUTPUT``.
 
     Ports
     -----
@@ -83,6 +84,9 @@ class Sequencer(wiring.Component):
         early, with ``neu_load``, so that the tile's first step sees its constants).
     step_valid, step, step_s1, step_g : Out
         A time step enters the neuron units, with its spike count and gain.
+    step_col : Out
+        Which of its ``array.neuron_share`` columns each unit takes (only where units are
+        shared): a unit runs one column's ``T`` steps, then the next column's.
     neu_load, back_start, cols, ncols, nbase : Out; back_idle : In
         The back engine (:class:`spinal_hw.writeback.WriteBack`): the tile being loaded into
         the units, the start of its drain; the front tile's neurons (``cols``, only where a
@@ -128,7 +132,8 @@ class Sequencer(wiring.Component):
             "n_in": Out(range(hw.max_width + 1)),
             "first": Out(1), "lif": Out(1), "norm": Out(1),
             "prod_shift": Out(range(max(lay.q.prod_shift for lay in layers) + 1)),
-            "index": Out(range(max(hw.max_width, T + NeuronUnit.LATENCY, C) + 4)),
+            "index": Out(range(max(hw.max_width, self.neu_cycles(hw) + NeuronUnit.LATENCY, C)
+                               + 4)),
             "wrow": Out(range(hw.weight_rows + 1)), "pe_clear": Out(1),
             "det_clear": Out(1), "det_length": In(idx),
             "det_s1": In(data.ArrayLayout(unsigned(s1_bits), T)),
@@ -145,6 +150,8 @@ class Sequencer(wiring.Component):
         # are used as it did in one module.
         if adds_residual(hw):
             members["res_add"] = Out(1)
+        if hw.array.neuron_share > 1:
+            members["step_col"] = Out(range(hw.array.neuron_share))
         if has_partial_tiles(hw):
             members["cols"] = Out(range(C + 1))
         if has_gain_tables(hw):
@@ -167,6 +174,11 @@ class Sequencer(wiring.Component):
                 "gu_done": In(1), "gu_g": In(unsigned(num.gain_bits)),
             })
         super().__init__(members)
+
+    @staticmethod
+    def neu_cycles(hw: HardwareParams) -> int:
+        """``NEU`` cycles of a tile: ``T`` steps for each column a unit serves."""
+        return hw.rows * hw.array.neuron_share
 
     @staticmethod
     def gain_cycles(hw: HardwareParams, layer) -> int:
@@ -248,6 +260,10 @@ class Sequencer(wiring.Component):
         o_t = Signal(range(T + 1))
         o_k = Signal(range(d_out + 1))
         gain_started = Signal()
+        share = hw.array.neuron_share
+        if share > 1:
+            neu_t = Signal(range(T), name="neu_t")
+            neu_k = Signal(range(share), name="neu_k")
 
         m.d.comb += cols.eq(Mux(tile == k_tiles - 1, k_last_cols, C))
         if row_par:
@@ -387,12 +403,22 @@ class Sequencer(wiring.Component):
                     m.d.comb += neu_load.eq(1)
                     m.d.sync += [ntile.eq(tile), ntile_base.eq(tile_base), ncols.eq(cols),
                                  count.eq(0)]
+                    if share > 1:
+                        m.d.sync += [neu_t.eq(0), neu_k.eq(0)]
                     m.next = "NEU"
             with m.State("NEU"):
-                m.d.comb += [counting.eq(1), self.busy.eq(1), self.step_valid.eq(1),
-                             self.step.eq(count)]
+                m.d.comb += [counting.eq(1), self.busy.eq(1), self.step_valid.eq(1)]
                 m.d.sync += count.eq(count + 1)
-                with m.If(count == T - 1):
+                if share > 1:
+                    # Column-major: a unit's column takes its T steps back to back, so
+                    # that the membrane recurrence stays inside the unit.
+                    m.d.comb += [self.step.eq(neu_t), self.step_col.eq(neu_k)]
+                    m.d.sync += neu_t.eq(Mux(neu_t == T - 1, 0, neu_t + 1))
+                    with m.If(neu_t == T - 1):
+                        m.d.sync += neu_k.eq(neu_k + 1)
+                else:
+                    m.d.comb += self.step.eq(count)
+                with m.If(count == self.neu_cycles(hw) - 1):
                     # The accumulators are read: the next tile may clear and refill them
                     # while the back engine drains the units and writes this tile back.
                     m.d.comb += self.back_start.eq(1)

@@ -31,16 +31,16 @@ import numpy as np
 
 from quantize.golden import Activity
 
-from .config import DATAFLOWS, WEIGHT_PLACEMENTS, ArrayConfig, Config
+from .config import DATAFLOWS, NEURON_SHARES, WEIGHT_PLACEMENTS, ArrayConfig, Config
 from .cycle_model import expected_counters, issue_cycles, layer_cycles
 from .energy import energy_per_inference
 from .errors import InputError, SizingError
 from .fsutil import atomic_file
 from .params import HardwareParams
 
-__all__ = ["BRAM_BITS", "WEIGHT_PLACEMENTS", "SizingError", "activity", "candidate_arrays",
-           "candidate_columns", "confirm_by_synthesis", "evaluate", "over_device",
-           "pareto_front", "search", "sizing_activity"]
+__all__ = ["BRAM_BITS", "NEURON_SHARES", "WEIGHT_PLACEMENTS", "SizingError", "activity",
+           "candidate_arrays", "candidate_columns", "confirm_by_synthesis", "evaluate",
+           "over_device", "pareto_front", "parse_shares", "search", "sizing_activity"]
 
 #: Bits of one block RAM of each family's ``bram`` unit (configs/devices.yaml).
 BRAM_BITS = {"xilinx7": 36 * 1024, "ecp5": 18 * 1024, "ice40": 4 * 1024}
@@ -78,6 +78,18 @@ def sizing_activity(artifact, latents_file: str | None = None,
     return activity(artifact, "worst"), "worst case (every input active, every neuron spiking)"
 
 
+def parse_shares(text: str) -> tuple[int, ...]:
+    """``--neuron-share``'s comma-separated list of columns per neuron unit."""
+    try:
+        shares = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        shares = ()
+    if not shares or min(shares) < 1:
+        raise InputError(f"--neuron-share must list integers >= 1, comma-separated, not "
+                         f"{text!r}")
+    return tuple(sorted(set(shares)))
+
+
 def candidate_columns(artifact, limit: int | None = None) -> list[int]:
     """Column counts worth trying: every count that changes some layer's tiling.
 
@@ -107,7 +119,7 @@ def evaluate(hw: HardwareParams, act: Activity, family: str,
     res = model["total"]
     e = energy_per_inference(hw, counters, family)
     return {"columns": hw.array.columns, "rows": hw.rows, "pes": hw.rows * hw.array.columns,
-            "dataflow": hw.array.dataflow,
+            "neuron_share": hw.array.neuron_share, "dataflow": hw.array.dataflow,
             "weights": hw.weight_store,
             "cycles": cycles, "latency_ms": cycles / (hw.array.clock_mhz * 1e3),
             **{k: res[k] for k in ("lut", "ff", "bram", "dsp")},
@@ -134,10 +146,12 @@ def over_device(point: dict[str, Any], dev: dict[str, Any] | None, family: str
 
 def candidate_arrays(artifact, array: ArrayConfig, dataflows: tuple[str, ...],
                      weights: str, dev: dict[str, Any] | None, family: str,
-                     max_columns: int | None = None) -> list[ArrayConfig]:
+                     max_columns: int | None = None,
+                     neuron_shares: tuple[int, ...] = (1,)) -> list[ArrayConfig]:
     """The array shapes of the search: every :func:`candidate_columns` count for each of
     ``dataflows``, with the weights on chip, through the external port, or (``"auto"``)
-    on chip unless they exceed the device's block RAM.
+    on chip unless they exceed the device's block RAM, and for each of ``neuron_shares``
+    (columns per neuron unit) the counts rounded up to its multiples.
 
     The external port keeps ``array``'s bus width and latency; it serves the broadcast
     dataflow only (the row-parallel one would need one port per row), so row-parallel
@@ -163,9 +177,12 @@ def candidate_arrays(artifact, array: ArrayConfig, dataflows: tuple[str, ...],
         if dataflow == "row_parallel" and weights == "external":
             continue
         dataflow_budget = None if dataflow == "row_parallel" else budget
-        out += [dataclasses.replace(array, columns=c, dataflow=dataflow,
-                                    weight_budget_kbit=dataflow_budget)
-                for c in candidate_columns(artifact, max_columns)]
+        for share in neuron_shares:
+            counts = sorted({-(-c // share) * share
+                             for c in candidate_columns(artifact, max_columns)})
+            out += [dataclasses.replace(array, columns=c, dataflow=dataflow,
+                                        weight_budget_kbit=dataflow_budget, neuron_share=share)
+                    for c in counts if max_columns is None or c <= max_columns]
     return out
 
 
@@ -176,10 +193,12 @@ def _lower_bound(artifact, arrays: list[ArrayConfig], act) -> dict[str, Any]:
     every ``beats_per_row`` cycles through the external port) and everything else (the
     compute pipeline)."""
     widest = max(q.n_out for q in artifact.layers)
+    # Shared neuron units only lengthen a tile: the bound has a unit per column.
     kinds = {(a.dataflow, a.weight_budget_kbit): a for a in arrays}
     best = None
     for arr in kinds.values():
-        hw = HardwareParams.from_artifact(artifact, dataclasses.replace(arr, columns=widest))
+        hw = HardwareParams.from_artifact(artifact, dataclasses.replace(arr, columns=widest,
+                                                                        neuron_share=1))
         rows = total = 0
         for layer in hw.layers:
             k = int(np.argmax(act.active_inputs[:, layer.index]))
@@ -201,7 +220,8 @@ def _lower_bound(artifact, arrays: list[ArrayConfig], act) -> dict[str, Any]:
 def search(artifact, config: Config, budget_ms: float, family: str,
            dev: dict[str, Any] | None, act: Activity,
            max_columns: int | None = None, dataflows: tuple[str, ...] = DATAFLOWS,
-           weights: str = "auto") -> dict[str, Any]:
+           weights: str = "auto", neuron_shares: tuple[int, ...] = NEURON_SHARES
+           ) -> dict[str, Any]:
     """Sweep :func:`candidate_arrays`; the passing design with the fewest LUTs.
 
     Returns ``{"chosen", "points", "bound"}`` (plain data); raises :class:`SizingError`
@@ -213,7 +233,7 @@ def search(artifact, config: Config, budget_ms: float, family: str,
         raise InputError(f"--latency-budget-ms must be > 0, not {budget_ms!r}")
     calibration = resources.load_calibration()
     arrays = candidate_arrays(artifact, config.array, tuple(dataflows), weights, dev, family,
-                              max_columns)
+                              max_columns, tuple(neuron_shares))
     points = []
     for arr in arrays:
         hw = HardwareParams.from_artifact(artifact, arr)

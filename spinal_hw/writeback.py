@@ -56,8 +56,12 @@ class WriteBack(wiring.Component):
         The layer's buffer parity, whether it spikes (else it is the output layer) and
         whether its spikes add to the buffer's old counts (``res_add`` only where some
         layer does, :func:`adds_residual`).
-    unit_valid : In(1), unit_spk : In(columns), unit_mem : In(ArrayLayout(signed, columns))
-        The neuron units' outputs.
+    unit_valid : In(1), unit_spk : In(units), unit_mem : In(ArrayLayout(signed, units))
+        The neuron units' outputs (:attr:`~spinal_hw.params.HardwareParams.neuron_units`):
+        with shared units (``array.neuron_share`` > 1), each unit's columns in turn, ``T``
+        steps each.
+    unit_col : Out
+        Which of its columns the units' results belong to (only with shared units).
     out_bias : In(ArrayLayout(signed(membrane_bits), columns))
         The tile's output biases (the constant memory's row).
     old_addr, old_data : Out, In
@@ -96,8 +100,10 @@ class WriteBack(wiring.Component):
             "start": In(1), "idle": Out(1), "load": In(1),
             "cols": In(range(C + 1)), "base": In(range(tiles * C + 1)),
             "par": In(1), "lif": In(1),
-            "unit_valid": In(1), "unit_spk": In(C),
-            "unit_mem": In(data.ArrayLayout(signed(mb), C)),
+            "unit_valid": In(1), "unit_spk": In(hw.neuron_units),
+            "unit_mem": In(data.ArrayLayout(signed(mb), hw.neuron_units)),
+            **({"unit_col": Out(range(hw.array.neuron_share))}
+               if hw.array.neuron_share > 1 else {}),
             "out_bias": In(data.ArrayLayout(signed(mb), C)),
             "y_addr": Out(idx), "y_data": Out(unsigned(T * yb)), "y_en": Out(2),
             "det_valid": Out(1), "det_index": Out(idx),
@@ -127,15 +133,35 @@ class WriteBack(wiring.Component):
         bcount = Signal(range(max(C, self.DRAIN) + 2))
 
         # The units' results of the tile, one step per cycle.
-        with m.If(self.unit_valid):
-            m.d.sync += out_t.eq(out_t + 1)
-            for c in range(C):
-                m.d.sync += spk_reg[c].bit_select(out_t, 1).eq(self.unit_spk[c])
-                for t in range(T):
-                    with m.If(out_t == t):
-                        m.d.sync += mem_reg[c][t].eq(self.unit_mem[c])
-        with m.If(self.load):
-            m.d.sync += out_t.eq(0)
+        share = hw.array.neuron_share
+        if share == 1:
+            with m.If(self.unit_valid):
+                m.d.sync += out_t.eq(out_t + 1)
+                for c in range(C):
+                    m.d.sync += spk_reg[c].bit_select(out_t, 1).eq(self.unit_spk[c])
+                    for t in range(T):
+                        with m.If(out_t == t):
+                            m.d.sync += mem_reg[c][t].eq(self.unit_mem[c])
+            with m.If(self.load):
+                m.d.sync += out_t.eq(0)
+        else:
+            # Unit u serves columns u * share + k, k = out_k, one after the other.
+            out_k = Signal(range(share), name="out_k")
+            m.d.comb += self.unit_col.eq(out_k)
+            with m.If(self.unit_valid):
+                m.d.sync += out_t.eq(Mux(out_t == T - 1, 0, out_t + 1))
+                with m.If(out_t == T - 1):
+                    m.d.sync += out_k.eq(out_k + 1)
+                for u in range(hw.neuron_units):
+                    for k in range(share):
+                        c = u * share + k
+                        with m.If(out_k == k):
+                            m.d.sync += spk_reg[c].bit_select(out_t, 1).eq(self.unit_spk[u])
+                            for t in range(T):
+                                with m.If(out_t == t):
+                                    m.d.sync += mem_reg[c][t].eq(self.unit_mem[u])
+            with m.If(self.load):
+                m.d.sync += [out_t.eq(0), out_k.eq(0)]
 
         wb_issue = Signal()
         wb_v = Signal()

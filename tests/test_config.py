@@ -52,6 +52,9 @@ def test_unknown_section_is_named(tmp_path):
     ("array:\n  weight_budget_kbit: -1\n", r"array\.weight_budget_kbit must be a number "
                                           r">= 0 or null, not -1"),
     ("array:\n  external_latency: 1\n", r"array\.external_latency must be in \[2, 1024\]"),
+    ("array:\n  columns: 48\n  neuron_share: 5\n", r"array\.neuron_share must divide "
+                                                   r"array\.columns \(48\), not 5"),
+    ("array:\n  neuron_share: 0\n", r"array\.neuron_share must be in \[1, 4096\], not 0"),
     ("runtime:\n  cortex_every: 0\n", r"runtime\.cortex_every must be >= 1, not 0"),
     ("policy:\n  cortex_hidden: 30\n", r"policy\.cortex_hidden must be a multiple of "
                                        r"policy\.cortex_heads \(4\), not 30"),

@@ -20,8 +20,10 @@ from spinal_hw.params import HardwareParams
 from .conftest import quantised, random_network, saturating
 
 
-def rtl_equals_golden(artifact, columns, latents, dataflow="broadcast", **knobs):
-    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=columns, dataflow=dataflow))
+def rtl_equals_golden(artifact, columns, latents, dataflow="broadcast", neuron_share=1,
+                      **knobs):
+    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=columns, dataflow=dataflow,
+                                                            neuron_share=neuron_share))
     golden = GoldenModel(artifact)
     xq, _ = golden.quantize_input(latents)
     ref = golden(xq)
@@ -39,16 +41,16 @@ def rtl_equals_golden(artifact, columns, latents, dataflow="broadcast", **knobs)
 
 
 CASES = [
-    # (timesteps, residual, layer_norm, columns)
-    (1, False, True, 3), (2, True, True, 4), (4, False, False, 5), (8, True, False, 2),
-    (3, True, True, 8), (4, False, True, 1),
+    # (timesteps, residual, layer_norm, columns, neuron_share)
+    (1, False, True, 3, 3), (2, True, True, 4, 1), (4, False, False, 5, 1),
+    (8, True, False, 2, 2), (3, True, True, 8, 4), (4, False, True, 1, 1),
 ]
 
 
 @pytest.mark.parametrize("dataflow", DATAFLOWS)
 @pytest.mark.parametrize("case", range(len(CASES)))
 def test_rtl_equals_golden_on_random_configs(case, dataflow):
-    steps, residual, layer_norm, columns = CASES[case]
+    steps, residual, layer_norm, columns, share = CASES[case]
     rng = np.random.default_rng(200 + case)
     net = random_network(rng, timesteps=steps, residual=residual, layer_norm=layer_norm,
                          d_in=int(rng.integers(3, 9)), hidden=int(rng.integers(3, 12)),
@@ -56,7 +58,7 @@ def test_rtl_equals_golden_on_random_configs(case, dataflow):
                          blocks=int(rng.integers(1, 3)))
     _, artifact = quantised(net, 300 + case)
     _, ref = rtl_equals_golden(artifact, columns, synthetic_latents(6, steps, net.d_in, case),
-                               dataflow)
+                               dataflow, share)
     assert ref.spike_counts.sum() > 0
 
 
@@ -127,7 +129,7 @@ def test_external_weight_port_is_bit_exact_and_cycle_exact(bus, latency):
                          hidden=9, integrator=5, d_out=2, blocks=2)
     _, artifact = quantised(net, 41)
     array = ArrayConfig(columns=4, weight_budget_kbit=0, external_bus_bits=bus,
-                        external_latency=latency)
+                        external_latency=latency, neuron_share=2 if bus == 8 else 1)
     hw = HardwareParams.from_artifact(artifact, array)
     assert hw.external_weights and hw.beats_per_row == -(-4 * 8 // bus)
     golden = GoldenModel(artifact)

@@ -1,6 +1,7 @@
 """The sequencer alone in Amaranth's simulator, with an idle back engine and silent layers:
-each state takes the cycles its class constants state, the counters and strobes fire once
-per layer or tile, and the action words stream out step-major."""
+each state takes the cycles its class constants state (shared neuron units included), the
+counters and strobes fire once per layer or tile, and the action words stream out
+step-major."""
 
 from __future__ import annotations
 
@@ -15,13 +16,15 @@ from spinal_hw.sequencer import Sequencer
 from .conftest import quantised
 
 
-@pytest.fixture(scope="module", params=["broadcast", "row_parallel"])
+@pytest.fixture(scope="module", params=[("broadcast", 1), ("row_parallel", 1),
+                                        ("broadcast", 2), ("row_parallel", 4)])
 def hw(request):
     net = NetworkConfig(d_in=4, hidden=6, blocks=1, integrator=5, d_out=2, timesteps=3,
                         layer_norm=True, residual=False)
     _, artifact = quantised(net, 5)
-    return HardwareParams.from_artifact(artifact, ArrayConfig(columns=4,
-                                                              dataflow=request.param))
+    dataflow, share = request.param
+    return HardwareParams.from_artifact(artifact, ArrayConfig(columns=4, dataflow=dataflow,
+                                                              neuron_share=share))
 
 
 def expected_cycles(hw: HardwareParams) -> int:
@@ -32,17 +35,19 @@ def expected_cycles(hw: HardwareParams) -> int:
     for layer in hw.layers:
         n = layer.n_in if layer.index == 0 else 0
         total += S.LAYER_CYCLES + S.gain_cycles(hw, layer) + S.FLUSH_CYCLES
-        total += layer.tiles * (S.TILE_CYCLES + n + latency + S.LOAD_CYCLES + hw.rows)
+        total += layer.tiles * (S.TILE_CYCLES + n + latency + S.LOAD_CYCLES
+                                + S.neu_cycles(hw))
     return total
 
 
 def test_one_inference_takes_the_stated_cycles(hw):
     seq = Sequencer(hw)
     T, d_in, d_out = hw.rows, hw.layers[0].n_in, hw.layers[-1].n_out
+    share = hw.array.neuron_share
     assert any(layer.q.norm for layer in hw.layers)
     events = {k: 0 for k in ("start", "issue", "pe_clear", "step_valid", "back_start",
                              "det_clear", "done")}
-    got, busy_before, result = [], [], {}
+    got, busy_before, result, steps = [], [], {}, []
 
     async def bench(ctx):
         ctx.set(seq.back_idle, 1)
@@ -70,6 +75,9 @@ def test_one_inference_takes_the_stated_cycles(hw):
             for name in ("issue", "pe_clear", "step_valid", "back_start", "det_clear",
                          "done"):
                 events[name] += ctx.get(getattr(seq, name))
+            if ctx.get(seq.step_valid):
+                col = ctx.get(seq.step_col) if share > 1 else 0
+                steps.append((col, ctx.get(seq.step)))
             if ctx.get(seq.done):
                 break
             assert ctx.get(seq.busy)
@@ -84,9 +92,12 @@ def test_one_inference_takes_the_stated_cycles(hw):
     sim.run()
 
     tiles = sum(layer.tiles for layer in hw.layers)
+    assert Sequencer.neu_cycles(hw) == T * share
     assert result["cycles"] == expected_cycles(hw)
+    # A shared unit takes its columns one after the other, all T steps of each.
+    assert steps == [(k, t) for k in range(share) for t in range(T)] * tiles
     assert events == {"start": 1, "issue": hw.layers[0].tiles * d_in, "pe_clear": tiles,
-                      "step_valid": T * tiles, "back_start": tiles,
+                      "step_valid": T * share * tiles, "back_start": tiles,
                       "det_clear": len(hw.layers), "done": 1}
     assert got == [100 * t + k for t in range(T) for k in range(d_out)]
     assert busy_before == [0] and result["busy_after"] == 0

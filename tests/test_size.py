@@ -15,7 +15,7 @@ from quantize.golden import Activity, GoldenModel
 from quantize.latents import synthetic_latents
 from spinal_hw import resources
 from spinal_hw.cli import main
-from spinal_hw.config import ArrayConfig, NetworkConfig
+from spinal_hw.config import NEURON_SHARES, ArrayConfig, NetworkConfig
 from spinal_hw.cycle_model import expected_counters, predict_cycles
 from spinal_hw.errors import InputError
 from spinal_hw.params import HardwareParams
@@ -37,21 +37,28 @@ def small(tmp_path_factory):
 
 
 def brute_force(artifact, family="xilinx7", active=None, nonzero=None):
-    """Latency and modelled LUTs of every column count and dataflow, computed directly
-    (worst case unless the activity ``active[N, layers]``, ``nonzero[N, layers, T]``)."""
+    """Latency and modelled LUTs of every column count, dataflow and neuron share (key
+    ``(dataflow, columns, share)``), computed directly (worst case unless the activity
+    ``active[N, layers]``, ``nonzero[N, layers, T]``)."""
     out = {}
     if active is None:
         active = np.array([[layer.n_in for layer in artifact.layers]])
         T = artifact.config.network.timesteps
         nonzero = np.repeat(active[:, :, None], T, axis=2)
+    widest = max(q.n_out for q in artifact.layers)
     for dataflow in ("broadcast", "row_parallel"):
-        for c in range(1, max(q.n_out for q in artifact.layers) + 4):
-            hw = HardwareParams.from_artifact(artifact, ArrayConfig(
-                columns=c, clock_mhz=CLOCK_MHZ, dataflow=dataflow))
-            cycles = int(predict_cycles(hw, active, nonzero).max())
-            out[dataflow, c] = (cycles / (CLOCK_MHZ * 1e3),
-                                resources.predict(hw, family)["total"]["lut"])
+        for share in NEURON_SHARES:
+            for c in range(share, -(-(widest + 3) // share) * share + 1, share):
+                hw = HardwareParams.from_artifact(artifact, ArrayConfig(
+                    columns=c, clock_mhz=CLOCK_MHZ, dataflow=dataflow, neuron_share=share))
+                cycles = int(predict_cycles(hw, active, nonzero).max())
+                out[dataflow, c, share] = (cycles / (CLOCK_MHZ * 1e3),
+                                           resources.predict(hw, family)["total"]["lut"])
     return out
+
+
+def key(point):
+    return point["dataflow"], point["columns"], point["neuron_share"]
 
 
 def smallest_passing(table, budget):
@@ -73,19 +80,21 @@ def test_size_picks_the_smallest_passing_design(small, capsys):
     table = brute_force(artifact)
     latencies = sorted({lat for lat, _ in table.values()})
     budget = latencies[len(latencies) // 2]
-    (dataflow, columns), passing = smallest_passing(table, budget)
+    expected, passing = smallest_passing(table, budget)
     assert 1 < len(passing) < len(table)
     code, out, _ = size(capsys, d, cfg, "--latency-budget-ms", budget, "--sim", "amaranth",
                         "--out", d / "run", "--json")
     assert code == 0
     result = json.loads(out)
-    assert (result["chosen"]["dataflow"], result["chosen"]["columns"]) == (dataflow, columns)
+    assert key(result["chosen"]) == expected
     assert result["chosen"]["latency_ms"] <= budget
-    assert result["chosen"]["lut"] == pytest.approx(table[dataflow, columns][1])
+    assert result["chosen"]["lut"] == pytest.approx(table[expected][1])
     assert result["rtl_check"]["cycles_equal"] and result["rtl_check"]["sim"] == "amaranth"
     saved = json.loads((d / "run" / "size.json").read_text())
     assert saved["chosen"] == result["chosen"]
-    assert {(p["dataflow"], p["columns"]) for p in saved["points"]} <= set(table)
+    assert {key(p) for p in saved["points"]} <= set(table)
+    # Every neuron share of the default search is among the points.
+    assert {p["neuron_share"] for p in saved["points"]} == set(NEURON_SHARES)
     assert (d / "run" / "pareto.png").stat().st_size > 0
 
 
@@ -101,8 +110,7 @@ def test_a_spike_rate_needs_no_larger_array_than_the_worst_case(small, capsys):
         picks.append(json.loads((d / f"rate{len(extra)}" / "size.json").read_text()))
     worst, rate = picks
     assert rate["chosen"]["lut"] <= worst["chosen"]["lut"]
-    same = {(p["dataflow"], p["columns"]): p for p in rate["points"]}[
-        worst["chosen"]["dataflow"], worst["chosen"]["columns"]]
+    same = {key(p): p for p in rate["points"]}[key(worst["chosen"])]
     assert same["cycles"] < worst["chosen"]["cycles"]
     assert "spike rate 0.1" in rate["activity"] and "worst case" in worst["activity"]
 
@@ -165,8 +173,8 @@ def test_at_golden_activity_the_search_weighs_the_row_parallel_banks(small, caps
     active = np.stack([r.active_inputs for r in ref.layers], axis=1)
     nonzero = np.stack([r.nonzero_inputs for r in ref.layers], axis=1)
     table = brute_force(artifact, active=active, nonzero=nonzero)
-    faster = [c for (f, c) in table if f == "row_parallel"
-              and table["row_parallel", c][0] < table["broadcast", c][0]]
+    faster = [k for k in table if k[0] == "row_parallel"
+              and table[k][0] < table[("broadcast", *k[1:])][0]]
     assert faster, "the row-parallel banks must save cycles at this activity"
     budget = sorted({lat for lat, _ in table.values()})[2]
     expected, _ = smallest_passing(table, budget)
@@ -174,7 +182,7 @@ def test_at_golden_activity_the_search_weighs_the_row_parallel_banks(small, caps
                         "--activity", d / "latents.npy", "--out", d / "golden", "--json")
     assert code == 0
     chosen = json.loads(out)["chosen"]
-    assert (chosen["dataflow"], chosen["columns"]) == expected
+    assert key(chosen) == expected
     code, out, _ = size(capsys, d, cfg, "--latency-budget-ms", 100, "--sim", "none",
                         "--dataflow", "row_parallel", "--out", d / "rp", "--json")
     assert code == 0 and json.loads(out)["chosen"]["dataflow"] == "row_parallel"
@@ -206,7 +214,7 @@ def test_weights_beyond_the_device_block_ram_stream_through_the_external_port(sm
     for p in json.loads((d / "ext" / "size.json").read_text())["points"]:
         assert p["weights"] == "external" and p["dataflow"] == "broadcast"
         # The same array with on-chip weights: no request latency, no beats.
-        assert p["latency_ms"] > table["broadcast", p["columns"]][0]
+        assert p["latency_ms"] > table["broadcast", p["columns"], p["neuron_share"]][0]
 
 
 def test_bad_dataflow_and_weights(small, capsys):
@@ -252,3 +260,26 @@ def test_the_golden_activity_is_the_golden_result_s(small):
     hw = HardwareParams.from_artifact(artifact)
     for key, value in expected_counters(hw, ref).items():
         assert np.array_equal(expected_counters(hw, act)[key], value), key
+
+
+def test_shared_neuron_units_are_searched_at_multiples_of_their_share(small):
+    from spinal_hw import size as sizing
+
+    _, _, artifact = small
+    arrays = sizing.candidate_arrays(artifact, ArrayConfig(columns=4), ("broadcast",),
+                                     "on-chip", None, "xilinx7", None, (1, 4))
+    columns = sizing.candidate_columns(artifact)
+    assert sorted(a.columns for a in arrays if a.neuron_share == 1) == columns
+    assert sorted(a.columns for a in arrays if a.neuron_share == 4) == \
+        sorted({-(-c // 4) * 4 for c in columns})
+    assert {a.neuron_share for a in arrays} == {1, 4}
+
+
+def test_bad_neuron_share_list(small, capsys):
+    d, cfg, _ = small
+    for bad in ("0", "two", ""):
+        code, _, err = size(capsys, d, cfg, "--latency-budget-ms", 1, "--neuron-share", bad,
+                            "--out", d / "s")
+        assert code == 2 and err.count("\n") == 1
+        assert "--neuron-share must list integers >= 1, comma-separated" in err
+    assert not (d / "s").exists()

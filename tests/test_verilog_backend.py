@@ -18,22 +18,22 @@ from .conftest import quantised, random_network
 
 SIMULATORS = ["icarus", "verilator"]
 
-# (timesteps, residual, layer_norm, columns, dataflow): T varied, residual and LayerNorm on
-# and off, both dataflows.
-CONFIGS = [(1, False, True, 4, "broadcast"), (2, True, True, 3, "row_parallel"),
-           (4, False, False, 8, "broadcast"), (8, True, False, 2, "row_parallel"),
-           (3, True, True, 5, "row_parallel")]
+# (timesteps, residual, layer_norm, columns, dataflow, neuron_share): T varied, residual and
+# LayerNorm on and off, both dataflows, neuron units of their own and shared.
+CONFIGS = [(1, False, True, 4, "broadcast", 2), (2, True, True, 3, "row_parallel", 1),
+           (4, False, False, 8, "broadcast", 4), (8, True, False, 2, "row_parallel", 1),
+           (3, True, True, 5, "row_parallel", 5)]
 
 
 def random_artifact(case: int):
-    steps, residual, layer_norm, columns, dataflow = CONFIGS[case]
+    steps, residual, layer_norm, columns, dataflow, share = CONFIGS[case]
     rng = np.random.default_rng(500 + case)
     net = random_network(rng, timesteps=steps, residual=residual, layer_norm=layer_norm,
                          d_in=int(rng.integers(3, 10)), hidden=int(rng.integers(4, 16)),
                          integrator=int(rng.integers(2, 10)), d_out=int(rng.integers(1, 5)),
                          blocks=int(rng.integers(1, 3)))
     _, artifact = quantised(net, 600 + case)
-    return artifact, ArrayConfig(columns=columns, dataflow=dataflow)
+    return artifact, ArrayConfig(columns=columns, dataflow=dataflow, neuron_share=share)
 
 
 def check(artifact, array, latents, simulator, tmp_path, **knobs):
@@ -67,7 +67,7 @@ def test_rtl_equals_golden_on_200_random_vectors(simulator, case, tmp_path):
 def test_external_weight_port_on_200_vectors(simulator, tmp_path):
     artifact, _ = random_artifact(2)
     array = ArrayConfig(columns=5, weight_budget_kbit=0, external_bus_bits=16,
-                        external_latency=6)
+                        external_latency=6, neuron_share=5)
     steps = artifact.config.network.timesteps
     latents = synthetic_latents(200, steps, artifact.layers[0].n_in, 77)
     run, _ = check(artifact, array, latents, simulator, tmp_path, idle=0.2, backpressure=0.2,

@@ -20,13 +20,15 @@ from spinal_hw.writeback import WriteBack
 from .conftest import quantised
 
 
-@pytest.fixture(scope="module")
-def hw():
-    # Two residual blocks: layers 1 and 2 read the old words of both buffers.
+@pytest.fixture(scope="module", params=[1, 2])
+def hw(request):
+    # Two residual blocks: layers 1 and 2 read the old words of both buffers. Neuron units
+    # of their own, and two columns per unit.
     net = NetworkConfig(d_in=5, hidden=6, blocks=2, integrator=4, d_out=2, timesteps=3,
                         residual=True)
     _, artifact = quantised(net, 21)
-    return HardwareParams.from_artifact(artifact, ArrayConfig(columns=4))
+    return HardwareParams.from_artifact(artifact, ArrayConfig(columns=4,
+                                                              neuron_share=request.param))
 
 
 CASES = [
@@ -70,12 +72,17 @@ def test_a_tile_is_written_back_in_the_stated_cycles(hw, case):
         ctx.set(wb.load, 1)
         await ctx.tick()
         ctx.set(wb.load, 0)
-        for t in range(T):
-            ctx.set(wb.unit_valid, 1)
-            ctx.set(wb.unit_spk, sum(int(spk[c, t]) << c for c in range(C)))
-            for c in range(C):
-                ctx.set(wb.unit_mem[c], int(mem[c, t]))
-            await ctx.tick()
+        # Unit u serves columns u * share + k: each k's T steps in turn.
+        share, units = hw.array.neuron_share, hw.neuron_units
+        for k in range(share):
+            for t in range(T):
+                ctx.set(wb.unit_valid, 1)
+                ctx.set(wb.unit_spk, sum(int(spk[u * share + k, t]) << u for u in range(units)))
+                for u in range(units):
+                    ctx.set(wb.unit_mem[u], int(mem[u * share + k, t]))
+                if share > 1:
+                    assert ctx.get(wb.unit_col) == k
+                await ctx.tick()
         ctx.set(wb.unit_valid, 0)
         assert ctx.get(wb.idle)
         ctx.set(wb.start, 1)

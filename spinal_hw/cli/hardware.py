@@ -10,7 +10,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ..config import DATAFLOWS, WEIGHT_PLACEMENTS, load_config
+from ..config import DATAFLOWS, NEURON_SHARES, WEIGHT_PLACEMENTS, load_config
 from ..paths import cache_dir
 from .options import (
     ALWAYS_JSON,
@@ -212,6 +212,9 @@ class Size(Command):
         p.add_argument("--weights", default="auto", choices=WEIGHT_PLACEMENTS,
                        help="weights on chip, through the external port, or on chip unless "
                             "they exceed the device's block RAM (auto)")
+        p.add_argument("--neuron-share", default=",".join(map(str, NEURON_SHARES)),
+                       help="columns per neuron unit to search, comma-separated (default: "
+                            "%(default)s)")
         p.add_argument("--sim", default="verilator", choices=[*RTL_BACKEND_NAMES, "none"],
                        help="simulator that confirms the chosen point's cycles")
         p.add_argument("--confirm-vectors", type=COUNT, default=4)
@@ -231,7 +234,7 @@ class Size(Command):
         from spinal_hw.config import ArrayConfig
         from spinal_hw.estimate import device
         from spinal_hw.fsutil import atomic_directory, check_output_dir
-        from spinal_hw.size import activity, plot_pareto, search
+        from spinal_hw.size import activity, parse_shares, plot_pareto, search
 
         config = load_config(args.config)
         out = check_output_dir(args.output, owned=is_size_output, force=args.force,
@@ -255,7 +258,8 @@ class Size(Command):
             described = "worst case (every input active, every neuron spiking)"
         dataflows = tuple(d.strip() for d in args.dataflow.split(",") if d.strip())
         result = search(artifact, config, args.latency_budget_ms, family, dev, act,
-                        args.max_columns, dataflows, args.weights)
+                        args.max_columns, dataflows, args.weights,
+                        parse_shares(args.neuron_share))
         chosen = result["chosen"]
         result.update({"budget_ms": args.latency_budget_ms, "clock_mhz": config.array.clock_mhz,
                        "family": family, "device": dev, "activity": described})
