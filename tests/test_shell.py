@@ -91,7 +91,11 @@ def simulate(artifact, design: Path, simulator: str, vectors: int, tmp_path: Pat
                               "out": str(tmp_path / "out"), **knobs},
                  timeout_s=600)
     result.check()
-    return xq, {p.stem: dict(np.load(p)) for p in (tmp_path / "out").glob("*.npz")}
+    readouts = {}
+    for path in (tmp_path / "out").glob("*.npz"):
+        with np.load(path) as npz:
+            readouts[path.stem] = dict(npz)
+    return xq, readouts
 
 
 def assert_exact(artifact, xq: np.ndarray, got: dict) -> None:
