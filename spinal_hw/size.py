@@ -40,7 +40,8 @@ from .params import HardwareParams
 
 __all__ = ["BRAM_BITS", "NEURON_SHARES", "WEIGHT_PLACEMENTS", "SizingError", "activity",
            "candidate_arrays", "candidate_columns", "confirm_by_synthesis", "evaluate",
-           "over_device", "pareto_front", "parse_shares", "search", "sizing_activity"]
+           "over_device", "pareto_front", "parse_shares", "search", "search_fastest",
+           "sizing_activity"]
 
 #: Bits of one block RAM of each family's ``bram`` unit (configs/devices.yaml).
 BRAM_BITS = {"xilinx7": 36 * 1024, "ecp5": 18 * 1024, "ice40": 4 * 1024}
@@ -227,24 +228,14 @@ def search(artifact, config: Config, budget_ms: float, family: str,
     Returns ``{"chosen", "points", "bound"}`` (plain data); raises :class:`SizingError`
     naming the binding constraint when nothing passes.
     """
-    from . import resources
-
     if not budget_ms > 0:
         raise InputError(f"--latency-budget-ms must be > 0, not {budget_ms!r}")
-    calibration = resources.load_calibration()
-    arrays = candidate_arrays(artifact, config.array, tuple(dataflows), weights, dev, family,
-                              max_columns, tuple(neuron_shares))
-    points = []
-    for arr in arrays:
-        hw = HardwareParams.from_artifact(artifact, arr)
-        p = evaluate(hw, act, family, calibration)
-        p["meets_budget"] = p["latency_ms"] <= budget_ms
-        p["over_device"] = over_device(p, dev, family)
-        p["passes"] = p["meets_budget"] and not p["over_device"]
-        points.append(p)
-    bound = _lower_bound(artifact, arrays, act)
+    points, bound = _sweep(artifact, config, family, dev, act, max_columns, dataflows,
+                           weights, neuron_shares)
     clock_khz = config.array.clock_mhz * 1e3
-    bound["latency_ms"] = bound["cycles"] / clock_khz
+    for p in points:
+        p["meets_budget"] = p["latency_ms"] <= budget_ms
+        p["passes"] = p["meets_budget"] and not p["over_device"]
     passing = [p for p in points if p["passes"]]
     if passing:
         chosen = min(passing, key=lambda p: (p["lut"], p["latency_ms"]))
@@ -264,12 +255,78 @@ def search(artifact, config: Config, budget_ms: float, family: str,
                           f"{what}; the fastest design needs {bound['latency_ms']:.4g} ms, "
                           f"{bound['latency_ms'] / budget_ms - 1:.1%} over the budget")
     smallest = min(fast, key=lambda p: p["lut"])
-    over = ", ".join(f"{k} {v['needed']:g} > {v['available']:g} "
-                     f"({v['needed'] / v['available'] - 1:+.0%})"
-                     for k, v in smallest["over_device"].items())
+    over = _overshoot(smallest["over_device"])
     raise SizingError(f"device capacity: the smallest design meeting {budget_ms:g} ms "
                       f"({smallest['columns']} columns, {smallest['dataflow']}, weights "
                       f"{smallest['weights']}) does not fit {dev['name']}: {over}")
+
+
+def _sweep(artifact, config: Config, family: str, dev: dict[str, Any] | None, act: Activity,
+           max_columns: int | None, dataflows: tuple[str, ...], weights: str,
+           neuron_shares: tuple[int, ...]) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Every candidate array evaluated (with its ``over_device``), and the lower bound."""
+    from . import resources
+
+    calibration = resources.load_calibration()
+    arrays = candidate_arrays(artifact, config.array, tuple(dataflows), weights, dev, family,
+                              max_columns, tuple(neuron_shares))
+    points = []
+    for arr in arrays:
+        p = evaluate(HardwareParams.from_artifact(artifact, arr), act, family, calibration)
+        p["over_device"] = over_device(p, dev, family)
+        points.append(p)
+    bound = _lower_bound(artifact, arrays, act)
+    bound["latency_ms"] = bound["cycles"] / (config.array.clock_mhz * 1e3)
+    return points, bound
+
+
+def _overshoot(over: dict[str, dict[str, float]]) -> str:
+    return ", ".join(f"{k} {v['needed']:g} > {v['available']:g} "
+                     f"({v['needed'] / v['available'] - 1:+.0%})" for k, v in over.items())
+
+
+def search_fastest(artifact, config: Config, family: str, dev: dict[str, Any] | None,
+                   act: Activity, max_columns: int | None = None,
+                   dataflows: tuple[str, ...] = DATAFLOWS, weights: str = "auto",
+                   neuron_shares: tuple[int, ...] = NEURON_SHARES) -> dict[str, Any]:
+    """The fastest design of :func:`candidate_arrays` that fits ``dev`` (fewest LUTs among
+    equals), and what stops a faster one: the device's capacity (the smallest faster design
+    and its overshoot), or nothing in the device when no searched design is faster (the
+    search's own bound: one tile per layer, the weight rows' bandwidth).
+
+    Returns ``{"chosen", "points", "bound", "binding"}`` (``passes``: fits the device);
+    raises :class:`SizingError` when no design fits.
+    """
+    if dev is None:
+        raise InputError("--fastest needs --device (the design must fit something)")
+    points, bound = _sweep(artifact, config, family, dev, act, max_columns, dataflows,
+                           weights, neuron_shares)
+    for p in points:
+        p["passes"] = not p["over_device"]
+    fits = [p for p in points if p["passes"]]
+    if not fits:
+        smallest = min(points, key=lambda p: p["lut"])
+        raise SizingError(f"device capacity: no design fits {dev['name']}; the smallest "
+                          f"({smallest['columns']} columns, {smallest['dataflow']}, weights "
+                          f"{smallest['weights']}) needs {_overshoot(smallest['over_device'])}")
+    chosen = min(fits, key=lambda p: (p["latency_ms"], p["lut"]))
+    faster = [p for p in points if p["latency_ms"] < chosen["latency_ms"]]
+    if faster:
+        near = min(faster, key=lambda p: p["lut"])
+        binding = {"constraint": "device capacity",
+                   "next_faster": {k: near[k] for k in ("columns", "neuron_share", "dataflow",
+                                                        "weights", "latency_ms")},
+                   "over_device": near["over_device"],
+                   "text": f"device capacity: the smallest faster design ({near['columns']} "
+                           f"columns, {near['dataflow']}, weights {near['weights']}, "
+                           f"{near['latency_ms']:.4g} ms) needs "
+                           f"{_overshoot(near['over_device'])} on {dev['name']}"}
+    else:
+        binding = {"constraint": "none in the device",
+                   "text": f"no searched design is faster (one tile per layer: "
+                           f"{bound['latency_ms']:.4g} ms, {bound['weight_rows']} of its "
+                           f"{bound['cycles']} cycles issuing weight rows)"}
+    return {"chosen": chosen, "points": points, "bound": bound, "binding": binding}
 
 
 def pareto_front(points: list[dict[str, Any]]) -> list[int]:

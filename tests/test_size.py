@@ -15,7 +15,7 @@ from quantize.golden import Activity, GoldenModel
 from quantize.latents import synthetic_latents
 from spinal_hw import resources
 from spinal_hw.cli import main
-from spinal_hw.config import NEURON_SHARES, ArrayConfig, NetworkConfig
+from spinal_hw.config import NEURON_SHARES, ArrayConfig, Config, NetworkConfig
 from spinal_hw.cycle_model import expected_counters, predict_cycles
 from spinal_hw.errors import InputError
 from spinal_hw.params import HardwareParams
@@ -283,3 +283,46 @@ def test_bad_neuron_share_list(small, capsys):
         assert code == 2 and err.count("\n") == 1
         assert "--neuron-share must list integers >= 1, comma-separated" in err
     assert not (d / "s").exists()
+
+
+def test_the_fastest_design_that_fits_and_what_binds(small):
+    """Brute force over the model: the fastest design within a device's LUTs, and the
+    smallest faster one named with its overshoot."""
+    from spinal_hw import size as sizing
+
+    _, _, artifact = small
+    # The search's shapes: the smallest count of each tiling, rounded up to each share.
+    counts = sizing.candidate_columns(artifact)
+    table = {k: v for k, v in brute_force(artifact).items()
+             if k[1] in {-(-c // k[2]) * k[2] for c in counts}}
+    luts = sorted(lut for _, lut in table.values())
+    dev = {"name": "half", "family": "xilinx7", "lut": luts[len(luts) // 2], "ff": 10**7,
+           "bram": 10**6, "dsp": 10**6}
+    config = Config(array=ArrayConfig(columns=4, clock_mhz=CLOCK_MHZ))
+    result = sizing.search_fastest(artifact, config, "xilinx7", dev,
+                                   Activity.worst(artifact), weights="on-chip")
+    chosen = result["chosen"]
+    fits = {k: v for k, v in table.items() if v[1] <= dev["lut"]}
+    assert chosen["latency_ms"] == pytest.approx(min(lat for lat, _ in fits.values()))
+    assert chosen["lut"] <= dev["lut"] and chosen["passes"]
+    binding = result["binding"]
+    assert binding["constraint"] == "device capacity"
+    assert binding["next_faster"]["latency_ms"] < chosen["latency_ms"]
+    assert set(binding["over_device"]) == {"lut"} and "lut" in binding["text"]
+    roomy = dict(dev, lut=10**9)
+    free = sizing.search_fastest(artifact, config, "xilinx7", roomy, Activity.worst(artifact),
+                                 weights="on-chip")
+    assert free["binding"]["constraint"] == "none in the device"
+    assert free["chosen"]["latency_ms"] == pytest.approx(min(lat for lat, _ in table.values()))
+
+
+def test_fastest_needs_a_device_and_reports_its_binding(small, capsys):
+    d, cfg, _ = small
+    code, _, err = size(capsys, d, cfg, "--fastest", "--sim", "none", "--out", d / "f")
+    assert code == 2 and err.count("\n") == 1 and "--fastest needs --device" in err
+    assert not (d / "f").exists()
+    code, out, _ = size(capsys, d, cfg, "--fastest", "--device", "xc7a35t", "--sim", "amaranth",
+                        "--out", d / "f")
+    assert code == 0 and "binding: " in out
+    saved = json.loads((d / "f" / "size.json").read_text())
+    assert saved["rtl_check"]["cycles_equal"] and saved["binding"]["text"] in out

@@ -195,7 +195,12 @@ class Size(Command):
         p.add_argument("--config", required=True)
         p.add_argument("--artifact", default=None,
                        help="quantised artifact (default: an untrained seed-0 network of --config)")
-        p.add_argument("--latency-budget-ms", type=float, required=True)
+        goal = p.add_mutually_exclusive_group(required=True)
+        goal.add_argument("--latency-budget-ms", type=float,
+                          help="the smallest design within this latency")
+        goal.add_argument("--fastest", action="store_true",
+                          help="the fastest design that fits --device, and what stops a "
+                               "faster one")
         p.add_argument("--clock-mhz", type=float, default=None,
                        help="clock (default: the config's array.clock_mhz)")
         p.add_argument("--device", default=None, help="device of spinal_hw/configs/devices.yaml")
@@ -234,7 +239,7 @@ class Size(Command):
         from spinal_hw.config import ArrayConfig
         from spinal_hw.estimate import device
         from spinal_hw.fsutil import atomic_directory, check_output_dir
-        from spinal_hw.size import activity, parse_shares, plot_pareto, search
+        from spinal_hw.size import activity, parse_shares, plot_pareto, search, search_fastest
 
         config = load_config(args.config)
         out = check_output_dir(args.output, owned=is_size_output, force=args.force,
@@ -257,9 +262,15 @@ class Size(Command):
             act = activity(artifact, "worst")
             described = "worst case (every input active, every neuron spiking)"
         dataflows = tuple(d.strip() for d in args.dataflow.split(",") if d.strip())
-        result = search(artifact, config, args.latency_budget_ms, family, dev, act,
-                        args.max_columns, dataflows, args.weights,
-                        parse_shares(args.neuron_share))
+        shares = parse_shares(args.neuron_share)
+        if args.fastest:
+            result = search_fastest(artifact, config, family, dev, act, args.max_columns,
+                                    dataflows, args.weights, shares)
+            goal = f"fastest within {dev['name']}"
+        else:
+            result = search(artifact, config, args.latency_budget_ms, family, dev, act,
+                            args.max_columns, dataflows, args.weights, shares)
+            goal = f"budget {args.latency_budget_ms:g} ms"
         chosen = result["chosen"]
         result.update({"budget_ms": args.latency_budget_ms, "clock_mhz": config.array.clock_mhz,
                        "family": family, "device": dev, "activity": described})
@@ -274,7 +285,7 @@ class Size(Command):
         def fill(root: Path) -> None:
             (root / "size.json").write_text(json.dumps(result, indent=2) + "\n")
             plot_pareto(result["points"], chosen, root / "pareto.png",
-                        f"{args.config}: budget {args.latency_budget_ms:g} ms at "
+                        f"{args.config}: {goal} at "
                         f"{config.array.clock_mhz:g} MHz, {described}")
 
         atomic_directory(out, fill, owned=is_size_output, force=args.force,
@@ -282,11 +293,15 @@ class Size(Command):
         if args.json:
             print(json.dumps({k: v for k, v in result.items() if k != "points"}))
         else:
+            within = ("" if args.fastest else f" <= {args.latency_budget_ms:g} ms")
             print(f"chosen: {chosen['columns']} columns ({chosen['pes']} PEs, "
+                  f"{chosen['neuron_share']} per neuron unit, "
                   f"{chosen['dataflow']}, weights {chosen['weights']}), "
-                  f"{chosen['latency_ms']:.4g} ms <= {args.latency_budget_ms:g} ms, "
+                  f"{chosen['latency_ms']:.4g} ms{within}, "
                   f"{chosen['lut']:.0f} LUTs, {chosen['energy_uj']:.4g} uJ ({family}); "
                   f"sweep and figure in {out}")
+            if args.fastest:
+                print(f"binding: {result['binding']['text']}")
             for caveat in chosen["model_caveats"]:
                 print(f"resource model caveat: {caveat}")
         check = result.get("rtl_check")
