@@ -55,6 +55,7 @@ def test_every_core_counter_and_parameter_is_mapped(hw):
     assert [regs[f"LAYER_OUT_{k}"].value for k in range(layers)] == [la.n_out
                                                                     for la in hw.layers]
     assert regs["CLOCK_KHZ"].value == round(hw.array.clock_mhz * 1000)
+    assert regs["NEURON_SHARE"].value == hw.array.neuron_share == 1
     assert "WEIGHT_BASE_LO" not in regs
 
 

@@ -64,12 +64,13 @@ def small(tmp_path_factory):
 @pytest.fixture(scope="module")
 def residual_row_parallel(tmp_path_factory):
     """Another shape of core behind the same shell, prefix r2: residual LayerNorm (the gain
-    unit), the row-parallel dataflow, T = 2, 3 columns."""
+    unit), the row-parallel dataflow, T = 2, 3 columns sharing one neuron unit."""
     net = NetworkConfig(d_in=7, hidden=9, blocks=1, integrator=6, d_out=2, timesteps=2,
                         residual=True, layer_norm=True)
     _, artifact = quantised(net, 5)
     artifact = dataclasses.replace(artifact, config=dataclasses.replace(
-        artifact.config, array=ArrayConfig(columns=3, dataflow="row_parallel")))
+        artifact.config, array=ArrayConfig(columns=3, dataflow="row_parallel",
+                                           neuron_share=3)))
     out = tmp_path_factory.mktemp("shell") / "r2"
     generate(artifact, out, shell="axi", name="r2")
     return artifact, out
@@ -141,6 +142,7 @@ def test_other_cores_on_many_vectors_resets_and_malformed_packets(design, simula
     assert_exact(artifact, xq[[1, 2, 1]], out["resets_mid_inference"])
     assert_exact(artifact, xq[:2], out["malformed_token_packets"])
     assert out["streams_vectors"]["counter_spike_counts"].sum() > 0
+    assert load_regmap(path)["NEURON_SHARE"].value == artifact.config.array.neuron_share
 
 
 def test_generate_writes_every_shell_file_with_the_prefix(compact):

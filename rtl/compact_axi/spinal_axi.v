@@ -590,6 +590,8 @@ module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tre
             \$58  = 32'd4;
         10'h01d:
             \$58  = 32'd3;
+        10'h01e:
+            \$58  = 32'd1;
         10'h020:
             \$58  = 32'd64;
         10'h021:
@@ -719,6 +721,8 @@ module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tre
         10'h01c:
             \$59  = 2'h0;
         10'h01d:
+            \$59  = 2'h0;
+        10'h01e:
             \$59  = 2'h0;
         10'h020:
             \$59  = 2'h0;
@@ -6293,22 +6297,22 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     .new_word(word),
     .out_bias(out_bias),
     .par(layer[0]),
-    .\port$2899$0 (spk),
-    .\port$2933$0 (\spk$339 ),
-    .\port$2967$0 (\spk$340 ),
-    .\port$3001$0 (\spk$341 ),
-    .\port$3035$0 (\spk$342 ),
-    .\port$3069$0 (\spk$343 ),
-    .\port$3103$0 (\spk$344 ),
-    .\port$3137$0 (\spk$345 ),
-    .\port$3171$0 (\spk$346 ),
-    .\port$3205$0 (\spk$347 ),
-    .\port$3239$0 (\spk$348 ),
-    .\port$3273$0 (\spk$349 ),
-    .\port$3307$0 (\spk$350 ),
-    .\port$3341$0 (\spk$351 ),
-    .\port$3375$0 (\spk$352 ),
-    .\port$3409$0 (\spk$353 ),
+    .\port$2900$0 (spk),
+    .\port$2934$0 (\spk$339 ),
+    .\port$2968$0 (\spk$340 ),
+    .\port$3002$0 (\spk$341 ),
+    .\port$3036$0 (\spk$342 ),
+    .\port$3070$0 (\spk$343 ),
+    .\port$3104$0 (\spk$344 ),
+    .\port$3138$0 (\spk$345 ),
+    .\port$3172$0 (\spk$346 ),
+    .\port$3206$0 (\spk$347 ),
+    .\port$3240$0 (\spk$348 ),
+    .\port$3274$0 (\spk$349 ),
+    .\port$3308$0 (\spk$350 ),
+    .\port$3342$0 (\spk$351 ),
+    .\port$3376$0 (\spk$352 ),
+    .\port$3410$0 (\spk$353 ),
     .rst(rst),
     .sat_hits(sat_hits),
     .spk_sel(spikes),
@@ -18027,8 +18031,8 @@ module \spinal_axi.core.sequencer (tokens__payload, actions__ready, rst, cols, c
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, core_rst, unit_mem, lif, load, start, par, base, cols, act_t, act_k, unit_valid, \port$2899$0 , \port$2933$0 
-, \port$2967$0 , \port$3001$0 , \port$3035$0 , \port$3069$0 , \port$3103$0 , \port$3137$0 , \port$3171$0 , \port$3205$0 , \port$3239$0 , \port$3273$0 , \port$3307$0 , \port$3341$0 , \port$3375$0 , \port$3409$0 , new_word, y_en, idle, clk);
+module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, core_rst, unit_mem, lif, load, start, par, base, cols, act_t, act_k, unit_valid, \port$2900$0 , \port$2934$0 
+, \port$2968$0 , \port$3002$0 , \port$3036$0 , \port$3070$0 , \port$3104$0 , \port$3138$0 , \port$3172$0 , \port$3206$0 , \port$3240$0 , \port$3274$0 , \port$3308$0 , \port$3342$0 , \port$3376$0 , \port$3410$0 , new_word, y_en, idle, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$23 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$23 = 1'h0;
   input rst;
@@ -18069,38 +18073,38 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   wire [2:0] act_k;
   input unit_valid;
   wire unit_valid;
-  input \port$2899$0 ;
-  wire \port$2899$0 ;
-  input \port$2933$0 ;
-  wire \port$2933$0 ;
-  input \port$2967$0 ;
-  wire \port$2967$0 ;
-  input \port$3001$0 ;
-  wire \port$3001$0 ;
-  input \port$3035$0 ;
-  wire \port$3035$0 ;
-  input \port$3069$0 ;
-  wire \port$3069$0 ;
-  input \port$3103$0 ;
-  wire \port$3103$0 ;
-  input \port$3137$0 ;
-  wire \port$3137$0 ;
-  input \port$3171$0 ;
-  wire \port$3171$0 ;
-  input \port$3205$0 ;
-  wire \port$3205$0 ;
-  input \port$3239$0 ;
-  wire \port$3239$0 ;
-  input \port$3273$0 ;
-  wire \port$3273$0 ;
-  input \port$3307$0 ;
-  wire \port$3307$0 ;
-  input \port$3341$0 ;
-  wire \port$3341$0 ;
-  input \port$3375$0 ;
-  wire \port$3375$0 ;
-  input \port$3409$0 ;
-  wire \port$3409$0 ;
+  input \port$2900$0 ;
+  wire \port$2900$0 ;
+  input \port$2934$0 ;
+  wire \port$2934$0 ;
+  input \port$2968$0 ;
+  wire \port$2968$0 ;
+  input \port$3002$0 ;
+  wire \port$3002$0 ;
+  input \port$3036$0 ;
+  wire \port$3036$0 ;
+  input \port$3070$0 ;
+  wire \port$3070$0 ;
+  input \port$3104$0 ;
+  wire \port$3104$0 ;
+  input \port$3138$0 ;
+  wire \port$3138$0 ;
+  input \port$3172$0 ;
+  wire \port$3172$0 ;
+  input \port$3206$0 ;
+  wire \port$3206$0 ;
+  input \port$3240$0 ;
+  wire \port$3240$0 ;
+  input \port$3274$0 ;
+  wire \port$3274$0 ;
+  input \port$3308$0 ;
+  wire \port$3308$0 ;
+  input \port$3342$0 ;
+  wire \port$3342$0 ;
+  input \port$3376$0 ;
+  wire \port$3376$0 ;
+  input \port$3410$0 ;
+  wire \port$3410$0 ;
   output [7:0] new_word;
   wire [7:0] new_word;
   output [1:0] y_en;
@@ -19395,13 +19399,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$142 [0] = \port$2899$0 ;
+            \$142 [0] = \port$2900$0 ;
         3'h1:
-            \$142 [1] = \port$2899$0 ;
+            \$142 [1] = \port$2900$0 ;
         3'h2:
-            \$142 [2] = \port$2899$0 ;
+            \$142 [2] = \port$2900$0 ;
         3'h3:
-            \$142 [3] = \port$2899$0 ;
+            \$142 [3] = \port$2900$0 ;
       endcase
     end
     if (core_rst) begin
@@ -19477,13 +19481,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$147 [0] = \port$2933$0 ;
+            \$147 [0] = \port$2934$0 ;
         3'h1:
-            \$147 [1] = \port$2933$0 ;
+            \$147 [1] = \port$2934$0 ;
         3'h2:
-            \$147 [2] = \port$2933$0 ;
+            \$147 [2] = \port$2934$0 ;
         3'h3:
-            \$147 [3] = \port$2933$0 ;
+            \$147 [3] = \port$2934$0 ;
       endcase
     end
     if (core_rst) begin
@@ -19559,13 +19563,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$152 [0] = \port$2967$0 ;
+            \$152 [0] = \port$2968$0 ;
         3'h1:
-            \$152 [1] = \port$2967$0 ;
+            \$152 [1] = \port$2968$0 ;
         3'h2:
-            \$152 [2] = \port$2967$0 ;
+            \$152 [2] = \port$2968$0 ;
         3'h3:
-            \$152 [3] = \port$2967$0 ;
+            \$152 [3] = \port$2968$0 ;
       endcase
     end
     if (core_rst) begin
@@ -19641,13 +19645,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$157 [0] = \port$3001$0 ;
+            \$157 [0] = \port$3002$0 ;
         3'h1:
-            \$157 [1] = \port$3001$0 ;
+            \$157 [1] = \port$3002$0 ;
         3'h2:
-            \$157 [2] = \port$3001$0 ;
+            \$157 [2] = \port$3002$0 ;
         3'h3:
-            \$157 [3] = \port$3001$0 ;
+            \$157 [3] = \port$3002$0 ;
       endcase
     end
     if (core_rst) begin
@@ -19723,13 +19727,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$162 [0] = \port$3035$0 ;
+            \$162 [0] = \port$3036$0 ;
         3'h1:
-            \$162 [1] = \port$3035$0 ;
+            \$162 [1] = \port$3036$0 ;
         3'h2:
-            \$162 [2] = \port$3035$0 ;
+            \$162 [2] = \port$3036$0 ;
         3'h3:
-            \$162 [3] = \port$3035$0 ;
+            \$162 [3] = \port$3036$0 ;
       endcase
     end
     if (core_rst) begin
@@ -19805,13 +19809,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$167 [0] = \port$3069$0 ;
+            \$167 [0] = \port$3070$0 ;
         3'h1:
-            \$167 [1] = \port$3069$0 ;
+            \$167 [1] = \port$3070$0 ;
         3'h2:
-            \$167 [2] = \port$3069$0 ;
+            \$167 [2] = \port$3070$0 ;
         3'h3:
-            \$167 [3] = \port$3069$0 ;
+            \$167 [3] = \port$3070$0 ;
       endcase
     end
     if (core_rst) begin
@@ -19887,13 +19891,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$172 [0] = \port$3103$0 ;
+            \$172 [0] = \port$3104$0 ;
         3'h1:
-            \$172 [1] = \port$3103$0 ;
+            \$172 [1] = \port$3104$0 ;
         3'h2:
-            \$172 [2] = \port$3103$0 ;
+            \$172 [2] = \port$3104$0 ;
         3'h3:
-            \$172 [3] = \port$3103$0 ;
+            \$172 [3] = \port$3104$0 ;
       endcase
     end
     if (core_rst) begin
@@ -19969,13 +19973,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$177 [0] = \port$3137$0 ;
+            \$177 [0] = \port$3138$0 ;
         3'h1:
-            \$177 [1] = \port$3137$0 ;
+            \$177 [1] = \port$3138$0 ;
         3'h2:
-            \$177 [2] = \port$3137$0 ;
+            \$177 [2] = \port$3138$0 ;
         3'h3:
-            \$177 [3] = \port$3137$0 ;
+            \$177 [3] = \port$3138$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20051,13 +20055,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$182 [0] = \port$3171$0 ;
+            \$182 [0] = \port$3172$0 ;
         3'h1:
-            \$182 [1] = \port$3171$0 ;
+            \$182 [1] = \port$3172$0 ;
         3'h2:
-            \$182 [2] = \port$3171$0 ;
+            \$182 [2] = \port$3172$0 ;
         3'h3:
-            \$182 [3] = \port$3171$0 ;
+            \$182 [3] = \port$3172$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20133,13 +20137,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$187 [0] = \port$3205$0 ;
+            \$187 [0] = \port$3206$0 ;
         3'h1:
-            \$187 [1] = \port$3205$0 ;
+            \$187 [1] = \port$3206$0 ;
         3'h2:
-            \$187 [2] = \port$3205$0 ;
+            \$187 [2] = \port$3206$0 ;
         3'h3:
-            \$187 [3] = \port$3205$0 ;
+            \$187 [3] = \port$3206$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20215,13 +20219,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$192 [0] = \port$3239$0 ;
+            \$192 [0] = \port$3240$0 ;
         3'h1:
-            \$192 [1] = \port$3239$0 ;
+            \$192 [1] = \port$3240$0 ;
         3'h2:
-            \$192 [2] = \port$3239$0 ;
+            \$192 [2] = \port$3240$0 ;
         3'h3:
-            \$192 [3] = \port$3239$0 ;
+            \$192 [3] = \port$3240$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20297,13 +20301,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$197 [0] = \port$3273$0 ;
+            \$197 [0] = \port$3274$0 ;
         3'h1:
-            \$197 [1] = \port$3273$0 ;
+            \$197 [1] = \port$3274$0 ;
         3'h2:
-            \$197 [2] = \port$3273$0 ;
+            \$197 [2] = \port$3274$0 ;
         3'h3:
-            \$197 [3] = \port$3273$0 ;
+            \$197 [3] = \port$3274$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20379,13 +20383,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$202 [0] = \port$3307$0 ;
+            \$202 [0] = \port$3308$0 ;
         3'h1:
-            \$202 [1] = \port$3307$0 ;
+            \$202 [1] = \port$3308$0 ;
         3'h2:
-            \$202 [2] = \port$3307$0 ;
+            \$202 [2] = \port$3308$0 ;
         3'h3:
-            \$202 [3] = \port$3307$0 ;
+            \$202 [3] = \port$3308$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20461,13 +20465,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$207 [0] = \port$3341$0 ;
+            \$207 [0] = \port$3342$0 ;
         3'h1:
-            \$207 [1] = \port$3341$0 ;
+            \$207 [1] = \port$3342$0 ;
         3'h2:
-            \$207 [2] = \port$3341$0 ;
+            \$207 [2] = \port$3342$0 ;
         3'h3:
-            \$207 [3] = \port$3341$0 ;
+            \$207 [3] = \port$3342$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20543,13 +20547,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$212 [0] = \port$3375$0 ;
+            \$212 [0] = \port$3376$0 ;
         3'h1:
-            \$212 [1] = \port$3375$0 ;
+            \$212 [1] = \port$3376$0 ;
         3'h2:
-            \$212 [2] = \port$3375$0 ;
+            \$212 [2] = \port$3376$0 ;
         3'h3:
-            \$212 [3] = \port$3375$0 ;
+            \$212 [3] = \port$3376$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20625,13 +20629,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$217 [0] = \port$3409$0 ;
+            \$217 [0] = \port$3410$0 ;
         3'h1:
-            \$217 [1] = \port$3409$0 ;
+            \$217 [1] = \port$3410$0 ;
         3'h2:
-            \$217 [2] = \port$3409$0 ;
+            \$217 [2] = \port$3410$0 ;
         3'h3:
-            \$217 [3] = \port$3409$0 ;
+            \$217 [3] = \port$3410$0 ;
       endcase
     end
     if (core_rst) begin
@@ -22830,7 +22834,7 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
           wb_issue = \$137 ;
     endcase
   end
-  assign unit_spk = { \port$3409$0 , \port$3375$0 , \port$3341$0 , \port$3307$0 , \port$3273$0 , \port$3239$0 , \port$3205$0 , \port$3171$0 , \port$3137$0 , \port$3103$0 , \port$3069$0 , \port$3035$0 , \port$3001$0 , \port$2967$0 , \port$2933$0 , \port$2899$0  };
+  assign unit_spk = { \port$3410$0 , \port$3376$0 , \port$3342$0 , \port$3308$0 , \port$3274$0 , \port$3240$0 , \port$3206$0 , \port$3172$0 , \port$3138$0 , \port$3104$0 , \port$3070$0 , \port$3036$0 , \port$3002$0 , \port$2968$0 , \port$2934$0 , \port$2900$0  };
   assign det_index = \$72 [7:0];
   assign det_word = new_word;
   assign det_spikes = spk_sel;

@@ -54,6 +54,8 @@
 #define SPINAL_LAYERS 4u
 #define SPINAL_REG_SPIKING_LAYERS 0x074u /* ro: LIF layers (rows of SPIKE_COUNTS) */
 #define SPINAL_SPIKING_LAYERS 3u
+#define SPINAL_REG_NEURON_SHARE 0x078u /* ro: columns per neuron unit */
+#define SPINAL_NEURON_SHARE 1u
 #define SPINAL_REG_LAYER_IN_0 0x080u /* ro: inputs of layer 0 (lif_in) */
 #define SPINAL_LAYER_IN_0 64u
 #define SPINAL_REG_LAYER_IN_1 0x084u /* ro: inputs of layer 1 (mlp_resnet_blocks.0.ffn.2) */

@@ -372,6 +372,7 @@ def register_map(hw: HardwareParams, digest: str, prefix: str = "spinal",
         ("CLOCK_KHZ", round(arr.clock_mhz * 1000), "the clock the design is built for (kHz)"),
         ("LAYERS", len(hw.layers), "layers of the network"),
         ("SPIKING_LAYERS", len(hw.spike_layers), "LIF layers (rows of `SPIKE_COUNTS`)"),
+        ("NEURON_SHARE", arr.neuron_share, "columns per neuron unit"),
     ]
     for name, value, doc in params:
         a.add(name, "ro", "param", doc, value=int(value))
