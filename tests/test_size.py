@@ -326,3 +326,23 @@ def test_fastest_needs_a_device_and_reports_its_binding(small, capsys):
     assert code == 0 and "binding: " in out
     saved = json.loads((d / "f" / "size.json").read_text())
     assert saved["rtl_check"]["cycles_equal"] and saved["binding"]["text"] in out
+
+
+def test_the_external_bus_width_of_the_streamed_designs_is_an_option(small, capsys):
+    d, cfg, _ = small
+    sweeps = {}
+    for bus in (8, 256):
+        code, _, _ = size(capsys, d, cfg, "--latency-budget-ms", 100, "--weights", "external",
+                          "--external-bus-bits", bus, "--sim", "none", "--out", d / f"bus{bus}")
+        assert code == 0
+        sweeps[bus] = {key(p): p for p in
+                       json.loads((d / f"bus{bus}" / "size.json").read_text())["points"]}
+    assert {p["array"]["external_bus_bits"] for p in sweeps[8].values()} == {8}
+    # A narrower port takes more beats per weight row (a row of one 8-bit column is one beat
+    # on both): no shape is faster, and those with wide rows are slower.
+    assert all(sweeps[8][k]["cycles"] >= sweeps[256][k]["cycles"] for k in sweeps[8])
+    assert any(sweeps[8][k]["cycles"] > sweeps[256][k]["cycles"] for k in sweeps[8] if k[1] > 1)
+    code, _, err = size(capsys, d, cfg, "--latency-budget-ms", 1, "--external-bus-bits", 5000,
+                        "--out", d / "bus")
+    assert code == 2 and "array.external_bus_bits must be in [1, 4096]" in err
+    assert not (d / "bus").exists()

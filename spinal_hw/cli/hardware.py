@@ -203,6 +203,9 @@ class Size(Command):
                                "faster one")
         p.add_argument("--clock-mhz", type=float, default=None,
                        help="clock (default: the config's array.clock_mhz)")
+        p.add_argument("--external-bus-bits", type=COUNT, default=None,
+                       help="data width of the external weight port of the streamed designs "
+                            "(default: the config's array.external_bus_bits)")
         p.add_argument("--device", default=None, help="device of spinal_hw/configs/devices.yaml")
         p.add_argument("--family", default="xilinx7",
                        help="family of the resource and energy models without --device")
@@ -244,9 +247,10 @@ class Size(Command):
         config = load_config(args.config)
         out = check_output_dir(args.output, owned=is_size_output, force=args.force,
                                what="a size sweep (size.json)")
-        if args.clock_mhz is not None:
-            config = dataclasses.replace(config, array=dataclasses.replace(
-                config.array, clock_mhz=args.clock_mhz))
+        for field in ("clock_mhz", "external_bus_bits"):
+            if getattr(args, field) is not None:
+                config = dataclasses.replace(config, array=dataclasses.replace(
+                    config.array, **{field: getattr(args, field)}))
         dev = device(args.device) if args.device else None
         family = dev["family"] if dev else args.family
         artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
