@@ -113,6 +113,12 @@ def test_fmax_places_and_routes_a_design_that_fits(tmp_path, capsys):
     code, out, _ = run_cli(capsys, *args)
     again = json.loads(out)["fmax"]
     assert code == 0 and again["cached"] and again["fmax_mhz"] == fmax["fmax_mhz"]
+    # The seed sweep finds that seed's run cached beside the netlist, and sends nothing.
+    synth = json.loads(out)["families"]["ecp5"]
+    ecp5 = {"total": synth["total"], "entry": str(tmp_path / "cache" / synth["key"])}
+    sweep = est.fmax_seeds(ecp5, "LFE5U-45F", 20.0, (1,), pool=None)
+    assert sweep["seeds"] == [1] and sweep["runs"][0]["cached"]
+    assert sweep["best_mhz"] == sweep["median_mhz"] == fmax["fmax_mhz"]
 
 
 @pytest.mark.parametrize("args, message", [
@@ -190,6 +196,10 @@ def test_a_design_larger_than_the_device_is_not_placed(tmp_path):
     result = est.fmax_ecp5(ecp5, "LFE5U-25F", 20.0)
     assert not result["fits"] and result["fmax_mhz"] is None
     assert result["over"] == {"dsp": {"needed": 400, "available": 28}}
+    sweep = est.fmax_seeds(ecp5, "LFE5U-25F", 20.0, (1, 2, 3))
+    assert not sweep["fits"] and sweep["best_mhz"] is None and len(sweep["runs"]) == 3
+    with pytest.raises(EstimateError, match=r"placement seeds must be integers, at least one"):
+        est.fmax_seeds(ecp5, "LFE5U-25F", 20.0, ())
 
 
 def test_place_and_route_harness_has_four_pins_and_registered_stages():

@@ -168,8 +168,8 @@ class Explore(Command):
             (root / "size.json").write_text(json.dumps(result, indent=2) + "\n")
             plot_pareto(result["points"], chosen, root / "pareto.png",
                         f"{args.config}: budget {args.latency_budget_ms:g} ms at "
-                        f"{config.array.clock_mhz:g} MHz, {described}; top {len(front)} "
-                        "synthesised", synthesised, sizing_family)
+                        f"{config.array.clock_mhz:g} MHz, {described}", synthesised,
+                        sizing_family)
 
         atomic_directory(out, fill, owned=is_size_output, force=args.force,
                          what="a size sweep (size.json)")
