@@ -173,7 +173,8 @@ class Pool:
         if self.scheduler == "local":
             return f"local pool of {self.workers} thread{'s' if self.workers != 1 else ''}"
         if self.scheduler == "dask-local":
-            return f"local Dask cluster of {self.workers} worker processes"
+            return (f"local Dask cluster of {self.workers} worker "
+                    f"process{'es' if self.workers != 1 else ''}")
         return f"Dask scheduler {self.scheduler} ({self.workers} worker threads)"
 
 
@@ -260,9 +261,10 @@ def open_pool(scheduler: str | None = None, *, workers: int | None = None,
             import logging
 
             # One single-threaded worker process per core: Yosys, nextpnr and the
-            # simulators are single-threaded, and a process per task isolates a crash.
+            # simulators are single-threaded, and a process per task isolates a crash. The
+            # scheduler's HTTP server takes any free port (8787 may be another cluster's).
             cluster = LocalCluster(n_workers=size, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR)
+                                   dashboard_address=":0", silence_logs=logging.ERROR)
             address = cluster.scheduler_address
             client = Client(cluster)
         else:

@@ -62,10 +62,23 @@ def designs():
 
 @pytest.fixture(scope="module")
 def serial(designs, tmp_path_factory):
-    """The sweep in this process, one Yosys run after another."""
-    cache = tmp_path_factory.mktemp("serial") / "cache"
-    with ex.open_pool("local", workers=1) as pool:
-        return synthesise_designs(designs, [FAMILY], cache, pool)
+    """The sweep in this process, one Yosys run after another (:func:`comparable`): run once
+    per test session, also when pytest-xdist spreads this module's tests over processes (the
+    first one to take the lock runs it, the others read its record)."""
+    import fcntl
+
+    # Under pytest-xdist each process has its own base directory in the session's one.
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    record = shared / "executor-serial-sweep.json"
+    with open(shared / "executor-serial-sweep.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not record.is_file():
+            cache = tmp_path_factory.mktemp("serial") / "cache"
+            with ex.open_pool("local", workers=1) as pool:
+                sweep = synthesise_designs(designs, [FAMILY], cache, pool)
+            record.write_text(json.dumps(comparable(sweep)))
+        return json.loads(record.read_text())
 
 
 @pytest.fixture(scope="module")
@@ -80,13 +93,13 @@ def test_a_sweep_on_two_worker_processes_equals_the_serial_one(designs, serial, 
     assert "local Dask cluster of 2 worker processes" == cluster.describe()
     cache = tmp_path / "cache"
     sweep = synthesise_designs(designs, [FAMILY], cache, cluster)
-    assert comparable(sweep) == comparable(serial)
+    assert comparable(sweep) == serial
     assert not any(r["cached"] for d in sweep for r in d.values())
     assert_complete_entries(cache, 2)
     # A task whose result is cached is not sent: the second sweep runs nothing.
     again = synthesise_designs(designs, [FAMILY], cache, cluster)
     assert all(r["cached"] for d in again for r in d.values())
-    assert comparable(again) == comparable(serial)
+    assert comparable(again) == serial
 
 
 def _kill_a_busy_worker(pool, stop: threading.Event) -> int | None:
@@ -122,7 +135,7 @@ def test_a_worker_killed_mid_sweep_costs_a_retry_not_the_sweep(designs, serial, 
         stop.set()
         killer.join()
     assert killed and killed[0] is not None and not psutil.pid_exists(killed[0])
-    assert comparable(sweep) == comparable(serial)
+    assert comparable(sweep) == serial
     assert_complete_entries(cache, 2)
 
 
