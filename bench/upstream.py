@@ -17,7 +17,9 @@ what changed). The weights stream through the external port, a full 128 x 8-bit 
 latency at the array's 20 MHz for the golden model's activity on 64 synthetic latent sequences
 (slowest vector; the cycle model is the RTL's, ``tests/test_core.py``), the synthesised cells
 in total and per block, the Yosys wall time, and the analytic model's figures
-(:mod:`spinal_hw.resources`, the committed calibration) with its error. ``--table`` prints the
+(:mod:`spinal_hw.resources`, the committed calibration) with its error, and the error of the
+model fitted without these designs (``model_without_upstream_points``: how far it extrapolated
+before they joined the calibration). ``--table`` prints the
 paper comparison of the README from that file: the smallest synthesised design below the
 paper's 2.19 ms and the fastest within its 51,953 LUTs, then every design.
 """
@@ -87,6 +89,12 @@ def scale_points() -> list[tuple]:
     return out
 
 
+def is_scale_point(point) -> bool:
+    """Whether a calibration point is one of :func:`scale_points` (the upstream widths)."""
+    net = upstream_config().network
+    return list(point[:2]) == [net.d_in, net.hidden]
+
+
 def _error(model: float, synth: float) -> float | None:
     return None if not synth else round((model - synth) / synth, 4)
 
@@ -108,6 +116,9 @@ def run(names: list[str], cache: Path) -> dict:
         synths[name] = synthesise_design(hw, (FAMILY,), cache)[FAMILY]
         print(f"{name}: synthesised in {time.perf_counter() - start:.0f} s",
               file=sys.stderr, flush=True)
+    # The model without these designs among its points: how it did before it was fitted here.
+    cal = resources.load_calibration()
+    small = resources.fit([p for p in cal["points"] if not is_scale_point(p["point"])])
     for name in names:
         hw = HardwareParams.from_artifact(artifact, design_array(config, name))
         synth = synths[name]
@@ -126,6 +137,10 @@ def run(names: list[str], cache: Path) -> dict:
             "model": {"total": model["total"], "caveats": model["model"]["caveats"],
                       "error": {r: _error(model["total"][r], total[r])
                                 for r in ("lut", "ff", "dsp", "bram")}},
+            "model_without_upstream_points": {
+                r: _error(sum(b[r] for b in resources.evaluate(
+                    small[FAMILY], resources.features(hw)).values()), total[r])
+                for r in ("lut", "ff", "dsp")},
         }
         print(f"{name}: {cycles} cycles, {total['lut']} LUT, {total['ff']} FF, "
               f"{total['dsp']} DSP, {total['bram']} BRAM; Yosys {synth['seconds']:.0f} s",

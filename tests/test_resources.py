@@ -6,6 +6,7 @@ a design outside the calibration set (tests/test_estimate.py: the compact networ
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -64,6 +65,25 @@ def test_fit_recovers_known_coefficients():
     assert coef["ff"]["pe_acc_bit"] == pytest.approx(1.0)
     assert coef["dsp"]["pe"] == pytest.approx(1.0)
     assert all(v >= 0 for r in coef.values() for v in r.values())
+
+
+def test_the_upstream_syntheses_are_calibration_points_the_paper_table_needs_no_extrapolation():
+    """bench/upstream.py's syntheses of the upstream topology (committed in
+    bench/results/upstream.json) are the calibration's xilinx7 points at that scale, so the
+    model quoted on them is fitted where it is used, not extrapolated."""
+    cal = resources.load_calibration()
+    data = json.loads((Path(__file__).parents[1] / "bench" / "results" / "upstream.json")
+                      .read_text())
+    scale = {(p["point"][7], p["point"][8].get("neuron_share", 1)): p
+             for p in cal["points"] if p["point"][:2] == [768, 1536]}
+    assert len(scale) == len(data["designs"]) >= 5
+    for design in data["designs"].values():
+        p = scale[design["array"]["columns"], design["array"]["neuron_share"]]
+        assert set(p["synthesis"]) == {"xilinx7"}
+        assert p["synthesis"]["xilinx7"]["total"] == design["synthesis"]["total"]
+        assert not [c for c in design["model"]["caveats"] if c.startswith("extrapolated")]
+        for r in CHECKED:
+            assert abs(design["model"]["error"][r]) <= TOLERANCE, (design["array"], r)
 
 
 def test_calibration_names_its_tool_and_every_family():
