@@ -355,7 +355,8 @@ def confirm_by_synthesis(artifact, points: list[dict[str, Any]], families, cache
     Returns
     -------
     list of dict
-        Per point: ``columns``, ``dataflow``, ``weights``, ``array`` and ``families``:
+        Per point: ``columns``, ``dataflow``, ``weights``, ``array``, ``neuron_share``
+        (columns per neuron unit) and ``families``:
         family -> ``synthesis`` and ``model`` (``lut``, ``ff``, ``bram``, ``dsp``),
         ``relative_error`` ((model - synthesis) / synthesis, the synthesis floored at 1),
         ``tool``, ``seconds``, ``cached``.
@@ -365,11 +366,13 @@ def confirm_by_synthesis(artifact, points: list[dict[str, Any]], families, cache
 
     calibration = calibration or resources.load_calibration()
     hws = [HardwareParams.from_artifact(artifact, ArrayConfig(**p["array"])) for p in points]
-    names = [f"{p['columns']} columns {p['dataflow']} weights {p['weights']}" for p in points]
+    names = [f"{p['columns']} columns/{p['array'].get('neuron_share', 1)} per unit "
+             f"{p['dataflow']} weights {p['weights']}" for p in points]
     synth = synthesise_designs(hws, families, cache_dir, pool, names=names, progress=progress)
     out = []
     for p, hw, per_family in zip(points, hws, synth, strict=True):
         entry = {k: p[k] for k in ("columns", "dataflow", "weights", "array")}
+        entry["neuron_share"] = p["array"].get("neuron_share", 1)
         entry["families"] = {}
         for fam, res in per_family.items():
             model = resources.predict(hw, fam, calibration)["total"]

@@ -177,7 +177,7 @@ class Explore(Command):
             print(json.dumps({k: v for k, v in result.items() if k != "points"}))
             return 0
         print(f"chosen: {chosen['columns']} columns ({chosen['pes']} PEs, "
-              f"{chosen['dataflow']}, weights {chosen['weights']}), "
+              f"{_share(chosen['array'])}{chosen['dataflow']}, weights {chosen['weights']}), "
               f"{chosen['latency_ms']:.4g} ms <= {args.latency_budget_ms:g} ms, "
               f"{chosen['lut']:.0f} LUTs by the model ({sizing_family}); sweep and figure in "
               f"{out}")
@@ -188,7 +188,8 @@ class Explore(Command):
                 err = ", ".join(f"{r} {res['synthesis'][r]:g} vs model {res['model'][r]:g} "
                                 f"({res['relative_error'][r]:+.1%})"
                                 for r in ("lut", "ff", "dsp"))
-                print(f"  {entry['columns']:>3} columns {entry['dataflow']:12} {fam:8} {err}"
+                print(f"  {entry['columns']:>3} columns ({_share(entry['array'])}"
+                      f"{entry['dataflow']}) {fam:8} {err}"
                       f"{' (cached)' if res['cached'] else ''}")
             if "fmax" in entry:
                 f = entry["fmax"]
@@ -197,6 +198,12 @@ class Explore(Command):
                          f"over seeds {','.join(map(str, f['seeds']))}" if f["fits"]
                          else "does not fit"))
         return 0
+
+
+def _share(array: dict) -> str:
+    """``"4 per neuron unit, "`` for shared neuron units, else nothing."""
+    share = array.get("neuron_share", 1)
+    return f"{share} per neuron unit, " if share > 1 else ""
 
 
 def _ecp5_total(entry: str) -> dict:
