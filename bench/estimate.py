@@ -70,10 +70,13 @@ CALIBRATION_POINTS = [
     (24, 48, 1, 24, 7, 2, False, 8, _ext(32, 8)),
     (32, 64, 1, 64, 7, 8, False, 4, _ext(8, 2)),
     (24, 48, 2, 48, 7, 4, True, 6, _ext(64, 16)),
-    # Neuron units shared by several columns (array.neuron_share).
+    # Neuron units shared by several columns (array.neuron_share), broadcast and external. A
+    # row-parallel one (16, 32, 1, 16, 4, 4, False, 8, {**RP, "neuron_share": 8}) synthesised
+    # 19 % above the model fitted with it on ECP5 and pulled the broadcast designs' ECP5 fit
+    # 4 % low (the compact config's live check in tests/test_estimate.py fell outside 10 %):
+    # row-parallel designs with shared units are outside the calibration and say so.
     (32, 64, 1, 64, 7, 8, False, 8, {"neuron_share": 4}),
     (24, 48, 2, 48, 7, 4, True, 8, {"neuron_share": 2}),
-    (16, 32, 1, 16, 4, 4, False, 8, {**RP, "neuron_share": 8}),
     (24, 48, 1, 24, 7, 2, False, 8, {**_ext(32, 8), "neuron_share": 4}),
 ]
 
