@@ -235,7 +235,7 @@ def _caveats(hw: HardwareParams, feats: dict[str, dict[str, float]],
     if hw.array.dataflow == "row_parallel":
         # tests/test_resources.py: ROW_PARALLEL_TOLERANCE, measured on the calibration.
         out.append("row-parallel: how Yosys builds the weight ROM's read ports is not "
-                   "modelled; LUTs within about +-20 % on the calibration designs")
+                   "modelled; LUTs within about +-13 % on the calibration designs")
     if hw.array.dataflow == "row_parallel" and hw.array.neuron_share > 1:
         # bench/estimate.py: the one such design synthesised missed by 19 % on ECP5.
         out.append("row-parallel with shared neuron units: outside the calibration designs "

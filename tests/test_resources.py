@@ -21,9 +21,10 @@ TOLERANCE = 0.10
 #: depth in ways no quantity of the model separates, and since the split of the accelerator
 #: top (issue 12) the row-parallel feed takes whole buffer words across its port, so Yosys
 #: keeps read-register bits the model has no quantity for. Measured on the calibration:
-#: 12.7 % LUT on iCE40 (6 columns), 19.2 % LUT on ECP5 (8 columns, 8 columns per neuron
-#: unit), 10.1 % on xilinx7 (two rows). Broadcast and external designs stay at TOLERANCE.
-ROW_PARALLEL_TOLERANCE = 0.20
+#: 12.95 % LUT on iCE40 (4 columns), 9.6 % on xilinx7, 4.5 % on ECP5. (A row-parallel design
+#: with shared neuron units missed by 19 % on ECP5 and is kept out of the calibration:
+#: bench/estimate.py.) Broadcast and external designs stay at TOLERANCE.
+ROW_PARALLEL_TOLERANCE = 0.13
 
 
 def model_total(coefs, features, family, resource):
