@@ -14,17 +14,17 @@ import argparse
 import json
 from pathlib import Path
 
-from ..config import DATAFLOWS, WEIGHT_PLACEMENTS, load_config
 from ..errors import InputError
 from ..paths import cache_dir
 from .options import (
     COUNT,
-    PROBABILITY,
     Command,
     force_arg,
     is_size_output,
     json_arg,
     output_arg,
+    sizing_args,
+    sizing_inputs,
 )
 
 __all__ = ["COMMANDS", "Explore", "scheduler_arg"]
@@ -70,22 +70,8 @@ class Explore(Command):
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--config", required=True)
-        p.add_argument("--artifact", default=None,
-                       help="quantised artifact (default: an untrained seed-0 network of --config)")
+        sizing_args(p)
         p.add_argument("--latency-budget-ms", type=float, required=True)
-        p.add_argument("--device", default=None, help="device of spinal_hw/configs/devices.yaml")
-        p.add_argument("--family", default="xilinx7",
-                       help="family of the sizing's resource and energy models without --device")
-        group = p.add_mutually_exclusive_group()
-        group.add_argument("--activity", default=None,
-                           help="latents .npy [N, T, d_in]: size for the golden model's activity")
-        group.add_argument("--spike-rate", type=PROBABILITY, default=None,
-                           help="independent spike probability per neuron and step")
-        p.add_argument("--max-columns", type=COUNT, default=None)
-        p.add_argument("--dataflow", default=",".join(DATAFLOWS),
-                       help="dataflows to search, comma-separated (default: all)")
-        p.add_argument("--weights", default="auto", choices=WEIGHT_PLACEMENTS)
         p.add_argument("--top", type=COUNT, default=3,
                        help="Pareto candidates to synthesise, fewest LUTs first (default 3)")
         p.add_argument("--families", default=None,
@@ -105,8 +91,6 @@ class Explore(Command):
 
     @staticmethod
     def run(args: argparse.Namespace) -> int:
-        from quantize.artifact import load_artifact
-        from quantize.flow import untrained_artifact
         from spinal_hw.estimate import TOOLS, device, family, fmax_seeds, pnr_device
         from spinal_hw.executor import open_pool, resolve_scheduler
         from spinal_hw.fsutil import atomic_directory, check_output_dir
@@ -115,10 +99,8 @@ class Explore(Command):
             pareto_front,
             plot_pareto,
             search,
-            sizing_activity,
         )
 
-        config = load_config(args.config)
         out = check_output_dir(args.output, owned=is_size_output, force=args.force,
                                what="a size sweep (size.json)")
         dev = device(args.device) if args.device else None
@@ -133,11 +115,11 @@ class Explore(Command):
             if "ecp5" not in families:
                 raise InputError("--fmax-device needs ecp5 among --families")
         resolve_scheduler(args.scheduler)
-        artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
-        act, described = sizing_activity(artifact, args.activity, args.spike_rate)
-        dataflows = tuple(d.strip() for d in args.dataflow.split(",") if d.strip())
+        got = sizing_inputs(args)
+        config, artifact, act = got["config"], got["artifact"], got["activity"]
+        described = got["described"]
         result = search(artifact, config, args.latency_budget_ms, sizing_family, dev, act,
-                        args.max_columns, dataflows, args.weights)
+                        args.max_columns, got["dataflows"], args.weights, got["shares"])
         chosen = result["chosen"]
         result.update({"budget_ms": args.latency_budget_ms, "clock_mhz": config.array.clock_mhz,
                        "family": sizing_family, "device": dev, "activity": described})

@@ -10,13 +10,12 @@ import argparse
 import json
 from pathlib import Path
 
-from ..config import DATAFLOWS, NEURON_SHARES, WEIGHT_PLACEMENTS, load_config
+from ..config import DATAFLOWS, load_config
 from ..paths import cache_dir
 from .options import (
     ALWAYS_JSON,
     COUNT,
     INDEX,
-    PROBABILITY,
     RTL_BACKEND_NAMES,
     SEED,
     Command,
@@ -26,6 +25,8 @@ from .options import (
     json_arg,
     keep_build_arg,
     output_arg,
+    sizing_args,
+    sizing_inputs,
     synthesize_arg,
 )
 
@@ -192,37 +193,13 @@ class Size(Command):
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--config", required=True)
-        p.add_argument("--artifact", default=None,
-                       help="quantised artifact (default: an untrained seed-0 network of --config)")
+        sizing_args(p)
         goal = p.add_mutually_exclusive_group(required=True)
         goal.add_argument("--latency-budget-ms", type=float,
                           help="the smallest design within this latency")
         goal.add_argument("--fastest", action="store_true",
                           help="the fastest design that fits --device, and what stops a "
                                "faster one")
-        p.add_argument("--clock-mhz", type=float, default=None,
-                       help="clock (default: the config's array.clock_mhz)")
-        p.add_argument("--external-bus-bits", type=COUNT, default=None,
-                       help="data width of the external weight port of the streamed designs "
-                            "(default: the config's array.external_bus_bits)")
-        p.add_argument("--device", default=None, help="device of spinal_hw/configs/devices.yaml")
-        p.add_argument("--family", default="xilinx7",
-                       help="family of the resource and energy models without --device")
-        group = p.add_mutually_exclusive_group()
-        group.add_argument("--activity", default=None,
-                           help="latents .npy [N, T, d_in]: size for the golden model's activity")
-        group.add_argument("--spike-rate", type=PROBABILITY, default=None,
-                           help="independent spike probability per neuron and step")
-        p.add_argument("--max-columns", type=COUNT, default=None)
-        p.add_argument("--dataflow", default=",".join(DATAFLOWS),
-                       help="dataflows to search, comma-separated (default: all)")
-        p.add_argument("--weights", default="auto", choices=WEIGHT_PLACEMENTS,
-                       help="weights on chip, through the external port, or on chip unless "
-                            "they exceed the device's block RAM (auto)")
-        p.add_argument("--neuron-share", default=",".join(map(str, NEURON_SHARES)),
-                       help="columns per neuron unit to search, comma-separated (default: "
-                            "%(default)s)")
         p.add_argument("--sim", default="verilator", choices=[*RTL_BACKEND_NAMES, "none"],
                        help="simulator that confirms the chosen point's cycles")
         p.add_argument("--confirm-vectors", type=COUNT, default=4)
@@ -234,46 +211,21 @@ class Size(Command):
 
     @staticmethod
     def run(args: argparse.Namespace) -> int:
-        import dataclasses
-
-        from quantize.artifact import load_artifact
-        from quantize.flow import untrained_artifact
-        from quantize.quantizer import load_latents
         from spinal_hw.config import ArrayConfig
-        from spinal_hw.estimate import device
         from spinal_hw.fsutil import atomic_directory, check_output_dir
-        from spinal_hw.size import activity, parse_shares, plot_pareto, search, search_fastest
+        from spinal_hw.size import plot_pareto, search, search_fastest
 
-        config = load_config(args.config)
         out = check_output_dir(args.output, owned=is_size_output, force=args.force,
                                what="a size sweep (size.json)")
-        for field in ("clock_mhz", "external_bus_bits"):
-            if getattr(args, field) is not None:
-                config = dataclasses.replace(config, array=dataclasses.replace(
-                    config.array, **{field: getattr(args, field)}))
-        dev = device(args.device) if args.device else None
-        family = dev["family"] if dev else args.family
-        artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
-        if args.activity:
-            act = activity(artifact, "golden",
-                           latents=load_latents(args.activity, artifact.layers[0].n_in,
-                                                artifact.config.network.timesteps))
-            described = f"golden model on {args.activity} (slowest vector)"
-        elif args.spike_rate is not None:
-            act = activity(artifact, "rate", spike_rate=args.spike_rate)
-            described = f"spike rate {args.spike_rate:g} per neuron and step"
-        else:
-            act = activity(artifact, "worst")
-            described = "worst case (every input active, every neuron spiking)"
-        dataflows = tuple(d.strip() for d in args.dataflow.split(",") if d.strip())
-        shares = parse_shares(args.neuron_share)
+        got = sizing_inputs(args)
+        config, dev, family = got["config"], got["dev"], got["family"]
+        artifact, act, described = got["artifact"], got["activity"], got["described"]
+        space = (args.max_columns, got["dataflows"], args.weights, got["shares"])
         if args.fastest:
-            result = search_fastest(artifact, config, family, dev, act, args.max_columns,
-                                    dataflows, args.weights, shares)
+            result = search_fastest(artifact, config, family, dev, act, *space)
             goal = f"fastest within {dev['name']}"
         else:
-            result = search(artifact, config, args.latency_budget_ms, family, dev, act,
-                            args.max_columns, dataflows, args.weights, shares)
+            result = search(artifact, config, args.latency_budget_ms, family, dev, act, *space)
             goal = f"budget {args.latency_budget_ms:g} ms"
         chosen = result["chosen"]
         result.update({"budget_ms": args.latency_budget_ms, "clock_mhz": config.array.clock_mhz,

@@ -26,7 +26,8 @@ __all__ = ["ALWAYS_JSON", "BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_D
            "RTL_BACKEND_NAMES", "SEED", "Command", "Parser", "array_override", "episode_list",
            "force_arg", "is_npy", "is_run_result", "is_size_output", "is_torch_checkpoint",
            "json_arg", "keep_build_arg", "number", "output_arg", "policy_dataset",
-           "policy_replay_args", "save_npy", "shown", "synthesize_arg"]
+           "policy_replay_args", "save_npy", "shown", "sizing_args", "sizing_inputs",
+           "synthesize_arg"]
 
 #: The backends ``run`` and ``cosim`` accept and the RTL ones (simulators) ``verify`` and
 #: ``size`` accept: the one registry's (importing sim.backends registers the RTL ones).
@@ -130,6 +131,64 @@ def keep_build_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--keep-build", action="store_true",
                    help="keep the simulator's scratch directory (kept anyway, and named, "
                         "when the simulation fails)")
+
+
+def sizing_args(p: argparse.ArgumentParser) -> None:
+    """The search space and activity of ``size`` and ``explore`` (:func:`sizing_inputs`)."""
+    from ..config import DATAFLOWS, NEURON_SHARES, WEIGHT_PLACEMENTS
+
+    p.add_argument("--config", required=True)
+    p.add_argument("--artifact", default=None,
+                   help="quantised artifact (default: an untrained seed-0 network of --config)")
+    p.add_argument("--clock-mhz", type=float, default=None,
+                   help="clock (default: the config's array.clock_mhz)")
+    p.add_argument("--external-bus-bits", type=COUNT, default=None,
+                   help="data width of the external weight port of the streamed designs "
+                        "(default: the config's array.external_bus_bits)")
+    p.add_argument("--device", default=None, help="device of spinal_hw/configs/devices.yaml")
+    p.add_argument("--family", default="xilinx7",
+                   help="family of the resource and energy models without --device")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--activity", default=None,
+                       help="latents .npy [N, T, d_in]: size for the golden model's activity")
+    group.add_argument("--spike-rate", type=PROBABILITY, default=None,
+                       help="independent spike probability per neuron and step")
+    p.add_argument("--max-columns", type=COUNT, default=None)
+    p.add_argument("--dataflow", default=",".join(DATAFLOWS),
+                   help="dataflows to search, comma-separated (default: all)")
+    p.add_argument("--weights", default="auto", choices=WEIGHT_PLACEMENTS,
+                   help="weights on chip, through the external port, or on chip unless "
+                        "they exceed the device's block RAM (auto)")
+    p.add_argument("--neuron-share", default=",".join(map(str, NEURON_SHARES)),
+                   help="columns per neuron unit to search, comma-separated (default: "
+                        "%(default)s)")
+
+
+def sizing_inputs(args: argparse.Namespace) -> dict:
+    """What :func:`sizing_args` asked for, read and checked: ``config`` (with the clock and
+    bus overrides), ``dev`` (or None), ``family``, ``artifact``, ``activity`` and its
+    description ``described``, ``dataflows`` and ``shares``."""
+    import dataclasses
+
+    from quantize.artifact import load_artifact
+    from quantize.flow import untrained_artifact
+
+    from ..estimate import device
+    from ..size import parse_shares, sizing_activity
+
+    config = load_config(args.config)
+    for field in ("clock_mhz", "external_bus_bits"):
+        if getattr(args, field) is not None:
+            config = dataclasses.replace(config, array=dataclasses.replace(
+                config.array, **{field: getattr(args, field)}))
+    dev = device(args.device) if args.device else None
+    shares = parse_shares(args.neuron_share)
+    artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
+    act, described = sizing_activity(artifact, args.activity, args.spike_rate)
+    return {"config": config, "dev": dev, "family": dev["family"] if dev else args.family,
+            "artifact": artifact, "activity": act, "described": described,
+            "dataflows": tuple(d.strip() for d in args.dataflow.split(",") if d.strip()),
+            "shares": shares}
 
 
 def policy_replay_args(p: argparse.ArgumentParser) -> None:
