@@ -785,6 +785,7 @@ def estimate(hw, families=tuple(FAMILIES), device_name: str | None = "LFE5U-85F"
     result: dict[str, Any] = {
         "design": {"rows": hw.rows, "columns": hw.array.columns,
                    "pes": hw.rows * hw.array.columns, "clock_mhz": hw.array.clock_mhz,
+                   "neuron_share": hw.array.neuron_share, "neuron_units": hw.neuron_units,
                    "layers": [[layer.n_in, layer.n_out] for layer in hw.layers],
                    "weight_bits_total": hw.weight_bits_total},
         "tools": tool_versions(),

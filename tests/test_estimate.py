@@ -121,10 +121,32 @@ def test_fmax_places_and_routes_a_design_that_fits(tmp_path, capsys):
     assert sweep["best_mhz"] == sweep["median_mhz"] == fmax["fmax_mhz"]
 
 
+def test_neuron_share_reaches_the_synthesised_design(tmp_path, capsys):
+    """``--neuron-share 2`` on a 2-column design: one neuron unit, synthesised smaller than
+    the unit per column of ``--neuron-share 1``."""
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(yaml.safe_dump({
+        "network": {"d_in": 4, "hidden": 6, "blocks": 1, "integrator": 4, "d_out": 2,
+                    "timesteps": 2},
+        "array": {"columns": 2, "clock_mhz": 20.0}}))
+    got = {}
+    for share in (1, 2):
+        code, out, _ = run_cli(capsys, "estimate", "--config", cfg, "--families", "ice40",
+                               "--no-fmax", "--neuron-share", share, "--cache",
+                               tmp_path / "cache", "--json")
+        assert code == 0
+        got[share] = json.loads(out)
+    assert got[2]["design"]["neuron_share"] == 2 and got[2]["design"]["neuron_units"] == 1
+    assert got[1]["design"]["neuron_units"] == 2
+    units = {k: v["families"]["ice40"]["blocks"]["neuron_units"]["lut"] for k, v in got.items()}
+    assert 0 < units[2] < units[1]
+
+
 @pytest.mark.parametrize("args, message", [
     (["--families", "xilinx7,virtex"], "unknown device family 'virtex'"),
     (["--device", "LFE5U-99F"], "unknown device 'LFE5U-99F'"),
     (["--device", "xc7a35t"], "not an ECP5 device"),
+    (["--neuron-share", "3"], "array.neuron_share must divide array.columns"),
 ])
 def test_unknown_family_or_device_is_exit_2_and_caches_nothing(compact, capsys, args,
                                                                 message):

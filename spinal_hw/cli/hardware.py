@@ -147,6 +147,9 @@ class Estimate(Command):
                        help="array columns (default: the config's array.columns)")
         p.add_argument("--dataflow", default=None, choices=DATAFLOWS,
                        help="array dataflow (default: the config's array.dataflow)")
+        p.add_argument("--neuron-share", type=COUNT, default=None,
+                       help="columns per neuron unit (default: the config's "
+                            "array.neuron_share)")
         p.add_argument("--cache", default=str(cache_dir("estimate")),
                        help="cache directory (default $SPINAL_HW_CACHE/estimate)")
         p.add_argument("--vectors", type=COUNT, default=64,
@@ -164,11 +167,10 @@ class Estimate(Command):
         artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
         import dataclasses
 
-        array = config.array
-        if args.columns is not None:
-            array = dataclasses.replace(array, columns=args.columns)
-        if args.dataflow is not None:
-            array = dataclasses.replace(array, dataflow=args.dataflow)
+        # One replace, validated once: columns and neuron_share must agree together.
+        overrides = {k: getattr(args, k) for k in ("columns", "dataflow", "neuron_share")
+                     if getattr(args, k) is not None}
+        array = dataclasses.replace(config.array, **overrides)
         hw = HardwareParams.from_artifact(artifact, array)
         families = tuple(f.strip() for f in args.families.split(",") if f.strip())
         result = estimate(hw, families, None if args.no_fmax else args.device, args.cache,
