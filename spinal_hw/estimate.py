@@ -45,6 +45,7 @@ from typing import Any
 
 from .config import read_yaml
 from .errors import EstimateError
+from .executor import run_process
 from .fsutil import atomic_directory, atomic_file
 from .generate import TOP
 from .paths import DEVICES_FILE, cache_dir
@@ -182,7 +183,7 @@ def tool_versions() -> dict[str, str]:
 def _run(argv: list[str], cwd: Path, what: str, log: str, timeout: float
          ) -> subprocess.CompletedProcess:
     try:
-        proc = subprocess.run(argv, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+        proc = run_process(argv, cwd=cwd, timeout=timeout)
     except subprocess.TimeoutExpired:
         raise EstimateError(f"{what} ran past its timeout of {timeout:.0f} s") from None
     except OSError as err:

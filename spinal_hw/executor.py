@@ -36,7 +36,9 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import os
+import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -45,8 +47,8 @@ from typing import Any
 from .errors import SpinalError, one_line
 
 __all__ = ["DEFAULT_RETRIES", "DEFAULT_SCHEDULER", "SCHEDULER_ENV", "ExecutorError", "Pool",
-           "TaskFailed", "machine_workers", "open_pool", "resolve_scheduler", "run_tasks",
-           "worker_tools"]
+           "TaskFailed", "machine_workers", "open_pool", "resolve_scheduler", "run_process",
+           "run_tasks", "worker_tools"]
 
 #: The environment variable naming the scheduler when ``--scheduler`` is not given.
 SCHEDULER_ENV = "SPINAL_HW_SCHEDULER"
@@ -82,6 +84,80 @@ def guarded(fn: Callable[..., Any], *args: Any) -> Any:
         return fn(*args)
     except SpinalError as err:
         return TaskFailed(type(err).__name__, one_line(err))
+
+
+class _Processes:
+    """The tool processes that tasks of this process have started, so that a ``local`` pool
+    left by Ctrl-C or a failed task can stop them.
+
+    Ctrl-C reaches the processes running at that moment (the terminal signals the whole
+    process group), but a thread already inside a task and not yet at its ``Popen`` would
+    start its tool afterwards and the pool's shutdown would wait for it to finish (a whole
+    synthesis). Once :meth:`stop` is called, no further process starts until :meth:`resume`.
+    """
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.live: set[subprocess.Popen] = set()
+        self.stopped = False
+
+    def start(self, argv: list[str], cwd: os.PathLike | str | None) -> subprocess.Popen:
+        with self.lock:
+            if self.stopped:
+                raise ExecutorError(f"{os.path.basename(argv[0])}: not started, the run was "
+                                    "cancelled")
+            proc = subprocess.Popen(argv, cwd=cwd, stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True)
+            self.live.add(proc)
+            return proc
+
+    def done(self, proc: subprocess.Popen) -> None:
+        with self.lock:
+            self.live.discard(proc)
+
+    def stop(self) -> None:
+        with self.lock:
+            self.stopped = True
+            for proc in self.live:
+                proc.kill()
+
+    def resume(self) -> None:
+        with self.lock:
+            self.stopped = False
+
+
+_PROCESSES = _Processes()
+
+
+def run_process(argv: list[str], *, cwd: os.PathLike | str | None = None,
+                timeout: float | None = None) -> subprocess.CompletedProcess:
+    """``subprocess.run(argv, capture_output=True, text=True)`` for a task's tool (Yosys,
+    nextpnr), stopped when the ``local`` pool running the task is left by an exception.
+
+    Raises
+    ------
+    subprocess.TimeoutExpired
+        Past ``timeout`` seconds (the process is killed first).
+    OSError
+        The executable could not start.
+    ExecutorError
+        The run was cancelled before the process started.
+    """
+    proc = _PROCESSES.start(argv, cwd)
+    try:
+        try:
+            out, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
+            raise
+        except BaseException:
+            proc.kill()
+            proc.wait()
+            raise
+    finally:
+        _PROCESSES.done(proc)
+    return subprocess.CompletedProcess(argv, proc.returncode, out, err)
 
 
 def machine_workers() -> int:
@@ -246,8 +322,15 @@ def open_pool(scheduler: str | None = None, *, workers: int | None = None,
             if missing:
                 package, why = next(iter(missing.items()))
                 raise ExecutorError(f"{package}: {why[9:]} (run `make setup`)")
-        with cf.ThreadPoolExecutor(max_workers=size) as pool:
+        pool = cf.ThreadPoolExecutor(max_workers=size)
+        try:
             yield Pool(pool, name, size, retries=retries)
+        except BaseException:
+            _PROCESSES.stop()
+            raise
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+            _PROCESSES.resume()
         return
     import dask
     from distributed import Client, LocalCluster

@@ -268,3 +268,52 @@ def test_ctrl_c_cancels_the_sweep_and_leaves_no_partial_cache_entry(tmp_path):
     cache = tmp_path / "cache"
     assert not cache.exists() or [p.name for p in cache.iterdir()] == []
     assert not (tmp_path / "out").exists() and out == ""
+
+
+def test_ctrl_c_before_a_task_reaches_its_tool_stops_the_tool_from_starting():
+    # The race behind a Ctrl-C that once waited out a whole synthesis: the signal reaches
+    # the processes running at that moment, but a task still preparing its inputs started
+    # its tool afterwards, and the local pool's shutdown waited for the tool to finish.
+    inside, release = threading.Event(), threading.Event()
+    outcome: list[BaseException | subprocess.CompletedProcess] = []
+
+    def task():
+        inside.set()
+        release.wait(10)
+        try:
+            outcome.append(ex.run_process(["sleep", "30"], timeout=60))
+        except BaseException as err:
+            outcome.append(err)
+
+    start = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        with ex.open_pool("local", workers=1) as pool:
+            pool.executor.submit(task)
+            assert inside.wait(10)
+            threading.Timer(0.5, release.set).start()
+            raise KeyboardInterrupt
+    assert time.monotonic() - start < 10
+    assert len(outcome) == 1 and isinstance(outcome[0], ex.ExecutorError), outcome
+    assert str(outcome[0]) == "sleep: not started, the run was cancelled"
+    # The next pool starts tools again.
+    with ex.open_pool("local", workers=1) as pool:
+        assert pool.executor.submit(ex.run_process, ["true"]).result().returncode == 0
+
+
+def test_a_running_tool_is_killed_when_the_local_pool_is_left_by_an_error():
+    started = threading.Event()
+    outcome: list = []
+
+    def task():
+        started.set()
+        outcome.append(ex.run_process(["sleep", "30"], timeout=60))
+
+    start = time.monotonic()
+    with pytest.raises(RuntimeError):
+        with ex.open_pool("local", workers=1) as pool:
+            pool.executor.submit(task)
+            assert started.wait(10)
+            time.sleep(0.5)
+            raise RuntimeError("a failed task")
+    assert time.monotonic() - start < 10
+    assert outcome and outcome[0].returncode == -signal.SIGKILL
