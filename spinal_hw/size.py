@@ -32,7 +32,7 @@ import numpy as np
 from quantize.golden import Activity
 
 from .config import DATAFLOWS, NEURON_SHARES, WEIGHT_PLACEMENTS, ArrayConfig, Config
-from .cycle_model import expected_counters, issue_cycles, layer_cycles
+from .cycle_model import expected_counters, issue_cycles
 from .energy import energy_per_inference
 from .errors import InputError, SizingError
 from .fsutil import atomic_file
@@ -187,35 +187,29 @@ def candidate_arrays(artifact, array: ArrayConfig, dataflows: tuple[str, ...],
     return out
 
 
-def _lower_bound(artifact, arrays: list[ArrayConfig], act) -> dict[str, Any]:
-    """Cycles with one tile per layer (columns = the widest layer) for the busiest vector,
-    for the fastest of the searched dataflows and weight placements, split into the cycles
-    that issue weight rows (memory bandwidth: one row per read port and cycle, or a row
-    every ``beats_per_row`` cycles through the external port) and everything else (the
-    compute pipeline)."""
-    widest = max(q.n_out for q in artifact.layers)
-    # Shared neuron units only lengthen a tile: the bound has a unit per column.
-    kinds = {(a.dataflow, a.weight_budget_kbit): a for a in arrays}
-    best = None
-    for arr in kinds.values():
-        hw = HardwareParams.from_artifact(artifact, dataclasses.replace(arr, columns=widest,
-                                                                        neuron_share=1))
-        rows = total = 0
-        for layer in hw.layers:
-            k = int(np.argmax(act.active_inputs[:, layer.index]))
-            active = int(act.active_inputs[k, layer.index])
-            nonzero = act.nonzero_inputs[k, layer.index]
-            issue = issue_cycles(hw, layer, active, nonzero)
-            if hw.external_weights:
-                issue *= hw.beats_per_row
-            rows += issue * layer.tiles
-            total += layer_cycles(hw, layer, active, nonzero)
-        bound = {"cycles": total, "weight_rows": rows, "pipeline": total - rows,
-                 "columns": widest, "dataflow": hw.array.dataflow,
-                 "weights": hw.weight_store}
-        if best is None or total < best["cycles"]:
-            best = bound
-    return best
+def _limit(artifact, arr: ArrayConfig, act: Activity) -> dict[str, Any]:
+    """Where the cycles of design ``arr`` go on its slowest vector: issuing weight rows
+    (memory bandwidth: one row per read port and cycle, or a row every ``beats_per_row``
+    cycles through the external port) and everything else (the compute pipeline).
+
+    Called on the fastest searched design, this is what the search can offer at best and
+    why: the widest array is not always the fastest (through the external port a row of
+    the widest array takes as many beats for a 7-output layer as for a 1536-output one).
+    """
+    hw = HardwareParams.from_artifact(artifact, arr)
+    cycles = expected_counters(hw, act)["cycles"]
+    k = int(np.argmax(cycles))
+    rows = 0
+    for layer in hw.layers:
+        issue = issue_cycles(hw, layer, int(act.active_inputs[k, layer.index]),
+                             act.nonzero_inputs[k, layer.index])
+        if hw.external_weights:
+            issue *= hw.beats_per_row
+        rows += issue * layer.tiles
+    total = int(cycles[k])
+    return {"cycles": total, "weight_rows": rows, "pipeline": total - rows,
+            "columns": arr.columns, "neuron_share": arr.neuron_share,
+            "dataflow": arr.dataflow, "weights": hw.weight_store}
 
 
 def search(artifact, config: Config, budget_ms: float, family: str,
@@ -225,13 +219,13 @@ def search(artifact, config: Config, budget_ms: float, family: str,
            ) -> dict[str, Any]:
     """Sweep :func:`candidate_arrays`; the passing design with the fewest LUTs.
 
-    Returns ``{"chosen", "points", "bound"}`` (plain data); raises :class:`SizingError`
+    Returns ``{"chosen", "points", "fastest"}`` (plain data); raises :class:`SizingError`
     naming the binding constraint when nothing passes.
     """
     if not budget_ms > 0:
         raise InputError(f"--latency-budget-ms must be > 0, not {budget_ms!r}")
-    points, bound = _sweep(artifact, config, family, dev, act, max_columns, dataflows,
-                           weights, neuron_shares)
+    points, fastest = _sweep(artifact, config, family, dev, act, max_columns, dataflows,
+                             weights, neuron_shares)
     clock_khz = config.array.clock_mhz * 1e3
     for p in points:
         p["meets_budget"] = p["latency_ms"] <= budget_ms
@@ -239,21 +233,23 @@ def search(artifact, config: Config, budget_ms: float, family: str,
     passing = [p for p in points if p["passes"]]
     if passing:
         chosen = min(passing, key=lambda p: (p["lut"], p["latency_ms"]))
-        return {"chosen": chosen, "points": points, "bound": bound}
+        return {"chosen": chosen, "points": points, "fastest": fastest}
     fast = [p for p in points if p["meets_budget"]]
     if not fast:
         budget_cycles = budget_ms * clock_khz
-        how = (f"{bound['dataflow']}, weights {bound['weights']}")
-        if bound["weight_rows"] > budget_cycles:
-            what = (f"memory bandwidth: issuing the weight rows alone ({how}) takes "
-                    f"{bound['weight_rows']} cycles, {bound['weight_rows'] / clock_khz:.4g} ms")
+        shape = (f"{fastest['columns']} columns, {fastest['neuron_share']} per neuron unit, "
+                 f"{fastest['dataflow']}, weights {fastest['weights']}")
+        if fastest["weight_rows"] > budget_cycles:
+            what = (f"memory bandwidth: the fastest searched design ({shape}) spends "
+                    f"{fastest['weight_rows']} of its {fastest['cycles']} cycles issuing weight "
+                    f"rows, {fastest['weight_rows'] / clock_khz:.4g} ms alone")
         else:
-            what = (f"compute: even one tile per layer ({bound['columns']} columns, {how}) "
-                    f"takes {bound['cycles']} cycles, {bound['weight_rows']} of them issuing "
+            what = (f"compute: the fastest searched design ({shape}) takes "
+                    f"{fastest['cycles']} cycles, {fastest['weight_rows']} of them issuing "
                     "weight rows")
         raise SizingError(f"no array meets {budget_ms:g} ms at {config.array.clock_mhz:g} MHz; "
-                          f"{what}; the fastest design needs {bound['latency_ms']:.4g} ms, "
-                          f"{bound['latency_ms'] / budget_ms - 1:.1%} over the budget")
+                          f"{what}; it needs {fastest['latency_ms']:.4g} ms, "
+                          f"{fastest['latency_ms'] / budget_ms - 1:.1%} over the budget")
     smallest = min(fast, key=lambda p: p["lut"])
     over = _overshoot(smallest["over_device"])
     raise SizingError(f"device capacity: the smallest design meeting {budget_ms:g} ms "
@@ -264,7 +260,8 @@ def search(artifact, config: Config, budget_ms: float, family: str,
 def _sweep(artifact, config: Config, family: str, dev: dict[str, Any] | None, act: Activity,
            max_columns: int | None, dataflows: tuple[str, ...], weights: str,
            neuron_shares: tuple[int, ...]) -> tuple[list[dict[str, Any]], dict[str, Any]]:
-    """Every candidate array evaluated (with its ``over_device``), and the lower bound."""
+    """Every candidate array evaluated (with its ``over_device``), and where the cycles of
+    the fastest of them go (:func:`_limit`)."""
     from . import resources
 
     calibration = resources.load_calibration()
@@ -275,9 +272,11 @@ def _sweep(artifact, config: Config, family: str, dev: dict[str, Any] | None, ac
         p = evaluate(HardwareParams.from_artifact(artifact, arr), act, family, calibration)
         p["over_device"] = over_device(p, dev, family)
         points.append(p)
-    bound = _lower_bound(artifact, arrays, act)
-    bound["latency_ms"] = bound["cycles"] / (config.array.clock_mhz * 1e3)
-    return points, bound
+    quickest = min(range(len(points)), key=lambda i: (points[i]["latency_ms"],
+                                                      points[i]["lut"]))
+    fastest = _limit(artifact, arrays[quickest], act)
+    fastest["latency_ms"] = fastest["cycles"] / (config.array.clock_mhz * 1e3)
+    return points, fastest
 
 
 def _overshoot(over: dict[str, dict[str, float]]) -> str:
@@ -291,16 +290,16 @@ def search_fastest(artifact, config: Config, family: str, dev: dict[str, Any] | 
                    neuron_shares: tuple[int, ...] = NEURON_SHARES) -> dict[str, Any]:
     """The fastest design of :func:`candidate_arrays` that fits ``dev`` (fewest LUTs among
     equals), and what stops a faster one: the device's capacity (the smallest faster design
-    and its overshoot), or nothing in the device when no searched design is faster (the
-    search's own bound: one tile per layer, the weight rows' bandwidth).
+    and its overshoot), or nothing in the device when no searched design is faster (with
+    where its cycles go: issuing weight rows, or the compute pipeline).
 
-    Returns ``{"chosen", "points", "bound", "binding"}`` (``passes``: fits the device);
+    Returns ``{"chosen", "points", "fastest", "binding"}`` (``passes``: fits the device);
     raises :class:`SizingError` when no design fits.
     """
     if dev is None:
         raise InputError("--fastest needs --device (the design must fit something)")
-    points, bound = _sweep(artifact, config, family, dev, act, max_columns, dataflows,
-                           weights, neuron_shares)
+    points, fastest = _sweep(artifact, config, family, dev, act, max_columns, dataflows,
+                             weights, neuron_shares)
     for p in points:
         p["passes"] = not p["over_device"]
     fits = [p for p in points if p["passes"]]
@@ -323,10 +322,9 @@ def search_fastest(artifact, config: Config, family: str, dev: dict[str, Any] | 
                            f"{_overshoot(near['over_device'])} on {dev['name']}"}
     else:
         binding = {"constraint": "none in the device",
-                   "text": f"no searched design is faster (one tile per layer: "
-                           f"{bound['latency_ms']:.4g} ms, {bound['weight_rows']} of its "
-                           f"{bound['cycles']} cycles issuing weight rows)"}
-    return {"chosen": chosen, "points": points, "bound": bound, "binding": binding}
+                   "text": f"no searched design is faster ({fastest['weight_rows']} of its "
+                           f"{fastest['cycles']} cycles issue weight rows)"}
+    return {"chosen": chosen, "points": points, "fastest": fastest, "binding": binding}
 
 
 def pareto_front(points: list[dict[str, Any]]) -> list[int]:

@@ -346,3 +346,27 @@ def test_the_external_bus_width_of_the_streamed_designs_is_an_option(small, caps
                         "--out", d / "bus")
     assert code == 2 and "array.external_bus_bits must be in [1, 4096]" in err
     assert not (d / "bus").exists()
+
+
+def test_an_impossible_budget_quotes_the_fastest_searched_design_not_the_widest(small):
+    # Through the external port a row of the widest array takes as many beats for the
+    # 3-output layer as for the widest one, so a narrower array is faster: the message
+    # once quoted the widest array (one tile per layer) as "the fastest design".
+    from spinal_hw import size as sizing
+    from spinal_hw.errors import SizingError
+
+    _, _, artifact = small
+    config = Config(array=ArrayConfig(columns=4, clock_mhz=CLOCK_MHZ, external_bus_bits=16))
+    act = Activity.worst(artifact)
+    roomy = sizing.search(artifact, config, 100.0, "xilinx7", None, act, weights="external")
+    quickest = min(roomy["points"], key=lambda p: (p["latency_ms"], p["lut"]))
+    widest = max(p["columns"] for p in roomy["points"])
+    assert roomy["fastest"]["latency_ms"] == quickest["latency_ms"]
+    assert roomy["fastest"]["columns"] == quickest["columns"] < widest
+    assert 0 < roomy["fastest"]["weight_rows"] < roomy["fastest"]["cycles"]
+    with pytest.raises(SizingError) as err:
+        sizing.search(artifact, config, quickest["latency_ms"] / 2, "xilinx7", None, act,
+                      weights="external")
+    text = str(err.value)
+    assert f"the fastest searched design ({quickest['columns']} columns" in text
+    assert f"it needs {quickest['latency_ms']:.4g} ms, 100.0% over the budget" in text
