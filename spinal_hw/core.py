@@ -81,16 +81,36 @@ class SpinalAccelerator(wiring.Component):
     wreq, wrsp : Out(stream.Signature), In(stream.Signature); only with external weights
         The external weight port: row addresses out, bus beats back
         (:class:`~spinal_hw.feed.ExternalFeed`).
+    mem_wr_sel, mem_wr_addr, mem_wr_data, mem_wr_en : In; only with ``writable``
+        One write port on every memory of :func:`spinal_hw.memimage.memories` (weights,
+        constants, gains): with ``mem_wr_en`` high, row ``mem_wr_addr`` of memory number
+        ``mem_wr_sel`` (that list's order) takes the low bits of ``mem_wr_data`` (as wide as
+        the widest row) at the clock edge. Nothing here guards it: whoever drives it must not
+        write while an inference reads the memories (the AXI shell refuses such writes).
 
     Throughput: one inference at a time; latency is ``cycles`` plus the I/O words. The
     ``array.dataflow`` of the config, or weights beyond the on-chip budget, pick the feed
     (:func:`spinal_hw.feed.feed_class`).
+
+    Parameters
+    ----------
+    hw : HardwareParams
+    writable : bool
+        Add the ``mem_wr_*`` write port (the AXI shell's run-time weight window). Off by
+        default: without it the memories are ROMs and the Verilog is what it always was.
     """
 
-    def __init__(self, hw: HardwareParams):
-        self.hw = hw
+    def __init__(self, hw: HardwareParams, *, writable: bool = False):
+        self.hw, self.writable = hw, writable
         num = hw.num
         n_layers = len(hw.layers)
+        mems = memimage.memories(hw, rows=False) if writable else []
+        write_port = ({
+            "mem_wr_sel": In(range(len(mems))),
+            "mem_wr_addr": In(range(max(mem.depth for mem in mems))),
+            "mem_wr_data": In(max(mem.width for mem in mems)),
+            "mem_wr_en": In(1),
+        } if writable else {})
         super().__init__({
             "tokens": In(stream.Signature(signed(num.input_bits))),
             "actions": Out(stream.Signature(signed(num.membrane_bits))),
@@ -104,6 +124,7 @@ class SpinalAccelerator(wiring.Component):
             **({"wreq": Out(stream.Signature(unsigned(hw.weight_addr_bits))),
                 "wrsp": In(stream.Signature(unsigned(hw.array.external_bus_bits)))}
                if hw.external_weights else {}),
+            **write_port,
         })
 
     # -- hardware -------------------------------------------------------------------------
@@ -161,11 +182,11 @@ class SpinalAccelerator(wiring.Component):
                                                  init=memimage.weight_rows(hw))
             w_r = [wmem.read_port() for _ in range(lanes_n)]
         const_fields = memimage.const_fields(hw)
-        cvals = {}
+        cvals, named = {}, {}
         for name, bits in const_fields.items():
             mem = Memory(shape=unsigned(C * bits), depth=hw.const_rows,
                          init=memimage.const_rows(hw, name, bits))
-            m.submodules[f"c_{name}"] = mem
+            m.submodules[f"c_{name}"] = named[f"c_{name}"] = mem
             port = mem.read_port()
             m.d.comb += port.addr.eq(seq.const_addr)
             cvals[name] = data.View(data.ArrayLayout(
@@ -176,6 +197,14 @@ class SpinalAccelerator(wiring.Component):
         g_r = gmem.read_port()
         if has_gain_tables(hw):
             m.d.comb += [g_r.addr.eq(seq.gain_addr), seq.gain_data.eq(g_r.data)]
+        if self.writable:
+            # Write ports exist only here, so a core without them keeps its ROMs (and its
+            # Verilog); their order is memimage.memories', the select codes of the shell.
+            named.update({"gains": gmem, **({} if ext else {"weights": wmem})})
+            for k, image in enumerate(memimage.memories(hw, rows=False)):
+                port = named[image.name].write_port()
+                m.d.comb += [port.addr.eq(self.mem_wr_addr), port.data.eq(self.mem_wr_data),
+                             port.en.eq(self.mem_wr_en & (self.mem_wr_sel == k))]
 
         # ---- datapath blocks --------------------------------------------------------------
         s1_bits, s2_bits = len(seq.det_s1[0]), len(seq.det_s2[0])

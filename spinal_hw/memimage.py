@@ -11,16 +11,22 @@ external weight port from :func:`weight_beats`. The layout is the memory map of
 - constants: row ``const_base + tile`` holds, in lane ``c``, neuron ``tile * columns + c``'s
   value of one field (:func:`const_fields`);
 - gains: ``gain_base + spike count`` of each LayerNorm layer on binary spikes.
+
+:func:`memories` lists the on-chip memories in one order (weights, the constants, gains):
+the core's optional write ports (``SpinalAccelerator(hw, writable=True)``), the ``mem/*.hex``
+files the AXI shell loads with ``$readmemh`` and the shell's run-time write window
+(``MEM_ADDR.SELECT``) all follow it, so an image, a file and a select code cannot disagree.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
+from dataclasses import dataclass
 
 from .params import HardwareParams
 
-__all__ = ["const_fields", "const_rows", "gain_rows", "pack", "unpack", "weight_beats",
-           "weight_rows"]
+__all__ = ["MemoryImage", "const_fields", "const_rows", "gain_rows", "hex_text", "memories",
+           "pack", "parse_hex", "unpack", "weight_beats", "weight_rows"]
 
 
 def pack(values: Iterable[int], bits: int) -> int:
@@ -92,3 +98,77 @@ def gain_rows(hw: HardwareParams) -> list[int]:
     layer has one (a memory needs a row)."""
     rows = [int(g) for layer in hw.layers for g in layer.q.gain_table]
     return rows or [0]
+
+
+@dataclass(frozen=True)
+class MemoryImage:
+    """One on-chip memory of the core and its image.
+
+    Attributes
+    ----------
+    name : str
+        The memory's name in the core and in the generated Verilog (``weights``,
+        ``c_bias``, ..., ``gains``).
+    file : str
+        Its image beside the Verilog, relative to the design directory (``mem/<name>.hex``).
+    width, depth : int
+        Bits of a row and rows.
+    rows : tuple of int
+        The image, one unsigned ``width``-bit integer per row.
+    """
+
+    name: str
+    file: str
+    width: int
+    depth: int
+    rows: tuple[int, ...]
+
+
+def memories(hw: HardwareParams, *, rows: bool = True) -> list[MemoryImage]:
+    """The core's on-chip memories that hold the artifact's numbers, in select order:
+    ``weights`` (absent with external weights), the :func:`const_fields` constants, then
+    ``gains``. With ``rows=False`` only their shapes (``rows`` empty; packing a large
+    network's weights takes a while)."""
+    out = []
+    if not hw.external_weights:
+        image = tuple(weight_rows(hw)) if rows else ()
+        out.append(MemoryImage("weights", "mem/weights.hex", hw.array.columns * hw.num.weight_bits,
+                               hw.weight_rows, image))
+    for name, bits in const_fields(hw).items():
+        image = tuple(const_rows(hw, name, bits)) if rows else ()
+        out.append(MemoryImage(f"c_{name}", f"mem/c_{name}.hex", hw.array.columns * bits,
+                               hw.const_rows, image))
+    gains = tuple(gain_rows(hw))
+    out.append(MemoryImage("gains", "mem/gains.hex", hw.num.gain_bits, len(gains),
+                           gains if rows else ()))
+    return out
+
+
+def hex_text(rows: Iterable[int], width: int) -> str:
+    """``$readmemh`` text: one row per line, ``ceil(width / 4)`` hex digits, no address."""
+    digits = (width + 3) // 4
+    return "".join(f"{r:0{digits}x}\n" for r in rows)
+
+
+def parse_hex(text: str, width: int, what: str) -> list[int]:
+    """The rows of a :func:`hex_text` image (the subset of ``$readmemh`` syntax the generator
+    writes: one hex row per line, blank lines ignored).
+
+    Raises
+    ------
+    ValueError
+        Naming ``what`` and the line: a token that is not hex or wider than ``width`` bits.
+    """
+    rows = []
+    for k, line in enumerate(text.splitlines(), 1):
+        token = line.strip()
+        if not token:
+            continue
+        try:
+            value = int(token, 16)
+        except ValueError:
+            raise ValueError(f"{what}: line {k} is not a hex row: {token[:40]!r}") from None
+        if value >> width:
+            raise ValueError(f"{what}: line {k} is wider than the memory's {width} bits")
+        rows.append(value)
+    return rows

@@ -94,3 +94,30 @@ def test_images_import_no_amaranth():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_memories_list_every_image_in_select_order_with_its_shape(hw):
+    mems = memimage.memories(hw)
+    assert [m.name for m in mems] == ["weights", *(f"c_{n}" for n in memimage.const_fields(hw)),
+                                      "gains"]
+    assert [m.file for m in mems] == [f"mem/{m.name}.hex" for m in mems]
+    assert list(mems[0].rows) == memimage.weight_rows(hw)
+    assert list(mems[-1].rows) == memimage.gain_rows(hw)
+    for m in mems:
+        assert len(m.rows) == m.depth and all(0 <= r < 1 << m.width for r in m.rows)
+    shapes = memimage.memories(hw, rows=False)
+    assert [(m.name, m.width, m.depth) for m in shapes] == [(m.name, m.width, m.depth)
+                                                             for m in mems]
+    assert all(m.rows == () for m in shapes)
+
+
+def test_hex_text_and_parse_hex_are_inverse_and_parse_names_a_bad_line(hw):
+    for m in memimage.memories(hw):
+        text = memimage.hex_text(m.rows, m.width)
+        assert len(text.splitlines()) == m.depth
+        assert all(len(line) == -(-m.width // 4) for line in text.splitlines())
+        assert memimage.parse_hex(text, m.width, m.file) == list(m.rows)
+    with pytest.raises(ValueError, match=r"mem/x.hex: line 2 is not a hex row: 'zz'"):
+        memimage.parse_hex("0f\nzz\n", 8, "mem/x.hex")
+    with pytest.raises(ValueError, match=r"line 1 is wider than the memory's 4 bits"):
+        memimage.parse_hex("1f\n", 4, "mem/x.hex")
