@@ -83,6 +83,10 @@ def simulate(artifact, design: Path, simulator: str, vectors: int, tmp_path: Pat
     np.save(tmp_path / "vectors.npy", xq)
     info = json.loads((design / f"{design.name}_axi.json").read_text())
     assert info["parameters"]["dataflow"] == artifact.config.array.dataflow
+    # The simulation runs where the design's relative mem/ (its $readmemh images) resolves.
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "mem").symlink_to(design / "mem")
     result = run([design / f"{info['top']}.v"], info["top"], "sim.tests_cocotb.axi_shell",
                  simulator=simulator, testcase=tests,
                  # The generator's time-0 "initial #1" is for Icarus; Verilator's clock
@@ -90,7 +94,7 @@ def simulate(artifact, design: Path, simulator: str, vectors: int, tmp_path: Pat
                  build_args=["--no-timing"] if simulator == "verilator" else [],
                  test_params={"design": str(design), "vectors": str(tmp_path / "vectors.npy"),
                               "out": str(tmp_path / "out"), **knobs},
-                 timeout_s=600)
+                 test_dir=run_dir, timeout_s=600)
     result.check()
     readouts = {}
     for path in (tmp_path / "out").glob("*.npz"):

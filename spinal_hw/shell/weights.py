@@ -1,0 +1,181 @@
+"""Loadable weights of the AXI shell (issue 15): new numbers for a generated design, without
+new Verilog.
+
+The shell's Verilog loads its on-chip memories (weights, per-neuron constants, gain tables)
+with ``$readmemh({MEM_DIR, "<name>.hex"})`` (:func:`spinal_hw.generate.loadable_memories`)
+and can rewrite them at run time through the register map's ``MEM_*`` window
+(:meth:`spinal_hw.shell.driver.SpinalDriver.load_weights`). Both only make sense for an
+artifact of the same *topology*: everything the Verilog depends on except the memories'
+contents (the configuration, each layer's shape, shifts and bit widths, the memories'
+shapes). :func:`topology_hash` is that, as a SHA-256; the generator writes it into the
+design's JSON (``shell.topology_hash``) and its first 128 bits into the ``TOPOLOGY_*``
+registers, so a host can tell before it loads anything whether the numbers fit the device.
+
+- :func:`images` -- an artifact's ``mem/*.hex`` texts for a design (memory name -> rows);
+- :func:`swap_images` -- replace the ``mem/*.hex`` of a generated directory by another
+  artifact's (checked, atomic per file): the same Verilog then computes the new network.
+
+Pure Python: no Amaranth, so a board's host can use it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, replace
+from pathlib import Path
+from typing import Any
+
+from quantize.artifact import Artifact
+
+from .. import memimage
+from ..config import ArrayConfig
+from ..errors import InputError
+from ..fsutil import atomic_file
+from ..params import HardwareParams
+
+__all__ = ["TOPOLOGY_WORDS", "design_info", "device_hardware", "hardware_for", "images",
+           "shell_params", "swap_images", "topology_hash"]
+
+#: Words of the topology hash in the ``TOPOLOGY_*`` registers (its first 128 bits).
+TOPOLOGY_WORDS = 4
+
+
+def topology_hash(hw: HardwareParams) -> str:
+    """SHA-256 (hex) of what the shell's Verilog depends on apart from the memories'
+    contents: two artifacts with the same hash run on the same Verilog (only the ``HASH_*``
+    constants, the content hash, differ), so one's images can replace the other's."""
+    num, arr = hw.artifact.config.numerics, hw.array
+    spec: dict[str, Any] = {
+        "network": hw.artifact.config.network.__dict__, "numerics": num.__dict__,
+        # The array's fields that shape the Verilog (not the weight budget, once on chip).
+        "array": {"columns": arr.columns, "clock_khz": round(arr.clock_mhz * 1000),
+                  "dataflow": arr.dataflow, "neuron_share": arr.neuron_share,
+                  "external": hw.external_weights,
+                  **({"bus_bits": arr.external_bus_bits, "latency": arr.external_latency}
+                     if hw.external_weights else {})},
+        "rows": hw.rows,
+        "widths": {name: getattr(hw, name) for name in (
+            "acc_bits", "d_bits", "p_bits", "count_bits", "index_bits", "gain_root_bits",
+            "gain_num_bits", "weight_rows", "const_rows", "beats_per_row",
+            "weight_addr_bits")},
+        "layers": [{**layer.q.scalars(), "tiles": layer.tiles,
+                    "weight_base": layer.weight_base, "const_base": layer.const_base,
+                    "gain_base": layer.gain_base, "gain_table": int(layer.q.gain_table.size)}
+                   for layer in hw.layers],
+        "memories": [[m.name, m.width, m.depth] for m in memimage.memories(hw, rows=False)],
+    }
+    return hashlib.sha256(json.dumps(spec, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def device_hardware(artifact: Artifact, params: dict[str, int]) -> HardwareParams:
+    """``artifact`` on the array of a device whose parameter registers read ``params``
+    (``COLUMNS``, ``DATAFLOW``, ``NEURON_SHARE``, ``CLOCK_KHZ``; weights on chip): what a
+    driver packs the artifact's images for. Its :func:`topology_hash` is the device's when
+    the artifact fits it."""
+    from .regmap import DATAFLOW_CODES
+
+    dataflow = {code: name for name, code in DATAFLOW_CODES.items()}[params["DATAFLOW"]]
+    array = replace(artifact.config.array, columns=params["COLUMNS"], dataflow=dataflow,
+                    neuron_share=params["NEURON_SHARE"], clock_mhz=params["CLOCK_KHZ"] / 1000,
+                    weight_budget_kbit=None)
+    return HardwareParams.from_artifact(artifact, array)
+
+
+def images(hw: HardwareParams) -> dict[str, list[int]]:
+    """The on-chip memories' rows of ``hw`` (memory name -> rows, select order)."""
+    return {m.name: list(m.rows) for m in memimage.memories(hw)}
+
+
+def shell_params(hw: HardwareParams) -> dict[str, Any]:
+    """What the generator records in ``<top>.json``'s ``shell`` section for loadable
+    weights: the array it was built with (to rebuild another artifact's images for it) and
+    the topology hash."""
+    return {"array": asdict(hw.array), "topology_hash": topology_hash(hw)}
+
+
+def design_info(directory: str | Path) -> dict[str, Any]:
+    """The ``<top>.json`` of a generated AXI shell directory.
+
+    Raises
+    ------
+    InputError
+        No such design there, or one generated without loadable memories.
+    """
+    root = Path(directory)
+    for candidate in sorted(root.glob("*.json")):
+        try:
+            info = json.loads(candidate.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(info, dict) and info.get("top") == candidate.stem:
+            if "topology_hash" not in info.get("shell", {}):
+                raise InputError(f"{candidate}: not an AXI shell with loadable memories "
+                                 f"(no shell.topology_hash; generate it with --shell axi)")
+            return info
+    raise InputError(f"{root}: no generated design (<top>.json naming its top)")
+
+
+def hardware_for(artifact: Artifact, info: dict[str, Any]) -> HardwareParams:
+    """``artifact`` on the array the design of ``info`` was generated with, checked to have
+    its topology.
+
+    Raises
+    ------
+    InputError
+        The artifact's topology is not the design's (naming the first difference found in
+        the configuration, or the layers).
+    """
+    array = ArrayConfig(**info["shell"]["array"])
+    hw = HardwareParams.from_artifact(artifact, array)
+    if topology_hash(hw) != info["shell"]["topology_hash"]:
+        detail = _first_difference(hw, info) or "the configuration, bit widths or memory shapes"
+        raise InputError(f"artifact {artifact.path or '(in memory)'}: its topology is not the "
+                         f"design's ({detail} differ; another topology needs new Verilog: "
+                         f"spinal-hw generate)")
+    return hw
+
+
+def _first_difference(hw: HardwareParams, design: dict[str, Any]) -> str | None:
+    if hw.rows != design["parameters"]["rows"]:
+        return "the time steps"
+    if len(hw.layers) != len(design["layers"]):
+        return "the number of layers"
+    for layer, theirs in zip(hw.layers, design["layers"], strict=True):
+        for key in ("n_in", "n_out", "kind", "norm", "source", "prod_shift", "gain_shift"):
+            if getattr(layer.q, key) != theirs[key]:
+                return f"layer {layer.index}'s {key}"
+    return None
+
+
+def swap_images(artifact: Artifact, directory: str | Path) -> list[str]:
+    """Replace the ``mem/*.hex`` of the generated AXI shell in ``directory`` by
+    ``artifact``'s images: the same Verilog, rebuilt or not, then computes ``artifact``.
+
+    Every check runs before anything is written; each file is replaced atomically. The
+    design's JSON and register map still describe the design as generated (their content
+    hash is the old images'; :func:`spinal_hw.shell.driver.directory_hash` gives the new).
+
+    Returns
+    -------
+    list of str
+        The files written, relative to ``directory``.
+
+    Raises
+    ------
+    InputError
+        No loadable design in ``directory``, or an artifact of another topology.
+    """
+    root = Path(directory)
+    info = design_info(root)
+    hw = hardware_for(artifact, info)
+    texts = {m.file: memimage.hex_text(m.rows, m.width) for m in memimage.memories(hw)}
+    if hw.external_weights:          # the AXI4 master's image, in the external memory
+        texts["mem/weights_ext.hex"] = memimage.hex_text(memimage.weight_beats(hw),
+                                                         hw.array.external_bus_bits)
+    for rel in texts:
+        if not (root / rel).is_file():
+            raise InputError(f"{root / rel}: missing; the design loads it (regenerate it)")
+    for rel, text in texts.items():
+        atomic_file(root / rel, lambda p, t=text: p.write_text(t), force=True)
+    return sorted(texts)
