@@ -1,10 +1,13 @@
-"""The RTL backends: ``amaranth``, ``icarus``, ``verilator``, registered on import.
+"""The RTL backends: ``amaranth``, ``icarus``, ``verilator`` and ``verilator-axi``, registered
+on import.
 
 Importing this module registers them in the one backend registry
 (:func:`quantize.backends.register_backend`); the layers that run RTL (the host runtime, the
 commands, the benches) import it, since ``quantize`` sits below the simulators. Each returns
 the common :class:`~quantize.backends.Result`: the actions, the spike counts, the
 saturation counters over the batch and the accelerator's event counters per inference.
+``verilator-axi`` (:mod:`sim.axi_backend`, which registers it; imported at the end of this
+module) runs the AXI shell through the host driver instead of the bare core.
 
 Two ways to drive a simulator: :func:`run_rtl` runs one batch of input words in one
 simulator run (what ``run``, ``verify`` and ``size`` need), an :class:`RTLBackend` opened
@@ -36,6 +39,10 @@ def run_rtl(name: str, artifact: Artifact, xq: np.ndarray, array: ArrayConfig | 
     """
     check_latents(xq, artifact.layers[0].n_in, artifact.config.network.timesteps,
                   "input words")
+    if name == "verilator-axi":
+        from .axi_backend import run_axi
+
+        return run_axi(artifact, xq, array, keep_build=keep_build, **knobs)
     if name == "amaranth":
         # Imported here: Amaranth costs `verify --sim verilator` half a second for nothing.
         from spinal_hw.params import HardwareParams
@@ -139,3 +146,7 @@ def rtl_result(name: str, artifact: Artifact, latents: np.ndarray,
     from quantize.backends import run_backend
 
     return run_backend(name, artifact, latents, array=array, keep_build=keep_build)
+
+
+# Last: sim.axi_backend builds on RTLBackend's result (``_result``) and registers itself.
+from . import axi_backend  # noqa: E402, F401

@@ -112,10 +112,11 @@ def verify(artifact: Artifact, sim: str, *, vectors: int = 100, seed: int = 0,
     synthetic vectors (``seed``): the summary of ``spinal-hw verify`` (plain data).
 
     With ``waves`` only vector ``vector`` runs, recording a waveform (the view a designer
-    opens in GTKWave or Surfer). The summary also holds the cycles, the utilisation and
-    roofline, the energy per inference of the RTL's own counters (``family`` and every
-    summary family) and the design's LUT, FF, BRAM and DSP (the analytic model, or Yosys
-    with ``synthesize``).
+    opens in GTKWave or Surfer); on ``verilator-axi`` also a GTKWave save file beside it
+    (``gtkw`` in the summary: the streams, the register bus, the sequencer state). The
+    summary also holds the cycles, the utilisation and roofline, the energy per inference
+    of the RTL's own counters (``family`` and every summary family) and the design's LUT,
+    FF, BRAM and DSP (the analytic model, or Yosys with ``synthesize``).
 
     Raises
     ------
@@ -152,6 +153,11 @@ def verify(artifact: Artifact, sim: str, *, vectors: int = 100, seed: int = 0,
         "cycles_over_roofline": perf["cycles_over_roofline"],
         "waves": waves,
     }
+    if waves and sim == "verilator-axi":
+        # The shell's session wrote a GTKWave save file beside the waveform (sim.gtkw).
+        from .gtkw import save_file_path
+
+        out["gtkw"] = str(save_file_path(waves))
     # Energy of the RTL's own event counters (equal to the golden model's, checked above).
     out["energy"] = energy_per_inference(hw, counters, family)
     out["energy_uj"] = out["energy"]["energy_uj"]

@@ -1,0 +1,536 @@
+"""The ``verilator-axi`` backend: the AXI shell on Verilator, driven by the host driver.
+
+Where ``verilator`` runs the bare core under a Verilog harness, this backend runs the design
+a board would hold, ``<prefix>_axi`` (``spinal-hw generate --shell axi``,
+:mod:`spinal_hw.shell`), and talks to it only through
+:class:`spinal_hw.shell.driver.SpinalDriver`: the driver identifies the design from its
+registers, sends each inference's words as one AXI4-Stream packet, takes the action packet
+and reads every counter over AXI4-Lite. So the host code that runs in a co-simulation
+(``spinal-hw cosim --backend verilator-axi``) is the code that runs beside a board; only the
+transport differs (:class:`SocketTransport` here, :class:`~spinal_hw.shell.driver.MmioTransport`
+there).
+
+No Python runs per clock cycle. :file:`sim/axi_main.cpp` is a C++ bench compiled with the
+shell by Verilator: it owns ``aclk`` and ``aresetn``, an AXI4-Stream source and sink and an
+AXI4-Lite master, and answers one line per bus transaction over a Unix socket; an inference
+is three lines (the token packet, the action packet, the counter reads in one request).
+One simulator process serves a backend until :meth:`AxiVerilatorBackend.close`, like
+``verilator``'s :class:`sim.session.RTLSession`.
+
+Caches, both keyed by content: the generated shell (:func:`shell_design`: the design key
+of :func:`spinal_hw.generate.design_key` and the shell's sources, under ``gen-axi`` in the
+tool's cache) and the Verilator build (:func:`build`: the Verilog, the C++ bench and the
+flags, under :func:`sim.runner.default_cache_dir`, with the runner's lock and stamp). A
+second backend of the same design only starts the process.
+
+Designs that read their weights through the external port are refused: this bench has no
+AXI4 memory model for the shell's read master.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import hashlib
+import json
+import shutil
+import socket
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quantize.artifact import Artifact
+from quantize.backends import Backend, Result, register_backend
+from spinal_hw.config import ArrayConfig
+from spinal_hw.errors import InputError, SimulatorError
+
+from . import compiled, runner, tools
+from .backends import _result
+from .results import RTLRun
+
+__all__ = ["AXI_MAIN", "AxiSession", "AxiVerilatorBackend", "SocketTransport", "build",
+           "run_axi", "shell_design"]
+
+#: The C++ bench compiled with every shell build.
+AXI_MAIN = Path(__file__).with_name("axi_main.cpp")
+#: The name prefix of the generated shell (its top is ``<prefix>_axi``).
+PREFIX = "spinal"
+#: The bench's C++ class of the top, whatever the module's name (``verilator --prefix``).
+_CLASS = "Vshell"
+_TIMESCALE = ("1ns", "1ps")
+_POLL_S = 0.2
+#: Cycles of ``aresetn`` low when the session starts.
+_RESET_CYCLES = 4
+
+
+def shell_design(artifact: Artifact, array: ArrayConfig | None = None
+                 ) -> tuple[Path, dict[str, Any]]:
+    """The AXI shell of ``artifact`` (``generate --shell axi``, prefix :data:`PREFIX`) from
+    a content-keyed cache, generated on a miss; ``(directory, its <top>.json)``.
+
+    Raises
+    ------
+    InputError
+        A design that reads its weights through the external port.
+    """
+    from spinal_hw.generate import design_key, generate
+    from spinal_hw.params import HardwareParams
+    from spinal_hw.paths import cache_dir
+
+    hw = HardwareParams.from_artifact(artifact, array)
+    if hw.external_weights:
+        raise InputError("verilator-axi: the design reads its weights through the external "
+                         "port (array.weight_budget_kbit), and this bench has no AXI4 memory "
+                         "model for the shell's read master; use --backend verilator")
+    h = hashlib.sha256(design_key(artifact, array).encode())
+    shell_dir = Path(__file__).resolve().parent.parent / "spinal_hw" / "shell"
+    for src in sorted(shell_dir.glob("*.py")):
+        h.update(src.name.encode() + b"\0" + src.read_bytes())
+    root = cache_dir("gen-axi")
+    out = root / h.hexdigest()[:32]
+    info_path = out / f"{PREFIX}_axi.json"
+    if not info_path.is_file():
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".gen-", dir=root))
+        try:
+            generate(artifact, tmp / "d", array, shell="axi", name=PREFIX)
+            try:
+                (tmp / "d").rename(out)
+            except OSError:
+                # Another process generated the same design first: theirs is identical.
+                if not info_path.is_file():
+                    raise
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return out, json.loads(info_path.read_text())
+
+
+def _defines(info: dict[str, Any]) -> dict[str, int]:
+    shell = info["shell"]
+    for key in ("token_bytes", "action_bytes"):
+        if not 1 <= shell[key] <= 8:
+            raise InputError(f"verilator-axi: {info['top']}.json shell.{key} is {shell[key]}; "
+                             f"the bench drives streams of 1 to 8 bytes")
+    return {"TOKEN_BYTES": shell["token_bytes"], "ACTION_BYTES": shell["action_bytes"]}
+
+
+def build(design: Path, info: dict[str, Any], *, waves: runner.WaveFormat | None = None,
+          optimize: bool = True, cache_dir: runner.PathLike | None = None,
+          timeout_s: float = runner.DEFAULT_TIMEOUT_S) -> runner.Build:
+    """Compile the shell of ``design`` with :data:`AXI_MAIN`, or reuse the cached build.
+
+    The flags are :data:`sim.compiled.OPT_ARGS` (``optimize=False`` adds ``-O0`` for the
+    C++), ``--prefix Vshell`` and the streams' bytes as defines; ``waves`` (``"vcd"`` or
+    ``"fst"``) compiles in tracing, a build of its own. The executable is
+    ``build_dir / sim.compiled.EXE``, so :func:`sim.compiled.launch` starts it.
+
+    Raises
+    ------
+    SimulatorError
+        Verilator missing, the compile failing (its first error and the log named) or
+        running past ``timeout_s``.
+    """
+    deadline = runner._Deadline(timeout_s)
+    if waves not in (None, "vcd", "fst"):
+        raise ValueError(f"waves must be 'vcd', 'fst' or None, got {waves!r}")
+    top = info["top"]
+    tool = tools.find_cached("verilator")
+    srcs = [(design / f"{top}.v").resolve(strict=True), AXI_MAIN]
+    defines = _defines(info)
+    args = ["-Wno-fatal", *compiled.OPT_ARGS, "--prefix", _CLASS,
+            *(a for k, v in defines.items() for a in ("-CFLAGS", f"-D{k}={v}"))]
+    if not optimize:
+        args += ["-CFLAGS", "-O0"]
+    if waves:
+        args.append("--trace-fst" if waves == "fst" else "--trace")
+    key, spec = runner._build_key("verilator-axi-exe", tool.version, top, srcs, [], {},
+                                  defines, args, _TIMESCALE, waves)
+    cache = Path(cache_dir) if cache_dir is not None else runner.default_cache_dir()
+    build_dir = (cache / f"verilator-axi-{top}-{key[:16]}").resolve()
+    what = f"verilator build of {top} (AXI bench)"
+    stamp = build_dir / runner.STAMP
+    with runner._locked(cache / f".{build_dir.name}.lock", deadline, what):
+        if runner._stamp_matches(stamp, key) and (build_dir / compiled.EXE).is_file():
+            return runner.Build("verilator", top, build_dir, key, waves, False, _TIMESCALE)
+        if waves == "fst":
+            tools.check_verilator_fst()
+        shutil.rmtree(build_dir, ignore_errors=True)
+        build_dir.mkdir(parents=True)
+        log = build_dir / "build.log"
+        # --no-timing: the C++ bench drives the clock; the generator's `initial #1` kicks
+        # of its always @* blocks then run at time 0.
+        command = ["verilator", "--cc", "--exe", "--build", "-j", "2", "-Mdir",
+                   str(build_dir), "--top-module", top, "-o", compiled.EXE, "--no-timing",
+                   "--timescale", "/".join(_TIMESCALE), *args, *(str(s) for s in srcs)]
+        with open(log, "w") as fh:
+            proc = subprocess.Popen(command, stdout=fh, stderr=subprocess.STDOUT,
+                                    stdin=subprocess.DEVNULL,
+                                    env=tools.simulator_env("verilator"), cwd=build_dir,
+                                    start_new_session=True)
+        try:
+            rc = proc.wait(timeout=max(deadline.left(), 0.001))
+        except subprocess.TimeoutExpired:
+            runner._kill_group(proc)
+            raise SimulatorError(f"{what} ran past the {timeout_s:g} s wall-clock timeout "
+                                 f"and was killed (log: {log})") from None
+        except BaseException:
+            runner._kill_group(proc)
+            raise
+        if rc != 0 or not (build_dir / compiled.EXE).is_file():
+            detail = runner._last_error_line(log)
+            raise SimulatorError(f"{what} failed (exit {rc}): {detail or 'no output'} "
+                                 f"(log: {log})")
+        tmp = stamp.with_suffix(".tmp")
+        tmp.write_text(json.dumps({"key": key, "spec": spec, "built_at": time.time()}, indent=1))
+        tmp.replace(stamp)
+    return runner.Build("verilator", top, build_dir, key, waves, True, _TIMESCALE)
+
+
+class AxiSession:
+    """The compiled AXI bench of one design, running, and its request line protocol
+    (:file:`sim/axi_main.cpp`).
+
+    Parameters
+    ----------
+    artifact : Artifact
+    array : ArrayConfig, optional
+        Overrides the artifact's array parameters.
+    timeout_s : float
+        Wall-clock limit for the build and start, and for each request.
+    work_dir : path, optional
+        Where the bench runs (its log; default: a scratch directory, removed by
+        :meth:`close` unless the start or a request failed, which names it).
+    optimize : bool
+        ``False`` compiles the C++ at ``-O0``.
+    keep_build : bool
+        Keep the scratch directory after :meth:`close`.
+    waves : path, optional
+        Write a waveform of the whole session here (``.vcd`` or ``.fst``) and, when the
+        session closes, a GTKWave save file beside it (:func:`sim.gtkw.write_save_file`,
+        same name, ``.gtkw``).
+
+    Raises
+    ------
+    InputError
+        A design this bench cannot run (:func:`shell_design`).
+    SimulatorError
+        The build failing, the bench not connecting within ``timeout_s``, or dying or not
+        answering during a request (the message names it).
+    """
+
+    def __init__(self, artifact: Artifact, *, array: ArrayConfig | None = None,
+                 timeout_s: float = 600.0, work_dir: str | Path | None = None,
+                 optimize: bool = True, keep_build: bool = False,
+                 waves: str | Path | None = None):
+        self.waves = Path(waves) if waves else None
+        fmt = self.waves.suffix.lstrip(".").lower() if self.waves else None
+        if fmt not in (None, "vcd", "fst"):
+            raise InputError(f"--waves: {waves} must end in .vcd or .fst")
+        self.timeout_s = float(timeout_s)
+        self.artifact, self.array = artifact, array
+        self.design, self.info = shell_design(artifact, array)
+        self.requests = 0
+        self.save_file: Path | None = None
+        self._conn: socket.socket | None = None
+        self._server: socket.socket | None = None
+        self._sim: compiled.Process | None = None
+        self._sock_dir: Path | None = None
+        self._buffer = b""
+        self._keep, self._failed = keep_build, False
+        self.built = build(self.design, self.info, waves=fmt, optimize=optimize,
+                           timeout_s=timeout_s)
+        self._scratch = not work_dir
+        self.work = (Path(tempfile.mkdtemp(prefix="spinal-axi-")) if self._scratch
+                     else Path(work_dir))
+        self.run_dir = self.work / "session-verilator-axi"
+        try:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            # The design's memory images where a $readmemh of "mem/..." looks for them.
+            mem = self.run_dir / "mem"
+            if not mem.exists():
+                mem.symlink_to((self.design / "mem").resolve(), target_is_directory=True)
+            # A Unix socket path must stay short (108 bytes): it lives in its own /tmp folder.
+            self._sock_dir = Path(tempfile.mkdtemp(prefix="spinal-sock-", dir="/tmp"))
+            path = self._sock_dir / "s"
+            self._server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            self._server.bind(str(path))
+            self._server.listen(1)
+            self._server.settimeout(_POLL_S)
+            self._sim = compiled.launch(self.built, self.run_dir, str(path), self.waves)
+            self._accept()
+        except BaseException as err:
+            self._failure(err)
+            self.close()
+            raise
+
+    def _failure(self, err: BaseException) -> None:
+        if isinstance(err, Exception):
+            self._failed = True
+            if self._scratch and err.args and isinstance(err.args[0], str):
+                err.args = (f"{err.args[0]} (scratch directory kept: {self.work})",
+                            *err.args[1:])
+
+    def _died(self, what: str) -> SimulatorError:
+        detail = self._sim.last_error()
+        return SimulatorError(f"verilator-axi session: the simulator {what} "
+                              f"({detail or 'no output'}; log: {self._sim.log})")
+
+    def _accept(self) -> None:
+        end = time.monotonic() + self.timeout_s
+        while True:
+            try:
+                self._conn, _ = self._server.accept()
+                self._conn.settimeout(_POLL_S)
+                return
+            except TimeoutError:
+                pass
+            if not self._sim.alive():
+                raise self._died("exited before it connected")
+            if time.monotonic() > end:
+                raise SimulatorError(f"verilator-axi session: the simulator did not connect "
+                                     f"within {self.timeout_s:g} s (log: {self._sim.log})")
+
+    def request(self, line: str) -> str:
+        """Send one request line, return the answer (an ``error`` answer raised)."""
+        if self._conn is None:
+            raise SimulatorError("verilator-axi session is closed")
+        self.requests += 1
+        try:
+            answer = self._request(line)
+        except BaseException as err:
+            self._failure(err)
+            raise
+        if answer.startswith("error"):
+            err = SimulatorError(f"verilator-axi session, request {self.requests} "
+                                 f"({line.split(' ', 1)[0]}): {answer.removeprefix('error ')}")
+            self._failure(err)
+            raise err
+        return answer
+
+    def _request(self, line: str) -> str:
+        try:
+            self._conn.sendall(f"{line}\n".encode())
+        except OSError:
+            raise self._died(f"was gone at request {self.requests}") from None
+        end = time.monotonic() + self.timeout_s
+        while b"\n" not in self._buffer:
+            try:
+                chunk = self._conn.recv(1 << 16)
+            except TimeoutError:
+                if not self._sim.alive():
+                    raise self._died(f"died during request {self.requests}") from None
+                if time.monotonic() > end:
+                    raise SimulatorError(
+                        f"verilator-axi session: request {self.requests} got no answer "
+                        f"within {self.timeout_s:g} s (log: {self._sim.log})") from None
+                continue
+            except OSError:
+                raise self._died(f"died during request {self.requests}") from None
+            if not chunk:
+                raise self._died(f"closed the connection during request {self.requests}")
+            self._buffer += chunk
+        answer, self._buffer = self._buffer.split(b"\n", 1)
+        return answer.decode()
+
+    def stats(self) -> tuple[int, float]:
+        """Clock cycles simulated since the start and the bench's wall seconds for them."""
+        _, cycles, seconds = self.request("stats").split()
+        return int(cycles), float(seconds)
+
+    def close(self) -> None:
+        """Ask the bench to finish (closing its trace), kill it if it does not; write the
+        waveform's GTKWave save file; remove the socket and, unless kept, the scratch
+        directory."""
+        if self._conn is not None:
+            with contextlib.suppress(OSError):
+                self._conn.sendall(b"quit\n")
+            self._conn.close()
+            self._conn = None
+        if self._sim is not None:
+            with contextlib.suppress(SimulatorError):
+                self._sim.wait(timeout_s=10.0)
+            if self._sim.alive():
+                self._sim.kill()
+            if self.waves is not None and self.waves.is_file() and not self._failed:
+                from spinal_hw.params import HardwareParams
+
+                from .gtkw import write_save_file
+
+                self.save_file = write_save_file(
+                    self.waves, self.design, self.info,
+                    hw=HardwareParams.from_artifact(self.artifact, self.array))
+            self._sim = None
+        if self._server is not None:
+            self._server.close()
+            self._server = None
+        if self._sock_dir is not None:
+            shutil.rmtree(self._sock_dir, ignore_errors=True)
+            self._sock_dir = None
+        if self._scratch and not self._keep and not self._failed:
+            shutil.rmtree(self.work, ignore_errors=True)
+
+    def __enter__(self) -> AxiSession:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class SocketTransport:
+    """:class:`spinal_hw.shell.driver.Transport` over an :class:`AxiSession`: each method
+    is one request line to the compiled bench (the counters' reads one line for all).
+
+    Parameters
+    ----------
+    session : AxiSession
+    timeout_cycles : int
+        Clock cycles :meth:`recv` and :meth:`wait_irq` run at most.
+    """
+
+    def __init__(self, session: AxiSession, timeout_cycles: int):
+        self.session, self.timeout_cycles = session, int(timeout_cycles)
+
+    async def read32(self, offset: int) -> int:
+        return (await self.read_many([offset]))[0]
+
+    async def read_many(self, offsets: list[int]) -> list[int]:
+        words = self.session.request("read " + " ".join(f"{o:x}" for o in offsets)).split()[1:]
+        out = []
+        for offset, word in zip(offsets, words, strict=True):
+            resp, value = (int(x, 16) for x in word.split(":"))
+            if resp:
+                raise SimulatorError(f"verilator-axi: the read of register 0x{offset:03x} "
+                                     f"answered RRESP {resp:02b}")
+            out.append(value)
+        return out
+
+    async def write32(self, offset: int, value: int) -> None:
+        resp = int(self.session.request(f"write {offset:x} {value & 0xFFFF_FFFF:x}").split()[1])
+        if resp:
+            raise SimulatorError(f"verilator-axi: the write of register 0x{offset:03x} "
+                                 f"answered BRESP {resp:02b}")
+
+    async def send(self, data: bytes) -> None:
+        self.session.request(f"send {data.hex()}")
+
+    async def recv(self) -> bytes:
+        return bytes.fromhex(self.session.request(f"recv {self.timeout_cycles}").split()[1])
+
+    async def wait_irq(self, timeout_s: float) -> bool:
+        # Simulated time: the irq line within the cycle budget, not within wall seconds.
+        return self.session.request(f"irq {self.timeout_cycles}") == "irq 1"
+
+    @staticmethod
+    def check_knobs(idle: float, backpressure: float) -> None:
+        """Refuse a stall probability outside ``[0, 1)`` (1 would stall forever)."""
+        for name, p in (("idle", idle), ("backpressure", backpressure)):
+            if isinstance(p, bool) or not isinstance(p, (int, float)) or not 0 <= p < 1:
+                raise InputError(f"{name} must be in [0, 1), not {p!r}")
+
+    def knobs(self, idle: float, backpressure: float, seed: int) -> None:
+        """TVALID pauses on the tokens and TREADY pauses on the actions (probabilities per
+        cycle; the bench's LFSR seeded with ``seed``)."""
+        self.check_knobs(idle, backpressure)
+        self.session.request(f"knobs {round(256 * idle)} {round(256 * backpressure)} "
+                             f"{int(seed)}")
+
+
+def _register_transport() -> None:
+    """Make :class:`SocketTransport` a :class:`~spinal_hw.shell.driver.Transport`: registered
+    rather than inherited, so that importing this module (every command line lists the
+    backends) does not import the shell package (Amaranth, 0.1 s) before a session opens."""
+    from spinal_hw.shell.driver import Transport
+
+    Transport.register(SocketTransport)
+
+
+@register_backend
+class AxiVerilatorBackend(Backend):
+    """The AXI shell on Verilator through the host driver; see the module docstring.
+
+    Parameters
+    ----------
+    artifact, array
+        As for :class:`~quantize.backends.Backend`.
+    persistent, capacity
+        The options of the other RTL backends (:class:`sim.backends.RTLBackend`), accepted
+        so that one call opens any of them: the bench is always one process per backend,
+        and it streams any number of inferences per call.
+    timeout_s, work_dir, optimize, keep_build, waves
+        Those of :class:`AxiSession`.
+    idle, backpressure, seed
+        Stall probabilities per cycle of the token and action streams
+        (:meth:`SocketTransport.knobs`).
+    """
+
+    name = "verilator-axi"
+    rtl = True
+
+    def __init__(self, artifact: Artifact, *, array: ArrayConfig | None = None,
+                 persistent: bool = True, capacity: int = 16, timeout_s: float = 600.0,
+                 work_dir=None, optimize: bool = True, keep_build: bool = False,
+                 waves: str | Path | None = None, idle: float = 0.0,
+                 backpressure: float = 0.0, seed: int = 1, **options):
+        super().__init__(artifact, array=array, **options)
+        from spinal_hw.shell.driver import SpinalDriver, load_regmap
+
+        from .verilog_backend import timeout_cycles
+
+        _register_transport()
+        SocketTransport.check_knobs(idle, backpressure)
+        self.session = AxiSession(artifact, array=array, timeout_s=timeout_s,
+                                  work_dir=work_dir, optimize=optimize, keep_build=keep_build,
+                                  waves=waves)
+        try:
+            par = self.session.info["parameters"]
+            self.transport = SocketTransport(
+                self.session, int(timeout_cycles(self.session.info, par["rows"], 1)))
+            self.transport.knobs(idle, backpressure, seed)
+            self._loop = asyncio.new_event_loop()
+            self.driver = self._sync(SpinalDriver.open(self.transport,
+                                                       load_regmap(self.session.design)))
+        except BaseException:
+            self.close()
+            raise
+
+    def _sync(self, coro):
+        return self._loop.run_until_complete(coro)
+
+    def run_words(self, xq: np.ndarray) -> RTLRun:
+        """Input words ``xq [N, T, d_in]`` through the driver: the actions and every counter
+        of each inference, as the bare simulators' readout."""
+        actions, counters = self._sync(self.driver.run(xq, counters=True))
+        return RTLRun(actions, counters)
+
+    def _infer(self, latents: np.ndarray) -> Result:
+        xq, clipped = self.golden.quantize_input(latents)
+        return _result(self.golden, [self.run_words(xq)], clipped)
+
+    def close(self) -> None:
+        loop = getattr(self, "_loop", None)
+        if loop is not None:
+            loop.close()
+            self._loop = None
+        session = getattr(self, "session", None)
+        if session is not None:
+            session.close()
+            self.save_file = session.save_file
+            self.session = None
+
+
+def run_axi(artifact: Artifact, xq: np.ndarray, array: ArrayConfig | None = None, *,
+            waves: str | Path | None = None, keep_build: bool = False,
+            timeout_s: float = 600.0, work_dir: str | Path | None = None,
+            optimize: bool = True, idle: float = 0.0, backpressure: float = 0.0,
+            seed: int = 1) -> RTLRun:
+    """Input words ``xq [N, T, d_in]`` through the shell in one session
+    (:func:`sim.backends.run_rtl` for ``verilator-axi``); with ``waves`` the waveform and
+    its GTKWave save file are written when the session ends."""
+    with AxiVerilatorBackend(artifact, array=array, waves=waves, keep_build=keep_build,
+                             timeout_s=timeout_s, work_dir=work_dir, optimize=optimize,
+                             idle=idle, backpressure=backpressure, seed=seed) as backend:
+        return backend.run_words(xq)

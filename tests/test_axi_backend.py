@@ -1,0 +1,138 @@
+"""The ``verilator-axi`` backend (sim/axi_backend.py): the AXI shell on Verilator through the
+host driver gives the bare core's co-simulation steps on the shipped sample, bit-exact
+`verify` on a few dozen vectors, the same words under stream pauses, and refuses the designs
+it cannot run in one line."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from quantize.artifact import load_artifact
+from quantize.backends import backend_names, get_backend
+from sim.axi_backend import AxiVerilatorBackend, shell_design
+from sim.backends import run_rtl
+from sim.verify import golden_vs_rtl, synthetic_words
+from spinal_hw.errors import InputError
+
+from .test_cli import cli
+
+# Control steps of the shipped sample's episode 0 co-simulated on both backends (two
+# refinement passes each: 400 inferences per backend).
+STEPS = 200
+
+
+def _rows(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def cosims(tmp_path_factory):
+    """The shipped sample (cosim's default dataset), episode 0, on the bare core and then on
+    the shell with the first run's artifact: both summaries and step tables."""
+    d = tmp_path_factory.mktemp("cosim-axi")
+    runs = {}
+    for backend, extra in (("verilator", []),
+                           ("verilator-axi", ["--artifact", d / "verilator" / "artifact"])):
+        out = d / backend
+        code = cli("cosim", "--episodes", 0, "--max-steps", STEPS, "--backend", backend,
+                   *extra, "--scheduler", "local", "--out", out)
+        assert code == 0, backend
+        runs[backend] = (json.loads((out / "summary.json").read_text()),
+                         _rows(out / "steps.csv"))
+    return d, runs
+
+
+def test_the_backend_is_registered_as_rtl():
+    assert "verilator-axi" in backend_names(rtl=True)
+    assert get_backend("verilator-axi") is AxiVerilatorBackend
+
+
+def test_cosim_on_the_shell_gives_the_bare_cores_steps(cosims):
+    _, runs = cosims
+    bare, bare_rows = runs["verilator"]
+    axi, axi_rows = runs["verilator-axi"]
+    assert axi["backend"] == "verilator-axi"
+    assert bare["steps"] == axi["steps"] == STEPS
+    assert axi["bit_exact_steps"] == STEPS and bare["bit_exact_steps"] == STEPS
+    # The whole steps table but the wall times: actions, cycles per pass, spikes per layer,
+    # clipped inputs, bit-exact flags.
+    columns = [k for k in bare_rows[0] if not k.startswith("time_")]
+    assert [k for k in axi_rows[0] if not k.startswith("time_")] == columns
+    assert any(k.startswith("rtl.") for k in columns) and "cycles_pass1" in columns
+    for b, a in zip(bare_rows, axi_rows, strict=True):
+        assert {k: a[k] for k in columns} == {k: b[k] for k in columns}, b["step"]
+    # The counters read over AXI4-Lite give the bare core's energy.
+    assert axi["energy_per_family"] == bare["energy_per_family"]
+    assert axi["cycles_mean"] == bare["cycles_mean"]
+
+
+def test_verify_on_the_shell_is_bit_exact_with_every_counter(cosims, capsys):
+    d, _ = cosims
+    capsys.readouterr()
+    assert cli("verify", "--artifact", d / "verilator" / "artifact", "--sim", "verilator-axi",
+               "--vectors", 48, "--seed", 3, "--json") == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["sim"] == "verilator-axi" and out["vectors"] == 48
+    assert out["bit_exact"] and out["counters_exact"] and out["cycle_model_exact"]
+    assert out["mismatches"] == 0
+
+
+def test_stream_pauses_change_no_word(cosims):
+    d, _ = cosims
+    artifact = load_artifact(d / "verilator" / "artifact")
+    xq = synthetic_words(artifact, 12, 5)
+    steady = run_rtl("verilator-axi", artifact, xq)
+    check = golden_vs_rtl(artifact, "verilator-axi", xq, idle=0.4, backpressure=0.5, seed=9)
+    agree = check.agreement()
+    assert agree["bit_exact"] and agree["counters_exact"]
+    # Every counter, the saturations included, as without pauses.
+    assert np.array_equal(check.rtl.actions_int, steady.actions_int)
+    for name, values in steady.counters.items():
+        assert np.array_equal(check.rtl.counters[name], values), name
+
+
+def test_a_session_serves_many_calls_and_counts_its_cycles(cosims):
+    d, _ = cosims
+    artifact = load_artifact(d / "verilator" / "artifact")
+    latents = np.random.default_rng(0).normal(size=(3, 4, 64)).astype(np.float32)
+    golden = get_backend("golden")(artifact)
+    with AxiVerilatorBackend(artifact) as accel:
+        for k in range(3):
+            got, ref = accel.infer(latents[k:k + 1]), golden.infer(latents[k:k + 1])
+            assert np.array_equal(got.actions_int, ref.actions_int)
+            assert np.array_equal(got.spike_counts, ref.spike_counts)
+        cycles, seconds = accel.session.stats()
+        # The identification reads and the three inferences, each a few thousand cycles.
+        assert cycles > 3 * 1000 and seconds > 0
+    assert accel.session is None
+
+
+def test_external_weights_are_refused_in_one_line(cosims, tmp_path, capsys):
+    d, _ = cosims
+    artifact = load_artifact(d / "verilator" / "artifact")
+    external = dataclasses.replace(artifact.config.array, weight_budget_kbit=1.0)
+    with pytest.raises(InputError, match="verilator-axi: the design reads its weights "
+                                         "through the external port"):
+        shell_design(artifact, external)
+    cfg = tmp_path / "ext.yaml"
+    cfg.write_text("array:\n  weight_budget_kbit: 1\n")
+    capsys.readouterr()
+    assert cli("verify", "--artifact", d / "verilator" / "artifact", "--sim",
+               "verilator-axi", "--config", cfg, "--vectors", 2) == 2
+    err = capsys.readouterr().err
+    assert "no AXI4 memory model" in err and err.count("\n") == 1
+
+
+def test_options_out_of_range_are_refused(cosims):
+    d, _ = cosims
+    artifact = load_artifact(d / "verilator" / "artifact")
+    with pytest.raises(InputError, match=r"backpressure must be in \[0, 1\), not 1.5"):
+        AxiVerilatorBackend(artifact, backpressure=1.5)
+    with pytest.raises(InputError, match=r"must end in \.vcd or \.fst"):
+        AxiVerilatorBackend(artifact, waves="w.txt")
