@@ -1,14 +1,15 @@
 """The host runtime's accelerators: any backend of the one registry, opened for a control loop.
 
-Every way to run the spinal network (float, emulation, golden, amaranth, icarus, verilator)
-is a :class:`~quantize.backends.Backend` of :mod:`quantize.backends` (the RTL ones
-registered by :mod:`sim.backends`, imported here); each turns float latents ``[n, T, d_in]``
-into a :class:`~quantize.backends.Result`. What the runtime adds when it opens one:
+Every way to run the spinal network (float, emulation, golden, amaranth, icarus, verilator,
+verilator-axi) is a :class:`~quantize.backends.Backend` of :mod:`quantize.backends` (the RTL
+ones registered by :mod:`sim.backends`, imported here); each turns float latents
+``[n, T, d_in]`` into a :class:`~quantize.backends.Result`. What the runtime adds when it opens one:
 
 - ``golden`` counts the accelerator's events with the cycle model on its activity
   (:func:`~spinal_hw.cycle_model.expected_counters`, which equals the RTL's);
 - ``icarus`` and ``verilator`` keep one simulator process alive across calls
-  (:class:`sim.session.RTLSession`).
+  (:class:`sim.session.RTLSession`); ``verilator-axi`` always does (the AXI shell's compiled
+  bench, driven by the host driver, :mod:`sim.axi_backend`).
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ def make_accelerator(name: str, artifact: Artifact, *, array: ArrayConfig | None
     """The backend ``name`` (one of :data:`ACCELERATORS`) for ``artifact``.
 
     ``capacity``, ``timeout_s``, ``work_dir`` and ``optimize`` are those of
-    :class:`sim.session.RTLSession` (icarus and verilator only).
+    :class:`sim.session.RTLSession` (icarus and verilator; ``timeout_s``, ``work_dir`` and
+    ``optimize`` also those of :class:`sim.axi_backend.AxiSession`).
 
     Raises
     ------

@@ -34,8 +34,8 @@ NET = NetworkConfig(d_in=5, hidden=6, blocks=1, integrator=3, d_out=2, timesteps
 
 def test_every_backend_is_registered_once_numerical_first():
     assert backend_names() == ("float", "emulation", "golden", "amaranth", "icarus",
-                               "verilator")
-    assert backend_names(rtl=True) == ("amaranth", "icarus", "verilator")
+                               "verilator", "verilator-axi")
+    assert backend_names(rtl=True) == ("amaranth", "icarus", "verilator", "verilator-axi")
     assert backend_names(rtl=False) == ("float", "emulation", "golden")
     assert all(get_backend(n).name == n for n in backend_names())
 
@@ -51,7 +51,8 @@ def test_a_second_class_under_a_taken_name_is_refused():
 
 def test_an_unknown_backend_names_the_registered_ones():
     with pytest.raises(InputError, match=r"unknown backend 'fpga' \(expected one of float, "
-                                         r"emulation, golden, amaranth, icarus, verilator\)"):
+                                         r"emulation, golden, amaranth, icarus, verilator, "
+                                         r"verilator-axi\)"):
         get_backend("fpga")
 
 
