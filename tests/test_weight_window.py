@@ -34,6 +34,9 @@ from .test_shell import simulate as simulate_shell
 SMALL_NET = NetworkConfig(d_in=6, hidden=10, blocks=2, integrator=5, d_out=3, timesteps=4,
                           residual=False, layer_norm=True)
 DESIGN = {"verilator": "compact", "icarus": "small"}
+#: Artifacts of another topology than each design's (a layer's prod_shift differs).
+FOREIGN = {"verilator": lambda: untrained_artifact(load_config(CONFIGS / "compact.yaml"), 2),
+           "icarus": lambda: quantised(SMALL_NET, 35)[1]}
 WINDOW_VECTORS = {"verilator": 6, "icarus": 3}
 SWAP_VECTORS = {"verilator": 30, "icarus": 5}
 
@@ -124,7 +127,11 @@ def test_hex_swap_without_new_verilog_is_bit_exact_on_the_new_weights(simulator,
     assert not np.array_equal(out["streams_vectors"]["actions"], GoldenModel(a)(xq).actions_int)
 
 
-def simulate_window(design: Path, other: Path, simulator: str, vectors, tmp_path: Path):
+def simulate_window(design: Path, other, foreign, simulator: str, vectors, tmp_path: Path):
+    from quantize.artifact import save_artifact
+
+    save_artifact(other, tmp_path / "b")
+    save_artifact(foreign, tmp_path / "foreign")
     np.save(tmp_path / "vectors.npy", vectors)
     info = json.loads((design / f"{design.name}_axi.json").read_text())
     run_dir = tmp_path / "run"
@@ -133,7 +140,8 @@ def simulate_window(design: Path, other: Path, simulator: str, vectors, tmp_path
     result = run([design / f"{info['top']}.v"], info["top"], "sim.tests_cocotb.weight_window",
                  simulator=simulator,
                  build_args=["--no-timing"] if simulator == "verilator" else [],
-                 test_params={"design": str(design), "other": str(other),
+                 test_params={"design": str(design), "other": str(tmp_path / "b"),
+                              "foreign": str(tmp_path / "foreign"),
                               "vectors": str(tmp_path / "vectors.npy"),
                               "out": str(tmp_path / "out"), "idle": 0.2,
                               "backpressure": 0.2, "seed": 9},
@@ -147,9 +155,11 @@ def simulate_window(design: Path, other: Path, simulator: str, vectors, tmp_path
 def test_run_time_window_loads_b_then_a_and_refuses_writes_during_an_inference(
         simulator, tmp_path, request):
     a, b, design = request.getfixturevalue(DESIGN[simulator])
-    other = swapped(design, b, tmp_path / "b")
+    foreign = FOREIGN[simulator]()
+    assert topology_hash(HardwareParams.from_artifact(foreign)) != \
+        topology_hash(HardwareParams.from_artifact(a))
     xq = synthetic_words(a, WINDOW_VECTORS[simulator], 21)
-    got = simulate_window(design, other, simulator, xq, tmp_path)
+    got = simulate_window(design, b, foreign, simulator, xq, tmp_path)
     ref_a, ref_b = GoldenModel(a)(xq).actions_int, GoldenModel(b)(xq).actions_int
     assert not np.array_equal(ref_a, ref_b)
     assert np.array_equal(got["a1"], ref_a)

@@ -2,11 +2,12 @@
 driver's :meth:`~spinal_hw.shell.driver.SpinalDriver.load_weights`.
 
 Parameters (:func:`sim.runner.load_params`): ``design`` (the generated directory of artifact
-A, whose ``mem/*.hex`` the simulation loads at time 0), ``other`` (a generated directory of
-artifact B, same topology), ``vectors`` (``.npy`` input words ``[N, T, d_in]``), ``out``
-(``weight_window.npz``: the actions of each phase, for the host to compare with the golden
-models of A and B), ``idle`` / ``backpressure`` / ``seed``. The protocol checks (SLVERR on a
-refused commit, the counters, the driver's error) are asserted here.
+A, whose ``mem/*.hex`` the simulation loads at time 0), ``other`` (artifact B, saved; same
+topology), ``foreign`` (a saved artifact of another topology), ``vectors`` (``.npy`` input
+words ``[N, T, d_in]``), ``out`` (``weight_window.npz``: the actions of each phase, for the
+host to compare with the golden models of A and B), ``idle`` / ``backpressure`` / ``seed``.
+The protocol checks (SLVERR on a refused commit, the counters, the driver's errors) are
+asserted here.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from pathlib import Path
 import cocotb
 import numpy as np
 
+from quantize.artifact import load_artifact
 from sim.axi_bench import open_driver
 from sim.runner import load_params
 from spinal_hw import memimage
@@ -54,7 +56,16 @@ async def weights_swapped_at_run_time(dut):
     rows = sum(regmap[f"MEM_DEPTH_{k}"].value for k in range(len(regmap.memories)))
 
     a1, _ = await drv.run(vectors, counters=False)
-    written = await drv.load_weights(other)
+    # An artifact of another topology: refused before anything is written.
+    try:
+        await drv.load_weights(load_artifact(params["foreign"]))
+    except DriverError as e:
+        assert "topology is not the device's" in str(e), str(e)
+    else:
+        raise AssertionError("load_weights took an artifact of another topology")
+    assert await _counts(drv) == (0, 0)
+    # B as an artifact: its images packed for the device's array.
+    written = await drv.load_weights(load_artifact(other))
     assert sum(written.values()) == rows and set(written) == set(regmap.memories)
     assert await _counts(drv) == (rows, 0)
     b1, _ = await drv.run(vectors, counters=False)
@@ -96,7 +107,7 @@ async def weights_swapped_at_run_time(dut):
     assert await _commit(tb, drv, 0, 0) == OKAY        # idle and in range: taken
     assert await drv.read("MEM_ADDR") == 1
 
-    # Redone while idle (weights 0 of row 0 rewritten by it): exact A again.
+    # A again from its directory's mem/*.hex (row 0 of the weights rewritten with it).
     await drv.load_weights(design)
     a2, _ = await drv.run(vectors, counters=False)
     np.savez(out / "weight_window.npz", a1=a1, b1=b1, busy=busy[None], a2=a2)
