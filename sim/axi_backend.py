@@ -86,9 +86,11 @@ def shell_design(artifact: Artifact, array: ArrayConfig | None = None
         raise InputError("verilator-axi: the design reads its weights through the external "
                          "port (array.weight_budget_kbit), and this bench has no AXI4 memory "
                          "model for the shell's read master; use --backend verilator")
+    import spinal_hw.shell
+
     h = hashlib.sha256(design_key(artifact, array).encode())
-    shell_dir = Path(__file__).resolve().parent.parent / "spinal_hw" / "shell"
-    for src in sorted(shell_dir.glob("*.py")):
+    # The shell's code is not in the generator's digest (GENERATOR_SOURCES): added here.
+    for src in sorted(Path(spinal_hw.shell.__file__).parent.glob("*.py")):
         h.update(src.name.encode() + b"\0" + src.read_bytes())
     root = cache_dir("gen-axi")
     out = root / h.hexdigest()[:32]

@@ -84,7 +84,10 @@ class Cosim(Command):
                        help="quantised artifact to use (default: quantise the policy's spinal SNN, "
                             "calibrated on its own latents on these episodes)")
         p.add_argument("--backend", default="verilator",
-                       choices=list(BACKEND_NAMES))
+                       choices=list(BACKEND_NAMES),
+                       help="the accelerator under test (default verilator: the bare core; "
+                            "verilator-axi: the AXI shell, every inference through the host "
+                            "driver, the counters read over AXI4-Lite)")
         p.add_argument("--max-steps", type=COUNT, default=None, help="steps per episode at most")
         p.add_argument("--raster-step", type=INDEX, default=0,
                        help="the step (row of steps.csv) whose spike raster is drawn")
