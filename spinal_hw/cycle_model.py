@@ -6,6 +6,26 @@ feeds of :mod:`spinal_hw.feed`, :class:`~spinal_hw.writeback.WriteBack`), so it 
 the RTL's ``cycles`` counter exactly; the tests assert that on every vector. The activity
 (how many inputs of each layer are active somewhere in the window) is an
 :class:`~quantize.golden.Activity`: the golden model's, the worst case or a spike rate.
+
+The AXI shell with external weights (``axi_read_latency`` given): the core's weight port is
+served by :class:`~spinal_hw.shell.axi_master.AxiReadMaster`, so a row requested in cycle
+``c`` reaches the core in cycle ``c + AxiReadMaster.LATENCY + axi_read_latency``, where
+``axi_read_latency`` is the memory's fixed cycles from the AR handshake to the first R beat.
+The model then assumes, as the tests' memories (cocotbext-axi's ``AxiRam`` without pause
+generators, the generated bench's memory) do:
+
+- every burst address is accepted in the cycle it is offered, and the beats of consecutive
+  bursts come back to back (one per cycle, ``RREADY`` is always high); so the burst pattern
+  (``ceil(beats_per_row / AXI_MAX_BURST)`` bursts per row, one more across a 4 KiB boundary,
+  at most ``beats_per_row`` bursts: one address cycle each) never slows the rows, which
+  stay one per ``beats_per_row`` cycles;
+- the latency is short enough for the core's row tags and the master's ``AXI_OUTSTANDING``
+  to cover the rows in flight (:func:`axi_latency_limit`), so neither throttles requests.
+
+Within these the cycles are :meth:`~spinal_hw.feed.ExternalFeed.cycles` with that latency,
+exactly; random read latency or R-channel pauses only add cycles. Without
+``axi_read_latency`` (the bare core) the model is unchanged: the port's latency is
+``array.external_latency``.
 """
 
 from __future__ import annotations
@@ -21,8 +41,9 @@ from .params import HardwareParams, LayerHW
 from .sequencer import Sequencer
 from .writeback import WriteBack
 
-__all__ = ["active_rows", "expected_counters", "issue_cycles", "layer_cycle_table",
-           "layer_cycles", "performance", "predict_cycles", "read_ports", "weight_row_reads"]
+__all__ = ["active_rows", "axi_latency_limit", "expected_counters", "issue_cycles",
+           "layer_cycle_table", "layer_cycles", "performance", "predict_cycles", "read_ports",
+           "weight_row_reads"]
 
 
 def active_rows(layer: LayerHW, active_inputs: int) -> int:
@@ -68,15 +89,45 @@ def read_ports(hw: HardwareParams) -> float:
     return hw.rows if hw.array.dataflow == "row_parallel" else 1
 
 
+def axi_latency_limit(hw: HardwareParams) -> int:
+    """The longest fixed AXI read latency (AR handshake to first R beat) for which the
+    shell's cycles are the model's: the external feed keeps ``external_latency //
+    beats_per_row + 3`` rows requested and not yet received, and a row is in flight from its
+    request to its last beat, ``AxiReadMaster.LATENCY + latency + beats_per_row - 1``
+    cycles, during which ``(that - 1) // beats_per_row + 1`` further rows are requested."""
+    from .shell.axi_master import AxiReadMaster
+
+    B = hw.beats_per_row
+    return (hw.array.external_latency // B + 2) * B - AxiReadMaster.LATENCY
+
+
+def _port_latency(hw: HardwareParams, axi_read_latency: int | None) -> int:
+    if axi_read_latency is None:
+        return hw.array.external_latency
+    from .shell.axi_master import AxiReadMaster
+
+    if not hw.external_weights:
+        raise ValueError("axi_read_latency: this design's weights are on chip")
+    # At least 1: AXI forbids RVALID before the address handshake has completed.
+    if not 1 <= axi_read_latency <= axi_latency_limit(hw):
+        raise ValueError(f"axi_read_latency: {axi_read_latency} cycles is outside the model "
+                         f"(1..{axi_latency_limit(hw)} for array.external_latency "
+                         f"{hw.array.external_latency}; the core's row tags would throttle)")
+    return AxiReadMaster.LATENCY + axi_read_latency
+
+
 def layer_cycles(hw: HardwareParams, layer: LayerHW, active_inputs: int,
-                 nonzero=None) -> int:
+                 nonzero=None, axi_read_latency: int | None = None) -> int:
     """Compute cycles of one layer with ``active_inputs`` inputs active in the window (and,
-    for the row-parallel dataflow, ``nonzero[t]`` inputs non-zero at step ``t``)."""
+    for the row-parallel dataflow, ``nonzero[t]`` inputs non-zero at step ``t``);
+    ``axi_read_latency``: in the AXI shell with external weights, the memory's fixed read
+    latency (the module's docstring)."""
     n = issue_cycles(hw, layer, active_inputs, nonzero)
+    latency = _port_latency(hw, axi_read_latency)
     if hw.external_weights:
         # One row request every beats_per_row cycles, the memory's latency, the operand fetch
         # and the array; nothing to fetch: one cycle.
-        acc = ExternalFeed.cycles(n, hw.beats_per_row, hw.array.external_latency)
+        acc = ExternalFeed.cycles(n, hw.beats_per_row, latency)
     else:
         acc = n + feed_class(hw).LATENCY
     c = hw.array.columns
@@ -99,21 +150,24 @@ def layer_cycles(hw: HardwareParams, layer: LayerHW, active_inputs: int,
 
 
 def layer_cycle_table(hw: HardwareParams, active_inputs: np.ndarray,
-                      nonzero_inputs: np.ndarray | None = None) -> np.ndarray:
+                      nonzero_inputs: np.ndarray | None = None,
+                      axi_read_latency: int | None = None) -> np.ndarray:
     """``cycles[N, layers]`` for ``active_inputs[N, layers]`` (and ``nonzero_inputs[N,
     layers, T]``, needed by the row-parallel dataflow)."""
     active_inputs = np.atleast_2d(active_inputs)
     return np.array([[layer_cycles(hw, layer, row[layer.index],
                                    None if nonzero_inputs is None
-                                   else nonzero_inputs[n, layer.index])
+                                   else nonzero_inputs[n, layer.index], axi_read_latency)
                       for layer in hw.layers]
                      for n, row in enumerate(active_inputs)], dtype=np.int64)
 
 
 def predict_cycles(hw: HardwareParams, active_inputs: np.ndarray,
-                   nonzero_inputs: np.ndarray | None = None) -> np.ndarray:
+                   nonzero_inputs: np.ndarray | None = None,
+                   axi_read_latency: int | None = None) -> np.ndarray:
     """``cycles[N]`` for the golden model's activity (see :func:`layer_cycle_table`)."""
-    return layer_cycle_table(hw, active_inputs, nonzero_inputs).sum(axis=1)
+    return layer_cycle_table(hw, active_inputs, nonzero_inputs,
+                             axi_read_latency).sum(axis=1)
 
 
 def performance(hw: HardwareParams, active_inputs: np.ndarray,
@@ -153,10 +207,12 @@ def performance(hw: HardwareParams, active_inputs: np.ndarray,
     }
 
 
-def expected_counters(hw: HardwareParams, activity: Activity | GoldenResult
-                      ) -> dict[str, np.ndarray]:
+def expected_counters(hw: HardwareParams, activity: Activity | GoldenResult,
+                      axi_read_latency: int | None = None) -> dict[str, np.ndarray]:
     """The RTL's event counters predicted from the network's activity (an
-    :class:`~quantize.golden.Activity`; a ``GoldenResult`` stands for its own).
+    :class:`~quantize.golden.Activity`; a ``GoldenResult`` stands for its own);
+    ``axi_read_latency``: the AXI shell's memory latency with external weights (the
+    module's docstring; only ``cycles`` depends on it).
 
     One weight row is read per processed input row and tile; useful accumulates are
     non-zero operands x the layer's neurons; skipped inputs are the rows the spike detector
@@ -166,7 +222,7 @@ def expected_counters(hw: HardwareParams, activity: Activity | GoldenResult
         activity = activity.activity
     active, nonzero = activity.active_inputs, activity.nonzero_inputs
     out: dict[str, np.ndarray] = {
-        "cycles": predict_cycles(hw, active, nonzero),
+        "cycles": predict_cycles(hw, active, nonzero, axi_read_latency),
         "weight_reads": np.zeros(len(active), dtype=np.int64),
         "accumulates": np.zeros(len(active), dtype=np.int64),
         "skipped_inputs": np.zeros(len(active), dtype=np.int64),

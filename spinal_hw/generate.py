@@ -220,7 +220,8 @@ def generate(artifact: Artifact, out: str | Path, array: ArrayConfig | None = No
     ------
     InputError
         An unknown ``shell``, a ``name`` that is not a Verilog identifier, or the AXI shell
-        of a design with external weights (its AXI4 read master is not built yet).
+        of a design with external weights whose ``array.external_bus_bits`` is not an AXI4
+        data width of 64 to 1024 bits (:func:`spinal_hw.shell.axi_master.master_params`).
     """
     if shell not in SHELLS:
         raise InputError(f"--shell: {shell!r} is not a shell; expected one of "
@@ -229,10 +230,6 @@ def generate(artifact: Artifact, out: str | Path, array: ArrayConfig | None = No
     hw = HardwareParams.from_artifact(artifact, array)
     images = _images(hw)
     if shell == "axi":
-        if hw.external_weights:
-            raise InputError("--shell axi: this design reads its weights through the external "
-                             "port (array.weight_budget_kbit), and the shell's AXI4 read master "
-                             "is not built yet; raise the budget or use --shell none")
         top_name, text, info, files = _shell_design(hw, prefix, images)
     else:
         top_name = TOP if name is None else f"{prefix}_accel"

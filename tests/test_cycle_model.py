@@ -184,3 +184,47 @@ def test_an_external_layer_with_nothing_to_fetch_takes_the_rtl_cycles(artifact):
         pytest.fail("no input silences a spiking layer")
     run = run_amaranth(hw, xq)
     np.testing.assert_array_equal(run.counters["cycles"], expected_counters(hw, ref)["cycles"])
+
+
+def _ext(artifact, **kw):
+    return HardwareParams.from_artifact(artifact, ArrayConfig(
+        columns=4, weight_budget_kbit=0, **{"external_bus_bits": 16, "external_latency": 4,
+                                            **kw}))
+
+
+@pytest.mark.parametrize("bus, latency", [(16, 4), (8, 6), (64, 9)])
+def test_the_axi_shell_model_is_the_bare_port_with_the_masters_cycle_added(artifact, bus,
+                                                                          latency):
+    """With ``axi_read_latency`` the port's latency is AxiReadMaster.LATENCY + it: at
+    ``external_latency - LATENCY`` the shell's cycles are the bare core's, and each further
+    cycle of memory latency costs at most one cycle per tile that fetches (the bare model
+    unchanged without it)."""
+    from spinal_hw.cycle_model import axi_latency_limit
+    from spinal_hw.shell.axi_master import AxiReadMaster
+
+    hw = _ext(artifact, external_bus_bits=bus, external_latency=latency)
+    active, nonzero = activity(hw)
+    bare = predict_cycles(hw, active, nonzero)
+    same = predict_cycles(hw, active, nonzero, latency - AxiReadMaster.LATENCY)
+    np.testing.assert_array_equal(bare, same)
+    fetching = np.array([sum(layer.tiles for layer in hw.layers
+                             if (layer.index == 0 or row[layer.index] > 0)) for row in active])
+    lo = predict_cycles(hw, active, nonzero, 1)
+    hi = predict_cycles(hw, active, nonzero, axi_latency_limit(hw))
+    # A tile's ACC phase may hide behind the back engine's write-back: at most that much.
+    assert np.all(hi >= lo) and np.all(hi - lo <= (axi_latency_limit(hw) - 1) * fetching)
+    assert np.any(hi - lo > 0)
+
+
+def test_an_axi_latency_outside_the_model_is_refused(artifact):
+    from spinal_hw.cycle_model import axi_latency_limit
+
+    hw = _ext(artifact)
+    active, nonzero = activity(hw)
+    # 16-bit bus, 4 x 8-bit weights: two beats a row; latency 4 -> (4 // 2 + 2) * 2 - 1.
+    assert axi_latency_limit(hw) == 7
+    for bad in (0, 8):
+        with pytest.raises(ValueError, match=f"axi_read_latency: {bad} cycles is outside"):
+            predict_cycles(hw, active, nonzero, bad)
+    with pytest.raises(ValueError, match="weights are on chip"):
+        predict_cycles(designs(artifact)["broadcast"], active, nonzero, 2)

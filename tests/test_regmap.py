@@ -113,3 +113,52 @@ def test_the_shell_refuses_a_register_it_does_not_implement(hw):
                       regs.addr_bits)
     with pytest.raises(ValueError, match="no register 'FAN_SPEED'"):
         Fragment.get(AxiShell(hw, odd), None)
+
+
+@pytest.fixture(scope="module")
+def external_hw():
+    art = untrained_artifact(load_config(CONFIGS / "compact.yaml"))
+    return HardwareParams.from_artifact(art, ArrayConfig(columns=16, weight_budget_kbit=1,
+                                                         external_bus_bits=128))
+
+
+def test_external_weights_add_the_axi_master_registers_in_every_rendering(hw, external_hw):
+    regs = register_map(external_hw, DIGEST, "x3", axi_max_burst=16, axi_outstanding=5)
+    assert regs["AXI_DATA_BITS"].value == 128
+    # 16 columns of 8-bit weights: one 128-bit beat, 16 bytes a row.
+    assert regs["AXI_ROW_BYTES"].value == 16 == external_hw.beats_per_row * 16
+    assert regs["AXI_MAX_BURST"].value == 16 and regs["AXI_OUTSTANDING"].value == 5
+    assert regs["WEIGHT_PLACEMENT"].value == 1
+    assert [f.name for f in regs["STATUS"].fields][-1] == "ERR_AXI_READ"
+    for name in ("WEIGHT_BASE_LO", "WEIGHT_BASE_HI", "AXI_READ_ERRORS"):
+        assert regs[name].offset < 0x40      # in the control block, before the parameters
+    header, md = regs.c_header(), regs.markdown()
+    assert "#define X3_AXI_MAX_BURST 16u" in header and "X3_STATUS_ERR_AXI_READ" in header
+    assert "`AXI_READ_ERRORS`" in md and "`ERR_AXI_READ`" in md
+    assert RegisterMap.from_json(json.loads(json.dumps(regs.to_json()))) == regs
+    # The default outstanding covers the rows the core keeps in flight (latency 8, 1 beat).
+    assert register_map(external_hw, DIGEST)["AXI_OUTSTANDING"].value == (8 + 3) * 2
+    # On-chip designs have none of it.
+    on_chip = register_map(hw, DIGEST)
+    assert not any(r.name.startswith("AXI_") or r.name.startswith("WEIGHT_BASE")
+                   for r in on_chip.registers)
+    assert "ERR_AXI_READ" not in [f.name for f in on_chip["STATUS"].fields]
+
+
+def test_the_shell_builds_its_read_master_from_the_map(external_hw):
+    regs = register_map(external_hw, DIGEST, axi_max_burst=3, axi_outstanding=7)
+    shell = AxiShell(external_hw, regs)
+    assert (shell.master_params.max_burst, shell.master_params.outstanding) == (3, 7)
+    assert shell.master_params.row_bytes == regs["AXI_ROW_BYTES"].value
+    Fragment.get(shell, None)            # elaborates with the master wired in
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"axi_max_burst": 0}, "AXI4 max burst: 0 beats; expected 1..256"),
+    ({"axi_outstanding": 300}, "AXI4 outstanding reads: 300; expected 1..256"),
+])
+def test_bad_read_master_parameters_are_refused(external_hw, kw, message):
+    from spinal_hw.errors import InputError
+
+    with pytest.raises(InputError, match=message):
+        register_map(external_hw, DIGEST, **kw)

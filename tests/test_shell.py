@@ -231,17 +231,25 @@ def test_bad_shell_or_name_is_one_line_exit_2_nothing_written(compact, tmp_path,
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a"]
 
 
-def test_shell_axi_refuses_external_weights_in_one_line(compact, tmp_path, capsys):
+@pytest.mark.parametrize("bus", [32, 96])
+def test_shell_axi_refuses_an_external_bus_width_the_master_cannot_take(compact, tmp_path,
+                                                                       capsys, bus):
     artifact, _ = compact
     from quantize.artifact import save_artifact
 
     save_artifact(artifact, tmp_path / "a")
     cfg = tmp_path / "ext.yaml"
-    cfg.write_text("array:\n  columns: 16\n  weight_budget_kbit: 1\n")
+    cfg.write_text(f"array:\n  columns: 16\n  weight_budget_kbit: 1\n"
+                   f"  external_bus_bits: {bus}\n")
     code, err = _cli(["generate", "--artifact", str(tmp_path / "a"), "--config", str(cfg),
                       "--shell", "axi", "-o", str(tmp_path / "rtl")], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1, err
-    assert "AXI4 read master is not built yet" in err and not (tmp_path / "rtl").exists()
+    assert (f"array.external_bus_bits: {bus} is not a data width the AXI4 read master takes; "
+            f"expected one of 64, 128, 256, 512, 1024") in err
+    assert not (tmp_path / "rtl").exists()
+    # The bare core takes any width: its port is not AXI.
+    assert _cli(["generate", "--artifact", str(tmp_path / "a"), "--config", str(cfg),
+                 "--shell", "none", "-o", str(tmp_path / "rtl")], capsys)[0] == 0
 
 
 def test_name_prefixes_the_bare_core_and_shell_none_is_the_default(compact, tmp_path):

@@ -8,13 +8,14 @@ Amaranth's ``__``-joined interface paths.
 
 from __future__ import annotations
 
-from amaranth import ClockDomain, Const, Module, Mux, Signal
+from amaranth import Cat, ClockDomain, Const, Module, Mux, Signal
 from amaranth.hdl import ResetInserter
 from amaranth.lib import wiring
 from amaranth.lib.wiring import In, Out
 
 from ..core import SpinalAccelerator
 from ..params import HardwareParams
+from .axi_master import AxiReadMaster, ReadMasterParams, ar_members, r_members
 from .regmap import RegisterMap, stream_bytes
 
 __all__ = ["OKAY", "SLVERR", "AxiShell"]
@@ -63,9 +64,21 @@ class AxiShell(wiring.Component):
     irq : Out(1)
         ``STATUS.DONE & CTRL.IRQ_ENABLE`` (a level; write 1 to ``STATUS.DONE`` to clear).
 
+    m_axi_ar*, m_axi_r* : AXI4 read master; only with external weights
+        The weight rows, fetched by :class:`~spinal_hw.shell.axi_master.AxiReadMaster` from
+        ``WEIGHT_BASE_HI:LO + row * AXI_ROW_BYTES`` in INCR bursts of at most
+        ``AXI_MAX_BURST`` beats, ``AXI_OUTSTANDING`` in flight; data ``AXI_DATA_BITS`` wide.
+        A beat with RRESP SLVERR/DECERR sets ``STATUS.ERR_AXI_READ`` and counts in
+        ``AXI_READ_ERRORS`` (its data is used: the inference ends). ``aresetn`` resets the
+        master with the rest: the memory must be reset with it (AXI); a soft reset or a
+        dropped packet resets only the core, and the master discards the beats still owed.
+
     Latency and throughput: the core's (one inference at a time; a token beat per cycle
     while the core loads, an action beat per cycle while it streams out), plus nothing: the
-    streams pass through combinationally. Register reads answer in one cycle after the
+    streams pass through combinationally. With external weights, a weight row reaches the
+    core ``AxiReadMaster.LATENCY`` cycles plus the memory's read latency after the core
+    requests it (:func:`spinal_hw.cycle_model.expected_counters` with ``axi_read_latency``).
+    Register reads answer in one cycle after the
     address, writes one cycle after address and data (taken together).
 
     Parameters
@@ -81,6 +94,15 @@ class AxiShell(wiring.Component):
         #: lists for the core).
         self.core = SpinalAccelerator(hw)
         tb, ab = stream_bytes(hw)
+        master = {}
+        if hw.external_weights:
+            # The master is built from the map's registers: what the driver reads is what
+            # the hardware does.
+            self.master_params = ReadMasterParams(
+                data_bits=regs["AXI_DATA_BITS"].value, beats_per_row=hw.beats_per_row,
+                row_bytes=regs["AXI_ROW_BYTES"].value, max_burst=regs["AXI_MAX_BURST"].value,
+                outstanding=regs["AXI_OUTSTANDING"].value)
+            master = {**ar_members(), **r_members(self.master_params.data_bits)}
         super().__init__({
             "aclk": In(1), "aresetn": In(1),
             "s_axis_tdata": In(8 * tb), "s_axis_tvalid": In(1), "s_axis_tready": Out(1),
@@ -89,6 +111,7 @@ class AxiShell(wiring.Component):
             "m_axis_tlast": Out(1),
             **_lite_members(regs.addr_bits),
             "irq": Out(1),
+            **master,
         })
 
     def elaborate(self, platform):
@@ -160,9 +183,26 @@ class AxiShell(wiring.Component):
 
         weight_base = {name: Signal(32, name=name.lower())
                        for name in ("WEIGHT_BASE_LO", "WEIGHT_BASE_HI") if name in regs}
+        axi_err, axi_err_event, axi_errors = Signal(), Signal(), Signal(32)
+        extra = {}
+        if hw.external_weights:
+            m.submodules.axi_master = master = AxiReadMaster(hw.weight_addr_bits,
+                                                             self.master_params)
+            wiring.connect(m, core.wreq, master.wreq)
+            wiring.connect(m, master.wrsp, core.wrsp)
+            m.d.comb += [master.base.eq(Cat(weight_base["WEIGHT_BASE_LO"],
+                                            weight_base["WEIGHT_BASE_HI"])),
+                         master.flush.eq(core_rst), axi_err_event.eq(master.read_error)]
+            for name, member in {**ar_members(), **r_members(1)}.items():
+                port, inner = getattr(self, name), getattr(master, name)
+                m.d.comb += (port.eq(inner) if member.flow == wiring.Out else inner.eq(port))
+            with m.If(master.read_error):
+                m.d.sync += axi_errors.eq(axi_errors + 1)
+            extra = {"AXI_READ_ERRORS": axi_errors}
         # CTRL and STATUS read back their fields at the table's bit positions.
         field_sigs = {"IRQ_ENABLE": irq_en, "SOFT_RESET": Const(0, 1), "BUSY": busy,
-                      "DONE": done, "ERR_EARLY_TLAST": early_err, "ERR_LATE_TLAST": late_err}
+                      "DONE": done, "ERR_EARLY_TLAST": early_err, "ERR_LATE_TLAST": late_err,
+                      "ERR_AXI_READ": axi_err}
         fielded = {}
         for name in ("CTRL", "STATUS"):
             fielded[name] = sig = Signal(32, name=f"{name.lower()}_value")
@@ -171,7 +211,7 @@ class AxiShell(wiring.Component):
         readable = {
             **fielded,
             "INFERENCES": inferences, "EARLY_TLAST_COUNT": early_count,
-            "LATE_TLAST_COUNT": late_count, **weight_base,
+            "LATE_TLAST_COUNT": late_count, **weight_base, **extra,
         }
 
         # ---- AXI4-Lite: the read multiplexer and the writes, from the one table ----------
@@ -219,7 +259,8 @@ class AxiShell(wiring.Component):
         ctrl, status = regs["CTRL"], regs["STATUS"]
         bit = {f.name: f.lsb for f in ctrl.fields + status.fields}
         clear = {name: Signal(name=f"clear_{name.lower()}")
-                 for name in ("DONE", "ERR_EARLY_TLAST", "ERR_LATE_TLAST")}
+                 for name in ("DONE", "ERR_EARLY_TLAST", "ERR_LATE_TLAST", "ERR_AXI_READ")
+                 if name in bit}
         m.d.sync += soft.eq(0)
         with m.If(take):
             m.d.sync += [bvalid.eq(1), bresp.eq(OKAY)]
@@ -238,7 +279,10 @@ class AxiShell(wiring.Component):
         # Sticky bits: an event in the cycle of the clearing write wins (it is not lost).
         for name, sig, event in (("DONE", done, core.done),
                                  ("ERR_EARLY_TLAST", early_err, early_event),
-                                 ("ERR_LATE_TLAST", late_err, late_event)):
+                                 ("ERR_LATE_TLAST", late_err, late_event),
+                                 ("ERR_AXI_READ", axi_err, axi_err_event)):
+            if name not in clear:
+                continue
             with m.If(clear[name]):
                 m.d.sync += sig.eq(0)
             with m.If(event):

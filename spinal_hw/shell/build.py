@@ -10,7 +10,10 @@
 - ``tb/<top>_tb.v`` and its vectors: one inference of synthetic input words against the
   golden model's actions and the cycle model's ``CYCLES``, an early-TLAST packet that must be
   dropped and counted, and the same inference again, exact; it prints ``PASS`` or stops with
-  ``$fatal``.
+  ``$fatal``. With external weights the bench holds an AXI4 read slave (the DRAM model:
+  ``mem/weights_ext.hex`` at :data:`TB_WEIGHT_BASE`, every address accepted, the first beat
+  :data:`TB_READ_LATENCY` cycles after the address, bursts back to back) that checks each
+  burst (INCR, full width, no 4 KiB crossing).
 """
 
 from __future__ import annotations
@@ -30,6 +33,9 @@ FUSESOC_VENDOR = "spinal-hw"
 XILINX_PART = "xc7a100tcsg324-1"
 ECP5_NEXTPNR = ("--85k", "--package", "CABGA381")
 ICE40_NEXTPNR = ("--up5k", "--package", "sg48")
+#: The bench's DRAM model (external weights): where the weights lie and its read latency.
+TB_WEIGHT_BASE = 0x0001_0000
+TB_READ_LATENCY = 4
 
 
 def xdc(top: str, clock_mhz: float) -> str:
@@ -136,6 +142,91 @@ targets:
 """
 
 
+def _tb_latency(hw: HardwareParams) -> int | None:
+    from ..cycle_model import axi_latency_limit
+
+    return min(TB_READ_LATENCY, axi_latency_limit(hw)) if hw.external_weights else None
+
+
+def _tb_memory(hw: HardwareParams, regs: RegisterMap, ref_cycles: int
+               ) -> tuple[str, str, str]:
+    """The bench's AXI4 read slave: (declarations before the DUT, its port connections, the
+    model after ``errors`` is declared); empty without external weights."""
+    if not hw.external_weights:
+        return "", "", ""
+    bus = regs["AXI_DATA_BITS"].value
+    lane = bus // 8
+    size = lane.bit_length() - 1
+    beats = hw.weight_rows * hw.beats_per_row
+    decl = f"""\
+  // The DRAM model's read latency (cycles from the address to the first beat, at least 2)
+  // and the cycle model's CYCLES with it.
+  parameter READ_LATENCY = {_tb_latency(hw)};
+  parameter [31:0] EXPECT_CYCLES = {ref_cycles};
+  // The DRAM model's side of the AXI4 read master.
+  wire [63:0] m_axi_araddr;
+  wire [7:0] m_axi_arlen;
+  wire [2:0] m_axi_arsize, m_axi_arprot;
+  wire [1:0] m_axi_arburst;
+  wire [3:0] m_axi_arcache;
+  wire m_axi_arid, m_axi_arlock, m_axi_arvalid, m_axi_arready, m_axi_rready;
+  wire [{bus - 1}:0] m_axi_rdata;
+  wire m_axi_rvalid, m_axi_rlast;
+"""
+    ports = "".join(f"    .m_axi_{n}(m_axi_{n}),\n" for n in (
+        "arid", "araddr", "arlen", "arsize", "arburst", "arlock", "arcache", "arprot",
+        "arvalid", "arready", "rdata", "rlast", "rvalid", "rready")) \
+        + "    .m_axi_rid(1'b0), .m_axi_rresp(2'b00),\n"
+    model = f"""
+  // DRAM model: mem/weights_ext.hex at 'h{TB_WEIGHT_BASE:x}; every address accepted (16 in
+  // flight), the first beat READ_LATENCY cycles after it, bursts back to back, in order.
+  reg [{bus - 1}:0] wext [0:{beats - 1}];
+  initial $readmemh("weights_ext.hex", wext);
+  reg [31:0] cyc = 0;
+  reg [63:0] q_beat [0:15];
+  reg [7:0] q_len [0:15];
+  reg [31:0] q_due [0:15];
+  reg [4:0] q_wp = 0, q_rp = 0;
+  reg r_active = 1'b0;
+  reg [63:0] r_beat = 0;
+  reg [7:0] r_left = 0;
+  assign m_axi_arready = (q_wp - q_rp) != 5'd16;
+  assign m_axi_rvalid = r_active;
+  assign m_axi_rdata = wext[r_beat];
+  assign m_axi_rlast = r_left == 0;
+  wire r_start = (!r_active || (m_axi_rready && m_axi_rlast)) && q_rp != q_wp
+                 && q_due[q_rp[3:0]] <= cyc + 1;
+  always @(posedge aclk) begin
+    if (!aresetn) begin
+      q_wp <= 0; q_rp <= 0; r_active <= 1'b0; cyc <= 0;
+    end else begin
+      cyc <= cyc + 1;
+      if (m_axi_arvalid && m_axi_arready) begin
+        if (m_axi_arburst !== 2'b01 || m_axi_arsize !== 3'd{size}
+            || (m_axi_araddr & 64'hfff) + (m_axi_arlen + 1) * {lane} > 4096
+            || m_axi_araddr < 'h{TB_WEIGHT_BASE:x}) begin
+          errors = errors + 1;
+          $display("bad burst: addr %h len %0d size %0d burst %b", m_axi_araddr,
+                   m_axi_arlen, m_axi_arsize, m_axi_arburst);
+        end
+        q_beat[q_wp[3:0]] <= (m_axi_araddr - 'h{TB_WEIGHT_BASE:x}) >> {size};
+        q_len[q_wp[3:0]] <= m_axi_arlen;
+        q_due[q_wp[3:0]] <= cyc + READ_LATENCY;
+        q_wp <= q_wp + 1;
+      end
+      if (r_start) begin
+        r_active <= 1'b1; r_beat <= q_beat[q_rp[3:0]]; r_left <= q_len[q_rp[3:0]];
+        q_rp <= q_rp + 1;
+      end else if (r_active && m_axi_rready) begin
+        if (r_left == 0) r_active <= 1'b0;
+        else begin r_beat <= r_beat + 1; r_left <= r_left - 1; end
+      end
+    end
+  end
+"""
+    return decl, ports, model
+
+
 def reference_vector(hw: HardwareParams, seed: int = 0) -> dict[str, Any]:
     """One synthetic input vector (``seed``), its golden actions and the cycle model's
     counters: what the generated bench checks."""
@@ -148,7 +239,7 @@ def reference_vector(hw: HardwareParams, seed: int = 0) -> dict[str, Any]:
     model = GoldenModel(art)
     xq, _ = model.quantize_input(synthetic_latents(1, hw.rows, hw.layers[0].n_in, seed))
     ref = model(xq)
-    counters = expected_counters(hw, ref)
+    counters = expected_counters(hw, ref, axi_read_latency=_tb_latency(hw))
     return {"tokens": np.asarray(xq[0]).reshape(-1).tolist(),
             "actions": np.asarray(ref.actions_int[0]).reshape(-1).tolist(),
             "cycles": int(counters["cycles"][0])}
@@ -171,6 +262,14 @@ def testbench(hw: HardwareParams, regs: RegisterMap, ref: dict[str, Any]
     # The inference, a margin for the I/O words, and the reset: past this the bench fails.
     timeout = 4 * (ref["cycles"] + n_tok + n_act) + 1000
     tok_file, act_file = f"{top}_tokens.hex", f"{top}_actions.hex"
+    mem_decl, mem_ports, mem_model = _tb_memory(hw, regs, ref["cycles"])
+    # With external weights the memory's latency and the cycles it gives are parameters
+    # (-P), so a bench of another latency needs no regenerating.
+    cycles = "EXPECT_CYCLES" if hw.external_weights else ref["cycles"]
+    base = "" if not hw.external_weights else (
+        f"    lite_write('h{r['WEIGHT_BASE_LO']:x}, 32'h{TB_WEIGHT_BASE:08x});\n")
+    axi_errors = "" if not hw.external_weights else (
+        f'    expect_reg(\'h{r["AXI_READ_ERRORS"]:x}, 0, "AXI_READ_ERRORS");\n')
     v = f"""\
 // Self-checking bench of {top}, generated by spinal-hw generate --shell axi (FuseSoC
 // target sim). One inference of synthetic input words (seed 0) against the golden model's
@@ -195,7 +294,7 @@ module {top}_tb;
   wire [1:0] s_axil_bresp, s_axil_rresp;
   wire [31:0] s_axil_rdata;
   wire irq;
-
+{mem_decl}
   {top} dut (
     .aclk(aclk), .aresetn(aresetn),
     .s_axis_tdata(s_axis_tdata), .s_axis_tvalid(s_axis_tvalid),
@@ -208,7 +307,7 @@ module {top}_tb;
     .s_axil_bvalid(s_axil_bvalid), .s_axil_bready(s_axil_bready),
     .s_axil_araddr(s_axil_araddr), .s_axil_arprot(3'b000), .s_axil_arvalid(s_axil_arvalid),
     .s_axil_arready(s_axil_arready), .s_axil_rdata(s_axil_rdata), .s_axil_rresp(s_axil_rresp),
-    .s_axil_rvalid(s_axil_rvalid), .s_axil_rready(s_axil_rready), .irq(irq));
+{mem_ports}    .s_axil_rvalid(s_axil_rvalid), .s_axil_rready(s_axil_rready), .irq(irq));
 
   reg [{8 * tb_bytes - 1}:0] tokens [0:{n_tok - 1}];
   reg [{8 * ab_bytes - 1}:0] expected [0:{n_act - 1}];
@@ -231,7 +330,7 @@ module {top}_tb;
     end
     n_out = n_out + 1;
   end
-
+{mem_model}
   // Drivers change inputs on the falling edge and look at ready/valid half a cycle later.
   task lite_read(input [{aw - 1}:0] addr, output [31:0] data);
     begin
@@ -289,7 +388,7 @@ module {top}_tb;
       if (n_out - first !== {n_act}) begin
         errors = errors + 1; $display("%0d action words, expected {n_act}", n_out - first);
       end
-      expect_reg('h{r["CYCLES"]:x}, {ref["cycles"]}, "CYCLES");
+      expect_reg('h{r["CYCLES"]:x}, {cycles}, "CYCLES");
       lite_write('h{r["STATUS"]:x}, 32'h{1 << bit["DONE"]:x});
       #1; if (irq) begin errors = errors + 1; $display("irq still high after clearing DONE"); end
     end
@@ -306,14 +405,14 @@ module {top}_tb;
     expect_reg('h{r["TOKEN_WORDS"]:x}, {n_tok}, "TOKEN_WORDS");
     expect_reg('h{r["ACTION_WORDS"]:x}, {n_act}, "ACTION_WORDS");
     lite_write('h{r["CTRL"]:x}, 32'h{1 << bit["IRQ_ENABLE"]:x});
-    inference;
+{base}    inference;
     // A packet that ends early: dropped, counted, no action word.
     for (k = 0; k < 3; k = k + 1) send(tokens[k], k == 2);
     repeat (10) @(negedge aclk);
     expect_reg('h{r["EARLY_TLAST_COUNT"]:x}, 1, "EARLY_TLAST_COUNT");
     inference;
     expect_reg('h{r["INFERENCES"]:x}, 2, "INFERENCES");
-    if (errors != 0) $fatal(1, "FAIL: %0d errors", errors);
+{axi_errors}    if (errors != 0) $fatal(1, "FAIL: %0d errors", errors);
     $display("PASS: %0d action words exact, CYCLES = {ref["cycles"]}", n_out);
     $finish;
   end
@@ -336,5 +435,7 @@ def shell_files(hw: HardwareParams, regs: RegisterMap, version: str) -> dict[str
         f"{prefix}_regs.json": json.dumps(regs.to_json(), indent=2) + "\n",
         f"{top}.xdc": xdc(top, mhz), f"{top}.lpf": lpf(top, mhz), f"{top}.pcf": pcf(top, mhz),
         **bench,
-        f"{top}.core": fusesoc_core(top, version, mhz, sorted(bench)),
+        f"{top}.core": fusesoc_core(top, version, mhz, sorted(bench) + (
+                                        ["mem/weights_ext.hex"] if hw.external_weights
+                                        else [])),
     }

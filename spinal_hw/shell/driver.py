@@ -226,9 +226,32 @@ class SpinalDriver:
         await self.write("CTRL", ctrl | self._mask("CTRL", "SOFT_RESET"))
 
     async def errors(self) -> dict[str, int]:
-        """Token packets dropped since reset, by cause."""
-        return {"early_tlast": await self.read("EARLY_TLAST_COUNT"),
-                "late_tlast": await self.read("LATE_TLAST_COUNT")}
+        """Token packets dropped since reset, by cause (and, with external weights, weight
+        beats read with an AXI error response)."""
+        out = {"early_tlast": await self.read("EARLY_TLAST_COUNT"),
+               "late_tlast": await self.read("LATE_TLAST_COUNT")}
+        if "AXI_READ_ERRORS" in self.map:
+            out["axi_read"] = await self.read("AXI_READ_ERRORS")
+        return out
+
+    async def set_weight_base(self, address: int) -> None:
+        """Where the external weights lie (the byte address of ``mem/weights_ext.hex``'s
+        beat 0, aligned to ``AXI_DATA_BITS / 8``); only with external weights. ``aresetn``
+        clears it: write it again after a reset.
+
+        Raises
+        ------
+        DriverError
+            The design's weights are on chip, or the address is not aligned or not 64-bit.
+        """
+        if "WEIGHT_BASE_LO" not in self.map:
+            raise DriverError("this design's weights are on chip: it has no WEIGHT_BASE")
+        lane = self.params["AXI_DATA_BITS"] // 8
+        if not 0 <= address < 1 << 64 or address % lane:
+            raise DriverError(f"weight base 0x{address:x} must be a 64-bit address aligned to "
+                              f"{lane} bytes (AXI_DATA_BITS / 8)")
+        await self.write("WEIGHT_BASE_LO", address & 0xFFFF_FFFF)
+        await self.write("WEIGHT_BASE_HI", address >> 32)
 
     async def counters(self) -> dict[str, Any]:
         """Every counter of the last inference, shaped like an RTL run's (scalars; ``[L, T]``

@@ -31,6 +31,7 @@ from quantize.backends import COUNTER_TABLE
 from spinal_hw.config import ceil_log2
 
 from ..params import HardwareParams
+from .axi_master import AXI4_MAX_BURST, master_params
 
 __all__ = ["MAGIC", "VERSION", "Field", "Register", "RegisterMap", "content_hash",
            "register_map"]
@@ -300,7 +301,8 @@ class _Allocator:
 
 
 def register_map(hw: HardwareParams, digest: str, prefix: str = "spinal",
-                 top: str | None = None) -> RegisterMap:
+                 top: str | None = None, *, axi_max_burst: int = AXI4_MAX_BURST,
+                 axi_outstanding: int | None = None) -> RegisterMap:
     """The register map of ``hw``'s shell (the one table).
 
     Parameters
@@ -312,8 +314,19 @@ def register_map(hw: HardwareParams, digest: str, prefix: str = "spinal",
         The design's name prefix.
     top : str, optional
         The shell's module name (default ``<prefix>_axi``).
+    axi_max_burst, axi_outstanding : int, optional
+        With external weights, the AXI4 read master's longest burst and bursts in flight
+        (:func:`spinal_hw.shell.axi_master.master_params`); the shell builds its master from
+        the map's ``AXI_*`` registers, so the two cannot disagree.
+
+    Raises
+    ------
+    InputError
+        With external weights, a bus width or burst parameter the read master cannot take.
     """
     num, arr = hw.num, hw.array
+    master = master_params(hw, axi_max_burst, axi_outstanding) if hw.external_weights \
+        else None
     T = hw.rows
     a = _Allocator()
     # -- identification: fixed offsets in every format version --------------------------
@@ -332,15 +345,20 @@ def register_map(hw: HardwareParams, digest: str, prefix: str = "spinal",
                         "flight is dropped, the rest of a token packet cut by it is swallowed "
                         "up to its TLAST, an action packet cut by it ends without TLAST (the "
                         "host drops it); the registers keep their values"),))
+    status_fields = (
+        Field("BUSY", 0, 1, "ro", "an inference is loading, computing or streaming its "
+              "actions"),
+        Field("DONE", 1, 1, "w1c", "an inference completed (its last action word left); "
+              "`irq` follows it when enabled"),
+        Field("ERR_EARLY_TLAST", 2, 1, "w1c", "a token packet ended before `TOKEN_WORDS` "
+              "words; it was dropped"),
+        Field("ERR_LATE_TLAST", 3, 1, "w1c", "a token packet had no TLAST on word "
+              "`TOKEN_WORDS`; it was dropped up to its TLAST"))
+    if hw.external_weights:
+        status_fields += (Field("ERR_AXI_READ", 4, 1, "w1c", "a weight beat came back with "
+                                "RRESP SLVERR or DECERR (counted in `AXI_READ_ERRORS`)"),)
     a.add("STATUS", "rw", "control", "status; write 1 to a sticky bit to clear it",
-          fields=(Field("BUSY", 0, 1, "ro", "an inference is loading, computing or "
-                        "streaming its actions"),
-                  Field("DONE", 1, 1, "w1c", "an inference completed (its last action word "
-                        "left); `irq` follows it when enabled"),
-                  Field("ERR_EARLY_TLAST", 2, 1, "w1c", "a token packet ended before "
-                        "`TOKEN_WORDS` words; it was dropped"),
-                  Field("ERR_LATE_TLAST", 3, 1, "w1c", "a token packet had no TLAST on "
-                        "word `TOKEN_WORDS`; it was dropped up to its TLAST")))
+          fields=status_fields)
     a.add("INFERENCES", "ro", "control", "inferences completed since reset (wraps)")
     a.add("EARLY_TLAST_COUNT", "ro", "control",
           "token packets dropped for a TLAST before their last word, since reset")
@@ -349,8 +367,12 @@ def register_map(hw: HardwareParams, digest: str, prefix: str = "spinal",
     if hw.external_weights:
         a.add("WEIGHT_BASE_LO", "rw", "weights",
               "byte address of `mem/weights_ext.hex`'s beat 0 in the external memory, bits "
-              "31:0 (the AXI4 read master adds it to every weight address)")
+              "31:0 (the AXI4 read master adds it to every weight address; bits below "
+              "`AXI_DATA_BITS / 8` are ignored)")
         a.add("WEIGHT_BASE_HI", "rw", "weights", "the same, bits 63:32")
+        a.add("AXI_READ_ERRORS", "ro", "weights",
+              "weight beats the AXI4 read master received with RRESP SLVERR or DECERR, "
+              "since reset (their data was used: the inference is wrong, not hung)")
     # -- parameters: what a driver must never hard-code -----------------------------------
     a.at(0x040)
     first, last = hw.layers[0], hw.layers[-1]
@@ -374,6 +396,15 @@ def register_map(hw: HardwareParams, digest: str, prefix: str = "spinal",
         ("SPIKING_LAYERS", len(hw.spike_layers), "LIF layers (rows of `SPIKE_COUNTS`)"),
         ("NEURON_SHARE", arr.neuron_share, "columns per neuron unit"),
     ]
+    if master is not None:
+        params += [
+            ("AXI_DATA_BITS", master.data_bits, "bits of `m_axi_rdata` (a weight beat)"),
+            ("AXI_ROW_BYTES", master.row_bytes, "byte stride of the weight rows in external "
+                                                "memory (beats per row x AXI_DATA_BITS / 8)"),
+            ("AXI_MAX_BURST", master.max_burst, "longest AXI4 burst the read master issues "
+                                                "(beats; also cut at 4 KiB boundaries)"),
+            ("AXI_OUTSTANDING", master.outstanding, "AXI4 read bursts in flight at most"),
+        ]
     for name, value, doc in params:
         a.add(name, "ro", "param", doc, value=int(value))
     a.group()
