@@ -155,6 +155,13 @@ class CocotbTransport(Transport):
             out.append(int.from_bytes(event.data.data, "little"))
         return out
 
+    async def write_many(self, writes: list[tuple[int, int]]) -> None:
+        # All writes queued at once, in order (the driver's memory loads: thousands of them).
+        events = [self.tb.lite.init_write(o, (v & 0xFFFF_FFFF).to_bytes(4, "little"))
+                  for o, v in writes]
+        for event in events:
+            await event.wait()
+
     async def send(self, data: bytes) -> None:
         await self.tb.source.send(AxiStreamFrame(data))
 

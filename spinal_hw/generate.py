@@ -173,6 +173,95 @@ def _images(hw: HardwareParams) -> dict[str, str]:
     return images
 
 
+#: The Verilog parameter of the AXI shell (and of its core module) that names the directory
+#: of the ``$readmemh`` images, with its trailing ``/``. Relative paths resolve against the
+#: simulator's or synthesis tool's working directory.
+MEM_DIR_PARAM = "MEM_DIR"
+MEM_DIR_DEFAULT = "mem/"
+
+
+def _module_span(text: str, name: str) -> tuple[int, int]:
+    """Start and end (after ``endmodule``) of module ``name`` in Yosys' Verilog."""
+    header = re.compile(rf"^module {re.escape(name)}\s*\(", re.M)
+    found = header.search(text)
+    if found is None:
+        raise RuntimeError(f"no module {name} in Yosys' output: the Verilog writer changed; "
+                           f"review spinal_hw/generate.py")
+    end = text.index("\nendmodule\n", found.start()) + len("\nendmodule\n")
+    return found.start(), end
+
+
+def _add_parameter(module: str) -> str:
+    """``module`` with ``parameter MEM_DIR`` declared after its port list."""
+    head = module.index(");\n") + 3
+    return (module[:head] + f'  parameter {MEM_DIR_PARAM} = "{MEM_DIR_DEFAULT}";\n'
+            + module[head:])
+
+
+def loadable_memories(text: str, top: str, memories: list[memimage.MemoryImage]) -> str:
+    """The shell's Verilog ``text`` with the core's memories loading from ``$readmemh``.
+
+    Why post-processing: Amaranth 0.5's ``Memory`` takes its initial contents only as data
+    (``init``), which Yosys' Verilog writer emits as one ``initial`` assignment per row; there
+    is no Amaranth or Yosys option to emit ``$readmemh`` or a Verilog parameter. Rewriting
+    the named memories of the core module in the emitted text keeps the core's Amaranth (and
+    the bare core's Verilog) unchanged, and is checked: each replaced ``initial`` block must
+    hold exactly the rows of the image written as its ``mem/*.hex`` (so the files are what
+    the RTL loads), every memory must be found once, and anything unexpected in the writer's
+    output is an error naming this function, never a silent skip.
+
+    The file name is ``{MEM_DIR, "<name>.hex"}``, its rows 0 to depth - 1 (explicit: a
+    file of fewer rows is a simulator warning, and Icarus loads a descending array without
+    its 1364-1995/2005 warning); the top and the core module get a
+    parameter ``MEM_DIR`` (default ``"mem/"``, the images' place beside the Verilog) that a
+    simulator (``-P``/``-G``), Vivado (a generic) or Yosys (``chparam``) overrides per
+    instance; Icarus, Verilator, Yosys and Vivado all read ``$readmemh`` at elaboration or
+    time 0.
+    """
+    core_name = f"\\{top}.core"
+    start, end = _module_span(text, core_name)
+    core = text[start:end]
+    for mem in memories:
+        name = re.escape(mem.name)
+        block = re.compile(
+            rf"^(  reg \[{mem.width - 1}:0\] {name} \[{mem.depth - 1}:0\];\n)"
+            rf"  initial begin\n((?:    {name}\[\d+\] = {mem.width}'h[0-9a-f]+;\n)*)  end\n",
+            re.M)
+        found = list(block.finditer(core))
+        if len(found) != 1:
+            raise RuntimeError(f"memory {mem.name}: {len(found)} initial blocks of "
+                               f"{mem.depth} x {mem.width} bits in {core_name}, expected 1: the "
+                               f"Verilog writer changed; review spinal_hw/generate.py")
+        rows = dict.fromkeys(range(mem.depth), 0)
+        for line in found[0].group(2).splitlines():
+            index, value = re.fullmatch(rf"    {name}\[(\d+)\] = \d+'h([0-9a-f]+);",
+                                        line).groups()
+            rows[int(index)] = int(value, 16)
+        if list(rows.values()) != list(mem.rows) or len(rows) != mem.depth:
+            raise RuntimeError(f"memory {mem.name}: the Verilog's initial contents are not "
+                               f"the image of {mem.file}")
+        file = mem.file.rsplit("/", 1)[-1]
+        core = (core[:found[0].start()] + found[0].group(1)
+                + f'  initial $readmemh({{{MEM_DIR_PARAM}, "{file}"}}, {mem.name}, 0, '
+                  f'{mem.depth - 1});\n'
+                + core[found[0].end():])
+    core = _add_parameter(core)
+    top_start, top_end = _module_span(text, top)
+    shell = text[top_start:top_end]
+    instance = re.compile(rf"^(  {re.escape(core_name)} )( \w+ \()", re.M)
+    shell, count = instance.subn(rf"\1#(.{MEM_DIR_PARAM}({MEM_DIR_PARAM}))\2", shell)
+    if count != 1:
+        raise RuntimeError(f"{count} instances of {core_name} in {top}, expected 1: the "
+                           f"Verilog writer changed; review spinal_hw/generate.py")
+    shell = _add_parameter(shell)
+    pieces = sorted([(start, end, core), (top_start, top_end, shell)])
+    out, at = [], 0
+    for a, b, body in pieces:
+        out += [text[at:a], body]
+        at = b
+    return "".join(out) + text[at:]
+
+
 def _shell_design(hw: HardwareParams, prefix: str, images: dict[str, str]
                   ) -> tuple[str, str, dict[str, Any], dict[str, str]]:
     """The AXI shell of ``hw``: ``(top, Verilog, JSON, other files)``."""
@@ -180,6 +269,7 @@ def _shell_design(hw: HardwareParams, prefix: str, images: dict[str, str]
     from .shell.axi import AxiShell
     from .shell.build import shell_files
     from .shell.regmap import content_hash, register_map, stream_bytes
+    from .shell.weights import shell_params
 
     top_name = f"{prefix}_axi"
     # The map holds the content hash, which the core's description gives: a first map
@@ -189,14 +279,22 @@ def _shell_design(hw: HardwareParams, prefix: str, images: dict[str, str]
     digest = content_hash(core_info["parameters"], core_info["layers"], images)
     regs = register_map(hw, digest, prefix, top_name)
     shell.regs = regs
-    text = to_verilog(shell, top_name)
+    mems = memimage.memories(hw)
+    text = loadable_memories(to_verilog(shell, top_name), top_name, mems)
     token_bytes, action_bytes = stream_bytes(hw)
     files = shell_files(hw, regs, __version__)
     info = {**core_info, "top": top_name, "ports": _ports(shell, clock=False),
             "shell": {"kind": "axi", "prefix": prefix, "content_hash": digest,
                       "token_bytes": token_bytes, "action_bytes": action_bytes,
                       "addr_bits": regs.addr_bits, "regmap": f"{prefix}_regs.json",
-                      "files": sorted(files)}}
+                      "files": sorted(files),
+                      # What the Verilog loads with $readmemh({MEM_DIR, file}), in the
+                      # select order of the run-time window (MEM_ADDR.SELECT).
+                      "mem_dir_parameter": MEM_DIR_PARAM, "mem_dir_default": MEM_DIR_DEFAULT,
+                      "images": [{"memory": mem.name, "file": mem.file, "select": k,
+                                  "width": mem.width, "depth": mem.depth}
+                                 for k, mem in enumerate(mems)],
+                      **shell_params(hw)}}
     return top_name, text, info, files
 
 

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import memimage
 from ..params import HardwareParams
 from .regmap import RegisterMap, stream_bytes
 
@@ -71,9 +72,15 @@ def pcf(top: str, clock_mhz: float) -> str:
 """
 
 
-def fusesoc_core(top: str, version: str, clock_mhz: float, tb_files: list[str]) -> str:
+def fusesoc_core(top: str, version: str, clock_mhz: float, tb_files: list[str],
+                 mem_files: list[str] = ()) -> str:
     """A CAPI2 core: filesets of the RTL, the constraints and the bench; one target each for
-    simulation (Icarus) and for synthesis on the three families."""
+    simulation (Icarus) and for synthesis on the three families.
+
+    ``mem_files`` (``mem/*.hex``) travel with the RTL, copied to ``mem/`` of the work root:
+    where the Verilog's ``$readmemh({MEM_DIR, ...})`` finds them with the default
+    ``MEM_DIR = "mem/"`` (Icarus and Yosys run in the work root)."""
+    mem = "".join(f"      - {f}: {{file_type: user, copyto: {f}}}\n" for f in mem_files)
     tb = "\n".join(f"      - {f}: {{file_type: user, copyto: {f.rsplit('/', 1)[-1]}}}"
                    if f.endswith(".hex") else f"      - {f}: {{file_type: verilogSource}}"
                    for f in tb_files)
@@ -89,7 +96,7 @@ filesets:
   rtl:
     files:
       - {top}.v
-    file_type: verilogSource
+{mem}    file_type: verilogSource
   xdc:
     files:
       - {top}.xdc
@@ -437,5 +444,6 @@ def shell_files(hw: HardwareParams, regs: RegisterMap, version: str) -> dict[str
         **bench,
         f"{top}.core": fusesoc_core(top, version, mhz, sorted(bench) + (
                                         ["mem/weights_ext.hex"] if hw.external_weights
-                                        else [])),
+                                        else []),
+                                    [mem.file for mem in memimage.memories(hw, rows=False)]),
     }
