@@ -256,3 +256,24 @@ def test_mem_dir_defaults_to_mem_and_is_overridden_per_tool(tmp_path):
         out = subprocess.run(["vvp", "-n", "a.out"], cwd=tmp_path, capture_output=True,
                              text=True, check=True).stdout
         assert out.split("\n")[0] == shown, out
+
+
+def test_the_window_is_in_the_map_of_on_chip_designs_only(small):
+    from spinal_hw.config import ArrayConfig
+    from spinal_hw.shell.regmap import RegisterMap, register_map
+
+    a, _, _ = small
+    hw = HardwareParams.from_artifact(a)
+    regs = register_map(hw, "0" * 64)
+    assert regs.memories == ("weights", "c_bias", "c_beta", "c_threshold", "c_rowsum",
+                             "c_out_bias", "gains")
+    assert RegisterMap.from_json(json.loads(json.dumps(regs.to_json()))).memories == \
+        regs.memories
+    widest = max(regs[f"MEM_WIDTH_{k}"].value for k in range(len(regs.memories)))
+    assert regs["MEM_WORDS"].value == -(-widest // 32)
+    topo = "".join(f"{regs[f'TOPOLOGY_{k}'].value:08x}" for k in range(4))
+    assert topology_hash(hw).startswith(topo)
+    ext = HardwareParams.from_artifact(a, ArrayConfig(columns=16, weight_budget_kbit=0,
+                                                      external_bus_bits=64))
+    regs = register_map(ext, "0" * 64)
+    assert regs.memories == () and not [r for r in regs.registers if r.name.startswith("MEM_")]
