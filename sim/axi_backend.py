@@ -13,9 +13,10 @@ there).
 No Python runs per clock cycle. :file:`sim/axi_main.cpp` is a C++ bench compiled with the
 shell by Verilator: it owns ``aclk`` and ``aresetn``, an AXI4-Stream source and sink and an
 AXI4-Lite master, and answers one line per bus transaction over a Unix socket; an inference
-is three lines (the token packet, the action packet, the counter reads in one request).
-One simulator process serves a backend until :meth:`AxiVerilatorBackend.close`, like
-``verilator``'s :class:`sim.session.RTLSession`.
+is three request lines in two round trips (the token packet goes with the request for the
+action packet; the counters are read in one request). One simulator process serves a
+backend until :meth:`AxiVerilatorBackend.close`, like ``verilator``'s
+:class:`sim.session.RTLSession`.
 
 Caches, both keyed by content: the generated shell (:func:`shell_design`: the design key
 of :func:`spinal_hw.generate.design_key` and the shell's sources, under ``gen-axi`` in the
@@ -298,28 +299,36 @@ class AxiSession:
 
     def request(self, line: str) -> str:
         """Send one request line, return the answer (an ``error`` answer raised)."""
+        return self.requests_in_order([line])[-1]
+
+    def requests_in_order(self, lines: list[str]) -> list[str]:
+        """Send request ``lines`` at once (one write: the bench serves them in order) and
+        return their answers; the first ``error`` answer is raised, naming its request."""
         if self._conn is None:
             raise SimulatorError("verilator-axi session is closed")
-        self.requests += 1
+        first = self.requests + 1
+        self.requests += len(lines)
         try:
-            answer = self._request(line)
+            answers = self._exchange(lines)
         except BaseException as err:
             self._failure(err)
             raise
-        if answer.startswith("error"):
-            err = SimulatorError(f"verilator-axi session, request {self.requests} "
-                                 f"({line.split(' ', 1)[0]}): {answer.removeprefix('error ')}")
-            self._failure(err)
-            raise err
-        return answer
+        for k, (line, answer) in enumerate(zip(lines, answers, strict=True)):
+            if answer.startswith("error"):
+                err = SimulatorError(f"verilator-axi session, request {first + k} "
+                                     f"({line.split(' ', 1)[0]}): "
+                                     f"{answer.removeprefix('error ')}")
+                self._failure(err)
+                raise err
+        return answers
 
-    def _request(self, line: str) -> str:
+    def _exchange(self, lines: list[str]) -> list[str]:
         try:
-            self._conn.sendall(f"{line}\n".encode())
+            self._conn.sendall("".join(f"{line}\n" for line in lines).encode())
         except OSError:
             raise self._died(f"was gone at request {self.requests}") from None
         end = time.monotonic() + self.timeout_s
-        while b"\n" not in self._buffer:
+        while self._buffer.count(b"\n") < len(lines):
             try:
                 chunk = self._conn.recv(1 << 16)
             except TimeoutError:
@@ -335,8 +344,8 @@ class AxiSession:
             if not chunk:
                 raise self._died(f"closed the connection during request {self.requests}")
             self._buffer += chunk
-        answer, self._buffer = self._buffer.split(b"\n", 1)
-        return answer.decode()
+        *answers, self._buffer = self._buffer.split(b"\n", len(lines))
+        return [a.decode() for a in answers]
 
     def stats(self) -> tuple[int, float]:
         """Clock cycles simulated since the start and the bench's wall seconds for them."""
@@ -384,7 +393,8 @@ class AxiSession:
 
 class SocketTransport:
     """:class:`spinal_hw.shell.driver.Transport` over an :class:`AxiSession`: each method
-    is one request line to the compiled bench (the counters' reads one line for all).
+    is one request line to the compiled bench (the counters' reads one line for all; a
+    token packet travels with the next request).
 
     Parameters
     ----------
@@ -395,12 +405,20 @@ class SocketTransport:
 
     def __init__(self, session: AxiSession, timeout_cycles: int):
         self.session, self.timeout_cycles = session, int(timeout_cycles)
+        #: Token packets sent but not yet written to the socket: they go out with the next
+        #: request, in order (the bench queues them at once, so no cycle is lost), which
+        #: saves an inference a round trip.
+        self._pending: list[str] = []
+
+    def _ask(self, line: str) -> str:
+        lines, self._pending = [*self._pending, line], []
+        return self.session.requests_in_order(lines)[-1]
 
     async def read32(self, offset: int) -> int:
         return (await self.read_many([offset]))[0]
 
     async def read_many(self, offsets: list[int]) -> list[int]:
-        words = self.session.request("read " + " ".join(f"{o:x}" for o in offsets)).split()[1:]
+        words = self._ask("read " + " ".join(f"{o:x}" for o in offsets)).split()[1:]
         out = []
         for offset, word in zip(offsets, words, strict=True):
             resp, value = (int(x, 16) for x in word.split(":"))
@@ -411,20 +429,20 @@ class SocketTransport:
         return out
 
     async def write32(self, offset: int, value: int) -> None:
-        resp = int(self.session.request(f"write {offset:x} {value & 0xFFFF_FFFF:x}").split()[1])
+        resp = int(self._ask(f"write {offset:x} {value & 0xFFFF_FFFF:x}").split()[1])
         if resp:
             raise SimulatorError(f"verilator-axi: the write of register 0x{offset:03x} "
                                  f"answered BRESP {resp:02b}")
 
     async def send(self, data: bytes) -> None:
-        self.session.request(f"send {data.hex()}")
+        self._pending.append(f"send {data.hex()}")
 
     async def recv(self) -> bytes:
-        return bytes.fromhex(self.session.request(f"recv {self.timeout_cycles}").split()[1])
+        return bytes.fromhex(self._ask(f"recv {self.timeout_cycles}").split()[1])
 
     async def wait_irq(self, timeout_s: float) -> bool:
         # Simulated time: the irq line within the cycle budget, not within wall seconds.
-        return self.session.request(f"irq {self.timeout_cycles}") == "irq 1"
+        return self._ask(f"irq {self.timeout_cycles}") == "irq 1"
 
     @staticmethod
     def check_knobs(idle: float, backpressure: float) -> None:
@@ -437,7 +455,7 @@ class SocketTransport:
         """TVALID pauses on the tokens and TREADY pauses on the actions (probabilities per
         cycle; the bench's LFSR seeded with ``seed``)."""
         self.check_knobs(idle, backpressure)
-        self.session.request(f"knobs {round(256 * idle)} {round(256 * backpressure)} "
+        self._ask(f"knobs {round(256 * idle)} {round(256 * backpressure)} "
                              f"{int(seed)}")
 
 

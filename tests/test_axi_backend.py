@@ -17,7 +17,7 @@ from quantize.backends import backend_names, get_backend
 from sim.axi_backend import AxiVerilatorBackend, shell_design
 from sim.backends import run_rtl
 from sim.verify import golden_vs_rtl, synthetic_words
-from spinal_hw.errors import InputError
+from spinal_hw.errors import InputError, SimulatorError
 
 from .test_cli import cli
 
@@ -136,3 +136,18 @@ def test_options_out_of_range_are_refused(cosims):
         AxiVerilatorBackend(artifact, backpressure=1.5)
     with pytest.raises(InputError, match=r"must end in \.vcd or \.fst"):
         AxiVerilatorBackend(artifact, waves="w.txt")
+
+
+def test_a_refused_request_and_a_dead_simulator_are_one_error_each(cosims, tmp_path):
+    d, _ = cosims
+    artifact = load_artifact(d / "verilator" / "artifact")
+    latents = np.zeros((1, 4, 64), dtype=np.float32)
+    with AxiVerilatorBackend(artifact, work_dir=tmp_path) as accel:
+        with pytest.raises(SimulatorError, match=r"\(bogus\): unknown request 'bogus 1'"):
+            accel.session.request("bogus 1")
+        # The bench still serves the driver after a refused request.
+        assert accel.infer(latents).actions_int.shape == (1, 4, 7)
+        accel.session._sim.kill()
+        with pytest.raises(SimulatorError, match=r"verilator-axi session: the simulator "
+                                                 r"(died|closed|was gone)"):
+            accel.infer(latents)
