@@ -8,7 +8,7 @@ Amaranth's ``__``-joined interface paths.
 
 from __future__ import annotations
 
-from amaranth import Cat, ClockDomain, Const, Module, Mux, Signal
+from amaranth import Array, Cat, ClockDomain, Const, Module, Mux, Signal
 from amaranth.hdl import ResetInserter
 from amaranth.lib import wiring
 from amaranth.lib.wiring import In, Out
@@ -56,8 +56,12 @@ class AxiShell(wiring.Component):
     m_axis_tdata : Out(8 * ACTION_BYTES); m_axis_tvalid, m_axis_tlast : Out(1);
     m_axis_tready : In(1)
         Action words, ``ACTION_WORDS`` per inference (T x d_out, step-major), sign-extended
-        to the bytes; TLAST on the last word of each inference. A reset (``aresetn`` or
-        ``CTRL.SOFT_RESET``) while they stream out ends their packet without TLAST.
+        to the bytes; TLAST on the last word of each inference. ``CTRL.SOFT_RESET`` while
+        they stream out finishes their packet early: the word on offer as it was, then
+        (unless that was the last) a word 0 with TLAST, and ``STATUS.ACTIONS_CUT`` set, so a
+        DMA's transfer ends and the host drops the short packet
+        (:meth:`~spinal_hw.shell.driver.SpinalDriver.soft_reset` does). ``aresetn`` ends it
+        without TLAST (the stream's consumer is reset with it).
     s_axil_* : AXI4-Lite slave, 32-bit data, ``addr_bits`` address
         The register map (:func:`spinal_hw.shell.regmap.register_map`); ``SLVERR`` for an
         unmapped address or a write to a read-only register.
@@ -81,6 +85,12 @@ class AxiShell(wiring.Component):
     Register reads answer in one cycle after the
     address, writes one cycle after address and data (taken together).
 
+    With on-chip weights the map has the run-time memory window (``MEM_*``): the core is
+    built with write ports (``SpinalAccelerator(hw, writable=True)``) and a commit of the
+    staged row writes it in the cycle the AXI4-Lite write is taken, unless ``STATUS.BUSY``
+    then (refused: ``SLVERR``, counted in ``MEM_REFUSED``, nothing written), so an inference
+    never sees a change of its numbers.
+
     Parameters
     ----------
     hw : HardwareParams
@@ -92,7 +102,7 @@ class AxiShell(wiring.Component):
         self.hw, self.regs = hw, regs
         #: The wrapped accelerator (its ports are what :func:`spinal_hw.generate.describe`
         #: lists for the core).
-        self.core = SpinalAccelerator(hw)
+        self.core = SpinalAccelerator(hw, writable="MEM_CTRL" in regs)
         tb, ab = stream_bytes(hw)
         master = {}
         if hw.external_weights:
@@ -162,12 +172,35 @@ class AxiShell(wiring.Component):
         # ---- action stream: sign-extended, TLAST on the last word --------------------------
         act_count = Signal(range(n_act))
         act_last = act_count == n_act - 1
-        m.d.comb += [self.m_axis_tdata.eq(core.actions.payload),   # signed: sign-extends
-                     self.m_axis_tvalid.eq(core.actions.valid),
-                     core.actions.ready.eq(self.m_axis_tready),
-                     self.m_axis_tlast.eq(act_last)]
-        with m.If(self.m_axis_tvalid & self.m_axis_tready):
-            m.d.sync += act_count.eq(Mux(act_last, 0, act_count + 1))
+        # A core reset (soft reset) in the middle of an action packet finishes it: the word
+        # on offer goes out as it was (AXI4-Stream: TVALID, TDATA and TLAST hold until
+        # TREADY), then, unless that was the last word, one word 0 with TLAST; the sticky
+        # STATUS.ACTIONS_CUT tells the host to drop the packet.
+        closing, held, hold_last = Signal(), Signal(), Signal()
+        hold = Signal(len(self.m_axis_tdata))
+        cut_event = Signal()
+        with m.If(closing):
+            m.d.comb += [self.m_axis_tvalid.eq(1),
+                         self.m_axis_tdata.eq(Mux(held, hold, 0)),
+                         self.m_axis_tlast.eq(~held | hold_last)]
+            with m.If(self.m_axis_tready):
+                m.d.sync += held.eq(0)
+                with m.If(~held | hold_last):
+                    m.d.sync += closing.eq(0)
+        with m.Else():
+            m.d.comb += [self.m_axis_tdata.eq(core.actions.payload),   # signed: sign-extends
+                         self.m_axis_tvalid.eq(core.actions.valid),
+                         core.actions.ready.eq(self.m_axis_tready),
+                         self.m_axis_tlast.eq(act_last)]
+            sent = self.m_axis_tvalid & self.m_axis_tready
+            with m.If(sent):
+                m.d.sync += act_count.eq(Mux(act_last, 0, act_count + 1))
+            # Still open after this cycle: words left, or a first word on offer.
+            left_open = Mux(sent, ~act_last, (act_count != 0) | self.m_axis_tvalid)
+            with m.If(core_rst & left_open):
+                m.d.comb += cut_event.eq(1)
+                m.d.sync += [closing.eq(1), held.eq(self.m_axis_tvalid & ~sent),
+                             hold.eq(self.m_axis_tdata), hold_last.eq(act_last)]
 
         # ---- control and status -----------------------------------------------------------
         irq_en, soft, done = Signal(), Signal(), Signal()
@@ -184,6 +217,7 @@ class AxiShell(wiring.Component):
         weight_base = {name: Signal(32, name=name.lower())
                        for name in ("WEIGHT_BASE_LO", "WEIGHT_BASE_HI") if name in regs}
         axi_err, axi_err_event, axi_errors = Signal(), Signal(), Signal(32)
+        cut = Signal()               # sticky STATUS.ACTIONS_CUT
         extra = {}
         if hw.external_weights:
             m.submodules.axi_master = master = AxiReadMaster(hw.weight_addr_bits,
@@ -202,12 +236,32 @@ class AxiShell(wiring.Component):
         # CTRL and STATUS read back their fields at the table's bit positions.
         field_sigs = {"IRQ_ENABLE": irq_en, "SOFT_RESET": Const(0, 1), "BUSY": busy,
                       "DONE": done, "ERR_EARLY_TLAST": early_err, "ERR_LATE_TLAST": late_err,
-                      "ERR_AXI_READ": axi_err}
+                      "ERR_AXI_READ": axi_err, "ACTIONS_CUT": cut}
         fielded = {}
         for name in ("CTRL", "STATUS"):
             fielded[name] = sig = Signal(32, name=f"{name.lower()}_value")
             for f in regs[name].fields:
                 m.d.comb += sig[f.lsb:f.lsb + f.width].eq(field_sigs[f.name])
+        # The run-time memory window (MEM_*): a staged row, its address, a commit.
+        window = "MEM_CTRL" in regs
+        mem_regs = {}                # registers written as plain 32-bit words (strobed)
+        if window:
+            from .regmap import MEM_ROW_BITS, MEM_SELECT_BITS, MEM_SELECT_LSB
+
+            mem_addr = Signal(32, name="mem_addr")
+            mem_row = mem_addr[:MEM_ROW_BITS]
+            mem_sel = mem_addr[MEM_SELECT_LSB:MEM_SELECT_LSB + MEM_SELECT_BITS]
+            mem_data = [Signal(32, name=f"mem_data_{k}")
+                        for k in range(regs["MEM_WORDS"].value)]
+            mem_commits, mem_refused = Signal(32), Signal(32)
+            mem_regs = {"MEM_ADDR": mem_addr,
+                        **{f"MEM_DATA_{k}": sig for k, sig in enumerate(mem_data)}}
+            extra.update({"MEM_CTRL": Const(0, 32),     # COMMIT is a pulse: reads 0
+                          "MEM_COMMITS": mem_commits, "MEM_REFUSED": mem_refused, **mem_regs})
+            n_mems = regs["MEM_COUNT"].value
+            depth = Array(Const(regs[f"MEM_DEPTH_{k}"].value) for k in range(n_mems))
+            m.d.comb += [core.mem_wr_sel.eq(mem_sel), core.mem_wr_addr.eq(mem_row),
+                         core.mem_wr_data.eq(Cat(*mem_data))]
         readable = {
             **fielded,
             "INFERENCES": inferences, "EARLY_TLAST_COUNT": early_count,
@@ -259,8 +313,8 @@ class AxiShell(wiring.Component):
         ctrl, status = regs["CTRL"], regs["STATUS"]
         bit = {f.name: f.lsb for f in ctrl.fields + status.fields}
         clear = {name: Signal(name=f"clear_{name.lower()}")
-                 for name in ("DONE", "ERR_EARLY_TLAST", "ERR_LATE_TLAST", "ERR_AXI_READ")
-                 if name in bit}
+                 for name in ("DONE", "ERR_EARLY_TLAST", "ERR_LATE_TLAST", "ERR_AXI_READ",
+                              "ACTIONS_CUT") if name in bit}
         m.d.sync += soft.eq(0)
         with m.If(take):
             m.d.sync += [bvalid.eq(1), bresp.eq(OKAY)]
@@ -274,13 +328,33 @@ class AxiShell(wiring.Component):
                 for name, sig in weight_base.items():
                     with m.Case(regs[name].offset >> 2):
                         m.d.sync += sig.eq((sig & ~strobe) | wbits)
+                for name, sig in mem_regs.items():
+                    with m.Case(regs[name].offset >> 2):
+                        # Bits no field defines read 0 (MEM_ADDR 27:24).
+                        keep = sum(((1 << f.width) - 1) << f.lsb for f in regs[name].fields) \
+                            if regs[name].fields else 0xFFFF_FFFF
+                        m.d.sync += sig.eq(((sig & ~strobe) | wbits) & keep)
+                if window:
+                    commit = regs["MEM_CTRL"].fields[0]
+                    with m.Case(regs["MEM_CTRL"].offset >> 2):
+                        with m.If(wbits[commit.lsb]):
+                            # Refused iff STATUS.BUSY in the cycle the write is taken: the
+                            # first token beat of the same cycle finds the row written.
+                            ok = ~busy & (mem_sel < n_mems) & (mem_row < depth[mem_sel])
+                            with m.If(ok):
+                                m.d.comb += core.mem_wr_en.eq(1)
+                                m.d.sync += [mem_row.eq(mem_row + 1),
+                                             mem_commits.eq(mem_commits + 1)]
+                            with m.Else():
+                                m.d.sync += [bresp.eq(SLVERR), mem_refused.eq(mem_refused + 1)]
                 with m.Default():
                     m.d.sync += bresp.eq(SLVERR)
         # Sticky bits: an event in the cycle of the clearing write wins (it is not lost).
         for name, sig, event in (("DONE", done, core.done),
                                  ("ERR_EARLY_TLAST", early_err, early_event),
                                  ("ERR_LATE_TLAST", late_err, late_event),
-                                 ("ERR_AXI_READ", axi_err, axi_err_event)):
+                                 ("ERR_AXI_READ", axi_err, axi_err_event),
+                                 ("ACTIONS_CUT", cut, cut_event)):
             if name not in clear:
                 continue
             with m.If(clear[name]):

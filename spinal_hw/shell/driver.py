@@ -58,6 +58,12 @@ class Transport(abc.ABC):
         in flight overrides this)."""
         return [await self.read32(o) for o in offsets]
 
+    async def write_many(self, writes: list[tuple[int, int]]) -> None:
+        """``(offset, value)`` register writes, in order (a transport that can keep several
+        writes in flight overrides this)."""
+        for offset, value in writes:
+            await self.write32(offset, value)
+
     @abc.abstractmethod
     async def send(self, data: bytes) -> None:
         """Send ``data`` on the token stream as one packet (TLAST on its last beat)."""
@@ -221,9 +227,15 @@ class SpinalDriver:
         await self.write("CTRL", self._mask("CTRL", "IRQ_ENABLE") if on else 0)
 
     async def soft_reset(self) -> None:
-        """Drop the inference in flight (the registers keep their values)."""
+        """Drop the inference in flight (the registers keep their values). An action packet
+        it cut short (``STATUS.ACTIONS_CUT``: the shell closed it with TLAST) is received and
+        dropped, and the bit cleared, so the next :meth:`infer` reads its own packet."""
         ctrl = await self.read("CTRL")
         await self.write("CTRL", ctrl | self._mask("CTRL", "SOFT_RESET"))
+        if "ACTIONS_CUT" in {f.name for f in self.map["STATUS"].fields} \
+                and (await self.status())["ACTIONS_CUT"]:
+            await self.transport.recv()
+            await self.clear("ACTIONS_CUT")
 
     async def errors(self) -> dict[str, int]:
         """Token packets dropped since reset, by cause (and, with external weights, weight
@@ -278,6 +290,117 @@ class SpinalDriver:
         """One inference: input words ``[T, d_in]`` in, actions ``[T, d_out]`` out."""
         await self.transport.send(self.pack_tokens(words))
         return self.unpack_actions(await self.transport.recv())
+
+    # -- run-time memory writes -----------------------------------------------------------
+    async def load_weights(self, source: Any) -> dict[str, int]:
+        """Rewrite the on-chip memories (weights, constants, gains) through the ``MEM_*``
+        window: a staged row in ``MEM_DATA_*``, a commit per row (``MEM_CTRL.COMMIT``),
+        ``MEM_ADDR.ROW`` stepping by itself.
+
+        Parameters
+        ----------
+        source : Artifact, directory, or mapping
+            An artifact of the device's topology (its images are packed for the device's
+            array, read from the parameter registers, and its topology hash checked against
+            ``TOPOLOGY_*``); a generated directory (its ``mem/*.hex``, its JSON's topology
+            hash checked); or a mapping of memory name (``weights``, ``c_bias``, ...,
+            ``gains``) to rows (unsigned ints) for some or all memories, whose topology is
+            the caller's to vouch for (only shapes are checked).
+
+        Returns
+        -------
+        dict of str to int
+            Rows written per memory.
+
+        Raises
+        ------
+        DriverError
+            No window on this device, a source of another topology or shape, or commits the
+            device refused (an inference ran: ``STATUS.BUSY``; the memories then hold a mix
+            of old and new rows, so load again when the device is idle).
+        """
+        if "MEM_CTRL" not in self.map:
+            raise DriverError("this design has no run-time memory window (MEM_*): its "
+                              "weights are external, or it was generated before issue 15")
+        from .regmap import MEM_SELECT_LSB
+
+        names = list(self.map.memories)
+        shape = {name: (await self.read(f"MEM_DEPTH_{k}"), await self.read(f"MEM_WIDTH_{k}"))
+                 for k, name in enumerate(names)}
+        rows = await self._weight_source(source, shape)
+        for name, image in rows.items():
+            depth, width = shape[name]
+            if len(image) != depth or any(not 0 <= int(r) < 1 << width for r in image):
+                raise DriverError(f"memory {name}: {len(image)} rows, expected {depth} of "
+                                  f"{width} unsigned bits")
+        words = self.map["MEM_WORDS"].value
+        data = [self.map[f"MEM_DATA_{k}"].offset for k in range(words)]
+        staged = await self.transport.read_many(data)
+        commit = self._mask("MEM_CTRL", "COMMIT")
+        writes: list[tuple[int, int]] = []
+        for name, image in rows.items():
+            k = names.index(name)
+            used = -(-shape[name][1] // 32)
+            writes.append((self.map["MEM_ADDR"].offset, k << MEM_SELECT_LSB))
+            for row in image:
+                row = int(row)
+                for w in range(used):
+                    word = (row >> (32 * w)) & 0xFFFF_FFFF
+                    if staged[w] != word:        # a staged word that stays is not rewritten
+                        writes.append((data[w], word))
+                        staged[w] = word
+                writes.append((self.map["MEM_CTRL"].offset, commit))
+        before = await self.transport.read_many([self.map["MEM_COMMITS"].offset,
+                                                 self.map["MEM_REFUSED"].offset])
+        await self.transport.write_many(writes)
+        after = await self.transport.read_many([self.map["MEM_COMMITS"].offset,
+                                                self.map["MEM_REFUSED"].offset])
+        total = sum(len(image) for image in rows.values())
+        refused = (after[1] - before[1]) & 0xFFFF_FFFF
+        if refused:
+            raise DriverError(f"{refused} of {total} row commits refused (STATUS.BUSY: an "
+                              f"inference ran); the memories hold old and new rows: load "
+                              f"again when the device is idle")
+        if (after[0] - before[0]) & 0xFFFF_FFFF != total:
+            raise DriverError(f"MEM_COMMITS rose by {after[0] - before[0]}, not {total}")
+        return {name: len(image) for name, image in rows.items()}
+
+    async def _weight_source(self, source: Any, shape: dict[str, tuple[int, int]]
+                             ) -> dict[str, list[int]]:
+        """The rows ``source`` names, memory by memory, its topology checked."""
+        from quantize.artifact import Artifact
+
+        from .. import memimage
+        from . import weights
+
+        device = "".join([f"{await self.read(f'TOPOLOGY_{k}'):08x}"
+                          for k in range(weights.TOPOLOGY_WORDS)])
+        if isinstance(source, Artifact):
+            hw = weights.device_hardware(source, self.params)
+            if not weights.topology_hash(hw).startswith(device):
+                raise DriverError(f"artifact {source.path or '(in memory)'}: its topology is "
+                                  f"not the device's (TOPOLOGY_* reads {device})")
+            return weights.images(hw)
+        if isinstance(source, (str, Path)):
+            try:
+                info = weights.design_info(source)
+            except SpinalError as e:
+                raise DriverError(str(e)) from None
+            if not info["shell"]["topology_hash"].startswith(device):
+                raise DriverError(f"{source}: a design of another topology than the device's")
+            out = {}
+            for name, (_, width) in shape.items():
+                path = Path(source) / "mem" / f"{name}.hex"
+                try:
+                    out[name] = memimage.parse_hex(path.read_text(), width, str(path))
+                except (OSError, ValueError) as e:
+                    raise DriverError(str(e)) from None
+            return out
+        unknown = sorted(set(source) - set(shape))
+        if unknown:
+            raise DriverError(f"no memory {unknown[0]!r} behind the window; it has "
+                              f"{', '.join(shape)}")
+        return {name: [int(r) for r in source[name]] for name in shape if name in source}
 
     async def run(self, words: np.ndarray, *, counters: bool = True
                   ) -> tuple[np.ndarray, dict[str, np.ndarray]]:

@@ -30,8 +30,10 @@ from typing import Any
 from quantize.backends import COUNTER_TABLE
 from spinal_hw.config import ceil_log2
 
+from .. import memimage
 from ..params import HardwareParams
 from .axi_master import AXI4_MAX_BURST, master_params
+from .weights import TOPOLOGY_WORDS, topology_hash
 
 __all__ = ["MAGIC", "VERSION", "Field", "Register", "RegisterMap", "content_hash",
            "register_map"]
@@ -129,6 +131,9 @@ class RegisterMap:
     addr_bits : int
         Width of the AXI4-Lite address (the window is ``2 ** addr_bits`` bytes).
     magic, version : int
+    memories : tuple of str
+        The memories behind the run-time write window (``MEM_*``), in ``MEM_ADDR.SELECT``
+        order; empty without the window.
     """
 
     prefix: str
@@ -138,6 +143,7 @@ class RegisterMap:
     addr_bits: int
     magic: int = MAGIC
     version: int = VERSION
+    memories: tuple[str, ...] = ()
     _by_name: dict[str, Register] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -167,7 +173,7 @@ class RegisterMap:
                 "magic": self.magic, "prefix": self.prefix, "top": self.top,
                 "content_hash": self.content_hash, "addr_bits": self.addr_bits,
                 "registers": [_register_json(r) for r in self.registers],
-                "arrays": self.arrays()}
+                "arrays": self.arrays(), "memories": list(self.memories)}
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> RegisterMap:
@@ -190,7 +196,7 @@ class RegisterMap:
             fields=tuple(Field(**f) for f in r.get("fields", ()))) for r in data["registers"])
         return cls(prefix=data["prefix"], top=data["top"], content_hash=data["content_hash"],
                    registers=regs, addr_bits=data["addr_bits"], magic=data["magic"],
-                   version=data["version"])
+                   version=data["version"], memories=tuple(data.get("memories", ())))
 
     # -- documentation --------------------------------------------------------------------
     def markdown(self) -> str:
@@ -211,6 +217,18 @@ class RegisterMap:
                 else str(r.value)
             lines.append(f"| `0x{r.offset:03x}` | `{r.name}` | {r.access} | {value} | "
                          f"{r.doc} |")
+        if self.memories:
+            lines += ["", "## Run-time memory writes", "",
+                      "The on-chip memories (" + ", ".join(f"{k} `{name}`" for k, name in
+                                                           enumerate(self.memories))
+                      + ", by `MEM_ADDR.SELECT`) load from `mem/*.hex` at start-up and can "
+                      "be rewritten row by row: write the row, low bits first, to "
+                      "`MEM_DATA_*`, its memory and row to `MEM_ADDR`, then 1 to "
+                      "`MEM_CTRL.COMMIT` (`MEM_ADDR.ROW` steps, so the next row needs only "
+                      "its data and a commit). A commit while `STATUS.BUSY` is refused, not "
+                      "deferred: nothing is written, `SLVERR`, `MEM_REFUSED` + 1. Rows are "
+                      "`mem/*.hex`'s lines; `SpinalDriver.load_weights` does it all and "
+                      "checks `TOPOLOGY_*` first."]
         fielded = [r for r in self.registers if r.fields]
         for r in fielded:
             lines += ["", f"## `{r.name}` fields", "", "| bits | name | access | description |",
@@ -240,6 +258,8 @@ class RegisterMap:
                 mask = ((1 << f.width) - 1) << f.lsb
                 out.append(f"#define {p}_{r.name}_{f.name} 0x{mask:08x}u /* {f.access}: "
                            f"{_c_comment(f.doc)} */")
+        for k, name in enumerate(self.memories):
+            out.append(f"#define {p}_MEM_SELECT_{name.upper()} {k}u")
         out.append("")
         for name, a in self.arrays().items():
             shape = a["shape"]
@@ -343,8 +363,9 @@ def register_map(hw: HardwareParams, digest: str, prefix: str = "spinal",
                   Field("SOFT_RESET", 1, 1, "w1p",
                         "reset the core and both streams' word counters: the inference in "
                         "flight is dropped, the rest of a token packet cut by it is swallowed "
-                        "up to its TLAST, an action packet cut by it ends without TLAST (the "
-                        "host drops it); the registers keep their values"),))
+                        "up to its TLAST, an action packet cut by it is finished with a word "
+                        "0 with TLAST and `STATUS.ACTIONS_CUT` (the host drops it); the "
+                        "registers keep their values"),))
     status_fields = (
         Field("BUSY", 0, 1, "ro", "an inference is loading, computing or streaming its "
               "actions"),
@@ -353,9 +374,11 @@ def register_map(hw: HardwareParams, digest: str, prefix: str = "spinal",
         Field("ERR_EARLY_TLAST", 2, 1, "w1c", "a token packet ended before `TOKEN_WORDS` "
               "words; it was dropped"),
         Field("ERR_LATE_TLAST", 3, 1, "w1c", "a token packet had no TLAST on word "
-              "`TOKEN_WORDS`; it was dropped up to its TLAST"))
+              "`TOKEN_WORDS`; it was dropped up to its TLAST"),
+        Field("ACTIONS_CUT", 4, 1, "w1c", "a soft reset finished an action packet early (the "
+              "word on offer, then a word 0 with TLAST); the host drops that packet"))
     if hw.external_weights:
-        status_fields += (Field("ERR_AXI_READ", 4, 1, "w1c", "a weight beat came back with "
+        status_fields += (Field("ERR_AXI_READ", 5, 1, "w1c", "a weight beat came back with "
                                 "RRESP SLVERR or DECERR (counted in `AXI_READ_ERRORS`)"),)
     a.add("STATUS", "rw", "control", "status; write 1 to a sticky bit to clear it",
           fields=status_fields)
@@ -440,9 +463,67 @@ def register_map(hw: HardwareParams, digest: str, prefix: str = "spinal",
         else:
             raise ValueError(f"register map: counter {c.name!r} has shape {c.shape!r}, "
                              f"which the map cannot lay out")
+    memories = _memory_window(a, hw)
     addr_bits = max(MIN_ADDR_BITS, ceil_log2(a.offset))
     return RegisterMap(prefix=prefix, top=top or f"{prefix}_axi", content_hash=digest,
-                       registers=tuple(a.regs), addr_bits=addr_bits)
+                       registers=tuple(a.regs), addr_bits=addr_bits, memories=memories)
+
+
+#: Bits of ``MEM_ADDR``: the row (low) and the memory's select code (high).
+MEM_ROW_BITS, MEM_SELECT_LSB, MEM_SELECT_BITS = 24, 28, 4
+
+
+def _memory_window(a: _Allocator, hw: HardwareParams) -> tuple[str, ...]:
+    """The run-time write window of the on-chip memories (weights, constants, gains; the
+    select order of :func:`spinal_hw.memimage.memories`): a staged row, its address and a
+    commit; the names of the memories in select order. None with external weights (their
+    weights are the AXI4 master's; the window is for on-chip designs)."""
+    if hw.external_weights:
+        return ()
+    mems = memimage.memories(hw, rows=False)
+    words = -(-max(mem.width for mem in mems) // 32)
+    if len(mems) > 1 << MEM_SELECT_BITS or max(m.depth for m in mems) > 1 << MEM_ROW_BITS:
+        raise ValueError("register map: the memories do not fit MEM_ADDR's fields")
+    a.group()
+    a.add("MEM_ADDR", "rw", "memory", "the row the next commit writes, and its memory",
+          fields=(Field("ROW", 0, MEM_ROW_BITS, "rw", "row; +1 after each committed row"),
+                  Field("SELECT", MEM_SELECT_LSB, MEM_SELECT_BITS, "rw",
+                        "memory: " + ", ".join(f"{k} `{m.name}` (`{m.file}`)"
+                                               for k, m in enumerate(mems)))))
+    a.add("MEM_CTRL", "rw", "memory", "commit the staged row",
+          fields=(Field("COMMIT", 0, 1, "w1p",
+                        "write `MEM_DATA_*` (low bits first) to row `MEM_ADDR.ROW` of memory "
+                        "`MEM_ADDR.SELECT`, then step `ROW`. Refused while `STATUS.BUSY` (an "
+                        "inference is loading, computing or streaming: it always runs on one "
+                        "set of numbers) or for a row or select outside the memories: nothing "
+                        "is written, `ROW` stays, the write answers `SLVERR` and "
+                        "`MEM_REFUSED` counts it"),))
+    a.add("MEM_COMMITS", "ro", "memory", "rows committed since reset")
+    a.add("MEM_REFUSED", "ro", "memory", "commits refused since reset (busy, or out of range)")
+    a.add("MEM_WORDS", "ro", "param", "32-bit words of the staged row (`MEM_DATA_*`)",
+          value=words)
+    a.add("MEM_COUNT", "ro", "param", "memories behind the window (`MEM_ADDR.SELECT` codes)",
+          value=len(mems))
+    topology = topology_hash(hw)
+    for k in range(TOPOLOGY_WORDS):
+        a.add(f"TOPOLOGY_{k}", "ro", "param",
+              f"topology hash, hex digits {8 * k}..{8 * k + 7}: what the Verilog depends "
+              f"on but the memories' contents (`spinal_hw/shell/weights.py`)",
+              value=int(topology[8 * k:8 * k + 8], 16))
+    a.group()
+    for k in range(words):
+        a.add(f"MEM_DATA_{k}", "rw", "memory",
+              f"staged row, bits {32 * k + 31}..{32 * k} (the bits past the memory's width "
+              f"are ignored)", index=(k,))
+    a.group()
+    for k, m in enumerate(mems):
+        a.add(f"MEM_DEPTH_{k}", "ro", "param", f"rows of `{m.name}` (`{m.file}`)",
+              value=m.depth, index=(k,))
+    a.group()
+    for k, m in enumerate(mems):
+        a.add(f"MEM_WIDTH_{k}", "ro", "param", f"bits of a row of `{m.name}`", value=m.width,
+              index=(k,))
+    return tuple(m.name for m in mems)
 
 
 def stream_bytes(hw: HardwareParams) -> tuple[int, int]:
