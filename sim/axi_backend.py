@@ -24,8 +24,9 @@ tool's cache) and the Verilator build (:func:`build`: the Verilog, the C++ bench
 flags, under :func:`sim.runner.default_cache_dir`, with the runner's lock and stamp). A
 second backend of the same design only starts the process.
 
-Designs that read their weights through the external port are refused: this bench has no
-AXI4 memory model for the shell's read master.
+A design with external weights has the shell's AXI4 read master: the bench then also holds
+the memory it reads (``mem/weights_ext.hex`` at :data:`WEIGHT_BASE`, which the driver
+writes), with the read latency that gives the bare core's cycles.
 """
 
 from __future__ import annotations
@@ -64,8 +65,9 @@ PREFIX = "spinal"
 _CLASS = "Vshell"
 _TIMESCALE = ("1ns", "1ps")
 _POLL_S = 0.2
-#: Cycles of ``aresetn`` low when the session starts.
-_RESET_CYCLES = 4
+#: Where the bench's AXI4 memory puts the external weights (``WEIGHT_BASE_HI:LO``): above
+#: 4 GiB, so both halves of the register are exercised.
+WEIGHT_BASE = 0x1_2340_0000
 
 
 def shell_design(artifact: Artifact, array: ArrayConfig | None = None
@@ -76,18 +78,11 @@ def shell_design(artifact: Artifact, array: ArrayConfig | None = None
     Raises
     ------
     InputError
-        A design that reads its weights through the external port.
+        A design the shell refuses (an external bus width its read master cannot take).
     """
-    from spinal_hw.generate import design_key, generate
-    from spinal_hw.params import HardwareParams
-    from spinal_hw.paths import cache_dir
-
-    hw = HardwareParams.from_artifact(artifact, array)
-    if hw.external_weights:
-        raise InputError("verilator-axi: the design reads its weights through the external "
-                         "port (array.weight_budget_kbit), and this bench has no AXI4 memory "
-                         "model for the shell's read master; use --backend verilator")
     import spinal_hw.shell
+    from spinal_hw.generate import design_key, generate
+    from spinal_hw.paths import cache_dir
 
     h = hashlib.sha256(design_key(artifact, array).encode())
     # The shell's code is not in the generator's digest (GENERATOR_SOURCES): added here.
@@ -118,7 +113,12 @@ def _defines(info: dict[str, Any]) -> dict[str, int]:
         if not 1 <= shell[key] <= 8:
             raise InputError(f"verilator-axi: {info['top']}.json shell.{key} is {shell[key]}; "
                              f"the bench drives streams of 1 to 8 bytes")
-    return {"TOKEN_BYTES": shell["token_bytes"], "ACTION_BYTES": shell["action_bytes"]}
+    defines = {"TOKEN_BYTES": shell["token_bytes"], "ACTION_BYTES": shell["action_bytes"]}
+    par = info["parameters"]
+    if par["external_weights"]:
+        # The bench's AXI4 memory for the shell's read master (RDATA of this width).
+        defines["AXI_DATA_BITS"] = par["external_bus_bits"]
+    return defines
 
 
 def build(design: Path, info: dict[str, Any], *, waves: runner.WaveFormat | None = None,
@@ -513,12 +513,27 @@ class AxiVerilatorBackend(Backend):
             self._loop = asyncio.new_event_loop()
             self.driver = self._sync(SpinalDriver.open(self.transport,
                                                        load_regmap(self.session.design)))
+            if par["external_weights"]:
+                self._attach_memory(par)
         except BaseException:
             self.close()
             raise
 
     def _sync(self, coro):
         return self._loop.run_until_complete(coro)
+
+    def _attach_memory(self, par: dict[str, Any]) -> None:
+        """External weights: the bench's memory holds ``mem/weights_ext.hex`` at
+        :data:`WEIGHT_BASE`, which the driver writes to the shell, answering each burst
+        ``array.external_latency - AxiReadMaster.LATENCY`` cycles after its address: the
+        shell then takes a row's first beat ``external_latency`` cycles after the core asked
+        for it, as the bare core's harness memory gives it, so the cycles are the bare
+        core's and the cycle model's (:mod:`spinal_hw.cycle_model`)."""
+        from spinal_hw.shell.axi_master import AxiReadMaster
+
+        latency = par["external_latency"] - AxiReadMaster.LATENCY
+        self._sync(self.driver.set_weight_base(WEIGHT_BASE))
+        self.transport._ask(f"axiram {WEIGHT_BASE:x} {latency} mem/weights_ext.hex")
 
     def run_words(self, xq: np.ndarray) -> RTLRun:
         """Input words ``xq [N, T, d_in]`` through the driver: the actions and every counter

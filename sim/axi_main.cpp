@@ -23,6 +23,12 @@
 //   cycles N                  run N cycles: "ok"
 //   stats                     "stats CYCLES SECONDS": cycles simulated and the wall-clock time
 //                             spent simulating them since the start (for bench/)
+//   axiram BASE LATENCY FILE  (a build with -DAXI_DATA_BITS=n: the shell's AXI4 read master)
+//                             load the memory the master reads: FILE's hex lines (one
+//                             AXI_DATA_BITS beat each) from byte BASE (hex) on; it takes every
+//                             address at once and answers each burst LATENCY cycles after its
+//                             AR handshake, in order, beats back to back (the memory the cycle
+//                             model assumes); outside the image it answers DECERR: "ok BEATS"
 //   quit                      end the process (the trace is closed).
 // Drivers change inputs after the falling edge; a transfer is the valid & ready seen just
 // before the rising edge, as on a real bus. A source keeps TVALID (and the beat) once it
@@ -60,6 +66,10 @@ using Trace = VerilatedVcdC;
 #error "build with -DACTION_BYTES=<bytes of m_axis_tdata>"
 #endif
 
+#ifdef AXI_DATA_BITS
+#include <fstream>
+#endif
+
 namespace {
 
 // Half a period of a 100 MHz aclk in the 1 ps precision of the build (the time axis of a
@@ -70,6 +80,23 @@ struct Beat {
     uint64_t data;
     bool last;
 };
+
+#ifdef AXI_DATA_BITS
+// RDATA of any width: Verilator's port is a scalar up to 64 bits, a VlWide beyond.
+constexpr int kLaneWords = AXI_DATA_BITS / 32;
+inline void put(QData& port, const uint32_t* w) {
+    port = static_cast<QData>(w[0]) | (static_cast<QData>(w[1]) << 32);
+}
+template <std::size_t N>
+inline void put(VlWide<N>& port, const uint32_t* w) {
+    for (std::size_t k = 0; k < N; ++k) port[k] = w[k];
+}
+
+struct Burst {
+    uint64_t due, addr;
+    uint32_t beats;
+};
+#endif
 
 struct Bench {
     VerilatedContext ctx;
@@ -87,6 +114,71 @@ struct Bench {
     // m_axis sink: the beats of the packet being received, whole packets.
     std::vector<uint8_t> partial;
     std::deque<std::vector<uint8_t>> packets;
+#ifdef AXI_DATA_BITS
+    // The AXI4 memory: the image (kLaneWords words a beat), its base, the bursts accepted.
+    std::vector<uint32_t> ram;
+    uint64_t ram_base = 0;
+    uint32_t latency = 1;
+    std::deque<Burst> bursts;
+    bool serving = false;
+    Burst cur{};
+    uint32_t beat = 0;
+    const uint32_t zeros[kLaneWords] = {0};
+
+    void drive_memory() {
+        top->m_axi_arready = 1;
+        if (!serving && !bursts.empty() && bursts.front().due <= ticks) {
+            cur = bursts.front();
+            bursts.pop_front();
+            serving = true;
+            beat = 0;
+        }
+        top->m_axi_rvalid = serving;
+        top->m_axi_rid = 0;
+        if (serving) {
+            const uint64_t lane = AXI_DATA_BITS / 8;
+            const uint64_t addr = cur.addr + beat * lane;
+            const uint64_t index = (addr - ram_base) / lane;
+            const bool inside = addr >= ram_base && index < ram.size() / kLaneWords;
+            put(top->m_axi_rdata, inside ? &ram[index * kLaneWords] : zeros);
+            top->m_axi_rresp = inside ? 0 : 3;
+            top->m_axi_rlast = beat + 1 == cur.beats;
+        } else {
+            top->m_axi_rlast = 0;
+        }
+    }
+
+    bool load_memory(const char* path, uint64_t base, uint32_t lat) {
+        std::ifstream in(path);
+        if (!in) return false;
+        ram.clear();
+        std::string line;
+        while (std::getline(in, line)) {
+            if (line.empty() || line[0] == '/') continue;
+            // Hex digits, most significant first: word k holds digits from the end.
+            std::vector<uint32_t> words(kLaneWords, 0);
+            const int n = static_cast<int>(line.size());
+            for (int d = 0; d < n && d < AXI_DATA_BITS / 4; ++d) {
+                const int v = hex_value(line[n - 1 - d]);
+                if (v < 0) return false;
+                words[d / 8] |= static_cast<uint32_t>(v) << (4 * (d % 8));
+            }
+            ram.insert(ram.end(), words.begin(), words.end());
+        }
+        ram_base = base;
+        latency = lat;
+        bursts.clear();
+        serving = false;
+        return true;
+    }
+
+    static int hex_value(char c) {
+        if (c >= '0' && c <= '9') return c - '0';
+        if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+        if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+        return -1;
+    }
+#endif
 
     void dump() {
 #if VM_TRACE
@@ -107,8 +199,17 @@ struct Bench {
             top->s_axis_tlast = 0;
         }
         top->m_axis_tready = ((lfsr >> 8) & 0xFFu) >= bp;
+#ifdef AXI_DATA_BITS
+        drive_memory();
+#endif
         top->aclk = 0;
         top->eval();
+#ifdef AXI_DATA_BITS
+        const bool ar_fire = top->m_axi_arvalid && top->m_axi_arready;
+        const uint64_t ar_addr = top->m_axi_araddr;
+        const uint32_t ar_beats = static_cast<uint32_t>(top->m_axi_arlen) + 1;
+        const bool r_fire = top->m_axi_rvalid && top->m_axi_rready;
+#endif
         const bool s_fire = top->s_axis_tvalid && top->s_axis_tready;
         const bool m_fire = top->m_axis_tvalid && top->m_axis_tready;
         const uint64_t m_data = top->m_axis_tdata;
@@ -123,6 +224,10 @@ struct Bench {
             tokens.pop_front();
             offering = false;
         }
+#ifdef AXI_DATA_BITS
+        if (ar_fire) bursts.push_back({ticks + latency, ar_addr, ar_beats});
+        if (r_fire && ++beat == cur.beats) serving = false;
+#endif
         if (m_fire) {
             for (int k = 0; k < ACTION_BYTES; ++k) partial.push_back((m_data >> (8 * k)) & 0xFF);
             if (m_last) {
@@ -142,6 +247,10 @@ struct Bench {
         top->s_axil_arvalid = top->s_axil_rready = 0;
         tokens.clear();
         offering = false;
+#ifdef AXI_DATA_BITS
+        bursts.clear();
+        serving = false;
+#endif
         cycles(n);
         partial.clear();
         packets.clear();
@@ -365,6 +474,21 @@ int main(int argc, char** argv) {
             std::sscanf(rest, "%llu", &n);
             bench.cycles(n);
             answer = "ok";
+        } else if (std::strcmp(verb, "axiram") == 0) {
+#ifdef AXI_DATA_BITS
+            unsigned long long base = 0;
+            unsigned lat = 1;
+            char path[4096] = {0};
+            if (std::sscanf(rest, "%llx %u %4095s", &base, &lat, path) != 3 || lat < 1) {
+                answer = "error axiram needs BASE LATENCY FILE (latency at least 1)";
+            } else if (!bench.load_memory(path, base, lat)) {
+                answer = std::string("error axiram cannot read ") + path;
+            } else {
+                answer = "ok " + std::to_string(bench.ram.size() / kLaneWords);
+            }
+#else
+            answer = "error axiram: this design has no AXI4 read master";
+#endif
         } else if (std::strcmp(verb, "stats") == 0) {
             char tmp[96];
             std::snprintf(tmp, sizeof(tmp), "stats %llu %.6f",

@@ -1,7 +1,8 @@
 """The ``verilator-axi`` backend (sim/axi_backend.py): the AXI shell on Verilator through the
 host driver gives the bare core's co-simulation steps on the shipped sample, bit-exact
 `verify` on a few dozen vectors, the same words under stream pauses, and refuses the designs
-it cannot run in one line."""
+it cannot run in one line; designs with external weights read them over the shell's AXI4
+read master from the bench's memory."""
 
 from __future__ import annotations
 
@@ -113,20 +114,34 @@ def test_a_session_serves_many_calls_and_counts_its_cycles(cosims):
     assert accel.session is None
 
 
-def test_external_weights_are_refused_in_one_line(cosims, tmp_path, capsys):
+@pytest.mark.parametrize("bus_bits", [64, 256])
+def test_external_weights_stream_from_the_benchs_axi_memory(cosims, bus_bits):
+    """The shell's AXI4 read master reads the weights from the bench's memory at a base above
+    4 GiB (RDATA a scalar port at 64 bits, a wide one at 256): bit-exact, and every counter,
+    the cycles included, the bare core's cycle model's."""
     d, _ = cosims
     artifact = load_artifact(d / "verilator" / "artifact")
-    external = dataclasses.replace(artifact.config.array, weight_budget_kbit=1.0)
-    with pytest.raises(InputError, match="verilator-axi: the design reads its weights "
-                                         "through the external port"):
-        shell_design(artifact, external)
+    external = dataclasses.replace(artifact.config.array, weight_budget_kbit=1.0,
+                                   external_bus_bits=bus_bits)
+    xq = synthetic_words(artifact, 6, 2)
+    agree = golden_vs_rtl(artifact, "verilator-axi", xq, external).agreement()
+    assert agree["bit_exact"] and agree["counters_exact"] and agree["cycle_model_exact"]
+
+
+def test_a_bus_width_the_shell_refuses_is_one_line(cosims, tmp_path, capsys):
+    d, _ = cosims
     cfg = tmp_path / "ext.yaml"
-    cfg.write_text("array:\n  weight_budget_kbit: 1\n")
+    cfg.write_text("array:\n  weight_budget_kbit: 1\n  external_bus_bits: 48\n")
     capsys.readouterr()
     assert cli("verify", "--artifact", d / "verilator" / "artifact", "--sim",
                "verilator-axi", "--config", cfg, "--vectors", 2) == 2
     err = capsys.readouterr().err
-    assert "no AXI4 memory model" in err and err.count("\n") == 1
+    assert "array.external_bus_bits: 48" in err and err.count("\n") == 1
+    artifact = load_artifact(d / "verilator" / "artifact")
+    with pytest.raises(InputError, match="external_bus_bits"):
+        shell_design(artifact, dataclasses.replace(artifact.config.array,
+                                                   weight_budget_kbit=1.0,
+                                                   external_bus_bits=48))
 
 
 def test_options_out_of_range_are_refused(cosims):
