@@ -3,9 +3,10 @@
 ``spinal-hw verify --sim verilator-axi --waves W.vcd`` writes the waveform and, beside it,
 ``W.gtkw``: opened with ``gtkwave W.gtkw`` it shows, in groups,
 
-- the token stream (``s_axis_*``), the action stream (``m_axis_*``) and the AXI4-Lite
-  register bus (``s_axil_*``): the shell's ports as its ``<top>.json`` lists them, grouped by
-  their AMBA interface prefix, with the clock, the reset and the interrupt;
+- the token stream (``s_axis_*``), the action stream (``m_axis_*``), the AXI4-Lite
+  register bus (``s_axil_*``) and, with external weights, the AXI4 read master
+  (``m_axi_*``): the shell's ports as its ``<top>.json`` lists them, grouped by their AMBA
+  interface prefix, with the clock, the reset and the interrupt;
 - the sequencer state: the state register(s) of the sequencer instance, found by walking the
   generated Verilog's module instances from the top, shown by state name through a
   translate filter file (``W.fsm_state.txt``) whose names come from elaborating the
@@ -36,7 +37,8 @@ _FTRANSLATED, _GRP_BEGIN, _GRP_END = 0x2000, 0x800000, 0x1000000
 #: The shell's interfaces, by port-name prefix (the AMBA names of spinal_hw/shell/axi.py).
 INTERFACES = (("s_axis_", "token stream (AXI4-Stream slave s_axis)"),
               ("m_axis_", "action stream (AXI4-Stream master m_axis)"),
-              ("s_axil_", "register bus (AXI4-Lite slave s_axil)"))
+              ("s_axil_", "register bus (AXI4-Lite slave s_axil)"),
+              ("m_axi_", "weight reads (AXI4 master m_axi, external weights only)"))
 #: The group of the ports of no interface (clock, reset, interrupt).
 OTHER_PORTS = "clock, reset, interrupt"
 #: The instance whose state registers form the last group (``m.submodules.sequencer``).

@@ -72,12 +72,15 @@ def test_verify_waves_on_the_shell_writes_a_save_file_of_the_dumps_signals(waves
     # Groups: each interface of the shell, the other ports, the sequencer state; each opened
     # and closed (GTKWave's group begin and end flags).
     groups = [ln[1:] for ln in lines if ln.startswith("-")]
-    expected = [name for _, name in INTERFACES] + [OTHER_PORTS, "sequencer state"]
+    # (No AXI4 master: the compact config's weights are on chip.)
+    present = [(p, name) for p, name in INTERFACES if p != "m_axi_"]
+    expected = [name for _, name in present] + [OTHER_PORTS, "sequencer state"]
     assert groups == [g for g in expected for _ in range(2)]
     begins = [lines[k + 1] for k, ln in enumerate(lines) if ln == "@800200"]
     ends = [lines[k + 1] for k, ln in enumerate(lines) if ln == "@1000200"]
     assert begins == ends == [f"-{g}" for g in expected]
-    for prefix, name in INTERFACES:
+    assert not any(".m_axi_" in sig for sig in signals)
+    for prefix, name in present:
         start = lines.index(f"-{name}")
         body = lines[start + 1:lines.index(f"-{name}", start + 1)]
         got = [ln.rsplit(".", 1)[-1] for ln in body if ln[0] not in "@-^"]
