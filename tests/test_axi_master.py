@@ -293,6 +293,17 @@ def test_external_weights_stream_over_axi4_bit_exact(external, simulator, tmp_pa
     assert_exact(artifact, xq[[1, 2]], out["resets_mid_weight_reads"], fixed_latency=False)
     assert_exact(artifact, xq[[1]], out["read_errors_are_flagged_not_hung"],
                  fixed_latency=False)
+    # A cut action packet: the words out or on offer at the reset, then a 0 with TLAST;
+    # nothing of it reaches the next inference.
+    cut = out["soft_reset_closes_an_open_action_packet"]
+    golden = GoldenModel(artifact)(xq[:1]).actions_int.reshape(-1)
+    words, at = cut["cut_words"], 0
+    assert cut["cut_lengths"][0] == 2          # none taken: the first word on offer, kept
+    for n in cut["cut_lengths"]:
+        assert 1 < n <= len(golden)
+        assert np.array_equal(words[at:at + n - 1], golden[:n - 1]) and words[at + n - 1] == 0
+        at += n
+    assert_exact(artifact, xq[[1, 1, 1]], cut, fixed_latency=True)
 
 
 # -- the generated FuseSoC bench of an external-weights design ---------------------------

@@ -152,3 +152,22 @@ def test_mmio_transport_on_file_backed_windows(tmp_path):
         t.close()
     raw = regs.read_bytes()
     assert raw[0x1024:0x1028] == bytes([0xD4, 0xC3, 0xB2, 0xA1])   # little-endian word
+
+
+def test_soft_reset_drops_the_action_packet_it_cut(regmap):
+    """STATUS.ACTIONS_CUT after the reset: the shell finished an open action packet early;
+    the driver receives and drops it and clears the bit (without it, nothing is received)."""
+    cut = next(f for f in regmap["STATUS"].fields if f.name == "ACTIONS_CUT")
+
+    class Cut(Registers):
+        received = 0
+
+        async def recv(self):
+            self.received += 1
+            return b"\0" * 6
+
+    dev = Cut(regmap, STATUS=1 << cut.lsb)
+    drv = asyncio.run(SpinalDriver.open(dev, regmap))
+    asyncio.run(drv.soft_reset())
+    assert dev.received == 1 and dev.words[regmap["STATUS"].offset] == 1 << cut.lsb  # w1c
+    assert dev.words[regmap["CTRL"].offset] & 0b10

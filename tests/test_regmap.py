@@ -129,7 +129,8 @@ def test_external_weights_add_the_axi_master_registers_in_every_rendering(hw, ex
     assert regs["AXI_ROW_BYTES"].value == 16 == external_hw.beats_per_row * 16
     assert regs["AXI_MAX_BURST"].value == 16 and regs["AXI_OUTSTANDING"].value == 5
     assert regs["WEIGHT_PLACEMENT"].value == 1
-    assert [f.name for f in regs["STATUS"].fields][-1] == "ERR_AXI_READ"
+    assert [(f.name, f.lsb) for f in regs["STATUS"].fields][-2:] == [("ACTIONS_CUT", 4),
+                                                                        ("ERR_AXI_READ", 5)]
     for name in ("WEIGHT_BASE_LO", "WEIGHT_BASE_HI", "AXI_READ_ERRORS"):
         assert regs[name].offset < 0x40      # in the control block, before the parameters
     header, md = regs.c_header(), regs.markdown()

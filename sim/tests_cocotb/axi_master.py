@@ -18,6 +18,7 @@ from pathlib import Path
 
 import cocotb
 import numpy as np
+from cocotb.triggers import RisingEdge
 
 from sim.axi_bench import open_driver, weight_image
 from sim.runner import load_params
@@ -145,3 +146,78 @@ async def read_errors_are_flagged_not_hung(dut):
     actions, counters = await drv.run(vectors[1:2])
     assert (await drv.errors())["axi_read"] == failures // 5
     _save(out / "read_errors_are_flagged_not_hung.npz", actions, counters)
+
+
+async def _cut(tb, drv, words, through: int) -> None:
+    """Start an inference and soft-reset it while its action packet is open: the sink takes
+    the words on offer for ``through`` cycles from the first one (0: none), then stalls."""
+    tb.sink.pause = True
+    await drv.transport.send(drv.pack_tokens(words))
+    for _ in range(1_000_000):
+        if int(tb.dut.m_axis_tvalid.value):
+            break
+        await tb.cycles(1)
+    if through:
+        tb.sink.pause = False
+        await tb.cycles(through)
+        tb.sink.pause = True
+        await tb.cycles(2)
+
+
+@cocotb.test()
+async def soft_reset_closes_an_open_action_packet(dut):
+    """A soft reset while the actions stream out finishes their packet (a word on offer
+    goes out unchanged, TVALID never drops, then a word 0 with TLAST) and sets
+    STATUS.ACTIONS_CUT; the driver's
+    soft_reset drops that packet; the next inference is exact (vector 1, three times)."""
+    _, regmap, vectors, out, ram = _setup()
+    tb, drv = await open_driver(dut, regmap, **ram)
+    n_act, nb = drv.params["ACTION_WORDS"], drv.params["ACTION_BYTES"]
+    violations = []
+
+    async def stream_rule():
+        # AXI4-Stream: a beat on offer stays on offer, unchanged, until it is taken.
+        offered = None
+        while True:
+            await RisingEdge(dut.aclk)
+            valid, ready = int(dut.m_axis_tvalid.value), int(dut.m_axis_tready.value)
+            beat = (int(dut.m_axis_tdata.value), int(dut.m_axis_tlast.value))
+            if offered is not None and (not valid or beat != offered):
+                violations.append((offered, valid, beat))
+            offered = beat if valid and not ready else None
+
+    monitor = cocotb.start_soon(stream_rule())
+    ctrl = regmap["CTRL"]
+    soft = next(f for f in ctrl.fields if f.name == "SOFT_RESET")
+    cuts, lengths, actions, counters = [], [], [], []
+    for through in (0, max(1, n_act // 2)):
+        await _cut(tb, drv, vectors[0], through)
+        await drv.write("CTRL", 1 << soft.lsb)                  # raw: the shell alone
+        assert (await drv.status())["ACTIONS_CUT"] == 1
+        tb.sink.pause = False
+        frame = await drv.transport.recv()
+        assert len(frame) % nb == 0 and len(frame) <= nb * n_act, len(frame)
+        cuts += [int.from_bytes(frame[k:k + nb], "little", signed=True)
+                 for k in range(0, len(frame), nb)]
+        lengths.append(len(frame) // nb)
+        await drv.clear("ACTIONS_CUT")
+        assert (await drv.status())["BUSY"] == 0
+        a, c = await drv.run(vectors[1:2])
+        actions.append(a)
+        counters.append(c)
+    # Through the driver: the short packet is received and dropped for the host.
+    await _cut(tb, drv, vectors[0], max(1, n_act // 2))
+    reset = cocotb.start_soon(drv.soft_reset())
+    await tb.cycles(40)              # the reset is taken while the sink still stalls
+    tb.sink.pause = False
+    await reset
+    assert (await drv.status())["ACTIONS_CUT"] == 0
+    a, c = await drv.run(vectors[1:2])
+    actions.append(a)
+    counters.append(c)
+    monitor.kill()
+    assert not violations, f"TVALID/TDATA changed before TREADY: {violations[:3]}"
+    np.savez(out / "soft_reset_closes_an_open_action_packet.npz",
+             actions=np.concatenate(actions), cut_words=np.array(cuts),
+             cut_lengths=np.array(lengths),
+             **{f"counter_{k}": np.concatenate([c[k] for c in counters]) for k in counters[0]})
