@@ -166,3 +166,20 @@ def test_a_refused_request_and_a_dead_simulator_are_one_error_each(cosims, tmp_p
         with pytest.raises(SimulatorError, match=r"verilator-axi session: the simulator "
                                                  r"(died|closed|was gone)"):
             accel.infer(latents)
+
+
+def test_run_on_the_shell_compares_bit_exact_with_the_golden_model(cosims, tmp_path, capsys):
+    d, _ = cosims
+    art = d / "verilator" / "artifact"
+    latents = np.random.default_rng(4).normal(size=(10, 4, 64)).astype(np.float32)
+    np.save(tmp_path / "x.npy", latents)
+    for backend in ("golden", "verilator-axi"):
+        assert cli("run", "--artifact", art, "--backend", backend, "--latents",
+                   tmp_path / "x.npy", "-o", tmp_path / f"{backend}.npz") == 0
+    with np.load(tmp_path / "verilator-axi.npz") as out:
+        # The counters read over AXI4-Lite, one per inference.
+        assert out["cycles"].shape == (10,) and out["cycles"].min() > 0
+    capsys.readouterr()
+    assert cli("compare", tmp_path / "golden.npz", tmp_path / "verilator-axi.npz",
+               "--json") == 0
+    assert json.loads(capsys.readouterr().out)["bit_exact"] is True
