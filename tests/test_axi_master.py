@@ -371,11 +371,10 @@ def test_the_axi_latency_limit_is_where_the_core_starts_to_throttle(compact_exte
     xq, _ = golden.quantize_input(synthetic_latents(1, hw.rows, hw.layers[0].n_in, 0))
     act = golden(xq).activity
     limit = axi_latency_limit(hw)
-    # 2: the bench memory's shortest (its address queue is a register).
-    for latency in (2, limit):
-        want = int(predict_cycles(hw, act.active_inputs, act.nonzero_inputs, latency)[0])
-        passed, _ = _bench_cycles(design, tmp_path, latency, want)
-        assert passed, latency
+    # (The FuseSoC test runs the bench at its default latency.)
+    want = int(predict_cycles(hw, act.active_inputs, act.nonzero_inputs, limit)[0])
+    passed, _ = _bench_cycles(design, tmp_path, limit, want)
+    assert passed
     # The formula past the limit (the model refuses it): the bare model at that latency.
     past = dataclasses.replace(hw, array=dataclasses.replace(
         hw.array, external_latency=AxiReadMaster.LATENCY + limit + 1))
