@@ -381,3 +381,22 @@ def test_the_axi_latency_limit_is_where_the_core_starts_to_throttle(compact_exte
     formula = int(predict_cycles(past, act.active_inputs, act.nonzero_inputs)[0])
     passed, got = _bench_cycles(design, tmp_path, limit + 1, formula)
     assert not passed and got > formula
+
+
+def test_the_external_shell_passes_verilator_lint(compact_external):
+    import subprocess
+
+    from sim import tools
+
+    from .test_generate import LINT_WAIVERS
+
+    _, design = compact_external
+    out = subprocess.run(["verilator", "--lint-only", "--no-timing", *LINT_WAIVERS,
+                          str(design / "x0_axi.v")], capture_output=True, text=True,
+                         env=tools.verilator_env())
+    assert out.returncode == 0, out.stderr[-2000:]
+    # The master's AMBA ports are the top's, as IP packagers infer them.
+    ports = {p["name"] for p in json.loads((design / "x0_axi.json").read_text())["ports"]}
+    assert {"m_axi_araddr", "m_axi_arlen", "m_axi_arsize", "m_axi_arburst", "m_axi_arvalid",
+            "m_axi_arready", "m_axi_rdata", "m_axi_rresp", "m_axi_rlast", "m_axi_rvalid",
+            "m_axi_rready", "m_axi_arid", "m_axi_arcache", "m_axi_arprot"} <= ports
