@@ -40,6 +40,7 @@ from sim.axi_bench import AXI_RAM_LATENCY  # noqa: E402
 from sim.runner import build, run  # noqa: E402
 from sim.verify import synthetic_words  # noqa: E402
 from spinal_hw.cycle_model import expected_counters  # noqa: E402
+from spinal_hw.errors import SpinalError  # noqa: E402
 from spinal_hw.fsutil import atomic_file  # noqa: E402
 from spinal_hw.generate import generate  # noqa: E402
 from spinal_hw.params import HardwareParams  # noqa: E402
@@ -67,7 +68,11 @@ def main(argv=None) -> int:
     times = {}
     t = time.monotonic()
     design = work / "up"
-    info = generate(artifact, design, shell="axi", name="up", force=True)
+    try:
+        info = generate(artifact, design, shell="axi", name="up", force=True)
+    except SpinalError as e:       # e.g. a port wider than the AXI4 master takes
+        print(f"{args.design}: {e}", file=sys.stderr)
+        return 2
     times["generate_s"] = round(time.monotonic() - t, 1)
     print(f"generated {info['top']} in {times['generate_s']} s", flush=True)
 
