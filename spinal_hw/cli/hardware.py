@@ -42,7 +42,9 @@ class Generate(Command):
                    "(ports, parameters, memory map). With --shell axi: the AXI shell "
                    "<name>_axi.v (AXI4-Stream tokens and actions, AXI4-Lite registers, irq) "
                    "with its register map (<name>_regs.md, .h, .json), constraints (.xdc, "
-                   ".lpf, .pcf), FuseSoC core (.core) and self-checking bench (tb/).")
+                   ".lpf, .pcf), FuseSoC core (.core) and self-checking bench (tb/); its "
+                   "memories load mem/*.hex with $readmemh, which --images-only replaces by "
+                   "another artifact's of the same topology.")
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -54,6 +56,10 @@ class Generate(Command):
         p.add_argument("--name", default=None,
                        help="prefix of every module (a Verilog identifier; default spinal: "
                             "spinal_accel, spinal_axi)")
+        p.add_argument("--images-only", action="store_true",
+                       help="replace only the mem/*.hex of the AXI shell already in the output "
+                            "directory by the artifact's (same topology, checked): new weights "
+                            "for the same Verilog")
         output_arg(p, "output directory")
         json_arg(p, ALWAYS_JSON)
         force_arg(p)
@@ -64,11 +70,20 @@ class Generate(Command):
         from spinal_hw.generate import generate
 
         artifact = load_artifact(args.artifact)
+        if args.images_only:
+            from spinal_hw.shell.weights import swap_images
+
+            print(json.dumps({"output": args.output,
+                              "images": swap_images(artifact, Path(args.output))}))
+            return 0
         info = generate(artifact, Path(args.output), array_override(args, artifact),
                         force=args.force, shell=args.shell, name=args.name)
         print(json.dumps({"output": args.output, "top": info["top"],
                           "weight_bits_total": info["weight_bits_total"],
-                          "parameters": info["parameters"]}))
+                          "parameters": info["parameters"],
+                          # The memory images written (with --shell axi: what the Verilog
+                          # loads with $readmemh, and what to replace for new weights).
+                          "images": [m["file"] for m in info["memories"].values()]}))
         return 0
 
 
@@ -90,7 +105,9 @@ class Verify(Command):
         p.add_argument("--config", default=None,
                        help="YAML whose 'array' section overrides the artifact's")
         p.add_argument("--waves", default=None,
-                       help="dump a waveform (.vcd; .fst on icarus) of vector --vector only")
+                       help="dump a waveform (.vcd or .fst) of vector --vector only; with "
+                            "--sim verilator-axi also a GTKWave save file (.gtkw) beside it "
+                            "grouping the streams, the register bus and the sequencer state")
         p.add_argument("--vector", type=INDEX, default=0, help="the vector --waves records")
         p.add_argument("--family", default="xilinx7",
                        help="device family of the energy figures "
