@@ -4,6 +4,7 @@
 (* generator = "Amaranth" *)
 module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tready, s_axil_awaddr, s_axil_awprot, s_axil_awvalid, s_axil_wdata, s_axil_wstrb, s_axil_wvalid, s_axil_bready, s_axil_araddr, s_axil_arprot, s_axil_arvalid, s_axil_rready, s_axis_tready, m_axis_tdata, m_axis_tvalid, m_axis_tlast, s_axil_awready
 , s_axil_wready, s_axil_bresp, s_axil_bvalid, s_axil_arready, s_axil_rdata, s_axil_rresp, s_axil_rvalid, irq, aclk);
+  parameter MEM_DIR = "mem/";
   reg \$auto$verilog_backend.cc:2542:dump_module$1 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$1 = 1'h0;
   input aresetn;
@@ -41,11 +42,11 @@ module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tre
   output s_axis_tready;
   reg s_axis_tready;
   output [23:0] m_axis_tdata;
-  wire [23:0] m_axis_tdata;
+  reg [23:0] m_axis_tdata;
   output m_axis_tvalid;
-  wire m_axis_tvalid;
+  reg m_axis_tvalid;
   output m_axis_tlast;
-  wire m_axis_tlast;
+  reg m_axis_tlast;
   output s_axil_awready;
   wire s_axil_awready;
   output s_axil_wready;
@@ -68,103 +69,258 @@ module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tre
   wire aclk;
   wire \$1 ;
   wire \$10 ;
+  wire [31:0] \$100 ;
+  wire [31:0] \$101 ;
+  wire [31:0] \$102 ;
+  wire [31:0] \$103 ;
+  wire [31:0] \$104 ;
+  wire [31:0] \$105 ;
+  wire [31:0] \$106 ;
+  wire [31:0] \$107 ;
+  wire [31:0] \$108 ;
+  wire [31:0] \$109 ;
   wire \$11 ;
+  wire [31:0] \$110 ;
+  wire [31:0] \$111 ;
+  wire [31:0] \$112 ;
+  wire [31:0] \$113 ;
+  wire [31:0] \$114 ;
+  wire [31:0] \$115 ;
+  wire [31:0] \$116 ;
+  wire [31:0] \$117 ;
+  wire [31:0] \$118 ;
+  wire [31:0] \$119 ;
   wire \$12 ;
-  wire [7:0] \$13 ;
-  wire [15:0] \$14 ;
-  wire [15:0] \$15 ;
-  wire [23:0] \$16 ;
-  wire [23:0] \$17 ;
-  wire [31:0] \$18 ;
+  wire [31:0] \$120 ;
+  wire [31:0] \$121 ;
+  wire [31:0] \$122 ;
+  wire [31:0] \$123 ;
+  wire [31:0] \$124 ;
+  wire [31:0] \$125 ;
+  wire [31:0] \$126 ;
+  wire [31:0] \$127 ;
+  wire [31:0] \$128 ;
+  wire [31:0] \$129 ;
+  wire \$13 ;
+  wire [31:0] \$130 ;
+  wire [31:0] \$131 ;
+  wire [31:0] \$132 ;
+  wire [31:0] \$133 ;
+  wire [31:0] \$134 ;
+  wire [31:0] \$135 ;
+  wire [31:0] \$136 ;
+  wire [31:0] \$137 ;
+  wire [31:0] \$138 ;
+  wire [31:0] \$139 ;
+  wire \$14 ;
+  wire [31:0] \$140 ;
+  wire [31:0] \$141 ;
+  wire [31:0] \$142 ;
+  wire [31:0] \$143 ;
+  wire [31:0] \$144 ;
+  wire [31:0] \$145 ;
+  wire [31:0] \$146 ;
+  wire [31:0] \$147 ;
+  wire [31:0] \$148 ;
+  wire [31:0] \$149 ;
+  wire \$15 ;
+  wire \$150 ;
+  wire \$151 ;
+  wire \$152 ;
+  wire \$153 ;
+  reg [11:0] \$154 ;
+  wire \$155 ;
+  wire \$156 ;
+  wire [24:0] \$157 ;
+  wire [32:0] \$158 ;
+  wire [32:0] \$159 ;
+  wire \$16 ;
+  reg \$160 ;
+  reg [7:0] \$161 ;
+  reg [31:0] \$162 ;
+  reg [31:0] \$163 ;
+  reg \$164 ;
+  reg \$165 ;
+  reg [4:0] \$166 ;
+  reg [23:0] \$167 ;
+  reg \$168 ;
+  reg [31:0] \$169 ;
+  wire \$17 ;
+  reg \$170 ;
+  reg [31:0] \$171 ;
+  reg [1:0] \$172 ;
+  reg \$173 ;
+  reg \$174 ;
+  reg [1:0] \$175 ;
+  reg \$176 ;
+  reg [31:0] \$177 ;
+  reg [31:0] \$178 ;
+  reg [31:0] \$179 ;
+  wire \$18 ;
+  reg [31:0] \$180 ;
+  reg [31:0] \$181 ;
+  reg [31:0] \$182 ;
+  reg [31:0] \$183 ;
+  reg [31:0] \$184 ;
+  reg [31:0] \$185 ;
+  reg [31:0] \$186 ;
+  reg [31:0] \$187 ;
+  reg [31:0] \$188 ;
+  reg [31:0] \$189 ;
   wire \$19 ;
+  reg [31:0] \$190 ;
+  reg [31:0] \$191 ;
+  reg \$192 ;
+  reg \$193 ;
+  reg \$194 ;
+  reg \$195 ;
   wire \$2 ;
   wire \$20 ;
   wire \$21 ;
-  wire [31:0] \$22 ;
-  wire [31:0] \$23 ;
-  wire [31:0] \$24 ;
-  wire \$25 ;
-  wire \$26 ;
-  wire \$27 ;
-  wire \$28 ;
-  wire \$29 ;
+  wire \$22 ;
+  wire \$23 ;
+  wire [7:0] \$24 ;
+  wire [15:0] \$25 ;
+  wire [15:0] \$26 ;
+  wire [23:0] \$27 ;
+  wire [23:0] \$28 ;
+  wire [31:0] \$29 ;
   wire \$3 ;
-  wire [32:0] \$30 ;
-  wire [32:0] \$31 ;
+  wire \$30 ;
+  wire \$31 ;
   wire \$32 ;
-  wire [8:0] \$33 ;
-  wire [8:0] \$34 ;
-  wire \$35 ;
-  wire \$36 ;
-  wire [5:0] \$37 ;
-  wire [5:0] \$38 ;
+  wire [31:0] \$33 ;
+  wire [31:0] \$34 ;
+  wire [31:0] \$35 ;
+  wire [31:0] \$36 ;
+  wire [31:0] \$37 ;
+  wire \$38 ;
   wire \$39 ;
   wire \$4 ;
   wire \$40 ;
-  wire [32:0] \$41 ;
-  wire \$42 ;
+  wire \$41 ;
+  reg [11:0] \$42 ;
   wire \$43 ;
   wire \$44 ;
   wire \$45 ;
   wire \$46 ;
   wire \$47 ;
-  wire [31:0] \$48 ;
+  wire \$48 ;
   wire \$49 ;
   wire \$5 ;
-  wire [31:0] \$50 ;
-  reg \$51 ;
-  reg [7:0] \$52 ;
-  reg [31:0] \$53 ;
-  reg [31:0] \$54 ;
-  reg [4:0] \$55 ;
-  reg [31:0] \$56 ;
-  reg \$57 ;
-  reg [31:0] \$58 ;
-  reg [1:0] \$59 ;
+  wire [32:0] \$50 ;
+  wire [32:0] \$51 ;
+  wire \$52 ;
+  wire [8:0] \$53 ;
+  wire [8:0] \$54 ;
+  wire \$55 ;
+  wire \$56 ;
+  wire \$57 ;
+  wire \$58 ;
+  wire [5:0] \$59 ;
   wire \$6 ;
-  reg \$60 ;
-  reg \$61 ;
-  reg [1:0] \$62 ;
-  reg \$63 ;
-  reg \$64 ;
-  reg \$65 ;
-  reg \$66 ;
+  wire [5:0] \$60 ;
+  wire \$61 ;
+  wire \$62 ;
+  wire \$63 ;
+  wire \$64 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire \$67 ;
+  wire \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$8 ;
+  wire \$70 ;
+  wire \$71 ;
+  wire \$72 ;
+  wire \$73 ;
+  wire [32:0] \$74 ;
+  wire \$75 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire \$78 ;
+  wire \$79 ;
+  wire [23:0] \$8 ;
+  wire \$80 ;
+  wire [31:0] \$81 ;
+  wire \$82 ;
+  wire [31:0] \$83 ;
+  wire [31:0] \$84 ;
+  wire [31:0] \$85 ;
+  wire [31:0] \$86 ;
+  wire [31:0] \$87 ;
+  wire [31:0] \$88 ;
+  wire [31:0] \$89 ;
   wire \$9 ;
+  wire [31:0] \$90 ;
+  wire [31:0] \$91 ;
+  wire [31:0] \$92 ;
+  wire [31:0] \$93 ;
+  wire [31:0] \$94 ;
+  wire [31:0] \$95 ;
+  wire [31:0] \$96 ;
+  wire [31:0] \$97 ;
+  wire [31:0] \$98 ;
+  wire [31:0] \$99 ;
   reg \$signal ;
-  reg \$signal$44  = 1'h0;
-  reg \$signal$46  = 1'h0;
-  reg \$signal$50  = 1'h0;
+  reg \$signal$40  = 1'h0;
+  reg \$signal$41  = 1'h0;
+  reg \$signal$49  = 1'h0;
+  reg \$signal$51  = 1'h0;
+  reg \$signal$55  = 1'h0;
   (* init = 1'h0 *)
-  wire \$signal$52 ;
+  wire \$signal$74 ;
   (* init = 32'd0 *)
-  wire [31:0] \$signal$53 ;
+  wire [31:0] \$signal$75 ;
   (* init = 1'h0 *)
-  wire \$signal$55 ;
-  reg [31:0] \$signal$61  = 32'd0;
+  wire \$signal$77 ;
+  reg [31:0] \$signal$85  = 32'd0;
+  reg [31:0] \$signal$97  = 32'd0;
   wire [31:0] accumulates;
   reg [4:0] act_count = 5'h00;
   wire signed [23:0] actions__payload;
-  wire actions__ready;
+  reg actions__ready;
   wire actions__valid;
   (* init = 2'h0 *)
   wire [1:0] bresp;
   wire busy;
+  reg clear_actions_cut;
   reg clear_done;
   reg clear_err_early_tlast;
   reg clear_err_late_tlast;
   wire clk;
   reg core_rst;
   wire [31:0] ctrl_value;
+  reg cut = 1'h0;
+  reg cut_event;
   wire [31:0] cycles;
   reg discard = 1'h0;
   reg done = 1'h0;
-  wire \done$63 ;
+  wire \done$87 ;
+  reg [23:0] hold = 24'h000000;
+  reg hold_last = 1'h0;
   reg [31:0] inferences = 32'd0;
   reg [31:0] late_count = 32'd0;
   reg late_err = 1'h0;
   reg late_event;
+  reg [31:0] mem_addr = 32'd0;
+  reg [31:0] mem_data_0 = 32'd0;
+  reg [31:0] mem_data_1 = 32'd0;
+  reg [31:0] mem_data_10 = 32'd0;
+  reg [31:0] mem_data_11 = 32'd0;
+  reg [31:0] mem_data_2 = 32'd0;
+  reg [31:0] mem_data_3 = 32'd0;
+  reg [31:0] mem_data_4 = 32'd0;
+  reg [31:0] mem_data_5 = 32'd0;
+  reg [31:0] mem_data_6 = 32'd0;
+  reg [31:0] mem_data_7 = 32'd0;
+  reg [31:0] mem_data_8 = 32'd0;
+  reg [31:0] mem_data_9 = 32'd0;
+  reg [31:0] mem_refused = 32'd0;
+  wire [11:0] mem_wr_addr;
+  wire [383:0] mem_wr_data;
+  reg mem_wr_en;
+  wire [2:0] mem_wr_sel;
   (* init = 2'h0 *)
   wire [1:0] rresp;
   wire rst;
@@ -200,62 +356,6 @@ module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tre
   wire tokens__ready;
   reg tokens__valid;
   wire [31:0] weight_reads;
-  assign \$27  = s_axis_tvalid & s_axis_tready;
-  assign \$28  = tok_count == 8'hff;
-  assign \$29  = s_axis_tlast != \$28 ;
-  assign \$30  = \$signal$61  + 1'h1;
-  assign \$31  = late_count + 1'h1;
-  assign \$32  = tok_count == 8'hff;
-  assign \$33  = tok_count + 1'h1;
-  assign \$34  = \$32  ? 9'h000 : \$33 ;
-  assign \$35  = m_axis_tvalid & m_axis_tready;
-  assign \$36  = act_count == 5'h1b;
-  assign \$37  = act_count + 1'h1;
-  assign \$38  = \$36  ? 6'h00 : \$37 ;
-  assign \$39  = | tok_count;
-  assign \$40  = discard | \$39 ;
-  assign \$41  = inferences + 1'h1;
-  assign \$42  = s_axil_rvalid & s_axil_rready;
-  assign \$43  = s_axil_arvalid & s_axil_arready;
-  assign \$44  = s_axil_bvalid & s_axil_bready;
-  assign \$45  = s_axil_awvalid & s_axil_wvalid;
-  assign \$46  = ~ s_axil_bvalid;
-  assign \$47  = \$45  & \$46 ;
-  assign \$48  = s_axil_wdata & strobe;
-  assign \$49  = strobe[0] ? \$48 [0] : \$signal$46 ;
-  assign \$50  = s_axil_wdata & strobe;
-  always @(posedge aclk)
-    discard <= \$51 ;
-  always @(posedge aclk)
-    tok_count <= \$52 ;
-  always @(posedge aclk)
-    \$signal$61  <= \$53 ;
-  always @(posedge aclk)
-    late_count <= \$54 ;
-  always @(posedge aclk)
-    act_count <= \$55 ;
-  always @(posedge aclk)
-    inferences <= \$56 ;
-  always @(posedge aclk)
-    s_axil_rvalid <= \$57 ;
-  always @(posedge aclk)
-    s_axil_rdata <= \$58 ;
-  always @(posedge aclk)
-    s_axil_rresp <= \$59 ;
-  always @(posedge aclk)
-    s_axil_bvalid <= \$60 ;
-  always @(posedge aclk)
-    \$signal$44  <= \$61 ;
-  always @(posedge aclk)
-    s_axil_bresp <= \$62 ;
-  always @(posedge aclk)
-    \$signal$46  <= \$63 ;
-  always @(posedge aclk)
-    done <= \$64 ;
-  always @(posedge aclk)
-    \$signal$50  <= \$65 ;
-  always @(posedge aclk)
-    late_err <= \$66 ;
   assign rst = ~ aresetn;
   assign \$1  = tok_count == 8'hff;
   assign \$2  = s_axis_tlast != \$1 ;
@@ -264,41 +364,245 @@ module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tre
   assign \$5  = s_axis_tvalid & s_axis_tready;
   assign \$6  = tok_count == 8'hff;
   assign \$7  = s_axis_tlast != \$6 ;
-  assign m_axis_tlast = act_count == 5'h1b;
-  assign irq = done & \$signal$46 ;
-  assign \$8  = busy | discard;
+  assign \$8  = \$signal$41  ? hold : 24'h000000;
+  assign \$9  = ~ \$signal$41 ;
+  assign \$10  = \$9  | hold_last;
+  assign \$11  = act_count == 5'h1b;
+  assign \$12  = m_axis_tvalid & m_axis_tready;
+  assign \$13  = act_count == 5'h1b;
+  assign \$14  = ~ \$13 ;
+  assign \$15  = | act_count;
+  assign \$16  = \$15  | m_axis_tvalid;
+  assign \$17  = \$12  ? \$14  : \$16 ;
+  assign \$18  = core_rst & \$17 ;
+  assign irq = done & \$signal$51 ;
+  assign \$19  = busy | discard;
   assign s_axil_arready = ~ s_axil_rvalid;
-  assign \$9  = s_axil_awvalid & s_axil_wvalid;
-  assign \$10  = ~ s_axil_bvalid;
-  assign s_axil_awready = \$9  & \$10 ;
-  assign \$11  = s_axil_awvalid & s_axil_wvalid;
-  assign \$12  = ~ s_axil_bvalid;
-  assign s_axil_wready = \$11  & \$12 ;
-  assign \$13  = s_axil_wstrb[0] ? 8'hff : 8'h00;
-  assign \$14  = s_axil_wstrb[1] ? 16'hff00 : 16'h0000;
-  assign \$15  = { 8'h00, \$13  } | \$14 ;
-  assign \$16  = s_axil_wstrb[2] ? 24'hff0000 : 24'h000000;
-  assign \$17  = { 8'h00, \$15  } | \$16 ;
-  assign \$18  = s_axil_wstrb[3] ? 32'd4278190080 : 32'd0;
-  assign strobe = { 8'h00, \$17  } | \$18 ;
-  assign \$19  = s_axil_awvalid & s_axil_wvalid;
-  assign \$20  = ~ s_axil_bvalid;
-  assign \$21  = \$19  & \$20 ;
-  assign \$22  = s_axil_wdata & strobe;
-  assign \$23  = s_axil_wdata & strobe;
-  assign \$24  = s_axil_wdata & strobe;
-  assign \$25  = s_axis_tvalid & s_axis_tready;
-  assign \$26  = \$25  & s_axis_tlast;
-  \spinal_axi.core  core (
+  assign \$20  = s_axil_awvalid & s_axil_wvalid;
+  assign \$21  = ~ s_axil_bvalid;
+  assign s_axil_awready = \$20  & \$21 ;
+  assign \$22  = s_axil_awvalid & s_axil_wvalid;
+  assign \$23  = ~ s_axil_bvalid;
+  assign s_axil_wready = \$22  & \$23 ;
+  assign \$24  = s_axil_wstrb[0] ? 8'hff : 8'h00;
+  assign \$25  = s_axil_wstrb[1] ? 16'hff00 : 16'h0000;
+  assign \$26  = { 8'h00, \$24  } | \$25 ;
+  assign \$27  = s_axil_wstrb[2] ? 24'hff0000 : 24'h000000;
+  assign \$28  = { 8'h00, \$26  } | \$27 ;
+  assign \$29  = s_axil_wstrb[3] ? 32'd4278190080 : 32'd0;
+  assign strobe = { 8'h00, \$28  } | \$29 ;
+  assign \$30  = s_axil_awvalid & s_axil_wvalid;
+  assign \$31  = ~ s_axil_bvalid;
+  assign \$32  = \$30  & \$31 ;
+  assign \$33  = s_axil_wdata & strobe;
+  assign \$34  = s_axil_wdata & strobe;
+  assign \$35  = s_axil_wdata & strobe;
+  assign \$36  = s_axil_wdata & strobe;
+  assign \$37  = s_axil_wdata & strobe;
+  assign \$38  = busy | discard;
+  assign \$39  = ~ \$38 ;
+  assign \$40  = mem_addr[31:28] < 3'h7;
+  assign \$41  = \$39  & \$40 ;
+  assign \$43  = \$42  > mem_addr[23:0];
+  assign \$44  = \$41  & \$43 ;
+  assign \$45  = s_axis_tvalid & s_axis_tready;
+  assign \$46  = \$45  & s_axis_tlast;
+  assign \$47  = s_axis_tvalid & s_axis_tready;
+  assign \$48  = tok_count == 8'hff;
+  assign \$49  = s_axis_tlast != \$48 ;
+  assign \$50  = \$signal$85  + 1'h1;
+  assign \$51  = late_count + 1'h1;
+  assign \$52  = tok_count == 8'hff;
+  assign \$53  = tok_count + 1'h1;
+  assign \$54  = \$52  ? 9'h000 : \$53 ;
+  assign \$55  = ~ \$signal$41 ;
+  assign \$56  = \$55  | hold_last;
+  assign \$57  = m_axis_tvalid & m_axis_tready;
+  assign \$58  = act_count == 5'h1b;
+  assign \$59  = act_count + 1'h1;
+  assign \$60  = \$58  ? 6'h00 : \$59 ;
+  assign \$61  = m_axis_tvalid & m_axis_tready;
+  assign \$62  = act_count == 5'h1b;
+  assign \$63  = ~ \$62 ;
+  assign \$64  = | act_count;
+  assign \$65  = \$64  | m_axis_tvalid;
+  assign \$66  = \$61  ? \$63  : \$65 ;
+  assign \$67  = core_rst & \$66 ;
+  assign \$68  = m_axis_tvalid & m_axis_tready;
+  assign \$69  = ~ \$68 ;
+  assign \$70  = m_axis_tvalid & \$69 ;
+  assign \$71  = act_count == 5'h1b;
+  assign \$72  = | tok_count;
+  assign \$73  = discard | \$72 ;
+  assign \$74  = inferences + 1'h1;
+  assign \$75  = s_axil_rvalid & s_axil_rready;
+  assign \$76  = s_axil_arvalid & s_axil_arready;
+  assign \$77  = s_axil_bvalid & s_axil_bready;
+  assign \$78  = s_axil_awvalid & s_axil_wvalid;
+  assign \$79  = ~ s_axil_bvalid;
+  assign \$80  = \$78  & \$79 ;
+  assign \$81  = s_axil_wdata & strobe;
+  assign \$82  = strobe[0] ? \$81 [0] : \$signal$51 ;
+  assign \$83  = s_axil_wdata & strobe;
+  assign \$84  = ~ strobe;
+  assign \$85  = mem_addr & \$84 ;
+  assign \$86  = s_axil_wdata & strobe;
+  assign \$87  = \$85  | \$86 ;
+  assign \$89  = ~ strobe;
+  assign \$90  = mem_data_0 & \$89 ;
+  assign \$91  = s_axil_wdata & strobe;
+  assign \$92  = \$90  | \$91 ;
+  assign \$94  = ~ strobe;
+  assign \$95  = mem_data_1 & \$94 ;
+  assign \$96  = s_axil_wdata & strobe;
+  assign \$97  = \$95  | \$96 ;
+  assign \$99  = ~ strobe;
+  assign \$100  = mem_data_2 & \$99 ;
+  assign \$101  = s_axil_wdata & strobe;
+  assign \$102  = \$100  | \$101 ;
+  assign \$104  = ~ strobe;
+  assign \$105  = mem_data_3 & \$104 ;
+  assign \$106  = s_axil_wdata & strobe;
+  assign \$107  = \$105  | \$106 ;
+  assign \$109  = ~ strobe;
+  assign \$110  = mem_data_4 & \$109 ;
+  assign \$111  = s_axil_wdata & strobe;
+  assign \$112  = \$110  | \$111 ;
+  assign \$114  = ~ strobe;
+  assign \$115  = mem_data_5 & \$114 ;
+  assign \$116  = s_axil_wdata & strobe;
+  assign \$117  = \$115  | \$116 ;
+  assign \$119  = ~ strobe;
+  assign \$120  = mem_data_6 & \$119 ;
+  assign \$121  = s_axil_wdata & strobe;
+  assign \$122  = \$120  | \$121 ;
+  assign \$124  = ~ strobe;
+  assign \$125  = mem_data_7 & \$124 ;
+  assign \$126  = s_axil_wdata & strobe;
+  assign \$127  = \$125  | \$126 ;
+  assign \$129  = ~ strobe;
+  assign \$130  = mem_data_8 & \$129 ;
+  assign \$131  = s_axil_wdata & strobe;
+  assign \$132  = \$130  | \$131 ;
+  assign \$134  = ~ strobe;
+  assign \$135  = mem_data_9 & \$134 ;
+  assign \$136  = s_axil_wdata & strobe;
+  assign \$137  = \$135  | \$136 ;
+  assign \$139  = ~ strobe;
+  assign \$140  = mem_data_10 & \$139 ;
+  assign \$141  = s_axil_wdata & strobe;
+  assign \$142  = \$140  | \$141 ;
+  assign \$144  = ~ strobe;
+  assign \$145  = mem_data_11 & \$144 ;
+  assign \$146  = s_axil_wdata & strobe;
+  assign \$147  = \$145  | \$146 ;
+  assign \$149  = s_axil_wdata & strobe;
+  assign \$150  = busy | discard;
+  assign \$151  = ~ \$150 ;
+  assign \$152  = mem_addr[31:28] < 3'h7;
+  assign \$153  = \$151  & \$152 ;
+  assign \$155  = \$154  > mem_addr[23:0];
+  assign \$156  = \$153  & \$155 ;
+  assign \$157  = mem_addr[23:0] + 1'h1;
+  assign \$158  = \$signal$97  + 1'h1;
+  assign \$159  = mem_refused + 1'h1;
+  always @(posedge aclk)
+    discard <= \$160 ;
+  always @(posedge aclk)
+    tok_count <= \$161 ;
+  always @(posedge aclk)
+    \$signal$85  <= \$162 ;
+  always @(posedge aclk)
+    late_count <= \$163 ;
+  always @(posedge aclk)
+    \$signal$41  <= \$164 ;
+  always @(posedge aclk)
+    \$signal$40  <= \$165 ;
+  always @(posedge aclk)
+    act_count <= \$166 ;
+  always @(posedge aclk)
+    hold <= \$167 ;
+  always @(posedge aclk)
+    hold_last <= \$168 ;
+  always @(posedge aclk)
+    inferences <= \$169 ;
+  always @(posedge aclk)
+    s_axil_rvalid <= \$170 ;
+  always @(posedge aclk)
+    s_axil_rdata <= \$171 ;
+  always @(posedge aclk)
+    s_axil_rresp <= \$172 ;
+  always @(posedge aclk)
+    s_axil_bvalid <= \$173 ;
+  always @(posedge aclk)
+    \$signal$49  <= \$174 ;
+  always @(posedge aclk)
+    s_axil_bresp <= \$175 ;
+  always @(posedge aclk)
+    \$signal$51  <= \$176 ;
+  always @(posedge aclk)
+    mem_addr <= \$177 ;
+  always @(posedge aclk)
+    mem_data_0 <= \$178 ;
+  always @(posedge aclk)
+    mem_data_1 <= \$179 ;
+  always @(posedge aclk)
+    mem_data_2 <= \$180 ;
+  always @(posedge aclk)
+    mem_data_3 <= \$181 ;
+  always @(posedge aclk)
+    mem_data_4 <= \$182 ;
+  always @(posedge aclk)
+    mem_data_5 <= \$183 ;
+  always @(posedge aclk)
+    mem_data_6 <= \$184 ;
+  always @(posedge aclk)
+    mem_data_7 <= \$185 ;
+  always @(posedge aclk)
+    mem_data_8 <= \$186 ;
+  always @(posedge aclk)
+    mem_data_9 <= \$187 ;
+  always @(posedge aclk)
+    mem_data_10 <= \$188 ;
+  always @(posedge aclk)
+    mem_data_11 <= \$189 ;
+  always @(posedge aclk)
+    \$signal$97  <= \$190 ;
+  always @(posedge aclk)
+    mem_refused <= \$191 ;
+  always @(posedge aclk)
+    done <= \$192 ;
+  always @(posedge aclk)
+    \$signal$55  <= \$193 ;
+  always @(posedge aclk)
+    late_err <= \$194 ;
+  always @(posedge aclk)
+    cut <= \$195 ;
+  \spinal_axi.core #(.MEM_DIR(MEM_DIR)) core (
     .accumulates(accumulates),
-    .actions__payload(m_axis_tdata),
-    .actions__ready(m_axis_tready),
-    .actions__valid(m_axis_tvalid),
+    .actions__payload(actions__payload),
+    .actions__ready(actions__ready),
+    .actions__valid(actions__valid),
     .busy(busy),
     .clk(aclk),
     .core_rst(core_rst),
     .cycles(cycles),
-    .done(\done$63 ),
+    .done(\done$87 ),
+    .mem_wr_en(mem_wr_en),
+    .mem_wr_sel(mem_addr[30:28]),
+    .\port$2975$0 (mem_data_0),
+    .\port$2977$0 (mem_data_1),
+    .\port$2979$0 (mem_data_2),
+    .\port$2981$0 (mem_data_3),
+    .\port$2983$0 (mem_data_4),
+    .\port$2985$0 (mem_data_5),
+    .\port$2987$0 (mem_data_6),
+    .\port$2989$0 (mem_data_7),
+    .\port$2991$0 (mem_data_8),
+    .\port$2993$0 (mem_data_9),
+    .\port$2995$0 (mem_data_10),
+    .\port$2997$0 (mem_data_11),
+    .\port__addr$38 (mem_addr[11:0]),
     .rst(rst),
     .sat_current(sat_current),
     .sat_membrane(sat_membrane),
@@ -310,6 +614,46 @@ module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tre
     .tokens__valid(tokens__valid),
     .weight_reads(weight_reads)
   );
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$42  = 12'h000;
+    casez (mem_addr[31:28])
+      4'h0:
+          \$42  = 12'ha80;
+      4'h1:
+          \$42  = 12'h019;
+      4'h2:
+          \$42  = 12'h019;
+      4'h3:
+          \$42  = 12'h019;
+      4'h4:
+          \$42  = 12'h019;
+      4'h5:
+          \$42  = 12'h019;
+      4'h6:
+          \$42  = 12'h183;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$154  = 12'h000;
+    casez (mem_addr[31:28])
+      4'h0:
+          \$154  = 12'ha80;
+      4'h1:
+          \$154  = 12'h019;
+      4'h2:
+          \$154  = 12'h019;
+      4'h3:
+          \$154  = 12'h019;
+      4'h4:
+          \$154  = 12'h019;
+      4'h5:
+          \$154  = 12'h019;
+      4'h6:
+          \$154  = 12'h183;
+    endcase
+  end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
@@ -340,7 +684,7 @@ module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tre
         end
       end
     end
-    if (\$signal$44 ) begin
+    if (\$signal$49 ) begin
       core_rst = 1'h1;
     end
   end
@@ -378,532 +722,1397 @@ module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tre
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    (* full_case = 1 *)
+    if (\$signal$40 ) begin
+      m_axis_tvalid = 1'h1;
+    end else begin
+      m_axis_tvalid = actions__valid;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    (* full_case = 1 *)
+    if (\$signal$40 ) begin
+      m_axis_tdata = \$8 ;
+    end else begin
+      m_axis_tdata = actions__payload;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    (* full_case = 1 *)
+    if (\$signal$40 ) begin
+      m_axis_tlast = \$10 ;
+    end else begin
+      m_axis_tlast = \$11 ;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    actions__ready = 1'h0;
+    (* full_case = 1 *)
+    if (\$signal$40 ) begin
+    end else begin
+      actions__ready = m_axis_tready;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    cut_event = 1'h0;
+    (* full_case = 1 *)
+    if (\$signal$40 ) begin
+    end else begin
+      if (\$18 ) begin
+        cut_event = 1'h1;
+      end
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     clear_done = 1'h0;
-    if (\$21 ) begin
+    if (\$32 ) begin
       casez (s_axil_awaddr[11:2])
         10'h008:
             /* empty */;
         10'h009:
-            clear_done = \$22 [1];
+            clear_done = \$33 [1];
       endcase
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     clear_err_early_tlast = 1'h0;
-    if (\$21 ) begin
+    if (\$32 ) begin
       casez (s_axil_awaddr[11:2])
         10'h008:
             /* empty */;
         10'h009:
-            clear_err_early_tlast = \$23 [2];
+            clear_err_early_tlast = \$34 [2];
       endcase
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     clear_err_late_tlast = 1'h0;
-    if (\$21 ) begin
+    if (\$32 ) begin
       casez (s_axil_awaddr[11:2])
         10'h008:
             /* empty */;
         10'h009:
-            clear_err_late_tlast = \$24 [3];
+            clear_err_late_tlast = \$35 [3];
       endcase
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$51  = discard;
-    (* full_case = 1 *)
-    if (discard) begin
-      if (\$26 ) begin
-        \$51  = 1'h0;
-      end
-    end else begin
-      if (\$27 ) begin
-        if (\$29 ) begin
-          (* full_case = 1 *)
-          if (s_axis_tlast) begin
-          end else begin
-            \$51  = 1'h1;
-          end
-        end
-      end
-    end
-    if (\$signal$44 ) begin
-      \$51  = \$40 ;
-    end
-    if (rst) begin
-      \$51  = 1'h0;
+    clear_actions_cut = 1'h0;
+    if (\$32 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            clear_actions_cut = \$36 [4];
+      endcase
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$52  = tok_count;
+    mem_wr_en = 1'h0;
+    if (\$32 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            /* empty */;
+        10'h068:
+            /* empty */;
+        10'h074:
+            /* empty */;
+        10'h075:
+            /* empty */;
+        10'h076:
+            /* empty */;
+        10'h077:
+            /* empty */;
+        10'h078:
+            /* empty */;
+        10'h079:
+            /* empty */;
+        10'h07a:
+            /* empty */;
+        10'h07b:
+            /* empty */;
+        10'h07c:
+            /* empty */;
+        10'h07d:
+            /* empty */;
+        10'h07e:
+            /* empty */;
+        10'h07f:
+            /* empty */;
+        10'h069:
+            if (\$37 [0]) begin
+              if (\$44 ) begin
+                mem_wr_en = 1'h1;
+              end
+            end
+      endcase
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$160  = discard;
+    (* full_case = 1 *)
+    if (discard) begin
+      if (\$46 ) begin
+        \$160  = 1'h0;
+      end
+    end else begin
+      if (\$47 ) begin
+        if (\$49 ) begin
+          (* full_case = 1 *)
+          if (s_axis_tlast) begin
+          end else begin
+            \$160  = 1'h1;
+          end
+        end
+      end
+    end
+    if (\$signal$49 ) begin
+      \$160  = \$73 ;
+    end
+    if (rst) begin
+      \$160  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$161  = tok_count;
     (* full_case = 1 *)
     if (discard) begin
     end else begin
-      if (\$27 ) begin
+      if (\$47 ) begin
         (* full_case = 1 *)
-        if (\$29 ) begin
-          \$52  = 8'h00;
+        if (\$49 ) begin
+          \$161  = 8'h00;
         end else begin
-          \$52  = \$34 [7:0];
+          \$161  = \$54 [7:0];
         end
       end
     end
-    if (\$signal$44 ) begin
-      \$52  = 8'h00;
+    if (\$signal$49 ) begin
+      \$161  = 8'h00;
     end
     if (rst) begin
-      \$52  = 8'h00;
+      \$161  = 8'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$53  = \$signal$61 ;
+    \$162  = \$signal$85 ;
     (* full_case = 1 *)
     if (discard) begin
     end else begin
-      if (\$27 ) begin
-        if (\$29 ) begin
+      if (\$47 ) begin
+        if (\$49 ) begin
           if (s_axis_tlast) begin
-            \$53  = \$30 [31:0];
+            \$162  = \$50 [31:0];
           end
         end
       end
     end
     if (rst) begin
-      \$53  = 32'd0;
+      \$162  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$54  = late_count;
+    \$163  = late_count;
     (* full_case = 1 *)
     if (discard) begin
     end else begin
-      if (\$27 ) begin
-        if (\$29 ) begin
+      if (\$47 ) begin
+        if (\$49 ) begin
           (* full_case = 1 *)
           if (s_axis_tlast) begin
           end else begin
-            \$54  = \$31 [31:0];
+            \$163  = \$51 [31:0];
           end
         end
       end
     end
     if (rst) begin
-      \$54  = 32'd0;
+      \$163  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$55  = act_count;
-    if (\$35 ) begin
-      \$55  = \$38 [4:0];
-    end
-    if (\$signal$44 ) begin
-      \$55  = 5'h00;
+    \$164  = \$signal$41 ;
+    (* full_case = 1 *)
+    if (\$signal$40 ) begin
+      if (m_axis_tready) begin
+        \$164  = 1'h0;
+      end
+    end else begin
+      if (\$67 ) begin
+        \$164  = \$70 ;
+      end
     end
     if (rst) begin
-      \$55  = 5'h00;
+      \$164  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$56  = inferences;
-    if (\done$63 ) begin
-      \$56  = \$41 [31:0];
+    \$165  = \$signal$40 ;
+    (* full_case = 1 *)
+    if (\$signal$40 ) begin
+      if (m_axis_tready) begin
+        if (\$56 ) begin
+          \$165  = 1'h0;
+        end
+      end
+    end else begin
+      if (\$67 ) begin
+        \$165  = 1'h1;
+      end
     end
     if (rst) begin
-      \$56  = 32'd0;
+      \$165  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$57  = s_axil_rvalid;
-    if (\$42 ) begin
-      \$57  = 1'h0;
+    \$166  = act_count;
+    (* full_case = 1 *)
+    if (\$signal$40 ) begin
+    end else begin
+      if (\$57 ) begin
+        \$166  = \$60 [4:0];
+      end
     end
-    if (\$43 ) begin
-      \$57  = 1'h1;
+    if (\$signal$49 ) begin
+      \$166  = 5'h00;
     end
     if (rst) begin
-      \$57  = 1'h0;
+      \$166  = 5'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$58  = s_axil_rdata;
-    if (\$43 ) begin
+    \$167  = hold;
+    (* full_case = 1 *)
+    if (\$signal$40 ) begin
+    end else begin
+      if (\$67 ) begin
+        \$167  = m_axis_tdata;
+      end
+    end
+    if (rst) begin
+      \$167  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$168  = hold_last;
+    (* full_case = 1 *)
+    if (\$signal$40 ) begin
+    end else begin
+      if (\$67 ) begin
+        \$168  = \$71 ;
+      end
+    end
+    if (rst) begin
+      \$168  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$169  = inferences;
+    if (\done$87 ) begin
+      \$169  = \$74 [31:0];
+    end
+    if (rst) begin
+      \$169  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$170  = s_axil_rvalid;
+    if (\$75 ) begin
+      \$170  = 1'h0;
+    end
+    if (\$76 ) begin
+      \$170  = 1'h1;
+    end
+    if (rst) begin
+      \$170  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$171  = s_axil_rdata;
+    if (\$76 ) begin
       (* full_case = 1 *)
       casez (s_axil_araddr[11:2])
         10'h000:
-            \$58  = 32'd1397771852;
+            \$171  = 32'd1397771852;
         10'h001:
-            \$58  = 32'd1;
+            \$171  = 32'd1;
         10'h002:
-            \$58  = 32'd1798082235;
+            \$171  = 32'd1798082235;
         10'h003:
-            \$58  = 32'd1122771703;
+            \$171  = 32'd1122771703;
         10'h004:
-            \$58  = 32'd927154040;
+            \$171  = 32'd927154040;
         10'h005:
-            \$58  = 32'd857006934;
+            \$171  = 32'd857006934;
         10'h008:
-            \$58  = ctrl_value;
+            \$171  = ctrl_value;
         10'h009:
-            \$58  = status_value;
+            \$171  = status_value;
         10'h00a:
-            \$58  = inferences;
+            \$171  = inferences;
         10'h00b:
-            \$58  = \$signal$61 ;
+            \$171  = \$signal$85 ;
         10'h00c:
-            \$58  = late_count;
+            \$171  = late_count;
         10'h010:
-            \$58  = 32'd4;
+            \$171  = 32'd4;
         10'h011:
-            \$58  = 32'd16;
+            \$171  = 32'd16;
         10'h012:
-            \$58  = 32'd8;
+            \$171  = 32'd8;
         10'h013:
-            \$58  = 32'd8;
+            \$171  = 32'd8;
         10'h014:
-            \$58  = 32'd24;
+            \$171  = 32'd24;
         10'h015:
-            \$58  = 32'd256;
+            \$171  = 32'd256;
         10'h016:
-            \$58  = 32'd28;
+            \$171  = 32'd28;
         10'h017:
-            \$58  = 32'd1;
+            \$171  = 32'd1;
         10'h018:
-            \$58  = 32'd3;
+            \$171  = 32'd3;
         10'h019:
-            \$58  = 32'd0;
+            \$171  = 32'd0;
         10'h01a:
-            \$58  = 32'd0;
+            \$171  = 32'd0;
         10'h01b:
-            \$58  = 32'd20000;
+            \$171  = 32'd20000;
         10'h01c:
-            \$58  = 32'd4;
+            \$171  = 32'd4;
         10'h01d:
-            \$58  = 32'd3;
+            \$171  = 32'd3;
         10'h01e:
-            \$58  = 32'd1;
+            \$171  = 32'd1;
         10'h020:
-            \$58  = 32'd64;
+            \$171  = 32'd64;
         10'h021:
-            \$58  = 32'd128;
+            \$171  = 32'd128;
         10'h022:
-            \$58  = 32'd128;
+            \$171  = 32'd128;
         10'h023:
-            \$58  = 32'd128;
+            \$171  = 32'd128;
         10'h024:
-            \$58  = 32'd128;
+            \$171  = 32'd128;
         10'h025:
-            \$58  = 32'd128;
+            \$171  = 32'd128;
         10'h026:
-            \$58  = 32'd128;
+            \$171  = 32'd128;
         10'h027:
-            \$58  = 32'd7;
+            \$171  = 32'd7;
         10'h040:
-            \$58  = cycles;
+            \$171  = cycles;
         10'h044:
-            \$58  = weight_reads;
+            \$171  = weight_reads;
         10'h048:
-            \$58  = accumulates;
+            \$171  = accumulates;
         10'h04c:
-            \$58  = skipped_inputs;
+            \$171  = skipped_inputs;
         10'h050:
-            \$58  = spike_counts[31:0];
+            \$171  = spike_counts[31:0];
         10'h051:
-            \$58  = spike_counts[63:32];
+            \$171  = spike_counts[63:32];
         10'h052:
-            \$58  = spike_counts[95:64];
+            \$171  = spike_counts[95:64];
         10'h053:
-            \$58  = spike_counts[127:96];
+            \$171  = spike_counts[127:96];
         10'h054:
-            \$58  = spike_counts[159:128];
+            \$171  = spike_counts[159:128];
         10'h055:
-            \$58  = spike_counts[191:160];
+            \$171  = spike_counts[191:160];
         10'h056:
-            \$58  = spike_counts[223:192];
+            \$171  = spike_counts[223:192];
         10'h057:
-            \$58  = spike_counts[255:224];
+            \$171  = spike_counts[255:224];
         10'h058:
-            \$58  = spike_counts[287:256];
+            \$171  = spike_counts[287:256];
         10'h059:
-            \$58  = spike_counts[319:288];
+            \$171  = spike_counts[319:288];
         10'h05a:
-            \$58  = spike_counts[351:320];
+            \$171  = spike_counts[351:320];
         10'h05b:
-            \$58  = spike_counts[383:352];
+            \$171  = spike_counts[383:352];
         10'h05c:
-            \$58  = sat_current[31:0];
+            \$171  = sat_current[31:0];
         10'h05d:
-            \$58  = sat_current[63:32];
+            \$171  = sat_current[63:32];
         10'h05e:
-            \$58  = sat_current[95:64];
+            \$171  = sat_current[95:64];
         10'h05f:
-            \$58  = sat_current[127:96];
+            \$171  = sat_current[127:96];
         10'h060:
-            \$58  = sat_membrane[31:0];
+            \$171  = sat_membrane[31:0];
         10'h061:
-            \$58  = sat_membrane[63:32];
+            \$171  = sat_membrane[63:32];
         10'h062:
-            \$58  = sat_membrane[95:64];
+            \$171  = sat_membrane[95:64];
         10'h063:
-            \$58  = sat_membrane[127:96];
+            \$171  = sat_membrane[127:96];
         10'h064:
-            \$58  = sat_output;
+            \$171  = sat_output;
+        10'h068:
+            \$171  = mem_addr;
+        10'h069:
+            \$171  = 32'd0;
+        10'h06a:
+            \$171  = \$signal$97 ;
+        10'h06b:
+            \$171  = mem_refused;
+        10'h06c:
+            \$171  = 32'd12;
+        10'h06d:
+            \$171  = 32'd7;
+        10'h06e:
+            \$171  = 32'd1039145782;
+        10'h06f:
+            \$171  = 32'd138344664;
+        10'h070:
+            \$171  = 32'd441348192;
+        10'h071:
+            \$171  = 32'd1469935102;
+        10'h074:
+            \$171  = mem_data_0;
+        10'h075:
+            \$171  = mem_data_1;
+        10'h076:
+            \$171  = mem_data_2;
+        10'h077:
+            \$171  = mem_data_3;
+        10'h078:
+            \$171  = mem_data_4;
+        10'h079:
+            \$171  = mem_data_5;
+        10'h07a:
+            \$171  = mem_data_6;
+        10'h07b:
+            \$171  = mem_data_7;
+        10'h07c:
+            \$171  = mem_data_8;
+        10'h07d:
+            \$171  = mem_data_9;
+        10'h07e:
+            \$171  = mem_data_10;
+        10'h07f:
+            \$171  = mem_data_11;
+        10'h080:
+            \$171  = 32'd2688;
+        10'h081:
+            \$171  = 32'd25;
+        10'h082:
+            \$171  = 32'd25;
+        10'h083:
+            \$171  = 32'd25;
+        10'h084:
+            \$171  = 32'd25;
+        10'h085:
+            \$171  = 32'd25;
+        10'h086:
+            \$171  = 32'd387;
+        10'h088:
+            \$171  = 32'd128;
+        10'h089:
+            \$171  = 32'd384;
+        10'h08a:
+            \$171  = 32'd208;
+        10'h08b:
+            \$171  = 32'd384;
+        10'h08c:
+            \$171  = 32'd352;
+        10'h08d:
+            \$171  = 32'd384;
+        10'h08e:
+            \$171  = 32'd16;
         default:
-            \$58  = 32'd0;
+            \$171  = 32'd0;
       endcase
     end
     if (rst) begin
-      \$58  = 32'd0;
+      \$171  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$59  = s_axil_rresp;
-    if (\$43 ) begin
+    \$172  = s_axil_rresp;
+    if (\$76 ) begin
       (* full_case = 1 *)
       casez (s_axil_araddr[11:2])
         10'h000:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h001:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h002:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h003:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h004:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h005:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h008:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h009:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h00a:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h00b:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h00c:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h010:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h011:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h012:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h013:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h014:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h015:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h016:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h017:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h018:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h019:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h01a:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h01b:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h01c:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h01d:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h01e:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h020:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h021:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h022:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h023:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h024:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h025:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h026:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h027:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h040:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h044:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h048:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h04c:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h050:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h051:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h052:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h053:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h054:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h055:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h056:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h057:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h058:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h059:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h05a:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h05b:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h05c:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h05d:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h05e:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h05f:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h060:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h061:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h062:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h063:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
         10'h064:
-            \$59  = 2'h0;
+            \$172  = 2'h0;
+        10'h068:
+            \$172  = 2'h0;
+        10'h069:
+            \$172  = 2'h0;
+        10'h06a:
+            \$172  = 2'h0;
+        10'h06b:
+            \$172  = 2'h0;
+        10'h06c:
+            \$172  = 2'h0;
+        10'h06d:
+            \$172  = 2'h0;
+        10'h06e:
+            \$172  = 2'h0;
+        10'h06f:
+            \$172  = 2'h0;
+        10'h070:
+            \$172  = 2'h0;
+        10'h071:
+            \$172  = 2'h0;
+        10'h074:
+            \$172  = 2'h0;
+        10'h075:
+            \$172  = 2'h0;
+        10'h076:
+            \$172  = 2'h0;
+        10'h077:
+            \$172  = 2'h0;
+        10'h078:
+            \$172  = 2'h0;
+        10'h079:
+            \$172  = 2'h0;
+        10'h07a:
+            \$172  = 2'h0;
+        10'h07b:
+            \$172  = 2'h0;
+        10'h07c:
+            \$172  = 2'h0;
+        10'h07d:
+            \$172  = 2'h0;
+        10'h07e:
+            \$172  = 2'h0;
+        10'h07f:
+            \$172  = 2'h0;
+        10'h080:
+            \$172  = 2'h0;
+        10'h081:
+            \$172  = 2'h0;
+        10'h082:
+            \$172  = 2'h0;
+        10'h083:
+            \$172  = 2'h0;
+        10'h084:
+            \$172  = 2'h0;
+        10'h085:
+            \$172  = 2'h0;
+        10'h086:
+            \$172  = 2'h0;
+        10'h088:
+            \$172  = 2'h0;
+        10'h089:
+            \$172  = 2'h0;
+        10'h08a:
+            \$172  = 2'h0;
+        10'h08b:
+            \$172  = 2'h0;
+        10'h08c:
+            \$172  = 2'h0;
+        10'h08d:
+            \$172  = 2'h0;
+        10'h08e:
+            \$172  = 2'h0;
         default:
-            \$59  = 2'h2;
+            \$172  = 2'h2;
       endcase
     end
     if (rst) begin
-      \$59  = 2'h0;
+      \$172  = 2'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$60  = s_axil_bvalid;
-    if (\$44 ) begin
-      \$60  = 1'h0;
+    \$173  = s_axil_bvalid;
+    if (\$77 ) begin
+      \$173  = 1'h0;
     end
-    if (\$47 ) begin
-      \$60  = 1'h1;
+    if (\$80 ) begin
+      \$173  = 1'h1;
     end
     if (rst) begin
-      \$60  = 1'h0;
+      \$173  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$61  = 1'h0;
-    if (\$47 ) begin
+    \$174  = 1'h0;
+    if (\$80 ) begin
       casez (s_axil_awaddr[11:2])
         10'h008:
-            \$61  = \$50 [1];
+            \$174  = \$83 [1];
       endcase
     end
     if (rst) begin
-      \$61  = 1'h0;
+      \$174  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$62  = s_axil_bresp;
-    if (\$47 ) begin
-      \$62  = 2'h0;
+    \$175  = s_axil_bresp;
+    if (\$80 ) begin
+      \$175  = 2'h0;
       (* full_case = 1 *)
       casez (s_axil_awaddr[11:2])
         10'h008:
             /* empty */;
         10'h009:
             /* empty */;
+        10'h068:
+            /* empty */;
+        10'h074:
+            /* empty */;
+        10'h075:
+            /* empty */;
+        10'h076:
+            /* empty */;
+        10'h077:
+            /* empty */;
+        10'h078:
+            /* empty */;
+        10'h079:
+            /* empty */;
+        10'h07a:
+            /* empty */;
+        10'h07b:
+            /* empty */;
+        10'h07c:
+            /* empty */;
+        10'h07d:
+            /* empty */;
+        10'h07e:
+            /* empty */;
+        10'h07f:
+            /* empty */;
+        10'h069:
+            if (\$149 [0]) begin
+              (* full_case = 1 *)
+              if (\$156 ) begin
+              end else begin
+                \$175  = 2'h2;
+              end
+            end
         default:
-            \$62  = 2'h2;
+            \$175  = 2'h2;
       endcase
     end
     if (rst) begin
-      \$62  = 2'h0;
+      \$175  = 2'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$63  = \$signal$46 ;
-    if (\$47 ) begin
+    \$176  = \$signal$51 ;
+    if (\$80 ) begin
       casez (s_axil_awaddr[11:2])
         10'h008:
-            \$63  = \$49 ;
+            \$176  = \$82 ;
       endcase
     end
     if (rst) begin
-      \$63  = 1'h0;
+      \$176  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$64  = done;
+    \$177  = mem_addr;
+    if (\$80 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            /* empty */;
+        10'h068:
+            \$177  = \$88 ;
+        10'h074:
+            /* empty */;
+        10'h075:
+            /* empty */;
+        10'h076:
+            /* empty */;
+        10'h077:
+            /* empty */;
+        10'h078:
+            /* empty */;
+        10'h079:
+            /* empty */;
+        10'h07a:
+            /* empty */;
+        10'h07b:
+            /* empty */;
+        10'h07c:
+            /* empty */;
+        10'h07d:
+            /* empty */;
+        10'h07e:
+            /* empty */;
+        10'h07f:
+            /* empty */;
+        10'h069:
+            if (\$149 [0]) begin
+              if (\$156 ) begin
+                \$177 [23:0] = \$157 [23:0];
+              end
+            end
+      endcase
+    end
+    if (rst) begin
+      \$177  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$178  = mem_data_0;
+    if (\$80 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            /* empty */;
+        10'h068:
+            /* empty */;
+        10'h074:
+            \$178  = \$93 ;
+      endcase
+    end
+    if (rst) begin
+      \$178  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$179  = mem_data_1;
+    if (\$80 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            /* empty */;
+        10'h068:
+            /* empty */;
+        10'h074:
+            /* empty */;
+        10'h075:
+            \$179  = \$98 ;
+      endcase
+    end
+    if (rst) begin
+      \$179  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$180  = mem_data_2;
+    if (\$80 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            /* empty */;
+        10'h068:
+            /* empty */;
+        10'h074:
+            /* empty */;
+        10'h075:
+            /* empty */;
+        10'h076:
+            \$180  = \$103 ;
+      endcase
+    end
+    if (rst) begin
+      \$180  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$181  = mem_data_3;
+    if (\$80 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            /* empty */;
+        10'h068:
+            /* empty */;
+        10'h074:
+            /* empty */;
+        10'h075:
+            /* empty */;
+        10'h076:
+            /* empty */;
+        10'h077:
+            \$181  = \$108 ;
+      endcase
+    end
+    if (rst) begin
+      \$181  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$182  = mem_data_4;
+    if (\$80 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            /* empty */;
+        10'h068:
+            /* empty */;
+        10'h074:
+            /* empty */;
+        10'h075:
+            /* empty */;
+        10'h076:
+            /* empty */;
+        10'h077:
+            /* empty */;
+        10'h078:
+            \$182  = \$113 ;
+      endcase
+    end
+    if (rst) begin
+      \$182  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$183  = mem_data_5;
+    if (\$80 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            /* empty */;
+        10'h068:
+            /* empty */;
+        10'h074:
+            /* empty */;
+        10'h075:
+            /* empty */;
+        10'h076:
+            /* empty */;
+        10'h077:
+            /* empty */;
+        10'h078:
+            /* empty */;
+        10'h079:
+            \$183  = \$118 ;
+      endcase
+    end
+    if (rst) begin
+      \$183  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$184  = mem_data_6;
+    if (\$80 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            /* empty */;
+        10'h068:
+            /* empty */;
+        10'h074:
+            /* empty */;
+        10'h075:
+            /* empty */;
+        10'h076:
+            /* empty */;
+        10'h077:
+            /* empty */;
+        10'h078:
+            /* empty */;
+        10'h079:
+            /* empty */;
+        10'h07a:
+            \$184  = \$123 ;
+      endcase
+    end
+    if (rst) begin
+      \$184  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$185  = mem_data_7;
+    if (\$80 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            /* empty */;
+        10'h068:
+            /* empty */;
+        10'h074:
+            /* empty */;
+        10'h075:
+            /* empty */;
+        10'h076:
+            /* empty */;
+        10'h077:
+            /* empty */;
+        10'h078:
+            /* empty */;
+        10'h079:
+            /* empty */;
+        10'h07a:
+            /* empty */;
+        10'h07b:
+            \$185  = \$128 ;
+      endcase
+    end
+    if (rst) begin
+      \$185  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$186  = mem_data_8;
+    if (\$80 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            /* empty */;
+        10'h068:
+            /* empty */;
+        10'h074:
+            /* empty */;
+        10'h075:
+            /* empty */;
+        10'h076:
+            /* empty */;
+        10'h077:
+            /* empty */;
+        10'h078:
+            /* empty */;
+        10'h079:
+            /* empty */;
+        10'h07a:
+            /* empty */;
+        10'h07b:
+            /* empty */;
+        10'h07c:
+            \$186  = \$133 ;
+      endcase
+    end
+    if (rst) begin
+      \$186  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$187  = mem_data_9;
+    if (\$80 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            /* empty */;
+        10'h068:
+            /* empty */;
+        10'h074:
+            /* empty */;
+        10'h075:
+            /* empty */;
+        10'h076:
+            /* empty */;
+        10'h077:
+            /* empty */;
+        10'h078:
+            /* empty */;
+        10'h079:
+            /* empty */;
+        10'h07a:
+            /* empty */;
+        10'h07b:
+            /* empty */;
+        10'h07c:
+            /* empty */;
+        10'h07d:
+            \$187  = \$138 ;
+      endcase
+    end
+    if (rst) begin
+      \$187  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$188  = mem_data_10;
+    if (\$80 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            /* empty */;
+        10'h068:
+            /* empty */;
+        10'h074:
+            /* empty */;
+        10'h075:
+            /* empty */;
+        10'h076:
+            /* empty */;
+        10'h077:
+            /* empty */;
+        10'h078:
+            /* empty */;
+        10'h079:
+            /* empty */;
+        10'h07a:
+            /* empty */;
+        10'h07b:
+            /* empty */;
+        10'h07c:
+            /* empty */;
+        10'h07d:
+            /* empty */;
+        10'h07e:
+            \$188  = \$143 ;
+      endcase
+    end
+    if (rst) begin
+      \$188  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$189  = mem_data_11;
+    if (\$80 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            /* empty */;
+        10'h068:
+            /* empty */;
+        10'h074:
+            /* empty */;
+        10'h075:
+            /* empty */;
+        10'h076:
+            /* empty */;
+        10'h077:
+            /* empty */;
+        10'h078:
+            /* empty */;
+        10'h079:
+            /* empty */;
+        10'h07a:
+            /* empty */;
+        10'h07b:
+            /* empty */;
+        10'h07c:
+            /* empty */;
+        10'h07d:
+            /* empty */;
+        10'h07e:
+            /* empty */;
+        10'h07f:
+            \$189  = \$148 ;
+      endcase
+    end
+    if (rst) begin
+      \$189  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$190  = \$signal$97 ;
+    if (\$80 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            /* empty */;
+        10'h068:
+            /* empty */;
+        10'h074:
+            /* empty */;
+        10'h075:
+            /* empty */;
+        10'h076:
+            /* empty */;
+        10'h077:
+            /* empty */;
+        10'h078:
+            /* empty */;
+        10'h079:
+            /* empty */;
+        10'h07a:
+            /* empty */;
+        10'h07b:
+            /* empty */;
+        10'h07c:
+            /* empty */;
+        10'h07d:
+            /* empty */;
+        10'h07e:
+            /* empty */;
+        10'h07f:
+            /* empty */;
+        10'h069:
+            if (\$149 [0]) begin
+              if (\$156 ) begin
+                \$190  = \$158 [31:0];
+              end
+            end
+      endcase
+    end
+    if (rst) begin
+      \$190  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$191  = mem_refused;
+    if (\$80 ) begin
+      casez (s_axil_awaddr[11:2])
+        10'h008:
+            /* empty */;
+        10'h009:
+            /* empty */;
+        10'h068:
+            /* empty */;
+        10'h074:
+            /* empty */;
+        10'h075:
+            /* empty */;
+        10'h076:
+            /* empty */;
+        10'h077:
+            /* empty */;
+        10'h078:
+            /* empty */;
+        10'h079:
+            /* empty */;
+        10'h07a:
+            /* empty */;
+        10'h07b:
+            /* empty */;
+        10'h07c:
+            /* empty */;
+        10'h07d:
+            /* empty */;
+        10'h07e:
+            /* empty */;
+        10'h07f:
+            /* empty */;
+        10'h069:
+            if (\$149 [0]) begin
+              (* full_case = 1 *)
+              if (\$156 ) begin
+              end else begin
+                \$191  = \$159 [31:0];
+              end
+            end
+      endcase
+    end
+    if (rst) begin
+      \$191  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$192  = done;
     if (clear_done) begin
-      \$64  = 1'h0;
+      \$192  = 1'h0;
     end
-    if (\done$63 ) begin
-      \$64  = 1'h1;
+    if (\done$87 ) begin
+      \$192  = 1'h1;
     end
     if (rst) begin
-      \$64  = 1'h0;
+      \$192  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$65  = \$signal$50 ;
+    \$193  = \$signal$55 ;
     if (clear_err_early_tlast) begin
-      \$65  = 1'h0;
+      \$193  = 1'h0;
     end
     if (\$signal ) begin
-      \$65  = 1'h1;
+      \$193  = 1'h1;
     end
     if (rst) begin
-      \$65  = 1'h0;
+      \$193  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$66  = late_err;
+    \$194  = late_err;
     if (clear_err_late_tlast) begin
-      \$66  = 1'h0;
+      \$194  = 1'h0;
     end
     if (late_event) begin
-      \$66  = 1'h1;
+      \$194  = 1'h1;
     end
     if (rst) begin
-      \$66  = 1'h0;
+      \$194  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$195  = cut;
+    if (clear_actions_cut) begin
+      \$195  = 1'h0;
+    end
+    if (cut_event) begin
+      \$195  = 1'h1;
+    end
+    if (rst) begin
+      \$195  = 1'h0;
     end
   end
   assign clk = aclk;
   assign tokens__payload = s_axis_tdata;
-  assign actions__payload = m_axis_tdata;
-  assign actions__valid = m_axis_tvalid;
-  assign actions__ready = m_axis_tready;
-  assign \$signal$52  = s_axil_rvalid;
-  assign \$signal$53  = s_axil_rdata;
+  assign mem_wr_sel = mem_addr[30:28];
+  assign mem_wr_addr = mem_addr[11:0];
+  assign mem_wr_data = { mem_data_11, mem_data_10, mem_data_9, mem_data_8, mem_data_7, mem_data_6, mem_data_5, mem_data_4, mem_data_3, mem_data_2, mem_data_1, mem_data_0 };
+  assign \$signal$74  = s_axil_rvalid;
+  assign \$signal$75  = s_axil_rdata;
   assign rresp = s_axil_rresp;
-  assign \$signal$55  = s_axil_bvalid;
+  assign \$signal$77  = s_axil_bvalid;
   assign bresp = s_axil_bresp;
   assign \spike_counts[0]  = spike_counts[31:0];
   assign \spike_counts[1]  = spike_counts[63:32];
@@ -925,30 +2134,77 @@ module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tre
   assign \sat_membrane[1]  = sat_membrane[63:32];
   assign \sat_membrane[2]  = sat_membrane[95:64];
   assign \sat_membrane[3]  = sat_membrane[127:96];
+  assign status_value[4] = cut;
   assign status_value[3] = late_err;
-  assign status_value[2] = \$signal$50 ;
+  assign status_value[2] = \$signal$55 ;
   assign status_value[1] = done;
-  assign status_value[0] = \$8 ;
-  assign status_value[31:4] = 28'h0000000;
+  assign status_value[0] = \$19 ;
+  assign status_value[31:5] = 27'h0000000;
   assign ctrl_value[1] = 1'h0;
-  assign ctrl_value[0] = \$signal$46 ;
+  assign ctrl_value[0] = \$signal$51 ;
   assign ctrl_value[31:2] = 30'h00000000;
+  assign \$88 [27:24] = 4'h0;
+  assign { \$88 [31:28], \$88 [23:0] } = { \$87 [31:28], \$87 [23:0] };
+  assign \$93  = \$92 ;
+  assign \$98  = \$97 ;
+  assign \$103  = \$102 ;
+  assign \$108  = \$107 ;
+  assign \$113  = \$112 ;
+  assign \$118  = \$117 ;
+  assign \$123  = \$122 ;
+  assign \$128  = \$127 ;
+  assign \$133  = \$132 ;
+  assign \$138  = \$137 ;
+  assign \$143  = \$142 ;
+  assign \$148  = \$147 ;
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, core_rst, weight_reads, accumulates, sat_current, sat_membrane, sat_output, busy, tokens__ready, actions__valid, actions__payload, done, cycles, skipped_inputs, spike_counts, clk);
+module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions__ready, mem_wr_en, \port__addr$38 , mem_wr_sel, \port$2975$0 , \port$2977$0 , \port$2979$0 , \port$2981$0 , \port$2983$0 , \port$2985$0 , \port$2987$0 , \port$2989$0 , \port$2991$0 , \port$2993$0 , \port$2995$0 , \port$2997$0 , weight_reads
+, accumulates, sat_current, sat_membrane, sat_output, busy, tokens__ready, actions__valid, actions__payload, done, cycles, skipped_inputs, spike_counts, clk);
+  parameter MEM_DIR = "mem/";
   reg \$auto$verilog_backend.cc:2542:dump_module$2 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$2 = 1'h0;
   input signed [7:0] tokens__payload;
   wire signed [7:0] tokens__payload;
-  input actions__ready;
-  wire actions__ready;
   input rst;
   wire rst;
   input tokens__valid;
   wire tokens__valid;
   input core_rst;
   wire core_rst;
+  input actions__ready;
+  wire actions__ready;
+  input mem_wr_en;
+  wire mem_wr_en;
+  input [11:0] \port__addr$38 ;
+  wire [11:0] \port__addr$38 ;
+  input [2:0] mem_wr_sel;
+  wire [2:0] mem_wr_sel;
+  input [31:0] \port$2975$0 ;
+  wire [31:0] \port$2975$0 ;
+  input [31:0] \port$2977$0 ;
+  wire [31:0] \port$2977$0 ;
+  input [31:0] \port$2979$0 ;
+  wire [31:0] \port$2979$0 ;
+  input [31:0] \port$2981$0 ;
+  wire [31:0] \port$2981$0 ;
+  input [31:0] \port$2983$0 ;
+  wire [31:0] \port$2983$0 ;
+  input [31:0] \port$2985$0 ;
+  wire [31:0] \port$2985$0 ;
+  input [31:0] \port$2987$0 ;
+  wire [31:0] \port$2987$0 ;
+  input [31:0] \port$2989$0 ;
+  wire [31:0] \port$2989$0 ;
+  input [31:0] \port$2991$0 ;
+  wire [31:0] \port$2991$0 ;
+  input [31:0] \port$2993$0 ;
+  wire [31:0] \port$2993$0 ;
+  input [31:0] \port$2995$0 ;
+  wire [31:0] \port$2995$0 ;
+  input [31:0] \port$2997$0 ;
+  wire [31:0] \port$2997$0 ;
   output [31:0] weight_reads;
   reg [31:0] weight_reads = 32'd0;
   output [31:0] accumulates;
@@ -978,126 +2234,133 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   input clk;
   wire clk;
   wire \$1 ;
-  wire [2:0] \$10 ;
-  wire \$11 ;
-  wire [3:0] \$12 ;
-  wire \$13 ;
-  wire [7:0] \$137 ;
-  wire [4:0] \$14 ;
-  wire \$15 ;
-  wire [5:0] \$16 ;
-  wire \$17 ;
-  wire [7:0] \$173 ;
-  wire [6:0] \$18 ;
-  wire \$19 ;
+  wire [32:0] \$10 ;
+  wire [9:0] \$11 ;
+  wire [32:0] \$12 ;
+  wire [31:0] \$13 ;
+  wire \$14 ;
+  wire [1:0] \$15 ;
+  wire [7:0] \$158 ;
+  wire \$16 ;
+  wire [2:0] \$17 ;
+  wire \$18 ;
+  wire [3:0] \$19 ;
+  wire [7:0] \$194 ;
   wire \$2 ;
-  wire [7:0] \$20 ;
-  wire \$21 ;
-  wire [8:0] \$22 ;
-  wire \$23 ;
-  wire [9:0] \$24 ;
-  wire \$25 ;
-  wire [10:0] \$26 ;
-  wire \$27 ;
-  wire [11:0] \$28 ;
-  wire \$29 ;
-  wire [32:0] \$3 ;
-  wire [12:0] \$30 ;
-  wire \$31 ;
-  wire [13:0] \$32 ;
-  wire \$33 ;
-  wire [14:0] \$34 ;
-  wire \$35 ;
-  wire [15:0] \$36 ;
-  wire \$37 ;
-  wire [16:0] \$38 ;
-  wire [32:0] \$39 ;
-  wire [9:0] \$4 ;
-  wire [31:0] \$40 ;
-  wire \$41 ;
-  wire [1:0] \$42 ;
-  wire \$43 ;
-  wire [2:0] \$44 ;
-  wire \$45 ;
-  wire [3:0] \$46 ;
-  wire \$47 ;
-  wire [4:0] \$48 ;
-  wire \$49 ;
-  wire [32:0] \$5 ;
-  wire [5:0] \$50 ;
-  wire \$51 ;
-  wire [6:0] \$52 ;
-  wire \$53 ;
-  wire [7:0] \$54 ;
-  wire \$55 ;
-  wire [8:0] \$56 ;
-  wire \$57 ;
-  wire [9:0] \$58 ;
-  wire \$59 ;
-  wire [31:0] \$6 ;
-  wire [10:0] \$60 ;
-  wire \$61 ;
-  wire [11:0] \$62 ;
-  wire \$63 ;
-  wire [12:0] \$64 ;
-  wire \$65 ;
-  wire [13:0] \$66 ;
-  wire \$67 ;
-  wire [14:0] \$68 ;
-  wire \$69 ;
+  wire \$20 ;
+  wire [4:0] \$21 ;
+  wire \$22 ;
+  wire [5:0] \$23 ;
+  wire \$24 ;
+  wire [6:0] \$25 ;
+  wire \$26 ;
+  wire [7:0] \$27 ;
+  wire \$28 ;
+  wire [8:0] \$29 ;
+  wire \$3 ;
+  wire \$30 ;
+  wire [9:0] \$31 ;
+  wire \$32 ;
+  wire [10:0] \$33 ;
+  wire \$34 ;
+  wire [11:0] \$35 ;
+  wire \$36 ;
+  wire [12:0] \$37 ;
+  wire \$38 ;
+  wire [13:0] \$39 ;
+  wire \$4 ;
+  wire \$40 ;
+  wire [14:0] \$41 ;
+  wire \$42 ;
+  wire [15:0] \$43 ;
+  wire \$44 ;
+  wire [16:0] \$45 ;
+  wire [32:0] \$46 ;
+  wire [31:0] \$47 ;
+  wire \$48 ;
+  wire [1:0] \$49 ;
+  wire \$5 ;
+  wire \$50 ;
+  wire [2:0] \$51 ;
+  wire \$52 ;
+  wire [3:0] \$53 ;
+  wire \$54 ;
+  wire [4:0] \$55 ;
+  wire \$56 ;
+  wire [5:0] \$57 ;
+  wire \$58 ;
+  wire [6:0] \$59 ;
+  wire \$6 ;
+  wire \$60 ;
+  wire [7:0] \$61 ;
+  wire \$62 ;
+  wire [8:0] \$63 ;
+  wire \$64 ;
+  wire [9:0] \$65 ;
+  wire \$66 ;
+  wire [10:0] \$67 ;
+  wire \$68 ;
+  wire [11:0] \$69 ;
   wire \$7 ;
-  wire [15:0] \$70 ;
-  wire \$71 ;
-  wire [16:0] \$72 ;
-  wire [32:0] \$73 ;
-  wire [32:0] \$74 ;
-  wire [7:0] \$75 ;
-  wire [7:0] \$76 ;
-  reg [31:0] \$77 ;
-  reg [31:0] \$78 ;
-  reg [127:0] \$79 ;
-  wire [1:0] \$8 ;
-  reg [127:0] \$80 ;
-  reg [31:0] \$81 ;
+  wire \$70 ;
+  wire [12:0] \$71 ;
+  wire \$72 ;
+  wire [13:0] \$73 ;
+  wire \$74 ;
+  wire [14:0] \$75 ;
+  wire \$76 ;
+  wire [15:0] \$77 ;
+  wire \$78 ;
+  wire [16:0] \$79 ;
+  wire \$8 ;
+  wire [32:0] \$80 ;
+  wire [32:0] \$81 ;
+  wire [7:0] \$82 ;
+  wire [7:0] \$83 ;
+  reg [31:0] \$84 ;
+  reg [31:0] \$85 ;
+  reg [127:0] \$86 ;
+  reg [127:0] \$87 ;
+  reg [31:0] \$88 ;
   wire \$9 ;
   wire [6:0] \$signature__addr ;
-  wire [6:0] \$signature__addr$387 ;
-  wire [6:0] \$signature__addr$393 ;
-  wire [6:0] \$signature__addr$399 ;
-  wire [6:0] \$signature__addr$402 ;
-  wire [6:0] \$signature__addr$72 ;
-  wire [6:0] \$signature__addr$76 ;
-  wire [6:0] \$signature__addr$78 ;
-  wire [11:0] \$signature__addr$82 ;
+  wire [6:0] \$signature__addr$101 ;
+  wire [6:0] \$signature__addr$103 ;
+  wire [11:0] \$signature__addr$107 ;
+  wire [6:0] \$signature__addr$412 ;
+  wire [6:0] \$signature__addr$418 ;
+  wire [6:0] \$signature__addr$424 ;
+  wire [6:0] \$signature__addr$427 ;
+  wire [6:0] \$signature__addr$97 ;
   wire [7:0] \$signature__data ;
-  wire [7:0] \$signature__data$389 ;
-  wire [7:0] \$signature__data$395 ;
-  wire [7:0] \$signature__data$400 ;
-  wire [7:0] \$signature__data$403 ;
-  wire [7:0] \$signature__data$75 ;
-  wire [7:0] \$signature__data$77 ;
-  wire [7:0] \$signature__data$79 ;
-  wire [127:0] \$signature__data$85 ;
+  wire [7:0] \$signature__data$100 ;
+  wire [7:0] \$signature__data$102 ;
+  wire [7:0] \$signature__data$104 ;
+  wire [127:0] \$signature__data$110 ;
+  wire [7:0] \$signature__data$414 ;
+  wire [7:0] \$signature__data$420 ;
+  wire [7:0] \$signature__data$425 ;
+  wire [7:0] \$signature__data$428 ;
   wire \$signature__en ;
-  wire \$signature__en$397 ;
-  wire \$signature__en$401 ;
-  wire \$signature__en$404 ;
+  wire \$signature__en$422 ;
+  wire \$signature__en$426 ;
+  wire \$signature__en$429 ;
   reg signed [21:0] a;
-  reg signed [21:0] \a$114 ;
-  reg signed [21:0] \a$127 ;
-  reg signed [21:0] \a$140 ;
-  reg signed [21:0] \a$153 ;
-  reg signed [21:0] \a$166 ;
-  reg signed [21:0] \a$179 ;
-  reg signed [21:0] \a$192 ;
-  reg signed [21:0] \a$205 ;
-  reg signed [21:0] \a$218 ;
-  reg signed [21:0] \a$231 ;
-  reg signed [21:0] \a$244 ;
-  reg signed [21:0] \a$257 ;
-  reg signed [21:0] \a$270 ;
-  reg signed [21:0] \a$283 ;
-  reg signed [21:0] \a$296 ;
+  reg signed [21:0] \a$139 ;
+  reg signed [21:0] \a$152 ;
+  reg signed [21:0] \a$165 ;
+  reg signed [21:0] \a$178 ;
+  reg signed [21:0] \a$191 ;
+  reg signed [21:0] \a$204 ;
+  reg signed [21:0] \a$217 ;
+  reg signed [21:0] \a$230 ;
+  reg signed [21:0] \a$243 ;
+  reg signed [21:0] \a$256 ;
+  reg signed [21:0] \a$269 ;
+  reg signed [21:0] \a$282 ;
+  reg signed [21:0] \a$295 ;
+  reg signed [21:0] \a$308 ;
+  reg signed [21:0] \a$321 ;
   wire [1407:0] acc;
   wire signed [21:0] \acc[0] ;
   wire signed [21:0] \acc[10] ;
@@ -1164,12 +2427,12 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   wire signed [21:0] \acc[8] ;
   wire signed [21:0] \acc[9] ;
   wire [2:0] act_k;
-  wire [2:0] \act_k$367 ;
+  wire [2:0] \act_k$392 ;
   wire [2:0] act_t;
-  wire [2:0] \act_t$365 ;
+  wire [2:0] \act_t$390 ;
   wire act_valid;
   wire signed [23:0] action;
-  wire signed [23:0] \action$369 ;
+  wire signed [23:0] \action$394 ;
   wire signed [23:0] \actions__payload$7 ;
   wire \actions__ready$9 ;
   wire \actions__valid$11 ;
@@ -1177,40 +2440,40 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   wire back_start;
   wire [7:0] base;
   wire [12:0] beta;
-  wire [12:0] \beta$120 ;
-  wire [12:0] \beta$133 ;
-  wire [12:0] \beta$146 ;
-  wire [12:0] \beta$159 ;
-  wire [12:0] \beta$172 ;
-  wire [12:0] \beta$185 ;
-  wire [12:0] \beta$198 ;
-  wire [12:0] \beta$211 ;
-  wire [12:0] \beta$224 ;
-  wire [12:0] \beta$237 ;
-  wire [12:0] \beta$250 ;
-  wire [12:0] \beta$263 ;
-  wire [12:0] \beta$276 ;
-  wire [12:0] \beta$289 ;
-  wire [12:0] \beta$302 ;
+  wire [12:0] \beta$145 ;
+  wire [12:0] \beta$158 ;
+  wire [12:0] \beta$171 ;
+  wire [12:0] \beta$184 ;
+  wire [12:0] \beta$197 ;
+  wire [12:0] \beta$210 ;
+  wire [12:0] \beta$223 ;
+  wire [12:0] \beta$236 ;
+  wire [12:0] \beta$249 ;
+  wire [12:0] \beta$262 ;
+  wire [12:0] \beta$275 ;
+  wire [12:0] \beta$288 ;
+  wire [12:0] \beta$301 ;
+  wire [12:0] \beta$314 ;
+  wire [12:0] \beta$327 ;
   wire signed [23:0] bias;
-  wire signed [23:0] \bias$119 ;
-  wire signed [23:0] \bias$132 ;
-  wire signed [23:0] \bias$145 ;
-  wire signed [23:0] \bias$158 ;
-  wire signed [23:0] \bias$171 ;
-  wire signed [23:0] \bias$184 ;
-  wire signed [23:0] \bias$197 ;
-  wire signed [23:0] \bias$210 ;
-  wire signed [23:0] \bias$223 ;
-  wire signed [23:0] \bias$236 ;
-  wire signed [23:0] \bias$249 ;
-  wire signed [23:0] \bias$262 ;
-  wire signed [23:0] \bias$275 ;
-  wire signed [23:0] \bias$288 ;
-  wire signed [23:0] \bias$301 ;
+  wire signed [23:0] \bias$144 ;
+  wire signed [23:0] \bias$157 ;
+  wire signed [23:0] \bias$170 ;
+  wire signed [23:0] \bias$183 ;
+  wire signed [23:0] \bias$196 ;
+  wire signed [23:0] \bias$209 ;
+  wire signed [23:0] \bias$222 ;
+  wire signed [23:0] \bias$235 ;
+  wire signed [23:0] \bias$248 ;
+  wire signed [23:0] \bias$261 ;
+  wire signed [23:0] \bias$274 ;
+  wire signed [23:0] \bias$287 ;
+  wire signed [23:0] \bias$300 ;
+  wire signed [23:0] \bias$313 ;
+  wire signed [23:0] \bias$326 ;
   wire \busy$13 ;
   wire clear;
-  wire \clear$40 ;
+  wire \clear$65 ;
   wire col_ok_0;
   wire col_ok_1;
   wire col_ok_10;
@@ -1228,7 +2491,7 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   wire col_ok_8;
   wire col_ok_9;
   wire [4:0] cols;
-  wire [4:0] \cols$411 ;
+  wire [4:0] \cols$436 ;
   wire [5:0] const_addr;
   wire [31:0] \cycles$17 ;
   wire det_clear;
@@ -1258,41 +2521,41 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   wire [1:0] \det_word[3] ;
   wire \done$15 ;
   wire [3:0] en;
-  wire [3:0] \en$67 ;
+  wire [3:0] \en$92 ;
   wire first;
   wire \first$113 ;
-  wire \first$126 ;
-  wire \first$139 ;
-  wire \first$152 ;
-  wire \first$165 ;
-  wire \first$178 ;
-  wire \first$191 ;
-  wire \first$204 ;
-  wire \first$217 ;
-  wire \first$230 ;
-  wire \first$243 ;
-  wire \first$256 ;
-  wire \first$269 ;
-  wire \first$282 ;
-  wire \first$295 ;
-  wire \first$53 ;
-  wire \first$88 ;
+  wire \first$138 ;
+  wire \first$151 ;
+  wire \first$164 ;
+  wire \first$177 ;
+  wire \first$190 ;
+  wire \first$203 ;
+  wire \first$216 ;
+  wire \first$229 ;
+  wire \first$242 ;
+  wire \first$255 ;
+  wire \first$268 ;
+  wire \first$281 ;
+  wire \first$294 ;
+  wire \first$307 ;
+  wire \first$320 ;
+  wire \first$78 ;
   wire [15:0] g;
-  wire [15:0] \g$116 ;
-  wire [15:0] \g$129 ;
-  wire [15:0] \g$142 ;
-  wire [15:0] \g$155 ;
-  wire [15:0] \g$168 ;
-  wire [15:0] \g$181 ;
-  wire [15:0] \g$194 ;
-  wire [15:0] \g$207 ;
-  wire [15:0] \g$220 ;
-  wire [15:0] \g$233 ;
-  wire [15:0] \g$246 ;
-  wire [15:0] \g$259 ;
-  wire [15:0] \g$272 ;
-  wire [15:0] \g$285 ;
-  wire [15:0] \g$298 ;
+  wire [15:0] \g$141 ;
+  wire [15:0] \g$154 ;
+  wire [15:0] \g$167 ;
+  wire [15:0] \g$180 ;
+  wire [15:0] \g$193 ;
+  wire [15:0] \g$206 ;
+  wire [15:0] \g$219 ;
+  wire [15:0] \g$232 ;
+  wire [15:0] \g$245 ;
+  wire [15:0] \g$258 ;
+  wire [15:0] \g$271 ;
+  wire [15:0] \g$284 ;
+  wire [15:0] \g$297 ;
+  wire [15:0] \g$310 ;
+  wire [15:0] \g$323 ;
   wire [8:0] g_r__addr;
   wire [15:0] g_r__data;
   wire [9:0] gain_addr;
@@ -1306,34 +2569,34 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   wire [31:0] in_w__data;
   wire [3:0] in_w__en;
   wire [7:0] index;
-  wire [7:0] \index$358 ;
-  wire [7:0] \index$51 ;
+  wire [7:0] \index$383 ;
+  wire [7:0] \index$76 ;
   wire issue;
-  wire \issue$81 ;
+  wire \issue$106 ;
   wire [1:0] layer;
   wire [7:0] length;
   wire lif;
-  wire \lif$109 ;
-  wire \lif$123 ;
-  wire \lif$136 ;
-  wire \lif$149 ;
-  wire \lif$162 ;
-  wire \lif$175 ;
-  wire \lif$188 ;
-  wire \lif$201 ;
-  wire \lif$214 ;
-  wire \lif$227 ;
-  wire \lif$240 ;
-  wire \lif$253 ;
-  wire \lif$266 ;
-  wire \lif$279 ;
-  wire \lif$292 ;
-  wire \lif$305 ;
-  wire \lif$334 ;
+  wire \lif$134 ;
+  wire \lif$148 ;
+  wire \lif$161 ;
+  wire \lif$174 ;
+  wire \lif$187 ;
+  wire \lif$200 ;
+  wire \lif$213 ;
+  wire \lif$226 ;
+  wire \lif$239 ;
+  wire \lif$252 ;
+  wire \lif$265 ;
+  wire \lif$278 ;
+  wire \lif$291 ;
+  wire \lif$304 ;
+  wire \lif$317 ;
+  wire \lif$330 ;
+  wire \lif$359 ;
   wire [7:0] list_addr;
-  wire [7:0] \list_addr$394 ;
+  wire [7:0] \list_addr$419 ;
   wire [15:0] list_data;
-  wire [7:0] \list_data$396 ;
+  wire [7:0] \list_data$421 ;
   wire [7:0] \list_data[0] ;
   wire [7:0] \list_data[0][0] ;
   wire [7:0] \list_data[1] ;
@@ -1344,64 +2607,66 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   wire [7:0] load_data;
   wire [3:0] load_en;
   wire signed [23:0] mem;
-  wire signed [23:0] \mem$372 ;
-  wire signed [23:0] \mem$373 ;
-  wire signed [23:0] \mem$374 ;
-  wire signed [23:0] \mem$375 ;
-  wire signed [23:0] \mem$376 ;
-  wire signed [23:0] \mem$377 ;
-  wire signed [23:0] \mem$378 ;
-  wire signed [23:0] \mem$379 ;
-  wire signed [23:0] \mem$380 ;
-  wire signed [23:0] \mem$381 ;
-  wire signed [23:0] \mem$382 ;
-  wire signed [23:0] \mem$383 ;
-  wire signed [23:0] \mem$384 ;
-  wire signed [23:0] \mem$385 ;
-  wire signed [23:0] \mem$386 ;
+  wire signed [23:0] \mem$397 ;
+  wire signed [23:0] \mem$398 ;
+  wire signed [23:0] \mem$399 ;
+  wire signed [23:0] \mem$400 ;
+  wire signed [23:0] \mem$401 ;
+  wire signed [23:0] \mem$402 ;
+  wire signed [23:0] \mem$403 ;
+  wire signed [23:0] \mem$404 ;
+  wire signed [23:0] \mem$405 ;
+  wire signed [23:0] \mem$406 ;
+  wire signed [23:0] \mem$407 ;
+  wire signed [23:0] \mem$408 ;
+  wire signed [23:0] \mem$409 ;
+  wire signed [23:0] \mem$410 ;
+  wire signed [23:0] \mem$411 ;
+  wire [11:0] mem_wr_addr;
+  wire [383:0] mem_wr_data;
   wire [7:0] n;
-  wire [7:0] \n$117 ;
-  wire [7:0] \n$130 ;
-  wire [7:0] \n$143 ;
-  wire [7:0] \n$156 ;
-  wire [7:0] \n$169 ;
-  wire [7:0] \n$182 ;
-  wire [7:0] \n$195 ;
-  wire [7:0] \n$208 ;
-  wire [7:0] \n$221 ;
-  wire [7:0] \n$234 ;
-  wire [7:0] \n$247 ;
-  wire [7:0] \n$260 ;
-  wire [7:0] \n$273 ;
-  wire [7:0] \n$286 ;
-  wire [7:0] \n$299 ;
+  wire [7:0] \n$142 ;
+  wire [7:0] \n$155 ;
+  wire [7:0] \n$168 ;
+  wire [7:0] \n$181 ;
+  wire [7:0] \n$194 ;
+  wire [7:0] \n$207 ;
+  wire [7:0] \n$220 ;
+  wire [7:0] \n$233 ;
+  wire [7:0] \n$246 ;
+  wire [7:0] \n$259 ;
+  wire [7:0] \n$272 ;
+  wire [7:0] \n$285 ;
+  wire [7:0] \n$298 ;
+  wire [7:0] \n$311 ;
+  wire [7:0] \n$324 ;
   wire [7:0] n_in;
   wire [7:0] nbase;
   wire [4:0] ncols;
   wire neu_load;
   wire norm;
-  wire \norm$107 ;
-  wire \norm$122 ;
-  wire \norm$135 ;
-  wire \norm$148 ;
-  wire \norm$161 ;
-  wire \norm$174 ;
-  wire \norm$187 ;
-  wire \norm$200 ;
-  wire \norm$213 ;
-  wire \norm$226 ;
-  wire \norm$239 ;
-  wire \norm$252 ;
-  wire \norm$265 ;
-  wire \norm$278 ;
-  wire \norm$291 ;
-  wire \norm$304 ;
+  wire \norm$132 ;
+  wire \norm$147 ;
+  wire \norm$160 ;
+  wire \norm$173 ;
+  wire \norm$186 ;
+  wire \norm$199 ;
+  wire \norm$212 ;
+  wire \norm$225 ;
+  wire \norm$238 ;
+  wire \norm$251 ;
+  wire \norm$264 ;
+  wire \norm$277 ;
+  wire \norm$290 ;
+  wire \norm$303 ;
+  wire \norm$316 ;
+  wire \norm$329 ;
   wire [31:0] operand;
-  wire [31:0] \operand$63 ;
-  wire signed [7:0] \operand$63[0] ;
-  wire signed [7:0] \operand$63[1] ;
-  wire signed [7:0] \operand$63[2] ;
-  wire signed [7:0] \operand$63[3] ;
+  wire [31:0] \operand$88 ;
+  wire signed [7:0] \operand$88[0] ;
+  wire signed [7:0] \operand$88[1] ;
+  wire signed [7:0] \operand$88[2] ;
+  wire signed [7:0] \operand$88[3] ;
   wire signed [7:0] \operand[0] ;
   wire signed [7:0] \operand[1] ;
   wire signed [7:0] \operand[2] ;
@@ -1425,70 +2690,90 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   wire signed [23:0] \out_bias[9] ;
   wire out_valid;
   wire par;
-  wire \par$333 ;
-  wire \par$55 ;
+  wire \par$358 ;
+  wire \par$80 ;
   wire pe_clear;
   wire [4:0] port__addr;
   wire [4:0] \port__addr$30 ;
   wire [4:0] \port__addr$31 ;
   wire [4:0] \port__addr$32 ;
   wire [4:0] \port__addr$33 ;
-  wire [351:0] port__data;
-  wire [383:0] \port__data$101 ;
-  wire [207:0] \port__data$103 ;
-  wire [383:0] \port__data$105 ;
-  wire [383:0] \port__data$355 ;
+  wire [4:0] \port__addr$45 ;
+  wire [4:0] \port__addr$48 ;
+  wire [4:0] \port__addr$51 ;
+  wire [4:0] \port__addr$54 ;
+  wire [4:0] \port__addr$57 ;
+  wire [8:0] \port__addr$60 ;
+  wire [127:0] port__data;
+  wire [351:0] \port__data$124 ;
+  wire [383:0] \port__data$126 ;
+  wire [207:0] \port__data$128 ;
+  wire [383:0] \port__data$130 ;
+  wire [383:0] \port__data$380 ;
+  wire [383:0] \port__data$46 ;
+  wire [207:0] \port__data$49 ;
+  wire [383:0] \port__data$52 ;
+  wire [351:0] \port__data$55 ;
+  wire [383:0] \port__data$58 ;
+  wire [15:0] \port__data$61 ;
+  wire port__en;
+  wire \port__en$47 ;
+  wire \port__en$50 ;
+  wire \port__en$53 ;
+  wire \port__en$56 ;
+  wire \port__en$59 ;
+  wire \port__en$62 ;
   wire [3:0] prod_shift;
-  wire [3:0] \prod_shift$111 ;
-  wire [3:0] \prod_shift$124 ;
-  wire [3:0] \prod_shift$137 ;
-  wire [3:0] \prod_shift$150 ;
-  wire [3:0] \prod_shift$163 ;
-  wire [3:0] \prod_shift$176 ;
-  wire [3:0] \prod_shift$189 ;
-  wire [3:0] \prod_shift$202 ;
-  wire [3:0] \prod_shift$215 ;
-  wire [3:0] \prod_shift$228 ;
-  wire [3:0] \prod_shift$241 ;
-  wire [3:0] \prod_shift$254 ;
-  wire [3:0] \prod_shift$267 ;
-  wire [3:0] \prod_shift$280 ;
-  wire [3:0] \prod_shift$293 ;
-  wire [3:0] \prod_shift$306 ;
+  wire [3:0] \prod_shift$136 ;
+  wire [3:0] \prod_shift$149 ;
+  wire [3:0] \prod_shift$162 ;
+  wire [3:0] \prod_shift$175 ;
+  wire [3:0] \prod_shift$188 ;
+  wire [3:0] \prod_shift$201 ;
+  wire [3:0] \prod_shift$214 ;
+  wire [3:0] \prod_shift$227 ;
+  wire [3:0] \prod_shift$240 ;
+  wire [3:0] \prod_shift$253 ;
+  wire [3:0] \prod_shift$266 ;
+  wire [3:0] \prod_shift$279 ;
+  wire [3:0] \prod_shift$292 ;
+  wire [3:0] \prod_shift$305 ;
+  wire [3:0] \prod_shift$318 ;
+  wire [3:0] \prod_shift$331 ;
   wire reads;
   wire signed [21:0] rowsum;
-  wire signed [21:0] \rowsum$118 ;
-  wire signed [21:0] \rowsum$131 ;
-  wire signed [21:0] \rowsum$144 ;
-  wire signed [21:0] \rowsum$157 ;
-  wire signed [21:0] \rowsum$170 ;
-  wire signed [21:0] \rowsum$183 ;
-  wire signed [21:0] \rowsum$196 ;
-  wire signed [21:0] \rowsum$209 ;
-  wire signed [21:0] \rowsum$222 ;
-  wire signed [21:0] \rowsum$235 ;
-  wire signed [21:0] \rowsum$248 ;
-  wire signed [21:0] \rowsum$261 ;
-  wire signed [21:0] \rowsum$274 ;
-  wire signed [21:0] \rowsum$287 ;
-  wire signed [21:0] \rowsum$300 ;
+  wire signed [21:0] \rowsum$143 ;
+  wire signed [21:0] \rowsum$156 ;
+  wire signed [21:0] \rowsum$169 ;
+  wire signed [21:0] \rowsum$182 ;
+  wire signed [21:0] \rowsum$195 ;
+  wire signed [21:0] \rowsum$208 ;
+  wire signed [21:0] \rowsum$221 ;
+  wire signed [21:0] \rowsum$234 ;
+  wire signed [21:0] \rowsum$247 ;
+  wire signed [21:0] \rowsum$260 ;
+  wire signed [21:0] \rowsum$273 ;
+  wire signed [21:0] \rowsum$286 ;
+  wire signed [21:0] \rowsum$299 ;
+  wire signed [21:0] \rowsum$312 ;
+  wire signed [21:0] \rowsum$325 ;
   wire [35:0] s1;
-  wire [8:0] \s1$115 ;
-  wire [8:0] \s1$128 ;
-  wire [8:0] \s1$141 ;
-  wire [8:0] \s1$154 ;
-  wire [8:0] \s1$167 ;
-  wire [8:0] \s1$180 ;
-  wire [8:0] \s1$193 ;
-  wire [8:0] \s1$206 ;
-  wire [8:0] \s1$219 ;
-  wire [8:0] \s1$232 ;
-  wire [8:0] \s1$245 ;
-  wire [8:0] \s1$258 ;
-  wire [8:0] \s1$271 ;
-  wire [8:0] \s1$284 ;
-  wire [8:0] \s1$297 ;
-  wire [8:0] \s1$92 ;
+  wire [8:0] \s1$117 ;
+  wire [8:0] \s1$140 ;
+  wire [8:0] \s1$153 ;
+  wire [8:0] \s1$166 ;
+  wire [8:0] \s1$179 ;
+  wire [8:0] \s1$192 ;
+  wire [8:0] \s1$205 ;
+  wire [8:0] \s1$218 ;
+  wire [8:0] \s1$231 ;
+  wire [8:0] \s1$244 ;
+  wire [8:0] \s1$257 ;
+  wire [8:0] \s1$270 ;
+  wire [8:0] \s1$283 ;
+  wire [8:0] \s1$296 ;
+  wire [8:0] \s1$309 ;
+  wire [8:0] \s1$322 ;
   wire [8:0] \s1[0] ;
   wire [8:0] \s1[1] ;
   wire [8:0] \s1[2] ;
@@ -1504,41 +2789,41 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   wire [31:0] \sat_current[3] ;
   wire [4:0] sat_hits;
   wire sat_mem;
-  wire \sat_mem$432 ;
-  wire \sat_mem$433 ;
-  wire \sat_mem$434 ;
-  wire \sat_mem$435 ;
-  wire \sat_mem$436 ;
-  wire \sat_mem$437 ;
-  wire \sat_mem$438 ;
-  wire \sat_mem$439 ;
-  wire \sat_mem$440 ;
-  wire \sat_mem$441 ;
-  wire \sat_mem$442 ;
-  wire \sat_mem$443 ;
-  wire \sat_mem$444 ;
-  wire \sat_mem$445 ;
-  wire \sat_mem$446 ;
+  wire \sat_mem$457 ;
+  wire \sat_mem$458 ;
+  wire \sat_mem$459 ;
+  wire \sat_mem$460 ;
+  wire \sat_mem$461 ;
+  wire \sat_mem$462 ;
+  wire \sat_mem$463 ;
+  wire \sat_mem$464 ;
+  wire \sat_mem$465 ;
+  wire \sat_mem$466 ;
+  wire \sat_mem$467 ;
+  wire \sat_mem$468 ;
+  wire \sat_mem$469 ;
+  wire \sat_mem$470 ;
+  wire \sat_mem$471 ;
   wire [31:0] \sat_membrane[0] ;
   wire [31:0] \sat_membrane[1] ;
   wire [31:0] \sat_membrane[2] ;
   wire [31:0] \sat_membrane[3] ;
   wire sat_z;
-  wire \sat_z$415 ;
-  wire \sat_z$416 ;
-  wire \sat_z$417 ;
-  wire \sat_z$418 ;
-  wire \sat_z$419 ;
-  wire \sat_z$420 ;
-  wire \sat_z$421 ;
-  wire \sat_z$422 ;
-  wire \sat_z$423 ;
-  wire \sat_z$424 ;
-  wire \sat_z$425 ;
-  wire \sat_z$426 ;
-  wire \sat_z$427 ;
-  wire \sat_z$428 ;
-  wire \sat_z$429 ;
+  wire \sat_z$440 ;
+  wire \sat_z$441 ;
+  wire \sat_z$442 ;
+  wire \sat_z$443 ;
+  wire \sat_z$444 ;
+  wire \sat_z$445 ;
+  wire \sat_z$446 ;
+  wire \sat_z$447 ;
+  wire \sat_z$448 ;
+  wire \sat_z$449 ;
+  wire \sat_z$450 ;
+  wire \sat_z$451 ;
+  wire \sat_z$452 ;
+  wire \sat_z$453 ;
+  wire \sat_z$454 ;
   wire [31:0] \skipped_inputs$19 ;
   wire [127:0] spike_count;
   wire [31:0] \spike_count[0] ;
@@ -1572,43 +2857,43 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   wire [31:0] \spike_counts[9] ;
   wire [3:0] spikes;
   wire spk;
-  wire \spk$339 ;
-  wire \spk$340 ;
-  wire \spk$341 ;
-  wire \spk$342 ;
-  wire \spk$343 ;
-  wire \spk$344 ;
-  wire \spk$345 ;
-  wire \spk$346 ;
-  wire \spk$347 ;
-  wire \spk$348 ;
-  wire \spk$349 ;
-  wire \spk$350 ;
-  wire \spk$351 ;
-  wire \spk$352 ;
-  wire \spk$353 ;
+  wire \spk$364 ;
+  wire \spk$365 ;
+  wire \spk$366 ;
+  wire \spk$367 ;
+  wire \spk$368 ;
+  wire \spk$369 ;
+  wire \spk$370 ;
+  wire \spk$371 ;
+  wire \spk$372 ;
+  wire \spk$373 ;
+  wire \spk$374 ;
+  wire \spk$375 ;
+  wire \spk$376 ;
+  wire \spk$377 ;
+  wire \spk$378 ;
   wire start;
-  wire \start$450 ;
+  wire \start$475 ;
   wire [1:0] step;
   wire [15:0] step_g;
   wire [8:0] step_s1;
   wire step_valid;
   wire signed [23:0] threshold;
-  wire signed [23:0] \threshold$121 ;
-  wire signed [23:0] \threshold$134 ;
-  wire signed [23:0] \threshold$147 ;
-  wire signed [23:0] \threshold$160 ;
-  wire signed [23:0] \threshold$173 ;
-  wire signed [23:0] \threshold$186 ;
-  wire signed [23:0] \threshold$199 ;
-  wire signed [23:0] \threshold$212 ;
-  wire signed [23:0] \threshold$225 ;
-  wire signed [23:0] \threshold$238 ;
-  wire signed [23:0] \threshold$251 ;
-  wire signed [23:0] \threshold$264 ;
-  wire signed [23:0] \threshold$277 ;
-  wire signed [23:0] \threshold$290 ;
-  wire signed [23:0] \threshold$303 ;
+  wire signed [23:0] \threshold$146 ;
+  wire signed [23:0] \threshold$159 ;
+  wire signed [23:0] \threshold$172 ;
+  wire signed [23:0] \threshold$185 ;
+  wire signed [23:0] \threshold$198 ;
+  wire signed [23:0] \threshold$211 ;
+  wire signed [23:0] \threshold$224 ;
+  wire signed [23:0] \threshold$237 ;
+  wire signed [23:0] \threshold$250 ;
+  wire signed [23:0] \threshold$263 ;
+  wire signed [23:0] \threshold$276 ;
+  wire signed [23:0] \threshold$289 ;
+  wire signed [23:0] \threshold$302 ;
+  wire signed [23:0] \threshold$315 ;
+  wire signed [23:0] \threshold$328 ;
   wire signed [7:0] \tokens__payload$1 ;
   wire \tokens__ready$3 ;
   wire \tokens__valid$5 ;
@@ -1633,96 +2918,96 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   wire unit_valid;
   wire [4:0] useful;
   wire valid;
-  wire \valid$112 ;
-  wire \valid$125 ;
-  wire \valid$138 ;
-  wire \valid$151 ;
-  wire \valid$164 ;
-  wire \valid$177 ;
-  wire \valid$190 ;
-  wire \valid$203 ;
-  wire \valid$216 ;
-  wire \valid$229 ;
-  wire \valid$242 ;
-  wire \valid$255 ;
-  wire \valid$268 ;
-  wire \valid$281 ;
-  wire \valid$294 ;
-  wire \valid$356 ;
+  wire \valid$137 ;
+  wire \valid$150 ;
+  wire \valid$163 ;
+  wire \valid$176 ;
+  wire \valid$189 ;
+  wire \valid$202 ;
+  wire \valid$215 ;
+  wire \valid$228 ;
+  wire \valid$241 ;
+  wire \valid$254 ;
+  wire \valid$267 ;
+  wire \valid$280 ;
+  wire \valid$293 ;
+  wire \valid$306 ;
+  wire \valid$319 ;
+  wire \valid$381 ;
   wire [12:0] w_addr;
   wire [12:0] \w_addr[0] ;
   wire [127:0] w_data;
   wire [127:0] \w_data[0] ;
   wire [511:0] weight;
-  wire [511:0] \weight$65 ;
-  wire [127:0] \weight$65[0] ;
-  wire signed [7:0] \weight$65[0][0] ;
-  wire signed [7:0] \weight$65[0][10] ;
-  wire signed [7:0] \weight$65[0][11] ;
-  wire signed [7:0] \weight$65[0][12] ;
-  wire signed [7:0] \weight$65[0][13] ;
-  wire signed [7:0] \weight$65[0][14] ;
-  wire signed [7:0] \weight$65[0][15] ;
-  wire signed [7:0] \weight$65[0][1] ;
-  wire signed [7:0] \weight$65[0][2] ;
-  wire signed [7:0] \weight$65[0][3] ;
-  wire signed [7:0] \weight$65[0][4] ;
-  wire signed [7:0] \weight$65[0][5] ;
-  wire signed [7:0] \weight$65[0][6] ;
-  wire signed [7:0] \weight$65[0][7] ;
-  wire signed [7:0] \weight$65[0][8] ;
-  wire signed [7:0] \weight$65[0][9] ;
-  wire [127:0] \weight$65[1] ;
-  wire signed [7:0] \weight$65[1][0] ;
-  wire signed [7:0] \weight$65[1][10] ;
-  wire signed [7:0] \weight$65[1][11] ;
-  wire signed [7:0] \weight$65[1][12] ;
-  wire signed [7:0] \weight$65[1][13] ;
-  wire signed [7:0] \weight$65[1][14] ;
-  wire signed [7:0] \weight$65[1][15] ;
-  wire signed [7:0] \weight$65[1][1] ;
-  wire signed [7:0] \weight$65[1][2] ;
-  wire signed [7:0] \weight$65[1][3] ;
-  wire signed [7:0] \weight$65[1][4] ;
-  wire signed [7:0] \weight$65[1][5] ;
-  wire signed [7:0] \weight$65[1][6] ;
-  wire signed [7:0] \weight$65[1][7] ;
-  wire signed [7:0] \weight$65[1][8] ;
-  wire signed [7:0] \weight$65[1][9] ;
-  wire [127:0] \weight$65[2] ;
-  wire signed [7:0] \weight$65[2][0] ;
-  wire signed [7:0] \weight$65[2][10] ;
-  wire signed [7:0] \weight$65[2][11] ;
-  wire signed [7:0] \weight$65[2][12] ;
-  wire signed [7:0] \weight$65[2][13] ;
-  wire signed [7:0] \weight$65[2][14] ;
-  wire signed [7:0] \weight$65[2][15] ;
-  wire signed [7:0] \weight$65[2][1] ;
-  wire signed [7:0] \weight$65[2][2] ;
-  wire signed [7:0] \weight$65[2][3] ;
-  wire signed [7:0] \weight$65[2][4] ;
-  wire signed [7:0] \weight$65[2][5] ;
-  wire signed [7:0] \weight$65[2][6] ;
-  wire signed [7:0] \weight$65[2][7] ;
-  wire signed [7:0] \weight$65[2][8] ;
-  wire signed [7:0] \weight$65[2][9] ;
-  wire [127:0] \weight$65[3] ;
-  wire signed [7:0] \weight$65[3][0] ;
-  wire signed [7:0] \weight$65[3][10] ;
-  wire signed [7:0] \weight$65[3][11] ;
-  wire signed [7:0] \weight$65[3][12] ;
-  wire signed [7:0] \weight$65[3][13] ;
-  wire signed [7:0] \weight$65[3][14] ;
-  wire signed [7:0] \weight$65[3][15] ;
-  wire signed [7:0] \weight$65[3][1] ;
-  wire signed [7:0] \weight$65[3][2] ;
-  wire signed [7:0] \weight$65[3][3] ;
-  wire signed [7:0] \weight$65[3][4] ;
-  wire signed [7:0] \weight$65[3][5] ;
-  wire signed [7:0] \weight$65[3][6] ;
-  wire signed [7:0] \weight$65[3][7] ;
-  wire signed [7:0] \weight$65[3][8] ;
-  wire signed [7:0] \weight$65[3][9] ;
+  wire [511:0] \weight$90 ;
+  wire [127:0] \weight$90[0] ;
+  wire signed [7:0] \weight$90[0][0] ;
+  wire signed [7:0] \weight$90[0][10] ;
+  wire signed [7:0] \weight$90[0][11] ;
+  wire signed [7:0] \weight$90[0][12] ;
+  wire signed [7:0] \weight$90[0][13] ;
+  wire signed [7:0] \weight$90[0][14] ;
+  wire signed [7:0] \weight$90[0][15] ;
+  wire signed [7:0] \weight$90[0][1] ;
+  wire signed [7:0] \weight$90[0][2] ;
+  wire signed [7:0] \weight$90[0][3] ;
+  wire signed [7:0] \weight$90[0][4] ;
+  wire signed [7:0] \weight$90[0][5] ;
+  wire signed [7:0] \weight$90[0][6] ;
+  wire signed [7:0] \weight$90[0][7] ;
+  wire signed [7:0] \weight$90[0][8] ;
+  wire signed [7:0] \weight$90[0][9] ;
+  wire [127:0] \weight$90[1] ;
+  wire signed [7:0] \weight$90[1][0] ;
+  wire signed [7:0] \weight$90[1][10] ;
+  wire signed [7:0] \weight$90[1][11] ;
+  wire signed [7:0] \weight$90[1][12] ;
+  wire signed [7:0] \weight$90[1][13] ;
+  wire signed [7:0] \weight$90[1][14] ;
+  wire signed [7:0] \weight$90[1][15] ;
+  wire signed [7:0] \weight$90[1][1] ;
+  wire signed [7:0] \weight$90[1][2] ;
+  wire signed [7:0] \weight$90[1][3] ;
+  wire signed [7:0] \weight$90[1][4] ;
+  wire signed [7:0] \weight$90[1][5] ;
+  wire signed [7:0] \weight$90[1][6] ;
+  wire signed [7:0] \weight$90[1][7] ;
+  wire signed [7:0] \weight$90[1][8] ;
+  wire signed [7:0] \weight$90[1][9] ;
+  wire [127:0] \weight$90[2] ;
+  wire signed [7:0] \weight$90[2][0] ;
+  wire signed [7:0] \weight$90[2][10] ;
+  wire signed [7:0] \weight$90[2][11] ;
+  wire signed [7:0] \weight$90[2][12] ;
+  wire signed [7:0] \weight$90[2][13] ;
+  wire signed [7:0] \weight$90[2][14] ;
+  wire signed [7:0] \weight$90[2][15] ;
+  wire signed [7:0] \weight$90[2][1] ;
+  wire signed [7:0] \weight$90[2][2] ;
+  wire signed [7:0] \weight$90[2][3] ;
+  wire signed [7:0] \weight$90[2][4] ;
+  wire signed [7:0] \weight$90[2][5] ;
+  wire signed [7:0] \weight$90[2][6] ;
+  wire signed [7:0] \weight$90[2][7] ;
+  wire signed [7:0] \weight$90[2][8] ;
+  wire signed [7:0] \weight$90[2][9] ;
+  wire [127:0] \weight$90[3] ;
+  wire signed [7:0] \weight$90[3][0] ;
+  wire signed [7:0] \weight$90[3][10] ;
+  wire signed [7:0] \weight$90[3][11] ;
+  wire signed [7:0] \weight$90[3][12] ;
+  wire signed [7:0] \weight$90[3][13] ;
+  wire signed [7:0] \weight$90[3][14] ;
+  wire signed [7:0] \weight$90[3][15] ;
+  wire signed [7:0] \weight$90[3][1] ;
+  wire signed [7:0] \weight$90[3][2] ;
+  wire signed [7:0] \weight$90[3][3] ;
+  wire signed [7:0] \weight$90[3][4] ;
+  wire signed [7:0] \weight$90[3][5] ;
+  wire signed [7:0] \weight$90[3][6] ;
+  wire signed [7:0] \weight$90[3][7] ;
+  wire signed [7:0] \weight$90[3][8] ;
+  wire signed [7:0] \weight$90[3][9] ;
   wire [127:0] \weight[0] ;
   wire signed [7:0] \weight[0][0] ;
   wire signed [7:0] \weight[0][10] ;
@@ -1797,110 +3082,44 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   wire [1:0] \word[2] ;
   wire [1:0] \word[3] ;
   wire [11:0] wrow;
-  wire [11:0] \wrow$57 ;
+  wire [11:0] \wrow$82 ;
   wire [7:0] y_addr;
-  wire [7:0] \y_addr$388 ;
+  wire [7:0] \y_addr$413 ;
   wire [7:0] \y_addr[0] ;
   wire [15:0] y_data;
-  wire [7:0] \y_data$390 ;
+  wire [7:0] \y_data$415 ;
   wire [7:0] \y_data[0] ;
   wire [7:0] \y_data[0][0] ;
   wire [7:0] \y_data[1] ;
   wire [7:0] \y_data[1][0] ;
   wire [1:0] y_en;
   reg [207:0] c_beta [24:0];
-  initial begin
-    c_beta[0] = 208'h04b2fc5092e757a22d04c94b79034ab0584202d19839cce20e0a;
-    c_beta[1] = 208'h2cdaa9827cb3b5b52b1174e42a0132a6d11ed5d572305d52e897;
-    c_beta[2] = 208'h5a734e92141a259b81d9142e21560297c9c4bf87953b00ebc6b4;
-    c_beta[3] = 208'h0dc1e01acc8d71d282c41343337da0f80cd6a4f41902bdf6cf92;
-    c_beta[4] = 208'h5ac1928b94d273cfb535e642ba5ac2c98e00b7b3e19474ed2def;
-    c_beta[5] = 208'h14d3d419f6aa53b009d808c9f87141900ab64d73a80ab4c20211;
-    c_beta[6] = 208'h243aa055fa2bf0cf1db9a065ba01799110501c10b58689abef8f;
-    c_beta[7] = 208'h26401c1d9203b29599a41c8e7f4969a9566ef5607f0ee96cc173;
-    c_beta[8] = 208'h0ebb9c05b8f2f1432fd87260b55a49e644686606762ea9092d23;
-    c_beta[9] = 208'h559b0219b4a6d507a691bc81832f7bca0c92ef648c2c6cf8c8af;
-    c_beta[10] = 208'h2262fa94f63613cd86a8578266614a7901b05d07a7316512e92c;
-    c_beta[11] = 208'h3b88a94846c9606617c039401227f9ec09fe7ab4c80b0c106303;
-    c_beta[12] = 208'h28215d4d2a5ff54e838cf1863573386798941fd4d8b3c1b8e142;
-    c_beta[13] = 208'h2710c441c2f7e3979f055d85e6427a75c06ecb736436b53fe906;
-    c_beta[14] = 208'h2b71388a667fd2c8883091405245b0a31a36d44330a4d4ad6efa;
-    c_beta[15] = 208'h7c9a3cde3a3307dc35c404415218203a03fe7db22739f42dc932;
-    c_beta[16] = 208'h55237987163086a838edbeae5737225fdbf04c5504ad0dee2635;
-    c_beta[17] = 208'h15b19fd0aa9ed29c2fcd4de6224892e9cc8a3325970e2d9ba0e2;
-    c_beta[18] = 208'h6ce3ab0efcf9649381c00108854a79b4486c178552abd5c64336;
-    c_beta[19] = 208'h70b320949623a4481cfd43274d016b32c95cb5d737a33ce2e7b6;
-    c_beta[20] = 208'h4a920dddf2abb66486c84fec62332810d41a8e26fd3cfdaa8e90;
-    c_beta[21] = 208'h0bcb348bc6b747a92d8d2fabc15a5833040cd192c483059b4b2c;
-    c_beta[22] = 208'h1f216ed77e82366d16ecbb4ea34e5182483a36a0742d4d310ee1;
-    c_beta[23] = 208'h0ce8868bfe565582806513878c531897410eb3f0179328108ffa;
-    c_beta[24] = 208'h000000000000000000000000000003cade56f2b795bcade56f2b;
+  initial $readmemh({MEM_DIR, "c_beta.hex"}, c_beta, 0, 24);
+  always @(posedge clk) begin
+    if (\port__en$50 )
+      c_beta[\port__addr$38 [4:0]] <= { \port$2987$0 [15:0], \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
   end
   reg [207:0] _0_;
   always @(posedge clk) begin
     _0_ <= c_beta[const_addr[4:0]];
   end
-  assign \port__data$103  = _0_;
+  assign \port__data$128  = _0_;
   reg [383:0] c_bias [24:0];
-  initial begin
-    c_bias[0] = 384'hfffd10ffffcdfff937ffefc600074afff2360005f0fff610000d0a000421fff4aafffa98fff4fd0002880007acffff6c;
-    c_bias[1] = 384'h00000f001043ffeeb0fff4100003b6000c3d0006e5ffffb6fffbc1fff669ffef150004ca0007a20005cffff9150009c7;
-    c_bias[2] = 384'h000648fffc8e00087cffeee4fff44bfff1ea0001c6fff08c00105600023cfffd05000bbbffff700006a3fffb3afff096;
-    c_bias[3] = 384'hfff7ae0002e3fffb29fff420ffefd4fff6cbfff3dffff9a30009e2000761fff356fffb3bfff9dafff10d0005aa0001f6;
-    c_bias[4] = 384'hffffa7001022fff5a3000bf9000cc9000a60000bdbfff8000001660005a3fff852fffd860000d5000e1b00090bfff1ca;
-    c_bias[5] = 384'hfffa34fff067fff4b7000f470004b9fffb3000067ffff430fff0710002e3000c5b000384fff7d9fff4a3000afdffef8e;
-    c_bias[6] = 384'h000428fff5620008e8000be6000097fff9dbfffa4c000d18ffee7d000ff00006b8000a06fff5a80010eafffa02fffea2;
-    c_bias[7] = 384'hfffdb600101d000787000938000ea8fff5e600034c00003dfffa3f000936000ecb00081cfffbb5fffffd0005bbffff49;
-    c_bias[8] = 384'h002769ffc9b2ffcc3b00321cffc4f0002bebffc90effff40000f1bffe57cffeab2002127fffe1b002180fff2490007e3;
-    c_bias[9] = 384'hffe53a002941fff719001ac60000b8fffc80002bb7ffef44ffc0a4fffda10018250004e7fff68cffe3600027c4001eea;
-    c_bias[10] = 384'h000029003c58ffd67600178affc33f001ce1ffee21fff7ccfff37bfffbc1fff375ffdab7fffd580035a4000a9b0007d2;
-    c_bias[11] = 384'h002d52ffe027ffc2ed00249e00096dffe731000495003431fff973003376ffd566001f0400298ffff139ffd26300061d;
-    c_bias[12] = 384'hffe63f0023abffd8ad0031d2001a62fff653ffd056ffee4600390affc0e3ffcca50001ff002219fffb1dffdf870005eb;
-    c_bias[13] = 384'hffff41fff489fff9d60033e60034adfff4e60015c6ffd9e9ffe8d2ffe53cffc8d9ffc6f7fff3d9ffd0d8fffaa0000d57;
-    c_bias[14] = 384'hffe672fff1dc000b4bffc5540012eeffed6e002a7b00036bffc400ffca38000eb9000b12003808fffa4c00105afffd9f;
-    c_bias[15] = 384'h0002fd000b7effdf5d001287ffcb14002600000866002b09001224ffc45e00102cffcf7600393a0021eefffbc8ffe180;
-    c_bias[16] = 384'hffb6e1004bc4ffeca2ffbda4ff7fba0067d90032b5ffa0ce0026ebffb2ae0072ce001cea007cce002211ffd6a200319a;
-    c_bias[17] = 384'h002e11ff94e4006e290070a4ffda9bff8e65ffca21ffaa00ffd8f8ffc0df002244001e3e0005410003caffbea1ffc019;
-    c_bias[18] = 384'h0058a200530c002687ffdf3dffa2e3ff8c96001994001491006e04ffad060026dfffcc03ffe86c005161007d95ff8771;
-    c_bias[19] = 384'h003404003021001b81ffeef1ffb6b4001c8c001155ffc691001db7003027ff9fb8002b3500473500308200105d006f70;
-    c_bias[20] = 384'h007f1800737900309500805effaff60054e5fffc71007a56001995ff7e40005681001353ffb574ffef0b007661ffb233;
-    c_bias[21] = 384'hffea1aff955b000b740019f6ffd0be004d3dffd1afffbd7bffcdf2ffcdb4004743ffd835ff90560013c4ff9c84ffe314;
-    c_bias[22] = 384'h004a76ff9d6d006b20ffa8d900301effeb8e0027d7ffe3c30034d3ffe094fffac300713100484ffff6a70050af008045;
-    c_bias[23] = 384'h001468ff8b8aff901eff8ed2ffd0e60036280072aeffb208ff9a58ffaf22ffd64fffc638006ac7ff991e0072f6000721;
-    c_bias[24] = 384'h000000000000000000000000000000000000000000000000000000ffc17b003341fff52c00065dffbe54ffa80b005ee2;
+  initial $readmemh({MEM_DIR, "c_bias.hex"}, c_bias, 0, 24);
+  always @(posedge clk) begin
+    if (\port__en$47 )
+      c_bias[\port__addr$38 [4:0]] <= { \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
   end
   reg [383:0] _1_;
   always @(posedge clk) begin
     _1_ <= c_bias[const_addr[4:0]];
   end
-  assign \port__data$101  = _1_;
+  assign \port__data$126  = _1_;
   reg [383:0] c_out_bias [24:0];
-  initial begin
-    c_out_bias[0] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[1] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[2] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[3] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[4] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[5] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[6] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[7] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[8] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[9] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[10] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[11] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[12] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[13] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[14] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[15] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[16] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[17] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[18] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[19] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[20] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[21] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[22] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[23] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_out_bias[24] = 384'h000000000000000000000000000000000000000000000000000000ff88eaff1548012f65001912ff45e4ff255a0131f9;
+  initial $readmemh({MEM_DIR, "c_out_bias.hex"}, c_out_bias, 0, 24);
+  always @(posedge clk) begin
+    if (\port__en$59 )
+      c_out_bias[\port__addr$38 [4:0]] <= { \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
   end
   reg [383:0] _2_;
   always @(posedge clk) begin
@@ -1908,460 +3127,32 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   end
   assign out_bias = _2_;
   reg [351:0] c_rowsum [24:0];
-  initial begin
-    c_rowsum[0] = 352'h0000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_rowsum[1] = 352'h0000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_rowsum[2] = 352'h0000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_rowsum[3] = 352'h0000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_rowsum[4] = 352'h0000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_rowsum[5] = 352'h0000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_rowsum[6] = 352'h0000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_rowsum[7] = 352'h0000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
-    c_rowsum[8] = 352'hfff9cc00390fff857ffe90ffe91fffe6effef5bfff9a000747fffc1ffff27ffddc0010d8001c60001d40063a;
-    c_rowsum[9] = 352'hfff524000fe0001600037b001210003dc0001a80010efffa07ffcae00114c002d9001e74004d7ffe7d00010c;
-    c_rowsum[10] = 352'hfffbfbffdf1fff740005c7000923ffe98fff9680022d00020c003c6ffeff0004e8fffdbc00140000768000d6;
-    c_rowsum[11] = 352'h000ab40052e000347fffa4000c00002c7ffee3800424fff767fff89000997fff85fffe47ffc3400001ffff47;
-    c_rowsum[12] = 352'h000a57ffdc0ffefac001a4ffffe0000c2fff064003c4001e37ffd57fffdc000107fffe67ffb9f0004afffec3;
-    c_rowsum[13] = 352'hfff5b800375fff1680024c000533fffb1000debffdbb000187ff8b300038c0035d000194003ad000523ffcb5;
-    c_rowsum[14] = 352'h000058000b5fff58c0017efff9dc00309001083ffac2fffe5000046fff57fffc40fffefc0003f000a1000224;
-    c_rowsum[15] = 352'h000477ffc79fffb3400142000f3400260fffd5fffde5000cf8000570011640000c0001e3ffe900009dc00130;
-    c_rowsum[16] = 352'h000148001f4000c1400126ffeee4002650019e800211fffdf3ffd60001420001c60001a4003b2000e5fffea6;
-    c_rowsum[17] = 352'h0000e0002b9fff12ffffadfffdb7fff8900092ffffe8fff4b400682000abc0052a0005e40021cfffb5c0029a;
-    c_rowsum[18] = 352'h0001cbffe15ffefd40045afffbe80008200054c00035ffff7c000a1ffe7140049b000693ffcf6fffd3800217;
-    c_rowsum[19] = 352'h00085fffb0bfffae0004850012dc006020000abfff1b00000bffb6700038fffad6fff5f4001fb0003cc0020f;
-    c_rowsum[20] = 352'h000c83ffd490001e7fff74fff543ffe13ffee8fff9bbfff617fffa80012bc003e1ffffdfffb76fff1600022c;
-    c_rowsum[21] = 352'h0010dfffd0dfff3bc003aa00087fffcebffef7fffc1e0000ec00080fff1e000114000f0fffb3ffff9bffff74;
-    c_rowsum[22] = 352'h000983ffca10003c000560fff85bfff3a000d83ffe7d00116bffee3ffdca3fff96001167ffb2800214c001e2;
-    c_rowsum[23] = 352'hfffbe3ffec7fffc0fff92d00091bffbe6ffef380023d0012e7ffff7ffef6c00106fffd43ffe4700153c002d9;
-    c_rowsum[24] = 352'h00000000000000000000000000000000000000000000000003fff7e00065fffe2efff52800260000673ffd42;
+  initial $readmemh({MEM_DIR, "c_rowsum.hex"}, c_rowsum, 0, 24);
+  always @(posedge clk) begin
+    if (\port__en$56 )
+      c_rowsum[\port__addr$38 [4:0]] <= { \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
   end
   reg [351:0] _3_;
   always @(posedge clk) begin
     _3_ <= c_rowsum[const_addr[4:0]];
   end
-  assign port__data = _3_;
+  assign \port__data$124  = _3_;
   reg [383:0] c_threshold [24:0];
-  initial begin
-    c_threshold[0] = 384'h003f6400632c00341400748b003bcb0028ed0080460044cd0025380004b100053e00444d007fb90034bb0083f90068ce;
-    c_threshold[1] = 384'h0024f600625d006993005fb10032ec005da1002997003801003fa30051ff005e16004d5000202c008aea00186d002a6a;
-    c_threshold[2] = 384'h0076c40066d7000c510034c7001269007889002f42001dec0077d10025e90074ac008cca004f49005b620032780015ac;
-    c_threshold[3] = 384'h003c49000687008b2c002901004f4d004ae400506e003f49007bf7000c4b002e8200189b0069f900128c002d3b008250;
-    c_threshold[4] = 384'h0013e7008cee0046240073c30070b0005b530027e20031a1006b86007345005a3c00668a007979006c800016e0001cfe;
-    c_threshold[5] = 384'h0069e1000045000672006cfb005b4c0070370069340069da006a840076e8000fb40087a7006f61004b180080b500652f;
-    c_threshold[6] = 384'h0087f8008faa002926004faf007bbf002879006de3000cc100292d006702003fae0067ef003da8007a9e0031f8008cc1;
-    c_threshold[7] = 384'h006bbc0064400068fa00281b005286007c8e00681a00827000094a004a7a000897004f06001ab20059580064a40021d4;
-    c_threshold[8] = 384'h02d26e02cff602d87002d33b02d00402d01602cf4102d35402cf4d02cef702d1cb02df1602ce8102d04602d0f502d172;
-    c_threshold[9] = 384'h02d2c802d0d902cf2f02d67702d2af02cf9002d2a702d25502d9e102ceda02cf3802d59302d5e002d3b602d73402d480;
-    c_threshold[10] = 384'h02cef402d48f02d7de02d1a402d12702cf5702cfcc02d6d202d14902d19302d5bc02cf7902cef002cfb802db9f02d272;
-    c_threshold[11] = 384'h02d8bc02d8e202cf7202d69f02ceb502d78a02d47402d23302d0f702d55902ceeb02cff902ceab02d0d502ced402d506;
-    c_threshold[12] = 384'h02cfaa02cf2d02d16302e20f02d35d02d34c02d2bb02d10902dc4d02dabe02d1fe02db2602cf8c02cff002d23e02e4da;
-    c_threshold[13] = 384'h02cfc802cf7b02d32e02d84602d73802d9d002d8b902dc0d02d0b102d1c302ce9102cef802d4b302d7fa02cf5d02d056;
-    c_threshold[14] = 384'h02cf8002d22b02d32802d19f02d13402dd0f02d24702d01302cf3902e96402d10902ce7302d5ab02cfdd02d22e02dae5;
-    c_threshold[15] = 384'h02ceec02d03102cf7102d1e002d4f002ce7102d24302d44e02ceb302d0b702d0d102d1c802d94002d00502d43d02d3f6;
-    c_threshold[16] = 384'h059fda05acbb059db0059f0f05ab6605a5aa05ad2d05b25205a63905a2f105a4a005a96205b03d05a52305c04c05a7d5;
-    c_threshold[17] = 384'h059dd705b88105a46705a0b205aae305a73405b0ee05a05205c0fa05ad0f059f9e05a3e605a11205a757059e0505a283;
-    c_threshold[18] = 384'h05b355059d6f05a57005aee3059dda05acf3059ee505aa5605a99205a1bd05a18a05af1105ac1605b14505b386059ea3;
-    c_threshold[19] = 384'h059fdd05ca72059d4c05a79805b41405a1af05a928059e8505bd9405a46105a08705aa7b05bbd405a3ee059f2505a209;
-    c_threshold[20] = 384'h05a55b05b88905b66705ac7905a26705d82f05b0a305aa6d05a49905c0a305ad9305b27505a5ee05b017059cfd05b952;
-    c_threshold[21] = 384'h059fcf05b58205a29f05b3f6059ce205a13a05a38e05a0ac05a34705a0c205b4c1059d5605ab7a05a4f905bfb705ab53;
-    c_threshold[22] = 384'h059d9905a28e05a4ed05bd7405a456059f3c05a9ed05a74d05a18905a07e05d44205a61d05a72b05b13b05aa5005c9fc;
-    c_threshold[23] = 384'h05cd3105a2aa059ea405a3d005a5b105a0c105a7e905ab3805a3bf05ab1d05a94d05a6c5059d20059f4705a14705a192;
-    c_threshold[24] = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
+  initial $readmemh({MEM_DIR, "c_threshold.hex"}, c_threshold, 0, 24);
+  always @(posedge clk) begin
+    if (\port__en$53 )
+      c_threshold[\port__addr$38 [4:0]] <= { \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
   end
   reg [383:0] _4_;
   always @(posedge clk) begin
     _4_ <= c_threshold[const_addr[4:0]];
   end
-  assign \port__data$105  = _4_;
+  assign \port__data$130  = _4_;
   reg [15:0] gains [386:0];
-  initial begin
-    gains[0] = 16'hffff;
-    gains[1] = 16'hb5aa;
-    gains[2] = 16'h80fa;
-    gains[3] = 16'h69bf;
-    gains[4] = 16'h5bf3;
-    gains[5] = 16'h5294;
-    gains[6] = 16'h4bb3;
-    gains[7] = 16'h465d;
-    gains[8] = 16'h4219;
-    gains[9] = 16'h3e94;
-    gains[10] = 16'h3b9e;
-    gains[11] = 16'h3916;
-    gains[12] = 16'h36e5;
-    gains[13] = 16'h34f8;
-    gains[14] = 16'h3344;
-    gains[15] = 16'h31be;
-    gains[16] = 16'h3061;
-    gains[17] = 16'h2f25;
-    gains[18] = 16'h2e07;
-    gains[19] = 16'h2d01;
-    gains[20] = 16'h2c11;
-    gains[21] = 16'h2b34;
-    gains[22] = 16'h2a69;
-    gains[23] = 16'h29ad;
-    gains[24] = 16'h28fe;
-    gains[25] = 16'h285c;
-    gains[26] = 16'h27c5;
-    gains[27] = 16'h2738;
-    gains[28] = 16'h26b4;
-    gains[29] = 16'h2639;
-    gains[30] = 16'h25c5;
-    gains[31] = 16'h2559;
-    gains[32] = 16'h24f3;
-    gains[33] = 16'h2494;
-    gains[34] = 16'h243a;
-    gains[35] = 16'h23e6;
-    gains[36] = 16'h2396;
-    gains[37] = 16'h234c;
-    gains[38] = 16'h2305;
-    gains[39] = 16'h22c3;
-    gains[40] = 16'h2285;
-    gains[41] = 16'h224b;
-    gains[42] = 16'h2214;
-    gains[43] = 16'h21e0;
-    gains[44] = 16'h21b0;
-    gains[45] = 16'h2183;
-    gains[46] = 16'h2159;
-    gains[47] = 16'h2131;
-    gains[48] = 16'h210d;
-    gains[49] = 16'h20eb;
-    gains[50] = 16'h20cb;
-    gains[51] = 16'h20af;
-    gains[52] = 16'h2094;
-    gains[53] = 16'h207c;
-    gains[54] = 16'h2066;
-    gains[55] = 16'h2052;
-    gains[56] = 16'h2041;
-    gains[57] = 16'h2031;
-    gains[58] = 16'h2024;
-    gains[59] = 16'h2019;
-    gains[60] = 16'h2010;
-    gains[61] = 16'h2009;
-    gains[62] = 16'h2004;
-    gains[63] = 16'h2001;
-    gains[64] = 16'h2000;
-    gains[65] = 16'h2001;
-    gains[66] = 16'h2004;
-    gains[67] = 16'h2009;
-    gains[68] = 16'h2010;
-    gains[69] = 16'h2019;
-    gains[70] = 16'h2024;
-    gains[71] = 16'h2031;
-    gains[72] = 16'h2041;
-    gains[73] = 16'h2052;
-    gains[74] = 16'h2066;
-    gains[75] = 16'h207c;
-    gains[76] = 16'h2094;
-    gains[77] = 16'h20af;
-    gains[78] = 16'h20cb;
-    gains[79] = 16'h20eb;
-    gains[80] = 16'h210d;
-    gains[81] = 16'h2131;
-    gains[82] = 16'h2159;
-    gains[83] = 16'h2183;
-    gains[84] = 16'h21b0;
-    gains[85] = 16'h21e0;
-    gains[86] = 16'h2214;
-    gains[87] = 16'h224b;
-    gains[88] = 16'h2285;
-    gains[89] = 16'h22c3;
-    gains[90] = 16'h2305;
-    gains[91] = 16'h234c;
-    gains[92] = 16'h2396;
-    gains[93] = 16'h23e6;
-    gains[94] = 16'h243a;
-    gains[95] = 16'h2494;
-    gains[96] = 16'h24f3;
-    gains[97] = 16'h2559;
-    gains[98] = 16'h25c5;
-    gains[99] = 16'h2639;
-    gains[100] = 16'h26b4;
-    gains[101] = 16'h2738;
-    gains[102] = 16'h27c5;
-    gains[103] = 16'h285c;
-    gains[104] = 16'h28fe;
-    gains[105] = 16'h29ad;
-    gains[106] = 16'h2a69;
-    gains[107] = 16'h2b34;
-    gains[108] = 16'h2c11;
-    gains[109] = 16'h2d01;
-    gains[110] = 16'h2e07;
-    gains[111] = 16'h2f25;
-    gains[112] = 16'h3061;
-    gains[113] = 16'h31be;
-    gains[114] = 16'h3344;
-    gains[115] = 16'h34f8;
-    gains[116] = 16'h36e5;
-    gains[117] = 16'h3916;
-    gains[118] = 16'h3b9e;
-    gains[119] = 16'h3e94;
-    gains[120] = 16'h4219;
-    gains[121] = 16'h465d;
-    gains[122] = 16'h4bb3;
-    gains[123] = 16'h5294;
-    gains[124] = 16'h5bf3;
-    gains[125] = 16'h69bf;
-    gains[126] = 16'h80fa;
-    gains[127] = 16'hb5aa;
-    gains[128] = 16'hffff;
-    gains[129] = 16'hffff;
-    gains[130] = 16'hb5aa;
-    gains[131] = 16'h80fa;
-    gains[132] = 16'h69bf;
-    gains[133] = 16'h5bf3;
-    gains[134] = 16'h5294;
-    gains[135] = 16'h4bb3;
-    gains[136] = 16'h465d;
-    gains[137] = 16'h4219;
-    gains[138] = 16'h3e94;
-    gains[139] = 16'h3b9e;
-    gains[140] = 16'h3916;
-    gains[141] = 16'h36e5;
-    gains[142] = 16'h34f8;
-    gains[143] = 16'h3344;
-    gains[144] = 16'h31be;
-    gains[145] = 16'h3061;
-    gains[146] = 16'h2f25;
-    gains[147] = 16'h2e07;
-    gains[148] = 16'h2d01;
-    gains[149] = 16'h2c11;
-    gains[150] = 16'h2b34;
-    gains[151] = 16'h2a69;
-    gains[152] = 16'h29ad;
-    gains[153] = 16'h28fe;
-    gains[154] = 16'h285c;
-    gains[155] = 16'h27c5;
-    gains[156] = 16'h2738;
-    gains[157] = 16'h26b4;
-    gains[158] = 16'h2639;
-    gains[159] = 16'h25c5;
-    gains[160] = 16'h2559;
-    gains[161] = 16'h24f3;
-    gains[162] = 16'h2494;
-    gains[163] = 16'h243a;
-    gains[164] = 16'h23e6;
-    gains[165] = 16'h2396;
-    gains[166] = 16'h234c;
-    gains[167] = 16'h2305;
-    gains[168] = 16'h22c3;
-    gains[169] = 16'h2285;
-    gains[170] = 16'h224b;
-    gains[171] = 16'h2214;
-    gains[172] = 16'h21e0;
-    gains[173] = 16'h21b0;
-    gains[174] = 16'h2183;
-    gains[175] = 16'h2159;
-    gains[176] = 16'h2131;
-    gains[177] = 16'h210d;
-    gains[178] = 16'h20eb;
-    gains[179] = 16'h20cb;
-    gains[180] = 16'h20af;
-    gains[181] = 16'h2094;
-    gains[182] = 16'h207c;
-    gains[183] = 16'h2066;
-    gains[184] = 16'h2052;
-    gains[185] = 16'h2041;
-    gains[186] = 16'h2031;
-    gains[187] = 16'h2024;
-    gains[188] = 16'h2019;
-    gains[189] = 16'h2010;
-    gains[190] = 16'h2009;
-    gains[191] = 16'h2004;
-    gains[192] = 16'h2001;
-    gains[193] = 16'h2000;
-    gains[194] = 16'h2001;
-    gains[195] = 16'h2004;
-    gains[196] = 16'h2009;
-    gains[197] = 16'h2010;
-    gains[198] = 16'h2019;
-    gains[199] = 16'h2024;
-    gains[200] = 16'h2031;
-    gains[201] = 16'h2041;
-    gains[202] = 16'h2052;
-    gains[203] = 16'h2066;
-    gains[204] = 16'h207c;
-    gains[205] = 16'h2094;
-    gains[206] = 16'h20af;
-    gains[207] = 16'h20cb;
-    gains[208] = 16'h20eb;
-    gains[209] = 16'h210d;
-    gains[210] = 16'h2131;
-    gains[211] = 16'h2159;
-    gains[212] = 16'h2183;
-    gains[213] = 16'h21b0;
-    gains[214] = 16'h21e0;
-    gains[215] = 16'h2214;
-    gains[216] = 16'h224b;
-    gains[217] = 16'h2285;
-    gains[218] = 16'h22c3;
-    gains[219] = 16'h2305;
-    gains[220] = 16'h234c;
-    gains[221] = 16'h2396;
-    gains[222] = 16'h23e6;
-    gains[223] = 16'h243a;
-    gains[224] = 16'h2494;
-    gains[225] = 16'h24f3;
-    gains[226] = 16'h2559;
-    gains[227] = 16'h25c5;
-    gains[228] = 16'h2639;
-    gains[229] = 16'h26b4;
-    gains[230] = 16'h2738;
-    gains[231] = 16'h27c5;
-    gains[232] = 16'h285c;
-    gains[233] = 16'h28fe;
-    gains[234] = 16'h29ad;
-    gains[235] = 16'h2a69;
-    gains[236] = 16'h2b34;
-    gains[237] = 16'h2c11;
-    gains[238] = 16'h2d01;
-    gains[239] = 16'h2e07;
-    gains[240] = 16'h2f25;
-    gains[241] = 16'h3061;
-    gains[242] = 16'h31be;
-    gains[243] = 16'h3344;
-    gains[244] = 16'h34f8;
-    gains[245] = 16'h36e5;
-    gains[246] = 16'h3916;
-    gains[247] = 16'h3b9e;
-    gains[248] = 16'h3e94;
-    gains[249] = 16'h4219;
-    gains[250] = 16'h465d;
-    gains[251] = 16'h4bb3;
-    gains[252] = 16'h5294;
-    gains[253] = 16'h5bf3;
-    gains[254] = 16'h69bf;
-    gains[255] = 16'h80fa;
-    gains[256] = 16'hb5aa;
-    gains[257] = 16'hffff;
-    gains[258] = 16'hffff;
-    gains[259] = 16'hb5aa;
-    gains[260] = 16'h80fa;
-    gains[261] = 16'h69bf;
-    gains[262] = 16'h5bf3;
-    gains[263] = 16'h5294;
-    gains[264] = 16'h4bb3;
-    gains[265] = 16'h465d;
-    gains[266] = 16'h4219;
-    gains[267] = 16'h3e94;
-    gains[268] = 16'h3b9e;
-    gains[269] = 16'h3916;
-    gains[270] = 16'h36e5;
-    gains[271] = 16'h34f8;
-    gains[272] = 16'h3344;
-    gains[273] = 16'h31be;
-    gains[274] = 16'h3061;
-    gains[275] = 16'h2f25;
-    gains[276] = 16'h2e07;
-    gains[277] = 16'h2d01;
-    gains[278] = 16'h2c11;
-    gains[279] = 16'h2b34;
-    gains[280] = 16'h2a69;
-    gains[281] = 16'h29ad;
-    gains[282] = 16'h28fe;
-    gains[283] = 16'h285c;
-    gains[284] = 16'h27c5;
-    gains[285] = 16'h2738;
-    gains[286] = 16'h26b4;
-    gains[287] = 16'h2639;
-    gains[288] = 16'h25c5;
-    gains[289] = 16'h2559;
-    gains[290] = 16'h24f3;
-    gains[291] = 16'h2494;
-    gains[292] = 16'h243a;
-    gains[293] = 16'h23e6;
-    gains[294] = 16'h2396;
-    gains[295] = 16'h234c;
-    gains[296] = 16'h2305;
-    gains[297] = 16'h22c3;
-    gains[298] = 16'h2285;
-    gains[299] = 16'h224b;
-    gains[300] = 16'h2214;
-    gains[301] = 16'h21e0;
-    gains[302] = 16'h21b0;
-    gains[303] = 16'h2183;
-    gains[304] = 16'h2159;
-    gains[305] = 16'h2131;
-    gains[306] = 16'h210d;
-    gains[307] = 16'h20eb;
-    gains[308] = 16'h20cb;
-    gains[309] = 16'h20af;
-    gains[310] = 16'h2094;
-    gains[311] = 16'h207c;
-    gains[312] = 16'h2066;
-    gains[313] = 16'h2052;
-    gains[314] = 16'h2041;
-    gains[315] = 16'h2031;
-    gains[316] = 16'h2024;
-    gains[317] = 16'h2019;
-    gains[318] = 16'h2010;
-    gains[319] = 16'h2009;
-    gains[320] = 16'h2004;
-    gains[321] = 16'h2001;
-    gains[322] = 16'h2000;
-    gains[323] = 16'h2001;
-    gains[324] = 16'h2004;
-    gains[325] = 16'h2009;
-    gains[326] = 16'h2010;
-    gains[327] = 16'h2019;
-    gains[328] = 16'h2024;
-    gains[329] = 16'h2031;
-    gains[330] = 16'h2041;
-    gains[331] = 16'h2052;
-    gains[332] = 16'h2066;
-    gains[333] = 16'h207c;
-    gains[334] = 16'h2094;
-    gains[335] = 16'h20af;
-    gains[336] = 16'h20cb;
-    gains[337] = 16'h20eb;
-    gains[338] = 16'h210d;
-    gains[339] = 16'h2131;
-    gains[340] = 16'h2159;
-    gains[341] = 16'h2183;
-    gains[342] = 16'h21b0;
-    gains[343] = 16'h21e0;
-    gains[344] = 16'h2214;
-    gains[345] = 16'h224b;
-    gains[346] = 16'h2285;
-    gains[347] = 16'h22c3;
-    gains[348] = 16'h2305;
-    gains[349] = 16'h234c;
-    gains[350] = 16'h2396;
-    gains[351] = 16'h23e6;
-    gains[352] = 16'h243a;
-    gains[353] = 16'h2494;
-    gains[354] = 16'h24f3;
-    gains[355] = 16'h2559;
-    gains[356] = 16'h25c5;
-    gains[357] = 16'h2639;
-    gains[358] = 16'h26b4;
-    gains[359] = 16'h2738;
-    gains[360] = 16'h27c5;
-    gains[361] = 16'h285c;
-    gains[362] = 16'h28fe;
-    gains[363] = 16'h29ad;
-    gains[364] = 16'h2a69;
-    gains[365] = 16'h2b34;
-    gains[366] = 16'h2c11;
-    gains[367] = 16'h2d01;
-    gains[368] = 16'h2e07;
-    gains[369] = 16'h2f25;
-    gains[370] = 16'h3061;
-    gains[371] = 16'h31be;
-    gains[372] = 16'h3344;
-    gains[373] = 16'h34f8;
-    gains[374] = 16'h36e5;
-    gains[375] = 16'h3916;
-    gains[376] = 16'h3b9e;
-    gains[377] = 16'h3e94;
-    gains[378] = 16'h4219;
-    gains[379] = 16'h465d;
-    gains[380] = 16'h4bb3;
-    gains[381] = 16'h5294;
-    gains[382] = 16'h5bf3;
-    gains[383] = 16'h69bf;
-    gains[384] = 16'h80fa;
-    gains[385] = 16'hb5aa;
-    gains[386] = 16'hffff;
+  initial $readmemh({MEM_DIR, "gains.hex"}, gains, 0, 386);
+  always @(posedge clk) begin
+    if (\port__en$62 )
+      gains[\port__addr$38 [8:0]] <= \port$2975$0 [15:0];
   end
   reg [15:0] _5_;
   always @(posedge clk) begin
@@ -2582,8 +3373,8 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     list0[127] = 8'h00;
   end
   always @(posedge clk) begin
-    if (\$signature__en$397 )
-      list0[det_length[6:0]] <= \index$358 ;
+    if (\$signature__en$422 )
+      list0[det_length[6:0]] <= \index$383 ;
   end
   reg [7:0] _7_;
   always @(posedge clk) begin
@@ -2722,2704 +3513,19 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     list1[127] = 8'h00;
   end
   always @(posedge clk) begin
-    if (\$signature__en$404 )
-      list1[det_length[6:0]] <= \index$358 ;
+    if (\$signature__en$429 )
+      list1[det_length[6:0]] <= \index$383 ;
   end
   reg [7:0] _8_;
   always @(posedge clk) begin
     _8_ <= list1[index[6:0]];
   end
-  assign \$signature__data$77  = _8_;
+  assign \$signature__data$102  = _8_;
   reg [127:0] weights [2687:0];
-  initial begin
-    weights[0] = 128'ha58f0d9eaeb2d4dd062a0b81a5d246ff;
-    weights[1] = 128'h1bf8d1dbf21387d18d7f103a0694f045;
-    weights[2] = 128'h742a962a112a35206a429cc2a5e40597;
-    weights[3] = 128'h832633916f097f2d454f0aaab91c1da2;
-    weights[4] = 128'h816a1046c2abdbc27fd458b6b5aa4fcf;
-    weights[5] = 128'h107dcd42537e940b413d724a2cf97a22;
-    weights[6] = 128'h6074d54fefb48a4aac0f4b44b35e9efd;
-    weights[7] = 128'hb35521afc26c21f36be21162fdf2d165;
-    weights[8] = 128'h1c59e97f8f98f62707b83b2e050432f5;
-    weights[9] = 128'h59f053b589e0bee13db9c2d553f56922;
-    weights[10] = 128'h279d077f7f471a2d9a9e97dc9f1b6fd9;
-    weights[11] = 128'h1cd13086e0ca31a4db559326a85470e7;
-    weights[12] = 128'h7ff2378f066e68b5835a7f69b57d1986;
-    weights[13] = 128'h53bbe14e23a665bfcef251235a5491ab;
-    weights[14] = 128'hb841370d5892ed751cb6a8c3d27d0ccb;
-    weights[15] = 128'h0b2d5e076fc58dde9c6232c46cf6b005;
-    weights[16] = 128'h411506ba69158a00295160872e8a8933;
-    weights[17] = 128'h701f19cba0797ac245097f1c10c2714d;
-    weights[18] = 128'h817005dbebc13a7f12c46fb8ff5a61a9;
-    weights[19] = 128'h452e5884b32f397cab75628ee7ff81c8;
-    weights[20] = 128'hdb90ca07b6df8fa09d34e37010bf182e;
-    weights[21] = 128'h83a4bc161fe47999d9a0d3ade39beb6a;
-    weights[22] = 128'h1c3837007a617ba0387a68f1ff85ebe6;
-    weights[23] = 128'hbb119129989a76ff7e6047251091c660;
-    weights[24] = 128'h123e02794f0e92e049d2b4049ce531eb;
-    weights[25] = 128'had81c622bd7bcfadf24772aabd48b50e;
-    weights[26] = 128'ha08b54d1e7eea6d22db83d9868472f74;
-    weights[27] = 128'hf54e8acc67667b1883ec456698814089;
-    weights[28] = 128'hd5514dafe3d8c8be936cb015f7525bb0;
-    weights[29] = 128'h4a8d7ea80c6ac51c3c05246a7f9930e0;
-    weights[30] = 128'h0b301aeca58144e3b8a6d3d52ee482ce;
-    weights[31] = 128'h639df8ea6fedc4c23dd6632604cbad6e;
-    weights[32] = 128'h18607d39efe9c011a6dee9e391e740ad;
-    weights[33] = 128'hd728cacaa12bf569c1e731fa40e61bc5;
-    weights[34] = 128'h567ef6652634f3aa970c17b2a58a9da7;
-    weights[35] = 128'h0783c8a7a4659b064375362bdc8eb788;
-    weights[36] = 128'h1886ee0099ec6dd1f307d529d5eb78b5;
-    weights[37] = 128'hd7561c7208fbc77d62b23efded02566e;
-    weights[38] = 128'h0071117e675a2e874f07a7e301c4c839;
-    weights[39] = 128'he84ee8b6dbdc7186473d1db16a32e03e;
-    weights[40] = 128'hf55581173d73427d043faa5910898707;
-    weights[41] = 128'h9d95070f70a912b0d88c83a173f7febf;
-    weights[42] = 128'hff5cfcc456f26f18e4e99a344f74a016;
-    weights[43] = 128'h968813d4bcf911f511a264d5afca9e89;
-    weights[44] = 128'he51c6122f23bc4e53fca45c23a77f9a4;
-    weights[45] = 128'h4aad7ba8d75a7be4a62e7717a53013be;
-    weights[46] = 128'ha7cdb51597eb1f516ba666bdca89cc51;
-    weights[47] = 128'haa17f83700938106f22f8f1e26534c4b;
-    weights[48] = 128'he1cecdce6241db84956ca9192af1b3c7;
-    weights[49] = 128'hddec8b6a6e27a7b5bb08eba160c574fb;
-    weights[50] = 128'h1687a4f80c3572d571abad15d7695752;
-    weights[51] = 128'h1588773a1eafeb4075d258370096957f;
-    weights[52] = 128'h41314a7ec85489ae8a1ca033420ee033;
-    weights[53] = 128'ha8ca44d9627cf8785a9fc2f084e40611;
-    weights[54] = 128'hf7b34745ca0b52e4403f85975d5e1356;
-    weights[55] = 128'h47ce9bdca68522e94c8db8ec96251eb5;
-    weights[56] = 128'h6e980ded145c29646c86682d023f3218;
-    weights[57] = 128'hf79a76ea4e9f0c40bb8568d1ea2f089d;
-    weights[58] = 128'hb64cb9ff8b1e316c28e65b31bce0c2a7;
-    weights[59] = 128'h254171d07613e04a3455625511e43cbe;
-    weights[60] = 128'h4811211e2fc3ccd9da8871bd6a93863a;
-    weights[61] = 128'hb0bb5905a52e86ac2b6adf01da47b533;
-    weights[62] = 128'hb62aca51e48b9ef7dbcd3835b469e0b4;
-    weights[63] = 128'h38063be6711e38694f25710ad15ac227;
-    weights[64] = 128'h45d76b6629d7bbd67f2dd2a03794f8f7;
-    weights[65] = 128'hedb54243963e6d2975badff13f02b087;
-    weights[66] = 128'h42f6053315b14638be1a6f13b166d2b6;
-    weights[67] = 128'h8e686edf6d7aeafb94e3972220925334;
-    weights[68] = 128'h220bb544595b077a8d5909425ec7cdd5;
-    weights[69] = 128'h7d5d793e7118f2a8c36f7ccd13714f58;
-    weights[70] = 128'h81ff7d2c48391f316b6ec6d9e5eacd65;
-    weights[71] = 128'hbd297afcf52d05732b067b6c0935e213;
-    weights[72] = 128'h5205c41322b5b0ea7b4b72ddf28403f6;
-    weights[73] = 128'hec04bc01c9ff18655e8177a740d78bd7;
-    weights[74] = 128'hbc8108a37022030202b5f457a9bffffa;
-    weights[75] = 128'h4e8b281e42e309a0b1177457416df317;
-    weights[76] = 128'h090b40a29f7bceba7c01c8d84835f59e;
-    weights[77] = 128'h0542343e72cf222f669cd4e6b3a2e7e1;
-    weights[78] = 128'hd95a6db4fe8e95c937c831a168156596;
-    weights[79] = 128'h6106e0d6fac3271fbbc51b947dff5e4e;
-    weights[80] = 128'h4738d6c3dc89487e64824730cecbaaaf;
-    weights[81] = 128'h17382b65dd69f12b0c0c7ac9dcb63b75;
-    weights[82] = 128'h148d24a607c799f45457b06740d59cdf;
-    weights[83] = 128'h428bb541c0a60020353444999c6693b7;
-    weights[84] = 128'h50990c4085f200b644c42bee33a4273d;
-    weights[85] = 128'hcb029f5bbcaa8e95908b44031ea40213;
-    weights[86] = 128'hf2acda20e6bda3a0b9993d4251d8c558;
-    weights[87] = 128'h38d5ce4664417a954c02d06891028535;
-    weights[88] = 128'hc2ec706561a0631ae5579b579623cf85;
-    weights[89] = 128'h78348d19b13c491991cd673939042b51;
-    weights[90] = 128'ha81fb42cfb5d5bca74bbb7c52ee18ae8;
-    weights[91] = 128'h3b7c839cda003383fdbc52a489b284c8;
-    weights[92] = 128'ha47820deb9394a4567f5868db9e91051;
-    weights[93] = 128'h29ab9d0ce9b857b89d87ea068bcca45d;
-    weights[94] = 128'h5a002910d264e1eb2c90017da4689090;
-    weights[95] = 128'h0f16a7d34a7cef95d07d16e8c683cff4;
-    weights[96] = 128'hf375ae81be1e5eb8cac30afb6aaeeb69;
-    weights[97] = 128'h52d7bfdf14750035e5e928a2e7978c31;
-    weights[98] = 128'ha4cc1331b581aa89d1def22849e8ab6c;
-    weights[99] = 128'ha9ab766ed7f29ab746901f52796408d4;
-    weights[100] = 128'h9362788c68194a60e8ea7f813a7188ba;
-    weights[101] = 128'hb1daf63dbf916dbf6027ada58e90ee6e;
-    weights[102] = 128'h03ce8386f83e67cb1dccf95f40faae35;
-    weights[103] = 128'hc65ad6857ecf16dcecfbcf1e314ca87b;
-    weights[104] = 128'h1d7bcfb02dd25b37b7ff71f8633932cb;
-    weights[105] = 128'h04fae5efbd9b87ac8c816e17826a9eae;
-    weights[106] = 128'h6ba23124b134a10ddb5cfdec4ffc9ff1;
-    weights[107] = 128'hc86d409fd2a381348a67d4a669a94988;
-    weights[108] = 128'hddd23963d7e56af7e857b18889551832;
-    weights[109] = 128'h55c225743a39ff1702d65c550dd4745e;
-    weights[110] = 128'he0a2cc08e360c39ff842f7f16d43de1f;
-    weights[111] = 128'h7bc0ff686f1d2d3ac28979d0a3e0c2f3;
-    weights[112] = 128'hcd9710c6b8d0cf3058e149df2a37f43f;
-    weights[113] = 128'hffb3bfcdd7c8abf048e670ba387401af;
-    weights[114] = 128'he286f5ef30483397e1d366da2178617d;
-    weights[115] = 128'h3ce5f00e6a181833ce35ad917f8b8181;
-    weights[116] = 128'h313687a77e6ca15350c6266069abf786;
-    weights[117] = 128'hbc9b57991530a9ea6ff1cb356ecb38e2;
-    weights[118] = 128'h5500f33306673e3c8cdb40bff0aeba68;
-    weights[119] = 128'hf8cf9125c599642fe589f4d46b7cbf0d;
-    weights[120] = 128'he041657d4b670bcdf4eb0b3a89f53e31;
-    weights[121] = 128'hfd74bbccb3c5bef7d294a7d0bbab86a2;
-    weights[122] = 128'h59ee2d2dddde407f6d4a8d22e5c71e2f;
-    weights[123] = 128'h7ebd7fcc92011701ed443023dab99df2;
-    weights[124] = 128'h3e99063f81e88c9a6c771eaf76353f33;
-    weights[125] = 128'h16b225f94a19aaf701d50b203c90935a;
-    weights[126] = 128'h5427335f09721d3ff206570852884e38;
-    weights[127] = 128'hca1f614769b452d6b619ca71578187f5;
-    weights[128] = 128'h7be0dc87f32feeac46f97184f64d05bd;
-    weights[129] = 128'he2c31a9ffee284a77545f18b97eb72db;
-    weights[130] = 128'h4e6a3604a17b5f55a57f934c8dcb0ead;
-    weights[131] = 128'hf92b0aeb7d008dd7366dc6b3a5ebe737;
-    weights[132] = 128'hcfcc22bcc9bfe8f835777660df2e940c;
-    weights[133] = 128'h4e0c7f464a2108264dd4e4294df0bcd4;
-    weights[134] = 128'h8fe4d4f4b842d5b1a8d3c821ca4a5cf3;
-    weights[135] = 128'h6bf5572f0100d00b5bf23a68fb98fcfd;
-    weights[136] = 128'h7f486d712c6d8f4cc8271087fec2f86d;
-    weights[137] = 128'hdd9990c28baf07b5b1358f60aa613272;
-    weights[138] = 128'h32751fbe3b36f12519f46b2afc11ac9e;
-    weights[139] = 128'h7f5748e59e4872fc6dab48a87f1af72f;
-    weights[140] = 128'h2600ecf5123fd546ab9d6f20692adc31;
-    weights[141] = 128'h32cb46bde7006555447e38dc64e24331;
-    weights[142] = 128'h2f1a04e049240622f1ddd5cbf3cd68ef;
-    weights[143] = 128'hccab61fc7c9cc50429eed6f202255020;
-    weights[144] = 128'h1f54033c1d9ce19264b03ec248de5f20;
-    weights[145] = 128'hbcbcaf7cfcf8f13323bfe772d4cb8e7c;
-    weights[146] = 128'h6d196063c1f0014e961d1971cb11d386;
-    weights[147] = 128'hca81260e305eead2d93784f2711f0fd0;
-    weights[148] = 128'h1d3e6cf8c35c278119ccc18c08f594aa;
-    weights[149] = 128'hdb57202235566c6894d030f8a7aa23c2;
-    weights[150] = 128'h406143fbc9c615e21568fa096fedac19;
-    weights[151] = 128'h020b4fee579c2f1abbbdc25716b8374e;
-    weights[152] = 128'h464c152e628951dce79e9004464367a0;
-    weights[153] = 128'hde2ce2934e2e1c522eec51268eac9353;
-    weights[154] = 128'hb5571a8e018d3c7d997de62318656b6a;
-    weights[155] = 128'h3149a7013b814550ae1c82b650333cc1;
-    weights[156] = 128'hb88f04d78cc07bd73a127bafed93ac16;
-    weights[157] = 128'h980ed7be6895885a81f03e8bb55e7abf;
-    weights[158] = 128'h31d40883dfce2d3e5852b3ff6982911b;
-    weights[159] = 128'hb4c29b5a2fb0fa0c9dbfa3293df9aac5;
-    weights[160] = 128'hd05a4efbeabfe899fe597cf725b1c1ce;
-    weights[161] = 128'he0ee8bb8d579cdc91a1f017f1f93faab;
-    weights[162] = 128'h091436c9c4e84f81330fb3e7030d1796;
-    weights[163] = 128'hd4515423526a7856b0124aab4bc2db66;
-    weights[164] = 128'hd2578c9fbb03957e11afe516e35c87f0;
-    weights[165] = 128'he0457309e9f0474b376109dbb39cf1fc;
-    weights[166] = 128'h59e9a2fe40db5a296e45bdee326a61c1;
-    weights[167] = 128'h268de72e0da5171ea09a947f234d6259;
-    weights[168] = 128'hc3844235959a027bc086abfc326f40b7;
-    weights[169] = 128'ha829d8a8815865bf25def272f1db13cc;
-    weights[170] = 128'h03fe713ac2d904d5fc57a311efb2209c;
-    weights[171] = 128'h29aec8657684df8daac07ecff6ab9e95;
-    weights[172] = 128'hfd38ef09a575f6f394790160236a3471;
-    weights[173] = 128'h4a75ad4446022a098ebecfb59bc1819e;
-    weights[174] = 128'h6b4bc5cd5bab2123a68a330485f0cbee;
-    weights[175] = 128'h25ee7c1bcb9cf9a7c93a8f1d31ecdedb;
-    weights[176] = 128'h2a116027c89529f1a7b1bf3bb8165e2f;
-    weights[177] = 128'h4aae09c2a490239790eb3087f598fc22;
-    weights[178] = 128'hd43d0a53147396980ad793062467c69e;
-    weights[179] = 128'h179c9481ee5821114bf640de12a21672;
-    weights[180] = 128'h675960ce060a5083c48e0b55557d9681;
-    weights[181] = 128'hc3c5edb137940f220d88952c11cede0d;
-    weights[182] = 128'h0acdcbb036dff48afe38813421c723f5;
-    weights[183] = 128'hce949bafd88864a73cf1284ff4eff8e2;
-    weights[184] = 128'h9ee16881092c8de5a7b13ce31326f357;
-    weights[185] = 128'h43f43c171edec48606fde6f830e84e6c;
-    weights[186] = 128'h66c44de503e5c56778888f695a819f11;
-    weights[187] = 128'hbb5c0d8f1ad871695b23b697835ac0d3;
-    weights[188] = 128'h304aaa00cc3c81bd813e0ea6c97e7c5f;
-    weights[189] = 128'h278e34ea69450d1bed7f050a8a401950;
-    weights[190] = 128'h32f30f37f31c8141019521cccc7deb17;
-    weights[191] = 128'h462b2b97f0f0fc29d6f01707502342dd;
-    weights[192] = 128'hbce0ee899942f29b7ab68da172ce2577;
-    weights[193] = 128'h8c42138beb827a933ccf1da52ed2ff61;
-    weights[194] = 128'h6b1c78e3fc18111d9bc75b3c98e0e690;
-    weights[195] = 128'hb3eca766d32e8481cec2e762b18c22ce;
-    weights[196] = 128'h11a6d92895d17835e195140594a4c744;
-    weights[197] = 128'h66b012194563fae0261a298412f47eb7;
-    weights[198] = 128'hf06ff7dcf094bf2dfcdbfd82ccec6e19;
-    weights[199] = 128'hacb6227a7cd7bbe0678564e300893cc9;
-    weights[200] = 128'h855b44019e7c702d0fb61345ec1cd019;
-    weights[201] = 128'h15d5cb2dba7f02fcafb382ab9047883e;
-    weights[202] = 128'hc0010a02f9414826d1c996238e6db728;
-    weights[203] = 128'h09837515a7b256cb96b181ba9d6e7c5d;
-    weights[204] = 128'h29d6b72d5d90cda7ddea0568cba58bf1;
-    weights[205] = 128'hdc6da86763960b103f2e45de14d68645;
-    weights[206] = 128'h568c9d4d74dfacad0199efe5c4c2f729;
-    weights[207] = 128'hef414d11b04a6db086f57390fb1829d8;
-    weights[208] = 128'hcd948a365b29bb8491dbe98df12381a6;
-    weights[209] = 128'hac13c1d859f057d72ebf1a09751d8a75;
-    weights[210] = 128'h278b575ccd7521aa90e47415c64c01da;
-    weights[211] = 128'hb19ab3260e6650659aca41457845d560;
-    weights[212] = 128'h1b9869653dc3a45db404fc909eba5950;
-    weights[213] = 128'hf0d3c4eb5bc8fc1f7aa47b16965a25fb;
-    weights[214] = 128'h5812149289fe4469dc18b3ee29589197;
-    weights[215] = 128'hc2a2111a7f1bfb3ecb75304bb6118d0a;
-    weights[216] = 128'hc121fd37e0fffe86aa6a51c6418e58c2;
-    weights[217] = 128'hf04e506c343240f352c7b126b9b0e921;
-    weights[218] = 128'hb2696e34b15a9eebeb2788346424c8cd;
-    weights[219] = 128'h3172af329ee9e6b1198829407b2d2862;
-    weights[220] = 128'hd155486baa403b251f6bcfd4087ae78d;
-    weights[221] = 128'h34da23d24b1240d82481bf291b433dde;
-    weights[222] = 128'h4af4fe76c13279c2528e19e7772f2014;
-    weights[223] = 128'h4a72a6454a36e6fe078ea3224cfcc90c;
-    weights[224] = 128'he940265a27dd1faa0d8a73b191599a69;
-    weights[225] = 128'h46de5e6033c6c06bf811f49afcd045d8;
-    weights[226] = 128'hbd619192e438ea529dded7978d35b39a;
-    weights[227] = 128'h818f8946d8adbf7ae31f6bb061c2f254;
-    weights[228] = 128'hf46e817dc44461e97af824cae9ff1124;
-    weights[229] = 128'ha4481ea2b9ad012aa5fd1813ff4db654;
-    weights[230] = 128'h9da2dbf5765935fbafd2c3e4b23c46b5;
-    weights[231] = 128'h2097d8aef934489581b47ab7bbe3a6b5;
-    weights[232] = 128'h6d6578e0c9e0183a0895d90111fe1fcd;
-    weights[233] = 128'hce7fdf14894a0ea688406bd869b70e09;
-    weights[234] = 128'hf90bae4806d5f6d1bebef74fc03d2f2b;
-    weights[235] = 128'ha4ce0cd9811c91c676e640970c5883b7;
-    weights[236] = 128'h1649b981fe261582353e5ad1732d07f4;
-    weights[237] = 128'h243ada48510de30544e0a1ae72813eea;
-    weights[238] = 128'hecf0444bb71a921516e0ab10e7a2ae74;
-    weights[239] = 128'h61671ee846fd7af693ab8107775820d2;
-    weights[240] = 128'h9953a773d7daf25fc4935cf92eed007c;
-    weights[241] = 128'hef207b679e49bf06983d6e7f74506cb2;
-    weights[242] = 128'hb94357e2823381e8b1e3d1cf0460e5cb;
-    weights[243] = 128'h7087a8053f3188b92c50c1ee94da01a0;
-    weights[244] = 128'h6cc438189e5832b3dd081521ddb3c95e;
-    weights[245] = 128'h7d0e35e63ebcc4ee7d00456b2685e1a8;
-    weights[246] = 128'h7523a3df12e2c8b4a38d206144322535;
-    weights[247] = 128'h32eea5c345fcb5ab9303e50f814385d1;
-    weights[248] = 128'h9e3195b4a06969ef7ee3aed063e9617f;
-    weights[249] = 128'haa273a437098e1e991b76e2a8e815c12;
-    weights[250] = 128'h1f8917d881b555b16de3ad514bac3691;
-    weights[251] = 128'h8e2937c09fe1684c220784fd7ef96016;
-    weights[252] = 128'h51f6c7764c919b6e8ba0cd461f3cd80f;
-    weights[253] = 128'h37a76115049961a86f151a69e8d41d85;
-    weights[254] = 128'h1e041061b859e739dd5930bb46ac061a;
-    weights[255] = 128'h91e0997ae5067dc4cb1932e4daa5a87a;
-    weights[256] = 128'h364d2c917dfa1a73960262bf9939875d;
-    weights[257] = 128'h7ffe66a21d2985683f9a651619672df3;
-    weights[258] = 128'h75ee369c36cca80ba0b6dd76537cdeca;
-    weights[259] = 128'h79e18733cfd66367cbcdb615e270e443;
-    weights[260] = 128'h7489dc5e98f2393e190ec7c10cb9450b;
-    weights[261] = 128'h69c9f026d1bffda41631a904101e17c7;
-    weights[262] = 128'h2204432c044f04bc69e8df8b0bafb01e;
-    weights[263] = 128'hf59ccf53c651120200ce8dae2103c3ab;
-    weights[264] = 128'h05721257719b1ea5cf3844e8856bec77;
-    weights[265] = 128'hcaacd34caf28a9d6cb8488b06240df70;
-    weights[266] = 128'h3dceec47aacbdd680459b16c3888e43b;
-    weights[267] = 128'h04effd23d3b68b3ca0f1561910c8a643;
-    weights[268] = 128'h1f97b64272f09c709b58a16317935f81;
-    weights[269] = 128'hacffa7a8c6d8e801c9601fe3983d44b9;
-    weights[270] = 128'hcfc26aad76b6efbe030e60eedbf01a85;
-    weights[271] = 128'h61946c223d136355a9287e20faa11ebe;
-    weights[272] = 128'h0d03fc14ed4a1609b7b841da1fd70f96;
-    weights[273] = 128'h2d736f9042eceb165c5bded4b92b625e;
-    weights[274] = 128'h8f2063a33cf7fcc9774a49830e0c1e45;
-    weights[275] = 128'hc86baf9abf0a4735d8ecfc60d87a144b;
-    weights[276] = 128'hfdffcd65e6c8daa19232d9745efeb8c7;
-    weights[277] = 128'hf2d3a8537b45e867cff9008191292c61;
-    weights[278] = 128'h53682abd4977e77134631dd60dd985ee;
-    weights[279] = 128'hd9bb0313c2f49a2e2a34569f570f2adf;
-    weights[280] = 128'h6c88eee3de09ee64d85d36cc9c058e45;
-    weights[281] = 128'he71c5f6f47688b4e8f8c3d61fc6fca54;
-    weights[282] = 128'h3241ce8c416abccfd97c13443b3645a4;
-    weights[283] = 128'ha5b3baa30aa0af90e32ffaf634b6b279;
-    weights[284] = 128'h162ea596aec45f114a3e36370f8d69f3;
-    weights[285] = 128'h82d2bf4aa2818b51c01c1f263485b722;
-    weights[286] = 128'h91f07cc0e54f7af34d538646a6d17d81;
-    weights[287] = 128'hade3c24c2f65300b127815996b11290e;
-    weights[288] = 128'h24e4dd2bf2d1aa5feaf5c728037ac7c1;
-    weights[289] = 128'h0a973ac2962a69358d98bc8753f350b0;
-    weights[290] = 128'h0d209ddee11fe4607f7531ac1c338bcb;
-    weights[291] = 128'hf2deb2cc7f919413e9e51ad0f242adff;
-    weights[292] = 128'h6d635e389734ee0e51c316f4379daedc;
-    weights[293] = 128'h7f16cfcd9d403fe1bd4ec3877a9511ae;
-    weights[294] = 128'h3796bd2b500384ea83473b037f310d5b;
-    weights[295] = 128'h679def097f0df6bc99117814943c8f26;
-    weights[296] = 128'hfabcee9a861e3456bef810cd08c47f89;
-    weights[297] = 128'hd03e17b08d5dce75d7e83429a414001b;
-    weights[298] = 128'h19ac2fa8d8720c30ee7590704b81ba1f;
-    weights[299] = 128'h55c59d437f13ce046b4d4cea5c020305;
-    weights[300] = 128'hec18751cb837abd6894c2cbca620c81f;
-    weights[301] = 128'h9ca686fd0bde63814051398ff90124f5;
-    weights[302] = 128'h2bc02bb4684da6e86cbd35a359eb3038;
-    weights[303] = 128'hdf75dc82d3cdffa5011bdeb95536dba6;
-    weights[304] = 128'hc2bccad3d9952aa1b092f8a19fdc08ca;
-    weights[305] = 128'h52d5789eab3db9e7044a7bce56614e60;
-    weights[306] = 128'hfc5d848105303de71f825d46e990aab1;
-    weights[307] = 128'hb61d0986771c971a3981a52893b6e33f;
-    weights[308] = 128'hb26652ad343779a3d98265731a94ed76;
-    weights[309] = 128'h7a8e7384590f395cd44e7f7f3c8ba98b;
-    weights[310] = 128'h54419328f82cee8bc30d11d24d600bc8;
-    weights[311] = 128'ha3ec0f30ec3596c384009ccea8e0056d;
-    weights[312] = 128'h00ad7f33e9ba04cf2d141912a39a96f8;
-    weights[313] = 128'hfdc9828149f92d089fd0e69aa91b1b19;
-    weights[314] = 128'h3e831f4fef14bb35c2d95c46499e7e12;
-    weights[315] = 128'h915ab01993ecf0deffaa85e98f074635;
-    weights[316] = 128'h02e71541d393811463e12195ff3eb9cb;
-    weights[317] = 128'h2b818ce1320c81e272b2ff9fdae57811;
-    weights[318] = 128'h426f3f3d7c4ff2cda2030aa83843a657;
-    weights[319] = 128'h0e54e487e9bb6aee70645823191bbdf5;
-    weights[320] = 128'h6ebc338d86844f6071b3e86e848148bf;
-    weights[321] = 128'h7e81babf3d463a197a3fcb68121ac482;
-    weights[322] = 128'h2af8c9e663b6120741af7fdfdb944747;
-    weights[323] = 128'haa6b22cfcf3b5e1a425ac9a6b6dd0578;
-    weights[324] = 128'hdfdb581ec75bccb4bfc135b118c655d8;
-    weights[325] = 128'hbc9bf67816d495e737d7892d7c077a8b;
-    weights[326] = 128'h39f530a3f44eb9fea6da41cb6a27a026;
-    weights[327] = 128'hf594bafe621160af3a7e6d0149a279a4;
-    weights[328] = 128'h335a2870fed7c0faa1d3a415a0da61aa;
-    weights[329] = 128'h2513f2b5fc0899efffe6df5249f49924;
-    weights[330] = 128'hd976e39b8a2e1cd361501e4a42b525f4;
-    weights[331] = 128'h12383f222742b0d959a5864c2b1e98f7;
-    weights[332] = 128'hec2fd6fe00b6fb8176ffaf05e0302976;
-    weights[333] = 128'h162db2fe1e60ae7a2e9a2c4bfea314e9;
-    weights[334] = 128'hac7bdc514ec31b3f348678c2bb668650;
-    weights[335] = 128'h02ad3f923691eb5c24e2dacbe35c2ed7;
-    weights[336] = 128'h61af7ab300c81193620fffebebd9dd62;
-    weights[337] = 128'h42667359f68e3c83467185b3ee137f28;
-    weights[338] = 128'hb13059a6c024ad5f2781857681107c75;
-    weights[339] = 128'h6a7ab1ef7309d4ead1da6fec2dee2c2e;
-    weights[340] = 128'hcf1f723c6afaaa14bf236d2798a964d1;
-    weights[341] = 128'h723034baffa96b40df32d9fca16b2e39;
-    weights[342] = 128'he652179c7f44d208404dcdfe34407970;
-    weights[343] = 128'h7b57b6b3701530fcb796f8b99893f419;
-    weights[344] = 128'h4b49bca049e01e4c25e03bf67a9b1f3d;
-    weights[345] = 128'hf598219241178166751f84897a7ceba4;
-    weights[346] = 128'h5626f5eb322ea5dc7196b9c1d715fe47;
-    weights[347] = 128'h6ca5dc88eab2df939e43d666eae2da84;
-    weights[348] = 128'h9d119fb20ddb9dba2682c8849e58ce74;
-    weights[349] = 128'h17496d0a67c5445b5753fd1608254a36;
-    weights[350] = 128'h57d42778eb72510b872b5d15172f3709;
-    weights[351] = 128'hf373117f2820006d55da1c81ba67c885;
-    weights[352] = 128'h50760c6cd79f10d3ad2b8c1a28f69078;
-    weights[353] = 128'h6326450e155b22879f70763efb7c3e54;
-    weights[354] = 128'h9ba0b3504aec2b28c7616760daa58b79;
-    weights[355] = 128'h4503fbd84f09e7cace50281900b1fa34;
-    weights[356] = 128'h8b6770ad3e11cdb4c9b33f688416922c;
-    weights[357] = 128'h5018ec413df1b05027263005a6f06bde;
-    weights[358] = 128'hba749333e17a050934636933114a68ca;
-    weights[359] = 128'hd80ab42d743866f5341785277bdd9734;
-    weights[360] = 128'h1fc34f3c591cf07c5c58b09eb4148a2e;
-    weights[361] = 128'h935743e078d16f6fabaef0e352e5b5fc;
-    weights[362] = 128'hfc2c585f991e2d98815de8a30c622315;
-    weights[363] = 128'hd449d346c6a2be8b95fcab67c9f7c02d;
-    weights[364] = 128'h28b1c5c896d332c1b689853f0002e281;
-    weights[365] = 128'hf89b8f5f0b41349dc3de9ec83d5fe08c;
-    weights[366] = 128'h8d59092e6181c7bd3b75ece80f7e17dd;
-    weights[367] = 128'he12ee404a9fde9569fd26d23717cc45a;
-    weights[368] = 128'h1461790221d0f3ab9ee9558ce8813a40;
-    weights[369] = 128'h4691c76ffd422d7548cb2504abb7a583;
-    weights[370] = 128'hb7c3af048aaf6428abb8b13f73e4f5d9;
-    weights[371] = 128'hb3fc342dfb16e4061917cd11dce56bf2;
-    weights[372] = 128'h39bbd25ef1db54169a500cf4514bba2b;
-    weights[373] = 128'hb453f407c26c451b33108955543b626c;
-    weights[374] = 128'hce697f75b1ed902954f8fa3a17f54203;
-    weights[375] = 128'h81734fb44ba25e988f081a8a9703d79a;
-    weights[376] = 128'he11381f3f3d8fbfe2d9d744e831c2c08;
-    weights[377] = 128'h9b87060ae75b6355babade973d70aacd;
-    weights[378] = 128'h14d00407dd31647f55077e4b1f430ab0;
-    weights[379] = 128'h671f7da2f01c83f978960a704abe2449;
-    weights[380] = 128'h38dc927bdd5095a58f42a70c90bd6eee;
-    weights[381] = 128'h96394eb8b432f13b321479d3ee29b93e;
-    weights[382] = 128'h72dd835d36ef298b5a016fbb6ef3b866;
-    weights[383] = 128'h8e6e83cdfebcec727af89bc543adc00d;
-    weights[384] = 128'hc57630b82527e27dc0e81125e9332ace;
-    weights[385] = 128'hc034a9eb54652cda5bb537ccb8880049;
-    weights[386] = 128'h02357d9aaaea64692e2eb7db7e85a93d;
-    weights[387] = 128'hc7515990a3b91ceca933c51691564b47;
-    weights[388] = 128'hc950b625c7c77d156469831ba88385e1;
-    weights[389] = 128'h0df13cdda0ff0004bc895a6c4b43af8e;
-    weights[390] = 128'h365917ba07ba7f027fa3c57a635ce181;
-    weights[391] = 128'hc35b463b9d2015f695546d072154850b;
-    weights[392] = 128'h4421fd65fa3afd874521e778fe278a83;
-    weights[393] = 128'h26982b0eee79250bf855d1b5f10ed9ab;
-    weights[394] = 128'h635e24c09b6c98798ce04101113be755;
-    weights[395] = 128'h0cbe7746c5e66b2b457ff497c04c60ec;
-    weights[396] = 128'h697312d439367886cf32aa3d7e043d2d;
-    weights[397] = 128'h8dac68c4db118c1902cf0e197fa47a9a;
-    weights[398] = 128'h25f715e78d3db2ebd7c2c5b3cf4f2915;
-    weights[399] = 128'h92cc29e16ac66827e221a49f580e1275;
-    weights[400] = 128'h36b6f27dd7782187defdb0e7e24de718;
-    weights[401] = 128'hcfd4f2e91001d0163cc22cd0a4abc917;
-    weights[402] = 128'he657a08c6951bea2f5bc0bcc16e08bb0;
-    weights[403] = 128'h6c2c7bd7415fe2135b2bcc91e8ae88a2;
-    weights[404] = 128'h78f4bb2f97e5e74f363f2daf6a07384c;
-    weights[405] = 128'he09443387362795cff79d86a096cad8c;
-    weights[406] = 128'hb6b51da9dcdfb0ea36ca9ec1e418caf8;
-    weights[407] = 128'h464c53a521401375d3b52c349b6c3d98;
-    weights[408] = 128'hc7c187db3aec25f899b0d509535eaf09;
-    weights[409] = 128'hc498f4082d9bbfb4a8aadaef55a83081;
-    weights[410] = 128'ha0b6869659dff83ea47e5c2a127af92b;
-    weights[411] = 128'h7fd39c3bc531e80694c25f60f5071b00;
-    weights[412] = 128'h08c42de86166649815c48328d56bc4ab;
-    weights[413] = 128'h1947e24b53975e54f45d6d0e1d195fd0;
-    weights[414] = 128'hb6fe55268eb6fa7f886572677aea95cc;
-    weights[415] = 128'h3c7f5febcf43bd48458ba40beb6c86c6;
-    weights[416] = 128'h878400f471bfb4eb53f2811c0ca266e0;
-    weights[417] = 128'hdbbcda289f07c89172269d7c8703a818;
-    weights[418] = 128'hec2d59bd8aa772710513dea420ee7eb5;
-    weights[419] = 128'h4b527adf50086bbaf6b8fa5cca063a21;
-    weights[420] = 128'hf4c90f3b2ec21a144f9923c3e2db3395;
-    weights[421] = 128'h1236958d0e1d85898ca41ef9bd65f07a;
-    weights[422] = 128'h62b635e668332a51082a19b676f919b2;
-    weights[423] = 128'h2dafeb1b0619e81a58c59d5457352237;
-    weights[424] = 128'h684aa2bd7f9b4a7d5d8c7b9ac937c2a7;
-    weights[425] = 128'hd4f81b3daa604440107e6ec8e17460a8;
-    weights[426] = 128'h4f9e0340906c6e82f53a3e16272e50ed;
-    weights[427] = 128'hecfb02ede48d0a6830da1ccf308108b6;
-    weights[428] = 128'hf7767fd77f690a961c14b90ec49626dc;
-    weights[429] = 128'h1b1f413e919201c1fcd309753488f0c8;
-    weights[430] = 128'h7be55107363c5b446aaca58f1483d1dc;
-    weights[431] = 128'h01e8019c21f863b8728a75ad49969b9c;
-    weights[432] = 128'hf2b0e74ac9f63e23b4538f9dbbfece7e;
-    weights[433] = 128'hce4d307f95c2e60e788a6c7aae798349;
-    weights[434] = 128'haf02a06e3765da09dda0781f3baed7d2;
-    weights[435] = 128'h49ba79b931157ab81d6ac2a4fb36445e;
-    weights[436] = 128'he5081078fdf7bc5c77b08e91c9c67fc6;
-    weights[437] = 128'hd52a89ca33fb1713c1d52d5e64638896;
-    weights[438] = 128'h1c06b69e475d29313e019e75f253932a;
-    weights[439] = 128'h16f53e5ca47f440fee828ab3ab3b6cd3;
-    weights[440] = 128'heb821da58fb7b0beb48cb321ee70d261;
-    weights[441] = 128'h6bfc3f77ea8ee7cef8995ae0c5a000dd;
-    weights[442] = 128'h4ed5827eeda9fc5872edb04bd4945296;
-    weights[443] = 128'h1ffeffa9cebaf48d4bd2cdb997bf746d;
-    weights[444] = 128'hc3ad4c5522978fd2bb5fcc57661a321d;
-    weights[445] = 128'hcb3347e79cd2398779525b7f70712027;
-    weights[446] = 128'h6fad07de7fce9bb11b7c314d9554fdf3;
-    weights[447] = 128'h1ad58214e6ffdf12729249ea50280399;
-    weights[448] = 128'hd0456a07b1124c1ca20f5d17f4495a8b;
-    weights[449] = 128'h2abf0e79587cad055d4f7003eecf5cef;
-    weights[450] = 128'h116a88ce99b0c95767222f29034c5d1d;
-    weights[451] = 128'h81df263753bb3481bde98aa120708723;
-    weights[452] = 128'h5198aebd425719416e796d46c334476e;
-    weights[453] = 128'h4f559b636f40a0a8d9636536f44fbd04;
-    weights[454] = 128'h9eaf0747f265627883bb260f499d5bf0;
-    weights[455] = 128'h2682dc2cf9eadd9beb49f64bdb76645b;
-    weights[456] = 128'hc3f520f8b44c00e49fe3a8e700b3f5ed;
-    weights[457] = 128'h587b65577492ef2b1b291c8a8a482c2a;
-    weights[458] = 128'hc39f8b46fcb6612b190ed4959f281b9f;
-    weights[459] = 128'h501c7f42df141f2bc7387279f40938d2;
-    weights[460] = 128'haf9db9d008a53b05dbbf81d5d421569f;
-    weights[461] = 128'hbb34e70442fee42326c31ba27c83250d;
-    weights[462] = 128'h345753e1c0d07fa9bab7fd7ee57ad59b;
-    weights[463] = 128'h23ebcbb59b7e32f835ae00a596f80562;
-    weights[464] = 128'hc68ec01fe1da3f24a1c9f0696c720fc7;
-    weights[465] = 128'h5ea0e26e262ce7684b1f3673ae0396a8;
-    weights[466] = 128'h18b1324c0d199797c32493f069cc2a08;
-    weights[467] = 128'h3dd0fadcde7b5ccd95181b4bf350adc3;
-    weights[468] = 128'hb4c3744911018fa9195fab6319fe51b3;
-    weights[469] = 128'h1f3837f6f64982bd0e61298783af735f;
-    weights[470] = 128'h1f1d8b7962a90cb4a167f5bb7310112a;
-    weights[471] = 128'h4a9aa481b5a4e7ec714f1011ff816b15;
-    weights[472] = 128'h76100a237b42a42fd2ff4828c0b1033f;
-    weights[473] = 128'h5189fb8f014f62e75520cda8a59851d5;
-    weights[474] = 128'h7e5cd93d59bf0d1adfc099961707400d;
-    weights[475] = 128'hc8f72a5c3366c5e15602c57b88ba957d;
-    weights[476] = 128'h97783662a02a5284c20a68c35efd99c8;
-    weights[477] = 128'h1764b6d65bb82d10a7989882469fe134;
-    weights[478] = 128'hfeb7e70bd43e9d06976851396e92336d;
-    weights[479] = 128'hed632e22ab7feba8bee4d3be71f1e8ee;
-    weights[480] = 128'h99932ed438df9284ba6107d3b50fe66a;
-    weights[481] = 128'hfc89f5781863b9203b3c34d3de5c4dde;
-    weights[482] = 128'h04564058c0d917dcabbbd3774ed473e6;
-    weights[483] = 128'h4ebe2e40c488231aea25a83151793621;
-    weights[484] = 128'h3da288cc6f9bcfe4d1c82b7e7ca526ec;
-    weights[485] = 128'h16ad865a81d5d3e0d0c14dd2cb2c41de;
-    weights[486] = 128'h5ab604bf127993ccf0282f5d128d11e7;
-    weights[487] = 128'hf28f2c970336b17c473efc97fc738d1a;
-    weights[488] = 128'h6710a5d89b6ef88dcbb70e4e49d081b9;
-    weights[489] = 128'h8c92bef4374105e094c03505c247899d;
-    weights[490] = 128'hfcdc86518efe48dd5760290573068f9b;
-    weights[491] = 128'hc7511835fcac55d3b5d1c16edacd617f;
-    weights[492] = 128'h529d5d2ee58c6f4259ab5c0a3fe2f703;
-    weights[493] = 128'hdc5771d947d51973f394efc960d0a73a;
-    weights[494] = 128'haa7f9864e5c8a26bf14aceb9814e1c84;
-    weights[495] = 128'heaed637b8a73dcc1785cda15185d01ed;
-    weights[496] = 128'h00f1cd91f6e190c8177e11d5a979b39b;
-    weights[497] = 128'h5686907364f1f6338ca1be413de286f5;
-    weights[498] = 128'h46775219b7174345850fa3946dda1e73;
-    weights[499] = 128'h8c666b2d6b690f94881947a9d8c0025e;
-    weights[500] = 128'hcaf2f93247f33ac5a10d6870aaf7d3d1;
-    weights[501] = 128'hc24cdb4bf2436cc32e1a81cebf1fb9ba;
-    weights[502] = 128'hf98f1002fca842f3358b658163f5de96;
-    weights[503] = 128'h39a93cdf6986e6d34386b55cebae6fc0;
-    weights[504] = 128'hed783bd402ec749c8acb1edda1099a2c;
-    weights[505] = 128'h7481c0ae113b47ea4d0c760168fccdb4;
-    weights[506] = 128'h0ef304fb0a50a1e2720ab050539ad747;
-    weights[507] = 128'h47bc23b80a2f120a32eecc2bf2dd75d2;
-    weights[508] = 128'he187124d92613dcfcd8125840ffb0878;
-    weights[509] = 128'h4a151ba4b7b529c4914fb017108457e1;
-    weights[510] = 128'h32c81d70751d7b737fabce7d7b12f3e9;
-    weights[511] = 128'h0519228f4c6aacdb0d1e95f94a23ec4c;
-    weights[512] = 128'h9a4858c3c5e5d4702d61cdb50f1518ec;
-    weights[513] = 128'h6393fe6cf8cc3d18458c0c569d69e77f;
-    weights[514] = 128'hba629639a2a950e704efc4705a5234af;
-    weights[515] = 128'habf7b289d728f562d3d5143aabc2818e;
-    weights[516] = 128'h66904e02e3d32506215de34521c9f322;
-    weights[517] = 128'h8bdf929fd8ad5efe23a0aea4711ee673;
-    weights[518] = 128'h2c04a29d591855059ee7071974bc9e14;
-    weights[519] = 128'h68ccaec074cd42b1d2cd31f42af4fadb;
-    weights[520] = 128'hecccdd7fc71957da955fe8c32e251e93;
-    weights[521] = 128'h87f33cb642fb2e8d9564021c17d18456;
-    weights[522] = 128'h982c5958082923f45e038135492e6883;
-    weights[523] = 128'hfa3a638c5d5483855933d4a6f7ee48cb;
-    weights[524] = 128'hec843cf79190e713a97f81f0a1757e47;
-    weights[525] = 128'h59f81d74c1c4da0085937f227097c9b8;
-    weights[526] = 128'h661fdee3e77d1d2d99026d7ea06ba6ad;
-    weights[527] = 128'hb167b1d47a06dcb03c7491977c564ec0;
-    weights[528] = 128'hde40bec765eb8cff6adf9e73078e783d;
-    weights[529] = 128'h9c57fca4de656adceda294f33a1eb6ca;
-    weights[530] = 128'h1c266f29b26fc9b4d471491d04f0b5e3;
-    weights[531] = 128'h5ef4d2a3c02d87649a781b90363cf7e1;
-    weights[532] = 128'hd4baedaf109ccb82fb4b8a8e575c6c45;
-    weights[533] = 128'h04cbfd6f1d791b5b4760d8bd88bcec70;
-    weights[534] = 128'hf629c65fc08dd5e03df560f648b88608;
-    weights[535] = 128'h91e5c3bd248281b8cca8ff19d5a3cb01;
-    weights[536] = 128'h7c752503f1132a84cc908d748e5cb7f3;
-    weights[537] = 128'h1cb0a4de5fdb318717352cea9a95603d;
-    weights[538] = 128'h7857f861cf8a76d43edc7f5a0bb1a35c;
-    weights[539] = 128'h9152e18db9638252687c749363735f1e;
-    weights[540] = 128'hdb541d8d140fe8191b0e0b498842304f;
-    weights[541] = 128'hde64f03f07bcd0a34f52dd902557f5d8;
-    weights[542] = 128'h2ab6bd06482dd46c68080d85336ee0fa;
-    weights[543] = 128'he04ad9db7c5d0369fde35e4e8b914696;
-    weights[544] = 128'hb782e041cdf37735e4cf37ab1ce0b837;
-    weights[545] = 128'h69bc3735765ef37d4c9396b8c2f5cfbe;
-    weights[546] = 128'h64ec1da93c4f6d550d8443b3147670ec;
-    weights[547] = 128'h7f6bd8496c1612127ae653dcd0dccf83;
-    weights[548] = 128'h4de6654a27bcbe584592943f67f70d0b;
-    weights[549] = 128'h549a0beeed9ff4b71d81a6418b486828;
-    weights[550] = 128'hac8e469111fe41ef8b3f579e42429c4d;
-    weights[551] = 128'h0a02cf3603de4bbd4ec8440ad0ad15e4;
-    weights[552] = 128'hd80a934ca28dd6e9d400919524910406;
-    weights[553] = 128'hf51f8481d689f09be9df23920dd0be78;
-    weights[554] = 128'h0adcd58a60af965739a04ddf8a296702;
-    weights[555] = 128'h1f2a4ff11902afcd23d91af5c479585c;
-    weights[556] = 128'hb50d519022c6de27ddae44410539f87d;
-    weights[557] = 128'hebdf27c00c954c75f9172938044af26d;
-    weights[558] = 128'hc54124641bea082b9f772520c0274f3a;
-    weights[559] = 128'hdfa4a917a7c84307cbe24a6349e0d651;
-    weights[560] = 128'haebeda4ce8e1967fe012d5f1c3eb4874;
-    weights[561] = 128'hbd1f101ee44d1a81014901f4bd6babf3;
-    weights[562] = 128'ha7dc907dd44a9976e038e17e381b9766;
-    weights[563] = 128'ha6fd8b35b053db91460be909f21955cc;
-    weights[564] = 128'hf8d29e26f37f687ff9d43158284b57d8;
-    weights[565] = 128'h93492861fd09050ab0e7cfbf4f5c9d39;
-    weights[566] = 128'h8678f0cdd6bca1b223eff953ce24e4b3;
-    weights[567] = 128'h5a6de96ee1f383d4d67f6d4e24f336cf;
-    weights[568] = 128'ha421500cd914dabe5b122a6665c84407;
-    weights[569] = 128'h59afaa75ecd3ce4dfc537db314b34c0b;
-    weights[570] = 128'h09d4b0b49a658a6e6e48fa846ec05906;
-    weights[571] = 128'hedc6e3a96843464d6e69d2173768c6ef;
-    weights[572] = 128'h63e74f5dbca4035d7d1670ef5d651b29;
-    weights[573] = 128'h9cc115b6420cec7b0e02b07b63bd6d7b;
-    weights[574] = 128'h3d4c9119900c628f61db3cd54c6b97d5;
-    weights[575] = 128'h55875b79fa278836fe516cc722df5346;
-    weights[576] = 128'h6606b518f4ab290a295fb81440e0201f;
-    weights[577] = 128'h895c64a5947d5e4dc563e6984e280651;
-    weights[578] = 128'h069b2fb207d41b249b8f739509997e68;
-    weights[579] = 128'hf0ea22b9a13044049e09f65416b5cbf4;
-    weights[580] = 128'ha1466ba92dc1d35587b2901ecfeddde5;
-    weights[581] = 128'h57d42f45502b88cce3acb91afcd8a1ce;
-    weights[582] = 128'heac48113ecd4779f939188ec41406bdd;
-    weights[583] = 128'h564433f415bd82a463cfe749f6e2a3ca;
-    weights[584] = 128'hbba87d24c08ecc5c967247cfd79372e1;
-    weights[585] = 128'hc77fcb4b2e2d73036147ef271f91a24b;
-    weights[586] = 128'h30725e0b8811c3981ca8e82bfc7b4926;
-    weights[587] = 128'h100668537f27e72ca5e60a210b39c0c4;
-    weights[588] = 128'h4915e2eff9babffc6c38f6a7e5817048;
-    weights[589] = 128'h36bf00311a1b1ab42a4be988ff98ab0b;
-    weights[590] = 128'h661eef1b6cccd270f65cd8c2e1b0ad05;
-    weights[591] = 128'ha2a0720197232f4a65bd10916b73db31;
-    weights[592] = 128'h1ddf365dbe777c6c95cdf88faa459ab9;
-    weights[593] = 128'h5f665b7b1795a0eb5c45eed39f2a79f3;
-    weights[594] = 128'hc6258d67813153b1f51ce0f2e7482f61;
-    weights[595] = 128'hb05ccce01daee09404be21130916bb53;
-    weights[596] = 128'h7e549fd6f527810f2ea0cfbd545ba048;
-    weights[597] = 128'h957a1c6989e437a6ccf9f9ac2399d6ee;
-    weights[598] = 128'ha320cec6e034ab4cfe6cecdefe64130d;
-    weights[599] = 128'h94a3250ea3a14b8c5cce5a4c883ac753;
-    weights[600] = 128'h208d43b70c5aeaa533ee3544c42a4a16;
-    weights[601] = 128'h1f4fdedf5e48b3133d3035792151c146;
-    weights[602] = 128'h90670fd079a8911f6d96ff3cd7e72641;
-    weights[603] = 128'h4e7da15089a61befaecdaf5db2c45c38;
-    weights[604] = 128'h25aaf1c82d4685e5e912090220dda63c;
-    weights[605] = 128'h2b7415c89e9c46bf6fc69cb05ba09cab;
-    weights[606] = 128'h83d35c362d3231dbd363032810018690;
-    weights[607] = 128'h8b2134f946c1941124ee7d715f411882;
-    weights[608] = 128'h9758220c878e428d3236eed26e186464;
-    weights[609] = 128'hcc9e43a0a4279cea8de87afc03fcafb9;
-    weights[610] = 128'h8f8665c88ecb0dec02f1b18c7f30ef9c;
-    weights[611] = 128'h41550c40f4acdb03757464642a8c5010;
-    weights[612] = 128'hef8a7c3b2f26555feb9b30962aac63e7;
-    weights[613] = 128'hce3eb18ba33b949584a8c8c62e914628;
-    weights[614] = 128'h6f4a2ca7f867d82c8cd182018a7f29df;
-    weights[615] = 128'h115d0025d47cd32f1318c7c2348c1663;
-    weights[616] = 128'h10035f9c732cf523d8db3c016b3c0987;
-    weights[617] = 128'hb8df85bc8bdb0ddbab287bb9185c6f82;
-    weights[618] = 128'hda113eb8b9eab04a67c5997e08dc056e;
-    weights[619] = 128'h94ee919eff6011a6b82fc7b5eaec32c9;
-    weights[620] = 128'hb288dac29d9d06cca4892d159c69f71f;
-    weights[621] = 128'h7f1ed65a625bbffd5605e0841098652e;
-    weights[622] = 128'hadb5d58a8b3b1eed6143931233818214;
-    weights[623] = 128'h465ec155d7315d822c16d55630edd7af;
-    weights[624] = 128'h58c49791cb2741457fc829af73f0860e;
-    weights[625] = 128'h53e78fdeff96294c03d184e6b4cc1ead;
-    weights[626] = 128'h699de6d5c433c88e5f1cd1fb700ae36c;
-    weights[627] = 128'h6e7569515bf8a400b5a84bfbe4449714;
-    weights[628] = 128'h454add9892024c94989d3d19db449e5c;
-    weights[629] = 128'hf96fa9c0bdc514e90efec969c025245a;
-    weights[630] = 128'hdf4adb82c65c0a0fab9477daab5a6036;
-    weights[631] = 128'h86b296da86eb416ffc1c152b1bc56d2d;
-    weights[632] = 128'h4378f9338201c55af3ac3d95e5095748;
-    weights[633] = 128'he3ef6a792d9382421446f5b3172b99af;
-    weights[634] = 128'h1475826f7862a911e14ad0a284296a60;
-    weights[635] = 128'he31245deed8a898af7676f1ed7d279e5;
-    weights[636] = 128'h52515fbccf4f4fd78daf891641670663;
-    weights[637] = 128'h04cd5d1c38384d72ca062d7fc29f86f7;
-    weights[638] = 128'h5b32b4554b13c60b3a76c82e75c4a43b;
-    weights[639] = 128'h5fff0f738e85e4e36fe0d8f4ac868f5e;
-    weights[640] = 128'h7d780de93a0a2682d5fe05159253e228;
-    weights[641] = 128'h96221004772e45fa95f424c0dfe4b4f6;
-    weights[642] = 128'hf3f4fd0b0cb43c0226fa8a651a44013b;
-    weights[643] = 128'ha6b59e5e62c65389c8831a4bbf2035b4;
-    weights[644] = 128'hadc7d93c0b85ff1809d310b83493825a;
-    weights[645] = 128'h62aa1d6f524532e5b1618a05760f2d63;
-    weights[646] = 128'he713c5b98e915beb4341167733f51311;
-    weights[647] = 128'h397979b66418a994a28c2fd554adadf3;
-    weights[648] = 128'hd3d5eaaed45fe7469520fd81f4c45e20;
-    weights[649] = 128'h03cbe263ca324fed86758b5efb6b5471;
-    weights[650] = 128'hbf1cbbc9aa4ae917709b6f35db4b291e;
-    weights[651] = 128'h6c894156356b6c093df396437078cdbf;
-    weights[652] = 128'h83d57bea70013b20a6bc4b11a0781fe5;
-    weights[653] = 128'hfaa7709541cdca3fe0fe05ec381e3b82;
-    weights[654] = 128'h6da48ddf430164ee63c9dee334d7edfd;
-    weights[655] = 128'ha5daf500c29acede286fa63b763dc98b;
-    weights[656] = 128'hec63e4329eb053f9754270dff1bc021d;
-    weights[657] = 128'h1736e08502426496ede764c5c8659410;
-    weights[658] = 128'h7b238d94d9554f1cf492acfb7d735a77;
-    weights[659] = 128'h026a7f45483764cd60bcee26a5690dda;
-    weights[660] = 128'h9a4a67ee24930a62fbf3ac820155c8f9;
-    weights[661] = 128'ha6fea7e9f5a9937a9222be06b1cf0c00;
-    weights[662] = 128'h162050a1a3686420e3cdf33b5ccdbdd1;
-    weights[663] = 128'h6deedb4a3d080cd560b272b455d2ecd3;
-    weights[664] = 128'h853e7469cea3cedd35f0fa55bc8daecb;
-    weights[665] = 128'ha11dfcda0819ec61e69b7d1df77923ca;
-    weights[666] = 128'h99334278e047b5e7821c8247ffbd3e0f;
-    weights[667] = 128'h9289f88a7447393e5f8ee63588ffd831;
-    weights[668] = 128'h0aefdaaa455885a6e4ea120276dc451a;
-    weights[669] = 128'h46448a49bcc73be9e596c53d35215b66;
-    weights[670] = 128'h9230a1b41948873b75ce049600958cf0;
-    weights[671] = 128'hec207835cea6c25a4601ff5d6c04ad25;
-    weights[672] = 128'h20cc76bde64157f928c259ed416b0c96;
-    weights[673] = 128'h24537a944f9fec0f2cadf0013ad3bb50;
-    weights[674] = 128'h37e55c15f80159dc020eecca3518556a;
-    weights[675] = 128'he3bb8d44087265c50abf49a8d3367031;
-    weights[676] = 128'hdca5afb66a5dd87abd07d2b39967b8ae;
-    weights[677] = 128'hb2011cf3243a02ca2e1b533f308510fb;
-    weights[678] = 128'h8a9b8b1d3c099fd340f36bdef6c80895;
-    weights[679] = 128'hff50fb7fbb46d95d4691b57141a26c8c;
-    weights[680] = 128'h2711291a6f013169bfdc10e6a3a49961;
-    weights[681] = 128'h0ee5d8083f68dbd407f3e0810cb52c3c;
-    weights[682] = 128'h686e16c3b64768d1f82663bb602aa561;
-    weights[683] = 128'h7afe09f28f7e45a3b599f0f916639253;
-    weights[684] = 128'h240fcf38ead7523f1c58e8bca60872ec;
-    weights[685] = 128'hc3540f718d4364e7481f53bd260b4b3b;
-    weights[686] = 128'h3f161bd1145e08cb0b0f143b7ff381c3;
-    weights[687] = 128'h370196665c3efb95c5075437d9844d98;
-    weights[688] = 128'heb7575a9a9b8e7da67ebd000eb7fa4ec;
-    weights[689] = 128'h969e7e2e8b2f7729bc2e919d4b336db4;
-    weights[690] = 128'h8f3f988650c158943259159753921577;
-    weights[691] = 128'h6920e27fae909f3d01e66afa2f1ed798;
-    weights[692] = 128'ha6ecfc5a0e6e249f2d36608719580c78;
-    weights[693] = 128'h752aff4fdb88dd7b324ac91f5f4ee9ea;
-    weights[694] = 128'h950ad3d944706ca88734710078730017;
-    weights[695] = 128'hc7b1083066e4b6741f01b1168e70a870;
-    weights[696] = 128'hf5aa26eb5eda9dea002c77f552683fc5;
-    weights[697] = 128'h75c0262f82a91c4a980cf84f61e5a7d1;
-    weights[698] = 128'h16734855c9d2a9f65150bfba47230935;
-    weights[699] = 128'hae64186c791d6fc10cda1c91332da3e0;
-    weights[700] = 128'h5df22b085bbe77eadb1268da2c93ba10;
-    weights[701] = 128'h1d40ef3bba71a735fa155135612b0f51;
-    weights[702] = 128'hab4ddfaf9029ea445b87be9510b20c06;
-    weights[703] = 128'h7f6b3b34546af072d0202012747c8b57;
-    weights[704] = 128'h6a2264ffe3998904baa83163ec5723c8;
-    weights[705] = 128'hf96101fd57bc9f30d83fe15145732934;
-    weights[706] = 128'hf9de9da1c2fe7754e1e70e3a656dc50c;
-    weights[707] = 128'h491b294f74d85ecb372278d406740f9d;
-    weights[708] = 128'h0bb29c863fa8d3d7e89dde1e6182bcf2;
-    weights[709] = 128'hed9629bce0ca313b3c3963fc52949132;
-    weights[710] = 128'h2be47978dc90e4e09952945d3093eab1;
-    weights[711] = 128'h7b99aa767f711424102dd143d066556d;
-    weights[712] = 128'hea2aee453347f73764251d23a0bd05b8;
-    weights[713] = 128'h495477b1aa952decf2b7ce1d3357a546;
-    weights[714] = 128'hcc1a337b51abbbdc6872a12a4c33640e;
-    weights[715] = 128'h8f8679dba5716e742823eb208d7eecb6;
-    weights[716] = 128'h0d36c4e9fe69ea328588c3edfec18f61;
-    weights[717] = 128'h0572f254d01d7e84b6fd33a900182ae3;
-    weights[718] = 128'h2d14a9f386cbb98867043d28e59797ec;
-    weights[719] = 128'h8d8dbbf56936e9ebea2ba6104b9853db;
-    weights[720] = 128'h9fe61b1c67275cb37b1846576e881a81;
-    weights[721] = 128'h057c677a4ad18b6682644c4ad34b264c;
-    weights[722] = 128'h25b7725ee71e1d5ebbf3529834dc8fc6;
-    weights[723] = 128'h8b9ed1a7d0653b5362ebaff05f0a224d;
-    weights[724] = 128'h9f5e6c08d567fa6977fa9b97f667f43d;
-    weights[725] = 128'had62a5ee51969e608b4dfc6c4544e445;
-    weights[726] = 128'hc302891d6d2fab692a912c0e7d28242e;
-    weights[727] = 128'h6377111169f83d0581633aa8f7ba8c29;
-    weights[728] = 128'h4d927631e438846fa2d09e70884ca494;
-    weights[729] = 128'h6f4e61b32dc3b42b3a4569578f798bf9;
-    weights[730] = 128'h7388a3eaecd05541c0aa7be46a8ad3cb;
-    weights[731] = 128'h46d9e5112761dfc0f6d2f641ade43961;
-    weights[732] = 128'hb86570a416538437d00514fe769e4632;
-    weights[733] = 128'h88c1421d9527ca958cf116f719e02103;
-    weights[734] = 128'ha3a1038e656c10028cafa2369c1ccd8c;
-    weights[735] = 128'h9016c7ecb9a5cdb9358d87f57d88058a;
-    weights[736] = 128'h677f51e2f472c30c4f964fcc62a73395;
-    weights[737] = 128'hbbd16b44b585b70de9786726db31c75a;
-    weights[738] = 128'h518f52b2d53e6cf2693ffdd5e8678650;
-    weights[739] = 128'he34835d062436a7fa0d7914bb8cde68f;
-    weights[740] = 128'hb468c7535e5ca98adf4e0572bd45cd92;
-    weights[741] = 128'h12ae84446d4c54828fefadc1219c546b;
-    weights[742] = 128'hdbbf737891577a0877f92c23f9cd2b34;
-    weights[743] = 128'hfe3d1eeb6966ceac18b37418aa6012af;
-    weights[744] = 128'h221d1009ae8c32ab04b27f40e4f037f1;
-    weights[745] = 128'h849e30b8f77081b4bf55690332368e4f;
-    weights[746] = 128'h86e7d05e66d168678c7f1d0520b3bd44;
-    weights[747] = 128'h7617a4771127bdaf72827d201b2a97fb;
-    weights[748] = 128'h260d455b2e9191973a10e796aee4e1cb;
-    weights[749] = 128'he75ef1351d87b15ce81dfc13c5fda5d5;
-    weights[750] = 128'h484586b8975a83ae07bba981242ffada;
-    weights[751] = 128'hf30de8c2c78972f224c835f15521c5b1;
-    weights[752] = 128'h265aede8d8288cb3c3a1324a175828ab;
-    weights[753] = 128'ha588a348fd5f94267e2333c19ef8935b;
-    weights[754] = 128'hb6169bf5ff58276e147a5cef2ed9bd15;
-    weights[755] = 128'h2bfce3f1aeb949b3062d6e69b05f592a;
-    weights[756] = 128'h0daf9621540bc5a351eb882e88fe5ca3;
-    weights[757] = 128'hecea41300a593d36a91edc015b940e18;
-    weights[758] = 128'hedd985e83387f2b24bad9a0c4cabc572;
-    weights[759] = 128'h3785c6b624f0a631cabf61c4eb4f8f46;
-    weights[760] = 128'h670aa37386953a4f9b28fc13503d5afa;
-    weights[761] = 128'h597fd3bb128d4161da6e8f67d0c403c5;
-    weights[762] = 128'hbaaa827288c38b10cdfc362f295cea7b;
-    weights[763] = 128'hcbf1dc8c1cca917576dbb27e833ef2c9;
-    weights[764] = 128'he4e3ac9d747ff1de100cfe47c338e1dc;
-    weights[765] = 128'hd4b94eda18029c49a78144e8e7074506;
-    weights[766] = 128'hec39964e3ad09fd8a04d47ed1b3daedc;
-    weights[767] = 128'hf5867737350214bbbfb24f3d3ce3f8fb;
-    weights[768] = 128'hf2839c140dff12b9863be20bc22af357;
-    weights[769] = 128'h511131b9da39739148dab250b26f92ac;
-    weights[770] = 128'h1ff88d7ac6565ef3725b4e0b09297972;
-    weights[771] = 128'h9fbc9252631e6c58fb3665dac9219a62;
-    weights[772] = 128'hf7c56252284ab870439a0e312c9c6b77;
-    weights[773] = 128'hb59fb13c52c5e1665a01fc09d00d0e57;
-    weights[774] = 128'h0d19ac3263351c076d74a0d5de399d37;
-    weights[775] = 128'h285bdea03434ef610a4f8bf371069d9c;
-    weights[776] = 128'h8cc66a799a40e8ccf4d29d4ac083ce61;
-    weights[777] = 128'h7f6f7fe60fd6605d86a1a17e92b07c81;
-    weights[778] = 128'h449bcd4a4d47bc14f72196de12867517;
-    weights[779] = 128'h8298b975dc6fc69fdc3d3c63a015417e;
-    weights[780] = 128'hc87eb21962c212d6fce69e7bd8297814;
-    weights[781] = 128'h702ac3a4c4f3c6727a933d4b9b414e0b;
-    weights[782] = 128'h08ba85fa89f4b8d1d77b553fa54f25ae;
-    weights[783] = 128'h9cbfc5b67f409a81993eff950bab7493;
-    weights[784] = 128'hc3fc1d9852f1567c74811ec53a274d12;
-    weights[785] = 128'h8d9ad95b691dc128060650ccdf7c152f;
-    weights[786] = 128'h274b84d04ecff01cade38c7c86ca2fb8;
-    weights[787] = 128'hc0d8f066942853c706766f149881090e;
-    weights[788] = 128'h787476b6274b8674fe437e94f8dcc80a;
-    weights[789] = 128'h245e1c357619fe6a2a227a8f40c93cb6;
-    weights[790] = 128'hbd622bf7b87bc59876dace93e15f3e19;
-    weights[791] = 128'h5c8c9df21671a538baa24fa436614f96;
-    weights[792] = 128'he7439d4a23a61076b628d1b31a775c48;
-    weights[793] = 128'habb1ab8c8fa8279ef83414bc6f5775b2;
-    weights[794] = 128'h99c3da6b0d9a532547036b5f3808255e;
-    weights[795] = 128'hc64ff1e62fe67fc97f701bcc14bdd769;
-    weights[796] = 128'h358fc93afd432a5bae492f75be172b4c;
-    weights[797] = 128'h1dd62cb496cbfe58c395dee3f4e845a6;
-    weights[798] = 128'hd93852bd41e1bd42f8f9c3996ac8a459;
-    weights[799] = 128'hd4c0e0fd96c5dcde97c769d12f95b302;
-    weights[800] = 128'he0728ae128248c68f4fa8cc8ac6c9d85;
-    weights[801] = 128'haa56cccc061a8be1610c16a9658bba65;
-    weights[802] = 128'h76a66f4506999f557410f48944dd7976;
-    weights[803] = 128'h8f1897f2a5c0593d5c4edc04ba234339;
-    weights[804] = 128'hf184d2cccfed3696eb58839d09b5f799;
-    weights[805] = 128'h114b37f1db7575afc107b4db2bdfa3df;
-    weights[806] = 128'h01e0e272c58858f664d0b7df359625f4;
-    weights[807] = 128'hfa207997d08a5997dbc113b7ee1d1773;
-    weights[808] = 128'h9bd0d9eb0f361adf044232fbfc740293;
-    weights[809] = 128'hc9615cec7a294046762e8b9d4c2aaca6;
-    weights[810] = 128'hb911453ecbf52e74f66ccfd702f07f42;
-    weights[811] = 128'h74a28b69929b9bf65f948671c45b112b;
-    weights[812] = 128'hd9837cb023c19be1b79f58765e679dd9;
-    weights[813] = 128'ha5caafe87258669f02b48a0a5c6b4a95;
-    weights[814] = 128'ha7f54f89837650277f38ef1eccd2e9f2;
-    weights[815] = 128'ha4deafa27018df120063ee718d2da750;
-    weights[816] = 128'he9ebd0305c7fb737adf6ba7ac31fa372;
-    weights[817] = 128'hcabe34f22765a7931b955cc4a41df6fd;
-    weights[818] = 128'ha4fde95e4bf79e06c2143714ec5dbcb5;
-    weights[819] = 128'hd43aa9f4afb1d7c7469243e791cca925;
-    weights[820] = 128'h66c559c68cbb0bb75d515aa9a1a73b60;
-    weights[821] = 128'h8fe526d674db0440e9a0c0712834fab3;
-    weights[822] = 128'hf6f2020e3f982f974d133e65f21dae1d;
-    weights[823] = 128'h775e6a52ac7e0fb369016805efc10647;
-    weights[824] = 128'h51f9320aa704215f5940e369135182ee;
-    weights[825] = 128'h1fd8751d22865fac4ca8f52228f36798;
-    weights[826] = 128'h364f00d354c01c5789390c545c738abd;
-    weights[827] = 128'hd419923070d7f8d197048236f09ab584;
-    weights[828] = 128'h9e354baa10993fa86610f23cf9c9e6fd;
-    weights[829] = 128'hb2c3994f4be52cf830a9f12d8a3a855d;
-    weights[830] = 128'hb6cb2ffb32ae37b19c79a34086ba90f6;
-    weights[831] = 128'h5d3ffe6b2ddfde226de95e70aafd9c61;
-    weights[832] = 128'h014af9bfc0a1815b09b68f3243e4ae9a;
-    weights[833] = 128'h9929c77da4fcd39f8ddccdaf4058277a;
-    weights[834] = 128'ha126b4517ca967a9cdda4c2f2c8d48dc;
-    weights[835] = 128'hf70191991a33d4ea957f147f44a7a7aa;
-    weights[836] = 128'h48981eda8d1ec004d35d3469ed983d66;
-    weights[837] = 128'h0f13eb6fd1f7ca6ff4010650aa12c6e5;
-    weights[838] = 128'h171eb32b0d4d4e65f57b89d05bfa5ff3;
-    weights[839] = 128'he348716a153e75baeeffa47ee3c7e03b;
-    weights[840] = 128'hfe1158e5a1f98754f30fd517eaa239f1;
-    weights[841] = 128'h4b7f1cca6f02d44a6817aabcb14222fa;
-    weights[842] = 128'h29f122558a32659e59f4b0fb57abd43c;
-    weights[843] = 128'hd64fefda3e931c508b9fd65c61ae0e79;
-    weights[844] = 128'h7f8f5f74c819517c1e26728bc3ee3ec7;
-    weights[845] = 128'h59ed844aa60a9be2bff663e36d825305;
-    weights[846] = 128'h2cadb27f38fd4c6fe8321a5f51d71ddc;
-    weights[847] = 128'h3d005b60e1dec07ace47aedd240f3d08;
-    weights[848] = 128'h558e5bdacdc1b120c05cb3cdc346274e;
-    weights[849] = 128'hedc4fb6cf329cd03bb227edeab02675c;
-    weights[850] = 128'h1665da9dd2a9a36b8206102a1279a7e7;
-    weights[851] = 128'hd9343b7d77312659cfc90f9e38e9c8ba;
-    weights[852] = 128'hd8615a008897557ae777b710ad31003d;
-    weights[853] = 128'h0535d0c6d422adae8b8fbf2160af50a6;
-    weights[854] = 128'hab4e4025f10c2e2c28bd3f224ff08182;
-    weights[855] = 128'h71bb3e44ddc3a24ebd10f5fd026639cb;
-    weights[856] = 128'hab2f0e06b2c546acdb3df33f81557ca3;
-    weights[857] = 128'hae87b25b11ddf516334ac1f89df354a9;
-    weights[858] = 128'heea217f703c509ba7b8fa1635ac07235;
-    weights[859] = 128'h5388ec8351dd9ba33d2cad540cd6d21d;
-    weights[860] = 128'hc14c24522ae32f7ea19682a8eb990e41;
-    weights[861] = 128'hf728a201576630985c5a75e7ae3e701c;
-    weights[862] = 128'h47b03148a605d38af3941363c577b11b;
-    weights[863] = 128'h910a71c16a70c96b2f1712f36af0e65e;
-    weights[864] = 128'h7670c153cbe7644cb21560d93db6c747;
-    weights[865] = 128'h45b85e30fe9d5b1d77e540f80a7e62a5;
-    weights[866] = 128'h2ba838b62fe3bf5daf3aede361cf1b76;
-    weights[867] = 128'h009ded89e6452d0450584fd4b6e78c2d;
-    weights[868] = 128'h4befb3fcdeaacad76b2c021cd5aa5f72;
-    weights[869] = 128'hdc7242183a6688ed0c1b836b2d676b6a;
-    weights[870] = 128'h0b1aa0b35cf4fa18637d68129f15f9d4;
-    weights[871] = 128'h5ff44adead6394854c78b448708177f8;
-    weights[872] = 128'hb9ec98e549e0c48beda89f6252788b25;
-    weights[873] = 128'h09ddbc915490f6d21073e2ad154d0a8f;
-    weights[874] = 128'h5bc90dcb35b4af0f03701fa69b2f10cd;
-    weights[875] = 128'h0b7841bd290c4a55eb0065ed5f7e2090;
-    weights[876] = 128'hb4ce890644a5dac38f2b8126d21b3e1c;
-    weights[877] = 128'h17d3237f796f9d9448cc88f1ecc22c0e;
-    weights[878] = 128'he5d4fe4d576a158d86ceabc46acf7959;
-    weights[879] = 128'h9370b54104e21ffe2f15b5a8e441b78a;
-    weights[880] = 128'h03b2de6fa95edeb0d2c77e0479b9185e;
-    weights[881] = 128'h057e650afd26a0e40821fe5ff3533642;
-    weights[882] = 128'h5201a41ab7f539ade6365d05b4b99ae7;
-    weights[883] = 128'hfacac5b97082d53ab74b2479e368ce81;
-    weights[884] = 128'ha4501847da94ccd5d0a54bc48ae79af9;
-    weights[885] = 128'h6f6b9742099f67a68dbfbd754d60d0d5;
-    weights[886] = 128'h1bd80e1f36f8b829b4ea38ae3cb9bbbd;
-    weights[887] = 128'hdc4922b22c6148fb42332f65172563ce;
-    weights[888] = 128'h4db429209721015069cd2c0e915bc1e4;
-    weights[889] = 128'h5dca3110aeebe40787c4a07f291e23db;
-    weights[890] = 128'h5b54714c164eb135e3e2d47948f0c7fc;
-    weights[891] = 128'h64760cf4a2397b2b0b2c6dd46db353a4;
-    weights[892] = 128'hcd94757232a80cb8b905e4f7cac5fe2d;
-    weights[893] = 128'h75adc5ea221c126718e0a3dd3331a8c8;
-    weights[894] = 128'h4ea20f4bce099b17f220931c3b69d5a4;
-    weights[895] = 128'haaf5ae199b345aed15a0e6c1f0b9affd;
-    weights[896] = 128'h7dacd3f8c9afd8daaaac3844884ca63e;
-    weights[897] = 128'h44853408c339108b5c37071f552cfdb8;
-    weights[898] = 128'hfa6028a619fe71b03ca01fa8b7902339;
-    weights[899] = 128'h576be315e54c26fa020f9a060e5381b6;
-    weights[900] = 128'h6fbe7f4f664df001c1f088e18de7593f;
-    weights[901] = 128'hda3425eab6426a7a7d1c97684588c6cb;
-    weights[902] = 128'h9e56a41164936b41bdfe58cae4cae91c;
-    weights[903] = 128'h8b8317b10ab5e84f8c05f0e720e7e3e6;
-    weights[904] = 128'hca09dc68f5831614885d23687f546344;
-    weights[905] = 128'haa1d878b6c04941eab1847ba2684b1fe;
-    weights[906] = 128'hd49c5ef0433476e7a13cb18b5d21823c;
-    weights[907] = 128'he4d01a73a550918e6da5066a409b8bcf;
-    weights[908] = 128'ha03c9bde40b4573b3ae36a10f95a3a3c;
-    weights[909] = 128'h514b3ebe550ab2928bbf2f30f5a8d346;
-    weights[910] = 128'h71fbc5eb005b7e106ca6661797a21309;
-    weights[911] = 128'h715a63c04e4ed90282b43ccb9ad53eda;
-    weights[912] = 128'h3c44f3b92c45ae7616dfa4223cd40214;
-    weights[913] = 128'h32cff1635ef0c28cc42992351fde7f89;
-    weights[914] = 128'h95b99f2ba98b83d252ddec040c9633f6;
-    weights[915] = 128'h0658c03c8a0ec072bd9d963f69bc866a;
-    weights[916] = 128'h6d015b90ff1aaf90f1a831a181e69c40;
-    weights[917] = 128'h1d493f2a0435dd1b321c5c215b408efc;
-    weights[918] = 128'h3d18c8ca90c8e48ed307536b3e1baabe;
-    weights[919] = 128'h7be40db49ab240d3db8b7af69c5fe11b;
-    weights[920] = 128'h0f36e5c05bdfcbed251acc771bc9d071;
-    weights[921] = 128'hd4ac9a659d46d303182763ed26e68840;
-    weights[922] = 128'h79132ca446601bb6a87392c798463502;
-    weights[923] = 128'h8a31c9c359911f679ae2c5063ad41827;
-    weights[924] = 128'hfdb35390dcf1a534d1590751d588ef0a;
-    weights[925] = 128'h1a69f557c4358fbd4bc75504c88b31e1;
-    weights[926] = 128'h0ff8266bd93e70af4b6faba8f7addea2;
-    weights[927] = 128'h95a3e82a6274ede97f97874d30180ac3;
-    weights[928] = 128'hc7260b6a4a4d2e44dee18e28438ecac9;
-    weights[929] = 128'h73b5640b91cb94a4c59319a785e644b5;
-    weights[930] = 128'hf7b191f49764cfd4afc446130581647c;
-    weights[931] = 128'h27007b7838109a9bdb2c740c8ad71893;
-    weights[932] = 128'h313b246d9e5e298afc3a5d1b1ed26707;
-    weights[933] = 128'h337ca36bdf9b3b5a99527cf3e88a2a07;
-    weights[934] = 128'h50078c66e6e643d83f6c6762f06edcc0;
-    weights[935] = 128'h2c6c08676b8b2654b7d7879c97215ef0;
-    weights[936] = 128'he972c146a143c43c47b081f846c4192f;
-    weights[937] = 128'hebdd7cd1ed21412f33192017b27b1aa6;
-    weights[938] = 128'hb4f8c1bf645b639a339ba6c8f06a0d2b;
-    weights[939] = 128'h4a836e085af1caf1f1c424f7900b67f9;
-    weights[940] = 128'h7fd84ed084619e6ea7e26c855bf2afc2;
-    weights[941] = 128'h7652aaaa9e57d8116a8614001962d19d;
-    weights[942] = 128'hb4f6d9383f7c71cdbbe0e5050c0cb2f4;
-    weights[943] = 128'h34f0557ccebd56706d11d1ea5f0dacc4;
-    weights[944] = 128'hb5d8b88f5a1dce16efd9bd8410f3412c;
-    weights[945] = 128'h8342b09e2526eea959c066385928c881;
-    weights[946] = 128'h6c68b84c5c5c3407ec05d8cca1451361;
-    weights[947] = 128'h3db0eb87c819d4c584bf6379f2706b7c;
-    weights[948] = 128'h943e438b128ae61c78c52479bcac420a;
-    weights[949] = 128'h1bbcf42da36d542aefb1fd6e2b040ba9;
-    weights[950] = 128'h76511a829314077134cf5c67871d6784;
-    weights[951] = 128'hfc002933d5c5ec11a509de63dc31d33e;
-    weights[952] = 128'h17c6f7a276fb33035abe2901084e672c;
-    weights[953] = 128'h3a5146145eb2163b36ae193a7e4e756a;
-    weights[954] = 128'h3f925e875b3681b231a289dbcf8584bc;
-    weights[955] = 128'h0f41bb7e607c8c7a8a87acfeb32c3148;
-    weights[956] = 128'h15fa3cf4885ba343be1572a5b30135cc;
-    weights[957] = 128'hc6b2e87358feabbfffe8f2f0c604279f;
-    weights[958] = 128'h37a2fbf96484f7cfb31fc309ee916d0b;
-    weights[959] = 128'h94b79827e0ad4415cdd1a3ec5f6075db;
-    weights[960] = 128'h37006c3996a94013fa20008bfb2ce03a;
-    weights[961] = 128'h8f374db7dda64ce7045ca018c09315bc;
-    weights[962] = 128'he6fc3cd2646e33c55011d5f3ff6ad753;
-    weights[963] = 128'h44debeffc0b9f252c06660cc8e6496a3;
-    weights[964] = 128'hbcd9136dc738cd488e6d7cccff8ef921;
-    weights[965] = 128'hda1d5bf6b6db0066790469cbacda2655;
-    weights[966] = 128'hd557187fc1fa7394415ce04c6e84d3da;
-    weights[967] = 128'hc5048375dd81b7e01ff98e1e6bfa3a87;
-    weights[968] = 128'hecba51410e2d95d2e78b41f1b6f59030;
-    weights[969] = 128'hb8ed69884851d598bce7d9d11f85ad8f;
-    weights[970] = 128'ha49e1bd8039b6477f734a601deb1abbc;
-    weights[971] = 128'he8334f9393e55c54714c20acd5f7ffc6;
-    weights[972] = 128'hd3c5578760ecbea2953de97f707f51bc;
-    weights[973] = 128'h1e2f9efb025427ce4d2277a5704d4576;
-    weights[974] = 128'h12f8e47cd124f951a6c21c39617965a0;
-    weights[975] = 128'h0969545b9ec751792306349186087462;
-    weights[976] = 128'h0ac5e31a145ef044540824a51b989aad;
-    weights[977] = 128'h0ea984ad2a17b1e405202a8343412767;
-    weights[978] = 128'h400882a196ca74f4fe5086bd3be4b8d6;
-    weights[979] = 128'h0f2a4ac59db6b4e329eaf692a914a2eb;
-    weights[980] = 128'h309b0b34454233a1dc3629b8387d76a6;
-    weights[981] = 128'h23b540fc2a551c561684b0e5d5b5960f;
-    weights[982] = 128'h185f93a8e86ee51067a46b290b0390cd;
-    weights[983] = 128'h1c6d003ef13ac4e01ad80dc9e08c9c89;
-    weights[984] = 128'h624f9a92cf246632a55c0f4b0fd5503f;
-    weights[985] = 128'he45e3c121e8c545181e22ba5c1e9a02b;
-    weights[986] = 128'h0c44afdb130cc31941b6d095381633ab;
-    weights[987] = 128'he06bb97e21e57b0886674d9bd9669e79;
-    weights[988] = 128'h4823ad8925fe46f46ae93b97d97b21f3;
-    weights[989] = 128'h32a8b06c2427e84d9e2b392f32693654;
-    weights[990] = 128'h13baf3e825e2f0ed8631b75c310ca2d3;
-    weights[991] = 128'hbd3920a1cdff85906c78ef303d63f181;
-    weights[992] = 128'ha7fc58dc7d64ac6cd419290b29d1a9c3;
-    weights[993] = 128'h18757dec35200d099ff3fc6ac4d0719d;
-    weights[994] = 128'h697fdcfae74e86fe664ccef0e7d3e374;
-    weights[995] = 128'hb9621c2803548132b4f1eb4840b4a369;
-    weights[996] = 128'h3aafca6d87ec4260275e2ec382dde7e8;
-    weights[997] = 128'hf1d98618d206c325d67dc01546ea2f82;
-    weights[998] = 128'h3e6de056d69c69c1ffe87ff155bda14f;
-    weights[999] = 128'h1913629d38f8b37652b8306a221e5f2a;
-    weights[1000] = 128'h2d6f2dc17fb392335cdf5ecb52291452;
-    weights[1001] = 128'h484cff9cd83acd71b572144e77b4971a;
-    weights[1002] = 128'h358597246dd0f3151b8d2cf6e6875536;
-    weights[1003] = 128'h0e27c0781e5691694222e8a9baf328f8;
-    weights[1004] = 128'h7a1b2292b9a0771e2428d1caaefe437e;
-    weights[1005] = 128'hacf778e5bb1998cc8b42ea8c321af2e8;
-    weights[1006] = 128'h0b67faf3f61bea4a719aa955b247be3c;
-    weights[1007] = 128'h8da4b6b5050d220225518a310bb9bd83;
-    weights[1008] = 128'h9e79399edb9d0514a81ff3a0eedf2eee;
-    weights[1009] = 128'h84660d503fa99d774dc052b8a6b65c0e;
-    weights[1010] = 128'hfc223bd87b71f4c1f891334921df2969;
-    weights[1011] = 128'h246ef1b7252087c1940d7c5cbd96c045;
-    weights[1012] = 128'hf8184aee5cc1217f166cf051167c7e7d;
-    weights[1013] = 128'hcbc843950f32990e977113503e821310;
-    weights[1014] = 128'hb5aaab78d257d668b22e15dadb32b0d6;
-    weights[1015] = 128'h02781c1c6027c434b7734775dd0a4607;
-    weights[1016] = 128'hbfe918e177d779cce0567089ec0245fd;
-    weights[1017] = 128'hfb1c6d2cb4260ff7021ea0d6f8c9e726;
-    weights[1018] = 128'h6ae59757c38dc5dff5e2d4381d4ed618;
-    weights[1019] = 128'h504c5df2684517621b45f33a5414b3c6;
-    weights[1020] = 128'h2508093837b88518357fe8e188e84e37;
-    weights[1021] = 128'hd1ef128975a1f4eb50a250c070787d0e;
-    weights[1022] = 128'h87c0266a54f6d4bbccde832e7f88dea5;
-    weights[1023] = 128'hc475965b79b1f0457ff1a944baeb3b04;
-    weights[1024] = 128'h30e8266c596b8391559f19de5bf2c6ed;
-    weights[1025] = 128'h55b7b112f700af68503a9de8da799bb8;
-    weights[1026] = 128'hee3cce7f824bdbe53a351246f7c097cd;
-    weights[1027] = 128'h1348a66f1f94e2bee9ca14bb4811fac5;
-    weights[1028] = 128'hfa46fa4a160ea80d92c9f58afe22b477;
-    weights[1029] = 128'hc41272d13c4bf649713133829b8ca0f8;
-    weights[1030] = 128'h7ba836bd884e6c5f1db344f98c4f7d69;
-    weights[1031] = 128'h3c754e0919889d541b465b290b5a89a4;
-    weights[1032] = 128'hdf569b7b6c7050e9df558c3d1c5fd83f;
-    weights[1033] = 128'haa4fd4ee11049e1da23ff6c65658528a;
-    weights[1034] = 128'hc3373a60c10d17750eb94a094148bfd5;
-    weights[1035] = 128'hdf15f4f3c3080144ec7a55067eb33bcb;
-    weights[1036] = 128'h724363342602997f75319c4f3a5ca586;
-    weights[1037] = 128'hcae0a6b838b3bf16308100b23ed0ff9e;
-    weights[1038] = 128'h0f8386049d6fc3862c83f95f6f232fa8;
-    weights[1039] = 128'h4cfd9d7072289f265f2eebe3cc8cd8e9;
-    weights[1040] = 128'h01a1c096bda609e0bc3c373840f1a5d5;
-    weights[1041] = 128'h3b655ac01b9e9a1757703595dcc61987;
-    weights[1042] = 128'hc291d4e95248773201648cd211c2eb15;
-    weights[1043] = 128'h02cec186a2650748895014b944a16f39;
-    weights[1044] = 128'h0c23fb9059179fc451d9bbc18af5ec17;
-    weights[1045] = 128'h4b3847030170cda1a9f7429c4cb16363;
-    weights[1046] = 128'h687f81f0d8f570754faffd1e17b0caf5;
-    weights[1047] = 128'had68e355afcefb206404167edc8ace68;
-    weights[1048] = 128'he316d1f2673b3b3df61bee61cf5400f8;
-    weights[1049] = 128'hb365ae5b4aff5823d53b66afd25c48f6;
-    weights[1050] = 128'h7306d94ae410bfe9161b96f31ded76f8;
-    weights[1051] = 128'h6bc7f4661f0a6e8b611737def1473ccb;
-    weights[1052] = 128'h61028fe52360bd7242007cc81f1dc7ce;
-    weights[1053] = 128'h2c126410993c9579639bcec7d7b20920;
-    weights[1054] = 128'hdb02298e71434dfdfcc8212202ed55b8;
-    weights[1055] = 128'h29fb054b910e9fdf9ee2c1c86537662d;
-    weights[1056] = 128'h98b5ff3730daa9383a23c2a581015c97;
-    weights[1057] = 128'hff31151b37a79f890a05ba11f2f92bf0;
-    weights[1058] = 128'hb63076e4fef02d231fb73f7b46edf0ed;
-    weights[1059] = 128'h9d401977be8ffa6d79c452fc375a57c5;
-    weights[1060] = 128'h81d1049494b86edfe2e0ef7d27a42b5e;
-    weights[1061] = 128'h3120fd4454e1c8f9766ef0ad570a9296;
-    weights[1062] = 128'h5a53a972f95f063fb456a46d86af7d3f;
-    weights[1063] = 128'hd9c5822ec88142f4ac9145fd9d4af78a;
-    weights[1064] = 128'h88dbe86bd34bebfd55ba3a5c87f57a4e;
-    weights[1065] = 128'hcf488db00eb2f7296230fa116db54c7c;
-    weights[1066] = 128'h34b835756489aff6cfd3b02149acf8e1;
-    weights[1067] = 128'h7317b9608daa4cff18d8409356f493f6;
-    weights[1068] = 128'h43e210c910aa30f80f97ade8770986fc;
-    weights[1069] = 128'hcfd436708f7cea4829f353fedb4dc34b;
-    weights[1070] = 128'h7688b9c5965dca76ec2d9aeb77e63508;
-    weights[1071] = 128'h482be592b279550b82732d540bbe0ae0;
-    weights[1072] = 128'h0705997a5ebb90132bddaad01d850d74;
-    weights[1073] = 128'h5693e729e78536a582cd0fccdffb9865;
-    weights[1074] = 128'hb0eb68490fe15947a7187ba2d66a46f7;
-    weights[1075] = 128'h100b32203165d5489a0a5a2bb78ae0bd;
-    weights[1076] = 128'h0c185713114233a33310a16b23e6434b;
-    weights[1077] = 128'hff99ba2b319a224b3888e2174b6398c6;
-    weights[1078] = 128'h57f48e31bedc1223b56515b1b37002b6;
-    weights[1079] = 128'h465fc6a92204c9b274fed531c4ac41af;
-    weights[1080] = 128'h1d8dcb55647cedeba5f5e811ea912609;
-    weights[1081] = 128'h25a64c0984a8ed8f5fd66052897e81c8;
-    weights[1082] = 128'haa50be39465731113989a000ecc36b58;
-    weights[1083] = 128'h60cc528ee24b8140e4d59c791d23a15b;
-    weights[1084] = 128'h01c29eaf49bbfaa866899770f6828ac8;
-    weights[1085] = 128'hc4b024c6e2a128f65f35feae093aa7cc;
-    weights[1086] = 128'h212111951fb426646abcea624dff875f;
-    weights[1087] = 128'hce0c56669e55bb62978b21d4a8e82fbd;
-    weights[1088] = 128'h0d025414dd84d251d0bfba82d6c16053;
-    weights[1089] = 128'h0a289ea1c5574cb9a433be79e53767f8;
-    weights[1090] = 128'h122671af9e751efd67b8c6ba36cd2d5e;
-    weights[1091] = 128'h51b31fe222887fc31d9c311526c7de42;
-    weights[1092] = 128'h52057c6e77edd272bfcd7b7792b01ba3;
-    weights[1093] = 128'h658235caa1564706ef7992c2f56828a2;
-    weights[1094] = 128'ha29b93767ee0efb15947465d9d03813a;
-    weights[1095] = 128'hee4020470e3714ee791f541f9cecffc0;
-    weights[1096] = 128'he00dfba285fffd0701dfa6010f19200b;
-    weights[1097] = 128'hd5af3d8bdcc6872b8bcbb632b5566719;
-    weights[1098] = 128'h83bace25545d34edc51a63c565954d96;
-    weights[1099] = 128'h555afd59941423165b5dcec9bd53dcf9;
-    weights[1100] = 128'hfd959ae6eced9188149c4593e73afa5a;
-    weights[1101] = 128'h6ab2eb8e782bfcd956650a6b3a455105;
-    weights[1102] = 128'h7861bc31d9bc18466b848eca25f074ae;
-    weights[1103] = 128'h2c9b26d54be86734d48b456515b4bf72;
-    weights[1104] = 128'hd9b79ac2e7b47e7d4b850e11fcf87f6f;
-    weights[1105] = 128'h7249010befb6e966f12ab2f8e67bea1f;
-    weights[1106] = 128'h4b9e0f62b7b6e942c7051672c5b4c7b1;
-    weights[1107] = 128'h4b1f038b60f7e3c2a720d0417c96ff38;
-    weights[1108] = 128'he9647c1d8fa2a27319a1b84761e06425;
-    weights[1109] = 128'h1b1092faacf13e571cb2d8eec134b7b2;
-    weights[1110] = 128'h99bd5aa68ed77dd2553698364c9b04a1;
-    weights[1111] = 128'h6aad816d11e56ec57f5c89842af5b7ca;
-    weights[1112] = 128'h6c8bcbecb3c491c19a94fdfdaa18fd7c;
-    weights[1113] = 128'hf044c77d74b18aafeb07ad00c4de590e;
-    weights[1114] = 128'hf9fdbea33676ad33d9f72b94ff95c1fe;
-    weights[1115] = 128'hfafd29085131e9be42e156e8b6d2c73c;
-    weights[1116] = 128'h29b2cbdd0e6cdf713f2df12bb0dc23b6;
-    weights[1117] = 128'h059eda1b67f9881d759e9457fd303cd7;
-    weights[1118] = 128'h94e86682bc5e9102593f8b0b9181f617;
-    weights[1119] = 128'hf2262627d5029b2858ce43cfac1be372;
-    weights[1120] = 128'hd35025ba6c03db489e5708c314f1f8f7;
-    weights[1121] = 128'h4e5edd49348902ebaae091acf357271d;
-    weights[1122] = 128'habf524c8b12c7b9d985bc8d03dbe7293;
-    weights[1123] = 128'h9d84c9fffc468784c0aa28c15b483a85;
-    weights[1124] = 128'h65591f9b36e14e77c08b0a9e51fd151b;
-    weights[1125] = 128'h98cd92ac158fcc775a7f3d19c7282aff;
-    weights[1126] = 128'h3b0c903e7fa77ed0c1d478ad0f872667;
-    weights[1127] = 128'heae84374cb5995706f01d2fdd6effa1e;
-    weights[1128] = 128'h88b8466d83db8f326d5fd95d1fb0aa76;
-    weights[1129] = 128'h8ad550954841ed91517382aa8b46c4e7;
-    weights[1130] = 128'h04eac4d5091835ec4c1b7551688f2ddc;
-    weights[1131] = 128'hf59bec5a996e978d5c87f597535f2df5;
-    weights[1132] = 128'h31b3b233f9fce23715b0db93e593bfc4;
-    weights[1133] = 128'h16efb7498d1d9c2daa50f47cc952ba09;
-    weights[1134] = 128'hc02cff764ca7493d6129c9c16ad34894;
-    weights[1135] = 128'h6d7ee7dc74aac3fb5e460d6e4693e90f;
-    weights[1136] = 128'hf8524bd4215fc21258d05f747b084ef7;
-    weights[1137] = 128'h1955660a7ead92b3a6882d24b5932229;
-    weights[1138] = 128'hcffa668ab5032796f0eb20c0a729197f;
-    weights[1139] = 128'he21cd8e4e98675d35434c5218e77f22f;
-    weights[1140] = 128'hb9d5027c16d0212ffc5a471bedf4c816;
-    weights[1141] = 128'hb4aad2f5faef32e8f7aa7f1b01b620aa;
-    weights[1142] = 128'ha36218d0684d64e6bbc19310685fb0d3;
-    weights[1143] = 128'h3c3b86cd644ff7ba416cb87fbe0ec8cd;
-    weights[1144] = 128'h4a6ee7e6e02cffc0396a7c128e08a491;
-    weights[1145] = 128'h3440f4ff8be16dbde47d634005410046;
-    weights[1146] = 128'h82b41d8d1b37d5e6605c21d01687bb7c;
-    weights[1147] = 128'h098d426351218b77b42375d623c3d157;
-    weights[1148] = 128'h887ef4820f2910df4300fd6bce29d767;
-    weights[1149] = 128'hcda4c3c0d21336effba01ef59c0738b8;
-    weights[1150] = 128'h04dc729523f82abdccd23d3689ce47ca;
-    weights[1151] = 128'h47bbe4b488785fb2148177c77ea356d7;
-    weights[1152] = 128'ha96441d22a0b1b68165f08ee704987ce;
-    weights[1153] = 128'h5496ab8e3e6a50a23c48ca3529784f4a;
-    weights[1154] = 128'h41fdc99a6f8e39ecf8243395728a452e;
-    weights[1155] = 128'h03631a40a7e6c083259c9b139a97f902;
-    weights[1156] = 128'h276fe1b2e7ac1bb7f549d21b6f99077e;
-    weights[1157] = 128'heeeb92fba11e2d6741c8f1835064aee1;
-    weights[1158] = 128'h41a6c549c0376eb7a7497b1270b14c1c;
-    weights[1159] = 128'h84e4426636b6304c10a7919cc748d8ca;
-    weights[1160] = 128'h8b6af6286a7007bf792a2f8e97cd0004;
-    weights[1161] = 128'hceee0be62d0eb26a4bfc7e70e94d6a28;
-    weights[1162] = 128'h086187dce28a35f3875ce44165fbb581;
-    weights[1163] = 128'h7e65b45cc58414e2420ebc5b7ed7795a;
-    weights[1164] = 128'hbc383dcbaa2a6b79103fad71f45b403c;
-    weights[1165] = 128'hacb92c481f2174ebda89e6bc0f7db2cd;
-    weights[1166] = 128'hbfb0a34299ae525d512667caf4ccabaf;
-    weights[1167] = 128'h02c7bfc6672e11175083af00f65d94c5;
-    weights[1168] = 128'h0191bf00fa54b161448b793316974e34;
-    weights[1169] = 128'haa8d6d2f0d617ad5ac819c0d3c9e0483;
-    weights[1170] = 128'he52f8f9bbeee99f6a4a469f4e202edc5;
-    weights[1171] = 128'heda62044cad6f5cd13cb077f9d6c61a8;
-    weights[1172] = 128'h9aed10402a2ecab76c21dcc2fc06e771;
-    weights[1173] = 128'hd11f539018b85290be11993a47603146;
-    weights[1174] = 128'h83463273408b6bef57dac135994d1782;
-    weights[1175] = 128'h8768907654e1aa7f022fb0c37850f595;
-    weights[1176] = 128'h5b918d4baa0f2c13e58a90482e2dbbc2;
-    weights[1177] = 128'h44c9413a7527662fb874d5583c84ab64;
-    weights[1178] = 128'h5eb082550865a8e34cbc5de73e9e8c5e;
-    weights[1179] = 128'h0b19a90795eec4f12fcb8faa58966345;
-    weights[1180] = 128'h818bb20a49b0965c9004644e701e7323;
-    weights[1181] = 128'h5c378effb802d48e59cf2260c8147d9d;
-    weights[1182] = 128'h582e3a906324c6fccc2f473022123eea;
-    weights[1183] = 128'h8ebd69e9c2785a9b8ef3f2104d87e36f;
-    weights[1184] = 128'hd067ac4cc9570fb80a3ec43e8122b4b4;
-    weights[1185] = 128'hd9d8f4fc358bc45f64ed39274ab482dc;
-    weights[1186] = 128'he378cd817b19a14272cf5dd98584cf55;
-    weights[1187] = 128'h3a7afc29a24618b5ba1124a2ac1ea9df;
-    weights[1188] = 128'hd4a7112736d5173521313ec8b5faddb7;
-    weights[1189] = 128'he87816309a3cbb4f30457f2da99fa6ad;
-    weights[1190] = 128'h4b5c8f326af720b4420017cda403a5b6;
-    weights[1191] = 128'h39a8263afccba73ba74fc1314c37fd8a;
-    weights[1192] = 128'hd799ef4349c984968fbc44be9185a7f2;
-    weights[1193] = 128'h23ba2b2bb24ab3e8b3dfbba0c2fc0efd;
-    weights[1194] = 128'h5e7299b9276b8b15f0816b5a8868fc51;
-    weights[1195] = 128'hd07291c5687252f6bc9f15b0cd6f6ac0;
-    weights[1196] = 128'hf741b25c47157bc655933a2700cb46dc;
-    weights[1197] = 128'h8270073659fc6ba788a9146c2bd037a7;
-    weights[1198] = 128'h43bc7af25a4fbde0522a6c07bebcab7e;
-    weights[1199] = 128'h3d227c58e366febadeb6444f179e1a01;
-    weights[1200] = 128'h68bed3de96f7b8a8608457de3ec2b886;
-    weights[1201] = 128'h79cce8d20fdbd2248789c49268544c3a;
-    weights[1202] = 128'h4426a2d89db02428f49716c3e75b7546;
-    weights[1203] = 128'h7dafc86783386c99aa2457d9a9d69c56;
-    weights[1204] = 128'h5b3e1faa36902ccb83d259b64f106e7f;
-    weights[1205] = 128'h9e01b82e5d2d10b63504d7b4d2b3b2e5;
-    weights[1206] = 128'he099aefd1c93e6c86f34603885eccb1c;
-    weights[1207] = 128'h8cd67adb9179360bd2688c76cf52b861;
-    weights[1208] = 128'h3dd7b3930a86efb3d4b16251ec502917;
-    weights[1209] = 128'h4913814f5fb3957ec75ccd2b1cea91f1;
-    weights[1210] = 128'hcd3b6d3011ee0a278f3aa89b6199b212;
-    weights[1211] = 128'hc1b5714d9adf6d325cff6aeb51fb14d6;
-    weights[1212] = 128'h75b53066e6eb5a2402d0fe2fc9c1c260;
-    weights[1213] = 128'h04cbef9ba7baf5abf625ce70681f6631;
-    weights[1214] = 128'ha844b64a08ebaefd380343c22f76f54f;
-    weights[1215] = 128'h1c4c1118c2aace90fd2e5b4b2103312c;
-    weights[1216] = 128'h878403dc8684fbbada960f49a2e7362a;
-    weights[1217] = 128'h8839c1942284cc3899cda5e4eaeeae0f;
-    weights[1218] = 128'hb63e725ddd67c69cd0f1c78b2efc6ac5;
-    weights[1219] = 128'h9339c40e8a1f4a714584ba3bda1e53fc;
-    weights[1220] = 128'hbf74875172758b3634a52d4136fe2e32;
-    weights[1221] = 128'h3fe517dedd10f2083d24899b3c8b8cb2;
-    weights[1222] = 128'h4c56fdfe91d56504ac8bbc63a7767b7e;
-    weights[1223] = 128'hd3ea61632ded2dd3854986f868b5ac63;
-    weights[1224] = 128'hbf644bd46a86f316e975ffa10d7e6ab2;
-    weights[1225] = 128'h2b4f02d6c17660368ffd730bf7f875a5;
-    weights[1226] = 128'h4001dbe09354b5cc18e92947f6f8fe1f;
-    weights[1227] = 128'h453e0fa6f1c80dc13bf20d05f63f38a2;
-    weights[1228] = 128'h93add8557d227fe03ad63b9ef1c7a135;
-    weights[1229] = 128'h464668077f5303ca9d7aafbcd5015652;
-    weights[1230] = 128'hb6b82e1333c4899c1db9e44b13d00a37;
-    weights[1231] = 128'h68bb204ce2b29f9e4f9f6336dea61b09;
-    weights[1232] = 128'hf2d19d964eaa8fd4e0cb96516851eebe;
-    weights[1233] = 128'h325e7d930882bd5678f1842fd45e598e;
-    weights[1234] = 128'hf9a7c592107e295648b5d6528a3a9b25;
-    weights[1235] = 128'h385d5a261a02c4c9a8e08ee47f7e155d;
-    weights[1236] = 128'hc643f9dcc4ef067a1dd9e53b4c4135fd;
-    weights[1237] = 128'hc570795cc90b82bf6c695424a56d4dfa;
-    weights[1238] = 128'h5fdae355bba0e706d6c8ff1665e2bbcd;
-    weights[1239] = 128'hb50602afd76232792c0c217190610c0a;
-    weights[1240] = 128'h2f8bc1101883361c0efb11cec02126cf;
-    weights[1241] = 128'h457524a907656cc032f3a961be00c099;
-    weights[1242] = 128'hed0896311bae3b1df0a3c0ce1560c30a;
-    weights[1243] = 128'hcd46620d7038a0939f2f0f66239c0fd2;
-    weights[1244] = 128'hdd1f75170b004e2a11526febccfbc3bd;
-    weights[1245] = 128'h57b7c2144884a49c42fda360d5c67f94;
-    weights[1246] = 128'hc6b96c01ed6beb61d7e254d6bb7f1fd9;
-    weights[1247] = 128'hb8ec5e93a24c42d82d2db20a62f1d60d;
-    weights[1248] = 128'h9ecf72f73e2269fa0305926f3e2d1e9a;
-    weights[1249] = 128'hc915823a7d3c12e8bef018f50b5bc915;
-    weights[1250] = 128'h8cf19bb94d883489ae245bf60743f6d9;
-    weights[1251] = 128'h1430817d08214870be4114cb08cd2235;
-    weights[1252] = 128'h44f4210ae8327f4a543c4e5be3033336;
-    weights[1253] = 128'he3e1cedc8f55605d0bbd0a43c65015e6;
-    weights[1254] = 128'h251716f96381d0753720eee473ca0086;
-    weights[1255] = 128'h1c6952c45cfe287d1cca1edece0bcbe3;
-    weights[1256] = 128'h49a42f081b648c76be191f71b19f8f97;
-    weights[1257] = 128'h763500e4f5a1de3702d3de4df31c600b;
-    weights[1258] = 128'h0a9c2ded3aae2927fdfd1d672759e288;
-    weights[1259] = 128'hbe5eda75b0764b872a2208bd9309859a;
-    weights[1260] = 128'hde2d0c50521b50258cfb8dd023145e4a;
-    weights[1261] = 128'hec959dfc98e50f05c5955dadfa6c66c0;
-    weights[1262] = 128'hd26cb59a7fb9edef50a489a2c404e220;
-    weights[1263] = 128'h064d5e8dbf155d108fd929f210cf026a;
-    weights[1264] = 128'hbe6eb195be1261da17b29dfb0d62aa9c;
-    weights[1265] = 128'h3d0c6be80d69d0794788e7c084a3518d;
-    weights[1266] = 128'h9b9a4883dbe512f2359e3ad83c3d979e;
-    weights[1267] = 128'h681d1e4e2236ea8734ca2e0b31535f3c;
-    weights[1268] = 128'hec3a248eb1423e1d2caf61e7b6ff2b74;
-    weights[1269] = 128'h9b316d12d72bac76c33ed19e28826c1b;
-    weights[1270] = 128'h2154b26c04acb1b112352769bc3abea2;
-    weights[1271] = 128'h84d4b85bd72fe7f13e8539d65f52f7ba;
-    weights[1272] = 128'h6fd81032ddec6bf3a5f88a16c7f2ffcb;
-    weights[1273] = 128'h3deda011ffa91a876af4b63d2e572f86;
-    weights[1274] = 128'h2f81b3341cd12a2cc001428b29332133;
-    weights[1275] = 128'haa75fc6c44dd31aa003f16f0f91c1d5f;
-    weights[1276] = 128'h367c4e874be87adeefcceb9eba777f6a;
-    weights[1277] = 128'h930cab184af6c2d5fd7edf6f3dc2208c;
-    weights[1278] = 128'h0208d2b2c367f94b7f4632c62115b52f;
-    weights[1279] = 128'h4eb8b170ac3c348a01845957c49fc3e8;
-    weights[1280] = 128'h677b7d028dcc6dc02d24b07c6678a10c;
-    weights[1281] = 128'hc31d1ba2893fc24c155b22cce26d189a;
-    weights[1282] = 128'h02a666f16c8ed2f77f00dd6e8df1beec;
-    weights[1283] = 128'h35b2c12ffcdc5eeb4a06a53a7fcea38d;
-    weights[1284] = 128'hc6e830689001e558eea2535d8af5f9f4;
-    weights[1285] = 128'h089b9feea1701b481ab38f77782d3a92;
-    weights[1286] = 128'he3cfb9f508e7dd3c6591cbde6cc2302b;
-    weights[1287] = 128'h532b95307ea76db52bf941f40983a776;
-    weights[1288] = 128'h1d102aa5f69067667a973143d2e2a5aa;
-    weights[1289] = 128'ha275cea02e2a17697dbd4a1a607779a2;
-    weights[1290] = 128'h00a96e782be77fdeb52016be7c2e3954;
-    weights[1291] = 128'h630c82d58964106fa9a98fb6755be34c;
-    weights[1292] = 128'h2e17bba9e8bda416734721ca836b77e7;
-    weights[1293] = 128'h4ad31d5d8c1bc68194668fa43102ba52;
-    weights[1294] = 128'h2b69f13677321d0f61338194721bfae3;
-    weights[1295] = 128'h4245543c16e808878b477cf3b6ce345d;
-    weights[1296] = 128'h651e032c0a3d632ef4ac0ae9bbd78eac;
-    weights[1297] = 128'heb466368c6d03f6e2e39af42b4dd63ed;
-    weights[1298] = 128'h2362f664480527a09d137da99aad6838;
-    weights[1299] = 128'h11965ebbcdd7404542ebcbbf9bd8cde0;
-    weights[1300] = 128'h71e18a7c7166b1782ef19aed9cdc037d;
-    weights[1301] = 128'hb9c8720c70b4b5969db83b4ee4dbf95e;
-    weights[1302] = 128'h9e08d8458a4effd4930d6abece9f25a8;
-    weights[1303] = 128'h28e828d3db10b26c0c85c4b24de3d656;
-    weights[1304] = 128'h5193642d5b1d672f9fac57521d6599a7;
-    weights[1305] = 128'h3731915161e70e2ccc26c7ddfcfd0b1d;
-    weights[1306] = 128'h36e9d82ca9bb47dfd51ce5828dde2085;
-    weights[1307] = 128'ha6cf22c3ac7dc45f42f64ce53316ba17;
-    weights[1308] = 128'h397fb83b5e2ac016c081321439555e33;
-    weights[1309] = 128'hf63c59ab98727bbab5a6612f6972ef53;
-    weights[1310] = 128'ha0f92e491739a2ba298dd69f937068e0;
-    weights[1311] = 128'hb6c74f1644461c88937b48be55b9f3ab;
-    weights[1312] = 128'h3cbe208954f65da94f9f4efc2d29cdcc;
-    weights[1313] = 128'hadf885f224974812f966ccffe6dffb5e;
-    weights[1314] = 128'he045bcc41a1c1c2810218acc24ee5df2;
-    weights[1315] = 128'h5e46fc9e581c72dd2a0e0b0ecbf41d68;
-    weights[1316] = 128'h2821b630adbe0085d0262e264ccd6c19;
-    weights[1317] = 128'h4689a341a76b64e015a2959342bb5781;
-    weights[1318] = 128'hdbcea3a6fd1c454f36cc9481e0ea9862;
-    weights[1319] = 128'h8207411a1bb6fd0560466614e4d151ba;
-    weights[1320] = 128'h0a4d9a4eb342ecd1fedb050e81fcc653;
-    weights[1321] = 128'h53de7bd9d36e07643c95aa694d2b27e8;
-    weights[1322] = 128'hb09b2ed8d7fe7b61833e7fab66dfa8ca;
-    weights[1323] = 128'h98d089282dd02a3c28c86e050b593356;
-    weights[1324] = 128'hcee5843797fcbeb14aadcefc90ededff;
-    weights[1325] = 128'hf3919cf06d3d88e1bc3907175a73788e;
-    weights[1326] = 128'h6e0241be84f5a646684dbab7943a7e79;
-    weights[1327] = 128'h1f319f0407dc98727b4b270f671e167d;
-    weights[1328] = 128'h50de53d68103494c8c66462e77fb9d85;
-    weights[1329] = 128'hfa63c69c3ca5dc9d58345b8489eeea2b;
-    weights[1330] = 128'hbd73e5a8199648855aa8740b7bfc06ec;
-    weights[1331] = 128'h7efcf7a026b31023903c138385bdddc0;
-    weights[1332] = 128'h1af77fb6067b98e7f0c4a2a6d35016b6;
-    weights[1333] = 128'h99d8c4b57aadd4f8b40786e7dd008284;
-    weights[1334] = 128'h49495dbb3e71357c8e5519672ec0569f;
-    weights[1335] = 128'h2b6dc5b451fae414bfb33a6a5bdeaf5d;
-    weights[1336] = 128'hbc5d2b77136e5e90c397b45600d1b5d5;
-    weights[1337] = 128'h0a67636686d346f2d58909236f9026fb;
-    weights[1338] = 128'h837f7c75aba77cbc501591bc59bd4f14;
-    weights[1339] = 128'h94482946a835992446332bb349c62950;
-    weights[1340] = 128'hef83a2ffec5960efc25e2aa013769cc6;
-    weights[1341] = 128'h7f15a2d1e36ab636ac7a8349d9717feb;
-    weights[1342] = 128'hda2167f5187d7c930a27dee9dd443cd4;
-    weights[1343] = 128'h204ff9a7d5d6ff00c57794d4b6736822;
-    weights[1344] = 128'h89dab90a2a176b3bd2e9a8466c829e04;
-    weights[1345] = 128'h4e94ab17744bcb6e184eb3b3e1a9b67f;
-    weights[1346] = 128'hdd748b9116e1f78eb7a255c9e73eaafc;
-    weights[1347] = 128'h347aee049805b8cf25acc61efc5366a0;
-    weights[1348] = 128'h7a6c9eb22f3eb6e52731f84246fea345;
-    weights[1349] = 128'h00886fe31047418cac4e7783323d6b48;
-    weights[1350] = 128'h11b2172fd3916097e8148e2d4da70107;
-    weights[1351] = 128'ha542db3998955f985d2440daac4526fe;
-    weights[1352] = 128'hb69b38200e6247005658f4fb8d26fe51;
-    weights[1353] = 128'h9c15e5cbbcf526f57e4d031d36b49106;
-    weights[1354] = 128'hc42c783aa2080ad018425a9803c96cfe;
-    weights[1355] = 128'h03e6abe59145ccb30326880d48388a49;
-    weights[1356] = 128'hf7553a35311c72887b91329564cbe247;
-    weights[1357] = 128'h373cfd5a09d8adeeb0164016e9907201;
-    weights[1358] = 128'ha99377fc6d52fa9f8120ea9d84c4c24e;
-    weights[1359] = 128'h6ecee7c9fb45e9655d571188a930cc04;
-    weights[1360] = 128'h8b6bf037122af9b2b31d5a339339d1c9;
-    weights[1361] = 128'h348928e3fe7da6b709c5aa91c9175b5c;
-    weights[1362] = 128'he3cd17aab91f04a556326b5a6d83d255;
-    weights[1363] = 128'h09d587f5b8790794c7cba804a262e93d;
-    weights[1364] = 128'h98f70b57d47a267c15bf4275c67b5af6;
-    weights[1365] = 128'h0dcc31552b9b392ad87967f4b6ad921b;
-    weights[1366] = 128'h9eb1cb834db0703b25a4293293c8ed9d;
-    weights[1367] = 128'h94641fe066c1ea14507d930ba7fd3f23;
-    weights[1368] = 128'hd92633b2d7f73aedf5dd7e761ee4da1d;
-    weights[1369] = 128'haa690c549cff933ccbd61dbb5b5e69cc;
-    weights[1370] = 128'hd4395842b3a6c790547bdb0ad999179c;
-    weights[1371] = 128'h66d6ee22907398bce51651a638f235ff;
-    weights[1372] = 128'h173735687f6612cfe972573c8665f74f;
-    weights[1373] = 128'h2687220b58966ecb777e297bee7745b3;
-    weights[1374] = 128'h30fd0fbb5166e4243f169bb39a55f04a;
-    weights[1375] = 128'h1d69ace9003856d54d901791b77eefd5;
-    weights[1376] = 128'h35e8aecc65d8d55b109bc42648b0bed2;
-    weights[1377] = 128'h5ded643a15c994079eefb8f7f61e1b73;
-    weights[1378] = 128'h0d609a98082e9f87c5c67617f4fc5fb4;
-    weights[1379] = 128'h4e7a24f03d8661e0160fb9eef4c9636c;
-    weights[1380] = 128'h399ddac3e18154237a74a639a89e7857;
-    weights[1381] = 128'hee8831d8db47b71e97d6d7e873b11f12;
-    weights[1382] = 128'hcd859c72a20423bdaca27eff84e126cb;
-    weights[1383] = 128'h7e0b846e6a4d0a24f95bd5d1b16610ec;
-    weights[1384] = 128'hbad69ca422a5b127d3909d30117f9b5d;
-    weights[1385] = 128'h2b433215b4d3cd16838cbb235a5de0a3;
-    weights[1386] = 128'h24c7360192a952b734bab66603295679;
-    weights[1387] = 128'h95623278232044ab3072314d1ffa262e;
-    weights[1388] = 128'hc4b6cc5ce2ccc094e0d13817cdb6639b;
-    weights[1389] = 128'h360dd2fc6f3ee7babb7d47f585c0284c;
-    weights[1390] = 128'hbc98ea6b36a5a25d2dfa04f52cb41e27;
-    weights[1391] = 128'hc1d8f017e35eab7ccdf998bf0dedf6ec;
-    weights[1392] = 128'h4c7bbb5a5ccae3e65304aa64ce81aca2;
-    weights[1393] = 128'ha73c0c14d7d523a97dde3faa4497247f;
-    weights[1394] = 128'hb98984f0dc412b1cc1a88b783dcfe7a5;
-    weights[1395] = 128'h48b44f7da127c088cdf218c91188b9b2;
-    weights[1396] = 128'h4c5a534023fa71159f25abba3d43d101;
-    weights[1397] = 128'h2cfef991dd6b6164cb2ff102d2ce5ff4;
-    weights[1398] = 128'hc716d93cf1080bb7f9ffd7df255bcdb0;
-    weights[1399] = 128'h2c481fe0c6e79693961d49a564bddf52;
-    weights[1400] = 128'h0b92264763265e9f506b10e33058fcdd;
-    weights[1401] = 128'h87a174c7738feed18525a2420945a117;
-    weights[1402] = 128'hc437aea1249eae490ba4ac031d5816e3;
-    weights[1403] = 128'h355cb081fe9e509647fcf67cf212dbdc;
-    weights[1404] = 128'he4bfd5dd26b795131be536228fa9d08c;
-    weights[1405] = 128'hd10cb527afdee766aa08dfb0bbe6a26d;
-    weights[1406] = 128'hf9b5b82ad6622c8e28a7cba36e22502d;
-    weights[1407] = 128'h2cd2d3e58e58d99da7e494c3f3b47975;
-    weights[1408] = 128'h05b494d896cea23f350727a1055bd221;
-    weights[1409] = 128'h3010d27588a599209fbcf92707521aca;
-    weights[1410] = 128'h81c804d91a37fabd7ffcf33cc1c63888;
-    weights[1411] = 128'hb255eb3ebfb98ae7d80f3c50d15926d5;
-    weights[1412] = 128'hbd2295e634407eb85975ec915da7978f;
-    weights[1413] = 128'h7339f5653c6eddd0352eaee02f5c71c2;
-    weights[1414] = 128'h6d0b534d23e60943b61250f4e4f2b55f;
-    weights[1415] = 128'h7070ee2b6d179060b1f1afd102ec2a3a;
-    weights[1416] = 128'he56e770ba4caadbe2c3ec40f19bddddc;
-    weights[1417] = 128'h32f66aea654852846c5d7ca0e103a428;
-    weights[1418] = 128'hfc85c9edc7dace5ce2112838630028ec;
-    weights[1419] = 128'h5d7df73c696d97c445a03a4248fbd80e;
-    weights[1420] = 128'h93bf00d49475a7d875785f0d99493c2f;
-    weights[1421] = 128'he1c02b7f4121af32dceacfc43e951786;
-    weights[1422] = 128'h6c3f454c6e2545217c8e7c1a48aece42;
-    weights[1423] = 128'h030d795c6bda4e0cd4a1aafa9dc613f0;
-    weights[1424] = 128'h2ab16f45f3490e7f029008a401926f6d;
-    weights[1425] = 128'h910cdba6678e48975d2ca47a1fbb1dbd;
-    weights[1426] = 128'hd24d3a49f2155bcfbf639b87f15592ac;
-    weights[1427] = 128'h94d1c57a1d6328f84ca80f5d1120a7bf;
-    weights[1428] = 128'h27ad31e1ce6e03e5fcca01dd22ae4b13;
-    weights[1429] = 128'h172b4a047fc2267d21035272908da24a;
-    weights[1430] = 128'h83c06f0dd2cb7609a770a079a0532450;
-    weights[1431] = 128'he09822cb97c7401fead82d2032832eba;
-    weights[1432] = 128'hdd4e19090b77e2e4cd3eede5464f6567;
-    weights[1433] = 128'ha5331aa39aa87b1672531b57a25761f9;
-    weights[1434] = 128'h78b8b9288363f1b2accee85e599b264e;
-    weights[1435] = 128'h20f34a48359626285fab1ca1ea2239f2;
-    weights[1436] = 128'hbda7c3d07aacccdd2ccd00a757d5ffc8;
-    weights[1437] = 128'h59227a5c7d5b5eae5a699170d6da06cd;
-    weights[1438] = 128'hd3b1409a79196d78b9518fe8281456d4;
-    weights[1439] = 128'h448dfbf481b86e0dd253e085628cab02;
-    weights[1440] = 128'hfcc9087570e2b82d8e0881b243a4c1b0;
-    weights[1441] = 128'hb51b8658df839edb663de3de852c156e;
-    weights[1442] = 128'h333993de1a17920ae6e94189e1e1a497;
-    weights[1443] = 128'h8696812c7d15269a51525ed1939e4940;
-    weights[1444] = 128'h0fc92ce0fab37a11ce930f2a1bfc5adb;
-    weights[1445] = 128'h7e1ab8453042c2f06e7e1aab0202b5bb;
-    weights[1446] = 128'h67e2c95931d9ddea192847e93530be04;
-    weights[1447] = 128'h053fdb3a765de1291f19f21fd24bb4e7;
-    weights[1448] = 128'hf0ab491b199987a46acc0178ee9b5086;
-    weights[1449] = 128'hdfded1a7e8ce504cdba7f7c572d0c1fc;
-    weights[1450] = 128'h44dc1a3a172b023b24fd49543a7ae262;
-    weights[1451] = 128'h08c00ebc51834f10bba473e9f098ab5e;
-    weights[1452] = 128'h662e447e959dca46260ef041eb7621fa;
-    weights[1453] = 128'hb89c1ac9c79ab4a41c357270cd91f861;
-    weights[1454] = 128'ha07e49cc7246ad71126f409b7055281d;
-    weights[1455] = 128'hd532536c0a4f83e0fb956276f40eee52;
-    weights[1456] = 128'h580600c74c2186b63ebb21b50acd3550;
-    weights[1457] = 128'h525e6013cf3f5d01d444f48f9de1ec46;
-    weights[1458] = 128'h45ff44abbd1dcf04b97762cb682c6a4a;
-    weights[1459] = 128'ha58519977c3c491ddf3724dfd0f9db92;
-    weights[1460] = 128'h7ec6870d873755f037b801125538681f;
-    weights[1461] = 128'h50473cdbd99bd72292d47ad38c78fcea;
-    weights[1462] = 128'h8bebb64ee4b9be1cc8b1d681b5a10e22;
-    weights[1463] = 128'h31e41ec29750b0eea14a2d1e1be4cac1;
-    weights[1464] = 128'h55ab092c6bb742ac5491f5a18fa9aa7f;
-    weights[1465] = 128'hed229a278ea27289b695dce47ec2b6da;
-    weights[1466] = 128'h20c419592471256e686ea940501b9f38;
-    weights[1467] = 128'heca8ae526654ccbba7956d1378ef4c6e;
-    weights[1468] = 128'h5cc8abadaf2d59e2d5c583d81c043e95;
-    weights[1469] = 128'h61850819b5087641cfdf22a187d7f8d0;
-    weights[1470] = 128'hed25c8821720ffb4314c497f0df43e99;
-    weights[1471] = 128'h64efe530f3bb1fb8767b84a5ae3d3170;
-    weights[1472] = 128'h1e54c03f233dfd102fb47d0b541c6db3;
-    weights[1473] = 128'he0c56f109924e80409a0a453983a715f;
-    weights[1474] = 128'h394c3a528ff50d7a2f1e3ee3e7b67ae2;
-    weights[1475] = 128'h77d8757971e36f81992538caa023cb86;
-    weights[1476] = 128'h1c92b5b1bb004bfb1b4b037dbaac6eba;
-    weights[1477] = 128'h1863ceec87f60da6aa4924931e1782ee;
-    weights[1478] = 128'h60cde49890b1dc6bb3b03ae1b1d72f72;
-    weights[1479] = 128'hcba0b5f36a63c1c2b51a589f65cfb488;
-    weights[1480] = 128'h4f1e8c2e74ed155076b1f8a18ff358bd;
-    weights[1481] = 128'h272eaccda2b5939a21590f75dc361e5a;
-    weights[1482] = 128'h043e0b9cd073ed7cb10f0ba6887f90d1;
-    weights[1483] = 128'h58e426a327647ba5f854315f77c81dc8;
-    weights[1484] = 128'h9743c5054a40a5e886d82aadfe85b22a;
-    weights[1485] = 128'hdf12e467ef27d8e024d438754aca71bd;
-    weights[1486] = 128'h7b47ae2a33afb9fc35a2de95dc32dab7;
-    weights[1487] = 128'hea7946869a2df14071892ddfd3539872;
-    weights[1488] = 128'hdaf13524b761f69b3151e7664755c5dd;
-    weights[1489] = 128'ha6e722326038ca2493557b8f2af075e6;
-    weights[1490] = 128'h824b37831fd5a746e65d81fe0a111d90;
-    weights[1491] = 128'h32ba3522e70275417594eb30906c2216;
-    weights[1492] = 128'hebccf153728b1ecbcb3fec39fcb561e6;
-    weights[1493] = 128'hc86b72a7628ca7055b8134f2c127d945;
-    weights[1494] = 128'h19518e8d454ae787263376bb6cbf5811;
-    weights[1495] = 128'h5c78b7bfabdc1a954f6fb3ff3cf03c58;
-    weights[1496] = 128'h3bac5e14cc7cf2a54fa8543c15fb0267;
-    weights[1497] = 128'hab4d7f23fef61838ba9ff8c985146fa3;
-    weights[1498] = 128'h1adf99fa44591369349fc3127c53f8f0;
-    weights[1499] = 128'ha874382dff47acc9190200a90ecab344;
-    weights[1500] = 128'h511050b025be145aa209185e99ed816a;
-    weights[1501] = 128'hcfe8e1d26fff66df7f35f619efd1a85c;
-    weights[1502] = 128'h5d5cc88d2af95cf92cedc4be56eeb07b;
-    weights[1503] = 128'h9fb8ec7f098ca88d903a487e0d612d85;
-    weights[1504] = 128'h645da8cd5d05c9d1c1c73544b47e35d2;
-    weights[1505] = 128'hb134bafe9583dce310af319ec41ddfef;
-    weights[1506] = 128'ha6899577e50d27ec93fafb297fd70b63;
-    weights[1507] = 128'h4c3ca3d8595be277a8751fafe63d706e;
-    weights[1508] = 128'h8cf458269edcc7560b3cd37012b3fc83;
-    weights[1509] = 128'h01de27bdf874d12f9e92ada48cb048e5;
-    weights[1510] = 128'he9c85508c3da1512f4f5aa7414512cbc;
-    weights[1511] = 128'h47840500de34ef007b02644059e077a9;
-    weights[1512] = 128'hd6e8cdbc68fa01e7b6e4d1ea398175a9;
-    weights[1513] = 128'hb50e948a0233ca4a3703b27c72ada793;
-    weights[1514] = 128'h37d7e692f9664e9c960bb4c424bcc35f;
-    weights[1515] = 128'h01c97192d7980da5fed27df9677dbafb;
-    weights[1516] = 128'hbff054483d537f986f29e122ba17cb58;
-    weights[1517] = 128'he6108a19e81eb2d1a278b44af5ce9fa1;
-    weights[1518] = 128'ha5d99349aba1b4c38e40c362fb209452;
-    weights[1519] = 128'hf7cd15e91647c188ee9c72899d3855fa;
-    weights[1520] = 128'ha99bb9d61d407f62fdeffc1cdb153a5f;
-    weights[1521] = 128'hd0575e4b461cdf613dd2475aaa10613a;
-    weights[1522] = 128'h6781c99ef704cdbf03f643d513dce9f5;
-    weights[1523] = 128'h010124bb1ebc729276493820b6753f4a;
-    weights[1524] = 128'h0109f471628132ea51305b000d7283d6;
-    weights[1525] = 128'h968db6b5d2972d73cb0d96f7b1ae1d14;
-    weights[1526] = 128'he7d224f365695d19b12048f56130f112;
-    weights[1527] = 128'hcf48f209a93cb1ad57205f8a4e651e02;
-    weights[1528] = 128'h8fbba33bc4a934ed209342af5f95e2f4;
-    weights[1529] = 128'h4c72bbfc4737086a04e4c05b45cb3369;
-    weights[1530] = 128'hc5cf19011c6be67aef12c67b9da2df11;
-    weights[1531] = 128'h65e593bb761b09e3399d83eeaa58d5aa;
-    weights[1532] = 128'hb5dec520b9d4a1cac8e48e683a7ef349;
-    weights[1533] = 128'h07432e2ce0efbfe254470ab5a2e2ecab;
-    weights[1534] = 128'h2893b728e607d9f65fab256757a2b256;
-    weights[1535] = 128'h08df75a74d29276f7f6e404637497a76;
-    weights[1536] = 128'h48dc5e8deb27d6a1b98556491696a299;
-    weights[1537] = 128'hd539ad1057c2ad2eef2af06fde576516;
-    weights[1538] = 128'h642738fe83e76cf75e2a99f417859a28;
-    weights[1539] = 128'h163efbec40fc658ea2395268c8420590;
-    weights[1540] = 128'h5d1a5ed121e8153e904cc1d38b037950;
-    weights[1541] = 128'hb39859314eaab0e42d624466e62d3fe1;
-    weights[1542] = 128'h3e49d9e5ded935045a53839693a1ec53;
-    weights[1543] = 128'h3c1f440cdf31b0970c403c914f2a39e1;
-    weights[1544] = 128'h983925517454873eccc61db297c020b2;
-    weights[1545] = 128'ha397362468ec7f795658ae4c757fd84a;
-    weights[1546] = 128'h7686b0a3be063c6ecfa02616a7cdde24;
-    weights[1547] = 128'h354d14eb987ddd676a220b7433e7d955;
-    weights[1548] = 128'ha15696d27e9c67fe091dfa6747038805;
-    weights[1549] = 128'h4cc0440b31e502a1cc54226ba422ac44;
-    weights[1550] = 128'ha8d6df4e578b2b20997fd9a806caf7cc;
-    weights[1551] = 128'h112f33f488f402e7e95fcadb7c724579;
-    weights[1552] = 128'h86ea5ed03bb06a128ce1c3ea7fb79844;
-    weights[1553] = 128'hc5a310bc88a4642e2bab765b8df35e81;
-    weights[1554] = 128'h19959c48e82e0117668bcce1192874c2;
-    weights[1555] = 128'he228a4dce1ba45f08876bd895884b7af;
-    weights[1556] = 128'h34721208b64428aa1b910d3fcb9838c1;
-    weights[1557] = 128'h167784e6ac503ba6ea9454373d4e57ff;
-    weights[1558] = 128'h11bd46a1a830f492b5fd6773cb7dbf79;
-    weights[1559] = 128'h2668df2ff713c95be70343d0633f40d0;
-    weights[1560] = 128'h1fff9c659d376eb78cebb2274fb976cb;
-    weights[1561] = 128'h852251b5c6635b2bf7aaff82ca1e6217;
-    weights[1562] = 128'h45961110c7f483ad4278651d7685861f;
-    weights[1563] = 128'hadee7327e5b41e4f4b4d3fc71909f6e9;
-    weights[1564] = 128'he5f903dd15fc75d54d2fd31ff0a5f6d3;
-    weights[1565] = 128'hec1031e99fae516e31f0e5ac4ad93bea;
-    weights[1566] = 128'hab1b46fe792b52da849f5abd214f0f11;
-    weights[1567] = 128'h99033c4a81f75aec70de72dde473b2a8;
-    weights[1568] = 128'h71fcc6fa3a8a9744896f6203d2d48877;
-    weights[1569] = 128'hd81298818986b6e4191c1ce46756def4;
-    weights[1570] = 128'h2dbaf8d8e7aa6fdd386f4851bd8bfa61;
-    weights[1571] = 128'hde5c75c9f3440ff6263f45359f0daada;
-    weights[1572] = 128'h95b350f872bad2a1e0753bdfdd343107;
-    weights[1573] = 128'hb51bd5bb91447a228d5dd421bab4d713;
-    weights[1574] = 128'h429fd314b34fdff24a453378274bd788;
-    weights[1575] = 128'hf62058ecf90f4590a905f0bf0863bc17;
-    weights[1576] = 128'hb27051c28546e3d4531456e61f16a9e9;
-    weights[1577] = 128'h3da139f2151964b1d78e5639a1485415;
-    weights[1578] = 128'h3949929f07e02c9532714b083f69641c;
-    weights[1579] = 128'hf9508bc12a428a91d395938f691ef450;
-    weights[1580] = 128'h11525841e8432c4a539e7cbdf03fbdda;
-    weights[1581] = 128'hce736c03260ad402181a817379f1fdd5;
-    weights[1582] = 128'hc9a47245349b28bff5220cf74a01e64e;
-    weights[1583] = 128'h9d7d422251ab2223ab55c17d9f283b32;
-    weights[1584] = 128'ha2c8d0523b6541d7dd72eb48f079e322;
-    weights[1585] = 128'h64eaf47665f7b93f668377d0cd98b9ad;
-    weights[1586] = 128'h1e2e736654db4b47fe9eb31a166253c0;
-    weights[1587] = 128'h6db1fce2f09a4c7cde9101574d20d99f;
-    weights[1588] = 128'he5edb6cc59348cf8fb6455a197b76038;
-    weights[1589] = 128'hfb7e37651d516a33d7bb65267e3607c2;
-    weights[1590] = 128'h0608aa3f38b10ec617c02007b6084c4f;
-    weights[1591] = 128'h99b7236fa12b784d68d854f890d9f89e;
-    weights[1592] = 128'h71c9c67543f3d56341f94197f974e28b;
-    weights[1593] = 128'h072de959048ba25a712535b0301a05be;
-    weights[1594] = 128'h71e03b10a271066745c09e387a9bed5c;
-    weights[1595] = 128'he3bdc3fccf962542fe2921a5216c0c41;
-    weights[1596] = 128'h442effbce1331f42a5669bb618c90fa6;
-    weights[1597] = 128'h761d947ccbdbf4958fe366c493503b1d;
-    weights[1598] = 128'h774e14bcfebeaf1718fe170c984c0296;
-    weights[1599] = 128'h77fbd54aa8bef764562fb10a42e8f6a1;
-    weights[1600] = 128'h434230f35216681e78da37d3a87506c5;
-    weights[1601] = 128'hfadb63b9dfe4a2bc7ad62a06c5fc1144;
-    weights[1602] = 128'hf74db0a3001366a32a88cd7826597910;
-    weights[1603] = 128'haaf4782135eaff6ca905f1dc974923e3;
-    weights[1604] = 128'h487334d632bdd77ea39c741635b47328;
-    weights[1605] = 128'hd9e4724a83fbd22b10f2b0a9245b3619;
-    weights[1606] = 128'h61900ac5cf9d6ec9e583da015be05a48;
-    weights[1607] = 128'h9d07b4e99469889e09abe1643feda634;
-    weights[1608] = 128'h912e9e26890a9316f17fa618a0495cfb;
-    weights[1609] = 128'h076c687652b28fe4eba065873024b903;
-    weights[1610] = 128'ha68db7936378968cdb50a6026f7d0ad9;
-    weights[1611] = 128'h7819b0b7a55d30945a9233e828567268;
-    weights[1612] = 128'h5e52d5b6cd9db5fbe491f2d94b0bfd54;
-    weights[1613] = 128'he0d78123419f1167ceafb374947c4588;
-    weights[1614] = 128'h1ce40069784d420a0f99566020d4f4da;
-    weights[1615] = 128'h671e00156df89ff603d5aca27aa1a6fa;
-    weights[1616] = 128'h8f55150f4fb4451fa5efe656dcce6636;
-    weights[1617] = 128'h6164fc559272e17836c35b1f3ab5b8db;
-    weights[1618] = 128'h3c6bb7a0b820846dc494548e31f77f73;
-    weights[1619] = 128'h53096c7b65712fb8b9f5774316cfecf8;
-    weights[1620] = 128'hf049c67d8d31754584e835a8489bc971;
-    weights[1621] = 128'h8bc692a8cbc1e515228b41d7270594a5;
-    weights[1622] = 128'h9fb75ffa9a35017f5bfe9a1387c54d55;
-    weights[1623] = 128'h75639a379a9d5162b650e100f0fe9624;
-    weights[1624] = 128'h199ba3ae2071c6c0fd8ceab0c6d4ee58;
-    weights[1625] = 128'h427f8ac4d84116d60332e3fb4bc1f72a;
-    weights[1626] = 128'h4317475a8a890f1e0d82057dbf7d3487;
-    weights[1627] = 128'hc81a1d619d4e15665d241923c512c926;
-    weights[1628] = 128'ha4df60a06cde0458fdb4e14d29f220c2;
-    weights[1629] = 128'hc2ca4f376afb9cd17402209d06e9a1d4;
-    weights[1630] = 128'h9fecb6c03debb776229b1d71dc693597;
-    weights[1631] = 128'h1f4f1df03918f2352d5be8f6b39edb20;
-    weights[1632] = 128'h2da50a81b40ea15c0b123029055e49e2;
-    weights[1633] = 128'h83bb4995d1cecf4d3202ab81457f74ee;
-    weights[1634] = 128'h3f95c6f4fba71e095706d45f01d3749f;
-    weights[1635] = 128'hb1206aa8314500e1a283e910cbbca369;
-    weights[1636] = 128'hc53ae4bcff861c703469f2e391388d61;
-    weights[1637] = 128'h4bf7b73f2078beb18776b676be712ecd;
-    weights[1638] = 128'h4a70f24abd6f30a8ac3cf95ac5f8ac02;
-    weights[1639] = 128'h7f253da2d1fb8a72019b470d756ced99;
-    weights[1640] = 128'h59ee1259306547b10730580bbbe03bd8;
-    weights[1641] = 128'ha9ca657d8a0215362fc72731f182475b;
-    weights[1642] = 128'hfaf128e4066c56d70c35a49be140ea53;
-    weights[1643] = 128'ha5406f3173b54706349173cfc37a5228;
-    weights[1644] = 128'hac1528f0aef421013abd8d8f72dfc6b1;
-    weights[1645] = 128'h478481f9e496e979f7b5257bf9e5e73c;
-    weights[1646] = 128'hf49af7e1e955f5cf7e997d2ea81c48d9;
-    weights[1647] = 128'h2165dc20d01a35b8f01cddccea7317f4;
-    weights[1648] = 128'ha0db6a764d66742dfb1ef96d68727416;
-    weights[1649] = 128'hbd9a6ed71d6c40da1c28e33de6b5458e;
-    weights[1650] = 128'hf3f423d67b44099596168c8f8a5d61fa;
-    weights[1651] = 128'he640c379de09b0d7bbfb78c7b2c523c4;
-    weights[1652] = 128'h3690d3602fdf3a4c414d376ef4dcfec1;
-    weights[1653] = 128'h8600aeab241d4bd91c682cc0321be31c;
-    weights[1654] = 128'h5d839173b97946d6fb60dd240d5e66dc;
-    weights[1655] = 128'h0f15bfe8817f01a5b865680635b80328;
-    weights[1656] = 128'h6f796323485e6eb181abd1f1a4120b2a;
-    weights[1657] = 128'h68f73411abe8612126372b2527afad87;
-    weights[1658] = 128'h9a9817f1d566e2a722269a202990fa05;
-    weights[1659] = 128'h9d226eb3e68c60f04e36c919abc00a70;
-    weights[1660] = 128'h948dd2048717492be3c311fc0adc22b0;
-    weights[1661] = 128'ha21073a65254e196c69e07af57aa4341;
-    weights[1662] = 128'h4ee1b2e7dffc3b4390ba0fed1aa0348c;
-    weights[1663] = 128'h554a154bbc60640ea79d38bbf2e7832d;
-    weights[1664] = 128'hab6230e655d7a95875f8a45756dcc185;
-    weights[1665] = 128'h70cbd1e0c0f072003b0b48446d981f5c;
-    weights[1666] = 128'h7a5edc0a7634da4c85a4fc3ed70cc924;
-    weights[1667] = 128'h69fe3b64e389c3b8da946c7881f432b2;
-    weights[1668] = 128'hac5dd7cd8c0ffeac5562a1d73a019b59;
-    weights[1669] = 128'h8dc0fdff0184239d8156b4f8980a3d61;
-    weights[1670] = 128'h72edb8f67e0251d483a7a2cc5db159c6;
-    weights[1671] = 128'hfc5bdbfd612ba5e93548c8c6a1555e34;
-    weights[1672] = 128'hfb1fd776b73a51ec4578995ec2204384;
-    weights[1673] = 128'h3b96e23ec4496535aafddfb9d579a970;
-    weights[1674] = 128'hf2cf0014183d11d4cdced75495e856d7;
-    weights[1675] = 128'h15fb3a21a94c6214a678b59741cee193;
-    weights[1676] = 128'h9340a37a30c015bc8f00f44b6dbe0d51;
-    weights[1677] = 128'h048ac785f4963d4b04f4d266dac183c2;
-    weights[1678] = 128'hf7b2e0745e760ff3516f6e93eec3ca3e;
-    weights[1679] = 128'h5530cf9d44119182099f657a44cb74e1;
-    weights[1680] = 128'h88f0ef13031d111548328ea754a6e856;
-    weights[1681] = 128'h4ff549c962d20b94a69d87ce361fcc6a;
-    weights[1682] = 128'hc83d6066c9e5d78eca61c147efd4cd53;
-    weights[1683] = 128'hdffedfa8c8d7e4d595eb2e8cbd07c63b;
-    weights[1684] = 128'h07c6443fddb18c609fbb9dfbf772423e;
-    weights[1685] = 128'h173bdda60b9ad85079f57063d489f03c;
-    weights[1686] = 128'hf22d32dd0936ccfbf7b05203f1c4d564;
-    weights[1687] = 128'h3cbdd504da3930c6e337c5951a5f6ae6;
-    weights[1688] = 128'hdcd502b39d3db6eed577421984acfa6a;
-    weights[1689] = 128'h5374a1e0f47569f176d845a32be9b3b7;
-    weights[1690] = 128'hfffdf0329f5c4a63c26f543e925c8431;
-    weights[1691] = 128'hbea6ceb7b7a32730d3050f59cb8d882a;
-    weights[1692] = 128'hfd514ab61b0031495509f586777adf4d;
-    weights[1693] = 128'hd86aea31ceed44b250e0436ed11a6805;
-    weights[1694] = 128'hc0fc9b6b12b706c1e76476c7a8dba6ab;
-    weights[1695] = 128'hdc9e2fe816f0c02be43073ffc0c1a00f;
-    weights[1696] = 128'h354fa79bde92be69351daa76ed93f23d;
-    weights[1697] = 128'h9ea76b8a5293fad1717575dc43c46474;
-    weights[1698] = 128'hff6b0fed4790b4c132a5be2ed916c5b5;
-    weights[1699] = 128'hcef828e0be395d7795aeda592ad61049;
-    weights[1700] = 128'h96efc881813bccb6717360c08af50d19;
-    weights[1701] = 128'h87e98d18818dffc040648c7f833c527e;
-    weights[1702] = 128'h9002556eeeb373dacb2fe19b1a94d8ea;
-    weights[1703] = 128'ha52dc949ef8b4a3e684a7263e578e34f;
-    weights[1704] = 128'he0235e6239b58dd436de8b5a5d60082f;
-    weights[1705] = 128'h2933abc92c0b6ea002def18e77361962;
-    weights[1706] = 128'hfbf2ed9b3759fcf3405dfc20045e658e;
-    weights[1707] = 128'h146e1ea8063fe9e1c1f2813e7677ed07;
-    weights[1708] = 128'h6f107ffb25efada0c947386e126b001e;
-    weights[1709] = 128'h68f7da0bd80fd62fb759e711bd63622e;
-    weights[1710] = 128'h106b383a7346deefa3e6c4f0aaafe729;
-    weights[1711] = 128'had6a620c6e74ef74de5ccef2184410da;
-    weights[1712] = 128'h73c388d70a7f6681e27724a8aba3b7ad;
-    weights[1713] = 128'h122071e188019bd8c806c8ece70ffc86;
-    weights[1714] = 128'h6c40122815fb8d7a8e2038e3bfb75563;
-    weights[1715] = 128'h9d19c2caf31c00544e91e88366fbf507;
-    weights[1716] = 128'hae7303d8318c91a04ec4986be7fabe98;
-    weights[1717] = 128'h2fea2857b6fa17bd8ac0fce54be4673e;
-    weights[1718] = 128'h6cd639685412784cb9e09216f04322bd;
-    weights[1719] = 128'h2a1b8d1a536fb5cec30b25a492e31394;
-    weights[1720] = 128'h68b7347a9878af9a1627343a0002c90a;
-    weights[1721] = 128'hb10c3c10b54a6271437f83ff523eeb57;
-    weights[1722] = 128'h6328a755b3b15c6d4ff1ab5c70a8c490;
-    weights[1723] = 128'h3a4b2313eb82eebf5ba15244e12bc636;
-    weights[1724] = 128'ha82470360003e06026f67fc2dd028ca6;
-    weights[1725] = 128'h42c7fb32083b67866095345f3cd14015;
-    weights[1726] = 128'hae25cdd41858bb1ca5c8c41279348edb;
-    weights[1727] = 128'h77dbd75188cb7b57f60eb61fcd308fee;
-    weights[1728] = 128'h7edf8794f4d62c3b47f44a2a5144864f;
-    weights[1729] = 128'hf55f490916057c2e20b14f0ed3fc64fd;
-    weights[1730] = 128'h7d2de705dc0e1039a1fa6109624df8b5;
-    weights[1731] = 128'h990f96f84408de0cc54a5b468531d654;
-    weights[1732] = 128'h12c6d9dfc741e762de4339c3d7b07ca3;
-    weights[1733] = 128'h1859a7aaf0e9a76e331b1b8e55ffb7f8;
-    weights[1734] = 128'h2b91354e3e109484e31a181b1933576e;
-    weights[1735] = 128'h30ad739163a57589996df87e10acd87b;
-    weights[1736] = 128'hdbd1848de0cb7dfed8ff41f9b5d6db95;
-    weights[1737] = 128'h717b119319f6ebc2be451548ff36a9e7;
-    weights[1738] = 128'h4d19c22d3d69d2e7da5f1fca3158e25d;
-    weights[1739] = 128'hd315befa5a5b5c9e2a4d683ad239e04a;
-    weights[1740] = 128'ha5210bccbb594e232b127d264144fdb7;
-    weights[1741] = 128'h52fcb06e213ddc0248480162ba1ebadf;
-    weights[1742] = 128'hc4f4778545bc60009a6f6a930a5bcee1;
-    weights[1743] = 128'h2c2620f56dd8cf7da77111f294f57047;
-    weights[1744] = 128'h89b0ff5539c7f9785a760fe0fb316b1c;
-    weights[1745] = 128'h85c6f8499cf04f6aa9171c6e43ae8146;
-    weights[1746] = 128'haf35729e751e9e159d0b4afe670c3b61;
-    weights[1747] = 128'h88f626d5565835b2d6f4b4d6662d59bf;
-    weights[1748] = 128'h7193967df822552746ad0c530f7a2c27;
-    weights[1749] = 128'h23aff4cb57d916af6cd954883dd10f2c;
-    weights[1750] = 128'h7dd4cdab1fa4928c05ff86b3ed141154;
-    weights[1751] = 128'he997cd630e9e2777f1e949fc1c90468c;
-    weights[1752] = 128'h53c7b8657e398dc138ce4d0501037116;
-    weights[1753] = 128'hc9814d25b6e3fb98be6c61794b4bd52f;
-    weights[1754] = 128'h3934ecc5a591e5a9e0ef19a66d1627e6;
-    weights[1755] = 128'hfdce7c412120cd567d18305370c5f7bc;
-    weights[1756] = 128'hca0ccfa9535cfd4682c350903207cde0;
-    weights[1757] = 128'h1d1099a152ad2bafe4ce726e1f6b408e;
-    weights[1758] = 128'h7bec34d73cfcda88b75cbba7ba4e14fe;
-    weights[1759] = 128'hdb49a994fcf6bd5b051dac3184c405db;
-    weights[1760] = 128'hc4a1631c8d3aa5fdff1093c764da9fa8;
-    weights[1761] = 128'h4a195b58c959525611007df7f2aa381c;
-    weights[1762] = 128'he006d96bd0f9c09f15c37760927a7d86;
-    weights[1763] = 128'hc1c1e4c1870fd5e547faa2b37408c633;
-    weights[1764] = 128'h77fc2f0fa3de2a0f6bd47406ddcb9f15;
-    weights[1765] = 128'hc737ebc61ee19b33f8354d3b8bb21d56;
-    weights[1766] = 128'h8c7ca14a2fc88e0b65c91bb30c8c03a7;
-    weights[1767] = 128'h6736a40e5e153873bfb2cdc4f4eec3ff;
-    weights[1768] = 128'hb7356177eb3437398cdd83e72df61408;
-    weights[1769] = 128'hc27be6c2c4b7431b28f6bd78d5be05ec;
-    weights[1770] = 128'h2b44d2df90888e28ec7a64a4aabca2b2;
-    weights[1771] = 128'h3e95ea06e7b816eaf6348e362fa2a554;
-    weights[1772] = 128'h0aee2f8bcd358138e4d1e2b95b48761b;
-    weights[1773] = 128'h8932f9fce2486de7feb3072a69a9b443;
-    weights[1774] = 128'h5ec3bcf7ac8b2d3aec4aaceb8c198dd7;
-    weights[1775] = 128'he4a40150e5086b0eda4b30eb087fdaa4;
-    weights[1776] = 128'h7f695a1365a5b02c7f3112a3cd51631e;
-    weights[1777] = 128'hab6c8d590cb43564220f0a721ef8a4f3;
-    weights[1778] = 128'h88192aadacd0fb0cbcd6d472fb6b3d82;
-    weights[1779] = 128'h3521e01c12f2f2d159b7b5763539338e;
-    weights[1780] = 128'ha81fa3b64f5b4a4fece9b41334960f5b;
-    weights[1781] = 128'hd1dbfcc916f81ba5959879f7aa364d47;
-    weights[1782] = 128'he1b0284102a861c60c0705745fe40077;
-    weights[1783] = 128'h8493f88db67179b1910c95127b58f4e4;
-    weights[1784] = 128'h54cfe175303f7b1356ce044c061ef687;
-    weights[1785] = 128'h11d8bd9da4a6cceebf3c7b139f33f7d9;
-    weights[1786] = 128'h364d4943a4d56509da5f7fd6f0ced8dd;
-    weights[1787] = 128'h2647cc14f27f060d2ea0f30e02016170;
-    weights[1788] = 128'he8d98b5e093b33ddf620b87cf6824f81;
-    weights[1789] = 128'h39410127a85685a7a347c45ab0691de7;
-    weights[1790] = 128'he8b565e46120c17e096a6d023f41c01a;
-    weights[1791] = 128'h937aa1cfcd26580a2a36dea247495857;
-    weights[1792] = 128'h77579e47a6701d19327400d76e9ccfda;
-    weights[1793] = 128'hf425839c35dd66593a8e51e8ad080ffc;
-    weights[1794] = 128'h834c116193076dd1e0bde3177762389c;
-    weights[1795] = 128'h7e8a2f1dc08e5e393a4968b6fe8b05ca;
-    weights[1796] = 128'h72d2e44e1086c4e5379d39815d8587d6;
-    weights[1797] = 128'h452a7abb2e44e5e948349eb54ff0aab8;
-    weights[1798] = 128'h6fe1c20ee2931f19fffd9a081dbf8353;
-    weights[1799] = 128'ha99ed515908136d2c6232c2e780d1ef0;
-    weights[1800] = 128'h88cd0190216615b6933290a12c5d6382;
-    weights[1801] = 128'hc7b3249ab31056a0ae5bf7cb8885f9b1;
-    weights[1802] = 128'hb9dda857387270839ffbefff9d6ba4e8;
-    weights[1803] = 128'h3fc5588e9ef8aea360e8237c36accdff;
-    weights[1804] = 128'h925d2a3aa4769f351f8a570873a93d48;
-    weights[1805] = 128'h52f616bb03ca1e89a7c7534adfb0a85d;
-    weights[1806] = 128'h8c0b4ff6933bb67f0f04a43c870bc61a;
-    weights[1807] = 128'hca4a8967348ff903235b9b4243ad02b5;
-    weights[1808] = 128'heb5091df811e850ef5748d1eb69e4558;
-    weights[1809] = 128'h9d2cb0e2af565de702fe07dcfb35330b;
-    weights[1810] = 128'h7cdad8a93f5d5c9853b4cf2889feb905;
-    weights[1811] = 128'h91d9ad75b0992929458bb5ff773ba01b;
-    weights[1812] = 128'hd008948e473e8219bb0a88dc1884aa8b;
-    weights[1813] = 128'hd89daf41ee0c251430b55b10ac37ddf9;
-    weights[1814] = 128'hfe1ec66f4c2bf26a9e5166fff07215cd;
-    weights[1815] = 128'hf8a03972fc3844ac6b97730aefe6df91;
-    weights[1816] = 128'h77333a38ac074bb2e4097d41726d241f;
-    weights[1817] = 128'heea82f220cc2ce716ced4976d8d71ae3;
-    weights[1818] = 128'h18eea7a04fb775c732179c79c6becc48;
-    weights[1819] = 128'h78ebcd5979a660b663f0e18c3f76e559;
-    weights[1820] = 128'hcb25ab32b4d1928c9e0ef59fea551ff9;
-    weights[1821] = 128'ha9ae61d59bd16d1bae49d537275771c3;
-    weights[1822] = 128'h197c542ebddc6d79dc9a93eac6788341;
-    weights[1823] = 128'h07a1d40b2a6b6d9ed20ded54e6d12d61;
-    weights[1824] = 128'h068127e44cff45330044f36ef9b9e31f;
-    weights[1825] = 128'h1c5d820caf040a76ac2802015c362d87;
-    weights[1826] = 128'hfbb30e39f92be97dc3e58e8255599c5d;
-    weights[1827] = 128'hca7253590e58ff21475d8845a57b779a;
-    weights[1828] = 128'hbe549b55f2df0a96d244de3c05c90f25;
-    weights[1829] = 128'h78c21fe70a8f286704173dffd12fb492;
-    weights[1830] = 128'hf590daec0efaf101a04013e3a3bf696b;
-    weights[1831] = 128'h7089d6c80ba7ae97836543345631be7d;
-    weights[1832] = 128'h5beea7f944ed37fc62ba8d28329de679;
-    weights[1833] = 128'hdd49335a2cdeb7fbeb39a91c6e911712;
-    weights[1834] = 128'h816500fc00fdbef4393cce3063225505;
-    weights[1835] = 128'hc4b856c48889bb741b07fc38b7a82186;
-    weights[1836] = 128'h2894938ae1861076597346501471b42e;
-    weights[1837] = 128'he5cb928a4a5b63740c37f4b5d356ea0e;
-    weights[1838] = 128'h667af3bc0362a7cb5f85d2082fe5134b;
-    weights[1839] = 128'h8e962975271c7154ded592fb1b59bd86;
-    weights[1840] = 128'h84a5411eda37f5c010a65a73678dab07;
-    weights[1841] = 128'h9b46ac14484da8013016f2e8e327a122;
-    weights[1842] = 128'h54d48d82ab5e5da1d2f5e54df1e9ce32;
-    weights[1843] = 128'hb5b9e3fa14b4e5c7593bb295e0c2e475;
-    weights[1844] = 128'h1e830e1b3cb46a0ceaa33b7d7f1642b8;
-    weights[1845] = 128'h3ad6018af1c519cae62a6a96a3b2f279;
-    weights[1846] = 128'hdb16ee1585a9e68efb1d100492cdd2ab;
-    weights[1847] = 128'h85f11e751ce155a396ae0d70d0b03966;
-    weights[1848] = 128'h3d2d4ff4cd441a62f38c13fba9a0245a;
-    weights[1849] = 128'hf0bedebe6614e9d092ffcfaf5da961d8;
-    weights[1850] = 128'hcd120fe39f8cac6f900e8ea9c13b4a9c;
-    weights[1851] = 128'ha9c93ddf0f233a5d02f1d1eb5cac3a7d;
-    weights[1852] = 128'h8bab6065ab0bf285d2fb4893ebf43d19;
-    weights[1853] = 128'h4be8af58ddcf7f5cde386fabcff46930;
-    weights[1854] = 128'ha435cf5f4f4a6b55ef42f833d9450762;
-    weights[1855] = 128'hd98c5d9e9a9d94157d2ecdae92682012;
-    weights[1856] = 128'h3d3a25fce5b2dc75e31bf002a3a1e916;
-    weights[1857] = 128'h4a15c29f83cbcfd369a79cce83d640a2;
-    weights[1858] = 128'h82f5e773ed1eee5330e8758d292cd919;
-    weights[1859] = 128'h98c12d908aa498c554efdefb24895888;
-    weights[1860] = 128'h611c5701a2707cd765e66a2368b2b09f;
-    weights[1861] = 128'he04d9a6a49697d9e509d5e599c135f98;
-    weights[1862] = 128'h4236b1bb91d2be70af2c12619dcb8231;
-    weights[1863] = 128'hcc1c9917a524ed46cfcdf242693adf3e;
-    weights[1864] = 128'h69f383d2e7619827832cf38add1247ef;
-    weights[1865] = 128'hb1e1290e6f4b29e8ed920bd22f9a6923;
-    weights[1866] = 128'h5ef83838a4619035d7cae1ce86797487;
-    weights[1867] = 128'h26a1ec35e3986dd629db81d4c1a2ba7a;
-    weights[1868] = 128'h8e00bed5a7742e648d4aee7853e8e53c;
-    weights[1869] = 128'hb80602746fc3482bb73de2dfec4cbb13;
-    weights[1870] = 128'h21f5fd301f26d3051f83e91dcb82aa44;
-    weights[1871] = 128'h6971234657305ccc47c4c06ab5b077ee;
-    weights[1872] = 128'hb1507f560579c4df56d1873b7cea5187;
-    weights[1873] = 128'he22481329f1fc56df8c3b6483986bfa1;
-    weights[1874] = 128'h71cf8a3edbd63dfad7124233653d94e6;
-    weights[1875] = 128'hfb537204c5d0d69d95dac4fae3336e36;
-    weights[1876] = 128'h5b4d05f270cea2c6d70620702b29f93f;
-    weights[1877] = 128'h48f913ae6f6a75c1495b157a90d85645;
-    weights[1878] = 128'heff338392c61ed39577b2e74e61cbbc4;
-    weights[1879] = 128'h0e4965eb6b8c976f094f90cff1e8f52e;
-    weights[1880] = 128'h0814d07fb5d8897c8db55e33a9c7db73;
-    weights[1881] = 128'h7978502bb1cada9476781a6d46813b45;
-    weights[1882] = 128'ha471bb9275c70349a084216c1ba6df52;
-    weights[1883] = 128'hca4ab16f18b69ef85873248a394b2bec;
-    weights[1884] = 128'h23c70fca3b7dd0b10bdbf2f5bdb76ce7;
-    weights[1885] = 128'h9d2d57513379ee657e4cea63d2f067c8;
-    weights[1886] = 128'hbd20e60b161470db3102c02524f44055;
-    weights[1887] = 128'ha52dacac4058820296462522f8ad781c;
-    weights[1888] = 128'hf77e6a0d67229c52c6ece19b057ebd7c;
-    weights[1889] = 128'h5591ed7bd71db8db754d95203369b27f;
-    weights[1890] = 128'h2ce74ec685c9ac84fea25ed2f34fb808;
-    weights[1891] = 128'h3ba30e5986015afc54fc346f795d83ee;
-    weights[1892] = 128'hb9f949bc362877f679c723f67144da8a;
-    weights[1893] = 128'h2f49f004145e789506226d4cc651d23c;
-    weights[1894] = 128'h2eb95eb086a9db935741a4db8d9ae3c4;
-    weights[1895] = 128'ha06f7e3498bc4059a003dbadc8cbe637;
-    weights[1896] = 128'h6daf851d7b3d1c77bd83ca2d756b6631;
-    weights[1897] = 128'h397989524dd50ac75aef86a1f3513a01;
-    weights[1898] = 128'h5c67915542752c898929870e38375d3c;
-    weights[1899] = 128'h39e583e02eb32c3e7f3c0be294a2d8b4;
-    weights[1900] = 128'h74e51ed46d29be22727fad4a6ce73781;
-    weights[1901] = 128'h3ae660bed86a1a018bca2bc966858842;
-    weights[1902] = 128'he7b86520174a70b4fa2cb694079f2bf4;
-    weights[1903] = 128'h3bf3e2652ddfc9220899904a98b857c7;
-    weights[1904] = 128'ha3a6483d7915fec4a43a379f2dd7e991;
-    weights[1905] = 128'ha7b2d1688a5d35eec1da1c57893a22e5;
-    weights[1906] = 128'hd1d792c13e878a3952451298b45a3f3b;
-    weights[1907] = 128'h014dad656ab8c4591347925bcbfd6b29;
-    weights[1908] = 128'h7287158d0fe1c80ea99216541ccfecd2;
-    weights[1909] = 128'h6c5578d636a117907ce8a8706e812735;
-    weights[1910] = 128'he2cf5c6646e82e724da951c7e34db016;
-    weights[1911] = 128'hfdf2e5061cc0b9b1ad71c8b73352a418;
-    weights[1912] = 128'h53408945a5258ad511f4ea6b00da8eba;
-    weights[1913] = 128'hddb09611bed97fc6a79bc6a26923cfec;
-    weights[1914] = 128'h3f9300696ee4c51c8fcea311c8eb6af3;
-    weights[1915] = 128'hfc0dd5e7b9ecd5663548e51f6e77113c;
-    weights[1916] = 128'hfb563b04131796b8e890a6e5f06b8144;
-    weights[1917] = 128'h611e719277e58e214868a6531a9d5ea1;
-    weights[1918] = 128'h85b6c1c8571d3721877d53d7151099fd;
-    weights[1919] = 128'h7d68e7df443cbc97abe139586c41a522;
-    weights[1920] = 128'he01fec3f2b78bfc20610c210ff649f58;
-    weights[1921] = 128'h930a96d2bd9063f9ea217fa95c5ff8ae;
-    weights[1922] = 128'h4d414e905d87b513a1ab92757b584ddf;
-    weights[1923] = 128'hd151c5a171b861fc8865abf87ad7d01b;
-    weights[1924] = 128'hdaec24e07eb37c15f02b03bbae3d9a14;
-    weights[1925] = 128'h352bc1747b2fed006b6211b8dfb8fc9e;
-    weights[1926] = 128'h3be5049cfea4969014f0ea45c9455b07;
-    weights[1927] = 128'hecb14674670399ddb103d9df3aff15ea;
-    weights[1928] = 128'h31062c09dd5112ce6a91b6f238462391;
-    weights[1929] = 128'h1c19f28d98de83c1c5a661748351b368;
-    weights[1930] = 128'h814954eaea244f9208cd7ad7962ac80c;
-    weights[1931] = 128'h58341d34407ddf09cd14c9b2df2810ee;
-    weights[1932] = 128'h37fefd4316950facf27f021ff3c26fce;
-    weights[1933] = 128'h9aa34282888ad7b1e8048c195a9e3ba3;
-    weights[1934] = 128'hd8cd41c7cef1c109a2736fa9229f3da4;
-    weights[1935] = 128'h43846a0f1e55a22be89cb9285ae709c3;
-    weights[1936] = 128'h57208c3858405b3f44fec0ad9c9961eb;
-    weights[1937] = 128'h338f4f018b3d0b58ba19bfb06edb5cd1;
-    weights[1938] = 128'h46fffca7c4f742860ab9219f71f972df;
-    weights[1939] = 128'ha969d8e1db66acda73322cdb48870e5d;
-    weights[1940] = 128'h734ad9c85404c171ad0d95010a78f23d;
-    weights[1941] = 128'h6ca106dac59f4988b7e5e0cb7c0ab3bd;
-    weights[1942] = 128'hb803f4f0bf46d137b0d444b2fb4e9247;
-    weights[1943] = 128'hd1f682c48130ea862a4913cdf094d924;
-    weights[1944] = 128'h2f0b2d8a3ed65442fa8f8f1eef5023c3;
-    weights[1945] = 128'h1229eb0b9b21894a2242450a27b6ff45;
-    weights[1946] = 128'hecc10e79d2769707a05769822f20c27c;
-    weights[1947] = 128'h0aa71ac37755e40146def8956d5f505b;
-    weights[1948] = 128'h5894817f634283bca83e7d5e58687672;
-    weights[1949] = 128'h5bc2564cfa11f76b1cc5580e3c8794c7;
-    weights[1950] = 128'h8fddd158431930adf7849a4621cef7fe;
-    weights[1951] = 128'h7510b72c3372d548ae36cafd23c84f6f;
-    weights[1952] = 128'hf245e3e6257a47b856b774845e32ef3d;
-    weights[1953] = 128'hdee5c0efe04cb1c12f60d987d3bb9cc3;
-    weights[1954] = 128'hd982690e373737b277486f4e555931fb;
-    weights[1955] = 128'hada8e4a774fd5a7f86f5a3e3bea44503;
-    weights[1956] = 128'h785454298b499a8a5cde6cccc9ffaf57;
-    weights[1957] = 128'h96f44b478b4caf7023c12381300c944b;
-    weights[1958] = 128'h3cf592068ebc5a29bff99647b0ac4c84;
-    weights[1959] = 128'h092823a2c0f8396372138911caf888e9;
-    weights[1960] = 128'h2b394fcdbc3ad29474aca0a4239b3167;
-    weights[1961] = 128'hc7ceb499077b54cab9d57214fdb87236;
-    weights[1962] = 128'hc02d996b5ad14eb6ca3323ad4f825af1;
-    weights[1963] = 128'hceac07a6694fe64d0f0228deb0240001;
-    weights[1964] = 128'heb62cd5624e90883407bd9b891d4d39f;
-    weights[1965] = 128'hf3f0e32e7000f31672ce87d50bec282a;
-    weights[1966] = 128'h3d0f30004e5dfc0d2e0b67e53938d308;
-    weights[1967] = 128'ha2aafa1b8a5bd6687ac7bf9b0948b412;
-    weights[1968] = 128'hd063932d33b529c9fdbbeea9a73cc4d1;
-    weights[1969] = 128'h849a12516357d7626883f588ac1bcda3;
-    weights[1970] = 128'h6d55f982105ab3f2b4cd6b5030772cf4;
-    weights[1971] = 128'h2fd16a778cd2fa04f63c32b414e96849;
-    weights[1972] = 128'hefd60a66bd6700a45051f75e4b6f0f82;
-    weights[1973] = 128'hc1e6fada0850e57f34e76d54bdbaa603;
-    weights[1974] = 128'hbf30c72a5451c5239c2f6bb760861fa1;
-    weights[1975] = 128'h6ee2fc2229008562fe27f453fb055f0e;
-    weights[1976] = 128'h695cf2b7863860d44af86a0621c947a7;
-    weights[1977] = 128'h667ed7448f1ad4d850eac2f4b0b0e633;
-    weights[1978] = 128'h8e11866c7f52fd56a1c39047f0b9f208;
-    weights[1979] = 128'h3c2913d7dd6d5c64cbe86d57e0f09515;
-    weights[1980] = 128'h352aeadef3784813a5def9f79c0a1268;
-    weights[1981] = 128'h344e6e74840e7d78ac20f27b52fb3401;
-    weights[1982] = 128'he2810df363d54795dbdeadb22be120a5;
-    weights[1983] = 128'hd2a2629e18f2cad5828eca56ae6828f5;
-    weights[1984] = 128'hc1d73aaa34d9811b0f52be452348210a;
-    weights[1985] = 128'h8eacbe69624c18237c76026de0befc10;
-    weights[1986] = 128'h69bcff692935e226ee6d94f781a7d88e;
-    weights[1987] = 128'h137b27f0bb9c24e6fb0b3e781b09c420;
-    weights[1988] = 128'h62e659ea718e3a78263c1c68ea37e70b;
-    weights[1989] = 128'h56a5563985fe942bf396f1aa5064477e;
-    weights[1990] = 128'h7ec378939e41d3fe2867ab7bf950b09c;
-    weights[1991] = 128'hdd10ac7a5df3ca9a59838d9bb65b87a5;
-    weights[1992] = 128'h3da364a6ee8e22e360adc67fd60bea03;
-    weights[1993] = 128'h023e0ed43c63380046c74ba52da3c91a;
-    weights[1994] = 128'hf96c3afba6165acbd732600fa24e91ee;
-    weights[1995] = 128'h1db6663d22aaa343442339970b22b0cb;
-    weights[1996] = 128'h9af222aa72cbdb6a6b1bc7369f50eb0c;
-    weights[1997] = 128'h66180ede2837a11d6c45c1ba9dbcbcf4;
-    weights[1998] = 128'h370610030c5460c8f6581ac8e98857d6;
-    weights[1999] = 128'h5ca9cffc26ab764e1bd582cd663aeb3a;
-    weights[2000] = 128'h3a81e643c3a1c88c05854c96c5dee3c3;
-    weights[2001] = 128'h6bb64c5171117d79d1705fe5b7b95186;
-    weights[2002] = 128'hbd4baa3b8f7f60dbd68833d8cb7b8e93;
-    weights[2003] = 128'hc89523c45be4158a6114779da731272d;
-    weights[2004] = 128'h7d19097bb230c60359a199bff168eca4;
-    weights[2005] = 128'h59d1acfdf8d364ba93a8d8d29069709d;
-    weights[2006] = 128'hd14cfff70f1c73527191207e349f0ed6;
-    weights[2007] = 128'h8e23cf666213754fa56ce0338473ce59;
-    weights[2008] = 128'ha71b7a7b682751958c8feef88571a753;
-    weights[2009] = 128'h64e194e1474d5e6572676c0a8899ac68;
-    weights[2010] = 128'h37863dbfd415682ceeaa9425b20bc5a9;
-    weights[2011] = 128'h409be2ec568899824bb52f051e5373a7;
-    weights[2012] = 128'h8ee0da206199eefad1751dbc612e613f;
-    weights[2013] = 128'he97dae67668f7feb9aeb3398b9b17972;
-    weights[2014] = 128'h9ea3ad512206d309d1d18fa84eb3d1fb;
-    weights[2015] = 128'h187b1a4dfd301ee9c8e1521d94ad2b87;
-    weights[2016] = 128'he9a2dcb42b1571a0099a68f69f3ea87f;
-    weights[2017] = 128'h1a69c43869fd3745e61c99b02d9fdc5e;
-    weights[2018] = 128'h00d016dcc17ec87c7fd7af4aee166f5f;
-    weights[2019] = 128'hf1760dd3cb07d1848c463053c2bda631;
-    weights[2020] = 128'hc8dd771bd701867e295e361b0cbf8232;
-    weights[2021] = 128'hb29bcb136e324e889fd14666027000f8;
-    weights[2022] = 128'h84f094595ab391dfe96c12b1649e1b49;
-    weights[2023] = 128'h23b80d5e5521c0158506d5bb2e07632d;
-    weights[2024] = 128'h49d2d01916f75eaae3f94b32f95b30b7;
-    weights[2025] = 128'h0f441a88a1d58b4cea8c1a7895b718cf;
-    weights[2026] = 128'h6ee863e1eaf87bbd470eb112d5d87fe7;
-    weights[2027] = 128'hbb3bea4fd9981b4efa02aca09adf68f8;
-    weights[2028] = 128'hdf8da9c467cfe38114aa9af1e775bb5c;
-    weights[2029] = 128'h72f5d9f72da5d92d5de81bdee12b8b59;
-    weights[2030] = 128'h0ff5974fac2fd28a28c915b6e4468deb;
-    weights[2031] = 128'h3ff9507fb73678402aaaefd49dbe1cd6;
-    weights[2032] = 128'hecce8ae12cb5c95dfcce44dd338123f3;
-    weights[2033] = 128'h3004be10a1f5906db5fc3513324ede7e;
-    weights[2034] = 128'hee0608087776929d46932ceef14b5c7a;
-    weights[2035] = 128'he530da4c2bfd6131baae9778cf59190d;
-    weights[2036] = 128'h93a94c34bbed41ffc7be23b8203612fc;
-    weights[2037] = 128'h62d9aa5e572ca09a669416134e2fef4b;
-    weights[2038] = 128'h8c30d9bf7a8b351a9b240565302a4ca3;
-    weights[2039] = 128'hb337ae5f91f85a4271c675fd0fc82aca;
-    weights[2040] = 128'haccc76e612e2c571f406558e10dea569;
-    weights[2041] = 128'h151650abae63155b3cd4f1fb177fdf7f;
-    weights[2042] = 128'hc6200b60917eef9c95f3962f0d053806;
-    weights[2043] = 128'h14922a5009cea3e6b34f7ea8de042c98;
-    weights[2044] = 128'h300c81df45299fe3c9e8b847a5a8e758;
-    weights[2045] = 128'h3cf16728b82dfa25cb7f7fff536a7b3b;
-    weights[2046] = 128'h4a93bba14cc24bcab98ae8b04af7680b;
-    weights[2047] = 128'h89ec845cf8c00f95199adb108513c67a;
-    weights[2048] = 128'h83b537f059f0973f296443180b2d10d8;
-    weights[2049] = 128'h224f1b94b52a8433622c1970a1f3c281;
-    weights[2050] = 128'ha0fd9360150bb8bee3c1de38c38c97ef;
-    weights[2051] = 128'hc5e616389f191d8357bc0a6b0d142b54;
-    weights[2052] = 128'h0df0dfe6d5e4a4c6baa410197fef9e77;
-    weights[2053] = 128'he0ac6f2eaee6eb47391574b68410a009;
-    weights[2054] = 128'h98d4907f35160d45909c4b264e0cb713;
-    weights[2055] = 128'h943f0465262c9f5afbc2b53b2b88236c;
-    weights[2056] = 128'h2421ca8e593dbbddd5f377b1a9901fa3;
-    weights[2057] = 128'h9ca189ec62d61ae66155f2007d599ddf;
-    weights[2058] = 128'h02dca601eb8df8c041915962c1e1d453;
-    weights[2059] = 128'h66699173be6bc1afa5b9c0c1e7db208c;
-    weights[2060] = 128'h7f4fefdf6dbef8b8e0a3f05b1b05aee6;
-    weights[2061] = 128'ha0877b97c2769cefbe97f158469336df;
-    weights[2062] = 128'hbe4b2eb2ce57d89cfcba62c9e8fd88b1;
-    weights[2063] = 128'h954deeabb2361da0c54fc5577044a8a8;
-    weights[2064] = 128'h3de1abe70adb640fd3e89570da2a1a44;
-    weights[2065] = 128'h086bae21cee73fb598de9522a79be543;
-    weights[2066] = 128'h3581d440d9049ee309fa71d8ac289675;
-    weights[2067] = 128'h75dadbf62ab9499abcc16abc115189b6;
-    weights[2068] = 128'h70b3df02a0b745152279f738a355053d;
-    weights[2069] = 128'h689a0619584cc83b48d839924fcf3f4b;
-    weights[2070] = 128'hb099014684da54127e9de3189ed6a2e3;
-    weights[2071] = 128'hc102f9454cc46ac99de7bd9f16ad1d2b;
-    weights[2072] = 128'h7ad1a57dc2cdf817dc1e902ae234a93d;
-    weights[2073] = 128'h8c8e969405bdda1e2f85064a685ad490;
-    weights[2074] = 128'h4a05b1a110c71af00551495f49ad4905;
-    weights[2075] = 128'h9b5dc794db46b99d72d9066900361ddd;
-    weights[2076] = 128'hbc59774c0dfd13c1f8b9768304255e4e;
-    weights[2077] = 128'hfc16bca912e8bbb2b1a98b7cda087a41;
-    weights[2078] = 128'h48b7589d9da7a8c0ed4c8a43d46567b9;
-    weights[2079] = 128'h2c6f7fb3c36e87047bda79ab5fef55eb;
-    weights[2080] = 128'h7a2c40b24bfd2a7653d2147ec7e15054;
-    weights[2081] = 128'hf4999572cbb69f2fbf1f0ba07ba8a75b;
-    weights[2082] = 128'hacd981dfcee3c5f9a076905c8d6956b8;
-    weights[2083] = 128'h79bf1dd33220790f3e47743f224359ff;
-    weights[2084] = 128'hfe469b50bf965ddb1c656e9ec86deaef;
-    weights[2085] = 128'h3af4110561ec68594997f91368bcce0a;
-    weights[2086] = 128'head022ddc305811183e343bdfbef3113;
-    weights[2087] = 128'h464700a7e52cbe3e9ede59890e1bfaee;
-    weights[2088] = 128'hdaeeda14a0f55e30a473f82b5484b2e8;
-    weights[2089] = 128'h51915643b1ee1845ab7aa2c9e884b6a0;
-    weights[2090] = 128'h5d4360dca074e75945cef4b890c84365;
-    weights[2091] = 128'h6231a85fc20636a8629a68425cb06743;
-    weights[2092] = 128'hbb6421b5a3c29ca7e866d7de1e7a0de7;
-    weights[2093] = 128'hd9acb8e25d78fcd9a5d0ac3af9676405;
-    weights[2094] = 128'h609af607911da13fef8e8ad0c5c3820b;
-    weights[2095] = 128'he614388e99b088b1347e70c2258daefa;
-    weights[2096] = 128'h2a0deb1660291983ab625c43488872f3;
-    weights[2097] = 128'hcbb139a6d394b7aebe106043b2f72518;
-    weights[2098] = 128'h8b02a5aa52478e3e10dde4a6da982f90;
-    weights[2099] = 128'h143e154400dc0254cb4b56172db8023e;
-    weights[2100] = 128'h6ae3e7ec5a1e35eb53849c37b12d886e;
-    weights[2101] = 128'h8bd0652686d40dc5601860d86ace7e13;
-    weights[2102] = 128'hbbcaed342255bc4e10dd11c074c3bfc8;
-    weights[2103] = 128'h93cfde5c96a582c2aae6bc69e1eb745a;
-    weights[2104] = 128'hafa93aa313c84939ee259c6a67755c7e;
-    weights[2105] = 128'h08d5c327e2f90b915648bd21ac45fc57;
-    weights[2106] = 128'hf527fb548d93cb89afd19d5e0c145024;
-    weights[2107] = 128'h177b0fd77f81c9a3e53b37aab056d9f3;
-    weights[2108] = 128'hc9ea6d32addb4f3273da0ae934e6bf40;
-    weights[2109] = 128'h61fe9fc2033bc03b399b567f56e08179;
-    weights[2110] = 128'h75eafd20f28fc75b2b8aaabaaef1ab6c;
-    weights[2111] = 128'h9c6b392f654863e2f8f4a1eaabfcfc1d;
-    weights[2112] = 128'h5f516a83c4f75d76d68aefb244d3a5e9;
-    weights[2113] = 128'h3cea79157f764128d74869a94b56d369;
-    weights[2114] = 128'he3f92d7cb0ed4f185613d72da44134e3;
-    weights[2115] = 128'h7d1bd7845a9bce7f56ba7f88fc7f88be;
-    weights[2116] = 128'h3c7a43644259245f48d46a7baa852422;
-    weights[2117] = 128'ha0e9b9e99299c9702a8141ef1c914316;
-    weights[2118] = 128'h6bff0309a5b1d64870467093aec0ab81;
-    weights[2119] = 128'h0792b9b7eae1a0079d4c90ac4603b7f1;
-    weights[2120] = 128'h914d9525038a85ae361157acd21843f9;
-    weights[2121] = 128'h47135ac438fc3ca8d3908a65724ac670;
-    weights[2122] = 128'h18ba330ff330cd8c025f867ece8d5d40;
-    weights[2123] = 128'hcf6e20fde6b126eb7ec11839b7b0f8ae;
-    weights[2124] = 128'hd94119e854129c09c3911bf9e74ec465;
-    weights[2125] = 128'hfb7cb0b2d84069ec1cfac3006bed9aae;
-    weights[2126] = 128'h186a6dcdaf57542b055a5cc43d9b336a;
-    weights[2127] = 128'hbbfafc7d73e5fdf443c94567f5924ad8;
-    weights[2128] = 128'ha9f9446cd97d173c070fc545b07952df;
-    weights[2129] = 128'h0d664545253d4ffda84b782be3fb35e1;
-    weights[2130] = 128'hefb1ea3771ee13d23a2765457850183a;
-    weights[2131] = 128'h33e962f0a2faa8fc93168d7a1c907549;
-    weights[2132] = 128'h96d762774e982715ec1bd6a764f9dbc5;
-    weights[2133] = 128'hfb437f746f1b3bdfd733a9dd50224f2f;
-    weights[2134] = 128'h9acac594b1b5422fd6364ec00a9b6fa7;
-    weights[2135] = 128'h32f53a33f1251d9524621ec5a21d01e9;
-    weights[2136] = 128'h6e5567a25a523679acd1e20d72992991;
-    weights[2137] = 128'h060583b2e5b934149e1217790d83fd69;
-    weights[2138] = 128'h4204f8010ee0d276b7719c4c1b034afa;
-    weights[2139] = 128'h524d13e6e0b1cc8e0c62cadcb0506ad5;
-    weights[2140] = 128'hacd2e93972d1bd97a7f73e8221013848;
-    weights[2141] = 128'h561b1ecda57f9aa0d29df51ae8dfbc84;
-    weights[2142] = 128'he3a9eeba0b84bbbfe0ac145a9e45284a;
-    weights[2143] = 128'hf19adb9f776172f9a7022f5e725383fe;
-    weights[2144] = 128'h74eaa9638cb08fc48dd845a8e0fafc87;
-    weights[2145] = 128'hded290a5585a715a4b5ff952b53e211e;
-    weights[2146] = 128'h618104b96dced3f1a3326396a0bb15da;
-    weights[2147] = 128'h3bc356982b355b765481f1007e958acc;
-    weights[2148] = 128'h781f01d7964029cf6d1ea588710b1121;
-    weights[2149] = 128'h1554e26832409889b21028cc7abac016;
-    weights[2150] = 128'h7a4dea735932e7a12791dec37b458baa;
-    weights[2151] = 128'h028148de635788a535fa9497b6e761d2;
-    weights[2152] = 128'h41086a3a85021bc0086df5bf86ec0568;
-    weights[2153] = 128'h3b3cea1e81f0ce83b65f9f4e5bad8441;
-    weights[2154] = 128'h749c058bc8f26ec569923ec19aede382;
-    weights[2155] = 128'h201b49b2d43a3877322f550ee31794e1;
-    weights[2156] = 128'h2c9811c35f0c11f5aabd4087fe4aaf9e;
-    weights[2157] = 128'h10a5bd14b1aab4040326471bd2bb9dfd;
-    weights[2158] = 128'h30daaee77dd2f5876d18684fbfe31d16;
-    weights[2159] = 128'h23e90fc382d195358a222a19d4b20028;
-    weights[2160] = 128'hd91f6866938343a26d743e4855f3dfe6;
-    weights[2161] = 128'h78f43d2df3fabce12c6166e47dde27ca;
-    weights[2162] = 128'h8c051e1458d367ed9f6cc92f2835bb71;
-    weights[2163] = 128'hdc895b9a1dabc8a92537c0de9d06d67c;
-    weights[2164] = 128'h599061219a4ddfd5ded42a56c03f309a;
-    weights[2165] = 128'he120d658647c59c1436d3dc3f248c8bf;
-    weights[2166] = 128'he91d50c8410ca41aea82582b2882ffde;
-    weights[2167] = 128'hbb26b650ccab18c0ca3b71f1a421a2c3;
-    weights[2168] = 128'heabacbc41d624ad9fbc1812b7ae4b30c;
-    weights[2169] = 128'h072bd371ce2cb43eb46a8710cefcfcd2;
-    weights[2170] = 128'h8dbb65d20bb0e85b7f1f5674b40245e7;
-    weights[2171] = 128'h619dbb16ae052fce8168a33a88649868;
-    weights[2172] = 128'h133084a5112241e4ed203b459de88b37;
-    weights[2173] = 128'hb0454f484a43bea3abc81f1f2684daea;
-    weights[2174] = 128'ha0224d4ff8ab4fec9e087c29b9171519;
-    weights[2175] = 128'h4f168f73f328b3a3dfcee4c6b5e036ef;
-    weights[2176] = 128'h247215478f2ad209617d7554d1ae31fd;
-    weights[2177] = 128'h4cca9a99e09961eee9a73b6fdd044e2f;
-    weights[2178] = 128'hdea5d3ad1e33d80c977f4386a84ac20b;
-    weights[2179] = 128'h58766c517c8b4499e08ec5dc927571a6;
-    weights[2180] = 128'h9995ab7eec58a0747c2d158ef8ee1524;
-    weights[2181] = 128'h3f9f65d4f9c16b06945645a6b157a699;
-    weights[2182] = 128'h56447d73fd367ac30f2a0096dec378d6;
-    weights[2183] = 128'h43547f77419b346f9a1343c5c4890418;
-    weights[2184] = 128'h523d7c468e530ba98d1e9a8d8dbf9aef;
-    weights[2185] = 128'h93ebb8b5888732731e16cf7848f64ce0;
-    weights[2186] = 128'he3f849635c34e6f6446eb2821868c0f0;
-    weights[2187] = 128'h4ca2a1053b047a6e5fb37d1ddbe0f644;
-    weights[2188] = 128'h46db30cec8b689d9beb2df7ae91b43a3;
-    weights[2189] = 128'h869adba2d52d48dfcdbcc60268c4a791;
-    weights[2190] = 128'hd97e9f24265a8795958dd50f9ac4739b;
-    weights[2191] = 128'h03022071cb62144307ff5093da0c026b;
-    weights[2192] = 128'h0100b8bc5be2b5d243eb3b54f455b4f4;
-    weights[2193] = 128'he024fdbe12c7f55b0aaecd7b00d08191;
-    weights[2194] = 128'h9614e354335bb0be56b2a2e5ab75a440;
-    weights[2195] = 128'h25d6bf67598aa9c26fc7b722be102fe0;
-    weights[2196] = 128'h74cf90c5f4c5b30fe73ed3526afb5c01;
-    weights[2197] = 128'h1584230a7fc7920ecb04d559a303e7e7;
-    weights[2198] = 128'h42d3f485e83988de66be8245e2033b8f;
-    weights[2199] = 128'ha3e1e5e694fb9d68122011754a1ff673;
-    weights[2200] = 128'h81f8967775e62452ceaaea2e90b0fb90;
-    weights[2201] = 128'hacfd7f1dd9002291c821034b1f2b224a;
-    weights[2202] = 128'hf92bd551ef7c41b557dd299f7e25ac02;
-    weights[2203] = 128'h9183294573971a91db30c859facb364e;
-    weights[2204] = 128'h7988c700f4c28150a82ecd45c32aa610;
-    weights[2205] = 128'h11b00f2f8b0c87477f036cabd6213cd4;
-    weights[2206] = 128'h2f2c9833c8f1dd5f2ea5ad0f4458b3ec;
-    weights[2207] = 128'hee571f842ca6899fa66a63175e4e3b61;
-    weights[2208] = 128'h7d93b831cb3dd649ff25b8e4f05c56f7;
-    weights[2209] = 128'hc0c658622c509097cf1126f9a948564c;
-    weights[2210] = 128'hc7e741e1c7cdb47b424fd570578622e2;
-    weights[2211] = 128'h36d3f437a46bf279b40eca49d22dc001;
-    weights[2212] = 128'h0604b5a7c1849da4300b14dffc6164c9;
-    weights[2213] = 128'hcdd48b25b8ff51e3877c7e1b4d568541;
-    weights[2214] = 128'h86bd3490c8f375eef8a6012fee0753f8;
-    weights[2215] = 128'h5013bf9cdfd62c3e043856a476d1fe2c;
-    weights[2216] = 128'hc8dd580b3933e5d4bffc098796bddf26;
-    weights[2217] = 128'h616bdd501b8da2a43c7e721981662a35;
-    weights[2218] = 128'h8e513c23b4bd12038c0039c951f28dc2;
-    weights[2219] = 128'h36da139c2f25cb2586b2b24f6cda5907;
-    weights[2220] = 128'h76b0cb83ceb6c8b7532b12e1d8489c58;
-    weights[2221] = 128'h736e324aa142174dc7865be645cfcead;
-    weights[2222] = 128'h9515212ab386adff5090f447e317273e;
-    weights[2223] = 128'hb0ccf507924274bd94eb0869e38c90d1;
-    weights[2224] = 128'h573128863a2f7b663aca2de7aac2c0c2;
-    weights[2225] = 128'hee00d21e9e4876941018dbfafd9c5bea;
-    weights[2226] = 128'h084a1c4dbdb5cd5a30dbe4a655da6855;
-    weights[2227] = 128'h0214aa4e268877e5b8836f982f4d43d8;
-    weights[2228] = 128'hd177f319be5a687e7075c1936326debb;
-    weights[2229] = 128'h2531159bc0936aa271031ef16396073b;
-    weights[2230] = 128'hdcceab5696db0ddc4245a8f56eb077ad;
-    weights[2231] = 128'h4eeb0f5e34cf477a31927f7419a46431;
-    weights[2232] = 128'h984aceceb692a27584e5c95dd9eb8f77;
-    weights[2233] = 128'h67b2891e6e58b5cc1f18cf2096753c6d;
-    weights[2234] = 128'hf8bd0a8cf48352609e57916a5c429194;
-    weights[2235] = 128'he2d4a265373b0394143af9b38f4ea28e;
-    weights[2236] = 128'h736dd538caedacf0c671e758b1ec443f;
-    weights[2237] = 128'h361b95aca143b9553260272652d588da;
-    weights[2238] = 128'h4e27d5fa49854547cdaf43d80f2dfb94;
-    weights[2239] = 128'h66a4ac63d9b38e720e04e4b60d137e40;
-    weights[2240] = 128'h4f872f227ba755d27bbd1a7a2c427d68;
-    weights[2241] = 128'h30bab72553d359fc3a11b5d65b836c9f;
-    weights[2242] = 128'he8bf762621c95dda31730b4329530c62;
-    weights[2243] = 128'hf85d9638e765eab920a203dd2286ce7f;
-    weights[2244] = 128'hd31667a3be4603339be1c8633467bd19;
-    weights[2245] = 128'he96b060f153fee5be84d8394c18bebd7;
-    weights[2246] = 128'h59b423966a1bf82f0a016d57da8ecc20;
-    weights[2247] = 128'h82f178e79ffc53fcee8d5f0a7466cf8c;
-    weights[2248] = 128'h9fbaef9e7522f60335c7b9cae7e8f287;
-    weights[2249] = 128'hea382ac4f4b8498a3daaaa30d8b0dbd1;
-    weights[2250] = 128'h4cb38777606f4fa6d89a0e2be7202915;
-    weights[2251] = 128'h3930bc1b00421a7348f8f65173ff3270;
-    weights[2252] = 128'h1829376ae8689cf9f6dbb3041ec8b9bf;
-    weights[2253] = 128'h0090bb79f220e4a7ac9e0510229ee754;
-    weights[2254] = 128'h94e751485a5001c33b83e3e1ceb4cffb;
-    weights[2255] = 128'hd31fd36e6d4040bbb0105171197b3237;
-    weights[2256] = 128'h697fa3ee7def32e11e012c995bcfa2cc;
-    weights[2257] = 128'h2483d5a69b84afb713af51b4f521ca9d;
-    weights[2258] = 128'hecacf41498e1485d3c6a399ecba73bcf;
-    weights[2259] = 128'h0877d1c20cc88481e03ae64e73cea6da;
-    weights[2260] = 128'h6d942a2ba5e2053b30df2fa8205e8c64;
-    weights[2261] = 128'he8e2672b307629ed8632c7e0f4c7ab22;
-    weights[2262] = 128'hea583cd63149d889a24f5d23be63bd3d;
-    weights[2263] = 128'h4c4a8b1e69b7fe4f9e6efe7aae051a33;
-    weights[2264] = 128'h9015605139f5e224c85f77b6648dbac0;
-    weights[2265] = 128'h2a2ecfe7432cb490cb561a1e339546a3;
-    weights[2266] = 128'h4ad4d3529c2b9815fc5e2aae278109be;
-    weights[2267] = 128'h5bb221e37aeb9b872d28efb17605f5b3;
-    weights[2268] = 128'hcd00834129843651755eb8d10ed65e40;
-    weights[2269] = 128'h8f849446e688d233dc49a9b767604217;
-    weights[2270] = 128'h755cb2812e128ff2fb28ad00592b7982;
-    weights[2271] = 128'h7b34d9b246a0654f61abb3826e4aeaae;
-    weights[2272] = 128'h9571ea95baa02551607b6f4fbee6d7a1;
-    weights[2273] = 128'h7bcdaf342d86150e0699b08c64a23e71;
-    weights[2274] = 128'hb0bfb96bd224e0cbe7b8a3dd6348a516;
-    weights[2275] = 128'h4b1023ddccb6506049e5e128e2beed5b;
-    weights[2276] = 128'hfb928e9158fe7b81db0d3798f402284c;
-    weights[2277] = 128'he15c137a659352a684e5cc446f91e749;
-    weights[2278] = 128'h54125ee71e6342c4b716dc6b00f7fd5d;
-    weights[2279] = 128'hf8368bf91a929dca22df84c14ed41269;
-    weights[2280] = 128'habac463326348e516feda769b2ff655e;
-    weights[2281] = 128'h9d4abd28bb15b885326b1492fb032e99;
-    weights[2282] = 128'h4d944c3b3a18e196eaa61109ca0387e5;
-    weights[2283] = 128'h1d97448f2681f4a1485101837febab36;
-    weights[2284] = 128'hb9ab604f1f7f5e39153fd4052c9603ac;
-    weights[2285] = 128'h422cf5815c7c981394c906dbed1ed472;
-    weights[2286] = 128'ha0dd601190ffcbbb09e8a144bb8694e2;
-    weights[2287] = 128'h79421740d97388dbb0d235162aa81298;
-    weights[2288] = 128'h1b0e31e23c018fb46101ccef37180477;
-    weights[2289] = 128'h5be9244bbcde5e905aa6aad0b16ed8c3;
-    weights[2290] = 128'hd22411ecc7d7aeb7c2dede33279b9d41;
-    weights[2291] = 128'h60c93f2e910c9dc6274647e372ed4847;
-    weights[2292] = 128'h37e5b2044473e7a424b1c18411fbcefd;
-    weights[2293] = 128'h5f627a7260bc8165e272943fbc0da98e;
-    weights[2294] = 128'hb37745953b41dfb9f42d340a2e00721f;
-    weights[2295] = 128'h8a36d965505f04c5fce51b26de9d7f35;
-    weights[2296] = 128'h3df001bacd1e78ac3b8195b4e5841878;
-    weights[2297] = 128'h14ab11d868f68d36703460fd1fd3dba4;
-    weights[2298] = 128'hf1fa4a299162eca98bd7aadb458195ed;
-    weights[2299] = 128'hcc8402ecf98803ec6eb3910e27c3d390;
-    weights[2300] = 128'h3f63e30439ffab43bec7f35436d13f53;
-    weights[2301] = 128'h1eeac8c17cb662f7f454a672c7fc2102;
-    weights[2302] = 128'h3d1b4d03364b8be0e87b1d098f6993de;
-    weights[2303] = 128'h03dfa2853da17bbff602ca7fbf9ff69b;
-    weights[2304] = 128'h7a747d9fa1f1fbdd6840995cb3570c3f;
-    weights[2305] = 128'h36ba2537232c54660cc83f2ac2bd095f;
-    weights[2306] = 128'hb4ffaebe8914850e41c223bcddc66486;
-    weights[2307] = 128'he3d50991fd25d87909f78b0ec3dad0fe;
-    weights[2308] = 128'hc89d1c999763420ffcdcc13b15ec4d92;
-    weights[2309] = 128'hc84c1ad33889e39112e38903491d485a;
-    weights[2310] = 128'h3d8a1d81ec115302c0fe1b07dd4fa1df;
-    weights[2311] = 128'h4f248808e94f2cf57e550ab256317921;
-    weights[2312] = 128'h37a51ddc579616e8dd7e8e01da95f446;
-    weights[2313] = 128'h9e386af8817feeedaf14088660c221bc;
-    weights[2314] = 128'h7aa74ebdeae9e1b3426284bd612a0153;
-    weights[2315] = 128'h8156528883c0e542c9982ec5546b55b8;
-    weights[2316] = 128'h7f45b14edeebf5c0686cfa3b8c43f475;
-    weights[2317] = 128'h9613c74124abbbd66439fc88742cc1d1;
-    weights[2318] = 128'hb828b6295ac7dc9a5b78ed24f31303ec;
-    weights[2319] = 128'hd4e0fceabadc498a3e132079b18a3a6d;
-    weights[2320] = 128'hd5008d74f5125a790c1887c54fd0f0c4;
-    weights[2321] = 128'h59521ce51ce717a1bdffc61a8c5ed8d6;
-    weights[2322] = 128'h6216b1f30d1614172e7012c1150f553e;
-    weights[2323] = 128'h1d5edad6a496927cec6a2411000340be;
-    weights[2324] = 128'h8fe0bc3b98021a37e24a00261db1a166;
-    weights[2325] = 128'h5277f73c57ea6b466de1bb2c77273132;
-    weights[2326] = 128'hf5281e658f3fc9c62e9917c2b7e13319;
-    weights[2327] = 128'ha85f20f89ae9e0177819c80eb72dfa0f;
-    weights[2328] = 128'h05166bd32e557c27e0e1f3c10a266697;
-    weights[2329] = 128'ha3f3fdd9493d13894ff6c9581faf37e9;
-    weights[2330] = 128'h2246878840f4641f34b2af029dd37122;
-    weights[2331] = 128'h42e131aca054ddb8b11b08e44a77e9cc;
-    weights[2332] = 128'h2661200405028d0eb09238dbe441ecc6;
-    weights[2333] = 128'h44d1b054f0c50b48d9d44147a6c7d7f7;
-    weights[2334] = 128'h1ee9200faa959d51aa3c83dbee3718a0;
-    weights[2335] = 128'h79732af284e6c9e52337d5fc99d61f35;
-    weights[2336] = 128'h10868e2fc8da2d2a8b46900a3de5e894;
-    weights[2337] = 128'h24e0bbeba03d8a2058474fb6929a3aa7;
-    weights[2338] = 128'ha8a786b49864463c42a7446b2bee790f;
-    weights[2339] = 128'h6dd9dae9a1a076d9d4dda08fbcdb2def;
-    weights[2340] = 128'h2f3a5abbc15078293fcf8c483c5501af;
-    weights[2341] = 128'h11a3262c698b91a2bf93fb975df88536;
-    weights[2342] = 128'h7bf51555b4f781cbc8ff5af3f28d968e;
-    weights[2343] = 128'h0cab914bc967cd22369e01ed4618a654;
-    weights[2344] = 128'h8aca32fda8fc0a0203a3da0f6342d471;
-    weights[2345] = 128'h83f8760fc7fdc168fd199ebd7bbfdb62;
-    weights[2346] = 128'he9021af0a9eb5a9d7e682e996fd74b6a;
-    weights[2347] = 128'h4c454c79027a75b1bda296c9ebab50f0;
-    weights[2348] = 128'h2b87455beaca223811c78c638ea66539;
-    weights[2349] = 128'hc457d9f82424ed51d5d33bde3a97ef8d;
-    weights[2350] = 128'h8d5da796049c8ba66920cdd1fd62bb42;
-    weights[2351] = 128'ha71e5c83e70c4e88b286406ff017c3a8;
-    weights[2352] = 128'h078dc14e1a40ed1b3368884c31faafbb;
-    weights[2353] = 128'h1ef5ae6b6dcc58fef5a44b7e504d2293;
-    weights[2354] = 128'h8e5e9da2275531e865f448eb950e2201;
-    weights[2355] = 128'h2ac5d7ec0d6e15906c5147b1f32c4972;
-    weights[2356] = 128'h24c1c15d2d89a1e7c1f3ee57aa8c09f8;
-    weights[2357] = 128'ha8bb299ba16a53949c68a5e67357fe1a;
-    weights[2358] = 128'h6e29d353949a19b8d1c80a32828f65eb;
-    weights[2359] = 128'h82a67fdd67eb64daeb61e3760f6c2814;
-    weights[2360] = 128'h6e8100217b9b61d55d42e7ed49e1157c;
-    weights[2361] = 128'ha1da5ac5c54fbd461c5dd7b6904490fe;
-    weights[2362] = 128'h690ce9da63c59e500fccda1d3726be2b;
-    weights[2363] = 128'h9c1a6765f7d3870dee04dc40351d3810;
-    weights[2364] = 128'hdfebef3449c7d575da407d8118e3d0da;
-    weights[2365] = 128'hc61ac85d1e9ed48c3b1b402208f05caa;
-    weights[2366] = 128'hd88ab22b7119087b789202b78a6ffe09;
-    weights[2367] = 128'h77d93d56eee844a8c7a481a937911510;
-    weights[2368] = 128'hc80a3b0e1fd2f7eefe50d36071e862c9;
-    weights[2369] = 128'h817c73e40f90aa1d8c9224cd2d17a8a6;
-    weights[2370] = 128'h5181b7b8e94795366bdf1414bdbb41f3;
-    weights[2371] = 128'h6559cb639c436648f61bf900153e221a;
-    weights[2372] = 128'hc99ca68a52b3e6147b5f7fadd6dab6d3;
-    weights[2373] = 128'hab995ada5147350cb8784a2d8aee65ad;
-    weights[2374] = 128'hf0342e5fe586cb91665b34640a5301b3;
-    weights[2375] = 128'h2bbb8eb1996bcfa3a20f4c0d7a5c8f93;
-    weights[2376] = 128'hbfb835ed246e740a9381a388bf613b63;
-    weights[2377] = 128'hda7de3236853091c5578c8bec0f2d2fa;
-    weights[2378] = 128'hd9951b5f5616dd06046bab3cae14e7e3;
-    weights[2379] = 128'hbd7d2d5d82a5eefddbc0b501da9f78b5;
-    weights[2380] = 128'hba9c8ff0615c8e70bcf634f07b8d4d78;
-    weights[2381] = 128'h32e066340b896fcbbffbc329349da597;
-    weights[2382] = 128'h3ffabc5b3b83a26215b8cfe12886501c;
-    weights[2383] = 128'h23ac8de66250618f6f2197a173300bfb;
-    weights[2384] = 128'hc054f3b817bd4952d0f78acf3de7c983;
-    weights[2385] = 128'hdb73d865e936edb100c85491e588da51;
-    weights[2386] = 128'h2ad4f778c694120449b486f79514e5fd;
-    weights[2387] = 128'hcb40ad12e2dc9d38d7fcb6d75e8e5dc7;
-    weights[2388] = 128'h074d0d6f7187573f64ab8b46d30b3121;
-    weights[2389] = 128'h158504db18eb53d5ac0446dc761258f8;
-    weights[2390] = 128'h8f2ed66e3146d089dfad182a272982a7;
-    weights[2391] = 128'hcd019b14c8c01c7f35ba9a50cc126b04;
-    weights[2392] = 128'h70e3627a39444cbfcc1437667ab77f10;
-    weights[2393] = 128'h24e6a694e7dfd9bebb4f31563ccf69f8;
-    weights[2394] = 128'he3ad4813f668097d302f6b4055824102;
-    weights[2395] = 128'h06e878ae1c9e5ea197ac0c218f003146;
-    weights[2396] = 128'h8a8a0beb9a9c0f3597ea1bf2c7f84a01;
-    weights[2397] = 128'h4ca3f11bc389edb56764fba847904401;
-    weights[2398] = 128'h43fe196d7608398c71895893202f4b57;
-    weights[2399] = 128'hc9141802098ddad1bc67b8d07463f9f6;
-    weights[2400] = 128'hd1687716716abbfbb0919a4a3e78ed7f;
-    weights[2401] = 128'hbaaa096690c9bf1deb609171277f09e0;
-    weights[2402] = 128'hf2a731739fffc43d0fe9af9f5df84849;
-    weights[2403] = 128'h39692b6ad8ef66506e79d36441a7dc40;
-    weights[2404] = 128'h36c44d74d25c3fc19e30330535a98a73;
-    weights[2405] = 128'h627643936436f71bab1fa1e67e214413;
-    weights[2406] = 128'h0ef9b85753d85e630effd6dd31c77174;
-    weights[2407] = 128'h776e4e37a6793c66c39ca160580b7202;
-    weights[2408] = 128'h4e9aa5dfcc5367d78e5b01229686240a;
-    weights[2409] = 128'h9065ba0a29c4a2c77312ac692119a781;
-    weights[2410] = 128'hfe72e5db5ec08d9579a9753204f0643b;
-    weights[2411] = 128'h62ad03a65d47d4315b04b52205ac3741;
-    weights[2412] = 128'h49d5022f37773b3c3938f1a589f0ab20;
-    weights[2413] = 128'h3fe0734aa292d0e133e8b9cfacdc6d37;
-    weights[2414] = 128'h7b20bcd0a8a16de4a27b903a3b13ab8a;
-    weights[2415] = 128'hfff3923d567be12920a30c695c81db71;
-    weights[2416] = 128'h3cc2e6257f776a3c5d48235cdbff2536;
-    weights[2417] = 128'h481265935221408746c7bcbb5e69cdca;
-    weights[2418] = 128'h20061a44f1f13a1b8198bbe634d32e7b;
-    weights[2419] = 128'h567928fd223738953b06cc0e59caa04b;
-    weights[2420] = 128'h1b86e338a297f58978de908481ec6e43;
-    weights[2421] = 128'h8ad8d0887247a6ae58e1fb25c8fb7d47;
-    weights[2422] = 128'h73993571a62d265009f418f4189fcf98;
-    weights[2423] = 128'h1129ea3f20ad1e73f5cd37ec5d986951;
-    weights[2424] = 128'h63343ffe31337c6258e843ad4964d4bc;
-    weights[2425] = 128'h3f267254566717463ea2a0c99e846109;
-    weights[2426] = 128'hebb64310ce20e5afeb1710efb0d69047;
-    weights[2427] = 128'he5d5dc10a053d52830fa57b7bcd87ea3;
-    weights[2428] = 128'hd5bb09767ba56e66ca943a0fd91ae77d;
-    weights[2429] = 128'h43934fae9cd7b29ec89b475b0b429d07;
-    weights[2430] = 128'hc0305c4fc03e33ec28a4a55aaeb96a45;
-    weights[2431] = 128'h4ce9d00209065d9bbfe260c75611268b;
-    weights[2432] = 128'h322c7320bee2e1f4f392ac351f91530a;
-    weights[2433] = 128'hc771a6d4c31e08fc4de4841c4f67d41d;
-    weights[2434] = 128'hb2852ecaa59b2f6f26b2b4c8218dcf7a;
-    weights[2435] = 128'hca00860988350acd9f9781a1c35a6900;
-    weights[2436] = 128'h95f4b1cbcb3ceb2cf610c60e74daec21;
-    weights[2437] = 128'h6351cfa85a4a1f8a4ac693520df78395;
-    weights[2438] = 128'heebb6cdeb538dd6c05617013a55a89a7;
-    weights[2439] = 128'hdb5709e5454394cc8189f3a9252808fa;
-    weights[2440] = 128'h04ffee1bf81edcaa7ca886759faa762a;
-    weights[2441] = 128'hec98ea96a5e3981709e54cb831f5b832;
-    weights[2442] = 128'h4bb30bfecc8b8c5288d4b55a1a182135;
-    weights[2443] = 128'hac421494f70ee002645b90abe4fa8953;
-    weights[2444] = 128'ha066d0cf71edfca2eefcd903696769da;
-    weights[2445] = 128'h0db6d162a8885a4e679ff61d32a633ba;
-    weights[2446] = 128'he8a2c60dee431ffa500f180b27411233;
-    weights[2447] = 128'h5c2c1b2e1c19854fd524a3277e1955bf;
-    weights[2448] = 128'hf27e3c07781705b81638ec9e30d37a59;
-    weights[2449] = 128'h5ef6bbc90aa6de0cc9eb1d2a725ffd27;
-    weights[2450] = 128'hcd6fe3ab69bb22b26d61aa47c57d84ec;
-    weights[2451] = 128'hc2ead592407da16b6f15a7d9a28272da;
-    weights[2452] = 128'hfc9cd6b242539e576f9a0a58a60114c3;
-    weights[2453] = 128'hd6833f81f112208e1bbd88bd4dddb25d;
-    weights[2454] = 128'h8295da9d736111c3578849c1ed385a01;
-    weights[2455] = 128'hee8779302b98e1414420ff8785d4b0d6;
-    weights[2456] = 128'ha00be3a55365e79acb1e36422e6e4c48;
-    weights[2457] = 128'hc6813aa7d585abe6360f2bab2e2f6801;
-    weights[2458] = 128'h8b357503151f8f082200568812403ef8;
-    weights[2459] = 128'h4ab594fb09a108277c437458be761b54;
-    weights[2460] = 128'hdf232b192abb514bc2b02164934c299a;
-    weights[2461] = 128'hf5fcae1c21aedd89bd6778e39dbce26c;
-    weights[2462] = 128'h931822b0dcea0668aa73231cb6dac3fc;
-    weights[2463] = 128'hcee35721df17ea4deb980c8efed076b5;
-    weights[2464] = 128'h98c233d445fb90234618ad1182edfdab;
-    weights[2465] = 128'hc2c13d676f8ff436605e916e444af2ae;
-    weights[2466] = 128'h917b68a90dc3b15b0815ed77fd6ad9d6;
-    weights[2467] = 128'h02579c769a9f5567da7eccb5c1bc0cce;
-    weights[2468] = 128'he59c6bf3fb833a95fd7cc69ed4c34d66;
-    weights[2469] = 128'hc50a8fd5b0744b6aaa9a98b32e3405fd;
-    weights[2470] = 128'he6676902535f35cf076424d27f9f39bb;
-    weights[2471] = 128'ha6078e1c16faff5f67e2efbe6fb7c3fb;
-    weights[2472] = 128'h78395215e9c8178e6db823f401174905;
-    weights[2473] = 128'hde6ff7c41d29fbde15a5a43e73df4411;
-    weights[2474] = 128'h05395bc13f7bc9793cb488516962be1b;
-    weights[2475] = 128'hd2ce4082740b7ba843fd05eb7105c381;
-    weights[2476] = 128'hd0b65ac7253fe1af70f7dbf6ec158a90;
-    weights[2477] = 128'h5bcea6cb544687bb8406b69930965935;
-    weights[2478] = 128'h0afb2cf55c4619187c34aea2da42fa78;
-    weights[2479] = 128'hb93d0f4759818520d3c19d46d04a1a76;
-    weights[2480] = 128'hf0b94ed15f876e8787372c31e143c3ec;
-    weights[2481] = 128'h3bd8c6ce517104ac8a591433cde8fce7;
-    weights[2482] = 128'heb872d32430b9b7ccf36364c0f32be88;
-    weights[2483] = 128'hec285578cc053ab3b4d9bc7f5a95265b;
-    weights[2484] = 128'hd229399a0122163b3098eb039da49251;
-    weights[2485] = 128'hcfce7f4e42600953b68a77e7e69cbff9;
-    weights[2486] = 128'hbf43f8d7461fbfc10a04f66e08bc95f8;
-    weights[2487] = 128'h505f81a18d92aded0ad32198f427512e;
-    weights[2488] = 128'h2c47d4ed3bce94e9dd5e97e5db32aea8;
-    weights[2489] = 128'h241b2d074370f4ee51f0f9b66282ce8b;
-    weights[2490] = 128'h4edbc80725cac490d49e9c9acb9f033b;
-    weights[2491] = 128'h02a0eeda4e2a73c32cafb3f77e010951;
-    weights[2492] = 128'he2b23f9b8f8a265267ec78cfb213d9bd;
-    weights[2493] = 128'h2d054133af34f47f41936fea82a32e8f;
-    weights[2494] = 128'h086b68856e1fdffcab93610bbb31bd22;
-    weights[2495] = 128'h7c86d2bec1106a8605c919fbce2d27ed;
-    weights[2496] = 128'h945a99618e0e2d5b25227b35e6cb75e4;
-    weights[2497] = 128'h6ac60a5409a68d2548ef941a862d06b8;
-    weights[2498] = 128'hf863819b0a61a5397d99853409108854;
-    weights[2499] = 128'hfb883103b1b6812288308e7f399d703c;
-    weights[2500] = 128'h0e0f93360c6b6bd5d0a29c55de3979a9;
-    weights[2501] = 128'h1872b8288bdfa56ddff768a9f36364e0;
-    weights[2502] = 128'h0266c60202c25308845e1df47e39e50a;
-    weights[2503] = 128'h50aafd1cfc4f3bce24e6efe6b6c8f7da;
-    weights[2504] = 128'h1e24b594132043296d4ff9273c087e08;
-    weights[2505] = 128'hc06a21d32f7d6de9d84b0254c1953179;
-    weights[2506] = 128'heed15bf472375108eb6f7de385371bfc;
-    weights[2507] = 128'h444e0183d88e70249e768dde103c4030;
-    weights[2508] = 128'h879e0782c41f5b22103fdba3987f3135;
-    weights[2509] = 128'h74cbee4a7f3fe672202c4977890ab3b2;
-    weights[2510] = 128'h358c89de1ababfa8acf37ed0414f1bf1;
-    weights[2511] = 128'h7d13a3b79115043b607124414b92572d;
-    weights[2512] = 128'h9720226b259a6b633fd127341bdf5a66;
-    weights[2513] = 128'h15618c448bb687d27237bb2873eee5a4;
-    weights[2514] = 128'h6a49d1fb6fab77f270e531c2e5826eb4;
-    weights[2515] = 128'h212805fdbb17280489066be57bbffd04;
-    weights[2516] = 128'hc34d1341a3a5e3bdf0ea6f2a3cf320c0;
-    weights[2517] = 128'h8ee8034853921a1573ac49ec66040de2;
-    weights[2518] = 128'h301ba1520165c40824d57eb8dd6bc450;
-    weights[2519] = 128'h6044c4490aa8fff5bac2479817c37ff1;
-    weights[2520] = 128'h4edcfc62fff8fef382f68a58bfc1820e;
-    weights[2521] = 128'h156f14c49f3c921eaf7fb1b7d7848674;
-    weights[2522] = 128'h772cee988c2bb77c73e0ea6fe92f2941;
-    weights[2523] = 128'h3dbd27901f94c4683049a6df85e94957;
-    weights[2524] = 128'h3b76c7a78ba11b521c34475cf8eed9b9;
-    weights[2525] = 128'h2821725df909e751f6a8858154894633;
-    weights[2526] = 128'hb0aec5c3dccb9c5f75fe4ad25583dc32;
-    weights[2527] = 128'h153f65eee1b35c2c65083deaa574684f;
-    weights[2528] = 128'hc51381ee2b2f3cea88005716a5dec87e;
-    weights[2529] = 128'h4dcf0fd9e10ec560717c95aa5365696f;
-    weights[2530] = 128'h000c20dddb85a5c3c3ebcc2e54de8995;
-    weights[2531] = 128'hc1affd29cfaf6afa0cbf4321697ffd83;
-    weights[2532] = 128'h9f9b96130ade258e9f04d224abb15a73;
-    weights[2533] = 128'h5bc1dfed462ba1afc54a1cff879a1d30;
-    weights[2534] = 128'h245e77b1cc8197db787d6d6aadace223;
-    weights[2535] = 128'hd62729c87d00494f5224e3ab1ff479e1;
-    weights[2536] = 128'h63c6aedbecf9881e0013e743b59bfd9c;
-    weights[2537] = 128'h0b90db68a4b8dfa69c2c883ac4a38e9d;
-    weights[2538] = 128'h9199d8e76637f79ed7321f37e1702aac;
-    weights[2539] = 128'h7f81dccb77ebae66756afececf8dc9d0;
-    weights[2540] = 128'h49bd174e27af6fff434cd16edf5a9748;
-    weights[2541] = 128'h8d646b558c90d3c920adccb090bf7e92;
-    weights[2542] = 128'hd043ea281596dd7d3693e97cd731f07f;
-    weights[2543] = 128'ha2871caa5d0a5caf839257ea34319d6c;
-    weights[2544] = 128'h70ce45613dddea834723868958115d75;
-    weights[2545] = 128'hdaa4dfa0a61f0b6ccbe565e4e890491b;
-    weights[2546] = 128'h754d0c9ec868a258cca14d895063c44c;
-    weights[2547] = 128'hf7d55ed7ca5c046f2185c57714732825;
-    weights[2548] = 128'h7e3ec00ec0ec855ec679b0e80b9304f3;
-    weights[2549] = 128'h3fbae396180510ac2b0fbdc5d0000ce3;
-    weights[2550] = 128'h7f0030fb8ebce5bfcbdb2f670e5cb8b0;
-    weights[2551] = 128'h5d7b0167ea3810adfbad62c210587d5c;
-    weights[2552] = 128'h8eb12d2d8b703ae4a1fdd310fdf7ae41;
-    weights[2553] = 128'h3783c6f2d4ddf5ae694bca5121ad7e6e;
-    weights[2554] = 128'hcf063f6f72b5679450bd9c4756fd1610;
-    weights[2555] = 128'h6e3767216f829939df499c21f5464553;
-    weights[2556] = 128'ha17c8222130e1bb7fd560c290105e5b3;
-    weights[2557] = 128'h93dcab07ab2afa43746cfb42fe563caf;
-    weights[2558] = 128'hd127a20267b67caf89047ac2af8d771d;
-    weights[2559] = 128'hd6afef895400bc1e1a4c6608fc9af122;
-    weights[2560] = 128'h000000000000000000ffdfa7ce3d33bd;
-    weights[2561] = 128'h0000000000000000000ae11df9b6c01d;
-    weights[2562] = 128'h000000000000000000201153acc80cec;
-    weights[2563] = 128'h0000000000000000000e2e4efaf70fdc;
-    weights[2564] = 128'h000000000000000000caa1e0d43d3921;
-    weights[2565] = 128'h000000000000000000fc17d4b20700f9;
-    weights[2566] = 128'h00000000000000000018976ddf2e1d12;
-    weights[2567] = 128'h000000000000000000e806ce1e0542ae;
-    weights[2568] = 128'h0000000000000000003bff8fd4e0f5e9;
-    weights[2569] = 128'h000000000000000000e054f7b727d81f;
-    weights[2570] = 128'h000000000000000000fde40917fbd5e4;
-    weights[2571] = 128'h0000000000000000001f1c36e60b0b17;
-    weights[2572] = 128'h000000000000000000fe0304d7162a03;
-    weights[2573] = 128'h000000000000000000ed619b0912db04;
-    weights[2574] = 128'h0000000000000000001f7fcfcb25d84a;
-    weights[2575] = 128'h000000000000000000ee08f833192d25;
-    weights[2576] = 128'h0000000000000000001433dff6fe05cf;
-    weights[2577] = 128'h00000000000000000041e78126ee3117;
-    weights[2578] = 128'h000000000000000000e3170617e90c02;
-    weights[2579] = 128'h000000000000000000140ad41ef1ebe8;
-    weights[2580] = 128'h00000000000000000005e41226f808d3;
-    weights[2581] = 128'h000000000000000000f32dd62843eaeb;
-    weights[2582] = 128'h000000000000000000d11cdc032b33f6;
-    weights[2583] = 128'h0000000000000000001ddccd2111e11d;
-    weights[2584] = 128'h0000000000000000001ee977b20b2819;
-    weights[2585] = 128'h000000000000000000230eb5ce0be12e;
-    weights[2586] = 128'h000000000000000000fa01d512db818d;
-    weights[2587] = 128'h000000000000000000d8e2ec181e20db;
-    weights[2588] = 128'h000000000000000000a70d05a1f7f8b1;
-    weights[2589] = 128'h000000000000000000292b18f4f64f01;
-    weights[2590] = 128'h0000000000000000000dfedcf3dff036;
-    weights[2591] = 128'h00000000000000000014dbb9ce130e0e;
-    weights[2592] = 128'h000000000000000000f7ce16c6d52ab1;
-    weights[2593] = 128'h0000000000000000000f222b1ef6a4c2;
-    weights[2594] = 128'h0000000000000000001ec604ea16e611;
-    weights[2595] = 128'h0000000000000000004a38292409e62c;
-    weights[2596] = 128'h000000000000000000ce18fcd507f9c6;
-    weights[2597] = 128'h00000000000000000005fd40e81a07c7;
-    weights[2598] = 128'h000000000000000000090512d5fcd03a;
-    weights[2599] = 128'h0000000000000000002a22bfba26eedf;
-    weights[2600] = 128'h000000000000000000bc12eb0527f3ab;
-    weights[2601] = 128'h000000000000000000bfde4918dbd2d1;
-    weights[2602] = 128'h000000000000000000b936e9dd07ebd4;
-    weights[2603] = 128'h0000000000000000003809a0e7ceb8c4;
-    weights[2604] = 128'h0000000000000000005623f6fcfe0224;
-    weights[2605] = 128'h0000000000000000005de3edde3618ec;
-    weights[2606] = 128'h000000000000000000a1fdadff6936ff;
-    weights[2607] = 128'h0000000000000000004ef8a2f7b6522f;
-    weights[2608] = 128'h0000000000000000002df6091704de1c;
-    weights[2609] = 128'h0000000000000000006c0e23d54a124c;
-    weights[2610] = 128'h00000000000000000063faf8fe06d4fb;
-    weights[2611] = 128'h000000000000000000f83ae7e6133f11;
-    weights[2612] = 128'h000000000000000000e8efc51be2d8f8;
-    weights[2613] = 128'h000000000000000000d8dd5328100c06;
-    weights[2614] = 128'h0000000000000000009ced11f5e2ec2f;
-    weights[2615] = 128'h0000000000000000001f112bc7e60411;
-    weights[2616] = 128'h00000000000000000005d4011c0102af;
-    weights[2617] = 128'h000000000000000000e337c6237fe307;
-    weights[2618] = 128'h000000000000000000c1370e190f18dd;
-    weights[2619] = 128'h000000000000000000c431dd271ce6c6;
-    weights[2620] = 128'h000000000000000000fb12a53119fdd3;
-    weights[2621] = 128'h0000000000000000002fb7fff92023eb;
-    weights[2622] = 128'h000000000000000000fcc5d91df4f10c;
-    weights[2623] = 128'h0000000000000000000dea1b00d4f72a;
-    weights[2624] = 128'h0000000000000000007a0eb5caf7ec2f;
-    weights[2625] = 128'h00000000000000000046cf11f20b0d1a;
-    weights[2626] = 128'h000000000000000000cf12d51ad128a6;
-    weights[2627] = 128'h0000000000000000001722c512e5ff3d;
-    weights[2628] = 128'h000000000000000000f30c3db23a05f0;
-    weights[2629] = 128'h000000000000000000c632a33021f2c2;
-    weights[2630] = 128'h000000000000000000ce372d0b23301c;
-    weights[2631] = 128'h0000000000000000000ebd1ae9010bef;
-    weights[2632] = 128'h000000000000000000d819023013f4c0;
-    weights[2633] = 128'h00000000000000000006d8e6b60af2e0;
-    weights[2634] = 128'h00000000000000000011faf12ae90f49;
-    weights[2635] = 128'h000000000000000000f8d1c210d4fe04;
-    weights[2636] = 128'h000000000000000000eef1ec0d10e4e5;
-    weights[2637] = 128'h000000000000000000f9f049ef12c0d6;
-    weights[2638] = 128'h000000000000000000fa000970c20db3;
-    weights[2639] = 128'h0000000000000000002ef9f4e0243af7;
-    weights[2640] = 128'h000000000000000000f70b1d20c7162c;
-    weights[2641] = 128'h0000000000000000001fd316e52b19e9;
-    weights[2642] = 128'h0000000000000000000503f7fff43b24;
-    weights[2643] = 128'h0000000000000000002015db06e808f9;
-    weights[2644] = 128'h000000000000000000fff50cd8163428;
-    weights[2645] = 128'h0000000000000000002fee48c80e221c;
-    weights[2646] = 128'h000000000000000000e43d152e20f51c;
-    weights[2647] = 128'h000000000000000000071e0a0cdc4ff6;
-    weights[2648] = 128'h000000000000000000c50e49111521ed;
-    weights[2649] = 128'h000000000000000000aad519e8174420;
-    weights[2650] = 128'h000000000000000000fdf42c4d05bbf3;
-    weights[2651] = 128'h0000000000000000002ef6c155f70d2f;
-    weights[2652] = 128'h000000000000000000b11513d31f0626;
-    weights[2653] = 128'h0000000000000000003be7561c0d2c07;
-    weights[2654] = 128'h000000000000000000c02dbce330b881;
-    weights[2655] = 128'h000000000000000000d6511d17f12bcb;
-    weights[2656] = 128'h000000000000000000fdb8231c1e5c9a;
-    weights[2657] = 128'h000000000000000000f0e045eded0a69;
-    weights[2658] = 128'h000000000000000000cbf1022e08f20d;
-    weights[2659] = 128'h0000000000000000004a0af1dde31bed;
-    weights[2660] = 128'h000000000000000000f1e0ca023010ff;
-    weights[2661] = 128'h0000000000000000003300cb18e7dcf7;
-    weights[2662] = 128'h000000000000000000f9ddea06cd0007;
-    weights[2663] = 128'h000000000000000000e4eae820dff7d5;
-    weights[2664] = 128'h000000000000000000d803fcb5fe731d;
-    weights[2665] = 128'h00000000000000000031f82d3f08ab06;
-    weights[2666] = 128'h0000000000000000008142c5000df1e6;
-    weights[2667] = 128'h000000000000000000dc2209eb151dba;
-    weights[2668] = 128'h000000000000000000f613bff7fd1819;
-    weights[2669] = 128'h000000000000000000e50602e5defbf0;
-    weights[2670] = 128'h000000000000000000f8ba58affc3d4b;
-    weights[2671] = 128'h000000000000000000e2021cdc1e97ae;
-    weights[2672] = 128'h000000000000000000fe0e2081f0c712;
-    weights[2673] = 128'h0000000000000000001e07e9f9ed681f;
-    weights[2674] = 128'h000000000000000000de1c020de324cd;
-    weights[2675] = 128'h0000000000000000001814d4df0dcb3f;
-    weights[2676] = 128'h0000000000000000002adc41ea0e39e5;
-    weights[2677] = 128'h0000000000000000003541e504f0f236;
-    weights[2678] = 128'h000000000000000000ad080ef501100a;
-    weights[2679] = 128'h0000000000000000001add3107d91623;
-    weights[2680] = 128'h000000000000000000fa0ddf4024df66;
-    weights[2681] = 128'h0000000000000000000b19d52a2be0de;
-    weights[2682] = 128'h00000000000000000002ed5d0c02d3b0;
-    weights[2683] = 128'h000000000000000000141225dceced05;
-    weights[2684] = 128'h000000000000000000dc293afdf967fc;
-    weights[2685] = 128'h000000000000000000ba443daa34e6dc;
-    weights[2686] = 128'h00000000000000000002f5ec36fad602;
-    weights[2687] = 128'h000000000000000000e1050a021a0109;
+  initial $readmemh({MEM_DIR, "weights.hex"}, weights, 0, 2687);
+  always @(posedge clk) begin
+    if (port__en)
+      weights[\port__addr$38 ] <= { \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
   end
   reg [127:0] _9_;
   always @(posedge clk) begin
@@ -5559,7 +3665,7 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   end
   always @(posedge clk) begin
     if (y_en[0])
-      ybuf0[\index$358 [6:0]] <= word;
+      ybuf0[\index$383 [6:0]] <= word;
   end
   reg [7:0] _10_;
   reg [7:0] _11_;
@@ -5567,8 +3673,8 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     _10_ <= ybuf0[7'h00];
     _11_ <= ybuf0[in_addr[6:0]];
   end
-  assign \$75  = _10_;
-  assign \$signature__data$75  = _11_;
+  assign \$82  = _10_;
+  assign \$signature__data$100  = _11_;
   reg [7:0] ybuf1 [127:0];
   initial begin
     ybuf1[0] = 8'h00;
@@ -5702,7 +3808,7 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   end
   always @(posedge clk) begin
     if (y_en[1])
-      ybuf1[\index$358 [6:0]] <= word;
+      ybuf1[\index$383 [6:0]] <= word;
   end
   reg [7:0] _12_;
   reg [7:0] _13_;
@@ -5710,15 +3816,27 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     _12_ <= ybuf1[7'h00];
     _13_ <= ybuf1[in_addr[6:0]];
   end
-  assign \$76  = _12_;
-  assign \$signature__data$79  = _13_;
-  assign \first$217  = ! step;
-  assign \first$230  = ! step;
-  assign \first$243  = ! step;
-  assign \first$256  = ! step;
-  assign \first$269  = ! step;
-  assign \first$282  = ! step;
-  assign \first$295  = ! step;
+  assign \$83  = _12_;
+  assign \$signature__data$104  = _13_;
+  assign \port__en$59  = mem_wr_en & \$6 ;
+  assign \$7  = mem_wr_sel == 3'h6;
+  assign \port__en$62  = mem_wr_en & \$7 ;
+  assign \first$113  = ! step;
+  assign \first$138  = ! step;
+  assign \first$151  = ! step;
+  assign \first$164  = ! step;
+  assign \first$177  = ! step;
+  assign \first$190  = ! step;
+  assign \first$203  = ! step;
+  assign \first$216  = ! step;
+  assign \first$229  = ! step;
+  assign \first$242  = ! step;
+  assign \first$255  = ! step;
+  assign \first$268  = ! step;
+  assign \first$281  = ! step;
+  assign \first$294  = ! step;
+  assign \first$307  = ! step;
+  assign \first$320  = ! step;
   assign col_ok_0 = ncols > 1'h0;
   assign col_ok_1 = ncols > 1'h1;
   assign col_ok_2 = ncols > 2'h2;
@@ -5735,115 +3853,117 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   assign col_ok_13 = ncols > 4'hd;
   assign col_ok_14 = ncols > 4'he;
   assign col_ok_15 = ncols > 4'hf;
-  assign \$1  = ! layer[0];
-  assign \$signature__en$397  = list_en & \$1 ;
-  assign \$signature__en$404  = list_en & \$2 ;
-  assign \$3  = weight_reads + reads;
-  assign \$4  = useful * \cols$411 ;
-  assign \$5  = accumulates + \$4 ;
-  assign \$137  = layer * 6'h20;
-  assign \$6  = sat_current >> \$137 ;
-  assign \$7  = sat_z & col_ok_0;
-  assign \$8  = 1'h0 + \$7 ;
-  assign \$9  = \sat_z$415  & col_ok_1;
-  assign \$10  = \$8  + \$9 ;
-  assign \$11  = \sat_z$416  & col_ok_2;
-  assign \$12  = \$10  + \$11 ;
-  assign \$13  = \sat_z$417  & col_ok_3;
-  assign \$14  = \$12  + \$13 ;
-  assign \$15  = \sat_z$418  & col_ok_4;
-  assign \$16  = \$14  + \$15 ;
-  assign \$17  = \sat_z$419  & col_ok_5;
-  assign \$18  = \$16  + \$17 ;
-  assign \$19  = \sat_z$420  & col_ok_6;
-  assign \$20  = \$18  + \$19 ;
-  assign \$21  = \sat_z$421  & col_ok_7;
-  assign \$22  = \$20  + \$21 ;
-  assign \$23  = \sat_z$422  & col_ok_8;
-  assign \$24  = \$22  + \$23 ;
-  assign \$25  = \sat_z$423  & col_ok_9;
-  assign \$26  = \$24  + \$25 ;
-  assign \$27  = \sat_z$424  & col_ok_10;
-  assign \$28  = \$26  + \$27 ;
-  assign \$29  = \sat_z$425  & col_ok_11;
-  assign \$30  = \$28  + \$29 ;
-  assign \$31  = \sat_z$426  & col_ok_12;
-  assign \$32  = \$30  + \$31 ;
-  assign \$33  = \sat_z$427  & col_ok_13;
-  assign \$34  = \$32  + \$33 ;
-  assign \$35  = \sat_z$428  & col_ok_14;
-  assign \$36  = \$34  + \$35 ;
-  assign \$37  = \sat_z$429  & col_ok_15;
-  assign \$38  = \$36  + \$37 ;
-  assign \$39  = \$6  + \$38 ;
-  assign \$173  = layer * 6'h20;
-  assign \$40  = sat_membrane >> \$173 ;
-  assign \$41  = sat_mem & col_ok_0;
-  assign \$42  = 1'h0 + \$41 ;
-  assign \$43  = \sat_mem$432  & col_ok_1;
-  assign \$44  = \$42  + \$43 ;
-  assign \$45  = \sat_mem$433  & col_ok_2;
-  assign \$46  = \$44  + \$45 ;
-  assign \$47  = \sat_mem$434  & col_ok_3;
-  assign \$48  = \$46  + \$47 ;
-  assign \$49  = \sat_mem$435  & col_ok_4;
-  assign \$50  = \$48  + \$49 ;
-  assign \$51  = \sat_mem$436  & col_ok_5;
-  assign \$52  = \$50  + \$51 ;
-  assign \$53  = \sat_mem$437  & col_ok_6;
-  assign \$54  = \$52  + \$53 ;
-  assign \$55  = \sat_mem$438  & col_ok_7;
-  assign \$56  = \$54  + \$55 ;
-  assign \$57  = \sat_mem$439  & col_ok_8;
-  assign \$58  = \$56  + \$57 ;
-  assign \$59  = \sat_mem$440  & col_ok_9;
-  assign \$60  = \$58  + \$59 ;
-  assign \$61  = \sat_mem$441  & col_ok_10;
-  assign \$62  = \$60  + \$61 ;
-  assign \$63  = \sat_mem$442  & col_ok_11;
-  assign \$64  = \$62  + \$63 ;
-  assign \$65  = \sat_mem$443  & col_ok_12;
-  assign \$66  = \$64  + \$65 ;
-  assign \$67  = \sat_mem$444  & col_ok_13;
-  assign \$68  = \$66  + \$67 ;
-  assign \$69  = \sat_mem$445  & col_ok_14;
-  assign \$70  = \$68  + \$69 ;
-  assign \$71  = \sat_mem$446  & col_ok_15;
-  assign \$72  = \$70  + \$71 ;
-  assign \$73  = \$40  + \$72 ;
-  assign \$74  = sat_output + sat_hits;
+  assign \$8  = ! layer[0];
+  assign \$signature__en$422  = list_en & \$8 ;
+  assign \$signature__en$429  = list_en & \$9 ;
+  assign \$10  = weight_reads + reads;
+  assign \$11  = useful * \cols$436 ;
+  assign \$12  = accumulates + \$11 ;
+  assign \$158  = layer * 6'h20;
+  assign \$13  = sat_current >> \$158 ;
+  assign \$14  = sat_z & col_ok_0;
+  assign \$15  = 1'h0 + \$14 ;
+  assign \$16  = \sat_z$440  & col_ok_1;
+  assign \$17  = \$15  + \$16 ;
+  assign \$18  = \sat_z$441  & col_ok_2;
+  assign \$19  = \$17  + \$18 ;
+  assign \$20  = \sat_z$442  & col_ok_3;
+  assign \$21  = \$19  + \$20 ;
+  assign \$22  = \sat_z$443  & col_ok_4;
+  assign \$23  = \$21  + \$22 ;
+  assign \$24  = \sat_z$444  & col_ok_5;
+  assign \$25  = \$23  + \$24 ;
+  assign \$26  = \sat_z$445  & col_ok_6;
+  assign \$27  = \$25  + \$26 ;
+  assign \$28  = \sat_z$446  & col_ok_7;
+  assign \$29  = \$27  + \$28 ;
+  assign \$30  = \sat_z$447  & col_ok_8;
+  assign \$31  = \$29  + \$30 ;
+  assign \$32  = \sat_z$448  & col_ok_9;
+  assign \$33  = \$31  + \$32 ;
+  assign \$34  = \sat_z$449  & col_ok_10;
+  assign \$35  = \$33  + \$34 ;
+  assign \$36  = \sat_z$450  & col_ok_11;
+  assign \$37  = \$35  + \$36 ;
+  assign \$38  = \sat_z$451  & col_ok_12;
+  assign \$39  = \$37  + \$38 ;
+  assign \$40  = \sat_z$452  & col_ok_13;
+  assign \$41  = \$39  + \$40 ;
+  assign \$42  = \sat_z$453  & col_ok_14;
+  assign \$43  = \$41  + \$42 ;
+  assign \$44  = \sat_z$454  & col_ok_15;
+  assign \$45  = \$43  + \$44 ;
+  assign \$46  = \$13  + \$45 ;
+  assign \$194  = layer * 6'h20;
+  assign \$47  = sat_membrane >> \$194 ;
+  assign \$48  = sat_mem & col_ok_0;
+  assign \$49  = 1'h0 + \$48 ;
+  assign \$50  = \sat_mem$457  & col_ok_1;
+  assign \$51  = \$49  + \$50 ;
+  assign \$52  = \sat_mem$458  & col_ok_2;
+  assign \$53  = \$51  + \$52 ;
+  assign \$54  = \sat_mem$459  & col_ok_3;
+  assign \$55  = \$53  + \$54 ;
+  assign \$56  = \sat_mem$460  & col_ok_4;
+  assign \$57  = \$55  + \$56 ;
+  assign \$58  = \sat_mem$461  & col_ok_5;
+  assign \$59  = \$57  + \$58 ;
+  assign \$60  = \sat_mem$462  & col_ok_6;
+  assign \$61  = \$59  + \$60 ;
+  assign \$62  = \sat_mem$463  & col_ok_7;
+  assign \$63  = \$61  + \$62 ;
+  assign \$64  = \sat_mem$464  & col_ok_8;
+  assign \$65  = \$63  + \$64 ;
+  assign \$66  = \sat_mem$465  & col_ok_9;
+  assign \$67  = \$65  + \$66 ;
+  assign \$68  = \sat_mem$466  & col_ok_10;
+  assign \$69  = \$67  + \$68 ;
+  assign \$70  = \sat_mem$467  & col_ok_11;
+  assign \$71  = \$69  + \$70 ;
+  assign \$72  = \sat_mem$468  & col_ok_12;
+  assign \$73  = \$71  + \$72 ;
+  assign \$74  = \sat_mem$469  & col_ok_13;
+  assign \$75  = \$73  + \$74 ;
+  assign \$76  = \sat_mem$470  & col_ok_14;
+  assign \$77  = \$75  + \$76 ;
+  assign \$78  = \sat_mem$471  & col_ok_15;
+  assign \$79  = \$77  + \$78 ;
+  assign \$80  = \$47  + \$79 ;
+  assign \$81  = sat_output + sat_hits;
   always @(posedge clk)
-    weight_reads <= \$77 ;
+    weight_reads <= \$84 ;
   always @(posedge clk)
-    accumulates <= \$78 ;
+    accumulates <= \$85 ;
   always @(posedge clk)
-    sat_current <= \$79 ;
+    sat_current <= \$86 ;
   always @(posedge clk)
-    sat_membrane <= \$80 ;
+    sat_membrane <= \$87 ;
   always @(posedge clk)
-    sat_output <= \$81 ;
-  assign \first$88  = ! step;
-  assign \first$113  = ! step;
-  assign \first$126  = ! step;
-  assign \first$139  = ! step;
-  assign \first$152  = ! step;
-  assign \first$165  = ! step;
-  assign \first$178  = ! step;
-  assign \first$191  = ! step;
-  assign \first$204  = ! step;
+    sat_output <= \$88 ;
+  assign \$1  = ! mem_wr_sel;
+  assign port__en = mem_wr_en & \$1 ;
+  assign \$2  = mem_wr_sel == 1'h1;
+  assign \port__en$47  = mem_wr_en & \$2 ;
+  assign \$3  = mem_wr_sel == 2'h2;
+  assign \port__en$50  = mem_wr_en & \$3 ;
+  assign \$4  = mem_wr_sel == 2'h3;
+  assign \port__en$53  = mem_wr_en & \$4 ;
+  assign \$5  = mem_wr_sel == 3'h4;
+  assign \port__en$56  = mem_wr_en & \$5 ;
+  assign \$6  = mem_wr_sel == 3'h5;
   \spinal_axi.core.detector  detector (
-    .clear(\clear$40 ),
+    .clear(\clear$65 ),
     .clk(clk),
     .core_rst(core_rst),
     .list_addr(det_length),
-    .list_data(\index$358 ),
+    .list_data(\index$383 ),
     .list_en(list_en),
     .rst(rst),
     .s1(det_s1),
     .s2(det_s2),
     .spike_count(det_spike_count),
     .spikes(spikes),
-    .valid(\valid$356 ),
+    .valid(\valid$381 ),
     .word(word)
   );
   \spinal_axi.core.feed  feed (
@@ -5869,11 +3989,11 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   );
   \spinal_axi.core.neuron0  neuron0 (
     .a(a),
-    .beta(\port__data$103 [12:0]),
-    .bias(\port__data$101 [23:0]),
+    .beta(\port__data$128 [12:0]),
+    .bias(\port__data$126 [23:0]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$88 ),
+    .first(\first$113 ),
     .g(g),
     .lif(lif),
     .mem(mem),
@@ -5881,343 +4001,343 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     .norm(norm),
     .out_valid(unit_valid),
     .prod_shift(prod_shift),
-    .rowsum(port__data[21:0]),
+    .rowsum(\port__data$124 [21:0]),
     .rst(rst),
-    .s1(\s1$92 ),
+    .s1(\s1$117 ),
     .sat_mem(sat_mem),
     .sat_z(sat_z),
     .spk(spk),
-    .threshold(\port__data$105 [23:0]),
+    .threshold(\port__data$130 [23:0]),
     .valid(valid)
   );
   \spinal_axi.core.neuron1  neuron1 (
-    .a(\a$114 ),
-    .beta(\port__data$103 [25:13]),
-    .bias(\port__data$101 [47:24]),
+    .a(\a$139 ),
+    .beta(\port__data$128 [25:13]),
+    .bias(\port__data$126 [47:24]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$113 ),
+    .first(\first$138 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$372 ),
+    .mem(\mem$397 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
-    .rowsum(port__data[43:22]),
+    .rowsum(\port__data$124 [43:22]),
     .rst(rst),
-    .s1(\s1$92 ),
-    .sat_mem(\sat_mem$432 ),
-    .sat_z(\sat_z$415 ),
-    .spk(\spk$339 ),
-    .threshold(\port__data$105 [47:24]),
+    .s1(\s1$117 ),
+    .sat_mem(\sat_mem$457 ),
+    .sat_z(\sat_z$440 ),
+    .spk(\spk$364 ),
+    .threshold(\port__data$130 [47:24]),
     .valid(valid)
   );
   \spinal_axi.core.neuron10  neuron10 (
-    .a(\a$231 ),
-    .beta(\port__data$103 [142:130]),
-    .bias(\port__data$101 [263:240]),
+    .a(\a$256 ),
+    .beta(\port__data$128 [142:130]),
+    .bias(\port__data$126 [263:240]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$230 ),
+    .first(\first$255 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$381 ),
+    .mem(\mem$406 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
-    .rowsum(port__data[241:220]),
+    .rowsum(\port__data$124 [241:220]),
     .rst(rst),
-    .s1(\s1$92 ),
-    .sat_mem(\sat_mem$441 ),
-    .sat_z(\sat_z$424 ),
-    .spk(\spk$348 ),
-    .threshold(\port__data$105 [263:240]),
+    .s1(\s1$117 ),
+    .sat_mem(\sat_mem$466 ),
+    .sat_z(\sat_z$449 ),
+    .spk(\spk$373 ),
+    .threshold(\port__data$130 [263:240]),
     .valid(valid)
   );
   \spinal_axi.core.neuron11  neuron11 (
-    .a(\a$244 ),
-    .beta(\port__data$103 [155:143]),
-    .bias(\port__data$101 [287:264]),
+    .a(\a$269 ),
+    .beta(\port__data$128 [155:143]),
+    .bias(\port__data$126 [287:264]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$243 ),
+    .first(\first$268 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$382 ),
+    .mem(\mem$407 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
-    .rowsum(port__data[263:242]),
+    .rowsum(\port__data$124 [263:242]),
     .rst(rst),
-    .s1(\s1$92 ),
-    .sat_mem(\sat_mem$442 ),
-    .sat_z(\sat_z$425 ),
-    .spk(\spk$349 ),
-    .threshold(\port__data$105 [287:264]),
+    .s1(\s1$117 ),
+    .sat_mem(\sat_mem$467 ),
+    .sat_z(\sat_z$450 ),
+    .spk(\spk$374 ),
+    .threshold(\port__data$130 [287:264]),
     .valid(valid)
   );
   \spinal_axi.core.neuron12  neuron12 (
-    .a(\a$257 ),
-    .beta(\port__data$103 [168:156]),
-    .bias(\port__data$101 [311:288]),
+    .a(\a$282 ),
+    .beta(\port__data$128 [168:156]),
+    .bias(\port__data$126 [311:288]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$256 ),
+    .first(\first$281 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$383 ),
+    .mem(\mem$408 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
-    .rowsum(port__data[285:264]),
+    .rowsum(\port__data$124 [285:264]),
     .rst(rst),
-    .s1(\s1$92 ),
-    .sat_mem(\sat_mem$443 ),
-    .sat_z(\sat_z$426 ),
-    .spk(\spk$350 ),
-    .threshold(\port__data$105 [311:288]),
+    .s1(\s1$117 ),
+    .sat_mem(\sat_mem$468 ),
+    .sat_z(\sat_z$451 ),
+    .spk(\spk$375 ),
+    .threshold(\port__data$130 [311:288]),
     .valid(valid)
   );
   \spinal_axi.core.neuron13  neuron13 (
-    .a(\a$270 ),
-    .beta(\port__data$103 [181:169]),
-    .bias(\port__data$101 [335:312]),
+    .a(\a$295 ),
+    .beta(\port__data$128 [181:169]),
+    .bias(\port__data$126 [335:312]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$269 ),
+    .first(\first$294 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$384 ),
+    .mem(\mem$409 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
-    .rowsum(port__data[307:286]),
+    .rowsum(\port__data$124 [307:286]),
     .rst(rst),
-    .s1(\s1$92 ),
-    .sat_mem(\sat_mem$444 ),
-    .sat_z(\sat_z$427 ),
-    .spk(\spk$351 ),
-    .threshold(\port__data$105 [335:312]),
+    .s1(\s1$117 ),
+    .sat_mem(\sat_mem$469 ),
+    .sat_z(\sat_z$452 ),
+    .spk(\spk$376 ),
+    .threshold(\port__data$130 [335:312]),
     .valid(valid)
   );
   \spinal_axi.core.neuron14  neuron14 (
-    .a(\a$283 ),
-    .beta(\port__data$103 [194:182]),
-    .bias(\port__data$101 [359:336]),
+    .a(\a$308 ),
+    .beta(\port__data$128 [194:182]),
+    .bias(\port__data$126 [359:336]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$282 ),
+    .first(\first$307 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$385 ),
+    .mem(\mem$410 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
-    .rowsum(port__data[329:308]),
+    .rowsum(\port__data$124 [329:308]),
     .rst(rst),
-    .s1(\s1$92 ),
-    .sat_mem(\sat_mem$445 ),
-    .sat_z(\sat_z$428 ),
-    .spk(\spk$352 ),
-    .threshold(\port__data$105 [359:336]),
+    .s1(\s1$117 ),
+    .sat_mem(\sat_mem$470 ),
+    .sat_z(\sat_z$453 ),
+    .spk(\spk$377 ),
+    .threshold(\port__data$130 [359:336]),
     .valid(valid)
   );
   \spinal_axi.core.neuron15  neuron15 (
-    .a(\a$296 ),
-    .beta(\port__data$103 [207:195]),
-    .bias(\port__data$101 [383:360]),
+    .a(\a$321 ),
+    .beta(\port__data$128 [207:195]),
+    .bias(\port__data$126 [383:360]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$295 ),
+    .first(\first$320 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$386 ),
+    .mem(\mem$411 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
-    .rowsum(port__data[351:330]),
+    .rowsum(\port__data$124 [351:330]),
     .rst(rst),
-    .s1(\s1$92 ),
-    .sat_mem(\sat_mem$446 ),
-    .sat_z(\sat_z$429 ),
-    .spk(\spk$353 ),
-    .threshold(\port__data$105 [383:360]),
+    .s1(\s1$117 ),
+    .sat_mem(\sat_mem$471 ),
+    .sat_z(\sat_z$454 ),
+    .spk(\spk$378 ),
+    .threshold(\port__data$130 [383:360]),
     .valid(valid)
   );
   \spinal_axi.core.neuron2  neuron2 (
-    .a(\a$127 ),
-    .beta(\port__data$103 [38:26]),
-    .bias(\port__data$101 [71:48]),
+    .a(\a$152 ),
+    .beta(\port__data$128 [38:26]),
+    .bias(\port__data$126 [71:48]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$126 ),
+    .first(\first$151 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$373 ),
+    .mem(\mem$398 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
-    .rowsum(port__data[65:44]),
+    .rowsum(\port__data$124 [65:44]),
     .rst(rst),
-    .s1(\s1$92 ),
-    .sat_mem(\sat_mem$433 ),
-    .sat_z(\sat_z$416 ),
-    .spk(\spk$340 ),
-    .threshold(\port__data$105 [71:48]),
+    .s1(\s1$117 ),
+    .sat_mem(\sat_mem$458 ),
+    .sat_z(\sat_z$441 ),
+    .spk(\spk$365 ),
+    .threshold(\port__data$130 [71:48]),
     .valid(valid)
   );
   \spinal_axi.core.neuron3  neuron3 (
-    .a(\a$140 ),
-    .beta(\port__data$103 [51:39]),
-    .bias(\port__data$101 [95:72]),
+    .a(\a$165 ),
+    .beta(\port__data$128 [51:39]),
+    .bias(\port__data$126 [95:72]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$139 ),
+    .first(\first$164 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$374 ),
+    .mem(\mem$399 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
-    .rowsum(port__data[87:66]),
+    .rowsum(\port__data$124 [87:66]),
     .rst(rst),
-    .s1(\s1$92 ),
-    .sat_mem(\sat_mem$434 ),
-    .sat_z(\sat_z$417 ),
-    .spk(\spk$341 ),
-    .threshold(\port__data$105 [95:72]),
+    .s1(\s1$117 ),
+    .sat_mem(\sat_mem$459 ),
+    .sat_z(\sat_z$442 ),
+    .spk(\spk$366 ),
+    .threshold(\port__data$130 [95:72]),
     .valid(valid)
   );
   \spinal_axi.core.neuron4  neuron4 (
-    .a(\a$153 ),
-    .beta(\port__data$103 [64:52]),
-    .bias(\port__data$101 [119:96]),
+    .a(\a$178 ),
+    .beta(\port__data$128 [64:52]),
+    .bias(\port__data$126 [119:96]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$152 ),
+    .first(\first$177 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$375 ),
+    .mem(\mem$400 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
-    .rowsum(port__data[109:88]),
+    .rowsum(\port__data$124 [109:88]),
     .rst(rst),
-    .s1(\s1$92 ),
-    .sat_mem(\sat_mem$435 ),
-    .sat_z(\sat_z$418 ),
-    .spk(\spk$342 ),
-    .threshold(\port__data$105 [119:96]),
+    .s1(\s1$117 ),
+    .sat_mem(\sat_mem$460 ),
+    .sat_z(\sat_z$443 ),
+    .spk(\spk$367 ),
+    .threshold(\port__data$130 [119:96]),
     .valid(valid)
   );
   \spinal_axi.core.neuron5  neuron5 (
-    .a(\a$166 ),
-    .beta(\port__data$103 [77:65]),
-    .bias(\port__data$101 [143:120]),
+    .a(\a$191 ),
+    .beta(\port__data$128 [77:65]),
+    .bias(\port__data$126 [143:120]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$165 ),
+    .first(\first$190 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$376 ),
+    .mem(\mem$401 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
-    .rowsum(port__data[131:110]),
+    .rowsum(\port__data$124 [131:110]),
     .rst(rst),
-    .s1(\s1$92 ),
-    .sat_mem(\sat_mem$436 ),
-    .sat_z(\sat_z$419 ),
-    .spk(\spk$343 ),
-    .threshold(\port__data$105 [143:120]),
+    .s1(\s1$117 ),
+    .sat_mem(\sat_mem$461 ),
+    .sat_z(\sat_z$444 ),
+    .spk(\spk$368 ),
+    .threshold(\port__data$130 [143:120]),
     .valid(valid)
   );
   \spinal_axi.core.neuron6  neuron6 (
-    .a(\a$179 ),
-    .beta(\port__data$103 [90:78]),
-    .bias(\port__data$101 [167:144]),
+    .a(\a$204 ),
+    .beta(\port__data$128 [90:78]),
+    .bias(\port__data$126 [167:144]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$178 ),
+    .first(\first$203 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$377 ),
+    .mem(\mem$402 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
-    .rowsum(port__data[153:132]),
+    .rowsum(\port__data$124 [153:132]),
     .rst(rst),
-    .s1(\s1$92 ),
-    .sat_mem(\sat_mem$437 ),
-    .sat_z(\sat_z$420 ),
-    .spk(\spk$344 ),
-    .threshold(\port__data$105 [167:144]),
+    .s1(\s1$117 ),
+    .sat_mem(\sat_mem$462 ),
+    .sat_z(\sat_z$445 ),
+    .spk(\spk$369 ),
+    .threshold(\port__data$130 [167:144]),
     .valid(valid)
   );
   \spinal_axi.core.neuron7  neuron7 (
-    .a(\a$192 ),
-    .beta(\port__data$103 [103:91]),
-    .bias(\port__data$101 [191:168]),
+    .a(\a$217 ),
+    .beta(\port__data$128 [103:91]),
+    .bias(\port__data$126 [191:168]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$191 ),
+    .first(\first$216 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$378 ),
+    .mem(\mem$403 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
-    .rowsum(port__data[175:154]),
+    .rowsum(\port__data$124 [175:154]),
     .rst(rst),
-    .s1(\s1$92 ),
-    .sat_mem(\sat_mem$438 ),
-    .sat_z(\sat_z$421 ),
-    .spk(\spk$345 ),
-    .threshold(\port__data$105 [191:168]),
+    .s1(\s1$117 ),
+    .sat_mem(\sat_mem$463 ),
+    .sat_z(\sat_z$446 ),
+    .spk(\spk$370 ),
+    .threshold(\port__data$130 [191:168]),
     .valid(valid)
   );
   \spinal_axi.core.neuron8  neuron8 (
-    .a(\a$205 ),
-    .beta(\port__data$103 [116:104]),
-    .bias(\port__data$101 [215:192]),
+    .a(\a$230 ),
+    .beta(\port__data$128 [116:104]),
+    .bias(\port__data$126 [215:192]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$204 ),
+    .first(\first$229 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$379 ),
+    .mem(\mem$404 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
-    .rowsum(port__data[197:176]),
+    .rowsum(\port__data$124 [197:176]),
     .rst(rst),
-    .s1(\s1$92 ),
-    .sat_mem(\sat_mem$439 ),
-    .sat_z(\sat_z$422 ),
-    .spk(\spk$346 ),
-    .threshold(\port__data$105 [215:192]),
+    .s1(\s1$117 ),
+    .sat_mem(\sat_mem$464 ),
+    .sat_z(\sat_z$447 ),
+    .spk(\spk$371 ),
+    .threshold(\port__data$130 [215:192]),
     .valid(valid)
   );
   \spinal_axi.core.neuron9  neuron9 (
-    .a(\a$218 ),
-    .beta(\port__data$103 [129:117]),
-    .bias(\port__data$101 [239:216]),
+    .a(\a$243 ),
+    .beta(\port__data$128 [129:117]),
+    .bias(\port__data$126 [239:216]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$217 ),
+    .first(\first$242 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$380 ),
+    .mem(\mem$405 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
-    .rowsum(port__data[219:198]),
+    .rowsum(\port__data$124 [219:198]),
     .rst(rst),
-    .s1(\s1$92 ),
-    .sat_mem(\sat_mem$440 ),
-    .sat_z(\sat_z$423 ),
-    .spk(\spk$347 ),
-    .threshold(\port__data$105 [239:216]),
+    .s1(\s1$117 ),
+    .sat_mem(\sat_mem$465 ),
+    .sat_z(\sat_z$448 ),
+    .spk(\spk$372 ),
+    .threshold(\port__data$130 [239:216]),
     .valid(valid)
   );
   \spinal_axi.core.pe  pe (
@@ -6241,11 +4361,11 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     .back_start(start),
     .busy(busy),
     .clk(clk),
-    .cols(\cols$411 ),
+    .cols(\cols$436 ),
     .const_addr(const_addr),
     .core_rst(core_rst),
     .cycles(cycles),
-    .det_clear(\clear$40 ),
+    .det_clear(\clear$65 ),
     .det_length(det_length),
     .det_s1(det_s1),
     .det_s2(det_s2),
@@ -6271,10 +4391,10 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     .rst(rst),
     .skipped_inputs(skipped_inputs),
     .spike_counts(spike_counts),
-    .start(\start$450 ),
+    .start(\start$475 ),
     .step(step),
     .step_g(g),
-    .step_s1(\s1$92 ),
+    .step_s1(\s1$117 ),
     .step_valid(valid),
     .tokens__payload(tokens__payload),
     .tokens__ready(tokens__ready),
@@ -6290,236 +4410,38 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     .clk(clk),
     .cols(ncols),
     .core_rst(core_rst),
-    .det_valid(\valid$356 ),
+    .det_valid(\valid$381 ),
     .idle(back_idle),
     .lif(lif),
     .load(load),
     .new_word(word),
     .out_bias(out_bias),
     .par(layer[0]),
-    .\port$2900$0 (spk),
-    .\port$2934$0 (\spk$339 ),
-    .\port$2968$0 (\spk$340 ),
-    .\port$3002$0 (\spk$341 ),
-    .\port$3036$0 (\spk$342 ),
-    .\port$3070$0 (\spk$343 ),
-    .\port$3104$0 (\spk$344 ),
-    .\port$3138$0 (\spk$345 ),
-    .\port$3172$0 (\spk$346 ),
-    .\port$3206$0 (\spk$347 ),
-    .\port$3240$0 (\spk$348 ),
-    .\port$3274$0 (\spk$349 ),
-    .\port$3308$0 (\spk$350 ),
-    .\port$3342$0 (\spk$351 ),
-    .\port$3376$0 (\spk$352 ),
-    .\port$3410$0 (\spk$353 ),
+    .\port$3156$0 (spk),
+    .\port$3190$0 (\spk$364 ),
+    .\port$3224$0 (\spk$365 ),
+    .\port$3258$0 (\spk$366 ),
+    .\port$3292$0 (\spk$367 ),
+    .\port$3326$0 (\spk$368 ),
+    .\port$3360$0 (\spk$369 ),
+    .\port$3394$0 (\spk$370 ),
+    .\port$3428$0 (\spk$371 ),
+    .\port$3462$0 (\spk$372 ),
+    .\port$3496$0 (\spk$373 ),
+    .\port$3530$0 (\spk$374 ),
+    .\port$3564$0 (\spk$375 ),
+    .\port$3598$0 (\spk$376 ),
+    .\port$3632$0 (\spk$377 ),
+    .\port$3666$0 (\spk$378 ),
     .rst(rst),
     .sat_hits(sat_hits),
     .spk_sel(spikes),
     .start(start),
     .unit_mem(unit_mem),
     .unit_valid(unit_valid),
-    .wb_index(\index$358 ),
+    .wb_index(\index$383 ),
     .y_en(y_en)
   );
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          \a$218  = acc[219:198];
-      2'h1:
-          \a$218  = acc[571:550];
-      2'h2:
-          \a$218  = acc[923:902];
-      2'h3:
-          \a$218  = acc[1275:1254];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          \a$231  = acc[241:220];
-      2'h1:
-          \a$231  = acc[593:572];
-      2'h2:
-          \a$231  = acc[945:924];
-      2'h3:
-          \a$231  = acc[1297:1276];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          \a$244  = acc[263:242];
-      2'h1:
-          \a$244  = acc[615:594];
-      2'h2:
-          \a$244  = acc[967:946];
-      2'h3:
-          \a$244  = acc[1319:1298];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          \a$257  = acc[285:264];
-      2'h1:
-          \a$257  = acc[637:616];
-      2'h2:
-          \a$257  = acc[989:968];
-      2'h3:
-          \a$257  = acc[1341:1320];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          \a$270  = acc[307:286];
-      2'h1:
-          \a$270  = acc[659:638];
-      2'h2:
-          \a$270  = acc[1011:990];
-      2'h3:
-          \a$270  = acc[1363:1342];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          \a$283  = acc[329:308];
-      2'h1:
-          \a$283  = acc[681:660];
-      2'h2:
-          \a$283  = acc[1033:1012];
-      2'h3:
-          \a$283  = acc[1385:1364];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          \a$296  = acc[351:330];
-      2'h1:
-          \a$296  = acc[703:682];
-      2'h2:
-          \a$296  = acc[1055:1034];
-      2'h3:
-          \a$296  = acc[1407:1386];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    \$77  = \$3 [31:0];
-    if (\start$450 ) begin
-      \$77  = 32'd0;
-    end
-    if (core_rst) begin
-      \$77  = 32'd0;
-    end
-    if (rst) begin
-      \$77  = 32'd0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    \$78  = \$5 [31:0];
-    if (\start$450 ) begin
-      \$78  = 32'd0;
-    end
-    if (core_rst) begin
-      \$78  = 32'd0;
-    end
-    if (rst) begin
-      \$78  = 32'd0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    \$79  = sat_current;
-    if (unit_valid) begin
-      (* full_case = 1 *)
-      casez (layer)
-        2'h0:
-            \$79 [31:0] = \$39 [31:0];
-        2'h1:
-            \$79 [63:32] = \$39 [31:0];
-        2'h2:
-            \$79 [95:64] = \$39 [31:0];
-        2'h3:
-            \$79 [127:96] = \$39 [31:0];
-      endcase
-    end
-    if (\start$450 ) begin
-      \$79 [31:0] = 32'd0;
-      \$79 [63:32] = 32'd0;
-      \$79 [95:64] = 32'd0;
-      \$79 [127:96] = 32'd0;
-    end
-    if (core_rst) begin
-      \$79  = 128'h00000000000000000000000000000000;
-    end
-    if (rst) begin
-      \$79  = 128'h00000000000000000000000000000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    \$80  = sat_membrane;
-    if (unit_valid) begin
-      (* full_case = 1 *)
-      casez (layer)
-        2'h0:
-            \$80 [31:0] = \$73 [31:0];
-        2'h1:
-            \$80 [63:32] = \$73 [31:0];
-        2'h2:
-            \$80 [95:64] = \$73 [31:0];
-        2'h3:
-            \$80 [127:96] = \$73 [31:0];
-      endcase
-    end
-    if (\start$450 ) begin
-      \$80 [31:0] = 32'd0;
-      \$80 [63:32] = 32'd0;
-      \$80 [95:64] = 32'd0;
-      \$80 [127:96] = 32'd0;
-    end
-    if (core_rst) begin
-      \$80  = 128'h00000000000000000000000000000000;
-    end
-    if (rst) begin
-      \$80  = 128'h00000000000000000000000000000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    \$81  = sat_output;
-    if (act_valid) begin
-      \$81  = \$74 [31:0];
-    end
-    if (\start$450 ) begin
-      \$81  = 32'd0;
-    end
-    if (core_rst) begin
-      \$81  = 32'd0;
-    end
-    if (rst) begin
-      \$81  = 32'd0;
-    end
-  end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
@@ -6539,13 +4461,13 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     (* full_case = 1 *)
     casez (step)
       2'h0:
-          \a$114  = acc[43:22];
+          \a$139  = acc[43:22];
       2'h1:
-          \a$114  = acc[395:374];
+          \a$139  = acc[395:374];
       2'h2:
-          \a$114  = acc[747:726];
+          \a$139  = acc[747:726];
       2'h3:
-          \a$114  = acc[1099:1078];
+          \a$139  = acc[1099:1078];
     endcase
   end
   always @* begin
@@ -6553,13 +4475,13 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     (* full_case = 1 *)
     casez (step)
       2'h0:
-          \a$127  = acc[65:44];
+          \a$152  = acc[65:44];
       2'h1:
-          \a$127  = acc[417:396];
+          \a$152  = acc[417:396];
       2'h2:
-          \a$127  = acc[769:748];
+          \a$152  = acc[769:748];
       2'h3:
-          \a$127  = acc[1121:1100];
+          \a$152  = acc[1121:1100];
     endcase
   end
   always @* begin
@@ -6567,13 +4489,13 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     (* full_case = 1 *)
     casez (step)
       2'h0:
-          \a$140  = acc[87:66];
+          \a$165  = acc[87:66];
       2'h1:
-          \a$140  = acc[439:418];
+          \a$165  = acc[439:418];
       2'h2:
-          \a$140  = acc[791:770];
+          \a$165  = acc[791:770];
       2'h3:
-          \a$140  = acc[1143:1122];
+          \a$165  = acc[1143:1122];
     endcase
   end
   always @* begin
@@ -6581,13 +4503,13 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     (* full_case = 1 *)
     casez (step)
       2'h0:
-          \a$153  = acc[109:88];
+          \a$178  = acc[109:88];
       2'h1:
-          \a$153  = acc[461:440];
+          \a$178  = acc[461:440];
       2'h2:
-          \a$153  = acc[813:792];
+          \a$178  = acc[813:792];
       2'h3:
-          \a$153  = acc[1165:1144];
+          \a$178  = acc[1165:1144];
     endcase
   end
   always @* begin
@@ -6595,13 +4517,13 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     (* full_case = 1 *)
     casez (step)
       2'h0:
-          \a$166  = acc[131:110];
+          \a$191  = acc[131:110];
       2'h1:
-          \a$166  = acc[483:462];
+          \a$191  = acc[483:462];
       2'h2:
-          \a$166  = acc[835:814];
+          \a$191  = acc[835:814];
       2'h3:
-          \a$166  = acc[1187:1166];
+          \a$191  = acc[1187:1166];
     endcase
   end
   always @* begin
@@ -6609,13 +4531,13 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     (* full_case = 1 *)
     casez (step)
       2'h0:
-          \a$179  = acc[153:132];
+          \a$204  = acc[153:132];
       2'h1:
-          \a$179  = acc[505:484];
+          \a$204  = acc[505:484];
       2'h2:
-          \a$179  = acc[857:836];
+          \a$204  = acc[857:836];
       2'h3:
-          \a$179  = acc[1209:1188];
+          \a$204  = acc[1209:1188];
     endcase
   end
   always @* begin
@@ -6623,13 +4545,13 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     (* full_case = 1 *)
     casez (step)
       2'h0:
-          \a$192  = acc[175:154];
+          \a$217  = acc[175:154];
       2'h1:
-          \a$192  = acc[527:506];
+          \a$217  = acc[527:506];
       2'h2:
-          \a$192  = acc[879:858];
+          \a$217  = acc[879:858];
       2'h3:
-          \a$192  = acc[1231:1210];
+          \a$217  = acc[1231:1210];
     endcase
   end
   always @* begin
@@ -6637,14 +4559,212 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
     (* full_case = 1 *)
     casez (step)
       2'h0:
-          \a$205  = acc[197:176];
+          \a$230  = acc[197:176];
       2'h1:
-          \a$205  = acc[549:528];
+          \a$230  = acc[549:528];
       2'h2:
-          \a$205  = acc[901:880];
+          \a$230  = acc[901:880];
       2'h3:
-          \a$205  = acc[1253:1232];
+          \a$230  = acc[1253:1232];
     endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    (* full_case = 1 *)
+    casez (step)
+      2'h0:
+          \a$243  = acc[219:198];
+      2'h1:
+          \a$243  = acc[571:550];
+      2'h2:
+          \a$243  = acc[923:902];
+      2'h3:
+          \a$243  = acc[1275:1254];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    (* full_case = 1 *)
+    casez (step)
+      2'h0:
+          \a$256  = acc[241:220];
+      2'h1:
+          \a$256  = acc[593:572];
+      2'h2:
+          \a$256  = acc[945:924];
+      2'h3:
+          \a$256  = acc[1297:1276];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    (* full_case = 1 *)
+    casez (step)
+      2'h0:
+          \a$269  = acc[263:242];
+      2'h1:
+          \a$269  = acc[615:594];
+      2'h2:
+          \a$269  = acc[967:946];
+      2'h3:
+          \a$269  = acc[1319:1298];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    (* full_case = 1 *)
+    casez (step)
+      2'h0:
+          \a$282  = acc[285:264];
+      2'h1:
+          \a$282  = acc[637:616];
+      2'h2:
+          \a$282  = acc[989:968];
+      2'h3:
+          \a$282  = acc[1341:1320];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    (* full_case = 1 *)
+    casez (step)
+      2'h0:
+          \a$295  = acc[307:286];
+      2'h1:
+          \a$295  = acc[659:638];
+      2'h2:
+          \a$295  = acc[1011:990];
+      2'h3:
+          \a$295  = acc[1363:1342];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    (* full_case = 1 *)
+    casez (step)
+      2'h0:
+          \a$308  = acc[329:308];
+      2'h1:
+          \a$308  = acc[681:660];
+      2'h2:
+          \a$308  = acc[1033:1012];
+      2'h3:
+          \a$308  = acc[1385:1364];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    (* full_case = 1 *)
+    casez (step)
+      2'h0:
+          \a$321  = acc[351:330];
+      2'h1:
+          \a$321  = acc[703:682];
+      2'h2:
+          \a$321  = acc[1055:1034];
+      2'h3:
+          \a$321  = acc[1407:1386];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$84  = \$10 [31:0];
+    if (\start$475 ) begin
+      \$84  = 32'd0;
+    end
+    if (core_rst) begin
+      \$84  = 32'd0;
+    end
+    if (rst) begin
+      \$84  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$85  = \$12 [31:0];
+    if (\start$475 ) begin
+      \$85  = 32'd0;
+    end
+    if (core_rst) begin
+      \$85  = 32'd0;
+    end
+    if (rst) begin
+      \$85  = 32'd0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$86  = sat_current;
+    if (unit_valid) begin
+      (* full_case = 1 *)
+      casez (layer)
+        2'h0:
+            \$86 [31:0] = \$46 [31:0];
+        2'h1:
+            \$86 [63:32] = \$46 [31:0];
+        2'h2:
+            \$86 [95:64] = \$46 [31:0];
+        2'h3:
+            \$86 [127:96] = \$46 [31:0];
+      endcase
+    end
+    if (\start$475 ) begin
+      \$86 [31:0] = 32'd0;
+      \$86 [63:32] = 32'd0;
+      \$86 [95:64] = 32'd0;
+      \$86 [127:96] = 32'd0;
+    end
+    if (core_rst) begin
+      \$86  = 128'h00000000000000000000000000000000;
+    end
+    if (rst) begin
+      \$86  = 128'h00000000000000000000000000000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$87  = sat_membrane;
+    if (unit_valid) begin
+      (* full_case = 1 *)
+      casez (layer)
+        2'h0:
+            \$87 [31:0] = \$80 [31:0];
+        2'h1:
+            \$87 [63:32] = \$80 [31:0];
+        2'h2:
+            \$87 [95:64] = \$80 [31:0];
+        2'h3:
+            \$87 [127:96] = \$80 [31:0];
+      endcase
+    end
+    if (\start$475 ) begin
+      \$87 [31:0] = 32'd0;
+      \$87 [63:32] = 32'd0;
+      \$87 [95:64] = 32'd0;
+      \$87 [127:96] = 32'd0;
+    end
+    if (core_rst) begin
+      \$87  = 128'h00000000000000000000000000000000;
+    end
+    if (rst) begin
+      \$87  = 128'h00000000000000000000000000000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$88  = sat_output;
+    if (act_valid) begin
+      \$88  = \$81 [31:0];
+    end
+    if (\start$475 ) begin
+      \$88  = 32'd0;
+    end
+    if (core_rst) begin
+      \$88  = 32'd0;
+    end
+    if (rst) begin
+      \$88  = 32'd0;
+    end
   end
   assign \tokens__payload$1  = tokens__payload;
   assign \tokens__ready$3  = tokens__ready;
@@ -6667,238 +4787,253 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   assign \port__addr$33  = const_addr[4:0];
   assign g_r__addr = gain_addr[8:0];
   assign g_r__data = gain_data;
+  assign mem_wr_addr = \port__addr$38 ;
+  assign port__data = { \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+  assign mem_wr_data = { \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+  assign \port__addr$45  = \port__addr$38 [4:0];
+  assign \port__data$46  = { \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+  assign \port__addr$48  = \port__addr$38 [4:0];
+  assign \port__data$49  = { \port$2987$0 [15:0], \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+  assign \port__addr$51  = \port__addr$38 [4:0];
+  assign \port__data$52  = { \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+  assign \port__addr$54  = \port__addr$38 [4:0];
+  assign \port__data$55  = { \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+  assign \port__addr$57  = \port__addr$38 [4:0];
+  assign \port__data$58  = { \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+  assign \port__addr$60  = \port__addr$38 [8:0];
+  assign \port__data$61  = \port$2975$0 [15:0];
   assign pe_clear = clear;
-  assign det_clear = \clear$40 ;
+  assign det_clear = \clear$65 ;
   assign length = det_length;
   assign s1 = det_s1;
   assign s2 = det_s2;
   assign spike_count = det_spike_count;
-  assign \index$51  = index;
-  assign \first$53  = first;
+  assign \index$76  = index;
+  assign \first$78  = first;
   assign par = layer[0];
-  assign \par$55  = layer[0];
-  assign \wrow$57  = wrow;
+  assign \par$80  = layer[0];
+  assign \wrow$82  = wrow;
   assign in_r__addr = in_addr[5:0];
   assign in_r__data = in_data;
-  assign \operand$63  = operand;
-  assign \weight$65  = weight;
-  assign \en$67  = en;
+  assign \operand$88  = operand;
+  assign \weight$90  = weight;
+  assign \en$92  = en;
   assign \$signature__addr  = index[6:0];
   assign list_addr = index;
-  assign \$signature__addr$72  = in_addr[6:0];
+  assign \$signature__addr$97  = in_addr[6:0];
   assign y_addr = in_addr;
-  assign \$signature__addr$76  = index[6:0];
-  assign \$signature__addr$78  = in_addr[6:0];
-  assign \issue$81  = issue;
-  assign \$signature__addr$82  = w_addr[11:0];
-  assign \$signature__data$85  = w_data;
+  assign \$signature__addr$101  = index[6:0];
+  assign \$signature__addr$103  = in_addr[6:0];
+  assign \issue$106  = issue;
+  assign \$signature__addr$107  = w_addr[11:0];
+  assign \$signature__data$110  = w_data;
   assign step_valid = valid;
-  assign step_s1 = \s1$92 ;
+  assign step_s1 = \s1$117 ;
   assign step_g = g;
   assign n_in = n;
-  assign rowsum = port__data[21:0];
-  assign bias = \port__data$101 [23:0];
-  assign beta = \port__data$103 [12:0];
-  assign threshold = \port__data$105 [23:0];
-  assign \norm$107  = norm;
-  assign \lif$109  = lif;
-  assign \prod_shift$111  = prod_shift;
-  assign \valid$112  = valid;
-  assign \s1$115  = \s1$92 ;
-  assign \g$116  = g;
-  assign \n$117  = n;
-  assign \rowsum$118  = port__data[43:22];
-  assign \bias$119  = \port__data$101 [47:24];
-  assign \beta$120  = \port__data$103 [25:13];
-  assign \threshold$121  = \port__data$105 [47:24];
-  assign \norm$122  = norm;
-  assign \lif$123  = lif;
-  assign \prod_shift$124  = prod_shift;
-  assign \valid$125  = valid;
-  assign \s1$128  = \s1$92 ;
-  assign \g$129  = g;
-  assign \n$130  = n;
-  assign \rowsum$131  = port__data[65:44];
-  assign \bias$132  = \port__data$101 [71:48];
-  assign \beta$133  = \port__data$103 [38:26];
-  assign \threshold$134  = \port__data$105 [71:48];
-  assign \norm$135  = norm;
-  assign \lif$136  = lif;
-  assign \prod_shift$137  = prod_shift;
-  assign \valid$138  = valid;
-  assign \s1$141  = \s1$92 ;
-  assign \g$142  = g;
-  assign \n$143  = n;
-  assign \rowsum$144  = port__data[87:66];
-  assign \bias$145  = \port__data$101 [95:72];
-  assign \beta$146  = \port__data$103 [51:39];
-  assign \threshold$147  = \port__data$105 [95:72];
-  assign \norm$148  = norm;
-  assign \lif$149  = lif;
-  assign \prod_shift$150  = prod_shift;
-  assign \valid$151  = valid;
-  assign \s1$154  = \s1$92 ;
-  assign \g$155  = g;
-  assign \n$156  = n;
-  assign \rowsum$157  = port__data[109:88];
-  assign \bias$158  = \port__data$101 [119:96];
-  assign \beta$159  = \port__data$103 [64:52];
-  assign \threshold$160  = \port__data$105 [119:96];
-  assign \norm$161  = norm;
-  assign \lif$162  = lif;
-  assign \prod_shift$163  = prod_shift;
-  assign \valid$164  = valid;
-  assign \s1$167  = \s1$92 ;
-  assign \g$168  = g;
-  assign \n$169  = n;
-  assign \rowsum$170  = port__data[131:110];
-  assign \bias$171  = \port__data$101 [143:120];
-  assign \beta$172  = \port__data$103 [77:65];
-  assign \threshold$173  = \port__data$105 [143:120];
-  assign \norm$174  = norm;
-  assign \lif$175  = lif;
-  assign \prod_shift$176  = prod_shift;
-  assign \valid$177  = valid;
-  assign \s1$180  = \s1$92 ;
-  assign \g$181  = g;
-  assign \n$182  = n;
-  assign \rowsum$183  = port__data[153:132];
-  assign \bias$184  = \port__data$101 [167:144];
-  assign \beta$185  = \port__data$103 [90:78];
-  assign \threshold$186  = \port__data$105 [167:144];
-  assign \norm$187  = norm;
-  assign \lif$188  = lif;
-  assign \prod_shift$189  = prod_shift;
-  assign \valid$190  = valid;
-  assign \s1$193  = \s1$92 ;
-  assign \g$194  = g;
-  assign \n$195  = n;
-  assign \rowsum$196  = port__data[175:154];
-  assign \bias$197  = \port__data$101 [191:168];
-  assign \beta$198  = \port__data$103 [103:91];
-  assign \threshold$199  = \port__data$105 [191:168];
-  assign \norm$200  = norm;
-  assign \lif$201  = lif;
-  assign \prod_shift$202  = prod_shift;
-  assign \valid$203  = valid;
-  assign \s1$206  = \s1$92 ;
-  assign \g$207  = g;
-  assign \n$208  = n;
-  assign \rowsum$209  = port__data[197:176];
-  assign \bias$210  = \port__data$101 [215:192];
-  assign \beta$211  = \port__data$103 [116:104];
-  assign \threshold$212  = \port__data$105 [215:192];
-  assign \norm$213  = norm;
-  assign \lif$214  = lif;
-  assign \prod_shift$215  = prod_shift;
-  assign \valid$216  = valid;
-  assign \s1$219  = \s1$92 ;
-  assign \g$220  = g;
-  assign \n$221  = n;
-  assign \rowsum$222  = port__data[219:198];
-  assign \bias$223  = \port__data$101 [239:216];
-  assign \beta$224  = \port__data$103 [129:117];
-  assign \threshold$225  = \port__data$105 [239:216];
-  assign \norm$226  = norm;
-  assign \lif$227  = lif;
-  assign \prod_shift$228  = prod_shift;
-  assign \valid$229  = valid;
-  assign \s1$232  = \s1$92 ;
-  assign \g$233  = g;
-  assign \n$234  = n;
-  assign \rowsum$235  = port__data[241:220];
-  assign \bias$236  = \port__data$101 [263:240];
-  assign \beta$237  = \port__data$103 [142:130];
-  assign \threshold$238  = \port__data$105 [263:240];
-  assign \norm$239  = norm;
-  assign \lif$240  = lif;
-  assign \prod_shift$241  = prod_shift;
-  assign \valid$242  = valid;
-  assign \s1$245  = \s1$92 ;
-  assign \g$246  = g;
-  assign \n$247  = n;
-  assign \rowsum$248  = port__data[263:242];
-  assign \bias$249  = \port__data$101 [287:264];
-  assign \beta$250  = \port__data$103 [155:143];
-  assign \threshold$251  = \port__data$105 [287:264];
-  assign \norm$252  = norm;
-  assign \lif$253  = lif;
-  assign \prod_shift$254  = prod_shift;
-  assign \valid$255  = valid;
-  assign \s1$258  = \s1$92 ;
-  assign \g$259  = g;
-  assign \n$260  = n;
-  assign \rowsum$261  = port__data[285:264];
-  assign \bias$262  = \port__data$101 [311:288];
-  assign \beta$263  = \port__data$103 [168:156];
-  assign \threshold$264  = \port__data$105 [311:288];
-  assign \norm$265  = norm;
-  assign \lif$266  = lif;
-  assign \prod_shift$267  = prod_shift;
-  assign \valid$268  = valid;
-  assign \s1$271  = \s1$92 ;
-  assign \g$272  = g;
-  assign \n$273  = n;
-  assign \rowsum$274  = port__data[307:286];
-  assign \bias$275  = \port__data$101 [335:312];
-  assign \beta$276  = \port__data$103 [181:169];
-  assign \threshold$277  = \port__data$105 [335:312];
-  assign \norm$278  = norm;
-  assign \lif$279  = lif;
-  assign \prod_shift$280  = prod_shift;
-  assign \valid$281  = valid;
-  assign \s1$284  = \s1$92 ;
-  assign \g$285  = g;
-  assign \n$286  = n;
-  assign \rowsum$287  = port__data[329:308];
-  assign \bias$288  = \port__data$101 [359:336];
-  assign \beta$289  = \port__data$103 [194:182];
-  assign \threshold$290  = \port__data$105 [359:336];
-  assign \norm$291  = norm;
-  assign \lif$292  = lif;
-  assign \prod_shift$293  = prod_shift;
-  assign \valid$294  = valid;
-  assign \s1$297  = \s1$92 ;
-  assign \g$298  = g;
-  assign \n$299  = n;
-  assign \rowsum$300  = port__data[351:330];
-  assign \bias$301  = \port__data$101 [383:360];
-  assign \beta$302  = \port__data$103 [207:195];
-  assign \threshold$303  = \port__data$105 [383:360];
-  assign \norm$304  = norm;
-  assign \lif$305  = lif;
-  assign \prod_shift$306  = prod_shift;
+  assign rowsum = \port__data$124 [21:0];
+  assign bias = \port__data$126 [23:0];
+  assign beta = \port__data$128 [12:0];
+  assign threshold = \port__data$130 [23:0];
+  assign \norm$132  = norm;
+  assign \lif$134  = lif;
+  assign \prod_shift$136  = prod_shift;
+  assign \valid$137  = valid;
+  assign \s1$140  = \s1$117 ;
+  assign \g$141  = g;
+  assign \n$142  = n;
+  assign \rowsum$143  = \port__data$124 [43:22];
+  assign \bias$144  = \port__data$126 [47:24];
+  assign \beta$145  = \port__data$128 [25:13];
+  assign \threshold$146  = \port__data$130 [47:24];
+  assign \norm$147  = norm;
+  assign \lif$148  = lif;
+  assign \prod_shift$149  = prod_shift;
+  assign \valid$150  = valid;
+  assign \s1$153  = \s1$117 ;
+  assign \g$154  = g;
+  assign \n$155  = n;
+  assign \rowsum$156  = \port__data$124 [65:44];
+  assign \bias$157  = \port__data$126 [71:48];
+  assign \beta$158  = \port__data$128 [38:26];
+  assign \threshold$159  = \port__data$130 [71:48];
+  assign \norm$160  = norm;
+  assign \lif$161  = lif;
+  assign \prod_shift$162  = prod_shift;
+  assign \valid$163  = valid;
+  assign \s1$166  = \s1$117 ;
+  assign \g$167  = g;
+  assign \n$168  = n;
+  assign \rowsum$169  = \port__data$124 [87:66];
+  assign \bias$170  = \port__data$126 [95:72];
+  assign \beta$171  = \port__data$128 [51:39];
+  assign \threshold$172  = \port__data$130 [95:72];
+  assign \norm$173  = norm;
+  assign \lif$174  = lif;
+  assign \prod_shift$175  = prod_shift;
+  assign \valid$176  = valid;
+  assign \s1$179  = \s1$117 ;
+  assign \g$180  = g;
+  assign \n$181  = n;
+  assign \rowsum$182  = \port__data$124 [109:88];
+  assign \bias$183  = \port__data$126 [119:96];
+  assign \beta$184  = \port__data$128 [64:52];
+  assign \threshold$185  = \port__data$130 [119:96];
+  assign \norm$186  = norm;
+  assign \lif$187  = lif;
+  assign \prod_shift$188  = prod_shift;
+  assign \valid$189  = valid;
+  assign \s1$192  = \s1$117 ;
+  assign \g$193  = g;
+  assign \n$194  = n;
+  assign \rowsum$195  = \port__data$124 [131:110];
+  assign \bias$196  = \port__data$126 [143:120];
+  assign \beta$197  = \port__data$128 [77:65];
+  assign \threshold$198  = \port__data$130 [143:120];
+  assign \norm$199  = norm;
+  assign \lif$200  = lif;
+  assign \prod_shift$201  = prod_shift;
+  assign \valid$202  = valid;
+  assign \s1$205  = \s1$117 ;
+  assign \g$206  = g;
+  assign \n$207  = n;
+  assign \rowsum$208  = \port__data$124 [153:132];
+  assign \bias$209  = \port__data$126 [167:144];
+  assign \beta$210  = \port__data$128 [90:78];
+  assign \threshold$211  = \port__data$130 [167:144];
+  assign \norm$212  = norm;
+  assign \lif$213  = lif;
+  assign \prod_shift$214  = prod_shift;
+  assign \valid$215  = valid;
+  assign \s1$218  = \s1$117 ;
+  assign \g$219  = g;
+  assign \n$220  = n;
+  assign \rowsum$221  = \port__data$124 [175:154];
+  assign \bias$222  = \port__data$126 [191:168];
+  assign \beta$223  = \port__data$128 [103:91];
+  assign \threshold$224  = \port__data$130 [191:168];
+  assign \norm$225  = norm;
+  assign \lif$226  = lif;
+  assign \prod_shift$227  = prod_shift;
+  assign \valid$228  = valid;
+  assign \s1$231  = \s1$117 ;
+  assign \g$232  = g;
+  assign \n$233  = n;
+  assign \rowsum$234  = \port__data$124 [197:176];
+  assign \bias$235  = \port__data$126 [215:192];
+  assign \beta$236  = \port__data$128 [116:104];
+  assign \threshold$237  = \port__data$130 [215:192];
+  assign \norm$238  = norm;
+  assign \lif$239  = lif;
+  assign \prod_shift$240  = prod_shift;
+  assign \valid$241  = valid;
+  assign \s1$244  = \s1$117 ;
+  assign \g$245  = g;
+  assign \n$246  = n;
+  assign \rowsum$247  = \port__data$124 [219:198];
+  assign \bias$248  = \port__data$126 [239:216];
+  assign \beta$249  = \port__data$128 [129:117];
+  assign \threshold$250  = \port__data$130 [239:216];
+  assign \norm$251  = norm;
+  assign \lif$252  = lif;
+  assign \prod_shift$253  = prod_shift;
+  assign \valid$254  = valid;
+  assign \s1$257  = \s1$117 ;
+  assign \g$258  = g;
+  assign \n$259  = n;
+  assign \rowsum$260  = \port__data$124 [241:220];
+  assign \bias$261  = \port__data$126 [263:240];
+  assign \beta$262  = \port__data$128 [142:130];
+  assign \threshold$263  = \port__data$130 [263:240];
+  assign \norm$264  = norm;
+  assign \lif$265  = lif;
+  assign \prod_shift$266  = prod_shift;
+  assign \valid$267  = valid;
+  assign \s1$270  = \s1$117 ;
+  assign \g$271  = g;
+  assign \n$272  = n;
+  assign \rowsum$273  = \port__data$124 [263:242];
+  assign \bias$274  = \port__data$126 [287:264];
+  assign \beta$275  = \port__data$128 [155:143];
+  assign \threshold$276  = \port__data$130 [287:264];
+  assign \norm$277  = norm;
+  assign \lif$278  = lif;
+  assign \prod_shift$279  = prod_shift;
+  assign \valid$280  = valid;
+  assign \s1$283  = \s1$117 ;
+  assign \g$284  = g;
+  assign \n$285  = n;
+  assign \rowsum$286  = \port__data$124 [285:264];
+  assign \bias$287  = \port__data$126 [311:288];
+  assign \beta$288  = \port__data$128 [168:156];
+  assign \threshold$289  = \port__data$130 [311:288];
+  assign \norm$290  = norm;
+  assign \lif$291  = lif;
+  assign \prod_shift$292  = prod_shift;
+  assign \valid$293  = valid;
+  assign \s1$296  = \s1$117 ;
+  assign \g$297  = g;
+  assign \n$298  = n;
+  assign \rowsum$299  = \port__data$124 [307:286];
+  assign \bias$300  = \port__data$126 [335:312];
+  assign \beta$301  = \port__data$128 [181:169];
+  assign \threshold$302  = \port__data$130 [335:312];
+  assign \norm$303  = norm;
+  assign \lif$304  = lif;
+  assign \prod_shift$305  = prod_shift;
+  assign \valid$306  = valid;
+  assign \s1$309  = \s1$117 ;
+  assign \g$310  = g;
+  assign \n$311  = n;
+  assign \rowsum$312  = \port__data$124 [329:308];
+  assign \bias$313  = \port__data$126 [359:336];
+  assign \beta$314  = \port__data$128 [194:182];
+  assign \threshold$315  = \port__data$130 [359:336];
+  assign \norm$316  = norm;
+  assign \lif$317  = lif;
+  assign \prod_shift$318  = prod_shift;
+  assign \valid$319  = valid;
+  assign \s1$322  = \s1$117 ;
+  assign \g$323  = g;
+  assign \n$324  = n;
+  assign \rowsum$325  = \port__data$124 [351:330];
+  assign \bias$326  = \port__data$126 [383:360];
+  assign \beta$327  = \port__data$128 [207:195];
+  assign \threshold$328  = \port__data$130 [383:360];
+  assign \norm$329  = norm;
+  assign \lif$330  = lif;
+  assign \prod_shift$331  = prod_shift;
   assign back_start = start;
   assign idle = back_idle;
   assign neu_load = load;
   assign cols = ncols;
   assign nbase = base;
-  assign \par$333  = layer[0];
-  assign \lif$334  = lif;
+  assign \par$358  = layer[0];
+  assign \lif$359  = lif;
   assign out_valid = unit_valid;
-  assign unit_spk = { \spk$353 , \spk$352 , \spk$351 , \spk$350 , \spk$349 , \spk$348 , \spk$347 , \spk$346 , \spk$345 , \spk$344 , \spk$343 , \spk$342 , \spk$341 , \spk$340 , \spk$339 , spk };
-  assign \port__data$355  = out_bias;
-  assign det_valid = \valid$356 ;
-  assign det_index = \index$358 ;
+  assign unit_spk = { \spk$378 , \spk$377 , \spk$376 , \spk$375 , \spk$374 , \spk$373 , \spk$372 , \spk$371 , \spk$370 , \spk$369 , \spk$368 , \spk$367 , \spk$366 , \spk$365 , \spk$364 , spk };
+  assign \port__data$380  = out_bias;
+  assign det_valid = \valid$381 ;
+  assign det_index = \index$383 ;
   assign det_word = word;
   assign det_spikes = spikes;
-  assign \act_t$365  = act_t;
-  assign \act_k$367  = act_k;
-  assign \action$369  = action;
-  assign \$signature__addr$387  = \index$358 [6:0];
-  assign \y_addr$388  = \index$358 ;
-  assign \$signature__data$389  = word;
-  assign \y_data$390  = word;
+  assign \act_t$390  = act_t;
+  assign \act_k$392  = act_k;
+  assign \action$394  = action;
+  assign \$signature__addr$412  = \index$383 [6:0];
+  assign \y_addr$413  = \index$383 ;
+  assign \$signature__data$414  = word;
+  assign \y_data$415  = word;
   assign \$signature__en  = y_en[0];
-  assign \$signature__addr$393  = det_length[6:0];
-  assign \list_addr$394  = det_length;
-  assign \$signature__data$395  = \index$358 ;
-  assign \list_data$396  = \index$358 ;
-  assign \$signature__addr$399  = \index$358 [6:0];
-  assign \$signature__data$400  = word;
-  assign \$signature__en$401  = y_en[1];
-  assign \$signature__addr$402  = det_length[6:0];
-  assign \$signature__data$403  = \index$358 ;
+  assign \$signature__addr$418  = det_length[6:0];
+  assign \list_addr$419  = det_length;
+  assign \$signature__data$420  = \index$383 ;
+  assign \list_data$421  = \index$383 ;
+  assign \$signature__addr$424  = \index$383 [6:0];
+  assign \$signature__data$425  = word;
+  assign \$signature__en$426  = y_en[1];
+  assign \$signature__addr$427  = det_length[6:0];
+  assign \$signature__data$428  = \index$383 ;
   assign \spike_counts[0]  = spike_counts[31:0];
   assign \spike_counts[1]  = spike_counts[63:32];
   assign \spike_counts[2]  = spike_counts[95:64];
@@ -6951,10 +5086,10 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   assign \operand[1]  = operand[15:8];
   assign \operand[2]  = operand[23:16];
   assign \operand[3]  = operand[31:24];
-  assign \operand$63[0]  = operand[7:0];
-  assign \operand$63[1]  = operand[15:8];
-  assign \operand$63[2]  = operand[23:16];
-  assign \operand$63[3]  = operand[31:24];
+  assign \operand$88[0]  = operand[7:0];
+  assign \operand$88[1]  = operand[15:8];
+  assign \operand$88[2]  = operand[23:16];
+  assign \operand$88[3]  = operand[31:24];
   assign \weight[0]  = weight[127:0];
   assign \weight[0][0]  = weight[7:0];
   assign \weight[0][1]  = weight[15:8];
@@ -7023,74 +5158,74 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   assign \weight[3][13]  = weight[495:488];
   assign \weight[3][14]  = weight[503:496];
   assign \weight[3][15]  = weight[511:504];
-  assign \weight$65[0]  = weight[127:0];
-  assign \weight$65[0][0]  = weight[7:0];
-  assign \weight$65[0][1]  = weight[15:8];
-  assign \weight$65[0][2]  = weight[23:16];
-  assign \weight$65[0][3]  = weight[31:24];
-  assign \weight$65[0][4]  = weight[39:32];
-  assign \weight$65[0][5]  = weight[47:40];
-  assign \weight$65[0][6]  = weight[55:48];
-  assign \weight$65[0][7]  = weight[63:56];
-  assign \weight$65[0][8]  = weight[71:64];
-  assign \weight$65[0][9]  = weight[79:72];
-  assign \weight$65[0][10]  = weight[87:80];
-  assign \weight$65[0][11]  = weight[95:88];
-  assign \weight$65[0][12]  = weight[103:96];
-  assign \weight$65[0][13]  = weight[111:104];
-  assign \weight$65[0][14]  = weight[119:112];
-  assign \weight$65[0][15]  = weight[127:120];
-  assign \weight$65[1]  = weight[255:128];
-  assign \weight$65[1][0]  = weight[135:128];
-  assign \weight$65[1][1]  = weight[143:136];
-  assign \weight$65[1][2]  = weight[151:144];
-  assign \weight$65[1][3]  = weight[159:152];
-  assign \weight$65[1][4]  = weight[167:160];
-  assign \weight$65[1][5]  = weight[175:168];
-  assign \weight$65[1][6]  = weight[183:176];
-  assign \weight$65[1][7]  = weight[191:184];
-  assign \weight$65[1][8]  = weight[199:192];
-  assign \weight$65[1][9]  = weight[207:200];
-  assign \weight$65[1][10]  = weight[215:208];
-  assign \weight$65[1][11]  = weight[223:216];
-  assign \weight$65[1][12]  = weight[231:224];
-  assign \weight$65[1][13]  = weight[239:232];
-  assign \weight$65[1][14]  = weight[247:240];
-  assign \weight$65[1][15]  = weight[255:248];
-  assign \weight$65[2]  = weight[383:256];
-  assign \weight$65[2][0]  = weight[263:256];
-  assign \weight$65[2][1]  = weight[271:264];
-  assign \weight$65[2][2]  = weight[279:272];
-  assign \weight$65[2][3]  = weight[287:280];
-  assign \weight$65[2][4]  = weight[295:288];
-  assign \weight$65[2][5]  = weight[303:296];
-  assign \weight$65[2][6]  = weight[311:304];
-  assign \weight$65[2][7]  = weight[319:312];
-  assign \weight$65[2][8]  = weight[327:320];
-  assign \weight$65[2][9]  = weight[335:328];
-  assign \weight$65[2][10]  = weight[343:336];
-  assign \weight$65[2][11]  = weight[351:344];
-  assign \weight$65[2][12]  = weight[359:352];
-  assign \weight$65[2][13]  = weight[367:360];
-  assign \weight$65[2][14]  = weight[375:368];
-  assign \weight$65[2][15]  = weight[383:376];
-  assign \weight$65[3]  = weight[511:384];
-  assign \weight$65[3][0]  = weight[391:384];
-  assign \weight$65[3][1]  = weight[399:392];
-  assign \weight$65[3][2]  = weight[407:400];
-  assign \weight$65[3][3]  = weight[415:408];
-  assign \weight$65[3][4]  = weight[423:416];
-  assign \weight$65[3][5]  = weight[431:424];
-  assign \weight$65[3][6]  = weight[439:432];
-  assign \weight$65[3][7]  = weight[447:440];
-  assign \weight$65[3][8]  = weight[455:448];
-  assign \weight$65[3][9]  = weight[463:456];
-  assign \weight$65[3][10]  = weight[471:464];
-  assign \weight$65[3][11]  = weight[479:472];
-  assign \weight$65[3][12]  = weight[487:480];
-  assign \weight$65[3][13]  = weight[495:488];
-  assign \weight$65[3][14]  = weight[503:496];
-  assign \weight$65[3][15]  = weight[511:504];
+  assign \weight$90[0]  = weight[127:0];
+  assign \weight$90[0][0]  = weight[7:0];
+  assign \weight$90[0][1]  = weight[15:8];
+  assign \weight$90[0][2]  = weight[23:16];
+  assign \weight$90[0][3]  = weight[31:24];
+  assign \weight$90[0][4]  = weight[39:32];
+  assign \weight$90[0][5]  = weight[47:40];
+  assign \weight$90[0][6]  = weight[55:48];
+  assign \weight$90[0][7]  = weight[63:56];
+  assign \weight$90[0][8]  = weight[71:64];
+  assign \weight$90[0][9]  = weight[79:72];
+  assign \weight$90[0][10]  = weight[87:80];
+  assign \weight$90[0][11]  = weight[95:88];
+  assign \weight$90[0][12]  = weight[103:96];
+  assign \weight$90[0][13]  = weight[111:104];
+  assign \weight$90[0][14]  = weight[119:112];
+  assign \weight$90[0][15]  = weight[127:120];
+  assign \weight$90[1]  = weight[255:128];
+  assign \weight$90[1][0]  = weight[135:128];
+  assign \weight$90[1][1]  = weight[143:136];
+  assign \weight$90[1][2]  = weight[151:144];
+  assign \weight$90[1][3]  = weight[159:152];
+  assign \weight$90[1][4]  = weight[167:160];
+  assign \weight$90[1][5]  = weight[175:168];
+  assign \weight$90[1][6]  = weight[183:176];
+  assign \weight$90[1][7]  = weight[191:184];
+  assign \weight$90[1][8]  = weight[199:192];
+  assign \weight$90[1][9]  = weight[207:200];
+  assign \weight$90[1][10]  = weight[215:208];
+  assign \weight$90[1][11]  = weight[223:216];
+  assign \weight$90[1][12]  = weight[231:224];
+  assign \weight$90[1][13]  = weight[239:232];
+  assign \weight$90[1][14]  = weight[247:240];
+  assign \weight$90[1][15]  = weight[255:248];
+  assign \weight$90[2]  = weight[383:256];
+  assign \weight$90[2][0]  = weight[263:256];
+  assign \weight$90[2][1]  = weight[271:264];
+  assign \weight$90[2][2]  = weight[279:272];
+  assign \weight$90[2][3]  = weight[287:280];
+  assign \weight$90[2][4]  = weight[295:288];
+  assign \weight$90[2][5]  = weight[303:296];
+  assign \weight$90[2][6]  = weight[311:304];
+  assign \weight$90[2][7]  = weight[319:312];
+  assign \weight$90[2][8]  = weight[327:320];
+  assign \weight$90[2][9]  = weight[335:328];
+  assign \weight$90[2][10]  = weight[343:336];
+  assign \weight$90[2][11]  = weight[351:344];
+  assign \weight$90[2][12]  = weight[359:352];
+  assign \weight$90[2][13]  = weight[367:360];
+  assign \weight$90[2][14]  = weight[375:368];
+  assign \weight$90[2][15]  = weight[383:376];
+  assign \weight$90[3]  = weight[511:384];
+  assign \weight$90[3][0]  = weight[391:384];
+  assign \weight$90[3][1]  = weight[399:392];
+  assign \weight$90[3][2]  = weight[407:400];
+  assign \weight$90[3][3]  = weight[415:408];
+  assign \weight$90[3][4]  = weight[423:416];
+  assign \weight$90[3][5]  = weight[431:424];
+  assign \weight$90[3][6]  = weight[439:432];
+  assign \weight$90[3][7]  = weight[447:440];
+  assign \weight$90[3][8]  = weight[455:448];
+  assign \weight$90[3][9]  = weight[463:456];
+  assign \weight$90[3][10]  = weight[471:464];
+  assign \weight$90[3][11]  = weight[479:472];
+  assign \weight$90[3][12]  = weight[487:480];
+  assign \weight$90[3][13]  = weight[495:488];
+  assign \weight$90[3][14]  = weight[503:496];
+  assign \weight$90[3][15]  = weight[511:504];
   assign \list_data[0]  = list_data[7:0];
   assign \list_data[0][0]  = list_data[7:0];
   assign \list_data[1]  = list_data[15:8];
@@ -7214,27 +5349,27 @@ module \spinal_axi.core (tokens__payload, actions__ready, rst, tokens__valid, co
   assign \sat_membrane[1]  = sat_membrane[63:32];
   assign \sat_membrane[2]  = sat_membrane[95:64];
   assign \sat_membrane[3]  = sat_membrane[127:96];
-  assign unit_mem[383:360] = \mem$386 ;
-  assign unit_mem[359:336] = \mem$385 ;
-  assign unit_mem[335:312] = \mem$384 ;
-  assign unit_mem[311:288] = \mem$383 ;
-  assign unit_mem[287:264] = \mem$382 ;
-  assign unit_mem[263:240] = \mem$381 ;
-  assign unit_mem[239:216] = \mem$380 ;
-  assign unit_mem[215:192] = \mem$379 ;
-  assign unit_mem[191:168] = \mem$378 ;
-  assign unit_mem[167:144] = \mem$377 ;
-  assign unit_mem[143:120] = \mem$376 ;
-  assign unit_mem[119:96] = \mem$375 ;
-  assign unit_mem[95:72] = \mem$374 ;
-  assign unit_mem[71:48] = \mem$373 ;
-  assign unit_mem[47:24] = \mem$372 ;
+  assign unit_mem[383:360] = \mem$411 ;
+  assign unit_mem[359:336] = \mem$410 ;
+  assign unit_mem[335:312] = \mem$409 ;
+  assign unit_mem[311:288] = \mem$408 ;
+  assign unit_mem[287:264] = \mem$407 ;
+  assign unit_mem[263:240] = \mem$406 ;
+  assign unit_mem[239:216] = \mem$405 ;
+  assign unit_mem[215:192] = \mem$404 ;
+  assign unit_mem[191:168] = \mem$403 ;
+  assign unit_mem[167:144] = \mem$402 ;
+  assign unit_mem[143:120] = \mem$401 ;
+  assign unit_mem[119:96] = \mem$400 ;
+  assign unit_mem[95:72] = \mem$399 ;
+  assign unit_mem[71:48] = \mem$398 ;
+  assign unit_mem[47:24] = \mem$397 ;
   assign unit_mem[23:0] = mem;
-  assign y_data[15:8] = \$signature__data$79 ;
-  assign y_data[7:0] = \$signature__data$75 ;
-  assign list_data[15:8] = \$signature__data$77 ;
+  assign y_data[15:8] = \$signature__data$104 ;
+  assign y_data[7:0] = \$signature__data$100 ;
+  assign list_data[15:8] = \$signature__data$102 ;
   assign list_data[7:0] = \$signature__data ;
-  assign \$2  = layer[0];
+  assign \$9  = layer[0];
 endmodule
 
 (* generator = "Amaranth" *)
@@ -16236,15 +14371,13 @@ module \spinal_axi.core.pe (rst, core_rst, clear, acc, operand, weight, en, clk)
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.sequencer (tokens__payload, actions__ready, rst, cols, const_addr, step_s1, step_g, gain_addr, gain_data, action, tokens__valid, core_rst, k_n_in, k_norm, k_lif, k_first, k_shift, busy, det_clear, tokens__ready, load_addr
+module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_s1, step_g, gain_addr, gain_data, action, tokens__valid, core_rst, actions__ready, k_n_in, k_norm, k_lif, k_first, k_shift, busy, det_clear, tokens__ready, load_addr
 , load_data, load_en, start, pe_clear, issue, neu_load, step_valid, step, back_start, actions__valid, actions__payload, done, cycles, layer, skipped_inputs, spike_counts, wrow, index, nbase, ncols, act_t
 , act_k, det_length, det_s1, det_s2, det_spike_count, back_idle, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$22 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$22 = 1'h0;
   input signed [7:0] tokens__payload;
   wire signed [7:0] tokens__payload;
-  input actions__ready;
-  wire actions__ready;
   input rst;
   wire rst;
   output [4:0] cols;
@@ -16265,6 +14398,8 @@ module \spinal_axi.core.sequencer (tokens__payload, actions__ready, rst, cols, c
   wire tokens__valid;
   input core_rst;
   wire core_rst;
+  input actions__ready;
+  wire actions__ready;
   output [7:0] k_n_in;
   reg [7:0] k_n_in;
   output k_norm;
@@ -18031,8 +16166,8 @@ module \spinal_axi.core.sequencer (tokens__payload, actions__ready, rst, cols, c
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, core_rst, unit_mem, lif, load, start, par, base, cols, act_t, act_k, unit_valid, \port$2900$0 , \port$2934$0 
-, \port$2968$0 , \port$3002$0 , \port$3036$0 , \port$3070$0 , \port$3104$0 , \port$3138$0 , \port$3172$0 , \port$3206$0 , \port$3240$0 , \port$3274$0 , \port$3308$0 , \port$3342$0 , \port$3376$0 , \port$3410$0 , new_word, y_en, idle, clk);
+module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, core_rst, unit_mem, lif, load, start, par, base, cols, act_t, act_k, unit_valid, \port$3156$0 , \port$3190$0 
+, \port$3224$0 , \port$3258$0 , \port$3292$0 , \port$3326$0 , \port$3360$0 , \port$3394$0 , \port$3428$0 , \port$3462$0 , \port$3496$0 , \port$3530$0 , \port$3564$0 , \port$3598$0 , \port$3632$0 , \port$3666$0 , new_word, y_en, idle, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$23 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$23 = 1'h0;
   input rst;
@@ -18073,38 +16208,38 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   wire [2:0] act_k;
   input unit_valid;
   wire unit_valid;
-  input \port$2900$0 ;
-  wire \port$2900$0 ;
-  input \port$2934$0 ;
-  wire \port$2934$0 ;
-  input \port$2968$0 ;
-  wire \port$2968$0 ;
-  input \port$3002$0 ;
-  wire \port$3002$0 ;
-  input \port$3036$0 ;
-  wire \port$3036$0 ;
-  input \port$3070$0 ;
-  wire \port$3070$0 ;
-  input \port$3104$0 ;
-  wire \port$3104$0 ;
-  input \port$3138$0 ;
-  wire \port$3138$0 ;
-  input \port$3172$0 ;
-  wire \port$3172$0 ;
-  input \port$3206$0 ;
-  wire \port$3206$0 ;
-  input \port$3240$0 ;
-  wire \port$3240$0 ;
-  input \port$3274$0 ;
-  wire \port$3274$0 ;
-  input \port$3308$0 ;
-  wire \port$3308$0 ;
-  input \port$3342$0 ;
-  wire \port$3342$0 ;
-  input \port$3376$0 ;
-  wire \port$3376$0 ;
-  input \port$3410$0 ;
-  wire \port$3410$0 ;
+  input \port$3156$0 ;
+  wire \port$3156$0 ;
+  input \port$3190$0 ;
+  wire \port$3190$0 ;
+  input \port$3224$0 ;
+  wire \port$3224$0 ;
+  input \port$3258$0 ;
+  wire \port$3258$0 ;
+  input \port$3292$0 ;
+  wire \port$3292$0 ;
+  input \port$3326$0 ;
+  wire \port$3326$0 ;
+  input \port$3360$0 ;
+  wire \port$3360$0 ;
+  input \port$3394$0 ;
+  wire \port$3394$0 ;
+  input \port$3428$0 ;
+  wire \port$3428$0 ;
+  input \port$3462$0 ;
+  wire \port$3462$0 ;
+  input \port$3496$0 ;
+  wire \port$3496$0 ;
+  input \port$3530$0 ;
+  wire \port$3530$0 ;
+  input \port$3564$0 ;
+  wire \port$3564$0 ;
+  input \port$3598$0 ;
+  wire \port$3598$0 ;
+  input \port$3632$0 ;
+  wire \port$3632$0 ;
+  input \port$3666$0 ;
+  wire \port$3666$0 ;
   output [7:0] new_word;
   wire [7:0] new_word;
   output [1:0] y_en;
@@ -19399,13 +17534,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$142 [0] = \port$2900$0 ;
+            \$142 [0] = \port$3156$0 ;
         3'h1:
-            \$142 [1] = \port$2900$0 ;
+            \$142 [1] = \port$3156$0 ;
         3'h2:
-            \$142 [2] = \port$2900$0 ;
+            \$142 [2] = \port$3156$0 ;
         3'h3:
-            \$142 [3] = \port$2900$0 ;
+            \$142 [3] = \port$3156$0 ;
       endcase
     end
     if (core_rst) begin
@@ -19481,13 +17616,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$147 [0] = \port$2934$0 ;
+            \$147 [0] = \port$3190$0 ;
         3'h1:
-            \$147 [1] = \port$2934$0 ;
+            \$147 [1] = \port$3190$0 ;
         3'h2:
-            \$147 [2] = \port$2934$0 ;
+            \$147 [2] = \port$3190$0 ;
         3'h3:
-            \$147 [3] = \port$2934$0 ;
+            \$147 [3] = \port$3190$0 ;
       endcase
     end
     if (core_rst) begin
@@ -19563,13 +17698,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$152 [0] = \port$2968$0 ;
+            \$152 [0] = \port$3224$0 ;
         3'h1:
-            \$152 [1] = \port$2968$0 ;
+            \$152 [1] = \port$3224$0 ;
         3'h2:
-            \$152 [2] = \port$2968$0 ;
+            \$152 [2] = \port$3224$0 ;
         3'h3:
-            \$152 [3] = \port$2968$0 ;
+            \$152 [3] = \port$3224$0 ;
       endcase
     end
     if (core_rst) begin
@@ -19645,13 +17780,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$157 [0] = \port$3002$0 ;
+            \$157 [0] = \port$3258$0 ;
         3'h1:
-            \$157 [1] = \port$3002$0 ;
+            \$157 [1] = \port$3258$0 ;
         3'h2:
-            \$157 [2] = \port$3002$0 ;
+            \$157 [2] = \port$3258$0 ;
         3'h3:
-            \$157 [3] = \port$3002$0 ;
+            \$157 [3] = \port$3258$0 ;
       endcase
     end
     if (core_rst) begin
@@ -19727,13 +17862,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$162 [0] = \port$3036$0 ;
+            \$162 [0] = \port$3292$0 ;
         3'h1:
-            \$162 [1] = \port$3036$0 ;
+            \$162 [1] = \port$3292$0 ;
         3'h2:
-            \$162 [2] = \port$3036$0 ;
+            \$162 [2] = \port$3292$0 ;
         3'h3:
-            \$162 [3] = \port$3036$0 ;
+            \$162 [3] = \port$3292$0 ;
       endcase
     end
     if (core_rst) begin
@@ -19809,13 +17944,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$167 [0] = \port$3070$0 ;
+            \$167 [0] = \port$3326$0 ;
         3'h1:
-            \$167 [1] = \port$3070$0 ;
+            \$167 [1] = \port$3326$0 ;
         3'h2:
-            \$167 [2] = \port$3070$0 ;
+            \$167 [2] = \port$3326$0 ;
         3'h3:
-            \$167 [3] = \port$3070$0 ;
+            \$167 [3] = \port$3326$0 ;
       endcase
     end
     if (core_rst) begin
@@ -19891,13 +18026,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$172 [0] = \port$3104$0 ;
+            \$172 [0] = \port$3360$0 ;
         3'h1:
-            \$172 [1] = \port$3104$0 ;
+            \$172 [1] = \port$3360$0 ;
         3'h2:
-            \$172 [2] = \port$3104$0 ;
+            \$172 [2] = \port$3360$0 ;
         3'h3:
-            \$172 [3] = \port$3104$0 ;
+            \$172 [3] = \port$3360$0 ;
       endcase
     end
     if (core_rst) begin
@@ -19973,13 +18108,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$177 [0] = \port$3138$0 ;
+            \$177 [0] = \port$3394$0 ;
         3'h1:
-            \$177 [1] = \port$3138$0 ;
+            \$177 [1] = \port$3394$0 ;
         3'h2:
-            \$177 [2] = \port$3138$0 ;
+            \$177 [2] = \port$3394$0 ;
         3'h3:
-            \$177 [3] = \port$3138$0 ;
+            \$177 [3] = \port$3394$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20055,13 +18190,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$182 [0] = \port$3172$0 ;
+            \$182 [0] = \port$3428$0 ;
         3'h1:
-            \$182 [1] = \port$3172$0 ;
+            \$182 [1] = \port$3428$0 ;
         3'h2:
-            \$182 [2] = \port$3172$0 ;
+            \$182 [2] = \port$3428$0 ;
         3'h3:
-            \$182 [3] = \port$3172$0 ;
+            \$182 [3] = \port$3428$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20137,13 +18272,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$187 [0] = \port$3206$0 ;
+            \$187 [0] = \port$3462$0 ;
         3'h1:
-            \$187 [1] = \port$3206$0 ;
+            \$187 [1] = \port$3462$0 ;
         3'h2:
-            \$187 [2] = \port$3206$0 ;
+            \$187 [2] = \port$3462$0 ;
         3'h3:
-            \$187 [3] = \port$3206$0 ;
+            \$187 [3] = \port$3462$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20219,13 +18354,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$192 [0] = \port$3240$0 ;
+            \$192 [0] = \port$3496$0 ;
         3'h1:
-            \$192 [1] = \port$3240$0 ;
+            \$192 [1] = \port$3496$0 ;
         3'h2:
-            \$192 [2] = \port$3240$0 ;
+            \$192 [2] = \port$3496$0 ;
         3'h3:
-            \$192 [3] = \port$3240$0 ;
+            \$192 [3] = \port$3496$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20301,13 +18436,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$197 [0] = \port$3274$0 ;
+            \$197 [0] = \port$3530$0 ;
         3'h1:
-            \$197 [1] = \port$3274$0 ;
+            \$197 [1] = \port$3530$0 ;
         3'h2:
-            \$197 [2] = \port$3274$0 ;
+            \$197 [2] = \port$3530$0 ;
         3'h3:
-            \$197 [3] = \port$3274$0 ;
+            \$197 [3] = \port$3530$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20383,13 +18518,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$202 [0] = \port$3308$0 ;
+            \$202 [0] = \port$3564$0 ;
         3'h1:
-            \$202 [1] = \port$3308$0 ;
+            \$202 [1] = \port$3564$0 ;
         3'h2:
-            \$202 [2] = \port$3308$0 ;
+            \$202 [2] = \port$3564$0 ;
         3'h3:
-            \$202 [3] = \port$3308$0 ;
+            \$202 [3] = \port$3564$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20465,13 +18600,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$207 [0] = \port$3342$0 ;
+            \$207 [0] = \port$3598$0 ;
         3'h1:
-            \$207 [1] = \port$3342$0 ;
+            \$207 [1] = \port$3598$0 ;
         3'h2:
-            \$207 [2] = \port$3342$0 ;
+            \$207 [2] = \port$3598$0 ;
         3'h3:
-            \$207 [3] = \port$3342$0 ;
+            \$207 [3] = \port$3598$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20547,13 +18682,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$212 [0] = \port$3376$0 ;
+            \$212 [0] = \port$3632$0 ;
         3'h1:
-            \$212 [1] = \port$3376$0 ;
+            \$212 [1] = \port$3632$0 ;
         3'h2:
-            \$212 [2] = \port$3376$0 ;
+            \$212 [2] = \port$3632$0 ;
         3'h3:
-            \$212 [3] = \port$3376$0 ;
+            \$212 [3] = \port$3632$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20629,13 +18764,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$217 [0] = \port$3410$0 ;
+            \$217 [0] = \port$3666$0 ;
         3'h1:
-            \$217 [1] = \port$3410$0 ;
+            \$217 [1] = \port$3666$0 ;
         3'h2:
-            \$217 [2] = \port$3410$0 ;
+            \$217 [2] = \port$3666$0 ;
         3'h3:
-            \$217 [3] = \port$3410$0 ;
+            \$217 [3] = \port$3666$0 ;
       endcase
     end
     if (core_rst) begin
@@ -22834,7 +20969,7 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
           wb_issue = \$137 ;
     endcase
   end
-  assign unit_spk = { \port$3410$0 , \port$3376$0 , \port$3342$0 , \port$3308$0 , \port$3274$0 , \port$3240$0 , \port$3206$0 , \port$3172$0 , \port$3138$0 , \port$3104$0 , \port$3070$0 , \port$3036$0 , \port$3002$0 , \port$2968$0 , \port$2934$0 , \port$2900$0  };
+  assign unit_spk = { \port$3666$0 , \port$3632$0 , \port$3598$0 , \port$3564$0 , \port$3530$0 , \port$3496$0 , \port$3462$0 , \port$3428$0 , \port$3394$0 , \port$3360$0 , \port$3326$0 , \port$3292$0 , \port$3258$0 , \port$3224$0 , \port$3190$0 , \port$3156$0  };
   assign det_index = \$72 [7:0];
   assign det_word = new_word;
   assign det_spikes = spk_sel;

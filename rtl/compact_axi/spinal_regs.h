@@ -17,12 +17,13 @@
 #define SPINAL_REG_HASH_3 0x014u /* ro: content hash: hex digits 24..31 of the design's SHA-256 */
 #define SPINAL_REG_CTRL 0x020u /* rw: control */
 #define SPINAL_CTRL_IRQ_ENABLE 0x00000001u /* rw: drive irq while STATUS.DONE is set */
-#define SPINAL_CTRL_SOFT_RESET 0x00000002u /* w1p: reset the core and both streams' word counters: the inference in flight is dropped, the rest of a token packet cut by it is swallowed up to its TLAST, an action packet cut by it ends without TLAST (the host drops it); the registers keep their values */
+#define SPINAL_CTRL_SOFT_RESET 0x00000002u /* w1p: reset the core and both streams' word counters: the inference in flight is dropped, the rest of a token packet cut by it is swallowed up to its TLAST, an action packet cut by it is finished with a word 0 with TLAST and STATUS.ACTIONS_CUT (the host drops it); the registers keep their values */
 #define SPINAL_REG_STATUS 0x024u /* rw: status; write 1 to a sticky bit to clear it */
 #define SPINAL_STATUS_BUSY 0x00000001u /* ro: an inference is loading, computing or streaming its actions */
 #define SPINAL_STATUS_DONE 0x00000002u /* w1c: an inference completed (its last action word left); irq follows it when enabled */
 #define SPINAL_STATUS_ERR_EARLY_TLAST 0x00000004u /* w1c: a token packet ended before TOKEN_WORDS words; it was dropped */
 #define SPINAL_STATUS_ERR_LATE_TLAST 0x00000008u /* w1c: a token packet had no TLAST on word TOKEN_WORDS; it was dropped up to its TLAST */
+#define SPINAL_STATUS_ACTIONS_CUT 0x00000010u /* w1c: a soft reset finished an action packet early (the word on offer, then a word 0 with TLAST); the host drops that packet */
 #define SPINAL_REG_INFERENCES 0x028u /* ro: inferences completed since reset (wraps) */
 #define SPINAL_REG_EARLY_TLAST_COUNT 0x02cu /* ro: token packets dropped for a TLAST before their last word, since reset */
 #define SPINAL_REG_LATE_TLAST_COUNT 0x030u /* ro: token packets dropped for no TLAST on their last word, since reset */
@@ -97,6 +98,72 @@
 #define SPINAL_REG_SAT_MEMBRANE_2 0x188u /* ro: sat_membrane of layer 2 in the last inference */
 #define SPINAL_REG_SAT_MEMBRANE_3 0x18cu /* ro: sat_membrane of layer 3 in the last inference */
 #define SPINAL_REG_SAT_OUTPUT 0x190u /* ro: sat_output of the last inference */
+#define SPINAL_REG_MEM_ADDR 0x1a0u /* rw: the row the next commit writes, and its memory */
+#define SPINAL_MEM_ADDR_ROW 0x00ffffffu /* rw: row; +1 after each committed row */
+#define SPINAL_MEM_ADDR_SELECT 0xf0000000u /* rw: memory: 0 weights (mem/weights.hex), 1 c_bias (mem/c_bias.hex), 2 c_beta (mem/c_beta.hex), 3 c_threshold (mem/c_threshold.hex), 4 c_rowsum (mem/c_rowsum.hex), 5 c_out_bias (mem/c_out_bias.hex), 6 gains (mem/gains.hex) */
+#define SPINAL_REG_MEM_CTRL 0x1a4u /* rw: commit the staged row */
+#define SPINAL_MEM_CTRL_COMMIT 0x00000001u /* w1p: write MEM_DATA_* (low bits first) to row MEM_ADDR.ROW of memory MEM_ADDR.SELECT, then step ROW. Refused while STATUS.BUSY (an inference is loading, computing or streaming: it always runs on one set of numbers) or for a row or select outside the memories: nothing is written, ROW stays, the write answers SLVERR and MEM_REFUSED counts it */
+#define SPINAL_REG_MEM_COMMITS 0x1a8u /* ro: rows committed since reset */
+#define SPINAL_REG_MEM_REFUSED 0x1acu /* ro: commits refused since reset (busy, or out of range) */
+#define SPINAL_REG_MEM_WORDS 0x1b0u /* ro: 32-bit words of the staged row (MEM_DATA_*) */
+#define SPINAL_MEM_WORDS 12u
+#define SPINAL_REG_MEM_COUNT 0x1b4u /* ro: memories behind the window (MEM_ADDR.SELECT codes) */
+#define SPINAL_MEM_COUNT 7u
+#define SPINAL_REG_TOPOLOGY_0 0x1b8u /* ro: topology hash, hex digits 0..7: what the Verilog depends on but the memories' contents (spinal_hw/shell/weights.py) */
+#define SPINAL_TOPOLOGY_0 1039145782u
+#define SPINAL_REG_TOPOLOGY_1 0x1bcu /* ro: topology hash, hex digits 8..15: what the Verilog depends on but the memories' contents (spinal_hw/shell/weights.py) */
+#define SPINAL_TOPOLOGY_1 138344664u
+#define SPINAL_REG_TOPOLOGY_2 0x1c0u /* ro: topology hash, hex digits 16..23: what the Verilog depends on but the memories' contents (spinal_hw/shell/weights.py) */
+#define SPINAL_TOPOLOGY_2 441348192u
+#define SPINAL_REG_TOPOLOGY_3 0x1c4u /* ro: topology hash, hex digits 24..31: what the Verilog depends on but the memories' contents (spinal_hw/shell/weights.py) */
+#define SPINAL_TOPOLOGY_3 1469935102u
+#define SPINAL_REG_MEM_DATA_0 0x1d0u /* rw: staged row, bits 31..0 (the bits past the memory's width are ignored) */
+#define SPINAL_REG_MEM_DATA_1 0x1d4u /* rw: staged row, bits 63..32 (the bits past the memory's width are ignored) */
+#define SPINAL_REG_MEM_DATA_2 0x1d8u /* rw: staged row, bits 95..64 (the bits past the memory's width are ignored) */
+#define SPINAL_REG_MEM_DATA_3 0x1dcu /* rw: staged row, bits 127..96 (the bits past the memory's width are ignored) */
+#define SPINAL_REG_MEM_DATA_4 0x1e0u /* rw: staged row, bits 159..128 (the bits past the memory's width are ignored) */
+#define SPINAL_REG_MEM_DATA_5 0x1e4u /* rw: staged row, bits 191..160 (the bits past the memory's width are ignored) */
+#define SPINAL_REG_MEM_DATA_6 0x1e8u /* rw: staged row, bits 223..192 (the bits past the memory's width are ignored) */
+#define SPINAL_REG_MEM_DATA_7 0x1ecu /* rw: staged row, bits 255..224 (the bits past the memory's width are ignored) */
+#define SPINAL_REG_MEM_DATA_8 0x1f0u /* rw: staged row, bits 287..256 (the bits past the memory's width are ignored) */
+#define SPINAL_REG_MEM_DATA_9 0x1f4u /* rw: staged row, bits 319..288 (the bits past the memory's width are ignored) */
+#define SPINAL_REG_MEM_DATA_10 0x1f8u /* rw: staged row, bits 351..320 (the bits past the memory's width are ignored) */
+#define SPINAL_REG_MEM_DATA_11 0x1fcu /* rw: staged row, bits 383..352 (the bits past the memory's width are ignored) */
+#define SPINAL_REG_MEM_DEPTH_0 0x200u /* ro: rows of weights (mem/weights.hex) */
+#define SPINAL_MEM_DEPTH_0 2688u
+#define SPINAL_REG_MEM_DEPTH_1 0x204u /* ro: rows of c_bias (mem/c_bias.hex) */
+#define SPINAL_MEM_DEPTH_1 25u
+#define SPINAL_REG_MEM_DEPTH_2 0x208u /* ro: rows of c_beta (mem/c_beta.hex) */
+#define SPINAL_MEM_DEPTH_2 25u
+#define SPINAL_REG_MEM_DEPTH_3 0x20cu /* ro: rows of c_threshold (mem/c_threshold.hex) */
+#define SPINAL_MEM_DEPTH_3 25u
+#define SPINAL_REG_MEM_DEPTH_4 0x210u /* ro: rows of c_rowsum (mem/c_rowsum.hex) */
+#define SPINAL_MEM_DEPTH_4 25u
+#define SPINAL_REG_MEM_DEPTH_5 0x214u /* ro: rows of c_out_bias (mem/c_out_bias.hex) */
+#define SPINAL_MEM_DEPTH_5 25u
+#define SPINAL_REG_MEM_DEPTH_6 0x218u /* ro: rows of gains (mem/gains.hex) */
+#define SPINAL_MEM_DEPTH_6 387u
+#define SPINAL_REG_MEM_WIDTH_0 0x220u /* ro: bits of a row of weights */
+#define SPINAL_MEM_WIDTH_0 128u
+#define SPINAL_REG_MEM_WIDTH_1 0x224u /* ro: bits of a row of c_bias */
+#define SPINAL_MEM_WIDTH_1 384u
+#define SPINAL_REG_MEM_WIDTH_2 0x228u /* ro: bits of a row of c_beta */
+#define SPINAL_MEM_WIDTH_2 208u
+#define SPINAL_REG_MEM_WIDTH_3 0x22cu /* ro: bits of a row of c_threshold */
+#define SPINAL_MEM_WIDTH_3 384u
+#define SPINAL_REG_MEM_WIDTH_4 0x230u /* ro: bits of a row of c_rowsum */
+#define SPINAL_MEM_WIDTH_4 352u
+#define SPINAL_REG_MEM_WIDTH_5 0x234u /* ro: bits of a row of c_out_bias */
+#define SPINAL_MEM_WIDTH_5 384u
+#define SPINAL_REG_MEM_WIDTH_6 0x238u /* ro: bits of a row of gains */
+#define SPINAL_MEM_WIDTH_6 16u
+#define SPINAL_MEM_SELECT_WEIGHTS 0u
+#define SPINAL_MEM_SELECT_C_BIAS 1u
+#define SPINAL_MEM_SELECT_C_BETA 2u
+#define SPINAL_MEM_SELECT_C_THRESHOLD 3u
+#define SPINAL_MEM_SELECT_C_ROWSUM 4u
+#define SPINAL_MEM_SELECT_C_OUT_BIAS 5u
+#define SPINAL_MEM_SELECT_GAINS 6u
 
 #define SPINAL_REG_LAYER_IN(i) (0x080u + 4u * (i))
 #define SPINAL_LAYER_IN_DIM0 4u
@@ -109,5 +176,11 @@
 #define SPINAL_SAT_CURRENT_DIM0 4u
 #define SPINAL_REG_SAT_MEMBRANE(i) (0x180u + 4u * (i))
 #define SPINAL_SAT_MEMBRANE_DIM0 4u
+#define SPINAL_REG_MEM_DATA(i) (0x1d0u + 4u * (i))
+#define SPINAL_MEM_DATA_DIM0 12u
+#define SPINAL_REG_MEM_DEPTH(i) (0x200u + 4u * (i))
+#define SPINAL_MEM_DEPTH_DIM0 7u
+#define SPINAL_REG_MEM_WIDTH(i) (0x220u + 4u * (i))
+#define SPINAL_MEM_WIDTH_DIM0 7u
 
 #endif /* SPINAL_REGS_H */
