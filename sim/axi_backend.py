@@ -32,11 +32,9 @@ writes), with the read latency that gives the bare core's cycles.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import hashlib
 import json
 import shutil
-import socket
 import subprocess
 import tempfile
 import time
@@ -52,6 +50,7 @@ from spinal_hw.errors import InputError, SimulatorError
 
 from . import compiled, runner, tools
 from .backends import _result
+from .link import SimulatorLink
 from .results import RTLRun
 
 __all__ = ["AXI_MAIN", "AxiSession", "AxiVerilatorBackend", "SocketTransport", "build",
@@ -64,7 +63,6 @@ PREFIX = "spinal"
 #: The bench's C++ class of the top, whatever the module's name (``verilator --prefix``).
 _CLASS = "Vshell"
 _TIMESCALE = ("1ns", "1ps")
-_POLL_S = 0.2
 #: Where the bench's AXI4 memory puts the external weights (``WEIGHT_BASE_HI:LO``): above
 #: 4 GiB, so both halves of the register are exercised.
 WEIGHT_BASE = 0x1_2340_0000
@@ -238,11 +236,8 @@ class AxiSession:
         self.design, self.info = shell_design(artifact, array)
         self.requests = 0
         self.save_file: Path | None = None
-        self._conn: socket.socket | None = None
-        self._server: socket.socket | None = None
-        self._sim: compiled.Process | None = None
-        self._sock_dir: Path | None = None
-        self._buffer = b""
+        #: The socket the bench connects to and the request lines over it.
+        self.link: SimulatorLink | None = None
         self._keep, self._failed = keep_build, False
         self.built = build(self.design, self.info, waves=fmt, optimize=optimize,
                            timeout_s=timeout_s)
@@ -256,15 +251,9 @@ class AxiSession:
             mem = self.run_dir / "mem"
             if not mem.exists():
                 mem.symlink_to((self.design / "mem").resolve(), target_is_directory=True)
-            # A Unix socket path must stay short (108 bytes): it lives in its own /tmp folder.
-            self._sock_dir = Path(tempfile.mkdtemp(prefix="spinal-sock-", dir="/tmp"))
-            path = self._sock_dir / "s"
-            self._server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-            self._server.bind(str(path))
-            self._server.listen(1)
-            self._server.settimeout(_POLL_S)
-            self._sim = compiled.launch(self.built, self.run_dir, str(path), self.waves)
-            self._accept()
+            self.link = SimulatorLink("verilator-axi", self.timeout_s)
+            self.link.connect(compiled.launch(self.built, self.run_dir, self.link.path,
+                                              self.waves))
         except BaseException as err:
             self._failure(err)
             self.close()
@@ -277,26 +266,6 @@ class AxiSession:
                 err.args = (f"{err.args[0]} (scratch directory kept: {self.work})",
                             *err.args[1:])
 
-    def _died(self, what: str) -> SimulatorError:
-        detail = self._sim.last_error()
-        return SimulatorError(f"verilator-axi session: the simulator {what} "
-                              f"({detail or 'no output'}; log: {self._sim.log})")
-
-    def _accept(self) -> None:
-        end = time.monotonic() + self.timeout_s
-        while True:
-            try:
-                self._conn, _ = self._server.accept()
-                self._conn.settimeout(_POLL_S)
-                return
-            except TimeoutError:
-                pass
-            if not self._sim.alive():
-                raise self._died("exited before it connected")
-            if time.monotonic() > end:
-                raise SimulatorError(f"verilator-axi session: the simulator did not connect "
-                                     f"within {self.timeout_s:g} s (log: {self._sim.log})")
-
     def request(self, line: str) -> str:
         """Send one request line, return the answer (an ``error`` answer raised)."""
         return self.requests_in_order([line])[-1]
@@ -304,12 +273,12 @@ class AxiSession:
     def requests_in_order(self, lines: list[str]) -> list[str]:
         """Send request ``lines`` at once (one write: the bench serves them in order) and
         return their answers; the first ``error`` answer is raised, naming its request."""
-        if self._conn is None:
+        if self.link is None or not self.link.connected:
             raise SimulatorError("verilator-axi session is closed")
         first = self.requests + 1
         self.requests += len(lines)
         try:
-            answers = self._exchange(lines)
+            answers = self.link.exchange(lines, self.requests)
         except BaseException as err:
             self._failure(err)
             raise
@@ -322,31 +291,6 @@ class AxiSession:
                 raise err
         return answers
 
-    def _exchange(self, lines: list[str]) -> list[str]:
-        try:
-            self._conn.sendall("".join(f"{line}\n" for line in lines).encode())
-        except OSError:
-            raise self._died(f"was gone at request {self.requests}") from None
-        end = time.monotonic() + self.timeout_s
-        while self._buffer.count(b"\n") < len(lines):
-            try:
-                chunk = self._conn.recv(1 << 16)
-            except TimeoutError:
-                if not self._sim.alive():
-                    raise self._died(f"died during request {self.requests}") from None
-                if time.monotonic() > end:
-                    raise SimulatorError(
-                        f"verilator-axi session: request {self.requests} got no answer "
-                        f"within {self.timeout_s:g} s (log: {self._sim.log})") from None
-                continue
-            except OSError:
-                raise self._died(f"died during request {self.requests}") from None
-            if not chunk:
-                raise self._died(f"closed the connection during request {self.requests}")
-            self._buffer += chunk
-        *answers, self._buffer = self._buffer.split(b"\n", len(lines))
-        return [a.decode() for a in answers]
-
     def stats(self) -> tuple[int, float]:
         """Clock cycles simulated since the start and the bench's wall seconds for them."""
         _, cycles, seconds = self.request("stats").split()
@@ -356,31 +300,18 @@ class AxiSession:
         """Ask the bench to finish (closing its trace), kill it if it does not; write the
         waveform's GTKWave save file; remove the socket and, unless kept, the scratch
         directory."""
-        if self._conn is not None:
-            with contextlib.suppress(OSError):
-                self._conn.sendall(b"quit\n")
-            self._conn.close()
-            self._conn = None
-        if self._sim is not None:
-            with contextlib.suppress(SimulatorError):
-                self._sim.wait(timeout_s=10.0)
-            if self._sim.alive():
-                self._sim.kill()
-            if self.waves is not None and self.waves.is_file() and not self._failed:
-                from spinal_hw.params import HardwareParams
+        ran = self.link is not None and self.link.process is not None
+        if self.link is not None:
+            self.link.close()
+            self.link = None
+        if ran and self.waves is not None and self.waves.is_file() and not self._failed:
+            from spinal_hw.params import HardwareParams
 
-                from .gtkw import write_save_file
+            from .gtkw import write_save_file
 
-                self.save_file = write_save_file(
-                    self.waves, self.design, self.info,
-                    hw=HardwareParams.from_artifact(self.artifact, self.array))
-            self._sim = None
-        if self._server is not None:
-            self._server.close()
-            self._server = None
-        if self._sock_dir is not None:
-            shutil.rmtree(self._sock_dir, ignore_errors=True)
-            self._sock_dir = None
+            self.save_file = write_save_file(
+                self.waves, self.design, self.info,
+                hw=HardwareParams.from_artifact(self.artifact, self.array))
         if self._scratch and not self._keep and not self._failed:
             shutil.rmtree(self.work, ignore_errors=True)
 

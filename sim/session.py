@@ -21,11 +21,6 @@ state across inferences, :class:`~spinal_hw.params.HardwareParams` refuses
 
 from __future__ import annotations
 
-import contextlib
-import shutil
-import socket
-import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +30,7 @@ from spinal_hw.config import ArrayConfig
 from spinal_hw.errors import SimulatorError
 
 from . import compiled, runner
+from .link import SimulatorLink
 from .results import RTLRun
 from .verilog_backend import (
     SIMULATORS,
@@ -47,8 +43,6 @@ from .verilog_backend import (
 )
 
 __all__ = ["RTLSession"]
-
-_POLL_S = 0.2
 
 
 class RTLSession:
@@ -94,11 +88,8 @@ class RTLSession:
         #: Clock cycles simulated and the simulator's wall-clock seconds for them, summed over
         #: requests (the compiled Verilator harness reports them; they stay 0 on Icarus).
         self.sim_cycles, self.sim_seconds = 0, 0.0
-        self._conn: socket.socket | None = None
-        self._server: socket.socket | None = None
-        self._sim: runner.Running | None = None
-        self._sock_dir: Path | None = None
-        self._buffer = b""
+        #: The socket the simulator connects to and the request lines over it.
+        self.link: SimulatorLink | None = None
         self._keep_build, self._failed = keep_build, False
         fmt = Path(waves).suffix.lstrip(".").lower() if waves else None
         self._prep = prepare(artifact, simulator, capacity, array=array, timeout_s=timeout_s,
@@ -108,20 +99,15 @@ class RTLSession:
         try:
             # Placeholder inputs so that the harness's time-0 $readmemh finds its files.
             write_inputs(self.run_dir, self.info, np.zeros((0, 1, 1), dtype=np.int64))
-            # A Unix socket path must stay short (108 bytes): it lives in its own /tmp folder.
-            self._sock_dir = Path(tempfile.mkdtemp(prefix="spinal-sock-", dir="/tmp"))
-            path = self._sock_dir / "s"
-            self._server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-            self._server.bind(str(path))
-            self._server.listen(1)
-            self._server.settimeout(_POLL_S)
+            self.link = SimulatorLink(simulator, self.timeout_s)
             if simulator == "verilator":
-                self._sim = compiled.launch(self._prep.built, self.run_dir, str(path), waves)
+                process = compiled.launch(self._prep.built, self.run_dir, self.link.path,
+                                          waves)
             else:
-                self._sim = runner.launch(self._prep.built, "sim.cocotb_session",
-                                          test_dir=self.run_dir, waves=waves,
-                                          test_params={"socket": str(path)})
-            self._accept()
+                process = runner.launch(self._prep.built, "sim.cocotb_session",
+                                        test_dir=self.run_dir, waves=waves,
+                                        test_params={"socket": self.link.path})
+            self.link.connect(process)
         except BaseException as err:
             self._failure(err)
             self.close()
@@ -139,48 +125,6 @@ class RTLSession:
         """Most vectors one :meth:`run` takes."""
         return self._prep.capacity
 
-    def _died(self, what: str) -> SimulatorError:
-        detail = self._sim.last_error()
-        return SimulatorError(f"{self.simulator} session: the simulator {what} "
-                              f"({detail or 'no output'}; log: {self._sim.log})")
-
-    def _accept(self) -> None:
-        end = time.monotonic() + self.timeout_s
-        while True:
-            try:
-                self._conn, _ = self._server.accept()
-                self._conn.settimeout(_POLL_S)
-                return
-            except TimeoutError:
-                pass
-            if not self._sim.alive():
-                raise self._died("exited before it connected")
-            if time.monotonic() > end:
-                raise SimulatorError(f"{self.simulator} session: the simulator did not connect "
-                                     f"within {self.timeout_s:g} s (log: {self._sim.log})")
-
-    def _readline(self, request: int) -> str:
-        end = time.monotonic() + self.timeout_s
-        while b"\n" not in self._buffer:
-            try:
-                chunk = self._conn.recv(4096)
-            except TimeoutError:
-                if not self._sim.alive():
-                    raise self._died(f"died during request {request}") from None
-                if time.monotonic() > end:
-                    raise SimulatorError(
-                        f"{self.simulator} session: request {request} got no answer within "
-                        f"{self.timeout_s:g} s (log: {self._sim.log})") from None
-                continue
-            except OSError:
-                # A simulator killed mid-request may reset the socket instead of closing it.
-                raise self._died(f"died during request {request}") from None
-            if not chunk:
-                raise self._died(f"closed the connection during request {request}")
-            self._buffer += chunk
-        line, self._buffer = self._buffer.split(b"\n", 1)
-        return line.decode()
-
     def run(self, xq: np.ndarray, *, idle: float = 0.0, backpressure: float = 0.0,
             seed: int = 1, reset_at: int | None = None) -> RTLRun:
         """Run input words ``xq [n, T, d_in]`` (``n <= capacity``); one request.
@@ -189,7 +133,7 @@ class RTLSession:
         ``reset_at`` resets the design again that many cycles into the batch (the harness
         restarts every vector), to prove a reset in the middle of an inference.
         """
-        if self._conn is None:
+        if self.link is None or not self.link.connected:
             raise SimulatorError(f"{self.simulator} session is closed")
         n, steps, _ = xq.shape
         if not 1 <= n <= self.capacity:
@@ -210,11 +154,7 @@ class RTLSession:
                      seed=seed)
         timeout = int(timeout_cycles(self.info, steps, n, max(idle, backpressure)))
         request = f"run {n} {timeout}" + (f" {int(reset_at)}" if reset_at else "")
-        try:
-            self._conn.sendall(f"{request}\n".encode())
-        except OSError:
-            raise self._died(f"was gone at request {self.requests}") from None
-        answer = self._readline(self.requests)
+        answer, = self.link.exchange([request], self.requests)
         words = answer.split()
         if words[:1] == ["done"] and len(words) == 3:
             # The compiled harness says what it simulated and how long that took.
@@ -228,20 +168,8 @@ class RTLSession:
     def close(self) -> None:
         """Ask the simulator to finish, wait briefly, and kill it if it does not; remove the
         socket and, unless kept (see the class), the scratch directory."""
-        if self._conn is not None:
-            with contextlib.suppress(OSError):
-                self._conn.sendall(b"quit\n")
-            self._conn.close()
-            self._conn = None
-        if self._sim is not None:
-            with contextlib.suppress(SimulatorError):
-                self._sim.wait(timeout_s=10.0)
-            if self._sim.alive():
-                self._sim.kill()
-        if self._server is not None:
-            self._server.close()
-        if self._sock_dir is not None:
-            shutil.rmtree(self._sock_dir, ignore_errors=True)
+        if self.link is not None:
+            self.link.close()
         if not self._failed:
             release(self._prep, self._keep_build)
 

@@ -162,7 +162,7 @@ def test_a_refused_request_and_a_dead_simulator_are_one_error_each(cosims, tmp_p
             accel.session.request("bogus 1")
         # The bench still serves the driver after a refused request.
         assert accel.infer(latents).actions_int.shape == (1, 4, 7)
-        accel.session._sim.kill()
+        accel.session.link.process.kill()
         with pytest.raises(SimulatorError, match=r"verilator-axi session: the simulator "
                                                  r"(died|closed|was gone)"):
             accel.infer(latents)

@@ -79,7 +79,7 @@ def test_a_session_removes_its_scratch_and_socket(scratch_root, small):
     artifact, array, _, xq = small
     with RTLSession(artifact, "icarus", capacity=4, array=array, optimize=False) as rtl:
         rtl.run(xq)
-        sock_dir = rtl._sock_dir
+        sock_dir = rtl.link.socket_dir
         assert len(_scratch(scratch_root)) == 1
     assert list(scratch_root.iterdir()) == [] and not sock_dir.exists()
     with RTLSession(artifact, "icarus", capacity=4, array=array, optimize=False,
@@ -92,7 +92,7 @@ def test_a_failed_session_keeps_and_names_its_scratch(scratch_root, small):
     artifact, array, _, xq = small
     rtl = RTLSession(artifact, "icarus", capacity=4, array=array, optimize=False)
     try:
-        rtl._sim.kill()
+        rtl.link.process.kill()
         with pytest.raises(SimulatorError, match="request 1") as err:
             rtl.run(xq)
     finally:

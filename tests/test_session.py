@@ -35,8 +35,8 @@ def test_one_process_serves_batches_bit_exact(simulator, tmp_path):
             assert np.array_equal(run.actions_int, ref.actions_int), k
             for name, values in expected_counters(hw, ref).items():
                 assert np.array_equal(run.counters[name], values), (k, name)
-            pids.add(rtl._sim._proc.pid)
-            assert rtl._sim.alive()
+            pids.add(rtl.link.process._proc.pid)
+            assert rtl.link.process.alive()
         assert rtl.requests == 6 and len(pids) == 1
         if simulator == "verilator":
             # The compiled harness: no VPI, nothing public, no --timing, the optimiser free.
@@ -55,7 +55,7 @@ def test_a_dead_simulator_names_the_request(tmp_path):
     rtl = RTLSession(artifact, "icarus", capacity=4, array=array, work_dir=tmp_path)
     try:
         rtl.run(xq)
-        rtl._sim.kill()
+        rtl.link.process.kill()
         with pytest.raises(SimulatorError, match=r"request 2 \(killed by SIG[A-Z]+; log: ") as err:
             rtl.run(xq)
         # How it ended, not a warning or the docstring cocotb printed last.
