@@ -35,9 +35,7 @@ import asyncio
 import hashlib
 import json
 import shutil
-import subprocess
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +46,7 @@ from quantize.backends import Backend, Result, register_backend
 from spinal_hw.config import ArrayConfig
 from spinal_hw.errors import InputError, SimulatorError
 
-from . import compiled, runner, tools
+from . import compiled, runner
 from .backends import _result
 from .link import SimulatorLink
 from .results import RTLRun
@@ -62,7 +60,6 @@ AXI_MAIN = Path(__file__).with_name("axi_main.cpp")
 PREFIX = "spinal"
 #: The bench's C++ class of the top, whatever the module's name (``verilator --prefix``).
 _CLASS = "Vshell"
-_TIMESCALE = ("1ns", "1ps")
 #: Where the bench's AXI4 memory puts the external weights (``WEIGHT_BASE_HI:LO``): above
 #: 4 GiB, so both halves of the register are exercised.
 WEIGHT_BASE = 0x1_2340_0000
@@ -135,60 +132,12 @@ def build(design: Path, info: dict[str, Any], *, waves: runner.WaveFormat | None
         Verilator missing, the compile failing (its first error and the log named) or
         running past ``timeout_s``.
     """
-    deadline = runner._Deadline(timeout_s)
-    if waves not in (None, "vcd", "fst"):
-        raise ValueError(f"waves must be 'vcd', 'fst' or None, got {waves!r}")
     top = info["top"]
-    tool = tools.find_cached("verilator")
-    srcs = [(design / f"{top}.v").resolve(strict=True), AXI_MAIN]
-    defines = _defines(info)
-    args = ["-Wno-fatal", *compiled.OPT_ARGS, "--prefix", _CLASS,
-            *(a for k, v in defines.items() for a in ("-CFLAGS", f"-D{k}={v}"))]
-    if not optimize:
-        args += ["-CFLAGS", "-O0"]
-    if waves:
-        args.append("--trace-fst" if waves == "fst" else "--trace")
-    key, spec = runner._build_key("verilator-axi-exe", tool.version, top, srcs, [], {},
-                                  defines, args, _TIMESCALE, waves)
-    cache = Path(cache_dir) if cache_dir is not None else runner.default_cache_dir()
-    build_dir = (cache / f"verilator-axi-{top}-{key[:16]}").resolve()
-    what = f"verilator build of {top} (AXI bench)"
-    stamp = build_dir / runner.STAMP
-    with runner._locked(cache / f".{build_dir.name}.lock", deadline, what):
-        if runner._stamp_matches(stamp, key) and (build_dir / compiled.EXE).is_file():
-            return runner.Build("verilator", top, build_dir, key, waves, False, _TIMESCALE)
-        if waves == "fst":
-            tools.check_verilator_fst()
-        shutil.rmtree(build_dir, ignore_errors=True)
-        build_dir.mkdir(parents=True)
-        log = build_dir / "build.log"
-        # --no-timing: the C++ bench drives the clock; the generator's `initial #1` kicks
-        # of its always @* blocks then run at time 0.
-        command = ["verilator", "--cc", "--exe", "--build", "-j", "2", "-Mdir",
-                   str(build_dir), "--top-module", top, "-o", compiled.EXE, "--no-timing",
-                   "--timescale", "/".join(_TIMESCALE), *args, *(str(s) for s in srcs)]
-        with open(log, "w") as fh:
-            proc = subprocess.Popen(command, stdout=fh, stderr=subprocess.STDOUT,
-                                    stdin=subprocess.DEVNULL,
-                                    env=tools.simulator_env("verilator"), cwd=build_dir,
-                                    start_new_session=True)
-        try:
-            rc = proc.wait(timeout=max(deadline.left(), 0.001))
-        except subprocess.TimeoutExpired:
-            runner._kill_group(proc)
-            raise SimulatorError(f"{what} ran past the {timeout_s:g} s wall-clock timeout "
-                                 f"and was killed (log: {log})") from None
-        except BaseException:
-            runner._kill_group(proc)
-            raise
-        if rc != 0 or not (build_dir / compiled.EXE).is_file():
-            detail = runner._last_error_line(log)
-            raise SimulatorError(f"{what} failed (exit {rc}): {detail or 'no output'} "
-                                 f"(log: {log})")
-        tmp = stamp.with_suffix(".tmp")
-        tmp.write_text(json.dumps({"key": key, "spec": spec, "built_at": time.time()}, indent=1))
-        tmp.replace(stamp)
-    return runner.Build("verilator", top, build_dir, key, waves, True, _TIMESCALE)
+    return compiled.build_executable([design / f"{top}.v"], AXI_MAIN, top,
+                                     kind="verilator-axi-exe", label="AXI bench",
+                                     args=("--prefix", _CLASS), defines=_defines(info),
+                                     waves=waves, optimize=optimize, cache_dir=cache_dir,
+                                     timeout_s=timeout_s)
 
 
 class AxiSession:

@@ -30,7 +30,7 @@ from pathlib import Path
 from sim import runner, tools
 from spinal_hw.errors import SimulatorError
 
-__all__ = ["EXE", "MAIN", "OPT_ARGS", "Process", "build", "launch"]
+__all__ = ["EXE", "MAIN", "OPT_ARGS", "Process", "build", "build_executable", "launch"]
 
 #: The C++ main compiled with every harness build.
 MAIN = Path(__file__).with_name("verilator_main.cpp")
@@ -40,16 +40,6 @@ EXE = "spinal_tb_exe"
 #: own, and the C++ at -O2 rather than verilated.mk's -Os (about 1.3x faster here).
 OPT_ARGS = ("-O3", "--x-assign", "fast", "--x-initial", "fast", "-CFLAGS", "-O2")
 _TIMESCALE = ("1ns", "1ps")
-
-
-def _command(sources: Sequence[Path], toplevel: str, build_dir: Path,
-             args: Sequence[str]) -> list[str]:
-    # --no-timing: the C++ main drives the clock; the only delays left are Yosys's
-    # `initial #1` kicks of its always @* blocks, which then run at time 0.
-    return ["verilator", "--cc", "--exe", "--build", "-j", "2", "-Mdir", str(build_dir),
-            "--top-module", toplevel, "-o", EXE, "--no-timing",
-            "--timescale", "/".join(_TIMESCALE),
-            *args, str(MAIN), *(str(s) for s in sources)]
 
 
 def build(sources: Sequence[runner.PathLike], toplevel: str = "spinal_tb", *,
@@ -85,23 +75,44 @@ def build(sources: Sequence[runner.PathLike], toplevel: str = "spinal_tb", *,
         When Verilator is missing, the compile fails (naming the first error and the log)
         or it runs past ``timeout_s``.
     """
+    return build_executable(sources, MAIN, toplevel, kind="verilator-exe",
+                            label="compiled harness", waves=waves, optimize=optimize,
+                            cache_dir=cache_dir, timeout_s=timeout_s)
+
+
+def build_executable(sources: Sequence[runner.PathLike], main: Path, toplevel: str, *,
+                     kind: str, label: str, args: Sequence[str] = (),
+                     defines: dict[str, int] | None = None,
+                     waves: runner.WaveFormat | None = None, optimize: bool = True,
+                     cache_dir: runner.PathLike | None = None,
+                     timeout_s: float = runner.DEFAULT_TIMEOUT_S) -> runner.Build:
+    """Compile Verilog ``sources`` and the C++ ``main`` into ``build_dir / EXE`` with
+    :data:`OPT_ARGS`, or reuse the cached build (the harness's :func:`build`, the AXI
+    bench's :func:`sim.axi_backend.build`).
+
+    ``kind`` names the build in its cache key and folder, ``label`` in messages; ``args``
+    are more Verilator flags and ``defines`` the C++ main's ``-D`` macros (both in the key);
+    the other parameters are :func:`build`'s.
+    """
     deadline = runner._Deadline(timeout_s)
     if waves not in (None, "vcd", "fst"):
         raise ValueError(f"waves must be 'vcd', 'fst' or None, got {waves!r}")
     info = tools.find_cached("verilator")
     srcs = [Path(s).resolve(strict=True) for s in sources]
-    args = ["-Wno-fatal", *OPT_ARGS]
+    defines = dict(defines or {})
+    flags = ["-Wno-fatal", *OPT_ARGS, *args,
+             *(a for k, v in defines.items() for a in ("-CFLAGS", f"-D{k}={v}"))]
     if not optimize:
         # CFLAGS come after OPT_FAST (-Os) on the compile line and this -O0 after OPT_ARGS'
         # -O2: the last -O wins.
-        args += ["-CFLAGS", "-O0"]
+        flags += ["-CFLAGS", "-O0"]
     if waves:
-        args.append("--trace-fst" if waves == "fst" else "--trace")
-    key, spec = runner._build_key("verilator-exe", info.version, toplevel, [*srcs, MAIN], [],
-                                  {}, {}, args, _TIMESCALE, waves)
+        flags.append("--trace-fst" if waves == "fst" else "--trace")
+    key, spec = runner._build_key(kind, info.version, toplevel, [*srcs, main], [], {},
+                                  defines, flags, _TIMESCALE, waves)
     cache = Path(cache_dir) if cache_dir is not None else runner.default_cache_dir()
-    build_dir = (cache / f"verilator-exe-{toplevel}-{key[:16]}").resolve()
-    what = f"verilator build of {toplevel} (compiled harness)"
+    build_dir = (cache / f"{kind}-{toplevel}-{key[:16]}").resolve()
+    what = f"verilator build of {toplevel} ({label})"
     stamp = build_dir / runner.STAMP
     with runner._locked(cache / f".{build_dir.name}.lock", deadline, what):
         if runner._stamp_matches(stamp, key) and (build_dir / EXE).is_file():
@@ -112,9 +123,15 @@ def build(sources: Sequence[runner.PathLike], toplevel: str = "spinal_tb", *,
         shutil.rmtree(build_dir, ignore_errors=True)
         build_dir.mkdir(parents=True)
         log = build_dir / "build.log"
+        # --no-timing: the C++ main drives the clock; the only delays left are Yosys's
+        # `initial #1` kicks of its always @* blocks, which then run at time 0.
+        command = ["verilator", "--cc", "--exe", "--build", "-j", "2", "-Mdir", str(build_dir),
+                   "--top-module", toplevel, "-o", EXE, "--no-timing",
+                   "--timescale", "/".join(_TIMESCALE),
+                   *flags, str(main), *(str(s) for s in srcs)]
         with open(log, "w") as fh:
-            proc = subprocess.Popen(_command(srcs, toplevel, build_dir, args), stdout=fh,
-                                    stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+            proc = subprocess.Popen(command, stdout=fh, stderr=subprocess.STDOUT,
+                                    stdin=subprocess.DEVNULL,
                                     env=tools.simulator_env("verilator"), cwd=build_dir,
                                     start_new_session=True)
         try:
