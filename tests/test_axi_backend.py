@@ -117,13 +117,14 @@ def test_a_session_serves_many_calls_and_counts_its_cycles(cosims):
 @pytest.mark.parametrize("bus_bits", [64, 256])
 def test_external_weights_stream_from_the_benchs_axi_memory(cosims, bus_bits):
     """The shell's AXI4 read master reads the weights from the bench's memory at a base above
-    4 GiB (RDATA a scalar port at 64 bits, a wide one at 256): bit-exact, and every counter,
-    the cycles included, the bare core's cycle model's."""
+    4 GiB (RDATA a scalar port at 64 bits, a wide one at 256): bit-exact on 200 vectors of
+    the compact config, and every counter, the cycles included, the bare core's cycle
+    model's."""
     d, _ = cosims
     artifact = load_artifact(d / "verilator" / "artifact")
     external = dataclasses.replace(artifact.config.array, weight_budget_kbit=1.0,
                                    external_bus_bits=bus_bits)
-    xq = synthetic_words(artifact, 6, 2)
+    xq = synthetic_words(artifact, 200, 2)
     agree = golden_vs_rtl(artifact, "verilator-axi", xq, external).agreement()
     assert agree["bit_exact"] and agree["counters_exact"] and agree["cycle_model_exact"]
 

@@ -213,7 +213,7 @@ EXTERNAL = {
 # boundary so rows are cut into two bursts there.
 BASES = {"e1": 0x1_2345_6780, "e2": 0x8000_0FF0}
 # Verilator's cost here is mostly its build; the vectors are cheap on it, not on Icarus.
-VECTORS = {"verilator": 96, "icarus": 6}
+VECTORS = {"verilator": 200, "icarus": 6}
 
 
 @pytest.fixture(scope="module", params=sorted(EXTERNAL))
