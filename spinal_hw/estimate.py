@@ -242,7 +242,19 @@ def fmax_wrapper(ports: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def synthesis_script(fam: Family, netlist: bool) -> str:
+#: The Yosys commands that inline the top's control parts (feed, sequencer, writeback: the
+#: modules :func:`block_of` counts as ``control``) into the top and keep every other block a
+#: module of its own. A flow built from one module per concern would otherwise count the
+#: logic Yosys cannot optimise across their ports.
+INLINE_CONTROL = (
+    f"setattr -mod -set keep_hierarchy 1 {TOP} {TOP}.pe {TOP}.neuron* {TOP}.detector "
+    f"{TOP}.gain_unit",
+    "flatten -noscopeinfo",
+    "setattr -mod -unset keep_hierarchy *",
+)
+
+
+def synthesis_script(fam: Family, netlist: bool, inline_control: bool = False) -> str:
     """The Yosys script run on ``spinal_accel.v`` in the work directory.
 
     With ``netlist`` the top is the place-and-route harness (:func:`fmax_wrapper`, read
@@ -250,11 +262,13 @@ def synthesis_script(fam: Family, netlist: bool) -> str:
     as without it, and :func:`tally` counts from ``spinal_accel`` down. ``splitnets``
     between the coarse and the LUT-mapping stages works around a Yosys assertion
     (``count_id(wire->name) == 0`` in ABC9's reintegration, YosysHQ/yosys#4349) that
-    Amaranth's wire names trigger; it changes no cell count.
+    Amaranth's wire names trigger; it changes no cell count. With ``inline_control`` the
+    control parts are inlined into the top first (:data:`INLINE_CONTROL`).
     """
     top = WRAPPER if netlist else TOP
     lines = [f"read_verilog {TOP}.v" + (f" {WRAPPER}.v" if netlist else ""),
              f"hierarchy -top {top}",
+             *(INLINE_CONTROL if inline_control else ()),
              f"{fam.synth} -top {top} -run :map_luts",
              "splitnets",
              f"{fam.synth} -top {top} -run map_luts:",
@@ -385,13 +399,15 @@ class SynthesisJob:
     files: tuple[tuple[str, bytes], ...]
 
 
-def synthesis_job(rtl_dir: str | Path, family_name: str) -> SynthesisJob:
-    """The :class:`SynthesisJob` of ``rtl_dir/spinal_accel.v`` for one family."""
+def synthesis_job(rtl_dir: str | Path, family_name: str,
+                  inline_control: bool = False) -> SynthesisJob:
+    """The :class:`SynthesisJob` of ``rtl_dir/spinal_accel.v`` for one family
+    (``inline_control``: :func:`synthesis_script`'s)."""
     fam = family(family_name)
     rtl_dir = Path(rtl_dir)
     versions = tool_versions()
     netlist = fam.name == "ecp5"
-    script = synthesis_script(fam, netlist)
+    script = synthesis_script(fam, netlist, inline_control)
     wrapper = ""
     if netlist:
         try:
@@ -678,14 +694,16 @@ def fmax_seeds(ecp5: dict[str, Any], device_name: str, clock_mhz: float,
 # -- whole-design estimate ------------------------------------------------------------------
 def synthesise_designs(hws: list, families, cache_dir: str | Path, pool=None, *,
                        names: list[str] | None = None, progress: bool = False,
-                       timeout: float = 3600.0) -> list[dict[str, dict[str, Any]]]:
+                       timeout: float = 3600.0,
+                       inline_control: bool = False) -> list[dict[str, dict[str, Any]]]:
     """Synthesise every design of ``hws`` on every family of ``families``.
 
     The Verilog of each design is generated here (in a scratch directory of ``cache_dir``)
     and each ``(design, family)`` becomes one :class:`SynthesisJob`; the cached ones are
     read, the others run on ``pool`` (a :class:`spinal_hw.executor.Pool`; ``None``: a
     thread pool of one Yosys process per core here) and their results written to the
-    cache by this process, atomically, as each finishes.
+    cache by this process, atomically, as each finishes. ``inline_control`` synthesises
+    with the control parts inlined into the top (:data:`INLINE_CONTROL`).
 
     Returns
     -------
@@ -708,7 +726,7 @@ def synthesise_designs(hws: list, families, cache_dir: str | Path, pool=None, *,
             rtl = Path(tmp) / "rtl"
             generate(hw.artifact, rtl, hw.array)
             for name in families:
-                job = synthesis_job(rtl, name)
+                job = synthesis_job(rtl, name, inline_control)
                 hit = cached_synthesis(job, cache_dir)
                 out[i][name] = hit
                 if hit is None:

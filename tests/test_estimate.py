@@ -236,3 +236,28 @@ def test_place_and_route_harness_has_four_pins_and_registered_stages():
     # 301 output bits -> 19 -> 2 -> 1: three registered XOR stages of at most 16 inputs.
     assert "reg [18:0] x0;" in text and "reg [1:0] x1;" in text and "reg [0:0] x2;" in text
     assert "assign sout = x2[0];" in text
+
+
+def test_inlined_control_keeps_every_other_block_a_module_of_its_own(tmp_path):
+    """``inline_control``: the feed, sequencer and write-back are inlined into the top
+    (``estimate.INLINE_CONTROL``); the array, the neuron units, the detector and the memories
+    synthesise as without it, and the run is cached under its own key."""
+    from quantize.flow import untrained_artifact
+    from spinal_hw.config import ArrayConfig, Config, NetworkConfig
+    from spinal_hw.params import HardwareParams
+
+    net = NetworkConfig(d_in=4, hidden=6, blocks=1, integrator=4, d_out=2, timesteps=2)
+    config = Config(network=net, array=ArrayConfig(columns=2))
+    hw = HardwareParams.from_artifact(untrained_artifact(config), config.array)
+    plain, inlined = (est.synthesise_designs([hw], ["ice40"], tmp_path, inline_control=i)[0]
+                      ["ice40"] for i in (False, True))
+    assert plain["entry"] != inlined["entry"]
+    for block in ("pe_array", "neuron_units", "spike_detector", "gain_unit", "memories"):
+        assert inlined["blocks"][block] == plain["blocks"][block], block
+    assert inlined["blocks"]["neuron_units"]["lut"] > 0
+    # Across the parts' ports Yosys can only remove logic (constant or unread registers).
+    for r in ("lut", "ff"):
+        assert 0 < inlined["blocks"]["control"][r] <= plain["blocks"]["control"][r], r
+    script = est.synthesis_script(est.family("ice40"), False, inline_control=True)
+    assert script.index("flatten -noscopeinfo") < script.index("synth_ice40")
+    assert "flatten -noscopeinfo" not in est.synthesis_script(est.family("ice40"), False)

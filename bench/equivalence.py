@@ -1,0 +1,228 @@
+"""The generator against a baseline commit: lockstep equivalence and synthesised cells.
+
+Usage::
+
+    SPINAL_HW_CACHE=$PWD/build .venv/bin/python bench/equivalence.py            # lockstep
+    SPINAL_HW_CACHE=$PWD/build .venv/bin/python bench/equivalence.py --cells    # and Yosys
+    SPINAL_HW_CACHE=$PWD/build .venv/bin/python bench/equivalence.py --table    # from the JSON
+
+Each design of :data:`POINTS` (the calibration designs of ``bench/estimate.py`` the baseline
+can build: both dataflows, residual networks, the external weight port) is generated twice:
+by the baseline commit's generator (its tree from ``git archive``, run with its own
+``bench/estimate.py`` ``point_hw``) and by this checkout's. The two run in lockstep
+(:func:`sim.equivalence.lockstep`: shared random inputs, random resets, every output compared
+on every cycle). ``--cells`` also synthesises both for the three families of
+``spinal_hw.estimate`` with the project's flow, and once more with the control parts inlined
+into the top (``estimate.INLINE_CONTROL``), the form in which the baseline's one-module control
+was synthesised; the baseline's cells are those of its own resource calibration (same flow and
+Yosys), whose recorded generator digest must be the baseline tree's.
+
+The default baseline, 7faa9db, is the last commit before the renovation of issue 12 (its
+calibration is ``configs/resources/calibration.json`` at c677ae7: the generator did not change
+between them). ``bench/results/equivalence.json`` holds the record; ``--table`` renders it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from _record import emit
+from estimate import CALIBRATION_POINTS, point_hw
+
+from sim.equivalence import lockstep
+from spinal_hw.estimate import (
+    DEFAULT_CACHE,
+    FAMILIES,
+    cached_synthesis,
+    run_synthesis,
+    store_synthesis,
+    synthesis_job,
+    tool_versions,
+)
+from spinal_hw.executor import Pool, machine_workers, run_tasks
+from spinal_hw.generate import generate
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "bench" / "results" / "equivalence.json"
+BASELINE = "7faa9db"
+#: The calibration designs without shared neuron units (the baseline has none).
+POINTS = [p for p in CALIBRATION_POINTS if "neuron_share" not in p[8]]
+CYCLES = 1_000_000
+
+_GENERATE = """\
+import json, sys
+from estimate import point_hw
+from spinal_hw.generate import generate
+for point, out in json.load(sys.stdin):
+    hw = point_hw(tuple(point))
+    generate(hw.artifact, out, hw.array)
+"""
+
+
+class _BaselineTree:
+    """The tree of ``commit`` unpacked in a scratch folder, run with this environment."""
+
+    def __init__(self, commit: str):
+        self.commit = commit
+        self._tmp = tempfile.TemporaryDirectory(prefix="spinal-baseline-")
+        self.root = Path(self._tmp.name)
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit],
+                                 capture_output=True, check=False)
+        if archive.returncode != 0:
+            raise SystemExit(f"git archive {commit}: {archive.stderr.decode().strip()}")
+        subprocess.run(["tar", "-x", "-C", str(self.root)], input=archive.stdout, check=True)
+
+    def python(self, code: str, stdin: str = "") -> str:
+        env = {**os.environ, "PYTHONPATH": f"{self.root}{os.pathsep}{self.root / 'bench'}"}
+        run = subprocess.run([sys.executable, "-c", code], input=stdin, text=True,
+                             cwd=self.root, env=env, capture_output=True, check=False)
+        if run.returncode != 0:
+            tail = (run.stderr.strip().splitlines() or ["no output"])[-1]
+            raise SystemExit(f"the code of {self.commit} failed: {tail}")
+        return run.stdout
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self._tmp.cleanup()
+
+
+def baseline_designs(commit: str, points, out: Path) -> list[Path]:
+    """Generate ``points`` with the generator of ``commit`` (this repository's history)
+    into ``out/<i>``."""
+    out.mkdir(parents=True, exist_ok=True)
+    dirs = [out / str(i) for i in range(len(points))]
+    with _BaselineTree(commit) as tree:
+        tree.python(_GENERATE, json.dumps([[list(p), str(d)]
+                                           for p, d in zip(points, dirs, strict=True)]))
+    return dirs
+
+
+def baseline_cells(commit: str, points) -> list[dict]:
+    """The synthesised totals of ``points`` from ``commit``'s own resource calibration,
+    which must have been made by that commit's generator (its recorded digest is checked
+    against the tree's)."""
+    with _BaselineTree(commit) as tree:
+        digest = tree.python("from spinal_hw import resources\n"
+                             "print(resources.generator_digest())").strip()
+        files = [p for p in (tree.root / "configs" / "resources" / "calibration.json",
+                             tree.root / "spinal_hw" / "configs" / "resources"
+                             / "calibration.json") if p.is_file()]
+        if not files:
+            raise SystemExit(f"{commit} has no resource calibration")
+        calibration = json.loads(files[0].read_text())
+    if calibration["generator_sha256"] != digest:
+        raise SystemExit(f"{commit}'s calibration was made by another generator "
+                         f"({calibration['generator_sha256'][:12]}, the tree's {digest[:12]})")
+    by_point = {json.dumps(p["point"]): p["synthesis"] for p in calibration["points"]}
+    return [{fam: by_point[json.dumps(list(point))][fam]["total"] for fam in FAMILIES}
+            for point in points]
+
+
+def current_designs(points, out: Path) -> list[Path]:
+    """Generate ``points`` with this checkout's generator into ``out/<i>``."""
+    out.mkdir(parents=True, exist_ok=True)
+    dirs = []
+    for i, point in enumerate(points):
+        hw = point_hw(point)
+        generate(hw.artifact, out / str(i), hw.array)
+        dirs.append(out / str(i))
+    return dirs
+
+
+def _cells(dirs: list[Path], inline_control: bool) -> list[dict]:
+    """The synthesised totals of generated designs per family (the synthesis cache first,
+    the rest one Yosys per core)."""
+    jobs = [(i, synthesis_job(d, fam, inline_control)) for i, d in enumerate(dirs)
+            for fam in FAMILIES]
+    out: list[dict] = [{} for _ in dirs]
+    todo = []
+    for i, job in jobs:
+        hit = cached_synthesis(job, DEFAULT_CACHE)
+        if hit is None:
+            todo.append((i, job))
+        else:
+            out[i][job.family] = hit["total"]
+
+    def keep(k: int, output: dict) -> None:
+        i, job = todo[k]
+        out[i][job.family] = store_synthesis(job, output, DEFAULT_CACHE)["total"]
+
+    if todo:
+        size = max(1, min(len(todo), machine_workers()))
+        with ThreadPoolExecutor(max_workers=size) as threads:
+            run_tasks(Pool(threads, "local", size), run_synthesis,
+                      [(f"{job.family} {i}", (job, 3600.0)) for i, job in todo],
+                      what="synthesis", progress=True, on_result=keep)
+    return [{fam: row[fam] for fam in FAMILIES} for row in out]
+
+
+def run(commit: str, cycles: int, cells: bool) -> dict:
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="spinal-equivalence-") as tmp:
+        before = baseline_designs(commit, POINTS, Path(tmp) / "before")
+        after = current_designs(POINTS, Path(tmp) / "after")
+        designs = []
+        for i, (point, b, a) in enumerate(zip(POINTS, before, after, strict=True)):
+            result = lockstep(b, a, cycles, seed=i + 1)
+            print(f"{point}: {result.to_dict()}", file=sys.stderr, flush=True)
+            designs.append({"point": list(point), "lockstep": result.to_dict()})
+        if cells:
+            for key, totals in (("before", baseline_cells(commit, POINTS)),
+                                ("after", _cells(after, False)),
+                                ("after_inlined", _cells(after, True))):
+                for row, t in zip(designs, totals, strict=True):
+                    row.setdefault("cells", {})[key] = t
+    return {"baseline": commit, "cycles": cycles, "tool": tool_versions()["yosys"],
+            "seconds": round(time.perf_counter() - start, 1), "designs": designs}
+
+
+def table(data: dict) -> str:
+    """The lockstep and cell comparison as a Markdown table."""
+    lines = [f"Baseline {data['baseline']}, {data['cycles']:,} cycles per design.", "",
+             "| design | equal | inferences | resets |"
+             + "".join(f" {f} LUT before / after / inlined | {f} FF before / after |"
+                       for f in FAMILIES),
+             "| --- | --- | --- | --- |" + " --- | --- |" * len(FAMILIES)]
+    for row in data["designs"]:
+        ls = row["lockstep"]
+        cells = ""
+        for fam in FAMILIES:
+            c = row.get("cells")
+            if c is None:
+                cells += " | |"
+                continue
+            b, a, n = c["before"][fam], c["after"][fam], c["after_inlined"][fam]
+            cells += (f" {b['lut']:,} / {a['lut']:,} / {n['lut']:,} |"
+                      f" {b['ff']:,} / {a['ff']:,} |")
+        lines.append(f"| {tuple(row['point'])} | {'yes' if ls['equal'] else 'NO'} |"
+                     f" {ls['inferences']:,} | {ls['resets']} |{cells}")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--baseline", default=BASELINE)
+    parser.add_argument("--cycles", type=int, default=CYCLES)
+    parser.add_argument("--cells", action="store_true",
+                        help="synthesise both generators' designs too (about 40 min cold)")
+    parser.add_argument("--table", action="store_true", help="render bench/results' record")
+    parser.add_argument("--json", default=str(RESULTS))
+    args = parser.parse_args()
+    if args.table:
+        print(table(json.loads(Path(args.json).read_text())))
+        return
+    emit(run(args.baseline, args.cycles, args.cells), args.json)
+
+
+if __name__ == "__main__":
+    main()

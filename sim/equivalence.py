@@ -1,0 +1,309 @@
+"""Lockstep equivalence of two generated designs: the same inputs, every output every cycle.
+
+A generator change that claims to change no behaviour (a refactoring, a split into
+components, a new code path that should give the same circuit) is checked here on the
+Verilog itself, independently of the golden and cycle models: both designs run side by side
+in one Verilator model, ``lockstep``, whose stimulus is drawn inside the simulation from a
+seeded generator (no Python in the cycle loop), and every output port of the two is compared
+on every cycle. The stimulus needs no knowledge of the network:
+
+- ``rst`` is held for the first cycles, then drawn once in ``reset_every`` cycles on average,
+  so inferences are also cut at random points;
+- every other input is random on every cycle: the token words and their ``valid``, the
+  ``ready`` of the action stream (3 in 4 cycles for a ``valid`` or ``ready``);
+- a design with the external weight port gets a memory that accepts ``wreq`` on random
+  cycles and returns ``beats_per_row`` random beats per request on ``wrsp``, in order, at
+  random times (the port's protocol; the beats' contents do not matter when both designs see
+  the same).
+
+The two designs must have the same ports (``spinal_accel.json``). Their Verilog is renamed
+(every identifier holding the top's name gets a ``gold_`` or ``gate_`` prefix) so that both
+elaborate in one model; :file:`sim/lockstep_main.cpp` drives the clock and stops at the first
+cycle on which an output differs. Equal outputs over a run are evidence, not a proof: the
+bench reports the cycles, inferences and action words it covered.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from sim import compiled, runner
+from spinal_hw.errors import SimulatorError
+
+__all__ = ["MAIN", "LockstepResult", "lockstep", "lockstep_verilog"]
+
+#: The C++ main of the lockstep model.
+MAIN = Path(__file__).with_name("lockstep_main.cpp")
+_TOP = "lockstep"
+#: Cycles of reset before the first draw.
+_BOOT = 4
+#: The mask of differing outputs is one 64-bit word.
+_MAX_OUTPUTS = 64
+
+
+@dataclass(frozen=True)
+class LockstepResult:
+    """What one lockstep run covered and where (if anywhere) the designs parted.
+
+    Attributes
+    ----------
+    cycles : int
+        Cycles run: all asked for, or up to the first difference.
+    inferences, actions : int
+        Inferences completed (``done`` pulses) and action words taken, by the first design.
+    resets : int
+        Resets drawn after the first.
+    mismatch_cycle : int or None
+        The first cycle on which an output differed.
+    mismatched : tuple of str
+        The outputs that differed on that cycle.
+    """
+
+    cycles: int
+    inferences: int
+    actions: int
+    resets: int
+    mismatch_cycle: int | None
+    mismatched: tuple[str, ...]
+
+    @property
+    def equal(self) -> bool:
+        return self.mismatch_cycle is None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"equal": self.equal, "cycles": self.cycles, "inferences": self.inferences,
+                "actions": self.actions, "resets": self.resets,
+                "mismatch_cycle": self.mismatch_cycle, "mismatched": list(self.mismatched)}
+
+
+def _describe(rtl_dir: Path) -> dict[str, Any]:
+    path = rtl_dir / "spinal_accel.json"
+    try:
+        data = json.loads(path.read_text())
+        top, ports, params = data["top"], data["ports"], data["parameters"]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise SimulatorError(f"{path}: not a generated design's description (no readable "
+                             "top, ports and parameters; write it with `spinal-hw generate`)"
+                             ) from None
+    return {"top": top, "ports": ports, "parameters": params,
+            "verilog": rtl_dir / f"{top}.v"}
+
+
+def _port_difference(gold: list[dict[str, Any]], gate: list[dict[str, Any]]) -> str:
+    g = {p["name"]: (p["direction"], p["width"]) for p in gold}
+    t = {p["name"]: (p["direction"], p["width"]) for p in gate}
+    parts = []
+    if only := [n for n in g if n not in t]:
+        parts.append("only in the first: " + ", ".join(only))
+    if only := [n for n in t if n not in g]:
+        parts.append("only in the second: " + ", ".join(only))
+    if other := [f"{n} {g[n][0]} {g[n][1]} -> {t[n][0]} {t[n][1]}" for n in g
+                 if n in t and g[n] != t[n]]:
+        parts.append("changed: " + ", ".join(other))
+    return "; ".join(parts) or "the same ports in another order"
+
+
+def _renamed(verilog: Path, top: str, prefix: str) -> str:
+    """The Verilog with every identifier holding ``top`` renamed: module names and their
+    instantiations (``top``, ``\\top.sub``) move out of each other's way; a consistent
+    renaming of whole identifiers changes no behaviour."""
+    try:
+        text = verilog.read_text()
+    except OSError as exc:
+        raise SimulatorError(f"{verilog}: cannot read the design's Verilog ({exc.strerror})"
+                             ) from None
+    return re.sub(rf"(?<![\w$]){re.escape(top)}(?![\w$])", prefix + top, text)
+
+
+def lockstep_verilog(ports: list[dict[str, Any]], top: str, *, beats_per_row: int = 1,
+                     reset_every: int = 1 << 16) -> str:
+    """The ``lockstep`` module: ``gold_<top>`` and ``gate_<top>`` on shared random inputs.
+
+    Ports: ``clk``, ``seed`` (64 bits, read on the first edge) in; ``mismatch`` (one bit per
+    output of the designs, in ``ports`` order), ``done_pulse``, ``action_fire`` and
+    ``reset_drawn`` (the first design's) out.
+    """
+    if reset_every < 2 or reset_every & (reset_every - 1):
+        raise ValueError(f"reset_every must be a power of two of at least 2, not {reset_every}")
+    if beats_per_row < 1:
+        raise ValueError(f"beats_per_row must be at least 1, not {beats_per_row}")
+    inputs = [p for p in ports if p["direction"] == "in"]
+    outputs = [p for p in ports if p["direction"] == "out"]
+    names = {p["name"] for p in ports}
+    if not {"clk", "rst"} <= {p["name"] for p in inputs}:
+        raise SimulatorError(f"{top}: the lockstep bench needs clk and rst inputs")
+    if len(outputs) > _MAX_OUTPUTS:
+        raise SimulatorError(f"{top}: {len(outputs)} outputs; the lockstep bench compares "
+                             f"at most {_MAX_OUTPUTS}")
+    external = "wreq__valid" in names
+    reset_bits = reset_every.bit_length() - 1
+    lines = [
+        "// Generated by sim/equivalence.py: two designs on the same random inputs.",
+        f"module {_TOP}(input wire clk, input wire [63:0] seed,",
+        f"                output wire [{len(outputs) - 1}:0] mismatch,",
+        "                output wire done_pulse, output wire action_fire,",
+        "                output wire reset_drawn);",
+        "  function automatic [63:0] mix64(input [63:0] x);",
+        "    reg [63:0] z;",
+        "    begin",
+        "      z = (x ^ (x >> 30)) * 64'hbf58476d1ce4e5b9;",
+        "      z = (z ^ (z >> 27)) * 64'h94d049bb133111eb;",
+        "      mix64 = z ^ (z >> 31);",
+        "    end",
+        "  endfunction",
+        "  reg [63:0] state = 64'd0;",
+        "  reg started = 1'b0;",
+        f"  reg [2:0] boot = 3'd{_BOOT};",
+        "  always @(posedge clk) begin",
+        "    state <= started ? state + 64'h9e3779b97f4a7c15 : seed;",
+        "    started <= 1'b1;",
+        "    if (boot != 3'd0) boot <= boot - 3'd1;",
+        "  end",
+        "  // Word k of this cycle's random bits.",
+    ]
+    words = 1 + sum((p["width"] + 63) // 64 for p in inputs)
+    for k in range(words):
+        lines.append(f"  wire [63:0] r{k} = mix64(state ^ 64'd{k * 0x2545F4914F6CDD1D % 2**64});")
+    drawn = f"(r0[{reset_bits - 1}:0] == {reset_bits}'d0)"
+    lines += [f"  wire rst = (boot != 3'd0) | {drawn};",
+              f"  assign reset_drawn = (boot == 3'd0) & {drawn};"]
+    bit = reset_bits  # the next free bit of r0: the 3-in-4 handshakes
+    nxt = 1
+
+    def chance() -> str:
+        nonlocal bit
+        if bit + 2 > 64:
+            raise SimulatorError(f"{top}: too many handshake inputs for the lockstep bench")
+        expr = f"(r0[{bit + 1}:{bit}] != 2'd0)"
+        bit += 2
+        return expr
+
+    def random_bits(width: int) -> str:
+        nonlocal nxt
+        n = (width + 63) // 64
+        parts = ", ".join(f"r{nxt + i}" for i in reversed(range(n)))
+        nxt += n
+        return f"{{{parts}}}" if n > 1 else parts
+
+    drive: dict[str, str] = {}
+    for p in inputs:
+        name, width = p["name"], p["width"]
+        if name in ("clk", "rst"):
+            continue
+        if external and name == "wrsp__valid":
+            drive[name] = f"(outstanding != 16'd0) & {chance()}"
+        elif name.endswith("__valid") or name.endswith("__ready"):
+            drive[name] = chance()
+        else:
+            drive[name] = f"{random_bits(width)}[{width - 1}:0]" if width > 1 else \
+                f"{random_bits(1)}[0]"
+    for p in inputs:
+        if p["name"] in drive:
+            lines.append(f"  wire [{p['width'] - 1}:0] i_{p['name']} = {drive[p['name']]};")
+    for p in outputs:
+        for side in ("g", "t"):
+            lines.append(f"  wire [{p['width'] - 1}:0] {side}_{p['name']};")
+    if external:
+        # The memory: requests counted, beats_per_row beats returned per request in order.
+        rsp_ready = "g_wrsp__ready" if "wrsp__ready" in names else "1'b1"
+        lines += [
+            "  reg [15:0] outstanding = 16'd0;",
+            "  reg [15:0] beat = 16'd0;",
+            "  wire req_fire = g_wreq__valid & i_wreq__ready;",
+            f"  wire rsp_fire = i_wrsp__valid & {rsp_ready};",
+            f"  wire row_done = rsp_fire & (beat == 16'd{beats_per_row - 1});",
+            "  always @(posedge clk) begin",
+            "    if (rst) begin",
+            "      outstanding <= 16'd0;",
+            "      beat <= 16'd0;",
+            "    end else begin",
+            "      outstanding <= outstanding + {15'd0, req_fire} - {15'd0, row_done};",
+            "      if (rsp_fire) beat <= row_done ? 16'd0 : beat + 16'd1;",
+            "    end",
+            "  end",
+        ]
+    for side, prefix in (("g", "gold_"), ("t", "gate_")):
+        conns = [".clk(clk)", ".rst(rst)"]
+        conns += [f".{n}(i_{n})" for n in drive]
+        conns += [f".{p['name']}({side}_{p['name']})" for p in outputs]
+        lines.append(f"  {prefix}{top} {side}_dut (" + ", ".join(conns) + ");")
+    for i, p in enumerate(outputs):
+        lines.append(f"  assign mismatch[{i}] = g_{p['name']} != t_{p['name']};")
+    fire = ("g_actions__valid & i_actions__ready"
+            if "actions__valid" in names and "actions__ready" in drive else "1'b0")
+    done = "g_done" if "done" in names else "1'b0"
+    lines += [
+        "  reg done_q = 1'b0;",
+        f"  always @(posedge clk) done_q <= {done};",
+        f"  assign done_pulse = {done} & ~done_q & ~rst;",
+        f"  assign action_fire = {fire} & ~rst;",
+        "endmodule",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def lockstep(gold: str | Path, gate: str | Path, cycles: int, seed: int = 1, *,
+             reset_every: int = 1 << 16, optimize: bool = True,
+             cache_dir: runner.PathLike | None = None,
+             timeout_s: float = runner.DEFAULT_TIMEOUT_S) -> LockstepResult:
+    """Run the generated designs in ``gold`` and ``gate`` (``spinal-hw generate`` folders)
+    in lockstep for ``cycles`` cycles on the inputs drawn from ``seed``.
+
+    Raises
+    ------
+    SimulatorError
+        A folder without a readable description or Verilog, designs with different ports, or
+        a build or run that failed.
+    """
+    if cycles < 1:
+        raise ValueError(f"cycles must be at least 1, not {cycles}")
+    a, b = _describe(Path(gold)), _describe(Path(gate))
+    if a["ports"] != b["ports"]:
+        raise SimulatorError(f"{gate}: its ports differ from {gold}'s ("
+                             f"{_port_difference(a['ports'], b['ports'])})")
+    top = a["top"]
+    if b["top"] != top:
+        raise SimulatorError(f"{gate}: its top is {b['top']!r}, {gold}'s is {top!r}")
+    outputs = [p["name"] for p in a["ports"] if p["direction"] == "out"]
+    beats = int(a["parameters"].get("beats_per_row", 1))
+    with tempfile.TemporaryDirectory(prefix="spinal-lockstep-") as tmp:
+        srcs = []
+        for prefix, d in (("gold_", a), ("gate_", b)):
+            path = Path(tmp) / f"{prefix}{top}.v"
+            path.write_text(_renamed(d["verilog"], top, prefix))
+            srcs.append(path)
+        bench = Path(tmp) / f"{_TOP}.v"
+        bench.write_text(lockstep_verilog(a["ports"], top, beats_per_row=beats,
+                                          reset_every=reset_every))
+        srcs.append(bench)
+        build = compiled.build_executable(srcs, MAIN, _TOP, kind="lockstep",
+                                          label=f"{gold} against {gate}", optimize=optimize,
+                                          cache_dir=cache_dir, timeout_s=timeout_s)
+    exe = build.build_dir / compiled.EXE
+    try:
+        proc = subprocess.run([str(exe), str(cycles), str(seed)], capture_output=True,
+                              text=True, timeout=timeout_s, check=False)
+    except subprocess.TimeoutExpired:
+        raise SimulatorError(f"lockstep run of {gold} against {gate} ran past the "
+                             f"{timeout_s:g} s wall-clock timeout") from None
+    if proc.returncode != 0:
+        tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        raise SimulatorError(f"lockstep run of {gold} against {gate} failed with status "
+                             f"{proc.returncode}: {tail}")
+    try:
+        out = json.loads(proc.stdout.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        raise SimulatorError(f"lockstep run of {gold} against {gate} printed no result: "
+                             f"{proc.stdout[-200:]!r}") from None
+    first = out["first_mismatch"]
+    mask = out["mismatch_mask"]
+    return LockstepResult(
+        cycles=out["cycles"], inferences=out["inferences"], actions=out["actions"],
+        resets=out["resets"], mismatch_cycle=None if first < 0 else first,
+        mismatched=tuple(n for i, n in enumerate(outputs) if mask >> i & 1))

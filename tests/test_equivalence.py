@@ -1,0 +1,89 @@
+"""sim/equivalence.py: two generated designs in lockstep, every output on every cycle.
+
+The bench must pass a design against itself through many inferences and resets, catch a
+design that differs only in its weights, answer the external weight port's requests, and
+refuse designs whose ports differ. The last test runs the renovation's own check on two of
+bench/equivalence.py's designs: the generator of the baseline commit (before the accelerator
+was split into components) against this checkout's.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+from quantize.flow import untrained_artifact
+from sim.equivalence import lockstep, lockstep_verilog
+from spinal_hw.config import load_config
+from spinal_hw.errors import SimulatorError
+from spinal_hw.generate import generate
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
+
+import equivalence  # noqa: E402
+
+COMPACT = ROOT / "rtl" / "compact"
+#: A small design with the external weight port (a calibration point of bench/estimate.py).
+EXTERNAL = (16, 32, 1, 16, 4, 4, False, 4,
+            {"weight_budget_kbit": 0, "external_bus_bits": 16, "external_latency": 4})
+#: Residual blocks on the row-parallel dataflow: the write-back's old words and the
+#: row-parallel feed, the parts the split moved most.
+RESIDUAL_ROW_PARALLEL = (24, 48, 2, 48, 7, 4, True, 4, {"dataflow": "row_parallel"})
+
+
+def test_a_design_runs_equal_to_itself_through_many_inferences_and_resets():
+    r = lockstep(COMPACT, COMPACT, 60_000, seed=3, reset_every=1 << 13, optimize=False)
+    assert r.equal and r.mismatched == ()
+    assert r.cycles == 60_000
+    assert r.resets >= 2
+    assert r.inferences >= 5
+    # Every completed inference hands over its 28 action words.
+    assert r.actions >= 28 * r.inferences
+
+
+def test_other_weights_of_the_same_topology_are_caught(tmp_path):
+    config = load_config("compact")
+    generate(untrained_artifact(config, seed=1), tmp_path / "other", config.array)
+    r = lockstep(COMPACT, tmp_path / "other", 60_000, seed=3, optimize=False)
+    assert not r.equal
+    assert r.mismatched
+    assert 0 < r.mismatch_cycle == r.cycles
+
+
+def test_the_external_port_is_answered_so_that_inferences_complete(tmp_path):
+    (design,) = equivalence.current_designs([EXTERNAL], tmp_path)
+    r = lockstep(design, design, 100_000, seed=5, optimize=False)
+    assert r.equal
+    assert r.inferences >= 3
+
+
+def test_designs_with_different_ports_are_refused(tmp_path):
+    (design,) = equivalence.current_designs([EXTERNAL], tmp_path)
+    with pytest.raises(SimulatorError, match="ports differ") as info:
+        lockstep(COMPACT, design, 10)
+    assert "wreq__valid" in str(info.value)
+
+
+def test_a_folder_without_a_design_is_one_line_naming_it(tmp_path):
+    with pytest.raises(SimulatorError, match=r"spinal_accel\.json: not a generated design"):
+        lockstep(COMPACT, tmp_path, 10)
+
+
+@pytest.mark.parametrize("reset_every", [0, 1, 3, 1000])
+def test_the_reset_rate_must_be_a_power_of_two(reset_every):
+    with pytest.raises(ValueError, match="power of two"):
+        lockstep_verilog([{"name": "clk", "direction": "in", "width": 1}], "spinal_accel",
+                         reset_every=reset_every)
+
+
+def test_the_split_generator_equals_the_baseline_commits_in_lockstep(tmp_path):
+    points = [RESIDUAL_ROW_PARALLEL, EXTERNAL]
+    before = equivalence.baseline_designs(equivalence.BASELINE, points, tmp_path / "before")
+    after = equivalence.current_designs(points, tmp_path / "after")
+    for b, a in zip(before, after, strict=True):
+        r = lockstep(b, a, 150_000, seed=7, optimize=False)
+        assert r.equal, (b, r)
+        assert r.inferences >= 3
