@@ -112,6 +112,12 @@ def candidate_columns(artifact, limit: int | None = None) -> list[int]:
 def evaluate(hw: HardwareParams, act: Activity, family: str,
              calibration: dict[str, Any] | None = None) -> dict[str, Any]:
     """Cycles (slowest vector), latency, resources and energy of one design point."""
+    return _evaluate(hw, act, family, calibration)[0]
+
+
+def _evaluate(hw: HardwareParams, act: Activity, family: str,
+              calibration: dict[str, Any] | None) -> tuple[dict[str, Any], np.ndarray]:
+    """:func:`evaluate`'s point and the cycles of every vector."""
     from . import resources
 
     counters = expected_counters(hw, act)
@@ -119,13 +125,15 @@ def evaluate(hw: HardwareParams, act: Activity, family: str,
     model = resources.predict(hw, family, calibration)
     res = model["total"]
     e = energy_per_inference(hw, counters, family)
-    return {"columns": hw.array.columns, "rows": hw.rows, "pes": hw.rows * hw.array.columns,
-            "neuron_share": hw.array.neuron_share, "dataflow": hw.array.dataflow,
-            "weights": hw.weight_store,
-            "cycles": cycles, "latency_ms": cycles / (hw.array.clock_mhz * 1e3),
-            **{k: res[k] for k in ("lut", "ff", "bram", "dsp")},
-            "energy_uj": e["energy_uj"], "weight_bits": hw.weight_bits_total,
-            "array": dataclasses.asdict(hw.array), "model_caveats": model["model"]["caveats"]}
+    point = {"columns": hw.array.columns, "rows": hw.rows, "pes": hw.rows * hw.array.columns,
+             "neuron_share": hw.array.neuron_share, "dataflow": hw.array.dataflow,
+             "weights": hw.weight_store,
+             "cycles": cycles, "latency_ms": cycles / (hw.array.clock_mhz * 1e3),
+             **{k: res[k] for k in ("lut", "ff", "bram", "dsp")},
+             "energy_uj": e["energy_uj"], "weight_bits": hw.weight_bits_total,
+             "array": dataclasses.asdict(hw.array),
+             "model_caveats": model["model"]["caveats"]}
+    return point, np.asarray(counters["cycles"])
 
 
 def _weight_capacity_bits(dev: dict[str, Any], family: str) -> int:
@@ -187,7 +195,7 @@ def candidate_arrays(artifact, array: ArrayConfig, dataflows: tuple[str, ...],
     return out
 
 
-def _limit(artifact, arr: ArrayConfig, act: Activity) -> dict[str, Any]:
+def _limit(hw: HardwareParams, act: Activity, cycles: np.ndarray) -> dict[str, Any]:
     """Where the cycles of design ``arr`` go on its slowest vector: issuing weight rows
     (memory bandwidth: one row per read port and cycle, or a row every ``beats_per_row``
     cycles through the external port) and everything else (the compute pipeline).
@@ -196,8 +204,6 @@ def _limit(artifact, arr: ArrayConfig, act: Activity) -> dict[str, Any]:
     why: the widest array is not always the fastest (through the external port a row of
     the widest array takes as many beats for a 7-output layer as for a 1536-output one).
     """
-    hw = HardwareParams.from_artifact(artifact, arr)
-    cycles = expected_counters(hw, act)["cycles"]
     k = int(np.argmax(cycles))
     rows = 0
     for layer in hw.layers:
@@ -208,8 +214,8 @@ def _limit(artifact, arr: ArrayConfig, act: Activity) -> dict[str, Any]:
         rows += issue * layer.tiles
     total = int(cycles[k])
     return {"cycles": total, "weight_rows": rows, "pipeline": total - rows,
-            "columns": arr.columns, "neuron_share": arr.neuron_share,
-            "dataflow": arr.dataflow, "weights": hw.weight_store}
+            "columns": hw.array.columns, "neuron_share": hw.array.neuron_share,
+            "dataflow": hw.array.dataflow, "weights": hw.weight_store}
 
 
 def search(artifact, config: Config, budget_ms: float, family: str,
@@ -267,14 +273,17 @@ def _sweep(artifact, config: Config, family: str, dev: dict[str, Any] | None, ac
     calibration = resources.load_calibration()
     arrays = candidate_arrays(artifact, config.array, tuple(dataflows), weights, dev, family,
                               max_columns, tuple(neuron_shares))
-    points = []
+    points, runs = [], []
     for arr in arrays:
-        p = evaluate(HardwareParams.from_artifact(artifact, arr), act, family, calibration)
+        hw = HardwareParams.from_artifact(artifact, arr)
+        p, cycles = _evaluate(hw, act, family, calibration)
         p["over_device"] = over_device(p, dev, family)
         points.append(p)
+        runs.append((hw, cycles))
     quickest = min(range(len(points)), key=lambda i: (points[i]["latency_ms"],
                                                       points[i]["lut"]))
-    fastest = _limit(artifact, arrays[quickest], act)
+    hw, cycles = runs[quickest]
+    fastest = _limit(hw, act, cycles)
     fastest["latency_ms"] = fastest["cycles"] / (config.array.clock_mhz * 1e3)
     return points, fastest
 
