@@ -214,7 +214,7 @@ def _options(command: str) -> dict[str, tuple[str, ...]]:
 #: The commands that write an output, and those that print a result.
 WRITERS = ("init", "latents", "quantize", "run", "generate", "size", "explore", "cosim",
            "record", "train", "policy-latents")
-PRINTERS = (*WRITERS, "verify", "estimate", "smoothness", "compare")
+PRINTERS = (*WRITERS, "verify", "lockstep", "estimate", "smoothness", "compare")
 
 
 def test_one_output_spelling_and_json_on_every_command():
@@ -416,3 +416,41 @@ def test_the_litter_of_a_killed_run_is_removed_by_the_next(flow, tmp_path, capsy
     capsys.readouterr()
     assert not litter.exists()
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
+
+
+def test_lockstep_of_a_design_against_itself_is_exit_0_with_what_it_covered(capsys):
+    compact = ROOT / "rtl" / "compact"
+    assert cli("lockstep", compact, compact, "--cycles", "30000", "--reset-every", "8192",
+               "--json") == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["equal"] and out["cycles"] == 30000 and out["inferences"] > 0
+    assert out["mismatch_cycle"] is None and out["mismatched"] == []
+
+
+def test_lockstep_that_parts_is_exit_1_naming_the_outputs(capsys, monkeypatch):
+    import sim.equivalence
+    from sim.equivalence import LockstepResult
+
+    parted = LockstepResult(cycles=812, inferences=0, actions=0, resets=0, mismatch_cycle=812,
+                            mismatched=("accumulates", "weight_reads"))
+    monkeypatch.setattr(sim.equivalence, "lockstep", lambda *a, **k: parted)
+    assert cli("lockstep", "a", "b") == 1
+    out = capsys.readouterr().out
+    assert "mismatch_cycle: 812" in out and "['accumulates', 'weight_reads']" in out
+
+
+@pytest.mark.parametrize("args, message", [
+    (["lockstep", "rtl/compact", "."], "spinal_accel.json: not a generated design"),
+    (["lockstep", "rtl/compact", "rtl/compact", "--reset-every", "48"],
+     "argument --reset-every: expected a power of two of at least 2, not '48'"),
+    (["lockstep", "rtl/compact", "rtl/compact", "--cycles", "0"],
+     "argument --cycles: must be >= 1, not 0"),
+])
+def test_lockstep_bad_input_is_one_line_and_exit_2(args, message, capsys, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    try:
+        code = cli(*args)
+    except SystemExit as done:
+        code = done.code
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and message in err, err

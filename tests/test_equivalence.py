@@ -35,7 +35,8 @@ RESIDUAL_ROW_PARALLEL = (24, 48, 2, 48, 7, 4, True, 4, {"dataflow": "row_paralle
 
 
 def test_a_design_runs_equal_to_itself_through_many_inferences_and_resets():
-    r = lockstep(COMPACT, COMPACT, 60_000, seed=3, reset_every=1 << 13, optimize=False)
+    # Optimised, as `spinal-hw lockstep` builds it: tests/test_cli.py runs the same build.
+    r = lockstep(COMPACT, COMPACT, 60_000, seed=3, reset_every=1 << 13)
     assert r.equal and r.mismatched == ()
     assert r.cycles == 60_000
     assert r.resets >= 2

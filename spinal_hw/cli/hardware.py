@@ -1,6 +1,7 @@
 """Commands of the hardware: Verilog, its verification, resources and energy, array sizing.
 
-``generate``, ``verify`` (:func:`sim.verify.verify`), ``estimate`` and ``size``
+``generate``, ``verify`` (:func:`sim.verify.verify`), ``lockstep``
+(:func:`sim.equivalence.lockstep`), ``estimate`` and ``size``
 (:func:`spinal_hw.size.search`, its cycles confirmed by :func:`sim.verify.confirm_cycles`).
 """
 
@@ -30,7 +31,7 @@ from .options import (
     synthesize_arg,
 )
 
-__all__ = ["COMMANDS", "Estimate", "Generate", "Size", "Verify"]
+__all__ = ["COMMANDS", "Estimate", "Generate", "Lockstep", "Size", "Verify"]
 
 
 class Generate(Command):
@@ -136,6 +137,50 @@ class Verify(Command):
             for label, text in resource_lines(out):
                 print(f"{label:>28}: {text}")
         return 0 if out["bit_exact"] and out["cycle_model_exact"] else 1
+
+
+def _power_of_two(text: str) -> int:
+    value = COUNT(text)
+    if value < 2 or value & (value - 1):
+        raise argparse.ArgumentTypeError(f"expected a power of two of at least 2, not {text!r}")
+    return value
+
+
+class Lockstep(Command):
+    """``spinal-hw lockstep``: two generated designs, every output compared every cycle."""
+
+    name = "lockstep"
+    help = "two generated designs in lockstep, every output compared every cycle"
+    description = ("Run two `generate` output directories side by side in one Verilator model "
+                   "on the same random inputs (token words and handshakes, random resets, a "
+                   "memory answering the external weight port) and compare every output port on "
+                   "every cycle (sim/equivalence.py): a check that a generator change or another "
+                   "configuration builds the same circuit. Exit status 0 when every output "
+                   "agreed on every cycle, 1 at the first cycle where one did not, 2 on bad "
+                   "input (a directory without a design, designs with other ports).")
+
+    @staticmethod
+    def add_arguments(p: argparse.ArgumentParser) -> None:
+        p.add_argument("first", help="a `spinal-hw generate` output directory")
+        p.add_argument("second", help="another, with the same ports")
+        p.add_argument("--cycles", type=COUNT, default=1_000_000)
+        p.add_argument("--seed", type=SEED, default=1, help="of the random inputs")
+        p.add_argument("--reset-every", type=_power_of_two, default=1 << 16,
+                       help="a reset drawn once in this many cycles on average (a power of two)")
+        json_arg(p)
+
+    @staticmethod
+    def run(args: argparse.Namespace) -> int:
+        from sim.equivalence import lockstep
+
+        out = lockstep(args.first, args.second, args.cycles, args.seed,
+                       reset_every=args.reset_every).to_dict()
+        if args.json:
+            print(json.dumps(out))
+        else:
+            for key, value in out.items():
+                print(f"{key:>15}: {value}")
+        return 0 if out["equal"] else 1
 
 
 class Estimate(Command):
@@ -284,4 +329,4 @@ class Size(Command):
 
 
 #: In the order of ``spinal-hw --help``.
-COMMANDS = (Generate, Verify, Estimate, Size)
+COMMANDS = (Generate, Verify, Lockstep, Estimate, Size)
