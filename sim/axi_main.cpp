@@ -34,11 +34,6 @@
 // before the rising edge, as on a real bus. A source keeps TVALID (and the beat) once it
 // raised it until the beat is taken, as AXI4-Stream requires; only a new beat is paused.
 
-#include <sys/socket.h>
-#include <sys/un.h>
-#include <unistd.h>
-
-#include <cerrno>
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
@@ -50,6 +45,7 @@
 #include <vector>
 
 #include "Vshell.h"
+#include "socket_loop.h"
 #include "verilated.h"
 #if VM_TRACE_FST
 #include "verilated_fst_c.h"
@@ -308,19 +304,6 @@ struct Bench {
     }
 };
 
-int connect_to(const char* path) {
-    int fd = socket(AF_UNIX, SOCK_STREAM, 0);
-    if (fd < 0) return -1;
-    sockaddr_un addr{};
-    addr.sun_family = AF_UNIX;
-    std::strncpy(addr.sun_path, path, sizeof(addr.sun_path) - 1);
-    if (connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
-        close(fd);
-        return -1;
-    }
-    return fd;
-}
-
 int hex_digit(char c) {
     if (c >= '0' && c <= '9') return c - '0';
     if (c >= 'a' && c <= 'f') return c - 'a' + 10;
@@ -329,6 +312,137 @@ int hex_digit(char c) {
 }
 
 constexpr uint64_t kLiteTimeout = 1000;
+
+// Serve one request line (the protocol above): its answer line.
+std::string respond(Bench& bench, const std::string& line) {
+    const auto start = std::chrono::steady_clock::now();
+    const uint64_t ticks0 = bench.ticks;
+    char verb[16] = {0};
+    std::sscanf(line.c_str(), "%15s", verb);
+    const char* rest = line.c_str() + std::strlen(verb);
+    std::string answer;
+    if (std::strcmp(verb, "reset") == 0) {
+        unsigned long long n = 4;
+        std::sscanf(rest, "%llu", &n);
+        bench.reset(n);
+        answer = "ok";
+    } else if (std::strcmp(verb, "knobs") == 0) {
+        unsigned idle = 0, bp = 0, seed = 1;
+        std::sscanf(rest, "%u %u %u", &idle, &bp, &seed);
+        bench.idle = idle;
+        bench.bp = bp;
+        bench.lfsr = seed | 1u;
+        answer = "ok";
+    } else if (std::strcmp(verb, "write") == 0) {
+        unsigned long offset = 0, value = 0;
+        if (std::sscanf(rest, "%lx %lx", &offset, &value) != 2) {
+            answer = "error write needs OFFSET VALUE";
+        } else {
+            const int resp = bench.write(offset, value, kLiteTimeout);
+            char tmp[64];
+            if (resp < 0)
+                std::snprintf(tmp, sizeof(tmp), "error write 0x%lx got no BRESP", offset);
+            else
+                std::snprintf(tmp, sizeof(tmp), "ok %d", resp);
+            answer = tmp;
+        }
+    } else if (std::strcmp(verb, "read") == 0) {
+        answer = "ok";
+        const char* p = rest;
+        char* end = nullptr;
+        while (true) {
+            const unsigned long offset = std::strtoul(p, &end, 16);
+            if (end == p) break;
+            p = end;
+            const int64_t word = bench.read(offset, kLiteTimeout);
+            char tmp[64];
+            if (word < 0) {
+                std::snprintf(tmp, sizeof(tmp), "error read 0x%lx got no RVALID", offset);
+                answer = tmp;
+                break;
+            }
+            std::snprintf(tmp, sizeof(tmp), " %x:%x", static_cast<unsigned>(word >> 32),
+                          static_cast<unsigned>(word & 0xFFFFFFFFu));
+            answer += tmp;
+        }
+    } else if (std::strcmp(verb, "send") == 0) {
+        const char* p = rest;
+        while (*p == ' ') ++p;
+        const size_t digits = std::strlen(p);
+        const size_t beat_digits = 2 * TOKEN_BYTES;
+        if (digits == 0 || digits % beat_digits) {
+            answer = "error send needs whole beats of " + std::to_string(TOKEN_BYTES) +
+                     " bytes in hex";
+        } else {
+            const size_t beats = digits / beat_digits;
+            bool bad = false;
+            for (size_t b = 0; b < beats && !bad; ++b) {
+                uint64_t data = 0;
+                for (int k = 0; k < TOKEN_BYTES; ++k) {
+                    const int hi = hex_digit(p[b * beat_digits + 2 * k]);
+                    const int lo = hex_digit(p[b * beat_digits + 2 * k + 1]);
+                    if (hi < 0 || lo < 0) { bad = true; break; }
+                    data |= static_cast<uint64_t>(hi * 16 + lo) << (8 * k);
+                }
+                bench.tokens.push_back({data, b == beats - 1});
+            }
+            answer = bad ? "error send: not hex" : "ok";
+        }
+    } else if (std::strcmp(verb, "recv") == 0) {
+        unsigned long long timeout = 1000000;
+        std::sscanf(rest, "%llu", &timeout);
+        for (unsigned long long k = 0; k < timeout && bench.packets.empty(); ++k) bench.tick();
+        if (bench.packets.empty()) {
+            answer = "error no action packet (TLAST) within " + std::to_string(timeout) +
+                     " cycles";
+        } else {
+            static const char kHex[] = "0123456789abcdef";
+            answer = "data ";
+            for (uint8_t byte : bench.packets.front()) {
+                answer += kHex[byte >> 4];
+                answer += kHex[byte & 0xF];
+            }
+            bench.packets.pop_front();
+        }
+    } else if (std::strcmp(verb, "irq") == 0) {
+        unsigned long long timeout = 1000000;
+        std::sscanf(rest, "%llu", &timeout);
+        for (unsigned long long k = 0; k < timeout && !bench.top->irq; ++k) bench.tick();
+        answer = bench.top->irq ? "irq 1" : "irq 0";
+    } else if (std::strcmp(verb, "cycles") == 0) {
+        unsigned long long n = 0;
+        std::sscanf(rest, "%llu", &n);
+        bench.cycles(n);
+        answer = "ok";
+    } else if (std::strcmp(verb, "axiram") == 0) {
+#ifdef AXI_DATA_BITS
+        unsigned long long base = 0;
+        unsigned lat = 1;
+        char path[4096] = {0};
+        if (std::sscanf(rest, "%llx %u %4095s", &base, &lat, path) != 3 || lat < 1) {
+            answer = "error axiram needs BASE LATENCY FILE (latency at least 1)";
+        } else if (!bench.load_memory(path, base, lat)) {
+            answer = std::string("error axiram cannot read ") + path;
+        } else {
+            answer = "ok " + std::to_string(bench.ram.size() / kLaneWords);
+        }
+#else
+        answer = "error axiram: this design has no AXI4 read master";
+#endif
+    } else if (std::strcmp(verb, "stats") == 0) {
+        char tmp[96];
+        std::snprintf(tmp, sizeof(tmp), "stats %llu %.6f",
+                      static_cast<unsigned long long>(bench.ticks), bench.sim_seconds);
+        answer = tmp;
+    } else {
+        answer = "error unknown request '" + line.substr(0, 40) + "'";
+    }
+    if (bench.ticks != ticks0) {
+        const std::chrono::duration<double> took = std::chrono::steady_clock::now() - start;
+        bench.sim_seconds += took.count();
+    }
+    return answer;
+}
 
 }  // namespace
 
@@ -347,169 +461,16 @@ int main(int argc, char** argv) {
         bench.trace->open(argv[2]);
     }
 #endif
-    int fd = connect_to(argv[1]);
-    if (fd < 0) {
-        std::fprintf(stderr, "error: cannot connect to %s: %s\n", argv[1], std::strerror(errno));
-        return 1;
-    }
-    FILE* in = fdopen(fd, "r");
-    FILE* out = fdopen(dup(fd), "w");
+    SocketLoop loop;
+    if (!loop.connect(argv[1])) return 1;
     bench.top->aclk = 0;
     bench.top->s_axis_tvalid = 0;
     bench.top->m_axis_tready = 0;
     bench.reset(4);
-    std::string line;
-    std::vector<char> buf(1 << 16);
-    while (true) {
-        // Lines are long (a token packet in hex): read them whole.
-        line.clear();
-        bool got_line = false;
-        while (std::fgets(buf.data(), static_cast<int>(buf.size()), in)) {
-            line += buf.data();
-            if (!line.empty() && line.back() == '\n') {
-                got_line = true;
-                break;
-            }
-        }
-        if (!got_line) break;
-        line.pop_back();
-        const auto start = std::chrono::steady_clock::now();
-        const uint64_t ticks0 = bench.ticks;
-        char verb[16] = {0};
-        std::sscanf(line.c_str(), "%15s", verb);
-        const char* rest = line.c_str() + std::strlen(verb);
-        std::string answer;
-        if (std::strcmp(verb, "quit") == 0) {
-            break;
-        } else if (std::strcmp(verb, "reset") == 0) {
-            unsigned long long n = 4;
-            std::sscanf(rest, "%llu", &n);
-            bench.reset(n);
-            answer = "ok";
-        } else if (std::strcmp(verb, "knobs") == 0) {
-            unsigned idle = 0, bp = 0, seed = 1;
-            std::sscanf(rest, "%u %u %u", &idle, &bp, &seed);
-            bench.idle = idle;
-            bench.bp = bp;
-            bench.lfsr = seed | 1u;
-            answer = "ok";
-        } else if (std::strcmp(verb, "write") == 0) {
-            unsigned long offset = 0, value = 0;
-            if (std::sscanf(rest, "%lx %lx", &offset, &value) != 2) {
-                answer = "error write needs OFFSET VALUE";
-            } else {
-                const int resp = bench.write(offset, value, kLiteTimeout);
-                char tmp[64];
-                if (resp < 0)
-                    std::snprintf(tmp, sizeof(tmp), "error write 0x%lx got no BRESP", offset);
-                else
-                    std::snprintf(tmp, sizeof(tmp), "ok %d", resp);
-                answer = tmp;
-            }
-        } else if (std::strcmp(verb, "read") == 0) {
-            answer = "ok";
-            const char* p = rest;
-            char* end = nullptr;
-            while (true) {
-                const unsigned long offset = std::strtoul(p, &end, 16);
-                if (end == p) break;
-                p = end;
-                const int64_t word = bench.read(offset, kLiteTimeout);
-                char tmp[64];
-                if (word < 0) {
-                    std::snprintf(tmp, sizeof(tmp), "error read 0x%lx got no RVALID", offset);
-                    answer = tmp;
-                    break;
-                }
-                std::snprintf(tmp, sizeof(tmp), " %x:%x", static_cast<unsigned>(word >> 32),
-                              static_cast<unsigned>(word & 0xFFFFFFFFu));
-                answer += tmp;
-            }
-        } else if (std::strcmp(verb, "send") == 0) {
-            const char* p = rest;
-            while (*p == ' ') ++p;
-            const size_t digits = std::strlen(p);
-            const size_t beat_digits = 2 * TOKEN_BYTES;
-            if (digits == 0 || digits % beat_digits) {
-                answer = "error send needs whole beats of " + std::to_string(TOKEN_BYTES) +
-                         " bytes in hex";
-            } else {
-                const size_t beats = digits / beat_digits;
-                bool bad = false;
-                for (size_t b = 0; b < beats && !bad; ++b) {
-                    uint64_t data = 0;
-                    for (int k = 0; k < TOKEN_BYTES; ++k) {
-                        const int hi = hex_digit(p[b * beat_digits + 2 * k]);
-                        const int lo = hex_digit(p[b * beat_digits + 2 * k + 1]);
-                        if (hi < 0 || lo < 0) { bad = true; break; }
-                        data |= static_cast<uint64_t>(hi * 16 + lo) << (8 * k);
-                    }
-                    bench.tokens.push_back({data, b == beats - 1});
-                }
-                answer = bad ? "error send: not hex" : "ok";
-            }
-        } else if (std::strcmp(verb, "recv") == 0) {
-            unsigned long long timeout = 1000000;
-            std::sscanf(rest, "%llu", &timeout);
-            for (unsigned long long k = 0; k < timeout && bench.packets.empty(); ++k) bench.tick();
-            if (bench.packets.empty()) {
-                answer = "error no action packet (TLAST) within " + std::to_string(timeout) +
-                         " cycles";
-            } else {
-                static const char kHex[] = "0123456789abcdef";
-                answer = "data ";
-                for (uint8_t byte : bench.packets.front()) {
-                    answer += kHex[byte >> 4];
-                    answer += kHex[byte & 0xF];
-                }
-                bench.packets.pop_front();
-            }
-        } else if (std::strcmp(verb, "irq") == 0) {
-            unsigned long long timeout = 1000000;
-            std::sscanf(rest, "%llu", &timeout);
-            for (unsigned long long k = 0; k < timeout && !bench.top->irq; ++k) bench.tick();
-            answer = bench.top->irq ? "irq 1" : "irq 0";
-        } else if (std::strcmp(verb, "cycles") == 0) {
-            unsigned long long n = 0;
-            std::sscanf(rest, "%llu", &n);
-            bench.cycles(n);
-            answer = "ok";
-        } else if (std::strcmp(verb, "axiram") == 0) {
-#ifdef AXI_DATA_BITS
-            unsigned long long base = 0;
-            unsigned lat = 1;
-            char path[4096] = {0};
-            if (std::sscanf(rest, "%llx %u %4095s", &base, &lat, path) != 3 || lat < 1) {
-                answer = "error axiram needs BASE LATENCY FILE (latency at least 1)";
-            } else if (!bench.load_memory(path, base, lat)) {
-                answer = std::string("error axiram cannot read ") + path;
-            } else {
-                answer = "ok " + std::to_string(bench.ram.size() / kLaneWords);
-            }
-#else
-            answer = "error axiram: this design has no AXI4 read master";
-#endif
-        } else if (std::strcmp(verb, "stats") == 0) {
-            char tmp[96];
-            std::snprintf(tmp, sizeof(tmp), "stats %llu %.6f",
-                          static_cast<unsigned long long>(bench.ticks), bench.sim_seconds);
-            answer = tmp;
-        } else {
-            answer = "error unknown request '" + line.substr(0, 40) + "'";
-        }
-        if (bench.ticks != ticks0) {
-            const std::chrono::duration<double> took = std::chrono::steady_clock::now() - start;
-            bench.sim_seconds += took.count();
-        }
-        answer += '\n';
-        std::fputs(answer.c_str(), out);
-        std::fflush(out);
-    }
+    loop.serve([&](const std::string& line) { return respond(bench, line); });
 #if VM_TRACE
     if (bench.trace) bench.trace->close();
 #endif
     bench.top->final();
-    std::fclose(in);
-    std::fclose(out);
     return 0;
 }

@@ -15,7 +15,7 @@ host side has one implementation of it. A waveform run is its own build (``--tra
 ``--trace-fst`` in the cache key): ordinary runs pay nothing for tracing.
 
 Builds are cached by content like :func:`sim.runner.build` (same key schema, lock and stamp),
-with the C++ main and the flags in the key.
+with the C++ main, the headers beside it (:file:`sim/socket_loop.h`) and the flags in the key.
 """
 
 from __future__ import annotations
@@ -92,7 +92,9 @@ def build_executable(sources: Sequence[runner.PathLike], main: Path, toplevel: s
 
     ``kind`` names the build in its cache key and folder, ``label`` in messages; ``args``
     are more Verilator flags and ``defines`` the C++ main's ``-D`` macros (both in the key);
-    the other parameters are :func:`build`'s.
+    the other parameters are :func:`build`'s. The headers next to ``main`` (every ``*.h`` in
+    its folder, such as :file:`sim/socket_loop.h`) are in the key too: the main includes
+    them by a quoted ``#include``, which the compiler finds in the main's own folder.
     """
     deadline = runner._Deadline(timeout_s)
     if waves not in (None, "vcd", "fst"):
@@ -108,8 +110,12 @@ def build_executable(sources: Sequence[runner.PathLike], main: Path, toplevel: s
         flags += ["-CFLAGS", "-O0"]
     if waves:
         flags.append("--trace-fst" if waves == "fst" else "--trace")
-    key, spec = runner._build_key(kind, info.version, toplevel, [*srcs, main], [], {},
-                                  defines, flags, _TIMESCALE, waves)
+    main = Path(main).resolve(strict=True)
+    # Every header there, not only those the main includes today: parsing #include lines
+    # would miss a header included by a header, and a stale executable is silent.
+    headers = sorted(main.parent.glob("*.h"))
+    key, spec = runner._build_key(kind, info.version, toplevel, [*srcs, main, *headers], [],
+                                  {}, defines, flags, _TIMESCALE, waves)
     cache = Path(cache_dir) if cache_dir is not None else runner.default_cache_dir()
     build_dir = (cache / f"{kind}-{toplevel}-{key[:16]}").resolve()
     what = f"verilator build of {toplevel} ({label})"

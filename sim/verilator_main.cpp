@@ -17,19 +17,14 @@
 //   quit                      ends the process.
 // TRACE, in a build made with --trace or --trace-fst, is the waveform file to write.
 
-#include <sys/socket.h>
-#include <sys/un.h>
-#include <unistd.h>
-
-#include <cerrno>
 #include <chrono>
 #include <cstdio>
-#include <cstdlib>
 #include <cstring>
 #include <memory>
 #include <string>
 
 #include "Vspinal_tb.h"
+#include "socket_loop.h"
 #include "verilated.h"
 #if VM_TRACE_FST
 #include "verilated_fst_c.h"
@@ -101,17 +96,31 @@ struct Bench {
     }
 };
 
-int connect_to(const char* path) {
-    int fd = socket(AF_UNIX, SOCK_STREAM, 0);
-    if (fd < 0) return -1;
-    sockaddr_un addr{};
-    addr.sun_family = AF_UNIX;
-    std::strncpy(addr.sun_path, path, sizeof(addr.sun_path) - 1);
-    if (connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
-        close(fd);
-        return -1;
+// Serve one request line (the protocol above): its answer line.
+std::string respond(Bench& bench, const std::string& line) {
+    char verb[16] = {0};
+    unsigned long long n = 0, timeout = 0, reset_at = 0;
+    const int got = std::sscanf(line.c_str(), "%15s %llu %llu %llu", verb, &n, &timeout,
+                                &reset_at);
+    if (got < 3 || std::strcmp(verb, "run") != 0) return "error unknown request '" + line + "'";
+    const auto start = std::chrono::steady_clock::now();
+    bench.ticks = 0;
+    bench.reset(true);
+    if (got == 4 && reset_at) {
+        // A reset in the middle of an inference: the harness restarts every vector.
+        bench.cycles(reset_at);
+        bench.reset(false);
     }
-    return fd;
+    char out[160];
+    if (bench.until_finished(timeout)) {
+        const std::chrono::duration<double> took = std::chrono::steady_clock::now() - start;
+        std::snprintf(out, sizeof(out), "done %llu %.6f",
+                      static_cast<unsigned long long>(bench.ticks), took.count());
+    } else {
+        std::snprintf(out, sizeof(out), "error the accelerator did not finish %llu inferences "
+                      "within %llu cycles (done never rose)", n, timeout);
+    }
+    return out;
 }
 
 }  // namespace
@@ -131,51 +140,15 @@ int main(int argc, char** argv) {
         bench.trace->open(argv[2]);
     }
 #endif
-    int fd = connect_to(argv[1]);
-    if (fd < 0) {
-        std::fprintf(stderr, "error: cannot connect to %s: %s\n", argv[1], std::strerror(errno));
-        return 1;
-    }
-    FILE* in = fdopen(fd, "r");
-    FILE* out = fdopen(dup(fd), "w");
+    SocketLoop loop;
+    if (!loop.connect(argv[1])) return 1;
     // Time 0: the harness's initial blocks read the placeholder inputs; then idle in reset.
     bench.top->clk = 0;
     bench.reset(false);
-    char line[256];
-    while (std::fgets(line, sizeof(line), in)) {
-        char verb[16] = {0};
-        unsigned long long n = 0, timeout = 0, reset_at = 0;
-        int got = std::sscanf(line, "%15s %llu %llu %llu", verb, &n, &timeout, &reset_at);
-        if (got >= 1 && std::strcmp(verb, "quit") == 0) break;
-        if (got < 3 || std::strcmp(verb, "run") != 0) {
-            line[std::strcspn(line, "\n")] = 0;
-            std::fprintf(out, "error unknown request '%s'\n", line);
-            std::fflush(out);
-            continue;
-        }
-        const auto start = std::chrono::steady_clock::now();
-        bench.ticks = 0;
-        bench.reset(true);
-        if (got == 4 && reset_at) {
-            // A reset in the middle of an inference: the harness restarts every vector.
-            bench.cycles(reset_at);
-            bench.reset(false);
-        }
-        if (bench.until_finished(timeout)) {
-            const std::chrono::duration<double> took = std::chrono::steady_clock::now() - start;
-            std::fprintf(out, "done %llu %.6f\n", static_cast<unsigned long long>(bench.ticks),
-                         took.count());
-        } else {
-            std::fprintf(out, "error the accelerator did not finish %llu inferences within %llu "
-                         "cycles (done never rose)\n", n, timeout);
-        }
-        std::fflush(out);
-    }
+    loop.serve([&](const std::string& line) { return respond(bench, line); });
 #if VM_TRACE
     if (bench.trace) bench.trace->close();
 #endif
     bench.top->final();
-    std::fclose(in);
-    std::fclose(out);
     return 0;
 }

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from sim import runner
+from sim import axi_backend, compiled, runner
 from sim.tests_cocotb.proof_design import TOPLEVEL, write_verilog
 from spinal_hw.errors import SimulatorError
 
@@ -117,6 +117,33 @@ def test_changed_source_or_parameter_gets_its_own_build(accumulator_v, tmp_path)
                              defines={"UNUSED_FLAG": 1})
     assert by_content.rebuilt and by_define.rebuilt
     assert len({base.build_dir, by_content.build_dir, by_define.build_dir}) == 3
+
+
+def test_an_edited_header_beside_the_cpp_main_rebuilds_the_executable(accumulator_v, tmp_path):
+    # Both compiled benches include sim/socket_loop.h: an edit to it must give a new build,
+    # never the executable compiled from the old header (its cache key held only the main).
+    assert compiled.MAIN.parent == axi_backend.AXI_MAIN.parent
+    for main in (compiled.MAIN, axi_backend.AXI_MAIN):
+        assert '#include "socket_loop.h"' in main.read_text()
+        assert (main.parent / "socket_loop.h").is_file()
+    bench = tmp_path / "bench"
+    bench.mkdir()
+    main = bench / "main.cpp"
+    main.write_text('#include "answer.h"\nint main() { return kAnswer; }\n')
+    header = bench / "answer.h"
+
+    def build_with(answer: int) -> runner.Build:
+        header.write_text(f"constexpr int kAnswer = {answer};\n")
+        return compiled.build_executable([accumulator_v], main, TOPLEVEL, kind="header-test",
+                                         label="header test", optimize=False,
+                                         cache_dir=tmp_path / "cache", timeout_s=300)
+
+    first = build_with(3)
+    assert first.rebuilt and not build_with(3).rebuilt
+    edited = build_with(5)
+    assert edited.rebuilt and edited.build_dir != first.build_dir
+    # The executable is the header's: the compile found it beside the main, with no -I.
+    assert subprocess.run([edited.build_dir / compiled.EXE], check=False).returncode == 5
 
 
 def _processes_in(directory: Path) -> list[int]:
