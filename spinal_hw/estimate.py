@@ -38,7 +38,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -710,7 +709,7 @@ def synthesise_designs(hws: list, families, cache_dir: str | Path, pool=None, *,
     list of dict
         Per design, ``family -> result`` as :func:`synthesise` returns it.
     """
-    from .executor import Pool, machine_workers, run_tasks
+    from .executor import LocalExecutor, Pool, machine_workers, run_tasks
     from .generate import generate
 
     families = tuple(families)
@@ -740,7 +739,7 @@ def synthesise_designs(hws: list, families, cache_dir: str | Path, pool=None, *,
         if pool is None:
             # One Yosys process per family and core, side by side (each is single-threaded).
             size = max(1, min(len(todo), machine_workers()))
-            with ThreadPoolExecutor(max_workers=size) as threads:
+            with LocalExecutor(size) as threads:
                 run_tasks(Pool(threads, "local", size), run_synthesis, tasks,
                           what="synthesis", progress=progress, on_result=keep)
         else:
@@ -754,11 +753,11 @@ def synthesise_design(hw, families, cache_dir: str | Path, jobs: int = os.cpu_co
                       pool=None) -> dict[str, dict[str, Any]]:
     """Generate ``hw``'s Verilog in a scratch directory and synthesise it per family, on
     ``pool`` (:func:`synthesise_designs`; ``None``: up to ``jobs`` Yosys processes here)."""
-    from .executor import Pool
+    from .executor import LocalExecutor, Pool
 
     if pool is None:
         size = max(1, min(len(tuple(families)), jobs))
-        with ThreadPoolExecutor(max_workers=size) as threads:
+        with LocalExecutor(size) as threads:
             return synthesise_designs([hw], families, cache_dir,
                                       Pool(threads, "local", size))[0]
     return synthesise_designs([hw], families, cache_dir, pool)[0]

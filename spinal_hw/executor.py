@@ -22,8 +22,11 @@ its task run again elsewhere, up to :data:`DEFAULT_RETRIES` times (the scheduler
 ``allowed-failures`` for the local cluster, and ``retries=`` for a task whose worker raised
 something other than a user error); past that the run fails with one line naming the task.
 A task's own :class:`~spinal_hw.errors.SpinalError` (a failing Yosys run, a bad input) is
-not retried: it is deterministic. Ctrl-C cancels the remaining tasks. Progress (tasks done,
-running, failed) goes to stderr.
+not retried: it is deterministic. Ctrl-C cancels the remaining tasks; a ``local`` pool left
+by Ctrl-C or a failed task also kills the tools its tasks started through
+:func:`run_process` and refuses to start more (its own tools only: each
+:class:`LocalExecutor` keeps its own registry, so a pool open beside it runs on). Progress
+(tasks done, running, failed) goes to stderr.
 
 Bad input, one line and exit status 2 (:class:`ExecutorError`): an unknown scheduler
 string, an unreachable scheduler, a scheduler without workers, workers that lack the tools
@@ -46,9 +49,9 @@ from typing import Any
 
 from .errors import SpinalError, one_line
 
-__all__ = ["DEFAULT_RETRIES", "DEFAULT_SCHEDULER", "SCHEDULER_ENV", "ExecutorError", "Pool",
-           "TaskFailed", "machine_workers", "open_pool", "resolve_scheduler", "run_process",
-           "run_tasks", "worker_tools"]
+__all__ = ["DEFAULT_RETRIES", "DEFAULT_SCHEDULER", "SCHEDULER_ENV", "ExecutorError",
+           "LocalExecutor", "Pool", "TaskFailed", "machine_workers", "open_pool",
+           "resolve_scheduler", "run_process", "run_tasks", "worker_tools"]
 
 #: The environment variable naming the scheduler when ``--scheduler`` is not given.
 SCHEDULER_ENV = "SPINAL_HW_SCHEDULER"
@@ -87,13 +90,14 @@ def guarded(fn: Callable[..., Any], *args: Any) -> Any:
 
 
 class _Processes:
-    """The tool processes that tasks of this process have started, so that a ``local`` pool
-    left by Ctrl-C or a failed task can stop them.
+    """The tool processes that the tasks of one ``local`` pool have started, so that the
+    pool, left by Ctrl-C or a failed task, can stop them.
 
     Ctrl-C reaches the processes running at that moment (the terminal signals the whole
     process group), but a thread already inside a task and not yet at its ``Popen`` would
     start its tool afterwards and the pool's shutdown would wait for it to finish (a whole
-    synthesis). Once :meth:`stop` is called, no further process starts until :meth:`resume`.
+    synthesis). Once :meth:`stop` is called, no further process starts: the registry ends
+    with its pool, so there is nothing to resume.
     """
 
     def __init__(self) -> None:
@@ -106,8 +110,7 @@ class _Processes:
             if self.stopped:
                 raise ExecutorError(f"{os.path.basename(argv[0])}: not started, the run was "
                                     "cancelled")
-            proc = subprocess.Popen(argv, cwd=cwd, stdout=subprocess.PIPE,
-                                    stderr=subprocess.PIPE, text=True)
+            proc = _popen(argv, cwd)
             self.live.add(proc)
             return proc
 
@@ -121,18 +124,60 @@ class _Processes:
             for proc in self.live:
                 proc.kill()
 
-    def resume(self) -> None:
-        with self.lock:
-            self.stopped = False
+
+def _popen(argv: list[str], cwd: os.PathLike | str | None) -> subprocess.Popen:
+    return subprocess.Popen(argv, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
 
 
-_PROCESSES = _Processes()
+#: In a worker thread of a :class:`LocalExecutor`: ``processes``, that pool's registry.
+#: Absent elsewhere (the main thread, a Dask worker's threads, another thread pool's).
+_WORKER = threading.local()
+
+
+def _enter_pool(processes: _Processes) -> None:
+    _WORKER.processes = processes
+
+
+class LocalExecutor(cf.ThreadPoolExecutor):
+    """The thread pool of a ``local`` :class:`Pool`, with its own registry of the tools its
+    tasks start through :func:`run_process`.
+
+    Used as a context manager, it is shut down on leaving (the tasks not yet started
+    cancelled, the running ones waited for); left by an exception (Ctrl-C, a failed task),
+    it first stops its tools: those running are killed, and those of tasks still preparing
+    their inputs refuse to start. Only this pool's tools: another pool open beside it, in
+    another thread of this process, runs on.
+
+    Parameters
+    ----------
+    max_workers : int
+        Threads of the pool.
+    """
+
+    def __init__(self, max_workers: int) -> None:
+        self.processes = _Processes()
+        super().__init__(max_workers=max_workers, initializer=_enter_pool,
+                         initargs=(self.processes,))
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> bool:
+        if exc_type is not None:
+            self.processes.stop()
+        self.shutdown(wait=True, cancel_futures=True)
+        return False
 
 
 def run_process(argv: list[str], *, cwd: os.PathLike | str | None = None,
                 timeout: float | None = None) -> subprocess.CompletedProcess:
     """``subprocess.run(argv, capture_output=True, text=True)`` for a task's tool (Yosys,
     nextpnr), stopped when the ``local`` pool running the task is left by an exception.
+
+    Called in a worker thread of a :class:`LocalExecutor` (the ``local`` pool of
+    :func:`open_pool`, or one built directly), the process is registered with that pool
+    alone: it is killed, or refused before it starts, when that pool is left by an exception,
+    and not when another pool is. Called anywhere else (the main thread, a task on a Dask
+    worker: nothing there stops a task's tool, a cancelled task runs to its end or dies with
+    its worker process), it just runs.
 
     Raises
     ------
@@ -143,7 +188,8 @@ def run_process(argv: list[str], *, cwd: os.PathLike | str | None = None,
     ExecutorError
         The run was cancelled before the process started.
     """
-    proc = _PROCESSES.start(argv, cwd)
+    processes: _Processes | None = getattr(_WORKER, "processes", None)
+    proc = _popen(argv, cwd) if processes is None else processes.start(argv, cwd)
     try:
         try:
             out, err = proc.communicate(timeout=timeout)
@@ -156,7 +202,8 @@ def run_process(argv: list[str], *, cwd: os.PathLike | str | None = None,
             proc.wait()
             raise
     finally:
-        _PROCESSES.done(proc)
+        if processes is not None:
+            processes.done(proc)
     return subprocess.CompletedProcess(argv, proc.returncode, out, err)
 
 
@@ -322,15 +369,8 @@ def open_pool(scheduler: str | None = None, *, workers: int | None = None,
             if missing:
                 package, why = next(iter(missing.items()))
                 raise ExecutorError(f"{package}: {why[9:]} (run `make setup`)")
-        pool = cf.ThreadPoolExecutor(max_workers=size)
-        try:
-            yield Pool(pool, name, size, retries=retries)
-        except BaseException:
-            _PROCESSES.stop()
-            raise
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
-            _PROCESSES.resume()
+        with LocalExecutor(size) as threads:
+            yield Pool(threads, name, size, retries=retries)
         return
     import dask
     from distributed import Client, LocalCluster

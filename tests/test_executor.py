@@ -5,6 +5,7 @@ dies fails naming it; bad schedulers are one line, exit status 2, nothing cached
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -317,3 +318,133 @@ def test_a_running_tool_is_killed_when_the_local_pool_is_left_by_an_error():
             raise RuntimeError("a failed task")
     assert time.monotonic() - start < 10
     assert outcome and outcome[0].returncode == -signal.SIGKILL
+
+
+def _tool_until_stopped(inside: threading.Event, stopped: threading.Event,
+                        outcome: list) -> None:
+    """A task whose tool ends only when its pool stops it (killed, or refused before it
+    starts): ``inside`` set once the task runs, ``stopped`` once its pool has stopped."""
+    inside.set()
+    try:
+        outcome.append(ex.run_process(["sleep", "30"], timeout=60))
+    except BaseException as err:
+        outcome.append(err)
+    finally:
+        stopped.set()
+
+
+def _was_stopped(outcome: list) -> bool:
+    """The outcome of :func:`_tool_until_stopped`: its pool stopped it."""
+    [what] = outcome
+    if isinstance(what, subprocess.CompletedProcess):
+        return what.returncode == -signal.SIGKILL
+    return isinstance(what, ex.ExecutorError)
+
+
+def test_a_pool_left_by_an_error_stops_only_its_own_tools_not_another_pools(tmp_path):
+    # The review's finding: the registry of tools was one per process, so a local pool left
+    # by an error killed the running tool of another pool open beside it and refused to
+    # start its next one (until the failed pool's shutdown had ended).
+    gate = tmp_path / "gate"
+    os.mkfifo(gate)
+    # This tool runs until the FIFO's writer closes it: across the first pool's failure.
+    running = [sys.executable, "-c", f"import sys; sys.stdout.write(open({str(gate)!r}).read())"]
+    starting = [sys.executable, "-c", "print('started')"]
+    first_inside, first_stopped, second_done = (threading.Event() for _ in range(3))
+    first: list = []
+    second: dict[str, object] = {}
+    writer: list[int] = []
+
+    def first_task():
+        try:
+            _tool_until_stopped(first_inside, first_stopped, first)
+            # The second pool's tool reads to the end once its writer is gone.
+            os.close(writer.pop())
+        finally:
+            # The first pool's shutdown, and so its stopped state, lasts until then.
+            second_done.wait(10)
+
+    def tool(argv):
+        try:
+            return ex.run_process(argv, timeout=30)
+        except BaseException as err:
+            return err
+
+    def second_task():
+        try:
+            second["running"] = tool(running)
+            # The next tool starts after the first pool has stopped its own.
+            second["first stopped"] = first_stopped.wait(10)
+            second["starting"] = tool(starting)
+        finally:
+            second_done.set()
+
+    start = time.monotonic()
+    try:
+        with ex.open_pool("local", workers=1) as pool2:
+            done = pool2.executor.submit(second_task)
+            # Opening the FIFO to write waits for its reader: the second pool's tool runs.
+            opener = threading.Thread(target=lambda: writer.append(os.open(gate, os.O_WRONLY)),
+                                      daemon=True)
+            opener.start()
+            opener.join(10)
+            assert writer, f"the second pool's tool did not start: {second}"
+            with pytest.raises(RuntimeError):
+                with ex.open_pool("local", workers=1) as pool1:
+                    pool1.executor.submit(first_task)
+                    assert first_inside.wait(10)
+                    raise RuntimeError("a failed task")
+            done.result(timeout=10)
+    finally:
+        for fd in writer:
+            os.close(fd)
+    assert time.monotonic() - start < 10
+    assert _was_stopped(first), first
+    assert second["first stopped"], second
+    for name in ("running", "starting"):
+        assert isinstance(second[name], subprocess.CompletedProcess), second
+        assert second[name].returncode == 0, second
+    assert second["starting"].stdout == "started\n"
+
+
+def test_a_pool_left_by_an_error_stays_stopped_when_another_pool_is_left_after_it():
+    # The other half of the finding: the pool left second resumed the one registry, so a
+    # task of the pool left first, still preparing, started its tool after all.
+    stopped_a, stopped_b, b_left = threading.Event(), threading.Event(), threading.Event()
+    inside_a, inside_b, preparing = threading.Event(), threading.Event(), threading.Event()
+    outcome_a: list = []
+    outcome_b: list = []
+    late: list = []
+
+    def prepare():
+        preparing.set()
+        b_left.wait(10)
+        try:
+            late.append(ex.run_process(["true"]))
+        except BaseException as err:
+            late.append(err)
+
+    def leave_b():
+        with contextlib.suppress(RuntimeError):
+            with ex.open_pool("local", workers=1) as pool_b:
+                pool_b.executor.submit(_tool_until_stopped, inside_b, stopped_b, outcome_b)
+                assert inside_b.wait(10)
+                raise RuntimeError("a failed task of b")
+        b_left.set()
+
+    start = time.monotonic()
+    other = threading.Thread(target=leave_b)
+    with pytest.raises(RuntimeError):
+        with ex.open_pool("local", workers=2) as pool_a:
+            pool_a.executor.submit(_tool_until_stopped, inside_a, stopped_a, outcome_a)
+            pool_a.executor.submit(prepare)
+            assert inside_a.wait(10) and preparing.wait(10)
+            # Pool b is left only once pool a has stopped its tools, and its task still
+            # preparing goes on once b is left.
+            threading.Thread(target=lambda: stopped_a.wait(10) and other.start()).start()
+            raise RuntimeError("a failed task of a")
+    other.join(10)
+    assert time.monotonic() - start < 10
+    assert b_left.is_set() and _was_stopped(outcome_a) and _was_stopped(outcome_b)
+    assert len(late) == 1 and isinstance(late[0], ex.ExecutorError), late
+    assert str(late[0]) == "true: not started, the run was cancelled"
