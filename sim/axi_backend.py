@@ -76,6 +76,7 @@ def shell_design(artifact: Artifact, array: ArrayConfig | None = None
         A design the shell refuses (an external bus width its read master cannot take).
     """
     import spinal_hw.shell
+    from spinal_hw.fsutil import cached_directory
     from spinal_hw.generate import design_key, generate
     from spinal_hw.paths import cache_dir
 
@@ -83,22 +84,9 @@ def shell_design(artifact: Artifact, array: ArrayConfig | None = None
     # The shell's code is not in the generator's digest (GENERATOR_SOURCES): added here.
     for src in sorted(Path(spinal_hw.shell.__file__).parent.glob("*.py")):
         h.update(src.name.encode() + b"\0" + src.read_bytes())
-    root = cache_dir("gen-axi")
-    out = root / h.hexdigest()[:32]
+    out = cached_directory(cache_dir("gen-axi"), h.hexdigest()[:32], f"{PREFIX}_axi.json",
+                           lambda d: generate(artifact, d, array, shell="axi", name=PREFIX))
     info_path = out / f"{PREFIX}_axi.json"
-    if not info_path.is_file():
-        root.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=".gen-", dir=root))
-        try:
-            generate(artifact, tmp / "d", array, shell="axi", name=PREFIX)
-            try:
-                (tmp / "d").rename(out)
-            except OSError:
-                # Another process generated the same design first: theirs is identical.
-                if not info_path.is_file():
-                    raise
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
     return out, json.loads(info_path.read_text())
 
 

@@ -27,6 +27,7 @@ import hashlib
 import os
 import re
 import shutil
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO
@@ -410,3 +411,34 @@ def atomic_file(out: str | Path, write: Callable[[Path], None], *,
             tmp.unlink(missing_ok=True)
     _fsync_dir(path.parent)
     return path
+
+
+def cached_directory(root: str | Path, key: str, marker: str,
+                     make: Callable[[Path], None]) -> Path:
+    """The cache entry ``root/key``, made on a miss by ``make(tmp)`` writing into ``tmp``
+    (a folder that does not exist yet, in a scratch folder of ``root``) and renamed into place.
+
+    The entry is complete once ``root/key/marker`` exists; an entry without it is not served.
+    When another process makes the same entry at the same time, the first rename wins and the
+    others keep its entry (entries are keyed by content, so both are the same).
+
+    Raises
+    ------
+    Whatever ``make`` raises; its scratch folder is removed and no entry is left.
+    """
+    root = Path(root)
+    out = root / key
+    if (out / marker).is_file():
+        return out
+    root.mkdir(parents=True, exist_ok=True)
+    scratch = Path(tempfile.mkdtemp(prefix=".entry-", dir=root))
+    try:
+        make(scratch / "d")
+        try:
+            (scratch / "d").rename(out)
+        except OSError:
+            if not (out / marker).is_file():
+                raise
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return out

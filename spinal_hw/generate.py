@@ -7,8 +7,6 @@ import importlib.metadata
 import json
 import os
 import re
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +20,7 @@ from . import memimage
 from .config import ArrayConfig
 from .core import SpinalAccelerator
 from .errors import InputError
-from .fsutil import atomic_directory
+from .fsutil import atomic_directory, cached_directory
 from .params import HardwareParams
 from .paths import cache_dir
 
@@ -403,20 +401,7 @@ def generated(artifact: Artifact, array: ArrayConfig | None = None
     Returns the directory (as :func:`generate` writes it; read only) and its JSON. Amaranth's
     conversion takes seconds; simulations of an unchanged design skip it.
     """
-    root = _cache_root()
-    out = root / design_key(artifact, array)[:32]
+    out = cached_directory(_cache_root(), design_key(artifact, array)[:32], f"{TOP}.json",
+                           lambda d: generate(artifact, d, array))
     info_path = out / f"{TOP}.json"
-    if not info_path.is_file():
-        root.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=".gen-", dir=root))
-        try:
-            generate(artifact, tmp / "d", array)
-            try:
-                (tmp / "d").rename(out)
-            except OSError:
-                # Another process generated the same design first: theirs is identical.
-                if not info_path.is_file():
-                    raise
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
     return out, json.loads(info_path.read_text())

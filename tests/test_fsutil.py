@@ -10,6 +10,7 @@ import sys
 import numpy as np
 import pytest
 
+from spinal_hw import fsutil
 from spinal_hw.errors import OutputError, SpinalError
 from spinal_hw.fsutil import (
     atomic_directory,
@@ -226,3 +227,56 @@ def test_a_failed_file_write_leaves_the_previous_file(tmp_path):
     with pytest.raises(RuntimeError, match="did not write"):
         atomic_file(out, lambda tmp: None)
     assert out.read_bytes() == b"previous"
+
+
+def test_cached_directory_makes_an_entry_once_and_serves_it_after(tmp_path):
+    calls = []
+
+    def make(d):
+        calls.append(d)
+        d.mkdir()
+        (d / "info.json").write_text("{}")
+
+    first = fsutil.cached_directory(tmp_path, "k", "info.json", make)
+    again = fsutil.cached_directory(tmp_path, "k", "info.json", make)
+    assert first == again == tmp_path / "k" and len(calls) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["k"]
+
+
+def test_cached_directory_leaves_nothing_when_make_fails(tmp_path):
+    def make(d):
+        d.mkdir()
+        (d / "half").write_text("")
+        raise RuntimeError("generator failed")
+
+    with pytest.raises(RuntimeError, match="generator failed"):
+        fsutil.cached_directory(tmp_path, "k", "info.json", make)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cached_directory_keeps_the_entry_of_a_process_that_finished_first(tmp_path):
+    def make(d):
+        # Another process renames its complete entry into place while this one writes.
+        (tmp_path / "k").mkdir()
+        (tmp_path / "k" / "info.json").write_text("theirs")
+        d.mkdir()
+        (d / "info.json").write_text("mine")
+        (d / "more").write_text("")
+
+    out = fsutil.cached_directory(tmp_path, "k", "info.json", make)
+    assert (out / "info.json").read_text() == "theirs"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["k"]
+
+
+def test_cached_directory_does_not_serve_an_entry_without_its_marker(tmp_path):
+    def make(d):
+        d.mkdir()
+        (d / "info.json").write_text("new")
+
+    (tmp_path / "k").mkdir()
+    out = fsutil.cached_directory(tmp_path, "k", "info.json", make)
+    assert (out / "info.json").read_text() == "new"
+    (tmp_path / "j").mkdir()
+    (tmp_path / "j" / "stray").write_text("")
+    with pytest.raises(OSError):
+        fsutil.cached_directory(tmp_path, "j", "info.json", make)
