@@ -31,7 +31,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from _record import emit
@@ -47,7 +46,7 @@ from spinal_hw.estimate import (
     synthesis_job,
     tool_versions,
 )
-from spinal_hw.executor import Pool, machine_workers, run_tasks
+from spinal_hw.executor import LocalExecutor, Pool, machine_workers, run_tasks
 from spinal_hw.generate import generate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -159,7 +158,7 @@ def _cells(dirs: list[Path], inline_control: bool) -> list[dict]:
 
     if todo:
         size = max(1, min(len(todo), machine_workers()))
-        with ThreadPoolExecutor(max_workers=size) as threads:
+        with LocalExecutor(size) as threads:
             run_tasks(Pool(threads, "local", size), run_synthesis,
                       [(f"{job.family} {i}", (job, 3600.0)) for i, job in todo],
                       what="synthesis", progress=True, on_result=keep)
