@@ -41,7 +41,8 @@ PACKAGE_DATA = (
     "spinal_hw/configs/mappings/spinal_arm7_pick_place.yaml",
     "spinal_hw/policies/compact.pt", "spinal_hw/data/sample/meta/info.json",
     "spinal_hw/data/sample/data/chunk-000/episode_000000.parquet",
-    "sim/verilator_main.cpp", "sim/axi_main.cpp", "sim/tests_cocotb/__init__.py",
+    "sim/verilator_main.cpp", "sim/axi_main.cpp", "sim/socket_loop.h", "sim/lockstep_main.cpp",
+    "sim/tests_cocotb/__init__.py",
     "spinal_hw/cli/__init__.py",
 )
 #: A checkpoint passed by path (the checkout's copy of the shipped policy).
