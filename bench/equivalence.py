@@ -185,26 +185,44 @@ def run(commit: str, cycles: int, cells: bool) -> dict:
             "seconds": round(time.perf_counter() - start, 1), "designs": designs}
 
 
+#: The cells besides LUTs the cell table compares.
+OTHER_CELLS = ("ff", "bram", "dsp", "lutram")
+
+
+def _design_name(point) -> str:
+    d_in, hidden, blocks, integrator, d_out, steps, residual, columns, array = point
+    kind = ("external " + str(array["external_bus_bits"]) + "-bit"
+            if "external_bus_bits" in array else array.get("dataflow", "broadcast"))
+    return (f"{d_in}-{hidden}x{blocks}-{integrator}-{d_out} T{steps}"
+            f"{' res' if residual else ''}, {columns} col, {kind}")
+
+
 def table(data: dict) -> str:
-    """The lockstep and cell comparison as a Markdown table."""
-    lines = [f"Baseline {data['baseline']}, {data['cycles']:,} cycles per design.", "",
-             "| design | equal | inferences | resets |"
-             + "".join(f" {f} LUT before / after / inlined | {f} FF before / after |"
-                       for f in FAMILIES),
-             "| --- | --- | --- | --- |" + " --- | --- |" * len(FAMILIES)]
+    """The lockstep record and (with ``--cells``) the cell comparison as Markdown tables."""
+    lines = [f"Baseline {data['baseline']}; {data['cycles']:,} cycles per design.", "",
+             "| design | outputs equal every cycle | inferences | action words | resets |",
+             "| --- | --- | --- | --- | --- |"]
     for row in data["designs"]:
         ls = row["lockstep"]
-        cells = ""
+        verdict = "yes" if ls["equal"] else f"NO: cycle {ls['mismatch_cycle']}, " \
+            + ", ".join(ls["mismatched"])
+        lines.append(f"| {_design_name(row['point'])} | {verdict} | {ls['inferences']:,} |"
+                     f" {ls['actions']:,} | {ls['resets']} |")
+    if not all("cells" in row for row in data["designs"]):
+        return "\n".join(lines)
+    lines += ["", "LUTs before / after / after with the control inlined, and the other cells "
+              "(" + ", ".join(OTHER_CELLS) + ") of the inlined run against before:", "",
+              "| design |" + "".join(f" {f} LUT | {f} other |" for f in FAMILIES),
+              "| --- |" + " --- | --- |" * len(FAMILIES)]
+    for row in data["designs"]:
+        c = row["cells"]
+        cols = ""
         for fam in FAMILIES:
-            c = row.get("cells")
-            if c is None:
-                cells += " | |"
-                continue
             b, a, n = c["before"][fam], c["after"][fam], c["after_inlined"][fam]
-            cells += (f" {b['lut']:,} / {a['lut']:,} / {n['lut']:,} |"
-                      f" {b['ff']:,} / {a['ff']:,} |")
-        lines.append(f"| {tuple(row['point'])} | {'yes' if ls['equal'] else 'NO'} |"
-                     f" {ls['inferences']:,} | {ls['resets']} |{cells}")
+            other = ", ".join(f"{k} {n[k] - b[k]:+g}" for k in OTHER_CELLS if n[k] != b[k])
+            cols += (f" {b['lut']:,} / {a['lut']:,} / {n['lut']:,} |"
+                     f" {other or 'same'} |")
+        lines.append(f"| {_design_name(row['point'])} |{cols}")
     return "\n".join(lines)
 
 
