@@ -20,6 +20,11 @@ Blocks (module names of :class:`spinal_hw.core.SpinalAccelerator`'s submodules):
                     per-layer constant selection, and the constant ROMs small enough that
                     Yosys maps them to logic
 
+The control is four modules since the accelerator's split into components (the top and its
+``feed``, ``sequencer`` and ``writeback``); ``inline_control`` (:data:`INLINE_CONTROL`)
+synthesises them as one, as the single module before the split was, with every other block
+kept (``bench/equivalence.py`` compares the two; the calibration uses the four modules).
+
 Results are cached under a content hash of the Verilog, the memory images, the synthesis
 script and the tool versions (:func:`synthesis_key`); an entry is written only when its run
 succeeded, atomically. Every number names the tool version that produced it.
