@@ -4,7 +4,7 @@ Usage::
 
     SPINAL_HW_CACHE=$PWD/build .venv/bin/python bench/upstream.py          # every design
     SPINAL_HW_CACHE=$PWD/build .venv/bin/python bench/upstream.py --only streamed-64-s4
-    SPINAL_HW_CACHE=$PWD/build .venv/bin/python bench/upstream.py --table  # the README table
+    SPINAL_HW_CACHE=$PWD/build .venv/bin/python bench/upstream.py --table  # docs/results.md's
 
 Each design of :data:`DESIGNS` is the upstream topology (``spinal_hw/configs/
 neurovla_libero.yaml``: 768 -> 1536 -> 2 x 1536 -> 1536 -> 7, T = 4) with an untrained seed-0
@@ -20,9 +20,10 @@ latency at the array's 20 MHz for the golden model's activity on 64 synthetic la
 in total and per block, the Yosys wall time, and the analytic model's figures
 (:mod:`spinal_hw.resources`, the committed calibration) with its error, and the error of the
 model fitted without these designs (``model_without_upstream_points``: how far it extrapolated
-before they joined the calibration). ``--table`` prints the
-paper comparison of the README from that file: the smallest synthesised design below the
-paper's 2.19 ms and the fastest within its 51,953 LUTs, then every design.
+before they joined the calibration). ``--table`` prints the paper comparison of
+``docs/results.md`` ("The upstream network, synthesised") from that file: the smallest
+synthesised design below the paper's 2.19 ms and the fastest within its 51,953 LUTs, then
+every design.
 """
 
 from __future__ import annotations
