@@ -20,6 +20,9 @@ Yosys), whose recorded generator digest must be the baseline tree's.
 The default baseline, 7faa9db, is the last commit before the renovation of issue 12 (its
 calibration is ``configs/resources/calibration.json`` at c677ae7: the generator did not change
 between them). ``bench/results/equivalence.json`` holds the record; ``--table`` renders it.
+``--fixtures`` writes the baseline's Verilog of :data:`FIXTURE_POINTS` to
+``tests/data/lockstep_baseline``, which ``tests/test_equivalence.py`` runs against this
+checkout's (no git history needed).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -55,6 +59,15 @@ BASELINE = "7faa9db"
 #: The calibration designs without shared neuron units (the baseline has none).
 POINTS = [p for p in CALIBRATION_POINTS if "neuron_share" not in p[8]]
 CYCLES = 1_000_000
+#: The designs whose baseline Verilog tests/test_equivalence.py holds (``--fixtures``):
+#: residual blocks on the row-parallel dataflow (the write-back's old words, the row-parallel
+#: feed) and the external weight port, the parts the split moved most.
+FIXTURE_POINTS = [
+    (24, 48, 2, 48, 7, 4, True, 4, {"dataflow": "row_parallel"}),
+    (16, 32, 1, 16, 4, 4, False, 4,
+     {"weight_budget_kbit": 0, "external_bus_bits": 16, "external_latency": 4}),
+]
+FIXTURES = ROOT / "tests" / "data" / "lockstep_baseline"
 
 _GENERATE = """\
 import json, sys
@@ -165,6 +178,21 @@ def _cells(dirs: list[Path], inline_control: bool) -> list[dict]:
     return [{fam: row[fam] for fam in FAMILIES} for row in out]
 
 
+def write_fixtures(commit: str, out: Path) -> None:
+    """The baseline's Verilog and description of :data:`FIXTURE_POINTS` into ``out/<i>``,
+    with ``out/source.json`` naming the commit and the points (the test needs no history)."""
+    with tempfile.TemporaryDirectory(prefix="spinal-fixtures-") as tmp:
+        dirs = baseline_designs(commit, FIXTURE_POINTS, Path(tmp))
+        shutil.rmtree(out, ignore_errors=True)
+        for i, d in enumerate(dirs):
+            (out / str(i)).mkdir(parents=True)
+            for name in ("spinal_accel.v", "spinal_accel.json"):
+                shutil.copy(d / name, out / str(i) / name)
+    (out / "source.json").write_text(json.dumps(
+        {"commit": commit, "written_by": "bench/equivalence.py --fixtures",
+         "points": [list(p) for p in FIXTURE_POINTS]}, indent=1) + "\n")
+
+
 def run(commit: str, cycles: int, cells: bool) -> dict:
     start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="spinal-equivalence-") as tmp:
@@ -233,10 +261,16 @@ def main() -> None:
     parser.add_argument("--cells", action="store_true",
                         help="synthesise both generators' designs too (about 40 min cold)")
     parser.add_argument("--table", action="store_true", help="render bench/results' record")
+    parser.add_argument("--fixtures", action="store_true",
+                        help="write the baseline's Verilog of FIXTURE_POINTS for the tests")
     parser.add_argument("--json", default=str(RESULTS))
     args = parser.parse_args()
     if args.table:
         print(table(json.loads(Path(args.json).read_text())))
+        return
+    if args.fixtures:
+        write_fixtures(args.baseline, FIXTURES)
+        print(FIXTURES)
         return
     emit(run(args.baseline, args.cycles, args.cells), args.json)
 

@@ -3,12 +3,14 @@
 The bench must pass a design against itself through many inferences and resets, catch a
 design that differs only in its weights, answer the external weight port's requests, and
 refuse designs whose ports differ. The last test runs the renovation's own check on two of
-bench/equivalence.py's designs: the generator of the baseline commit (before the accelerator
-was split into components) against this checkout's.
+bench/equivalence.py's designs: the Verilog of the baseline commit's generator (before the
+accelerator was split into components), committed in tests/data/lockstep_baseline, against
+this checkout's.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -27,11 +29,7 @@ import equivalence  # noqa: E402
 
 COMPACT = ROOT / "rtl" / "compact"
 #: A small design with the external weight port (a calibration point of bench/estimate.py).
-EXTERNAL = (16, 32, 1, 16, 4, 4, False, 4,
-            {"weight_budget_kbit": 0, "external_bus_bits": 16, "external_latency": 4})
-#: Residual blocks on the row-parallel dataflow: the write-back's old words and the
-#: row-parallel feed, the parts the split moved most.
-RESIDUAL_ROW_PARALLEL = (24, 48, 2, 48, 7, 4, True, 4, {"dataflow": "row_parallel"})
+EXTERNAL = equivalence.FIXTURE_POINTS[1]
 
 
 def test_a_design_runs_equal_to_itself_through_many_inferences_and_resets():
@@ -81,10 +79,13 @@ def test_the_reset_rate_must_be_a_power_of_two(reset_every):
 
 
 def test_the_split_generator_equals_the_baseline_commits_in_lockstep(tmp_path):
-    points = [RESIDUAL_ROW_PARALLEL, EXTERNAL]
-    before = equivalence.baseline_designs(equivalence.BASELINE, points, tmp_path / "before")
-    after = equivalence.current_designs(points, tmp_path / "after")
-    for b, a in zip(before, after, strict=True):
-        r = lockstep(b, a, 150_000, seed=7, optimize=False)
-        assert r.equal, (b, r)
+    """The baseline's Verilog (``bench/equivalence.py --fixtures``, generated before the
+    accelerator was split into components) against this checkout's generator."""
+    source = json.loads((equivalence.FIXTURES / "source.json").read_text())
+    assert source["commit"] == equivalence.BASELINE
+    assert [tuple(p) for p in source["points"]] == equivalence.FIXTURE_POINTS
+    after = equivalence.current_designs(equivalence.FIXTURE_POINTS, tmp_path)
+    for i, design in enumerate(after):
+        r = lockstep(equivalence.FIXTURES / str(i), design, 150_000, seed=7, optimize=False)
+        assert r.equal, (equivalence.FIXTURE_POINTS[i], r)
         assert r.inferences >= 3
