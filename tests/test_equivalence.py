@@ -89,3 +89,19 @@ def test_the_split_generator_equals_the_baseline_commits_in_lockstep(tmp_path):
         r = lockstep(equivalence.FIXTURES / str(i), design, 150_000, seed=7, optimize=False)
         assert r.equal, (equivalence.FIXTURE_POINTS[i], r)
         assert r.inferences >= 3
+
+
+def test_the_same_actions_in_other_cycles_are_caught(tmp_path):
+    """Neuron units shared by two columns compute the compact design's actions as one unit
+    per column does, in other cycles: the lockstep parts on the timing of the event counters
+    within the first inference, before any action word could differ."""
+    import dataclasses
+
+    config = load_config("compact")
+    shared = dataclasses.replace(config.array, neuron_share=2)
+    generate(untrained_artifact(config), tmp_path / "shared", shared)
+    r = lockstep(COMPACT, tmp_path / "shared", 60_000, seed=3, optimize=False)
+    assert not r.equal and r.inferences == 0
+    assert r.mismatched and "actions__payload" not in r.mismatched
+    assert set(r.mismatched) <= {"weight_reads", "accumulates", "skipped_inputs", "cycles",
+                                 "busy", "done", "tokens__ready"}
