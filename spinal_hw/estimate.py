@@ -58,7 +58,7 @@ __all__ = ["BLOCKS", "DEFAULT_CACHE", "DEVICES_FILE", "FAMILIES", "RESOURCES", "
            "Family", "PnrJob", "SynthesisJob",
            "cached_synthesis", "device", "fmax_ecp5", "fmax_seeds", "run_pnr", "run_synthesis",
            "store_synthesis", "synthesis_job", "synthesis_key", "synthesise",
-           "synthesise_design", "synthesise_designs", "tool_versions"]
+           "synthesise_design", "synthesise_designs", "synthesise_generated", "tool_versions"]
 
 #: The synthesis cache of ``spinal-hw estimate``, ``size`` and ``cosim --synthesize``.
 DEFAULT_CACHE = cache_dir("estimate")
@@ -702,39 +702,76 @@ def synthesise_designs(hws: list, families, cache_dir: str | Path, pool=None, *,
                        inline_control: bool = False) -> list[dict[str, dict[str, Any]]]:
     """Synthesise every design of ``hws`` on every family of ``families``.
 
-    The Verilog of each design is generated here (in a scratch directory of ``cache_dir``)
-    and each ``(design, family)`` becomes one :class:`SynthesisJob`; the cached ones are
-    read, the others run on ``pool`` (a :class:`spinal_hw.executor.Pool`; ``None``: a
-    thread pool of one Yosys process per core here) and their results written to the
-    cache by this process, atomically, as each finishes. ``inline_control`` synthesises
-    with the control parts inlined into the top (:data:`INLINE_CONTROL`).
+    The Verilog of each design is generated here (in a scratch directory of ``cache_dir``),
+    then synthesised as :func:`synthesise_generated` does.
 
     Returns
     -------
     list of dict
         Per design, ``family -> result`` as :func:`synthesise` returns it.
     """
-    from .executor import LocalExecutor, Pool, machine_workers, run_tasks
     from .generate import generate
 
-    families = tuple(families)
-    for name in families:
-        family(name)
-    labels = [f"{n} " for n in names] if names else [""] * len(hws)
+    families = _checked(families)
     cache_dir = Path(cache_dir)
     cache_dir.mkdir(parents=True, exist_ok=True)
-    out: list[dict[str, dict[str, Any]]] = [{} for _ in hws]
-    todo: list[tuple[int, SynthesisJob]] = []
-    for i, hw in enumerate(hws):
+    jobs = []
+    for hw in hws:
+        # A job carries the files' contents: the scratch Verilog may go before it runs.
         with tempfile.TemporaryDirectory(prefix=".rtl-", dir=cache_dir) as tmp:
             rtl = Path(tmp) / "rtl"
             generate(hw.artifact, rtl, hw.array)
-            for name in families:
-                job = synthesis_job(rtl, name, inline_control)
-                hit = cached_synthesis(job, cache_dir)
-                out[i][name] = hit
-                if hit is None:
-                    todo.append((i, job))
+            jobs.append([synthesis_job(rtl, name, inline_control) for name in families])
+    return _run_jobs(jobs, cache_dir, pool, names, progress, timeout)
+
+
+def synthesise_generated(rtl_dirs, families, cache_dir: str | Path, pool=None, *,
+                         names: list[str] | None = None, progress: bool = False,
+                         timeout: float = 3600.0,
+                         inline_control: bool = False) -> list[dict[str, dict[str, Any]]]:
+    """Synthesise the designs already generated in ``rtl_dirs`` on every family of
+    ``families``.
+
+    Each ``(design, family)`` becomes one :class:`SynthesisJob`; the cached ones are read,
+    the others run on ``pool`` (a :class:`spinal_hw.executor.Pool`; ``None``: a thread pool
+    of one Yosys process per core here) and their results written to the cache by this
+    process, atomically, as each finishes. ``inline_control`` synthesises with the control
+    parts inlined into the top (:data:`INLINE_CONTROL`).
+
+    Returns
+    -------
+    list of dict
+        Per design, ``family -> result`` as :func:`synthesise` returns it.
+    """
+    families = _checked(families)
+    cache_dir = Path(cache_dir)
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    jobs = [[synthesis_job(d, name, inline_control) for name in families] for d in rtl_dirs]
+    return _run_jobs(jobs, cache_dir, pool, names, progress, timeout)
+
+
+def _checked(families) -> tuple[str, ...]:
+    families = tuple(families)
+    for name in families:
+        family(name)
+    return families
+
+
+def _run_jobs(jobs: list[list[SynthesisJob]], cache_dir: Path, pool, names: list[str] | None,
+              progress: bool, timeout: float) -> list[dict[str, dict[str, Any]]]:
+    """Per design, its jobs' results (in the families' order): cached ones read, the rest
+    run on ``pool`` and stored (:func:`synthesise_generated`)."""
+    from .executor import LocalExecutor, Pool, machine_workers, run_tasks
+
+    labels = [f"{n} " for n in names] if names else [""] * len(jobs)
+    out: list[dict[str, dict[str, Any]]] = [{} for _ in jobs]
+    todo: list[tuple[int, SynthesisJob]] = []
+    for i, design in enumerate(jobs):
+        for job in design:
+            hit = cached_synthesis(job, cache_dir)
+            out[i][job.family] = hit
+            if hit is None:
+                todo.append((i, job))
     if todo:
         def keep(k: int, output: dict[str, Any]) -> None:
             i, job = todo[k]
@@ -750,8 +787,7 @@ def synthesise_designs(hws: list, families, cache_dir: str | Path, pool=None, *,
         else:
             run_tasks(pool, run_synthesis, tasks, what="synthesis", progress=progress,
                       on_result=keep)
-    # Each design's families in the order asked.
-    return [{name: d[name] for name in families} for d in out]
+    return out
 
 
 def synthesise_design(hw, families, cache_dir: str | Path, jobs: int = os.cpu_count() or 1,
