@@ -41,16 +41,7 @@ from _record import emit
 from estimate import CALIBRATION_POINTS, point_hw
 
 from sim.equivalence import lockstep
-from spinal_hw.estimate import (
-    DEFAULT_CACHE,
-    FAMILIES,
-    cached_synthesis,
-    run_synthesis,
-    store_synthesis,
-    synthesis_job,
-    tool_versions,
-)
-from spinal_hw.executor import LocalExecutor, Pool, machine_workers, run_tasks
+from spinal_hw.estimate import DEFAULT_CACHE, FAMILIES, synthesise_generated, tool_versions
 from spinal_hw.generate import generate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -79,7 +70,7 @@ for point, out in json.load(sys.stdin):
 """
 
 
-class _BaselineTree:
+class BaselineTree:
     """The tree of ``commit`` unpacked in a scratch folder, run with this environment."""
 
     def __init__(self, commit: str):
@@ -108,30 +99,28 @@ class _BaselineTree:
         self._tmp.cleanup()
 
 
-def baseline_designs(commit: str, points, out: Path) -> list[Path]:
-    """Generate ``points`` with the generator of ``commit`` (this repository's history)
-    into ``out/<i>``."""
+def baseline_designs(tree: BaselineTree, points, out: Path) -> list[Path]:
+    """Generate ``points`` with the generator of the baseline ``tree`` into ``out/<i>``."""
     out.mkdir(parents=True, exist_ok=True)
     dirs = [out / str(i) for i in range(len(points))]
-    with _BaselineTree(commit) as tree:
-        tree.python(_GENERATE, json.dumps([[list(p), str(d)]
-                                           for p, d in zip(points, dirs, strict=True)]))
+    tree.python(_GENERATE, json.dumps([[list(p), str(d)]
+                                       for p, d in zip(points, dirs, strict=True)]))
     return dirs
 
 
-def baseline_cells(commit: str, points) -> list[dict]:
-    """The synthesised totals of ``points`` from ``commit``'s own resource calibration,
-    which must have been made by that commit's generator (its recorded digest is checked
-    against the tree's)."""
-    with _BaselineTree(commit) as tree:
-        digest = tree.python("from spinal_hw import resources\n"
-                             "print(resources.generator_digest())").strip()
-        files = [p for p in (tree.root / "configs" / "resources" / "calibration.json",
-                             tree.root / "spinal_hw" / "configs" / "resources"
-                             / "calibration.json") if p.is_file()]
-        if not files:
-            raise SystemExit(f"{commit} has no resource calibration")
-        calibration = json.loads(files[0].read_text())
+def baseline_cells(tree: BaselineTree, points) -> list[dict]:
+    """The synthesised totals of ``points`` from the baseline ``tree``'s own resource
+    calibration, which must have been made by that tree's generator (its recorded digest is
+    checked against the tree's)."""
+    commit = tree.commit
+    digest = tree.python("from spinal_hw import resources\n"
+                         "print(resources.generator_digest())").strip()
+    files = [p for p in (tree.root / "configs" / "resources" / "calibration.json",
+                         tree.root / "spinal_hw" / "configs" / "resources"
+                         / "calibration.json") if p.is_file()]
+    if not files:
+        raise SystemExit(f"{commit} has no resource calibration")
+    calibration = json.loads(files[0].read_text())
     if calibration["generator_sha256"] != digest:
         raise SystemExit(f"{commit}'s calibration was made by another generator "
                          f"({calibration['generator_sha256'][:12]}, the tree's {digest[:12]})")
@@ -154,35 +143,17 @@ def current_designs(points, out: Path) -> list[Path]:
 def _cells(dirs: list[Path], inline_control: bool) -> list[dict]:
     """The synthesised totals of generated designs per family (the synthesis cache first,
     the rest one Yosys per core)."""
-    jobs = [(i, synthesis_job(d, fam, inline_control)) for i, d in enumerate(dirs)
-            for fam in FAMILIES]
-    out: list[dict] = [{} for _ in dirs]
-    todo = []
-    for i, job in jobs:
-        hit = cached_synthesis(job, DEFAULT_CACHE)
-        if hit is None:
-            todo.append((i, job))
-        else:
-            out[i][job.family] = hit["total"]
-
-    def keep(k: int, output: dict) -> None:
-        i, job = todo[k]
-        out[i][job.family] = store_synthesis(job, output, DEFAULT_CACHE)["total"]
-
-    if todo:
-        size = max(1, min(len(todo), machine_workers()))
-        with LocalExecutor(size) as threads:
-            run_tasks(Pool(threads, "local", size), run_synthesis,
-                      [(f"{job.family} {i}", (job, 3600.0)) for i, job in todo],
-                      what="synthesis", progress=True, on_result=keep)
-    return [{fam: row[fam] for fam in FAMILIES} for row in out]
+    return [{fam: r["total"] for fam, r in design.items()}
+            for design in synthesise_generated(dirs, FAMILIES, DEFAULT_CACHE, progress=True,
+                                               inline_control=inline_control)]
 
 
 def write_fixtures(commit: str, out: Path) -> None:
     """The baseline's Verilog and description of :data:`FIXTURE_POINTS` into ``out/<i>``,
     with ``out/source.json`` naming the commit and the points (the test needs no history)."""
-    with tempfile.TemporaryDirectory(prefix="spinal-fixtures-") as tmp:
-        dirs = baseline_designs(commit, FIXTURE_POINTS, Path(tmp))
+    with (BaselineTree(commit) as tree,
+          tempfile.TemporaryDirectory(prefix="spinal-fixtures-") as tmp):
+        dirs = baseline_designs(tree, FIXTURE_POINTS, Path(tmp))
         shutil.rmtree(out, ignore_errors=True)
         for i, d in enumerate(dirs):
             (out / str(i)).mkdir(parents=True)
@@ -195,8 +166,10 @@ def write_fixtures(commit: str, out: Path) -> None:
 
 def run(commit: str, cycles: int, cells: bool) -> dict:
     start = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="spinal-equivalence-") as tmp:
-        before = baseline_designs(commit, POINTS, Path(tmp) / "before")
+    # One unpacked baseline tree for its designs and its calibration.
+    with (BaselineTree(commit) as tree,
+          tempfile.TemporaryDirectory(prefix="spinal-equivalence-") as tmp):
+        before = baseline_designs(tree, POINTS, Path(tmp) / "before")
         after = current_designs(POINTS, Path(tmp) / "after")
         designs = []
         for i, (point, b, a) in enumerate(zip(POINTS, before, after, strict=True)):
@@ -204,7 +177,7 @@ def run(commit: str, cycles: int, cells: bool) -> dict:
             print(f"{point}: {result.to_dict()}", file=sys.stderr, flush=True)
             designs.append({"point": list(point), "lockstep": result.to_dict()})
         if cells:
-            for key, totals in (("before", baseline_cells(commit, POINTS)),
+            for key, totals in (("before", baseline_cells(tree, POINTS)),
                                 ("after", _cells(after, False)),
                                 ("after_inlined", _cells(after, True))):
                 for row, t in zip(designs, totals, strict=True):
