@@ -165,14 +165,7 @@ def lockstep_verilog(ports: list[dict[str, Any]], top: str, *, beats_per_row: in
         "    started <= 1'b1;",
         "    if (boot != 3'd0) boot <= boot - 3'd1;",
         "  end",
-        "  // Word k of this cycle's random bits.",
     ]
-    words = 1 + sum((p["width"] + 63) // 64 for p in inputs)
-    for k in range(words):
-        lines.append(f"  wire [63:0] r{k} = mix64(state ^ 64'd{k * 0x2545F4914F6CDD1D % 2**64});")
-    drawn = f"(r0[{reset_bits - 1}:0] == {reset_bits}'d0)"
-    lines += [f"  wire rst = (boot != 3'd0) | {drawn};",
-              f"  assign reset_drawn = (boot == 3'd0) & {drawn};"]
     bit = reset_bits  # the next free bit of r0: the 3-in-4 handshakes
     nxt = 1
 
@@ -201,8 +194,16 @@ def lockstep_verilog(ports: list[dict[str, Any]], top: str, *, beats_per_row: in
         elif name.endswith("__valid") or name.endswith("__ready"):
             drive[name] = chance()
         else:
-            drive[name] = f"{random_bits(width)}[{width - 1}:0]" if width > 1 else \
-                f"{random_bits(1)}[0]"
+            drive[name] = f"{random_bits(width)}[{width - 1}:0]"
+    # r0 holds the reset draw and the handshakes; r1 up the data words, as many as drawn.
+    lines.append("  // Word k of this cycle's random bits.")
+    for k in range(nxt):
+        lines.append(f"  wire [63:0] r{k} = mix64(state ^ 64'd{k * 0x2545F4914F6CDD1D % 2**64});")
+    drawn = f"(r0[{reset_bits - 1}:0] == {reset_bits}'d0)"
+    lines += [f"  wire rst = (boot != 3'd0) | {drawn};",
+              f"  assign reset_drawn = (boot == 3'd0) & {drawn};"]
+    if external:
+        lines += ["  reg [15:0] outstanding = 16'd0;", "  reg [15:0] beat = 16'd0;"]
     for p in inputs:
         if p["name"] in drive:
             lines.append(f"  wire [{p['width'] - 1}:0] i_{p['name']} = {drive[p['name']]};")
@@ -210,11 +211,10 @@ def lockstep_verilog(ports: list[dict[str, Any]], top: str, *, beats_per_row: in
         for side in ("g", "t"):
             lines.append(f"  wire [{p['width'] - 1}:0] {side}_{p['name']};")
     if external:
-        # The memory: requests counted, beats_per_row beats returned per request in order.
+        # The memory (its registers above): requests counted, beats_per_row beats returned
+        # per request in order.
         rsp_ready = "g_wrsp__ready" if "wrsp__ready" in names else "1'b1"
         lines += [
-            "  reg [15:0] outstanding = 16'd0;",
-            "  reg [15:0] beat = 16'd0;",
             "  wire req_fire = g_wreq__valid & i_wreq__ready;",
             f"  wire rsp_fire = i_wrsp__valid & {rsp_ready};",
             f"  wire row_done = rsp_fire & (beat == 16'd{beats_per_row - 1});",
