@@ -45,15 +45,7 @@
 #include <vector>
 
 #include "Vshell.h"
-#include "socket_loop.h"
-#include "verilated.h"
-#if VM_TRACE_FST
-#include "verilated_fst_c.h"
-using Trace = VerilatedFstC;
-#elif VM_TRACE
-#include "verilated_vcd_c.h"
-using Trace = VerilatedVcdC;
-#endif
+#include "bench_model.h"
 
 #ifndef TOKEN_BYTES
 #error "build with -DTOKEN_BYTES=<bytes of s_axis_tdata>"
@@ -94,12 +86,7 @@ struct Burst {
 };
 #endif
 
-struct Bench {
-    VerilatedContext ctx;
-    std::unique_ptr<Vshell> top;
-#if VM_TRACE
-    std::unique_ptr<Trace> trace;
-#endif
+struct Bench : BenchModel<Vshell> {
     uint64_t ticks = 0;
     double sim_seconds = 0.0;
     // Stall knobs (of 256) and the LFSR they draw from.
@@ -175,12 +162,6 @@ struct Bench {
         return -1;
     }
 #endif
-
-    void dump() {
-#if VM_TRACE
-        if (trace) trace->dump(ctx.time());
-#endif
-    }
 
     // One clock cycle: drive the inputs, settle, sample the handshakes, rising edge.
     void tick() {
@@ -447,30 +428,13 @@ std::string respond(Bench& bench, const std::string& line) {
 }  // namespace
 
 int main(int argc, char** argv) {
-    if (argc < 2) {
-        std::fprintf(stderr, "error: usage: %s SOCKET [TRACE]\n", argv[0]);
-        return 2;
-    }
-    Bench bench;
-    bench.top = std::make_unique<Vshell>(&bench.ctx);
-#if VM_TRACE
-    if (argc > 2) {
-        bench.ctx.traceEverOn(true);
-        bench.trace = std::make_unique<Trace>();
-        bench.top->trace(bench.trace.get(), 99);
-        bench.trace->open(argv[2]);
-    }
-#endif
-    SocketLoop loop;
-    if (!loop.connect(argv[1])) return 1;
-    bench.top->aclk = 0;
-    bench.top->s_axis_tvalid = 0;
-    bench.top->m_axis_tready = 0;
-    bench.reset(4);
-    loop.serve([&](const std::string& line) { return respond(bench, line); });
-#if VM_TRACE
-    if (bench.trace) bench.trace->close();
-#endif
-    bench.top->final();
-    return 0;
+    return bench_main<Bench>(
+        argc, argv,
+        [](Bench& bench) {
+            bench.top->aclk = 0;
+            bench.top->s_axis_tvalid = 0;
+            bench.top->m_axis_tready = 0;
+            bench.reset(4);
+        },
+        respond);
 }

@@ -24,34 +24,14 @@
 #include <string>
 
 #include "Vspinal_tb.h"
-#include "socket_loop.h"
-#include "verilated.h"
-#if VM_TRACE_FST
-#include "verilated_fst_c.h"
-using Trace = VerilatedFstC;
-#elif VM_TRACE
-#include "verilated_vcd_c.h"
-using Trace = VerilatedVcdC;
-#endif
+#include "bench_model.h"
 
 namespace {
 
 // Half a period of the harness's 20 MHz clock, in the 1 ps time precision of the build.
 constexpr uint64_t kHalfPeriod = 25000;
 
-struct Bench {
-    VerilatedContext ctx;
-    std::unique_ptr<Vspinal_tb> top;
-#if VM_TRACE
-    std::unique_ptr<Trace> trace;
-#endif
-
-    void dump() {
-#if VM_TRACE
-        if (trace) trace->dump(ctx.time());
-#endif
-    }
-
+struct Bench : BenchModel<Vspinal_tb> {
     // Settle the inputs just set (a rising `reload` reads the files here), then one cycle.
     void settle() {
         top->eval();
@@ -126,29 +106,13 @@ std::string respond(Bench& bench, const std::string& line) {
 }  // namespace
 
 int main(int argc, char** argv) {
-    if (argc < 2) {
-        std::fprintf(stderr, "error: usage: %s SOCKET [TRACE]\n", argv[0]);
-        return 2;
-    }
-    Bench bench;
-    bench.top = std::make_unique<Vspinal_tb>(&bench.ctx);
-#if VM_TRACE
-    if (argc > 2) {
-        bench.ctx.traceEverOn(true);
-        bench.trace = std::make_unique<Trace>();
-        bench.top->trace(bench.trace.get(), 99);
-        bench.trace->open(argv[2]);
-    }
-#endif
-    SocketLoop loop;
-    if (!loop.connect(argv[1])) return 1;
-    // Time 0: the harness's initial blocks read the placeholder inputs; then idle in reset.
-    bench.top->clk = 0;
-    bench.reset(false);
-    loop.serve([&](const std::string& line) { return respond(bench, line); });
-#if VM_TRACE
-    if (bench.trace) bench.trace->close();
-#endif
-    bench.top->final();
-    return 0;
+    return bench_main<Bench>(
+        argc, argv,
+        [](Bench& bench) {
+            // Time 0: the harness's initial blocks read the placeholder inputs; then idle in
+            // reset.
+            bench.top->clk = 0;
+            bench.reset(false);
+        },
+        respond);
 }
