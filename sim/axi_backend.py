@@ -50,6 +50,7 @@ from . import compiled, runner
 from .backends import _result
 from .link import SimulatorLink
 from .results import RTLRun
+from .verilog_backend import keep_note
 
 __all__ = ["AXI_MAIN", "AxiSession", "AxiVerilatorBackend", "SocketTransport", "build",
            "run_axi", "shell_design"]
@@ -199,9 +200,8 @@ class AxiSession:
     def _failure(self, err: BaseException) -> None:
         if isinstance(err, Exception):
             self._failed = True
-            if self._scratch and err.args and isinstance(err.args[0], str):
-                err.args = (f"{err.args[0]} (scratch directory kept: {self.work})",
-                            *err.args[1:])
+            if self._scratch:
+                keep_note(err, self.work)
 
     def request(self, line: str) -> str:
         """Send one request line, return the answer (an ``error`` answer raised)."""

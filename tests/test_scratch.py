@@ -12,6 +12,7 @@ from quantize.artifact import save_artifact
 from quantize.golden import GoldenModel
 from quantize.latents import synthetic_latents
 from sim import runner
+from sim.axi_backend import AxiSession
 from sim.backends import rtl_result
 from sim.session import RTLSession
 from sim.verilog_backend import SCRATCH_PREFIX, run_verilog
@@ -109,3 +110,16 @@ def test_the_cli_run_leaves_no_scratch(scratch_root, small, tmp_path, capsys):
                  "--latents", str(tmp_path / "x.npy"), "-o", str(tmp_path / "r.npz")]) == 0
     capsys.readouterr()
     assert list(scratch_root.iterdir()) == []
+
+
+def test_a_failed_axi_session_keeps_and_names_its_scratch(scratch_root, small):
+    artifact, array, _, _ = small
+    axi = AxiSession(artifact, array=array, optimize=False)
+    try:
+        axi.link.process.kill()
+        with pytest.raises(SimulatorError, match="request 1") as err:
+            axi.stats()
+    finally:
+        axi.close()
+    (kept,) = [p for p in scratch_root.iterdir() if p.name.startswith("spinal-axi-")]
+    assert str(err.value).endswith(f"(scratch directory kept: {kept})")
