@@ -223,7 +223,7 @@ def loadable_memories(text: str, top: str, memories: list[memimage.MemoryImage])
         name = re.escape(mem.name)
         block = re.compile(
             rf"^(  reg \[{mem.width - 1}:0\] {name} \[{mem.depth - 1}:0\];\n)"
-            rf"  initial begin\n((?:    {name}\[\d+\] = {mem.width}'h[0-9a-f]+;\n)*)  end\n",
+            rf"  initial begin\n((?:    {name}\[\d+\] = {mem.width}'(?:h[0-9a-f]+|d\d+);\n)*)  end\n",
             re.M)
         found = list(block.finditer(core))
         if len(found) != 1:
@@ -232,9 +232,10 @@ def loadable_memories(text: str, top: str, memories: list[memimage.MemoryImage])
                                f"Verilog writer changed; review spinal_hw/generate.py")
         rows = dict.fromkeys(range(mem.depth), 0)
         for line in found[0].group(2).splitlines():
-            index, value = re.fullmatch(rf"    {name}\[(\d+)\] = \d+'h([0-9a-f]+);",
-                                        line).groups()
-            rows[int(index)] = int(value, 16)
+            # Yosys writes a 32-bit constant in decimal, any other width in hex.
+            index, base, value = re.fullmatch(rf"    {name}\[(\d+)\] = \d+'([hd])(\w+);",
+                                              line).groups()
+            rows[int(index)] = int(value, 16 if base == "h" else 10)
         if list(rows.values()) != list(mem.rows) or len(rows) != mem.depth:
             raise RuntimeError(f"memory {mem.name}: the Verilog's initial contents are not "
                                f"the image of {mem.file}")

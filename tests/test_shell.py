@@ -19,8 +19,10 @@ import pytest
 from quantize.flow import untrained_artifact
 from quantize.golden import GoldenModel
 from sim import tools
+from sim.axi_backend import run_axi
 from sim.runner import run
 from sim.verify import synthetic_words
+from spinal_hw import memimage
 from spinal_hw.cli import main
 from spinal_hw.config import ArrayConfig, NetworkConfig, load_config
 from spinal_hw.cycle_model import expected_counters
@@ -30,6 +32,7 @@ from spinal_hw.shell.driver import directory_hash, load_regmap
 
 from .conftest import CONFIGS, ROOT, quantised
 from .test_generate import LINT_WAIVERS
+from .test_verilog_backend import random_artifact
 
 COMMITTED = ROOT / "rtl" / "compact_axi"
 # The compact design runs ~300 cycles/s on Icarus (under cocotb or not): the long runs are
@@ -291,3 +294,22 @@ def test_committed_shell_regenerates_byte_for_byte(tmp_path):
     assert committed == fresh
     for rel in committed:
         assert (COMMITTED / rel).read_bytes() == (tmp_path / "rtl" / rel).read_bytes(), rel
+
+
+def test_a_core_memory_32_bits_wide_loads_from_its_image(tmp_path):
+    # Yosys writes a 32-bit constant in decimal and any other width in hex; the shell's
+    # $readmemh rewrite of the core's initial blocks must read both.
+    artifact, array = random_artifact(0)
+    hw = HardwareParams.from_artifact(artifact, array)
+    wide = [m for m in memimage.memories(hw) if m.width == 32]
+    assert wide, "the case no longer has a 32-bit memory: pick another"
+    out = tmp_path / "w32"
+    generate(artifact, out, array, shell="axi", name="w32")
+    text = (out / "w32_axi.v").read_text()
+    for mem in wide:
+        assert f'"{mem.name}.hex"}}, {mem.name}, 0, {mem.depth - 1});' in text
+        rows = [int(line, 16) for line in (out / mem.file).read_text().split()]
+        assert rows == list(mem.rows)
+    xq = synthetic_words(artifact, 12, 5)
+    run = run_axi(artifact, xq, array)
+    assert np.array_equal(run.actions_int, GoldenModel(artifact)(xq).actions_int)
