@@ -21,6 +21,8 @@ from sim.verify import golden_vs_rtl, synthetic_words
 from spinal_hw.errors import InputError, SimulatorError
 
 from .test_cli import cli
+from .test_verilog_backend import CONFIGS as RANDOM_CASES
+from .test_verilog_backend import random_artifact
 
 # Control steps of the shipped sample's episode 0 co-simulated on both backends (two
 # refinement passes each: 400 inferences per backend).
@@ -184,3 +186,16 @@ def test_run_on_the_shell_compares_bit_exact_with_the_golden_model(cosims, tmp_p
     assert cli("compare", tmp_path / "golden.npz", tmp_path / "verilator-axi.npz",
                "--json") == 0
     assert json.loads(capsys.readouterr().out)["bit_exact"] is True
+
+
+@pytest.mark.parametrize("case", range(len(RANDOM_CASES)))
+def test_random_cores_through_the_shell_agree_with_the_golden_model(case):
+    """The random designs of tests/test_verilog_backend.py (both dataflows, residual LayerNorm,
+    shared neuron units, 1 to 8 steps, memories 32 bits wide among others) behind the shell:
+    every action word and counter, under stream pauses."""
+    artifact, array = random_artifact(case)
+    xq = synthetic_words(artifact, 16, 40 + case)
+    check = golden_vs_rtl(artifact, "verilator-axi", xq, array, idle=0.3, backpressure=0.3,
+                          seed=case, optimize=False)
+    agree = check.agreement()
+    assert agree["bit_exact"] and agree["counters_exact"] and agree["cycle_model_exact"], agree
