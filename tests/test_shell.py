@@ -313,3 +313,21 @@ def test_a_core_memory_32_bits_wide_loads_from_its_image(tmp_path):
     xq = synthetic_words(artifact, 12, 5)
     run = run_axi(artifact, xq, array)
     assert np.array_equal(run.actions_int, GoldenModel(artifact)(xq).actions_int)
+
+
+@pytest.mark.parametrize("d_in", [1, 2])
+def test_fusesoc_bench_of_an_inference_of_one_or_two_token_words_passes(d_in, tmp_path):
+    # The bench's early-TLAST packet was three words whatever T x d_in: with one word it
+    # cannot end early, with two or three it was a late-TLAST or a whole packet, and the
+    # bench failed a correct design on EARLY_TLAST_COUNT.
+    net = NetworkConfig(d_in=d_in, hidden=2, blocks=0, integrator=2, d_out=1, timesteps=1,
+                        layer_norm=False)
+    _, artifact = quantised(net, 3)
+    design = tmp_path / "t1"
+    generate(artifact, design, ArrayConfig(columns=2), shell="axi", name="t1")
+    out = subprocess.run([str(FUSESOC), "--cores-root", str(design), "run", "--build-root",
+                          str(tmp_path / "build"), "--target", "sim",
+                          "spinal-hw:accel:t1_axi"], capture_output=True, text=True,
+                         cwd=tmp_path, timeout=300)
+    assert out.returncode == 0, (out.stdout + out.stderr)[-3000:]
+    assert "PASS: 2 action words exact" in out.stdout, out.stdout[-3000:]
