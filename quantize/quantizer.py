@@ -229,6 +229,11 @@ def quantize_model(model: SpinalSNN, config: Config, calib: np.ndarray,
     x_hat = normalise_latents(calib, bool(net.layer_norm), net.ln_eps)
     in_max = (1 << (num.input_bits - 1)) - 1
     clip = float(np.percentile(np.abs(x_hat), num.input_clip_percentile))
+    if not clip > 0 and net.layer_norm and net.d_in == 1:
+        # A LayerNorm over one latent element outputs its bias whatever the latent (fc1
+        # holds it, folded): x_hat is 0 by construction, so is every input word, and any
+        # input scale serves.
+        clip = 1.0
     if not clip > 0:
         raise QuantizationError(f"{where}calibration latents are all zero after "
                                 "normalisation: cannot set the input scale")

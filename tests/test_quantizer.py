@@ -430,3 +430,20 @@ def test_the_report_figure_shows_agreements_rates_and_actions(tmp_path, monkeypa
     report["layers"][1]["spike_agreement_end_to_end"] = 0.5
     low = _plotted(report, monkeypatch, tmp_path / "low.png")
     assert low.axes[0].get_ylim() == (49.0, 100.5)
+
+
+def test_a_layer_norm_over_a_single_latent_element_quantises():
+    # LayerNorm over d_in = 1 outputs its bias whatever the latent (folded into fc1): the
+    # normalised latents are 0 by construction, which the quantiser took for all-zero
+    # calibration data and refused, though `init` builds such a network.
+    net = NetworkConfig(d_in=1, hidden=3, blocks=1, integrator=2, d_out=2, timesteps=2,
+                        layer_norm=True)
+    model, artifact = quantised(net, 4)
+    latents = synthetic_latents(16, 2, 1, 5)
+    golden = GoldenModel(artifact)
+    xq, _ = golden.quantize_input(latents)
+    assert not xq.any()
+    actions = golden.dequantize_actions(golden(xq).actions_int)
+    with torch.no_grad():
+        ref = model(torch.from_numpy(latents).float()).numpy()
+    assert np.allclose(actions, ref, atol=1e-2)
