@@ -294,7 +294,8 @@ def quantize_model(model: SpinalSNN, config: Config, calib: np.ndarray,
                               where, key_prefix),
             beta=round_half_up(fl.beta * (1 << num.beta_frac_bits)),
             threshold=(_to_membrane(fl.threshold / scale, num.membrane_bits, fl.name,
-                                    "threshold", where, key_prefix) if fl.kind == "lif"
+                                    "threshold", where, key_prefix,
+                                    finer=_finer_scale(num, fl, ps)) if fl.kind == "lif"
                        else np.zeros(0, dtype=np.int64)),
             gain_table=table,
             out_bias=(_to_membrane(fl.out_bias / scale, num.membrane_bits, fl.name, "out_bias",
@@ -329,8 +330,28 @@ def state_dict_key(layer: str, name: str) -> str:
     return f"{block}.1.bias" if name == "bias" else f"{layer}.threshold"
 
 
+def _finer_scale(num, fl, prod_shift: int) -> str:
+    """What makes a layer's membrane LSB finer, for the error of a threshold lost to it.
+
+    A wider membrane (or less headroom) lowers the product shift only while it is above 0;
+    at 0 the LSB is one accumulate LSB (``w_scale x input scale x 2^-gain_shift``), which
+    only finer weights, inputs or gains make smaller.
+    """
+    if prod_shift > 0:
+        return "raise numerics.membrane_bits or lower numerics.membrane_headroom_bits"
+    knobs = ["numerics.weight_bits"]
+    if fl.source == "input":
+        knobs.append("numerics.input_bits")
+    if fl.norm:
+        knobs.append("numerics.gain_bits")
+    return (f"raise {' or '.join(knobs)} (its membrane LSB is one accumulate LSB, which no "
+            f"membrane width makes finer)")
+
+
 def _to_membrane(values: np.ndarray, bits: int, layer: str, name: str, where: str = "",
-                 key_prefix: str = "") -> np.ndarray:
+                 key_prefix: str = "", *,
+                 finer: str = "raise numerics.membrane_bits or lower "
+                              "numerics.membrane_headroom_bits") -> np.ndarray:
     q = round_half_up(values)
     lo, hi = signed_range(bits)
     bad = (q < lo) | (q > hi)
@@ -345,6 +366,5 @@ def _to_membrane(values: np.ndarray, bits: int, layer: str, name: str, where: st
         i = int(np.argmax(lost))
         raise QuantizationError(
             f"{where}key '{key}' (layer {layer} threshold, neuron {i}) rounds to 0 LSBs at "
-            f"numerics.membrane_bits = {bits}; raise numerics.membrane_bits or lower "
-            f"numerics.membrane_headroom_bits")
+            f"numerics.membrane_bits = {bits}; {finer}")
     return q

@@ -447,3 +447,19 @@ def test_a_layer_norm_over_a_single_latent_element_quantises():
     with torch.no_grad():
         ref = model(torch.from_numpy(latents).float()).numpy()
     assert np.allclose(actions, ref, atol=1e-2)
+
+
+def test_a_threshold_below_one_accumulate_lsb_names_the_widths_that_help():
+    # At product shift 0 the membrane LSB is one accumulate LSB: a wider membrane does not
+    # make it finer, yet the error said to raise numerics.membrane_bits (even at 40 bits).
+    net = NetworkConfig(d_in=3, hidden=4, blocks=1, integrator=3, d_out=2, timesteps=2,
+                        layer_norm=True)
+    coarse = {"weight_bits": 2, "input_bits": 2, "membrane_bits": 40,
+              "membrane_headroom_bits": 0}
+    with pytest.raises(QuantizationError, match=r"lif_in\.threshold.*rounds to 0 LSBs at "
+                                                r"numerics\.membrane_bits = 40; raise "
+                                                r"numerics\.weight_bits or "
+                                                r"numerics\.input_bits"):
+        quantised(net, 1, coarse)
+    quantised(net, 1, {**coarse, "input_bits": 8})
+    quantised(net, 1, {**coarse, "weight_bits": 8})
