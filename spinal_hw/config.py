@@ -202,7 +202,8 @@ class ArrayConfig:
     columns : int
         Neuron columns of the PE array.
     clock_mhz : float
-        Clock the latency figures are quoted at (the paper's processor runs at 20 MHz).
+        Clock the latency figures are quoted at (the paper's processor runs at 20 MHz), 1 kHz
+        to 1 GHz.
     dataflow : {"broadcast", "row_parallel"}
         How the rows of a spiking layer get their inputs. ``broadcast`` (the paper's):
         one list of inputs active anywhere in the window, one weight row read per input
@@ -250,8 +251,11 @@ class ArrayConfig:
             raise ConfigError(f"array.neuron_share must divide array.columns "
                               f"({self.columns}), not {self.neuron_share}")
         c = self.clock_mhz
-        if isinstance(c, bool) or not isinstance(c, (int, float)) or not (0 < c <= 1000):
-            raise ConfigError(f"array.clock_mhz must be a number in (0, 1000], not {c!r}")
+        # The shell's CLOCK_KHZ register (and the topology hash) hold the clock in whole kHz:
+        # below 1 kHz it would read 0, a clock the driver could not rebuild the array from.
+        if isinstance(c, bool) or not isinstance(c, (int, float)) or not (0.001 <= c <= 1000):
+            raise ConfigError(f"array.clock_mhz must be a number in [0.001, 1000] (the AXI "
+                              f"shell's CLOCK_KHZ register counts whole kHz), not {c!r}")
 
 
 @dataclass(frozen=True)

@@ -132,3 +132,15 @@ def test_a_config_that_is_not_utf8_is_named(tmp_path):
                                           r"offset 24\)") as info:
         load_config(path)
     assert "\n" not in str(info.value)
+
+
+def test_a_clock_below_one_khz_is_refused():
+    # The shell's CLOCK_KHZ register counts whole kHz: at 0.0004 MHz it read 0, and the
+    # driver's load_weights(artifact) rebuilt the device's array at clock_mhz = 0, a
+    # ConfigError. 1 kHz is the least clock a register can hold.
+    from spinal_hw.config import ArrayConfig
+
+    with pytest.raises(ConfigError, match=r"array\.clock_mhz must be a number in "
+                                          r"\[0\.001, 1000\].*whole kHz\), not 0\.0004"):
+        ArrayConfig(clock_mhz=0.0004)
+    assert ArrayConfig(clock_mhz=0.001).clock_mhz == 0.001
