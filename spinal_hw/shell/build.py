@@ -9,7 +9,8 @@
   iCE40);
 - ``tb/<top>_tb.v`` and its vectors: one inference of synthetic input words against the
   golden model's actions and the cycle model's ``CYCLES``, an early-TLAST packet that must be
-  dropped and counted, and the same inference again, exact; it prints ``PASS`` or stops with
+  dropped and counted (shorter than an inference: none when ``T x d_in`` is one word), and
+  the same inference again, exact; it prints ``PASS`` or stops with
   ``$fatal``. With external weights the bench holds an AXI4 read slave (the DRAM model:
   ``mem/weights_ext.hex`` at :data:`TB_WEIGHT_BASE`, every address accepted, the first beat
   :data:`TB_READ_LATENCY` cycles after the address, bursts back to back) that checks each
