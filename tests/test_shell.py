@@ -191,14 +191,21 @@ def test_two_prefixed_designs_link_into_one_verilator_build(compact, small, tmp_
     assert out.returncode == 0, out.stderr[-2000:]
 
 
-def test_fusesoc_runs_the_generated_bench_on_icarus(compact, tmp_path):
-    _, design = compact
+def fusesoc_sim(design: Path, tmp_path: Path) -> str:
+    """Run the FuseSoC core's ``sim`` target (the generated Icarus bench) of ``design``;
+    its output, the run asserted to have passed."""
     out = subprocess.run([str(FUSESOC), "--cores-root", str(design), "run", "--build-root",
                           str(tmp_path / "build"), "--target", "sim",
-                          "spinal-hw:accel:p0_axi"], capture_output=True, text=True,
-                         cwd=tmp_path, timeout=300)
+                          f"spinal-hw:accel:{design.name}_axi"], capture_output=True,
+                         text=True, cwd=tmp_path, timeout=300)
     assert out.returncode == 0, (out.stdout + out.stderr)[-3000:]
-    assert "PASS: 56 action words exact" in out.stdout, out.stdout[-3000:]
+    return out.stdout
+
+
+def test_fusesoc_runs_the_generated_bench_on_icarus(compact, tmp_path):
+    _, design = compact
+    out = fusesoc_sim(design, tmp_path)
+    assert "PASS: 56 action words exact" in out, out[-3000:]
 
 
 def test_fusesoc_sets_up_the_synthesis_targets(compact, tmp_path):
@@ -325,9 +332,5 @@ def test_fusesoc_bench_of_an_inference_of_one_or_two_token_words_passes(d_in, tm
     _, artifact = quantised(net, 3)
     design = tmp_path / "t1"
     generate(artifact, design, ArrayConfig(columns=2), shell="axi", name="t1")
-    out = subprocess.run([str(FUSESOC), "--cores-root", str(design), "run", "--build-root",
-                          str(tmp_path / "build"), "--target", "sim",
-                          "spinal-hw:accel:t1_axi"], capture_output=True, text=True,
-                         cwd=tmp_path, timeout=300)
-    assert out.returncode == 0, (out.stdout + out.stderr)[-3000:]
-    assert "PASS: 2 action words exact" in out.stdout, out.stdout[-3000:]
+    out = fusesoc_sim(design, tmp_path)
+    assert "PASS: 2 action words exact" in out, out[-3000:]
