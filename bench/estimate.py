@@ -14,6 +14,9 @@ families, Fmax on LFE5U-85F) twice with an empty cache directory: the first run 
 :data:`CALIBRATION_POINTS` for every family and the upstream-scale designs of
 ``bench/upstream.py`` for :data:`SCALE_FAMILIES` (run that bench first: each takes 15 to 30
 minutes of Yosys, then lands in the cache) and fits :mod:`spinal_hw.resources` on them.
+``--calibrate-shell`` synthesises the AXI shell of :data:`SHELL_POINTS` (and their bare cores,
+from the cache where ``--calibrate`` put them) for every family and fits the model's
+``shell`` block on the difference; it writes the calibration file's ``shell`` section only.
 """
 
 from __future__ import annotations
@@ -81,6 +84,27 @@ CALIBRATION_POINTS = [
 ]
 
 
+#: The points whose AXI shell (``--shell axi``) the model's ``shell`` block is fitted on
+#: (:func:`shell_calibration`): a subset of :data:`CALIBRATION_POINTS` that spans the shell's
+#: quantities (2 to 8 columns, 2 to 8 steps, one and two blocks, residual, row-parallel, the
+#: memory window's size and row width) and three with external weights. The shell's AXI4
+#: read master takes a data width of 64 to 1024 bits only, so the 8- to 32-bit external
+#: points of the core's calibration cannot have one: two of them come at 128 and 64 bits
+#: (their bare cores are synthesised beside, for the difference the block is fitted on).
+SHELL_POINTS = [
+    (16, 32, 1, 16, 4, 4, False, 2, {}),
+    (24, 48, 1, 24, 7, 2, False, 4, {}),
+    (16, 32, 2, 32, 4, 8, False, 3, {}),
+    (24, 48, 2, 48, 7, 4, True, 4, {}),
+    (32, 64, 1, 64, 7, 8, False, 4, {}),
+    (16, 32, 1, 16, 4, 4, False, 4, RP),
+    (24, 48, 2, 48, 7, 4, True, 4, RP),
+    (24, 48, 2, 48, 7, 4, True, 6, _ext(64, 16)),
+    (16, 32, 1, 16, 4, 4, False, 4, _ext(128, 4)),
+    (32, 64, 1, 64, 7, 8, False, 4, _ext(64, 2)),
+]
+
+
 def point_hw(point) -> HardwareParams:
     d_in, hidden, blocks, integrator, d_out, steps, residual, columns, array = point
     net = NetworkConfig(d_in=d_in, hidden=hidden, blocks=blocks, integrator=integrator,
@@ -127,11 +151,109 @@ def calibrate(cache: Path, scheduler: str | None = None) -> dict:
     if resources.generator_digest() != digest:
         raise SystemExit("the generator's sources changed during the calibration; run it again")
     out = resources.CALIBRATION_FILE
+    if out.is_file():
+        # The shell's section is fitted by --calibrate-shell; its own digest says whether
+        # it still holds (it covers the generator's sources).
+        old = json.loads(out.read_text())
+        if "shell" in old:
+            data["shell"] = old["shell"]
+    _write_calibration(data)
+    return data
+
+
+def _write_calibration(data: dict) -> None:
+    out = resources.CALIBRATION_FILE
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.tmp")
     tmp.write_text(json.dumps(data, indent=1) + "\n")
     tmp.replace(out)
-    return data
+
+
+def shell_sweep(cache: Path, pool, points=SHELL_POINTS, families=tuple(FAMILIES),
+                progress: bool = True) -> list[dict]:
+    """The AXI shell designs of ``points`` and their bare cores synthesised on ``families``
+    (on ``pool``; cached ones not sent); one shell calibration record per point: the core's
+    and the shell's quantities, the shell design's blocks and total, the bare core's total."""
+    hws = [point_hw(point) for point in points]
+    names = [str(p) for p in points]
+    shell = synthesise_designs(hws, families, cache, pool, names=[f"axi {n}" for n in names],
+                               progress=progress, shell="axi")
+    bare = synthesise_designs(hws, families, cache, pool, names=names, progress=progress)
+    return [{"point": list(point), "features": resources.features(hw),
+             "shell_features": resources.shell_features(hw),
+             "synthesis": {f: {"blocks": s["blocks"], "total": s["total"],
+                               "seconds": s["seconds"]} for f, s in design.items()},
+             "bare": {f: b["total"] for f, b in core.items()}}
+            for point, hw, design, core in zip(points, hws, shell, bare, strict=True)]
+
+
+def calibrate_shell(cache: Path, scheduler: str | None = None) -> dict:
+    """Fit the model's ``shell`` block (:func:`spinal_hw.resources.fit_shell`) on
+    :func:`shell_sweep` and store it as the calibration file's ``shell.axi`` section, the
+    rest of the file as it was."""
+    digest = resources.shell_digest()
+    data = resources.load_calibration()
+    start = time.perf_counter()
+    with open_pool(scheduler, needs=(TOOLS["yosys"],)) as pool:
+        print(f"shell calibration on {pool.describe()}", file=sys.stderr, flush=True)
+        points = shell_sweep(cache, pool)
+    seconds = time.perf_counter() - start
+    print(f"shell calibration: {seconds:.1f} s", file=sys.stderr, flush=True)
+    if resources.shell_digest() != digest:
+        raise SystemExit("the generator's or the shell's sources changed during the "
+                         "calibration; run it again")
+    section = {"tool": tool_versions()["yosys"], "shell_sha256": digest,
+               "note": "written by bench/estimate.py --calibrate-shell; the shell block is "
+                       "fitted on the shell design's total minus the bare core's (both "
+                       "synthesised), point as in the core's points",
+               "coefficients": resources.fit_shell(points), "points": points}
+    section["errors"] = shell_errors(section, data["coefficients"])
+    data.setdefault("shell", {})["axi"] = section
+    _write_calibration(data)
+    return section
+
+
+def shell_errors(section: dict, core: dict | None = None) -> dict:
+    """Errors of the ``shell`` block on its calibration points, per family and resource
+    (``lut``, ``ff``, ``bram``, ``dsp``): of the fit (``fit``) and leave-one-out (each point
+    predicted by a fit on the others, ``holdout``), relative to the synthesised shell design's
+    total (the block's error is the whole estimate's, the core's model apart; relative to the
+    difference itself it means little where the writable core saves about what the shell
+    adds: the row-parallel designs); with the core's ``coefficients`` also ``estimate``, the
+    core's model plus the shell block against the shell design's synthesis."""
+    points = section["points"]
+    out: dict = {}
+    for kind in ("fit", "holdout"):
+        rows = []
+        for k, p in enumerate(points):
+            coefs = (section["coefficients"] if kind == "fit"
+                     else resources.fit_shell(points[:k] + points[k + 1:]))
+            for fam in p["synthesis"]:
+                model = resources.evaluate(coefs[fam], {"shell": p["shell_features"]})["shell"]
+                synth = resources.shell_overhead(p, fam)
+                total = p["synthesis"][fam]["total"]
+                err = {r: round((model[r] - synth[r]) / max(total[r], 1), 4)
+                       for r in ("lut", "ff", "bram", "dsp")}
+                rows.append({"point": p["point"], "family": fam, "relative_error": err})
+        worst = {r: max(abs(row["relative_error"][r]) for row in rows)
+                 for r in rows[0]["relative_error"]}
+        out[kind] = {"worst_abs_relative_error": worst, "rows": rows}
+    if core is not None:
+        # The whole estimate of --shell axi: the core's model and the shell block (fitted).
+        rows = []
+        for p in points:
+            for fam in p["synthesis"]:
+                blocks = resources.evaluate(core[fam], p["features"])
+                blocks["shell"] = resources.evaluate(section["coefficients"][fam],
+                                                     {"shell": p["shell_features"]})["shell"]
+                total = p["synthesis"][fam]["total"]
+                err = {r: round((sum(b[r] for b in blocks.values()) - total[r])
+                                / max(total[r], 1), 4) for r in ("lut", "ff", "bram", "dsp")}
+                rows.append({"point": p["point"], "family": fam, "relative_error": err})
+        out["estimate"] = {"worst_abs_relative_error":
+                           {r: max(abs(row["relative_error"][r]) for row in rows)
+                            for r in rows[0]["relative_error"]}, "rows": rows}
+    return out
 
 
 def time_estimate(cache: Path) -> dict:
@@ -275,6 +397,8 @@ def time_size() -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calibrate", action="store_true")
+    parser.add_argument("--calibrate-shell", action="store_true",
+                        help="fit the resource model's AXI shell block (SHELL_POINTS)")
     parser.add_argument("--paper", action="store_true",
                         help="the paper comparison of docs/results.md (markdown table and JSON)")
     parser.add_argument("--holdout", action="store_true",
@@ -291,6 +415,13 @@ def main() -> None:
         data = calibrate(Path(args.cache), args.scheduler)
         emit({"calibration": str(resources.CALIBRATION_FILE), "tool": data["tool"],
               "points": len(data["points"])}, args.json)
+        return
+    if args.calibrate_shell:
+        section = calibrate_shell(Path(args.cache), args.scheduler)
+        emit({"calibration": str(resources.CALIBRATION_FILE), "tool": section["tool"],
+              "shell_points": len(section["points"]),
+              "errors": {k: v["worst_abs_relative_error"]
+                         for k, v in section["errors"].items()}}, args.json)
         return
     if args.holdout:
         emit(holdout(resources.load_calibration(), args.scheduler), args.json)

@@ -16,10 +16,20 @@ whether the generator changed since, and refuses a calibration of other quantiti
 ``tests/test_resources.py`` holds the model within +-10 % of synthesis on every
 calibration design, ``tests/test_estimate.py`` on a live synthesis of a design that is not
 one (the compact config); ``bench/estimate.py --holdout`` measures how it interpolates.
+
+The AXI shell (``spinal-hw estimate --shell axi``) is the core's model plus a ``shell`` block
+(:func:`shell_features`): what the shell design adds over the bare core, its own modules
+(registers and their read multiplexer, the streams' checks, the memory window or the AXI4
+read master) and the difference of its writable core (the constant ROMs the bare core
+builds of logic are RAM there), fitted on the shell syntheses minus the bare ones of
+``bench/estimate.py``'s ``SHELL_POINTS`` (``--calibrate-shell``; the calibration file's
+``shell`` section, with its own digest of the generator and shell sources, so that the
+core's calibration and its digest stay as they were).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -32,7 +42,8 @@ from .params import HardwareParams
 from .paths import CALIBRATION_FILE
 
 __all__ = ["CALIBRATION_FILE", "FITTED", "REPORTED", "caveats", "design_resources",
-           "evaluate", "features", "fit", "generator_digest", "load_calibration", "predict"]
+           "evaluate", "features", "fit", "fit_shell", "generator_digest", "load_calibration",
+           "predict", "shell_digest", "shell_features"]
 
 
 #: Resources the model predicts (``mux`` and ``lutram`` are reported by synthesis only).
@@ -107,6 +118,68 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     }
 
 
+def shell_features(hw: HardwareParams) -> dict[str, float]:
+    """Quantities of the AXI shell of ``hw`` (:class:`spinal_hw.shell.axi.AxiShell`) that the
+    model's ``shell`` block scales with: what ``--shell axi`` adds over the bare core.
+
+    ``read_bit``: 32 per register that reads a signal (a counter of the core, a control or
+    status word, a staged row word), the read multiplexer's data inputs; ``const_register``:
+    one per constant register (identification, parameters: a decoded constant); the memory
+    window (on-chip weights): ``window_rom_bit``, the core's constant-ROM bits
+    (``features()["control"]["rom_bit"]``), which the bare core builds of logic and the
+    writable core holds in RAM with a write port (its coefficient is signed,
+    :data:`SIGNED_SHELL`: the logic saved or the RAM added), ``window_block``, the 4 Kb
+    (256 x 16) blocks those memories take where they become block RAM (iCE40, which has no
+    LUT RAM), ``window_row_rom_bit``, the row-parallel core's weight-ROM bits times its read
+    ports (``features()["control"]["row_rom_bit"]``), which the bare core may build of logic
+    and the writable core builds as a RAM per read port (signed too); the AXI4 read master
+    (external weights): ``master``.
+
+    Not quantities of their own, because no calibration design tells them apart from the
+    fixed parts (``docs/estimates.md``): the streams' TDATA widths (every shell calibration
+    design has the default numerics, 1 token and 3 action bytes: :func:`predict` says so
+    for others), the staged row's words (2 or 3, nearly one per window), the read master's
+    data width (its data path is wires; its cost is its address and counters).
+    """
+    from . import memimage
+    from .shell.regmap import register_map
+
+    regs = register_map(hw, "0" * 64)
+    const = sum(1 for r in regs.registers if r.value is not None)
+    read = len(regs.registers) - const
+    window = "MEM_CTRL" in regs
+    blocks = sum(-(-m.width // 16) * -(-m.depth // 256)
+                 for m in memimage.memories(hw, rows=False) if m.name != "weights")
+    return {"base": 1.0, "read_bit": 32.0 * read, "const_register": float(const),
+            "window_rom_bit": float(features(hw)["control"]["rom_bit"]) if window else 0.0,
+            "window_block": float(blocks) if window else 0.0,
+            "window_row_rom_bit": (float(features(hw)["control"]["row_rom_bit"]) if window
+                                   else 0.0),
+            "master": 1.0 if hw.external_weights else 0.0}
+
+
+#: Shell quantities whose coefficients may be negative: the writable core holds the constant
+#: ROMs (and a row-parallel core its multi-port weight ROM) in RAM, which on one family saves
+#: the logic the bare core built them of, on another costs more (ECP5: LUT RAM with write
+#: ports).
+SIGNED_SHELL = ("window_rom_bit", "window_row_rom_bit")
+
+
+#: The shell sources whose code shapes the shell's Verilog (``spinal_hw/shell/``).
+SHELL_SOURCES = ("axi.py", "axi_master.py", "regmap.py", "weights.py")
+
+
+def shell_digest() -> str:
+    """SHA-256 of the generator's digest and the :data:`SHELL_SOURCES`: what the ``shell``
+    section of the calibration was fitted on (the core's ``generator_sha256`` is not
+    changed by a change of the shell)."""
+    h = hashlib.sha256(generator_digest().encode())
+    here = Path(__file__).resolve().parent / "shell"
+    for name in SHELL_SOURCES:
+        h.update(name.encode() + b"\0" + (here / name).read_bytes())
+    return h.hexdigest()
+
+
 def _nnls(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Least squares with non-negative coefficients (drop negative ones and refit)."""
     keep = list(range(a.shape[1]))
@@ -148,6 +221,44 @@ def fit(points: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def shell_overhead(point: dict[str, Any], family: str) -> dict[str, float]:
+    """What a shell calibration point's shell design adds over its bare core on ``family``
+    (total minus total, per :data:`FITTED` resource): the quantity the ``shell`` block
+    models."""
+    shell, bare = point["synthesis"][family]["total"], point["bare"][family]
+    return {r: float(shell[r]) - float(bare[r]) for r in FITTED}
+
+
+def fit_shell(points: list[dict[str, Any]]) -> dict[str, Any]:
+    """Coefficients of the ``shell`` block per family and resource from shell calibration
+    ``points``: each ``{"shell_features": shell_features(hw), "synthesis": {family:
+    {"total": ...}} (the shell design), "bare": {family: total}}``; least squares with
+    non-negative coefficients (but those of :data:`SIGNED_SHELL`) on :func:`shell_overhead`,
+    each design's row weighted by 1 / its shell design's total (relative errors of the whole
+    count, as in :func:`fit`)."""
+    families = sorted({f for p in points for f in p["synthesis"]})
+    out: dict[str, Any] = {}
+    for fam in families:
+        rows = [p for p in points if fam in p["synthesis"] and fam in p["bare"]]
+        names = list(rows[0]["shell_features"])
+        signed = [n for n in names if n in SIGNED_SHELL]
+        # A signed coefficient is the difference of two non-negative ones (+x and -x).
+        a = np.array([[p["shell_features"][n] for n in names]
+                      + [-p["shell_features"][n] for n in signed] for p in rows], float)
+        coefs = {}
+        for resource in FITTED:
+            b = np.array([shell_overhead(p, fam)[resource] for p in rows], float)
+            w = 1.0 / np.array([max(p["synthesis"][fam]["total"][resource], 1) for p in rows],
+                               float)
+            x = _nnls(a * w[:, None], b * w) if b.any() else np.zeros(a.shape[1])
+            c = dict(zip(names, x[:len(names)], strict=True))
+            for k, n in enumerate(signed):
+                c[n] -= x[len(names) + k]
+            coefs[resource] = {n: float(v) for n, v in c.items()}
+        out[fam] = {"shell": coefs}
+    return out
+
+
 def evaluate(coefficients: dict[str, Any], feats: dict[str, dict[str, float]]
              ) -> dict[str, dict[str, float]]:
     """Resources per block of a family's ``coefficients`` (one family of :func:`fit`) at the
@@ -174,13 +285,19 @@ def load_calibration(path: str | Path | None = None) -> dict[str, Any]:
     return data
 
 
-def predict(hw: HardwareParams, family: str, calibration: dict[str, Any] | None = None
-            ) -> dict[str, Any]:
+def predict(hw: HardwareParams, family: str, calibration: dict[str, Any] | None = None,
+            shell: str = "none") -> dict[str, Any]:
     """Predicted ``total`` and ``blocks`` (LUT, FF, carry, DSP, BRAM) of ``hw`` on ``family``.
 
     Returns a dict shaped like the synthesis tally, plus ``model`` (the calibration's tool
-    and point count) so that a report can say where the numbers come from.
+    and point count) so that a report can say where the numbers come from. With
+    ``shell="axi"`` the blocks are the bare core's and ``shell``, what the AXI shell design
+    adds over it (:func:`shell_features`; the calibration's ``shell`` section), and the total
+    their sum; ``model`` then also has ``shell`` (the section's points and whether it was
+    fitted on this generator and shell).
     """
+    if shell not in ("none", "axi"):
+        raise CalibrationError(f"no resource model of shell {shell!r} (none, axi)")
     cal = calibration or load_calibration()
     coefs = cal["coefficients"].get(family)
     if coefs is None:
@@ -194,13 +311,57 @@ def predict(hw: HardwareParams, family: str, calibration: dict[str, Any] | None 
                                    f"{sorted(feats.get(block, ()))}; run "
                                    "`bench/estimate.py --calibrate`")
     blocks = evaluate(coefs, feats)
+    model = {"tool": cal["tool"], "points": len(cal["points"]),
+             "calibrated_on_this_generator": cal.get("generator_sha256") == generator_digest(),
+             "caveats": _caveats(hw, feats, cal, family)}
+    if shell == "axi":
+        section = cal.get("shell", {}).get("axi")
+        if section is None or family not in section["coefficients"]:
+            raise CalibrationError(f"{CALIBRATION_FILE.name}: no shell coefficients for "
+                                   f"family {family!r}; run `bench/estimate.py "
+                                   "--calibrate-shell`")
+        sfeats = shell_features(hw)
+        fitted = section["coefficients"][family]["shell"]
+        if set(fitted["lut"]) != set(sfeats):
+            raise CalibrationError(f"{CALIBRATION_FILE.name}: the shell block is fitted on "
+                                   f"{sorted(fitted['lut'])}, not on the model's "
+                                   f"{sorted(sfeats)}; run `bench/estimate.py "
+                                   "--calibrate-shell`")
+        blocks["shell"] = evaluate({"shell": fitted}, {"shell": sfeats})["shell"]
+        model["shell"] = {"points": len(section["points"]),
+                          "calibrated_on_this_shell": section.get("shell_sha256")
+                          == shell_digest()}
+        model["caveats"] = [*model["caveats"], *_shell_caveats(hw, sfeats, section)]
     total = {r: round(sum(b[r] for b in blocks.values()), 1) for r in FITTED}
     blocks = {k: {r: round(v, 1) for r, v in b.items()} for k, b in blocks.items()}
-    return {"total": total, "blocks": blocks,
-            "model": {"tool": cal["tool"], "points": len(cal["points"]),
-                      "calibrated_on_this_generator":
-                          cal.get("generator_sha256") == generator_digest(),
-                      "caveats": _caveats(hw, feats, cal, family)}}
+    return {"total": total, "blocks": blocks, "model": model}
+
+
+#: The streams' TDATA bytes (tokens, actions) of every shell calibration design (the default
+#: numerics): a shell with others is not calibrated.
+SHELL_STREAM_BYTES = (1, 3)
+
+
+def _shell_caveats(hw: HardwareParams, sfeats: dict[str, float], section: dict[str, Any]
+                   ) -> list[str]:
+    from .shell.regmap import stream_bytes
+
+    out = []
+    if stream_bytes(hw) != SHELL_STREAM_BYTES:
+        out.append(f"shell: stream widths {stream_bytes(hw)} bytes, the shell calibration "
+                   f"has {SHELL_STREAM_BYTES} only (default numerics)")
+    if hw.array.dataflow == "row_parallel":
+        # bench/estimate.py --calibrate-shell: shell.axi.errors.holdout, docs/estimates.md.
+        out.append("shell: the writable row-parallel weight memory (a RAM per read port) "
+                   "is fitted on two designs; each predicted from the others missed by up "
+                   "to 53 % of the total LUTs on iCE40, 11 % on ECP5, 5 % on 7-series")
+    beyond = [n for n, v in sfeats.items()
+              if v > EXTRAPOLATION * max(p["shell_features"][n] for p in section["points"])
+              and max(p["shell_features"][n] for p in section["points"]) > 0]
+    if beyond:
+        out.append(f"shell: extrapolated beyond {EXTRAPOLATION:g}x the shell calibration's "
+                   f"largest design ({', '.join(beyond)})")
+    return out
 
 
 #: A quantity beyond this multiple of its largest calibrated value is flagged.

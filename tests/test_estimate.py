@@ -261,3 +261,86 @@ def test_inlined_control_keeps_every_other_block_a_module_of_its_own(tmp_path):
     script = est.synthesis_script(est.family("ice40"), False, inline_control=True)
     assert script.index("flatten -noscopeinfo") < script.index("synth_ice40")
     assert "flatten -noscopeinfo" not in est.synthesis_script(est.family("ice40"), False)
+
+
+def _tiny_config(tmp_path):
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(yaml.safe_dump({
+        "network": {"d_in": 4, "hidden": 6, "blocks": 1, "integrator": 4, "d_out": 2,
+                    "timesteps": 2},
+        "array": {"columns": 2, "clock_mhz": 20.0}}))
+    return cfg
+
+
+def test_shell_axi_estimate_has_the_core_blocks_and_a_shell_block(tmp_path, capsys):
+    """``--shell axi`` on a tiny design (iCE40): the AXI shell's design synthesised, the
+    core's blocks counted from ``spinal_axi.core`` down, a ``shell`` block of its own, the
+    total their sum; the model's shell block beside the core's; no place and route."""
+    cfg = _tiny_config(tmp_path)
+    common = ["estimate", "--config", cfg, "--families", "ice40", "--cache",
+              tmp_path / "cache", "--json"]
+    code, out, _ = run_cli(capsys, *common, "--shell", "axi")
+    assert code == 0
+    result = json.loads(out)
+    assert result["synthesised"] == {"shell": "axi", "top": est.SHELL_TOP,
+                                     "core": f"{est.SHELL_TOP}.core"}
+    assert "fmax" not in result
+    fam = result["families"]["ice40"]
+    assert fam["design"] == est.SHELL_TOP and list(fam["blocks"]) == list(est.SHELL_BLOCKS)
+    assert f"{est.SHELL_TOP}.core" in fam["instances"]
+    assert {f"{est.SHELL_TOP}.core.neuron0", f"{est.SHELL_TOP}.core.pe"} <= set(fam["instances"])
+    for resource in est.RESOURCES:
+        assert sum(b[resource] for b in fam["blocks"].values()) == \
+            pytest.approx(fam["total"][resource]), resource
+    shell = fam["blocks"]["shell"]
+    assert shell["lut"] > 0 and shell["ff"] > 0
+    for block in ("pe_array", "neuron_units", "spike_detector", "control"):
+        assert fam["blocks"][block]["lut"] + fam["blocks"][block]["dsp"] > 0, block
+    model = fam["model"]
+    assert model["blocks"]["shell"]["lut"] > 0
+    assert sum(b["lut"] for b in model["blocks"].values()) == \
+        pytest.approx(model["total"]["lut"], abs=1)
+    # The bare core of the same design: its own cache entry, no shell block, and the core's
+    # neuron units nearly the cells they are inside the shell (only the memories are writable
+    # there; Yosys maps the same modules a few LUTs apart: 1051 and 1053 here).
+    code, out, _ = run_cli(capsys, *common, "--no-fmax")
+    assert code == 0
+    bare = json.loads(out)
+    assert "synthesised" not in bare
+    core = bare["families"]["ice40"]
+    assert "shell" not in core["blocks"] and "design" not in core
+    assert core["key"] != fam["key"]
+    for r in ("lut", "ff", "dsp"):
+        assert core["blocks"]["neuron_units"][r] == \
+            pytest.approx(fam["blocks"]["neuron_units"][r], rel=0.05), r
+    assert fam["total"]["lut"] > core["total"]["lut"]
+
+
+def test_tally_of_the_shell_counts_its_modules_apart_from_the_core():
+    top, core = est.SHELL_TOP, f"{est.SHELL_TOP}.core"
+    para = f"$paramod\\{core}\\MEM_DIR=t32'0110"
+    stat = {"modules": {
+        f"\\{top}": {"num_cells_by_type": {"LUT4": 7, "FDRE": 3, para: 1,
+                                           f"{top}.axi_master": 1}},
+        f"\\{top}.axi_master": {"num_cells_by_type": {"LUT4": 2, "FDRE": 4}},
+        para: {"num_cells_by_type": {"LUT4": 5, "RAM64M": 1, f"{core}.pe": 1}},
+        f"\\{core}.pe": {"num_cells_by_type": {"DSP48E1": 2}},
+    }}
+    t = tally(stat, est.FAMILIES["xilinx7"], top)
+    assert t["blocks"]["shell"]["lut"] == 9 and t["blocks"]["shell"]["ff"] == 7
+    assert t["blocks"]["control"]["lut"] == 5 and t["blocks"]["memories"]["lutram"] == 4
+    assert t["blocks"]["pe_array"]["dsp"] == 2 and t["total"]["lut"] == 14
+    assert t["instances"] == {top: 1, f"{top}.axi_master": 1, core: 1, f"{core}.pe": 1}
+    # The bare core's tally has no shell block.
+    assert "shell" not in tally({"modules": {"\\spinal_accel": {"num_cells_by_type": {}}}},
+                                est.FAMILIES["xilinx7"])["blocks"]
+
+
+def test_a_bad_shell_is_a_one_line_exit_2(tmp_path, capsys):
+    code, out, err = run_cli(capsys, "estimate", "--config", _tiny_config(tmp_path),
+                             "--shell", "apb", "--cache", tmp_path / "cache")
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert "--shell: 'apb' is not a shell; expected one of none, axi" in err
+    assert not (tmp_path / "cache").exists()
+    with pytest.raises(EstimateError, match="add --no-fmax"):
+        est.estimate(None, ("ecp5",), "LFE5U-85F", tmp_path / "cache", shell="axi")

@@ -165,3 +165,81 @@ def test_a_design_far_beyond_the_calibration_is_flagged_as_extrapolated():
     hw = HardwareParams.from_artifact(untrained_artifact(config), config.array)
     (caveat,) = resources.predict(hw, "xilinx7")["model"]["caveats"]
     assert caveat.startswith("extrapolated: ") and "memories.weight_bit" in caveat
+
+
+#: The model's AXI shell block (``predict(..., shell="axi")``): on every shell calibration
+#: point, predicted by a fit on the others (leave-one-out, so each is a design outside the
+#: fit), the block's error relative to the synthesised shell design's total, per family.
+#: Measured on the committed calibration (``shell.axi.errors.holdout`` of calibration.json,
+#: docs/estimates.md): LUT 4.2 % / 17.1 % / 6.5 %, FF 2.6 % / 5.5 % / 1.7 % on xilinx7 /
+#: ecp5 / ice40. ECP5 is the loose one: how much logic its LUT RAM with write ports takes
+#: beside the bare core's ROM logic follows no quantity of the model.
+SHELL_TOLERANCE = {"xilinx7": 0.05, "ecp5": 0.18, "ice40": 0.07}
+#: Row-parallel designs, whose writable weight memory (one RAM per read port) replaces a
+#: multi-port ROM the bare core builds of logic: two shell calibration designs, each
+#: predicted from the other missed by 53 % of the total LUTs on iCE40 (10.7 % ECP5, 5 %
+#: 7-series, FF 12 %); predict() says so (its caveat).
+SHELL_ROW_PARALLEL_TOLERANCE = 0.55
+
+
+def test_shell_block_within_tolerance_of_synthesis_on_designs_outside_its_fit():
+    """Each shell calibration design predicted by the shell block fitted on the others: what
+    the shell design adds over the bare core (both synthesised, committed) within
+    SHELL_TOLERANCE of the shell design's total, every family, LUT, FF and DSP."""
+    section = resources.load_calibration()["shell"]["axi"]
+    points = section["points"]
+    assert len(points) >= 6
+    assert sum(p["shell_features"]["master"] for p in points) >= 2
+    assert sum(p["shell_features"]["window_rom_bit"] > 0 for p in points) >= 4
+    for k, held in enumerate(points):
+        coefs = resources.fit_shell(points[:k] + points[k + 1:])
+        assert set(held["synthesis"]) == set(FAMILIES)
+        for family in FAMILIES:
+            block = resources.evaluate(coefs[family], {"shell": held["shell_features"]})
+            synth = resources.shell_overhead(held, family)
+            assert synth["ff"] > 0, (held["point"], family)
+            total = held["synthesis"][family]["total"]
+            bound = (SHELL_ROW_PARALLEL_TOLERANCE
+                     if held["point"][8].get("dataflow") == "row_parallel"
+                     else SHELL_TOLERANCE[family])
+            for r in CHECKED:
+                err = abs(block["shell"][r] - synth[r]) / max(total[r], 1)
+                assert err <= bound, (held["point"], family, r, block["shell"][r], synth[r])
+
+
+def test_shell_prediction_is_the_core_model_plus_the_shell_block():
+    cal = resources.load_calibration()
+    hw = _hw()
+    core = resources.predict(hw, "ecp5", cal)
+    axi = resources.predict(hw, "ecp5", cal, shell="axi")
+    assert set(axi["blocks"]) == {*core["blocks"], "shell"}
+    for block, res in core["blocks"].items():
+        assert axi["blocks"][block] == res
+    for r in resources.FITTED:
+        assert axi["total"][r] == pytest.approx(core["total"][r] + axi["blocks"]["shell"][r],
+                                                abs=0.2)
+    assert axi["blocks"]["shell"]["lut"] > 0 and axi["blocks"]["shell"]["ff"] > 0
+    assert axi["model"]["shell"]["calibrated_on_this_shell"]
+    # The core's calibration is the bare core's, keyed by the generator's digest alone.
+    assert core["model"]["calibrated_on_this_generator"] and "shell" not in core["model"]
+
+
+def test_shell_quantities_follow_the_shell():
+    """The memory window with on-chip weights, the AXI4 read master with external ones."""
+    onchip = resources.shell_features(_hw())
+    ext = resources.shell_features(_hw(weight_budget_kbit=0, external_bus_bits=128,
+                                       external_latency=6))
+    assert onchip["window_rom_bit"] > 0 and onchip["window_block"] > 0
+    assert onchip["master"] == onchip["window_row_rom_bit"] == 0
+    assert ext["window_rom_bit"] == ext["window_block"] == 0 and ext["master"] == 1
+    assert resources.shell_features(_hw(dataflow="row_parallel"))["window_row_rom_bit"] > 0
+    assert onchip["read_bit"] > 0 and onchip["read_bit"] % 32 == 0
+
+
+def test_a_calibration_without_the_shell_block_is_refused_for_the_shell():
+    cal = json.loads(json.dumps(resources.load_calibration()))
+    cal.pop("shell")
+    resources.predict(_hw(), "ice40", cal)
+    with pytest.raises(resources.CalibrationError, match=r"no shell coefficients .*"
+                                                         r"--calibrate-shell"):
+        resources.predict(_hw(), "ice40", cal, shell="axi")

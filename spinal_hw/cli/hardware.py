@@ -191,7 +191,9 @@ class Estimate(Command):
     description = ("Synthesise the design's Verilog with the pinned Yosys for each family (per "
                    "block and in total), place and route it on an ECP5 device with nextpnr for an "
                    "Fmax, and give the analytic model's figures and the energy per inference of "
-                   "the golden-model activity. Results are cached by content hash under --cache.")
+                   "the golden-model activity. Results are cached by content hash under --cache. "
+                   "With --shell axi: the AXI shell's design (spinal-hw generate --shell axi), "
+                   "the core's blocks and a shell block, without place and route.")
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -205,6 +207,11 @@ class Estimate(Command):
         p.add_argument("--device", default="LFE5U-85F",
                        help="ECP5 device for nextpnr's Fmax (spinal_hw/configs/devices.yaml)")
         p.add_argument("--no-fmax", action="store_true", help="skip place and route")
+        p.add_argument("--shell", default="none",
+                       help="none: the bare core (default); axi: the AXI shell around it "
+                            "(spinal_axi: the core's blocks plus a shell block, the model's "
+                            "shell block beside the core's; no place and route, --device is "
+                            "not used: its ports are not the bare core's)")
         p.add_argument("--columns", type=COUNT, default=None,
                        help="array columns (default: the config's array.columns)")
         p.add_argument("--dataflow", default=None, choices=DATAFLOWS,
@@ -222,9 +229,14 @@ class Estimate(Command):
     def run(args: argparse.Namespace) -> int:
         from quantize.artifact import load_artifact
         from quantize.flow import untrained_artifact
+        from spinal_hw.errors import InputError
         from spinal_hw.estimate import estimate, format_estimate
+        from spinal_hw.generate import SHELLS
         from spinal_hw.params import HardwareParams
 
+        if args.shell not in SHELLS:
+            raise InputError(f"--shell: {args.shell!r} is not a shell; expected one of "
+                             f"{', '.join(SHELLS)}")
         config = load_config(args.config)
         artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
         import dataclasses
@@ -235,8 +247,8 @@ class Estimate(Command):
         array = dataclasses.replace(config.array, **overrides)
         hw = HardwareParams.from_artifact(artifact, array)
         families = tuple(f.strip() for f in args.families.split(",") if f.strip())
-        result = estimate(hw, families, None if args.no_fmax else args.device, args.cache,
-                          args.vectors)
+        device = None if args.no_fmax or args.shell != "none" else args.device
+        result = estimate(hw, families, device, args.cache, args.vectors, shell=args.shell)
         result["design"]["config"] = args.config
         result["design"]["artifact"] = args.artifact or "untrained network (seed 0) of --config"
         print(json.dumps(result) if args.json else format_estimate(result))
