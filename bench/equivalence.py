@@ -23,6 +23,12 @@ between them). ``bench/results/equivalence.json`` holds the record; ``--table`` 
 ``--fixtures`` writes the baseline's Verilog of :data:`FIXTURE_POINTS` to
 ``tests/data/lockstep_baseline``, which ``tests/test_equivalence.py`` runs against this
 checkout's (no git history needed).
+
+``--reordered`` measures how far the cells move when nothing but the text changes: this
+checkout's Verilog of :data:`REORDER_POINTS` is synthesised as generated and again with the
+continuous assignments of every module in another order (:func:`reorder_assigns`, seeded;
+Verilog's ``assign`` statements are order-free, so the circuit is the same), into
+``bench/results/reordered.json`` (``--table`` renders it with ``--json`` pointing there).
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import random
 import shutil
 import subprocess
 import sys
@@ -59,6 +66,9 @@ FIXTURE_POINTS = [
      {"weight_budget_kbit": 0, "external_bus_bits": 16, "external_latency": 4}),
 ]
 FIXTURES = ROOT / "tests" / "data" / "lockstep_baseline"
+REORDERED = ROOT / "bench" / "results" / "reordered.json"
+#: The designs of ``--reordered``: the two fixture designs and the smallest calibration one.
+REORDER_POINTS = [CALIBRATION_POINTS[0], *FIXTURE_POINTS]
 
 _GENERATE = """\
 import json, sys
@@ -146,6 +156,59 @@ def _cells(dirs: list[Path], inline_control: bool) -> list[dict]:
     return [{fam: r["total"] for fam, r in design.items()}
             for design in synthesise_generated(dirs, FAMILIES, DEFAULT_CACHE, progress=True,
                                                inline_control=inline_control)]
+
+
+def reorder_assigns(text: str, seed: int) -> str:
+    """``text`` (Yosys' Verilog) with the one-line ``assign`` statements of each module
+    shuffled among their own lines: the same circuit, written in another order."""
+    rng = random.Random(seed)
+    lines = text.split("\n")
+    slots: list[int] = []
+    for i, line in enumerate(lines):
+        if line.startswith("module "):
+            slots = []
+        elif line.startswith("  assign ") and line.endswith(";"):
+            slots.append(i)
+        elif line.startswith("endmodule"):
+            texts = [lines[k] for k in slots]
+            rng.shuffle(texts)
+            for k, t in zip(slots, texts, strict=True):
+                lines[k] = t
+    return "\n".join(lines)
+
+
+def reordered(seed: int = 1) -> dict:
+    """The cells of :data:`REORDER_POINTS` as generated and with :func:`reorder_assigns`."""
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="spinal-reordered-") as tmp:
+        generated = current_designs(REORDER_POINTS, Path(tmp) / "generated")
+        shuffled = []
+        for i, d in enumerate(generated):
+            other = Path(tmp) / "reordered" / str(i)
+            shutil.copytree(d, other)
+            verilog = other / "spinal_accel.v"
+            verilog.write_text(reorder_assigns(verilog.read_text(), seed + i))
+            shuffled.append(other)
+        cells = _cells(generated + shuffled, False)
+    n = len(REORDER_POINTS)
+    return {"seed": seed, "tool": tool_versions()["yosys"],
+            "seconds": round(time.perf_counter() - start, 1),
+            "designs": [{"point": list(p), "generated": cells[i], "reordered": cells[n + i]}
+                        for i, p in enumerate(REORDER_POINTS)]}
+
+
+def reordered_table(data: dict) -> str:
+    """``--reordered``'s record: LUTs and FFs as generated and reordered, per family."""
+    lines = ["| design |" + "".join(f" {f} LUT | {f} FF |" for f in FAMILIES),
+             "| --- |" + " --- | --- |" * len(FAMILIES)]
+    for row in data["designs"]:
+        cols = ""
+        for fam in FAMILIES:
+            g, r = row["generated"][fam], row["reordered"][fam]
+            cols += "".join(f" {g[k]:,} / {r[k]:,} ({(r[k] - g[k]) / g[k]:+.1%}) |"
+                            for k in ("lut", "ff"))
+        lines.append(f"| {_design_name(row['point'])} |{cols}")
+    return "\n".join(lines)
 
 
 def write_fixtures(commit: str, out: Path) -> None:
@@ -236,16 +299,25 @@ def main() -> None:
     parser.add_argument("--table", action="store_true", help="render bench/results' record")
     parser.add_argument("--fixtures", action="store_true",
                         help="write the baseline's Verilog of FIXTURE_POINTS for the tests")
-    parser.add_argument("--json", default=str(RESULTS))
+    parser.add_argument("--reordered", action="store_true",
+                        help="synthesise this checkout's designs with their assigns reordered")
+    parser.add_argument("--json", default=None,
+                        help=f"the record (default {RESULTS.relative_to(ROOT)}, or "
+                             f"{REORDERED.relative_to(ROOT)} with --reordered)")
     args = parser.parse_args()
+    record = Path(args.json) if args.json else REORDERED if args.reordered else RESULTS
     if args.table:
-        print(table(json.loads(Path(args.json).read_text())))
+        data = json.loads(record.read_text())
+        print(reordered_table(data) if "seed" in data else table(data))
+        return
+    if args.reordered:
+        emit(reordered(), record)
         return
     if args.fixtures:
         write_fixtures(args.baseline, FIXTURES)
         print(FIXTURES)
         return
-    emit(run(args.baseline, args.cycles, args.cells), args.json)
+    emit(run(args.baseline, args.cycles, args.cells), record)
 
 
 if __name__ == "__main__":
