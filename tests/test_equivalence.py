@@ -11,6 +11,7 @@ this checkout's.
 from __future__ import annotations
 
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -105,3 +106,17 @@ def test_the_same_actions_in_other_cycles_are_caught(tmp_path):
     assert r.mismatched and "actions__payload" not in r.mismatched
     assert set(r.mismatched) <= {"weight_reads", "accumulates", "skipped_inputs", "cycles",
                                  "busy", "done", "tokens__ready"}
+
+
+def test_reordered_assigns_are_the_same_circuit_written_in_another_order(tmp_path):
+    # bench/equivalence.py --reordered synthesises this text as "the same circuit": hold it
+    # to that in lockstep, and check it did reorder.
+    (design,) = equivalence.current_designs([EXTERNAL], tmp_path / "generated")
+    other = tmp_path / "reordered"
+    shutil.copytree(design, other)
+    text = (design / "spinal_accel.v").read_text()
+    (other / "spinal_accel.v").write_text(equivalence.reorder_assigns(text, 1))
+    new = (other / "spinal_accel.v").read_text()
+    assert new != text and sorted(new.split("\n")) == sorted(text.split("\n"))
+    r = lockstep(design, other, 50_000, seed=2, optimize=False)
+    assert r.equal and r.inferences >= 2
