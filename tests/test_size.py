@@ -370,3 +370,22 @@ def test_an_impossible_budget_quotes_the_fastest_searched_design_not_the_widest(
     text = str(err.value)
     assert f"the fastest searched design ({quickest['columns']} columns" in text
     assert f"it needs {quickest['latency_ms']:.4g} ms, 100.0% over the budget" in text
+
+
+def test_a_bus_width_the_shell_cannot_take_is_refused_before_the_sweep(small, tmp_path, capsys,
+                                                                       monkeypatch):
+    d, _, _ = small
+    cfg = tmp_path / "bus16.yaml"
+    cfg.write_text(f"array:\n  columns: 4\n  clock_mhz: {CLOCK_MHZ}\n  external_bus_bits: 16\n")
+    import spinal_hw.size
+
+    def no_sweep(*args, **kwargs):
+        raise AssertionError("the sweep ran")
+
+    monkeypatch.setattr(spinal_hw.size, "search", no_sweep)
+    out = tmp_path / "out"
+    code, _, err = size(capsys, d, cfg, "--latency-budget-ms", 10, "--weights", "external",
+                        "--sim", "verilator-axi", "-o", out)
+    assert code == 2 and not out.exists()
+    assert err.strip().count("\n") == 0
+    assert "array.external_bus_bits: 16 is not a data width the AXI4 read master takes" in err

@@ -297,6 +297,12 @@ class Size(Command):
         config, dev, family = got["config"], got["dev"], got["family"]
         artifact, act, described = got["artifact"], got["activity"], got["described"]
         space = (args.max_columns, got["dataflows"], args.weights, got["shares"])
+        if args.sim == "verilator-axi" and args.weights == "external":
+            from spinal_hw.shell.axi_master import check_data_bits
+
+            # Before the sweep, not after it: the chosen point streams its weights through
+            # the shell's read master, whatever it is.
+            check_data_bits(config.array.external_bus_bits)
         if args.fastest:
             result = search_fastest(artifact, config, family, dev, act, *space)
             goal = f"fastest within {dev['name']}"

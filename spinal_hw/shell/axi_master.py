@@ -17,7 +17,8 @@ from amaranth.lib.wiring import In, Out
 from ..errors import InputError
 from ..params import HardwareParams
 
-__all__ = ["AXI_DATA_BITS", "AxiReadMaster", "ReadMasterParams", "master_params"]
+__all__ = ["AXI_DATA_BITS", "AxiReadMaster", "ReadMasterParams", "check_data_bits",
+           "master_params"]
 
 #: Data widths the master's port takes (``array.external_bus_bits`` with ``--shell axi``):
 #: AXI4 allows 8 to 1024 bits in powers of two; below 64 the weight port is not worth a
@@ -58,6 +59,21 @@ class ReadMasterParams:
     outstanding: int
 
 
+def check_data_bits(bus: int) -> int:
+    """``bus`` (``array.external_bus_bits``) if the read master takes it.
+
+    Raises
+    ------
+    InputError
+        ``bus`` is not one of :data:`AXI_DATA_BITS`.
+    """
+    if bus not in AXI_DATA_BITS:
+        raise InputError(f"array.external_bus_bits: {bus} is not a data width the AXI4 read "
+                         f"master takes; expected one of "
+                         f"{', '.join(map(str, AXI_DATA_BITS))} with --shell axi")
+    return bus
+
+
 def master_params(hw: HardwareParams, max_burst: int = AXI4_MAX_BURST,
                   outstanding: int | None = None) -> ReadMasterParams:
     """The read master of ``hw`` (a design with external weights).
@@ -73,11 +89,7 @@ def master_params(hw: HardwareParams, max_burst: int = AXI4_MAX_BURST,
         ``array.external_bus_bits`` is not an AXI4 data width of :data:`AXI_DATA_BITS`, or
         ``max_burst``/``outstanding`` outside 1..256.
     """
-    bus = hw.array.external_bus_bits
-    if bus not in AXI_DATA_BITS:
-        raise InputError(f"array.external_bus_bits: {bus} is not a data width the AXI4 read "
-                         f"master takes; expected one of "
-                         f"{', '.join(map(str, AXI_DATA_BITS))} with --shell axi")
+    bus = check_data_bits(hw.array.external_bus_bits)
     if not 1 <= max_burst <= AXI4_MAX_BURST:
         raise InputError(f"AXI4 max burst: {max_burst} beats; expected 1..{AXI4_MAX_BURST}")
     beats = hw.beats_per_row
