@@ -223,7 +223,8 @@ def loadable_memories(text: str, top: str, memories: list[memimage.MemoryImage])
         name = re.escape(mem.name)
         block = re.compile(
             rf"^(  reg \[{mem.width - 1}:0\] {name} \[{mem.depth - 1}:0\];\n)"
-            rf"  initial begin\n((?:    {name}\[\d+\] = {mem.width}'(?:h[0-9a-f]+|d\d+);\n)*)  end\n",
+            rf"  initial begin\n"
+            rf"((?:    {name}\[\d+\] = {mem.width}'(?:h[0-9a-f]+|d\d+);\n)*)  end\n",
             re.M)
         found = list(block.finditer(core))
         if len(found) != 1:
