@@ -251,9 +251,11 @@ def test_ctrl_c_cancels_the_sweep_and_leaves_no_partial_cache_entry(tmp_path):
     # Ctrl-C at a terminal reaches the whole foreground process group: the command and its
     # Yosys runs alike.
     cfg = tmp_path / "tiny.yaml"
-    cfg.write_text("network: {d_in: 2, hidden: 4, blocks: 1, integrator: 2, d_out: 2, "
-                   "timesteps: 2, residual: false, layer_norm: false}\n"
-                   "array: {columns: 1}\n")
+    # Large enough that its Yosys runs take tens of seconds: a design of a few LUTs once
+    # finished synthesising within the second below, before the signal was sent.
+    cfg.write_text("network: {d_in: 16, hidden: 32, blocks: 1, integrator: 16, d_out: 4, "
+                   "timesteps: 4, residual: false, layer_norm: false}\n"
+                   "array: {columns: 2}\n")
     argv = [sys.executable, "-m", "spinal_hw.cli", "explore", "--config", str(cfg),
             "--latency-budget-ms", "1", "--families", FAMILY, "--top", "2", "--scheduler",
             "local", "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "out")]

@@ -120,12 +120,15 @@ def test_changed_source_or_parameter_gets_its_own_build(accumulator_v, tmp_path)
 
 
 def test_an_edited_header_beside_the_cpp_main_rebuilds_the_executable(accumulator_v, tmp_path):
-    # Both compiled benches include sim/socket_loop.h: an edit to it must give a new build,
-    # never the executable compiled from the old header (its cache key held only the main).
+    # Both compiled benches include sim/bench_model.h, which includes sim/socket_loop.h: an
+    # edit to either must give a new build, never the executable compiled from the old
+    # header (its cache key held only the main).
     assert compiled.MAIN.parent == axi_backend.AXI_MAIN.parent
     for main in (compiled.MAIN, axi_backend.AXI_MAIN):
-        assert '#include "socket_loop.h"' in main.read_text()
-        assert (main.parent / "socket_loop.h").is_file()
+        assert '#include "bench_model.h"' in main.read_text()
+    shared = compiled.MAIN.parent
+    assert '#include "socket_loop.h"' in (shared / "bench_model.h").read_text()
+    assert (shared / "socket_loop.h").is_file()
     bench = tmp_path / "bench"
     bench.mkdir()
     main = bench / "main.cpp"
