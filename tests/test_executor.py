@@ -13,6 +13,7 @@ import subprocess
 import sys
 import threading
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -251,16 +252,18 @@ def test_ctrl_c_cancels_the_sweep_and_leaves_no_partial_cache_entry(tmp_path):
     # Ctrl-C at a terminal reaches the whole foreground process group: the command and its
     # Yosys runs alike.
     cfg = tmp_path / "tiny.yaml"
-    # Large enough that its Yosys runs take tens of seconds: a design of a few LUTs once
-    # finished synthesising within the second below, before the signal was sent.
-    cfg.write_text("network: {d_in: 16, hidden: 32, blocks: 1, integrator: 16, d_out: 4, "
-                   "timesteps: 4, residual: false, layer_norm: false}\n"
-                   "array: {columns: 2}\n")
+    cfg.write_text("network: {d_in: 2, hidden: 4, blocks: 1, integrator: 2, d_out: 2, "
+                   "timesteps: 2, residual: false, layer_norm: false}\n"
+                   "array: {columns: 1}\n")
     argv = [sys.executable, "-m", "spinal_hw.cli", "explore", "--config", str(cfg),
             "--latency-budget-ms", "1", "--families", FAMILY, "--top", "2", "--scheduler",
             "local", "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "out")]
+    # A terminal's foreground job has SIGINT at its default; a suite started in the
+    # background of a script (`make test &`, nohup) inherits it ignored, and Python then
+    # installs no KeyboardInterrupt handler: the command would finish its sweep unharmed.
     proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+                            text=True, start_new_session=True,
+                            preexec_fn=partial(signal.signal, signal.SIGINT, signal.SIG_DFL))
     # The first progress line: both Yosys runs under way.
     line = proc.stderr.readline()
     assert line.startswith("synthesis: 0/2 done"), line
