@@ -235,9 +235,7 @@ def shell_errors(section: dict, core: dict | None = None) -> dict:
                 err = {r: round((model[r] - synth[r]) / max(total[r], 1), 4)
                        for r in ("lut", "ff", "bram", "dsp")}
                 rows.append({"point": p["point"], "family": fam, "relative_error": err})
-        worst = {r: max(abs(row["relative_error"][r]) for row in rows)
-                 for r in rows[0]["relative_error"]}
-        out[kind] = {"worst_abs_relative_error": worst, "rows": rows}
+        out[kind] = _worst(rows)
     if core is not None:
         # The whole estimate of --shell axi: the core's model and the shell block (fitted).
         rows = []
@@ -250,10 +248,14 @@ def shell_errors(section: dict, core: dict | None = None) -> dict:
                 err = {r: round((sum(b[r] for b in blocks.values()) - total[r])
                                 / max(total[r], 1), 4) for r in ("lut", "ff", "bram", "dsp")}
                 rows.append({"point": p["point"], "family": fam, "relative_error": err})
-        out["estimate"] = {"worst_abs_relative_error":
-                           {r: max(abs(row["relative_error"][r]) for row in rows)
-                            for r in rows[0]["relative_error"]}, "rows": rows}
+        out["estimate"] = _worst(rows)
     return out
+
+
+def _worst(rows: list[dict]) -> dict:
+    """``rows`` of relative errors and the worst absolute one per resource."""
+    return {"worst_abs_relative_error": {r: max(abs(row["relative_error"][r]) for row in rows)
+                                         for r in rows[0]["relative_error"]}, "rows": rows}
 
 
 def time_estimate(cache: Path) -> dict:

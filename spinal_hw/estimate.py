@@ -68,7 +68,7 @@ from .paths import DEVICES_FILE, cache_dir
 __all__ = ["BLOCKS", "DEFAULT_CACHE", "DEVICES_FILE", "FAMILIES", "RESOURCES", "SHELL_BLOCKS",
            "SHELL_TOP", "EstimateError", "Family", "PnrJob", "SynthesisJob",
            "cached_synthesis", "device", "fmax_ecp5", "fmax_seeds", "run_pnr", "run_synthesis",
-           "store_synthesis", "synthesis_job", "synthesis_key", "synthesise",
+           "shell_top", "store_synthesis", "synthesis_job", "synthesis_key", "synthesise",
            "synthesise_design", "synthesise_designs", "synthesise_generated", "tool_versions"]
 
 #: The synthesis cache of ``spinal-hw estimate``, ``size`` and ``cosim --synthesize``.
@@ -460,17 +460,12 @@ def synthesis_job(rtl_dir: str | Path, family_name: str,
     fam = family(family_name)
     rtl_dir = Path(rtl_dir)
     versions = tool_versions()
-    design = _shell_top(shell)
-    if design != TOP:
-        if inline_control:
-            raise EstimateError("the inlined control is the bare core's (shell 'none')")
-        script = synthesis_script(fam, False, design=design)
-        key = synthesis_key(rtl_dir, script, {"yosys": versions["yosys"]}, design)
-        files = tuple((p.relative_to(rtl_dir).as_posix(), p.read_bytes())
-                      for p in _design_files(rtl_dir, design))
-        return SynthesisJob(fam.name, key, versions["yosys"], script, "", files, design)
-    netlist = fam.name == "ecp5"
-    script = synthesis_script(fam, netlist, inline_control)
+    design = shell_top(shell)
+    if design != TOP and inline_control:
+        raise EstimateError("the inlined control is the bare core's (shell 'none')")
+    # The AXI shell's ECP5 netlist is not placed: the harness is the bare core's.
+    netlist = fam.name == "ecp5" and design == TOP
+    script = synthesis_script(fam, netlist, inline_control, design)
     wrapper = ""
     if netlist:
         try:
@@ -479,13 +474,13 @@ def synthesis_job(rtl_dir: str | Path, family_name: str,
             raise EstimateError(f"{rtl_dir}: no readable {TOP}.json with the port list "
                                 "(write it with `spinal-hw generate`)") from None
         wrapper = fmax_wrapper(ports)
-    key = synthesis_key(rtl_dir, script + wrapper, {"yosys": versions["yosys"]})
+    key = synthesis_key(rtl_dir, script + wrapper, {"yosys": versions["yosys"]}, design)
     files = tuple((p.relative_to(rtl_dir).as_posix(), p.read_bytes())
-                  for p in _design_files(rtl_dir))
-    return SynthesisJob(fam.name, key, versions["yosys"], script, wrapper, files)
+                  for p in _design_files(rtl_dir, design))
+    return SynthesisJob(fam.name, key, versions["yosys"], script, wrapper, files, design)
 
 
-def _shell_top(shell: str) -> str:
+def shell_top(shell: str) -> str:
     """The top module ``estimate`` synthesises for ``shell`` (``none`` or ``axi``)."""
     from .generate import SHELLS
 
@@ -797,7 +792,7 @@ def synthesise_designs(hws: list, families, cache_dir: str | Path, pool=None, *,
     from .generate import generate
 
     families = _checked(families)
-    _shell_top(shell)
+    shell_top(shell)
     cache_dir = Path(cache_dir)
     cache_dir.mkdir(parents=True, exist_ok=True)
     jobs = []
@@ -924,7 +919,7 @@ def estimate(hw, families=tuple(FAMILIES), device_name: str | None = "LFE5U-85F"
 
     for name in families:
         family(name)
-    design = _shell_top(shell)
+    design = shell_top(shell)
     if design != TOP and device_name is not None:
         raise EstimateError("--shell axi has no place and route (its ports are not the "
                             "bare core's harness): add --no-fmax")
@@ -955,8 +950,7 @@ def estimate(hw, families=tuple(FAMILIES), device_name: str | None = "LFE5U-85F"
         result["synthesised"] = {"shell": shell, "top": design, "core": SHELL_CORE}
     for name, res in synth.items():
         entry = {k: v for k, v in res.items() if k not in ("entry",)}
-        entry["model"] = (resources.predict(hw, name, calibration) if design == TOP
-                          else resources.predict(hw, name, calibration, shell=shell))
+        entry["model"] = resources.predict(hw, name, calibration, shell=shell)
         entry["energy"] = energy.energy_per_inference(hw, counters, name)
         result["families"][name] = entry
     if dev is not None:

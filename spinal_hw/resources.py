@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from .errors import CalibrationError
-from .generate import generator_digest
+from .generate import SHELLS, generator_digest
 from .params import HardwareParams
 from .paths import CALIBRATION_FILE
 
@@ -150,11 +150,11 @@ def shell_features(hw: HardwareParams) -> dict[str, float]:
     window = "MEM_CTRL" in regs
     blocks = sum(-(-m.width // 16) * -(-m.depth // 256)
                  for m in memimage.memories(hw, rows=False) if m.name != "weights")
+    control = features(hw)["control"]
     return {"base": 1.0, "read_bit": 32.0 * read, "const_register": float(const),
-            "window_rom_bit": float(features(hw)["control"]["rom_bit"]) if window else 0.0,
+            "window_rom_bit": float(control["rom_bit"]) if window else 0.0,
             "window_block": float(blocks) if window else 0.0,
-            "window_row_rom_bit": (float(features(hw)["control"]["row_rom_bit"]) if window
-                                   else 0.0),
+            "window_row_rom_bit": float(control["row_rom_bit"]) if window else 0.0,
             "master": 1.0 if hw.external_weights else 0.0}
 
 
@@ -296,8 +296,9 @@ def predict(hw: HardwareParams, family: str, calibration: dict[str, Any] | None 
     their sum; ``model`` then also has ``shell`` (the section's points and whether it was
     fitted on this generator and shell).
     """
-    if shell not in ("none", "axi"):
-        raise CalibrationError(f"no resource model of shell {shell!r} (none, axi)")
+    if shell not in SHELLS:
+        raise CalibrationError(f"no resource model of shell {shell!r} "
+                               f"({', '.join(SHELLS)})")
     cal = calibration or load_calibration()
     coefs = cal["coefficients"].get(family)
     if coefs is None:

@@ -229,14 +229,11 @@ class Estimate(Command):
     def run(args: argparse.Namespace) -> int:
         from quantize.artifact import load_artifact
         from quantize.flow import untrained_artifact
-        from spinal_hw.errors import InputError
-        from spinal_hw.estimate import estimate, format_estimate
-        from spinal_hw.generate import SHELLS
+        from spinal_hw.estimate import estimate, format_estimate, shell_top
         from spinal_hw.params import HardwareParams
 
-        if args.shell not in SHELLS:
-            raise InputError(f"--shell: {args.shell!r} is not a shell; expected one of "
-                             f"{', '.join(SHELLS)}")
+        # Before the config and the network are built.
+        shell_top(args.shell)
         config = load_config(args.config)
         artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
         import dataclasses
