@@ -344,7 +344,14 @@ def _check_args(episodes: int, seed: int, max_steps: int | None, image_size: int
 
 
 def _is_dataset(path: Path) -> bool:
-    return (path / "meta" / "info.json").is_file()
+    """Whether ``path`` is a dataset this recorder wrote: its ``meta/info.json`` has the
+    ``recorder`` entry. Any LeRobot dataset has an ``info.json``; a real recording is not
+    this command's output and is not replaced by a simulated one without ``force``."""
+    try:
+        info = json.loads((path / "meta" / "info.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(info, dict) and isinstance(info.get("recorder"), dict)
 
 
 def record_dataset(out: str | Path, episodes: int = SAMPLE_EPISODES, seed: int = SAMPLE_SEED,

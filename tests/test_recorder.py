@@ -257,3 +257,24 @@ def test_record_command_writes_a_readable_dataset(tmp_path, capsys):
     assert "1 episodes, 12 rows at 200 Hz" in capsys.readouterr().out
     ep = PolicyDataset(out).episode(0)
     assert ep.states.shape == (12, 14)
+
+
+def test_a_dataset_it_did_not_record_is_not_replaced(tmp_path, capsys):
+    """Any LeRobot dataset has a ``meta/info.json``; only one this recorder wrote (its
+    ``recorder`` entry) is its own output, so a real recording is not replaced by a
+    simulated one without --force."""
+    foreign = tmp_path / "real"
+    (foreign / "meta").mkdir(parents=True)
+    info = json.loads((DEFAULT_SAMPLE / "meta" / "info.json").read_text())
+    del info["recorder"]
+    (foreign / "meta" / "info.json").write_text(json.dumps(info))
+    (foreign / "data").mkdir()
+    (foreign / "data" / "episode_000000.parquet").write_bytes(b"recorded elsewhere")
+    _expect_error(capsys, ["record", "--out", foreign, "--episodes", "1", "--max-steps", "3"],
+                  "real: exists and is not a dataset")
+    assert (foreign / "data" / "episode_000000.parquet").read_bytes() == b"recorded elsewhere"
+    # Its own recording is replaced as before.
+    ours = tmp_path / "ours"
+    assert main(["record", "--out", str(ours), "--episodes", "1", "--max-steps", "3"]) == 0
+    assert main(["record", "--out", str(ours), "--episodes", "1", "--max-steps", "4"]) == 0
+    capsys.readouterr()
