@@ -161,7 +161,9 @@ def load_checkpoint(out: str | Path) -> dict[str, Any]:
         manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError):
         raise CheckpointError(f"{manifest_path}: not a readable checkpoint manifest") from None
-    files = manifest.get("files") if isinstance(manifest, dict) else None
+    if not isinstance(manifest, dict):
+        manifest = {}
+    files = manifest.get("files")
     if manifest.get("format") != CHECKPOINT_FORMAT or not isinstance(files, dict) \
             or set(files) != {LAST, POLICY, METRICS} \
             or not isinstance(manifest.get("step"), int):

@@ -227,9 +227,12 @@ def test_resume_refuses_a_torn_checkpoint(tmp_path, sample_data):
     (a / "last.pt").unlink()
     with pytest.raises(CheckpointError, match=r"last\.pt: no checkpoint to resume from"):
         train(config, dataset, a, resume=True, progress=False, data=data)
-    (b / "checkpoint.json").write_text("{}")
-    with pytest.raises(CheckpointError, match=r"not a spinal-hw train checkpoint manifest"):
-        train(config, dataset, b, resume=True, progress=False, data=data)
+    # JSON, but not a mapping: the same refusal, not an AttributeError.
+    for text in ("{}", "[1, 2]", "3", "null"):
+        (b / "checkpoint.json").write_text(text)
+        with pytest.raises(CheckpointError, match=r"not a spinal-hw train checkpoint "
+                                                  r"manifest"):
+            train(config, dataset, b, resume=True, progress=False, data=data)
 
 
 def test_a_foreign_out_directory_is_refused_unless_forced(tmp_path, sample_data):
