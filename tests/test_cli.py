@@ -201,6 +201,15 @@ def test_an_internal_error_is_exit_3_in_one_line_and_debug_shows_the_traceback(
         cli(*args)
 
 
+def test_a_count_too_large_for_memory_is_bad_input_exit_2(capsys, tmp_path):
+    """`latents -n 99999999999999` asks for petabytes: the user's count, not a bug (exit 3)."""
+    out = tmp_path / "x.npy"
+    _one_line_exit(capsys, ["latents", "--config", CONFIGS / "compact.yaml", "-n",
+                            "99999999999999", "-o", out], 2,
+                   "error: not enough memory for this input (Unable to allocate")
+    assert not out.exists() and not list(tmp_path.iterdir())
+
+
 def _options(command: str) -> dict[str, tuple[str, ...]]:
     """``dest -> option strings`` of one command's parser."""
     import argparse

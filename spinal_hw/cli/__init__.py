@@ -96,6 +96,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{prefix}: error: an input file is not UTF-8 text ({one_line(err)})",
                   file=sys.stderr)
             return EXIT_BAD_INPUT
+        except MemoryError as err:
+            # A count or size the user asked for (-n, --vectors, an image side) that this
+            # machine cannot hold: their input, reported before anything is written.
+            print(f"{prefix}: error: not enough memory for this input ({one_line(err)}); "
+                  f"ask for fewer sequences, vectors or steps", file=sys.stderr)
+            return EXIT_BAD_INPUT
         except KeyboardInterrupt:
             print(f"{prefix}: interrupted", file=sys.stderr)
             return 130
