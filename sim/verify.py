@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 import zipfile
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -20,14 +21,14 @@ import numpy as np
 from quantize.artifact import Artifact
 from quantize.golden import GoldenModel, GoldenResult
 from spinal_hw.config import ArrayConfig
-from spinal_hw.errors import InputError, SpinalError, one_line
+from spinal_hw.errors import InputError, OutputError, SpinalError, one_line
 from spinal_hw.params import HardwareParams
 
 from .backends import run_rtl
 from .results import RTLRun
 
 __all__ = ["COMPARED", "GoldenRTL", "check_rtl", "compare_results", "confirm_cycles",
-           "golden_vs_rtl", "load_result", "synthetic_words", "verify"]
+           "golden_vs_rtl", "is_waveform", "load_result", "synthetic_words", "verify"]
 
 
 def synthetic_words(artifact: Artifact, vectors: int, seed: int) -> np.ndarray:
@@ -104,6 +105,45 @@ def check_rtl(artifact: Artifact, xq: np.ndarray, run: RTLRun,
     return GoldenRTL(hw, ref, run, expected_counters(hw, ref.activity), rtl_s)
 
 
+def is_waveform(path: str | Path) -> bool:
+    """Whether the file ``path`` is a waveform, what ``--waves`` may replace: an FST (its
+    first block is the header, block type 0), a VCD (text opening with a ``$`` keyword), or
+    empty (nothing to lose)."""
+    with open(path, "rb") as f:
+        head = f.read(64)
+    if not head:
+        return True
+    if Path(path).suffix.lower() == ".fst":
+        return head[:1] == b"\x00"
+    return head.lstrip().startswith(b"$")
+
+
+def _check_waves(waves: str, sim: str) -> None:
+    """Refuse, before the simulation, a ``--waves`` path whose existing file (or, on
+    ``verilator-axi``, GTKWave save file beside it) is something else: the simulators
+    write straight to the path they are given."""
+    from .gtkw import save_file_path
+
+    targets = [(Path(waves), is_waveform, "a waveform (VCD or FST)")]
+    if sim == "verilator-axi":
+        targets.append((save_file_path(waves),
+                        lambda p: Path(p).read_bytes()[:3] in (b"", b"[*]"),
+                        "a GTKWave save file"))
+    for path, owned, what in targets:
+        real = path.resolve()
+        if real.is_dir():
+            raise OutputError(f"--waves: {path} is a directory (give a file path)")
+        if not real.exists():
+            continue
+        try:
+            ours = real.is_file() and owned(real)
+        except OSError:
+            ours = False
+        if not ours:
+            raise OutputError(f"--waves: {path} exists and is not {what}; refusing to "
+                              f"replace it (remove it or give another path)")
+
+
 def verify(artifact: Artifact, sim: str, *, vectors: int = 100, seed: int = 0,
            array: ArrayConfig | None = None, waves: str | None = None, vector: int = 0,
            family: str = "xilinx7", synthesize: bool = False, keep_build: bool = False
@@ -122,6 +162,9 @@ def verify(artifact: Artifact, sim: str, *, vectors: int = 100, seed: int = 0,
     ------
     SpinalError
         ``vector`` outside the vectors, with ``waves``.
+    OutputError
+        ``waves`` (or its save file) is a directory or an existing file that is not a
+        waveform (save file): refused before anything runs.
     """
     from spinal_hw.cycle_model import performance
     from spinal_hw.energy import energy_per_family, energy_per_inference
@@ -132,6 +175,7 @@ def verify(artifact: Artifact, sim: str, *, vectors: int = 100, seed: int = 0,
     if waves:
         if not 0 <= vector < vectors:
             raise SpinalError(f"--vector must be in [0, {vectors - 1}], not {vector}")
+        _check_waves(waves, sim)
         xq = xq[vector:vector + 1]
     check = golden_vs_rtl(artifact, sim, xq, array, waves=waves, keep_build=keep_build)
     hw, ref, counters = check.hw, check.golden, check.rtl.counters

@@ -66,6 +66,26 @@ def test_a_waveform_vector_outside_the_vectors_is_refused(artifact):
         verify(artifact, "amaranth", vectors=2, waves="w.vcd", vector=2)
 
 
+def test_a_waveform_never_replaces_a_file_that_is_not_one(artifact, tmp_path):
+    """`--waves notes.txt` (or an input's file) is refused before the simulation; an earlier
+    waveform is replaced."""
+    from spinal_hw.errors import OutputError
+
+    notes = tmp_path / "notes.vcd"
+    notes.write_text("my notes\n")
+    (tmp_path / "dir.vcd").mkdir()
+    for target, message in ((notes, "exists and is not a waveform"),
+                            (tmp_path / "dir.vcd", "is a directory")):
+        with pytest.raises(OutputError, match=message):
+            verify(artifact, "amaranth", vectors=1, waves=str(target))
+    assert notes.read_text() == "my notes\n"
+    waves = tmp_path / "w.vcd"
+    for _ in range(2):
+        assert verify(artifact, "amaranth", vectors=1, waves=str(waves))["bit_exact"]
+    assert waves.read_text().lstrip().startswith("$")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dir.vcd", "notes.vcd", "w.vcd"]
+
+
 def test_the_size_check_compares_rtl_and_model_cycles(artifact):
     check = confirm_cycles(artifact, "amaranth", ArrayConfig(columns=2), 2, 0)
     assert check["cycles_equal"] and check["vectors"] == 2
