@@ -45,7 +45,7 @@ import copy
 import json
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -56,7 +56,13 @@ from torch import Tensor
 
 from spinal_hw.config import Config, config_from_dict
 from spinal_hw.errors import CheckpointError, ConfigError, DatasetError, OutputError
-from spinal_hw.fsutil import atomic_directory, check_output_dir, remove_stale, sha256_file
+from spinal_hw.fsutil import (
+    atomic_directory,
+    check_inputs,
+    check_output_dir,
+    remove_stale,
+    sha256_file,
+)
 
 from .mapping import PolicyDataset, check_dataset_dims
 from .policy import NeuroVLAPolicy, build_policy
@@ -122,7 +128,7 @@ def is_train_output(path: Path) -> bool:
 
 
 def _write_checkpoint(out: Path, files: dict[str, tuple[Callable[[Any, Path], None], Any]],
-                      step: int, force: bool) -> None:
+                      step: int, force: bool, inputs: tuple[Path, ...] = ()) -> None:
     """Write ``files`` (name -> (writer, object)) and the manifest as one atomic step."""
 
     def fill(tmp: Path) -> None:
@@ -135,7 +141,7 @@ def _write_checkpoint(out: Path, files: dict[str, tuple[Callable[[Any, Path], No
                     "files": digests}, tmp / MANIFEST)
 
     atomic_directory(out, fill, owned=is_train_output, force=force,
-                     what="a training output directory")
+                     what="a training output directory", inputs=inputs)
 
 
 def load_checkpoint(out: str | Path) -> dict[str, Any]:
@@ -252,7 +258,7 @@ def train(config: Config, dataset: PolicyDataset, out: str | Path, *, resume: bo
           config_source: str = "config", progress: bool = True,
           data: tuple[PolicyData, PolicyData | None] | None = None,
           on_step: Callable[[int, float], None] | None = None,
-          force: bool = False) -> dict[str, Any]:
+          force: bool = False, inputs: Iterable[str | Path | None] = ()) -> dict[str, Any]:
     """Behaviour-clone a policy of ``config`` on ``dataset``; see the module docstring.
 
     Parameters
@@ -280,6 +286,9 @@ def train(config: Config, dataset: PolicyDataset, out: str | Path, *, resume: bo
     force : bool
         Without ``resume``: start afresh in an ``out`` that holds a checkpoint or anything
         else (replaced at the first checkpoint).
+    inputs : iterable of str, Path or None
+        Other files the caller read (the config file, the mapping): like the dataset's
+        directory, ``out`` must not be one nor hold one, ``force`` or not.
 
     Returns
     -------
@@ -292,7 +301,8 @@ def train(config: Config, dataset: PolicyDataset, out: str | Path, *, resume: bo
         ``resume`` without a complete checkpoint in ``out`` (missing, unreadable, torn).
     OutputError
         Without ``resume`` or ``force``: ``out`` holds a checkpoint, or is a non-empty
-        directory that is not a training output, or is not a directory.
+        directory that is not a training output, or is not a directory. Always: ``out`` is
+        or holds the dataset or one of ``inputs`` (each checkpoint replaces ``out`` whole).
     """
     from tqdm import tqdm
 
@@ -300,6 +310,8 @@ def train(config: Config, dataset: PolicyDataset, out: str | Path, *, resume: bo
     tc = config.train
     out = Path(out)
     last = out / LAST
+    inputs = (Path(dataset.dataset.root), *(Path(p) for p in inputs if p is not None))
+    check_inputs(out, inputs)
     # A run killed between moving the previous checkpoint aside and renaming the new one in
     # left it as a hidden sibling: put it back before looking for it.
     remove_stale(out)
@@ -381,7 +393,7 @@ def train(config: Config, dataset: PolicyDataset, out: str | Path, *, resume: bo
         _write_checkpoint(out, {LAST: (_save_torch, state),
                                 POLICY: (_save_torch, _export(policy, config)),
                                 METRICS: (_save_json, {**summary, "losses": losses})},
-                          step, force)
+                          step, force, inputs)
         return summary
 
     bar = tqdm(total=tc.steps, initial=start, disable=not progress, desc="train",

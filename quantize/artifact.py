@@ -18,7 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,6 +31,7 @@ from spinal_hw.errors import ArtifactError, ConfigError
 from spinal_hw.fsutil import atomic_directory, sha256_file
 
 __all__ = [
+    "ARTIFACT_WHAT",
     "FORMAT",
     "FORMAT_VERSION",
     "Artifact",
@@ -41,6 +42,8 @@ __all__ = [
 ]
 
 FORMAT = "spinal-hw-artifact"
+#: What a refusal to replace a directory that is not an artifact calls one.
+ARTIFACT_WHAT = "a spinal-hw artifact directory"
 #: Version 2 added the manifest's own digests; version 1 artifacts are refused.
 FORMAT_VERSION = 2
 
@@ -215,7 +218,7 @@ def _section_digests(body: dict[str, Any]) -> dict[str, str]:
 
 def save_artifact(artifact: Artifact, out: Path,
                   extra_files: Callable[[Path], None] | None = None, *,
-                  force: bool = False) -> None:
+                  force: bool = False, inputs: Iterable[str | Path | None] = ()) -> None:
     """Write ``artifact`` to ``out`` atomically.
 
     Parameters
@@ -229,12 +232,15 @@ def save_artifact(artifact: Artifact, out: Path,
         lists and hashes every file.
     force : bool
         Replace an existing directory that is not an artifact (never a file).
+    inputs : iterable of str, Path or None
+        The files the caller read (checkpoint, calibration, config): ``out`` must not be
+        one nor hold one, ``force`` or not.
 
     Raises
     ------
     OutputError
-        ``out`` is a file, the working directory, or a directory that is not an artifact
-        (without ``force``); nothing is written.
+        ``out`` is a file, the working directory, an input or above one, or a directory
+        that is not an artifact (without ``force``); nothing is written.
     """
 
     def fill(root: Path) -> None:
@@ -288,7 +294,7 @@ def save_artifact(artifact: Artifact, out: Path,
         (root / "manifest.json").write_text(json.dumps(body, indent=2) + "\n")
 
     atomic_directory(Path(out), fill, owned=is_artifact_dir, force=force,
-                     what="a spinal-hw artifact directory")
+                     what=ARTIFACT_WHAT, inputs=inputs)
 
 
 _KINDS: dict[str, tuple[Callable[[Any], bool], str]] = {

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -14,8 +15,16 @@ from quantize.latents import synthetic_latents
 from quantize.spinal import UPSTREAM_PREFIX, SpinalSNN, build_model, load_state_dict_file
 from spinal_hw.config import Config
 from spinal_hw.errors import ConfigError
+from spinal_hw.fsutil import check_output_dir
 
-from .artifact import FLOAT_MODEL, Artifact, load_artifact, save_artifact
+from .artifact import (
+    ARTIFACT_WHAT,
+    FLOAT_MODEL,
+    Artifact,
+    is_artifact_dir,
+    load_artifact,
+    save_artifact,
+)
 from .quantizer import load_latents, quantize_model
 from .report import plot_report, quantization_report
 
@@ -43,7 +52,8 @@ def calibration_latents(config: Config, d_in: int, calib: str | Path | None
 
 
 def quantize_checkpoint(checkpoint: str | Path, config: Config, out: str | Path,
-                        calib: str | Path | None = None, *, force: bool = False
+                        calib: str | Path | None = None, *, force: bool = False,
+                        inputs: Iterable[str | Path | None] = ()
                         ) -> tuple[Artifact, dict[str, Any]]:
     """Quantise ``checkpoint`` into the artifact directory ``out``; returns it and its report.
 
@@ -59,15 +69,26 @@ def quantize_checkpoint(checkpoint: str | Path, config: Config, out: str | Path,
     force : bool
         Replace an existing ``out`` that is not an artifact (passed to
         :func:`~quantize.artifact.save_artifact`).
+    inputs : iterable of str, Path or None
+        Other files the caller read (the config file): like ``checkpoint`` and ``calib``,
+        ``out`` must not be one nor hold one.
 
     Raises
     ------
+    OutputError
+        ``out`` would replace an input or something that is not an artifact (see
+        :func:`~quantize.artifact.save_artifact`); checked before the checkpoint is read.
     InputError
         Calibration latents of another shape than ``[N, network.timesteps, d_in]``.
     QuantizationError
         A trained value the formats cannot hold, naming ``checkpoint`` and its key.
     """
     checkpoint = Path(checkpoint)
+    inputs = (checkpoint, calib, *inputs)
+    # Before the work: replacing out would delete an input inside it (-o the checkpoint's
+    # own directory).
+    check_output_dir(out, owned=is_artifact_dir, force=force, what=ARTIFACT_WHAT,
+                     inputs=inputs)
     state = load_state_dict_file(checkpoint)
     model = SpinalSNN.from_state_dict(state, config.network, source=str(checkpoint))
     config = config.with_network(model.net)
@@ -78,19 +99,20 @@ def quantize_checkpoint(checkpoint: str | Path, config: Config, out: str | Path,
     return quantize_to_directory(model, config, cal, ev, described, out, provenance={
         "checkpoint": str(checkpoint), "checkpoint_sha256": digest,
         "calibration": described if calib is not None else "synthetic (numerics.calib_seed)"},
-        source=str(checkpoint), key_prefix=prefix, force=force)
+        source=str(checkpoint), key_prefix=prefix, force=force, inputs=inputs)
 
 
 def quantize_to_directory(model: SpinalSNN, config: Config, cal: np.ndarray, ev: np.ndarray,
                           described: str, out: str | Path, provenance: dict[str, Any], *,
                           source: str | None = None, key_prefix: str = "",
-                          force: bool = False) -> tuple[Artifact, dict[str, Any]]:
+                          force: bool = False, inputs: Iterable[str | Path | None] = ()
+                          ) -> tuple[Artifact, dict[str, Any]]:
     """Quantise ``model`` on calibration latents ``cal``, report on ``ev`` (described as
     ``described``) and write the artifact with its report to ``out`` atomically.
 
     ``source`` and ``key_prefix`` name the checkpoint file and its key prefix in a
     :class:`~spinal_hw.errors.QuantizationError`; ``force`` replaces an ``out`` that is
-    not an artifact.
+    not an artifact, never one that is or holds one of ``inputs``.
     """
     artifact = quantize_model(model, config, cal, provenance=provenance, source=source,
                               key_prefix=key_prefix)
@@ -102,7 +124,7 @@ def quantize_to_directory(model: SpinalSNN, config: Config, cal: np.ndarray, ev:
         (root / FLOAT_MODEL).parent.mkdir(parents=True, exist_ok=True)
         torch.save(model.state_dict(), root / FLOAT_MODEL)
 
-    save_artifact(artifact, Path(out), extra_files=extra, force=force)
+    save_artifact(artifact, Path(out), extra_files=extra, force=force, inputs=inputs)
     return load_artifact(out), report
 
 

@@ -10,7 +10,8 @@ synthesis cache) or a single file goes through :func:`atomic_directory` or
   caller's ``owned`` predicate); anything else is refused with one line unless the caller
   passes ``force``. A regular file is never replaced by a directory, nor a directory by a
   file, and neither is anything that is not a regular file (``-o /dev/null``), force or not;
-  the working directory and the directories above it are never replaced.
+  the working directory and the directories above it are never replaced, nor an output
+  that is one of the command's inputs or holds one (the caller's ``inputs``).
 * The hidden siblings a killed run (SIGKILL, power loss) left behind are removed by the next
   write to the same path, once no process of their PID runs (:func:`remove_stale`); a run
   killed between moving the previous output aside and renaming the new one in gets its
@@ -28,14 +29,14 @@ import os
 import re
 import shutil
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import BinaryIO
 
 from spinal_hw.errors import OutputError
 
-__all__ = ["atomic_directory", "atomic_file", "atomic_save", "check_output_dir",
-           "check_output_file", "remove_stale", "sha256_file", "sibling_target"]
+__all__ = ["atomic_directory", "atomic_file", "atomic_save", "check_inputs",
+           "check_output_dir", "check_output_file", "remove_stale", "sha256_file", "sibling_target"]
 
 #: What a refusal calls the expected content when the caller does not say.
 DEFAULT_WHAT = "an output of this command"
@@ -146,6 +147,24 @@ def _owns(owned: Callable[[Path], bool], path: Path) -> bool:
         return False
 
 
+#: Paths a command reads, which its output must neither be nor hold (``None`` entries, an
+#: option not given, are skipped).
+Inputs = Iterable["str | Path | None"]
+
+
+def _check_inputs(path: Path, name: str, inputs: Inputs) -> None:
+    """Refuse an output ``path`` that is one of ``inputs`` or a directory above one: the
+    write would delete what the command reads (``quantize out/ckpt.pt -o out``), and
+    ``force`` does not change that."""
+    for given in inputs:
+        if given is None:
+            continue
+        source = Path(given).resolve()
+        if source == path or path in source.parents:
+            raise OutputError(f"{name}: is or holds the input {given}; refusing to replace "
+                              "it, --force or not (give another output path)")
+
+
 def _check_dir(path: Path, name: str, owned: Callable[[Path], bool], force: bool,
                what: str) -> None:
     with contextlib.suppress(OSError):
@@ -211,13 +230,32 @@ def sha256_file(path: str | Path) -> str:
     return digest.hexdigest()
 
 
+def check_inputs(out: str | Path, inputs: Inputs) -> Path:
+    """Refuse an output ``out`` that is one of ``inputs`` or holds one, whatever else may
+    be replaced there (for a writer that checks the rest itself).
+
+    Returns
+    -------
+    Path
+        ``out`` resolved.
+
+    Raises
+    ------
+    OutputError
+        ``out`` is, or is a directory above, one of ``inputs`` (``None`` entries skipped).
+    """
+    path, name = _resolved(out)
+    _check_inputs(path, name, inputs)
+    return path
+
+
 def check_output_dir(out: str | Path, *, owned: Callable[[Path], bool], force: bool = False,
-                     what: str = DEFAULT_WHAT) -> Path:
+                     what: str = DEFAULT_WHAT, inputs: Inputs = ()) -> Path:
     """Refuse now what :func:`atomic_directory` would refuse, before any expensive work.
 
     Parameters
     ----------
-    out, owned, force, what
+    out, owned, force, what, inputs
         As for :func:`atomic_directory`.
 
     Returns
@@ -231,17 +269,19 @@ def check_output_dir(out: str | Path, *, owned: Callable[[Path], bool], force: b
         See :func:`atomic_directory`.
     """
     path, name = _resolved(out)
+    _check_inputs(path, name, inputs)
     _check_dir(path, name, owned, force, what)
     return path
 
 
 def check_output_file(out: str | Path, *, owned: Callable[[Path], bool] | None = None,
-                      force: bool = False, what: str = DEFAULT_WHAT) -> Path:
+                      force: bool = False, what: str = DEFAULT_WHAT,
+                      inputs: Inputs = ()) -> Path:
     """Refuse now what :func:`atomic_file` would refuse, before any expensive work.
 
     Parameters
     ----------
-    out, owned, force, what
+    out, owned, force, what, inputs
         As for :func:`atomic_file`.
 
     Returns
@@ -255,13 +295,14 @@ def check_output_file(out: str | Path, *, owned: Callable[[Path], bool] | None =
         See :func:`atomic_file`.
     """
     path, name = _resolved(out)
+    _check_inputs(path, name, inputs)
     _check_file(path, name, owned, force, what)
     return path
 
 
 def atomic_directory(out: str | Path, fill: Callable[[Path], None], *,
                      owned: Callable[[Path], bool], force: bool = False,
-                     what: str = DEFAULT_WHAT) -> Path:
+                     what: str = DEFAULT_WHAT, inputs: Inputs = ()) -> Path:
     """Create directory ``out`` by letting ``fill`` populate a hidden sibling, then renaming
     it into place.
 
@@ -280,6 +321,9 @@ def atomic_directory(out: str | Path, fill: Callable[[Path], None], *,
         directory and its parents are refused all the same.
     what : str
         What ``owned`` recognises, for the refusal (``"an artifact directory"``).
+    inputs : iterable of str, Path or None
+        The paths the command reads (``None``: not given); ``out`` must not be one of them
+        nor a directory above one, ``force`` or not.
 
     Returns
     -------
@@ -291,12 +335,14 @@ def atomic_directory(out: str | Path, fill: Callable[[Path], None], *,
     OutputError
         Before ``fill`` runs, and again before the rename (something may have appeared
         meanwhile): ``out`` is a file or anything but a directory, the working directory or
-        one above it, or a non-empty directory that is not ``owned`` (without ``force``);
+        one above it, one of ``inputs`` or above one, or a non-empty directory that is not
+        ``owned`` (without ``force``);
         or the operating system refuses to write there (named as ``out``).
         Whatever ``fill`` raises propagates; on any error the hidden sibling is removed and
         ``out`` is left as it was.
     """
     path, name = _resolved(out)
+    _check_inputs(path, name, inputs)
     remove_stale(path)
     _check_dir(path, name, owned, force, what)
     tmp, old = _sibling(path, "tmp"), _sibling(path, "old")
@@ -325,7 +371,7 @@ def atomic_directory(out: str | Path, fill: Callable[[Path], None], *,
 
 def atomic_save(out: str | Path, save: Callable[[BinaryIO], None], *,
                 owned: Callable[[Path], bool] | None = None, force: bool = False,
-                what: str = DEFAULT_WHAT) -> Path:
+                what: str = DEFAULT_WHAT, inputs: Inputs = ()) -> Path:
     """:func:`atomic_file` for writers of an open binary file (``np.save``, ``np.savez``,
     ``torch.save``): ``save(f)`` writes the whole content to ``f``.
 
@@ -340,7 +386,7 @@ def atomic_save(out: str | Path, save: Callable[[BinaryIO], None], *,
         with open(tmp, "wb") as f:
             save(f)
 
-    return atomic_file(out, write, owned=owned, force=force, what=what)
+    return atomic_file(out, write, owned=owned, force=force, what=what, inputs=inputs)
 
 
 def _write_synced(tmp: Path, write: Callable[[Path], None], path: Path) -> None:
@@ -356,7 +402,7 @@ def _write_synced(tmp: Path, write: Callable[[Path], None], path: Path) -> None:
 
 def atomic_file(out: str | Path, write: Callable[[Path], None], *,
                 owned: Callable[[Path], bool] | None = None, force: bool = False,
-                what: str = DEFAULT_WHAT) -> Path:
+                what: str = DEFAULT_WHAT, inputs: Inputs = ()) -> Path:
     """Create file ``out`` by letting ``write`` write a hidden sibling, then renaming it.
 
     The sibling is ``.NAME.tmp-PID`` followed by ``out``'s suffix (``.x.npy.tmp-7.npy``), so
@@ -377,6 +423,9 @@ def atomic_file(out: str | Path, write: Callable[[Path], None], *,
         a regular file is refused all the same.
     what : str
         What ``owned`` recognises, for the refusal.
+    inputs : iterable of str, Path or None
+        The paths the command reads (``None``: not given); ``out`` must not be one of them,
+        ``force`` or not.
 
     Returns
     -------
@@ -386,14 +435,16 @@ def atomic_file(out: str | Path, write: Callable[[Path], None], *,
     Raises
     ------
     OutputError
-        ``out`` is a directory or not a regular file, or exists and is not ``owned``
-        (without ``force``); checked before ``write`` runs and again before the rename.
+        ``out`` is a directory or not a regular file, is one of ``inputs``, or exists and
+        is not ``owned`` (without ``force``); checked before ``write`` runs and again before
+        the rename.
         Also when the operating system refuses to write ``out``, its sibling or a folder
         above it (a read-only file system, ``/proc``), naming ``out``.
     RuntimeError
         ``write`` returned without writing ``tmp`` (a bug of the caller).
     """
     path, name = _resolved(out)
+    _check_inputs(path, name, inputs)
     remove_stale(path)
     _check_file(path, name, owned, force, what)
     tmp = _sibling(path, "tmp", path.suffix)

@@ -408,6 +408,37 @@ def test_quantize_and_generate_keep_a_directory_and_a_file_they_did_not_write(fl
     assert not notes.exists() and (notes.parent / "manifest.json").is_file()
 
 
+def test_an_output_that_is_or_holds_an_input_is_refused_force_or_not(flow, capsys, tmp_path):
+    """The data-loss probe of inputs: an output directory holding the checkpoint, config,
+    latents or artifact being read, or an output file that is the input, is refused before
+    anything runs, and --force does not change that."""
+    import shutil
+
+    art = tmp_path / "art"
+    shutil.copytree(flow / "art", art)
+    for name in ("ckpt.pt", "small.yaml", "x.npy"):
+        shutil.copy(flow / name, art / name)
+    cfg, ckpt, x = art / "small.yaml", art / "ckpt.pt", art / "x.npy"
+    before = sorted(p.name for p in art.iterdir())
+    cases = [["quantize", ckpt, "--config", flow / "small.yaml", "-o", art],
+             ["quantize", flow / "ckpt.pt", "--config", cfg, "-o", art],
+             ["quantize", flow / "ckpt.pt", "--config", flow / "small.yaml", "--calib", x,
+              "-o", art],
+             ["generate", "--artifact", art, "-o", art],
+             ["generate", "--artifact", flow / "art", "--config", cfg, "-o", art],
+             ["size", "--config", cfg, "--latency-budget-ms", 1, "--sim", "none", "-o", art],
+             ["init", "--config", cfg, "-o", cfg],
+             ["latents", "--config", cfg, "-o", cfg],
+             ["run", "--artifact", flow / "art", "--backend", "golden", "--latents", x, "-o",
+              x]]
+    for args in cases:
+        for force in ([], ["--force"]):
+            _one_line_exit(capsys, [*args, *force], 2, "is or holds the input")
+            assert sorted(p.name for p in art.iterdir()) == before, args
+    assert (cfg.read_bytes() == (flow / "small.yaml").read_bytes()
+            and x.read_bytes() == (flow / "x.npy").read_bytes())
+
+
 def _dead_pid() -> int:
     child = subprocess.Popen(["true"])
     child.wait()

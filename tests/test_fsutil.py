@@ -110,6 +110,38 @@ def test_the_working_directory_and_its_parents_are_never_replaced(tmp_path, monk
     assert _names(here) == ["made.txt"] and _names(tmp_path) == ["a"]
 
 
+def test_an_output_that_is_or_holds_an_input_is_refused_even_with_force(tmp_path):
+    """`quantize out/ckpt.pt -o out`, `init --config c.yaml -o c.yaml --force`: replacing
+    the output would delete the input being read."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "made.txt").write_text("old")  # ours: replaced without force...
+    (out / "ckpt.pt").write_text("the input")
+    link = tmp_path / "link"
+    link.symlink_to(out / "ckpt.pt")
+    for inputs in ([out / "ckpt.pt"], [None, link], [out]):
+        for force in (False, True):
+            with pytest.raises(OutputError, match=r"out: is or holds the input .*; refusing "):
+                atomic_directory(out, _fill, owned=_owned, force=force, inputs=inputs)
+            with pytest.raises(OutputError, match="is or holds the input"):
+                check_output_dir(out, owned=_owned, force=force, inputs=inputs)
+        with pytest.raises(OutputError, match="is or holds the input"):
+            fsutil.check_inputs(out, inputs)
+    assert (out / "ckpt.pt").read_text() == "the input" and _names(out) == ["ckpt.pt",
+                                                                           "made.txt"]
+    config = tmp_path / "c.yaml"
+    config.write_text("network: {}")
+    for force in (False, True):
+        with pytest.raises(OutputError, match=r"c\.yaml: is or holds the input"):
+            atomic_file(config, lambda tmp: tmp.write_text("x"), force=force, inputs=[config])
+        with pytest.raises(OutputError, match="is or holds the input"):
+            fsutil.check_output_file(config, force=force, inputs=[config])
+    assert config.read_text() == "network: {}"
+    # Inputs elsewhere (beside the output, or above it) do not stop a write.
+    atomic_directory(out, _fill, owned=_owned, inputs=[config, tmp_path / "out2", tmp_path])
+    assert _names(out) == ["made.txt"]
+
+
 def test_a_link_is_followed_and_stays_valid(tmp_path):
     real = tmp_path / "real"
     real.mkdir()

@@ -235,6 +235,28 @@ def test_resume_refuses_a_torn_checkpoint(tmp_path, sample_data):
             train(config, dataset, b, resume=True, progress=False, data=data)
 
 
+def test_an_out_directory_holding_the_dataset_or_config_is_refused_even_forced(tmp_path,
+                                                                              capsys):
+    """`train --dataset run/ds -o run --force` replaced run whole and deleted the dataset
+    it trained on (and so a config file inside it)."""
+    import shutil
+
+    out = tmp_path / "run"
+    shutil.copytree(SAMPLE, out / "ds")
+    shutil.copy(CONFIGS / "compact.yaml", out / "cfg.yaml")
+    before = sorted(str(p.relative_to(out)) for p in out.rglob("*"))
+    dataset = PolicyDataset(out / "ds")
+    for inputs, force in (((), True), ((), False), ((out / "cfg.yaml",), True)):
+        with pytest.raises(OutputError, match=r"run: is or holds the input .*; refusing"):
+            train(tiny_config(steps=1), dataset, out, progress=False, force=force,
+                  inputs=inputs)
+    assert sorted(str(p.relative_to(out)) for p in out.rglob("*")) == before
+    # The command names its config file and mapping as inputs too.
+    cfg = out / "cfg.yaml"
+    _expect_error(capsys, ["train", "--dataset", SAMPLE, "--config", cfg, "--steps", 1,
+                         "-o", out, "--force"], "is or holds the input", out / "never")
+
+
 def test_a_foreign_out_directory_is_refused_unless_forced(tmp_path, sample_data):
     dataset, data = sample_data
     out = tmp_path / "mine"

@@ -19,6 +19,7 @@ from ..paths import cache_dir
 from .options import (
     COUNT,
     Command,
+    config_file,
     force_arg,
     is_size_output,
     json_arg,
@@ -101,8 +102,9 @@ class Explore(Command):
             search,
         )
 
+        inputs = [config_file(args.config), args.artifact, args.activity]
         out = check_output_dir(args.output, owned=is_size_output, force=args.force,
-                               what="a size sweep (size.json)")
+                               what="a size sweep (size.json)", inputs=inputs)
         dev = device(args.device) if args.device else None
         sizing_family = dev["family"] if dev else args.family
         family(sizing_family)
@@ -154,7 +156,7 @@ class Explore(Command):
                         sizing_family)
 
         atomic_directory(out, fill, owned=is_size_output, force=args.force,
-                         what="a size sweep (size.json)")
+                         what="a size sweep (size.json)", inputs=inputs)
         if args.json:
             print(json.dumps({k: v for k, v in result.items() if k != "points"}))
             return 0

@@ -21,6 +21,7 @@ from .options import (
     SEED,
     Command,
     array_override,
+    config_file,
     force_arg,
     is_size_output,
     json_arg,
@@ -68,8 +69,13 @@ class Generate(Command):
     @staticmethod
     def run(args: argparse.Namespace) -> int:
         from quantize.artifact import load_artifact
+        from spinal_hw.fsutil import check_inputs
         from spinal_hw.generate import generate
 
+        if not args.images_only:
+            # generate() replaces the directory whole: it must not be or hold what it reads
+            # (-o the artifact itself, with --force).
+            check_inputs(args.output, [args.artifact, config_file(args.config)])
         artifact = load_artifact(args.artifact)
         if args.images_only:
             from spinal_hw.shell.weights import swap_images
@@ -288,8 +294,9 @@ class Size(Command):
         from spinal_hw.fsutil import atomic_directory, check_output_dir
         from spinal_hw.size import plot_pareto, search, search_fastest
 
+        inputs = [config_file(args.config), args.artifact, args.activity]
         out = check_output_dir(args.output, owned=is_size_output, force=args.force,
-                               what="a size sweep (size.json)")
+                               what="a size sweep (size.json)", inputs=inputs)
         got = sizing_inputs(args)
         config, dev, family = got["config"], got["dev"], got["family"]
         artifact, act, described = got["artifact"], got["activity"], got["described"]
@@ -324,7 +331,7 @@ class Size(Command):
                         f"{config.array.clock_mhz:g} MHz, {described}")
 
         atomic_directory(out, fill, owned=is_size_output, force=args.force,
-                         what="a size sweep (size.json)")
+                         what="a size sweep (size.json)", inputs=inputs)
         if args.json:
             print(json.dumps({k: v for k, v in result.items() if k != "points"}))
         else:

@@ -21,6 +21,7 @@ from .options import (
     SEED,
     Command,
     array_override,
+    config_file,
     force_arg,
     is_run_result,
     is_torch_checkpoint,
@@ -71,8 +72,9 @@ class Init(Command):
         if not config.network.complete:
             raise SpinalError(f"{args.config}: section 'network' must give d_in, hidden, blocks, "
                               "integrator and d_out to build a model")
+        inputs = [config_file(args.config)]
         out = check_output_file(args.output, owned=is_torch_checkpoint, force=args.force,
-                                what="a torch checkpoint")
+                                what="a torch checkpoint", inputs=inputs)
         if args.policy:
             config = dataclasses.replace(
                 config, policy=dataclasses.replace(config.policy, seed=args.seed))
@@ -86,7 +88,7 @@ class Init(Command):
         else:
             state = {f"action_model.model.{k}": v for k, v in model.state_dict().items()}
         atomic_save(out, lambda f: torch.save(state, f), owned=is_torch_checkpoint,
-                    force=args.force, what="a torch checkpoint")
+                    force=args.force, what="a torch checkpoint", inputs=inputs)
         summary = {"checkpoint": args.output, "policy": args.policy, "seed": args.seed,
                    "teacher_steps": args.teacher_steps,
                    "loss_first": losses[0] if losses else None,
@@ -121,7 +123,7 @@ class Latents(Command):
             raise SpinalError(f"{args.config}: field 'network.d_in' is needed to draw latents")
         steps = args.steps or config.network.timesteps
         x = synthetic_latents(args.n, steps, config.network.d_in, args.seed)
-        save_npy(args.output, x, args.force)
+        save_npy(args.output, x, args.force, inputs=[config_file(args.config)])
         print(json.dumps({"latents": args.output, "shape": list(x.shape)}))
         return 0
 
@@ -151,7 +153,8 @@ class Quantize(Command):
 
         config = load_config(args.config)
         artifact, report = quantize_checkpoint(args.checkpoint, config, args.output, args.calib,
-                                               force=args.force)
+                                               force=args.force,
+                                               inputs=[config_file(args.config)])
         if args.json:
             print(json.dumps(report, indent=2))
         else:
@@ -189,15 +192,16 @@ class Run(Command):
         from ..fsutil import atomic_save, check_output_file
 
         artifact = load_artifact(args.artifact)
+        inputs = [args.artifact, args.latents, config_file(args.config)]
         check_output_file(args.output, owned=is_run_result, force=args.force,
-                          what="a run result (.npz)")
+                          what="a run result (.npz)", inputs=inputs)
         latents = load_latents(args.latents, artifact.layers[0].n_in,
                                artifact.config.network.timesteps)
         run = run_backend(args.backend, artifact, latents, array=array_override(args, artifact),
                           keep_build=args.keep_build)
         result = {**run.arrays(), "backend": np.array(args.backend)}
         atomic_save(args.output, lambda f: np.savez(f, **result), owned=is_run_result,
-                    force=args.force, what="a run result (.npz)")
+                    force=args.force, what="a run result (.npz)", inputs=inputs)
         summary = {"backend": args.backend, "output": args.output,
                    "sequences": int(latents.shape[0]), "timesteps": int(latents.shape[1]),
                    "spike_rate_per_layer": (result["spike_counts"].mean(axis=(0, 2))

@@ -19,15 +19,15 @@ from quantize.backends import backend_names
 
 from ..config import load_config
 from ..errors import InputError, one_line
-from ..paths import CONFIGS, POLICY
+from ..paths import CONFIGS, POLICY, config_path
 
 __all__ = ["ALWAYS_JSON", "BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_DATASET",
            "DEFAULT_POLICY", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "PROBABILITY",
-           "RTL_BACKEND_NAMES", "SEED", "Command", "Parser", "array_override", "episode_list",
-           "force_arg", "is_npy", "is_run_result", "is_size_output", "is_torch_checkpoint",
-           "json_arg", "keep_build_arg", "number", "output_arg", "policy_dataset",
-           "policy_replay_args", "save_npy", "shown", "sizing_args", "sizing_inputs",
-           "synthesize_arg"]
+           "RTL_BACKEND_NAMES", "SEED", "Command", "Parser", "array_override", "config_file",
+           "episode_list", "force_arg", "is_npy", "is_run_result", "is_size_output",
+           "is_torch_checkpoint", "json_arg", "keep_build_arg", "number", "output_arg",
+           "policy_dataset", "policy_replay_args", "save_npy", "shown", "sizing_args",
+           "sizing_inputs", "synthesize_arg"]
 
 #: The backends ``run`` and ``cosim`` accept and the RTL ones (simulators) ``verify`` and
 #: ``size`` accept: the one registry's (importing sim.backends registers the RTL ones).
@@ -233,11 +233,19 @@ def is_size_output(path: Path) -> bool:
     return (path / "size.json").is_file()
 
 
-def save_npy(out: str, array: np.ndarray, force: bool) -> None:
+def save_npy(out: str, array: np.ndarray, force: bool, inputs=()) -> None:
+    """Write ``array`` to ``out`` atomically; ``inputs`` are the paths the command read,
+    which ``out`` must not be (:func:`spinal_hw.fsutil.atomic_file`)."""
     from ..fsutil import atomic_save
 
     atomic_save(out, lambda f: np.save(f, array), owned=is_npy, force=force,
-                what="an .npy array")
+                what="an .npy array", inputs=inputs)
+
+
+def config_file(name: str | None) -> Path | None:
+    """The file ``--config`` names (a path, or a shipped config's name): an input that an
+    output must not replace (``inputs`` of :mod:`spinal_hw.fsutil`)."""
+    return None if name is None else config_path(name)
 
 
 def array_override(args: argparse.Namespace, artifact):

@@ -21,6 +21,7 @@ from .options import (
     RTL_BACKEND_NAMES,
     SEED,
     Command,
+    config_file,
     episode_list,
     force_arg,
     json_arg,
@@ -241,7 +242,7 @@ class Train(Command):
         dataset = policy_dataset(args, config)
         summary = train(config, dataset, args.output, resume=args.resume,
                         config_source=str(args.config), progress=not args.json,
-                        force=args.force)
+                        force=args.force, inputs=[config_file(args.config), args.mapping])
         if args.json:
             print(json.dumps(summary))
         else:
@@ -319,10 +320,16 @@ class PolicyLatents(Command):
         from neurovla_host.cosim import calibrate
         from neurovla_host.replay import load_episodes
 
+        from ..fsutil import check_output_file
+        from .options import is_npy
+
+        inputs = [args.policy, args.dataset, config_file(args.config), args.mapping]
+        check_output_file(args.output, owned=is_npy, force=args.force, what="an .npy array",
+                          inputs=inputs)
         config, dataset, episodes, policy = _replayed_policy(args)
         x = calibrate(policy, config, dataset, load_episodes(dataset, episodes, policy, config,
                                                              None))
-        save_npy(args.output, x, args.force)
+        save_npy(args.output, x, args.force, inputs=inputs)
         print(json.dumps({"latents": args.output, "shape": list(x.shape), "episodes": episodes}))
         return 0
 
