@@ -23,6 +23,7 @@ a malformed mapping file raises :class:`~spinal_hw.errors.ConfigError`, as any c
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -344,6 +345,25 @@ class PolicyDataset:
             raise DatasetError(f"{self.mapping.source}: {section} channel '{c.name}' has size "
                                f"{c.size} but column '{c.column}' gives {width}")
 
+    def _statistic(self, entry: dict, key: str, column: str) -> np.ndarray:
+        """``entry[key]`` as a float vector: a number or a (nested) list of finite numbers.
+        A NaN bound would make every normalised action NaN, and numpy would take a string
+        such as ``"0.1"`` for a number."""
+        values = entry[key]
+        flat = []
+        stack = [values]
+        while stack:
+            v = stack.pop()
+            if isinstance(v, list):
+                stack.extend(reversed(v))
+            else:
+                flat.append(v)
+        if not flat or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                               and math.isfinite(v) for v in flat):
+            raise DatasetError(f"{self.dataset.stats_path}: {key} of column '{column}' must "
+                               f"be finite numbers, not {values!r}")
+        return np.asarray(flat, dtype=np.float64)
+
     def _action_bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         low, high, mask = [], [], []
         stats = None
@@ -355,8 +375,7 @@ class PolicyDataset:
                 if not isinstance(entry, dict) or "q01" not in entry or "q99" not in entry:
                     raise DatasetError(f"{self.dataset.stats_path}: no q01/q99 statistics for "
                                        f"column '{c.column}'")
-                q01 = np.asarray(entry["q01"], dtype=np.float64).reshape(-1)
-                q99 = np.asarray(entry["q99"], dtype=np.float64).reshape(-1)
+                q01, q99 = (self._statistic(entry, key, c.column) for key in ("q01", "q99"))
                 if c.indices is not None:
                     if max(c.indices) >= min(len(q01), len(q99)):
                         raise DatasetError(f"{self.dataset.stats_path}: q01/q99 of column "

@@ -121,6 +121,20 @@ def test_missing_statistics_name_stats_json_and_column(tmp_path):
         PolicyDataset(root)
 
 
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), "0.1", None, {"a": 1.0}])
+def test_statistics_that_are_not_finite_numbers_name_stats_json_and_column(tmp_path, value):
+    """A NaN q01 made every normalised action NaN: `policy-latents` wrote NaN latents and
+    `smoothness` printed nan, both exit 0; a string was an internal error."""
+    def spoil(stats):
+        stats["action.delta_eef_position"]["q01"][1] = value
+
+    root = copy_dataset(tmp_path, stats=spoil)
+    with pytest.raises(DatasetError, match=r"stats\.json: q01 of column "
+                                           r"'action\.delta_eef_position' must be finite "
+                                           r"numbers"):
+        PolicyDataset(root)
+
+
 def test_a_mapping_that_is_not_utf8_or_repeats_a_key_is_named(tmp_path):
     path = tmp_path / "m.yaml"
     path.write_bytes(MAPPING.read_bytes() + b"# caf\xe9\n")
