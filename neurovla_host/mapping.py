@@ -429,6 +429,13 @@ class PolicyDataset:
         columns = sorted({c.column for c in (*self.mapping.state, *self.mapping.action)
                           if c.column in ds.features} | {"frame_index"} | timing)
         arrays = ds.read_columns(index, columns)
+        for name in columns:
+            # A NaN state or action would flow on into latents, losses and figures.
+            bad = ~np.isfinite(arrays[name]) if arrays[name].dtype.kind == "f" else None
+            if bad is not None and bad.any():
+                raise DatasetError(f"{ds.data_path(index)}: column '{name}' holds NaN or Inf "
+                                   f"(row {int(np.argwhere(bad)[0][0])}); expected finite "
+                                   f"numbers")
         rows = len(arrays["frame_index"])
         states = self._vector(self.mapping.state, arrays, rows)
         raw = self._vector(self.mapping.action, arrays, rows)

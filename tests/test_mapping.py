@@ -135,6 +135,28 @@ def test_statistics_that_are_not_finite_numbers_name_stats_json_and_column(tmp_p
         PolicyDataset(root)
 
 
+@pytest.mark.parametrize("column, value", [("state.eef_position", float("nan")),
+                                           ("action.delta_eef_rotation", float("-inf"))])
+def test_a_non_finite_value_in_a_used_column_names_the_file_column_and_row(tmp_path, column,
+                                                                          value):
+    """A NaN state went into the policy: `policy-latents` wrote NaN latents, `train` and
+    `smoothness` ran on, all exit 0."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    root = copy_dataset(tmp_path)
+    path = root / "data/chunk-000/episode_000000.parquet"
+    table = pq.read_table(path)
+    rows = table.column(column).to_pylist()
+    rows[5] = [rows[5][0], value, *rows[5][2:]]
+    i = table.column_names.index(column)
+    pq.write_table(table.set_column(i, column, pa.array(rows, table.schema.field(column).type)),
+                   path)
+    with pytest.raises(DatasetError, match=rf"episode_000000\.parquet: column '{column}' "
+                                           rf"holds NaN or Inf \(row 5\)"):
+        PolicyDataset(root).episode(0)
+
+
 def test_a_mapping_that_is_not_utf8_or_repeats_a_key_is_named(tmp_path):
     path = tmp_path / "m.yaml"
     path.write_bytes(MAPPING.read_bytes() + b"# caf\xe9\n")
