@@ -24,6 +24,7 @@ enough do not fit; the resource and the overshoot of the smallest of them).
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 from typing import Any
 
@@ -228,8 +229,9 @@ def search(artifact, config: Config, budget_ms: float, family: str,
     Returns ``{"chosen", "points", "fastest"}`` (plain data); raises :class:`SizingError`
     naming the binding constraint when nothing passes.
     """
-    if not budget_ms > 0:
-        raise InputError(f"--latency-budget-ms must be > 0, not {budget_ms!r}")
+    if not 0 < budget_ms < math.inf:
+        # inf would also be written to size.json as Infinity, which JSON readers refuse.
+        raise InputError(f"--latency-budget-ms must be a finite number > 0, not {budget_ms!r}")
     points, fastest = _sweep(artifact, config, family, dev, act, max_columns, dataflows,
                              weights, neuron_shares)
     clock_khz = config.array.clock_mhz * 1e3

@@ -140,7 +140,12 @@ def test_a_device_too_small_is_reported_with_the_overshoot(small, capsys):
 def test_bad_budget_and_device(small, capsys):
     d, cfg, _ = small
     code, _, err = size(capsys, d, cfg, "--latency-budget-ms", 0, "--out", d / "x")
-    assert code == 2 and "--latency-budget-ms must be > 0" in err
+    assert code == 2 and "--latency-budget-ms must be a finite number > 0" in err
+    # inf passed the check and size.json held "budget_ms": Infinity, which is not JSON.
+    for budget in ("inf", "nan"):
+        code, _, err = size(capsys, d, cfg, "--latency-budget-ms", budget, "--sim", "none",
+                            "--out", d / "x")
+        assert code == 2 and "--latency-budget-ms must be a finite number > 0" in err, err
     code, _, err = size(capsys, d, cfg, "--latency-budget-ms", 1, "--device", "XC9999",
                         "--out", d / "x")
     assert code == 2 and "unknown device 'XC9999'" in err
