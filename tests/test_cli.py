@@ -210,6 +210,14 @@ def test_a_count_too_large_for_memory_is_bad_input_exit_2(capsys, tmp_path):
     assert not out.exists() and not list(tmp_path.iterdir())
 
 
+def test_estimate_without_a_family_is_bad_input(capsys):
+    """`--families ""` (or ",") printed an empty estimate and exited 0."""
+    for families in ("", ",", " , "):
+        _one_line_exit(capsys, ["estimate", "--config", CONFIGS / "compact.yaml", "--families",
+                                families, "--no-fmax"], 2,
+                       "--families: expected one or more of xilinx7, ecp5, ice40")
+
+
 def _options(command: str) -> dict[str, tuple[str, ...]]:
     """``dest -> option strings`` of one command's parser."""
     import argparse

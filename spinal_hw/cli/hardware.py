@@ -12,6 +12,7 @@ import json
 from pathlib import Path
 
 from ..config import DATAFLOWS, load_config
+from ..errors import InputError
 from ..paths import cache_dir
 from .options import (
     ALWAYS_JSON,
@@ -235,11 +236,15 @@ class Estimate(Command):
     def run(args: argparse.Namespace) -> int:
         from quantize.artifact import load_artifact
         from quantize.flow import untrained_artifact
-        from spinal_hw.estimate import estimate, format_estimate, shell_top
+        from spinal_hw.estimate import FAMILIES, estimate, format_estimate, shell_top
         from spinal_hw.params import HardwareParams
 
         # Before the config and the network are built.
         shell_top(args.shell)
+        families = tuple(f.strip() for f in args.families.split(",") if f.strip())
+        if not families:
+            raise InputError(f"--families: expected one or more of {', '.join(FAMILIES)}, "
+                             f"comma-separated, not {args.families!r}")
         config = load_config(args.config)
         artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
         import dataclasses
@@ -249,7 +254,6 @@ class Estimate(Command):
                      if getattr(args, k) is not None}
         array = dataclasses.replace(config.array, **overrides)
         hw = HardwareParams.from_artifact(artifact, array)
-        families = tuple(f.strip() for f in args.families.split(",") if f.strip())
         device = None if args.no_fmax or args.shell != "none" else args.device
         result = estimate(hw, families, device, args.cache, args.vectors, shell=args.shell)
         result["design"]["config"] = args.config
