@@ -218,6 +218,20 @@ def test_estimate_without_a_family_is_bad_input(capsys):
                        "--families: expected one or more of xilinx7, ecp5, ice40")
 
 
+def test_an_empty_output_path_is_a_usage_error(capsys, tmp_path, monkeypatch):
+    """`-o ""` was read as the working directory: `latents -o ""` said ': is a directory'."""
+    monkeypatch.chdir(tmp_path)
+    for args in (["latents", "--config", CONFIGS / "compact.yaml"], ["record"]):
+        for spelling in ("-o", "--out"):
+            with pytest.raises(SystemExit) as exit_:
+                cli(*args, spelling, "")
+            assert exit_.value.code == 2
+            err = capsys.readouterr().err
+            assert "argument -o/--output/--out: expected a path, not ''" in err, err
+            assert err.count("\n") == 1
+    assert not list(tmp_path.iterdir())
+
+
 def _options(command: str) -> dict[str, tuple[str, ...]]:
     """``dest -> option strings`` of one command's parser."""
     import argparse

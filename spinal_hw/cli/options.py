@@ -98,11 +98,18 @@ SEED = number(int, 0, 2 ** 32 - 1, what="a whole number")
 PROBABILITY = number(float, 0.0, 1.0, what="a number")
 
 
+def _output_path(text: str) -> str:
+    # An empty path resolves to the working directory, and a refusal would then name "".
+    if not text:
+        raise argparse.ArgumentTypeError(f"expected a path, not {text!r}")
+    return text
+
+
 def output_arg(p: argparse.ArgumentParser, help: str) -> None:
     """The output of a command that writes one: ``-o/--output`` on every command, ``--out``
     its alias (the spelling of four commands before they were made one)."""
     p.add_argument("-o", "--output", "--out", dest="output", required=True, metavar="OUTPUT",
-                   help=help)
+                   type=_output_path, help=help)
 
 
 def json_arg(p: argparse.ArgumentParser, help: str = "print the result as JSON") -> None:
