@@ -293,12 +293,17 @@ def holdout(calibration: dict, scheduler: str | None = None) -> dict:
         for family, synth in held["synthesis"].items():
             blocks = resources.evaluate(coefs[family], held["features"])
             errors = {}
-            for r in ("lut", "ff", "dsp"):
+            for r in HOLDOUT_RESOURCES:
                 model = sum(b[r] for b in blocks.values())
                 errors[r] = round((model - synth["total"][r]) / max(synth["total"][r], 1), 4)
             rows.append({"point": held["point"], "family": family, "relative_error": errors})
-    worst = {r: max(abs(row["relative_error"][r]) for row in rows) for r in ("lut", "ff", "dsp")}
+    worst = {r: max(abs(row["relative_error"][r]) for row in rows) for r in HOLDOUT_RESOURCES}
     return {"designs": len(points), "worst_abs_relative_error": worst, "rows": rows}
+
+
+#: The totals :func:`holdout` compares (BRAM relative to the synthesised count, at least 1:
+#: a design of no block RAM that the model gives half a block misses by 0.5).
+HOLDOUT_RESOURCES = ("lut", "ff", "dsp", "bram")
 
 
 PAPER = {"latency_ms": 2.19, "lut": 51953, "ff": 27880, "bram": 169, "energy_uj": 870.0}

@@ -5,7 +5,9 @@ Each block's resources are a linear function of a few structural quantities of t
 per accumulator bit for the neuron units, a fixed part and one per row for the spike
 detector, per gain-unit bit, and for the control block a fixed part, one per PE position
 (the membrane and spike registers), one per register bit and one per bit of the constant
-ROMs Yosys maps to logic; memories per weight bit and per buffer bit. The row-parallel
+ROMs Yosys maps to logic; the memories' block RAMs at their geometry (:func:`block_rams`:
+which memories Yosys builds of block RAM on the family, and how many blocks each takes at
+its best aspect ratio, :data:`MEMORY_LIBRARY`), a quantity per family. The row-parallel
 dataflow (per-row lists, weight lanes and weight-ROM read ports) and the external weight
 port (row register, beat assembly, tag FIFO) add quantities of their own, zero elsewhere.
 The coefficients are fitted per family and block (least squares, non-negative) on full
@@ -31,6 +33,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -41,13 +44,20 @@ from .generate import SHELLS, generator_digest
 from .params import HardwareParams
 from .paths import CALIBRATION_FILE
 
-__all__ = ["CALIBRATION_FILE", "FITTED", "REPORTED", "caveats", "design_resources",
-           "evaluate", "features", "fit", "fit_shell", "generator_digest", "load_calibration",
-           "predict", "shell_digest", "shell_features"]
+__all__ = ["CALIBRATION_FILE", "FAMILY_QUANTITY", "FITTED", "MEMORY_LIBRARY", "REPORTED",
+           "MemoryShape", "block_rams", "caveats", "design_resources", "evaluate", "features",
+           "fit", "fit_shell", "generator_digest", "load_calibration", "memory_mapping",
+           "memory_shapes", "predict", "shell_digest", "shell_features"]
 
 
 #: Resources the model predicts (``mux`` and ``lutram`` are reported by synthesis only).
 FITTED = ("lut", "ff", "carry", "dsp", "bram")
+
+
+#: Separates a family-specific quantity's resource and family (``bram@ecp5``): the fit of
+#: that resource on that family takes it as the block's only quantity; every other fit
+#: leaves it out (its coefficient 0).
+FAMILY_QUANTITY = "@"
 
 
 def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
@@ -61,6 +71,12 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     tag FIFO. Neuron units shared by ``array.neuron_share`` columns count once per unit;
     the top selects each unit's column (its accumulator and constants) and steers the
     results back, per shared column and bit.
+
+    The memories' block RAMs are counted at their geometry, per family (``bram@xilinx7``,
+    ``bram@ecp5``, ``bram@ice40``: :func:`block_rams`), the quantity of that family's BRAM
+    fit alone (:data:`FAMILY_QUANTITY`); their bits (``weight_bit``, ``buffer_bit`` and the
+    row-parallel ports') are kept as quantities for the extrapolation caveats, the memories'
+    LUT and FF counts being zero.
     """
     T, C = hw.rows, hw.array.columns
     num = hw.num
@@ -114,8 +130,251 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
         "memories": {"weight_bit": weight_bits,
                      "weight_port_bit": weight_bits * (lists - 1),
                      "buffer_bit": buffer_bits,
-                     "buffer_port_bit": ybuf_bits * (lists - 1)},
+                     "buffer_port_bit": ybuf_bits * (lists - 1),
+                     # The block RAMs of the memories at their geometry, per family: the
+                     # only quantity of that family's BRAM fit (FAMILY_QUANTITY).
+                     **{f"bram{FAMILY_QUANTITY}{family}": block_rams(hw, family)
+                        for family in MEMORY_LIBRARY}},
     }
+
+
+
+# -- block RAM geometry -----------------------------------------------------------------------
+#: What Yosys' ``memory_libmap`` weighs when it builds a memory on each family: the libraries
+#: ``synth_xilinx -family xc7`` (``lutrams_xc5v.txt``, ``brams_xc4v.txt`` with 36 Kb blocks
+#: and cascades), ``synth_ecp5`` (``lutrams_trellis.txt``, ``brams_16kd.txt``) and
+#: ``synth_ice40`` (``brams.txt``) pass it, as of the pinned Yosys. Per family: the cost of a
+#: bit built of logic (``rom_logic``: xc7 passes ``-logic-cost-rom 1/64``; ``ram_logic``),
+#: then the LUT RAMs (``lutram``) and block RAMs (``block``) in the order Yosys lists them (a
+#: tie keeps the first, and logic before any RAM). A block RAM: ``name``; ``units``, what one
+#: counts in the family's ``bram_unit`` (:data:`spinal_hw.estimate.FAMILIES`: a RAMB18E1 0.5);
+#: ``cost``, Yosys' cost of one; ``abits``, its address bits at its narrowest width;
+#: ``widths``, its data widths, narrowest first (width ``k`` of the list is ``2 ** (abits -
+#: k)`` rows deep); ``write_widths``, the widths its write port takes where it does not take
+#: them all; ``byte``, the bits one write enable covers (0: one enable); ``ports``, ``"tdp"``
+#: (two read/write ports) or ``"sdp"`` (a write and a read port); ``emulation``, Yosys'
+#: emulation cost of the core's synchronous, non-transparent read port on it, for a ROM and
+#: for a RAM. A LUT RAM: ``cost`` and ``widthscale`` (the part of the cost that scales with the
+#: bits used), ``depths`` (rows -> bits of one), ``reads`` (read ports beside the write port)
+#: and ``emulation``; none takes a ROM (``prune_rom`` in every one of these libraries).
+MEMORY_LIBRARY: dict[str, dict[str, Any]] = {
+    "xilinx7": {
+        "rom_logic": 1 / 64, "ram_logic": 1.0,
+        "lutram": [
+            {"name": "RAM32X1D/RAM64X1D", "cost": 8, "widthscale": 8, "depths": {32: 4, 64: 2,
+                                                                                 128: 1},
+             "reads": 1, "emulation": 2},
+            {"name": "RAM32M/RAM64M (quad port)", "cost": 7, "widthscale": 7,
+             "depths": {32: 2, 64: 1}, "reads": 3, "emulation": 2},
+            {"name": "RAM32M/RAM64M (simple dual port)", "cost": 8, "widthscale": 7,
+             "depths": {32: 6, 64: 3}, "reads": 1, "emulation": 2},
+        ],
+        "block": [
+            {"name": "RAMB18E1", "units": 0.5, "cost": 129, "abits": 14,
+             "widths": (1, 2, 4, 9, 18), "byte": 9, "ports": "tdp", "emulation": (2, 2)},
+            {"name": "RAMB36E1", "units": 1.0, "cost": 257, "abits": 15,
+             "widths": (1, 2, 4, 9, 18, 36), "byte": 9, "ports": "tdp", "emulation": (2, 2)},
+            {"name": "RAMB36E1 cascade", "units": 2.0, "cost": 513, "abits": 16,
+             "widths": (1, 2, 4, 9), "byte": 9, "ports": "tdp", "emulation": (2, 2)},
+            {"name": "RAMB18E1 SDP", "units": 0.5, "cost": 129, "abits": 14,
+             "widths": (1, 2, 4, 9, 18, 36), "byte": 9, "ports": "sdp", "emulation": (2, 2)},
+            {"name": "RAMB36E1 SDP", "units": 1.0, "cost": 257, "abits": 15,
+             "widths": (1, 2, 4, 9, 18, 36, 72), "byte": 9, "ports": "sdp", "emulation": (2, 2)},
+        ]},
+    "ecp5": {
+        "rom_logic": 1 / 16, "ram_logic": 1.0,
+        "lutram": [
+            {"name": "TRELLIS_DPR16X4", "cost": 4, "widthscale": 0, "depths": {16: 4},
+             "reads": 1, "emulation": 2},
+        ],
+        "block": [
+            {"name": "DP16KD", "units": 1.0, "cost": 128, "abits": 14,
+             "widths": (1, 2, 4, 9, 18), "byte": 9, "ports": "tdp", "emulation": (2, 14)},
+            {"name": "PDPW16KD", "units": 1.0, "cost": 128, "abits": 14,
+             "widths": (1, 2, 4, 9, 18, 36), "write_widths": (36,), "byte": 9,
+             "ports": "sdp", "emulation": (2, 14)},
+        ]},
+    "ice40": {
+        "rom_logic": 1 / 16, "ram_logic": 1.0,
+        "lutram": [],
+        "block": [
+            {"name": "SB_RAM40_4K", "units": 1.0, "cost": 64, "abits": 11,
+             "widths": (2, 4, 8, 16), "write_widths": (2, 4, 8), "byte": 0, "ports": "sdp",
+             "emulation": (2, 14)},
+            {"name": "SB_RAM40_4K (bit enables)", "units": 1.0, "cost": 64, "abits": 11,
+             "widths": (2, 4, 8, 16), "write_widths": (16,), "byte": 1, "ports": "sdp",
+             "emulation": (2, 14)},
+        ]},
+}
+
+# memory_libmap's weights of the address multiplexer and write-enable decoder a memory
+# deeper than one block needs (per read-data bit, per write enable and extra block row).
+_FACTOR_MUX = 0.5
+_FACTOR_DEMUX = 0.5
+
+
+@dataclass(frozen=True)
+class MemoryShape:
+    """One memory of the core as Yosys sees it before mapping.
+
+    Attributes
+    ----------
+    name : str
+        Its name in the Verilog (``weights``, ``in_buf``, ``ybuf0``, ``list1_2``, ...).
+    depth, width : int
+        Rows and bits of a row.
+    reads : int
+        Read ports (all synchronous).
+    write_groups : int
+        Write enables of its write port (0: a ROM).
+    """
+
+    name: str
+    depth: int
+    width: int
+    reads: int
+    write_groups: int
+
+
+def memory_shapes(hw: HardwareParams) -> list[MemoryShape]:
+    """The core's memories (:class:`spinal_hw.core.SpinalAccelerator`): its ROMs
+    (:func:`spinal_hw.memimage.memories`: the weights, one read port per row-parallel row,
+    the constants and the gains, one each, as wide as the bits that vary between their rows)
+    and its buffers: the input buffer (one write enable per row), the two spike buffers (a
+    read port per row-parallel row, and one for the old words of a residual layer,
+    :func:`spinal_hw.writeback.old_buffers`) and the active lists (two, or two per row)."""
+    from . import memimage
+    from .writeback import old_buffers
+
+    T = hw.rows
+    row_par = hw.array.dataflow == "row_parallel"
+    lanes = T if row_par else 1
+    y_depth = max(layer.n_out for layer in hw.spike_layers)
+    out = []
+    for m in memimage.memories(hw, rows=False):
+        if m.name == "weights":
+            out.append(MemoryShape(m.name, m.depth, m.width, lanes, 0))
+            continue
+        # Yosys drops the bits of a ROM that are the same in every row (the constants'
+        # sign extension, mostly), which can tip its choice between logic and block RAM.
+        image = (memimage.gain_rows(hw) if m.name == "gains"
+                 else memimage.const_rows(hw, m.name[2:], m.width // hw.array.columns))
+        out.append(MemoryShape(m.name, m.depth, _varying_bits(image), 1, 0))
+    out.append(MemoryShape("in_buf", hw.layers[0].n_in, T * hw.num.input_bits, 1, T))
+    old = old_buffers(hw)
+    out += [MemoryShape(f"ybuf{b}", y_depth, T * hw.count_bits, lanes + (b in old), 1)
+            for b in range(2)]
+    out += [MemoryShape(f"list{b}_{r}" if row_par else f"list{b}", y_depth, hw.index_bits, 1,
+                        1) for b in range(2) for r in range(lanes)]
+    return out
+
+
+def _varying_bits(rows: list[int]) -> int:
+    """Bits that differ between some rows of a memory image."""
+    diff = 0
+    for row in rows:
+        diff |= row ^ rows[0]
+    return diff.bit_count()
+
+
+def _ceil(a: int, b: int) -> int:
+    return -(-a // b)
+
+
+def _swizzled(mem: MemoryShape, byte: int) -> int:
+    """Bits of a row of ``mem`` laid out in a RAM whose write enables cover ``byte`` bits:
+    each write-enable group starts on a byte (a 9-bit byte holds 8 bits and a spare)."""
+    if mem.write_groups <= 1:
+        return _ceil(mem.width, byte) * byte
+    return mem.write_groups * _ceil(mem.width // mem.write_groups, byte) * byte
+
+
+def _block_option(mem: MemoryShape, ram: dict[str, Any]) -> tuple[float, float] | None:
+    """(cost, blocks) of ``mem`` on the block RAM ``ram`` at its cheapest width, as
+    memory_libmap weighs it (:func:`memory_mapping`), or ``None`` where no width fits its
+    write port."""
+    rom = mem.write_groups == 0
+    if ram["ports"] == "tdp":
+        # Two ports: a ROM reads on both; a RAM writes on one and reads on the other.
+        copies = _ceil(mem.reads, 2) if rom else mem.reads
+    else:
+        copies = mem.reads
+    best = None
+    widths = ram["widths"]
+    for k, unit in enumerate(widths):
+        if not rom and ram.get("write_widths") and unit not in ram["write_widths"]:
+            continue
+        depth = 1 << (ram["abits"] - k)
+        # Write-enable groups start on a byte of the block (9-bit bytes hold 8 bits and
+        # one spare); a ROM packs its bits densely.
+        bits = _swizzled(mem, 1 if rom else min(ram["byte"] or unit, unit))
+        rows = _ceil(mem.depth, depth)
+        # Deep memories put their address ranges side by side across the blocks' width.
+        blocks = _ceil(rows * bits, unit)
+        cost = ram["cost"] * blocks * copies + ram["emulation"][0 if rom else 1]
+        cost += _FACTOR_MUX * (rows - 1) * mem.width * mem.reads
+        if not rom and rows > 1:
+            cost += _FACTOR_DEMUX * rows * mem.write_groups
+        if best is None or cost < best[0]:
+            best = (cost, blocks * copies * ram["units"])
+    return best
+
+
+def _lutram_option(mem: MemoryShape, ram: dict[str, Any]) -> float | None:
+    """Cost of ``mem`` in the LUT RAM ``ram`` at its cheapest depth (``None``: a ROM)."""
+    if mem.write_groups == 0:
+        return None
+    copies = _ceil(mem.reads, ram["reads"])
+    best = None
+    for depth, unit in ram["depths"].items():
+        rows = _ceil(mem.depth, depth)
+        blocks = _ceil(rows * _swizzled(mem, unit), unit)
+        cost = (ram["cost"] - ram["widthscale"]) * blocks * copies
+        cost += ram["widthscale"] * rows * mem.width / unit * copies + ram["emulation"]
+        cost += _FACTOR_MUX * (rows - 1) * mem.width * mem.reads
+        if rows > 1:
+            cost += _FACTOR_DEMUX * rows * mem.write_groups
+        if best is None or cost < best:
+            best = cost
+    return best
+
+
+def memory_mapping(mem: MemoryShape, family: str) -> tuple[str, float]:
+    """Where Yosys builds ``mem`` on ``family`` and the block RAMs it takes (in the family's
+    ``bram_unit``): ``("logic", 0)``, ``("lutram", 0)`` or ``(block name, blocks)``.
+
+    The rule follows ``memory_libmap``'s choice by cost (:data:`MEMORY_LIBRARY`). Logic costs
+    ``rom_logic`` or ``ram_logic`` per bit. A block RAM costs its ``cost`` per block at the
+    cheapest of its widths: ``d`` rows of ``w`` bits hold a ``depth`` x ``width`` memory in
+    ``ceil(ceil(depth / d) * width / w)`` blocks (Yosys places the address ranges side by side
+    across the blocks' width; a RAM's write-enable groups start on a ``byte``), once per read
+    port beyond the block's ports; plus half a point per read-data bit and block row beyond
+    the first (the read multiplexer), half a point per write enable and block row of a deeper
+    RAM (the write decoder) and the read port's ``emulation``. A LUT RAM likewise, per LUT.
+    The cheapest wins; a tie goes to logic, then to the RAM and width listed first. That is
+    Yosys' own rule for these memories (no wide ports, one clock, independent addresses);
+    on the calibration designs it gives every design's synthesised block RAM count exactly
+    (``tests/test_resources.py``).
+    """
+    lib = MEMORY_LIBRARY[family]
+    bits = mem.depth * mem.width
+    best: tuple[float, str, float] = (bits * (lib["ram_logic"] if mem.write_groups
+                                              else lib["rom_logic"]), "logic", 0.0)
+    for ram in lib["lutram"]:
+        cost = _lutram_option(mem, ram)
+        if cost is not None and cost < best[0]:
+            best = (cost, "lutram", 0.0)
+    for ram in lib["block"]:
+        option = _block_option(mem, ram)
+        if option is not None and option[0] < best[0]:
+            best = (option[0], ram["name"], option[1])
+    return best[1], best[2]
+
+
+def block_rams(hw: HardwareParams, family: str) -> float:
+    """Block RAMs of ``hw`` on ``family`` (in its ``bram_unit``): the sum of
+    :func:`memory_mapping`'s over :func:`memory_shapes`."""
+    return float(sum(memory_mapping(m, family)[1] for m in memory_shapes(hw)))
 
 
 def shell_features(hw: HardwareParams) -> dict[str, float]:
@@ -193,11 +452,23 @@ def _nnls(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x
 
 
+def _fitted_quantities(names: list[str], resource: str, family: str) -> list[str]:
+    """The quantities of a block (``names``) that the fit of ``resource`` on ``family`` takes:
+    its family-specific one (:data:`FAMILY_QUANTITY`) alone where it has one, else all but
+    the family-specific ones."""
+    own = f"{resource}{FAMILY_QUANTITY}{family}"
+    if own in names:
+        return [own]
+    return [n for n in names if FAMILY_QUANTITY not in n]
+
+
 def fit(points: list[dict[str, Any]]) -> dict[str, Any]:
     """Coefficients per family, block and resource from calibration ``points``.
 
     Each point is ``{"features": features(hw), "synthesis": {family: tally}}`` where a
-    tally is :func:`spinal_hw.estimate.synthesise`'s ``blocks`` mapping.
+    tally is :func:`spinal_hw.estimate.synthesise`'s ``blocks`` mapping. A resource's fit on a
+    family takes the block's quantities :func:`_fitted_quantities` names; the others'
+    coefficients are 0.
     """
     families = sorted({f for p in points for f in p["synthesis"]})
     out: dict[str, Any] = {}
@@ -206,16 +477,18 @@ def fit(points: list[dict[str, Any]]) -> dict[str, Any]:
         blocks: dict[str, Any] = {}
         for block, feats in rows[0]["features"].items():
             names = list(feats)
-            a = np.array([[p["features"][block][n] for n in names] for p in rows], float)
             coefs = {}
             for resource in FITTED:
+                used = _fitted_quantities(names, resource, fam)
+                a = np.array([[p["features"][block][n] for n in used] for p in rows], float)
                 b = np.array([p["synthesis"][fam]["blocks"][block][resource] for p in rows],
                              float)
                 # Relative errors count: each design's rows are weighted by 1 / its total.
                 w = 1.0 / np.array([max(p["synthesis"][fam]["total"][resource], 1)
                                     for p in rows], float)
-                x = (_nnls(a * w[:, None], b * w) if b.any() else np.zeros(len(names)))
-                coefs[resource] = {n: float(v) for n, v in zip(names, x, strict=True)}
+                x = (_nnls(a * w[:, None], b * w) if b.any() else np.zeros(len(used)))
+                fitted = dict(zip(used, x, strict=True))
+                coefs[resource] = {n: float(fitted.get(n, 0.0)) for n in names}
             blocks[block] = coefs
         out[fam] = blocks
     return out
