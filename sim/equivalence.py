@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from sim import compiled, runner
-from spinal_hw.errors import SimulatorError
+from spinal_hw.errors import InputError, SimulatorError
 
 __all__ = ["MAIN", "LockstepResult", "lockstep", "lockstep_verilog"]
 
@@ -121,6 +121,10 @@ def _renamed(verilog: Path, top: str, prefix: str) -> str:
     return re.sub(rf"(?<![\w$]){re.escape(top)}(?![\w$])", prefix + top, text)
 
 
+class _OutOfBits(SimulatorError):
+    """The reset draw and the handshakes need more than the 64 random bits of a cycle."""
+
+
 def lockstep_verilog(ports: list[dict[str, Any]], top: str, *, beats_per_row: int = 1,
                      reset_every: int = 1 << 16) -> str:
     """The ``lockstep`` module: ``gold_<top>`` and ``gate_<top>`` on shared random inputs.
@@ -128,9 +132,41 @@ def lockstep_verilog(ports: list[dict[str, Any]], top: str, *, beats_per_row: in
     Ports: ``clk``, ``seed`` (64 bits, read on the first edge) in; ``mismatch`` (one bit per
     output of the designs, in ``ports`` order), ``done_pulse``, ``action_fire`` and
     ``reset_drawn`` (the first design's) out.
+
+    Raises
+    ------
+    InputError
+        ``reset_every`` so large that its draw leaves too few of the 64 random bits of a
+        cycle for the design's handshakes (naming the largest that fits).
+    SimulatorError
+        A design the bench cannot drive (no clk/rst, too many outputs or handshakes).
     """
     if reset_every < 2 or reset_every & (reset_every - 1):
         raise ValueError(f"reset_every must be a power of two of at least 2, not {reset_every}")
+    try:
+        return _lockstep_text(ports, top, beats_per_row, reset_every)
+    except _OutOfBits:
+        bits = reset_every.bit_length() - 1
+        # The largest rate that fits, if any (text only: each try takes microseconds).
+        fits = next((k for k in range(bits - 1, 0, -1) if _fits(ports, top, beats_per_row,
+                                                                1 << k)), None)
+        if fits is None:
+            raise
+        raise InputError(f"--reset-every 2**{bits} takes {bits} of the 64 random bits a "
+                         f"cycle draws and leaves too few for {top}'s handshakes; give at "
+                         f"most 2**{fits}") from None
+
+
+def _fits(ports: list[dict[str, Any]], top: str, beats_per_row: int, reset_every: int) -> bool:
+    try:
+        _lockstep_text(ports, top, beats_per_row, reset_every)
+    except _OutOfBits:
+        return False
+    return True
+
+
+def _lockstep_text(ports: list[dict[str, Any]], top: str, beats_per_row: int,
+                   reset_every: int) -> str:
     if beats_per_row < 1:
         raise ValueError(f"beats_per_row must be at least 1, not {beats_per_row}")
     inputs = [p for p in ports if p["direction"] == "in"]
@@ -172,7 +208,7 @@ def lockstep_verilog(ports: list[dict[str, Any]], top: str, *, beats_per_row: in
     def chance() -> str:
         nonlocal bit
         if bit + 2 > 64:
-            raise SimulatorError(f"{top}: too many handshake inputs for the lockstep bench")
+            raise _OutOfBits(f"{top}: too many handshake inputs for the lockstep bench")
         expr = f"(r0[{bit + 1}:{bit}] != 2'd0)"
         bit += 2
         return expr

@@ -20,7 +20,7 @@ import pytest
 from quantize.flow import untrained_artifact
 from sim.equivalence import lockstep, lockstep_verilog
 from spinal_hw.config import load_config
-from spinal_hw.errors import SimulatorError
+from spinal_hw.errors import InputError, SimulatorError
 from spinal_hw.generate import generate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,6 +77,16 @@ def test_the_reset_rate_must_be_a_power_of_two(reset_every):
     with pytest.raises(ValueError, match="power of two"):
         lockstep_verilog([{"name": "clk", "direction": "in", "width": 1}], "spinal_accel",
                          reset_every=reset_every)
+
+
+def test_a_reset_rate_that_leaves_no_random_bits_names_the_option():
+    """`--reset-every 2**61` (a power of two, so accepted) takes 61 of the 64 random bits a
+    cycle; the refusal blamed the design ('too many handshake inputs')."""
+    ports = json.loads((COMPACT / "spinal_accel.json").read_text())["ports"]
+    lockstep_verilog(ports, "spinal_accel", reset_every=1 << 60)
+    with pytest.raises(InputError, match=r"--reset-every 2\*\*61 takes 61 of the 64 random "
+                                         r"bits .*at most 2\*\*60"):
+        lockstep_verilog(ports, "spinal_accel", reset_every=1 << 61)
 
 
 def test_the_split_generator_equals_the_baseline_commits_in_lockstep(tmp_path):
