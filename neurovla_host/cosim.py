@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from quantize.artifact import FLOAT_MODEL, Artifact
+from quantize.artifact import FLOAT_MODEL, Artifact, check_outside
 from quantize.golden import GoldenModel
 from spinal_hw.config import Config, NetworkConfig
 from spinal_hw.errors import ArtifactError, InputError, SimulatorError
@@ -238,7 +238,8 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     ArtifactError
         ``artifact`` is not this policy's.
     OutputError
-        ``out`` exists and is not a cosim output (without ``force``).
+        ``out`` exists and is not a cosim output (without ``force``), or lies inside
+        ``artifact``'s directory.
     EstimateError
         With ``synthesize``: Yosys is missing or fails.
     ExecutorError
@@ -248,6 +249,7 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
 
     _check_options(episodes, max_steps, sim_timeout_s)
     if artifact is not None:
+        check_outside(out, artifact.path)
         check_artifact(artifact, policy, policy_source)
     check_output_dir(out, owned=is_cosim_output, force=force, what="a cosim output directory")
     if not isinstance(scheduler, Pool):

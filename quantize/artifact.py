@@ -27,7 +27,7 @@ import numpy as np
 
 from spinal_hw import __version__
 from spinal_hw.config import Config, config_from_dict
-from spinal_hw.errors import ArtifactError, ConfigError
+from spinal_hw.errors import ArtifactError, ConfigError, OutputError
 from spinal_hw.fsutil import atomic_directory, sha256_file
 
 __all__ = [
@@ -36,6 +36,7 @@ __all__ = [
     "FORMAT_VERSION",
     "Artifact",
     "LayerQ",
+    "check_outside",
     "is_artifact_dir",
     "load_artifact",
     "save_artifact",
@@ -187,6 +188,24 @@ def _hex_lines(values: np.ndarray, bits: int) -> str:
     mask = (1 << bits) - 1
     digits = (bits + 3) // 4
     return "".join(f"{int(v) & mask:0{digits}x}\n" for v in values.reshape(-1))
+
+
+def check_outside(out: str | Path, artifact: str | Path | None) -> None:
+    """Refuse an output ``out`` inside the artifact directory ``artifact`` (``None``: no
+    artifact given). Its manifest lists every file, so anything written there would make
+    every later load refuse the artifact.
+
+    Raises
+    ------
+    OutputError
+        ``out`` is below ``artifact`` (links resolved).
+    """
+    if artifact is None:
+        return
+    if Path(artifact).resolve() in Path(out).resolve().parents:
+        raise OutputError(f"{out}: is inside the artifact {artifact}, whose manifest lists "
+                          f"every file: a file written there would make it unusable (give a "
+                          f"path outside it)")
 
 
 def is_artifact_dir(path: Path) -> bool:

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from quantize.artifact import Artifact
+from quantize.artifact import Artifact, check_outside
 from quantize.golden import GoldenModel, GoldenResult
 from spinal_hw.config import ArrayConfig
 from spinal_hw.errors import InputError, OutputError, SpinalError, one_line
@@ -176,6 +176,7 @@ def verify(artifact: Artifact, sim: str, *, vectors: int = 100, seed: int = 0,
         if not 0 <= vector < vectors:
             raise SpinalError(f"--vector must be in [0, {vectors - 1}], not {vector}")
         _check_waves(waves, sim)
+        check_outside(waves, artifact.path)
         xq = xq[vector:vector + 1]
     check = golden_vs_rtl(artifact, sim, xq, array, waves=waves, keep_build=keep_build)
     hw, ref, counters = check.hw, check.golden, check.rtl.counters

@@ -288,3 +288,17 @@ def test_save_refuses_a_directory_with_another_tools_manifest(saved, tmp_path, m
     with pytest.raises(OutputError, match=r"theirs: exists and is not a spinal-hw artifact"):
         save_artifact(artifact, out)
     assert (out / "manifest.json").read_text() == manifest
+
+
+def test_check_outside_refuses_a_path_inside_the_artifact(tmp_path):
+    from quantize.artifact import check_outside
+
+    art = tmp_path / "art"
+    (art / "mem").mkdir(parents=True)
+    (tmp_path / "link").symlink_to(art)
+    for inside in (art / "rtl", art / "mem" / "w.vcd", tmp_path / "link" / "r.npz"):
+        with pytest.raises(OutputError, match=r"is inside the artifact .*manifest lists every"):
+            check_outside(inside, art)
+    for outside in (tmp_path / "rtl", art, tmp_path):
+        check_outside(outside, art)  # beside it, it (check_inputs' case), above it
+    check_outside(art / "rtl", None)

@@ -461,6 +461,30 @@ def test_an_output_that_is_or_holds_an_input_is_refused_force_or_not(flow, capsy
             and x.read_bytes() == (flow / "x.npy").read_bytes())
 
 
+def test_an_output_inside_an_input_artifact_is_refused(flow, capsys, tmp_path):
+    """An artifact is sealed (its manifest lists every file): `generate --artifact art -o
+    art/rtl` exited 0 and left an artifact that every later command refused."""
+    import shutil
+
+    art = tmp_path / "art"
+    shutil.copytree(flow / "art", art)
+    before = sorted(str(p.relative_to(art)) for p in art.rglob("*"))
+    cases = [["generate", "--artifact", art, "-o", art / "rtl"],
+             ["run", "--artifact", art, "--backend", "golden", "--latents", flow / "x.npy",
+              "-o", art / "r.npz"],
+             ["size", "--config", flow / "small.yaml", "--artifact", art,
+              "--latency-budget-ms", 1, "--sim", "none", "-o", art / "sz"],
+             ["verify", "--artifact", art, "--sim", "amaranth", "--vectors", 1, "--waves",
+              art / "mem" / "w.vcd"],
+             ["cosim", "--artifact", art, "--backend", "golden", "--episodes", 0,
+              "--max-steps", 1, "-o", art / "co"]]
+    for args in cases:
+        _one_line_exit(capsys, args, 2, "is inside the artifact")
+        assert sorted(str(p.relative_to(art)) for p in art.rglob("*")) == before, args
+    assert cli("run", "--artifact", art, "--backend", "golden", "--latents", flow / "x.npy",
+               "-o", tmp_path / "r.npz") == 0
+
+
 def _dead_pid() -> int:
     child = subprocess.Popen(["true"])
     child.wait()

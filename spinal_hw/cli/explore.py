@@ -92,6 +92,7 @@ class Explore(Command):
 
     @staticmethod
     def run(args: argparse.Namespace) -> int:
+        from quantize.artifact import check_outside
         from spinal_hw.estimate import TOOLS, device, family, fmax_seeds, pnr_device
         from spinal_hw.executor import open_pool, resolve_scheduler
         from spinal_hw.fsutil import atomic_directory, check_output_dir
@@ -105,6 +106,7 @@ class Explore(Command):
         inputs = [config_file(args.config), args.artifact, args.activity]
         out = check_output_dir(args.output, owned=is_size_output, force=args.force,
                                what="a size sweep (size.json)", inputs=inputs)
+        check_outside(out, args.artifact)
         dev = device(args.device) if args.device else None
         sizing_family = dev["family"] if dev else args.family
         family(sizing_family)

@@ -69,14 +69,15 @@ class Generate(Command):
 
     @staticmethod
     def run(args: argparse.Namespace) -> int:
-        from quantize.artifact import load_artifact
+        from quantize.artifact import check_outside, load_artifact
         from spinal_hw.fsutil import check_inputs
         from spinal_hw.generate import generate
 
         if not args.images_only:
             # generate() replaces the directory whole: it must not be or hold what it reads
-            # (-o the artifact itself, with --force).
+            # (-o the artifact itself, with --force), nor lie inside the sealed artifact.
             check_inputs(args.output, [args.artifact, config_file(args.config)])
+            check_outside(args.output, args.artifact)
         artifact = load_artifact(args.artifact)
         if args.images_only:
             from spinal_hw.shell.weights import swap_images
@@ -294,6 +295,7 @@ class Size(Command):
 
     @staticmethod
     def run(args: argparse.Namespace) -> int:
+        from quantize.artifact import check_outside
         from spinal_hw.config import ArrayConfig
         from spinal_hw.fsutil import atomic_directory, check_output_dir
         from spinal_hw.size import plot_pareto, search, search_fastest
@@ -301,6 +303,7 @@ class Size(Command):
         inputs = [config_file(args.config), args.artifact, args.activity]
         out = check_output_dir(args.output, owned=is_size_output, force=args.force,
                                what="a size sweep (size.json)", inputs=inputs)
+        check_outside(out, args.artifact)
         got = sizing_inputs(args)
         config, dev, family = got["config"], got["dev"], got["family"]
         artifact, act, described = got["artifact"], got["activity"], got["described"]

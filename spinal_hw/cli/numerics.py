@@ -185,7 +185,7 @@ class Run(Command):
 
     @staticmethod
     def run(args: argparse.Namespace) -> int:
-        from quantize.artifact import load_artifact
+        from quantize.artifact import check_outside, load_artifact
         from quantize.backends import run_backend
         from quantize.quantizer import load_latents
 
@@ -195,6 +195,7 @@ class Run(Command):
         inputs = [args.artifact, args.latents, config_file(args.config)]
         check_output_file(args.output, owned=is_run_result, force=args.force,
                           what="a run result (.npz)", inputs=inputs)
+        check_outside(args.output, args.artifact)
         latents = load_latents(args.latents, artifact.layers[0].n_in,
                                artifact.config.network.timesteps)
         run = run_backend(args.backend, artifact, latents, array=array_override(args, artifact),
