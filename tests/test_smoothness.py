@@ -100,3 +100,11 @@ def test_the_command_line(tiny_policy, capsys):
                   "spinal_arm7_pick_place.yaml: no action channel 'elbow' (have "
                   "['delta_eef_position', 'delta_eef_rotation', 'gripper'])", d / "never")
     assert channel_groups(PolicyDataset(SAMPLE), ["gripper"]) == {"gripper": [6]}
+
+
+def test_an_empty_channel_list_is_refused_not_read_as_the_default(tiny_policy, capsys):
+    """`--channels ""` measured the default channels and exited 0."""
+    d, _, _ = tiny_policy
+    _expect_error(capsys, ["smoothness", "--policy", d / "policy.pt", "--config",
+                           d / "tiny.yaml", "--channels", ""],
+                  "spinal_arm7_pick_place.yaml: no action channel ''", d / "never")

@@ -280,7 +280,10 @@ class Smoothness(Command):
         from neurovla_host.smoothness import format_report, measure
 
         config, dataset, episodes, policy = _replayed_policy(args)
-        channels = [c.strip() for c in args.channels.split(",")] if args.channels else None
+        # Not a truthiness test: --channels "" is a list of one empty name, refused by
+        # channel_groups, not the default.
+        channels = ([c.strip() for c in args.channels.split(",")]
+                    if args.channels is not None else None)
         report = measure(policy, dataset, episodes, config, channels)
         report.update({"policy": str(args.policy), "dataset": str(args.dataset)})
         print(json.dumps(report) if args.json else format_report(report))
