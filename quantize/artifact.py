@@ -28,7 +28,7 @@ import numpy as np
 from spinal_hw import __version__
 from spinal_hw.config import Config, config_from_dict
 from spinal_hw.errors import ArtifactError, ConfigError, OutputError
-from spinal_hw.fsutil import atomic_directory, sha256_file
+from spinal_hw.fsutil import atomic_directory, resolve_path, sha256_file
 
 __all__ = [
     "ARTIFACT_WHAT",
@@ -202,7 +202,9 @@ def check_outside(out: str | Path, artifact: str | Path | None) -> None:
     """
     if artifact is None:
         return
-    if Path(artifact).resolve() in Path(out).resolve().parents:
+    root, path = resolve_path(artifact), resolve_path(out)
+    # Unresolvable paths (a link loop) are refused by the writer and the reader.
+    if root is not None and path is not None and root in path.parents:
         raise OutputError(f"{out}: is inside the artifact {artifact}, whose manifest lists "
                           f"every file: a file written there would make it unusable (give a "
                           f"path outside it)")

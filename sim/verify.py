@@ -122,6 +122,8 @@ def _check_waves(waves: str, sim: str) -> None:
     """Refuse, before the simulation, a ``--waves`` path whose existing file (or, on
     ``verilator-axi``, GTKWave save file beside it) is something else: the simulators
     write straight to the path they are given."""
+    from spinal_hw.fsutil import resolve_path
+
     from .gtkw import save_file_path
 
     targets = [(Path(waves), is_waveform, "a waveform (VCD or FST)")]
@@ -130,7 +132,9 @@ def _check_waves(waves: str, sim: str) -> None:
                         lambda p: Path(p).read_bytes()[:3] in (b"", b"[*]"),
                         "a GTKWave save file"))
     for path, owned, what in targets:
-        real = path.resolve()
+        real = resolve_path(path)
+        if real is None:
+            raise OutputError(f"--waves: {path} cannot be resolved (a symbolic link loop)")
         if real.is_dir():
             raise OutputError(f"--waves: {path} is a directory (give a file path)")
         if not real.exists():

@@ -36,7 +36,8 @@ from typing import BinaryIO
 from spinal_hw.errors import OutputError
 
 __all__ = ["atomic_directory", "atomic_file", "atomic_save", "check_inputs",
-           "check_output_dir", "check_output_file", "remove_stale", "sha256_file", "sibling_target"]
+           "check_output_dir", "check_output_file", "remove_stale", "resolve_path",
+           "sha256_file", "sibling_target"]
 
 #: What a refusal calls the expected content when the caller does not say.
 DEFAULT_WHAT = "an output of this command"
@@ -132,9 +133,22 @@ def remove_stale(out: str | Path) -> list[Path]:
     return [p for p in stale["tmp"] + stale["old"] if _remove(p)]
 
 
+def resolve_path(path: str | Path) -> Path | None:
+    """``path`` absolute and link-free, or ``None`` where it cannot be resolved: a symbolic
+    link loop (``Path.resolve`` raises ``RuntimeError`` for one up to Python 3.12, an
+    ``OSError`` after)."""
+    try:
+        return Path(path).resolve()
+    except (RuntimeError, OSError):
+        return None
+
+
 def _resolved(out: str | Path) -> tuple[Path, str]:
     """The absolute, link-free path of ``out`` and the name errors give it."""
-    path = Path(out).resolve()
+    path = resolve_path(out)
+    if path is None:
+        raise OutputError(f"{out}: cannot resolve the path (a symbolic link loop); give "
+                          "another output path")
     # The resolved path only where the name alone does not say it (".", "..", a link).
     name = str(out) if Path(os.path.abspath(out)) == path else f"{out} ({path})"
     return path, name
@@ -159,8 +173,9 @@ def _check_inputs(path: Path, name: str, inputs: Inputs) -> None:
     for given in inputs:
         if given is None:
             continue
-        source = Path(given).resolve()
-        if source == path or path in source.parents:
+        source = resolve_path(given)
+        # An input that cannot be resolved is its reader's to report.
+        if source is not None and (source == path or path in source.parents):
             raise OutputError(f"{name}: is or holds the input {given}; refusing to replace "
                               "it, --force or not (give another output path)")
 

@@ -142,6 +142,22 @@ def test_an_output_that_is_or_holds_an_input_is_refused_even_with_force(tmp_path
     assert _names(out) == ["made.txt"]
 
 
+def test_a_symlink_loop_is_a_one_line_refusal_as_output_and_ignored_as_input(tmp_path):
+    """Path.resolve raises RuntimeError on a loop (Python 3.11): an internal error, exit 3."""
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    loop = tmp_path / "a"
+    with pytest.raises(OutputError, match=r"a: cannot resolve the path \(a symbolic link "
+                                          r"loop\)"):
+        atomic_file(loop, lambda tmp: tmp.write_text("x"))
+    with pytest.raises(OutputError, match="a symbolic link loop"):
+        check_output_dir(loop, owned=_owned)
+    # An input that loops is its reader's to report; the output beside it is written.
+    out = tmp_path / "out.txt"
+    atomic_file(out, lambda tmp: tmp.write_text("x"), inputs=[loop])
+    assert out.read_text() == "x"
+
+
 def test_a_link_is_followed_and_stays_valid(tmp_path):
     real = tmp_path / "real"
     real.mkdir()
