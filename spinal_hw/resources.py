@@ -236,13 +236,15 @@ class MemoryShape:
     write_groups: int
 
 
-def memory_shapes(hw: HardwareParams) -> list[MemoryShape]:
+def memory_shapes(hw: HardwareParams, writable: bool = False) -> list[MemoryShape]:
     """The core's memories (:class:`spinal_hw.core.SpinalAccelerator`): its ROMs
     (:func:`spinal_hw.memimage.memories`: the weights, one read port per row-parallel row,
     the constants and the gains, one each, as wide as the bits that vary between their rows)
     and its buffers: the input buffer (one write enable per row), the two spike buffers (a
     read port per row-parallel row, and one for the old words of a residual layer,
-    :func:`spinal_hw.writeback.old_buffers`) and the active lists (two, or two per row)."""
+    :func:`spinal_hw.writeback.old_buffers`) and the active lists (two, or two per row).
+    With ``writable`` those of the AXI shell's writable core (``SpinalAccelerator(hw,
+    writable=True)``): the ROMs are RAMs with a write port, at their full width."""
     from . import memimage
     from .writeback import old_buffers
 
@@ -252,6 +254,10 @@ def memory_shapes(hw: HardwareParams) -> list[MemoryShape]:
     y_depth = max(layer.n_out for layer in hw.spike_layers)
     out = []
     for m in memimage.memories(hw, rows=False):
+        if writable:
+            out.append(MemoryShape(m.name, m.depth, m.width,
+                                   lanes if m.name == "weights" else 1, 1))
+            continue
         if m.name == "weights":
             out.append(MemoryShape(m.name, m.depth, m.width, lanes, 0))
             continue
@@ -371,10 +377,11 @@ def memory_mapping(mem: MemoryShape, family: str) -> tuple[str, float]:
     return best[1], best[2]
 
 
-def block_rams(hw: HardwareParams, family: str) -> float:
+def block_rams(hw: HardwareParams, family: str, writable: bool = False) -> float:
     """Block RAMs of ``hw`` on ``family`` (in its ``bram_unit``): the sum of
-    :func:`memory_mapping`'s over :func:`memory_shapes`."""
-    return float(sum(memory_mapping(m, family)[1] for m in memory_shapes(hw)))
+    :func:`memory_mapping`'s over :func:`memory_shapes` (``writable``: the AXI shell's
+    writable core's)."""
+    return float(sum(memory_mapping(m, family)[1] for m in memory_shapes(hw, writable)))
 
 
 def shell_features(hw: HardwareParams) -> dict[str, float]:
@@ -391,8 +398,10 @@ def shell_features(hw: HardwareParams) -> dict[str, float]:
     (256 x 16) blocks those memories take where they become block RAM (iCE40, which has no
     LUT RAM), ``window_row_rom_bit``, the row-parallel core's weight-ROM bits times its read
     ports (``features()["control"]["row_rom_bit"]``), which the bare core may build of logic
-    and the writable core builds as a RAM per read port (signed too); the AXI4 read master
-    (external weights): ``master``.
+    and the writable core builds as a RAM per read port (signed too), ``bram@<family>``, the
+    block RAMs the writable core's memories take beyond the bare core's (:func:`block_rams`,
+    the only quantity of that family's BRAM fit, :data:`FAMILY_QUANTITY`); the AXI4 read
+    master (external weights): ``master``.
 
     Not quantities of their own, because no calibration design tells them apart from the
     fixed parts (``docs/estimates.md``): the streams' TDATA widths (every shell calibration
@@ -414,6 +423,9 @@ def shell_features(hw: HardwareParams) -> dict[str, float]:
             "window_rom_bit": float(control["rom_bit"]) if window else 0.0,
             "window_block": float(blocks) if window else 0.0,
             "window_row_rom_bit": float(control["row_rom_bit"]) if window else 0.0,
+            **{f"bram{FAMILY_QUANTITY}{family}":
+               block_rams(hw, family, writable=True) - block_rams(hw, family) if window
+               else 0.0 for family in MEMORY_LIBRARY},
             "master": 1.0 if hw.external_weights else 0.0}
 
 
@@ -508,26 +520,27 @@ def fit_shell(points: list[dict[str, Any]]) -> dict[str, Any]:
     {"total": ...}} (the shell design), "bare": {family: total}}``; least squares with
     non-negative coefficients (but those of :data:`SIGNED_SHELL`) on :func:`shell_overhead`,
     each design's row weighted by 1 / its shell design's total (relative errors of the whole
-    count, as in :func:`fit`)."""
+    count, as in :func:`fit`; the quantities :func:`_fitted_quantities` names)."""
     families = sorted({f for p in points for f in p["synthesis"]})
     out: dict[str, Any] = {}
     for fam in families:
         rows = [p for p in points if fam in p["synthesis"] and fam in p["bare"]]
         names = list(rows[0]["shell_features"])
-        signed = [n for n in names if n in SIGNED_SHELL]
-        # A signed coefficient is the difference of two non-negative ones (+x and -x).
-        a = np.array([[p["shell_features"][n] for n in names]
-                      + [-p["shell_features"][n] for n in signed] for p in rows], float)
         coefs = {}
         for resource in FITTED:
+            used = _fitted_quantities(names, resource, fam)
+            signed = [n for n in used if n in SIGNED_SHELL]
+            # A signed coefficient is the difference of two non-negative ones (+x and -x).
+            a = np.array([[p["shell_features"][n] for n in used]
+                          + [-p["shell_features"][n] for n in signed] for p in rows], float)
             b = np.array([shell_overhead(p, fam)[resource] for p in rows], float)
             w = 1.0 / np.array([max(p["synthesis"][fam]["total"][resource], 1) for p in rows],
                                float)
             x = _nnls(a * w[:, None], b * w) if b.any() else np.zeros(a.shape[1])
-            c = dict(zip(names, x[:len(names)], strict=True))
+            c = dict(zip(used, x[:len(used)], strict=True))
             for k, n in enumerate(signed):
-                c[n] -= x[len(names) + k]
-            coefs[resource] = {n: float(v) for n, v in c.items()}
+                c[n] -= x[len(used) + k]
+            coefs[resource] = {n: float(c.get(n, 0.0)) for n in names}
         out[fam] = {"shell": coefs}
     return out
 

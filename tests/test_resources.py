@@ -341,3 +341,19 @@ def test_family_quantities_enter_their_own_family_and_resource_only():
     feats = resources.features(_hw())["memories"]
     assert {f"bram@{f}" for f in FAMILIES} <= set(feats)
     assert feats["bram@ice40"] == resources.block_rams(_hw(), "ice40") > 0
+
+
+def test_shell_estimate_bram_is_the_synthesised_count_on_every_shell_design():
+    """The core's geometry plus the shell block's bram@<family> (the writable core's memories'
+    blocks beyond the bare core's: its ROMs become RAMs with a write port) against every
+    shell calibration design's synthesised block RAMs."""
+    cal = resources.load_calibration()
+    section = cal["shell"]["axi"]
+    assert any(p["shell_features"]["bram@ice40"] > 0 for p in section["points"])
+    for p in section["points"]:
+        for family, synth in p["synthesis"].items():
+            core = model_total(cal["coefficients"], p["features"], family, "bram")
+            shell = resources.evaluate(section["coefficients"][family],
+                                       {"shell": p["shell_features"]})["shell"]["bram"]
+            assert core + shell == pytest.approx(synth["total"]["bram"], abs=0.01), \
+                (p["point"], family, core, shell, synth["total"]["bram"])
