@@ -28,8 +28,8 @@ from typing import Any
 
 from spinal_hw.fsutil import atomic_file
 
-__all__ = ["Group", "Trace", "design_groups", "save_file_path", "sequencer_states",
-           "verilog_hierarchy", "write_save_file"]
+__all__ = ["Group", "Trace", "design_groups", "is_filter_file", "save_file_path",
+           "sequencer_states", "verilog_hierarchy", "write_save_file"]
 
 _HEX, _DEC, _BIN, _RJUSTIFY, _BLANK = 0x2, 0x4, 0x8, 0x20, 0x200
 _FTRANSLATED, _GRP_BEGIN, _GRP_END = 0x2000, 0x800000, 0x1000000
@@ -154,6 +154,16 @@ def _name(root: str, trace: Trace) -> str:
     return f"{full}[{trace.width - 1}:0]" if trace.width > 1 else full
 
 
+def is_filter_file(path: str | Path) -> bool:
+    """Whether ``path`` holds what :func:`write_save_file` writes as a filter file: lines of
+    a number and a name (or nothing)."""
+    try:
+        lines = Path(path).read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError):
+        return False
+    return all(re.fullmatch(r"-?\d+ \S.*", line) for line in lines)
+
+
 def write_save_file(waves: str | Path, design: Path, info: dict[str, Any], *,
                     root: str | None = None, hw=None) -> Path:
     """Write the GTKWave save file of ``waves`` (:func:`save_file_path`) for the shell in
@@ -187,6 +197,8 @@ def write_save_file(waves: str | Path, design: Path, info: dict[str, Any], *,
         lines += [f"@{_GRP_END | _BLANK:x}", f"-{group.name}"]
     for _, path, names in filters.values():
         text = "".join(f"{value} {name}\n" for value, name in sorted(names.items()))
-        atomic_file(path, lambda tmp, text=text: tmp.write_text(text))
+        # Its name (<stem>.state.txt) may be a user's file beside the waveform.
+        atomic_file(path, lambda tmp, text=text: tmp.write_text(text), owned=is_filter_file,
+                    what="a GTKWave filter file")
     atomic_file(out, lambda tmp: tmp.write_text("\n".join(lines) + "\n"))
     return out

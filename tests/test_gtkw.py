@@ -120,3 +120,14 @@ endmodule
     assert tree["core.sequencer"][0] == "top.core.sequencer"
     with pytest.raises(ValueError, match="no module 'other'"):
         verilog_hierarchy(text, "other")
+
+
+def test_a_file_beside_the_waveform_that_is_not_a_filter_file_is_kept(waves, capsys):
+    """The state register's filter file (`<stem>.fsm_state.txt`) replaced whatever was there."""
+    notes = waves / "two.fsm_state.txt"
+    notes.write_text("my notes about run two\n")
+    code = cli("verify", "--artifact", waves / "art", "--sim", "verilator-axi", "--vectors", 1,
+               "--waves", waves / "two.vcd", "--json")
+    err = capsys.readouterr().err
+    assert code == 2 and "two.fsm_state.txt: exists and is not a GTKWave filter file" in err, err
+    assert notes.read_text() == "my notes about run two\n"
