@@ -671,6 +671,9 @@ def _caveats(hw: HardwareParams, feats: dict[str, dict[str, float]],
     beyond = []
     for block, quantities in feats.items():
         for name, value in quantities.items():
+            if family is not None and FAMILY_QUANTITY in name and \
+                    name.split(FAMILY_QUANTITY)[1] != family:
+                continue  # another family's quantity: not in this family's model
             top = max((p["features"].get(block, {}).get(name, 0.0) for p in points),
                       default=0.0)
             if top > 0 and value > EXTRAPOLATION * top:

@@ -167,6 +167,8 @@ def test_a_design_far_beyond_the_calibration_is_flagged_as_extrapolated():
     hw = HardwareParams.from_artifact(untrained_artifact(config), config.array)
     (caveat,) = resources.predict(hw, "xilinx7")["model"]["caveats"]
     assert caveat.startswith("extrapolated: ") and "memories.weight_bit" in caveat
+    # Another family's block-RAM quantity is no part of the xilinx7 model.
+    assert "bram@xilinx7" in caveat and "bram@ecp5" not in caveat and "@ice40" not in caveat
 
 
 #: The model's AXI shell block (``predict(..., shell="axi")``): on every shell calibration
