@@ -203,6 +203,13 @@ def _check_dir(path: Path, name: str, owned: Callable[[Path], bool], force: bool
                       "--force to replace it)")
 
 
+def _check_file_name(out: str | Path) -> None:
+    # Path("d/") is Path("d"): the slash the user typed, which says a directory, is lost.
+    text = str(out) if isinstance(out, str) else ""
+    if text.endswith(("/", "/.", "/..")) or text in (".", ".."):
+        raise OutputError(f"{out}: names a directory (ends in '/' or '.'); give a file path")
+
+
 def _check_file(path: Path, name: str, owned: Callable[[Path], bool] | None, force: bool,
                 what: str) -> None:
     if path.is_dir():
@@ -309,6 +316,7 @@ def check_output_file(out: str | Path, *, owned: Callable[[Path], bool] | None =
     OutputError
         See :func:`atomic_file`.
     """
+    _check_file_name(out)
     path, name = _resolved(out)
     _check_inputs(path, name, inputs)
     _check_file(path, name, owned, force, what)
@@ -458,6 +466,7 @@ def atomic_file(out: str | Path, write: Callable[[Path], None], *,
     RuntimeError
         ``write`` returned without writing ``tmp`` (a bug of the caller).
     """
+    _check_file_name(out)
     path, name = _resolved(out)
     _check_inputs(path, name, inputs)
     remove_stale(path)

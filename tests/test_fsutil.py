@@ -158,6 +158,18 @@ def test_a_symlink_loop_is_a_one_line_refusal_as_output_and_ignored_as_input(tmp
     assert out.read_text() == "x"
 
 
+def test_a_file_output_named_with_a_trailing_slash_is_refused(tmp_path):
+    """`latents -o newdir/` wrote a file called newdir: the slash says a directory."""
+    for out in (f"{tmp_path}/newdir/", f"{tmp_path}/newdir/."):
+        with pytest.raises(OutputError, match=r"newdir/\.?: names a directory \(ends in "):
+            atomic_file(out, lambda tmp: tmp.write_text("x"))
+        with pytest.raises(OutputError, match="names a directory"):
+            fsutil.check_output_file(out)
+    assert not list(tmp_path.iterdir())
+    atomic_directory(f"{tmp_path}/newdir/", _fill, owned=_owned)  # a directory may
+    assert _names(tmp_path / "newdir") == ["made.txt"]
+
+
 def test_a_link_is_followed_and_stays_valid(tmp_path):
     real = tmp_path / "real"
     real.mkdir()
