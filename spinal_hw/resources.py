@@ -138,7 +138,6 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     }
 
 
-
 # -- block RAM geometry -----------------------------------------------------------------------
 #: What Yosys' ``memory_libmap`` weighs when it builds a memory on each family: the libraries
 #: ``synth_xilinx -family xc7`` (``lutrams_xc5v.txt``, ``brams_xc4v.txt`` with 36 Kb blocks
@@ -156,17 +155,18 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
 #: emulation cost of the core's synchronous, non-transparent read port on it, for a ROM and
 #: for a RAM. A LUT RAM: ``cost`` and ``widthscale`` (the part of the cost that scales with the
 #: bits used), ``depths`` (rows -> bits of one), ``reads`` (read ports beside the write port)
-#: and ``emulation``; none takes a ROM (``prune_rom`` in every one of these libraries).
+#: and ``emulation``, named as in Yosys' library; none takes a ROM (``prune_rom`` in every
+#: one of these libraries; the single-port ones, whose read shares the write address, are
+#: left out: the core's buffers read and write at separate address signals).
 MEMORY_LIBRARY: dict[str, dict[str, Any]] = {
     "xilinx7": {
         "rom_logic": 1 / 64, "ram_logic": 1.0,
         "lutram": [
-            {"name": "RAM32X1D/RAM64X1D", "cost": 8, "widthscale": 8, "depths": {32: 4, 64: 2,
-                                                                                 128: 1},
-             "reads": 1, "emulation": 2},
-            {"name": "RAM32M/RAM64M (quad port)", "cost": 7, "widthscale": 7,
+            {"name": "$__XILINX_LUTRAM_DP_", "cost": 8, "widthscale": 8,
+             "depths": {32: 4, 64: 2, 128: 1}, "reads": 1, "emulation": 2},
+            {"name": "$__XILINX_LUTRAM_QP_", "cost": 7, "widthscale": 7,
              "depths": {32: 2, 64: 1}, "reads": 3, "emulation": 2},
-            {"name": "RAM32M/RAM64M (simple dual port)", "cost": 8, "widthscale": 7,
+            {"name": "$__XILINX_LUTRAM_SDP_", "cost": 8, "widthscale": 7,
              "depths": {32: 6, 64: 3}, "reads": 1, "emulation": 2},
         ],
         "block": [
@@ -184,7 +184,7 @@ MEMORY_LIBRARY: dict[str, dict[str, Any]] = {
     "ecp5": {
         "rom_logic": 1 / 16, "ram_logic": 1.0,
         "lutram": [
-            {"name": "TRELLIS_DPR16X4", "cost": 4, "widthscale": 0, "depths": {16: 4},
+            {"name": "$__TRELLIS_DPR16X4_", "cost": 4, "widthscale": 0, "depths": {16: 4},
              "reads": 1, "emulation": 2},
         ],
         "block": [
