@@ -455,6 +455,21 @@ class SynthesisJob:
     design: str = TOP
 
 
+def _cache_root(path: str | Path) -> Path:
+    """The synthesis cache directory ``path``, created if missing; a path that is not a
+    directory (a file, ``--cache ckpt.pt``) is refused in one line."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise EstimateError(f"{path}: the synthesis cache must be a directory, and this is "
+                            "a file") from None
+    except NotADirectoryError:
+        raise EstimateError(f"{path}: the synthesis cache must be a directory, and a parent "
+                            "of it is a file") from None
+    return path
+
+
 def synthesis_job(rtl_dir: str | Path, family_name: str,
                   inline_control: bool = False, shell: str = "none") -> SynthesisJob:
     """The :class:`SynthesisJob` of ``rtl_dir/spinal_accel.v`` for one family
@@ -593,8 +608,7 @@ def synthesise(rtl_dir: str | Path, family_name: str, cache_dir: str | Path,
     hit = cached_synthesis(job, cache_dir)
     if hit is not None:
         return hit
-    cache_dir = Path(cache_dir)
-    cache_dir.mkdir(parents=True, exist_ok=True)
+    cache_dir = _cache_root(cache_dir)
     return store_synthesis(job, run_synthesis(job, timeout, cache_dir), cache_dir)
 
 
@@ -871,8 +885,7 @@ def synthesise_designs(hws: list, families, cache_dir: str | Path, pool=None, *,
 
     families = _checked(families)
     shell_top(shell)
-    cache_dir = Path(cache_dir)
-    cache_dir.mkdir(parents=True, exist_ok=True)
+    cache_dir = _cache_root(cache_dir)
     jobs = []
     for hw in hws:
         # A job carries the files' contents: the scratch Verilog may go before it runs.
@@ -903,8 +916,7 @@ def synthesise_generated(rtl_dirs, families, cache_dir: str | Path, pool=None, *
         Per design, ``family -> result`` as :func:`synthesise` returns it.
     """
     families = _checked(families)
-    cache_dir = Path(cache_dir)
-    cache_dir.mkdir(parents=True, exist_ok=True)
+    cache_dir = _cache_root(cache_dir)
     jobs = [[synthesis_job(d, name, inline_control) for name in families] for d in rtl_dirs]
     return _run_jobs(jobs, cache_dir, pool, names, progress, timeout)
 

@@ -387,3 +387,17 @@ def test_a_bad_shell_is_a_one_line_exit_2(tmp_path, capsys):
     assert not (tmp_path / "cache").exists()
     with pytest.raises(EstimateError, match="add --no-fmax"):
         est.estimate(None, ("ecp5",), "LFE5U-85F", tmp_path / "cache", shell="axi")
+
+
+@pytest.mark.parametrize("below", ["", "sub"])
+def test_a_cache_path_that_is_a_file_is_refused_in_one_line(tmp_path, capsys, below):
+    """``--cache ckpt.pt`` (or a path below a file): exit 2 naming the path, not the
+    operating system's bare 'File exists', and the file is left as it was."""
+    blocker = tmp_path / "ckpt.pt"
+    blocker.write_bytes(b"not a cache")
+    cache = blocker / below if below else blocker
+    code, _, err = run_cli(capsys, "estimate", "--config", "compact", "--families", "xilinx7",
+                           "--no-fmax", "--cache", cache)
+    assert code == 2 and err.count("\n") == 1
+    assert f"{cache}: the synthesis cache must be a directory" in err
+    assert blocker.read_bytes() == b"not a cache"
