@@ -1007,8 +1007,9 @@ def estimate(hw, families=tuple(FAMILIES), device_name: str | None = "LFE5U-85F"
     from . import energy, resources
     from .cycle_model import expected_counters
 
-    for name in families:
-        family(name)
+    families = _checked(families)
+    if not families:
+        raise EstimateError(f"no family to estimate: give one or more of {', '.join(FAMILIES)}")
     design = shell_top(shell)
     if design != TOP and device_name is not None:
         raise EstimateError("--shell axi has no place and route (its ports are not the "

@@ -401,3 +401,14 @@ def test_a_cache_path_that_is_a_file_is_refused_in_one_line(tmp_path, capsys, be
     assert code == 2 and err.count("\n") == 1
     assert f"{cache}: the synthesis cache must be a directory" in err
     assert blocker.read_bytes() == b"not a cache"
+
+
+def test_the_library_estimate_refuses_an_empty_family_list():
+    """Not only the command: ``estimate(hw, families=())`` would give an empty result."""
+    from quantize.flow import untrained_artifact
+    from spinal_hw.params import HardwareParams
+
+    config = load_config(CONFIGS / "compact.yaml")
+    hw = HardwareParams.from_artifact(untrained_artifact(config), config.array)
+    with pytest.raises(EstimateError, match="no family to estimate"):
+        est.estimate(hw, families=(), device_name=None)
