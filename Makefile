@@ -79,7 +79,7 @@ demo: setup
 RTL_WORK := build/rtl
 rtl: setup
 	@mkdir -p $(RTL_WORK)
-	$(BIN)/spinal-hw init --config compact --seed 0 -o $(RTL_WORK)/compact.pt
+	$(BIN)/spinal-hw init --config compact --seed 0 -o $(RTL_WORK)/compact.pt --force
 	$(BIN)/spinal-hw quantize $(RTL_WORK)/compact.pt --config compact \
 	  -o $(RTL_WORK)/artifact > /dev/null
 	$(BIN)/spinal-hw generate --artifact $(RTL_WORK)/artifact -o rtl/compact

@@ -37,10 +37,17 @@ from spinal_hw.errors import OutputError
 
 __all__ = ["atomic_directory", "atomic_file", "atomic_save", "check_inputs",
            "check_output_dir", "check_output_file", "remove_stale", "resolve_path",
-           "sha256_file", "sibling_target"]
+           "sha256_file", "sibling_target", "unprovable"]
 
 #: What a refusal calls the expected content when the caller does not say.
 DEFAULT_WHAT = "an output of this command"
+
+
+def unprovable(path: Path) -> bool:
+    """The ``owned`` predicate of a format that records nothing of what wrote it (``.npy``,
+    a ``torch.save`` state_dict): no existing file is the command's own, so replacing one
+    takes ``force``; the refusal says why rather than calling the file foreign."""
+    return False
 
 
 def _sibling(out: Path, kind: str, suffix: str = "") -> Path:
@@ -220,6 +227,9 @@ def _check_file(path: Path, name: str, owned: Callable[[Path], bool] | None, for
     if not path.is_file():
         raise OutputError(f"{name}: exists and is not a regular file; refusing to replace it "
                           "(give a file path)")
+    if owned is unprovable and not force:
+        raise OutputError(f"{name}: exists, and {what} records nothing of what wrote it; "
+                          "refusing to replace it (pass --force to replace it)")
     if owned is not None and not force and not _owns(owned, path):
         raise OutputError(f"{name}: exists and is not {what}; refusing to replace it (pass "
                           "--force to replace it)")
@@ -440,7 +450,8 @@ def atomic_file(out: str | Path, write: Callable[[Path], None], *,
         ``write(tmp)`` writes the whole content to the path ``tmp``.
     owned : callable, optional
         ``owned(path)`` says whether an existing file is what this command writes; without
-        it any existing regular file is replaced.
+        it any existing regular file is replaced; :func:`unprovable` for a format that
+        cannot say (every existing file then takes ``force``).
     force : bool
         Replace an existing file even when it is not ``owned``. A directory or anything but
         a regular file is refused all the same.

@@ -540,3 +540,29 @@ def test_lockstep_bad_input_is_one_line_and_exit_2(args, message, capsys, monkey
         code = done.code
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and message in err, err
+
+
+@pytest.mark.parametrize("command", ["init", "init --policy", "latents", "policy-latents"])
+def test_an_existing_checkpoint_or_array_is_replaced_only_with_force(flow, capsys, tmp_path,
+                                                                    command):
+    """The data-loss probe of file outputs: `init --policy -o p.pt` over a trained policy
+    (any torch checkpoint), `latents`/`policy-latents -o x.npy` over any array, exited 0 and
+    replaced it. Neither format records what wrote it, so an existing file needs --force."""
+    name, *extra = command.split()
+    out = tmp_path / ("p.pt" if name == "init" else "x.npy")
+    if name == "init":
+        torch.save({"action_model.model.trained": torch.ones(3)}, out)
+        args = ["init", "--config", flow / "small.yaml", *extra, "-o", out]
+    elif name == "latents":
+        np.save(out, np.arange(5.0))
+        args = ["latents", "--config", flow / "small.yaml", "-n", 2, "-o", out]
+    else:
+        np.save(out, np.arange(5.0))
+        args = ["policy-latents", "--episodes", 0, "-o", out]
+    before = out.read_bytes()
+    _one_line_exit(capsys, args, 2, f"{out}: exists")
+    assert out.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == [out.name]
+    if name != "policy-latents":  # replaying a policy is slow; the check is the same
+        assert cli(*args, "--force") == 0
+        assert out.read_bytes() != before

@@ -273,6 +273,24 @@ def test_atomic_file_refuses_directories_special_and_foreign_files(tmp_path):
     assert _names(tmp_path) == ["dir", "fifo", "r.txt"]
 
 
+def test_an_unprovable_format_replaces_an_existing_file_only_with_force(tmp_path):
+    """`init`/`latents -o` replaced any checkpoint or .npy (a trained policy): their formats
+    record nothing of what wrote them, so no existing file is provably theirs."""
+    out = tmp_path / "x.npy"
+    out.write_bytes(b"\x93NUMPY someone's array")
+    for check in (lambda: fsutil.check_output_file(out, owned=fsutil.unprovable,
+                                                   what="an .npy array"),
+                  lambda: atomic_file(out, lambda t: t.write_text("new"),
+                                      owned=fsutil.unprovable, what="an .npy array")):
+        with pytest.raises(OutputError, match=r"x\.npy: exists, and an \.npy array records "
+                                              r"nothing of what wrote it; .*--force"):
+            check()
+    assert out.read_bytes() == b"\x93NUMPY someone's array"
+    atomic_file(out, lambda t: t.write_text("new"), owned=fsutil.unprovable, force=True)
+    assert out.read_text() == "new" and _names(tmp_path) == ["x.npy"]
+    atomic_file(tmp_path / "y.npy", lambda t: t.write_text("y"), owned=fsutil.unprovable)
+
+
 def test_a_failed_file_write_leaves_the_previous_file(tmp_path):
     out = tmp_path / "r.npz"
     out.write_bytes(b"previous")

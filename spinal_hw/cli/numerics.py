@@ -24,7 +24,6 @@ from .options import (
     config_file,
     force_arg,
     is_run_result,
-    is_torch_checkpoint,
     json_arg,
     keep_build_arg,
     output_arg,
@@ -66,14 +65,14 @@ class Init(Command):
         from quantize.spinal import build_model
         from quantize.teacher import fit_teacher
 
-        from ..fsutil import atomic_save, check_output_file
+        from ..fsutil import atomic_save, check_output_file, unprovable
 
         config = load_config(args.config)
         if not config.network.complete:
             raise SpinalError(f"{args.config}: section 'network' must give d_in, hidden, blocks, "
                               "integrator and d_out to build a model")
         inputs = [config_file(args.config)]
-        out = check_output_file(args.output, owned=is_torch_checkpoint, force=args.force,
+        out = check_output_file(args.output, owned=unprovable, force=args.force,
                                 what="a torch checkpoint", inputs=inputs)
         if args.policy:
             config = dataclasses.replace(
@@ -87,7 +86,7 @@ class Init(Command):
             state = policy.state_dict()
         else:
             state = {f"action_model.model.{k}": v for k, v in model.state_dict().items()}
-        atomic_save(out, lambda f: torch.save(state, f), owned=is_torch_checkpoint,
+        atomic_save(out, lambda f: torch.save(state, f), owned=unprovable,
                     force=args.force, what="a torch checkpoint", inputs=inputs)
         summary = {"checkpoint": args.output, "policy": args.policy, "seed": args.seed,
                    "teacher_steps": args.teacher_steps,

@@ -24,8 +24,8 @@ from ..paths import CONFIGS, POLICY, config_path
 __all__ = ["ALWAYS_JSON", "BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_DATASET",
            "DEFAULT_POLICY", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "PROBABILITY",
            "RTL_BACKEND_NAMES", "SEED", "Command", "Parser", "array_override", "config_file",
-           "episode_list", "force_arg", "is_npy", "is_run_result", "is_size_output",
-           "is_torch_checkpoint", "json_arg", "keep_build_arg", "number", "output_arg",
+           "episode_list", "force_arg", "is_run_result", "is_size_output", "json_arg",
+           "keep_build_arg", "number", "output_arg",
            "policy_dataset", "policy_replay_args", "save_npy", "shown", "sizing_args",
            "sizing_inputs", "synthesize_arg"]
 
@@ -211,12 +211,6 @@ def policy_replay_args(p: argparse.ArgumentParser) -> None:
                    help="dataset mapping YAML (default: picked from meta/info.json)")
 
 
-def is_npy(path: Path) -> bool:
-    """An ``.npy`` array file (by its magic), what ``latents`` and ``policy-latents`` write."""
-    with open(path, "rb") as f:
-        return f.read(6) == b"\x93NUMPY"
-
-
 def _zip_names(path: Path) -> list[str]:
     import zipfile
 
@@ -231,11 +225,6 @@ def is_run_result(path: Path) -> bool:
     return "actions_int.npy" in _zip_names(path)
 
 
-def is_torch_checkpoint(path: Path) -> bool:
-    """A ``torch.save`` file (a zip archive holding ``data.pkl``), what ``init`` writes."""
-    return any(name.endswith("/data.pkl") for name in _zip_names(path))
-
-
 def is_size_output(path: Path) -> bool:
     return (path / "size.json").is_file()
 
@@ -243,9 +232,9 @@ def is_size_output(path: Path) -> bool:
 def save_npy(out: str, array: np.ndarray, force: bool, inputs=()) -> None:
     """Write ``array`` to ``out`` atomically; ``inputs`` are the paths the command read,
     which ``out`` must not be (:func:`spinal_hw.fsutil.atomic_file`)."""
-    from ..fsutil import atomic_save
+    from ..fsutil import atomic_save, unprovable
 
-    atomic_save(out, lambda f: np.save(f, array), owned=is_npy, force=force,
+    atomic_save(out, lambda f: np.save(f, array), owned=unprovable, force=force,
                 what="an .npy array", inputs=inputs)
 
 

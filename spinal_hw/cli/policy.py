@@ -323,11 +323,10 @@ class PolicyLatents(Command):
         from neurovla_host.cosim import calibrate
         from neurovla_host.replay import load_episodes
 
-        from ..fsutil import check_output_file
-        from .options import is_npy
+        from ..fsutil import check_output_file, unprovable
 
         inputs = [args.policy, args.dataset, config_file(args.config), args.mapping]
-        check_output_file(args.output, owned=is_npy, force=args.force, what="an .npy array",
+        check_output_file(args.output, owned=unprovable, force=args.force, what="an .npy array",
                           inputs=inputs)
         config, dataset, episodes, policy = _replayed_policy(args)
         x = calibrate(policy, config, dataset, load_episodes(dataset, episodes, policy, config,
