@@ -64,11 +64,12 @@ def config_path(name: str | Path) -> Path:
     """The config file ``name`` names: a path as given, or a shipped config by its name.
 
     A name without a directory that is no existing file, such as ``compact`` or
-    ``compact.yaml``, is the shipped ``configs/compact.yaml`` when there is one; anything
+    ``compact.yaml``, is the shipped ``configs/compact.yaml`` when there is one (a directory
+    of that name is no file: ``mkdir compact`` does not hide the shipped config); anything
     else is returned unchanged, so that a missing file is reported under the name typed.
     """
     path = Path(name)
-    if path.exists() or path.parent != Path("."):
+    if path.is_file() or path.parent != Path("."):
         return path
     stem = path.name.removesuffix(".yaml")
     shipped = CONFIGS / f"{stem}.yaml"

@@ -40,6 +40,21 @@ def test_a_file_of_that_name_or_a_path_with_a_folder_wins(tmp_path, monkeypatch)
     assert paths.config_path("devices") == Path("devices")  # a table, not a config
 
 
+@pytest.mark.parametrize("name", ["compact", "compact.yaml"])
+def test_a_directory_of_a_shipped_configs_name_does_not_shadow_it(name, tmp_path,
+                                                                  monkeypatch):
+    """`mkdir compact; latents --config compact` said 'compact: cannot read config (Is a
+    directory)': a directory is no config file."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / name).mkdir()
+    assert paths.config_path(name) == paths.CONFIGS / "compact.yaml"
+    assert load_config(name) == load_config(paths.CONFIGS / "compact.yaml")
+    # With no shipped config of the name either, the error names what was typed.
+    (tmp_path / "mine").mkdir()
+    with pytest.raises(ConfigError, match=r"^mine: cannot read config \("):
+        load_config("mine")
+
+
 def test_an_unknown_config_name_is_one_line_naming_it(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     with pytest.raises(ConfigError, match=r"^nonesuch: cannot read config \("):
