@@ -18,7 +18,8 @@ synthesis cache) or a single file goes through :func:`atomic_directory` or
   previous output back.
 
 Paths are resolved first (``-o .``, ``-o ..``, symbolic links): a link to an output is
-followed, and the output it points to is replaced, so the link stays valid.
+followed, and the output it points to is replaced, so the link stays valid; a dangling link
+whose target's folder does not exist is refused rather than that folder made.
 """
 
 from __future__ import annotations
@@ -156,6 +157,11 @@ def _resolved(out: str | Path) -> tuple[Path, str]:
     if path is None:
         raise OutputError(f"{out}: cannot resolve the path (a symbolic link loop); give "
                           "another output path")
+    # A dangling link says where the output goes, not that folders may be made there: the
+    # writers' mkdir(parents=True) would create the target's missing folders (/nonexistent).
+    if os.path.islink(out) and not path.exists() and not path.parent.is_dir():
+        raise OutputError(f"{out}: is a symbolic link to {path}, whose folder does not exist; "
+                          "refusing to create it (give another output path or fix the link)")
     # The resolved path only where the name alone does not say it (".", "..", a link).
     name = str(out) if Path(os.path.abspath(out)) == path else f"{out} ({path})"
     return path, name

@@ -183,6 +183,25 @@ def test_a_link_is_followed_and_stays_valid(tmp_path):
     assert link.is_symlink() and _names(link) == ["made.txt"]
 
 
+def test_a_dangling_link_into_a_missing_directory_is_refused(tmp_path):
+    """`-o dangling-link` wrote through the link and made the target's missing folders
+    (/nonexistent/...): a link says where the output goes, not that folders may be made
+    there. A link to a missing file in an existing folder is still followed."""
+    link = tmp_path / "link"
+    link.symlink_to(tmp_path / "gone" / "deeper" / "x.npy")
+    message = r"link: is a symbolic link to .*gone/deeper/x\.npy, whose folder does not exist"
+    for write in (lambda: atomic_file(link, lambda t: t.write_text("x")),
+                  lambda: atomic_directory(link, _fill, owned=_owned, force=True),
+                  lambda: fsutil.check_output_file(link, force=True),
+                  lambda: check_output_dir(link, owned=_owned)):
+        with pytest.raises(OutputError, match=message):
+            write()
+    assert _names(tmp_path) == ["link"] and link.is_symlink()
+    (tmp_path / "gone" / "deeper").mkdir(parents=True)
+    atomic_file(link, lambda t: t.write_text("x"))
+    assert link.is_symlink() and (tmp_path / "gone" / "deeper" / "x.npy").read_text() == "x"
+
+
 def test_a_failed_fill_leaves_the_previous_directory(tmp_path):
     out = tmp_path / "d"
     out.mkdir()
