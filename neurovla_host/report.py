@@ -219,9 +219,10 @@ def _resources(s: dict[str, Any]) -> list[Block]:
                  + ("calibrated on this generator" if model["calibrated_on_this_generator"]
                     else "NOT calibrated on this generator (its sources changed since the "
                          "fit: `bench/estimate.py --calibrate`)")
-                 + " (`resources.<family>.model.calibrated_on_this_generator`). Its BRAM is "
-                 "a capacity estimate (weight and buffer bits), not a packing: synthesis "
-                 "may use more (`--synthesize`).")
+                 + " (`resources.<family>.model.calibrated_on_this_generator`). Its BRAM "
+                 "counts each memory's blocks at its geometry, by the rule Yosys' memory "
+                 "mapper follows (`docs/estimates.md`); `--synthesize` runs the synthesis "
+                 "itself.")
     text = [where, "Energy per inference from the accelerator's own event counters over "
             "the run, with each family's coefficients (`energy_per_family.<family>`, "
             "`configs/energy/<family>.yaml`): first-order estimates, dominated by the "
