@@ -142,6 +142,26 @@ def test_make_demo_commands_are_the_readme_commands():
     assert os.access(ROOT / ".ci" / "run", os.X_OK)
 
 
+def test_the_readme_documents_every_exit_status_and_the_inputs_rule(monkeypatch, capsys):
+    """README's exit statuses stopped at 3 while Ctrl-C exits 130, and its outputs bullet
+    did not say that an output never replaces or sits inside an input (e555620, 1a94b1c)."""
+    from spinal_hw.cli.numerics import Latents
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Latents, "run", staticmethod(interrupted))
+    assert cli("latents", "--config", CONFIGS / "compact.yaml", "-o", "never.npy") == 130
+    assert capsys.readouterr().err == "spinal-hw latents: interrupted\n"
+    section = (ROOT / "README.md").read_text().split("### What a command may do to your "
+                                                     "files")[1].split("\n### ")[0]
+    bullets = {b.split("**")[1]: " ".join(b.split()) for b in section.split("\n- ")
+               if b.startswith("**")}
+    assert "130 interrupted (Ctrl-C" in bullets["Exit status"]
+    assert ("an output never replaces or sits inside one of the command's inputs"
+            in bullets["Outputs are written atomically"])
+
+
 def test_rtl_backends_verify_and_generate(flow, capsys, tmp_path):
     few = tmp_path / "few.npy"
     np.save(few, np.load(flow / "x.npy")[:5])
