@@ -242,12 +242,16 @@ class AxiSession:
             self.link.close()
             self.link = None
         if ran and self.waves is not None and self.waves.is_file() and not self._failed:
+            from spinal_hw.fsutil import sibling_target
             from spinal_hw.params import HardwareParams
 
             from .gtkw import write_save_file
 
+            # verify hands the bench the waveform's hidden sibling, renamed into place after
+            # the run: the save file belongs beside, and names, the waveform's own name.
+            final = sibling_target(self.waves.name)
             self.save_file = write_save_file(
-                self.waves, self.design, self.info,
+                self.waves.with_name(final) if final else self.waves, self.design, self.info,
                 hw=HardwareParams.from_artifact(self.artifact, self.array))
         if self._scratch and not self._keep and not self._failed:
             shutil.rmtree(self.work, ignore_errors=True)

@@ -10,6 +10,8 @@ the commands, the benches and the tests run the same code.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import time
 import zipfile
 from dataclasses import dataclass
@@ -148,6 +150,32 @@ def _check_waves(waves: str, sim: str) -> None:
                               f"replace it (remove it or give another path)")
 
 
+@contextlib.contextmanager
+def _hidden_waveform(waves: str | None, sim: str):
+    """The path the simulator is to write waveform ``waves`` to: its hidden sibling
+    ``.NAME.tmp-PID`` + suffix (:mod:`spinal_hw.fsutil`'s naming, so a killed run's is
+    removed by the next; the suffix keeps the format), renamed onto ``waves`` once the
+    simulation returned. The simulators open their path when they start, so a failed or
+    interrupted run would otherwise leave a partial waveform over the earlier one; its
+    sibling is removed instead. ``None`` without ``waves``."""
+    if not waves:
+        yield None
+        return
+    from spinal_hw.fsutil import remove_stale, resolve_path
+
+    real = resolve_path(waves)  # resolvable: _check_waves refused a loop
+    remove_stale(real)
+    tmp = real.with_name(f".{real.name}.tmp-{os.getpid()}{real.suffix}")
+    try:
+        yield tmp
+        if not tmp.is_file():
+            raise RuntimeError(f"the {sim} simulation wrote no waveform to {tmp}")
+        _check_waves(waves, sim)  # something may have appeared there meanwhile
+        os.replace(tmp, real)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def verify(artifact: Artifact, sim: str, *, vectors: int = 100, seed: int = 0,
            array: ArrayConfig | None = None, waves: str | None = None, vector: int = 0,
            family: str = "xilinx7", synthesize: bool = False, keep_build: bool = False
@@ -182,7 +210,9 @@ def verify(artifact: Artifact, sim: str, *, vectors: int = 100, seed: int = 0,
         _check_waves(waves, sim)
         check_outside(waves, artifact.path)
         xq = xq[vector:vector + 1]
-    check = golden_vs_rtl(artifact, sim, xq, array, waves=waves, keep_build=keep_build)
+    with _hidden_waveform(waves, sim) as written:
+        check = golden_vs_rtl(artifact, sim, xq, array, waves=written and str(written),
+                              keep_build=keep_build)
     hw, ref, counters = check.hw, check.golden, check.rtl.counters
     cycles = counters["cycles"]
     act = ref.activity

@@ -86,6 +86,32 @@ def test_a_waveform_never_replaces_a_file_that_is_not_one(artifact, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dir.vcd", "notes.vcd", "w.vcd"]
 
 
+def test_an_interrupted_simulation_leaves_the_earlier_waveform(artifact, tmp_path,
+                                                               monkeypatch):
+    """Ctrl-C during `verify --waves w.vcd` left a partial waveform over the earlier one:
+    the simulators wrote the path in place. They write a hidden sibling now, renamed onto
+    the waveform once the simulation returned and removed when it did not."""
+    from amaranth.sim import Simulator
+
+    waves = tmp_path / "w.vcd"
+    waves.write_text("$comment the earlier waveform $end\n")
+    run = Simulator.run
+
+    def interrupted(self):
+        run(self)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Simulator, "run", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        verify(artifact, "amaranth", vectors=1, waves=str(waves))
+    assert waves.read_text() == "$comment the earlier waveform $end\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["w.vcd"]
+    monkeypatch.setattr(Simulator, "run", run)
+    assert verify(artifact, "amaranth", vectors=1, waves=str(waves))["waves"] == str(waves)
+    assert "$enddefinitions" in waves.read_text()
+    assert [p.name for p in tmp_path.iterdir()] == ["w.vcd"]
+
+
 def test_the_size_check_compares_rtl_and_model_cycles(artifact):
     check = confirm_cycles(artifact, "amaranth", ArrayConfig(columns=2), 2, 0)
     assert check["cycles_equal"] and check["vectors"] == 2
