@@ -80,6 +80,7 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     """
     T, C = hw.rows, hw.array.columns
     num = hw.num
+    shapes = memory_shapes(hw)
     pes = T * C
     units = hw.neuron_units
     # Output slots the action stream's index can address (the others are never read, and
@@ -133,7 +134,7 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
                      "buffer_port_bit": ybuf_bits * (lists - 1),
                      # The block RAMs of the memories at their geometry, per family: the
                      # only quantity of that family's BRAM fit (FAMILY_QUANTITY).
-                     **{f"bram{FAMILY_QUANTITY}{family}": block_rams(hw, family)
+                     **{f"bram{FAMILY_QUANTITY}{family}": _blocks(shapes, family)
                         for family in MEMORY_LIBRARY}},
     }
 
@@ -381,7 +382,12 @@ def block_rams(hw: HardwareParams, family: str, writable: bool = False) -> float
     """Block RAMs of ``hw`` on ``family`` (in its ``bram_unit``): the sum of
     :func:`memory_mapping`'s over :func:`memory_shapes` (``writable``: the AXI shell's
     writable core's)."""
-    return float(sum(memory_mapping(m, family)[1] for m in memory_shapes(hw, writable)))
+    return _blocks(memory_shapes(hw, writable), family)
+
+
+def _blocks(shapes: list[MemoryShape], family: str) -> float:
+    # The shapes are computed once for every family: packing the ROM images is the slow part.
+    return float(sum(memory_mapping(m, family)[1] for m in shapes))
 
 
 def shell_features(hw: HardwareParams) -> dict[str, float]:
@@ -419,12 +425,13 @@ def shell_features(hw: HardwareParams) -> dict[str, float]:
     blocks = sum(-(-m.width // 16) * -(-m.depth // 256)
                  for m in memimage.memories(hw, rows=False) if m.name != "weights")
     control = features(hw)["control"]
+    bare, writable = (memory_shapes(hw, w) if window else [] for w in (False, True))
     return {"base": 1.0, "read_bit": 32.0 * read, "const_register": float(const),
             "window_rom_bit": float(control["rom_bit"]) if window else 0.0,
             "window_block": float(blocks) if window else 0.0,
             "window_row_rom_bit": float(control["row_rom_bit"]) if window else 0.0,
             **{f"bram{FAMILY_QUANTITY}{family}":
-               block_rams(hw, family, writable=True) - block_rams(hw, family) if window
+               _blocks(writable, family) - _blocks(bare, family) if window
                else 0.0 for family in MEMORY_LIBRARY},
             "master": 1.0 if hw.external_weights else 0.0}
 
