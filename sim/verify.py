@@ -139,6 +139,10 @@ def _check_waves(waves: str, sim: str) -> None:
             raise OutputError(f"--waves: {path} cannot be resolved (a symbolic link loop)")
         if real.is_dir():
             raise OutputError(f"--waves: {path} is a directory (give a file path)")
+        if path.is_symlink() and not real.exists() and not real.parent.is_dir():
+            # The simulators would create the link target's missing folders (/nonexistent).
+            raise OutputError(f"--waves: {path} is a symbolic link to {real}, whose folder "
+                              "does not exist (give another path or fix the link)")
         if not real.exists():
             continue
         try:

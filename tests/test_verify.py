@@ -86,6 +86,19 @@ def test_a_waveform_never_replaces_a_file_that_is_not_one(artifact, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dir.vcd", "notes.vcd", "w.vcd"]
 
 
+def test_a_waveform_link_into_a_missing_folder_is_refused(artifact, tmp_path):
+    """`--waves link` to /nonexistent/w.vcd: refused before the simulation, which would
+    have made the link target's folders."""
+    from spinal_hw.errors import OutputError
+
+    missing = tmp_path / "nonexistent" / "deeper"
+    link = tmp_path / "w.vcd"
+    link.symlink_to(missing / "w.vcd")
+    with pytest.raises(OutputError, match="whose folder does not exist"):
+        verify(artifact, "amaranth", vectors=1, waves=str(link))
+    assert not (tmp_path / "nonexistent").exists()
+
+
 def test_an_interrupted_simulation_leaves_the_earlier_waveform(artifact, tmp_path,
                                                                monkeypatch):
     """Ctrl-C during `verify --waves w.vcd` left a partial waveform over the earlier one:
