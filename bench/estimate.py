@@ -39,6 +39,7 @@ from spinal_hw.estimate import DEFAULT_CACHE, FAMILIES, TOOLS, synthesise_design
 from spinal_hw.executor import open_pool, run_tasks
 from spinal_hw.params import HardwareParams
 from spinal_hw.paths import CONFIGS
+from spinal_hw.shell.regmap import stream_bytes
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -181,6 +182,7 @@ def shell_sweep(cache: Path, pool, points=SHELL_POINTS, families=tuple(FAMILIES)
     bare = synthesise_designs(hws, families, cache, pool, names=names, progress=progress)
     return [{"point": list(point), "features": resources.features(hw),
              "shell_features": resources.shell_features(hw),
+             "stream_bytes": list(stream_bytes(hw)),
              "synthesis": {f: {"blocks": s["blocks"], "total": s["total"],
                                "seconds": s["seconds"]} for f, s in design.items()},
              "bare": {f: b["total"] for f, b in core.items()}}

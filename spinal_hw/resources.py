@@ -631,19 +631,19 @@ def predict(hw: HardwareParams, family: str, calibration: dict[str, Any] | None 
     return {"total": total, "blocks": blocks, "model": model}
 
 
-#: The streams' TDATA bytes (tokens, actions) of every shell calibration design (the default
-#: numerics): a shell with others is not calibrated.
-SHELL_STREAM_BYTES = (1, 3)
-
-
 def _shell_caveats(hw: HardwareParams, sfeats: dict[str, float], section: dict[str, Any]
                    ) -> list[str]:
     from .shell.regmap import stream_bytes
 
     out = []
-    if stream_bytes(hw) != SHELL_STREAM_BYTES:
-        out.append(f"shell: stream widths {stream_bytes(hw)} bytes, the shell calibration "
-                   f"has {SHELL_STREAM_BYTES} only (default numerics)")
+    # The streams' TDATA bytes (tokens, actions) each shell calibration design had: the
+    # widths are no quantity of the model (shell_features), so others are not calibrated.
+    calibrated = sorted({tuple(p["stream_bytes"]) for p in section["points"]
+                         if "stream_bytes" in p})
+    if tuple(stream_bytes(hw)) not in calibrated:
+        widths = " or ".join(str(w) for w in calibrated) or "no record of them"
+        out.append(f"shell: stream widths {tuple(stream_bytes(hw))} bytes, the shell "
+                   f"calibration has {widths}")
     if hw.array.dataflow == "row_parallel":
         # bench/estimate.py --calibrate-shell: shell.axi.errors.holdout, docs/estimates.md.
         out.append("shell: the writable row-parallel weight memory (a RAM per read port) "

@@ -240,6 +240,32 @@ def test_shell_quantities_follow_the_shell():
     assert onchip["read_bit"] > 0 and onchip["read_bit"] % 32 == 0
 
 
+def test_shell_stream_widths_outside_the_shell_calibration_carry_a_caveat():
+    """The calibration records each shell point's stream widths; a design whose token or
+    action TDATA is wider than all of them is flagged, one within them is not."""
+    from quantize.flow import untrained_artifact
+    from spinal_hw.config import ArrayConfig, Config, NetworkConfig, NumericsConfig
+    from spinal_hw.params import HardwareParams
+    from spinal_hw.shell.regmap import stream_bytes
+
+    cal = resources.load_calibration()
+    points = cal["shell"]["axi"]["points"]
+    assert all(tuple(p["stream_bytes"]) == (1, 3) for p in points)
+
+    def caveats(hw):
+        return [c for c in resources.predict(hw, "xilinx7", cal, shell="axi")["model"]
+                ["caveats"] if "stream widths" in c]
+
+    assert caveats(_hw()) == []
+    net = NetworkConfig(d_in=8, hidden=16, blocks=1, integrator=8, d_out=3, timesteps=3)
+    arr = ArrayConfig(columns=4)
+    config = Config(network=net, array=arr, numerics=NumericsConfig(membrane_bits=32))
+    wide = HardwareParams.from_artifact(untrained_artifact(config), arr)
+    assert stream_bytes(wide) == (1, 4)
+    assert caveats(wide) == ["shell: stream widths (1, 4) bytes, the shell calibration has "
+                             "(1, 3)"]
+
+
 def test_a_calibration_without_the_shell_block_is_refused_for_the_shell():
     cal = json.loads(json.dumps(resources.load_calibration()))
     cal.pop("shell")
