@@ -124,7 +124,7 @@ def _check_waves(waves: str, sim: str) -> None:
     """Refuse, before the simulation, a ``--waves`` path whose existing file (or, on
     ``verilator-axi``, GTKWave save file beside it) is something else: the simulators
     write straight to the path they are given."""
-    from spinal_hw.fsutil import resolve_path
+    from spinal_hw.fsutil import resolve_output
 
     from .gtkw import save_file_path
 
@@ -134,15 +134,11 @@ def _check_waves(waves: str, sim: str) -> None:
                         lambda p: Path(p).read_bytes()[:3] in (b"", b"[*]"),
                         "a GTKWave save file"))
     for path, owned, what in targets:
-        real = resolve_path(path)
-        if real is None:
-            raise OutputError(f"--waves: {path} cannot be resolved (a symbolic link loop)")
+        # A link loop, or a dangling link into a missing folder (which the simulators
+        # would create), is refused as for any output.
+        real = resolve_output(path)
         if real.is_dir():
             raise OutputError(f"--waves: {path} is a directory (give a file path)")
-        if path.is_symlink() and not real.exists() and not real.parent.is_dir():
-            # The simulators would create the link target's missing folders (/nonexistent).
-            raise OutputError(f"--waves: {path} is a symbolic link to {real}, whose folder "
-                              "does not exist (give another path or fix the link)")
         if not real.exists():
             continue
         try:
@@ -157,19 +153,19 @@ def _check_waves(waves: str, sim: str) -> None:
 @contextlib.contextmanager
 def _hidden_waveform(waves: str | None, sim: str):
     """The path the simulator is to write waveform ``waves`` to: its hidden sibling
-    ``.NAME.tmp-PID`` + suffix (:mod:`spinal_hw.fsutil`'s naming, so a killed run's is
-    removed by the next; the suffix keeps the format), renamed onto ``waves`` once the
+    (:func:`spinal_hw.fsutil.tmp_sibling`, so a killed run's is removed by the next; the
+    suffix keeps the format), renamed onto ``waves`` once the
     simulation returned. The simulators open their path when they start, so a failed or
     interrupted run would otherwise leave a partial waveform over the earlier one; its
     sibling is removed instead. ``None`` without ``waves``."""
     if not waves:
         yield None
         return
-    from spinal_hw.fsutil import remove_stale, resolve_path
+    from spinal_hw.fsutil import remove_stale, resolve_output, tmp_sibling
 
-    real = resolve_path(waves)  # resolvable: _check_waves refused a loop
+    real = resolve_output(waves)
     remove_stale(real)
-    tmp = real.with_name(f".{real.name}.tmp-{os.getpid()}{real.suffix}")
+    tmp = tmp_sibling(real)
     try:
         yield tmp
         if not tmp.is_file():

@@ -37,8 +37,8 @@ from typing import BinaryIO
 from spinal_hw.errors import OutputError
 
 __all__ = ["atomic_directory", "atomic_file", "atomic_save", "check_inputs",
-           "check_output_dir", "check_output_file", "remove_stale", "resolve_path",
-           "sha256_file", "sibling_target", "unprovable"]
+           "check_output_dir", "check_output_file", "remove_stale", "resolve_output",
+           "resolve_path", "sha256_file", "sibling_target", "tmp_sibling", "unprovable"]
 
 #: What a refusal calls the expected content when the caller does not say.
 DEFAULT_WHAT = "an output of this command"
@@ -151,8 +151,15 @@ def resolve_path(path: str | Path) -> Path | None:
         return None
 
 
-def _resolved(out: str | Path) -> tuple[Path, str]:
-    """The absolute, link-free path of ``out`` and the name errors give it."""
+def resolve_output(out: str | Path) -> Path:
+    """The absolute, link-free path an output ``out`` is written to.
+
+    Raises
+    ------
+    OutputError
+        ``out`` cannot be resolved (a symbolic link loop), or is a dangling link whose
+        target's folder does not exist (a writer would create it).
+    """
     path = resolve_path(out)
     if path is None:
         raise OutputError(f"{out}: cannot resolve the path (a symbolic link loop); give "
@@ -162,6 +169,19 @@ def _resolved(out: str | Path) -> tuple[Path, str]:
     if os.path.islink(out) and not path.exists() and not path.parent.is_dir():
         raise OutputError(f"{out}: is a symbolic link to {path}, whose folder does not exist; "
                           "refusing to create it (give another output path or fix the link)")
+    return path
+
+
+def tmp_sibling(path: Path) -> Path:
+    """The hidden sibling ``.NAME.tmp-PID`` + ``path``'s suffix that :func:`atomic_file`
+    writes ``path`` through (the suffix keeps the format a writer may infer from it), for
+    a writer that renames into place itself; :func:`remove_stale` knows its name."""
+    return _sibling(path, "tmp", path.suffix)
+
+
+def _resolved(out: str | Path) -> tuple[Path, str]:
+    """The absolute, link-free path of ``out`` and the name errors give it."""
+    path = resolve_output(out)
     # The resolved path only where the name alone does not say it (".", "..", a link).
     name = str(out) if Path(os.path.abspath(out)) == path else f"{out} ({path})"
     return path, name
@@ -488,7 +508,7 @@ def atomic_file(out: str | Path, write: Callable[[Path], None], *,
     _check_inputs(path, name, inputs)
     remove_stale(path)
     _check_file(path, name, owned, force, what)
-    tmp = _sibling(path, "tmp", path.suffix)
+    tmp = tmp_sibling(path)
     with _writing(path, tmp):
         path.parent.mkdir(parents=True, exist_ok=True)
     try:
