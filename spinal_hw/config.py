@@ -182,6 +182,9 @@ class NumericsConfig:
 
 #: Values of ``array.dataflow``.
 DATAFLOWS = ("broadcast", "row_parallel")
+#: What a PE does with its operand (``array.pe``): multiply it in one cycle, or add the
+#: weight once per set bit of it, one bit-plane per cycle.
+PE_KINDS = ("multiply", "bit_serial")
 #: Where ``spinal-hw size`` may put the weights: on chip, through the external port, or on
 #: chip unless they exceed the device's block RAM.
 WEIGHT_PLACEMENTS = ("auto", "on-chip", "external")
@@ -224,6 +227,14 @@ class ArrayConfig:
         its columns one after the other, ``T`` steps each, so a tile's ``NEU`` phase takes
         ``neuron_share x T`` cycles instead of ``T``, for ``1 / neuron_share`` of the
         units' logic: the units idle during every ``ACC`` phase otherwise.
+    pe : {"multiply", "bit_serial"}
+        ``multiply`` (the paper's): every PE multiplies its weight by its operand (an input
+        word, a spike or a residual count) in one cycle, a DSP block or a LUT multiplier
+        each. ``bit_serial``: every PE only adds; a multi-bit operand takes one cycle per
+        bit (``input_bits`` for the input layer, whose top bit subtracts, ``count_bits`` for
+        residual counts), its weight shifted once per column in the feed, while a spike
+        takes one cycle as before. No PE needs a multiplier; the layers of multi-bit
+        operands accumulate that many times longer.
     """
 
     columns: int = 16
@@ -233,12 +244,16 @@ class ArrayConfig:
     external_bus_bits: int = 64
     external_latency: int = 8
     neuron_share: int = 1
+    pe: str = "multiply"
 
     def __post_init__(self) -> None:
         _check_int("array.columns", self.columns, 1, 4096)
         if self.dataflow not in DATAFLOWS:
             raise ConfigError(f"array.dataflow must be one of {', '.join(DATAFLOWS)}, not "
                               f"{self.dataflow!r}")
+        if self.pe not in PE_KINDS:
+            raise ConfigError(f"array.pe must be one of {', '.join(PE_KINDS)}, not "
+                              f"{self.pe!r}")
         b = self.weight_budget_kbit
         if b is not None and (isinstance(b, bool) or not isinstance(b, (int, float))
                               or not b >= 0):

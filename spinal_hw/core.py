@@ -48,7 +48,7 @@ from .feed import feed_class
 from .gain import GainUnit
 from .neuron import NeuronUnit
 from .params import HardwareParams
-from .pe_array import PEArray
+from .pe_array import pe_array
 from .sequencer import Sequencer, has_gain_tables, has_partial_tiles
 from .spike_detect import SpikeDetector
 from .writeback import WriteBack
@@ -208,7 +208,7 @@ class SpinalAccelerator(wiring.Component):
 
         # ---- datapath blocks --------------------------------------------------------------
         s1_bits, s2_bits = len(seq.det_s1[0]), len(seq.det_s2[0])
-        m.submodules.pe = pe = PEArray(T, C, wb, ib, hw.acc_bits)
+        m.submodules.pe = pe = pe_array(hw)
         m.d.comb += pe.clear.eq(seq.pe_clear)
         units = []
         share, U = hw.array.neuron_share, hw.neuron_units
@@ -243,8 +243,13 @@ class SpinalAccelerator(wiring.Component):
         m.d.comb += [
             feed.index.eq(seq.index), feed.first.eq(seq.first), feed.par.eq(par),
             feed.wrow.eq(seq.wrow), in_r.addr.eq(feed.in_addr), feed.in_data.eq(in_r.data),
-            pe.operand.eq(feed.operand), pe.weight.eq(feed.weight), pe.en.eq(feed.en),
+            *([] if hw.bit_serial else [pe.operand.eq(feed.operand)]),
+            pe.weight.eq(feed.weight), pe.en.eq(feed.en),
         ]
+        if hw.bit_serial:
+            # The feed takes each layer's bit-planes from the sequencer.
+            m.d.comb += ([feed.planes.eq(seq.planes)] if ext else
+                         [feed.plane.eq(seq.plane), feed.negate.eq(seq.negate)])
         for b in range(2):
             for r in range(lanes_n):
                 m.d.comb += [list_r[b][r].addr.eq(feed.list_addr),

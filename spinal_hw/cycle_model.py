@@ -75,7 +75,15 @@ def issue_cycles(hw: HardwareParams, layer: LayerHW, active_inputs: int,
 
 def weight_row_reads(hw: HardwareParams, layer: LayerHW, active_inputs: int,
                      nonzero=None) -> int:
-    """Weight-memory rows one tile of ``layer`` reads (over all read ports)."""
+    """Weight-memory rows one tile of ``layer`` reads (over all read ports): an on-chip
+    memory is read on every bit-plane of an input (its address held), the external port
+    sends each row once."""
+    rows = _processed_rows(hw, layer, active_inputs, nonzero)
+    return rows if hw.external_weights else rows * hw.planes(layer)
+
+
+def _processed_rows(hw: HardwareParams, layer: LayerHW, active_inputs: int, nonzero) -> int:
+    # Input rows one tile of ``layer`` issues into the array, over all rows' lists.
     if _row_parallel(hw, layer):
         return int(_row_counts(hw, active_inputs, nonzero).sum())
     return active_rows(layer, active_inputs)
@@ -124,12 +132,13 @@ def layer_cycles(hw: HardwareParams, layer: LayerHW, active_inputs: int,
     latency (the module's docstring)."""
     n = issue_cycles(hw, layer, active_inputs, nonzero)
     latency = _port_latency(hw, axi_read_latency)
+    planes = hw.planes(layer)
     if hw.external_weights:
-        # One row request every beats_per_row cycles, the memory's latency, the operand fetch
-        # and the array; nothing to fetch: one cycle.
-        acc = ExternalFeed.cycles(n, hw.beats_per_row, latency)
+        # One row request every beats_per_row cycles (or planes, bit-serial), the memory's
+        # latency, the operand fetch and the array; nothing to fetch: one cycle.
+        acc = ExternalFeed.cycles(n, hw.beats_per_row, latency, planes)
     else:
-        acc = n + feed_class(hw).LATENCY
+        acc = n * planes + feed_class(hw).LATENCY
     c = hw.array.columns
     S = Sequencer
     # Two engines: the front clears, accumulates, waits for the back engine, then feeds
@@ -174,7 +183,8 @@ def performance(hw: HardwareParams, active_inputs: np.ndarray,
                 nonzero_inputs: np.ndarray) -> dict[str, Any]:
     """Cycles, roofline bound and utilisation per inference (means over the batch).
 
-    Useful accumulates are non-zero operands x output neurons; the compute bound divides
+    Useful accumulates are non-zero operands x output neurons (x the layer's bit-planes,
+    with bit-serial PEs: one cycle of a PE each); the compute bound divides
     them by the PEs, the memory bound is the weight rows read over the read ports (one row
     per port and cycle; :func:`read_ports`). Utilisation is useful accumulates / (PEs x cycles).
     """
@@ -189,7 +199,7 @@ def performance(hw: HardwareParams, active_inputs: np.ndarray,
         reads = np.array([weight_row_reads(hw, layer, a, nz) for a, nz in
                           zip(active_inputs[:, layer.index], nonzero_inputs[:, layer.index],
                               strict=True)])
-        u = nonzero_inputs[:, layer.index].sum(axis=-1) * layer.n_out
+        u = nonzero_inputs[:, layer.index].sum(axis=-1) * layer.n_out * hw.planes(layer)
         useful += u
         rows += reads * layer.tiles
         if layer.index > 0:
@@ -214,9 +224,10 @@ def expected_counters(hw: HardwareParams, activity: Activity | GoldenResult,
     ``axi_read_latency``: the AXI shell's memory latency with external weights (the
     module's docstring; only ``cycles`` depends on it).
 
-    One weight row is read per processed input row and tile; useful accumulates are
-    non-zero operands x the layer's neurons; skipped inputs are the rows the spike detector
-    kept out, per tile.
+    One weight row is read per processed input row and tile (per bit-plane, from an on-chip
+    memory with bit-serial PEs); useful accumulates are non-zero operands x the layer's
+    neurons (x its bit-planes: the cycles a PE adds or holds for them); skipped inputs are
+    the rows the spike detector kept out, per tile.
     """
     if isinstance(activity, GoldenResult):
         activity = activity.activity
@@ -232,8 +243,10 @@ def expected_counters(hw: HardwareParams, activity: Activity | GoldenResult,
         reads = np.array([weight_row_reads(hw, layer, a, nz)
                           for a, nz in zip(active[:, k], nonzero[:, k], strict=True)])
         out["weight_reads"] += reads * layer.tiles
-        out["accumulates"] += nonzero[:, k].sum(axis=-1) * layer.n_out
+        out["accumulates"] += nonzero[:, k].sum(axis=-1) * layer.n_out * hw.planes(layer)
+        rows = np.array([_processed_rows(hw, layer, a, nz) for a, nz in
+                         zip(active[:, k], nonzero[:, k], strict=True)])
         slots = layer.n_in * (hw.rows if _row_parallel(hw, layer) else 1)
-        out["skipped_inputs"] += (slots - reads) * layer.tiles
+        out["skipped_inputs"] += (slots - rows) * layer.tiles
     out["spike_counts"] = activity.spike_counts
     return out

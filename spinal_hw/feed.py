@@ -50,11 +50,16 @@ def _members(hw: HardwareParams, index_width: int, lanes: int, weights: bool) ->
         "in_addr": Out(idx), "in_data": In(unsigned(T * num.input_bits)),
         "y_addr": Out(data.ArrayLayout(idx, lanes)),
         "y_data": In(data.ArrayLayout(data.ArrayLayout(unsigned(T * hw.count_bits), lanes), 2)),
-        "operand": Out(data.ArrayLayout(signed(num.input_bits), T)),
-        "weight": Out(data.ArrayLayout(data.ArrayLayout(signed(num.weight_bits), C), T)),
+        "weight": Out(data.ArrayLayout(data.ArrayLayout(signed(hw.array_weight_bits), C), T)),
         "en": Out(T),
         "useful": Out(_sum_shape(T)),
     }
+    if not hw.bit_serial:
+        members["operand"] = Out(data.ArrayLayout(signed(num.input_bits), T))
+    # Kept in this order, so that a multiplying design's Verilog is what it always was.
+    members = {k: members[k] for k in ("index", "first", "par", "wrow", "list_addr",
+                                       "list_data", "in_addr", "in_data", "y_addr", "y_data",
+                                       "operand", "weight", "en", "useful") if k in members}
     if weights:
         members.update({
             "w_addr": Out(data.ArrayLayout(unsigned(hw.weight_addr_bits + 1), lanes)),
@@ -65,11 +70,41 @@ def _members(hw: HardwareParams, index_width: int, lanes: int, weights: bool) ->
 
 def _operand(feed, m, t, y_lanes):
     """Row ``t``'s operand: the input word (input layer) or the previous layer's output
-    lane; returns it for the useful-accumulate count."""
+    lane; returns it for the useful-accumulate count (and, bit-serial, the plane's bit)."""
     in_lanes = _lanes(feed.in_data, signed(feed.hw.num.input_bits), feed.hw.rows)
     operand = Mux(feed.first, in_lanes[t], y_lanes[t])
-    m.d.comb += feed.operand[t].eq(operand)
+    if "operand" in feed.signature.members:
+        m.d.comb += feed.operand[t].eq(operand)
     return operand
+
+
+def _serial_members(hw: HardwareParams) -> dict:
+    """The bit-serial controls of an on-chip feed: the sequencer's plane and whether it
+    subtracts (the input words' sign plane), ``LATENCY`` cycles ahead of the array."""
+    if not hw.bit_serial:
+        return {}
+    return {"plane": In(range(hw.max_planes)), "negate": In(1)}
+
+
+def _plane_weight(hw: HardwareParams, m, row, plane, negate, name):
+    """The ``columns`` weights of ``row`` (a weight row's bits) as the bit-serial array
+    adds them at ``plane``: shifted left by the plane, negated on the sign plane. One shift
+    per column serves every PE row that takes the same weight row."""
+    out = Signal(data.ArrayLayout(signed(hw.array_weight_bits), hw.array.columns), name=name)
+    for c, w in enumerate(_lanes(row, signed(hw.num.weight_bits), hw.array.columns)):
+        shifted = w << plane
+        m.d.comb += out[c].eq(Mux(negate, -shifted, shifted))
+    return out
+
+
+def _delayed_plane(feed, m):
+    """The sequencer's plane and sign, delayed to the cycle the array takes their input."""
+    plane, negate = feed.plane, feed.negate
+    for i in range(feed.LATENCY):
+        p, n = Signal.like(plane, name=f"plane_{i + 1}"), Signal(name=f"negate_{i + 1}")
+        m.d.sync += [p.eq(plane), n.eq(negate)]
+        plane, negate = p, n
+    return plane, negate
 
 
 class BroadcastFeed(wiring.Component):
@@ -110,7 +145,7 @@ class BroadcastFeed(wiring.Component):
 
     def __init__(self, hw: HardwareParams, index_width: int):
         self.hw = hw
-        super().__init__({"issue": In(1), "reads": Out(1),
+        super().__init__({"issue": In(1), "reads": Out(1), **_serial_members(hw),
                           **_members(hw, index_width, 1, weights=True)})
 
     def elaborate(self, platform):
@@ -129,9 +164,17 @@ class BroadcastFeed(wiring.Component):
         y_lanes = _lanes(Mux(self.par, self.y_data[0][0], self.y_data[1][0]),
                          unsigned(hw.count_bits), hw.rows)
         nonzero = []
+        if hw.bit_serial:
+            plane, negate = _delayed_plane(self, m)
+            weight = _plane_weight(hw, m, self.w_data[0], plane, negate, "plane_weight")
         for t in range(hw.rows):
             operand = _operand(self, m, t, y_lanes)
-            m.d.comb += [self.weight[t].as_value().eq(self.w_data[0]), self.en[t].eq(v2)]
+            if hw.bit_serial:
+                # The input stays issued for its planes: a row adds where its bit is set.
+                m.d.comb += [self.weight[t].eq(weight),
+                             self.en[t].eq(v2 & operand.bit_select(plane, 1))]
+            else:
+                m.d.comb += [self.weight[t].as_value().eq(self.w_data[0]), self.en[t].eq(v2)]
             nonzero.append(v2 & (operand != 0))
         m.d.comb += [self.reads.eq(v2), self.useful.eq(sum(nonzero))]
         return m
@@ -165,7 +208,7 @@ class RowParallelFeed(wiring.Component):
             "issue": In(1), "row_len": In(data.ArrayLayout(unsigned(hw.index_bits), T)),
             "reads": Out(Value.cast(Mux(Signal(), Signal(), sum(Signal() for _ in range(T))))
                          .shape()),
-            **_members(hw, index_width, T, weights=True)})
+            **_serial_members(hw), **_members(hw, index_width, T, weights=True)})
 
     def elaborate(self, platform):
         m = Module()
@@ -181,6 +224,8 @@ class RowParallelFeed(wiring.Component):
             m.d.comb += r_issue[t].eq(self.issue & (self.first | (self.index < self.row_len[t])))
         m.d.sync += [r1.eq(r_issue), r2.eq(r1)]
         m.d.comb += [self.in_addr.eq(j_direct), self.list_addr.eq(self.index)]
+        if hw.bit_serial:
+            plane, negate = _delayed_plane(self, m)
         nonzero = []
         for t in range(T):
             j1 = Signal(unsigned(hw.index_bits), name=f"j1_{t}")
@@ -193,10 +238,16 @@ class RowParallelFeed(wiring.Component):
             y_lanes = _lanes(Mux(self.par, self.y_data[0][t], self.y_data[1][t]),
                              unsigned(hw.count_bits), T)
             operand = _operand(self, m, t, y_lanes)
-            m.d.comb += [
-                self.weight[t].as_value().eq(Mux(self.first, self.w_data[0], self.w_data[t])),
-                self.en[t].eq(r2[t]),
-            ]
+            row = Mux(self.first, self.w_data[0], self.w_data[t])
+            if hw.bit_serial:
+                # Each row shifts its own weight row (residual counts take several planes).
+                m.d.comb += [
+                    self.weight[t].eq(_plane_weight(hw, m, row, plane, negate,
+                                                    f"plane_weight_{t}")),
+                    self.en[t].eq(r2[t] & operand.bit_select(plane, 1)),
+                ]
+            else:
+                m.d.comb += [self.weight[t].as_value().eq(row), self.en[t].eq(r2[t])]
             nonzero.append(r2[t] & (operand != 0))
         m.d.comb += [self.reads.eq(Mux(self.first, v2, sum(r2[t] for t in range(T)))),
                      self.useful.eq(sum(nonzero))]
@@ -248,12 +299,16 @@ class ExternalFeed(wiring.Component):
             "advance": Out(1), "done": Out(1), "reads": Out(1), "list_en": Out(1),
             "wreq": Out(stream.Signature(unsigned(hw.weight_addr_bits))),
             "wrsp": In(stream.Signature(unsigned(hw.array.external_bus_bits))),
+            **({"planes": In(range(hw.max_planes + 1))} if hw.bit_serial else {}),
             **_members(hw, index_width, 1, weights=False)})
 
     @classmethod
-    def cycles(cls, n: int, beats_per_row: int, latency: int) -> int:
-        """``ACC`` cycles of a tile of ``n`` inputs; nothing to fetch takes one cycle."""
-        return n * beats_per_row + latency + cls.OVERHEAD if n else 1
+    def cycles(cls, n: int, beats_per_row: int, latency: int, planes: int = 1) -> int:
+        """``ACC`` cycles of a tile of ``n`` inputs of ``planes`` cycles each in the array
+        (bit-serial PEs): a request every ``max(beats_per_row, planes)`` cycles; nothing to
+        fetch takes one cycle."""
+        gap = max(beats_per_row, planes)
+        return (n - 1) * gap + beats_per_row + latency + cls.OVERHEAD + planes - 1 if n else 1
 
     def elaborate(self, platform):
         m = Module()
@@ -262,7 +317,7 @@ class ExternalFeed(wiring.Component):
         bus, idx_bits = hw.array.external_bus_bits, hw.index_bits
         count, n_act = self.index, self.n
         # Stage 0 reads the list at ``count``; stage 1 holds the input index and requests.
-        gap = Signal(range(B + 1))
+        gap = Signal(range(max(B, hw.max_planes) + 1 if hw.bit_serial else B + 1))
         s1_valid = Signal()
         j_direct = Signal(unsigned(idx_bits))
         depth = hw.array.external_latency // B + 3
@@ -279,8 +334,13 @@ class ExternalFeed(wiring.Component):
                               Mux(self.par, self.list_data[0][0], self.list_data[1][0])))
         m.d.comb += [self.wreq.valid.eq(s1_valid), self.wreq.payload.eq(self.wrow + j1),
                      tags.w_en.eq(s1_fire), tags.w_data.eq(j1)]
+        if hw.bit_serial:
+            # A row stays in the array for its planes: request no faster than that.
+            pace = Mux(self.planes > B, self.planes, B)
+        else:
+            pace = B
         with m.If(s0_fire):
-            m.d.sync += [s1_valid.eq(1), j_direct.eq(count), gap.eq(B - 1)]
+            m.d.sync += [s1_valid.eq(1), j_direct.eq(count), gap.eq(pace - 1)]
         with m.Else():
             with m.If(s1_fire):
                 m.d.sync += s1_valid.eq(0)
@@ -292,10 +352,23 @@ class ExternalFeed(wiring.Component):
         row = Signal(hw.row_bits)
         row_v = Signal()
         rows_done = Signal(range(hw.max_width + 1))
-        m.d.comb += self.wrsp.ready.eq(1)
-        last = self.wrsp.valid & (beat == B - 1)
-        m.d.sync += row_v.eq(last)
-        with m.If(self.wrsp.valid):
+        if hw.bit_serial:
+            # The row in the array has planes left after this cycle: its register must
+            # hold, so the next row's last beat waits (the pacing above keeps a memory
+            # that answers in time from ever seeing this).
+            xp = Signal(range(hw.max_planes), name="xplane")
+            held = row_v & (xp != self.planes - 1)
+            m.d.comb += self.wrsp.ready.eq(~(held & (beat == B - 1)))
+            last = self.wrsp.valid & self.wrsp.ready & (beat == B - 1)
+            with m.If(held):
+                m.d.sync += xp.eq(xp + 1)
+            with m.Else():
+                m.d.sync += [row_v.eq(last), xp.eq(0)]
+        else:
+            m.d.comb += self.wrsp.ready.eq(1)
+            last = self.wrsp.valid & (beat == B - 1)
+            m.d.sync += row_v.eq(last)
+        with m.If(self.wrsp.valid & self.wrsp.ready if hw.bit_serial else self.wrsp.valid):
             m.d.sync += beat.eq(Mux(beat == B - 1, 0, beat + 1))
             if B > 1:
                 for k in range(B - 1):
@@ -304,22 +377,36 @@ class ExternalFeed(wiring.Component):
         full = Cat(partial[:bus * (B - 1)], self.wrsp.payload) if B > 1 else self.wrsp.payload
         with m.If(last):
             m.d.sync += row.eq(full[:hw.row_bits])
-        m.d.comb += [tags.r_en.eq(last), self.in_addr.eq(tags.r_data),
-                     self.y_addr[0].eq(tags.r_data)]
+        if hw.bit_serial:
+            # The operand's address outlives the popped tag for the row's planes.
+            op_j = Signal(unsigned(idx_bits))
+            with m.If(last):
+                m.d.sync += op_j.eq(tags.r_data)
+            op_addr = Mux(last, tags.r_data, op_j)
+            first_plane = row_v & (xp == 0)
+            weight = _plane_weight(hw, m, row, xp, self.first & (xp == self.planes - 1),
+                                   "plane_weight")
+        else:
+            op_addr, first_plane = tags.r_data, row_v
+        m.d.comb += [tags.r_en.eq(last), self.in_addr.eq(op_addr), self.y_addr[0].eq(op_addr)]
         y_lanes = _lanes(Mux(self.par, self.y_data[0][0], self.y_data[1][0]),
                          unsigned(hw.count_bits), T)
         nonzero = []
         for t in range(T):
             operand = _operand(self, m, t, y_lanes)
-            m.d.comb += [self.weight[t].as_value().eq(row), self.en[t].eq(row_v)]
+            if hw.bit_serial:
+                m.d.comb += [self.weight[t].eq(weight),
+                             self.en[t].eq(row_v & operand.bit_select(xp, 1))]
+            else:
+                m.d.comb += [self.weight[t].as_value().eq(row), self.en[t].eq(row_v)]
             nonzero.append(row_v & (operand != 0))
-        with m.If(row_v):
+        with m.If(first_plane):
             m.d.sync += rows_done.eq(rows_done + 1)
         with m.If(self.clear):
             m.d.sync += [rows_done.eq(0), gap.eq(0), s1_valid.eq(0), beat.eq(0)]
         m.d.comb += [
             self.done.eq((count == n_act) & ~s1_valid & (rows_done == n_act) & ~row_v),
-            self.reads.eq(row_v), self.useful.eq(sum(nonzero)),
+            self.reads.eq(first_plane), self.useful.eq(sum(nonzero)),
         ]
         return m
 

@@ -71,6 +71,10 @@ def describe(hw: HardwareParams, top: SpinalAccelerator) -> dict[str, Any]:
             "weight_rows": hw.weight_rows, "beats_per_row": hw.beats_per_row,
             "external_bus_bits": hw.array.external_bus_bits,
             "external_latency": hw.array.external_latency,
+            # Only where it is not the default, so that existing designs (and the AXI
+            # shell's content hash over these parameters) stay as they were.
+            **({"pe": hw.array.pe, "planes": [hw.planes(layer) for layer in hw.layers]}
+               if hw.bit_serial else {}),
         },
         "layers": [{
             "name": layer.q.name, "kind": layer.q.kind, "source": layer.q.source,
@@ -326,6 +330,10 @@ def generate(artifact: Artifact, out: str | Path, array: ArrayConfig | None = No
                          f"{', '.join(SHELLS)}")
     prefix = check_prefix(name) if name is not None else DEFAULT_PREFIX
     hw = HardwareParams.from_artifact(artifact, array)
+    if shell == "axi" and hw.bit_serial:
+        raise InputError("--shell axi: array.pe bit_serial has no code in the shell's "
+                         "parameter registers yet (a driver could not tell the PEs apart); "
+                         "generate the bare core (--shell none)")
     images = _images(hw)
     if shell == "axi":
         top_name, text, info, files = _shell_design(hw, prefix, images)

@@ -116,6 +116,30 @@ class HardwareParams:
         return self.num.input_bits
 
     @property
+    def bit_serial(self) -> bool:
+        """Whether the PEs only add, one bit-plane of the operand per cycle (``array.pe``)."""
+        return self.array.pe == "bit_serial"
+
+    def planes(self, layer: LayerHW) -> int:
+        """Cycles one input of ``layer`` occupies the array: 1 with multiplying PEs and for
+        spikes; with bit-serial PEs, the operand's bits (``input_bits`` for the input words,
+        whose top plane subtracts, ``count_bits`` for residual counts)."""
+        if not self.bit_serial:
+            return 1
+        return {"input": self.num.input_bits, "counts": self.count_bits}.get(layer.q.source, 1)
+
+    @property
+    def max_planes(self) -> int:
+        return max(self.planes(layer) for layer in self.layers)
+
+    @property
+    def array_weight_bits(self) -> int:
+        """Signed width of the weights the PE array adds: ``weight_bits``; with bit-serial
+        PEs a weight shifted by up to ``max_planes - 1`` bits and negated (the input words'
+        sign plane)."""
+        return self.num.weight_bits + (self.max_planes if self.bit_serial else 0)
+
+    @property
     def neuron_units(self) -> int:
         """Neuron units: one per ``array.neuron_share`` columns."""
         return self.array.columns // self.array.neuron_share

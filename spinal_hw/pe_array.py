@@ -1,4 +1,5 @@
-"""The PE array: ``rows`` time steps x ``columns`` neurons of accumulate PEs."""
+"""The PE array: ``rows`` time steps x ``columns`` neurons of accumulate PEs, multiplying
+(:class:`PEArray`) or adding only (:class:`AddPEArray`, ``array.pe: bit_serial``)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ from amaranth import Module, signed
 from amaranth.lib import data, wiring
 from amaranth.lib.wiring import In, Out
 
-__all__ = ["PEArray"]
+__all__ = ["AddPEArray", "PEArray", "pe_array"]
 
 
 class PEArray(wiring.Component):
@@ -66,3 +67,68 @@ class PEArray(wiring.Component):
                     m.d.sync += acc.eq(acc + self.weight[t][c] * self.operand[t])
         return m
 
+
+
+class AddPEArray(wiring.Component):
+    """Rows of PEs that only add: PE ``(t, c)`` computes ``acc[t][c] += weight[t][c]`` when
+    ``en[t]`` (``array.pe: bit_serial``, ``docs/architecture.md``).
+
+    The feed (:mod:`spinal_hw.feed`) turns a multi-bit operand into bit-planes, one per
+    cycle: the weight comes shifted by the plane (and negated on the input words' sign
+    plane), and ``en[t]`` is row ``t``'s bit of it, so a product takes as many cycles as its
+    operand has bits and no PE multiplies.
+
+    Parameters
+    ----------
+    rows, columns : int
+        Array shape.
+    weight_bits, acc_bits : int
+        Signed widths of the shifted weights (``HardwareParams.array_weight_bits``) and of
+        the accumulators (lossless for the artifact: a bit-plane's partial sum is bounded
+        by the whole product).
+
+    Ports
+    -----
+    weight : In(ArrayLayout(ArrayLayout(signed(weight_bits), columns), rows))
+    en : In(rows)
+        Row ``t`` adds this cycle's ``weight[t]``.
+    clear : In(1)
+        Zero every accumulator (takes precedence over ``en``).
+    acc : Out(ArrayLayout(signed(acc_bits), rows * columns))
+        Accumulator of row ``t``, column ``c`` at index ``t * columns + c``.
+
+    Latency 1 cycle (``acc`` shows an ``en`` cycle's weight on the next cycle); throughput
+    one bit-plane per cycle.
+    """
+
+    LATENCY = PEArray.LATENCY
+
+    def __init__(self, rows: int, columns: int, weight_bits: int, acc_bits: int):
+        self.rows, self.columns = rows, columns
+        super().__init__({
+            "weight": In(data.ArrayLayout(data.ArrayLayout(signed(weight_bits), columns),
+                                          rows)),
+            "en": In(rows),
+            "clear": In(1),
+            "acc": Out(data.ArrayLayout(signed(acc_bits), rows * columns)),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        for t in range(self.rows):
+            for c in range(self.columns):
+                acc = self.acc[t * self.columns + c]
+                with m.If(self.clear):
+                    m.d.sync += acc.eq(0)
+                with m.Elif(self.en[t]):
+                    m.d.sync += acc.eq(acc + self.weight[t][c])
+        return m
+
+
+def pe_array(hw) -> PEArray | AddPEArray:
+    """The PE array of ``hw`` (a :class:`~spinal_hw.params.HardwareParams`): multiplying,
+    or adding only with ``array.pe: bit_serial``."""
+    if hw.bit_serial:
+        return AddPEArray(hw.rows, hw.array.columns, hw.array_weight_bits, hw.acc_bits)
+    return PEArray(hw.rows, hw.array.columns, hw.num.weight_bits, hw.num.input_bits,
+                   hw.acc_bits)

@@ -163,8 +163,12 @@ class Sequencer(wiring.Component):
         if self.ext:
             members.update({"n": Out(range(hw.max_width + 1)), "run": Out(1),
                             "feed_clear": Out(1), "advance": In(1), "feed_done": In(1)})
+            if hw.bit_serial:
+                members["planes"] = Out(range(hw.max_planes + 1))
         else:
             members["issue"] = Out(1)
+            if hw.bit_serial:
+                members.update({"plane": Out(range(hw.max_planes)), "negate": Out(1)})
         if self.gain_unit:
             members.update({
                 "gu_start": Out(1), "gu_n": Out(range(hw.max_width + 1)),
@@ -220,6 +224,8 @@ class Sequencer(wiring.Component):
         k_shift = Signal(range(max(lay.q.prod_shift for lay in layers) + 1))
         k_gshift = Signal(range(max(lay.q.gain_shift for lay in layers) + 1))
         k_eps = Signal(range(max(lay.q.eps_int for lay in layers) + 1))
+        if hw.bit_serial:
+            k_planes = Signal(range(hw.max_planes + 1), name="k_planes")
         with m.Switch(layer):
             for lay in layers:
                 q = lay.q
@@ -235,6 +241,8 @@ class Sequencer(wiring.Component):
                         k_shift.eq(q.prod_shift), k_gshift.eq(q.gain_shift),
                         k_eps.eq(q.eps_int),
                     ]
+                    if hw.bit_serial:
+                        m.d.comb += k_planes.eq(hw.planes(lay))
 
         # ---- state ------------------------------------------------------------------------
         par = layer[0]  # layer k writes buffer k % 2 and reads buffer (k - 1) % 2
@@ -294,6 +302,13 @@ class Sequencer(wiring.Component):
             m.d.comb += self.n.eq(n_act)
             with m.If(self.advance):
                 m.d.sync += count.eq(count + 1)
+            if hw.bit_serial:
+                m.d.comb += self.planes.eq(k_planes)
+        elif hw.bit_serial:
+            # The bit-plane of the input at ``index``; the input words' top plane subtracts.
+            plane = Signal.like(self.plane)
+            m.d.comb += [self.plane.eq(plane),
+                         self.negate.eq(k_first & (plane == k_planes - 1))]
 
         counting = Signal()
         m.d.comb += self.busy.eq(0)
@@ -392,7 +407,14 @@ class Sequencer(wiring.Component):
                         m.next = "NEU_WAIT"
                 else:
                     m.d.comb += self.issue.eq(count < n_act)
-                    m.d.sync += count.eq(count + 1)
+                    if hw.bit_serial:
+                        # An input is issued for its planes, then the next one.
+                        with m.If((count < n_act) & (plane != k_planes - 1)):
+                            m.d.sync += plane.eq(plane + 1)
+                        with m.Else():
+                            m.d.sync += [plane.eq(0), count.eq(count + 1)]
+                    else:
+                        m.d.sync += count.eq(count + 1)
                     with m.If(count == n_act + feed_latency - 1):
                         m.d.sync += count.eq(0)
                         m.next = "NEU_WAIT"

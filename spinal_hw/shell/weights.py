@@ -53,7 +53,8 @@ def topology_hash(hw: HardwareParams) -> str:
                   "dataflow": arr.dataflow, "neuron_share": arr.neuron_share,
                   "external": hw.external_weights,
                   **({"bus_bits": arr.external_bus_bits, "latency": arr.external_latency}
-                     if hw.external_weights else {})},
+                     if hw.external_weights else {}),
+                  **({"pe": arr.pe} if hw.bit_serial else {})},
         "rows": hw.rows,
         "widths": {name: getattr(hw, name) for name in (
             "acc_bits", "d_bits", "p_bits", "count_bits", "index_bits", "gain_root_bits",
