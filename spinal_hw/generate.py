@@ -330,10 +330,6 @@ def generate(artifact: Artifact, out: str | Path, array: ArrayConfig | None = No
                          f"{', '.join(SHELLS)}")
     prefix = check_prefix(name) if name is not None else DEFAULT_PREFIX
     hw = HardwareParams.from_artifact(artifact, array)
-    if shell == "axi" and hw.bit_serial:
-        raise InputError("--shell axi: array.pe bit_serial has no code in the shell's "
-                         "parameter registers yet (a driver could not tell the PEs apart); "
-                         "generate the bare core (--shell none)")
     images = _images(hw)
     if shell == "axi":
         top_name, text, info, files = _shell_design(hw, prefix, images)

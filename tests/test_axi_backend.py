@@ -199,3 +199,20 @@ def test_random_cores_through_the_shell_agree_with_the_golden_model(case):
                           seed=case, optimize=False)
     agree = check.agreement()
     assert agree["bit_exact"] and agree["counters_exact"] and agree["cycle_model_exact"], agree
+
+
+@pytest.mark.parametrize("external", [False, True])
+def test_bit_serial_cores_through_the_shell_agree_with_the_golden_model(external):
+    """Bit-serial PEs (``array.pe``) behind the shell: a residual row-parallel core on chip,
+    and one reading its weights over the AXI4 read master, one row per beat, so that the
+    input layer's eight planes, not the bus, pace the requests and the core holds the read
+    data back while a row's planes run."""
+    artifact, array = random_artifact(1 if not external else 0)
+    array = dataclasses.replace(array, pe="bit_serial", **(
+        {"dataflow": "broadcast", "weight_budget_kbit": 0, "external_bus_bits": 64}
+        if external else {}))
+    xq = synthetic_words(artifact, 16, 41)
+    check = golden_vs_rtl(artifact, "verilator-axi", xq, array, idle=0.3, backpressure=0.3,
+                          seed=1, optimize=False)
+    agree = check.agreement()
+    assert agree["bit_exact"] and agree["counters_exact"] and agree["cycle_model_exact"], agree

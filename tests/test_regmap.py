@@ -163,3 +163,23 @@ def test_bad_read_master_parameters_are_refused(external_hw, kw, message):
 
     with pytest.raises(InputError, match=message):
         register_map(external_hw, DIGEST, **kw)
+
+
+def test_a_bit_serial_design_says_so_in_a_pe_register_a_multiplying_one_has_none(hw):
+    """The ``PE`` register exists where the PEs are bit-serial, so that a multiplying
+    design's map stays what it was; the driver rebuilds the device's array from the map
+    (``device_hardware``) to the same topology either way."""
+    from spinal_hw.shell.weights import device_hardware, topology_hash
+
+    serial = HardwareParams.from_artifact(hw.artifact, ArrayConfig(columns=16,
+                                                                   pe="bit_serial"))
+    assert "PE" not in register_map(hw, DIGEST)
+    regs = register_map(serial, DIGEST)
+    assert regs["PE"].value == 1 and regs["PE"].access == "ro"
+    for design in (hw, serial):
+        params = {r.name: r.value for r in register_map(design, DIGEST).registers
+                  if r.value is not None}
+        rebuilt = device_hardware(design.artifact, params)
+        assert rebuilt.array.pe == design.array.pe
+        assert topology_hash(rebuilt) == topology_hash(design)
+    assert topology_hash(serial) != topology_hash(hw)

@@ -48,6 +48,9 @@ HASH_WORDS = 4
 MIN_ADDR_BITS = 12
 
 DATAFLOW_CODES = {"broadcast": 0, "row_parallel": 1}
+#: ``PE`` register codes (``array.pe``); the register exists in bit-serial designs only, so
+#: that a multiplying design's map (and Verilog) is what it was before there was a choice.
+PE_CODES = {"multiply": 0, "bit_serial": 1}
 PLACEMENT_CODES = {"on-chip": 0, "external": 1}
 
 
@@ -419,6 +422,8 @@ def register_map(hw: HardwareParams, digest: str, prefix: str = "spinal",
         ("SPIKING_LAYERS", len(hw.spike_layers), "LIF layers (rows of `SPIKE_COUNTS`)"),
         ("NEURON_SHARE", arr.neuron_share, "columns per neuron unit"),
     ]
+    if hw.bit_serial:
+        params.append(("PE", PE_CODES[arr.pe], "1 bit-serial PEs (absent: 0, multiplying)"))
     if master is not None:
         params += [
             ("AXI_DATA_BITS", master.data_bits, "bits of `m_axi_rdata` (a weight beat)"),

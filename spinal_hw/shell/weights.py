@@ -71,15 +71,16 @@ def topology_hash(hw: HardwareParams) -> str:
 
 def device_hardware(artifact: Artifact, params: dict[str, int]) -> HardwareParams:
     """``artifact`` on the array of a device whose parameter registers read ``params``
-    (``COLUMNS``, ``DATAFLOW``, ``NEURON_SHARE``, ``CLOCK_KHZ``; weights on chip): what a
-    driver packs the artifact's images for. Its :func:`topology_hash` is the device's when
-    the artifact fits it."""
-    from .regmap import DATAFLOW_CODES
+    (``COLUMNS``, ``DATAFLOW``, ``NEURON_SHARE``, ``CLOCK_KHZ``, ``PE`` where the map has it;
+    weights on chip): what a driver packs the artifact's images for. Its
+    :func:`topology_hash` is the device's when the artifact fits it."""
+    from .regmap import DATAFLOW_CODES, PE_CODES
 
     dataflow = {code: name for name, code in DATAFLOW_CODES.items()}[params["DATAFLOW"]]
+    pe = {code: name for name, code in PE_CODES.items()}[params.get("PE", 0)]
     array = replace(artifact.config.array, columns=params["COLUMNS"], dataflow=dataflow,
                     neuron_share=params["NEURON_SHARE"], clock_mhz=params["CLOCK_KHZ"] / 1000,
-                    weight_budget_kbit=None)
+                    weight_budget_kbit=None, pe=pe)
     return HardwareParams.from_artifact(artifact, array)
 
 
