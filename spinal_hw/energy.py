@@ -10,7 +10,9 @@ event              count per inference                                         s
 ``static``         ``cycles / clock`` (latency) x ``static_mw``                counter
 ``clock``          ``cycles`` x (PEs x ``clock_pj_per_pe_cycle``               counter
                    + ``control_pj_per_cycle``)
-``accumulate``     ``accumulates`` (non-zero operand x neuron)                 counter
+``accumulate``     ``accumulates`` (non-zero operand x neuron) x               counter
+                   ``accumulate_pj``; bit-serial (``array.pe: bit_serial``):
+                   x the layer's bit-planes, at ``serial_add_pj``
 ``weight_read``    ``weight_reads`` x columns x weight bits (at                counter
                    ``external_read_pj_per_bit`` through the external port)
 ``neuron_update``  tiles x columns x T per layer (every unit steps every row)  structure
@@ -18,6 +20,14 @@ event              count per inference                                         s
 ``spike``          ``spike_counts`` summed over layers and steps               counter
 ``io``             ``T x d_in`` input words + ``T x d_out`` action words       structure
 =================  ==========================================================  ==========
+
+A multiplying PE multiplies and adds once per accumulate (``accumulate_pj``). A bit-serial
+PE only adds, once per bit-plane cycle of a non-zero operand (the counter counts every such
+cycle): ``serial_add_pj`` each, an upper bound, since on a clear bit the PE holds its
+accumulator instead. The feed's shift and negate of each column's weight by the plane is
+left out (the coefficient files say why). Both PEs clock the same ``acc_bits`` accumulator
+and nothing else, so ``clock_pj_per_pe_cycle`` serves both; a bit-serial design's extra
+cycles pay it through ``cycles``.
 
 The counters are the RTL's (``sim.backends`` returns them per inference); the golden model
 predicts them exactly (:func:`spinal_hw.cycle_model.expected_counters`, held equal by the
@@ -45,9 +55,9 @@ __all__ = ["COEFFICIENT_DIR", "EVENTS", "energy_per_family", "energy_per_inferen
 COEFFICIENT_DIR = ENERGY_DIR
 
 #: Event coefficients every family file must give (pJ per event or per bit / cycle).
-EVENTS = ("accumulate_pj", "weight_read_pj_per_bit", "external_read_pj_per_bit",
-          "neuron_update_pj", "writeback_pj", "spike_pj", "io_word_pj",
-          "clock_pj_per_pe_cycle", "control_pj_per_cycle")
+EVENTS = ("accumulate_pj", "serial_add_pj", "weight_read_pj_per_bit",
+          "external_read_pj_per_bit", "neuron_update_pj", "writeback_pj", "spike_pj",
+          "io_word_pj", "clock_pj_per_pe_cycle", "control_pj_per_cycle")
 
 #: Counters :func:`energy_per_inference` reads (marked so in the one counter table).
 COUNTERS = ENERGY_COUNTERS
@@ -132,7 +142,8 @@ def energy_per_inference(hw: HardwareParams, counters: dict[str, np.ndarray] | A
     ----------
     hw : HardwareParams
         The design (``HardwareParams.from_artifact(artifact, array)``); its clock is
-        ``hw.array.clock_mhz``.
+        ``hw.array.clock_mhz``, its ``array.pe`` picks the accumulate coefficient
+        (``accumulate_pj``, or ``serial_add_pj`` for ``bit_serial``).
     counters : dict of str to ndarray
         Per-inference counters as the RTL backends return them (``RTLRun.counters``) or
         :func:`spinal_hw.cycle_model.expected_counters` predicts them: ``cycles [N]``,
@@ -172,7 +183,8 @@ def energy_per_inference(hw: HardwareParams, counters: dict[str, np.ndarray] | A
         "static": coef["static_mw"] * 1e-3 * latency_s * 1e12,
         "clock": c["cycles"] * (T * C * ev["clock_pj_per_pe_cycle"]
                                 + ev["control_pj_per_cycle"]),
-        "accumulate": c["accumulates"] * ev["accumulate_pj"],
+        "accumulate": c["accumulates"]
+        * ev["serial_add_pj" if hw.bit_serial else "accumulate_pj"],
         "weight_read": c["weight_reads"] * C * hw.num.weight_bits
         * ev["external_read_pj_per_bit" if hw.external_weights else "weight_read_pj_per_bit"],
         "neuron_update": np.full_like(c["cycles"], neuron_updates * ev["neuron_update_pj"]),

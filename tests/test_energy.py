@@ -146,6 +146,106 @@ def test_bad_coefficient_files_are_one_line_errors(tmp_path, edit, message):
     assert str(path) in str(err.value) and "\n" not in str(err.value)
 
 
+@pytest.fixture(scope="module")
+def serial(design):
+    """The design's network with bit-serial PEs (``array.pe: bit_serial``), its RTL run."""
+    artifact, _, xq, _ = design
+    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=4, pe="bit_serial"))
+    return hw, run_amaranth(hw, xq)
+
+
+def test_a_bit_serial_design_pays_an_add_per_counted_plane_cycle(design, serial):
+    """Its RTL counters equal the golden model's; the accumulate term is those counted
+    plane cycles x ``serial_add_pj``, never ``accumulate_pj``."""
+    _, _, _, ref = design
+    hw, run = serial
+    assert hw.bit_serial and max(hw.planes(layer) for layer in hw.layers) > 1
+    expected = expected_counters(hw, ref)
+    for key in ("cycles", "weight_reads", "accumulates", "spike_counts"):
+        assert np.array_equal(run.counters[key], expected[key]), key
+    for family in FAMILIES:
+        ev = load_coefficients(family)["events"]
+        assert ev["serial_add_pj"] != ev["accumulate_pj"]
+        e = energy_per_inference(hw, run.counters, family)
+        assert e == energy_per_inference(hw, expected, family)
+        assert e["breakdown_uj"]["accumulate"] == pytest.approx(
+            run.counters["accumulates"].mean() * ev["serial_add_pj"] * 1e-6)
+        assert sum(e["breakdown_uj"].values()) == pytest.approx(e["energy_uj"])
+
+
+def test_multiplying_and_bit_serial_designs_differ_in_the_accumulate_term(design, serial):
+    """Of the same network and activity: the multiplying design pays ``accumulate_pj`` per
+    non-zero operand x neuron, the bit-serial one ``serial_add_pj`` per such pair and
+    plane of its layer; the terms that do not follow the PEs are the same."""
+    _, hw_mul, _, ref = design
+    hw_ser, _ = serial
+    nonzero = ref.activity.nonzero_inputs.sum(axis=-1)
+    pairs = [nonzero[:, layer.index].mean() * layer.n_out for layer in hw_mul.layers]
+    planes = [hw_ser.planes(layer) for layer in hw_ser.layers]
+    assert planes[0] == hw_ser.num.input_bits and set(planes[1:]) == {1}
+    for family in FAMILIES:
+        ev = load_coefficients(family)["events"]
+        mul, ser = (energy_per_inference(hw, ref.activity, family)["breakdown_uj"]
+                    for hw in (hw_mul, hw_ser))
+        assert mul["accumulate"] == pytest.approx(sum(pairs) * ev["accumulate_pj"] * 1e-6)
+        assert ser["accumulate"] == pytest.approx(
+            sum(p * n for p, n in zip(planes, pairs, strict=True)) * ev["serial_add_pj"] * 1e-6)
+        for term in ("neuron_update", "writeback", "spike", "io"):
+            assert ser[term] == mul[term], term
+
+
+def test_serial_add_pj_is_read_for_bit_serial_designs_only(design, serial, tmp_path):
+    """A changed ``serial_add_pj`` moves a bit-serial design's energy and leaves a
+    multiplying design's, figure for figure, as it was."""
+    _, hw_mul, _, ref = design
+    hw_ser, _ = serial
+    data = yaml.safe_load((COEFFICIENT_DIR / "xilinx7.yaml").read_text())
+    data["events"]["serial_add_pj"]["value"] *= 10
+    path = tmp_path / "xilinx7.yaml"
+    path.write_text(yaml.safe_dump(data))
+
+    def energy(hw, file=None):
+        e = energy_per_inference(hw, ref.activity, "xilinx7", file)
+        return {k: v for k, v in e.items() if k != "coefficients"}
+
+    assert energy(hw_mul, path) == energy(hw_mul)
+    base, changed = energy(hw_ser), energy(hw_ser, path)
+    assert changed["breakdown_uj"]["accumulate"] == pytest.approx(
+        10 * base["breakdown_uj"]["accumulate"])
+    assert changed["breakdown_uj"]["clock"] == base["breakdown_uj"]["clock"]
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_every_family_gives_serial_add_pj_scaled_like_its_accumulate(family):
+    """The add is the 32-bit add of ``accumulate_pj`` without its multiply (a third of
+    it, [H14]), scaled to the family by the same process factor; its source says the
+    charge is an upper bound."""
+    ev = load_coefficients(family)["events"]
+    base = load_coefficients("xilinx7")["events"]
+    assert 0 < ev["serial_add_pj"] < ev["accumulate_pj"]
+    assert ev["serial_add_pj"] / ev["accumulate_pj"] == pytest.approx(0.1 / 0.3, rel=0.01)
+    assert ev["serial_add_pj"] / base["serial_add_pj"] == pytest.approx(
+        ev["accumulate_pj"] / base["accumulate_pj"], rel=0.01)
+    source = yaml.safe_load((COEFFICIENT_DIR / f"{family}.yaml").read_text())[
+        "events"]["serial_add_pj"]["source"]
+    assert "[H14]" in source and "upper bound" in source
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+@pytest.mark.parametrize("edit, message", [
+    (lambda e: e.pop("serial_add_pj"), "missing event 'events.serial_add_pj'"),
+    (lambda e: e["serial_add_pj"].update(value=-0.5),
+     "'events.serial_add_pj.value' must be a number >= 0, not -0.5"),
+])
+def test_a_missing_or_negative_serial_add_pj_is_refused(tmp_path, family, edit, message):
+    data = yaml.safe_load((COEFFICIENT_DIR / f"{family}.yaml").read_text())
+    edit(data["events"])
+    path = tmp_path / f"{family}.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=message) as err:
+        load_coefficients(family, path)
+    assert str(path) in str(err.value) and "\n" not in str(err.value)
+
 def test_unknown_family_and_bad_counters(design):
     _, hw, _, ref = design
     counters = expected_counters(hw, ref)

@@ -23,6 +23,14 @@ events:
   accumulate_pj:
     value: 3.98
     source: "x1.73 from xilinx7.yaml (C V^2: 40 nm, VCC 1.1 V vs 28 nm / 1.0 V) of: [H14] 8-bit multiply + 32-bit add = 0.3 pJ, x10 [KR07], x0.77 process"
+  serial_add_pj:
+    value: 1.33
+    source: "x1.73 from xilinx7.yaml (C V^2: 40 nm, VCC 1.1 V vs 28 nm / 1.0 V) of: one bit-plane cycle of a bit-serial PE (array.pe: bit_serial), which only adds: the
+      32-bit add of accumulate_pj without its multiply, [H14] 0.1 pJ, x10 [KR07], x0.77
+      process. Charged on every plane cycle the accumulates counter counts, an upper bound:
+      a clear bit holds the accumulator. Left out: the feed's shift and negate of the
+      weight by the plane ([H14] gives no shifter or mux figure; it switches once per
+      column, or row and column in row_parallel, and plane cycle, not per add)"
   weight_read_pj_per_bit:
     value: 0.415
     source: "x1.73 from xilinx7.yaml (C V^2: 40 nm, VCC 1.1 V vs 28 nm / 1.0 V) of: [H14] 10 pJ / 64 bits = 0.156 pJ/bit, x2 for block-RAM routing (assumed),
