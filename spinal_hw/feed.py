@@ -88,12 +88,13 @@ def _serial_members(hw: HardwareParams) -> dict:
 
 def _plane_weight(hw: HardwareParams, m, row, plane, negate, name):
     """The ``columns`` weights of ``row`` (a weight row's bits) as the bit-serial array
-    adds them at ``plane``: shifted left by the plane, negated on the sign plane. One shift
-    per column serves every PE row that takes the same weight row."""
+    adds them at ``plane``: shifted left by the plane (``None``: a layer of one plane),
+    negated on the sign plane (``None``: never). One shift per column serves every PE row
+    that takes the same weight row."""
     out = Signal(data.ArrayLayout(signed(hw.array_weight_bits), hw.array.columns), name=name)
     for c, w in enumerate(_lanes(row, signed(hw.num.weight_bits), hw.array.columns)):
-        shifted = w << plane
-        m.d.comb += out[c].eq(Mux(negate, -shifted, shifted))
+        shifted = w if plane is None else w << plane
+        m.d.comb += out[c].eq(shifted if negate is None else Mux(negate, -shifted, shifted))
     return out
 
 
@@ -226,6 +227,10 @@ class RowParallelFeed(wiring.Component):
         m.d.comb += [self.in_addr.eq(j_direct), self.list_addr.eq(self.index)]
         if hw.bit_serial:
             plane, negate = _delayed_plane(self, m)
+            # The input layer's one weight row (port 0) is shifted once for every row; a
+            # row's own weight row needs a shift only for residual counts (spikes: 1 plane).
+            shared = _plane_weight(hw, m, self.w_data[0], plane, negate, "plane_weight")
+            counts = any(layer.q.source == "counts" for layer in hw.layers)
         nonzero = []
         for t in range(T):
             j1 = Signal(unsigned(hw.index_bits), name=f"j1_{t}")
@@ -238,15 +243,14 @@ class RowParallelFeed(wiring.Component):
             y_lanes = _lanes(Mux(self.par, self.y_data[0][t], self.y_data[1][t]),
                              unsigned(hw.count_bits), T)
             operand = _operand(self, m, t, y_lanes)
-            row = Mux(self.first, self.w_data[0], self.w_data[t])
             if hw.bit_serial:
-                # Each row shifts its own weight row (residual counts take several planes).
-                m.d.comb += [
-                    self.weight[t].eq(_plane_weight(hw, m, row, plane, negate,
-                                                    f"plane_weight_{t}")),
-                    self.en[t].eq(r2[t] & operand.bit_select(plane, 1)),
-                ]
+                own = _plane_weight(hw, m, self.w_data[t], plane if counts else None, None,
+                                    f"row_weight_{t}")
+                m.d.comb += [self.weight[t][c].eq(Mux(self.first, shared[c], own[c]))
+                             for c in range(hw.array.columns)]
+                m.d.comb += self.en[t].eq(r2[t] & operand.bit_select(plane, 1))
             else:
+                row = Mux(self.first, self.w_data[0], self.w_data[t])
                 m.d.comb += [self.weight[t].as_value().eq(row), self.en[t].eq(r2[t])]
             nonzero.append(r2[t] & (operand != 0))
         m.d.comb += [self.reads.eq(Mux(self.first, v2, sum(r2[t] for t in range(T)))),
