@@ -49,6 +49,7 @@ from estimate import CALIBRATION_POINTS, point_hw
 
 from sim.equivalence import lockstep
 from spinal_hw.estimate import DEFAULT_CACHE, FAMILIES, synthesise_generated, tool_versions
+from spinal_hw.feed import ExternalFeed
 from spinal_hw.generate import generate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -150,6 +151,18 @@ def current_designs(points, out: Path) -> list[Path]:
     return dirs
 
 
+def baseline_outstanding(design: Path) -> int | None:
+    """The requests a memory may hold unanswered when the generated ``design`` runs against
+    the baseline (None: weights on chip): one fewer than the external feed's tags, so that
+    its tag FIFO never fills. The baseline's feed offered a request (``wreq.valid``) even
+    with that FIFO full, and a memory that took it sent a row the feed never counted
+    (fixed since; tests/test_equivalence.py); short of that the two behave alike."""
+    par = json.loads((design / "spinal_accel.json").read_text())["parameters"]
+    if not par.get("external_weights"):
+        return None
+    return ExternalFeed.tag_depth(par["external_latency"], par["beats_per_row"]) - 1
+
+
 def _cells(dirs: list[Path], inline_control: bool) -> list[dict]:
     """The synthesised totals of generated designs per family (the synthesis cache first,
     the rest one Yosys per core)."""
@@ -236,7 +249,7 @@ def run(commit: str, cycles: int, cells: bool) -> dict:
         after = current_designs(POINTS, Path(tmp) / "after")
         designs = []
         for i, (point, b, a) in enumerate(zip(POINTS, before, after, strict=True)):
-            result = lockstep(b, a, cycles, seed=i + 1)
+            result = lockstep(b, a, cycles, seed=i + 1, max_outstanding=baseline_outstanding(a))
             print(f"{point}: {result.to_dict()}", file=sys.stderr, flush=True)
             designs.append({"point": list(point), "lockstep": result.to_dict()})
         if cells:

@@ -14,7 +14,7 @@ on every cycle. The stimulus needs no knowledge of the network:
 - a design with the external weight port gets a memory that accepts ``wreq`` on random
   cycles and returns ``beats_per_row`` random beats per request on ``wrsp``, in order, at
   random times (the port's protocol; the beats' contents do not matter when both designs see
-  the same).
+  the same); ``max_outstanding`` caps the requests it holds unanswered (none by default).
 
 The two designs must have the same ports (``spinal_accel.json``). Their Verilog is renamed
 (every identifier holding the top's name gets a ``gold_`` or ``gate_`` prefix) so that both
@@ -126,7 +126,7 @@ class _OutOfBits(SimulatorError):
 
 
 def lockstep_verilog(ports: list[dict[str, Any]], top: str, *, beats_per_row: int = 1,
-                     reset_every: int = 1 << 16) -> str:
+                     reset_every: int = 1 << 16, max_outstanding: int | None = None) -> str:
     """The ``lockstep`` module: ``gold_<top>`` and ``gate_<top>`` on shared random inputs.
 
     Ports: ``clk``, ``seed`` (64 bits, read on the first edge) in; ``mismatch`` (one bit per
@@ -144,12 +144,12 @@ def lockstep_verilog(ports: list[dict[str, Any]], top: str, *, beats_per_row: in
     if reset_every < 2 or reset_every & (reset_every - 1):
         raise ValueError(f"reset_every must be a power of two of at least 2, not {reset_every}")
     try:
-        return _lockstep_text(ports, top, beats_per_row, reset_every)
+        return _lockstep_text(ports, top, beats_per_row, reset_every, max_outstanding)
     except _OutOfBits:
         bits = reset_every.bit_length() - 1
         # The largest rate that fits, if any (text only: each try takes microseconds).
-        fits = next((k for k in range(bits - 1, 0, -1) if _fits(ports, top, beats_per_row,
-                                                                1 << k)), None)
+        fits = next((k for k in range(bits - 1, 0, -1)
+                     if _fits(ports, top, beats_per_row, 1 << k, max_outstanding)), None)
         if fits is None:
             raise
         raise InputError(f"--reset-every 2**{bits} takes {bits} of the 64 random bits a "
@@ -157,18 +157,21 @@ def lockstep_verilog(ports: list[dict[str, Any]], top: str, *, beats_per_row: in
                          f"most 2**{fits}") from None
 
 
-def _fits(ports: list[dict[str, Any]], top: str, beats_per_row: int, reset_every: int) -> bool:
+def _fits(ports: list[dict[str, Any]], top: str, beats_per_row: int, reset_every: int,
+          max_outstanding: int | None) -> bool:
     try:
-        _lockstep_text(ports, top, beats_per_row, reset_every)
+        _lockstep_text(ports, top, beats_per_row, reset_every, max_outstanding)
     except _OutOfBits:
         return False
     return True
 
 
 def _lockstep_text(ports: list[dict[str, Any]], top: str, beats_per_row: int,
-                   reset_every: int) -> str:
+                   reset_every: int, max_outstanding: int | None = None) -> str:
     if beats_per_row < 1:
         raise ValueError(f"beats_per_row must be at least 1, not {beats_per_row}")
+    if max_outstanding is not None and not 1 <= max_outstanding < 1 << 16:
+        raise ValueError(f"max_outstanding must be in 1..65535, not {max_outstanding}")
     inputs = [p for p in ports if p["direction"] == "in"]
     outputs = [p for p in ports if p["direction"] == "out"]
     names = {p["name"] for p in ports}
@@ -227,6 +230,8 @@ def _lockstep_text(ports: list[dict[str, Any]], top: str, beats_per_row: int,
             continue
         if external and name == "wrsp__valid":
             drive[name] = f"(outstanding != 16'd0) & {chance()}"
+        elif external and name == "wreq__ready" and max_outstanding is not None:
+            drive[name] = f"(outstanding < 16'd{max_outstanding}) & {chance()}"
         elif name.endswith("__valid") or name.endswith("__ready"):
             drive[name] = chance()
         else:
@@ -285,7 +290,8 @@ def _lockstep_text(ports: list[dict[str, Any]], top: str, beats_per_row: int,
 
 
 def lockstep(gold: str | Path, gate: str | Path, cycles: int, seed: int = 1, *,
-             reset_every: int = 1 << 16, optimize: bool = True,
+             reset_every: int = 1 << 16, max_outstanding: int | None = None,
+             optimize: bool = True,
              cache_dir: runner.PathLike | None = None,
              timeout_s: float = runner.DEFAULT_TIMEOUT_S) -> LockstepResult:
     """Run the generated designs in ``gold`` and ``gate`` (``spinal-hw generate`` folders)
@@ -316,7 +322,8 @@ def lockstep(gold: str | Path, gate: str | Path, cycles: int, seed: int = 1, *,
             srcs.append(path)
         bench = Path(tmp) / f"{_TOP}.v"
         bench.write_text(lockstep_verilog(a["ports"], top, beats_per_row=beats,
-                                          reset_every=reset_every))
+                                          reset_every=reset_every,
+                                          max_outstanding=max_outstanding))
         srcs.append(bench)
         build = compiled.build_executable(srcs, MAIN, _TOP, kind="lockstep",
                                           label=f"{gold} against {gate}", optimize=optimize,

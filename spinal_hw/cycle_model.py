@@ -106,7 +106,8 @@ def axi_latency_limit(hw: HardwareParams) -> int:
     from .shell.axi_master import AxiReadMaster
 
     B = hw.beats_per_row
-    return (hw.array.external_latency // B + 2) * B - AxiReadMaster.LATENCY
+    return (ExternalFeed.tag_depth(hw.array.external_latency, B) - 1) * B \
+        - AxiReadMaster.LATENCY
 
 
 def _port_latency(hw: HardwareParams, axi_read_latency: int | None) -> int:

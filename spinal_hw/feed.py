@@ -306,6 +306,12 @@ class ExternalFeed(wiring.Component):
             **({"planes": In(range(hw.max_planes + 1))} if hw.bit_serial else {}),
             **_members(hw, index_width, 1, weights=False)})
 
+    @staticmethod
+    def tag_depth(latency: int, beats_per_row: int) -> int:
+        """Rows the feed keeps requested and not yet received, at most (its tag FIFO): enough
+        for a memory that answers ``latency`` cycles after each request."""
+        return latency // beats_per_row + 3
+
     @classmethod
     def cycles(cls, n: int, beats_per_row: int, latency: int, planes: int = 1) -> int:
         """``ACC`` cycles of a tile of ``n`` inputs of ``planes`` cycles each in the array
@@ -324,7 +330,7 @@ class ExternalFeed(wiring.Component):
         gap = Signal(range(max(B, hw.max_planes) + 1 if hw.bit_serial else B + 1))
         s1_valid = Signal()
         j_direct = Signal(unsigned(idx_bits))
-        depth = hw.array.external_latency // B + 3
+        depth = self.tag_depth(hw.array.external_latency, B)
         m.submodules.tags = tags = SyncFIFO(width=idx_bits, depth=depth)
         s1_fire = Signal()
         s0_fire = Signal()
@@ -336,7 +342,10 @@ class ExternalFeed(wiring.Component):
         j1 = Signal(unsigned(idx_bits))
         m.d.comb += j1.eq(Mux(self.first, j_direct,
                               Mux(self.par, self.list_data[0][0], self.list_data[1][0])))
-        m.d.comb += [self.wreq.valid.eq(s1_valid), self.wreq.payload.eq(self.wrow + j1),
+        # A request is offered only once its tag has room: a memory that takes it (valid and
+        # ready) must not see it again, however late the rows before it come back.
+        m.d.comb += [self.wreq.valid.eq(s1_valid & tags.w_rdy),
+                     self.wreq.payload.eq(self.wrow + j1),
                      tags.w_en.eq(s1_fire), tags.w_data.eq(j1)]
         if hw.bit_serial:
             # A row stays in the array for its planes: request no faster than that.

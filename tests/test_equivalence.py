@@ -91,15 +91,31 @@ def test_a_reset_rate_that_leaves_no_random_bits_names_the_option():
 
 def test_the_split_generator_equals_the_baseline_commits_in_lockstep(tmp_path):
     """The baseline's Verilog (``bench/equivalence.py --fixtures``, generated before the
-    accelerator was split into components) against this checkout's generator."""
+    accelerator was split into components) against this checkout's generator, on a memory
+    that holds fewer requests unanswered than the external feed has tags (the baseline
+    offered requests beyond them, which today's feed does not: the next test)."""
     source = json.loads((equivalence.FIXTURES / "source.json").read_text())
     assert source["commit"] == equivalence.BASELINE
     assert [tuple(p) for p in source["points"]] == equivalence.FIXTURE_POINTS
     after = equivalence.current_designs(equivalence.FIXTURE_POINTS, tmp_path)
     for i, design in enumerate(after):
-        r = lockstep(equivalence.FIXTURES / str(i), design, 150_000, seed=7, optimize=False)
+        r = lockstep(equivalence.FIXTURES / str(i), design, 150_000, seed=7, optimize=False,
+                     max_outstanding=equivalence.baseline_outstanding(design))
         assert r.equal, (equivalence.FIXTURE_POINTS[i], r)
         assert r.inferences >= 3
+
+
+def test_the_baseline_offered_requests_its_tags_could_not_take(tmp_path):
+    """A memory that takes every request offered and answers late: the baseline's feed kept
+    ``wreq.valid`` high with its tag FIFO full, so the memory took rows it never counted;
+    today's offers a request only once its tag has room, and the two part on ``wreq``."""
+    (design,) = equivalence.current_designs([EXTERNAL], tmp_path)
+    i = equivalence.FIXTURE_POINTS.index(EXTERNAL)
+    capped = lockstep(equivalence.FIXTURES / str(i), design, 150_000, seed=7, optimize=False,
+                      max_outstanding=equivalence.baseline_outstanding(design))
+    free = lockstep(equivalence.FIXTURES / str(i), design, 150_000, seed=7, optimize=False)
+    assert capped.equal
+    assert not free.equal and "wreq__valid" in free.mismatched
 
 
 def test_the_same_actions_in_other_cycles_are_caught(tmp_path):

@@ -1,8 +1,12 @@
 """The ACC feeds in Amaranth's simulator, wired to memories like the top wires them: each
 issued input reaches the PE array exactly ``LATENCY`` cycles later with its weight row and
-its operands, and the external feed takes :meth:`ExternalFeed.cycles` per tile."""
+its operands, and the external feed takes :meth:`ExternalFeed.cycles` per tile; with
+bit-serial PEs (``array.pe: bit_serial``) the external feed's rows, added plane by plane,
+sum to the products however late and bunched the memory answers."""
 
 from __future__ import annotations
+
+from collections import deque
 
 import numpy as np
 import pytest
@@ -16,6 +20,7 @@ from spinal_hw import memimage
 from spinal_hw.config import ArrayConfig, NetworkConfig
 from spinal_hw.feed import BroadcastFeed, ExternalFeed, RowParallelFeed, feed_class
 from spinal_hw.params import HardwareParams
+from spinal_hw.pe_array import AddPEArray, pe_array
 
 from .conftest import quantised
 
@@ -68,6 +73,11 @@ class Wired:
                              yr.addr.eq(feed.y_addr[r]), feed.y_data[b][r].eq(yr.data)]
                 if hw.external_weights:
                     m.d.comb += lr.en.eq(feed.list_en)
+        if hw.bit_serial:
+            # The adding array, cleared by the testbench, as the top wires it.
+            m.submodules.pe = self.pe = pe = pe_array(hw)
+            self.pe_clear = Signal()
+            m.d.comb += [pe.weight.eq(feed.weight), pe.en.eq(feed.en), pe.clear.eq(self.pe_clear)]
         if not hw.external_weights:
             m.submodules.w = wm = Memory(shape=unsigned(hw.row_bits), depth=hw.weight_rows,
                                          init=self.rows)
@@ -188,3 +198,230 @@ def test_each_design_gets_its_feed(artifact):
     ext = ExternalFeed(design(artifact, weight_budget_kbit=0), INDEX_BITS)
     assert {"wreq", "wrsp"} <= set(ext.signature.members)
     assert isinstance(ext, wiring.Component)
+
+
+def bursting_memory(feed: ExternalFeed, seed: int, late: int):
+    """A weight memory that answers ``late`` cycles after the first request, then pauses
+    at random and bursts: whatever beats are due go out back to back, the rows of several
+    requests one after the other. A presented beat stays (valid and payload) until the feed
+    takes it. Returns the testbench and ``stats``: beats taken and cycles a beat waited on
+    ``wrsp.ready``."""
+    hw = feed.hw
+    beats = memimage.weight_beats(hw)
+    B, L = hw.beats_per_row, hw.array.external_latency
+    rng = np.random.default_rng(seed)
+    stats = {"taken": 0, "waited": 0}
+
+    async def serve(ctx):
+        ctx.set(feed.wreq.ready, 1)
+        due: deque[tuple[int, int]] = deque()  # (payload, first cycle it may go out)
+        cyc, pause, presented = 0, late, False
+        async for _, _, req, addr, ready in ctx.tick().sample(
+                feed.wreq.valid, feed.wreq.payload, feed.wrsp.ready):
+            if req:
+                due.extend((beats[addr * B + k], cyc + L) for k in range(B))
+            if presented:
+                if ready:
+                    due.popleft()
+                    stats["taken"] += 1
+                    presented = False
+                else:
+                    stats["waited"] += 1
+            if not presented:
+                if pause:
+                    pause -= 1
+                elif rng.random() < 0.1:
+                    pause = int(rng.integers(4, 16))
+                presented = not pause and bool(due) and due[0][1] <= cyc + 1
+                ctx.set(feed.wrsp.valid, presented)
+                if presented:
+                    ctx.set(feed.wrsp.payload, due[0][0])
+            cyc += 1
+
+    return serve, stats
+
+
+def serial_tile(wired: Wired, n: int, first: bool, par: int, wrow: int, *background):
+    """One bit-serial tile of ``n`` inputs through the external feed and the adding array,
+    ``background`` serving its port: ``{cycles, reads, useful, acc}``, the ``ACC`` cycles,
+    the weight rows read, the useful accumulates and the accumulators ``[T, C]``."""
+    hw, feed, m = wired.hw, wired.feed, wired.m
+    with m.If(feed.clear):
+        m.d.sync += wired.count.eq(0)
+    with m.Elif(feed.advance):
+        m.d.sync += wired.count.eq(wired.count + 1)
+    # The sequencer's planes of the layer: the input words' bits, or the counts'.
+    planes = hw.num.input_bits if first else hw.count_bits
+    out = {}
+
+    async def bench(ctx):
+        ctx.set(feed.first, first)
+        ctx.set(feed.par, par)
+        ctx.set(feed.wrow, wrow)
+        ctx.set(feed.n, n)
+        ctx.set(feed.planes, planes)
+        ctx.set(feed.clear, 1)  # TILE
+        ctx.set(wired.pe_clear, 1)
+        await ctx.tick()
+        ctx.set(feed.clear, 0)
+        ctx.set(wired.pe_clear, 0)
+        ctx.set(feed.run, 1)    # ACC, until done
+        acc = reads = useful = 0
+        while True:
+            acc += 1
+            reads += ctx.get(feed.reads)
+            useful += ctx.get(feed.useful)
+            if ctx.get(feed.done):
+                break
+            await ctx.tick()
+            assert acc < 2000
+        ctx.set(feed.run, 0)
+        await ctx.tick()
+        C = hw.array.columns
+        out.update(cycles=acc, reads=reads, useful=useful,
+                   acc=np.array([ctx.get(wired.pe.acc[k]) for k in range(hw.rows * C)])
+                   .reshape(hw.rows, C))
+
+    run(wired, bench, *background)
+    return out
+
+
+def products(wired: Wired, n: int, first: bool, par: int, wrow: int):
+    """What a multiplying array accumulates over the tile: ``acc[T, C]`` and the non-zero
+    operands (numpy on the memories' contents)."""
+    hw = wired.hw
+    acc = np.zeros((hw.rows, hw.array.columns), dtype=np.int64)
+    nonzero = 0
+    for k in range(n):
+        for t in range(hw.rows):
+            row, operand = wired.expect(first, par, wrow, k, t)
+            acc[t] += np.array(memimage.unpack(row, hw.num.weight_bits, hw.array.columns)) * operand
+            nonzero += operand != 0
+    return acc, nonzero
+
+
+def serial_design(artifact, bus, latency):
+    hw = design(artifact, weight_budget_kbit=0, external_bus_bits=bus, external_latency=latency,
+                pe="bit_serial")
+    assert feed_class(hw) is ExternalFeed and hw.bit_serial
+    return hw
+
+
+# (bus bits, latency, first): 4 columns of 8-bit weights in 1, 4 and 11 beats, against the
+# input words' 8 planes and the counts' count_bits.
+PACES = [(64, 3, True), (8, 5, True), (3, 4, True), (64, 3, False), (16, 2, False)]
+
+
+@pytest.mark.parametrize(("bus", "latency", "first"), PACES)
+def test_a_bit_serial_external_feed_takes_its_stated_cycles_and_sums_the_products(
+        artifact, bus, latency, first):
+    # A memory that answers in time (the core tests' and the Verilog harness's) never sees
+    # wrsp.ready low: it sends beats without looking at it.
+    hw = serial_design(artifact, bus, latency)
+    n, par, wrow = (5, 0, 2) if first else (6, 1, 3)
+    wired = Wired(hw, seed=bus)
+    assert isinstance(wired.pe, AddPEArray)
+    ready_low = []
+
+    async def watch(ctx):
+        async for _, _, valid, ready in ctx.tick().sample(wired.feed.wrsp.valid,
+                                                          wired.feed.wrsp.ready):
+            if valid and not ready:
+                ready_low.append(1)
+
+    got = serial_tile(wired, n, first, par, wrow, external_memory(wired.feed), watch)
+    planes = hw.num.input_bits if first else hw.count_bits
+    assert planes > 1
+    assert got["cycles"] == ExternalFeed.cycles(n, hw.beats_per_row, latency, planes)
+    assert not ready_low
+    want, nonzero = products(wired, n, first, par, wrow)
+    np.testing.assert_array_equal(got["acc"], want)
+    assert got["reads"] == n and got["useful"] == nonzero * planes
+
+
+
+@pytest.mark.parametrize(("bus", "latency", "first", "seed"),
+                         [(64, 3, True, 0), (8, 5, True, 1), (16, 2, True, 2),
+                          (64, 2, False, 3), (64, 6, False, 4)])
+def test_a_bit_serial_external_feed_holds_a_late_burst_and_loses_no_beat(
+        artifact, bus, latency, first, seed):
+    # A memory that answers late and then sends the rows of several requests back to back:
+    # a row comes in faster than the one in the array runs through its planes, so its last
+    # beat must wait on wrsp.ready; every beat is taken once and the sums are the products.
+    hw = serial_design(artifact, bus, latency)
+    B = hw.beats_per_row
+    n, par, wrow = (5, 1, 2) if first else (6, 0, 1)
+    wired = Wired(hw, seed=seed)
+    memory, stats = bursting_memory(wired.feed, seed, late=4 * latency + 8)
+    got = serial_tile(wired, n, first, par, wrow, memory)
+    planes = hw.num.input_bits if first else hw.count_bits
+    assert planes > B
+    assert stats["waited"] > 0, "the burst never met wrsp.ready low"
+    assert stats["taken"] == n * B
+    want, nonzero = products(wired, n, first, par, wrow)
+    np.testing.assert_array_equal(got["acc"], want)
+    assert got["reads"] == n and got["useful"] == nonzero * planes
+    # Late beats only add cycles.
+    assert got["cycles"] > ExternalFeed.cycles(n, B, latency, planes)
+
+
+@pytest.mark.parametrize("pe", ["multiply", "bit_serial"])
+def test_a_memory_that_answers_late_sees_each_row_requested_once(artifact, pe):
+    # wreq is a stream: a cycle with valid and ready high is a request taken. A memory that
+    # takes every request offered (the AXI shell's read master does while it has bursts to
+    # spare) but answers late must see each input's row once and in order, and the tile
+    # must end: late beats only add cycles. The feed once offered a request with its tag
+    # FIFO full, and such a memory took the same row again and again.
+    hw = design(artifact, weight_budget_kbit=0, external_bus_bits=64, external_latency=2,
+                pe=pe)
+    B, late = hw.beats_per_row, 20
+    wired = Wired(hw, seed=3)
+    feed, m = wired.feed, wired.m
+    with m.If(feed.clear):
+        m.d.sync += wired.count.eq(0)
+    with m.Elif(feed.advance):
+        m.d.sync += wired.count.eq(wired.count + 1)
+    n, par, wrow = 6, 0, 1
+    beats = memimage.weight_beats(hw)
+    taken, done = [], []
+
+    async def memory(ctx):
+        ctx.set(feed.wreq.ready, 1)
+        due: deque[tuple[int, int]] = deque()
+        cyc, presented = 0, False
+        async for _, _, valid, addr, ready in ctx.tick().sample(
+                feed.wreq.valid, feed.wreq.payload, feed.wrsp.ready):
+            if valid:
+                taken.append(addr)
+                due.extend((beats[addr * B + k], cyc + late) for k in range(B))
+            if presented and ready:
+                due.popleft()
+                presented = False
+            if not presented:
+                presented = bool(due) and due[0][1] <= cyc + 1
+                ctx.set(feed.wrsp.valid, presented)
+                if presented:
+                    ctx.set(feed.wrsp.payload, due[0][0])
+            cyc += 1
+
+    async def bench(ctx):
+        ctx.set(feed.first, 0)
+        ctx.set(feed.par, par)
+        ctx.set(feed.wrow, wrow)
+        ctx.set(feed.n, n)
+        if hw.bit_serial:
+            ctx.set(feed.planes, hw.count_bits)
+        ctx.set(feed.clear, 1)
+        await ctx.tick()
+        ctx.set(feed.clear, 0)
+        ctx.set(feed.run, 1)
+        for _ in range(400):
+            if ctx.get(feed.done):
+                done.append(1)
+                break
+            await ctx.tick()
+
+    run(wired, bench, memory)
+    # par 0: the feed reads list buffer 1
+    assert taken == [wrow + int(wired.lists[1, 0, k]) for k in range(n)]
+    assert done
