@@ -586,3 +586,34 @@ def test_an_existing_checkpoint_or_array_is_replaced_only_with_force(flow, capsy
     if name != "policy-latents":  # replaying a policy is slow; the check is the same
         assert cli(*args, "--force") == 0
         assert out.read_bytes() != before
+
+
+def test_verify_a_bit_serial_design_on_verilator(tmp_path, capsys):
+    # --config's array section turns the PEs bit-serial; the report's cycles are the
+    # bit-serial cycle model's, not the multiplying design's.
+    from quantize.artifact import save_artifact
+    from quantize.golden import GoldenModel
+    from sim.verify import synthetic_words
+    from spinal_hw.config import ArrayConfig, NetworkConfig
+    from spinal_hw.cycle_model import expected_counters
+    from spinal_hw.params import HardwareParams
+
+    from .conftest import quantised
+
+    net = NetworkConfig(d_in=3, hidden=4, blocks=2, integrator=3, d_out=2, timesteps=2,
+                        residual=True)
+    _, artifact = quantised(net, 0)
+    save_artifact(artifact, tmp_path / "art")
+    cfg = tmp_path / "bs.yaml"
+    cfg.write_text("array:\n  columns: 2\n  pe: bit_serial\n")
+    capsys.readouterr()
+    assert cli("verify", "--artifact", tmp_path / "art", "--sim", "verilator", "--config", cfg,
+               "--vectors", 3, "--seed", 4, "--json") == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["bit_exact"] and report["cycle_model_exact"] and report["vectors"] == 3
+    ref = GoldenModel(artifact)(synthetic_words(artifact, 3, 4))
+    cycles = {pe: expected_counters(HardwareParams.from_artifact(
+        artifact, ArrayConfig(columns=2, pe=pe)), ref)["cycles"] for pe in ("multiply",
+                                                                            "bit_serial")}
+    assert report["cycles_min"] == cycles["bit_serial"].min()
+    assert report["cycles_max"] == cycles["bit_serial"].max() > cycles["multiply"].max()

@@ -55,6 +55,8 @@ def test_unknown_section_is_named(tmp_path):
     ("array:\n  columns: 48\n  neuron_share: 5\n", r"array\.neuron_share must divide "
                                                    r"array\.columns \(48\), not 5"),
     ("array:\n  neuron_share: 0\n", r"array\.neuron_share must be in \[1, 4096\], not 0"),
+    ("array:\n  pe: serial\n", r"array\.pe must be one of multiply, bit_serial, not 'serial'"),
+    ("array:\n  pe: 1\n", r"array\.pe must be one of multiply, bit_serial, not 1"),
     ("runtime:\n  cortex_every: 0\n", r"runtime\.cortex_every must be >= 1, not 0"),
     ("policy:\n  cortex_hidden: 30\n", r"policy\.cortex_hidden must be a multiple of "
                                        r"policy\.cortex_heads \(4\), not 30"),
@@ -144,3 +146,20 @@ def test_a_clock_below_one_khz_is_refused():
                                           r"\[0\.001, 1000\].*whole kHz\), not 0\.0004"):
         ArrayConfig(clock_mhz=0.0004)
     assert ArrayConfig(clock_mhz=0.001).clock_mhz == 0.001
+
+
+def test_the_pe_kind_loads_from_yaml_and_from_a_dict(tmp_path):
+    from spinal_hw.config import PE_KINDS, ArrayConfig, config_from_dict
+
+    assert PE_KINDS == ("multiply", "bit_serial") and ArrayConfig().pe == "multiply"
+    cfg = load_config(write(tmp_path, "array: {pe: bit_serial, columns: 8}\n"))
+    assert cfg.array.pe == "bit_serial" and cfg.array.columns == 8
+    assert config_from_dict(cfg.to_dict(), "dict") == cfg
+    assert cfg.to_dict()["array"]["pe"] == "bit_serial"
+    assert load_config(write(tmp_path, "array: {pe: multiply}\n")) == Config()
+    with pytest.raises(ConfigError, match=r"^d\.yaml: array\.pe must be one of multiply, "
+                                          r"bit_serial, not 'Bit_Serial'$"):
+        config_from_dict({"array": {"pe": "Bit_Serial"}}, "d.yaml")
+    with pytest.raises(ConfigError, match=r"array\.pe must be one of multiply, bit_serial, "
+                                          r"not None"):
+        ArrayConfig(pe=None)

@@ -17,6 +17,7 @@ from sim.amaranth_backend import run_amaranth
 from spinal_hw.config import ArrayConfig, NetworkConfig
 from spinal_hw.cycle_model import (
     expected_counters,
+    layer_cycle_table,
     layer_cycles,
     performance,
     predict_cycles,
@@ -228,3 +229,143 @@ def test_an_axi_latency_outside_the_model_is_refused(artifact):
             predict_cycles(hw, active, nonzero, bad)
     with pytest.raises(ValueError, match="weights are on chip"):
         predict_cycles(designs(artifact)["broadcast"], active, nonzero, 2)
+
+
+# -- bit-serial PEs (array.pe: bit_serial) --------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def residual_artifact():
+    """Two residual blocks: counts of up to 3 spikes (``count_bits`` 2) beside spikes."""
+    net = NetworkConfig(d_in=6, hidden=9, blocks=2, integrator=5, d_out=3, timesteps=3,
+                        residual=True, layer_norm=True)
+    return quantised(net, 12)[1]
+
+
+def _pair(artifact, **array):
+    """The multiplying and the bit-serial design of one network and array."""
+    return (HardwareParams.from_artifact(artifact, ArrayConfig(**array)),
+            HardwareParams.from_artifact(artifact, ArrayConfig(pe="bit_serial", **array)))
+
+
+def _sources(hw):
+    return {layer.q.source for layer in hw.layers}
+
+
+@pytest.mark.parametrize("dataflow", ["broadcast", "row_parallel"])
+def test_bit_serial_acc_takes_planes_cycles_per_input_of_multi_bit_layers_only(
+        residual_artifact, dataflow):
+    # One tile a layer (16 columns): no ACC phase hides behind a write-back, so a layer's
+    # cycles exceed the multiplying design's by exactly its issued inputs x (planes - 1).
+    mult, bs = _pair(residual_artifact, columns=16, dataflow=dataflow)
+    assert all(layer.tiles == 1 for layer in bs.layers)
+    assert _sources(bs) == {"input", "spikes", "counts"}
+    extra_planes = {"input": bs.num.input_bits - 1, "counts": bs.count_bits - 1, "spikes": 0}
+    assert extra_planes["input"] == 7 and extra_planes["counts"] == 1
+    active, nonzero = activity(bs)
+    for n in range(N):
+        for layer in bs.layers:
+            k = layer.index
+            if k == 0:
+                issued = layer.n_in
+            elif dataflow == "row_parallel":
+                issued = int(nonzero[n, k].max())
+            else:
+                issued = int(active[n, k])
+            got = layer_cycles(bs, layer, int(active[n, k]), nonzero[n, k])
+            want = layer_cycles(mult, layer, int(active[n, k]), nonzero[n, k])
+            assert got - want == issued * extra_planes[layer.q.source], (n, k)
+    # Several tiles: later tiles' ACC may overlap the write-back, but spikes stay as they were
+    # and the multi-bit layers take longer.
+    mult, bs = _pair(residual_artifact, columns=2, dataflow=dataflow)
+    table_m = layer_cycle_table(mult, active, nonzero)
+    table_b = layer_cycle_table(bs, active, nonzero)
+    for layer in bs.layers:
+        k, source = layer.index, layer.q.source
+        if source == "spikes":
+            np.testing.assert_array_equal(table_b[:, k], table_m[:, k])
+        elif source == "input" or (active[:, k] > 0).all():
+            assert (table_b[:, k] > table_m[:, k]).all(), k
+
+
+def _external_feed_cycles(n, B, latency, planes):
+    """``ExternalFeed``'s ACC cycles event by event: the port starts a request once the
+    previous one has taken its B beats and the array can take the row when its beats are
+    in (a row occupies the array ``planes`` cycles); row k's beats arrive ``latency`` cycles
+    after its request, one a cycle; a row enters the array once its last beat is in and the
+    row before has had its planes; the phase ends OVERHEAD cycles after the last plane."""
+    if n == 0:
+        return 1
+    from spinal_hw.feed import ExternalFeed
+
+    request = free = 0
+    for _ in range(n):
+        arrived = request + latency + B - 1
+        start = max(arrived, free)
+        free = start + planes
+        # The next request: after this one's beats, and not before the array can hold it.
+        request += max(B, planes)
+    return free + ExternalFeed.OVERHEAD
+
+
+@pytest.mark.parametrize("B", [1, 3, 8])
+@pytest.mark.parametrize("planes", [1, 2, 3, 8])
+def test_external_feed_cycles_match_an_event_by_event_derivation(B, planes):
+    from spinal_hw.feed import ExternalFeed
+
+    for latency in (2, 5, 9):
+        for n in (0, 1, 2, 7):
+            assert ExternalFeed.cycles(n, B, latency, planes) == \
+                _external_feed_cycles(n, B, latency, planes), (n, B, latency, planes)
+    # Planes at or under the beats: every row only adds its extra planes at the end.
+    if planes <= B:
+        assert ExternalFeed.cycles(7, B, 5, planes) == ExternalFeed.cycles(7, B, 5) + planes - 1
+    else:
+        # Above: the planes pace the requests, one row every `planes` cycles.
+        assert (ExternalFeed.cycles(8, B, 5, planes) - ExternalFeed.cycles(7, B, 5, planes)
+                == planes)
+
+
+@pytest.mark.parametrize("placement", ["broadcast", "row_parallel", "external"])
+def test_bit_serial_counters_scale_by_planes_as_documented(residual_artifact, placement):
+    """On chip a weight row is read on every plane of its input and the useful accumulates
+    are non-zero operands x neurons x planes; through the external port each row comes
+    once. Skipped inputs do not depend on the PEs."""
+    array = {"broadcast": {"columns": 4},
+             "row_parallel": {"columns": 4, "dataflow": "row_parallel"},
+             "external": {"columns": 4, "weight_budget_kbit": 0, "external_bus_bits": 16,
+                          "external_latency": 4}}[placement]
+    mult, bs = _pair(residual_artifact, **array)
+    assert bs.external_weights == (placement == "external")
+    golden = GoldenModel(residual_artifact)
+    xq, _ = golden.quantize_input(synthetic_latents(N, 3, 6, 5))
+    ref = golden(xq)
+    act = ref.activity
+    planes = {"input": bs.num.input_bits, "counts": bs.count_bits, "spikes": 1}
+    reads = np.zeros(N, dtype=np.int64)
+    accumulates = np.zeros(N, dtype=np.int64)
+    for layer in bs.layers:
+        k, p = layer.index, planes[layer.q.source]
+        nz = act.nonzero_inputs[:, k]
+        if k == 0:
+            rows = np.full(N, layer.n_in)
+        elif placement == "row_parallel":
+            rows = nz.sum(axis=-1)
+        else:
+            rows = act.active_inputs[:, k]
+        reads += rows * layer.tiles * (1 if placement == "external" else p)
+        accumulates += nz.sum(axis=-1) * layer.n_out * p
+    got, base = expected_counters(bs, ref), expected_counters(mult, ref)
+    np.testing.assert_array_equal(got["weight_reads"], reads)
+    np.testing.assert_array_equal(got["accumulates"], accumulates)
+    np.testing.assert_array_equal(got["skipped_inputs"], base["skipped_inputs"])
+    np.testing.assert_array_equal(got["spike_counts"], base["spike_counts"])
+    if placement == "external":
+        np.testing.assert_array_equal(got["weight_reads"], base["weight_reads"])
+    else:
+        assert (got["weight_reads"] > base["weight_reads"]).all()
+    assert (got["accumulates"] > base["accumulates"]).all()
+    assert (got["cycles"] > base["cycles"]).all()
+    # The counts layers took counts of more than one bit somewhere: the planes matter.
+    counts = [layer.index for layer in bs.layers if layer.q.source == "counts"]
+    assert counts and act.nonzero_inputs[:, counts].sum() > 0

@@ -146,3 +146,54 @@ def test_generator_digest_covers_every_module_the_generator_imports():
     assert shaping <= set(GENERATOR_SOURCES), sorted(shaping - set(GENERATOR_SOURCES))
     here = ROOT / "spinal_hw"
     assert all((here / name).is_file() for name in GENERATOR_SOURCES)
+
+
+def _bit_serial_artifact(tmp_path):
+    """A tiny residual network whose config asks for bit-serial PEs, saved to disk."""
+    import dataclasses
+
+    from quantize.artifact import save_artifact
+
+    net = NetworkConfig(d_in=3, hidden=4, blocks=2, integrator=3, d_out=2, timesteps=2,
+                        residual=True)
+    _, artifact = quantised(net, 0)
+    config = artifact.config
+    array = dataclasses.replace(config.array, columns=2, pe="bit_serial")
+    artifact = dataclasses.replace(artifact, config=dataclasses.replace(config, array=array))
+    tmp_path.mkdir(exist_ok=True)
+    save_artifact(artifact, tmp_path / "art")
+    return artifact
+
+
+def test_only_bit_serial_designs_record_their_pes_and_planes(tmp_path):
+    artifact = _bit_serial_artifact(tmp_path)
+    info = generate(artifact, tmp_path / "bs")
+    params = info["parameters"]
+    assert json.loads((tmp_path / "bs" / f"{TOP}.json").read_text())["parameters"] == params
+    # input words of input_bits planes, the spikes one, the residual counts (up to 3) two
+    sources = [layer["source"] for layer in info["layers"]]
+    want = [{"input": 8, "spikes": 1, "counts": 2}[s] for s in sources]
+    assert "counts" in sources and "spikes" in sources
+    assert params["pe"] == "bit_serial" and params["planes"] == want
+    mult = generate(artifact, tmp_path / "mult", ArrayConfig(columns=2))
+    assert "pe" not in mult["parameters"] and "planes" not in mult["parameters"]
+    assert {k: v for k, v in params.items() if k not in ("pe", "planes")} == mult["parameters"]
+
+
+def test_generate_shell_axi_takes_a_bit_serial_artifact(tmp_path, capsys):
+    _bit_serial_artifact(tmp_path)
+    out = tmp_path / "axi"
+    assert main(["generate", "--artifact", str(tmp_path / "art"), "--shell", "axi", "-o",
+                 str(out)]) == 0
+    info = json.loads((out / "spinal_axi.json").read_text())
+    assert info["parameters"]["pe"] == "bit_serial"
+    assert info["shell"]["array"]["pe"] == "bit_serial"
+    regs = json.loads((out / info["shell"]["regmap"]).read_text())
+    pe = [r for r in regs["registers"] if r["name"] == "PE"]
+    assert len(pe) == 1 and pe[0]["value"] == 1 and pe[0]["group"] == "param", pe
+    assert "#define SPINAL_PE 1u" in (out / "spinal_regs.h").read_text()
+    # The multiplying design of the same network has no PE register.
+    mult = tmp_path / "mult"
+    generate(_bit_serial_artifact(tmp_path / "m"), mult, ArrayConfig(columns=2), shell="axi")
+    regs = json.loads((mult / "spinal_regs.json").read_text())
+    assert "PE" not in {r["name"] for r in regs["registers"]}

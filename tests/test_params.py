@@ -72,3 +72,34 @@ def test_each_layers_memories_start_after_the_previous_layers(residual):
         c += layer.tiles
         g += layer.q.gain_table.size
     assert hw.weight_rows == w and hw.const_rows == c and g > 0
+
+
+def test_planes_follow_each_layers_source_only_with_bit_serial_pes(residual):
+    # input_bits 8 for the input words, count_bits 3 for counts of up to 4, one per spike.
+    mult = HardwareParams.from_artifact(residual, ArrayConfig(columns=4))
+    bs = HardwareParams.from_artifact(residual, ArrayConfig(columns=4, pe="bit_serial"))
+    assert not mult.bit_serial and bs.bit_serial
+    by_source = {"input": 8, "counts": 3, "spikes": 1}
+    assert {layer.q.source for layer in bs.layers} == set(by_source)
+    for layer in bs.layers:
+        assert bs.planes(layer) == by_source[layer.q.source], layer.q.name
+        assert mult.planes(layer) == 1, layer.q.name
+    assert (bs.max_planes, mult.max_planes) == (8, 1)
+    # Weights of weight_bits, shifted by up to max_planes - 1 and negated: one more bit.
+    assert bs.num.weight_bits == 8
+    assert (bs.array_weight_bits, mult.array_weight_bits) == (16, 8)
+    # A narrower input word: the counts' planes bound the shift (4 input planes, 3 count).
+    narrow = HardwareParams.from_artifact(_with(residual, "numerics", input_bits=4),
+                                          ArrayConfig(pe="bit_serial"))
+    assert narrow.planes(narrow.layers[0]) == 4 and narrow.max_planes == 4
+    assert narrow.array_weight_bits == 12
+
+
+def test_without_residual_counts_the_bit_serial_planes_are_the_input_words_and_spikes():
+    net = NetworkConfig(d_in=6, hidden=8, blocks=3, integrator=5, d_out=2, timesteps=2,
+                        residual=False, layer_norm=True)
+    artifact = _with(quantised(net, 5)[1], "numerics", input_bits=3, weight_bits=5)
+    hw = HardwareParams.from_artifact(artifact, ArrayConfig(pe="bit_serial"))
+    assert {hw.planes(layer) for layer in hw.layers[1:]} == {1}
+    assert hw.planes(hw.layers[0]) == hw.max_planes == 3
+    assert hw.array_weight_bits == 5 + 3

@@ -15,6 +15,7 @@ from spinal_hw.cycle_model import expected_counters
 from spinal_hw.params import HardwareParams
 
 from .conftest import quantised, random_network
+from .test_core import max_count_operand
 
 SIMULATORS = ["icarus", "verilator"]
 
@@ -124,3 +125,30 @@ def test_compact_config_1000_vectors_on_verilator(tmp_path):
     run, ref = check(artifact, config.array, latents, "verilator", tmp_path, idle=0.1,
                      backpressure=0.1, seed=5)
     assert ref.spike_counts.sum() > 0 and run.counters["cycles"].min() > 0
+
+
+@pytest.mark.parametrize("simulator, external", [("icarus", False), ("verilator", False),
+                                                 ("verilator", True)])
+def test_bit_serial_pes_on_a_few_vectors(simulator, external, tmp_path):
+    # The smallest residual design with adding PEs: the input words take input_bits planes
+    # (the top one subtracting), the residual counts two, the spikes one; through the
+    # external port a row of one beat (the planes pace the requests) or two (16-bit bus:
+    # the counts' planes fit in the beats, the input words' do not).
+    net = NetworkConfig(d_in=3, hidden=4, blocks=2, integrator=3, d_out=2, timesteps=2,
+                        residual=True)
+    _, artifact = quantised(net, 0)
+    ports = {"weight_budget_kbit": 0, "external_bus_bits": 8, "external_latency": 3}
+    array = ArrayConfig(columns=2, pe="bit_serial", **(ports if external else {}))
+    hw = HardwareParams.from_artifact(artifact, array)
+    assert {hw.planes(layer) for layer in hw.layers} == {8, 2, 1}
+    assert hw.external_weights == external and hw.beats_per_row == (2 if external else 1)
+    latents = synthetic_latents(6, 2, 3, 3)
+    run, ref = check(artifact, array, latents, simulator, tmp_path, idle=0.2,
+                     backpressure=0.2, seed=2)
+    assert ref.spike_counts.sum() > 0
+    # A count of 2 or more reached a counts layer: its upper plane mattered.
+    assert max_count_operand(artifact, latents) > 1
+    # Each input word takes its planes in the array: more cycles than multiplying PEs take.
+    mult = HardwareParams.from_artifact(artifact, ArrayConfig(columns=2, **(ports if external
+                                                                           else {})))
+    assert (run.counters["cycles"] > expected_counters(mult, ref)["cycles"]).all()
