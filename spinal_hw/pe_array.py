@@ -58,14 +58,20 @@ class PEArray(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        for t in range(self.rows):
-            for c in range(self.columns):
-                acc = self.acc[t * self.columns + c]
-                with m.If(self.clear):
-                    m.d.sync += acc.eq(0)
-                with m.Elif(self.en[t]):
-                    m.d.sync += acc.eq(acc + self.weight[t][c] * self.operand[t])
+        _accumulate(m, self, lambda t, c: self.weight[t][c] * self.operand[t])
         return m
+
+
+def _accumulate(m: Module, array, term) -> None:
+    """PE ``(t, c)`` of ``array`` adds ``term(t, c)`` where its row is enabled, the clear
+    first."""
+    for t in range(array.rows):
+        for c in range(array.columns):
+            acc = array.acc[t * array.columns + c]
+            with m.If(array.clear):
+                m.d.sync += acc.eq(0)
+            with m.Elif(array.en[t]):
+                m.d.sync += acc.eq(acc + term(t, c))
 
 
 
@@ -115,13 +121,7 @@ class AddPEArray(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        for t in range(self.rows):
-            for c in range(self.columns):
-                acc = self.acc[t * self.columns + c]
-                with m.If(self.clear):
-                    m.d.sync += acc.eq(0)
-                with m.Elif(self.en[t]):
-                    m.d.sync += acc.eq(acc + self.weight[t][c])
+        _accumulate(m, self, lambda t, c: self.weight[t][c])
         return m
 
 
