@@ -50,15 +50,8 @@ CASES = [
 @pytest.mark.parametrize("dataflow", DATAFLOWS)
 @pytest.mark.parametrize("case", range(len(CASES)))
 def test_rtl_equals_golden_on_random_configs(case, dataflow):
-    steps, residual, layer_norm, columns, share = CASES[case]
-    rng = np.random.default_rng(200 + case)
-    net = random_network(rng, timesteps=steps, residual=residual, layer_norm=layer_norm,
-                         d_in=int(rng.integers(3, 9)), hidden=int(rng.integers(3, 12)),
-                         integrator=int(rng.integers(2, 8)), d_out=int(rng.integers(1, 4)),
-                         blocks=int(rng.integers(1, 3)))
-    _, artifact = quantised(net, 300 + case)
-    _, ref = rtl_equals_golden(artifact, columns, synthetic_latents(6, steps, net.d_in, case),
-                               dataflow, share)
+    artifact, latents, columns, share = random_case(case)
+    _, ref = rtl_equals_golden(artifact, columns, latents, dataflow, share)
     assert ref.spike_counts.sum() > 0
 
 
