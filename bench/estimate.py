@@ -45,8 +45,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: (d_in, hidden, blocks, integrator, d_out, timesteps, residual, columns, array): a spread
 #: of small designs; ``array`` overrides the array section (the row-parallel dataflow, the
-#: external weight port). tests/test_estimate.py checks the fit on a design outside it.
+#: external weight port, bit-serial PEs). tests/test_estimate.py checks the fit on a design
+#: outside it.
 RP = {"dataflow": "row_parallel"}
+BS = {"pe": "bit_serial"}
 
 
 def _ext(bus: int, latency: int) -> dict:
@@ -82,6 +84,17 @@ CALIBRATION_POINTS = [
     (32, 64, 1, 64, 7, 8, False, 8, {"neuron_share": 4}),
     (24, 48, 2, 48, 7, 4, True, 8, {"neuron_share": 2}),
     (24, 48, 1, 24, 7, 2, False, 8, {**_ext(32, 8), "neuron_share": 4}),
+    # Bit-serial PEs (array.pe: bit_serial): adders, the feed's plane shifters (per column;
+    # also per row and column in a row-parallel feed of residual counts) and plane counters;
+    # broadcast, residual counts (more planes than spikes), eight steps, row-parallel with
+    # and without residual counts, external weights and shared neuron units.
+    (16, 32, 1, 16, 4, 4, False, 6, BS),
+    (24, 48, 2, 48, 7, 4, True, 4, BS),
+    (32, 64, 1, 64, 7, 8, False, 2, BS),
+    (24, 48, 2, 48, 7, 4, True, 4, {**RP, **BS}),
+    (16, 32, 1, 16, 4, 4, False, 4, {**RP, **BS}),
+    (24, 48, 1, 24, 7, 2, False, 8, {**_ext(32, 8), **BS}),
+    (32, 64, 1, 64, 7, 8, False, 8, {"neuron_share": 4, **BS}),
 ]
 
 

@@ -9,7 +9,11 @@ ROMs Yosys maps to logic; the memories' block RAMs at their geometry (:func:`blo
 which memories Yosys builds of block RAM on the family, and how many blocks each takes at
 its best aspect ratio, :data:`MEMORY_LIBRARY`), a quantity per family. The row-parallel
 dataflow (per-row lists, weight lanes and weight-ROM read ports) and the external weight
-port (row register, beat assembly, tag FIFO) add quantities of their own, zero elsewhere.
+port (row register, beat assembly, tag FIFO) add quantities of their own, zero elsewhere,
+and so do bit-serial PEs (``array.pe: bit_serial``: adders in place of the multiplying
+PEs, the feed's plane shifters and the plane counters in the control), fitted after the
+others, on what the multiplying designs' fit leaves of the bit-serial designs
+(:data:`SERIAL_QUANTITIES`), so that they move no multiplying design's model.
 The coefficients are fitted per family and block (least squares, non-negative) on full
 Yosys syntheses of a spread of small designs (``bench/estimate.py --calibrate`` writes
 ``spinal_hw/configs/resources/calibration.json``, with the points, the measured counts and the tool
@@ -45,9 +49,9 @@ from .params import HardwareParams
 from .paths import CALIBRATION_FILE
 
 __all__ = ["CALIBRATION_FILE", "FAMILY_QUANTITY", "FITTED", "MEMORY_LIBRARY", "REPORTED",
-           "MemoryShape", "block_rams", "caveats", "design_resources", "evaluate", "features",
-           "fit", "fit_shell", "generator_digest", "load_calibration", "memory_mapping",
-           "memory_shapes", "predict", "shell_digest", "shell_features"]
+           "SERIAL_QUANTITIES", "MemoryShape", "block_rams", "caveats", "design_resources",
+           "evaluate", "features", "fit", "fit_shell", "generator_digest", "load_calibration",
+           "memory_mapping", "memory_shapes", "predict", "shell_digest", "shell_features"]
 
 
 #: Resources the model predicts (``mux`` and ``lutram`` are reported by synthesis only).
@@ -70,7 +74,15 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     external port replaces the weight ROM by a row register, its beat assembly and the
     tag FIFO. Neuron units shared by ``array.neuron_share`` columns count once per unit;
     the top selects each unit's column (its accumulator and constants) and steers the
-    results back, per shared column and bit.
+    results back, per shared column and bit. Bit-serial PEs (``array.pe: bit_serial``) are
+    quantities of their own (``add_pe``, ``add_pe_acc_bit``: adders and accumulators, no
+    multiplier), and so are their planes' logic in the control (``plane_base``, the plane
+    counters; ``plane_pe``, per PE position, the shifted weight and row enable it takes;
+    ``plane_row_bit``, each row's select of its operand's bit; ``plane_shift_bit``,
+    the feed's shifted weights, ``array_weight_bits`` per column, and per row and column
+    more in a row-parallel feed of residual counts; ``plane_lane_bit``, the row-parallel
+    rows' select of the shared or their own weight row at that width); a multiplying design
+    has them 0, and a bit-serial one its multiplying PEs' ``pe`` and ``pe_acc_bit``.
 
     The memories' block RAMs are counted at their geometry, per family (``bram@xilinx7``,
     ``bram@ecp5``, ``bram@ice40``: :func:`block_rams`), the quantity of that family's BRAM
@@ -102,8 +114,18 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     has_gain = 1.0 if hw.counts_norm_layers else 0.0
     # The tag FIFO of the external port holds one input index per request in flight.
     tag_depth = hw.array.external_latency // hw.beats_per_row + 3
+    # Bit-serial PEs only add (an accumulator and its adder each, no multiplier); the feed
+    # shifts and negates each column's weight by the plane, once per column for the weight
+    # row every PE row takes (broadcast, external, and the row-parallel input layer), and
+    # the row-parallel feed also shifts each row's own weight row where residual counts take
+    # several planes (spikes take one: no shift).
+    serial = 1.0 if hw.bit_serial else 0.0
+    mult_pes, add_pes = pes * (1.0 - serial), pes * serial
+    counts = any(layer.q.source == "counts" for layer in hw.layers)
+    shifters = serial * C * (1 + (T if row_par and counts else 0))
     return {
-        "pe_array": {"pe": pes, "pe_acc_bit": pes * hw.acc_bits},
+        "pe_array": {"pe": mult_pes, "pe_acc_bit": mult_pes * hw.acc_bits,
+                     "add_pe": add_pes, "add_pe_acc_bit": add_pes * hw.acc_bits},
         "neuron_units": {"unit": units, "unit_acc_bit": units * hw.acc_bits},
         "spike_detector": {"base": 1.0, "row": T, "row_list_bit": row_par * T * hw.index_bits},
         "gain_unit": {"base": has_gain,
@@ -127,7 +149,19 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
                     "external_base": ext,
                     "external_row_bit": ext * (hw.row_bits + hw.array.external_bus_bits
                                                * (hw.beats_per_row - 1)),
-                    "external_tag_bit": ext * tag_depth * hw.index_bits},
+                    "external_tag_bit": ext * tag_depth * hw.index_bits,
+                    # Bit-serial: the sequencer's plane counter and the planes' delay line
+                    # (the external feed's plane counter and held operand address), and the
+                    # feed's plane shifters, array_weight_bits wide each.
+                    "plane_base": serial,
+                    # Per PE position: the shifted weight each PE takes and its row's enable.
+                    "plane_pe": add_pes,
+                    # Each row's enable: its operand's bit at the plane (a select per row).
+                    "plane_row_bit": serial * T * num.input_bits,
+                    "plane_shift_bit": shifters * hw.array_weight_bits,
+                    # The row-parallel rows' select between the shared and their own weight
+                    # row, at the shifted width, per row and column.
+                    "plane_lane_bit": serial * row_par * T * C * hw.array_weight_bits},
         "memories": {"weight_bit": weight_bits,
                      "weight_port_bit": weight_bits * (lists - 1),
                      "buffer_bit": buffer_bits,
@@ -481,36 +515,66 @@ def _fitted_quantities(names: list[str], resource: str, family: str) -> list[str
     return [n for n in names if FAMILY_QUANTITY not in n]
 
 
+#: The quantities of bit-serial PEs (:func:`features`; zero in every multiplying design).
+#: :func:`fit` takes them second: the others on the designs where these are all zero, then
+#: these on the rest of the designs' residuals, so that a multiplying design's model is the
+#: one its own kind's syntheses give, whatever the bit-serial designs add (their neuron
+#: units, spike detector, gain unit and memories are a multiplying design's).
+SERIAL_QUANTITIES = ("add_pe", "add_pe_acc_bit", "plane_base", "plane_pe", "plane_row_bit",
+                     "plane_shift_bit", "plane_lane_bit")
+
+
 def fit(points: list[dict[str, Any]]) -> dict[str, Any]:
     """Coefficients per family, block and resource from calibration ``points``.
 
     Each point is ``{"features": features(hw), "synthesis": {family: tally}}`` where a
     tally is :func:`spinal_hw.estimate.synthesise`'s ``blocks`` mapping. A resource's fit on a
     family takes the block's quantities :func:`_fitted_quantities` names; the others'
-    coefficients are 0.
+    coefficients are 0. The quantities but :data:`SERIAL_QUANTITIES` are fitted on the
+    points where those are all zero (the multiplying designs), and those then on the other
+    points' residuals.
     """
     families = sorted({f for p in points for f in p["synthesis"]})
     out: dict[str, Any] = {}
     for fam in families:
         rows = [p for p in points if fam in p["synthesis"]]
+        # The multiplying designs: no bit-serial quantity in any block. Where there are none
+        # (a fit of other quantities), every design is.
+        plain = [p for p in rows if not any(v for q in p["features"].values()
+                                            for n, v in q.items() if n in SERIAL_QUANTITIES)]
+        others = [p for p in rows if p not in plain] if plain else []
         blocks: dict[str, Any] = {}
         for block, feats in rows[0]["features"].items():
             names = list(feats)
             coefs = {}
             for resource in FITTED:
                 used = _fitted_quantities(names, resource, fam)
-                a = np.array([[p["features"][block][n] for n in used] for p in rows], float)
-                b = np.array([p["synthesis"][fam]["blocks"][block][resource] for p in rows],
-                             float)
-                # Relative errors count: each design's rows are weighted by 1 / its total.
-                w = 1.0 / np.array([max(p["synthesis"][fam]["total"][resource], 1)
-                                    for p in rows], float)
-                x = (_nnls(a * w[:, None], b * w) if b.any() else np.zeros(len(used)))
-                fitted = dict(zip(used, x, strict=True))
+                second = [n for n in used if n in SERIAL_QUANTITIES]
+                first = [n for n in used if n not in SERIAL_QUANTITIES]
+                fitted = _fit_rows(plain or rows, block, fam, resource, first)
+                if second:
+                    fitted.update(_fit_rows(others, block, fam, resource, second, fitted))
                 coefs[resource] = {n: float(fitted.get(n, 0.0)) for n in names}
             blocks[block] = coefs
         out[fam] = blocks
     return out
+
+
+def _fit_rows(rows: list[dict[str, Any]], block: str, fam: str, resource: str,
+              used: list[str], fixed: dict[str, float] | None = None) -> dict[str, float]:
+    """Non-negative least squares of ``block``'s ``resource`` on ``fam`` over ``rows`` in the
+    quantities ``used``, less what the ``fixed`` coefficients already account for."""
+    if not rows or not used:
+        return dict.fromkeys(used, 0.0)
+    fixed = fixed or {}
+    a = np.array([[p["features"][block][n] for n in used] for p in rows], float)
+    b = np.array([p["synthesis"][fam]["blocks"][block][resource]
+                  - sum(c * p["features"][block][n] for n, c in fixed.items())
+                  for p in rows], float)
+    # Relative errors count: each design's rows are weighted by 1 / its total.
+    w = 1.0 / np.array([max(p["synthesis"][fam]["total"][resource], 1) for p in rows], float)
+    x = _nnls(a * w[:, None], b * w) if b.any() else np.zeros(len(used))
+    return dict(zip(used, (float(v) for v in x), strict=True))
 
 
 def shell_overhead(point: dict[str, Any], family: str) -> dict[str, float]:

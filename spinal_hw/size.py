@@ -3,8 +3,11 @@
 The search walks the array shapes the generator builds (:func:`candidate_arrays`): the
 column counts, the dataflow (``broadcast``: one weight-memory read port; ``row_parallel``:
 the weight memory banked into one read port per row, the rows being the time steps of the
-window, ``docs/architecture.md``) and where the weights live (on chip, or streamed through
-the external weight port when they exceed the device's block RAM). For each it computes
+window, ``docs/architecture.md``), where the weights live (on chip, or streamed through
+the external weight port when they exceed the device's block RAM) and what the PEs do
+(``array.pe``: multiply, a DSP each where the family has them, or add one bit-plane of the
+operand per cycle, no DSP, the multi-bit layers' accumulation that many times longer). For
+each it computes
 
 - the cycles of one inference by the cycle model (:mod:`spinal_hw.cycle_model`, which the
   tests hold equal to the RTL) at the given activity: worst case (every input active and
@@ -32,17 +35,17 @@ import numpy as np
 
 from quantize.golden import Activity
 
-from .config import DATAFLOWS, NEURON_SHARES, WEIGHT_PLACEMENTS, ArrayConfig, Config
+from .config import DATAFLOWS, NEURON_SHARES, PE_KINDS, WEIGHT_PLACEMENTS, ArrayConfig, Config
 from .cycle_model import expected_counters, issue_cycles
 from .energy import energy_per_inference
 from .errors import InputError, SizingError
 from .fsutil import atomic_file
 from .params import HardwareParams
 
-__all__ = ["BRAM_BITS", "NEURON_SHARES", "WEIGHT_PLACEMENTS", "SizingError", "activity",
-           "candidate_arrays", "candidate_columns", "confirm_by_synthesis", "evaluate",
-           "over_device", "pareto_front", "parse_shares", "search", "search_fastest",
-           "sizing_activity"]
+__all__ = ["BRAM_BITS", "NEURON_SHARES", "PE_KINDS", "WEIGHT_PLACEMENTS", "SizingError",
+           "activity", "candidate_arrays", "candidate_columns", "confirm_by_synthesis",
+           "evaluate", "over_device", "pareto_front", "parse_pes", "parse_shares", "search",
+           "search_fastest", "sizing_activity"]
 
 #: Bits of one block RAM of each family's ``bram`` unit (configs/devices.yaml).
 BRAM_BITS = {"xilinx7": 36 * 1024, "ecp5": 18 * 1024, "ice40": 4 * 1024}
@@ -92,6 +95,22 @@ def parse_shares(text: str) -> tuple[int, ...]:
     return tuple(sorted(set(shares)))
 
 
+def parse_pes(text: str) -> tuple[str, ...]:
+    """``--pe``'s comma-separated list of PE kinds (:data:`PE_KINDS`), in that order."""
+    pes = [v.strip() for v in text.split(",") if v.strip()]
+    bad = [v for v in pes if v not in PE_KINDS]
+    if bad or not pes:
+        raise InputError(f"--pe must list some of {', '.join(PE_KINDS)}, comma-separated, "
+                         f"not {text!r}")
+    return tuple(k for k in PE_KINDS if k in pes)
+
+
+def _shape(p: dict[str, Any]) -> str:
+    """A point's array in words, for the messages."""
+    return (f"{p['columns']} columns, {p['neuron_share']} per neuron unit, {p['dataflow']}, "
+            f"{p['pe']} PEs, weights {p['weights']}")
+
+
 def candidate_columns(artifact, limit: int | None = None) -> list[int]:
     """Column counts worth trying: every count that changes some layer's tiling.
 
@@ -128,7 +147,7 @@ def _evaluate(hw: HardwareParams, act: Activity, family: str,
     e = energy_per_inference(hw, counters, family)
     point = {"columns": hw.array.columns, "rows": hw.rows, "pes": hw.rows * hw.array.columns,
              "neuron_share": hw.array.neuron_share, "dataflow": hw.array.dataflow,
-             "weights": hw.weight_store,
+             "pe": hw.array.pe, "weights": hw.weight_store,
              "cycles": cycles, "latency_ms": cycles / (hw.array.clock_mhz * 1e3),
              **{k: res[k] for k in ("lut", "ff", "bram", "dsp")},
              "energy_uj": e["energy_uj"], "weight_bits": hw.weight_bits_total,
@@ -157,11 +176,13 @@ def over_device(point: dict[str, Any], dev: dict[str, Any] | None, family: str
 def candidate_arrays(artifact, array: ArrayConfig, dataflows: tuple[str, ...],
                      weights: str, dev: dict[str, Any] | None, family: str,
                      max_columns: int | None = None,
-                     neuron_shares: tuple[int, ...] = (1,)) -> list[ArrayConfig]:
+                     neuron_shares: tuple[int, ...] = (1,),
+                     pes: tuple[str, ...] | None = None) -> list[ArrayConfig]:
     """The array shapes of the search: every :func:`candidate_columns` count for each of
     ``dataflows``, with the weights on chip, through the external port, or (``"auto"``)
-    on chip unless they exceed the device's block RAM, and for each of ``neuron_shares``
-    (columns per neuron unit) the counts rounded up to its multiples.
+    on chip unless they exceed the device's block RAM, for each of ``neuron_shares``
+    (columns per neuron unit) the counts rounded up to its multiples, and each of ``pes``
+    (PE kinds, :data:`PE_KINDS`; default ``array``'s).
 
     The external port keeps ``array``'s bus width and latency; it serves the broadcast
     dataflow only (the row-parallel one would need one port per row), so row-parallel
@@ -174,6 +195,10 @@ def candidate_arrays(artifact, array: ArrayConfig, dataflows: tuple[str, ...],
     if bad or not dataflows:
         raise InputError(f"--dataflow must list some of {', '.join(DATAFLOWS)}, not "
                          f"{','.join(dataflows)!r}")
+    pes = (array.pe,) if pes is None else tuple(pes)
+    if not pes or any(k not in PE_KINDS for k in pes):
+        raise InputError(f"--pe must list some of {', '.join(PE_KINDS)}, comma-separated, "
+                         f"not {','.join(pes)!r}")
     if weights == "external" and "broadcast" not in dataflows:
         raise InputError("--weights external needs the broadcast dataflow (the external port "
                          "serves one weight row at a time)")
@@ -191,15 +216,18 @@ def candidate_arrays(artifact, array: ArrayConfig, dataflows: tuple[str, ...],
             counts = sorted({-(-c // share) * share
                              for c in candidate_columns(artifact, max_columns)})
             out += [dataclasses.replace(array, columns=c, dataflow=dataflow,
-                                        weight_budget_kbit=dataflow_budget, neuron_share=share)
-                    for c in counts if max_columns is None or c <= max_columns]
+                                        weight_budget_kbit=dataflow_budget, neuron_share=share,
+                                        pe=pe)
+                    for pe in pes for c in counts if max_columns is None or c <= max_columns]
     return out
 
 
 def _limit(hw: HardwareParams, act: Activity, cycles: np.ndarray) -> dict[str, Any]:
     """Where the cycles of design ``arr`` go on its slowest vector: issuing weight rows
     (memory bandwidth: one row per read port and cycle, or a row every ``beats_per_row``
-    cycles through the external port) and everything else (the compute pipeline).
+    cycles through the external port; bit-serial PEs hold each row for its layer's planes,
+    on chip, and through the port take a row every ``max(beats_per_row, planes)`` cycles)
+    and everything else (the compute pipeline).
 
     Called on the fastest searched design, this is what the search can offer at best and
     why: the widest array is not always the fastest (through the external port a row of
@@ -211,20 +239,23 @@ def _limit(hw: HardwareParams, act: Activity, cycles: np.ndarray) -> dict[str, A
         issue = issue_cycles(hw, layer, int(act.active_inputs[k, layer.index]),
                              act.nonzero_inputs[k, layer.index])
         if hw.external_weights:
-            issue *= hw.beats_per_row
+            issue *= max(hw.beats_per_row, hw.planes(layer))
+        else:
+            issue *= hw.planes(layer)
         rows += issue * layer.tiles
     total = int(cycles[k])
     return {"cycles": total, "weight_rows": rows, "pipeline": total - rows,
             "columns": hw.array.columns, "neuron_share": hw.array.neuron_share,
-            "dataflow": hw.array.dataflow, "weights": hw.weight_store}
+            "dataflow": hw.array.dataflow, "pe": hw.array.pe, "weights": hw.weight_store}
 
 
 def search(artifact, config: Config, budget_ms: float, family: str,
            dev: dict[str, Any] | None, act: Activity,
            max_columns: int | None = None, dataflows: tuple[str, ...] = DATAFLOWS,
-           weights: str = "auto", neuron_shares: tuple[int, ...] = NEURON_SHARES
-           ) -> dict[str, Any]:
-    """Sweep :func:`candidate_arrays`; the passing design with the fewest LUTs.
+           weights: str = "auto", neuron_shares: tuple[int, ...] = NEURON_SHARES,
+           pes: tuple[str, ...] = PE_KINDS) -> dict[str, Any]:
+    """Sweep :func:`candidate_arrays` (for each PE kind of ``pes``); the passing design with
+    the fewest LUTs.
 
     Returns ``{"chosen", "points", "fastest"}`` (plain data); raises :class:`SizingError`
     naming the binding constraint when nothing passes.
@@ -233,7 +264,7 @@ def search(artifact, config: Config, budget_ms: float, family: str,
         # inf would also be written to size.json as Infinity, which JSON readers refuse.
         raise InputError(f"--latency-budget-ms must be a finite number > 0, not {budget_ms!r}")
     points, fastest = _sweep(artifact, config, family, dev, act, max_columns, dataflows,
-                             weights, neuron_shares)
+                             weights, neuron_shares, pes)
     clock_khz = config.array.clock_mhz * 1e3
     for p in points:
         p["meets_budget"] = p["latency_ms"] <= budget_ms
@@ -245,8 +276,7 @@ def search(artifact, config: Config, budget_ms: float, family: str,
     fast = [p for p in points if p["meets_budget"]]
     if not fast:
         budget_cycles = budget_ms * clock_khz
-        shape = (f"{fastest['columns']} columns, {fastest['neuron_share']} per neuron unit, "
-                 f"{fastest['dataflow']}, weights {fastest['weights']}")
+        shape = _shape(fastest)
         if fastest["weight_rows"] > budget_cycles:
             what = (f"memory bandwidth: the fastest searched design ({shape}) spends "
                     f"{fastest['weight_rows']} of its {fastest['cycles']} cycles issuing weight "
@@ -261,20 +291,20 @@ def search(artifact, config: Config, budget_ms: float, family: str,
     smallest = min(fast, key=lambda p: p["lut"])
     over = _overshoot(smallest["over_device"])
     raise SizingError(f"device capacity: the smallest design meeting {budget_ms:g} ms "
-                      f"({smallest['columns']} columns, {smallest['dataflow']}, weights "
-                      f"{smallest['weights']}) does not fit {dev['name']}: {over}")
+                      f"({_shape(smallest)}) does not fit {dev['name']}: {over}")
 
 
 def _sweep(artifact, config: Config, family: str, dev: dict[str, Any] | None, act: Activity,
            max_columns: int | None, dataflows: tuple[str, ...], weights: str,
-           neuron_shares: tuple[int, ...]) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+           neuron_shares: tuple[int, ...], pes: tuple[str, ...]
+           ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Every candidate array evaluated (with its ``over_device``), and where the cycles of
     the fastest of them go (:func:`_limit`)."""
     from . import resources
 
     calibration = resources.load_calibration()
     arrays = candidate_arrays(artifact, config.array, tuple(dataflows), weights, dev, family,
-                              max_columns, tuple(neuron_shares))
+                              max_columns, tuple(neuron_shares), tuple(pes))
     points, runs = [], []
     for arr in arrays:
         hw = HardwareParams.from_artifact(artifact, arr)
@@ -298,11 +328,13 @@ def _overshoot(over: dict[str, dict[str, float]]) -> str:
 def search_fastest(artifact, config: Config, family: str, dev: dict[str, Any] | None,
                    act: Activity, max_columns: int | None = None,
                    dataflows: tuple[str, ...] = DATAFLOWS, weights: str = "auto",
-                   neuron_shares: tuple[int, ...] = NEURON_SHARES) -> dict[str, Any]:
-    """The fastest design of :func:`candidate_arrays` that fits ``dev`` (fewest LUTs among
-    equals), and what stops a faster one: the device's capacity (the smallest faster design
-    and its overshoot), or nothing in the device when no searched design is faster (with
-    where its cycles go: issuing weight rows, or the compute pipeline).
+                   neuron_shares: tuple[int, ...] = NEURON_SHARES,
+                   pes: tuple[str, ...] = PE_KINDS) -> dict[str, Any]:
+    """The fastest design of :func:`candidate_arrays` (for each PE kind of ``pes``) that fits
+    ``dev`` (fewest LUTs among equals), and what stops a faster one: the device's capacity
+    (the smallest faster design and its overshoot), or nothing in the device when no
+    searched design is faster (with where its cycles go: issuing weight rows, or the
+    compute pipeline).
 
     Returns ``{"chosen", "points", "fastest", "binding"}`` (``passes``: fits the device);
     raises :class:`SizingError` when no design fits.
@@ -310,25 +342,23 @@ def search_fastest(artifact, config: Config, family: str, dev: dict[str, Any] | 
     if dev is None:
         raise InputError("--fastest needs --device (the design must fit something)")
     points, fastest = _sweep(artifact, config, family, dev, act, max_columns, dataflows,
-                             weights, neuron_shares)
+                             weights, neuron_shares, pes)
     for p in points:
         p["passes"] = not p["over_device"]
     fits = [p for p in points if p["passes"]]
     if not fits:
         smallest = min(points, key=lambda p: p["lut"])
         raise SizingError(f"device capacity: no design fits {dev['name']}; the smallest "
-                          f"({smallest['columns']} columns, {smallest['dataflow']}, weights "
-                          f"{smallest['weights']}) needs {_overshoot(smallest['over_device'])}")
+                          f"({_shape(smallest)}) needs {_overshoot(smallest['over_device'])}")
     chosen = min(fits, key=lambda p: (p["latency_ms"], p["lut"]))
     faster = [p for p in points if p["latency_ms"] < chosen["latency_ms"]]
     if faster:
         near = min(faster, key=lambda p: p["lut"])
         binding = {"constraint": "device capacity",
                    "next_faster": {k: near[k] for k in ("columns", "neuron_share", "dataflow",
-                                                        "weights", "latency_ms")},
+                                                        "pe", "weights", "latency_ms")},
                    "over_device": near["over_device"],
-                   "text": f"device capacity: the smallest faster design ({near['columns']} "
-                           f"columns, {near['dataflow']}, weights {near['weights']}, "
+                   "text": f"device capacity: the smallest faster design ({_shape(near)}, "
                            f"{near['latency_ms']:.4g} ms) needs "
                            f"{_overshoot(near['over_device'])} on {dev['name']}"}
     else:
@@ -364,7 +394,7 @@ def confirm_by_synthesis(artifact, points: list[dict[str, Any]], families, cache
     Returns
     -------
     list of dict
-        Per point: ``columns``, ``dataflow``, ``weights``, ``array``, ``neuron_share``
+        Per point: ``columns``, ``dataflow``, ``pe``, ``weights``, ``array``, ``neuron_share``
         (columns per neuron unit) and ``families``:
         family -> ``synthesis`` and ``model`` (``lut``, ``ff``, ``bram``, ``dsp``),
         ``relative_error`` ((model - synthesis) / synthesis, the synthesis floored at 1),
@@ -376,11 +406,13 @@ def confirm_by_synthesis(artifact, points: list[dict[str, Any]], families, cache
     calibration = calibration or resources.load_calibration()
     hws = [HardwareParams.from_artifact(artifact, ArrayConfig(**p["array"])) for p in points]
     names = [f"{p['columns']} columns/{p['array'].get('neuron_share', 1)} per unit "
-             f"{p['dataflow']} weights {p['weights']}" for p in points]
+             f"{p['dataflow']} {p['array'].get('pe', 'multiply')} weights {p['weights']}"
+             for p in points]
     synth = synthesise_designs(hws, families, cache_dir, pool, names=names, progress=progress)
     out = []
     for p, hw, per_family in zip(points, hws, synth, strict=True):
         entry = {k: p[k] for k in ("columns", "dataflow", "weights", "array")}
+        entry["pe"] = p["array"].get("pe", "multiply")
         entry["neuron_share"] = p["array"].get("neuron_share", 1)
         entry["families"] = {}
         for fam, res in per_family.items():

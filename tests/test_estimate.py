@@ -185,6 +185,33 @@ def test_neuron_share_reaches_the_synthesised_design(tmp_path, capsys):
     assert 0 < units[2] < units[1]
 
 
+def test_pe_override_reaches_the_synthesised_design(tmp_path, capsys):
+    """``--pe bit_serial`` over a multiplying config: the design synthesised has adders for
+    PEs, no DSP among them (the model none either), and says so; a kind not of PE_KINDS is a
+    one-line exit 2."""
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(yaml.safe_dump({
+        "network": {"d_in": 4, "hidden": 6, "blocks": 1, "integrator": 4, "d_out": 2,
+                    "timesteps": 2},
+        "array": {"columns": 2, "clock_mhz": 20.0}}))
+    code, out, _ = run_cli(capsys, "estimate", "--config", cfg, "--families", "ice40",
+                           "--no-fmax", "--pe", "bit_serial", "--cache", tmp_path / "cache",
+                           "--json")
+    assert code == 0
+    got = json.loads(out)
+    assert got["design"]["pe"] == "bit_serial"
+    ice40 = got["families"]["ice40"]
+    assert ice40["blocks"]["pe_array"]["dsp"] == 0 and ice40["blocks"]["pe_array"]["lut"] > 0
+    assert ice40["model"]["blocks"]["pe_array"]["dsp"] == 0
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_:
+        main(["estimate", "--config", str(cfg), "--pe", "adder", "--cache",
+              str(tmp_path / "cache")])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and err.count("\n") == 1 and "--pe" in err
+    assert "'multiply', 'bit_serial'" in err
+
+
 @pytest.mark.parametrize("args, message", [
     (["--families", "xilinx7,virtex"], "unknown device family 'virtex'"),
     (["--device", "LFE5U-99F"], "unknown device 'LFE5U-99F'"),

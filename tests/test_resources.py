@@ -134,6 +134,156 @@ def test_dataflow_and_weight_port_quantities():
         assert base[name] == rp[name] == ext[name]
 
 
+#: The quantities bit-serial PEs bring (features()): zero in every multiplying design.
+BIT_SERIAL_QUANTITIES = {"pe_array": ("add_pe", "add_pe_acc_bit"),
+                         "control": ("plane_base", "plane_pe", "plane_row_bit",
+                                     "plane_shift_bit", "plane_lane_bit")}
+
+
+@pytest.mark.parametrize("array", [{}, {"dataflow": "row_parallel"},
+                                   {"weight_budget_kbit": 0, "external_bus_bits": 8},
+                                   {"neuron_share": 2}], ids=["broadcast", "row_parallel",
+                                                             "external", "shared"])
+def test_bit_serial_pes_enter_their_own_quantities_only(array):
+    """A bit-serial design has the multiplying design's quantities but its PEs' (adders in
+    their place: as many, as wide) and the planes' logic in the control; a multiplying
+    design has the bit-serial quantities 0, so its model is the one fitted before them."""
+    mult, serial = resources.features(_hw(**array)), resources.features(
+        _hw(**array, pe="bit_serial"))
+    hw = _hw(**array, pe="bit_serial")
+    for block, names in BIT_SERIAL_QUANTITIES.items():
+        assert all(mult[block][n] == 0 for n in names), block
+    assert serial["pe_array"] == {"pe": 0, "pe_acc_bit": 0, "add_pe": mult["pe_array"]["pe"],
+                                  "add_pe_acc_bit": mult["pe_array"]["pe_acc_bit"]}
+    # One shifter per column: the row-parallel rows' own weight rows hold spikes here (one
+    # plane, no shift; test_row_parallel_residual_counts_shift_every_row).
+    assert serial["control"]["plane_shift_bit"] == hw.array.columns * hw.array_weight_bits > 0
+    assert serial["control"]["plane_base"] == 1
+    assert serial["control"]["plane_pe"] == mult["pe_array"]["pe"] == mult["control"]["pe"]
+    assert {n for names in BIT_SERIAL_QUANTITIES.values() for n in names} == \
+        set(resources.SERIAL_QUANTITIES)
+    assert serial["control"]["plane_row_bit"] == hw.rows * hw.num.input_bits
+    lanes = hw.rows * hw.array.columns * hw.array_weight_bits
+    assert serial["control"]["plane_lane_bit"] == \
+        (lanes if array.get("dataflow") == "row_parallel" else 0)
+    for block in mult:
+        rest = {n: v for n, v in serial[block].items()
+                if n not in BIT_SERIAL_QUANTITIES.get(block, ()) and block != "pe_array"}
+        assert rest == {n: v for n, v in mult[block].items() if n in rest}, block
+
+
+def test_row_parallel_residual_counts_shift_every_row():
+    """Residual counts take several planes: the row-parallel feed shifts each row's own
+    weight row beside the input layer's shared one (T + 1 shifters per column); the
+    broadcast feed shifts the one row every PE row takes."""
+    from quantize.flow import untrained_artifact
+    from spinal_hw.config import ArrayConfig, Config, NetworkConfig
+    from spinal_hw.params import HardwareParams
+
+    net = NetworkConfig(d_in=8, hidden=16, blocks=1, integrator=16, d_out=3, timesteps=4,
+                        residual=True)
+    shift = {}
+    for dataflow in ("broadcast", "row_parallel"):
+        arr = ArrayConfig(columns=4, dataflow=dataflow, pe="bit_serial")
+        hw = HardwareParams.from_artifact(untrained_artifact(Config(network=net, array=arr)),
+                                          arr)
+        assert any(layer.q.source == "counts" for layer in hw.layers)
+        shift[dataflow] = resources.features(hw)["control"]["plane_shift_bit"]
+        unit = 4 * hw.array_weight_bits
+    assert shift == {"broadcast": unit, "row_parallel": unit * (1 + 4)}
+
+
+def test_multiplying_calibration_points_keep_their_quantities():
+    """Every multiplying small calibration design's quantities, recomputed, are those it was
+    fitted on (the calibration's record), the bit-serial ones 0 among them."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "bench"))
+    try:
+        from estimate import point_hw
+    finally:
+        sys.path.pop(0)
+    cal = resources.load_calibration()
+    small = [p for p in cal["points"] if p["point"][0] < 768]
+    multiplying = [p for p in small if p["point"][8].get("pe", "multiply") == "multiply"]
+    assert len(multiplying) >= 20
+    for p in multiplying:
+        feats = resources.features(point_hw(tuple(p["point"])))
+        assert feats == p["features"], p["point"]
+        for block, names in BIT_SERIAL_QUANTITIES.items():
+            assert all(feats[block][n] == 0 for n in names), p["point"]
+
+
+def test_the_multiplying_designs_model_is_fitted_on_their_own_kind():
+    """The bit-serial calibration designs move no coefficient a multiplying design uses: the
+    calibration's model of every multiplying design is that of a fit on the multiplying
+    designs alone (resources.SERIAL_QUANTITIES are fitted second, on what remains)."""
+    cal = resources.load_calibration()
+    multiplying = [p for p in cal["points"] if p["point"][8].get("pe", "multiply") == "multiply"]
+    assert len(multiplying) < len(cal["points"])
+    alone = resources.fit(multiplying)
+    for p in multiplying:
+        for family in p["synthesis"]:
+            for r in resources.FITTED:
+                assert model_total(cal["coefficients"], p["features"], family, r) == \
+                    pytest.approx(model_total(alone, p["features"], family, r), rel=1e-9,
+                                  abs=1e-6), (p["point"], family, r)
+
+
+def _bit_serial_points(cal):
+    return [p for p in cal["points"] if p["point"][8].get("pe") == "bit_serial"]
+
+
+def test_bit_serial_designs_within_tolerance_of_their_synthesis():
+    """The bit-serial calibration designs (broadcast, residual, eight steps, row-parallel with
+    residual counts, external weights, shared neuron units), every family: the model within
+    TOLERANCE of the stored synthesis (ROW_PARALLEL_TOLERANCE row-parallel), and the block
+    RAMs exactly."""
+    cal = resources.load_calibration()
+    points = _bit_serial_points(cal)
+    arrays = [p["point"][8] for p in points]
+    assert len(points) >= 6
+    assert any(a.get("dataflow") == "row_parallel" for a in arrays)
+    assert any(a.get("weight_budget_kbit") == 0 for a in arrays)
+    assert any(a.get("neuron_share", 1) > 1 for a in arrays)
+    assert any(p["point"][6] for p in points) and {p["point"][5] for p in points} >= {4, 8}
+    for p in points:
+        assert set(p["synthesis"]) == set(FAMILIES)
+        bound = (ROW_PARALLEL_TOLERANCE if p["point"][8].get("dataflow") == "row_parallel"
+                 else TOLERANCE)
+        for family, synth in p["synthesis"].items():
+            for r in CHECKED:
+                model = model_total(cal["coefficients"], p["features"], family, r)
+                err = abs(model - synth["total"][r]) / max(synth["total"][r], 1)
+                assert err <= bound, (p["point"], family, r, model, synth["total"][r])
+            model = model_total(cal["coefficients"], p["features"], family, "bram")
+            assert model == pytest.approx(synth["total"]["bram"], abs=0.01), (p["point"], family)
+
+
+def test_bit_serial_pe_array_has_no_dsp():
+    """No bit-serial PE multiplies: synthesis put no DSP in the PE array of any bit-serial
+    calibration design, and the model gives its adders none; its DSPs are those of the
+    blocks a multiplying design has beside its PEs (the neuron units, and on ECP5 the spike
+    detector's and the control's few), as in the multiplying twin (within one DSP: the fit
+    may give the planes' logic a part of one on a family)."""
+    cal = resources.load_calibration()
+    for p in _bit_serial_points(cal):
+        for family, synth in p["synthesis"].items():
+            assert synth["blocks"]["pe_array"]["dsp"] == 0, (p["point"], family)
+            assert synth["blocks"]["neuron_units"]["dsp"] > 0, (p["point"], family)
+            blocks = resources.evaluate(cal["coefficients"][family], p["features"])
+            assert blocks["pe_array"]["dsp"] == 0, (p["point"], family)
+    for family in FAMILIES:
+        coefs = cal["coefficients"][family]["pe_array"]["dsp"]
+        assert coefs["add_pe"] == coefs["add_pe_acc_bit"] == 0, family
+        serial = resources.predict(_hw(pe="bit_serial"), family, cal)
+        mult = resources.predict(_hw(), family, cal)
+        assert serial["blocks"]["pe_array"]["dsp"] == 0
+        assert serial["total"]["dsp"] == pytest.approx(
+            mult["total"]["dsp"] - mult["blocks"]["pe_array"]["dsp"], abs=1.0), family
+    assert resources.predict(_hw(), "xilinx7", cal)["blocks"]["pe_array"]["dsp"] > 0
+
+
 def test_a_calibration_of_other_quantities_is_refused():
     cal = resources.load_calibration()
     stale = json.loads(json.dumps(cal))

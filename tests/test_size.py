@@ -15,7 +15,7 @@ from quantize.golden import Activity, GoldenModel
 from quantize.latents import synthetic_latents
 from spinal_hw import resources
 from spinal_hw.cli import main
-from spinal_hw.config import NEURON_SHARES, ArrayConfig, Config, NetworkConfig
+from spinal_hw.config import NEURON_SHARES, PE_KINDS, ArrayConfig, Config, NetworkConfig
 from spinal_hw.cycle_model import expected_counters, predict_cycles
 from spinal_hw.errors import InputError
 from spinal_hw.params import HardwareParams
@@ -36,10 +36,10 @@ def small(tmp_path_factory):
     return d, cfg, artifact
 
 
-def brute_force(artifact, family="xilinx7", active=None, nonzero=None):
-    """Latency and modelled LUTs of every column count, dataflow and neuron share (key
-    ``(dataflow, columns, share)``), computed directly (worst case unless the activity
-    ``active[N, layers]``, ``nonzero[N, layers, T]``)."""
+def brute_force(artifact, family="xilinx7", active=None, nonzero=None, pes=PE_KINDS):
+    """Latency and modelled LUTs of every column count, dataflow, neuron share and PE kind
+    of ``pes`` (key ``(dataflow, columns, share, pe)``), computed directly (worst case unless
+    the activity ``active[N, layers]``, ``nonzero[N, layers, T]``)."""
     out = {}
     if active is None:
         active = np.array([[layer.n_in for layer in artifact.layers]])
@@ -49,16 +49,18 @@ def brute_force(artifact, family="xilinx7", active=None, nonzero=None):
     for dataflow in ("broadcast", "row_parallel"):
         for share in NEURON_SHARES:
             for c in range(share, -(-(widest + 3) // share) * share + 1, share):
-                hw = HardwareParams.from_artifact(artifact, ArrayConfig(
-                    columns=c, clock_mhz=CLOCK_MHZ, dataflow=dataflow, neuron_share=share))
-                cycles = int(predict_cycles(hw, active, nonzero).max())
-                out[dataflow, c, share] = (cycles / (CLOCK_MHZ * 1e3),
-                                           resources.predict(hw, family)["total"]["lut"])
+                for pe in pes:
+                    hw = HardwareParams.from_artifact(artifact, ArrayConfig(
+                        columns=c, clock_mhz=CLOCK_MHZ, dataflow=dataflow, neuron_share=share,
+                        pe=pe))
+                    cycles = int(predict_cycles(hw, active, nonzero).max())
+                    out[dataflow, c, share, pe] = (cycles / (CLOCK_MHZ * 1e3),
+                                                   resources.predict(hw, family)["total"]["lut"])
     return out
 
 
 def key(point):
-    return point["dataflow"], point["columns"], point["neuron_share"]
+    return point["dataflow"], point["columns"], point["neuron_share"], point["pe"]
 
 
 def smallest_passing(table, budget):
@@ -93,8 +95,12 @@ def test_size_picks_the_smallest_passing_design(small, capsys):
     saved = json.loads((d / "run" / "size.json").read_text())
     assert saved["chosen"] == result["chosen"]
     assert {key(p) for p in saved["points"]} <= set(table)
-    # Every neuron share of the default search is among the points.
+    # Every neuron share and PE kind of the default search is among the points, each point
+    # and the chosen one recording its PE kind (also in its array).
     assert {p["neuron_share"] for p in saved["points"]} == set(NEURON_SHARES)
+    assert {p["pe"] for p in saved["points"]} == set(PE_KINDS)
+    assert all(p["pe"] == p["array"]["pe"] for p in saved["points"])
+    assert result["chosen"]["pe"] == expected[3] == result["chosen"]["array"]["pe"]
     assert (d / "run" / "pareto.png").stat().st_size > 0
 
 
@@ -219,7 +225,8 @@ def test_weights_beyond_the_device_block_ram_stream_through_the_external_port(sm
     for p in json.loads((d / "ext" / "size.json").read_text())["points"]:
         assert p["weights"] == "external" and p["dataflow"] == "broadcast"
         # The same array with on-chip weights: no request latency, no beats.
-        assert p["latency_ms"] > table["broadcast", p["columns"], p["neuron_share"]][0]
+        assert p["latency_ms"] > table["broadcast", p["columns"], p["neuron_share"],
+                                       p["pe"]][0]
 
 
 def test_bad_dataflow_and_weights(small, capsys):
@@ -394,3 +401,80 @@ def test_a_bus_width_the_shell_cannot_take_is_refused_before_the_sweep(small, tm
     assert code == 2 and not out.exists()
     assert err.strip().count("\n") == 0
     assert "array.external_bus_bits: 16 is not a data width the AXI4 read master takes" in err
+
+
+def test_pe_multiply_reproduces_the_multiplying_search(small, capsys):
+    """``--pe multiply`` searches what the search was before bit-serial PEs: the smallest
+    passing multiplying design by brute force over multiplying designs alone, and the same
+    multiplying points as the default search (which has the bit-serial ones beside)."""
+    d, cfg, artifact = small
+    table = brute_force(artifact, pes=("multiply",))
+    latencies = sorted({lat for lat, _ in table.values()})
+    budget = latencies[len(latencies) // 2]
+    expected, _ = smallest_passing(table, budget)
+    sweeps = {}
+    for name, extra in (("multiply", ["--pe", "multiply"]), ("all", [])):
+        code, _, _ = size(capsys, d, cfg, "--latency-budget-ms", budget, "--sim", "none",
+                          "--out", d / f"pe-{name}", *extra)
+        assert code == 0
+        sweeps[name] = json.loads((d / f"pe-{name}" / "size.json").read_text())
+    only = sweeps["multiply"]
+    assert key(only["chosen"]) == expected
+    assert only["chosen"]["lut"] == pytest.approx(table[expected][1])
+    assert {p["pe"] for p in only["points"]} == {"multiply"}
+    both = [p for p in sweeps["all"]["points"] if p["pe"] == "multiply"]
+    assert [key(p) for p in both] == [key(p) for p in only["points"]]
+    assert [p["lut"] for p in both] == [p["lut"] for p in only["points"]]
+    assert {p["pe"] for p in sweeps["all"]["points"]} == set(PE_KINDS)
+
+
+def _dsp_bound_device(points):
+    """A device of ample LUTs, FFs and block RAM whose DSPs hold the bit-serial design with
+    the fewest but no multiplying one."""
+    serial = min(p["dsp"] for p in points if p["pe"] == "bit_serial")
+    multiplying = min(p["dsp"] for p in points if p["pe"] == "multiply")
+    assert serial < multiplying, "the bit-serial PEs must take no DSP"
+    return {"name": "few-dsp", "family": "xilinx7", "lut": 10**7, "ff": 10**7, "bram": 10**6,
+            "dsp": serial}
+
+
+def test_with_dsps_binding_the_bit_serial_pes_win(small, capsys):
+    """Where the device's DSPs cannot hold any multiplying array, the bit-serial designs (no
+    DSP in their PEs) are what fits: both searches choose one, and the multiplying search
+    alone names the DSPs as what binds."""
+    from spinal_hw import size as sizing
+    from spinal_hw.errors import SizingError
+
+    _, _, artifact = small
+    config = Config(array=ArrayConfig(columns=4, clock_mhz=CLOCK_MHZ))
+    act = Activity.worst(artifact)
+    roomy = sizing.search(artifact, config, 100.0, "xilinx7", None, act, weights="on-chip")
+    dev = _dsp_bound_device(roomy["points"])
+    fastest = sizing.search_fastest(artifact, config, "xilinx7", dev, act, weights="on-chip")
+    assert fastest["chosen"]["pe"] == "bit_serial" and fastest["chosen"]["dsp"] <= dev["dsp"]
+    assert all("dsp" in p["over_device"] for p in fastest["points"] if p["pe"] == "multiply")
+    budget = sizing.search(artifact, config, 100.0, "xilinx7", dev, act, weights="on-chip")
+    assert budget["chosen"]["pe"] == "bit_serial"
+    for search in (lambda **kw: sizing.search_fastest(artifact, config, "xilinx7", dev, act,
+                                                      **kw),
+                   lambda **kw: sizing.search(artifact, config, 100.0, "xilinx7", dev, act,
+                                              **kw)):
+        with pytest.raises(SizingError, match=r"device capacity: .*multiply PEs.* dsp [\d.]+ > "):
+            search(weights="on-chip", pes=("multiply",))
+    # Where the DSPs do not bind, the budget's choice may be either kind, but never one that
+    # misses it; the bit-serial design of the same shape is never faster.
+    by_shape = {key(p): p for p in roomy["points"]}
+    for k, p in by_shape.items():
+        if k[3] == "bit_serial":
+            twin = by_shape[(*k[:3], "multiply")]
+            assert p["cycles"] >= twin["cycles"] and p["dsp"] < twin["dsp"], k
+
+
+def test_bad_pe_list(small, capsys):
+    d, cfg, _ = small
+    for bad in ("adder", "multiply,adder", ""):
+        code, _, err = size(capsys, d, cfg, "--latency-budget-ms", 1, "--pe", bad,
+                            "--out", d / "p")
+        assert code == 2 and err.count("\n") == 1, err
+        assert "--pe must list some of multiply, bit_serial, comma-separated" in err
+    assert not (d / "p").exists()

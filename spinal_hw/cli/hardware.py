@@ -11,7 +11,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ..config import DATAFLOWS, load_config
+from ..config import DATAFLOWS, PE_KINDS, load_config
 from ..errors import InputError
 from ..paths import cache_dir
 from .options import (
@@ -227,6 +227,9 @@ class Estimate(Command):
         p.add_argument("--neuron-share", type=COUNT, default=None,
                        help="columns per neuron unit (default: the config's "
                             "array.neuron_share)")
+        p.add_argument("--pe", default=None, choices=PE_KINDS,
+                       help="what the PEs do: multiply, or add one bit-plane of the operand "
+                            "per cycle (bit_serial; default: the config's array.pe)")
         p.add_argument("--cache", default=str(cache_dir("estimate")),
                        help="cache directory (default $SPINAL_HW_CACHE/estimate)")
         p.add_argument("--vectors", type=COUNT, default=64,
@@ -251,12 +254,13 @@ class Estimate(Command):
         import dataclasses
 
         # One replace, validated once: columns and neuron_share must agree together.
-        overrides = {k: getattr(args, k) for k in ("columns", "dataflow", "neuron_share")
+        overrides = {k: getattr(args, k) for k in ("columns", "dataflow", "neuron_share", "pe")
                      if getattr(args, k) is not None}
         array = dataclasses.replace(config.array, **overrides)
         hw = HardwareParams.from_artifact(artifact, array)
         device = None if args.no_fmax or args.shell != "none" else args.device
         result = estimate(hw, families, device, args.cache, args.vectors, shell=args.shell)
+        result["design"]["pe"] = hw.array.pe
         result["design"]["config"] = args.config
         result["design"]["artifact"] = args.artifact or "untrained network (seed 0) of --config"
         print(json.dumps(result) if args.json else format_estimate(result))
@@ -268,7 +272,8 @@ class Size(Command):
 
     name = "size"
     help = "the smallest array that meets a latency budget"
-    description = ("Search the array shapes for the one with the fewest estimated LUTs (analytic "
+    description = ("Search the array shapes (columns, dataflow, neuron share, PE kind, where the "
+                   "weights live) for the one with the fewest estimated LUTs (analytic "
                    "model) that meets the latency budget at the given activity (worst case by "
                    "default) and fits the device; write size.json and pareto.png (latency vs LUTs, "
                    "colour = energy) to --output and confirm the chosen point's cycles in an RTL "
@@ -307,7 +312,7 @@ class Size(Command):
         got = sizing_inputs(args)
         config, dev, family = got["config"], got["dev"], got["family"]
         artifact, act, described = got["artifact"], got["activity"], got["described"]
-        space = (args.max_columns, got["dataflows"], args.weights, got["shares"])
+        space = (args.max_columns, got["dataflows"], args.weights, got["shares"], got["pes"])
         if args.sim == "verilator-axi" and args.weights == "external":
             from spinal_hw.shell.axi_master import check_data_bits
 
@@ -343,7 +348,7 @@ class Size(Command):
             print(json.dumps({k: v for k, v in result.items() if k != "points"}))
         else:
             within = ("" if args.fastest else f" <= {args.latency_budget_ms:g} ms")
-            print(f"chosen: {chosen['columns']} columns ({chosen['pes']} PEs, "
+            print(f"chosen: {chosen['columns']} columns ({chosen['pes']} {chosen['pe']} PEs, "
                   f"{chosen['neuron_share']} per neuron unit, "
                   f"{chosen['dataflow']}, weights {chosen['weights']}), "
                   f"{chosen['latency_ms']:.4g} ms{within}, "

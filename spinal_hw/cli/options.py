@@ -142,7 +142,7 @@ def keep_build_arg(p: argparse.ArgumentParser) -> None:
 
 def sizing_args(p: argparse.ArgumentParser) -> None:
     """The search space and activity of ``size`` and ``explore`` (:func:`sizing_inputs`)."""
-    from ..config import DATAFLOWS, NEURON_SHARES, WEIGHT_PLACEMENTS
+    from ..config import DATAFLOWS, NEURON_SHARES, PE_KINDS, WEIGHT_PLACEMENTS
 
     p.add_argument("--config", required=True)
     p.add_argument("--artifact", default=None,
@@ -163,6 +163,10 @@ def sizing_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-columns", type=COUNT, default=None)
     p.add_argument("--dataflow", default=",".join(DATAFLOWS),
                    help="dataflows to search, comma-separated (default: all)")
+    p.add_argument("--pe", default=",".join(PE_KINDS),
+                   help="PE kinds to search, comma-separated: multiply (a DSP each where "
+                        "the family has them), bit_serial (adders, one bit-plane of the "
+                        "operand per cycle) (default: all)")
     p.add_argument("--weights", default="auto", choices=WEIGHT_PLACEMENTS,
                    help="weights on chip, through the external port, or on chip unless "
                         "they exceed the device's block RAM (auto)")
@@ -174,14 +178,14 @@ def sizing_args(p: argparse.ArgumentParser) -> None:
 def sizing_inputs(args: argparse.Namespace) -> dict:
     """What :func:`sizing_args` asked for, read and checked: ``config`` (with the clock and
     bus overrides), ``dev`` (or None), ``family``, ``artifact``, ``activity`` and its
-    description ``described``, ``dataflows`` and ``shares``."""
+    description ``described``, ``dataflows``, ``shares`` and ``pes`` (the PE kinds)."""
     import dataclasses
 
     from quantize.artifact import load_artifact
     from quantize.flow import untrained_artifact
 
     from ..estimate import device
-    from ..size import parse_shares, sizing_activity
+    from ..size import parse_pes, parse_shares, sizing_activity
 
     config = load_config(args.config)
     for field in ("clock_mhz", "external_bus_bits"):
@@ -190,12 +194,13 @@ def sizing_inputs(args: argparse.Namespace) -> dict:
                 config.array, **{field: getattr(args, field)}))
     dev = device(args.device) if args.device else None
     shares = parse_shares(args.neuron_share)
+    pes = parse_pes(args.pe)
     artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
     act, described = sizing_activity(artifact, args.activity, args.spike_rate)
     return {"config": config, "dev": dev, "family": dev["family"] if dev else args.family,
             "artifact": artifact, "activity": act, "described": described,
             "dataflows": tuple(d.strip() for d in args.dataflow.split(",") if d.strip()),
-            "shares": shares}
+            "shares": shares, "pes": pes}
 
 
 def policy_replay_args(p: argparse.ArgumentParser) -> None:
