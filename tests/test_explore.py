@@ -67,6 +67,20 @@ def test_explore_synthesises_the_best_pareto_points_and_reports_the_model_error(
         [e["families"]["ice40"]["synthesis"] for e in data["synthesised"]]
 
 
+def test_explore_searches_the_pe_kinds_it_is_given(explored, capsys):
+    """Both PE kinds by default; ``--pe multiply`` sweeps the multiplying arrays alone (its
+    best point is the default run's, so its synthesis comes from the cache)."""
+    d, argv = explored
+    assert cli(*argv[:-2], "--out", d / "both") == 0
+    both = json.loads((d / "both" / "size.json").read_text())
+    assert {p["pe"] for p in both["points"]} == {"multiply", "bit_serial"}
+    assert cli(*argv[:-2], "--out", d / "multiply", "--pe", "multiply", "--top", 1) == 0
+    only = json.loads((d / "multiply" / "size.json").read_text())
+    assert {p["pe"] for p in only["points"]} == {"multiply"}
+    assert only["chosen"]["pe"] == "multiply"
+    capsys.readouterr()
+
+
 @pytest.mark.parametrize("extra, message", [
     (["--families", "ice40,virtex"], "unknown device family 'virtex'"),
     (["--fmax-device", "LFE5U-25F"], "--fmax-device needs ecp5 among --families"),

@@ -123,7 +123,8 @@ class Explore(Command):
         config, artifact, act = got["config"], got["artifact"], got["activity"]
         described = got["described"]
         result = search(artifact, config, args.latency_budget_ms, sizing_family, dev, act,
-                        args.max_columns, got["dataflows"], args.weights, got["shares"])
+                        args.max_columns, got["dataflows"], args.weights, got["shares"],
+                        got["pes"])
         chosen = result["chosen"]
         result.update({"budget_ms": args.latency_budget_ms, "clock_mhz": config.array.clock_mhz,
                        "family": sizing_family, "device": dev, "activity": described})
