@@ -78,7 +78,11 @@ def weight_row_reads(hw: HardwareParams, layer: LayerHW, active_inputs: int,
     """Weight-memory rows one tile of ``layer`` reads (over all read ports): an on-chip
     memory is read on every bit-plane of an input (its address held), the external port
     sends each row once."""
-    rows = _processed_rows(hw, layer, active_inputs, nonzero)
+    return _reads(hw, layer, _processed_rows(hw, layer, active_inputs, nonzero))
+
+
+def _reads(hw: HardwareParams, layer: LayerHW, rows: int):
+    # Weight-row reads of ``rows`` processed input rows: a read per plane on chip.
     return rows if hw.external_weights else rows * hw.planes(layer)
 
 
@@ -241,12 +245,10 @@ def expected_counters(hw: HardwareParams, activity: Activity | GoldenResult,
     }
     for layer in hw.layers:
         k = layer.index
-        reads = np.array([weight_row_reads(hw, layer, a, nz)
-                          for a, nz in zip(active[:, k], nonzero[:, k], strict=True)])
-        out["weight_reads"] += reads * layer.tiles
-        out["accumulates"] += nonzero[:, k].sum(axis=-1) * layer.n_out * hw.planes(layer)
         rows = np.array([_processed_rows(hw, layer, a, nz) for a, nz in
                          zip(active[:, k], nonzero[:, k], strict=True)])
+        out["weight_reads"] += _reads(hw, layer, rows) * layer.tiles
+        out["accumulates"] += nonzero[:, k].sum(axis=-1) * layer.n_out * hw.planes(layer)
         slots = layer.n_in * (hw.rows if _row_parallel(hw, layer) else 1)
         out["skipped_inputs"] += (slots - rows) * layer.tiles
     out["spike_counts"] = activity.spike_counts

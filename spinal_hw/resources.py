@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from .errors import CalibrationError
+from .feed import ExternalFeed
 from .generate import SHELLS, generator_digest
 from .params import HardwareParams
 from .paths import CALIBRATION_FILE
@@ -113,7 +114,7 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     weight_bits = 0.0 if ext else hw.weight_bits_total
     has_gain = 1.0 if hw.counts_norm_layers else 0.0
     # The tag FIFO of the external port holds one input index per request in flight.
-    tag_depth = hw.array.external_latency // hw.beats_per_row + 3
+    tag_depth = ExternalFeed.tag_depth(hw.array.external_latency, hw.beats_per_row)
     # Bit-serial PEs only add (an accumulator and its adder each, no multiplier); the feed
     # shifts and negates each column's weight by the plane, once per column for the weight
     # row every PE row takes (broadcast, external, and the row-parallel input layer), and
