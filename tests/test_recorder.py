@@ -138,6 +138,14 @@ def test_stats_are_per_element():
     assert s["q01"] == [1.0, -99.0] and s["q99"] == [99.0, -1.0]
 
 
+#: How far a regenerated float may stray from the committed sample. On the machine that
+#: recorded it the sample regenerates byte for byte; on another CPU (AMD EPYC with AVX2, no
+#: AVX-512) the same code and seed give floats up to 1.1e-12 apart, as MuJoCo's and numpy's
+#: results depend on the vector units, so equality would test the CPU. A change to the
+#: simulation, the expert or the seeding moves values by far more.
+REGENERATION_TOLERANCE = 1e-9
+
+
 def test_sample_is_regenerated_value_for_value(sample):
     # episode 1 meets the obstacle at 0.9 s: 220 rows cover the first contact and reflex
     sim = ArmSim(image_size=0)
@@ -145,12 +153,17 @@ def test_sample_is_regenerated_value_for_value(sample):
     committed = _parquet(DEFAULT_SAMPLE, 1)
     assert rec.length == 220
     for name in FLOAT_FEATURES:
-        np.testing.assert_array_equal(rec.columns[name], committed[name][:220], err_msg=name)
+        np.testing.assert_allclose(rec.columns[name], committed[name][:220], err_msg=name,
+                                   rtol=REGENERATION_TOLERANCE, atol=REGENERATION_TOLERANCE)
     np.testing.assert_array_equal(rec.columns["annotation.obstacle_contact"],
                                   committed["annotation.obstacle_contact"][:220])
-    assert rec.reflex_events[0] == json.loads(
-        (DEFAULT_SAMPLE / "meta/episodes.jsonl").read_text().splitlines()[1]
-    )["reflex_events"][0]
+    event = json.loads((DEFAULT_SAMPLE / "meta/episodes.jsonl").read_text()
+                       .splitlines()[1])["reflex_events"][0]
+    got = rec.reflex_events[0]
+    assert got.keys() == event.keys()
+    assert (got["time"], got["phase"]) == (event["time"], event["phase"])
+    np.testing.assert_allclose(got["normal"], event["normal"], rtol=0,
+                               atol=REGENERATION_TOLERANCE)
 
 
 def test_sample_fits_the_repository_and_the_policy_config(sample):
