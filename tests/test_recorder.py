@@ -140,7 +140,7 @@ def test_stats_are_per_element():
 
 #: How far a regenerated float may stray from the committed sample. On the machine that
 #: recorded it the sample regenerates byte for byte; on another CPU (AMD EPYC with AVX2, no
-#: AVX-512) the same code and seed give floats up to 1.1e-12 apart, as MuJoCo's and numpy's
+#: AVX-512) the same code and seed give floats up to 2.1e-12 apart, as MuJoCo's and numpy's
 #: results depend on the vector units, so equality would test the CPU. A change to the
 #: simulation, the expert or the seeding moves values by far more.
 REGENERATION_TOLERANCE = 1e-9
