@@ -3,9 +3,11 @@
 For each recorded control step the runtime (:mod:`neurovla_host.runtime`) runs the cortex
 on the camera frame every ``runtime.cortex_every`` steps, the cerebellum on the recorded
 state history every step, and sends each refinement pass's latents to the accelerator
-under test (the generated Verilog on Verilator by default). Beside it, on the same latents,
-the golden model checks every pass bit for bit, and the float policy gives the actions the
-quantised hardware is measured against.
+under test (the generated Verilog on Verilator by default). The golden model checks every
+pass bit for bit on the latents the accelerator received, and the float policy gives the
+actions the quantised hardware is measured against; replay is open loop, so both run
+afterwards, batched over up to :data:`~neurovla_host.replay.CHUNK` steps
+(:func:`check_steps`), and the control steps wait only for the accelerator.
 
 Without ``artifact`` the policy's spinal SNN is quantised first, calibrated on the float
 policy's own latents on these episodes (``numerics.calib_sequences`` steps spread over
@@ -27,6 +29,7 @@ import dataclasses
 import json
 import math
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -35,6 +38,7 @@ import numpy as np
 import torch
 
 from quantize.artifact import FLOAT_MODEL, Artifact, check_outside
+from quantize.backends import Backend, get_backend
 from quantize.golden import GoldenModel
 from spinal_hw.config import Config, NetworkConfig
 from spinal_hw.errors import ArtifactError, InputError, SimulatorError
@@ -44,6 +48,7 @@ from .accelerators import make_accelerator
 from .mapping import PolicyDataset
 from .policy import NeuroVLAPolicy
 from .replay import (
+    CHUNK,
     DatasetWriteBack,
     RecordedEpisode,
     check_max_steps,
@@ -52,8 +57,8 @@ from .replay import (
 )
 from .runtime import PolicyRuntime, StepRecord
 
-__all__ = ["COSIM_OUTPUTS", "calibrate", "check_artifact", "cosimulate", "design_of",
-           "is_cosim_output", "plot_cosim", "write_outputs"]
+__all__ = ["COSIM_OUTPUTS", "calibrate", "check_artifact", "check_steps", "cosimulate",
+           "design_of", "is_cosim_output", "plot_cosim", "write_outputs"]
 
 #: What ``cosim`` writes into its ``--out`` directory (figures by :func:`plot_cosim`, the
 #: report by :func:`neurovla_host.report.write_report`).
@@ -328,8 +333,12 @@ def _run_episodes(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset
                   sim_timeout_s: float, bar) -> tuple[list, dict[str, Any], dict | None]:
     """Co-simulate ``eps`` one after another on one accelerator (one simulator process);
     ``(rows, traces, error)``, ``error`` set when the simulator died (the rows hold the
-    steps done before)."""
-    golden = make_accelerator("golden", artifact)
+    steps done before).
+
+    The references run batched, :data:`~neurovla_host.replay.CHUNK` steps at a time
+    (:func:`check_steps`): replay is open loop, so no step waits for them.
+    """
+    golden = get_backend("golden")(artifact)
     accel = make_accelerator(backend, artifact, capacity=1, timeout_s=sim_timeout_s,
                              work_dir=work_dir)
     clock = artifact.config.array.clock_mhz
@@ -337,30 +346,81 @@ def _run_episodes(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset
     traces: dict[str, Any] = {"actions": [], "float_actions": [], "latents": [],
                               "passes": []}
     error = None
-    runtime = PolicyRuntime(policy, accel, config.runtime, reference=golden,
-                            float_reference=True, write_back=DatasetWriteBack(dataset))
+    write_back = DatasetWriteBack(dataset)
+    runtime = PolicyRuntime(policy, accel, config.runtime, write_back=write_back)
+
+    def flush(ep: RecordedEpisode, pending: list[tuple[int, StepRecord]]) -> None:
+        check_steps(policy, golden, [rec for _, rec in pending], write_back)
+        for s, rec in pending:
+            rows.append(_row(ep, s, rec, clock, dataset.action_names))
+            traces["actions"].append(rec.actions)
+            traces["float_actions"].append(rec.float_actions)
+            traces["latents"].append(rec.latents[-1])
+            traces["passes"] += rec.passes
+        bar.update(len(pending))
+        pending.clear()
+
     try:
         for ep in eps:
             runtime.reset(ep.data.task)
+            pending: list[tuple[int, StepRecord]] = []
             for s, state, image in ep.observations():
                 try:
-                    rec = runtime.step(state, image)
+                    pending.append((s, runtime.step(state, image)))
                 except SimulatorError as err:
-                    error = {"error": str(err), "died_at_step": len(rows),
+                    error = {"error": str(err), "died_at_step": len(rows) + len(pending),
                              "died_at": {"episode": ep.data.index, "step": s}}
                     break
-                rows.append(_row(ep, s, rec, clock, dataset.action_names))
-                traces["actions"].append(rec.actions)
-                traces["float_actions"].append(rec.float_actions)
-                traces["latents"].append(rec.latents[-1])
-                traces["passes"] += rec.passes
-                bar.update(1)
+                if len(pending) == CHUNK:
+                    flush(ep, pending)
+            if pending:
+                flush(ep, pending)
             if error:
                 break
     finally:
         runtime.close()
         accel.close()
     return rows, traces, error
+
+
+@torch.no_grad()
+def check_steps(policy: NeuroVLAPolicy, reference: Backend, records: list[StepRecord],
+                write_back) -> None:
+    """Fill in each record's ``bit_exact`` and ``float_actions``, batched over ``records``.
+
+    The ``reference`` (the golden model) runs on every pass's latents as the accelerator
+    received them, the float policy (float spinal SNN, its own refinement) on each step's
+    observation (``tokens``, ``history``), both in one batch: the results are those of one
+    step at a time, the float actions up to float rounding of a batched matrix product
+    (the float policy is the quantised one's yardstick, not an exact reference). Their wall
+    time is shared equally among the steps (``timing``: ``reference``, ``float_policy``,
+    added to ``total``).
+    """
+    if not records:
+        return
+    start = time.perf_counter()
+    sent = np.concatenate([lat for rec in records for lat in rec.latents])
+    ref = reference.infer(sent)
+    k = 0
+    for rec in records:
+        exact = True
+        for result in rec.passes:
+            exact &= bool(np.array_equal(ref.actions_int[k:k + 1], result.actions_int)
+                          and np.array_equal(ref.spike_counts[k:k + 1], result.spike_counts))
+            k += 1
+        rec.bit_exact = exact
+    reference_s = time.perf_counter() - start
+    start = time.perf_counter()
+    tokens = torch.cat([rec.tokens for rec in records])
+    history = torch.cat([rec.history for rec in records])
+    float_actions = policy.act(tokens, history, None, write_back).actions[-1].numpy()
+    float_s = time.perf_counter() - start
+    for rec, actions in zip(records, float_actions, strict=True):
+        rec.float_actions = actions
+        share = {"reference": reference_s / len(records),
+                 "float_policy": float_s / len(records)}
+        rec.timing.update(share)
+        rec.timing["total"] += sum(share.values())
 
 
 def cosim_episodes(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,

@@ -308,3 +308,44 @@ def test_a_foreign_out_directory_is_refused_unless_forced(compact, tmp_path):
     assert cosim.is_cosim_output(out)
     cosim.write_outputs(out, summary, rows)
     assert json.loads((out / "summary.json").read_text())["steps"] == 1
+
+
+def test_batched_references_are_the_runtimes_step_by_step_ones(compact, tmp_path):
+    """``check_steps`` gives every step the bit-exact flag and float actions that the
+    runtime's own per-step references give (12 steps: a second cortex frame at step 10 and
+    the write-back between passes), and flags exactly the steps with a pass that differs
+    from the golden model in its actions or its spike counts."""
+    import dataclasses
+
+    from neurovla_host.replay import DatasetWriteBack, load_episodes
+    from neurovla_host.runtime import PolicyRuntime
+    from quantize.backends import get_backend
+
+    config, policy, dataset = compact
+    artifact = _artifact(policy.spinal, config, tmp_path / "art")
+    episode, = load_episodes(dataset, [1], policy, config, 12)
+    write_back = DatasetWriteBack(dataset)
+    with make_accelerator("golden", artifact) as accel, \
+            make_accelerator("golden", artifact) as ref:
+        rt = PolicyRuntime(policy, accel, config.runtime, reference=ref, float_reference=True,
+                           write_back=write_back)
+        rt.reset(episode.data.task)
+        records = [rt.step(state, image) for _, state, image in episode.observations()]
+        rt.close()
+    assert [r.cortex_ran for r in records] == [s % 10 == 0 for s in range(12)]
+    expected = [r.float_actions for r in records]
+    assert all(r.bit_exact for r in records)
+    for r in records:
+        r.bit_exact, r.float_actions = None, None
+    golden = get_backend("golden")(artifact)
+    cosim.check_steps(policy, golden, records, write_back)
+    assert [r.bit_exact for r in records] == [True] * 12
+    for got, want in zip(records, expected, strict=True):
+        np.testing.assert_allclose(got.float_actions, want, rtol=0, atol=1e-6)
+        assert got.timing["total"] >= got.timing["reference"] + got.timing["float_policy"]
+    bad = records[3].passes[1]
+    records[3].passes[1] = dataclasses.replace(bad, actions_int=bad.actions_int + 1)
+    bad = records[7].passes[0]
+    records[7].passes[0] = dataclasses.replace(bad, spike_counts=bad.spike_counts + 1)
+    cosim.check_steps(policy, golden, records, write_back)
+    assert [s for s, r in enumerate(records) if not r.bit_exact] == [3, 7]
