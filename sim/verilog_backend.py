@@ -150,10 +150,15 @@ def write_inputs(run_dir: Path, info: dict[str, Any], xq: np.ndarray, *, idle: f
     # Masked in numpy and formatted from Python ints: a quarter million words per 1000
     # compact vectors, where a numpy scalar per word cost verify 0.2 s.
     masked = (words.astype(np.int64) & mask).tolist()
-    (run_dir / "vectors.hex").write_text("\n".join(map("{:x}".format, masked)) + "\n")
     knobs = {"vectors": xq.shape[0], "idle": round(256 * idle),
              "backpressure": round(256 * backpressure), "seed": seed}
-    (run_dir / "knobs.hex").write_text("".join(f"{knobs[k]:x}\n" for k in KNOBS))
+    for name, text in (("vectors.hex", "\n".join(map("{:x}".format, masked)) + "\n"),
+                       ("knobs.hex", "".join(f"{knobs[k]:x}\n" for k in KNOBS))):
+        # A new file, not the last request's truncated: ext4 (auto_da_alloc) flushes a file
+        # rewritten through truncation when it is closed, 2.2 ms per file here, against
+        # 0.13 ms for an unlink and a fresh file; a session writes both on every request.
+        (run_dir / name).unlink(missing_ok=True)
+        (run_dir / name).write_text(text)
 
 
 def read_outputs(run_dir: Path, info: dict[str, Any], n: int, steps: int) -> RTLRun:
