@@ -17,7 +17,9 @@ vectors ``spinal-hw verify --vectors N`` draws (seed 0), in one run:
   harness itself reports them, and its ratio to the limit.
 * **verify**: ``spinal-hw verify ARTIFACT --sim verilator --vectors N --json``, the whole
   command, build cached: inferences/s.
-* **cosim**: ``spinal-hw cosim --episodes 0`` on Verilator, the whole command: steps/s.
+* **cosim**: ``spinal-hw cosim --episodes 0`` on Verilator, the whole command: steps/s; and
+  the control loop alone (the summary's ``time_split_s``: cortex, cerebellum, accelerator,
+  the batched references): ``loop_steps_per_s``.
 
 Wall-clock numbers on a shared machine vary with its load: read them as a floor.
 """
@@ -224,10 +226,15 @@ def main() -> None:
                                  "--out", str(out), "--json", cwd=ROOT)
             summary = json.loads((out / "summary.json").read_text())
             _checked("cosim", proc)
+            split = summary["time_split_s"]
             record["cosim"] = {"command": "spinal-hw cosim --episodes 0", "wall_s": cosim_s,
                                "steps": summary["steps"],
                                "bit_exact_steps": summary["bit_exact_steps"],
-                               "steps_per_s": summary["steps"] / cosim_s}
+                               "steps_per_s": summary["steps"] / cosim_s,
+                               # The control steps alone (the summary's own timing), without
+                               # the command's start, quantisation, build lookup and figures.
+                               "loop_steps_per_s": summary["steps"] / split["total"],
+                               "time_split_s": split}
         record["aims"] = {
             "verify_inferences_per_s>=300": record["verify"]["inferences_per_s"] >= 300,
             "simulator_ratio>=0.8": record["simulator"]["ratio_to_limit"] >= 0.8,
