@@ -128,6 +128,12 @@ def _check_waves(waves: str, sim: str) -> None:
 
     from .gtkw import save_file_path
 
+    # The format is the suffix's; otherwise the runner refuses it only once the design is
+    # built and simulated (an internal error), and Amaranth writes VCD whatever the name.
+    formats = (".vcd",) if sim == "amaranth" else (".vcd", ".fst")
+    if Path(waves).suffix.lower() not in formats:
+        raise OutputError(f"--waves: {waves} must end in {' or '.join(formats)} (the "
+                          f"waveform formats {sim} writes)")
     targets = [(Path(waves), is_waveform, "a waveform (VCD or FST)")]
     if sim == "verilator-axi":
         targets.append((save_file_path(waves),

@@ -149,3 +149,24 @@ def test_a_result_file_without_its_arrays_is_refused(tmp_path):
     np.savez(path, actions_int=np.zeros((1, 4, 2), np.int64))
     with pytest.raises(InputError, match=r"r\.npz: missing array 'spike_counts'"):
         load_result(str(path))
+
+
+@pytest.mark.parametrize(("sim", "name"), [("verilator", "w.txt"), ("icarus", "w"),
+                                           ("amaranth", "w.fst")])
+def test_a_waveform_format_the_simulator_cannot_write_is_refused_first(artifact, tmp_path,
+                                                                        monkeypatch, sim,
+                                                                        name):
+    """`verify --waves w.txt` simulated the vector, then stopped with an internal error (a
+    ValueError of the runner, exit 3), keeping its scratch directory; Amaranth writes only
+    VCD, so its `w.fst` was VCD text under an FST name. Both are refused before anything
+    runs now, naming --waves."""
+    import sim.verify as verify_module
+    from spinal_hw.errors import OutputError
+
+    def never(*args, **kwargs):
+        raise AssertionError("simulated before --waves was checked")
+
+    monkeypatch.setattr(verify_module, "golden_vs_rtl", never)
+    with pytest.raises(OutputError, match=rf"--waves: .*{name}.*must end in \.vcd"):
+        verify(artifact, sim, vectors=1, waves=str(tmp_path / name))
+    assert list(tmp_path.iterdir()) == []
