@@ -122,7 +122,13 @@ class LeRobotDataset:
                                f"not {fps!r}")
         self.fps = float(fps)
         self.robot_type = self.info.get("robot_type")
-        self.chunks_size = int(self.info.get("chunks_size", 1000))
+        chunks = self.info.get("chunks_size", 1000)
+        # Episode files are found by episode // chunks_size: 0 divided by zero, and int()
+        # would quietly truncate 2.5 or take true for 1.
+        if isinstance(chunks, bool) or not isinstance(chunks, int) or chunks < 1:
+            raise DatasetError(f"{self.info_path}: field 'chunks_size' must be a positive "
+                               f"integer, not {chunks!r}")
+        self.chunks_size = chunks
         self.camera_keys = [k for k, v in self.features.items() if v.get("dtype") == "video"]
         path = self.root / "meta" / "episodes.jsonl"
         self.episodes = []

@@ -176,3 +176,14 @@ def test_meta_files_that_are_not_utf8_are_named(tmp_path):
     episodes.write_bytes(episodes.read_bytes().replace(b"{", b"\x80{", 1))
     with pytest.raises(DatasetError, match=r"episodes\.jsonl: not UTF-8 text \(byte 0x80"):
         LeRobotDataset(root)
+
+
+@pytest.mark.parametrize("chunks", [0, -3, 2.5, True, "1000", None])
+def test_a_chunks_size_that_is_not_a_positive_integer_is_named(tmp_path, chunks):
+    """`info.json` with `chunks_size: 0` (found by the nightly bad-input profile) stopped
+    `cosim` with a ZeroDivisionError (exit 3) when it located the first episode's parquet;
+    2.5 or true were truncated to a chunk size nobody wrote. Refused when the dataset opens."""
+    root = copy_dataset(tmp_path, info={"chunks_size": chunks})
+    with pytest.raises(DatasetError, match=rf"info\.json: field 'chunks_size' must be a "
+                                           rf"positive integer, not {chunks!r}"):
+        LeRobotDataset(root)
