@@ -36,7 +36,7 @@ from typing import Any
 from sim import compiled, runner
 from spinal_hw.errors import InputError, SimulatorError
 
-__all__ = ["MAIN", "LockstepResult", "lockstep", "lockstep_verilog"]
+__all__ = ["MAIN", "MAX_CYCLES", "LockstepResult", "lockstep", "lockstep_verilog"]
 
 #: The C++ main of the lockstep model.
 MAIN = Path(__file__).with_name("lockstep_main.cpp")
@@ -45,6 +45,9 @@ _TOP = "lockstep"
 _BOOT = 4
 #: The mask of differing outputs is one 64-bit word.
 _MAX_OUTPUTS = 64
+#: The most cycles a run takes: its C++ main counts them in an ``int64_t`` (and its
+#: ``strtoull`` would saturate anything past 64 bits without a word).
+MAX_CYCLES = 2 ** 63 - 1
 
 
 @dataclass(frozen=True)
@@ -82,8 +85,53 @@ class LockstepResult:
                 "mismatch_cycle": self.mismatch_cycle, "mismatched": list(self.mismatched)}
 
 
+#: A Verilog (and C) identifier: what a port or top name must be to go into the bench.
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+#: The widest port the bench drives (its random words are drawn 64 bits at a time).
+_MAX_WIDTH = 1 << 16
+#: The description ``spinal-hw generate`` writes without ``--name``.
+_DEFAULT_INFO = "spinal_accel.json"
+
+
+def _description(rtl_dir: Path) -> Path:
+    """The ``<top>.json`` of ``rtl_dir`` that names its own top (``spinal_accel.json``, or
+    ``foo_accel.json`` of ``generate --name foo``); ``spinal_accel.json`` when none does, so
+    that the refusal names the file a user would look for."""
+    if not rtl_dir.is_dir():
+        raise SimulatorError(f"{rtl_dir}: not a directory (give a `spinal-hw generate` "
+                             f"output directory)")
+    try:
+        candidates = sorted(rtl_dir.glob("*.json"), key=lambda p: p.name != _DEFAULT_INFO)
+    except OSError:
+        candidates = []
+    for candidate in candidates:
+        try:
+            data = json.loads(candidate.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(data, dict) and data.get("top") == candidate.stem:
+            return candidate
+    return rtl_dir / _DEFAULT_INFO
+
+
+def _checked_ports(path: Path, ports: Any) -> list[dict[str, Any]]:
+    # The names and widths go into the bench's Verilog as they are: a damaged description
+    # must not reach Verilator (or the bench generator's own indexing) as a traceback.
+    if not isinstance(ports, list) or not ports:
+        raise SimulatorError(f"{path}: 'ports' must be a list of ports, not {str(ports)[:40]}")
+    for port in ports:
+        ok = (isinstance(port, dict) and isinstance(port.get("name"), str)
+              and _IDENTIFIER.fullmatch(port["name"]) is not None
+              and port.get("direction") in ("in", "out")
+              and type(port.get("width")) is int and 1 <= port["width"] <= _MAX_WIDTH)
+        if not ok:
+            raise SimulatorError(f"{path}: in 'ports', {str(port)[:60]} is not a port (a "
+                                 f"Verilog name, direction in or out, width 1..{_MAX_WIDTH})")
+    return ports
+
+
 def _describe(rtl_dir: Path) -> dict[str, Any]:
-    path = rtl_dir / "spinal_accel.json"
+    path = _description(rtl_dir)
     try:
         data = json.loads(path.read_text())
         top, ports, params = data["top"], data["ports"], data["parameters"]
@@ -91,7 +139,16 @@ def _describe(rtl_dir: Path) -> dict[str, Any]:
         raise SimulatorError(f"{path}: not a generated design's description (no readable "
                              "top, ports and parameters; write it with `spinal-hw generate`)"
                              ) from None
-    return {"top": top, "ports": ports, "parameters": params,
+    if "shell" in data:
+        raise SimulatorError(f"{path}: an AXI shell (`generate --shell axi`); lockstep compares "
+                             f"bare cores, generated without --shell")
+    if not isinstance(top, str) or not _IDENTIFIER.fullmatch(top):
+        raise SimulatorError(f"{path}: 'top' must be a Verilog identifier, not {top!r}")
+    beats = params.get("beats_per_row", 1) if isinstance(params, dict) else None
+    if type(beats) is not int or beats < 1:
+        raise SimulatorError(f"{path}: 'parameters' must be a mapping whose beats_per_row "
+                             f"(if any) is a positive integer, not {str(params)[:60]}")
+    return {"top": top, "ports": _checked_ports(path, ports), "parameters": params,
             "verilog": rtl_dir / f"{top}.v"}
 
 
@@ -303,8 +360,8 @@ def lockstep(gold: str | Path, gate: str | Path, cycles: int, seed: int = 1, *,
         A folder without a readable description or Verilog, designs with different ports, or
         a build or run that failed.
     """
-    if cycles < 1:
-        raise ValueError(f"cycles must be at least 1, not {cycles}")
+    if not 1 <= cycles <= MAX_CYCLES:
+        raise ValueError(f"cycles must be in [1, {MAX_CYCLES}], not {cycles}")
     a, b = _describe(Path(gold)), _describe(Path(gate))
     if a["ports"] != b["ports"]:
         raise SimulatorError(f"{gate}: its ports differ from {gold}'s ("

@@ -509,3 +509,101 @@ def test_damaged_policies_are_refused_in_one_line(episode, tmp_path_factory):
         check_contract(result, before, d, out)
 
     run()
+
+
+# -- lockstep: the design descriptions it reads and its counts ----------------------------
+COMPACT_RTL = ROOT / "rtl" / "compact"
+
+
+def _design_dir(root: Path, edit=None, top: str = "spinal_accel") -> Path:
+    """A generate-shaped directory: rtl/compact's description (edited by ``edit``) and a
+    Verilog file, both named after ``top``."""
+    root.mkdir()
+    info = json.loads((COMPACT_RTL / "spinal_accel.json").read_text())
+    info["top"] = top
+    if edit:
+        edit(info)
+    (root / f"{top}.json").write_text(json.dumps(info))
+    (root / f"{top}.v").write_text(f"module {top}(input wire clk);\nendmodule\n")
+    return root
+
+
+def _no_build(monkeypatch):
+    """Stop lockstep where it would start Verilator, keeping the sources it was given."""
+    import sim.equivalence
+
+    built = []
+
+    def build(srcs, *args, **kwargs):
+        built.append({Path(s).name: Path(s).read_text() for s in srcs})
+        raise sim.equivalence.SimulatorError("stopped before the build")
+
+    monkeypatch.setattr(sim.equivalence.compiled, "build_executable", build)
+    return built
+
+
+@pytest.mark.parametrize("field, value", [
+    ("ports", "clk,rst"), ("ports", [{"name": "clk"}]), ("ports", [7]),
+    ("ports", [{"name": "clk", "direction": "in", "width": 0}]),
+    ("ports", [{"name": "clk", "direction": "in", "width": True}]),
+    ("ports", [{"name": "a b", "direction": "in", "width": 1}]),
+    ("ports", [{"name": "clk", "direction": "sideways", "width": 1}]),
+    ("parameters", [1]), ("parameters", {"beats_per_row": 0}),
+    ("parameters", {"beats_per_row": "two"}),
+])
+def test_lockstep_refuses_a_damaged_description_in_one_line(tmp_path, monkeypatch, field,
+                                                           value):
+    """`spinal_accel.json` with ports that are not records of a name, a direction and a
+    width, or parameters that are not a mapping: lockstep stopped with a KeyError,
+    TypeError or AttributeError (exit 3), or wrote them into the bench's Verilog. Exit 2
+    now, naming the file, before anything is built."""
+    built = _no_build(monkeypatch)
+    good = _design_dir(tmp_path / "good")
+    bad = _design_dir(tmp_path / "bad", lambda info: info.__setitem__(field, value))
+    for pair in ((good, bad), (bad, good)):
+        result = invoke("lockstep", *pair, "--cycles", 10)
+        assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+        assert f"{bad / 'spinal_accel.json'}: " in result.err and field[:4] in result.err
+    assert built == []
+
+
+def test_lockstep_names_a_shell_and_a_file_for_what_they_are(tmp_path, monkeypatch):
+    """`lockstep DESIGN SHELL` (a `generate --shell axi` output) said the shell directory's
+    spinal_accel.json was not a description, and `lockstep DESIGN FILE` named FILE/..."""
+    built = _no_build(monkeypatch)
+    good = _design_dir(tmp_path / "good")
+    shell = _design_dir(tmp_path / "shell", lambda info: info.__setitem__("shell", {}),
+                        top="spinal_axi")
+    result = invoke("lockstep", good, shell, "--cycles", 10)
+    assert result.code == 2 and "an AXI shell" in result.err, result.err
+    result = invoke("lockstep", good, good / "spinal_accel.v", "--cycles", 10)
+    assert result.code == 2 and f"{good / 'spinal_accel.v'}: not a directory" in result.err
+    assert built == []
+
+
+def test_lockstep_reads_a_design_generated_with_a_name(tmp_path, monkeypatch):
+    """`generate --name foo` writes foo_accel.json: lockstep looked for spinal_accel.json
+    alone and refused the directory. It reads the description naming its top now."""
+    built = _no_build(monkeypatch)
+    design = _design_dir(tmp_path / "foo", top="foo_accel")
+    result = invoke("lockstep", design, design, "--cycles", 10)
+    assert result.code == 2 and "stopped before the build" in result.err, result.err
+    (sources,) = built
+    assert "module gold_foo_accel(" in sources["gold_foo_accel.v"]
+    assert "gate_foo_accel g_dut" not in sources["lockstep.v"]
+    assert "gold_foo_accel g_dut" in sources["lockstep.v"]
+
+
+def test_lockstep_cycles_past_64_bits_are_refused_before_running(monkeypatch):
+    """`--cycles 99999999999999999999999`: the bench's strtoull saturated it to 2**64 - 1
+    without a word, and the run went on to the 600 s timeout. Exit 2 before anything runs."""
+    import sim.equivalence
+
+    def never(*args, **kwargs):
+        raise AssertionError("ran")
+
+    monkeypatch.setattr(sim.equivalence, "lockstep", never)
+    for cycles in (2 ** 63, 10 ** 23):
+        result = invoke("lockstep", COMPACT_RTL, COMPACT_RTL, "--cycles", cycles)
+        assert result.code == 2, result.err
+        assert "argument --cycles: must be at most 2**63 - 1" in result.err

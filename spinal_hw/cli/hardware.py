@@ -11,6 +11,8 @@ import argparse
 import json
 from pathlib import Path
 
+from sim.equivalence import MAX_CYCLES
+
 from ..config import DATAFLOWS, PE_KINDS, load_config
 from ..errors import InputError
 from ..paths import cache_dir
@@ -154,6 +156,14 @@ def _power_of_two(text: str) -> int:
     return value
 
 
+def _cycles(text: str) -> int:
+    value = COUNT(text)
+    # The bench counts cycles in 64 bits and would saturate a larger count silently.
+    if value > MAX_CYCLES:
+        raise argparse.ArgumentTypeError(f"must be at most 2**63 - 1, not {text}")
+    return value
+
+
 class Lockstep(Command):
     """``spinal-hw lockstep``: two generated designs, every output compared every cycle."""
 
@@ -171,7 +181,7 @@ class Lockstep(Command):
     def add_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument("first", help="a `spinal-hw generate` output directory")
         p.add_argument("second", help="another, with the same ports")
-        p.add_argument("--cycles", type=COUNT, default=1_000_000)
+        p.add_argument("--cycles", type=_cycles, default=1_000_000)
         p.add_argument("--seed", type=SEED, default=1, help="of the random inputs")
         p.add_argument("--reset-every", type=_power_of_two, default=1 << 16,
                        help="a reset drawn once in this many cycles on average (a power of two)")
