@@ -116,6 +116,15 @@ class LeRobotDataset:
             if key not in self.info:
                 raise DatasetError(f"{self.info_path}: missing field '{key}'")
         self.features: dict[str, dict[str, Any]] = self.info["features"]
+        for name, feature in self.features.items():
+            # Read as mappings (the video columns, each column's width) from here on.
+            shape = feature.get("shape") if isinstance(feature, dict) else None
+            if not (isinstance(feature, dict) and isinstance(feature.get("dtype"), str)
+                    and isinstance(shape, list)
+                    and all(type(n) is int and n > 0 for n in shape)):
+                raise DatasetError(f"{self.info_path}: feature '{name}' must be a mapping "
+                                   f"with a dtype (text) and a shape (a list of positive "
+                                   f"integers), not {str(feature)[:60]}")
         fps = self.info["fps"]
         if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not fps > 0:
             raise DatasetError(f"{self.info_path}: field 'fps' must be a positive number, "

@@ -187,3 +187,20 @@ def test_a_chunks_size_that_is_not_a_positive_integer_is_named(tmp_path, chunks)
     with pytest.raises(DatasetError, match=rf"info\.json: field 'chunks_size' must be a "
                                            rf"positive integer, not {chunks!r}"):
         LeRobotDataset(root)
+
+
+@pytest.mark.parametrize("feature", [None, 7, "float32", [1, 2], {"dtype": 3},
+                                     {"dtype": "float32", "shape": "six"},
+                                     {"dtype": "float32", "shape": [6, -1]},
+                                     {"dtype": "float32", "shape": [True]}])
+def test_a_feature_that_is_not_a_dtype_and_shape_is_named(tmp_path, feature):
+    """`info.json` with `features: {"state.wrench": null}` (found by the nightly bad-input
+    profile) stopped `cosim` with an AttributeError (exit 3) when it looked for the video
+    columns; a shape of "six" reached numpy. Refused when the dataset opens, naming both."""
+    info = json.loads((DATA / "meta" / "info.json").read_text())
+    root = copy_dataset(tmp_path, info={"features": {**info["features"],
+                                                     "state.wrench": feature}})
+    with pytest.raises(DatasetError, match=r"info\.json: feature 'state\.wrench' must be a "
+                                           r"mapping with a dtype \(text\) and a shape \(a "
+                                           r"list of positive integers\)"):
+        LeRobotDataset(root)
