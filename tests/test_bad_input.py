@@ -713,3 +713,33 @@ def test_images_only_refuses_a_config_it_would_ignore(valid, shell_design, tmp_p
                     valid / "net.yaml", "-o", copy)
     assert result.code == 2 and "--config" in result.err and "--images-only" in result.err
     assert all(_images(copy, markers))
+
+
+# -- estimate and explore: the synthesis cache is an output ------------------------------
+@pytest.mark.parametrize("where", ["", "sub/cache"])
+@pytest.mark.parametrize("command", ["estimate", "explore"])
+def test_a_synthesis_cache_in_the_artifact_is_refused_before_synthesis(valid, tmp_path,
+                                                                      monkeypatch, command,
+                                                                      where):
+    """`estimate --artifact art --cache art` (or below it) synthesised, then wrote its cache
+    entries into the sealed artifact, which every later command refused for its extra
+    files. Exit 2 before anything is synthesised or written."""
+    import spinal_hw.estimate
+    import spinal_hw.size
+
+    def never(*args, **kwargs):
+        raise AssertionError("synthesised")
+
+    monkeypatch.setattr(spinal_hw.estimate, "estimate", never)
+    monkeypatch.setattr(spinal_hw.size, "confirm_by_synthesis", never)
+    art = tmp_path / "art"
+    shutil.copytree(valid / "art", art)
+    before = snapshot(art)
+    cache = art / where if where else art
+    args = (["estimate", "--no-fmax", "--families", "ice40"] if command == "estimate" else
+            ["explore", "--latency-budget-ms", 100, "--families", "ice40", "-o",
+             tmp_path / "ex"])
+    result = invoke(*args, "--config", valid / "net.yaml", "--artifact", art, "--cache", cache)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"--cache: {cache}: " in result.err and "inside the artifact" in result.err
+    assert snapshot(art) == before and not (tmp_path / "ex").exists()

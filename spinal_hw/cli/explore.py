@@ -19,6 +19,7 @@ from ..paths import cache_dir
 from .options import (
     COUNT,
     Command,
+    check_cache,
     config_file,
     force_arg,
     is_size_output,
@@ -107,6 +108,7 @@ class Explore(Command):
         out = check_output_dir(args.output, owned=is_size_output, force=args.force,
                                what="a size sweep (size.json)", inputs=inputs)
         check_outside(out, args.artifact)
+        check_cache(args.cache, args.artifact)
         dev = device(args.device) if args.device else None
         sizing_family = dev["family"] if dev else args.family
         family(sizing_family)

@@ -24,6 +24,7 @@ from .options import (
     SEED,
     Command,
     array_override,
+    check_cache,
     config_file,
     force_arg,
     is_size_output,
@@ -260,6 +261,7 @@ class Estimate(Command):
 
         # Before the config and the network are built.
         shell_top(args.shell)
+        check_cache(args.cache, args.artifact)
         families = tuple(f.strip() for f in args.families.split(",") if f.strip())
         if not families:
             raise InputError(f"--families: expected one or more of {', '.join(FAMILIES)}, "

@@ -23,7 +23,8 @@ from ..paths import CONFIGS, POLICY, config_path
 
 __all__ = ["ALWAYS_JSON", "BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_DATASET",
            "DEFAULT_POLICY", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "PROBABILITY",
-           "RTL_BACKEND_NAMES", "SEED", "Command", "Parser", "array_override", "config_file",
+           "RTL_BACKEND_NAMES", "SEED", "Command", "Parser", "array_override", "check_cache",
+           "config_file",
            "episode_list", "force_arg", "is_run_result", "is_size_output", "json_arg",
            "keep_build_arg", "number", "output_arg",
            "policy_dataset", "policy_replay_args", "save_npy", "shown", "sizing_args",
@@ -247,6 +248,22 @@ def config_file(name: str | None) -> Path | None:
     """The file ``--config`` names (a path, or a shipped config's name): an input that an
     output must not replace (``inputs`` of :mod:`spinal_hw.fsutil`)."""
     return None if name is None else config_path(name)
+
+
+def check_cache(cache: str, artifact: str | None) -> None:
+    """Refuse a synthesis cache ``--cache`` that is or lies inside the artifact directory the
+    command reads: its entries would be files the sealed manifest does not list, and every
+    later command would refuse the artifact."""
+    from ..errors import OutputError
+    from ..fsutil import resolve_path
+
+    if artifact is None:
+        return
+    root, path = resolve_path(artifact), resolve_path(cache)
+    if root is not None and path is not None and (path == root or root in path.parents):
+        raise OutputError(f"--cache: {cache}: is or lies inside the artifact {artifact}, whose "
+                          f"manifest lists every file: a cache entry there would make it "
+                          f"unusable (give a directory outside it)")
 
 
 def array_override(args: argparse.Namespace, artifact):
