@@ -36,6 +36,16 @@ def compact(tmp_path_factory):
     return d, ["--config", CONFIGS / "compact.yaml"]
 
 
+@pytest.fixture(scope="module")
+def tiny_cache(tmp_path_factory):
+    """One synthesis cache for the tests of the tiny design (:func:`_tiny_config`): its bare
+    iCE40 synthesis is the same circuit (the same key) in the neuron-share, inlined-control
+    and AXI-shell tests, run once here instead of once per test. Each test's other
+    syntheses have keys of their own, so one that did not reach the design would find the
+    bare entry and fail on its numbers."""
+    return tmp_path_factory.mktemp("tiny-estimate") / "cache"
+
+
 def run_cli(capsys, *args) -> tuple[int, str, str]:
     capsys.readouterr()
     code = main([str(a) for a in args])
@@ -164,19 +174,15 @@ def test_critical_path_names_the_instances_of_the_slowest_clock():
     assert est.critical_path({"fmax": {"clk": {"achieved": 25.0}}, "critical_paths": []}) is None
 
 
-def test_neuron_share_reaches_the_synthesised_design(tmp_path, capsys):
+def test_neuron_share_reaches_the_synthesised_design(tmp_path, capsys, tiny_cache):
     """``--neuron-share 2`` on a 2-column design: one neuron unit, synthesised smaller than
     the unit per column of ``--neuron-share 1``."""
-    cfg = tmp_path / "tiny.yaml"
-    cfg.write_text(yaml.safe_dump({
-        "network": {"d_in": 4, "hidden": 6, "blocks": 1, "integrator": 4, "d_out": 2,
-                    "timesteps": 2},
-        "array": {"columns": 2, "clock_mhz": 20.0}}))
+    cfg = _tiny_config(tmp_path)
     got = {}
     for share in (1, 2):
         code, out, _ = run_cli(capsys, "estimate", "--config", cfg, "--families", "ice40",
-                               "--no-fmax", "--neuron-share", share, "--cache",
-                               tmp_path / "cache", "--json")
+                               "--no-fmax", "--neuron-share", share, "--cache", tiny_cache,
+                               "--json")
         assert code == 0
         got[share] = json.loads(out)
     assert got[2]["design"]["neuron_share"] == 2 and got[2]["design"]["neuron_units"] == 1
@@ -308,7 +314,7 @@ def test_place_and_route_harness_has_four_pins_and_registered_stages():
     assert "assign sout = x2[0];" in text
 
 
-def test_inlined_control_keeps_every_other_block_a_module_of_its_own(tmp_path):
+def test_inlined_control_keeps_every_other_block_a_module_of_its_own(tiny_cache):
     """``inline_control``: the feed, sequencer and write-back are inlined into the top
     (``estimate.INLINE_CONTROL``); the array, the neuron units, the detector and the memories
     synthesise as without it, and the run is cached under its own key."""
@@ -316,11 +322,12 @@ def test_inlined_control_keeps_every_other_block_a_module_of_its_own(tmp_path):
     from spinal_hw.config import ArrayConfig, Config, NetworkConfig
     from spinal_hw.params import HardwareParams
 
+    # The design of _tiny_config, built as `estimate --config` builds it.
     net = NetworkConfig(d_in=4, hidden=6, blocks=1, integrator=4, d_out=2, timesteps=2)
-    config = Config(network=net, array=ArrayConfig(columns=2))
+    config = Config(network=net, array=ArrayConfig(columns=2, clock_mhz=20.0))
     hw = HardwareParams.from_artifact(untrained_artifact(config), config.array)
-    plain, inlined = (est.synthesise_designs([hw], ["ice40"], tmp_path, inline_control=i)[0]
-                      ["ice40"] for i in (False, True))
+    plain, inlined = (est.synthesise_designs([hw], ["ice40"], tiny_cache, inline_control=i)
+                      [0]["ice40"] for i in (False, True))
     assert plain["entry"] != inlined["entry"]
     for block in ("pe_array", "neuron_units", "spike_detector", "gain_unit", "memories"):
         assert inlined["blocks"][block] == plain["blocks"][block], block
@@ -342,13 +349,14 @@ def _tiny_config(tmp_path):
     return cfg
 
 
-def test_shell_axi_estimate_has_the_core_blocks_and_a_shell_block(tmp_path, capsys):
+def test_shell_axi_estimate_has_the_core_blocks_and_a_shell_block(tmp_path, capsys,
+                                                                   tiny_cache):
     """``--shell axi`` on a tiny design (iCE40): the AXI shell's design synthesised, the
     core's blocks counted from ``spinal_axi.core`` down, a ``shell`` block of its own, the
     total their sum; the model's shell block beside the core's; no place and route."""
     cfg = _tiny_config(tmp_path)
-    common = ["estimate", "--config", cfg, "--families", "ice40", "--cache",
-              tmp_path / "cache", "--json"]
+    common = ["estimate", "--config", cfg, "--families", "ice40", "--cache", tiny_cache,
+              "--json"]
     code, out, _ = run_cli(capsys, *common, "--shell", "axi")
     assert code == 0
     result = json.loads(out)
