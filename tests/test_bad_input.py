@@ -743,3 +743,19 @@ def test_a_synthesis_cache_in_the_artifact_is_refused_before_synthesis(valid, tm
     assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
     assert f"--cache: {cache}: " in result.err and "inside the artifact" in result.err
     assert snapshot(art) == before and not (tmp_path / "ex").exists()
+
+
+@pytest.mark.parametrize("command", [
+    ["size", "--latency-budget-ms", 10, "--sim", "none", "-o"],
+    ["explore", "--latency-budget-ms", 10, "-o"],
+    ["estimate", "--no-fmax", "--json", "--cache"],
+])
+@pytest.mark.parametrize("text", ["", "network:\n  timesteps: 4\n"])
+def test_a_config_without_a_whole_network_is_named(tmp_path, command, text):
+    """`size --config empty.yaml` (no network, no --artifact) said "section 'network' must
+    give ..." without naming the file it meant."""
+    (tmp_path / "net.yaml").write_text(text)
+    result = invoke(*command, tmp_path / "out", "--config", tmp_path / "net.yaml")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"{tmp_path / 'net.yaml'}: section 'network' must give d_in" in result.err
+    assert not (tmp_path / "out").exists()

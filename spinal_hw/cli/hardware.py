@@ -26,6 +26,7 @@ from .options import (
     array_override,
     check_cache,
     config_file,
+    design_artifact,
     force_arg,
     is_size_output,
     json_arg,
@@ -254,8 +255,6 @@ class Estimate(Command):
 
     @staticmethod
     def run(args: argparse.Namespace) -> int:
-        from quantize.artifact import load_artifact
-        from quantize.flow import untrained_artifact
         from spinal_hw.estimate import FAMILIES, estimate, format_estimate, shell_top
         from spinal_hw.params import HardwareParams
 
@@ -267,7 +266,7 @@ class Estimate(Command):
             raise InputError(f"--families: expected one or more of {', '.join(FAMILIES)}, "
                              f"comma-separated, not {args.families!r}")
         config = load_config(args.config)
-        artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
+        artifact = design_artifact(args.artifact, config, args.config)
         import dataclasses
 
         # One replace, validated once: columns and neuron_share must agree together.

@@ -24,7 +24,7 @@ from ..paths import CONFIGS, POLICY, config_path
 __all__ = ["ALWAYS_JSON", "BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_DATASET",
            "DEFAULT_POLICY", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "PROBABILITY",
            "RTL_BACKEND_NAMES", "SEED", "Command", "Parser", "array_override", "check_cache",
-           "config_file",
+           "config_file", "design_artifact",
            "episode_list", "force_arg", "is_run_result", "is_size_output", "json_arg",
            "keep_build_arg", "number", "output_arg",
            "policy_dataset", "policy_replay_args", "save_npy", "shown", "sizing_args",
@@ -182,9 +182,6 @@ def sizing_inputs(args: argparse.Namespace) -> dict:
     description ``described``, ``dataflows``, ``shares`` and ``pes`` (the PE kinds)."""
     import dataclasses
 
-    from quantize.artifact import load_artifact
-    from quantize.flow import untrained_artifact
-
     from ..estimate import device
     from ..size import parse_pes, parse_shares, sizing_activity
 
@@ -196,7 +193,7 @@ def sizing_inputs(args: argparse.Namespace) -> dict:
     dev = device(args.device) if args.device else None
     shares = parse_shares(args.neuron_share)
     pes = parse_pes(args.pe)
-    artifact = load_artifact(args.artifact) if args.artifact else untrained_artifact(config)
+    artifact = design_artifact(args.artifact, config, args.config)
     act, described = sizing_activity(artifact, args.activity, args.spike_rate)
     return {"config": config, "dev": dev, "family": dev["family"] if dev else args.family,
             "artifact": artifact, "activity": act, "described": described,
@@ -248,6 +245,22 @@ def config_file(name: str | None) -> Path | None:
     """The file ``--config`` names (a path, or a shipped config's name): an input that an
     output must not replace (``inputs`` of :mod:`spinal_hw.fsutil`)."""
     return None if name is None else config_path(name)
+
+
+def design_artifact(artifact: str | None, config, config_name: str):
+    """The artifact ``--artifact`` names, or the untrained seed-0 network of ``config``
+    (read from ``config_name``, which a refusal of its network names)."""
+    from quantize.artifact import load_artifact
+    from quantize.flow import untrained_artifact
+
+    from ..errors import ConfigError
+
+    if artifact:
+        return load_artifact(artifact)
+    try:
+        return untrained_artifact(config)
+    except ConfigError as err:       # about the config (its network), not naming it
+        raise ConfigError(f"{config_name}: {one_line(err)}") from None
 
 
 def check_cache(cache: str, artifact: str | None) -> None:
