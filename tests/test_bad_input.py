@@ -759,3 +759,22 @@ def test_a_config_without_a_whole_network_is_named(tmp_path, command, text):
     assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
     assert f"{tmp_path / 'net.yaml'}: section 'network' must give d_in" in result.err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("command", [
+    ["size", "--latency-budget-ms", 10, "--sim", "none"],
+    ["size", "--fastest", "--sim", "none"],
+    ["explore", "--latency-budget-ms", 10],
+])
+def test_a_family_the_device_contradicts_is_refused(valid, tmp_path, command):
+    """`size --device LFE5U-85F --family ice40` sized for the ECP5 (the device's family)
+    and said nothing of --family; refused now, naming both. The device's own family is
+    accepted."""
+    base = [*command, "--config", valid / "net.yaml", "--device", "LFE5U-85F"]
+    result = invoke(*base, "--family", "ice40", "-o", tmp_path / "out")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert "--family ice40" in result.err and "LFE5U-85F" in result.err and "ecp5" in result.err
+    assert not (tmp_path / "out").exists()
+    if command[0] == "size":
+        result = invoke(*base, "--family", "ecp5", "-o", tmp_path / "ok", "--json")
+        assert result.code == 0 and json.loads(result.out)["family"] == "ecp5", result.err

@@ -28,6 +28,7 @@ from .options import (
     sizing_args,
     sizing_inputs,
 )
+from .options import sizing_family as family_of  # its local name is the family itself
 
 __all__ = ["COMMANDS", "Explore", "scheduler_arg"]
 
@@ -110,7 +111,7 @@ class Explore(Command):
         check_outside(out, args.artifact)
         check_cache(args.cache, args.artifact)
         dev = device(args.device) if args.device else None
-        sizing_family = dev["family"] if dev else args.family
+        sizing_family = family_of(args, dev)
         family(sizing_family)
         families = ([f.strip() for f in args.families.split(",") if f.strip()]
                     if args.families else [sizing_family])

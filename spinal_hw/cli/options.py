@@ -28,7 +28,7 @@ __all__ = ["ALWAYS_JSON", "BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_D
            "episode_list", "force_arg", "is_run_result", "is_size_output", "json_arg",
            "keep_build_arg", "number", "output_arg",
            "policy_dataset", "policy_replay_args", "save_npy", "shown", "sizing_args",
-           "sizing_inputs", "synthesize_arg"]
+           "sizing_family", "sizing_inputs", "synthesize_arg"]
 
 #: The backends ``run`` and ``cosim`` accept and the RTL ones (simulators) ``verify`` and
 #: ``size`` accept: the one registry's (importing sim.backends registers the RTL ones).
@@ -154,8 +154,9 @@ def sizing_args(p: argparse.ArgumentParser) -> None:
                    help="data width of the external weight port of the streamed designs "
                         "(default: the config's array.external_bus_bits)")
     p.add_argument("--device", default=None, help="device of spinal_hw/configs/devices.yaml")
-    p.add_argument("--family", default="xilinx7",
-                   help="family of the resource and energy models without --device")
+    p.add_argument("--family", default=None,
+                   help="family of the resource and energy models without --device "
+                        "(default xilinx7; with --device, the device's)")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--activity", default=None,
                        help="latents .npy [N, T, d_in]: size for the golden model's activity")
@@ -174,6 +175,17 @@ def sizing_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--neuron-share", default=",".join(map(str, NEURON_SHARES)),
                    help="columns per neuron unit to search, comma-separated (default: "
                         "%(default)s)")
+
+
+def sizing_family(args: argparse.Namespace, dev: dict | None) -> str:
+    """The family ``size`` and ``explore`` model: ``--device``'s, else ``--family``'s (by
+    default xilinx7); a ``--family`` the device contradicts is refused, not ignored."""
+    if dev is None:
+        return args.family or "xilinx7"
+    if args.family is not None and args.family != dev["family"]:
+        raise InputError(f"--family {args.family}: --device {dev['name']} is an "
+                         f"{dev['family']} device (give the device alone, or its family)")
+    return dev["family"]
 
 
 def sizing_inputs(args: argparse.Namespace) -> dict:
@@ -195,7 +207,7 @@ def sizing_inputs(args: argparse.Namespace) -> dict:
     pes = parse_pes(args.pe)
     artifact = design_artifact(args.artifact, config, args.config)
     act, described = sizing_activity(artifact, args.activity, args.spike_rate)
-    return {"config": config, "dev": dev, "family": dev["family"] if dev else args.family,
+    return {"config": config, "dev": dev, "family": sizing_family(args, dev),
             "artifact": artifact, "activity": act, "described": described,
             "dataflows": tuple(d.strip() for d in args.dataflow.split(",") if d.strip()),
             "shares": shares, "pes": pes}
