@@ -778,3 +778,18 @@ def test_a_family_the_device_contradicts_is_refused(valid, tmp_path, command):
     if command[0] == "size":
         result = invoke(*base, "--family", "ecp5", "-o", tmp_path / "ok", "--json")
         assert result.code == 0 and json.loads(result.out)["family"] == "ecp5", result.err
+
+
+def test_verify_vector_without_waves_is_refused(valid, monkeypatch):
+    """`verify --vector 5` without --waves verified every vector and said nothing of
+    --vector (it picks the one vector --waves records); refused before anything runs."""
+    import sim.verify
+
+    def never(*args, **kwargs):
+        raise AssertionError("verified")
+
+    monkeypatch.setattr(sim.verify, "verify", never)
+    result = invoke("verify", "--artifact", valid / "art", "--sim", "amaranth", "--vectors",
+                    2, "--vector", 5)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert "--vector" in result.err and "--waves" in result.err

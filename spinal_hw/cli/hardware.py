@@ -126,7 +126,8 @@ class Verify(Command):
                        help="dump a waveform (.vcd or .fst) of vector --vector only; with "
                             "--sim verilator-axi also a GTKWave save file (.gtkw) beside it "
                             "grouping the streams, the register bus and the sequencer state")
-        p.add_argument("--vector", type=INDEX, default=0, help="the vector --waves records")
+        p.add_argument("--vector", type=INDEX, default=None,
+                       help="the vector --waves records (default 0)")
         p.add_argument("--family", default="xilinx7",
                        help="device family of the energy figures "
                             "(spinal_hw/configs/energy/<family>.yaml)")
@@ -140,10 +141,14 @@ class Verify(Command):
         from quantize.artifact import load_artifact
         from sim.verify import verify
 
+        if args.vector is not None and not args.waves:
+            # It picks the one vector the waveform records; without one every vector runs.
+            raise InputError(f"--vector {args.vector}: picks the vector --waves records; "
+                             f"give --waves too (without it every vector is verified)")
         artifact = load_artifact(args.artifact)
         out = verify(artifact, args.sim, vectors=args.vectors, seed=args.seed,
                      array=array_override(args, artifact), waves=args.waves,
-                     vector=args.vector, family=args.family, synthesize=args.synthesize,
+                     vector=args.vector or 0, family=args.family, synthesize=args.synthesize,
                      keep_build=args.keep_build)
         if args.json:
             print(json.dumps(out))
