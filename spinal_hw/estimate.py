@@ -1018,12 +1018,14 @@ def estimate(hw, families=tuple(FAMILIES), device_name: str | None = "LFE5U-85F"
         raise EstimateError("an Fmax needs the ecp5 family among --families")
     dev = pnr_device(device_name) if device_name is not None else None
     calibration = resources.load_calibration()
-    synth = synthesise_design(hw, families, cache_dir, shell=shell)
+    # The activity before the synthesis: a --vectors this machine cannot hold (or the
+    # golden model refuses) is reported in a second, not after minutes of Yosys.
     golden = GoldenModel(hw.artifact)
     net = hw.artifact.config.network
     xq, _ = golden.quantize_input(synthetic_latents(vectors, net.timesteps,
                                                     hw.layers[0].n_in, seed))
     counters = expected_counters(hw, golden(xq))
+    synth = synthesise_design(hw, families, cache_dir, shell=shell)
     result: dict[str, Any] = {
         "design": {"rows": hw.rows, "columns": hw.array.columns,
                    "pes": hw.rows * hw.array.columns, "clock_mhz": hw.array.clock_mhz,

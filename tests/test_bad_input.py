@@ -793,3 +793,18 @@ def test_verify_vector_without_waves_is_refused(valid, monkeypatch):
                     2, "--vector", 5)
     assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
     assert "--vector" in result.err and "--waves" in result.err
+
+
+def test_estimate_vectors_past_memory_are_refused_before_synthesis(valid, monkeypatch):
+    """`estimate --vectors 1000000000000` synthesised every family (minutes when cold)
+    and only then ran out of memory drawing the energy figures' vectors. The activity is
+    drawn first now: exit 2 before any synthesis."""
+    import spinal_hw.estimate
+
+    def never(*args, **kwargs):
+        raise AssertionError("synthesised")
+
+    monkeypatch.setattr(spinal_hw.estimate, "synthesise_design", never)
+    result = invoke("estimate", "--config", valid / "net.yaml", "--artifact", valid / "art",
+                    "--no-fmax", "--families", "ice40", "--vectors", 10 ** 12)
+    assert result.code == 2 and "not enough memory" in result.err, result.err
