@@ -415,10 +415,9 @@ def check_steps(policy: NeuroVLAPolicy, reference: Backend, records: list[StepRe
     history = torch.cat([rec.history for rec in records])
     float_actions = policy.act(tokens, history, None, write_back).actions[-1].numpy()
     float_s = time.perf_counter() - start
+    share = {"reference": reference_s / len(records), "float_policy": float_s / len(records)}
     for rec, actions in zip(records, float_actions, strict=True):
         rec.float_actions = actions
-        share = {"reference": reference_s / len(records),
-                 "float_policy": float_s / len(records)}
         rec.timing.update(share)
         rec.timing["total"] += sum(share.values())
 

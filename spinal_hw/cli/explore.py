@@ -26,9 +26,9 @@ from .options import (
     json_arg,
     output_arg,
     sizing_args,
+    sizing_family,
     sizing_inputs,
 )
-from .options import sizing_family as family_of  # its local name is the family itself
 
 __all__ = ["COMMANDS", "Explore", "scheduler_arg"]
 
@@ -111,10 +111,10 @@ class Explore(Command):
         check_outside(out, args.artifact)
         check_cache(args.cache, args.artifact)
         dev = device(args.device) if args.device else None
-        sizing_family = family_of(args, dev)
-        family(sizing_family)
+        modelled = sizing_family(args, dev)
+        family(modelled)
         families = ([f.strip() for f in args.families.split(",") if f.strip()]
-                    if args.families else [sizing_family])
+                    if args.families else [modelled])
         for name in families:
             family(name)
         if args.fmax_device is not None:
@@ -125,12 +125,12 @@ class Explore(Command):
         got = sizing_inputs(args)
         config, artifact, act = got["config"], got["artifact"], got["activity"]
         described = got["described"]
-        result = search(artifact, config, args.latency_budget_ms, sizing_family, dev, act,
+        result = search(artifact, config, args.latency_budget_ms, modelled, dev, act,
                         args.max_columns, got["dataflows"], args.weights, got["shares"],
                         got["pes"])
         chosen = result["chosen"]
         result.update({"budget_ms": args.latency_budget_ms, "clock_mhz": config.array.clock_mhz,
-                       "family": sizing_family, "device": dev, "activity": described})
+                       "family": modelled, "device": dev, "activity": described})
         front = pareto_front(result["points"])[:args.top]
         candidates = [result["points"][i] for i in front]
         needs = [TOOLS["yosys"]] + ([TOOLS["nextpnr-ecp5"]] if args.fmax_device else [])
@@ -159,7 +159,7 @@ class Explore(Command):
             plot_pareto(result["points"], chosen, root / "pareto.png",
                         f"{args.config}: budget {args.latency_budget_ms:g} ms at "
                         f"{config.array.clock_mhz:g} MHz, {described}", synthesised,
-                        sizing_family)
+                        modelled)
 
         atomic_directory(out, fill, owned=is_size_output, force=args.force,
                          what="a size sweep (size.json)", inputs=inputs)
@@ -169,7 +169,7 @@ class Explore(Command):
         print(f"chosen: {chosen['columns']} columns ({chosen['pes']} PEs, "
               f"{_share(chosen['array'])}{chosen['dataflow']}, weights {chosen['weights']}), "
               f"{chosen['latency_ms']:.4g} ms <= {args.latency_budget_ms:g} ms, "
-              f"{chosen['lut']:.0f} LUTs by the model ({sizing_family}); sweep and figure in "
+              f"{chosen['lut']:.0f} LUTs by the model ({modelled}); sweep and figure in "
               f"{out}")
         print(f"synthesised the top {len(front)} of the Pareto front on {', '.join(families)} "
               f"({where}):")

@@ -11,8 +11,6 @@ import argparse
 import json
 from pathlib import Path
 
-from sim.equivalence import MAX_CYCLES
-
 from ..config import DATAFLOWS, PE_KINDS, load_config
 from ..errors import InputError
 from ..paths import cache_dir
@@ -164,6 +162,8 @@ def _power_of_two(text: str) -> int:
 
 
 def _cycles(text: str) -> int:
+    from sim.equivalence import MAX_CYCLES
+
     value = COUNT(text)
     # The bench counts cycles in 64 bits and would saturate a larger count silently.
     if value > MAX_CYCLES:
