@@ -70,10 +70,10 @@ from .paths import DEVICES_FILE, cache_dir
 
 __all__ = ["BLOCKS", "DEFAULT_CACHE", "DEVICES_FILE", "FAMILIES", "RESOURCES", "SHELL_BLOCKS",
            "SHELL_TOP", "EstimateError", "Family", "PnrJob", "SynthesisJob",
-           "cached_synthesis", "critical_path", "device", "fmax_ecp5", "fmax_seeds", "run_pnr",
-           "run_synthesis", "shell_top", "store_synthesis", "synthesis_job", "synthesis_key",
-           "synthesise",
-           "synthesise_design", "synthesise_designs", "synthesise_generated", "tool_versions"]
+           "cached_synthesis", "critical_path", "design_jobs", "device", "fmax_ecp5",
+           "fmax_seeds", "run_pnr", "run_synthesis", "shell_top", "store_synthesis",
+           "synthesis_job", "synthesis_key", "synthesise", "synthesise_design",
+           "synthesise_designs", "synthesise_generated", "tool_versions"]
 
 #: The synthesis cache of ``spinal-hw estimate``, ``size`` and ``cosim --synthesize``.
 DEFAULT_CACHE = cache_dir("estimate")
@@ -883,20 +883,33 @@ def synthesise_designs(hws: list, families, cache_dir: str | Path, pool=None, *,
     list of dict
         Per design, ``family -> result`` as :func:`synthesise` returns it.
     """
+    cache_dir = _cache_root(cache_dir)
+    jobs = design_jobs(hws, families, inline_control, shell, scratch=cache_dir)
+    return _run_jobs(jobs, cache_dir, pool, names, progress, timeout)
+
+
+def design_jobs(hws: list, families, inline_control: bool = False, shell: str = "none",
+                scratch: Path | None = None) -> list[list[SynthesisJob]]:
+    """Per design of ``hws``, its :class:`SynthesisJob` per family (in the families' order),
+    its Verilog generated in a scratch directory under ``scratch`` (the system's temporary
+    directory if None) that is gone on return.
+
+    The jobs' keys name the synthesis inputs (:func:`synthesis_key`) without running Yosys:
+    two generators whose designs have the same keys give the same cells.
+    """
     from .generate import generate
 
     families = _checked(families)
     shell_top(shell)
-    cache_dir = _cache_root(cache_dir)
     jobs = []
     for hw in hws:
         # A job carries the files' contents: the scratch Verilog may go before it runs.
-        with tempfile.TemporaryDirectory(prefix=".rtl-", dir=cache_dir) as tmp:
+        with tempfile.TemporaryDirectory(prefix=".rtl-", dir=scratch) as tmp:
             rtl = Path(tmp) / "rtl"
             generate(hw.artifact, rtl, hw.array, shell=shell)
             jobs.append([synthesis_job(rtl, name, inline_control, shell)
                          for name in families])
-    return _run_jobs(jobs, cache_dir, pool, names, progress, timeout)
+    return jobs
 
 
 def synthesise_generated(rtl_dirs, families, cache_dir: str | Path, pool=None, *,
