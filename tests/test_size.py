@@ -403,6 +403,32 @@ def test_a_bus_width_the_shell_cannot_take_is_refused_before_the_sweep(small, tm
     assert "array.external_bus_bits: 16 is not a data width the AXI4 read master takes" in err
 
 
+@pytest.mark.parametrize("source", ["config", "option"])
+def test_a_bus_width_the_shell_cannot_take_names_where_it_came_from(small, tmp_path, capsys,
+                                                                    monkeypatch, source):
+    """`size --sim verilator-axi --weights external` with a 48-bit external bus said
+    "array.external_bus_bits: 48 is not ..." naming neither the config file that set it nor
+    --external-bus-bits when the option did. The one line names the one it came from."""
+    d, _, _ = small
+    cfg = tmp_path / "bus.yaml"
+    bits = 48 if source == "config" else 64
+    cfg.write_text(f"array:\n  columns: 4\n  clock_mhz: {CLOCK_MHZ}\n  external_bus_bits: {bits}\n")
+    import spinal_hw.size
+
+    def no_sweep(*args, **kwargs):
+        raise AssertionError("the sweep ran")
+
+    monkeypatch.setattr(spinal_hw.size, "search_fastest", no_sweep)
+    extra = ["--external-bus-bits", 48] if source == "option" else []
+    out = tmp_path / "out"
+    code, _, err = size(capsys, d, cfg, "--fastest", "--device", "xc7a35t", "--weights",
+                        "external", "--sim", "verilator-axi", *extra, "-o", out)
+    assert code == 2 and not out.exists() and err.strip().count("\n") == 0, err
+    expected = (f"{cfg}: array.external_bus_bits: 48 is not a data width" if source == "config"
+                else "--external-bus-bits 48: not a data width")
+    assert expected in err and "expected one of 64, 128, 256, 512, 1024" in err, err
+
+
 def test_pe_multiply_reproduces_the_multiplying_search(small, capsys):
     """``--pe multiply`` searches what the search was before bit-serial PEs: the smallest
     passing multiplying design by brute force over multiplying designs alone, and the same

@@ -330,11 +330,19 @@ class Size(Command):
         artifact, act, described = got["artifact"], got["activity"], got["described"]
         space = (args.max_columns, got["dataflows"], args.weights, got["shares"], got["pes"])
         if args.sim == "verilator-axi" and args.weights == "external":
-            from spinal_hw.shell.axi_master import check_data_bits
+            from spinal_hw.shell.axi_master import AXI_DATA_BITS
 
             # Before the sweep, not after it: the chosen point streams its weights through
-            # the shell's read master, whatever it is.
-            check_data_bits(config.array.external_bus_bits)
+            # the shell's read master, whatever it is. The refusal names where the width
+            # came from, the option or the config file's key, for that is what to change.
+            bus = config.array.external_bus_bits
+            if bus not in AXI_DATA_BITS:
+                where = (f"--external-bus-bits {bus}: not" if args.external_bus_bits is not None
+                         else f"{config_file(args.config)}: array.external_bus_bits: {bus} is "
+                              f"not")
+                raise InputError(f"{where} a data width the AXI4 read master takes; expected "
+                                 f"one of {', '.join(map(str, AXI_DATA_BITS))} with --sim "
+                                 f"verilator-axi --weights external")
         if args.fastest:
             result = search_fastest(artifact, config, family, dev, act, *space)
             goal = f"fastest within {dev['name']}"
