@@ -166,16 +166,26 @@ def _port_difference(gold: list[dict[str, Any]], gate: list[dict[str, Any]]) -> 
     return "; ".join(parts) or "the same ports in another order"
 
 
-def _renamed(verilog: Path, top: str, prefix: str) -> str:
-    """The Verilog with every identifier holding ``top`` renamed: module names and their
-    instantiations (``top``, ``\\top.sub``) move out of each other's way; a consistent
-    renaming of whole identifiers changes no behaviour."""
+def _renamed(verilog: Path, top: str, name: str) -> str:
+    """The Verilog with every identifier holding ``top`` renamed to ``name``: module names
+    and their instantiations (``top``, ``\\top.sub``) move out of each other's way; a
+    consistent renaming of whole identifiers changes no behaviour. It substitutes within
+    lines, so a line of the renamed text is that line of ``verilog``."""
     try:
         text = verilog.read_text()
     except OSError as exc:
         raise SimulatorError(f"{verilog}: cannot read the design's Verilog ({exc.strerror})"
                              ) from None
-    return re.sub(rf"(?<![\w$]){re.escape(top)}(?![\w$])", prefix + top, text)
+    return re.sub(rf"(?<![\w$]){re.escape(top)}(?![\w$])", name, text)
+
+
+def _user_paths(message: str, copies: dict[Path, Path]) -> str:
+    """``message`` with each renamed copy's path (as given and resolved, the build resolves
+    its sources) replaced by the path of the design's Verilog it was made from."""
+    for copy, original in copies.items():
+        for name in dict.fromkeys((str(copy.resolve()), str(copy))):
+            message = message.replace(name, str(original))
+    return message
 
 
 class _OutOfBits(SimulatorError):
@@ -373,18 +383,26 @@ def lockstep(gold: str | Path, gate: str | Path, cycles: int, seed: int = 1, *,
     beats = int(a["parameters"].get("beats_per_row", 1))
     with tempfile.TemporaryDirectory(prefix="spinal-lockstep-") as tmp:
         srcs = []
+        # The renamed copies lie in a directory deleted below: a build error naming one must
+        # name the user's file instead (its line numbers hold, _renamed keeps the lines).
+        copies = {}
         for prefix, d in (("gold_", a), ("gate_", b)):
             path = Path(tmp) / f"{prefix}{top}.v"
-            path.write_text(_renamed(d["verilog"], top, prefix))
+            path.write_text(_renamed(d["verilog"], top, prefix + top))
             srcs.append(path)
+            copies[path] = d["verilog"]
         bench = Path(tmp) / f"{_TOP}.v"
         bench.write_text(lockstep_verilog(a["ports"], top, beats_per_row=beats,
                                           reset_every=reset_every,
                                           max_outstanding=max_outstanding))
         srcs.append(bench)
-        build = compiled.build_executable(srcs, MAIN, _TOP, kind="lockstep",
-                                          label=f"{gold} against {gate}", optimize=optimize,
-                                          cache_dir=cache_dir, timeout_s=timeout_s)
+        try:
+            build = compiled.build_executable(srcs, MAIN, _TOP, kind="lockstep",
+                                              label=f"{gold} against {gate}",
+                                              optimize=optimize, cache_dir=cache_dir,
+                                              timeout_s=timeout_s)
+        except SimulatorError as err:
+            raise SimulatorError(_user_paths(str(err), copies)) from None
     exe = build.build_dir / compiled.EXE
     try:
         proc = subprocess.run([str(exe), str(cycles), str(seed)], capture_output=True,

@@ -617,3 +617,43 @@ def test_verify_a_bit_serial_design_on_verilator(tmp_path, capsys):
                                                                             "bit_serial")}
     assert report["cycles_min"] == cycles["bit_serial"].min()
     assert report["cycles_max"] == cycles["bit_serial"].max() > cycles["multiply"].max()
+
+
+@pytest.fixture(scope="module")
+def named_designs(tmp_path_factory):
+    """One tiny network (3 -> 4 -> 2 -> 2, two steps) generated twice, with --name foo and
+    --name bar: the same circuit under other module names."""
+    from quantize.artifact import save_artifact
+    from spinal_hw.config import NetworkConfig
+
+    from .conftest import quantised
+
+    d = tmp_path_factory.mktemp("named")
+    net = NetworkConfig(d_in=3, hidden=4, blocks=1, integrator=2, d_out=2, timesteps=2)
+    _, artifact = quantised(net, 2)
+    save_artifact(artifact, d / "art")
+    for name in ("foo", "bar"):
+        assert cli("generate", "--artifact", d / "art", "--name", name, "-o", d / name) == 0
+    return d
+
+
+def test_a_verilog_build_error_in_lockstep_names_the_users_file(named_designs, tmp_path,
+                                                                capsys):
+    """A generated folder whose .v was damaged into invalid Verilog: the Verilator error
+    named the renamed scratch copy (gate_<top>.v) in a temporary directory already
+    deleted. It names the user's file and line now, in one line, exit 2."""
+    import shutil
+
+    damaged = tmp_path / "damaged"
+    shutil.copytree(named_designs / "foo", damaged)
+    verilog = damaged / "foo_accel.v"
+    lines = verilog.read_text().splitlines(keepends=True)
+    at = next(i for i, line in enumerate(lines) if line.startswith("module ")) + 1
+    lines.insert(at, "  this is not verilog @@;\n")
+    verilog.write_text("".join(lines))
+    capsys.readouterr()
+    assert cli("lockstep", named_designs / "foo", damaged, "--cycles", 10) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert f"{verilog}:{at + 1}:" in err, err
+    assert "spinal-lockstep-" not in err and "gate_foo_accel.v" not in err, err
