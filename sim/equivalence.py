@@ -16,11 +16,13 @@ on every cycle. The stimulus needs no knowledge of the network:
   random times (the port's protocol; the beats' contents do not matter when both designs see
   the same); ``max_outstanding`` caps the requests it holds unanswered (none by default).
 
-The two designs must have the same ports (``spinal_accel.json``). Their Verilog is renamed
-(every identifier holding the top's name gets a ``gold_`` or ``gate_`` prefix) so that both
-elaborate in one model; :file:`sim/lockstep_main.cpp` drives the clock and stops at the first
-cycle on which an output differs. Equal outputs over a run are evidence, not a proof: the
-bench reports the cycles, inferences and action words it covered.
+The two designs must have the same ports (``spinal_accel.json``), not the same top: their
+Verilog is renamed (every identifier holding a design's own top's name takes the first
+design's with a ``gold_`` or ``gate_`` prefix, so designs generated with other ``--name``
+prefixes compare too) so that both elaborate in one model; :file:`sim/lockstep_main.cpp`
+drives the clock and stops at the first cycle on which an output differs. Equal outputs
+over a run are evidence, not a proof: the bench reports the cycles, inferences and action
+words it covered.
 """
 
 from __future__ import annotations
@@ -376,9 +378,9 @@ def lockstep(gold: str | Path, gate: str | Path, cycles: int, seed: int = 1, *,
     if a["ports"] != b["ports"]:
         raise SimulatorError(f"{gate}: its ports differ from {gold}'s ("
                              f"{_port_difference(a['ports'], b['ports'])})")
+    # Each side's own top is renamed to gold_<top> and gate_<top> of one name (the first
+    # design's): designs generated with other --name prefixes compare as well as two of one.
     top = a["top"]
-    if b["top"] != top:
-        raise SimulatorError(f"{gate}: its top is {b['top']!r}, {gold}'s is {top!r}")
     outputs = [p["name"] for p in a["ports"] if p["direction"] == "out"]
     beats = int(a["parameters"].get("beats_per_row", 1))
     with tempfile.TemporaryDirectory(prefix="spinal-lockstep-") as tmp:
@@ -388,7 +390,7 @@ def lockstep(gold: str | Path, gate: str | Path, cycles: int, seed: int = 1, *,
         copies = {}
         for prefix, d in (("gold_", a), ("gate_", b)):
             path = Path(tmp) / f"{prefix}{top}.v"
-            path.write_text(_renamed(d["verilog"], top, prefix + top))
+            path.write_text(_renamed(d["verilog"], d["top"], prefix + top))
             srcs.append(path)
             copies[path] = d["verilog"]
         bench = Path(tmp) / f"{_TOP}.v"

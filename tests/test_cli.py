@@ -637,6 +637,21 @@ def named_designs(tmp_path_factory):
     return d
 
 
+def test_lockstep_of_designs_generated_with_other_names_is_exit_0_and_equal(named_designs,
+                                                                            capsys):
+    """`generate --name foo` and `--name bar` of one artifact (tops foo_accel, bar_accel):
+    lockstep refused the pair because their tops differ, though it renames each side
+    anyway. Each side's top is renamed to one name now, and the pair runs equal."""
+    d = named_designs
+    assert json.loads((d / "bar" / "bar_accel.json").read_text())["top"] == "bar_accel"
+    capsys.readouterr()
+    assert cli("lockstep", d / "foo", d / "bar", "--cycles", 3000, "--reset-every", 512,
+               "--json") == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["equal"] and out["cycles"] == 3000 and out["inferences"] > 0
+    assert out["mismatch_cycle"] is None and out["mismatched"] == []
+
+
 def test_a_verilog_build_error_in_lockstep_names_the_users_file(named_designs, tmp_path,
                                                                 capsys):
     """A generated folder whose .v was damaged into invalid Verilog: the Verilator error
