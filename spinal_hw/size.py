@@ -21,7 +21,9 @@ Among the shapes that meet the budget and fit the device it returns the one with
 LUTs. When none does it names the binding constraint and by how much: *memory bandwidth*
 (issuing the weight rows alone exceeds the budget), *compute* (the neuron and write-back
 pipeline of one tile per layer already exceeds it) or *device capacity* (the designs fast
-enough do not fit; the resource and the overshoot of the smallest of them).
+enough do not fit; the resources and the overshoot of the one nearest to fitting, the
+least over on its worst resource, which is not the one of fewest LUTs where DSPs or block
+RAM bind).
 """
 
 from __future__ import annotations
@@ -288,10 +290,10 @@ def search(artifact, config: Config, budget_ms: float, family: str,
         raise SizingError(f"no array meets {budget_ms:g} ms at {config.array.clock_mhz:g} MHz; "
                           f"{what}; it needs {fastest['latency_ms']:.4g} ms, "
                           f"{fastest['latency_ms'] / budget_ms - 1:.1%} over the budget")
-    smallest = min(fast, key=lambda p: p["lut"])
-    over = _overshoot(smallest["over_device"])
-    raise SizingError(f"device capacity: the smallest design meeting {budget_ms:g} ms "
-                      f"({_shape(smallest)}) does not fit {dev['name']}: {over}")
+    near = min(fast, key=_nearness)
+    raise SizingError(f"device capacity: no design meeting {budget_ms:g} ms fits "
+                      f"{dev['name']}; the nearest to fitting ({NEAREST}) is "
+                      f"{_shape(near)}: it needs {_overshoot(near['over_device'])}")
 
 
 def _sweep(artifact, config: Config, family: str, dev: dict[str, Any] | None, act: Activity,
@@ -320,9 +322,46 @@ def _sweep(artifact, config: Config, family: str, dev: dict[str, Any] | None, ac
     return points, fastest
 
 
+#: How :func:`_nearness` ranks the designs that do not fit, in the messages' words.
+NEAREST = "the least overshoot on its worst resource"
+
+
+def _whole(needed: float) -> int:
+    """A modelled count of LUTs, FFs, block RAMs or DSPs as the device must hold it: whole,
+    rounded up (so it is over a device's count exactly when the model's figure is)."""
+    return math.ceil(needed)
+
+
+def _ratio(resource: str, v: dict[str, float]) -> float:
+    needed = v["needed"] if resource == "weight_memory_bits" else _whole(v["needed"])
+    return needed / v["available"]
+
+
+def _nearness(p: dict[str, Any]) -> tuple:
+    """The sort key of the designs that do not fit, nearest to fitting first: the ratio of
+    need to capacity of its worst resource (in whole units), then how many resources are
+    over, then LUTs and latency. The design of fewest LUTs is not the nearest where DSPs or
+    block RAM bind: a bit-serial array takes fewer DSPs and more LUTs."""
+    over = p["over_device"]
+    return (max(_ratio(k, v) for k, v in over.items()), len(over), p["lut"], p["latency_ms"])
+
+
 def _overshoot(over: dict[str, dict[str, float]]) -> str:
-    return ", ".join(f"{k} {v['needed']:g} > {v['available']:g} "
-                     f"({v['needed'] / v['available'] - 1:+.0%})" for k, v in over.items())
+    """Each resource over, as the device must hold it: ``dsp 9 > 8 (model 8.3, +12%)``
+    (a count rounded up, the model's figure beside it for the resources counted in few
+    units, block RAM and DSPs, where the fraction matters; the percentage of the whole
+    count)."""
+    parts = []
+    for k, v in over.items():
+        if k == "weight_memory_bits":
+            parts.append(f"{k} {v['needed']:g} > {v['available']:g} "
+                         f"({_ratio(k, v) - 1:+.0%})")
+            continue
+        need = _whole(v["needed"])
+        model = (f"model {v['needed']:g}, " if k in ("bram", "dsp") and need != v["needed"]
+                 else "")
+        parts.append(f"{k} {need} > {v['available']:g} ({model}{_ratio(k, v) - 1:+.0%})")
+    return ", ".join(parts)
 
 
 def search_fastest(artifact, config: Config, family: str, dev: dict[str, Any] | None,
@@ -332,12 +371,12 @@ def search_fastest(artifact, config: Config, family: str, dev: dict[str, Any] | 
                    pes: tuple[str, ...] = PE_KINDS) -> dict[str, Any]:
     """The fastest design of :func:`candidate_arrays` (for each PE kind of ``pes``) that fits
     ``dev`` (fewest LUTs among equals), and what stops a faster one: the device's capacity
-    (the smallest faster design and its overshoot), or nothing in the device when no
-    searched design is faster (with where its cycles go: issuing weight rows, or the
-    compute pipeline).
+    (the faster design nearest to fitting, :func:`_nearness`, and its overshoot), or nothing
+    in the device when no searched design is faster (with where its cycles go: issuing
+    weight rows, or the compute pipeline).
 
     Returns ``{"chosen", "points", "fastest", "binding"}`` (``passes``: fits the device);
-    raises :class:`SizingError` when no design fits.
+    raises :class:`SizingError` when no design fits (naming the one nearest to fitting).
     """
     if dev is None:
         raise InputError("--fastest needs --device (the design must fit something)")
@@ -347,19 +386,20 @@ def search_fastest(artifact, config: Config, family: str, dev: dict[str, Any] | 
         p["passes"] = not p["over_device"]
     fits = [p for p in points if p["passes"]]
     if not fits:
-        smallest = min(points, key=lambda p: p["lut"])
-        raise SizingError(f"device capacity: no design fits {dev['name']}; the smallest "
-                          f"({_shape(smallest)}) needs {_overshoot(smallest['over_device'])}")
+        near = min(points, key=_nearness)
+        raise SizingError(f"device capacity: no design fits {dev['name']}; the nearest to "
+                          f"fitting ({NEAREST}) is {_shape(near)}: it needs "
+                          f"{_overshoot(near['over_device'])}")
     chosen = min(fits, key=lambda p: (p["latency_ms"], p["lut"]))
     faster = [p for p in points if p["latency_ms"] < chosen["latency_ms"]]
     if faster:
-        near = min(faster, key=lambda p: p["lut"])
+        near = min(faster, key=_nearness)
         binding = {"constraint": "device capacity",
                    "next_faster": {k: near[k] for k in ("columns", "neuron_share", "dataflow",
                                                         "pe", "weights", "latency_ms")},
                    "over_device": near["over_device"],
-                   "text": f"device capacity: the smallest faster design ({_shape(near)}, "
-                           f"{near['latency_ms']:.4g} ms) needs "
+                   "text": f"device capacity: the faster design nearest to fitting "
+                           f"({NEAREST}: {_shape(near)}, {near['latency_ms']:.4g} ms) needs "
                            f"{_overshoot(near['over_device'])} on {dev['name']}"}
     else:
         binding = {"constraint": "none in the device",

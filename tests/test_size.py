@@ -143,6 +143,46 @@ def test_a_device_too_small_is_reported_with_the_overshoot(small, capsys):
     assert not (d / "dev").exists()
 
 
+@pytest.mark.parametrize("goal", [["--fastest"], ["--latency-budget-ms", 100]])
+def test_a_device_too_small_names_the_design_nearest_to_fitting(small, capsys, goal):
+    """On an iCE40UP5K (8 DSPs) no design fits: the refusal named "the smallest", the
+    multiplying array of fewest LUTs (10 DSPs), though the DSPs bind and the bit-serial
+    array of one column (no DSP in its PEs) comes nearer. It names the design least over
+    on its worst resource now, and the DSPs as whole units beside the model's figure."""
+    import math
+
+    from spinal_hw import size as sizing
+    from spinal_hw.estimate import device
+
+    d, cfg, artifact = small
+    dev = device("iCE40UP5K")
+    config = Config(array=ArrayConfig(columns=4, clock_mhz=CLOCK_MHZ))
+    points = sizing.search(artifact, config, 100.0, "ice40", None, Activity.worst(artifact),
+                           weights="on-chip")["points"]
+    for p in points:
+        p["over"] = sizing.over_device(p, dev, "ice40")
+    assert all(p["over"] for p in points), "nothing fits the device"
+    fewest_luts = min(points, key=lambda p: p["lut"])
+
+    def worst(p):
+        return max(math.ceil(v["needed"]) / v["available"] for v in p["over"].values())
+
+    nearest = min(points, key=lambda p: (worst(p), len(p["over"]), p["lut"]))
+    assert fewest_luts["pe"] == "multiply" and nearest["pe"] == "bit_serial"
+    assert set(nearest["over"]) == {"dsp"} and worst(nearest) < worst(fewest_luts)
+    code, out, err = size(capsys, d, cfg, *goal, "--device", "iCE40UP5K", "--weights",
+                          "on-chip", "--sim", "none", "--out", d / "near")
+    assert code == 2 and out == "" and err.count("\n") == 1, err
+    shape = (f"{nearest['columns']} columns, {nearest['neuron_share']} per neuron unit, "
+             f"{nearest['dataflow']}, bit_serial PEs, weights on-chip")
+    assert f"the nearest to fitting (the least overshoot on its worst resource) is {shape}: " \
+        in err, err
+    dsp = nearest["dsp"]
+    assert dsp != math.ceil(dsp), "the model's DSPs are fractional"
+    assert f"it needs dsp {math.ceil(dsp)} > 8 (model {dsp:g}, " in err, err
+    assert "smallest" not in err and not (d / "near").exists()
+
+
 def test_bad_budget_and_device(small, capsys):
     d, cfg, _ = small
     code, _, err = size(capsys, d, cfg, "--latency-budget-ms", 0, "--out", d / "x")
@@ -494,6 +534,35 @@ def test_with_dsps_binding_the_bit_serial_pes_win(small, capsys):
         if k[3] == "bit_serial":
             twin = by_shape[(*k[:3], "multiply")]
             assert p["cycles"] >= twin["cycles"] and p["dsp"] < twin["dsp"], k
+
+
+def test_with_dsps_binding_the_faster_design_named_is_the_nearest_to_fitting(small):
+    """What stops a faster design on a device whose DSPs bind: `--fastest` named "the
+    smallest faster design", the multiplying array of fewest LUTs, far over on DSPs, where a
+    faster bit-serial array is barely over. The binding names the faster design least over
+    on its worst resource."""
+    import math
+
+    from spinal_hw import size as sizing
+
+    _, _, artifact = small
+    config = Config(array=ArrayConfig(columns=4, clock_mhz=CLOCK_MHZ))
+    act = Activity.worst(artifact)
+    roomy = sizing.search(artifact, config, 100.0, "xilinx7", None, act, weights="on-chip")
+    dev = _dsp_bound_device(roomy["points"])
+    result = sizing.search_fastest(artifact, config, "xilinx7", dev, act, weights="on-chip")
+    faster = [p for p in result["points"] if p["latency_ms"] < result["chosen"]["latency_ms"]]
+    assert faster and all(set(p["over_device"]) == {"dsp"} for p in faster)
+    fewest_luts = min(faster, key=lambda p: p["lut"])
+    nearest = min(faster, key=lambda p: (math.ceil(p["dsp"]), p["lut"]))
+    assert fewest_luts["pe"] == "multiply" and nearest["pe"] == "bit_serial"
+    assert math.ceil(nearest["dsp"]) < math.ceil(fewest_luts["dsp"])
+    binding = result["binding"]
+    assert {k: binding["next_faster"][k] for k in ("columns", "neuron_share", "pe")} == \
+        {k: nearest[k] for k in ("columns", "neuron_share", "pe")}
+    assert binding["over_device"] == nearest["over_device"]
+    assert "the faster design nearest to fitting" in binding["text"]
+    assert f"dsp {math.ceil(nearest['dsp'])} > " in binding["text"]
 
 
 def test_bad_pe_list(small, capsys):
