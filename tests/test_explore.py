@@ -96,3 +96,47 @@ def test_bad_explore_options_are_one_line_exit_2_and_write_nothing(explored, tmp
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
     assert not (tmp_path / "cache").exists() and not (tmp_path / "out").exists()
+
+
+def test_explore_reads_and_checks_the_device_and_its_family_once(explored, tmp_path, capsys,
+                                                                  monkeypatch):
+    """explore read --device and checked --family against it early (before its synthesis
+    options) and again in the sizing inputs shared with size. Once now, with the same
+    refusal of a family the device contradicts."""
+    import spinal_hw.cli.explore
+    import spinal_hw.cli.options
+    import spinal_hw.estimate
+    import spinal_hw.size
+    from spinal_hw.errors import InputError
+
+    calls = {"device": [], "family": []}
+    device, sizing_family = spinal_hw.estimate.device, spinal_hw.cli.options.sizing_family
+
+    def counted_device(name):
+        calls["device"].append(name)
+        return device(name)
+
+    def counted_family(args, dev):
+        calls["family"].append(args.family)
+        return sizing_family(args, dev)
+
+    def stop(*args, **kwargs):
+        raise InputError("stopped at the search")
+
+    monkeypatch.setattr(spinal_hw.estimate, "device", counted_device)
+    monkeypatch.setattr(spinal_hw.cli.options, "sizing_family", counted_family)
+    # Where explore holds the family check under its own name too.
+    monkeypatch.setattr(spinal_hw.cli.explore, "sizing_family", counted_family, raising=False)
+    monkeypatch.setattr(spinal_hw.size, "search", stop)
+    _, argv = explored
+    argv = [*argv[:-4], "--cache", tmp_path / "cache", "--device", "LFE5U-85F",
+            "--families", "ecp5"]
+    for given, message in ((["--family", "ecp5"], "stopped at the search"),
+                           (["--family", "ice40"], "--family ice40: --device LFE5U-85F is an "
+                                                   "ecp5 device")):
+        calls = {"device": [], "family": []}
+        assert cli(*argv, *given, "--out", tmp_path / "out") == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, err
+        assert calls == {"device": ["LFE5U-85F"], "family": [given[1]]}, calls
+    assert not (tmp_path / "out").exists()

@@ -26,7 +26,7 @@ from .options import (
     json_arg,
     output_arg,
     sizing_args,
-    sizing_family,
+    sizing_device,
     sizing_inputs,
 )
 
@@ -95,7 +95,7 @@ class Explore(Command):
     @staticmethod
     def run(args: argparse.Namespace) -> int:
         from quantize.artifact import check_outside
-        from spinal_hw.estimate import TOOLS, device, family, fmax_seeds, pnr_device
+        from spinal_hw.estimate import TOOLS, family, fmax_seeds, pnr_device
         from spinal_hw.executor import open_pool, resolve_scheduler
         from spinal_hw.fsutil import atomic_directory, check_output_dir
         from spinal_hw.size import (
@@ -110,8 +110,9 @@ class Explore(Command):
                                what="a size sweep (size.json)", inputs=inputs)
         check_outside(out, args.artifact)
         check_cache(args.cache, args.artifact)
-        dev = device(args.device) if args.device else None
-        modelled = sizing_family(args, dev)
+        # The device and the family it implies, read and checked once: before the synthesis
+        # options that name families, and given to sizing_inputs below.
+        dev, modelled = sizing_device(args)
         family(modelled)
         families = ([f.strip() for f in args.families.split(",") if f.strip()]
                     if args.families else [modelled])
@@ -122,7 +123,7 @@ class Explore(Command):
             if "ecp5" not in families:
                 raise InputError("--fmax-device needs ecp5 among --families")
         resolve_scheduler(args.scheduler)
-        got = sizing_inputs(args)
+        got = sizing_inputs(args, (dev, modelled))
         config, artifact, act = got["config"], got["artifact"], got["activity"]
         described = got["described"]
         result = search(artifact, config, args.latency_budget_ms, modelled, dev, act,

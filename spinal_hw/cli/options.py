@@ -28,7 +28,7 @@ __all__ = ["ALWAYS_JSON", "BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_D
            "episode_list", "force_arg", "is_run_result", "is_size_output", "json_arg",
            "keep_build_arg", "number", "output_arg",
            "policy_dataset", "policy_replay_args", "save_npy", "shown", "sizing_args",
-           "sizing_family", "sizing_inputs", "synthesize_arg"]
+           "sizing_device", "sizing_family", "sizing_inputs", "synthesize_arg"]
 
 #: The backends ``run`` and ``cosim`` accept and the RTL ones (simulators) ``verify`` and
 #: ``size`` accept: the one registry's (importing sim.backends registers the RTL ones).
@@ -188,10 +188,23 @@ def sizing_family(args: argparse.Namespace, dev: dict | None) -> str:
     return dev["family"]
 
 
-def sizing_inputs(args: argparse.Namespace) -> dict:
+def sizing_device(args: argparse.Namespace) -> tuple[dict | None, str]:
+    """``--device`` read (None without it) and the family modelled (:func:`sizing_family`):
+    for a command that needs them before :func:`sizing_inputs`, which it then gives them."""
+    from ..estimate import device
+
+    dev = device(args.device) if args.device else None
+    return dev, sizing_family(args, dev)
+
+
+def sizing_inputs(args: argparse.Namespace,
+                  target: tuple[dict | None, str] | None = None) -> dict:
     """What :func:`sizing_args` asked for, read and checked: ``config`` (with the clock and
     bus overrides), ``dev`` (or None), ``family``, ``artifact``, ``activity`` and its
-    description ``described``, ``dataflows``, ``shares`` and ``pes`` (the PE kinds)."""
+    description ``described``, ``dataflows``, ``shares`` and ``pes`` (the PE kinds).
+
+    ``target`` is ``(dev, family)`` as :func:`sizing_device` read and checked them already
+    (``explore`` does, before its other options); without it they are read here."""
     import dataclasses
 
     from ..estimate import device
@@ -202,12 +215,15 @@ def sizing_inputs(args: argparse.Namespace) -> dict:
         if getattr(args, field) is not None:
             config = dataclasses.replace(config, array=dataclasses.replace(
                 config.array, **{field: getattr(args, field)}))
-    dev = device(args.device) if args.device else None
+    # Without a target, in the order size has always refused its inputs: the device among
+    # the first, a --family it contradicts after the network and the activity.
+    dev = target[0] if target is not None else device(args.device) if args.device else None
     shares = parse_shares(args.neuron_share)
     pes = parse_pes(args.pe)
     artifact = design_artifact(args.artifact, config, args.config)
     act, described = sizing_activity(artifact, args.activity, args.spike_rate)
-    return {"config": config, "dev": dev, "family": sizing_family(args, dev),
+    family = target[1] if target is not None else sizing_family(args, dev)
+    return {"config": config, "dev": dev, "family": family,
             "artifact": artifact, "activity": act, "described": described,
             "dataflows": tuple(d.strip() for d in args.dataflow.split(",") if d.strip()),
             "shares": shares, "pes": pes}
