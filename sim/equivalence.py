@@ -37,6 +37,7 @@ from typing import Any
 
 from sim import compiled, runner
 from spinal_hw.errors import InputError, SimulatorError
+from spinal_hw.paths import design_description
 
 __all__ = ["MAIN", "MAX_CYCLES", "LockstepResult", "lockstep", "lockstep_verilog"]
 
@@ -102,18 +103,8 @@ def _description(rtl_dir: Path) -> Path:
     if not rtl_dir.is_dir():
         raise SimulatorError(f"{rtl_dir}: not a directory (give a `spinal-hw generate` "
                              f"output directory)")
-    try:
-        candidates = sorted(rtl_dir.glob("*.json"), key=lambda p: p.name != _DEFAULT_INFO)
-    except OSError:
-        candidates = []
-    for candidate in candidates:
-        try:
-            data = json.loads(candidate.read_text())
-        except (OSError, ValueError):
-            continue
-        if isinstance(data, dict) and data.get("top") == candidate.stem:
-            return candidate
-    return rtl_dir / _DEFAULT_INFO
+    found = design_description(rtl_dir, prefer=_DEFAULT_INFO)
+    return rtl_dir / _DEFAULT_INFO if found is None else found[0]
 
 
 def _checked_ports(path: Path, ports: Any) -> list[dict[str, Any]]:

@@ -50,16 +50,13 @@ def _members(hw: HardwareParams, index_width: int, lanes: int, weights: bool) ->
         "in_addr": Out(idx), "in_data": In(unsigned(T * num.input_bits)),
         "y_addr": Out(data.ArrayLayout(idx, lanes)),
         "y_data": In(data.ArrayLayout(data.ArrayLayout(unsigned(T * hw.count_bits), lanes), 2)),
+        # A bit-serial array takes no input words: the feed shifts its weights instead.
+        **({} if hw.bit_serial
+           else {"operand": Out(data.ArrayLayout(signed(num.input_bits), T))}),
         "weight": Out(data.ArrayLayout(data.ArrayLayout(signed(hw.array_weight_bits), C), T)),
         "en": Out(T),
         "useful": Out(_sum_shape(T)),
     }
-    if not hw.bit_serial:
-        members["operand"] = Out(data.ArrayLayout(signed(num.input_bits), T))
-    # Kept in this order, so that a multiplying design's Verilog is what it always was.
-    members = {k: members[k] for k in ("index", "first", "par", "wrow", "list_addr",
-                                       "list_data", "in_addr", "in_data", "y_addr", "y_data",
-                                       "operand", "weight", "en", "useful") if k in members}
     if weights:
         members.update({
             "w_addr": Out(data.ArrayLayout(unsigned(hw.weight_addr_bits + 1), lanes)),
@@ -230,7 +227,6 @@ class RowParallelFeed(wiring.Component):
             # The input layer's one weight row (port 0) is shifted once for every row; a
             # row's own weight row needs a shift only for residual counts (spikes: 1 plane).
             shared = _plane_weight(hw, m, self.w_data[0], plane, negate, "plane_weight")
-            counts = any(layer.q.source == "counts" for layer in hw.layers)
         nonzero = []
         for t in range(T):
             j1 = Signal(unsigned(hw.index_bits), name=f"j1_{t}")
@@ -244,7 +240,8 @@ class RowParallelFeed(wiring.Component):
                              unsigned(hw.count_bits), T)
             operand = _operand(self, m, t, y_lanes)
             if hw.bit_serial:
-                own = _plane_weight(hw, m, self.w_data[t], plane if counts else None, None,
+                own = _plane_weight(hw, m, self.w_data[t],
+                                    plane if hw.has_counts_layers else None, None,
                                     f"row_weight_{t}")
                 m.d.comb += [self.weight[t][c].eq(Mux(self.first, shared[c], own[c]))
                              for c in range(hw.array.columns)]
@@ -327,7 +324,7 @@ class ExternalFeed(wiring.Component):
         bus, idx_bits = hw.array.external_bus_bits, hw.index_bits
         count, n_act = self.index, self.n
         # Stage 0 reads the list at ``count``; stage 1 holds the input index and requests.
-        gap = Signal(range(max(B, hw.max_planes) + 1 if hw.bit_serial else B + 1))
+        gap = Signal(range(max(B, hw.max_planes) + 1))
         s1_valid = Signal()
         j_direct = Signal(unsigned(idx_bits))
         depth = self.tag_depth(hw.array.external_latency, B)

@@ -22,7 +22,7 @@ from .core import SpinalAccelerator
 from .errors import InputError
 from .fsutil import atomic_directory, cached_directory
 from .params import HardwareParams
-from .paths import cache_dir
+from .paths import cache_dir, design_description
 
 __all__ = ["DEFAULT_PREFIX", "SHELLS", "TOP", "check_prefix", "describe", "design_key",
            "generate", "generated", "is_rtl_dir"]
@@ -136,18 +136,7 @@ def is_rtl_dir(path: Path) -> bool:
     """Whether ``path`` holds a design :func:`generate` wrote (its ``<top>.json``, say
     ``spinal_accel.json``, naming that top): what ``generate`` may replace without
     ``force``."""
-    try:
-        candidates = sorted(Path(path).glob("*.json"))
-    except OSError:
-        return False
-    for candidate in candidates:
-        try:
-            info = json.loads(candidate.read_text())
-        except (OSError, ValueError):
-            continue
-        if isinstance(info, dict) and info.get("top") == candidate.stem:
-            return True
-    return False
+    return design_description(path) is not None
 
 
 def check_prefix(name: str) -> str:

@@ -169,6 +169,11 @@ class HardwareParams:
         return tuple(layer for layer in self.layers if layer.q.kind == "lif")
 
     @property
+    def has_counts_layers(self) -> bool:
+        """Whether a layer takes residual spike counts (several planes when bit-serial)."""
+        return any(layer.q.source == "counts" for layer in self.layers)
+
+    @property
     def counts_norm_layers(self) -> tuple[LayerHW, ...]:
         return tuple(layer for layer in self.layers
                      if layer.q.norm and layer.q.source == "counts")

@@ -18,18 +18,23 @@ Caches (synthesis results, generated Verilog, Verilator builds) live under
 ``~/.cache/spinal-hw``; ``make test`` sets ``SPINAL_HW_CACHE`` to the checkout's ``build/``.
 They are content-keyed, so any of them may be removed at any time.
 
+A directory ``spinal-hw generate`` wrote is found by its description, the ``<top>.json``
+that names its own top (:func:`design_description`).
+
 This module is the foundation: it imports nothing of the project.
 """
 
 from __future__ import annotations
 
+import json
 import os
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 __all__ = ["CACHE_ENV", "CALIBRATION_FILE", "CONFIGS", "DEVICES_FILE", "ENERGY_DIR",
            "MAPPINGS_DIR", "POLICY", "SAMPLE", "bundled", "bundled_configs", "cache_dir",
-           "config_path"]
+           "config_path", "design_description"]
 
 #: The environment variable that moves every cache of the tool.
 CACHE_ENV = "SPINAL_HW_CACHE"
@@ -85,3 +90,25 @@ def cache_dir(*parts: str) -> Path:
         xdg = os.environ.get("XDG_CACHE_HOME", "")
         root = Path(xdg if os.path.isabs(xdg) else Path.home() / ".cache") / "spinal-hw"
     return Path(root).joinpath(*parts)
+
+
+def design_description(directory: str | Path, prefer: str | None = None
+                       ) -> tuple[Path, dict[str, Any]] | None:
+    """The description of the design generated in ``directory`` and its contents: the
+    ``<top>.json`` whose ``top`` is its own stem (``spinal_accel.json``, or
+    ``foo_accel.json`` of ``generate --name foo``); the file named ``prefer`` is tried
+    first. None when no readable JSON there names itself (or ``directory`` cannot be
+    listed): a JSON file of another kind beside it is not taken for one."""
+    try:
+        candidates = sorted(Path(directory).glob("*.json"),
+                            key=lambda path: (path.name != prefer, path.name))
+    except OSError:
+        return None
+    for candidate in candidates:
+        try:
+            info = json.loads(candidate.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(info, dict) and info.get("top") == candidate.stem:
+            return candidate, info
+    return None

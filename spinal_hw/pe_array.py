@@ -74,7 +74,6 @@ def _accumulate(m: Module, array, term) -> None:
                 m.d.sync += acc.eq(acc + term(t, c))
 
 
-
 class AddPEArray(wiring.Component):
     """Rows of PEs that only add: PE ``(t, c)`` computes ``acc[t][c] += weight[t][c]`` when
     ``en[t]`` (``array.pe: bit_serial``, ``docs/architecture.md``).

@@ -122,8 +122,7 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     # several planes (spikes take one: no shift).
     serial = 1.0 if hw.bit_serial else 0.0
     mult_pes, add_pes = pes * (1.0 - serial), pes * serial
-    counts = any(layer.q.source == "counts" for layer in hw.layers)
-    shifters = serial * C * (1 + (T if row_par and counts else 0))
+    shifters = serial * C * (1 + (T if row_par and hw.has_counts_layers else 0))
     return {
         "pe_array": {"pe": mult_pes, "pe_acc_bit": mult_pes * hw.acc_bits,
                      "add_pe": add_pes, "add_pe_acc_bit": add_pes * hw.acc_bits},

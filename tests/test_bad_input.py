@@ -702,3 +702,109 @@ def test_estimate_vectors_past_memory_are_refused_before_synthesis(valid, monkey
     result = invoke("estimate", "--config", valid / "net.yaml", "--artifact", valid / "art",
                     "--no-fmax", "--families", "ice40", "--vectors", 10 ** 12)
     assert result.code == 2 and "not enough memory" in result.err, result.err
+
+
+# -- generate --images-only: the shell's description and its images as one ---------------
+@pytest.fixture(scope="module")
+def shell_design(valid, tmp_path_factory):
+    """The AXI shell of the tiny network (``generate --shell axi``), to copy per test."""
+    out = tmp_path_factory.mktemp("shell") / "design"
+    assert invoke("generate", "--artifact", valid / "art", "--shell", "axi", "-o",
+                  out).code == 0
+    return out
+
+
+def _shell_copy(shell_design: Path, where: Path) -> tuple[Path, dict[str, str]]:
+    """A copy of the shell whose images hold markers (so a swap shows), and the markers."""
+    copy = where / "design"
+    shutil.copytree(shell_design, copy)
+    markers = {}
+    for hex_file in sorted((copy / "mem").glob("*.hex")):
+        markers[f"mem/{hex_file.name}"] = f"// old {hex_file.name}\n"
+        hex_file.write_text(markers[f"mem/{hex_file.name}"])
+    return copy, markers
+
+
+def _images(copy: Path, markers: dict[str, str]) -> list[bool]:
+    """For each image: still its marker (not swapped)?"""
+    return [(copy / rel).read_text() == text for rel, text in markers.items()]
+
+
+@pytest.mark.parametrize("damage", [
+    lambda info: info.__setitem__("shell", 5),
+    lambda info: info["shell"].__setitem__("array", 3),
+    lambda info: info["shell"].__setitem__("array", {"columns": 2, "colour": "red"}),
+    lambda info: (info["shell"].__setitem__("topology_hash", "0" * 64),
+                  info["parameters"].pop("rows")),
+    lambda info: (info["shell"].__setitem__("topology_hash", "0" * 64),
+                  info.__setitem__("layers", [{}] * len(info["layers"]))),
+])
+def test_images_only_refuses_a_damaged_shell_description(valid, shell_design, tmp_path,
+                                                         damage):
+    """A `<top>.json` whose shell section is not a mapping, whose array is not one of
+    ArrayConfig's, or whose parameters or layers lack their keys: `generate --images-only`
+    stopped with a TypeError or KeyError (exit 3). Exit 2 naming the file, nothing written."""
+    copy, markers = _shell_copy(shell_design, tmp_path)
+    info_path = copy / "spinal_axi.json"
+    info = json.loads(info_path.read_text())
+    damage(info)
+    info_path.write_text(json.dumps(info))
+    result = invoke("generate", "--artifact", valid / "art", "--images-only", "-o", copy)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert str(info_path) in result.err
+    assert all(_images(copy, markers))
+
+
+def test_images_only_that_fails_midway_replaces_no_image(valid, shell_design, tmp_path,
+                                                         monkeypatch):
+    """The images were replaced one by one, each atomically: a write that failed on the
+    third (a full disk) left the first two new and the rest old, a design computing with
+    two networks' numbers. Every image is written before any replaces its predecessor."""
+    copy, markers = _shell_copy(shell_design, tmp_path)
+    write_text, calls = Path.write_text, []
+
+    def full_disk(self, *args, **kwargs):
+        calls.append(self)
+        if len(calls) == 3:
+            raise OSError(28, "No space left on device", str(self))
+        return write_text(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", full_disk)
+    result = invoke("generate", "--artifact", valid / "art", "--images-only", "-o", copy)
+    assert result.code == 2 and "No space left on device" in result.err, result.err
+    assert all(_images(copy, markers))
+    assert sorted(p.name for p in (copy / "mem").iterdir()) == sorted(
+        rel[4:] for rel in markers)
+
+
+def test_images_only_interrupted_while_renaming_swaps_every_image(valid, shell_design,
+                                                                  tmp_path, monkeypatch):
+    """Ctrl-C between two renames left some images new and some old. The renames finish
+    before the interruption is taken: every image new, exit 130."""
+    import os
+    import signal
+
+    copy, markers = _shell_copy(shell_design, tmp_path)
+    replace, calls = os.replace, []
+
+    def interrupted(src, dst, *args, **kwargs):
+        replace(src, dst, *args, **kwargs)
+        calls.append(dst)
+        if len(calls) == 1:
+            signal.raise_signal(signal.SIGINT)
+
+    monkeypatch.setattr(os, "replace", interrupted)
+    result = invoke("generate", "--artifact", valid / "art", "--images-only", "-o", copy)
+    assert result.code == 130, result.err
+    assert not any(_images(copy, markers))
+    assert not [p for p in copy.rglob(".*") if "tmp" in p.name]
+
+
+def test_images_only_refuses_a_config_it_would_ignore(valid, shell_design, tmp_path):
+    """`generate --images-only --config other.yaml` took the design's own array and said
+    nothing of --config; refused now, exit 2, nothing written."""
+    copy, markers = _shell_copy(shell_design, tmp_path)
+    result = invoke("generate", "--artifact", valid / "art", "--images-only", "--config",
+                    valid / "net.yaml", "-o", copy)
+    assert result.code == 2 and "--config" in result.err and "--images-only" in result.err
+    assert all(_images(copy, markers))

@@ -75,6 +75,11 @@ class Generate(Command):
         from spinal_hw.fsutil import check_inputs
         from spinal_hw.generate import generate
 
+        if args.images_only and args.config is not None:
+            # The images are built for the array the design was generated with (its JSON's
+            # shell.array); an override would be ignored without a word.
+            raise InputError("--config: --images-only builds the images for the design's own "
+                             "array (give no --config; a new array needs new Verilog)")
         if not args.images_only:
             # generate() replaces the directory whole: it must not be or hold what it reads
             # (-o the artifact itself, with --force), nor lie inside the sealed artifact.

@@ -20,8 +20,12 @@ Pure Python: no Amaranth, so a board's host can use it.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import os
+import signal
+import threading
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
@@ -30,9 +34,10 @@ from quantize.artifact import Artifact
 
 from .. import memimage
 from ..config import ArrayConfig
-from ..errors import InputError
-from ..fsutil import atomic_file
+from ..errors import InputError, OutputError, SpinalError, one_line
+from ..fsutil import remove_stale, tmp_sibling
 from ..params import HardwareParams
+from ..paths import design_description
 
 __all__ = ["TOPOLOGY_WORDS", "design_info", "device_hardware", "hardware_for", "images",
            "shell_params", "swap_images", "topology_hash"]
@@ -96,42 +101,61 @@ def shell_params(hw: HardwareParams) -> dict[str, Any]:
     return {"array": asdict(hw.array), "topology_hash": topology_hash(hw)}
 
 
+def _design_json(directory: str | Path) -> tuple[Path, dict[str, Any]]:
+    """The ``<top>.json`` of a generated AXI shell directory and its contents, its shell
+    section checked to be what :func:`hardware_for` reads."""
+    found = design_description(directory)
+    if found is None:
+        raise InputError(f"{directory}: no generated design (<top>.json naming its top)")
+    candidate, info = found
+    shell = info.get("shell")
+    if not isinstance(shell, dict) or "topology_hash" not in shell:
+        raise InputError(f"{candidate}: not an AXI shell with loadable memories "
+                         f"(no shell.topology_hash; generate it with --shell axi)")
+    if not (isinstance(shell["topology_hash"], str) and isinstance(shell.get("array"), dict)):
+        raise InputError(f"{candidate}: shell.topology_hash and shell.array are not "
+                         f"a hash and a mapping (regenerate the design)")
+    return candidate, info
+
+
 def design_info(directory: str | Path) -> dict[str, Any]:
     """The ``<top>.json`` of a generated AXI shell directory.
 
     Raises
     ------
     InputError
-        No such design there, or one generated without loadable memories.
+        No such design there, or one generated without loadable memories (or whose shell
+        section is damaged).
     """
-    root = Path(directory)
-    for candidate in sorted(root.glob("*.json")):
-        try:
-            info = json.loads(candidate.read_text())
-        except (OSError, ValueError):
-            continue
-        if isinstance(info, dict) and info.get("top") == candidate.stem:
-            if "topology_hash" not in info.get("shell", {}):
-                raise InputError(f"{candidate}: not an AXI shell with loadable memories "
-                                 f"(no shell.topology_hash; generate it with --shell axi)")
-            return info
-    raise InputError(f"{root}: no generated design (<top>.json naming its top)")
+    return _design_json(directory)[1]
 
 
-def hardware_for(artifact: Artifact, info: dict[str, Any]) -> HardwareParams:
-    """``artifact`` on the array the design of ``info`` was generated with, checked to have
-    its topology.
+def hardware_for(artifact: Artifact, info: dict[str, Any],
+                 source: str | Path = "the design's description") -> HardwareParams:
+    """``artifact`` on the array the design of ``info`` (read from ``source``) was generated
+    with, checked to have its topology.
 
     Raises
     ------
     InputError
         The artifact's topology is not the design's (naming the first difference found in
-        the configuration, or the layers).
+        the configuration, or the layers), or ``info`` is not a generated design's.
     """
-    array = ArrayConfig(**info["shell"]["array"])
+    try:
+        array = ArrayConfig(**info["shell"]["array"])
+    except TypeError as err:         # a key ArrayConfig does not have, or lacks
+        raise InputError(f"{source}: shell.array is not an array configuration "
+                         f"({one_line(err)}); regenerate the design") from None
+    except SpinalError as err:
+        raise InputError(f"{source}: shell.{one_line(err)}") from None
     hw = HardwareParams.from_artifact(artifact, array)
     if topology_hash(hw) != info["shell"]["topology_hash"]:
-        detail = _first_difference(hw, info) or "the configuration, bit widths or memory shapes"
+        try:
+            detail = _first_difference(hw, info)
+        except (KeyError, TypeError, IndexError, ValueError):
+            raise InputError(f"{source}: its parameters or layers are not a generated "
+                             f"design's (regenerate the design)") from None
+        detail = detail or "the configuration, bit widths or memory shapes"
         raise InputError(f"artifact {artifact.path or '(in memory)'}: its topology is not the "
                          f"design's ({detail} differ; another topology needs new Verilog: "
                          f"spinal-hw generate)")
@@ -169,8 +193,8 @@ def swap_images(artifact: Artifact, directory: str | Path) -> list[str]:
         No loadable design in ``directory``, or an artifact of another topology.
     """
     root = Path(directory)
-    info = design_info(root)
-    hw = hardware_for(artifact, info)
+    source, info = _design_json(root)
+    hw = hardware_for(artifact, info, source)
     texts = {m.file: memimage.hex_text(m.rows, m.width) for m in memimage.memories(hw)}
     if hw.external_weights:          # the AXI4 master's image, in the external memory
         texts["mem/weights_ext.hex"] = memimage.hex_text(memimage.weight_beats(hw),
@@ -178,6 +202,50 @@ def swap_images(artifact: Artifact, directory: str | Path) -> list[str]:
     for rel in texts:
         if not (root / rel).is_file():
             raise InputError(f"{root / rel}: missing; the design loads it (regenerate it)")
-    for rel, text in texts.items():
-        atomic_file(root / rel, lambda p, t=text: p.write_text(t), force=True)
+    _replace_together({root / rel: text for rel, text in texts.items()})
     return sorted(texts)
+
+
+def _replace_together(texts: dict[Path, str]) -> None:
+    """Replace every file of ``texts`` by its text, all or none: the images of one network
+    are one output (replaced one by one, a failure or Ctrl-C between two left a design
+    computing with two networks' numbers). Every text is written to a hidden sibling and
+    synced first; the renames follow with Ctrl-C held until the last is done."""
+    staged: list[tuple[Path, Path]] = []
+    try:
+        for path, text in texts.items():
+            remove_stale(path)
+            tmp = tmp_sibling(path)
+            staged.append((tmp, path))
+            try:
+                tmp.write_text(text)
+                fd = os.open(tmp, os.O_RDONLY)
+                try:
+                    os.fsync(fd)
+                finally:
+                    os.close(fd)
+            except OSError as err:
+                raise OutputError(f"{path}: cannot write it ({err.strerror or err}); no "
+                                  f"image was replaced") from None
+        with _interrupt_held():
+            for tmp, path in staged:
+                os.replace(tmp, path)
+    finally:
+        for tmp, _ in staged:
+            tmp.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def _interrupt_held():
+    """Hold SIGINT (Ctrl-C) for the block, then raise KeyboardInterrupt if one came."""
+    if threading.current_thread() is not threading.main_thread():
+        yield                        # signals only reach the main thread's handlers
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
+    if caught:
+        raise KeyboardInterrupt
