@@ -107,7 +107,9 @@ bench: setup
 	$(BIN)/python bench/golden_throughput.py
 
 # Synthesis estimates: one `spinal-hw estimate` of the compact config cold and cached, and one
-# `spinal-hw size` sweep of the upstream network (docs/estimates.md).
+# `spinal-hw size` sweep of the upstream network (docs/estimates.md). The cold estimate is also
+# the committed record bench/results/estimate_compact.json that tests/test_estimate.py reads
+# (`bench/estimate.py --record-compact` writes it alone, from the cache where it can).
 bench-estimate: setup
 	$(BIN)/python bench/estimate.py --json out/bench/estimate.json
 

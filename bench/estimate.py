@@ -7,6 +7,7 @@ Usage::
     .venv/bin/python bench/estimate.py --holdout        # leave-one-out errors of that fit
     .venv/bin/python bench/estimate.py --calibrate --scheduler tcp://HOST:8786  # on a cluster
     .venv/bin/python bench/estimate.py --paper          # the paper comparison of docs/results.md
+    .venv/bin/python bench/estimate.py --record-compact # bench/results/estimate_compact.json
 
 The timing run estimates the compact config (``spinal_hw/configs/compact.yaml``: all three
 families, Fmax on LFE5U-85F) twice with an empty cache directory: the first run is cold
@@ -17,6 +18,14 @@ minutes of Yosys, then lands in the cache) and fits :mod:`spinal_hw.resources` o
 ``--calibrate-shell`` synthesises the AXI shell of :data:`SHELL_POINTS` (and their bare cores,
 from the cache where ``--calibrate`` put them) for every family and fits the model's
 ``shell`` block on the difference; it writes the calibration file's ``shell`` section only.
+
+``--record-compact`` runs ``spinal-hw estimate --config compact --json`` once (three syntheses,
+about 8 minutes of both cores cold; the cache is ``--cache``) and writes its JSON to
+:data:`COMPACT_RECORD` with the synthesis key of each family's job (:func:`spinal_hw.estimate.
+design_jobs`: the key names the Verilog, the memory images, the script and the Yosys
+version). tests/test_estimate.py reads that record instead of synthesising the compact design:
+it requires today's keys to be the recorded ones and holds today's analytic model to the
+recorded synthesis. The timing run writes the same record from its cold run.
 """
 
 from __future__ import annotations
@@ -79,7 +88,7 @@ CALIBRATION_POINTS = [
     # Neuron units shared by several columns (array.neuron_share), broadcast and external. A
     # row-parallel one (16, 32, 1, 16, 4, 4, False, 8, {**RP, "neuron_share": 8}) synthesised
     # 19 % above the model fitted with it on ECP5 and pulled the broadcast designs' ECP5 fit
-    # 4 % low (the compact config's live check in tests/test_estimate.py fell outside 10 %):
+    # 4 % low (the compact config's check in tests/test_estimate.py fell outside 10 %):
     # row-parallel designs with shared units are outside the calibration and say so.
     (32, 64, 1, 64, 7, 8, False, 8, {"neuron_share": 4}),
     (24, 48, 2, 48, 7, 4, True, 8, {"neuron_share": 2}),
@@ -273,16 +282,84 @@ def _worst(rows: list[dict]) -> dict:
                                          for r in rows[0]["relative_error"]}, "rows": rows}
 
 
+#: The committed record of the compact config's estimate (``--record-compact``).
+COMPACT_RECORD = ROOT / "bench" / "results" / "estimate_compact.json"
+
+#: The config of the record and of the timing run, as the command line names it.
+COMPACT_CONFIG = "compact"
+
+
+def _estimate_argv(cache: Path) -> list[str]:
+    return [str(ROOT / ".venv" / "bin" / "spinal-hw"), "estimate", "--config", COMPACT_CONFIG,
+            "--cache", str(cache), "--json"]
+
+
+def compact_hw() -> HardwareParams:
+    """The compact config's design as ``spinal-hw estimate --config compact`` builds it (the
+    untrained seed-0 network of the config, the config's array)."""
+    from spinal_hw.config import load_config
+
+    config = load_config(CONFIGS / "compact.yaml")
+    return HardwareParams.from_artifact(untrained_artifact(config), config.array)
+
+
+def compact_keys(families=tuple(FAMILIES)) -> dict[str, str]:
+    """Today's synthesis key of the compact design per family (its Verilog generated in a
+    scratch directory; no Yosys run)."""
+    from spinal_hw.estimate import design_jobs
+
+    return {job.family: job.key for job in design_jobs([compact_hw()], families)[0]}
+
+
+def compact_record(result: dict, seconds: float) -> dict:
+    """The record of ``result`` (``estimate --config compact --json``), which took
+    ``seconds``, with each family's synthesis key; refused if the key of the result is not
+    the key of today's job (the design changed during the estimate). The keys, not a digest
+    of the generator's sources, say whether the record is today's: sources that change and
+    give the same Yosys inputs keep it."""
+    keys = compact_keys(tuple(result["families"]))
+    ran = {name: fam["key"] for name, fam in result["families"].items()}
+    if ran != keys:
+        raise SystemExit("the generator's sources changed during the estimate (its synthesis "
+                         "keys are no longer today's); run it again")
+    return {"note": "written by bench/estimate.py --record-compact (or its timing run); "
+                    "tests/test_estimate.py requires synthesis_keys to be today's keys of "
+                    "the compact design and holds the analytic model to these syntheses",
+            "command": f"spinal-hw estimate --config {COMPACT_CONFIG} --json",
+            "estimate_s": round(seconds, 1),
+            "synthesis_keys": keys, "estimate": result}
+
+
+def write_compact_record(record: dict) -> None:
+    COMPACT_RECORD.parent.mkdir(parents=True, exist_ok=True)
+    tmp = COMPACT_RECORD.with_name(f".{COMPACT_RECORD.name}.tmp")
+    tmp.write_text(json.dumps(record, indent=1) + "\n")
+    tmp.replace(COMPACT_RECORD)
+
+
+def record_compact(cache: Path) -> dict:
+    """Run ``spinal-hw estimate --config compact --json`` (cache ``cache``) and write its
+    record (:func:`compact_record`) to :data:`COMPACT_RECORD`."""
+    start = time.perf_counter()
+    proc = subprocess.run(_estimate_argv(cache), capture_output=True, text=True, cwd=ROOT)
+    if proc.returncode != 0:
+        raise SystemExit(f"spinal-hw estimate failed (exit {proc.returncode}): "
+                         f"{proc.stderr.strip()}")
+    record = compact_record(json.loads(proc.stdout), time.perf_counter() - start)
+    write_compact_record(record)
+    return record
+
+
 def time_estimate(cache: Path) -> dict:
     shutil.rmtree(cache, ignore_errors=True)
-    argv = [str(ROOT / ".venv" / "bin" / "spinal-hw"), "estimate", "--config",
-            str(CONFIGS / "compact.yaml"), "--cache", str(cache), "--json"]
     runs = []
     for _ in range(2):
         start = time.perf_counter()
-        proc = subprocess.run(argv, capture_output=True, text=True, check=True)
+        proc = subprocess.run(_estimate_argv(cache), capture_output=True, text=True,
+                              check=True, cwd=ROOT)
         runs.append((time.perf_counter() - start, json.loads(proc.stdout)))
     (cold, first), (warm, second) = runs
+    write_compact_record(compact_record(first, cold))
     fam = first["families"]
     return {"config": "spinal_hw/configs/compact.yaml",
             "estimate_cold_s": round(cold, 1), "estimate_cached_s": round(warm, 1),
@@ -425,6 +502,10 @@ def main() -> None:
                         help="the paper comparison of docs/results.md (markdown table and JSON)")
     parser.add_argument("--holdout", action="store_true",
                         help="leave-one-out errors of the resource model on its calibration")
+    parser.add_argument("--record-compact", action="store_true",
+                        help="estimate the compact config (three families) and write "
+                             "bench/results/estimate_compact.json, the record "
+                             "tests/test_estimate.py reads")
     parser.add_argument("--vectors", type=int, default=64)
     parser.add_argument("--cache", default=str(DEFAULT_CACHE))
     parser.add_argument("--json", default=None)
@@ -447,6 +528,15 @@ def main() -> None:
         return
     if args.holdout:
         emit(holdout(resources.load_calibration(), args.scheduler), args.json)
+        return
+    if args.record_compact:
+        record = record_compact(Path(args.cache))
+        fams = record["estimate"]["families"]
+        emit({"record": str(COMPACT_RECORD.relative_to(ROOT)), "estimate_s": record["estimate_s"],
+              "synthesis_keys": record["synthesis_keys"],
+              "lut_ff": {k: [v["total"]["lut"], v["total"]["ff"]] for k, v in fams.items()},
+              "synthesis_s": {k: v["seconds"] for k, v in fams.items()},
+              "cached": {k: v["cached"] for k, v in fams.items()}}, args.json)
         return
     if args.paper:
         data = paper_comparison(args.vectors)
