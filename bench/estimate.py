@@ -148,9 +148,11 @@ def calibration_sweep(cache: Path, pool, points, families=tuple(FAMILIES),
     hws = [point_hw(point) for point in points]
     synth = synthesise_designs(hws, families, cache, pool, names=[str(p) for p in points],
                                progress=progress)
+    # The keys let bench/rebase.py show a later generator's designs unchanged.
     return [{"point": list(point), "features": resources.features(hw),
              "synthesis": {f: {"blocks": s["blocks"], "total": s["total"]}
-                           for f, s in design.items()}}
+                           for f, s in design.items()},
+             "keys": {f: s["key"] for f, s in design.items()}}
             for point, hw, design in zip(points, hws, synth, strict=True)]
 
 
@@ -207,7 +209,9 @@ def shell_sweep(cache: Path, pool, points=SHELL_POINTS, families=tuple(FAMILIES)
              "stream_bytes": list(stream_bytes(hw)),
              "synthesis": {f: {"blocks": s["blocks"], "total": s["total"],
                                "seconds": s["seconds"]} for f, s in design.items()},
-             "bare": {f: b["total"] for f, b in core.items()}}
+             "bare": {f: b["total"] for f, b in core.items()},
+             "keys": {f: s["key"] for f, s in design.items()},
+             "bare_keys": {f: b["key"] for f, b in core.items()}}
             for point, hw, design, core in zip(points, hws, shell, bare, strict=True)]
 
 

@@ -113,3 +113,14 @@ def test_the_committed_calibration_holds_a_key_for_every_synthesis():
         assert set(p["keys"]) == set(p["synthesis"]), p["point"]
     for p in calibration["shell"]["axi"]["points"]:
         assert set(p["keys"]) == set(p["synthesis"]) and set(p["bare_keys"]) == set(p["bare"])
+
+
+def test_a_calibration_sweep_records_the_keys_rebase_computes(tmp_path):
+    # The keys bench/estimate.py --calibrate stores are those of the jobs Yosys ran; rebase
+    # must compute the same ones from the sources, or no calibration could ever move.
+    from estimate import calibration_sweep
+
+    p, = calibration_sweep(tmp_path / "cache", None, [tuple(CORE)], ("ice40",),
+                           progress=False)
+    assert p["keys"] == rebase._core_today(p)["keys"]
+    assert p["synthesis"]["ice40"]["total"]["lut"] > 0
