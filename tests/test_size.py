@@ -504,6 +504,18 @@ def _dsp_bound_device(points):
             "dsp": serial}
 
 
+def _dsp_bound(small):
+    """The small network on 4 columns, its worst-case activity, the sweep on no device and
+    the device of :func:`_dsp_bound_device` for it."""
+    from spinal_hw import size as sizing
+
+    _, _, artifact = small
+    config = Config(array=ArrayConfig(columns=4, clock_mhz=CLOCK_MHZ))
+    act = Activity.worst(artifact)
+    roomy = sizing.search(artifact, config, 100.0, "xilinx7", None, act, weights="on-chip")
+    return artifact, config, act, roomy, _dsp_bound_device(roomy["points"])
+
+
 def test_with_dsps_binding_the_bit_serial_pes_win(small, capsys):
     """Where the device's DSPs cannot hold any multiplying array, the bit-serial designs (no
     DSP in their PEs) are what fits: both searches choose one, and the multiplying search
@@ -511,11 +523,7 @@ def test_with_dsps_binding_the_bit_serial_pes_win(small, capsys):
     from spinal_hw import size as sizing
     from spinal_hw.errors import SizingError
 
-    _, _, artifact = small
-    config = Config(array=ArrayConfig(columns=4, clock_mhz=CLOCK_MHZ))
-    act = Activity.worst(artifact)
-    roomy = sizing.search(artifact, config, 100.0, "xilinx7", None, act, weights="on-chip")
-    dev = _dsp_bound_device(roomy["points"])
+    artifact, config, act, roomy, dev = _dsp_bound(small)
     fastest = sizing.search_fastest(artifact, config, "xilinx7", dev, act, weights="on-chip")
     assert fastest["chosen"]["pe"] == "bit_serial" and fastest["chosen"]["dsp"] <= dev["dsp"]
     assert all("dsp" in p["over_device"] for p in fastest["points"] if p["pe"] == "multiply")
@@ -545,11 +553,7 @@ def test_with_dsps_binding_the_faster_design_named_is_the_nearest_to_fitting(sma
 
     from spinal_hw import size as sizing
 
-    _, _, artifact = small
-    config = Config(array=ArrayConfig(columns=4, clock_mhz=CLOCK_MHZ))
-    act = Activity.worst(artifact)
-    roomy = sizing.search(artifact, config, 100.0, "xilinx7", None, act, weights="on-chip")
-    dev = _dsp_bound_device(roomy["points"])
+    artifact, config, act, _, dev = _dsp_bound(small)
     result = sizing.search_fastest(artifact, config, "xilinx7", dev, act, weights="on-chip")
     faster = [p for p in result["points"] if p["latency_ms"] < result["chosen"]["latency_ms"]]
     assert faster and all(set(p["over_device"]) == {"dsp"} for p in faster)
