@@ -4,6 +4,7 @@ Usage::
 
     .venv/bin/python bench/estimate.py [--json OUT]     # time one `estimate`, cold and cached
     .venv/bin/python bench/estimate.py --calibrate      # refit the resource calibration
+    .venv/bin/python bench/estimate.py --calibrate-shell   # refit the model's AXI shell block
     .venv/bin/python bench/estimate.py --holdout        # leave-one-out errors of that fit
     .venv/bin/python bench/estimate.py --calibrate --scheduler tcp://HOST:8786  # on a cluster
     .venv/bin/python bench/estimate.py --paper          # the paper comparison of docs/results.md
@@ -18,6 +19,9 @@ minutes of Yosys, then lands in the cache) and fits :mod:`spinal_hw.resources` o
 ``--calibrate-shell`` synthesises the AXI shell of :data:`SHELL_POINTS` (and their bare cores,
 from the cache where ``--calibrate`` put them) for every family and fits the model's
 ``shell`` block on the difference; it writes the calibration file's ``shell`` section only.
+Both reuse the results the calibration file records for jobs of the same synthesis keys
+(:func:`recorded_results`; equal keys are equal Yosys inputs), so that after a generator
+change only the designs it changed are synthesised; ``--fresh`` reuses none.
 
 ``--record-compact`` runs ``spinal-hw estimate --config compact --json`` once (three syntheses,
 about 8 minutes of both cores cold; the cache is ``--cache``) and writes its JSON to
@@ -140,48 +144,87 @@ def point_hw(point) -> HardwareParams:
 SCALE_FAMILIES = ("xilinx7",)
 
 
+def recorded_results(calibration: dict | None) -> dict[str, dict]:
+    """The syntheses a calibration records, by synthesis key: what a later calibration's
+    jobs of the same keys (the same Yosys inputs) take instead of running again. The core's
+    points give blocks and totals, the shell's their shell designs' and (where no core point
+    has the key) their bare cores' totals."""
+    known: dict[str, dict] = {}
+    if not calibration:
+        return known
+    for p in calibration.get("points", []):
+        for fam, key in p.get("keys", {}).items():
+            known[key] = {**p["synthesis"][fam], "family": fam, "key": key}
+    for p in calibration.get("shell", {}).get("axi", {}).get("points", []):
+        for fam, key in p.get("keys", {}).items():
+            known[key] = {**p["synthesis"][fam], "family": fam, "key": key}
+        for fam, key in p.get("bare_keys", {}).items():
+            known.setdefault(key, {"total": p["bare"][fam], "family": fam, "key": key})
+    return known
+
+
+def _reused(records: list[dict]) -> dict[str, int]:
+    jobs = [s for r in records for s in r.pop("_results")]
+    return {"reused": sum(bool(s.get("reused")) for s in jobs),
+            "synthesised": sum(not s.get("cached") for s in jobs),
+            "from_cache": sum(bool(s.get("cached")) and not s.get("reused") for s in jobs)}
+
+
 def calibration_sweep(cache: Path, pool, points, families=tuple(FAMILIES),
-                      progress: bool = True) -> list[dict]:
+                      progress: bool = True, known: dict[str, dict] | None = None
+                      ) -> list[dict]:
     """The designs of ``points`` synthesised on ``families``, the Yosys runs spread over
-    ``pool`` (:mod:`spinal_hw.executor`; the cached ones are not sent); one calibration
-    record per point."""
+    ``pool`` (:mod:`spinal_hw.executor`; the cached ones are not sent, nor those ``known``
+    by key, :func:`recorded_results`); one calibration record per point, with its jobs'
+    results under ``_results`` for :func:`_reused` to count."""
     hws = [point_hw(point) for point in points]
     synth = synthesise_designs(hws, families, cache, pool, names=[str(p) for p in points],
-                               progress=progress)
-    # The keys let bench/rebase.py show a later generator's designs unchanged.
+                               progress=progress, known=known)
+    # The keys let a later calibration reuse what its generator leaves unchanged.
     return [{"point": list(point), "features": resources.features(hw),
              "synthesis": {f: {"blocks": s["blocks"], "total": s["total"]}
                            for f, s in design.items()},
-             "keys": {f: s["key"] for f, s in design.items()}}
+             "keys": {f: s["key"] for f, s in design.items()},
+             "_results": list(design.values())}
             for point, hw, design in zip(points, hws, synth, strict=True)]
 
 
-def calibrate(cache: Path, scheduler: str | None = None) -> dict:
+def _previous() -> dict | None:
+    out = resources.CALIBRATION_FILE
+    return json.loads(out.read_text()) if out.is_file() else None
+
+
+def calibrate(cache: Path, scheduler: str | None = None, fresh: bool = False) -> dict:
+    """Synthesise the calibration designs and fit the model on them; the jobs whose
+    synthesis keys the previous calibration records take its results (unless ``fresh``),
+    so that a generator change synthesises only the designs it changed."""
     from upstream import scale_points
 
     digest = resources.generator_digest()
+    known = {} if fresh else recorded_results(_previous())
     start = time.perf_counter()
     # The small designs on every family, then the upstream-scale ones (bench/upstream.py
     # synthesises them first; here they come from the cache) where the model is quoted.
     with open_pool(scheduler, needs=(TOOLS["yosys"],)) as pool:
         print(f"calibration on {pool.describe()}", file=sys.stderr, flush=True)
-        points = (calibration_sweep(cache, pool, CALIBRATION_POINTS)
-                  + calibration_sweep(cache, pool, scale_points(), SCALE_FAMILIES))
+        points = (calibration_sweep(cache, pool, CALIBRATION_POINTS, known=known)
+                  + calibration_sweep(cache, pool, scale_points(), SCALE_FAMILIES,
+                                      known=known))
     print(f"calibration: {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
     data = {"tool": tool_versions()["yosys"], "generator_sha256": digest,
             "note": "written by bench/estimate.py --calibrate; point = (d_in, hidden, "
                     "blocks, integrator, d_out, timesteps, residual, columns, array "
-                    "overrides), untrained network (seed 0), default numerics",
-            "coefficients": resources.fit(points), "points": points}
+                    "overrides), untrained network (seed 0), default numerics; jobs: "
+                    "reused from the previous calibration by synthesis key, synthesised, "
+                    "or read from the synthesis cache",
+            "jobs": _reused(points), "coefficients": resources.fit(points), "points": points}
     if resources.generator_digest() != digest:
         raise SystemExit("the generator's sources changed during the calibration; run it again")
-    out = resources.CALIBRATION_FILE
-    if out.is_file():
+    old = _previous()
+    if old and "shell" in old:
         # The shell's section is fitted by --calibrate-shell; its own digest says whether
         # it still holds (it covers the generator's sources).
-        old = json.loads(out.read_text())
-        if "shell" in old:
-            data["shell"] = old["shell"]
+        data["shell"] = old["shell"]
     _write_calibration(data)
     return data
 
@@ -195,15 +238,17 @@ def _write_calibration(data: dict) -> None:
 
 
 def shell_sweep(cache: Path, pool, points=SHELL_POINTS, families=tuple(FAMILIES),
-                progress: bool = True) -> list[dict]:
+                progress: bool = True, known: dict[str, dict] | None = None) -> list[dict]:
     """The AXI shell designs of ``points`` and their bare cores synthesised on ``families``
-    (on ``pool``; cached ones not sent); one shell calibration record per point: the core's
-    and the shell's quantities, the shell design's blocks and total, the bare core's total."""
+    (on ``pool``; cached or ``known`` ones not sent, as in :func:`calibration_sweep`); one
+    shell calibration record per point: the core's and the shell's quantities, the shell
+    design's blocks and total, the bare core's total."""
     hws = [point_hw(point) for point in points]
     names = [str(p) for p in points]
     shell = synthesise_designs(hws, families, cache, pool, names=[f"axi {n}" for n in names],
-                               progress=progress, shell="axi")
-    bare = synthesise_designs(hws, families, cache, pool, names=names, progress=progress)
+                               progress=progress, shell="axi", known=known)
+    bare = synthesise_designs(hws, families, cache, pool, names=names, progress=progress,
+                              known=known)
     return [{"point": list(point), "features": resources.features(hw),
              "shell_features": resources.shell_features(hw),
              "stream_bytes": list(stream_bytes(hw)),
@@ -211,20 +256,23 @@ def shell_sweep(cache: Path, pool, points=SHELL_POINTS, families=tuple(FAMILIES)
                                "seconds": s["seconds"]} for f, s in design.items()},
              "bare": {f: b["total"] for f, b in core.items()},
              "keys": {f: s["key"] for f, s in design.items()},
-             "bare_keys": {f: b["key"] for f, b in core.items()}}
+             "bare_keys": {f: b["key"] for f, b in core.items()},
+             "_results": [*design.values(), *core.values()]}
             for point, hw, design, core in zip(points, hws, shell, bare, strict=True)]
 
 
-def calibrate_shell(cache: Path, scheduler: str | None = None) -> dict:
+def calibrate_shell(cache: Path, scheduler: str | None = None, fresh: bool = False) -> dict:
     """Fit the model's ``shell`` block (:func:`spinal_hw.resources.fit_shell`) on
     :func:`shell_sweep` and store it as the calibration file's ``shell.axi`` section, the
-    rest of the file as it was."""
+    rest of the file as it was; the jobs the file records by key are reused unless
+    ``fresh`` (as in :func:`calibrate`)."""
     digest = resources.shell_digest()
     data = resources.load_calibration()
+    known = {} if fresh else recorded_results(data)
     start = time.perf_counter()
     with open_pool(scheduler, needs=(TOOLS["yosys"],)) as pool:
         print(f"shell calibration on {pool.describe()}", file=sys.stderr, flush=True)
-        points = shell_sweep(cache, pool)
+        points = shell_sweep(cache, pool, known=known)
     seconds = time.perf_counter() - start
     print(f"shell calibration: {seconds:.1f} s", file=sys.stderr, flush=True)
     if resources.shell_digest() != digest:
@@ -234,7 +282,8 @@ def calibrate_shell(cache: Path, scheduler: str | None = None) -> dict:
                "note": "written by bench/estimate.py --calibrate-shell; the shell block is "
                        "fitted on the shell design's total minus the bare core's (both "
                        "synthesised), point as in the core's points",
-               "coefficients": resources.fit_shell(points), "points": points}
+               "jobs": _reused(points), "coefficients": resources.fit_shell(points),
+               "points": points}
     section["errors"] = shell_errors(section, data["coefficients"])
     data.setdefault("shell", {})["axi"] = section
     _write_calibration(data)
@@ -502,6 +551,10 @@ def main() -> None:
     parser.add_argument("--calibrate", action="store_true")
     parser.add_argument("--calibrate-shell", action="store_true",
                         help="fit the resource model's AXI shell block (SHELL_POINTS)")
+    parser.add_argument("--fresh", action="store_true",
+                        help="with --calibrate or --calibrate-shell: synthesise every design "
+                             "(or read the synthesis cache) instead of reusing the "
+                             "calibration's recorded results of the same synthesis keys")
     parser.add_argument("--paper", action="store_true",
                         help="the paper comparison of docs/results.md (markdown table and JSON)")
     parser.add_argument("--holdout", action="store_true",
@@ -519,12 +572,12 @@ def main() -> None:
                              "(spinal_hw/executor.py)")
     args = parser.parse_args()
     if args.calibrate:
-        data = calibrate(Path(args.cache), args.scheduler)
+        data = calibrate(Path(args.cache), args.scheduler, args.fresh)
         emit({"calibration": str(resources.CALIBRATION_FILE), "tool": data["tool"],
               "points": len(data["points"])}, args.json)
         return
     if args.calibrate_shell:
-        section = calibrate_shell(Path(args.cache), args.scheduler)
+        section = calibrate_shell(Path(args.cache), args.scheduler, args.fresh)
         emit({"calibration": str(resources.CALIBRATION_FILE), "tool": section["tool"],
               "shell_points": len(section["points"]),
               "errors": {k: v["worst_abs_relative_error"]

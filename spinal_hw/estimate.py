@@ -871,12 +871,14 @@ def fmax_seeds(ecp5: dict[str, Any], device_name: str, clock_mhz: float,
 def synthesise_designs(hws: list, families, cache_dir: str | Path, pool=None, *,
                        names: list[str] | None = None, progress: bool = False,
                        timeout: float = 3600.0, inline_control: bool = False,
-                       shell: str = "none") -> list[dict[str, dict[str, Any]]]:
+                       shell: str = "none", known: dict[str, dict[str, Any]] | None = None
+                       ) -> list[dict[str, dict[str, Any]]]:
     """Synthesise every design of ``hws`` on every family of ``families``.
 
     The Verilog of each design is generated here (in a scratch directory of ``cache_dir``;
     with ``shell="axi"`` its AXI shell), then synthesised as :func:`synthesise_generated`
-    does.
+    does. ``known`` maps synthesis keys to results found elsewhere (a calibration's record):
+    a job of such a key is not run, its result is that one with ``reused`` set.
 
     Returns
     -------
@@ -885,7 +887,7 @@ def synthesise_designs(hws: list, families, cache_dir: str | Path, pool=None, *,
     """
     cache_dir = _cache_root(cache_dir)
     jobs = design_jobs(hws, families, inline_control, shell, scratch=cache_dir)
-    return _run_jobs(jobs, cache_dir, pool, names, progress, timeout)
+    return _run_jobs(jobs, cache_dir, pool, names, progress, timeout, known)
 
 
 def design_jobs(hws: list, families, inline_control: bool = False, shell: str = "none",
@@ -944,9 +946,10 @@ def _checked(families) -> tuple[str, ...]:
 
 
 def _run_jobs(jobs: list[list[SynthesisJob]], cache_dir: Path, pool, names: list[str] | None,
-              progress: bool, timeout: float) -> list[dict[str, dict[str, Any]]]:
-    """Per design, its jobs' results (in the families' order): cached ones read, the rest
-    run on ``pool`` and stored (:func:`synthesise_generated`)."""
+              progress: bool, timeout: float, known: dict[str, dict[str, Any]] | None = None
+              ) -> list[dict[str, dict[str, Any]]]:
+    """Per design, its jobs' results (in the families' order): known (by key) or cached ones
+    read, the rest run on ``pool`` and stored (:func:`synthesise_generated`)."""
     from .executor import LocalExecutor, Pool, machine_workers, run_tasks
 
     labels = [f"{n} " for n in names] if names else [""] * len(jobs)
@@ -954,7 +957,9 @@ def _run_jobs(jobs: list[list[SynthesisJob]], cache_dir: Path, pool, names: list
     todo: list[tuple[int, SynthesisJob]] = []
     for i, design in enumerate(jobs):
         for job in design:
-            hit = cached_synthesis(job, cache_dir)
+            # Equal keys are equal Yosys inputs: the known result is this job's.
+            hit = ({**known[job.key], "cached": True, "reused": True}
+                   if known and job.key in known else cached_synthesis(job, cache_dir))
             out[i][job.family] = hit
             if hit is None:
                 todo.append((i, job))
