@@ -311,7 +311,7 @@ def train(config: Config, dataset: PolicyDataset, out: str | Path, *, resume: bo
     out = Path(out)
     last = out / LAST
     inputs = (Path(dataset.dataset.root), *(Path(p) for p in inputs if p is not None))
-    check_inputs(out, inputs)
+    check_inputs(out, inputs, owned=is_train_output)
     # A run killed between moving the previous checkpoint aside and renaming the new one in
     # left it as a hidden sibling: put it back before looking for it.
     remove_stale(out)

@@ -194,23 +194,42 @@ def _owns(owned: Callable[[Path], bool], path: Path) -> bool:
         return False
 
 
+def _empty_dir(path: Path) -> bool:
+    try:
+        return path.is_dir() and not any(path.iterdir())
+    except OSError:
+        return False
+
+
 #: Paths a command reads, which its output must neither be nor hold (``None`` entries, an
 #: option not given, are skipped).
 Inputs = Iterable["str | Path | None"]
 
 
-def _check_inputs(path: Path, name: str, inputs: Inputs) -> None:
+def _check_inputs(path: Path, name: str, inputs: Inputs,
+                  owned: Callable[[Path], bool] | None = None) -> None:
     """Refuse an output ``path`` that is one of ``inputs`` or a directory above one: the
     write would delete what the command reads (``quantize out/ckpt.pt -o out``), and
-    ``force`` does not change that."""
+    ``force`` does not change that. So is an existing ``path`` inside an input directory
+    (``train -o dataset/meta --force``: replacing it would delete part of that input),
+    unless ``owned`` says it is this command's own output (a training run kept there)."""
     for given in inputs:
         if given is None:
             continue
         source = resolve_path(given)
         # An input that cannot be resolved is its reader's to report.
-        if source is not None and (source == path or path in source.parents):
+        if source is None:
+            continue
+        if source == path or path in source.parents:
             raise OutputError(f"{name}: is or holds the input {given}; refusing to replace "
                               "it, --force or not (give another output path)")
+        # A new path there, or an empty directory, adds to the input and replaces none of
+        # it.
+        if (source in path.parents and path.exists() and not _empty_dir(path)
+                and not (owned is not None and _owns(owned, path))):
+            raise OutputError(f"{name}: exists inside the input directory {given} and is "
+                              "not an output of this command; refusing to replace part of "
+                              "the input, --force or not (give a path outside it)")
 
 
 def _check_dir(path: Path, name: str, owned: Callable[[Path], bool], force: bool,
@@ -288,9 +307,11 @@ def sha256_file(path: str | Path) -> str:
     return digest.hexdigest()
 
 
-def check_inputs(out: str | Path, inputs: Inputs) -> Path:
-    """Refuse an output ``out`` that is one of ``inputs`` or holds one, whatever else may
-    be replaced there (for a writer that checks the rest itself).
+def check_inputs(out: str | Path, inputs: Inputs,
+                 owned: Callable[[Path], bool] | None = None) -> Path:
+    """Refuse an output ``out`` that is one of ``inputs`` or holds one, or exists inside an
+    input directory and is not ``owned``, whatever else may be replaced there (for a
+    writer that checks the rest itself).
 
     Returns
     -------
@@ -300,10 +321,12 @@ def check_inputs(out: str | Path, inputs: Inputs) -> Path:
     Raises
     ------
     OutputError
-        ``out`` is, or is a directory above, one of ``inputs`` (``None`` entries skipped).
+        ``out`` is, or is a directory above, one of ``inputs`` (``None`` entries skipped),
+        or exists inside one that is a directory and is not ``owned`` (without ``owned``:
+        exists there).
     """
     path, name = _resolved(out)
-    _check_inputs(path, name, inputs)
+    _check_inputs(path, name, inputs, owned)
     return path
 
 
@@ -327,7 +350,7 @@ def check_output_dir(out: str | Path, *, owned: Callable[[Path], bool], force: b
         See :func:`atomic_directory`.
     """
     path, name = _resolved(out)
-    _check_inputs(path, name, inputs)
+    _check_inputs(path, name, inputs, owned)
     _check_dir(path, name, owned, force, what)
     return path
 
@@ -354,7 +377,7 @@ def check_output_file(out: str | Path, *, owned: Callable[[Path], bool] | None =
     """
     _check_file_name(out)
     path, name = _resolved(out)
-    _check_inputs(path, name, inputs)
+    _check_inputs(path, name, inputs, owned)
     _check_file(path, name, owned, force, what)
     return path
 
@@ -382,7 +405,8 @@ def atomic_directory(out: str | Path, fill: Callable[[Path], None], *,
         What ``owned`` recognises, for the refusal (``"an artifact directory"``).
     inputs : iterable of str, Path or None
         The paths the command reads (``None``: not given); ``out`` must not be one of them
-        nor a directory above one, ``force`` or not.
+        nor a directory above one, nor exist inside one and not be ``owned``, ``force`` or
+        not.
 
     Returns
     -------
@@ -401,7 +425,7 @@ def atomic_directory(out: str | Path, fill: Callable[[Path], None], *,
         ``out`` is left as it was.
     """
     path, name = _resolved(out)
-    _check_inputs(path, name, inputs)
+    _check_inputs(path, name, inputs, owned)
     remove_stale(path)
     _check_dir(path, name, owned, force, what)
     tmp, old = _sibling(path, "tmp"), _sibling(path, "old")
@@ -485,7 +509,7 @@ def atomic_file(out: str | Path, write: Callable[[Path], None], *,
         What ``owned`` recognises, for the refusal.
     inputs : iterable of str, Path or None
         The paths the command reads (``None``: not given); ``out`` must not be one of them,
-        ``force`` or not.
+        nor exist inside one and not be ``owned``, ``force`` or not.
 
     Returns
     -------
@@ -505,7 +529,7 @@ def atomic_file(out: str | Path, write: Callable[[Path], None], *,
     """
     _check_file_name(out)
     path, name = _resolved(out)
-    _check_inputs(path, name, inputs)
+    _check_inputs(path, name, inputs, owned)
     remove_stale(path)
     _check_file(path, name, owned, force, what)
     tmp = tmp_sibling(path)

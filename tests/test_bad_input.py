@@ -808,3 +808,38 @@ def test_images_only_refuses_a_config_it_would_ignore(valid, shell_design, tmp_p
                     valid / "net.yaml", "-o", copy)
     assert result.code == 2 and "--config" in result.err and "--images-only" in result.err
     assert all(_images(copy, markers))
+
+
+# -- outputs inside an input directory ---------------------------------------------------
+COMPACT_CONFIG = ROOT / "spinal_hw" / "configs" / "compact.yaml"
+
+
+@pytest.mark.parametrize("command", ["train", "policy-latents"])
+def test_an_output_inside_the_dataset_replaces_none_of_it(tmp_path, monkeypatch, command):
+    """`train --dataset ds -o ds/meta --force` replaced the dataset's meta/ by a training
+    run, and `policy-latents --dataset ds -o ds/meta/info.json --force` its info.json by an
+    array, exit 0: the input was lost. An existing path inside an input directory that is
+    not the command's own output is refused, --force or not, before any work; a training
+    run kept inside the dataset is still the command's own."""
+    import neurovla_host.train
+
+    def trained(*args, **kwargs):
+        raise AssertionError("reached training")
+
+    monkeypatch.setattr(neurovla_host.train, "build_policy", trained)
+    ds = _sample_episode(tmp_path)
+    before = snapshot(ds)
+    target = ds / "meta" if command == "train" else ds / "meta" / "info.json"
+    args = (["train", "--config", COMPACT_CONFIG, "--steps", 1] if command == "train"
+            else ["policy-latents"])
+    result = invoke(*args, "--dataset", ds, "-o", target, "--force")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"{target}: exists inside the input directory {ds}" in result.err
+    assert snapshot(ds) == before
+    if command == "train":
+        (ds / "run").mkdir()
+        (ds / "fresh").mkdir()
+        (ds / "run" / "metrics.json").write_text("{}\n")
+        for run in ("run", "fresh"):
+            result = invoke(*args, "--dataset", ds, "-o", ds / run, "--force")
+            assert result.code == 3 and "reached training" in result.err, result.err
