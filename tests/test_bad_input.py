@@ -843,3 +843,28 @@ def test_an_output_inside_the_dataset_replaces_none_of_it(tmp_path, monkeypatch,
         for run in ("run", "fresh"):
             result = invoke(*args, "--dataset", ds, "-o", ds / run, "--force")
             assert result.code == 3 and "reached training" in result.err, result.err
+
+
+@pytest.mark.parametrize("command", ["estimate", "explore"])
+def test_an_empty_synthesis_cache_path_is_refused(valid, tmp_path, monkeypatch, command):
+    """`estimate --cache ''` wrote its synthesis cache entries into the working directory
+    (an empty path is "."), exit 0. Refused now, exit 2, before anything is synthesised or
+    written."""
+    import spinal_hw.estimate
+    import spinal_hw.size
+
+    def never(*args, **kwargs):
+        raise AssertionError("synthesised")
+
+    monkeypatch.setattr(spinal_hw.estimate, "synthesise_design", never)
+    monkeypatch.setattr(spinal_hw.size, "confirm_by_synthesis", never)
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    args = (["estimate", "--no-fmax", "--families", "ice40"] if command == "estimate" else
+            ["explore", "--latency-budget-ms", 100, "--families", "ice40", "-o",
+             tmp_path / "ex"])
+    result = invoke(*args, "--config", valid / "net.yaml", "--cache", "")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert "--cache: expected a directory path, not ''" in result.err
+    assert not any(work.iterdir()) and not (tmp_path / "ex").exists()

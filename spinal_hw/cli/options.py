@@ -292,12 +292,15 @@ def design_artifact(artifact: str | None, config, config_name: str):
 
 
 def check_cache(cache: str, artifact: str | None) -> None:
-    """Refuse a synthesis cache ``--cache`` that is or lies inside the artifact directory the
-    command reads: its entries would be files the sealed manifest does not list, and every
-    later command would refuse the artifact."""
+    """Refuse an empty synthesis cache path ``--cache``, and one that is or lies inside the
+    artifact directory the command reads: its entries would be files the sealed manifest
+    does not list, and every later command would refuse the artifact."""
     from ..errors import OutputError
     from ..fsutil import resolve_path
 
+    # An empty path is the working directory: its entries would be written there.
+    if not cache:
+        raise OutputError(f"--cache: expected a directory path, not {cache!r}")
     if artifact is None:
         return
     root, path = resolve_path(artifact), resolve_path(cache)
