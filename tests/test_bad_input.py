@@ -868,3 +868,19 @@ def test_an_empty_synthesis_cache_path_is_refused(valid, tmp_path, monkeypatch, 
     assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
     assert "--cache: expected a directory path, not ''" in result.err
     assert not any(work.iterdir()) and not (tmp_path / "ex").exists()
+
+
+@pytest.mark.parametrize("extra", [[], ["--vector", 1]])
+def test_verify_an_empty_waves_path_is_refused(valid, monkeypatch, extra):
+    """`verify --waves ''` verified every vector, dumped no waveform and exited 0 (and with
+    --vector said to give --waves, which was given). Refused before anything runs."""
+    import sim.verify
+
+    def never(*args, **kwargs):
+        raise AssertionError("verified")
+
+    monkeypatch.setattr(sim.verify, "verify", never)
+    result = invoke("verify", "--artifact", valid / "art", "--sim", "amaranth", "--vectors",
+                    2, "--waves", "", *extra)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert "--waves: expected a waveform path" in result.err

@@ -139,6 +139,10 @@ class Verify(Command):
         from quantize.artifact import load_artifact
         from sim.verify import verify
 
+        if args.waves == "":
+            # Not a truthiness test below: an empty path would verify without a waveform.
+            raise InputError("--waves: expected a waveform path ending in .vcd or .fst, "
+                             "not ''")
         if args.vector is not None and not args.waves:
             # It picks the one vector the waveform records; without one every vector runs.
             raise InputError(f"--vector {args.vector}: picks the vector --waves records; "
