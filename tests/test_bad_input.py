@@ -884,3 +884,21 @@ def test_verify_an_empty_waves_path_is_refused(valid, monkeypatch, extra):
                     2, "--waves", "", *extra)
     assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
     assert "--waves: expected a waveform path" in result.err
+
+
+@pytest.mark.parametrize("option", [["--device", ""], ["--family", ""]])
+@pytest.mark.parametrize("command", [
+    ["size", "--latency-budget-ms", 10, "--sim", "none"],
+    ["size", "--fastest", "--sim", "none"],
+    ["explore", "--latency-budget-ms", 10],
+])
+def test_an_empty_device_or_family_is_refused_not_defaulted(valid, tmp_path, command, option):
+    """`size --device ''` sized without a device and `--family ''` for xilinx7, exit 0: an
+    empty value read as the option left out. Refused now, naming the empty value, nothing
+    written. (`--fastest` with --device '' said "needs --device".)"""
+    result = invoke(*command, "--config", valid / "net.yaml", *option, "-o", tmp_path / "out")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    expected = ("unknown device ''" if option[0] == "--device" else
+                "--fastest needs --device" if "--fastest" in command else "family ''")
+    assert expected in result.err
+    assert not (tmp_path / "out").exists()

@@ -181,7 +181,8 @@ def sizing_family(args: argparse.Namespace, dev: dict | None) -> str:
     """The family ``size`` and ``explore`` model: ``--device``'s, else ``--family``'s (by
     default xilinx7); a ``--family`` the device contradicts is refused, not ignored."""
     if dev is None:
-        return args.family or "xilinx7"
+        # Not a truthiness test: --family '' is refused by the models, not the default.
+        return args.family if args.family is not None else "xilinx7"
     if args.family is not None and args.family != dev["family"]:
         raise InputError(f"--family {args.family}: --device {dev['name']} is an "
                          f"{dev['family']} device (give the device alone, or its family)")
@@ -193,7 +194,8 @@ def sizing_device(args: argparse.Namespace) -> tuple[dict | None, str]:
     for a command that needs them before :func:`sizing_inputs`, which it then gives them."""
     from ..estimate import device
 
-    dev = device(args.device) if args.device else None
+    # Not a truthiness test: --device '' is an unknown device, not none.
+    dev = device(args.device) if args.device is not None else None
     return dev, sizing_family(args, dev)
 
 
@@ -217,7 +219,8 @@ def sizing_inputs(args: argparse.Namespace,
                 config.array, **{field: getattr(args, field)}))
     # Without a target, in the order size has always refused its inputs: the device among
     # the first, a --family it contradicts after the network and the activity.
-    dev = target[0] if target is not None else device(args.device) if args.device else None
+    dev = (target[0] if target is not None else
+           device(args.device) if args.device is not None else None)
     shares = parse_shares(args.neuron_share)
     pes = parse_pes(args.pe)
     artifact = design_artifact(args.artifact, config, args.config)
