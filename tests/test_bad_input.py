@@ -902,3 +902,20 @@ def test_an_empty_device_or_family_is_refused_not_defaulted(valid, tmp_path, com
                 "--fastest needs --device" if "--fastest" in command else "family ''")
     assert expected in result.err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("families", ["", " , "])
+def test_explore_families_naming_none_is_refused(valid, tmp_path, monkeypatch, families):
+    """`explore --families ''` synthesised on the sizing's family, as without --families,
+    exit 0 (estimate refuses the same value). Refused now, before any synthesis."""
+    import spinal_hw.size
+
+    def never(*args, **kwargs):
+        raise AssertionError("synthesised")
+
+    monkeypatch.setattr(spinal_hw.size, "confirm_by_synthesis", never)
+    result = invoke("explore", "--config", valid / "net.yaml", "--latency-budget-ms", 10,
+                    "--families", families, "-o", tmp_path / "out")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert "--families: expected one or more of xilinx7, ecp5, ice40" in result.err
+    assert not (tmp_path / "out").exists()
