@@ -919,3 +919,23 @@ def test_explore_families_naming_none_is_refused(valid, tmp_path, monkeypatch, f
     assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
     assert "--families: expected one or more of xilinx7, ecp5, ice40" in result.err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("option", [["--no-fmax"], ["--shell", "axi"]])
+@pytest.mark.parametrize("device", ["LFE5U-99F", "LFE5U-25F"])
+def test_estimate_a_device_it_would_not_place_on_is_refused(valid, tmp_path, monkeypatch,
+                                                           option, device):
+    """`estimate --no-fmax --device LFE5U-99F` (or with --shell axi, which has no place and
+    route) ignored --device, even a device that does not exist, exit 0. Refused now, naming
+    it, before any synthesis."""
+    import spinal_hw.estimate
+
+    def never(*args, **kwargs):
+        raise AssertionError("synthesised")
+
+    monkeypatch.setattr(spinal_hw.estimate, "synthesise_design", never)
+    result = invoke("estimate", "--config", valid / "net.yaml", "--families", "ice40",
+                    "--cache", tmp_path / "cache", "--device", device, *option)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"--device {device}: " in result.err and option[0] in result.err
+    assert not (tmp_path / "cache").exists()

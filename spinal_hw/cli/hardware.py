@@ -37,6 +37,9 @@ from .options import (
 
 __all__ = ["COMMANDS", "Estimate", "Generate", "Lockstep", "Size", "Verify"]
 
+#: The ECP5 device ``estimate`` places and routes on without ``--device``.
+FMAX_DEVICE = "LFE5U-85F"
+
 
 class Generate(Command):
     """``spinal-hw generate``: write the accelerator's Verilog for an artifact."""
@@ -238,14 +241,16 @@ class Estimate(Command):
                             "config, as `make rtl` builds)")
         p.add_argument("--families", default="xilinx7,ecp5,ice40",
                        help="comma-separated families (xilinx7, ecp5, ice40)")
-        p.add_argument("--device", default="LFE5U-85F",
-                       help="ECP5 device for nextpnr's Fmax (spinal_hw/configs/devices.yaml)")
-        p.add_argument("--no-fmax", action="store_true", help="skip place and route")
+        p.add_argument("--device", default=None,
+                       help=f"ECP5 device for nextpnr's Fmax (spinal_hw/configs/devices.yaml; "
+                            f"default {FMAX_DEVICE})")
+        p.add_argument("--no-fmax", action="store_true",
+                       help="skip place and route (so no --device)")
         p.add_argument("--shell", default="none",
                        help="none: the bare core (default); axi: the AXI shell around it "
                             "(spinal_axi: the core's blocks plus a shell block, the model's "
-                            "shell block beside the core's; no place and route, --device is "
-                            "not used: its ports are not the bare core's)")
+                            "shell block beside the core's; no place and route, so no "
+                            "--device: its ports are not the bare core's)")
         p.add_argument("--columns", type=COUNT, default=None,
                        help="array columns (default: the config's array.columns)")
         p.add_argument("--dataflow", default=None, choices=DATAFLOWS,
@@ -269,6 +274,11 @@ class Estimate(Command):
 
         # Before the config and the network are built.
         shell_top(args.shell)
+        if args.device is not None and (args.no_fmax or args.shell != "none"):
+            # Without place and route the device would be ignored, a wrong name unread.
+            skips = "--no-fmax skips" if args.no_fmax else "--shell axi has no"
+            raise InputError(f"--device {args.device}: {skips} place and route, which is all "
+                             f"--device is for (give one or the other)")
         check_cache(args.cache, args.artifact)
         families = tuple(f.strip() for f in args.families.split(",") if f.strip())
         if not families:
@@ -283,7 +293,8 @@ class Estimate(Command):
                      if getattr(args, k) is not None}
         array = dataclasses.replace(config.array, **overrides)
         hw = HardwareParams.from_artifact(artifact, array)
-        device = None if args.no_fmax or args.shell != "none" else args.device
+        device = (None if args.no_fmax or args.shell != "none" else
+                  args.device if args.device is not None else FMAX_DEVICE)
         result = estimate(hw, families, device, args.cache, args.vectors, shell=args.shell)
         result["design"]["pe"] = hw.array.pe
         result["design"]["config"] = args.config
