@@ -939,3 +939,24 @@ def test_estimate_a_device_it_would_not_place_on_is_refused(valid, tmp_path, mon
     assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
     assert f"--device {device}: " in result.err and option[0] in result.err
     assert not (tmp_path / "cache").exists()
+
+
+@pytest.mark.parametrize("command", [["smoothness"], ["policy-latents", "-o", "lat.npy"],
+                                     ["cosim", "--backend", "golden", "-o", "co"]])
+def test_an_episode_given_twice_is_refused(tmp_path, monkeypatch, command):
+    """`smoothness --episodes 0,0` replayed episode 0 twice and averaged it with itself, and
+    `policy-latents --episodes 0,0` sampled its calibration from both copies, exit 0, where
+    cosim refused the list. Every command that takes --episodes refuses it now, before the
+    policy is loaded."""
+    import neurovla_host.policy
+
+    def never(*args, **kwargs):
+        raise AssertionError("loaded the policy")
+
+    monkeypatch.setattr(neurovla_host.policy, "load_policy", never)
+    monkeypatch.chdir(tmp_path)
+    ds = _sample_episode(tmp_path)
+    result = invoke(*command, "--dataset", ds, "--episodes", "0,0")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert "--episodes: episode 0 is given twice" in result.err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]

@@ -329,6 +329,10 @@ def episode_list(text: str | None, available: list[int], source: str) -> list[in
     if not episodes or bad:
         raise InputError(f"--episodes: episode {bad[0] if bad else text!r} is not in "
                          f"{source} (it has episodes {available})")
+    # An episode given twice would be replayed, counted and sampled twice.
+    twice = [e for i, e in enumerate(episodes) if e in episodes[:i]]
+    if twice:
+        raise InputError(f"--episodes: episode {twice[0]} is given twice")
     return episodes
 
 
