@@ -960,3 +960,17 @@ def test_an_episode_given_twice_is_refused(tmp_path, monkeypatch, command):
     assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
     assert "--episodes: episode 0 is given twice" in result.err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
+
+
+@pytest.mark.parametrize("command", [["explore", "--latency-budget-ms", 10, "--config"],
+                                     ["cosim", "--backend", "golden", "--config"]])
+@pytest.mark.parametrize("text", ["", " "])
+def test_a_blank_scheduler_is_refused(valid, tmp_path, monkeypatch, command, text):
+    """`explore --scheduler ''` (or cosim's) ran on dask-local, as without the option but
+    ignoring $SPINAL_HW_SCHEDULER, exit 0. Refused by the parser now, exit 2."""
+    monkeypatch.setenv("SPINAL_HW_SCHEDULER", "local")
+    config = valid / "net.yaml" if command[0] == "explore" else COMPACT_CONFIG
+    result = invoke(*command, config, "--scheduler", text, "-o", tmp_path / "out")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert "argument --scheduler: expected local, dask-local or tcp://HOST:PORT" in result.err
+    assert not (tmp_path / "out").exists()

@@ -33,12 +33,21 @@ from .options import (
 __all__ = ["COMMANDS", "Explore", "scheduler_arg"]
 
 
+def _scheduler(text: str) -> str:
+    # Blank is not a scheduler: resolve_scheduler would read it as none given and take
+    # dask-local, not even $SPINAL_HW_SCHEDULER.
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"expected local, dask-local or tcp://HOST:PORT, "
+                                         f"not {text!r}")
+    return text
+
+
 def scheduler_arg(p: argparse.ArgumentParser, tasks: str = "syntheses") -> None:
     """``--scheduler`` (:func:`spinal_hw.executor.resolve_scheduler`); ``tasks`` names what
     it spreads."""
     local = ("one after another in this process" if tasks == "episodes"
              else "a thread pool, no Dask")
-    p.add_argument("--scheduler", default=None,
+    p.add_argument("--scheduler", default=None, type=_scheduler,
                    help=f"where the {tasks} run: dask-local (a local Dask cluster, one worker "
                         f"process per core; the default), local ({local}) or tcp://HOST:PORT "
                         "of a running `dask scheduler` (default: $SPINAL_HW_SCHEDULER, else "
