@@ -555,6 +555,9 @@ def load_config(path: str | Path | None) -> Config:
     """
     if path is None:
         return Config()
+    if not str(path):
+        # Path("") is ".", and the refusal would name the working directory.
+        raise ConfigError("--config: expected a YAML file or a shipped config's name, not ''")
     path = config_path(path)
     return config_from_dict(read_yaml(path, "config"), str(path))
 

@@ -974,3 +974,30 @@ def test_a_blank_scheduler_is_refused(valid, tmp_path, monkeypatch, command, tex
     assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
     assert "argument --scheduler: expected local, dask-local or tcp://HOST:PORT" in result.err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("command", [
+    ["latents", "-o", "out"],
+    ["quantize", "ckpt.pt", "-o", "out"],
+    ["run", "--artifact", "art", "--backend", "golden", "--latents", "x.npy", "-o", "out"],
+    ["generate", "--artifact", "art", "-o", "out"],
+    ["verify", "--artifact", "art", "--sim", "amaranth", "--vectors", 1],
+])
+def test_an_empty_config_is_named_as_the_option(valid, tmp_path_factory, monkeypatch,
+                                                command):
+    """`--config ''` was the working directory: latents and quantize said ".: cannot read
+    config (Is a directory)", and run, generate and verify used the artifact's array as
+    without --config, exit 0. Refused now, naming --config, nothing written."""
+    import sim.verify
+
+    def never(*args, **kwargs):
+        raise AssertionError("verified")
+
+    monkeypatch.setattr(sim.verify, "verify", never)
+    d = _fresh(tmp_path_factory, valid, "cfg-empty")
+    monkeypatch.chdir(d)
+    before = snapshot(d)
+    result = invoke(*command, "--config", "")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert "--config: expected a YAML file or a shipped config's name, not ''" in result.err
+    assert snapshot(d) == before

@@ -275,7 +275,8 @@ def save_npy(out: str, array: np.ndarray, force: bool, inputs=()) -> None:
 def config_file(name: str | None) -> Path | None:
     """The file ``--config`` names (a path, or a shipped config's name): an input that an
     output must not replace (``inputs`` of :mod:`spinal_hw.fsutil`)."""
-    return None if name is None else config_path(name)
+    # '' names no file (load_config refuses it), not the working directory.
+    return None if not name else config_path(name)
 
 
 def design_artifact(artifact: str | None, config, config_name: str):
@@ -315,7 +316,8 @@ def check_cache(cache: str, artifact: str | None) -> None:
 
 def array_override(args: argparse.Namespace, artifact):
     """The artifact's array parameters, or those of ``--config`` when given."""
-    return load_config(args.config).array if args.config else artifact.config.array
+    # Not a truthiness test: --config '' is refused by load_config, not the artifact's.
+    return load_config(args.config).array if args.config is not None else artifact.config.array
 
 
 def episode_list(text: str | None, available: list[int], source: str) -> list[int]:
