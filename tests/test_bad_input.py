@@ -1001,3 +1001,38 @@ def test_an_empty_config_is_named_as_the_option(valid, tmp_path_factory, monkeyp
     assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
     assert "--config: expected a YAML file or a shipped config's name, not ''" in result.err
     assert snapshot(d) == before
+
+
+@pytest.mark.parametrize("args, option", [
+    (["size", "--config", "net.yaml", "--latency-budget-ms", 10, "--sim", "none", "-o", "out",
+      "--activity", ""], "--activity"),
+    (["size", "--config", "net.yaml", "--latency-budget-ms", 10, "--sim", "none", "-o", "out",
+      "--artifact", ""], "--artifact"),
+    (["estimate", "--config", "net.yaml", "--no-fmax", "--families", "ice40", "--artifact",
+      ""], "--artifact"),
+    (["cosim", "--backend", "golden", "-o", "out", "--artifact", ""], "--artifact"),
+    (["cosim", "--backend", "golden", "-o", "out", "--policy", ""], "--policy"),
+    (["smoothness", "--dataset", ""], "--dataset"),
+    (["smoothness", "--mapping", ""], "--mapping"),
+    (["train", "--config", "net.yaml", "-o", "out", "--dataset", ""], "--dataset"),
+    (["quantize", "ckpt.pt", "-o", "out", "--calib", ""], "--calib"),
+    (["quantize", "", "-o", "out"], "checkpoint"),
+    (["run", "--artifact", "art", "--backend", "golden", "-o", "out", "--latents", ""],
+     "--latents"),
+    (["generate", "-o", "out", "--artifact", ""], "--artifact"),
+    (["compare", "", "x.npy"], "a"),
+    (["lockstep", "art", ""], "second"),
+])
+def test_an_empty_input_path_is_refused_by_the_parser(valid, tmp_path_factory, monkeypatch,
+                                                      args, option):
+    """An empty input path was the working directory or read as the option left out:
+    `size --activity ''` sized for the worst case and `cosim --artifact ''` quantised anew,
+    exit 0; `size --artifact ''` said its output was inside "the artifact ,", `--mapping ''`
+    named ".". Each is refused by the parser now, exit 2, naming the option."""
+    d = _fresh(tmp_path_factory, valid, "empty-path")
+    monkeypatch.chdir(d)
+    before = snapshot(d)
+    result = invoke(*args)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"argument {option}: expected a path, not ''" in result.err
+    assert snapshot(d) == before

@@ -18,6 +18,7 @@ from .options import (
     ALWAYS_JSON,
     COUNT,
     INDEX,
+    PATH,
     RTL_BACKEND_NAMES,
     SEED,
     Command,
@@ -56,7 +57,7 @@ class Generate(Command):
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--artifact", required=True)
+        p.add_argument("--artifact", required=True, type=PATH)
         p.add_argument("--config", default=None,
                        help="YAML whose 'array' section overrides the artifact's")
         p.add_argument("--shell", default="none",
@@ -117,7 +118,7 @@ class Verify(Command):
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--artifact", required=True)
+        p.add_argument("--artifact", required=True, type=PATH)
         p.add_argument("--sim", required=True, choices=list(RTL_BACKEND_NAMES))
         p.add_argument("--vectors", type=COUNT, default=100)
         p.add_argument("--seed", type=SEED, default=0)
@@ -198,8 +199,8 @@ class Lockstep(Command):
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
-        p.add_argument("first", help="a `spinal-hw generate` output directory")
-        p.add_argument("second", help="another, with the same ports")
+        p.add_argument("first", type=PATH, help="a `spinal-hw generate` output directory")
+        p.add_argument("second", type=PATH, help="another, with the same ports")
         p.add_argument("--cycles", type=_cycles, default=1_000_000)
         p.add_argument("--seed", type=SEED, default=1, help="of the random inputs")
         p.add_argument("--reset-every", type=_power_of_two, default=1 << 16,
@@ -236,7 +237,7 @@ class Estimate(Command):
     def add_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument("--config", required=True,
                        help="YAML config: the network (without --artifact) and the array")
-        p.add_argument("--artifact", default=None,
+        p.add_argument("--artifact", default=None, type=PATH,
                        help="quantised artifact (default: an untrained seed-0 network of the "
                             "config, as `make rtl` builds)")
         p.add_argument("--families", default="xilinx7,ecp5,ice40",

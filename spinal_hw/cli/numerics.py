@@ -18,6 +18,7 @@ from .options import (
     BACKEND_NAMES,
     COUNT,
     INDEX,
+    PATH,
     SEED,
     Command,
     array_override,
@@ -137,11 +138,12 @@ class Quantize(Command):
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
-        p.add_argument("checkpoint",
+        p.add_argument("checkpoint", type=PATH,
                        help="torch state_dict file (upstream layout, prefix optional)")
         p.add_argument("--config", default=None, help="YAML config (default: built-in formats)")
         output_arg(p, "artifact directory to write")
-        p.add_argument("--calib", default=None, help="calibration latents .npy [N, T, d_in]")
+        p.add_argument("--calib", default=None, type=PATH,
+                       help="calibration latents .npy [N, T, d_in]")
         json_arg(p, "print the report as JSON")
         force_arg(p)
 
@@ -172,9 +174,10 @@ class Run(Command):
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--artifact", required=True)
+        p.add_argument("--artifact", required=True, type=PATH)
         p.add_argument("--backend", required=True, choices=list(BACKEND_NAMES))
-        p.add_argument("--latents", required=True, help="float latents .npy [N, T, d_in]")
+        p.add_argument("--latents", required=True, type=PATH,
+                       help="float latents .npy [N, T, d_in]")
         output_arg(p, "result .npz to write")
         json_arg(p, ALWAYS_JSON)
         p.add_argument("--config", default=None,
@@ -225,8 +228,8 @@ class Compare(Command):
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
-        p.add_argument("a")
-        p.add_argument("b")
+        p.add_argument("a", type=PATH)
+        p.add_argument("b", type=PATH)
         json_arg(p)
 
     @staticmethod

@@ -22,7 +22,7 @@ from ..errors import InputError, one_line
 from ..paths import CONFIGS, POLICY, config_path
 
 __all__ = ["ALWAYS_JSON", "BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_DATASET",
-           "DEFAULT_POLICY", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "PROBABILITY",
+           "DEFAULT_POLICY", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "PATH", "PROBABILITY",
            "RTL_BACKEND_NAMES", "SEED", "Command", "Parser", "array_override", "check_cache",
            "config_file", "design_artifact",
            "episode_list", "force_arg", "is_run_result", "is_size_output", "json_arg",
@@ -100,10 +100,16 @@ PROBABILITY = number(float, 0.0, 1.0, what="a number")
 
 
 def _output_path(text: str) -> str:
-    # An empty path resolves to the working directory, and a refusal would then name "".
+    # An empty path resolves to the working directory, and a refusal would then name "";
+    # an optional input given so read as left out (size --activity '' sized for the worst
+    # case, cosim --artifact '' quantised anew).
     if not text:
         raise argparse.ArgumentTypeError(f"expected a path, not {text!r}")
     return text
+
+
+#: The option type of a path a command reads or writes: not empty.
+PATH = _output_path
 
 
 def output_arg(p: argparse.ArgumentParser, help: str) -> None:
@@ -146,7 +152,7 @@ def sizing_args(p: argparse.ArgumentParser) -> None:
     from ..config import DATAFLOWS, NEURON_SHARES, PE_KINDS, WEIGHT_PLACEMENTS
 
     p.add_argument("--config", required=True)
-    p.add_argument("--artifact", default=None,
+    p.add_argument("--artifact", default=None, type=PATH,
                    help="quantised artifact (default: an untrained seed-0 network of --config)")
     p.add_argument("--clock-mhz", type=float, default=None,
                    help="clock (default: the config's array.clock_mhz)")
@@ -158,7 +164,7 @@ def sizing_args(p: argparse.ArgumentParser) -> None:
                    help="family of the resource and energy models without --device "
                         "(default xilinx7; with --device, the device's)")
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--activity", default=None,
+    group.add_argument("--activity", default=None, type=PATH,
                        help="latents .npy [N, T, d_in]: size for the golden model's activity")
     group.add_argument("--spike-rate", type=PROBABILITY, default=None,
                        help="independent spike probability per neuron and step")
@@ -234,14 +240,14 @@ def sizing_inputs(args: argparse.Namespace,
 
 def policy_replay_args(p: argparse.ArgumentParser) -> None:
     """The options of every command that replays recorded episodes through a policy."""
-    p.add_argument("--policy", default=str(DEFAULT_POLICY),
+    p.add_argument("--policy", default=str(DEFAULT_POLICY), type=PATH,
                    help="policy checkpoint (default: the shipped policy, compact.pt)")
-    p.add_argument("--dataset", default=str(DEFAULT_DATASET),
+    p.add_argument("--dataset", default=str(DEFAULT_DATASET), type=PATH,
                    help="LeRobot v2.1 dataset (default: the shipped sample recording)")
     p.add_argument("--config", default=str(DEFAULT_CONFIG),
                    help="YAML config or a shipped config's name (default: compact)")
     p.add_argument("--episodes", default=None, help="comma-separated episodes (default: all)")
-    p.add_argument("--mapping", default=None,
+    p.add_argument("--mapping", default=None, type=PATH,
                    help="dataset mapping YAML (default: picked from meta/info.json)")
 
 

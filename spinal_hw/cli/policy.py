@@ -18,6 +18,7 @@ from .options import (
     BACKEND_NAMES,
     COUNT,
     INDEX,
+    PATH,
     RTL_BACKEND_NAMES,
     SEED,
     Command,
@@ -81,7 +82,7 @@ class Cosim(Command):
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
         policy_replay_args(p)
-        p.add_argument("--artifact", default=None,
+        p.add_argument("--artifact", default=None, type=PATH,
                        help="quantised artifact to use (default: quantise the policy's spinal SNN, "
                             "calibrated on its own latents on these episodes)")
         p.add_argument("--backend", default="verilator",
@@ -217,7 +218,7 @@ class Train(Command):
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--dataset", required=True, help="LeRobot v2.1 dataset directory")
+        p.add_argument("--dataset", required=True, type=PATH, help="LeRobot v2.1 dataset directory")
         p.add_argument("--config", required=True, help="YAML config (network, policy, train)")
         output_arg(p, "output directory")
         p.add_argument("--steps", type=COUNT, default=None, help="optimiser steps (train.steps)")
@@ -229,7 +230,7 @@ class Train(Command):
                             "inputs and weights, numerics section)")
         p.add_argument("--resume", action="store_true",
                        help="continue OUTPUT/last.pt: optimiser state, step, loss curve")
-        p.add_argument("--mapping", default=None,
+        p.add_argument("--mapping", default=None, type=PATH,
                        help="dataset mapping YAML (default: picked from meta/info.json)")
         json_arg(p, "print the summary as JSON, no bar")
         force_arg(p)
