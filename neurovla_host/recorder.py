@@ -32,7 +32,10 @@ Episodes. Episode ``i`` of seed ``s`` draws its layout from
 episodes have the obstacle across the carrying path. Same seed, same numbers: the physics,
 IK and expert are deterministic, the camera renders on one thread (``LP_NUM_THREADS=0``
 for Mesa's llvmpipe, :mod:`neurovla_host.robot_sim`) and the video is encoded
-single-threaded.
+single-threaded. Yet once two processes wrote the same frames (the image statistics byte for
+byte) to videos whose bytes differed, decoded up to 7 levels apart; the cause is not
+established, and ``tests/test_recorder.py`` holds the videos to within 16 levels, every
+other file byte for byte.
 """
 
 from __future__ import annotations
