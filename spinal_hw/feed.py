@@ -25,7 +25,7 @@ from amaranth.lib.wiring import In, Out
 
 from .params import HardwareParams
 
-__all__ = ["BroadcastFeed", "ExternalFeed", "RowParallelFeed", "feed_class"]
+__all__ = ["BroadcastFeed", "ExternalFeed", "RowParallelFeed", "feed_class", "sign_plane"]
 
 
 def _lanes(value, shape, count):
@@ -81,6 +81,12 @@ def _serial_members(hw: HardwareParams) -> dict:
     if not hw.bit_serial:
         return {}
     return {"plane": In(range(hw.max_planes)), "negate": In(1)}
+
+
+def sign_plane(first, plane, planes) -> Value:
+    """Whether bit-plane ``plane`` of ``planes`` subtracts: the input words' (layer
+    ``first``) top plane, their two's-complement sign; counts and spikes never do."""
+    return first & (plane == planes - 1)
 
 
 def _plane_weight(hw: HardwareParams, m, row, plane, negate, name):
@@ -394,7 +400,7 @@ class ExternalFeed(wiring.Component):
                 m.d.sync += op_j.eq(tags.r_data)
             op_addr = Mux(last, tags.r_data, op_j)
             first_plane = row_v & (xp == 0)
-            weight = _plane_weight(hw, m, row, xp, self.first & (xp == self.planes - 1),
+            weight = _plane_weight(hw, m, row, xp, sign_plane(self.first, xp, self.planes),
                                    "plane_weight")
         else:
             op_addr, first_plane = tags.r_data, row_v

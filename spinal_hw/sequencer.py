@@ -8,7 +8,7 @@ from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from . import memimage
-from .feed import ExternalFeed, feed_class
+from .feed import ExternalFeed, feed_class, sign_plane
 from .gain import GainUnit
 from .neuron import NeuronUnit
 from .params import HardwareParams
@@ -305,10 +305,10 @@ class Sequencer(wiring.Component):
             if hw.bit_serial:
                 m.d.comb += self.planes.eq(k_planes)
         elif hw.bit_serial:
-            # The bit-plane of the input at ``index``; the input words' top plane subtracts.
+            # The bit-plane of the input at ``index``.
             plane = Signal.like(self.plane)
             m.d.comb += [self.plane.eq(plane),
-                         self.negate.eq(k_first & (plane == k_planes - 1))]
+                         self.negate.eq(sign_plane(k_first, plane, k_planes))]
 
         counting = Signal()
         m.d.comb += self.busy.eq(0)
