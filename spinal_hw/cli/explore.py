@@ -21,6 +21,7 @@ from .options import (
     Command,
     check_cache,
     config_file,
+    family_list,
     force_arg,
     is_size_output,
     json_arg,
@@ -104,7 +105,7 @@ class Explore(Command):
     @staticmethod
     def run(args: argparse.Namespace) -> int:
         from quantize.artifact import check_outside
-        from spinal_hw.estimate import FAMILIES, TOOLS, family, fmax_seeds, pnr_device
+        from spinal_hw.estimate import TOOLS, family, fmax_seeds, pnr_device
         from spinal_hw.executor import open_pool, resolve_scheduler
         from spinal_hw.fsutil import atomic_directory, check_output_dir
         from spinal_hw.size import (
@@ -123,12 +124,8 @@ class Explore(Command):
         # options that name families, and given to sizing_inputs below.
         dev, modelled = sizing_device(args)
         family(modelled)
-        families = ([f.strip() for f in args.families.split(",") if f.strip()]
-                    if args.families is not None else [modelled])
-        if not families:
-            # --families '' (or ','): none named, which is not the default.
-            raise InputError(f"--families: expected one or more of {', '.join(FAMILIES)}, "
-                             f"comma-separated, not {args.families!r}")
+        families = (list(family_list(args.families)) if args.families is not None
+                    else [modelled])
         for name in families:
             family(name)
         if args.fmax_device is not None:

@@ -26,6 +26,7 @@ from .options import (
     check_cache,
     config_file,
     design_artifact,
+    family_list,
     force_arg,
     is_size_output,
     json_arg,
@@ -270,7 +271,7 @@ class Estimate(Command):
 
     @staticmethod
     def run(args: argparse.Namespace) -> int:
-        from spinal_hw.estimate import FAMILIES, estimate, format_estimate, shell_top
+        from spinal_hw.estimate import estimate, format_estimate, shell_top
         from spinal_hw.params import HardwareParams
 
         # Before the config and the network are built.
@@ -281,10 +282,7 @@ class Estimate(Command):
             raise InputError(f"--device {args.device}: {skips} place and route, which is all "
                              f"--device is for (give one or the other)")
         check_cache(args.cache, args.artifact)
-        families = tuple(f.strip() for f in args.families.split(",") if f.strip())
-        if not families:
-            raise InputError(f"--families: expected one or more of {', '.join(FAMILIES)}, "
-                             f"comma-separated, not {args.families!r}")
+        families = family_list(args.families)
         config = load_config(args.config)
         artifact = design_artifact(args.artifact, config, args.config)
         import dataclasses

@@ -24,9 +24,9 @@ from ..paths import CONFIGS, POLICY, config_path
 __all__ = ["ALWAYS_JSON", "BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_DATASET",
            "DEFAULT_POLICY", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "PATH", "PROBABILITY",
            "RTL_BACKEND_NAMES", "SEED", "Command", "Parser", "array_override", "check_cache",
-           "config_file", "design_artifact",
-           "episode_list", "force_arg", "is_run_result", "is_size_output", "json_arg",
-           "keep_build_arg", "number", "output_arg",
+           "config_file", "design_artifact", "episode_list", "family_list", "force_arg",
+           "is_run_result", "is_size_output", "json_arg", "keep_build_arg", "number",
+           "output_arg",
            "policy_dataset", "policy_replay_args", "save_npy", "shown", "sizing_args",
            "sizing_device", "sizing_family", "sizing_inputs", "synthesize_arg"]
 
@@ -193,6 +193,18 @@ def sizing_family(args: argparse.Namespace, dev: dict | None) -> str:
         raise InputError(f"--family {args.family}: --device {dev['name']} is an "
                          f"{dev['family']} device (give the device alone, or its family)")
     return dev["family"]
+
+
+def family_list(text: str) -> tuple[str, ...]:
+    """The families of a comma-separated ``--families``, refused when it names none
+    (``''`` or ``','``: not the default the option has when left out)."""
+    from ..estimate import FAMILIES
+
+    families = tuple(f.strip() for f in text.split(",") if f.strip())
+    if not families:
+        raise InputError(f"--families: expected one or more of {', '.join(FAMILIES)}, "
+                         f"comma-separated, not {text!r}")
+    return families
 
 
 def sizing_device(args: argparse.Namespace) -> tuple[dict | None, str]:
