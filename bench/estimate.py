@@ -164,6 +164,8 @@ def recorded_results(calibration: dict | None) -> dict[str, dict]:
 
 
 def _reused(records: list[dict]) -> dict[str, int]:
+    """How many of the sweeps' jobs were reused, synthesised or read from the cache; takes
+    the ``_results`` off ``records``, which the calibration file does not keep."""
     jobs = [s for r in records for s in r.pop("_results")]
     return {"reused": sum(bool(s.get("reused")) for s in jobs),
             "synthesised": sum(not s.get("cached") for s in jobs),
@@ -211,13 +213,14 @@ def calibrate(cache: Path, scheduler: str | None = None, fresh: bool = False) ->
                   + calibration_sweep(cache, pool, scale_points(), SCALE_FAMILIES,
                                       known=known))
     print(f"calibration: {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
+    jobs = _reused(points)
     data = {"tool": tool_versions()["yosys"], "generator_sha256": digest,
             "note": "written by bench/estimate.py --calibrate; point = (d_in, hidden, "
                     "blocks, integrator, d_out, timesteps, residual, columns, array "
                     "overrides), untrained network (seed 0), default numerics; jobs: "
                     "reused from the previous calibration by synthesis key, synthesised, "
                     "or read from the synthesis cache",
-            "jobs": _reused(points), "coefficients": resources.fit(points), "points": points}
+            "jobs": jobs, "coefficients": resources.fit(points), "points": points}
     if resources.generator_digest() != digest:
         raise SystemExit("the generator's sources changed during the calibration; run it again")
     old = _previous()
@@ -225,12 +228,12 @@ def calibrate(cache: Path, scheduler: str | None = None, fresh: bool = False) ->
         # The shell's section is fitted by --calibrate-shell; its own digest says whether
         # it still holds (it covers the generator's sources).
         data["shell"] = old["shell"]
-    _write_calibration(data)
+    _write_json(resources.CALIBRATION_FILE, data)
     return data
 
 
-def _write_calibration(data: dict) -> None:
-    out = resources.CALIBRATION_FILE
+def _write_json(out: Path, data: dict) -> None:
+    """``data`` as ``out``, replaced whole: a run stopped midway leaves the old file."""
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.tmp")
     tmp.write_text(json.dumps(data, indent=1) + "\n")
@@ -275,6 +278,7 @@ def calibrate_shell(cache: Path, scheduler: str | None = None, fresh: bool = Fal
         points = shell_sweep(cache, pool, known=known)
     seconds = time.perf_counter() - start
     print(f"shell calibration: {seconds:.1f} s", file=sys.stderr, flush=True)
+    jobs = _reused(points)
     if resources.shell_digest() != digest:
         raise SystemExit("the generator's or the shell's sources changed during the "
                          "calibration; run it again")
@@ -282,11 +286,10 @@ def calibrate_shell(cache: Path, scheduler: str | None = None, fresh: bool = Fal
                "note": "written by bench/estimate.py --calibrate-shell; the shell block is "
                        "fitted on the shell design's total minus the bare core's (both "
                        "synthesised), point as in the core's points",
-               "jobs": _reused(points), "coefficients": resources.fit_shell(points),
-               "points": points}
+               "jobs": jobs, "coefficients": resources.fit_shell(points), "points": points}
     section["errors"] = shell_errors(section, data["coefficients"])
     data.setdefault("shell", {})["axi"] = section
-    _write_calibration(data)
+    _write_json(resources.CALIBRATION_FILE, data)
     return section
 
 
@@ -356,12 +359,14 @@ def compact_hw() -> HardwareParams:
     return HardwareParams.from_artifact(untrained_artifact(config), config.array)
 
 
-def compact_keys(families=tuple(FAMILIES)) -> dict[str, str]:
-    """Today's synthesis key of the compact design per family (its Verilog generated in a
-    scratch directory; no Yosys run)."""
+def compact_keys(families=tuple(FAMILIES), hw: HardwareParams | None = None
+                 ) -> dict[str, str]:
+    """Today's synthesis key of the compact design (``hw``, else :func:`compact_hw`'s) per
+    family (its Verilog generated in a scratch directory; no Yosys run)."""
     from spinal_hw.estimate import design_jobs
 
-    return {job.family: job.key for job in design_jobs([compact_hw()], families)[0]}
+    design = hw if hw is not None else compact_hw()
+    return {job.family: job.key for job in design_jobs([design], families)[0]}
 
 
 def compact_record(result: dict, seconds: float) -> dict:
@@ -383,13 +388,6 @@ def compact_record(result: dict, seconds: float) -> dict:
             "synthesis_keys": keys, "estimate": result}
 
 
-def write_compact_record(record: dict) -> None:
-    COMPACT_RECORD.parent.mkdir(parents=True, exist_ok=True)
-    tmp = COMPACT_RECORD.with_name(f".{COMPACT_RECORD.name}.tmp")
-    tmp.write_text(json.dumps(record, indent=1) + "\n")
-    tmp.replace(COMPACT_RECORD)
-
-
 def record_compact(cache: Path) -> dict:
     """Run ``spinal-hw estimate --config compact --json`` (cache ``cache``) and write its
     record (:func:`compact_record`) to :data:`COMPACT_RECORD`."""
@@ -399,7 +397,7 @@ def record_compact(cache: Path) -> dict:
         raise SystemExit(f"spinal-hw estimate failed (exit {proc.returncode}): "
                          f"{proc.stderr.strip()}")
     record = compact_record(json.loads(proc.stdout), time.perf_counter() - start)
-    write_compact_record(record)
+    _write_json(COMPACT_RECORD, record)
     return record
 
 
@@ -412,7 +410,7 @@ def time_estimate(cache: Path) -> dict:
                               check=True, cwd=ROOT)
         runs.append((time.perf_counter() - start, json.loads(proc.stdout)))
     (cold, first), (warm, second) = runs
-    write_compact_record(compact_record(first, cold))
+    _write_json(COMPACT_RECORD, compact_record(first, cold))
     fam = first["families"]
     return {"config": "spinal_hw/configs/compact.yaml",
             "estimate_cold_s": round(cold, 1), "estimate_cached_s": round(warm, 1),

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import re
 import shutil
+import sys
 
 import pytest
 import yaml
@@ -26,6 +27,17 @@ from spinal_hw.config import load_config
 from spinal_hw.estimate import EstimateError, synthesis_key, tally
 
 from .conftest import CONFIGS, ROOT
+
+sys.path.insert(0, str(ROOT / "bench"))
+
+# The bench writes the compact record; its design and keys are computed as it computes them.
+from estimate import (
+    CALIBRATION_POINTS,
+    COMPACT_RECORD,
+    compact_hw,
+    compact_keys,
+    point_hw,
+)
 
 
 def pinned(package: str) -> str:
@@ -57,20 +69,10 @@ def run_cli(capsys, *args) -> tuple[int, str, str]:
     return code, out.out, out.err
 
 
-#: The compact config's estimate on three families, synthesised by the bench (``make
-#: bench-estimate`` or the command below) and committed: eight minutes of both cores is more
-#: than a test run has, so the tests hold today's design and model to it.
-COMPACT_RECORD = ROOT / "bench" / "results" / "estimate_compact.json"
+#: The command that re-records the compact config's estimate on three families
+#: (:data:`COMPACT_RECORD`, committed): eight minutes of both cores is more than a test run
+#: has, so the tests hold today's design and model to the record.
 RERECORD = ".venv/bin/python bench/estimate.py --record-compact"
-
-
-def _compact_hw():
-    """The compact design as ``estimate --config compact`` builds it."""
-    from quantize.flow import untrained_artifact
-    from spinal_hw.params import HardwareParams
-
-    config = load_config(CONFIGS / "compact.yaml")
-    return HardwareParams.from_artifact(untrained_artifact(config), config.array)
 
 
 def _check_synthesis(result, pes, columns, device, available, block_ram):
@@ -125,9 +127,9 @@ def test_compact_record_is_of_todays_design_and_the_model_holds_to_it(tmp_path):
     are today's; their blocks, multipliers and the LFE5U-85F's refusal; today's analytic
     model within +-10 % of them."""
     record = json.loads(COMPACT_RECORD.read_text())
-    hw = _compact_hw()
+    hw = compact_hw()
     got = record["estimate"]
-    today = {job.family: job.key for job in est.design_jobs([hw], tuple(est.FAMILIES))[0]}
+    today = compact_keys(hw=hw)
     assert today == record["synthesis_keys"], (
         "the generator changed the compact design (its synthesis keys are not those of "
         f"{COMPACT_RECORD.relative_to(ROOT)}): re-record it with `{RERECORD}` (about 8 "
@@ -158,13 +160,6 @@ SMALL_POINT = (16, 32, 1, 16, 4, 4, False, 3, {})
 def test_estimate_on_three_families_then_from_the_cache(tmp_path, capsys):
     """``estimate`` of a small design on the three families, cold then from the cache: the
     command's path from the config to the synthesis, the model and the device check."""
-    import sys
-
-    sys.path.insert(0, str(ROOT / "bench"))
-    try:
-        from estimate import CALIBRATION_POINTS, point_hw
-    finally:
-        sys.path.pop(0)
     assert SMALL_POINT not in CALIBRATION_POINTS
     d_in, hidden, blocks, integrator, d_out, steps, residual, columns, _ = SMALL_POINT
     cfg = tmp_path / "small.yaml"
