@@ -30,7 +30,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -57,8 +57,8 @@ from .replay import (
 )
 from .runtime import PolicyRuntime, StepRecord
 
-__all__ = ["COSIM_OUTPUTS", "calibrate", "check_artifact", "check_steps", "cosimulate",
-           "design_of", "is_cosim_output", "plot_cosim", "write_outputs"]
+__all__ = ["COSIM_OUTPUTS", "calibrate", "check_artifact", "check_raster_step", "check_steps",
+           "cosimulate", "design_of", "is_cosim_output", "plot_cosim", "write_outputs"]
 
 #: What ``cosim`` writes into its ``--out`` directory (figures by :func:`plot_cosim`, the
 #: report by :func:`neurovla_host.report.write_report`).
@@ -144,10 +144,16 @@ def check_artifact(artifact: Artifact, policy: NeuroVLAPolicy, policy_source: st
                                 f"or give its artifact")
 
 
-def _check_options(episodes: Sequence[int], max_steps: int | None, sim_timeout_s: float
-                   ) -> None:
-    """The numeric options of :func:`cosimulate`, checked before anything runs."""
+def _check_options(episodes: Sequence[int], max_steps: int | None, sim_timeout_s: float,
+                   raster_step: int | None = None) -> None:
+    """The numeric options of :func:`cosimulate`, checked before anything runs (the range of
+    ``raster_step`` once the episodes are read: :func:`check_raster_step`)."""
     check_max_steps(max_steps)
+    r = raster_step
+    if isinstance(r, bool) or (r is not None and (not isinstance(r, (int, np.integer))
+                                                  or r < 0)):
+        raise InputError(f"raster_step (--raster-step) must be an integer >= 0, or None for "
+                         f"no raster, not {r!r}")
     t = sim_timeout_s
     if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 < t < math.inf:
         raise InputError(f"sim_timeout_s must be a positive number of seconds, not {t!r}")
@@ -160,6 +166,30 @@ def _check_options(episodes: Sequence[int], max_steps: int | None, sim_timeout_s
     twice = sorted({e for e in episodes if episodes.count(e) > 1})
     if twice:
         raise InputError(f"episodes (--episodes): episode {twice[0]} is given twice")
+
+
+def check_raster_step(raster_step: int | None, steps: int) -> None:
+    """Refuse a ``raster_step`` (a row of ``steps.csv``) past the ``steps`` co-simulated
+    steps: the raster would be another step's (``None``: no raster asked for).
+
+    Raises
+    ------
+    InputError
+        One line naming the option and the valid range.
+    """
+    if raster_step is not None and not 0 <= raster_step < steps:
+        raise InputError(f"raster_step (--raster-step) must be a row of steps.csv, in [0, "
+                         f"{steps - 1}] for the {steps} steps co-simulated, not {raster_step}")
+
+
+def _step_count(dataset: PolicyDataset, episodes: Sequence[int], max_steps: int | None,
+                eps: list[RecordedEpisode]) -> int:
+    """The control steps a run of ``episodes`` co-simulates: ``eps`` loaded already, or
+    (a parallel run, whose workers load them) each episode's recorded rows."""
+    if eps:
+        return sum(e.steps for e in eps)
+    cap = math.inf if max_steps is None else max_steps
+    return int(sum(min(cap, len(dataset.episode(e).states)) for e in episodes))
 
 
 def _row(ep: RecordedEpisode, s: int, rec: StepRecord, clock_mhz: float,
@@ -193,7 +223,8 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
                artifact: Artifact | None = None, max_steps: int | None = None,
                progress: bool = True, sim_timeout_s: float = 600.0,
                policy_source: str = "", force: bool = False, synthesize: bool = False,
-               cache_dir: Path | None = None, scheduler: Any = "local"
+               cache_dir: Path | None = None, scheduler: Any = "local",
+               raster_step: int | None = None, inputs: Iterable[str | Path | None] = ()
                ) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any]]:
     """Co-simulate ``episodes`` of ``dataset``; returns ``(summary, rows, traces)``.
 
@@ -235,16 +266,27 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
         ready: the episodes split into one group per worker, a task (and one simulator
         process) each (:func:`cosim_episodes`), merged in order exactly as the serial run
         produces them; only the timing columns (``time_*_s``) are each worker's own.
+    raster_step : int, optional
+        The step (row of ``steps.csv``) whose spike raster the caller will draw: checked
+        to lie among the steps co-simulated once the episodes are read, before the
+        calibration and the run (:func:`check_raster_step`).
+    inputs : iterable of str, Path or None
+        The other paths the caller read (the policy, the config, the mapping): ``out``
+        must not be one, hold one or replace part of one, as the dataset's directory and
+        ``artifact``'s (:func:`spinal_hw.fsutil.check_output_dir`).
 
     Raises
     ------
     InputError
-        An option out of range (checked before anything runs).
+        An option out of range (checked before anything runs; ``raster_step`` before the
+        calibration).
     ArtifactError
         ``artifact`` is not this policy's.
     OutputError
-        ``out`` exists and is not a cosim output (without ``force``), or lies inside
-        ``artifact``'s directory.
+        ``out`` exists and is not a cosim output (without ``force``), lies inside
+        ``artifact``'s directory, or is, holds or exists inside (and is not a cosim
+        output) the dataset's directory, the artifact's or one of ``inputs``, ``force``
+        or not.
     EstimateError
         With ``synthesize``: Yosys is missing or fails.
     ExecutorError
@@ -252,11 +294,15 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     """
     from spinal_hw.executor import Pool, machine_workers, open_pool, resolve_scheduler
 
-    _check_options(episodes, max_steps, sim_timeout_s)
+    _check_options(episodes, max_steps, sim_timeout_s, raster_step)
     if artifact is not None:
         check_outside(out, artifact.path)
         check_artifact(artifact, policy, policy_source)
-    check_output_dir(out, owned=is_cosim_output, force=force, what="a cosim output directory")
+    # The dataset is read at every step: steps.csv or an artifact among its files, or in
+    # place of its meta/, would leave it a dataset no command reads.
+    read = (dataset.dataset.root, artifact.path if artifact is not None else None, *inputs)
+    check_output_dir(out, owned=is_cosim_output, force=force, what="a cosim output directory",
+                     inputs=read)
     if not isinstance(scheduler, Pool):
         scheduler = resolve_scheduler(scheduler)
         if scheduler == "dask-local" and machine_workers() < 2:
@@ -270,11 +316,13 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
                 open_pool(scheduler, workers=min(len(episodes), machine_workers())))
         return _cosimulate(policy, config, dataset, episodes, backend, out, artifact,
                            max_steps, progress, sim_timeout_s, policy_source, force,
-                           synthesize, cache_dir, scheduler if parallel else None)
+                           synthesize, cache_dir, scheduler if parallel else None,
+                           raster_step)
 
 
 def _cosimulate(policy, config, dataset, episodes, backend, out, artifact, max_steps, progress,
-                sim_timeout_s, policy_source, force, synthesize, cache_dir, pool):
+                sim_timeout_s, policy_source, force, synthesize, cache_dir, pool,
+                raster_step=None):
     """:func:`cosimulate` once its options are checked; ``pool`` is ``None`` for a serial
     run."""
     from quantize.flow import quantize_to_directory
@@ -286,6 +334,9 @@ def _cosimulate(policy, config, dataset, episodes, backend, out, artifact, max_s
     # reads.
     eps = (load_episodes(dataset, episodes, policy, config, max_steps)
            if artifact is None or not parallel else [])
+    # Before the calibration and the run: the step count is known once the episodes are.
+    if raster_step is not None:
+        check_raster_step(raster_step, _step_count(dataset, episodes, max_steps, eps))
     if artifact is None:
         cal = calibrate(policy, config, dataset, eps)
         artifact, _ = quantize_to_directory(

@@ -899,7 +899,7 @@ def test_an_empty_device_or_family_is_refused_not_defaulted(valid, tmp_path, com
     result = invoke(*command, "--config", valid / "net.yaml", *option, "-o", tmp_path / "out")
     assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
     expected = ("unknown device ''" if option[0] == "--device" else
-                "--fastest needs --device" if "--fastest" in command else "family ''")
+                "--family '': expected one of xilinx7, ecp5, ice40")
     assert expected in result.err
     assert not (tmp_path / "out").exists()
 
@@ -1036,3 +1036,123 @@ def test_an_empty_input_path_is_refused_by_the_parser(valid, tmp_path_factory, m
     assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
     assert f"argument {option}: expected a path, not ''" in result.err
     assert snapshot(d) == before
+
+
+# -- cosim: the raster step and the dataset's own directory ------------------------------
+def _never_calibrated(monkeypatch) -> None:
+    import neurovla_host.cosim
+
+    def never(*args, **kwargs):
+        raise AssertionError("calibrated")
+
+    monkeypatch.setattr(neurovla_host.cosim, "calibrate", never)
+
+
+def test_a_raster_step_past_the_run_is_refused_before_it(tmp_path, monkeypatch):
+    """`cosim --max-steps 2 --raster-step 2` drew step 1's raster (the last), exit 0, as if
+    it were the one asked for. Refused now, exit 2, naming the option and the steps' range,
+    before the calibration and the run, nothing written; the last step is drawn when asked
+    for."""
+    import neurovla_host.cosim
+
+    ds = _sample_episode(tmp_path)
+    with monkeypatch.context() as m:
+        _never_calibrated(m)
+        result = invoke("cosim", "--dataset", ds, "--backend", "golden", "--max-steps", 2,
+                        "--raster-step", 2, "-o", tmp_path / "co")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert "--raster-step" in result.err and "in [0, 1] for the 2 steps" in result.err
+    assert not (tmp_path / "co").exists()
+    drawn = []
+    plot = neurovla_host.cosim.plot_cosim
+
+    def recording(out, rows, traces, names, golden=None, raster=None):
+        drawn.append(raster[1])
+        return plot(out, rows, traces, names, golden, raster)
+
+    monkeypatch.setattr(neurovla_host.cosim, "plot_cosim", recording)
+    result = invoke("cosim", "--dataset", ds, "--backend", "golden", "--max-steps", 2,
+                    "--raster-step", 1, "-o", tmp_path / "co")
+    assert result.code == 0, result.err
+    assert drawn == [1] and (tmp_path / "co" / "raster.png").is_file()
+
+
+def test_a_cosim_output_in_the_dataset_replaces_none_of_it(episode, tmp_path, monkeypatch):
+    """`cosim --dataset ds -o ds --force` wrote its artifact, steps.csv and report among the
+    dataset's files (and `-o ds/meta --force` would have replaced meta/), exit 0; so did
+    `-o ART --artifact ART --force` into the artifact, whose manifest then lists too few
+    files. Refused now, --force or not, as train and policy-latents refuse it (fsutil's
+    inputs), before the calibration; a new directory inside the dataset is still written."""
+    _never_calibrated(monkeypatch)
+    ds, artifact = episode
+    policy = tmp_path / "policies" / "compact.pt"
+    policy.parent.mkdir()
+    shutil.copy(ROOT / "spinal_hw" / "policies" / "compact.pt", policy)
+    before = snapshot(ds.parent)
+    cases = [(ds, [], "is or holds the input"),
+             (ds / "meta", [], "exists inside the input directory"),
+             (ds / "data", [], "exists inside the input directory"),
+             (artifact, ["--artifact", artifact], "is or holds the input"),
+             (policy.parent, ["--policy", policy], "is or holds the input")]
+    for out, extra, expected in cases:
+        result = invoke("cosim", "--dataset", ds, "--backend", "golden", "--max-steps", 1,
+                        *extra, "-o", out, "--force")
+        assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+        assert f"{out}: {expected}" in result.err, result.err
+    assert snapshot(ds.parent) == before
+    result = invoke("cosim", "--dataset", ds, "--backend", "golden", "--max-steps", 1,
+                    "--artifact", artifact, "-o", ds / "fresh", "--force")
+    assert result.code == 0, result.err
+    assert (ds / "fresh" / "summary.json").is_file()
+    shutil.rmtree(ds / "fresh")
+    assert snapshot(ds.parent) == before
+
+
+# -- size/explore: --family and the array overrides ---------------------------------------
+@pytest.mark.parametrize("command", [["size", "--sim", "none"], ["explore"]])
+@pytest.mark.parametrize("family", ["", "xilinx", "ECP5"])
+def test_a_family_that_is_none_is_named_as_the_option(valid, tmp_path, command, family):
+    """`size --family ''` (or any unknown family) said "calibration.json: no coefficients
+    for family ''", naming a file the user never gave, and explore "unknown device family".
+    Refused now, naming --family and the known families, nothing written."""
+    result = invoke(*command, "--config", valid / "net.yaml", "--latency-budget-ms", 10,
+                    "--family", family, "-o", tmp_path / "out")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"--family {family!r}: expected one of xilinx7, ecp5, ice40" in result.err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("command", [["size", "--sim", "none"], ["explore"]])
+@pytest.mark.parametrize("option, value, rule", [
+    ("--external-bus-bits", "5000", "array.external_bus_bits must be in [1, 4096], not 5000"),
+    ("--clock-mhz", "0", "array.clock_mhz must be a number in [0.001, 1000]"),
+    ("--clock-mhz", "nan", "array.clock_mhz must be a number in [0.001, 1000]"),
+    ("--clock-mhz", "inf", "array.clock_mhz must be a number in [0.001, 1000]"),
+])
+def test_an_array_override_out_of_range_names_the_option(valid, tmp_path, command, option,
+                                                         value, rule):
+    """`size --external-bus-bits 5000` (or `--clock-mhz 0`) said "array.external_bus_bits
+    must be in [1, 4096]", the config's key, which the config file did not set. The option
+    goes through the config field's own rule, and the refusal names the option."""
+    result = invoke(*command, "--config", valid / "net.yaml", "--latency-budget-ms", 10,
+                    option, value, "-o", tmp_path / "out")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"{option} {value}: {rule}" in result.err, result.err
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_external_bus_the_core_takes_is_the_configs_rule(valid, tmp_path):
+    """A 3-bit external bus is a bus the bare core streams (the config's rule, [1, 4096]:
+    a row takes ceil(row bits / 3) beats); the option and the config key accept the same
+    widths, and the sweep's designs carry it."""
+    cfg = tmp_path / "bus3.yaml"
+    cfg.write_text((valid / "net.yaml").read_text() + "array:\n  external_bus_bits: 3\n")
+    sweeps = {}
+    for name, config, extra in (("option", valid / "net.yaml", ["--external-bus-bits", 3]),
+                                ("config", cfg, [])):
+        result = invoke("size", "--config", config, "--latency-budget-ms", 100, "--weights",
+                        "external", "--sim", "none", *extra, "-o", tmp_path / name)
+        assert result.code == 0, result.err
+        sweeps[name] = json.loads((tmp_path / name / "size.json").read_text())["points"]
+    assert {p["array"]["external_bus_bits"] for p in sweeps["option"]} == {3}
+    assert [p["cycles"] for p in sweeps["option"]] == [p["cycles"] for p in sweeps["config"]]

@@ -271,6 +271,13 @@ def test_this_policys_artifact_runs(compact, tmp_path):
     ({"sim_timeout_s": float("nan")}, r"sim_timeout_s .* not nan"),
     ({"episodes": []}, r"episodes \(--episodes\) must name at least one episode"),
     ({"episodes": [1, 0, 1]}, r"episode 1 is given twice"),
+    ({"raster_step": -1}, r"raster_step \(--raster-step\) must be an integer >= 0, or None "
+                          r"for no raster, not -1"),
+    ({"raster_step": 1.0}, r"raster_step .* not 1\.0"),
+    ({"raster_step": 2, "max_steps": 2}, r"raster_step \(--raster-step\) must be a row of "
+                                         r"steps\.csv, in \[0, 1\] for the 2 steps "
+                                         r"co-simulated, not 2"),
+    ({"raster_step": 4, "max_steps": 2, "episodes": [0, 1]}, r"in \[0, 3\] for the 4 steps"),
 ])
 def test_out_of_range_options_are_refused_before_anything_runs(compact, tmp_path, options,
                                                                  message):
@@ -283,6 +290,20 @@ def test_out_of_range_options_are_refused_before_anything_runs(compact, tmp_path
         cosim.cosimulate(policy, config, dataset, episodes, "golden", tmp_path / "o",
                          progress=False, **kwargs)
     assert "\n" not in str(info.value) and not (tmp_path / "o").exists()
+
+
+def test_the_step_count_of_a_parallel_run_is_the_loaded_episodes(compact):
+    """A parallel run checks --raster-step before its workers load the episodes: the steps
+    it counts from the recorded rows are those the loaded episodes replay."""
+    from neurovla_host.replay import load_episodes
+
+    config, policy, dataset = compact
+    for max_steps in (3, None):
+        loaded = load_episodes(dataset, [0, 1], policy, config, max_steps)
+        steps = sum(e.steps for e in loaded)
+        assert cosim._step_count(dataset, [0, 1], max_steps, []) == steps
+        assert cosim._step_count(dataset, [0, 1], max_steps, loaded) == steps
+    assert cosim._step_count(dataset, [0, 1], 3, []) == 6
 
 
 def test_a_foreign_out_directory_is_refused_unless_forced(compact, tmp_path):

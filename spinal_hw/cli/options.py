@@ -185,9 +185,15 @@ def sizing_args(p: argparse.ArgumentParser) -> None:
 
 def sizing_family(args: argparse.Namespace, dev: dict | None) -> str:
     """The family ``size`` and ``explore`` model: ``--device``'s, else ``--family``'s (by
-    default xilinx7); a ``--family`` the device contradicts is refused, not ignored."""
+    default xilinx7); a ``--family`` the device contradicts is refused, not ignored, and
+    so is one that is no family (``''`` included), naming the option."""
+    from ..estimate import FAMILIES
+
+    # Not a truthiness test: --family '' is refused, not the default. Named here, not by
+    # the first model that lacks it (size named calibration.json).
+    if args.family is not None and args.family not in FAMILIES:
+        raise InputError(f"--family {args.family!r}: expected one of {', '.join(FAMILIES)}")
     if dev is None:
-        # Not a truthiness test: --family '' is refused by the models, not the default.
         return args.family if args.family is not None else "xilinx7"
     if args.family is not None and args.family != dev["family"]:
         raise InputError(f"--family {args.family}: --device {dev['name']} is an "
@@ -227,14 +233,22 @@ def sizing_inputs(args: argparse.Namespace,
     (``explore`` does, before its other options); without it they are read here."""
     import dataclasses
 
+    from ..errors import ConfigError
     from ..estimate import device
     from ..size import parse_pes, parse_shares, sizing_activity
 
     config = load_config(args.config)
     for field in ("clock_mhz", "external_bus_bits"):
-        if getattr(args, field) is not None:
-            config = dataclasses.replace(config, array=dataclasses.replace(
-                config.array, **{field: getattr(args, field)}))
+        value = getattr(args, field)
+        if value is not None:
+            # The config field's own rule (ArrayConfig), not a second copy of it; the
+            # refusal names the option that gave the value.
+            try:
+                array = dataclasses.replace(config.array, **{field: value})
+            except ConfigError as err:
+                option = "--" + field.replace("_", "-")
+                raise InputError(f"{option} {value:g}: {one_line(err)}") from None
+            config = dataclasses.replace(config, array=array)
     # Without a target, in the order size has always refused its inputs: the device among
     # the first, a --family it contradicts after the network and the activity.
     dev = (target[0] if target is not None else

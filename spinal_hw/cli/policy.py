@@ -91,8 +91,10 @@ class Cosim(Command):
                             "verilator-axi: the AXI shell, every inference through the host "
                             "driver, the counters read over AXI4-Lite)")
         p.add_argument("--max-steps", type=COUNT, default=None, help="steps per episode at most")
-        p.add_argument("--raster-step", type=INDEX, default=0,
-                       help="the step (row of steps.csv) whose spike raster is drawn")
+        p.add_argument("--raster-step", type=INDEX, default=None,
+                       help="the step (row of steps.csv, from 0) whose spike raster is drawn "
+                            "(default 0; a step past those co-simulated is refused before "
+                            "the run)")
         output_arg(p, "output directory")
         synthesize_arg(p)
         scheduler_arg(p, "episodes")
@@ -119,7 +121,9 @@ class Cosim(Command):
         summary, rows, traces = cosimulate(
             policy, config, dataset, episodes, args.backend, out, artifact=artifact,
             max_steps=args.max_steps, progress=not args.json, policy_source=str(args.policy),
-            force=args.force, synthesize=args.synthesize, scheduler=args.scheduler)
+            force=args.force, synthesize=args.synthesize, scheduler=args.scheduler,
+            raster_step=args.raster_step,
+            inputs=[args.policy, config_file(args.config), args.mapping])
         summary["design"]["config"] = shown(args.config)
         artifact_dir = str(args.artifact) if args.artifact else str(out / "artifact")
         summary["commands"] = cosim_commands(args, episodes, artifact_dir, args.backend)
@@ -128,10 +132,10 @@ class Cosim(Command):
                                         f"{args.config}'s: `estimate` synthesises the config's")
         write_outputs(out, summary, rows, force=True)
         golden = GoldenModel(artifact or load_artifact(out / "artifact"))
-        raster = None
-        if rows:
-            k = min(max(args.raster_step, 0), len(rows) - 1)
-            raster = (traces["latents"][k], k)
+        # cosimulate refused a step past the run's; a simulator that died before it leaves
+        # no raster rather than another step's.
+        k = args.raster_step or 0
+        raster = (traces["latents"][k], k) if k < len(rows) else None
         figures = plot_cosim(out, rows, traces, dataset.action_names, golden, raster)
         summary["figures"] = [str(f) for f in figures]
         summary["report"] = [str(out / "report.html"), str(out / "report.md")]
