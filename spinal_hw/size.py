@@ -193,6 +193,9 @@ def candidate_arrays(artifact, array: ArrayConfig, dataflows: tuple[str, ...],
     if weights not in WEIGHT_PLACEMENTS:
         raise InputError(f"--weights must be one of {', '.join(WEIGHT_PLACEMENTS)}, "
                          f"not {weights!r}")
+    # A dataflow listed twice is one search axis value (as parse_pes and parse_shares keep
+    # one of each): its shapes were evaluated, listed and drawn twice.
+    dataflows = tuple(dict.fromkeys(dataflows))
     bad = [d for d in dataflows if d not in DATAFLOWS]
     if bad or not dataflows:
         raise InputError(f"--dataflow must list some of {', '.join(DATAFLOWS)}, not "

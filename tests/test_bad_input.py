@@ -1156,3 +1156,107 @@ def test_an_external_bus_the_core_takes_is_the_configs_rule(valid, tmp_path):
         sweeps[name] = json.loads((tmp_path / name / "size.json").read_text())["points"]
     assert {p["array"]["external_bus_bits"] for p in sweeps["option"]} == {3}
     assert [p["cycles"] for p in sweeps["option"]] == [p["cycles"] for p in sweeps["config"]]
+
+
+# -- a fresh probe: options named, given twice, ignored; caches in another artifact ------
+@pytest.mark.parametrize("family", ["", "foo"])
+def test_verify_a_family_that_is_none_is_refused_before_simulating(valid, monkeypatch, family):
+    """`verify --family foo` simulated every vector, then said "configs/energy/foo.yaml: no
+    energy coefficients", naming a file the user never gave. Refused now, naming --family,
+    before the artifact is simulated."""
+    import sim.verify
+
+    def never(*args, **kwargs):
+        raise AssertionError("verified")
+
+    monkeypatch.setattr(sim.verify, "verify", never)
+    result = invoke("verify", "--artifact", valid / "art", "--sim", "amaranth", "--vectors", 2,
+                    "--family", family)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"--family {family!r}: expected one of xilinx7, ecp5, ice40" in result.err
+
+
+@pytest.mark.parametrize("options, message", [
+    (["--columns", 5000], "--columns 5000: array.columns must be in [1, 4096], not 5000"),
+    (["--columns", 8, "--neuron-share", 3],
+     "--columns 8 --neuron-share 3: array.neuron_share must divide array.columns (8), not 3"),
+])
+def test_estimate_an_array_override_out_of_range_names_the_options(valid, tmp_path, monkeypatch,
+                                                                  options, message):
+    """`estimate --columns 5000` said "array.columns must be in [1, 4096]", the key of a
+    config that did not set it. The refusal names the options, before any synthesis."""
+    import spinal_hw.estimate
+
+    def never(*args, **kwargs):
+        raise AssertionError("synthesised")
+
+    monkeypatch.setattr(spinal_hw.estimate, "synthesise_design", never)
+    result = invoke("estimate", "--config", valid / "net.yaml", "--no-fmax", "--families",
+                    "ice40", "--cache", tmp_path / "cache", *options)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert message in result.err, result.err
+    assert not (tmp_path / "cache").exists()
+
+
+@pytest.mark.parametrize("command", [["estimate", "--no-fmax"],
+                                     ["explore", "--latency-budget-ms", 10, "-o", "out"]])
+def test_a_family_given_twice_is_refused(valid, tmp_path, monkeypatch, command):
+    """`explore --families ice40,ice40` synthesised every candidate twice on ice40 and listed
+    both (estimate too), exit 0. Refused now, as --seeds and --episodes refuse theirs."""
+    import spinal_hw.estimate
+    import spinal_hw.size
+
+    def never(*args, **kwargs):
+        raise AssertionError("synthesised")
+
+    monkeypatch.setattr(spinal_hw.estimate, "synthesise_design", never)
+    monkeypatch.setattr(spinal_hw.size, "confirm_by_synthesis", never)
+    monkeypatch.chdir(tmp_path)
+    result = invoke(*command, "--config", valid / "net.yaml", "--families", "ice40, ecp5,ice40",
+                    "--cache", tmp_path / "cache")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert "--families: ice40 is given twice" in result.err
+    assert not (tmp_path / "cache").exists() and not (tmp_path / "out").exists()
+
+
+def test_a_dataflow_given_twice_is_searched_once(valid, tmp_path):
+    """`size --dataflow broadcast,broadcast` evaluated, listed and drew every broadcast
+    shape twice (44 points, each twice, where --pe and --neuron-share already kept one of
+    each). The search axis holds each value once."""
+    points = {}
+    for name, dataflow in (("twice", "broadcast,broadcast"), ("once", "broadcast")):
+        result = invoke("size", "--config", valid / "net.yaml", "--latency-budget-ms", 10,
+                        "--sim", "none", "--dataflow", dataflow, "--pe", "multiply,multiply",
+                        "--neuron-share", "2,1,2", "-o", tmp_path / name)
+        assert result.code == 0, result.err
+        points[name] = json.loads((tmp_path / name / "size.json").read_text())["points"]
+    assert points["twice"] == points["once"]
+    shapes = [json.dumps(p["array"], sort_keys=True) for p in points["twice"]]
+    assert len(shapes) == len(set(shapes))
+
+
+def test_explore_seeds_without_a_place_and_route_device_are_refused(valid, tmp_path):
+    """`explore --seeds 1` without --fmax-device ignored the seeds without a word (nothing
+    is placed and routed), exit 0. Refused now, as estimate refuses --device with
+    --no-fmax."""
+    result = invoke("explore", "--config", valid / "net.yaml", "--latency-budget-ms", 10,
+                    "--seeds", "1,5", "-o", tmp_path / "out")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert "--seeds 1,5: placement seeds of --fmax-device, which is not given" in result.err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("where", ["", "sub/cache"])
+def test_a_synthesis_cache_in_another_artifact_is_refused(valid, tmp_path_factory, where):
+    """`estimate --cache art` without --artifact wrote its synthesis entries into that
+    artifact directory, exit 0, and every later command refused the artifact (files its
+    manifest does not list). Refused now for any artifact directory, read or not."""
+    d = _fresh(tmp_path_factory, valid, "cache-art")
+    before = snapshot(d)
+    cache = d / "art" / where if where else d / "art"
+    result = invoke("estimate", "--config", d / "net.yaml", "--no-fmax", "--families",
+                    "ice40", "--cache", cache)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"is or lies inside the artifact {(d / 'art').resolve()}, whose manifest" \
+        in result.err
+    assert snapshot(d) == before

@@ -55,6 +55,10 @@ def scheduler_arg(p: argparse.ArgumentParser, tasks: str = "syntheses") -> None:
                         "dask-local)")
 
 
+#: The placement seeds of ``--fmax-device`` without ``--seeds``.
+DEFAULT_SEEDS = (1, 2, 3)
+
+
 def _seeds(text: str) -> tuple[int, ...]:
     try:
         seeds = tuple(int(t) for t in text.split(",") if t.strip())
@@ -93,8 +97,9 @@ class Explore(Command):
         p.add_argument("--fmax-device", default=None,
                        help="ECP5 device to place and route the candidates on (needs ecp5 "
                             "among --families)")
-        p.add_argument("--seeds", type=_seeds, default=(1, 2, 3),
-                       help="placement seeds of --fmax-device, comma-separated (default 1,2,3)")
+        p.add_argument("--seeds", type=_seeds, default=None,
+                       help="placement seeds of --fmax-device, comma-separated (default "
+                            f"{','.join(map(str, DEFAULT_SEEDS))}; only with --fmax-device)")
         p.add_argument("--cache", default=str(cache_dir("estimate")),
                        help="synthesis cache (default $SPINAL_HW_CACHE/estimate)")
         scheduler_arg(p)
@@ -132,6 +137,12 @@ class Explore(Command):
             pnr_device(args.fmax_device)
             if "ecp5" not in families:
                 raise InputError("--fmax-device needs ecp5 among --families")
+        elif args.seeds is not None:
+            # Without place and route the seeds would be ignored without a word, as estimate
+            # refuses --device with --no-fmax.
+            raise InputError(f"--seeds {','.join(map(str, args.seeds))}: placement seeds of "
+                             f"--fmax-device, which is not given (give both, or neither)")
+        seeds = args.seeds if args.seeds is not None else DEFAULT_SEEDS
         resolve_scheduler(args.scheduler)
         got = sizing_inputs(args, (dev, modelled))
         config, artifact, act = got["config"], got["artifact"], got["activity"]
@@ -153,7 +164,7 @@ class Explore(Command):
                     where_ecp5 = entry["families"]["ecp5"]["entry"]
                     ecp5 = {"total": _ecp5_total(where_ecp5), "entry": where_ecp5}
                     fmax = fmax_seeds(ecp5, args.fmax_device, config.array.clock_mhz,
-                                      args.seeds, pool, progress=True)
+                                      seeds, pool, progress=True)
                     entry["fmax"] = {k: v for k, v in fmax.items() if k != "runs"} | {
                         "runs": [{k: r.get(k) for k in ("seed", "fmax_mhz", "fits",
                                                         "cached", "seconds")}

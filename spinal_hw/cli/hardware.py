@@ -12,7 +12,7 @@ import json
 from pathlib import Path
 
 from ..config import DATAFLOWS, PE_KINDS, load_config
-from ..errors import InputError
+from ..errors import ConfigError, InputError, one_line
 from ..paths import cache_dir
 from .options import (
     ALWAYS_JSON,
@@ -24,6 +24,7 @@ from .options import (
     Command,
     array_override,
     check_cache,
+    check_family,
     config_file,
     design_artifact,
     family_list,
@@ -152,6 +153,8 @@ class Verify(Command):
             # It picks the one vector the waveform records; without one every vector runs.
             raise InputError(f"--vector {args.vector}: picks the vector --waves records; "
                              f"give --waves too (without it every vector is verified)")
+        # Before the simulation, whose energy figures it is for.
+        check_family(args.family)
         artifact = load_artifact(args.artifact)
         out = verify(artifact, args.sim, vectors=args.vectors, seed=args.seed,
                      array=array_override(args, artifact), waves=args.waves,
@@ -290,7 +293,13 @@ class Estimate(Command):
         # One replace, validated once: columns and neuron_share must agree together.
         overrides = {k: getattr(args, k) for k in ("columns", "dataflow", "neuron_share", "pe")
                      if getattr(args, k) is not None}
-        array = dataclasses.replace(config.array, **overrides)
+        try:
+            array = dataclasses.replace(config.array, **overrides)
+        except ConfigError as err:
+            # ArrayConfig's rule, named as the options that broke it: the config's array
+            # passed it when the config was read.
+            given = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in overrides.items())
+            raise InputError(f"{given}: {one_line(err)}") from None
         hw = HardwareParams.from_artifact(artifact, array)
         device = (None if args.no_fmax or args.shell != "none" else
                   args.device if args.device is not None else FMAX_DEVICE)

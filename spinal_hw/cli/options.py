@@ -24,6 +24,7 @@ from ..paths import CONFIGS, POLICY, config_path
 __all__ = ["ALWAYS_JSON", "BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_DATASET",
            "DEFAULT_POLICY", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "PATH", "PROBABILITY",
            "RTL_BACKEND_NAMES", "SEED", "Command", "Parser", "array_override", "check_cache",
+           "check_family",
            "config_file", "design_artifact", "episode_list", "family_list", "force_arg",
            "is_run_result", "is_size_output", "json_arg", "keep_build_arg", "number",
            "output_arg",
@@ -186,13 +187,10 @@ def sizing_args(p: argparse.ArgumentParser) -> None:
 def sizing_family(args: argparse.Namespace, dev: dict | None) -> str:
     """The family ``size`` and ``explore`` model: ``--device``'s, else ``--family``'s (by
     default xilinx7); a ``--family`` the device contradicts is refused, not ignored, and
-    so is one that is no family (``''`` included), naming the option."""
-    from ..estimate import FAMILIES
-
-    # Not a truthiness test: --family '' is refused, not the default. Named here, not by
-    # the first model that lacks it (size named calibration.json).
-    if args.family is not None and args.family not in FAMILIES:
-        raise InputError(f"--family {args.family!r}: expected one of {', '.join(FAMILIES)}")
+    so is one that is no family (``''`` included), naming the option (:func:`check_family`)."""
+    # Not a truthiness test: --family '' is refused, not the default.
+    if args.family is not None:
+        check_family(args.family)
     if dev is None:
         return args.family if args.family is not None else "xilinx7"
     if args.family is not None and args.family != dev["family"]:
@@ -201,15 +199,31 @@ def sizing_family(args: argparse.Namespace, dev: dict | None) -> str:
     return dev["family"]
 
 
+def check_family(name: str) -> str:
+    """``name`` if it is a family of the resource and energy models, else refused naming
+    ``--family``: not by the first model that lacks it, after the work (size named
+    calibration.json, verify an energy file, after the whole simulation)."""
+    from ..estimate import FAMILIES
+
+    if name not in FAMILIES:
+        raise InputError(f"--family {name!r}: expected one of {', '.join(FAMILIES)}")
+    return name
+
+
 def family_list(text: str) -> tuple[str, ...]:
     """The families of a comma-separated ``--families``, refused when it names none
-    (``''`` or ``','``: not the default the option has when left out)."""
+    (``''`` or ``','``: not the default the option has when left out) or one twice."""
     from ..estimate import FAMILIES
 
     families = tuple(f.strip() for f in text.split(",") if f.strip())
     if not families:
         raise InputError(f"--families: expected one or more of {', '.join(FAMILIES)}, "
                          f"comma-separated, not {text!r}")
+    # A family given twice was synthesised (and placed and routed) twice, its figures
+    # listed twice; refused as --seeds and --episodes refuse theirs.
+    twice = [f for i, f in enumerate(families) if f in families[:i]]
+    if twice:
+        raise InputError(f"--families: {twice[0]} is given twice")
     return families
 
 
@@ -329,21 +343,28 @@ def design_artifact(artifact: str | None, config, config_name: str):
 
 def check_cache(cache: str, artifact: str | None) -> None:
     """Refuse an empty synthesis cache path ``--cache``, and one that is or lies inside the
-    artifact directory the command reads: its entries would be files the sealed manifest
-    does not list, and every later command would refuse the artifact."""
+    artifact directory the command reads, or any other artifact directory: its entries
+    would be files the sealed manifest does not list, and every later command would refuse
+    the artifact."""
+    from quantize.artifact import is_artifact_dir
+
     from ..errors import OutputError
     from ..fsutil import resolve_path
 
     # An empty path is the working directory: its entries would be written there.
     if not cache:
         raise OutputError(f"--cache: expected a directory path, not {cache!r}")
-    if artifact is None:
+    root = resolve_path(artifact) if artifact is not None else None
+    path = resolve_path(cache)
+    if path is None:
         return
-    root, path = resolve_path(artifact), resolve_path(cache)
-    if root is not None and path is not None and (path == root or root in path.parents):
-        raise OutputError(f"--cache: {cache}: is or lies inside the artifact {artifact}, whose "
-                          f"manifest lists every file: a cache entry there would make it "
-                          f"unusable (give a directory outside it)")
+    # Not only the artifact read: `estimate --cache art` without --artifact broke art too.
+    for where in (path, *path.parents):
+        if where == root or is_artifact_dir(where):
+            name = artifact if where == root else where
+            raise OutputError(f"--cache: {cache}: is or lies inside the artifact {name}, "
+                              f"whose manifest lists every file: a cache entry there would "
+                              f"make it unusable (give a directory outside it)")
 
 
 def array_override(args: argparse.Namespace, artifact):
