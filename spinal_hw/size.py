@@ -224,6 +224,13 @@ def candidate_arrays(artifact, array: ArrayConfig, dataflows: tuple[str, ...],
                                         weight_budget_kbit=dataflow_budget, neuron_share=share,
                                         pe=pe)
                     for pe in pes for c in counts if max_columns is None or c <= max_columns]
+    if not out:
+        # Every count rounded up to a share's multiple lies past --max-columns: the sweep
+        # would be empty (the search took the quickest of no points: a ValueError).
+        raise InputError(f"--max-columns {max_columns}: no array shape to search, as every "
+                         f"--neuron-share ({','.join(map(str, neuron_shares))}) rounds the "
+                         f"column count up past it (give --max-columns >= "
+                         f"{min(neuron_shares)} or a smaller --neuron-share)")
     return out
 
 

@@ -1082,7 +1082,8 @@ def test_a_cosim_output_in_the_dataset_replaces_none_of_it(episode, tmp_path, mo
     dataset's files (and `-o ds/meta --force` would have replaced meta/), exit 0; so did
     `-o ART --artifact ART --force` into the artifact, whose manifest then lists too few
     files. Refused now, --force or not, as train and policy-latents refuse it (fsutil's
-    inputs), before the calibration; a new directory inside the dataset is still written."""
+    inputs), before the calibration; a new directory inside the dataset is still written,
+    and so is the output whose artifact/ a rerun reuses."""
     _never_calibrated(monkeypatch)
     ds, artifact = episode
     policy = tmp_path / "policies" / "compact.pt"
@@ -1092,7 +1093,7 @@ def test_a_cosim_output_in_the_dataset_replaces_none_of_it(episode, tmp_path, mo
     cases = [(ds, [], "is or holds the input"),
              (ds / "meta", [], "exists inside the input directory"),
              (ds / "data", [], "exists inside the input directory"),
-             (artifact, ["--artifact", artifact], "is or holds the input"),
+             (artifact, ["--artifact", artifact], "is the artifact"),
              (policy.parent, ["--policy", policy], "is or holds the input")]
     for out, extra, expected in cases:
         result = invoke("cosim", "--dataset", ds, "--backend", "golden", "--max-steps", 1,
@@ -1106,6 +1107,11 @@ def test_a_cosim_output_in_the_dataset_replaces_none_of_it(episode, tmp_path, mo
     assert (ds / "fresh" / "summary.json").is_file()
     shutil.rmtree(ds / "fresh")
     assert snapshot(ds.parent) == before
+    result = invoke("cosim", "--dataset", ds, "--backend", "golden", "--max-steps", 1,
+                    "--artifact", artifact, "-o", artifact.parent)
+    assert result.code == 0, result.err
+    assert snapshot(artifact) == {k[len("first/artifact/"):]: v for k, v in before.items()
+                                  if k.startswith("first/artifact/")}
 
 
 # -- size/explore: --family and the array overrides ---------------------------------------
@@ -1260,3 +1266,23 @@ def test_a_synthesis_cache_in_another_artifact_is_refused(valid, tmp_path_factor
     assert f"is or lies inside the artifact {(d / 'art').resolve()}, whose manifest" \
         in result.err
     assert snapshot(d) == before
+
+
+@pytest.mark.parametrize("command", [["size", "--sim", "none", "--latency-budget-ms", 10],
+                                     ["size", "--sim", "none", "--fastest", "--device",
+                                      "xc7a35t"],
+                                     ["explore", "--latency-budget-ms", 10]])
+def test_a_neuron_share_past_max_columns_is_refused(valid, tmp_path, command):
+    """`size --max-columns 1 --neuron-share 8` swept no shape and ended in "internal error:
+    ValueError: min() arg is an empty sequence", exit 3. Refused now, exit 2, naming both
+    options; a share that leaves some shape is still searched alone."""
+    result = invoke(*command, "--config", valid / "net.yaml", "--max-columns", 1,
+                    "--neuron-share", "8,4", "-o", tmp_path / "out")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert ("--max-columns 1: no array shape to search, as every --neuron-share (4,8) rounds"
+            in result.err)
+    assert "give --max-columns >= 4" in result.err and not (tmp_path / "out").exists()
+    result = invoke("size", "--sim", "none", "--latency-budget-ms", 10, "--config",
+                    valid / "net.yaml", "--max-columns", 1, "--neuron-share", "1,8", "-o",
+                    tmp_path / "out")
+    assert result.code == 0, result.err
