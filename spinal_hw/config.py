@@ -255,10 +255,12 @@ class ArrayConfig:
             raise ConfigError(f"array.pe must be one of {', '.join(PE_KINDS)}, not "
                               f"{self.pe!r}")
         b = self.weight_budget_kbit
+        # Not infinity: null says unlimited, and inf would be written to the artifact's
+        # manifest and the summaries as Infinity, which is not JSON.
         if b is not None and (isinstance(b, bool) or not isinstance(b, (int, float))
-                              or not b >= 0):
-            raise ConfigError(f"array.weight_budget_kbit must be a number >= 0 or null, "
-                              f"not {b!r}")
+                              or not 0 <= b < math.inf):
+            raise ConfigError(f"array.weight_budget_kbit must be a finite number >= 0 or null "
+                              f"(unlimited), not {b!r}")
         _check_int("array.external_bus_bits", self.external_bus_bits, 1, 4096)
         _check_int("array.external_latency", self.external_latency, 2, 1024)
         _check_int("array.neuron_share", self.neuron_share, 1, 4096)

@@ -49,8 +49,12 @@ def test_unknown_section_is_named(tmp_path):
     ("numerics:\n  input_clip_percentile: 20\n", r"input_clip_percentile must be a number"),
     ("array:\n  dataflow: systolic\n", r"array\.dataflow must be one of broadcast, "
                                        r"row_parallel, not 'systolic'"),
-    ("array:\n  weight_budget_kbit: -1\n", r"array\.weight_budget_kbit must be a number "
-                                          r">= 0 or null, not -1"),
+    ("array:\n  weight_budget_kbit: -1\n", r"array\.weight_budget_kbit must be a finite "
+                                          r"number >= 0 or null \(unlimited\), not -1"),
+    # Infinity would be written to the manifest and the summaries as Infinity, not JSON.
+    ("array:\n  weight_budget_kbit: .inf\n", r"array\.weight_budget_kbit must be a finite "
+                                            r"number >= 0 or null \(unlimited\), not inf"),
+    ("array:\n  weight_budget_kbit: .nan\n", r"array\.weight_budget_kbit .* not nan"),
     ("array:\n  external_latency: 1\n", r"array\.external_latency must be in \[2, 1024\]"),
     ("array:\n  columns: 48\n  neuron_share: 5\n", r"array\.neuron_share must divide "
                                                    r"array\.columns \(48\), not 5"),
