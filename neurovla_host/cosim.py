@@ -1,13 +1,14 @@
 """Co-simulation of the whole policy on recorded trajectories (``spinal-hw cosim``).
 
-For each recorded control step the runtime (:mod:`neurovla_host.runtime`) runs the cortex
-on the camera frame every ``runtime.cortex_every`` steps, the cerebellum on the recorded
-state history every step, and sends each refinement pass's latents to the accelerator
-under test (the generated Verilog on Verilator by default). The golden model checks every
+Each recorded episode is replayed by the runtime's rules (:mod:`neurovla_host.runtime`,
+:mod:`neurovla_host.replay`): the cortex on the camera frame every ``runtime.cortex_every``
+steps, its tokens held in between, the cerebellum on the recorded state history every step,
+and each refinement pass's latents sent to the accelerator under test (the generated Verilog
+on Verilator by default). Replay is open loop, so no step waits for another's outputs:
+:data:`~neurovla_host.replay.CHUNK` consecutive steps run at once (:func:`replay_chunk`),
+each refinement pass one accelerator request for all of them. The golden model checks every
 pass bit for bit on the latents the accelerator received, and the float policy gives the
-actions the quantised hardware is measured against; replay is open loop, so both run
-afterwards, batched over up to :data:`~neurovla_host.replay.CHUNK` steps
-(:func:`check_steps`), and the control steps wait only for the accelerator.
+actions the quantised hardware is measured against.
 
 Without ``artifact`` the policy's spinal SNN is quantised first, calibrated on the float
 policy's own latents on these episodes (``numerics.calib_sequences`` steps spread over
@@ -38,7 +39,7 @@ import numpy as np
 import torch
 
 from quantize.artifact import FLOAT_MODEL, Artifact, check_outside
-from quantize.backends import Backend, get_backend
+from quantize.backends import Backend, Result, get_backend
 from quantize.golden import GoldenModel
 from spinal_hw.config import Config, NetworkConfig
 from spinal_hw.errors import ArtifactError, InputError, OutputError, SimulatorError
@@ -55,10 +56,9 @@ from .replay import (
     load_episodes,
     recorded_histories,
 )
-from .runtime import PolicyRuntime, StepRecord
 
-__all__ = ["COSIM_OUTPUTS", "calibrate", "check_artifact", "check_raster_step", "check_steps",
-           "cosimulate", "design_of", "is_cosim_output", "plot_cosim", "write_outputs"]
+__all__ = ["COSIM_OUTPUTS", "calibrate", "check_artifact", "check_raster_step", "cosimulate",
+           "design_of", "is_cosim_output", "plot_cosim", "replay_chunk", "write_outputs"]
 
 #: What ``cosim`` writes into its ``--out`` directory (figures by :func:`plot_cosim`, the
 #: report by :func:`neurovla_host.report.write_report`).
@@ -203,30 +203,39 @@ def _step_count(dataset: PolicyDataset, episodes: Sequence[int], max_steps: int 
     return int(sum(min(cap, len(dataset.episode(e).states)) for e in episodes))
 
 
-def _row(ep: RecordedEpisode, s: int, rec: StepRecord, clock_mhz: float,
-         names: list[str]) -> dict[str, Any]:
-    row: dict[str, Any] = {"episode": ep.data.index, "step": s,
-                           "frame_index": int(ep.data.frame_index[s]),
-                           "cortex_ran": int(rec.cortex_ran),
-                           "bit_exact": int(bool(rec.bit_exact)), "cycles": rec.cycles,
-                           "latency_ms": (rec.cycles / (clock_mhz * 1e3)
-                                          if rec.cycles is not None else None)}
-    for p, inf in enumerate(rec.passes):
-        row[f"cycles_pass{p}"] = (int(inf.counters["cycles"].sum())
-                                  if "cycles" in inf.counters else None)
-    last = rec.passes[-1]
-    for i, count in enumerate(last.spike_counts[0].sum(axis=-1)):
-        row[f"spikes_layer{i}"] = int(count)
-    row["input_clipped"] = sum(inf.input_clipped for inf in rec.passes)
-    err = np.abs(rec.actions - rec.float_actions)
-    row["max_abs_vs_float"] = float(err.max())
-    for k, name in enumerate(names):
-        row[f"rtl.{name}"] = float(rec.actions[0, k])
-        row[f"float.{name}"] = float(rec.float_actions[0, k])
-        row[f"recorded.{name}"] = float(ep.data.actions[s, k])
-    for key, value in rec.timing.items():
-        row[f"time_{key}_s"] = value
-    return row
+def _rows(ep: RecordedEpisode, steps: np.ndarray, chunk: _Chunk, clock_mhz: float,
+          names: list[str]) -> list[dict[str, Any]]:
+    """The ``steps.csv`` rows of one replayed chunk: a row per control step."""
+    last = chunk.passes[-1]
+    spikes = last.spike_counts.sum(axis=-1)
+    cycles = chunk.cycles
+    clipped = chunk.clipped.sum(axis=0)
+    err = np.abs(chunk.actions - chunk.float_actions).reshape(len(steps), -1).max(axis=1)
+    share = {key: value / len(steps) for key, value in chunk.timing.items()}
+    rows = []
+    for i, s in enumerate(steps):
+        row: dict[str, Any] = {"episode": ep.data.index, "step": int(s),
+                               "frame_index": int(ep.data.frame_index[s]),
+                               "cortex_ran": int(s in ep.images),
+                               "bit_exact": int(chunk.bit_exact[i]),
+                               "cycles": None if cycles is None else int(cycles[i]),
+                               "latency_ms": (None if cycles is None
+                                              else cycles[i] / (clock_mhz * 1e3))}
+        for p, inf in enumerate(chunk.passes):
+            row[f"cycles_pass{p}"] = (int(inf.counters["cycles"][i])
+                                      if "cycles" in inf.counters else None)
+        for k, count in enumerate(spikes[i]):
+            row[f"spikes_layer{k}"] = int(count)
+        row["input_clipped"] = int(clipped[i])
+        row["max_abs_vs_float"] = float(err[i])
+        for k, name in enumerate(names):
+            row[f"rtl.{name}"] = float(chunk.actions[i, 0, k])
+            row[f"float.{name}"] = float(chunk.float_actions[i, 0, k])
+            row[f"recorded.{name}"] = float(ep.data.actions[s, k])
+        for key, value in share.items():
+            row[f"time_{key}_s"] = value
+        rows.append(row)
+    return rows
 
 
 def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
@@ -390,18 +399,128 @@ def _cosimulate(policy, config, dataset, episodes, backend, out, artifact, max_s
     return summary, rows, traces
 
 
+@dataclasses.dataclass
+class _Chunk:
+    """Consecutive control steps of one episode, replayed at once (:func:`replay_chunk`).
+
+    Attributes
+    ----------
+    passes : list of Result
+        The accelerator's result of each refinement pass, one inference per step.
+    latents : list of ndarray
+        Each pass's latents ``[n, T, d_in]`` as the accelerator received them.
+    actions, float_actions : ndarray
+        ``[n, T, d_out]``: the last pass's actions from the accelerator, and the float
+        policy's (float spinal SNN, its own refinement) on the same observations.
+    bit_exact : ndarray
+        ``[n]``: every pass of the step equal to the golden model (actions, spike counts).
+    clipped : ndarray
+        ``[passes, n]``: latent elements the input quantiser clipped, per inference.
+    timing : dict of str to float
+        Wall seconds of the chunk: ``cortex``, ``cerebellum``, ``accelerator``,
+        ``reference``, ``float_policy`` and ``total``.
+    """
+
+    passes: list[Result]
+    latents: list[np.ndarray]
+    actions: np.ndarray
+    float_actions: np.ndarray
+    bit_exact: np.ndarray
+    clipped: np.ndarray
+    timing: dict[str, float]
+
+    @property
+    def cycles(self) -> np.ndarray | None:
+        """``[n]`` accelerator cycles of each step (its passes run one after the other), or
+        ``None`` from a backend that does not count them."""
+        if not all("cycles" in p.counters for p in self.passes):
+            return None
+        return np.sum([p.counters["cycles"] for p in self.passes], axis=0)
+
+
+@torch.no_grad()
+def replay_chunk(policy: NeuroVLAPolicy, accelerator: Backend, reference: Backend,
+                 episode: RecordedEpisode, steps: np.ndarray, cortex_every: int,
+                 write_back) -> _Chunk:
+    """Replay control ``steps`` of ``episode`` at once, by the runtime's rules.
+
+    Each step sees what :class:`~neurovla_host.runtime.PolicyRuntime` would give it: the
+    cortex tokens of the last cortex step (``0, N, 2N, ...``, ``N = cortex_every``), the
+    recorded state history, and between refinement passes its own actions written back.
+    Replay is open loop, so no step depends on another's outputs, and the steps run as one
+    batch: each refinement pass is one accelerator request of ``len(steps)`` inferences,
+    the golden model checks both passes in one call on the latents the accelerator received,
+    and the float policy runs on the same observations. The results are the step-by-step
+    runtime's up to float rounding of batched matrix products in torch (the latents within
+    1e-5 here, ``tests/test_cosim.py``); the accelerator is checked bit for bit on what it
+    received either way.
+
+    Raises
+    ------
+    SimulatorError
+        The accelerator died or stopped answering; no step of the chunk is kept.
+    """
+    t0 = time.perf_counter()
+    timing = dict.fromkeys(("cortex", "cerebellum", "accelerator", "reference",
+                            "float_policy"), 0.0)
+    n = len(steps)
+    held = steps - steps % cortex_every
+    frames = np.unique(held)
+    start = time.perf_counter()
+    images = torch.from_numpy(np.stack([episode.images[int(f)] for f in frames]))
+    tokens = policy.cortex(images, [episode.data.task] * len(frames))
+    tokens = tokens[torch.from_numpy(np.searchsorted(frames, held))]
+    timing["cortex"] = time.perf_counter() - start
+    history = torch.from_numpy(recorded_histories(episode.data.states, steps,
+                                                  policy.config.policy.history))
+    passes: list[Result] = []
+    sent: list[np.ndarray] = []
+
+    def spinal(modulated: torch.Tensor) -> torch.Tensor:
+        latents = np.ascontiguousarray(modulated.numpy(), dtype=np.float32)
+        start = time.perf_counter()
+        result = accelerator.infer(latents)
+        timing["accelerator"] += time.perf_counter() - start
+        passes.append(result)
+        sent.append(latents)
+        return torch.from_numpy(np.asarray(result.actions, dtype=np.float32))
+
+    start = time.perf_counter()
+    refined = policy.act(tokens, history, spinal, write_back)
+    timing["cerebellum"] = time.perf_counter() - start - timing["accelerator"]
+    start = time.perf_counter()
+    ref = reference.infer(np.concatenate(sent))
+    exact = np.ones(n, dtype=bool)
+    for p, result in enumerate(passes):
+        mine = slice(p * n, (p + 1) * n)
+        exact &= _rows_equal(ref.actions_int[mine], result.actions_int)
+        exact &= _rows_equal(ref.spike_counts[mine], result.spike_counts)
+    clipped = np.array([[reference.golden.quantize_input(lat[i:i + 1])[1] for i in range(n)]
+                        for lat in sent], dtype=np.int64)
+    timing["reference"] = time.perf_counter() - start
+    start = time.perf_counter()
+    float_actions = policy.act(tokens, history, None, write_back).actions[-1].numpy()
+    timing["float_policy"] = time.perf_counter() - start
+    timing["total"] = time.perf_counter() - t0
+    return _Chunk(passes, sent, refined.actions[-1].numpy(), float_actions, exact, clipped,
+                  timing)
+
+
+def _rows_equal(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``[n]``: whether row ``i`` of ``a`` equals row ``i`` of ``b`` everywhere."""
+    return (np.asarray(a) == np.asarray(b)).reshape(len(a), -1).all(axis=1)
+
+
 def _run_episodes(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
                   eps: list[RecordedEpisode], backend: str, artifact: Artifact, work_dir: Path,
                   sim_timeout_s: float, bar) -> tuple[list, dict[str, Any], dict | None]:
-    """Co-simulate ``eps`` one after another on one accelerator (one simulator process);
+    """Co-simulate ``eps`` one after another on one accelerator (one simulator process),
+    :data:`~neurovla_host.replay.CHUNK` steps at a time (:func:`replay_chunk`);
     ``(rows, traces, error)``, ``error`` set when the simulator died (the rows hold the
-    steps done before).
-
-    The references run batched, :data:`~neurovla_host.replay.CHUNK` steps at a time
-    (:func:`check_steps`): replay is open loop, so no step waits for them.
+    chunks done before).
     """
     golden = get_backend("golden")(artifact)
-    accel = make_accelerator(backend, artifact, capacity=1, timeout_s=sim_timeout_s,
+    accel = make_accelerator(backend, artifact, capacity=CHUNK, timeout_s=sim_timeout_s,
                              work_dir=work_dir)
     clock = artifact.config.array.clock_mhz
     rows: list[dict[str, Any]] = []
@@ -409,79 +528,28 @@ def _run_episodes(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset
                               "passes": []}
     error = None
     write_back = DatasetWriteBack(dataset)
-    runtime = PolicyRuntime(policy, accel, config.runtime, write_back=write_back)
-
-    def flush(ep: RecordedEpisode, pending: list[tuple[int, StepRecord]]) -> None:
-        check_steps(policy, golden, [rec for _, rec in pending], write_back)
-        for s, rec in pending:
-            rows.append(_row(ep, s, rec, clock, dataset.action_names))
-            traces["actions"].append(rec.actions)
-            traces["float_actions"].append(rec.float_actions)
-            traces["latents"].append(rec.latents[-1])
-            traces["passes"] += rec.passes
-        bar.update(len(pending))
-        pending.clear()
-
     try:
         for ep in eps:
-            runtime.reset(ep.data.task)
-            pending: list[tuple[int, StepRecord]] = []
-            for s, state, image in ep.observations():
+            for lo in range(0, ep.steps, CHUNK):
+                steps = np.arange(lo, min(lo + CHUNK, ep.steps))
                 try:
-                    pending.append((s, runtime.step(state, image)))
+                    chunk = replay_chunk(policy, accel, golden, ep, steps,
+                                         config.runtime.cortex_every, write_back)
                 except SimulatorError as err:
-                    error = {"error": str(err), "died_at_step": len(rows) + len(pending),
-                             "died_at": {"episode": ep.data.index, "step": s}}
+                    error = {"error": str(err), "died_at_step": len(rows),
+                             "died_at": {"episode": ep.data.index, "step": lo}}
                     break
-                if len(pending) == CHUNK:
-                    flush(ep, pending)
-            if pending:
-                flush(ep, pending)
+                rows += _rows(ep, steps, chunk, clock, dataset.action_names)
+                traces["actions"] += list(chunk.actions)
+                traces["float_actions"] += list(chunk.float_actions)
+                traces["latents"] += [lat[None] for lat in chunk.latents[-1]]
+                traces["passes"] += chunk.passes
+                bar.update(len(steps))
             if error:
                 break
     finally:
-        runtime.close()
         accel.close()
     return rows, traces, error
-
-
-@torch.no_grad()
-def check_steps(policy: NeuroVLAPolicy, reference: Backend, records: list[StepRecord],
-                write_back) -> None:
-    """Fill in each record's ``bit_exact`` and ``float_actions``, batched over ``records``.
-
-    The ``reference`` (the golden model) runs on every pass's latents as the accelerator
-    received them, the float policy (float spinal SNN, its own refinement) on each step's
-    observation (``tokens``, ``history``), both in one batch: the results are those of one
-    step at a time, the float actions up to float rounding of a batched matrix product
-    (the float policy is the quantised one's yardstick, not an exact reference). Their wall
-    time is shared equally among the steps (``timing``: ``reference``, ``float_policy``,
-    added to ``total``).
-    """
-    if not records:
-        return
-    start = time.perf_counter()
-    sent = np.concatenate([lat for rec in records for lat in rec.latents])
-    ref = reference.infer(sent)
-    k = 0
-    for rec in records:
-        exact = True
-        for result in rec.passes:
-            exact &= bool(np.array_equal(ref.actions_int[k:k + 1], result.actions_int)
-                          and np.array_equal(ref.spike_counts[k:k + 1], result.spike_counts))
-            k += 1
-        rec.bit_exact = exact
-    reference_s = time.perf_counter() - start
-    start = time.perf_counter()
-    tokens = torch.cat([rec.tokens for rec in records])
-    history = torch.cat([rec.history for rec in records])
-    float_actions = policy.act(tokens, history, None, write_back).actions[-1].numpy()
-    float_s = time.perf_counter() - start
-    share = {"reference": reference_s / len(records), "float_policy": float_s / len(records)}
-    for rec, actions in zip(records, float_actions, strict=True):
-        rec.float_actions = actions
-        rec.timing.update(share)
-        rec.timing["total"] += sum(share.values())
 
 
 def cosim_episodes(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,

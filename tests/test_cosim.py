@@ -70,7 +70,7 @@ class _DiesAt:
     def infer(self, latents):
         self.calls += 1
         if self.calls == self.n:
-            raise SimulatorError("verilator session: the simulator died during request 5")
+            raise SimulatorError(f"verilator session: the simulator died during request {self.n}")
         return self.inner.infer(latents)
 
     def close(self):
@@ -80,16 +80,18 @@ class _DiesAt:
 def test_a_simulator_that_dies_keeps_the_steps_done(tmp_path, capsys, monkeypatch):
     def dying(name, artifact, **kw):
         accel = make_accelerator("golden", artifact)
-        return _DiesAt(accel, 5) if name == "icarus" else accel
+        return _DiesAt(accel, 3) if name == "icarus" else accel
 
     monkeypatch.setattr(cosim, "make_accelerator", dying)
+    monkeypatch.setattr(cosim, "CHUNK", 2)
     out = tmp_path / "c"
     code = cli("cosim", "--dataset", DATA, "--backend", "icarus", "--episodes", "1",
-               "--max-steps", 4, "--out", out)
+               "--max-steps", 5, "--out", out)
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1
-    assert "died during request 5 (at control step 2; the 2 steps done are in" in err
-    # Two refinement passes per step: inference 5 is step 2's first pass.
+    # Two steps a chunk, two refinement passes (requests) a chunk: request 3 is the first
+    # pass of steps 2 and 3, so the chunk of steps 0 and 1 is kept.
+    assert "died during request 3 (at control step 2; the 2 steps done are in" in err
     assert [r["step"] for r in _rows(out / "steps.csv")] == ["0", "1"]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["died_at_step"] == 2 and summary["steps"] == 2
@@ -331,13 +333,33 @@ def test_a_foreign_out_directory_is_refused_unless_forced(compact, tmp_path):
     assert json.loads((out / "summary.json").read_text())["steps"] == 1
 
 
-def test_batched_references_are_the_runtimes_step_by_step_ones(compact, tmp_path):
-    """``check_steps`` gives every step the bit-exact flag and float actions that the
-    runtime's own per-step references give (12 steps: a second cortex frame at step 10 and
-    the write-back between passes), and flags exactly the steps with a pass that differs
-    from the golden model in its actions or its spike counts."""
-    import dataclasses
+class _Perturbed:
+    """The golden backend, with inference ``k`` of call ``c`` off by one in ``field``."""
 
+    def __init__(self, inner, faults):
+        self.inner, self.faults, self.calls = inner, faults, 0
+
+    def infer(self, latents):
+        import dataclasses
+
+        result = self.inner.infer(latents)
+        for call, k, field in self.faults:
+            if call == self.calls:
+                bad = getattr(result, field).copy()
+                bad[k] += 1
+                result = dataclasses.replace(result, **{field: bad})
+        self.calls += 1
+        return result
+
+
+def test_a_replayed_chunk_is_the_runtimes_step_by_step_run(compact, tmp_path):
+    """``replay_chunk`` runs 12 steps at once (a second cortex frame at step 10, the
+    write-back between passes) and gives each step what the runtime's step-by-step loop with
+    its per-step references gives: the cortex steps, the latents up to float rounding of
+    batched products, the accelerator's integer actions and spike counts wherever the input
+    words are the same, the bit-exact flags and the float policy's actions; and it flags
+    exactly the steps with a pass that differs from the golden model in its actions or its
+    spike counts."""
     from neurovla_host.replay import DatasetWriteBack, load_episodes
     from neurovla_host.runtime import PolicyRuntime
     from quantize.backends import get_backend
@@ -346,6 +368,7 @@ def test_batched_references_are_the_runtimes_step_by_step_ones(compact, tmp_path
     artifact = _artifact(policy.spinal, config, tmp_path / "art")
     episode, = load_episodes(dataset, [1], policy, config, 12)
     write_back = DatasetWriteBack(dataset)
+    every = config.runtime.cortex_every
     with make_accelerator("golden", artifact) as accel, \
             make_accelerator("golden", artifact) as ref:
         rt = PolicyRuntime(policy, accel, config.runtime, reference=ref, float_reference=True,
@@ -353,20 +376,32 @@ def test_batched_references_are_the_runtimes_step_by_step_ones(compact, tmp_path
         rt.reset(episode.data.task)
         records = [rt.step(state, image) for _, state, image in episode.observations()]
         rt.close()
-    assert [r.cortex_ran for r in records] == [s % 10 == 0 for s in range(12)]
-    expected = [r.float_actions for r in records]
-    assert all(r.bit_exact for r in records)
-    for r in records:
-        r.bit_exact, r.float_actions = None, None
-    golden = get_backend("golden")(artifact)
-    cosim.check_steps(policy, golden, records, write_back)
-    assert [r.bit_exact for r in records] == [True] * 12
-    for got, want in zip(records, expected, strict=True):
-        np.testing.assert_allclose(got.float_actions, want, rtol=0, atol=1e-6)
-        assert got.timing["total"] >= got.timing["reference"] + got.timing["float_policy"]
-    bad = records[3].passes[1]
-    records[3].passes[1] = dataclasses.replace(bad, actions_int=bad.actions_int + 1)
-    bad = records[7].passes[0]
-    records[7].passes[0] = dataclasses.replace(bad, spike_counts=bad.spike_counts + 1)
-    cosim.check_steps(policy, golden, records, write_back)
-    assert [s for s, r in enumerate(records) if not r.bit_exact] == [3, 7]
+        golden = get_backend("golden")(artifact)
+        steps = np.arange(12)
+        chunk = cosim.replay_chunk(policy, accel, golden, episode, steps, every, write_back)
+    assert [r.cortex_ran for r in records] == [s % every == 0 for s in steps]
+    assert [s in episode.images for s in steps] == [r.cortex_ran for r in records]
+    assert all(r.bit_exact for r in records) and chunk.bit_exact.tolist() == [True] * 12
+    for p in range(2):
+        mine = chunk.latents[p]
+        theirs = np.concatenate([r.latents[p] for r in records])
+        np.testing.assert_allclose(mine, theirs, rtol=0, atol=1e-5)
+        same = [np.array_equal(golden.golden.quantize_input(mine[i:i + 1])[0],
+                               golden.golden.quantize_input(theirs[i:i + 1])[0])
+                for i in steps]
+        assert sum(same) >= 10, same
+        for i in np.flatnonzero(same):
+            assert np.array_equal(chunk.passes[p].actions_int[i],
+                                  records[i].passes[p].actions_int[0])
+            assert np.array_equal(chunk.passes[p].spike_counts[i],
+                                  records[i].passes[p].spike_counts[0])
+    np.testing.assert_allclose(chunk.float_actions, np.stack([r.float_actions for r in records]),
+                               rtol=0, atol=1e-4)
+    assert chunk.cycles is not None and chunk.cycles.shape == (12,)
+    assert set(chunk.timing) == {"cortex", "cerebellum", "accelerator", "reference",
+                                 "float_policy", "total"}
+    # A pass that parts from the golden model flags its step, and only its step.
+    with make_accelerator("golden", artifact) as accel:
+        faulty = _Perturbed(accel, [(1, 3, "actions_int"), (0, 7, "spike_counts")])
+        chunk = cosim.replay_chunk(policy, faulty, golden, episode, steps, every, write_back)
+    assert np.flatnonzero(~chunk.bit_exact).tolist() == [3, 7]
