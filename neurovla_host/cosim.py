@@ -392,6 +392,8 @@ def _cosimulate(policy, config, dataset, episodes, backend, out, artifact, max_s
         summary["energy_per_family"] = _energy(hw, traces["passes"], config.policy.passes)
         # The Xilinx 7-series figures, as before the other families were added.
         summary["energy"] = summary["energy_per_family"]["xilinx7"]
+    if traces["passes"] and all(p.sat_current is not None for p in traces["passes"]):
+        summary["saturations"] = _saturations(traces["passes"])
     if rows and "state.wrench" in dataset.dataset.features:
         summary.update(_reflex(dataset, list(episodes), rows, clock))
     if error:
@@ -642,6 +644,16 @@ def _reflex(dataset: PolicyDataset, episodes: list[int], rows: list[dict[str, An
             "reflex_latency_ms": (max(answered) if contacts and len(answered) == len(contacts)
                                   else None),
             "reflex_missed": len(contacts) - len(answered)}
+
+
+def _saturations(passes: list[Result]) -> dict[str, Any]:
+    """The accelerator's saturation counters over every inference of the run: the synaptic
+    current and the membrane per layer, the output words, and their total."""
+    current = np.sum([p.sat_current for p in passes], axis=0).astype(int).tolist()
+    membrane = np.sum([p.sat_membrane for p in passes], axis=0).astype(int).tolist()
+    output = int(sum(p.sat_output for p in passes))
+    return {"current": current, "membrane": membrane, "output": output,
+            "total": sum(current) + sum(membrane) + output}
 
 
 def _energy(hw, passes: list, per_step: int) -> dict[str, dict[str, Any]]:

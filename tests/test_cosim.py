@@ -52,6 +52,9 @@ def test_all_four_episodes_are_bit_exact_on_verilator(tmp_path, capsys):
         assert all(summary["resources"][family][r] > 0 for r in ("lut", "ff", "bram", "dsp"))
         assert summary["energy_per_family"][family]["inferences"] == 40
     assert summary["energy_per_family"]["xilinx7"] == energy
+    sat = summary["saturations"]
+    assert len(sat["current"]) == len(sat["membrane"]) == len(summary["design"]["layers"])
+    assert sat["total"] == sum(sat["current"]) + sum(sat["membrane"]) + sat["output"]
     rows = _rows(out / "steps.csv")
     assert len(rows) == 20 and all(r["bit_exact"] == "1" for r in rows)
     assert {int(r["cycles"]) for r in rows} <= set(range(1, summary["cycles_max"] + 1))
@@ -95,6 +98,18 @@ def test_a_simulator_that_dies_keeps_the_steps_done(tmp_path, capsys, monkeypatc
     assert [r["step"] for r in _rows(out / "steps.csv")] == ["0", "1"]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["died_at_step"] == 2 and summary["steps"] == 2
+
+
+def test_the_saturations_are_summed_over_every_inference():
+    from quantize.backends import Result
+
+    def result(current, membrane, output):
+        z = np.zeros((1, 1, 1))
+        return Result(z, z.astype(int), z.astype(int), sat_current=np.array(current),
+                      sat_membrane=np.array(membrane), sat_output=output)
+
+    got = cosim._saturations([result([1, 0, 2], [0, 3, 0], 4), result([0, 5, 0], [1, 0, 0], 0)])
+    assert got == {"current": [1, 5, 2], "membrane": [1, 3, 0], "output": 4, "total": 16}
 
 
 def test_an_episode_the_dataset_lacks(tmp_path, capsys):
