@@ -78,16 +78,24 @@ def calibrate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     write_back = DatasetWriteBack(dataset)
     latents = []
     for ep in episodes:
-        tokens = None
-        for s, _, image in ep.observations():
-            if image is not None:
-                tokens = policy.cortex(torch.from_numpy(image)[None], [ep.data.task])
-            if s % stride:
-                continue
-            hist = recorded_histories(ep.data.states, np.array([s]), config.policy.history)
-            refined = policy.act(tokens, torch.from_numpy(hist), None, write_back)
-            latents += [t.numpy() for t in refined.tokens]
+        steps = np.arange(0, ep.steps, stride)
+        tokens = held_tokens(policy, ep, steps, config.runtime.cortex_every)
+        hist = recorded_histories(ep.data.states, steps, config.policy.history)
+        passes = policy.act(tokens, torch.from_numpy(hist), None, write_back).tokens
+        # Step by step, each step's passes one after the other.
+        latents.append(torch.stack(passes, dim=1).flatten(0, 1).numpy())
     return np.concatenate(latents).astype(np.float32)
+
+
+def held_tokens(policy: NeuroVLAPolicy, episode: RecordedEpisode, steps: np.ndarray,
+                cortex_every: int) -> torch.Tensor:
+    """``[n, K, d_in]``: the cortex tokens each of ``steps`` reads, those of the last cortex
+    step (``0, N, 2N, ...``, ``N = cortex_every``), the cortex run once per frame, batched."""
+    held = steps - steps % cortex_every
+    frames = np.unique(held)
+    images = torch.from_numpy(np.stack([episode.images[int(f)] for f in frames]))
+    tokens = policy.cortex(images, [episode.data.task] * len(frames))
+    return tokens[torch.from_numpy(np.searchsorted(frames, held))]
 
 
 def is_cosim_output(path: Path) -> bool:
@@ -466,12 +474,8 @@ def replay_chunk(policy: NeuroVLAPolicy, accelerator: Backend, reference: Backen
     timing = dict.fromkeys(("cortex", "cerebellum", "accelerator", "reference",
                             "float_policy"), 0.0)
     n = len(steps)
-    held = steps - steps % cortex_every
-    frames = np.unique(held)
     start = time.perf_counter()
-    images = torch.from_numpy(np.stack([episode.images[int(f)] for f in frames]))
-    tokens = policy.cortex(images, [episode.data.task] * len(frames))
-    tokens = tokens[torch.from_numpy(np.searchsorted(frames, held))]
+    tokens = held_tokens(policy, episode, steps, cortex_every)
     timing["cortex"] = time.perf_counter() - start
     history = torch.from_numpy(recorded_histories(episode.data.states, steps,
                                                   policy.config.policy.history))
