@@ -37,7 +37,8 @@ from typing import BinaryIO
 from spinal_hw.errors import OutputError
 
 __all__ = ["atomic_directory", "atomic_file", "atomic_save", "check_inputs",
-           "check_output_dir", "check_output_file", "remove_stale", "resolve_output",
+           "check_output_dir", "check_output_file", "check_writable", "remove_stale",
+           "resolve_output",
            "resolve_path", "sha256_file", "sibling_target", "tmp_sibling", "unprovable"]
 
 #: What a refusal calls the expected content when the caller does not say.
@@ -327,6 +328,46 @@ def check_inputs(out: str | Path, inputs: Inputs,
     """
     path, name = _resolved(out)
     _check_inputs(path, name, inputs, owned)
+    return path
+
+
+def check_writable(out: str | Path, name: str | None = None) -> Path:
+    """Refuse, before the work, a file output ``out`` whose folder does not exist or where
+    the operating system refuses a new file (a read-only file system, ``/proc``): for a
+    writer that neither makes the folders nor names ``out`` when it fails (a simulator
+    writing a waveform). A file is made and removed there under ``out``'s hidden sibling
+    name (:func:`tmp_sibling`), which :func:`remove_stale` knows, so nothing is left.
+
+    Parameters
+    ----------
+    out : str or Path
+        The file to write.
+    name : str, optional
+        What the refusal calls it (default ``out``): the option that gave it.
+
+    Returns
+    -------
+    Path
+        ``out`` resolved.
+
+    Raises
+    ------
+    OutputError
+        ``out`` cannot be resolved, or its folder is missing or refuses a new file.
+    """
+    path = resolve_output(out)
+    probe = tmp_sibling(path)
+    try:
+        with open(probe, "xb"):
+            pass
+    except FileExistsError:
+        pass    # this process's own sibling (an earlier write): the folder takes files
+    except OSError as err:
+        raise OutputError(f"{name or out}: cannot write a file in {path.parent} "
+                          f"({err.strerror or err}; the folder must exist and be "
+                          f"writable)") from None
+    with contextlib.suppress(OSError):
+        probe.unlink()
     return path
 
 

@@ -1286,3 +1286,34 @@ def test_a_neuron_share_past_max_columns_is_refused(valid, tmp_path, command):
                     valid / "net.yaml", "--max-columns", 1, "--neuron-share", "1,8", "-o",
                     tmp_path / "out")
     assert result.code == 0, result.err
+
+
+@pytest.mark.parametrize("where", ["absent/sub/w.vcd", "x.npy/w.vcd", "/proc/w.vcd"])
+def test_verify_waves_where_no_file_can_be_written_is_refused_first(valid, tmp_path_factory,
+                                                                   monkeypatch, where):
+    """`verify --sim verilator --waves /proc/w.vcd` simulated, then ended in "internal
+    error: RuntimeError: the verilator simulation wrote no waveform", exit 3; with amaranth,
+    or a folder that does not exist, it named the hidden sibling (.w.vcd.tmp-PID.vcd) and
+    printed two RuntimeWarning lines. Refused now, before the simulation, naming --waves
+    and the folder; nothing is left there."""
+    import sim.verify
+
+    def never(*args, **kwargs):
+        raise AssertionError("verified")
+
+    monkeypatch.setattr(sim.verify, "verify", never)
+    d = _fresh(tmp_path_factory, valid, "waves")
+    monkeypatch.chdir(d)
+    before = snapshot(d)
+    result = invoke("verify", "--artifact", "art", "--sim", "verilator", "--vectors", 1,
+                    "--waves", where)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    folder = Path(where).parent if where.startswith("/") else d / Path(where).parent
+    assert f"--waves: {where}: cannot write a file in {folder} (" in result.err, result.err
+    assert snapshot(d) == before and not (d / "absent").exists()
+    # A folder that takes files is left as it was: the probe file is removed.
+    monkeypatch.setattr(sim.verify, "verify", lambda *a, **k: {"bit_exact": True,
+                                                               "cycle_model_exact": True})
+    assert invoke("verify", "--artifact", "art", "--sim", "verilator", "--vectors", 1,
+                  "--waves", "w.vcd").code == 0
+    assert snapshot(d) == before

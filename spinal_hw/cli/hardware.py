@@ -155,6 +155,13 @@ class Verify(Command):
                              f"give --waves too (without it every vector is verified)")
         # Before the simulation, whose energy figures it is for.
         check_family(args.family)
+        if args.waves is not None:
+            from spinal_hw.fsutil import check_writable
+
+            # The simulator writes the waveform itself, at the end: a folder that is missing
+            # or refuses files failed after the run (verilator: an internal error), naming
+            # the waveform's hidden sibling.
+            check_writable(args.waves, f"--waves: {args.waves}")
         artifact = load_artifact(args.artifact)
         out = verify(artifact, args.sim, vectors=args.vectors, seed=args.seed,
                      array=array_override(args, artifact), waves=args.waves,
