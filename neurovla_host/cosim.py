@@ -79,23 +79,12 @@ def calibrate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     latents = []
     for ep in episodes:
         steps = np.arange(0, ep.steps, stride)
-        tokens = held_tokens(policy, ep, steps, config.runtime.cortex_every)
+        tokens = ep.cortex_tokens(policy, steps)
         hist = recorded_histories(ep.data.states, steps, config.policy.history)
         passes = policy.act(tokens, torch.from_numpy(hist), None, write_back).tokens
         # Step by step, each step's passes one after the other.
         latents.append(torch.stack(passes, dim=1).flatten(0, 1).numpy())
     return np.concatenate(latents).astype(np.float32)
-
-
-def held_tokens(policy: NeuroVLAPolicy, episode: RecordedEpisode, steps: np.ndarray,
-                cortex_every: int) -> torch.Tensor:
-    """``[n, K, d_in]``: the cortex tokens each of ``steps`` reads, those of the last cortex
-    step (``0, N, 2N, ...``, ``N = cortex_every``), the cortex run once per frame, batched."""
-    held = steps - steps % cortex_every
-    frames = np.unique(held)
-    images = torch.from_numpy(np.stack([episode.images[int(f)] for f in frames]))
-    tokens = policy.cortex(images, [episode.data.task] * len(frames))
-    return tokens[torch.from_numpy(np.searchsorted(frames, held))]
 
 
 def is_cosim_output(path: Path) -> bool:
@@ -450,20 +439,19 @@ class _Chunk:
 
 @torch.no_grad()
 def replay_chunk(policy: NeuroVLAPolicy, accelerator: Backend, reference: Backend,
-                 episode: RecordedEpisode, steps: np.ndarray, cortex_every: int,
-                 write_back) -> _Chunk:
+                 episode: RecordedEpisode, steps: np.ndarray, write_back) -> _Chunk:
     """Replay control ``steps`` of ``episode`` at once, by the runtime's rules.
 
     Each step sees what :class:`~neurovla_host.runtime.PolicyRuntime` would give it: the
-    cortex tokens of the last cortex step (``0, N, 2N, ...``, ``N = cortex_every``), the
-    recorded state history, and between refinement passes its own actions written back.
-    Replay is open loop, so no step depends on another's outputs, and the steps run as one
-    batch: each refinement pass is one accelerator request of ``len(steps)`` inferences,
-    the golden model checks both passes in one call on the latents the accelerator received,
-    and the float policy runs on the same observations. The results are the step-by-step
-    runtime's up to float rounding of batched matrix products in torch (the latents within
-    1e-5 here, ``tests/test_cosim.py``); the accelerator is checked bit for bit on what it
-    received either way.
+    cortex tokens of the last cortex step
+    (:meth:`~neurovla_host.replay.RecordedEpisode.cortex_tokens`), the recorded state history,
+    and between refinement passes its own actions written back. Replay is open loop, so no
+    step depends on another's outputs, and the steps run as one batch: each refinement pass
+    is one accelerator request of ``len(steps)`` inferences, the golden model checks both
+    passes in one call on the latents the accelerator received, and the float policy runs on
+    the same observations. The results are the step-by-step runtime's up to float rounding of
+    batched matrix products in torch (the latents within 1e-5, ``tests/test_cosim.py``); the
+    accelerator is checked bit for bit on what it received either way.
 
     Raises
     ------
@@ -475,7 +463,7 @@ def replay_chunk(policy: NeuroVLAPolicy, accelerator: Backend, reference: Backen
                             "float_policy"), 0.0)
     n = len(steps)
     start = time.perf_counter()
-    tokens = held_tokens(policy, episode, steps, cortex_every)
+    tokens = episode.cortex_tokens(policy, steps)
     timing["cortex"] = time.perf_counter() - start
     history = torch.from_numpy(recorded_histories(episode.data.states, steps,
                                                   policy.config.policy.history))
@@ -539,8 +527,7 @@ def _run_episodes(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset
             for lo in range(0, ep.steps, CHUNK):
                 steps = np.arange(lo, min(lo + CHUNK, ep.steps))
                 try:
-                    chunk = replay_chunk(policy, accel, golden, ep, steps,
-                                         config.runtime.cortex_every, write_back)
+                    chunk = replay_chunk(policy, accel, golden, ep, steps, write_back)
                 except SimulatorError as err:
                     error = {"error": str(err), "died_at_step": len(rows),
                              "died_at": {"episode": ep.data.index, "step": lo}}

@@ -12,9 +12,11 @@ by the rules of :mod:`neurovla_host.runtime`:
 * between refinement passes the actions are un-normalised into the dataset's units and
   integrated into the state history (:class:`DatasetWriteBack`).
 
-Two forms. Step by step, for the runtime: :class:`RecordedEpisode` holds an episode's
-states and resized cortex frames and yields each step's observation
-(:meth:`RecordedEpisode.observations`). Batched, for training and evaluation:
+Two forms. :class:`RecordedEpisode` holds an episode's states and resized cortex frames and
+yields each step's observation, step by step as the runtime receives them
+(:meth:`RecordedEpisode.observations`), or gives any steps' cortex tokens at once
+(:meth:`RecordedEpisode.cortex_tokens`, with :func:`recorded_histories`: co-simulation's
+chunks). Batched, for training and evaluation:
 :func:`prepare_data` runs the frozen cortex backbone once per cortex frame and caches its
 hidden states in a :class:`PolicyData`, whose samples any batch of steps is drawn from, and
 :func:`predict` replays the policy on chosen steps of an episode.
@@ -81,8 +83,10 @@ class RecordedEpisode:
         The whole episode through the dataset's mapping.
     steps : int
         Control steps replayed (at most ``max_steps``).
+    cortex_every : int
+        ``N``: the cortex runs every ``N`` control steps.
     cortex_steps : list of int
-        The steps the cortex runs on: ``0, N, 2N, ...`` (``N = cortex_every``).
+        The steps the cortex runs on: ``0, N, 2N, ...``.
     images : dict of int to ndarray
         Cortex step -> its camera frame ``[3, S, S]`` float32 in [0, 1], decoded at the
         recorded ``frame_index`` and resized to the policy's ``image_size``.
@@ -95,6 +99,7 @@ class RecordedEpisode:
         n = len(self.data.states) if max_steps is None else min(max_steps,
                                                                 len(self.data.states))
         self.steps = n
+        self.cortex_every = cortex_every
         self.cortex_steps = list(range(0, n, cortex_every))
         camera = dataset.mapping.camera
         frames = dataset.dataset.frames(index, camera,
@@ -104,6 +109,15 @@ class RecordedEpisode:
         x = torch.from_numpy(frames).permute(0, 3, 1, 2).to(torch.float32) / 255.0
         x = F.interpolate(x, size=(size, size), mode="bilinear", align_corners=False)
         self.images = dict(zip(self.cortex_steps, x.numpy(), strict=True))
+
+    def cortex_tokens(self, policy: NeuroVLAPolicy, steps: np.ndarray) -> Tensor:
+        """``[n, K, d_in]``: the tokens each of ``steps`` reads, those of the last cortex step
+        (the runtime holds them in between); the cortex runs once per frame, batched."""
+        held = steps - steps % self.cortex_every
+        frames = np.unique(held)
+        images = torch.from_numpy(np.stack([self.images[int(f)] for f in frames]))
+        tokens = policy.cortex(images, [self.data.task] * len(frames))
+        return tokens[torch.from_numpy(np.searchsorted(frames, held))]
 
     def observations(self) -> Iterator[tuple[int, np.ndarray, np.ndarray | None]]:
         """``(step, state, image)`` of each step in order, as the runtime receives them: the

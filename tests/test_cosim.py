@@ -393,7 +393,7 @@ def test_a_replayed_chunk_is_the_runtimes_step_by_step_run(compact, tmp_path):
         rt.close()
         golden = get_backend("golden")(artifact)
         steps = np.arange(12)
-        chunk = cosim.replay_chunk(policy, accel, golden, episode, steps, every, write_back)
+        chunk = cosim.replay_chunk(policy, accel, golden, episode, steps, write_back)
     assert [r.cortex_ran for r in records] == [s % every == 0 for s in steps]
     assert [s in episode.images for s in steps] == [r.cortex_ran for r in records]
     assert all(r.bit_exact for r in records) and chunk.bit_exact.tolist() == [True] * 12
@@ -418,5 +418,5 @@ def test_a_replayed_chunk_is_the_runtimes_step_by_step_run(compact, tmp_path):
     # A pass that parts from the golden model flags its step, and only its step.
     with make_accelerator("golden", artifact) as accel:
         faulty = _Perturbed(accel, [(1, 3, "actions_int"), (0, 7, "spike_counts")])
-        chunk = cosim.replay_chunk(policy, faulty, golden, episode, steps, every, write_back)
+        chunk = cosim.replay_chunk(policy, faulty, golden, episode, steps, write_back)
     assert np.flatnonzero(~chunk.bit_exact).tolist() == [3, 7]
