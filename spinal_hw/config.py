@@ -18,7 +18,7 @@ from typing import Any
 
 import yaml
 
-from .errors import ConfigError
+from .errors import ConfigError, one_line
 from .paths import config_path
 
 __all__ = ["ArrayConfig", "Config", "NetworkConfig", "NumericsConfig", "PolicyConfig",
@@ -464,12 +464,20 @@ _SECTIONS = {"network": NetworkConfig, "numerics": NumericsConfig, "array": Arra
              "policy": PolicyConfig, "runtime": RuntimeConfig, "train": TrainConfig}
 
 
+def _shown(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters: a file that is not a config (``--config
+    /etc/passwd``) parses as one long string, which the refusal quoted whole."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def config_from_dict(data: Any, source: str) -> Config:
     """Build a :class:`Config` from parsed YAML, naming ``source`` in every error."""
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ConfigError(f"{source}: top level must be a mapping of sections, not {data!r}")
+        raise ConfigError(f"{source}: top level must be a mapping of sections, not "
+                          f"{_shown(data)}")
     unknown = sorted(set(data) - set(_SECTIONS))
     if unknown:
         raise ConfigError(
@@ -484,7 +492,7 @@ def config_from_dict(data: Any, source: str) -> Config:
             section = {}
         if not isinstance(section, dict):
             raise ConfigError(f"{source}: section {name!r} must be a mapping of fields, not "
-                              f"{section!r}")
+                              f"{_shown(section)}")
         allowed = {f.name for f in fields(cls)}
         extra = sorted(set(section) - allowed)
         if extra:
@@ -547,6 +555,12 @@ def read_yaml(path: str | Path, what: str) -> Any:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
         raise ConfigError(f"{path}: not valid YAML{where}") from None
+    except ValueError as err:
+        # A scalar the safe loader cannot build: a date such as 2001-13-45, an integer of
+        # more digits than Python converts. (Its hint about sys.set_int_max_str_digits is
+        # Python's, not the user's.)
+        reason = one_line(err).split(";")[0]
+        raise ConfigError(f"{path}: not valid YAML ({reason})") from None
 
 
 def load_config(path: str | Path | None) -> Config:

@@ -1317,3 +1317,28 @@ def test_verify_waves_where_no_file_can_be_written_is_refused_first(valid, tmp_p
     assert invoke("verify", "--artifact", "art", "--sim", "verilator", "--vectors", 1,
                   "--waves", "w.vcd").code == 0
     assert snapshot(d) == before
+
+
+def test_a_network_past_memory_is_bad_input_not_a_bug(valid, tmp_path, monkeypatch):
+    """`init` of a config whose network does not fit in memory (network.hidden: 100000, a
+    40 GB weight) ended in "internal error: RuntimeError: [enforce fail at alloc_cpu.cpp]",
+    exit 3: torch's CPU allocator raises a RuntimeError, not a MemoryError. It is the
+    user's input, exit 2, as a MemoryError is; another RuntimeError is still a bug."""
+    import quantize.spinal
+
+    def huge(*args, **kwargs):
+        return torch.empty(2 ** 45)        # 128 TiB: no machine allocates it
+
+    monkeypatch.setattr(quantize.spinal, "build_model", huge)
+    result = invoke("init", "--config", valid / "net.yaml", "-o", tmp_path / "c.pt")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert ("not enough memory for this input (you tried to allocate 140737488355328 bytes)"
+            in result.err)
+    assert not (tmp_path / "c.pt").exists()
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("some other failure")
+
+    monkeypatch.setattr(quantize.spinal, "build_model", broken)
+    result = invoke("init", "--config", valid / "net.yaml", "-o", tmp_path / "c.pt")
+    assert result.code == 3 and "internal error: RuntimeError: some other failure" in result.err

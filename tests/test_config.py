@@ -167,3 +167,32 @@ def test_the_pe_kind_loads_from_yaml_and_from_a_dict(tmp_path):
     with pytest.raises(ConfigError, match=r"array\.pe must be one of multiply, bit_serial, "
                                           r"not None"):
         ArrayConfig(pe=None)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("network: 2001-13-45\n", r"not valid YAML \(month must be in 1\.\.12\)$"),
+    ("network:\n  d_in: " + "9" * 5000 + "\n",
+     r"not valid YAML \(Exceeds the limit \(4300 digits\) for integer string conversion: "
+     r"value has 5000 digits\)$"),
+])
+def test_a_scalar_yaml_cannot_build_is_a_config_error(tmp_path, text, message):
+    """A date that is no date (2001-13-45) or an integer of more digits than Python reads
+    ended in "internal error: ValueError", exit 3, for every YAML file read (configs,
+    mappings, the device and energy tables). A one-line ConfigError naming the file now."""
+    with pytest.raises(ConfigError, match=message) as info:
+        load_config(write(tmp_path, text))
+    assert "\n" not in str(info.value) and "set_int_max_str_digits" not in str(info.value)
+
+
+def test_a_file_that_is_no_mapping_is_quoted_short(tmp_path):
+    """`--config /etc/passwd` parses as one long string, which the refusal quoted whole:
+    a line of kilobytes. It is cut to 60 characters."""
+    text = "".join(f"user{i}:x:{i}:{i}::/home/user{i}:/bin/sh\n" for i in range(200))
+    with pytest.raises(ConfigError, match=r"top level must be a mapping of sections, not "
+                                          r"'user0:x:0:0::/home/user0:/bin/sh user1:x:1:1::/home/"
+                                          r"user\.\.\.$") as info:
+        load_config(write(tmp_path, text))
+    assert len(str(info.value)) < len(str(tmp_path)) + 140
+    with pytest.raises(ConfigError, match=r"section 'array' must be a mapping of fields, not "
+                                          r"\[0, 1, 2, .*\.\.\.$"):
+        load_config(write(tmp_path, f"array: {list(range(1000))}\n"))

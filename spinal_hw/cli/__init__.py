@@ -102,16 +102,45 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{prefix}: error: not enough memory for this input ({one_line(err)}); "
                   f"ask for fewer sequences, vectors or steps", file=sys.stderr)
             return EXIT_BAD_INPUT
+        except RuntimeError as err:
+            if not _torch_out_of_memory(err):
+                return _internal_error(err, prefix, debug)
+            # torch's CPU allocator raises a RuntimeError, not a MemoryError, for a network
+            # the config makes too large (network.hidden: 100000: a 40 GB weight).
+            print(f"{prefix}: error: not enough memory for this input ({_allocation(err)}); "
+                  f"give a smaller network or fewer sequences, vectors or steps",
+                  file=sys.stderr)
+            return EXIT_BAD_INPUT
         except KeyboardInterrupt:
             print(f"{prefix}: interrupted", file=sys.stderr)
             return 130
         except Exception as err:
-            if debug:
-                raise
-            print(f"{prefix}: internal error: {type(err).__name__}: {one_line(str(err))} "
-                  f"(a bug in spinal-hw; --debug or {DEBUG_ENV}=1 shows the traceback)",
-                  file=sys.stderr)
-            return EXIT_INTERNAL
+            return _internal_error(err, prefix, debug)
+
+
+def _internal_error(err: Exception, prefix: str, debug: bool) -> int:
+    """A bug of the tool: one line, or (``debug``) the traceback of ``err`` re-raised."""
+    if debug:
+        raise err
+    print(f"{prefix}: internal error: {type(err).__name__}: {one_line(str(err))} "
+          f"(a bug in spinal-hw; --debug or {DEBUG_ENV}=1 shows the traceback)",
+          file=sys.stderr)
+    return EXIT_INTERNAL
+
+
+#: What torch's CPU allocator says when an allocation fails (c10's alloc_cpu.cpp).
+_TORCH_OOM = "DefaultCPUAllocator: can't allocate memory"
+
+
+def _torch_out_of_memory(err: RuntimeError) -> bool:
+    return _TORCH_OOM in str(err)
+
+
+def _allocation(err: RuntimeError) -> str:
+    """The part of torch's message that says how much it asked for."""
+    text = one_line(str(err))
+    start = text.find("you tried to allocate")
+    return text[start:].split(". ")[0] if start >= 0 else text
 
 
 if __name__ == "__main__":
