@@ -128,6 +128,13 @@ def _verdict(s: dict[str, Any]) -> list[Block]:
     if s.get("input_clipped") is not None:
         out.append(_p(f"Latent elements the input quantiser clipped (`input_clipped`): "
                       f"{fmt(s['input_clipped'])}."))
+    sat = s.get("saturations")
+    if sat:
+        out.append(_p(f"Saturations in the accelerator over the run (`saturations`): "
+                      f"{fmt(sat['total'])} in all; synaptic current per layer "
+                      f"{', '.join(map(fmt, sat['current']))}, membrane per layer "
+                      f"{', '.join(map(fmt, sat['membrane']))}, output words "
+                      f"{fmt(sat['output'])}."))
     return out
 
 

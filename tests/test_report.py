@@ -83,6 +83,9 @@ def test_the_report_names_every_summary_figure_and_embeds_every_image(run):
     steps = summary["steps"]
     assert f"**{summary['bit_exact_steps']} of {steps}** control steps bit-exact" in text
     assert f"<strong>{steps} of {steps}</strong>" in page
+    sat = summary["saturations"]
+    assert (f"Saturations in the accelerator over the run (`saturations`): {sat['total']} in "
+            f"all; synaptic current per layer {', '.join(map(str, sat['current']))}") in text
     for family in SUMMARY_FAMILIES:
         r, e = summary["resources"][family], summary["energy_per_family"][family]
         row = next(line for line in text.splitlines() if line.startswith("| ")

@@ -148,10 +148,14 @@ class Cosim(Command):
                     "action_rmse_quant_vs_float", "action_max_abs_quant_vs_float", "cycles_mean",
                     "cycles_max", "latency_ms_at_clock", "clock_mhz", "control_period_ms",
                     "fits_control_period", "missing_channels", "reflex_latency_ms",
-                    "reflex_missed", "resources_source")
+                    "reflex_missed", "input_clipped", "resources_source")
             for key in keys:
                 if key in summary:
                     print(f"{key:>30}: {summary[key]}")
+            if "saturations" in summary:
+                sat = summary["saturations"]
+                print(f"{'saturations':>30}: {sat['total']} (current {sat['current']}, "
+                      f"membrane {sat['membrane']}, output {sat['output']})")
             if "energy" in summary:
                 e = summary["energy"]
                 print(f"{'energy_uj_per_inference':>30}: {e['energy_uj']:.4g} ({e['family']}, "
