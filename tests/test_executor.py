@@ -149,8 +149,10 @@ def test_a_task_whose_worker_always_dies_fails_naming_it(cluster):
     with pytest.raises(ex.ExecutorError, match=r"^doomed: task the doomed one failed: its worker "
                                                r"died on 3 tries \(the limit is 2 retries\)$"):
         ex.run_tasks(cluster, _dies, [("the doomed one", ())], what="doomed", progress=False)
-    # The cluster is whole again (the nannies restarted the workers) for the next test.
-    cluster.client.wait_for_workers(2, timeout=60)
+    # The cluster is whole again (the nannies restarted the workers) for the next test. A
+    # restarted worker imports the project and checks its tools: on 2 cores loaded by the
+    # other test worker that once took more than 60 s.
+    cluster.client.wait_for_workers(2, timeout=240)
 
 
 def test_a_two_episode_cosim_on_the_cluster_equals_the_serial_one(cluster, tmp_path):
