@@ -29,6 +29,7 @@ import csv
 import dataclasses
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Iterable, Sequence
@@ -279,10 +280,12 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
         of one core: one after another in this process, on one simulator. Otherwise a
         :class:`~spinal_hw.executor.Pool`, or a scheduler string
         (:func:`spinal_hw.executor.resolve_scheduler`: ``dask-local``, ``tcp://HOST:PORT``;
-        ``None`` reads ``$SPINAL_HW_SCHEDULER``) whose pool is opened once the artifact is
-        ready: the episodes split into one group per worker, a task (and one simulator
-        process) each (:func:`cosim_episodes`), merged in order exactly as the serial run
-        produces them; only the timing columns (``time_*_s``) are each worker's own.
+        ``None`` reads ``$SPINAL_HW_SCHEDULER``, and is ``"local"`` without it, not the
+        executor's default: starting a local cluster costs more than the replay it would
+        split) whose pool is opened once the artifact is ready: the episodes split into one
+        group per worker, a task (and one simulator process) each (:func:`cosim_episodes`),
+        merged in order exactly as the serial run produces them; only the timing columns
+        (``time_*_s``) are each worker's own.
     raster_step : int, optional
         The step (row of ``steps.csv``) whose spike raster the caller will draw: checked
         to lie among the steps co-simulated once the episodes are read, before the
@@ -308,7 +311,13 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     ExecutorError
         A bad, unreachable or workerless scheduler (before anything is written).
     """
-    from spinal_hw.executor import Pool, machine_workers, open_pool, resolve_scheduler
+    from spinal_hw.executor import (
+        SCHEDULER_ENV,
+        Pool,
+        machine_workers,
+        open_pool,
+        resolve_scheduler,
+    )
 
     _check_options(episodes, max_steps, sim_timeout_s, raster_step)
     if artifact is not None:
@@ -321,6 +330,11 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     check_output_dir(out, owned=is_cosim_output, force=force, what="a cosim output directory",
                      inputs=(dataset.dataset.root, *inputs))
     if not isinstance(scheduler, Pool):
+        if scheduler is None and not os.environ.get(SCHEDULER_ENV, "").strip():
+            # Worker processes, each sent the policy and starting a simulator, cost more
+            # than the replay they split: the four NeuroVLA episodes took 37 s on a local
+            # cluster of 2 and 16.6 s one after another.
+            scheduler = "local"
         scheduler = resolve_scheduler(scheduler)
         if scheduler == "dask-local" and machine_workers() < 2:
             scheduler = "local"

@@ -420,3 +420,29 @@ def test_a_replayed_chunk_is_the_runtimes_step_by_step_run(compact, tmp_path):
         faulty = _Perturbed(accel, [(1, 3, "actions_int"), (0, 7, "spike_counts")])
         chunk = cosim.replay_chunk(policy, faulty, golden, episode, steps, write_back)
     assert np.flatnonzero(~chunk.bit_exact).tolist() == [3, 7]
+
+
+def test_without_a_scheduler_the_episodes_run_here_unless_the_environment_names_one(
+        compact, tmp_path, monkeypatch):
+    """No ``--scheduler``: one episode after another in this process (a local cluster costs
+    more than the replay it splits); ``$SPINAL_HW_SCHEDULER`` still picks a pool."""
+    import spinal_hw.executor as ex
+
+    class Opened(Exception):
+        pass
+
+    def open_pool(scheduler, **kw):
+        raise Opened(scheduler)
+
+    config, policy, dataset = compact
+    monkeypatch.setattr(ex, "open_pool", open_pool)
+    monkeypatch.delenv(ex.SCHEDULER_ENV, raising=False)
+    _, rows, _ = cosim.cosimulate(policy, config, dataset, [0, 1], "golden",
+                                  tmp_path / "o", max_steps=1, progress=False,
+                                  scheduler=None)
+    assert [(r["episode"], r["step"]) for r in rows] == [(0, 0), (1, 0)]
+    monkeypatch.setenv(ex.SCHEDULER_ENV, "dask-local")
+    monkeypatch.setattr(ex, "machine_workers", lambda: 2)
+    with pytest.raises(Opened, match="dask-local"):
+        cosim.cosimulate(policy, config, dataset, [0, 1], "golden", tmp_path / "p",
+                         max_steps=1, progress=False, scheduler=None)

@@ -45,14 +45,18 @@ def _scheduler(text: str) -> str:
 
 def scheduler_arg(p: argparse.ArgumentParser, tasks: str = "syntheses") -> None:
     """``--scheduler`` (:func:`spinal_hw.executor.resolve_scheduler`); ``tasks`` names what
-    it spreads."""
-    local = ("one after another in this process" if tasks == "episodes"
-             else "a thread pool, no Dask")
+    it spreads (``episodes``: cosim's, whose default is local, as
+    :func:`neurovla_host.cosim.cosimulate` says why)."""
+    if tasks == "episodes":
+        local, default = "one after another in this process; the default", "local"
+    else:
+        local, default = "a thread pool, no Dask", "dask-local"
+    dask = "" if tasks == "episodes" else "; the default"
     p.add_argument("--scheduler", default=None, type=_scheduler,
                    help=f"where the {tasks} run: dask-local (a local Dask cluster, one worker "
-                        f"process per core; the default), local ({local}) or tcp://HOST:PORT "
-                        "of a running `dask scheduler` (default: $SPINAL_HW_SCHEDULER, else "
-                        "dask-local)")
+                        f"process per core{dask}), local ({local}) or tcp://HOST:PORT of a "
+                        f"running `dask scheduler` (default: $SPINAL_HW_SCHEDULER, else "
+                        f"{default})")
 
 
 #: The placement seeds of ``--fmax-device`` without ``--seeds``.
