@@ -29,6 +29,7 @@ from spinal_hw import __version__
 from spinal_hw.config import Config, config_from_dict
 from spinal_hw.errors import ArtifactError, ConfigError, OutputError
 from spinal_hw.fsutil import atomic_directory, resolve_path, sha256_file
+from spinal_hw.paths import ARTIFACT_FORMAT, ARTIFACT_MANIFEST, is_artifact_dir
 
 __all__ = [
     "ARTIFACT_WHAT",
@@ -42,7 +43,7 @@ __all__ = [
     "save_artifact",
 ]
 
-FORMAT = "spinal-hw-artifact"
+FORMAT = ARTIFACT_FORMAT
 #: What a refusal to replace a directory that is not an artifact calls one.
 ARTIFACT_WHAT = "a spinal-hw artifact directory"
 #: Version 2 added the manifest's own digests; version 1 artifacts are refused.
@@ -210,16 +211,6 @@ def check_outside(out: str | Path, artifact: str | Path | None) -> None:
                           f"path outside it)")
 
 
-def is_artifact_dir(path: Path) -> bool:
-    """Whether ``path`` holds a ``manifest.json`` of this format (any version): what
-    :func:`save_artifact` may replace without ``force``."""
-    try:
-        manifest = json.loads((Path(path) / "manifest.json").read_text())
-    except (OSError, ValueError):
-        return False
-    return isinstance(manifest, dict) and manifest.get("format") == FORMAT
-
-
 def _canonical(value: Any) -> bytes:
     return json.dumps(value, sort_keys=True, separators=(",", ":")).encode()
 
@@ -312,7 +303,7 @@ def save_artifact(artifact: Artifact, out: Path,
         body = json.loads(json.dumps(body))
         body[SECTIONS_FIELD] = _section_digests(body)
         body[DIGEST_FIELD] = _digest(body)
-        (root / "manifest.json").write_text(json.dumps(body, indent=2) + "\n")
+        (root / ARTIFACT_MANIFEST).write_text(json.dumps(body, indent=2) + "\n")
 
     atomic_directory(Path(out), fill, owned=is_artifact_dir, force=force,
                      what=ARTIFACT_WHAT, inputs=inputs)
@@ -391,7 +382,7 @@ def _check_digests(man: _Manifest, manifest: dict[str, Any]) -> None:
 def _check_files(man: _Manifest, root: Path, files: dict[str, Any]) -> None:
     """Every file in the directory listed, every listed file present and unchanged."""
     on_disk = {p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file()}
-    on_disk.discard("manifest.json")
+    on_disk.discard(ARTIFACT_MANIFEST)
     for rel in sorted(files.keys() - on_disk):
         raise ArtifactError(f"{root / rel}: listed in the manifest but missing")
     for rel in sorted(on_disk - files.keys()):
@@ -477,7 +468,7 @@ def load_artifact(path: str | Path) -> Artifact:
     The digests detect accidental and manual edits; they do not authenticate the writer.
     """
     root = Path(path)
-    mpath = root / "manifest.json"
+    mpath = root / ARTIFACT_MANIFEST
     try:
         manifest = json.loads(mpath.read_text())
     except FileNotFoundError:

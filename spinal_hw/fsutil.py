@@ -12,6 +12,10 @@ synthesis cache) or a single file goes through :func:`atomic_directory` or
   file, and neither is anything that is not a regular file (``-o /dev/null``), force or not;
   the working directory and the directories above it are never replaced, nor an output
   that is one of the command's inputs or holds one (the caller's ``inputs``).
+* Nothing is written inside an artifact directory (one holding the manifest
+  :data:`spinal_hw.paths.ARTIFACT_MANIFEST`), which lists every file it holds, so that any
+  file added there would make every later load refuse it; nor is one replaced except by a
+  command that writes artifacts (its ``owned`` recognises one), ``force`` or not.
 * The hidden siblings a killed run (SIGKILL, power loss) left behind are removed by the next
   write to the same path, once no process of their PID runs (:func:`remove_stale`); a run
   killed between moving the previous output aside and renaming the new one in gets its
@@ -35,6 +39,7 @@ from pathlib import Path
 from typing import BinaryIO
 
 from spinal_hw.errors import OutputError
+from spinal_hw.paths import is_artifact_dir
 
 __all__ = ["atomic_directory", "atomic_file", "atomic_save", "check_inputs",
            "check_output_dir", "check_output_file", "check_writable", "remove_stale",
@@ -233,6 +238,26 @@ def _check_inputs(path: Path, name: str, inputs: Inputs,
                               "the input, --force or not (give a path outside it)")
 
 
+def _check_artifact(path: Path, name: str, owned: Callable[[Path], bool] | None) -> None:
+    """Refuse an output ``path`` inside an artifact directory (:func:`is_artifact_dir`),
+    or that is one and not ``owned``: its manifest lists every file, so a file written
+    there would make every later load refuse the artifact, ``force`` or not. Only the
+    existing folders above ``path`` are looked at, a manifest read only where there is one
+    (a stat per folder)."""
+    for above in path.parents:
+        if is_artifact_dir(above):
+            raise OutputError(f"{name}: is inside the artifact directory {above}, whose "
+                              "manifest lists every file: a file written there would make "
+                              "the artifact unusable; refusing, --force or not (give a path "
+                              "outside it)")
+    if path.is_dir() and is_artifact_dir(path) and not (owned is not None
+                                                         and _owns(owned, path)):
+        raise OutputError(f"{name}: is the artifact directory {path}, whose manifest lists "
+                          "every file: the outputs of this command written there would make "
+                          "the artifact unusable; refusing, --force or not (give another "
+                          "output path)")
+
+
 def _check_dir(path: Path, name: str, owned: Callable[[Path], bool], force: bool,
                what: str) -> None:
     with contextlib.suppress(OSError):
@@ -353,9 +378,11 @@ def check_writable(out: str | Path, name: str | None = None) -> Path:
     Raises
     ------
     OutputError
-        ``out`` cannot be resolved, or its folder is missing or refuses a new file.
+        ``out`` cannot be resolved, lies inside an artifact directory, or its folder is
+        missing or refuses a new file.
     """
     path = resolve_output(out)
+    _check_artifact(path, name or str(out), None)
     probe = tmp_sibling(path)
     try:
         with open(probe, "xb"):
@@ -392,6 +419,7 @@ def check_output_dir(out: str | Path, *, owned: Callable[[Path], bool], force: b
     """
     path, name = _resolved(out)
     _check_inputs(path, name, inputs, owned)
+    _check_artifact(path, name, owned)
     _check_dir(path, name, owned, force, what)
     return path
 
@@ -419,6 +447,7 @@ def check_output_file(out: str | Path, *, owned: Callable[[Path], bool] | None =
     _check_file_name(out)
     path, name = _resolved(out)
     _check_inputs(path, name, inputs, owned)
+    _check_artifact(path, name, owned)
     _check_file(path, name, owned, force, what)
     return path
 
@@ -459,7 +488,8 @@ def atomic_directory(out: str | Path, fill: Callable[[Path], None], *,
     OutputError
         Before ``fill`` runs, and again before the rename (something may have appeared
         meanwhile): ``out`` is a file or anything but a directory, the working directory or
-        one above it, one of ``inputs`` or above one, or a non-empty directory that is not
+        one above it, one of ``inputs`` or above one, inside an artifact directory or one
+        that is not ``owned`` (``force`` or not), or a non-empty directory that is not
         ``owned`` (without ``force``);
         or the operating system refuses to write there (named as ``out``).
         Whatever ``fill`` raises propagates; on any error the hidden sibling is removed and
@@ -467,6 +497,7 @@ def atomic_directory(out: str | Path, fill: Callable[[Path], None], *,
     """
     path, name = _resolved(out)
     _check_inputs(path, name, inputs, owned)
+    _check_artifact(path, name, owned)
     remove_stale(path)
     _check_dir(path, name, owned, force, what)
     tmp, old = _sibling(path, "tmp"), _sibling(path, "old")
@@ -479,6 +510,7 @@ def atomic_directory(out: str | Path, fill: Callable[[Path], None], *,
     try:
         with _writing(path, tmp, old):
             fill(tmp)
+            _check_artifact(path, name, owned)
             _check_dir(path, name, owned, force, what)
             if path.exists():
                 path.rename(old)
@@ -560,9 +592,9 @@ def atomic_file(out: str | Path, write: Callable[[Path], None], *,
     Raises
     ------
     OutputError
-        ``out`` is a directory or not a regular file, is one of ``inputs``, or exists and
-        is not ``owned`` (without ``force``); checked before ``write`` runs and again before
-        the rename.
+        ``out`` is a directory or not a regular file, is one of ``inputs``, lies inside an
+        artifact directory (``force`` or not), or exists and is not ``owned`` (without
+        ``force``); checked before ``write`` runs and again before the rename.
         Also when the operating system refuses to write ``out``, its sibling or a folder
         above it (a read-only file system, ``/proc``), naming ``out``.
     RuntimeError
@@ -571,6 +603,7 @@ def atomic_file(out: str | Path, write: Callable[[Path], None], *,
     _check_file_name(out)
     path, name = _resolved(out)
     _check_inputs(path, name, inputs, owned)
+    _check_artifact(path, name, owned)
     remove_stale(path)
     _check_file(path, name, owned, force, what)
     tmp = tmp_sibling(path)
@@ -579,6 +612,7 @@ def atomic_file(out: str | Path, write: Callable[[Path], None], *,
     try:
         with _writing(path, tmp):
             _write_synced(tmp, write, path)
+            _check_artifact(path, name, owned)
             _check_file(path, name, owned, force, what)
             os.replace(tmp, path)
     finally:

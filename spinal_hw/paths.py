@@ -19,7 +19,9 @@ Caches (synthesis results, generated Verilog, Verilator builds) live under
 They are content-keyed, so any of them may be removed at any time.
 
 A directory ``spinal-hw generate`` wrote is found by its description, the ``<top>.json``
-that names its own top (:func:`design_description`).
+that names its own top (:func:`design_description`); an artifact directory ``spinal-hw
+quantize`` wrote by its manifest (:data:`ARTIFACT_MANIFEST`, :func:`is_artifact_dir`), which
+every writer of :mod:`spinal_hw.fsutil` keeps its outputs out of.
 
 This module is the foundation: it imports nothing of the project.
 """
@@ -32,12 +34,19 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CACHE_ENV", "CALIBRATION_FILE", "CONFIGS", "DEVICES_FILE", "ENERGY_DIR",
-           "MAPPINGS_DIR", "POLICY", "SAMPLE", "bundled", "bundled_configs", "cache_dir",
-           "config_path", "design_description"]
+__all__ = ["ARTIFACT_FORMAT", "ARTIFACT_MANIFEST", "CACHE_ENV", "CALIBRATION_FILE", "CONFIGS",
+           "DEVICES_FILE", "ENERGY_DIR", "MAPPINGS_DIR", "POLICY", "SAMPLE", "bundled",
+           "bundled_configs", "cache_dir", "config_path", "design_description",
+           "is_artifact_dir"]
 
 #: The environment variable that moves every cache of the tool.
 CACHE_ENV = "SPINAL_HW_CACHE"
+
+#: The file of an artifact directory that lists (and hashes) every other file in it
+#: (:mod:`quantize.artifact`), and its ``format`` field: here, below the quantiser, so that
+#: the output checks of :mod:`spinal_hw.fsutil` recognise an artifact by the same rule.
+ARTIFACT_MANIFEST = "manifest.json"
+ARTIFACT_FORMAT = "spinal-hw-artifact"
 
 
 def bundled(*parts: str) -> Path:
@@ -112,3 +121,18 @@ def design_description(directory: str | Path, prefer: str | None = None
         if isinstance(info, dict) and info.get("top") == candidate.stem:
             return candidate, info
     return None
+
+
+def is_artifact_dir(path: str | Path) -> bool:
+    """Whether ``path`` holds an :data:`ARTIFACT_MANIFEST` of :data:`ARTIFACT_FORMAT` (any
+    version): an artifact directory, whose manifest lists every file in it, so that a file
+    added there makes every later load refuse it. Only a directory with a file of that
+    name is read."""
+    manifest = Path(path) / ARTIFACT_MANIFEST
+    try:
+        if not manifest.is_file():
+            return False
+        info = json.loads(manifest.read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(info, dict) and info.get("format") == ARTIFACT_FORMAT

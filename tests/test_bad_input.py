@@ -1342,3 +1342,54 @@ def test_a_network_past_memory_is_bad_input_not_a_bug(valid, tmp_path, monkeypat
     monkeypatch.setattr(quantize.spinal, "build_model", broken)
     result = invoke("init", "--config", valid / "net.yaml", "-o", tmp_path / "c.pt")
     assert result.code == 3 and "internal error: RuntimeError: some other failure" in result.err
+
+
+# -- outputs inside an artifact directory that is no input -------------------------------
+def test_an_output_inside_any_artifact_is_refused(valid, tmp_path_factory, monkeypatch):
+    """`latents -o art/new.npy`, `policy-latents -o art/l.npy` and `cosim -o LINK --force`
+    (LINK a link to an artifact) wrote into an artifact directory that was none of their
+    inputs, exit 0, and every later load refused the artifact (a file its manifest does not
+    list) until the file was removed. Every writer refuses an output inside an artifact
+    directory, or that is one and not what it writes, --force or not, before the work,
+    exit 2, naming the path and the artifact; quantize still rewrites its artifact, and a
+    path beside it is still written."""
+    import neurovla_host.cosim
+
+    def never(*args, **kwargs):
+        raise AssertionError("calibrated")
+
+    monkeypatch.setattr(neurovla_host.cosim, "calibrate", never)
+    d = _fresh(tmp_path_factory, valid, "in-art")
+    monkeypatch.chdir(d)
+    (d / "link").symlink_to("art")
+    before = snapshot(d / "art")
+    inside = "is inside the artifact directory"
+    cases = [(["latents", "--config", "net.yaml", "-n", 3, "-o", "art/new.npy"], inside),
+             (["latents", "--config", "net.yaml", "-n", 3, "-o", "link/new.npy", "--force"],
+              inside),
+             (["latents", "--config", "net.yaml", "-n", 3, "-o", "art/arrays/n.npy"], inside),
+             (["init", "--config", "net.yaml", "-o", "art/c.pt"], inside),
+             (["run", "--artifact", "art", "--backend", "golden", "--latents", "x.npy", "-o",
+               "link/r.npz"], inside),
+             (["quantize", "ckpt.pt", "--config", "net.yaml", "-o", "art/sub"], inside),
+             (["size", "--config", "net.yaml", "--sim", "none", "--latency-budget-ms", 10,
+               "-o", "art/s"], inside),
+             (["policy-latents", "--episodes", 0, "-o", "art/l.npy"], inside),
+             (["cosim", "--episodes", 0, "--backend", "golden", "--max-steps", 1, "-o",
+               "link", "--force"], "is the artifact directory"),
+             (["cosim", "--episodes", 0, "--backend", "golden", "--max-steps", 1, "-o",
+               "art/co"], inside)]
+    for args, expected in cases:
+        result = invoke(*args)
+        assert result.code == 2 and len(result.err.splitlines()) == 1, (args, result.err)
+        out = args[args.index("-o") + 1]
+        assert f"{out}" in result.err and expected in result.err, (args, result.err)
+        assert str((d / "art").resolve()) in result.err, result.err
+        assert snapshot(d / "art") == before, args
+    assert invoke("run", "--artifact", "art", "--backend", "golden", "--latents", "x.npy",
+                  "-o", "r.npz").code == 0
+    assert invoke("quantize", "ckpt.pt", "--config", "net.yaml", "-o", "link").code == 0
+    assert (d / "link").is_symlink() and invoke("run", "--artifact", "art", "--backend",
+                                                "golden", "--latents", "x.npy", "-o",
+                                                "r2.npz").code == 0
+

@@ -377,3 +377,50 @@ def test_cached_directory_does_not_serve_an_entry_without_its_marker(tmp_path):
     (tmp_path / "j" / "stray").write_text("")
     with pytest.raises(OSError):
         fsutil.cached_directory(tmp_path, "j", "info.json", make)
+
+
+def _artifact(root):
+    """A directory the output checks take for an artifact: its manifest of that format."""
+    from spinal_hw.paths import ARTIFACT_FORMAT, ARTIFACT_MANIFEST
+
+    root.mkdir()
+    (root / ARTIFACT_MANIFEST).write_text(f'{{"format": "{ARTIFACT_FORMAT}"}}\n')
+    return root
+
+
+def test_nothing_is_written_inside_an_artifact_directory(tmp_path):
+    """A file or directory output inside an artifact directory, or one that is the artifact
+    and not what the writer makes, is refused by every check and writer, force or not,
+    nothing written; the artifact's own writer (its ``owned`` recognises it) replaces it,
+    and a folder with a manifest.json of another format is no artifact."""
+    from spinal_hw.paths import is_artifact_dir
+
+    art = _artifact(tmp_path / "art")
+    (art / "arrays").mkdir()
+    calls = [lambda out: fsutil.check_output_file(out, force=True),
+             lambda out: fsutil.check_writable(out),
+             lambda out: atomic_file(out, lambda tmp: tmp.write_text("x"), force=True),
+             lambda out: fsutil.atomic_save(out, lambda f: f.write(b"x"), force=True),
+             lambda out: check_output_dir(out, owned=_owned, force=True),
+             lambda out: _write(out, force=True)]
+    for out in (art / "x.npy", art / "arrays" / "new" / "x.npy"):
+        for call in calls:
+            with pytest.raises(OutputError, match=f"{out}: is inside the artifact directory "
+                                                  f"{art}, whose manifest"):
+                call(out)
+    for call in calls[-2:]:
+        with pytest.raises(OutputError, match=f"{art}: is the artifact directory {art}"):
+            call(art)
+    assert _names(art) == ["arrays", "manifest.json"] and _names(art / "arrays") == []
+
+    def rewrite(root):
+        _artifact(root / "new")
+        for item in (root / "new").iterdir():
+            item.rename(root / item.name)
+        (root / "new").rmdir()
+
+    atomic_directory(art, rewrite, owned=is_artifact_dir)
+    assert _names(art) == ["manifest.json"] and is_artifact_dir(art)
+    (tmp_path / "web").mkdir()
+    (tmp_path / "web" / "manifest.json").write_text('{"name": "an app"}')
+    assert fsutil.check_output_file(tmp_path / "web" / "x.npy") == tmp_path / "web" / "x.npy"
