@@ -1393,3 +1393,25 @@ def test_an_output_inside_any_artifact_is_refused(valid, tmp_path_factory, monke
                                                 "golden", "--latents", "x.npy", "-o",
                                                 "r2.npz").code == 0
 
+
+@pytest.mark.parametrize("command", [["smoothness"], ["policy-latents", "-o", "lat.npy"],
+                                     ["cosim", "--backend", "golden", "-o", "co"]])
+@pytest.mark.parametrize("text", [" ", ",", "", "1;2"])
+def test_episodes_naming_no_integer_say_what_is_expected(tmp_path, monkeypatch, command,
+                                                         text):
+    """`cosim --episodes ' '` (or ',', or '') said "episode ' ' is not in ds", as if a
+    missing episode were named. Every command that takes --episodes says now that it
+    expects comma-separated integers, before the policy is loaded, nothing written."""
+    import neurovla_host.policy
+
+    def never(*args, **kwargs):
+        raise AssertionError("loaded the policy")
+
+    monkeypatch.setattr(neurovla_host.policy, "load_policy", never)
+    monkeypatch.chdir(tmp_path)
+    ds = _sample_episode(tmp_path)
+    result = invoke(*command, "--dataset", ds, "--episodes", text)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"--episodes must be comma-separated integers, not {text!r}" in result.err
+    assert "is not in" not in result.err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]

@@ -379,11 +379,14 @@ def episode_list(text: str | None, available: list[int], source: str) -> list[in
     try:
         episodes = [int(e) for e in text.split(",") if e.strip()]
     except ValueError:
-        raise InputError(f"--episodes must be comma-separated integers, not {text!r}") from None
+        episodes = []
+    # A list naming no episode (' ', ',') is no list of integers, not a missing episode.
+    if not episodes:
+        raise InputError(f"--episodes must be comma-separated integers, not {text!r}")
     bad = [e for e in episodes if e not in available]
-    if not episodes or bad:
-        raise InputError(f"--episodes: episode {bad[0] if bad else text!r} is not in "
-                         f"{source} (it has episodes {available})")
+    if bad:
+        raise InputError(f"--episodes: episode {bad[0]} is not in {source} (it has "
+                         f"episodes {available})")
     # An episode given twice would be replayed, counted and sampled twice.
     twice = [e for i, e in enumerate(episodes) if e in episodes[:i]]
     if twice:
