@@ -35,6 +35,7 @@ __all__ = [
     "ARTIFACT_WHAT",
     "FORMAT",
     "FORMAT_VERSION",
+    "NPY_MAGIC",
     "Artifact",
     "LayerQ",
     "check_outside",
@@ -64,6 +65,10 @@ _LAYER_FIELDS = {"name": "str", "kind": "str", "source": "str", "norm": "bool", 
 
 #: The float spinal state_dict the artifact was quantised from (for the float backend).
 FLOAT_MODEL = "float/spinal.pt"
+
+#: The first bytes of every ``.npy`` file (``np.save``, formats 1.0 to 3.0): a file without
+#: them is no array, though ``np.load`` takes it for a pickle.
+NPY_MAGIC = b"\x93NUMPY"
 
 #: Per-layer integer arrays and the register width each is stored in (``None``: membrane).
 ARRAY_FIELDS = ("weight", "rowsum", "bias", "beta", "threshold", "gain_table", "out_bias")

@@ -29,7 +29,7 @@ from quantize.spinal import SpinalSNN
 from spinal_hw.config import Config
 from spinal_hw.errors import InputError, QuantizationError, one_line
 
-from .artifact import Artifact, LayerQ
+from .artifact import NPY_MAGIC, Artifact, LayerQ
 from .fixed import gain, gain_shift_for, round_half_up, rsqrt_eps, signed_range, symmetric_scale
 from .golden import normalise_latents
 
@@ -129,7 +129,8 @@ def load_latents(path: str | Path, d_in: int, timesteps: int | None = None) -> n
     Raises
     ------
     InputError
-        A missing, empty or unreadable file, an ``.npz`` archive, or an array of another
+        A missing, empty or unreadable file, a zip archive (``.npz``, a torch checkpoint)
+        or any other file without the ``.npy`` header, or an array of another
         shape, a non-float dtype or non-finite values; one line naming the file.
     """
     path = Path(path)
@@ -146,7 +147,13 @@ def load_latents(path: str | Path, d_in: int, timesteps: int | None = None) -> n
     if not magic:
         raise InputError(f"{path}: empty file, expected a .npy array of latents {want}")
     if magic.startswith(b"PK"):
-        raise InputError(f"{path}: an .npz archive, expected a .npy array of latents {want}")
+        raise InputError(f"{path}: a zip archive (an .npz, a torch checkpoint), expected a "
+                         f".npy array of latents {want}")
+    # np.load takes any file without the .npy magic for a pickle, and its refusal then
+    # suggests unpickling it (allow_pickle=), which no input of this tool needs.
+    if magic != NPY_MAGIC:
+        raise InputError(f"{path}: not a .npy file (no .npy header), expected a .npy array of "
+                         f"latents {want}")
     try:
         x = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError) as err:

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from quantize.artifact import Artifact, check_outside
+from quantize.artifact import NPY_MAGIC, Artifact, check_outside
 from quantize.golden import GoldenModel, GoldenResult
 from spinal_hw.config import ArrayConfig
 from spinal_hw.errors import InputError, OutputError, SpinalError, one_line
@@ -275,6 +275,13 @@ def load_result(path: str) -> dict[str, np.ndarray]:
         A missing, unreadable or foreign file, naming it and the array at fault.
     """
     try:
+        with open(path, "rb") as f:
+            magic = f.read(len(NPY_MAGIC))
+        # np.load takes any other file for a pickle, and its refusal then suggests
+        # unpickling it (allow_pickle=), which no result of spinal-hw run needs.
+        if magic and not magic.startswith(b"PK") and magic != NPY_MAGIC:
+            raise InputError(f"{path}: not an .npz run result of `spinal-hw run` (no .npz "
+                             "header)")
         data = np.load(path, allow_pickle=False)
         if not isinstance(data, np.lib.npyio.NpzFile):
             raise InputError(f"{path}: a plain array, not an .npz run result of "

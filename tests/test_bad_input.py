@@ -1415,3 +1415,44 @@ def test_episodes_naming_no_integer_say_what_is_expected(tmp_path, monkeypatch, 
     assert f"--episodes must be comma-separated integers, not {text!r}" in result.err
     assert "is not in" not in result.err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
+
+
+@pytest.mark.parametrize("kind", ["pickle", "legacy-torch", "text", "zip-torch"])
+def test_a_file_that_is_no_array_is_named_never_unpickled(valid, tmp_path, kind):
+    """`size --activity bad.pt` (a pickle, an old torch checkpoint, any text) passed on
+    numpy's "you can load it unsafely using the `allow_pickle=` keyword argument", and a
+    zip torch checkpoint was called an .npz archive. Every reader of latents (size and
+    explore --activity, run --latents, quantize --calib) and of run results (compare)
+    names the file and what it expects, never the unpickling, exit 2, nothing written."""
+    import pickle
+
+    bad = tmp_path / "bad.pt"
+    if kind == "pickle":
+        bad.write_bytes(pickle.dumps({"a": 1}))
+    elif kind == "text":
+        bad.write_text("hello\n")
+    else:
+        torch.save({"a": torch.zeros(2)}, bad,
+                   _use_new_zipfile_serialization=kind == "zip-torch")
+    expected = ("a zip archive (an .npz, a torch checkpoint), expected a .npy array of "
+                "latents [N, 2, 8]" if kind == "zip-torch" else
+                "not a .npy file (no .npy header), expected a .npy array of latents [N, 2, 8]")
+    runs = [["size", "--config", valid / "net.yaml", "--sim", "none", "--latency-budget-ms",
+             10, "--activity", bad, "-o", tmp_path / "s"],
+            ["explore", "--config", valid / "net.yaml", "--latency-budget-ms", 10,
+             "--activity", bad, "-o", tmp_path / "s"],
+            ["run", "--artifact", valid / "art", "--backend", "golden", "--latents", bad,
+             "-o", tmp_path / "r.npz"],
+            ["quantize", valid / "ckpt.pt", "--config", valid / "net.yaml", "--calib", bad,
+             "-o", tmp_path / "a"]]
+    for args in runs:
+        result = invoke(*args)
+        assert result.code == 2 and len(result.err.splitlines()) == 1, (args, result.err)
+        assert f"{bad}: {expected}" in result.err, result.err
+        assert "pickle" not in result.err, result.err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.pt"]
+    result = invoke("compare", bad, bad)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert "pickle" not in result.err and f"{bad}: " in result.err, result.err
+    if kind != "zip-torch":
+        assert "not an .npz run result of `spinal-hw run` (no .npz header)" in result.err
