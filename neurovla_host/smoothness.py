@@ -69,10 +69,16 @@ def channel_groups(dataset: PolicyDataset, names: Sequence[str] | None = None
         start += c.size
     if names is None:
         return {c.name: groups[c.name] for c in dataset.mapping.action if c.normalize == "q99"}
+    # The names are the --channels option's: the refusal names it, and the mapping only as
+    # where the channels come from.
+    if not names or not all(names):
+        raise InputError(f"--channels must list action channels, comma-separated, not an "
+                         f"empty name (the mapping {dataset.mapping.source} has "
+                         f"{list(groups)})")
     bad = [n for n in names if n not in groups]
-    if bad or not names:
-        raise InputError(f"{dataset.mapping.source}: no action channel {bad[0] if bad else ''!r}"
-                         f" (have {list(groups)})")
+    if bad:
+        raise InputError(f"--channels: no action channel {bad[0]!r} in the mapping "
+                         f"{dataset.mapping.source} (it has {list(groups)})")
     return {n: groups[n] for n in names}
 
 

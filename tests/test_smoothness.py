@@ -15,9 +15,12 @@ from neurovla_host.policy import build_policy, save_policy
 from neurovla_host.replay import DatasetWriteBack, prepare_data
 from neurovla_host.smoothness import channel_groups, derivatives, measure, smoothness
 from spinal_hw.errors import InputError
+from spinal_hw.paths import MAPPINGS_DIR
 
 from .test_cli import _expect_error, cli
 from .test_train import SAMPLE, tiny_config
+
+ARM7_MAPPING = MAPPINGS_DIR / "spinal_arm7_pick_place.yaml"
 
 
 def test_a_quadratic_displacement_has_constant_jerk():
@@ -97,14 +100,18 @@ def test_the_command_line(tiny_policy, capsys):
     assert "gripper" in capsys.readouterr().out
     _expect_error(capsys, ["smoothness", "--policy", d / "policy.pt", "--config",
                            d / "tiny.yaml", "--channels", "elbow"],
-                  "spinal_arm7_pick_place.yaml: no action channel 'elbow' (have "
-                  "['delta_eef_position', 'delta_eef_rotation', 'gripper'])", d / "never")
+                  f"--channels: no action channel 'elbow' in the mapping {ARM7_MAPPING} (it "
+                  "has ['delta_eef_position', 'delta_eef_rotation', 'gripper'])", d / "never")
     assert channel_groups(PolicyDataset(SAMPLE), ["gripper"]) == {"gripper": [6]}
 
 
-def test_an_empty_channel_list_is_refused_not_read_as_the_default(tiny_policy, capsys):
-    """`--channels ""` measured the default channels and exited 0."""
+@pytest.mark.parametrize("text", ["", " ", "gripper,", ",gripper"])
+def test_an_empty_channel_list_is_refused_not_read_as_the_default(tiny_policy, capsys, text):
+    """`--channels ""` measured the default channels and exited 0; then it was refused
+    naming the mapping file ("mapping.yaml: no action channel ''"), not the option at
+    fault. It names --channels now, and an empty name in the list too."""
     d, _, _ = tiny_policy
     _expect_error(capsys, ["smoothness", "--policy", d / "policy.pt", "--config",
-                           d / "tiny.yaml", "--channels", ""],
-                  "spinal_arm7_pick_place.yaml: no action channel ''", d / "never")
+                           d / "tiny.yaml", "--channels", text],
+                  "--channels must list action channels, comma-separated, not an empty name "
+                  "(the mapping ", d / "never")
