@@ -692,8 +692,10 @@ def test_verify_vector_without_waves_is_refused(valid, monkeypatch):
 def test_estimate_vectors_past_memory_are_refused_before_synthesis(valid, monkeypatch):
     """`estimate --vectors 1000000000000` synthesised every family (minutes when cold)
     and only then ran out of memory drawing the energy figures' vectors. The activity is
-    drawn first now: exit 2 before any synthesis."""
+    drawn first now: exit 2 before any synthesis; a count past the bound of every vector
+    option (MAX_VECTORS) is the parser's to refuse, naming the option and the bound."""
     import spinal_hw.estimate
+    from spinal_hw.cli.options import MAX_VECTORS
 
     def never(*args, **kwargs):
         raise AssertionError("synthesised")
@@ -701,6 +703,16 @@ def test_estimate_vectors_past_memory_are_refused_before_synthesis(valid, monkey
     monkeypatch.setattr(spinal_hw.estimate, "synthesise_design", never)
     result = invoke("estimate", "--config", valid / "net.yaml", "--artifact", valid / "art",
                     "--no-fmax", "--families", "ice40", "--vectors", 10 ** 12)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"--vectors: must be at most {MAX_VECTORS}" in result.err, result.err
+    # Within the bound, vectors this machine cannot hold (a large network) are refused
+    # all the same, before the synthesis.
+    import quantize.latents
+
+    monkeypatch.setattr(quantize.latents, "synthetic_latents",
+                        lambda *args: np.empty(2 ** 60, dtype=np.uint8))
+    result = invoke("estimate", "--config", valid / "net.yaml", "--artifact", valid / "art",
+                    "--no-fmax", "--families", "ice40", "--vectors", MAX_VECTORS)
     assert result.code == 2 and "not enough memory" in result.err, result.err
 
 
@@ -1456,3 +1468,40 @@ def test_a_file_that_is_no_array_is_named_never_unpickled(valid, tmp_path, kind)
     assert "pickle" not in result.err and f"{bad}: " in result.err, result.err
     if kind != "zip-torch":
         assert "not an .npz run result of `spinal-hw run` (no .npz header)" in result.err
+
+
+@pytest.mark.parametrize("command", [
+    ["verify", "--sim", "amaranth", "--artifact", "art", "--vectors"],
+    ["size", "--config", "net.yaml", "--artifact", "art", "--sim", "amaranth",
+     "--latency-budget-ms", 10, "-o", "s10", "--confirm-vectors"],
+    ["estimate", "--config", "net.yaml", "--artifact", "art", "--no-fmax", "--families",
+     "ice40", "--vectors"]])
+def test_vector_counts_past_the_bound_are_refused_first(valid, monkeypatch, command):
+    """`size --sim amaranth --confirm-vectors 100000000` was killed by the kernel's OOM
+    killer: every vector is drawn, run through the golden model and simulated at once
+    (about 50 KiB each at the peak on the compact network, 18 ms each on Verilator). A
+    count past MAX_VECTORS is refused by the parser, exit 2, naming the option and the
+    bound, before anything runs or is written; the bound itself is taken."""
+    import sim.verify
+    import spinal_hw.estimate
+    from spinal_hw.cli.options import MAX_VECTORS
+
+    taken = []
+
+    def counted(*args, **kwargs):
+        taken.append(kwargs.get("vectors", args[3] if len(args) > 3 else None))
+        raise AssertionError("ran")
+
+    monkeypatch.setattr(sim.verify, "verify", counted)
+    monkeypatch.setattr(sim.verify, "confirm_cycles", counted)
+    monkeypatch.setattr(spinal_hw.estimate, "estimate", counted)
+    monkeypatch.chdir(valid)
+    for count in (10 ** 8, MAX_VECTORS + 1):
+        result = invoke(*command, count)
+        assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+        assert (f"argument {command[-1]}: must be at most {MAX_VECTORS} (the vectors are "
+                f"drawn and simulated in memory, at once), not {count}") in result.err
+    assert not taken and not (valid / "s10").exists()
+    result = invoke(*command, MAX_VECTORS)
+    assert result.code == 3 and "AssertionError: ran" in result.err, result.err
+    assert not (valid / "s10").exists()

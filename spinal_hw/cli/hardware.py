@@ -21,6 +21,7 @@ from .options import (
     PATH,
     RTL_BACKEND_NAMES,
     SEED,
+    VECTORS,
     Command,
     array_override,
     check_cache,
@@ -122,7 +123,7 @@ class Verify(Command):
     def add_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument("--artifact", required=True, type=PATH)
         p.add_argument("--sim", required=True, choices=list(RTL_BACKEND_NAMES))
-        p.add_argument("--vectors", type=COUNT, default=100)
+        p.add_argument("--vectors", type=VECTORS, default=100)
         p.add_argument("--seed", type=SEED, default=0)
         p.add_argument("--config", default=None,
                        help="YAML whose 'array' section overrides the artifact's")
@@ -275,7 +276,7 @@ class Estimate(Command):
                             "per cycle (bit_serial; default: the config's array.pe)")
         p.add_argument("--cache", default=str(cache_dir("estimate")),
                        help="cache directory (default $SPINAL_HW_CACHE/estimate)")
-        p.add_argument("--vectors", type=COUNT, default=64,
+        p.add_argument("--vectors", type=VECTORS, default=64,
                        help="synthetic latent sequences for the energy figures")
         json_arg(p)
 
@@ -342,7 +343,7 @@ class Size(Command):
                                "faster one")
         p.add_argument("--sim", default="verilator", choices=[*RTL_BACKEND_NAMES, "none"],
                        help="simulator that confirms the chosen point's cycles")
-        p.add_argument("--confirm-vectors", type=COUNT, default=4)
+        p.add_argument("--confirm-vectors", type=VECTORS, default=4)
         p.add_argument("--seed", type=SEED, default=0)
         output_arg(p, "output directory")
         json_arg(p)

@@ -22,8 +22,9 @@ from ..errors import InputError, one_line
 from ..paths import CONFIGS, POLICY, config_path
 
 __all__ = ["ALWAYS_JSON", "BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_DATASET",
-           "DEFAULT_POLICY", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "PATH", "PROBABILITY",
-           "RTL_BACKEND_NAMES", "SEED", "Command", "Parser", "array_override", "check_cache",
+           "DEFAULT_POLICY", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "MAX_VECTORS", "PATH",
+           "PROBABILITY", "RTL_BACKEND_NAMES", "SEED", "VECTORS", "Command", "Parser",
+           "array_override", "check_cache",
            "check_family",
            "config_file", "design_artifact", "episode_list", "family_list", "force_arg",
            "is_run_result", "is_size_output", "json_arg", "keep_build_arg", "number",
@@ -98,6 +99,27 @@ COUNT = number(int, 1, what="a whole number")
 INDEX = number(int, 0, what="a whole number")
 SEED = number(int, 0, 2 ** 32 - 1, what="a whole number")
 PROBABILITY = number(float, 0.0, 1.0, what="a number")
+
+#: The most synthetic vectors one command draws (verify --vectors, size --confirm-vectors,
+#: estimate --vectors). They are drawn and run through the golden model at once, some 40 KiB
+#: each for the compact network (measured from 10**3 to 4 * 10**4; more for a larger one),
+#: and simulated at some 5 ms each on Verilator, 5 s on Amaranth: 10**5 is about 4 GB and
+#: 8 minutes of Verilator, where 10**8 was killed by the kernel's OOM killer unannounced.
+MAX_VECTORS = 100_000
+
+
+def VECTORS(text: str) -> int:
+    """The option type of a count of synthetic vectors: a :data:`COUNT` of at most
+    :data:`MAX_VECTORS`."""
+    value = COUNT(text)
+    if value > MAX_VECTORS:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_VECTORS} (the vectors are "
+                                         f"drawn and simulated in memory, at once), not "
+                                         f"{text}")
+    return value
+
+
+VECTORS.__name__ = "int"
 
 
 def _output_path(text: str) -> str:
