@@ -398,6 +398,31 @@ def check_writable(out: str | Path, name: str | None = None) -> Path:
     return path
 
 
+def _check_creatable(path: Path, name: str) -> None:
+    """Refuse, before the work, an output ``path`` where no file can be made: the nearest
+    existing folder above it (where a writer would make it, or the folders it lacks) is a
+    file, or refuses a new file (``/proc``, ``/sys``, a read-only file system). A file is
+    made and removed there under the hidden sibling name of what would go there
+    (:func:`tmp_sibling`, which :func:`remove_stale` knows): one create and one unlink."""
+    first = path
+    while not first.parent.exists() and first.parent != first:
+        first = first.parent
+    folder = first.parent
+    if not folder.is_dir():
+        raise OutputError(f"{name}: cannot write here ({folder} is not a folder)")
+    probe = tmp_sibling(first)
+    try:
+        with open(probe, "xb"):
+            pass
+    except FileExistsError:
+        return    # this process's own sibling (an earlier write): the folder takes files
+    except OSError as err:
+        raise OutputError(f"{name}: cannot write here (no file can be made in {folder}: "
+                          f"{err.strerror or err})") from None
+    with contextlib.suppress(OSError):
+        probe.unlink()
+
+
 def check_output_dir(out: str | Path, *, owned: Callable[[Path], bool], force: bool = False,
                      what: str = DEFAULT_WHAT, inputs: Inputs = ()) -> Path:
     """Refuse now what :func:`atomic_directory` would refuse, before any expensive work.
@@ -415,12 +440,14 @@ def check_output_dir(out: str | Path, *, owned: Callable[[Path], bool], force: b
     Raises
     ------
     OutputError
-        See :func:`atomic_directory`.
+        See :func:`atomic_directory`; also where the nearest existing folder above ``out``
+        is a file or refuses a new file (a probe file made and removed there).
     """
     path, name = _resolved(out)
     _check_inputs(path, name, inputs, owned)
     _check_artifact(path, name, owned)
     _check_dir(path, name, owned, force, what)
+    _check_creatable(path, name)
     return path
 
 
@@ -442,13 +469,15 @@ def check_output_file(out: str | Path, *, owned: Callable[[Path], bool] | None =
     Raises
     ------
     OutputError
-        See :func:`atomic_file`.
+        See :func:`atomic_file`; also where the nearest existing folder above ``out`` is a
+        file or refuses a new file (a probe file made and removed there).
     """
     _check_file_name(out)
     path, name = _resolved(out)
     _check_inputs(path, name, inputs, owned)
     _check_artifact(path, name, owned)
     _check_file(path, name, owned, force, what)
+    _check_creatable(path, name)
     return path
 
 

@@ -1505,3 +1505,38 @@ def test_vector_counts_past_the_bound_are_refused_first(valid, monkeypatch, comm
     result = invoke(*command, MAX_VECTORS)
     assert result.code == 3 and "AssertionError: ran" in result.err, result.err
     assert not (valid / "s10").exists()
+
+
+@pytest.mark.parametrize("where", ["/proc/x.npz", "/sys/x", "/proc/1/absent/x.npz",
+                                   "x.npy/sub/out"])
+def test_an_output_where_nothing_can_be_written_is_refused_before_the_work(
+        valid, tmp_path_factory, monkeypatch, where):
+    """`run -o /proc/x.npz` (or `-o /sys/x`, or below a file) ran the whole simulation and
+    was refused only at the final write. The output checks make and remove a probe file in
+    the nearest existing folder above the output first: exit 2 naming the output, before
+    the work, nothing left behind; an output in a folder still to be made is written."""
+    import quantize.backends
+    import spinal_hw.size
+
+    def never(*args, **kwargs):
+        raise AssertionError("worked")
+
+    monkeypatch.setattr(quantize.backends, "run_backend", never)
+    monkeypatch.setattr(spinal_hw.size, "search", never)
+    d = _fresh(tmp_path_factory, valid, "nowhere")
+    monkeypatch.chdir(d)
+    before = snapshot(d)
+    runs = [["run", "--artifact", "art", "--backend", "golden", "--latents", "x.npy"],
+            ["size", "--config", "net.yaml", "--sim", "none", "--latency-budget-ms", 10],
+            ["latents", "--config", "net.yaml", "-n", 3],
+            ["init", "--config", "net.yaml"],
+            ["quantize", "ckpt.pt", "--config", "net.yaml"]]
+    for args in runs:
+        result = invoke(*args, "-o", where)
+        assert result.code == 2 and len(result.err.splitlines()) == 1, (args, result.err)
+        assert f"{where}: cannot write here (" in result.err, (args, result.err)
+        assert snapshot(d) == before, args
+    monkeypatch.undo()
+    monkeypatch.chdir(d)
+    assert invoke(*runs[2], "-o", "new/deep/x.npy").code == 0
+    assert sorted(p.name for p in (d / "new" / "deep").iterdir()) == ["x.npy"]

@@ -118,9 +118,14 @@ class Latents(Command):
     def run(args: argparse.Namespace) -> int:
         from quantize.latents import synthetic_latents
 
+        from ..fsutil import check_output_file, unprovable
+
         config = load_config(args.config)
         if config.network.d_in is None:
             raise SpinalError(f"{args.config}: field 'network.d_in' is needed to draw latents")
+        # Before drawing (-n 10**8 takes minutes): the output save_npy would refuse.
+        check_output_file(args.output, owned=unprovable, force=args.force,
+                          what="an .npy array", inputs=[config_file(args.config)])
         steps = args.steps or config.network.timesteps
         x = synthetic_latents(args.n, steps, config.network.d_in, args.seed)
         save_npy(args.output, x, args.force, inputs=[config_file(args.config)])
