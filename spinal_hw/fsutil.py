@@ -383,19 +383,27 @@ def check_writable(out: str | Path, name: str | None = None) -> Path:
     """
     path = resolve_output(out)
     _check_artifact(path, name or str(out), None)
-    probe = tmp_sibling(path)
+    err = _probe(tmp_sibling(path))
+    if err is not None:
+        raise OutputError(f"{name or out}: cannot write a file in {path.parent} "
+                          f"({err.strerror or err}; the folder must exist and be "
+                          f"writable)")
+    return path
+
+
+def _probe(probe: Path) -> OSError | None:
+    """Make and remove the file ``probe`` (a hidden sibling name, which :func:`remove_stale`
+    knows): ``None`` when the folder takes it, else the operating system's refusal."""
     try:
         with open(probe, "xb"):
             pass
     except FileExistsError:
-        pass    # this process's own sibling (an earlier write): the folder takes files
+        return None    # this process's own sibling (an earlier write): the folder takes files
     except OSError as err:
-        raise OutputError(f"{name or out}: cannot write a file in {path.parent} "
-                          f"({err.strerror or err}; the folder must exist and be "
-                          f"writable)") from None
+        return err
     with contextlib.suppress(OSError):
         probe.unlink()
-    return path
+    return None
 
 
 def _check_creatable(path: Path, name: str) -> None:
@@ -410,17 +418,10 @@ def _check_creatable(path: Path, name: str) -> None:
     folder = first.parent
     if not folder.is_dir():
         raise OutputError(f"{name}: cannot write here ({folder} is not a folder)")
-    probe = tmp_sibling(first)
-    try:
-        with open(probe, "xb"):
-            pass
-    except FileExistsError:
-        return    # this process's own sibling (an earlier write): the folder takes files
-    except OSError as err:
+    err = _probe(tmp_sibling(first))
+    if err is not None:
         raise OutputError(f"{name}: cannot write here (no file can be made in {folder}: "
-                          f"{err.strerror or err})") from None
-    with contextlib.suppress(OSError):
-        probe.unlink()
+                          f"{err.strerror or err})")
 
 
 def check_output_dir(out: str | Path, *, owned: Callable[[Path], bool], force: bool = False,
