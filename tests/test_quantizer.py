@@ -184,7 +184,8 @@ def test_an_empty_file_or_an_npz_named_npy_is_one_line(tmp_path):
     archive = tmp_path / "z.npy"
     with open(archive, "wb") as f:
         np.savez(f, x=synthetic_latents(3, 4, 5, 0))
-    with pytest.raises(InputError, match=r"z\.npy: an \.npz archive, expected a \.npy array"):
+    with pytest.raises(InputError, match=r"z\.npy: a zip archive \(an \.npz, a torch "
+                                         r"checkpoint\), expected a \.npy array"):
         load_latents(archive, 5, 4)
     cut = tmp_path / "cut.npy"
     np.save(cut, synthetic_latents(3, 4, 5, 0))
