@@ -1507,6 +1507,23 @@ def test_vector_counts_past_the_bound_are_refused_first(valid, monkeypatch, comm
     assert not (valid / "s10").exists()
 
 
+def test_a_latent_count_past_the_bound_is_refused_first(tmp_path_factory, valid):
+    """`latents -n 100000000` drew 100 GB of float32 at once, and the OOM killer ended it
+    unannounced. Refused by the parser now, exit 2, naming -n and the bound; nothing is
+    written."""
+    from spinal_hw.cli.options import MAX_VECTORS
+
+    d = _fresh(tmp_path_factory, valid, "latents-n")
+    before = snapshot(d)
+    for count in (10 ** 8, MAX_VECTORS + 1):
+        result = invoke("latents", "--config", d / "net.yaml", "-n", count, "-o", d / "l.npy")
+        assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+        assert (f"argument -n: must be at most {MAX_VECTORS} (the sequences are drawn in "
+                f"memory, at once), not {count}") in result.err
+    assert snapshot(d) == before
+    assert invoke("latents", "--config", d / "net.yaml", "-n", 3, "-o", d / "l.npy").code == 0
+
+
 @pytest.mark.parametrize("where", ["/proc/x.npz", "/sys/x", "/proc/1/absent/x.npz",
                                    "x.npy/sub/out"])
 def test_an_output_where_nothing_can_be_written_is_refused_before_the_work(

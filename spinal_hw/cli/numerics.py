@@ -20,6 +20,7 @@ from .options import (
     INDEX,
     PATH,
     SEED,
+    SEQUENCES,
     Command,
     array_override,
     config_file,
@@ -107,7 +108,7 @@ class Latents(Command):
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument("--config", required=True)
-        p.add_argument("-n", type=COUNT, default=64, help="number of sequences")
+        p.add_argument("-n", type=SEQUENCES, default=64, help="number of sequences")
         p.add_argument("--steps", type=COUNT, default=None, help="T (default network.timesteps)")
         p.add_argument("--seed", type=SEED, default=0)
         output_arg(p, "latents .npy to write")

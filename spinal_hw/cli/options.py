@@ -23,7 +23,7 @@ from ..paths import CONFIGS, POLICY, config_path
 
 __all__ = ["ALWAYS_JSON", "BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_DATASET",
            "DEFAULT_POLICY", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "MAX_VECTORS", "PATH",
-           "PROBABILITY", "RTL_BACKEND_NAMES", "SEED", "VECTORS", "Command", "Parser",
+           "PROBABILITY", "RTL_BACKEND_NAMES", "SEED", "SEQUENCES", "VECTORS", "Command", "Parser",
            "array_override", "check_cache",
            "check_family",
            "config_file", "design_artifact", "episode_list", "family_list", "force_arg",
@@ -108,18 +108,23 @@ PROBABILITY = number(float, 0.0, 1.0, what="a number")
 MAX_VECTORS = 100_000
 
 
-def VECTORS(text: str) -> int:
-    """The option type of a count of synthetic vectors: a :data:`COUNT` of at most
-    :data:`MAX_VECTORS`."""
-    value = COUNT(text)
-    if value > MAX_VECTORS:
-        raise argparse.ArgumentTypeError(f"must be at most {MAX_VECTORS} (the vectors are "
-                                         f"drawn and simulated in memory, at once), not "
-                                         f"{text}")
-    return value
+def _at_most(limit: int, why: str):
+    """The option type of a :data:`COUNT` of at most ``limit`` (``why`` says why)."""
+    def parse(text: str) -> int:
+        value = COUNT(text)
+        if value > limit:
+            raise argparse.ArgumentTypeError(f"must be at most {limit} ({why}), not {text}")
+        return value
+
+    parse.__name__ = "int"
+    return parse
 
 
-VECTORS.__name__ = "int"
+#: A count of synthetic vectors to simulate: a :data:`COUNT` of at most :data:`MAX_VECTORS`.
+VECTORS = _at_most(MAX_VECTORS, "the vectors are drawn and simulated in memory, at once")
+#: A count of synthetic latent sequences to write (``latents -n``), as bounded: 10**8 of the
+#: compact network's would be 100 GB of float32 drawn at once.
+SEQUENCES = _at_most(MAX_VECTORS, "the sequences are drawn in memory, at once")
 
 
 def _output_path(text: str) -> str:
