@@ -222,11 +222,14 @@ def test_an_internal_error_is_exit_3_in_one_line_and_debug_shows_the_traceback(
 
 
 def test_a_count_too_large_for_memory_is_bad_input_exit_2(capsys, tmp_path):
-    """`latents -n 99999999999999` asks for petabytes: the user's count, not a bug (exit 3)."""
+    """`latents -n 99999999999999` asks for petabytes: the user's count, not a bug (exit 3),
+    refused by the parser's bound before numpy is asked for the memory."""
     out = tmp_path / "x.npy"
-    _one_line_exit(capsys, ["latents", "--config", CONFIGS / "compact.yaml", "-n",
-                            "99999999999999", "-o", out], 2,
-                   "error: not enough memory for this input (Unable to allocate")
+    with pytest.raises(SystemExit) as exit_:
+        cli("latents", "--config", CONFIGS / "compact.yaml", "-n", "99999999999999", "-o", out)
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and err.count("\n") == 1, err
+    assert "argument -n: must be at most 100000" in err, err
     assert not out.exists() and not list(tmp_path.iterdir())
 
 
