@@ -503,8 +503,7 @@ def replay_chunk(policy: NeuroVLAPolicy, accelerator: Backend, reference: Backen
         mine = slice(p * n, (p + 1) * n)
         exact &= _rows_equal(ref.actions_int[mine], result.actions_int)
         exact &= _rows_equal(ref.spike_counts[mine], result.spike_counts)
-    clipped = np.array([[reference.golden.quantize_input(lat[i:i + 1])[1] for i in range(n)]
-                        for lat in sent], dtype=np.int64)
+    clipped = np.stack([reference.golden.input_clipped(lat) for lat in sent])
     timing["reference"] = time.perf_counter() - start
     start = time.perf_counter()
     float_actions = policy.act(tokens, history, None, write_back).actions[-1].numpy()

@@ -15,6 +15,7 @@ import numpy as np
 __all__ = [
     "gain",
     "gain_shift_for",
+    "out_of_range",
     "round_half_up",
     "rshift_round",
     "rsqrt_eps",
@@ -47,12 +48,19 @@ def rshift_round(x: np.ndarray, k: int) -> np.ndarray:
     return (x + np.int64(1 << (k - 1))) >> np.int64(k)
 
 
+def out_of_range(x: np.ndarray, bits: int) -> np.ndarray:
+    """Where ``x`` does not fit a signed ``bits``-wide register (what :func:`saturate`
+    clamps)."""
+    lo, hi = signed_range(bits)
+    x = np.asarray(x, dtype=np.int64)
+    return (x < lo) | (x > hi)
+
+
 def saturate(x: np.ndarray, bits: int) -> tuple[np.ndarray, int]:
     """Clamp to a signed ``bits``-wide register; returns ``(value, number clamped)``."""
     lo, hi = signed_range(bits)
     x = np.asarray(x, dtype=np.int64)
-    clamped = int(np.count_nonzero((x < lo) | (x > hi)))
-    return np.clip(x, lo, hi), clamped
+    return np.clip(x, lo, hi), int(np.count_nonzero(out_of_range(x, bits)))
 
 
 def round_half_up(x: np.ndarray) -> np.ndarray:

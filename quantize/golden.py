@@ -18,7 +18,7 @@ import numpy as np
 from spinal_hw.errors import InputError
 
 from .artifact import Artifact, LayerQ
-from .fixed import gain, round_half_up, rshift_round, saturate, signed_range
+from .fixed import gain, out_of_range, round_half_up, rshift_round, saturate, signed_range
 
 __all__ = ["Activity", "GoldenModel", "GoldenResult", "LayerResult", "normalise_latents"]
 
@@ -175,6 +175,15 @@ class GoldenModel:
     # -- host side ------------------------------------------------------------------------
     def quantize_input(self, latents: np.ndarray) -> tuple[np.ndarray, int]:
         """Float latents ``[B, T, d_in]`` to input words; returns ``(xq, clipped count)``."""
+        return saturate(self._input_words(latents), self.num.input_bits)
+
+    def input_clipped(self, latents: np.ndarray) -> np.ndarray:
+        """``[B]``: the latent elements of each sequence that :meth:`quantize_input` clips."""
+        out = out_of_range(self._input_words(latents), self.num.input_bits)
+        return out.reshape(len(out), -1).sum(axis=1)
+
+    def _input_words(self, latents: np.ndarray) -> np.ndarray:
+        """The input words of float latents ``[B, T, d_in]`` before they are clipped."""
         d_in = self.artifact.layers[0].n_in
         x = np.asarray(latents)
         if x.ndim != 3 or x.shape[-1] != d_in:
@@ -182,8 +191,7 @@ class GoldenModel:
         if not np.isfinite(x).all():
             raise InputError("latents hold NaN or Inf values")
         x_hat = normalise_latents(x, bool(self.net.layer_norm), self.net.ln_eps)
-        xq = round_half_up(x_hat / self.artifact.input_scale)
-        return saturate(xq, self.num.input_bits)
+        return round_half_up(x_hat / self.artifact.input_scale)
 
     def dequantize_actions(self, actions_int: np.ndarray) -> np.ndarray:
         return actions_int.astype(np.float64) * self.artifact.integrator.scale

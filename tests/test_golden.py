@@ -118,6 +118,20 @@ def test_input_words_are_checked():
         golden.quantize_input(np.full((1, 2, 4), np.nan))
 
 
+def test_input_clipped_counts_each_sequences_clipped_elements():
+    """``input_clipped`` gives per sequence what ``quantize_input`` counts over the batch:
+    a sequence scaled far past the input format clips, its neighbours do not."""
+    net = NetworkConfig(d_in=4, hidden=5, blocks=0, integrator=3, d_out=1, timesteps=2,
+                        layer_norm=False)
+    _, artifact = quantised(net, 0)
+    golden = GoldenModel(artifact)
+    latents = synthetic_latents(3, 2, 4, 0) * 0.01
+    latents[1, 0, :3] = [1e6, -1e6, 1e6]
+    per = golden.input_clipped(latents)
+    assert per.tolist() == [0, 3, 0]
+    assert per.sum() == golden.quantize_input(latents)[1]
+
+
 def _gain_by_definition(v: int, shift: int, frac: int, e: int, bits: int) -> int:
     """docs/numerics.md section 4.3 in exact rationals: ``q = isqrt(V 4^F + E)`` and ``G``
     the quotient ``2^(shift + F) / q`` rounded half up, clamped to ``2^bits - 1``."""
