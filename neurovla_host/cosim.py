@@ -29,7 +29,6 @@ import csv
 import dataclasses
 import json
 import math
-import os
 import sys
 import time
 from collections.abc import Iterable, Sequence
@@ -311,13 +310,7 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     ExecutorError
         A bad, unreachable or workerless scheduler (before anything is written).
     """
-    from spinal_hw.executor import (
-        SCHEDULER_ENV,
-        Pool,
-        machine_workers,
-        open_pool,
-        resolve_scheduler,
-    )
+    from spinal_hw.executor import Pool, machine_workers, open_pool, resolve_scheduler
 
     _check_options(episodes, max_steps, sim_timeout_s, raster_step)
     if artifact is not None:
@@ -330,12 +323,10 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     check_output_dir(out, owned=is_cosim_output, force=force, what="a cosim output directory",
                      inputs=(dataset.dataset.root, *inputs))
     if not isinstance(scheduler, Pool):
-        if scheduler is None and not os.environ.get(SCHEDULER_ENV, "").strip():
-            # Worker processes, each sent the policy and starting a simulator, cost more
-            # than the replay they split: the four NeuroVLA episodes took 37 s on a local
-            # cluster of 2 and 16.6 s one after another.
-            scheduler = "local"
-        scheduler = resolve_scheduler(scheduler)
+        # Without one named, here: worker processes, each sent the policy and starting a
+        # simulator, cost more than the replay they split (the four NeuroVLA episodes took
+        # 37 s on a local cluster of 2 and 16.6 s one after another).
+        scheduler = resolve_scheduler(scheduler, default="local")
         if scheduler == "dask-local" and machine_workers() < 2:
             scheduler = "local"
     parallel = scheduler != "local" and len(episodes) > 1

@@ -215,10 +215,11 @@ def machine_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def resolve_scheduler(scheduler: str | None) -> str:
-    """``scheduler``, else ``$SPINAL_HW_SCHEDULER``, else :data:`DEFAULT_SCHEDULER`; checked."""
+def resolve_scheduler(scheduler: str | None, default: str = DEFAULT_SCHEDULER) -> str:
+    """``scheduler``, else ``$SPINAL_HW_SCHEDULER``, else ``default`` (a command's own, or
+    :data:`DEFAULT_SCHEDULER`); checked."""
     name = scheduler if scheduler is not None else os.environ.get(SCHEDULER_ENV, "")
-    name = name.strip() or DEFAULT_SCHEDULER
+    name = name.strip() or default
     if name in ("local", "dask-local"):
         return name
     if name.startswith(("tcp://", "tls://")):

@@ -43,20 +43,22 @@ def _scheduler(text: str) -> str:
     return text
 
 
-def scheduler_arg(p: argparse.ArgumentParser, tasks: str = "syntheses") -> None:
+def scheduler_arg(p: argparse.ArgumentParser, tasks: str = "syntheses",
+                  default: str = "dask-local") -> None:
     """``--scheduler`` (:func:`spinal_hw.executor.resolve_scheduler`); ``tasks`` names what
-    it spreads (``episodes``: cosim's, whose default is local, as
-    :func:`neurovla_host.cosim.cosimulate` says why)."""
-    if tasks == "episodes":
-        local, default = "one after another in this process; the default", "local"
-    else:
-        local, default = "a thread pool, no Dask", "dask-local"
-    dask = "" if tasks == "episodes" else "; the default"
+    it spreads, ``default`` is the command's scheduler without it or the environment's
+    (cosim's is ``local``, as :func:`neurovla_host.cosim.cosimulate` says why)."""
+    local = ("one after another in this process" if tasks == "episodes"
+             else "a thread pool, no Dask")
+
+    def marked(name: str) -> str:
+        return "; the default" if name == default else ""
+
     p.add_argument("--scheduler", default=None, type=_scheduler,
                    help=f"where the {tasks} run: dask-local (a local Dask cluster, one worker "
-                        f"process per core{dask}), local ({local}) or tcp://HOST:PORT of a "
-                        f"running `dask scheduler` (default: $SPINAL_HW_SCHEDULER, else "
-                        f"{default})")
+                        f"process per core{marked('dask-local')}), local ({local}"
+                        f"{marked('local')}) or tcp://HOST:PORT of a running `dask scheduler` "
+                        f"(default: $SPINAL_HW_SCHEDULER, else {default})")
 
 
 #: The placement seeds of ``--fmax-device`` without ``--seeds``.

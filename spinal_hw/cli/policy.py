@@ -97,7 +97,7 @@ class Cosim(Command):
                             "the run)")
         output_arg(p, "output directory")
         synthesize_arg(p)
-        scheduler_arg(p, "episodes")
+        scheduler_arg(p, "episodes", default="local")
         json_arg(p, "print the summary as JSON")
         force_arg(p)
 
