@@ -8,6 +8,7 @@ the library, so ``run`` only reads options, calls it and prints.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from pathlib import Path
 from typing import ClassVar
 
@@ -248,10 +249,15 @@ def family_list(text: str) -> tuple[str, ...]:
                          f"comma-separated, not {text!r}")
     # A family given twice was synthesised (and placed and routed) twice, its figures
     # listed twice; refused as --seeds and --episodes refuse theirs.
-    twice = [f for i, f in enumerate(families) if f in families[:i]]
-    if twice:
-        raise InputError(f"--families: {twice[0]} is given twice")
+    twice = _repeated(families)
+    if twice is not None:
+        raise InputError(f"--families: {twice} is given twice")
     return families
+
+
+def _repeated(items: Sequence):
+    """The first item of ``items`` that an earlier one equals, or ``None``."""
+    return next((x for i, x in enumerate(items) if x in items[:i]), None)
 
 
 def sizing_device(args: argparse.Namespace) -> tuple[dict | None, str]:
@@ -415,9 +421,9 @@ def episode_list(text: str | None, available: list[int], source: str) -> list[in
         raise InputError(f"--episodes: episode {bad[0]} is not in {source} (it has "
                          f"episodes {available})")
     # An episode given twice would be replayed, counted and sampled twice.
-    twice = [e for i, e in enumerate(episodes) if e in episodes[:i]]
-    if twice:
-        raise InputError(f"--episodes: episode {twice[0]} is given twice")
+    twice = _repeated(episodes)
+    if twice is not None:
+        raise InputError(f"--episodes: episode {twice} is given twice")
     return episodes
 
 
