@@ -42,8 +42,8 @@ from quantize.artifact import FLOAT_MODEL, Artifact, check_outside
 from quantize.backends import Backend, Result, get_backend
 from quantize.golden import GoldenModel
 from spinal_hw.config import Config, NetworkConfig
-from spinal_hw.errors import ArtifactError, InputError, OutputError, SimulatorError
-from spinal_hw.fsutil import atomic_file, check_output_dir, resolve_path, sibling_target
+from spinal_hw.errors import ArtifactError, InputError, SimulatorError
+from spinal_hw.fsutil import atomic_file, check_output_dir, sibling_target
 
 from .accelerators import make_accelerator
 from .mapping import PolicyDataset
@@ -139,17 +139,6 @@ def check_artifact(artifact: Artifact, policy: NeuroVLAPolicy, policy_source: st
             raise ArtifactError(f"{where}: was quantised from other spinal weights than the "
                                 f"policy{named} (key '{key}' differs); quantise this policy "
                                 f"or give its artifact")
-
-
-def _check_not_artifact(out: Path, artifact: Path | None) -> None:
-    """Refuse an ``out`` that is the artifact directory itself (``check_outside`` refuses
-    one inside it): steps.csv and the figures among its files would be files its manifest
-    does not list. A directory holding it is written beside it, as a rerun into the output
-    whose ``artifact/`` it reuses."""
-    if artifact is not None and resolve_path(out) == resolve_path(artifact):
-        raise OutputError(f"{out}: is the artifact {artifact}, whose manifest lists every "
-                          f"file: the cosim outputs written there would make it unusable "
-                          f"(give another output directory)")
 
 
 def _check_options(episodes: Sequence[int], max_steps: int | None, sim_timeout_s: float,
@@ -315,7 +304,6 @@ def cosimulate(policy: NeuroVLAPolicy, config: Config, dataset: PolicyDataset,
     _check_options(episodes, max_steps, sim_timeout_s, raster_step)
     if artifact is not None:
         check_outside(out, artifact.path)
-        _check_not_artifact(out, artifact.path)
         check_artifact(artifact, policy, policy_source)
     # The dataset is read at every step: steps.csv or an artifact among its files, or in
     # place of its meta/, would leave it a dataset no command reads. (Not the artifact:
