@@ -114,13 +114,6 @@ class StepRecord:
         ``reference``, ``float_policy``, ``total``.
     latents : list of ndarray
         Each pass's latents ``[1, T, d_in]`` as sent to the accelerator.
-    tokens : Tensor or None
-        The cortex tokens ``[1, K, d_in]`` the cerebellum read (held between cortex steps).
-    history : Tensor or None
-        The state history ``[1, H, d_state]`` the first refinement pass read.
-
-    ``tokens`` and ``history`` are the step's whole observation, so that a reference can
-    be run afterwards, batched over many steps (:mod:`neurovla_host.cosim` does).
     """
 
     step: int
@@ -132,8 +125,6 @@ class StepRecord:
     cycles: int | None = None
     timing: dict[str, float] = field(default_factory=dict)
     latents: list[np.ndarray] = field(default_factory=list)
-    tokens: torch.Tensor | None = None
-    history: torch.Tensor | None = None
 
 
 class PolicyRuntime:
@@ -235,7 +226,7 @@ class PolicyRuntime:
         timing["total"] = time.perf_counter() - t0
         record = StepRecord(self._step, cortex_ran, refined.actions[-1][0].numpy(), passes,
                             float_actions, exact[0] if self.reference is not None else None,
-                            cycles, timing, sent, self._tokens, history)
+                            cycles, timing, sent)
         self._step += 1
         return record
 
