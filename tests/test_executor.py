@@ -142,6 +142,11 @@ def test_a_worker_killed_mid_sweep_costs_a_retry_not_the_sweep(designs, serial, 
 
 
 def _dies():
+    # Not at once: the scheduler hands the retry to a restarted worker as soon as it registers,
+    # which is before that worker has told its nanny it started; a worker that dies in that
+    # window leaves its nanny in the stopped state, and it never restarts again (CI of stop
+    # 28: "Only 1/2 workers arrived after 240"). Two seconds lets the nanny see it running.
+    time.sleep(2.0)
     os._exit(3)
 
 
