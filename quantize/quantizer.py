@@ -155,6 +155,11 @@ def load_latents(path: str | Path, d_in: int, timesteps: int | None = None) -> n
         raise InputError(f"{path}: not a .npy file (no .npy header), expected a .npy array of "
                          f"latents {want}")
     try:
+        # An object array is named here: np.load's refusal of one points at allow_pickle=,
+        # which no option of this tool sets.
+        if getattr(_npy_dtype(path), "hasobject", False):
+            raise InputError(f"{path}: latents must be floating point, not object (Python "
+                             "objects, which are never unpickled)")
         x = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError) as err:
         raise InputError(f"{path}: not a readable .npy array ({one_line(err)})") from None
@@ -166,6 +171,19 @@ def load_latents(path: str | Path, d_in: int, timesteps: int | None = None) -> n
     if not np.isfinite(x).all():
         raise InputError(f"{path}: latents hold NaN or Inf values")
     return x
+
+
+def _npy_dtype(path: Path) -> np.dtype | None:
+    """The dtype a ``.npy`` file's header declares (its data unread); None for a format
+    version without a public header reader (3.0, a UTF-8 header), which np.load reads."""
+    fmt = np.lib.format
+    with open(path, "rb") as f:
+        version = fmt.read_magic(f)
+        if version == (1, 0):
+            return fmt.read_array_header_1_0(f)[2]
+        if version == (2, 0):
+            return fmt.read_array_header_2_0(f)[2]
+    return None
 
 
 def _timesteps_note(timesteps: int | None) -> str:

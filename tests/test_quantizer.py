@@ -298,11 +298,14 @@ def test_every_unusable_latents_file_is_named_with_its_reason(tmp_path):
     missing = tmp_path / "missing.npy"
     assert _latents_error(missing) == f"{missing}: no such latents file"
     assert _latents_error(tmp_path) == f"{tmp_path}: cannot read latents (Is a directory)"
-    # never unpickled: an object array is refused with numpy's own reason
+    # never unpickled: an object array is refused from its header, whatever it holds
     pickled = tmp_path / "obj.npy"
     np.save(pickled, np.empty((3, 4, 5), dtype=object), allow_pickle=True)
-    assert _latents_error(pickled) == (f"{pickled}: not a readable .npy array (Object arrays "
-                                       f"cannot be loaded when allow_pickle=False)")
+    assert _latents_error(pickled) == (f"{pickled}: latents must be floating point, not object "
+                                       f"(Python objects, which are never unpickled)")
+    truncated = tmp_path / "truncated.npy"
+    truncated.write_bytes(b"\x93NUMPY\x01\x00\x10")  # the header cut short
+    assert _latents_error(truncated).startswith(f"{truncated}: not a readable .npy array (")
     ints = tmp_path / "int.npy"
     np.save(ints, np.zeros((3, 4, 5), dtype=np.int32))
     assert _latents_error(ints) == f"{ints}: latents must be floating point, not int32"
