@@ -105,6 +105,14 @@ def test_the_command_line(tiny_policy, capsys):
     assert channel_groups(PolicyDataset(SAMPLE), ["gripper"]) == {"gripper": [6]}
 
 
+def test_a_bad_channel_is_refused_before_the_policy_loads(tiny_policy, capsys):
+    """The policy file is never read: a missing one would otherwise be the error."""
+    d, _, _ = tiny_policy
+    _expect_error(capsys, ["smoothness", "--policy", d / "no-such-policy.pt", "--config",
+                           d / "tiny.yaml", "--channels", "elbow"],
+                  "--channels: no action channel 'elbow' in the mapping ", d / "never")
+
+
 @pytest.mark.parametrize("text", ["", " ", "gripper,", ",gripper"])
 def test_an_empty_channel_list_is_refused_not_read_as_the_default(tiny_policy, capsys, text):
     """`--channels ""` measured the default channels and exited 0; then it was refused

@@ -286,27 +286,33 @@ class Smoothness(Command):
 
     @staticmethod
     def run(args: argparse.Namespace) -> int:
-        from neurovla_host.smoothness import format_report, measure
+        from neurovla_host.smoothness import channel_groups, format_report, measure
 
-        config, dataset, episodes, policy = _replayed_policy(args)
         # Not a truthiness test: --channels "" is a list of one empty name, refused by
         # channel_groups, not the default.
         channels = ([c.strip() for c in args.channels.split(",")]
                     if args.channels is not None else None)
+        # The channels are checked against the mapping before the policy loads (seconds for
+        # an upstream-sized one), so a misspelt name is refused at once.
+        config, dataset, episodes, policy = _replayed_policy(
+            args, check=lambda dataset: channel_groups(dataset, channels))
         report = measure(policy, dataset, episodes, config, channels)
         report.update({"policy": str(args.policy), "dataset": str(args.dataset)})
         print(json.dumps(report) if args.json else format_report(report))
         return 0
 
 
-def _replayed_policy(args: argparse.Namespace):
-    """The config, dataset, episode list and policy of :func:`policy_replay_args`' options."""
+def _replayed_policy(args: argparse.Namespace, check=None):
+    """The config, dataset, episode list and policy of :func:`policy_replay_args`' options;
+    ``check(dataset)``, if given, runs before the policy loads."""
     from neurovla_host.policy import load_policy
 
     config = load_config(args.config)
     dataset = policy_dataset(args, config)
     episodes = episode_list(args.episodes, [e.index for e in dataset.dataset.episodes],
                             str(dataset.dataset.root))
+    if check is not None:
+        check(dataset)
     return config, dataset, episodes, load_policy(args.policy, config)
 
 
