@@ -92,7 +92,7 @@ rtl: setup
 
 # The default policy of `spinal-hw cosim`: behaviour-cloned on the shipped sample (Q-Former,
 # cerebellum and spinal SNN end to end, cortex backbone frozen), quantisation-aware, seed 0;
-# episodes 6 and 7 held out. About 8 minutes on 2 cores. $(TRAIN_OUT) keeps last.pt (resume
+# episodes 6 and 7 held out. 4 min 26 s on 2 cores (docs/results.md). $(TRAIN_OUT) keeps last.pt (resume
 # with --resume) and metrics.json; the policy is copied into place only once complete.
 TRAIN_OUT := build/train/default
 policy: setup
@@ -103,7 +103,7 @@ policy: setup
 	mv spinal_hw/policies/.compact.pt.tmp spinal_hw/policies/compact.pt
 
 # The committed sample recording (spinal_hw/data/sample): MuJoCo, offscreen rendering on the CPU
-# (osmesa), 8 episodes of seed 0, about 20 s. tests/test_recorder.py holds it to the recorder.
+# (osmesa), 8 episodes of seed 0, about 35 s (docs/results.md). tests/test_recorder.py holds it to the recorder.
 sample: setup
 	MUJOCO_GL=osmesa $(BIN)/spinal-hw record --out spinal_hw/data/sample --episodes 8 --seed 0
 
