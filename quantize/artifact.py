@@ -21,7 +21,7 @@ import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
@@ -41,6 +41,7 @@ __all__ = [
     "check_outside",
     "is_artifact_dir",
     "load_artifact",
+    "npy_dtype",
     "save_artifact",
 ]
 
@@ -69,6 +70,21 @@ FLOAT_MODEL = "float/spinal.pt"
 #: The first bytes of every ``.npy`` file (``np.save``, formats 1.0 to 3.0): a file without
 #: them is no array, though ``np.load`` takes it for a pickle.
 NPY_MAGIC = b"\x93NUMPY"
+
+
+def npy_dtype(f: IO[bytes]) -> np.dtype | None:
+    """The dtype the ``.npy`` header at ``f``'s position declares (the data unread); None for
+    a format version without a public header reader (3.0, a UTF-8 header), which np.load
+    reads. np.load's refusal of an object array points at allow_pickle=, which no option of
+    this tool sets: its callers name such an array themselves from this."""
+    fmt = np.lib.format
+    version = fmt.read_magic(f)
+    if version == (1, 0):
+        return fmt.read_array_header_1_0(f)[2]
+    if version == (2, 0):
+        return fmt.read_array_header_2_0(f)[2]
+    return None
+
 
 #: Per-layer integer arrays and the register width each is stored in (``None``: membrane).
 ARRAY_FIELDS = ("weight", "rowsum", "bias", "beta", "threshold", "gain_table", "out_bias")

@@ -29,7 +29,7 @@ from quantize.spinal import SpinalSNN
 from spinal_hw.config import Config
 from spinal_hw.errors import InputError, QuantizationError, one_line
 
-from .artifact import NPY_MAGIC, Artifact, LayerQ
+from .artifact import NPY_MAGIC, Artifact, LayerQ, npy_dtype
 from .fixed import gain, gain_shift_for, round_half_up, rsqrt_eps, signed_range, symmetric_scale
 from .golden import normalise_latents
 
@@ -174,16 +174,9 @@ def load_latents(path: str | Path, d_in: int, timesteps: int | None = None) -> n
 
 
 def _npy_dtype(path: Path) -> np.dtype | None:
-    """The dtype a ``.npy`` file's header declares (its data unread); None for a format
-    version without a public header reader (3.0, a UTF-8 header), which np.load reads."""
-    fmt = np.lib.format
+    """The dtype a ``.npy`` file's header declares (:func:`~quantize.artifact.npy_dtype`)."""
     with open(path, "rb") as f:
-        version = fmt.read_magic(f)
-        if version == (1, 0):
-            return fmt.read_array_header_1_0(f)[2]
-        if version == (2, 0):
-            return fmt.read_array_header_2_0(f)[2]
-    return None
+        return npy_dtype(f)
 
 
 def _timesteps_note(timesteps: int | None) -> str:

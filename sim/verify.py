@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from quantize.artifact import NPY_MAGIC, Artifact, check_outside
+from quantize.artifact import NPY_MAGIC, Artifact, check_outside, npy_dtype
 from quantize.golden import GoldenModel, GoldenResult
 from spinal_hw.config import ArrayConfig
 from spinal_hw.errors import InputError, OutputError, SpinalError, one_line
@@ -282,12 +282,24 @@ def load_result(path: str) -> dict[str, np.ndarray]:
         if magic and not magic.startswith(b"PK") and magic != NPY_MAGIC:
             raise InputError(f"{path}: not an .npz run result of `spinal-hw run` (no .npz "
                              "header)")
-        data = np.load(path, allow_pickle=False)
-        if not isinstance(data, np.lib.npyio.NpzFile):
+        # Named from the header, unread: np.load of an object .npy would refuse it first,
+        # pointing at allow_pickle=.
+        if magic == NPY_MAGIC:
             raise InputError(f"{path}: a plain array, not an .npz run result of "
                              "`spinal-hw run`")
+        data = np.load(path, allow_pickle=False)
         with data:
-            arrays = {k: data[k] for k in data.files}
+            arrays = {}
+            # Only the .npy members are arrays (np.load gives any other's bytes).
+            for member in data.zip.namelist():
+                if not member.endswith(".npy"):
+                    continue
+                key = member[:-len(".npy")]
+                with data.zip.open(member) as f:
+                    if getattr(npy_dtype(f), "hasobject", False):
+                        raise InputError(f"{path}: array '{key}' holds Python objects (never "
+                                         "unpickled), not a run result's numbers")
+                arrays[key] = data[key]
     except FileNotFoundError:
         raise InputError(f"{path}: no such result file") from None
     except IsADirectoryError:

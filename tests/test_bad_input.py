@@ -1470,6 +1470,40 @@ def test_a_file_that_is_no_array_is_named_never_unpickled(valid, tmp_path, kind)
         assert "not an .npz run result of `spinal-hw run` (no .npz header)" in result.err
 
 
+@pytest.mark.parametrize("kind, expected", [
+    ("object-member", "array 'actions_int' holds Python objects (never unpickled), not a run "
+                      "result's numbers"),
+    ("object-npy", "a plain array, not an .npz run result of `spinal-hw run`"),
+    ("raw-member", "missing array 'actions_int' (not a spinal-hw run result)")])
+def test_a_result_of_objects_is_named_never_unpickled(valid, tmp_path, kind, expected):
+    """`compare r.npz bad.npz`, bad.npz holding an object array, passed on numpy's "Object
+    arrays cannot be loaded when allow_pickle=False", an option this tool does not have; an
+    object .npy the same, and a zip member that is no .npy (np.load gives its bytes) ended
+    in exit 3. Each is named from its header, unread: exit 2, one line."""
+    import zipfile
+
+    good = tmp_path / "r.npz"
+    assert invoke("run", "--artifact", valid / "art", "--backend", "golden", "--latents",
+                  valid / "x.npy", "-o", good).code == 0
+    arrays = dict(np.load(good))
+    bad = tmp_path / "bad.npz"
+    if kind == "object-member":
+        np.savez(bad, **{**arrays, "actions_int": np.array([1, "a"], dtype=object)})
+    elif kind == "object-npy":
+        with open(bad, "wb") as f:
+            np.save(f, np.array([1, "a"], dtype=object))
+    else:
+        with zipfile.ZipFile(bad, "w") as z:
+            for key in ("actions_int", "spike_counts", "actions"):
+                z.writestr(key, "not an array")
+    for a, b in ((good, bad), (bad, good)):
+        result = invoke("compare", a, b)
+        assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+        assert f"{bad}: {expected}" in result.err, result.err
+        assert "allow_pickle" not in result.err
+    assert invoke("compare", good, good).code == 0
+
+
 @pytest.mark.parametrize("command", [
     ["verify", "--sim", "amaranth", "--artifact", "art", "--vectors"],
     ["size", "--config", "net.yaml", "--artifact", "art", "--sim", "amaranth",
