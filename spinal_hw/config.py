@@ -513,8 +513,56 @@ class _DuplicateKey(yaml.YAMLError):
         super().__init__(f"duplicate key {key!r} at line {line} (first given at line {first})")
 
 
+#: The most bytes a YAML input (config, mapping, device table) is read to: the shipped ones are
+#: under 5 KB, and read_bytes of /dev/zero or of a multi-gigabyte file given by mistake
+#: filled the memory until the OOM killer ended the process.
+MAX_YAML_BYTES = 1 << 20
+#: The most values a YAML document may hold with its aliases expanded: nine nested lists of
+#: ten aliases each (some 300 bytes) are 10**9 values, which the repr in an error message, or
+#: any walk over them, builds in full (6 levels took 1 GB).
+MAX_YAML_VALUES = 10_000
+
+
+class _Expansive(yaml.YAMLError):
+    """A document whose aliases expand past :data:`MAX_YAML_VALUES` values, or into itself."""
+
+
+def _expanded_values(root: yaml.Node) -> int:
+    """The values ``root`` holds with every alias expanded (each node counted once per place
+    it appears), counted from the shared nodes the composer built, never expanded."""
+    sizes: dict[int, int] = {}
+    open_: set[int] = set()
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, children_done = stack.pop()
+        key = id(node)
+        if key in sizes:
+            continue
+        children = ([item for pair in node.value for item in pair]
+                    if isinstance(node, yaml.MappingNode)
+                    else node.value if isinstance(node, yaml.SequenceNode) else [])
+        if not children_done:
+            if key in open_:
+                raise _Expansive("refers to itself (an alias inside its own anchor)")
+            open_.add(key)
+            stack.append((node, True))
+            stack.extend((child, False) for child in children if id(child) not in sizes)
+            continue
+        open_.discard(key)
+        sizes[key] = min(1 + sum(sizes[id(child)] for child in children), MAX_YAML_VALUES + 1)
+    return sizes[id(root)]
+
+
 class _StrictLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` that refuses a key given twice in one mapping."""
+    """``yaml.SafeLoader`` that refuses a key given twice in one mapping, and a document whose
+    aliases expand past :data:`MAX_YAML_VALUES` values."""
+
+    def compose_document(self) -> yaml.Node:
+        node = super().compose_document()
+        if node is not None and _expanded_values(node) > MAX_YAML_VALUES:
+            raise _Expansive(f"holds more than {MAX_YAML_VALUES} values with its aliases "
+                             "expanded")
+        return node
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
         seen: dict[Any, int] = {}
@@ -539,9 +587,13 @@ def read_yaml(path: str | Path, what: str) -> Any:
     line) and ``what`` it should have been."""
     path = Path(path)
     try:
-        raw = path.read_bytes()
+        with open(path, "rb") as f:
+            raw = f.read(MAX_YAML_BYTES + 1)
     except OSError as err:
         raise ConfigError(f"{path}: cannot read {what} ({err.strerror})") from None
+    if len(raw) > MAX_YAML_BYTES:
+        raise ConfigError(f"{path}: larger than {MAX_YAML_BYTES >> 20} MiB, not a {what} (a "
+                          "YAML file)")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as err:
@@ -551,6 +603,8 @@ def read_yaml(path: str | Path, what: str) -> Any:
         return yaml.load(text, Loader=_StrictLoader)
     except _DuplicateKey as err:
         raise ConfigError(f"{path}: {what} has a {err}") from None
+    except _Expansive as err:
+        raise ConfigError(f"{path}: {what} {err}") from None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""

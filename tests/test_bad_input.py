@@ -1504,6 +1504,46 @@ def test_a_result_of_objects_is_named_never_unpickled(valid, tmp_path, kind, exp
     assert invoke("compare", good, good).code == 0
 
 
+def _alias_bomb(levels: int) -> str:
+    """A network.d_in of ``levels`` nested lists of ten aliases each: 10**levels values."""
+    items = ["&a0 [x, x, x, x, x, x, x, x, x, x]"]
+    items += [f"&a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]" for i in range(1, levels + 1)]
+    return "network:\n  d_in: [" + ", ".join(items) + "]\n"
+
+
+@pytest.mark.parametrize("kind, expected", [
+    ("bomb", "config holds more than 10000 values with its aliases expanded"),
+    ("recursive", "config refers to itself (an alias inside its own anchor)"),
+    ("huge", "larger than 1 MiB, not a config (a YAML file)")])
+@pytest.mark.parametrize("command", [
+    ["latents", "-n", 1, "-o", "x.npy", "--config"],
+    ["smoothness", "--dataset", SAMPLE, "--mapping"]])
+def test_a_yaml_input_past_its_size_is_refused_unread(tmp_path, monkeypatch, command, kind,
+                                                      expected):
+    """`--config /dev/zero` read until the OOM killer ended it (22 GB), and a 300-byte
+    config of nine nested lists of ten aliases each is 10**9 values, which the error's repr
+    built in full (six levels: 1 GB and a line of megabytes). A YAML input (config,
+    mapping) is read to 1 MiB and its aliases counted, not expanded: exit 2, one short
+    line naming the file; anchors and merges as such still load."""
+    bad = tmp_path / "bad.yaml"
+    if kind == "bomb":
+        bad.write_text(_alias_bomb(5))
+    elif kind == "recursive":
+        bad.write_text("network: &n\n  d_in: *n\n")
+    else:
+        bad.write_bytes(b"#" * (1 << 20) + b"\n")
+    monkeypatch.chdir(tmp_path)
+    result = invoke(*command, bad)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err[:300]
+    what = "mapping" if command[0] == "smoothness" else "config"
+    assert f"{bad}: {expected.replace('config', what)}" in result.err, result.err[:300]
+    assert len(result.err) < 300, result.err[:300]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml"]
+    (tmp_path / "ok.yaml").write_text("numerics: &n {input_bits: 8}\narray:\n  columns: 8\n"
+                                      "network: {d_in: 8, timesteps: 2}\n")
+    assert invoke("latents", "-n", 1, "-o", "x.npy", "--config", "ok.yaml").code == 0
+
+
 @pytest.mark.parametrize("command", [
     ["verify", "--sim", "amaranth", "--artifact", "art", "--vectors"],
     ["size", "--config", "net.yaml", "--artifact", "art", "--sim", "amaranth",
