@@ -148,6 +148,19 @@ class LeRobotDataset:
             except (KeyError, TypeError, ValueError):
                 raise DatasetError(f"{path}: episode row without episode_index and length: "
                                    f"{str(row)[:80]}") from None
+        if not self.episodes:
+            # Every reader replays, samples or lists its episodes: none would end in an empty
+            # batch far from here (max() of no episode).
+            raise DatasetError(f"{path}: lists no episode (expected one JSON row per episode, "
+                               "with episode_index and length)")
+        seen: set[int] = set()
+        for e in self.episodes:
+            if e.index in seen:
+                # It was replayed twice by default, and refused as given twice to --episodes,
+                # which the user had not given.
+                raise DatasetError(f"{path}: episode {e.index} is listed twice (one row per "
+                                   "episode)")
+            seen.add(e.index)
         self._by_index = {e.index: e for e in self.episodes}
         self._timebase_checked: set[int] = set()
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import os
 import shutil
 from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import dataclass
@@ -446,6 +447,31 @@ def test_damaged_datasets_are_refused_in_one_line(episode, tmp_path_factory):
             assert result.code == 2, f"{damage}: accepted ({result.err})"
 
     run()
+
+
+@pytest.mark.parametrize("rows, expected", [
+    ("\n\n", "lists no episode (expected one JSON row per episode, with episode_index and "
+             "length)"),
+    ("twice", "episode 0 is listed twice (one row per episode)")])
+@pytest.mark.parametrize("command", [
+    ["smoothness"], ["policy-latents", "-o", "out.npy"],
+    ["cosim", "--backend", "golden", "--max-steps", 2, "-o", "out"],
+    ["train", "--config", "compact", "--steps", 1, "-o", "out"]])
+def test_an_episode_list_of_none_or_one_twice_is_named(tmp_path, monkeypatch, command, rows,
+                                                       expected):
+    """An empty meta/episodes.jsonl ended smoothness in exit 3 (max() of no episode); an
+    episode listed twice was replayed twice by default, and cosim refused it as given twice
+    to --episodes, which was not given. Both are the dataset's fault, named in its file:
+    exit 2, one line, nothing written."""
+    ds = _sample_episode(tmp_path)
+    listing = ds / "meta" / "episodes.jsonl"
+    listing.write_text(rows if rows != "twice" else listing.read_text() * 2)
+    monkeypatch.chdir(tmp_path)
+    before = snapshot(tmp_path)
+    result = invoke(*command, "--dataset", ds)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"{listing}: {expected}" in result.err, result.err
+    assert snapshot(tmp_path) == before and sorted(os.listdir(tmp_path)) == ["ds"]
 
 
 # -- run results -> compare ---------------------------------------------------------------
