@@ -450,8 +450,17 @@ def _element_names(channels: Sequence[ChannelSpec]) -> list[str]:
 
 def check_dataset_dims(dataset: PolicyDataset, config, config_source: str) -> None:
     """Raise :class:`InputError` naming the dataset's columns and the config field when the
-    mapping's state or action width differs from the config's."""
+    mapping's state or action width differs from the config's, and naming the mapping when
+    its camera is none of the dataset's (the policy's cortex reads its frames)."""
     mapping = dataset.mapping
+    cameras = dataset.dataset.camera_keys
+    if mapping.camera not in cameras:
+        # Found only when the first frame was decoded, and named as a fault of info.json
+        # ("no camera feature 'None'" for a mapping without one).
+        said = "gives no field 'camera'" if mapping.camera is None else \
+            f"camera {mapping.camera!r} is not a camera feature of {dataset.dataset.info_path}"
+        raise InputError(f"{mapping.source}: {said} (the policy reads the frames of one of "
+                         f"{cameras})")
     for what, channels, width, key in (
             ("state", mapping.state, config.policy.state_dim, "policy.state_dim"),
             ("action", mapping.action, config.network.d_out, "network.d_out")):

@@ -474,6 +474,31 @@ def test_an_episode_list_of_none_or_one_twice_is_named(tmp_path, monkeypatch, co
     assert snapshot(tmp_path) == before and sorted(os.listdir(tmp_path)) == ["ds"]
 
 
+@pytest.mark.parametrize("camera", ["video.nope", None])
+@pytest.mark.parametrize("command", [
+    ["smoothness"], ["policy-latents", "-o", "out.npy"],
+    ["cosim", "--backend", "golden", "--max-steps", 2, "-o", "out"],
+    ["train", "--config", "compact", "--steps", 1, "-o", "out"]])
+def test_a_mapping_camera_the_dataset_lacks_names_the_mapping(tmp_path, monkeypatch, command,
+                                                             camera):
+    """A --mapping whose camera is none of the dataset's was found when the first frame was
+    decoded and called a fault of info.json ("info.json: no camera feature 'None'" for a
+    mapping without one). Refused before the policy loads, naming the mapping: exit 2."""
+    shipped = ROOT / "spinal_hw" / "configs" / "mappings" / "spinal_arm7_pick_place.yaml"
+    lines = [line for line in shipped.read_text().splitlines()
+             if not line.startswith("camera:")]
+    mapping = tmp_path / "m.yaml"
+    mapping.write_text("\n".join(lines + ([f"camera: {camera}"] if camera else [])) + "\n")
+    monkeypatch.chdir(tmp_path)
+    result = invoke(*command, "--dataset", SAMPLE, "--mapping", mapping)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    said = ("gives no field 'camera'" if camera is None else
+            f"camera 'video.nope' is not a camera feature of {SAMPLE / 'meta' / 'info.json'}")
+    assert (f"{mapping}: {said} (the policy reads the frames of one of "
+            "['video.front_view'])") in result.err, result.err
+    assert sorted(os.listdir(tmp_path)) == ["m.yaml"]
+
+
 # -- run results -> compare ---------------------------------------------------------------
 @st.composite
 def damaged_results(draw, good: dict[str, np.ndarray]):
