@@ -1288,6 +1288,56 @@ def test_a_family_given_twice_is_refused(valid, tmp_path, monkeypatch, command):
     assert not (tmp_path / "cache").exists() and not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("families", ["foo", "ice40,ECP5"])
+@pytest.mark.parametrize("command", [["estimate", "--no-fmax"],
+                                     ["explore", "--latency-budget-ms", 10, "-o", "out"]])
+def test_an_unknown_family_names_the_option(valid, tmp_path, monkeypatch, command, families):
+    """`explore --families foo` said "unknown device family 'foo'", naming no option (verify
+    --family names its own). Now '--families: unknown device family ...', exit 2, before
+    any synthesis."""
+    import spinal_hw.estimate
+    import spinal_hw.size
+
+    def never(*args, **kwargs):
+        raise AssertionError("synthesised")
+
+    monkeypatch.setattr(spinal_hw.estimate, "synthesise_design", never)
+    monkeypatch.setattr(spinal_hw.size, "confirm_by_synthesis", never)
+    monkeypatch.chdir(tmp_path)
+    result = invoke(*command, "--config", valid / "net.yaml", "--families", families,
+                    "--cache", tmp_path / "cache")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    bad = families.split(",")[-1]
+    assert (f"--families: unknown device family '{bad}' (expected one or more of xilinx7, "
+            "ecp5, ice40, comma-separated)") in result.err, result.err
+    assert not (tmp_path / "cache").exists() and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("command, option, value, expected", [
+    (["size", "--sim", "none", "--latency-budget-ms", 10, "-o", "out"], "--spike-rate", "0",
+     "must be in (0, 1], not 0"),
+    (["explore", "--latency-budget-ms", 10, "-o", "out"], "--spike-rate", "-0",
+     "must be in (0, 1], not -0"),
+    (["size", "--sim", "none", "--latency-budget-ms", 10, "-o", "out"], "--spike-rate", "1.5",
+     "must be in (0, 1], not 1.5"),
+    (["lockstep", "a", "b"], "--reset-every", "0",
+     "expected a power of two of at least 2, not '0'"),
+    (["lockstep", "a", "b"], "--reset-every", "-4",
+     "expected a power of two of at least 2, not '-4'")])
+def test_an_option_bound_says_what_is_taken(valid, tmp_path, monkeypatch, command, option,
+                                            value, expected):
+    """`size --spike-rate 1.5` said "must be in [0, 1]" and `--spike-rate 0` then "must be in
+    (0, 1]"; `lockstep --reset-every 0` said "must be >= 1", and 1 is refused as no power of
+    two of at least 2. Each bound is now the one the option takes, from the parser."""
+    monkeypatch.chdir(tmp_path)
+    if command[0] != "lockstep":
+        command = [*command, "--config", valid / "net.yaml"]
+    result = invoke(*command, option, value)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"argument {option}: {expected}" in result.err, result.err
+    assert not os.listdir(tmp_path)
+
+
 def test_a_dataflow_given_twice_is_searched_once(valid, tmp_path):
     """`size --dataflow broadcast,broadcast` evaluated, listed and drew every broadcast
     shape twice (44 points, each twice, where --pe and --neuron-share already kept one of

@@ -319,7 +319,7 @@ def test_version_and_one_line_usage_errors(capsys):
      "argument -n: must be >= 1, not 0"),
     (["cosim", "--max-steps", "0", "--out", "o"], "argument --max-steps: must be >= 1, not 0"),
     (["size", "--config", "c.yaml", "--latency-budget-ms", "1", "--spike-rate", "1.5",
-      "--out", "o"], "argument --spike-rate: must be in [0, 1], not 1.5"),
+      "--out", "o"], "argument --spike-rate: must be in (0, 1], not 1.5"),
     (["train", "--dataset", "d", "--config", "c", "--out", "o", "--seed", "-1"],
      "argument --seed: must be in [0, 4294967295], not -1"),
 ])

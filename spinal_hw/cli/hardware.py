@@ -180,7 +180,11 @@ class Verify(Command):
 
 
 def _power_of_two(text: str) -> int:
-    value = COUNT(text)
+    # Not COUNT's: its "must be >= 1" for 0 said that 1 was taken.
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
     if value < 2 or value & (value - 1):
         raise argparse.ArgumentTypeError(f"expected a power of two of at least 2, not {text!r}")
     return value

@@ -24,7 +24,7 @@ from ..paths import CONFIGS, POLICY, config_path
 
 __all__ = ["ALWAYS_JSON", "BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_DATASET",
            "DEFAULT_POLICY", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "MAX_VECTORS", "PATH",
-           "PROBABILITY", "RTL_BACKEND_NAMES", "SEED", "SEQUENCES", "VECTORS", "Command", "Parser",
+           "RTL_BACKEND_NAMES", "SEED", "SEQUENCES", "SPIKE_RATE", "VECTORS", "Command", "Parser",
            "array_override", "check_cache",
            "check_family",
            "config_file", "design_artifact", "episode_list", "family_list", "force_arg",
@@ -94,12 +94,29 @@ def number(kind: type, low: float, high: float | None = None, what: str = ""):
     return parse
 
 
-#: Option types: counts of at least one, counts from zero, seeds, probabilities. Options
+#: Option types: counts of at least one, counts from zero, seeds. Options
 #: whose library function checks them itself (a latency budget, a clock) are left to it.
 COUNT = number(int, 1, what="a whole number")
 INDEX = number(int, 0, what="a whole number")
 SEED = number(int, 0, 2 ** 32 - 1, what="a whole number")
-PROBABILITY = number(float, 0.0, 1.0, what="a number")
+
+
+def _spike_rate(text: str) -> float:
+    """A spike probability per neuron and step in ``(0, 1]``: 0 is no activity to size for,
+    which Activity.at_rate refused after a parser that said 0 was taken ("must be in
+    [0, 1]")."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, not {text!r}") from None
+    if not 0 < value <= 1:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1], not {text}")
+    return value
+
+
+_spike_rate.__name__ = "float"
+#: The option type of ``--spike-rate``.
+SPIKE_RATE = _spike_rate
 
 #: The most synthetic vectors one command draws (verify --vectors, size --confirm-vectors,
 #: estimate --vectors). They are drawn and run through the golden model at once, some 40 KiB
@@ -195,7 +212,7 @@ def sizing_args(p: argparse.ArgumentParser) -> None:
     group = p.add_mutually_exclusive_group()
     group.add_argument("--activity", default=None, type=PATH,
                        help="latents .npy [N, T, d_in]: size for the golden model's activity")
-    group.add_argument("--spike-rate", type=PROBABILITY, default=None,
+    group.add_argument("--spike-rate", type=SPIKE_RATE, default=None,
                        help="independent spike probability per neuron and step")
     p.add_argument("--max-columns", type=COUNT, default=None)
     p.add_argument("--dataflow", default=",".join(DATAFLOWS),
@@ -252,6 +269,11 @@ def family_list(text: str) -> tuple[str, ...]:
     twice = _repeated(families)
     if twice is not None:
         raise InputError(f"--families: {twice} is given twice")
+    # estimate.family's own refusal named no option ("unknown device family 'foo'").
+    unknown = next((f for f in families if f not in FAMILIES), None)
+    if unknown is not None:
+        raise InputError(f"--families: unknown device family {unknown!r} (expected one or "
+                         f"more of {', '.join(FAMILIES)}, comma-separated)")
     return families
 
 
