@@ -863,6 +863,57 @@ def test_images_only_interrupted_while_renaming_swaps_every_image(valid, shell_d
     assert not [p for p in copy.rglob(".*") if "tmp" in p.name]
 
 
+@pytest.mark.parametrize("text, expected", [
+    ("network:\n  d_in: 8\n", "no 'array' section, which is what --config sets for an "
+                              "artifact (without one the artifact's array would be the "
+                              "defaults)"),
+    ("numerics:\n  input_bits: 4\narray:\n  columns: 2\n",
+     "numerics.input_bits is 4, but the artifact was quantised with 8; --config sets only "
+     "the array (quantise again for another numerics)"),
+    ("network:\n  d_in: 16\narray:\n  columns: 2\n",
+     "network.d_in is 16, but the artifact was quantised with 8; --config sets only the "
+     "array (quantise again for another network)")])
+@pytest.mark.parametrize("command", [
+    ["generate", "-o", "out"], ["verify", "--sim", "amaranth", "--vectors", 1],
+    ["run", "--backend", "amaranth", "--latents", "x.npy", "-o", "out"]])
+def test_a_config_beside_an_artifact_sets_its_array_or_is_refused(valid, tmp_path,
+                                                                  monkeypatch, command, text,
+                                                                  expected):
+    """`generate --config num.yaml` (numerics.input_bits: 4, or a network of other widths)
+    generated the artifact's 8-bit design without a word, and a config without an 'array'
+    section replaced the artifact's array by the defaults. --config beside an artifact sets
+    its array alone: anything it would ignore or reset is refused, before any simulation,
+    nothing written."""
+    import quantize.backends
+    import sim.verify
+
+    def never(*args, **kwargs):
+        raise AssertionError("simulated")
+
+    monkeypatch.setattr(sim.verify, "verify", never)
+    monkeypatch.setattr(quantize.backends, "run_backend", never)
+    shutil.copy(valid / "x.npy", tmp_path / "x.npy")
+    (tmp_path / "c.yaml").write_text(text)
+    monkeypatch.chdir(tmp_path)
+    result = invoke(*command, "--artifact", valid / "art", "--config", "c.yaml")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"c.yaml: {expected}" in result.err, result.err
+    assert sorted(os.listdir(tmp_path)) == ["c.yaml", "x.npy"]
+
+
+@pytest.mark.parametrize("backend", ["golden", "float", "emulation"])
+def test_run_a_config_a_backend_would_ignore_is_refused(valid, tmp_path, backend):
+    """`run --backend golden --config c.yaml` took the config and ignored it (only a
+    simulated design has an array): the same result as without it, which said nothing."""
+    (tmp_path / "c.yaml").write_text("array:\n  columns: 2\n")
+    result = invoke("run", "--artifact", valid / "art", "--backend", backend, "--latents",
+                    valid / "x.npy", "--config", tmp_path / "c.yaml", "-o", tmp_path / "r.npz")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert (f"--config: --backend {backend} has no array to override (only amaranth, "
+            "icarus, verilator, verilator-axi read one; give no --config)") in result.err
+    assert sorted(os.listdir(tmp_path)) == ["c.yaml"]
+
+
 def test_images_only_refuses_a_config_it_would_ignore(valid, shell_design, tmp_path):
     """`generate --images-only --config other.yaml` took the design's own array and said
     nothing of --config; refused now, exit 2, nothing written."""

@@ -12,13 +12,14 @@ import json
 import numpy as np
 
 from ..config import load_config
-from ..errors import SpinalError
+from ..errors import InputError, SpinalError
 from .options import (
     ALWAYS_JSON,
     BACKEND_NAMES,
     COUNT,
     INDEX,
     PATH,
+    RTL_BACKEND_NAMES,
     SEED,
     SEQUENCES,
     Command,
@@ -199,6 +200,12 @@ class Run(Command):
 
         from ..fsutil import atomic_save, check_output_file
 
+        if args.config is not None and args.backend not in RTL_BACKEND_NAMES:
+            # Its array section is all run reads from it, and only a simulated design has
+            # one: the result would be the same without it, which said nothing.
+            raise InputError(f"--config: --backend {args.backend} has no array to override "
+                             f"(only {', '.join(RTL_BACKEND_NAMES)} read one; give no "
+                             "--config)")
         artifact = load_artifact(args.artifact)
         inputs = [args.artifact, args.latents, config_file(args.config)]
         check_output_file(args.output, owned=is_run_result, force=args.force,

@@ -423,9 +423,35 @@ def check_cache(cache: str, artifact: str | None) -> None:
 
 
 def array_override(args: argparse.Namespace, artifact):
-    """The artifact's array parameters, or those of ``--config`` when given."""
+    """The artifact's array parameters, or the 'array' section of ``--config`` when given.
+
+    A config without an 'array' section, or with a network or numerics field other than the
+    artifact's, is refused: the first would replace the artifact's array by the defaults,
+    the second would be ignored (the artifact is quantised), each without a word.
+    """
+    from ..config import config_from_dict, read_yaml
+
     # Not a truthiness test: --config '' is refused by load_config, not the artifact's.
-    return load_config(args.config).array if args.config is not None else artifact.config.array
+    if args.config is None:
+        return artifact.config.array
+    if not args.config:
+        return load_config(args.config).array
+    path = config_path(args.config)
+    given = read_yaml(path, "config")
+    config = config_from_dict(given, str(path))
+    given = given or {}
+    if "array" not in given:
+        raise InputError(f"{path}: no 'array' section, which is what --config sets for an "
+                         "artifact (without one the artifact's array would be the defaults)")
+    for section in ("network", "numerics"):
+        for key in given.get(section) or {}:
+            mine = getattr(getattr(config, section), key)
+            theirs = getattr(getattr(artifact.config, section), key)
+            if mine != theirs:
+                raise InputError(f"{path}: {section}.{key} is {mine!r}, but the artifact was "
+                                 f"quantised with {theirs!r}; --config sets only the array "
+                                 f"(quantise again for another {section})")
+    return config.array
 
 
 def episode_list(text: str | None, available: list[int], source: str) -> list[int]:
