@@ -55,8 +55,11 @@ from spinal_hw.generate import generate
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results" / "equivalence.json"
 BASELINE = "7faa9db"
-#: The calibration designs without shared neuron units (the baseline has none).
-POINTS = [p for p in CALIBRATION_POINTS if "neuron_share" not in p[8]]
+#: The array options the baseline's ``ArrayConfig`` did not have yet.
+NEWER_OPTIONS = frozenset({"neuron_share", "pe"})
+#: The calibration designs the baseline can build: none with shared neuron units or
+#: bit-serial PEs.
+POINTS = [p for p in CALIBRATION_POINTS if not NEWER_OPTIONS & p[8].keys()]
 CYCLES = 1_000_000
 #: The designs whose baseline Verilog tests/test_equivalence.py holds (``--fixtures``):
 #: residual blocks on the row-parallel dataflow (the write-back's old words, the row-parallel

@@ -89,6 +89,15 @@ def test_a_reset_rate_that_leaves_no_random_bits_names_the_option():
         lockstep_verilog(ports, "spinal_accel", reset_every=1 << 61)
 
 
+def test_the_bench_runs_the_designs_of_its_record():
+    """``bench/equivalence.py``'s designs are the baseline-buildable calibration designs, the
+    ones its committed record holds: a calibration design of a newer option (bit-serial PEs)
+    once reached the baseline's generator, which refused it."""
+    record = json.loads(equivalence.RESULTS.read_text())
+    assert [tuple(d["point"]) for d in record["designs"]] == equivalence.POINTS
+    assert all(not equivalence.NEWER_OPTIONS & p[8].keys() for p in equivalence.POINTS)
+
+
 def test_the_split_generator_equals_the_baseline_commits_in_lockstep(tmp_path):
     """The baseline's Verilog (``bench/equivalence.py --fixtures``, generated before the
     accelerator was split into components) against this checkout's generator, on a memory
