@@ -200,9 +200,10 @@ class Run(Command):
 
         from ..fsutil import atomic_save, check_output_file
 
-        if args.config is not None and args.backend not in RTL_BACKEND_NAMES:
+        if args.config and args.backend not in RTL_BACKEND_NAMES:
             # Its array section is all run reads from it, and only a simulated design has
-            # one: the result would be the same without it, which said nothing.
+            # one: the result would be the same without it, which said nothing. (--config ''
+            # is refused as such by array_override.)
             raise InputError(f"--config: --backend {args.backend} has no array to override "
                              f"(only {', '.join(RTL_BACKEND_NAMES)} read one; give no "
                              "--config)")
