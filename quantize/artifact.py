@@ -31,6 +31,8 @@ from spinal_hw.errors import ArtifactError, ConfigError, OutputError
 from spinal_hw.fsutil import atomic_directory, resolve_path, sha256_file
 from spinal_hw.paths import ARTIFACT_FORMAT, ARTIFACT_MANIFEST, is_artifact_dir
 
+from .fixed import signed_range
+
 __all__ = [
     "ARTIFACT_WHAT",
     "FORMAT",
@@ -430,7 +432,7 @@ def _array_fields(layer: dict[str, Any]) -> tuple[set[str], set[str]]:
 
 
 def _load_layer(man: _Manifest, root: Path, files: dict[str, Any], entry: Any,
-                where: str) -> LayerQ:
+                where: str, numerics) -> LayerQ:
     if not isinstance(entry, dict):
         raise man.error(where, f"is {type(entry).__name__}, expected an object")
     scalars = {key: man.get(entry, key, kind, where) for key, kind in _LAYER_FIELDS.items()}
@@ -439,6 +441,13 @@ def _load_layer(man: _Manifest, root: Path, files: dict[str, Any], entry: Any,
     for key in ("n_in", "n_out"):
         if scalars[key] < 1:
             raise man.error(f"{where}.{key}", f"is {scalars[key]}, expected at least 1")
+    # What every quantised layer holds (quantize_spinal): a manifest that is resealed after
+    # an edit passes the digests, and a negative or huge shift then ended the golden model
+    # and the generator in exit 3 ('negative shift count', 'too many digits in integer').
+    for key, (lo, hi) in _LAYER_BOUNDS.items():
+        if not lo <= scalars[key] <= hi:
+            raise man.error(f"{where}.{key}", f"is {scalars[key]}, expected an integer in "
+                                              f"[{lo}, {hi}]")
     refs = man.get(entry, "arrays", "dict", where)
     must, may = _array_fields(entry)
     for name in sorted(must - refs.keys()):
@@ -476,7 +485,36 @@ def _load_layer(man: _Manifest, root: Path, files: dict[str, Any], entry: Any,
             raise ArtifactError(f"{root / rel}: {values.dtype} {list(values.shape)} contradicts "
                                 f"the manifest ({where}: {dtype} {list(shape)})")
         arrays[name] = values
+    _check_words(root, refs, arrays, numerics, where)
     return LayerQ(**{k: v for k, v in scalars.items() if k not in ("n_in", "n_out")}, **arrays)
+
+
+#: The range of each layer scalar the quantiser writes: shifts of an int64 datapath, widths
+#: within the 53 bits the products are exact in (float64 in the golden model's contract).
+_LAYER_BOUNDS = {"gain_shift": (0, 63), "prod_shift": (0, 63), "eps_int": (0, 1 << 62),
+                 "acc_bits": (1, 53), "d_bits": (1, 53), "p_bits": (1, 53)}
+
+
+def _check_words(root: Path, refs: dict[str, Any], arrays: dict[str, np.ndarray], numerics,
+                 where: str) -> None:
+    """Every integer array within the register it is stored in, and each row sum the sum of
+    its weights: a resealed edit out of range ran, its words masked in the memory images, so
+    that the RTL and the golden model disagreed with no word of why."""
+    member = signed_range(numerics.membrane_bits)
+    ranges = {"weight": signed_range(numerics.weight_bits), "bias": member, "threshold": member,
+              "out_bias": member,
+              "beta": (0, (1 << (numerics.beta_frac_bits + 1)) - 1),
+              "gain_table": (0, (1 << numerics.gain_bits) - 1)}
+    for name, (lo, hi) in ranges.items():
+        values = arrays[name]
+        if values.size and not (lo <= values.min() and values.max() <= hi):
+            bad = int(values.min() if values.min() < lo else values.max())
+            raise ArtifactError(f"{root / refs[name]}: holds {bad}, outside the register's "
+                                f"[{lo}, {hi}] ({where}.{name})")
+    rowsum = arrays["rowsum"]
+    if rowsum.size and not np.array_equal(rowsum, arrays["weight"].sum(axis=1)):
+        raise ArtifactError(f"{root / refs['rowsum']}: is not the sum of each row of "
+                            f"{refs['weight']} ({where}.rowsum)")
 
 
 def load_artifact(path: str | Path) -> Artifact:
@@ -523,7 +561,7 @@ def load_artifact(path: str | Path) -> Artifact:
                                       f"{config.numerics.input_bits}")
     man.get(inp, "layer_norm", "bool", "input")
     man.get(inp, "ln_eps", "number", "input")
-    layers = tuple(_load_layer(man, root, files, entry, f"layers[{i}]")
+    layers = tuple(_load_layer(man, root, files, entry, f"layers[{i}]", config.numerics)
                    for i, entry in enumerate(manifest["layers"]))
     return Artifact(config=config, input_scale=float(scale), layers=layers,
                     provenance=manifest["provenance"], path=root)

@@ -348,6 +348,72 @@ def test_damaged_artifacts_are_refused_in_one_line(valid, tmp_path_factory):
     run()
 
 
+def _reseal(root: Path, edit) -> None:
+    """``edit(manifest, root)``, then every file digest and the manifest's own recomputed:
+    an artifact edited by someone who knows the format, which the digests let through."""
+    from quantize.artifact import DIGEST_FIELD, SECTIONS_FIELD, _digest, _section_digests
+    from spinal_hw.fsutil import sha256_file
+
+    manifest = json.loads((root / "manifest.json").read_text())
+    edit(manifest, root)
+    manifest["files"] = {p.relative_to(root).as_posix(): sha256_file(p)
+                         for p in sorted(root.rglob("*"))
+                         if p.is_file() and p.name != "manifest.json"}
+    body = {k: v for k, v in manifest.items() if k not in (SECTIONS_FIELD, DIGEST_FIELD)}
+    body[SECTIONS_FIELD] = _section_digests(body)
+    body[DIGEST_FIELD] = _digest(body)
+    (root / "manifest.json").write_text(json.dumps(body))
+
+
+def _bump_array(layer: int, name: str, value: int | None):
+    """An edit that sets element 0 of ``layers[layer]``'s array ``name`` (adds 1 if None)."""
+    def edit(manifest, root):
+        path = root / manifest["layers"][layer]["arrays"][name]
+        values = np.load(path)
+        values.reshape(-1)[0] = values.reshape(-1)[0] + 1 if value is None else value
+        np.save(path, values)
+    return edit
+
+
+def _set_field(layer: int, key: str, value: int):
+    def edit(manifest, root):
+        manifest["layers"][layer][key] = value
+    return edit
+
+
+@pytest.mark.parametrize("edit, expected", [
+    (_set_field(1, "prod_shift", -3),
+     "manifest.json: field 'layers[1].prod_shift' is -3, expected an integer in [0, 63]"),
+    (_set_field(1, "prod_shift", 10 ** 30),
+     f"manifest.json: field 'layers[1].prod_shift' is {10 ** 30}, expected an integer in "
+     "[0, 63]"),
+    (_set_field(0, "acc_bits", 0),
+     "manifest.json: field 'layers[0].acc_bits' is 0, expected an integer in [1, 53]"),
+    (_bump_array(0, "weight", 1000),
+     "lif_in.weight.npy: holds 1000, outside the register's [-128, 127] (layers[0].weight)"),
+    (_bump_array(0, "beta", -5),
+     "lif_in.beta.npy: holds -5, outside the register's [0, 8191] (layers[0].beta)"),
+    (_bump_array(1, "rowsum", None),
+     "mlp_resnet_blocks_0_ffn_2.rowsum.npy: is not the sum of each row of "
+     "arrays/mlp_resnet_blocks_0_ffn_2.weight.npy (layers[1].rowsum)")])
+def test_a_resealed_artifact_out_of_range_is_refused(valid, tmp_path, edit, expected):
+    """An artifact edited and resealed (every digest recomputed, as the format lets anyone
+    who reads it do) passed load_artifact: a negative or huge shift then ended run and
+    generate in exit 3 ('negative shift count', 'too many digits in integer'), and a word
+    outside its register (a weight of 1000 in 8 bits, a negative decay, a row sum that is
+    not its row's) ran, masked in the memory images, so that the RTL and the golden model
+    disagreed without a word. Each is refused on load, naming the file and field, exit 2."""
+    art = tmp_path / "art"
+    shutil.copytree(valid / "art", art)
+    _reseal(art, edit)
+    for args in (["run", "--backend", "golden", "--latents", valid / "x.npy", "-o",
+                  tmp_path / "r.npz"], ["generate", "-o", tmp_path / "g"]):
+        result = invoke(*args, "--artifact", art)
+        assert result.code == 2 and len(result.err.splitlines()) == 1, (args, result.err)
+        assert f"{art}/" in result.err and expected in result.err, result.err
+    assert sorted(os.listdir(tmp_path)) == ["art"]
+
+
 # -- datasets -> cosim --------------------------------------------------------------------
 def _sample_episode(root: Path) -> Path:
     """Episode 0 of the shipped sample recording, alone, under ``root``."""
