@@ -2,9 +2,11 @@
 
 Usage::
 
-    SPINAL_HW_CACHE=$PWD/build .venv/bin/python bench/equivalence.py            # lockstep
+    SPINAL_HW_CACHE=$PWD/build .venv/bin/python bench/equivalence.py            # lockstep (*)
     SPINAL_HW_CACHE=$PWD/build .venv/bin/python bench/equivalence.py --cells    # and Yosys
     SPINAL_HW_CACHE=$PWD/build .venv/bin/python bench/equivalence.py --table    # from the JSON
+
+(*) keeping the record's cells, with the commit they were synthesised at (:func:`carry_cells`).
 
 Each design of :data:`POINTS` (the calibration designs of ``bench/estimate.py`` the baseline
 can build: both dataflows, residual networks, the external weight port) is generated twice:
@@ -261,8 +263,37 @@ def run(commit: str, cycles: int, cells: bool) -> dict:
                                 ("after_inlined", _cells(after, True))):
                 for row, t in zip(designs, totals, strict=True):
                     row.setdefault("cells", {})[key] = t
-    return {"baseline": commit, "cycles": cycles, "tool": tool_versions()["yosys"],
-            "seconds": round(time.perf_counter() - start, 1), "designs": designs}
+    record = {"baseline": commit, "cycles": cycles, "tool": tool_versions()["yosys"],
+              "seconds": round(time.perf_counter() - start, 1), "commit": _git("rev-parse",
+                                                                           "--short", "HEAD"),
+              "designs": designs}
+    if cells:
+        record["cells_commit"] = record["commit"]
+    return record
+
+
+def _git(*args: str) -> str:
+    return subprocess.run(["git", "-C", str(ROOT), *args], capture_output=True, text=True,
+                          check=True).stdout.strip()
+
+
+def carry_cells(fresh: dict, previous: Path) -> dict:
+    """``fresh``, a lockstep run without ``--cells``, with the cells of the record at
+    ``previous`` when that holds them for the same designs and baseline, and the commit they
+    were synthesised at (``cells_commit``; for a record older than that field, the commit
+    that last wrote it): the lockstep takes minutes and the syntheses an hour, and a run of
+    one must not erase the other's results."""
+    if not previous.is_file():
+        return fresh
+    old = json.loads(previous.read_text())
+    if (old.get("baseline") != fresh["baseline"]
+            or [d["point"] for d in old["designs"]] != [d["point"] for d in fresh["designs"]]
+            or not all("cells" in d for d in old["designs"])):
+        return fresh
+    at = old.get("cells_commit") or _git("log", "-1", "--format=%h", "--", str(previous))
+    designs = [{**row, "cells": was["cells"]}
+               for row, was in zip(fresh["designs"], old["designs"], strict=True)]
+    return {**fresh, "cells_commit": at, "designs": designs}
 
 
 #: The cells besides LUTs the cell table compares.
@@ -279,7 +310,8 @@ def _design_name(point) -> str:
 
 def table(data: dict) -> str:
     """The lockstep record and (with ``--cells``) the cell comparison as Markdown tables."""
-    lines = [f"Baseline {data['baseline']}; {data['cycles']:,} cycles per design.", "",
+    at = f"; lockstep at {data['commit']}" if "commit" in data else ""
+    lines = [f"Baseline {data['baseline']}; {data['cycles']:,} cycles per design{at}.", "",
              "| design | outputs equal every cycle | inferences | action words | resets |",
              "| --- | --- | --- | --- | --- |"]
     for row in data["designs"]:
@@ -290,8 +322,11 @@ def table(data: dict) -> str:
                      f" {ls['actions']:,} | {ls['resets']} |")
     if not all("cells" in row for row in data["designs"]):
         return "\n".join(lines)
+    synthesised = f" (today's synthesised at {data['cells_commit']})" \
+        if "cells_commit" in data else ""
     lines += ["", "LUTs before / after / after with the control inlined, and the other cells "
-              "(" + ", ".join(OTHER_CELLS) + ") of the inlined run against before:", "",
+              "(" + ", ".join(OTHER_CELLS) + f") of the inlined run against before{synthesised}:",
+              "",
               "| design |" + "".join(f" {f} LUT | {f} other |" for f in FAMILIES),
               "| --- |" + " --- | --- |" * len(FAMILIES)]
     for row in data["designs"]:
@@ -333,7 +368,8 @@ def main() -> None:
         write_fixtures(args.baseline, FIXTURES)
         print(FIXTURES)
         return
-    emit(run(args.baseline, args.cycles, args.cells), record)
+    result = run(args.baseline, args.cycles, args.cells)
+    emit(result if args.cells else carry_cells(result, record), record)
 
 
 if __name__ == "__main__":

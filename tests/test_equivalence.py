@@ -98,6 +98,34 @@ def test_the_bench_runs_the_designs_of_its_record():
     assert all(not equivalence.NEWER_OPTIONS & p[8].keys() for p in equivalence.POINTS)
 
 
+def test_a_lockstep_run_keeps_the_records_cells_and_says_when_they_were_synthesised(tmp_path):
+    """A run without ``--cells`` writes the record again: it takes over the syntheses of the
+    same designs (an hour of Yosys) instead of dropping them, naming their commit."""
+    point = [16, 32, 1, 16, 4, 4, False, 2, {}]
+    lock = {"equal": True, "cycles": 10, "inferences": 1, "actions": 16, "resets": 0,
+            "mismatch_cycle": None, "mismatched": []}
+    cell = {"lut": 10, "ff": 5, "bram": 1, "dsp": 2, "lutram": 0}
+    cells = {k: {f: cell for f in equivalence.FAMILIES}
+             for k in ("before", "after", "after_inlined")}
+    previous = tmp_path / "record.json"
+    previous.write_text(json.dumps({"baseline": "b", "commit": "old", "cells_commit": "c0ffee",
+                                    "designs": [{"point": point, "lockstep": lock,
+                                                 "cells": cells}]}))
+    fresh = {"baseline": "b", "cycles": 10, "commit": "new",
+             "designs": [{"point": point, "lockstep": lock}]}
+    carried = equivalence.carry_cells(fresh, previous)
+    assert carried["designs"][0]["cells"] == cells and carried["cells_commit"] == "c0ffee"
+    assert carried["commit"] == "new"
+    text = equivalence.table(carried)
+    assert "cycles per design; lockstep at new." in text
+    assert "(today's synthesised at c0ffee):" in text
+    # Other designs or another baseline: nothing is carried.
+    other = {**fresh, "designs": [{"point": [*point[:7], 4, {}], "lockstep": lock}]}
+    assert "cells_commit" not in equivalence.carry_cells(other, previous)
+    assert "cells_commit" not in equivalence.carry_cells({**fresh, "baseline": "a"}, previous)
+    assert equivalence.carry_cells(fresh, tmp_path / "none.json") is fresh
+
+
 def test_the_split_generator_equals_the_baseline_commits_in_lockstep(tmp_path):
     """The baseline's Verilog (``bench/equivalence.py --fixtures``, generated before the
     accelerator was split into components) against this checkout's generator, on a memory
