@@ -219,6 +219,10 @@ def test_an_internal_error_is_exit_3_in_one_line_and_debug_shows_the_traceback(
     monkeypatch.setenv("SPINAL_HW_DEBUG", "1")
     with pytest.raises(RuntimeError):
         cli(*args)
+    # Off is off: SPINAL_HW_DEBUG=0 showed the traceback, bool('0') being true.
+    for off in ("0", "", "false", "no"):
+        monkeypatch.setenv("SPINAL_HW_DEBUG", off)
+        _one_line_exit(capsys, args, 3, "internal error: RuntimeError: an invariant broke")
 
 
 def test_a_count_too_large_for_memory_is_bad_input_exit_2(capsys, tmp_path):

@@ -77,7 +77,9 @@ def main(argv: list[str] | None = None) -> int:
     import warnings
 
     args = build_parser().parse_args(argv)
-    debug = args.debug or bool(os.environ.get(DEBUG_ENV))
+    # SPINAL_HW_DEBUG=0 (or empty) is off: bool('0') turned the tracebacks on.
+    debug = args.debug or os.environ.get(DEBUG_ENV, "").strip().lower() not in (
+        "", "0", "false", "no", "off")
     prefix = f"spinal-hw {args.command}"
     with warnings.catch_warnings():
         if not debug:
