@@ -226,7 +226,17 @@ def _resume_config(saved: dict[str, Any], config: Config, path: Path) -> None:
         raise CheckpointError(f"{path}: key 'config' is not a valid config") from None
     diff = _first_difference(saved, ours, "")
     if diff:
-        raise ConfigError(f"{path} was trained with {diff}: resume under the same config")
+        # `train --resume --seed 5` said "resume under the same config" of a field the
+        # config file had not changed: the option that also sets it is named.
+        option = next((opt for field_, opt in _OPTION_FIELDS.items()
+                       if diff.startswith(f"{field_} = ")), None)
+        also = f" (set by {option} or the config)" if option else ""
+        raise ConfigError(f"{path} was trained with {diff}{also}: resume under the same "
+                          f"config{f' and {option}' if option else ''}")
+
+
+#: The config fields a train option sets (spinal_hw.cli.policy.Train), by the option.
+_OPTION_FIELDS = {"policy.seed": "--seed", "train.seed": "--seed", "train.qat": "--qat"}
 
 
 # ----------------------------------------------------------------------------------------

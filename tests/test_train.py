@@ -235,6 +235,25 @@ def test_resume_refuses_a_torn_checkpoint(tmp_path, sample_data):
             train(config, dataset, b, resume=True, progress=False, data=data)
 
 
+def test_resume_names_the_option_that_changed_a_field(tmp_path, sample_data):
+    """`train --resume --seed 5` said "was trained with policy.seed = 0, not 5: resume under
+    the same config", of a config file the user had not changed. The field an option sets
+    (--seed, --qat) names the option; any other field the config alone."""
+    dataset, data = sample_data
+    train(tiny_config(steps=2), dataset, tmp_path, progress=False, data=data)
+    cases = [(tiny_config(steps=3, seed=5), "train.seed = 0, not 5 (set by --seed or the "
+                                            "config): resume under the same config and --seed"),
+             (tiny_config(steps=3, qat=True), "train.qat = False, not True (set by --qat or "
+                                              "the config): resume under the same config and "
+                                              "--qat"),
+             (tiny_config(steps=3, lr=1e-3), "train.lr = 0.003, not 0.001: resume under the "
+                                             "same config")]
+    for config, message in cases:
+        with pytest.raises(ConfigError) as info:
+            train(config, dataset, tmp_path, resume=True, progress=False, data=data)
+        assert str(info.value) == f"{tmp_path / 'last.pt'} was trained with {message}"
+
+
 def test_an_out_directory_holding_the_dataset_or_config_is_refused_even_forced(tmp_path,
                                                                               capsys):
     """`train --dataset run/ds -o run --force` replaced run whole and deleted the dataset
