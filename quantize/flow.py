@@ -99,23 +99,26 @@ def quantize_checkpoint(checkpoint: str | Path, config: Config, out: str | Path,
     return quantize_to_directory(model, config, cal, ev, described, out, provenance={
         "checkpoint": str(checkpoint), "checkpoint_sha256": digest,
         "calibration": described if calib is not None else "synthetic (numerics.calib_seed)"},
-        source=str(checkpoint), key_prefix=prefix, force=force, inputs=inputs)
+        source=str(checkpoint), key_prefix=prefix, force=force, inputs=inputs,
+        calib_source=None if calib is None else str(calib))
 
 
 def quantize_to_directory(model: SpinalSNN, config: Config, cal: np.ndarray, ev: np.ndarray,
                           described: str, out: str | Path, provenance: dict[str, Any], *,
                           source: str | None = None, key_prefix: str = "",
-                          force: bool = False, inputs: Iterable[str | Path | None] = ()
+                          force: bool = False, inputs: Iterable[str | Path | None] = (),
+                          calib_source: str | None = None
                           ) -> tuple[Artifact, dict[str, Any]]:
     """Quantise ``model`` on calibration latents ``cal``, report on ``ev`` (described as
     ``described``) and write the artifact with its report to ``out`` atomically.
 
     ``source`` and ``key_prefix`` name the checkpoint file and its key prefix in a
-    :class:`~spinal_hw.errors.QuantizationError`; ``force`` replaces an ``out`` that is
+    :class:`~spinal_hw.errors.QuantizationError`, ``calib_source`` the file ``cal`` was
+    read from when it cannot set the input scale; ``force`` replaces an ``out`` that is
     not an artifact, never one that is or holds one of ``inputs``.
     """
     artifact = quantize_model(model, config, cal, provenance=provenance, source=source,
-                              key_prefix=key_prefix)
+                              key_prefix=key_prefix, calib_source=calib_source)
     report, plot = quantization_report(model, artifact, ev, described)
 
     def extra(root: Path) -> None:

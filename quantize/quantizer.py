@@ -211,7 +211,7 @@ def _bits_signed(magnitude: int) -> int:
 
 def quantize_model(model: SpinalSNN, config: Config, calib: np.ndarray,
                    provenance: dict | None = None, *, source: str | None = None,
-                   key_prefix: str = "") -> Artifact:
+                   key_prefix: str = "", calib_source: str | None = None) -> Artifact:
     """Quantise ``model`` with the formats of ``config``, calibrated on ``calib`` latents.
 
     Parameters
@@ -227,6 +227,9 @@ def quantize_model(model: SpinalSNN, config: Config, calib: np.ndarray,
     key_prefix : str
         Prefix of the spinal keys in that file (``action_model.model.`` for a whole
         policy), so an error names the key exactly as the file holds it.
+    calib_source : str, optional
+        The file ``calib`` was read from (``quantize --calib``), named when the latents
+        themselves cannot set the input scale; else ``source`` is.
 
     Raises
     ------
@@ -253,7 +256,9 @@ def quantize_model(model: SpinalSNN, config: Config, calib: np.ndarray,
         # input scale serves.
         clip = 1.0
     if not clip > 0:
-        raise QuantizationError(f"{where}calibration latents are all zero after "
+        # The latents' fault, not the checkpoint's (which `where` names).
+        who = f"{calib_source}: " if calib_source else where
+        raise QuantizationError(f"{who}calibration latents are all zero after "
                                 "normalisation: cannot set the input scale")
     input_scale = float(symmetric_scale(clip, num.input_bits))
 

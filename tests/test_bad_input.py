@@ -414,6 +414,22 @@ def test_a_resealed_artifact_out_of_range_is_refused(valid, tmp_path, edit, expe
     assert sorted(os.listdir(tmp_path)) == ["art"]
 
 
+@pytest.mark.parametrize("value", [0.0, 3.0e38])
+def test_calibration_latents_that_set_no_scale_name_their_file(valid, tmp_path, value):
+    """`quantize ckpt.pt --calib zeros.npy` (or latents equal across each token, which the
+    LayerNorm makes zero) said "ckpt.pt: calibration latents are all zero after
+    normalisation", naming the checkpoint for the latents' fault. The --calib file is
+    named: exit 2, nothing written."""
+    calib = tmp_path / "flat.npy"
+    np.save(calib, np.full((3, NET["timesteps"], NET["d_in"]), value, dtype=np.float32))
+    result = invoke("quantize", valid / "ckpt.pt", "--config", valid / "net.yaml", "--calib",
+                    calib, "-o", tmp_path / "a")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert (f"error: {calib}: calibration latents are all zero after normalisation: cannot "
+            "set the input scale") in result.err, result.err
+    assert sorted(os.listdir(tmp_path)) == ["flat.npy"]
+
+
 # -- datasets -> cosim --------------------------------------------------------------------
 def _sample_episode(root: Path) -> Path:
     """Episode 0 of the shipped sample recording, alone, under ``root``."""
