@@ -247,6 +247,8 @@ def write_fixtures(commit: str, out: Path) -> None:
 
 def run(commit: str, cycles: int, cells: bool) -> dict:
     start = time.perf_counter()
+    # The checkout's commit as the designs are generated: others may commit during the run.
+    head = _git("rev-parse", "--short", "HEAD")
     # One unpacked baseline tree for its designs and its calibration.
     with (BaselineTree(commit) as tree,
           tempfile.TemporaryDirectory(prefix="spinal-equivalence-") as tmp):
@@ -264,8 +266,7 @@ def run(commit: str, cycles: int, cells: bool) -> dict:
                 for row, t in zip(designs, totals, strict=True):
                     row.setdefault("cells", {})[key] = t
     record = {"baseline": commit, "cycles": cycles, "tool": tool_versions()["yosys"],
-              "seconds": round(time.perf_counter() - start, 1), "commit": _git("rev-parse",
-                                                                           "--short", "HEAD"),
+              "seconds": round(time.perf_counter() - start, 1), "commit": head,
               "designs": designs}
     if cells:
         record["cells_commit"] = record["commit"]
