@@ -6,7 +6,8 @@ Usage::
     SPINAL_HW_CACHE=$PWD/build .venv/bin/python bench/equivalence.py --cells    # and Yosys
     SPINAL_HW_CACHE=$PWD/build .venv/bin/python bench/equivalence.py --table    # from the JSON
 
-(*) keeping the record's cells, with the commit they were synthesised at (:func:`carry_cells`).
+(*) keeping the record's cells, with the commit they were synthesised at (:func:`carry_cells`);
+``--same-verilog COMMIT`` says which designs' Verilog and memory images are still COMMIT's.
 
 Each design of :data:`POINTS` (the calibration designs of ``bench/estimate.py`` the baseline
 can build: both dataflows, residual networks, the external weight port) is generated twice:
@@ -229,6 +230,27 @@ def reordered_table(data: dict) -> str:
     return "\n".join(lines)
 
 
+def same_verilog(commit: str) -> list[dict]:
+    """For each design of :data:`POINTS`, whether this checkout's generator writes the same
+    Verilog and memory images as ``commit``'s, byte for byte (then a synthesis of either is
+    a synthesis of both: the cells recorded at ``commit`` hold today)."""
+    with (BaselineTree(commit) as tree,
+          tempfile.TemporaryDirectory(prefix="spinal-same-verilog-") as tmp):
+        then = baseline_designs(tree, POINTS, Path(tmp) / "then")
+        now = current_designs(POINTS, Path(tmp) / "now")
+        return [{"point": list(p), "design": _design_name(p),
+                 "verilog": _same(a, b, ["spinal_accel.v"]),
+                 "memories": _same(a, b, sorted({f.relative_to(d).as_posix() for d in (a, b)
+                                                 for f in (d / "mem").rglob("*")
+                                                 if f.is_file()}))}
+                for p, a, b in zip(POINTS, then, now, strict=True)]
+
+
+def _same(a: Path, b: Path, names: list[str]) -> bool:
+    return all((a / n).is_file() and (b / n).is_file()
+               and (a / n).read_bytes() == (b / n).read_bytes() for n in names)
+
+
 def write_fixtures(commit: str, out: Path) -> None:
     """The baseline's Verilog and description of :data:`FIXTURE_POINTS` into ``out/<i>``,
     with ``out/source.json`` naming the commit and the points (the test needs no history)."""
@@ -353,6 +375,9 @@ def main() -> None:
                         help="write the baseline's Verilog of FIXTURE_POINTS for the tests")
     parser.add_argument("--reordered", action="store_true",
                         help="synthesise this checkout's designs with their assigns reordered")
+    parser.add_argument("--same-verilog", metavar="COMMIT", default=None,
+                        help="whether each design's Verilog and memory images are COMMIT's "
+                             "(are the cells recorded there today's?)")
     parser.add_argument("--json", default=None,
                         help=f"the record (default {RESULTS.relative_to(ROOT)}, or "
                              f"{REORDERED.relative_to(ROOT)} with --reordered)")
@@ -364,6 +389,10 @@ def main() -> None:
         return
     if args.reordered:
         emit(reordered(), record)
+        return
+    if args.same_verilog:
+        emit({"commit": args.same_verilog, "designs": same_verilog(args.same_verilog)},
+             args.json)
         return
     if args.fixtures:
         write_fixtures(args.baseline, FIXTURES)

@@ -126,6 +126,16 @@ def test_a_lockstep_run_keeps_the_records_cells_and_says_when_they_were_synthesi
     assert equivalence.carry_cells(fresh, tmp_path / "none.json") is fresh
 
 
+def test_same_verilog_tells_which_designs_a_commits_generator_wrote_alike(monkeypatch):
+    """The external feed's handshake fix (c3d7d37) changed the Verilog of the external-port
+    designs, not their memory images; against its own commit a design is the same."""
+    monkeypatch.setattr(equivalence, "POINTS", [EXTERNAL])
+    (now,) = equivalence.same_verilog("HEAD")
+    assert now["verilog"] and now["memories"] and now["point"] == list(EXTERNAL)
+    (before_fix,) = equivalence.same_verilog("c3d7d37~1")
+    assert not before_fix["verilog"] and before_fix["memories"]
+
+
 def test_the_split_generator_equals_the_baseline_commits_in_lockstep(tmp_path):
     """The baseline's Verilog (``bench/equivalence.py --fixtures``, generated before the
     accelerator was split into components) against this checkout's generator, on a memory
