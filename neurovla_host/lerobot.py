@@ -70,6 +70,25 @@ def _read_jsonl(path: Path) -> list[dict[str, Any]]:
     return rows
 
 
+def _episode_row(path: Path, n: int, row: Any) -> EpisodeInfo:
+    """Row ``n`` of ``meta/episodes.jsonl``, its types checked: int() truncated an index of
+    0.7 to episode 0 and took true for 1, tuple() split a task given as one string into its
+    letters (the policy read the task "P"), and a task that was no string ended in exit 3."""
+    if not isinstance(row, dict) or "episode_index" not in row or "length" not in row:
+        raise DatasetError(f"{path}: episode row without episode_index and length: "
+                           f"{str(row)[:80]}")
+    for key in ("episode_index", "length"):
+        value = row[key]
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise DatasetError(f"{path}: row {n}: {key} must be a non-negative integer, not "
+                               f"{json.dumps(value)[:40]}")
+    tasks = row.get("tasks", [])
+    if not isinstance(tasks, list) or not all(isinstance(t, str) for t in tasks):
+        raise DatasetError(f"{path}: row {n}: tasks must be a list of instructions (text), "
+                           f"not {json.dumps(tasks)[:60]}")
+    return EpisodeInfo(row["episode_index"], row["length"], tuple(tasks))
+
+
 @dataclass(frozen=True)
 class EpisodeInfo:
     """One row of ``meta/episodes.jsonl``: index, frame count and task instructions."""
@@ -141,13 +160,8 @@ class LeRobotDataset:
         self.camera_keys = [k for k, v in self.features.items() if v.get("dtype") == "video"]
         path = self.root / "meta" / "episodes.jsonl"
         self.episodes = []
-        for row in _read_jsonl(path):
-            try:
-                self.episodes.append(EpisodeInfo(int(row["episode_index"]), int(row["length"]),
-                                                 tuple(row.get("tasks", ()))))
-            except (KeyError, TypeError, ValueError):
-                raise DatasetError(f"{path}: episode row without episode_index and length: "
-                                   f"{str(row)[:80]}") from None
+        for n, row in enumerate(_read_jsonl(path), 1):
+            self.episodes.append(_episode_row(path, n, row))
         if not self.episodes:
             # Every reader replays, samples or lists its episodes: none would end in an empty
             # batch far from here (max() of no episode).

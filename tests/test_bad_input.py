@@ -556,6 +556,29 @@ def test_an_episode_list_of_none_or_one_twice_is_named(tmp_path, monkeypatch, co
     assert snapshot(tmp_path) == before and sorted(os.listdir(tmp_path)) == ["ds"]
 
 
+@pytest.mark.parametrize("field, value, expected", [
+    ("tasks", "Put the cube", 'tasks must be a list of instructions (text), not "Put the '
+                              'cube"'),
+    ("tasks", [5], "tasks must be a list of instructions (text), not [5]"),
+    ("episode_index", 0.7, "episode_index must be a non-negative integer, not 0.7"),
+    ("episode_index", -3, "episode_index must be a non-negative integer, not -3"),
+    ("length", True, "length must be a non-negative integer, not true")])
+def test_an_episode_row_of_other_types_is_named(tmp_path, monkeypatch, field, value,
+                                                expected):
+    """A row of meta/episodes.jsonl was read with int() and tuple(): a task given as one
+    string became its letters (the policy read the task "P"), an index of 0.7 episode 0,
+    true a length of 1, each exit 0; a task that was no string ended in exit 3. The row's
+    types are checked when the dataset opens: exit 2, naming the file, row and field."""
+    ds = _sample_episode(tmp_path)
+    listing = ds / "meta" / "episodes.jsonl"
+    row = json.loads(listing.read_text())
+    listing.write_text(json.dumps({**row, field: value}) + "\n")
+    monkeypatch.chdir(tmp_path)
+    result = invoke("smoothness", "--dataset", ds)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"{listing}: row 1: {expected}" in result.err, result.err
+
+
 @pytest.mark.parametrize("camera", ["video.nope", None])
 @pytest.mark.parametrize("command", [
     ["smoothness"], ["policy-latents", "-o", "out.npy"],
