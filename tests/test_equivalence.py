@@ -127,13 +127,27 @@ def test_a_lockstep_run_keeps_the_records_cells_and_says_when_they_were_synthesi
 
 
 def test_same_verilog_tells_which_designs_a_commits_generator_wrote_alike(monkeypatch):
-    """The external feed's handshake fix (c3d7d37) changed the Verilog of the external-port
-    designs, not their memory images; against its own commit a design is the same."""
+    """Against its own commit (``git archive HEAD``: no history needed) a design is the same;
+    a changed Verilog or memory image is told apart, each on its own."""
     monkeypatch.setattr(equivalence, "POINTS", [EXTERNAL])
     (now,) = equivalence.same_verilog("HEAD")
     assert now["verilog"] and now["memories"] and now["point"] == list(EXTERNAL)
-    (before_fix,) = equivalence.same_verilog("c3d7d37~1")
-    assert not before_fix["verilog"] and before_fix["memories"]
+    generated = equivalence.current_designs
+
+    def edited(name):
+        def designs(points, out):
+            dirs = generated(points, out)
+            path = next(p for p in sorted(dirs[0].rglob(name)) if p.is_file())
+            path.write_bytes(path.read_bytes() + b"\n")
+            return dirs
+        return designs
+
+    monkeypatch.setattr(equivalence, "current_designs", edited("spinal_accel.v"))
+    (verilog,) = equivalence.same_verilog("HEAD")
+    assert not verilog["verilog"] and verilog["memories"]
+    monkeypatch.setattr(equivalence, "current_designs", edited("*.hex"))
+    (image,) = equivalence.same_verilog("HEAD")
+    assert image["verilog"] and not image["memories"]
 
 
 def test_the_split_generator_equals_the_baseline_commits_in_lockstep(tmp_path):
