@@ -384,6 +384,15 @@ class PolicyDataset:
                 if len(q01) != c.size or len(q99) != c.size:
                     raise DatasetError(f"{self.dataset.stats_path}: q01/q99 of column "
                                        f"'{c.column}' have {len(q01)} elements, not {c.size}")
+                # q01 above q99 flipped the sign of every normalised action, exit 0; a range
+                # past float64 made them NaN, with numpy's warnings on five lines.
+                with np.errstate(over="ignore", invalid="ignore"):
+                    bad = ~(q01 <= q99) | ~np.isfinite(q99 - q01)
+                if bad.any():
+                    i = int(np.argmax(bad))
+                    raise DatasetError(f"{self.dataset.stats_path}: q01/q99 of column "
+                                       f"'{c.column}' must be an ordered, finite range, not "
+                                       f"[{q01[i]:g}, {q99[i]:g}] (element {i})")
                 low.append(q01)
                 high.append(q99)
                 mask.append(np.ones(c.size, dtype=bool))

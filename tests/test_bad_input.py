@@ -579,6 +579,29 @@ def test_an_episode_row_of_other_types_is_named(tmp_path, monkeypatch, field, va
     assert f"{listing}: row 1: {expected}" in result.err, result.err
 
 
+@pytest.mark.parametrize("bounds, shown", [
+    ("swapped", None), ((-1e308, 1e308), "[-1e+308, 1e+308] (element 0)")])
+def test_an_action_range_that_is_none_is_named(tmp_path, monkeypatch, bounds, shown):
+    """meta/stats.json with q01 above q99 flipped the sign of every normalised action,
+    exit 0; a range past float64 (q01 -1e308, q99 1e308) made them NaN with numpy's
+    warnings on five lines of stderr. Refused when the mapping reads the bounds."""
+    ds = _sample_episode(tmp_path)
+    stats_path = ds / "meta" / "stats.json"
+    stats = json.loads(stats_path.read_text())
+    entry = stats["action.delta_eef_position"]
+    if bounds == "swapped":
+        entry["q01"], entry["q99"] = entry["q99"], entry["q01"]
+        shown = f"[{entry['q01'][0]:g}, {entry['q99'][0]:g}] (element 0)"
+    else:
+        entry["q01"], entry["q99"] = [bounds[0]] * 3, [bounds[1]] * 3
+    stats_path.write_text(json.dumps(stats))
+    monkeypatch.chdir(tmp_path)
+    result = invoke("smoothness", "--dataset", ds)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert (f"{stats_path}: q01/q99 of column 'action.delta_eef_position' must be an "
+            f"ordered, finite range, not {shown}") in result.err, result.err
+
+
 @pytest.mark.parametrize("camera", ["video.nope", None])
 @pytest.mark.parametrize("command", [
     ["smoothness"], ["policy-latents", "-o", "out.npy"],
