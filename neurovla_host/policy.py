@@ -35,7 +35,7 @@ from quantize.spinal import (
     load_state_dict_file,
 )
 from spinal_hw.config import Config
-from spinal_hw.errors import CheckpointError, ConfigError
+from spinal_hw.errors import CheckpointError, ConfigError, InputError
 from spinal_hw.fsutil import atomic_save
 
 from .cerebellum import GRU_GatedFiLModulator, Refinement, StateWriteBack, refine
@@ -110,10 +110,15 @@ class NeuroVLAPolicy(nn.Module):
             self.qwen_vl_interface = backbone
         else:
             self.backbone = backbone
-        self.layer_qformer = LayerwiseQFormer(
-            vlm_hidden=backbone.hidden_size, width=net.d_in, num_queries=net.timesteps,
-            layers=pol.qformer_layers, num_hidden_states=backbone.num_hidden_states,
-            heads=pol.qformer_heads, dropout=0.0, seed=pol.seed + 1)
+        try:
+            self.layer_qformer = LayerwiseQFormer(
+                vlm_hidden=backbone.hidden_size, width=net.d_in, num_queries=net.timesteps,
+                layers=pol.qformer_layers, num_hidden_states=backbone.num_hidden_states,
+                heads=pol.qformer_heads, dropout=0.0, seed=pol.seed + 1)
+        except InputError as err:
+            # "layer range '5:2' selects no layer of 3 hidden states" named no key: the
+            # range is the config's, checked against this backbone's stack.
+            raise ConfigError(f"policy.qformer_layers: {err}") from None
         self.edit_model = GRU_GatedFiLModulator(
             d_state=pol.state_dim, width=net.d_in, gru_hidden=pol.gru_hidden,
             gru_layers=pol.gru_layers, fuse=pol.fuse, head=pol.head, seed=pol.seed + 2)

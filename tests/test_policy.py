@@ -65,3 +65,19 @@ def test_a_checkpoint_of_another_size_names_the_key(config, tmp_path):
     torch.save(state, tmp_path / "q.pt")
     with pytest.raises(CheckpointError, match=r"q\.pt: missing key 'layer_qformer\.query_tokens'"):
         load_policy(tmp_path / "q.pt", config)
+
+
+@pytest.mark.parametrize("spec, said", [
+    ("5:2", "layer range '5:2' selects no layer of 3 hidden states"),
+    ("a:b", "layer range 'a:b' is not a python slice like '36:37' or '-6:-1'")])
+def test_a_qformer_range_the_cortex_lacks_names_the_key(config, spec, said):
+    """`policy.qformer_layers: '5:2'` (the compact cortex has 3 hidden states) was refused
+    as "layer range '5:2' selects no layer of 3 hidden states", naming no key of the
+    config. The key is named; the range is the config's, checked against the backbone."""
+    from spinal_hw.errors import ConfigError
+
+    bad = dataclasses.replace(config, policy=dataclasses.replace(config.policy,
+                                                                 qformer_layers=spec))
+    with pytest.raises(ConfigError) as info:
+        build_policy(bad)
+    assert str(info.value) == f"policy.qformer_layers: {said}"
