@@ -297,9 +297,12 @@ def search(artifact, config: Config, budget_ms: float, family: str,
             what = (f"compute: the fastest searched design ({shape}) takes "
                     f"{fastest['cycles']} cycles, {fastest['weight_rows']} of them issuing "
                     "weight rows")
+        # A ratio past 100 as a percentage was hundreds of digits for a budget of 1e-300 ms.
+        ratio = fastest["latency_ms"] / budget_ms
+        excess = (f"{ratio - 1:.1%} over the budget" if ratio < 100 else
+                  f"{ratio:.3g} times the budget")
         raise SizingError(f"no array meets {budget_ms:g} ms at {config.array.clock_mhz:g} MHz; "
-                          f"{what}; it needs {fastest['latency_ms']:.4g} ms, "
-                          f"{fastest['latency_ms'] / budget_ms - 1:.1%} over the budget")
+                          f"{what}; it needs {fastest['latency_ms']:.4g} ms, {excess}")
     near = min(fast, key=_nearness)
     raise SizingError(f"device capacity: no design meeting {budget_ms:g} ms fits "
                       f"{dev['name']}; the nearest to fitting ({NEAREST}) is "

@@ -132,6 +132,19 @@ def test_an_impossible_budget_names_the_binding_constraint(small, capsys):
     assert not (d / "none").exists()
 
 
+def test_a_budget_far_below_reach_says_how_many_times_over(small, capsys):
+    """`--latency-budget-ms 1e-300` said the fastest design was "4569999...(300 digits)...%
+    over the budget". Past 100 times the budget the ratio is given as such."""
+    d, cfg, artifact = small
+    fastest = min(lat for lat, _ in brute_force(artifact).values())
+    code, out, err = size(capsys, d, cfg, "--latency-budget-ms", 1e-300, "--sim", "none",
+                          "--out", d / "none")
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert err.rstrip().endswith(f"it needs {fastest:.4g} ms, {fastest / 1e-300:.3g} times "
+                                 "the budget"), err
+    assert len(err) < 400 and not (d / "none").exists()
+
+
 def test_a_device_too_small_is_reported_with_the_overshoot(small, capsys):
     d, cfg, artifact = small
     hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=1))
