@@ -128,6 +128,10 @@ def _describe(rtl_dir: Path) -> dict[str, Any]:
     try:
         data = json.loads(path.read_text())
         top, ports, params = data["top"], data["ports"], data["parameters"]
+    except FileNotFoundError:
+        # Said as "not a generated design's description" of a file that is not there.
+        raise SimulatorError(f"{path}: missing, so {rtl_dir} holds no generated design (give "
+                             "a `spinal-hw generate` output directory)") from None
     except (OSError, ValueError, KeyError, TypeError):
         raise SimulatorError(f"{path}: not a generated design's description (no readable "
                              "top, ports and parameters; write it with `spinal-hw generate`)"

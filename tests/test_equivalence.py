@@ -68,6 +68,13 @@ def test_designs_with_different_ports_are_refused(tmp_path):
 
 
 def test_a_folder_without_a_design_is_one_line_naming_it(tmp_path):
+    # A description that is not there is said to be missing, not "not a generated design's
+    # description (no readable top, ...)"; one that is there but unreadable is the latter.
+    with pytest.raises(SimulatorError, match=r"spinal_accel\.json: missing, so .* holds no "
+                                             r"generated design \(give a `spinal-hw "
+                                             r"generate` output directory\)"):
+        lockstep(COMPACT, tmp_path, 10)
+    (tmp_path / "spinal_accel.json").write_text("[]")
     with pytest.raises(SimulatorError, match=r"spinal_accel\.json: not a generated design"):
         lockstep(COMPACT, tmp_path, 10)
 
