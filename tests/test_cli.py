@@ -553,7 +553,8 @@ def test_lockstep_that_parts_is_exit_1_naming_the_outputs(capsys, monkeypatch):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["lockstep", "rtl/compact", "."], "spinal_accel.json: not a generated design"),
+    (["lockstep", "rtl/compact", "."],
+     "spinal_accel.json: missing, so . holds no generated design"),
     (["lockstep", "rtl/compact", "rtl/compact", "--reset-every", "48"],
      "argument --reset-every: expected a power of two of at least 2, not '48'"),
     (["lockstep", "rtl/compact", "rtl/compact", "--cycles", "0"],
