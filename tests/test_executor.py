@@ -283,6 +283,38 @@ def test_ctrl_c_cancels_the_sweep_and_leaves_no_partial_cache_entry(tmp_path):
     assert not (tmp_path / "out").exists() and out == ""
 
 
+def test_sigterm_to_the_command_alone_stops_its_tools_and_leaves_no_scratch(tmp_path):
+    """A batch scheduler's time limit sends SIGTERM to the command, not to its Yosys runs: the
+    command unwinds as on Ctrl-C, kills them and leaves no scratch directory in the cache (its
+    default action ended it at once, leaving both)."""
+    import psutil
+
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text("network: {d_in: 2, hidden: 4, blocks: 1, integrator: 2, d_out: 2, "
+                   "timesteps: 2, residual: false, layer_norm: false}\n"
+                   "array: {columns: 1}\n")
+    cache = tmp_path / "cache"
+    argv = [sys.executable, "-m", "spinal_hw.cli", "estimate", "--config", str(cfg),
+            "--families", FAMILY, "--no-fmax", "--cache", str(cache)]
+    proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    parent = psutil.Process(proc.pid)
+    deadline = time.monotonic() + 120
+    tools: list = []
+    while not tools and time.monotonic() < deadline:
+        tools = [p for p in parent.children(recursive=True) if "yosys" in " ".join(p.cmdline())]
+        time.sleep(0.2)
+    assert tools, "Yosys never started"
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143 and err.strip().endswith("spinal-hw estimate: terminated"), err
+    _, alive = psutil.wait_procs(tools, timeout=10)
+    assert not alive, alive
+    leftovers = [p.relative_to(cache) for p in cache.rglob("*")] if cache.exists() else []
+    assert not any(part.startswith(".") for p in leftovers for part in p.parts), leftovers
+    assert not [p for p in leftovers if p.name == "result.json"] and out == ""
+
+
 def test_ctrl_c_before_a_task_reaches_its_tool_stops_the_tool_from_starting():
     # The race behind a Ctrl-C that once waited out a whole synthesis: the signal reaches
     # the processes running at that moment, but a task still preparing its inputs started

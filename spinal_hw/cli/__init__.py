@@ -5,12 +5,14 @@ Every sub-command is a :class:`~spinal_hw.cli.options.Command` of one group modu
 ``run``; its logic is library code. Every sub-command reads the same
 :class:`~spinal_hw.config.Config`; user errors are one line on stderr and exit status 2
 (see :mod:`spinal_hw.errors`), internal errors one line and exit status 3 (the traceback
-under ``--debug`` or ``SPINAL_HW_DEBUG``), and 1 means it ran but was not bit-exact.
+under ``--debug`` or ``SPINAL_HW_DEBUG``), and 1 means it ran but was not bit-exact; Ctrl-C
+is 130 and SIGTERM 143, each after the same clean-up.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 
 from ..errors import SpinalError, one_line
@@ -71,6 +73,32 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
     print(f"spinal-hw: warning: {one_line(message)}", file=sys.stderr)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the command runs: the same unwinding as Ctrl-C (the atomic
+    writers drop their scratch files, a pool kills its tools), then exit status 143."""
+
+
+@contextlib.contextmanager
+def _sigterm_unwinds():
+    """SIGTERM raises :class:`Terminated` while the command runs. Its default action ends
+    the process at once, leaving synthesis scratch directories in the cache and the tools a
+    local pool started running; a batch scheduler's time limit (Slurm, PBS) sends it."""
+    import signal
+
+    def terminated(signum, frame):
+        raise Terminated
+
+    try:
+        previous = signal.signal(signal.SIGTERM, terminated)
+    except ValueError:  # not the main thread (a command run from a test's thread)
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one command; see the module docstring for the exit statuses."""
     import os
@@ -81,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     debug = args.debug or os.environ.get(DEBUG_ENV, "").strip().lower() not in (
         "", "0", "false", "no", "off")
     prefix = f"spinal-hw {args.command}"
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _sigterm_unwinds():
         if not debug:
             warnings.showwarning = _show_warning
         try:
@@ -113,6 +141,9 @@ def main(argv: list[str] | None = None) -> int:
                   f"give a smaller network or fewer sequences, vectors or steps",
                   file=sys.stderr)
             return EXIT_BAD_INPUT
+        except Terminated:
+            print(f"{prefix}: terminated", file=sys.stderr)
+            return 143
         except KeyboardInterrupt:
             print(f"{prefix}: interrupted", file=sys.stderr)
             return 130
