@@ -37,12 +37,21 @@ __all__ = ["FPS_TOLERANCE", "EpisodeInfo", "LeRobotDataset"]
 FPS_TOLERANCE = 0.01
 
 
+#: The most bytes a metadata file is read to: a LeRobot dataset's ``episodes.jsonl`` of
+#: 100,000 episodes is about 10 MiB; a link to ``/dev/zero`` was read until memory ran out.
+MAX_META_BYTES = 64 << 20
+
+
 def _read_text(path: Path) -> str:
     """The UTF-8 text of ``path`` (JSON and JSON Lines are UTF-8 by definition)."""
     try:
-        raw = path.read_bytes()
+        with open(path, "rb") as f:
+            raw = f.read(MAX_META_BYTES + 1)
     except OSError as err:
         raise DatasetError(f"{path}: cannot read ({err.strerror})") from None
+    if len(raw) > MAX_META_BYTES:
+        raise DatasetError(f"{path}: larger than {MAX_META_BYTES >> 20} MiB, not a dataset's "
+                           "metadata (JSON)")
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as err:

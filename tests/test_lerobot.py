@@ -178,6 +178,18 @@ def test_meta_files_that_are_not_utf8_are_named(tmp_path):
         LeRobotDataset(root)
 
 
+@pytest.mark.parametrize("name", ["info.json", "stats.json", "episodes.jsonl"])
+def test_a_metadata_file_linked_to_an_endless_device_is_refused_by_its_size(tmp_path, name):
+    """A link to /dev/zero was read until the machine's memory ran out."""
+    root = copy_dataset(tmp_path)
+    meta = root / "meta" / name
+    meta.unlink()
+    meta.symlink_to("/dev/zero")
+    with pytest.raises(DatasetError, match=rf"^{meta}: larger than 64 MiB, not a dataset's "
+                                           r"metadata \(JSON\)$"):
+        _ = LeRobotDataset(root).stats  # read when first used
+
+
 @pytest.mark.parametrize("chunks", [0, -3, 2.5, True, "1000", None])
 def test_a_chunks_size_that_is_not_a_positive_integer_is_named(tmp_path, chunks):
     """`info.json` with `chunks_size: 0` (found by the nightly bad-input profile) stopped
