@@ -7,7 +7,9 @@ Usage::
     SPINAL_HW_CACHE=$PWD/build .venv/bin/python bench/equivalence.py --table    # from the JSON
 
 (*) keeping the record's cells, with the commit they were synthesised at (:func:`carry_cells`);
-``--same-verilog COMMIT`` says which designs' Verilog and memory images are still COMMIT's.
+``--same-verilog COMMIT`` says which designs' Verilog and memory images are still COMMIT's,
+and ``--refresh-cells`` synthesises only the designs whose Verilog changed since the record's
+cells (:func:`refresh_cells`).
 
 Each design of :data:`POINTS` (the calibration designs of ``bench/estimate.py`` the baseline
 can build: both dataflows, residual networks, the external weight port) is generated twice:
@@ -246,6 +248,32 @@ def same_verilog(commit: str) -> list[dict]:
                 for p, a, b in zip(POINTS, then, now, strict=True)]
 
 
+def refresh_cells(previous: dict) -> dict:
+    """``previous`` (a record with cells) with today's cells: the designs whose Verilog and
+    memory images are still those of its ``cells_commit`` (:func:`same_verilog`) keep their
+    recorded syntheses, which are then today's (the same inputs to the same Yosys), and the
+    others are synthesised again, both flows. Minutes where ``--cells`` takes an hour."""
+    if not all("cells" in d for d in previous["designs"]) or "cells_commit" not in previous:
+        raise SystemExit("the record has no cells (and their commit) to refresh; run --cells")
+    if [tuple(d["point"]) for d in previous["designs"]] != POINTS:
+        raise SystemExit("the record holds other designs than POINTS; run --cells")
+    tool = tool_versions()["yosys"]
+    if previous["tool"] != tool:
+        raise SystemExit(f"the record's cells are of {previous['tool']}, not {tool}; run --cells")
+    same = same_verilog(previous["cells_commit"])
+    changed = [i for i, d in enumerate(same) if not (d["verilog"] and d["memories"])]
+    head = _git("rev-parse", "--short", "HEAD")
+    designs = [dict(d, cells=dict(d["cells"])) for d in previous["designs"]]
+    with tempfile.TemporaryDirectory(prefix="spinal-refresh-") as tmp:
+        dirs = current_designs([POINTS[i] for i in changed], Path(tmp))
+        for key, inline in (("after", False), ("after_inlined", True)):
+            for i, totals in zip(changed, _cells(dirs, inline), strict=True):
+                designs[i]["cells"][key] = totals
+    return {**previous, "designs": designs, "cells_commit": head,
+            "cells_reused": {"from": previous["cells_commit"],
+                             "designs": len(POINTS) - len(changed)}}
+
+
 def _same(a: Path, b: Path, names: list[str]) -> bool:
     return all((a / n).is_file() and (b / n).is_file()
                and (a / n).read_bytes() == (b / n).read_bytes() for n in names)
@@ -316,7 +344,8 @@ def carry_cells(fresh: dict, previous: Path) -> dict:
     at = old.get("cells_commit") or _git("log", "-1", "--format=%h", "--", str(previous))
     designs = [{**row, "cells": was["cells"]}
                for row, was in zip(fresh["designs"], old["designs"], strict=True)]
-    return {**fresh, "cells_commit": at, "designs": designs}
+    reused = {"cells_reused": old["cells_reused"]} if "cells_reused" in old else {}
+    return {**fresh, "cells_commit": at, **reused, "designs": designs}
 
 
 #: The cells besides LUTs the cell table compares.
@@ -347,6 +376,10 @@ def table(data: dict) -> str:
         return "\n".join(lines)
     synthesised = f" (today's synthesised at {data['cells_commit']})" \
         if "cells_commit" in data else ""
+    if "cells_reused" in data:
+        reused = data["cells_reused"]
+        synthesised = (f" (today's of {data['cells_commit']}: {reused['designs']} designs' "
+                       f"Verilog as at {reused['from']}, whose syntheses they keep)")
     lines += ["", "LUTs before / after / after with the control inlined, and the other cells "
               "(" + ", ".join(OTHER_CELLS) + f") of the inlined run against before{synthesised}:",
               "",
@@ -370,6 +403,9 @@ def main() -> None:
     parser.add_argument("--cycles", type=int, default=CYCLES)
     parser.add_argument("--cells", action="store_true",
                         help="synthesise both generators' designs too (about 40 min cold)")
+    parser.add_argument("--refresh-cells", action="store_true",
+                        help="today's cells into the record, synthesising only the designs "
+                             "whose Verilog changed since its cells_commit")
     parser.add_argument("--table", action="store_true", help="render bench/results' record")
     parser.add_argument("--fixtures", action="store_true",
                         help="write the baseline's Verilog of FIXTURE_POINTS for the tests")
@@ -389,6 +425,9 @@ def main() -> None:
         return
     if args.reordered:
         emit(reordered(), record)
+        return
+    if args.refresh_cells:
+        emit(refresh_cells(json.loads(record.read_text())), record)
         return
     if args.same_verilog:
         emit({"commit": args.same_verilog, "designs": same_verilog(args.same_verilog)},
