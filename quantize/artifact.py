@@ -43,7 +43,7 @@ __all__ = [
     "check_outside",
     "is_artifact_dir",
     "load_artifact",
-    "npy_dtype",
+    "npy_holds_objects",
     "save_artifact",
 ]
 
@@ -74,18 +74,15 @@ FLOAT_MODEL = "float/spinal.pt"
 NPY_MAGIC = b"\x93NUMPY"
 
 
-def npy_dtype(f: IO[bytes]) -> np.dtype | None:
-    """The dtype the ``.npy`` header at ``f``'s position declares (the data unread); None for
-    a format version without a public header reader (3.0, a UTF-8 header), which np.load
-    reads. np.load's refusal of an object array points at allow_pickle=, which no option of
-    this tool sets: its callers name such an array themselves from this."""
+def npy_holds_objects(f: IO[bytes]) -> bool:
+    """Whether the ``.npy`` header at ``f``'s position declares Python objects (the data
+    unread). np.load's refusal of an object array points at allow_pickle=, which no option
+    of this tool sets: its callers name such an array themselves from this. A format version
+    without a public header reader (3.0, a UTF-8 header) is left to np.load."""
     fmt = np.lib.format
     version = fmt.read_magic(f)
-    if version == (1, 0):
-        return fmt.read_array_header_1_0(f)[2]
-    if version == (2, 0):
-        return fmt.read_array_header_2_0(f)[2]
-    return None
+    read = {(1, 0): fmt.read_array_header_1_0, (2, 0): fmt.read_array_header_2_0}.get(version)
+    return read is not None and read(f)[2].hasobject
 
 
 #: Per-layer integer arrays and the register width each is stored in (``None``: membrane).

@@ -29,7 +29,7 @@ from quantize.spinal import SpinalSNN
 from spinal_hw.config import Config
 from spinal_hw.errors import InputError, QuantizationError, one_line
 
-from .artifact import NPY_MAGIC, Artifact, LayerQ, npy_dtype
+from .artifact import NPY_MAGIC, Artifact, LayerQ, npy_holds_objects
 from .fixed import gain, gain_shift_for, round_half_up, rsqrt_eps, signed_range, symmetric_scale
 from .golden import normalise_latents
 
@@ -157,7 +157,9 @@ def load_latents(path: str | Path, d_in: int, timesteps: int | None = None) -> n
     try:
         # An object array is named here: np.load's refusal of one points at allow_pickle=,
         # which no option of this tool sets.
-        if getattr(_npy_dtype(path), "hasobject", False):
+        with open(path, "rb") as f:
+            objects = npy_holds_objects(f)
+        if objects:
             raise InputError(f"{path}: latents must be floating point, not object (Python "
                              "objects, which are never unpickled)")
         x = np.load(path, allow_pickle=False)
@@ -171,12 +173,6 @@ def load_latents(path: str | Path, d_in: int, timesteps: int | None = None) -> n
     if not np.isfinite(x).all():
         raise InputError(f"{path}: latents hold NaN or Inf values")
     return x
-
-
-def _npy_dtype(path: Path) -> np.dtype | None:
-    """The dtype a ``.npy`` file's header declares (:func:`~quantize.artifact.npy_dtype`)."""
-    with open(path, "rb") as f:
-        return npy_dtype(f)
 
 
 def _timesteps_note(timesteps: int | None) -> str:

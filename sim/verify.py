@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from quantize.artifact import NPY_MAGIC, Artifact, check_outside, npy_dtype
+from quantize.artifact import NPY_MAGIC, Artifact, check_outside, npy_holds_objects
 from quantize.golden import GoldenModel, GoldenResult
 from spinal_hw.config import ArrayConfig
 from spinal_hw.errors import InputError, OutputError, SpinalError, one_line
@@ -296,7 +296,7 @@ def load_result(path: str) -> dict[str, np.ndarray]:
                     continue
                 key = member[:-len(".npy")]
                 with data.zip.open(member) as f:
-                    if getattr(npy_dtype(f), "hasobject", False):
+                    if npy_holds_objects(f):
                         raise InputError(f"{path}: array '{key}' holds Python objects (never "
                                          "unpickled), not a run result's numbers")
                 arrays[key] = data[key]
