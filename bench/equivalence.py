@@ -331,17 +331,16 @@ def _git(*args: str) -> str:
 def carry_cells(fresh: dict, previous: Path) -> dict:
     """``fresh``, a lockstep run without ``--cells``, with the cells of the record at
     ``previous`` when that holds them for the same designs and baseline, and the commit they
-    were synthesised at (``cells_commit``; for a record older than that field, the commit
-    that last wrote it): the lockstep takes minutes and the syntheses an hour, and a run of
-    one must not erase the other's results."""
+    were synthesised at (``cells_commit``): the lockstep takes minutes and the syntheses an
+    hour, and a run of one must not erase the other's results."""
     if not previous.is_file():
         return fresh
     old = json.loads(previous.read_text())
     if (old.get("baseline") != fresh["baseline"]
             or [d["point"] for d in old["designs"]] != [d["point"] for d in fresh["designs"]]
-            or not all("cells" in d for d in old["designs"])):
+            or not all("cells" in d for d in old["designs"]) ):
         return fresh
-    at = old.get("cells_commit") or _git("log", "-1", "--format=%h", "--", str(previous))
+    at = old["cells_commit"]
     designs = [{**row, "cells": was["cells"]}
                for row, was in zip(fresh["designs"], old["designs"], strict=True)]
     reused = {"cells_reused": old["cells_reused"]} if "cells_reused" in old else {}

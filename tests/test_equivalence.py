@@ -130,6 +130,11 @@ def test_a_lockstep_run_keeps_the_records_cells_and_says_when_they_were_synthesi
     other = {**fresh, "designs": [{"point": [*point[:7], 4, {}], "lockstep": lock}]}
     assert "cells_commit" not in equivalence.carry_cells(other, previous)
     assert "cells_commit" not in equivalence.carry_cells({**fresh, "baseline": "a"}, previous)
+    # Cells that name no commit cannot be placed, so they are not carried either.
+    unnamed = json.loads(previous.read_text())
+    del unnamed["cells_commit"]
+    previous.write_text(json.dumps(unnamed))
+    assert "cells_commit" not in equivalence.carry_cells(fresh, previous)
     assert equivalence.carry_cells(fresh, tmp_path / "none.json") is fresh
 
 
