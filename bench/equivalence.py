@@ -338,7 +338,7 @@ def carry_cells(fresh: dict, previous: Path) -> dict:
     old = json.loads(previous.read_text())
     if (old.get("baseline") != fresh["baseline"]
             or [d["point"] for d in old["designs"]] != [d["point"] for d in fresh["designs"]]
-            or not all("cells" in d for d in old["designs"]) ):
+            or not all("cells" in d for d in old["designs"]) or "cells_commit" not in old):
         return fresh
     at = old["cells_commit"]
     designs = [{**row, "cells": was["cells"]}
