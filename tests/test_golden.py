@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from fractions import Fraction
 
 import numpy as np
@@ -15,7 +16,7 @@ import torch
 
 from quantize.artifact import Artifact
 from quantize.emulate import EmulatedSpinalSNN
-from quantize.golden import GoldenModel
+from quantize.golden import Activity, GoldenModel, normalise_latents
 from quantize.latents import synthetic_latents
 from spinal_hw.config import NetworkConfig, load_config
 from spinal_hw.errors import InputError
@@ -365,3 +366,121 @@ def test_a_persistent_run_joins_every_field_of_its_consecutive_calls(n):
     # the per-step counts are what the accelerator's counters follow
     assert joined.spike_counts.tolist() == np.stack(
         [r.spk.sum(-1) for r in joined.layers if r.spk is not None], 1).tolist()
+
+
+# -- the host side and the activity, by hand -------------------------------------------------
+
+def _tiny(layer_norm=True, **network):
+    """A d_in = 4 network (fc1 6 wide, one block, an integrator of 3 actions, T = 3)."""
+    net = NetworkConfig(d_in=4, hidden=6, blocks=1, integrator=5, d_out=3, timesteps=3,
+                        layer_norm=layer_norm)
+    _, artifact = quantised(net, 3)
+    config = artifact.config
+    config = dataclasses.replace(config, network=dataclasses.replace(config.network,
+                                                                     **network))
+    return dataclasses.replace(artifact, config=config)
+
+
+def test_input_words_are_the_layer_normed_latents_over_the_input_scale():
+    # section 1 and 4.2: x_hat = (x - mean) / sqrt(var + eps), words = round_half_up(x_hat /
+    # input_scale). [1, 2, 3, 6]: mean 3, var (4 + 1 + 0 + 9) / 4 = 3.5; with eps = 0.5 the
+    # root is 2, x_hat = [-1, -0.5, 0, 1.5], and over an LSB of 0.25: [-4, -2, 0, 6].
+    # [5, 5, 5, 5] has var 0: x_hat is 0, whatever eps.
+    artifact = dataclasses.replace(_tiny(ln_eps=0.5), input_scale=0.25)
+    latents = np.array([[[1, 2, 3, 6], [5, 5, 5, 5], [6, 3, 2, 1]]], dtype=np.float64)
+    xq, clipped = GoldenModel(artifact).quantize_input(latents)
+    assert xq.dtype == np.int64
+    assert xq.tolist() == [[[-4, -2, 0, 6], [0, 0, 0, 0], [6, 0, -2, -4]]]
+    assert clipped == 0
+    # over an LSB of 1/128 the first step is [-128, -64, 0, 192]: 192 clips to 127 (one
+    # clipped), -128 is the rail itself and is not clipped
+    words, clipped = GoldenModel(dataclasses.replace(artifact, input_scale=1 / 128)) \
+        .quantize_input(latents[:, :1])
+    assert words.tolist() == [[[-128, -64, 0, 127]]] and clipped == 1
+
+
+def test_input_words_without_layer_norm_round_the_raw_latents_half_up_and_clip():
+    # section 4.2: no LayerNorm, so x_hat = x; over an LSB of 0.5 the ties -2.5, -1.5, 0.5,
+    # 1.5 round up to -2, -1, 1, 2; +-100 / 0.5 = +-200 clip to 127 and -128 (two clipped).
+    artifact = dataclasses.replace(_tiny(layer_norm=False), input_scale=0.5)
+    golden = GoldenModel(artifact)
+    latents = np.array([[[-1.25, -0.75, 0.25, 0.75], [100.0, -100.0, 63.5, -64.0],
+                         [0.0, 0.24, -0.25, -0.26]]])
+    xq, clipped = golden.quantize_input(latents)
+    assert xq.tolist() == [[[-2, -1, 1, 2], [127, -128, 127, -128], [0, 0, 0, -1]]]
+    assert clipped == 2
+    assert golden.input_clipped(latents).tolist() == [2]
+
+
+def test_the_host_layer_norm_runs_in_float64_whatever_the_latents_dtype():
+    # float32 latents (what synthetic_latents and the Q-Former give) are normalised in
+    # float64, as their float64 copy would be; float32's own mean and var differ from that
+    # in the last bits, which moves a word whenever x_hat / input_scale lies near a half
+    x32 = synthetic_latents(3, 2, 7, 5)
+    assert x32.dtype == np.float32
+    x64 = x32.astype(np.float64)
+    mean = x64.sum(axis=-1, keepdims=True) / 7
+    var = ((x64 - mean) ** 2).sum(axis=-1, keepdims=True) / 7
+    by_hand = (x64 - mean) / np.sqrt(var + 1e-5)
+    got = normalise_latents(x32, True, 1e-5)
+    assert got.dtype == np.float64
+    np.testing.assert_allclose(got, by_hand, rtol=1e-13, atol=1e-15)
+    mean32 = x32.mean(axis=-1, keepdims=True)
+    in_float32 = (x32 - mean32) / np.sqrt(x32.var(axis=-1, keepdims=True) + np.float32(1e-5))
+    assert np.abs(in_float32 - by_hand).max() > 1e-9, "the check must tell the two apart"
+    assert normalise_latents(x32, False, 1e-5).tolist() == x32.tolist()
+
+
+@pytest.mark.parametrize("shape", [(2, 3, 5), (3, 4), (1, 2, 3, 4)])
+def test_latents_of_the_wrong_shape_are_refused(shape):
+    golden = GoldenModel(_tiny())
+    with pytest.raises(InputError, match=r"latents must be \[N, T, 4\], not "
+                       + re.escape(str(list(shape)))):
+        golden.quantize_input(np.zeros(shape))
+    with pytest.raises(InputError, match=r"latents must be \[N, T, 4\]"):
+        golden.input_clipped(np.zeros(shape))
+
+
+def test_actions_dequantize_by_each_actions_integrator_scale():
+    artifact = _tiny()
+    out = dataclasses.replace(artifact.integrator, scale=np.array([0.5, 0.25, 2.0]))
+    artifact = dataclasses.replace(artifact, layers=(*artifact.layers[:-1], out))
+    got = GoldenModel(artifact).dequantize_actions(np.array([[[1, -2, 3], [0, 4, -1]]]))
+    assert got.dtype == np.float64
+    assert got.tolist() == [[[0.5, -0.5, 6.0], [0.0, 1.0, -2.0]]]
+
+
+def test_activity_at_a_spike_rate_is_its_documented_expectation():
+    # layers: lif_in 4 -> 6, the block 6 -> 6, li_out 6 -> 3; T = 3. At rate 1/2 a spiking
+    # layer's input has ceil(6 x 1/2) = 3 non-zero words a step and ceil(6 x (1 - 1/8)) =
+    # ceil(5.25) = 6 active in the window; at 1/10: ceil(0.6) = 1 and ceil(6 x 0.271) =
+    # ceil(1.626) = 2. The input layer is dense (4 and 4); spikes: ceil(6 x rate) per step.
+    artifact = _tiny()
+    assert [(q.n_in, q.n_out, q.kind) for q in artifact.layers] == \
+        [(4, 6, "lif"), (6, 6, "lif"), (6, 3, "integrator")]
+    half = Activity.at_rate(artifact, 0.5)
+    assert half.active_inputs.tolist() == [[4, 6, 6]]
+    assert half.nonzero_inputs.tolist() == [[[4, 4, 4], [3, 3, 3], [3, 3, 3]]]
+    assert half.spike_counts.tolist() == [[[3, 3, 3], [3, 3, 3]]]
+    tenth = Activity.at_rate(artifact, 0.1)
+    assert tenth.active_inputs.tolist() == [[4, 2, 2]]
+    assert tenth.nonzero_inputs.tolist() == [[[4, 4, 4], [1, 1, 1], [1, 1, 1]]]
+    assert tenth.spike_counts.tolist() == [[[1, 1, 1], [1, 1, 1]]]
+    worst = Activity.worst(artifact)
+    assert worst.active_inputs.tolist() == [[4, 6, 6]]
+    assert worst.nonzero_inputs.tolist() == [[[4, 4, 4], [6, 6, 6], [6, 6, 6]]]
+    assert worst.spike_counts.tolist() == [[[6, 6, 6], [6, 6, 6]]]
+    assert len(worst) == 1
+
+
+@pytest.mark.parametrize("rate", [0, 0.0, -0.5, 1.0000001, 2, None])
+def test_a_spike_rate_outside_zero_to_one_is_refused(rate):
+    with pytest.raises(InputError, match=r"--spike-rate must be in \(0, 1\], not "
+                       + re.escape(repr(rate))):
+        Activity.at_rate(_tiny(), rate)
+
+
+def test_an_activity_is_immutable():
+    activity = Activity.worst(_tiny())
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        activity.active_inputs = np.zeros((1, 3))
