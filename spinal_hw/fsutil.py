@@ -16,6 +16,9 @@ synthesis cache) or a single file goes through :func:`atomic_directory` or
   :data:`spinal_hw.paths.ARTIFACT_MANIFEST`), which lists every file it holds, so that any
   file added there would make every later load refuse it; nor is one replaced except by a
   command that writes artifacts (its ``owned`` recognises one), ``force`` or not.
+* An output that does not fit (a full file system, a used-up quota, the process's file-size
+  limit) is refused as one :class:`NoRoomError` naming it, whatever the writing library
+  raised (:func:`_no_room`); the folders the write made for it are removed again.
 * The hidden siblings a killed run (SIGKILL, power loss) left behind are removed by the next
   write to the same path, once no process of their PID runs (:func:`remove_stale`); a run
   killed between moving the previous output aside and renaming the new one in gets its
@@ -29,6 +32,7 @@ whose target's folder does not exist is refused rather than that folder made.
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import os
 import re
@@ -38,10 +42,10 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import BinaryIO
 
-from spinal_hw.errors import OutputError
+from spinal_hw.errors import OutputError, SpinalError
 from spinal_hw.paths import is_artifact_dir
 
-__all__ = ["atomic_directory", "atomic_file", "atomic_save", "check_inputs",
+__all__ = ["NoRoomError", "atomic_directory", "atomic_file", "atomic_save", "check_inputs",
            "check_output_dir", "check_output_file", "check_writable", "remove_stale",
            "resolve_output",
            "resolve_path", "sha256_file", "sibling_target", "tmp_sibling", "unprovable"]
@@ -306,22 +310,166 @@ def _check_file(path: Path, name: str, owned: Callable[[Path], bool] | None, for
                           "--force to replace it)")
 
 
-@contextlib.contextmanager
-def _writing(path: Path, *own: Path):
-    """Report an operating-system error on ``path``, its hidden siblings ``own`` or the
-    folders above it as one error naming ``path``: the user typed that path, not the
-    sibling's name. Errors on other files (an input ``fill`` reads) pass unchanged."""
+class NoRoomError(OutputError):
+    """An output that did not fit where it goes: its file system is full, the user's quota
+    there is used up, or a file reached the process's file-size limit (``ulimit -f``).
+
+    Attributes
+    ----------
+    path : Path
+        The output (or cache entry), resolved.
+    code : int
+        ``errno.ENOSPC``, ``errno.EDQUOT`` or ``errno.EFBIG``.
+    """
+
+    def __init__(self, path: Path, code: int, name: str | None = None):
+        self.path, self.code = path, code
+        super().__init__(f"{name or path}: {os.strerror(code)} ({_NO_ROOM[code]}); the "
+                         "output is left as it was")
+
+
+#: The operating system's refusals that say the output does not fit, and what to do.
+_NO_ROOM = {
+    errno.ENOSPC: "the file system holding it is full: free space there or give another "
+                  "output path",
+    errno.EDQUOT: "the disk quota there is used up: free space or give another output path",
+    errno.EFBIG: "a file reached this process's file-size limit (ulimit -f): raise it or "
+                 "write less",
+}
+
+#: Fewer free blocks than this after a failed write mean the file system is full: the
+#: kernel writes what fits before it refuses the rest, so a write that failed for want of
+#: space leaves (next to) none.
+_FULL_BLOCKS = 16
+
+
+def _errno_of(err: BaseException) -> int | None:
+    """The ``errno`` of the first operating-system error in ``err``'s chain of causes: a
+    library may wrap the ``OSError`` its write raised (``torch.save`` into a file object
+    raises a ``RuntimeError`` whose context is the ``OSError``)."""
+    seen: list[BaseException] = []
+    while err is not None and not any(err is s for s in seen):
+        if isinstance(err, OSError) and err.errno is not None:
+            return err.errno
+        seen.append(err)
+        err = err.__cause__ or err.__context__
+    return None
+
+
+def _files(where: Path) -> Iterable[Path]:
+    if where.is_file():
+        yield where
+    elif where.is_dir():
+        for folder, _, names in os.walk(where):
+            for name in names:
+                yield Path(folder, name)
+
+
+def _at_size_limit(where: Path) -> bool:
+    """Whether a file of ``where`` (a file, or the files under a folder) has reached the
+    process's file-size limit (``RLIMIT_FSIZE``): a write stops exactly there."""
     try:
-        yield
-    except OSError as err:
-        where = Path(err.filename) if isinstance(err.filename, str) else None
-        ours = where is not None and (
-            where == path or where in path.parents
+        import resource
+    except ImportError:  # not a Unix
+        return False
+    limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    if limit == resource.RLIM_INFINITY:
+        return False
+    for f in _files(where):
+        with contextlib.suppress(OSError):
+            if f.stat().st_size >= limit:
+                return True
+    return False
+
+
+def _full(where: Path) -> bool:
+    """Whether the file system holding ``where`` is out of space or of inodes."""
+    folder = where if where.is_dir() else where.parent
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return False
+    return st.f_bavail < _FULL_BLOCKS or (st.f_files > 0 and st.f_favail == 0)
+
+
+def _no_room(err: BaseException, where: Path) -> int | None:
+    """``errno.ENOSPC``, ``EDQUOT`` or ``EFBIG`` where ``err``, raised while writing
+    ``where`` (the hidden sibling, before it is removed), says the output did not fit;
+    else ``None``.
+
+    The operating system's ``errno`` decides where ``err`` or its causes carry one. Some
+    writers drop it: numpy's ``tofile`` (under ``np.save`` into a file) raises
+    ``OSError('N requested and M written')``, and ``torch.save`` to a path a
+    ``RuntimeError`` of its zip writer. Then the file system is asked instead: a file of
+    ``where`` at the file-size limit, or no space left where it lies. A failure while
+    there is room stays what it was (a bug remains a bug).
+    """
+    code = _errno_of(err)
+    if code is not None:
+        return code if code in _NO_ROOM else None
+    if _at_size_limit(where):
+        return errno.EFBIG
+    if _full(where):
+        return errno.ENOSPC
+    return None
+
+
+def _ours(err: OSError, path: Path, own: tuple[Path, ...]) -> bool | None:
+    """Whether ``err`` names ``path``, its hidden siblings ``own`` or a folder above it
+    (``None``: it names no file)."""
+    if not isinstance(err.filename, str):
+        return None
+    where = Path(err.filename)
+    return (where == path or where in path.parents
             or (where.parent == path.parent and where.name.startswith(f".{path.name}."))
             or any(where == o or o in where.parents for o in own))
-        if not ours:
+
+
+@contextlib.contextmanager
+def _writing(path: Path, name: str, *own: Path):
+    """Report an operating-system error on ``path`` (called ``name``), its hidden siblings
+    ``own`` or the folders above it as one error naming ``name``: the user typed that
+    path, not the sibling's name. Errors on other files (an input ``fill`` reads) pass
+    unchanged. An output that did not fit (:func:`_no_room` of ``own[0]``, what is being
+    written) is a :class:`NoRoomError`, whatever raised it, unless it names another file."""
+    try:
+        yield
+    except SpinalError:
+        raise
+    except Exception as err:
+        ours = _ours(err, path, own) if isinstance(err, OSError) else None
+        if ours is False:
             raise
-        raise OutputError(f"{path}: cannot write here ({err.strerror or err})") from None
+        code = _no_room(err, own[0] if own else path)
+        if code is not None:
+            raise NoRoomError(path, code, name) from None
+        if ours:
+            raise OutputError(f"{name}: cannot write here ({err.strerror or err})") from None
+        raise
+
+
+def _make_folders(folder: Path) -> list[Path]:
+    """``folder`` and the folders above it made where missing (``mkdir -p``); those it
+    made, deepest first, for :func:`_unmake_folders`."""
+    made = []
+    missing = folder
+    while not missing.exists() and missing.parent != missing:
+        made.append(missing)
+        missing = missing.parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except BaseException:
+        _unmake_folders(made)
+        raise
+    return made
+
+
+def _unmake_folders(made: list[Path]) -> None:
+    """Remove the folders :func:`_make_folders` made, where still empty: a write that
+    failed leaves no trace (another writer's files keep theirs)."""
+    for folder in made:
+        with contextlib.suppress(OSError):
+            folder.rmdir()
 
 
 def sha256_file(path: str | Path) -> str:
@@ -531,15 +679,16 @@ def atomic_directory(out: str | Path, fill: Callable[[Path], None], *,
     remove_stale(path)
     _check_dir(path, name, owned, force, what)
     tmp, old = _sibling(path, "tmp"), _sibling(path, "old")
-    with _writing(path, tmp, old):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        # Ours from an earlier call of this process that died half-way (remove_stale keeps
-        # it).
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir()
+    made: list[Path] = []
     try:
-        with _writing(path, tmp, old):
+        with _writing(path, name, tmp, old):
+            made = _make_folders(path.parent)
+            # Ours from an earlier call of this process that died half-way (remove_stale
+            # keeps it).
+            shutil.rmtree(tmp, ignore_errors=True)
+            tmp.mkdir()
             fill(tmp)
+            _check_size_limit(tmp)
             _check_artifact(path, name, owned)
             _check_dir(path, name, owned, force, what)
             if path.exists():
@@ -549,6 +698,7 @@ def atomic_directory(out: str | Path, fill: Callable[[Path], None], *,
         shutil.rmtree(tmp, ignore_errors=True)
         if old.exists() and not path.exists():
             old.rename(path)
+        _unmake_folders(made)
         raise
     _fsync_dir(path.parent)
     shutil.rmtree(old, ignore_errors=True)
@@ -571,14 +721,36 @@ def atomic_save(out: str | Path, save: Callable[[BinaryIO], None], *,
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as f:
             save(f)
+            f.flush()
+            # numpy's tofile writes a small array through a C stdio buffer whose failed
+            # flush at fclose it ignores (a full disk, the file-size limit): the file ends
+            # before the position numpy set, and no error was raised.
+            end = os.fstat(f.fileno()).st_size
+            if f.tell() > end:
+                raise _LostBytes(f"{f.tell() - end} bytes the writer of {out} wrote were "
+                                 "not written")
 
     return atomic_file(out, write, owned=owned, force=force, what=what, inputs=inputs)
+
+
+class _LostBytes(RuntimeError):
+    """A writer returned, but its file is shorter than what it wrote (:func:`atomic_save`);
+    :func:`_no_room` says why."""
+
+
+def _check_size_limit(tmp: Path) -> None:
+    """Refuse what a writer wrote when a file of it (``tmp``, or a file under it) stops at
+    the file-size limit: a writer that ignores a failed write (numpy's tofile of a small
+    array through a path) returns having written part of it."""
+    if _at_size_limit(tmp):
+        raise OSError(errno.EFBIG, os.strerror(errno.EFBIG))
 
 
 def _write_synced(tmp: Path, write: Callable[[Path], None], path: Path) -> None:
     write(tmp)
     if not tmp.is_file():
         raise RuntimeError(f"the writer of {path} did not write {tmp}")
+    _check_size_limit(tmp)
     fd = os.open(tmp, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -637,19 +809,23 @@ def atomic_file(out: str | Path, write: Callable[[Path], None], *,
     remove_stale(path)
     _check_file(path, name, owned, force, what)
     tmp = tmp_sibling(path)
-    with _writing(path, tmp):
-        path.parent.mkdir(parents=True, exist_ok=True)
+    made: list[Path] = []
+    done = False
     try:
-        with _writing(path, tmp):
+        with _writing(path, name, tmp):
+            made = _make_folders(path.parent)
             _write_synced(tmp, write, path)
             _check_artifact(path, name, owned)
             _check_file(path, name, owned, force, what)
             os.replace(tmp, path)
+        done = True
     finally:
         if tmp.is_dir() and not tmp.is_symlink():
             shutil.rmtree(tmp, ignore_errors=True)
         else:
             tmp.unlink(missing_ok=True)
+        if not done:
+            _unmake_folders(made)
     _fsync_dir(path.parent)
     return path
 
@@ -665,21 +841,46 @@ def cached_directory(root: str | Path, key: str, marker: str,
 
     Raises
     ------
-    Whatever ``make`` raises; its scratch folder is removed and no entry is left.
+    NoRoomError
+        The entry did not fit (a full disk, a quota, the file-size limit), named as
+        ``root/key`` rather than the scratch folder the writer was given.
+    Whatever ``make`` raises; its scratch folder is removed and no entry is left, nor the
+    folders above it that were made for it.
     """
     root = Path(root)
     out = root / key
     if (out / marker).is_file():
         return out
-    root.mkdir(parents=True, exist_ok=True)
-    scratch = Path(tempfile.mkdtemp(prefix=".entry-", dir=root))
+    made: list[Path] = []
+    scratch: Path | None = None
+    done = False
     try:
+        made = _make_folders(root)
+        scratch = Path(tempfile.mkdtemp(prefix=".entry-", dir=root))
         make(scratch / "d")
         try:
             (scratch / "d").rename(out)
         except OSError:
             if not (out / marker).is_file():
                 raise
+        done = True
+    except NoRoomError as err:
+        # A writer in make named its scratch folder, which the user never typed.
+        inside = scratch is not None and (err.path == scratch.resolve()
+                                          or scratch.resolve() in err.path.parents)
+        if not inside:
+            raise
+        raise NoRoomError(out, err.code) from None
+    except SpinalError:
+        raise
+    except Exception as err:
+        code = _no_room(err, scratch or root)
+        if code is None:
+            raise
+        raise NoRoomError(out, code) from None
     finally:
-        shutil.rmtree(scratch, ignore_errors=True)
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
+        if not done:
+            _unmake_folders(made)
     return out

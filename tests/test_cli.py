@@ -435,6 +435,106 @@ def test_a_read_only_file_system_is_one_line_exit_2_for_every_writing_command(fl
         assert err.count("\n") == 1 and "Read-only file system" in err, (name, err)
 
 
+#: Run in a private mount namespace (test below): each command writes into a tmpfs left
+#: with ROOM bytes free (a filler file takes the rest), then the filler goes and whatever
+#: the command left there is listed; then a few commands under a file-size limit.
+_FULL_DISK_DRIVER = """
+import contextlib, io, json, os, resource, shutil, sys
+from spinal_hw.cli import main
+full, big, cache = {full!r}, {big!r}, {cache!r}
+commands, room, in_cache, limited = {commands!r}, {room!r}, {in_cache!r}, {limited!r}
+
+
+def run(name, args):
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = main(args)
+    return [code, err.getvalue()]
+
+
+results, sized = {{}}, {{}}
+os.environ.pop("SPINAL_GEN_CACHE", None)
+home = os.environ.get("SPINAL_HW_CACHE")
+for name, args in commands.items():
+    os.makedirs(cache, exist_ok=True)
+    # The caches of the commands that write one are on the full disk, the others' not.
+    os.environ["SPINAL_HW_CACHE"] = cache if name in in_cache else home
+    st = os.statvfs(full)
+    with open(os.path.join(full, "filler"), "wb") as f:
+        f.write(bytes(st.f_bavail * st.f_frsize - room.get(name, 16384)))
+    results[name] = run(name, args)
+    os.remove(os.path.join(full, "filler"))
+    results[name].append(sorted(os.path.relpath(os.path.join(d, n), full)
+                                for d, ds, fs in os.walk(full) for n in ds + fs))
+    for entry in os.listdir(full):
+        shutil.rmtree(os.path.join(full, entry))
+os.environ["SPINAL_HW_CACHE"] = home
+resource.setrlimit(resource.RLIMIT_FSIZE, (1024, resource.RLIM_INFINITY))
+for name, args in limited.items():
+    sized[name] = [*run(name, args), os.listdir(big)]
+print(json.dumps([results, sized]))
+"""
+
+
+def test_a_full_disk_and_a_file_size_limit_are_one_line_exit_2_and_leave_nothing(flow,
+                                                                                  tmp_path):
+    """Whatever the writer raised on a full disk (numpy's 'N requested and M written',
+    torch's zip-writer RuntimeError, Python's ENOSPC, PyAV's), every writing command says
+    'OUTPUT: No space left on device' in one line, exits 2, and the tmpfs holds nothing
+    afterwards: no partial file, no hidden sibling, no folder made for the output. The
+    caches on that disk (the generated design's, the synthesis scratch) are named too. Under
+    a file-size limit (SIGXFSZ ignored, as Python does) the same is 'File too large'."""
+    full, big = tmp_path / "full", tmp_path / "big"
+    full.mkdir()
+    big.mkdir()
+    out, cache = full / "out", full / "cache"
+    cfg = flow / "small.yaml"
+    sample = ROOT / "spinal_hw" / "data" / "sample"
+    commands = {**_writing_commands(flow, str(out)),
+                "size": ["size", "--config", cfg, "--artifact", flow / "art",
+                         "--latency-budget-ms", 1, "--sim", "none", "-o", out],
+                "policy-latents": ["policy-latents", "--dataset", sample, "-o", out],
+                "estimate": ["estimate", "--config", cfg, "--artifact", flow / "art",
+                             "--families", "ice40", "--no-fmax", "--cache", cache],
+                "verify": ["verify", "--artifact", flow / "art", "--sim", "icarus",
+                           "--vectors", 1]}
+    commands = {name: [str(a) for a in args] for name, args in commands.items()}
+    # What each names: the output, or (written inside it) the artifact cosim writes there,
+    # the cache entry of the generated design, the synthesis scratch of the cache.
+    named = {"cosim": f"{out}/artifact", "verify": f"{cache}/gen/", "estimate": f"{cache}/."}
+    limited = {name: [str(a) for a in _writing_commands(flow, str(big / "out"))[name]]
+               for name in ("init", "latents", "quantize", "run")}
+    driver = tmp_path / "driver.py"
+    driver.write_text(_FULL_DISK_DRIVER.format(
+        full=str(full), big=str(big), cache=str(cache), commands=commands,
+        # latents -n 2 is one page: none left for it.
+        room={"latents": 0}, in_cache=["verify"], limited=limited))
+    # 8 MiB: room for each command's work before its output (cosim's artifact, train's
+    # first checkpoint), filled but for ROOM bytes before each.
+    script = f"mount -t tmpfs -o size=8m tmpfs {full} && exec {sys.executable} {driver}"
+    done = subprocess.run(["unshare", "--map-root-user", "--mount", "sh", "-c", script],
+                          capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert done.returncode == 0, done.stderr
+    results, sized = json.loads(done.stdout.splitlines()[-1])
+    assert set(results) == set(commands)
+    for name, (code, err, left) in results.items():
+        lines = err.splitlines()
+        # record prints a line per episode recorded before it writes.
+        assert len(lines) == 1 or name == "record", (name, err)
+        assert code == 2, (name, err)
+        assert lines[-1].startswith(f"spinal-hw {name}: error: {named.get(name, out)}"), \
+            (name, err)
+        assert ": No space left on device (" in lines[-1], (name, err)
+        # The cache folder was there before; the rest is what the command left.
+        assert left == (["cache"] if name not in ("train",) else ["cache", "out"]), \
+            (name, left)
+    for name, (code, err, left) in sized.items():
+        assert code == 2, (name, err)
+        assert err.startswith(f"spinal-hw {name}: error: {big / 'out'}: File too large ("), \
+            (name, err)
+        assert err.count("\n") == 1 and left == [], (name, err, left)
+
+
 def test_quantize_and_generate_keep_a_directory_and_a_file_they_did_not_write(flow, capsys,
                                                                               tmp_path):
     """The data-loss probe: `-o d` over someone's notes, `-o notes.txt` over a file."""

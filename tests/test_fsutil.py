@@ -3,9 +3,15 @@ run leaves behind."""
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import json
 import os
+import resource
+import signal
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -424,3 +430,248 @@ def test_nothing_is_written_inside_an_artifact_directory(tmp_path):
     (tmp_path / "web").mkdir()
     (tmp_path / "web" / "manifest.json").write_text('{"name": "an app"}')
     assert fsutil.check_output_file(tmp_path / "web" / "x.npy") == tmp_path / "web" / "x.npy"
+
+
+# -- an output that does not fit ------------------------------------------------------------
+def _disk_full(*args):
+    """What Python's own file writes raise on a full disk: an errno, no file name."""
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+def _wrapped_disk_full(*args):
+    """What ``torch.save`` into a file object raises: its zip writer's ``RuntimeError``,
+    the ``OSError`` of the failed write only its context."""
+    err = RuntimeError("[enforce fail at inline_container.cc:672] . unexpected pos 704 vs 598")
+    err.__context__ = OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    raise err
+
+
+def _half_then(fail):
+    """A writer that writes part of its output, then fails as ``fail`` does."""
+
+    def write(target):
+        if hasattr(target, "write"):
+            target.write(b"half")
+        elif target.is_dir():
+            (target / "half.npy").write_bytes(b"half")
+        else:
+            target.write_bytes(b"half")
+        fail()
+
+    return write
+
+
+def _writers(write):
+    return {"file": lambda out: atomic_file(out, write),
+            "save": lambda out: fsutil.atomic_save(out, write),
+            "directory": lambda out: atomic_directory(out, write, owned=lambda _: True)}
+
+
+@pytest.mark.parametrize("kind", ["file", "save", "directory"])
+@pytest.mark.parametrize("fail, code", [(_disk_full, errno.ENOSPC),
+                                        (_wrapped_disk_full, errno.ENOSPC),
+                                        (lambda: _raise_errno(errno.EDQUOT), errno.EDQUOT),
+                                        (lambda: _raise_errno(errno.EFBIG), errno.EFBIG)])
+def test_an_output_that_does_not_fit_is_one_error_naming_it_and_leaves_nothing(
+        tmp_path, kind, fail, code):
+    """The errno decides, found on the error or among its causes; the output named is the
+    one given (not the hidden sibling), and the folders made for it go again."""
+    out = tmp_path / "new" / "deep" / ("out" if kind == "directory" else "x.npy")
+    with pytest.raises(fsutil.NoRoomError) as caught:
+        _writers(_half_then(fail))[kind](out)
+    assert caught.value.code == code and caught.value.path == out
+    assert str(caught.value).startswith(f"{out}: {os.strerror(code)} (")
+    assert len(str(caught.value).splitlines()) == 1
+    assert _names(tmp_path) == []
+
+
+def _raise_errno(code):
+    raise OSError(code, os.strerror(code))
+
+
+@pytest.mark.parametrize("kind", ["file", "save", "directory"])
+def test_a_full_disk_keeps_the_previous_output(tmp_path, kind):
+    out = tmp_path / ("out" if kind == "directory" else "x.npy")
+    _writers(_half_then(lambda: None))[kind](out)
+    before = sorted(p.name for p in out.rglob("*")) if out.is_dir() else out.read_bytes()
+    with pytest.raises(fsutil.NoRoomError):
+        _writers(_half_then(_disk_full))[kind](out)
+    assert _names(tmp_path) == [out.name]
+    assert (sorted(p.name for p in out.rglob("*")) if out.is_dir() else out.read_bytes()) \
+        == before
+
+
+@pytest.mark.parametrize("kind", ["file", "save", "directory"])
+def test_a_failure_with_room_left_stays_what_it_was(tmp_path, kind):
+    """Without an errno, a failure while the file system has room and no file is at the
+    size limit is not taken for a full disk: a bug stays a bug (exit 3 in the CLI)."""
+
+    def bug():
+        raise RuntimeError("a bug")
+
+    def numpy_short():
+        raise OSError("8192 requested and 6128 written")
+
+    for fail, kind_of in ((bug, RuntimeError), (numpy_short, OSError)):
+        with pytest.raises(kind_of) as caught:
+            _writers(_half_then(fail))[kind](tmp_path / "new" / "x.npy")
+        assert not isinstance(caught.value, SpinalError)
+        assert _names(tmp_path) == []
+    # Another errno on a file of the output is the refusal it was.
+    with pytest.raises(OutputError, match=r"x.npy: cannot write here \(Permission denied\)"):
+        _writers(_half_then(lambda: _raise_errno_on(errno.EACCES, tmp_path / "x.npy")))[kind](
+            tmp_path / "x.npy")
+
+
+def _raise_errno_on(code, path):
+    raise OSError(code, os.strerror(code), str(path))
+
+
+def test_a_full_disk_on_another_file_names_that_file(tmp_path):
+    """An error that names a file outside the output (another writer's) is not the
+    output's: it passes unchanged, with the name the CLI prints."""
+    other = tmp_path / "elsewhere.bin"
+    with pytest.raises(OSError) as caught:
+        atomic_file(tmp_path / "x.npy",
+                    _half_then(lambda: _raise_errno_on(errno.ENOSPC, other)))
+    assert not isinstance(caught.value, SpinalError) and caught.value.filename == str(other)
+
+
+@contextlib.contextmanager
+def _file_size_limit(limit):
+    """``ulimit -f`` of ``limit`` bytes on this process, SIGXFSZ ignored (Python ignores it
+    from startup), so a write past it fails with EFBIG instead of killing the process."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    previous = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (limit, hard))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
+        signal.signal(signal.SIGXFSZ, previous)
+
+
+def _library_writers():
+    """The writers that drop the errno: numpy's tofile (through a file or a path) and
+    torch.save to a path (its C++ file writer)."""
+    import torch
+
+    big = np.zeros(1 << 17)
+    return {"np.save(file)": lambda out: fsutil.atomic_save(out, lambda f: np.save(f, big)),
+            "np.save(path)": lambda out: atomic_file(out, lambda tmp: np.save(tmp, big)),
+            "torch.save(file)": lambda out: fsutil.atomic_save(
+                out, lambda f: torch.save({"w": torch.from_numpy(big)}, f)),
+            "torch.save(path)": lambda out: atomic_file(
+                out, lambda tmp: torch.save({"w": torch.from_numpy(big)}, tmp)),
+            "directory": lambda out: atomic_directory(
+                out.with_suffix(""), lambda d: np.save(d / "w.npy", big), owned=_owned)}
+
+
+def _small_writers():
+    """numpy's tofile of an array smaller than its stdio buffer: the failed flush at its
+    fclose is ignored, and np.save returns having written part of the file."""
+    small = np.zeros(512, dtype=np.float32)
+    return {"small np.save(file)": lambda out: fsutil.atomic_save(out,
+                                                                  lambda f: np.save(f, small)),
+            "small np.save(path)": lambda out: atomic_file(out,
+                                                           lambda tmp: np.save(tmp, small)),
+            "small directory": lambda out: atomic_directory(
+                out.with_suffix(""), lambda d: np.save(d / "w.npy", small), owned=_owned)}
+
+
+def test_a_file_size_limit_is_file_too_large_whatever_the_writer_raised(tmp_path):
+    writers = _library_writers()
+    for name, write in {**writers, **_small_writers()}.items():
+        out = tmp_path / "new" / "x.npy"
+        with _file_size_limit(1024), pytest.raises(fsutil.NoRoomError) as caught:
+            write(out)
+        assert caught.value.code == errno.EFBIG, name
+        assert str(caught.value).startswith(f"{caught.value.path}: File too large ("), name
+        assert _names(tmp_path) == [], name
+    # Under the limit the same writers write, and a failure there is not EFBIG.
+    with _file_size_limit(64 << 20):
+        writers["np.save(path)"](tmp_path / "x.npy")
+        with pytest.raises(RuntimeError, match="a bug"):
+            atomic_file(tmp_path / "y.npy", _half_then(lambda: _raise(RuntimeError("a bug"))))
+    assert _names(tmp_path) == ["x.npy"]
+
+
+def _raise(err):
+    raise err
+
+
+#: Run in a private mount namespace over a small tmpfs (test below): each library writer
+#: fills it and must raise NoRoomError(ENOSPC), leaving the tmpfs as it was.
+_FULL_DISK_DRIVER = """
+import errno, json, os, sys
+from pathlib import Path
+sys.path.insert(0, {tests!r})
+from test_fsutil import _library_writers
+import numpy as np
+from spinal_hw.fsutil import NoRoomError, atomic_save
+full = {full!r}
+results = {{}}
+for name, write in _library_writers().items():
+    try:
+        write(Path(full, "new", "x.npy"))
+        results[name] = "written"
+    except NoRoomError as err:
+        results[name] = [errno.errorcode[err.code], str(err), os.listdir(full)]
+# One page left: np.save's header fits, its small array's stdio flush at fclose does not
+# (and numpy ignores that failure).
+st = os.statvfs(full)
+with open(os.path.join(full, "filler"), "wb") as f:
+    f.write(bytes((st.f_bavail - 1) * st.f_frsize))
+small = np.zeros(1000, dtype=np.float32)
+try:
+    atomic_save(Path(full, "small.npy"), lambda f: np.save(f, small))
+    results["small"] = "written"
+except NoRoomError as err:
+    os.remove(os.path.join(full, "filler"))
+    results["small"] = [errno.errorcode[err.code], str(err), os.listdir(full)]
+print(json.dumps(results))
+"""
+
+
+def test_a_full_file_system_is_no_space_left_whatever_the_writer_raised(tmp_path):
+    """numpy's tofile raises 'N requested and M written' and torch.save to a path a
+    RuntimeError of its zip writer, neither with an errno: the full tmpfs is found by its
+    free space, and nothing is left on it."""
+    full = tmp_path / "full"
+    full.mkdir()
+    driver = tmp_path / "driver.py"
+    driver.write_text(_FULL_DISK_DRIVER.format(tests=str(Path(__file__).parent),
+                                               full=str(full)))
+    # 256 KiB: room for the folders and part of each 1 MiB output.
+    script = f"mount -t tmpfs -o size=256k tmpfs {full} && exec {sys.executable} {driver}"
+    done = subprocess.run(["unshare", "--map-root-user", "--mount", "sh", "-c", script],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    results = json.loads(done.stdout.splitlines()[-1])
+    assert set(results) == {*_library_writers(), "small"}
+    for name, (code, message, left) in results.items():
+        assert code == "ENOSPC", (name, message)
+        assert message.startswith(f"{full}/small.npy" if name == "small" else f"{full}/new/x"), \
+            (name, message)
+        assert ": No space left on device (" in message, (name, message)
+        assert left == [], (name, left)
+
+
+def test_a_cache_entry_that_does_not_fit_is_named_as_the_entry(tmp_path):
+    """The writer in make names its scratch folder; the error names root/key, and neither
+    the scratch folder nor the cache folders made for it stay."""
+    root = tmp_path / "cache" / "gen"
+
+    def make(d):
+        atomic_directory(d, _half_then(_disk_full), owned=_owned)
+
+    with pytest.raises(fsutil.NoRoomError) as caught:
+        fsutil.cached_directory(root, "k", "info.json", make)
+    assert str(caught.value).startswith(f"{root / 'k'}: No space left on device (")
+    assert _names(tmp_path) == []
+    # An errno-less failure in make while the disk has room propagates as it was.
+    with pytest.raises(RuntimeError, match="a bug"):
+        fsutil.cached_directory(root, "k", "info.json", lambda d: _raise(RuntimeError("a bug")))
+    with pytest.raises(fsutil.NoRoomError, match=f"{root / 'k'}: No space"):
+        fsutil.cached_directory(root, "k", "info.json", lambda d: _disk_full())
+    assert _names(tmp_path) == []
