@@ -452,27 +452,29 @@ def run(name, args):
     return [code, err.getvalue()]
 
 
-results, sized = {{}}, {{}}
-os.environ.pop("SPINAL_GEN_CACHE", None)
-home = os.environ.get("SPINAL_HW_CACHE")
-for name, args in commands.items():
-    os.makedirs(cache, exist_ok=True)
-    # The caches of the commands that write one are on the full disk, the others' not.
-    os.environ["SPINAL_HW_CACHE"] = cache if name in in_cache else home
-    st = os.statvfs(full)
-    with open(os.path.join(full, "filler"), "wb") as f:
-        f.write(bytes(st.f_bavail * st.f_frsize - room.get(name, 16384)))
-    results[name] = run(name, args)
-    os.remove(os.path.join(full, "filler"))
-    results[name].append(sorted(os.path.relpath(os.path.join(d, n), full)
-                                for d, ds, fs in os.walk(full) for n in ds + fs))
-    for entry in os.listdir(full):
-        shutil.rmtree(os.path.join(full, entry))
-os.environ["SPINAL_HW_CACHE"] = home
-resource.setrlimit(resource.RLIMIT_FSIZE, (1024, resource.RLIM_INFINITY))
-for name, args in limited.items():
-    sized[name] = [*run(name, args), os.listdir(big)]
-print(json.dumps([results, sized]))
+# The executor's worker processes import this script: they run none of it.
+if __name__ == "__main__":
+    results, sized = {{}}, {{}}
+    os.environ.pop("SPINAL_GEN_CACHE", None)
+    home = os.environ.get("SPINAL_HW_CACHE")
+    for name, args in commands.items():
+        os.makedirs(cache, exist_ok=True)
+        # The caches of the commands that write one are on the full disk, the others' not.
+        os.environ["SPINAL_HW_CACHE"] = cache if name in in_cache else home
+        st = os.statvfs(full)
+        with open(os.path.join(full, "filler"), "wb") as f:
+            f.write(bytes(st.f_bavail * st.f_frsize - room.get(name, 16384)))
+        results[name] = run(name, args)
+        os.remove(os.path.join(full, "filler"))
+        results[name].append(sorted(os.path.relpath(os.path.join(d, n), full)
+                                    for d, ds, fs in os.walk(full) for n in ds + fs))
+        for entry in os.listdir(full):
+            shutil.rmtree(os.path.join(full, entry))
+    os.environ["SPINAL_HW_CACHE"] = home
+    resource.setrlimit(resource.RLIMIT_FSIZE, (1024, resource.RLIM_INFINITY))
+    for name, args in limited.items():
+        sized[name] = [*run(name, args), os.listdir(big)]
+    print(json.dumps([results, sized]))
 """
 
 
@@ -496,12 +498,17 @@ def test_a_full_disk_and_a_file_size_limit_are_one_line_exit_2_and_leave_nothing
                 "policy-latents": ["policy-latents", "--dataset", sample, "-o", out],
                 "estimate": ["estimate", "--config", cfg, "--artifact", flow / "art",
                              "--families", "ice40", "--no-fmax", "--cache", cache],
+                # Its synthesis cache on the full disk (its output is written as size's).
+                "explore": ["explore", "--config", cfg, "--artifact", flow / "art",
+                            "--latency-budget-ms", 1, "--top", 1, "--families", "ice40",
+                            "--cache", cache, "-o", out],
                 "verify": ["verify", "--artifact", flow / "art", "--sim", "icarus",
                            "--vectors", 1]}
     commands = {name: [str(a) for a in args] for name, args in commands.items()}
     # What each names: the output, or (written inside it) the artifact cosim writes there,
     # the cache entry of the generated design, the synthesis scratch of the cache.
-    named = {"cosim": f"{out}/artifact", "verify": f"{cache}/gen/", "estimate": f"{cache}/."}
+    named = {"cosim": f"{out}/artifact", "verify": f"{cache}/gen/", "estimate": f"{cache}/.",
+             "explore": f"{cache}/."}
     limited = {name: [str(a) for a in _writing_commands(flow, str(big / "out"))[name]]
                for name in ("init", "latents", "quantize", "run")}
     driver = tmp_path / "driver.py"
