@@ -11,12 +11,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quantize.golden import GoldenModel
+from quantize.golden import Activity, GoldenModel
 from quantize.latents import synthetic_latents
 from sim.amaranth_backend import run_amaranth
 from spinal_hw.config import ArrayConfig, NetworkConfig
 from spinal_hw.cycle_model import (
     expected_counters,
+    issue_cycles,
     layer_cycle_table,
     layer_cycles,
     performance,
@@ -369,3 +370,82 @@ def test_bit_serial_counters_scale_by_planes_as_documented(residual_artifact, pl
     # The counts layers took counts of more than one bit somewhere: the planes matter.
     counts = [layer.index for layer in bs.layers if layer.q.source == "counts"]
     assert counts and act.nonzero_inputs[:, counts].sum() > 0
+
+
+# -- the counters and the roofline of one hand-written activity ------------------------------
+
+# One inference of the module's network (lif_in 6 -> 9, the block 9 -> 9, li_out 9 -> 3; T =
+# 3; four columns: 3, 3 and 1 tiles): the input layer dense, the block's input active on 4
+# rows in the window (2, 4, 1 non-zero a step), li_out's on 7 (7, 0, 3).
+HAND = Activity(active_inputs=np.array([[6, 4, 7]]),
+                nonzero_inputs=np.array([[[6, 5, 6], [2, 4, 1], [7, 0, 3]]]),
+                spike_counts=np.array([[[1, 2, 3], [4, 5, 6]]]))
+
+
+@pytest.mark.parametrize("name, pe, reads, accumulates, skipped", [
+    # broadcast: a row read per active input and tile: 6 x 3 + 4 x 3 + 7 x 1 = 37; the
+    # detector keeps out (9 - 4) x 3 + (9 - 7) x 1 = 17 (nothing of the dense input layer)
+    ("broadcast", "multiply", 37, 17 * 9 + 7 * 9 + 10 * 3, 17),
+    # row parallel: every step's row lists its own non-zero inputs, of 9 x 3 slots a tile:
+    # reads 18 + 7 x 3 + 10 x 1 = 49, kept out (27 - 7) x 3 + (27 - 10) x 1 = 77
+    ("row_parallel", "multiply", 49, 17 * 9 + 7 * 9 + 10 * 3, 77),
+    # bit-serial on chip: the 8-bit input words take 8 planes (their rows read on each),
+    # spikes one: reads 6 x 8 x 3 + 12 + 7 = 163, accumulates 153 x 8 + 63 + 30
+    ("broadcast", "bit_serial", 163, 17 * 9 * 8 + 7 * 9 + 10 * 3, 17),
+])
+def test_counters_of_a_hand_written_activity(artifact, name, pe, reads, accumulates, skipped):
+    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=4, dataflow=name, pe=pe))
+    assert [(q.n_in, q.n_out, q.tiles, hw.planes(q)) for q in hw.layers] == \
+        [(6, 9, 3, 8 if pe == "bit_serial" else 1), (9, 9, 3, 1), (9, 3, 1, 1)]
+    got = expected_counters(hw, HAND)
+    assert got["weight_reads"].tolist() == [reads]
+    assert got["accumulates"].tolist() == [accumulates]
+    assert got["skipped_inputs"].tolist() == [skipped]
+    assert got["spike_counts"].tolist() == HAND.spike_counts.tolist()
+
+
+def test_a_bit_serial_rooflines_useful_work_counts_every_plane(artifact):
+    # Useful accumulates of a bit-serial design are its counted plane cycles: 17 x 9 x 8 +
+    # 7 x 9 + 10 x 3 = 1317 on 3 x 4 PEs; the memory bound is its 163 on-chip row reads
+    # (one port), above 1317 / 12.
+    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=4, pe="bit_serial"))
+    cycles = sum(layer_cycles(hw, q, int(HAND.active_inputs[0, q.index]),
+                              HAND.nonzero_inputs[0, q.index]) for q in hw.layers)
+    spiking = sum(layer_cycles(hw, q, int(HAND.active_inputs[0, q.index]),
+                               HAND.nonzero_inputs[0, q.index]) for q in hw.layers[1:])
+    got = performance(hw, HAND.active_inputs, HAND.nonzero_inputs)
+    assert got["pes"] == 12
+    assert got["roofline_cycles_mean"] == 163
+    assert got["utilisation"] == pytest.approx(1317 / (12 * cycles), rel=1e-12)
+    assert got["utilisation_spiking_layers"] == pytest.approx((63 + 30) / (12 * spiking),
+                                                              rel=1e-12)
+    assert got["cycles_over_roofline"] == pytest.approx(cycles / 163, rel=1e-12)
+
+
+def test_cycle_figures_are_python_integers(artifact):
+    # What the JSON reports carry: whole numbers written as such (1234, not 1234.0 or a
+    # numpy scalar), for either dataflow, from the numpy counts layer_cycle_table passes.
+    for name in ("broadcast", "row_parallel"):
+        hw = designs(artifact)[name]
+        active, nonzero = activity(hw)
+        got = performance(hw, active, nonzero)
+        assert type(got["cycles_max"]) is int
+        assert got["cycles_max"] == int(layer_cycle_table(hw, active, nonzero).sum(1).max())
+        for q in hw.layers:
+            a, nz = active[0, q.index], nonzero[0, q.index]
+            assert isinstance(a, np.int64)
+            assert type(issue_cycles(hw, q, a, nz)) is int, (name, q.index)
+            assert type(weight_row_reads(hw, q, a, nz)) is int, (name, q.index)
+            assert type(layer_cycles(hw, q, a, nz)) is int, (name, q.index)
+
+
+def test_activities_of_different_lengths_are_refused(artifact):
+    # One more inference of per-step counts than of active inputs is a caller's slip, not
+    # an inference to drop.
+    hw = designs(artifact)["broadcast"]
+    active, nonzero = activity(hw)
+    longer = np.concatenate([nonzero, nonzero[:1]])
+    with pytest.raises(ValueError, match="zip"):
+        performance(hw, active, longer)
+    with pytest.raises(ValueError, match="zip"):
+        expected_counters(hw, Activity(active, longer, np.zeros((N + 1, 2, hw.rows))))
