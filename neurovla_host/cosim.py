@@ -742,7 +742,6 @@ def write_outputs(out: Path, summary: dict[str, Any], rows: list[dict[str, Any]]
     """
     out = check_output_dir(out, owned=is_cosim_output, force=force,
                            what="a cosim output directory")
-    out.mkdir(parents=True, exist_ok=True)
     fields = list(dict.fromkeys(k for r in rows for k in r)) if rows else ["episode", "step"]
 
     def write_csv(tmp: Path) -> None:

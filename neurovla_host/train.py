@@ -370,7 +370,6 @@ def train(config: Config, dataset: PolicyDataset, out: str | Path, *, resume: bo
 
         spinal = FakeQuantSpinal(policy.spinal, config.numerics)
     write_back = DatasetWriteBack(dataset)
-    out.mkdir(parents=True, exist_ok=True)
     held_before = (ckpt or {}).get("held_out_before")
     if held_before is None and held is not None:
         held_before = offline_error(policy, held, spinal)

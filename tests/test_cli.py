@@ -533,8 +533,7 @@ def test_a_full_disk_and_a_file_size_limit_are_one_line_exit_2_and_leave_nothing
             (name, err)
         assert ": No space left on device (" in lines[-1], (name, err)
         # The cache folder was there before; the rest is what the command left.
-        assert left == (["cache"] if name not in ("train",) else ["cache", "out"]), \
-            (name, left)
+        assert left == ["cache"], (name, left)
     for name, (code, err, left) in sized.items():
         assert code == 2, (name, err)
         assert err.startswith(f"spinal-hw {name}: error: {big / 'out'}: File too large ("), \
