@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from spinal_hw.config import file_kind, read_capped
 from spinal_hw.errors import DatasetError, one_line
 
 __all__ = ["FPS_TOLERANCE", "EpisodeInfo", "LeRobotDataset"]
@@ -43,10 +44,11 @@ MAX_META_BYTES = 64 << 20
 
 
 def _read_text(path: Path) -> str:
-    """The UTF-8 text of ``path`` (JSON and JSON Lines are UTF-8 by definition)."""
+    """The UTF-8 text of ``path`` (JSON and JSON Lines are UTF-8 by definition), read as every
+    text input is (:func:`spinal_hw.config.read_capped`: a FIFO that nothing writes is
+    refused, not waited on forever)."""
     try:
-        with open(path, "rb") as f:
-            raw = f.read(MAX_META_BYTES + 1)
+        raw = read_capped(path, MAX_META_BYTES)
     except OSError as err:
         raise DatasetError(f"{path}: cannot read ({err.strerror})") from None
     if len(raw) > MAX_META_BYTES:
@@ -57,6 +59,14 @@ def _read_text(path: Path) -> str:
     except UnicodeDecodeError as err:
         raise DatasetError(f"{path}: not UTF-8 text (byte 0x{raw[err.start]:02x} at offset "
                            f"{err.start})") from None
+
+
+def _check_seekable(path: Path, what: str) -> None:
+    """Refuse an episode's parquet or video that is there but no regular file: their readers
+    seek in them, and a FIFO was opened and waited on forever."""
+    kind = file_kind(path)
+    if kind is not None:
+        raise DatasetError(f"{path}: {what} ({kind}, expected a regular file)")
 
 
 def _read_json(path: Path) -> Any:
@@ -258,6 +268,7 @@ class LeRobotDataset:
                        if v.get("dtype") not in ("video", "image", "binary", "string")]
         columns = list(columns)
         path = self.data_path(episode)
+        _check_seekable(path, "cannot read parquet")
         try:
             schema = pq.read_schema(path)
         except (OSError, pa.ArrowException) as err:
@@ -320,6 +331,7 @@ class LeRobotDataset:
             raise DatasetError(f"{path}: frame index {wanted[0]} is negative")
         found: dict[int, np.ndarray] = {}
         half = 0.5 / self.fps
+        _check_seekable(path, f"cannot decode video for camera '{camera}'")
         try:
             with av.open(str(path)) as container:
                 if not container.streams.video:

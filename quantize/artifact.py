@@ -26,7 +26,7 @@ from typing import IO, Any
 import numpy as np
 
 from spinal_hw import __version__
-from spinal_hw.config import Config, config_from_dict
+from spinal_hw.config import Config, config_from_dict, file_kind
 from spinal_hw.errors import ArtifactError, ConfigError, OutputError
 from spinal_hw.fsutil import atomic_directory, resolve_path, sha256_file
 from spinal_hw.paths import ARTIFACT_FORMAT, ARTIFACT_MANIFEST, is_artifact_dir
@@ -404,6 +404,10 @@ def _check_files(man: _Manifest, root: Path, files: dict[str, Any]) -> None:
     on_disk = {p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file()}
     on_disk.discard(ARTIFACT_MANIFEST)
     for rel in sorted(files.keys() - on_disk):
+        kind = file_kind(root / rel)
+        if kind is not None:
+            raise ArtifactError(f"{root / rel}: listed in the manifest as a file, but is "
+                                f"{kind}")
         raise ArtifactError(f"{root / rel}: listed in the manifest but missing")
     for rel in sorted(on_disk - files.keys()):
         raise ArtifactError(f"{root / rel}: not listed in the manifest's 'files' (a file added "
@@ -525,6 +529,11 @@ def load_artifact(path: str | Path) -> Artifact:
     """
     root = Path(path)
     mpath = root / ARTIFACT_MANIFEST
+    # A sealed directory of regular files: a FIFO there was opened and waited on forever, a
+    # link to /dev/zero read until memory ran out.
+    kind = file_kind(mpath)
+    if kind is not None:
+        raise ArtifactError(f"{mpath}: unreadable manifest ({kind}, expected a regular file)")
     try:
         manifest = json.loads(mpath.read_text())
     except FileNotFoundError:

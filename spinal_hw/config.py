@@ -12,6 +12,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import stat
+import time
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -22,7 +25,8 @@ from .errors import ConfigError, one_line
 from .paths import config_path
 
 __all__ = ["ArrayConfig", "Config", "NetworkConfig", "NumericsConfig", "PolicyConfig",
-           "RuntimeConfig", "TrainConfig", "load_config"]
+           "RuntimeConfig", "TrainConfig", "file_kind", "load_config", "read_capped",
+           "read_config"]
 
 
 def _check_int(where: str, value: Any, lo: int, hi: int | None = None) -> None:
@@ -581,14 +585,110 @@ class _StrictLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep)
 
 
+#: What a path that is no regular file is, by the first test of its mode that holds.
+_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a pipe (FIFO)"),
+          (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+          (stat.S_ISSOCK, "a socket"))
+
+
+def file_kind(path: str | Path) -> str | None:
+    """What ``path`` is when it is there and is no regular file (``"a pipe (FIFO)"``, ``"a
+    directory"``, ...), links followed; ``None`` for a regular file or nothing there (the
+    reader then names the problem as it always has)."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):
+        return None
+    if stat.S_ISREG(mode):
+        return None
+    return next((kind for test, kind in _KINDS if test(mode)), "no regular file")
+
+
+#: How long a FIFO that nothing writes to is waited on for a writer before it is refused: a
+#: writer blocked in its own open() of a named FIFO is let in only by the reader's open, and
+#: has this long to get there on a loaded machine (a millisecond when idle).
+FIFO_WRITER_WAIT_S = 2.0
+#: The most bytes one read of a FIFO asks for (a pipe gives at most 64 KiB a read; a larger
+#: request only allocates a larger buffer each time).
+_FIFO_READ = 1 << 20
+
+
+class NoWriter(OSError):
+    """A FIFO with nothing in it and no process that has it open for writing (its
+    ``strerror`` says so, and what was expected)."""
+
+    def __init__(self, waited: float):
+        super().__init__(None, f"a pipe that nothing was written to in {waited:g} s and no "
+                               f"process has open for writing; expected a file, or a pipe a "
+                               f"process writes, as <(...) gives")
+
+
+def read_capped(path: str | Path, limit: int) -> bytes:
+    """The first ``limit + 1`` bytes of ``path`` (more than ``limit`` says it is too large).
+
+    A FIFO is read as its writer writes it (``--config <(...)``, bash's process
+    substitution, is such a pipe), but one that no process writes would block the plain
+    ``open`` forever: it is opened without blocking, and when it stays empty with no writer
+    for :data:`FIFO_WRITER_WAIT_S` it is refused (:class:`NoWriter`). A pipe whose writer
+    holds it open is waited on as long as the writer takes, as ``cat`` waits.
+
+    Raises
+    ------
+    OSError
+        As ``open`` and ``read`` raise it, or :class:`NoWriter`; its ``strerror`` says why.
+    """
+    try:
+        fifo = stat.S_ISFIFO(os.stat(path).st_mode)
+    except OSError:
+        fifo = False  # open() below names the problem
+    if not fifo:
+        with open(path, "rb") as f:
+            return f.read(limit + 1)
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    try:
+        chunks = [_first_fifo_bytes(fd, min(limit + 1, _FIFO_READ))]
+        # Blocking from here: a writer is (or was) there, and the rest comes as it writes.
+        os.set_blocking(fd, True)
+        got = len(chunks[0])
+        while got <= limit:
+            chunk = os.read(fd, min(limit + 1 - got, _FIFO_READ))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            got += len(chunk)
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
+
+
+def _first_fifo_bytes(fd: int, size: int) -> bytes:
+    """The first bytes of the non-blocking FIFO ``fd``, or ``b""`` when a writer holds it
+    open with nothing written yet; :class:`NoWriter` when it stays empty without one."""
+    deadline = time.monotonic() + FIFO_WRITER_WAIT_S
+    while True:
+        try:
+            chunk = os.read(fd, size)
+        except BlockingIOError:
+            return b""  # empty, but a writer has it open: the blocking read waits for it
+        if chunk:
+            return chunk
+        # End of file: no writer now, either none yet (one blocked in its open() of a named
+        # FIFO comes in a moment) or one that closed it without writing a byte.
+        if time.monotonic() >= deadline:
+            raise NoWriter(FIFO_WRITER_WAIT_S)
+        # Not select(): a writer that came and went leaves the FIFO "readable" at end of
+        # file, and select would spin until the deadline.
+        time.sleep(0.02)
+
+
 def read_yaml(path: str | Path, what: str) -> Any:
     """Parse a YAML file; an unreadable file, a file that is not UTF-8 text, bad YAML or a key
     given twice in one mapping is a one-line :class:`ConfigError` naming the file (and the
-    line) and ``what`` it should have been."""
+    line) and ``what`` it should have been. A pipe is read as it is written (a FIFO without
+    a writer is refused, :func:`read_capped`)."""
     path = Path(path)
     try:
-        with open(path, "rb") as f:
-            raw = f.read(MAX_YAML_BYTES + 1)
+        raw = read_capped(path, MAX_YAML_BYTES)
     except OSError as err:
         raise ConfigError(f"{path}: cannot read {what} ({err.strerror})") from None
     if len(raw) > MAX_YAML_BYTES:
@@ -625,11 +725,20 @@ def load_config(path: str | Path | None) -> Config:
     """
     if path is None:
         return Config()
+    return read_config(path)[0]
+
+
+def read_config(path: str | Path) -> tuple[Config, dict[str, Any]]:
+    """The config ``path`` names (as :func:`load_config`) and its sections as the file gives
+    them (``{}`` for an empty file): what a caller needs that tells a field the file sets
+    from a default. The file is read once: a pipe (``--config <(...)``) can be read only
+    once."""
     if not str(path):
         # Path("") is ".", and the refusal would name the working directory.
         raise ConfigError("--config: expected a YAML file or a shipped config's name, not ''")
     path = config_path(path)
-    return config_from_dict(read_yaml(path, "config"), str(path))
+    given = read_yaml(path, "config")
+    return config_from_dict(given, str(path)), given if isinstance(given, dict) else {}
 
 
 def ceil_log2(n: int) -> int:

@@ -1911,3 +1911,206 @@ def test_an_output_where_nothing_can_be_written_is_refused_before_the_work(
     monkeypatch.chdir(d)
     assert invoke(*runs[2], "-o", "new/deep/x.npy").code == 0
     assert sorted(p.name for p in (d / "new" / "deep").iterdir()) == ["x.npy"]
+
+
+def _cli_process(*args, cwd: Path, timeout: float = 60):
+    """``spinal-hw ARGS`` in a child process, killed after ``timeout`` s: a regression that
+    waits on a FIFO forever fails the test (subprocess.TimeoutExpired), never hangs it."""
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "spinal_hw.cli", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def _fifo_input(valid: Path, d: Path, kind: str) -> tuple[list, str]:
+    """Input ``kind`` as a FIFO in ``d`` (``d/f``, or a file of a copied artifact or
+    dataset): the command that reads it and the refusal expected (its file named first)."""
+    os.mkfifo(d / "f")
+    inside = {"manifest": ("art", valid / "art", "manifest.json"),
+              "meta": ("ds", SAMPLE, "meta/info.json"),
+              "parquet": ("ds", SAMPLE, "data/chunk-000/episode_000000.parquet")}
+    if kind in inside:
+        name, source, rel = inside[kind]
+        shutil.copytree(source, d / name)
+        (d / name / rel).unlink()
+        os.mkfifo(d / name / rel)
+    no_writer = ("a pipe that nothing was written to in 2 s and no process has open for "
+                 "writing; expected a file, or a pipe a process writes, as <(...) gives")
+    seeked = ("f: a pipe (FIFO), expected a regular file (it is read by seeking in it, not "
+              "as a stream)")
+    return {
+        "config": (["latents", "-n", 1, "-o", "x.npy", "--config", "f"],
+                   f"f: cannot read config ({no_writer})"),
+        "mapping": (["smoothness", "--dataset", SAMPLE, "--mapping", "f"],
+                    f"f: cannot read mapping ({no_writer})"),
+        "latents": (["run", "--artifact", valid / "art", "--backend", "golden", "--latents", "f",
+                     "-o", "x.npz"], f"argument --latents: {seeked}"),
+        "activity": (["size", "--config", valid / "net.yaml", "--activity", "f", "--sim", "none",
+                      "--latency-budget-ms", 10, "-o", "s"], f"argument --activity: {seeked}"),
+        "checkpoint": (["quantize", "f", "--config", valid / "net.yaml", "-o", "a"],
+                       f"argument checkpoint: {seeked}"),
+        "calib": (["quantize", valid / "ckpt.pt", "--config", valid / "net.yaml", "--calib", "f",
+                   "-o", "a"], f"argument --calib: {seeked}"),
+        "policy": (["cosim", "--policy", "f", "-o", "c"], f"argument --policy: {seeked}"),
+        "result": (["compare", "f", "f"], f"argument a: {seeked}"),
+        "manifest": (["run", "--artifact", "art", "--backend", "golden", "--latents",
+                      valid / "x.npy", "-o", "x.npz"],
+                     "art/manifest.json: unreadable manifest (a pipe (FIFO), expected a "
+                     "regular file)"),
+        "meta": (["smoothness", "--dataset", "ds"], f"ds/meta/info.json: cannot read "
+                                                    f"({no_writer})"),
+        "parquet": (["smoothness", "--dataset", "ds", "--episodes", 0],
+                    "ds/data/chunk-000/episode_000000.parquet: cannot read parquet (a pipe "
+                    "(FIFO), expected a regular file)"),
+    }[kind]
+
+
+@pytest.mark.parametrize("kind", ["config", "mapping", "latents", "activity", "checkpoint",
+                                  "calib", "policy", "result", "manifest", "meta", "parquet"])
+def test_a_fifo_that_nothing_writes_is_refused_not_waited_on_forever(valid, tmp_path, kind):
+    """`cosim --mapping f` (f a mkfifo nothing writes) hung forever in open(), and so did
+    every other input read with a plain open: --config, --latents, a checkpoint, a dataset's
+    meta files. A YAML or JSON text input that stays an empty FIFO with no writer for 2 s is
+    refused; one read by seeking (an .npy, a checkpoint, a run result, a parquet, an
+    artifact's manifest) that is a FIFO at all is refused at once. Exit 2, one line naming
+    the file, nothing written; the child is killed at 60 s, so a regression fails here."""
+    args, expected = _fifo_input(valid, tmp_path, kind)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    result = _cli_process(*args, cwd=tmp_path)
+    assert result.returncode == 2 and len(result.stderr.splitlines()) == 1, result.stderr
+    assert expected in result.stderr, result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def _holds_open(pid: int, path: Path) -> bool:
+    """Whether process ``pid`` has ``path`` open (its /proc/PID/fd links)."""
+    try:
+        fds = os.listdir(f"/proc/{pid}/fd")
+    except FileNotFoundError:
+        return False
+    for fd in fds:
+        try:
+            if os.readlink(f"/proc/{pid}/fd/{fd}") == str(path):
+                return True
+        except FileNotFoundError:
+            continue
+    return False
+
+
+@pytest.mark.parametrize("how", ["process substitution", "writer first", "writer later"])
+def test_a_config_read_from_a_pipe_that_a_process_writes_is_read(tmp_path, how):
+    """`--config <(cat compact.yaml)` (bash's process substitution, a pipe), and a named
+    FIFO whose writer opens it before the reader, or only once the reader has it open and
+    found it empty with no writer (within the 2 s a FIFO is waited on), are read as the
+    file: the refusal of a FIFO nothing writes must not take these."""
+    import subprocess
+    import sys
+    import threading
+    import time
+
+    config = COMPACT_CONFIG.read_bytes()
+    command = [sys.executable, "-m", "spinal_hw.cli", "latents", "-n", "1", "-o", "x.npy",
+               "--config"]
+    if how == "process substitution":
+        result = subprocess.run(["bash", "-c", 'exec "$@" <(cat "$0")', str(COMPACT_CONFIG),
+                                 *command], cwd=tmp_path, capture_output=True, text=True,
+                                timeout=60)
+        code, err = result.returncode, result.stderr
+    else:
+        fifo = tmp_path / "f"
+        os.mkfifo(fifo)
+
+        def write_first() -> None:
+            with open(fifo, "wb") as f:   # waits for the reader to open it
+                f.write(config)
+
+        writer = threading.Thread(target=write_first, daemon=True)
+        if how == "writer first":
+            writer.start()
+        child = subprocess.Popen([*command, str(fifo)], cwd=tmp_path, text=True,
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        try:
+            if how == "writer later":
+                deadline = time.monotonic() + 60
+                while (child.poll() is None and not _holds_open(child.pid, fifo)
+                       and time.monotonic() < deadline):
+                    time.sleep(0.01)
+                time.sleep(0.5)   # the reader has read the FIFO empty, with no writer
+                # Not blocking: a reader that gave up already would leave this open waiting.
+                try:
+                    fd = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)
+                except OSError:   # ENXIO: no reader has it open any more
+                    pass
+                else:
+                    os.write(fd, config)
+                    os.close(fd)
+            _, err = child.communicate(timeout=60)
+            code = child.returncode
+        finally:
+            if child.poll() is None:
+                child.kill()
+                child.wait()
+            # Let a writer still waiting for a reader (the child never opened the FIFO) out.
+            if writer.is_alive():
+                os.close(os.open(fifo, os.O_RDONLY | os.O_NONBLOCK))
+                writer.join(10)
+    assert code == 0, err
+    assert np.load(tmp_path / "x.npy").shape == (1, 4, 64)
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("numerics:\n  input_bits: 4\n",
+     "numerics.input_bits is 4, but the artifact was quantised with 8; --config sets only "
+     "the array (quantise again for another numerics)"),
+    ("network:\n  d_in: 16\narray:\n  columns: 2\n",
+     "network.d_in is 16, but the artifact was quantised with 8; --config sets only the "
+     "array (quantise again for another network)")])
+@pytest.mark.parametrize("command", [
+    ["size", "--sim", "none", "--latency-budget-ms", 10, "-o", "out"],
+    ["explore", "--latency-budget-ms", 10, "--families", "ice40", "--cache", "cache", "-o",
+     "out"],
+    ["estimate", "--no-fmax", "--families", "ice40", "--cache", "cache"]])
+def test_size_estimate_explore_refuse_a_config_that_contradicts_the_artifact(
+        valid, tmp_path, monkeypatch, command, text, expected):
+    """`size --artifact A --config C` (and estimate, explore) modelled A's network and
+    numerics and ignored C's without a word when they differed (--help said the config gave
+    the network only without --artifact). Refused now, as generate, verify and run refuse
+    it (check_beside_artifact), naming the field, before any search or synthesis, nothing
+    written; a config that agrees with the artifact is still taken."""
+    import spinal_hw.estimate
+    import spinal_hw.size
+
+    def never(*args, **kwargs):
+        raise AssertionError("searched")
+
+    monkeypatch.setattr(spinal_hw.size, "search", never)
+    monkeypatch.setattr(spinal_hw.estimate, "estimate", never)
+    (tmp_path / "c.yaml").write_text(text)
+    monkeypatch.chdir(tmp_path)
+    result = invoke(*command, "--artifact", valid / "art", "--config", "c.yaml")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"c.yaml: {expected}" in result.err, result.err
+    assert sorted(os.listdir(tmp_path)) == ["c.yaml"]
+    (tmp_path / "c.yaml").write_text("network:\n  d_in: 8\narray:\n  columns: 2\n")
+    result = invoke(*command, "--artifact", valid / "art", "--config", "c.yaml")
+    assert result.code == 3 and "AssertionError: searched" in result.err, result.err
+
+
+@pytest.mark.parametrize("option, value, expected", [
+    ("--seed", "x", "argument --seed: expected a whole number, not 'x'"),
+    ("--seed", "4294967296", "argument --seed: must be in [0, 4294967295], not 4294967296"),
+    ("--episodes", "two", "argument --episodes: expected a whole number, not 'two'"),
+    ("--max-steps", "1e3", "argument --max-steps: expected a whole number, not '1e3'"),
+    ("--image-size", "7.5", "argument --image-size: expected a whole number, not '7.5'")])
+def test_record_whole_number_options_are_refused_in_the_projects_words(tmp_path, option,
+                                                                       value, expected):
+    """`record --seed x` gave argparse's own "invalid int value: 'x'", the only command
+    whose integer options were bare type=int, and took a seed no other command's --seed
+    takes (2**32 and up). Its seed is every command's SEED now, and its other counts are
+    parsed as whole numbers in the same words (their ranges stay record_dataset's to name):
+    exit 2, one line naming the option, nothing recorded."""
+    result = invoke("record", "-o", tmp_path / "ds", option, value)
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert f"spinal-hw record: error: {expected} (see spinal-hw record --help)" in result.err
+    assert not os.listdir(tmp_path)

@@ -11,7 +11,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ..config import DATAFLOWS, PE_KINDS, load_config
+from ..config import DATAFLOWS, PE_KINDS, read_config
 from ..errors import ConfigError, InputError, one_line
 from ..paths import cache_dir
 from .options import (
@@ -252,7 +252,9 @@ class Estimate(Command):
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument("--config", required=True,
-                       help="YAML config: the network (without --artifact) and the array")
+                       help="YAML config: the network (without --artifact; beside one, a "
+                            "network or numerics field other than the artifact's is refused) "
+                            "and the array")
         p.add_argument("--artifact", default=None, type=PATH,
                        help="quantised artifact (default: an untrained seed-0 network of the "
                             "config, as `make rtl` builds)")
@@ -298,8 +300,8 @@ class Estimate(Command):
                              f"--device is for (give one or the other)")
         check_cache(args.cache, args.artifact)
         families = family_list(args.families)
-        config = load_config(args.config)
-        artifact = design_artifact(args.artifact, config, args.config)
+        config, given = read_config(args.config)
+        artifact = design_artifact(args.artifact, config, args.config, given)
         import dataclasses
 
         # One replace, validated once: columns and neuron_share must agree together.

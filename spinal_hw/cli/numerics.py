@@ -18,6 +18,7 @@ from .options import (
     BACKEND_NAMES,
     COUNT,
     INDEX,
+    INPUT_FILE,
     PATH,
     RTL_BACKEND_NAMES,
     SEED,
@@ -145,11 +146,11 @@ class Quantize(Command):
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
-        p.add_argument("checkpoint", type=PATH,
+        p.add_argument("checkpoint", type=INPUT_FILE,
                        help="torch state_dict file (upstream layout, prefix optional)")
         p.add_argument("--config", default=None, help="YAML config (default: built-in formats)")
         output_arg(p, "artifact directory to write")
-        p.add_argument("--calib", default=None, type=PATH,
+        p.add_argument("--calib", default=None, type=INPUT_FILE,
                        help="calibration latents .npy [N, T, d_in]")
         json_arg(p, "print the report as JSON")
         force_arg(p)
@@ -183,7 +184,7 @@ class Run(Command):
     def add_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument("--artifact", required=True, type=PATH)
         p.add_argument("--backend", required=True, choices=list(BACKEND_NAMES))
-        p.add_argument("--latents", required=True, type=PATH,
+        p.add_argument("--latents", required=True, type=INPUT_FILE,
                        help="float latents .npy [N, T, d_in]")
         output_arg(p, "result .npz to write")
         json_arg(p, ALWAYS_JSON)
@@ -242,8 +243,8 @@ class Compare(Command):
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
-        p.add_argument("a", type=PATH)
-        p.add_argument("b", type=PATH)
+        p.add_argument("a", type=INPUT_FILE)
+        p.add_argument("b", type=INPUT_FILE)
         json_arg(p)
 
     @staticmethod

@@ -18,20 +18,19 @@ import sim.backends  # noqa: F401  (registers the RTL backends)
 from neurovla_host.recorder import DEFAULT_SAMPLE
 from quantize.backends import backend_names
 
-from ..config import load_config
+from ..config import read_config
 from ..errors import InputError, one_line
 from ..paths import CONFIGS, POLICY, config_path
 
 __all__ = ["ALWAYS_JSON", "BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_DATASET",
-           "DEFAULT_POLICY", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "MAX_VECTORS", "PATH",
-           "RTL_BACKEND_NAMES", "SEED", "SEQUENCES", "SPIKE_RATE", "VECTORS", "Command", "Parser",
-           "array_override", "check_cache",
-           "check_family",
-           "config_file", "design_artifact", "episode_list", "family_list", "force_arg",
-           "is_run_result", "is_size_output", "json_arg", "keep_build_arg", "number",
-           "output_arg",
-           "policy_dataset", "policy_replay_args", "save_npy", "shown", "sizing_args",
-           "sizing_device", "sizing_family", "sizing_inputs", "synthesize_arg"]
+           "DEFAULT_POLICY", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "INPUT_FILE",
+           "MAX_VECTORS", "PATH", "RTL_BACKEND_NAMES", "SEED", "SEQUENCES", "SPIKE_RATE",
+           "VECTORS", "WHOLE", "Command", "Parser", "array_override", "check_beside_artifact",
+           "check_cache", "check_family", "config_file", "design_artifact", "episode_list",
+           "family_list", "force_arg", "is_run_result", "is_size_output", "json_arg",
+           "keep_build_arg", "number", "output_arg", "policy_dataset", "policy_replay_args",
+           "save_npy", "shown", "sizing_args", "sizing_device", "sizing_family",
+           "sizing_inputs", "synthesize_arg"]
 
 #: The backends ``run`` and ``cosim`` accept and the RTL ones (simulators) ``verify`` and
 #: ``size`` accept: the one registry's (importing sim.backends registers the RTL ones).
@@ -101,6 +100,20 @@ INDEX = number(int, 0, what="a whole number")
 SEED = number(int, 0, 2 ** 32 - 1, what="a whole number")
 
 
+def _whole(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, not {text!r}") from None
+
+
+_whole.__name__ = "int"
+#: The option type of a whole number whose range its library function checks and names
+#: itself (record's --episodes, --max-steps, --image-size): parsed in the words of
+#: :func:`number`, not argparse's "invalid int value".
+WHOLE = _whole
+
+
 def _spike_rate(text: str) -> float:
     """A spike probability per neuron and step in ``(0, 1]``: 0 is no activity to size for,
     which Activity.at_rate refused after a parser that said 0 was taken ("must be in
@@ -158,6 +171,25 @@ def _output_path(text: str) -> str:
 PATH = _output_path
 
 
+def _input_file(text: str) -> str:
+    from ..config import file_kind
+
+    text = _output_path(text)
+    # A .npy array, a checkpoint or a run result is read by seeking in it, not as a stream:
+    # a FIFO (--latents <(...), a mkfifo) was opened and waited on forever for a writer, or
+    # read in part. A directory, or nothing there, is left to the reader's own refusal.
+    kind = file_kind(text)
+    if kind is not None and kind != "a directory":
+        raise argparse.ArgumentTypeError(f"{text}: {kind}, expected a regular file (it is "
+                                         "read by seeking in it, not as a stream)")
+    return text
+
+
+#: The option type of a binary file a command reads (latents, a checkpoint, a run result):
+#: a :data:`PATH` that is no FIFO, device or socket.
+INPUT_FILE = _input_file
+
+
 def output_arg(p: argparse.ArgumentParser, help: str) -> None:
     """The output of a command that writes one: ``-o/--output`` on every command, ``--out``
     its alias (the spelling of four commands before they were made one)."""
@@ -197,7 +229,10 @@ def sizing_args(p: argparse.ArgumentParser) -> None:
     """The search space and activity of ``size`` and ``explore`` (:func:`sizing_inputs`)."""
     from ..config import DATAFLOWS, NEURON_SHARES, PE_KINDS, WEIGHT_PLACEMENTS
 
-    p.add_argument("--config", required=True)
+    p.add_argument("--config", required=True,
+                   help="YAML config or a shipped config's name: the network (without "
+                        "--artifact; beside one, a network or numerics field other than the "
+                        "artifact's is refused) and the array's clock and bus")
     p.add_argument("--artifact", default=None, type=PATH,
                    help="quantised artifact (default: an untrained seed-0 network of --config)")
     p.add_argument("--clock-mhz", type=float, default=None,
@@ -210,7 +245,7 @@ def sizing_args(p: argparse.ArgumentParser) -> None:
                    help="family of the resource and energy models without --device "
                         "(default xilinx7; with --device, the device's)")
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--activity", default=None, type=PATH,
+    group.add_argument("--activity", default=None, type=INPUT_FILE,
                        help="latents .npy [N, T, d_in]: size for the golden model's activity")
     group.add_argument("--spike-rate", type=SPIKE_RATE, default=None,
                        help="independent spike probability per neuron and step")
@@ -306,7 +341,7 @@ def sizing_inputs(args: argparse.Namespace,
     from ..estimate import device
     from ..size import parse_pes, parse_shares, sizing_activity
 
-    config = load_config(args.config)
+    config, given = read_config(args.config)
     for field in ("clock_mhz", "external_bus_bits"):
         value = getattr(args, field)
         if value is not None:
@@ -324,7 +359,7 @@ def sizing_inputs(args: argparse.Namespace,
            device(args.device) if args.device is not None else None)
     shares = parse_shares(args.neuron_share)
     pes = parse_pes(args.pe)
-    artifact = design_artifact(args.artifact, config, args.config)
+    artifact = design_artifact(args.artifact, config, args.config, given)
     act, described = sizing_activity(artifact, args.activity, args.spike_rate)
     family = target[1] if target is not None else sizing_family(args, dev)
     return {"config": config, "dev": dev, "family": family,
@@ -335,7 +370,7 @@ def sizing_inputs(args: argparse.Namespace,
 
 def policy_replay_args(p: argparse.ArgumentParser) -> None:
     """The options of every command that replays recorded episodes through a policy."""
-    p.add_argument("--policy", default=str(DEFAULT_POLICY), type=PATH,
+    p.add_argument("--policy", default=str(DEFAULT_POLICY), type=INPUT_FILE,
                    help="policy checkpoint (default: the shipped policy, compact.pt)")
     p.add_argument("--dataset", default=str(DEFAULT_DATASET), type=PATH,
                    help="LeRobot v2.1 dataset (default: the shipped sample recording)")
@@ -376,20 +411,28 @@ def save_npy(out: str, array: np.ndarray, force: bool, inputs=()) -> None:
 def config_file(name: str | None) -> Path | None:
     """The file ``--config`` names (a path, or a shipped config's name): an input that an
     output must not replace (``inputs`` of :mod:`spinal_hw.fsutil`)."""
-    # '' names no file (load_config refuses it), not the working directory.
+    # '' names no file (read_config refuses it), not the working directory.
     return None if not name else config_path(name)
 
 
-def design_artifact(artifact: str | None, config, config_name: str):
+def design_artifact(artifact: str | None, config, config_name: str,
+                    given: dict | None = None):
     """The artifact ``--artifact`` names, or the untrained seed-0 network of ``config``
-    (read from ``config_name``, which a refusal of its network names)."""
+    (read from ``config_name``, which a refusal of its network names).
+
+    ``given``, the config's sections as its file gives them (``read_config``): beside an
+    artifact, a network or numerics field it sets that differs from the artifact's is
+    refused (:func:`check_beside_artifact`), for the artifact's are the ones modelled."""
     from quantize.artifact import load_artifact
     from quantize.flow import untrained_artifact
 
     from ..errors import ConfigError
 
     if artifact:
-        return load_artifact(artifact)
+        loaded = load_artifact(artifact)
+        if given is not None:
+            check_beside_artifact(config_name, given, config, loaded, array=False)
+        return loaded
     try:
         return untrained_artifact(config)
     except ConfigError as err:       # about the config (its network), not naming it
@@ -426,21 +469,28 @@ def array_override(args: argparse.Namespace, artifact):
     """The artifact's array parameters, or the 'array' section of ``--config`` when given.
 
     A config without an 'array' section, or with a network or numerics field other than the
-    artifact's, is refused: the first would replace the artifact's array by the defaults,
-    the second would be ignored (the artifact is quantised), each without a word.
+    artifact's, is refused (:func:`check_beside_artifact`): the first would replace the
+    artifact's array by the defaults, the second would be ignored (the artifact is
+    quantised), each without a word.
     """
-    from ..config import config_from_dict, read_yaml
-
-    # Not a truthiness test: --config '' is refused by load_config, not the artifact's.
+    # Not a truthiness test: --config '' is refused by read_config, not the artifact's.
     if args.config is None:
         return artifact.config.array
-    if not args.config:
-        return load_config(args.config).array
-    path = config_path(args.config)
-    given = read_yaml(path, "config")
-    config = config_from_dict(given, str(path))
-    given = given or {}
-    if "array" not in given:
+    config, given = read_config(args.config)
+    check_beside_artifact(args.config, given, config, artifact)
+    return config.array
+
+
+def check_beside_artifact(name: str, given: dict, config, artifact, *,
+                          array: bool = True) -> None:
+    """Refuse the config ``name`` (read as ``config``, its sections as the file gives them
+    ``given``: :func:`spinal_hw.config.read_config`) beside ``artifact`` when a network or
+    numerics field it sets differs from the artifact's, naming the field: the artifact is
+    quantised, and the config's network and numerics would be ignored without a word.
+    ``array``: refuse too a config without an 'array' section (the commands where it
+    replaces the artifact's array, which it would reset to the defaults)."""
+    path = config_path(name)
+    if array and "array" not in given:
         raise InputError(f"{path}: no 'array' section, which is what --config sets for an "
                          "artifact (without one the artifact's array would be the defaults)")
     for section in ("network", "numerics"):
@@ -451,7 +501,6 @@ def array_override(args: argparse.Namespace, artifact):
                 raise InputError(f"{path}: {section}.{key} is {mine!r}, but the artifact was "
                                  f"quantised with {theirs!r}; --config sets only the array "
                                  f"(quantise again for another {section})")
-    return config.array
 
 
 def episode_list(text: str | None, available: list[int], source: str) -> list[int]:

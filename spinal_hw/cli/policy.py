@@ -21,6 +21,7 @@ from .options import (
     PATH,
     RTL_BACKEND_NAMES,
     SEED,
+    WHOLE,
     Command,
     config_file,
     episode_list,
@@ -185,11 +186,13 @@ class Record(Command):
     def add_arguments(p: argparse.ArgumentParser) -> None:
         output_arg(p, "dataset directory (replaced atomically)")
         json_arg(p, "print the summary as JSON")
-        p.add_argument("--episodes", type=int, default=8, help="episode count (default 8)")
-        p.add_argument("--seed", type=int, default=0, help="layout seed (default 0)")
-        p.add_argument("--max-steps", type=int, default=None,
+        # Their ranges are record_dataset's to check (and name); the seed is every
+        # command's.
+        p.add_argument("--episodes", type=WHOLE, default=8, help="episode count (default 8)")
+        p.add_argument("--seed", type=SEED, default=0, help="layout seed (default 0)")
+        p.add_argument("--max-steps", type=WHOLE, default=None,
                        help="rows per episode at most (default: until the expert is done)")
-        p.add_argument("--image-size", type=int, default=96,
+        p.add_argument("--image-size", type=WHOLE, default=96,
                        help="camera image side, pixels (even, 16 to 256)")
         force_arg(p)
 
