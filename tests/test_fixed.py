@@ -6,7 +6,15 @@ import math
 
 import numpy as np
 
-from quantize.fixed import gain, gain_shift_for, round_half_up, rshift_round, rsqrt_eps, saturate
+from quantize.fixed import (
+    gain,
+    gain_shift_for,
+    round_half_up,
+    rshift_round,
+    rsqrt_eps,
+    saturate,
+    symmetric_scale,
+)
 
 
 def test_rshift_round_is_floor_of_half_up():
@@ -52,3 +60,44 @@ def test_gain_is_exact_integer_function():
 
 def test_gain_at_zero_variance_saturates():
     assert gain(np.array([0]), shift=4, frac_bits=0, eps_int=0, bits=8)[0] == 255
+
+
+def test_gain_shift_keeps_a_quotient_that_rounds_down_onto_the_largest_gain():
+    # N = 21, F = 1, E = 1, 3 bits (G <= 7): q = isqrt(20 x 4 + 1) = 9. At shift 5 the gain of
+    # V = N - 1 is (2^6 + 4) // 9 = 68 // 9 = 7 (68 / 9 = 7.56 before the floor): it fits,
+    # so 5 is taken; at 6 it is 132 // 9 = 14, which does not.
+    assert gain_shift_for(21, frac_bits=1, eps_int=1, bits=3) == 5
+    assert gain(np.array([20]), shift=5, frac_bits=1, eps_int=1, bits=3).tolist() == [7]
+    assert gain(np.array([20]), shift=6, frac_bits=1, eps_int=1, bits=8).tolist() == [14]
+
+
+def test_gain_shift_of_a_single_input_is_zero():
+    # N = 1: every V is 0, the gain is never used (its docstring), whatever the format.
+    for frac, e, bits in [(8, 0, 16), (0, 0, 4), (3, 5, 9)]:
+        assert gain_shift_for(1, frac_bits=frac, eps_int=e, bits=bits) == 0
+
+
+def test_symmetric_scale_maps_the_largest_magnitude_to_the_top_word():
+    # section 7: scale = max_abs / (2^(b-1) - 1), 1.0 for an all-zero row
+    assert symmetric_scale(np.array([0.0, 127.0, 254.0, 1.0]), 8).tolist() == \
+        [1.0, 1.0, 2.0, 1 / 127]
+    assert symmetric_scale(7.0, 4) == 1.0 and symmetric_scale(0.0, 4) == 1.0
+    # float32 magnitudes (torch weights) are divided in float64
+    m = np.array([0.1, 3.3], dtype=np.float32)
+    got = symmetric_scale(m, 8)
+    assert got.dtype == np.float64
+    assert got.tolist() == [float(m[0]) / 127, float(m[1]) / 127]
+
+
+def test_the_integer_helpers_give_int64_whatever_integers_they_are_given():
+    # The contract's words are np.int64 (module docstring): narrower integer inputs are
+    # widened, so that no later sum wraps at 32 bits.
+    x = np.array([2 ** 30, -(2 ** 30), 5], dtype=np.int32)
+    for k in (0, 1, 3):
+        out = rshift_round(x, k)
+        assert out.dtype == np.int64, k
+    assert (rshift_round(x, 0) + rshift_round(x, 0)).tolist() == [2 ** 31, -(2 ** 31), 10]
+    assert saturate(x, 40)[0].dtype == np.int64
+    g = gain(np.array([0, 9], dtype=np.int32), shift=4, frac_bits=0, eps_int=0, bits=8)
+    # V = 9: q = 3, G = (2^4 + 1) // 3 = 5; V = 0: q = 0, G = 2^8 - 1
+    assert g.dtype == np.int64 and g.tolist() == [255, 5]
