@@ -4,6 +4,7 @@ count x its coefficient; bad coefficient files and counters are one-line errors.
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -276,3 +277,136 @@ def _array_yaml(tmp_path, columns):
     path = tmp_path / "array.yaml"
     path.write_text(f"array:\n  columns: {columns}\n")
     return path
+
+
+# -- every figure of energy_per_inference by hand --------------------------------------------
+
+# Coefficients that tell every term apart (pJ, mW); the keys are those of the family files.
+HAND_COEFFICIENTS = {"accumulate_pj": 1, "serial_add_pj": 2, "weight_read_pj_per_bit": 3,
+                     "external_read_pj_per_bit": 4, "neuron_update_pj": 5, "writeback_pj": 6,
+                     "spike_pj": 7, "io_word_pj": 8, "clock_pj_per_pe_cycle": 9,
+                     "control_pj_per_cycle": 10}
+# Two inferences: cycles, weight rows read, accumulates, spikes [2 layers, 2 steps].
+HAND_COUNTERS = {"cycles": np.array([100, 300]), "weight_reads": np.array([10, 20]),
+                 "accumulates": np.array([50, 70]),
+                 "spike_counts": np.array([[[1, 2], [3, 4]], [[0, 0], [0, 1]]])}
+
+
+def _hand_file(tmp_path, static_mw=1000.0):
+    path = tmp_path / "xilinx7.yaml"
+    path.write_text(yaml.safe_dump({
+        "family": "xilinx7", "static_mw": {"value": static_mw, "source": "by hand"},
+        "events": {k: {"value": v, "source": "by hand"}
+                   for k, v in HAND_COEFFICIENTS.items()}}))
+    return path
+
+
+@pytest.mark.parametrize("array, accumulate, weight_read", [
+    ({}, [50, 70], [960, 1920]),                              # 1 pJ; 10 x 4 x 8 x 3 pJ
+    ({"pe": "bit_serial"}, [100, 140], [960, 1920]),          # serial_add_pj: 2 pJ
+    ({"weight_budget_kbit": 0, "external_bus_bits": 16, "external_latency": 4},
+     [50, 70], [1280, 2560]),                                 # external: 10 x 4 x 8 x 4 pJ
+])
+def test_energy_of_hand_counters_is_the_documented_sum(design, tmp_path, array, accumulate,
+                                                       weight_read):
+    # The module's network: layers 6 -> 9, 9 -> 9, 9 -> 3 (3, 3 and 1 tiles of 4 columns),
+    # T = 3, 8-bit weights, here at 100 MHz (latency 1 and 3 us). Per inference, in pJ:
+    # static 1 W x latency = 1e6 and 3e6; clock cycles x (3 x 4 x 9 + 10) = 118 per cycle;
+    # neuron updates (3 + 3 + 1) x 4 x 3 = 84, x 5; write-backs 9 + 9 + 3 = 21, x 6;
+    # spikes 10 and 1, x 7; io 3 x (6 + 3) = 27 words, x 8.
+    artifact = design[0]
+    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=4, clock_mhz=100.0,
+                                                            **array))
+    assert [(q.n_out, q.tiles) for q in hw.layers] == [(9, 3), (9, 3), (3, 1)]
+    assert hw.num.weight_bits == 8 and hw.rows == 3
+    e = energy_per_inference(hw, HAND_COUNTERS, "xilinx7", _hand_file(tmp_path))
+    terms = {"static": [1e6, 3e6], "clock": [11800, 35400], "accumulate": accumulate,
+             "weight_read": weight_read, "neuron_update": [420, 420],
+             "writeback": [126, 126], "spike": [70, 7], "io": [216, 216]}
+    assert list(e["breakdown_uj"]) == list(terms)
+    for name, pj in terms.items():
+        assert e["breakdown_uj"][name] == pytest.approx(sum(pj) / 2 * 1e-6, rel=1e-12), name
+    totals = [sum(pj[n] for pj in terms.values()) for n in range(2)]
+    assert e["energy_uj"] == pytest.approx(sum(totals) / 2 * 1e-6, rel=1e-12)
+    assert e["energy_uj_min"] == pytest.approx(min(totals) * 1e-6, rel=1e-12)
+    assert e["energy_uj_max"] == pytest.approx(max(totals) * 1e-6, rel=1e-12)
+    assert e["latency_us"] == pytest.approx(2.0, rel=1e-12)
+    # mean energy over mean latency: uJ / us is W
+    assert e["power_mw"] == pytest.approx(sum(totals) / 2 * 1e-6 / 2.0 * 1e3, rel=1e-12)
+    assert (e["family"], e["clock_mhz"], e["inferences"]) == ("xilinx7", 100.0, 2)
+    assert e["coefficients"] == str(tmp_path / "xilinx7.yaml")
+    assert e["weights"] == ("external" if "external_bus_bits" in array else "on-chip")
+    assert e["events"] == pytest.approx({
+        "cycles": 200, "accumulates": 60, "weight_bits_read": 15 * 4 * 8,
+        "neuron_updates": 84, "writebacks": 21, "spikes": 5.5, "io_words": 27}, rel=1e-12)
+
+
+def test_energy_per_family_is_each_familys_energy(design):
+    from spinal_hw.energy import energy_per_family
+
+    _, hw, _, ref = design
+    counters = expected_counters(hw, ref)
+    got = energy_per_family(hw, counters, ("ice40", "xilinx7"))
+    assert list(got) == ["ice40", "xilinx7"]
+    for family in ("ice40", "xilinx7"):
+        assert got[family] == energy_per_inference(hw, counters, family)
+    assert got["ice40"]["energy_uj"] != got["xilinx7"]["energy_uj"]
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d["events"]["spike_pj"].update(note="x"), "'events.spike_pj' must be a mapping "
+     "with exactly 'value' and 'source'"),
+    (lambda d: d.update(static_mw=3.0), "'static_mw' must be a mapping"),
+    (lambda d: d["events"]["io_word_pj"].update(value=True),
+     "'events.io_word_pj.value' must be a number >= 0, not True"),
+    (lambda d: d["events"]["io_word_pj"].update(value="1"),
+     "'events.io_word_pj.value' must be a number >= 0, not '1'"),
+    (lambda d: d["events"]["io_word_pj"].update(value=float("nan")),
+     "'events.io_word_pj.value' must be a number >= 0, not nan"),
+    (lambda d: d["events"]["io_word_pj"].update(source="  "),
+     "'events.io_word_pj.source' must name where the value comes from"),
+    (lambda d: d["events"]["io_word_pj"].update(source=3),
+     "'events.io_word_pj.source' must name where the value comes from"),
+    (lambda d: d.update(vendor="x"), "unknown key 'vendor'"),
+    (lambda d: d.pop("static_mw"), "missing key 'static_mw'"),
+    (lambda d: d.pop("events"), "missing key 'events'"),
+    (lambda d: d.pop("family"), "missing key 'family'"),
+    (lambda d: d.update(events=[1, 2]), "'events' must be a mapping"),
+])
+def test_more_bad_coefficient_files_are_one_line_errors(tmp_path, edit, message):
+    data = yaml.safe_load((COEFFICIENT_DIR / "xilinx7.yaml").read_text())
+    edit(data)
+    path = tmp_path / "xilinx7.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=re.escape(message)) as err:
+        load_coefficients("xilinx7", path)
+    assert str(path) in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_coefficient_file_that_is_no_mapping_is_refused(tmp_path):
+    path = tmp_path / "xilinx7.yaml"
+    path.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="top level must be a mapping"):
+        load_coefficients("xilinx7", path)
+    with pytest.raises(ConfigError, match=r"no energy coefficients for family 'xilinx7' "
+                       r"\(known: ecp5, ice40, xilinx7\)"):
+        load_coefficients("xilinx7", tmp_path / "absent.yaml")
+
+
+def test_zero_coefficients_are_allowed_and_cost_nothing(design, tmp_path):
+    # ">= 0": a coefficient of 0 (an event the family does not pay) is valid
+    artifact = design[0]
+    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=4, clock_mhz=100.0))
+    e = energy_per_inference(hw, HAND_COUNTERS, "xilinx7", _hand_file(tmp_path, 0))
+    assert e["breakdown_uj"]["static"] == 0.0
+    assert load_coefficients("xilinx7", tmp_path / "xilinx7.yaml")["static_mw"] == 0.0
+
+
+@pytest.mark.parametrize("spikes", [np.array(3), np.zeros((3, 2, 2)), np.zeros((1, 4))])
+def test_spike_counts_of_another_number_of_inferences_are_refused(design, spikes):
+    _, hw, _, _ = design
+    with pytest.raises(InputError, match=r"'spike_counts' must be \[inferences, \.\.\.\] "
+                       r"with 2 inferences, not shape " + re.escape(str(list(spikes.shape)))):
+        energy_per_inference(hw, {**HAND_COUNTERS, "spike_counts": spikes})
+    with pytest.raises(InputError, match="'accumulates' has 3 inferences, 'cycles' 2"):
+        energy_per_inference(hw, {**HAND_COUNTERS, "accumulates": np.array([1, 2, 3])})
