@@ -101,3 +101,24 @@ def test_the_integer_helpers_give_int64_whatever_integers_they_are_given():
     g = gain(np.array([0, 9], dtype=np.int32), shift=4, frac_bits=0, eps_int=0, bits=8)
     # V = 9: q = 3, G = (2^4 + 1) // 3 = 5; V = 0: q = 0, G = 2^8 - 1
     assert g.dtype == np.int64 and g.tolist() == [255, 5]
+
+
+def test_gain_shift_is_taken_at_v_of_n_minus_one_rounding_half_up():
+    # N = 3, F = 0, E = 1, 3 bits: q = isqrt(2 + 1) = 1, G = 2^shift: 4 fits 7, 8 does not.
+    assert gain_shift_for(3, frac_bits=0, eps_int=1, bits=3) == 2
+    # N = 5, F = 0, E = 0, 3 bits: q = isqrt(4) = 2; (2^3 + 1) // 2 = 4 fits, (2^4 + 1) // 2
+    # = 8 does not.
+    assert gain_shift_for(5, frac_bits=0, eps_int=0, bits=3) == 3
+    # N = 82, F = 0, E = 0, 2 bits: q = isqrt(81) = 9; (2^4 + 4) // 9 = 2 fits 3, and at
+    # shift 5 2^5 / 9 = 3.56 rounds half up to (32 + 4) // 9 = 4, which does not.
+    assert gain_shift_for(82, frac_bits=0, eps_int=0, bits=2) == 4
+    assert gain(np.array([81]), shift=4, frac_bits=0, eps_int=0, bits=2).tolist() == [2]
+
+
+def test_round_half_up_works_in_float64_for_float32_input():
+    # The float32 just below 1/2 plus 1/2 rounds to 1.0 in float32 (a tie, to even); in
+    # float64 it stays below 1 and floors to 0.
+    below_half = np.nextafter(np.float32(0.5), np.float32(0))
+    assert np.float32(below_half + np.float32(0.5)) == 1.0
+    assert round_half_up(np.array([below_half, -below_half])).tolist() == [0, 0]
+    assert round_half_up(np.array([below_half])).dtype == np.int64

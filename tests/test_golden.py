@@ -484,3 +484,22 @@ def test_an_activity_is_immutable():
     activity = Activity.worst(_tiny())
     with pytest.raises(dataclasses.FrozenInstanceError):
         activity.active_inputs = np.zeros((1, 3))
+
+
+def test_spike_layers_read_their_stored_gain_table():
+    # section 4.3: a LayerNorm on spikes reads G = gain_table[S1] from the artifact (as the
+    # RTL's table ROM does); it does not recompute G from V. A table edited away from its
+    # definition (each entry + 7 x c, c = the spike count) must move every model alike.
+    net = NetworkConfig(d_in=6, hidden=12, blocks=1, integrator=8, d_out=2, timesteps=4)
+    _, artifact = quantised(net, 8)
+    spiking = [q for q in artifact.layers if q.norm and q.source == "spikes"]
+    assert spiking, "the network must have LayerNorm layers on spikes"
+    edited = dataclasses.replace(artifact, layers=tuple(
+        dataclasses.replace(q, gain_table=q.gain_table + 7 * np.arange(len(q.gain_table)))
+        if q.norm and q.source == "spikes" else q for q in artifact.layers))
+    latents = synthetic_latents(16, 4, 6, 2)
+    xq, _ = GoldenModel(edited).quantize_input(latents)
+    assert_golden_equals_naive(edited, xq)
+    assert_bit_exact(edited, latents)
+    assert not np.array_equal(GoldenModel(edited)(xq).actions_int,
+                              GoldenModel(artifact)(xq).actions_int)
