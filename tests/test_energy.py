@@ -325,20 +325,20 @@ def test_energy_of_hand_counters_is_the_documented_sum(design, tmp_path, array, 
              "writeback": [126, 126], "spike": [70, 7], "io": [216, 216]}
     assert list(e["breakdown_uj"]) == list(terms)
     for name, pj in terms.items():
-        assert e["breakdown_uj"][name] == pytest.approx(sum(pj) / 2 * 1e-6, rel=1e-12), name
+        assert e["breakdown_uj"][name] == pytest.approx(sum(pj) / 2 * 1e-6, rel=1e-14), name
     totals = [sum(pj[n] for pj in terms.values()) for n in range(2)]
-    assert e["energy_uj"] == pytest.approx(sum(totals) / 2 * 1e-6, rel=1e-12)
-    assert e["energy_uj_min"] == pytest.approx(min(totals) * 1e-6, rel=1e-12)
-    assert e["energy_uj_max"] == pytest.approx(max(totals) * 1e-6, rel=1e-12)
-    assert e["latency_us"] == pytest.approx(2.0, rel=1e-12)
+    assert e["energy_uj"] == pytest.approx(sum(totals) / 2 * 1e-6, rel=1e-14)
+    assert e["energy_uj_min"] == pytest.approx(min(totals) * 1e-6, rel=1e-14)
+    assert e["energy_uj_max"] == pytest.approx(max(totals) * 1e-6, rel=1e-14)
+    assert e["latency_us"] == pytest.approx(2.0, rel=1e-14)
     # mean energy over mean latency: uJ / us is W
-    assert e["power_mw"] == pytest.approx(sum(totals) / 2 * 1e-6 / 2.0 * 1e3, rel=1e-12)
+    assert e["power_mw"] == pytest.approx(sum(totals) / 2 * 1e-6 / 2.0 * 1e3, rel=1e-14)
     assert (e["family"], e["clock_mhz"], e["inferences"]) == ("xilinx7", 100.0, 2)
     assert e["coefficients"] == str(tmp_path / "xilinx7.yaml")
     assert e["weights"] == ("external" if "external_bus_bits" in array else "on-chip")
     assert e["events"] == pytest.approx({
         "cycles": 200, "accumulates": 60, "weight_bits_read": 15 * 4 * 8,
-        "neuron_updates": 84, "writebacks": 21, "spikes": 5.5, "io_words": 27}, rel=1e-12)
+        "neuron_updates": 84, "writebacks": 21, "spikes": 5.5, "io_words": 27}, rel=1e-14)
 
 
 def test_energy_per_family_is_each_familys_energy(design):
@@ -400,6 +400,18 @@ def test_zero_coefficients_are_allowed_and_cost_nothing(design, tmp_path):
     e = energy_per_inference(hw, HAND_COUNTERS, "xilinx7", _hand_file(tmp_path, 0))
     assert e["breakdown_uj"]["static"] == 0.0
     assert load_coefficients("xilinx7", tmp_path / "xilinx7.yaml")["static_mw"] == 0.0
+
+
+def test_no_cycles_is_no_power_rather_than_a_division_by_zero(design, tmp_path):
+    # An inference of zero cycles (counters of nothing run) has no latency: its power is
+    # reported as 0, its energy is the structural terms alone.
+    artifact = design[0]
+    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=4, clock_mhz=100.0))
+    zero = {"cycles": np.array([0]), "weight_reads": np.array([0]),
+            "accumulates": np.array([0]), "spike_counts": np.zeros((1, 2, 3))}
+    e = energy_per_inference(hw, zero, "xilinx7", _hand_file(tmp_path))
+    assert e["latency_us"] == 0.0 and e["power_mw"] == 0.0
+    assert e["energy_uj"] == pytest.approx((420 + 126 + 216) * 1e-6, rel=1e-14)
 
 
 @pytest.mark.parametrize("spikes", [np.array(3), np.zeros((3, 2, 2)), np.zeros((1, 4))])
