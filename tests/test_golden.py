@@ -503,3 +503,21 @@ def test_spike_layers_read_their_stored_gain_table():
     assert_bit_exact(edited, latents)
     assert not np.array_equal(GoldenModel(edited)(xq).actions_int,
                               GoldenModel(artifact)(xq).actions_int)
+
+
+def test_every_trace_of_the_golden_model_is_int64():
+    # The traces are compared word for word with the RTL's and written to disk: integers
+    # (np.int64, docs/numerics.md), not floats that happen to hold whole numbers.
+    net = NetworkConfig(d_in=5, hidden=7, blocks=1, integrator=4, d_out=2, timesteps=2,
+                        persistent_state=True)
+    _, artifact = quantised(net, 4)
+    golden = GoldenModel(artifact)
+    xq, _ = golden.quantize_input(synthetic_latents(3, 2, 5, 0))
+    for res in (golden(xq), golden.run_sequences(xq)):
+        assert res.actions_int.dtype == np.int64
+        assert all(s.dtype == np.int64 for s in res.state)
+        for r in res.layers:
+            assert r.mem.dtype == np.int64, r.name
+            assert r.nonzero_inputs.dtype == r.active_inputs.dtype == np.int64, r.name
+            if r.spk is not None:
+                assert r.spk.dtype == r.spike_counts.dtype == np.int64, r.name
