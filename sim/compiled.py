@@ -150,9 +150,7 @@ def build_executable(sources: Sequence[runner.PathLike], main: Path, toplevel: s
             runner._kill_group(proc)
             raise
         if rc != 0 or not (build_dir / EXE).is_file():
-            detail = runner._last_error_line(log)
-            raise SimulatorError(f"{what} failed (exit {rc}): {detail or 'no output'} "
-                                 f"(log: {log})")
+            raise runner.build_failed(what, rc, log, build_dir)
         tmp = stamp.with_suffix(".tmp")
         tmp.write_text(json.dumps({"key": key, "spec": spec, "built_at": time.time()}, indent=1))
         tmp.replace(stamp)

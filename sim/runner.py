@@ -71,6 +71,7 @@ from xml.etree import ElementTree
 
 from sim import tools
 from spinal_hw.errors import SimulatorError
+from spinal_hw.fsutil import NoRoomError, no_room_at
 from spinal_hw.paths import cache_dir
 
 __all__ = ["Build", "Running", "SimResult", "TestResult", "build", "default_cache_dir", "launch",
@@ -528,14 +529,29 @@ def build(sources: Sequence[PathLike], toplevel: str, *, simulator: tools.Simula
         rc = _run_child("build", spec, build_dir / "build_spec.json", log,
                         _child_env(simulator, ()), deadline, what)
         if rc != 0:
-            detail = _last_error_line(log)
-            raise SimulatorError(f"{what} failed (exit {rc}): {detail or 'no output'} "
-                                 f"(log: {log})")
+            raise build_failed(what, rc, log, build_dir)
         tmp = stamp.with_suffix(".tmp")
         tmp.write_text(json.dumps({"key": key, "spec": key_spec,
                                    "built_at": time.time()}, indent=1))
         tmp.replace(stamp)
     return Build(simulator, toplevel, build_dir, key, waves, True, tuple(timescale))
+
+
+def build_failed(what: str, rc: int, log: Path, build_dir: Path) -> Exception:
+    """The error of a build in ``build_dir`` that ended with exit status ``rc``.
+
+    A build that ran out of room (a full cache file system, ``ulimit -f``) is a
+    :class:`~spinal_hw.fsutil.NoRoomError` naming the cache entry: the compiler's last
+    line rarely says so, and its log may not have fitted either. The unfinished build is
+    removed then, since it only holds the space the next try needs. Any other failure is
+    a :class:`SimulatorError` with the log's last error line.
+    """
+    code = no_room_at(build_dir)
+    if code is not None:
+        shutil.rmtree(build_dir, ignore_errors=True)
+        return NoRoomError(build_dir, code, f"{what}: {build_dir}", cache=True)
+    detail = _last_error_line(log)
+    return SimulatorError(f"{what} failed (exit {rc}): {detail or 'no output'} (log: {log})")
 
 
 def _stamp_matches(stamp: Path, key: str) -> bool:

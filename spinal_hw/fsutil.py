@@ -43,10 +43,11 @@ from pathlib import Path
 from typing import BinaryIO
 
 from spinal_hw.errors import OutputError, SpinalError
-from spinal_hw.paths import is_artifact_dir
+from spinal_hw.paths import CACHE_ENV, is_artifact_dir
 
 __all__ = ["NoRoomError", "atomic_directory", "atomic_file", "atomic_save", "check_inputs",
-           "check_output_dir", "check_output_file", "check_writable", "remove_stale",
+           "check_output_dir", "check_output_file", "check_writable", "no_room_at",
+           "remove_stale",
            "resolve_output",
            "resolve_path", "sha256_file", "sibling_target", "tmp_sibling", "unprovable"]
 
@@ -320,12 +321,20 @@ class NoRoomError(OutputError):
         The output (or cache entry), resolved.
     code : int
         ``errno.ENOSPC``, ``errno.EDQUOT`` or ``errno.EFBIG``.
+
+    With ``cache=True`` the path is a cache entry (a simulator build), and the advice names
+    ``$SPINAL_HW_CACHE`` rather than another output path.
     """
 
-    def __init__(self, path: Path, code: int, name: str | None = None):
+    def __init__(self, path: Path, code: int, name: str | None = None, *,
+                 cache: bool = False):
         self.path, self.code = path, code
-        super().__init__(f"{name or path}: {os.strerror(code)} ({_NO_ROOM[code]}); the "
-                         "output is left as it was")
+        advice = _NO_ROOM[code]
+        if cache and code != errno.EFBIG:
+            # A cache entry: the user named no path there; the caches' folder is what moves.
+            advice = f"{advice.split(':')[0]}: free space there or move the caches, ${CACHE_ENV}"
+        tail = "the unfinished entry is removed" if cache else "the output is left as it was"
+        super().__init__(f"{name or path}: {os.strerror(code)} ({advice}); {tail}")
 
 
 #: The operating system's refusals that say the output does not fit, and what to do.
@@ -407,6 +416,14 @@ def _no_room(err: BaseException, where: Path) -> int | None:
     code = _errno_of(err)
     if code is not None:
         return code if code in _NO_ROOM else None
+    return no_room_at(where)
+
+
+def no_room_at(where: Path) -> int | None:
+    """``errno.EFBIG`` when a file of ``where`` (a file, or the files under a folder) has
+    reached the process's file-size limit, ``errno.ENOSPC`` when the file system holding
+    it is out of space or inodes, else ``None``: for a failure whose own report lost the
+    cause (a tool's build that stopped with a bare exit status)."""
     if _at_size_limit(where):
         return errno.EFBIG
     if _full(where):

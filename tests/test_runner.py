@@ -279,3 +279,43 @@ def test_parse_results_reads_skips_and_errors(tmp_path):
     assert (a.outcome, a.sim_time_ns, a.wall_time_s, a.message) == ("passed", 120.0, 0.5, None)
     assert (b.outcome, b.message, b.passed) == ("skipped", "Test was skipped", False)
     assert (c.outcome, c.message) == ("error", "Test initialization failed")
+
+
+_OUT_OF_ROOM = """
+import resource, signal, sys
+from pathlib import Path
+from sim import runner
+from sim.tests_cocotb.proof_design import TOPLEVEL, write_verilog
+tmp = Path(sys.argv[1])
+source = write_verilog(tmp / "acc.v")
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, (4096, resource.RLIM_INFINITY))
+try:
+    runner.build([source], TOPLEVEL, simulator="icarus", cache_dir=tmp / "cache")
+except Exception as err:
+    print(type(err).__name__, err)
+"""
+
+
+def test_a_build_that_runs_out_of_room_names_its_cache_entry_and_removes_it(tmp_path):
+    """iverilog stops at the file-size limit with a bare exit status and an empty log; the
+    build is then a NoRoomError naming the entry, and the unfinished entry is gone."""
+    done = subprocess.run([sys.executable, "-c", _OUT_OF_ROOM, str(tmp_path)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    kind, _, message = done.stdout.strip().partition(" ")
+    entries = list((tmp_path / "cache").glob("icarus-*"))
+    assert kind == "NoRoomError" and entries == [], (done.stdout, entries)
+    assert message.startswith(f"icarus build of {TOPLEVEL}: {tmp_path / 'cache'}/icarus-")
+    assert ": File too large (" in message and message.endswith(
+        "the unfinished entry is removed")
+
+
+def test_a_failed_build_with_room_left_stays_a_simulator_error(tmp_path):
+    log = tmp_path / "build.log"
+    log.write_text("%Error: x.v:3: syntax error\n")
+    err = runner.build_failed("icarus build of top", 1, log, tmp_path)
+    assert isinstance(err, SimulatorError)
+    assert str(err) == (f"icarus build of top failed (exit 1): %Error: x.v:3: syntax error "
+                        f"(log: {log})")
+    assert log.is_file()
