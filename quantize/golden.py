@@ -200,6 +200,18 @@ class GoldenModel:
     def initial_state(self, batch: int) -> list[np.ndarray]:
         return [np.zeros((batch, layer.n_out), dtype=np.int64) for layer in self.artifact.layers]
 
+    def check_state(self, state: list[np.ndarray], batch: int) -> list[np.ndarray]:
+        """``state`` as :meth:`initial_state` gives it: one integer membrane ``[batch,
+        n_out]`` per layer. A short list would fail inside a layer, and a long one would have
+        its extra membranes ignored."""
+        want = [[batch, layer.n_out] for layer in self.artifact.layers]
+        arrays = [np.asarray(s) for s in state]
+        got = [list(a.shape) for a in arrays]
+        if got != want or not all(np.issubdtype(a.dtype, np.integer) for a in arrays):
+            raise InputError(f"state must be one integer membrane per layer, {want}, not "
+                             f"{', '.join(f'{a.dtype} {list(a.shape)}' for a in arrays)}")
+        return [a.astype(np.int64, copy=False) for a in arrays]
+
     def check_input(self, xq: np.ndarray) -> np.ndarray:
         d_in = self.artifact.layers[0].n_in
         xq = np.asarray(xq)
@@ -263,7 +275,8 @@ class GoldenModel:
         membrane starts at zero, as in the upstream code.
         """
         xq = self.check_input(xq)
-        state = self.initial_state(xq.shape[0]) if state is None else state
+        state = (self.initial_state(xq.shape[0]) if state is None
+                 else self.check_state(state, xq.shape[0]))
         residual = self.net.residual
         results, new_state = [], []
         y = xq

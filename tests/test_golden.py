@@ -521,3 +521,26 @@ def test_every_trace_of_the_golden_model_is_int64():
             assert r.nonzero_inputs.dtype == r.active_inputs.dtype == np.int64, r.name
             if r.spk is not None:
                 assert r.spk.dtype == r.spike_counts.dtype == np.int64, r.name
+
+
+def test_a_state_of_another_shape_is_refused_naming_every_layers_membrane():
+    """A short state list failed inside a layer with an IndexError, a long one ran with its
+    extra membranes ignored; the emulation refuses both."""
+    net = NetworkConfig(d_in=5, hidden=9, blocks=1, integrator=6, d_out=2, timesteps=2,
+                        persistent_state=True)
+    _, artifact = quantised(net, 12)
+    golden = GoldenModel(artifact)
+    xq, _ = golden.quantize_input(synthetic_latents(1, 2, 5, 4))
+    state = golden(xq).state
+    # The integrator tail is folded into the last layer: its membranes are the 2 actions.
+    want = "[[1, 9], [1, 9], [1, 2]]"
+    bad = {"short": state[:-1], "long": [*state, state[-1]],
+           "batch": [np.zeros((2, s.shape[1]), np.int64) for s in state],
+           "float": [s.astype(np.float64) for s in state]}
+    for given in bad.values():
+        with pytest.raises(InputError, match=re.escape(f"state must be one integer membrane "
+                                                       f"per layer, {want}, not ")):
+            golden(xq, given)
+    # The state a call returns, or one as lists of ints, runs.
+    assert golden(xq, [s.tolist() for s in state]).actions_int.tolist() == \
+        golden(xq, state).actions_int.tolist()
