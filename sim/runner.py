@@ -244,6 +244,10 @@ def load_params() -> dict[str, Any]:
     return json.loads(Path(path).read_text())
 
 
+#: What moves the simulator's build cache, for an error that says it is full.
+_MOVE_CACHE = f"${CACHE_ENV} (or all caches, $SPINAL_HW_CACHE)"
+
+
 def default_cache_dir() -> Path:
     """``$SPINAL_SIM_CACHE``, else ``sim`` in the tool's cache (:func:`spinal_hw.paths.cache_dir`:
     ``$SPINAL_HW_CACHE``, ``build/`` under ``make test``)."""
@@ -549,7 +553,7 @@ def build_failed(what: str, rc: int, log: Path, build_dir: Path) -> Exception:
     code = no_room_at(build_dir)
     if code is not None:
         shutil.rmtree(build_dir, ignore_errors=True)
-        return NoRoomError(build_dir, code, f"{what}: {build_dir}", cache=True)
+        return NoRoomError(build_dir, code, f"{what}: {build_dir}", cache=_MOVE_CACHE)
     detail = _last_error_line(log)
     return SimulatorError(f"{what} failed (exit {rc}): {detail or 'no output'} (log: {log})")
 

@@ -64,7 +64,7 @@ from typing import Any
 from .config import read_yaml
 from .errors import EstimateError
 from .executor import run_process
-from .fsutil import atomic_directory, atomic_file
+from .fsutil import NoRoomError, atomic_directory, atomic_file
 from .generate import TOP
 from .paths import DEVICES_FILE, cache_dir
 
@@ -908,7 +908,14 @@ def design_jobs(hws: list, families, inline_control: bool = False, shell: str = 
         # A job carries the files' contents: the scratch Verilog may go before it runs.
         with tempfile.TemporaryDirectory(prefix=".rtl-", dir=scratch) as tmp:
             rtl = Path(tmp) / "rtl"
-            generate(hw.artifact, rtl, hw.array, shell=shell)
+            try:
+                generate(hw.artifact, rtl, hw.array, shell=shell)
+            except NoRoomError as err:
+                # The scratch folder's name means nothing to the user; its cache does.
+                if scratch is None:
+                    raise
+                raise NoRoomError(Path(scratch), err.code, f"the synthesis cache {scratch}",
+                                  cache="--cache") from None
             jobs.append([synthesis_job(rtl, name, inline_control, shell)
                          for name in families])
     return jobs

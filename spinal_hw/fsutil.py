@@ -43,7 +43,7 @@ from pathlib import Path
 from typing import BinaryIO
 
 from spinal_hw.errors import OutputError, SpinalError
-from spinal_hw.paths import CACHE_ENV, is_artifact_dir
+from spinal_hw.paths import is_artifact_dir
 
 __all__ = ["NoRoomError", "atomic_directory", "atomic_file", "atomic_save", "check_inputs",
            "check_output_dir", "check_output_file", "check_writable", "no_room_at",
@@ -322,17 +322,17 @@ class NoRoomError(OutputError):
     code : int
         ``errno.ENOSPC``, ``errno.EDQUOT`` or ``errno.EFBIG``.
 
-    With ``cache=True`` the path is a cache entry (a simulator build), and the advice names
-    ``$SPINAL_HW_CACHE`` rather than another output path.
+    With ``cache`` (what moves the cache: ``"$SPINAL_HW_CACHE"``, an option) the path is a
+    cache entry, and the advice names that rather than another output path.
     """
 
     def __init__(self, path: Path, code: int, name: str | None = None, *,
-                 cache: bool = False):
+                 cache: str | None = None):
         self.path, self.code = path, code
         advice = _NO_ROOM[code]
         if cache and code != errno.EFBIG:
-            # A cache entry: the user named no path there; the caches' folder is what moves.
-            advice = f"{advice.split(':')[0]}: free space there or move the caches, ${CACHE_ENV}"
+            # A cache entry: the user named no path there; the cache's folder is what moves.
+            advice = f"{advice.split(':')[0]}: free space there or move the cache, {cache}"
         tail = "the unfinished entry is removed" if cache else "the output is left as it was"
         super().__init__(f"{name or path}: {os.strerror(code)} ({advice}); {tail}")
 

@@ -507,8 +507,9 @@ def test_a_full_disk_and_a_file_size_limit_are_one_line_exit_2_and_leave_nothing
     commands = {name: [str(a) for a in args] for name, args in commands.items()}
     # What each names: the output, or (written inside it) the artifact cosim writes there,
     # the cache entry of the generated design, the synthesis scratch of the cache.
-    named = {"cosim": f"{out}/artifact", "verify": f"{cache}/gen/", "estimate": f"{cache}/.",
-             "explore": f"{cache}/."}
+    named = {"cosim": f"{out}/artifact", "verify": f"{cache}/gen/",
+             "estimate": f"the synthesis cache {cache}:",
+             "explore": f"the synthesis cache {cache}:"}
     limited = {name: [str(a) for a in _writing_commands(flow, str(big / "out"))[name]]
                for name in ("init", "latents", "quantize", "run")}
     driver = tmp_path / "driver.py"
