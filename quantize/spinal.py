@@ -39,7 +39,7 @@ from pathlib import Path
 import torch
 from torch import Tensor, nn
 
-from spinal_hw.config import NetworkConfig
+from spinal_hw.config import NetworkConfig, file_kind
 from spinal_hw.errors import CheckpointError
 
 __all__ = ["UPSTREAM_PREFIX", "Leaky", "SpinalSNN", "SpinalTrace", "check_tensors",
@@ -379,9 +379,16 @@ def load_state_dict_file(path: str | Path) -> dict[str, Tensor]:
     torch's own warnings while loading (e.g. "Detected pickle protocol 3") are not shown:
     a readable file needs none, and an unreadable one is one :class:`CheckpointError` line,
     which names the pickle protocol when torch's weights-only reader cannot take it (4 and
-    5: ``torch.save(..., pickle_protocol=4)``).
+    5: ``torch.save(..., pickle_protocol=4)``). A FIFO, device or socket is refused
+    unread.
     """
     path = Path(path)
+    # torch.load seeks in the file: a FIFO would be waited on forever in open() when nothing
+    # writes it, and no pipe or device can be read so. A directory is left to torch.load.
+    kind = file_kind(path)
+    if kind is not None and kind != "a directory":
+        raise CheckpointError(f"{path}: {kind}, expected a regular file (a checkpoint is read "
+                              "by seeking in it, not as a stream)")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:

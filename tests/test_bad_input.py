@@ -2114,3 +2114,32 @@ def test_record_whole_number_options_are_refused_in_the_projects_words(tmp_path,
     assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
     assert f"spinal-hw record: error: {expected} (see spinal-hw record --help)" in result.err
     assert not os.listdir(tmp_path)
+
+
+@pytest.mark.parametrize("loader, call, expected", [
+    ("latents", "from quantize.quantizer import load_latents as f; f(sys.argv[1], 8, 2)",
+     "InputError: f: a pipe (FIFO), expected a regular file (a .npy array of latents "
+     "[N, 2, 8] is read by seeking in it, not as a stream)"),
+    ("checkpoint", "from quantize.spinal import load_state_dict_file as f; f(sys.argv[1])",
+     "CheckpointError: f: a pipe (FIFO), expected a regular file (a checkpoint is read by "
+     "seeking in it, not as a stream)"),
+    ("result", "from sim.verify import load_result as f; f(sys.argv[1])",
+     "InputError: f: a pipe (FIFO), expected a regular file (a run result is read by "
+     "seeking in it, not as a stream)")])
+def test_the_loaders_refuse_a_fifo_when_called_directly(tmp_path, loader, call, expected):
+    """load_latents, load_state_dict_file and load_result called as a library (not through
+    the CLI, whose INPUT_FILE check names the option first) waited forever in open() on a
+    FIFO that nothing writes. Each refuses it now with its own error type, one line naming
+    the file; the call runs in a child process killed at 60 s, so a regression fails here
+    rather than hanging the suite."""
+    import subprocess
+    import sys
+
+    os.mkfifo(tmp_path / "f")
+    script = ("import sys\nfrom spinal_hw.errors import SpinalError\ntry:\n"
+              f"    {call}\nexcept SpinalError as err:\n"
+              "    print(f'{type(err).__name__}: {err}')\n")
+    result = subprocess.run([sys.executable, "-c", script, "f"], cwd=tmp_path, env={
+        **os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines() == [expected], result.stdout
