@@ -24,13 +24,13 @@ from ..paths import CONFIGS, POLICY, config_path
 
 __all__ = ["ALWAYS_JSON", "BACKEND_NAMES", "COUNT", "DEFAULT_CONFIG", "DEFAULT_DATASET",
            "DEFAULT_POLICY", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "INDEX", "INPUT_FILE",
-           "MAX_VECTORS", "PATH", "RTL_BACKEND_NAMES", "SEED", "SEQUENCES", "SPIKE_RATE",
-           "VECTORS", "WHOLE", "Command", "Parser", "array_override", "check_beside_artifact",
-           "check_cache", "check_family", "config_file", "design_artifact", "episode_list",
-           "family_list", "force_arg", "is_run_result", "is_size_output", "json_arg",
-           "keep_build_arg", "number", "output_arg", "policy_dataset", "policy_replay_args",
-           "save_npy", "shown", "sizing_args", "sizing_device", "sizing_family",
-           "sizing_inputs", "synthesize_arg"]
+           "MAX_VECTORS", "NUMBER", "PATH", "RTL_BACKEND_NAMES", "SEED", "SEQUENCES",
+           "SPIKE_RATE", "VECTORS", "WHOLE", "Command", "Parser", "array_override",
+           "check_beside_artifact", "check_cache", "check_family", "config_file",
+           "design_artifact", "episode_list", "family_list", "force_arg", "is_run_result",
+           "is_size_output", "json_arg", "keep_build_arg", "number", "output_arg",
+           "policy_dataset", "policy_replay_args", "save_npy", "shown", "sizing_args",
+           "sizing_device", "sizing_family", "sizing_inputs", "synthesize_arg"]
 
 #: The backends ``run`` and ``cosim`` accept and the RTL ones (simulators) ``verify`` and
 #: ``size`` accept: the one registry's (importing sim.backends registers the RTL ones).
@@ -93,8 +93,9 @@ def number(kind: type, low: float, high: float | None = None, what: str = ""):
     return parse
 
 
-#: Option types: counts of at least one, counts from zero, seeds. Options
-#: whose library function checks them itself (a latency budget, a clock) are left to it.
+#: Option types: counts of at least one, counts from zero, seeds. The range of an option
+#: whose library function checks it itself (a latency budget, a clock) is left to it
+#: (:data:`WHOLE`, :data:`NUMBER`).
 COUNT = number(int, 1, what="a whole number")
 INDEX = number(int, 0, what="a whole number")
 SEED = number(int, 0, 2 ** 32 - 1, what="a whole number")
@@ -112,6 +113,22 @@ _whole.__name__ = "int"
 #: itself (record's --episodes, --max-steps, --image-size): parsed in the words of
 #: :func:`number`, not argparse's "invalid int value".
 WHOLE = _whole
+
+
+def _real(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, not {text!r}") from None
+
+
+_real.__name__ = "float"
+#: The option type of a number whose range its library function checks and names itself
+#: (--clock-mhz: ArrayConfig's clock rule, [0.001, 1000]; --latency-budget-ms: size.search,
+#: finite and > 0): parsed in the words of :func:`number`, not argparse's "invalid float
+#: value". NaN and infinity are left to those range checks too, which refuse them naming the
+#: range, and which a library caller meets as well.
+NUMBER = _real
 
 
 def _spike_rate(text: str) -> float:
@@ -235,7 +252,7 @@ def sizing_args(p: argparse.ArgumentParser) -> None:
                         "artifact's is refused) and the array's clock and bus")
     p.add_argument("--artifact", default=None, type=PATH,
                    help="quantised artifact (default: an untrained seed-0 network of --config)")
-    p.add_argument("--clock-mhz", type=float, default=None,
+    p.add_argument("--clock-mhz", type=NUMBER, default=None,
                    help="clock (default: the config's array.clock_mhz)")
     p.add_argument("--external-bus-bits", type=COUNT, default=None,
                    help="data width of the external weight port of the streamed designs "
