@@ -2160,3 +2160,39 @@ def test_a_clock_that_is_no_number_is_refused_in_the_projects_words(valid, tmp_p
     assert (f"spinal-hw {command[0]}: error: argument --clock-mhz: expected a number, not "
             f"{value!r} (see spinal-hw {command[0]} --help)") in result.err, result.err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("edit, expected", [
+    (("input_bits: 8", "input_bits: 4"), "numerics.input_bits is 4, but the artifact was "
+                                         "quantised with 8"),
+    (("membrane_bits: 24", "membrane_bits: 20"), "numerics.membrane_bits is 20, but the "
+                                                 "artifact was quantised with 24")])
+def test_cosim_refuses_a_config_whose_numerics_contradict_the_artifact(
+        episode, tmp_path, monkeypatch, edit, expected):
+    """`cosim --artifact A --config C` ran A's numerics and named C as the design's config
+    when C's numerics differed, without a word (and its summary's `estimate --config C
+    --artifact A` is refused for it). Refused now, as generate, verify, run, size, estimate
+    and explore refuse it (check_beside_artifact), naming the field, before the run,
+    nothing written; the compact config the artifact was quantised with, given or the
+    default, is still taken. (Its network is check_artifact's, against the policy.)"""
+    import neurovla_host.cosim
+
+    def never(*args, **kwargs):
+        raise AssertionError("co-simulated")
+
+    monkeypatch.setattr(neurovla_host.cosim, "cosimulate", never)
+    ds, artifact = episode
+    text = COMPACT_CONFIG.read_text()
+    assert edit[0] in text
+    (tmp_path / "c.yaml").write_text(text.replace(*edit))
+    monkeypatch.chdir(tmp_path)
+    command = ["cosim", "--dataset", ds, "--backend", "golden", "--artifact", artifact,
+               "--max-steps", 2, "-o", "out"]
+    result = invoke(*command, "--config", "c.yaml")
+    assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
+    assert (f"c.yaml: {expected}; cosim runs the artifact's numerics: give the config it was "
+            "quantised with (quantise again for another numerics)") in result.err, result.err
+    assert sorted(os.listdir(tmp_path)) == ["c.yaml"]
+    for config in (["--config", COMPACT_CONFIG], []):
+        result = invoke(*command, *config)
+        assert result.code == 3 and "AssertionError: co-simulated" in result.err, result.err

@@ -499,24 +499,26 @@ def array_override(args: argparse.Namespace, artifact):
 
 
 def check_beside_artifact(name: str, given: dict, config, artifact, *,
-                          array: bool = True) -> None:
+                          array: bool = True, sections: Sequence[str] = ("network", "numerics"),
+                          role: str = "--config sets only the array") -> None:
     """Refuse the config ``name`` (read as ``config``, its sections as the file gives them
-    ``given``: :func:`spinal_hw.config.read_config`) beside ``artifact`` when a network or
-    numerics field it sets differs from the artifact's, naming the field: the artifact is
-    quantised, and the config's network and numerics would be ignored without a word.
-    ``array``: refuse too a config without an 'array' section (the commands where it
-    replaces the artifact's array, which it would reset to the defaults)."""
+    ``given``: :func:`spinal_hw.config.read_config`) beside ``artifact`` when a field of
+    ``sections`` (network and numerics) it sets differs from the artifact's, naming the
+    field: the artifact is quantised, and the config's network and numerics would be
+    ignored without a word. ``array``: refuse too a config without an 'array' section (the
+    commands where it replaces the artifact's array, which it would reset to the defaults).
+    ``role``: what --config does beside an artifact, which the refusal says."""
     path = config_path(name)
     if array and "array" not in given:
         raise InputError(f"{path}: no 'array' section, which is what --config sets for an "
                          "artifact (without one the artifact's array would be the defaults)")
-    for section in ("network", "numerics"):
+    for section in sections:
         for key in given.get(section) or {}:
             mine = getattr(getattr(config, section), key)
             theirs = getattr(getattr(artifact.config, section), key)
             if mine != theirs:
                 raise InputError(f"{path}: {section}.{key} is {mine!r}, but the artifact was "
-                                 f"quantised with {theirs!r}; --config sets only the array "
+                                 f"quantised with {theirs!r}; {role} "
                                  f"(quantise again for another {section})")
 
 

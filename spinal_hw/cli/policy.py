@@ -10,7 +10,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ..config import load_config
+from ..config import load_config, read_config
 from ..errors import SpinalError
 from .explore import scheduler_arg
 from .options import (
@@ -23,6 +23,7 @@ from .options import (
     SEED,
     WHOLE,
     Command,
+    check_beside_artifact,
     config_file,
     episode_list,
     force_arg,
@@ -85,7 +86,8 @@ class Cosim(Command):
         policy_replay_args(p)
         p.add_argument("--artifact", default=None, type=PATH,
                        help="quantised artifact to use (default: quantise the policy's spinal SNN, "
-                            "calibrated on its own latents on these episodes)")
+                            "calibrated on its own latents on these episodes); its numerics are "
+                            "run, and a --config numerics field other than its own is refused")
         p.add_argument("--backend", default="verilator",
                        choices=list(BACKEND_NAMES),
                        help="the accelerator under test (default verilator: the bare core; "
@@ -111,13 +113,21 @@ class Cosim(Command):
         from quantize.artifact import load_artifact
         from quantize.golden import GoldenModel
 
-        config = load_config(args.config)
+        config, given = read_config(args.config)
         dataset = PolicyDataset(args.dataset, args.mapping)
         check_dataset_dims(dataset, config, str(args.config))
         episodes = episode_list(args.episodes, [e.index for e in dataset.dataset.episodes],
                                  str(dataset.dataset.root))
         policy = load_policy(args.policy, config)
         artifact = load_artifact(args.artifact) if args.artifact else None
+        if artifact is not None:
+            # The artifact's numerics are the ones run, and the summary would name the
+            # config's as the design's. Its network is check_artifact's (cosimulate), against
+            # the policy's spinal SNN, which loaded under this config's network.
+            check_beside_artifact(args.config, given, config, artifact, array=False,
+                                  sections=("numerics",),
+                                  role="cosim runs the artifact's numerics: give the config "
+                                       "it was quantised with")
         out = Path(args.output)
         summary, rows, traces = cosimulate(
             policy, config, dataset, episodes, args.backend, out, artifact=artifact,
