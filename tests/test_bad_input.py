@@ -2147,17 +2147,20 @@ def test_the_loaders_refuse_a_fifo_when_called_directly(tmp_path, loader, call, 
 
 @pytest.mark.parametrize("command", [["size", "--sim", "none"], ["explore"]])
 @pytest.mark.parametrize("value", ["x", "", "1e", "20MHz"])
-def test_a_clock_that_is_no_number_is_refused_in_the_projects_words(valid, tmp_path, command,
-                                                                    value):
-    """`size --clock-mhz x` gave argparse's own "invalid float value: 'x'", the last bare
-    type=float option of sizing_args. It is NUMBER now, parsed in the words of every other
-    numeric option (its range, NaN and infinity included, is still the config's clock rule,
+@pytest.mark.parametrize("option", ["--clock-mhz", "--latency-budget-ms"])
+def test_a_clock_or_budget_that_is_no_number_is_refused_in_the_projects_words(
+        valid, tmp_path, command, value, option):
+    """`size --clock-mhz x` gave argparse's own "invalid float value: 'x'", as did
+    `--latency-budget-ms`, the last bare type=float options. They are NUMBER now, parsed in
+    the words of every other numeric option (their ranges, NaN and infinity included, are
+    still the config's clock rule and the search's budget rule,
     test_an_array_override_out_of_range_names_the_option): exit 2, one line naming the
     option, nothing written."""
-    result = invoke(*command, "--config", valid / "net.yaml", "--latency-budget-ms", 10,
-                    "--clock-mhz", value, "-o", tmp_path / "out")
+    given = {"--latency-budget-ms": "10", "--clock-mhz": "20", option: value}
+    result = invoke(*command, "--config", valid / "net.yaml",
+                    *[word for pair in given.items() for word in pair], "-o", tmp_path / "out")
     assert result.code == 2 and len(result.err.splitlines()) == 1, result.err
-    assert (f"spinal-hw {command[0]}: error: argument --clock-mhz: expected a number, not "
+    assert (f"spinal-hw {command[0]}: error: argument {option}: expected a number, not "
             f"{value!r} (see spinal-hw {command[0]} --help)") in result.err, result.err
     assert not (tmp_path / "out").exists()
 

@@ -18,6 +18,7 @@ from ..errors import InputError
 from ..paths import cache_dir
 from .options import (
     COUNT,
+    NUMBER,
     Command,
     check_cache,
     config_file,
@@ -94,7 +95,7 @@ class Explore(Command):
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
         sizing_args(p)
-        p.add_argument("--latency-budget-ms", type=float, required=True)
+        p.add_argument("--latency-budget-ms", type=NUMBER, required=True)
         p.add_argument("--top", type=COUNT, default=3,
                        help="Pareto candidates to synthesise, fewest LUTs first (default 3)")
         p.add_argument("--families", default=None,

@@ -18,6 +18,7 @@ from .options import (
     ALWAYS_JSON,
     COUNT,
     INDEX,
+    NUMBER,
     PATH,
     RTL_BACKEND_NAMES,
     SEED,
@@ -342,7 +343,7 @@ class Size(Command):
     def add_arguments(p: argparse.ArgumentParser) -> None:
         sizing_args(p)
         goal = p.add_mutually_exclusive_group(required=True)
-        goal.add_argument("--latency-budget-ms", type=float,
+        goal.add_argument("--latency-budget-ms", type=NUMBER,
                           help="the smallest design within this latency")
         goal.add_argument("--fastest", action="store_true",
                           help="the fastest design that fits --device, and what stops a "
