@@ -991,16 +991,21 @@ def test_images_only_interrupted_while_renaming_swaps_every_image(valid, shell_d
     assert not [p for p in copy.rglob(".*") if "tmp" in p.name]
 
 
+#: What every command that takes an artifact and a --config says of a config contradicting it.
+CONTRADICTS_NUMERICS = ("numerics.input_bits is 4, but the artifact was quantised with 8; "
+                        "--config sets only the array (quantise again for another numerics)")
+CONTRADICTS_NETWORK = ("network.d_in is 16, but the artifact was quantised with 8; --config "
+                       "sets only the array (quantise again for another network)")
+
+
 @pytest.mark.parametrize("text, expected", [
     ("network:\n  d_in: 8\n", "no 'array' section, which is what --config sets for an "
                               "artifact (without one the artifact's array would be the "
                               "defaults)"),
     ("numerics:\n  input_bits: 4\narray:\n  columns: 2\n",
-     "numerics.input_bits is 4, but the artifact was quantised with 8; --config sets only "
-     "the array (quantise again for another numerics)"),
+     CONTRADICTS_NUMERICS),
     ("network:\n  d_in: 16\narray:\n  columns: 2\n",
-     "network.d_in is 16, but the artifact was quantised with 8; --config sets only the "
-     "array (quantise again for another network)")])
+     CONTRADICTS_NETWORK)])
 @pytest.mark.parametrize("command", [
     ["generate", "-o", "out"], ["verify", "--sim", "amaranth", "--vectors", 1],
     ["run", "--backend", "amaranth", "--latents", "x.npy", "-o", "out"]])
@@ -2061,11 +2066,9 @@ def test_a_config_read_from_a_pipe_that_a_process_writes_is_read(tmp_path, how):
 
 @pytest.mark.parametrize("text, expected", [
     ("numerics:\n  input_bits: 4\n",
-     "numerics.input_bits is 4, but the artifact was quantised with 8; --config sets only "
-     "the array (quantise again for another numerics)"),
+     CONTRADICTS_NUMERICS),
     ("network:\n  d_in: 16\narray:\n  columns: 2\n",
-     "network.d_in is 16, but the artifact was quantised with 8; --config sets only the "
-     "array (quantise again for another network)")])
+     CONTRADICTS_NETWORK)])
 @pytest.mark.parametrize("command", [
     ["size", "--sim", "none", "--latency-budget-ms", 10, "-o", "out"],
     ["explore", "--latency-budget-ms", 10, "--families", "ice40", "--cache", "cache", "-o",
