@@ -74,8 +74,10 @@ class Parser(argparse.ArgumentParser):
                                   f"(see {self.prog} --help)\n")
 
 
-def number(kind: type, low: float, high: float | None = None, what: str = ""):
-    """An argparse ``type`` that accepts ``kind`` values in ``[low, high]``."""
+def number(kind: type, low: float | None = None, high: float | None = None, what: str = ""):
+    """An argparse ``type`` that accepts ``kind`` values in ``[low, high]``; without ``low``
+    any ``kind`` value (NaN and infinity included), for an option whose library function
+    checks and names its range itself."""
 
     def parse(text: str):
         try:
@@ -83,6 +85,8 @@ def number(kind: type, low: float, high: float | None = None, what: str = ""):
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected {what or kind.__name__}, "
                                              f"not {text!r}") from None
+        if low is None:
+            return value
         if value != value or value < low or (high is not None and value > high):
             show = (lambda v: f"{v:g}") if kind is float else str
             bound = f"in [{show(low)}, {show(high)}]" if high is not None else f">= {show(low)}"
@@ -101,34 +105,15 @@ INDEX = number(int, 0, what="a whole number")
 SEED = number(int, 0, 2 ** 32 - 1, what="a whole number")
 
 
-def _whole(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, not {text!r}") from None
-
-
-_whole.__name__ = "int"
-#: The option type of a whole number whose range its library function checks and names
-#: itself (record's --episodes, --max-steps, --image-size): parsed in the words of
-#: :func:`number`, not argparse's "invalid int value".
-WHOLE = _whole
-
-
-def _real(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, not {text!r}") from None
-
-
-_real.__name__ = "float"
-#: The option type of a number whose range its library function checks and names itself
-#: (--clock-mhz: ArrayConfig's clock rule, [0.001, 1000]; --latency-budget-ms: size.search,
-#: finite and > 0): parsed in the words of :func:`number`, not argparse's "invalid float
-#: value". NaN and infinity are left to those range checks too, which refuse them naming the
-#: range, and which a library caller meets as well.
-NUMBER = _real
+#: A whole number whose range its library function checks and names itself (record's
+#: --episodes, --max-steps, --image-size): parsed in the words of :func:`number`, not
+#: argparse's "invalid int value".
+WHOLE = number(int, what="a whole number")
+#: A number whose range its library function checks and names itself (--clock-mhz:
+#: ArrayConfig's clock rule, [0.001, 1000]; --latency-budget-ms: size.search, finite and
+#: > 0), not argparse's "invalid float value". NaN and infinity are left to those range
+#: checks too, which refuse them naming the range, and which a library caller meets as well.
+NUMBER = number(float, what="a number")
 
 
 def _spike_rate(text: str) -> float:
