@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from quantize.spinal import SpinalSNN
-from spinal_hw.config import Config, file_kind
+from spinal_hw.config import Config, not_seekable
 from spinal_hw.errors import InputError, QuantizationError, one_line
 
 from .artifact import NPY_MAGIC, Artifact, LayerQ, npy_holds_objects
@@ -136,13 +136,9 @@ def load_latents(path: str | Path, d_in: int, timesteps: int | None = None) -> n
     """
     path = Path(path)
     want = f"[N, {timesteps if timesteps is not None else 'T'}, {d_in}]"
-    # The file is opened three times and np.load seeks in it: a FIFO (which open() would
-    # wait on forever when nothing writes it) or a device can never be read so. A directory
-    # is left to open()'s own refusal.
-    kind = file_kind(path)
-    if kind is not None and kind != "a directory":
-        raise InputError(f"{path}: {kind}, expected a regular file (a .npy array of latents "
-                         f"{want} is read by seeking in it, not as a stream)")
+    refusal = not_seekable(path, f"a .npy array of latents {want}")
+    if refusal:
+        raise InputError(refusal)
     try:
         with open(path, "rb") as f:
             magic = f.read(6)

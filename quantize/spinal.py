@@ -39,7 +39,7 @@ from pathlib import Path
 import torch
 from torch import Tensor, nn
 
-from spinal_hw.config import NetworkConfig, file_kind
+from spinal_hw.config import NetworkConfig, not_seekable
 from spinal_hw.errors import CheckpointError
 
 __all__ = ["UPSTREAM_PREFIX", "Leaky", "SpinalSNN", "SpinalTrace", "check_tensors",
@@ -383,12 +383,9 @@ def load_state_dict_file(path: str | Path) -> dict[str, Tensor]:
     unread.
     """
     path = Path(path)
-    # torch.load seeks in the file: a FIFO would be waited on forever in open() when nothing
-    # writes it, and no pipe or device can be read so. A directory is left to torch.load.
-    kind = file_kind(path)
-    if kind is not None and kind != "a directory":
-        raise CheckpointError(f"{path}: {kind}, expected a regular file (a checkpoint is read "
-                              "by seeking in it, not as a stream)")
+    refusal = not_seekable(path, "a checkpoint")
+    if refusal:
+        raise CheckpointError(refusal)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:

@@ -22,7 +22,7 @@ import numpy as np
 
 from quantize.artifact import NPY_MAGIC, Artifact, check_outside, npy_holds_objects
 from quantize.golden import GoldenModel, GoldenResult
-from spinal_hw.config import ArrayConfig, file_kind
+from spinal_hw.config import ArrayConfig, not_seekable
 from spinal_hw.errors import InputError, OutputError, SpinalError, one_line
 from spinal_hw.params import HardwareParams
 
@@ -275,12 +275,9 @@ def load_result(path: str) -> dict[str, np.ndarray]:
         A missing, unreadable or foreign file, a FIFO, device or socket, naming it and the
         array at fault.
     """
-    # np.load seeks in an .npz: a FIFO would be waited on forever in open() when nothing
-    # writes it, and no pipe or device can be read so. A directory is named below.
-    kind = file_kind(path)
-    if kind is not None and kind != "a directory":
-        raise InputError(f"{path}: {kind}, expected a regular file (a run result is read by "
-                         "seeking in it, not as a stream)")
+    refusal = not_seekable(path, "a run result")
+    if refusal:
+        raise InputError(refusal)
     try:
         with open(path, "rb") as f:
             magic = f.read(len(NPY_MAGIC))

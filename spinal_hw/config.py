@@ -25,8 +25,8 @@ from .errors import ConfigError, one_line
 from .paths import config_path
 
 __all__ = ["ArrayConfig", "Config", "NetworkConfig", "NumericsConfig", "PolicyConfig",
-           "RuntimeConfig", "TrainConfig", "file_kind", "load_config", "read_capped",
-           "read_config"]
+           "RuntimeConfig", "TrainConfig", "file_kind", "load_config", "not_seekable",
+           "read_capped", "read_config"]
 
 
 def _check_int(where: str, value: Any, lo: int, hi: int | None = None) -> None:
@@ -602,6 +602,18 @@ def file_kind(path: str | Path) -> str | None:
     if stat.S_ISREG(mode):
         return None
     return next((kind for test, kind in _KINDS if test(mode)), "no regular file")
+
+
+def not_seekable(path: str | Path, what: str) -> str | None:
+    """The one-line refusal of ``path`` when it is a FIFO, device or socket, which ``what``
+    (a binary input such as ``"a checkpoint"``) cannot be, since its reader seeks in it: a
+    FIFO that nothing writes is waited on forever in ``open()``. ``None`` for a regular
+    file, a directory or nothing there, which the reader refuses in its own words."""
+    kind = file_kind(path)
+    if kind is None or kind == "a directory":
+        return None
+    return (f"{path}: {kind}, expected a regular file ({what} is read by seeking in it, not "
+            "as a stream)")
 
 
 #: How long a FIFO that nothing writes to is waited on for a writer before it is refused: a

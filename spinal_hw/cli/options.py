@@ -174,16 +174,14 @@ PATH = _output_path
 
 
 def _input_file(text: str) -> str:
-    from ..config import file_kind
+    from ..config import not_seekable
 
     text = _output_path(text)
-    # A .npy array, a checkpoint or a run result is read by seeking in it, not as a stream:
-    # a FIFO (--latents <(...), a mkfifo) was opened and waited on forever for a writer, or
-    # read in part. A directory, or nothing there, is left to the reader's own refusal.
-    kind = file_kind(text)
-    if kind is not None and kind != "a directory":
-        raise argparse.ArgumentTypeError(f"{text}: {kind}, expected a regular file (it is "
-                                         "read by seeking in it, not as a stream)")
+    # A .npy array, a checkpoint or a run result: a FIFO (--latents <(...), a mkfifo) was
+    # opened and waited on forever for a writer, or read in part.
+    refusal = not_seekable(text, "it")
+    if refusal:
+        raise argparse.ArgumentTypeError(refusal)
     return text
 
 
