@@ -43,7 +43,7 @@ from pathlib import Path
 from typing import BinaryIO
 
 from spinal_hw.errors import OutputError, SpinalError
-from spinal_hw.paths import is_artifact_dir
+from spinal_hw.paths import CACHE_ENV, is_artifact_dir
 
 __all__ = ["NoRoomError", "atomic_directory", "atomic_file", "atomic_save", "check_inputs",
            "check_output_dir", "check_output_file", "check_writable", "no_room_at",
@@ -847,6 +847,10 @@ def atomic_file(out: str | Path, write: Callable[[Path], None], *,
     return path
 
 
+#: What moves every cache of the tool, for a cache entry that did not fit.
+_MOVE_CACHES = f"${CACHE_ENV}"
+
+
 def cached_directory(root: str | Path, key: str, marker: str,
                      make: Callable[[Path], None]) -> Path:
     """The cache entry ``root/key``, made on a miss by ``make(tmp)`` writing into ``tmp``
@@ -860,7 +864,8 @@ def cached_directory(root: str | Path, key: str, marker: str,
     ------
     NoRoomError
         The entry did not fit (a full disk, a quota, the file-size limit), named as
-        ``root/key`` rather than the scratch folder the writer was given.
+        ``root/key`` rather than the scratch folder the writer was given, with the advice to
+        move the caches (``$SPINAL_HW_CACHE``) rather than to give another output path.
     Whatever ``make`` raises; its scratch folder is removed and no entry is left, nor the
     folders above it that were made for it.
     """
@@ -887,14 +892,14 @@ def cached_directory(root: str | Path, key: str, marker: str,
                                           or scratch.resolve() in err.path.parents)
         if not inside:
             raise
-        raise NoRoomError(out, err.code) from None
+        raise NoRoomError(out, err.code, cache=_MOVE_CACHES) from None
     except SpinalError:
         raise
     except Exception as err:
         code = _no_room(err, scratch or root)
         if code is None:
             raise
-        raise NoRoomError(out, code) from None
+        raise NoRoomError(out, code, cache=_MOVE_CACHES) from None
     finally:
         if scratch is not None:
             shutil.rmtree(scratch, ignore_errors=True)

@@ -668,6 +668,8 @@ def test_a_cache_entry_that_does_not_fit_is_named_as_the_entry(tmp_path):
     with pytest.raises(fsutil.NoRoomError) as caught:
         fsutil.cached_directory(root, "k", "info.json", make)
     assert str(caught.value).startswith(f"{root / 'k'}: No space left on device (")
+    assert str(caught.value).endswith("move the cache, $SPINAL_HW_CACHE); the unfinished entry "
+                                      "is removed")
     assert _names(tmp_path) == []
     # An errno-less failure in make while the disk has room propagates as it was.
     with pytest.raises(RuntimeError, match="a bug"):
