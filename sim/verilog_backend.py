@@ -157,8 +157,13 @@ def write_inputs(run_dir: Path, info: dict[str, Any], xq: np.ndarray, *, idle: f
         # A new file, not the last request's truncated: ext4 (auto_da_alloc) flushes a file
         # rewritten through truncation when it is closed, 2.2 ms per file here, against
         # 0.13 ms for an unlink and a fresh file; a session writes both on every request.
+        # Written whole beside it first, so that the name is missing only between the unlink
+        # and the rename: a simulator dying as the next request's files were written read
+        # the name in that gap and logged a $readmemh error as the cause of its death.
+        tmp = run_dir / f".{name}.tmp"
+        tmp.write_text(text)
         (run_dir / name).unlink(missing_ok=True)
-        (run_dir / name).write_text(text)
+        tmp.rename(run_dir / name)
 
 
 def read_outputs(run_dir: Path, info: dict[str, Any], n: int, steps: int) -> RTLRun:
