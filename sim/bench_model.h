@@ -9,7 +9,7 @@
 //
 // checks the arguments (SOCKET [TRACE]), builds the model, opens TRACE in a build made with
 // --trace or --trace-fst (a build without tracing ignores it: the host asks for a waveform
-// only from a traced build), connects, calls start(bench) for the time-0 inputs and reset,
+// only from a traced build), calls start(bench) for the time-0 inputs and reset, connects,
 // serves every request line through respond(bench, line), then closes the waveform and
 // finalises the model. It returns the process's exit status: 2 on a usage error, 1 when the
 // socket cannot be reached.
@@ -84,9 +84,11 @@ int bench_main(int argc, char** argv, Start&& start, Respond&& respond) {
     }
     Bench bench;
     if (argc > 2) bench.open_trace(argv[2]);
+    // Time 0 before the connection: the host writes a request's input files only once
+    // connected, so the harness's time-0 $readmemh never reads them while they are replaced.
+    start(bench);
     SocketLoop loop;
     if (!loop.connect(argv[1])) return 1;
-    start(bench);
     loop.serve([&](const std::string& line) { return respond(bench, line); });
     bench.finish();
     return 0;

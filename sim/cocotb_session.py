@@ -26,12 +26,14 @@ PERIOD_NS = 50  # the harness's own clock (sim/harness.py)
 async def serve(dut):
     """Answer the host's requests until it sends ``quit`` or closes the socket."""
     params = load_params()
-    conn = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    conn.connect(params["socket"])
-    stream = conn.makefile("rwb", buffering=0)
     dut.reload.value = 0
     dut.rst.value = 1
     await ClockCycles(dut.clk, 2)
+    # Connected only after time 0: the host writes a request's input files once connected,
+    # and the harness's time-0 $readmemh must not read them while they are replaced.
+    conn = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    conn.connect(params["socket"])
+    stream = conn.makefile("rwb", buffering=0)
     try:
         while True:
             # Blocking here stops simulated time, which is what a paused bench should do.

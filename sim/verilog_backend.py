@@ -158,8 +158,9 @@ def write_inputs(run_dir: Path, info: dict[str, Any], xq: np.ndarray, *, idle: f
         # rewritten through truncation when it is closed, 2.2 ms per file here, against
         # 0.13 ms for an unlink and a fresh file; a session writes both on every request.
         # Written whole beside it first, so that the name is missing only between the unlink
-        # and the rename: a simulator dying as the next request's files were written read
-        # the name in that gap and logged a $readmemh error as the cause of its death.
+        # and the rename. The harness reads these files only when told to (and at time 0,
+        # before it connects: sim/cocotb_session.py, sim/bench_model.h); a session that
+        # connected first read request 1's files as they were replaced, one run in four.
         tmp = run_dir / f".{name}.tmp"
         tmp.write_text(text)
         (run_dir / name).unlink(missing_ok=True)

@@ -4,12 +4,15 @@ the golden model; a simulator that dies or a bad request is reported, never a ha
 from __future__ import annotations
 
 import json
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from quantize.golden import GoldenModel
 from quantize.latents import synthetic_latents
+from sim.link import SimulatorLink
 from sim.session import RTLSession
 from spinal_hw.config import ArrayConfig
 from spinal_hw.cycle_model import expected_counters
@@ -45,6 +48,34 @@ def test_one_process_serves_batches_bit_exact(simulator, tmp_path):
             assert "--x-initial" in args and "-O3" in args and "--vpi" not in args
             assert "--public-flat-rw" not in args and "--timing" not in args
             assert rtl.sim_cycles > 0 and rtl.sim_seconds > 0
+
+
+@pytest.mark.parametrize("simulator", ["icarus", "verilator"])
+def test_the_simulator_reads_its_time_0_inputs_before_it_connects(simulator, tmp_path,
+                                                                   monkeypatch):
+    # The host writes a request's files as soon as the simulator has connected: a harness
+    # that read its time-0 placeholders after connecting could find them being replaced.
+    # Here they are gone for the first half second after the connection.
+    def connect_then_take_the_inputs_away(link, process):
+        run_dir = Path(process.log).parent
+        saved = {name: (run_dir / name).read_text() for name in ("vectors.hex", "knobs.hex")}
+        connect(link, process)
+        for name in saved:
+            (run_dir / name).unlink()
+        time.sleep(0.5)
+        for name, text in saved.items():
+            (run_dir / name).write_text(text)
+
+    connect = SimulatorLink.connect
+    monkeypatch.setattr(SimulatorLink, "connect", connect_then_take_the_inputs_away)
+    artifact, array = random_artifact(0)
+    golden = GoldenModel(artifact)
+    steps, d_in = artifact.config.network.timesteps, artifact.layers[0].n_in
+    xq, _ = golden.quantize_input(synthetic_latents(2, steps, d_in, 5))
+    with RTLSession(artifact, simulator, capacity=4, array=array, work_dir=tmp_path) as rtl:
+        np.testing.assert_array_equal(rtl.run(xq).actions_int, golden(xq).actions_int)
+        log = Path(rtl.link.process.log).read_text()
+    assert "Unable to open" not in log
 
 
 def test_a_dead_simulator_names_the_request(tmp_path):
