@@ -21,6 +21,7 @@ import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 import torch
@@ -113,6 +114,32 @@ def float_trace(model: SpinalSNN, latents: np.ndarray):
     return m.trace(torch.from_numpy(np.asarray(latents, dtype=np.float64)))
 
 
+def _load_npy_latents(f: IO[bytes], path: Path, want: str) -> np.ndarray:
+    """The array of the open ``.npy`` file ``f`` (``path``), refusing what np.load would take
+    for something else or name in its own words."""
+    magic = f.read(len(NPY_MAGIC))
+    # np.load raises EOFError on an empty file and returns a lazy NpzFile for a zip
+    # archive whatever the file is called: both are named here instead.
+    if not magic:
+        raise InputError(f"{path}: empty file, expected a .npy array of latents {want}")
+    if magic.startswith(b"PK"):
+        raise InputError(f"{path}: a zip archive (an .npz, a torch checkpoint), expected a "
+                         f".npy array of latents {want}")
+    # np.load takes any file without the .npy magic for a pickle, and its refusal then
+    # suggests unpickling it (allow_pickle=), which no input of this tool needs.
+    if magic != NPY_MAGIC:
+        raise InputError(f"{path}: not a .npy file (no .npy header), expected a .npy array of "
+                         f"latents {want}")
+    # An object array is named here: np.load's refusal of one points at allow_pickle=,
+    # which no option of this tool sets.
+    f.seek(0)
+    if npy_holds_objects(f):
+        raise InputError(f"{path}: latents must be floating point, not object (Python "
+                         "objects, which are never unpickled)")
+    f.seek(0)
+    return np.load(f, allow_pickle=False)
+
+
 def load_latents(path: str | Path, d_in: int, timesteps: int | None = None) -> np.ndarray:
     """Read float latents ``[N, T, d_in]`` from a ``.npy`` file.
 
@@ -139,36 +166,19 @@ def load_latents(path: str | Path, d_in: int, timesteps: int | None = None) -> n
     refusal = not_seekable(path, f"a .npy array of latents {want}")
     if refusal:
         raise InputError(refusal)
+    # One open file for every check and the load: a file replaced between two opens would
+    # be checked as one file and loaded as another.
     try:
-        with open(path, "rb") as f:
-            magic = f.read(6)
+        f = open(path, "rb")
     except FileNotFoundError:
         raise InputError(f"{path}: no such latents file") from None
     except OSError as err:
         raise InputError(f"{path}: cannot read latents ({err.strerror})") from None
-    # np.load raises EOFError on an empty file and returns a lazy NpzFile for a zip
-    # archive whatever the file is called: both are named here instead.
-    if not magic:
-        raise InputError(f"{path}: empty file, expected a .npy array of latents {want}")
-    if magic.startswith(b"PK"):
-        raise InputError(f"{path}: a zip archive (an .npz, a torch checkpoint), expected a "
-                         f".npy array of latents {want}")
-    # np.load takes any file without the .npy magic for a pickle, and its refusal then
-    # suggests unpickling it (allow_pickle=), which no input of this tool needs.
-    if magic != NPY_MAGIC:
-        raise InputError(f"{path}: not a .npy file (no .npy header), expected a .npy array of "
-                         f"latents {want}")
-    try:
-        # An object array is named here: np.load's refusal of one points at allow_pickle=,
-        # which no option of this tool sets.
-        with open(path, "rb") as f:
-            objects = npy_holds_objects(f)
-        if objects:
-            raise InputError(f"{path}: latents must be floating point, not object (Python "
-                             "objects, which are never unpickled)")
-        x = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as err:
-        raise InputError(f"{path}: not a readable .npy array ({one_line(err)})") from None
+    with f:
+        try:
+            x = _load_npy_latents(f, path, want)
+        except (OSError, ValueError, EOFError) as err:
+            raise InputError(f"{path}: not a readable .npy array ({one_line(err)})") from None
     if not isinstance(x, np.ndarray):
         raise InputError(f"{path}: not a .npy array, expected latents {want}")
     check_latents(x, d_in, timesteps, f"{path}: latents")

@@ -16,7 +16,7 @@ import time
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
@@ -279,8 +279,23 @@ def load_result(path: str) -> dict[str, np.ndarray]:
     if refusal:
         raise InputError(refusal)
     try:
-        with open(path, "rb") as f:
-            magic = f.read(len(NPY_MAGIC))
+        # One open file for the checks and the load: a file replaced between two opens would
+        # be checked as one file and loaded as another.
+        f = open(path, "rb")
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such result file") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: a directory, not an .npz result file") from None
+    except OSError as err:
+        raise InputError(f"{path}: not a readable .npz result ({one_line(err)})") from None
+    with f:
+        return _load_result(f, path)
+
+
+def _load_result(f: IO[bytes], path: str) -> dict[str, np.ndarray]:
+    """:func:`load_result` of the open file ``f``."""
+    try:
+        magic = f.read(len(NPY_MAGIC))
         # np.load takes any other file for a pickle, and its refusal then suggests
         # unpickling it (allow_pickle=), which no result of spinal-hw run needs.
         if magic and not magic.startswith(b"PK") and magic != NPY_MAGIC:
@@ -291,7 +306,8 @@ def load_result(path: str) -> dict[str, np.ndarray]:
         if magic == NPY_MAGIC:
             raise InputError(f"{path}: a plain array, not an .npz run result of "
                              "`spinal-hw run`")
-        data = np.load(path, allow_pickle=False)
+        f.seek(0)
+        data = np.load(f, allow_pickle=False)
         with data:
             arrays = {}
             # Only the .npy members are arrays (np.load gives any other's bytes).
@@ -299,15 +315,11 @@ def load_result(path: str) -> dict[str, np.ndarray]:
                 if not member.endswith(".npy"):
                     continue
                 key = member[:-len(".npy")]
-                with data.zip.open(member) as f:
-                    if npy_holds_objects(f):
+                with data.zip.open(member) as m:
+                    if npy_holds_objects(m):
                         raise InputError(f"{path}: array '{key}' holds Python objects (never "
                                          "unpickled), not a run result's numbers")
                 arrays[key] = data[key]
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such result file") from None
-    except IsADirectoryError:
-        raise InputError(f"{path}: a directory, not an .npz result file") from None
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
         raise InputError(f"{path}: not a readable .npz result ({one_line(err)})") from None
     for key in (*COMPARED, "actions"):
