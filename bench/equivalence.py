@@ -236,23 +236,31 @@ def same_verilog(commit: str) -> list[dict]:
     """For each design of :data:`POINTS`, whether this checkout's generator writes the same
     Verilog and memory images as ``commit``'s, byte for byte (then a synthesis of either is
     a synthesis of both: the cells recorded at ``commit`` hold today)."""
-    with (BaselineTree(commit) as tree,
-          tempfile.TemporaryDirectory(prefix="spinal-same-verilog-") as tmp):
-        then = baseline_designs(tree, POINTS, Path(tmp) / "then")
-        now = current_designs(POINTS, Path(tmp) / "now")
-        return [{"point": list(p), "design": _design_name(p),
-                 "verilog": _same(a, b, ["spinal_accel.v"]),
-                 "memories": _same(a, b, sorted({f.relative_to(d).as_posix() for d in (a, b)
-                                                 for f in (d / "mem").rglob("*")
-                                                 if f.is_file()}))}
-                for p, a, b in zip(POINTS, then, now, strict=True)]
+    with tempfile.TemporaryDirectory(prefix="spinal-same-verilog-") as tmp:
+        return compare_designs(commit, Path(tmp))[0]
+
+
+def compare_designs(commit: str, out: Path) -> tuple[list[dict], list[Path]]:
+    """:func:`same_verilog`'s rows, and the designs this checkout generated for them under
+    ``out`` (kept, so that a caller synthesises those that changed without generating them
+    again)."""
+    with BaselineTree(commit) as tree:
+        then = baseline_designs(tree, POINTS, out / "then")
+    now = current_designs(POINTS, out / "now")
+    rows = [{"point": list(p), "design": _design_name(p),
+             "verilog": _same(a, b, ["spinal_accel.v"]),
+             "memories": _same(a, b, sorted({f.relative_to(d).as_posix() for d in (a, b)
+                                             for f in (d / "mem").rglob("*") if f.is_file()}))}
+            for p, a, b in zip(POINTS, then, now, strict=True)]
+    return rows, now
 
 
 def refresh_cells(previous: dict) -> dict:
     """``previous`` (a record with cells) with today's cells: the designs whose Verilog and
     memory images are still those of its ``cells_commit`` (:func:`same_verilog`) keep their
     recorded syntheses, which are then today's (the same inputs to the same Yosys), and the
-    others are synthesised again, both flows. Minutes where ``--cells`` takes an hour."""
+    others, as generated for that comparison, are synthesised again, both flows. Minutes
+    where ``--cells`` takes an hour."""
     if not all("cells" in d for d in previous["designs"]) or "cells_commit" not in previous:
         raise SystemExit("the record has no cells (and their commit) to refresh; run --cells")
     if [tuple(d["point"]) for d in previous["designs"]] != POINTS:
@@ -260,12 +268,12 @@ def refresh_cells(previous: dict) -> dict:
     tool = tool_versions()["yosys"]
     if previous["tool"] != tool:
         raise SystemExit(f"the record's cells are of {previous['tool']}, not {tool}; run --cells")
-    same = same_verilog(previous["cells_commit"])
-    changed = [i for i, d in enumerate(same) if not (d["verilog"] and d["memories"])]
     head = _git("rev-parse", "--short", "HEAD")
     designs = [dict(d, cells=dict(d["cells"])) for d in previous["designs"]]
     with tempfile.TemporaryDirectory(prefix="spinal-refresh-") as tmp:
-        dirs = current_designs([POINTS[i] for i in changed], Path(tmp))
+        same, now = compare_designs(previous["cells_commit"], Path(tmp))
+        changed = [i for i, d in enumerate(same) if not (d["verilog"] and d["memories"])]
+        dirs = [now[i] for i in changed]
         for key, inline in (("after", False), ("after_inlined", True)):
             for i, totals in zip(changed, _cells(dirs, inline), strict=True):
                 designs[i]["cells"][key] = totals

@@ -150,17 +150,23 @@ def test_refresh_cells_synthesises_only_the_designs_whose_verilog_changed(monkey
                   {"point": list(p), "lockstep": {},
                    "cells": {"before": old, "after": old, "after_inlined": old}}
                   for p in points]}
-    asked = []
-    monkeypatch.setattr(equivalence, "same_verilog", lambda commit: asked.append(commit) or [
-        {"verilog": True, "memories": True}, {"verilog": False, "memories": True}])
-    monkeypatch.setattr(equivalence, "current_designs",
-                        lambda pts, out: [Path(str(p)) for p in pts])
-    monkeypatch.setattr(equivalence, "_cells", lambda dirs, inline: [
+    asked, synthesised = [], []
+    monkeypatch.setattr(equivalence, "compare_designs", lambda commit, out: asked.append(
+        commit) or ([{"verilog": True, "memories": True}, {"verilog": False, "memories": True}],
+                    [out / "now" / "0", out / "now" / "1"]))
+
+    def generated_again(points, out):
+        raise AssertionError("the designs compare_designs generated are synthesised as they are")
+
+    monkeypatch.setattr(equivalence, "current_designs", generated_again)
+    monkeypatch.setattr(equivalence, "_cells", lambda dirs, inline: synthesised.append(
+        [d.name for d in dirs]) or [
         {f: {"lut": 2 + inline, "ff": 1, "bram": 0, "dsp": 0, "lutram": 0}
          for f in equivalence.FAMILIES} for _ in dirs])
     monkeypatch.setattr(equivalence, "_git", lambda *args: "c2")
     new = equivalence.refresh_cells(record)
     assert asked == ["c0"] and new["cells_commit"] == "c2"
+    assert synthesised == [["1"], ["1"]]  # the changed design, in both flows
     assert new["cells_reused"] == {"from": "c0", "designs": 1}
     kept, redone = (d["cells"] for d in new["designs"])
     assert kept == record["designs"][0]["cells"]
