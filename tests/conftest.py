@@ -79,6 +79,20 @@ def saturating(artifact):
     return dataclasses.replace(artifact, layers=(hot, *artifact.layers[1:]))
 
 
+@pytest.fixture
+def opened(monkeypatch) -> list[Path]:
+    """Every path given to ``open()`` while the test runs, in order."""
+    paths: list[Path] = []
+    real_open = open
+
+    def recording_open(file, *args, **kwargs):
+        paths.append(Path(file))
+        return real_open(file, *args, **kwargs)
+
+    monkeypatch.setattr("builtins.open", recording_open)
+    return paths
+
+
 @pytest.fixture(scope="session")
 def compact_config() -> Config:
     return load_config(CONFIGS / "compact.yaml")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -196,19 +195,12 @@ def test_an_empty_file_or_an_npz_named_npy_is_one_line(tmp_path):
     assert "\n" not in str(info.value)
 
 
-def test_load_latents_checks_and_loads_through_one_open_file(tmp_path, monkeypatch):
+def test_load_latents_checks_and_loads_through_one_open_file(tmp_path, opened):
     # Checked in one open and loaded in another, a file replaced between the two is
     # checked as one file and loaded as another.
     path = tmp_path / "x.npy"
     np.save(path, synthetic_latents(3, 4, 5, 0))
-    opened = []
-    real_open = open
-
-    def counting_open(file, *args, **kwargs):
-        opened.append(Path(file))
-        return real_open(file, *args, **kwargs)
-
-    monkeypatch.setattr("builtins.open", counting_open)
+    opened.clear()
     assert load_latents(path, 5, 4).shape == (3, 4, 5)
     assert opened.count(path) == 1
 

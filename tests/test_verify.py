@@ -5,7 +5,6 @@ comparison of two run results."""
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -152,19 +151,11 @@ def test_a_result_file_without_its_arrays_is_refused(tmp_path):
         load_result(str(path))
 
 
-def test_a_result_file_is_checked_and_loaded_through_one_open_file(artifact, tmp_path,
-                                                                    monkeypatch):
+def test_a_result_file_is_checked_and_loaded_through_one_open_file(artifact, tmp_path, opened):
     path = tmp_path / "r.npz"
     x = synthetic_latents(2, artifact.config.network.timesteps, artifact.layers[0].n_in, 3)
     np.savez(path, **run_backend("golden", artifact, x).arrays())
-    opened = []
-    real_open = open
-
-    def counting_open(file, *args, **kwargs):
-        opened.append(Path(file))
-        return real_open(file, *args, **kwargs)
-
-    monkeypatch.setattr("builtins.open", counting_open)
+    opened.clear()
     assert load_result(str(path))["actions_int"].shape[0] == 2
     assert opened.count(path) == 1
 
