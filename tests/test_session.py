@@ -50,12 +50,13 @@ def test_one_process_serves_batches_bit_exact(simulator, tmp_path):
             assert rtl.sim_cycles > 0 and rtl.sim_seconds > 0
 
 
-@pytest.mark.parametrize("simulator", ["icarus", "verilator"])
-def test_the_simulator_reads_its_time_0_inputs_before_it_connects(simulator, tmp_path,
-                                                                   monkeypatch):
+def test_the_simulator_reads_its_time_0_inputs_before_it_connects(tmp_path, monkeypatch):
     # The host writes a request's files as soon as the simulator has connected: a harness
     # that read its time-0 placeholders after connecting could find them being replaced.
-    # Here they are gone for the first half second after the connection.
+    # Here they are gone for the first half second after the connection. Icarus under
+    # cocotb lost that race 4 runs in 5 when it connected first; the compiled Verilator
+    # bench (the same order, sim/bench_model.h) reads them too soon after connecting to
+    # lose it here, so it is not run.
     def connect_then_take_the_inputs_away(link, process):
         run_dir = Path(process.log).parent
         saved = {name: (run_dir / name).read_text() for name in ("vectors.hex", "knobs.hex")}
@@ -72,7 +73,7 @@ def test_the_simulator_reads_its_time_0_inputs_before_it_connects(simulator, tmp
     golden = GoldenModel(artifact)
     steps, d_in = artifact.config.network.timesteps, artifact.layers[0].n_in
     xq, _ = golden.quantize_input(synthetic_latents(2, steps, d_in, 5))
-    with RTLSession(artifact, simulator, capacity=4, array=array, work_dir=tmp_path) as rtl:
+    with RTLSession(artifact, "icarus", capacity=4, array=array, work_dir=tmp_path) as rtl:
         np.testing.assert_array_equal(rtl.run(xq).actions_int, golden(xq).actions_int)
         log = Path(rtl.link.process.log).read_text()
     assert "Unable to open" not in log
