@@ -6,6 +6,8 @@ Usage::
     .venv/bin/python bench/estimate.py --calibrate      # refit the resource calibration
     .venv/bin/python bench/estimate.py --calibrate-shell   # refit the model's AXI shell block
     .venv/bin/python bench/estimate.py --holdout        # leave-one-out errors of that fit
+    .venv/bin/python bench/estimate.py --fit-errors     # the committed fit's own errors
+    .venv/bin/python bench/estimate.py --shell-table    # docs/estimates.md's shell tables
     .venv/bin/python bench/estimate.py --calibrate --scheduler tcp://HOST:8786  # on a cluster
     .venv/bin/python bench/estimate.py --paper          # the paper comparison of docs/results.md
     .venv/bin/python bench/estimate.py --record-compact # bench/results/estimate_compact.json
@@ -427,12 +429,36 @@ def holdout(calibration: dict, scheduler: str | None = None) -> dict:
     the fits, a task each, spread over the executor of ``scheduler``
     (:mod:`spinal_hw.executor`)."""
     points = calibration["points"]
-    rows = []
     folds = [(f"without {held['point']}", (points[:k] + points[k + 1:],))
              for k, held in enumerate(points)]
     with open_pool(scheduler) as pool:
         fits = run_tasks(pool, resources.fit, folds, what="hold-out fits")
-    for held, coefs in zip(points, fits, strict=True):
+    rows = _model_errors(points, fits)
+    worst = {r: max(abs(row["relative_error"][r]) for row in rows) for r in HOLDOUT_RESOURCES}
+    return {"designs": len(points), "worst_abs_relative_error": worst, "rows": rows}
+
+
+def fit_errors(calibration: dict) -> dict:
+    """The committed model against each calibration design it was fitted on (what
+    tests/test_resources.py bounds): the worst relative error per resource, row-parallel
+    designs (held to a wider bound) apart from the others, and every design's."""
+    points = calibration["points"]
+    rows = _model_errors(points, [calibration["coefficients"]] * len(points))
+
+    def worst(keep) -> dict:
+        kept = [row for row in rows if keep(row["point"][8].get("dataflow") == "row_parallel")]
+        return {r: max(abs(row["relative_error"][r]) for row in kept)
+                for r in HOLDOUT_RESOURCES}
+
+    return {"designs": len(points), "worst_abs_relative_error": worst(lambda rp: not rp),
+            "worst_abs_relative_error_row_parallel": worst(lambda rp: rp), "rows": rows}
+
+
+def _model_errors(points: list[dict], coefficients: list[dict]) -> list[dict]:
+    """Per point and family, the relative error of ``coefficients[k]``'s model of point k
+    against its synthesis, for :data:`HOLDOUT_RESOURCES`."""
+    rows = []
+    for held, coefs in zip(points, coefficients, strict=True):
         for family, synth in held["synthesis"].items():
             blocks = resources.evaluate(coefs[family], held["features"])
             errors = {}
@@ -440,8 +466,7 @@ def holdout(calibration: dict, scheduler: str | None = None) -> dict:
                 model = sum(b[r] for b in blocks.values())
                 errors[r] = round((model - synth["total"][r]) / max(synth["total"][r], 1), 4)
             rows.append({"point": held["point"], "family": family, "relative_error": errors})
-    worst = {r: max(abs(row["relative_error"][r]) for row in rows) for r in HOLDOUT_RESOURCES}
-    return {"designs": len(points), "worst_abs_relative_error": worst, "rows": rows}
+    return rows
 
 
 #: The totals :func:`holdout` compares (BRAM relative to the synthesised count, at least 1:
@@ -528,6 +553,66 @@ def paper_table(data: dict) -> str:
     return "\n".join(lines)
 
 
+def _point_label(point) -> str:
+    """A calibration point in this module's notation: its tuple, then what its array
+    overrides (``row-parallel``, ``external, 64-bit``)."""
+    *network, array = point
+    kinds = (["row-parallel"] if array.get("dataflow") == "row_parallel" else []) + (
+        [f"external, {array['external_bus_bits']}-bit"] if "external_bus_bits" in array else [])
+    return " ".join([f"`({', '.join(map(str, network))})`", *kinds])
+
+
+def shell_table(calibration: dict) -> str:
+    """Markdown table of the shell calibration (``shell.axi.points`` of ``calibration``):
+    per point and family, LUT / FF / BRAM of the ``shell`` block, of the shell design, of the
+    bare core, and the shell design's total less the bare core's (rendering only)."""
+    def cells(c: dict) -> str:
+        return f"{c['lut']:g} / {c['ff']:g} / {c['bram']:g}"
+
+    lines = ["| point (`bench/estimate.py` notation) | family | `shell` block LUT / FF / BRAM "
+             "| shell design LUT / FF / BRAM | bare core LUT / FF / BRAM | difference LUT / FF "
+             "/ BRAM |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for rec in calibration["shell"]["axi"]["points"]:
+        label = _point_label(rec["point"])
+        for fam, synth in rec["synthesis"].items():
+            total, bare = synth["total"], rec["bare"][fam]
+            diff = {k: total[k] - bare[k] for k in ("lut", "ff", "bram")}
+            lines.append(f"| {label}{' ' if label else ''}| {fam} | "
+                         f"{cells(synth['blocks']['shell'])} | "
+                         f"{cells(total)} | {cells(bare)} | {cells(diff)} |")
+            label = ""
+    return "\n".join(lines)
+
+
+def shell_errors_table(calibration: dict) -> str:
+    """Markdown table of the shell calibration's errors (``shell.axi.errors``): the worst
+    absolute LUT and FF error per family of the fit and of the leave-one-out predictions,
+    row-parallel designs apart (rendering only)."""
+    errors = calibration["shell"]["axi"]["errors"]
+    families = list(dict.fromkeys(row["family"] for row in errors["fit"]["rows"]))
+
+    def worst(kind: str, row_parallel: bool) -> tuple[int, str]:
+        rows = [r for r in errors[kind]["rows"]
+                if (r["point"][8].get("dataflow") == "row_parallel") == row_parallel]
+        designs = len({json.dumps(r["point"]) for r in rows})
+        cells = []
+        for fam in families:
+            mine = [r["relative_error"] for r in rows if r["family"] == fam]
+            cells.append(" / ".join(f"{max(abs(e[k]) for e in mine):.1%}".replace("%", " %")
+                                    for k in ("lut", "ff")))
+        return designs, " | ".join(cells)
+
+    lines = ["| |" + "".join(f" {fam} LUT / FF |" for fam in families),
+             "| --- |" + " --- |" * len(families)]
+    n, cells = worst("fit", False)
+    lines.append(f"| fit, {n} broadcast and external designs | {cells} |")
+    lines.append(f"| leave-one-out, the same | {worst('holdout', False)[1]} |")
+    n, cells = worst("holdout", True)
+    lines.append(f"| leave-one-out, the {n} row-parallel designs | {cells} |")
+    return "\n".join(lines)
+
+
 def time_size() -> dict:
     """One `size` sweep of the upstream network (2.19 ms budget, worst case, no RTL run)."""
     out = ROOT / "build" / "bench" / "size"
@@ -561,6 +646,11 @@ def main() -> None:
                         help="estimate the compact config (three families) and write "
                              "bench/results/estimate_compact.json, the record "
                              "tests/test_estimate.py reads")
+    parser.add_argument("--fit-errors", action="store_true",
+                        help="the committed model's errors on its own calibration designs")
+    parser.add_argument("--shell-table", action="store_true",
+                        help="the shell calibration's tables of docs/estimates.md (cells "
+                             "and errors), from the committed calibration")
     parser.add_argument("--vectors", type=int, default=64)
     parser.add_argument("--cache", default=str(DEFAULT_CACHE))
     parser.add_argument("--json", default=None)
@@ -580,6 +670,13 @@ def main() -> None:
               "shell_points": len(section["points"]),
               "errors": {k: v["worst_abs_relative_error"]
                          for k, v in section["errors"].items()}}, args.json)
+        return
+    if args.fit_errors:
+        emit(fit_errors(resources.load_calibration()), args.json)
+        return
+    if args.shell_table:
+        calibration = resources.load_calibration()
+        print(shell_table(calibration) + "\n\n" + shell_errors_table(calibration))
         return
     if args.holdout:
         emit(holdout(resources.load_calibration(), args.scheduler), args.json)

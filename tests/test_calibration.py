@@ -23,6 +23,8 @@ sys.path.insert(0, str(ROOT / "bench"))
 from estimate import (  # noqa: E402
     _reused,
     calibration_sweep,
+    fit_errors,
+    holdout,
     point_hw,
     recorded_results,
     shell_sweep,
@@ -101,3 +103,30 @@ def test_the_committed_calibration_holds_a_key_for_every_synthesis():
         assert set(p["keys"]) == set(p["synthesis"]), p["point"]
     for p in calibration["shell"]["axi"]["points"]:
         assert set(p["keys"]) == set(p["synthesis"]) and set(p["bare_keys"]) == set(p["bare"])
+
+
+def test_fit_errors_are_the_committed_models_and_holdout_predicts_each_design_unseen():
+    """--fit-errors takes the committed coefficients as they are (its worst errors are what
+    tests/test_resources.py bounds); --holdout refits without the design it predicts, so on
+    a design that alone carries a quantity it misses by more."""
+    cal = resources.load_calibration()
+    fit = fit_errors(cal)
+    assert fit["designs"] == len(cal["points"])
+    assert len(fit["rows"]) == sum(len(p["synthesis"]) for p in cal["points"])
+    row = fit["rows"][0]
+    point = cal["points"][0]
+    synth = point["synthesis"][row["family"]]["total"]["lut"]
+    model = sum(b["lut"] for b in resources.evaluate(cal["coefficients"][row["family"]],
+                                                     point["features"]).values())
+    assert row["relative_error"]["lut"] == round((model - synth) / synth, 4)
+    rp = [r for r in fit["rows"] if r["point"][8].get("dataflow") == "row_parallel"]
+    assert rp and fit["worst_abs_relative_error_row_parallel"]["lut"] == max(
+        abs(r["relative_error"]["lut"]) for r in rp)
+    assert fit["worst_abs_relative_error"]["lut"] == max(
+        abs(r["relative_error"]["lut"]) for r in fit["rows"] if r not in rp)
+    points = cal["points"][:6]
+    held = holdout({**cal, "points": points}, "local")
+    without = resources.fit(points[1:])[row["family"]]
+    model = sum(b["lut"] for b in resources.evaluate(without, point["features"]).values())
+    assert held["designs"] == 6
+    assert held["rows"][0]["relative_error"]["lut"] == round((model - synth) / synth, 4)

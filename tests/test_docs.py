@@ -1,0 +1,81 @@
+"""The measured tables of ``docs/`` are what their commands render from the committed records.
+
+Each bench that keeps a record under ``bench/results/`` (or the calibration file) renders its
+table from it (``--table``, ``--shell-table``); a doc that quotes the table must hold every
+line of it as rendered, so that a new record (a recalibration after a generator change, say)
+cannot leave the doc describing the old one.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from spinal_hw import resources
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
+
+import equivalence  # noqa: E402
+import estimate  # noqa: E402
+import figures  # noqa: E402
+import upstream  # noqa: E402
+
+RESULTS = ROOT / "bench" / "results"
+
+
+def _record(name: str) -> dict:
+    return json.loads((RESULTS / name).read_text())
+
+
+#: (doc, the command that renders the table, the rendering).
+TABLES = [
+    ("results.md", "bench/figures.py --table", lambda: figures.table(_record("figures.json"))),
+    ("results.md", "bench/upstream.py --table",
+     lambda: upstream.table(_record("upstream.json"))),
+    ("results.md", "bench/equivalence.py --table",
+     lambda: equivalence.table(_record("equivalence.json"))),
+    ("results.md", "bench/equivalence.py --reordered --table",
+     lambda: equivalence.reordered_table(_record("reordered.json"))),
+    ("estimates.md", "bench/estimate.py --shell-table",
+     lambda: estimate.shell_table(resources.load_calibration())),
+    ("estimates.md", "bench/estimate.py --shell-table",
+     lambda: estimate.shell_errors_table(resources.load_calibration())),
+]
+
+
+@pytest.mark.parametrize(("doc", "command", "render"), TABLES,
+                         ids=[f"{doc}: {command}" for doc, command, _ in TABLES])
+def test_the_docs_hold_each_table_as_its_command_renders_it(doc, command, render):
+    lines = (ROOT / "docs" / doc).read_text().split("\n")
+    # Each paragraph of the rendering (a table, its caption) in order and together, not
+    # scattered lines that happen to match.
+    for block in render().strip("\n").split("\n\n"):
+        rendered = block.strip("\n").split("\n")
+        start = next((i for i, line in enumerate(lines) if line == rendered[0]), None)
+        assert start is not None, f"docs/{doc} lacks {rendered[0]!r}, which `{command}` renders"
+        held = lines[start:start + len(rendered)] + [""] * len(rendered)
+        stale = [f"docs/{doc}: {line!r}, rendered {want!r}"
+                 for line, want in zip(held, rendered, strict=False) if line != want]
+        assert not stale, f"`{command}`: " + "; ".join(stale[:3])
+
+
+def test_the_shell_table_shows_each_point_and_the_difference_it_costs():
+    calibration = resources.load_calibration()
+    text = estimate.shell_table(calibration)
+    points = calibration["shell"]["axi"]["points"]
+    rows = text.split("\n")[2:]
+    assert len(rows) == sum(len(p["synthesis"]) for p in points)
+    first = points[0]
+    fam, synth = next(iter(first["synthesis"].items()))
+    total, bare = synth["total"], first["bare"][fam]
+    assert rows[0].startswith(f"| `({', '.join(map(str, first['point'][:8]))})` | {fam} |")
+    assert rows[0].endswith(f"| {total['lut'] - bare['lut']:g} / {total['ff'] - bare['ff']:g} "
+                            f"/ {total['bram'] - bare['bram']:g} |")
+    assert rows[1].startswith("| | ")  # the next family of the same point
+    external = next(p for p in points if "external_bus_bits" in p["point"][8])
+    bus = external["point"][8]["external_bus_bits"]
+    assert f" external, {bus}-bit | " in text
