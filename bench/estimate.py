@@ -8,6 +8,7 @@ Usage::
     .venv/bin/python bench/estimate.py --holdout        # leave-one-out errors of that fit
     .venv/bin/python bench/estimate.py --fit-errors     # the committed fit's own errors
     .venv/bin/python bench/estimate.py --shell-table    # docs/estimates.md's shell tables
+    .venv/bin/python bench/estimate.py --compact-table  # docs/results.md's, from the record
     .venv/bin/python bench/estimate.py --calibrate --scheduler tcp://HOST:8786  # on a cluster
     .venv/bin/python bench/estimate.py --paper          # the paper comparison of docs/results.md
     .venv/bin/python bench/estimate.py --record-compact # bench/results/estimate_compact.json
@@ -403,6 +404,34 @@ def record_compact(cache: Path) -> dict:
     return record
 
 
+#: How docs/results.md names each family's flow and cells in the compact table: the
+#: synthesis command, the carry, block RAM and DSP cells (None: counted, not named).
+COMPACT_TABLE_NAMES = {
+    "xilinx7": ("xilinx7 (`synth_xilinx`)", "CARRY4", "RAMB36", "DSP48E1"),
+    "ecp5": ("ecp5 (`synth_ecp5`)", "CCU2C", "DP16KD", "MULT18X18D"),
+    "ice40": ("ice40 UltraPlus (`synth_ice40 -dsp`)", None, "EBR", "SB_MAC16"),
+}
+
+
+def compact_table(record: dict) -> str:
+    """Markdown table of the compact record (:data:`COMPACT_RECORD`): per family the
+    synthesised totals, the model's LUT and FF, Yosys' seconds and the energy per inference
+    (rendering only)."""
+    lines = ["| family | LUT | FF | carry | BRAM | DSP | LUT RAM | model LUT / FF | synthesis | "
+             "energy / inference |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for fam, f in record["estimate"]["families"].items():
+        label, carry, bram, dsp = COMPACT_TABLE_NAMES[fam]
+        t, model, energy = f["total"], f["model"]["total"], f["energy"]
+        lines.append(
+            f"| {label} | {t['lut']:,} | {t['ff']:,} | {t['carry']:,}"
+            f"{' ' + carry if carry else ''} | {t['bram']:g} {bram} | {t['dsp']:,} {dsp} | "
+            f"{t['lutram']:,} | {model['lut']:,.0f} / {model['ff']:,.0f} | "
+            f"{f['seconds']:.0f} s | {energy['energy_uj']:.2f} uJ "
+            f"({energy['power_mw']:.3g} mW) |")
+    return "\n".join(lines)
+
+
 def time_estimate(cache: Path) -> dict:
     shutil.rmtree(cache, ignore_errors=True)
     runs = []
@@ -648,6 +677,9 @@ def main() -> None:
                              "tests/test_estimate.py reads")
     parser.add_argument("--fit-errors", action="store_true",
                         help="the committed model's errors on its own calibration designs")
+    parser.add_argument("--compact-table", action="store_true",
+                        help="docs/results.md's table of the compact estimate, from "
+                             "bench/results/estimate_compact.json")
     parser.add_argument("--shell-table", action="store_true",
                         help="the shell calibration's tables of docs/estimates.md (cells "
                              "and errors), from the committed calibration")
@@ -673,6 +705,9 @@ def main() -> None:
         return
     if args.fit_errors:
         emit(fit_errors(resources.load_calibration()), args.json)
+        return
+    if args.compact_table:
+        print(compact_table(json.loads(COMPACT_RECORD.read_text())))
         return
     if args.shell_table:
         calibration = resources.load_calibration()

@@ -40,6 +40,8 @@ TABLES = [
      lambda: equivalence.table(_record("equivalence.json"))),
     ("results.md", "bench/equivalence.py --reordered --table",
      lambda: equivalence.reordered_table(_record("reordered.json"))),
+    ("results.md", "bench/estimate.py --compact-table",
+     lambda: estimate.compact_table(_record("estimate_compact.json"))),
     ("estimates.md", "bench/estimate.py --shell-table",
      lambda: estimate.shell_table(resources.load_calibration())),
     ("estimates.md", "bench/estimate.py --shell-table",
