@@ -1,9 +1,10 @@
 """The measured tables of ``docs/`` are what their commands render from the committed records.
 
 Each bench that keeps a record under ``bench/results/`` (or the calibration file) renders its
-table from it (``--table``, ``--shell-table``); a doc that quotes the table must hold every
-line of it as rendered, so that a new record (a recalibration after a generator change, say)
-cannot leave the doc describing the old one.
+table from it (``--table``, ``--shell-table``, ``--compact-table``), and the paper comparison
+is the model's sweep on the committed calibration (``--paper``); a doc that quotes the table
+must hold every line of it as rendered, so that a new record (a recalibration after a
+generator change, say) cannot leave the doc describing the old one.
 """
 
 from __future__ import annotations
@@ -40,6 +41,9 @@ TABLES = [
      lambda: equivalence.table(_record("equivalence.json"))),
     ("results.md", "bench/equivalence.py --reordered --table",
      lambda: equivalence.reordered_table(_record("reordered.json"))),
+    # Not a record: the sweep is run here, on the committed calibration (20 s).
+    ("results.md", "bench/estimate.py --paper",
+     lambda: estimate.paper_table(estimate.paper_comparison(64))),
     ("results.md", "bench/estimate.py --compact-table",
      lambda: estimate.compact_table(_record("estimate_compact.json"))),
     ("estimates.md", "bench/estimate.py --shell-table",
