@@ -1,0 +1,532 @@
+"""The figures that the prose of the docs quotes are those of the committed records.
+
+``tests/test_docs.py`` holds the rendered tables; this holds the sentences. Each entry of
+:data:`FIGURES` is a phrase as a doc writes it, with format fields, and a function of the
+records (``bench/results/*.json`` and the resource calibration) that gives the fields: a
+derived figure (a model's error, a per-column value, a worst case over designs) is computed
+here from the record, never typed in. A recalibration after a generator change rewrites the
+records, and a sentence still quoting the old figures then fails here, naming the record key.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import pytest
+
+from spinal_hw import resources
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "bench" / "results"
+FAMILIES = ("xilinx7", "ecp5", "ice40")
+WORDS = ("no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten")
+
+
+class Figure(NamedTuple):
+    """A phrase of ``doc`` whose fields ``values(records)`` gives, from ``source``."""
+
+    name: str
+    doc: str
+    phrase: str
+    values: Callable[[dict[str, Any]], dict[str, Any]]
+    source: str
+
+
+def load_records() -> dict[str, Any]:
+    """The committed records the docs quote, by short name."""
+    records = {name: json.loads((RESULTS / f"{name}.json").read_text())
+               for name in ("estimate_compact", "figures", "upstream")}
+    records["calibration"] = resources.load_calibration()
+    return records
+
+
+def _normalised(text: str) -> str:
+    # Prose wraps anywhere, so a phrase is compared with every run of whitespace as one space.
+    return " ".join(text.split())
+
+
+# --- estimate_compact.json ------------------------------------------------------------------
+
+def _compact(rec: dict) -> dict:
+    return rec["estimate_compact"]["estimate"]["families"]
+
+
+def _compact_error(rec: dict, family: str, r: str) -> float:
+    """The model's error on the compact config's synthesis of ``family``, in per cent."""
+    fam = _compact(rec)[family]
+    return 100 * (fam["model"]["total"][r] / fam["total"][r] - 1)
+
+
+def _compact_errors(rec: dict) -> dict:
+    return {f"{r}_{f}": _compact_error(rec, f, r) for f in FAMILIES for r in ("lut", "ff")}
+
+
+def _compact_blocks(rec: dict) -> dict:
+    blocks = _compact(rec)["xilinx7"]["blocks"]
+    return {f"{b}_{r}": blocks[b][r] for b in blocks for r in blocks[b]}
+
+
+def _compact_over(rec: dict) -> dict:
+    fmax = rec["estimate_compact"]["estimate"]["fmax"]
+    return {"device": fmax["device"], **fmax["over"]["dsp"]}
+
+
+def _compact_within(rec: dict) -> dict:
+    # "within N %": the worst error over families and resources, rounded up.
+    worst = max(abs(_compact_error(rec, f, r)) for f in FAMILIES for r in ("lut", "ff", "dsp"))
+    return {"pes": rec["estimate_compact"]["estimate"]["design"]["pes"],
+            "within": math.ceil(round(worst, 1))}
+
+
+def _compact_measured(rec: dict) -> dict:
+    dsp = max(abs(_compact_error(rec, f, "dsp")) for f in FAMILIES)
+    return {**_compact_errors(rec), "dsp": dsp}
+
+
+# --- figures.json ---------------------------------------------------------------------------
+
+def _design(rec: dict, name: str) -> dict:
+    return rec["figures"]["designs"][name]
+
+
+def _upstream_designs(rec: dict) -> dict:
+    return {n: d for n, d in rec["figures"]["designs"].items() if d["topology"] != "compact"}
+
+
+def _sharing_units(rec: dict) -> dict:
+    units = {k: _design(rec, n)["neuron_units_per_column"]
+             for k, n in (("c1", "compact-s1"), ("c4", "compact-s4"),
+                          ("u1", "streamed-67"), ("u4", "streamed-64-s4"))}
+    return {f"{k}_{r}": round(v[r], 2) for k, v in units.items() for r in ("lut", "dsp")}
+
+
+def _sharing_totals(rec: dict) -> dict:
+    one, four = _design(rec, "compact-s1"), _design(rec, "compact-s4")
+    cut = {r: 100 * (1 - four["total"][r] / one["total"][r]) for r in ("lut", "ff", "dsp")}
+    return {**cut, "more": 100 * (four["cycles"] / one["cycles"] - 1),
+            "c1": one["cycles"], "c4": four["cycles"]}
+
+
+def _control(rec: dict) -> dict:
+    one, four = _design(rec, "compact-s1"), _design(rec, "compact-s4")
+    control = four["synthesis"]["xilinx7"]["blocks"]["control"]["lut"]
+    return {"s1": one["synthesis"]["xilinx7"]["blocks"]["control"]["lut"], "s4": control,
+            "per_column": control / four["columns"],
+            "beyond": four["beyond_pes_per_column"]["lut"]}
+
+
+def _best_beyond(rec: dict) -> dict:
+    name, best = min(rec["figures"]["designs"].items(),
+                     key=lambda item: item[1]["beyond_pes_per_column"]["lut"])
+    unshared = [d for d in _upstream_designs(rec).values() if d["array"]["neuron_share"] == 1]
+    return {"name": name, "topology": best["topology"],
+            "lut": best["beyond_pes_per_column"]["lut"], "columns": best["columns"],
+            "share": best["array"]["neuron_share"],
+            "unshared": min(d["beyond_pes_per_column"]["lut"] for d in unshared)}
+
+
+def _useful(rec: dict) -> dict:
+    shared = [d["useful_per_dsp_cycle"] for d in _upstream_designs(rec).values()
+              if d["array"]["neuron_share"] > 1]
+    unshared = [d["useful_per_dsp_cycle"] for d in _upstream_designs(rec).values()
+                if d["array"]["neuron_share"] == 1]
+    return {"c1": _design(rec, "compact-s1")["useful_per_dsp_cycle"],
+            "c4": _design(rec, "compact-s4")["useful_per_dsp_cycle"],
+            "u1": max(unshared), "lo": min(shared), "hi": max(shared)}
+
+
+def _placed(rec: dict) -> dict:
+    one, four = _design(rec, "compact-s1"), _design(rec, "compact-s4")
+    return {"dsp": four["synthesis"]["ecp5"]["total"]["dsp"],
+            **one["place_and_route"]["over"]["dsp"], "fmax": four["place_and_route"]["fmax_mhz"],
+            "latency": four["latency_ms_at_fmax"],
+            "ratio": four["fmax_mhz"] / four["clock_mhz"], "clock": four["clock_mhz"],
+            "columns": four["columns"], "share": four["array"]["neuron_share"]}
+
+
+# --- upstream.json --------------------------------------------------------------------------
+
+def _without_upstream(rec: dict) -> dict:
+    designs = rec["upstream"]["designs"].values()
+    return {r: 100 * max(abs(d["model_without_upstream_points"][r]) for d in designs)
+            for r in ("lut", "ff", "dsp")}
+
+
+def _unit_per_column(rec: dict) -> dict:
+    # A unit per column: the unshared design's neuron-unit block over its units, LUTs to tens.
+    design = next(d for d in rec["upstream"]["designs"].values()
+                  if d["array"]["neuron_share"] == 1)
+    block = design["synthesis"]["blocks"]["neuron_units"]
+    return {"lut": round(block["lut"] / design["neuron_units"], -1),
+            "dsp": block["dsp"] / design["neuron_units"]}
+
+
+def _fastest_by_port(rec: dict) -> dict:
+    """Per weight-port width, the fastest upstream design within the paper's LUTs: 2048 and
+    1024 bits as ``w``/``n`` fields."""
+    paper = rec["upstream"]["paper"]
+    values = {"paper_ms": paper["latency_ms"], "paper_lut": paper["lut"]}
+    for key, bits in (("w", 2048), ("n", 1024)):
+        design = min((d for d in rec["upstream"]["designs"].values()
+                      if d["array"]["external_bus_bits"] == bits
+                      and d["synthesis"]["total"]["lut"] <= paper["lut"]),
+                     key=lambda d: d["latency_ms"])
+        values |= {f"{key}_ms": design["latency_ms"],
+                   f"{key}_lut": design["synthesis"]["total"]["lut"],
+                   f"{key}_columns": design["array"]["columns"],
+                   f"{key}_share": design["array"]["neuron_share"]}
+    values["speedup"] = paper["latency_ms"] / values["w_ms"]
+    return values
+
+
+def _upstream_errors(rec: dict) -> dict:
+    designs = list(rec["upstream"]["designs"].values())
+    return {"error": 100 * max(abs(d["model"]["error"][r]) for d in designs
+                               for r in ("lut", "ff", "dsp")),
+            "n": WORDS[len(designs)], "before": max(_without_upstream(rec).values())}
+
+
+# --- calibration.json, the core -------------------------------------------------------------
+
+def _fit_errors(rec: dict, keep: Callable[[dict], bool]) -> dict:
+    """The worst error (per cent) of the committed core model on the calibration designs
+    ``keep`` takes, per resource, unrounded (``bench/estimate.py --fit-errors`` rounds)."""
+    cal = rec["calibration"]
+    worst = dict.fromkeys(("lut", "ff", "dsp"), 0.0)
+    for point in cal["points"]:
+        if not keep(point["point"][8]):
+            continue
+        for family, synth in point["synthesis"].items():
+            blocks = resources.evaluate(cal["coefficients"][family], point["features"])
+            for r in worst:
+                model = sum(b[r] for b in blocks.values())
+                error = abs(model - synth["total"][r]) / max(synth["total"][r], 1)
+                worst[r] = max(worst[r], 100 * error)
+    return worst
+
+
+def _core_fit(rec: dict) -> dict:
+    rp = _fit_errors(rec, lambda extra: extra.get("dataflow") == "row_parallel")
+    return {**_fit_errors(rec, lambda extra: extra.get("dataflow") != "row_parallel"),
+            **{f"rp_{r}": v for r, v in rp.items()}}
+
+
+def _bit_serial_fit(rec: dict) -> dict:
+    return {"worst": max(_fit_errors(rec, lambda extra: extra.get("pe") == "bit_serial")
+                         .values())}
+
+
+def _bram_coefficient(rec: dict) -> dict:
+    cal = rec["calibration"]
+    coefs = sorted({f"{cal['coefficients'][f]['memories']['bram'][f'bram@{f}']:.3f}"
+                    for f in cal["coefficients"]})
+    return {"coef": " / ".join(coefs),
+            "pairs": sum(len(p["synthesis"]) for p in cal["points"])}
+
+
+def _calibration_designs(rec: dict) -> dict:
+    return {"n": len(rec["calibration"]["points"])}
+
+
+# --- calibration.json, the AXI shell --------------------------------------------------------
+
+def _shell_points(rec: dict) -> list[dict]:
+    return rec["calibration"]["shell"]["axi"]["points"]
+
+
+def _shell_point(rec: dict, point: list) -> dict:
+    return next(p for p in _shell_points(rec) if p["point"] == point)
+
+
+def _core_point(rec: dict, point: list) -> dict:
+    return next(p for p in rec["calibration"]["points"] if p["point"] == point)
+
+
+def _broadcast(rec: dict) -> list[dict]:
+    return [p for p in _shell_points(rec) if p["point"][8] == {}]
+
+
+def _row_parallel(rec: dict) -> list[dict]:
+    return [p for p in _shell_points(rec) if p["point"][8].get("dataflow") == "row_parallel"]
+
+
+def _external(rec: dict) -> list[dict]:
+    return [p for p in _shell_points(rec) if "external_bus_bits" in p["point"][8]]
+
+
+def _difference(point: dict, family: str, r: str = "lut") -> float:
+    """The shell design's total minus the bare core's."""
+    return point["synthesis"][family]["total"][r] - point["bare"][family][r]
+
+
+SMALLEST = [16, 32, 1, 16, 4, 4, False, 2, {}]
+
+
+def _writable_memories(rec: dict) -> dict:
+    shell, core = _shell_point(rec, SMALLEST), _core_point(rec, SMALLEST)
+    mem = {f: (core["synthesis"][f]["blocks"]["memories"], shell["synthesis"][f]["blocks"]
+               ["memories"]) for f in FAMILIES}
+    return {**{f"bare_{f}": mem[f][0]["lutram"] for f in FAMILIES},
+            **{f"shell_{f}": mem[f][1]["lutram"] for f in FAMILIES},
+            "gain": mem["ice40"][1]["bram"] - mem["ice40"][0]["bram"]}
+
+
+def _control_moves(rec: dict) -> dict:
+    moves = {"lut": [], "ff": []}
+    for shell in _broadcast(rec):
+        core = _core_point(rec, shell["point"])
+        for f in FAMILIES:
+            for r, move in moves.items():
+                move.append(shell["synthesis"][f]["blocks"]["control"][r]
+                            - core["synthesis"][f]["blocks"]["control"][r])
+    return {"lut_lo": min(moves["lut"]), "lut_hi": max(moves["lut"]),
+            "ff_lo": min(moves["ff"]), "ff_hi": max(moves["ff"])}
+
+
+def _row_parallel_ice40(rec: dict) -> dict:
+    larger = max(_row_parallel(rec), key=lambda p: p["bare"]["ice40"]["lut"])
+    core = _core_point(rec, larger["point"])
+    return {"control": larger["synthesis"]["ice40"]["blocks"]["control"]["lut"]
+            - core["synthesis"]["ice40"]["blocks"]["control"]["lut"],
+            "point": ", ".join(map(str, larger["point"][:8])),
+            "shell": larger["synthesis"]["ice40"]["total"]["lut"],
+            "bare": larger["bare"]["ice40"]["lut"]}
+
+
+def _smallest_external_shell(rec: dict) -> dict:
+    external = _external(rec)
+    smallest = min(external, key=lambda p: p["synthesis"]["xilinx7"]["blocks"]["shell"]["lut"])
+    bus = smallest["point"][8]["external_bus_bits"]
+    return {"bus": bus, "n": WORDS[len(external)],
+            "one": WORDS[sum(p["point"][8]["external_bus_bits"] == bus for p in external)],
+            "lut": smallest["synthesis"]["xilinx7"]["blocks"]["shell"]["lut"]}
+
+
+def _shell_estimate(rec: dict) -> dict:
+    rows = rec["calibration"]["shell"]["axi"]["errors"]["estimate"]["rows"]
+
+    def worst(rp: bool, resource: str, family: str | None = None) -> float:
+        return 100 * max(abs(row["relative_error"][resource]) for row in rows
+                         if (row["point"][8].get("dataflow") == "row_parallel") == rp
+                         and family in (None, row["family"]))
+
+    return {**{f: worst(False, "lut", f) for f in FAMILIES}, "ff": worst(False, "ff"),
+            "dsp": worst(False, "dsp"), **{f"rp_{f}": worst(True, "lut", f) for f in FAMILIES}}
+
+
+def _ecp5_difference(rec: dict) -> dict:
+    two = _shell_point(rec, SMALLEST)
+    four = _shell_point(rec, [24, 48, 1, 24, 7, 2, False, 4, {}])
+    return {"two": _difference(two, "ecp5"), "two_columns": two["point"][7],
+            "four": _difference(four, "ecp5"), "four_columns": four["point"][7]}
+
+
+def _row_parallel_differences(rec: dict) -> dict:
+    one, other = sorted(_difference(p, "ice40") for p in _row_parallel(rec))
+    return {"one": one, "other": other}
+
+
+def _ice40_blocks(rec: dict) -> dict:
+    more = [_difference(p, "ice40", "bram") for p in _broadcast(rec)]
+    return {"lo": min(more), "hi": max(more)}
+
+
+def _shell_bram(rec: dict) -> dict:
+    errors = rec["calibration"]["shell"]["axi"]["errors"]
+    return {"bram": 100 * max(errors[k]["worst_abs_relative_error"]["bram"]
+                              for k in ("fit", "holdout", "estimate"))}
+
+
+ESTIMATE_COMPACT = "bench/results/estimate_compact.json estimate.families"
+FIGURES = "bench/results/figures.json designs"
+UPSTREAM = "bench/results/upstream.json designs"
+CORE = "calibration.json points, coefficients"
+SHELL = "calibration.json shell.axi.points"
+
+#: Each sentence's figures and the record that gives them.
+DOC_FIGURES = [
+    # estimate_compact.json
+    Figure("compact blocks", "docs/results.md",
+           "Per block on xilinx7 (LUT / FF / DSP): PE array {pe_array_lut:,} / {pe_array_ff:,} "
+           "/ {pe_array_dsp} (the accumulators sit in the DSP48E1s), neuron units "
+           "{neuron_units_lut:,} / {neuron_units_ff:,} / {neuron_units_dsp}, spike detector "
+           "{spike_detector_lut:,} / {spike_detector_ff:,} / {spike_detector_dsp}, control "
+           "(sequencer, membrane and output registers, constant ROMs in logic) "
+           "{control_lut:,} / {control_ff:,} / {control_dsp}, memories {memories_bram:g} "
+           "RAMB36 + {memories_lutram:,} LUT RAM", _compact_blocks,
+           f"{ESTIMATE_COMPACT}.xilinx7.blocks"),
+    Figure("compact DSPs over the ECP5", "docs/results.md",
+           "The {needed} MULT18X18D are more than an {device}'s {available}", _compact_over,
+           "bench/results/estimate_compact.json estimate.fmax.{device,over.dsp}"),
+    Figure("compact model error", "docs/results.md",
+           "is within {lut_xilinx7:+.1f} / {lut_ecp5:+.1f} / {lut_ice40:+.1f} % of these LUT "
+           "counts and {ff_xilinx7:+.1f} / {ff_ecp5:+.1f} / {ff_ice40:+.1f} % of the FF counts "
+           "(xilinx7 / ecp5 / ice40)", _compact_errors,
+           f"{ESTIMATE_COMPACT}.<f>.model.total / total - 1"),
+    Figure("compact model error", "docs/estimates.md",
+           "(measured: LUT {lut_xilinx7:+.1f} % / {lut_ecp5:+.1f} % / {lut_ice40:+.1f} % on "
+           "xilinx7 / ecp5 / ice40, FF {ff_xilinx7:+.1f} % / {ff_ecp5:+.1f} % / "
+           "{ff_ice40:+.1f} %, DSP within {dsp:.1f} %)", _compact_measured,
+           f"{ESTIMATE_COMPACT}.<f>.model.total / total - 1"),
+    Figure("compact extrapolation", "docs/estimates.md",
+           "the compact config's {pes} PEs (within {within} % all the same)", _compact_within,
+           f"{ESTIMATE_COMPACT}.<f>.model.total / total - 1, estimate.design.pes"),
+    Figure("compact BRAM", "docs/estimates.md",
+           "list: {xilinx7:g} / {ecp5:g} / {ice40:g}, the synthesised counts",
+           lambda rec: {f: _compact(rec)[f]["total"]["bram"] for f in FAMILIES},
+           f"{ESTIMATE_COMPACT}.<f>.total.bram"),
+    Figure("bare core beside the shell", "README.md",
+           "against the bare core's {lut:,} / {ff:,} / {bram:g} / {lutram:,} for the same network",
+           lambda rec: _compact(rec)["xilinx7"]["total"], f"{ESTIMATE_COMPACT}.xilinx7.total"),
+    # figures.json
+    Figure("shared neuron units per column", "docs/results.md",
+           "cuts the neuron units from {c1_lut:.0f} to {c4_lut:.0f} LUTs and from {c1_dsp:g} to "
+           "{c4_dsp:g} DSP per column (compact; {u1_lut:.0f} to {u4_lut:.0f} LUTs and "
+           "{u1_dsp:g} to {u4_dsp:g} DSPs on the upstream topology)", _sharing_units,
+           f"{FIGURES}.<compact-s1, compact-s4, streamed-67, streamed-64-s4>"
+           ".neuron_units_per_column"),
+    Figure("sharing's cut of the compact total", "docs/results.md",
+           "the compact design's total by {lut:.0f} % in LUTs, {ff:.0f} % in FFs and {dsp:.0f} % "
+           "in DSPs, for {more:.0f} % more cycles ({c1} to {c4}:", _sharing_totals,
+           f"{FIGURES}.<compact-s1, compact-s4>.{{total,cycles}}"),
+    Figure("control block per column", "docs/results.md",
+           "the units' selects: {s1:,} to {s4:,} LUTs): {per_column:.0f} of the compact `-s4` "
+           "design's {beyond:.0f} LUTs per column", _control,
+           f"{FIGURES}.<compact-s1, compact-s4>.synthesis.xilinx7.blocks.control.lut, "
+           "beyond_pes_per_column.lut"),
+    Figure("best cost beyond the PEs", "docs/results.md",
+           "(the best here is {lut:.0f}, {topology} `{name}`)", _best_beyond,
+           f"{FIGURES}.*.beyond_pes_per_column.lut (least)"),
+    Figure("useful accumulates per DSP", "docs/results.md",
+           "per DSP per cycle rise from {c1:.2f} to {c4:.2f} (compact) and from {u1:.2f} to "
+           "{lo:.2f}-{hi:.2f} (upstream)", _useful, f"{FIGURES}.*.useful_per_dsp_cycle"),
+    Figure("shared compact design placed", "docs/results.md",
+           "fits the LFE5U-85F ({dsp} of its {available} MULT18X18D; the unshared one needs "
+           "{needed} and is not placed): Fmax **{fmax:.1f} MHz**", _placed,
+           f"{FIGURES}.compact-s4.{{synthesis.ecp5.total.dsp,place_and_route.fmax_mhz}}, "
+           "compact-s1.place_and_route.over.dsp"),
+    Figure("latency at the Fmax", "docs/results.md",
+           "its latency at that Fmax is {latency:.3f} ms, {ratio:.2f} times shorter than at "
+           "{clock:g} MHz", _placed,
+           f"{FIGURES}.compact-s4.{{latency_ms_at_fmax,fmax_mhz,clock_mhz}}"),
+    Figure("aim: cost beyond the PEs", "docs/results.md",
+           "| {lut:.1f} LUTs ({columns} columns, {share} per unit); {unshared:.1f} with a unit "
+           "per column |", _best_beyond, f"{FIGURES}.*.beyond_pes_per_column.lut"),
+    Figure("aim: Fmax", "docs/results.md",
+           "| {fmax:.1f} MHz ({columns} columns, {share} per unit; one placement", _placed,
+           f"{FIGURES}.compact-s4.place_and_route.fmax_mhz"),
+    # upstream.json
+    Figure("model without the upstream points", "docs/results.md",
+           "fitted without them it missed by at most {lut:.2g} % on LUTs, {ff:.2g} % on FFs and "
+           "{dsp:.2g} % on DSPs", _without_upstream,
+           f"{UPSTREAM}.*.model_without_upstream_points (worst)"),
+    Figure("the 160-column design synthesised", "docs/results.md",
+           "LUTs), and synthesis gave {w_lut:,}.", _fastest_by_port,
+           f"{UPSTREAM}.<2048-bit port>.synthesis.total.lut"),
+    Figure("what a port width buys", "docs/results.md",
+           "that width more columns buy nothing: {n_ms:.3f} ms is the best a 1024-bit port gives "
+           "within the paper's LUTs. Twice the width (5.1 GB/s at 20 MHz, less than one 64-bit "
+           "DDR4-2400 channel gives) lets {w_columns} columns reach {w_ms:.3f} ms",
+           _fastest_by_port, f"{UPSTREAM}.*.{{latency_ms,array,synthesis.total.lut}}"),
+    Figure("a unit per column", "docs/results.md",
+           "a unit per column is about {lut:.0f} LUTs and {dsp:.0f} DSPs", _unit_per_column,
+           f"{UPSTREAM}.streamed-67.synthesis.blocks.neuron_units / neuron_units"),
+    Figure("a unit per column", "docs/architecture.md",
+           "(about {lut:.0f} LUTs and {dsp:.0f} DSPs on xilinx7 at the upstream size",
+           _unit_per_column, f"{UPSTREAM}.streamed-67.synthesis.blocks.neuron_units"),
+    Figure("aim: upstream latency", "docs/results.md",
+           "| {w_ms:.3f} ms with a 2048-bit weight port ({w_columns} columns, {w_share} per "
+           "unit, {w_lut:,} LUTs synthesised): {speedup:.2f}x faster than the paper's "
+           "{paper_ms:g} ms; {n_ms:.3f} ms with a 1024-bit port ({n_columns} columns, "
+           "{n_share} per unit, {n_lut:,} LUTs)", _fastest_by_port,
+           f"{UPSTREAM}.*.{{latency_ms,array,synthesis.total.lut}}, paper"),
+    Figure("aim: model error", "docs/results.md",
+           "| within {error:.1f} % on LUT, FF and DSP on all {n} (in the calibration); at most "
+           "{before:.2g} % before they were", _upstream_errors,
+           f"{UPSTREAM}.*.{{model.error,model_without_upstream_points}} (worst)"),
+    Figure("upstream headline", "README.md",
+           "take **{w_ms:.3f} ms at 20 MHz in {w_lut:,} LUTs**, against the paper's {paper_ms:g} "
+           "ms in {paper_lut:,}; with a 1024-bit port the best within the paper's LUTs is "
+           "{n_ms:.3f} ms ({n_columns} columns, {n_lut:,} LUTs)", _fastest_by_port,
+           f"{UPSTREAM}.*.{{latency_ms,array,synthesis.total.lut}}, paper"),
+    # calibration.json: the core
+    Figure("core fit, worst", "docs/estimates.md",
+           "measured worst {lut:.1f} % LUT, {ff:.1f} % FF, {dsp:.1f} % DSP, row-parallel "
+           "{rp_lut:.1f} / {rp_ff:.1f} / {rp_dsp:.1f} %, `bench/estimate.py --fit-errors`",
+           _core_fit, f"{CORE} (bench/estimate.py --fit-errors)"),
+    Figure("bit-serial fit, worst", "docs/estimates.md",
+           "fitted, every one within {worst:.1f} %.", _bit_serial_fit,
+           f"{CORE}, the bit-serial points"),
+    Figure("BRAM coefficient", "docs/estimates.md",
+           "gives it a coefficient of {coef} on every family: the geometry is every calibration "
+           "design's synthesised count, all {pairs} design-family pairs", _bram_coefficient,
+           "calibration.json coefficients.<f>.memories.bram.bram@<f>, points.*.synthesis"),
+    Figure("calibration designs", "docs/results.md",
+           "The analytic model, fitted on the {n} calibration designs", _calibration_designs,
+           "calibration.json points"),
+    Figure("calibration designs", "docs/estimates.md",
+           "four columns per neuron unit: {n} points in all)", _calibration_designs,
+           "calibration.json points"),
+    # calibration.json: the shell
+    Figure("shell's writable memories", "docs/estimates.md",
+           "the bare core has {bare_xilinx7} / {bare_ecp5} / {bare_ice40} LUTs of LUT RAM and the "
+           "shell's core {shell_xilinx7} / {shell_ecp5} / {shell_ice40} on xilinx7 / ecp5 / "
+           "ice40, and iCE40 gains {gain:g} SB_RAM40_4K", _writable_memories,
+           f"{SHELL}[0].synthesis.<f>.blocks.memories against points[0]'s"),
+    Figure("shell's control", "docs/estimates.md",
+           "`control` move by {lut_lo:+,} to {lut_hi:+,} on the broadcast designs (the ROM logic "
+           "gone, the write ports added), its FFs by {ff_lo:+,} to {ff_hi:+,}", _control_moves,
+           f"{SHELL}.*.synthesis.<f>.blocks.control against the core points'"),
+    Figure("row-parallel shell on iCE40", "docs/estimates.md",
+           "(`control` {control:,} LUTs on iCE40 on the larger one): on `({point})` row-parallel "
+           "the shell design has {shell:,} iCE40 LUTs where the bare core has {bare:,}",
+           _row_parallel_ice40, f"{SHELL}.<row-parallel>.{{synthesis,bare}}.ice40"),
+    Figure("smallest external shell block", "docs/estimates.md",
+           "the {one} {bus}-bit external design has the smallest shell block of the {n} "
+           "external ones, {lut:,} 7-series LUTs", _smallest_external_shell,
+           f"{SHELL}.<external>.synthesis.xilinx7.blocks.shell.lut"),
+    Figure("shell estimate, worst", "docs/estimates.md",
+           "worst {xilinx7:.1f} % / {ecp5:.1f} % / {ice40:.1f} % LUT on xilinx7 / ecp5 / ice40 "
+           "(broadcast and external), {ff:.1f} % FF, {dsp:.1f} % DSP; row-parallel "
+           "{rp_xilinx7:.1f} % / {rp_ecp5:.1f} % / {rp_ice40:.1f} % LUT", _shell_estimate,
+           "calibration.json shell.axi.errors.estimate.rows"),
+    Figure("shell cost on ECP5", "docs/estimates.md",
+           "(the difference is {two:,} LUTs on the {two_columns}-column design and {four:,} on a "
+           "{four_columns}-column one", _ecp5_difference,
+           f"{SHELL}.<(16..2), (24..4)>.synthesis.ecp5.total.lut - bare.ecp5.lut"),
+    Figure("row-parallel shell cost on iCE40", "docs/estimates.md",
+           "how a multi-port writable weight memory maps ({one:,} iCE40 LUTs on one, {other:,} "
+           "on the other)", _row_parallel_differences,
+           f"{SHELL}.<row-parallel>.synthesis.ice40.total.lut - bare.ice40.lut"),
+    Figure("shell's iCE40 blocks", "docs/estimates.md",
+           "(iCE40: {lo:g} to {hi:g} blocks more for the window's memories)", _ice40_blocks,
+           f"{SHELL}.<broadcast>.synthesis.ice40.total.bram - bare.ice40.bram"),
+    Figure("shell BRAM errors", "docs/estimates.md",
+           "(`shell.axi.errors`: fit, leave-one-out and estimate {bram:.1f} %", _shell_bram,
+           "calibration.json shell.axi.errors.*.worst_abs_relative_error.bram"),
+]
+
+
+@pytest.fixture(scope="module")
+def records() -> dict[str, Any]:
+    return load_records()
+
+
+@pytest.mark.parametrize("figure", DOC_FIGURES,
+                         ids=[f"{f.doc.removeprefix('docs/')}: {f.name}" for f in DOC_FIGURES])
+def test_the_prose_quotes_the_figures_of_its_record(figure, records):
+    expected = _normalised(figure.phrase.format(**figure.values(records)))
+    text = _normalised((ROOT / figure.doc).read_text())
+    assert expected in text, (f"{figure.doc} lacks {expected!r}, which {figure.source} gives "
+                              "(a new record? update the doc's figure)")
+
+
+def test_each_phrase_names_a_figure_of_its_record(records):
+    # A phrase without a field would hold the doc to typed-in text, not to the record.
+    for figure in DOC_FIGURES:
+        assert "{" in figure.phrase.replace("{{", ""), f"{figure.name}: no figure in its phrase"
+        figure.phrase.format(**figure.values(records))
