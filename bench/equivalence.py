@@ -381,11 +381,11 @@ def table(data: dict) -> str:
                      f" {ls['actions']:,} | {ls['resets']} |")
     if not all("cells" in row for row in data["designs"]):
         return "\n".join(lines)
-    synthesised = f" (today's synthesised at {data['cells_commit']})" \
+    synthesised = f" (synthesised at {data['cells_commit']})" \
         if "cells_commit" in data else ""
     if "cells_reused" in data:
         reused = data["cells_reused"]
-        synthesised = (f" (today's of {data['cells_commit']}: {reused['designs']} designs' "
+        synthesised = (f" (those of {data['cells_commit']}: {reused['designs']} designs' "
                        f"Verilog as at {reused['from']}, whose syntheses they keep)")
     lines += ["", "LUTs before / after / after with the control inlined, and the other cells "
               "(" + ", ".join(OTHER_CELLS) + f") of the inlined run against before{synthesised}:",

@@ -125,7 +125,7 @@ def test_a_lockstep_run_keeps_the_records_cells_and_says_when_they_were_synthesi
     assert carried["commit"] == "new"
     text = equivalence.table(carried)
     assert "cycles per design; lockstep at new." in text
-    assert "(today's synthesised at c0ffee):" in text
+    assert "(synthesised at c0ffee):" in text
     # Other designs or another baseline: nothing is carried.
     other = {**fresh, "designs": [{"point": [*point[:7], 4, {}], "lockstep": lock}]}
     assert "cells_commit" not in equivalence.carry_cells(other, previous)
@@ -173,7 +173,7 @@ def test_refresh_cells_synthesises_only_the_designs_whose_verilog_changed(monkey
     assert redone["before"] == old and redone["after"]["ice40"]["lut"] == 2
     assert redone["after_inlined"]["ice40"]["lut"] == 3
     assert record["designs"][1]["cells"]["after"] == old  # the input is left as it was
-    assert "(today's of c2: 1 designs' Verilog as at c0" in equivalence.table(
+    assert "(those of c2: 1 designs' Verilog as at c0" in equivalence.table(
         {**new, "cycles": 1, "designs": [
             {**d, "lockstep": {"equal": True, "inferences": 0, "actions": 0, "resets": 0}}
             for d in new["designs"]]})
