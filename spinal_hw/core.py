@@ -295,10 +295,25 @@ class SpinalAccelerator(wiring.Component):
                 return column(u)
             return Array(column(u * share + k) for k in range(share))[col_at[stage]]
 
+        # Each unit's accumulator is selected a cycle ahead (the sequencer's next step and
+        # column) into a register: the T-way select then ends at a register instead of
+        # running on through the unit's multiplier, the path that set the Fmax. The
+        # accumulators hold still from the end of ACC to the end of NEU, so the register
+        # holds what the select would have given.
+        a_ahead = []
+        for u in range(U):
+            a_r = Signal(signed(hw.acc_bits), name=f"a_ahead_{u}")
+            if share == 1:
+                m.d.sync += a_r.eq(acc_rows[u][seq.next_step])
+            else:
+                m.d.sync += a_r.eq(Array(acc_rows[u * share + k][seq.next_step]
+                                         for k in range(share))[seq.next_col])
+            a_ahead.append(a_r)
+
         for u, unit in enumerate(units):
             m.d.comb += [
                 unit.valid.eq(seq.step_valid), unit.first.eq(step == 0),
-                unit.a.eq(of_unit(u, lambda c: acc_rows[c][step])), unit.s1.eq(seq.step_s1),
+                unit.a.eq(a_ahead[u]), unit.s1.eq(seq.step_s1),
                 unit.g.eq(seq.step_g), unit.n.eq(seq.n_in),
                 unit.rowsum.eq(of_unit(u, lambda c: cvals["rowsum"][c])),
                 unit.bias.eq(of_unit(u, lambda c: cvals["bias"][c], NeuronUnit.BIAS_STAGE)),

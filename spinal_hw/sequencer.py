@@ -83,10 +83,16 @@ class Sequencer(wiring.Component):
         Row of the constant memories: the tile in the neuron units (switching a cycle
         early, with ``neu_load``, so that the tile's first step sees its constants).
     step_valid, step, step_s1, step_g : Out
-        A time step enters the neuron units, with its spike count and gain.
-    step_col : Out
+        A time step enters the neuron units, with its spike count and gain; ``step_s1`` is
+        a register, read a cycle ahead at ``next_step``.
+    next_step : Out
+        The step that enters the neuron units in the next cycle, where that is a ``NEU``
+        cycle: the top reads the accumulators there a cycle ahead into a register, so that
+        no path runs from this FSM's state through the step select into a unit's multiplier.
+    step_col, next_col : Out
         Which of its ``array.neuron_share`` columns each unit takes (only where units are
-        shared): a unit runs one column's ``T`` steps, then the next column's.
+        shared), now and in the next cycle: a unit runs one column's ``T`` steps, then the
+        next column's.
     neu_load, back_start, cols, ncols, nbase : Out; back_idle : In
         The back engine (:class:`spinal_hw.writeback.WriteBack`): the tile being loaded into
         the units, the start of its drain; the front tile's neurons (``cols``, only where a
@@ -140,7 +146,7 @@ class Sequencer(wiring.Component):
             "det_s2": In(data.ArrayLayout(unsigned(s2_bits), T)),
             "det_spike_count": In(data.ArrayLayout(unsigned(32), T)),
             "const_addr": Out(range(hw.const_rows + tiles + 1)),
-            "step_valid": Out(1), "step": Out(range(T)),
+            "step_valid": Out(1), "step": Out(range(T)), "next_step": Out(range(T)),
             "step_s1": Out(unsigned(s1_bits)), "step_g": Out(unsigned(num.gain_bits)),
             "neu_load": Out(1), "back_start": Out(1), "back_idle": In(1),
             "ncols": Out(range(C + 1)),
@@ -152,6 +158,7 @@ class Sequencer(wiring.Component):
             members["res_add"] = Out(1)
         if hw.array.neuron_share > 1:
             members["step_col"] = Out(range(hw.array.neuron_share))
+            members["next_col"] = Out(range(hw.array.neuron_share))
         if has_partial_tiles(hw):
             members["cols"] = Out(range(C + 1))
         if has_gain_tables(hw):
@@ -292,8 +299,10 @@ class Sequencer(wiring.Component):
             # The constants follow the back engine's tile; the cycle it takes a new tile
             # (the engine idle) they switch a cycle early, so that its first step sees them.
             self.const_addr.eq(k_cbase + Mux(neu_load, tile, ntile)),
-            self.step_s1.eq(cur_s1[self.step]), self.step_g.eq(g_cur[self.step]),
+            self.step_g.eq(g_cur[self.step]),
         ]
+        # The layer's sums are taken in LAYER, long before its first NEU cycle.
+        m.d.sync += self.step_s1.eq(cur_s1[self.next_step])
         if "res_add" in self.signature.members:
             m.d.comb += self.res_add.eq(k_res_add)
         if "cols" in self.signature.members:
@@ -427,6 +436,7 @@ class Sequencer(wiring.Component):
                                  count.eq(0)]
                     if share > 1:
                         m.d.sync += [neu_t.eq(0), neu_k.eq(0)]
+                    # The first step comes next: step 0 of column 0 (the defaults).
                     m.next = "NEU"
             with m.State("NEU"):
                 m.d.comb += [counting.eq(1), self.busy.eq(1), self.step_valid.eq(1)]
@@ -434,12 +444,15 @@ class Sequencer(wiring.Component):
                 if share > 1:
                     # Column-major: a unit's column takes its T steps back to back, so
                     # that the membrane recurrence stays inside the unit.
-                    m.d.comb += [self.step.eq(neu_t), self.step_col.eq(neu_k)]
+                    m.d.comb += [self.step.eq(neu_t), self.step_col.eq(neu_k),
+                                 self.next_step.eq(Mux(neu_t == T - 1, 0, neu_t + 1)),
+                                 self.next_col.eq(Mux(neu_t == T - 1, neu_k + 1, neu_k))]
                     m.d.sync += neu_t.eq(Mux(neu_t == T - 1, 0, neu_t + 1))
                     with m.If(neu_t == T - 1):
                         m.d.sync += neu_k.eq(neu_k + 1)
                 else:
-                    m.d.comb += self.step.eq(count)
+                    m.d.comb += [self.step.eq(count),
+                                 self.next_step.eq(Mux(count == T - 1, 0, count + 1))]
                 with m.If(count == self.neu_cycles(hw) - 1):
                     # The accumulators are read: the next tile may clear and refill them
                     # while the back engine drains the units and writes this tile back.
