@@ -5,6 +5,8 @@ step-major."""
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 from amaranth.sim import Simulator
 
@@ -47,7 +49,7 @@ def test_one_inference_takes_the_stated_cycles(hw):
     assert any(layer.q.norm for layer in hw.layers)
     events = {k: 0 for k in ("start", "issue", "pe_clear", "step_valid", "back_start",
                              "det_clear", "done")}
-    got, busy_before, result, steps = [], [], {}, []
+    got, busy_before, result, steps, trace = [], [], {}, [], []
 
     async def bench(ctx):
         ctx.set(seq.back_idle, 1)
@@ -78,6 +80,9 @@ def test_one_inference_takes_the_stated_cycles(hw):
             if ctx.get(seq.step_valid):
                 col = ctx.get(seq.step_col) if share > 1 else 0
                 steps.append((col, ctx.get(seq.step)))
+            trace.append((ctx.get(seq.step_valid),
+                          (ctx.get(seq.step_col) if share > 1 else 0, ctx.get(seq.step)),
+                          (ctx.get(seq.next_col) if share > 1 else 0, ctx.get(seq.next_step))))
             if ctx.get(seq.done):
                 break
             assert ctx.get(seq.busy)
@@ -101,6 +106,9 @@ def test_one_inference_takes_the_stated_cycles(hw):
                       "det_clear": len(hw.layers), "done": 1}
     assert got == [100 * t + k for t in range(T) for k in range(d_out)]
     assert busy_before == [0] and result["busy_after"] == 0
+    # The top reads the accumulators a cycle ahead: each cycle before a step names it.
+    ahead = [(now[2], then[1]) for now, then in itertools.pairwise(trace) if then[0]]
+    assert len(ahead) == T * share * tiles and all(a == b for a, b in ahead), ahead
 
 
 def test_gain_cycles_follow_the_layer_kind(hw):
