@@ -42,126 +42,190 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   input signed [7:0] tokens__payload;
   wire signed [7:0] tokens__payload;
   wire \$1 ;
-  wire [2:0] \$10 ;
-  wire \$11 ;
-  wire [3:0] \$12 ;
-  wire \$13 ;
-  wire [7:0] \$137 ;
-  wire [4:0] \$14 ;
-  wire \$15 ;
-  wire [5:0] \$16 ;
-  wire \$17 ;
-  wire [7:0] \$173 ;
-  wire [6:0] \$18 ;
-  wire \$19 ;
+  reg [21:0] \$10 ;
+  reg [21:0] \$100 ;
+  reg [21:0] \$101 ;
+  reg [21:0] \$102 ;
+  reg [21:0] \$103 ;
+  reg [21:0] \$104 ;
+  reg [21:0] \$105 ;
+  reg [21:0] \$106 ;
+  reg [21:0] \$107 ;
+  reg [21:0] \$108 ;
+  reg [21:0] \$109 ;
+  reg [21:0] \$11 ;
+  reg [21:0] \$110 ;
+  reg [127:0] \$111 ;
+  reg [127:0] \$112 ;
+  reg [31:0] \$113 ;
+  reg [21:0] \$12 ;
+  reg [21:0] \$13 ;
+  reg [21:0] \$14 ;
+  reg [21:0] \$15 ;
+  reg [21:0] \$16 ;
+  wire [7:0] \$169 ;
+  reg [21:0] \$17 ;
+  reg [21:0] \$18 ;
+  reg [21:0] \$19 ;
   wire \$2 ;
-  wire [7:0] \$20 ;
-  wire \$21 ;
-  wire [8:0] \$22 ;
+  reg [21:0] \$20 ;
+  wire [7:0] \$205 ;
+  reg [21:0] \$21 ;
+  wire [31:0] \$22 ;
   wire \$23 ;
-  wire [9:0] \$24 ;
+  wire [1:0] \$24 ;
   wire \$25 ;
-  wire [10:0] \$26 ;
+  wire [2:0] \$26 ;
   wire \$27 ;
-  wire [11:0] \$28 ;
+  wire [3:0] \$28 ;
   wire \$29 ;
   wire [32:0] \$3 ;
-  wire [12:0] \$30 ;
+  wire [4:0] \$30 ;
   wire \$31 ;
-  wire [13:0] \$32 ;
+  wire [5:0] \$32 ;
   wire \$33 ;
-  wire [14:0] \$34 ;
+  wire [6:0] \$34 ;
   wire \$35 ;
-  wire [15:0] \$36 ;
+  wire [7:0] \$36 ;
   wire \$37 ;
-  wire [16:0] \$38 ;
-  wire [32:0] \$39 ;
+  wire [8:0] \$38 ;
+  wire \$39 ;
   wire [9:0] \$4 ;
-  wire [31:0] \$40 ;
+  wire [9:0] \$40 ;
   wire \$41 ;
-  wire [1:0] \$42 ;
+  wire [10:0] \$42 ;
   wire \$43 ;
-  wire [2:0] \$44 ;
+  wire [11:0] \$44 ;
   wire \$45 ;
-  wire [3:0] \$46 ;
+  wire [12:0] \$46 ;
   wire \$47 ;
-  wire [4:0] \$48 ;
+  wire [13:0] \$48 ;
   wire \$49 ;
   wire [32:0] \$5 ;
-  wire [5:0] \$50 ;
+  wire [14:0] \$50 ;
   wire \$51 ;
-  wire [6:0] \$52 ;
+  wire [15:0] \$52 ;
   wire \$53 ;
-  wire [7:0] \$54 ;
-  wire \$55 ;
-  wire [8:0] \$56 ;
+  wire [16:0] \$54 ;
+  wire [32:0] \$55 ;
+  wire [31:0] \$56 ;
   wire \$57 ;
-  wire [9:0] \$58 ;
+  wire [1:0] \$58 ;
   wire \$59 ;
-  wire [31:0] \$6 ;
-  wire [10:0] \$60 ;
+  reg [21:0] \$6 ;
+  wire [2:0] \$60 ;
   wire \$61 ;
-  wire [11:0] \$62 ;
+  wire [3:0] \$62 ;
   wire \$63 ;
-  wire [12:0] \$64 ;
+  wire [4:0] \$64 ;
   wire \$65 ;
-  wire [13:0] \$66 ;
+  wire [5:0] \$66 ;
   wire \$67 ;
-  wire [14:0] \$68 ;
+  wire [6:0] \$68 ;
   wire \$69 ;
-  wire \$7 ;
-  wire [15:0] \$70 ;
+  reg [21:0] \$7 ;
+  wire [7:0] \$70 ;
   wire \$71 ;
-  wire [16:0] \$72 ;
-  wire [32:0] \$73 ;
-  wire [32:0] \$74 ;
-  wire [7:0] \$75 ;
-  wire [7:0] \$76 ;
-  reg [31:0] \$77 ;
-  reg [31:0] \$78 ;
-  reg [127:0] \$79 ;
-  wire [1:0] \$8 ;
-  reg [127:0] \$80 ;
-  reg [31:0] \$81 ;
-  wire \$9 ;
+  wire [8:0] \$72 ;
+  wire \$73 ;
+  wire [9:0] \$74 ;
+  wire \$75 ;
+  wire [10:0] \$76 ;
+  wire \$77 ;
+  wire [11:0] \$78 ;
+  wire \$79 ;
+  reg [21:0] \$8 ;
+  wire [12:0] \$80 ;
+  wire \$81 ;
+  wire [13:0] \$82 ;
+  wire \$83 ;
+  wire [14:0] \$84 ;
+  wire \$85 ;
+  wire [15:0] \$86 ;
+  wire \$87 ;
+  wire [16:0] \$88 ;
+  wire [32:0] \$89 ;
+  reg [21:0] \$9 ;
+  wire [32:0] \$90 ;
+  wire [7:0] \$91 ;
+  wire [7:0] \$92 ;
+  reg [31:0] \$93 ;
+  reg [31:0] \$94 ;
+  reg [21:0] \$95 ;
+  reg [21:0] \$96 ;
+  reg [21:0] \$97 ;
+  reg [21:0] \$98 ;
+  reg [21:0] \$99 ;
   wire [6:0] \$signature__addr ;
-  wire [6:0] \$signature__addr$394 ;
-  wire [6:0] \$signature__addr$400 ;
-  wire [6:0] \$signature__addr$406 ;
   wire [6:0] \$signature__addr$409 ;
+  wire [6:0] \$signature__addr$415 ;
+  wire [6:0] \$signature__addr$421 ;
+  wire [6:0] \$signature__addr$424 ;
   wire [6:0] \$signature__addr$79 ;
   wire [6:0] \$signature__addr$83 ;
   wire [6:0] \$signature__addr$85 ;
   wire [11:0] \$signature__addr$89 ;
   wire [7:0] \$signature__data ;
-  wire [7:0] \$signature__data$396 ;
-  wire [7:0] \$signature__data$402 ;
-  wire [7:0] \$signature__data$407 ;
-  wire [7:0] \$signature__data$410 ;
+  wire [7:0] \$signature__data$411 ;
+  wire [7:0] \$signature__data$417 ;
+  wire [7:0] \$signature__data$422 ;
+  wire [7:0] \$signature__data$425 ;
   wire [7:0] \$signature__data$82 ;
   wire [7:0] \$signature__data$84 ;
   wire [7:0] \$signature__data$86 ;
   wire [127:0] \$signature__data$92 ;
   wire \$signature__en ;
-  wire \$signature__en$404 ;
-  wire \$signature__en$408 ;
-  wire \$signature__en$411 ;
-  reg signed [21:0] a;
-  reg signed [21:0] \a$121 ;
-  reg signed [21:0] \a$134 ;
-  reg signed [21:0] \a$147 ;
-  reg signed [21:0] \a$160 ;
-  reg signed [21:0] \a$173 ;
-  reg signed [21:0] \a$186 ;
-  reg signed [21:0] \a$199 ;
-  reg signed [21:0] \a$212 ;
-  reg signed [21:0] \a$225 ;
-  reg signed [21:0] \a$238 ;
-  reg signed [21:0] \a$251 ;
-  reg signed [21:0] \a$264 ;
-  reg signed [21:0] \a$277 ;
-  reg signed [21:0] \a$290 ;
-  reg signed [21:0] \a$303 ;
+  wire \$signature__en$419 ;
+  wire \$signature__en$423 ;
+  wire \$signature__en$426 ;
+  reg signed [21:0] a = 22'h000000;
+  reg signed [21:0] \a$121  = 22'h000000;
+  reg signed [21:0] \a$135  = 22'h000000;
+  reg signed [21:0] \a$149  = 22'h000000;
+  reg signed [21:0] \a$163  = 22'h000000;
+  reg signed [21:0] \a$177  = 22'h000000;
+  reg signed [21:0] \a$191  = 22'h000000;
+  reg signed [21:0] \a$205  = 22'h000000;
+  reg signed [21:0] \a$219  = 22'h000000;
+  reg signed [21:0] \a$233  = 22'h000000;
+  reg signed [21:0] \a$247  = 22'h000000;
+  reg signed [21:0] \a$261  = 22'h000000;
+  reg signed [21:0] \a$275  = 22'h000000;
+  reg signed [21:0] \a$289  = 22'h000000;
+  reg signed [21:0] \a$303  = 22'h000000;
+  reg signed [21:0] \a$317  = 22'h000000;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_0;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_1;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_10;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_11;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_12;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_13;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_14;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_15;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_2;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_3;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_4;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_5;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_6;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_7;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_8;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_9;
   wire [1407:0] acc;
   wire signed [21:0] \acc[0] ;
   wire signed [21:0] \acc[10] ;
@@ -228,12 +292,12 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire signed [21:0] \acc[8] ;
   wire signed [21:0] \acc[9] ;
   wire [2:0] act_k;
-  wire [2:0] \act_k$374 ;
+  wire [2:0] \act_k$389 ;
   wire [2:0] act_t;
-  wire [2:0] \act_t$372 ;
+  wire [2:0] \act_t$387 ;
   wire act_valid;
   wire signed [23:0] action;
-  wire signed [23:0] \action$376 ;
+  wire signed [23:0] \action$391 ;
   wire signed [23:0] \actions__payload$21 ;
   wire \actions__ready$22 ;
   wire \actions__valid$23 ;
@@ -241,37 +305,37 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire back_start;
   wire [7:0] base;
   wire [12:0] beta;
-  wire [12:0] \beta$127 ;
-  wire [12:0] \beta$140 ;
-  wire [12:0] \beta$153 ;
-  wire [12:0] \beta$166 ;
-  wire [12:0] \beta$179 ;
-  wire [12:0] \beta$192 ;
-  wire [12:0] \beta$205 ;
-  wire [12:0] \beta$218 ;
-  wire [12:0] \beta$231 ;
-  wire [12:0] \beta$244 ;
-  wire [12:0] \beta$257 ;
-  wire [12:0] \beta$270 ;
-  wire [12:0] \beta$283 ;
+  wire [12:0] \beta$128 ;
+  wire [12:0] \beta$142 ;
+  wire [12:0] \beta$156 ;
+  wire [12:0] \beta$170 ;
+  wire [12:0] \beta$184 ;
+  wire [12:0] \beta$198 ;
+  wire [12:0] \beta$212 ;
+  wire [12:0] \beta$226 ;
+  wire [12:0] \beta$240 ;
+  wire [12:0] \beta$254 ;
+  wire [12:0] \beta$268 ;
+  wire [12:0] \beta$282 ;
   wire [12:0] \beta$296 ;
-  wire [12:0] \beta$309 ;
+  wire [12:0] \beta$310 ;
+  wire [12:0] \beta$324 ;
   wire signed [23:0] bias;
-  wire signed [23:0] \bias$126 ;
-  wire signed [23:0] \bias$139 ;
-  wire signed [23:0] \bias$152 ;
-  wire signed [23:0] \bias$165 ;
-  wire signed [23:0] \bias$178 ;
-  wire signed [23:0] \bias$191 ;
-  wire signed [23:0] \bias$204 ;
-  wire signed [23:0] \bias$217 ;
-  wire signed [23:0] \bias$230 ;
-  wire signed [23:0] \bias$243 ;
-  wire signed [23:0] \bias$256 ;
-  wire signed [23:0] \bias$269 ;
-  wire signed [23:0] \bias$282 ;
+  wire signed [23:0] \bias$127 ;
+  wire signed [23:0] \bias$141 ;
+  wire signed [23:0] \bias$155 ;
+  wire signed [23:0] \bias$169 ;
+  wire signed [23:0] \bias$183 ;
+  wire signed [23:0] \bias$197 ;
+  wire signed [23:0] \bias$211 ;
+  wire signed [23:0] \bias$225 ;
+  wire signed [23:0] \bias$239 ;
+  wire signed [23:0] \bias$253 ;
+  wire signed [23:0] \bias$267 ;
+  wire signed [23:0] \bias$281 ;
   wire signed [23:0] \bias$295 ;
-  wire signed [23:0] \bias$308 ;
+  wire signed [23:0] \bias$309 ;
+  wire signed [23:0] \bias$323 ;
   wire \busy$24 ;
   wire clear;
   wire \clear$47 ;
@@ -292,7 +356,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire col_ok_8;
   wire col_ok_9;
   wire [4:0] cols;
-  wire [4:0] \cols$414 ;
+  wire [4:0] \cols$429 ;
   wire [5:0] const_addr;
   wire [31:0] \cycles$26 ;
   wire det_clear;
@@ -325,38 +389,38 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [3:0] \en$74 ;
   wire first;
   wire \first$120 ;
-  wire \first$133 ;
-  wire \first$146 ;
-  wire \first$159 ;
-  wire \first$172 ;
-  wire \first$185 ;
-  wire \first$198 ;
-  wire \first$211 ;
-  wire \first$224 ;
-  wire \first$237 ;
-  wire \first$250 ;
-  wire \first$263 ;
-  wire \first$276 ;
-  wire \first$289 ;
+  wire \first$134 ;
+  wire \first$148 ;
+  wire \first$162 ;
+  wire \first$176 ;
+  wire \first$190 ;
+  wire \first$204 ;
+  wire \first$218 ;
+  wire \first$232 ;
+  wire \first$246 ;
+  wire \first$260 ;
+  wire \first$274 ;
+  wire \first$288 ;
   wire \first$302 ;
+  wire \first$316 ;
   wire \first$60 ;
   wire \first$95 ;
   wire [15:0] g;
-  wire [15:0] \g$123 ;
-  wire [15:0] \g$136 ;
-  wire [15:0] \g$149 ;
-  wire [15:0] \g$162 ;
-  wire [15:0] \g$175 ;
-  wire [15:0] \g$188 ;
-  wire [15:0] \g$201 ;
-  wire [15:0] \g$214 ;
-  wire [15:0] \g$227 ;
-  wire [15:0] \g$240 ;
-  wire [15:0] \g$253 ;
-  wire [15:0] \g$266 ;
-  wire [15:0] \g$279 ;
+  wire [15:0] \g$124 ;
+  wire [15:0] \g$138 ;
+  wire [15:0] \g$152 ;
+  wire [15:0] \g$166 ;
+  wire [15:0] \g$180 ;
+  wire [15:0] \g$194 ;
+  wire [15:0] \g$208 ;
+  wire [15:0] \g$222 ;
+  wire [15:0] \g$236 ;
+  wire [15:0] \g$250 ;
+  wire [15:0] \g$264 ;
+  wire [15:0] \g$278 ;
   wire [15:0] \g$292 ;
-  wire [15:0] \g$305 ;
+  wire [15:0] \g$306 ;
+  wire [15:0] \g$320 ;
   wire [8:0] g_r__addr;
   wire [15:0] g_r__data;
   wire [9:0] gain_addr;
@@ -370,7 +434,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [31:0] in_w__data;
   wire [3:0] in_w__en;
   wire [7:0] index;
-  wire [7:0] \index$365 ;
+  wire [7:0] \index$380 ;
   wire [7:0] \index$58 ;
   wire issue;
   wire \issue$88 ;
@@ -378,26 +442,26 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [7:0] length;
   wire lif;
   wire \lif$116 ;
-  wire \lif$130 ;
-  wire \lif$143 ;
-  wire \lif$156 ;
-  wire \lif$169 ;
-  wire \lif$182 ;
-  wire \lif$195 ;
-  wire \lif$208 ;
-  wire \lif$221 ;
-  wire \lif$234 ;
-  wire \lif$247 ;
-  wire \lif$260 ;
-  wire \lif$273 ;
-  wire \lif$286 ;
+  wire \lif$131 ;
+  wire \lif$145 ;
+  wire \lif$159 ;
+  wire \lif$173 ;
+  wire \lif$187 ;
+  wire \lif$201 ;
+  wire \lif$215 ;
+  wire \lif$229 ;
+  wire \lif$243 ;
+  wire \lif$257 ;
+  wire \lif$271 ;
+  wire \lif$285 ;
   wire \lif$299 ;
-  wire \lif$312 ;
-  wire \lif$341 ;
+  wire \lif$313 ;
+  wire \lif$327 ;
+  wire \lif$356 ;
   wire [7:0] list_addr;
-  wire [7:0] \list_addr$401 ;
+  wire [7:0] \list_addr$416 ;
   wire [15:0] list_data;
-  wire [7:0] \list_data$403 ;
+  wire [7:0] \list_data$418 ;
   wire [7:0] \list_data[0] ;
   wire [7:0] \list_data[0][0] ;
   wire [7:0] \list_data[1] ;
@@ -408,58 +472,59 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [7:0] load_data;
   wire [3:0] load_en;
   wire signed [23:0] mem;
-  wire signed [23:0] \mem$379 ;
-  wire signed [23:0] \mem$380 ;
-  wire signed [23:0] \mem$381 ;
-  wire signed [23:0] \mem$382 ;
-  wire signed [23:0] \mem$383 ;
-  wire signed [23:0] \mem$384 ;
-  wire signed [23:0] \mem$385 ;
-  wire signed [23:0] \mem$386 ;
-  wire signed [23:0] \mem$387 ;
-  wire signed [23:0] \mem$388 ;
-  wire signed [23:0] \mem$389 ;
-  wire signed [23:0] \mem$390 ;
-  wire signed [23:0] \mem$391 ;
-  wire signed [23:0] \mem$392 ;
-  wire signed [23:0] \mem$393 ;
+  wire signed [23:0] \mem$394 ;
+  wire signed [23:0] \mem$395 ;
+  wire signed [23:0] \mem$396 ;
+  wire signed [23:0] \mem$397 ;
+  wire signed [23:0] \mem$398 ;
+  wire signed [23:0] \mem$399 ;
+  wire signed [23:0] \mem$400 ;
+  wire signed [23:0] \mem$401 ;
+  wire signed [23:0] \mem$402 ;
+  wire signed [23:0] \mem$403 ;
+  wire signed [23:0] \mem$404 ;
+  wire signed [23:0] \mem$405 ;
+  wire signed [23:0] \mem$406 ;
+  wire signed [23:0] \mem$407 ;
+  wire signed [23:0] \mem$408 ;
   wire [7:0] n;
-  wire [7:0] \n$124 ;
-  wire [7:0] \n$137 ;
-  wire [7:0] \n$150 ;
-  wire [7:0] \n$163 ;
-  wire [7:0] \n$176 ;
-  wire [7:0] \n$189 ;
-  wire [7:0] \n$202 ;
-  wire [7:0] \n$215 ;
-  wire [7:0] \n$228 ;
-  wire [7:0] \n$241 ;
-  wire [7:0] \n$254 ;
-  wire [7:0] \n$267 ;
-  wire [7:0] \n$280 ;
+  wire [7:0] \n$125 ;
+  wire [7:0] \n$139 ;
+  wire [7:0] \n$153 ;
+  wire [7:0] \n$167 ;
+  wire [7:0] \n$181 ;
+  wire [7:0] \n$195 ;
+  wire [7:0] \n$209 ;
+  wire [7:0] \n$223 ;
+  wire [7:0] \n$237 ;
+  wire [7:0] \n$251 ;
+  wire [7:0] \n$265 ;
+  wire [7:0] \n$279 ;
   wire [7:0] \n$293 ;
-  wire [7:0] \n$306 ;
+  wire [7:0] \n$307 ;
+  wire [7:0] \n$321 ;
   wire [7:0] n_in;
   wire [7:0] nbase;
   wire [4:0] ncols;
   wire neu_load;
+  wire [1:0] next_step;
   wire norm;
   wire \norm$114 ;
-  wire \norm$129 ;
-  wire \norm$142 ;
-  wire \norm$155 ;
-  wire \norm$168 ;
-  wire \norm$181 ;
-  wire \norm$194 ;
-  wire \norm$207 ;
-  wire \norm$220 ;
-  wire \norm$233 ;
-  wire \norm$246 ;
-  wire \norm$259 ;
-  wire \norm$272 ;
-  wire \norm$285 ;
+  wire \norm$130 ;
+  wire \norm$144 ;
+  wire \norm$158 ;
+  wire \norm$172 ;
+  wire \norm$186 ;
+  wire \norm$200 ;
+  wire \norm$214 ;
+  wire \norm$228 ;
+  wire \norm$242 ;
+  wire \norm$256 ;
+  wire \norm$270 ;
+  wire \norm$284 ;
   wire \norm$298 ;
-  wire \norm$311 ;
+  wire \norm$312 ;
+  wire \norm$326 ;
   wire [31:0] operand;
   wire [31:0] \operand$70 ;
   wire signed [7:0] \operand$70[0] ;
@@ -489,7 +554,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire signed [23:0] \out_bias[9] ;
   wire out_valid;
   wire par;
-  wire \par$340 ;
+  wire \par$355 ;
   wire \par$62 ;
   wire pe_clear;
   wire [4:0] port__addr;
@@ -501,57 +566,57 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [383:0] \port__data$108 ;
   wire [207:0] \port__data$110 ;
   wire [383:0] \port__data$112 ;
-  wire [383:0] \port__data$362 ;
+  wire [383:0] \port__data$377 ;
   wire [3:0] prod_shift;
   wire [3:0] \prod_shift$118 ;
-  wire [3:0] \prod_shift$131 ;
-  wire [3:0] \prod_shift$144 ;
-  wire [3:0] \prod_shift$157 ;
-  wire [3:0] \prod_shift$170 ;
-  wire [3:0] \prod_shift$183 ;
-  wire [3:0] \prod_shift$196 ;
-  wire [3:0] \prod_shift$209 ;
-  wire [3:0] \prod_shift$222 ;
-  wire [3:0] \prod_shift$235 ;
-  wire [3:0] \prod_shift$248 ;
-  wire [3:0] \prod_shift$261 ;
-  wire [3:0] \prod_shift$274 ;
-  wire [3:0] \prod_shift$287 ;
+  wire [3:0] \prod_shift$132 ;
+  wire [3:0] \prod_shift$146 ;
+  wire [3:0] \prod_shift$160 ;
+  wire [3:0] \prod_shift$174 ;
+  wire [3:0] \prod_shift$188 ;
+  wire [3:0] \prod_shift$202 ;
+  wire [3:0] \prod_shift$216 ;
+  wire [3:0] \prod_shift$230 ;
+  wire [3:0] \prod_shift$244 ;
+  wire [3:0] \prod_shift$258 ;
+  wire [3:0] \prod_shift$272 ;
+  wire [3:0] \prod_shift$286 ;
   wire [3:0] \prod_shift$300 ;
-  wire [3:0] \prod_shift$313 ;
+  wire [3:0] \prod_shift$314 ;
+  wire [3:0] \prod_shift$328 ;
   wire reads;
   wire signed [21:0] rowsum;
-  wire signed [21:0] \rowsum$125 ;
-  wire signed [21:0] \rowsum$138 ;
-  wire signed [21:0] \rowsum$151 ;
-  wire signed [21:0] \rowsum$164 ;
-  wire signed [21:0] \rowsum$177 ;
-  wire signed [21:0] \rowsum$190 ;
-  wire signed [21:0] \rowsum$203 ;
-  wire signed [21:0] \rowsum$216 ;
-  wire signed [21:0] \rowsum$229 ;
-  wire signed [21:0] \rowsum$242 ;
-  wire signed [21:0] \rowsum$255 ;
-  wire signed [21:0] \rowsum$268 ;
-  wire signed [21:0] \rowsum$281 ;
+  wire signed [21:0] \rowsum$126 ;
+  wire signed [21:0] \rowsum$140 ;
+  wire signed [21:0] \rowsum$154 ;
+  wire signed [21:0] \rowsum$168 ;
+  wire signed [21:0] \rowsum$182 ;
+  wire signed [21:0] \rowsum$196 ;
+  wire signed [21:0] \rowsum$210 ;
+  wire signed [21:0] \rowsum$224 ;
+  wire signed [21:0] \rowsum$238 ;
+  wire signed [21:0] \rowsum$252 ;
+  wire signed [21:0] \rowsum$266 ;
+  wire signed [21:0] \rowsum$280 ;
   wire signed [21:0] \rowsum$294 ;
-  wire signed [21:0] \rowsum$307 ;
+  wire signed [21:0] \rowsum$308 ;
+  wire signed [21:0] \rowsum$322 ;
   wire [35:0] s1;
-  wire [8:0] \s1$122 ;
-  wire [8:0] \s1$135 ;
-  wire [8:0] \s1$148 ;
-  wire [8:0] \s1$161 ;
-  wire [8:0] \s1$174 ;
-  wire [8:0] \s1$187 ;
-  wire [8:0] \s1$200 ;
-  wire [8:0] \s1$213 ;
-  wire [8:0] \s1$226 ;
-  wire [8:0] \s1$239 ;
-  wire [8:0] \s1$252 ;
-  wire [8:0] \s1$265 ;
-  wire [8:0] \s1$278 ;
+  wire [8:0] \s1$123 ;
+  wire [8:0] \s1$137 ;
+  wire [8:0] \s1$151 ;
+  wire [8:0] \s1$165 ;
+  wire [8:0] \s1$179 ;
+  wire [8:0] \s1$193 ;
+  wire [8:0] \s1$207 ;
+  wire [8:0] \s1$221 ;
+  wire [8:0] \s1$235 ;
+  wire [8:0] \s1$249 ;
+  wire [8:0] \s1$263 ;
+  wire [8:0] \s1$277 ;
   wire [8:0] \s1$291 ;
-  wire [8:0] \s1$304 ;
+  wire [8:0] \s1$305 ;
+  wire [8:0] \s1$319 ;
   wire [8:0] \s1$99 ;
   wire [8:0] \s1[0] ;
   wire [8:0] \s1[1] ;
@@ -568,41 +633,41 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [31:0] \sat_current[3] ;
   wire [4:0] sat_hits;
   wire sat_mem;
-  wire \sat_mem$433 ;
-  wire \sat_mem$434 ;
-  wire \sat_mem$435 ;
-  wire \sat_mem$436 ;
-  wire \sat_mem$437 ;
-  wire \sat_mem$438 ;
-  wire \sat_mem$439 ;
-  wire \sat_mem$440 ;
-  wire \sat_mem$441 ;
-  wire \sat_mem$442 ;
-  wire \sat_mem$443 ;
-  wire \sat_mem$444 ;
-  wire \sat_mem$445 ;
-  wire \sat_mem$446 ;
-  wire \sat_mem$447 ;
+  wire \sat_mem$450 ;
+  wire \sat_mem$451 ;
+  wire \sat_mem$452 ;
+  wire \sat_mem$453 ;
+  wire \sat_mem$454 ;
+  wire \sat_mem$455 ;
+  wire \sat_mem$456 ;
+  wire \sat_mem$457 ;
+  wire \sat_mem$458 ;
+  wire \sat_mem$459 ;
+  wire \sat_mem$460 ;
+  wire \sat_mem$461 ;
+  wire \sat_mem$462 ;
+  wire \sat_mem$463 ;
+  wire \sat_mem$464 ;
   wire [31:0] \sat_membrane[0] ;
   wire [31:0] \sat_membrane[1] ;
   wire [31:0] \sat_membrane[2] ;
   wire [31:0] \sat_membrane[3] ;
   wire sat_z;
-  wire \sat_z$417 ;
-  wire \sat_z$418 ;
-  wire \sat_z$419 ;
-  wire \sat_z$420 ;
-  wire \sat_z$421 ;
-  wire \sat_z$422 ;
-  wire \sat_z$423 ;
-  wire \sat_z$424 ;
-  wire \sat_z$425 ;
-  wire \sat_z$426 ;
-  wire \sat_z$427 ;
-  wire \sat_z$428 ;
-  wire \sat_z$429 ;
-  wire \sat_z$430 ;
-  wire \sat_z$431 ;
+  wire \sat_z$434 ;
+  wire \sat_z$435 ;
+  wire \sat_z$436 ;
+  wire \sat_z$437 ;
+  wire \sat_z$438 ;
+  wire \sat_z$439 ;
+  wire \sat_z$440 ;
+  wire \sat_z$441 ;
+  wire \sat_z$442 ;
+  wire \sat_z$443 ;
+  wire \sat_z$444 ;
+  wire \sat_z$445 ;
+  wire \sat_z$446 ;
+  wire \sat_z$447 ;
+  wire \sat_z$448 ;
   wire [31:0] \skipped_inputs$27 ;
   wire [127:0] spike_count;
   wire [31:0] \spike_count[0] ;
@@ -636,43 +701,43 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [31:0] \spike_counts[9] ;
   wire [3:0] spikes;
   wire spk;
-  wire \spk$346 ;
-  wire \spk$347 ;
-  wire \spk$348 ;
-  wire \spk$349 ;
-  wire \spk$350 ;
-  wire \spk$351 ;
-  wire \spk$352 ;
-  wire \spk$353 ;
-  wire \spk$354 ;
-  wire \spk$355 ;
-  wire \spk$356 ;
-  wire \spk$357 ;
-  wire \spk$358 ;
-  wire \spk$359 ;
-  wire \spk$360 ;
+  wire \spk$361 ;
+  wire \spk$362 ;
+  wire \spk$363 ;
+  wire \spk$364 ;
+  wire \spk$365 ;
+  wire \spk$366 ;
+  wire \spk$367 ;
+  wire \spk$368 ;
+  wire \spk$369 ;
+  wire \spk$370 ;
+  wire \spk$371 ;
+  wire \spk$372 ;
+  wire \spk$373 ;
+  wire \spk$374 ;
+  wire \spk$375 ;
   wire start;
-  wire \start$450 ;
+  wire \start$467 ;
   wire [1:0] step;
   wire [15:0] step_g;
   wire [8:0] step_s1;
   wire step_valid;
   wire signed [23:0] threshold;
-  wire signed [23:0] \threshold$128 ;
-  wire signed [23:0] \threshold$141 ;
-  wire signed [23:0] \threshold$154 ;
-  wire signed [23:0] \threshold$167 ;
-  wire signed [23:0] \threshold$180 ;
-  wire signed [23:0] \threshold$193 ;
-  wire signed [23:0] \threshold$206 ;
-  wire signed [23:0] \threshold$219 ;
-  wire signed [23:0] \threshold$232 ;
-  wire signed [23:0] \threshold$245 ;
-  wire signed [23:0] \threshold$258 ;
-  wire signed [23:0] \threshold$271 ;
-  wire signed [23:0] \threshold$284 ;
+  wire signed [23:0] \threshold$129 ;
+  wire signed [23:0] \threshold$143 ;
+  wire signed [23:0] \threshold$157 ;
+  wire signed [23:0] \threshold$171 ;
+  wire signed [23:0] \threshold$185 ;
+  wire signed [23:0] \threshold$199 ;
+  wire signed [23:0] \threshold$213 ;
+  wire signed [23:0] \threshold$227 ;
+  wire signed [23:0] \threshold$241 ;
+  wire signed [23:0] \threshold$255 ;
+  wire signed [23:0] \threshold$269 ;
+  wire signed [23:0] \threshold$283 ;
   wire signed [23:0] \threshold$297 ;
-  wire signed [23:0] \threshold$310 ;
+  wire signed [23:0] \threshold$311 ;
+  wire signed [23:0] \threshold$325 ;
   wire signed [7:0] \tokens__payload$18 ;
   wire \tokens__ready$19 ;
   wire \tokens__valid$20 ;
@@ -698,21 +763,21 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [4:0] useful;
   wire valid;
   wire \valid$119 ;
-  wire \valid$132 ;
-  wire \valid$145 ;
-  wire \valid$158 ;
-  wire \valid$171 ;
-  wire \valid$184 ;
-  wire \valid$197 ;
-  wire \valid$210 ;
-  wire \valid$223 ;
-  wire \valid$236 ;
-  wire \valid$249 ;
-  wire \valid$262 ;
-  wire \valid$275 ;
-  wire \valid$288 ;
+  wire \valid$133 ;
+  wire \valid$147 ;
+  wire \valid$161 ;
+  wire \valid$175 ;
+  wire \valid$189 ;
+  wire \valid$203 ;
+  wire \valid$217 ;
+  wire \valid$231 ;
+  wire \valid$245 ;
+  wire \valid$259 ;
+  wire \valid$273 ;
+  wire \valid$287 ;
   wire \valid$301 ;
-  wire \valid$363 ;
+  wire \valid$315 ;
+  wire \valid$378 ;
   wire [12:0] w_addr;
   wire [12:0] \w_addr[0] ;
   wire [127:0] w_data;
@@ -863,10 +928,10 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   wire [11:0] wrow;
   wire [11:0] \wrow$64 ;
   wire [7:0] y_addr;
-  wire [7:0] \y_addr$395 ;
+  wire [7:0] \y_addr$410 ;
   wire [7:0] \y_addr[0] ;
   wire [15:0] y_data;
-  wire [7:0] \y_data$397 ;
+  wire [7:0] \y_data$412 ;
   wire [7:0] \y_data[0] ;
   wire [7:0] \y_data[0][0] ;
   wire [7:0] \y_data[1] ;
@@ -1646,8 +1711,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     list0[127] = 8'h00;
   end
   always @(posedge clk) begin
-    if (\$signature__en$404 )
-      list0[det_length[6:0]] <= \index$365 ;
+    if (\$signature__en$419 )
+      list0[det_length[6:0]] <= \index$380 ;
   end
   reg [7:0] _7_;
   always @(posedge clk) begin
@@ -1786,8 +1851,8 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     list1[127] = 8'h00;
   end
   always @(posedge clk) begin
-    if (\$signature__en$411 )
-      list1[det_length[6:0]] <= \index$365 ;
+    if (\$signature__en$426 )
+      list1[det_length[6:0]] <= \index$380 ;
   end
   reg [7:0] _8_;
   always @(posedge clk) begin
@@ -4623,7 +4688,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @(posedge clk) begin
     if (y_en[0])
-      ybuf0[\index$365 [6:0]] <= word;
+      ybuf0[\index$380 [6:0]] <= word;
   end
   reg [7:0] _10_;
   reg [7:0] _11_;
@@ -4631,7 +4696,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     _10_ <= ybuf0[7'h00];
     _11_ <= ybuf0[in_addr[6:0]];
   end
-  assign \$75  = _10_;
+  assign \$91  = _10_;
   assign \$signature__data$82  = _11_;
   reg [7:0] ybuf1 [127:0];
   initial begin
@@ -4766,7 +4831,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   end
   always @(posedge clk) begin
     if (y_en[1])
-      ybuf1[\index$365 [6:0]] <= word;
+      ybuf1[\index$380 [6:0]] <= word;
   end
   reg [7:0] _12_;
   reg [7:0] _13_;
@@ -4774,15 +4839,24 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     _12_ <= ybuf1[7'h00];
     _13_ <= ybuf1[in_addr[6:0]];
   end
-  assign \$76  = _12_;
+  assign \$92  = _12_;
   assign \$signature__data$86  = _13_;
-  assign \first$224  = ! step;
-  assign \first$237  = ! step;
-  assign \first$250  = ! step;
-  assign \first$263  = ! step;
-  assign \first$276  = ! step;
-  assign \first$289  = ! step;
+  assign \first$95  = ! step;
+  assign \first$120  = ! step;
+  assign \first$134  = ! step;
+  assign \first$148  = ! step;
+  assign \first$162  = ! step;
+  assign \first$176  = ! step;
+  assign \first$190  = ! step;
+  assign \first$204  = ! step;
+  assign \first$218  = ! step;
+  assign \first$232  = ! step;
+  assign \first$246  = ! step;
+  assign \first$260  = ! step;
+  assign \first$274  = ! step;
+  assign \first$288  = ! step;
   assign \first$302  = ! step;
+  assign \first$316  = ! step;
   assign col_ok_0 = ncols > 1'h0;
   assign col_ok_1 = ncols > 1'h1;
   assign col_ok_2 = ncols > 2'h2;
@@ -4800,113 +4874,136 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign col_ok_14 = ncols > 4'he;
   assign col_ok_15 = ncols > 4'hf;
   assign \$1  = ! layer[0];
-  assign \$signature__en$404  = list_en & \$1 ;
-  assign \$signature__en$411  = list_en & \$2 ;
+  assign \$signature__en$419  = list_en & \$1 ;
+  assign \$signature__en$426  = list_en & \$2 ;
   assign \$3  = weight_reads + reads;
-  assign \$4  = useful * \cols$414 ;
+  assign \$4  = useful * \cols$429 ;
   assign \$5  = accumulates + \$4 ;
-  assign \$137  = layer * 6'h20;
-  assign \$6  = sat_current >> \$137 ;
-  assign \$7  = sat_z & col_ok_0;
-  assign \$8  = 1'h0 + \$7 ;
-  assign \$9  = \sat_z$417  & col_ok_1;
-  assign \$10  = \$8  + \$9 ;
-  assign \$11  = \sat_z$418  & col_ok_2;
-  assign \$12  = \$10  + \$11 ;
-  assign \$13  = \sat_z$419  & col_ok_3;
-  assign \$14  = \$12  + \$13 ;
-  assign \$15  = \sat_z$420  & col_ok_4;
-  assign \$16  = \$14  + \$15 ;
-  assign \$17  = \sat_z$421  & col_ok_5;
-  assign \$18  = \$16  + \$17 ;
-  assign \$19  = \sat_z$422  & col_ok_6;
-  assign \$20  = \$18  + \$19 ;
-  assign \$21  = \sat_z$423  & col_ok_7;
-  assign \$22  = \$20  + \$21 ;
-  assign \$23  = \sat_z$424  & col_ok_8;
-  assign \$24  = \$22  + \$23 ;
-  assign \$25  = \sat_z$425  & col_ok_9;
+  assign \$169  = layer * 6'h20;
+  assign \$22  = sat_current >> \$169 ;
+  assign \$23  = sat_z & col_ok_0;
+  assign \$24  = 1'h0 + \$23 ;
+  assign \$25  = \sat_z$434  & col_ok_1;
   assign \$26  = \$24  + \$25 ;
-  assign \$27  = \sat_z$426  & col_ok_10;
+  assign \$27  = \sat_z$435  & col_ok_2;
   assign \$28  = \$26  + \$27 ;
-  assign \$29  = \sat_z$427  & col_ok_11;
+  assign \$29  = \sat_z$436  & col_ok_3;
   assign \$30  = \$28  + \$29 ;
-  assign \$31  = \sat_z$428  & col_ok_12;
+  assign \$31  = \sat_z$437  & col_ok_4;
   assign \$32  = \$30  + \$31 ;
-  assign \$33  = \sat_z$429  & col_ok_13;
+  assign \$33  = \sat_z$438  & col_ok_5;
   assign \$34  = \$32  + \$33 ;
-  assign \$35  = \sat_z$430  & col_ok_14;
+  assign \$35  = \sat_z$439  & col_ok_6;
   assign \$36  = \$34  + \$35 ;
-  assign \$37  = \sat_z$431  & col_ok_15;
+  assign \$37  = \sat_z$440  & col_ok_7;
   assign \$38  = \$36  + \$37 ;
-  assign \$39  = \$6  + \$38 ;
-  assign \$173  = layer * 6'h20;
-  assign \$40  = sat_membrane >> \$173 ;
-  assign \$41  = sat_mem & col_ok_0;
-  assign \$42  = 1'h0 + \$41 ;
-  assign \$43  = \sat_mem$433  & col_ok_1;
+  assign \$39  = \sat_z$441  & col_ok_8;
+  assign \$40  = \$38  + \$39 ;
+  assign \$41  = \sat_z$442  & col_ok_9;
+  assign \$42  = \$40  + \$41 ;
+  assign \$43  = \sat_z$443  & col_ok_10;
   assign \$44  = \$42  + \$43 ;
-  assign \$45  = \sat_mem$434  & col_ok_2;
+  assign \$45  = \sat_z$444  & col_ok_11;
   assign \$46  = \$44  + \$45 ;
-  assign \$47  = \sat_mem$435  & col_ok_3;
+  assign \$47  = \sat_z$445  & col_ok_12;
   assign \$48  = \$46  + \$47 ;
-  assign \$49  = \sat_mem$436  & col_ok_4;
+  assign \$49  = \sat_z$446  & col_ok_13;
   assign \$50  = \$48  + \$49 ;
-  assign \$51  = \sat_mem$437  & col_ok_5;
+  assign \$51  = \sat_z$447  & col_ok_14;
   assign \$52  = \$50  + \$51 ;
-  assign \$53  = \sat_mem$438  & col_ok_6;
+  assign \$53  = \sat_z$448  & col_ok_15;
   assign \$54  = \$52  + \$53 ;
-  assign \$55  = \sat_mem$439  & col_ok_7;
-  assign \$56  = \$54  + \$55 ;
-  assign \$57  = \sat_mem$440  & col_ok_8;
-  assign \$58  = \$56  + \$57 ;
-  assign \$59  = \sat_mem$441  & col_ok_9;
+  assign \$55  = \$22  + \$54 ;
+  assign \$205  = layer * 6'h20;
+  assign \$56  = sat_membrane >> \$205 ;
+  assign \$57  = sat_mem & col_ok_0;
+  assign \$58  = 1'h0 + \$57 ;
+  assign \$59  = \sat_mem$450  & col_ok_1;
   assign \$60  = \$58  + \$59 ;
-  assign \$61  = \sat_mem$442  & col_ok_10;
+  assign \$61  = \sat_mem$451  & col_ok_2;
   assign \$62  = \$60  + \$61 ;
-  assign \$63  = \sat_mem$443  & col_ok_11;
+  assign \$63  = \sat_mem$452  & col_ok_3;
   assign \$64  = \$62  + \$63 ;
-  assign \$65  = \sat_mem$444  & col_ok_12;
+  assign \$65  = \sat_mem$453  & col_ok_4;
   assign \$66  = \$64  + \$65 ;
-  assign \$67  = \sat_mem$445  & col_ok_13;
+  assign \$67  = \sat_mem$454  & col_ok_5;
   assign \$68  = \$66  + \$67 ;
-  assign \$69  = \sat_mem$446  & col_ok_14;
+  assign \$69  = \sat_mem$455  & col_ok_6;
   assign \$70  = \$68  + \$69 ;
-  assign \$71  = \sat_mem$447  & col_ok_15;
+  assign \$71  = \sat_mem$456  & col_ok_7;
   assign \$72  = \$70  + \$71 ;
-  assign \$73  = \$40  + \$72 ;
-  assign \$74  = sat_output + sat_hits;
+  assign \$73  = \sat_mem$457  & col_ok_8;
+  assign \$74  = \$72  + \$73 ;
+  assign \$75  = \sat_mem$458  & col_ok_9;
+  assign \$76  = \$74  + \$75 ;
+  assign \$77  = \sat_mem$459  & col_ok_10;
+  assign \$78  = \$76  + \$77 ;
+  assign \$79  = \sat_mem$460  & col_ok_11;
+  assign \$80  = \$78  + \$79 ;
+  assign \$81  = \sat_mem$461  & col_ok_12;
+  assign \$82  = \$80  + \$81 ;
+  assign \$83  = \sat_mem$462  & col_ok_13;
+  assign \$84  = \$82  + \$83 ;
+  assign \$85  = \sat_mem$463  & col_ok_14;
+  assign \$86  = \$84  + \$85 ;
+  assign \$87  = \sat_mem$464  & col_ok_15;
+  assign \$88  = \$86  + \$87 ;
+  assign \$89  = \$56  + \$88 ;
+  assign \$90  = sat_output + sat_hits;
   always @(posedge clk)
-    weight_reads <= \$77 ;
+    weight_reads <= \$93 ;
   always @(posedge clk)
-    accumulates <= \$78 ;
+    accumulates <= \$94 ;
   always @(posedge clk)
-    sat_current <= \$79 ;
+    a <= \$95 ;
   always @(posedge clk)
-    sat_membrane <= \$80 ;
+    \a$121  <= \$96 ;
   always @(posedge clk)
-    sat_output <= \$81 ;
-  assign \first$95  = ! step;
-  assign \first$120  = ! step;
-  assign \first$133  = ! step;
-  assign \first$146  = ! step;
-  assign \first$159  = ! step;
-  assign \first$172  = ! step;
-  assign \first$185  = ! step;
-  assign \first$198  = ! step;
-  assign \first$211  = ! step;
+    \a$135  <= \$97 ;
+  always @(posedge clk)
+    \a$149  <= \$98 ;
+  always @(posedge clk)
+    \a$163  <= \$99 ;
+  always @(posedge clk)
+    \a$177  <= \$100 ;
+  always @(posedge clk)
+    \a$191  <= \$101 ;
+  always @(posedge clk)
+    \a$205  <= \$102 ;
+  always @(posedge clk)
+    \a$219  <= \$103 ;
+  always @(posedge clk)
+    \a$233  <= \$104 ;
+  always @(posedge clk)
+    \a$247  <= \$105 ;
+  always @(posedge clk)
+    \a$261  <= \$106 ;
+  always @(posedge clk)
+    \a$275  <= \$107 ;
+  always @(posedge clk)
+    \a$289  <= \$108 ;
+  always @(posedge clk)
+    \a$303  <= \$109 ;
+  always @(posedge clk)
+    \a$317  <= \$110 ;
+  always @(posedge clk)
+    sat_current <= \$111 ;
+  always @(posedge clk)
+    sat_membrane <= \$112 ;
+  always @(posedge clk)
+    sat_output <= \$113 ;
   \spinal_accel.detector  detector (
     .clear(\clear$47 ),
     .clk(clk),
     .list_addr(det_length),
-    .list_data(\index$365 ),
+    .list_data(\index$380 ),
     .list_en(list_en),
     .rst(rst),
     .s1(det_s1),
     .s2(det_s2),
     .spike_count(det_spike_count),
     .spikes(spikes),
-    .valid(\valid$363 ),
+    .valid(\valid$378 ),
     .word(word)
   );
   \spinal_accel.feed  feed (
@@ -4959,310 +5056,310 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .first(\first$120 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$379 ),
+    .mem(\mem$394 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[43:22]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$433 ),
-    .sat_z(\sat_z$417 ),
-    .spk(\spk$346 ),
+    .sat_mem(\sat_mem$450 ),
+    .sat_z(\sat_z$434 ),
+    .spk(\spk$361 ),
     .threshold(\port__data$112 [47:24]),
     .valid(valid)
   );
   \spinal_accel.neuron10  neuron10 (
-    .a(\a$238 ),
+    .a(\a$247 ),
     .beta(\port__data$110 [142:130]),
     .bias(\port__data$108 [263:240]),
     .clk(clk),
-    .first(\first$237 ),
+    .first(\first$246 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$388 ),
+    .mem(\mem$403 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[241:220]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$442 ),
-    .sat_z(\sat_z$426 ),
-    .spk(\spk$355 ),
+    .sat_mem(\sat_mem$459 ),
+    .sat_z(\sat_z$443 ),
+    .spk(\spk$370 ),
     .threshold(\port__data$112 [263:240]),
     .valid(valid)
   );
   \spinal_accel.neuron11  neuron11 (
-    .a(\a$251 ),
+    .a(\a$261 ),
     .beta(\port__data$110 [155:143]),
     .bias(\port__data$108 [287:264]),
     .clk(clk),
-    .first(\first$250 ),
+    .first(\first$260 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$389 ),
+    .mem(\mem$404 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[263:242]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$443 ),
-    .sat_z(\sat_z$427 ),
-    .spk(\spk$356 ),
+    .sat_mem(\sat_mem$460 ),
+    .sat_z(\sat_z$444 ),
+    .spk(\spk$371 ),
     .threshold(\port__data$112 [287:264]),
     .valid(valid)
   );
   \spinal_accel.neuron12  neuron12 (
-    .a(\a$264 ),
+    .a(\a$275 ),
     .beta(\port__data$110 [168:156]),
     .bias(\port__data$108 [311:288]),
     .clk(clk),
-    .first(\first$263 ),
+    .first(\first$274 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$390 ),
+    .mem(\mem$405 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[285:264]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$444 ),
-    .sat_z(\sat_z$428 ),
-    .spk(\spk$357 ),
+    .sat_mem(\sat_mem$461 ),
+    .sat_z(\sat_z$445 ),
+    .spk(\spk$372 ),
     .threshold(\port__data$112 [311:288]),
     .valid(valid)
   );
   \spinal_accel.neuron13  neuron13 (
-    .a(\a$277 ),
+    .a(\a$289 ),
     .beta(\port__data$110 [181:169]),
     .bias(\port__data$108 [335:312]),
     .clk(clk),
-    .first(\first$276 ),
+    .first(\first$288 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$391 ),
+    .mem(\mem$406 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[307:286]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$445 ),
-    .sat_z(\sat_z$429 ),
-    .spk(\spk$358 ),
+    .sat_mem(\sat_mem$462 ),
+    .sat_z(\sat_z$446 ),
+    .spk(\spk$373 ),
     .threshold(\port__data$112 [335:312]),
     .valid(valid)
   );
   \spinal_accel.neuron14  neuron14 (
-    .a(\a$290 ),
+    .a(\a$303 ),
     .beta(\port__data$110 [194:182]),
     .bias(\port__data$108 [359:336]),
     .clk(clk),
-    .first(\first$289 ),
+    .first(\first$302 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$392 ),
+    .mem(\mem$407 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[329:308]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$446 ),
-    .sat_z(\sat_z$430 ),
-    .spk(\spk$359 ),
+    .sat_mem(\sat_mem$463 ),
+    .sat_z(\sat_z$447 ),
+    .spk(\spk$374 ),
     .threshold(\port__data$112 [359:336]),
     .valid(valid)
   );
   \spinal_accel.neuron15  neuron15 (
-    .a(\a$303 ),
+    .a(\a$317 ),
     .beta(\port__data$110 [207:195]),
     .bias(\port__data$108 [383:360]),
     .clk(clk),
-    .first(\first$302 ),
+    .first(\first$316 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$393 ),
+    .mem(\mem$408 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[351:330]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$447 ),
-    .sat_z(\sat_z$431 ),
-    .spk(\spk$360 ),
+    .sat_mem(\sat_mem$464 ),
+    .sat_z(\sat_z$448 ),
+    .spk(\spk$375 ),
     .threshold(\port__data$112 [383:360]),
     .valid(valid)
   );
   \spinal_accel.neuron2  neuron2 (
-    .a(\a$134 ),
+    .a(\a$135 ),
     .beta(\port__data$110 [38:26]),
     .bias(\port__data$108 [71:48]),
     .clk(clk),
-    .first(\first$133 ),
+    .first(\first$134 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$380 ),
+    .mem(\mem$395 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[65:44]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$434 ),
-    .sat_z(\sat_z$418 ),
-    .spk(\spk$347 ),
+    .sat_mem(\sat_mem$451 ),
+    .sat_z(\sat_z$435 ),
+    .spk(\spk$362 ),
     .threshold(\port__data$112 [71:48]),
     .valid(valid)
   );
   \spinal_accel.neuron3  neuron3 (
-    .a(\a$147 ),
+    .a(\a$149 ),
     .beta(\port__data$110 [51:39]),
     .bias(\port__data$108 [95:72]),
     .clk(clk),
-    .first(\first$146 ),
+    .first(\first$148 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$381 ),
+    .mem(\mem$396 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[87:66]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$435 ),
-    .sat_z(\sat_z$419 ),
-    .spk(\spk$348 ),
+    .sat_mem(\sat_mem$452 ),
+    .sat_z(\sat_z$436 ),
+    .spk(\spk$363 ),
     .threshold(\port__data$112 [95:72]),
     .valid(valid)
   );
   \spinal_accel.neuron4  neuron4 (
-    .a(\a$160 ),
+    .a(\a$163 ),
     .beta(\port__data$110 [64:52]),
     .bias(\port__data$108 [119:96]),
     .clk(clk),
-    .first(\first$159 ),
+    .first(\first$162 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$382 ),
+    .mem(\mem$397 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[109:88]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$436 ),
-    .sat_z(\sat_z$420 ),
-    .spk(\spk$349 ),
+    .sat_mem(\sat_mem$453 ),
+    .sat_z(\sat_z$437 ),
+    .spk(\spk$364 ),
     .threshold(\port__data$112 [119:96]),
     .valid(valid)
   );
   \spinal_accel.neuron5  neuron5 (
-    .a(\a$173 ),
+    .a(\a$177 ),
     .beta(\port__data$110 [77:65]),
     .bias(\port__data$108 [143:120]),
     .clk(clk),
-    .first(\first$172 ),
+    .first(\first$176 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$383 ),
+    .mem(\mem$398 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[131:110]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$437 ),
-    .sat_z(\sat_z$421 ),
-    .spk(\spk$350 ),
+    .sat_mem(\sat_mem$454 ),
+    .sat_z(\sat_z$438 ),
+    .spk(\spk$365 ),
     .threshold(\port__data$112 [143:120]),
     .valid(valid)
   );
   \spinal_accel.neuron6  neuron6 (
-    .a(\a$186 ),
+    .a(\a$191 ),
     .beta(\port__data$110 [90:78]),
     .bias(\port__data$108 [167:144]),
     .clk(clk),
-    .first(\first$185 ),
+    .first(\first$190 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$384 ),
+    .mem(\mem$399 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[153:132]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$438 ),
-    .sat_z(\sat_z$422 ),
-    .spk(\spk$351 ),
+    .sat_mem(\sat_mem$455 ),
+    .sat_z(\sat_z$439 ),
+    .spk(\spk$366 ),
     .threshold(\port__data$112 [167:144]),
     .valid(valid)
   );
   \spinal_accel.neuron7  neuron7 (
-    .a(\a$199 ),
+    .a(\a$205 ),
     .beta(\port__data$110 [103:91]),
     .bias(\port__data$108 [191:168]),
     .clk(clk),
-    .first(\first$198 ),
+    .first(\first$204 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$385 ),
+    .mem(\mem$400 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[175:154]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$439 ),
-    .sat_z(\sat_z$423 ),
-    .spk(\spk$352 ),
+    .sat_mem(\sat_mem$456 ),
+    .sat_z(\sat_z$440 ),
+    .spk(\spk$367 ),
     .threshold(\port__data$112 [191:168]),
     .valid(valid)
   );
   \spinal_accel.neuron8  neuron8 (
-    .a(\a$212 ),
+    .a(\a$219 ),
     .beta(\port__data$110 [116:104]),
     .bias(\port__data$108 [215:192]),
     .clk(clk),
-    .first(\first$211 ),
+    .first(\first$218 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$386 ),
+    .mem(\mem$401 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[197:176]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$440 ),
-    .sat_z(\sat_z$424 ),
-    .spk(\spk$353 ),
+    .sat_mem(\sat_mem$457 ),
+    .sat_z(\sat_z$441 ),
+    .spk(\spk$368 ),
     .threshold(\port__data$112 [215:192]),
     .valid(valid)
   );
   \spinal_accel.neuron9  neuron9 (
-    .a(\a$225 ),
+    .a(\a$233 ),
     .beta(\port__data$110 [129:117]),
     .bias(\port__data$108 [239:216]),
     .clk(clk),
-    .first(\first$224 ),
+    .first(\first$232 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$387 ),
+    .mem(\mem$402 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(port__data[219:198]),
     .rst(rst),
     .s1(\s1$99 ),
-    .sat_mem(\sat_mem$441 ),
-    .sat_z(\sat_z$425 ),
-    .spk(\spk$354 ),
+    .sat_mem(\sat_mem$458 ),
+    .sat_z(\sat_z$442 ),
+    .spk(\spk$369 ),
     .threshold(\port__data$112 [239:216]),
     .valid(valid)
   );
@@ -5286,7 +5383,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .back_start(start),
     .busy(busy),
     .clk(clk),
-    .cols(\cols$414 ),
+    .cols(\cols$429 ),
     .const_addr(const_addr),
     .cycles(cycles),
     .det_clear(\clear$47 ),
@@ -5311,11 +5408,12 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .nbase(base),
     .ncols(ncols),
     .neu_load(load),
+    .next_step(next_step),
     .pe_clear(clear),
     .rst(rst),
     .skipped_inputs(skipped_inputs),
     .spike_counts(spike_counts),
-    .start(\start$450 ),
+    .start(\start$467 ),
     .step(step),
     .step_g(g),
     .step_s1(\s1$99 ),
@@ -5333,346 +5431,458 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .base(base),
     .clk(clk),
     .cols(ncols),
-    .det_valid(\valid$363 ),
+    .det_valid(\valid$378 ),
     .idle(back_idle),
     .lif(lif),
     .load(load),
     .new_word(word),
     .out_bias(out_bias),
     .par(layer[0]),
-    .\port$2648$0 (spk),
-    .\port$2682$0 (\spk$346 ),
-    .\port$2716$0 (\spk$347 ),
-    .\port$2750$0 (\spk$348 ),
-    .\port$2784$0 (\spk$349 ),
-    .\port$2818$0 (\spk$350 ),
-    .\port$2852$0 (\spk$351 ),
-    .\port$2886$0 (\spk$352 ),
-    .\port$2920$0 (\spk$353 ),
-    .\port$2954$0 (\spk$354 ),
-    .\port$2988$0 (\spk$355 ),
-    .\port$3022$0 (\spk$356 ),
-    .\port$3056$0 (\spk$357 ),
-    .\port$3090$0 (\spk$358 ),
-    .\port$3124$0 (\spk$359 ),
-    .\port$3158$0 (\spk$360 ),
+    .\port$2691$0 (spk),
+    .\port$2725$0 (\spk$361 ),
+    .\port$2759$0 (\spk$362 ),
+    .\port$2793$0 (\spk$363 ),
+    .\port$2827$0 (\spk$364 ),
+    .\port$2861$0 (\spk$365 ),
+    .\port$2895$0 (\spk$366 ),
+    .\port$2929$0 (\spk$367 ),
+    .\port$2963$0 (\spk$368 ),
+    .\port$2997$0 (\spk$369 ),
+    .\port$3031$0 (\spk$370 ),
+    .\port$3065$0 (\spk$371 ),
+    .\port$3099$0 (\spk$372 ),
+    .\port$3133$0 (\spk$373 ),
+    .\port$3167$0 (\spk$374 ),
+    .\port$3201$0 (\spk$375 ),
     .rst(rst),
     .sat_hits(sat_hits),
     .spk_sel(spikes),
     .start(start),
     .unit_mem(unit_mem),
     .unit_valid(unit_valid),
-    .wb_index(\index$365 ),
+    .wb_index(\index$380 ),
     .y_en(y_en)
   );
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$225  = acc[219:198];
+          \$6  = acc[21:0];
       2'h1:
-          \a$225  = acc[571:550];
+          \$6  = acc[373:352];
       2'h2:
-          \a$225  = acc[923:902];
+          \$6  = acc[725:704];
       2'h3:
-          \a$225  = acc[1275:1254];
+          \$6  = acc[1077:1056];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$238  = acc[241:220];
+          \$7  = acc[43:22];
       2'h1:
-          \a$238  = acc[593:572];
+          \$7  = acc[395:374];
       2'h2:
-          \a$238  = acc[945:924];
+          \$7  = acc[747:726];
       2'h3:
-          \a$238  = acc[1297:1276];
+          \$7  = acc[1099:1078];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$251  = acc[263:242];
+          \$8  = acc[65:44];
       2'h1:
-          \a$251  = acc[615:594];
+          \$8  = acc[417:396];
       2'h2:
-          \a$251  = acc[967:946];
+          \$8  = acc[769:748];
       2'h3:
-          \a$251  = acc[1319:1298];
+          \$8  = acc[1121:1100];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$264  = acc[285:264];
+          \$9  = acc[87:66];
       2'h1:
-          \a$264  = acc[637:616];
+          \$9  = acc[439:418];
       2'h2:
-          \a$264  = acc[989:968];
+          \$9  = acc[791:770];
       2'h3:
-          \a$264  = acc[1341:1320];
+          \$9  = acc[1143:1122];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$277  = acc[307:286];
+          \$10  = acc[109:88];
       2'h1:
-          \a$277  = acc[659:638];
+          \$10  = acc[461:440];
       2'h2:
-          \a$277  = acc[1011:990];
+          \$10  = acc[813:792];
       2'h3:
-          \a$277  = acc[1363:1342];
+          \$10  = acc[1165:1144];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$290  = acc[329:308];
+          \$11  = acc[131:110];
       2'h1:
-          \a$290  = acc[681:660];
+          \$11  = acc[483:462];
       2'h2:
-          \a$290  = acc[1033:1012];
+          \$11  = acc[835:814];
       2'h3:
-          \a$290  = acc[1385:1364];
+          \$11  = acc[1187:1166];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$303  = acc[351:330];
+          \$12  = acc[153:132];
       2'h1:
-          \a$303  = acc[703:682];
+          \$12  = acc[505:484];
       2'h2:
-          \a$303  = acc[1055:1034];
+          \$12  = acc[857:836];
       2'h3:
-          \a$303  = acc[1407:1386];
+          \$12  = acc[1209:1188];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$77  = \$3 [31:0];
-    if (\start$450 ) begin
-      \$77  = 32'd0;
+    (* full_case = 1 *)
+    casez (next_step)
+      2'h0:
+          \$13  = acc[175:154];
+      2'h1:
+          \$13  = acc[527:506];
+      2'h2:
+          \$13  = acc[879:858];
+      2'h3:
+          \$13  = acc[1231:1210];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    (* full_case = 1 *)
+    casez (next_step)
+      2'h0:
+          \$14  = acc[197:176];
+      2'h1:
+          \$14  = acc[549:528];
+      2'h2:
+          \$14  = acc[901:880];
+      2'h3:
+          \$14  = acc[1253:1232];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    (* full_case = 1 *)
+    casez (next_step)
+      2'h0:
+          \$15  = acc[219:198];
+      2'h1:
+          \$15  = acc[571:550];
+      2'h2:
+          \$15  = acc[923:902];
+      2'h3:
+          \$15  = acc[1275:1254];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    (* full_case = 1 *)
+    casez (next_step)
+      2'h0:
+          \$16  = acc[241:220];
+      2'h1:
+          \$16  = acc[593:572];
+      2'h2:
+          \$16  = acc[945:924];
+      2'h3:
+          \$16  = acc[1297:1276];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    (* full_case = 1 *)
+    casez (next_step)
+      2'h0:
+          \$17  = acc[263:242];
+      2'h1:
+          \$17  = acc[615:594];
+      2'h2:
+          \$17  = acc[967:946];
+      2'h3:
+          \$17  = acc[1319:1298];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    (* full_case = 1 *)
+    casez (next_step)
+      2'h0:
+          \$18  = acc[285:264];
+      2'h1:
+          \$18  = acc[637:616];
+      2'h2:
+          \$18  = acc[989:968];
+      2'h3:
+          \$18  = acc[1341:1320];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    (* full_case = 1 *)
+    casez (next_step)
+      2'h0:
+          \$19  = acc[307:286];
+      2'h1:
+          \$19  = acc[659:638];
+      2'h2:
+          \$19  = acc[1011:990];
+      2'h3:
+          \$19  = acc[1363:1342];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    (* full_case = 1 *)
+    casez (next_step)
+      2'h0:
+          \$20  = acc[329:308];
+      2'h1:
+          \$20  = acc[681:660];
+      2'h2:
+          \$20  = acc[1033:1012];
+      2'h3:
+          \$20  = acc[1385:1364];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    (* full_case = 1 *)
+    casez (next_step)
+      2'h0:
+          \$21  = acc[351:330];
+      2'h1:
+          \$21  = acc[703:682];
+      2'h2:
+          \$21  = acc[1055:1034];
+      2'h3:
+          \$21  = acc[1407:1386];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$93  = \$3 [31:0];
+    if (\start$467 ) begin
+      \$93  = 32'd0;
     end
     if (rst) begin
-      \$77  = 32'd0;
+      \$93  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$78  = \$5 [31:0];
-    if (\start$450 ) begin
-      \$78  = 32'd0;
+    \$94  = \$5 [31:0];
+    if (\start$467 ) begin
+      \$94  = 32'd0;
     end
     if (rst) begin
-      \$78  = 32'd0;
+      \$94  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$79  = sat_current;
+    \$95  = \$6 ;
+    if (rst) begin
+      \$95  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$96  = \$7 ;
+    if (rst) begin
+      \$96  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$97  = \$8 ;
+    if (rst) begin
+      \$97  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$98  = \$9 ;
+    if (rst) begin
+      \$98  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$99  = \$10 ;
+    if (rst) begin
+      \$99  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$100  = \$11 ;
+    if (rst) begin
+      \$100  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$101  = \$12 ;
+    if (rst) begin
+      \$101  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$102  = \$13 ;
+    if (rst) begin
+      \$102  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$103  = \$14 ;
+    if (rst) begin
+      \$103  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$104  = \$15 ;
+    if (rst) begin
+      \$104  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$105  = \$16 ;
+    if (rst) begin
+      \$105  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$106  = \$17 ;
+    if (rst) begin
+      \$106  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$107  = \$18 ;
+    if (rst) begin
+      \$107  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$108  = \$19 ;
+    if (rst) begin
+      \$108  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$109  = \$20 ;
+    if (rst) begin
+      \$109  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$110  = \$21 ;
+    if (rst) begin
+      \$110  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
+    \$111  = sat_current;
     if (unit_valid) begin
       (* full_case = 1 *)
       casez (layer)
         2'h0:
-            \$79 [31:0] = \$39 [31:0];
+            \$111 [31:0] = \$55 [31:0];
         2'h1:
-            \$79 [63:32] = \$39 [31:0];
+            \$111 [63:32] = \$55 [31:0];
         2'h2:
-            \$79 [95:64] = \$39 [31:0];
+            \$111 [95:64] = \$55 [31:0];
         2'h3:
-            \$79 [127:96] = \$39 [31:0];
+            \$111 [127:96] = \$55 [31:0];
       endcase
     end
-    if (\start$450 ) begin
-      \$79 [31:0] = 32'd0;
-      \$79 [63:32] = 32'd0;
-      \$79 [95:64] = 32'd0;
-      \$79 [127:96] = 32'd0;
+    if (\start$467 ) begin
+      \$111 [31:0] = 32'd0;
+      \$111 [63:32] = 32'd0;
+      \$111 [95:64] = 32'd0;
+      \$111 [127:96] = 32'd0;
     end
     if (rst) begin
-      \$79  = 128'h00000000000000000000000000000000;
+      \$111  = 128'h00000000000000000000000000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$80  = sat_membrane;
+    \$112  = sat_membrane;
     if (unit_valid) begin
       (* full_case = 1 *)
       casez (layer)
         2'h0:
-            \$80 [31:0] = \$73 [31:0];
+            \$112 [31:0] = \$89 [31:0];
         2'h1:
-            \$80 [63:32] = \$73 [31:0];
+            \$112 [63:32] = \$89 [31:0];
         2'h2:
-            \$80 [95:64] = \$73 [31:0];
+            \$112 [95:64] = \$89 [31:0];
         2'h3:
-            \$80 [127:96] = \$73 [31:0];
+            \$112 [127:96] = \$89 [31:0];
       endcase
     end
-    if (\start$450 ) begin
-      \$80 [31:0] = 32'd0;
-      \$80 [63:32] = 32'd0;
-      \$80 [95:64] = 32'd0;
-      \$80 [127:96] = 32'd0;
+    if (\start$467 ) begin
+      \$112 [31:0] = 32'd0;
+      \$112 [63:32] = 32'd0;
+      \$112 [95:64] = 32'd0;
+      \$112 [127:96] = 32'd0;
     end
     if (rst) begin
-      \$80  = 128'h00000000000000000000000000000000;
+      \$112  = 128'h00000000000000000000000000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    \$81  = sat_output;
+    \$113  = sat_output;
     if (act_valid) begin
-      \$81  = \$74 [31:0];
+      \$113  = \$90 [31:0];
     end
-    if (\start$450 ) begin
-      \$81  = 32'd0;
+    if (\start$467 ) begin
+      \$113  = 32'd0;
     end
     if (rst) begin
-      \$81  = 32'd0;
+      \$113  = 32'd0;
     end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          a = acc[21:0];
-      2'h1:
-          a = acc[373:352];
-      2'h2:
-          a = acc[725:704];
-      2'h3:
-          a = acc[1077:1056];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          \a$121  = acc[43:22];
-      2'h1:
-          \a$121  = acc[395:374];
-      2'h2:
-          \a$121  = acc[747:726];
-      2'h3:
-          \a$121  = acc[1099:1078];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          \a$134  = acc[65:44];
-      2'h1:
-          \a$134  = acc[417:396];
-      2'h2:
-          \a$134  = acc[769:748];
-      2'h3:
-          \a$134  = acc[1121:1100];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          \a$147  = acc[87:66];
-      2'h1:
-          \a$147  = acc[439:418];
-      2'h2:
-          \a$147  = acc[791:770];
-      2'h3:
-          \a$147  = acc[1143:1122];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          \a$160  = acc[109:88];
-      2'h1:
-          \a$160  = acc[461:440];
-      2'h2:
-          \a$160  = acc[813:792];
-      2'h3:
-          \a$160  = acc[1165:1144];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          \a$173  = acc[131:110];
-      2'h1:
-          \a$173  = acc[483:462];
-      2'h2:
-          \a$173  = acc[835:814];
-      2'h3:
-          \a$173  = acc[1187:1166];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          \a$186  = acc[153:132];
-      2'h1:
-          \a$186  = acc[505:484];
-      2'h2:
-          \a$186  = acc[857:836];
-      2'h3:
-          \a$186  = acc[1209:1188];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          \a$199  = acc[175:154];
-      2'h1:
-          \a$199  = acc[527:506];
-      2'h2:
-          \a$199  = acc[879:858];
-      2'h3:
-          \a$199  = acc[1231:1210];
-    endcase
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$1 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          \a$212  = acc[197:176];
-      2'h1:
-          \a$212  = acc[549:528];
-      2'h2:
-          \a$212  = acc[901:880];
-      2'h3:
-          \a$212  = acc[1253:1232];
-    endcase
   end
   assign \tokens__payload$18  = tokens__payload;
   assign \tokens__ready$19  = tokens__ready;
@@ -5721,6 +5931,7 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \$signature__addr$89  = w_addr[11:0];
   assign \$signature__data$92  = w_data;
   assign step_valid = valid;
+  assign a_ahead_0 = a;
   assign step_s1 = \s1$99 ;
   assign step_g = g;
   assign n_in = n;
@@ -5732,201 +5943,216 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \lif$116  = lif;
   assign \prod_shift$118  = prod_shift;
   assign \valid$119  = valid;
-  assign \s1$122  = \s1$99 ;
-  assign \g$123  = g;
-  assign \n$124  = n;
-  assign \rowsum$125  = port__data[43:22];
-  assign \bias$126  = \port__data$108 [47:24];
-  assign \beta$127  = \port__data$110 [25:13];
-  assign \threshold$128  = \port__data$112 [47:24];
-  assign \norm$129  = norm;
-  assign \lif$130  = lif;
-  assign \prod_shift$131  = prod_shift;
-  assign \valid$132  = valid;
-  assign \s1$135  = \s1$99 ;
-  assign \g$136  = g;
-  assign \n$137  = n;
-  assign \rowsum$138  = port__data[65:44];
-  assign \bias$139  = \port__data$108 [71:48];
-  assign \beta$140  = \port__data$110 [38:26];
-  assign \threshold$141  = \port__data$112 [71:48];
-  assign \norm$142  = norm;
-  assign \lif$143  = lif;
-  assign \prod_shift$144  = prod_shift;
-  assign \valid$145  = valid;
-  assign \s1$148  = \s1$99 ;
-  assign \g$149  = g;
-  assign \n$150  = n;
-  assign \rowsum$151  = port__data[87:66];
-  assign \bias$152  = \port__data$108 [95:72];
-  assign \beta$153  = \port__data$110 [51:39];
-  assign \threshold$154  = \port__data$112 [95:72];
-  assign \norm$155  = norm;
-  assign \lif$156  = lif;
-  assign \prod_shift$157  = prod_shift;
-  assign \valid$158  = valid;
-  assign \s1$161  = \s1$99 ;
-  assign \g$162  = g;
-  assign \n$163  = n;
-  assign \rowsum$164  = port__data[109:88];
-  assign \bias$165  = \port__data$108 [119:96];
-  assign \beta$166  = \port__data$110 [64:52];
-  assign \threshold$167  = \port__data$112 [119:96];
-  assign \norm$168  = norm;
-  assign \lif$169  = lif;
-  assign \prod_shift$170  = prod_shift;
-  assign \valid$171  = valid;
-  assign \s1$174  = \s1$99 ;
-  assign \g$175  = g;
-  assign \n$176  = n;
-  assign \rowsum$177  = port__data[131:110];
-  assign \bias$178  = \port__data$108 [143:120];
-  assign \beta$179  = \port__data$110 [77:65];
-  assign \threshold$180  = \port__data$112 [143:120];
-  assign \norm$181  = norm;
-  assign \lif$182  = lif;
-  assign \prod_shift$183  = prod_shift;
-  assign \valid$184  = valid;
-  assign \s1$187  = \s1$99 ;
-  assign \g$188  = g;
-  assign \n$189  = n;
-  assign \rowsum$190  = port__data[153:132];
-  assign \bias$191  = \port__data$108 [167:144];
-  assign \beta$192  = \port__data$110 [90:78];
-  assign \threshold$193  = \port__data$112 [167:144];
-  assign \norm$194  = norm;
-  assign \lif$195  = lif;
-  assign \prod_shift$196  = prod_shift;
-  assign \valid$197  = valid;
-  assign \s1$200  = \s1$99 ;
-  assign \g$201  = g;
-  assign \n$202  = n;
-  assign \rowsum$203  = port__data[175:154];
-  assign \bias$204  = \port__data$108 [191:168];
-  assign \beta$205  = \port__data$110 [103:91];
-  assign \threshold$206  = \port__data$112 [191:168];
-  assign \norm$207  = norm;
-  assign \lif$208  = lif;
-  assign \prod_shift$209  = prod_shift;
-  assign \valid$210  = valid;
-  assign \s1$213  = \s1$99 ;
-  assign \g$214  = g;
-  assign \n$215  = n;
-  assign \rowsum$216  = port__data[197:176];
-  assign \bias$217  = \port__data$108 [215:192];
-  assign \beta$218  = \port__data$110 [116:104];
-  assign \threshold$219  = \port__data$112 [215:192];
-  assign \norm$220  = norm;
-  assign \lif$221  = lif;
-  assign \prod_shift$222  = prod_shift;
-  assign \valid$223  = valid;
-  assign \s1$226  = \s1$99 ;
-  assign \g$227  = g;
-  assign \n$228  = n;
-  assign \rowsum$229  = port__data[219:198];
-  assign \bias$230  = \port__data$108 [239:216];
-  assign \beta$231  = \port__data$110 [129:117];
-  assign \threshold$232  = \port__data$112 [239:216];
-  assign \norm$233  = norm;
-  assign \lif$234  = lif;
-  assign \prod_shift$235  = prod_shift;
-  assign \valid$236  = valid;
-  assign \s1$239  = \s1$99 ;
-  assign \g$240  = g;
-  assign \n$241  = n;
-  assign \rowsum$242  = port__data[241:220];
-  assign \bias$243  = \port__data$108 [263:240];
-  assign \beta$244  = \port__data$110 [142:130];
-  assign \threshold$245  = \port__data$112 [263:240];
-  assign \norm$246  = norm;
-  assign \lif$247  = lif;
-  assign \prod_shift$248  = prod_shift;
-  assign \valid$249  = valid;
-  assign \s1$252  = \s1$99 ;
-  assign \g$253  = g;
-  assign \n$254  = n;
-  assign \rowsum$255  = port__data[263:242];
-  assign \bias$256  = \port__data$108 [287:264];
-  assign \beta$257  = \port__data$110 [155:143];
-  assign \threshold$258  = \port__data$112 [287:264];
-  assign \norm$259  = norm;
-  assign \lif$260  = lif;
-  assign \prod_shift$261  = prod_shift;
-  assign \valid$262  = valid;
-  assign \s1$265  = \s1$99 ;
-  assign \g$266  = g;
-  assign \n$267  = n;
-  assign \rowsum$268  = port__data[285:264];
-  assign \bias$269  = \port__data$108 [311:288];
-  assign \beta$270  = \port__data$110 [168:156];
-  assign \threshold$271  = \port__data$112 [311:288];
-  assign \norm$272  = norm;
-  assign \lif$273  = lif;
-  assign \prod_shift$274  = prod_shift;
-  assign \valid$275  = valid;
-  assign \s1$278  = \s1$99 ;
-  assign \g$279  = g;
-  assign \n$280  = n;
-  assign \rowsum$281  = port__data[307:286];
-  assign \bias$282  = \port__data$108 [335:312];
-  assign \beta$283  = \port__data$110 [181:169];
-  assign \threshold$284  = \port__data$112 [335:312];
-  assign \norm$285  = norm;
-  assign \lif$286  = lif;
-  assign \prod_shift$287  = prod_shift;
-  assign \valid$288  = valid;
+  assign a_ahead_1 = \a$121 ;
+  assign \s1$123  = \s1$99 ;
+  assign \g$124  = g;
+  assign \n$125  = n;
+  assign \rowsum$126  = port__data[43:22];
+  assign \bias$127  = \port__data$108 [47:24];
+  assign \beta$128  = \port__data$110 [25:13];
+  assign \threshold$129  = \port__data$112 [47:24];
+  assign \norm$130  = norm;
+  assign \lif$131  = lif;
+  assign \prod_shift$132  = prod_shift;
+  assign \valid$133  = valid;
+  assign a_ahead_2 = \a$135 ;
+  assign \s1$137  = \s1$99 ;
+  assign \g$138  = g;
+  assign \n$139  = n;
+  assign \rowsum$140  = port__data[65:44];
+  assign \bias$141  = \port__data$108 [71:48];
+  assign \beta$142  = \port__data$110 [38:26];
+  assign \threshold$143  = \port__data$112 [71:48];
+  assign \norm$144  = norm;
+  assign \lif$145  = lif;
+  assign \prod_shift$146  = prod_shift;
+  assign \valid$147  = valid;
+  assign a_ahead_3 = \a$149 ;
+  assign \s1$151  = \s1$99 ;
+  assign \g$152  = g;
+  assign \n$153  = n;
+  assign \rowsum$154  = port__data[87:66];
+  assign \bias$155  = \port__data$108 [95:72];
+  assign \beta$156  = \port__data$110 [51:39];
+  assign \threshold$157  = \port__data$112 [95:72];
+  assign \norm$158  = norm;
+  assign \lif$159  = lif;
+  assign \prod_shift$160  = prod_shift;
+  assign \valid$161  = valid;
+  assign a_ahead_4 = \a$163 ;
+  assign \s1$165  = \s1$99 ;
+  assign \g$166  = g;
+  assign \n$167  = n;
+  assign \rowsum$168  = port__data[109:88];
+  assign \bias$169  = \port__data$108 [119:96];
+  assign \beta$170  = \port__data$110 [64:52];
+  assign \threshold$171  = \port__data$112 [119:96];
+  assign \norm$172  = norm;
+  assign \lif$173  = lif;
+  assign \prod_shift$174  = prod_shift;
+  assign \valid$175  = valid;
+  assign a_ahead_5 = \a$177 ;
+  assign \s1$179  = \s1$99 ;
+  assign \g$180  = g;
+  assign \n$181  = n;
+  assign \rowsum$182  = port__data[131:110];
+  assign \bias$183  = \port__data$108 [143:120];
+  assign \beta$184  = \port__data$110 [77:65];
+  assign \threshold$185  = \port__data$112 [143:120];
+  assign \norm$186  = norm;
+  assign \lif$187  = lif;
+  assign \prod_shift$188  = prod_shift;
+  assign \valid$189  = valid;
+  assign a_ahead_6 = \a$191 ;
+  assign \s1$193  = \s1$99 ;
+  assign \g$194  = g;
+  assign \n$195  = n;
+  assign \rowsum$196  = port__data[153:132];
+  assign \bias$197  = \port__data$108 [167:144];
+  assign \beta$198  = \port__data$110 [90:78];
+  assign \threshold$199  = \port__data$112 [167:144];
+  assign \norm$200  = norm;
+  assign \lif$201  = lif;
+  assign \prod_shift$202  = prod_shift;
+  assign \valid$203  = valid;
+  assign a_ahead_7 = \a$205 ;
+  assign \s1$207  = \s1$99 ;
+  assign \g$208  = g;
+  assign \n$209  = n;
+  assign \rowsum$210  = port__data[175:154];
+  assign \bias$211  = \port__data$108 [191:168];
+  assign \beta$212  = \port__data$110 [103:91];
+  assign \threshold$213  = \port__data$112 [191:168];
+  assign \norm$214  = norm;
+  assign \lif$215  = lif;
+  assign \prod_shift$216  = prod_shift;
+  assign \valid$217  = valid;
+  assign a_ahead_8 = \a$219 ;
+  assign \s1$221  = \s1$99 ;
+  assign \g$222  = g;
+  assign \n$223  = n;
+  assign \rowsum$224  = port__data[197:176];
+  assign \bias$225  = \port__data$108 [215:192];
+  assign \beta$226  = \port__data$110 [116:104];
+  assign \threshold$227  = \port__data$112 [215:192];
+  assign \norm$228  = norm;
+  assign \lif$229  = lif;
+  assign \prod_shift$230  = prod_shift;
+  assign \valid$231  = valid;
+  assign a_ahead_9 = \a$233 ;
+  assign \s1$235  = \s1$99 ;
+  assign \g$236  = g;
+  assign \n$237  = n;
+  assign \rowsum$238  = port__data[219:198];
+  assign \bias$239  = \port__data$108 [239:216];
+  assign \beta$240  = \port__data$110 [129:117];
+  assign \threshold$241  = \port__data$112 [239:216];
+  assign \norm$242  = norm;
+  assign \lif$243  = lif;
+  assign \prod_shift$244  = prod_shift;
+  assign \valid$245  = valid;
+  assign a_ahead_10 = \a$247 ;
+  assign \s1$249  = \s1$99 ;
+  assign \g$250  = g;
+  assign \n$251  = n;
+  assign \rowsum$252  = port__data[241:220];
+  assign \bias$253  = \port__data$108 [263:240];
+  assign \beta$254  = \port__data$110 [142:130];
+  assign \threshold$255  = \port__data$112 [263:240];
+  assign \norm$256  = norm;
+  assign \lif$257  = lif;
+  assign \prod_shift$258  = prod_shift;
+  assign \valid$259  = valid;
+  assign a_ahead_11 = \a$261 ;
+  assign \s1$263  = \s1$99 ;
+  assign \g$264  = g;
+  assign \n$265  = n;
+  assign \rowsum$266  = port__data[263:242];
+  assign \bias$267  = \port__data$108 [287:264];
+  assign \beta$268  = \port__data$110 [155:143];
+  assign \threshold$269  = \port__data$112 [287:264];
+  assign \norm$270  = norm;
+  assign \lif$271  = lif;
+  assign \prod_shift$272  = prod_shift;
+  assign \valid$273  = valid;
+  assign a_ahead_12 = \a$275 ;
+  assign \s1$277  = \s1$99 ;
+  assign \g$278  = g;
+  assign \n$279  = n;
+  assign \rowsum$280  = port__data[285:264];
+  assign \bias$281  = \port__data$108 [311:288];
+  assign \beta$282  = \port__data$110 [168:156];
+  assign \threshold$283  = \port__data$112 [311:288];
+  assign \norm$284  = norm;
+  assign \lif$285  = lif;
+  assign \prod_shift$286  = prod_shift;
+  assign \valid$287  = valid;
+  assign a_ahead_13 = \a$289 ;
   assign \s1$291  = \s1$99 ;
   assign \g$292  = g;
   assign \n$293  = n;
-  assign \rowsum$294  = port__data[329:308];
-  assign \bias$295  = \port__data$108 [359:336];
-  assign \beta$296  = \port__data$110 [194:182];
-  assign \threshold$297  = \port__data$112 [359:336];
+  assign \rowsum$294  = port__data[307:286];
+  assign \bias$295  = \port__data$108 [335:312];
+  assign \beta$296  = \port__data$110 [181:169];
+  assign \threshold$297  = \port__data$112 [335:312];
   assign \norm$298  = norm;
   assign \lif$299  = lif;
   assign \prod_shift$300  = prod_shift;
   assign \valid$301  = valid;
-  assign \s1$304  = \s1$99 ;
-  assign \g$305  = g;
-  assign \n$306  = n;
-  assign \rowsum$307  = port__data[351:330];
-  assign \bias$308  = \port__data$108 [383:360];
-  assign \beta$309  = \port__data$110 [207:195];
-  assign \threshold$310  = \port__data$112 [383:360];
-  assign \norm$311  = norm;
-  assign \lif$312  = lif;
-  assign \prod_shift$313  = prod_shift;
+  assign a_ahead_14 = \a$303 ;
+  assign \s1$305  = \s1$99 ;
+  assign \g$306  = g;
+  assign \n$307  = n;
+  assign \rowsum$308  = port__data[329:308];
+  assign \bias$309  = \port__data$108 [359:336];
+  assign \beta$310  = \port__data$110 [194:182];
+  assign \threshold$311  = \port__data$112 [359:336];
+  assign \norm$312  = norm;
+  assign \lif$313  = lif;
+  assign \prod_shift$314  = prod_shift;
+  assign \valid$315  = valid;
+  assign a_ahead_15 = \a$317 ;
+  assign \s1$319  = \s1$99 ;
+  assign \g$320  = g;
+  assign \n$321  = n;
+  assign \rowsum$322  = port__data[351:330];
+  assign \bias$323  = \port__data$108 [383:360];
+  assign \beta$324  = \port__data$110 [207:195];
+  assign \threshold$325  = \port__data$112 [383:360];
+  assign \norm$326  = norm;
+  assign \lif$327  = lif;
+  assign \prod_shift$328  = prod_shift;
   assign back_start = start;
   assign idle = back_idle;
   assign neu_load = load;
   assign cols = ncols;
   assign nbase = base;
-  assign \par$340  = layer[0];
-  assign \lif$341  = lif;
+  assign \par$355  = layer[0];
+  assign \lif$356  = lif;
   assign out_valid = unit_valid;
-  assign unit_spk = { \spk$360 , \spk$359 , \spk$358 , \spk$357 , \spk$356 , \spk$355 , \spk$354 , \spk$353 , \spk$352 , \spk$351 , \spk$350 , \spk$349 , \spk$348 , \spk$347 , \spk$346 , spk };
-  assign \port__data$362  = out_bias;
-  assign det_valid = \valid$363 ;
-  assign det_index = \index$365 ;
+  assign unit_spk = { \spk$375 , \spk$374 , \spk$373 , \spk$372 , \spk$371 , \spk$370 , \spk$369 , \spk$368 , \spk$367 , \spk$366 , \spk$365 , \spk$364 , \spk$363 , \spk$362 , \spk$361 , spk };
+  assign \port__data$377  = out_bias;
+  assign det_valid = \valid$378 ;
+  assign det_index = \index$380 ;
   assign det_word = word;
   assign det_spikes = spikes;
-  assign \act_t$372  = act_t;
-  assign \act_k$374  = act_k;
-  assign \action$376  = action;
-  assign \$signature__addr$394  = \index$365 [6:0];
-  assign \y_addr$395  = \index$365 ;
-  assign \$signature__data$396  = word;
-  assign \y_data$397  = word;
+  assign \act_t$387  = act_t;
+  assign \act_k$389  = act_k;
+  assign \action$391  = action;
+  assign \$signature__addr$409  = \index$380 [6:0];
+  assign \y_addr$410  = \index$380 ;
+  assign \$signature__data$411  = word;
+  assign \y_data$412  = word;
   assign \$signature__en  = y_en[0];
-  assign \$signature__addr$400  = det_length[6:0];
-  assign \list_addr$401  = det_length;
-  assign \$signature__data$402  = \index$365 ;
-  assign \list_data$403  = \index$365 ;
-  assign \$signature__addr$406  = \index$365 [6:0];
-  assign \$signature__data$407  = word;
-  assign \$signature__en$408  = y_en[1];
-  assign \$signature__addr$409  = det_length[6:0];
-  assign \$signature__data$410  = \index$365 ;
+  assign \$signature__addr$415  = det_length[6:0];
+  assign \list_addr$416  = det_length;
+  assign \$signature__data$417  = \index$380 ;
+  assign \list_data$418  = \index$380 ;
+  assign \$signature__addr$421  = \index$380 [6:0];
+  assign \$signature__data$422  = word;
+  assign \$signature__en$423  = y_en[1];
+  assign \$signature__addr$424  = det_length[6:0];
+  assign \$signature__data$425  = \index$380 ;
   assign \spike_counts[0]  = spike_counts[31:0];
   assign \spike_counts[1]  = spike_counts[63:32];
   assign \spike_counts[2]  = spike_counts[95:64];
@@ -6138,6 +6364,46 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \y_data[1][0]  = y_data[15:8];
   assign \w_addr[0]  = w_addr;
   assign \w_data[0]  = w_data;
+  assign \out_bias[0]  = out_bias[23:0];
+  assign \out_bias[1]  = out_bias[47:24];
+  assign \out_bias[2]  = out_bias[71:48];
+  assign \out_bias[3]  = out_bias[95:72];
+  assign \out_bias[4]  = out_bias[119:96];
+  assign \out_bias[5]  = out_bias[143:120];
+  assign \out_bias[6]  = out_bias[167:144];
+  assign \out_bias[7]  = out_bias[191:168];
+  assign \out_bias[8]  = out_bias[215:192];
+  assign \out_bias[9]  = out_bias[239:216];
+  assign \out_bias[10]  = out_bias[263:240];
+  assign \out_bias[11]  = out_bias[287:264];
+  assign \out_bias[12]  = out_bias[311:288];
+  assign \out_bias[13]  = out_bias[335:312];
+  assign \out_bias[14]  = out_bias[359:336];
+  assign \out_bias[15]  = out_bias[383:360];
+  assign \word[0]  = word[1:0];
+  assign \word[1]  = word[3:2];
+  assign \word[2]  = word[5:4];
+  assign \word[3]  = word[7:6];
+  assign \det_word[0]  = word[1:0];
+  assign \det_word[1]  = word[3:2];
+  assign \det_word[2]  = word[5:4];
+  assign \det_word[3]  = word[7:6];
+  assign \unit_mem[0]  = unit_mem[23:0];
+  assign \unit_mem[1]  = unit_mem[47:24];
+  assign \unit_mem[2]  = unit_mem[71:48];
+  assign \unit_mem[3]  = unit_mem[95:72];
+  assign \unit_mem[4]  = unit_mem[119:96];
+  assign \unit_mem[5]  = unit_mem[143:120];
+  assign \unit_mem[6]  = unit_mem[167:144];
+  assign \unit_mem[7]  = unit_mem[191:168];
+  assign \unit_mem[8]  = unit_mem[215:192];
+  assign \unit_mem[9]  = unit_mem[239:216];
+  assign \unit_mem[10]  = unit_mem[263:240];
+  assign \unit_mem[11]  = unit_mem[287:264];
+  assign \unit_mem[12]  = unit_mem[311:288];
+  assign \unit_mem[13]  = unit_mem[335:312];
+  assign \unit_mem[14]  = unit_mem[359:336];
+  assign \unit_mem[15]  = unit_mem[383:360];
   assign \acc[0]  = acc[21:0];
   assign \acc[1]  = acc[43:22];
   assign \acc[2]  = acc[65:44];
@@ -6202,61 +6468,21 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
   assign \acc[61]  = acc[1363:1342];
   assign \acc[62]  = acc[1385:1364];
   assign \acc[63]  = acc[1407:1386];
-  assign \out_bias[0]  = out_bias[23:0];
-  assign \out_bias[1]  = out_bias[47:24];
-  assign \out_bias[2]  = out_bias[71:48];
-  assign \out_bias[3]  = out_bias[95:72];
-  assign \out_bias[4]  = out_bias[119:96];
-  assign \out_bias[5]  = out_bias[143:120];
-  assign \out_bias[6]  = out_bias[167:144];
-  assign \out_bias[7]  = out_bias[191:168];
-  assign \out_bias[8]  = out_bias[215:192];
-  assign \out_bias[9]  = out_bias[239:216];
-  assign \out_bias[10]  = out_bias[263:240];
-  assign \out_bias[11]  = out_bias[287:264];
-  assign \out_bias[12]  = out_bias[311:288];
-  assign \out_bias[13]  = out_bias[335:312];
-  assign \out_bias[14]  = out_bias[359:336];
-  assign \out_bias[15]  = out_bias[383:360];
-  assign \word[0]  = word[1:0];
-  assign \word[1]  = word[3:2];
-  assign \word[2]  = word[5:4];
-  assign \word[3]  = word[7:6];
-  assign \det_word[0]  = word[1:0];
-  assign \det_word[1]  = word[3:2];
-  assign \det_word[2]  = word[5:4];
-  assign \det_word[3]  = word[7:6];
-  assign \unit_mem[0]  = unit_mem[23:0];
-  assign \unit_mem[1]  = unit_mem[47:24];
-  assign \unit_mem[2]  = unit_mem[71:48];
-  assign \unit_mem[3]  = unit_mem[95:72];
-  assign \unit_mem[4]  = unit_mem[119:96];
-  assign \unit_mem[5]  = unit_mem[143:120];
-  assign \unit_mem[6]  = unit_mem[167:144];
-  assign \unit_mem[7]  = unit_mem[191:168];
-  assign \unit_mem[8]  = unit_mem[215:192];
-  assign \unit_mem[9]  = unit_mem[239:216];
-  assign \unit_mem[10]  = unit_mem[263:240];
-  assign \unit_mem[11]  = unit_mem[287:264];
-  assign \unit_mem[12]  = unit_mem[311:288];
-  assign \unit_mem[13]  = unit_mem[335:312];
-  assign \unit_mem[14]  = unit_mem[359:336];
-  assign \unit_mem[15]  = unit_mem[383:360];
-  assign unit_mem[383:360] = \mem$393 ;
-  assign unit_mem[359:336] = \mem$392 ;
-  assign unit_mem[335:312] = \mem$391 ;
-  assign unit_mem[311:288] = \mem$390 ;
-  assign unit_mem[287:264] = \mem$389 ;
-  assign unit_mem[263:240] = \mem$388 ;
-  assign unit_mem[239:216] = \mem$387 ;
-  assign unit_mem[215:192] = \mem$386 ;
-  assign unit_mem[191:168] = \mem$385 ;
-  assign unit_mem[167:144] = \mem$384 ;
-  assign unit_mem[143:120] = \mem$383 ;
-  assign unit_mem[119:96] = \mem$382 ;
-  assign unit_mem[95:72] = \mem$381 ;
-  assign unit_mem[71:48] = \mem$380 ;
-  assign unit_mem[47:24] = \mem$379 ;
+  assign unit_mem[383:360] = \mem$408 ;
+  assign unit_mem[359:336] = \mem$407 ;
+  assign unit_mem[335:312] = \mem$406 ;
+  assign unit_mem[311:288] = \mem$405 ;
+  assign unit_mem[287:264] = \mem$404 ;
+  assign unit_mem[263:240] = \mem$403 ;
+  assign unit_mem[239:216] = \mem$402 ;
+  assign unit_mem[215:192] = \mem$401 ;
+  assign unit_mem[191:168] = \mem$400 ;
+  assign unit_mem[167:144] = \mem$399 ;
+  assign unit_mem[143:120] = \mem$398 ;
+  assign unit_mem[119:96] = \mem$397 ;
+  assign unit_mem[95:72] = \mem$396 ;
+  assign unit_mem[71:48] = \mem$395 ;
+  assign unit_mem[47:24] = \mem$394 ;
   assign unit_mem[23:0] = mem;
   assign y_data[15:8] = \$signature__data$86 ;
   assign y_data[7:0] = \$signature__data$82 ;
@@ -6770,17 +6996,13 @@ module \spinal_accel.feed (rst, in_data, w_data, j1, w_addr, useful, list_data, 
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron0 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, out_valid, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron0 (rst, first, g, bias, beta, threshold, rowsum, a, n, norm, lif, prod_shift, valid, s1, mem, out_valid, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$4 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$4 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -6791,6 +7013,8 @@ module \spinal_accel.neuron0 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire signed [23:0] threshold;
   input signed [21:0] rowsum;
   wire signed [21:0] rowsum;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -6801,6 +7025,8 @@ module \spinal_accel.neuron0 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output out_valid;
@@ -7195,17 +7421,13 @@ module \spinal_accel.neuron0 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron1 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron1 (rst, first, g, bias, beta, threshold, rowsum, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$5 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$5 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -7216,6 +7438,8 @@ module \spinal_accel.neuron1 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire signed [23:0] threshold;
   input signed [21:0] rowsum;
   wire signed [21:0] rowsum;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -7226,6 +7450,8 @@ module \spinal_accel.neuron1 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -7619,17 +7845,13 @@ module \spinal_accel.neuron1 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron10 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron10 (rst, first, g, bias, beta, threshold, rowsum, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$6 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$6 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -7640,6 +7862,8 @@ module \spinal_accel.neuron10 (rst, first, a, s1, g, bias, beta, threshold, rows
   wire signed [23:0] threshold;
   input signed [21:0] rowsum;
   wire signed [21:0] rowsum;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -7650,6 +7874,8 @@ module \spinal_accel.neuron10 (rst, first, a, s1, g, bias, beta, threshold, rows
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -8043,17 +8269,13 @@ module \spinal_accel.neuron10 (rst, first, a, s1, g, bias, beta, threshold, rows
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron11 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron11 (rst, first, g, bias, beta, threshold, rowsum, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$7 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$7 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -8064,6 +8286,8 @@ module \spinal_accel.neuron11 (rst, first, a, s1, g, bias, beta, threshold, rows
   wire signed [23:0] threshold;
   input signed [21:0] rowsum;
   wire signed [21:0] rowsum;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -8074,6 +8298,8 @@ module \spinal_accel.neuron11 (rst, first, a, s1, g, bias, beta, threshold, rows
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -8467,17 +8693,13 @@ module \spinal_accel.neuron11 (rst, first, a, s1, g, bias, beta, threshold, rows
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron12 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron12 (rst, first, g, bias, beta, threshold, rowsum, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$8 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$8 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -8488,6 +8710,8 @@ module \spinal_accel.neuron12 (rst, first, a, s1, g, bias, beta, threshold, rows
   wire signed [23:0] threshold;
   input signed [21:0] rowsum;
   wire signed [21:0] rowsum;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -8498,6 +8722,8 @@ module \spinal_accel.neuron12 (rst, first, a, s1, g, bias, beta, threshold, rows
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -8891,17 +9117,13 @@ module \spinal_accel.neuron12 (rst, first, a, s1, g, bias, beta, threshold, rows
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron13 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron13 (rst, first, g, bias, beta, threshold, rowsum, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$9 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$9 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -8912,6 +9134,8 @@ module \spinal_accel.neuron13 (rst, first, a, s1, g, bias, beta, threshold, rows
   wire signed [23:0] threshold;
   input signed [21:0] rowsum;
   wire signed [21:0] rowsum;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -8922,6 +9146,8 @@ module \spinal_accel.neuron13 (rst, first, a, s1, g, bias, beta, threshold, rows
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -9315,17 +9541,13 @@ module \spinal_accel.neuron13 (rst, first, a, s1, g, bias, beta, threshold, rows
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron14 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron14 (rst, first, g, bias, beta, threshold, rowsum, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$10 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$10 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -9336,6 +9558,8 @@ module \spinal_accel.neuron14 (rst, first, a, s1, g, bias, beta, threshold, rows
   wire signed [23:0] threshold;
   input signed [21:0] rowsum;
   wire signed [21:0] rowsum;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -9346,6 +9570,8 @@ module \spinal_accel.neuron14 (rst, first, a, s1, g, bias, beta, threshold, rows
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -9739,17 +9965,13 @@ module \spinal_accel.neuron14 (rst, first, a, s1, g, bias, beta, threshold, rows
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron15 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron15 (rst, first, g, bias, beta, threshold, rowsum, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$11 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$11 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -9760,6 +9982,8 @@ module \spinal_accel.neuron15 (rst, first, a, s1, g, bias, beta, threshold, rows
   wire signed [23:0] threshold;
   input signed [21:0] rowsum;
   wire signed [21:0] rowsum;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -9770,6 +9994,8 @@ module \spinal_accel.neuron15 (rst, first, a, s1, g, bias, beta, threshold, rows
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -10163,17 +10389,13 @@ module \spinal_accel.neuron15 (rst, first, a, s1, g, bias, beta, threshold, rows
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron2 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron2 (rst, first, g, bias, beta, threshold, rowsum, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$12 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$12 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -10184,6 +10406,8 @@ module \spinal_accel.neuron2 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire signed [23:0] threshold;
   input signed [21:0] rowsum;
   wire signed [21:0] rowsum;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -10194,6 +10418,8 @@ module \spinal_accel.neuron2 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -10587,17 +10813,13 @@ module \spinal_accel.neuron2 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron3 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron3 (rst, first, g, bias, beta, threshold, rowsum, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$13 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$13 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -10608,6 +10830,8 @@ module \spinal_accel.neuron3 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire signed [23:0] threshold;
   input signed [21:0] rowsum;
   wire signed [21:0] rowsum;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -10618,6 +10842,8 @@ module \spinal_accel.neuron3 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -11011,17 +11237,13 @@ module \spinal_accel.neuron3 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron4 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron4 (rst, first, g, bias, beta, threshold, rowsum, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$14 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$14 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -11032,6 +11254,8 @@ module \spinal_accel.neuron4 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire signed [23:0] threshold;
   input signed [21:0] rowsum;
   wire signed [21:0] rowsum;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -11042,6 +11266,8 @@ module \spinal_accel.neuron4 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -11435,17 +11661,13 @@ module \spinal_accel.neuron4 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron5 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron5 (rst, first, g, bias, beta, threshold, rowsum, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$15 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$15 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -11456,6 +11678,8 @@ module \spinal_accel.neuron5 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire signed [23:0] threshold;
   input signed [21:0] rowsum;
   wire signed [21:0] rowsum;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -11466,6 +11690,8 @@ module \spinal_accel.neuron5 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -11859,17 +12085,13 @@ module \spinal_accel.neuron5 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron6 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron6 (rst, first, g, bias, beta, threshold, rowsum, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$16 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$16 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -11880,6 +12102,8 @@ module \spinal_accel.neuron6 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire signed [23:0] threshold;
   input signed [21:0] rowsum;
   wire signed [21:0] rowsum;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -11890,6 +12114,8 @@ module \spinal_accel.neuron6 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -12283,17 +12509,13 @@ module \spinal_accel.neuron6 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron7 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron7 (rst, first, g, bias, beta, threshold, rowsum, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$17 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$17 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -12304,6 +12526,8 @@ module \spinal_accel.neuron7 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire signed [23:0] threshold;
   input signed [21:0] rowsum;
   wire signed [21:0] rowsum;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -12314,6 +12538,8 @@ module \spinal_accel.neuron7 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -12707,17 +12933,13 @@ module \spinal_accel.neuron7 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron8 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron8 (rst, first, g, bias, beta, threshold, rowsum, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$18 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$18 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -12728,6 +12950,8 @@ module \spinal_accel.neuron8 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire signed [23:0] threshold;
   input signed [21:0] rowsum;
   wire signed [21:0] rowsum;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -12738,6 +12962,8 @@ module \spinal_accel.neuron8 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -13131,17 +13357,13 @@ module \spinal_accel.neuron8 (rst, first, a, s1, g, bias, beta, threshold, rowsu
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.neuron9 (rst, first, a, s1, g, bias, beta, threshold, rowsum, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_accel.neuron9 (rst, first, g, bias, beta, threshold, rowsum, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$19 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$19 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -13152,6 +13374,8 @@ module \spinal_accel.neuron9 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire signed [23:0] threshold;
   input signed [21:0] rowsum;
   wire signed [21:0] rowsum;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -13162,6 +13386,8 @@ module \spinal_accel.neuron9 (rst, first, a, s1, g, bias, beta, threshold, rowsu
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -14433,9 +14659,9 @@ module \spinal_accel.pe (rst, clear, acc, operand, weight, en, clk);
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, const_addr, step_s1, step_g, gain_addr, gain_data, action, k_n_in, k_norm, k_lif, k_first, k_shift, busy, det_clear, tokens__ready, load_addr, load_data
-, load_en, start, pe_clear, issue, neu_load, step_valid, step, back_start, actions__valid, actions__payload, done, cycles, layer, skipped_inputs, spike_counts, wrow, index, nbase, ncols, act_t, act_k
-, det_length, det_s1, det_s2, det_spike_count, back_idle, tokens__payload);
+module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, const_addr, step_g, gain_addr, gain_data, action, k_n_in, k_norm, k_lif, k_first, k_shift, busy, det_clear, tokens__ready, load_addr, load_data, load_en
+, start, pe_clear, issue, neu_load, step_valid, step, next_step, back_start, actions__valid, actions__payload, step_s1, done, cycles, layer, skipped_inputs, spike_counts, wrow, index, nbase, ncols, act_t
+, act_k, det_length, det_s1, det_s2, det_spike_count, back_idle, tokens__payload);
   reg \$auto$verilog_backend.cc:2542:dump_module$21 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$21 = 1'h0;
   input tokens__valid;
@@ -14450,8 +14676,6 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   wire [4:0] cols;
   output [5:0] const_addr;
   wire [5:0] const_addr;
-  output [8:0] step_s1;
-  reg [8:0] step_s1;
   output [15:0] step_g;
   reg [15:0] step_g;
   output [9:0] gain_addr;
@@ -14494,12 +14718,16 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   reg step_valid;
   output [1:0] step;
   reg [1:0] step;
+  output [1:0] next_step;
+  reg [1:0] next_step;
   output back_start;
   reg back_start;
   output actions__valid;
   reg actions__valid;
   output signed [23:0] actions__payload;
   reg signed [23:0] actions__payload;
+  output [8:0] step_s1;
+  reg [8:0] step_s1 = 9'h000;
   output done;
   reg done = 1'h0;
   output [31:0] cycles;
@@ -14539,8 +14767,8 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   wire \$11 ;
   wire \$12 ;
   wire \$13 ;
-  wire \$14 ;
-  wire \$15 ;
+  wire [8:0] \$14 ;
+  wire [8:0] \$15 ;
   wire \$16 ;
   wire \$17 ;
   wire \$18 ;
@@ -14549,77 +14777,82 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   wire \$20 ;
   wire \$21 ;
   wire \$22 ;
-  wire [32:0] \$23 ;
+  wire \$23 ;
   wire \$24 ;
-  wire [7:0] \$25 ;
-  wire [7:0] \$26 ;
-  wire \$27 ;
-  wire [3:0] \$28 ;
-  wire \$29 ;
+  wire \$25 ;
+  reg [8:0] \$26 ;
+  wire [32:0] \$27 ;
+  wire \$28 ;
+  wire [7:0] \$29 ;
   wire [3:0] \$3 ;
-  wire \$30 ;
-  wire [8:0] \$31 ;
-  wire [8:0] \$32 ;
+  wire [7:0] \$30 ;
+  wire \$31 ;
+  wire [3:0] \$32 ;
   wire \$33 ;
-  wire [8:0] \$34 ;
-  wire [33:0] \$35 ;
+  wire \$34 ;
+  wire [8:0] \$35 ;
   wire [8:0] \$36 ;
-  wire [8:0] \$37 ;
-  wire [9:0] \$38 ;
-  wire \$39 ;
+  wire \$37 ;
+  wire [8:0] \$38 ;
+  wire [33:0] \$39 ;
   reg [8:0] \$4 ;
   wire [8:0] \$40 ;
-  wire \$41 ;
-  wire [4:0] \$42 ;
+  wire [8:0] \$41 ;
+  wire [9:0] \$42 ;
   wire \$43 ;
-  wire [4:0] \$44 ;
-  wire [12:0] \$45 ;
-  wire [8:0] \$46 ;
+  wire [8:0] \$44 ;
+  wire \$45 ;
+  wire [4:0] \$46 ;
   wire \$47 ;
-  wire [2:0] \$48 ;
-  wire \$49 ;
+  wire [4:0] \$48 ;
+  wire [12:0] \$49 ;
   wire [7:0] \$5 ;
-  wire [3:0] \$50 ;
-  wire [3:0] \$51 ;
-  wire \$52 ;
-  wire [3:0] \$53 ;
-  wire \$54 ;
-  reg \$55 ;
-  reg [31:0] \$56 ;
-  reg [6:0] \$57 ;
-  reg [2:0] \$58 ;
-  reg [1:0] \$59 ;
+  wire [8:0] \$50 ;
+  wire \$51 ;
+  wire [2:0] \$52 ;
+  wire \$53 ;
+  wire [3:0] \$54 ;
+  wire [3:0] \$55 ;
+  wire \$56 ;
+  wire [3:0] \$57 ;
+  wire \$58 ;
+  reg [8:0] \$59 ;
   wire \$6 ;
-  reg [31:0] \$60 ;
-  reg [383:0] \$61 ;
-  reg [3:0] \$62 ;
-  reg [7:0] \$63 ;
-  reg [3:0] \$64 ;
-  reg [11:0] \$65 ;
-  reg [7:0] \$66 ;
-  reg [7:0] \$67 ;
-  reg \$68 ;
-  reg [8:0] \$69 ;
+  reg \$60 ;
+  reg [31:0] \$61 ;
+  reg [6:0] \$62 ;
+  reg [2:0] \$63 ;
+  reg [1:0] \$64 ;
+  reg [31:0] \$65 ;
+  reg [383:0] \$66 ;
+  reg [3:0] \$67 ;
+  reg [7:0] \$68 ;
+  reg [3:0] \$69 ;
   wire \$7 ;
-  reg [10:0] \$70 ;
-  reg [8:0] \$71 ;
-  reg [10:0] \$72 ;
-  reg [8:0] \$73 ;
-  reg [10:0] \$74 ;
-  reg [8:0] \$75 ;
-  reg [10:0] \$76 ;
-  reg [15:0] \$77 ;
-  reg [15:0] \$78 ;
-  reg [15:0] \$79 ;
+  reg [11:0] \$70 ;
+  reg [7:0] \$71 ;
+  reg [7:0] \$72 ;
+  reg \$73 ;
+  reg [8:0] \$74 ;
+  reg [10:0] \$75 ;
+  reg [8:0] \$76 ;
+  reg [10:0] \$77 ;
+  reg [8:0] \$78 ;
+  reg [10:0] \$79 ;
   wire \$8 ;
-  reg [15:0] \$80 ;
-  reg [3:0] \$81 ;
-  reg [7:0] \$82 ;
-  reg [4:0] \$83 ;
-  reg [2:0] \$84 ;
-  reg [2:0] \$85 ;
+  reg [8:0] \$80 ;
+  reg [10:0] \$81 ;
+  reg [15:0] \$82 ;
+  reg [15:0] \$83 ;
+  reg [15:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg [3:0] \$86 ;
+  reg [7:0] \$87 ;
+  reg [4:0] \$88 ;
+  reg [2:0] \$89 ;
   wire \$9 ;
-  wire [4:0] \cols$53 ;
+  reg [2:0] \$90 ;
+  wire [4:0] \cols$48 ;
   (* init = 8'h00 *)
   wire [7:0] count;
   reg counting;
@@ -14696,114 +14929,123 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   reg [7:0] tile_base = 8'h00;
   (* init = 12'h000 *)
   wire [11:0] tile_wrow;
+  assign \$5  = 1'h1 << load_t;
+  assign \$6  = load_j == 6'h3f;
+  assign \$7  = load_t == 2'h3;
+  assign \$8  = | load_j;
   assign \$9  = tokens__valid | \$8 ;
   assign \$10  = | load_t;
   assign \$11  = \$9  | \$10 ;
   assign \$12  = index < n_act;
   assign \$13  = index == 2'h3;
-  assign \$14  = ! fsm_state;
-  assign \$15  = fsm_state == 1'h1;
-  assign \$16  = fsm_state == 2'h2;
-  assign \$17  = fsm_state == 2'h3;
-  assign \$18  = fsm_state == 3'h4;
-  assign \$19  = fsm_state == 3'h5;
-  assign \$20  = fsm_state == 3'h6;
-  assign \$21  = fsm_state == 3'h7;
-  assign \$22  = fsm_state == 4'h8;
-  assign \$23  = cycles + 1'h1;
-  assign \$24  = load_j == 6'h3f;
-  assign \$25  = load_j + 1'h1;
-  assign \$26  = \$24  ? 8'h00 : \$25 ;
-  assign \$27  = load_j == 6'h3f;
-  assign \$28  = load_t + 1'h1;
-  assign \$29  = load_t == 2'h3;
-  assign \$30  = | index;
-  assign \$31  = index - 1'h1;
-  assign \$32  = index + 1'h1;
-  assign \$33  = index == 3'h4;
-  assign \$34  = k_n_in - n_act;
-  assign \$35  = $signed({ 1'h0, skipped_inputs }) + $signed(\$34 );
+  assign \$14  = index + 1'h1;
+  assign \$15  = \$13  ? 9'h000 : \$14 ;
+  assign \$16  = index == 2'h3;
+  assign \$17  = ! fsm_state;
+  assign \$18  = fsm_state == 1'h1;
+  assign \$19  = fsm_state == 2'h2;
+  assign \$20  = fsm_state == 2'h3;
+  assign \$21  = fsm_state == 3'h4;
+  assign \$22  = fsm_state == 3'h5;
+  assign \$23  = fsm_state == 3'h6;
+  assign \$24  = fsm_state == 3'h7;
+  assign \$25  = fsm_state == 4'h8;
+  assign \$27  = cycles + 1'h1;
+  assign \$28  = load_j == 6'h3f;
+  assign \$29  = load_j + 1'h1;
+  assign \$30  = \$28  ? 8'h00 : \$29 ;
+  assign \$31  = load_j == 6'h3f;
+  assign \$32  = load_t + 1'h1;
+  assign \$33  = load_t == 2'h3;
+  assign \$34  = | index;
+  assign \$35  = index - 1'h1;
   assign \$36  = index + 1'h1;
-  assign \$37  = n_act + 2'h2;
-  assign \$38  = \$37  - 1'h1;
-  assign \$39  = index == \$38 ;
+  assign \$37  = index == 3'h4;
+  assign \$38  = k_n_in - n_act;
+  assign \$39  = $signed({ 1'h0, skipped_inputs }) + $signed(\$38 );
   assign \$40  = index + 1'h1;
-  assign \$41  = index == 2'h3;
-  assign \$42  = k_tiles - 1'h1;
-  assign \$43  = tile == \$42 ;
-  assign \$44  = tile + 1'h1;
-  assign \$45  = wrow + k_n_in;
-  assign \$46  = tile_base + 5'h10;
-  assign \$47  = layer == 2'h3;
-  assign \$48  = layer + 1'h1;
-  assign \$49  = act_k == 3'h6;
-  assign \$50  = act_k + 1'h1;
-  assign \$51  = \$49  ? 4'h0 : \$50 ;
-  assign \$52  = act_k == 3'h6;
-  assign \$53  = act_t + 1'h1;
-  assign \$54  = act_t == 2'h3;
+  assign \$41  = n_act + 2'h2;
+  assign \$42  = \$41  - 1'h1;
+  assign \$43  = index == \$42 ;
+  assign \$44  = index + 1'h1;
+  assign \$45  = index == 2'h3;
+  assign \$46  = k_tiles - 1'h1;
+  assign \$47  = tile == \$46 ;
+  assign \$48  = tile + 1'h1;
+  assign \$49  = wrow + k_n_in;
+  assign \$50  = tile_base + 5'h10;
+  assign \$51  = layer == 2'h3;
+  assign \$52  = layer + 1'h1;
+  assign \$53  = act_k == 3'h6;
+  assign \$54  = act_k + 1'h1;
+  assign \$55  = \$53  ? 4'h0 : \$54 ;
+  assign \$56  = act_k == 3'h6;
+  assign \$57  = act_t + 1'h1;
+  assign \$58  = act_t == 2'h3;
   always @(posedge clk)
-    done <= \$55 ;
+    step_s1 <= \$59 ;
   always @(posedge clk)
-    cycles <= \$56 ;
+    done <= \$60 ;
   always @(posedge clk)
-    load_j <= \$57 ;
+    cycles <= \$61 ;
   always @(posedge clk)
-    load_t <= \$58 ;
+    load_j <= \$62 ;
   always @(posedge clk)
-    layer <= \$59 ;
+    load_t <= \$63 ;
   always @(posedge clk)
-    skipped_inputs <= \$60 ;
+    layer <= \$64 ;
   always @(posedge clk)
-    spike_counts <= \$61 ;
+    skipped_inputs <= \$65 ;
   always @(posedge clk)
-    fsm_state <= \$62 ;
+    spike_counts <= \$66 ;
   always @(posedge clk)
-    cur_len <= \$63 ;
+    fsm_state <= \$67 ;
   always @(posedge clk)
-    tile <= \$64 ;
+    cur_len <= \$68 ;
   always @(posedge clk)
-    wrow <= \$65 ;
+    tile <= \$69 ;
   always @(posedge clk)
-    tile_base <= \$66 ;
+    wrow <= \$70 ;
   always @(posedge clk)
-    index <= \$67 ;
+    tile_base <= \$71 ;
   always @(posedge clk)
-    gain_started <= \$68 ;
+    index <= \$72 ;
   always @(posedge clk)
-    cur_s1_0 <= \$69 ;
+    gain_started <= \$73 ;
   always @(posedge clk)
-    cur_s2_0 <= \$70 ;
+    cur_s1_0 <= \$74 ;
   always @(posedge clk)
-    cur_s1_1 <= \$71 ;
+    cur_s2_0 <= \$75 ;
   always @(posedge clk)
-    cur_s2_1 <= \$72 ;
+    cur_s1_1 <= \$76 ;
   always @(posedge clk)
-    cur_s1_2 <= \$73 ;
+    cur_s2_1 <= \$77 ;
   always @(posedge clk)
-    cur_s2_2 <= \$74 ;
+    cur_s1_2 <= \$78 ;
   always @(posedge clk)
-    cur_s1_3 <= \$75 ;
+    cur_s2_2 <= \$79 ;
   always @(posedge clk)
-    cur_s2_3 <= \$76 ;
+    cur_s1_3 <= \$80 ;
   always @(posedge clk)
-    g_0 <= \$77 ;
+    cur_s2_3 <= \$81 ;
   always @(posedge clk)
-    g_1 <= \$78 ;
+    g_0 <= \$82 ;
   always @(posedge clk)
-    g_2 <= \$79 ;
+    g_1 <= \$83 ;
   always @(posedge clk)
-    g_3 <= \$80 ;
+    g_2 <= \$84 ;
   always @(posedge clk)
-    ntile <= \$81 ;
+    g_3 <= \$85 ;
   always @(posedge clk)
-    nbase <= \$82 ;
+    ntile <= \$86 ;
   always @(posedge clk)
-    ncols <= \$83 ;
+    nbase <= \$87 ;
   always @(posedge clk)
-    act_t <= \$84 ;
+    ncols <= \$88 ;
   always @(posedge clk)
-    act_k <= \$85 ;
+    act_t <= \$89 ;
+  always @(posedge clk)
+    act_k <= \$90 ;
   assign \$1  = k_tiles - 1'h1;
   assign \$2  = tile == \$1 ;
   assign cols = \$2  ? k_last_cols : 5'h10;
@@ -14811,10 +15053,20 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   assign \$3  = neu_load ? tile : ntile;
   assign const_addr = k_cbase + \$3 ;
   assign gain_addr = k_gbase + \$4 ;
-  assign \$5  = 1'h1 << load_t;
-  assign \$6  = load_j == 6'h3f;
-  assign \$7  = load_t == 2'h3;
-  assign \$8  = | load_j;
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    (* full_case = 1 *)
+    casez (next_step)
+      2'h0:
+          \$26  = cur_s1_0;
+      2'h1:
+          \$26  = cur_s1_1;
+      2'h2:
+          \$26  = cur_s1_2;
+      2'h3:
+          \$26  = cur_s1_3;
+    endcase
+  end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
     (* full_case = 1 *)
@@ -15213,6 +15465,26 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    next_step = 2'h0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          next_step = \$15 [1:0];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
     back_start = 1'h0;
     casez (fsm_state)
       4'h0:
@@ -15228,7 +15500,7 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
       4'h5:
           /* empty */;
       4'h6:
-          if (\$13 ) begin
+          if (\$16 ) begin
             back_start = 1'h1;
           end
     endcase
@@ -15283,7 +15555,14 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$55  = 1'h0;
+    \$59  = \$26 ;
+    if (rst) begin
+      \$59  = 9'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
+    \$60  = 1'h0;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -15303,77 +15582,77 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
           /* empty */;
       4'h8:
           if (actions__ready) begin
-            if (\$52 ) begin
-              if (\$54 ) begin
-                \$55  = 1'h1;
+            if (\$56 ) begin
+              if (\$58 ) begin
+                \$60  = 1'h1;
               end
             end
           end
     endcase
     if (rst) begin
-      \$55  = 1'h0;
+      \$60  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$56  = cycles;
+    \$61  = cycles;
     if (counting) begin
-      \$56  = \$23 [31:0];
+      \$61  = \$27 [31:0];
     end
     casez (fsm_state)
       4'h0:
           if (tokens__valid) begin
-            if (\$27 ) begin
-              if (\$29 ) begin
-                \$56  = 32'd0;
+            if (\$31 ) begin
+              if (\$33 ) begin
+                \$61  = 32'd0;
               end
             end
           end
     endcase
     if (rst) begin
-      \$56  = 32'd0;
+      \$61  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$57  = load_j;
+    \$62  = load_j;
     casez (fsm_state)
       4'h0:
           if (tokens__valid) begin
-            \$57  = \$26 [6:0];
+            \$62  = \$30 [6:0];
           end
     endcase
     if (rst) begin
-      \$57  = 7'h00;
+      \$62  = 7'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$58  = load_t;
+    \$63  = load_t;
     casez (fsm_state)
       4'h0:
           if (tokens__valid) begin
-            if (\$27 ) begin
-              \$58  = \$28 [2:0];
-              if (\$29 ) begin
-                \$58  = 3'h0;
+            if (\$31 ) begin
+              \$63  = \$32 [2:0];
+              if (\$33 ) begin
+                \$63  = 3'h0;
               end
             end
           end
     endcase
     if (rst) begin
-      \$58  = 3'h0;
+      \$63  = 3'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$59  = layer;
+    \$64  = layer;
     casez (fsm_state)
       4'h0:
           if (tokens__valid) begin
-            if (\$27 ) begin
-              if (\$29 ) begin
-                \$59  = 2'h0;
+            if (\$31 ) begin
+              if (\$33 ) begin
+                \$64  = 2'h0;
               end
             end
           end
@@ -15392,25 +15671,25 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
       4'h7:
           if (back_idle) begin
             (* full_case = 1 *)
-            if (\$47 ) begin
+            if (\$51 ) begin
             end else begin
-              \$59  = \$48 [1:0];
+              \$64  = \$52 [1:0];
             end
           end
     endcase
     if (rst) begin
-      \$59  = 2'h0;
+      \$64  = 2'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$60  = skipped_inputs;
+    \$65  = skipped_inputs;
     casez (fsm_state)
       4'h0:
           if (tokens__valid) begin
-            if (\$27 ) begin
-              if (\$29 ) begin
-                \$60  = 32'd0;
+            if (\$31 ) begin
+              if (\$33 ) begin
+                \$65  = 32'd0;
               end
             end
           end
@@ -15419,32 +15698,32 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
       4'h2:
           /* empty */;
       4'h3:
-          \$60  = \$35 [31:0];
+          \$65  = \$39 [31:0];
     endcase
     if (rst) begin
-      \$60  = 32'd0;
+      \$65  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$61  = spike_counts;
+    \$66  = spike_counts;
     casez (fsm_state)
       4'h0:
           if (tokens__valid) begin
-            if (\$27 ) begin
-              if (\$29 ) begin
-                \$61 [31:0] = 32'd0;
-                \$61 [63:32] = 32'd0;
-                \$61 [95:64] = 32'd0;
-                \$61 [127:96] = 32'd0;
-                \$61 [159:128] = 32'd0;
-                \$61 [191:160] = 32'd0;
-                \$61 [223:192] = 32'd0;
-                \$61 [255:224] = 32'd0;
-                \$61 [287:256] = 32'd0;
-                \$61 [319:288] = 32'd0;
-                \$61 [351:320] = 32'd0;
-                \$61 [383:352] = 32'd0;
+            if (\$31 ) begin
+              if (\$33 ) begin
+                \$66 [31:0] = 32'd0;
+                \$66 [63:32] = 32'd0;
+                \$66 [95:64] = 32'd0;
+                \$66 [127:96] = 32'd0;
+                \$66 [159:128] = 32'd0;
+                \$66 [191:160] = 32'd0;
+                \$66 [223:192] = 32'd0;
+                \$66 [255:224] = 32'd0;
+                \$66 [287:256] = 32'd0;
+                \$66 [319:288] = 32'd0;
+                \$66 [351:320] = 32'd0;
+                \$66 [383:352] = 32'd0;
               end
             end
           end
@@ -15452,120 +15731,120 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
           casez (layer)
             2'h1:
               begin
-                \$61 [31:0] = det_spike_count[31:0];
-                \$61 [63:32] = det_spike_count[63:32];
-                \$61 [95:64] = det_spike_count[95:64];
-                \$61 [127:96] = det_spike_count[127:96];
+                \$66 [31:0] = det_spike_count[31:0];
+                \$66 [63:32] = det_spike_count[63:32];
+                \$66 [95:64] = det_spike_count[95:64];
+                \$66 [127:96] = det_spike_count[127:96];
               end
             2'h2:
               begin
-                \$61 [159:128] = det_spike_count[31:0];
-                \$61 [191:160] = det_spike_count[63:32];
-                \$61 [223:192] = det_spike_count[95:64];
-                \$61 [255:224] = det_spike_count[127:96];
+                \$66 [159:128] = det_spike_count[31:0];
+                \$66 [191:160] = det_spike_count[63:32];
+                \$66 [223:192] = det_spike_count[95:64];
+                \$66 [255:224] = det_spike_count[127:96];
               end
             2'h3:
               begin
-                \$61 [287:256] = det_spike_count[31:0];
-                \$61 [319:288] = det_spike_count[63:32];
-                \$61 [351:320] = det_spike_count[95:64];
-                \$61 [383:352] = det_spike_count[127:96];
+                \$66 [287:256] = det_spike_count[31:0];
+                \$66 [319:288] = det_spike_count[63:32];
+                \$66 [351:320] = det_spike_count[95:64];
+                \$66 [383:352] = det_spike_count[127:96];
               end
           endcase
     endcase
     if (rst) begin
-      \$61  = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
+      \$66  = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$62  = fsm_state;
+    \$67  = fsm_state;
     casez (fsm_state)
       4'h0:
           if (tokens__valid) begin
-            if (\$27 ) begin
-              if (\$29 ) begin
-                \$62  = 4'h1;
+            if (\$31 ) begin
+              if (\$33 ) begin
+                \$67  = 4'h1;
               end
             end
           end
       4'h1:
           (* full_case = 1 *)
           if (k_norm) begin
-            \$62  = 4'h2;
+            \$67  = 4'h2;
           end else begin
-            \$62  = 4'h3;
+            \$67  = 4'h3;
           end
       4'h2:
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$33 ) begin
-              \$62  = 4'h3;
+            if (\$37 ) begin
+              \$67  = 4'h3;
             end
           end
       4'h3:
-          \$62  = 4'h4;
+          \$67  = 4'h4;
       4'h4:
-          if (\$39 ) begin
-            \$62  = 4'h5;
+          if (\$43 ) begin
+            \$67  = 4'h5;
           end
       4'h5:
           if (back_idle) begin
-            \$62  = 4'h6;
+            \$67  = 4'h6;
           end
       4'h6:
-          if (\$41 ) begin
+          if (\$45 ) begin
             (* full_case = 1 *)
-            if (\$43 ) begin
-              \$62  = 4'h7;
+            if (\$47 ) begin
+              \$67  = 4'h7;
             end else begin
-              \$62  = 4'h3;
+              \$67  = 4'h3;
             end
           end
       4'h7:
           if (back_idle) begin
             (* full_case = 1 *)
-            if (\$47 ) begin
-              \$62  = 4'h8;
+            if (\$51 ) begin
+              \$67  = 4'h8;
             end else begin
-              \$62  = 4'h1;
+              \$67  = 4'h1;
             end
           end
       4'h8:
           if (actions__ready) begin
-            if (\$52 ) begin
-              if (\$54 ) begin
-                \$62  = 4'h0;
+            if (\$56 ) begin
+              if (\$58 ) begin
+                \$67  = 4'h0;
               end
             end
           end
     endcase
     if (rst) begin
-      \$62  = 4'h0;
+      \$67  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$63  = cur_len;
+    \$68  = cur_len;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$63  = det_length;
+          \$68  = det_length;
     endcase
     if (rst) begin
-      \$63  = 8'h00;
+      \$68  = 8'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$64  = tile;
+    \$69  = tile;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$64  = 4'h0;
+          \$69  = 4'h0;
       4'h2:
           /* empty */;
       4'h3:
@@ -15575,26 +15854,26 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
       4'h5:
           /* empty */;
       4'h6:
-          if (\$41 ) begin
+          if (\$45 ) begin
             (* full_case = 1 *)
-            if (\$43 ) begin
+            if (\$47 ) begin
             end else begin
-              \$64  = \$44 [3:0];
+              \$69  = \$48 [3:0];
             end
           end
     endcase
     if (rst) begin
-      \$64  = 4'h0;
+      \$69  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$65  = wrow;
+    \$70  = wrow;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$65  = k_wbase;
+          \$70  = k_wbase;
       4'h2:
           /* empty */;
       4'h3:
@@ -15604,26 +15883,26 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
       4'h5:
           /* empty */;
       4'h6:
-          if (\$41 ) begin
+          if (\$45 ) begin
             (* full_case = 1 *)
-            if (\$43 ) begin
+            if (\$47 ) begin
             end else begin
-              \$65  = \$45 [11:0];
+              \$70  = \$49 [11:0];
             end
           end
     endcase
     if (rst) begin
-      \$65  = 12'h000;
+      \$70  = 12'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$66  = tile_base;
+    \$71  = tile_base;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$66  = 8'h00;
+          \$71  = 8'h00;
       4'h2:
           /* empty */;
       4'h3:
@@ -15633,180 +15912,180 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
       4'h5:
           /* empty */;
       4'h6:
-          if (\$41 ) begin
+          if (\$45 ) begin
             (* full_case = 1 *)
-            if (\$43 ) begin
+            if (\$47 ) begin
             end else begin
-              \$66  = \$46 [7:0];
+              \$71  = \$50 [7:0];
             end
           end
     endcase
     if (rst) begin
-      \$66  = 8'h00;
+      \$71  = 8'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$67  = index;
+    \$72  = index;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$67  = 8'h00;
+          \$72  = 8'h00;
       4'h2:
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            \$67  = \$32 [7:0];
-            if (\$33 ) begin
-              \$67  = 8'h00;
+            \$72  = \$36 [7:0];
+            if (\$37 ) begin
+              \$72  = 8'h00;
             end
           end
       4'h3:
-          \$67  = 8'h00;
+          \$72  = 8'h00;
       4'h4:
         begin
-          \$67  = \$36 [7:0];
-          if (\$39 ) begin
-            \$67  = 8'h00;
+          \$72  = \$40 [7:0];
+          if (\$43 ) begin
+            \$72  = 8'h00;
           end
         end
       4'h5:
           if (back_idle) begin
-            \$67  = 8'h00;
+            \$72  = 8'h00;
           end
       4'h6:
         begin
-          \$67  = \$40 [7:0];
-          if (\$41 ) begin
-            \$67  = 8'h00;
+          \$72  = \$44 [7:0];
+          if (\$45 ) begin
+            \$72  = 8'h00;
           end
         end
     endcase
     if (rst) begin
-      \$67  = 8'h00;
+      \$72  = 8'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$68  = gain_started;
+    \$73  = gain_started;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$68  = 1'h0;
+          \$73  = 1'h0;
     endcase
     if (rst) begin
-      \$68  = 1'h0;
+      \$73  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$69  = cur_s1_0;
+    \$74  = cur_s1_0;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$69  = det_s1[8:0];
+          \$74  = det_s1[8:0];
     endcase
     if (rst) begin
-      \$69  = 9'h000;
+      \$74  = 9'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$70  = cur_s2_0;
+    \$75  = cur_s2_0;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$70  = det_s2[10:0];
+          \$75  = det_s2[10:0];
     endcase
     if (rst) begin
-      \$70  = 11'h000;
+      \$75  = 11'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$71  = cur_s1_1;
+    \$76  = cur_s1_1;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$71  = det_s1[17:9];
+          \$76  = det_s1[17:9];
     endcase
     if (rst) begin
-      \$71  = 9'h000;
+      \$76  = 9'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$72  = cur_s2_1;
+    \$77  = cur_s2_1;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$72  = det_s2[21:11];
+          \$77  = det_s2[21:11];
     endcase
     if (rst) begin
-      \$72  = 11'h000;
+      \$77  = 11'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$73  = cur_s1_2;
+    \$78  = cur_s1_2;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$73  = det_s1[26:18];
+          \$78  = det_s1[26:18];
     endcase
     if (rst) begin
-      \$73  = 9'h000;
+      \$78  = 9'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$74  = cur_s2_2;
+    \$79  = cur_s2_2;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$74  = det_s2[32:22];
+          \$79  = det_s2[32:22];
     endcase
     if (rst) begin
-      \$74  = 11'h000;
+      \$79  = 11'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$75  = cur_s1_3;
+    \$80  = cur_s1_3;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$75  = det_s1[35:27];
+          \$80  = det_s1[35:27];
     endcase
     if (rst) begin
-      \$75  = 9'h000;
+      \$80  = 9'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$76  = cur_s2_3;
+    \$81  = cur_s2_3;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$76  = det_s2[43:33];
+          \$81  = det_s2[43:33];
     endcase
     if (rst) begin
-      \$76  = 11'h000;
+      \$81  = 11'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$77  = g_0;
+    \$82  = g_0;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -15816,21 +16095,21 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$30 ) begin
-              casez (\$31 )
+            if (\$34 ) begin
+              casez (\$35 )
                 9'h000:
-                    \$77  = gain_data;
+                    \$82  = gain_data;
               endcase
             end
           end
     endcase
     if (rst) begin
-      \$77  = 16'h0000;
+      \$82  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$78  = g_1;
+    \$83  = g_1;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -15840,23 +16119,23 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$30 ) begin
-              casez (\$31 )
+            if (\$34 ) begin
+              casez (\$35 )
                 9'h000:
                     /* empty */;
                 9'h001:
-                    \$78  = gain_data;
+                    \$83  = gain_data;
               endcase
             end
           end
     endcase
     if (rst) begin
-      \$78  = 16'h0000;
+      \$83  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$79  = g_2;
+    \$84  = g_2;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -15866,25 +16145,25 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$30 ) begin
-              casez (\$31 )
+            if (\$34 ) begin
+              casez (\$35 )
                 9'h000:
                     /* empty */;
                 9'h001:
                     /* empty */;
                 9'h002:
-                    \$79  = gain_data;
+                    \$84  = gain_data;
               endcase
             end
           end
     endcase
     if (rst) begin
-      \$79  = 16'h0000;
+      \$84  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$80  = g_3;
+    \$85  = g_3;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -15894,8 +16173,8 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$30 ) begin
-              casez (\$31 )
+            if (\$34 ) begin
+              casez (\$35 )
                 9'h000:
                     /* empty */;
                 9'h001:
@@ -15903,18 +16182,18 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
                 9'h002:
                     /* empty */;
                 9'h003:
-                    \$80  = gain_data;
+                    \$85  = gain_data;
               endcase
             end
           end
     endcase
     if (rst) begin
-      \$80  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$81  = ntile;
+    \$86  = ntile;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -15928,16 +16207,16 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
           /* empty */;
       4'h5:
           if (back_idle) begin
-            \$81  = tile;
+            \$86  = tile;
           end
     endcase
     if (rst) begin
-      \$81  = 4'h0;
+      \$86  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$82  = nbase;
+    \$87  = nbase;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -15951,16 +16230,16 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
           /* empty */;
       4'h5:
           if (back_idle) begin
-            \$82  = tile_base;
+            \$87  = tile_base;
           end
     endcase
     if (rst) begin
-      \$82  = 8'h00;
+      \$87  = 8'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$83  = ncols;
+    \$88  = ncols;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -15974,51 +16253,16 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
           /* empty */;
       4'h5:
           if (back_idle) begin
-            \$83  = cols;
+            \$88  = cols;
           end
     endcase
     if (rst) begin
-      \$83  = 5'h00;
+      \$88  = 5'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$84  = act_t;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          /* empty */;
-      4'h6:
-          /* empty */;
-      4'h7:
-          if (back_idle) begin
-            if (\$47 ) begin
-              \$84  = 3'h0;
-            end
-          end
-      4'h8:
-          if (actions__ready) begin
-            if (\$52 ) begin
-              \$84  = \$53 [2:0];
-            end
-          end
-    endcase
-    if (rst) begin
-      \$84  = 3'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    \$85  = act_k;
+    \$89  = act_t;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -16036,32 +16280,53 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
           /* empty */;
       4'h7:
           if (back_idle) begin
-            if (\$47 ) begin
-              \$85  = 3'h0;
+            if (\$51 ) begin
+              \$89  = 3'h0;
             end
           end
       4'h8:
           if (actions__ready) begin
-            \$85  = \$51 [2:0];
+            if (\$56 ) begin
+              \$89  = \$57 [2:0];
+            end
           end
     endcase
     if (rst) begin
-      \$85  = 3'h0;
+      \$89  = 3'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          step_s1 = cur_s1_0;
-      2'h1:
-          step_s1 = cur_s1_1;
-      2'h2:
-          step_s1 = cur_s1_2;
-      2'h3:
-          step_s1 = cur_s1_3;
+    \$90  = act_k;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          /* empty */;
+      4'h7:
+          if (back_idle) begin
+            if (\$51 ) begin
+              \$90  = 3'h0;
+            end
+          end
+      4'h8:
+          if (actions__ready) begin
+            \$90  = \$55 [2:0];
+          end
     endcase
+    if (rst) begin
+      \$90  = 3'h0;
+    end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$21 ) begin end
@@ -16105,7 +16370,7 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
   assign \neu_load$35  = neu_load;
   assign o_t = act_t;
   assign o_k = act_k;
-  assign \cols$53  = cols;
+  assign \cols$48  = cols;
   assign \spike_counts[0]  = spike_counts[31:0];
   assign \spike_counts[1]  = spike_counts[63:32];
   assign \spike_counts[2]  = spike_counts[95:64];
@@ -16133,8 +16398,8 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, unit_mem, lif, load, start, par, base, cols, act_t, act_k, unit_valid, \port$2648$0 , \port$2682$0 , \port$2716$0 
-, \port$2750$0 , \port$2784$0 , \port$2818$0 , \port$2852$0 , \port$2886$0 , \port$2920$0 , \port$2954$0 , \port$2988$0 , \port$3022$0 , \port$3056$0 , \port$3090$0 , \port$3124$0 , \port$3158$0 , new_word, y_en, idle, clk);
+module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, unit_mem, lif, load, start, par, base, cols, act_t, act_k, unit_valid, \port$2691$0 , \port$2725$0 , \port$2759$0 
+, \port$2793$0 , \port$2827$0 , \port$2861$0 , \port$2895$0 , \port$2929$0 , \port$2963$0 , \port$2997$0 , \port$3031$0 , \port$3065$0 , \port$3099$0 , \port$3133$0 , \port$3167$0 , \port$3201$0 , new_word, y_en, idle, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$22 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$22 = 1'h0;
   input rst;
@@ -16173,38 +16438,38 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
   wire [2:0] act_k;
   input unit_valid;
   wire unit_valid;
-  input \port$2648$0 ;
-  wire \port$2648$0 ;
-  input \port$2682$0 ;
-  wire \port$2682$0 ;
-  input \port$2716$0 ;
-  wire \port$2716$0 ;
-  input \port$2750$0 ;
-  wire \port$2750$0 ;
-  input \port$2784$0 ;
-  wire \port$2784$0 ;
-  input \port$2818$0 ;
-  wire \port$2818$0 ;
-  input \port$2852$0 ;
-  wire \port$2852$0 ;
-  input \port$2886$0 ;
-  wire \port$2886$0 ;
-  input \port$2920$0 ;
-  wire \port$2920$0 ;
-  input \port$2954$0 ;
-  wire \port$2954$0 ;
-  input \port$2988$0 ;
-  wire \port$2988$0 ;
-  input \port$3022$0 ;
-  wire \port$3022$0 ;
-  input \port$3056$0 ;
-  wire \port$3056$0 ;
-  input \port$3090$0 ;
-  wire \port$3090$0 ;
-  input \port$3124$0 ;
-  wire \port$3124$0 ;
-  input \port$3158$0 ;
-  wire \port$3158$0 ;
+  input \port$2691$0 ;
+  wire \port$2691$0 ;
+  input \port$2725$0 ;
+  wire \port$2725$0 ;
+  input \port$2759$0 ;
+  wire \port$2759$0 ;
+  input \port$2793$0 ;
+  wire \port$2793$0 ;
+  input \port$2827$0 ;
+  wire \port$2827$0 ;
+  input \port$2861$0 ;
+  wire \port$2861$0 ;
+  input \port$2895$0 ;
+  wire \port$2895$0 ;
+  input \port$2929$0 ;
+  wire \port$2929$0 ;
+  input \port$2963$0 ;
+  wire \port$2963$0 ;
+  input \port$2997$0 ;
+  wire \port$2997$0 ;
+  input \port$3031$0 ;
+  wire \port$3031$0 ;
+  input \port$3065$0 ;
+  wire \port$3065$0 ;
+  input \port$3099$0 ;
+  wire \port$3099$0 ;
+  input \port$3133$0 ;
+  wire \port$3133$0 ;
+  input \port$3167$0 ;
+  wire \port$3167$0 ;
+  input \port$3201$0 ;
+  wire \port$3201$0 ;
   output [7:0] new_word;
   wire [7:0] new_word;
   output [1:0] y_en;
@@ -17496,13 +17761,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$142 [0] = \port$2648$0 ;
+            \$142 [0] = \port$2691$0 ;
         3'h1:
-            \$142 [1] = \port$2648$0 ;
+            \$142 [1] = \port$2691$0 ;
         3'h2:
-            \$142 [2] = \port$2648$0 ;
+            \$142 [2] = \port$2691$0 ;
         3'h3:
-            \$142 [3] = \port$2648$0 ;
+            \$142 [3] = \port$2691$0 ;
       endcase
     end
     if (rst) begin
@@ -17563,13 +17828,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$147 [0] = \port$2682$0 ;
+            \$147 [0] = \port$2725$0 ;
         3'h1:
-            \$147 [1] = \port$2682$0 ;
+            \$147 [1] = \port$2725$0 ;
         3'h2:
-            \$147 [2] = \port$2682$0 ;
+            \$147 [2] = \port$2725$0 ;
         3'h3:
-            \$147 [3] = \port$2682$0 ;
+            \$147 [3] = \port$2725$0 ;
       endcase
     end
     if (rst) begin
@@ -17630,13 +17895,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$152 [0] = \port$2716$0 ;
+            \$152 [0] = \port$2759$0 ;
         3'h1:
-            \$152 [1] = \port$2716$0 ;
+            \$152 [1] = \port$2759$0 ;
         3'h2:
-            \$152 [2] = \port$2716$0 ;
+            \$152 [2] = \port$2759$0 ;
         3'h3:
-            \$152 [3] = \port$2716$0 ;
+            \$152 [3] = \port$2759$0 ;
       endcase
     end
     if (rst) begin
@@ -17697,13 +17962,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$157 [0] = \port$2750$0 ;
+            \$157 [0] = \port$2793$0 ;
         3'h1:
-            \$157 [1] = \port$2750$0 ;
+            \$157 [1] = \port$2793$0 ;
         3'h2:
-            \$157 [2] = \port$2750$0 ;
+            \$157 [2] = \port$2793$0 ;
         3'h3:
-            \$157 [3] = \port$2750$0 ;
+            \$157 [3] = \port$2793$0 ;
       endcase
     end
     if (rst) begin
@@ -17764,13 +18029,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$162 [0] = \port$2784$0 ;
+            \$162 [0] = \port$2827$0 ;
         3'h1:
-            \$162 [1] = \port$2784$0 ;
+            \$162 [1] = \port$2827$0 ;
         3'h2:
-            \$162 [2] = \port$2784$0 ;
+            \$162 [2] = \port$2827$0 ;
         3'h3:
-            \$162 [3] = \port$2784$0 ;
+            \$162 [3] = \port$2827$0 ;
       endcase
     end
     if (rst) begin
@@ -17831,13 +18096,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$167 [0] = \port$2818$0 ;
+            \$167 [0] = \port$2861$0 ;
         3'h1:
-            \$167 [1] = \port$2818$0 ;
+            \$167 [1] = \port$2861$0 ;
         3'h2:
-            \$167 [2] = \port$2818$0 ;
+            \$167 [2] = \port$2861$0 ;
         3'h3:
-            \$167 [3] = \port$2818$0 ;
+            \$167 [3] = \port$2861$0 ;
       endcase
     end
     if (rst) begin
@@ -17898,13 +18163,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$172 [0] = \port$2852$0 ;
+            \$172 [0] = \port$2895$0 ;
         3'h1:
-            \$172 [1] = \port$2852$0 ;
+            \$172 [1] = \port$2895$0 ;
         3'h2:
-            \$172 [2] = \port$2852$0 ;
+            \$172 [2] = \port$2895$0 ;
         3'h3:
-            \$172 [3] = \port$2852$0 ;
+            \$172 [3] = \port$2895$0 ;
       endcase
     end
     if (rst) begin
@@ -17965,13 +18230,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$177 [0] = \port$2886$0 ;
+            \$177 [0] = \port$2929$0 ;
         3'h1:
-            \$177 [1] = \port$2886$0 ;
+            \$177 [1] = \port$2929$0 ;
         3'h2:
-            \$177 [2] = \port$2886$0 ;
+            \$177 [2] = \port$2929$0 ;
         3'h3:
-            \$177 [3] = \port$2886$0 ;
+            \$177 [3] = \port$2929$0 ;
       endcase
     end
     if (rst) begin
@@ -18032,13 +18297,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$182 [0] = \port$2920$0 ;
+            \$182 [0] = \port$2963$0 ;
         3'h1:
-            \$182 [1] = \port$2920$0 ;
+            \$182 [1] = \port$2963$0 ;
         3'h2:
-            \$182 [2] = \port$2920$0 ;
+            \$182 [2] = \port$2963$0 ;
         3'h3:
-            \$182 [3] = \port$2920$0 ;
+            \$182 [3] = \port$2963$0 ;
       endcase
     end
     if (rst) begin
@@ -18099,13 +18364,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$187 [0] = \port$2954$0 ;
+            \$187 [0] = \port$2997$0 ;
         3'h1:
-            \$187 [1] = \port$2954$0 ;
+            \$187 [1] = \port$2997$0 ;
         3'h2:
-            \$187 [2] = \port$2954$0 ;
+            \$187 [2] = \port$2997$0 ;
         3'h3:
-            \$187 [3] = \port$2954$0 ;
+            \$187 [3] = \port$2997$0 ;
       endcase
     end
     if (rst) begin
@@ -18166,13 +18431,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$192 [0] = \port$2988$0 ;
+            \$192 [0] = \port$3031$0 ;
         3'h1:
-            \$192 [1] = \port$2988$0 ;
+            \$192 [1] = \port$3031$0 ;
         3'h2:
-            \$192 [2] = \port$2988$0 ;
+            \$192 [2] = \port$3031$0 ;
         3'h3:
-            \$192 [3] = \port$2988$0 ;
+            \$192 [3] = \port$3031$0 ;
       endcase
     end
     if (rst) begin
@@ -18233,13 +18498,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$197 [0] = \port$3022$0 ;
+            \$197 [0] = \port$3065$0 ;
         3'h1:
-            \$197 [1] = \port$3022$0 ;
+            \$197 [1] = \port$3065$0 ;
         3'h2:
-            \$197 [2] = \port$3022$0 ;
+            \$197 [2] = \port$3065$0 ;
         3'h3:
-            \$197 [3] = \port$3022$0 ;
+            \$197 [3] = \port$3065$0 ;
       endcase
     end
     if (rst) begin
@@ -18300,13 +18565,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$202 [0] = \port$3056$0 ;
+            \$202 [0] = \port$3099$0 ;
         3'h1:
-            \$202 [1] = \port$3056$0 ;
+            \$202 [1] = \port$3099$0 ;
         3'h2:
-            \$202 [2] = \port$3056$0 ;
+            \$202 [2] = \port$3099$0 ;
         3'h3:
-            \$202 [3] = \port$3056$0 ;
+            \$202 [3] = \port$3099$0 ;
       endcase
     end
     if (rst) begin
@@ -18367,13 +18632,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$207 [0] = \port$3090$0 ;
+            \$207 [0] = \port$3133$0 ;
         3'h1:
-            \$207 [1] = \port$3090$0 ;
+            \$207 [1] = \port$3133$0 ;
         3'h2:
-            \$207 [2] = \port$3090$0 ;
+            \$207 [2] = \port$3133$0 ;
         3'h3:
-            \$207 [3] = \port$3090$0 ;
+            \$207 [3] = \port$3133$0 ;
       endcase
     end
     if (rst) begin
@@ -18434,13 +18699,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$212 [0] = \port$3124$0 ;
+            \$212 [0] = \port$3167$0 ;
         3'h1:
-            \$212 [1] = \port$3124$0 ;
+            \$212 [1] = \port$3167$0 ;
         3'h2:
-            \$212 [2] = \port$3124$0 ;
+            \$212 [2] = \port$3167$0 ;
         3'h3:
-            \$212 [3] = \port$3124$0 ;
+            \$212 [3] = \port$3167$0 ;
       endcase
     end
     if (rst) begin
@@ -18501,13 +18766,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$217 [0] = \port$3158$0 ;
+            \$217 [0] = \port$3201$0 ;
         3'h1:
-            \$217 [1] = \port$3158$0 ;
+            \$217 [1] = \port$3201$0 ;
         3'h2:
-            \$217 [2] = \port$3158$0 ;
+            \$217 [2] = \port$3201$0 ;
         3'h3:
-            \$217 [3] = \port$3158$0 ;
+            \$217 [3] = \port$3201$0 ;
       endcase
     end
     if (rst) begin
@@ -20487,7 +20752,7 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
           wb_issue = \$137 ;
     endcase
   end
-  assign unit_spk = { \port$3158$0 , \port$3124$0 , \port$3090$0 , \port$3056$0 , \port$3022$0 , \port$2988$0 , \port$2954$0 , \port$2920$0 , \port$2886$0 , \port$2852$0 , \port$2818$0 , \port$2784$0 , \port$2750$0 , \port$2716$0 , \port$2682$0 , \port$2648$0  };
+  assign unit_spk = { \port$3201$0 , \port$3167$0 , \port$3133$0 , \port$3099$0 , \port$3065$0 , \port$3031$0 , \port$2997$0 , \port$2963$0 , \port$2929$0 , \port$2895$0 , \port$2861$0 , \port$2827$0 , \port$2793$0 , \port$2759$0 , \port$2725$0 , \port$2691$0  };
   assign det_index = \$72 [7:0];
   assign det_word = new_word;
   assign det_spikes = spk_sel;

@@ -590,18 +590,18 @@ module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tre
     .done(\done$87 ),
     .mem_wr_en(mem_wr_en),
     .mem_wr_sel(mem_addr[30:28]),
-    .\port$2975$0 (mem_data_0),
-    .\port$2977$0 (mem_data_1),
-    .\port$2979$0 (mem_data_2),
-    .\port$2981$0 (mem_data_3),
-    .\port$2983$0 (mem_data_4),
-    .\port$2985$0 (mem_data_5),
-    .\port$2987$0 (mem_data_6),
-    .\port$2989$0 (mem_data_7),
-    .\port$2991$0 (mem_data_8),
-    .\port$2993$0 (mem_data_9),
-    .\port$2995$0 (mem_data_10),
-    .\port$2997$0 (mem_data_11),
+    .\port$2983$0 (mem_data_0),
+    .\port$2985$0 (mem_data_1),
+    .\port$2987$0 (mem_data_2),
+    .\port$2989$0 (mem_data_3),
+    .\port$2991$0 (mem_data_4),
+    .\port$2993$0 (mem_data_5),
+    .\port$2995$0 (mem_data_6),
+    .\port$2997$0 (mem_data_7),
+    .\port$2999$0 (mem_data_8),
+    .\port$3001$0 (mem_data_9),
+    .\port$3003$0 (mem_data_10),
+    .\port$3005$0 (mem_data_11),
     .\port__addr$38 (mem_addr[11:0]),
     .rst(rst),
     .sat_current(sat_current),
@@ -2160,7 +2160,7 @@ module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tre
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions__ready, mem_wr_en, \port__addr$38 , mem_wr_sel, \port$2975$0 , \port$2977$0 , \port$2979$0 , \port$2981$0 , \port$2983$0 , \port$2985$0 , \port$2987$0 , \port$2989$0 , \port$2991$0 , \port$2993$0 , \port$2995$0 , \port$2997$0 , weight_reads
+module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions__ready, mem_wr_en, \port__addr$38 , mem_wr_sel, \port$2983$0 , \port$2985$0 , \port$2987$0 , \port$2989$0 , \port$2991$0 , \port$2993$0 , \port$2995$0 , \port$2997$0 , \port$2999$0 , \port$3001$0 , \port$3003$0 , \port$3005$0 , weight_reads
 , accumulates, sat_current, sat_membrane, sat_output, busy, tokens__ready, actions__valid, actions__payload, done, cycles, skipped_inputs, spike_counts, clk);
   parameter MEM_DIR = "mem/";
   reg \$auto$verilog_backend.cc:2542:dump_module$2 ;
@@ -2181,14 +2181,6 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire [11:0] \port__addr$38 ;
   input [2:0] mem_wr_sel;
   wire [2:0] mem_wr_sel;
-  input [31:0] \port$2975$0 ;
-  wire [31:0] \port$2975$0 ;
-  input [31:0] \port$2977$0 ;
-  wire [31:0] \port$2977$0 ;
-  input [31:0] \port$2979$0 ;
-  wire [31:0] \port$2979$0 ;
-  input [31:0] \port$2981$0 ;
-  wire [31:0] \port$2981$0 ;
   input [31:0] \port$2983$0 ;
   wire [31:0] \port$2983$0 ;
   input [31:0] \port$2985$0 ;
@@ -2205,6 +2197,14 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire [31:0] \port$2995$0 ;
   input [31:0] \port$2997$0 ;
   wire [31:0] \port$2997$0 ;
+  input [31:0] \port$2999$0 ;
+  wire [31:0] \port$2999$0 ;
+  input [31:0] \port$3001$0 ;
+  wire [31:0] \port$3001$0 ;
+  input [31:0] \port$3003$0 ;
+  wire [31:0] \port$3003$0 ;
+  input [31:0] \port$3005$0 ;
+  wire [31:0] \port$3005$0 ;
   output [31:0] weight_reads;
   reg [31:0] weight_reads = 32'd0;
   output [31:0] accumulates;
@@ -2235,132 +2235,196 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire clk;
   wire \$1 ;
   wire [32:0] \$10 ;
+  reg [31:0] \$100 ;
+  reg [31:0] \$101 ;
+  reg [21:0] \$102 ;
+  reg [21:0] \$103 ;
+  reg [21:0] \$104 ;
+  reg [21:0] \$105 ;
+  reg [21:0] \$106 ;
+  reg [21:0] \$107 ;
+  reg [21:0] \$108 ;
+  reg [21:0] \$109 ;
   wire [9:0] \$11 ;
+  reg [21:0] \$110 ;
+  reg [21:0] \$111 ;
+  reg [21:0] \$112 ;
+  reg [21:0] \$113 ;
+  reg [21:0] \$114 ;
+  reg [21:0] \$115 ;
+  reg [21:0] \$116 ;
+  reg [21:0] \$117 ;
+  reg [127:0] \$118 ;
+  reg [127:0] \$119 ;
   wire [32:0] \$12 ;
-  wire [31:0] \$13 ;
-  wire \$14 ;
-  wire [1:0] \$15 ;
-  wire [7:0] \$158 ;
-  wire \$16 ;
-  wire [2:0] \$17 ;
-  wire \$18 ;
-  wire [3:0] \$19 ;
-  wire [7:0] \$194 ;
+  reg [31:0] \$120 ;
+  reg [21:0] \$13 ;
+  reg [21:0] \$14 ;
+  reg [21:0] \$15 ;
+  reg [21:0] \$16 ;
+  reg [21:0] \$17 ;
+  reg [21:0] \$18 ;
+  reg [21:0] \$19 ;
+  wire [7:0] \$190 ;
   wire \$2 ;
-  wire \$20 ;
-  wire [4:0] \$21 ;
-  wire \$22 ;
-  wire [5:0] \$23 ;
-  wire \$24 ;
-  wire [6:0] \$25 ;
-  wire \$26 ;
-  wire [7:0] \$27 ;
-  wire \$28 ;
-  wire [8:0] \$29 ;
+  reg [21:0] \$20 ;
+  reg [21:0] \$21 ;
+  reg [21:0] \$22 ;
+  wire [7:0] \$226 ;
+  reg [21:0] \$23 ;
+  reg [21:0] \$24 ;
+  reg [21:0] \$25 ;
+  reg [21:0] \$26 ;
+  reg [21:0] \$27 ;
+  reg [21:0] \$28 ;
+  wire [31:0] \$29 ;
   wire \$3 ;
   wire \$30 ;
-  wire [9:0] \$31 ;
+  wire [1:0] \$31 ;
   wire \$32 ;
-  wire [10:0] \$33 ;
+  wire [2:0] \$33 ;
   wire \$34 ;
-  wire [11:0] \$35 ;
+  wire [3:0] \$35 ;
   wire \$36 ;
-  wire [12:0] \$37 ;
+  wire [4:0] \$37 ;
   wire \$38 ;
-  wire [13:0] \$39 ;
+  wire [5:0] \$39 ;
   wire \$4 ;
   wire \$40 ;
-  wire [14:0] \$41 ;
+  wire [6:0] \$41 ;
   wire \$42 ;
-  wire [15:0] \$43 ;
+  wire [7:0] \$43 ;
   wire \$44 ;
-  wire [16:0] \$45 ;
-  wire [32:0] \$46 ;
-  wire [31:0] \$47 ;
+  wire [8:0] \$45 ;
+  wire \$46 ;
+  wire [9:0] \$47 ;
   wire \$48 ;
-  wire [1:0] \$49 ;
+  wire [10:0] \$49 ;
   wire \$5 ;
   wire \$50 ;
-  wire [2:0] \$51 ;
+  wire [11:0] \$51 ;
   wire \$52 ;
-  wire [3:0] \$53 ;
+  wire [12:0] \$53 ;
   wire \$54 ;
-  wire [4:0] \$55 ;
+  wire [13:0] \$55 ;
   wire \$56 ;
-  wire [5:0] \$57 ;
+  wire [14:0] \$57 ;
   wire \$58 ;
-  wire [6:0] \$59 ;
+  wire [15:0] \$59 ;
   wire \$6 ;
   wire \$60 ;
-  wire [7:0] \$61 ;
-  wire \$62 ;
-  wire [8:0] \$63 ;
+  wire [16:0] \$61 ;
+  wire [32:0] \$62 ;
+  wire [31:0] \$63 ;
   wire \$64 ;
-  wire [9:0] \$65 ;
+  wire [1:0] \$65 ;
   wire \$66 ;
-  wire [10:0] \$67 ;
+  wire [2:0] \$67 ;
   wire \$68 ;
-  wire [11:0] \$69 ;
+  wire [3:0] \$69 ;
   wire \$7 ;
   wire \$70 ;
-  wire [12:0] \$71 ;
+  wire [4:0] \$71 ;
   wire \$72 ;
-  wire [13:0] \$73 ;
+  wire [5:0] \$73 ;
   wire \$74 ;
-  wire [14:0] \$75 ;
+  wire [6:0] \$75 ;
   wire \$76 ;
-  wire [15:0] \$77 ;
+  wire [7:0] \$77 ;
   wire \$78 ;
-  wire [16:0] \$79 ;
+  wire [8:0] \$79 ;
   wire \$8 ;
-  wire [32:0] \$80 ;
-  wire [32:0] \$81 ;
-  wire [7:0] \$82 ;
-  wire [7:0] \$83 ;
-  reg [31:0] \$84 ;
-  reg [31:0] \$85 ;
-  reg [127:0] \$86 ;
-  reg [127:0] \$87 ;
-  reg [31:0] \$88 ;
+  wire \$80 ;
+  wire [9:0] \$81 ;
+  wire \$82 ;
+  wire [10:0] \$83 ;
+  wire \$84 ;
+  wire [11:0] \$85 ;
+  wire \$86 ;
+  wire [12:0] \$87 ;
+  wire \$88 ;
+  wire [13:0] \$89 ;
   wire \$9 ;
+  wire \$90 ;
+  wire [14:0] \$91 ;
+  wire \$92 ;
+  wire [15:0] \$93 ;
+  wire \$94 ;
+  wire [16:0] \$95 ;
+  wire [32:0] \$96 ;
+  wire [32:0] \$97 ;
+  wire [7:0] \$98 ;
+  wire [7:0] \$99 ;
   wire [6:0] \$signature__addr ;
   wire [6:0] \$signature__addr$101 ;
   wire [6:0] \$signature__addr$103 ;
   wire [11:0] \$signature__addr$107 ;
-  wire [6:0] \$signature__addr$412 ;
-  wire [6:0] \$signature__addr$418 ;
-  wire [6:0] \$signature__addr$424 ;
   wire [6:0] \$signature__addr$427 ;
+  wire [6:0] \$signature__addr$433 ;
+  wire [6:0] \$signature__addr$439 ;
+  wire [6:0] \$signature__addr$442 ;
   wire [6:0] \$signature__addr$97 ;
   wire [7:0] \$signature__data ;
   wire [7:0] \$signature__data$100 ;
   wire [7:0] \$signature__data$102 ;
   wire [7:0] \$signature__data$104 ;
   wire [127:0] \$signature__data$110 ;
-  wire [7:0] \$signature__data$414 ;
-  wire [7:0] \$signature__data$420 ;
-  wire [7:0] \$signature__data$425 ;
-  wire [7:0] \$signature__data$428 ;
+  wire [7:0] \$signature__data$429 ;
+  wire [7:0] \$signature__data$435 ;
+  wire [7:0] \$signature__data$440 ;
+  wire [7:0] \$signature__data$443 ;
   wire \$signature__en ;
-  wire \$signature__en$422 ;
-  wire \$signature__en$426 ;
-  wire \$signature__en$429 ;
-  reg signed [21:0] a;
-  reg signed [21:0] \a$139 ;
-  reg signed [21:0] \a$152 ;
-  reg signed [21:0] \a$165 ;
-  reg signed [21:0] \a$178 ;
-  reg signed [21:0] \a$191 ;
-  reg signed [21:0] \a$204 ;
-  reg signed [21:0] \a$217 ;
-  reg signed [21:0] \a$230 ;
-  reg signed [21:0] \a$243 ;
-  reg signed [21:0] \a$256 ;
-  reg signed [21:0] \a$269 ;
-  reg signed [21:0] \a$282 ;
-  reg signed [21:0] \a$295 ;
-  reg signed [21:0] \a$308 ;
-  reg signed [21:0] \a$321 ;
+  wire \$signature__en$437 ;
+  wire \$signature__en$441 ;
+  wire \$signature__en$444 ;
+  reg signed [21:0] a = 22'h000000;
+  reg signed [21:0] \a$139  = 22'h000000;
+  reg signed [21:0] \a$153  = 22'h000000;
+  reg signed [21:0] \a$167  = 22'h000000;
+  reg signed [21:0] \a$181  = 22'h000000;
+  reg signed [21:0] \a$195  = 22'h000000;
+  reg signed [21:0] \a$209  = 22'h000000;
+  reg signed [21:0] \a$223  = 22'h000000;
+  reg signed [21:0] \a$237  = 22'h000000;
+  reg signed [21:0] \a$251  = 22'h000000;
+  reg signed [21:0] \a$265  = 22'h000000;
+  reg signed [21:0] \a$279  = 22'h000000;
+  reg signed [21:0] \a$293  = 22'h000000;
+  reg signed [21:0] \a$307  = 22'h000000;
+  reg signed [21:0] \a$321  = 22'h000000;
+  reg signed [21:0] \a$335  = 22'h000000;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_0;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_1;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_10;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_11;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_12;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_13;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_14;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_15;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_2;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_3;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_4;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_5;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_6;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_7;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_8;
+  (* init = 22'h000000 *)
+  wire signed [21:0] a_ahead_9;
   wire [1407:0] acc;
   wire signed [21:0] \acc[0] ;
   wire signed [21:0] \acc[10] ;
@@ -2427,12 +2491,12 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire signed [21:0] \acc[8] ;
   wire signed [21:0] \acc[9] ;
   wire [2:0] act_k;
-  wire [2:0] \act_k$392 ;
+  wire [2:0] \act_k$407 ;
   wire [2:0] act_t;
-  wire [2:0] \act_t$390 ;
+  wire [2:0] \act_t$405 ;
   wire act_valid;
   wire signed [23:0] action;
-  wire signed [23:0] \action$394 ;
+  wire signed [23:0] \action$409 ;
   wire signed [23:0] \actions__payload$7 ;
   wire \actions__ready$9 ;
   wire \actions__valid$11 ;
@@ -2440,37 +2504,37 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire back_start;
   wire [7:0] base;
   wire [12:0] beta;
-  wire [12:0] \beta$145 ;
-  wire [12:0] \beta$158 ;
-  wire [12:0] \beta$171 ;
-  wire [12:0] \beta$184 ;
-  wire [12:0] \beta$197 ;
-  wire [12:0] \beta$210 ;
-  wire [12:0] \beta$223 ;
-  wire [12:0] \beta$236 ;
-  wire [12:0] \beta$249 ;
-  wire [12:0] \beta$262 ;
-  wire [12:0] \beta$275 ;
-  wire [12:0] \beta$288 ;
-  wire [12:0] \beta$301 ;
+  wire [12:0] \beta$146 ;
+  wire [12:0] \beta$160 ;
+  wire [12:0] \beta$174 ;
+  wire [12:0] \beta$188 ;
+  wire [12:0] \beta$202 ;
+  wire [12:0] \beta$216 ;
+  wire [12:0] \beta$230 ;
+  wire [12:0] \beta$244 ;
+  wire [12:0] \beta$258 ;
+  wire [12:0] \beta$272 ;
+  wire [12:0] \beta$286 ;
+  wire [12:0] \beta$300 ;
   wire [12:0] \beta$314 ;
-  wire [12:0] \beta$327 ;
+  wire [12:0] \beta$328 ;
+  wire [12:0] \beta$342 ;
   wire signed [23:0] bias;
-  wire signed [23:0] \bias$144 ;
-  wire signed [23:0] \bias$157 ;
-  wire signed [23:0] \bias$170 ;
-  wire signed [23:0] \bias$183 ;
-  wire signed [23:0] \bias$196 ;
-  wire signed [23:0] \bias$209 ;
-  wire signed [23:0] \bias$222 ;
-  wire signed [23:0] \bias$235 ;
-  wire signed [23:0] \bias$248 ;
-  wire signed [23:0] \bias$261 ;
-  wire signed [23:0] \bias$274 ;
-  wire signed [23:0] \bias$287 ;
-  wire signed [23:0] \bias$300 ;
+  wire signed [23:0] \bias$145 ;
+  wire signed [23:0] \bias$159 ;
+  wire signed [23:0] \bias$173 ;
+  wire signed [23:0] \bias$187 ;
+  wire signed [23:0] \bias$201 ;
+  wire signed [23:0] \bias$215 ;
+  wire signed [23:0] \bias$229 ;
+  wire signed [23:0] \bias$243 ;
+  wire signed [23:0] \bias$257 ;
+  wire signed [23:0] \bias$271 ;
+  wire signed [23:0] \bias$285 ;
+  wire signed [23:0] \bias$299 ;
   wire signed [23:0] \bias$313 ;
-  wire signed [23:0] \bias$326 ;
+  wire signed [23:0] \bias$327 ;
+  wire signed [23:0] \bias$341 ;
   wire \busy$13 ;
   wire clear;
   wire \clear$65 ;
@@ -2491,7 +2555,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire col_ok_8;
   wire col_ok_9;
   wire [4:0] cols;
-  wire [4:0] \cols$436 ;
+  wire [4:0] \cols$451 ;
   wire [5:0] const_addr;
   wire [31:0] \cycles$17 ;
   wire det_clear;
@@ -2525,37 +2589,37 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire first;
   wire \first$113 ;
   wire \first$138 ;
-  wire \first$151 ;
-  wire \first$164 ;
-  wire \first$177 ;
-  wire \first$190 ;
-  wire \first$203 ;
-  wire \first$216 ;
-  wire \first$229 ;
-  wire \first$242 ;
-  wire \first$255 ;
-  wire \first$268 ;
-  wire \first$281 ;
-  wire \first$294 ;
-  wire \first$307 ;
+  wire \first$152 ;
+  wire \first$166 ;
+  wire \first$180 ;
+  wire \first$194 ;
+  wire \first$208 ;
+  wire \first$222 ;
+  wire \first$236 ;
+  wire \first$250 ;
+  wire \first$264 ;
+  wire \first$278 ;
+  wire \first$292 ;
+  wire \first$306 ;
   wire \first$320 ;
+  wire \first$334 ;
   wire \first$78 ;
   wire [15:0] g;
-  wire [15:0] \g$141 ;
-  wire [15:0] \g$154 ;
-  wire [15:0] \g$167 ;
-  wire [15:0] \g$180 ;
-  wire [15:0] \g$193 ;
-  wire [15:0] \g$206 ;
-  wire [15:0] \g$219 ;
-  wire [15:0] \g$232 ;
-  wire [15:0] \g$245 ;
-  wire [15:0] \g$258 ;
-  wire [15:0] \g$271 ;
-  wire [15:0] \g$284 ;
-  wire [15:0] \g$297 ;
+  wire [15:0] \g$142 ;
+  wire [15:0] \g$156 ;
+  wire [15:0] \g$170 ;
+  wire [15:0] \g$184 ;
+  wire [15:0] \g$198 ;
+  wire [15:0] \g$212 ;
+  wire [15:0] \g$226 ;
+  wire [15:0] \g$240 ;
+  wire [15:0] \g$254 ;
+  wire [15:0] \g$268 ;
+  wire [15:0] \g$282 ;
+  wire [15:0] \g$296 ;
   wire [15:0] \g$310 ;
-  wire [15:0] \g$323 ;
+  wire [15:0] \g$324 ;
+  wire [15:0] \g$338 ;
   wire [8:0] g_r__addr;
   wire [15:0] g_r__data;
   wire [9:0] gain_addr;
@@ -2569,7 +2633,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire [31:0] in_w__data;
   wire [3:0] in_w__en;
   wire [7:0] index;
-  wire [7:0] \index$383 ;
+  wire [7:0] \index$398 ;
   wire [7:0] \index$76 ;
   wire issue;
   wire \issue$106 ;
@@ -2577,26 +2641,26 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire [7:0] length;
   wire lif;
   wire \lif$134 ;
-  wire \lif$148 ;
-  wire \lif$161 ;
-  wire \lif$174 ;
-  wire \lif$187 ;
-  wire \lif$200 ;
-  wire \lif$213 ;
-  wire \lif$226 ;
-  wire \lif$239 ;
-  wire \lif$252 ;
-  wire \lif$265 ;
-  wire \lif$278 ;
-  wire \lif$291 ;
-  wire \lif$304 ;
+  wire \lif$149 ;
+  wire \lif$163 ;
+  wire \lif$177 ;
+  wire \lif$191 ;
+  wire \lif$205 ;
+  wire \lif$219 ;
+  wire \lif$233 ;
+  wire \lif$247 ;
+  wire \lif$261 ;
+  wire \lif$275 ;
+  wire \lif$289 ;
+  wire \lif$303 ;
   wire \lif$317 ;
-  wire \lif$330 ;
-  wire \lif$359 ;
+  wire \lif$331 ;
+  wire \lif$345 ;
+  wire \lif$374 ;
   wire [7:0] list_addr;
-  wire [7:0] \list_addr$419 ;
+  wire [7:0] \list_addr$434 ;
   wire [15:0] list_data;
-  wire [7:0] \list_data$421 ;
+  wire [7:0] \list_data$436 ;
   wire [7:0] \list_data[0] ;
   wire [7:0] \list_data[0][0] ;
   wire [7:0] \list_data[1] ;
@@ -2607,60 +2671,61 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire [7:0] load_data;
   wire [3:0] load_en;
   wire signed [23:0] mem;
-  wire signed [23:0] \mem$397 ;
-  wire signed [23:0] \mem$398 ;
-  wire signed [23:0] \mem$399 ;
-  wire signed [23:0] \mem$400 ;
-  wire signed [23:0] \mem$401 ;
-  wire signed [23:0] \mem$402 ;
-  wire signed [23:0] \mem$403 ;
-  wire signed [23:0] \mem$404 ;
-  wire signed [23:0] \mem$405 ;
-  wire signed [23:0] \mem$406 ;
-  wire signed [23:0] \mem$407 ;
-  wire signed [23:0] \mem$408 ;
-  wire signed [23:0] \mem$409 ;
-  wire signed [23:0] \mem$410 ;
-  wire signed [23:0] \mem$411 ;
+  wire signed [23:0] \mem$412 ;
+  wire signed [23:0] \mem$413 ;
+  wire signed [23:0] \mem$414 ;
+  wire signed [23:0] \mem$415 ;
+  wire signed [23:0] \mem$416 ;
+  wire signed [23:0] \mem$417 ;
+  wire signed [23:0] \mem$418 ;
+  wire signed [23:0] \mem$419 ;
+  wire signed [23:0] \mem$420 ;
+  wire signed [23:0] \mem$421 ;
+  wire signed [23:0] \mem$422 ;
+  wire signed [23:0] \mem$423 ;
+  wire signed [23:0] \mem$424 ;
+  wire signed [23:0] \mem$425 ;
+  wire signed [23:0] \mem$426 ;
   wire [11:0] mem_wr_addr;
   wire [383:0] mem_wr_data;
   wire [7:0] n;
-  wire [7:0] \n$142 ;
-  wire [7:0] \n$155 ;
-  wire [7:0] \n$168 ;
-  wire [7:0] \n$181 ;
-  wire [7:0] \n$194 ;
-  wire [7:0] \n$207 ;
-  wire [7:0] \n$220 ;
-  wire [7:0] \n$233 ;
-  wire [7:0] \n$246 ;
-  wire [7:0] \n$259 ;
-  wire [7:0] \n$272 ;
-  wire [7:0] \n$285 ;
-  wire [7:0] \n$298 ;
+  wire [7:0] \n$143 ;
+  wire [7:0] \n$157 ;
+  wire [7:0] \n$171 ;
+  wire [7:0] \n$185 ;
+  wire [7:0] \n$199 ;
+  wire [7:0] \n$213 ;
+  wire [7:0] \n$227 ;
+  wire [7:0] \n$241 ;
+  wire [7:0] \n$255 ;
+  wire [7:0] \n$269 ;
+  wire [7:0] \n$283 ;
+  wire [7:0] \n$297 ;
   wire [7:0] \n$311 ;
-  wire [7:0] \n$324 ;
+  wire [7:0] \n$325 ;
+  wire [7:0] \n$339 ;
   wire [7:0] n_in;
   wire [7:0] nbase;
   wire [4:0] ncols;
   wire neu_load;
+  wire [1:0] next_step;
   wire norm;
   wire \norm$132 ;
-  wire \norm$147 ;
-  wire \norm$160 ;
-  wire \norm$173 ;
-  wire \norm$186 ;
-  wire \norm$199 ;
-  wire \norm$212 ;
-  wire \norm$225 ;
-  wire \norm$238 ;
-  wire \norm$251 ;
-  wire \norm$264 ;
-  wire \norm$277 ;
-  wire \norm$290 ;
-  wire \norm$303 ;
+  wire \norm$148 ;
+  wire \norm$162 ;
+  wire \norm$176 ;
+  wire \norm$190 ;
+  wire \norm$204 ;
+  wire \norm$218 ;
+  wire \norm$232 ;
+  wire \norm$246 ;
+  wire \norm$260 ;
+  wire \norm$274 ;
+  wire \norm$288 ;
+  wire \norm$302 ;
   wire \norm$316 ;
-  wire \norm$329 ;
+  wire \norm$330 ;
+  wire \norm$344 ;
   wire [31:0] operand;
   wire [31:0] \operand$88 ;
   wire signed [7:0] \operand$88[0] ;
@@ -2690,7 +2755,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire signed [23:0] \out_bias[9] ;
   wire out_valid;
   wire par;
-  wire \par$358 ;
+  wire \par$373 ;
   wire \par$80 ;
   wire pe_clear;
   wire [4:0] port__addr;
@@ -2709,7 +2774,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire [383:0] \port__data$126 ;
   wire [207:0] \port__data$128 ;
   wire [383:0] \port__data$130 ;
-  wire [383:0] \port__data$380 ;
+  wire [383:0] \port__data$395 ;
   wire [383:0] \port__data$46 ;
   wire [207:0] \port__data$49 ;
   wire [383:0] \port__data$52 ;
@@ -2725,55 +2790,55 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire \port__en$62 ;
   wire [3:0] prod_shift;
   wire [3:0] \prod_shift$136 ;
-  wire [3:0] \prod_shift$149 ;
-  wire [3:0] \prod_shift$162 ;
-  wire [3:0] \prod_shift$175 ;
-  wire [3:0] \prod_shift$188 ;
-  wire [3:0] \prod_shift$201 ;
-  wire [3:0] \prod_shift$214 ;
-  wire [3:0] \prod_shift$227 ;
-  wire [3:0] \prod_shift$240 ;
-  wire [3:0] \prod_shift$253 ;
-  wire [3:0] \prod_shift$266 ;
-  wire [3:0] \prod_shift$279 ;
-  wire [3:0] \prod_shift$292 ;
-  wire [3:0] \prod_shift$305 ;
+  wire [3:0] \prod_shift$150 ;
+  wire [3:0] \prod_shift$164 ;
+  wire [3:0] \prod_shift$178 ;
+  wire [3:0] \prod_shift$192 ;
+  wire [3:0] \prod_shift$206 ;
+  wire [3:0] \prod_shift$220 ;
+  wire [3:0] \prod_shift$234 ;
+  wire [3:0] \prod_shift$248 ;
+  wire [3:0] \prod_shift$262 ;
+  wire [3:0] \prod_shift$276 ;
+  wire [3:0] \prod_shift$290 ;
+  wire [3:0] \prod_shift$304 ;
   wire [3:0] \prod_shift$318 ;
-  wire [3:0] \prod_shift$331 ;
+  wire [3:0] \prod_shift$332 ;
+  wire [3:0] \prod_shift$346 ;
   wire reads;
   wire signed [21:0] rowsum;
-  wire signed [21:0] \rowsum$143 ;
-  wire signed [21:0] \rowsum$156 ;
-  wire signed [21:0] \rowsum$169 ;
-  wire signed [21:0] \rowsum$182 ;
-  wire signed [21:0] \rowsum$195 ;
-  wire signed [21:0] \rowsum$208 ;
-  wire signed [21:0] \rowsum$221 ;
-  wire signed [21:0] \rowsum$234 ;
-  wire signed [21:0] \rowsum$247 ;
-  wire signed [21:0] \rowsum$260 ;
-  wire signed [21:0] \rowsum$273 ;
-  wire signed [21:0] \rowsum$286 ;
-  wire signed [21:0] \rowsum$299 ;
+  wire signed [21:0] \rowsum$144 ;
+  wire signed [21:0] \rowsum$158 ;
+  wire signed [21:0] \rowsum$172 ;
+  wire signed [21:0] \rowsum$186 ;
+  wire signed [21:0] \rowsum$200 ;
+  wire signed [21:0] \rowsum$214 ;
+  wire signed [21:0] \rowsum$228 ;
+  wire signed [21:0] \rowsum$242 ;
+  wire signed [21:0] \rowsum$256 ;
+  wire signed [21:0] \rowsum$270 ;
+  wire signed [21:0] \rowsum$284 ;
+  wire signed [21:0] \rowsum$298 ;
   wire signed [21:0] \rowsum$312 ;
-  wire signed [21:0] \rowsum$325 ;
+  wire signed [21:0] \rowsum$326 ;
+  wire signed [21:0] \rowsum$340 ;
   wire [35:0] s1;
   wire [8:0] \s1$117 ;
-  wire [8:0] \s1$140 ;
-  wire [8:0] \s1$153 ;
-  wire [8:0] \s1$166 ;
-  wire [8:0] \s1$179 ;
-  wire [8:0] \s1$192 ;
-  wire [8:0] \s1$205 ;
-  wire [8:0] \s1$218 ;
-  wire [8:0] \s1$231 ;
-  wire [8:0] \s1$244 ;
-  wire [8:0] \s1$257 ;
-  wire [8:0] \s1$270 ;
-  wire [8:0] \s1$283 ;
-  wire [8:0] \s1$296 ;
+  wire [8:0] \s1$141 ;
+  wire [8:0] \s1$155 ;
+  wire [8:0] \s1$169 ;
+  wire [8:0] \s1$183 ;
+  wire [8:0] \s1$197 ;
+  wire [8:0] \s1$211 ;
+  wire [8:0] \s1$225 ;
+  wire [8:0] \s1$239 ;
+  wire [8:0] \s1$253 ;
+  wire [8:0] \s1$267 ;
+  wire [8:0] \s1$281 ;
+  wire [8:0] \s1$295 ;
   wire [8:0] \s1$309 ;
-  wire [8:0] \s1$322 ;
+  wire [8:0] \s1$323 ;
+  wire [8:0] \s1$337 ;
   wire [8:0] \s1[0] ;
   wire [8:0] \s1[1] ;
   wire [8:0] \s1[2] ;
@@ -2789,41 +2854,41 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire [31:0] \sat_current[3] ;
   wire [4:0] sat_hits;
   wire sat_mem;
-  wire \sat_mem$457 ;
-  wire \sat_mem$458 ;
-  wire \sat_mem$459 ;
-  wire \sat_mem$460 ;
-  wire \sat_mem$461 ;
-  wire \sat_mem$462 ;
-  wire \sat_mem$463 ;
-  wire \sat_mem$464 ;
-  wire \sat_mem$465 ;
-  wire \sat_mem$466 ;
-  wire \sat_mem$467 ;
-  wire \sat_mem$468 ;
-  wire \sat_mem$469 ;
-  wire \sat_mem$470 ;
-  wire \sat_mem$471 ;
+  wire \sat_mem$474 ;
+  wire \sat_mem$475 ;
+  wire \sat_mem$476 ;
+  wire \sat_mem$477 ;
+  wire \sat_mem$478 ;
+  wire \sat_mem$479 ;
+  wire \sat_mem$480 ;
+  wire \sat_mem$481 ;
+  wire \sat_mem$482 ;
+  wire \sat_mem$483 ;
+  wire \sat_mem$484 ;
+  wire \sat_mem$485 ;
+  wire \sat_mem$486 ;
+  wire \sat_mem$487 ;
+  wire \sat_mem$488 ;
   wire [31:0] \sat_membrane[0] ;
   wire [31:0] \sat_membrane[1] ;
   wire [31:0] \sat_membrane[2] ;
   wire [31:0] \sat_membrane[3] ;
   wire sat_z;
-  wire \sat_z$440 ;
-  wire \sat_z$441 ;
-  wire \sat_z$442 ;
-  wire \sat_z$443 ;
-  wire \sat_z$444 ;
-  wire \sat_z$445 ;
-  wire \sat_z$446 ;
-  wire \sat_z$447 ;
-  wire \sat_z$448 ;
-  wire \sat_z$449 ;
-  wire \sat_z$450 ;
-  wire \sat_z$451 ;
-  wire \sat_z$452 ;
-  wire \sat_z$453 ;
-  wire \sat_z$454 ;
+  wire \sat_z$457 ;
+  wire \sat_z$458 ;
+  wire \sat_z$459 ;
+  wire \sat_z$460 ;
+  wire \sat_z$461 ;
+  wire \sat_z$462 ;
+  wire \sat_z$463 ;
+  wire \sat_z$464 ;
+  wire \sat_z$465 ;
+  wire \sat_z$466 ;
+  wire \sat_z$467 ;
+  wire \sat_z$468 ;
+  wire \sat_z$469 ;
+  wire \sat_z$470 ;
+  wire \sat_z$471 ;
   wire [31:0] \skipped_inputs$19 ;
   wire [127:0] spike_count;
   wire [31:0] \spike_count[0] ;
@@ -2857,43 +2922,43 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire [31:0] \spike_counts[9] ;
   wire [3:0] spikes;
   wire spk;
-  wire \spk$364 ;
-  wire \spk$365 ;
-  wire \spk$366 ;
-  wire \spk$367 ;
-  wire \spk$368 ;
-  wire \spk$369 ;
-  wire \spk$370 ;
-  wire \spk$371 ;
-  wire \spk$372 ;
-  wire \spk$373 ;
-  wire \spk$374 ;
-  wire \spk$375 ;
-  wire \spk$376 ;
-  wire \spk$377 ;
-  wire \spk$378 ;
+  wire \spk$379 ;
+  wire \spk$380 ;
+  wire \spk$381 ;
+  wire \spk$382 ;
+  wire \spk$383 ;
+  wire \spk$384 ;
+  wire \spk$385 ;
+  wire \spk$386 ;
+  wire \spk$387 ;
+  wire \spk$388 ;
+  wire \spk$389 ;
+  wire \spk$390 ;
+  wire \spk$391 ;
+  wire \spk$392 ;
+  wire \spk$393 ;
   wire start;
-  wire \start$475 ;
+  wire \start$492 ;
   wire [1:0] step;
   wire [15:0] step_g;
   wire [8:0] step_s1;
   wire step_valid;
   wire signed [23:0] threshold;
-  wire signed [23:0] \threshold$146 ;
-  wire signed [23:0] \threshold$159 ;
-  wire signed [23:0] \threshold$172 ;
-  wire signed [23:0] \threshold$185 ;
-  wire signed [23:0] \threshold$198 ;
-  wire signed [23:0] \threshold$211 ;
-  wire signed [23:0] \threshold$224 ;
-  wire signed [23:0] \threshold$237 ;
-  wire signed [23:0] \threshold$250 ;
-  wire signed [23:0] \threshold$263 ;
-  wire signed [23:0] \threshold$276 ;
-  wire signed [23:0] \threshold$289 ;
-  wire signed [23:0] \threshold$302 ;
+  wire signed [23:0] \threshold$147 ;
+  wire signed [23:0] \threshold$161 ;
+  wire signed [23:0] \threshold$175 ;
+  wire signed [23:0] \threshold$189 ;
+  wire signed [23:0] \threshold$203 ;
+  wire signed [23:0] \threshold$217 ;
+  wire signed [23:0] \threshold$231 ;
+  wire signed [23:0] \threshold$245 ;
+  wire signed [23:0] \threshold$259 ;
+  wire signed [23:0] \threshold$273 ;
+  wire signed [23:0] \threshold$287 ;
+  wire signed [23:0] \threshold$301 ;
   wire signed [23:0] \threshold$315 ;
-  wire signed [23:0] \threshold$328 ;
+  wire signed [23:0] \threshold$329 ;
+  wire signed [23:0] \threshold$343 ;
   wire signed [7:0] \tokens__payload$1 ;
   wire \tokens__ready$3 ;
   wire \tokens__valid$5 ;
@@ -2919,21 +2984,21 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire [4:0] useful;
   wire valid;
   wire \valid$137 ;
-  wire \valid$150 ;
-  wire \valid$163 ;
-  wire \valid$176 ;
-  wire \valid$189 ;
-  wire \valid$202 ;
-  wire \valid$215 ;
-  wire \valid$228 ;
-  wire \valid$241 ;
-  wire \valid$254 ;
-  wire \valid$267 ;
-  wire \valid$280 ;
-  wire \valid$293 ;
-  wire \valid$306 ;
+  wire \valid$151 ;
+  wire \valid$165 ;
+  wire \valid$179 ;
+  wire \valid$193 ;
+  wire \valid$207 ;
+  wire \valid$221 ;
+  wire \valid$235 ;
+  wire \valid$249 ;
+  wire \valid$263 ;
+  wire \valid$277 ;
+  wire \valid$291 ;
+  wire \valid$305 ;
   wire \valid$319 ;
-  wire \valid$381 ;
+  wire \valid$333 ;
+  wire \valid$396 ;
   wire [12:0] w_addr;
   wire [12:0] \w_addr[0] ;
   wire [127:0] w_data;
@@ -3084,10 +3149,10 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire [11:0] wrow;
   wire [11:0] \wrow$82 ;
   wire [7:0] y_addr;
-  wire [7:0] \y_addr$413 ;
+  wire [7:0] \y_addr$428 ;
   wire [7:0] \y_addr[0] ;
   wire [15:0] y_data;
-  wire [7:0] \y_data$415 ;
+  wire [7:0] \y_data$430 ;
   wire [7:0] \y_data[0] ;
   wire [7:0] \y_data[0][0] ;
   wire [7:0] \y_data[1] ;
@@ -3097,7 +3162,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "c_beta.hex"}, c_beta, 0, 24);
   always @(posedge clk) begin
     if (\port__en$50 )
-      c_beta[\port__addr$38 [4:0]] <= { \port$2987$0 [15:0], \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+      c_beta[\port__addr$38 [4:0]] <= { \port$2995$0 [15:0], \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
   end
   reg [207:0] _0_;
   always @(posedge clk) begin
@@ -3108,7 +3173,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "c_bias.hex"}, c_bias, 0, 24);
   always @(posedge clk) begin
     if (\port__en$47 )
-      c_bias[\port__addr$38 [4:0]] <= { \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+      c_bias[\port__addr$38 [4:0]] <= { \port$3005$0 , \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
   end
   reg [383:0] _1_;
   always @(posedge clk) begin
@@ -3119,7 +3184,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "c_out_bias.hex"}, c_out_bias, 0, 24);
   always @(posedge clk) begin
     if (\port__en$59 )
-      c_out_bias[\port__addr$38 [4:0]] <= { \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+      c_out_bias[\port__addr$38 [4:0]] <= { \port$3005$0 , \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
   end
   reg [383:0] _2_;
   always @(posedge clk) begin
@@ -3130,7 +3195,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "c_rowsum.hex"}, c_rowsum, 0, 24);
   always @(posedge clk) begin
     if (\port__en$56 )
-      c_rowsum[\port__addr$38 [4:0]] <= { \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+      c_rowsum[\port__addr$38 [4:0]] <= { \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
   end
   reg [351:0] _3_;
   always @(posedge clk) begin
@@ -3141,7 +3206,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "c_threshold.hex"}, c_threshold, 0, 24);
   always @(posedge clk) begin
     if (\port__en$53 )
-      c_threshold[\port__addr$38 [4:0]] <= { \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+      c_threshold[\port__addr$38 [4:0]] <= { \port$3005$0 , \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
   end
   reg [383:0] _4_;
   always @(posedge clk) begin
@@ -3152,7 +3217,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "gains.hex"}, gains, 0, 386);
   always @(posedge clk) begin
     if (\port__en$62 )
-      gains[\port__addr$38 [8:0]] <= \port$2975$0 [15:0];
+      gains[\port__addr$38 [8:0]] <= \port$2983$0 [15:0];
   end
   reg [15:0] _5_;
   always @(posedge clk) begin
@@ -3373,8 +3438,8 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
     list0[127] = 8'h00;
   end
   always @(posedge clk) begin
-    if (\$signature__en$422 )
-      list0[det_length[6:0]] <= \index$383 ;
+    if (\$signature__en$437 )
+      list0[det_length[6:0]] <= \index$398 ;
   end
   reg [7:0] _7_;
   always @(posedge clk) begin
@@ -3513,8 +3578,8 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
     list1[127] = 8'h00;
   end
   always @(posedge clk) begin
-    if (\$signature__en$429 )
-      list1[det_length[6:0]] <= \index$383 ;
+    if (\$signature__en$444 )
+      list1[det_length[6:0]] <= \index$398 ;
   end
   reg [7:0] _8_;
   always @(posedge clk) begin
@@ -3525,7 +3590,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "weights.hex"}, weights, 0, 2687);
   always @(posedge clk) begin
     if (port__en)
-      weights[\port__addr$38 ] <= { \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+      weights[\port__addr$38 ] <= { \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
   end
   reg [127:0] _9_;
   always @(posedge clk) begin
@@ -3665,7 +3730,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   end
   always @(posedge clk) begin
     if (y_en[0])
-      ybuf0[\index$383 [6:0]] <= word;
+      ybuf0[\index$398 [6:0]] <= word;
   end
   reg [7:0] _10_;
   reg [7:0] _11_;
@@ -3673,7 +3738,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
     _10_ <= ybuf0[7'h00];
     _11_ <= ybuf0[in_addr[6:0]];
   end
-  assign \$82  = _10_;
+  assign \$98  = _10_;
   assign \$signature__data$100  = _11_;
   reg [7:0] ybuf1 [127:0];
   initial begin
@@ -3808,7 +3873,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   end
   always @(posedge clk) begin
     if (y_en[1])
-      ybuf1[\index$383 [6:0]] <= word;
+      ybuf1[\index$398 [6:0]] <= word;
   end
   reg [7:0] _12_;
   reg [7:0] _13_;
@@ -3816,27 +3881,38 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
     _12_ <= ybuf1[7'h00];
     _13_ <= ybuf1[in_addr[6:0]];
   end
-  assign \$83  = _12_;
+  assign \$99  = _12_;
   assign \$signature__data$104  = _13_;
+  assign \$1  = ! mem_wr_sel;
+  assign port__en = mem_wr_en & \$1 ;
+  assign \$2  = mem_wr_sel == 1'h1;
+  assign \port__en$47  = mem_wr_en & \$2 ;
+  assign \$3  = mem_wr_sel == 2'h2;
+  assign \port__en$50  = mem_wr_en & \$3 ;
+  assign \$4  = mem_wr_sel == 2'h3;
+  assign \port__en$53  = mem_wr_en & \$4 ;
+  assign \$5  = mem_wr_sel == 3'h4;
+  assign \port__en$56  = mem_wr_en & \$5 ;
+  assign \$6  = mem_wr_sel == 3'h5;
   assign \port__en$59  = mem_wr_en & \$6 ;
   assign \$7  = mem_wr_sel == 3'h6;
   assign \port__en$62  = mem_wr_en & \$7 ;
   assign \first$113  = ! step;
   assign \first$138  = ! step;
-  assign \first$151  = ! step;
-  assign \first$164  = ! step;
-  assign \first$177  = ! step;
-  assign \first$190  = ! step;
-  assign \first$203  = ! step;
-  assign \first$216  = ! step;
-  assign \first$229  = ! step;
-  assign \first$242  = ! step;
-  assign \first$255  = ! step;
-  assign \first$268  = ! step;
-  assign \first$281  = ! step;
-  assign \first$294  = ! step;
-  assign \first$307  = ! step;
+  assign \first$152  = ! step;
+  assign \first$166  = ! step;
+  assign \first$180  = ! step;
+  assign \first$194  = ! step;
+  assign \first$208  = ! step;
+  assign \first$222  = ! step;
+  assign \first$236  = ! step;
+  assign \first$250  = ! step;
+  assign \first$264  = ! step;
+  assign \first$278  = ! step;
+  assign \first$292  = ! step;
+  assign \first$306  = ! step;
   assign \first$320  = ! step;
+  assign \first$334  = ! step;
   assign col_ok_0 = ncols > 1'h0;
   assign col_ok_1 = ncols > 1'h1;
   assign col_ok_2 = ncols > 2'h2;
@@ -3854,116 +3930,137 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   assign col_ok_14 = ncols > 4'he;
   assign col_ok_15 = ncols > 4'hf;
   assign \$8  = ! layer[0];
-  assign \$signature__en$422  = list_en & \$8 ;
-  assign \$signature__en$429  = list_en & \$9 ;
+  assign \$signature__en$437  = list_en & \$8 ;
+  assign \$signature__en$444  = list_en & \$9 ;
   assign \$10  = weight_reads + reads;
-  assign \$11  = useful * \cols$436 ;
+  assign \$11  = useful * \cols$451 ;
   assign \$12  = accumulates + \$11 ;
-  assign \$158  = layer * 6'h20;
-  assign \$13  = sat_current >> \$158 ;
-  assign \$14  = sat_z & col_ok_0;
-  assign \$15  = 1'h0 + \$14 ;
-  assign \$16  = \sat_z$440  & col_ok_1;
-  assign \$17  = \$15  + \$16 ;
-  assign \$18  = \sat_z$441  & col_ok_2;
-  assign \$19  = \$17  + \$18 ;
-  assign \$20  = \sat_z$442  & col_ok_3;
-  assign \$21  = \$19  + \$20 ;
-  assign \$22  = \sat_z$443  & col_ok_4;
-  assign \$23  = \$21  + \$22 ;
-  assign \$24  = \sat_z$444  & col_ok_5;
-  assign \$25  = \$23  + \$24 ;
-  assign \$26  = \sat_z$445  & col_ok_6;
-  assign \$27  = \$25  + \$26 ;
-  assign \$28  = \sat_z$446  & col_ok_7;
-  assign \$29  = \$27  + \$28 ;
-  assign \$30  = \sat_z$447  & col_ok_8;
-  assign \$31  = \$29  + \$30 ;
-  assign \$32  = \sat_z$448  & col_ok_9;
+  assign \$190  = layer * 6'h20;
+  assign \$29  = sat_current >> \$190 ;
+  assign \$30  = sat_z & col_ok_0;
+  assign \$31  = 1'h0 + \$30 ;
+  assign \$32  = \sat_z$457  & col_ok_1;
   assign \$33  = \$31  + \$32 ;
-  assign \$34  = \sat_z$449  & col_ok_10;
+  assign \$34  = \sat_z$458  & col_ok_2;
   assign \$35  = \$33  + \$34 ;
-  assign \$36  = \sat_z$450  & col_ok_11;
+  assign \$36  = \sat_z$459  & col_ok_3;
   assign \$37  = \$35  + \$36 ;
-  assign \$38  = \sat_z$451  & col_ok_12;
+  assign \$38  = \sat_z$460  & col_ok_4;
   assign \$39  = \$37  + \$38 ;
-  assign \$40  = \sat_z$452  & col_ok_13;
+  assign \$40  = \sat_z$461  & col_ok_5;
   assign \$41  = \$39  + \$40 ;
-  assign \$42  = \sat_z$453  & col_ok_14;
+  assign \$42  = \sat_z$462  & col_ok_6;
   assign \$43  = \$41  + \$42 ;
-  assign \$44  = \sat_z$454  & col_ok_15;
+  assign \$44  = \sat_z$463  & col_ok_7;
   assign \$45  = \$43  + \$44 ;
-  assign \$46  = \$13  + \$45 ;
-  assign \$194  = layer * 6'h20;
-  assign \$47  = sat_membrane >> \$194 ;
-  assign \$48  = sat_mem & col_ok_0;
-  assign \$49  = 1'h0 + \$48 ;
-  assign \$50  = \sat_mem$457  & col_ok_1;
+  assign \$46  = \sat_z$464  & col_ok_8;
+  assign \$47  = \$45  + \$46 ;
+  assign \$48  = \sat_z$465  & col_ok_9;
+  assign \$49  = \$47  + \$48 ;
+  assign \$50  = \sat_z$466  & col_ok_10;
   assign \$51  = \$49  + \$50 ;
-  assign \$52  = \sat_mem$458  & col_ok_2;
+  assign \$52  = \sat_z$467  & col_ok_11;
   assign \$53  = \$51  + \$52 ;
-  assign \$54  = \sat_mem$459  & col_ok_3;
+  assign \$54  = \sat_z$468  & col_ok_12;
   assign \$55  = \$53  + \$54 ;
-  assign \$56  = \sat_mem$460  & col_ok_4;
+  assign \$56  = \sat_z$469  & col_ok_13;
   assign \$57  = \$55  + \$56 ;
-  assign \$58  = \sat_mem$461  & col_ok_5;
+  assign \$58  = \sat_z$470  & col_ok_14;
   assign \$59  = \$57  + \$58 ;
-  assign \$60  = \sat_mem$462  & col_ok_6;
+  assign \$60  = \sat_z$471  & col_ok_15;
   assign \$61  = \$59  + \$60 ;
-  assign \$62  = \sat_mem$463  & col_ok_7;
-  assign \$63  = \$61  + \$62 ;
-  assign \$64  = \sat_mem$464  & col_ok_8;
-  assign \$65  = \$63  + \$64 ;
-  assign \$66  = \sat_mem$465  & col_ok_9;
+  assign \$62  = \$29  + \$61 ;
+  assign \$226  = layer * 6'h20;
+  assign \$63  = sat_membrane >> \$226 ;
+  assign \$64  = sat_mem & col_ok_0;
+  assign \$65  = 1'h0 + \$64 ;
+  assign \$66  = \sat_mem$474  & col_ok_1;
   assign \$67  = \$65  + \$66 ;
-  assign \$68  = \sat_mem$466  & col_ok_10;
+  assign \$68  = \sat_mem$475  & col_ok_2;
   assign \$69  = \$67  + \$68 ;
-  assign \$70  = \sat_mem$467  & col_ok_11;
+  assign \$70  = \sat_mem$476  & col_ok_3;
   assign \$71  = \$69  + \$70 ;
-  assign \$72  = \sat_mem$468  & col_ok_12;
+  assign \$72  = \sat_mem$477  & col_ok_4;
   assign \$73  = \$71  + \$72 ;
-  assign \$74  = \sat_mem$469  & col_ok_13;
+  assign \$74  = \sat_mem$478  & col_ok_5;
   assign \$75  = \$73  + \$74 ;
-  assign \$76  = \sat_mem$470  & col_ok_14;
+  assign \$76  = \sat_mem$479  & col_ok_6;
   assign \$77  = \$75  + \$76 ;
-  assign \$78  = \sat_mem$471  & col_ok_15;
+  assign \$78  = \sat_mem$480  & col_ok_7;
   assign \$79  = \$77  + \$78 ;
-  assign \$80  = \$47  + \$79 ;
-  assign \$81  = sat_output + sat_hits;
+  assign \$80  = \sat_mem$481  & col_ok_8;
+  assign \$81  = \$79  + \$80 ;
+  assign \$82  = \sat_mem$482  & col_ok_9;
+  assign \$83  = \$81  + \$82 ;
+  assign \$84  = \sat_mem$483  & col_ok_10;
+  assign \$85  = \$83  + \$84 ;
+  assign \$86  = \sat_mem$484  & col_ok_11;
+  assign \$87  = \$85  + \$86 ;
+  assign \$88  = \sat_mem$485  & col_ok_12;
+  assign \$89  = \$87  + \$88 ;
+  assign \$90  = \sat_mem$486  & col_ok_13;
+  assign \$91  = \$89  + \$90 ;
+  assign \$92  = \sat_mem$487  & col_ok_14;
+  assign \$93  = \$91  + \$92 ;
+  assign \$94  = \sat_mem$488  & col_ok_15;
+  assign \$95  = \$93  + \$94 ;
+  assign \$96  = \$63  + \$95 ;
+  assign \$97  = sat_output + sat_hits;
   always @(posedge clk)
-    weight_reads <= \$84 ;
+    weight_reads <= \$100 ;
   always @(posedge clk)
-    accumulates <= \$85 ;
+    accumulates <= \$101 ;
   always @(posedge clk)
-    sat_current <= \$86 ;
+    a <= \$102 ;
   always @(posedge clk)
-    sat_membrane <= \$87 ;
+    \a$139  <= \$103 ;
   always @(posedge clk)
-    sat_output <= \$88 ;
-  assign \$1  = ! mem_wr_sel;
-  assign port__en = mem_wr_en & \$1 ;
-  assign \$2  = mem_wr_sel == 1'h1;
-  assign \port__en$47  = mem_wr_en & \$2 ;
-  assign \$3  = mem_wr_sel == 2'h2;
-  assign \port__en$50  = mem_wr_en & \$3 ;
-  assign \$4  = mem_wr_sel == 2'h3;
-  assign \port__en$53  = mem_wr_en & \$4 ;
-  assign \$5  = mem_wr_sel == 3'h4;
-  assign \port__en$56  = mem_wr_en & \$5 ;
-  assign \$6  = mem_wr_sel == 3'h5;
+    \a$153  <= \$104 ;
+  always @(posedge clk)
+    \a$167  <= \$105 ;
+  always @(posedge clk)
+    \a$181  <= \$106 ;
+  always @(posedge clk)
+    \a$195  <= \$107 ;
+  always @(posedge clk)
+    \a$209  <= \$108 ;
+  always @(posedge clk)
+    \a$223  <= \$109 ;
+  always @(posedge clk)
+    \a$237  <= \$110 ;
+  always @(posedge clk)
+    \a$251  <= \$111 ;
+  always @(posedge clk)
+    \a$265  <= \$112 ;
+  always @(posedge clk)
+    \a$279  <= \$113 ;
+  always @(posedge clk)
+    \a$293  <= \$114 ;
+  always @(posedge clk)
+    \a$307  <= \$115 ;
+  always @(posedge clk)
+    \a$321  <= \$116 ;
+  always @(posedge clk)
+    \a$335  <= \$117 ;
+  always @(posedge clk)
+    sat_current <= \$118 ;
+  always @(posedge clk)
+    sat_membrane <= \$119 ;
+  always @(posedge clk)
+    sat_output <= \$120 ;
   \spinal_axi.core.detector  detector (
     .clear(\clear$65 ),
     .clk(clk),
     .core_rst(core_rst),
     .list_addr(det_length),
-    .list_data(\index$383 ),
+    .list_data(\index$398 ),
     .list_en(list_en),
     .rst(rst),
     .s1(det_s1),
     .s2(det_s2),
     .spike_count(det_spike_count),
     .spikes(spikes),
-    .valid(\valid$381 ),
+    .valid(\valid$396 ),
     .word(word)
   );
   \spinal_axi.core.feed  feed (
@@ -4019,324 +4116,324 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
     .first(\first$138 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$397 ),
+    .mem(\mem$412 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(\port__data$124 [43:22]),
     .rst(rst),
     .s1(\s1$117 ),
-    .sat_mem(\sat_mem$457 ),
-    .sat_z(\sat_z$440 ),
-    .spk(\spk$364 ),
+    .sat_mem(\sat_mem$474 ),
+    .sat_z(\sat_z$457 ),
+    .spk(\spk$379 ),
     .threshold(\port__data$130 [47:24]),
     .valid(valid)
   );
   \spinal_axi.core.neuron10  neuron10 (
-    .a(\a$256 ),
+    .a(\a$265 ),
     .beta(\port__data$128 [142:130]),
     .bias(\port__data$126 [263:240]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$255 ),
+    .first(\first$264 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$406 ),
+    .mem(\mem$421 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(\port__data$124 [241:220]),
     .rst(rst),
     .s1(\s1$117 ),
-    .sat_mem(\sat_mem$466 ),
-    .sat_z(\sat_z$449 ),
-    .spk(\spk$373 ),
+    .sat_mem(\sat_mem$483 ),
+    .sat_z(\sat_z$466 ),
+    .spk(\spk$388 ),
     .threshold(\port__data$130 [263:240]),
     .valid(valid)
   );
   \spinal_axi.core.neuron11  neuron11 (
-    .a(\a$269 ),
+    .a(\a$279 ),
     .beta(\port__data$128 [155:143]),
     .bias(\port__data$126 [287:264]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$268 ),
+    .first(\first$278 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$407 ),
+    .mem(\mem$422 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(\port__data$124 [263:242]),
     .rst(rst),
     .s1(\s1$117 ),
-    .sat_mem(\sat_mem$467 ),
-    .sat_z(\sat_z$450 ),
-    .spk(\spk$374 ),
+    .sat_mem(\sat_mem$484 ),
+    .sat_z(\sat_z$467 ),
+    .spk(\spk$389 ),
     .threshold(\port__data$130 [287:264]),
     .valid(valid)
   );
   \spinal_axi.core.neuron12  neuron12 (
-    .a(\a$282 ),
+    .a(\a$293 ),
     .beta(\port__data$128 [168:156]),
     .bias(\port__data$126 [311:288]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$281 ),
+    .first(\first$292 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$408 ),
+    .mem(\mem$423 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(\port__data$124 [285:264]),
     .rst(rst),
     .s1(\s1$117 ),
-    .sat_mem(\sat_mem$468 ),
-    .sat_z(\sat_z$451 ),
-    .spk(\spk$375 ),
+    .sat_mem(\sat_mem$485 ),
+    .sat_z(\sat_z$468 ),
+    .spk(\spk$390 ),
     .threshold(\port__data$130 [311:288]),
     .valid(valid)
   );
   \spinal_axi.core.neuron13  neuron13 (
-    .a(\a$295 ),
+    .a(\a$307 ),
     .beta(\port__data$128 [181:169]),
     .bias(\port__data$126 [335:312]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$294 ),
+    .first(\first$306 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$409 ),
+    .mem(\mem$424 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(\port__data$124 [307:286]),
     .rst(rst),
     .s1(\s1$117 ),
-    .sat_mem(\sat_mem$469 ),
-    .sat_z(\sat_z$452 ),
-    .spk(\spk$376 ),
+    .sat_mem(\sat_mem$486 ),
+    .sat_z(\sat_z$469 ),
+    .spk(\spk$391 ),
     .threshold(\port__data$130 [335:312]),
     .valid(valid)
   );
   \spinal_axi.core.neuron14  neuron14 (
-    .a(\a$308 ),
+    .a(\a$321 ),
     .beta(\port__data$128 [194:182]),
     .bias(\port__data$126 [359:336]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$307 ),
+    .first(\first$320 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$410 ),
+    .mem(\mem$425 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(\port__data$124 [329:308]),
     .rst(rst),
     .s1(\s1$117 ),
-    .sat_mem(\sat_mem$470 ),
-    .sat_z(\sat_z$453 ),
-    .spk(\spk$377 ),
+    .sat_mem(\sat_mem$487 ),
+    .sat_z(\sat_z$470 ),
+    .spk(\spk$392 ),
     .threshold(\port__data$130 [359:336]),
     .valid(valid)
   );
   \spinal_axi.core.neuron15  neuron15 (
-    .a(\a$321 ),
+    .a(\a$335 ),
     .beta(\port__data$128 [207:195]),
     .bias(\port__data$126 [383:360]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$320 ),
+    .first(\first$334 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$411 ),
+    .mem(\mem$426 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(\port__data$124 [351:330]),
     .rst(rst),
     .s1(\s1$117 ),
-    .sat_mem(\sat_mem$471 ),
-    .sat_z(\sat_z$454 ),
-    .spk(\spk$378 ),
+    .sat_mem(\sat_mem$488 ),
+    .sat_z(\sat_z$471 ),
+    .spk(\spk$393 ),
     .threshold(\port__data$130 [383:360]),
     .valid(valid)
   );
   \spinal_axi.core.neuron2  neuron2 (
-    .a(\a$152 ),
+    .a(\a$153 ),
     .beta(\port__data$128 [38:26]),
     .bias(\port__data$126 [71:48]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$151 ),
+    .first(\first$152 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$398 ),
+    .mem(\mem$413 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(\port__data$124 [65:44]),
     .rst(rst),
     .s1(\s1$117 ),
-    .sat_mem(\sat_mem$458 ),
-    .sat_z(\sat_z$441 ),
-    .spk(\spk$365 ),
+    .sat_mem(\sat_mem$475 ),
+    .sat_z(\sat_z$458 ),
+    .spk(\spk$380 ),
     .threshold(\port__data$130 [71:48]),
     .valid(valid)
   );
   \spinal_axi.core.neuron3  neuron3 (
-    .a(\a$165 ),
+    .a(\a$167 ),
     .beta(\port__data$128 [51:39]),
     .bias(\port__data$126 [95:72]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$164 ),
+    .first(\first$166 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$399 ),
+    .mem(\mem$414 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(\port__data$124 [87:66]),
     .rst(rst),
     .s1(\s1$117 ),
-    .sat_mem(\sat_mem$459 ),
-    .sat_z(\sat_z$442 ),
-    .spk(\spk$366 ),
+    .sat_mem(\sat_mem$476 ),
+    .sat_z(\sat_z$459 ),
+    .spk(\spk$381 ),
     .threshold(\port__data$130 [95:72]),
     .valid(valid)
   );
   \spinal_axi.core.neuron4  neuron4 (
-    .a(\a$178 ),
+    .a(\a$181 ),
     .beta(\port__data$128 [64:52]),
     .bias(\port__data$126 [119:96]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$177 ),
+    .first(\first$180 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$400 ),
+    .mem(\mem$415 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(\port__data$124 [109:88]),
     .rst(rst),
     .s1(\s1$117 ),
-    .sat_mem(\sat_mem$460 ),
-    .sat_z(\sat_z$443 ),
-    .spk(\spk$367 ),
+    .sat_mem(\sat_mem$477 ),
+    .sat_z(\sat_z$460 ),
+    .spk(\spk$382 ),
     .threshold(\port__data$130 [119:96]),
     .valid(valid)
   );
   \spinal_axi.core.neuron5  neuron5 (
-    .a(\a$191 ),
+    .a(\a$195 ),
     .beta(\port__data$128 [77:65]),
     .bias(\port__data$126 [143:120]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$190 ),
+    .first(\first$194 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$401 ),
+    .mem(\mem$416 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(\port__data$124 [131:110]),
     .rst(rst),
     .s1(\s1$117 ),
-    .sat_mem(\sat_mem$461 ),
-    .sat_z(\sat_z$444 ),
-    .spk(\spk$368 ),
+    .sat_mem(\sat_mem$478 ),
+    .sat_z(\sat_z$461 ),
+    .spk(\spk$383 ),
     .threshold(\port__data$130 [143:120]),
     .valid(valid)
   );
   \spinal_axi.core.neuron6  neuron6 (
-    .a(\a$204 ),
+    .a(\a$209 ),
     .beta(\port__data$128 [90:78]),
     .bias(\port__data$126 [167:144]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$203 ),
+    .first(\first$208 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$402 ),
+    .mem(\mem$417 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(\port__data$124 [153:132]),
     .rst(rst),
     .s1(\s1$117 ),
-    .sat_mem(\sat_mem$462 ),
-    .sat_z(\sat_z$445 ),
-    .spk(\spk$369 ),
+    .sat_mem(\sat_mem$479 ),
+    .sat_z(\sat_z$462 ),
+    .spk(\spk$384 ),
     .threshold(\port__data$130 [167:144]),
     .valid(valid)
   );
   \spinal_axi.core.neuron7  neuron7 (
-    .a(\a$217 ),
+    .a(\a$223 ),
     .beta(\port__data$128 [103:91]),
     .bias(\port__data$126 [191:168]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$216 ),
+    .first(\first$222 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$403 ),
+    .mem(\mem$418 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(\port__data$124 [175:154]),
     .rst(rst),
     .s1(\s1$117 ),
-    .sat_mem(\sat_mem$463 ),
-    .sat_z(\sat_z$446 ),
-    .spk(\spk$370 ),
+    .sat_mem(\sat_mem$480 ),
+    .sat_z(\sat_z$463 ),
+    .spk(\spk$385 ),
     .threshold(\port__data$130 [191:168]),
     .valid(valid)
   );
   \spinal_axi.core.neuron8  neuron8 (
-    .a(\a$230 ),
+    .a(\a$237 ),
     .beta(\port__data$128 [116:104]),
     .bias(\port__data$126 [215:192]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$229 ),
+    .first(\first$236 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$404 ),
+    .mem(\mem$419 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(\port__data$124 [197:176]),
     .rst(rst),
     .s1(\s1$117 ),
-    .sat_mem(\sat_mem$464 ),
-    .sat_z(\sat_z$447 ),
-    .spk(\spk$371 ),
+    .sat_mem(\sat_mem$481 ),
+    .sat_z(\sat_z$464 ),
+    .spk(\spk$386 ),
     .threshold(\port__data$130 [215:192]),
     .valid(valid)
   );
   \spinal_axi.core.neuron9  neuron9 (
-    .a(\a$243 ),
+    .a(\a$251 ),
     .beta(\port__data$128 [129:117]),
     .bias(\port__data$126 [239:216]),
     .clk(clk),
     .core_rst(core_rst),
-    .first(\first$242 ),
+    .first(\first$250 ),
     .g(g),
     .lif(lif),
-    .mem(\mem$405 ),
+    .mem(\mem$420 ),
     .n(n),
     .norm(norm),
     .prod_shift(prod_shift),
     .rowsum(\port__data$124 [219:198]),
     .rst(rst),
     .s1(\s1$117 ),
-    .sat_mem(\sat_mem$465 ),
-    .sat_z(\sat_z$448 ),
-    .spk(\spk$372 ),
+    .sat_mem(\sat_mem$482 ),
+    .sat_z(\sat_z$465 ),
+    .spk(\spk$387 ),
     .threshold(\port__data$130 [239:216]),
     .valid(valid)
   );
@@ -4361,7 +4458,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
     .back_start(start),
     .busy(busy),
     .clk(clk),
-    .cols(\cols$436 ),
+    .cols(\cols$451 ),
     .const_addr(const_addr),
     .core_rst(core_rst),
     .cycles(cycles),
@@ -4387,11 +4484,12 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
     .nbase(base),
     .ncols(ncols),
     .neu_load(load),
+    .next_step(next_step),
     .pe_clear(clear),
     .rst(rst),
     .skipped_inputs(skipped_inputs),
     .spike_counts(spike_counts),
-    .start(\start$475 ),
+    .start(\start$492 ),
     .step(step),
     .step_g(g),
     .step_s1(\s1$117 ),
@@ -4410,360 +4508,520 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
     .clk(clk),
     .cols(ncols),
     .core_rst(core_rst),
-    .det_valid(\valid$381 ),
+    .det_valid(\valid$396 ),
     .idle(back_idle),
     .lif(lif),
     .load(load),
     .new_word(word),
     .out_bias(out_bias),
     .par(layer[0]),
-    .\port$3156$0 (spk),
-    .\port$3190$0 (\spk$364 ),
-    .\port$3224$0 (\spk$365 ),
-    .\port$3258$0 (\spk$366 ),
-    .\port$3292$0 (\spk$367 ),
-    .\port$3326$0 (\spk$368 ),
-    .\port$3360$0 (\spk$369 ),
-    .\port$3394$0 (\spk$370 ),
-    .\port$3428$0 (\spk$371 ),
-    .\port$3462$0 (\spk$372 ),
-    .\port$3496$0 (\spk$373 ),
-    .\port$3530$0 (\spk$374 ),
-    .\port$3564$0 (\spk$375 ),
-    .\port$3598$0 (\spk$376 ),
-    .\port$3632$0 (\spk$377 ),
-    .\port$3666$0 (\spk$378 ),
+    .\port$3199$0 (spk),
+    .\port$3233$0 (\spk$379 ),
+    .\port$3267$0 (\spk$380 ),
+    .\port$3301$0 (\spk$381 ),
+    .\port$3335$0 (\spk$382 ),
+    .\port$3369$0 (\spk$383 ),
+    .\port$3403$0 (\spk$384 ),
+    .\port$3437$0 (\spk$385 ),
+    .\port$3471$0 (\spk$386 ),
+    .\port$3505$0 (\spk$387 ),
+    .\port$3539$0 (\spk$388 ),
+    .\port$3573$0 (\spk$389 ),
+    .\port$3607$0 (\spk$390 ),
+    .\port$3641$0 (\spk$391 ),
+    .\port$3675$0 (\spk$392 ),
+    .\port$3709$0 (\spk$393 ),
     .rst(rst),
     .sat_hits(sat_hits),
     .spk_sel(spikes),
     .start(start),
     .unit_mem(unit_mem),
     .unit_valid(unit_valid),
-    .wb_index(\index$383 ),
+    .wb_index(\index$398 ),
     .y_en(y_en)
   );
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          a = acc[21:0];
+          \$13  = acc[21:0];
       2'h1:
-          a = acc[373:352];
+          \$13  = acc[373:352];
       2'h2:
-          a = acc[725:704];
+          \$13  = acc[725:704];
       2'h3:
-          a = acc[1077:1056];
+          \$13  = acc[1077:1056];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$139  = acc[43:22];
+          \$14  = acc[43:22];
       2'h1:
-          \a$139  = acc[395:374];
+          \$14  = acc[395:374];
       2'h2:
-          \a$139  = acc[747:726];
+          \$14  = acc[747:726];
       2'h3:
-          \a$139  = acc[1099:1078];
+          \$14  = acc[1099:1078];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$152  = acc[65:44];
+          \$15  = acc[65:44];
       2'h1:
-          \a$152  = acc[417:396];
+          \$15  = acc[417:396];
       2'h2:
-          \a$152  = acc[769:748];
+          \$15  = acc[769:748];
       2'h3:
-          \a$152  = acc[1121:1100];
+          \$15  = acc[1121:1100];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$165  = acc[87:66];
+          \$16  = acc[87:66];
       2'h1:
-          \a$165  = acc[439:418];
+          \$16  = acc[439:418];
       2'h2:
-          \a$165  = acc[791:770];
+          \$16  = acc[791:770];
       2'h3:
-          \a$165  = acc[1143:1122];
+          \$16  = acc[1143:1122];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$178  = acc[109:88];
+          \$17  = acc[109:88];
       2'h1:
-          \a$178  = acc[461:440];
+          \$17  = acc[461:440];
       2'h2:
-          \a$178  = acc[813:792];
+          \$17  = acc[813:792];
       2'h3:
-          \a$178  = acc[1165:1144];
+          \$17  = acc[1165:1144];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$191  = acc[131:110];
+          \$18  = acc[131:110];
       2'h1:
-          \a$191  = acc[483:462];
+          \$18  = acc[483:462];
       2'h2:
-          \a$191  = acc[835:814];
+          \$18  = acc[835:814];
       2'h3:
-          \a$191  = acc[1187:1166];
+          \$18  = acc[1187:1166];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$204  = acc[153:132];
+          \$19  = acc[153:132];
       2'h1:
-          \a$204  = acc[505:484];
+          \$19  = acc[505:484];
       2'h2:
-          \a$204  = acc[857:836];
+          \$19  = acc[857:836];
       2'h3:
-          \a$204  = acc[1209:1188];
+          \$19  = acc[1209:1188];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$217  = acc[175:154];
+          \$20  = acc[175:154];
       2'h1:
-          \a$217  = acc[527:506];
+          \$20  = acc[527:506];
       2'h2:
-          \a$217  = acc[879:858];
+          \$20  = acc[879:858];
       2'h3:
-          \a$217  = acc[1231:1210];
+          \$20  = acc[1231:1210];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$230  = acc[197:176];
+          \$21  = acc[197:176];
       2'h1:
-          \a$230  = acc[549:528];
+          \$21  = acc[549:528];
       2'h2:
-          \a$230  = acc[901:880];
+          \$21  = acc[901:880];
       2'h3:
-          \a$230  = acc[1253:1232];
+          \$21  = acc[1253:1232];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$243  = acc[219:198];
+          \$22  = acc[219:198];
       2'h1:
-          \a$243  = acc[571:550];
+          \$22  = acc[571:550];
       2'h2:
-          \a$243  = acc[923:902];
+          \$22  = acc[923:902];
       2'h3:
-          \a$243  = acc[1275:1254];
+          \$22  = acc[1275:1254];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$256  = acc[241:220];
+          \$23  = acc[241:220];
       2'h1:
-          \a$256  = acc[593:572];
+          \$23  = acc[593:572];
       2'h2:
-          \a$256  = acc[945:924];
+          \$23  = acc[945:924];
       2'h3:
-          \a$256  = acc[1297:1276];
+          \$23  = acc[1297:1276];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$269  = acc[263:242];
+          \$24  = acc[263:242];
       2'h1:
-          \a$269  = acc[615:594];
+          \$24  = acc[615:594];
       2'h2:
-          \a$269  = acc[967:946];
+          \$24  = acc[967:946];
       2'h3:
-          \a$269  = acc[1319:1298];
+          \$24  = acc[1319:1298];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$282  = acc[285:264];
+          \$25  = acc[285:264];
       2'h1:
-          \a$282  = acc[637:616];
+          \$25  = acc[637:616];
       2'h2:
-          \a$282  = acc[989:968];
+          \$25  = acc[989:968];
       2'h3:
-          \a$282  = acc[1341:1320];
+          \$25  = acc[1341:1320];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$295  = acc[307:286];
+          \$26  = acc[307:286];
       2'h1:
-          \a$295  = acc[659:638];
+          \$26  = acc[659:638];
       2'h2:
-          \a$295  = acc[1011:990];
+          \$26  = acc[1011:990];
       2'h3:
-          \a$295  = acc[1363:1342];
+          \$26  = acc[1363:1342];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$308  = acc[329:308];
+          \$27  = acc[329:308];
       2'h1:
-          \a$308  = acc[681:660];
+          \$27  = acc[681:660];
       2'h2:
-          \a$308  = acc[1033:1012];
+          \$27  = acc[1033:1012];
       2'h3:
-          \a$308  = acc[1385:1364];
+          \$27  = acc[1385:1364];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
     (* full_case = 1 *)
-    casez (step)
+    casez (next_step)
       2'h0:
-          \a$321  = acc[351:330];
+          \$28  = acc[351:330];
       2'h1:
-          \a$321  = acc[703:682];
+          \$28  = acc[703:682];
       2'h2:
-          \a$321  = acc[1055:1034];
+          \$28  = acc[1055:1034];
       2'h3:
-          \a$321  = acc[1407:1386];
+          \$28  = acc[1407:1386];
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    \$84  = \$10 [31:0];
-    if (\start$475 ) begin
-      \$84  = 32'd0;
+    \$100  = \$10 [31:0];
+    if (\start$492 ) begin
+      \$100  = 32'd0;
     end
     if (core_rst) begin
-      \$84  = 32'd0;
+      \$100  = 32'd0;
     end
     if (rst) begin
-      \$84  = 32'd0;
+      \$100  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    \$85  = \$12 [31:0];
-    if (\start$475 ) begin
-      \$85  = 32'd0;
+    \$101  = \$12 [31:0];
+    if (\start$492 ) begin
+      \$101  = 32'd0;
     end
     if (core_rst) begin
-      \$85  = 32'd0;
+      \$101  = 32'd0;
     end
     if (rst) begin
-      \$85  = 32'd0;
+      \$101  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    \$86  = sat_current;
+    \$102  = \$13 ;
+    if (core_rst) begin
+      \$102  = 22'h000000;
+    end
+    if (rst) begin
+      \$102  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$103  = \$14 ;
+    if (core_rst) begin
+      \$103  = 22'h000000;
+    end
+    if (rst) begin
+      \$103  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$104  = \$15 ;
+    if (core_rst) begin
+      \$104  = 22'h000000;
+    end
+    if (rst) begin
+      \$104  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$105  = \$16 ;
+    if (core_rst) begin
+      \$105  = 22'h000000;
+    end
+    if (rst) begin
+      \$105  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$106  = \$17 ;
+    if (core_rst) begin
+      \$106  = 22'h000000;
+    end
+    if (rst) begin
+      \$106  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$107  = \$18 ;
+    if (core_rst) begin
+      \$107  = 22'h000000;
+    end
+    if (rst) begin
+      \$107  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$108  = \$19 ;
+    if (core_rst) begin
+      \$108  = 22'h000000;
+    end
+    if (rst) begin
+      \$108  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$109  = \$20 ;
+    if (core_rst) begin
+      \$109  = 22'h000000;
+    end
+    if (rst) begin
+      \$109  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$110  = \$21 ;
+    if (core_rst) begin
+      \$110  = 22'h000000;
+    end
+    if (rst) begin
+      \$110  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$111  = \$22 ;
+    if (core_rst) begin
+      \$111  = 22'h000000;
+    end
+    if (rst) begin
+      \$111  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$112  = \$23 ;
+    if (core_rst) begin
+      \$112  = 22'h000000;
+    end
+    if (rst) begin
+      \$112  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$113  = \$24 ;
+    if (core_rst) begin
+      \$113  = 22'h000000;
+    end
+    if (rst) begin
+      \$113  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$114  = \$25 ;
+    if (core_rst) begin
+      \$114  = 22'h000000;
+    end
+    if (rst) begin
+      \$114  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$115  = \$26 ;
+    if (core_rst) begin
+      \$115  = 22'h000000;
+    end
+    if (rst) begin
+      \$115  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$116  = \$27 ;
+    if (core_rst) begin
+      \$116  = 22'h000000;
+    end
+    if (rst) begin
+      \$116  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$117  = \$28 ;
+    if (core_rst) begin
+      \$117  = 22'h000000;
+    end
+    if (rst) begin
+      \$117  = 22'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
+    \$118  = sat_current;
     if (unit_valid) begin
       (* full_case = 1 *)
       casez (layer)
         2'h0:
-            \$86 [31:0] = \$46 [31:0];
+            \$118 [31:0] = \$62 [31:0];
         2'h1:
-            \$86 [63:32] = \$46 [31:0];
+            \$118 [63:32] = \$62 [31:0];
         2'h2:
-            \$86 [95:64] = \$46 [31:0];
+            \$118 [95:64] = \$62 [31:0];
         2'h3:
-            \$86 [127:96] = \$46 [31:0];
+            \$118 [127:96] = \$62 [31:0];
       endcase
     end
-    if (\start$475 ) begin
-      \$86 [31:0] = 32'd0;
-      \$86 [63:32] = 32'd0;
-      \$86 [95:64] = 32'd0;
-      \$86 [127:96] = 32'd0;
+    if (\start$492 ) begin
+      \$118 [31:0] = 32'd0;
+      \$118 [63:32] = 32'd0;
+      \$118 [95:64] = 32'd0;
+      \$118 [127:96] = 32'd0;
     end
     if (core_rst) begin
-      \$86  = 128'h00000000000000000000000000000000;
+      \$118  = 128'h00000000000000000000000000000000;
     end
     if (rst) begin
-      \$86  = 128'h00000000000000000000000000000000;
+      \$118  = 128'h00000000000000000000000000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    \$87  = sat_membrane;
+    \$119  = sat_membrane;
     if (unit_valid) begin
       (* full_case = 1 *)
       casez (layer)
         2'h0:
-            \$87 [31:0] = \$80 [31:0];
+            \$119 [31:0] = \$96 [31:0];
         2'h1:
-            \$87 [63:32] = \$80 [31:0];
+            \$119 [63:32] = \$96 [31:0];
         2'h2:
-            \$87 [95:64] = \$80 [31:0];
+            \$119 [95:64] = \$96 [31:0];
         2'h3:
-            \$87 [127:96] = \$80 [31:0];
+            \$119 [127:96] = \$96 [31:0];
       endcase
     end
-    if (\start$475 ) begin
-      \$87 [31:0] = 32'd0;
-      \$87 [63:32] = 32'd0;
-      \$87 [95:64] = 32'd0;
-      \$87 [127:96] = 32'd0;
+    if (\start$492 ) begin
+      \$119 [31:0] = 32'd0;
+      \$119 [63:32] = 32'd0;
+      \$119 [95:64] = 32'd0;
+      \$119 [127:96] = 32'd0;
     end
     if (core_rst) begin
-      \$87  = 128'h00000000000000000000000000000000;
+      \$119  = 128'h00000000000000000000000000000000;
     end
     if (rst) begin
-      \$87  = 128'h00000000000000000000000000000000;
+      \$119  = 128'h00000000000000000000000000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$2 ) begin end
-    \$88  = sat_output;
+    \$120  = sat_output;
     if (act_valid) begin
-      \$88  = \$81 [31:0];
+      \$120  = \$97 [31:0];
     end
-    if (\start$475 ) begin
-      \$88  = 32'd0;
+    if (\start$492 ) begin
+      \$120  = 32'd0;
     end
     if (core_rst) begin
-      \$88  = 32'd0;
+      \$120  = 32'd0;
     end
     if (rst) begin
-      \$88  = 32'd0;
+      \$120  = 32'd0;
     end
   end
   assign \tokens__payload$1  = tokens__payload;
@@ -4788,20 +5046,20 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   assign g_r__addr = gain_addr[8:0];
   assign g_r__data = gain_data;
   assign mem_wr_addr = \port__addr$38 ;
-  assign port__data = { \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
-  assign mem_wr_data = { \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+  assign port__data = { \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
+  assign mem_wr_data = { \port$3005$0 , \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
   assign \port__addr$45  = \port__addr$38 [4:0];
-  assign \port__data$46  = { \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+  assign \port__data$46  = { \port$3005$0 , \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
   assign \port__addr$48  = \port__addr$38 [4:0];
-  assign \port__data$49  = { \port$2987$0 [15:0], \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+  assign \port__data$49  = { \port$2995$0 [15:0], \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
   assign \port__addr$51  = \port__addr$38 [4:0];
-  assign \port__data$52  = { \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+  assign \port__data$52  = { \port$3005$0 , \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
   assign \port__addr$54  = \port__addr$38 [4:0];
-  assign \port__data$55  = { \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+  assign \port__data$55  = { \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
   assign \port__addr$57  = \port__addr$38 [4:0];
-  assign \port__data$58  = { \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0 , \port$2981$0 , \port$2979$0 , \port$2977$0 , \port$2975$0  };
+  assign \port__data$58  = { \port$3005$0 , \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
   assign \port__addr$60  = \port__addr$38 [8:0];
-  assign \port__data$61  = \port$2975$0 [15:0];
+  assign \port__data$61  = \port$2983$0 [15:0];
   assign pe_clear = clear;
   assign det_clear = \clear$65 ;
   assign length = det_length;
@@ -4828,6 +5086,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   assign \$signature__addr$107  = w_addr[11:0];
   assign \$signature__data$110  = w_data;
   assign step_valid = valid;
+  assign a_ahead_0 = a;
   assign step_s1 = \s1$117 ;
   assign step_g = g;
   assign n_in = n;
@@ -4839,201 +5098,216 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   assign \lif$134  = lif;
   assign \prod_shift$136  = prod_shift;
   assign \valid$137  = valid;
-  assign \s1$140  = \s1$117 ;
-  assign \g$141  = g;
-  assign \n$142  = n;
-  assign \rowsum$143  = \port__data$124 [43:22];
-  assign \bias$144  = \port__data$126 [47:24];
-  assign \beta$145  = \port__data$128 [25:13];
-  assign \threshold$146  = \port__data$130 [47:24];
-  assign \norm$147  = norm;
-  assign \lif$148  = lif;
-  assign \prod_shift$149  = prod_shift;
-  assign \valid$150  = valid;
-  assign \s1$153  = \s1$117 ;
-  assign \g$154  = g;
-  assign \n$155  = n;
-  assign \rowsum$156  = \port__data$124 [65:44];
-  assign \bias$157  = \port__data$126 [71:48];
-  assign \beta$158  = \port__data$128 [38:26];
-  assign \threshold$159  = \port__data$130 [71:48];
-  assign \norm$160  = norm;
-  assign \lif$161  = lif;
-  assign \prod_shift$162  = prod_shift;
-  assign \valid$163  = valid;
-  assign \s1$166  = \s1$117 ;
-  assign \g$167  = g;
-  assign \n$168  = n;
-  assign \rowsum$169  = \port__data$124 [87:66];
-  assign \bias$170  = \port__data$126 [95:72];
-  assign \beta$171  = \port__data$128 [51:39];
-  assign \threshold$172  = \port__data$130 [95:72];
-  assign \norm$173  = norm;
-  assign \lif$174  = lif;
-  assign \prod_shift$175  = prod_shift;
-  assign \valid$176  = valid;
-  assign \s1$179  = \s1$117 ;
-  assign \g$180  = g;
-  assign \n$181  = n;
-  assign \rowsum$182  = \port__data$124 [109:88];
-  assign \bias$183  = \port__data$126 [119:96];
-  assign \beta$184  = \port__data$128 [64:52];
-  assign \threshold$185  = \port__data$130 [119:96];
-  assign \norm$186  = norm;
-  assign \lif$187  = lif;
-  assign \prod_shift$188  = prod_shift;
-  assign \valid$189  = valid;
-  assign \s1$192  = \s1$117 ;
-  assign \g$193  = g;
-  assign \n$194  = n;
-  assign \rowsum$195  = \port__data$124 [131:110];
-  assign \bias$196  = \port__data$126 [143:120];
-  assign \beta$197  = \port__data$128 [77:65];
-  assign \threshold$198  = \port__data$130 [143:120];
-  assign \norm$199  = norm;
-  assign \lif$200  = lif;
-  assign \prod_shift$201  = prod_shift;
-  assign \valid$202  = valid;
-  assign \s1$205  = \s1$117 ;
-  assign \g$206  = g;
-  assign \n$207  = n;
-  assign \rowsum$208  = \port__data$124 [153:132];
-  assign \bias$209  = \port__data$126 [167:144];
-  assign \beta$210  = \port__data$128 [90:78];
-  assign \threshold$211  = \port__data$130 [167:144];
-  assign \norm$212  = norm;
-  assign \lif$213  = lif;
-  assign \prod_shift$214  = prod_shift;
-  assign \valid$215  = valid;
-  assign \s1$218  = \s1$117 ;
-  assign \g$219  = g;
-  assign \n$220  = n;
-  assign \rowsum$221  = \port__data$124 [175:154];
-  assign \bias$222  = \port__data$126 [191:168];
-  assign \beta$223  = \port__data$128 [103:91];
-  assign \threshold$224  = \port__data$130 [191:168];
-  assign \norm$225  = norm;
-  assign \lif$226  = lif;
-  assign \prod_shift$227  = prod_shift;
-  assign \valid$228  = valid;
-  assign \s1$231  = \s1$117 ;
-  assign \g$232  = g;
-  assign \n$233  = n;
-  assign \rowsum$234  = \port__data$124 [197:176];
-  assign \bias$235  = \port__data$126 [215:192];
-  assign \beta$236  = \port__data$128 [116:104];
-  assign \threshold$237  = \port__data$130 [215:192];
-  assign \norm$238  = norm;
-  assign \lif$239  = lif;
-  assign \prod_shift$240  = prod_shift;
-  assign \valid$241  = valid;
-  assign \s1$244  = \s1$117 ;
-  assign \g$245  = g;
-  assign \n$246  = n;
-  assign \rowsum$247  = \port__data$124 [219:198];
-  assign \bias$248  = \port__data$126 [239:216];
-  assign \beta$249  = \port__data$128 [129:117];
-  assign \threshold$250  = \port__data$130 [239:216];
-  assign \norm$251  = norm;
-  assign \lif$252  = lif;
-  assign \prod_shift$253  = prod_shift;
-  assign \valid$254  = valid;
-  assign \s1$257  = \s1$117 ;
-  assign \g$258  = g;
-  assign \n$259  = n;
-  assign \rowsum$260  = \port__data$124 [241:220];
-  assign \bias$261  = \port__data$126 [263:240];
-  assign \beta$262  = \port__data$128 [142:130];
-  assign \threshold$263  = \port__data$130 [263:240];
-  assign \norm$264  = norm;
-  assign \lif$265  = lif;
-  assign \prod_shift$266  = prod_shift;
-  assign \valid$267  = valid;
-  assign \s1$270  = \s1$117 ;
-  assign \g$271  = g;
-  assign \n$272  = n;
-  assign \rowsum$273  = \port__data$124 [263:242];
-  assign \bias$274  = \port__data$126 [287:264];
-  assign \beta$275  = \port__data$128 [155:143];
-  assign \threshold$276  = \port__data$130 [287:264];
-  assign \norm$277  = norm;
-  assign \lif$278  = lif;
-  assign \prod_shift$279  = prod_shift;
-  assign \valid$280  = valid;
-  assign \s1$283  = \s1$117 ;
-  assign \g$284  = g;
-  assign \n$285  = n;
-  assign \rowsum$286  = \port__data$124 [285:264];
-  assign \bias$287  = \port__data$126 [311:288];
-  assign \beta$288  = \port__data$128 [168:156];
-  assign \threshold$289  = \port__data$130 [311:288];
-  assign \norm$290  = norm;
-  assign \lif$291  = lif;
-  assign \prod_shift$292  = prod_shift;
-  assign \valid$293  = valid;
-  assign \s1$296  = \s1$117 ;
-  assign \g$297  = g;
-  assign \n$298  = n;
-  assign \rowsum$299  = \port__data$124 [307:286];
-  assign \bias$300  = \port__data$126 [335:312];
-  assign \beta$301  = \port__data$128 [181:169];
-  assign \threshold$302  = \port__data$130 [335:312];
-  assign \norm$303  = norm;
-  assign \lif$304  = lif;
-  assign \prod_shift$305  = prod_shift;
-  assign \valid$306  = valid;
+  assign a_ahead_1 = \a$139 ;
+  assign \s1$141  = \s1$117 ;
+  assign \g$142  = g;
+  assign \n$143  = n;
+  assign \rowsum$144  = \port__data$124 [43:22];
+  assign \bias$145  = \port__data$126 [47:24];
+  assign \beta$146  = \port__data$128 [25:13];
+  assign \threshold$147  = \port__data$130 [47:24];
+  assign \norm$148  = norm;
+  assign \lif$149  = lif;
+  assign \prod_shift$150  = prod_shift;
+  assign \valid$151  = valid;
+  assign a_ahead_2 = \a$153 ;
+  assign \s1$155  = \s1$117 ;
+  assign \g$156  = g;
+  assign \n$157  = n;
+  assign \rowsum$158  = \port__data$124 [65:44];
+  assign \bias$159  = \port__data$126 [71:48];
+  assign \beta$160  = \port__data$128 [38:26];
+  assign \threshold$161  = \port__data$130 [71:48];
+  assign \norm$162  = norm;
+  assign \lif$163  = lif;
+  assign \prod_shift$164  = prod_shift;
+  assign \valid$165  = valid;
+  assign a_ahead_3 = \a$167 ;
+  assign \s1$169  = \s1$117 ;
+  assign \g$170  = g;
+  assign \n$171  = n;
+  assign \rowsum$172  = \port__data$124 [87:66];
+  assign \bias$173  = \port__data$126 [95:72];
+  assign \beta$174  = \port__data$128 [51:39];
+  assign \threshold$175  = \port__data$130 [95:72];
+  assign \norm$176  = norm;
+  assign \lif$177  = lif;
+  assign \prod_shift$178  = prod_shift;
+  assign \valid$179  = valid;
+  assign a_ahead_4 = \a$181 ;
+  assign \s1$183  = \s1$117 ;
+  assign \g$184  = g;
+  assign \n$185  = n;
+  assign \rowsum$186  = \port__data$124 [109:88];
+  assign \bias$187  = \port__data$126 [119:96];
+  assign \beta$188  = \port__data$128 [64:52];
+  assign \threshold$189  = \port__data$130 [119:96];
+  assign \norm$190  = norm;
+  assign \lif$191  = lif;
+  assign \prod_shift$192  = prod_shift;
+  assign \valid$193  = valid;
+  assign a_ahead_5 = \a$195 ;
+  assign \s1$197  = \s1$117 ;
+  assign \g$198  = g;
+  assign \n$199  = n;
+  assign \rowsum$200  = \port__data$124 [131:110];
+  assign \bias$201  = \port__data$126 [143:120];
+  assign \beta$202  = \port__data$128 [77:65];
+  assign \threshold$203  = \port__data$130 [143:120];
+  assign \norm$204  = norm;
+  assign \lif$205  = lif;
+  assign \prod_shift$206  = prod_shift;
+  assign \valid$207  = valid;
+  assign a_ahead_6 = \a$209 ;
+  assign \s1$211  = \s1$117 ;
+  assign \g$212  = g;
+  assign \n$213  = n;
+  assign \rowsum$214  = \port__data$124 [153:132];
+  assign \bias$215  = \port__data$126 [167:144];
+  assign \beta$216  = \port__data$128 [90:78];
+  assign \threshold$217  = \port__data$130 [167:144];
+  assign \norm$218  = norm;
+  assign \lif$219  = lif;
+  assign \prod_shift$220  = prod_shift;
+  assign \valid$221  = valid;
+  assign a_ahead_7 = \a$223 ;
+  assign \s1$225  = \s1$117 ;
+  assign \g$226  = g;
+  assign \n$227  = n;
+  assign \rowsum$228  = \port__data$124 [175:154];
+  assign \bias$229  = \port__data$126 [191:168];
+  assign \beta$230  = \port__data$128 [103:91];
+  assign \threshold$231  = \port__data$130 [191:168];
+  assign \norm$232  = norm;
+  assign \lif$233  = lif;
+  assign \prod_shift$234  = prod_shift;
+  assign \valid$235  = valid;
+  assign a_ahead_8 = \a$237 ;
+  assign \s1$239  = \s1$117 ;
+  assign \g$240  = g;
+  assign \n$241  = n;
+  assign \rowsum$242  = \port__data$124 [197:176];
+  assign \bias$243  = \port__data$126 [215:192];
+  assign \beta$244  = \port__data$128 [116:104];
+  assign \threshold$245  = \port__data$130 [215:192];
+  assign \norm$246  = norm;
+  assign \lif$247  = lif;
+  assign \prod_shift$248  = prod_shift;
+  assign \valid$249  = valid;
+  assign a_ahead_9 = \a$251 ;
+  assign \s1$253  = \s1$117 ;
+  assign \g$254  = g;
+  assign \n$255  = n;
+  assign \rowsum$256  = \port__data$124 [219:198];
+  assign \bias$257  = \port__data$126 [239:216];
+  assign \beta$258  = \port__data$128 [129:117];
+  assign \threshold$259  = \port__data$130 [239:216];
+  assign \norm$260  = norm;
+  assign \lif$261  = lif;
+  assign \prod_shift$262  = prod_shift;
+  assign \valid$263  = valid;
+  assign a_ahead_10 = \a$265 ;
+  assign \s1$267  = \s1$117 ;
+  assign \g$268  = g;
+  assign \n$269  = n;
+  assign \rowsum$270  = \port__data$124 [241:220];
+  assign \bias$271  = \port__data$126 [263:240];
+  assign \beta$272  = \port__data$128 [142:130];
+  assign \threshold$273  = \port__data$130 [263:240];
+  assign \norm$274  = norm;
+  assign \lif$275  = lif;
+  assign \prod_shift$276  = prod_shift;
+  assign \valid$277  = valid;
+  assign a_ahead_11 = \a$279 ;
+  assign \s1$281  = \s1$117 ;
+  assign \g$282  = g;
+  assign \n$283  = n;
+  assign \rowsum$284  = \port__data$124 [263:242];
+  assign \bias$285  = \port__data$126 [287:264];
+  assign \beta$286  = \port__data$128 [155:143];
+  assign \threshold$287  = \port__data$130 [287:264];
+  assign \norm$288  = norm;
+  assign \lif$289  = lif;
+  assign \prod_shift$290  = prod_shift;
+  assign \valid$291  = valid;
+  assign a_ahead_12 = \a$293 ;
+  assign \s1$295  = \s1$117 ;
+  assign \g$296  = g;
+  assign \n$297  = n;
+  assign \rowsum$298  = \port__data$124 [285:264];
+  assign \bias$299  = \port__data$126 [311:288];
+  assign \beta$300  = \port__data$128 [168:156];
+  assign \threshold$301  = \port__data$130 [311:288];
+  assign \norm$302  = norm;
+  assign \lif$303  = lif;
+  assign \prod_shift$304  = prod_shift;
+  assign \valid$305  = valid;
+  assign a_ahead_13 = \a$307 ;
   assign \s1$309  = \s1$117 ;
   assign \g$310  = g;
   assign \n$311  = n;
-  assign \rowsum$312  = \port__data$124 [329:308];
-  assign \bias$313  = \port__data$126 [359:336];
-  assign \beta$314  = \port__data$128 [194:182];
-  assign \threshold$315  = \port__data$130 [359:336];
+  assign \rowsum$312  = \port__data$124 [307:286];
+  assign \bias$313  = \port__data$126 [335:312];
+  assign \beta$314  = \port__data$128 [181:169];
+  assign \threshold$315  = \port__data$130 [335:312];
   assign \norm$316  = norm;
   assign \lif$317  = lif;
   assign \prod_shift$318  = prod_shift;
   assign \valid$319  = valid;
-  assign \s1$322  = \s1$117 ;
-  assign \g$323  = g;
-  assign \n$324  = n;
-  assign \rowsum$325  = \port__data$124 [351:330];
-  assign \bias$326  = \port__data$126 [383:360];
-  assign \beta$327  = \port__data$128 [207:195];
-  assign \threshold$328  = \port__data$130 [383:360];
-  assign \norm$329  = norm;
-  assign \lif$330  = lif;
-  assign \prod_shift$331  = prod_shift;
+  assign a_ahead_14 = \a$321 ;
+  assign \s1$323  = \s1$117 ;
+  assign \g$324  = g;
+  assign \n$325  = n;
+  assign \rowsum$326  = \port__data$124 [329:308];
+  assign \bias$327  = \port__data$126 [359:336];
+  assign \beta$328  = \port__data$128 [194:182];
+  assign \threshold$329  = \port__data$130 [359:336];
+  assign \norm$330  = norm;
+  assign \lif$331  = lif;
+  assign \prod_shift$332  = prod_shift;
+  assign \valid$333  = valid;
+  assign a_ahead_15 = \a$335 ;
+  assign \s1$337  = \s1$117 ;
+  assign \g$338  = g;
+  assign \n$339  = n;
+  assign \rowsum$340  = \port__data$124 [351:330];
+  assign \bias$341  = \port__data$126 [383:360];
+  assign \beta$342  = \port__data$128 [207:195];
+  assign \threshold$343  = \port__data$130 [383:360];
+  assign \norm$344  = norm;
+  assign \lif$345  = lif;
+  assign \prod_shift$346  = prod_shift;
   assign back_start = start;
   assign idle = back_idle;
   assign neu_load = load;
   assign cols = ncols;
   assign nbase = base;
-  assign \par$358  = layer[0];
-  assign \lif$359  = lif;
+  assign \par$373  = layer[0];
+  assign \lif$374  = lif;
   assign out_valid = unit_valid;
-  assign unit_spk = { \spk$378 , \spk$377 , \spk$376 , \spk$375 , \spk$374 , \spk$373 , \spk$372 , \spk$371 , \spk$370 , \spk$369 , \spk$368 , \spk$367 , \spk$366 , \spk$365 , \spk$364 , spk };
-  assign \port__data$380  = out_bias;
-  assign det_valid = \valid$381 ;
-  assign det_index = \index$383 ;
+  assign unit_spk = { \spk$393 , \spk$392 , \spk$391 , \spk$390 , \spk$389 , \spk$388 , \spk$387 , \spk$386 , \spk$385 , \spk$384 , \spk$383 , \spk$382 , \spk$381 , \spk$380 , \spk$379 , spk };
+  assign \port__data$395  = out_bias;
+  assign det_valid = \valid$396 ;
+  assign det_index = \index$398 ;
   assign det_word = word;
   assign det_spikes = spikes;
-  assign \act_t$390  = act_t;
-  assign \act_k$392  = act_k;
-  assign \action$394  = action;
-  assign \$signature__addr$412  = \index$383 [6:0];
-  assign \y_addr$413  = \index$383 ;
-  assign \$signature__data$414  = word;
-  assign \y_data$415  = word;
+  assign \act_t$405  = act_t;
+  assign \act_k$407  = act_k;
+  assign \action$409  = action;
+  assign \$signature__addr$427  = \index$398 [6:0];
+  assign \y_addr$428  = \index$398 ;
+  assign \$signature__data$429  = word;
+  assign \y_data$430  = word;
   assign \$signature__en  = y_en[0];
-  assign \$signature__addr$418  = det_length[6:0];
-  assign \list_addr$419  = det_length;
-  assign \$signature__data$420  = \index$383 ;
-  assign \list_data$421  = \index$383 ;
-  assign \$signature__addr$424  = \index$383 [6:0];
-  assign \$signature__data$425  = word;
-  assign \$signature__en$426  = y_en[1];
-  assign \$signature__addr$427  = det_length[6:0];
-  assign \$signature__data$428  = \index$383 ;
+  assign \$signature__addr$433  = det_length[6:0];
+  assign \list_addr$434  = det_length;
+  assign \$signature__data$435  = \index$398 ;
+  assign \list_data$436  = \index$398 ;
+  assign \$signature__addr$439  = \index$398 [6:0];
+  assign \$signature__data$440  = word;
+  assign \$signature__en$441  = y_en[1];
+  assign \$signature__addr$442  = det_length[6:0];
+  assign \$signature__data$443  = \index$398 ;
   assign \spike_counts[0]  = spike_counts[31:0];
   assign \spike_counts[1]  = spike_counts[63:32];
   assign \spike_counts[2]  = spike_counts[95:64];
@@ -5237,6 +5511,46 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   assign \y_data[1][0]  = y_data[15:8];
   assign \w_addr[0]  = w_addr;
   assign \w_data[0]  = w_data;
+  assign \out_bias[0]  = out_bias[23:0];
+  assign \out_bias[1]  = out_bias[47:24];
+  assign \out_bias[2]  = out_bias[71:48];
+  assign \out_bias[3]  = out_bias[95:72];
+  assign \out_bias[4]  = out_bias[119:96];
+  assign \out_bias[5]  = out_bias[143:120];
+  assign \out_bias[6]  = out_bias[167:144];
+  assign \out_bias[7]  = out_bias[191:168];
+  assign \out_bias[8]  = out_bias[215:192];
+  assign \out_bias[9]  = out_bias[239:216];
+  assign \out_bias[10]  = out_bias[263:240];
+  assign \out_bias[11]  = out_bias[287:264];
+  assign \out_bias[12]  = out_bias[311:288];
+  assign \out_bias[13]  = out_bias[335:312];
+  assign \out_bias[14]  = out_bias[359:336];
+  assign \out_bias[15]  = out_bias[383:360];
+  assign \word[0]  = word[1:0];
+  assign \word[1]  = word[3:2];
+  assign \word[2]  = word[5:4];
+  assign \word[3]  = word[7:6];
+  assign \det_word[0]  = word[1:0];
+  assign \det_word[1]  = word[3:2];
+  assign \det_word[2]  = word[5:4];
+  assign \det_word[3]  = word[7:6];
+  assign \unit_mem[0]  = unit_mem[23:0];
+  assign \unit_mem[1]  = unit_mem[47:24];
+  assign \unit_mem[2]  = unit_mem[71:48];
+  assign \unit_mem[3]  = unit_mem[95:72];
+  assign \unit_mem[4]  = unit_mem[119:96];
+  assign \unit_mem[5]  = unit_mem[143:120];
+  assign \unit_mem[6]  = unit_mem[167:144];
+  assign \unit_mem[7]  = unit_mem[191:168];
+  assign \unit_mem[8]  = unit_mem[215:192];
+  assign \unit_mem[9]  = unit_mem[239:216];
+  assign \unit_mem[10]  = unit_mem[263:240];
+  assign \unit_mem[11]  = unit_mem[287:264];
+  assign \unit_mem[12]  = unit_mem[311:288];
+  assign \unit_mem[13]  = unit_mem[335:312];
+  assign \unit_mem[14]  = unit_mem[359:336];
+  assign \unit_mem[15]  = unit_mem[383:360];
   assign \acc[0]  = acc[21:0];
   assign \acc[1]  = acc[43:22];
   assign \acc[2]  = acc[65:44];
@@ -5301,46 +5615,6 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   assign \acc[61]  = acc[1363:1342];
   assign \acc[62]  = acc[1385:1364];
   assign \acc[63]  = acc[1407:1386];
-  assign \out_bias[0]  = out_bias[23:0];
-  assign \out_bias[1]  = out_bias[47:24];
-  assign \out_bias[2]  = out_bias[71:48];
-  assign \out_bias[3]  = out_bias[95:72];
-  assign \out_bias[4]  = out_bias[119:96];
-  assign \out_bias[5]  = out_bias[143:120];
-  assign \out_bias[6]  = out_bias[167:144];
-  assign \out_bias[7]  = out_bias[191:168];
-  assign \out_bias[8]  = out_bias[215:192];
-  assign \out_bias[9]  = out_bias[239:216];
-  assign \out_bias[10]  = out_bias[263:240];
-  assign \out_bias[11]  = out_bias[287:264];
-  assign \out_bias[12]  = out_bias[311:288];
-  assign \out_bias[13]  = out_bias[335:312];
-  assign \out_bias[14]  = out_bias[359:336];
-  assign \out_bias[15]  = out_bias[383:360];
-  assign \word[0]  = word[1:0];
-  assign \word[1]  = word[3:2];
-  assign \word[2]  = word[5:4];
-  assign \word[3]  = word[7:6];
-  assign \det_word[0]  = word[1:0];
-  assign \det_word[1]  = word[3:2];
-  assign \det_word[2]  = word[5:4];
-  assign \det_word[3]  = word[7:6];
-  assign \unit_mem[0]  = unit_mem[23:0];
-  assign \unit_mem[1]  = unit_mem[47:24];
-  assign \unit_mem[2]  = unit_mem[71:48];
-  assign \unit_mem[3]  = unit_mem[95:72];
-  assign \unit_mem[4]  = unit_mem[119:96];
-  assign \unit_mem[5]  = unit_mem[143:120];
-  assign \unit_mem[6]  = unit_mem[167:144];
-  assign \unit_mem[7]  = unit_mem[191:168];
-  assign \unit_mem[8]  = unit_mem[215:192];
-  assign \unit_mem[9]  = unit_mem[239:216];
-  assign \unit_mem[10]  = unit_mem[263:240];
-  assign \unit_mem[11]  = unit_mem[287:264];
-  assign \unit_mem[12]  = unit_mem[311:288];
-  assign \unit_mem[13]  = unit_mem[335:312];
-  assign \unit_mem[14]  = unit_mem[359:336];
-  assign \unit_mem[15]  = unit_mem[383:360];
   assign \sat_current[0]  = sat_current[31:0];
   assign \sat_current[1]  = sat_current[63:32];
   assign \sat_current[2]  = sat_current[95:64];
@@ -5349,21 +5623,21 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   assign \sat_membrane[1]  = sat_membrane[63:32];
   assign \sat_membrane[2]  = sat_membrane[95:64];
   assign \sat_membrane[3]  = sat_membrane[127:96];
-  assign unit_mem[383:360] = \mem$411 ;
-  assign unit_mem[359:336] = \mem$410 ;
-  assign unit_mem[335:312] = \mem$409 ;
-  assign unit_mem[311:288] = \mem$408 ;
-  assign unit_mem[287:264] = \mem$407 ;
-  assign unit_mem[263:240] = \mem$406 ;
-  assign unit_mem[239:216] = \mem$405 ;
-  assign unit_mem[215:192] = \mem$404 ;
-  assign unit_mem[191:168] = \mem$403 ;
-  assign unit_mem[167:144] = \mem$402 ;
-  assign unit_mem[143:120] = \mem$401 ;
-  assign unit_mem[119:96] = \mem$400 ;
-  assign unit_mem[95:72] = \mem$399 ;
-  assign unit_mem[71:48] = \mem$398 ;
-  assign unit_mem[47:24] = \mem$397 ;
+  assign unit_mem[383:360] = \mem$426 ;
+  assign unit_mem[359:336] = \mem$425 ;
+  assign unit_mem[335:312] = \mem$424 ;
+  assign unit_mem[311:288] = \mem$423 ;
+  assign unit_mem[287:264] = \mem$422 ;
+  assign unit_mem[263:240] = \mem$421 ;
+  assign unit_mem[239:216] = \mem$420 ;
+  assign unit_mem[215:192] = \mem$419 ;
+  assign unit_mem[191:168] = \mem$418 ;
+  assign unit_mem[167:144] = \mem$417 ;
+  assign unit_mem[143:120] = \mem$416 ;
+  assign unit_mem[119:96] = \mem$415 ;
+  assign unit_mem[95:72] = \mem$414 ;
+  assign unit_mem[71:48] = \mem$413 ;
+  assign unit_mem[47:24] = \mem$412 ;
   assign unit_mem[23:0] = mem;
   assign y_data[15:8] = \$signature__data$104 ;
   assign y_data[7:0] = \$signature__data$100 ;
@@ -5902,7 +6176,7 @@ module \spinal_axi.core.feed (rst, in_data, w_data, j1, w_addr, useful, core_rst
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.neuron0 (rst, first, a, s1, g, bias, beta, threshold, rowsum, core_rst, n, norm, lif, prod_shift, valid, mem, out_valid, sat_z, sat_mem, spk, clk
+module \spinal_axi.core.neuron0 (rst, first, g, bias, beta, threshold, rowsum, core_rst, a, n, norm, lif, prod_shift, valid, s1, mem, out_valid, sat_z, sat_mem, spk, clk
 );
   reg \$auto$verilog_backend.cc:2542:dump_module$5 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$5 = 1'h0;
@@ -5910,10 +6184,6 @@ module \spinal_axi.core.neuron0 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -5926,6 +6196,8 @@ module \spinal_axi.core.neuron0 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire signed [21:0] rowsum;
   input core_rst;
   wire core_rst;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -5936,6 +6208,8 @@ module \spinal_axi.core.neuron0 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output out_valid;
@@ -6378,17 +6652,13 @@ module \spinal_axi.core.neuron0 (rst, first, a, s1, g, bias, beta, threshold, ro
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.neuron1 (rst, first, a, s1, g, bias, beta, threshold, rowsum, core_rst, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_axi.core.neuron1 (rst, first, g, bias, beta, threshold, rowsum, core_rst, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$6 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$6 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -6401,6 +6671,8 @@ module \spinal_axi.core.neuron1 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire signed [21:0] rowsum;
   input core_rst;
   wire core_rst;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -6411,6 +6683,8 @@ module \spinal_axi.core.neuron1 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -6852,17 +7126,13 @@ module \spinal_axi.core.neuron1 (rst, first, a, s1, g, bias, beta, threshold, ro
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.neuron10 (rst, first, a, s1, g, bias, beta, threshold, rowsum, core_rst, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_axi.core.neuron10 (rst, first, g, bias, beta, threshold, rowsum, core_rst, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$7 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$7 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -6875,6 +7145,8 @@ module \spinal_axi.core.neuron10 (rst, first, a, s1, g, bias, beta, threshold, r
   wire signed [21:0] rowsum;
   input core_rst;
   wire core_rst;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -6885,6 +7157,8 @@ module \spinal_axi.core.neuron10 (rst, first, a, s1, g, bias, beta, threshold, r
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -7326,17 +7600,13 @@ module \spinal_axi.core.neuron10 (rst, first, a, s1, g, bias, beta, threshold, r
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.neuron11 (rst, first, a, s1, g, bias, beta, threshold, rowsum, core_rst, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_axi.core.neuron11 (rst, first, g, bias, beta, threshold, rowsum, core_rst, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$8 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$8 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -7349,6 +7619,8 @@ module \spinal_axi.core.neuron11 (rst, first, a, s1, g, bias, beta, threshold, r
   wire signed [21:0] rowsum;
   input core_rst;
   wire core_rst;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -7359,6 +7631,8 @@ module \spinal_axi.core.neuron11 (rst, first, a, s1, g, bias, beta, threshold, r
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -7800,17 +8074,13 @@ module \spinal_axi.core.neuron11 (rst, first, a, s1, g, bias, beta, threshold, r
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.neuron12 (rst, first, a, s1, g, bias, beta, threshold, rowsum, core_rst, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_axi.core.neuron12 (rst, first, g, bias, beta, threshold, rowsum, core_rst, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$9 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$9 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -7823,6 +8093,8 @@ module \spinal_axi.core.neuron12 (rst, first, a, s1, g, bias, beta, threshold, r
   wire signed [21:0] rowsum;
   input core_rst;
   wire core_rst;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -7833,6 +8105,8 @@ module \spinal_axi.core.neuron12 (rst, first, a, s1, g, bias, beta, threshold, r
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -8274,17 +8548,13 @@ module \spinal_axi.core.neuron12 (rst, first, a, s1, g, bias, beta, threshold, r
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.neuron13 (rst, first, a, s1, g, bias, beta, threshold, rowsum, core_rst, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_axi.core.neuron13 (rst, first, g, bias, beta, threshold, rowsum, core_rst, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$10 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$10 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -8297,6 +8567,8 @@ module \spinal_axi.core.neuron13 (rst, first, a, s1, g, bias, beta, threshold, r
   wire signed [21:0] rowsum;
   input core_rst;
   wire core_rst;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -8307,6 +8579,8 @@ module \spinal_axi.core.neuron13 (rst, first, a, s1, g, bias, beta, threshold, r
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -8748,17 +9022,13 @@ module \spinal_axi.core.neuron13 (rst, first, a, s1, g, bias, beta, threshold, r
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.neuron14 (rst, first, a, s1, g, bias, beta, threshold, rowsum, core_rst, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_axi.core.neuron14 (rst, first, g, bias, beta, threshold, rowsum, core_rst, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$11 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$11 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -8771,6 +9041,8 @@ module \spinal_axi.core.neuron14 (rst, first, a, s1, g, bias, beta, threshold, r
   wire signed [21:0] rowsum;
   input core_rst;
   wire core_rst;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -8781,6 +9053,8 @@ module \spinal_axi.core.neuron14 (rst, first, a, s1, g, bias, beta, threshold, r
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -9222,17 +9496,13 @@ module \spinal_axi.core.neuron14 (rst, first, a, s1, g, bias, beta, threshold, r
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.neuron15 (rst, first, a, s1, g, bias, beta, threshold, rowsum, core_rst, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_axi.core.neuron15 (rst, first, g, bias, beta, threshold, rowsum, core_rst, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$12 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$12 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -9245,6 +9515,8 @@ module \spinal_axi.core.neuron15 (rst, first, a, s1, g, bias, beta, threshold, r
   wire signed [21:0] rowsum;
   input core_rst;
   wire core_rst;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -9255,6 +9527,8 @@ module \spinal_axi.core.neuron15 (rst, first, a, s1, g, bias, beta, threshold, r
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -9696,17 +9970,13 @@ module \spinal_axi.core.neuron15 (rst, first, a, s1, g, bias, beta, threshold, r
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.neuron2 (rst, first, a, s1, g, bias, beta, threshold, rowsum, core_rst, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_axi.core.neuron2 (rst, first, g, bias, beta, threshold, rowsum, core_rst, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$13 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$13 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -9719,6 +9989,8 @@ module \spinal_axi.core.neuron2 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire signed [21:0] rowsum;
   input core_rst;
   wire core_rst;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -9729,6 +10001,8 @@ module \spinal_axi.core.neuron2 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -10170,17 +10444,13 @@ module \spinal_axi.core.neuron2 (rst, first, a, s1, g, bias, beta, threshold, ro
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.neuron3 (rst, first, a, s1, g, bias, beta, threshold, rowsum, core_rst, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_axi.core.neuron3 (rst, first, g, bias, beta, threshold, rowsum, core_rst, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$14 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$14 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -10193,6 +10463,8 @@ module \spinal_axi.core.neuron3 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire signed [21:0] rowsum;
   input core_rst;
   wire core_rst;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -10203,6 +10475,8 @@ module \spinal_axi.core.neuron3 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -10644,17 +10918,13 @@ module \spinal_axi.core.neuron3 (rst, first, a, s1, g, bias, beta, threshold, ro
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.neuron4 (rst, first, a, s1, g, bias, beta, threshold, rowsum, core_rst, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_axi.core.neuron4 (rst, first, g, bias, beta, threshold, rowsum, core_rst, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$15 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$15 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -10667,6 +10937,8 @@ module \spinal_axi.core.neuron4 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire signed [21:0] rowsum;
   input core_rst;
   wire core_rst;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -10677,6 +10949,8 @@ module \spinal_axi.core.neuron4 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -11118,17 +11392,13 @@ module \spinal_axi.core.neuron4 (rst, first, a, s1, g, bias, beta, threshold, ro
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.neuron5 (rst, first, a, s1, g, bias, beta, threshold, rowsum, core_rst, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_axi.core.neuron5 (rst, first, g, bias, beta, threshold, rowsum, core_rst, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$16 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$16 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -11141,6 +11411,8 @@ module \spinal_axi.core.neuron5 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire signed [21:0] rowsum;
   input core_rst;
   wire core_rst;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -11151,6 +11423,8 @@ module \spinal_axi.core.neuron5 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -11592,17 +11866,13 @@ module \spinal_axi.core.neuron5 (rst, first, a, s1, g, bias, beta, threshold, ro
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.neuron6 (rst, first, a, s1, g, bias, beta, threshold, rowsum, core_rst, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_axi.core.neuron6 (rst, first, g, bias, beta, threshold, rowsum, core_rst, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$17 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$17 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -11615,6 +11885,8 @@ module \spinal_axi.core.neuron6 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire signed [21:0] rowsum;
   input core_rst;
   wire core_rst;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -11625,6 +11897,8 @@ module \spinal_axi.core.neuron6 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -12066,17 +12340,13 @@ module \spinal_axi.core.neuron6 (rst, first, a, s1, g, bias, beta, threshold, ro
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.neuron7 (rst, first, a, s1, g, bias, beta, threshold, rowsum, core_rst, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_axi.core.neuron7 (rst, first, g, bias, beta, threshold, rowsum, core_rst, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$18 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$18 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -12089,6 +12359,8 @@ module \spinal_axi.core.neuron7 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire signed [21:0] rowsum;
   input core_rst;
   wire core_rst;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -12099,6 +12371,8 @@ module \spinal_axi.core.neuron7 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -12540,17 +12814,13 @@ module \spinal_axi.core.neuron7 (rst, first, a, s1, g, bias, beta, threshold, ro
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.neuron8 (rst, first, a, s1, g, bias, beta, threshold, rowsum, core_rst, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_axi.core.neuron8 (rst, first, g, bias, beta, threshold, rowsum, core_rst, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$19 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$19 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -12563,6 +12833,8 @@ module \spinal_axi.core.neuron8 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire signed [21:0] rowsum;
   input core_rst;
   wire core_rst;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -12573,6 +12845,8 @@ module \spinal_axi.core.neuron8 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -13014,17 +13288,13 @@ module \spinal_axi.core.neuron8 (rst, first, a, s1, g, bias, beta, threshold, ro
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.neuron9 (rst, first, a, s1, g, bias, beta, threshold, rowsum, core_rst, n, norm, lif, prod_shift, valid, mem, sat_z, sat_mem, spk, clk);
+module \spinal_axi.core.neuron9 (rst, first, g, bias, beta, threshold, rowsum, core_rst, a, n, norm, lif, prod_shift, valid, s1, mem, sat_z, sat_mem, spk, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$20 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$20 = 1'h0;
   input rst;
   wire rst;
   input first;
   wire first;
-  input signed [21:0] a;
-  wire signed [21:0] a;
-  input [8:0] s1;
-  wire [8:0] s1;
   input [15:0] g;
   wire [15:0] g;
   input signed [23:0] bias;
@@ -13037,6 +13307,8 @@ module \spinal_axi.core.neuron9 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire signed [21:0] rowsum;
   input core_rst;
   wire core_rst;
+  input signed [21:0] a;
+  wire signed [21:0] a;
   input [7:0] n;
   wire [7:0] n;
   input norm;
@@ -13047,6 +13319,8 @@ module \spinal_axi.core.neuron9 (rst, first, a, s1, g, bias, beta, threshold, ro
   wire [3:0] prod_shift;
   input valid;
   wire valid;
+  input [8:0] s1;
+  wire [8:0] s1;
   output signed [23:0] mem;
   reg signed [23:0] mem = 24'h000000;
   output sat_z;
@@ -14371,9 +14645,9 @@ module \spinal_axi.core.pe (rst, core_rst, clear, acc, operand, weight, en, clk)
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_s1, step_g, gain_addr, gain_data, action, tokens__valid, core_rst, actions__ready, k_n_in, k_norm, k_lif, k_first, k_shift, busy, det_clear, tokens__ready, load_addr
-, load_data, load_en, start, pe_clear, issue, neu_load, step_valid, step, back_start, actions__valid, actions__payload, done, cycles, layer, skipped_inputs, spike_counts, wrow, index, nbase, ncols, act_t
-, act_k, det_length, det_s1, det_s2, det_spike_count, back_idle, clk);
+module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_g, gain_addr, gain_data, action, tokens__valid, core_rst, actions__ready, k_n_in, k_norm, k_lif, k_first, k_shift, busy, det_clear, tokens__ready, load_addr, load_data
+, load_en, start, pe_clear, issue, neu_load, step_valid, step, next_step, back_start, actions__valid, actions__payload, step_s1, done, cycles, layer, skipped_inputs, spike_counts, wrow, index, nbase, ncols
+, act_t, act_k, det_length, det_s1, det_s2, det_spike_count, back_idle, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$22 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$22 = 1'h0;
   input signed [7:0] tokens__payload;
@@ -14384,8 +14658,6 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
   wire [4:0] cols;
   output [5:0] const_addr;
   wire [5:0] const_addr;
-  output [8:0] step_s1;
-  reg [8:0] step_s1;
   output [15:0] step_g;
   reg [15:0] step_g;
   output [9:0] gain_addr;
@@ -14434,12 +14706,16 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
   reg step_valid;
   output [1:0] step;
   reg [1:0] step;
+  output [1:0] next_step;
+  reg [1:0] next_step;
   output back_start;
   reg back_start;
   output actions__valid;
   reg actions__valid;
   output signed [23:0] actions__payload;
   reg signed [23:0] actions__payload;
+  output [8:0] step_s1;
+  reg [8:0] step_s1 = 9'h000;
   output done;
   reg done = 1'h0;
   output [31:0] cycles;
@@ -14479,8 +14755,8 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
   wire \$11 ;
   wire \$12 ;
   wire \$13 ;
-  wire \$14 ;
-  wire \$15 ;
+  wire [8:0] \$14 ;
+  wire [8:0] \$15 ;
   wire \$16 ;
   wire \$17 ;
   wire \$18 ;
@@ -14489,77 +14765,82 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
   wire \$20 ;
   wire \$21 ;
   wire \$22 ;
-  wire [32:0] \$23 ;
+  wire \$23 ;
   wire \$24 ;
-  wire [7:0] \$25 ;
-  wire [7:0] \$26 ;
-  wire \$27 ;
-  wire [3:0] \$28 ;
-  wire \$29 ;
+  wire \$25 ;
+  reg [8:0] \$26 ;
+  wire [32:0] \$27 ;
+  wire \$28 ;
+  wire [7:0] \$29 ;
   wire [3:0] \$3 ;
-  wire \$30 ;
-  wire [8:0] \$31 ;
-  wire [8:0] \$32 ;
+  wire [7:0] \$30 ;
+  wire \$31 ;
+  wire [3:0] \$32 ;
   wire \$33 ;
-  wire [8:0] \$34 ;
-  wire [33:0] \$35 ;
+  wire \$34 ;
+  wire [8:0] \$35 ;
   wire [8:0] \$36 ;
-  wire [8:0] \$37 ;
-  wire [9:0] \$38 ;
-  wire \$39 ;
+  wire \$37 ;
+  wire [8:0] \$38 ;
+  wire [33:0] \$39 ;
   reg [8:0] \$4 ;
   wire [8:0] \$40 ;
-  wire \$41 ;
-  wire [4:0] \$42 ;
+  wire [8:0] \$41 ;
+  wire [9:0] \$42 ;
   wire \$43 ;
-  wire [4:0] \$44 ;
-  wire [12:0] \$45 ;
-  wire [8:0] \$46 ;
+  wire [8:0] \$44 ;
+  wire \$45 ;
+  wire [4:0] \$46 ;
   wire \$47 ;
-  wire [2:0] \$48 ;
-  wire \$49 ;
+  wire [4:0] \$48 ;
+  wire [12:0] \$49 ;
   wire [7:0] \$5 ;
-  wire [3:0] \$50 ;
-  wire [3:0] \$51 ;
-  wire \$52 ;
-  wire [3:0] \$53 ;
-  wire \$54 ;
-  reg \$55 ;
-  reg [31:0] \$56 ;
-  reg [6:0] \$57 ;
-  reg [2:0] \$58 ;
-  reg [1:0] \$59 ;
+  wire [8:0] \$50 ;
+  wire \$51 ;
+  wire [2:0] \$52 ;
+  wire \$53 ;
+  wire [3:0] \$54 ;
+  wire [3:0] \$55 ;
+  wire \$56 ;
+  wire [3:0] \$57 ;
+  wire \$58 ;
+  reg [8:0] \$59 ;
   wire \$6 ;
-  reg [31:0] \$60 ;
-  reg [383:0] \$61 ;
-  reg [3:0] \$62 ;
-  reg [7:0] \$63 ;
-  reg [3:0] \$64 ;
-  reg [11:0] \$65 ;
-  reg [7:0] \$66 ;
-  reg [7:0] \$67 ;
-  reg \$68 ;
-  reg [8:0] \$69 ;
+  reg \$60 ;
+  reg [31:0] \$61 ;
+  reg [6:0] \$62 ;
+  reg [2:0] \$63 ;
+  reg [1:0] \$64 ;
+  reg [31:0] \$65 ;
+  reg [383:0] \$66 ;
+  reg [3:0] \$67 ;
+  reg [7:0] \$68 ;
+  reg [3:0] \$69 ;
   wire \$7 ;
-  reg [10:0] \$70 ;
-  reg [8:0] \$71 ;
-  reg [10:0] \$72 ;
-  reg [8:0] \$73 ;
-  reg [10:0] \$74 ;
-  reg [8:0] \$75 ;
-  reg [10:0] \$76 ;
-  reg [15:0] \$77 ;
-  reg [15:0] \$78 ;
-  reg [15:0] \$79 ;
+  reg [11:0] \$70 ;
+  reg [7:0] \$71 ;
+  reg [7:0] \$72 ;
+  reg \$73 ;
+  reg [8:0] \$74 ;
+  reg [10:0] \$75 ;
+  reg [8:0] \$76 ;
+  reg [10:0] \$77 ;
+  reg [8:0] \$78 ;
+  reg [10:0] \$79 ;
   wire \$8 ;
-  reg [15:0] \$80 ;
-  reg [3:0] \$81 ;
-  reg [7:0] \$82 ;
-  reg [4:0] \$83 ;
-  reg [2:0] \$84 ;
-  reg [2:0] \$85 ;
+  reg [8:0] \$80 ;
+  reg [10:0] \$81 ;
+  reg [15:0] \$82 ;
+  reg [15:0] \$83 ;
+  reg [15:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg [3:0] \$86 ;
+  reg [7:0] \$87 ;
+  reg [4:0] \$88 ;
+  reg [2:0] \$89 ;
   wire \$9 ;
-  wire [4:0] \cols$53 ;
+  reg [2:0] \$90 ;
+  wire [4:0] \cols$48 ;
   (* init = 8'h00 *)
   wire [7:0] count;
   reg counting;
@@ -14636,114 +14917,123 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
   reg [7:0] tile_base = 8'h00;
   (* init = 12'h000 *)
   wire [11:0] tile_wrow;
+  assign \$5  = 1'h1 << load_t;
+  assign \$6  = load_j == 6'h3f;
+  assign \$7  = load_t == 2'h3;
+  assign \$8  = | load_j;
   assign \$9  = tokens__valid | \$8 ;
   assign \$10  = | load_t;
   assign \$11  = \$9  | \$10 ;
   assign \$12  = index < n_act;
   assign \$13  = index == 2'h3;
-  assign \$14  = ! fsm_state;
-  assign \$15  = fsm_state == 1'h1;
-  assign \$16  = fsm_state == 2'h2;
-  assign \$17  = fsm_state == 2'h3;
-  assign \$18  = fsm_state == 3'h4;
-  assign \$19  = fsm_state == 3'h5;
-  assign \$20  = fsm_state == 3'h6;
-  assign \$21  = fsm_state == 3'h7;
-  assign \$22  = fsm_state == 4'h8;
-  assign \$23  = cycles + 1'h1;
-  assign \$24  = load_j == 6'h3f;
-  assign \$25  = load_j + 1'h1;
-  assign \$26  = \$24  ? 8'h00 : \$25 ;
-  assign \$27  = load_j == 6'h3f;
-  assign \$28  = load_t + 1'h1;
-  assign \$29  = load_t == 2'h3;
-  assign \$30  = | index;
-  assign \$31  = index - 1'h1;
-  assign \$32  = index + 1'h1;
-  assign \$33  = index == 3'h4;
-  assign \$34  = k_n_in - n_act;
-  assign \$35  = $signed({ 1'h0, skipped_inputs }) + $signed(\$34 );
+  assign \$14  = index + 1'h1;
+  assign \$15  = \$13  ? 9'h000 : \$14 ;
+  assign \$16  = index == 2'h3;
+  assign \$17  = ! fsm_state;
+  assign \$18  = fsm_state == 1'h1;
+  assign \$19  = fsm_state == 2'h2;
+  assign \$20  = fsm_state == 2'h3;
+  assign \$21  = fsm_state == 3'h4;
+  assign \$22  = fsm_state == 3'h5;
+  assign \$23  = fsm_state == 3'h6;
+  assign \$24  = fsm_state == 3'h7;
+  assign \$25  = fsm_state == 4'h8;
+  assign \$27  = cycles + 1'h1;
+  assign \$28  = load_j == 6'h3f;
+  assign \$29  = load_j + 1'h1;
+  assign \$30  = \$28  ? 8'h00 : \$29 ;
+  assign \$31  = load_j == 6'h3f;
+  assign \$32  = load_t + 1'h1;
+  assign \$33  = load_t == 2'h3;
+  assign \$34  = | index;
+  assign \$35  = index - 1'h1;
   assign \$36  = index + 1'h1;
-  assign \$37  = n_act + 2'h2;
-  assign \$38  = \$37  - 1'h1;
-  assign \$39  = index == \$38 ;
+  assign \$37  = index == 3'h4;
+  assign \$38  = k_n_in - n_act;
+  assign \$39  = $signed({ 1'h0, skipped_inputs }) + $signed(\$38 );
   assign \$40  = index + 1'h1;
-  assign \$41  = index == 2'h3;
-  assign \$42  = k_tiles - 1'h1;
-  assign \$43  = tile == \$42 ;
-  assign \$44  = tile + 1'h1;
-  assign \$45  = wrow + k_n_in;
-  assign \$46  = tile_base + 5'h10;
-  assign \$47  = layer == 2'h3;
-  assign \$48  = layer + 1'h1;
-  assign \$49  = act_k == 3'h6;
-  assign \$50  = act_k + 1'h1;
-  assign \$51  = \$49  ? 4'h0 : \$50 ;
-  assign \$52  = act_k == 3'h6;
-  assign \$53  = act_t + 1'h1;
-  assign \$54  = act_t == 2'h3;
+  assign \$41  = n_act + 2'h2;
+  assign \$42  = \$41  - 1'h1;
+  assign \$43  = index == \$42 ;
+  assign \$44  = index + 1'h1;
+  assign \$45  = index == 2'h3;
+  assign \$46  = k_tiles - 1'h1;
+  assign \$47  = tile == \$46 ;
+  assign \$48  = tile + 1'h1;
+  assign \$49  = wrow + k_n_in;
+  assign \$50  = tile_base + 5'h10;
+  assign \$51  = layer == 2'h3;
+  assign \$52  = layer + 1'h1;
+  assign \$53  = act_k == 3'h6;
+  assign \$54  = act_k + 1'h1;
+  assign \$55  = \$53  ? 4'h0 : \$54 ;
+  assign \$56  = act_k == 3'h6;
+  assign \$57  = act_t + 1'h1;
+  assign \$58  = act_t == 2'h3;
   always @(posedge clk)
-    done <= \$55 ;
+    step_s1 <= \$59 ;
   always @(posedge clk)
-    cycles <= \$56 ;
+    done <= \$60 ;
   always @(posedge clk)
-    load_j <= \$57 ;
+    cycles <= \$61 ;
   always @(posedge clk)
-    load_t <= \$58 ;
+    load_j <= \$62 ;
   always @(posedge clk)
-    layer <= \$59 ;
+    load_t <= \$63 ;
   always @(posedge clk)
-    skipped_inputs <= \$60 ;
+    layer <= \$64 ;
   always @(posedge clk)
-    spike_counts <= \$61 ;
+    skipped_inputs <= \$65 ;
   always @(posedge clk)
-    fsm_state <= \$62 ;
+    spike_counts <= \$66 ;
   always @(posedge clk)
-    cur_len <= \$63 ;
+    fsm_state <= \$67 ;
   always @(posedge clk)
-    tile <= \$64 ;
+    cur_len <= \$68 ;
   always @(posedge clk)
-    wrow <= \$65 ;
+    tile <= \$69 ;
   always @(posedge clk)
-    tile_base <= \$66 ;
+    wrow <= \$70 ;
   always @(posedge clk)
-    index <= \$67 ;
+    tile_base <= \$71 ;
   always @(posedge clk)
-    gain_started <= \$68 ;
+    index <= \$72 ;
   always @(posedge clk)
-    cur_s1_0 <= \$69 ;
+    gain_started <= \$73 ;
   always @(posedge clk)
-    cur_s2_0 <= \$70 ;
+    cur_s1_0 <= \$74 ;
   always @(posedge clk)
-    cur_s1_1 <= \$71 ;
+    cur_s2_0 <= \$75 ;
   always @(posedge clk)
-    cur_s2_1 <= \$72 ;
+    cur_s1_1 <= \$76 ;
   always @(posedge clk)
-    cur_s1_2 <= \$73 ;
+    cur_s2_1 <= \$77 ;
   always @(posedge clk)
-    cur_s2_2 <= \$74 ;
+    cur_s1_2 <= \$78 ;
   always @(posedge clk)
-    cur_s1_3 <= \$75 ;
+    cur_s2_2 <= \$79 ;
   always @(posedge clk)
-    cur_s2_3 <= \$76 ;
+    cur_s1_3 <= \$80 ;
   always @(posedge clk)
-    g_0 <= \$77 ;
+    cur_s2_3 <= \$81 ;
   always @(posedge clk)
-    g_1 <= \$78 ;
+    g_0 <= \$82 ;
   always @(posedge clk)
-    g_2 <= \$79 ;
+    g_1 <= \$83 ;
   always @(posedge clk)
-    g_3 <= \$80 ;
+    g_2 <= \$84 ;
   always @(posedge clk)
-    ntile <= \$81 ;
+    g_3 <= \$85 ;
   always @(posedge clk)
-    nbase <= \$82 ;
+    ntile <= \$86 ;
   always @(posedge clk)
-    ncols <= \$83 ;
+    nbase <= \$87 ;
   always @(posedge clk)
-    act_t <= \$84 ;
+    ncols <= \$88 ;
   always @(posedge clk)
-    act_k <= \$85 ;
+    act_t <= \$89 ;
+  always @(posedge clk)
+    act_k <= \$90 ;
   assign \$1  = k_tiles - 1'h1;
   assign \$2  = tile == \$1 ;
   assign cols = \$2  ? k_last_cols : 5'h10;
@@ -14751,10 +15041,20 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
   assign \$3  = neu_load ? tile : ntile;
   assign const_addr = k_cbase + \$3 ;
   assign gain_addr = k_gbase + \$4 ;
-  assign \$5  = 1'h1 << load_t;
-  assign \$6  = load_j == 6'h3f;
-  assign \$7  = load_t == 2'h3;
-  assign \$8  = | load_j;
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    (* full_case = 1 *)
+    casez (next_step)
+      2'h0:
+          \$26  = cur_s1_0;
+      2'h1:
+          \$26  = cur_s1_1;
+      2'h2:
+          \$26  = cur_s1_2;
+      2'h3:
+          \$26  = cur_s1_3;
+    endcase
+  end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
     (* full_case = 1 *)
@@ -15153,6 +15453,26 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    next_step = 2'h0;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          next_step = \$15 [1:0];
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
     back_start = 1'h0;
     casez (fsm_state)
       4'h0:
@@ -15168,7 +15488,7 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
       4'h5:
           /* empty */;
       4'h6:
-          if (\$13 ) begin
+          if (\$16 ) begin
             back_start = 1'h1;
           end
     endcase
@@ -15223,7 +15543,17 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$55  = 1'h0;
+    \$59  = \$26 ;
+    if (core_rst) begin
+      \$59  = 9'h000;
+    end
+    if (rst) begin
+      \$59  = 9'h000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
+    \$60  = 1'h0;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -15243,89 +15573,89 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
           /* empty */;
       4'h8:
           if (actions__ready) begin
-            if (\$52 ) begin
-              if (\$54 ) begin
-                \$55  = 1'h1;
+            if (\$56 ) begin
+              if (\$58 ) begin
+                \$60  = 1'h1;
               end
             end
           end
     endcase
     if (core_rst) begin
-      \$55  = 1'h0;
+      \$60  = 1'h0;
     end
     if (rst) begin
-      \$55  = 1'h0;
+      \$60  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$56  = cycles;
+    \$61  = cycles;
     if (counting) begin
-      \$56  = \$23 [31:0];
+      \$61  = \$27 [31:0];
     end
     casez (fsm_state)
       4'h0:
           if (tokens__valid) begin
-            if (\$27 ) begin
-              if (\$29 ) begin
-                \$56  = 32'd0;
+            if (\$31 ) begin
+              if (\$33 ) begin
+                \$61  = 32'd0;
               end
             end
           end
     endcase
     if (core_rst) begin
-      \$56  = 32'd0;
+      \$61  = 32'd0;
     end
     if (rst) begin
-      \$56  = 32'd0;
+      \$61  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$57  = load_j;
+    \$62  = load_j;
     casez (fsm_state)
       4'h0:
           if (tokens__valid) begin
-            \$57  = \$26 [6:0];
+            \$62  = \$30 [6:0];
           end
     endcase
     if (core_rst) begin
-      \$57  = 7'h00;
+      \$62  = 7'h00;
     end
     if (rst) begin
-      \$57  = 7'h00;
+      \$62  = 7'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$58  = load_t;
+    \$63  = load_t;
     casez (fsm_state)
       4'h0:
           if (tokens__valid) begin
-            if (\$27 ) begin
-              \$58  = \$28 [2:0];
-              if (\$29 ) begin
-                \$58  = 3'h0;
+            if (\$31 ) begin
+              \$63  = \$32 [2:0];
+              if (\$33 ) begin
+                \$63  = 3'h0;
               end
             end
           end
     endcase
     if (core_rst) begin
-      \$58  = 3'h0;
+      \$63  = 3'h0;
     end
     if (rst) begin
-      \$58  = 3'h0;
+      \$63  = 3'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$59  = layer;
+    \$64  = layer;
     casez (fsm_state)
       4'h0:
           if (tokens__valid) begin
-            if (\$27 ) begin
-              if (\$29 ) begin
-                \$59  = 2'h0;
+            if (\$31 ) begin
+              if (\$33 ) begin
+                \$64  = 2'h0;
               end
             end
           end
@@ -15344,28 +15674,28 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
       4'h7:
           if (back_idle) begin
             (* full_case = 1 *)
-            if (\$47 ) begin
+            if (\$51 ) begin
             end else begin
-              \$59  = \$48 [1:0];
+              \$64  = \$52 [1:0];
             end
           end
     endcase
     if (core_rst) begin
-      \$59  = 2'h0;
+      \$64  = 2'h0;
     end
     if (rst) begin
-      \$59  = 2'h0;
+      \$64  = 2'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$60  = skipped_inputs;
+    \$65  = skipped_inputs;
     casez (fsm_state)
       4'h0:
           if (tokens__valid) begin
-            if (\$27 ) begin
-              if (\$29 ) begin
-                \$60  = 32'd0;
+            if (\$31 ) begin
+              if (\$33 ) begin
+                \$65  = 32'd0;
               end
             end
           end
@@ -15374,35 +15704,35 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
       4'h2:
           /* empty */;
       4'h3:
-          \$60  = \$35 [31:0];
+          \$65  = \$39 [31:0];
     endcase
     if (core_rst) begin
-      \$60  = 32'd0;
+      \$65  = 32'd0;
     end
     if (rst) begin
-      \$60  = 32'd0;
+      \$65  = 32'd0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$61  = spike_counts;
+    \$66  = spike_counts;
     casez (fsm_state)
       4'h0:
           if (tokens__valid) begin
-            if (\$27 ) begin
-              if (\$29 ) begin
-                \$61 [31:0] = 32'd0;
-                \$61 [63:32] = 32'd0;
-                \$61 [95:64] = 32'd0;
-                \$61 [127:96] = 32'd0;
-                \$61 [159:128] = 32'd0;
-                \$61 [191:160] = 32'd0;
-                \$61 [223:192] = 32'd0;
-                \$61 [255:224] = 32'd0;
-                \$61 [287:256] = 32'd0;
-                \$61 [319:288] = 32'd0;
-                \$61 [351:320] = 32'd0;
-                \$61 [383:352] = 32'd0;
+            if (\$31 ) begin
+              if (\$33 ) begin
+                \$66 [31:0] = 32'd0;
+                \$66 [63:32] = 32'd0;
+                \$66 [95:64] = 32'd0;
+                \$66 [127:96] = 32'd0;
+                \$66 [159:128] = 32'd0;
+                \$66 [191:160] = 32'd0;
+                \$66 [223:192] = 32'd0;
+                \$66 [255:224] = 32'd0;
+                \$66 [287:256] = 32'd0;
+                \$66 [319:288] = 32'd0;
+                \$66 [351:320] = 32'd0;
+                \$66 [383:352] = 32'd0;
               end
             end
           end
@@ -15410,129 +15740,129 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
           casez (layer)
             2'h1:
               begin
-                \$61 [31:0] = det_spike_count[31:0];
-                \$61 [63:32] = det_spike_count[63:32];
-                \$61 [95:64] = det_spike_count[95:64];
-                \$61 [127:96] = det_spike_count[127:96];
+                \$66 [31:0] = det_spike_count[31:0];
+                \$66 [63:32] = det_spike_count[63:32];
+                \$66 [95:64] = det_spike_count[95:64];
+                \$66 [127:96] = det_spike_count[127:96];
               end
             2'h2:
               begin
-                \$61 [159:128] = det_spike_count[31:0];
-                \$61 [191:160] = det_spike_count[63:32];
-                \$61 [223:192] = det_spike_count[95:64];
-                \$61 [255:224] = det_spike_count[127:96];
+                \$66 [159:128] = det_spike_count[31:0];
+                \$66 [191:160] = det_spike_count[63:32];
+                \$66 [223:192] = det_spike_count[95:64];
+                \$66 [255:224] = det_spike_count[127:96];
               end
             2'h3:
               begin
-                \$61 [287:256] = det_spike_count[31:0];
-                \$61 [319:288] = det_spike_count[63:32];
-                \$61 [351:320] = det_spike_count[95:64];
-                \$61 [383:352] = det_spike_count[127:96];
+                \$66 [287:256] = det_spike_count[31:0];
+                \$66 [319:288] = det_spike_count[63:32];
+                \$66 [351:320] = det_spike_count[95:64];
+                \$66 [383:352] = det_spike_count[127:96];
               end
           endcase
     endcase
     if (core_rst) begin
-      \$61  = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
+      \$66  = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
     end
     if (rst) begin
-      \$61  = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
+      \$66  = 384'h000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$62  = fsm_state;
+    \$67  = fsm_state;
     casez (fsm_state)
       4'h0:
           if (tokens__valid) begin
-            if (\$27 ) begin
-              if (\$29 ) begin
-                \$62  = 4'h1;
+            if (\$31 ) begin
+              if (\$33 ) begin
+                \$67  = 4'h1;
               end
             end
           end
       4'h1:
           (* full_case = 1 *)
           if (k_norm) begin
-            \$62  = 4'h2;
+            \$67  = 4'h2;
           end else begin
-            \$62  = 4'h3;
+            \$67  = 4'h3;
           end
       4'h2:
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$33 ) begin
-              \$62  = 4'h3;
+            if (\$37 ) begin
+              \$67  = 4'h3;
             end
           end
       4'h3:
-          \$62  = 4'h4;
+          \$67  = 4'h4;
       4'h4:
-          if (\$39 ) begin
-            \$62  = 4'h5;
+          if (\$43 ) begin
+            \$67  = 4'h5;
           end
       4'h5:
           if (back_idle) begin
-            \$62  = 4'h6;
+            \$67  = 4'h6;
           end
       4'h6:
-          if (\$41 ) begin
+          if (\$45 ) begin
             (* full_case = 1 *)
-            if (\$43 ) begin
-              \$62  = 4'h7;
+            if (\$47 ) begin
+              \$67  = 4'h7;
             end else begin
-              \$62  = 4'h3;
+              \$67  = 4'h3;
             end
           end
       4'h7:
           if (back_idle) begin
             (* full_case = 1 *)
-            if (\$47 ) begin
-              \$62  = 4'h8;
+            if (\$51 ) begin
+              \$67  = 4'h8;
             end else begin
-              \$62  = 4'h1;
+              \$67  = 4'h1;
             end
           end
       4'h8:
           if (actions__ready) begin
-            if (\$52 ) begin
-              if (\$54 ) begin
-                \$62  = 4'h0;
+            if (\$56 ) begin
+              if (\$58 ) begin
+                \$67  = 4'h0;
               end
             end
           end
     endcase
     if (core_rst) begin
-      \$62  = 4'h0;
+      \$67  = 4'h0;
     end
     if (rst) begin
-      \$62  = 4'h0;
+      \$67  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$63  = cur_len;
+    \$68  = cur_len;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$63  = det_length;
+          \$68  = det_length;
     endcase
     if (core_rst) begin
-      \$63  = 8'h00;
+      \$68  = 8'h00;
     end
     if (rst) begin
-      \$63  = 8'h00;
+      \$68  = 8'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$64  = tile;
+    \$69  = tile;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$64  = 4'h0;
+          \$69  = 4'h0;
       4'h2:
           /* empty */;
       4'h3:
@@ -15542,29 +15872,29 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
       4'h5:
           /* empty */;
       4'h6:
-          if (\$41 ) begin
+          if (\$45 ) begin
             (* full_case = 1 *)
-            if (\$43 ) begin
+            if (\$47 ) begin
             end else begin
-              \$64  = \$44 [3:0];
+              \$69  = \$48 [3:0];
             end
           end
     endcase
     if (core_rst) begin
-      \$64  = 4'h0;
+      \$69  = 4'h0;
     end
     if (rst) begin
-      \$64  = 4'h0;
+      \$69  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$65  = wrow;
+    \$70  = wrow;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$65  = k_wbase;
+          \$70  = k_wbase;
       4'h2:
           /* empty */;
       4'h3:
@@ -15574,29 +15904,29 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
       4'h5:
           /* empty */;
       4'h6:
-          if (\$41 ) begin
+          if (\$45 ) begin
             (* full_case = 1 *)
-            if (\$43 ) begin
+            if (\$47 ) begin
             end else begin
-              \$65  = \$45 [11:0];
+              \$70  = \$49 [11:0];
             end
           end
     endcase
     if (core_rst) begin
-      \$65  = 12'h000;
+      \$70  = 12'h000;
     end
     if (rst) begin
-      \$65  = 12'h000;
+      \$70  = 12'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$66  = tile_base;
+    \$71  = tile_base;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$66  = 8'h00;
+          \$71  = 8'h00;
       4'h2:
           /* empty */;
       4'h3:
@@ -15606,213 +15936,213 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
       4'h5:
           /* empty */;
       4'h6:
-          if (\$41 ) begin
+          if (\$45 ) begin
             (* full_case = 1 *)
-            if (\$43 ) begin
+            if (\$47 ) begin
             end else begin
-              \$66  = \$46 [7:0];
+              \$71  = \$50 [7:0];
             end
           end
     endcase
     if (core_rst) begin
-      \$66  = 8'h00;
+      \$71  = 8'h00;
     end
     if (rst) begin
-      \$66  = 8'h00;
+      \$71  = 8'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$67  = index;
+    \$72  = index;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$67  = 8'h00;
+          \$72  = 8'h00;
       4'h2:
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            \$67  = \$32 [7:0];
-            if (\$33 ) begin
-              \$67  = 8'h00;
+            \$72  = \$36 [7:0];
+            if (\$37 ) begin
+              \$72  = 8'h00;
             end
           end
       4'h3:
-          \$67  = 8'h00;
+          \$72  = 8'h00;
       4'h4:
         begin
-          \$67  = \$36 [7:0];
-          if (\$39 ) begin
-            \$67  = 8'h00;
+          \$72  = \$40 [7:0];
+          if (\$43 ) begin
+            \$72  = 8'h00;
           end
         end
       4'h5:
           if (back_idle) begin
-            \$67  = 8'h00;
+            \$72  = 8'h00;
           end
       4'h6:
         begin
-          \$67  = \$40 [7:0];
-          if (\$41 ) begin
-            \$67  = 8'h00;
+          \$72  = \$44 [7:0];
+          if (\$45 ) begin
+            \$72  = 8'h00;
           end
         end
     endcase
     if (core_rst) begin
-      \$67  = 8'h00;
+      \$72  = 8'h00;
     end
     if (rst) begin
-      \$67  = 8'h00;
+      \$72  = 8'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$68  = gain_started;
+    \$73  = gain_started;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$68  = 1'h0;
+          \$73  = 1'h0;
     endcase
     if (core_rst) begin
-      \$68  = 1'h0;
+      \$73  = 1'h0;
     end
     if (rst) begin
-      \$68  = 1'h0;
+      \$73  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$69  = cur_s1_0;
+    \$74  = cur_s1_0;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$69  = det_s1[8:0];
+          \$74  = det_s1[8:0];
     endcase
     if (core_rst) begin
-      \$69  = 9'h000;
+      \$74  = 9'h000;
     end
     if (rst) begin
-      \$69  = 9'h000;
+      \$74  = 9'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$70  = cur_s2_0;
+    \$75  = cur_s2_0;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$70  = det_s2[10:0];
+          \$75  = det_s2[10:0];
     endcase
     if (core_rst) begin
-      \$70  = 11'h000;
+      \$75  = 11'h000;
     end
     if (rst) begin
-      \$70  = 11'h000;
+      \$75  = 11'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$71  = cur_s1_1;
+    \$76  = cur_s1_1;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$71  = det_s1[17:9];
+          \$76  = det_s1[17:9];
     endcase
     if (core_rst) begin
-      \$71  = 9'h000;
+      \$76  = 9'h000;
     end
     if (rst) begin
-      \$71  = 9'h000;
+      \$76  = 9'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$72  = cur_s2_1;
+    \$77  = cur_s2_1;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$72  = det_s2[21:11];
+          \$77  = det_s2[21:11];
     endcase
     if (core_rst) begin
-      \$72  = 11'h000;
+      \$77  = 11'h000;
     end
     if (rst) begin
-      \$72  = 11'h000;
+      \$77  = 11'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$73  = cur_s1_2;
+    \$78  = cur_s1_2;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$73  = det_s1[26:18];
+          \$78  = det_s1[26:18];
     endcase
     if (core_rst) begin
-      \$73  = 9'h000;
+      \$78  = 9'h000;
     end
     if (rst) begin
-      \$73  = 9'h000;
+      \$78  = 9'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$74  = cur_s2_2;
+    \$79  = cur_s2_2;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$74  = det_s2[32:22];
+          \$79  = det_s2[32:22];
     endcase
     if (core_rst) begin
-      \$74  = 11'h000;
+      \$79  = 11'h000;
     end
     if (rst) begin
-      \$74  = 11'h000;
+      \$79  = 11'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$75  = cur_s1_3;
+    \$80  = cur_s1_3;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$75  = det_s1[35:27];
+          \$80  = det_s1[35:27];
     endcase
     if (core_rst) begin
-      \$75  = 9'h000;
+      \$80  = 9'h000;
     end
     if (rst) begin
-      \$75  = 9'h000;
+      \$80  = 9'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$76  = cur_s2_3;
+    \$81  = cur_s2_3;
     casez (fsm_state)
       4'h0:
           /* empty */;
       4'h1:
-          \$76  = det_s2[43:33];
+          \$81  = det_s2[43:33];
     endcase
     if (core_rst) begin
-      \$76  = 11'h000;
+      \$81  = 11'h000;
     end
     if (rst) begin
-      \$76  = 11'h000;
+      \$81  = 11'h000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$77  = g_0;
+    \$82  = g_0;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -15822,24 +16152,24 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$30 ) begin
-              casez (\$31 )
+            if (\$34 ) begin
+              casez (\$35 )
                 9'h000:
-                    \$77  = gain_data;
+                    \$82  = gain_data;
               endcase
             end
           end
     endcase
     if (core_rst) begin
-      \$77  = 16'h0000;
+      \$82  = 16'h0000;
     end
     if (rst) begin
-      \$77  = 16'h0000;
+      \$82  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$78  = g_1;
+    \$83  = g_1;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -15849,26 +16179,26 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$30 ) begin
-              casez (\$31 )
+            if (\$34 ) begin
+              casez (\$35 )
                 9'h000:
                     /* empty */;
                 9'h001:
-                    \$78  = gain_data;
+                    \$83  = gain_data;
               endcase
             end
           end
     endcase
     if (core_rst) begin
-      \$78  = 16'h0000;
+      \$83  = 16'h0000;
     end
     if (rst) begin
-      \$78  = 16'h0000;
+      \$83  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$79  = g_2;
+    \$84  = g_2;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -15878,28 +16208,28 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$30 ) begin
-              casez (\$31 )
+            if (\$34 ) begin
+              casez (\$35 )
                 9'h000:
                     /* empty */;
                 9'h001:
                     /* empty */;
                 9'h002:
-                    \$79  = gain_data;
+                    \$84  = gain_data;
               endcase
             end
           end
     endcase
     if (core_rst) begin
-      \$79  = 16'h0000;
+      \$84  = 16'h0000;
     end
     if (rst) begin
-      \$79  = 16'h0000;
+      \$84  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$80  = g_3;
+    \$85  = g_3;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -15909,8 +16239,8 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
           (* full_case = 1 *)
           if (k_counts) begin
           end else begin
-            if (\$30 ) begin
-              casez (\$31 )
+            if (\$34 ) begin
+              casez (\$35 )
                 9'h000:
                     /* empty */;
                 9'h001:
@@ -15918,21 +16248,21 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
                 9'h002:
                     /* empty */;
                 9'h003:
-                    \$80  = gain_data;
+                    \$85  = gain_data;
               endcase
             end
           end
     endcase
     if (core_rst) begin
-      \$80  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$80  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$81  = ntile;
+    \$86  = ntile;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -15946,19 +16276,19 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
           /* empty */;
       4'h5:
           if (back_idle) begin
-            \$81  = tile;
+            \$86  = tile;
           end
     endcase
     if (core_rst) begin
-      \$81  = 4'h0;
+      \$86  = 4'h0;
     end
     if (rst) begin
-      \$81  = 4'h0;
+      \$86  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$82  = nbase;
+    \$87  = nbase;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -15972,19 +16302,19 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
           /* empty */;
       4'h5:
           if (back_idle) begin
-            \$82  = tile_base;
+            \$87  = tile_base;
           end
     endcase
     if (core_rst) begin
-      \$82  = 8'h00;
+      \$87  = 8'h00;
     end
     if (rst) begin
-      \$82  = 8'h00;
+      \$87  = 8'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$83  = ncols;
+    \$88  = ncols;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -15998,57 +16328,19 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
           /* empty */;
       4'h5:
           if (back_idle) begin
-            \$83  = cols;
+            \$88  = cols;
           end
     endcase
     if (core_rst) begin
-      \$83  = 5'h00;
+      \$88  = 5'h00;
     end
     if (rst) begin
-      \$83  = 5'h00;
+      \$88  = 5'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$84  = act_t;
-    casez (fsm_state)
-      4'h0:
-          /* empty */;
-      4'h1:
-          /* empty */;
-      4'h2:
-          /* empty */;
-      4'h3:
-          /* empty */;
-      4'h4:
-          /* empty */;
-      4'h5:
-          /* empty */;
-      4'h6:
-          /* empty */;
-      4'h7:
-          if (back_idle) begin
-            if (\$47 ) begin
-              \$84  = 3'h0;
-            end
-          end
-      4'h8:
-          if (actions__ready) begin
-            if (\$52 ) begin
-              \$84  = \$53 [2:0];
-            end
-          end
-    endcase
-    if (core_rst) begin
-      \$84  = 3'h0;
-    end
-    if (rst) begin
-      \$84  = 3'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    \$85  = act_k;
+    \$89  = act_t;
     casez (fsm_state)
       4'h0:
           /* empty */;
@@ -16066,35 +16358,59 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
           /* empty */;
       4'h7:
           if (back_idle) begin
-            if (\$47 ) begin
-              \$85  = 3'h0;
+            if (\$51 ) begin
+              \$89  = 3'h0;
             end
           end
       4'h8:
           if (actions__ready) begin
-            \$85  = \$51 [2:0];
+            if (\$56 ) begin
+              \$89  = \$57 [2:0];
+            end
           end
     endcase
     if (core_rst) begin
-      \$85  = 3'h0;
+      \$89  = 3'h0;
     end
     if (rst) begin
-      \$85  = 3'h0;
+      \$89  = 3'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
-    (* full_case = 1 *)
-    casez (step)
-      2'h0:
-          step_s1 = cur_s1_0;
-      2'h1:
-          step_s1 = cur_s1_1;
-      2'h2:
-          step_s1 = cur_s1_2;
-      2'h3:
-          step_s1 = cur_s1_3;
+    \$90  = act_k;
+    casez (fsm_state)
+      4'h0:
+          /* empty */;
+      4'h1:
+          /* empty */;
+      4'h2:
+          /* empty */;
+      4'h3:
+          /* empty */;
+      4'h4:
+          /* empty */;
+      4'h5:
+          /* empty */;
+      4'h6:
+          /* empty */;
+      4'h7:
+          if (back_idle) begin
+            if (\$51 ) begin
+              \$90  = 3'h0;
+            end
+          end
+      4'h8:
+          if (actions__ready) begin
+            \$90  = \$55 [2:0];
+          end
     endcase
+    if (core_rst) begin
+      \$90  = 3'h0;
+    end
+    if (rst) begin
+      \$90  = 3'h0;
+    end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$22 ) begin end
@@ -16138,7 +16454,7 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
   assign \neu_load$35  = neu_load;
   assign o_t = act_t;
   assign o_k = act_k;
-  assign \cols$53  = cols;
+  assign \cols$48  = cols;
   assign \spike_counts[0]  = spike_counts[31:0];
   assign \spike_counts[1]  = spike_counts[63:32];
   assign \spike_counts[2]  = spike_counts[95:64];
@@ -16166,8 +16482,8 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, core_rst, unit_mem, lif, load, start, par, base, cols, act_t, act_k, unit_valid, \port$3156$0 , \port$3190$0 
-, \port$3224$0 , \port$3258$0 , \port$3292$0 , \port$3326$0 , \port$3360$0 , \port$3394$0 , \port$3428$0 , \port$3462$0 , \port$3496$0 , \port$3530$0 , \port$3564$0 , \port$3598$0 , \port$3632$0 , \port$3666$0 , new_word, y_en, idle, clk);
+module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, core_rst, unit_mem, lif, load, start, par, base, cols, act_t, act_k, unit_valid, \port$3199$0 , \port$3233$0 
+, \port$3267$0 , \port$3301$0 , \port$3335$0 , \port$3369$0 , \port$3403$0 , \port$3437$0 , \port$3471$0 , \port$3505$0 , \port$3539$0 , \port$3573$0 , \port$3607$0 , \port$3641$0 , \port$3675$0 , \port$3709$0 , new_word, y_en, idle, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$23 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$23 = 1'h0;
   input rst;
@@ -16208,38 +16524,38 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   wire [2:0] act_k;
   input unit_valid;
   wire unit_valid;
-  input \port$3156$0 ;
-  wire \port$3156$0 ;
-  input \port$3190$0 ;
-  wire \port$3190$0 ;
-  input \port$3224$0 ;
-  wire \port$3224$0 ;
-  input \port$3258$0 ;
-  wire \port$3258$0 ;
-  input \port$3292$0 ;
-  wire \port$3292$0 ;
-  input \port$3326$0 ;
-  wire \port$3326$0 ;
-  input \port$3360$0 ;
-  wire \port$3360$0 ;
-  input \port$3394$0 ;
-  wire \port$3394$0 ;
-  input \port$3428$0 ;
-  wire \port$3428$0 ;
-  input \port$3462$0 ;
-  wire \port$3462$0 ;
-  input \port$3496$0 ;
-  wire \port$3496$0 ;
-  input \port$3530$0 ;
-  wire \port$3530$0 ;
-  input \port$3564$0 ;
-  wire \port$3564$0 ;
-  input \port$3598$0 ;
-  wire \port$3598$0 ;
-  input \port$3632$0 ;
-  wire \port$3632$0 ;
-  input \port$3666$0 ;
-  wire \port$3666$0 ;
+  input \port$3199$0 ;
+  wire \port$3199$0 ;
+  input \port$3233$0 ;
+  wire \port$3233$0 ;
+  input \port$3267$0 ;
+  wire \port$3267$0 ;
+  input \port$3301$0 ;
+  wire \port$3301$0 ;
+  input \port$3335$0 ;
+  wire \port$3335$0 ;
+  input \port$3369$0 ;
+  wire \port$3369$0 ;
+  input \port$3403$0 ;
+  wire \port$3403$0 ;
+  input \port$3437$0 ;
+  wire \port$3437$0 ;
+  input \port$3471$0 ;
+  wire \port$3471$0 ;
+  input \port$3505$0 ;
+  wire \port$3505$0 ;
+  input \port$3539$0 ;
+  wire \port$3539$0 ;
+  input \port$3573$0 ;
+  wire \port$3573$0 ;
+  input \port$3607$0 ;
+  wire \port$3607$0 ;
+  input \port$3641$0 ;
+  wire \port$3641$0 ;
+  input \port$3675$0 ;
+  wire \port$3675$0 ;
+  input \port$3709$0 ;
+  wire \port$3709$0 ;
   output [7:0] new_word;
   wire [7:0] new_word;
   output [1:0] y_en;
@@ -17534,13 +17850,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$142 [0] = \port$3156$0 ;
+            \$142 [0] = \port$3199$0 ;
         3'h1:
-            \$142 [1] = \port$3156$0 ;
+            \$142 [1] = \port$3199$0 ;
         3'h2:
-            \$142 [2] = \port$3156$0 ;
+            \$142 [2] = \port$3199$0 ;
         3'h3:
-            \$142 [3] = \port$3156$0 ;
+            \$142 [3] = \port$3199$0 ;
       endcase
     end
     if (core_rst) begin
@@ -17616,13 +17932,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$147 [0] = \port$3190$0 ;
+            \$147 [0] = \port$3233$0 ;
         3'h1:
-            \$147 [1] = \port$3190$0 ;
+            \$147 [1] = \port$3233$0 ;
         3'h2:
-            \$147 [2] = \port$3190$0 ;
+            \$147 [2] = \port$3233$0 ;
         3'h3:
-            \$147 [3] = \port$3190$0 ;
+            \$147 [3] = \port$3233$0 ;
       endcase
     end
     if (core_rst) begin
@@ -17698,13 +18014,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$152 [0] = \port$3224$0 ;
+            \$152 [0] = \port$3267$0 ;
         3'h1:
-            \$152 [1] = \port$3224$0 ;
+            \$152 [1] = \port$3267$0 ;
         3'h2:
-            \$152 [2] = \port$3224$0 ;
+            \$152 [2] = \port$3267$0 ;
         3'h3:
-            \$152 [3] = \port$3224$0 ;
+            \$152 [3] = \port$3267$0 ;
       endcase
     end
     if (core_rst) begin
@@ -17780,13 +18096,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$157 [0] = \port$3258$0 ;
+            \$157 [0] = \port$3301$0 ;
         3'h1:
-            \$157 [1] = \port$3258$0 ;
+            \$157 [1] = \port$3301$0 ;
         3'h2:
-            \$157 [2] = \port$3258$0 ;
+            \$157 [2] = \port$3301$0 ;
         3'h3:
-            \$157 [3] = \port$3258$0 ;
+            \$157 [3] = \port$3301$0 ;
       endcase
     end
     if (core_rst) begin
@@ -17862,13 +18178,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$162 [0] = \port$3292$0 ;
+            \$162 [0] = \port$3335$0 ;
         3'h1:
-            \$162 [1] = \port$3292$0 ;
+            \$162 [1] = \port$3335$0 ;
         3'h2:
-            \$162 [2] = \port$3292$0 ;
+            \$162 [2] = \port$3335$0 ;
         3'h3:
-            \$162 [3] = \port$3292$0 ;
+            \$162 [3] = \port$3335$0 ;
       endcase
     end
     if (core_rst) begin
@@ -17944,13 +18260,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$167 [0] = \port$3326$0 ;
+            \$167 [0] = \port$3369$0 ;
         3'h1:
-            \$167 [1] = \port$3326$0 ;
+            \$167 [1] = \port$3369$0 ;
         3'h2:
-            \$167 [2] = \port$3326$0 ;
+            \$167 [2] = \port$3369$0 ;
         3'h3:
-            \$167 [3] = \port$3326$0 ;
+            \$167 [3] = \port$3369$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18026,13 +18342,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$172 [0] = \port$3360$0 ;
+            \$172 [0] = \port$3403$0 ;
         3'h1:
-            \$172 [1] = \port$3360$0 ;
+            \$172 [1] = \port$3403$0 ;
         3'h2:
-            \$172 [2] = \port$3360$0 ;
+            \$172 [2] = \port$3403$0 ;
         3'h3:
-            \$172 [3] = \port$3360$0 ;
+            \$172 [3] = \port$3403$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18108,13 +18424,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$177 [0] = \port$3394$0 ;
+            \$177 [0] = \port$3437$0 ;
         3'h1:
-            \$177 [1] = \port$3394$0 ;
+            \$177 [1] = \port$3437$0 ;
         3'h2:
-            \$177 [2] = \port$3394$0 ;
+            \$177 [2] = \port$3437$0 ;
         3'h3:
-            \$177 [3] = \port$3394$0 ;
+            \$177 [3] = \port$3437$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18190,13 +18506,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$182 [0] = \port$3428$0 ;
+            \$182 [0] = \port$3471$0 ;
         3'h1:
-            \$182 [1] = \port$3428$0 ;
+            \$182 [1] = \port$3471$0 ;
         3'h2:
-            \$182 [2] = \port$3428$0 ;
+            \$182 [2] = \port$3471$0 ;
         3'h3:
-            \$182 [3] = \port$3428$0 ;
+            \$182 [3] = \port$3471$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18272,13 +18588,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$187 [0] = \port$3462$0 ;
+            \$187 [0] = \port$3505$0 ;
         3'h1:
-            \$187 [1] = \port$3462$0 ;
+            \$187 [1] = \port$3505$0 ;
         3'h2:
-            \$187 [2] = \port$3462$0 ;
+            \$187 [2] = \port$3505$0 ;
         3'h3:
-            \$187 [3] = \port$3462$0 ;
+            \$187 [3] = \port$3505$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18354,13 +18670,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$192 [0] = \port$3496$0 ;
+            \$192 [0] = \port$3539$0 ;
         3'h1:
-            \$192 [1] = \port$3496$0 ;
+            \$192 [1] = \port$3539$0 ;
         3'h2:
-            \$192 [2] = \port$3496$0 ;
+            \$192 [2] = \port$3539$0 ;
         3'h3:
-            \$192 [3] = \port$3496$0 ;
+            \$192 [3] = \port$3539$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18436,13 +18752,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$197 [0] = \port$3530$0 ;
+            \$197 [0] = \port$3573$0 ;
         3'h1:
-            \$197 [1] = \port$3530$0 ;
+            \$197 [1] = \port$3573$0 ;
         3'h2:
-            \$197 [2] = \port$3530$0 ;
+            \$197 [2] = \port$3573$0 ;
         3'h3:
-            \$197 [3] = \port$3530$0 ;
+            \$197 [3] = \port$3573$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18518,13 +18834,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$202 [0] = \port$3564$0 ;
+            \$202 [0] = \port$3607$0 ;
         3'h1:
-            \$202 [1] = \port$3564$0 ;
+            \$202 [1] = \port$3607$0 ;
         3'h2:
-            \$202 [2] = \port$3564$0 ;
+            \$202 [2] = \port$3607$0 ;
         3'h3:
-            \$202 [3] = \port$3564$0 ;
+            \$202 [3] = \port$3607$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18600,13 +18916,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$207 [0] = \port$3598$0 ;
+            \$207 [0] = \port$3641$0 ;
         3'h1:
-            \$207 [1] = \port$3598$0 ;
+            \$207 [1] = \port$3641$0 ;
         3'h2:
-            \$207 [2] = \port$3598$0 ;
+            \$207 [2] = \port$3641$0 ;
         3'h3:
-            \$207 [3] = \port$3598$0 ;
+            \$207 [3] = \port$3641$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18682,13 +18998,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$212 [0] = \port$3632$0 ;
+            \$212 [0] = \port$3675$0 ;
         3'h1:
-            \$212 [1] = \port$3632$0 ;
+            \$212 [1] = \port$3675$0 ;
         3'h2:
-            \$212 [2] = \port$3632$0 ;
+            \$212 [2] = \port$3675$0 ;
         3'h3:
-            \$212 [3] = \port$3632$0 ;
+            \$212 [3] = \port$3675$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18764,13 +19080,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$217 [0] = \port$3666$0 ;
+            \$217 [0] = \port$3709$0 ;
         3'h1:
-            \$217 [1] = \port$3666$0 ;
+            \$217 [1] = \port$3709$0 ;
         3'h2:
-            \$217 [2] = \port$3666$0 ;
+            \$217 [2] = \port$3709$0 ;
         3'h3:
-            \$217 [3] = \port$3666$0 ;
+            \$217 [3] = \port$3709$0 ;
       endcase
     end
     if (core_rst) begin
@@ -20969,7 +21285,7 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
           wb_issue = \$137 ;
     endcase
   end
-  assign unit_spk = { \port$3666$0 , \port$3632$0 , \port$3598$0 , \port$3564$0 , \port$3530$0 , \port$3496$0 , \port$3462$0 , \port$3428$0 , \port$3394$0 , \port$3360$0 , \port$3326$0 , \port$3292$0 , \port$3258$0 , \port$3224$0 , \port$3190$0 , \port$3156$0  };
+  assign unit_spk = { \port$3709$0 , \port$3675$0 , \port$3641$0 , \port$3607$0 , \port$3573$0 , \port$3539$0 , \port$3505$0 , \port$3471$0 , \port$3437$0 , \port$3403$0 , \port$3369$0 , \port$3335$0 , \port$3301$0 , \port$3267$0 , \port$3233$0 , \port$3199$0  };
   assign det_index = \$72 [7:0];
   assign det_word = new_word;
   assign det_spikes = spk_sel;
