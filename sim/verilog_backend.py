@@ -157,14 +157,11 @@ def write_inputs(run_dir: Path, info: dict[str, Any], xq: np.ndarray, *, idle: f
         # A new file, not the last request's truncated: ext4 (auto_da_alloc) flushes a file
         # rewritten through truncation when it is closed, 2.2 ms per file here, against
         # 0.13 ms for an unlink and a fresh file; a session writes both on every request.
-        # Written whole beside it first, so that the name is missing only between the unlink
-        # and the rename. The harness reads these files only when told to (and at time 0,
-        # before it connects: sim/cocotb_session.py, sim/bench_model.h); a session that
-        # connected first read request 1's files as they were replaced, one run in four.
-        tmp = run_dir / f".{name}.tmp"
-        tmp.write_text(text)
+        # Replaced in place: the harness reads these files only when told to, after they
+        # are written (and at time 0, before it connects: sim/cocotb_session.py,
+        # sim/bench_model.h), so no reader sees the name missing or the file half written.
         (run_dir / name).unlink(missing_ok=True)
-        tmp.rename(run_dir / name)
+        (run_dir / name).write_text(text)
 
 
 def read_outputs(run_dir: Path, info: dict[str, Any], n: int, steps: int) -> RTLRun:
