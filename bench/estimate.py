@@ -462,9 +462,9 @@ def holdout(calibration: dict, scheduler: str | None = None) -> dict:
              for k, held in enumerate(points)]
     with open_pool(scheduler) as pool:
         fits = run_tasks(pool, resources.fit, folds, what="hold-out fits")
-    rows = _model_errors(points, fits)
-    worst = {r: max(abs(row["relative_error"][r]) for row in rows) for r in HOLDOUT_RESOURCES}
-    return {"designs": len(points), "worst_abs_relative_error": worst, "rows": rows}
+    rows = model_errors(points, fits)
+    return {"designs": len(points), "worst_abs_relative_error": _rounded(worst_errors(rows)),
+            "rows": _rounded_rows(rows)}
 
 
 def fit_errors(calibration: dict) -> dict:
@@ -472,20 +472,22 @@ def fit_errors(calibration: dict) -> dict:
     tests/test_resources.py bounds): the worst relative error per resource, row-parallel
     designs (held to a wider bound) apart from the others, and every design's."""
     points = calibration["points"]
-    rows = _model_errors(points, [calibration["coefficients"]] * len(points))
+    rows = model_errors(points, [calibration["coefficients"]] * len(points))
 
-    def worst(keep) -> dict:
-        kept = [row for row in rows if keep(row["point"][8].get("dataflow") == "row_parallel")]
-        return {r: max(abs(row["relative_error"][r]) for row in kept)
-                for r in HOLDOUT_RESOURCES}
+    def row_parallel(point) -> bool:
+        return point[8].get("dataflow") == "row_parallel"
 
-    return {"designs": len(points), "worst_abs_relative_error": worst(lambda rp: not rp),
-            "worst_abs_relative_error_row_parallel": worst(lambda rp: rp), "rows": rows}
+    return {"designs": len(points),
+            "worst_abs_relative_error": _rounded(
+                worst_errors(rows, lambda point: not row_parallel(point))),
+            "worst_abs_relative_error_row_parallel": _rounded(worst_errors(rows, row_parallel)),
+            "rows": _rounded_rows(rows)}
 
 
-def _model_errors(points: list[dict], coefficients: list[dict]) -> list[dict]:
+def model_errors(points: list[dict], coefficients: list[dict]) -> list[dict]:
     """Per point and family, the relative error of ``coefficients[k]``'s model of point k
-    against its synthesis, for :data:`HOLDOUT_RESOURCES`."""
+    against its synthesis, for :data:`HOLDOUT_RESOURCES` (unrounded; the commands round
+    what they print)."""
     rows = []
     for held, coefs in zip(points, coefficients, strict=True):
         for family, synth in held["synthesis"].items():
@@ -493,9 +495,24 @@ def _model_errors(points: list[dict], coefficients: list[dict]) -> list[dict]:
             errors = {}
             for r in HOLDOUT_RESOURCES:
                 model = sum(b[r] for b in blocks.values())
-                errors[r] = round((model - synth["total"][r]) / max(synth["total"][r], 1), 4)
+                errors[r] = (model - synth["total"][r]) / max(synth["total"][r], 1)
             rows.append({"point": held["point"], "family": family, "relative_error": errors})
     return rows
+
+
+def worst_errors(rows: list[dict], keep=None) -> dict[str, float]:
+    """The worst absolute error per resource of the :func:`model_errors` rows whose point
+    ``keep`` takes (every row without it)."""
+    kept = [row for row in rows if keep is None or keep(row["point"])]
+    return {r: max(abs(row["relative_error"][r]) for row in kept) for r in HOLDOUT_RESOURCES}
+
+
+def _rounded(errors: dict[str, float]) -> dict[str, float]:
+    return {r: round(e, 4) for r, e in errors.items()}
+
+
+def _rounded_rows(rows: list[dict]) -> list[dict]:
+    return [{**row, "relative_error": _rounded(row["relative_error"])} for row in rows]
 
 
 #: The totals :func:`holdout` compares (BRAM relative to the synthesised count, at least 1:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -22,6 +23,10 @@ from spinal_hw import resources
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
+sys.path.insert(0, str(ROOT / "bench"))
+
+import estimate  # noqa: E402
+
 FAMILIES = ("xilinx7", "ecp5", "ice40")
 WORDS = ("no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten")
 
@@ -194,19 +199,12 @@ def _upstream_errors(rec: dict) -> dict:
 
 def _fit_errors(rec: dict, keep: Callable[[dict], bool]) -> dict:
     """The worst error (per cent) of the committed core model on the calibration designs
-    ``keep`` takes, per resource, unrounded (``bench/estimate.py --fit-errors`` rounds)."""
+    ``keep`` takes (by their array overrides), per resource, unrounded
+    (``bench/estimate.py --fit-errors`` prints them rounded)."""
     cal = rec["calibration"]
-    worst = dict.fromkeys(("lut", "ff", "dsp"), 0.0)
-    for point in cal["points"]:
-        if not keep(point["point"][8]):
-            continue
-        for family, synth in point["synthesis"].items():
-            blocks = resources.evaluate(cal["coefficients"][family], point["features"])
-            for r in worst:
-                model = sum(b[r] for b in blocks.values())
-                error = abs(model - synth["total"][r]) / max(synth["total"][r], 1)
-                worst[r] = max(worst[r], 100 * error)
-    return worst
+    rows = estimate.model_errors(cal["points"], [cal["coefficients"]] * len(cal["points"]))
+    worst = estimate.worst_errors(rows, lambda point: keep(point[8]))
+    return {r: 100 * worst[r] for r in ("lut", "ff", "dsp")}
 
 
 def _core_fit(rec: dict) -> dict:
