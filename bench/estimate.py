@@ -474,12 +474,12 @@ def fit_errors(calibration: dict) -> dict:
     points = calibration["points"]
     rows = model_errors(points, [calibration["coefficients"]] * len(points))
 
-    def row_parallel(point) -> bool:
-        return point[8].get("dataflow") == "row_parallel"
+    def row_parallel(row) -> bool:
+        return row["point"][8].get("dataflow") == "row_parallel"
 
     return {"designs": len(points),
             "worst_abs_relative_error": _rounded(
-                worst_errors(rows, lambda point: not row_parallel(point))),
+                worst_errors(rows, lambda row: not row_parallel(row))),
             "worst_abs_relative_error_row_parallel": _rounded(worst_errors(rows, row_parallel)),
             "rows": _rounded_rows(rows)}
 
@@ -501,9 +501,9 @@ def model_errors(points: list[dict], coefficients: list[dict]) -> list[dict]:
 
 
 def worst_errors(rows: list[dict], keep=None) -> dict[str, float]:
-    """The worst absolute error per resource of the :func:`model_errors` rows whose point
-    ``keep`` takes (every row without it)."""
-    kept = [row for row in rows if keep is None or keep(row["point"])]
+    """The worst absolute error per resource of the rows (:func:`model_errors`', or the shell
+    calibration's ``errors``) that ``keep`` takes (every row without it)."""
+    kept = [row for row in rows if keep is None or keep(row)]
     return {r: max(abs(row["relative_error"][r]) for row in kept) for r in HOLDOUT_RESOURCES}
 
 
@@ -644,9 +644,8 @@ def shell_errors_table(calibration: dict) -> str:
         designs = len({json.dumps(r["point"]) for r in rows})
         cells = []
         for fam in families:
-            mine = [r["relative_error"] for r in rows if r["family"] == fam]
-            cells.append(" / ".join(f"{max(abs(e[k]) for e in mine):.1%}".replace("%", " %")
-                                    for k in ("lut", "ff")))
+            mine = worst_errors(rows, lambda r, fam=fam: r["family"] == fam)
+            cells.append(" / ".join(f"{mine[k]:.1%}".replace("%", " %") for k in ("lut", "ff")))
         return designs, " | ".join(cells)
 
     lines = ["| |" + "".join(f" {fam} LUT / FF |" for fam in families),

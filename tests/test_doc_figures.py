@@ -203,7 +203,7 @@ def _fit_errors(rec: dict, keep: Callable[[dict], bool]) -> dict:
     (``bench/estimate.py --fit-errors`` prints them rounded)."""
     cal = rec["calibration"]
     rows = estimate.model_errors(cal["points"], [cal["coefficients"]] * len(cal["points"]))
-    worst = estimate.worst_errors(rows, lambda point: keep(point[8]))
+    worst = estimate.worst_errors(rows, lambda row: keep(row["point"][8]))
     return {r: 100 * worst[r] for r in ("lut", "ff", "dsp")}
 
 
@@ -308,9 +308,9 @@ def _shell_estimate(rec: dict) -> dict:
     rows = rec["calibration"]["shell"]["axi"]["errors"]["estimate"]["rows"]
 
     def worst(rp: bool, resource: str, family: str | None = None) -> float:
-        return 100 * max(abs(row["relative_error"][resource]) for row in rows
-                         if (row["point"][8].get("dataflow") == "row_parallel") == rp
-                         and family in (None, row["family"]))
+        return 100 * estimate.worst_errors(
+            rows, lambda row: (row["point"][8].get("dataflow") == "row_parallel") == rp
+            and family in (None, row["family"]))[resource]
 
     return {**{f: worst(False, "lut", f) for f in FAMILIES}, "ff": worst(False, "ff"),
             "dsp": worst(False, "dsp"), **{f"rp_{f}": worst(True, "lut", f) for f in FAMILIES}}
