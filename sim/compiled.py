@@ -28,6 +28,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from sim import runner, tools
+from spinal_hw.cache import touch
 from spinal_hw.errors import SimulatorError
 
 __all__ = ["EXE", "MAIN", "OPT_ARGS", "Process", "build", "build_executable", "launch"]
@@ -40,6 +41,8 @@ EXE = "spinal_tb_exe"
 #: own, and the C++ at -O2 rather than verilated.mk's -Os (about 1.3x faster here).
 OPT_ARGS = ("-O3", "--x-assign", "fast", "--x-initial", "fast", "-CFLAGS", "-O2")
 _TIMESCALE = ("1ns", "1ps")
+#: What a build keeps once linked (:func:`sim.runner.keep_only`).
+_KEEPS = (EXE, "build.log")
 
 
 def build(sources: Sequence[runner.PathLike], toplevel: str = "spinal_tb", *,
@@ -122,6 +125,8 @@ def build_executable(sources: Sequence[runner.PathLike], main: Path, toplevel: s
     stamp = build_dir / runner.STAMP
     with runner._locked(cache / f".{build_dir.name}.lock", deadline, what):
         if runner._stamp_matches(stamp, key) and (build_dir / EXE).is_file():
+            runner.keep_only(build_dir, _KEEPS)
+            touch(build_dir)
             return runner.Build("verilator", toplevel, build_dir, key, waves, False,
                                 _TIMESCALE)
         if waves == "fst":
@@ -151,6 +156,7 @@ def build_executable(sources: Sequence[runner.PathLike], main: Path, toplevel: s
             raise
         if rc != 0 or not (build_dir / EXE).is_file():
             raise runner.build_failed(what, rc, log, build_dir)
+        runner.keep_only(build_dir, _KEEPS)
         tmp = stamp.with_suffix(".tmp")
         tmp.write_text(json.dumps({"key": key, "spec": spec, "built_at": time.time()}, indent=1))
         tmp.replace(stamp)

@@ -18,7 +18,10 @@ What it adds to cocotb's runner:
   ``build/sim/`` by default (``$SPINAL_SIM_CACHE`` or ``cache_dir`` to move it). A build
   that finished writes ``spinal_build.json``; later calls with the same key reuse it without
   invoking the simulator's compiler. Concurrent processes (pytest-xdist) serialise on a file
-  lock per key, so one builds and the others reuse.
+  lock per key, so one builds and the others reuse. A Verilator build keeps only its
+  executable, log and stamp (:func:`keep_only`): the generated C++, objects and precompiled
+  headers took 147 MB for the compact design. ``spinal-hw cache`` shows and cleans the cache
+  (:mod:`spinal_hw.cache`), sparing a build whose lock another process holds.
 * **A wall-clock timeout.** Build and simulation run in a child process in their own
   process group; past ``timeout_s`` the group is killed and :class:`SimulatorError` says
   which phase and where the log is. A cocotb test that waits forever therefore fails the
@@ -70,9 +73,10 @@ from typing import Any, Literal
 from xml.etree import ElementTree
 
 from sim import tools
+from spinal_hw.cache import touch
 from spinal_hw.errors import SimulatorError
 from spinal_hw.fsutil import NoRoomError, no_room_at
-from spinal_hw.paths import cache_dir
+from spinal_hw.paths import CACHES, cache_dir
 
 __all__ = ["Build", "Running", "SimResult", "TestResult", "build", "default_cache_dir", "launch",
            "load_params", "parse_results", "run", "simulate"]
@@ -81,7 +85,7 @@ PathLike = str | os.PathLike[str]
 WaveFormat = Literal["vcd", "fst"]
 
 PARAMS_ENV = "SPINAL_SIM_PARAMS"
-CACHE_ENV = "SPINAL_SIM_CACHE"
+CACHE_ENV = CACHES["sim"].env
 STAMP = "spinal_build.json"
 DEFAULT_TIMESCALE = ("1ns", "1ps")
 DEFAULT_TIMEOUT_S = 600.0
@@ -251,9 +255,6 @@ _MOVE_CACHE = f"${CACHE_ENV} (or all caches, $SPINAL_HW_CACHE)"
 def default_cache_dir() -> Path:
     """``$SPINAL_SIM_CACHE``, else ``sim`` in the tool's cache (:func:`spinal_hw.paths.cache_dir`:
     ``$SPINAL_HW_CACHE``, ``build/`` under ``make test``)."""
-    env = os.environ.get(CACHE_ENV)
-    if env:
-        return Path(env)
     return cache_dir("sim")
 
 
@@ -518,6 +519,10 @@ def build(sources: Sequence[PathLike], toplevel: str, *, simulator: tools.Simula
     stamp = build_dir / STAMP
     with _locked(cache / f".{build_dir.name}.lock", deadline, what):
         if _stamp_matches(stamp, key):
+            if simulator == "verilator":
+                # A build stamped before its leftovers were removed loses them now.
+                keep_only(build_dir, _verilator_keeps(toplevel))
+            touch(build_dir)
             return result
         if simulator == "verilator" and waves == "fst":
             tools.check_verilator_fst()
@@ -534,6 +539,8 @@ def build(sources: Sequence[PathLike], toplevel: str, *, simulator: tools.Simula
                         _child_env(simulator, ()), deadline, what)
         if rc != 0:
             raise build_failed(what, rc, log, build_dir)
+        if simulator == "verilator":
+            keep_only(build_dir, _verilator_keeps(toplevel))
         tmp = stamp.with_suffix(".tmp")
         tmp.write_text(json.dumps({"key": key, "spec": key_spec,
                                    "built_at": time.time()}, indent=1))
@@ -556,6 +563,25 @@ def build_failed(what: str, rc: int, log: Path, build_dir: Path) -> Exception:
         return NoRoomError(build_dir, code, f"{what}: {build_dir}", cache=_MOVE_CACHE)
     detail = _last_error_line(log)
     return SimulatorError(f"{what} failed (exit {rc}): {detail or 'no output'} (log: {log})")
+
+
+def keep_only(build_dir: Path, names: Sequence[str]) -> None:
+    """Remove everything in ``build_dir`` but the files ``names`` and the stamp: a Verilator
+    build's generated C++, objects and precompiled headers (147 MB for the compact design,
+    nearly all of it headers) serve no run of its executable."""
+    keep = {*names, STAMP}
+    for path in build_dir.iterdir():
+        if path.name in keep:
+            continue
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+
+
+def _verilator_keeps(toplevel: str) -> tuple[str, ...]:
+    # cocotb runs the executable named after the toplevel, and nothing else of the build.
+    return (toplevel, "build.log", "build_spec.json")
 
 
 def _stamp_matches(stamp: Path, key: str) -> bool:

@@ -61,6 +61,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .cache import touch
 from .config import read_yaml
 from .errors import EstimateError
 from .executor import run_process
@@ -517,6 +518,7 @@ def cached_synthesis(job: SynthesisJob, cache_dir: str | Path) -> dict[str, Any]
     if not (entry / "result.json").is_file():
         return None
     result = json.loads((entry / "result.json").read_text())
+    touch(entry)
     return {**result, "cached": True, "entry": str(entry)}
 
 

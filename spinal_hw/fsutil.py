@@ -42,6 +42,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import BinaryIO
 
+from spinal_hw.cache import touch
 from spinal_hw.errors import OutputError, SpinalError
 from spinal_hw.paths import CACHE_ENV, is_artifact_dir
 
@@ -872,6 +873,7 @@ def cached_directory(root: str | Path, key: str, marker: str,
     root = Path(root)
     out = root / key
     if (out / marker).is_file():
+        touch(out)
         return out
     made: list[Path] = []
     scratch: Path | None = None

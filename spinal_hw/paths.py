@@ -13,10 +13,12 @@ checkout:
 ``policies/compact.pt``             the default policy of ``cosim`` (``make policy``)
 ``data/sample/``                    the recorded sample, LeRobot v2.1 (``make sample``)
 
-Caches (synthesis results, generated Verilog, Verilator builds) live under
-``$SPINAL_HW_CACHE``, else the platform cache directory ``$XDG_CACHE_HOME/spinal-hw``, else
-``~/.cache/spinal-hw``; ``make test`` sets ``SPINAL_HW_CACHE`` to the checkout's ``build/``.
-They are content-keyed, so any of them may be removed at any time.
+Caches (synthesis results, generated Verilog, Verilator builds; :data:`CACHES` lists them)
+live under ``$SPINAL_HW_CACHE``, else the platform cache directory
+``$XDG_CACHE_HOME/spinal-hw``, else ``~/.cache/spinal-hw``; ``make test`` sets
+``SPINAL_HW_CACHE`` to the checkout's ``build/``. Two of them have a variable of their own
+that moves only them. They are content-keyed, so any entry may be removed at any time
+(``spinal-hw cache clean``, :mod:`spinal_hw.cache`).
 
 A directory ``spinal-hw generate`` wrote is found by its description, the ``<top>.json``
 that names its own top (:func:`design_description`); an artifact directory ``spinal-hw
@@ -30,17 +32,53 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-__all__ = ["ARTIFACT_FORMAT", "ARTIFACT_MANIFEST", "CACHE_ENV", "CALIBRATION_FILE", "CONFIGS",
-           "DEVICES_FILE", "ENERGY_DIR", "MAPPINGS_DIR", "POLICY", "SAMPLE", "bundled",
+__all__ = ["ARTIFACT_FORMAT", "ARTIFACT_MANIFEST", "CACHES", "CACHE_ENV", "CALIBRATION_FILE",
+           "CONFIGS", "DEVICES_FILE", "ENERGY_DIR", "MAPPINGS_DIR", "POLICY", "SAMPLE", "Cache",
+           "bundled",
            "bundled_configs", "cache_dir", "config_path", "design_description",
            "is_artifact_dir"]
 
 #: The environment variable that moves every cache of the tool.
 CACHE_ENV = "SPINAL_HW_CACHE"
+
+
+@dataclass(frozen=True)
+class Cache:
+    """One cache of the tool: a folder of entries, each a file or folder keyed by content.
+
+    Attributes
+    ----------
+    name : str
+        Its folder under the caches' root, and its name in ``spinal-hw cache``.
+    holds : str
+        What its entries are, for a reader of ``spinal-hw cache``.
+    env : str, optional
+        The environment variable that moves this cache alone.
+    groups : tuple of str
+        Sub-folders whose children are entries (the simulator's run folders), rather than
+        being one entry each.
+    """
+
+    name: str
+    holds: str
+    env: str | None = None
+    groups: tuple[str, ...] = ()
+
+
+#: Every cache, by name. :func:`cache_dir` names no other, so that ``spinal-hw cache`` sees
+#: them all.
+CACHES = {c.name: c for c in (
+    Cache("sim", "simulator builds (Icarus, Verilator) and cocotb run folders",
+          env="SPINAL_SIM_CACHE", groups=("runs",)),
+    Cache("gen", "generated accelerator Verilog and memory images", env="SPINAL_GEN_CACHE"),
+    Cache("gen-axi", "generated AXI-shell Verilog"),
+    Cache("estimate", "Yosys syntheses and nextpnr runs"),
+)}
 
 #: The file of an artifact directory that lists (and hashes) every other file in it
 #: (:mod:`quantize.artifact`), and its ``format`` field: here, below the quantiser, so that
@@ -90,15 +128,29 @@ def config_path(name: str | Path) -> Path:
     return shipped if stem in bundled_configs() else path
 
 
-def cache_dir(*parts: str) -> Path:
-    """The cache directory ``parts`` (not created): under ``$SPINAL_HW_CACHE``, else
-    ``$XDG_CACHE_HOME/spinal-hw``, else ``~/.cache/spinal-hw``."""
+def cache_dir(name: str | None = None) -> Path:
+    """The cache ``name`` of :data:`CACHES` (not created), or without a name the caches'
+    root: ``$SPINAL_HW_CACHE``, else ``$XDG_CACHE_HOME/spinal-hw``, else
+    ``~/.cache/spinal-hw``. A cache with its own variable (:attr:`Cache.env`) is there when
+    it is set.
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not in :data:`CACHES`.
+    """
+    if name is not None:
+        if name not in CACHES:
+            raise ValueError(f"unknown cache {name!r}: expected one of {', '.join(CACHES)}")
+        own = os.environ.get(CACHES[name].env or "")
+        if own:
+            return Path(own)
     root = os.environ.get(CACHE_ENV)
     if not root:
         # The XDG base directory spec ignores a relative $XDG_CACHE_HOME.
         xdg = os.environ.get("XDG_CACHE_HOME", "")
-        root = Path(xdg if os.path.isabs(xdg) else Path.home() / ".cache") / "spinal-hw"
-    return Path(root).joinpath(*parts)
+        root = str(Path(xdg if os.path.isabs(xdg) else Path.home() / ".cache") / "spinal-hw")
+    return Path(root) if name is None else Path(root) / name
 
 
 def design_description(directory: str | Path, prefer: str | None = None

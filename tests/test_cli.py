@@ -158,6 +158,7 @@ def test_the_readme_documents_every_exit_status_and_the_inputs_rule(monkeypatch,
     bullets = {b.split("**")[1]: " ".join(b.split()) for b in section.split("\n- ")
                if b.startswith("**")}
     assert "130 interrupted (Ctrl-C" in bullets["Exit status"]
+    assert "141 and no message when the reader of its output closed it" in bullets["Exit status"]
     assert ("an output never replaces or sits inside one of the command's inputs"
             in bullets["Outputs are written atomically"])
 
@@ -272,7 +273,7 @@ def _options(command: str) -> dict[str, tuple[str, ...]]:
 #: The commands that write an output, and those that print a result.
 WRITERS = ("init", "latents", "quantize", "run", "generate", "size", "explore", "cosim",
            "record", "train", "policy-latents")
-PRINTERS = (*WRITERS, "verify", "lockstep", "estimate", "smoothness", "compare")
+PRINTERS = (*WRITERS, "verify", "lockstep", "estimate", "smoothness", "compare", "cache")
 
 
 def test_one_output_spelling_and_json_on_every_command():
@@ -787,3 +788,23 @@ def test_a_verilog_build_error_in_lockstep_names_the_users_file(named_designs, t
     assert err.count("\n") == 1, err
     assert f"{verilog}:{at + 1}:" in err, err
     assert "spinal-lockstep-" not in err and "gate_foo_accel.v" not in err, err
+
+
+@pytest.mark.parametrize("argv", [["latents", "--config", "compact", "-n", "2"],
+                                  ["cache", "--json"]])
+def test_a_reader_that_closes_stdout_early_ends_the_command_quietly(argv, tmp_path):
+    # `spinal-hw ... | head`: the status a shell gives SIGPIPE, no message, outputs written
+    read, write = os.pipe()
+    os.close(read)
+    out = tmp_path / "x.npy"
+    extra = ["-o", str(out)] if argv[0] == "latents" else []
+    env = {**os.environ, "SPINAL_HW_CACHE": str(tmp_path / "caches")}
+    try:
+        proc = subprocess.run([sys.executable, "-m", "spinal_hw.cli", *argv, *extra],
+                              stdout=write, stderr=subprocess.PIPE, env=env, timeout=120,
+                              check=False)
+    finally:
+        os.close(write)
+    assert (proc.returncode, proc.stderr) == (141, b"")
+    if extra:
+        assert np.load(out).shape[0] == 2

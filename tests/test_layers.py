@@ -2,7 +2,7 @@
 
 Layers, bottom to top:
 
-0. foundation: ``spinal_hw`` (the package), ``spinal_hw.{config,errors,paths,fsutil}``
+0. foundation: ``spinal_hw`` (the package), ``spinal_hw.{config,errors,paths,fsutil,cache}``
 1. model and numerics: ``quantize.*``
 2. generator and estimates: every other ``spinal_hw.*`` module
 3. simulators: ``sim.*``
@@ -33,7 +33,7 @@ LAYER_NAMES = {0: "foundation", 1: "model and numerics", 2: "generator and estim
                3: "simulators", 4: "host runtime", 5: "commands"}
 
 #: The foundation modules of ``spinal_hw`` (by their name under the package).
-FOUNDATION = frozenset({"config", "errors", "paths", "fsutil"})
+FOUNDATION = frozenset({"config", "errors", "paths", "fsutil", "cache"})
 
 
 def layer_of(module: str) -> int | None:

@@ -119,6 +119,23 @@ def test_changed_source_or_parameter_gets_its_own_build(accumulator_v, tmp_path)
     assert len({base.build_dir, by_content.build_dir, by_define.build_dir}) == 3
 
 
+def test_a_verilator_build_keeps_only_what_its_runs_need(accumulator_v, tmp_path):
+    # The generated C++, objects and precompiled headers were 147 MB a build of the
+    # accelerator; cocotb runs the executable alone.
+    built = runner.build([accumulator_v], TOPLEVEL, simulator="verilator", cache_dir=tmp_path,
+                         timeout_s=300)
+    kept = sorted([TOPLEVEL, "build.log", "build_spec.json", runner.STAMP])
+    assert sorted(p.name for p in built.build_dir.iterdir()) == kept
+    assert runner.simulate(built, PROOF, test_params={"values": VALUES, "gaps": GAPS},
+                           test_dir=tmp_path / "run", timeout_s=60).passed
+    # a build stamped with its leftovers (made before they were removed) loses them on reuse
+    (built.build_dir / "Vtop__pch.h.fast.gch").write_bytes(b"\0" * 4096)
+    (built.build_dir / "obj").mkdir()
+    again = runner.build([accumulator_v], TOPLEVEL, simulator="verilator", cache_dir=tmp_path)
+    assert not again.rebuilt
+    assert sorted(p.name for p in built.build_dir.iterdir()) == kept
+
+
 def test_an_edited_header_beside_the_cpp_main_rebuilds_the_executable(accumulator_v, tmp_path):
     # Both compiled benches include sim/bench_model.h, which includes sim/socket_loop.h: an
     # edit to either must give a new build, never the executable compiled from the old
@@ -147,6 +164,9 @@ def test_an_edited_header_beside_the_cpp_main_rebuilds_the_executable(accumulato
     assert edited.rebuilt and edited.build_dir != first.build_dir
     # The executable is the header's: the compile found it beside the main, with no -I.
     assert subprocess.run([edited.build_dir / compiled.EXE], check=False).returncode == 5
+    # and it is all the build keeps, with its log and stamp
+    assert sorted(p.name for p in edited.build_dir.iterdir()) == sorted(
+        [compiled.EXE, "build.log", runner.STAMP])
 
 
 def _processes_in(directory: Path) -> list[int]:

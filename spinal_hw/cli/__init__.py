@@ -1,12 +1,13 @@
 """The ``spinal-hw`` command line: one parser over the command groups, and ``main``.
 
 Every sub-command is a :class:`~spinal_hw.cli.options.Command` of one group module
-(:mod:`.numerics`, :mod:`.hardware`, :mod:`.policy`) with its own ``add_arguments`` and
-``run``; its logic is library code. Every sub-command reads the same
+(:mod:`.numerics`, :mod:`.hardware`, :mod:`.explore`, :mod:`.policy`, :mod:`.caches`) with
+its own ``add_arguments`` and ``run``; its logic is library code. Every sub-command reads the same
 :class:`~spinal_hw.config.Config`; user errors are one line on stderr and exit status 2
 (see :mod:`spinal_hw.errors`), internal errors one line and exit status 3 (the traceback
 under ``--debug`` or ``SPINAL_HW_DEBUG``), and 1 means it ran but was not bit-exact; Ctrl-C
-is 130 and SIGTERM 143, each after the same clean-up.
+is 130 and SIGTERM 143, each after the same clean-up; a reader that closed stdout early
+(``| head``) is 141 and no message.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import contextlib
 import sys
 
 from ..errors import SpinalError, one_line
-from . import explore, hardware, numerics, policy
+from . import caches, explore, hardware, numerics, policy
 from .options import (
     DEFAULT_CONFIG,
     DEFAULT_DATASET,
@@ -27,14 +28,18 @@ from .options import (
 )
 
 __all__ = ["COMMANDS", "DEBUG_ENV", "DEFAULT_CONFIG", "DEFAULT_DATASET", "DEFAULT_POLICY",
-           "EXIT_BAD_INPUT", "EXIT_INTERNAL", "build_parser", "main"]
+           "EXIT_BAD_INPUT", "EXIT_INTERNAL", "EXIT_PIPE", "build_parser", "main"]
+
+#: The exit status when stdout's reader closed it early (``| head``): 128 + SIGPIPE, as a
+#: shell reports a command that signal ended.
+EXIT_PIPE = 141
 
 #: Set to any non-empty value for the traceback of an internal error (as ``--debug``).
 DEBUG_ENV = "SPINAL_HW_DEBUG"
 
 #: Every command, in the order of ``spinal-hw --help``.
 COMMANDS = (*numerics.COMMANDS[:4], *hardware.COMMANDS, *explore.COMMANDS, *policy.COMMANDS,
-            *numerics.COMMANDS[4:])
+            *numerics.COMMANDS[4:], *caches.COMMANDS)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -113,11 +118,20 @@ def main(argv: list[str] | None = None) -> int:
         if not debug:
             warnings.showwarning = _show_warning
         try:
-            return args.func(args)
+            status = args.func(args)
+            # Flushed here rather than at exit, so that a reader that went away (`| head`)
+            # is seen below, not by the interpreter's shutdown (exit 120 and a traceback).
+            sys.stdout.flush()
+            return status
         except SpinalError as err:
             print(f"{prefix}: error: {one_line(err)}", file=sys.stderr)
             return EXIT_BAD_INPUT
         except OSError as err:
+            if isinstance(err, BrokenPipeError) and _reader_gone():
+                # The reader of stdout has what it wanted and closed it: not an error of
+                # the input, so no message, and the status a shell gives SIGPIPE.
+                _stdout_to_devnull()
+                return EXIT_PIPE
             # An output the operating system refuses (read-only file system, /proc, a full
             # disk) or an input it cannot read: the user's path, not a bug of the tool.
             print(f"{prefix}: error: {_os_error_line(err)}", file=sys.stderr)
@@ -149,6 +163,29 @@ def main(argv: list[str] | None = None) -> int:
             return 130
         except Exception as err:
             return _internal_error(err, prefix, debug)
+
+
+def _reader_gone() -> bool:
+    """Whether stdout is a pipe or socket whose reader closed it (a broken pipe raised by
+    a simulator's socket is not: that is an error to report)."""
+    import select
+
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, ValueError, OSError):
+        return False
+    poll = select.poll()
+    poll.register(fd, select.POLLOUT)
+    return any(events & (select.POLLERR | select.POLLHUP) for _, events in poll.poll(0))
+
+
+def _stdout_to_devnull() -> None:
+    """Point stdout at /dev/null, so that what is still buffered goes nowhere at exit."""
+    import os
+
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
 
 
 def _internal_error(err: Exception, prefix: str, debug: bool) -> int:
