@@ -7,13 +7,16 @@ synthesis in minutes, a Verilator build in tens of seconds). An entry's last use
 modification time of the entry itself, which the caches set when they serve it
 (:func:`touch`), so "least recently used" means used, not made.
 
+Only what a cache makes is an entry: a name of the cache's own pattern
+(:attr:`spinal_hw.paths.Cache.entry`). Anything else in its folder is counted as foreign and
+never removed, so a cache variable pointed at a folder of the user's own loses nothing of it.
 Removing an entry never leaves half of it to be served: it is renamed out of its cache first
 (:data:`REMOVING` and the entry's name), then deleted. A simulator build whose lock
 (``.<entry>.lock`` beside it) another process holds is being built or reused right now, and
 is left alone; the other caches have no locks, so clean them while no other spinal-hw command
 runs. Hidden names are the caches' own bookkeeping (locks, a writer's scratch folder) and are
-not entries, except a scratch folder or half-removed entry older than
-:data:`STALE_SCRATCH_S`, which a killed process left behind.
+not entries, except a writer's scratch folder or half-removed entry (:data:`SCRATCH`) older
+than :data:`STALE_SCRATCH_S`, which a killed process left behind.
 
 This module is the foundation: it imports only :mod:`spinal_hw.paths`.
 """
@@ -24,6 +27,7 @@ import contextlib
 import errno
 import fcntl
 import os
+import re
 import shutil
 import stat
 import time
@@ -34,14 +38,15 @@ from typing import Any
 
 from .paths import CACHES, cache_dir
 
-__all__ = ["REMOVING", "STALE_SCRATCH_S", "Entry", "clean", "disk_bytes", "entries", "select",
-           "summary", "touch"]
+__all__ = ["REMOVING", "SCRATCH", "STALE_SCRATCH_S", "Entry", "clean", "disk_bytes", "entries",
+           "select", "summary", "touch"]
 
 #: The prefix of an entry renamed out of its cache on its way to deletion.
 REMOVING = ".removing-"
-#: Hidden folders that writers make and remove themselves: ``.entry-`` is
-#: :func:`spinal_hw.fsutil.cached_directory`'s scratch.
-_SCRATCH = (REMOVING, ".entry-")
+#: Hidden folders that writers make in a cache and remove themselves, unless killed:
+#: :func:`spinal_hw.fsutil.cached_directory`'s, and a synthesis's work and Verilog folders
+#: (:mod:`spinal_hw.estimate`).
+SCRATCH = (REMOVING, ".entry-", ".work-", ".rtl-")
 #: A writer's scratch folder this old was left by a killed process (a synthesis takes minutes).
 STALE_SCRATCH_S = 24 * 3600.0
 
@@ -89,27 +94,33 @@ def disk_bytes(path: str | Path) -> int:
     return total
 
 
-def _is_entry(path: Path, now: float) -> bool:
-    if not path.name.startswith("."):
-        return True
-    if not path.name.startswith(_SCRATCH):
-        return False
-    try:
-        return now - path.lstat().st_mtime > STALE_SCRATCH_S
-    except FileNotFoundError:
-        return False
+def _kind(path: Path, pattern: str, now: float) -> str | None:
+    """``"entry"``, ``"foreign"`` (not the cache's) or ``None`` (its bookkeeping)."""
+    name = path.name
+    if name.startswith("."):
+        if not name.startswith(SCRATCH):
+            return None
+        try:
+            return "entry" if now - path.lstat().st_mtime > STALE_SCRATCH_S else None
+        except FileNotFoundError:
+            return None
+    return "entry" if re.fullmatch(pattern, name) else "foreign"
 
 
-def _children(root: Path, groups: Sequence[str], now: float) -> Iterator[Path]:
+def _children(root: Path, pattern: str, groups: Sequence[tuple[str, str]], now: float
+              ) -> Iterator[tuple[str, Path]]:
     try:
         children = sorted(root.iterdir())
     except (FileNotFoundError, NotADirectoryError):
         return
+    group_patterns = dict(groups)
     for child in children:
-        if child.name in groups and child.is_dir() and not child.is_symlink():
-            yield from _children(child, (), now)
-        elif _is_entry(child, now):
-            yield child
+        if child.name in group_patterns and child.is_dir() and not child.is_symlink():
+            yield from _children(child, group_patterns[child.name], (), now)
+            continue
+        kind = _kind(child, pattern, now)
+        if kind is not None:
+            yield kind, child
 
 
 def _names(names: Iterable[str] | None) -> list[str]:
@@ -122,25 +133,37 @@ def _names(names: Iterable[str] | None) -> list[str]:
 
 def entries(names: Iterable[str] | None = None, now: float | None = None) -> list[Entry]:
     """The entries of the caches ``names`` (default: all), in cache then name order."""
+    return _scan(names, now)[0]
+
+
+def _scan(names: Iterable[str] | None, now: float | None
+          ) -> tuple[list[Entry], list[tuple[str, Path]]]:
+    """The entries of the caches ``names``, and the foreign paths beside them (with the name
+    of the cache they are in)."""
     now = time.time() if now is None else now
-    found = []
+    found, foreign = [], []
     for name in _names(names):
-        for path in _children(cache_dir(name), CACHES[name].groups, now):
+        spec = CACHES[name]
+        for kind, path in _children(cache_dir(name), spec.entry, spec.groups, now):
+            if kind == "foreign":
+                foreign.append((name, path))
+                continue
             try:
                 used = path.lstat().st_mtime
             except FileNotFoundError:
                 continue
             found.append(Entry(name, path, disk_bytes(path), used))
-    return found
+    return found, foreign
 
 
 def summary(names: Iterable[str] | None = None, now: float | None = None) -> dict[str, Any]:
     """Each cache's location, what it holds, its entries and room, as a JSON-ready dict:
     ``root`` (the caches' root) and ``caches`` (one dict per cache: ``name``, ``path``,
-    ``holds``, ``env`` when its own variable moved it, ``entries``, ``bytes``, and
-    ``oldest_use``/``newest_use`` in seconds since the epoch, ``None`` when empty)."""
+    ``holds``, ``env`` when its own variable moved it, ``entries``, ``bytes``,
+    ``oldest_use``/``newest_use`` in seconds since the epoch, ``None`` when empty, and
+    ``foreign``: how many names there are not the cache's, which it never removes)."""
     names = _names(names)
-    all_entries = entries(names, now)
+    all_entries, foreign = _scan(names, now)
     caches = []
     for name in names:
         mine = [e for e in all_entries if e.cache == name]
@@ -150,7 +173,8 @@ def summary(names: Iterable[str] | None = None, now: float | None = None) -> dic
             "name": name, "path": str(cache_dir(name)), "holds": spec.holds,
             "env": spec.env if spec.env and os.environ.get(spec.env) else None,
             "entries": len(mine), "bytes": sum(e.bytes for e in mine),
-            "oldest_use": min(used, default=None), "newest_use": max(used, default=None)})
+            "oldest_use": min(used, default=None), "newest_use": max(used, default=None),
+            "foreign": sum(1 for cache, _ in foreign if cache == name)})
     return {"root": str(cache_dir()), "caches": caches,
             "bytes": sum(c["bytes"] for c in caches)}
 

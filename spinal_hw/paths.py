@@ -57,27 +57,34 @@ class Cache:
         Its folder under the caches' root, and its name in ``spinal-hw cache``.
     holds : str
         What its entries are, for a reader of ``spinal-hw cache``.
+    entry : str
+        A regular expression that every entry's name matches in full (the cache's keys):
+        :mod:`spinal_hw.cache` never counts or removes anything else there, so that a cache
+        pointed at a folder of the user's own loses nothing of it.
     env : str, optional
         The environment variable that moves this cache alone.
-    groups : tuple of str
-        Sub-folders whose children are entries (the simulator's run folders), rather than
-        being one entry each.
+    groups : tuple of (str, str)
+        Sub-folders whose children are entries (the simulator's run folders), and the
+        pattern of those children's names.
     """
 
     name: str
     holds: str
+    entry: str
     env: str | None = None
-    groups: tuple[str, ...] = ()
+    groups: tuple[tuple[str, str], ...] = ()
 
 
 #: Every cache, by name. :func:`cache_dir` names no other, so that ``spinal-hw cache`` sees
 #: them all.
 CACHES = {c.name: c for c in (
+    # KIND-TOP-KEY (sim/runner.py, sim/compiled.py); a run folder is mkdtemp's TOP-XXXXXXXX
     Cache("sim", "simulator builds (Icarus, Verilator) and cocotb run folders",
-          env="SPINAL_SIM_CACHE", groups=("runs",)),
-    Cache("gen", "generated accelerator Verilog and memory images", env="SPINAL_GEN_CACHE"),
-    Cache("gen-axi", "generated AXI-shell Verilog"),
-    Cache("estimate", "Yosys syntheses and nextpnr runs"),
+          r".+-[0-9a-f]{16}", env="SPINAL_SIM_CACHE", groups=(("runs", r".+-[a-z0-9_]{8}"),)),
+    Cache("gen", "generated accelerator Verilog and memory images", r"[0-9a-f]{32}",
+          env="SPINAL_GEN_CACHE"),
+    Cache("gen-axi", "generated AXI-shell Verilog", r"[0-9a-f]{32}"),
+    Cache("estimate", "Yosys syntheses and nextpnr runs", r"[0-9a-f]{64}"),
 )}
 
 #: The file of an artifact directory that lists (and hashes) every other file in it

@@ -45,8 +45,11 @@ def render_summary(info: dict) -> str:
     rows.append(("all", str(sum(c["entries"] for c in info["caches"])),
                  _show_bytes(info["bytes"]), "", info["root"]))
     widths = [max(len(r[i]) for r in rows) for i in range(4)]
-    return "\n".join(f"{r[0]:<{widths[0]}}  {r[1]:>{widths[1]}}  {r[2]:>{widths[2]}}  "
-                     f"{r[3]:<{widths[3]}}  {r[4]}".rstrip() for r in rows)
+    lines = [f"{r[0]:<{widths[0]}}  {r[1]:>{widths[1]}}  {r[2]:>{widths[2]}}  "
+             f"{r[3]:<{widths[3]}}  {r[4]}".rstrip() for r in rows]
+    lines += [f"{c['name']}: {c['foreign']} other names in its folder, not the cache's: "
+              f"never counted or removed" for c in info["caches"] if c["foreign"]]
+    return "\n".join(lines)
 
 
 def render_clean(out: dict) -> str:
