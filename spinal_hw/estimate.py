@@ -173,11 +173,17 @@ def family(name: str) -> Family:
 
 
 def device(name: str) -> dict[str, Any]:
-    """Capacities of device ``name`` from ``spinal_hw/configs/devices.yaml``."""
+    """Capacities of device ``name`` from ``spinal_hw/configs/devices.yaml``; its ``name``
+    is the table's spelling, which ``name`` matches in any case (``lfe5u-85f``)."""
     table = read_yaml(DEVICES_FILE, "device table")
     if name not in table:
-        raise EstimateError(f"{DEVICES_FILE.name}: unknown device {name!r} (known: "
-                            f"{', '.join(table)})")
+        # Vendors print part numbers in either case; two entries differing only in case
+        # would make the name ambiguous, and then only the exact spelling is taken.
+        same = [k for k in table if str(k).lower() == str(name).lower()]
+        if len(same) != 1:
+            raise EstimateError(f"{DEVICES_FILE.name}: unknown device {name!r} (known: "
+                                f"{', '.join(table)})")
+        name = same[0]
     entry = dict(table[name])
     for key in ("family", "lut", "ff", "bram", "dsp"):
         if key not in entry:
@@ -635,7 +641,7 @@ def _fmax_base(ecp5: dict[str, Any], device_name: str, clock_mhz: float
     need = {"lut": total["lut"] + 2 * total["carry"] + total["lutram"], "ff": total["ff"],
             "bram": total["bram"], "dsp": total["dsp"]}
     over = {k: {"needed": v, "available": dev[k]} for k, v in need.items() if v > dev[k]}
-    base = {"device": device_name, "tool": versions["nextpnr-ecp5"], "clock_mhz": clock_mhz}
+    base = {"device": dev["name"], "tool": versions["nextpnr-ecp5"], "clock_mhz": clock_mhz}
     if over:
         return dev, {**base, "fits": False, "fmax_mhz": None, "meets_clock": False,
                      "over": over, "cached": False}
@@ -831,6 +837,7 @@ def fmax_seeds(ecp5: dict[str, Any], device_name: str, clock_mhz: float,
     if not seeds or any(isinstance(s, bool) or not isinstance(s, int) for s in seeds):
         raise EstimateError(f"placement seeds must be integers, at least one, not {seeds!r}")
     dev, over = _fmax_base(ecp5, device_name, clock_mhz)
+    device_name = dev["name"]  # the table's spelling names the cached runs
     if over is not None:
         return {"runs": [dict(over) for _ in seeds], "seeds": list(seeds), "fits": False,
                 "best_mhz": None, "median_mhz": None}
@@ -1065,6 +1072,7 @@ def estimate(hw, families=tuple(FAMILIES), device_name: str | None = "LFE5U-85F"
     if device_name is not None and "ecp5" not in families:
         raise EstimateError("an Fmax needs the ecp5 family among --families")
     dev = pnr_device(device_name) if device_name is not None else None
+    device_name = dev["name"] if dev is not None else None
     calibration = resources.load_calibration()
     # The activity before the synthesis: a --vectors this machine cannot hold (or the
     # golden model refuses) is reported in a second, not after minutes of Yosys.

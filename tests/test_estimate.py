@@ -323,6 +323,15 @@ def test_unknown_family_or_device_is_exit_2_and_caches_nothing(compact, capsys, 
     assert not cache.exists() or not any(cache.iterdir())
 
 
+def test_a_device_is_named_in_any_case_and_reported_as_the_table_spells_it():
+    # Vendors and boards print part numbers in either case; `--device lfe5u-85f` was unknown
+    assert est.device("lfe5u-85f")["name"] == "LFE5U-85F"
+    assert est.device("ICE40UP5K") == est.device("iCE40UP5K")
+    assert est.pnr_device("lfe5u-25f")["nextpnr"]["flag"] == "--25k"
+    with pytest.raises(EstimateError, match="unknown device 'lfe5u-99f'"):
+        est.device("lfe5u-99f")
+
+
 def test_failing_yosys_is_an_error_and_caches_nothing(tmp_path):
     rtl = tmp_path / "rtl"
     (rtl / "mem").mkdir(parents=True)

@@ -150,7 +150,8 @@ def test_a_device_too_small_is_reported_with_the_overshoot(small, capsys):
     hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=1))
     dsp = resources.predict(hw, "ice40")["total"]["dsp"]
     assert dsp > 8, "the smallest design needs more multipliers than an iCE40UP5K has"
-    code, _, err = size(capsys, d, cfg, "--latency-budget-ms", 100, "--device", "iCE40UP5K",
+    # the part number in any case, reported as the device table spells it
+    code, _, err = size(capsys, d, cfg, "--latency-budget-ms", 100, "--device", "ice40up5k",
                         "--sim", "none", "--out", d / "dev")
     assert code == 2 and "device capacity" in err and "dsp" in err and "iCE40UP5K" in err
     assert not (d / "dev").exists()

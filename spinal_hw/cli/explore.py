@@ -141,7 +141,7 @@ class Explore(Command):
         for name in families:
             family(name)
         if args.fmax_device is not None:
-            pnr_device(args.fmax_device)
+            args.fmax_device = pnr_device(args.fmax_device)["name"]
             if "ecp5" not in families:
                 raise InputError("--fmax-device needs ecp5 among --families")
         elif args.seeds is not None:
