@@ -15,7 +15,7 @@ CONFIG := compact
 # checkout's build/ instead, so that a CI run starts from nothing and leaves nothing behind.
 export SPINAL_HW_CACHE := $(CURDIR)/build
 
-.PHONY: setup test lint fuzz mutation mutation-clean demo bench bench-estimate bench-sim bench-equivalence rtl policy sample clean
+.PHONY: setup test lint fuzz mutation mutation-clean demo bench bench-estimate bench-sim bench-tutorial bench-equivalence rtl policy sample clean
 
 setup: $(STAMP)
 
@@ -122,6 +122,11 @@ bench-estimate: setup
 # and `verify --vectors 1000`, and `cosim --episodes 0` (docs/results.md "Simulation speed").
 bench-sim: setup
 	$(BIN)/python bench/verilator_speed.py --json bench/results/verilator_speed.json
+
+# The README's tutorial run in a fresh folder, its outputs recorded in
+# bench/results/tutorial.json, which tests/test_docs.py holds the README to (about 6 min warm).
+bench-tutorial: setup
+	$(BIN)/python bench/tutorial.py
 
 # The generator against the commit before the renovation of issue 12: lockstep equivalence of
 # the calibration designs and their synthesised cells (docs/results.md "The renovation").
