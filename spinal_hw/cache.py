@@ -18,7 +18,8 @@ runs. Hidden names are the caches' own bookkeeping (locks, a writer's scratch fo
 not entries, except a writer's scratch folder or half-removed entry (:data:`SCRATCH`) older
 than :data:`STALE_SCRATCH_S`, which a killed process left behind.
 
-This module is the foundation: it imports only :mod:`spinal_hw.paths`.
+This module is the foundation: it imports only :mod:`spinal_hw.paths` and
+:mod:`spinal_hw.errors`.
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .paths import CACHES, cache_dir
+from .errors import InputError
+from .paths import CACHE_ENV, CACHES, cache_dir
 
 __all__ = ["REMOVING", "SCRATCH", "STALE_SCRATCH_S", "Entry", "clean", "disk_bytes", "entries",
            "select", "summary", "touch"]
@@ -144,7 +146,13 @@ def _scan(names: Iterable[str] | None, now: float | None
     found, foreign = [], []
     for name in _names(names):
         spec = CACHES[name]
-        for kind, path in _children(cache_dir(name), spec.entry, spec.groups, now):
+        root = cache_dir(name)
+        moved_by = spec.env if spec.env and os.environ.get(spec.env) else CACHE_ENV
+        for folder in (root, root.parent):
+            if folder.exists() and not folder.is_dir():
+                raise InputError(f"{folder}: the {name} cache's folder is a file, not a folder "
+                                 f"(${moved_by} names where the caches are)")
+        for kind, path in _children(root, spec.entry, spec.groups, now):
             if kind == "foreign":
                 foreign.append((name, path))
                 continue

@@ -234,3 +234,20 @@ def test_sizes_take_binary_multiples(text, size):
     from spinal_hw.cli.caches import _size
 
     assert _size(text) == size
+
+
+@pytest.mark.parametrize("where", ["root", "sim"])
+def test_a_cache_that_is_a_file_is_one_line_naming_it(caches, monkeypatch, capsys, where):
+    file = caches.parent / "a-file"
+    file.write_text("mine")
+    if where == "root":
+        monkeypatch.setenv(paths.CACHE_ENV, str(file))
+        variable = "SPINAL_HW_CACHE"
+    else:
+        monkeypatch.setenv("SPINAL_SIM_CACHE", str(file))
+        variable = "SPINAL_SIM_CACHE"
+    assert main(["cache", "clean", "--all"]) == 2
+    assert capsys.readouterr().err == (
+        f"spinal-hw cache: error: {file}: the sim cache's folder is a file, not a folder "
+        f"(${variable} names where the caches are)\n")
+    assert file.read_text() == "mine"
