@@ -140,7 +140,9 @@ def test_generator_digest_covers_every_module_the_generator_imports():
             "print(' '.join(sorted(m for m in sys.modules if m.startswith('spinal_hw.'))))\n")
     loaded = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
                             text=True).stdout.split()
-    foundation = {"spinal_hw.config", "spinal_hw.errors", "spinal_hw.paths", "spinal_hw.fsutil"}
+    from .test_layers import FOUNDATION
+
+    foundation = {f"spinal_hw.{name}" for name in FOUNDATION}
     shaping = {m.split(".")[1] + ".py" for m in loaded if m not in foundation}
     assert "core.py" in shaping and "feed.py" in shaping
     assert shaping <= set(GENERATOR_SOURCES), sorted(shaping - set(GENERATOR_SOURCES))
