@@ -213,9 +213,48 @@ def reordered(seed: int = 1) -> dict:
         cells = _cells(generated + shuffled, False)
     n = len(REORDER_POINTS)
     return {"seed": seed, "tool": tool_versions()["yosys"],
+            "commit": _git("rev-parse", "--short", "HEAD"),
             "seconds": round(time.perf_counter() - start, 1),
             "designs": [{"point": list(p), "generated": cells[i], "reordered": cells[n + i]}
                         for i, p in enumerate(REORDER_POINTS)]}
+
+
+def lut_changes(data: dict, key: str) -> dict[str, tuple[float, float]]:
+    """Per family, the least and the most relative change in LUTs over the designs of a
+    record with cells, from ``before`` to ``key`` (``after``, ``after_inlined``); or of a
+    ``--reordered`` record, from ``generated`` to ``reordered``."""
+    base = "generated" if key == "reordered" else "before"
+    out = {}
+    for fam in FAMILIES:
+        rows = [r if key == "reordered" else r["cells"] for r in data["designs"]]
+        changes = [c[key][fam]["lut"] / c[base][fam]["lut"] - 1 for c in rows]
+        out[fam] = (min(changes), max(changes))
+    return out
+
+
+def generator_change(old: dict, new: dict) -> dict:
+    """How the cells of two records with cells of the same designs differ, design by design
+    and family by family in the same flow: ``ff`` (least and most FFs added), whether that
+    number is ``ff_same_per_family`` for each design, whether DSPs, block RAM and LUT RAM are
+    ``others_same``, and the relative LUT change with the hierarchy kept (``lut``) and with
+    the control inlined (``lut_inlined``), least and most."""
+    pairs = list(zip(old["designs"], new["designs"], strict=True))
+    if [a["point"] for a, _ in pairs] != [b["point"] for _, b in pairs]:
+        raise ValueError("the two records hold other designs")
+    ff = [[b["cells"][k][f]["ff"] - a["cells"][k][f]["ff"] for k in ("after", "after_inlined")
+           for f in FAMILIES] for a, b in pairs]
+
+    def lut(key: str) -> tuple[float, float]:
+        changes = [b["cells"][key][f]["lut"] / a["cells"][key][f]["lut"] - 1
+                   for a, b in pairs for f in FAMILIES]
+        return min(changes), max(changes)
+
+    return {"ff": (min(map(min, ff)), max(map(max, ff))),
+            "ff_same_per_family": all(len(set(row)) == 1 for row in ff),
+            "others_same": all(a["cells"][k][f][r] == b["cells"][k][f][r] for a, b in pairs
+                               for k in ("after", "after_inlined") for f in FAMILIES
+                               for r in ("dsp", "bram", "lutram")),
+            "lut": lut("after"), "lut_inlined": lut("after_inlined")}
 
 
 def reordered_table(data: dict) -> str:
@@ -269,6 +308,7 @@ def refresh_cells(previous: dict) -> dict:
     if previous["tool"] != tool:
         raise SystemExit(f"the record's cells are of {previous['tool']}, not {tool}; run --cells")
     head = _git("rev-parse", "--short", "HEAD")
+    start = time.perf_counter()
     designs = [dict(d, cells=dict(d["cells"])) for d in previous["designs"]]
     with tempfile.TemporaryDirectory(prefix="spinal-refresh-") as tmp:
         same, now = compare_designs(previous["cells_commit"], Path(tmp))
@@ -278,6 +318,7 @@ def refresh_cells(previous: dict) -> dict:
             for i, totals in zip(changed, _cells(dirs, inline), strict=True):
                 designs[i]["cells"][key] = totals
     return {**previous, "designs": designs, "cells_commit": head,
+            "cells_seconds": round(time.perf_counter() - start, 1),
             "cells_reused": {"from": previous["cells_commit"],
                              "designs": len(POINTS) - len(changed)}}
 
@@ -383,7 +424,7 @@ def table(data: dict) -> str:
         return "\n".join(lines)
     synthesised = f" (synthesised at {data['cells_commit']})" \
         if "cells_commit" in data else ""
-    if "cells_reused" in data:
+    if data.get("cells_reused", {}).get("designs"):
         reused = data["cells_reused"]
         synthesised = (f" (those of {data['cells_commit']}: {reused['designs']} designs' "
                        f"Verilog as at {reused['from']}, whose syntheses they keep)")

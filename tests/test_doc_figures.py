@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
 sys.path.insert(0, str(ROOT / "bench"))
 
+import equivalence  # noqa: E402
 import estimate  # noqa: E402
 
 FAMILIES = ("xilinx7", "ecp5", "ice40")
@@ -44,7 +45,8 @@ class Figure(NamedTuple):
 def load_records() -> dict[str, Any]:
     """The committed records the docs quote, by short name."""
     records = {name: json.loads((RESULTS / f"{name}.json").read_text())
-               for name in ("estimate_compact", "figures", "upstream")}
+               for name in ("estimate_compact", "figures", "upstream", "equivalence",
+                            "equivalence_now", "reordered")}
     records["calibration"] = resources.load_calibration()
     return records
 
@@ -339,6 +341,54 @@ def _shell_bram(rec: dict) -> dict:
                               for k in ("fit", "holdout", "estimate"))}
 
 
+# --- equivalence.json, reordered.json ------------------------------------------------------
+
+def _percent(change: float) -> str:
+    return f"{100 * change:+.1f} %"
+
+
+def _lut_changes(rec: dict, key: str) -> dict:
+    record = rec["reordered" if key == "reordered" else "equivalence"]
+    changes = equivalence.lut_changes(record, key)
+    return {f"{f}_{end}": _percent(v) for f, (lo, hi) in changes.items()
+            for end, v in (("lo", lo), ("hi", hi))}
+
+
+def _inlined(rec: dict) -> dict:
+    changes = equivalence.lut_changes(rec["equivalence"], "after_inlined")
+    # The sentence says every design lost LUTs: only while the record says so.
+    fewer = "fewer" if all(hi < 0 for _, hi in changes.values()) else "NOT all fewer"
+    return {**_lut_changes(rec, "after_inlined"), "fewer": fewer}
+
+
+def _reordered(rec: dict) -> dict:
+    changes = equivalence.lut_changes(rec["reordered"], "reordered").values()
+    return {"lo": _percent(min(lo for lo, _ in changes)),
+            "hi": _percent(max(hi for _, hi in changes)),
+            "commit": rec["reordered"]["commit"]}
+
+
+def _generator_change(rec: dict) -> dict:
+    change = equivalence.generator_change(rec["equivalence"], rec["equivalence_now"])
+    return {"ff_lo": change["ff"][0], "ff_hi": change["ff"][1],
+            "same_ff": "the same number" if change["ff_same_per_family"] else "NOT the same",
+            "others": "the same" if change["others_same"] else "NOT the same",
+            "lut_lo": _percent(change["lut"][0]), "lut_hi": _percent(change["lut"][1]),
+            "in_lo": _percent(change["lut_inlined"][0]),
+            "in_hi": _percent(change["lut_inlined"][1])}
+
+
+def _over_baseline_now(rec: dict) -> dict:
+    over = [(d, f) for d in rec["equivalence_now"]["designs"] for f in FAMILIES
+            if d["cells"]["after_inlined"][f]["lut"] > d["cells"]["before"][f]["lut"]]
+    if len(over) != 1:
+        return {"pairs": f"{WORDS[len(over)]} design-family pairs"}
+    [(d, f)] = over
+    return {"pairs": "one design-family pair", "before": f"{d['cells']['before'][f]['lut']:,}",
+            "after": f"{d['cells']['after_inlined'][f]['lut']:,}", "columns": d["point"][7],
+            "family": {"ecp5": "ECP5", "ice40": "iCE40", "xilinx7": "xilinx7"}[f]}
+
+
 ESTIMATE_COMPACT = "bench/results/estimate_compact.json estimate.families"
 FIGURES = "bench/results/figures.json designs"
 UPSTREAM = "bench/results/upstream.json designs"
@@ -347,6 +397,31 @@ SHELL = "calibration.json shell.axi.points"
 
 #: Each sentence's figures and the record that gives them.
 DOC_FIGURES = [
+    # equivalence.json, reordered.json
+    Figure("LUTs moved by the split", "docs/results.md",
+           "With the hierarchy kept, the split moves LUTs by {xilinx7_lo} to {xilinx7_hi} on "
+           "xilinx7, {ecp5_lo} to {ecp5_hi} on ecp5 and {ice40_lo} to {ice40_hi} on ice40.",
+           lambda rec: _lut_changes(rec, "after"),
+           "bench/results/equivalence.json designs.cells.{after,before}.*.lut"),
+    Figure("LUTs with the control inlined", "docs/results.md",
+           "With the control inlined, every design on every family has {fewer} LUTs than "
+           "before ({xilinx7_hi} to {xilinx7_lo} on xilinx7, {ecp5_hi} to {ecp5_lo} on ecp5, "
+           "{ice40_hi} to {ice40_lo} on ice40).", _inlined,
+           "bench/results/equivalence.json designs.cells.{after_inlined,before}.*.lut"),
+    Figure("cells of the accumulator select a cycle ahead", "docs/results.md",
+           "Each design has {ff_lo} to {ff_hi} more FFs, {same_ff} on every family and in both "
+           "flows (the new registers), {others} DSPs, block RAM and LUT RAM, and LUTs {lut_lo} "
+           "to {lut_hi} apart with the hierarchy kept and {in_lo} to {in_hi} with the control "
+           "inlined", _generator_change,
+           "bench/results/equivalence{,_now}.json designs.cells (generator_change)"),
+    Figure("inlined LUTs of today over the baseline's", "docs/results.md",
+           "Against the baseline that leaves {pairs} with more LUTs with the control inlined "
+           "than before: {before} -> {after} for the {columns}-column design on {family}.",
+           _over_baseline_now,
+           "bench/results/equivalence_now.json designs.cells.{after_inlined,before}.*.lut"),
+    Figure("LUTs moved by reordering", "docs/results.md",
+           "Reordering alone moves LUTs by {lo} to {hi}", _reordered,
+           "bench/results/reordered.json designs.{reordered,generated}.*.lut"),
     # estimate_compact.json
     Figure("compact blocks", "docs/results.md",
            "Per block on xilinx7 (LUT / FF / DSP): PE array {pe_array_lut:,} / {pe_array_ff:,} "
