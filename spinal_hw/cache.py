@@ -198,8 +198,9 @@ def select(found: Sequence[Entry], *, older_than_s: float | None = None,
     now = time.time() if now is None else now
     gone = [e for e in found if older_than_s is not None and now - e.last_used > older_than_s]
     if max_bytes is not None:
+        old = {e.path for e in gone}
         kept = 0
-        for e in sorted((e for e in found if e not in gone), key=lambda e: -e.last_used):
+        for e in sorted((e for e in found if e.path not in old), key=lambda e: -e.last_used):
             kept += e.bytes
             if kept > max_bytes:
                 gone.append(e)
