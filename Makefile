@@ -124,7 +124,8 @@ bench-sim: setup
 	$(BIN)/python bench/verilator_speed.py --json bench/results/verilator_speed.json
 
 # The README's tutorial run in a fresh folder, its outputs recorded in
-# bench/results/tutorial.json, which tests/test_docs.py holds the README to (about 6 min warm).
+# bench/results/tutorial.json, which tests/test_docs.py holds the README to (about 5 min: the
+# caches start empty, so the synthesis is a cold one).
 bench-tutorial: setup
 	$(BIN)/python bench/tutorial.py
 

@@ -1,10 +1,12 @@
-"""The README's ten-minute tutorial, run: every ``sh`` block of its "Ten minutes" section in
-order, in a fresh folder, and what each printed against the output the README shows.
+"""The README's ten-minute tutorial, run: every command of the ``sh`` blocks of its "Ten
+minutes" section in order, in a fresh folder, and what each printed against the output the
+README shows after its block.
 
 ::
 
-    python bench/tutorial.py              # run it (about 6 min warm), record, compare
+    python bench/tutorial.py              # run it with empty caches, record, compare
     python bench/tutorial.py --check      # run and compare, record nothing (exit 1 if not)
+    python bench/tutorial.py --check --warm   # the same on this machine's caches (1 min)
     python bench/tutorial.py --compare    # the committed record against the README, no run
 
 The record (``bench/results/tutorial.json``) holds each command and its printed lines;
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import shlex
 import subprocess
@@ -34,6 +37,8 @@ from pathlib import Path
 
 from _record import emit
 
+from spinal_hw.paths import CACHE_ENV, CACHES
+
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 RECORD = ROOT / "bench" / "results" / "tutorial.json"
@@ -42,8 +47,9 @@ _WALL_TIME = re.compile(r", \d+(?:\.\d+)? s(?: \(cached\))?$")
 
 
 def steps(readme: str) -> list[dict]:
-    """The tutorial's steps: ``command`` (an ``sh`` block's one line) and ``shown`` (the
-    lines of the output block right after it, ``None`` when there is none)."""
+    """The tutorial's steps: ``command`` (a line of an ``sh`` block) and ``shown`` (the
+    lines of the output block right after the block, held to its last command's output;
+    ``None`` when there is none)."""
     start = readme.index(SECTION)
     end = readme.find("\n## ", start + len(SECTION))
     lines = readme[start:end if end >= 0 else len(readme)].split("\n")
@@ -54,15 +60,13 @@ def steps(readme: str) -> list[dict]:
             i += 1
             continue
         block, i = _block(lines, i + 1)
-        if len(block) != 1:
-            raise ValueError(f"README.md: a tutorial sh block holds one command, not {block}")
-        step: dict = {"command": block[0], "shown": None}
+        commands = [{"command": line, "shown": None} for line in block if line.strip()]
         j = i
         while j < len(lines) and not lines[j].strip():
             j += 1
         if j < len(lines) and lines[j].strip() == "```":
-            step["shown"], i = _block(lines, j + 1)
-        out.append(step)
+            commands[-1]["shown"], i = _block(lines, j + 1)
+        out += commands
     return out
 
 
@@ -107,21 +111,30 @@ def first_unmatched(shown: list[str], printed: list[str]) -> str | None:
     return None
 
 
-def run(readme: str) -> dict:
-    """Run every step in a fresh folder; the record."""
+def run(readme: str, warm: bool = False) -> dict:
+    """Run every step in a fresh folder; the record. Its caches are empty there too, as a
+    new user's are, so that the seconds are a first run's (``warm``: the caches this
+    process is given, for a quick check of the outputs alone)."""
     exe = Path(sys.executable).with_name("spinal-hw")
-    record: dict = {"commit": _commit(), "steps": []}
+    record: dict = {"commit": _commit(), "cold": not warm, "steps": []}
     with tempfile.TemporaryDirectory(prefix="spinal-tutorial-") as work:
+        env = dict(os.environ)
+        if not warm:
+            for spec in CACHES.values():
+                env.pop(spec.env or "", None)
+            env[CACHE_ENV] = str(Path(work) / ".caches")
         for step in steps(readme):
             argv = shlex.split(step["command"])
             if argv[0] != "spinal-hw":
                 raise ValueError(f"README.md: a tutorial step runs spinal-hw, not {argv[0]}")
             print(f"$ {step['command']}", file=sys.stderr, flush=True)
             t0 = time.perf_counter()
-            proc = subprocess.run([str(exe), *argv[1:]], cwd=work, capture_output=True,
-                                  text=True, check=False)
+            proc = subprocess.run([str(exe), *argv[1:]], cwd=work, env=env,
+                                  capture_output=True, text=True, check=False)
             seconds = round(time.perf_counter() - t0, 1)
-            printed = [normalise(x, work) for x in proc.stdout.splitlines()]
+            # The wall times stay as printed (the README quotes the synthesis's); the
+            # comparison normalises them.
+            printed = [x.replace(work, "...").rstrip() for x in proc.stdout.splitlines()]
             record["steps"].append({"command": step["command"], "status": proc.returncode,
                                     "seconds": seconds, "printed": printed})
             if proc.returncode != 0:
@@ -162,13 +175,18 @@ def main() -> int:
     what.add_argument("--check", action="store_true", help="run and compare, record nothing")
     what.add_argument("--compare", action="store_true",
                       help="the committed record against the README, no run")
+    p.add_argument("--warm", action="store_true",
+                   help="use this process's caches, not empty ones (quick, seconds not a first "
+                        "run's)")
     p.add_argument("--json", default=str(RECORD), help="the record (default %(default)s)")
     args = p.parse_args()
+    if args.warm and not args.check:
+        p.error("--warm runs are for --check: the record's seconds are a first run's")
     readme = README.read_text()
     if args.compare:
         record = json.loads(Path(args.json).read_text())
     else:
-        record = run(readme)
+        record = run(readme, warm=args.warm)
         if not args.check:
             emit(record, args.json)
     problems = compare(readme, record)
