@@ -224,9 +224,9 @@ def lut_changes(data: dict, key: str) -> dict[str, tuple[float, float]]:
     record with cells, from ``before`` to ``key`` (``after``, ``after_inlined``); or of a
     ``--reordered`` record, from ``generated`` to ``reordered``."""
     base = "generated" if key == "reordered" else "before"
+    rows = [r if key == "reordered" else r["cells"] for r in data["designs"]]
     out = {}
     for fam in FAMILIES:
-        rows = [r if key == "reordered" else r["cells"] for r in data["designs"]]
         changes = [c[key][fam]["lut"] / c[base][fam]["lut"] - 1 for c in rows]
         out[fam] = (min(changes), max(changes))
     return out

@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import InputError
-from .paths import CACHE_ENV, CACHES, cache_dir
+from .paths import CACHE_ENV, CACHES, cache_dir, cache_spec
 
 __all__ = ["REMOVING", "SCRATCH", "STALE_SCRATCH_S", "Entry", "clean", "disk_bytes", "entries",
            "select", "summary", "touch"]
@@ -128,8 +128,7 @@ def _children(root: Path, pattern: str, groups: Sequence[tuple[str, str]], now: 
 def _names(names: Iterable[str] | None) -> list[str]:
     names = list(CACHES) if names is None else list(names)
     for name in names:
-        if name not in CACHES:
-            raise ValueError(f"unknown cache {name!r}: expected one of {', '.join(CACHES)}")
+        cache_spec(name)  # an unknown name is refused in the registry's words
     return names
 
 
@@ -147,7 +146,7 @@ def _scan(names: Iterable[str] | None, now: float | None
     for name in _names(names):
         spec = CACHES[name]
         root = cache_dir(name)
-        moved_by = spec.env if spec.env and os.environ.get(spec.env) else CACHE_ENV
+        moved_by = spec.moved() or CACHE_ENV
         for folder in (root, root.parent):
             if folder.exists() and not folder.is_dir():
                 raise InputError(f"{folder}: the {name} cache's folder is a file, not a folder "
@@ -179,7 +178,7 @@ def summary(names: Iterable[str] | None = None, now: float | None = None) -> dic
         used = [e.last_used for e in mine]
         caches.append({
             "name": name, "path": str(cache_dir(name)), "holds": spec.holds,
-            "env": spec.env if spec.env and os.environ.get(spec.env) else None,
+            "env": spec.moved(),
             "entries": len(mine), "bytes": sum(e.bytes for e in mine),
             "oldest_use": min(used, default=None), "newest_use": max(used, default=None),
             "foreign": sum(1 for cache, _ in foreign if cache == name)})

@@ -39,9 +39,8 @@ from typing import Any
 
 __all__ = ["ARTIFACT_FORMAT", "ARTIFACT_MANIFEST", "CACHES", "CACHE_ENV", "CALIBRATION_FILE",
            "CONFIGS", "DEVICES_FILE", "ENERGY_DIR", "MAPPINGS_DIR", "POLICY", "SAMPLE", "Cache",
-           "bundled",
-           "bundled_configs", "cache_dir", "config_path", "design_description",
-           "is_artifact_dir"]
+           "bundled", "bundled_configs", "cache_dir", "cache_spec", "config_path",
+           "design_description", "is_artifact_dir"]
 
 #: The environment variable that moves every cache of the tool.
 CACHE_ENV = "SPINAL_HW_CACHE"
@@ -73,6 +72,10 @@ class Cache:
     entry: str
     env: str | None = None
     groups: tuple[tuple[str, str], ...] = ()
+
+    def moved(self) -> str | None:
+        """:attr:`env` when it is set (and so moves this cache), else ``None``."""
+        return self.env if self.env and os.environ.get(self.env) else None
 
 
 #: Every cache, by name. :func:`cache_dir` names no other, so that ``spinal-hw cache`` sees
@@ -135,6 +138,19 @@ def config_path(name: str | Path) -> Path:
     return shipped if stem in bundled_configs() else path
 
 
+def cache_spec(name: str) -> Cache:
+    """The cache ``name`` of :data:`CACHES`.
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not in :data:`CACHES`.
+    """
+    if name not in CACHES:
+        raise ValueError(f"unknown cache {name!r}: expected one of {', '.join(CACHES)}")
+    return CACHES[name]
+
+
 def cache_dir(name: str | None = None) -> Path:
     """The cache ``name`` of :data:`CACHES` (not created), or without a name the caches'
     root: ``$SPINAL_HW_CACHE``, else ``$XDG_CACHE_HOME/spinal-hw``, else
@@ -147,11 +163,9 @@ def cache_dir(name: str | None = None) -> Path:
         ``name`` is not in :data:`CACHES`.
     """
     if name is not None:
-        if name not in CACHES:
-            raise ValueError(f"unknown cache {name!r}: expected one of {', '.join(CACHES)}")
-        own = os.environ.get(CACHES[name].env or "")
+        own = cache_spec(name).moved()
         if own:
-            return Path(own)
+            return Path(os.environ[own])
     root = os.environ.get(CACHE_ENV)
     if not root:
         # The XDG base directory spec ignores a relative $XDG_CACHE_HOME.
