@@ -10,7 +10,9 @@ that contradicts a stated dimension is an error (see :meth:`NetworkConfig.reconc
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
 import math
 import os
 import stat
@@ -693,6 +695,14 @@ def _first_fifo_bytes(fd: int, size: int) -> bytes:
         time.sleep(0.02)
 
 
+@functools.lru_cache(maxsize=64)
+def _parse_yaml(text: str) -> Any:
+    # `spinal-hw size` prices hundreds of design points, each reading the same energy
+    # coefficients: PyYAML took a fifth of its time. Keyed by the text, so an edited file
+    # is parsed again; a failed parse raises and is not cached.
+    return yaml.load(text, Loader=_StrictLoader)
+
+
 def read_yaml(path: str | Path, what: str) -> Any:
     """Parse a YAML file; an unreadable file, a file that is not UTF-8 text, bad YAML or a key
     given twice in one mapping is a one-line :class:`ConfigError` naming the file (and the
@@ -712,7 +722,8 @@ def read_yaml(path: str | Path, what: str) -> Any:
         raise ConfigError(f"{path}: {what} is not UTF-8 text (byte 0x{raw[err.start]:02x} at "
                           f"offset {err.start})") from None
     try:
-        return yaml.load(text, Loader=_StrictLoader)
+        # A copy: the parse is shared by every read of the same text, callers may edit theirs.
+        return copy.deepcopy(_parse_yaml(text))
     except _DuplicateKey as err:
         raise ConfigError(f"{path}: {what} has a {err}") from None
     except _Expansive as err:

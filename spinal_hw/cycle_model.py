@@ -144,23 +144,23 @@ def layer_cycles(hw: HardwareParams, layer: LayerHW, active_inputs: int,
         acc = ExternalFeed.cycles(n, hw.beats_per_row, latency, planes)
     else:
         acc = n * planes + feed_class(hw).LATENCY
-    c = hw.array.columns
     S = Sequencer
     # Two engines: the front clears, accumulates, waits for the back engine, then feeds
     # the neuron units T steps; the back engine drains the units and writes the tile back
-    # while the front accumulates the next tile. ``end`` is the cycle after a tile's last
-    # step enters the units; the back engine is busy [end, end + back).
-    start = S.LAYER_CYCLES + S.gain_cycles(hw, layer)   # LAYER and GAIN
-    end = back = None
-    for k in range(layer.tiles):
-        acc_done = start + S.TILE_CYCLES + acc            # TILE, ACC
-        # NEU_WAIT hands the tile over once the back engine is idle, then T steps per
-        # column of a unit.
-        take = acc_done if end is None else max(acc_done, end + back)
-        end = take + S.LOAD_CYCLES + S.neu_cycles(hw)
-        back = WriteBack.cycles(layer.columns_in_tile(k, c))
-        start = end                                       # the next TILE
-    return end + back + S.FLUSH_CYCLES                    # FLUSH, once the back engine is idle
+    # while the front accumulates the next tile. Tile k is handed over once its accumulation
+    # is done and the back engine is idle: max(TILE + ACC, the back engine's cycles on tile
+    # k - 1) after tile k - 1's last step entered the units (nothing waits before tile 0),
+    # then LOAD and T steps per column of a unit. Every tile but the last is full, so the
+    # tiles cost the same and the schedule sums in closed form (the tile-by-tile schedule is
+    # tests/test_cycle_model.py's reference); a 1024-neuron layer of one-column tiles is then
+    # one sum, not a thousand steps per vector and design point of `spinal-hw size`.
+    front = S.TILE_CYCLES + acc                                   # TILE, ACC
+    step = S.LOAD_CYCLES + S.neu_cycles(hw)                       # NEU_WAIT hands over, NEU
+    full_back = WriteBack.cycles(hw.array.columns)
+    end = (S.LAYER_CYCLES + S.gain_cycles(hw, layer)              # LAYER and GAIN
+           + front + (layer.tiles - 1) * max(front, full_back) + layer.tiles * step)
+    last_back = WriteBack.cycles(layer.columns_in_tile(layer.tiles - 1, hw.array.columns))
+    return end + last_back + S.FLUSH_CYCLES                       # FLUSH, once it is idle
 
 
 def layer_cycle_table(hw: HardwareParams, active_inputs: np.ndarray,

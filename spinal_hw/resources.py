@@ -50,9 +50,10 @@ from .params import HardwareParams
 from .paths import CALIBRATION_FILE
 
 __all__ = ["CALIBRATION_FILE", "FAMILY_QUANTITY", "FITTED", "MEMORY_LIBRARY", "REPORTED",
-           "SERIAL_QUANTITIES", "MemoryShape", "block_rams", "caveats", "design_resources",
-           "evaluate", "features", "fit", "fit_shell", "generator_digest", "load_calibration",
-           "memory_mapping", "memory_shapes", "predict", "shell_digest", "shell_features"]
+           "SERIAL_QUANTITIES", "MemoryShape", "block_rams", "caveats", "const_varying_bits",
+           "design_resources", "evaluate", "features", "fit", "fit_shell", "generator_digest",
+           "load_calibration", "memory_mapping", "memory_shapes", "predict", "shell_digest",
+           "shell_features"]
 
 
 #: Resources the model predicts (``mux`` and ``lutram`` are reported by synthesis only).
@@ -298,9 +299,9 @@ def memory_shapes(hw: HardwareParams, writable: bool = False) -> list[MemoryShap
             continue
         # Yosys drops the bits of a ROM that are the same in every row (the constants'
         # sign extension, mostly), which can tip its choice between logic and block RAM.
-        image = (memimage.gain_rows(hw) if m.name == "gains"
-                 else memimage.const_rows(hw, m.name[2:], m.width // hw.array.columns))
-        out.append(MemoryShape(m.name, m.depth, _varying_bits(image), 1, 0))
+        varying = (_varying_bits(memimage.gain_rows(hw)) if m.name == "gains"
+                   else const_varying_bits(hw, m.name[2:], m.width // hw.array.columns))
+        out.append(MemoryShape(m.name, m.depth, varying, 1, 0))
     out.append(MemoryShape("in_buf", hw.layers[0].n_in, T * hw.num.input_bits, 1, T))
     old = old_buffers(hw)
     out += [MemoryShape(f"ybuf{b}", y_depth, T * hw.count_bits, lanes + (b in old), 1)
@@ -308,6 +309,28 @@ def memory_shapes(hw: HardwareParams, writable: bool = False) -> list[MemoryShap
     out += [MemoryShape(f"list{b}_{r}" if row_par else f"list{b}", y_depth, hw.index_bits, 1,
                         1) for b in range(2) for r in range(lanes)]
     return out
+
+
+def const_varying_bits(hw: HardwareParams, field: str, bits: int) -> int:
+    """:func:`_varying_bits` of :func:`spinal_hw.memimage.const_rows` (``field``, lanes of
+    ``bits``), lane by lane: a bit of the packed row is a bit of one lane's word, so the bits
+    that vary are those that vary in each lane. The same count without building the rows as
+    integers of ``columns x bits`` bits, which took a third of `spinal-hw size`'s time on the
+    upstream network."""
+    if bits > 62:
+        from . import memimage
+
+        return _varying_bits(memimage.const_rows(hw, field, bits))
+    columns = hw.array.columns
+    lanes = []
+    for layer in hw.layers:
+        words = np.zeros(layer.tiles * columns, dtype=np.int64)
+        values = np.asarray(getattr(layer.q, field), dtype=np.int64)
+        words[:values.size] = values
+        lanes.append(words.reshape(layer.tiles, columns))
+    image = np.concatenate(lanes) & ((1 << bits) - 1)
+    diff = np.bitwise_or.reduce(image ^ image[0], axis=0)
+    return sum(int(d).bit_count() for d in diff)
 
 
 def _varying_bits(rows: list[int]) -> int:

@@ -131,6 +131,24 @@ def test_a_key_given_twice_is_refused_naming_key_and_lines(tmp_path):
     assert read_yaml(write(tmp_path, merged), "config")["b"] == {"hidden": 32, "d_in": 8}
 
 
+def test_a_yaml_file_read_again_is_its_new_text_and_each_reader_gets_its_own_copy(tmp_path):
+    """Parses are shared between reads of the same text (`spinal-hw size` reads the energy
+    coefficients once per design point), never between texts, and never aliased."""
+    from spinal_hw.config import read_yaml
+
+    path = write(tmp_path, "a: {b: [1, 2]}\n")
+    first = read_yaml(path, "config")
+    first["a"]["b"].append(3)
+    assert read_yaml(path, "config") == {"a": {"b": [1, 2]}}
+    path.write_text("a: {b: [4, 2]}\n")   # the same size, at once
+    assert read_yaml(path, "config") == {"a": {"b": [4, 2]}}
+    path.write_text("a: {b: [4, 2]\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        read_yaml(path, "config")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        read_yaml(path, "config")
+
+
 def test_a_config_that_is_not_utf8_is_named(tmp_path):
     path = tmp_path / "cfg.yaml"
     path.write_bytes(b"network:\n  hidden: 16 # \xe9t\xe9\n")

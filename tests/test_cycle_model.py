@@ -449,3 +449,44 @@ def test_activities_of_different_lengths_are_refused(artifact):
         performance(hw, active, longer)
     with pytest.raises(ValueError, match="zip"):
         expected_counters(hw, Activity(active, longer, np.zeros((N + 1, 2, hw.rows))))
+
+
+def _tile_by_tile(hw, layer, active_inputs, nonzero=None):
+    """:func:`layer_cycles` as the sequencer runs it, a tile at a time: tile k's
+    accumulation starts when tile k - 1 has entered the neuron units and is handed over
+    once it is done and the back engine has written tile k - 1 back."""
+    from spinal_hw.feed import ExternalFeed, feed_class
+    from spinal_hw.sequencer import Sequencer as S
+    from spinal_hw.writeback import WriteBack
+
+    n = issue_cycles(hw, layer, active_inputs, nonzero)
+    if hw.external_weights:
+        acc = ExternalFeed.cycles(n, hw.beats_per_row, hw.array.external_latency,
+                                  hw.planes(layer))
+    else:
+        acc = n * hw.planes(layer) + feed_class(hw).LATENCY
+    start = S.LAYER_CYCLES + S.gain_cycles(hw, layer)
+    end = back = None
+    for k in range(layer.tiles):
+        acc_done = start + S.TILE_CYCLES + acc
+        take = acc_done if end is None else max(acc_done, end + back)
+        end = take + S.LOAD_CYCLES + S.neu_cycles(hw)
+        back = WriteBack.cycles(layer.columns_in_tile(k, hw.array.columns))
+        start = end
+    return end + back + S.FLUSH_CYCLES
+
+
+@pytest.mark.parametrize("columns", [1, 2, 3, 4, 5, 8, 9])
+@pytest.mark.parametrize("array", [{}, {"neuron_share": 2}, {"dataflow": "row_parallel"},
+                                   {"weight_budget_kbit": 0, "external_bus_bits": 8},
+                                   {"pe": "bit_serial"}])
+def test_the_closed_form_schedule_is_the_sequencers_tile_by_tile(artifact, columns, array):
+    """Full tiles and a part-full last one, one tile and nine, an accumulation shorter and
+    longer than a write-back: the sum in closed form is the schedule, cycle for cycle."""
+    share = array.get("neuron_share", 1)
+    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=columns * share, **array))
+    for layer in hw.layers:
+        for a in range(layer.n_in + 1) if layer.index else [layer.n_in]:
+            nz = np.minimum(np.arange(hw.rows), a)
+            assert layer_cycles(hw, layer, a, nz) == _tile_by_tile(hw, layer, a, nz), \
+                (layer.index, a)

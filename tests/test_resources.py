@@ -535,3 +535,25 @@ def test_shell_estimate_bram_is_the_synthesised_count_on_every_shell_design():
                                        {"shell": p["shell_features"]})["shell"]["bram"]
             assert core + shell == pytest.approx(synth["total"]["bram"], abs=0.01), \
                 (p["point"], family, core, shell, synth["total"]["bram"])
+
+
+@pytest.mark.parametrize("columns", [1, 3, 4, 7, 16])
+def test_the_varying_bits_of_a_constant_rom_are_those_of_its_packed_rows(columns):
+    """Counted lane by lane, they are those of the rows the generator packs: full tiles and a
+    padded last one, negative values in two's complement, a layer without the field."""
+    from quantize.flow import untrained_artifact
+    from spinal_hw import memimage
+    from spinal_hw.config import ArrayConfig, Config, NetworkConfig
+    from spinal_hw.params import HardwareParams
+
+    net = NetworkConfig(d_in=8, hidden=12, blocks=2, integrator=10, d_out=5, timesteps=2,
+                        residual=True)
+    arr = ArrayConfig(columns=columns)
+    hw = HardwareParams.from_artifact(untrained_artifact(Config(network=net, array=arr)), arr)
+    counted = []
+    for field, bits in memimage.const_fields(hw).items():
+        for b in (bits, 3, 63):
+            packed = resources._varying_bits(memimage.const_rows(hw, field, b))
+            assert resources.const_varying_bits(hw, field, b) == packed, (field, b)
+            counted.append(packed)
+    assert min(counted) < max(counted) and max(counted) > 0
