@@ -15,7 +15,7 @@ CONFIG := compact
 # checkout's build/ instead, so that a CI run starts from nothing and leaves nothing behind.
 export SPINAL_HW_CACHE := $(CURDIR)/build
 
-.PHONY: setup test lint fuzz mutation mutation-clean demo bench bench-estimate bench-sim bench-tutorial bench-equivalence rtl policy sample clean
+.PHONY: setup test lint fuzz mutation mutation-clean demo bench bench-estimate bench-sim bench-tutorial bench-equivalence bench-fastest rtl policy sample clean
 
 setup: $(STAMP)
 
@@ -133,6 +133,11 @@ bench-tutorial: setup
 # the calibration designs and their synthesised cells (docs/results.md "The renovation").
 bench-equivalence: setup
 	$(BIN)/python bench/equivalence.py --cells
+
+# The fastest design of the upstream network on four parts, `spinal-hw size --fastest` per part,
+# recorded in bench/results/fastest.json (about 1 min; docs/results.md renders its table).
+bench-fastest: setup
+	$(BIN)/python bench/fastest.py
 
 clean:
 	rm -rf out build .pytest_cache

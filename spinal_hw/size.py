@@ -409,7 +409,8 @@ def search_fastest(artifact, config: Config, family: str, dev: dict[str, Any] | 
         near = min(faster, key=_nearness)
         binding = {"constraint": "device capacity",
                    "next_faster": {k: near[k] for k in ("columns", "neuron_share", "dataflow",
-                                                        "pe", "weights", "latency_ms")},
+                                                        "pe", "weights", "latency_ms",
+                                                        "model_caveats")},
                    "over_device": near["over_device"],
                    "text": f"device capacity: the faster design nearest to fitting "
                            f"({NEAREST}: {_shape(near)}, {near['latency_ms']:.4g} ms) needs "

@@ -27,6 +27,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 import equivalence  # noqa: E402
 import estimate  # noqa: E402
+import fastest  # noqa: E402
 
 FAMILIES = ("xilinx7", "ecp5", "ice40")
 WORDS = ("no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten")
@@ -46,7 +47,7 @@ def load_records() -> dict[str, Any]:
     """The committed records the docs quote, by short name."""
     records = {name: json.loads((RESULTS / f"{name}.json").read_text())
                for name in ("estimate_compact", "figures", "upstream", "equivalence",
-                            "equivalence_now", "reordered")}
+                            "equivalence_now", "reordered", "fastest")}
     records["calibration"] = resources.load_calibration()
     return records
 
@@ -153,6 +154,53 @@ def _placed(rec: dict) -> dict:
             "latency": four["latency_ms_at_fmax"],
             "ratio": four["fmax_mhz"] / four["clock_mhz"], "clock": four["clock_mhz"],
             "columns": four["columns"], "share": four["array"]["neuron_share"]}
+
+
+# --- fastest.json ---------------------------------------------------------------------------
+
+def _extrapolated(point: dict) -> bool:
+    return any(c.startswith("extrapolated") for c in point["model_caveats"])
+
+
+def _fastest_on_chip(rec: dict) -> dict:
+    """The XC7VX690T's fastest design, on chip, and the faster one its block RAM stops."""
+    r = fastest.find(rec["fastest"], "xc7vx690t")
+    chosen, near = r["chosen"], r["binding"]["next_faster"]
+    assert chosen["weights"] == near["weights"] == "on-chip"
+    # The sentence says "model extrapolated" of both.
+    assert _extrapolated(chosen) and _extrapolated(near)
+    return {"columns": chosen["columns"], "ms": chosen["latency_ms"],
+            "n_columns": near["columns"], **r["binding"]["over_device"]["bram"]}
+
+
+def _pe_kinds_on_ecp5(rec: dict) -> dict:
+    both = fastest.find(rec["fastest"], "lfe5u-85f")
+    mult = fastest.find(rec["fastest"], "lfe5u-85f", "multiply")
+    b, m = both["chosen"], mult["chosen"]
+    assert b["pe"] == "bit_serial" and m["pe"] == "multiply"
+    return {"dsp": both["device"]["dsp"], "m_columns": m["columns"], "m_ms": m["latency_ms"],
+            "m_uj": m["energy_uj"], "b_columns": b["columns"], "b_ms": b["latency_ms"],
+            "b_uj": b["energy_uj"], "ratio": m["latency_ms"] / b["latency_ms"]}
+
+
+def _bit_serial_on_7series(rec: dict) -> dict:
+    """The fastest bit-serial design of each 7-series part, slower than its multiplying pick
+    (which is why size keeps that one), and what binds each: said as a list."""
+    names = ("xc7a100t", "xc7k325t", "xc7vx690t")
+    serial = [fastest.find(rec["fastest"], d, "bit_serial") for d in names]
+    for d, s in zip(names, serial, strict=True):
+        best = fastest.find(rec["fastest"], d)["chosen"]
+        assert best["pe"] == "multiply" and s["chosen"]["latency_ms"] > best["latency_ms"]
+    luts = [s["binding"]["over_device"].keys() == {"lut"} for s in serial]
+    binding = {(True, True, False): "LUTs binding the first two",
+               (True, True, True): "LUTs binding all three"}.get(tuple(luts), str(luts))
+    return {"a": serial[0]["chosen"]["latency_ms"], "k": serial[1]["chosen"]["latency_ms"],
+            "v": serial[2]["chosen"]["latency_ms"], "binding": binding}
+
+
+def _fastest_seconds(rec: dict) -> dict:
+    seconds = [r["seconds"] for r in rec["fastest"]["runs"]]
+    return {"total": rec["fastest"]["seconds"] / 60, "lo": min(seconds), "hi": max(seconds)}
 
 
 # --- upstream.json --------------------------------------------------------------------------
@@ -392,6 +440,7 @@ def _over_baseline_now(rec: dict) -> dict:
 ESTIMATE_COMPACT = "bench/results/estimate_compact.json estimate.families"
 FIGURES = "bench/results/figures.json designs"
 UPSTREAM = "bench/results/upstream.json designs"
+FASTEST = "bench/results/fastest.json runs"
 CORE = "calibration.json points, coefficients"
 SHELL = "calibration.json shell.axi.points"
 
@@ -492,6 +541,24 @@ DOC_FIGURES = [
     Figure("aim: Fmax", "docs/results.md",
            "| {fmax:.1f} MHz ({columns} columns, {share} per unit; one placement", _placed,
            f"{FIGURES}.compact-s4.place_and_route.fmax_mhz"),
+    # fastest.json
+    Figure("the fastest on-chip design", "docs/results.md",
+           "`spinal-hw size --fastest --device xc7vx690t` picks {columns} columns on chip at "
+           "{ms:.3f} ms, model extrapolated: the {n_columns}-column design needs {needed:,.1f} "
+           "of its {available:,} RAMB36", _fastest_on_chip,
+           f"{FASTEST} xc7vx690t.{{chosen,binding}}"),
+    Figure("the PE kinds on ECP5", "docs/results.md",
+           "on the LFE5U-85F, whose {dsp} multipliers hold only {m_columns} multiplying columns "
+           "({m_ms:.3f} ms, {m_uj:,.0f} uJ with `--pe multiply`), {b_columns} bit-serial "
+           "columns run the network in {b_ms:.3f} ms ({b_uj:,.0f} uJ), {ratio:.2f} times "
+           "faster", _pe_kinds_on_ecp5, f"{FASTEST} lfe5u-85f (any PE, multiply).chosen"),
+    Figure("bit-serial on 7-series", "docs/results.md",
+           "their fastest (`--pe bit_serial`: {a:.3f}, {k:.3f} and {v:.3f} ms, {binding}) are "
+           "slower than the multiplying ones", _bit_serial_on_7series,
+           f"{FASTEST} <7-series> bit_serial.{{chosen.latency_ms,binding.over_device}}"),
+    Figure("fastest bench time", "docs/results.md",
+           "(about {total:.0f} min on these 2 cores, {lo:.0f} to {hi:.0f} s a part)",
+           _fastest_seconds, f"{FASTEST} seconds, runs.*.seconds"),
     # upstream.json
     Figure("model without the upstream points", "docs/results.md",
            "fitted without them it missed by at most {lut:.2g} % on LUTs, {ff:.2g} % on FFs and "

@@ -22,6 +22,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 import equivalence  # noqa: E402
 import estimate  # noqa: E402
+import fastest  # noqa: E402
 import figures  # noqa: E402
 import tutorial  # noqa: E402
 import upstream  # noqa: E402
@@ -40,6 +41,7 @@ TABLES = [
      lambda: upstream.table(_record("upstream.json"))),
     ("results.md", "bench/equivalence.py --table",
      lambda: equivalence.table(_record("equivalence.json"))),
+    ("results.md", "bench/fastest.py --table", lambda: fastest.table(_record("fastest.json"))),
     ("results.md", "bench/equivalence.py --reordered --table",
      lambda: equivalence.reordered_table(_record("reordered.json"))),
     # Not a record: the sweep is run here, on the committed calibration (20 s).

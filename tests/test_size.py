@@ -579,6 +579,7 @@ def test_with_dsps_binding_the_faster_design_named_is_the_nearest_to_fitting(sma
     assert {k: binding["next_faster"][k] for k in ("columns", "neuron_share", "pe")} == \
         {k: nearest[k] for k in ("columns", "neuron_share", "pe")}
     assert binding["over_device"] == nearest["over_device"]
+    assert binding["next_faster"]["model_caveats"] == nearest["model_caveats"]
     assert "the faster design nearest to fitting" in binding["text"]
     assert f"dsp {math.ceil(nearest['dsp'])} > " in binding["text"]
 
@@ -591,3 +592,28 @@ def test_bad_pe_list(small, capsys):
         assert code == 2 and err.count("\n") == 1, err
         assert "--pe must list some of multiply, bit_serial, comma-separated" in err
     assert not (d / "p").exists()
+
+
+def test_the_fastest_record_is_what_size_finds_today(tmp_path, monkeypatch, capsys):
+    """bench/results/fastest.json (the docs' table of the fastest design per part) against
+    today's models: one part sized again by its recorded command gives the recorded result,
+    so a change to the cycle, resource or energy model that moves it fails here until
+    bench/fastest.py is run again."""
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root / "bench"))
+    try:
+        import fastest
+    finally:
+        sys.path.remove(str(root / "bench"))
+    record = json.loads(fastest.RECORD.read_text())
+    assert [r["device"] for r in record["runs"] if r["pe"] is None] == list(fastest.DEVICES)
+    monkeypatch.chdir(tmp_path)
+    assert main(record["latents"]) == 0
+    run = next(r for r in record["runs"] if r["device"] == "xc7k325t" and r["pe"] is None)
+    assert run["argv"] == [*fastest.size_argv("xc7k325t"), "--json"]
+    capsys.readouterr()
+    assert main(run["argv"]) == 0
+    assert json.loads(capsys.readouterr().out) == run["result"]

@@ -423,6 +423,9 @@ class Size(Command):
                   f"sweep and figure in {out}")
             if args.fastest:
                 print(f"binding: {result['binding']['text']}")
+                # The overshoot is the model's too: where it extrapolates, say so.
+                for caveat in result["binding"].get("next_faster", {}).get("model_caveats", []):
+                    print(f"resource model caveat on that design: {caveat}")
             for caveat in chosen["model_caveats"]:
                 print(f"resource model caveat: {caveat}")
         check = result.get("rtl_check")
