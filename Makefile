@@ -41,7 +41,7 @@ lint: setup
 	$(BIN)/ruff check .
 
 test: setup lint
-	$(BIN)/pytest -n 2 -q
+	$(BIN)/pytest -n 2 -q --durations=15
 
 # The bad-input property tests with the nightly profile: ten times the examples of
 # `make test`, new ones each run (tests/conftest.py). About 10 minutes on 2 cores.

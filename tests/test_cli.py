@@ -453,6 +453,14 @@ def run(name, args):
     return [code, err.getvalue()]
 
 
+def use_cache(path):
+    # None: run outside make, so the platform's cache directory.
+    if path is None:
+        os.environ.pop("SPINAL_HW_CACHE", None)
+    else:
+        os.environ["SPINAL_HW_CACHE"] = path
+
+
 # The executor's worker processes import this script: they run none of it.
 if __name__ == "__main__":
     results, sized = {{}}, {{}}
@@ -461,7 +469,7 @@ if __name__ == "__main__":
     for name, args in commands.items():
         os.makedirs(cache, exist_ok=True)
         # The caches of the commands that write one are on the full disk, the others' not.
-        os.environ["SPINAL_HW_CACHE"] = cache if name in in_cache else home
+        use_cache(cache if name in in_cache else home)
         st = os.statvfs(full)
         with open(os.path.join(full, "filler"), "wb") as f:
             f.write(bytes(st.f_bavail * st.f_frsize - room.get(name, 16384)))
@@ -471,7 +479,7 @@ if __name__ == "__main__":
                                     for d, ds, fs in os.walk(full) for n in ds + fs))
         for entry in os.listdir(full):
             shutil.rmtree(os.path.join(full, entry))
-    os.environ["SPINAL_HW_CACHE"] = home
+    use_cache(home)
     resource.setrlimit(resource.RLIMIT_FSIZE, (1024, resource.RLIM_INFINITY))
     for name, args in limited.items():
         sized[name] = [*run(name, args), os.listdir(big)]

@@ -327,17 +327,19 @@ class Estimate(Command):
 
 
 class Size(Command):
-    """``spinal-hw size``: the smallest array that meets a latency budget."""
+    """``spinal-hw size``: the smallest array that meets a latency budget, or (``--fastest``)
+    the fastest that fits a device."""
 
     name = "size"
-    help = "the smallest array that meets a latency budget"
+    help = "the smallest array that meets a latency budget, or the fastest that fits a device"
     description = ("Search the array shapes (columns, dataflow, neuron share, PE kind, where the "
                    "weights live) for the one with the fewest estimated LUTs (analytic "
                    "model) that meets the latency budget at the given activity (worst case by "
-                   "default) and fits the device; write size.json and pareto.png (latency vs LUTs, "
-                   "colour = energy) to --output and confirm the chosen point's cycles in an RTL "
-                   "simulation. Exit status 2 naming the binding constraint when nothing meets the "
-                   "budget.")
+                   "default) and fits the device, or with --fastest for the fastest that fits "
+                   "--device and what stops a faster one; write size.json and pareto.png "
+                   "(latency vs LUTs, colour = energy) to --output and confirm the chosen "
+                   "point's cycles in an RTL simulation. Exit status 2 naming the binding "
+                   "constraint when nothing meets the budget or fits the device.")
 
     @staticmethod
     def add_arguments(p: argparse.ArgumentParser) -> None:
