@@ -17,7 +17,7 @@ The timing run estimates the compact config (``spinal_hw/configs/compact.yaml``:
 families, Fmax on LFE5U-85F) twice with an empty cache directory: the first run is cold
 (every synthesis runs), the second is served from the cache. ``--calibrate`` synthesises
 :data:`CALIBRATION_POINTS` for every family and the upstream-scale designs of
-``bench/upstream.py`` for :data:`SCALE_FAMILIES` (run that bench first: each takes 15 to 30
+``bench/upstream.py`` for :data:`SCALE_FAMILIES` (run that bench first: each takes 5 to 15
 minutes of Yosys, then lands in the cache) and fits :mod:`spinal_hw.resources` on them.
 ``--calibrate-shell`` synthesises the AXI shell of :data:`SHELL_POINTS` (and their bare cores,
 from the cache where ``--calibrate`` put them) for every family and fits the model's

@@ -211,6 +211,35 @@ def _without_upstream(rec: dict) -> dict:
             for r in ("lut", "ff", "dsp")}
 
 
+def _other_family_errors(rec: dict, family: str = "ecp5") -> dict:
+    """The range of the model's error on ``family``'s syntheses of the upstream designs
+    (not among its points there), per resource, in per cent."""
+    errors = [d["other_families"][family]["model"]["error"]
+              for d in rec["upstream"]["designs"].values()]
+    out = {}
+    for r in ("lut", "ff", "dsp", "bram"):
+        out[f"{r}_lo"] = 100 * min(e[r] for e in errors)
+        out[f"{r}_hi"] = 100 * max(e[r] for e in errors)
+    out["bram"] = ("exact" if out["bram_lo"] == out["bram_hi"] == 0
+                   else f"{out['bram_lo']:+.0f} % to {out['bram_hi']:+.0f} % off")
+    return out
+
+
+def _ecp5_roms(rec: dict) -> dict:
+    """Where the ECP5 syntheses put the constant ROMs: the block RAM of the 64-column designs
+    and of the wider ones, the LUT jump from 64 to 96 columns, and Yosys' minutes."""
+    designs = rec["upstream"]["designs"]
+    ecp5 = {n: d["other_families"]["ecp5"]["synthesis"] for n, d in designs.items()}
+    narrow = [ecp5[n]["total"]["bram"] for n, d in designs.items() if d["array"]["columns"] <= 67]
+    wide = {ecp5[n]["total"]["bram"] for n, d in designs.items() if d["array"]["columns"] > 67}
+    [wide_bram] = wide
+    minutes = [round(e["yosys_seconds"] / 60) for e in ecp5.values()]
+    return {"narrow_lo": min(narrow), "narrow_hi": max(narrow), "wide": wide_bram,
+            "lut64": ecp5["streamed-64-s4"]["total"]["lut"],
+            "lut96": ecp5["streamed-96-s4"]["total"]["lut"],
+            "min_lo": min(minutes), "min_hi": max(minutes)}
+
+
 def _unit_per_column(rec: dict) -> dict:
     # A unit per column: the unshared design's neuron-unit block over its units, LUTs to tens.
     design = next(d for d in rec["upstream"]["designs"].values()
@@ -572,6 +601,19 @@ DOC_FIGURES = [
            "within the paper's LUTs. Twice the width (5.1 GB/s at 20 MHz, less than one 64-bit "
            "DDR4-2400 channel gives) lets {w_columns} columns reach {w_ms:.3f} ms",
            _fastest_by_port, f"{UPSTREAM}.*.{{latency_ms,array,synthesis.total.lut}}"),
+    Figure("the upstream designs on ECP5", "docs/results.md",
+           "the model's LUTs are {lut_lo:.0f} % to {lut_hi:.0f} % off, its FFs {ff_lo:+.0f} % "
+           "to {ff_hi:+.0f} %, its DSPs {dsp_lo:+.1f} % to {dsp_hi:+.1f} % and its block RAM "
+           "{bram}", _other_family_errors,
+           f"{UPSTREAM}.*.other_families.ecp5.model.error"),
+    Figure("the ECP5 constant ROMs", "docs/results.md",
+           "the 64-column designs keep them in {narrow_lo:g} to {narrow_hi:g} EBR, the wider ones "
+           "(fewer, wider rows) in logic, {wide:g} EBR in all, and the LUTs jump ({lut64:,} at 64 "
+           "columns with 4 per unit, {lut96:,} at 96)", _ecp5_roms,
+           f"{UPSTREAM}.*.other_families.ecp5.synthesis.total"),
+    Figure("the ECP5 syntheses' time", "docs/results.md",
+           "(`synth_ecp5`; {min_lo} to {min_hi} minutes each, two side by side)", _ecp5_roms,
+           f"{UPSTREAM}.*.other_families.ecp5.synthesis.yosys_seconds"),
     Figure("a unit per column", "docs/results.md",
            "a unit per column is about {lut:.0f} LUTs and {dsp:.0f} DSPs", _unit_per_column,
            f"{UPSTREAM}.streamed-67.synthesis.blocks.neuron_units / neuron_units"),

@@ -39,6 +39,8 @@ TABLES = [
     ("results.md", "bench/figures.py --table", lambda: figures.table(_record("figures.json"))),
     ("results.md", "bench/upstream.py --table",
      lambda: upstream.table(_record("upstream.json"))),
+    ("results.md", "bench/upstream.py --table --family ecp5",
+     lambda: upstream.family_table(_record("upstream.json"), "ecp5")),
     ("results.md", "bench/equivalence.py --table",
      lambda: equivalence.table(_record("equivalence.json"))),
     ("results.md", "bench/fastest.py --table", lambda: fastest.table(_record("fastest.json"))),
