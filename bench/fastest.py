@@ -3,17 +3,19 @@
 
 Usage::
 
-    .venv/bin/python bench/fastest.py            # run (about 2 min here), record, print
+    SPINAL_HW_CACHE=$PWD/build .venv/bin/python bench/fastest.py   # run, record, print
     .venv/bin/python bench/fastest.py --table    # the markdown table, from the record
 
-The run is the command of ``docs/results.md`` ("The fastest design for a part"), in a fresh
+The run is the command of ``docs/results.md`` (the fastest design per part), in a fresh
 folder: ``spinal-hw latents`` (the upstream config, 64 sequences, seed 1, the golden
 activity of ``bench/upstream.py``), then ``spinal-hw size --fastest --json`` for each part of
 :data:`DEVICES` (weights streamed through a 1024-bit port where they exceed the part's block
 RAM, both PE kinds searched), and for :data:`ONE_PE_KIND` once per PE kind alone (``--pe``),
-which the prose compares. Every figure is the analytic model's (``--sim none``); nothing is
-synthesised. The record (``bench/results/fastest.json``) keeps each command, its wall time
-and what it printed; ``tests/test_docs.py`` holds the docs' table to :func:`table` of it and
+which the prose compares. ``size``'s figures are the analytic model's (``--sim none``); the
+fastest design of each part of :data:`SYNTHESISED` is then synthesised here (about 15
+minutes of Yosys, once: cached under ``$SPINAL_HW_CACHE/estimate``). The record
+(``bench/results/fastest.json``) keeps each command, its wall time and what it printed, and
+those syntheses' cells; ``tests/test_docs.py`` holds the docs' table to :func:`table` of it,
 ``tests/test_doc_figures.py`` the prose's figures, and ``tests/test_size.py`` sizes one part
 again and finds the record's result, so a change to the models that moves a figure fails
 there until this is run again.
@@ -41,6 +43,10 @@ DEVICES = ("xc7a100t", "xc7k325t", "xc7vx690t", "lfe5u-85f")
 #: Parts also sized with one PE kind at a time: the prose says what each kind gives there.
 ONE_PE_KIND = {"xc7a100t": ("bit_serial",), "xc7k325t": ("bit_serial",),
                "xc7vx690t": ("bit_serial",), "lfe5u-85f": ("multiply",)}
+#: Parts whose fastest design is also synthesised (for its family, with the pinned Yosys,
+#: cached): where the model extrapolates furthest (the upstream designs on ECP5 are not among
+#: its points: docs/results.md, "The upstream network, synthesised").
+SYNTHESISED = ("lfe5u-85f",)
 LATENTS = ["latents", "--config", "neurovla_libero", "-n", "64", "--seed", "1",
            "-o", "upstream_latents.npy"]
 
@@ -71,13 +77,39 @@ def sized(device: str, pe: str | None = None, cwd: str | None = None) -> dict[st
             "result": json.loads(out)}
 
 
-def run() -> dict[str, Any]:
-    """Every run of the record, in a fresh folder."""
+def synthesised(result: dict[str, Any], cache: Path) -> dict[str, Any]:
+    """The chosen design of a ``size`` result synthesised for its family: the untrained
+    network ``size`` sized (no ``--artifact``) on the chosen array, checked to be the design
+    the model priced."""
+    from quantize.flow import untrained_artifact
+    from spinal_hw import resources
+    from spinal_hw.config import ArrayConfig, load_config
+    from spinal_hw.estimate import synthesise_design
+    from spinal_hw.params import HardwareParams
+
+    chosen, family = result["chosen"], result["family"]
+    config = load_config("neurovla_libero")
+    hw = HardwareParams.from_artifact(untrained_artifact(config), ArrayConfig(**chosen["array"]))
+    model = resources.predict(hw, family)["total"]
+    if round(model["lut"], 1) != chosen["lut"]:
+        raise SystemExit(f"{result['device']['name']}: the design rebuilt here is not the one "
+                         f"size priced ({model['lut']:.1f} LUTs, not {chosen['lut']})")
+    s = synthesise_design(hw, (family,), cache)[family]
+    return {"family": family, "total": s["total"], "seconds": s["seconds"],
+            "cached": s["cached"]}
+
+
+def run(cache: Path) -> dict[str, Any]:
+    """Every run of the record, in a fresh folder, and the syntheses of :data:`SYNTHESISED`
+    (from ``cache`` where it has them)."""
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="spinal-fastest-") as work:
         _spinal_hw(LATENTS, work)
         runs = [sized(d, None, work) for d in DEVICES]
         runs += [sized(d, pe, work) for d in DEVICES for pe in ONE_PE_KIND.get(d, ())]
+    for r in runs:
+        if r["device"] in SYNTHESISED and r["pe"] is None:
+            r["synthesis"] = synthesised(r["result"], cache)
     commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
                             capture_output=True, text=True).stdout.strip()
     return {"commit": commit, "seconds": round(time.perf_counter() - t0, 1),
@@ -158,13 +190,34 @@ def table(record: dict[str, Any]) -> str:
     text = "\n".join(lines)
     if caveats:
         text += "\n\nThe resource model's caveats on these designs:\n\n" + "\n".join(caveats)
+    checked = [r for r in record["runs"] if "synthesis" in r]
+    if checked:
+        text += "\n\nSynthesised (Yosys; the model's figure and its error in brackets):\n\n"
+        text += "\n".join(_synthesised_line(r) for r in checked)
     return text
+
+
+def _synthesised_line(run: dict[str, Any]) -> str:
+    result, synth = run["result"], run["synthesis"]
+    chosen, dev, t = result["chosen"], result["device"], synth["total"]
+    cells = ", ".join(f"{t[k]:,.0f} {k.upper()} ({chosen[k]:,.0f}, "
+                      f"{chosen[k] / t[k] - 1:+.0%})" if t[k] else f"0 {k.upper()}"
+                      for k in ("lut", "ff", "dsp", "bram"))
+    over = [f"{k.upper()} {t[k]:,.0f} > {dev[k]:,.0f}" for k in ("lut", "ff", "dsp", "bram")
+            if t[k] > dev[k]]
+    fits = (f"more cells than the part holds ({', '.join(over)})" if over else
+            f"cells the part holds (LUT {t['lut']:,.0f} of {dev['lut']:,.0f}, DSP "
+            f"{t['dsp']:,.0f} of {dev['dsp']:,.0f})")
+    return (f"- {dev['name'].upper()}, the fastest design ({design(chosen)}) on {synth['family']}: "
+            f"{cells}; {synth['seconds'] / 60:.0f} min of Yosys: {fits}.")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--table", action="store_true",
                         help="print the table from bench/results/fastest.json, run nothing")
+    parser.add_argument("--cache", type=Path, default=None,
+                        help="synthesis cache (default $SPINAL_HW_CACHE/estimate)")
     args = parser.parse_args()
     if args.table:
         if not RECORD.is_file():
@@ -172,7 +225,9 @@ def main() -> None:
             raise SystemExit(2)
         record = json.loads(RECORD.read_text())
     else:
-        record = run()
+        from spinal_hw.estimate import DEFAULT_CACHE
+
+        record = run(args.cache or DEFAULT_CACHE)
         atomic_file(RECORD, lambda tmp: tmp.write_text(json.dumps(record, indent=1) + "\n"),
                     force=True)
     print(table(record))

@@ -198,6 +198,16 @@ def _bit_serial_on_7series(rec: dict) -> dict:
             "v": serial[2]["chosen"]["latency_ms"], "binding": binding}
 
 
+def _fastest_synthesised(rec: dict) -> dict:
+    """The LFE5U-85F's fastest design as synthesised: it fits the part's cells (the sentence
+    says so), with this share of its LUTs, and fewer DSPs than the model's."""
+    [run] = [r for r in rec["fastest"]["runs"] if "synthesis" in r]
+    t, dev, chosen = run["synthesis"]["total"], run["result"]["device"], run["result"]["chosen"]
+    assert all(t[k] <= dev[k] for k in ("lut", "ff", "dsp", "bram"))
+    assert t["dsp"] < chosen["dsp"] and t["lut"] > chosen["lut"]
+    return {"used": 100 * t["lut"] / dev["lut"]}
+
+
 def _fastest_seconds(rec: dict) -> dict:
     seconds = [r["seconds"] for r in rec["fastest"]["runs"]]
     return {"total": rec["fastest"]["seconds"] / 60, "lo": min(seconds), "hi": max(seconds)}
@@ -585,8 +595,11 @@ DOC_FIGURES = [
            "their fastest (`--pe bit_serial`: {a:.3f}, {k:.3f} and {v:.3f} ms, {binding}) are "
            "slower than the multiplying ones", _bit_serial_on_7series,
            f"{FASTEST} <7-series> bit_serial.{{chosen.latency_ms,binding.over_device}}"),
+    Figure("the LFE5U-85F design synthesised", "docs/results.md",
+           "Its cells still fit the part, {used:.1f} % of its LUTs taken", _fastest_synthesised,
+           f"{FASTEST} lfe5u-85f.synthesis.total, result.device.lut"),
     Figure("fastest bench time", "docs/results.md",
-           "(about {total:.0f} min on these 2 cores, {lo:.0f} to {hi:.0f} s a part)",
+           "(about {total:.0f} min on these 2 cores, {lo:.0f} to {hi:.0f} s a part,",
            _fastest_seconds, f"{FASTEST} seconds, runs.*.seconds"),
     # upstream.json
     Figure("model without the upstream points", "docs/results.md",
