@@ -230,6 +230,7 @@ def _other_family_errors(rec: dict, family: str = "ecp5") -> dict:
     for r in ("lut", "ff", "dsp", "bram"):
         out[f"{r}_lo"] = 100 * min(e[r] for e in errors)
         out[f"{r}_hi"] = 100 * max(e[r] for e in errors)
+    out["short_lo"], out["short_hi"] = -out["lut_hi"], -out["lut_lo"]
     out["bram"] = ("exact" if out["bram_lo"] == out["bram_hi"] == 0
                    else f"{out['bram_lo']:+.0f} % to {out['bram_hi']:+.0f} % off")
     return out
@@ -619,6 +620,9 @@ DOC_FIGURES = [
            "to {ff_hi:+.0f} %, its DSPs {dsp_lo:+.1f} % to {dsp_hi:+.1f} % and its block RAM "
            "{bram}", _other_family_errors,
            f"{UPSTREAM}.*.other_families.ecp5.model.error"),
+    Figure("the upstream designs on ECP5", "README.md",
+           "show its LUTs {short_lo:.0f} to {short_hi:.0f} % short", _other_family_errors,
+           f"{UPSTREAM}.*.other_families.ecp5.model.error.lut"),
     Figure("the ECP5 constant ROMs", "docs/results.md",
            "the 64-column designs keep them in {narrow_lo:g} to {narrow_hi:g} EBR, the wider ones "
            "(fewer, wider rows) in logic, {wide:g} EBR in all, and the LUTs jump ({lut64:,} at 64 "
