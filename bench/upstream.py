@@ -121,7 +121,8 @@ def _cells(hw: HardwareParams, synth: dict, family: str, small: dict | None) -> 
     out = {
         "synthesis": {"total": total, "blocks": synth["blocks"],
                       "yosys_seconds": synth["seconds"], "cached": synth["cached"]},
-        "model": {"total": model["total"], "caveats": model["model"]["caveats"],
+        "model": {"total": model["total"], "blocks": model["blocks"],
+                  "caveats": model["model"]["caveats"],
                   "error": {r: _error(model["total"][r], total[r])
                             for r in ("lut", "ff", "dsp", "bram")}},
     }

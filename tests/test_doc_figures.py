@@ -251,6 +251,23 @@ def _ecp5_roms(rec: dict) -> dict:
             "min_lo": min(minutes), "min_hi": max(minutes)}
 
 
+def _ecp5_units(rec: dict) -> dict:
+    """LUTs per neuron unit of the upstream designs on ECP5, synthesised and modelled, and on
+    xilinx7 (synthesised)."""
+    designs = rec["upstream"]["designs"].values()
+
+    def per_unit(d, cells):
+        return cells["neuron_units"]["lut"] / d["neuron_units"]
+
+    ecp5 = [per_unit(d, d["other_families"]["ecp5"]["synthesis"]["blocks"]) for d in designs]
+    # The model's unit is the same in every design (the same network): one figure, to tens.
+    [model_unit] = {round(per_unit(d, d["other_families"]["ecp5"]["model"]["blocks"]), -1)
+                    for d in designs}
+    xilinx = {round(per_unit(d, d["synthesis"]["blocks"])) for d in designs}
+    return {"lo": round(min(ecp5)), "hi": round(max(ecp5)), "model": model_unit,
+            "xilinx7": min(xilinx)}
+
+
 def _unit_per_column(rec: dict) -> dict:
     # A unit per column: the unshared design's neuron-unit block over its units, LUTs to tens.
     design = next(d for d in rec["upstream"]["designs"].values()
@@ -623,8 +640,14 @@ DOC_FIGURES = [
     Figure("the upstream designs on ECP5", "README.md",
            "show its LUTs {short_lo:.0f} to {short_hi:.0f} % short", _other_family_errors,
            f"{UPSTREAM}.*.other_families.ecp5.model.error.lut"),
+    Figure("the ECP5 neuron units", "docs/results.md",
+           "takes {lo:,} to {hi:,} LUTs on ECP5, about twice the model's {model:.0f} (on xilinx7 "
+           "it takes {xilinx7})", _ecp5_units,
+           f"{UPSTREAM}.*.{{other_families.ecp5.{{synthesis,model}}.blocks,synthesis.blocks}}"
+           ".neuron_units.lut / neuron_units"),
     Figure("the ECP5 constant ROMs", "docs/results.md",
-           "the 64-column designs keep them in {narrow_lo:g} to {narrow_hi:g} EBR, the wider ones "
+           "the 64-column designs keep the constant ROMs in {narrow_lo:g} to {narrow_hi:g} EBR, "
+           "the wider ones "
            "(fewer, wider rows) in logic, {wide:g} EBR in all, and the LUTs jump ({lut64:,} at 64 "
            "columns with 4 per unit, {lut96:,} at 96)", _ecp5_roms,
            f"{UPSTREAM}.*.other_families.ecp5.synthesis.total"),
