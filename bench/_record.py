@@ -3,7 +3,18 @@
 from __future__ import annotations
 
 import json
+import subprocess
 from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def commit() -> str:
+    """The checkout's HEAD, short (``unknown`` outside a git checkout): the commit a record
+    was made at."""
+    out = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
+                         capture_output=True, text=True, check=False)
+    return out.stdout.strip() or "unknown"
 
 
 def emit(record: dict, json_path: str | None) -> None:

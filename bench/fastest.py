@@ -25,13 +25,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
+import math
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+from _record import commit
 
 from spinal_hw.fsutil import atomic_file
 
@@ -61,7 +63,7 @@ def size_argv(device: str, pe: str | None = None) -> list[str]:
 def _spinal_hw(argv: list[str], cwd: str) -> tuple[str, float]:
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "spinal_hw.cli", *argv], cwd=cwd,
-                          capture_output=True, text=True, env=os.environ.copy())
+                          capture_output=True, text=True)
     if proc.returncode != 0:
         raise SystemExit(f"spinal-hw {' '.join(argv)}: exit {proc.returncode}: "
                          f"{proc.stderr.strip()}")
@@ -110,9 +112,7 @@ def run(cache: Path) -> dict[str, Any]:
     for r in runs:
         if r["device"] in SYNTHESISED and r["pe"] is None:
             r["synthesis"] = synthesised(r["result"], cache)
-    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
-                            capture_output=True, text=True).stdout.strip()
-    return {"commit": commit, "seconds": round(time.perf_counter() - t0, 1),
+    return {"commit": commit(), "seconds": round(time.perf_counter() - t0, 1),
             "latents": LATENTS, "runs": runs}
 
 
@@ -146,11 +146,17 @@ def _overshoot(over: dict[str, dict[str, float]]) -> tuple[str, str]:
     """``DSP 251 > 240`` and the model's figures (``model 250.8``) of the resources over."""
     said, models = [], []
     for k, v in over.items():
-        need = -(-v["needed"] // 1)
+        need = math.ceil(v["needed"])
         said.append(f"{k.upper()} {need:,.0f} > {v['available']:,.0f}")
         if need != v["needed"]:
             models.append(f"model {_count(v['needed'])}")
     return ", ".join(said), ", ".join(models)
+
+
+def extrapolated(point: dict[str, Any]) -> bool:
+    """Whether the model extrapolates on a ``size`` point (a caveat of
+    :func:`spinal_hw.resources.caveats` says so)."""
+    return any(c.startswith("extrapolated") for c in point["model_caveats"])
 
 
 def binds(result: dict[str, Any]) -> str:
@@ -162,7 +168,7 @@ def binds(result: dict[str, Any]) -> str:
     near = b["next_faster"]
     said, models = _overshoot(b["over_device"])
     notes = [models] if models else []
-    if any(c.startswith("extrapolated") for c in near["model_caveats"]):
+    if extrapolated(near):
         notes.append("extrapolated")
     return (f"{said} ({design(near)}, {near['latency_ms']:.3f} ms"
             + "".join(f"; {n}" for n in notes) + ")")

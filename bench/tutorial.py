@@ -35,7 +35,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _record import emit
+from _record import commit, emit
 
 from spinal_hw.paths import CACHE_ENV, CACHES
 
@@ -116,7 +116,7 @@ def run(readme: str, warm: bool = False) -> dict:
     new user's are, so that the seconds are a first run's (``warm``: the caches this
     process is given, for a quick check of the outputs alone)."""
     exe = Path(sys.executable).with_name("spinal-hw")
-    record: dict = {"commit": _commit(), "cold": not warm, "steps": []}
+    record: dict = {"commit": commit(), "cold": not warm, "steps": []}
     with tempfile.TemporaryDirectory(prefix="spinal-tutorial-") as work:
         env = dict(os.environ)
         if not warm:
@@ -161,12 +161,6 @@ def compare(readme: str, record: dict) -> list[str]:
         if missing is not None:
             problems.append(f"{step['command']}: README shows {missing!r}, not printed")
     return problems
-
-
-def _commit() -> str:
-    out = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
-                         capture_output=True, text=True, check=False)
-    return out.stdout.strip() or "unknown"
 
 
 def main() -> int:

@@ -158,17 +158,13 @@ def _placed(rec: dict) -> dict:
 
 # --- fastest.json ---------------------------------------------------------------------------
 
-def _extrapolated(point: dict) -> bool:
-    return any(c.startswith("extrapolated") for c in point["model_caveats"])
-
-
 def _fastest_on_chip(rec: dict) -> dict:
     """The XC7VX690T's fastest design, on chip, and the faster one its block RAM stops."""
     r = fastest.find(rec["fastest"], "xc7vx690t")
     chosen, near = r["chosen"], r["binding"]["next_faster"]
     assert chosen["weights"] == near["weights"] == "on-chip"
     # The sentence says "model extrapolated" of both.
-    assert _extrapolated(chosen) and _extrapolated(near)
+    assert fastest.extrapolated(chosen) and fastest.extrapolated(near)
     return {"columns": chosen["columns"], "ms": chosen["latency_ms"],
             "n_columns": near["columns"], **r["binding"]["over_device"]["bram"]}
 
