@@ -60,8 +60,9 @@ from spinal_hw.generate import generate
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results" / "equivalence.json"
 BASELINE = "7faa9db"
-#: The array options the baseline's ``ArrayConfig`` did not have yet.
-NEWER_OPTIONS = frozenset({"neuron_share", "pe"})
+#: The array options the baseline's ``ArrayConfig`` did not have yet (and numerics overrides,
+#: which its ``point_hw`` did not take).
+NEWER_OPTIONS = frozenset({"neuron_share", "pe", "numerics"})
 #: The calibration designs the baseline can build: none with shared neuron units or
 #: bit-serial PEs.
 POINTS = [p for p in CALIBRATION_POINTS if not NEWER_OPTIONS & p[8].keys()]

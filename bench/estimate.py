@@ -17,7 +17,7 @@ The timing run estimates the compact config (``spinal_hw/configs/compact.yaml``:
 families, Fmax on LFE5U-85F) twice with an empty cache directory: the first run is cold
 (every synthesis runs), the second is served from the cache. ``--calibrate`` synthesises
 :data:`CALIBRATION_POINTS` for every family and the upstream-scale designs of
-``bench/upstream.py`` for :data:`SCALE_FAMILIES` (run that bench first: each takes 5 to 15
+``bench/upstream.py`` for its ``SCALE_FAMILIES`` (run that bench first: each takes 5 to 15
 minutes of Yosys, then lands in the cache) and fits :mod:`spinal_hw.resources` on them.
 ``--calibrate-shell`` synthesises the AXI shell of :data:`SHELL_POINTS` (and their bare cores,
 from the cache where ``--calibrate`` put them) for every family and fits the model's
@@ -50,7 +50,7 @@ from _record import emit
 
 from quantize.flow import untrained_artifact
 from spinal_hw import resources
-from spinal_hw.config import ArrayConfig, Config, NetworkConfig
+from spinal_hw.config import ArrayConfig, Config, NetworkConfig, NumericsConfig
 from spinal_hw.estimate import DEFAULT_CACHE, FAMILIES, TOOLS, synthesise_designs, tool_versions
 from spinal_hw.executor import open_pool, run_tasks
 from spinal_hw.params import HardwareParams
@@ -111,6 +111,13 @@ CALIBRATION_POINTS = [
     (16, 32, 1, 16, 4, 4, False, 4, {**RP, **BS}),
     (24, 48, 1, 24, 7, 2, False, 8, {**_ext(32, 8), **BS}),
     (32, 64, 1, 64, 7, 8, False, 8, {"neuron_share": 4, **BS}),
+    # Other product shifts (numerics.membrane_headroom_bits moves every layer's prod_shift by
+    # as much): a neuron unit's shifter of three and of five stages, at 16 (upstream's) and
+    # at 18; the designs above have four (shifts of 8 to 12).
+    (16, 32, 1, 16, 4, 4, False, 4, {"numerics": {"membrane_headroom_bits": 0}}),
+    (32, 64, 1, 64, 7, 8, False, 4, {"numerics": {"membrane_headroom_bits": 7}}),
+    (24, 48, 2, 48, 7, 4, True, 4, {"numerics": {"membrane_headroom_bits": 8}}),
+    (64, 128, 2, 128, 7, 4, False, 2, {"numerics": {"membrane_headroom_bits": 8}}),
 ]
 
 
@@ -136,15 +143,19 @@ SHELL_POINTS = [
 
 
 def point_hw(point) -> HardwareParams:
+    """The design of a calibration ``point``; its ``array`` overrides may hold a
+    ``numerics`` section's overrides too (under that key)."""
     d_in, hidden, blocks, integrator, d_out, steps, residual, columns, array = point
+    array = dict(array)
+    numerics = NumericsConfig(**array.pop("numerics", {}))
     net = NetworkConfig(d_in=d_in, hidden=hidden, blocks=blocks, integrator=integrator,
                         d_out=d_out, timesteps=steps, residual=residual, layer_norm=True)
-    config = Config(network=net, array=ArrayConfig(columns=columns, **array))
+    config = Config(network=net, numerics=numerics,
+                    array=ArrayConfig(columns=columns, **array))
     return HardwareParams.from_artifact(untrained_artifact(config), config.array)
 
 
-#: Families the upstream-scale points (bench/upstream.py) are synthesised for.
-SCALE_FAMILIES = ("xilinx7",)
+
 
 
 def recorded_results(calibration: dict | None) -> dict[str, dict]:
@@ -203,7 +214,7 @@ def calibrate(cache: Path, scheduler: str | None = None, fresh: bool = False) ->
     """Synthesise the calibration designs and fit the model on them; the jobs whose
     synthesis keys the previous calibration records take its results (unless ``fresh``),
     so that a generator change synthesises only the designs it changed."""
-    from upstream import scale_points
+    from upstream import SCALE_FAMILIES, scale_points
 
     digest = resources.generator_digest()
     known = {} if fresh else recorded_results(_previous())

@@ -1,13 +1,16 @@
 """Analytic resource model: LUT, FF, carry, BRAM, DSP per block, without synthesis.
 
 Each block's resources are a linear function of a few structural quantities of the design
-(:func:`features`): per PE and per accumulator bit for the PE array, per neuron unit and
-per accumulator bit for the neuron units, a fixed part and one per row for the spike
-detector, per gain-unit bit, and for the control block a fixed part, one per PE position
-(the membrane and spike registers), one per register bit and one per bit of the constant
-ROMs Yosys maps to logic; the memories' block RAMs at their geometry (:func:`block_rams`:
-which memories Yosys builds of block RAM on the family, and how many blocks each takes at
-its best aspect ratio, :data:`MEMORY_LIBRARY`), a quantity per family. The row-parallel
+(:func:`features`): per PE and per accumulator bit for the PE array, per neuron unit, per
+accumulator bit and per product bit and stage of its rounding shift for the neuron units
+(and per product bit again where that shift reaches 16, a fifth stage: on ECP5 it costs
+several times more), a fixed part and one per row for the spike detector, per gain-unit bit,
+and for the control block a fixed part, one per PE position (the membrane and spike
+registers), one per register bit and one per bit of the constant ROMs Yosys maps to logic on
+the family (:func:`rom_logic_bits`, a quantity per family); the memories' block RAMs at
+their geometry (:func:`block_rams`: which memories Yosys builds of block RAM on the family,
+and how many blocks each takes at its best aspect ratio, :data:`MEMORY_LIBRARY`), a quantity
+per family too. The row-parallel
 dataflow (per-row lists, weight lanes and weight-ROM read ports) and the external weight
 port (row register, beat assembly, tag FIFO) add quantities of their own, zero elsewhere,
 and so do bit-serial PEs (``array.pe: bit_serial``: adders in place of the multiplying
@@ -49,20 +52,42 @@ from .generate import SHELLS, generator_digest
 from .params import HardwareParams
 from .paths import CALIBRATION_FILE
 
-__all__ = ["CALIBRATION_FILE", "FAMILY_QUANTITY", "FITTED", "MEMORY_LIBRARY", "REPORTED",
-           "SERIAL_QUANTITIES", "MemoryShape", "block_rams", "caveats", "const_varying_bits",
-           "design_resources", "evaluate", "features", "fit", "fit_shell", "generator_digest",
-           "load_calibration", "memory_mapping", "memory_shapes", "predict", "shell_digest",
-           "shell_features"]
+__all__ = [
+    "CALIBRATION_FILE",
+    "FAMILY_QUANTITY",
+    "FITTED",
+    "MEMORY_LIBRARY",
+    "REPORTED",
+    "SERIAL_QUANTITIES",
+    "MemoryShape",
+    "block_rams",
+    "caveats",
+    "const_rom_bits",
+    "const_varying_bits",
+    "design_resources",
+    "evaluate",
+    "features",
+    "fit",
+    "fit_shell",
+    "generator_digest",
+    "load_calibration",
+    "memory_mapping",
+    "memory_shapes",
+    "predict",
+    "rom_logic_bits",
+    "shell_digest",
+    "shell_features",
+    "shift_stages",
+]
 
 
 #: Resources the model predicts (``mux`` and ``lutram`` are reported by synthesis only).
 FITTED = ("lut", "ff", "carry", "dsp", "bram")
 
 
-#: Separates a family-specific quantity's resource and family (``bram@ecp5``): the fit of
-#: that resource on that family takes it as the block's only quantity; every other fit
-#: leaves it out (its coefficient 0).
+#: Separates a family-specific quantity's name and family (``rom_bit@ecp5``): only that
+#: family's fits take it. One named after a resource (``bram@ecp5``) is the only quantity of
+#: that resource's fit on that family; every other fit leaves it out (its coefficient 0).
 FAMILY_QUANTITY = "@"
 
 
@@ -86,7 +111,10 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     rows' select of the shared or their own weight row at that width); a multiplying design
     has them 0, and a bit-serial one its multiplying PEs' ``pe`` and ``pe_acc_bit``.
 
-    The memories' block RAMs are counted at their geometry, per family (``bram@xilinx7``,
+    Quantities of one family are named ``name@family`` (:data:`FAMILY_QUANTITY`): the
+    constant ROMs' bits built of logic there (``rom_bit@ecp5``: a ROM that is block RAM on one
+    family may be logic on another). The memories' block RAMs are counted at their
+    geometry, per family (``bram@xilinx7``,
     ``bram@ecp5``, ``bram@ice40``: :func:`block_rams`), the quantity of that family's BRAM
     fit alone (:data:`FAMILY_QUANTITY`); their bits (``weight_bit``, ``buffer_bit`` and the
     row-parallel ports') are kept as quantities for the extrapolation caveats, the memories'
@@ -101,10 +129,6 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     # synthesis removes them): the tiles' slots up to the index's power of two.
     d_out = hw.layers[-1].n_out
     out_slots = min(hw.layers[-1].tiles * C, 1 << d_out.bit_length())
-    const_lane_bits = (2 * num.membrane_bits + num.beta_frac_bits + 1 + hw.acc_bits
-                       + num.membrane_bits)
-    rom_bits = hw.const_rows * C * const_lane_bits
-    gain_rows = sum(layer.q.gain_table.size for layer in hw.layers)
     y_depth = max(layer.n_out for layer in hw.spike_layers)
     row_par = 1.0 if hw.array.dataflow == "row_parallel" else 0.0
     ext = 1.0 if hw.external_weights else 0.0
@@ -127,13 +151,25 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     return {
         "pe_array": {"pe": mult_pes, "pe_acc_bit": mult_pes * hw.acc_bits,
                      "add_pe": add_pes, "add_pe_acc_bit": add_pes * hw.acc_bits},
-        "neuron_units": {"unit": units, "unit_acc_bit": units * hw.acc_bits},
+        # The product's rounding shift (run-time, per layer): a barrel shifter of p_bits
+        # over as many stages as the shift has bits; one that shifts by 16 or more (a fifth
+        # stage) costs far more per bit on some families (ECP5: about 15 LUTs per product
+        # bit, against some 2 per stage below it), a quantity of its own.
+        "neuron_units": {"unit": units, "unit_acc_bit": units * hw.acc_bits,
+                         "unit_shift_bit": units * hw.p_bits * shift_stages(hw),
+                         "unit_shift16_bit": units * hw.p_bits * (shift_stages(hw) >= 5)},
         "spike_detector": {"base": 1.0, "row": T, "row_list_bit": row_par * T * hw.index_bits},
         "gain_unit": {"base": has_gain,
                       "bit": has_gain * (hw.gain_root_bits + hw.gain_num_bits)},
-        "control": {"base": 1.0, "pe": pes,
+        # A column count that is not a power of two: measured, about 160 LUTs more control
+        # on 7-series in the calibration's 3- and 6-column designs than the other quantities
+        # give (the compact config's 3-column check in tests/test_estimate.py).
+        "control": {"base": 1.0, "pe": pes, "npot_columns": float(C & (C - 1) != 0),
                     "register_bit": (pes + T * out_slots) * num.membrane_bits,
-                    "rom_bit": rom_bits + gain_rows * num.gain_bits,
+                    # The constant and gain ROMs' varying bits that Yosys builds of logic on
+                    # each family (the others are block RAM, counted with the memories).
+                    **{f"rom_bit{FAMILY_QUANTITY}{family}": rom_logic_bits(shapes, family)
+                       for family in MEMORY_LIBRARY},
                     "row_list_bit": row_par * T * hw.index_bits,
                     "row_weight_bit": row_par * (T - 1) * hw.row_bits,
                     # A ROM with several read ports may be built of logic, one copy per
@@ -172,6 +208,28 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
                      **{f"bram{FAMILY_QUANTITY}{family}": _blocks(shapes, family)
                         for family in MEMORY_LIBRARY}},
     }
+
+
+def const_rom_bits(hw: HardwareParams) -> int:
+    """Bits of the constant ROMs (every lane at its full width) and of the gain ROM."""
+    num = hw.num
+    lane = 2 * num.membrane_bits + num.beta_frac_bits + 1 + hw.acc_bits + num.membrane_bits
+    gain_rows = sum(layer.q.gain_table.size for layer in hw.layers)
+    return hw.const_rows * hw.array.columns * lane + gain_rows * num.gain_bits
+
+
+def shift_stages(hw: HardwareParams) -> int:
+    """Stages of a neuron unit's product shift: the bits of its run-time shift (the
+    ``prod_shift`` port of :class:`spinal_hw.neuron.NeuronUnit`, up to the largest layer's)."""
+    return max(1, max(layer.q.prod_shift for layer in hw.layers).bit_length())
+
+
+def rom_logic_bits(shapes: list[MemoryShape], family: str) -> float:
+    """Bits of the constant and gain ROMs among ``shapes`` (:func:`memory_shapes`; their
+    varying bits) that :func:`memory_mapping` builds of logic on ``family``."""
+    return float(sum(m.depth * m.width for m in shapes
+                     if m.write_groups == 0 and m.name != "weights"
+                     and memory_mapping(m, family)[0] == "logic"))
 
 
 # -- block RAM geometry -----------------------------------------------------------------------
@@ -455,7 +513,7 @@ def shell_features(hw: HardwareParams) -> dict[str, float]:
     status word, a staged row word), the read multiplexer's data inputs; ``const_register``:
     one per constant register (identification, parameters: a decoded constant); the memory
     window (on-chip weights): ``window_rom_bit``, the core's constant-ROM bits
-    (``features()["control"]["rom_bit"]``), which the bare core builds of logic and the
+    (:func:`const_rom_bits`), which the bare core builds of logic and the
     writable core holds in RAM with a write port (its coefficient is signed,
     :data:`SIGNED_SHELL`: the logic saved or the RAM added), ``window_block``, the 4 Kb
     (256 x 16) blocks those memories take where they become block RAM (iCE40, which has no
@@ -484,7 +542,7 @@ def shell_features(hw: HardwareParams) -> dict[str, float]:
     control = features(hw)["control"]
     bare, writable = (memory_shapes(hw, w) if window else [] for w in (False, True))
     return {"base": 1.0, "read_bit": 32.0 * read, "const_register": float(const),
-            "window_rom_bit": float(control["rom_bit"]) if window else 0.0,
+            "window_rom_bit": float(const_rom_bits(hw)) if window else 0.0,
             "window_block": float(blocks) if window else 0.0,
             "window_row_rom_bit": float(control["row_rom_bit"]) if window else 0.0,
             **{f"bram{FAMILY_QUANTITY}{family}":
@@ -529,13 +587,17 @@ def _nnls(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _fitted_quantities(names: list[str], resource: str, family: str) -> list[str]:
-    """The quantities of a block (``names``) that the fit of ``resource`` on ``family`` takes:
-    its family-specific one (:data:`FAMILY_QUANTITY`) alone where it has one, else all but
-    the family-specific ones."""
+    """The quantities of a block (``names``) that the fit of ``resource`` on ``family`` takes.
+
+    A family's quantity (``name@family``, :data:`FAMILY_QUANTITY`) enters that family's fits
+    only. One named after the resource itself (``bram@ecp5``) is the only quantity of that
+    resource's fit on that family and of no other resource's fit."""
     own = f"{resource}{FAMILY_QUANTITY}{family}"
     if own in names:
         return [own]
-    return [n for n in names if FAMILY_QUANTITY not in n]
+    return [n for n in names if FAMILY_QUANTITY not in n
+            or (n.split(FAMILY_QUANTITY)[1] == family
+                and n.split(FAMILY_QUANTITY)[0] not in FITTED)]
 
 
 #: The quantities of bit-serial PEs (:func:`features`; zero in every multiplying design).

@@ -72,8 +72,8 @@ def test_fit_recovers_known_coefficients():
 
 def test_the_upstream_syntheses_are_calibration_points_the_paper_table_needs_no_extrapolation():
     """bench/upstream.py's syntheses of the upstream topology (committed in
-    bench/results/upstream.json) are the calibration's xilinx7 points at that scale, so the
-    model quoted on them is fitted where it is used, not extrapolated."""
+    bench/results/upstream.json) are the calibration's xilinx7 and ECP5 points at that scale,
+    so the model quoted on them is fitted where it is used, not extrapolated."""
     cal = resources.load_calibration()
     data = json.loads((Path(__file__).parents[1] / "bench" / "results" / "upstream.json")
                       .read_text())
@@ -82,11 +82,14 @@ def test_the_upstream_syntheses_are_calibration_points_the_paper_table_needs_no_
     assert len(scale) == len(data["designs"]) >= 5
     for design in data["designs"].values():
         p = scale[design["array"]["columns"], design["array"]["neuron_share"]]
-        assert set(p["synthesis"]) == {"xilinx7"}
-        assert p["synthesis"]["xilinx7"]["total"] == design["synthesis"]["total"]
-        assert not [c for c in design["model"]["caveats"] if c.startswith("extrapolated")]
-        for r in CHECKED:
-            assert abs(design["model"]["error"][r]) <= TOLERANCE, (design["array"], r)
+        assert set(p["synthesis"]) == {"xilinx7", *design["other_families"]} == {"xilinx7",
+                                                                                  "ecp5"}
+        for family, cells in [("xilinx7", design), *design["other_families"].items()]:
+            assert p["synthesis"][family]["total"] == cells["synthesis"]["total"]
+            assert not [c for c in cells["model"]["caveats"] if c.startswith("extrapolated")]
+            for r in CHECKED:
+                assert abs(cells["model"]["error"][r]) <= TOLERANCE, (design["array"], family,
+                                                                      r)
 
 
 def test_calibration_names_its_tool_and_every_family():
@@ -111,6 +114,53 @@ def _hw(timesteps=3, **array):
     arr = ArrayConfig(columns=4, **array)
     return HardwareParams.from_artifact(untrained_artifact(Config(network=net, array=arr)),
                                         arr)
+
+
+def _point(point: tuple):
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "bench"))
+    from estimate import point_hw
+
+    return point_hw(point)
+
+
+def test_constant_rom_bits_count_where_each_family_builds_them_of_logic():
+    """rom_bit@<family> is the constant and gain ROMs' varying bits that memory_mapping builds
+    of logic on that family: all of them on every family in a small design, none on ECP5
+    where a 2-column design's 196-row constants and 387-row gains fit EBR (logic on
+    7-series)."""
+    shapes = resources.memory_shapes(_hw())
+    roms = [m for m in shapes if m.write_groups == 0 and m.name != "weights"]
+    control = resources.features(_hw())["control"]
+    assert {control[f"rom_bit@{f}"] for f in FAMILIES} == {sum(m.depth * m.width for m in roms)}
+    deep = _point((64, 128, 2, 128, 7, 4, False, 2, {}))
+    control = resources.features(deep)["control"]
+    roms = [m for m in resources.memory_shapes(deep) if m.write_groups == 0
+            and m.name != "weights"]
+    assert all(resources.memory_mapping(m, "ecp5")[0] != "logic"
+               and resources.memory_mapping(m, "xilinx7")[0] == "logic" for m in roms)
+    assert control["rom_bit@ecp5"] == 0
+    assert control["rom_bit@xilinx7"] == sum(m.depth * m.width for m in roms) > 0
+
+
+def test_the_product_shift_stages_are_quantities_the_calibration_spans():
+    """A neuron unit's product shift: p_bits per stage, and p_bits again where it reaches 16
+    (a fifth stage); the calibration has units of three, four and five stages, and on ECP5
+    the fifth costs more per product bit than every stage below it."""
+    hw = _point((32, 64, 1, 64, 7, 8, False, 4, {"numerics": {"membrane_headroom_bits": 7}}))
+    assert max(layer.q.prod_shift for layer in hw.layers) == 16
+    assert resources.shift_stages(hw) == 5
+    units = resources.features(hw)["neuron_units"]
+    assert units["unit_shift_bit"] == 5 * units["unit_shift16_bit"] == \
+        5 * hw.neuron_units * hw.p_bits
+    cal = resources.load_calibration()
+    stages = {round(p["features"]["neuron_units"]["unit_shift_bit"]
+                    / (p["features"]["neuron_units"]["unit"] * _point(tuple(p["point"])).p_bits))
+              for p in cal["points"][-12:]}
+    assert {3, 4, 5} <= stages
+    ecp5 = cal["coefficients"]["ecp5"]["neuron_units"]["lut"]
+    assert ecp5["unit_shift16_bit"] > 5 * ecp5["unit_shift_bit"] > 0
 
 
 def test_dataflow_and_weight_port_quantities():
@@ -505,17 +555,22 @@ def test_model_bram_is_the_synthesised_count_on_every_calibration_design():
 
 
 def test_family_quantities_enter_their_own_family_and_resource_only():
-    """bram@<family> is that family's BRAM fit's only quantity; no other fit uses it."""
+    """bram@<family> is that family's BRAM fit's only quantity; no other fit uses it. Another
+    family's quantity (rom_bit@<family>) enters that family's fits only."""
     cal = resources.load_calibration()
+    at = resources.FAMILY_QUANTITY
     for family, blocks in cal["coefficients"].items():
         for block, per_resource in blocks.items():
             for resource, coefs in per_resource.items():
-                own = f"{resource}{resources.FAMILY_QUANTITY}{family}"
+                own = f"{resource}{at}{family}"
                 used = {n for n, c in coefs.items() if c}
                 if own in coefs:
                     assert used <= {own}, (family, block, resource, used)
                 else:
-                    assert not any(resources.FAMILY_QUANTITY in n for n in used)
+                    assert all(n.split(at)[1] == family and n.split(at)[0] not in resources.FITTED
+                               for n in used if at in n), (family, block, resource, used)
+    control = cal["coefficients"]["ecp5"]["control"]["lut"]
+    assert control["rom_bit@ecp5"] > 0 and control["rom_bit@xilinx7"] == 0
     feats = resources.features(_hw())["memories"]
     assert {f"bram@{f}" for f in FAMILIES} <= set(feats)
     assert feats["bram@ice40"] == resources.block_rams(_hw(), "ice40") > 0
