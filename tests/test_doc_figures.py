@@ -204,6 +204,21 @@ def _fastest_synthesised(rec: dict) -> dict:
     return {"used": 100 * t["lut"] / dev["lut"]}
 
 
+def _fastest_model(rec: dict) -> dict:
+    """The LFE5U-85F's fastest design, synthesised and as the model gives it."""
+    [run] = [r for r in rec["fastest"]["runs"] if "synthesis" in r]
+    t, chosen = run["synthesis"]["total"], run["result"]["chosen"]
+    return {"lut": t["lut"], "model_lut": chosen["lut"], "dsp": t["dsp"],
+            "model_dsp": chosen["dsp"], "lut_error": 100 * (chosen["lut"] / t["lut"] - 1)}
+
+
+def _ecp5_shift(rec: dict) -> dict:
+    """The ECP5 coefficients of a unit's product shift: per product bit of a fifth stage and
+    per product bit and stage."""
+    lut = rec["calibration"]["coefficients"]["ecp5"]["neuron_units"]["lut"]
+    return {"deep": lut["unit_shift16_bit"], "stage": lut["unit_shift_bit"]}
+
+
 def _fastest_seconds(rec: dict) -> dict:
     seconds = [r["seconds"] for r in rec["fastest"]["runs"]]
     return {"total": rec["fastest"]["seconds"] / 60, "lo": min(seconds), "hi": max(seconds)}
@@ -218,15 +233,17 @@ def _without_upstream(rec: dict) -> dict:
 
 
 def _other_family_errors(rec: dict, family: str = "ecp5") -> dict:
-    """The range of the model's error on ``family``'s syntheses of the upstream designs
-    (not among its points there), per resource, in per cent."""
+    """The range of the model's error on ``family``'s syntheses of the upstream designs, per
+    resource, and on LUTs that of the fit without them (``small``), in per cent."""
     errors = [d["other_families"][family]["model"]["error"]
               for d in rec["upstream"]["designs"].values()]
     out = {}
     for r in ("lut", "ff", "dsp", "bram"):
         out[f"{r}_lo"] = 100 * min(e[r] for e in errors)
         out[f"{r}_hi"] = 100 * max(e[r] for e in errors)
-    out["short_lo"], out["short_hi"] = -out["lut_hi"], -out["lut_lo"]
+    small = [d["other_families"][family]["model_without_upstream_points"]["lut"]
+             for d in rec["upstream"]["designs"].values()]
+    out["small_lo"], out["small_hi"] = 100 * min(small), 100 * max(small)
     out["bram"] = ("exact" if out["bram_lo"] == out["bram_hi"] == 0
                    else f"{out['bram_lo']:+.0f} % to {out['bram_hi']:+.0f} % off")
     return out
@@ -256,8 +273,8 @@ def _ecp5_units(rec: dict) -> dict:
         return cells["neuron_units"]["lut"] / d["neuron_units"]
 
     ecp5 = [per_unit(d, d["other_families"]["ecp5"]["synthesis"]["blocks"]) for d in designs]
-    # The model's unit is the same in every design (the same network): one figure, to tens.
-    [model_unit] = {round(per_unit(d, d["other_families"]["ecp5"]["model"]["blocks"]), -1)
+    # The model's unit is the same in every design (the same network): one figure.
+    [model_unit] = {round(per_unit(d, d["other_families"]["ecp5"]["model"]["blocks"]))
                     for d in designs}
     xilinx = {round(per_unit(d, d["synthesis"]["blocks"])) for d in designs}
     return {"lo": round(min(ecp5)), "hi": round(max(ecp5)), "model": model_unit,
@@ -629,18 +646,33 @@ DOC_FIGURES = [
            "DDR4-2400 channel gives) lets {w_columns} columns reach {w_ms:.3f} ms",
            _fastest_by_port, f"{UPSTREAM}.*.{{latency_ms,array,synthesis.total.lut}}"),
     Figure("the upstream designs on ECP5", "docs/results.md",
-           "the model's LUTs are {lut_lo:.0f} % to {lut_hi:.0f} % off, its FFs {ff_lo:+.0f} % "
-           "to {ff_hi:+.0f} %, its DSPs {dsp_lo:+.1f} % to {dsp_hi:+.1f} % and its block RAM "
-           "{bram}", _other_family_errors,
-           f"{UPSTREAM}.*.other_families.ecp5.model.error"),
+           "the model's LUTs are {lut_lo:+.1f} % to {lut_hi:+.1f} % off, its FFs {ff_lo:+.1f} % "
+           "to {ff_hi:+.1f} %, its DSPs {dsp_lo:+.1f} % to {dsp_hi:+.1f} % and its block RAM "
+           "{bram}. Fitted on the small designs alone it is {small_lo:+.0f} % to {small_hi:+.0f} "
+           "% off on LUTs", _other_family_errors,
+           f"{UPSTREAM}.*.other_families.ecp5.{{model.error,model_without_upstream_points}}"),
     Figure("the upstream designs on ECP5", "README.md",
-           "show its LUTs {short_lo:.0f} to {short_hi:.0f} % short", _other_family_errors,
-           f"{UPSTREAM}.*.other_families.ecp5.model.error.lut"),
+           "its LUTs are within {lut_lo:+.1f} % to {lut_hi:+.1f} % of them, and {small_lo:+.0f} % "
+           "to {small_hi:+.0f} % fitted on the small designs alone", _other_family_errors,
+           f"{UPSTREAM}.*.other_families.ecp5.{{model.error,model_without_upstream_points}}.lut"),
     Figure("the ECP5 neuron units", "docs/results.md",
-           "takes {lo:,} to {hi:,} LUTs on ECP5, about twice the model's {model:.0f} (on xilinx7 "
-           "it takes {xilinx7})", _ecp5_units,
-           f"{UPSTREAM}.*.{{other_families.ecp5.{{synthesis,model}}.blocks,synthesis.blocks}}"
+           "a neuron unit of this network takes {lo:,} to {hi:,} LUTs on ECP5 (on xilinx7 it takes "
+           "{xilinx7})", _ecp5_units,
+           f"{UPSTREAM}.*.{{other_families.ecp5.synthesis.blocks,synthesis.blocks}}"
            ".neuron_units.lut / neuron_units"),
+    Figure("the ECP5 neuron units", "docs/results.md",
+           "the model's unit here is {model:,} LUTs", _ecp5_units,
+           f"{UPSTREAM}.*.other_families.ecp5.model.blocks.neuron_units.lut / neuron_units"),
+    Figure("the ECP5 product shift", "docs/results.md",
+           "ECP5's mapping of that stage costs about {deep:.0f} LUTs per product bit (the "
+           "calibration's `unit_shift16_bit`), against {stage:.1f} per bit for each stage below "
+           "it", _ecp5_shift, "calibration.json coefficients.ecp5.neuron_units.lut"),
+    Figure("the LFE5U-85F design against the model", "docs/results.md",
+           "{lut:,} LUTs against the model's {model_lut:,.0f} ({lut_error:+.0f} %", _fastest_model,
+           f"{FASTEST} lfe5u-85f.{{synthesis.total,result.chosen}}"),
+    Figure("the LFE5U-85F design against the model", "docs/results.md",
+           "{dsp} DSPs against {model_dsp:.0f}. Its cells", _fastest_model,
+           f"{FASTEST} lfe5u-85f.{{synthesis.total,result.chosen}}"),
     Figure("the ECP5 constant ROMs", "docs/results.md",
            "the 64-column designs keep the constant ROMs in {narrow_lo:g} to {narrow_hi:g} EBR, "
            "the wider ones "

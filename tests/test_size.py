@@ -567,13 +567,25 @@ def test_with_dsps_binding_the_faster_design_named_is_the_nearest_to_fitting(sma
 
     from spinal_hw import size as sizing
 
-    artifact, config, act, _, dev = _dsp_bound(small)
-    result = sizing.search_fastest(artifact, config, "xilinx7", dev, act, weights="on-chip")
-    faster = [p for p in result["points"] if p["latency_ms"] < result["chosen"]["latency_ms"]]
-    assert faster and all(set(p["over_device"]) == {"dsp"} for p in faster)
-    fewest_luts = min(faster, key=lambda p: p["lut"])
-    nearest = min(faster, key=lambda p: (math.ceil(p["dsp"]), p["lut"]))
-    assert fewest_luts["pe"] == "multiply" and nearest["pe"] == "bit_serial"
+    artifact, config, act, roomy, dev = _dsp_bound(small)
+
+    def sized(dsp):
+        result = sizing.search_fastest(artifact, config, "xilinx7", {**dev, "dsp": dsp}, act,
+                                       weights="on-chip")
+        faster = [p for p in result["points"]
+                  if p["latency_ms"] < result["chosen"]["latency_ms"]]
+        fewest = min(faster, key=lambda p: p["lut"]) if faster else None
+        nearest = min(faster, key=lambda p: (math.ceil(p["dsp"]), p["lut"])) if faster else None
+        return result, faster, fewest, nearest
+
+    # A device of as many DSPs as some bit-serial design takes, where the two rules name
+    # different designs (which depends on the calibration's coefficients).
+    serial = sorted({p["dsp"] for p in roomy["points"] if p["pe"] == "bit_serial"})
+    result, faster, fewest_luts, nearest = next(
+        (r for r in map(sized, serial) if r[1] and r[2] is not r[3]
+         and r[2]["pe"] == "multiply" and r[3]["pe"] == "bit_serial"), (None,) * 4)
+    assert result is not None, "no device where the two rules differ"
+    assert all(set(p["over_device"]) == {"dsp"} for p in faster)
     assert math.ceil(nearest["dsp"]) < math.ceil(fewest_luts["dsp"])
     binding = result["binding"]
     assert {k: binding["next_faster"][k] for k in ("columns", "neuron_share", "pe")} == \
