@@ -835,6 +835,17 @@ def _caveats(hw: HardwareParams, feats: dict[str, dict[str, float]],
             if top > 0 and value > EXTRAPOLATION * top:
                 beyond.append((value / top, f"{block}.{name}"))
     out = []
+    deepest = _deepest_shift(points)
+    units = feats["neuron_units"]
+    if units["unit_shift16_bit"] and units["unit_shift_bit"] / units["unit_shift16_bit"] > \
+            (deepest or 0):
+        # ECP5 maps a fifth stage at several times the cost of each stage below it (the
+        # calibration's coefficients): the cost per stage is not linear, so no deeper shift is
+        # extrapolated.
+        have = (f"the calibration's deepest has {deepest}" if deepest
+                else "no calibration design has 5 or more")
+        out.append(f"neuron units: a product shift of {shift_stages(hw)} stages (prod_shift up "
+                   f"to {max(layer.q.prod_shift for layer in hw.layers)}); {have}")
     if beyond:
         worst = ", ".join(f"{name} {ratio:.3g}x" for ratio, name in sorted(beyond)[::-1][:3])
         out.append(f"extrapolated: {len(beyond)} quantities beyond {EXTRAPOLATION:g}x the "
@@ -853,6 +864,14 @@ def _caveats(hw: HardwareParams, feats: dict[str, dict[str, float]],
         out.append("a two-row row-parallel weight ROM may be block RAM or logic: LUTs "
                    "within about +-55 % (synthesise it with `spinal-hw estimate`)")
     return out
+
+
+def _deepest_shift(points: list[dict[str, Any]]) -> int | None:
+    """The most stages of a product shift among calibration ``points``, known where it
+    reaches 16 (``unit_shift_bit`` over ``unit_shift16_bit``); ``None`` where none does."""
+    stages = [round(q["unit_shift_bit"] / q["unit_shift16_bit"]) for p in points
+              if (q := p["features"]["neuron_units"]).get("unit_shift16_bit")]
+    return max(stages, default=None)
 
 
 #: The resources a co-simulation or ``verify`` summary carries per family.

@@ -161,6 +161,14 @@ def test_the_product_shift_stages_are_quantities_the_calibration_spans():
     assert {3, 4, 5} <= stages
     ecp5 = cal["coefficients"]["ecp5"]["neuron_units"]["lut"]
     assert ecp5["unit_shift16_bit"] > 5 * ecp5["unit_shift_bit"] > 0
+    # A five-stage unit is calibrated; without the designs that have one, it is a caveat.
+    assert resources._deepest_shift(cal["points"]) == 5
+    assert not [c for c in resources.caveats(hw, cal) if c.startswith("neuron units")]
+    shallow = {**cal, "points": [p for p in cal["points"]
+                                 if not p["features"]["neuron_units"]["unit_shift16_bit"]]}
+    assert [c for c in resources.caveats(hw, shallow) if c.startswith("neuron units")] == [
+        "neuron units: a product shift of 5 stages (prod_shift up to 16); no calibration "
+        "design has 5 or more"]
 
 
 def test_dataflow_and_weight_port_quantities():
