@@ -47,7 +47,7 @@ from .params import HardwareParams
 __all__ = ["BRAM_BITS", "NEURON_SHARES", "PE_KINDS", "WEIGHT_PLACEMENTS", "SizingError",
            "activity", "candidate_arrays", "candidate_columns", "confirm_by_synthesis",
            "evaluate", "over_device", "pareto_front", "parse_pes", "parse_shares", "search",
-           "search_fastest", "sizing_activity"]
+           "search_fastest", "sizing_activity", "usable_device"]
 
 #: Bits of one block RAM of each family's ``bram`` unit (configs/devices.yaml).
 BRAM_BITS = {"xilinx7": 36 * 1024, "ecp5": 18 * 1024, "ice40": 4 * 1024}
@@ -160,6 +160,27 @@ def _evaluate(hw: HardwareParams, act: Activity, family: str,
 
 def _weight_capacity_bits(dev: dict[str, Any], family: str) -> int:
     return dev["bram"] * BRAM_BITS[family]
+
+
+#: The resources ``--utilisation`` cuts: the logic a placer must fit and a router must reach
+#: (block RAM and DSPs are sites of their own, which a design may fill).
+UTILISED = ("lut", "ff")
+
+
+def usable_device(dev: dict[str, Any], utilisation: float) -> dict[str, Any]:
+    """``dev`` as a design may fill it: its LUTs and FFs (:data:`UTILISED`) cut to the share
+    ``utilisation`` (in ``(0, 1]``; rounded down), the rest left to place and route, its
+    block RAM and DSPs whole. The cut device's ``name`` says so, ``utilisation`` is that
+    share and ``capacity`` the device's own counts; at 1 it is ``dev`` itself."""
+    if isinstance(utilisation, bool) or not isinstance(utilisation, (int, float)) or \
+            not 0 < utilisation <= 1:
+        raise InputError(f"--utilisation must be a share of the device in (0, 1], "
+                         f"not {utilisation!r}")
+    if utilisation == 1:
+        return dev
+    return {**dev, **{k: math.floor(dev[k] * utilisation) for k in UTILISED},
+            "name": f"{dev['name']} at {utilisation:.0%} of its LUTs and FFs",
+            "utilisation": utilisation, "capacity": {k: dev[k] for k in UTILISED}}
 
 
 def over_device(point: dict[str, Any], dev: dict[str, Any] | None, family: str

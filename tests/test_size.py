@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
@@ -629,3 +630,52 @@ def test_the_fastest_record_is_what_size_finds_today(tmp_path, monkeypatch, caps
     capsys.readouterr()
     assert main(run["argv"]) == 0
     assert json.loads(capsys.readouterr().out) == run["result"]
+
+
+def test_a_utilisation_leaves_that_share_of_the_luts_and_ffs_to_place_and_route(small):
+    """``--utilisation U``: the fastest design within ``floor(U x LUTs)`` (and FFs) of the
+    device, its block RAM and DSPs whole; the device's own counts kept beside; at 1 the
+    device itself."""
+    from spinal_hw import size as sizing
+
+    artifact, config, act, roomy, _ = _dsp_bound(small)
+    luts = max(p["lut"] for p in roomy["points"])
+    dev = {"name": "many", "family": "xilinx7", "lut": math.ceil(luts), "ff": 10**7,
+           "bram": 10**6, "dsp": 10**6}
+    assert sizing.usable_device(dev, 1) is dev
+    whole = sizing.search_fastest(artifact, config, "xilinx7", dev, act, weights="on-chip")
+    half = sizing.usable_device(dev, 0.5)
+    assert half["lut"] == math.ceil(luts) // 2 and half["ff"] == 10**7 // 2
+    assert (half["bram"], half["dsp"]) == (dev["bram"], dev["dsp"])
+    assert half["capacity"] == {"lut": dev["lut"], "ff": dev["ff"]}
+    assert half["name"] == "many at 50% of its LUTs and FFs"
+    cut = sizing.search_fastest(artifact, config, "xilinx7", half, act, weights="on-chip")
+    within = [p for p in cut["points"] if math.ceil(p["lut"]) <= half["lut"]]
+    best = min(within, key=lambda p: (p["latency_ms"], p["lut"]))
+    assert {k: cut["chosen"][k] for k in ("columns", "neuron_share", "pe", "dataflow")} == \
+        {k: best[k] for k in ("columns", "neuron_share", "pe", "dataflow")}
+    assert cut["chosen"]["latency_ms"] > whole["chosen"]["latency_ms"]
+    assert "lut" in cut["binding"]["over_device"] and "at 50% of its LUTs" in \
+        cut["binding"]["text"]
+
+
+@pytest.mark.parametrize("bad", ["0", "1.5", "nan", "-0.2", "inf"])
+def test_a_utilisation_outside_0_to_1_is_one_line_exit_2(small, capsys, bad):
+    d, cfg, _ = small
+    code, _, err = size(capsys, d, cfg, "--fastest", "--device", "xc7a35t", "--utilisation",
+                        bad, "--sim", "none", "--out", d / "u")
+    assert code == 2 and err.count("\n") == 1 and "--utilisation" in err, err
+    assert not (d / "u").exists()
+
+
+def test_a_utilisation_needs_a_device_and_is_recorded(small, capsys):
+    d, cfg, _ = small
+    code, _, err = size(capsys, d, cfg, "--latency-budget-ms", 100, "--utilisation", 0.8,
+                        "--sim", "none", "--out", d / "u")
+    assert code == 2 and err.count("\n") == 1 and "--utilisation needs --device" in err
+    code, out, _ = size(capsys, d, cfg, "--fastest", "--device", "xc7a35t", "--utilisation",
+                        0.8, "--sim", "none", "--out", d / "u", "--json")
+    assert code == 0
+    device = json.loads((d / "u" / "size.json").read_text())["device"]
+    assert device["utilisation"] == 0.8 and device["capacity"]["lut"] == 20800
+    assert device["lut"] == math.floor(0.8 * 20800) == json.loads(out)["device"]["lut"]
