@@ -231,7 +231,8 @@ def calibrate(cache: Path, scheduler: str | None = None, fresh: bool = False) ->
     data = {"tool": tool_versions()["yosys"], "generator_sha256": digest,
             "note": "written by bench/estimate.py --calibrate; point = (d_in, hidden, "
                     "blocks, integrator, d_out, timesteps, residual, columns, array "
-                    "overrides), untrained network (seed 0), default numerics; jobs: "
+                    "overrides, a numerics key among them the numerics section's), "
+                    "untrained network (seed 0), default numerics but those; jobs: "
                     "reused from the previous calibration by synthesis key, synthesised, "
                     "or read from the synthesis cache",
             "jobs": jobs, "coefficients": resources.fit(points), "points": points}
