@@ -679,3 +679,20 @@ def test_a_utilisation_needs_a_device_and_is_recorded(small, capsys):
     device = json.loads((d / "u" / "size.json").read_text())["device"]
     assert device["utilisation"] == 0.8 and device["capacity"]["lut"] == 20800
     assert device["lut"] == math.floor(0.8 * 20800) == json.loads(out)["device"]["lut"]
+
+
+def test_explore_cuts_its_device_to_a_utilisation_as_size_does():
+    """``explore`` reads --device and --utilisation as ``size`` does (the shared
+    ``sizing_device``): the device it searches within is cut, and --utilisation without a
+    device is refused."""
+    from spinal_hw.cli import build_parser
+    from spinal_hw.cli.options import sizing_device
+    from spinal_hw.errors import InputError
+
+    parse = build_parser().parse_args
+    base = ["explore", "--config", "compact", "--latency-budget-ms", "1", "-o", "x"]
+    dev, family = sizing_device(parse([*base, "--device", "xc7a35t", "--utilisation", "0.5"]))
+    assert (dev["lut"], dev["ff"], dev["dsp"], family) == (10400, 20800, 90, "xilinx7")
+    assert dev["capacity"] == {"lut": 20800, "ff": 41600}
+    with pytest.raises(InputError, match="--utilisation needs --device"):
+        sizing_device(parse([*base, "--utilisation", "0.5"]))

@@ -350,9 +350,6 @@ class Size(Command):
         goal.add_argument("--fastest", action="store_true",
                           help="the fastest design that fits --device, and what stops a "
                                "faster one")
-        p.add_argument("--utilisation", type=NUMBER, default=None,
-                       help="share of --device's LUTs and FFs a design may take, in (0, 1] "
-                            "(default 1: all of them), the rest left to place and route")
         p.add_argument("--sim", default="verilator", choices=[*RTL_BACKEND_NAMES, "none"],
                        help="simulator that confirms the chosen point's cycles")
         p.add_argument("--confirm-vectors", type=VECTORS, default=4)
@@ -367,18 +364,14 @@ class Size(Command):
         from quantize.artifact import check_outside
         from spinal_hw.config import ArrayConfig
         from spinal_hw.fsutil import atomic_directory, check_output_dir
-        from spinal_hw.size import plot_pareto, search, search_fastest, usable_device
+        from spinal_hw.size import plot_pareto, search, search_fastest
 
-        if args.utilisation is not None and args.device is None:
-            raise InputError("--utilisation needs --device (a share of what?)")
         inputs = [config_file(args.config), args.artifact, args.activity]
         out = check_output_dir(args.output, owned=is_size_output, force=args.force,
                                what="a size sweep (size.json)", inputs=inputs)
         check_outside(out, args.artifact)
         got = sizing_inputs(args)
         config, dev, family = got["config"], got["dev"], got["family"]
-        if args.utilisation is not None:
-            dev = usable_device(dev, args.utilisation)
         artifact, act, described = got["artifact"], got["activity"], got["described"]
         space = (args.max_columns, got["dataflows"], args.weights, got["shares"], got["pes"])
         if args.sim == "verilator-axi" and args.weights == "external":

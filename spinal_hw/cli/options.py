@@ -244,6 +244,9 @@ def sizing_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--family", default=None,
                    help="family of the resource and energy models without --device "
                         "(default xilinx7; with --device, the device's)")
+    p.add_argument("--utilisation", type=NUMBER, default=None,
+                   help="share of --device's LUTs and FFs a design may take, in (0, 1] "
+                        "(default 1: all of them), the rest left to place and route")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--activity", default=None, type=INPUT_FILE,
                        help="latents .npy [N, T, d_in]: size for the golden model's activity")
@@ -324,7 +327,19 @@ def sizing_device(args: argparse.Namespace) -> tuple[dict | None, str]:
 
     # Not a truthiness test: --device '' is an unknown device, not none.
     dev = device(args.device) if args.device is not None else None
-    return dev, sizing_family(args, dev)
+    return _usable(args, dev), sizing_family(args, dev)
+
+
+def _usable(args: argparse.Namespace, dev: dict | None) -> dict | None:
+    """``dev`` cut to ``--utilisation`` (:func:`spinal_hw.size.usable_device`), refused
+    without a device."""
+    from ..size import usable_device
+
+    if args.utilisation is None:
+        return dev
+    if dev is None:
+        raise InputError("--utilisation needs --device (a share of what?)")
+    return usable_device(dev, args.utilisation)
 
 
 def sizing_inputs(args: argparse.Namespace,
@@ -361,7 +376,10 @@ def sizing_inputs(args: argparse.Namespace,
     pes = parse_pes(args.pe)
     artifact = design_artifact(args.artifact, config, args.config, given)
     act, described = sizing_activity(artifact, args.activity, args.spike_rate)
-    family = target[1] if target is not None else sizing_family(args, dev)
+    if target is None:
+        family, dev = sizing_family(args, dev), _usable(args, dev)
+    else:
+        family = target[1]
     return {"config": config, "dev": dev, "family": family,
             "artifact": artifact, "activity": act, "described": described,
             "dataflows": tuple(d.strip() for d in args.dataflow.split(",") if d.strip()),
