@@ -115,25 +115,22 @@ def _error(model: float, synth: float) -> float | None:
     return None if not synth else round((model - synth) / synth, 4)
 
 
-def _cells(hw: HardwareParams, synth: dict, family: str, small: dict | None) -> dict:
+def _cells(hw: HardwareParams, synth: dict, family: str, small: dict) -> dict:
     """One family's synthesised cells of a design, the calibrated model's figures and error,
-    and (given ``small``, the fit without the upstream-scale points) that fit's error."""
+    and the error of ``small``, the fit without the upstream-scale points."""
     model = resources.predict(hw, family)
     total = synth["total"]
-    out = {
+    without = resources.evaluate(small[family], resources.features(hw)).values()
+    return {
         "synthesis": {"total": total, "blocks": synth["blocks"],
                       "yosys_seconds": synth["seconds"], "cached": synth["cached"]},
         "model": {"total": model["total"], "blocks": model["blocks"],
                   "caveats": model["model"]["caveats"],
                   "error": {r: _error(model["total"][r], total[r])
                             for r in ("lut", "ff", "dsp", "bram")}},
+        "model_without_upstream_points": {
+            r: _error(sum(b[r] for b in without), total[r]) for r in ("lut", "ff", "dsp")},
     }
-    if small is not None:
-        out["model_without_upstream_points"] = {
-            r: _error(sum(b[r] for b in resources.evaluate(
-                small[family], resources.features(hw)).values()), total[r])
-            for r in ("lut", "ff", "dsp")}
-    return out
 
 
 def run(names: list[str], cache: Path) -> dict:

@@ -125,6 +125,7 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     shapes = memory_shapes(hw)
     pes = T * C
     units = hw.neuron_units
+    stages = shift_stages(hw)
     # Output slots the action stream's index can address (the others are never read, and
     # synthesis removes them): the tiles' slots up to the index's power of two.
     d_out = hw.layers[-1].n_out
@@ -156,8 +157,8 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
         # stage) costs far more per bit on some families (ECP5: about 15 LUTs per product
         # bit, against some 2 per stage below it), a quantity of its own.
         "neuron_units": {"unit": units, "unit_acc_bit": units * hw.acc_bits,
-                         "unit_shift_bit": units * hw.p_bits * shift_stages(hw),
-                         "unit_shift16_bit": units * hw.p_bits * (shift_stages(hw) >= 5)},
+                         "unit_shift_bit": units * hw.p_bits * stages,
+                         "unit_shift16_bit": units * hw.p_bits * (stages >= 5)},
         "spike_detector": {"base": 1.0, "row": T, "row_list_bit": row_par * T * hw.index_bits},
         "gain_unit": {"base": has_gain,
                       "bit": has_gain * (hw.gain_root_bits + hw.gain_num_bits)},
@@ -835,16 +836,14 @@ def _caveats(hw: HardwareParams, feats: dict[str, dict[str, float]],
             if top > 0 and value > EXTRAPOLATION * top:
                 beyond.append((value / top, f"{block}.{name}"))
     out = []
-    deepest = _deepest_shift(points)
-    units = feats["neuron_units"]
-    if units["unit_shift16_bit"] and units["unit_shift_bit"] / units["unit_shift16_bit"] > \
-            (deepest or 0):
+    deepest, stages = _deepest_shift(points), shift_stages(hw)
+    if feats["neuron_units"]["unit_shift16_bit"] and stages > (deepest or 0):
         # ECP5 maps a fifth stage at several times the cost of each stage below it (the
         # calibration's coefficients): the cost per stage is not linear, so no deeper shift is
         # extrapolated.
         have = (f"the calibration's deepest has {deepest}" if deepest
                 else "no calibration design has 5 or more")
-        out.append(f"neuron units: a product shift of {shift_stages(hw)} stages (prod_shift up "
+        out.append(f"neuron units: a product shift of {stages} stages (prod_shift up "
                    f"to {max(layer.q.prod_shift for layer in hw.layers)}); {have}")
     if beyond:
         worst = ", ".join(f"{name} {ratio:.3g}x" for ratio, name in sorted(beyond)[::-1][:3])

@@ -194,10 +194,16 @@ def _bit_serial_on_7series(rec: dict) -> dict:
             "v": serial[2]["chosen"]["latency_ms"], "binding": binding}
 
 
+def _synthesised_run(rec: dict) -> dict:
+    """The one run of fastest.json whose design is synthesised (the LFE5U-85F's)."""
+    [run] = [r for r in rec["fastest"]["runs"] if "synthesis" in r]
+    return run
+
+
 def _fastest_synthesised(rec: dict) -> dict:
     """The LFE5U-85F's fastest design as synthesised: it fits the part's cells (the sentence
     says so), with this share of its LUTs, and fewer DSPs than the model's."""
-    [run] = [r for r in rec["fastest"]["runs"] if "synthesis" in r]
+    run = _synthesised_run(rec)
     t, dev, chosen = run["synthesis"]["total"], run["result"]["device"], run["result"]["chosen"]
     assert all(t[k] <= dev[k] for k in ("lut", "ff", "dsp", "bram"))
     assert t["dsp"] < chosen["dsp"] and t["lut"] > chosen["lut"]
@@ -206,7 +212,7 @@ def _fastest_synthesised(rec: dict) -> dict:
 
 def _fastest_model(rec: dict) -> dict:
     """The LFE5U-85F's fastest design, synthesised and as the model gives it."""
-    [run] = [r for r in rec["fastest"]["runs"] if "synthesis" in r]
+    run = _synthesised_run(rec)
     t, chosen = run["synthesis"]["total"], run["result"]["chosen"]
     return {"lut": t["lut"], "model_lut": chosen["lut"], "dsp": t["dsp"],
             "model_dsp": chosen["dsp"], "lut_error": 100 * (chosen["lut"] / t["lut"] - 1)}

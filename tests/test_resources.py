@@ -117,11 +117,14 @@ def _hw(timesteps=3, **array):
 
 
 def _point(point: tuple):
+    """The design of a calibration point (``bench/estimate.py``'s ``point_hw``)."""
     import sys
 
     sys.path.insert(0, str(Path(__file__).parents[1] / "bench"))
-    from estimate import point_hw
-
+    try:
+        from estimate import point_hw
+    finally:
+        sys.path.pop(0)
     return point_hw(point)
 
 
@@ -155,9 +158,8 @@ def test_the_product_shift_stages_are_quantities_the_calibration_spans():
     assert units["unit_shift_bit"] == 5 * units["unit_shift16_bit"] == \
         5 * hw.neuron_units * hw.p_bits
     cal = resources.load_calibration()
-    stages = {round(p["features"]["neuron_units"]["unit_shift_bit"]
-                    / (p["features"]["neuron_units"]["unit"] * _point(tuple(p["point"])).p_bits))
-              for p in cal["points"][-12:]}
+    stages = {resources.shift_stages(_point(tuple(p["point"]))) for p in cal["points"]
+              if p["point"][0] < 768}
     assert {3, 4, 5} <= stages
     ecp5 = cal["coefficients"]["ecp5"]["neuron_units"]["lut"]
     assert ecp5["unit_shift16_bit"] > 5 * ecp5["unit_shift_bit"] > 0
@@ -254,19 +256,12 @@ def test_row_parallel_residual_counts_shift_every_row():
 def test_multiplying_calibration_points_keep_their_quantities():
     """Every multiplying small calibration design's quantities, recomputed, are those it was
     fitted on (the calibration's record), the bit-serial ones 0 among them."""
-    import sys
-
-    sys.path.insert(0, str(Path(__file__).parents[1] / "bench"))
-    try:
-        from estimate import point_hw
-    finally:
-        sys.path.pop(0)
     cal = resources.load_calibration()
     small = [p for p in cal["points"] if p["point"][0] < 768]
     multiplying = [p for p in small if p["point"][8].get("pe", "multiply") == "multiply"]
     assert len(multiplying) >= 20
     for p in multiplying:
-        feats = resources.features(point_hw(tuple(p["point"])))
+        feats = resources.features(_point(tuple(p["point"])))
         assert feats == p["features"], p["point"]
         for block, names in BIT_SERIAL_QUANTITIES.items():
             assert all(feats[block][n] == 0 for n in names), p["point"]
