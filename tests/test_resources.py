@@ -95,13 +95,8 @@ def test_the_upstream_syntheses_are_calibration_points_the_paper_table_needs_no_
 def test_the_upstream_record_is_modelled_on_the_committed_calibration():
     """bench/upstream.py's model figures are today's model of each design on each family: a
     refit after the record (as once, when upstream.py was not run again) leaves them stale."""
-    import sys
-
-    sys.path.insert(0, str(Path(__file__).parents[1] / "bench"))
-    try:
-        from upstream import SCALE_FAMILIES, scale_points
-    finally:
-        sys.path.pop(0)
+    upstream = _bench("upstream")
+    SCALE_FAMILIES, scale_points = upstream.SCALE_FAMILIES, upstream.scale_points
     data = json.loads((Path(__file__).parents[1] / "bench" / "results" / "upstream.json")
                       .read_text())
     by_shape = {(d["array"]["columns"], d["array"]["neuron_share"]): d
@@ -139,16 +134,22 @@ def _hw(timesteps=3, **array):
                                         arr)
 
 
-def _point(point: tuple):
-    """The design of a calibration point (``bench/estimate.py``'s ``point_hw``)."""
+def _bench(name: str):
+    """The module ``bench/<name>.py``, imported with ``bench/`` on the path for the import
+    only (its modules import each other by bare name)."""
+    import importlib
     import sys
 
     sys.path.insert(0, str(Path(__file__).parents[1] / "bench"))
     try:
-        from estimate import point_hw
+        return importlib.import_module(name)
     finally:
         sys.path.pop(0)
-    return point_hw(point)
+
+
+def _point(point: tuple):
+    """The design of a calibration point (``bench/estimate.py``'s ``point_hw``)."""
+    return _bench("estimate").point_hw(point)
 
 
 def test_constant_rom_bits_count_where_each_family_builds_them_of_logic():
