@@ -37,9 +37,14 @@ memories (its run-time weight window), so its ``memories`` and ``control`` are t
 the writable core, not the bare core's. Its ECP5 netlist is not placed and routed (the
 harness of :func:`fmax_wrapper` is the bare core's).
 
+A sweep that places nothing may synthesise each class of equal modules once (``dedupe``,
+:mod:`spinal_hw.dedupe`: the neuron units of every column but the first are one module):
+a few times faster at upstream scale, with cells that differ from the whole text's by what
+ABC's order of nodes moves (``bench/dedupe.py``; its own cache key).
+
 Results are cached under a content hash of the Verilog, the memory images, the synthesis
-script and the tool versions (:func:`synthesis_key`); an entry is written only when its run
-succeeded, atomically. Every number names the tool version that produced it.
+script, the flow's steps and the tool versions (:func:`synthesis_key`); an entry is written
+only when its run succeeded, atomically. Every number names the tool version that produced it.
 """
 
 from __future__ import annotations
@@ -63,6 +68,7 @@ from typing import Any
 
 from .cache import touch
 from .config import read_yaml
+from .dedupe import dedupe_modules
 from .errors import EstimateError
 from .executor import run_process
 from .fsutil import NoRoomError, atomic_directory, atomic_file
@@ -453,6 +459,11 @@ class SynthesisJob:
         Relative path and content of the Verilog and every memory image.
     design : str
         The top module synthesised (:data:`TOP`, or the AXI shell's :data:`SHELL_TOP`).
+    dedupe : bool
+        Synthesise each class of equal modules once (:mod:`spinal_hw.dedupe`), in a
+        fraction of the time; the cells of every copy are the kept module's, and the rest
+        may differ from those of the whole text by what ABC's order of nodes moves (its
+        own key; ``bench/dedupe.py`` measures both).
     """
 
     family: str
@@ -462,6 +473,7 @@ class SynthesisJob:
     wrapper: str
     files: tuple[tuple[str, bytes], ...]
     design: str = TOP
+    dedupe: bool = False
 
 
 def _cache_root(path: str | Path) -> Path:
@@ -480,11 +492,15 @@ def _cache_root(path: str | Path) -> Path:
 
 
 def synthesis_job(rtl_dir: str | Path, family_name: str,
-                  inline_control: bool = False, shell: str = "none") -> SynthesisJob:
+                  inline_control: bool = False, shell: str = "none",
+                  place: bool = True, dedupe: bool = False) -> SynthesisJob:
     """The :class:`SynthesisJob` of ``rtl_dir/spinal_accel.v`` for one family
     (``inline_control``: :func:`synthesis_script`'s); with ``shell="axi"`` of the AXI shell
     ``rtl_dir/spinal_axi.v`` (``spinal-hw generate --shell axi``), its ECP5 netlist not
-    kept for place and route."""
+    kept for place and route. ``place=False``: no ECP5 netlist either (a sweep that only
+    counts cells; another script, so another key). ``dedupe``: each class of equal modules
+    synthesised once (:attr:`SynthesisJob.dedupe`; another key), for a job without a
+    netlist only: a placed netlist's copies would all carry the kept module's names."""
     fam = family(family_name)
     rtl_dir = Path(rtl_dir)
     versions = tool_versions()
@@ -492,7 +508,10 @@ def synthesis_job(rtl_dir: str | Path, family_name: str,
     if design != TOP and inline_control:
         raise EstimateError("the inlined control is the bare core's (shell 'none')")
     # The AXI shell's ECP5 netlist is not placed: the harness is the bare core's.
-    netlist = fam.name == "ecp5" and design == TOP
+    netlist = place and fam.name == "ecp5" and design == TOP
+    if dedupe and netlist:
+        raise EstimateError("an ECP5 netlist to place is synthesised from the whole text: "
+                            "dedupe needs place=False")
     script = synthesis_script(fam, netlist, inline_control, design)
     wrapper = ""
     if netlist:
@@ -502,10 +521,13 @@ def synthesis_job(rtl_dir: str | Path, family_name: str,
             raise EstimateError(f"{rtl_dir}: no readable {TOP}.json with the port list "
                                 "(write it with `spinal-hw generate`)") from None
         wrapper = fmax_wrapper(ports)
-    key = synthesis_key(rtl_dir, script + wrapper, {"yosys": versions["yosys"]}, design)
+    # The deduplication is a step of the flow as much as the script is.
+    flow = script + wrapper + ("dedupe_modules\n" if dedupe else "")
+    key = synthesis_key(rtl_dir, flow, {"yosys": versions["yosys"]}, design)
     files = tuple((p.relative_to(rtl_dir).as_posix(), p.read_bytes())
                   for p in _design_files(rtl_dir, design))
-    return SynthesisJob(fam.name, key, versions["yosys"], script, wrapper, files, design)
+    return SynthesisJob(fam.name, key, versions["yosys"], script, wrapper, files, design,
+                        dedupe)
 
 
 def shell_top(shell: str) -> str:
@@ -542,11 +564,15 @@ def run_synthesis(job: SynthesisJob, timeout: float = 3600.0,
         raise EstimateError(f"this worker has {mine}, the client {job.yosys}: pin the same "
                             "version (`make setup`)")
     exe = _executable(TOOLS["yosys"])
+    deduped = None
     with tempfile.TemporaryDirectory(prefix=".work-", dir=work_parent) as tmp:
         work = Path(tmp)
         for name, data in job.files:
             target = work / name
             target.parent.mkdir(parents=True, exist_ok=True)
+            if job.dedupe and name == f"{job.design}.v":
+                deduped = dedupe_modules(data.decode())
+                data = deduped.text.encode()
             target.write_bytes(data)
         (work / "synth.ys").write_text(job.script)
         if job.wrapper:
@@ -561,6 +587,8 @@ def run_synthesis(job: SynthesisJob, timeout: float = 3600.0,
         except (OSError, ValueError) as err:
             raise EstimateError(f"{job.yosys} ({fam.name}) wrote no readable "
                                 f"stat.json ({err})") from None
+        if deduped is not None:
+            stat = deduped.expand(stat)
         banner = _banner((work / "yosys.log").read_text(errors="replace"))
         result = {"family": fam.name, "tool": f"{job.yosys} ({banner})",
                   "script": job.script, "key": job.key, "seconds": round(seconds, 2),
@@ -880,7 +908,8 @@ def fmax_seeds(ecp5: dict[str, Any], device_name: str, clock_mhz: float,
 def synthesise_designs(hws: list, families, cache_dir: str | Path, pool=None, *,
                        names: list[str] | None = None, progress: bool = False,
                        timeout: float = 3600.0, inline_control: bool = False,
-                       shell: str = "none", known: dict[str, dict[str, Any]] | None = None
+                       shell: str = "none", known: dict[str, dict[str, Any]] | None = None,
+                       place: bool = True, dedupe: bool = False
                        ) -> list[dict[str, dict[str, Any]]]:
     """Synthesise every design of ``hws`` on every family of ``families``.
 
@@ -888,6 +917,8 @@ def synthesise_designs(hws: list, families, cache_dir: str | Path, pool=None, *,
     with ``shell="axi"`` its AXI shell), then synthesised as :func:`synthesise_generated`
     does. ``known`` maps synthesis keys to results found elsewhere (a calibration's record):
     a job of such a key is not run, its result is that one with ``reused`` set.
+    ``place=False`` keeps no ECP5 netlist, ``dedupe`` synthesises equal modules once
+    (:func:`synthesis_job`): for sweeps that place nothing.
 
     Returns
     -------
@@ -895,12 +926,14 @@ def synthesise_designs(hws: list, families, cache_dir: str | Path, pool=None, *,
         Per design, ``family -> result`` as :func:`synthesise` returns it.
     """
     cache_dir = _cache_root(cache_dir)
-    jobs = design_jobs(hws, families, inline_control, shell, scratch=cache_dir)
+    jobs = design_jobs(hws, families, inline_control, shell, scratch=cache_dir, place=place,
+                       dedupe=dedupe)
     return _run_jobs(jobs, cache_dir, pool, names, progress, timeout, known)
 
 
 def design_jobs(hws: list, families, inline_control: bool = False, shell: str = "none",
-                scratch: Path | None = None) -> list[list[SynthesisJob]]:
+                scratch: Path | None = None, place: bool = True, dedupe: bool = False
+                ) -> list[list[SynthesisJob]]:
     """Per design of ``hws``, its :class:`SynthesisJob` per family (in the families' order),
     its Verilog generated in a scratch directory under ``scratch`` (the system's temporary
     directory if None) that is gone on return.
@@ -925,7 +958,7 @@ def design_jobs(hws: list, families, inline_control: bool = False, shell: str = 
                     raise
                 raise NoRoomError(Path(scratch), err.code, f"the synthesis cache {scratch}",
                                   cache="--cache") from None
-            jobs.append([synthesis_job(rtl, name, inline_control, shell)
+            jobs.append([synthesis_job(rtl, name, inline_control, shell, place, dedupe)
                          for name in families])
     return jobs
 
@@ -1017,18 +1050,21 @@ def compile_yosys() -> None:
 
 
 def synthesise_design(hw, families, cache_dir: str | Path, jobs: int = os.cpu_count() or 1,
-                      pool=None, shell: str = "none") -> dict[str, dict[str, Any]]:
+                      pool=None, shell: str = "none", place: bool = True,
+                      dedupe: bool = False) -> dict[str, dict[str, Any]]:
     """Generate ``hw``'s Verilog (``shell``: the bare core or its AXI shell) in a scratch
     directory and synthesise it per family, on ``pool`` (:func:`synthesise_designs`;
-    ``None``: up to ``jobs`` Yosys processes here)."""
+    ``None``: up to ``jobs`` Yosys processes here; ``place``, ``dedupe``: as there)."""
     from .executor import LocalExecutor, Pool
 
     if pool is None:
         size = max(1, min(len(tuple(families)), jobs))
         with LocalExecutor(size) as threads:
             return synthesise_designs([hw], families, cache_dir,
-                                      Pool(threads, "local", size), shell=shell)[0]
-    return synthesise_designs([hw], families, cache_dir, pool, shell=shell)[0]
+                                      Pool(threads, "local", size), shell=shell,
+                                      place=place, dedupe=dedupe)[0]
+    return synthesise_designs([hw], families, cache_dir, pool, shell=shell, place=place,
+                              dedupe=dedupe)[0]
 
 
 def estimate(hw, families=tuple(FAMILIES), device_name: str | None = "LFE5U-85F",
