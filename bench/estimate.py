@@ -194,8 +194,10 @@ def calibration_sweep(cache: Path, pool, points, families=tuple(FAMILIES),
     by key, :func:`recorded_results`); one calibration record per point, with its jobs'
     results under ``_results`` for :func:`_reused` to count."""
     hws = [point_hw(point) for point in points]
+    # Nothing here is placed: no ECP5 netlist, and each class of equal modules (the neuron
+    # units but the first) synthesised once (spinal_hw/dedupe.py; bench/dedupe.py).
     synth = synthesise_designs(hws, families, cache, pool, names=[str(p) for p in points],
-                               progress=progress, known=known)
+                               progress=progress, known=known, place=False, dedupe=True)
     # The keys let a later calibration reuse what its generator leaves unchanged.
     return [{"point": list(point), "features": resources.features(hw),
              "synthesis": {f: {"blocks": s["blocks"], "total": s["total"]}
@@ -263,10 +265,13 @@ def shell_sweep(cache: Path, pool, points=SHELL_POINTS, families=tuple(FAMILIES)
     design's blocks and total, the bare core's total."""
     hws = [point_hw(point) for point in points]
     names = [str(p) for p in points]
+    # Synthesised as the core's calibration points are (calibration_sweep): the bare cores
+    # are its jobs.
     shell = synthesise_designs(hws, families, cache, pool, names=[f"axi {n}" for n in names],
-                               progress=progress, shell="axi", known=known)
+                               progress=progress, shell="axi", known=known, place=False,
+                               dedupe=True)
     bare = synthesise_designs(hws, families, cache, pool, names=names, progress=progress,
-                              known=known)
+                              known=known, place=False, dedupe=True)
     return [{"point": list(point), "features": resources.features(hw),
              "shell_features": resources.shell_features(hw),
              "stream_bytes": list(stream_bytes(hw)),

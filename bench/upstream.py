@@ -147,7 +147,9 @@ def run(names: list[str], cache: Path) -> dict:
     for name in names:
         hw = HardwareParams.from_artifact(artifact, design_array(config, name))
         start = time.perf_counter()
-        synths[name] = synthesise_design(hw, SCALE_FAMILIES, cache)
+        # As the calibration's points (bench/estimate.py: calibration_sweep), of the same
+        # keys: nothing placed (no ECP5 part holds these), equal modules synthesised once.
+        synths[name] = synthesise_design(hw, SCALE_FAMILIES, cache, place=False, dedupe=True)
         print(f"{name}: synthesised in {time.perf_counter() - start:.0f} s",
               file=sys.stderr, flush=True)
     # The model without these designs among its points: how it did before it was fitted here.

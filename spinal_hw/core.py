@@ -216,7 +216,7 @@ class SpinalAccelerator(wiring.Component):
             unit = NeuronUnit(acc_bits=hw.acc_bits, d_bits=hw.d_bits, p_bits=hw.p_bits,
                               s1_bits=s1_bits, n_bits=len(seq.n_in), gain_bits=gb,
                               membrane_bits=mb, beta_frac_bits=bf,
-                              max_shift=max(lay.q.prod_shift for lay in layers))
+                              shifts=[lay.q.prod_shift for lay in layers])
             m.submodules[f"neuron{c}"] = unit
             units.append(unit)
         m.submodules.detector = det = SpikeDetector(

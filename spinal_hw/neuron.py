@@ -2,17 +2,35 @@
 
 from __future__ import annotations
 
-from amaranth import Const, Module, Mux, Signal, signed, unsigned
+from collections.abc import Iterable
+
+from amaranth import Module, Mux, Signal, signed, unsigned
 from amaranth.lib import wiring
 from amaranth.lib.wiring import In, Out
 
 __all__ = ["NeuronUnit", "rshift_round", "saturate"]
 
 
-def rshift_round(x, k, k_max: int):
-    """``floor(x / 2^k + 1/2)`` for a run-time shift ``k`` in ``[0, k_max]``."""
-    half = (Const(1, unsigned(k_max + 1)) << k) >> 1
-    return (x + half) >> k
+def rshift_round(m: Module, x, k, shifts: Iterable[int], name: str):
+    """``floor(x / 2^k + 1/2)`` for a run-time shift ``k`` that takes one of the constants
+    ``shifts`` (a ``k`` outside them is taken for the largest).
+
+    The layers' shifts are known when the design is generated, and there are as many as
+    layers at most: a select of the rounding constant, one adder and a select of the shifted
+    sum cost a fraction of a barrel shifter over every shift up to the largest (ECP5: 147
+    LUTs against 1,001 for a 47-bit product and the upstream shifts 0, 13, 15 and 16).
+    """
+    choices = sorted(set(shifts))
+    half = Signal(unsigned(max(1, choices[-1])), name=f"{name}_half")
+    rounded = x + half
+    total = Signal(rounded.shape(), name=f"{name}_rounded")
+    out = Signal(rounded.shape(), name=f"{name}_shifted")
+    m.d.comb += total.eq(rounded)
+    with m.Switch(k):
+        for i, shift in enumerate(choices):
+            with m.Default() if i == len(choices) - 1 else m.Case(shift):
+                m.d.comb += [half.eq((1 << shift) >> 1), out.eq(total >> shift)]
+    return out
 
 
 def saturate(m: Module, value, bits: int, name: str):
@@ -31,7 +49,8 @@ class NeuronUnit(wiring.Component):
     """The per-neuron datapath of one column, fed one time step per cycle.
 
     Stages (one register each): ``D = N*A - S1*R`` (or ``A``) and the gain select;
-    ``P = D * G``; ``z = sat(rshift_round(P, prod_shift) + bias)``; then the recurrent
+    ``P = D * G``; ``z = sat(rshift_round(P, prod_shift) + bias)``, ``prod_shift`` one of the
+    constants ``shifts`` (the layers'); then the recurrent
     update ``mem = sat(rshift_round(beta * mem, beta_frac_bits) + z - reset)``, ``spk = mem >
     threshold`` with ``reset = threshold`` when the previous membrane was above threshold
     (LIF) and 0 for the integrator.
@@ -63,9 +82,11 @@ class NeuronUnit(wiring.Component):
 
     def __init__(self, *, acc_bits: int, d_bits: int, p_bits: int, s1_bits: int,
                  n_bits: int, gain_bits: int, membrane_bits: int, beta_frac_bits: int,
-                 max_shift: int):
+                 shifts: Iterable[int]):
         self._acc, self._d, self._p = acc_bits, d_bits, p_bits
-        self._mb, self._bf, self._max_shift = membrane_bits, beta_frac_bits, max_shift
+        self._mb, self._bf = membrane_bits, beta_frac_bits
+        self._shifts = tuple(sorted(set(shifts)))
+        max_shift = self._shifts[-1]
         super().__init__({
             "valid": In(1), "first": In(1),
             "a": In(signed(acc_bits)), "s1": In(unsigned(s1_bits)),
@@ -99,8 +120,8 @@ class NeuronUnit(wiring.Component):
         v3, f3 = Signal(), Signal()
         z = Signal(signed(mb))
         sat_z3 = Signal()
-        z_sat, z_hit = saturate(m, rshift_round(p, self.prod_shift, self._max_shift) + self.bias,
-                                mb, "z")
+        z_sat, z_hit = saturate(m, rshift_round(m, p, self.prod_shift, self._shifts, "p")
+                                + self.bias, mb, "z")
         m.d.sync += [v3.eq(v2), f3.eq(f2), z.eq(z_sat), sat_z3.eq(z_hit & v2)]
         # Stage 4: the recurrent membrane update (the only loop-carried stage).
         mem = Signal(signed(mb))

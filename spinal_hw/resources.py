@@ -77,7 +77,7 @@ __all__ = [
     "rom_logic_bits",
     "shell_digest",
     "shell_features",
-    "shift_stages",
+    "shift_choices",
 ]
 
 
@@ -125,7 +125,7 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     shapes = memory_shapes(hw)
     pes = T * C
     units = hw.neuron_units
-    stages = shift_stages(hw)
+    choices = len(shift_choices(hw))
     # Output slots the action stream's index can address (the others are never read, and
     # synthesis removes them): the tiles' slots up to the index's power of two.
     d_out = hw.layers[-1].n_out
@@ -152,13 +152,10 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     return {
         "pe_array": {"pe": mult_pes, "pe_acc_bit": mult_pes * hw.acc_bits,
                      "add_pe": add_pes, "add_pe_acc_bit": add_pes * hw.acc_bits},
-        # The product's rounding shift (run-time, per layer): a barrel shifter of p_bits
-        # over as many stages as the shift has bits; one that shifts by 16 or more (a fifth
-        # stage) costs far more per bit on some families (ECP5: about 15 LUTs per product
-        # bit, against some 2 per stage below it), a quantity of its own.
+        # The product's rounding shift, one of the layers' shifts: a select of p_bits among
+        # as many choices (spinal_hw.neuron.rshift_round), one two-way select fewer.
         "neuron_units": {"unit": units, "unit_acc_bit": units * hw.acc_bits,
-                         "unit_shift_bit": units * hw.p_bits * stages,
-                         "unit_shift16_bit": units * hw.p_bits * (stages >= 5)},
+                         "unit_shift_bit": units * hw.p_bits * (choices - 1)},
         "spike_detector": {"base": 1.0, "row": T, "row_list_bit": row_par * T * hw.index_bits},
         "gain_unit": {"base": has_gain,
                       "bit": has_gain * (hw.gain_root_bits + hw.gain_num_bits)},
@@ -219,10 +216,10 @@ def const_rom_bits(hw: HardwareParams) -> int:
     return hw.const_rows * hw.array.columns * lane + gain_rows * num.gain_bits
 
 
-def shift_stages(hw: HardwareParams) -> int:
-    """Stages of a neuron unit's product shift: the bits of its run-time shift (the
-    ``prod_shift`` port of :class:`spinal_hw.neuron.NeuronUnit`, up to the largest layer's)."""
-    return max(1, max(layer.q.prod_shift for layer in hw.layers).bit_length())
+def shift_choices(hw: HardwareParams) -> tuple[int, ...]:
+    """The product shifts a neuron unit selects among: the layers' distinct ``prod_shift``
+    (the ``shifts`` of :class:`spinal_hw.neuron.NeuronUnit`)."""
+    return tuple(sorted({layer.q.prod_shift for layer in hw.layers}))
 
 
 def rom_logic_bits(shapes: list[MemoryShape], family: str) -> float:
@@ -836,15 +833,6 @@ def _caveats(hw: HardwareParams, feats: dict[str, dict[str, float]],
             if top > 0 and value > EXTRAPOLATION * top:
                 beyond.append((value / top, f"{block}.{name}"))
     out = []
-    deepest, stages = _deepest_shift(points), shift_stages(hw)
-    if feats["neuron_units"]["unit_shift16_bit"] and stages > (deepest or 0):
-        # ECP5 maps a fifth stage at several times the cost of each stage below it (the
-        # calibration's coefficients): the cost per stage is not linear, so no deeper shift is
-        # extrapolated.
-        have = (f"the calibration's deepest has {deepest}" if deepest
-                else "no calibration design has 5 or more")
-        out.append(f"neuron units: a product shift of {stages} stages (prod_shift up "
-                   f"to {max(layer.q.prod_shift for layer in hw.layers)}); {have}")
     if beyond:
         worst = ", ".join(f"{name} {ratio:.3g}x" for ratio, name in sorted(beyond)[::-1][:3])
         out.append(f"extrapolated: {len(beyond)} quantities beyond {EXTRAPOLATION:g}x the "
@@ -863,14 +851,6 @@ def _caveats(hw: HardwareParams, feats: dict[str, dict[str, float]],
         out.append("a two-row row-parallel weight ROM may be block RAM or logic: LUTs "
                    "within about +-55 % (synthesise it with `spinal-hw estimate`)")
     return out
-
-
-def _deepest_shift(points: list[dict[str, Any]]) -> int | None:
-    """The most stages of a product shift among calibration ``points``, known where it
-    reaches 16 (``unit_shift_bit`` over ``unit_shift16_bit``); ``None`` where none does."""
-    stages = [round(q["unit_shift_bit"] / q["unit_shift16_bit"]) for p in points
-              if (q := p["features"]["neuron_units"]).get("unit_shift16_bit")]
-    return max(stages, default=None)
 
 
 #: The resources a co-simulation or ``verify`` summary carries per family.

@@ -59,13 +59,18 @@ def test_gain_unit_equals_the_contract_and_takes_its_stated_cycles():
         assert cycles == GainUnit.cycles(root_bits, num_bits)
 
 
-def test_neuron_unit_follows_the_contract_step_by_step():
+#: The layers' product shifts a unit is built for: repeated, unordered, with a zero.
+SHIFTS = (5, 0, 7, 1, 5)
+
+
+@pytest.mark.parametrize("shift", sorted(set(SHIFTS)))
+def test_neuron_unit_follows_the_contract_step_by_step(shift):
     mb, bf = 16, 8
     dut = NeuronUnit(acc_bits=14, d_bits=20, p_bits=32, s1_bits=6, n_bits=6, gain_bits=10,
-                     membrane_bits=mb, beta_frac_bits=bf, max_shift=7)
+                     membrane_bits=mb, beta_frac_bits=bf, shifts=SHIFTS)
     rng = np.random.default_rng(1)
     steps = 6
-    n, rowsum, bias, beta, thr, shift = 20, -300, 150, 200, 900, 5
+    n, rowsum, bias, beta, thr = 20, -300, 150, 200, 900
     a = rng.integers(-3000, 3000, steps)
     s1 = rng.integers(0, n + 1, steps)
     g = rng.integers(0, 1024, steps)

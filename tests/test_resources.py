@@ -171,30 +171,23 @@ def test_constant_rom_bits_count_where_each_family_builds_them_of_logic():
     assert control["rom_bit@xilinx7"] == sum(m.depth * m.width for m in roms) > 0
 
 
-def test_the_product_shift_stages_are_quantities_the_calibration_spans():
-    """A neuron unit's product shift: p_bits per stage, and p_bits again where it reaches 16
-    (a fifth stage); the calibration has units of three, four and five stages, and on ECP5
-    the fifth costs more per product bit than every stage below it."""
+def test_the_product_shift_choices_are_a_quantity_the_calibration_spans():
+    """A neuron unit's product shift selects among the layers' distinct shifts: p_bits per
+    choice beyond the first; the calibration has units of three and of four choices (the
+    upstream designs' four: 0, 13, 15 and 16)."""
     hw = _point((32, 64, 1, 64, 7, 8, False, 4, {"numerics": {"membrane_headroom_bits": 7}}))
-    assert max(layer.q.prod_shift for layer in hw.layers) == 16
-    assert resources.shift_stages(hw) == 5
+    choices = resources.shift_choices(hw)
+    assert choices == tuple(sorted({layer.q.prod_shift for layer in hw.layers}))
+    assert max(choices) == 16
     units = resources.features(hw)["neuron_units"]
-    assert units["unit_shift_bit"] == 5 * units["unit_shift16_bit"] == \
-        5 * hw.neuron_units * hw.p_bits
+    assert units["unit_shift_bit"] == (len(choices) - 1) * hw.neuron_units * hw.p_bits
+    assert "unit_shift16_bit" not in units
     cal = resources.load_calibration()
-    stages = {resources.shift_stages(_point(tuple(p["point"]))) for p in cal["points"]
-              if p["point"][0] < 768}
-    assert {3, 4, 5} <= stages
-    ecp5 = cal["coefficients"]["ecp5"]["neuron_units"]["lut"]
-    assert ecp5["unit_shift16_bit"] > 5 * ecp5["unit_shift_bit"] > 0
-    # A five-stage unit is calibrated; without the designs that have one, it is a caveat.
-    assert resources._deepest_shift(cal["points"]) == 5
-    assert not [c for c in resources.caveats(hw, cal) if c.startswith("neuron units")]
-    shallow = {**cal, "points": [p for p in cal["points"]
-                                 if not p["features"]["neuron_units"]["unit_shift16_bit"]]}
-    assert [c for c in resources.caveats(hw, shallow) if c.startswith("neuron units")] == [
-        "neuron units: a product shift of 5 stages (prod_shift up to 16); no calibration "
-        "design has 5 or more"]
+    spanned = {len(resources.shift_choices(_point(tuple(p["point"])))) for p in cal["points"]
+               if p["point"][0] < 768}
+    assert {3, 4} <= spanned
+    upstream = next(p for p in cal["points"] if p["point"][0] == 768)
+    assert len(resources.shift_choices(_point(tuple(upstream["point"])))) == 4
 
 
 def test_dataflow_and_weight_port_quantities():

@@ -5438,22 +5438,22 @@ module spinal_accel(tokens__valid, actions__ready, clk, rst, tokens__ready, acti
     .new_word(word),
     .out_bias(out_bias),
     .par(layer[0]),
-    .\port$2691$0 (spk),
-    .\port$2725$0 (\spk$361 ),
-    .\port$2759$0 (\spk$362 ),
-    .\port$2793$0 (\spk$363 ),
-    .\port$2827$0 (\spk$364 ),
-    .\port$2861$0 (\spk$365 ),
-    .\port$2895$0 (\spk$366 ),
-    .\port$2929$0 (\spk$367 ),
-    .\port$2963$0 (\spk$368 ),
-    .\port$2997$0 (\spk$369 ),
-    .\port$3031$0 (\spk$370 ),
-    .\port$3065$0 (\spk$371 ),
-    .\port$3099$0 (\spk$372 ),
-    .\port$3133$0 (\spk$373 ),
-    .\port$3167$0 (\spk$374 ),
-    .\port$3201$0 (\spk$375 ),
+    .\port$2515$0 (spk),
+    .\port$2551$0 (\spk$361 ),
+    .\port$2587$0 (\spk$362 ),
+    .\port$2623$0 (\spk$363 ),
+    .\port$2659$0 (\spk$364 ),
+    .\port$2695$0 (\spk$365 ),
+    .\port$2731$0 (\spk$366 ),
+    .\port$2767$0 (\spk$367 ),
+    .\port$2803$0 (\spk$368 ),
+    .\port$2839$0 (\spk$369 ),
+    .\port$2875$0 (\spk$370 ),
+    .\port$2911$0 (\spk$371 ),
+    .\port$2947$0 (\spk$372 ),
+    .\port$2983$0 (\spk$373 ),
+    .\port$3019$0 (\spk$374 ),
+    .\port$3055$0 (\spk$375 ),
     .rst(rst),
     .sat_hits(sat_hits),
     .spk_sel(spikes),
@@ -7041,117 +7041,101 @@ module \spinal_accel.neuron0 (rst, first, g, bias, beta, threshold, rowsum, a, n
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -7161,263 +7145,279 @@ module \spinal_accel.neuron0 (rst, first, g, bias, beta, threshold, rowsum, a, n
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
+  wire signed [23:0] \mem$38 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$4 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$38  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -7464,117 +7464,101 @@ module \spinal_accel.neuron1 (rst, first, g, bias, beta, threshold, rowsum, a, n
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -7584,264 +7568,280 @@ module \spinal_accel.neuron1 (rst, first, g, bias, beta, threshold, rowsum, a, n
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
+  wire signed [23:0] \mem$38 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$38  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -7888,117 +7888,101 @@ module \spinal_accel.neuron10 (rst, first, g, bias, beta, threshold, rowsum, a, 
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -8008,264 +7992,280 @@ module \spinal_accel.neuron10 (rst, first, g, bias, beta, threshold, rowsum, a, 
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
+  wire signed [23:0] \mem$38 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$38  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -8312,117 +8312,101 @@ module \spinal_accel.neuron11 (rst, first, g, bias, beta, threshold, rowsum, a, 
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -8432,264 +8416,280 @@ module \spinal_accel.neuron11 (rst, first, g, bias, beta, threshold, rowsum, a, 
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
+  wire signed [23:0] \mem$38 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$38  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -8736,117 +8736,101 @@ module \spinal_accel.neuron12 (rst, first, g, bias, beta, threshold, rowsum, a, 
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -8856,264 +8840,280 @@ module \spinal_accel.neuron12 (rst, first, g, bias, beta, threshold, rowsum, a, 
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
+  wire signed [23:0] \mem$38 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$38  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -9160,117 +9160,101 @@ module \spinal_accel.neuron13 (rst, first, g, bias, beta, threshold, rowsum, a, 
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -9280,264 +9264,280 @@ module \spinal_accel.neuron13 (rst, first, g, bias, beta, threshold, rowsum, a, 
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
+  wire signed [23:0] \mem$38 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$38  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -9584,117 +9584,101 @@ module \spinal_accel.neuron14 (rst, first, g, bias, beta, threshold, rowsum, a, 
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -9704,264 +9688,280 @@ module \spinal_accel.neuron14 (rst, first, g, bias, beta, threshold, rowsum, a, 
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
+  wire signed [23:0] \mem$38 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$38  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -10008,117 +10008,101 @@ module \spinal_accel.neuron15 (rst, first, g, bias, beta, threshold, rowsum, a, 
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -10128,264 +10112,280 @@ module \spinal_accel.neuron15 (rst, first, g, bias, beta, threshold, rowsum, a, 
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
+  wire signed [23:0] \mem$38 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$38  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -10432,117 +10432,101 @@ module \spinal_accel.neuron2 (rst, first, g, bias, beta, threshold, rowsum, a, n
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -10552,264 +10536,280 @@ module \spinal_accel.neuron2 (rst, first, g, bias, beta, threshold, rowsum, a, n
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
+  wire signed [23:0] \mem$38 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$38  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -10856,117 +10856,101 @@ module \spinal_accel.neuron3 (rst, first, g, bias, beta, threshold, rowsum, a, n
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -10976,264 +10960,280 @@ module \spinal_accel.neuron3 (rst, first, g, bias, beta, threshold, rowsum, a, n
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
+  wire signed [23:0] \mem$38 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$38  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -11280,117 +11280,101 @@ module \spinal_accel.neuron4 (rst, first, g, bias, beta, threshold, rowsum, a, n
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -11400,264 +11384,280 @@ module \spinal_accel.neuron4 (rst, first, g, bias, beta, threshold, rowsum, a, n
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
+  wire signed [23:0] \mem$38 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$38  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -11704,117 +11704,101 @@ module \spinal_accel.neuron5 (rst, first, g, bias, beta, threshold, rowsum, a, n
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -11824,264 +11808,280 @@ module \spinal_accel.neuron5 (rst, first, g, bias, beta, threshold, rowsum, a, n
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
+  wire signed [23:0] \mem$38 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$38  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -12128,117 +12128,101 @@ module \spinal_accel.neuron6 (rst, first, g, bias, beta, threshold, rowsum, a, n
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -12248,264 +12232,280 @@ module \spinal_accel.neuron6 (rst, first, g, bias, beta, threshold, rowsum, a, n
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
+  wire signed [23:0] \mem$38 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$38  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -12552,117 +12552,101 @@ module \spinal_accel.neuron7 (rst, first, g, bias, beta, threshold, rowsum, a, n
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -12672,264 +12656,280 @@ module \spinal_accel.neuron7 (rst, first, g, bias, beta, threshold, rowsum, a, n
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
+  wire signed [23:0] \mem$38 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$38  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -12976,117 +12976,101 @@ module \spinal_accel.neuron8 (rst, first, g, bias, beta, threshold, rowsum, a, n
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -13096,264 +13080,280 @@ module \spinal_accel.neuron8 (rst, first, g, bias, beta, threshold, rowsum, a, n
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
+  wire signed [23:0] \mem$38 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$38  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -13400,117 +13400,101 @@ module \spinal_accel.neuron9 (rst, first, g, bias, beta, threshold, rowsum, a, n
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -13520,264 +13504,280 @@ module \spinal_accel.neuron9 (rst, first, g, bias, beta, threshold, rowsum, a, n
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$35 ;
+  wire signed [23:0] \mem$38 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$35  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$38  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -16398,8 +16398,8 @@ module \spinal_accel.sequencer (tokens__valid, actions__ready, clk, rst, cols, c
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, unit_mem, lif, load, start, par, base, cols, act_t, act_k, unit_valid, \port$2691$0 , \port$2725$0 , \port$2759$0 
-, \port$2793$0 , \port$2827$0 , \port$2861$0 , \port$2895$0 , \port$2929$0 , \port$2963$0 , \port$2997$0 , \port$3031$0 , \port$3065$0 , \port$3099$0 , \port$3133$0 , \port$3167$0 , \port$3201$0 , new_word, y_en, idle, clk);
+module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, unit_mem, lif, load, start, par, base, cols, act_t, act_k, unit_valid, \port$2515$0 , \port$2551$0 , \port$2587$0 
+, \port$2623$0 , \port$2659$0 , \port$2695$0 , \port$2731$0 , \port$2767$0 , \port$2803$0 , \port$2839$0 , \port$2875$0 , \port$2911$0 , \port$2947$0 , \port$2983$0 , \port$3019$0 , \port$3055$0 , new_word, y_en, idle, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$22 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$22 = 1'h0;
   input rst;
@@ -16438,38 +16438,38 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
   wire [2:0] act_k;
   input unit_valid;
   wire unit_valid;
-  input \port$2691$0 ;
-  wire \port$2691$0 ;
-  input \port$2725$0 ;
-  wire \port$2725$0 ;
-  input \port$2759$0 ;
-  wire \port$2759$0 ;
-  input \port$2793$0 ;
-  wire \port$2793$0 ;
-  input \port$2827$0 ;
-  wire \port$2827$0 ;
-  input \port$2861$0 ;
-  wire \port$2861$0 ;
-  input \port$2895$0 ;
-  wire \port$2895$0 ;
-  input \port$2929$0 ;
-  wire \port$2929$0 ;
-  input \port$2963$0 ;
-  wire \port$2963$0 ;
-  input \port$2997$0 ;
-  wire \port$2997$0 ;
-  input \port$3031$0 ;
-  wire \port$3031$0 ;
-  input \port$3065$0 ;
-  wire \port$3065$0 ;
-  input \port$3099$0 ;
-  wire \port$3099$0 ;
-  input \port$3133$0 ;
-  wire \port$3133$0 ;
-  input \port$3167$0 ;
-  wire \port$3167$0 ;
-  input \port$3201$0 ;
-  wire \port$3201$0 ;
+  input \port$2515$0 ;
+  wire \port$2515$0 ;
+  input \port$2551$0 ;
+  wire \port$2551$0 ;
+  input \port$2587$0 ;
+  wire \port$2587$0 ;
+  input \port$2623$0 ;
+  wire \port$2623$0 ;
+  input \port$2659$0 ;
+  wire \port$2659$0 ;
+  input \port$2695$0 ;
+  wire \port$2695$0 ;
+  input \port$2731$0 ;
+  wire \port$2731$0 ;
+  input \port$2767$0 ;
+  wire \port$2767$0 ;
+  input \port$2803$0 ;
+  wire \port$2803$0 ;
+  input \port$2839$0 ;
+  wire \port$2839$0 ;
+  input \port$2875$0 ;
+  wire \port$2875$0 ;
+  input \port$2911$0 ;
+  wire \port$2911$0 ;
+  input \port$2947$0 ;
+  wire \port$2947$0 ;
+  input \port$2983$0 ;
+  wire \port$2983$0 ;
+  input \port$3019$0 ;
+  wire \port$3019$0 ;
+  input \port$3055$0 ;
+  wire \port$3055$0 ;
   output [7:0] new_word;
   wire [7:0] new_word;
   output [1:0] y_en;
@@ -17761,13 +17761,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$142 [0] = \port$2691$0 ;
+            \$142 [0] = \port$2515$0 ;
         3'h1:
-            \$142 [1] = \port$2691$0 ;
+            \$142 [1] = \port$2515$0 ;
         3'h2:
-            \$142 [2] = \port$2691$0 ;
+            \$142 [2] = \port$2515$0 ;
         3'h3:
-            \$142 [3] = \port$2691$0 ;
+            \$142 [3] = \port$2515$0 ;
       endcase
     end
     if (rst) begin
@@ -17828,13 +17828,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$147 [0] = \port$2725$0 ;
+            \$147 [0] = \port$2551$0 ;
         3'h1:
-            \$147 [1] = \port$2725$0 ;
+            \$147 [1] = \port$2551$0 ;
         3'h2:
-            \$147 [2] = \port$2725$0 ;
+            \$147 [2] = \port$2551$0 ;
         3'h3:
-            \$147 [3] = \port$2725$0 ;
+            \$147 [3] = \port$2551$0 ;
       endcase
     end
     if (rst) begin
@@ -17895,13 +17895,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$152 [0] = \port$2759$0 ;
+            \$152 [0] = \port$2587$0 ;
         3'h1:
-            \$152 [1] = \port$2759$0 ;
+            \$152 [1] = \port$2587$0 ;
         3'h2:
-            \$152 [2] = \port$2759$0 ;
+            \$152 [2] = \port$2587$0 ;
         3'h3:
-            \$152 [3] = \port$2759$0 ;
+            \$152 [3] = \port$2587$0 ;
       endcase
     end
     if (rst) begin
@@ -17962,13 +17962,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$157 [0] = \port$2793$0 ;
+            \$157 [0] = \port$2623$0 ;
         3'h1:
-            \$157 [1] = \port$2793$0 ;
+            \$157 [1] = \port$2623$0 ;
         3'h2:
-            \$157 [2] = \port$2793$0 ;
+            \$157 [2] = \port$2623$0 ;
         3'h3:
-            \$157 [3] = \port$2793$0 ;
+            \$157 [3] = \port$2623$0 ;
       endcase
     end
     if (rst) begin
@@ -18029,13 +18029,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$162 [0] = \port$2827$0 ;
+            \$162 [0] = \port$2659$0 ;
         3'h1:
-            \$162 [1] = \port$2827$0 ;
+            \$162 [1] = \port$2659$0 ;
         3'h2:
-            \$162 [2] = \port$2827$0 ;
+            \$162 [2] = \port$2659$0 ;
         3'h3:
-            \$162 [3] = \port$2827$0 ;
+            \$162 [3] = \port$2659$0 ;
       endcase
     end
     if (rst) begin
@@ -18096,13 +18096,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$167 [0] = \port$2861$0 ;
+            \$167 [0] = \port$2695$0 ;
         3'h1:
-            \$167 [1] = \port$2861$0 ;
+            \$167 [1] = \port$2695$0 ;
         3'h2:
-            \$167 [2] = \port$2861$0 ;
+            \$167 [2] = \port$2695$0 ;
         3'h3:
-            \$167 [3] = \port$2861$0 ;
+            \$167 [3] = \port$2695$0 ;
       endcase
     end
     if (rst) begin
@@ -18163,13 +18163,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$172 [0] = \port$2895$0 ;
+            \$172 [0] = \port$2731$0 ;
         3'h1:
-            \$172 [1] = \port$2895$0 ;
+            \$172 [1] = \port$2731$0 ;
         3'h2:
-            \$172 [2] = \port$2895$0 ;
+            \$172 [2] = \port$2731$0 ;
         3'h3:
-            \$172 [3] = \port$2895$0 ;
+            \$172 [3] = \port$2731$0 ;
       endcase
     end
     if (rst) begin
@@ -18230,13 +18230,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$177 [0] = \port$2929$0 ;
+            \$177 [0] = \port$2767$0 ;
         3'h1:
-            \$177 [1] = \port$2929$0 ;
+            \$177 [1] = \port$2767$0 ;
         3'h2:
-            \$177 [2] = \port$2929$0 ;
+            \$177 [2] = \port$2767$0 ;
         3'h3:
-            \$177 [3] = \port$2929$0 ;
+            \$177 [3] = \port$2767$0 ;
       endcase
     end
     if (rst) begin
@@ -18297,13 +18297,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$182 [0] = \port$2963$0 ;
+            \$182 [0] = \port$2803$0 ;
         3'h1:
-            \$182 [1] = \port$2963$0 ;
+            \$182 [1] = \port$2803$0 ;
         3'h2:
-            \$182 [2] = \port$2963$0 ;
+            \$182 [2] = \port$2803$0 ;
         3'h3:
-            \$182 [3] = \port$2963$0 ;
+            \$182 [3] = \port$2803$0 ;
       endcase
     end
     if (rst) begin
@@ -18364,13 +18364,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$187 [0] = \port$2997$0 ;
+            \$187 [0] = \port$2839$0 ;
         3'h1:
-            \$187 [1] = \port$2997$0 ;
+            \$187 [1] = \port$2839$0 ;
         3'h2:
-            \$187 [2] = \port$2997$0 ;
+            \$187 [2] = \port$2839$0 ;
         3'h3:
-            \$187 [3] = \port$2997$0 ;
+            \$187 [3] = \port$2839$0 ;
       endcase
     end
     if (rst) begin
@@ -18431,13 +18431,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$192 [0] = \port$3031$0 ;
+            \$192 [0] = \port$2875$0 ;
         3'h1:
-            \$192 [1] = \port$3031$0 ;
+            \$192 [1] = \port$2875$0 ;
         3'h2:
-            \$192 [2] = \port$3031$0 ;
+            \$192 [2] = \port$2875$0 ;
         3'h3:
-            \$192 [3] = \port$3031$0 ;
+            \$192 [3] = \port$2875$0 ;
       endcase
     end
     if (rst) begin
@@ -18498,13 +18498,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$197 [0] = \port$3065$0 ;
+            \$197 [0] = \port$2911$0 ;
         3'h1:
-            \$197 [1] = \port$3065$0 ;
+            \$197 [1] = \port$2911$0 ;
         3'h2:
-            \$197 [2] = \port$3065$0 ;
+            \$197 [2] = \port$2911$0 ;
         3'h3:
-            \$197 [3] = \port$3065$0 ;
+            \$197 [3] = \port$2911$0 ;
       endcase
     end
     if (rst) begin
@@ -18565,13 +18565,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$202 [0] = \port$3099$0 ;
+            \$202 [0] = \port$2947$0 ;
         3'h1:
-            \$202 [1] = \port$3099$0 ;
+            \$202 [1] = \port$2947$0 ;
         3'h2:
-            \$202 [2] = \port$3099$0 ;
+            \$202 [2] = \port$2947$0 ;
         3'h3:
-            \$202 [3] = \port$3099$0 ;
+            \$202 [3] = \port$2947$0 ;
       endcase
     end
     if (rst) begin
@@ -18632,13 +18632,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$207 [0] = \port$3133$0 ;
+            \$207 [0] = \port$2983$0 ;
         3'h1:
-            \$207 [1] = \port$3133$0 ;
+            \$207 [1] = \port$2983$0 ;
         3'h2:
-            \$207 [2] = \port$3133$0 ;
+            \$207 [2] = \port$2983$0 ;
         3'h3:
-            \$207 [3] = \port$3133$0 ;
+            \$207 [3] = \port$2983$0 ;
       endcase
     end
     if (rst) begin
@@ -18699,13 +18699,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$212 [0] = \port$3167$0 ;
+            \$212 [0] = \port$3019$0 ;
         3'h1:
-            \$212 [1] = \port$3167$0 ;
+            \$212 [1] = \port$3019$0 ;
         3'h2:
-            \$212 [2] = \port$3167$0 ;
+            \$212 [2] = \port$3019$0 ;
         3'h3:
-            \$212 [3] = \port$3167$0 ;
+            \$212 [3] = \port$3019$0 ;
       endcase
     end
     if (rst) begin
@@ -18766,13 +18766,13 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$217 [0] = \port$3201$0 ;
+            \$217 [0] = \port$3055$0 ;
         3'h1:
-            \$217 [1] = \port$3201$0 ;
+            \$217 [1] = \port$3055$0 ;
         3'h2:
-            \$217 [2] = \port$3201$0 ;
+            \$217 [2] = \port$3055$0 ;
         3'h3:
-            \$217 [3] = \port$3201$0 ;
+            \$217 [3] = \port$3055$0 ;
       endcase
     end
     if (rst) begin
@@ -20752,7 +20752,7 @@ module \spinal_accel.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act
           wb_issue = \$137 ;
     endcase
   end
-  assign unit_spk = { \port$3201$0 , \port$3167$0 , \port$3133$0 , \port$3099$0 , \port$3065$0 , \port$3031$0 , \port$2997$0 , \port$2963$0 , \port$2929$0 , \port$2895$0 , \port$2861$0 , \port$2827$0 , \port$2793$0 , \port$2759$0 , \port$2725$0 , \port$2691$0  };
+  assign unit_spk = { \port$3055$0 , \port$3019$0 , \port$2983$0 , \port$2947$0 , \port$2911$0 , \port$2875$0 , \port$2839$0 , \port$2803$0 , \port$2767$0 , \port$2731$0 , \port$2695$0 , \port$2659$0 , \port$2623$0 , \port$2587$0 , \port$2551$0 , \port$2515$0  };
   assign det_index = \$72 [7:0];
   assign det_word = new_word;
   assign det_spikes = spk_sel;

@@ -590,18 +590,18 @@ module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tre
     .done(\done$87 ),
     .mem_wr_en(mem_wr_en),
     .mem_wr_sel(mem_addr[30:28]),
-    .\port$2983$0 (mem_data_0),
-    .\port$2985$0 (mem_data_1),
-    .\port$2987$0 (mem_data_2),
-    .\port$2989$0 (mem_data_3),
-    .\port$2991$0 (mem_data_4),
-    .\port$2993$0 (mem_data_5),
-    .\port$2995$0 (mem_data_6),
-    .\port$2997$0 (mem_data_7),
-    .\port$2999$0 (mem_data_8),
-    .\port$3001$0 (mem_data_9),
-    .\port$3003$0 (mem_data_10),
-    .\port$3005$0 (mem_data_11),
+    .\port$2807$0 (mem_data_0),
+    .\port$2809$0 (mem_data_1),
+    .\port$2811$0 (mem_data_2),
+    .\port$2813$0 (mem_data_3),
+    .\port$2815$0 (mem_data_4),
+    .\port$2817$0 (mem_data_5),
+    .\port$2819$0 (mem_data_6),
+    .\port$2821$0 (mem_data_7),
+    .\port$2823$0 (mem_data_8),
+    .\port$2825$0 (mem_data_9),
+    .\port$2827$0 (mem_data_10),
+    .\port$2829$0 (mem_data_11),
     .\port__addr$38 (mem_addr[11:0]),
     .rst(rst),
     .sat_current(sat_current),
@@ -2160,7 +2160,7 @@ module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tre
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions__ready, mem_wr_en, \port__addr$38 , mem_wr_sel, \port$2983$0 , \port$2985$0 , \port$2987$0 , \port$2989$0 , \port$2991$0 , \port$2993$0 , \port$2995$0 , \port$2997$0 , \port$2999$0 , \port$3001$0 , \port$3003$0 , \port$3005$0 , weight_reads
+module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions__ready, mem_wr_en, \port__addr$38 , mem_wr_sel, \port$2807$0 , \port$2809$0 , \port$2811$0 , \port$2813$0 , \port$2815$0 , \port$2817$0 , \port$2819$0 , \port$2821$0 , \port$2823$0 , \port$2825$0 , \port$2827$0 , \port$2829$0 , weight_reads
 , accumulates, sat_current, sat_membrane, sat_output, busy, tokens__ready, actions__valid, actions__payload, done, cycles, skipped_inputs, spike_counts, clk);
   parameter MEM_DIR = "mem/";
   reg \$auto$verilog_backend.cc:2542:dump_module$2 ;
@@ -2181,30 +2181,30 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire [11:0] \port__addr$38 ;
   input [2:0] mem_wr_sel;
   wire [2:0] mem_wr_sel;
-  input [31:0] \port$2983$0 ;
-  wire [31:0] \port$2983$0 ;
-  input [31:0] \port$2985$0 ;
-  wire [31:0] \port$2985$0 ;
-  input [31:0] \port$2987$0 ;
-  wire [31:0] \port$2987$0 ;
-  input [31:0] \port$2989$0 ;
-  wire [31:0] \port$2989$0 ;
-  input [31:0] \port$2991$0 ;
-  wire [31:0] \port$2991$0 ;
-  input [31:0] \port$2993$0 ;
-  wire [31:0] \port$2993$0 ;
-  input [31:0] \port$2995$0 ;
-  wire [31:0] \port$2995$0 ;
-  input [31:0] \port$2997$0 ;
-  wire [31:0] \port$2997$0 ;
-  input [31:0] \port$2999$0 ;
-  wire [31:0] \port$2999$0 ;
-  input [31:0] \port$3001$0 ;
-  wire [31:0] \port$3001$0 ;
-  input [31:0] \port$3003$0 ;
-  wire [31:0] \port$3003$0 ;
-  input [31:0] \port$3005$0 ;
-  wire [31:0] \port$3005$0 ;
+  input [31:0] \port$2807$0 ;
+  wire [31:0] \port$2807$0 ;
+  input [31:0] \port$2809$0 ;
+  wire [31:0] \port$2809$0 ;
+  input [31:0] \port$2811$0 ;
+  wire [31:0] \port$2811$0 ;
+  input [31:0] \port$2813$0 ;
+  wire [31:0] \port$2813$0 ;
+  input [31:0] \port$2815$0 ;
+  wire [31:0] \port$2815$0 ;
+  input [31:0] \port$2817$0 ;
+  wire [31:0] \port$2817$0 ;
+  input [31:0] \port$2819$0 ;
+  wire [31:0] \port$2819$0 ;
+  input [31:0] \port$2821$0 ;
+  wire [31:0] \port$2821$0 ;
+  input [31:0] \port$2823$0 ;
+  wire [31:0] \port$2823$0 ;
+  input [31:0] \port$2825$0 ;
+  wire [31:0] \port$2825$0 ;
+  input [31:0] \port$2827$0 ;
+  wire [31:0] \port$2827$0 ;
+  input [31:0] \port$2829$0 ;
+  wire [31:0] \port$2829$0 ;
   output [31:0] weight_reads;
   reg [31:0] weight_reads = 32'd0;
   output [31:0] accumulates;
@@ -3162,7 +3162,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "c_beta.hex"}, c_beta, 0, 24);
   always @(posedge clk) begin
     if (\port__en$50 )
-      c_beta[\port__addr$38 [4:0]] <= { \port$2995$0 [15:0], \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
+      c_beta[\port__addr$38 [4:0]] <= { \port$2819$0 [15:0], \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
   end
   reg [207:0] _0_;
   always @(posedge clk) begin
@@ -3173,7 +3173,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "c_bias.hex"}, c_bias, 0, 24);
   always @(posedge clk) begin
     if (\port__en$47 )
-      c_bias[\port__addr$38 [4:0]] <= { \port$3005$0 , \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
+      c_bias[\port__addr$38 [4:0]] <= { \port$2829$0 , \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
   end
   reg [383:0] _1_;
   always @(posedge clk) begin
@@ -3184,7 +3184,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "c_out_bias.hex"}, c_out_bias, 0, 24);
   always @(posedge clk) begin
     if (\port__en$59 )
-      c_out_bias[\port__addr$38 [4:0]] <= { \port$3005$0 , \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
+      c_out_bias[\port__addr$38 [4:0]] <= { \port$2829$0 , \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
   end
   reg [383:0] _2_;
   always @(posedge clk) begin
@@ -3195,7 +3195,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "c_rowsum.hex"}, c_rowsum, 0, 24);
   always @(posedge clk) begin
     if (\port__en$56 )
-      c_rowsum[\port__addr$38 [4:0]] <= { \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
+      c_rowsum[\port__addr$38 [4:0]] <= { \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
   end
   reg [351:0] _3_;
   always @(posedge clk) begin
@@ -3206,7 +3206,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "c_threshold.hex"}, c_threshold, 0, 24);
   always @(posedge clk) begin
     if (\port__en$53 )
-      c_threshold[\port__addr$38 [4:0]] <= { \port$3005$0 , \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
+      c_threshold[\port__addr$38 [4:0]] <= { \port$2829$0 , \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
   end
   reg [383:0] _4_;
   always @(posedge clk) begin
@@ -3217,7 +3217,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "gains.hex"}, gains, 0, 386);
   always @(posedge clk) begin
     if (\port__en$62 )
-      gains[\port__addr$38 [8:0]] <= \port$2983$0 [15:0];
+      gains[\port__addr$38 [8:0]] <= \port$2807$0 [15:0];
   end
   reg [15:0] _5_;
   always @(posedge clk) begin
@@ -3590,7 +3590,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "weights.hex"}, weights, 0, 2687);
   always @(posedge clk) begin
     if (port__en)
-      weights[\port__addr$38 ] <= { \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
+      weights[\port__addr$38 ] <= { \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
   end
   reg [127:0] _9_;
   always @(posedge clk) begin
@@ -4515,22 +4515,22 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
     .new_word(word),
     .out_bias(out_bias),
     .par(layer[0]),
-    .\port$3199$0 (spk),
-    .\port$3233$0 (\spk$379 ),
-    .\port$3267$0 (\spk$380 ),
-    .\port$3301$0 (\spk$381 ),
-    .\port$3335$0 (\spk$382 ),
-    .\port$3369$0 (\spk$383 ),
-    .\port$3403$0 (\spk$384 ),
-    .\port$3437$0 (\spk$385 ),
-    .\port$3471$0 (\spk$386 ),
-    .\port$3505$0 (\spk$387 ),
-    .\port$3539$0 (\spk$388 ),
-    .\port$3573$0 (\spk$389 ),
-    .\port$3607$0 (\spk$390 ),
-    .\port$3641$0 (\spk$391 ),
-    .\port$3675$0 (\spk$392 ),
-    .\port$3709$0 (\spk$393 ),
+    .\port$3023$0 (spk),
+    .\port$3059$0 (\spk$379 ),
+    .\port$3095$0 (\spk$380 ),
+    .\port$3131$0 (\spk$381 ),
+    .\port$3167$0 (\spk$382 ),
+    .\port$3203$0 (\spk$383 ),
+    .\port$3239$0 (\spk$384 ),
+    .\port$3275$0 (\spk$385 ),
+    .\port$3311$0 (\spk$386 ),
+    .\port$3347$0 (\spk$387 ),
+    .\port$3383$0 (\spk$388 ),
+    .\port$3419$0 (\spk$389 ),
+    .\port$3455$0 (\spk$390 ),
+    .\port$3491$0 (\spk$391 ),
+    .\port$3527$0 (\spk$392 ),
+    .\port$3563$0 (\spk$393 ),
     .rst(rst),
     .sat_hits(sat_hits),
     .spk_sel(spikes),
@@ -5046,20 +5046,20 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   assign g_r__addr = gain_addr[8:0];
   assign g_r__data = gain_data;
   assign mem_wr_addr = \port__addr$38 ;
-  assign port__data = { \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
-  assign mem_wr_data = { \port$3005$0 , \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
+  assign port__data = { \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
+  assign mem_wr_data = { \port$2829$0 , \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
   assign \port__addr$45  = \port__addr$38 [4:0];
-  assign \port__data$46  = { \port$3005$0 , \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
+  assign \port__data$46  = { \port$2829$0 , \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
   assign \port__addr$48  = \port__addr$38 [4:0];
-  assign \port__data$49  = { \port$2995$0 [15:0], \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
+  assign \port__data$49  = { \port$2819$0 [15:0], \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
   assign \port__addr$51  = \port__addr$38 [4:0];
-  assign \port__data$52  = { \port$3005$0 , \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
+  assign \port__data$52  = { \port$2829$0 , \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
   assign \port__addr$54  = \port__addr$38 [4:0];
-  assign \port__data$55  = { \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
+  assign \port__data$55  = { \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
   assign \port__addr$57  = \port__addr$38 [4:0];
-  assign \port__data$58  = { \port$3005$0 , \port$3003$0 , \port$3001$0 , \port$2999$0 , \port$2997$0 , \port$2995$0 , \port$2993$0 , \port$2991$0 , \port$2989$0 , \port$2987$0 , \port$2985$0 , \port$2983$0  };
+  assign \port__data$58  = { \port$2829$0 , \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
   assign \port__addr$60  = \port__addr$38 [8:0];
-  assign \port__data$61  = \port$2983$0 [15:0];
+  assign \port__data$61  = \port$2807$0 [15:0];
   assign pe_clear = clear;
   assign det_clear = \clear$65 ;
   assign length = det_length;
@@ -6224,117 +6224,101 @@ module \spinal_axi.core.neuron0 (rst, first, g, bias, beta, threshold, rowsum, c
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -6344,311 +6328,327 @@ module \spinal_axi.core.neuron0 (rst, first, g, bias, beta, threshold, rowsum, c
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$36 ;
+  wire signed [23:0] \mem$39 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (core_rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (core_rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (core_rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (core_rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (core_rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (core_rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (core_rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (core_rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (core_rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (core_rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (core_rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (core_rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (core_rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (core_rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (core_rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (core_rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$36  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$5 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$39  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -6697,117 +6697,101 @@ module \spinal_axi.core.neuron1 (rst, first, g, bias, beta, threshold, rowsum, c
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -6817,312 +6801,328 @@ module \spinal_axi.core.neuron1 (rst, first, g, bias, beta, threshold, rowsum, c
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$36 ;
+  wire signed [23:0] \mem$39 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (core_rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (core_rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (core_rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (core_rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (core_rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (core_rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (core_rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (core_rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (core_rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (core_rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (core_rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (core_rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (core_rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (core_rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (core_rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (core_rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$36  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$6 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$39  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -7171,117 +7171,101 @@ module \spinal_axi.core.neuron10 (rst, first, g, bias, beta, threshold, rowsum, 
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -7291,312 +7275,328 @@ module \spinal_axi.core.neuron10 (rst, first, g, bias, beta, threshold, rowsum, 
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$36 ;
+  wire signed [23:0] \mem$39 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (core_rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (core_rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (core_rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (core_rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (core_rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (core_rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (core_rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (core_rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (core_rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (core_rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (core_rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (core_rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (core_rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (core_rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (core_rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (core_rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$36  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$7 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$39  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -7645,117 +7645,101 @@ module \spinal_axi.core.neuron11 (rst, first, g, bias, beta, threshold, rowsum, 
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -7765,312 +7749,328 @@ module \spinal_axi.core.neuron11 (rst, first, g, bias, beta, threshold, rowsum, 
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$36 ;
+  wire signed [23:0] \mem$39 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (core_rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (core_rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (core_rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (core_rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (core_rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (core_rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (core_rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (core_rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (core_rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (core_rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (core_rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (core_rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (core_rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (core_rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (core_rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (core_rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$36  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$8 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$39  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -8119,117 +8119,101 @@ module \spinal_axi.core.neuron12 (rst, first, g, bias, beta, threshold, rowsum, 
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -8239,312 +8223,328 @@ module \spinal_axi.core.neuron12 (rst, first, g, bias, beta, threshold, rowsum, 
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$36 ;
+  wire signed [23:0] \mem$39 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (core_rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (core_rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (core_rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (core_rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (core_rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (core_rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (core_rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (core_rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (core_rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (core_rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (core_rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (core_rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (core_rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (core_rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (core_rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (core_rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$36  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$9 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$39  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -8593,117 +8593,101 @@ module \spinal_axi.core.neuron13 (rst, first, g, bias, beta, threshold, rowsum, 
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -8713,312 +8697,328 @@ module \spinal_axi.core.neuron13 (rst, first, g, bias, beta, threshold, rowsum, 
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$36 ;
+  wire signed [23:0] \mem$39 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (core_rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (core_rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (core_rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (core_rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (core_rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (core_rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (core_rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (core_rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (core_rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (core_rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (core_rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (core_rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (core_rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (core_rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (core_rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (core_rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$36  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$10 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$39  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -9067,117 +9067,101 @@ module \spinal_axi.core.neuron14 (rst, first, g, bias, beta, threshold, rowsum, 
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -9187,312 +9171,328 @@ module \spinal_axi.core.neuron14 (rst, first, g, bias, beta, threshold, rowsum, 
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$36 ;
+  wire signed [23:0] \mem$39 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (core_rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (core_rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (core_rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (core_rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (core_rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (core_rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (core_rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (core_rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (core_rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (core_rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (core_rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (core_rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (core_rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (core_rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (core_rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (core_rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$36  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$11 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$39  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -9541,117 +9541,101 @@ module \spinal_axi.core.neuron15 (rst, first, g, bias, beta, threshold, rowsum, 
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -9661,312 +9645,328 @@ module \spinal_axi.core.neuron15 (rst, first, g, bias, beta, threshold, rowsum, 
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$36 ;
+  wire signed [23:0] \mem$39 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (core_rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (core_rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (core_rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (core_rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (core_rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (core_rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (core_rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (core_rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (core_rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (core_rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (core_rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (core_rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (core_rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (core_rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (core_rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (core_rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$36  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$12 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$39  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -10015,117 +10015,101 @@ module \spinal_axi.core.neuron2 (rst, first, g, bias, beta, threshold, rowsum, c
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -10135,312 +10119,328 @@ module \spinal_axi.core.neuron2 (rst, first, g, bias, beta, threshold, rowsum, c
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$36 ;
+  wire signed [23:0] \mem$39 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (core_rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (core_rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (core_rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (core_rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (core_rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (core_rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (core_rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (core_rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (core_rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (core_rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (core_rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (core_rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (core_rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (core_rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (core_rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (core_rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$36  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$13 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$39  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -10489,117 +10489,101 @@ module \spinal_axi.core.neuron3 (rst, first, g, bias, beta, threshold, rowsum, c
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -10609,312 +10593,328 @@ module \spinal_axi.core.neuron3 (rst, first, g, bias, beta, threshold, rowsum, c
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$36 ;
+  wire signed [23:0] \mem$39 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (core_rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (core_rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (core_rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (core_rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (core_rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (core_rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (core_rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (core_rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (core_rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (core_rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (core_rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (core_rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (core_rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (core_rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (core_rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (core_rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$36  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$14 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$39  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -10963,117 +10963,101 @@ module \spinal_axi.core.neuron4 (rst, first, g, bias, beta, threshold, rowsum, c
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -11083,312 +11067,328 @@ module \spinal_axi.core.neuron4 (rst, first, g, bias, beta, threshold, rowsum, c
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$36 ;
+  wire signed [23:0] \mem$39 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (core_rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (core_rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (core_rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (core_rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (core_rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (core_rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (core_rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (core_rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (core_rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (core_rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (core_rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (core_rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (core_rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (core_rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (core_rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (core_rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$36  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$15 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$39  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -11437,117 +11437,101 @@ module \spinal_axi.core.neuron5 (rst, first, g, bias, beta, threshold, rowsum, c
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -11557,312 +11541,328 @@ module \spinal_axi.core.neuron5 (rst, first, g, bias, beta, threshold, rowsum, c
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$36 ;
+  wire signed [23:0] \mem$39 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (core_rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (core_rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (core_rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (core_rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (core_rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (core_rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (core_rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (core_rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (core_rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (core_rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (core_rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (core_rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (core_rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (core_rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (core_rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (core_rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$36  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$16 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$39  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -11911,117 +11911,101 @@ module \spinal_axi.core.neuron6 (rst, first, g, bias, beta, threshold, rowsum, c
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -12031,312 +12015,328 @@ module \spinal_axi.core.neuron6 (rst, first, g, bias, beta, threshold, rowsum, c
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$36 ;
+  wire signed [23:0] \mem$39 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (core_rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (core_rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (core_rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (core_rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (core_rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (core_rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (core_rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (core_rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (core_rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (core_rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (core_rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (core_rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (core_rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (core_rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (core_rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (core_rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$36  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$17 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$39  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -12385,117 +12385,101 @@ module \spinal_axi.core.neuron7 (rst, first, g, bias, beta, threshold, rowsum, c
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -12505,312 +12489,328 @@ module \spinal_axi.core.neuron7 (rst, first, g, bias, beta, threshold, rowsum, c
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$36 ;
+  wire signed [23:0] \mem$39 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (core_rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (core_rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (core_rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (core_rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (core_rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (core_rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (core_rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (core_rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (core_rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (core_rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (core_rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (core_rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (core_rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (core_rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (core_rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (core_rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$36  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$18 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$39  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -12859,117 +12859,101 @@ module \spinal_axi.core.neuron8 (rst, first, g, bias, beta, threshold, rowsum, c
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -12979,312 +12963,328 @@ module \spinal_axi.core.neuron8 (rst, first, g, bias, beta, threshold, rowsum, c
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$36 ;
+  wire signed [23:0] \mem$39 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (core_rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (core_rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (core_rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (core_rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (core_rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (core_rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (core_rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (core_rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (core_rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (core_rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (core_rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (core_rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (core_rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (core_rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (core_rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (core_rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$36  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$19 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$39  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -13333,117 +13333,101 @@ module \spinal_axi.core.neuron9 (rst, first, g, bias, beta, threshold, rowsum, c
   wire clk;
   wire [29:0] \$1 ;
   wire \$10 ;
-  reg [23:0] \$100 ;
-  reg [15:0] \$101 ;
-  reg \$102 ;
-  reg \$103 ;
-  reg [39:0] \$104 ;
-  reg \$105 ;
-  reg \$106 ;
-  reg [23:0] \$107 ;
-  reg \$108 ;
-  reg [23:0] \$109 ;
-  wire [27:0] \$11 ;
-  reg \$110 ;
-  reg \$111 ;
-  reg \$112 ;
-  reg \$113 ;
-  wire [27:0] \$12 ;
+  wire [40:0] \$11 ;
+  wire [40:0] \$12 ;
   wire [40:0] \$13 ;
   wire [40:0] \$14 ;
   wire [41:0] \$15 ;
   wire \$16 ;
-  wire [27:0] \$17 ;
-  wire [27:0] \$18 ;
-  wire [40:0] \$19 ;
+  wire [41:0] \$17 ;
+  wire \$18 ;
+  wire [41:0] \$19 ;
   wire [30:0] \$2 ;
-  wire [40:0] \$20 ;
+  wire \$20 ;
   wire [41:0] \$21 ;
   wire \$22 ;
-  wire [27:0] \$23 ;
-  wire [27:0] \$24 ;
-  wire [40:0] \$25 ;
-  wire [40:0] \$26 ;
-  wire [41:0] \$27 ;
-  wire \$28 ;
-  wire [27:0] \$29 ;
+  wire [41:0] \$23 ;
+  wire [41:0] \$24 ;
+  wire [41:0] \$25 ;
+  wire [23:0] \$26 ;
+  wire [36:0] \$27 ;
+  wire [37:0] \$28 ;
+  wire [37:0] \$29 ;
   wire [31:0] \$3 ;
-  wire [27:0] \$30 ;
-  wire [40:0] \$31 ;
-  wire [40:0] \$32 ;
-  wire [41:0] \$33 ;
-  wire \$34 ;
-  wire [27:0] \$35 ;
-  wire [27:0] \$36 ;
-  wire [40:0] \$37 ;
-  wire [40:0] \$38 ;
-  wire [41:0] \$39 ;
+  wire [38:0] \$30 ;
+  wire [23:0] \$31 ;
+  wire \$32 ;
+  wire \$33 ;
+  wire [23:0] \$34 ;
+  wire [39:0] \$35 ;
+  wire \$36 ;
+  wire [23:0] \$37 ;
+  wire [36:0] \$38 ;
+  wire [37:0] \$39 ;
   wire [31:0] \$4 ;
-  wire [41:0] \$40 ;
-  wire [41:0] \$41 ;
+  wire [37:0] \$40 ;
+  wire [38:0] \$41 ;
   wire [23:0] \$42 ;
-  wire [36:0] \$43 ;
-  wire [37:0] \$44 ;
-  wire [37:0] \$45 ;
-  wire [38:0] \$46 ;
-  wire [23:0] \$47 ;
-  wire \$48 ;
-  wire \$49 ;
+  wire \$43 ;
+  wire \$44 ;
+  wire [23:0] \$45 ;
+  wire [39:0] \$46 ;
+  wire \$47 ;
+  wire [23:0] \$48 ;
+  wire [36:0] \$49 ;
   wire [15:0] \$5 ;
-  wire [23:0] \$50 ;
-  wire [39:0] \$51 ;
-  wire \$52 ;
+  wire [37:0] \$50 ;
+  wire [37:0] \$51 ;
+  wire [38:0] \$52 ;
   wire [23:0] \$53 ;
-  wire [36:0] \$54 ;
-  wire [37:0] \$55 ;
-  wire [37:0] \$56 ;
-  wire [38:0] \$57 ;
-  wire [23:0] \$58 ;
-  wire \$59 ;
+  wire \$54 ;
+  wire \$55 ;
+  wire [23:0] \$56 ;
+  wire [39:0] \$57 ;
+  wire \$58 ;
+  wire [23:0] \$59 ;
   wire [39:0] \$6 ;
-  wire \$60 ;
-  wire [23:0] \$61 ;
-  wire [39:0] \$62 ;
-  wire \$63 ;
+  wire [36:0] \$60 ;
+  wire [37:0] \$61 ;
+  wire [37:0] \$62 ;
+  wire [38:0] \$63 ;
   wire [23:0] \$64 ;
-  wire [36:0] \$65 ;
-  wire [37:0] \$66 ;
-  wire [37:0] \$67 ;
-  wire [38:0] \$68 ;
-  wire [23:0] \$69 ;
+  wire \$65 ;
+  wire \$66 ;
+  wire [23:0] \$67 ;
+  wire [39:0] \$68 ;
+  wire \$69 ;
   wire \$7 ;
-  wire \$70 ;
-  wire \$71 ;
-  wire [23:0] \$72 ;
-  wire [39:0] \$73 ;
-  wire \$74 ;
+  wire [23:0] \$70 ;
+  wire [36:0] \$71 ;
+  wire [37:0] \$72 ;
+  wire [37:0] \$73 ;
+  wire [38:0] \$74 ;
   wire [23:0] \$75 ;
-  wire [36:0] \$76 ;
-  wire [37:0] \$77 ;
-  wire [37:0] \$78 ;
-  wire [38:0] \$79 ;
+  wire \$76 ;
+  wire \$77 ;
+  wire [23:0] \$78 ;
+  wire [39:0] \$79 ;
   wire \$8 ;
-  wire [23:0] \$80 ;
-  wire \$81 ;
-  wire \$82 ;
-  wire [23:0] \$83 ;
-  wire [39:0] \$84 ;
-  wire \$85 ;
-  wire [23:0] \$86 ;
-  wire [36:0] \$87 ;
-  wire [37:0] \$88 ;
-  wire [37:0] \$89 ;
+  wire [39:0] \$80 ;
+  wire [39:0] \$81 ;
+  reg \$82 ;
+  reg \$83 ;
+  reg [23:0] \$84 ;
+  reg [15:0] \$85 ;
+  reg \$86 ;
+  reg \$87 ;
+  reg [39:0] \$88 ;
+  reg \$89 ;
   wire \$9 ;
-  wire [38:0] \$90 ;
-  wire [23:0] \$91 ;
-  wire \$92 ;
-  wire \$93 ;
-  wire [23:0] \$94 ;
-  wire [39:0] \$95 ;
-  wire [39:0] \$96 ;
-  wire [39:0] \$97 ;
-  reg \$98 ;
-  reg \$99 ;
+  reg \$90 ;
+  reg [23:0] \$91 ;
+  reg \$92 ;
+  reg [23:0] \$93 ;
+  reg \$94 ;
+  reg \$95 ;
+  reg \$96 ;
+  reg \$97 ;
   reg \$signal  = 1'h0;
   reg \$signal$14  = 1'h0;
   reg \$signal$17  = 1'h0;
@@ -13453,312 +13437,328 @@ module \spinal_axi.core.neuron9 (rst, first, g, bias, beta, threshold, rowsum, c
   reg f3 = 1'h0;
   reg [15:0] g1 = 16'h0000;
   (* init = 24'h000000 *)
-  wire signed [23:0] \mem$36 ;
+  wire signed [23:0] \mem$39 ;
   wire mem_hit;
   wire signed [23:0] mem_sat;
   reg out_valid = 1'h0;
   reg signed [39:0] p = 40'h0000000000;
+  reg [11:0] p_half;
+  wire signed [40:0] p_rounded;
+  reg signed [40:0] p_shifted;
   reg sat_z3 = 1'h0;
   reg signed [23:0] z = 24'h000000;
   wire z_hit;
   wire signed [23:0] z_sat;
-  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
-  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   assign \$3  = $signed(\$1 ) - $signed(\$2 );
   assign \$4  = norm ? \$3  : { a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a[21], a };
   assign \$5  = norm ? g : 16'h0001;
   assign \$6  = $signed(d) * $signed({ 1'h0, g1 });
   assign \$7  = z_hit & \$signal$14 ;
   assign \$8  = mem_hit & \$signal$17 ;
-  assign \$9  = $signed(\$97 [23:0]) > $signed(threshold);
+  assign \$9  = $signed(\$81 [23:0]) > $signed(threshold);
   assign \$10  = lif & \$9 ;
-  assign \$11  = 1'h1 << prod_shift;
-  assign \$13  = $signed(p) + $signed({ 1'h0, \$12  });
-  assign \$14  = $signed(\$13 ) >>> prod_shift;
-  assign \$15  = $signed(\$14 ) + $signed(bias);
+  assign p_rounded = $signed(p) + $signed({ 1'h0, p_half });
+  assign \$15  = $signed(p_shifted) + $signed(bias);
   assign \$16  = $signed(\$15 ) > $signed(24'h7fffff);
-  assign \$17  = 1'h1 << prod_shift;
-  assign \$19  = $signed(p) + $signed({ 1'h0, \$18  });
-  assign \$20  = $signed(\$19 ) >>> prod_shift;
-  assign \$21  = $signed(\$20 ) + $signed(bias);
+  assign \$17  = $signed(p_shifted) + $signed(bias);
+  assign \$18  = $signed(\$17 ) < $signed(24'h800000);
+  assign z_hit = \$16  | \$18 ;
+  assign \$19  = $signed(p_shifted) + $signed(bias);
+  assign \$20  = $signed(\$19 ) > $signed(24'h7fffff);
+  assign \$21  = $signed(p_shifted) + $signed(bias);
   assign \$22  = $signed(\$21 ) < $signed(24'h800000);
-  assign z_hit = \$16  | \$22 ;
-  assign \$23  = 1'h1 << prod_shift;
-  assign \$25  = $signed(p) + $signed({ 1'h0, \$24  });
-  assign \$26  = $signed(\$25 ) >>> prod_shift;
-  assign \$27  = $signed(\$26 ) + $signed(bias);
-  assign \$28  = $signed(\$27 ) > $signed(24'h7fffff);
-  assign \$29  = 1'h1 << prod_shift;
-  assign \$31  = $signed(p) + $signed({ 1'h0, \$30  });
-  assign \$32  = $signed(\$31 ) >>> prod_shift;
-  assign \$33  = $signed(\$32 ) + $signed(bias);
-  assign \$34  = $signed(\$33 ) < $signed(24'h800000);
-  assign \$35  = 1'h1 << prod_shift;
-  assign \$37  = $signed(p) + $signed({ 1'h0, \$36  });
-  assign \$38  = $signed(\$37 ) >>> prod_shift;
-  assign \$39  = $signed(\$38 ) + $signed(bias);
-  assign \$40  = \$34  ? 42'h3ffff800000 : \$39 ;
-  assign \$41  = \$28  ? 42'h000007fffff : \$40 ;
+  assign \$23  = $signed(p_shifted) + $signed(bias);
+  assign \$24  = \$22  ? 42'h3ffff800000 : \$23 ;
+  assign \$25  = \$20  ? 42'h000007fffff : \$24 ;
+  assign \$26  = f3 ? 24'h000000 : mem;
+  assign \$27  = $signed({ 1'h0, beta }) * $signed(\$26 );
+  assign \$28  = $signed(\$27 ) + $signed(13'h0800);
+  assign \$30  = $signed(\$29 ) + $signed(z);
+  assign \$31  = f3 ? 24'h000000 : mem;
+  assign \$32  = $signed(\$31 ) > $signed(threshold);
+  assign \$33  = lif & \$32 ;
+  assign \$34  = \$33  ? threshold : 24'h000000;
+  assign \$35  = $signed(\$30 ) - $signed(\$34 );
+  assign \$36  = $signed(\$35 ) > $signed(24'h7fffff);
+  assign \$37  = f3 ? 24'h000000 : mem;
+  assign \$38  = $signed({ 1'h0, beta }) * $signed(\$37 );
+  assign \$39  = $signed(\$38 ) + $signed(13'h0800);
+  assign \$41  = $signed(\$40 ) + $signed(z);
   assign \$42  = f3 ? 24'h000000 : mem;
-  assign \$43  = $signed({ 1'h0, beta }) * $signed(\$42 );
-  assign \$44  = $signed(\$43 ) + $signed(13'h0800);
-  assign \$46  = $signed(\$45 ) + $signed(z);
-  assign \$47  = f3 ? 24'h000000 : mem;
-  assign \$48  = $signed(\$47 ) > $signed(threshold);
-  assign \$49  = lif & \$48 ;
-  assign \$50  = \$49  ? threshold : 24'h000000;
-  assign \$51  = $signed(\$46 ) - $signed(\$50 );
-  assign \$52  = $signed(\$51 ) > $signed(24'h7fffff);
+  assign \$43  = $signed(\$42 ) > $signed(threshold);
+  assign \$44  = lif & \$43 ;
+  assign \$45  = \$44  ? threshold : 24'h000000;
+  assign \$46  = $signed(\$41 ) - $signed(\$45 );
+  assign \$47  = $signed(\$46 ) < $signed(24'h800000);
+  assign mem_hit = \$36  | \$47 ;
+  assign \$48  = f3 ? 24'h000000 : mem;
+  assign \$49  = $signed({ 1'h0, beta }) * $signed(\$48 );
+  assign \$50  = $signed(\$49 ) + $signed(13'h0800);
+  assign \$52  = $signed(\$51 ) + $signed(z);
   assign \$53  = f3 ? 24'h000000 : mem;
-  assign \$54  = $signed({ 1'h0, beta }) * $signed(\$53 );
-  assign \$55  = $signed(\$54 ) + $signed(13'h0800);
-  assign \$57  = $signed(\$56 ) + $signed(z);
-  assign \$58  = f3 ? 24'h000000 : mem;
-  assign \$59  = $signed(\$58 ) > $signed(threshold);
-  assign \$60  = lif & \$59 ;
-  assign \$61  = \$60  ? threshold : 24'h000000;
-  assign \$62  = $signed(\$57 ) - $signed(\$61 );
-  assign \$63  = $signed(\$62 ) < $signed(24'h800000);
-  assign mem_hit = \$52  | \$63 ;
+  assign \$54  = $signed(\$53 ) > $signed(threshold);
+  assign \$55  = lif & \$54 ;
+  assign \$56  = \$55  ? threshold : 24'h000000;
+  assign \$57  = $signed(\$52 ) - $signed(\$56 );
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = f3 ? 24'h000000 : mem;
+  assign \$60  = $signed({ 1'h0, beta }) * $signed(\$59 );
+  assign \$61  = $signed(\$60 ) + $signed(13'h0800);
+  assign \$63  = $signed(\$62 ) + $signed(z);
   assign \$64  = f3 ? 24'h000000 : mem;
-  assign \$65  = $signed({ 1'h0, beta }) * $signed(\$64 );
-  assign \$66  = $signed(\$65 ) + $signed(13'h0800);
-  assign \$68  = $signed(\$67 ) + $signed(z);
-  assign \$69  = f3 ? 24'h000000 : mem;
-  assign \$70  = $signed(\$69 ) > $signed(threshold);
-  assign \$71  = lif & \$70 ;
-  assign \$72  = \$71  ? threshold : 24'h000000;
-  assign \$73  = $signed(\$68 ) - $signed(\$72 );
-  assign \$74  = $signed(\$73 ) > $signed(24'h7fffff);
+  assign \$65  = $signed(\$64 ) > $signed(threshold);
+  assign \$66  = lif & \$65 ;
+  assign \$67  = \$66  ? threshold : 24'h000000;
+  assign \$68  = $signed(\$63 ) - $signed(\$67 );
+  assign \$69  = $signed(\$68 ) < $signed(24'h800000);
+  assign \$70  = f3 ? 24'h000000 : mem;
+  assign \$71  = $signed({ 1'h0, beta }) * $signed(\$70 );
+  assign \$72  = $signed(\$71 ) + $signed(13'h0800);
+  assign \$74  = $signed(\$73 ) + $signed(z);
   assign \$75  = f3 ? 24'h000000 : mem;
-  assign \$76  = $signed({ 1'h0, beta }) * $signed(\$75 );
-  assign \$77  = $signed(\$76 ) + $signed(13'h0800);
-  assign \$79  = $signed(\$78 ) + $signed(z);
-  assign \$80  = f3 ? 24'h000000 : mem;
-  assign \$81  = $signed(\$80 ) > $signed(threshold);
-  assign \$82  = lif & \$81 ;
-  assign \$83  = \$82  ? threshold : 24'h000000;
-  assign \$84  = $signed(\$79 ) - $signed(\$83 );
-  assign \$85  = $signed(\$84 ) < $signed(24'h800000);
-  assign \$86  = f3 ? 24'h000000 : mem;
-  assign \$87  = $signed({ 1'h0, beta }) * $signed(\$86 );
-  assign \$88  = $signed(\$87 ) + $signed(13'h0800);
-  assign \$90  = $signed(\$89 ) + $signed(z);
-  assign \$91  = f3 ? 24'h000000 : mem;
-  assign \$92  = $signed(\$91 ) > $signed(threshold);
-  assign \$93  = lif & \$92 ;
-  assign \$94  = \$93  ? threshold : 24'h000000;
-  assign \$95  = $signed(\$90 ) - $signed(\$94 );
-  assign \$96  = \$85  ? 40'hffff800000 : \$95 ;
-  assign \$97  = \$74  ? 40'h00007fffff : \$96 ;
+  assign \$76  = $signed(\$75 ) > $signed(threshold);
+  assign \$77  = lif & \$76 ;
+  assign \$78  = \$77  ? threshold : 24'h000000;
+  assign \$79  = $signed(\$74 ) - $signed(\$78 );
+  assign \$80  = \$69  ? 40'hffff800000 : \$79 ;
+  assign \$81  = \$58  ? 40'h00007fffff : \$80 ;
   always @(posedge clk)
-    \$signal  <= \$98 ;
+    \$signal  <= \$82 ;
   always @(posedge clk)
-    f1 <= \$99 ;
+    f1 <= \$83 ;
   always @(posedge clk)
-    d <= \$100 ;
+    d <= \$84 ;
   always @(posedge clk)
-    g1 <= \$101 ;
+    g1 <= \$85 ;
   always @(posedge clk)
-    \$signal$14  <= \$102 ;
+    \$signal$14  <= \$86 ;
   always @(posedge clk)
-    f2 <= \$103 ;
+    f2 <= \$87 ;
   always @(posedge clk)
-    p <= \$104 ;
+    p <= \$88 ;
   always @(posedge clk)
-    \$signal$17  <= \$105 ;
+    \$signal$17  <= \$89 ;
   always @(posedge clk)
-    f3 <= \$106 ;
+    f3 <= \$90 ;
   always @(posedge clk)
-    z <= \$107 ;
+    z <= \$91 ;
   always @(posedge clk)
-    sat_z3 <= \$108 ;
+    sat_z3 <= \$92 ;
   always @(posedge clk)
-    mem <= \$109 ;
+    mem <= \$93 ;
   always @(posedge clk)
-    out_valid <= \$110 ;
+    out_valid <= \$94 ;
   always @(posedge clk)
-    sat_z <= \$111 ;
+    sat_z <= \$95 ;
   always @(posedge clk)
-    sat_mem <= \$112 ;
+    sat_mem <= \$96 ;
   always @(posedge clk)
-    spk <= \$113 ;
+    spk <= \$97 ;
+  assign \$1  = $signed({ 1'h0, n }) * $signed(a);
+  assign \$2  = $signed({ 1'h0, s1 }) * $signed(rowsum);
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
-    \$98  = valid;
+    \$82  = valid;
     if (core_rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
     if (rst) begin
-      \$98  = 1'h0;
+      \$82  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
-    \$99  = first;
+    \$83  = first;
     if (core_rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
     if (rst) begin
-      \$99  = 1'h0;
+      \$83  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
-    \$100  = \$4 [23:0];
+    \$84  = \$4 [23:0];
     if (core_rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
     if (rst) begin
-      \$100  = 24'h000000;
+      \$84  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
-    \$101  = \$5 ;
+    \$85  = \$5 ;
     if (core_rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
     if (rst) begin
-      \$101  = 16'h0000;
+      \$85  = 16'h0000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
-    \$102  = \$signal ;
+    \$86  = \$signal ;
     if (core_rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
     if (rst) begin
-      \$102  = 1'h0;
+      \$86  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
-    \$103  = f1;
+    \$87  = f1;
     if (core_rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
     if (rst) begin
-      \$103  = 1'h0;
+      \$87  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
-    \$104  = \$6 ;
+    \$88  = \$6 ;
     if (core_rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
     if (rst) begin
-      \$104  = 40'h0000000000;
+      \$88  = 40'h0000000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
-    \$105  = \$signal$14 ;
+    \$89  = \$signal$14 ;
     if (core_rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
     if (rst) begin
-      \$105  = 1'h0;
+      \$89  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
-    \$106  = f2;
+    \$90  = f2;
     if (core_rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
     if (rst) begin
-      \$106  = 1'h0;
+      \$90  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
-    \$107  = \$41 [23:0];
+    \$91  = \$25 [23:0];
     if (core_rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
     if (rst) begin
-      \$107  = 24'h000000;
+      \$91  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
-    \$108  = \$7 ;
+    \$92  = \$7 ;
     if (core_rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
     if (rst) begin
-      \$108  = 1'h0;
+      \$92  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
-    \$109  = mem;
+    \$93  = mem;
     if (\$signal$17 ) begin
-      \$109  = \$97 [23:0];
+      \$93  = \$81 [23:0];
     end
     if (core_rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
     if (rst) begin
-      \$109  = 24'h000000;
+      \$93  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
-    \$110  = \$signal$17 ;
+    \$94  = \$signal$17 ;
     if (core_rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
     if (rst) begin
-      \$110  = 1'h0;
+      \$94  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
-    \$111  = sat_z3;
+    \$95  = sat_z3;
     if (core_rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
     if (rst) begin
-      \$111  = 1'h0;
+      \$95  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
-    \$112  = \$8 ;
+    \$96  = \$8 ;
     if (core_rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
     if (rst) begin
-      \$112  = 1'h0;
+      \$96  = 1'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
-    \$113  = \$10 ;
+    \$97  = \$10 ;
     if (core_rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
     if (rst) begin
-      \$113  = 1'h0;
+      \$97  = 1'h0;
     end
   end
-  assign z_sat = \$41 [23:0];
-  assign mem_sat = \$97 [23:0];
-  assign \mem$36  = mem;
-  assign \$12  = { 1'h0, \$11 [27:1] };
-  assign \$18  = { 1'h0, \$17 [27:1] };
-  assign \$45  = { \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37], \$44 [37:12] };
-  assign \$56  = { \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37], \$55 [37:12] };
-  assign \$67  = { \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37], \$66 [37:12] };
-  assign \$78  = { \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37], \$77 [37:12] };
-  assign \$89  = { \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37], \$88 [37:12] };
-  assign \$24  = { 1'h0, \$23 [27:1] };
-  assign \$30  = { 1'h0, \$29 [27:1] };
-  assign \$36  = { 1'h0, \$35 [27:1] };
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_half = 12'h000;
+      4'ha:
+          p_half = 12'h200;
+      4'hb:
+          p_half = 12'h400;
+      default:
+          p_half = 12'h800;
+    endcase
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$20 ) begin end
+    (* full_case = 1 *)
+    casez (prod_shift)
+      4'h0:
+          p_shifted = \$11 ;
+      4'ha:
+          p_shifted = \$12 ;
+      4'hb:
+          p_shifted = \$13 ;
+      default:
+          p_shifted = \$14 ;
+    endcase
+  end
+  assign z_sat = \$25 [23:0];
+  assign mem_sat = \$81 [23:0];
+  assign \mem$39  = mem;
+  assign \$29  = { \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37], \$28 [37:12] };
+  assign \$40  = { \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37], \$39 [37:12] };
+  assign \$51  = { \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37], \$50 [37:12] };
+  assign \$62  = { \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37], \$61 [37:12] };
+  assign \$73  = { \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37], \$72 [37:12] };
+  assign \$11  = p_rounded;
+  assign \$12  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:10] };
+  assign \$13  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:11] };
+  assign \$14  = { p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40], p_rounded[40:12] };
 endmodule
 
 (* generator = "Amaranth" *)
@@ -16482,8 +16482,8 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, core_rst, unit_mem, lif, load, start, par, base, cols, act_t, act_k, unit_valid, \port$3199$0 , \port$3233$0 
-, \port$3267$0 , \port$3301$0 , \port$3335$0 , \port$3369$0 , \port$3403$0 , \port$3437$0 , \port$3471$0 , \port$3505$0 , \port$3539$0 , \port$3573$0 , \port$3607$0 , \port$3641$0 , \port$3675$0 , \port$3709$0 , new_word, y_en, idle, clk);
+module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, core_rst, unit_mem, lif, load, start, par, base, cols, act_t, act_k, unit_valid, \port$3023$0 , \port$3059$0 
+, \port$3095$0 , \port$3131$0 , \port$3167$0 , \port$3203$0 , \port$3239$0 , \port$3275$0 , \port$3311$0 , \port$3347$0 , \port$3383$0 , \port$3419$0 , \port$3455$0 , \port$3491$0 , \port$3527$0 , \port$3563$0 , new_word, y_en, idle, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$23 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$23 = 1'h0;
   input rst;
@@ -16524,38 +16524,38 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   wire [2:0] act_k;
   input unit_valid;
   wire unit_valid;
-  input \port$3199$0 ;
-  wire \port$3199$0 ;
-  input \port$3233$0 ;
-  wire \port$3233$0 ;
-  input \port$3267$0 ;
-  wire \port$3267$0 ;
-  input \port$3301$0 ;
-  wire \port$3301$0 ;
-  input \port$3335$0 ;
-  wire \port$3335$0 ;
-  input \port$3369$0 ;
-  wire \port$3369$0 ;
-  input \port$3403$0 ;
-  wire \port$3403$0 ;
-  input \port$3437$0 ;
-  wire \port$3437$0 ;
-  input \port$3471$0 ;
-  wire \port$3471$0 ;
-  input \port$3505$0 ;
-  wire \port$3505$0 ;
-  input \port$3539$0 ;
-  wire \port$3539$0 ;
-  input \port$3573$0 ;
-  wire \port$3573$0 ;
-  input \port$3607$0 ;
-  wire \port$3607$0 ;
-  input \port$3641$0 ;
-  wire \port$3641$0 ;
-  input \port$3675$0 ;
-  wire \port$3675$0 ;
-  input \port$3709$0 ;
-  wire \port$3709$0 ;
+  input \port$3023$0 ;
+  wire \port$3023$0 ;
+  input \port$3059$0 ;
+  wire \port$3059$0 ;
+  input \port$3095$0 ;
+  wire \port$3095$0 ;
+  input \port$3131$0 ;
+  wire \port$3131$0 ;
+  input \port$3167$0 ;
+  wire \port$3167$0 ;
+  input \port$3203$0 ;
+  wire \port$3203$0 ;
+  input \port$3239$0 ;
+  wire \port$3239$0 ;
+  input \port$3275$0 ;
+  wire \port$3275$0 ;
+  input \port$3311$0 ;
+  wire \port$3311$0 ;
+  input \port$3347$0 ;
+  wire \port$3347$0 ;
+  input \port$3383$0 ;
+  wire \port$3383$0 ;
+  input \port$3419$0 ;
+  wire \port$3419$0 ;
+  input \port$3455$0 ;
+  wire \port$3455$0 ;
+  input \port$3491$0 ;
+  wire \port$3491$0 ;
+  input \port$3527$0 ;
+  wire \port$3527$0 ;
+  input \port$3563$0 ;
+  wire \port$3563$0 ;
   output [7:0] new_word;
   wire [7:0] new_word;
   output [1:0] y_en;
@@ -17850,13 +17850,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$142 [0] = \port$3199$0 ;
+            \$142 [0] = \port$3023$0 ;
         3'h1:
-            \$142 [1] = \port$3199$0 ;
+            \$142 [1] = \port$3023$0 ;
         3'h2:
-            \$142 [2] = \port$3199$0 ;
+            \$142 [2] = \port$3023$0 ;
         3'h3:
-            \$142 [3] = \port$3199$0 ;
+            \$142 [3] = \port$3023$0 ;
       endcase
     end
     if (core_rst) begin
@@ -17932,13 +17932,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$147 [0] = \port$3233$0 ;
+            \$147 [0] = \port$3059$0 ;
         3'h1:
-            \$147 [1] = \port$3233$0 ;
+            \$147 [1] = \port$3059$0 ;
         3'h2:
-            \$147 [2] = \port$3233$0 ;
+            \$147 [2] = \port$3059$0 ;
         3'h3:
-            \$147 [3] = \port$3233$0 ;
+            \$147 [3] = \port$3059$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18014,13 +18014,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$152 [0] = \port$3267$0 ;
+            \$152 [0] = \port$3095$0 ;
         3'h1:
-            \$152 [1] = \port$3267$0 ;
+            \$152 [1] = \port$3095$0 ;
         3'h2:
-            \$152 [2] = \port$3267$0 ;
+            \$152 [2] = \port$3095$0 ;
         3'h3:
-            \$152 [3] = \port$3267$0 ;
+            \$152 [3] = \port$3095$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18096,13 +18096,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$157 [0] = \port$3301$0 ;
+            \$157 [0] = \port$3131$0 ;
         3'h1:
-            \$157 [1] = \port$3301$0 ;
+            \$157 [1] = \port$3131$0 ;
         3'h2:
-            \$157 [2] = \port$3301$0 ;
+            \$157 [2] = \port$3131$0 ;
         3'h3:
-            \$157 [3] = \port$3301$0 ;
+            \$157 [3] = \port$3131$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18178,13 +18178,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$162 [0] = \port$3335$0 ;
+            \$162 [0] = \port$3167$0 ;
         3'h1:
-            \$162 [1] = \port$3335$0 ;
+            \$162 [1] = \port$3167$0 ;
         3'h2:
-            \$162 [2] = \port$3335$0 ;
+            \$162 [2] = \port$3167$0 ;
         3'h3:
-            \$162 [3] = \port$3335$0 ;
+            \$162 [3] = \port$3167$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18260,13 +18260,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$167 [0] = \port$3369$0 ;
+            \$167 [0] = \port$3203$0 ;
         3'h1:
-            \$167 [1] = \port$3369$0 ;
+            \$167 [1] = \port$3203$0 ;
         3'h2:
-            \$167 [2] = \port$3369$0 ;
+            \$167 [2] = \port$3203$0 ;
         3'h3:
-            \$167 [3] = \port$3369$0 ;
+            \$167 [3] = \port$3203$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18342,13 +18342,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$172 [0] = \port$3403$0 ;
+            \$172 [0] = \port$3239$0 ;
         3'h1:
-            \$172 [1] = \port$3403$0 ;
+            \$172 [1] = \port$3239$0 ;
         3'h2:
-            \$172 [2] = \port$3403$0 ;
+            \$172 [2] = \port$3239$0 ;
         3'h3:
-            \$172 [3] = \port$3403$0 ;
+            \$172 [3] = \port$3239$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18424,13 +18424,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$177 [0] = \port$3437$0 ;
+            \$177 [0] = \port$3275$0 ;
         3'h1:
-            \$177 [1] = \port$3437$0 ;
+            \$177 [1] = \port$3275$0 ;
         3'h2:
-            \$177 [2] = \port$3437$0 ;
+            \$177 [2] = \port$3275$0 ;
         3'h3:
-            \$177 [3] = \port$3437$0 ;
+            \$177 [3] = \port$3275$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18506,13 +18506,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$182 [0] = \port$3471$0 ;
+            \$182 [0] = \port$3311$0 ;
         3'h1:
-            \$182 [1] = \port$3471$0 ;
+            \$182 [1] = \port$3311$0 ;
         3'h2:
-            \$182 [2] = \port$3471$0 ;
+            \$182 [2] = \port$3311$0 ;
         3'h3:
-            \$182 [3] = \port$3471$0 ;
+            \$182 [3] = \port$3311$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18588,13 +18588,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$187 [0] = \port$3505$0 ;
+            \$187 [0] = \port$3347$0 ;
         3'h1:
-            \$187 [1] = \port$3505$0 ;
+            \$187 [1] = \port$3347$0 ;
         3'h2:
-            \$187 [2] = \port$3505$0 ;
+            \$187 [2] = \port$3347$0 ;
         3'h3:
-            \$187 [3] = \port$3505$0 ;
+            \$187 [3] = \port$3347$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18670,13 +18670,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$192 [0] = \port$3539$0 ;
+            \$192 [0] = \port$3383$0 ;
         3'h1:
-            \$192 [1] = \port$3539$0 ;
+            \$192 [1] = \port$3383$0 ;
         3'h2:
-            \$192 [2] = \port$3539$0 ;
+            \$192 [2] = \port$3383$0 ;
         3'h3:
-            \$192 [3] = \port$3539$0 ;
+            \$192 [3] = \port$3383$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18752,13 +18752,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$197 [0] = \port$3573$0 ;
+            \$197 [0] = \port$3419$0 ;
         3'h1:
-            \$197 [1] = \port$3573$0 ;
+            \$197 [1] = \port$3419$0 ;
         3'h2:
-            \$197 [2] = \port$3573$0 ;
+            \$197 [2] = \port$3419$0 ;
         3'h3:
-            \$197 [3] = \port$3573$0 ;
+            \$197 [3] = \port$3419$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18834,13 +18834,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$202 [0] = \port$3607$0 ;
+            \$202 [0] = \port$3455$0 ;
         3'h1:
-            \$202 [1] = \port$3607$0 ;
+            \$202 [1] = \port$3455$0 ;
         3'h2:
-            \$202 [2] = \port$3607$0 ;
+            \$202 [2] = \port$3455$0 ;
         3'h3:
-            \$202 [3] = \port$3607$0 ;
+            \$202 [3] = \port$3455$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18916,13 +18916,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$207 [0] = \port$3641$0 ;
+            \$207 [0] = \port$3491$0 ;
         3'h1:
-            \$207 [1] = \port$3641$0 ;
+            \$207 [1] = \port$3491$0 ;
         3'h2:
-            \$207 [2] = \port$3641$0 ;
+            \$207 [2] = \port$3491$0 ;
         3'h3:
-            \$207 [3] = \port$3641$0 ;
+            \$207 [3] = \port$3491$0 ;
       endcase
     end
     if (core_rst) begin
@@ -18998,13 +18998,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$212 [0] = \port$3675$0 ;
+            \$212 [0] = \port$3527$0 ;
         3'h1:
-            \$212 [1] = \port$3675$0 ;
+            \$212 [1] = \port$3527$0 ;
         3'h2:
-            \$212 [2] = \port$3675$0 ;
+            \$212 [2] = \port$3527$0 ;
         3'h3:
-            \$212 [3] = \port$3675$0 ;
+            \$212 [3] = \port$3527$0 ;
       endcase
     end
     if (core_rst) begin
@@ -19080,13 +19080,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$217 [0] = \port$3709$0 ;
+            \$217 [0] = \port$3563$0 ;
         3'h1:
-            \$217 [1] = \port$3709$0 ;
+            \$217 [1] = \port$3563$0 ;
         3'h2:
-            \$217 [2] = \port$3709$0 ;
+            \$217 [2] = \port$3563$0 ;
         3'h3:
-            \$217 [3] = \port$3709$0 ;
+            \$217 [3] = \port$3563$0 ;
       endcase
     end
     if (core_rst) begin
@@ -21285,7 +21285,7 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
           wb_issue = \$137 ;
     endcase
   end
-  assign unit_spk = { \port$3709$0 , \port$3675$0 , \port$3641$0 , \port$3607$0 , \port$3573$0 , \port$3539$0 , \port$3505$0 , \port$3471$0 , \port$3437$0 , \port$3403$0 , \port$3369$0 , \port$3335$0 , \port$3301$0 , \port$3267$0 , \port$3233$0 , \port$3199$0  };
+  assign unit_spk = { \port$3563$0 , \port$3527$0 , \port$3491$0 , \port$3455$0 , \port$3419$0 , \port$3383$0 , \port$3347$0 , \port$3311$0 , \port$3275$0 , \port$3239$0 , \port$3203$0 , \port$3167$0 , \port$3131$0 , \port$3095$0 , \port$3059$0 , \port$3023$0  };
   assign det_index = \$72 [7:0];
   assign det_word = new_word;
   assign det_spikes = spk_sel;
