@@ -15,7 +15,7 @@ CONFIG := compact
 # checkout's build/ instead, so that a CI run starts from nothing and leaves nothing behind.
 export SPINAL_HW_CACHE := $(CURDIR)/build
 
-.PHONY: setup test lint fuzz mutation mutation-clean demo bench bench-estimate bench-sim bench-tutorial bench-equivalence bench-fastest rtl policy sample clean
+.PHONY: setup test lint fuzz mutation mutation-clean demo bench bench-estimate bench-sim bench-tutorial bench-equivalence bench-fastest recalibrate rtl policy sample clean
 
 setup: $(STAMP)
 
@@ -138,6 +138,20 @@ bench-equivalence: setup
 # recorded in bench/results/fastest.json (about 1 min; docs/results.md renders its table).
 bench-fastest: setup
 	$(BIN)/python bench/fastest.py
+
+# After a generator change: every record of synthesised cells and model figures, made again
+# in the order each needs the one before (docs/estimates.md, "After a generator change"). The
+# upstream designs first (the calibration's points at that scale, from the cache then), the
+# model refitted, its figures of the upstream designs again, then the records that quote it.
+recalibrate: rtl
+	$(BIN)/python bench/upstream.py
+	$(BIN)/python bench/estimate.py --calibrate
+	$(BIN)/python bench/estimate.py --calibrate-shell
+	$(BIN)/python bench/upstream.py
+	$(BIN)/python bench/estimate.py --record-compact
+	$(BIN)/python bench/figures.py
+	$(BIN)/python bench/fastest.py
+	$(BIN)/python bench/tutorial.py
 
 clean:
 	rm -rf out build .pytest_cache
