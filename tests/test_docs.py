@@ -20,6 +20,7 @@ from spinal_hw import resources
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
+import dedupe  # noqa: E402
 import equivalence  # noqa: E402
 import estimate  # noqa: E402
 import fastest  # noqa: E402
@@ -51,6 +52,7 @@ TABLES = [
      lambda: estimate.paper_table(estimate.paper_comparison(64))),
     ("results.md", "bench/estimate.py --compact-table",
      lambda: estimate.compact_table(_record("estimate_compact.json"))),
+    ("estimates.md", "bench/dedupe.py --table", lambda: dedupe.table(_record("dedupe.json"))),
     ("estimates.md", "bench/estimate.py --shell-table",
      lambda: estimate.shell_table(resources.load_calibration())),
     ("estimates.md", "bench/estimate.py --shell-table",
