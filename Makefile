@@ -140,11 +140,11 @@ bench-fastest: setup
 	$(BIN)/python bench/fastest.py
 
 # After a generator change: every record of synthesised cells and model figures, made again
-# in the order each needs the one before (docs/estimates.md, "After a generator change"). The
-# upstream designs first (the calibration's points at that scale, from the cache then), the
-# model refitted, its figures of the upstream designs again, then the records that quote it.
+# in the order each needs the one before (docs/estimates.md, "After a generator change"): the
+# calibration (the upstream designs among its points), its shell block, then the records that
+# quote the model. bench/upstream.py cannot come first: its model figures need a calibration
+# of today's quantities.
 recalibrate: rtl
-	$(BIN)/python bench/upstream.py
 	$(BIN)/python bench/estimate.py --calibrate
 	$(BIN)/python bench/estimate.py --calibrate-shell
 	$(BIN)/python bench/upstream.py

@@ -218,13 +218,6 @@ def _fastest_model(rec: dict) -> dict:
             "model_dsp": chosen["dsp"], "lut_error": 100 * (chosen["lut"] / t["lut"] - 1)}
 
 
-def _ecp5_shift(rec: dict) -> dict:
-    """The ECP5 coefficients of a unit's product shift: per product bit of a fifth stage and
-    per product bit and stage."""
-    lut = rec["calibration"]["coefficients"]["ecp5"]["neuron_units"]["lut"]
-    return {"deep": lut["unit_shift16_bit"], "stage": lut["unit_shift_bit"]}
-
-
 def _fastest_seconds(rec: dict) -> dict:
     seconds = [r["seconds"] for r in rec["fastest"]["runs"]]
     return {"total": rec["fastest"]["seconds"] / 60, "lo": min(seconds), "hi": max(seconds)}
@@ -672,10 +665,6 @@ DOC_FIGURES = [
     Figure("the ECP5 neuron units", "docs/results.md",
            "the model's unit here is {model:,} LUTs", _ecp5_units,
            f"{UPSTREAM}.*.other_families.ecp5.model.blocks.neuron_units.lut / neuron_units"),
-    Figure("the ECP5 product shift", "docs/results.md",
-           "ECP5's mapping of that stage costs about {deep:.0f} LUTs per product bit (the "
-           "calibration's `unit_shift16_bit`), against {stage:.1f} per bit for each stage below "
-           "it", _ecp5_shift, "calibration.json coefficients.ecp5.neuron_units.lut"),
     Figure("the LFE5U-85F design against the model", "docs/results.md",
            "{lut:,} LUTs against the model's {model_lut:,.0f} ({lut_error:+.0f} %", _fastest_model,
            f"{FASTEST} lfe5u-85f.{{synthesis.total,result.chosen}}"),
