@@ -25,6 +25,7 @@ import equivalence  # noqa: E402
 import estimate  # noqa: E402
 import fastest  # noqa: E402
 import figures  # noqa: E402
+import refresh_docs  # noqa: E402
 import tutorial  # noqa: E402
 import upstream  # noqa: E402
 
@@ -147,3 +148,24 @@ def test_the_readme_tutorial_times_are_those_of_a_first_run(phrase):
     expected = phrase.format(**_tutorial_times(record))
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert expected in readme, f"README.md lacks {expected!r} (bench/results/tutorial.json)"
+
+
+def test_a_refresh_replaces_a_table_paragraph_and_a_wrapped_phrase():
+    text = "intro\n\n| a | b |\n| 1 | 2 |\n\ncaption\n\nthe model's unit is 1,407\nLUTs here"
+    out, missing = refresh_docs.replace_table(text, "| a | b |\n| 1 | 2 |\n\ncaption",
+                                              "| a | b |\n| 1 | 3 |\n\ncaption")
+    assert missing == [] and "| 1 | 3 |\n\ncaption" in out and "| 1 | 2 |" not in out
+    assert refresh_docs.replace_table(out, "| x |\n| 9 |", "| y |\n| 9 |")[1] == ["| x |"]
+    out, places = refresh_docs.replace_phrase(out, "the model's unit is 1,407 LUTs",
+                                              "the model's unit is 628 LUTs")
+    assert places == 1 and out.endswith("the model's unit is 628 LUTs here")
+
+
+def test_a_refresh_renders_every_table_and_figure_the_tests_hold_the_docs_to():
+    from tests.test_doc_figures import DOC_FIGURES
+
+    done = refresh_docs.renderings(ROOT)
+    assert [t[1] for t in done["tables"]] == [command for _, command, _ in TABLES]
+    assert all(t[2] for t in done["tables"])
+    assert len(done["figures"]) == len(DOC_FIGURES)
+    assert all(f[2] for f in done["figures"])
