@@ -15,7 +15,7 @@ CONFIG := compact
 # checkout's build/ instead, so that a CI run starts from nothing and leaves nothing behind.
 export SPINAL_HW_CACHE := $(CURDIR)/build
 
-.PHONY: setup test lint fuzz mutation mutation-clean demo bench bench-estimate bench-sim bench-tutorial bench-equivalence bench-fastest rtl policy sample clean
+.PHONY: setup test lint fuzz mutation mutation-clean demo bench bench-estimate bench-sim bench-tutorial bench-equivalence bench-fastest recalibrate rtl policy sample clean
 
 setup: $(STAMP)
 
@@ -138,6 +138,21 @@ bench-equivalence: setup
 # recorded in bench/results/fastest.json (about 1 min; docs/results.md renders its table).
 bench-fastest: setup
 	$(BIN)/python bench/fastest.py
+
+# After a generator change: every record of synthesised cells and model figures, made again
+# in the order each needs the one before (docs/estimates.md, "After a generator change"): the
+# calibration (the upstream designs among its points), its shell block, then the records that
+# quote the model, then the docs' tables and figures from them. bench/upstream.py cannot come
+# first: its model figures need a calibration of today's quantities.
+recalibrate: rtl
+	$(BIN)/python bench/estimate.py --calibrate
+	$(BIN)/python bench/estimate.py --calibrate-shell
+	$(BIN)/python bench/upstream.py
+	$(BIN)/python bench/estimate.py --record-compact
+	$(BIN)/python bench/figures.py
+	$(BIN)/python bench/fastest.py
+	$(BIN)/python bench/tutorial.py
+	$(BIN)/python bench/refresh_docs.py HEAD
 
 clean:
 	rm -rf out build .pytest_cache

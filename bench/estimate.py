@@ -17,8 +17,9 @@ The timing run estimates the compact config (``spinal_hw/configs/compact.yaml``:
 families, Fmax on LFE5U-85F) twice with an empty cache directory: the first run is cold
 (every synthesis runs), the second is served from the cache. ``--calibrate`` synthesises
 :data:`CALIBRATION_POINTS` for every family and the upstream-scale designs of
-``bench/upstream.py`` for its ``SCALE_FAMILIES`` (run that bench first: each takes 5 to 15
-minutes of Yosys, then lands in the cache) and fits :mod:`spinal_hw.resources` on them.
+``bench/upstream.py`` for its ``SCALE_FAMILIES`` (each takes 5 to 15 minutes of Yosys;
+those ``bench/upstream.py`` synthesised are read from the cache) and fits
+:mod:`spinal_hw.resources` on them.
 ``--calibrate-shell`` synthesises the AXI shell of :data:`SHELL_POINTS` (and their bare cores,
 from the cache where ``--calibrate`` put them) for every family and fits the model's
 ``shell`` block on the difference; it writes the calibration file's ``shell`` section only.
@@ -219,8 +220,8 @@ def calibrate(cache: Path, scheduler: str | None = None, fresh: bool = False) ->
     digest = resources.generator_digest()
     known = {} if fresh else recorded_results(_previous())
     start = time.perf_counter()
-    # The small designs on every family, then the upstream-scale ones (bench/upstream.py
-    # synthesises them first; here they come from the cache) where the model is quoted.
+    # The small designs on every family, then the upstream-scale ones where the model is
+    # quoted (from the cache where bench/upstream.py synthesised them already).
     with open_pool(scheduler, needs=(TOOLS["yosys"],)) as pool:
         print(f"calibration on {pool.describe()}", file=sys.stderr, flush=True)
         points = (calibration_sweep(cache, pool, CALIBRATION_POINTS, known=known)
