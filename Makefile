@@ -142,8 +142,8 @@ bench-fastest: setup
 # After a generator change: every record of synthesised cells and model figures, made again
 # in the order each needs the one before (docs/estimates.md, "After a generator change"): the
 # calibration (the upstream designs among its points), its shell block, then the records that
-# quote the model. bench/upstream.py cannot come first: its model figures need a calibration
-# of today's quantities.
+# quote the model, then the docs' tables and figures from them. bench/upstream.py cannot come
+# first: its model figures need a calibration of today's quantities.
 recalibrate: rtl
 	$(BIN)/python bench/estimate.py --calibrate
 	$(BIN)/python bench/estimate.py --calibrate-shell
@@ -152,6 +152,7 @@ recalibrate: rtl
 	$(BIN)/python bench/figures.py
 	$(BIN)/python bench/fastest.py
 	$(BIN)/python bench/tutorial.py
+	$(BIN)/python bench/refresh_docs.py HEAD
 
 clean:
 	rm -rf out build .pytest_cache
