@@ -39,8 +39,9 @@ harness of :func:`fmax_wrapper` is the bare core's).
 
 A sweep that places nothing may synthesise each class of equal modules once (``dedupe``,
 :mod:`spinal_hw.dedupe`: the neuron units of every column but the first are one module):
-a few times faster at upstream scale, with cells that differ from the whole text's by what
-ABC's order of nodes moves (``bench/dedupe.py``; its own cache key).
+about twice as fast at upstream scale (up to seven times on a unit per column), with cells
+that differ from the whole text's by what ABC's order of nodes moves (``bench/dedupe.py``:
+FFs, DSPs and BRAM equal, LUTs within 0.6 %; its own cache key).
 
 Results are cached under a content hash of the Verilog, the memory images, the synthesis
 script, the flow's steps and the tool versions (:func:`synthesis_key`); an entry is written
@@ -461,9 +462,9 @@ class SynthesisJob:
         The top module synthesised (:data:`TOP`, or the AXI shell's :data:`SHELL_TOP`).
     dedupe : bool
         Synthesise each class of equal modules once (:mod:`spinal_hw.dedupe`), in a
-        fraction of the time; the cells of every copy are the kept module's, and the rest
-        may differ from those of the whole text by what ABC's order of nodes moves (its
-        own key; ``bench/dedupe.py`` measures both).
+        fraction of the time; every copy counts the kept module's cells, and these and the
+        rest may differ from the whole text's by what ABC's order of nodes moves (its own
+        key; ``bench/dedupe.py`` measures both: at most 0.6 % of the LUTs).
     """
 
     family: str
