@@ -27,16 +27,21 @@ import sys
 import tempfile
 from pathlib import Path
 
+from spinal_hw.fsutil import atomic_file
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def renderings(root: Path) -> dict:
     """Every table and phrase of the tests' registries rendered from ``root``'s records
     (``None`` where rendering fails: a record without the field)."""
-    for sub in ("", "bench", "tests"):
-        sys.path.insert(0, str(root / sub))
-    import test_doc_figures
-    import test_docs
+    saved = list(sys.path)
+    sys.path[:0] = [str(root / sub) for sub in ("", "bench", "tests")]
+    try:
+        import test_doc_figures
+        import test_docs
+    finally:
+        sys.path[:] = saved
 
     from spinal_hw.errors import SpinalError
 
@@ -101,11 +106,14 @@ def refresh(rev: str, root: Path = ROOT) -> int:
         _dump(root, Path(tmp) / "new.json")
         old = json.loads((Path(tmp) / "old.json").read_text())
         new = json.loads((Path(tmp) / "new.json").read_text())
+    originals: dict[str, str] = {}
     docs: dict[str, str] = {}
     problems = []
 
     def text_of(doc: str) -> str:
-        return docs.setdefault(doc, (root / doc).read_text())
+        if doc not in docs:
+            originals[doc] = docs[doc] = (root / doc).read_text()
+        return docs[doc]
 
     for (doc, command, before), (_, _, after) in zip(old["tables"], new["tables"],
                                                      strict=True):
@@ -124,11 +132,8 @@ def refresh(rev: str, root: Path = ROOT) -> int:
         if not places:
             problems.append(f"{doc}: {name}: not found: {before!r}")
     for doc, text in docs.items():
-        path = root / doc
-        if text != path.read_text():
-            tmp_path = path.with_name(f".{path.name}.tmp")
-            tmp_path.write_text(text)
-            tmp_path.replace(path)
+        if text != originals[doc]:
+            atomic_file(root / doc, lambda tmp, text=text: tmp.write_text(text))
             print(f"rewrote {doc}")
     for line in problems:
         print(line, file=sys.stderr)

@@ -79,10 +79,11 @@ class Deduped:
         for alias, kept in self.aliases.items():
             if kept in key:
                 modules["\\" + alias] = copy.deepcopy(modules[key[kept]])
+        classes = set(self.aliases.values())
         for name, entry in modules.items():
             cells = entry.get("num_cells_by_type", {})
             mine = self.children.get(_plain(name), {})
-            for kept in {c for c in cells if c in key and c in self.aliases.values()}:
+            for kept in classes.intersection(cells):
                 # The original instances of this class here, unless flattening moved
                 # some (then the counts stay the kept module's: the cells are the same).
                 members = {c: n for c, n in mine.items() if self.aliases.get(c, c) == kept}
