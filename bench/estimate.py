@@ -52,7 +52,14 @@ from _record import emit
 from quantize.flow import untrained_artifact
 from spinal_hw import resources
 from spinal_hw.config import ArrayConfig, Config, NetworkConfig, NumericsConfig
-from spinal_hw.estimate import DEFAULT_CACHE, FAMILIES, TOOLS, synthesise_designs, tool_versions
+from spinal_hw.estimate import (
+    DEFAULT_CACHE,
+    FAMILIES,
+    SWEEP_FLOW,
+    TOOLS,
+    synthesise_designs,
+    tool_versions,
+)
 from spinal_hw.executor import open_pool, run_tasks
 from spinal_hw.params import HardwareParams
 from spinal_hw.paths import CONFIGS
@@ -113,8 +120,8 @@ CALIBRATION_POINTS = [
     (24, 48, 1, 24, 7, 2, False, 8, {**_ext(32, 8), **BS}),
     (32, 64, 1, 64, 7, 8, False, 8, {"neuron_share": 4, **BS}),
     # Other product shifts (numerics.membrane_headroom_bits moves every layer's prod_shift by
-    # as much): a neuron unit's shifter of three and of five stages, at 16 (upstream's) and
-    # at 18; the designs above have four (shifts of 8 to 12).
+    # as much), up to 7, 16 (upstream's largest) and 18; the units choose among as many shifts
+    # as their layers have distinct ones.
     (16, 32, 1, 16, 4, 4, False, 4, {"numerics": {"membrane_headroom_bits": 0}}),
     (32, 64, 1, 64, 7, 8, False, 4, {"numerics": {"membrane_headroom_bits": 7}}),
     (24, 48, 2, 48, 7, 4, True, 4, {"numerics": {"membrane_headroom_bits": 8}}),
@@ -195,10 +202,8 @@ def calibration_sweep(cache: Path, pool, points, families=tuple(FAMILIES),
     by key, :func:`recorded_results`); one calibration record per point, with its jobs'
     results under ``_results`` for :func:`_reused` to count."""
     hws = [point_hw(point) for point in points]
-    # Nothing here is placed: no ECP5 netlist, and each class of equal modules (the neuron
-    # units but the first) synthesised once (spinal_hw/dedupe.py; bench/dedupe.py).
     synth = synthesise_designs(hws, families, cache, pool, names=[str(p) for p in points],
-                               progress=progress, known=known, place=False, dedupe=True)
+                               progress=progress, known=known, **SWEEP_FLOW)
     # The keys let a later calibration reuse what its generator leaves unchanged.
     return [{"point": list(point), "features": resources.features(hw),
              "synthesis": {f: {"blocks": s["blocks"], "total": s["total"]}
@@ -269,10 +274,9 @@ def shell_sweep(cache: Path, pool, points=SHELL_POINTS, families=tuple(FAMILIES)
     # Synthesised as the core's calibration points are (calibration_sweep): the bare cores
     # are its jobs.
     shell = synthesise_designs(hws, families, cache, pool, names=[f"axi {n}" for n in names],
-                               progress=progress, shell="axi", known=known, place=False,
-                               dedupe=True)
+                               progress=progress, shell="axi", known=known, **SWEEP_FLOW)
     bare = synthesise_designs(hws, families, cache, pool, names=names, progress=progress,
-                              known=known, place=False, dedupe=True)
+                              known=known, **SWEEP_FLOW)
     return [{"point": list(point), "features": resources.features(hw),
              "shell_features": resources.shell_features(hw),
              "stream_bytes": list(stream_bytes(hw)),

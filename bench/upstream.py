@@ -46,7 +46,7 @@ from spinal_hw import resources
 from spinal_hw.config import load_config
 from spinal_hw.cycle_model import expected_counters
 from spinal_hw.energy import energy_per_inference
-from spinal_hw.estimate import DEFAULT_CACHE, synthesise_design, tool_versions
+from spinal_hw.estimate import DEFAULT_CACHE, SWEEP_FLOW, synthesise_design, tool_versions
 from spinal_hw.fsutil import atomic_file
 from spinal_hw.params import HardwareParams
 from spinal_hw.paths import CONFIGS
@@ -147,9 +147,8 @@ def run(names: list[str], cache: Path) -> dict:
     for name in names:
         hw = HardwareParams.from_artifact(artifact, design_array(config, name))
         start = time.perf_counter()
-        # As the calibration's points (bench/estimate.py: calibration_sweep), of the same
-        # keys: nothing placed (no ECP5 part holds these), equal modules synthesised once.
-        synths[name] = synthesise_design(hw, SCALE_FAMILIES, cache, place=False, dedupe=True)
+        # The calibration's flow (no ECP5 part holds these): its jobs, of the same keys.
+        synths[name] = synthesise_design(hw, SCALE_FAMILIES, cache, **SWEEP_FLOW)
         print(f"{name}: synthesised in {time.perf_counter() - start:.0f} s",
               file=sys.stderr, flush=True)
     # The model without these designs among its points: how it did before it was fitted here.

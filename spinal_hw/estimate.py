@@ -77,7 +77,7 @@ from .generate import TOP
 from .paths import DEVICES_FILE, cache_dir
 
 __all__ = ["BLOCKS", "DEFAULT_CACHE", "DEVICES_FILE", "FAMILIES", "RESOURCES", "SHELL_BLOCKS",
-           "SHELL_TOP", "EstimateError", "Family", "PnrJob", "SynthesisJob",
+           "SHELL_TOP", "SWEEP_FLOW", "EstimateError", "Family", "PnrJob", "SynthesisJob",
            "cached_synthesis", "critical_path", "design_jobs", "device", "fmax_ecp5",
            "fmax_seeds", "run_pnr", "run_synthesis", "shell_top", "store_synthesis",
            "synthesis_job", "synthesis_key", "synthesise", "synthesise_design",
@@ -85,6 +85,11 @@ __all__ = ["BLOCKS", "DEFAULT_CACHE", "DEVICES_FILE", "FAMILIES", "RESOURCES", "
 
 #: The synthesis cache of ``spinal-hw estimate``, ``size`` and ``cosim --synthesize``.
 DEFAULT_CACHE = cache_dir("estimate")
+
+#: The flow of syntheses that nothing places (the calibration sweeps, bench/upstream.py): no
+#: ECP5 netlist kept, each class of equal modules synthesised once (spinal_hw/dedupe.py). One
+#: set of flags, so that their jobs share keys and each reads what another synthesised.
+SWEEP_FLOW = {"place": False, "dedupe": True}
 
 #: Bumped when the meaning of a cached entry changes.
 CACHE_SCHEMA = 2

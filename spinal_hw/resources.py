@@ -58,6 +58,7 @@ __all__ = [
     "FITTED",
     "MEMORY_LIBRARY",
     "REPORTED",
+    "ROW_PARALLEL_TOLERANCE",
     "SERIAL_QUANTITIES",
     "MemoryShape",
     "block_rams",
@@ -807,6 +808,14 @@ def _shell_caveats(hw: HardwareParams, sfeats: dict[str, float], section: dict[s
 
 #: A quantity beyond this multiple of its largest calibrated value is flagged.
 EXTRAPOLATION = 1.5
+#: How far the model is from a row-parallel design's synthesis (on-chip weights, one read
+#: port per row), measured on the calibration (tests/test_resources.py holds the fit to it):
+#: how Yosys builds a weight ROM of several read ports (block RAM copies or logic) depends on
+#: its width and depth in ways no quantity separates, and the row-parallel feed takes whole
+#: buffer words across its port, so Yosys keeps read-register bits the model has no quantity
+#: for. The worst, on the calibration of the select shift: 13.8 % LUT on iCE40 (4 columns),
+#: 9.5 % on ECP5, 6.6 % on xilinx7. Broadcast and external designs are held at 10 %.
+ROW_PARALLEL_TOLERANCE = 0.14
 
 
 def caveats(hw: HardwareParams, calibration: dict[str, Any] | None = None,
@@ -838,9 +847,9 @@ def _caveats(hw: HardwareParams, feats: dict[str, dict[str, float]],
         out.append(f"extrapolated: {len(beyond)} quantities beyond {EXTRAPOLATION:g}x the "
                    f"largest calibration design's ({worst})")
     if hw.array.dataflow == "row_parallel":
-        # tests/test_resources.py: ROW_PARALLEL_TOLERANCE, measured on the calibration.
         out.append("row-parallel: how Yosys builds the weight ROM's read ports is not "
-                   "modelled; LUTs within about +-13 % on the calibration designs")
+                   f"modelled; LUTs within about +-{ROW_PARALLEL_TOLERANCE * 100:.0f} % on "
+                   "the calibration designs")
     if hw.array.dataflow == "row_parallel" and hw.array.neuron_share > 1:
         # bench/estimate.py: the one such design synthesised missed by 19 % on ECP5.
         out.append("row-parallel with shared neuron units: outside the calibration designs "

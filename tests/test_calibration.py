@@ -46,7 +46,7 @@ def _no_yosys(monkeypatch):
 
 
 def _keys(point, families, shell="none"):
-    jobs, = estimate.design_jobs([point_hw(point)], families, shell=shell)
+    jobs, = estimate.design_jobs([point_hw(point)], families, shell=shell, **estimate.SWEEP_FLOW)
     return {job.family: job.key for job in jobs}
 
 

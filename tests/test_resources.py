@@ -18,15 +18,10 @@ from spinal_hw.estimate import FAMILIES
 #: Resources whose totals the model must predict within TOLERANCE of synthesis.
 CHECKED = ("lut", "ff", "dsp")
 TOLERANCE = 0.10
-#: Row-parallel designs (on-chip weights with one read port per row): how Yosys builds a
-#: weight ROM of several read ports (block RAM copies or logic) depends on its width and
-#: depth in ways no quantity of the model separates, and since the split of the accelerator
-#: top (issue 12) the row-parallel feed takes whole buffer words across its port, so Yosys
-#: keeps read-register bits the model has no quantity for. Measured on the calibration:
-#: 12.95 % LUT on iCE40 (4 columns), 9.6 % on xilinx7, 4.5 % on ECP5. (A row-parallel design
-#: with shared neuron units missed by 19 % on ECP5 and is kept out of the calibration:
-#: bench/estimate.py.) Broadcast and external designs stay at TOLERANCE.
-ROW_PARALLEL_TOLERANCE = 0.13
+#: Row-parallel designs: the model's stated bound (its caveat says it). A row-parallel design
+#: with shared neuron units missed by 19 % on ECP5 and is kept out of the calibration
+#: (bench/estimate.py).
+ROW_PARALLEL_TOLERANCE = resources.ROW_PARALLEL_TOLERANCE
 
 
 def model_total(coefs, features, family, resource):
