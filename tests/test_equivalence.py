@@ -105,6 +105,19 @@ def test_the_bench_runs_the_designs_of_its_record():
     assert all(not equivalence.NEWER_OPTIONS & p[8].keys() for p in equivalence.POINTS)
 
 
+def test_the_select_shift_ran_in_lockstep_with_the_barrel_shifter_on_every_design():
+    """docs/results.md's claim for the neuron unit's select shift: the committed run against
+    be21c90 (a barrel shifter over every shift up to the largest) is equal on all the
+    bench's designs, each through several inferences and resets."""
+    record = json.loads((equivalence.RESULTS.parent / "equivalence_shift.json").read_text())
+    assert record["baseline"] == "be21c90" and record["cycles"] >= 300_000
+    assert [tuple(d["point"]) for d in record["designs"]] == equivalence.POINTS
+    for d in record["designs"]:
+        run = d["lockstep"]
+        assert run["equal"] and not run["mismatched"], d["point"]
+        assert run["inferences"] >= 3 and run["resets"] >= 1, d["point"]
+
+
 def test_a_lockstep_run_keeps_the_records_cells_and_says_when_they_were_synthesised(tmp_path):
     """A run without ``--cells`` writes the record again: it takes over the syntheses of the
     same designs (an hour of Yosys) instead of dropping them, naming their commit."""
