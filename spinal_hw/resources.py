@@ -2,21 +2,20 @@
 
 Each block's resources are a linear function of a few structural quantities of the design
 (:func:`features`): per PE and per accumulator bit for the PE array, per neuron unit, per
-accumulator bit and per product bit and stage of its rounding shift for the neuron units
-(and per product bit again where that shift reaches 16, a fifth stage: on ECP5 it costs
-several times more), a fixed part and one per row for the spike detector, per gain-unit bit,
-and for the control block a fixed part, one per PE position (the membrane and spike
-registers), one per register bit and one per bit of the constant ROMs Yosys maps to logic on
-the family (:func:`rom_logic_bits`, a quantity per family); the memories' block RAMs at
-their geometry (:func:`block_rams`: which memories Yosys builds of block RAM on the family,
-and how many blocks each takes at its best aspect ratio, :data:`MEMORY_LIBRARY`), a quantity
-per family too. The row-parallel
-dataflow (per-row lists, weight lanes and weight-ROM read ports) and the external weight
-port (row register, beat assembly, tag FIFO) add quantities of their own, zero elsewhere,
-and so do bit-serial PEs (``array.pe: bit_serial``: adders in place of the multiplying
-PEs, the feed's plane shifters and the plane counters in the control), fitted after the
-others, on what the multiplying designs' fit leaves of the bit-serial designs
-(:data:`SERIAL_QUANTITIES`), so that they move no multiplying design's model.
+accumulator bit and per product bit and choice of its rounding shift for the neuron units, a
+fixed part and one per row for the spike detector, per gain-unit bit, and for the control
+block a fixed part, one per PE position (the spike registers and the accumulators' selects),
+one per register bit (the output layer's membranes and the action registers) and one per bit
+of the constant ROMs Yosys maps to logic on the family (:func:`rom_logic_bits`, a quantity
+per family); the memories' block RAMs at their geometry (:func:`block_rams`: which memories
+Yosys builds of block RAM on the family, and how many blocks each takes at its best aspect
+ratio, :data:`MEMORY_LIBRARY`), a quantity per family too. The row-parallel dataflow
+(per-row lists, weight lanes and weight-ROM read ports) and the external weight port (row
+register, beat assembly, tag FIFO) add quantities of their own, zero elsewhere, and so do
+bit-serial PEs (``array.pe: bit_serial``: adders in place of the multiplying PEs, the feed's
+plane shifters and the plane counters in the control), fitted after the others, on what the
+multiplying designs' fit leaves of the bit-serial designs (:data:`SERIAL_QUANTITIES`), so
+that they move no multiplying design's model.
 The coefficients are fitted per family and block (least squares, non-negative) on full
 Yosys syntheses of a spread of small designs (``bench/estimate.py --calibrate`` writes
 ``spinal_hw/configs/resources/calibration.json``, with the points, the measured counts and the tool
@@ -51,6 +50,7 @@ from .feed import ExternalFeed
 from .generate import SHELLS, generator_digest
 from .params import HardwareParams
 from .paths import CALIBRATION_FILE
+from .writeback import membrane_columns, old_buffers
 
 __all__ = [
     "CALIBRATION_FILE",
@@ -164,7 +164,9 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
         # on 7-series in the calibration's 3- and 6-column designs than the other quantities
         # give (the compact config's 3-column check in tests/test_estimate.py).
         "control": {"base": 1.0, "pe": pes, "npot_columns": float(C & (C - 1) != 0),
-                    "register_bit": (pes + T * out_slots) * num.membrane_bits,
+                    # The write-back's membranes (the output layer's columns) and the
+                    # action registers, T per column or slot.
+                    "register_bit": T * (membrane_columns(hw) + out_slots) * num.membrane_bits,
                     # The constant and gain ROMs' varying bits that Yosys builds of logic on
                     # each family (the others are block RAM, counted with the memories).
                     **{f"rom_bit{FAMILY_QUANTITY}{family}": rom_logic_bits(shapes, family)
@@ -339,7 +341,6 @@ def memory_shapes(hw: HardwareParams, writable: bool = False) -> list[MemoryShap
     With ``writable`` those of the AXI shell's writable core (``SpinalAccelerator(hw,
     writable=True)``): the ROMs are RAMs with a write port, at their full width."""
     from . import memimage
-    from .writeback import old_buffers
 
     T = hw.rows
     row_par = hw.array.dataflow == "row_parallel"

@@ -9,7 +9,7 @@ from amaranth.lib.wiring import In, Out
 from .neuron import NeuronUnit, saturate
 from .params import HardwareParams
 
-__all__ = ["WriteBack", "adds_residual", "old_buffers"]
+__all__ = ["WriteBack", "adds_residual", "membrane_columns", "old_buffers"]
 
 
 def old_buffers(hw: HardwareParams) -> tuple[int, ...]:
@@ -25,6 +25,16 @@ def old_buffers(hw: HardwareParams) -> tuple[int, ...]:
                          if hw.net.residual and layer.q.kind == "lif" and layer.index > 0}))
 
 
+def membrane_columns(hw: HardwareParams) -> int:
+    """Columns whose membranes the write-back keeps, ``T`` per column: only the output layer
+    reads them, and its tiles use the first ``min(columns, d_out)`` columns only.
+
+    A register kept for every column (the upstream output layer takes 7 of 160) costs its
+    ``T x membrane_bits`` flip-flops and a wider select on the way to the action registers.
+    """
+    return min(hw.array.columns, hw.layers[-1].n_out)
+
+
 def adds_residual(hw: HardwareParams) -> bool:
     """Whether some layer adds its spikes to the previous layer's counts (a residual
     block): only then does the write-back read the buffer's old words."""
@@ -36,7 +46,8 @@ class WriteBack(wiring.Component):
 
     While the front feeds a tile's ``T`` steps into the neuron units, the unit results
     (``unit_valid``: one step of every column) land in the write-back registers, one spike
-    bit and one membrane per column and step. After ``start`` the engine waits ``DRAIN``
+    bit per column and step, and one membrane per step of the columns the output layer uses
+    (:func:`membrane_columns`). After ``start`` the engine waits ``DRAIN``
     cycles for the last step, then writes one neuron per cycle, ``cols`` of them: a spiking
     layer's word (its spike train, plus the old word of the buffer for a residual layer)
     into the output buffer of parity ``par`` through the spike detector; the output layer's
@@ -125,8 +136,9 @@ class WriteBack(wiring.Component):
         T, C, mb, yb = hw.rows, hw.array.columns, hw.num.membrane_bits, hw.count_bits
         out_slots = hw.layers[-1].tiles * C
         spk_reg = [Signal(T, name=f"spk_{c}") for c in range(C)]
+        keep = membrane_columns(hw)
         mem_reg = [[Signal(signed(mb), name=f"memout_{c}_{t}") for t in range(T)]
-                   for c in range(C)]
+                   for c in range(keep)]
         out_reg = Array(Array(Signal(signed(mb), name=f"out_{t}_{k}") for k in range(out_slots))
                         for t in range(T))
         out_t = Signal(range(T + 1))
@@ -139,7 +151,7 @@ class WriteBack(wiring.Component):
                 m.d.sync += out_t.eq(out_t + 1)
                 for c in range(C):
                     m.d.sync += spk_reg[c].bit_select(out_t, 1).eq(self.unit_spk[c])
-                    for t in range(T):
+                    for t in range(T if c < keep else 0):
                         with m.If(out_t == t):
                             m.d.sync += mem_reg[c][t].eq(self.unit_mem[c])
             with m.If(self.load):
@@ -157,7 +169,7 @@ class WriteBack(wiring.Component):
                         c = u * share + k
                         with m.If(out_k == k):
                             m.d.sync += spk_reg[c].bit_select(out_t, 1).eq(self.unit_spk[u])
-                            for t in range(T):
+                            for t in range(T if c < keep else 0):
                                 with m.If(out_t == t):
                                     m.d.sync += mem_reg[c][t].eq(self.unit_mem[u])
             with m.If(self.load):
@@ -193,9 +205,10 @@ class WriteBack(wiring.Component):
             m.d.comb += self.y_en[b].eq(det_valid & (self.par == b))
         mem_sel = [Signal(signed(mb), name=f"mem_sel_{t}") for t in range(T)]
         obias = Signal(signed(mb))
+        # Only the output layer reads these selects, and its wb_c stays below keep.
         for t in range(T):
-            m.d.comb += mem_sel[t].eq(Array(mem_reg[c][t] for c in range(C))[wb_c])
-        m.d.comb += obias.eq(Array(self.out_bias[c] for c in range(C))[wb_c])
+            m.d.comb += mem_sel[t].eq(Array(mem_reg[c][t] for c in range(keep))[wb_c])
+        m.d.comb += obias.eq(Array(self.out_bias[c] for c in range(keep))[wb_c])
         act_valid = wb_v & ~self.lif
         hits = []
         with m.If(act_valid):
