@@ -105,12 +105,18 @@ def test_the_bench_runs_the_designs_of_its_record():
     assert all(not equivalence.NEWER_OPTIONS & p[8].keys() for p in equivalence.POINTS)
 
 
-def test_the_select_shift_ran_in_lockstep_with_the_barrel_shifter_on_every_design():
-    """docs/results.md's claim for the neuron unit's select shift: the committed run against
-    be21c90 (a barrel shifter over every shift up to the largest) is equal on all the
-    bench's designs, each through several inferences and resets."""
-    record = json.loads((equivalence.RESULTS.parent / "equivalence_shift.json").read_text())
-    assert record["baseline"] == "be21c90" and record["cycles"] >= 300_000
+#: The committed lockstep runs of the hardware changes made since the renovation, each
+#: against the commit before it (docs/results.md quotes them): the neuron unit's select
+#: shift against be21c90's barrel shifter, and the write-back's membranes kept for the
+#: output layer's columns only against 390d5f8's, kept for every column.
+CHANGES = {"equivalence_shift.json": "be21c90", "equivalence_trim.json": "390d5f8"}
+
+
+@pytest.mark.parametrize("name", sorted(CHANGES))
+def test_each_hardware_change_ran_in_lockstep_with_its_predecessor_on_every_design(name):
+    """Equal on all the bench's designs, each through several inferences and resets."""
+    record = json.loads((equivalence.RESULTS.parent / name).read_text())
+    assert record["baseline"] == CHANGES[name] and record["cycles"] >= 300_000
     assert [tuple(d["point"]) for d in record["designs"]] == equivalence.POINTS
     for d in record["designs"]:
         run = d["lockstep"]

@@ -5,9 +5,12 @@ the output layer's saturated actions."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from amaranth import Module, unsigned
+from amaranth.back import verilog
 from amaranth.lib.memory import Memory
 from amaranth.sim import Simulator
 
@@ -15,7 +18,7 @@ from spinal_hw import memimage
 from spinal_hw.config import ArrayConfig, NetworkConfig
 from spinal_hw.neuron import NeuronUnit
 from spinal_hw.params import HardwareParams
-from spinal_hw.writeback import WriteBack
+from spinal_hw.writeback import WriteBack, membrane_columns
 
 from .conftest import quantised
 
@@ -161,3 +164,17 @@ def test_old_words_come_from_the_buffers_residual_layers_read(hw):
     wb = WriteBack(one)
     assert wb.old_buffers == (0,)
     assert wb.signature.members["old_data"].shape.length == 1
+
+
+def test_membranes_are_kept_only_for_the_columns_the_output_layer_uses(hw):
+    # d_out 2 on 4 columns: the output layer's one tile takes columns 0 and 1, so the other
+    # columns' membranes (read by no other layer) get no registers.
+    assert membrane_columns(hw) == 2
+    text = verilog.convert(WriteBack(hw), name="wb", emit_src=False)
+    kept = set(re.findall(r"\bmemout_(\d+)_(\d+)\b", text))
+    assert kept == {(str(c), str(t)) for c in range(2) for t in range(hw.rows)}
+    # An output layer wider than the array uses every column.
+    net = NetworkConfig(d_in=5, hidden=6, blocks=1, integrator=4, d_out=6, timesteps=3,
+                        residual=False)
+    wide = HardwareParams.from_artifact(quantised(net, 21)[1], ArrayConfig(columns=4))
+    assert wide.layers[-1].tiles == 2 and membrane_columns(wide) == 4
