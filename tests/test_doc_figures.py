@@ -546,7 +546,8 @@ DOC_FIGURES = [
            "/ {pe_array_dsp} (the accumulators sit in the DSP48E1s), neuron units "
            "{neuron_units_lut:,} / {neuron_units_ff:,} / {neuron_units_dsp}, spike detector "
            "{spike_detector_lut:,} / {spike_detector_ff:,} / {spike_detector_dsp}, control "
-           "(sequencer, membrane and output registers, constant ROMs in logic) "
+           "(sequencer, the output layer's membranes and the action registers, constant ROMs "
+           "in logic) "
            "{control_lut:,} / {control_ff:,} / {control_dsp}, memories {memories_bram:g} "
            "RAMB36 + {memories_lutram:,} LUT RAM", _compact_blocks,
            f"{ESTIMATE_COMPACT}.xilinx7.blocks"),
@@ -639,7 +640,7 @@ DOC_FIGURES = [
            "fitted without them it missed by at most {lut:.2g} % on LUTs, {ff:.2g} % on FFs and "
            "{dsp:.2g} % on DSPs", _without_upstream,
            f"{UPSTREAM}.*.model_without_upstream_points (worst)"),
-    Figure("the 160-column design synthesised", "docs/results.md",
+    Figure("the fastest 2048-bit design synthesised", "docs/results.md",
            "LUTs), and synthesis gave {w_lut:,}.", _fastest_by_port,
            f"{UPSTREAM}.<2048-bit port>.synthesis.total.lut"),
     Figure("what a port width buys", "docs/results.md",
@@ -650,12 +651,12 @@ DOC_FIGURES = [
     Figure("the upstream designs on ECP5", "docs/results.md",
            "the model's LUTs are {lut_lo:+.1f} % to {lut_hi:+.1f} % off, its FFs {ff_lo:+.1f} % "
            "to {ff_hi:+.1f} %, its DSPs {dsp_lo:+.1f} % to {dsp_hi:+.1f} % and its block RAM "
-           "{bram}. Fitted on the small designs alone it is {small_lo:+.0f} % to {small_hi:+.0f} "
+           "{bram}. Fitted on the small designs alone it is {small_lo:+.1f} % to {small_hi:+.1f} "
            "% off on LUTs", _other_family_errors,
            f"{UPSTREAM}.*.other_families.ecp5.{{model.error,model_without_upstream_points}}"),
     Figure("the upstream designs on ECP5", "README.md",
-           "its LUTs are within {lut_lo:+.1f} % to {lut_hi:+.1f} % of them, and {small_lo:+.0f} % "
-           "to {small_hi:+.0f} % fitted on the small designs alone", _other_family_errors,
+           "its LUTs are within {lut_lo:+.1f} % to {lut_hi:+.1f} % of them, and {small_lo:+.1f} % "
+           "to {small_hi:+.1f} % fitted on the small designs alone", _other_family_errors,
            f"{UPSTREAM}.*.other_families.ecp5.{{model.error,model_without_upstream_points}}.lut"),
     Figure("the ECP5 neuron units", "docs/results.md",
            "a neuron unit of this network takes {lo:,} to {hi:,} LUTs on ECP5 (on xilinx7 it takes "

@@ -590,18 +590,18 @@ module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tre
     .done(\done$87 ),
     .mem_wr_en(mem_wr_en),
     .mem_wr_sel(mem_addr[30:28]),
-    .\port$2807$0 (mem_data_0),
-    .\port$2809$0 (mem_data_1),
-    .\port$2811$0 (mem_data_2),
-    .\port$2813$0 (mem_data_3),
-    .\port$2815$0 (mem_data_4),
-    .\port$2817$0 (mem_data_5),
-    .\port$2819$0 (mem_data_6),
-    .\port$2821$0 (mem_data_7),
-    .\port$2823$0 (mem_data_8),
-    .\port$2825$0 (mem_data_9),
-    .\port$2827$0 (mem_data_10),
-    .\port$2829$0 (mem_data_11),
+    .\port$2681$0 (mem_data_0),
+    .\port$2683$0 (mem_data_1),
+    .\port$2685$0 (mem_data_2),
+    .\port$2687$0 (mem_data_3),
+    .\port$2689$0 (mem_data_4),
+    .\port$2691$0 (mem_data_5),
+    .\port$2693$0 (mem_data_6),
+    .\port$2695$0 (mem_data_7),
+    .\port$2697$0 (mem_data_8),
+    .\port$2699$0 (mem_data_9),
+    .\port$2701$0 (mem_data_10),
+    .\port$2703$0 (mem_data_11),
     .\port__addr$38 (mem_addr[11:0]),
     .rst(rst),
     .sat_current(sat_current),
@@ -2160,7 +2160,7 @@ module spinal_axi(aresetn, s_axis_tdata, s_axis_tvalid, s_axis_tlast, m_axis_tre
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions__ready, mem_wr_en, \port__addr$38 , mem_wr_sel, \port$2807$0 , \port$2809$0 , \port$2811$0 , \port$2813$0 , \port$2815$0 , \port$2817$0 , \port$2819$0 , \port$2821$0 , \port$2823$0 , \port$2825$0 , \port$2827$0 , \port$2829$0 , weight_reads
+module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions__ready, mem_wr_en, \port__addr$38 , mem_wr_sel, \port$2681$0 , \port$2683$0 , \port$2685$0 , \port$2687$0 , \port$2689$0 , \port$2691$0 , \port$2693$0 , \port$2695$0 , \port$2697$0 , \port$2699$0 , \port$2701$0 , \port$2703$0 , weight_reads
 , accumulates, sat_current, sat_membrane, sat_output, busy, tokens__ready, actions__valid, actions__payload, done, cycles, skipped_inputs, spike_counts, clk);
   parameter MEM_DIR = "mem/";
   reg \$auto$verilog_backend.cc:2542:dump_module$2 ;
@@ -2181,30 +2181,30 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   wire [11:0] \port__addr$38 ;
   input [2:0] mem_wr_sel;
   wire [2:0] mem_wr_sel;
-  input [31:0] \port$2807$0 ;
-  wire [31:0] \port$2807$0 ;
-  input [31:0] \port$2809$0 ;
-  wire [31:0] \port$2809$0 ;
-  input [31:0] \port$2811$0 ;
-  wire [31:0] \port$2811$0 ;
-  input [31:0] \port$2813$0 ;
-  wire [31:0] \port$2813$0 ;
-  input [31:0] \port$2815$0 ;
-  wire [31:0] \port$2815$0 ;
-  input [31:0] \port$2817$0 ;
-  wire [31:0] \port$2817$0 ;
-  input [31:0] \port$2819$0 ;
-  wire [31:0] \port$2819$0 ;
-  input [31:0] \port$2821$0 ;
-  wire [31:0] \port$2821$0 ;
-  input [31:0] \port$2823$0 ;
-  wire [31:0] \port$2823$0 ;
-  input [31:0] \port$2825$0 ;
-  wire [31:0] \port$2825$0 ;
-  input [31:0] \port$2827$0 ;
-  wire [31:0] \port$2827$0 ;
-  input [31:0] \port$2829$0 ;
-  wire [31:0] \port$2829$0 ;
+  input [31:0] \port$2681$0 ;
+  wire [31:0] \port$2681$0 ;
+  input [31:0] \port$2683$0 ;
+  wire [31:0] \port$2683$0 ;
+  input [31:0] \port$2685$0 ;
+  wire [31:0] \port$2685$0 ;
+  input [31:0] \port$2687$0 ;
+  wire [31:0] \port$2687$0 ;
+  input [31:0] \port$2689$0 ;
+  wire [31:0] \port$2689$0 ;
+  input [31:0] \port$2691$0 ;
+  wire [31:0] \port$2691$0 ;
+  input [31:0] \port$2693$0 ;
+  wire [31:0] \port$2693$0 ;
+  input [31:0] \port$2695$0 ;
+  wire [31:0] \port$2695$0 ;
+  input [31:0] \port$2697$0 ;
+  wire [31:0] \port$2697$0 ;
+  input [31:0] \port$2699$0 ;
+  wire [31:0] \port$2699$0 ;
+  input [31:0] \port$2701$0 ;
+  wire [31:0] \port$2701$0 ;
+  input [31:0] \port$2703$0 ;
+  wire [31:0] \port$2703$0 ;
   output [31:0] weight_reads;
   reg [31:0] weight_reads = 32'd0;
   output [31:0] accumulates;
@@ -3162,7 +3162,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "c_beta.hex"}, c_beta, 0, 24);
   always @(posedge clk) begin
     if (\port__en$50 )
-      c_beta[\port__addr$38 [4:0]] <= { \port$2819$0 [15:0], \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
+      c_beta[\port__addr$38 [4:0]] <= { \port$2693$0 [15:0], \port$2691$0 , \port$2689$0 , \port$2687$0 , \port$2685$0 , \port$2683$0 , \port$2681$0  };
   end
   reg [207:0] _0_;
   always @(posedge clk) begin
@@ -3173,7 +3173,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "c_bias.hex"}, c_bias, 0, 24);
   always @(posedge clk) begin
     if (\port__en$47 )
-      c_bias[\port__addr$38 [4:0]] <= { \port$2829$0 , \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
+      c_bias[\port__addr$38 [4:0]] <= { \port$2703$0 , \port$2701$0 , \port$2699$0 , \port$2697$0 , \port$2695$0 , \port$2693$0 , \port$2691$0 , \port$2689$0 , \port$2687$0 , \port$2685$0 , \port$2683$0 , \port$2681$0  };
   end
   reg [383:0] _1_;
   always @(posedge clk) begin
@@ -3184,7 +3184,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "c_out_bias.hex"}, c_out_bias, 0, 24);
   always @(posedge clk) begin
     if (\port__en$59 )
-      c_out_bias[\port__addr$38 [4:0]] <= { \port$2829$0 , \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
+      c_out_bias[\port__addr$38 [4:0]] <= { \port$2703$0 , \port$2701$0 , \port$2699$0 , \port$2697$0 , \port$2695$0 , \port$2693$0 , \port$2691$0 , \port$2689$0 , \port$2687$0 , \port$2685$0 , \port$2683$0 , \port$2681$0  };
   end
   reg [383:0] _2_;
   always @(posedge clk) begin
@@ -3195,7 +3195,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "c_rowsum.hex"}, c_rowsum, 0, 24);
   always @(posedge clk) begin
     if (\port__en$56 )
-      c_rowsum[\port__addr$38 [4:0]] <= { \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
+      c_rowsum[\port__addr$38 [4:0]] <= { \port$2701$0 , \port$2699$0 , \port$2697$0 , \port$2695$0 , \port$2693$0 , \port$2691$0 , \port$2689$0 , \port$2687$0 , \port$2685$0 , \port$2683$0 , \port$2681$0  };
   end
   reg [351:0] _3_;
   always @(posedge clk) begin
@@ -3206,7 +3206,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "c_threshold.hex"}, c_threshold, 0, 24);
   always @(posedge clk) begin
     if (\port__en$53 )
-      c_threshold[\port__addr$38 [4:0]] <= { \port$2829$0 , \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
+      c_threshold[\port__addr$38 [4:0]] <= { \port$2703$0 , \port$2701$0 , \port$2699$0 , \port$2697$0 , \port$2695$0 , \port$2693$0 , \port$2691$0 , \port$2689$0 , \port$2687$0 , \port$2685$0 , \port$2683$0 , \port$2681$0  };
   end
   reg [383:0] _4_;
   always @(posedge clk) begin
@@ -3217,7 +3217,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "gains.hex"}, gains, 0, 386);
   always @(posedge clk) begin
     if (\port__en$62 )
-      gains[\port__addr$38 [8:0]] <= \port$2807$0 [15:0];
+      gains[\port__addr$38 [8:0]] <= \port$2681$0 [15:0];
   end
   reg [15:0] _5_;
   always @(posedge clk) begin
@@ -3590,7 +3590,7 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   initial $readmemh({MEM_DIR, "weights.hex"}, weights, 0, 2687);
   always @(posedge clk) begin
     if (port__en)
-      weights[\port__addr$38 ] <= { \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
+      weights[\port__addr$38 ] <= { \port$2687$0 , \port$2685$0 , \port$2683$0 , \port$2681$0  };
   end
   reg [127:0] _9_;
   always @(posedge clk) begin
@@ -4515,22 +4515,22 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
     .new_word(word),
     .out_bias(out_bias),
     .par(layer[0]),
-    .\port$3023$0 (spk),
-    .\port$3059$0 (\spk$379 ),
-    .\port$3095$0 (\spk$380 ),
-    .\port$3131$0 (\spk$381 ),
-    .\port$3167$0 (\spk$382 ),
-    .\port$3203$0 (\spk$383 ),
-    .\port$3239$0 (\spk$384 ),
-    .\port$3275$0 (\spk$385 ),
-    .\port$3311$0 (\spk$386 ),
-    .\port$3347$0 (\spk$387 ),
-    .\port$3383$0 (\spk$388 ),
-    .\port$3419$0 (\spk$389 ),
-    .\port$3455$0 (\spk$390 ),
-    .\port$3491$0 (\spk$391 ),
-    .\port$3527$0 (\spk$392 ),
-    .\port$3563$0 (\spk$393 ),
+    .\port$2897$0 (spk),
+    .\port$2933$0 (\spk$379 ),
+    .\port$2969$0 (\spk$380 ),
+    .\port$3005$0 (\spk$381 ),
+    .\port$3041$0 (\spk$382 ),
+    .\port$3077$0 (\spk$383 ),
+    .\port$3113$0 (\spk$384 ),
+    .\port$3149$0 (\spk$385 ),
+    .\port$3185$0 (\spk$386 ),
+    .\port$3221$0 (\spk$387 ),
+    .\port$3257$0 (\spk$388 ),
+    .\port$3293$0 (\spk$389 ),
+    .\port$3329$0 (\spk$390 ),
+    .\port$3365$0 (\spk$391 ),
+    .\port$3401$0 (\spk$392 ),
+    .\port$3437$0 (\spk$393 ),
     .rst(rst),
     .sat_hits(sat_hits),
     .spk_sel(spikes),
@@ -5046,20 +5046,20 @@ module \spinal_axi.core (tokens__payload, rst, tokens__valid, core_rst, actions_
   assign g_r__addr = gain_addr[8:0];
   assign g_r__data = gain_data;
   assign mem_wr_addr = \port__addr$38 ;
-  assign port__data = { \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
-  assign mem_wr_data = { \port$2829$0 , \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
+  assign port__data = { \port$2687$0 , \port$2685$0 , \port$2683$0 , \port$2681$0  };
+  assign mem_wr_data = { \port$2703$0 , \port$2701$0 , \port$2699$0 , \port$2697$0 , \port$2695$0 , \port$2693$0 , \port$2691$0 , \port$2689$0 , \port$2687$0 , \port$2685$0 , \port$2683$0 , \port$2681$0  };
   assign \port__addr$45  = \port__addr$38 [4:0];
-  assign \port__data$46  = { \port$2829$0 , \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
+  assign \port__data$46  = { \port$2703$0 , \port$2701$0 , \port$2699$0 , \port$2697$0 , \port$2695$0 , \port$2693$0 , \port$2691$0 , \port$2689$0 , \port$2687$0 , \port$2685$0 , \port$2683$0 , \port$2681$0  };
   assign \port__addr$48  = \port__addr$38 [4:0];
-  assign \port__data$49  = { \port$2819$0 [15:0], \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
+  assign \port__data$49  = { \port$2693$0 [15:0], \port$2691$0 , \port$2689$0 , \port$2687$0 , \port$2685$0 , \port$2683$0 , \port$2681$0  };
   assign \port__addr$51  = \port__addr$38 [4:0];
-  assign \port__data$52  = { \port$2829$0 , \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
+  assign \port__data$52  = { \port$2703$0 , \port$2701$0 , \port$2699$0 , \port$2697$0 , \port$2695$0 , \port$2693$0 , \port$2691$0 , \port$2689$0 , \port$2687$0 , \port$2685$0 , \port$2683$0 , \port$2681$0  };
   assign \port__addr$54  = \port__addr$38 [4:0];
-  assign \port__data$55  = { \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
+  assign \port__data$55  = { \port$2701$0 , \port$2699$0 , \port$2697$0 , \port$2695$0 , \port$2693$0 , \port$2691$0 , \port$2689$0 , \port$2687$0 , \port$2685$0 , \port$2683$0 , \port$2681$0  };
   assign \port__addr$57  = \port__addr$38 [4:0];
-  assign \port__data$58  = { \port$2829$0 , \port$2827$0 , \port$2825$0 , \port$2823$0 , \port$2821$0 , \port$2819$0 , \port$2817$0 , \port$2815$0 , \port$2813$0 , \port$2811$0 , \port$2809$0 , \port$2807$0  };
+  assign \port__data$58  = { \port$2703$0 , \port$2701$0 , \port$2699$0 , \port$2697$0 , \port$2695$0 , \port$2693$0 , \port$2691$0 , \port$2689$0 , \port$2687$0 , \port$2685$0 , \port$2683$0 , \port$2681$0  };
   assign \port__addr$60  = \port__addr$38 [8:0];
-  assign \port__data$61  = \port$2807$0 [15:0];
+  assign \port__data$61  = \port$2681$0 [15:0];
   assign pe_clear = clear;
   assign det_clear = \clear$65 ;
   assign length = det_length;
@@ -16482,8 +16482,8 @@ module \spinal_axi.core.sequencer (tokens__payload, rst, cols, const_addr, step_
 endmodule
 
 (* generator = "Amaranth" *)
-module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, core_rst, unit_mem, lif, load, start, par, base, cols, act_t, act_k, unit_valid, \port$3023$0 , \port$3059$0 
-, \port$3095$0 , \port$3131$0 , \port$3167$0 , \port$3203$0 , \port$3239$0 , \port$3275$0 , \port$3311$0 , \port$3347$0 , \port$3383$0 , \port$3419$0 , \port$3455$0 , \port$3491$0 , \port$3527$0 , \port$3563$0 , new_word, y_en, idle, clk);
+module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, act_valid, sat_hits, action, core_rst, unit_mem, lif, load, start, par, base, cols, act_t, act_k, unit_valid, \port$2897$0 , \port$2933$0 
+, \port$2969$0 , \port$3005$0 , \port$3041$0 , \port$3077$0 , \port$3113$0 , \port$3149$0 , \port$3185$0 , \port$3221$0 , \port$3257$0 , \port$3293$0 , \port$3329$0 , \port$3365$0 , \port$3401$0 , \port$3437$0 , new_word, y_en, idle, clk);
   reg \$auto$verilog_backend.cc:2542:dump_module$23 ;
   initial #1 \$auto$verilog_backend.cc:2542:dump_module$23 = 1'h0;
   input rst;
@@ -16524,38 +16524,38 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   wire [2:0] act_k;
   input unit_valid;
   wire unit_valid;
-  input \port$3023$0 ;
-  wire \port$3023$0 ;
-  input \port$3059$0 ;
-  wire \port$3059$0 ;
-  input \port$3095$0 ;
-  wire \port$3095$0 ;
-  input \port$3131$0 ;
-  wire \port$3131$0 ;
-  input \port$3167$0 ;
-  wire \port$3167$0 ;
-  input \port$3203$0 ;
-  wire \port$3203$0 ;
-  input \port$3239$0 ;
-  wire \port$3239$0 ;
-  input \port$3275$0 ;
-  wire \port$3275$0 ;
-  input \port$3311$0 ;
-  wire \port$3311$0 ;
-  input \port$3347$0 ;
-  wire \port$3347$0 ;
-  input \port$3383$0 ;
-  wire \port$3383$0 ;
-  input \port$3419$0 ;
-  wire \port$3419$0 ;
-  input \port$3455$0 ;
-  wire \port$3455$0 ;
-  input \port$3491$0 ;
-  wire \port$3491$0 ;
-  input \port$3527$0 ;
-  wire \port$3527$0 ;
-  input \port$3563$0 ;
-  wire \port$3563$0 ;
+  input \port$2897$0 ;
+  wire \port$2897$0 ;
+  input \port$2933$0 ;
+  wire \port$2933$0 ;
+  input \port$2969$0 ;
+  wire \port$2969$0 ;
+  input \port$3005$0 ;
+  wire \port$3005$0 ;
+  input \port$3041$0 ;
+  wire \port$3041$0 ;
+  input \port$3077$0 ;
+  wire \port$3077$0 ;
+  input \port$3113$0 ;
+  wire \port$3113$0 ;
+  input \port$3149$0 ;
+  wire \port$3149$0 ;
+  input \port$3185$0 ;
+  wire \port$3185$0 ;
+  input \port$3221$0 ;
+  wire \port$3221$0 ;
+  input \port$3257$0 ;
+  wire \port$3257$0 ;
+  input \port$3293$0 ;
+  wire \port$3293$0 ;
+  input \port$3329$0 ;
+  wire \port$3329$0 ;
+  input \port$3365$0 ;
+  wire \port$3365$0 ;
+  input \port$3401$0 ;
+  wire \port$3401$0 ;
+  input \port$3437$0 ;
+  wire \port$3437$0 ;
   output [7:0] new_word;
   wire [7:0] new_word;
   output [1:0] y_en;
@@ -16566,224 +16566,152 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   wire clk;
   wire [3:0] \$1 ;
   wire \$10 ;
-  wire [24:0] \$100 ;
+  reg [23:0] \$100 ;
   wire \$101 ;
-  wire [24:0] \$102 ;
-  wire [24:0] \$103 ;
-  wire [24:0] \$104 ;
-  wire [24:0] \$105 ;
-  wire \$106 ;
-  wire [24:0] \$107 ;
-  wire \$108 ;
-  wire \$109 ;
+  wire \$102 ;
+  wire \$103 ;
+  wire \$104 ;
+  reg [2:0] \$105 ;
+  reg [3:0] \$106 ;
+  reg [23:0] \$107 ;
+  reg [23:0] \$108 ;
+  reg [23:0] \$109 ;
   wire \$11 ;
-  wire [24:0] \$110 ;
-  wire \$111 ;
-  wire [24:0] \$112 ;
-  wire \$113 ;
-  wire [24:0] \$114 ;
-  wire [24:0] \$115 ;
-  wire [24:0] \$116 ;
-  wire [24:0] \$117 ;
-  wire \$118 ;
-  wire [24:0] \$119 ;
+  reg [23:0] \$110 ;
+  reg [3:0] \$111 ;
+  reg [23:0] \$112 ;
+  reg [23:0] \$113 ;
+  reg [23:0] \$114 ;
+  reg [23:0] \$115 ;
+  reg [3:0] \$116 ;
+  reg [23:0] \$117 ;
+  reg [23:0] \$118 ;
+  reg [23:0] \$119 ;
   wire \$12 ;
-  wire \$120 ;
-  wire \$121 ;
-  wire [24:0] \$122 ;
-  wire \$123 ;
-  wire [24:0] \$124 ;
-  wire \$125 ;
-  wire [24:0] \$126 ;
-  wire [24:0] \$127 ;
-  wire [24:0] \$128 ;
-  wire \$129 ;
+  reg [23:0] \$120 ;
+  reg [3:0] \$121 ;
+  reg [23:0] \$122 ;
+  reg [23:0] \$123 ;
+  reg [23:0] \$124 ;
+  reg [23:0] \$125 ;
+  reg [3:0] \$126 ;
+  reg [23:0] \$127 ;
+  reg [23:0] \$128 ;
+  reg [23:0] \$129 ;
   wire \$13 ;
-  wire [1:0] \$130 ;
-  wire [2:0] \$131 ;
-  wire [3:0] \$132 ;
+  reg [23:0] \$130 ;
+  reg [3:0] \$131 ;
+  reg [23:0] \$132 ;
   reg [23:0] \$133 ;
   reg [23:0] \$134 ;
   reg [23:0] \$135 ;
-  reg [23:0] \$136 ;
-  wire \$137 ;
-  wire \$138 ;
-  wire \$139 ;
+  reg [3:0] \$136 ;
+  reg [23:0] \$137 ;
+  reg [23:0] \$138 ;
+  reg [23:0] \$139 ;
   wire \$14 ;
-  wire \$140 ;
-  reg [2:0] \$141 ;
+  reg [23:0] \$140 ;
+  reg [3:0] \$141 ;
   reg [3:0] \$142 ;
-  reg [23:0] \$143 ;
-  reg [23:0] \$144 ;
-  reg [23:0] \$145 ;
-  reg [23:0] \$146 ;
+  reg [3:0] \$143 ;
+  reg [3:0] \$144 ;
+  reg [3:0] \$145 ;
+  reg [3:0] \$146 ;
   reg [3:0] \$147 ;
-  reg [23:0] \$148 ;
-  reg [23:0] \$149 ;
+  reg [3:0] \$148 ;
+  reg [3:0] \$149 ;
   wire \$15 ;
-  reg [23:0] \$150 ;
-  reg [23:0] \$151 ;
-  reg [3:0] \$152 ;
+  reg \$150 ;
+  reg [4:0] \$151 ;
+  reg [23:0] \$152 ;
   reg [23:0] \$153 ;
   reg [23:0] \$154 ;
   reg [23:0] \$155 ;
   reg [23:0] \$156 ;
-  reg [3:0] \$157 ;
+  reg [23:0] \$157 ;
   reg [23:0] \$158 ;
   reg [23:0] \$159 ;
   wire \$16 ;
   reg [23:0] \$160 ;
   reg [23:0] \$161 ;
-  reg [3:0] \$162 ;
+  reg [23:0] \$162 ;
   reg [23:0] \$163 ;
   reg [23:0] \$164 ;
   reg [23:0] \$165 ;
   reg [23:0] \$166 ;
-  reg [3:0] \$167 ;
+  reg [23:0] \$167 ;
   reg [23:0] \$168 ;
   reg [23:0] \$169 ;
   wire \$17 ;
   reg [23:0] \$170 ;
   reg [23:0] \$171 ;
-  reg [3:0] \$172 ;
+  reg [23:0] \$172 ;
   reg [23:0] \$173 ;
   reg [23:0] \$174 ;
   reg [23:0] \$175 ;
   reg [23:0] \$176 ;
-  reg [3:0] \$177 ;
+  reg [23:0] \$177 ;
   reg [23:0] \$178 ;
   reg [23:0] \$179 ;
   wire \$18 ;
   reg [23:0] \$180 ;
   reg [23:0] \$181 ;
-  reg [3:0] \$182 ;
+  reg [23:0] \$182 ;
   reg [23:0] \$183 ;
   reg [23:0] \$184 ;
   reg [23:0] \$185 ;
   reg [23:0] \$186 ;
-  reg [3:0] \$187 ;
+  reg [23:0] \$187 ;
   reg [23:0] \$188 ;
   reg [23:0] \$189 ;
   wire \$19 ;
   reg [23:0] \$190 ;
   reg [23:0] \$191 ;
-  reg [3:0] \$192 ;
+  reg [23:0] \$192 ;
   reg [23:0] \$193 ;
   reg [23:0] \$194 ;
   reg [23:0] \$195 ;
   reg [23:0] \$196 ;
-  reg [3:0] \$197 ;
+  reg [23:0] \$197 ;
   reg [23:0] \$198 ;
   reg [23:0] \$199 ;
   wire \$2 ;
   wire \$20 ;
   reg [23:0] \$200 ;
   reg [23:0] \$201 ;
-  reg [3:0] \$202 ;
+  reg [23:0] \$202 ;
   reg [23:0] \$203 ;
   reg [23:0] \$204 ;
   reg [23:0] \$205 ;
   reg [23:0] \$206 ;
-  reg [3:0] \$207 ;
+  reg [23:0] \$207 ;
   reg [23:0] \$208 ;
   reg [23:0] \$209 ;
   wire \$21 ;
   reg [23:0] \$210 ;
   reg [23:0] \$211 ;
-  reg [3:0] \$212 ;
+  reg [23:0] \$212 ;
   reg [23:0] \$213 ;
   reg [23:0] \$214 ;
   reg [23:0] \$215 ;
-  reg [23:0] \$216 ;
-  reg [3:0] \$217 ;
-  reg [23:0] \$218 ;
-  reg [23:0] \$219 ;
+  reg [4:0] \$216 ;
+  reg [1:0] \$217 ;
   wire \$22 ;
-  reg [23:0] \$220 ;
-  reg [23:0] \$221 ;
-  reg \$222 ;
-  reg [4:0] \$223 ;
-  reg [23:0] \$224 ;
-  reg [23:0] \$225 ;
-  reg [23:0] \$226 ;
-  reg [23:0] \$227 ;
-  reg [23:0] \$228 ;
-  reg [23:0] \$229 ;
   wire \$23 ;
-  reg [23:0] \$230 ;
-  reg [23:0] \$231 ;
-  reg [23:0] \$232 ;
-  reg [23:0] \$233 ;
-  reg [23:0] \$234 ;
-  reg [23:0] \$235 ;
-  reg [23:0] \$236 ;
-  reg [23:0] \$237 ;
-  reg [23:0] \$238 ;
-  reg [23:0] \$239 ;
   wire \$24 ;
-  reg [23:0] \$240 ;
-  reg [23:0] \$241 ;
-  reg [23:0] \$242 ;
-  reg [23:0] \$243 ;
-  reg [23:0] \$244 ;
-  reg [23:0] \$245 ;
-  reg [23:0] \$246 ;
-  reg [23:0] \$247 ;
-  reg [23:0] \$248 ;
-  reg [23:0] \$249 ;
   wire \$25 ;
-  reg [23:0] \$250 ;
-  reg [23:0] \$251 ;
-  reg [23:0] \$252 ;
-  reg [23:0] \$253 ;
-  reg [23:0] \$254 ;
-  reg [23:0] \$255 ;
-  reg [23:0] \$256 ;
-  reg [23:0] \$257 ;
-  reg [23:0] \$258 ;
-  reg [23:0] \$259 ;
   wire \$26 ;
-  reg [23:0] \$260 ;
-  reg [23:0] \$261 ;
-  reg [23:0] \$262 ;
-  reg [23:0] \$263 ;
-  reg [23:0] \$264 ;
-  reg [23:0] \$265 ;
-  reg [23:0] \$266 ;
-  reg [23:0] \$267 ;
-  reg [23:0] \$268 ;
-  reg [23:0] \$269 ;
   wire \$27 ;
-  reg [23:0] \$270 ;
-  reg [23:0] \$271 ;
-  reg [23:0] \$272 ;
-  reg [23:0] \$273 ;
-  reg [23:0] \$274 ;
-  reg [23:0] \$275 ;
-  reg [23:0] \$276 ;
-  reg [23:0] \$277 ;
-  reg [23:0] \$278 ;
-  reg [23:0] \$279 ;
   wire \$28 ;
-  reg [23:0] \$280 ;
-  reg [23:0] \$281 ;
-  reg [23:0] \$282 ;
-  reg [23:0] \$283 ;
-  reg [23:0] \$284 ;
-  reg [23:0] \$285 ;
-  reg [23:0] \$286 ;
-  reg [23:0] \$287 ;
-  reg [4:0] \$288 ;
-  reg [1:0] \$289 ;
   wire \$29 ;
   wire \$3 ;
   wire \$30 ;
   wire \$31 ;
-  wire \$32 ;
+  wire [5:0] \$32 ;
   wire \$33 ;
-  wire \$34 ;
+  wire [5:0] \$34 ;
   wire \$35 ;
-  wire \$36 ;
+  wire [8:0] \$36 ;
   wire \$37 ;
   wire \$38 ;
   wire \$39 ;
@@ -16793,46 +16721,46 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   wire \$42 ;
   wire \$43 ;
   wire \$44 ;
-  wire \$45 ;
+  wire [24:0] \$45 ;
   wire \$46 ;
-  wire \$47 ;
+  wire [24:0] \$47 ;
   wire \$48 ;
   wire \$49 ;
   wire \$5 ;
-  wire \$50 ;
+  wire [24:0] \$50 ;
   wire \$51 ;
-  wire \$52 ;
+  wire [24:0] \$52 ;
   wire \$53 ;
-  wire \$54 ;
-  wire \$55 ;
-  wire \$56 ;
-  wire \$57 ;
+  wire [24:0] \$54 ;
+  wire [24:0] \$55 ;
+  wire [24:0] \$56 ;
+  wire [24:0] \$57 ;
   wire \$58 ;
-  wire \$59 ;
+  wire [24:0] \$59 ;
   wire \$6 ;
   wire \$60 ;
   wire \$61 ;
-  wire \$62 ;
+  wire [24:0] \$62 ;
   wire \$63 ;
-  wire \$64 ;
+  wire [24:0] \$64 ;
   wire \$65 ;
-  wire \$66 ;
-  wire \$67 ;
-  wire [5:0] \$68 ;
-  wire \$69 ;
+  wire [24:0] \$66 ;
+  wire [24:0] \$67 ;
+  wire [24:0] \$68 ;
+  wire [24:0] \$69 ;
   wire \$7 ;
-  wire [5:0] \$70 ;
-  wire \$71 ;
-  wire [8:0] \$72 ;
+  wire \$70 ;
+  wire [24:0] \$71 ;
+  wire \$72 ;
   wire \$73 ;
-  wire \$74 ;
+  wire [24:0] \$74 ;
   wire \$75 ;
-  wire \$76 ;
+  wire [24:0] \$76 ;
   wire \$77 ;
-  wire \$78 ;
-  wire \$79 ;
+  wire [24:0] \$78 ;
+  wire [24:0] \$79 ;
   wire \$8 ;
-  wire \$80 ;
+  wire [24:0] \$80 ;
   wire [24:0] \$81 ;
   wire \$82 ;
   wire [24:0] \$83 ;
@@ -16846,13 +16774,13 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   wire [24:0] \$90 ;
   wire [24:0] \$91 ;
   wire [24:0] \$92 ;
-  wire [24:0] \$93 ;
-  wire \$94 ;
-  wire [24:0] \$95 ;
-  wire \$96 ;
-  wire \$97 ;
-  wire [24:0] \$98 ;
-  wire \$99 ;
+  wire \$93 ;
+  wire [1:0] \$94 ;
+  wire [2:0] \$95 ;
+  wire [3:0] \$96 ;
+  reg [23:0] \$97 ;
+  reg [23:0] \$98 ;
+  reg [23:0] \$99 ;
   reg act0_hit;
   reg signed [23:0] act0_sat;
   reg act1_hit;
@@ -16878,30 +16806,6 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   reg signed [23:0] memout_0_1 = 24'h000000;
   reg signed [23:0] memout_0_2 = 24'h000000;
   reg signed [23:0] memout_0_3 = 24'h000000;
-  reg signed [23:0] memout_10_0 = 24'h000000;
-  reg signed [23:0] memout_10_1 = 24'h000000;
-  reg signed [23:0] memout_10_2 = 24'h000000;
-  reg signed [23:0] memout_10_3 = 24'h000000;
-  reg signed [23:0] memout_11_0 = 24'h000000;
-  reg signed [23:0] memout_11_1 = 24'h000000;
-  reg signed [23:0] memout_11_2 = 24'h000000;
-  reg signed [23:0] memout_11_3 = 24'h000000;
-  reg signed [23:0] memout_12_0 = 24'h000000;
-  reg signed [23:0] memout_12_1 = 24'h000000;
-  reg signed [23:0] memout_12_2 = 24'h000000;
-  reg signed [23:0] memout_12_3 = 24'h000000;
-  reg signed [23:0] memout_13_0 = 24'h000000;
-  reg signed [23:0] memout_13_1 = 24'h000000;
-  reg signed [23:0] memout_13_2 = 24'h000000;
-  reg signed [23:0] memout_13_3 = 24'h000000;
-  reg signed [23:0] memout_14_0 = 24'h000000;
-  reg signed [23:0] memout_14_1 = 24'h000000;
-  reg signed [23:0] memout_14_2 = 24'h000000;
-  reg signed [23:0] memout_14_3 = 24'h000000;
-  reg signed [23:0] memout_15_0 = 24'h000000;
-  reg signed [23:0] memout_15_1 = 24'h000000;
-  reg signed [23:0] memout_15_2 = 24'h000000;
-  reg signed [23:0] memout_15_3 = 24'h000000;
   reg signed [23:0] memout_1_0 = 24'h000000;
   reg signed [23:0] memout_1_1 = 24'h000000;
   reg signed [23:0] memout_1_2 = 24'h000000;
@@ -16926,18 +16830,6 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   reg signed [23:0] memout_6_1 = 24'h000000;
   reg signed [23:0] memout_6_2 = 24'h000000;
   reg signed [23:0] memout_6_3 = 24'h000000;
-  reg signed [23:0] memout_7_0 = 24'h000000;
-  reg signed [23:0] memout_7_1 = 24'h000000;
-  reg signed [23:0] memout_7_2 = 24'h000000;
-  reg signed [23:0] memout_7_3 = 24'h000000;
-  reg signed [23:0] memout_8_0 = 24'h000000;
-  reg signed [23:0] memout_8_1 = 24'h000000;
-  reg signed [23:0] memout_8_2 = 24'h000000;
-  reg signed [23:0] memout_8_3 = 24'h000000;
-  reg signed [23:0] memout_9_0 = 24'h000000;
-  reg signed [23:0] memout_9_1 = 24'h000000;
-  reg signed [23:0] memout_9_2 = 24'h000000;
-  reg signed [23:0] memout_9_3 = 24'h000000;
   wire [1:0] \new_word[0] ;
   wire [1:0] \new_word[1] ;
   wire [1:0] \new_word[2] ;
@@ -17091,413 +16983,305 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   assign \$27  = out_t == 1'h1;
   assign \$28  = out_t == 2'h2;
   assign \$29  = out_t == 2'h3;
-  assign \$30  = ! out_t;
-  assign \$31  = out_t == 1'h1;
-  assign \$32  = out_t == 2'h2;
-  assign \$33  = out_t == 2'h3;
-  assign \$34  = ! out_t;
-  assign \$35  = out_t == 1'h1;
-  assign \$36  = out_t == 2'h2;
-  assign \$37  = out_t == 2'h3;
-  assign \$38  = ! out_t;
-  assign \$39  = out_t == 1'h1;
-  assign \$40  = out_t == 2'h2;
-  assign \$41  = out_t == 2'h3;
-  assign \$42  = ! out_t;
-  assign \$43  = out_t == 1'h1;
-  assign \$44  = out_t == 2'h2;
-  assign \$45  = out_t == 2'h3;
-  assign \$46  = ! out_t;
-  assign \$47  = out_t == 1'h1;
-  assign \$48  = out_t == 2'h2;
-  assign \$49  = out_t == 2'h3;
-  assign \$50  = ! out_t;
-  assign \$51  = out_t == 1'h1;
-  assign \$52  = out_t == 2'h2;
-  assign \$53  = out_t == 2'h3;
-  assign \$54  = ! out_t;
-  assign \$55  = out_t == 1'h1;
-  assign \$56  = out_t == 2'h2;
-  assign \$57  = out_t == 2'h3;
-  assign \$58  = ! out_t;
-  assign \$59  = out_t == 1'h1;
-  assign \$60  = out_t == 2'h2;
-  assign \$61  = out_t == 2'h3;
-  assign \$62  = ! out_t;
-  assign \$63  = out_t == 1'h1;
-  assign \$64  = out_t == 2'h2;
-  assign \$65  = out_t == 2'h3;
-  assign \$66  = ~ lif;
-  assign \$67  = wb_v & \$66 ;
-  assign \$68  = bcount + 1'h1;
-  assign \$69  = bcount == 2'h3;
-  assign \$70  = bcount + 1'h1;
-  assign \$71  = bcount == cols;
-  assign \$72  = base + wb_c;
+  assign \$30  = ~ lif;
+  assign \$31  = wb_v & \$30 ;
+  assign \$32  = bcount + 1'h1;
+  assign \$33  = bcount == 2'h3;
+  assign \$34  = bcount + 1'h1;
+  assign \$35  = bcount == cols;
+  assign \$36  = base + wb_c;
   assign det_valid = wb_v & lif;
-  assign \$73  = wb_v & lif;
-  assign \$74  = ! par;
-  assign \$75  = \$73  & \$74 ;
-  assign \$76  = wb_v & lif;
-  assign \$78  = \$76  & \$77 ;
-  assign \$79  = ~ lif;
-  assign \$80  = wb_v & \$79 ;
-  assign \$81  = $signed(mem_sel_0) + $signed(obias);
+  assign \$37  = wb_v & lif;
+  assign \$38  = ! par;
+  assign \$39  = \$37  & \$38 ;
+  assign \$40  = wb_v & lif;
+  assign \$42  = \$40  & \$41 ;
+  assign \$43  = ~ lif;
+  assign \$44  = wb_v & \$43 ;
+  assign \$45  = $signed(mem_sel_0) + $signed(obias);
+  assign \$46  = $signed(\$45 ) > $signed(24'h7fffff);
+  assign \$47  = $signed(mem_sel_0) + $signed(obias);
+  assign \$48  = $signed(\$47 ) < $signed(24'h800000);
+  assign \$49  = \$46  | \$48 ;
+  assign \$50  = $signed(mem_sel_0) + $signed(obias);
+  assign \$51  = $signed(\$50 ) > $signed(24'h7fffff);
+  assign \$52  = $signed(mem_sel_0) + $signed(obias);
+  assign \$53  = $signed(\$52 ) < $signed(24'h800000);
+  assign \$54  = $signed(mem_sel_0) + $signed(obias);
+  assign \$55  = \$53  ? 25'h1800000 : \$54 ;
+  assign \$56  = \$51  ? 25'h07fffff : \$55 ;
+  assign \$57  = $signed(mem_sel_1) + $signed(obias);
+  assign \$58  = $signed(\$57 ) > $signed(24'h7fffff);
+  assign \$59  = $signed(mem_sel_1) + $signed(obias);
+  assign \$60  = $signed(\$59 ) < $signed(24'h800000);
+  assign \$61  = \$58  | \$60 ;
+  assign \$62  = $signed(mem_sel_1) + $signed(obias);
+  assign \$63  = $signed(\$62 ) > $signed(24'h7fffff);
+  assign \$64  = $signed(mem_sel_1) + $signed(obias);
+  assign \$65  = $signed(\$64 ) < $signed(24'h800000);
+  assign \$66  = $signed(mem_sel_1) + $signed(obias);
+  assign \$67  = \$65  ? 25'h1800000 : \$66 ;
+  assign \$68  = \$63  ? 25'h07fffff : \$67 ;
+  assign \$69  = $signed(mem_sel_2) + $signed(obias);
+  assign \$70  = $signed(\$69 ) > $signed(24'h7fffff);
+  assign \$71  = $signed(mem_sel_2) + $signed(obias);
+  assign \$72  = $signed(\$71 ) < $signed(24'h800000);
+  assign \$73  = \$70  | \$72 ;
+  assign \$74  = $signed(mem_sel_2) + $signed(obias);
+  assign \$75  = $signed(\$74 ) > $signed(24'h7fffff);
+  assign \$76  = $signed(mem_sel_2) + $signed(obias);
+  assign \$77  = $signed(\$76 ) < $signed(24'h800000);
+  assign \$78  = $signed(mem_sel_2) + $signed(obias);
+  assign \$79  = \$77  ? 25'h1800000 : \$78 ;
+  assign \$80  = \$75  ? 25'h07fffff : \$79 ;
+  assign \$81  = $signed(mem_sel_3) + $signed(obias);
   assign \$82  = $signed(\$81 ) > $signed(24'h7fffff);
-  assign \$83  = $signed(mem_sel_0) + $signed(obias);
+  assign \$83  = $signed(mem_sel_3) + $signed(obias);
   assign \$84  = $signed(\$83 ) < $signed(24'h800000);
   assign \$85  = \$82  | \$84 ;
-  assign \$86  = $signed(mem_sel_0) + $signed(obias);
+  assign \$86  = $signed(mem_sel_3) + $signed(obias);
   assign \$87  = $signed(\$86 ) > $signed(24'h7fffff);
-  assign \$88  = $signed(mem_sel_0) + $signed(obias);
+  assign \$88  = $signed(mem_sel_3) + $signed(obias);
   assign \$89  = $signed(\$88 ) < $signed(24'h800000);
-  assign \$90  = $signed(mem_sel_0) + $signed(obias);
+  assign \$90  = $signed(mem_sel_3) + $signed(obias);
   assign \$91  = \$89  ? 25'h1800000 : \$90 ;
   assign \$92  = \$87  ? 25'h07fffff : \$91 ;
-  assign \$93  = $signed(mem_sel_1) + $signed(obias);
-  assign \$94  = $signed(\$93 ) > $signed(24'h7fffff);
-  assign \$95  = $signed(mem_sel_1) + $signed(obias);
-  assign \$96  = $signed(\$95 ) < $signed(24'h800000);
-  assign \$97  = \$94  | \$96 ;
-  assign \$98  = $signed(mem_sel_1) + $signed(obias);
-  assign \$99  = $signed(\$98 ) > $signed(24'h7fffff);
-  assign \$100  = $signed(mem_sel_1) + $signed(obias);
-  assign \$101  = $signed(\$100 ) < $signed(24'h800000);
-  assign \$102  = $signed(mem_sel_1) + $signed(obias);
-  assign \$103  = \$101  ? 25'h1800000 : \$102 ;
-  assign \$104  = \$99  ? 25'h07fffff : \$103 ;
-  assign \$105  = $signed(mem_sel_2) + $signed(obias);
-  assign \$106  = $signed(\$105 ) > $signed(24'h7fffff);
-  assign \$107  = $signed(mem_sel_2) + $signed(obias);
-  assign \$108  = $signed(\$107 ) < $signed(24'h800000);
-  assign \$109  = \$106  | \$108 ;
-  assign \$110  = $signed(mem_sel_2) + $signed(obias);
-  assign \$111  = $signed(\$110 ) > $signed(24'h7fffff);
-  assign \$112  = $signed(mem_sel_2) + $signed(obias);
-  assign \$113  = $signed(\$112 ) < $signed(24'h800000);
-  assign \$114  = $signed(mem_sel_2) + $signed(obias);
-  assign \$115  = \$113  ? 25'h1800000 : \$114 ;
-  assign \$116  = \$111  ? 25'h07fffff : \$115 ;
-  assign \$117  = $signed(mem_sel_3) + $signed(obias);
-  assign \$118  = $signed(\$117 ) > $signed(24'h7fffff);
-  assign \$119  = $signed(mem_sel_3) + $signed(obias);
-  assign \$120  = $signed(\$119 ) < $signed(24'h800000);
-  assign \$121  = \$118  | \$120 ;
-  assign \$122  = $signed(mem_sel_3) + $signed(obias);
-  assign \$123  = $signed(\$122 ) > $signed(24'h7fffff);
-  assign \$124  = $signed(mem_sel_3) + $signed(obias);
-  assign \$125  = $signed(\$124 ) < $signed(24'h800000);
-  assign \$126  = $signed(mem_sel_3) + $signed(obias);
-  assign \$127  = \$125  ? 25'h1800000 : \$126 ;
-  assign \$128  = \$123  ? 25'h07fffff : \$127 ;
-  assign \$129  = ~ lif;
-  assign act_valid = wb_v & \$129 ;
-  assign \$130  = 1'h0 + act0_hit;
-  assign \$131  = \$130  + act1_hit;
-  assign \$132  = \$131  + act2_hit;
-  assign sat_hits = \$132  + act3_hit;
-  assign \$137  = bcount < cols;
-  assign \$138  = ! back_state;
-  assign \$139  = back_state == 1'h1;
-  assign \$140  = back_state == 2'h2;
+  assign \$93  = ~ lif;
+  assign act_valid = wb_v & \$93 ;
+  assign \$94  = 1'h0 + act0_hit;
+  assign \$95  = \$94  + act1_hit;
+  assign \$96  = \$95  + act2_hit;
+  assign sat_hits = \$96  + act3_hit;
+  assign \$101  = bcount < cols;
+  assign \$102  = ! back_state;
+  assign \$103  = back_state == 1'h1;
+  assign \$104  = back_state == 2'h2;
   always @(posedge clk)
-    out_t <= \$141 ;
+    out_t <= \$105 ;
   always @(posedge clk)
-    spk_0 <= \$142 ;
+    spk_0 <= \$106 ;
   always @(posedge clk)
-    memout_0_0 <= \$143 ;
+    memout_0_0 <= \$107 ;
   always @(posedge clk)
-    memout_0_1 <= \$144 ;
+    memout_0_1 <= \$108 ;
   always @(posedge clk)
-    memout_0_2 <= \$145 ;
+    memout_0_2 <= \$109 ;
   always @(posedge clk)
-    memout_0_3 <= \$146 ;
+    memout_0_3 <= \$110 ;
   always @(posedge clk)
-    spk_1 <= \$147 ;
+    spk_1 <= \$111 ;
   always @(posedge clk)
-    memout_1_0 <= \$148 ;
+    memout_1_0 <= \$112 ;
   always @(posedge clk)
-    memout_1_1 <= \$149 ;
+    memout_1_1 <= \$113 ;
   always @(posedge clk)
-    memout_1_2 <= \$150 ;
+    memout_1_2 <= \$114 ;
   always @(posedge clk)
-    memout_1_3 <= \$151 ;
+    memout_1_3 <= \$115 ;
   always @(posedge clk)
-    spk_2 <= \$152 ;
+    spk_2 <= \$116 ;
   always @(posedge clk)
-    memout_2_0 <= \$153 ;
+    memout_2_0 <= \$117 ;
   always @(posedge clk)
-    memout_2_1 <= \$154 ;
+    memout_2_1 <= \$118 ;
   always @(posedge clk)
-    memout_2_2 <= \$155 ;
+    memout_2_2 <= \$119 ;
   always @(posedge clk)
-    memout_2_3 <= \$156 ;
+    memout_2_3 <= \$120 ;
   always @(posedge clk)
-    spk_3 <= \$157 ;
+    spk_3 <= \$121 ;
   always @(posedge clk)
-    memout_3_0 <= \$158 ;
+    memout_3_0 <= \$122 ;
   always @(posedge clk)
-    memout_3_1 <= \$159 ;
+    memout_3_1 <= \$123 ;
   always @(posedge clk)
-    memout_3_2 <= \$160 ;
+    memout_3_2 <= \$124 ;
   always @(posedge clk)
-    memout_3_3 <= \$161 ;
+    memout_3_3 <= \$125 ;
   always @(posedge clk)
-    spk_4 <= \$162 ;
+    spk_4 <= \$126 ;
   always @(posedge clk)
-    memout_4_0 <= \$163 ;
+    memout_4_0 <= \$127 ;
   always @(posedge clk)
-    memout_4_1 <= \$164 ;
+    memout_4_1 <= \$128 ;
   always @(posedge clk)
-    memout_4_2 <= \$165 ;
+    memout_4_2 <= \$129 ;
   always @(posedge clk)
-    memout_4_3 <= \$166 ;
+    memout_4_3 <= \$130 ;
   always @(posedge clk)
-    spk_5 <= \$167 ;
+    spk_5 <= \$131 ;
   always @(posedge clk)
-    memout_5_0 <= \$168 ;
+    memout_5_0 <= \$132 ;
   always @(posedge clk)
-    memout_5_1 <= \$169 ;
+    memout_5_1 <= \$133 ;
   always @(posedge clk)
-    memout_5_2 <= \$170 ;
+    memout_5_2 <= \$134 ;
   always @(posedge clk)
-    memout_5_3 <= \$171 ;
+    memout_5_3 <= \$135 ;
   always @(posedge clk)
-    spk_6 <= \$172 ;
+    spk_6 <= \$136 ;
   always @(posedge clk)
-    memout_6_0 <= \$173 ;
+    memout_6_0 <= \$137 ;
   always @(posedge clk)
-    memout_6_1 <= \$174 ;
+    memout_6_1 <= \$138 ;
   always @(posedge clk)
-    memout_6_2 <= \$175 ;
+    memout_6_2 <= \$139 ;
   always @(posedge clk)
-    memout_6_3 <= \$176 ;
+    memout_6_3 <= \$140 ;
   always @(posedge clk)
-    spk_7 <= \$177 ;
+    spk_7 <= \$141 ;
   always @(posedge clk)
-    memout_7_0 <= \$178 ;
+    spk_8 <= \$142 ;
   always @(posedge clk)
-    memout_7_1 <= \$179 ;
+    spk_9 <= \$143 ;
   always @(posedge clk)
-    memout_7_2 <= \$180 ;
+    spk_10 <= \$144 ;
   always @(posedge clk)
-    memout_7_3 <= \$181 ;
+    spk_11 <= \$145 ;
   always @(posedge clk)
-    spk_8 <= \$182 ;
+    spk_12 <= \$146 ;
   always @(posedge clk)
-    memout_8_0 <= \$183 ;
+    spk_13 <= \$147 ;
   always @(posedge clk)
-    memout_8_1 <= \$184 ;
+    spk_14 <= \$148 ;
   always @(posedge clk)
-    memout_8_2 <= \$185 ;
+    spk_15 <= \$149 ;
   always @(posedge clk)
-    memout_8_3 <= \$186 ;
+    wb_v <= \$150 ;
   always @(posedge clk)
-    spk_9 <= \$187 ;
+    wb_c <= \$151 ;
   always @(posedge clk)
-    memout_9_0 <= \$188 ;
+    out_0_0 <= \$152 ;
   always @(posedge clk)
-    memout_9_1 <= \$189 ;
+    out_0_1 <= \$153 ;
   always @(posedge clk)
-    memout_9_2 <= \$190 ;
+    out_0_2 <= \$154 ;
   always @(posedge clk)
-    memout_9_3 <= \$191 ;
+    out_0_3 <= \$155 ;
   always @(posedge clk)
-    spk_10 <= \$192 ;
+    out_0_4 <= \$156 ;
   always @(posedge clk)
-    memout_10_0 <= \$193 ;
+    out_0_5 <= \$157 ;
   always @(posedge clk)
-    memout_10_1 <= \$194 ;
+    out_0_6 <= \$158 ;
   always @(posedge clk)
-    memout_10_2 <= \$195 ;
+    out_0_7 <= \$159 ;
   always @(posedge clk)
-    memout_10_3 <= \$196 ;
+    out_0_8 <= \$160 ;
   always @(posedge clk)
-    spk_11 <= \$197 ;
+    out_0_9 <= \$161 ;
   always @(posedge clk)
-    memout_11_0 <= \$198 ;
+    out_0_10 <= \$162 ;
   always @(posedge clk)
-    memout_11_1 <= \$199 ;
+    out_0_11 <= \$163 ;
   always @(posedge clk)
-    memout_11_2 <= \$200 ;
+    out_0_12 <= \$164 ;
   always @(posedge clk)
-    memout_11_3 <= \$201 ;
+    out_0_13 <= \$165 ;
   always @(posedge clk)
-    spk_12 <= \$202 ;
+    out_0_14 <= \$166 ;
   always @(posedge clk)
-    memout_12_0 <= \$203 ;
+    out_0_15 <= \$167 ;
   always @(posedge clk)
-    memout_12_1 <= \$204 ;
+    out_1_0 <= \$168 ;
   always @(posedge clk)
-    memout_12_2 <= \$205 ;
+    out_1_1 <= \$169 ;
   always @(posedge clk)
-    memout_12_3 <= \$206 ;
+    out_1_2 <= \$170 ;
   always @(posedge clk)
-    spk_13 <= \$207 ;
+    out_1_3 <= \$171 ;
   always @(posedge clk)
-    memout_13_0 <= \$208 ;
+    out_1_4 <= \$172 ;
   always @(posedge clk)
-    memout_13_1 <= \$209 ;
+    out_1_5 <= \$173 ;
   always @(posedge clk)
-    memout_13_2 <= \$210 ;
+    out_1_6 <= \$174 ;
   always @(posedge clk)
-    memout_13_3 <= \$211 ;
+    out_1_7 <= \$175 ;
   always @(posedge clk)
-    spk_14 <= \$212 ;
+    out_1_8 <= \$176 ;
   always @(posedge clk)
-    memout_14_0 <= \$213 ;
+    out_1_9 <= \$177 ;
   always @(posedge clk)
-    memout_14_1 <= \$214 ;
+    out_1_10 <= \$178 ;
   always @(posedge clk)
-    memout_14_2 <= \$215 ;
+    out_1_11 <= \$179 ;
   always @(posedge clk)
-    memout_14_3 <= \$216 ;
+    out_1_12 <= \$180 ;
   always @(posedge clk)
-    spk_15 <= \$217 ;
+    out_1_13 <= \$181 ;
   always @(posedge clk)
-    memout_15_0 <= \$218 ;
+    out_1_14 <= \$182 ;
   always @(posedge clk)
-    memout_15_1 <= \$219 ;
+    out_1_15 <= \$183 ;
   always @(posedge clk)
-    memout_15_2 <= \$220 ;
+    out_2_0 <= \$184 ;
   always @(posedge clk)
-    memout_15_3 <= \$221 ;
+    out_2_1 <= \$185 ;
   always @(posedge clk)
-    wb_v <= \$222 ;
+    out_2_2 <= \$186 ;
   always @(posedge clk)
-    wb_c <= \$223 ;
+    out_2_3 <= \$187 ;
   always @(posedge clk)
-    out_0_0 <= \$224 ;
+    out_2_4 <= \$188 ;
   always @(posedge clk)
-    out_0_1 <= \$225 ;
+    out_2_5 <= \$189 ;
   always @(posedge clk)
-    out_0_2 <= \$226 ;
+    out_2_6 <= \$190 ;
   always @(posedge clk)
-    out_0_3 <= \$227 ;
+    out_2_7 <= \$191 ;
   always @(posedge clk)
-    out_0_4 <= \$228 ;
+    out_2_8 <= \$192 ;
   always @(posedge clk)
-    out_0_5 <= \$229 ;
+    out_2_9 <= \$193 ;
   always @(posedge clk)
-    out_0_6 <= \$230 ;
+    out_2_10 <= \$194 ;
   always @(posedge clk)
-    out_0_7 <= \$231 ;
+    out_2_11 <= \$195 ;
   always @(posedge clk)
-    out_0_8 <= \$232 ;
+    out_2_12 <= \$196 ;
   always @(posedge clk)
-    out_0_9 <= \$233 ;
+    out_2_13 <= \$197 ;
   always @(posedge clk)
-    out_0_10 <= \$234 ;
+    out_2_14 <= \$198 ;
   always @(posedge clk)
-    out_0_11 <= \$235 ;
+    out_2_15 <= \$199 ;
   always @(posedge clk)
-    out_0_12 <= \$236 ;
+    out_3_0 <= \$200 ;
   always @(posedge clk)
-    out_0_13 <= \$237 ;
+    out_3_1 <= \$201 ;
   always @(posedge clk)
-    out_0_14 <= \$238 ;
+    out_3_2 <= \$202 ;
   always @(posedge clk)
-    out_0_15 <= \$239 ;
+    out_3_3 <= \$203 ;
   always @(posedge clk)
-    out_1_0 <= \$240 ;
+    out_3_4 <= \$204 ;
   always @(posedge clk)
-    out_1_1 <= \$241 ;
+    out_3_5 <= \$205 ;
   always @(posedge clk)
-    out_1_2 <= \$242 ;
+    out_3_6 <= \$206 ;
   always @(posedge clk)
-    out_1_3 <= \$243 ;
+    out_3_7 <= \$207 ;
   always @(posedge clk)
-    out_1_4 <= \$244 ;
+    out_3_8 <= \$208 ;
   always @(posedge clk)
-    out_1_5 <= \$245 ;
+    out_3_9 <= \$209 ;
   always @(posedge clk)
-    out_1_6 <= \$246 ;
+    out_3_10 <= \$210 ;
   always @(posedge clk)
-    out_1_7 <= \$247 ;
+    out_3_11 <= \$211 ;
   always @(posedge clk)
-    out_1_8 <= \$248 ;
+    out_3_12 <= \$212 ;
   always @(posedge clk)
-    out_1_9 <= \$249 ;
+    out_3_13 <= \$213 ;
   always @(posedge clk)
-    out_1_10 <= \$250 ;
+    out_3_14 <= \$214 ;
   always @(posedge clk)
-    out_1_11 <= \$251 ;
+    out_3_15 <= \$215 ;
   always @(posedge clk)
-    out_1_12 <= \$252 ;
+    bcount <= \$216 ;
   always @(posedge clk)
-    out_1_13 <= \$253 ;
-  always @(posedge clk)
-    out_1_14 <= \$254 ;
-  always @(posedge clk)
-    out_1_15 <= \$255 ;
-  always @(posedge clk)
-    out_2_0 <= \$256 ;
-  always @(posedge clk)
-    out_2_1 <= \$257 ;
-  always @(posedge clk)
-    out_2_2 <= \$258 ;
-  always @(posedge clk)
-    out_2_3 <= \$259 ;
-  always @(posedge clk)
-    out_2_4 <= \$260 ;
-  always @(posedge clk)
-    out_2_5 <= \$261 ;
-  always @(posedge clk)
-    out_2_6 <= \$262 ;
-  always @(posedge clk)
-    out_2_7 <= \$263 ;
-  always @(posedge clk)
-    out_2_8 <= \$264 ;
-  always @(posedge clk)
-    out_2_9 <= \$265 ;
-  always @(posedge clk)
-    out_2_10 <= \$266 ;
-  always @(posedge clk)
-    out_2_11 <= \$267 ;
-  always @(posedge clk)
-    out_2_12 <= \$268 ;
-  always @(posedge clk)
-    out_2_13 <= \$269 ;
-  always @(posedge clk)
-    out_2_14 <= \$270 ;
-  always @(posedge clk)
-    out_2_15 <= \$271 ;
-  always @(posedge clk)
-    out_3_0 <= \$272 ;
-  always @(posedge clk)
-    out_3_1 <= \$273 ;
-  always @(posedge clk)
-    out_3_2 <= \$274 ;
-  always @(posedge clk)
-    out_3_3 <= \$275 ;
-  always @(posedge clk)
-    out_3_4 <= \$276 ;
-  always @(posedge clk)
-    out_3_5 <= \$277 ;
-  always @(posedge clk)
-    out_3_6 <= \$278 ;
-  always @(posedge clk)
-    out_3_7 <= \$279 ;
-  always @(posedge clk)
-    out_3_8 <= \$280 ;
-  always @(posedge clk)
-    out_3_9 <= \$281 ;
-  always @(posedge clk)
-    out_3_10 <= \$282 ;
-  always @(posedge clk)
-    out_3_11 <= \$283 ;
-  always @(posedge clk)
-    out_3_12 <= \$284 ;
-  always @(posedge clk)
-    out_3_13 <= \$285 ;
-  always @(posedge clk)
-    out_3_14 <= \$286 ;
-  always @(posedge clk)
-    out_3_15 <= \$287 ;
-  always @(posedge clk)
-    bcount <= \$288 ;
-  always @(posedge clk)
-    back_state <= \$289 ;
+    back_state <= \$217 ;
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
     spk_sel = 4'h0;
@@ -17554,24 +17338,6 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
           mem_sel_0 = memout_5_0;
       5'h06:
           mem_sel_0 = memout_6_0;
-      5'h07:
-          mem_sel_0 = memout_7_0;
-      5'h08:
-          mem_sel_0 = memout_8_0;
-      5'h09:
-          mem_sel_0 = memout_9_0;
-      5'h0a:
-          mem_sel_0 = memout_10_0;
-      5'h0b:
-          mem_sel_0 = memout_11_0;
-      5'h0c:
-          mem_sel_0 = memout_12_0;
-      5'h0d:
-          mem_sel_0 = memout_13_0;
-      5'h0e:
-          mem_sel_0 = memout_14_0;
-      5'h0f:
-          mem_sel_0 = memout_15_0;
     endcase
   end
   always @* begin
@@ -17592,24 +17358,6 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
           mem_sel_1 = memout_5_1;
       5'h06:
           mem_sel_1 = memout_6_1;
-      5'h07:
-          mem_sel_1 = memout_7_1;
-      5'h08:
-          mem_sel_1 = memout_8_1;
-      5'h09:
-          mem_sel_1 = memout_9_1;
-      5'h0a:
-          mem_sel_1 = memout_10_1;
-      5'h0b:
-          mem_sel_1 = memout_11_1;
-      5'h0c:
-          mem_sel_1 = memout_12_1;
-      5'h0d:
-          mem_sel_1 = memout_13_1;
-      5'h0e:
-          mem_sel_1 = memout_14_1;
-      5'h0f:
-          mem_sel_1 = memout_15_1;
     endcase
   end
   always @* begin
@@ -17630,24 +17378,6 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
           mem_sel_2 = memout_5_2;
       5'h06:
           mem_sel_2 = memout_6_2;
-      5'h07:
-          mem_sel_2 = memout_7_2;
-      5'h08:
-          mem_sel_2 = memout_8_2;
-      5'h09:
-          mem_sel_2 = memout_9_2;
-      5'h0a:
-          mem_sel_2 = memout_10_2;
-      5'h0b:
-          mem_sel_2 = memout_11_2;
-      5'h0c:
-          mem_sel_2 = memout_12_2;
-      5'h0d:
-          mem_sel_2 = memout_13_2;
-      5'h0e:
-          mem_sel_2 = memout_14_2;
-      5'h0f:
-          mem_sel_2 = memout_15_2;
     endcase
   end
   always @* begin
@@ -17668,24 +17398,6 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
           mem_sel_3 = memout_5_3;
       5'h06:
           mem_sel_3 = memout_6_3;
-      5'h07:
-          mem_sel_3 = memout_7_3;
-      5'h08:
-          mem_sel_3 = memout_8_3;
-      5'h09:
-          mem_sel_3 = memout_9_3;
-      5'h0a:
-          mem_sel_3 = memout_10_3;
-      5'h0b:
-          mem_sel_3 = memout_11_3;
-      5'h0c:
-          mem_sel_3 = memout_12_3;
-      5'h0d:
-          mem_sel_3 = memout_13_3;
-      5'h0e:
-          mem_sel_3 = memout_14_3;
-      5'h0f:
-          mem_sel_3 = memout_15_3;
     endcase
   end
   always @* begin
@@ -17706,24 +17418,6 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
           obias = out_bias[143:120];
       5'h06:
           obias = out_bias[167:144];
-      5'h07:
-          obias = out_bias[191:168];
-      5'h08:
-          obias = out_bias[215:192];
-      5'h09:
-          obias = out_bias[239:216];
-      5'h0a:
-          obias = out_bias[263:240];
-      5'h0b:
-          obias = out_bias[287:264];
-      5'h0c:
-          obias = out_bias[311:288];
-      5'h0d:
-          obias = out_bias[335:312];
-      5'h0e:
-          obias = out_bias[359:336];
-      5'h0f:
-          obias = out_bias[383:360];
     endcase
   end
   always @* begin
@@ -17731,21 +17425,21 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     (* full_case = 1 *)
     casez (act_k)
       3'h0:
-          \$133  = out_0_0;
+          \$97  = out_0_0;
       3'h1:
-          \$133  = out_0_1;
+          \$97  = out_0_1;
       3'h2:
-          \$133  = out_0_2;
+          \$97  = out_0_2;
       3'h3:
-          \$133  = out_0_3;
+          \$97  = out_0_3;
       3'h4:
-          \$133  = out_0_4;
+          \$97  = out_0_4;
       3'h5:
-          \$133  = out_0_5;
+          \$97  = out_0_5;
       3'h6:
-          \$133  = out_0_6;
+          \$97  = out_0_6;
       3'h7:
-          \$133  = out_0_7;
+          \$97  = out_0_7;
     endcase
   end
   always @* begin
@@ -17753,21 +17447,21 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     (* full_case = 1 *)
     casez (act_k)
       3'h0:
-          \$134  = out_1_0;
+          \$98  = out_1_0;
       3'h1:
-          \$134  = out_1_1;
+          \$98  = out_1_1;
       3'h2:
-          \$134  = out_1_2;
+          \$98  = out_1_2;
       3'h3:
-          \$134  = out_1_3;
+          \$98  = out_1_3;
       3'h4:
-          \$134  = out_1_4;
+          \$98  = out_1_4;
       3'h5:
-          \$134  = out_1_5;
+          \$98  = out_1_5;
       3'h6:
-          \$134  = out_1_6;
+          \$98  = out_1_6;
       3'h7:
-          \$134  = out_1_7;
+          \$98  = out_1_7;
     endcase
   end
   always @* begin
@@ -17775,21 +17469,21 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     (* full_case = 1 *)
     casez (act_k)
       3'h0:
-          \$135  = out_2_0;
+          \$99  = out_2_0;
       3'h1:
-          \$135  = out_2_1;
+          \$99  = out_2_1;
       3'h2:
-          \$135  = out_2_2;
+          \$99  = out_2_2;
       3'h3:
-          \$135  = out_2_3;
+          \$99  = out_2_3;
       3'h4:
-          \$135  = out_2_4;
+          \$99  = out_2_4;
       3'h5:
-          \$135  = out_2_5;
+          \$99  = out_2_5;
       3'h6:
-          \$135  = out_2_6;
+          \$99  = out_2_6;
       3'h7:
-          \$135  = out_2_7;
+          \$99  = out_2_7;
     endcase
   end
   always @* begin
@@ -17797,21 +17491,21 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     (* full_case = 1 *)
     casez (act_k)
       3'h0:
-          \$136  = out_3_0;
+          \$100  = out_3_0;
       3'h1:
-          \$136  = out_3_1;
+          \$100  = out_3_1;
       3'h2:
-          \$136  = out_3_2;
+          \$100  = out_3_2;
       3'h3:
-          \$136  = out_3_3;
+          \$100  = out_3_3;
       3'h4:
-          \$136  = out_3_4;
+          \$100  = out_3_4;
       3'h5:
-          \$136  = out_3_5;
+          \$100  = out_3_5;
       3'h6:
-          \$136  = out_3_6;
+          \$100  = out_3_6;
       3'h7:
-          \$136  = out_3_7;
+          \$100  = out_3_7;
     endcase
   end
   always @* begin
@@ -17819,597 +17513,1527 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
     action = 24'h000000;
     casez (act_t)
       3'h0:
-          action = \$133 ;
+          action = \$97 ;
       3'h1:
-          action = \$134 ;
+          action = \$98 ;
       3'h2:
-          action = \$135 ;
+          action = \$99 ;
       3'h3:
-          action = \$136 ;
+          action = \$100 ;
     endcase
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$141  = out_t;
+    \$105  = out_t;
     if (unit_valid) begin
-      \$141  = \$1 [2:0];
+      \$105  = \$1 [2:0];
     end
     if (load) begin
-      \$141  = 3'h0;
+      \$105  = 3'h0;
     end
     if (core_rst) begin
-      \$141  = 3'h0;
+      \$105  = 3'h0;
     end
     if (rst) begin
-      \$141  = 3'h0;
+      \$105  = 3'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$142  = spk_0;
+    \$106  = spk_0;
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$142 [0] = \port$3023$0 ;
+            \$106 [0] = \port$2897$0 ;
         3'h1:
-            \$142 [1] = \port$3023$0 ;
+            \$106 [1] = \port$2897$0 ;
         3'h2:
-            \$142 [2] = \port$3023$0 ;
+            \$106 [2] = \port$2897$0 ;
         3'h3:
-            \$142 [3] = \port$3023$0 ;
+            \$106 [3] = \port$2897$0 ;
       endcase
     end
     if (core_rst) begin
-      \$142  = 4'h0;
+      \$106  = 4'h0;
     end
     if (rst) begin
-      \$142  = 4'h0;
+      \$106  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$143  = memout_0_0;
+    \$107  = memout_0_0;
     if (unit_valid) begin
       if (\$2 ) begin
-        \$143  = unit_mem[23:0];
+        \$107  = unit_mem[23:0];
       end
     end
     if (core_rst) begin
-      \$143  = 24'h000000;
+      \$107  = 24'h000000;
     end
     if (rst) begin
-      \$143  = 24'h000000;
+      \$107  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$144  = memout_0_1;
+    \$108  = memout_0_1;
     if (unit_valid) begin
       if (\$3 ) begin
-        \$144  = unit_mem[23:0];
+        \$108  = unit_mem[23:0];
       end
     end
     if (core_rst) begin
-      \$144  = 24'h000000;
+      \$108  = 24'h000000;
     end
     if (rst) begin
-      \$144  = 24'h000000;
+      \$108  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$145  = memout_0_2;
+    \$109  = memout_0_2;
     if (unit_valid) begin
       if (\$4 ) begin
-        \$145  = unit_mem[23:0];
+        \$109  = unit_mem[23:0];
       end
     end
     if (core_rst) begin
-      \$145  = 24'h000000;
+      \$109  = 24'h000000;
     end
     if (rst) begin
-      \$145  = 24'h000000;
+      \$109  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$146  = memout_0_3;
+    \$110  = memout_0_3;
     if (unit_valid) begin
       if (\$5 ) begin
-        \$146  = unit_mem[23:0];
+        \$110  = unit_mem[23:0];
       end
     end
     if (core_rst) begin
-      \$146  = 24'h000000;
+      \$110  = 24'h000000;
     end
     if (rst) begin
-      \$146  = 24'h000000;
+      \$110  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$147  = spk_1;
+    \$111  = spk_1;
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$147 [0] = \port$3059$0 ;
+            \$111 [0] = \port$2933$0 ;
         3'h1:
-            \$147 [1] = \port$3059$0 ;
+            \$111 [1] = \port$2933$0 ;
         3'h2:
-            \$147 [2] = \port$3059$0 ;
+            \$111 [2] = \port$2933$0 ;
         3'h3:
-            \$147 [3] = \port$3059$0 ;
+            \$111 [3] = \port$2933$0 ;
       endcase
     end
     if (core_rst) begin
-      \$147  = 4'h0;
+      \$111  = 4'h0;
     end
     if (rst) begin
-      \$147  = 4'h0;
+      \$111  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$148  = memout_1_0;
+    \$112  = memout_1_0;
     if (unit_valid) begin
       if (\$6 ) begin
-        \$148  = unit_mem[47:24];
+        \$112  = unit_mem[47:24];
       end
     end
     if (core_rst) begin
-      \$148  = 24'h000000;
+      \$112  = 24'h000000;
     end
     if (rst) begin
-      \$148  = 24'h000000;
+      \$112  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$149  = memout_1_1;
+    \$113  = memout_1_1;
     if (unit_valid) begin
       if (\$7 ) begin
-        \$149  = unit_mem[47:24];
+        \$113  = unit_mem[47:24];
       end
     end
     if (core_rst) begin
-      \$149  = 24'h000000;
+      \$113  = 24'h000000;
     end
     if (rst) begin
-      \$149  = 24'h000000;
+      \$113  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$150  = memout_1_2;
+    \$114  = memout_1_2;
     if (unit_valid) begin
       if (\$8 ) begin
-        \$150  = unit_mem[47:24];
+        \$114  = unit_mem[47:24];
       end
     end
     if (core_rst) begin
-      \$150  = 24'h000000;
+      \$114  = 24'h000000;
     end
     if (rst) begin
-      \$150  = 24'h000000;
+      \$114  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$151  = memout_1_3;
+    \$115  = memout_1_3;
     if (unit_valid) begin
       if (\$9 ) begin
-        \$151  = unit_mem[47:24];
+        \$115  = unit_mem[47:24];
       end
     end
     if (core_rst) begin
-      \$151  = 24'h000000;
+      \$115  = 24'h000000;
     end
     if (rst) begin
-      \$151  = 24'h000000;
+      \$115  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$152  = spk_2;
+    \$116  = spk_2;
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$152 [0] = \port$3095$0 ;
+            \$116 [0] = \port$2969$0 ;
         3'h1:
-            \$152 [1] = \port$3095$0 ;
+            \$116 [1] = \port$2969$0 ;
         3'h2:
-            \$152 [2] = \port$3095$0 ;
+            \$116 [2] = \port$2969$0 ;
         3'h3:
-            \$152 [3] = \port$3095$0 ;
+            \$116 [3] = \port$2969$0 ;
       endcase
     end
     if (core_rst) begin
-      \$152  = 4'h0;
+      \$116  = 4'h0;
     end
     if (rst) begin
-      \$152  = 4'h0;
+      \$116  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$153  = memout_2_0;
+    \$117  = memout_2_0;
     if (unit_valid) begin
       if (\$10 ) begin
-        \$153  = unit_mem[71:48];
+        \$117  = unit_mem[71:48];
       end
     end
     if (core_rst) begin
-      \$153  = 24'h000000;
+      \$117  = 24'h000000;
     end
     if (rst) begin
-      \$153  = 24'h000000;
+      \$117  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$154  = memout_2_1;
+    \$118  = memout_2_1;
     if (unit_valid) begin
       if (\$11 ) begin
-        \$154  = unit_mem[71:48];
+        \$118  = unit_mem[71:48];
       end
     end
     if (core_rst) begin
-      \$154  = 24'h000000;
+      \$118  = 24'h000000;
     end
     if (rst) begin
-      \$154  = 24'h000000;
+      \$118  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$155  = memout_2_2;
+    \$119  = memout_2_2;
     if (unit_valid) begin
       if (\$12 ) begin
-        \$155  = unit_mem[71:48];
+        \$119  = unit_mem[71:48];
       end
     end
     if (core_rst) begin
-      \$155  = 24'h000000;
+      \$119  = 24'h000000;
     end
     if (rst) begin
-      \$155  = 24'h000000;
+      \$119  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$156  = memout_2_3;
+    \$120  = memout_2_3;
     if (unit_valid) begin
       if (\$13 ) begin
-        \$156  = unit_mem[71:48];
+        \$120  = unit_mem[71:48];
       end
     end
     if (core_rst) begin
-      \$156  = 24'h000000;
+      \$120  = 24'h000000;
     end
     if (rst) begin
-      \$156  = 24'h000000;
+      \$120  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$157  = spk_3;
+    \$121  = spk_3;
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$157 [0] = \port$3131$0 ;
+            \$121 [0] = \port$3005$0 ;
         3'h1:
-            \$157 [1] = \port$3131$0 ;
+            \$121 [1] = \port$3005$0 ;
         3'h2:
-            \$157 [2] = \port$3131$0 ;
+            \$121 [2] = \port$3005$0 ;
         3'h3:
-            \$157 [3] = \port$3131$0 ;
+            \$121 [3] = \port$3005$0 ;
       endcase
     end
     if (core_rst) begin
-      \$157  = 4'h0;
+      \$121  = 4'h0;
     end
     if (rst) begin
-      \$157  = 4'h0;
+      \$121  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$158  = memout_3_0;
+    \$122  = memout_3_0;
     if (unit_valid) begin
       if (\$14 ) begin
-        \$158  = unit_mem[95:72];
+        \$122  = unit_mem[95:72];
       end
     end
     if (core_rst) begin
-      \$158  = 24'h000000;
+      \$122  = 24'h000000;
     end
     if (rst) begin
-      \$158  = 24'h000000;
+      \$122  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$159  = memout_3_1;
+    \$123  = memout_3_1;
     if (unit_valid) begin
       if (\$15 ) begin
-        \$159  = unit_mem[95:72];
+        \$123  = unit_mem[95:72];
       end
     end
     if (core_rst) begin
-      \$159  = 24'h000000;
+      \$123  = 24'h000000;
     end
     if (rst) begin
-      \$159  = 24'h000000;
+      \$123  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$160  = memout_3_2;
+    \$124  = memout_3_2;
     if (unit_valid) begin
       if (\$16 ) begin
-        \$160  = unit_mem[95:72];
+        \$124  = unit_mem[95:72];
       end
     end
     if (core_rst) begin
-      \$160  = 24'h000000;
+      \$124  = 24'h000000;
     end
     if (rst) begin
-      \$160  = 24'h000000;
+      \$124  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$161  = memout_3_3;
+    \$125  = memout_3_3;
     if (unit_valid) begin
       if (\$17 ) begin
-        \$161  = unit_mem[95:72];
+        \$125  = unit_mem[95:72];
       end
     end
     if (core_rst) begin
-      \$161  = 24'h000000;
+      \$125  = 24'h000000;
     end
     if (rst) begin
-      \$161  = 24'h000000;
+      \$125  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$162  = spk_4;
+    \$126  = spk_4;
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$162 [0] = \port$3167$0 ;
+            \$126 [0] = \port$3041$0 ;
         3'h1:
-            \$162 [1] = \port$3167$0 ;
+            \$126 [1] = \port$3041$0 ;
         3'h2:
-            \$162 [2] = \port$3167$0 ;
+            \$126 [2] = \port$3041$0 ;
         3'h3:
-            \$162 [3] = \port$3167$0 ;
+            \$126 [3] = \port$3041$0 ;
       endcase
     end
     if (core_rst) begin
-      \$162  = 4'h0;
+      \$126  = 4'h0;
     end
     if (rst) begin
-      \$162  = 4'h0;
+      \$126  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$163  = memout_4_0;
+    \$127  = memout_4_0;
     if (unit_valid) begin
       if (\$18 ) begin
-        \$163  = unit_mem[119:96];
+        \$127  = unit_mem[119:96];
       end
     end
     if (core_rst) begin
-      \$163  = 24'h000000;
+      \$127  = 24'h000000;
     end
     if (rst) begin
-      \$163  = 24'h000000;
+      \$127  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$164  = memout_4_1;
+    \$128  = memout_4_1;
     if (unit_valid) begin
       if (\$19 ) begin
-        \$164  = unit_mem[119:96];
+        \$128  = unit_mem[119:96];
       end
     end
     if (core_rst) begin
-      \$164  = 24'h000000;
+      \$128  = 24'h000000;
     end
     if (rst) begin
-      \$164  = 24'h000000;
+      \$128  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$165  = memout_4_2;
+    \$129  = memout_4_2;
     if (unit_valid) begin
       if (\$20 ) begin
-        \$165  = unit_mem[119:96];
+        \$129  = unit_mem[119:96];
       end
     end
     if (core_rst) begin
-      \$165  = 24'h000000;
+      \$129  = 24'h000000;
     end
     if (rst) begin
-      \$165  = 24'h000000;
+      \$129  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$166  = memout_4_3;
+    \$130  = memout_4_3;
     if (unit_valid) begin
       if (\$21 ) begin
-        \$166  = unit_mem[119:96];
+        \$130  = unit_mem[119:96];
       end
     end
     if (core_rst) begin
-      \$166  = 24'h000000;
+      \$130  = 24'h000000;
     end
     if (rst) begin
-      \$166  = 24'h000000;
+      \$130  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$167  = spk_5;
+    \$131  = spk_5;
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$167 [0] = \port$3203$0 ;
+            \$131 [0] = \port$3077$0 ;
         3'h1:
-            \$167 [1] = \port$3203$0 ;
+            \$131 [1] = \port$3077$0 ;
         3'h2:
-            \$167 [2] = \port$3203$0 ;
+            \$131 [2] = \port$3077$0 ;
         3'h3:
-            \$167 [3] = \port$3203$0 ;
+            \$131 [3] = \port$3077$0 ;
       endcase
     end
     if (core_rst) begin
-      \$167  = 4'h0;
+      \$131  = 4'h0;
     end
     if (rst) begin
-      \$167  = 4'h0;
+      \$131  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$168  = memout_5_0;
+    \$132  = memout_5_0;
     if (unit_valid) begin
       if (\$22 ) begin
-        \$168  = unit_mem[143:120];
+        \$132  = unit_mem[143:120];
       end
     end
     if (core_rst) begin
-      \$168  = 24'h000000;
+      \$132  = 24'h000000;
     end
     if (rst) begin
-      \$168  = 24'h000000;
+      \$132  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$169  = memout_5_1;
+    \$133  = memout_5_1;
     if (unit_valid) begin
       if (\$23 ) begin
-        \$169  = unit_mem[143:120];
+        \$133  = unit_mem[143:120];
       end
     end
     if (core_rst) begin
-      \$169  = 24'h000000;
+      \$133  = 24'h000000;
     end
     if (rst) begin
-      \$169  = 24'h000000;
+      \$133  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$170  = memout_5_2;
+    \$134  = memout_5_2;
     if (unit_valid) begin
       if (\$24 ) begin
-        \$170  = unit_mem[143:120];
+        \$134  = unit_mem[143:120];
       end
     end
     if (core_rst) begin
-      \$170  = 24'h000000;
+      \$134  = 24'h000000;
     end
     if (rst) begin
-      \$170  = 24'h000000;
+      \$134  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$171  = memout_5_3;
+    \$135  = memout_5_3;
     if (unit_valid) begin
       if (\$25 ) begin
-        \$171  = unit_mem[143:120];
+        \$135  = unit_mem[143:120];
       end
     end
     if (core_rst) begin
-      \$171  = 24'h000000;
+      \$135  = 24'h000000;
     end
     if (rst) begin
-      \$171  = 24'h000000;
+      \$135  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$172  = spk_6;
+    \$136  = spk_6;
     if (unit_valid) begin
       casez (out_t)
         3'h0:
-            \$172 [0] = \port$3239$0 ;
+            \$136 [0] = \port$3113$0 ;
         3'h1:
-            \$172 [1] = \port$3239$0 ;
+            \$136 [1] = \port$3113$0 ;
         3'h2:
-            \$172 [2] = \port$3239$0 ;
+            \$136 [2] = \port$3113$0 ;
         3'h3:
-            \$172 [3] = \port$3239$0 ;
+            \$136 [3] = \port$3113$0 ;
       endcase
     end
     if (core_rst) begin
-      \$172  = 4'h0;
+      \$136  = 4'h0;
     end
     if (rst) begin
-      \$172  = 4'h0;
+      \$136  = 4'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$173  = memout_6_0;
+    \$137  = memout_6_0;
     if (unit_valid) begin
       if (\$26 ) begin
-        \$173  = unit_mem[167:144];
+        \$137  = unit_mem[167:144];
       end
     end
     if (core_rst) begin
-      \$173  = 24'h000000;
+      \$137  = 24'h000000;
     end
     if (rst) begin
-      \$173  = 24'h000000;
+      \$137  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$174  = memout_6_1;
+    \$138  = memout_6_1;
     if (unit_valid) begin
       if (\$27 ) begin
-        \$174  = unit_mem[167:144];
+        \$138  = unit_mem[167:144];
       end
     end
     if (core_rst) begin
-      \$174  = 24'h000000;
+      \$138  = 24'h000000;
     end
     if (rst) begin
-      \$174  = 24'h000000;
+      \$138  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$175  = memout_6_2;
+    \$139  = memout_6_2;
     if (unit_valid) begin
       if (\$28 ) begin
-        \$175  = unit_mem[167:144];
+        \$139  = unit_mem[167:144];
       end
     end
     if (core_rst) begin
-      \$175  = 24'h000000;
+      \$139  = 24'h000000;
     end
     if (rst) begin
-      \$175  = 24'h000000;
+      \$139  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$176  = memout_6_3;
+    \$140  = memout_6_3;
     if (unit_valid) begin
       if (\$29 ) begin
-        \$176  = unit_mem[167:144];
+        \$140  = unit_mem[167:144];
       end
+    end
+    if (core_rst) begin
+      \$140  = 24'h000000;
+    end
+    if (rst) begin
+      \$140  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$141  = spk_7;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$141 [0] = \port$3149$0 ;
+        3'h1:
+            \$141 [1] = \port$3149$0 ;
+        3'h2:
+            \$141 [2] = \port$3149$0 ;
+        3'h3:
+            \$141 [3] = \port$3149$0 ;
+      endcase
+    end
+    if (core_rst) begin
+      \$141  = 4'h0;
+    end
+    if (rst) begin
+      \$141  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$142  = spk_8;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$142 [0] = \port$3185$0 ;
+        3'h1:
+            \$142 [1] = \port$3185$0 ;
+        3'h2:
+            \$142 [2] = \port$3185$0 ;
+        3'h3:
+            \$142 [3] = \port$3185$0 ;
+      endcase
+    end
+    if (core_rst) begin
+      \$142  = 4'h0;
+    end
+    if (rst) begin
+      \$142  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$143  = spk_9;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$143 [0] = \port$3221$0 ;
+        3'h1:
+            \$143 [1] = \port$3221$0 ;
+        3'h2:
+            \$143 [2] = \port$3221$0 ;
+        3'h3:
+            \$143 [3] = \port$3221$0 ;
+      endcase
+    end
+    if (core_rst) begin
+      \$143  = 4'h0;
+    end
+    if (rst) begin
+      \$143  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$144  = spk_10;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$144 [0] = \port$3257$0 ;
+        3'h1:
+            \$144 [1] = \port$3257$0 ;
+        3'h2:
+            \$144 [2] = \port$3257$0 ;
+        3'h3:
+            \$144 [3] = \port$3257$0 ;
+      endcase
+    end
+    if (core_rst) begin
+      \$144  = 4'h0;
+    end
+    if (rst) begin
+      \$144  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$145  = spk_11;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$145 [0] = \port$3293$0 ;
+        3'h1:
+            \$145 [1] = \port$3293$0 ;
+        3'h2:
+            \$145 [2] = \port$3293$0 ;
+        3'h3:
+            \$145 [3] = \port$3293$0 ;
+      endcase
+    end
+    if (core_rst) begin
+      \$145  = 4'h0;
+    end
+    if (rst) begin
+      \$145  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$146  = spk_12;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$146 [0] = \port$3329$0 ;
+        3'h1:
+            \$146 [1] = \port$3329$0 ;
+        3'h2:
+            \$146 [2] = \port$3329$0 ;
+        3'h3:
+            \$146 [3] = \port$3329$0 ;
+      endcase
+    end
+    if (core_rst) begin
+      \$146  = 4'h0;
+    end
+    if (rst) begin
+      \$146  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$147  = spk_13;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$147 [0] = \port$3365$0 ;
+        3'h1:
+            \$147 [1] = \port$3365$0 ;
+        3'h2:
+            \$147 [2] = \port$3365$0 ;
+        3'h3:
+            \$147 [3] = \port$3365$0 ;
+      endcase
+    end
+    if (core_rst) begin
+      \$147  = 4'h0;
+    end
+    if (rst) begin
+      \$147  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$148  = spk_14;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$148 [0] = \port$3401$0 ;
+        3'h1:
+            \$148 [1] = \port$3401$0 ;
+        3'h2:
+            \$148 [2] = \port$3401$0 ;
+        3'h3:
+            \$148 [3] = \port$3401$0 ;
+      endcase
+    end
+    if (core_rst) begin
+      \$148  = 4'h0;
+    end
+    if (rst) begin
+      \$148  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$149  = spk_15;
+    if (unit_valid) begin
+      casez (out_t)
+        3'h0:
+            \$149 [0] = \port$3437$0 ;
+        3'h1:
+            \$149 [1] = \port$3437$0 ;
+        3'h2:
+            \$149 [2] = \port$3437$0 ;
+        3'h3:
+            \$149 [3] = \port$3437$0 ;
+      endcase
+    end
+    if (core_rst) begin
+      \$149  = 4'h0;
+    end
+    if (rst) begin
+      \$149  = 4'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$150  = wb_issue;
+    if (core_rst) begin
+      \$150  = 1'h0;
+    end
+    if (rst) begin
+      \$150  = 1'h0;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$151  = bcount;
+    if (core_rst) begin
+      \$151  = 5'h00;
+    end
+    if (rst) begin
+      \$151  = 5'h00;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$152  = out_0_0;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            \$152  = act0_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$152  = 24'h000000;
+    end
+    if (rst) begin
+      \$152  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$153  = out_0_1;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            \$153  = act0_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$153  = 24'h000000;
+    end
+    if (rst) begin
+      \$153  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$154  = out_0_2;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            \$154  = act0_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$154  = 24'h000000;
+    end
+    if (rst) begin
+      \$154  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$155  = out_0_3;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            \$155  = act0_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$155  = 24'h000000;
+    end
+    if (rst) begin
+      \$155  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$156  = out_0_4;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            \$156  = act0_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$156  = 24'h000000;
+    end
+    if (rst) begin
+      \$156  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$157  = out_0_5;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            \$157  = act0_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$157  = 24'h000000;
+    end
+    if (rst) begin
+      \$157  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$158  = out_0_6;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            \$158  = act0_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$158  = 24'h000000;
+    end
+    if (rst) begin
+      \$158  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$159  = out_0_7;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            \$159  = act0_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$159  = 24'h000000;
+    end
+    if (rst) begin
+      \$159  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$160  = out_0_8;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            \$160  = act0_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$160  = 24'h000000;
+    end
+    if (rst) begin
+      \$160  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$161  = out_0_9;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            \$161  = act0_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$161  = 24'h000000;
+    end
+    if (rst) begin
+      \$161  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$162  = out_0_10;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            \$162  = act0_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$162  = 24'h000000;
+    end
+    if (rst) begin
+      \$162  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$163  = out_0_11;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            \$163  = act0_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$163  = 24'h000000;
+    end
+    if (rst) begin
+      \$163  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$164  = out_0_12;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$164  = act0_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$164  = 24'h000000;
+    end
+    if (rst) begin
+      \$164  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$165  = out_0_13;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            \$165  = act0_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$165  = 24'h000000;
+    end
+    if (rst) begin
+      \$165  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$166  = out_0_14;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            \$166  = act0_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$166  = 24'h000000;
+    end
+    if (rst) begin
+      \$166  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$167  = out_0_15;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
+            \$167  = act0_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$167  = 24'h000000;
+    end
+    if (rst) begin
+      \$167  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$168  = out_1_0;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            \$168  = act1_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$168  = 24'h000000;
+    end
+    if (rst) begin
+      \$168  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$169  = out_1_1;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            \$169  = act1_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$169  = 24'h000000;
+    end
+    if (rst) begin
+      \$169  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$170  = out_1_2;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            \$170  = act1_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$170  = 24'h000000;
+    end
+    if (rst) begin
+      \$170  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$171  = out_1_3;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            \$171  = act1_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$171  = 24'h000000;
+    end
+    if (rst) begin
+      \$171  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$172  = out_1_4;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            \$172  = act1_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$172  = 24'h000000;
+    end
+    if (rst) begin
+      \$172  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$173  = out_1_5;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            \$173  = act1_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$173  = 24'h000000;
+    end
+    if (rst) begin
+      \$173  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$174  = out_1_6;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            \$174  = act1_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$174  = 24'h000000;
+    end
+    if (rst) begin
+      \$174  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$175  = out_1_7;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            \$175  = act1_sat;
+      endcase
+    end
+    if (core_rst) begin
+      \$175  = 24'h000000;
+    end
+    if (rst) begin
+      \$175  = 24'h000000;
+    end
+  end
+  always @* begin
+    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
+    \$176  = out_1_8;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            \$176  = act1_sat;
+      endcase
     end
     if (core_rst) begin
       \$176  = 24'h000000;
@@ -18420,33 +19044,66 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$177  = spk_7;
-    if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$177 [0] = \port$3275$0 ;
-        3'h1:
-            \$177 [1] = \port$3275$0 ;
-        3'h2:
-            \$177 [2] = \port$3275$0 ;
-        3'h3:
-            \$177 [3] = \port$3275$0 ;
+    \$177  = out_1_9;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            \$177  = act1_sat;
       endcase
     end
     if (core_rst) begin
-      \$177  = 4'h0;
+      \$177  = 24'h000000;
     end
     if (rst) begin
-      \$177  = 4'h0;
+      \$177  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$178  = memout_7_0;
-    if (unit_valid) begin
-      if (\$30 ) begin
-        \$178  = unit_mem[191:168];
-      end
+    \$178  = out_1_10;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            \$178  = act1_sat;
+      endcase
     end
     if (core_rst) begin
       \$178  = 24'h000000;
@@ -18457,11 +19114,34 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$179  = memout_7_1;
-    if (unit_valid) begin
-      if (\$31 ) begin
-        \$179  = unit_mem[191:168];
-      end
+    \$179  = out_1_11;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            \$179  = act1_sat;
+      endcase
     end
     if (core_rst) begin
       \$179  = 24'h000000;
@@ -18472,11 +19152,36 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$180  = memout_7_2;
-    if (unit_valid) begin
-      if (\$32 ) begin
-        \$180  = unit_mem[191:168];
-      end
+    \$180  = out_1_12;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$180  = act1_sat;
+      endcase
     end
     if (core_rst) begin
       \$180  = 24'h000000;
@@ -18487,11 +19192,38 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$181  = memout_7_3;
-    if (unit_valid) begin
-      if (\$33 ) begin
-        \$181  = unit_mem[191:168];
-      end
+    \$181  = out_1_13;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            \$181  = act1_sat;
+      endcase
     end
     if (core_rst) begin
       \$181  = 24'h000000;
@@ -18502,33 +19234,86 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$182  = spk_8;
-    if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$182 [0] = \port$3311$0 ;
-        3'h1:
-            \$182 [1] = \port$3311$0 ;
-        3'h2:
-            \$182 [2] = \port$3311$0 ;
-        3'h3:
-            \$182 [3] = \port$3311$0 ;
+    \$182  = out_1_14;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            \$182  = act1_sat;
       endcase
     end
     if (core_rst) begin
-      \$182  = 4'h0;
+      \$182  = 24'h000000;
     end
     if (rst) begin
-      \$182  = 4'h0;
+      \$182  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$183  = memout_8_0;
-    if (unit_valid) begin
-      if (\$34 ) begin
-        \$183  = unit_mem[215:192];
-      end
+    \$183  = out_1_15;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
+            \$183  = act1_sat;
+      endcase
     end
     if (core_rst) begin
       \$183  = 24'h000000;
@@ -18539,11 +19324,12 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$184  = memout_8_1;
-    if (unit_valid) begin
-      if (\$35 ) begin
-        \$184  = unit_mem[215:192];
-      end
+    \$184  = out_2_0;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            \$184  = act2_sat;
+      endcase
     end
     if (core_rst) begin
       \$184  = 24'h000000;
@@ -18554,11 +19340,14 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$185  = memout_8_2;
-    if (unit_valid) begin
-      if (\$36 ) begin
-        \$185  = unit_mem[215:192];
-      end
+    \$185  = out_2_1;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            \$185  = act2_sat;
+      endcase
     end
     if (core_rst) begin
       \$185  = 24'h000000;
@@ -18569,11 +19358,16 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$186  = memout_8_3;
-    if (unit_valid) begin
-      if (\$37 ) begin
-        \$186  = unit_mem[215:192];
-      end
+    \$186  = out_2_2;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            \$186  = act2_sat;
+      endcase
     end
     if (core_rst) begin
       \$186  = 24'h000000;
@@ -18584,33 +19378,42 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$187  = spk_9;
-    if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$187 [0] = \port$3347$0 ;
-        3'h1:
-            \$187 [1] = \port$3347$0 ;
-        3'h2:
-            \$187 [2] = \port$3347$0 ;
-        3'h3:
-            \$187 [3] = \port$3347$0 ;
+    \$187  = out_2_3;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            \$187  = act2_sat;
       endcase
     end
     if (core_rst) begin
-      \$187  = 4'h0;
+      \$187  = 24'h000000;
     end
     if (rst) begin
-      \$187  = 4'h0;
+      \$187  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$188  = memout_9_0;
-    if (unit_valid) begin
-      if (\$38 ) begin
-        \$188  = unit_mem[239:216];
-      end
+    \$188  = out_2_4;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            \$188  = act2_sat;
+      endcase
     end
     if (core_rst) begin
       \$188  = 24'h000000;
@@ -18621,11 +19424,22 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$189  = memout_9_1;
-    if (unit_valid) begin
-      if (\$39 ) begin
-        \$189  = unit_mem[239:216];
-      end
+    \$189  = out_2_5;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            \$189  = act2_sat;
+      endcase
     end
     if (core_rst) begin
       \$189  = 24'h000000;
@@ -18636,11 +19450,24 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$190  = memout_9_2;
-    if (unit_valid) begin
-      if (\$40 ) begin
-        \$190  = unit_mem[239:216];
-      end
+    \$190  = out_2_6;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            \$190  = act2_sat;
+      endcase
     end
     if (core_rst) begin
       \$190  = 24'h000000;
@@ -18651,11 +19478,26 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$191  = memout_9_3;
-    if (unit_valid) begin
-      if (\$41 ) begin
-        \$191  = unit_mem[239:216];
-      end
+    \$191  = out_2_7;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            \$191  = act2_sat;
+      endcase
     end
     if (core_rst) begin
       \$191  = 24'h000000;
@@ -18666,33 +19508,62 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$192  = spk_10;
-    if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$192 [0] = \port$3383$0 ;
-        3'h1:
-            \$192 [1] = \port$3383$0 ;
-        3'h2:
-            \$192 [2] = \port$3383$0 ;
-        3'h3:
-            \$192 [3] = \port$3383$0 ;
+    \$192  = out_2_8;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            \$192  = act2_sat;
       endcase
     end
     if (core_rst) begin
-      \$192  = 4'h0;
+      \$192  = 24'h000000;
     end
     if (rst) begin
-      \$192  = 4'h0;
+      \$192  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$193  = memout_10_0;
-    if (unit_valid) begin
-      if (\$42 ) begin
-        \$193  = unit_mem[263:240];
-      end
+    \$193  = out_2_9;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            \$193  = act2_sat;
+      endcase
     end
     if (core_rst) begin
       \$193  = 24'h000000;
@@ -18703,11 +19574,32 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$194  = memout_10_1;
-    if (unit_valid) begin
-      if (\$43 ) begin
-        \$194  = unit_mem[263:240];
-      end
+    \$194  = out_2_10;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            \$194  = act2_sat;
+      endcase
     end
     if (core_rst) begin
       \$194  = 24'h000000;
@@ -18718,11 +19610,34 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$195  = memout_10_2;
-    if (unit_valid) begin
-      if (\$44 ) begin
-        \$195  = unit_mem[263:240];
-      end
+    \$195  = out_2_11;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            \$195  = act2_sat;
+      endcase
     end
     if (core_rst) begin
       \$195  = 24'h000000;
@@ -18733,11 +19648,36 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$196  = memout_10_3;
-    if (unit_valid) begin
-      if (\$45 ) begin
-        \$196  = unit_mem[263:240];
-      end
+    \$196  = out_2_12;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$196  = act2_sat;
+      endcase
     end
     if (core_rst) begin
       \$196  = 24'h000000;
@@ -18748,33 +19688,82 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$197  = spk_11;
-    if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$197 [0] = \port$3419$0 ;
-        3'h1:
-            \$197 [1] = \port$3419$0 ;
-        3'h2:
-            \$197 [2] = \port$3419$0 ;
-        3'h3:
-            \$197 [3] = \port$3419$0 ;
+    \$197  = out_2_13;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            \$197  = act2_sat;
       endcase
     end
     if (core_rst) begin
-      \$197  = 4'h0;
+      \$197  = 24'h000000;
     end
     if (rst) begin
-      \$197  = 4'h0;
+      \$197  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$198  = memout_11_0;
-    if (unit_valid) begin
-      if (\$46 ) begin
-        \$198  = unit_mem[287:264];
-      end
+    \$198  = out_2_14;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            \$198  = act2_sat;
+      endcase
     end
     if (core_rst) begin
       \$198  = 24'h000000;
@@ -18785,11 +19774,42 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$199  = memout_11_1;
-    if (unit_valid) begin
-      if (\$47 ) begin
-        \$199  = unit_mem[287:264];
-      end
+    \$199  = out_2_15;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
+            \$199  = act2_sat;
+      endcase
     end
     if (core_rst) begin
       \$199  = 24'h000000;
@@ -18800,11 +19820,12 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$200  = memout_11_2;
-    if (unit_valid) begin
-      if (\$48 ) begin
-        \$200  = unit_mem[287:264];
-      end
+    \$200  = out_3_0;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            \$200  = act3_sat;
+      endcase
     end
     if (core_rst) begin
       \$200  = 24'h000000;
@@ -18815,11 +19836,14 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$201  = memout_11_3;
-    if (unit_valid) begin
-      if (\$49 ) begin
-        \$201  = unit_mem[287:264];
-      end
+    \$201  = out_3_1;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            \$201  = act3_sat;
+      endcase
     end
     if (core_rst) begin
       \$201  = 24'h000000;
@@ -18830,33 +19854,38 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$202  = spk_12;
-    if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$202 [0] = \port$3455$0 ;
-        3'h1:
-            \$202 [1] = \port$3455$0 ;
-        3'h2:
-            \$202 [2] = \port$3455$0 ;
-        3'h3:
-            \$202 [3] = \port$3455$0 ;
+    \$202  = out_3_2;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            \$202  = act3_sat;
       endcase
     end
     if (core_rst) begin
-      \$202  = 4'h0;
+      \$202  = 24'h000000;
     end
     if (rst) begin
-      \$202  = 4'h0;
+      \$202  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$203  = memout_12_0;
-    if (unit_valid) begin
-      if (\$50 ) begin
-        \$203  = unit_mem[311:288];
-      end
+    \$203  = out_3_3;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            \$203  = act3_sat;
+      endcase
     end
     if (core_rst) begin
       \$203  = 24'h000000;
@@ -18867,11 +19896,20 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$204  = memout_12_1;
-    if (unit_valid) begin
-      if (\$51 ) begin
-        \$204  = unit_mem[311:288];
-      end
+    \$204  = out_3_4;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            \$204  = act3_sat;
+      endcase
     end
     if (core_rst) begin
       \$204  = 24'h000000;
@@ -18882,11 +19920,22 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$205  = memout_12_2;
-    if (unit_valid) begin
-      if (\$52 ) begin
-        \$205  = unit_mem[311:288];
-      end
+    \$205  = out_3_5;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            \$205  = act3_sat;
+      endcase
     end
     if (core_rst) begin
       \$205  = 24'h000000;
@@ -18897,11 +19946,24 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$206  = memout_12_3;
-    if (unit_valid) begin
-      if (\$53 ) begin
-        \$206  = unit_mem[311:288];
-      end
+    \$206  = out_3_6;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            \$206  = act3_sat;
+      endcase
     end
     if (core_rst) begin
       \$206  = 24'h000000;
@@ -18912,33 +19974,58 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$207  = spk_13;
-    if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$207 [0] = \port$3491$0 ;
-        3'h1:
-            \$207 [1] = \port$3491$0 ;
-        3'h2:
-            \$207 [2] = \port$3491$0 ;
-        3'h3:
-            \$207 [3] = \port$3491$0 ;
+    \$207  = out_3_7;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            \$207  = act3_sat;
       endcase
     end
     if (core_rst) begin
-      \$207  = 4'h0;
+      \$207  = 24'h000000;
     end
     if (rst) begin
-      \$207  = 4'h0;
+      \$207  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$208  = memout_13_0;
-    if (unit_valid) begin
-      if (\$54 ) begin
-        \$208  = unit_mem[335:312];
-      end
+    \$208  = out_3_8;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            \$208  = act3_sat;
+      endcase
     end
     if (core_rst) begin
       \$208  = 24'h000000;
@@ -18949,11 +20036,30 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$209  = memout_13_1;
-    if (unit_valid) begin
-      if (\$55 ) begin
-        \$209  = unit_mem[335:312];
-      end
+    \$209  = out_3_9;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            \$209  = act3_sat;
+      endcase
     end
     if (core_rst) begin
       \$209  = 24'h000000;
@@ -18964,11 +20070,32 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$210  = memout_13_2;
-    if (unit_valid) begin
-      if (\$56 ) begin
-        \$210  = unit_mem[335:312];
-      end
+    \$210  = out_3_10;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            \$210  = act3_sat;
+      endcase
     end
     if (core_rst) begin
       \$210  = 24'h000000;
@@ -18979,11 +20106,34 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$211  = memout_13_3;
-    if (unit_valid) begin
-      if (\$57 ) begin
-        \$211  = unit_mem[335:312];
-      end
+    \$211  = out_3_11;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            \$211  = act3_sat;
+      endcase
     end
     if (core_rst) begin
       \$211  = 24'h000000;
@@ -18994,33 +20144,78 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$212  = spk_14;
-    if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$212 [0] = \port$3527$0 ;
-        3'h1:
-            \$212 [1] = \port$3527$0 ;
-        3'h2:
-            \$212 [2] = \port$3527$0 ;
-        3'h3:
-            \$212 [3] = \port$3527$0 ;
+    \$212  = out_3_12;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            \$212  = act3_sat;
       endcase
     end
     if (core_rst) begin
-      \$212  = 4'h0;
+      \$212  = 24'h000000;
     end
     if (rst) begin
-      \$212  = 4'h0;
+      \$212  = 24'h000000;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$213  = memout_14_0;
-    if (unit_valid) begin
-      if (\$58 ) begin
-        \$213  = unit_mem[359:336];
-      end
+    \$213  = out_3_13;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            \$213  = act3_sat;
+      endcase
     end
     if (core_rst) begin
       \$213  = 24'h000000;
@@ -19031,11 +20226,40 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$214  = memout_14_1;
-    if (unit_valid) begin
-      if (\$59 ) begin
-        \$214  = unit_mem[359:336];
-      end
+    \$214  = out_3_14;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            \$214  = act3_sat;
+      endcase
     end
     if (core_rst) begin
       \$214  = 24'h000000;
@@ -19046,11 +20270,42 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$215  = memout_14_2;
-    if (unit_valid) begin
-      if (\$60 ) begin
-        \$215  = unit_mem[359:336];
-      end
+    \$215  = out_3_15;
+    if (\$31 ) begin
+      casez (\$36 [7:0])
+        8'h00:
+            /* empty */;
+        8'h01:
+            /* empty */;
+        8'h02:
+            /* empty */;
+        8'h03:
+            /* empty */;
+        8'h04:
+            /* empty */;
+        8'h05:
+            /* empty */;
+        8'h06:
+            /* empty */;
+        8'h07:
+            /* empty */;
+        8'h08:
+            /* empty */;
+        8'h09:
+            /* empty */;
+        8'h0a:
+            /* empty */;
+        8'h0b:
+            /* empty */;
+        8'h0c:
+            /* empty */;
+        8'h0d:
+            /* empty */;
+        8'h0e:
+            /* empty */;
+        8'h0f:
+            \$215  = act3_sat;
+      endcase
     end
     if (core_rst) begin
       \$215  = 24'h000000;
@@ -19061,2208 +20316,107 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$216  = memout_14_3;
-    if (unit_valid) begin
-      if (\$61 ) begin
-        \$216  = unit_mem[359:336];
-      end
-    end
-    if (core_rst) begin
-      \$216  = 24'h000000;
-    end
-    if (rst) begin
-      \$216  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$217  = spk_15;
-    if (unit_valid) begin
-      casez (out_t)
-        3'h0:
-            \$217 [0] = \port$3563$0 ;
-        3'h1:
-            \$217 [1] = \port$3563$0 ;
-        3'h2:
-            \$217 [2] = \port$3563$0 ;
-        3'h3:
-            \$217 [3] = \port$3563$0 ;
-      endcase
-    end
-    if (core_rst) begin
-      \$217  = 4'h0;
-    end
-    if (rst) begin
-      \$217  = 4'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$218  = memout_15_0;
-    if (unit_valid) begin
-      if (\$62 ) begin
-        \$218  = unit_mem[383:360];
-      end
-    end
-    if (core_rst) begin
-      \$218  = 24'h000000;
-    end
-    if (rst) begin
-      \$218  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$219  = memout_15_1;
-    if (unit_valid) begin
-      if (\$63 ) begin
-        \$219  = unit_mem[383:360];
-      end
-    end
-    if (core_rst) begin
-      \$219  = 24'h000000;
-    end
-    if (rst) begin
-      \$219  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$220  = memout_15_2;
-    if (unit_valid) begin
-      if (\$64 ) begin
-        \$220  = unit_mem[383:360];
-      end
-    end
-    if (core_rst) begin
-      \$220  = 24'h000000;
-    end
-    if (rst) begin
-      \$220  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$221  = memout_15_3;
-    if (unit_valid) begin
-      if (\$65 ) begin
-        \$221  = unit_mem[383:360];
-      end
-    end
-    if (core_rst) begin
-      \$221  = 24'h000000;
-    end
-    if (rst) begin
-      \$221  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$222  = wb_issue;
-    if (core_rst) begin
-      \$222  = 1'h0;
-    end
-    if (rst) begin
-      \$222  = 1'h0;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$223  = bcount;
-    if (core_rst) begin
-      \$223  = 5'h00;
-    end
-    if (rst) begin
-      \$223  = 5'h00;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$224  = out_0_0;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            \$224  = act0_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$224  = 24'h000000;
-    end
-    if (rst) begin
-      \$224  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$225  = out_0_1;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$225  = act0_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$225  = 24'h000000;
-    end
-    if (rst) begin
-      \$225  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$226  = out_0_2;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$226  = act0_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$226  = 24'h000000;
-    end
-    if (rst) begin
-      \$226  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$227  = out_0_3;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$227  = act0_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$227  = 24'h000000;
-    end
-    if (rst) begin
-      \$227  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$228  = out_0_4;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$228  = act0_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$228  = 24'h000000;
-    end
-    if (rst) begin
-      \$228  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$229  = out_0_5;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            \$229  = act0_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$229  = 24'h000000;
-    end
-    if (rst) begin
-      \$229  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$230  = out_0_6;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            \$230  = act0_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$230  = 24'h000000;
-    end
-    if (rst) begin
-      \$230  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$231  = out_0_7;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            \$231  = act0_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$231  = 24'h000000;
-    end
-    if (rst) begin
-      \$231  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$232  = out_0_8;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            \$232  = act0_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$232  = 24'h000000;
-    end
-    if (rst) begin
-      \$232  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$233  = out_0_9;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            \$233  = act0_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$233  = 24'h000000;
-    end
-    if (rst) begin
-      \$233  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$234  = out_0_10;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            \$234  = act0_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$234  = 24'h000000;
-    end
-    if (rst) begin
-      \$234  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$235  = out_0_11;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            \$235  = act0_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$235  = 24'h000000;
-    end
-    if (rst) begin
-      \$235  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$236  = out_0_12;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            \$236  = act0_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$236  = 24'h000000;
-    end
-    if (rst) begin
-      \$236  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$237  = out_0_13;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            \$237  = act0_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$237  = 24'h000000;
-    end
-    if (rst) begin
-      \$237  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$238  = out_0_14;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            \$238  = act0_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$238  = 24'h000000;
-    end
-    if (rst) begin
-      \$238  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$239  = out_0_15;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
-            \$239  = act0_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$239  = 24'h000000;
-    end
-    if (rst) begin
-      \$239  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$240  = out_1_0;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            \$240  = act1_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$240  = 24'h000000;
-    end
-    if (rst) begin
-      \$240  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$241  = out_1_1;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$241  = act1_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$241  = 24'h000000;
-    end
-    if (rst) begin
-      \$241  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$242  = out_1_2;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$242  = act1_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$242  = 24'h000000;
-    end
-    if (rst) begin
-      \$242  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$243  = out_1_3;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$243  = act1_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$243  = 24'h000000;
-    end
-    if (rst) begin
-      \$243  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$244  = out_1_4;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$244  = act1_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$244  = 24'h000000;
-    end
-    if (rst) begin
-      \$244  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$245  = out_1_5;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            \$245  = act1_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$245  = 24'h000000;
-    end
-    if (rst) begin
-      \$245  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$246  = out_1_6;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            \$246  = act1_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$246  = 24'h000000;
-    end
-    if (rst) begin
-      \$246  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$247  = out_1_7;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            \$247  = act1_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$247  = 24'h000000;
-    end
-    if (rst) begin
-      \$247  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$248  = out_1_8;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            \$248  = act1_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$248  = 24'h000000;
-    end
-    if (rst) begin
-      \$248  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$249  = out_1_9;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            \$249  = act1_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$249  = 24'h000000;
-    end
-    if (rst) begin
-      \$249  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$250  = out_1_10;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            \$250  = act1_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$250  = 24'h000000;
-    end
-    if (rst) begin
-      \$250  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$251  = out_1_11;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            \$251  = act1_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$251  = 24'h000000;
-    end
-    if (rst) begin
-      \$251  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$252  = out_1_12;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            \$252  = act1_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$252  = 24'h000000;
-    end
-    if (rst) begin
-      \$252  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$253  = out_1_13;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            \$253  = act1_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$253  = 24'h000000;
-    end
-    if (rst) begin
-      \$253  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$254  = out_1_14;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            \$254  = act1_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$254  = 24'h000000;
-    end
-    if (rst) begin
-      \$254  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$255  = out_1_15;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
-            \$255  = act1_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$255  = 24'h000000;
-    end
-    if (rst) begin
-      \$255  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$256  = out_2_0;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            \$256  = act2_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$256  = 24'h000000;
-    end
-    if (rst) begin
-      \$256  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$257  = out_2_1;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$257  = act2_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$257  = 24'h000000;
-    end
-    if (rst) begin
-      \$257  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$258  = out_2_2;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$258  = act2_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$258  = 24'h000000;
-    end
-    if (rst) begin
-      \$258  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$259  = out_2_3;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$259  = act2_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$259  = 24'h000000;
-    end
-    if (rst) begin
-      \$259  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$260  = out_2_4;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$260  = act2_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$260  = 24'h000000;
-    end
-    if (rst) begin
-      \$260  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$261  = out_2_5;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            \$261  = act2_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$261  = 24'h000000;
-    end
-    if (rst) begin
-      \$261  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$262  = out_2_6;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            \$262  = act2_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$262  = 24'h000000;
-    end
-    if (rst) begin
-      \$262  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$263  = out_2_7;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            \$263  = act2_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$263  = 24'h000000;
-    end
-    if (rst) begin
-      \$263  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$264  = out_2_8;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            \$264  = act2_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$264  = 24'h000000;
-    end
-    if (rst) begin
-      \$264  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$265  = out_2_9;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            \$265  = act2_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$265  = 24'h000000;
-    end
-    if (rst) begin
-      \$265  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$266  = out_2_10;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            \$266  = act2_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$266  = 24'h000000;
-    end
-    if (rst) begin
-      \$266  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$267  = out_2_11;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            \$267  = act2_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$267  = 24'h000000;
-    end
-    if (rst) begin
-      \$267  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$268  = out_2_12;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            \$268  = act2_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$268  = 24'h000000;
-    end
-    if (rst) begin
-      \$268  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$269  = out_2_13;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            \$269  = act2_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$269  = 24'h000000;
-    end
-    if (rst) begin
-      \$269  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$270  = out_2_14;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            \$270  = act2_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$270  = 24'h000000;
-    end
-    if (rst) begin
-      \$270  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$271  = out_2_15;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
-            \$271  = act2_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$271  = 24'h000000;
-    end
-    if (rst) begin
-      \$271  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$272  = out_3_0;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            \$272  = act3_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$272  = 24'h000000;
-    end
-    if (rst) begin
-      \$272  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$273  = out_3_1;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            \$273  = act3_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$273  = 24'h000000;
-    end
-    if (rst) begin
-      \$273  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$274  = out_3_2;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            \$274  = act3_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$274  = 24'h000000;
-    end
-    if (rst) begin
-      \$274  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$275  = out_3_3;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            \$275  = act3_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$275  = 24'h000000;
-    end
-    if (rst) begin
-      \$275  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$276  = out_3_4;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            \$276  = act3_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$276  = 24'h000000;
-    end
-    if (rst) begin
-      \$276  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$277  = out_3_5;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            \$277  = act3_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$277  = 24'h000000;
-    end
-    if (rst) begin
-      \$277  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$278  = out_3_6;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            \$278  = act3_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$278  = 24'h000000;
-    end
-    if (rst) begin
-      \$278  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$279  = out_3_7;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            \$279  = act3_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$279  = 24'h000000;
-    end
-    if (rst) begin
-      \$279  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$280  = out_3_8;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            \$280  = act3_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$280  = 24'h000000;
-    end
-    if (rst) begin
-      \$280  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$281  = out_3_9;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            \$281  = act3_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$281  = 24'h000000;
-    end
-    if (rst) begin
-      \$281  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$282  = out_3_10;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            \$282  = act3_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$282  = 24'h000000;
-    end
-    if (rst) begin
-      \$282  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$283  = out_3_11;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            \$283  = act3_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$283  = 24'h000000;
-    end
-    if (rst) begin
-      \$283  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$284  = out_3_12;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            \$284  = act3_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$284  = 24'h000000;
-    end
-    if (rst) begin
-      \$284  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$285  = out_3_13;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            \$285  = act3_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$285  = 24'h000000;
-    end
-    if (rst) begin
-      \$285  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$286  = out_3_14;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            \$286  = act3_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$286  = 24'h000000;
-    end
-    if (rst) begin
-      \$286  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$287  = out_3_15;
-    if (\$67 ) begin
-      casez (\$72 [7:0])
-        8'h00:
-            /* empty */;
-        8'h01:
-            /* empty */;
-        8'h02:
-            /* empty */;
-        8'h03:
-            /* empty */;
-        8'h04:
-            /* empty */;
-        8'h05:
-            /* empty */;
-        8'h06:
-            /* empty */;
-        8'h07:
-            /* empty */;
-        8'h08:
-            /* empty */;
-        8'h09:
-            /* empty */;
-        8'h0a:
-            /* empty */;
-        8'h0b:
-            /* empty */;
-        8'h0c:
-            /* empty */;
-        8'h0d:
-            /* empty */;
-        8'h0e:
-            /* empty */;
-        8'h0f:
-            \$287  = act3_sat;
-      endcase
-    end
-    if (core_rst) begin
-      \$287  = 24'h000000;
-    end
-    if (rst) begin
-      \$287  = 24'h000000;
-    end
-  end
-  always @* begin
-    if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$288  = bcount;
+    \$216  = bcount;
     casez (back_state)
       2'h0:
           if (start) begin
-            \$288  = 5'h00;
+            \$216  = 5'h00;
           end
       2'h1:
         begin
-          \$288  = \$68 [4:0];
-          if (\$69 ) begin
-            \$288  = 5'h00;
+          \$216  = \$32 [4:0];
+          if (\$33 ) begin
+            \$216  = 5'h00;
           end
         end
       2'h2:
-          \$288  = \$70 [4:0];
+          \$216  = \$34 [4:0];
     endcase
     if (core_rst) begin
-      \$288  = 5'h00;
+      \$216  = 5'h00;
     end
     if (rst) begin
-      \$288  = 5'h00;
+      \$216  = 5'h00;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
-    \$289  = back_state;
+    \$217  = back_state;
     casez (back_state)
       2'h0:
           if (start) begin
-            \$289  = 2'h1;
+            \$217  = 2'h1;
           end
       2'h1:
-          if (\$69 ) begin
-            \$289  = 2'h2;
+          if (\$33 ) begin
+            \$217  = 2'h2;
           end
       2'h2:
-          if (\$71 ) begin
-            \$289  = 2'h0;
+          if (\$35 ) begin
+            \$217  = 2'h0;
           end
     endcase
     if (core_rst) begin
-      \$289  = 2'h0;
+      \$217  = 2'h0;
     end
     if (rst) begin
-      \$289  = 2'h0;
+      \$217  = 2'h0;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
     act0_hit = 1'h0;
-    if (\$80 ) begin
-      act0_hit = \$85 ;
+    if (\$44 ) begin
+      act0_hit = \$49 ;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
     act0_sat = 24'h000000;
-    if (\$80 ) begin
-      act0_sat = \$92 [23:0];
+    if (\$44 ) begin
+      act0_sat = \$56 [23:0];
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
     act1_hit = 1'h0;
-    if (\$80 ) begin
-      act1_hit = \$97 ;
+    if (\$44 ) begin
+      act1_hit = \$61 ;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
     act1_sat = 24'h000000;
-    if (\$80 ) begin
-      act1_sat = \$104 [23:0];
+    if (\$44 ) begin
+      act1_sat = \$68 [23:0];
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
     act2_hit = 1'h0;
-    if (\$80 ) begin
-      act2_hit = \$109 ;
+    if (\$44 ) begin
+      act2_hit = \$73 ;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
     act2_sat = 24'h000000;
-    if (\$80 ) begin
-      act2_sat = \$116 [23:0];
+    if (\$44 ) begin
+      act2_sat = \$80 [23:0];
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
     act3_hit = 1'h0;
-    if (\$80 ) begin
-      act3_hit = \$121 ;
+    if (\$44 ) begin
+      act3_hit = \$85 ;
     end
   end
   always @* begin
     if (\$auto$verilog_backend.cc:2542:dump_module$23 ) begin end
     act3_sat = 24'h000000;
-    if (\$80 ) begin
-      act3_sat = \$128 [23:0];
+    if (\$44 ) begin
+      act3_sat = \$92 [23:0];
     end
   end
   always @* begin
@@ -21282,16 +20436,16 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
       2'h1:
           /* empty */;
       2'h2:
-          wb_issue = \$137 ;
+          wb_issue = \$101 ;
     endcase
   end
-  assign unit_spk = { \port$3563$0 , \port$3527$0 , \port$3491$0 , \port$3455$0 , \port$3419$0 , \port$3383$0 , \port$3347$0 , \port$3311$0 , \port$3275$0 , \port$3239$0 , \port$3203$0 , \port$3167$0 , \port$3131$0 , \port$3095$0 , \port$3059$0 , \port$3023$0  };
-  assign det_index = \$72 [7:0];
+  assign unit_spk = { \port$3437$0 , \port$3401$0 , \port$3365$0 , \port$3329$0 , \port$3293$0 , \port$3257$0 , \port$3221$0 , \port$3185$0 , \port$3149$0 , \port$3113$0 , \port$3077$0 , \port$3041$0 , \port$3005$0 , \port$2969$0 , \port$2933$0 , \port$2897$0  };
+  assign det_index = \$36 [7:0];
   assign det_word = new_word;
   assign det_spikes = spk_sel;
-  assign y_addr = \$72 [7:0];
+  assign y_addr = \$36 [7:0];
   assign y_data = new_word;
-  assign wb_index = \$72 [7:0];
+  assign wb_index = \$36 [7:0];
   assign \unit_mem[0]  = unit_mem[23:0];
   assign \unit_mem[1]  = unit_mem[47:24];
   assign \unit_mem[2]  = unit_mem[71:48];
@@ -21332,11 +20486,11 @@ module \spinal_axi.core.writeback (rst, out_bias, spk_sel, wb_index, det_valid, 
   assign \out_bias[13]  = out_bias[335:312];
   assign \out_bias[14]  = out_bias[359:336];
   assign \out_bias[15]  = out_bias[383:360];
-  assign y_en[1] = \$78 ;
-  assign y_en[0] = \$75 ;
+  assign y_en[1] = \$42 ;
+  assign y_en[0] = \$39 ;
   assign new_word[7:6] = { 1'h0, spk_sel[3] };
   assign new_word[5:4] = { 1'h0, spk_sel[2] };
   assign new_word[3:2] = { 1'h0, spk_sel[1] };
   assign new_word[1:0] = { 1'h0, spk_sel[0] };
-  assign \$77  = par;
+  assign \$41  = par;
 endmodule
