@@ -79,9 +79,9 @@ DESIGNS = {
     # takes two beats: a port twice as wide (two 64-bit DDR4 channels' worth at 20 MHz)
     # is what lets more columns go faster.
     "streamed-160-s8-w2048": {"columns": 160, "neuron_share": 8, "external_bus_bits": 2048},
-    # A full 256-column row of 8-bit weights per 2048-bit beat: the fastest design `size`
-    # searches, and the one it chose within the paper's LUTs once the write-back kept the
-    # output layer's membranes only.
+    # A full 256-column row of 8-bit weights per 2048-bit beat (256 columns, the most `size`
+    # searches): with 8 per unit, what `size --latency-budget-ms 0.7` chose, within the
+    # paper's LUTs, once the write-back kept the output layer's membranes only.
     "streamed-256-s8-w2048": {"columns": 256, "neuron_share": 8, "external_bus_bits": 2048},
 }
 
