@@ -181,16 +181,19 @@ class SpinalAccelerator(wiring.Component):
             m.submodules.weights = wmem = Memory(shape=unsigned(C * wb), depth=hw.weight_rows,
                                                  init=memimage.weight_rows(hw))
             w_r = [wmem.read_port() for _ in range(lanes_n)]
-        const_fields = memimage.const_fields(hw)
-        cvals, named = {}, {}
-        for name, bits in const_fields.items():
-            mem = Memory(shape=unsigned(C * bits), depth=hw.const_rows,
+        share, U = hw.array.neuron_share, hw.neuron_units
+        cvals, cports, named = {}, {}, {}
+        for name, bits in memimage.const_fields(hw).items():
+            lanes = memimage.const_lanes(hw, name)
+            mem = Memory(shape=unsigned(lanes * bits), depth=memimage.const_depth(hw, name),
                          init=memimage.const_rows(hw, name, bits))
             m.submodules[f"c_{name}"] = named[f"c_{name}"] = mem
             port = mem.read_port()
-            m.d.comb += port.addr.eq(seq.const_addr)
+            cports[name] = port
+            if share == 1 or name not in memimage.UNIT_FIELDS:
+                m.d.comb += port.addr.eq(seq.const_addr)
             cvals[name] = data.View(data.ArrayLayout(
-                unsigned(bits) if name == "beta" else signed(bits), C), port.data)
+                unsigned(bits) if name == "beta" else signed(bits), lanes), port.data)
         gain_rows = memimage.gain_rows(hw)
         m.submodules.gains = gmem = Memory(shape=unsigned(gb), depth=len(gain_rows),
                                            init=gain_rows)
@@ -211,7 +214,6 @@ class SpinalAccelerator(wiring.Component):
         m.submodules.pe = pe = pe_array(hw)
         m.d.comb += pe.clear.eq(seq.pe_clear)
         units = []
-        share, U = hw.array.neuron_share, hw.neuron_units
         for c in range(U):
             unit = NeuronUnit(acc_bits=hw.acc_bits, d_bits=hw.d_bits, p_bits=hw.p_bits,
                               s1_bits=s1_bits, n_bits=len(seq.n_in), gain_bits=gb,
@@ -281,19 +283,19 @@ class SpinalAccelerator(wiring.Component):
 
         if share > 1:
             # The unit's stages read their constants one cycle after another (rowsum in
-            # the first, bias in the third, beta and threshold in the fourth): each stage
-            # selects the column of the step it holds.
+            # the first, bias in the third, beta and threshold in the fourth), each that
+            # of the column whose step it holds: each constant memory is addressed a cycle
+            # ahead at the tile's row of that column (memimage.UNIT_FIELDS), so every unit
+            # finds its column's constant in its own lane, with no select among its columns.
             col_at = [seq.step_col]
             for i in range(NeuronUnit.LATENCY - 1):
                 col_at.append(Signal(range(share), name=f"step_col_{i + 1}"))
                 m.d.sync += col_at[-1].eq(col_at[-2])
-
-        def of_unit(u, column, stage=0):
-            """What unit ``u`` takes of the column whose step is in its ``stage`` (0: the
-            step entering): ``column(c)`` for a column."""
-            if share == 1:
-                return column(u)
-            return Array(column(u * share + k) for k in range(share))[col_at[stage]]
+            ahead = {"rowsum": seq.next_col, "bias": col_at[NeuronUnit.BIAS_STAGE - 1],
+                     "beta": col_at[NeuronUnit.LEAK_STAGE - 1],
+                     "threshold": col_at[NeuronUnit.LEAK_STAGE - 1]}
+            for name in memimage.UNIT_FIELDS:
+                m.d.comb += cports[name].addr.eq(seq.const_addr * share + ahead[name])
 
         # Each unit's accumulator is selected a cycle ahead (the sequencer's next step and
         # column) into a register: the T-way select then ends at a register instead of
@@ -315,11 +317,8 @@ class SpinalAccelerator(wiring.Component):
                 unit.valid.eq(seq.step_valid), unit.first.eq(step == 0),
                 unit.a.eq(a_ahead[u]), unit.s1.eq(seq.step_s1),
                 unit.g.eq(seq.step_g), unit.n.eq(seq.n_in),
-                unit.rowsum.eq(of_unit(u, lambda c: cvals["rowsum"][c])),
-                unit.bias.eq(of_unit(u, lambda c: cvals["bias"][c], NeuronUnit.BIAS_STAGE)),
-                unit.beta.eq(of_unit(u, lambda c: cvals["beta"][c], NeuronUnit.LEAK_STAGE)),
-                unit.threshold.eq(of_unit(u, lambda c: cvals["threshold"][c],
-                                          NeuronUnit.LEAK_STAGE)),
+                unit.rowsum.eq(cvals["rowsum"][u]), unit.bias.eq(cvals["bias"][u]),
+                unit.beta.eq(cvals["beta"][u]), unit.threshold.eq(cvals["threshold"][u]),
                 unit.norm.eq(seq.norm), unit.lif.eq(seq.lif), unit.prod_shift.eq(seq.prod_shift),
             ]
         if share > 1:

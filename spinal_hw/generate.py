@@ -75,6 +75,8 @@ def describe(hw: HardwareParams, top: SpinalAccelerator) -> dict[str, Any]:
             # shell's content hash over these parameters) stay as they were.
             **({"pe": hw.array.pe, "planes": [hw.planes(layer) for layer in hw.layers]}
                if hw.bit_serial else {}),
+            # The unit constants' memory layout depends on it (memimage.UNIT_FIELDS).
+            **({"neuron_share": hw.array.neuron_share} if hw.array.neuron_share > 1 else {}),
         },
         "layers": [{
             "name": layer.q.name, "kind": layer.q.kind, "source": layer.q.source,
@@ -95,10 +97,14 @@ def describe(hw: HardwareParams, top: SpinalAccelerator) -> dict[str, Any]:
                          "file": "mem/weights.hex", "external": False,
                          "layout": "row = weight_base + tile * n_in + j; lane c = neuron "
                                    "tile * columns + c"}),
-            **{f"c_{name}": {"depth": hw.const_rows, "width": c * bits,
-                             "file": f"mem/c_{name}.hex",
-                             "layout": "row = const_base + tile; lane c = neuron"}
-               for name, bits in memimage.const_fields(hw).items()},
+            **{m.name: {"depth": m.depth, "width": m.width, "file": m.file,
+                        "layout": ("row = (const_base + tile) * neuron_share + k; lane u = "
+                                   "neuron tile * columns + u * neuron_share + k"
+                                   if m.name[2:] in memimage.UNIT_FIELDS
+                                   and hw.array.neuron_share > 1 else
+                                   "row = const_base + tile; lane c = neuron "
+                                   "tile * columns + c")}
+               for m in memimage.memories(hw, rows=False) if m.name.startswith("c_")},
             "gains": {"depth": len(memimage.gain_rows(hw)), "width": num.gain_bits,
                       "file": "mem/gains.hex", "layout": "gain_base + spike count"},
         },
@@ -159,7 +165,7 @@ def _images(hw: HardwareParams) -> dict[str, str]:
                                          hw.array.columns * hw.num.weight_bits)
     for name, bits in memimage.const_fields(hw).items():
         images[f"mem/c_{name}.hex"] = _hex(memimage.const_rows(hw, name, bits),
-                                           hw.array.columns * bits)
+                                           memimage.const_lanes(hw, name) * bits)
     images["mem/gains.hex"] = _hex(memimage.gain_rows(hw), hw.num.gain_bits)
     return images
 

@@ -8,8 +8,12 @@ external weight port from :func:`weight_beats`. The layout is the memory map of
 
 - weights: row ``weight_base + tile * n_in + j`` holds, in lane ``c``, the weight from input
   ``j`` to neuron ``tile * columns + c`` (lanes past the layer's last neuron are zero);
-- constants: row ``const_base + tile`` holds, in lane ``c``, neuron ``tile * columns + c``'s
-  value of one field (:func:`const_fields`);
+- constants the neuron units read (:data:`UNIT_FIELDS`): row ``(const_base + tile) * share
+  + k`` holds, in lane ``u``, neuron ``tile * columns + u * share + k``'s value of one field
+  (:func:`const_fields`; ``share`` is ``array.neuron_share``, lane ``u`` the unit's), so each
+  unit reads its column's constant from its own lane at the column's row and no unit selects
+  among its columns' constants; ``out_bias``, which the write-back reads for every column at
+  once: row ``const_base + tile``, lane ``c`` neuron ``tile * columns + c``;
 - gains: ``gain_base + spike count`` of each LayerNorm layer on binary spikes.
 
 :func:`memories` lists the on-chip memories in one order (weights, the constants, gains):
@@ -23,10 +27,17 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass
 
+import numpy as np
+
 from .params import HardwareParams
 
-__all__ = ["MemoryImage", "const_fields", "const_rows", "gain_rows", "hex_text", "memories",
-           "pack", "parse_hex", "unpack", "weight_beats", "weight_rows"]
+__all__ = ["UNIT_FIELDS", "MemoryImage", "const_depth", "const_fields", "const_lanes",
+           "const_layout", "const_rows", "gain_rows", "hex_text", "memories", "pack",
+           "parse_hex", "unpack", "weight_beats", "weight_rows"]
+
+#: The constants the neuron units read, one row per column a unit serves (the others, the
+#: write-back's, one row per tile).
+UNIT_FIELDS = ("bias", "beta", "threshold", "rowsum")
 
 
 def pack(values: Iterable[int], bits: int) -> int:
@@ -78,19 +89,40 @@ def const_fields(hw: HardwareParams) -> dict[str, int]:
             "out_bias": num.membrane_bits}
 
 
+def const_lanes(hw: HardwareParams, field: str) -> int:
+    """Lanes of a row of ``field``'s constant memory: one per neuron unit for
+    :data:`UNIT_FIELDS`, one per column for the others."""
+    return hw.neuron_units if field in UNIT_FIELDS else hw.array.columns
+
+
+def const_depth(hw: HardwareParams, field: str) -> int:
+    """Rows of ``field``'s constant memory: ``array.neuron_share`` per layer and tile for
+    :data:`UNIT_FIELDS`, one per layer and tile for the others."""
+    share = hw.array.neuron_share if field in UNIT_FIELDS else 1
+    return hw.const_rows * share
+
+
+def const_layout(hw: HardwareParams, field: str) -> np.ndarray:
+    """``field``'s constants laid out as its memory holds them: ``(const_depth, const_lanes)``
+    int64 values, entry ``[r, u]`` lane ``u`` of row ``r`` (zeros past a layer's last neuron
+    and in a layer without the field)."""
+    c_n = hw.array.columns
+    share = hw.array.neuron_share if field in UNIT_FIELDS else 1
+    blocks = []
+    for layer in hw.layers:
+        words = np.zeros(layer.tiles * c_n, dtype=np.int64)
+        values = np.asarray(getattr(layer.q, field), dtype=np.int64)
+        words[:values.size] = values
+        # Column u * share + k of a tile: lane u of the tile's row k.
+        blocks.append(words.reshape(layer.tiles, c_n // share, share).transpose(0, 2, 1)
+                      .reshape(layer.tiles * share, c_n // share))
+    return np.concatenate(blocks)
+
+
 def const_rows(hw: HardwareParams, field: str, bits: int) -> list[int]:
     """The constant memory of ``field`` (a key of :func:`const_fields`, ``bits`` its lane
-    width): one row per layer and tile; a layer without the field holds zeros."""
-    c_n = hw.array.columns
-    rows = []
-    for layer in hw.layers:
-        values = getattr(layer.q, field)
-        if values.size == 0:
-            values = [0] * layer.n_out
-        for tile in range(layer.tiles):
-            chunk = list(values[tile * c_n:(tile + 1) * c_n])
-            rows.append(pack(chunk + [0] * (c_n - len(chunk)), bits))
-    return rows
+    width), packed: :func:`const_layout`'s rows."""
+    return [pack(row.tolist(), bits) for row in const_layout(hw, field)]
 
 
 def gain_rows(hw: HardwareParams) -> list[int]:
@@ -136,8 +168,8 @@ def memories(hw: HardwareParams, *, rows: bool = True) -> list[MemoryImage]:
                                hw.weight_rows, image))
     for name, bits in const_fields(hw).items():
         image = tuple(const_rows(hw, name, bits)) if rows else ()
-        out.append(MemoryImage(f"c_{name}", f"mem/c_{name}.hex", hw.array.columns * bits,
-                               hw.const_rows, image))
+        out.append(MemoryImage(f"c_{name}", f"mem/c_{name}.hex",
+                               const_lanes(hw, name) * bits, const_depth(hw, name), image))
     gains = tuple(gain_rows(hw))
     out.append(MemoryImage("gains", "mem/gains.hex", hw.num.gain_bits, len(gains),
                            gains if rows else ()))

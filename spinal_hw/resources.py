@@ -76,6 +76,7 @@ __all__ = [
     "memory_shapes",
     "predict",
     "rom_logic_bits",
+    "rom_logic_luts",
     "shell_digest",
     "shell_features",
     "shift_choices",
@@ -95,31 +96,31 @@ FAMILY_QUANTITY = "@"
 def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
     """Structural quantities of ``hw`` that each block's resources scale with.
 
-    The row-parallel dataflow and the external weight port add quantities that are zero in
-    the broadcast, on-chip design: per-row lists and their length registers, the per-row
-    weight-lane selection, and one more read port of the weight ROM and of the spike
-    buffers per row (a read port beyond a block RAM's two is a copy of the memory); the
-    external port replaces the weight ROM by a row register, its beat assembly and the
-    tag FIFO. Neuron units shared by ``array.neuron_share`` columns count once per unit;
-    the top selects each unit's column (its accumulator and constants) and steers the
-    results back, per shared column and bit. Bit-serial PEs (``array.pe: bit_serial``) are
+    The row-parallel dataflow and the external weight port add quantities that are zero in the
+    broadcast, on-chip design: per-row lists and their length registers, the per-row weight-lane
+    selection, and one more read port of the weight ROM and of the spike buffers per row (a read
+    port beyond a block RAM's two is a copy of the memory); the external port replaces the
+    weight ROM by a row register, its beat assembly and the tag FIFO. Neuron units shared by
+    ``array.neuron_share`` columns count once per unit; the top selects each unit's column's
+    accumulator and steers the results back, per shared column and bit (a unit's constants are a
+    lane of their own, read at its column's row). Bit-serial PEs (``array.pe: bit_serial``) are
     quantities of their own (``add_pe``, ``add_pe_acc_bit``: adders and accumulators, no
     multiplier), and so are their planes' logic in the control (``plane_base``, the plane
     counters; ``plane_pe``, per PE position, the shifted weight and row enable it takes;
-    ``plane_row_bit``, each row's select of its operand's bit; ``plane_shift_bit``,
-    the feed's shifted weights, ``array_weight_bits`` per column, and per row and column
-    more in a row-parallel feed of residual counts; ``plane_lane_bit``, the row-parallel
-    rows' select of the shared or their own weight row at that width); a multiplying design
-    has them 0, and a bit-serial one its multiplying PEs' ``pe`` and ``pe_acc_bit``.
+    ``plane_row_bit``, each row's select of its operand's bit; ``plane_shift_bit``, the feed's
+    shifted weights, ``array_weight_bits`` per column, and per row and column more in a
+    row-parallel feed of residual counts; ``plane_lane_bit``, the row-parallel rows' select of
+    the shared or their own weight row at that width); a multiplying design has them 0, and a
+    bit-serial one its multiplying PEs' ``pe`` and ``pe_acc_bit``.
 
-    Quantities of one family are named ``name@family`` (:data:`FAMILY_QUANTITY`): the
-    constant ROMs' bits built of logic there (``rom_bit@ecp5``: a ROM that is block RAM on one
-    family may be logic on another). The memories' block RAMs are counted at their
-    geometry, per family (``bram@xilinx7``,
-    ``bram@ecp5``, ``bram@ice40``: :func:`block_rams`), the quantity of that family's BRAM
-    fit alone (:data:`FAMILY_QUANTITY`); their bits (``weight_bit``, ``buffer_bit`` and the
-    row-parallel ports') are kept as quantities for the extrapolation caveats, the memories'
-    LUT and FF counts being zero.
+    Quantities of one family are named ``name@family`` (:data:`FAMILY_QUANTITY`): the constant
+    ROMs built of logic there (``rom_bit@ecp5``, their read bits, and ``rom_lut@ecp5``, their
+    LUTs: a ROM that is block RAM on one family may be logic on another). The memories' block
+    RAMs are counted at their geometry, per family (``bram@xilinx7``, ``bram@ecp5``,
+    ``bram@ice40``: :func:`block_rams`), the quantity of that family's BRAM fit alone
+    (:data:`FAMILY_QUANTITY`); their bits (``weight_bit``, ``buffer_bit`` and the row-parallel
+    ports') are kept as quantities for the extrapolation caveats, the memories' LUT and FF
+    counts being zero.
     """
     T, C = hw.rows, hw.array.columns
     num = hw.num
@@ -167,9 +168,12 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
                     # The write-back's membranes (the output layer's columns) and the
                     # action registers, T per column or slot.
                     "register_bit": T * (membrane_columns(hw) + out_slots) * num.membrane_bits,
-                    # The constant and gain ROMs' varying bits that Yosys builds of logic on
-                    # each family (the others are block RAM, counted with the memories).
+                    # The constant and gain ROMs that Yosys builds of logic on each family
+                    # (the others are block RAM, counted with the memories): their varying
+                    # bits (a read register each) and LUTs.
                     **{f"rom_bit{FAMILY_QUANTITY}{family}": rom_logic_bits(shapes, family)
+                       for family in MEMORY_LIBRARY},
+                    **{f"rom_lut{FAMILY_QUANTITY}{family}": rom_logic_luts(shapes, family)
                        for family in MEMORY_LIBRARY},
                     "row_list_bit": row_par * T * hw.index_bits,
                     "row_weight_bit": row_par * (T - 1) * hw.row_bits,
@@ -180,10 +184,10 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
                     "row_rom_wide_bit": row_par * (T > 2) * T * weight_bits,
                     # Residual counts: the write-back adds the old word, lane by lane.
                     "residual_add_bit": (T * hw.count_bits) if hw.net.residual else 0.0,
-                    # Shared units: a (share:1) select of accumulator, rowsum, bias, beta and
-                    # threshold per unit, and the results' demultiplexing per column.
-                    "share_mux_bit": (C - units) * (2 * hw.acc_bits + 3 * num.membrane_bits
-                                                    + num.beta_frac_bits + 1),
+                    # Shared units: a (share:1) select of the accumulator per unit and the
+                    # results' steering per column (each unit's constants are a lane of
+                    # their own, memimage.UNIT_FIELDS: no select).
+                    "share_mux_bit": (C - units) * (hw.acc_bits + num.membrane_bits),
                     "external_base": ext,
                     "external_row_bit": ext * (hw.row_bits + hw.array.external_bus_bits
                                                * (hw.beats_per_row - 1)),
@@ -226,11 +230,24 @@ def shift_choices(hw: HardwareParams) -> tuple[int, ...]:
 
 
 def rom_logic_bits(shapes: list[MemoryShape], family: str) -> float:
-    """Bits of the constant and gain ROMs among ``shapes`` (:func:`memory_shapes`; their
-    varying bits) that :func:`memory_mapping` builds of logic on ``family``."""
-    return float(sum(m.depth * m.width for m in shapes
-                     if m.write_groups == 0 and m.name != "weights"
-                     and memory_mapping(m, family)[0] == "logic"))
+    """Bits of a row of the constant and gain ROMs among ``shapes`` (:func:`memory_shapes`;
+    their varying bits) that :func:`memory_mapping` builds of logic on ``family``: their read
+    registers."""
+    return float(sum(m.width for m in _logic_roms(shapes, family)))
+
+
+def rom_logic_luts(shapes: list[MemoryShape], family: str) -> float:
+    """The LUTs of those ROMs: per varying bit, one per ``1 / rom_logic`` rows
+    (:data:`MEMORY_LIBRARY`, Yosys' own cost: the rows one LUT's inputs address, 64 on
+    7-series, 16 on ECP5 and iCE40), so a ROM as deep as one LUT costs a LUT per bit however
+    few its rows."""
+    rows = 1 / MEMORY_LIBRARY[family]["rom_logic"]
+    return float(sum(m.width * _ceil(m.depth, round(rows)) for m in _logic_roms(shapes, family)))
+
+
+def _logic_roms(shapes: list[MemoryShape], family: str) -> list[MemoryShape]:
+    return [m for m in shapes if m.write_groups == 0 and m.name != "weights"
+            and memory_mapping(m, family)[0] == "logic"]
 
 
 # -- block RAM geometry -----------------------------------------------------------------------
@@ -358,7 +375,7 @@ def memory_shapes(hw: HardwareParams, writable: bool = False) -> list[MemoryShap
         # Yosys drops the bits of a ROM that are the same in every row (the constants'
         # sign extension, mostly), which can tip its choice between logic and block RAM.
         varying = (_varying_bits(memimage.gain_rows(hw)) if m.name == "gains"
-                   else const_varying_bits(hw, m.name[2:], m.width // hw.array.columns))
+                   else const_varying_bits(hw, m.name[2:], memimage.const_fields(hw)[m.name[2:]]))
         out.append(MemoryShape(m.name, m.depth, varying, 1, 0))
     out.append(MemoryShape("in_buf", hw.layers[0].n_in, T * hw.num.input_bits, 1, T))
     old = old_buffers(hw)
@@ -373,20 +390,13 @@ def const_varying_bits(hw: HardwareParams, field: str, bits: int) -> int:
     """:func:`_varying_bits` of :func:`spinal_hw.memimage.const_rows` (``field``, lanes of
     ``bits``), lane by lane: a bit of the packed row is a bit of one lane's word, so the bits
     that vary are those that vary in each lane. The same count without building the rows as
-    integers of ``columns x bits`` bits, which took a third of `spinal-hw size`'s time on the
+    integers of ``lanes x bits`` bits, which took a third of `spinal-hw size`'s time on the
     upstream network."""
-    if bits > 62:
-        from . import memimage
+    from . import memimage
 
+    if bits > 62:
         return _varying_bits(memimage.const_rows(hw, field, bits))
-    columns = hw.array.columns
-    lanes = []
-    for layer in hw.layers:
-        words = np.zeros(layer.tiles * columns, dtype=np.int64)
-        values = np.asarray(getattr(layer.q, field), dtype=np.int64)
-        words[:values.size] = values
-        lanes.append(words.reshape(layer.tiles, columns))
-    image = np.concatenate(lanes) & ((1 << bits) - 1)
+    image = memimage.const_layout(hw, field) & ((1 << bits) - 1)
     diff = np.bitwise_or.reduce(image ^ image[0], axis=0)
     return sum(int(d).bit_count() for d in diff)
 

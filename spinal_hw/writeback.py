@@ -151,9 +151,10 @@ class WriteBack(wiring.Component):
                 m.d.sync += out_t.eq(out_t + 1)
                 for c in range(C):
                     m.d.sync += spk_reg[c].bit_select(out_t, 1).eq(self.unit_spk[c])
-                    for t in range(T if c < keep else 0):
-                        with m.If(out_t == t):
-                            m.d.sync += mem_reg[c][t].eq(self.unit_mem[c])
+                    if c < keep:
+                        for t in range(T):
+                            with m.If(out_t == t):
+                                m.d.sync += mem_reg[c][t].eq(self.unit_mem[c])
             with m.If(self.load):
                 m.d.sync += out_t.eq(0)
         else:
@@ -169,9 +170,10 @@ class WriteBack(wiring.Component):
                         c = u * share + k
                         with m.If(out_k == k):
                             m.d.sync += spk_reg[c].bit_select(out_t, 1).eq(self.unit_spk[u])
-                            for t in range(T if c < keep else 0):
-                                with m.If(out_t == t):
-                                    m.d.sync += mem_reg[c][t].eq(self.unit_mem[u])
+                            if c < keep:
+                                for t in range(T):
+                                    with m.If(out_t == t):
+                                        m.d.sync += mem_reg[c][t].eq(self.unit_mem[u])
             with m.If(self.load):
                 m.d.sync += [out_t.eq(0), out_k.eq(0)]
 

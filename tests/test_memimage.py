@@ -17,12 +17,16 @@ from .conftest import quantised
 
 
 @pytest.fixture(scope="module")
-def hw():
+def artifact():
     # Residual LayerNorm layers on counts and on spikes: gain tables and rowsums both used;
-    # 7 neurons over 3 columns leave a partial last tile.
+    # 7 neurons over 3 (or 6) columns leave a partial last tile.
     net = NetworkConfig(d_in=5, hidden=7, blocks=1, integrator=4, d_out=2, timesteps=2,
                         residual=True, layer_norm=True)
-    _, artifact = quantised(net, 11)
+    return quantised(net, 11)[1]
+
+
+@pytest.fixture(scope="module")
+def hw(artifact):
     return HardwareParams.from_artifact(artifact, ArrayConfig(columns=3, external_bus_bits=5))
 
 
@@ -61,21 +65,33 @@ def test_weight_beats_reassemble_the_rows_low_bits_first(hw):
     assert rows == memimage.weight_rows(hw)
 
 
-def test_const_rows_hold_each_field_per_tile(hw):
+@pytest.mark.parametrize("share", [1, 2, 3])
+def test_const_rows_hold_each_neuron_at_its_units_lane_and_columns_row(artifact, share):
+    """A unit's constants sit in its own lane, one row per column it serves; the
+    write-back's ``out_bias``, a row per tile."""
+    hw = HardwareParams.from_artifact(artifact, ArrayConfig(columns=6, neuron_share=share))
     fields = memimage.const_fields(hw)
     assert fields["rowsum"] == hw.acc_bits and fields["beta"] == hw.num.beta_frac_bits + 1
     c = hw.array.columns
     for name, bits in fields.items():
+        unit = name in memimage.UNIT_FIELDS
+        lanes, per_tile = (c // share, share) if unit else (c, 1)
         rows = memimage.const_rows(hw, name, bits)
-        assert len(rows) == hw.const_rows
+        assert len(rows) == memimage.const_depth(hw, name) == hw.const_rows * per_tile
+        assert memimage.const_lanes(hw, name) == lanes
         for layer in hw.layers:
             values = getattr(layer.q, name)
             values = values if values.size else np.zeros(layer.n_out, dtype=np.int64)
-            got = [v for tile in range(layer.tiles)
-                   for v in memimage.unpack(rows[layer.const_base + tile], bits, c,
-                                            signed=name != "beta")]
-            assert got[:layer.n_out] == [int(v) for v in values], (name, layer.index)
-            assert not any(got[layer.n_out:])
+            got = {}
+            for tile in range(layer.tiles):
+                for k in range(per_tile):
+                    row = rows[(layer.const_base + tile) * per_tile + k]
+                    for u, v in enumerate(memimage.unpack(row, bits, lanes,
+                                                          signed=name != "beta")):
+                        got[tile * c + u * per_tile + k] = v
+            assert sorted(got) == list(range(layer.tiles * c))
+            assert [got[n] for n in range(layer.n_out)] == [int(v) for v in values], name
+            assert not any(got[n] for n in range(layer.n_out, layer.tiles * c))
 
 
 def test_gain_rows_follow_the_layers_gain_bases(hw):

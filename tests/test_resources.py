@@ -148,22 +148,34 @@ def _point(point: tuple):
 
 
 def test_constant_rom_bits_count_where_each_family_builds_them_of_logic():
-    """rom_bit@<family> is the constant and gain ROMs' varying bits that memory_mapping builds
-    of logic on that family: all of them on every family in a small design, none on ECP5
-    where a 2-column design's 196-row constants and 387-row gains fit EBR (logic on
-    7-series)."""
+    """rom_bit@<family> is the read bits (the varying bits of a row) of the constant and gain
+    ROMs that memory_mapping builds of logic on that family: all of them on every family in
+    a small design, none on ECP5 where a 2-column design's 196-row constants and 387-row
+    gains fit EBR (logic on 7-series)."""
     shapes = resources.memory_shapes(_hw())
     roms = [m for m in shapes if m.write_groups == 0 and m.name != "weights"]
     control = resources.features(_hw())["control"]
-    assert {control[f"rom_bit@{f}"] for f in FAMILIES} == {sum(m.depth * m.width for m in roms)}
+    assert {control[f"rom_bit@{f}"] for f in FAMILIES} == {sum(m.width for m in roms)}
     deep = _point((64, 128, 2, 128, 7, 4, False, 2, {}))
     control = resources.features(deep)["control"]
     roms = [m for m in resources.memory_shapes(deep) if m.write_groups == 0
             and m.name != "weights"]
     assert all(resources.memory_mapping(m, "ecp5")[0] != "logic"
                and resources.memory_mapping(m, "xilinx7")[0] == "logic" for m in roms)
-    assert control["rom_bit@ecp5"] == 0
-    assert control["rom_bit@xilinx7"] == sum(m.depth * m.width for m in roms) > 0
+    assert control["rom_bit@ecp5"] == control["rom_lut@ecp5"] == 0
+    assert control["rom_bit@xilinx7"] == sum(m.width for m in roms) > 0
+    assert control["rom_lut@xilinx7"] > control["rom_bit@xilinx7"]
+
+
+@pytest.mark.parametrize(("depth", "xilinx7", "ecp5"), [(4, 1, 1), (16, 1, 1), (17, 1, 2),
+                                                        (64, 1, 4), (65, 2, 5)])
+def test_a_logic_rom_costs_a_lut_per_bit_and_per_rows_one_lut_addresses(depth, xilinx7, ecp5):
+    """A LUT6 holds 64 rows of a ROM bit, a LUT4 16: a ROM no deeper costs a LUT per
+    varying bit however few its rows (rom_lut@<family>), and a read register per bit."""
+    rom = [resources.MemoryShape("c_bias", depth, 3, 1, 0)]
+    assert resources.rom_logic_luts(rom, "xilinx7") == 3 * xilinx7
+    assert resources.rom_logic_luts(rom, "ecp5") == 3 * ecp5
+    assert resources.rom_logic_bits(rom, "ecp5") == resources.rom_logic_bits(rom, "xilinx7") == 3
 
 
 def test_the_product_shift_choices_are_a_quantity_the_calibration_spans():
@@ -585,7 +597,8 @@ def test_family_quantities_enter_their_own_family_and_resource_only():
                     assert all(n.split(at)[1] == family and n.split(at)[0] not in resources.FITTED
                                for n in used if at in n), (family, block, resource, used)
     control = cal["coefficients"]["ecp5"]["control"]["lut"]
-    assert control["rom_bit@ecp5"] > 0 and control["rom_bit@xilinx7"] == 0
+    assert control["rom_bit@ecp5"] + control["rom_lut@ecp5"] > 0
+    assert control["rom_bit@xilinx7"] == control["rom_lut@xilinx7"] == 0
     feats = resources.features(_hw())["memories"]
     assert {f"bram@{f}" for f in FAMILIES} <= set(feats)
     assert feats["bram@ice40"] == resources.block_rams(_hw(), "ice40") > 0
