@@ -291,11 +291,23 @@ class SpinalAccelerator(wiring.Component):
             for i in range(NeuronUnit.LATENCY - 1):
                 col_at.append(Signal(range(share), name=f"step_col_{i + 1}"))
                 m.d.sync += col_at[-1].eq(col_at[-2])
-            ahead = {"rowsum": seq.next_col, "bias": col_at[NeuronUnit.BIAS_STAGE - 1],
-                     "beta": col_at[NeuronUnit.LEAK_STAGE - 1],
-                     "threshold": col_at[NeuronUnit.LEAK_STAGE - 1]}
-            for name in memimage.UNIT_FIELDS:
-                m.d.comb += cports[name].addr.eq(seq.const_addr * share + ahead[name])
+            # The rowsum is read one cycle ahead (the tile's first step enters the cycle
+            # after NEU_WAIT takes its row). The later stages' constants are read two ahead
+            # into a register of their own: these memories are deep enough to be block RAM,
+            # whose read is slow to its output, and the membrane update that takes beta and
+            # threshold is the unit's longest path.
+            stages = {"rowsum": 0, "bias": NeuronUnit.BIAS_STAGE,
+                      "beta": NeuronUnit.LEAK_STAGE, "threshold": NeuronUnit.LEAK_STAGE}
+            for name, stage in stages.items():
+                port = cports[name]
+                if stage < 2:
+                    ahead = seq.next_col if stage == 0 else col_at[0]
+                    m.d.comb += port.addr.eq(seq.const_addr * share + ahead)
+                    continue
+                m.d.comb += port.addr.eq(seq.const_addr * share + col_at[stage - 2])
+                held = Signal.like(port.data, name=f"c_{name}_held")
+                m.d.sync += held.eq(port.data)
+                cvals[name] = data.View(cvals[name].shape(), held)
 
         # Each unit's accumulator is selected a cycle ahead (the sequencer's next step and
         # column) into a register: the T-way select then ends at a register instead of

@@ -188,6 +188,10 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
                     # results' steering per column (each unit's constants are a lane of
                     # their own, memimage.UNIT_FIELDS: no select).
                     "share_mux_bit": (C - units) * (hw.acc_bits + num.membrane_bits),
+                    # ... and the registers each unit's bias, beta and threshold are held in
+                    # after their memories (spinal_hw.core).
+                    "share_held_bit": float(hw.array.neuron_share > 1) * units
+                    * (2 * num.membrane_bits + num.beta_frac_bits + 1),
                     "external_base": ext,
                     "external_row_bit": ext * (hw.row_bits + hw.array.external_bus_bits
                                                * (hw.beats_per_row - 1)),

@@ -107,9 +107,11 @@ def test_the_bench_runs_the_designs_of_its_record():
 
 #: The committed lockstep runs of the hardware changes made since the renovation, each
 #: against the commit before it (docs/results.md quotes them): the neuron unit's select
-#: shift against be21c90's barrel shifter, and the write-back's membranes kept for the
-#: output layer's columns only against 390d5f8's, kept for every column.
-CHANGES = {"equivalence_shift.json": "be21c90", "equivalence_trim.json": "390d5f8"}
+#: shift against be21c90's barrel shifter, the write-back's membranes kept for the
+#: output layer's columns only against 390d5f8's, kept for every column, and the shared
+#: units' constants a lane each against e1cfd4b's column select.
+CHANGES = {"equivalence_shift.json": "be21c90", "equivalence_trim.json": "390d5f8",
+           "equivalence_units.json": "e1cfd4b"}
 
 
 @pytest.mark.parametrize("name", sorted(CHANGES))
