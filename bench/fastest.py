@@ -43,7 +43,7 @@ RECORD = ROOT / "bench" / "results" / "fastest.json"
 #: The parts of the table, as ``--device`` takes them.
 DEVICES = ("xc7a100t", "xc7k325t", "xc7vx690t", "lfe5u-85f")
 #: Parts also sized with one PE kind at a time: the prose says what each kind gives there.
-ONE_PE_KIND = {"xc7a100t": ("bit_serial",), "xc7k325t": ("bit_serial",),
+ONE_PE_KIND = {"xc7a100t": ("multiply",), "xc7k325t": ("bit_serial",),
                "xc7vx690t": ("bit_serial",), "lfe5u-85f": ("multiply",)}
 #: Parts whose fastest design is also synthesised (for its family, with the pinned Yosys,
 #: cached): where the model extrapolates furthest (the upstream designs on ECP5 are not among

@@ -64,7 +64,6 @@ __all__ = [
     "block_rams",
     "caveats",
     "const_rom_bits",
-    "const_varying_bits",
     "design_resources",
     "evaluate",
     "features",
@@ -75,6 +74,7 @@ __all__ = [
     "memory_mapping",
     "memory_shapes",
     "predict",
+    "rom_bit_functions",
     "rom_logic_bits",
     "rom_logic_luts",
     "shell_digest",
@@ -234,19 +234,23 @@ def shift_choices(hw: HardwareParams) -> tuple[int, ...]:
 
 
 def rom_logic_bits(shapes: list[MemoryShape], family: str) -> float:
-    """Bits of a row of the constant and gain ROMs among ``shapes`` (:func:`memory_shapes`;
-    their varying bits) that :func:`memory_mapping` builds of logic on ``family``: their read
-    registers."""
-    return float(sum(m.width for m in _logic_roms(shapes, family)))
+    """The distinct functions of the address (:class:`MemoryShape`'s ``functions``) of the
+    constant and gain ROMs among ``shapes`` (:func:`memory_shapes`) that
+    :func:`memory_mapping` builds of logic on ``family``: their read registers."""
+    return float(sum(_functions(m) for m in _logic_roms(shapes, family)))
 
 
 def rom_logic_luts(shapes: list[MemoryShape], family: str) -> float:
-    """The LUTs of those ROMs: per varying bit, one per ``1 / rom_logic`` rows
+    """The LUTs of those ROMs: per function, one per ``1 / rom_logic`` rows
     (:data:`MEMORY_LIBRARY`, Yosys' own cost: the rows one LUT's inputs address, 64 on
-    7-series, 16 on ECP5 and iCE40), so a ROM as deep as one LUT costs a LUT per bit however
-    few its rows."""
+    7-series, 16 on ECP5 and iCE40)."""
     rows = 1 / MEMORY_LIBRARY[family]["rom_logic"]
-    return float(sum(m.width * _ceil(m.depth, round(rows)) for m in _logic_roms(shapes, family)))
+    return float(sum(_functions(m) * _ceil(m.depth, round(rows))
+                     for m in _logic_roms(shapes, family)))
+
+
+def _functions(m: MemoryShape) -> int:
+    return m.width if m.functions is None else m.functions
 
 
 def _logic_roms(shapes: list[MemoryShape], family: str) -> list[MemoryShape]:
@@ -343,6 +347,9 @@ class MemoryShape:
         Read ports (all synchronous).
     write_groups : int
         Write enables of its write port (0: a ROM).
+    functions : int or None
+        A ROM's distinct functions of the address among its bits: a bit equal to another or
+        to its complement in every row is the same LUT (``None``: every bit its own).
     """
 
     name: str
@@ -350,6 +357,7 @@ class MemoryShape:
     width: int
     reads: int
     write_groups: int
+    functions: int | None = None
 
 
 def memory_shapes(hw: HardwareParams, writable: bool = False) -> list[MemoryShape]:
@@ -378,9 +386,13 @@ def memory_shapes(hw: HardwareParams, writable: bool = False) -> list[MemoryShap
             continue
         # Yosys drops the bits of a ROM that are the same in every row (the constants'
         # sign extension, mostly), which can tip its choice between logic and block RAM.
-        varying = (_varying_bits(memimage.gain_rows(hw)) if m.name == "gains"
-                   else const_varying_bits(hw, m.name[2:], memimage.const_fields(hw)[m.name[2:]]))
-        out.append(MemoryShape(m.name, m.depth, varying, 1, 0))
+        if m.name == "gains":
+            image, bits = np.asarray(memimage.gain_rows(hw), dtype=np.int64)[:, None], m.width
+        else:
+            field = m.name[2:]
+            image, bits = memimage.const_layout(hw, field), memimage.const_fields(hw)[field]
+        varying, functions = rom_bit_functions(image, bits)
+        out.append(MemoryShape(m.name, m.depth, varying, 1, 0, functions))
     out.append(MemoryShape("in_buf", hw.layers[0].n_in, T * hw.num.input_bits, 1, T))
     old = old_buffers(hw)
     out += [MemoryShape(f"ybuf{b}", y_depth, T * hw.count_bits, lanes + (b in old), 1)
@@ -390,19 +402,29 @@ def memory_shapes(hw: HardwareParams, writable: bool = False) -> list[MemoryShap
     return out
 
 
-def const_varying_bits(hw: HardwareParams, field: str, bits: int) -> int:
-    """:func:`_varying_bits` of :func:`spinal_hw.memimage.const_rows` (``field``, lanes of
-    ``bits``), lane by lane: a bit of the packed row is a bit of one lane's word, so the bits
-    that vary are those that vary in each lane. The same count without building the rows as
-    integers of ``lanes x bits`` bits, which took a third of `spinal-hw size`'s time on the
-    upstream network."""
-    from . import memimage
-
+def rom_bit_functions(image: np.ndarray, bits: int) -> tuple[int, int]:
+    """The bits of a ROM that vary between its rows, and the distinct functions of the
+    address among them: ``image`` is the ROM's rows by lanes of ``bits`` (two's complement),
+    a row's bit ``k * bits + b`` bit ``b`` of lane ``k``. Yosys drops the bits that are the same
+    in every row (the constants' sign extension, mostly), and a bit equal to another, or to its
+    complement, in every row is one LUT (a ROM of a few rows has few functions, however wide).
+    A bit of more than 62 bits' lanes counts as a function of its own."""
     if bits > 62:
-        return _varying_bits(memimage.const_rows(hw, field, bits))
-    image = memimage.const_layout(hw, field) & ((1 << bits) - 1)
-    diff = np.bitwise_or.reduce(image ^ image[0], axis=0)
-    return sum(int(d).bit_count() for d in diff)
+        from .memimage import pack
+
+        rows = [pack(row, bits) for row in image.tolist()]
+        varying = _varying_bits(rows)
+        return varying, varying
+    words = image & ((1 << bits) - 1)
+    planes = ((words[:, :, None] >> np.arange(bits)) & 1).astype(np.uint8)
+    planes = planes.reshape(len(image), -1)
+    # Each bit as the rows where it differs from row 0: a constant bit is all zeros, and a
+    # bit and its complement are the same column.
+    planes ^= planes[0]
+    packed = np.ascontiguousarray(np.packbits(planes, axis=0).T)
+    varying = packed.any(axis=1)
+    keys = packed[varying].view(np.dtype((np.void, packed.shape[1]))).ravel()
+    return int(varying.sum()), len(np.unique(keys))
 
 
 def _varying_bits(rows: list[int]) -> int:

@@ -134,7 +134,8 @@ def _best_beyond(rec: dict) -> dict:
     return {"name": name, "topology": best["topology"],
             "lut": best["beyond_pes_per_column"]["lut"], "columns": best["columns"],
             "share": best["array"]["neuron_share"],
-            "unshared": min(d["beyond_pes_per_column"]["lut"] for d in unshared)}
+            "unshared": min(d["beyond_pes_per_column"]["lut"] for d in unshared),
+            "met": "yes" if best["beyond_pes_per_column"]["lut"] <= 150 else "no"}
 
 
 def _useful(rec: dict) -> dict:
@@ -169,29 +170,31 @@ def _fastest_on_chip(rec: dict) -> dict:
             "n_columns": near["columns"], **r["binding"]["over_device"]["bram"]}
 
 
-def _pe_kinds_on_ecp5(rec: dict) -> dict:
-    both = fastest.find(rec["fastest"], "lfe5u-85f")
-    mult = fastest.find(rec["fastest"], "lfe5u-85f", "multiply")
-    b, m = both["chosen"], mult["chosen"]
-    assert b["pe"] == "bit_serial" and m["pe"] == "multiply"
-    return {"dsp": both["device"]["dsp"], "m_columns": m["columns"], "m_ms": m["latency_ms"],
-            "m_uj": m["energy_uj"], "b_columns": b["columns"], "b_ms": b["latency_ms"],
-            "b_uj": b["energy_uj"], "ratio": m["latency_ms"] / b["latency_ms"]}
+def _pe_kinds(part: str, binding: str):
+    """The fastest design of ``part`` (bit-serial) against its fastest multiplying one, and
+    what binds the bit-serial one (``binding``, the one resource the prose names)."""
+    def values(rec: dict) -> dict:
+        both = fastest.find(rec["fastest"], part)
+        mult = fastest.find(rec["fastest"], part, "multiply")
+        b, m = both["chosen"], mult["chosen"]
+        assert b["pe"] == "bit_serial" and m["pe"] == "multiply"
+        assert both["binding"]["over_device"].keys() == {binding}
+        return {"dsp": both["device"]["dsp"], "m_columns": m["columns"],
+                "m_ms": m["latency_ms"], "m_uj": m["energy_uj"], "b_columns": b["columns"],
+                "b_ms": b["latency_ms"], "b_uj": b["energy_uj"],
+                "ratio": m["latency_ms"] / b["latency_ms"]}
+    return values
 
 
 def _bit_serial_on_7series(rec: dict) -> dict:
-    """The fastest bit-serial design of each 7-series part, slower than its multiplying pick
-    (which is why size keeps that one), and what binds each: said as a list."""
-    names = ("xc7a100t", "xc7k325t", "xc7vx690t")
+    """The fastest bit-serial design of the larger 7-series parts, slower than their
+    multiplying picks (which is why size keeps those)."""
+    names = ("xc7k325t", "xc7vx690t")
     serial = [fastest.find(rec["fastest"], d, "bit_serial") for d in names]
     for d, s in zip(names, serial, strict=True):
         best = fastest.find(rec["fastest"], d)["chosen"]
         assert best["pe"] == "multiply" and s["chosen"]["latency_ms"] > best["latency_ms"]
-    luts = [s["binding"]["over_device"].keys() == {"lut"} for s in serial]
-    binding = {(True, True, False): "LUTs binding the first two",
-               (True, True, True): "LUTs binding all three"}.get(tuple(luts), str(luts))
-    return {"a": serial[0]["chosen"]["latency_ms"], "k": serial[1]["chosen"]["latency_ms"],
-            "v": serial[2]["chosen"]["latency_ms"], "binding": binding}
+    return {"k": serial[0]["chosen"]["latency_ms"], "v": serial[1]["chosen"]["latency_ms"]}
 
 
 def _synthesised_run(rec: dict) -> dict:
@@ -249,18 +252,13 @@ def _other_family_errors(rec: dict, family: str = "ecp5") -> dict:
 
 
 def _ecp5_roms(rec: dict) -> dict:
-    """Where the ECP5 syntheses put the constant ROMs: the block RAM of the 64-column designs
-    and of the wider ones, the LUT jump from 64 to 96 columns, and Yosys' minutes."""
-    designs = rec["upstream"]["designs"]
-    ecp5 = {n: d["other_families"]["ecp5"]["synthesis"] for n, d in designs.items()}
-    narrow = [ecp5[n]["total"]["bram"] for n, d in designs.items() if d["array"]["columns"] <= 67]
-    wide = {ecp5[n]["total"]["bram"] for n, d in designs.items() if d["array"]["columns"] > 67}
-    [wide_bram] = wide
-    minutes = [round(e["yosys_seconds"] / 60) for e in ecp5.values()]
-    return {"narrow_lo": min(narrow), "narrow_hi": max(narrow), "wide": wide_bram,
-            "lut64": ecp5["streamed-64-s4"]["total"]["lut"],
-            "lut96": ecp5["streamed-96-s4"]["total"]["lut"],
-            "min_lo": min(minutes), "min_hi": max(minutes)}
+    """The block RAM the ECP5 syntheses of the upstream designs take (the constant ROMs, the
+    buffers and the gain table), and Yosys' minutes."""
+    ecp5 = [d["other_families"]["ecp5"]["synthesis"] for d in rec["upstream"]["designs"].values()]
+    bram = [e["total"]["bram"] for e in ecp5]
+    minutes = [round(e["yosys_seconds"] / 60) for e in ecp5]
+    return {"bram_lo": min(bram), "bram_hi": max(bram), "min_lo": min(minutes),
+            "min_hi": max(minutes)}
 
 
 def _ecp5_units(rec: dict) -> dict:
@@ -607,7 +605,7 @@ DOC_FIGURES = [
            f"{FIGURES}.compact-s4.{{latency_ms_at_fmax,fmax_mhz,clock_mhz}}"),
     Figure("aim: cost beyond the PEs", "docs/results.md",
            "| {lut:.1f} LUTs ({columns} columns, {share} per unit); {unshared:.1f} with a unit "
-           "per column |", _best_beyond, f"{FIGURES}.*.beyond_pes_per_column.lut"),
+           "per column | {met} |", _best_beyond, f"{FIGURES}.*.beyond_pes_per_column.lut"),
     Figure("aim: Fmax", "docs/results.md",
            "| {fmax:.1f} MHz ({columns} columns, {share} per unit; one placement", _placed,
            f"{FIGURES}.compact-s4.place_and_route.fmax_mhz"),
@@ -621,11 +619,17 @@ DOC_FIGURES = [
            "on the LFE5U-85F, whose {dsp} multipliers hold only {m_columns} multiplying columns "
            "({m_ms:.3f} ms, {m_uj:,.0f} uJ with `--pe multiply`), {b_columns} bit-serial "
            "columns run the network in {b_ms:.3f} ms ({b_uj:,.0f} uJ), {ratio:.2f} times "
-           "faster", _pe_kinds_on_ecp5, f"{FASTEST} lfe5u-85f (any PE, multiply).chosen"),
+           "faster", _pe_kinds("lfe5u-85f", "dsp"),
+           f"{FASTEST} lfe5u-85f (any PE, multiply).chosen"),
+    Figure("the PE kinds on the XC7A100T", "docs/results.md",
+           "on the XC7A100T, whose {dsp} DSPs hold {m_columns} multiplying columns ({m_ms:.3f} "
+           "ms, {m_uj:,.0f} uJ with `--pe multiply`), {b_columns} bit-serial columns run it in "
+           "{b_ms:.3f} ms ({b_uj:,.0f} uJ), {ratio:.2f} times faster, until the LUTs run out",
+           _pe_kinds("xc7a100t", "lut"), f"{FASTEST} xc7a100t (any PE, multiply).chosen"),
     Figure("bit-serial on 7-series", "docs/results.md",
-           "their fastest (`--pe bit_serial`: {a:.3f}, {k:.3f} and {v:.3f} ms, {binding}) are "
-           "slower than the multiplying ones", _bit_serial_on_7series,
-           f"{FASTEST} <7-series> bit_serial.{{chosen.latency_ms,binding.over_device}}"),
+           "On the XC7K325T and the XC7VX690T the fastest bit-serial designs (`--pe "
+           "bit_serial`: {k:.3f} and {v:.3f} ms) are slower than the multiplying ones",
+           _bit_serial_on_7series, f"{FASTEST} xc7k325t, xc7vx690t bit_serial.chosen.latency_ms"),
     Figure("the LFE5U-85F design synthesised", "docs/results.md",
            "Its cells still fit the part, {used:.1f} % of its LUTs taken", _fastest_synthesised,
            f"{FASTEST} lfe5u-85f.synthesis.total, result.device.lut"),
@@ -641,7 +645,7 @@ DOC_FIGURES = [
            "{dsp:.2g} % on DSPs", _without_upstream,
            f"{UPSTREAM}.*.model_without_upstream_points (worst)"),
     Figure("the fastest 2048-bit design synthesised", "docs/results.md",
-           "LUTs), and synthesis gave {w_lut:,}.", _fastest_by_port,
+           "LUTs); synthesis gives {w_lut:,} today", _fastest_by_port,
            f"{UPSTREAM}.<2048-bit port>.synthesis.total.lut"),
     Figure("what a port width buys", "docs/results.md",
            "that width more columns buy nothing: {n_ms:.3f} ms is the best a 1024-bit port gives "
@@ -673,10 +677,7 @@ DOC_FIGURES = [
            "{dsp} DSPs against {model_dsp:.0f}. Its cells", _fastest_model,
            f"{FASTEST} lfe5u-85f.{{synthesis.total,result.chosen}}"),
     Figure("the ECP5 constant ROMs", "docs/results.md",
-           "the 64-column designs keep the constant ROMs in {narrow_lo:g} to {narrow_hi:g} EBR, "
-           "the wider ones "
-           "(fewer, wider rows) in logic, {wide:g} EBR in all, and the LUTs jump ({lut64:,} at 64 "
-           "columns with 4 per unit, {lut96:,} at 96)", _ecp5_roms,
+           "the seven designs take {bram_lo:g} to {bram_hi:g} EBR", _ecp5_roms,
            f"{UPSTREAM}.*.other_families.ecp5.synthesis.total"),
     Figure("the ECP5 syntheses' time", "docs/results.md",
            "(`synth_ecp5`; {min_lo} to {min_hi} minutes each, two side by side)", _ecp5_roms,

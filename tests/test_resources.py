@@ -155,7 +155,8 @@ def test_constant_rom_bits_count_where_each_family_builds_them_of_logic():
     shapes = resources.memory_shapes(_hw())
     roms = [m for m in shapes if m.write_groups == 0 and m.name != "weights"]
     control = resources.features(_hw())["control"]
-    assert {control[f"rom_bit@{f}"] for f in FAMILIES} == {sum(m.width for m in roms)}
+    assert {control[f"rom_bit@{f}"] for f in FAMILIES} == {sum(m.functions for m in roms)}
+    assert all(0 < m.functions <= m.width for m in roms)
     deep = _point((64, 128, 2, 128, 7, 4, False, 2, {}))
     control = resources.features(deep)["control"]
     roms = [m for m in resources.memory_shapes(deep) if m.write_groups == 0
@@ -163,7 +164,7 @@ def test_constant_rom_bits_count_where_each_family_builds_them_of_logic():
     assert all(resources.memory_mapping(m, "ecp5")[0] != "logic"
                and resources.memory_mapping(m, "xilinx7")[0] == "logic" for m in roms)
     assert control["rom_bit@ecp5"] == control["rom_lut@ecp5"] == 0
-    assert control["rom_bit@xilinx7"] == sum(m.width for m in roms) > 0
+    assert control["rom_bit@xilinx7"] == sum(m.functions for m in roms) > 0
     assert control["rom_lut@xilinx7"] > control["rom_bit@xilinx7"]
 
 
@@ -620,10 +621,24 @@ def test_shell_estimate_bram_is_the_synthesised_count_on_every_shell_design():
                 (p["point"], family, core, shell, synth["total"]["bram"])
 
 
-@pytest.mark.parametrize("columns", [1, 3, 4, 7, 16])
-def test_the_varying_bits_of_a_constant_rom_are_those_of_its_packed_rows(columns):
-    """Counted lane by lane, they are those of the rows the generator packs: full tiles and a
-    padded last one, negative values in two's complement, a layer without the field."""
+def _brute_functions(rows: list[int], width: int) -> tuple[int, int]:
+    """Varying bits and distinct functions of a packed ROM, bit by bit (a bit and its
+    complement one function)."""
+    columns = set()
+    varying = 0
+    for b in range(width):
+        col = tuple((r >> b) & 1 for r in rows)
+        if len(set(col)) > 1:
+            varying += 1
+            columns.add(tuple(v ^ col[0] for v in col))
+    return varying, len(columns)
+
+
+@pytest.mark.parametrize(("columns", "share"), [(1, 1), (3, 1), (4, 2), (7, 1), (16, 4)])
+def test_a_constant_roms_varying_bits_and_functions_are_those_of_its_packed_rows(columns, share):
+    """Counted on the lanes, they are those of the rows the generator packs: full tiles and a
+    padded last one, negative values in two's complement, a layer without the field, a unit's
+    lane of several columns."""
     from quantize.flow import untrained_artifact
     from spinal_hw import memimage
     from spinal_hw.config import ArrayConfig, Config, NetworkConfig
@@ -631,12 +646,16 @@ def test_the_varying_bits_of_a_constant_rom_are_those_of_its_packed_rows(columns
 
     net = NetworkConfig(d_in=8, hidden=12, blocks=2, integrator=10, d_out=5, timesteps=2,
                         residual=True)
-    arr = ArrayConfig(columns=columns)
+    arr = ArrayConfig(columns=columns, neuron_share=share)
     hw = HardwareParams.from_artifact(untrained_artifact(Config(network=net, array=arr)), arr)
     counted = []
     for field, bits in memimage.const_fields(hw).items():
+        lanes = memimage.const_lanes(hw, field)
         for b in (bits, 3, 63):
-            packed = resources._varying_bits(memimage.const_rows(hw, field, b))
-            assert resources.const_varying_bits(hw, field, b) == packed, (field, b)
-            counted.append(packed)
-    assert min(counted) < max(counted) and max(counted) > 0
+            rows = memimage.const_rows(hw, field, b)
+            got = resources.rom_bit_functions(memimage.const_layout(hw, field), b)
+            brute = _brute_functions(rows, lanes * b)
+            assert got == brute if b <= 62 else got == (brute[0], brute[0]), (field, b)
+            counted.append(got)
+    assert min(counted) < max(counted) and max(v for v, _ in counted) > 0
+    assert any(f < v for v, f in counted)
