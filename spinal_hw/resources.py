@@ -169,8 +169,8 @@ def features(hw: HardwareParams) -> dict[str, dict[str, float]]:
                     # action registers, T per column or slot.
                     "register_bit": T * (membrane_columns(hw) + out_slots) * num.membrane_bits,
                     # The constant and gain ROMs that Yosys builds of logic on each family
-                    # (the others are block RAM, counted with the memories): their varying
-                    # bits (a read register each) and LUTs.
+                    # (the others are block RAM, counted with the memories): their distinct
+                    # functions of the address (a read register each) and LUTs.
                     **{f"rom_bit{FAMILY_QUANTITY}{family}": rom_logic_bits(shapes, family)
                        for family in MEMORY_LIBRARY},
                     **{f"rom_lut{FAMILY_QUANTITY}{family}": rom_logic_luts(shapes, family)
