@@ -148,8 +148,9 @@ def _point(point: tuple):
 
 
 def test_constant_rom_bits_count_where_each_family_builds_them_of_logic():
-    """rom_bit@<family> is the read bits (the varying bits of a row) of the constant and gain
-    ROMs that memory_mapping builds of logic on that family: all of them on every family in
+    """rom_bit@<family> is the read registers (the distinct functions of the address among a
+    row's varying bits) of the constant and gain ROMs that memory_mapping builds of logic on
+    that family: all of them on every family in
     a small design, none on ECP5 where a 2-column design's 196-row constants and 387-row
     gains fit EBR (logic on 7-series)."""
     shapes = resources.memory_shapes(_hw())
